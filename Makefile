@@ -1,0 +1,59 @@
+# sdt-pipeline: `make demo` and `make test` are all a new user needs; both set up first.
+SHELL := /bin/bash
+VENV ?= .venv
+PY := $(VENV)/bin/python
+# Extras installed into the venv; `make setup EXTRAS=dev` skips the DOLFINx wheel
+# (for a conda-installed DOLFINx, see README).
+EXTRAS ?= fem,dev
+comma := ,
+STAMP := $(VENV)/.installed-$(subst $(comma),-,$(EXTRAS))
+PYTEST_ARGS ?=
+
+.PHONY: setup test demo bench lint clean table help
+
+help:
+	@echo "make demo   set up, then analyse the shipped sample_frames/"
+	@echo "make test   set up, then run the test suite"
+	@echo "make bench  run the benchmarks and print their figures"
+	@echo "make lint   ruff check and format check"
+
+# The venv is rebuilt only when pyproject.toml changes (or the stamp is missing).
+setup: $(STAMP)
+
+$(STAMP): pyproject.toml
+	@set -e; \
+	if [ ! -x "$(PY)" ]; then \
+	  base=$$(tools/find-python) || exit 1; \
+	  sysflag=""; \
+	  if "$$base" -c 'import dolfinx' >/dev/null 2>&1; then sysflag="--system-site-packages"; fi; \
+	  echo "setup: creating $(VENV) with $$base $$sysflag"; \
+	  "$$base" -m venv $$sysflag "$(VENV)"; \
+	fi; \
+	extras="$(EXTRAS)"; \
+	if "$(PY)" -c 'import dolfinx' >/dev/null 2>&1 && ! "$(PY)" -m pip show -q dolfinx-solver-real >/dev/null 2>&1; then \
+	  extras=$$(echo "$$extras" | tr ',' '\n' | grep -vx fem | paste -sd, -); \
+	  echo "setup: using the DOLFINx already importable in $(VENV) (not installing the fem wheel)"; \
+	fi; \
+	"$(PY)" -m pip install -q --disable-pip-version-check --upgrade pip >/dev/null; \
+	"$(PY)" -m pip install -q --disable-pip-version-check -e ".[$$extras]"; \
+	rm -f $(VENV)/.installed-*; touch "$(STAMP)"; \
+	echo "setup: done ($(VENV), extras: $$extras)"
+
+test: setup
+	$(PY) -m pytest $(PYTEST_ARGS)
+
+demo: setup
+	$(VENV)/bin/sdt-analyze sample_frames/
+
+bench: setup
+	$(PY) benchmarks/run_all.py
+
+lint: setup
+	$(VENV)/bin/ruff check .
+	$(VENV)/bin/ruff format --check .
+
+table: setup
+	$(VENV)/bin/sdt-model table
+
+clean:
+	rm -rf $(VENV) .pytest_cache build *.egg-info

@@ -1,0 +1,1 @@
+"""Command-line programs: each module parses arguments, calls the library and sets the exit code."""
