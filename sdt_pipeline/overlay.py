@@ -1,0 +1,210 @@
+"""Overlays: a recorded frame with the detected bead contour and the predicted FE contour.
+
+Like Fig. 6 of the paper, the model contour (at the fitted G0 and Gamma) is drawn dash-dotted on
+the frame, so a reader sees at a glance whether the fitted model reproduces the observed shape.
+
+Coordinates: images are ``(row, col)`` arrays; contours in pixels are ``(N, 2)`` arrays
+``*_px_rc`` of (row, col). The model contour ``contour_rz`` is (r, z) in units of R0 from the
+pole to the equator (one quarter of the meridian section), as returned by ``solver``.
+"""
+
+from __future__ import annotations
+
+import io
+from collections.abc import Sequence
+
+import numpy as np
+
+AXES = ("horizontal", "vertical")
+
+# Blank margin around the bead in the cropped overlay, as a fraction of the bead's extent, so the
+# contour is not drawn on the edge of the picture.
+CROP_MARGIN_FRACTION = 0.25
+
+# Length of the scale bar as a fraction of the visible field along the image x, before rounding
+# to a 1-2-5 value in micrometres.
+SCALE_BAR_FRACTION = 0.2
+
+# Percentiles of the frame's grey levels mapped to black and white: robust against hot pixels.
+DISPLAY_PERCENTILES = (0.5, 99.8)
+
+OVERLAY_DPI = 110
+
+
+def model_contour_px_rc(
+    contour_rz: np.ndarray,
+    *,
+    R0_um: float,
+    pixel_size_um: float,
+    refractive_index: float,
+    center_px_rc: tuple[float, float],
+    axis: str = "horizontal",
+) -> np.ndarray:
+    """Map a model meridian contour (R0 units) onto the image as a closed (row, col) polygon.
+
+    Parameters
+    ----------
+    contour_rz : ndarray, shape (N, 2)
+        (r, z) in R0 units, one quarter of the section (r >= 0, z >= 0), pole to equator.
+    R0_um : float
+        Radius of the undeformed bead, µm.
+    pixel_size_um : float
+        Object-side pixel size along the capillary axis, µm per pixel.
+    refractive_index : float
+        Of the outer fluid: across the axis the capillary magnifies by this factor, so a true
+        distance ``r`` from the axis appears at ``r * refractive_index``.
+    center_px_rc : (float, float)
+        Image position (row, col) of the bead's centre, pixels.
+    axis : {"horizontal", "vertical"}
+        Direction of the capillary axis in the image: along the columns (image x) or the rows.
+
+    Returns
+    -------
+    ndarray, shape (4N, 2)
+        Closed polygon (row, col) in pixels, the four mirrored quarters in order.
+    """
+    contour_rz = np.asarray(contour_rz, dtype=float)
+    if contour_rz.ndim != 2 or contour_rz.shape[1] != 2 or len(contour_rz) < 2:
+        raise ValueError(f"contour_rz must have shape (N >= 2, 2), got {contour_rz.shape}")
+    if axis not in AXES:
+        raise ValueError(f"axis must be one of {AXES}, got {axis!r}")
+    for name, value in (
+        ("R0_um", R0_um),
+        ("pixel_size_um", pixel_size_um),
+        ("refractive_index", refractive_index),
+    ):
+        if not (np.isfinite(value) and value > 0):
+            raise ValueError(f"{name} must be a positive number, got {value!r}")
+    r = np.abs(contour_rz[:, 0])
+    z = np.abs(contour_rz[:, 1])
+    # Order the quarter from the pole (r = 0) to the equator (z = 0), then mirror it.
+    if r[0] > r[-1]:
+        r, z = r[::-1], z[::-1]
+    across = np.concatenate([r, r[::-1], -r, -r[::-1]])
+    along = np.concatenate([z, -z[::-1], -z, z[::-1]])
+    across_px = across * R0_um * refractive_index / pixel_size_um
+    along_px = along * R0_um / pixel_size_um
+    row0, col0 = center_px_rc
+    if axis == "horizontal":
+        return np.column_stack([row0 - across_px, col0 + along_px])
+    return np.column_stack([row0 + along_px, col0 + across_px])
+
+
+def _nice_length(target: float) -> float:
+    """The largest 1-2-5 × 10^k value not above ``target`` (> 0)."""
+    exponent = np.floor(np.log10(target))
+    for mantissa in (5.0, 2.0, 1.0):
+        value = mantissa * 10.0**exponent
+        if value <= target:
+            return float(value)
+    return float(10.0**exponent)
+
+
+def _crop_box(shape: tuple[int, int], contours: Sequence[np.ndarray]) -> tuple[int, int, int, int]:
+    """(row0, row1, col0, col1) around all contours with a margin, clipped to the image."""
+    points = np.concatenate([c for c in contours if c is not None and len(c)], axis=0)
+    rmin, cmin = np.nanmin(points, axis=0)
+    rmax, cmax = np.nanmax(points, axis=0)
+    margin = CROP_MARGIN_FRACTION * max(rmax - rmin, cmax - cmin)
+    row0 = int(max(0, np.floor(rmin - margin)))
+    row1 = int(min(shape[0], np.ceil(rmax + margin) + 1))
+    col0 = int(max(0, np.floor(cmin - margin)))
+    col1 = int(min(shape[1], np.ceil(cmax + margin) + 1))
+    return row0, row1, col0, col1
+
+
+def render_overlay_png(
+    image: np.ndarray,
+    *,
+    detected_px_rc: np.ndarray | None,
+    predicted_px_rc: np.ndarray | None,
+    pixel_size_um: float,
+    title: str = "",
+    detected_label: str = "detected contour",
+    predicted_label: str = "FE model at fitted G0, Γ",
+) -> bytes:
+    """A PNG of ``image`` cropped to the bead with both contours drawn on it.
+
+    Parameters
+    ----------
+    image : ndarray, shape (rows, cols)
+        The frame, (row, col), any real dtype.
+    detected_px_rc, predicted_px_rc : ndarray, shape (N, 2), or None
+        Contours in pixels, (row, col); the detected one is drawn solid, the predicted one white
+        and dash-dotted (as in the paper's Fig. 6). ``None`` leaves one out; at least one is
+        needed to place the crop.
+    pixel_size_um : float
+        Object-side pixel size along the capillary axis (for the scale bar), µm per pixel.
+    title : str
+        Drawn above the picture.
+    detected_label, predicted_label : str
+        Legend entries.
+
+    Returns
+    -------
+    bytes
+        The PNG file's content.
+    """
+    import matplotlib
+
+    matplotlib.use("Agg")
+    from matplotlib.figure import Figure
+
+    image = np.asarray(image, dtype=float)
+    if image.ndim != 2:
+        raise ValueError(f"image must be 2-D (row, col), got shape {image.shape}")
+    contours = [c for c in (detected_px_rc, predicted_px_rc) if c is not None]
+    if not contours:
+        raise ValueError("at least one of detected_px_rc and predicted_px_rc is needed")
+    if not (np.isfinite(pixel_size_um) and pixel_size_um > 0):
+        raise ValueError(f"pixel_size_um must be a positive number, got {pixel_size_um!r}")
+    row0, row1, col0, col1 = _crop_box(image.shape, contours)
+    crop = image[row0:row1, col0:col1]
+    lo, hi = np.percentile(crop, DISPLAY_PERCENTILES)
+    if hi <= lo:
+        hi = lo + 1.0
+
+    height, width = crop.shape
+    fig_width_in = 7.0
+    fig_height_in = float(np.clip(fig_width_in * height / width + 1.3, 3.0, 9.0))
+    fig = Figure(figsize=(fig_width_in, fig_height_in), dpi=OVERLAY_DPI)
+    ax = fig.add_subplot()
+    # Pixel centres at integer (col, row), matching the (row, col) contour coordinates.
+    extent = (col0 - 0.5, col1 - 0.5, row1 - 0.5, row0 - 0.5)
+    ax.imshow(crop, cmap="gray", vmin=lo, vmax=hi, extent=extent, interpolation="nearest")
+    if detected_px_rc is not None:
+        ax.plot(
+            detected_px_rc[:, 1],
+            detected_px_rc[:, 0],
+            color="#00b4ff",
+            lw=1.2,
+            label=detected_label,
+        )
+    if predicted_px_rc is not None:
+        closed = np.vstack([predicted_px_rc, predicted_px_rc[:1]])
+        ax.plot(closed[:, 1], closed[:, 0], color="white", lw=1.6, ls="-.", label=predicted_label)
+    bar_um = _nice_length(SCALE_BAR_FRACTION * width * pixel_size_um)
+    bar_px = bar_um / pixel_size_um
+    x0 = col0 + 0.05 * width
+    y0 = row1 - 0.07 * height
+    ax.plot([x0, x0 + bar_px], [y0, y0], color="yellow", lw=3, solid_capstyle="butt")
+    ax.text(
+        x0 + bar_px / 2,
+        y0 - 0.02 * height,
+        f"{bar_um:g} µm",
+        color="yellow",
+        ha="center",
+        va="bottom",
+        fontsize=9,
+    )
+    ax.set_xlim(extent[0], extent[1])
+    ax.set_ylim(extent[2], extent[3])
+    ax.set_xlabel("image column (px)")
+    ax.set_ylabel("image row (px)")
+    if title:
+        ax.set_title(title, fontsize=10)
+    ax.legend(loc="upper right", fontsize=8, framealpha=0.6)
+    fig.tight_layout()
+    buffer = io.BytesIO()
+    fig.savefig(buffer, format="png", metadata={"Software": None})
+    return buffer.getvalue()

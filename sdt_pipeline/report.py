@@ -1,0 +1,383 @@
+"""Figures and the self-contained HTML report of one bead.
+
+Everything here is a pure function of plain data (a :class:`BeadReport`): the figures are drawn
+with matplotlib's object-oriented API (no global state, Agg backend), embedded as base64 PNG in
+one HTML file that needs nothing else to be read, mailed or archived.
+
+The per-rpm table follows ``measure.aggregate_recordings``: ``rpm, omega_rad_s, aspect_ratio,
+aspect_ratio_err, R0_um, offset_um, flags`` and, when present, ``R0_err_um``, ``delta0_um`` and a
+boolean ``used_in_fit``.
+"""
+
+from __future__ import annotations
+
+import base64
+import html
+import io
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+import pandas as pd
+
+FIGURE_DPI = 110
+REQUIRED_COLUMNS = ("rpm", "omega_rad_s", "aspect_ratio", "aspect_ratio_err", "R0_um", "offset_um")
+
+
+@dataclass(frozen=True)
+class ModelCurves:
+    """The fitted model, evaluated for the plots.
+
+    Attributes
+    ----------
+    omega_rad_s, aspect_ratio : ndarray
+        A dense curve d(ω) of the fitted model, rad/s and dimensionless.
+    aspect_ratio_at_data : ndarray
+        The model at each row of the measurements (for the residuals).
+    collapse_at_data : ndarray
+        ``a(β) sqrt(α) + b(β)`` at each row of the measurements, at the fitted G0 and Γ.
+    collapse_curve_x, collapse_curve_d : ndarray
+        The model curve in the same coordinates: ``a sqrt(α) + b`` and d.
+    label : str
+        Legend text of the model (method and solver).
+    R0_um : float
+        Radius used in the fit, µm (drawn on the R0 plot).
+    """
+
+    omega_rad_s: np.ndarray
+    aspect_ratio: np.ndarray
+    aspect_ratio_at_data: np.ndarray
+    collapse_at_data: np.ndarray
+    collapse_curve_x: np.ndarray
+    collapse_curve_d: np.ndarray
+    label: str
+    R0_um: float
+
+
+@dataclass(frozen=True)
+class BeadReport:
+    """What the report of one bead shows.
+
+    Attributes
+    ----------
+    bead : str
+        Name of the bead (its folder).
+    status : str
+        ``"fitted"`` or ``"failed"``.
+    headline : sequence of (str, str)
+        The results in large type, e.g. ``("G0", "12.3 ± 0.4 Pa")``.
+    details : sequence of (str, str)
+        Inputs and settings (R0, densities, method, solver, version...).
+    warnings : sequence of str
+        Warnings of the fit, skipped recordings, flagged rotation speeds.
+    measurements : DataFrame or None
+        The per-rpm table (see the module docstring); ``None`` when nothing was measured.
+    model : ModelCurves or None
+        The fitted model; ``None`` when the fit failed.
+    overlays : sequence of (str, bytes)
+        (recording name, PNG content) pairs.
+    footer : str
+        Small print at the bottom (package version, how to cite).
+    """
+
+    bead: str
+    status: str
+    headline: Sequence[tuple[str, str]] = ()
+    details: Sequence[tuple[str, str]] = ()
+    warnings: Sequence[str] = ()
+    measurements: pd.DataFrame | None = None
+    model: ModelCurves | None = None
+    overlays: Sequence[tuple[str, bytes]] = field(default_factory=tuple)
+    footer: str = ""
+
+
+def _figure(width_in: float, height_in: float):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    from matplotlib.figure import Figure
+
+    return Figure(figsize=(width_in, height_in), dpi=FIGURE_DPI)
+
+
+def figure_png(fig) -> bytes:
+    """PNG content of a matplotlib figure (no timestamp metadata, so reruns are identical)."""
+    buffer = io.BytesIO()
+    fig.savefig(buffer, format="png", metadata={"Software": None})
+    return buffer.getvalue()
+
+
+def _check_measurements(measurements: pd.DataFrame) -> None:
+    missing = [c for c in REQUIRED_COLUMNS if c not in measurements.columns]
+    if missing:
+        raise ValueError(f"measurements table lacks columns {missing}")
+
+
+def _used_mask(measurements: pd.DataFrame) -> np.ndarray:
+    if "used_in_fit" in measurements.columns:
+        return measurements["used_in_fit"].to_numpy(dtype=bool)
+    flags = measurements["flags"] if "flags" in measurements.columns else None
+    if flags is None:
+        return np.ones(len(measurements), dtype=bool)
+    return (flags.fillna("").astype(str).str.strip() == "").to_numpy()
+
+
+def plot_aspect_ratio(measurements: pd.DataFrame, model: ModelCurves | None):
+    """d = d_max/d_min against ω with the fitted model, and the residuals below.
+
+    Rows not used in the fit (``used_in_fit`` false, or flagged) are drawn as open symbols.
+    """
+    _check_measurements(measurements)
+    used = _used_mask(measurements)
+    omega = measurements["omega_rad_s"].to_numpy(float)
+    d = measurements["aspect_ratio"].to_numpy(float)
+    err = measurements["aspect_ratio_err"].to_numpy(float)
+    fig = _figure(6.4, 5.2)
+    grid = fig.add_gridspec(2, 1, height_ratios=(3, 1.2), hspace=0.08)
+    ax = fig.add_subplot(grid[0])
+    res_ax = fig.add_subplot(grid[1], sharex=ax)
+    ax.errorbar(
+        omega[used], d[used], yerr=err[used], fmt="o", color="C0", capsize=3, label="measured"
+    )
+    if (~used).any():
+        ax.errorbar(
+            omega[~used],
+            d[~used],
+            yerr=err[~used],
+            fmt="o",
+            mfc="none",
+            color="C3",
+            capsize=3,
+            label="flagged / not fitted",
+        )
+    if model is not None:
+        ax.plot(model.omega_rad_s, model.aspect_ratio, color="k", lw=1.3, label=model.label)
+        residual = d - model.aspect_ratio_at_data
+        res_ax.axhline(0.0, color="k", lw=0.8)
+        res_ax.errorbar(omega[used], residual[used], yerr=err[used], fmt="o", color="C0", capsize=3)
+        if (~used).any():
+            res_ax.errorbar(
+                omega[~used],
+                residual[~used],
+                yerr=err[~used],
+                fmt="o",
+                mfc="none",
+                color="C3",
+                capsize=3,
+            )
+    else:
+        res_ax.text(0.5, 0.5, "no fit", transform=res_ax.transAxes, ha="center", va="center")
+    ax.set_ylabel(r"$d = d_{max}/d_{min}$ (–)")
+    ax.legend(fontsize=8, loc="upper left")
+    ax.grid(alpha=0.3)
+    ax.tick_params(labelbottom=False)
+    res_ax.set_xlabel(r"angular velocity $\omega$ (rad/s)")
+    res_ax.set_ylabel("residual (–)")
+    res_ax.grid(alpha=0.3)
+    fig.subplots_adjust(left=0.13, right=0.97, top=0.95, bottom=0.11)
+    return fig
+
+
+def plot_collapse(measurements: pd.DataFrame, model: ModelCurves):
+    """d against ``a(β) sqrt(α) + b(β)`` at the fitted G0, Γ (the paper's Figs. 5 and 8)."""
+    _check_measurements(measurements)
+    used = _used_mask(measurements)
+    x = np.asarray(model.collapse_at_data, dtype=float)
+    d = measurements["aspect_ratio"].to_numpy(float)
+    err = measurements["aspect_ratio_err"].to_numpy(float)
+    fig = _figure(5.2, 4.4)
+    ax = fig.add_subplot()
+    finite = np.concatenate([x[np.isfinite(x)], d[np.isfinite(d)], model.collapse_curve_x])
+    lo, hi = float(np.nanmin(finite)), float(np.nanmax(finite))
+    pad = 0.05 * (hi - lo if hi > lo else 1.0)
+    ax.plot(
+        [lo - pad, hi + pad],
+        [lo - pad, hi + pad],
+        color="0.6",
+        lw=1,
+        ls="--",
+        label=r"$d = a\sqrt{\alpha}+b$",
+    )
+    ax.plot(model.collapse_curve_x, model.collapse_curve_d, color="k", lw=1.3, label=model.label)
+    ax.errorbar(x[used], d[used], yerr=err[used], fmt="o", color="C0", capsize=3, label="measured")
+    if (~used).any():
+        ax.errorbar(
+            x[~used],
+            d[~used],
+            yerr=err[~used],
+            fmt="o",
+            mfc="none",
+            color="C3",
+            capsize=3,
+            label="flagged / not fitted",
+        )
+    ax.set_xlabel(r"$a(\beta)\sqrt{\alpha} + b(\beta)$ (–)")
+    ax.set_ylabel(r"$d = d_{max}/d_{min}$ (–)")
+    ax.legend(fontsize=8, loc="upper left")
+    ax.grid(alpha=0.3)
+    fig.tight_layout()
+    return fig
+
+
+def plot_offset_R0(measurements: pd.DataFrame, model: ModelCurves | None):
+    """Off-axis offset (with the buoyancy bound δ0 when known) and R0 against ω."""
+    _check_measurements(measurements)
+    omega = measurements["omega_rad_s"].to_numpy(float)
+    fig = _figure(6.4, 5.0)
+    ax_off, ax_r0 = fig.subplots(2, 1, sharex=True)
+    ax_off.plot(
+        omega,
+        measurements["offset_um"].to_numpy(float),
+        "o",
+        color="C0",
+        label="measured offset (true, ÷n)",
+    )
+    if "delta0_um" in measurements.columns:
+        ax_off.plot(
+            omega,
+            measurements["delta0_um"].to_numpy(float),
+            "s--",
+            color="C1",
+            mfc="none",
+            label=r"buoyancy bound $\delta_0$",
+        )
+    ax_off.set_ylabel("offset from axis (µm)")
+    ax_off.legend(fontsize=8)
+    ax_off.grid(alpha=0.3)
+    r0 = measurements["R0_um"].to_numpy(float)
+    r0_err = (
+        measurements["R0_err_um"].to_numpy(float)
+        if "R0_err_um" in measurements.columns
+        else np.zeros_like(r0)
+    )
+    ax_r0.errorbar(
+        omega, r0, yerr=r0_err, fmt="o", color="C0", capsize=3, label="volume-equivalent radius"
+    )
+    if model is not None and np.isfinite(model.R0_um):
+        ax_r0.axhline(
+            model.R0_um, color="k", lw=1, ls="--", label=f"R0 in fit = {model.R0_um:.1f} µm"
+        )
+    ax_r0.set_xlabel(r"angular velocity $\omega$ (rad/s)")
+    ax_r0.set_ylabel(r"$R_0$ (µm)")
+    ax_r0.legend(fontsize=8)
+    ax_r0.grid(alpha=0.3)
+    fig.tight_layout()
+    return fig
+
+
+def _img(png: bytes, alt: str) -> str:
+    data = base64.b64encode(png).decode("ascii")
+    return f'<img alt="{html.escape(alt)}" src="data:image/png;base64,{data}">'
+
+
+def _rows(pairs: Sequence[tuple[str, str]]) -> str:
+    return "\n".join(
+        f"<tr><th>{html.escape(str(k))}</th><td>{html.escape(str(v))}</td></tr>" for k, v in pairs
+    )
+
+
+def _measurements_table(measurements: pd.DataFrame) -> str:
+    formats = {
+        "rpm": "{:.0f}",
+        "omega_rad_s": "{:.1f}",
+        "aspect_ratio": "{:.4f}",
+        "aspect_ratio_err": "{:.4f}",
+        "d_max_um": "{:.1f}",
+        "d_min_um": "{:.1f}",
+        "R0_um": "{:.1f}",
+        "R0_err_um": "{:.1f}",
+        "offset_um": "{:.2f}",
+        "delta0_um": "{:.2f}",
+        "n_frames": "{:.0f}",
+    }
+    columns = [c for c in (*formats, "flags") if c in measurements.columns]
+    head = "".join(f"<th>{html.escape(c)}</th>" for c in columns)
+    body = []
+    for _, row in measurements.iterrows():
+        cells = []
+        for c in columns:
+            value = row[c]
+            if c in formats and pd.notna(value):
+                text = formats[c].format(float(value))
+            else:
+                text = "" if pd.isna(value) else str(value)
+            cells.append(f"<td>{html.escape(text)}</td>")
+        body.append("<tr>" + "".join(cells) + "</tr>")
+    return f'<table class="data"><tr>{head}</tr>{"".join(body)}</table>'
+
+
+_CSS = """
+body { font-family: system-ui, sans-serif; max-width: 1100px; margin: 1.5em auto; color: #222;
+       padding: 0 1em; }
+h1 { margin-bottom: 0.2em; } h2 { border-bottom: 1px solid #ccc; padding-bottom: 0.2em; }
+.status-fitted { color: #1a7f37; } .status-failed { color: #b42318; }
+table.headline td { font-size: 1.5em; padding: 0.2em 1em 0.2em 0.3em; }
+table.headline th { text-align: left; font-size: 1.2em; padding-right: 0.5em; }
+table.details th { text-align: left; padding-right: 1em; font-weight: normal; color: #555; }
+table.data { border-collapse: collapse; font-size: 0.9em; }
+table.data td, table.data th { border: 1px solid #ddd; padding: 0.2em 0.5em; text-align: right; }
+ul.warnings li { color: #9a6700; }
+img { max-width: 100%; height: auto; }
+.figs { display: flex; flex-wrap: wrap; gap: 1em; align-items: flex-start; }
+.overlay { margin-bottom: 1em; }
+footer { margin-top: 2em; font-size: 0.8em; color: #666; }
+"""
+
+
+def render_html(report: BeadReport) -> str:
+    """The self-contained HTML report of one bead (figures embedded as base64 PNG).
+
+    Parameters
+    ----------
+    report : BeadReport
+        What to show.
+
+    Returns
+    -------
+    str
+        A complete HTML document.
+    """
+    title = f"SDT analysis of bead {report.bead}"
+    parts = [
+        "<!DOCTYPE html>",
+        '<html lang="en"><head><meta charset="utf-8">',
+        f"<title>{html.escape(title)}</title><style>{_CSS}</style></head><body>",
+        f"<h1>{html.escape(title)}</h1>",
+        f'<p class="status-{html.escape(report.status)}"><b>{html.escape(report.status)}</b></p>',
+    ]
+    if report.headline:
+        parts.append(f'<table class="headline">{_rows(report.headline)}</table>')
+    if report.warnings:
+        items = "".join(f"<li>{html.escape(w)}</li>" for w in report.warnings)
+        parts.append(f'<h2>Warnings</h2><ul class="warnings">{items}</ul>')
+    if report.details:
+        parts.append(
+            f'<h2>Inputs and settings</h2><table class="details">{_rows(report.details)}</table>'
+        )
+    m = report.measurements
+    if m is not None and len(m):
+        parts.append("<h2>Aspect ratio against angular velocity</h2>")
+        figs = [_img(figure_png(plot_aspect_ratio(m, report.model)), "d against omega")]
+        if report.model is not None:
+            figs.append(_img(figure_png(plot_collapse(m, report.model)), "collapse"))
+        parts.append('<div class="figs">' + "".join(figs) + "</div>")
+        parts.append("<h2>Position and size checks</h2>")
+        parts.append(
+            _img(figure_png(plot_offset_R0(m, report.model)), "offset and R0 against omega")
+        )
+        parts.append("<h2>Measurements (one row per rotation speed)</h2>")
+        parts.append(_measurements_table(m))
+    if report.overlays:
+        parts.append("<h2>Overlays</h2>")
+        parts.append(
+            "<p>A representative steady frame of each recording: detected contour (solid) and "
+            "the finite-element shape at the fitted G0 and Γ (white, dash-dotted).</p>"
+        )
+        for name, png in report.overlays:
+            parts.append(
+                f'<div class="overlay"><h3>{html.escape(name)}</h3>{_img(png, name)}</div>'
+            )
+    if report.footer:
+        parts.append(f"<footer>{html.escape(report.footer)}</footer>")
+    parts.append("</body></html>")
+    return "\n".join(parts) + "\n"

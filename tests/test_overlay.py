@@ -1,0 +1,149 @@
+"""Overlay geometry (model contour → image pixels) and the overlay picture, on data made here."""
+
+from __future__ import annotations
+
+import io
+
+import numpy as np
+import pytest
+from matplotlib.image import imread
+
+from sdt_pipeline.overlay import _crop_box, _nice_length, model_contour_px_rc, render_overlay_png
+
+N_REFRACTIVE = 1.3
+
+
+def _quarter_ellipse(a_r: float, b_z: float, n: int = 50) -> np.ndarray:
+    """(r, z) from the pole (0, b_z) to the equator (a_r, 0)."""
+    t = np.linspace(0.0, np.pi / 2, n)
+    return np.column_stack([a_r * np.sin(t), b_z * np.cos(t)])
+
+
+def test_sphere_maps_to_ellipse_magnified_across_the_axis():
+    px = model_contour_px_rc(
+        _quarter_ellipse(1.0, 1.0),
+        R0_um=500.0,
+        pixel_size_um=2.5,
+        refractive_index=N_REFRACTIVE,
+        center_px_rc=(300.0, 400.0),
+    )
+    rows, cols = px[:, 0], px[:, 1]
+    # along the axis (columns): R0 / pixel size; across (rows): magnified by n
+    assert cols.max() - 400.0 == pytest.approx(200.0)
+    assert 400.0 - cols.min() == pytest.approx(200.0)
+    assert rows.max() - 300.0 == pytest.approx(200.0 * N_REFRACTIVE)
+    assert 300.0 - rows.min() == pytest.approx(200.0 * N_REFRACTIVE)
+    # every point on the ellipse (x/a)^2 + (y/b)^2 = 1
+    u = (cols - 400.0) / 200.0
+    v = (rows - 300.0) / (200.0 * N_REFRACTIVE)
+    np.testing.assert_allclose(u**2 + v**2, 1.0, atol=1e-12)
+    # closed and ordered: consecutive points are close (no jump across the figure)
+    steps = np.hypot(*np.diff(np.vstack([px, px[:1]]), axis=0).T)
+    assert steps.max() < 0.1 * 200.0
+
+
+def test_prolate_bead_and_vertical_axis():
+    quarter = _quarter_ellipse(0.5, 2.0)[::-1]  # given equator first: must be reordered
+    horizontal = model_contour_px_rc(
+        quarter, R0_um=100.0, pixel_size_um=1.0, refractive_index=1.0, center_px_rc=(50, 60)
+    )
+    vertical = model_contour_px_rc(
+        quarter,
+        R0_um=100.0,
+        pixel_size_um=1.0,
+        refractive_index=1.0,
+        center_px_rc=(50, 60),
+        axis="vertical",
+    )
+    assert np.ptp(horizontal[:, 1]) == pytest.approx(400.0)
+    assert np.ptp(horizontal[:, 0]) == pytest.approx(100.0)
+    assert np.ptp(vertical[:, 0]) == pytest.approx(400.0)
+    assert np.ptp(vertical[:, 1]) == pytest.approx(100.0)
+
+
+@pytest.mark.parametrize(
+    "kwargs",
+    [
+        {"R0_um": -1.0},
+        {"pixel_size_um": 0.0},
+        {"refractive_index": float("nan")},
+        {"axis": "diagonal"},
+    ],
+)
+def test_bad_geometry_is_refused(kwargs):
+    args = {
+        "R0_um": 100.0,
+        "pixel_size_um": 1.0,
+        "refractive_index": 1.0,
+        "center_px_rc": (0, 0),
+    } | kwargs
+    with pytest.raises(ValueError):
+        model_contour_px_rc(_quarter_ellipse(1, 1), **args)
+
+
+def test_nice_length_and_crop():
+    assert _nice_length(437.0) == 200.0
+    assert _nice_length(0.7) == 0.5
+    assert _nice_length(10.0) == 10.0
+    box = _crop_box((100, 200), [np.array([[40.0, 50.0], [60.0, 150.0]])])
+    row0, row1, col0, col1 = box
+    assert row0 <= 40 and row1 > 60 and col0 <= 50 and col1 > 150
+    assert row0 >= 0 and row1 <= 100 and col0 >= 0 and col1 <= 200
+
+
+def _bead_image(shape=(240, 320), center=(120.0, 160.0), semi=(40.0, 90.0)):
+    rows, cols = np.indices(shape, dtype=float)
+    inside = ((rows - center[0]) / semi[0]) ** 2 + ((cols - center[1]) / semi[1]) ** 2 <= 1
+    return np.where(inside, 200.0, 10.0)
+
+
+def _decode(png: bytes) -> np.ndarray:
+    assert png[:8] == b"\x89PNG\r\n\x1a\n"
+    return imread(io.BytesIO(png))
+
+
+def test_overlay_png_draws_both_contours():
+    image = _bead_image()
+    t = np.linspace(0, 2 * np.pi, 200, endpoint=False)
+    detected = np.column_stack([120 + 40 * np.sin(t), 160 + 90 * np.cos(t)])
+    predicted = model_contour_px_rc(
+        _quarter_ellipse(40.0 / 1.2, 90.0),
+        R0_um=1.0,
+        pixel_size_um=1.0,
+        refractive_index=1.2,
+        center_px_rc=(120.0, 160.0),
+    )
+    plain = _decode(
+        render_overlay_png(image, detected_px_rc=detected, predicted_px_rc=None, pixel_size_um=2.3)
+    )
+    both = _decode(
+        render_overlay_png(
+            image,
+            detected_px_rc=detected,
+            predicted_px_rc=predicted,
+            pixel_size_um=2.3,
+            title="B1, 9000 rpm",
+        )
+    )
+    assert both.ndim == 3 and both.shape[0] > 200 and both.shape[1] > 400
+    # the dash-dotted white model contour adds pure-white pixels that the plain picture lacks
+    white = np.all(both[..., :3] > 0.99, axis=-1).sum()
+    white_plain = np.all(plain[..., :3] > 0.99, axis=-1).sum()
+    assert white > white_plain
+    # the detected contour is drawn in its own colour (blue channel high, red low)
+    blue = (both[..., 2] > 0.9) & (both[..., 0] < 0.2)
+    assert blue.sum() > 100
+
+
+def test_overlay_needs_a_contour_and_a_2d_image():
+    with pytest.raises(ValueError, match="at least one"):
+        render_overlay_png(
+            _bead_image(), detected_px_rc=None, predicted_px_rc=None, pixel_size_um=1.0
+        )
+    with pytest.raises(ValueError, match="2-D"):
+        render_overlay_png(
+            np.zeros((4, 4, 3)),
+            detected_px_rc=np.zeros((3, 2)),
+            predicted_px_rc=None,
+            pixel_size_um=1.0,
+        )

@@ -1,0 +1,135 @@
+"""The HTML report and its figures, on a measurement table and model curves made here."""
+
+from __future__ import annotations
+
+import base64
+import io
+import re
+
+import numpy as np
+import pandas as pd
+import pytest
+from matplotlib.image import imread
+
+from sdt_pipeline.report import (
+    BeadReport,
+    ModelCurves,
+    figure_png,
+    plot_aspect_ratio,
+    plot_collapse,
+    plot_offset_R0,
+    render_html,
+)
+
+A_SLOPE, B_OFFSET = 0.004, -0.8  # a made-up linear model d = A omega + B
+
+
+def _measurements() -> pd.DataFrame:
+    rpm = np.array([6000.0, 9000.0, 12000.0, 15000.0])
+    omega = 2 * np.pi * rpm / 60
+    d = A_SLOPE * omega + B_OFFSET + np.array([0.02, -0.01, 0.015, -0.02])
+    return pd.DataFrame(
+        {
+            "rpm": rpm,
+            "omega_rad_s": omega,
+            "aspect_ratio": d,
+            "aspect_ratio_err": np.full(4, 0.03),
+            "d_max_um": 1500.0 * d ** (2 / 3),
+            "d_min_um": 1500.0 * d ** (-1 / 3),
+            "R0_um": [750.0, 751.0, 749.5, 750.5],
+            "R0_err_um": np.full(4, 2.0),
+            "offset_um": [3.0, 1.5, 0.9, 0.6],
+            "delta0_um": 0.47 * 9.81 / omega**2 * 1e6,
+            "n_frames": [20, 20, 20, 20],
+            "flags": ["", "", "", "unsteady"],
+        }
+    )
+
+
+def _model(m: pd.DataFrame) -> ModelCurves:
+    grid = np.linspace(500, 1700, 50)
+    at = A_SLOPE * m["omega_rad_s"].to_numpy() + B_OFFSET
+    return ModelCurves(
+        omega_rad_s=grid,
+        aspect_ratio=A_SLOPE * grid + B_OFFSET,
+        aspect_ratio_at_data=at,
+        collapse_at_data=at,
+        collapse_curve_x=A_SLOPE * grid + B_OFFSET,
+        collapse_curve_d=A_SLOPE * grid + B_OFFSET,
+        label="model (test)",
+        R0_um=750.0,
+    )
+
+
+def _texts(fig) -> str:
+    parts = [fig.texts and t.get_text() for t in fig.texts]
+    for ax in fig.axes:
+        parts += [ax.get_xlabel(), ax.get_ylabel(), ax.get_title()]
+        legend = ax.get_legend()
+        if legend is not None:
+            parts += [t.get_text() for t in legend.get_texts()]
+    return " | ".join(p for p in parts if p)
+
+
+def test_figures_have_labelled_axes_with_units():
+    m = _measurements()
+    model = _model(m)
+    d_fig = plot_aspect_ratio(m, model)
+    text = _texts(d_fig)
+    assert "(rad/s)" in text and "residual" in text and "model (test)" in text
+    assert "flagged" in text  # the 15000 rpm row is flagged: drawn apart
+    assert "a(\\beta)" in _texts(plot_collapse(m, model))
+    offset_text = _texts(plot_offset_R0(m, model))
+    assert "(µm)" in offset_text and "delta_0" in offset_text and "750.0 µm" in offset_text
+    for fig in (d_fig, plot_collapse(m, model), plot_offset_R0(m, None)):
+        image = imread(io.BytesIO(figure_png(fig)))
+        assert image.shape[0] > 300 and image.shape[1] > 400
+
+
+def test_residuals_are_data_minus_model():
+    m = _measurements()
+    fig = plot_aspect_ratio(m, _model(m))
+    residual_axes = fig.axes[1]
+    # the data markers of each errorbar call are Line2D objects of the residual axes
+    ys = np.concatenate([np.asarray(line.get_ydata(), float) for line in residual_axes.get_lines()])
+    expected = m["aspect_ratio"] - (A_SLOPE * m["omega_rad_s"] + B_OFFSET)
+    for value in expected:
+        assert np.isclose(ys, value, atol=1e-12).any()
+
+
+def test_report_is_self_contained_and_complete():
+    m = _measurements()
+    overlay = figure_png(plot_offset_R0(m, None))
+    page = render_html(
+        BeadReport(
+            bead="B1",
+            status="fitted",
+            headline=(("G0", "12.3 ± 0.4 Pa"), ("Γ", "31 ± 3 mN/m")),
+            details=(("R0", "750 µm"),),
+            warnings=("skipped B1_bad.avi: <truncated>",),
+            measurements=m,
+            model=_model(m),
+            overlays=(("B1_9000rpm", overlay),),
+            footer="sdt-pipeline test",
+        )
+    )
+    assert page.startswith("<!DOCTYPE html>") and page.rstrip().endswith("</html>")
+    assert "12.3 ± 0.4 Pa" in page and "31 ± 3 mN/m" in page
+    assert "&lt;truncated&gt;" in page  # user text is escaped
+    sources = re.findall(r'src="([^"]*)"', page)
+    assert len(sources) == 4  # d(ω), collapse, offset/R0, one overlay
+    for src in sources:
+        assert src.startswith("data:image/png;base64,")
+        assert base64.b64decode(src.split(",", 1)[1])[:4] == b"\x89PNG"
+    assert "http://" not in page and "https://" not in page
+    assert "unsteady" in page and "B1_9000rpm" in page
+
+
+def test_failed_bead_report_without_data():
+    page = render_html(BeadReport(bead="B2", status="failed", headline=(("error", "bad toml"),)))
+    assert "failed" in page and "bad toml" in page and "<img" not in page
+
+
+def test_missing_columns_are_refused():
+    with pytest.raises(ValueError, match="offset_um"):
+        plot_offset_R0(_measurements().drop(columns="offset_um"), None)
