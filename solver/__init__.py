@@ -10,7 +10,90 @@ All quantities are dimensionless: G0 = 1, R0 = 1, Gamma = beta, delta_rho * omeg
 
 from __future__ import annotations
 
-from solver._dolfinx import fem_available
-from solver.errors import FEMUnavailableError, SolverConvergenceError
+from collections.abc import Mapping, Sequence
 
-__all__ = ["FEMUnavailableError", "SolverConvergenceError", "fem_available"]
+import numpy as np
+
+from solver._dolfinx import fem_available, import_dolfinx
+from solver.errors import FEMUnavailableError, SolverConvergenceError
+from solver.state import State
+
+__all__ = [
+    "FEMUnavailableError",
+    "SolverConvergenceError",
+    "State",
+    "fem_available",
+    "solve_state",
+    "sweep",
+]
+
+
+def _fem():
+    import_dolfinx("the finite-element solver (solver.sweep / solver.solve_state)")
+    from solver import fem
+
+    return fem
+
+
+def sweep(
+    beta: float,
+    alphas: Sequence[float] | np.ndarray,
+    *,
+    law: str = "neo-hookean",
+    mesh: str | int = "default",
+    law_params: Mapping[str, float] | None = None,
+) -> list[State]:
+    """FE equilibria at fixed ``beta`` for each of ``alphas`` (continuation from the sphere).
+
+    Parameters
+    ----------
+    beta : float
+        Elasto-capillary number Gamma / (G0 R0), >= 0.
+    alphas : sequence of float
+        Cauchy numbers delta_rho R0**2 omega**2 / G0, >= 0, any order.
+    law : {"neo-hookean", "mooney-rivlin", "gent"}, optional
+        Strain-energy law (see :mod:`solver.laws`).
+    mesh : {"coarse", "default", "fine"} or int, optional
+        Named mesh or number of radial divisions of the quarter-disk mesh.
+    law_params : mapping, optional
+        Parameters of the law (``{"c2": ...}`` for Mooney–Rivlin, ``{"Jm": ...}`` for Gent).
+
+    Returns
+    -------
+    list of State
+        One converged state per alpha, in the order given.
+
+    Raises
+    ------
+    FEMUnavailableError
+        DOLFINx cannot be imported.
+    ValueError
+        Invalid load, law or mesh.
+    SolverConvergenceError
+        Newton failed even after step cutting (``.reason``, ``.last_alpha``).
+    """
+    return _fem().sweep(beta, alphas, law=law, mesh=mesh, law_params=law_params)
+
+
+def solve_state(
+    alpha: float,
+    beta: float,
+    *,
+    law: str = "neo-hookean",
+    mesh: str | int = "default",
+    law_params: Mapping[str, float] | None = None,
+) -> State:
+    """FE equilibrium at one load ``(alpha, beta)``; see :func:`sweep` for parameters/errors.
+
+    Parameters
+    ----------
+    alpha, beta : float
+        Cauchy and elasto-capillary numbers (>= 0).
+    law, mesh, law_params
+        As in :func:`sweep`.
+
+    Returns
+    -------
+    State
+    """
+    return _fem().solve_state(alpha, beta, law=law, mesh=mesh, law_params=law_params)

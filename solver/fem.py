@@ -1,0 +1,468 @@
+"""DOLFINx finite-element model of the spinning incompressible bead (axisymmetric).
+
+Unknowns on the meridian quarter disk (coordinates ``(r, z)``, R0 = G0 = 1): displacement
+``u = (u_r, u_z)`` (P2) and pressure ``p`` (P1), Taylor–Hood on a mesh with quadratic
+(isoparametric) geometry. One energy is written,
+
+    E = beta * A_deformed + int W(F) dV0 + int (alpha / 2) R**2 dV0 - int p (det F - 1) dV0,
+
+with ``dV0 = 2 pi r dr dz`` over both hemispheres, ``F`` the cylindrical deformation gradient
+(hoop stretch ``1 + u_r / r``), ``R = r + u_r`` and ``A`` the deformed area of revolution of the
+curved boundary; its first variation is the residual and the second the Jacobian (UFL
+``derivative``). Newton (PETSc SNES) with MUMPS LU; continuation in ``sqrt(alpha)`` from the
+sphere, with step cutting. Runs unchanged under ``mpirun``.
+
+Importing this module imports DOLFINx; :mod:`solver` imports it lazily.
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+from collections.abc import Mapping, Sequence
+from functools import lru_cache
+
+import numpy as np
+
+from solver._dolfinx import import_dolfinx
+from solver.errors import SolverConvergenceError
+from solver.laws import check_law, strain_energy
+from solver.mesh import TAG_AXIS, TAG_EQUATOR, TAG_SURFACE, mesh_divisions, quarter_disk
+from solver.state import CONTOUR_POINTS, State, reference_angles
+
+dolfinx = import_dolfinx()  # also loads dolfinx.fem.petsc
+
+import basix.ufl  # noqa: E402  (after import_dolfinx, which sets up MPI for the wheel)
+import ufl  # noqa: E402
+from mpi4py import MPI  # noqa: E402
+from petsc4py import PETSc  # noqa: E402
+
+#: Quadrature degree of the volume and surface integrals. The integrands are rational in the
+#: reference coordinates (hoop stretch 1/r, quadratic geometry); degree 6 gives energies and d
+#: converged to < 1e-7 relative against degree 10 at the default mesh (see the benchmark).
+QUADRATURE_DEGREE = 6
+
+#: Newton tolerances: absolute and relative residual norms; the residual is O(alpha) in size.
+SNES_ATOL = 1e-10
+SNES_RTOL = 1e-10
+SNES_MAX_IT = 25
+
+#: Continuation in s = sqrt(alpha): initial, largest and smallest step; growth after an easy
+#: solve (<= EASY_ITERATIONS Newton steps), cut after a failed one.
+DS_INITIAL = 0.5
+DS_MAX = 1.5
+DS_MIN = 1e-3
+DS_GROW = 1.5
+DS_CUT = 0.5
+EASY_ITERATIONS = 4
+
+_problem_ids = itertools.count()
+
+
+def mesh_name(mesh: str | int) -> str:
+    """Canonical name of a mesh argument (named meshes keep their name, ints become ``n<k>``)."""
+    return mesh if isinstance(mesh, str) else f"n{int(mesh)}"
+
+
+class BeadProblem:
+    """The compiled FE problem for one mesh and strain-energy law; reusable across loads.
+
+    Parameters
+    ----------
+    divisions : int
+        Radial divisions of the quarter-disk mesh.
+    law : str
+        Strain-energy law name (see :mod:`solver.laws`).
+    law_params : mapping
+        Complete, validated law parameters.
+    comm : MPI communicator, optional
+        Defaults to ``MPI.COMM_WORLD``.
+    """
+
+    def __init__(
+        self,
+        divisions: int,
+        law: str,
+        law_params: Mapping[str, float],
+        *,
+        comm=None,
+        quadrature_degree: int = QUADRATURE_DEGREE,
+    ) -> None:
+        self.comm = MPI.COMM_WORLD if comm is None else comm
+        self.divisions = int(divisions)
+        self.law = law
+        self.law_params = dict(law_params)
+        arrays = quarter_disk(self.divisions)
+        if self.comm.rank == 0:
+            cells, x = arrays.cells, arrays.x
+        else:
+            cells, x = np.empty((0, 6), np.int64), np.empty((0, 2), np.float64)
+        coord_el = basix.ufl.element("Lagrange", "triangle", 2, shape=(2,), dtype=np.float64)
+        msh = dolfinx.mesh.create_mesh(self.comm, cells, coord_el, x)
+        self.mesh = msh
+        tdim, fdim = 2, 1
+        msh.topology.create_connectivity(fdim, tdim)
+        msh.topology.create_connectivity(tdim, fdim)
+
+        tol = 1e-9
+
+        def on_axis(p):
+            return np.abs(p[0]) < tol
+
+        def on_equator(p):
+            return np.abs(p[1]) < tol
+
+        def on_surface(p):
+            return np.abs(np.hypot(p[0], p[1]) - 1.0) < tol
+
+        facets, values = [], []
+        for tag, marker in (
+            (TAG_AXIS, on_axis),
+            (TAG_EQUATOR, on_equator),
+            (TAG_SURFACE, on_surface),
+        ):
+            f = dolfinx.mesh.locate_entities_boundary(msh, fdim, marker)
+            facets.append(f)
+            values.append(np.full(f.size, tag, dtype=np.int32))
+        facets_all = np.concatenate(facets)
+        order = np.argsort(facets_all)
+        self.facet_tags = dolfinx.mesh.meshtags(
+            msh, fdim, facets_all[order].astype(np.int32), np.concatenate(values)[order]
+        )
+        self._surface_facets = facets[2]
+
+        p2 = basix.ufl.element("Lagrange", msh.basix_cell(), 2, shape=(2,))
+        p1 = basix.ufl.element("Lagrange", msh.basix_cell(), 1)
+        self.W = dolfinx.fem.functionspace(msh, basix.ufl.mixed_element([p2, p1]))
+        self.V, v_to_w = self.W.sub(0).collapse()
+        # Unrolled map (blocked V dof * bs + component -> W dof); a list of one array in 0.11.
+        self._v_to_w = np.asarray(v_to_w[0] if isinstance(v_to_w, list) else v_to_w)
+        self.w = dolfinx.fem.Function(self.W)
+        self.alpha = dolfinx.fem.Constant(msh, PETSc.ScalarType(0.0))
+        self.beta = dolfinx.fem.Constant(msh, PETSc.ScalarType(0.0))
+
+        ur_dofs = dolfinx.fem.locate_dofs_topological(self.W.sub(0).sub(0), fdim, facets[0])
+        uz_dofs = dolfinx.fem.locate_dofs_topological(self.W.sub(0).sub(1), fdim, facets[1])
+        zero = PETSc.ScalarType(0.0)
+        self.bcs = [
+            dolfinx.fem.dirichletbc(zero, ur_dofs, self.W.sub(0).sub(0)),
+            dolfinx.fem.dirichletbc(zero, uz_dofs, self.W.sub(0).sub(1)),
+        ]
+
+        md = {"quadrature_degree": int(quadrature_degree)}
+        dx = ufl.Measure("dx", domain=msh, metadata=md)
+        ds = ufl.Measure("ds", domain=msh, subdomain_data=self.facet_tags, metadata=md)
+        u, p = ufl.split(self.w)
+        X = ufl.SpatialCoordinate(msh)
+        r = X[0]
+        g = ufl.grad(u)
+        F = ufl.as_matrix(
+            [
+                [1.0 + g[0, 0], g[0, 1], 0.0],
+                [g[1, 0], 1.0 + g[1, 1], 0.0],
+                [0.0, 0.0, 1.0 + u[0] / r],
+            ]
+        )
+        F2 = ufl.Identity(2) + g
+        C = F.T * F
+        I1 = ufl.tr(C)
+        I2 = 0.5 * (I1**2 - ufl.tr(C * C))
+        J = ufl.det(F)
+        R = r + u[0]
+        # Both hemispheres: factor 2 on the meridian integrals; 2 pi r from the revolution.
+        vol = 4.0 * math.pi * r
+        n = ufl.FacetNormal(msh)
+        t = ufl.as_vector([-n[1], n[0]])
+        Ft = F2 * t
+        stretch = ufl.sqrt(ufl.dot(Ft, Ft))
+        area_density = 4.0 * math.pi * R * stretch
+        W_el = strain_energy(law, self.law_params, I1, I2)
+
+        e_el = W_el * vol * dx
+        e_cf = 0.5 * self.alpha * R**2 * vol * dx
+        e_sf = self.beta * area_density * ds(TAG_SURFACE)
+        lagrangian = e_el + e_cf + e_sf - p * (J - 1.0) * vol * dx
+        residual = ufl.derivative(lagrangian, self.w, ufl.TestFunction(self.W))
+        jacobian = ufl.derivative(residual, self.w, ufl.TrialFunction(self.W))
+
+        # Volume from the deformed boundary (divergence theorem with G = (0, 2 pi R Z)): an
+        # independent check of incompressibility, not the constraint itself.
+        Z = X[1] + u[1]
+        nz_ds = F2[0, 0] * n[1] - F2[0, 1] * n[0]
+        volume = 4.0 * math.pi * R * Z * nz_ds * ds(TAG_SURFACE)
+
+        self._forms = {
+            "energy_elastic": dolfinx.fem.form(e_el),
+            "energy_centrifugal": dolfinx.fem.form(e_cf),
+            "energy_surface": dolfinx.fem.form(e_sf),
+            "volume": dolfinx.fem.form(volume),
+        }
+        self.prefix = f"sdt_bead_{next(_problem_ids)}_"
+        opts = {
+            "snes_type": "newtonls",
+            "snes_linesearch_type": "none",
+            "snes_atol": SNES_ATOL,
+            "snes_rtol": SNES_RTOL,
+            "snes_stol": 0.0,
+            "snes_max_it": SNES_MAX_IT,
+            "snes_error_if_not_converged": False,
+            "ksp_type": "preonly",
+            "pc_type": "lu",
+            "pc_factor_mat_solver_type": "mumps",
+            "ksp_error_if_not_converged": False,
+        }
+        self.problem = dolfinx.fem.petsc.NonlinearProblem(
+            residual,
+            self.w,
+            J=jacobian,
+            bcs=self.bcs,
+            petsc_options_prefix=self.prefix,
+            petsc_options=opts,
+        )
+        self.num_dofs = self.W.dofmap.index_map.size_global * self.W.dofmap.index_map_bs
+        self._surface_layout = self._surface_node_layout()
+        self.reference_volume = self._assemble("volume")
+
+    # ------------------------------------------------------------------ solving
+
+    def set_load(self, alpha: float, beta: float) -> None:
+        """Set the load constants (no solve)."""
+        self.alpha.value = float(alpha)
+        self.beta.value = float(beta)
+
+    def newton(self) -> tuple[bool, str, int]:
+        """One Newton solve from the current ``w``; returns ``(converged, reason name, its)``."""
+        self.problem.solve()
+        snes = self.problem.solver
+        reason = snes.getConvergedReason()
+        its = snes.getIterationNumber()
+        finite = bool(np.all(np.isfinite(self.w.x.array)))
+        finite = self.comm.allreduce(finite, op=MPI.LAND)
+        return reason > 0 and finite, _reason_name(reason), int(its)
+
+    # ------------------------------------------------------------------ outputs
+
+    def _assemble(self, name: str) -> float:
+        local = dolfinx.fem.assemble_scalar(self._forms[name])
+        return float(self.comm.allreduce(local, op=MPI.SUM))
+
+    def _surface_node_layout(self) -> np.ndarray:
+        """Per owned surface facet: geometry nodes and V dofs (pole end, middle, equator end)."""
+        msh = self.mesh
+        n_owned = msh.topology.index_map(1).size_local
+        f2c = msh.topology.connectivity(1, 2)
+        c2f = msh.topology.connectivity(2, 1)
+        gdofs = msh.geometry.dofmaps[0]
+        rows = []
+        for f in self._surface_facets:
+            if f >= n_owned:
+                continue
+            cell = f2c.links(f)[0]
+            local = int(np.flatnonzero(c2f.links(cell) == f)[0])
+            verts = [i for i in range(3) if i != local]
+            nodes = [verts[0], 3 + local, verts[1]]
+            geo = gdofs[cell][nodes]
+            vd = self.V.dofmap.cell_dofs(cell)[nodes]
+            xg = msh.geometry.x[geo, :2]
+            if np.arctan2(xg[0, 0], xg[0, 1]) > np.arctan2(xg[2, 0], xg[2, 1]):
+                geo, vd = geo[::-1], vd[::-1]
+            rows.append(np.concatenate([geo, vd]))
+        return np.array(rows, dtype=np.int64).reshape(-1, 6)
+
+    def surface_facets(self) -> tuple[np.ndarray, np.ndarray]:
+        """Reference and displacement nodes of all surface facets, ordered pole to equator.
+
+        Returns
+        -------
+        x_ref, u : ndarray, shape (n_facets, 3, 2)
+            ``(r, z)`` of the three quadratic nodes (pole end, middle, equator end) and their
+            displacements, gathered on every rank.
+        """
+        lay = self._surface_layout
+        xg = self.mesh.geometry.x[lay[:, :3], :2]
+        uv = np.empty((lay.shape[0], 3, 2))
+        ua = self.w.x.array[self._v_to_w]
+        bs = self.V.dofmap.index_map_bs
+        for comp in range(2):
+            uv[:, :, comp] = ua[lay[:, 3:] * bs + comp]
+        xg_all = np.concatenate(self.comm.allgather(xg)).reshape(-1, 3, 2)
+        uv_all = np.concatenate(self.comm.allgather(uv)).reshape(-1, 3, 2)
+        theta_mid = np.arctan2(xg_all[:, 1, 0], xg_all[:, 1, 1])
+        order = np.argsort(theta_mid)
+        return xg_all[order], uv_all[order]
+
+    def contour(self, theta: np.ndarray) -> np.ndarray:
+        """Deformed boundary points ``(r, z)`` of the material points at reference polar angles
+        ``theta`` (from the pole), evaluated on the quadratic facets."""
+        xr, uv = self.surface_facets()
+        return _eval_facets(xr, uv, np.asarray(theta, dtype=float))
+
+    def state(self, alpha: float, beta: float, its: int, mesh: str) -> State:
+        """The :class:`State` of the current solution."""
+        theta = reference_angles(CONTOUR_POINTS)
+        contour = self.contour(theta)
+        d_max = 2.0 * float(np.max(contour[:, 1]))
+        d_min = 2.0 * float(np.max(contour[:, 0]))
+        return State(
+            alpha=float(alpha),
+            beta=float(beta),
+            aspect_ratio=d_max / d_min,
+            d_max=d_max,
+            d_min=d_min,
+            contour_rz=contour,
+            volume=self._assemble("volume"),
+            energy_surface=self._assemble("energy_surface"),
+            energy_elastic=self._assemble("energy_elastic"),
+            energy_centrifugal=self._assemble("energy_centrifugal"),
+            newton_iterations=int(its),
+            law=self.law,
+            mesh=mesh,
+            law_params=dict(self.law_params),
+        )
+
+
+def _eval_facets(xr: np.ndarray, uv: np.ndarray, theta: np.ndarray) -> np.ndarray:
+    th_a = np.arctan2(xr[:, 0, 0], xr[:, 0, 1])
+    th_b = np.arctan2(xr[:, 2, 0], xr[:, 2, 1])
+    k = np.clip(np.searchsorted(th_b, theta, side="left"), 0, len(th_b) - 1)
+    span = th_b[k] - th_a[k]
+    s = np.clip((theta - th_a[k]) / span, 0.0, 1.0)
+
+    def shape(s):
+        return np.stack([(1 - s) * (1 - 2 * s), 4 * s * (1 - s), s * (2 * s - 1)], axis=-1)
+
+    # The quadratic arc's polar angle is nearly linear in s; a few fixed-point corrections
+    # make the material point sit at exactly the requested reference angle.
+    for _ in range(3):
+        xs = np.einsum("nk,nkc->nc", shape(s), xr[k])
+        s = np.clip(s + (theta - np.arctan2(xs[:, 0], xs[:, 1])) / span, 0.0, 1.0)
+    return np.einsum("nk,nkc->nc", shape(s), xr[k] + uv[k])
+
+
+def _reason_name(reason: int) -> str:
+    names = {v: k for k, v in vars(PETSc.SNES.ConvergedReason).items() if isinstance(v, int)}
+    return names.get(int(reason), str(reason))
+
+
+@lru_cache(maxsize=8)
+def get_problem(divisions: int, law: str, params: tuple[tuple[str, float], ...]) -> BeadProblem:
+    """Cached :class:`BeadProblem` per (mesh, law, parameters): forms are compiled once."""
+    return BeadProblem(divisions, law, dict(params))
+
+
+def _validate_load(name: str, value: float) -> float:
+    value = float(value)
+    if not math.isfinite(value) or value < 0.0:
+        raise ValueError(f"{name} must be finite and >= 0, got {value}")
+    return value
+
+
+def sweep(
+    beta: float,
+    alphas: Sequence[float] | np.ndarray,
+    *,
+    law: str = "neo-hookean",
+    mesh: str | int = "default",
+    law_params: Mapping[str, float] | None = None,
+) -> list[State]:
+    """Equilibria at fixed ``beta`` for each ``alpha``, by continuation from the sphere.
+
+    Parameters
+    ----------
+    beta : float
+        Elasto-capillary number (>= 0).
+    alphas : sequence of float
+        Cauchy numbers (>= 0), any order; the continuation visits them in increasing order.
+    law : {"neo-hookean", "mooney-rivlin", "gent"}
+        Strain-energy law.
+    mesh : {"coarse", "default", "fine"} or int
+        Named mesh or number of radial divisions.
+    law_params : mapping, optional
+        Law parameters (see :mod:`solver.laws`).
+
+    Returns
+    -------
+    list of State
+        One state per entry of ``alphas``, in the same order.
+
+    Raises
+    ------
+    ValueError
+        Negative or non-finite loads, unknown law or mesh.
+    SolverConvergenceError
+        Newton failed even at the smallest continuation step; carries the SNES reason name and
+        the last converged alpha.
+    """
+    beta = _validate_load("beta", beta)
+    alpha_arr = np.atleast_1d(np.asarray(alphas, dtype=float))
+    if alpha_arr.ndim != 1 or alpha_arr.size == 0:
+        raise ValueError("alphas must be a non-empty 1-D sequence")
+    for a in alpha_arr:
+        _validate_load("alpha", a)
+    law, params = check_law(law, law_params)
+    divisions = mesh_divisions(mesh)
+    name = mesh_name(mesh)
+    prob = get_problem(divisions, law, tuple(sorted(params.items())))
+    return _continuation(prob, beta, alpha_arr, name)
+
+
+def _continuation(prob: BeadProblem, beta: float, alphas: np.ndarray, name: str) -> list[State]:
+    unique_alphas = np.unique(alphas)
+    w = prob.w
+    w.x.array[:] = 0.0
+    prob.set_load(0.0, beta)
+    ok, reason, its = prob.newton()
+    if not ok:
+        raise SolverConvergenceError(
+            f"FE solve of the sphere at beta = {beta:g} failed", reason=reason, last_alpha=0.0
+        )
+    results: dict[float, State] = {}
+    if unique_alphas[0] == 0.0:
+        results[0.0] = prob.state(0.0, beta, its, name)
+    s_prev, w_prev = 0.0, w.x.array.copy()
+    s_prev2, w_prev2 = None, None
+    ds = DS_INITIAL
+    for a_target in unique_alphas[unique_alphas > 0.0]:
+        s_target = math.sqrt(a_target)
+        while s_prev < s_target:
+            s_new = min(s_prev + ds, s_target)
+            if s_target - s_new < 0.2 * ds:  # avoid a sliver step just before a target
+                s_new = s_target
+            if s_prev2 is not None:
+                slope = (s_new - s_prev) / (s_prev - s_prev2)
+                w.x.array[:] = w_prev + slope * (w_prev - w_prev2)
+            else:
+                w.x.array[:] = w_prev
+            prob.set_load(a_target if s_new == s_target else s_new**2, beta)
+            ok, reason, its = prob.newton()
+            if not ok:
+                ds *= DS_CUT
+                if ds < DS_MIN:
+                    w.x.array[:] = w_prev
+                    raise SolverConvergenceError(
+                        f"FE continuation at beta = {beta:g} failed near alpha = {s_new**2:g}",
+                        reason=reason,
+                        last_alpha=s_prev**2,
+                    )
+                continue
+            s_prev2, w_prev2 = s_prev, w_prev
+            s_prev, w_prev = s_new, w.x.array.copy()
+            if its <= EASY_ITERATIONS:
+                ds = min(ds * DS_GROW, DS_MAX)
+        results[float(a_target)] = prob.state(a_target, beta, its, name)
+    return [results[float(a)] for a in alphas]
+
+
+def solve_state(
+    alpha: float,
+    beta: float,
+    *,
+    law: str = "neo-hookean",
+    mesh: str | int = "default",
+    law_params: Mapping[str, float] | None = None,
+) -> State:
+    """Equilibrium at one load ``(alpha, beta)`` (continuation from the sphere).
+
+    See :func:`sweep` for the parameters and errors.
+    """
+    return sweep(beta, [alpha], law=law, mesh=mesh, law_params=law_params)[0]
