@@ -1,0 +1,223 @@
+"""Settings of an experiment, read from ``experiment.toml`` into frozen dataclasses.
+
+A bead folder may hold its own ``experiment.toml``; the ``video_dir/`` above it may hold one
+shared by all beads. Keys of the bead's file override the shared file's, key by key inside each
+table; either file alone is enough. Layout (see README)::
+
+    [optics]   pixel_size_um (required), refractive_index (required), axis = "auto"
+    [sample]   rho_bead_kg_m3, rho_fluid_kg_m3 (required); R0_um, R0_err_um,
+               capillary_diameter_mm, temperature_C (optional)
+    [videos]   "file name" = rpm  (optional)
+
+Every problem is a :class:`~sdt_pipeline.errors.ConfigError` naming the file and the key.
+"""
+
+from __future__ import annotations
+
+import math
+import tomllib
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from sdt_pipeline.errors import ConfigError
+
+__all__ = ["CONFIG_NAME", "Experiment", "Optics", "Sample", "load_experiment"]
+
+CONFIG_NAME = "experiment.toml"
+AXIS_CHOICES = ("horizontal", "vertical", "auto")
+
+_OPTICS_KEYS = {"pixel_size_um", "refractive_index", "axis"}
+_SAMPLE_REQUIRED = ("rho_bead_kg_m3", "rho_fluid_kg_m3")
+_SAMPLE_OPTIONAL = ("R0_um", "R0_err_um", "capillary_diameter_mm", "temperature_C")
+_TABLES = ("optics", "sample", "videos")
+
+
+@dataclass(frozen=True)
+class Optics:
+    """Imaging settings.
+
+    Attributes
+    ----------
+    pixel_size_um : float
+        Size of a pixel on the object side, along the capillary axis (µm). Pixels are square.
+    refractive_index : float
+        Refractive index ``n`` of the outer fluid; the capillary magnifies the image across its
+        axis by ``n``. ``1.0`` means the images are already corrected.
+    axis : str
+        Direction of the capillary axis in the image: ``"horizontal"`` (along the columns),
+        ``"vertical"`` (along the rows) or ``"auto"`` (found from the images).
+    """
+
+    pixel_size_um: float
+    refractive_index: float
+    axis: str = "auto"
+
+
+@dataclass(frozen=True)
+class Sample:
+    """The bead and the outer fluid.
+
+    Attributes
+    ----------
+    rho_bead_kg_m3, rho_fluid_kg_m3 : float
+        Densities of the bead and of the (denser) outer fluid.
+    R0_um, R0_err_um : float or None
+        Radius of the bead at rest and its uncertainty when measured independently; ``None``
+        means it is measured from the bead's volume in the recordings.
+    capillary_diameter_mm, temperature_C : float or None
+        Informative; the capillary diameter bounds the plausible bead size.
+    """
+
+    rho_bead_kg_m3: float
+    rho_fluid_kg_m3: float
+    R0_um: float | None = None
+    R0_err_um: float | None = None
+    capillary_diameter_mm: float | None = None
+    temperature_C: float | None = None
+
+    @property
+    def delta_rho_kg_m3(self) -> float:
+        """Density difference ``rho_fluid - rho_bead`` (positive)."""
+        return self.rho_fluid_kg_m3 - self.rho_bead_kg_m3
+
+
+@dataclass(frozen=True)
+class Experiment:
+    """Everything ``experiment.toml`` says about one bead.
+
+    Attributes
+    ----------
+    optics : Optics
+    sample : Sample
+    videos : dict[str, float]
+        Recording file (or folder) name -> rpm, from the ``[videos]`` table.
+    sources : tuple[Path, ...]
+        The ``experiment.toml`` files read, shared one first.
+    """
+
+    optics: Optics
+    sample: Sample
+    videos: dict[str, float] = field(default_factory=dict)
+    sources: tuple[Path, ...] = ()
+
+
+def _read_toml(path: Path) -> dict[str, Any]:
+    try:
+        with path.open("rb") as fh:
+            data = tomllib.load(fh)
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError(f"{path}: not valid TOML ({exc})") from None
+    except OSError as exc:
+        raise ConfigError(f"{path}: cannot be read ({exc.strerror})") from None
+    for key, value in data.items():
+        if key not in _TABLES:
+            raise ConfigError(f"{path}: unknown table or key '{key}' (expected {_TABLES})")
+        if not isinstance(value, dict):
+            raise ConfigError(f"{path}: '{key}' must be a table ([{key}])")
+    return data
+
+
+def _merge(files: list[tuple[Path, dict[str, Any]]]) -> dict[str, dict[str, tuple[Any, Path]]]:
+    """Per table, key -> (value, file it came from); later files override earlier ones."""
+    merged: dict[str, dict[str, tuple[Any, Path]]] = {t: {} for t in _TABLES}
+    for path, data in files:
+        for table, entries in data.items():
+            for key, value in entries.items():
+                merged[table][key] = (value, path)
+    return merged
+
+
+def _number(entry: tuple[Any, Path], table: str, key: str, *, positive: bool = True) -> float:
+    value, path = entry
+    if isinstance(value, bool) or not isinstance(value, int | float):
+        raise ConfigError(f"{path}: [{table}] {key} must be a number, got {value!r}")
+    value = float(value)
+    if not math.isfinite(value) or (positive and value <= 0):
+        raise ConfigError(f"{path}: [{table}] {key} must be a positive number, got {value!r}")
+    return value
+
+
+def _required(table_entries, table: str, key: str, files: list[Path]) -> tuple[Any, Path]:
+    if key not in table_entries:
+        where = " or ".join(str(p) for p in files)
+        raise ConfigError(f"{where}: missing required key [{table}] {key}")
+    return table_entries[key]
+
+
+def _check_unknown(entries, table: str, allowed: set[str]) -> None:
+    for key, (_, path) in entries.items():
+        if key not in allowed:
+            raise ConfigError(
+                f"{path}: unknown key [{table}] {key} (expected one of {sorted(allowed)})"
+            )
+
+
+def load_experiment(bead_dir: str | Path, top_dir: str | Path | None = None) -> Experiment:
+    """Read and validate the settings of the bead in ``bead_dir``.
+
+    Parameters
+    ----------
+    bead_dir : path
+        Folder of the bead's recordings; its ``experiment.toml`` (if any) has the last word.
+    top_dir : path, optional
+        The ``video_dir/`` above ``bead_dir`` whose ``experiment.toml`` (if any) is shared by all
+        beads. Ignored when it is ``bead_dir`` itself.
+
+    Returns
+    -------
+    Experiment
+
+    Raises
+    ------
+    ConfigError
+        No ``experiment.toml`` at all, invalid TOML, a missing, unknown or malformed key (the
+        message names the file and the key), a bead not lighter than the fluid.
+    """
+    bead_dir = Path(bead_dir)
+    candidates = []
+    if top_dir is not None and Path(top_dir).resolve() != bead_dir.resolve():
+        candidates.append(Path(top_dir) / CONFIG_NAME)
+    candidates.append(bead_dir / CONFIG_NAME)
+    paths = [p for p in candidates if p.is_file()]
+    if not paths:
+        raise ConfigError(f"{bead_dir / CONFIG_NAME}: not found (every bead needs its settings)")
+    merged = _merge([(p, _read_toml(p)) for p in paths])
+
+    opt = merged["optics"]
+    _check_unknown(opt, "optics", _OPTICS_KEYS)
+    pixel = _number(_required(opt, "optics", "pixel_size_um", paths), "optics", "pixel_size_um")
+    n_entry = _required(opt, "optics", "refractive_index", paths)
+    n = _number(n_entry, "optics", "refractive_index")
+    if n < 1.0:
+        raise ConfigError(f"{n_entry[1]}: [optics] refractive_index must be >= 1, got {n}")
+    axis = "auto"
+    if "axis" in opt:
+        axis, path = opt["axis"]
+        if axis not in AXIS_CHOICES:
+            raise ConfigError(f"{path}: [optics] axis must be one of {AXIS_CHOICES}, got {axis!r}")
+    optics = Optics(pixel_size_um=pixel, refractive_index=n, axis=axis)
+
+    smp = merged["sample"]
+    _check_unknown(smp, "sample", set(_SAMPLE_REQUIRED) | set(_SAMPLE_OPTIONAL))
+    values: dict[str, float | None] = {}
+    for key in _SAMPLE_REQUIRED:
+        values[key] = _number(_required(smp, "sample", key, paths), "sample", key)
+    for key in _SAMPLE_OPTIONAL:
+        if key in smp:
+            values[key] = _number(smp[key], "sample", key, positive=key != "temperature_C")
+    sample = Sample(**values)
+    if sample.delta_rho_kg_m3 <= 0:
+        path = smp["rho_fluid_kg_m3"][1]
+        raise ConfigError(
+            f"{path}: [sample] rho_fluid_kg_m3 ({sample.rho_fluid_kg_m3}) must exceed "
+            f"rho_bead_kg_m3 ({sample.rho_bead_kg_m3}); a denser bead is not held on the axis"
+        )
+    if sample.R0_err_um is not None and sample.R0_um is None:
+        path = smp["R0_err_um"][1]
+        raise ConfigError(f"{path}: [sample] R0_err_um given without R0_um")
+
+    videos = {}
+    for name, entry in merged["videos"].items():
+        videos[name] = _number(entry, "videos", f'"{name}"')
+    return Experiment(optics=optics, sample=sample, videos=videos, sources=tuple(paths))

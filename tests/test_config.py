@@ -1,0 +1,94 @@
+"""experiment.toml -> Experiment: merging of the shared and bead files, validation messages."""
+
+from __future__ import annotations
+
+import pickle
+
+import pytest
+
+from sdt_pipeline.config import Experiment, load_experiment
+from sdt_pipeline.errors import ConfigError
+
+FULL = """
+[optics]
+pixel_size_um = 2.3
+refractive_index = 1.299
+axis = "horizontal"
+[sample]
+rho_bead_kg_m3 = 997
+rho_fluid_kg_m3 = 1900
+[videos]
+"a.avi" = 6000
+"""
+
+
+def write(path, text):
+    path.mkdir(parents=True, exist_ok=True)
+    (path / "experiment.toml").write_text(text)
+
+
+def test_bead_file_alone(tmp_path):
+    write(tmp_path, FULL)
+    exp = load_experiment(tmp_path)
+    assert exp.optics.pixel_size_um == 2.3
+    assert exp.optics.refractive_index == 1.299
+    assert exp.optics.axis == "horizontal"
+    assert exp.sample.delta_rho_kg_m3 == pytest.approx(903)
+    assert exp.sample.R0_um is None
+    assert exp.videos == {"a.avi": 6000.0}
+    assert exp.sources == (tmp_path / "experiment.toml",)
+    assert isinstance(pickle.loads(pickle.dumps(exp)), Experiment)
+
+
+def test_bead_keys_override_shared_ones_key_by_key(tmp_path):
+    write(tmp_path, FULL)
+    write(tmp_path / "B1", "[sample]\nR0_um = 730\nrho_bead_kg_m3 = 1000\n[optics]\naxis='auto'\n")
+    exp = load_experiment(tmp_path / "B1", tmp_path)
+    assert exp.sample.R0_um == 730
+    assert exp.sample.rho_bead_kg_m3 == 1000
+    assert exp.sample.rho_fluid_kg_m3 == 1900  # from the shared file
+    assert exp.optics.axis == "auto"
+    assert exp.optics.pixel_size_um == 2.3
+    assert exp.sources == (tmp_path / "experiment.toml", tmp_path / "B1" / "experiment.toml")
+
+
+def test_shared_file_alone_is_enough(tmp_path):
+    write(tmp_path, FULL)
+    (tmp_path / "B2").mkdir()
+    exp = load_experiment(tmp_path / "B2", tmp_path)
+    assert exp.sample.rho_fluid_kg_m3 == 1900
+
+
+def test_no_file_at_all(tmp_path):
+    with pytest.raises(ConfigError, match=r"experiment\.toml: not found"):
+        load_experiment(tmp_path)
+
+
+@pytest.mark.parametrize(
+    ("edit", "pattern"),
+    [
+        (("pixel_size_um = 2.3\n", ""), r"missing required key \[optics\] pixel_size_um"),
+        (("rho_fluid_kg_m3 = 1900\n", ""), r"missing required key \[sample\] rho_fluid_kg_m3"),
+        (("= 2.3", "= 'big'"), r"\[optics\] pixel_size_um must be a number"),
+        (("= 2.3", "= -1"), r"\[optics\] pixel_size_um must be a positive number"),
+        (("= 1.299", "= 0.9"), r"refractive_index must be >= 1"),
+        (('"horizontal"', '"diagonal"'), r"\[optics\] axis must be one of"),
+        (("= 1900", "= 900"), r"rho_fluid_kg_m3 .* must exceed"),
+        (("= 6000", "= 'fast'"), r'\[videos\] "a.avi" must be a number'),
+        (("axis =", "axes ="), r"unknown key \[optics\] axes"),
+        (("[videos]", "[video]"), r"unknown table or key 'video'"),
+        (("= 2.3", "= "), r"not valid TOML"),
+    ],
+)
+def test_errors_name_file_and_key(tmp_path, edit, pattern):
+    write(tmp_path, FULL.replace(*edit))
+    with pytest.raises(ConfigError, match=pattern) as info:
+        load_experiment(tmp_path)
+    assert str(tmp_path / "experiment.toml") in str(info.value)
+
+
+def test_error_names_the_file_that_holds_the_bad_key(tmp_path):
+    write(tmp_path, FULL)
+    write(tmp_path / "B1", "[sample]\nR0_um = 'x'\n")
+    with pytest.raises(ConfigError, match=r"B1/experiment.toml: \[sample\] R0_um"):
+        load_experiment(tmp_path / "B1", tmp_path)

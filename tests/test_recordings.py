@@ -1,0 +1,163 @@
+"""Finding beads and recordings, rpm from manifest or name, and the frame readers."""
+
+from __future__ import annotations
+
+import cv2
+import numpy as np
+import pytest
+import tifffile
+
+from sdt_pipeline.config import load_experiment
+from sdt_pipeline.errors import RecordingError
+from sdt_pipeline.recordings import (
+    Recording,
+    count_frames,
+    find_beads,
+    find_recordings,
+    read_frames,
+    rpm_from_name,
+    scan_recordings,
+)
+
+TOML = """
+[optics]
+pixel_size_um = 2.3
+refractive_index = 1.299
+[sample]
+rho_bead_kg_m3 = 997
+rho_fluid_kg_m3 = 1900
+"""
+
+
+def blob(shape=(48, 64), peak=200, dtype=np.uint8, shift=0):
+    rows, cols = np.mgrid[: shape[0], : shape[1]]
+    img = peak * np.exp(-(((cols - 32 - shift) / 12.0) ** 2 + ((rows - 24) / 8.0) ** 2))
+    return (img + 10).astype(dtype)
+
+
+def write_avi(path, frames, colour_channel=1):
+    h, w = frames[0].shape
+    writer = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"MJPG"), 10, (w, h))
+    for f in frames:
+        bgr = np.zeros((h, w, 3), np.uint8)
+        bgr[:, :, colour_channel] = f
+        bgr[:, :, 2] = 30  # a flat red channel: bright but without the bead
+        writer.write(bgr)
+    writer.release()
+
+
+@pytest.mark.parametrize(
+    ("name", "rpm"),
+    [
+        ("B1_6000rpm", 6000),
+        ("6000 RPM", 6000),
+        ("bead-7500.5rpm-x", 7500.5),
+        ("12000_Rpm", 12000),
+        ("B1_fast", None),
+        ("3000rpms_b", None),
+    ],
+)
+def test_rpm_from_name(name, rpm):
+    assert rpm_from_name(name) == rpm
+
+
+def test_two_rpms_in_a_name():
+    with pytest.raises(RecordingError, match="several rpm"):
+        rpm_from_name("6000rpm_to_9000rpm")
+
+
+def test_video_colour_picks_the_fluorescence_channel_and_counts_by_decoding(tmp_path):
+    frames = [blob(shift=i) for i in range(7)]
+    write_avi(tmp_path / "B1_6000rpm.avi", frames)
+    out = list(read_frames(tmp_path / "B1_6000rpm.avi"))
+    assert len(out) == 7 == count_frames(tmp_path / "B1_6000rpm.avi")
+    assert out[0].dtype == np.float64 and out[0].shape == (48, 64)
+    # green carries the blob (MJPG is lossy, so compare loosely), not the flat red channel
+    assert np.abs(out[3] - frames[3]).mean() < 4
+    assert np.argmax(out[6].max(axis=0)) == np.argmax(frames[6].max(axis=0))
+
+
+def test_truncated_and_unreadable_videos(tmp_path):
+    rng = np.random.default_rng(1)
+    write_avi(tmp_path / "a.avi", [rng.integers(0, 255, (48, 64), dtype=np.uint8)] * 20)
+    data = (tmp_path / "a.avi").read_bytes()
+    (tmp_path / "cut.avi").write_bytes(data[: len(data) // 2])
+    with pytest.raises(RecordingError, match=r"cut.avi: truncated video \(decoded \d+ of"):
+        list(read_frames(tmp_path / "cut.avi"))
+    (tmp_path / "junk.avi").write_bytes(b"not a video" * 50)
+    with pytest.raises(RecordingError, match=r"junk\.avi: cannot be opened as a video"):
+        list(read_frames(tmp_path / "junk.avi"))
+
+
+def test_multipage_tiff_16bit_and_colour(tmp_path):
+    stack = np.stack([blob(peak=40000, dtype=np.uint16, shift=i) for i in range(5)])
+    tifffile.imwrite(tmp_path / "s.tif", stack)
+    out = list(read_frames(tmp_path / "s.tif", native=True))
+    assert len(out) == 5 and out[0].dtype == np.uint16
+    np.testing.assert_array_equal(out[4], stack[4])
+    rgb = np.zeros((3, 48, 64, 3), np.uint8)
+    rgb[..., 1] = blob()
+    rgb[..., 0] = 60
+    tifffile.imwrite(tmp_path / "c.tif", rgb, photometric="rgb")
+    out = list(read_frames(tmp_path / "c.tif"))
+    assert len(out) == 3
+    np.testing.assert_array_equal(out[0], blob().astype(float))
+    (tmp_path / "bad.tif").write_bytes(b"II*\x00" + b"\x00" * 10)
+    with pytest.raises(RecordingError, match=r"bad\.tif"):
+        list(read_frames(tmp_path / "bad.tif"))
+
+
+def test_image_folder_natural_order_and_size_check(tmp_path):
+    folder = tmp_path / "9000rpm"
+    folder.mkdir()
+    for i in (1, 2, 10):
+        cv2.imwrite(str(folder / f"frame_{i}.png"), blob(peak=1000 * i, dtype=np.uint16))
+    out = list(read_frames(folder))
+    assert [f.max() for f in out] == [1010, 2010, 10010]
+    cv2.imwrite(str(folder / "frame_11.png"), np.zeros((10, 10), np.uint8))
+    with pytest.raises(RecordingError, match=r"frame_11\.png: size"):
+        list(read_frames(folder))
+
+
+def test_layouts_find_beads_and_recordings(tmp_path):
+    (tmp_path / "experiment.toml").write_text(TOML)
+    b1, b2 = tmp_path / "B1", tmp_path / "B2"
+    b1.mkdir()
+    b2.mkdir()
+    write_avi(b1 / "B1_6000rpm.avi", [blob()] * 2)
+    tifffile.imwrite(b1 / "B1_9000rpm.tif", np.stack([blob()] * 2))
+    (b1 / "12000rpm").mkdir()
+    cv2.imwrite(str(b1 / "12000rpm" / "frame_0001.png"), blob())
+    tifffile.imwrite(b2 / "first.tif", blob())
+    tifffile.imwrite(b2 / "second.tif", blob())
+    (b2 / "experiment.toml").write_text('[videos]\n"first.tif" = 7000\n"gone.avi" = 8000\n')
+    (tmp_path / "sdt_results").mkdir()
+    assert find_beads(tmp_path) == [b1, b2]
+    assert find_beads(b1) == [b1]
+
+    recs = find_recordings(b1, load_experiment(b1, tmp_path))
+    assert [(r.name, r.rpm) for r in recs] == [
+        ("B1_6000rpm", 6000),
+        ("B1_9000rpm", 9000),
+        ("12000rpm", 12000),
+    ]
+    assert recs[2].path.is_dir()
+    assert recs[0].omega_rad_s == pytest.approx(628.3185, rel=1e-6)
+
+    exp2 = load_experiment(b2, tmp_path)
+    scan = scan_recordings(b2, exp2)
+    assert scan.recordings == (Recording(b2 / "first.tif", 7000.0, "first"),)
+    messages = sorted(str(p) for p in scan.problems)
+    assert len(messages) == 2
+    assert "gone.avi' matches no recording" in messages[0]
+    assert str(b2 / "second.tif") in messages[1] and "no rpm" in messages[1]
+    assert find_recordings(b2, exp2) == list(scan.recordings)
+    with pytest.raises(RecordingError):
+        find_recordings(b2, exp2, strict=True)
+
+
+def test_no_recordings(tmp_path):
+    with pytest.raises(RecordingError, match="no recordings found"):
+        find_beads(tmp_path)
+    with pytest.raises(RecordingError, match="not a folder"):
+        find_beads(tmp_path / "missing")
