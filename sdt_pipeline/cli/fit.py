@@ -2,22 +2,114 @@
 
 from __future__ import annotations
 
+import argparse
+import sys
 from collections.abc import Sequence
+from pathlib import Path
 
-from sdt_pipeline.cli._common import make_parser, run
-from sdt_pipeline.errors import SDTError
+from sdt_pipeline.cli._common import EXIT_OK, make_parser, run
+from sdt_pipeline.errors import InputTableError
 
 PROG = "sdt-fit"
 
 
-def build_parser():
+def build_parser() -> argparse.ArgumentParser:
     """The argument parser of ``sdt-fit``."""
-    return make_parser(PROG, "Fit G0 and Gamma to a table of rotation speed and aspect ratio.")
+    from sdt_pipeline.fit import PAPER_MIN_ASPECT_RATIO, RPM_RELATIVE_ACCURACY
+
+    p = make_parser(PROG, "Fit G0 and Gamma to a table of rotation speed and aspect ratio.")
+    p.add_argument(
+        "table",
+        type=Path,
+        metavar="TABLE.csv",
+        help="CSV with 'rpm' (or 'omega_rad_s') and 'aspect_ratio', optionally"
+        " 'aspect_ratio_err' (true, refraction-corrected d = d_max/d_min)",
+    )
+    p.add_argument("--R0-um", type=float, required=True, help="bead radius at rest (µm)")
+    p.add_argument("--R0-err-um", type=float, default=0.0, help="1-sigma error of R0 (µm)")
+    p.add_argument("--rho-bead", type=float, required=True, help="bead density (kg/m³)")
+    p.add_argument("--rho-fluid", type=float, required=True, help="outer fluid density (kg/m³)")
+    p.add_argument(
+        "--rho-err", type=float, default=0.0, help="1-sigma error of each density (kg/m³)"
+    )
+    p.add_argument(
+        "--rpm-rel-err",
+        type=float,
+        default=RPM_RELATIVE_ACCURACY,
+        help="relative accuracy of the rotation rate, a common scale error (default %(default)g)",
+    )
+    p.add_argument("--method", choices=("forward", "paper"), default="forward")
+    p.add_argument(
+        "--coefficients",
+        choices=("fe", "paper"),
+        default="fe",
+        help="a(beta), b(beta) of the paper method: this project's FE fit or the paper's"
+        " Table I cubics (default %(default)s)",
+    )
+    p.add_argument(
+        "--min-d",
+        type=float,
+        default=PAPER_MIN_ASPECT_RATIO,
+        help="paper method: smallest d of the points on the line (default %(default)g)",
+    )
+    fe = p.add_mutually_exclusive_group()
+    fe.add_argument(
+        "--fe-check",
+        dest="fe_check",
+        action="store_true",
+        default=None,
+        help="forward method: always run the direct DOLFINx check at the optimum"
+        " (default: when DOLFINx is available)",
+    )
+    fe.add_argument(
+        "--no-fe-check", dest="fe_check", action="store_false", help="skip the FE check"
+    )
+    p.add_argument("--mesh", default="default", help="mesh of the FE check (default %(default)s)")
+    p.add_argument("--format", choices=("json", "text"), default="text")
+    p.add_argument("--out", type=Path, help="write the result here instead of standard output")
+    return p
+
+
+def read_table(path: Path):
+    """Read ``path`` as CSV into a DataFrame; :class:`InputTableError` names the file."""
+    import pandas as pd
+
+    if not path.is_file():
+        raise InputTableError(f"{path}: no such file")
+    try:
+        return pd.read_csv(path, comment="#", skipinitialspace=True)
+    except (pd.errors.ParserError, pd.errors.EmptyDataError, UnicodeDecodeError) as exc:
+        first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+        raise InputTableError(f"{path}: not a readable CSV table ({first})") from None
 
 
 def _main(argv: Sequence[str] | None) -> int:
-    build_parser().parse_args(argv)
-    raise SDTError("this command is not available yet in this version")
+    from sdt_pipeline.fit import fit_measurements
+    from sdt_pipeline.io import atomic_write_text, dumps_json
+
+    args = build_parser().parse_args(argv)
+    table = read_table(args.table)
+    result = fit_measurements(
+        table,
+        R0_um=args.R0_um,
+        R0_err_um=args.R0_err_um,
+        rho_bead_kg_m3=args.rho_bead,
+        rho_fluid_kg_m3=args.rho_fluid,
+        rho_err_kg_m3=args.rho_err,
+        rpm_rel_err=args.rpm_rel_err,
+        method=args.method,
+        coefficients=args.coefficients,
+        paper_min_aspect_ratio=args.min_d,
+        fe_check=args.fe_check if args.method == "forward" else False,
+        fe_mesh=args.mesh,
+        source=str(args.table),
+    )
+    text = dumps_json(result.to_dict()) if args.format == "json" else result.report()
+    if args.out is not None:
+        atomic_write_text(args.out, text + "\n")
+    else:
+        sys.stdout.write(text + "\n")
+    return EXIT_OK
 
 
 def main(argv: Sequence[str] | None = None) -> int:
