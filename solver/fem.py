@@ -19,7 +19,7 @@ from __future__ import annotations
 
 import itertools
 import math
-from collections.abc import Mapping, Sequence
+from collections.abc import Iterator, Mapping, Sequence
 from functools import lru_cache
 
 import numpy as np
@@ -393,20 +393,13 @@ def sweep(
         Newton failed even at the smallest continuation step; carries the SNES reason name and
         the last converged alpha.
     """
-    beta = _validate_load("beta", beta)
-    alpha_arr = np.atleast_1d(np.asarray(alphas, dtype=float))
-    if alpha_arr.ndim != 1 or alpha_arr.size == 0:
-        raise ValueError("alphas must be a non-empty 1-D sequence")
-    for a in alpha_arr:
-        _validate_load("alpha", a)
-    law, params = check_law(law, law_params)
-    divisions = mesh_divisions(mesh)
-    name = mesh_name(mesh)
-    prob = get_problem(divisions, law, tuple(sorted(params.items())))
-    return _continuation(prob, beta, alpha_arr, name)
+    prob, alpha_arr, name = _sweep_states(beta, alphas, law, mesh, law_params)
+    states = {st.alpha: st for st in _continuation(prob, float(beta), alpha_arr, name)}
+    return [states[float(a)] for a in alpha_arr]
 
 
-def _continuation(prob: BeadProblem, beta: float, alphas: np.ndarray, name: str) -> list[State]:
+def _continuation(prob: BeadProblem, beta: float, alphas: np.ndarray, name: str) -> Iterator[State]:
+    """Yield the states at the sorted unique ``alphas``, continuing from the sphere."""
     unique_alphas = np.unique(alphas)
     w = prob.w
     w.x.array[:] = 0.0
@@ -416,9 +409,8 @@ def _continuation(prob: BeadProblem, beta: float, alphas: np.ndarray, name: str)
         raise SolverConvergenceError(
             f"FE solve of the sphere at beta = {beta:g} failed", reason=reason, last_alpha=0.0
         )
-    results: dict[float, State] = {}
     if unique_alphas[0] == 0.0:
-        results[0.0] = prob.state(0.0, beta, its, name)
+        yield prob.state(0.0, beta, its, name)
     s_prev, w_prev = 0.0, w.x.array.copy()
     s_prev2, w_prev2 = None, None
     ds = DS_INITIAL
@@ -428,7 +420,7 @@ def _continuation(prob: BeadProblem, beta: float, alphas: np.ndarray, name: str)
             s_new = min(s_prev + ds, s_target)
             if s_target - s_new < 0.2 * ds:  # avoid a sliver step just before a target
                 s_new = s_target
-            if s_prev2 is not None:
+            if s_prev2 is not None:  # secant predictor in s
                 slope = (s_new - s_prev) / (s_prev - s_prev2)
                 w.x.array[:] = w_prev + slope * (w_prev - w_prev2)
             else:
@@ -449,8 +441,47 @@ def _continuation(prob: BeadProblem, beta: float, alphas: np.ndarray, name: str)
             s_prev, w_prev = s_new, w.x.array.copy()
             if its <= EASY_ITERATIONS:
                 ds = min(ds * DS_GROW, DS_MAX)
-        results[float(a_target)] = prob.state(a_target, beta, its, name)
-    return [results[float(a)] for a in alphas]
+        yield prob.state(a_target, beta, its, name)
+
+
+def _sweep_states(beta, alphas, law, mesh, law_params) -> tuple[BeadProblem, np.ndarray, str]:
+    beta = _validate_load("beta", beta)
+    alpha_arr = np.atleast_1d(np.asarray(alphas, dtype=float))
+    if alpha_arr.ndim != 1 or alpha_arr.size == 0:
+        raise ValueError("alphas must be a non-empty 1-D sequence")
+    for a in alpha_arr:
+        _validate_load("alpha", a)
+    law, params = check_law(law, law_params)
+    prob = get_problem(mesh_divisions(mesh), law, tuple(sorted(params.items())))
+    return prob, alpha_arr, mesh_name(mesh)
+
+
+def sweep_until(
+    beta: float,
+    d_stop: float,
+    *,
+    ds: float,
+    law: str = "neo-hookean",
+    mesh: str | int = "default",
+    law_params: Mapping[str, float] | None = None,
+    s_limit: float = 200.0,
+) -> list[State]:
+    """States at ``sqrt(alpha) = ds, 2 ds, ...`` until the aspect ratio reaches ``d_stop``.
+
+    The last state returned is the first with ``aspect_ratio >= d_stop``. ``s_limit`` bounds
+    ``sqrt(alpha)``; reaching it raises ``ValueError``. Other parameters as :func:`sweep`.
+    """
+    if not ds > 0.0 or not d_stop > 1.0:
+        raise ValueError(f"need ds > 0 and d_stop > 1, got ds={ds}, d_stop={d_stop}")
+    n = math.ceil(s_limit / ds)
+    alphas = (ds * np.arange(1, n + 1)) ** 2
+    prob, alphas, name = _sweep_states(beta, alphas, law, mesh, law_params)
+    out = []
+    for st in _continuation(prob, float(beta), alphas, name):
+        out.append(st)
+        if st.aspect_ratio >= d_stop:
+            return out
+    raise ValueError(f"aspect ratio {d_stop} not reached below sqrt(alpha) = {s_limit}")
 
 
 def solve_state(

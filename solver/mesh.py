@@ -20,7 +20,7 @@ from scipy.spatial import Delaunay
 
 #: Named mesh resolutions: number of radial divisions of the unit radius. "default" was chosen by
 #: the mesh-convergence study in ``benchmarks/bench_solver.py`` (see the report there).
-MESH_DIVISIONS: dict[str, int] = {"coarse": 8, "default": 16, "fine": 32}
+MESH_DIVISIONS: dict[str, int] = {"coarse": 8, "default": 32, "fine": 64}
 
 #: Boundary tags of the meridian domain (facet markers).
 TAG_AXIS = 1  # r = 0: u_r = 0
