@@ -73,6 +73,9 @@ RUNS_TEST_MIN_POINTS = 6
 _EXACT_FIT_RESIDUAL = 1e-6
 #: A fitted beta this close to a bound is at it (well below the optimiser's tolerance on beta).
 _AT_BOUND_BETA = 1e-8
+#: The table is trusted when it matches the direct FE solve to this fraction of the data's
+#: error: a bias that small moves the fit by much less than its own uncertainty.
+_FE_TABLE_DIFF_FRACTION = 0.2
 #: Profile-likelihood level of a 68.3 % (1 sigma) interval for one parameter.
 PROFILE_DELTA_CHI2 = 1.0
 #: A relative error of Gamma above this is reported as "poorly constrained".
@@ -123,6 +126,11 @@ class FECheck:
     max_abs_diff: float
     contours_rz_um: tuple[np.ndarray, ...]
     mesh: str
+
+    @property
+    def rpm(self) -> np.ndarray:
+        """Rotation rate of each point in revolutions per minute."""
+        return self.omega_rad_s * 60.0 / (2.0 * np.pi)
 
     def to_dict(self) -> dict:
         """JSON-serialisable summary (contours included, as lists of [r_um, z_um])."""
@@ -1219,7 +1227,13 @@ def _fit_forward(omega, d, err, sigma, weighted, k, model, fe_check, fe_mesh, co
     check = None
     run_check = fe_check if fe_check is not None else solver.fem_available()
     if run_check:
-        check = _fe_check(m, k * omega**2 / G0, beta, omega, fe_mesh, common["R0"], warnings)
+        d_fit = predict(omega)
+        noise = (
+            float(np.min(err))
+            if weighted
+            else float(np.sqrt(np.mean((d - d_fit) ** 2) * d.size / max(d.size - 2, 1)))
+        )
+        check = _fe_check(m, k * omega**2 / G0, beta, omega, fe_mesh, common["R0"], noise, warnings)
 
     return FitResult(
         **_finish(
@@ -1249,9 +1263,13 @@ def _fe_check(
     omega: np.ndarray,
     mesh: str,
     R0: float,
+    noise: float,
     warnings: list[str],
 ) -> FECheck | None:
-    """One DOLFINx sweep through the fitted alphas at the fitted beta."""
+    """One DOLFINx sweep through the fitted alphas at the fitted beta.
+
+    ``noise`` is the typical error of one d (the smallest error bar, or the rms residual).
+    """
     import solver
     from solver.errors import SolverConvergenceError
 
@@ -1267,12 +1285,19 @@ def _fe_check(
         d_fe[i] = st.aspect_ratio
         contours[i] = np.asarray(st.contour_rz, dtype=float) * R0 * 1e6
     d_tab = m.d(alpha, beta)
+    diff = float(np.max(np.abs(d_fe - d_tab)))
+    if diff > _FE_TABLE_DIFF_FRACTION * noise:
+        warnings.append(
+            f"the model table differs from the direct FE solution by up to {diff:.2g} in d at"
+            f" the optimum, not small against the scatter of the data ({noise:.2g}): the"
+            " table's interpolation (or the FE mesh) biases this fit; rebuild the table finer"
+        )
     return FECheck(
         omega_rad_s=omega.copy(),
         alpha=alpha.copy(),
         aspect_ratio_fe=d_fe,
         aspect_ratio_table=d_tab,
-        max_abs_diff=float(np.max(np.abs(d_fe - d_tab))),
+        max_abs_diff=diff,
         contours_rz_um=tuple(contours),
         mesh=str(mesh),
     )
