@@ -15,14 +15,24 @@ from collections.abc import Mapping, Sequence
 import numpy as np
 
 from solver._dolfinx import fem_available, import_dolfinx
+from solver.ab import ABCoefficients, ab_coefficients
+from solver.biaxial import biaxial_aspect_ratio, biaxial_state
 from solver.errors import FEMUnavailableError, SolverConvergenceError
 from solver.state import State
+from solver.table import ModelTable, TableRangeError, load_table
 
 __all__ = [
+    "ABCoefficients",
     "FEMUnavailableError",
+    "ModelTable",
     "SolverConvergenceError",
     "State",
+    "TableRangeError",
+    "ab_coefficients",
+    "biaxial_aspect_ratio",
+    "biaxial_state",
     "fem_available",
+    "load_table",
     "solve_state",
     "sweep",
 ]
@@ -40,7 +50,7 @@ def sweep(
     alphas: Sequence[float] | np.ndarray,
     *,
     law: str = "neo-hookean",
-    mesh: str | int = "default",
+    mesh: str | int | tuple[int, int] = "default",
     law_params: Mapping[str, float] | None = None,
 ) -> list[State]:
     """FE equilibria at fixed ``beta`` for each of ``alphas`` (continuation from the sphere).
@@ -53,7 +63,7 @@ def sweep(
         Cauchy numbers delta_rho R0**2 omega**2 / G0, >= 0, any order.
     law : {"neo-hookean", "mooney-rivlin", "gent"}, optional
         Strain-energy law (see :mod:`solver.laws`).
-    mesh : {"coarse", "default", "fine"} or int, optional
+    mesh : {"coarse", "default", "fine"}, int or (int, int), optional
         Named mesh or number of radial divisions of the quarter-disk mesh.
     law_params : mapping, optional
         Parameters of the law (``{"c2": ...}`` for Mooney–Rivlin, ``{"Jm": ...}`` for Gent).
@@ -80,7 +90,7 @@ def solve_state(
     beta: float,
     *,
     law: str = "neo-hookean",
-    mesh: str | int = "default",
+    mesh: str | int | tuple[int, int] = "default",
     law_params: Mapping[str, float] | None = None,
 ) -> State:
     """FE equilibrium at one load ``(alpha, beta)``; see :func:`sweep` for parameters/errors.

@@ -145,6 +145,7 @@ def biaxial_state(alpha: float, beta: float, *, n_points: int = CONTOUR_POINTS) 
         energy_elastic=0.5 * (lam**2 + 2.0 / lam - 3.0) * VOLUME,
         energy_centrifugal=float(alpha) / (5.0 * lam) * VOLUME,
         newton_iterations=0,
+        negative_modes=0,
         law="neo-hookean",
         mesh="biaxial",
     )

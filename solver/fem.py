@@ -59,9 +59,13 @@ EASY_ITERATIONS = 4
 _problem_ids = itertools.count()
 
 
-def mesh_name(mesh: str | int) -> str:
-    """Canonical name of a mesh argument (named meshes keep their name, ints become ``n<k>``)."""
-    return mesh if isinstance(mesh, str) else f"n{int(mesh)}"
+def mesh_name(mesh: str | int | tuple[int, int]) -> str:
+    """Canonical name of a mesh argument: names are kept, ``n`` becomes ``"n<n>"`` and a pair
+    ``(n, m)`` becomes ``"n<n>s<m>"``."""
+    if isinstance(mesh, str):
+        return mesh
+    n, m = mesh_divisions(mesh)
+    return f"n{n}" if n == m else f"n{n}s{m}"
 
 
 class BeadProblem:
@@ -69,8 +73,8 @@ class BeadProblem:
 
     Parameters
     ----------
-    divisions : int
-        Radial divisions of the quarter-disk mesh.
+    divisions : (int, int)
+        Core and surface divisions of the quarter-disk mesh (see :mod:`solver.mesh`).
     law : str
         Strain-energy law name (see :mod:`solver.laws`).
     law_params : mapping
@@ -89,10 +93,10 @@ class BeadProblem:
         quadrature_degree: int = QUADRATURE_DEGREE,
     ) -> None:
         self.comm = MPI.COMM_WORLD if comm is None else comm
-        self.divisions = int(divisions)
+        self.divisions = (int(divisions[0]), int(divisions[1]))
         self.law = law
         self.law_params = dict(law_params)
-        arrays = quarter_disk(self.divisions)
+        arrays = quarter_disk(*self.divisions)
         if self.comm.rank == 0:
             cells, x = arrays.cells, arrays.x
         else:
@@ -207,7 +211,10 @@ class BeadProblem:
             "snes_max_it": SNES_MAX_IT,
             "snes_error_if_not_converged": False,
             "ksp_type": "preonly",
-            "pc_type": "lu",
+            # LDL^T of the symmetric (indefinite, saddle-point) Jacobian: its inertia is the
+            # stability check (see `negative_modes`); ICNTL(13) = 1 makes it exact in parallel.
+            "pc_type": "cholesky",
+            "mat_mumps_icntl_13": 1,
             "pc_factor_mat_solver_type": "mumps",
             "ksp_error_if_not_converged": False,
         }
@@ -220,6 +227,8 @@ class BeadProblem:
             petsc_options=opts,
         )
         self.num_dofs = self.W.dofmap.index_map.size_global * self.W.dofmap.index_map_bs
+        q_space, _ = self.W.sub(1).collapse()
+        self.num_pressure_dofs = q_space.dofmap.index_map.size_global
         self._surface_layout = self._surface_node_layout()
         self.reference_volume = self._assemble("volume")
 
@@ -239,6 +248,19 @@ class BeadProblem:
         finite = bool(np.all(np.isfinite(self.w.x.array)))
         finite = self.comm.allreduce(finite, op=MPI.LAND)
         return reason > 0 and finite, _reason_name(reason), int(its)
+
+    def negative_modes(self) -> int:
+        """Unstable directions of the last factorised Jacobian.
+
+        The Jacobian of the Lagrangian is a saddle-point matrix: at a stable equilibrium its
+        LDL^T factorisation has exactly one negative pivot per pressure DOF (Sylvester's law of
+        inertia on the constrained Hessian). Every extra negative pivot is a direction that
+        lowers the energy at fixed volume; on coarse meshes at large beta * alpha these are the
+        spurious element-scale boundary oscillations.
+        """
+        factor = self.problem.solver.getKSP().getPC().getFactorMatrix()
+        n_neg = factor.getMumpsInfog(12)  # INFOG(12): negative pivots of LDL^T (global)
+        return int(n_neg) - self.num_pressure_dofs
 
     # ------------------------------------------------------------------ outputs
 
@@ -315,6 +337,7 @@ class BeadProblem:
             energy_elastic=self._assemble("energy_elastic"),
             energy_centrifugal=self._assemble("energy_centrifugal"),
             newton_iterations=int(its),
+            negative_modes=self.negative_modes(),
             law=self.law,
             mesh=mesh,
             law_params=dict(self.law_params),
@@ -345,7 +368,9 @@ def _reason_name(reason: int) -> str:
 
 
 @lru_cache(maxsize=8)
-def get_problem(divisions: int, law: str, params: tuple[tuple[str, float], ...]) -> BeadProblem:
+def get_problem(
+    divisions: tuple[int, int], law: str, params: tuple[tuple[str, float], ...]
+) -> BeadProblem:
     """Cached :class:`BeadProblem` per (mesh, law, parameters): forms are compiled once."""
     return BeadProblem(divisions, law, dict(params))
 
@@ -362,7 +387,7 @@ def sweep(
     alphas: Sequence[float] | np.ndarray,
     *,
     law: str = "neo-hookean",
-    mesh: str | int = "default",
+    mesh: str | int | tuple[int, int] = "default",
     law_params: Mapping[str, float] | None = None,
 ) -> list[State]:
     """Equilibria at fixed ``beta`` for each ``alpha``, by continuation from the sphere.
@@ -375,8 +400,8 @@ def sweep(
         Cauchy numbers (>= 0), any order; the continuation visits them in increasing order.
     law : {"neo-hookean", "mooney-rivlin", "gent"}
         Strain-energy law.
-    mesh : {"coarse", "default", "fine"} or int
-        Named mesh or number of radial divisions.
+    mesh : {"coarse", "default", "fine"}, int or (int, int)
+        Named mesh, uniform divisions, or (core, surface) divisions (see :mod:`solver.mesh`).
     law_params : mapping, optional
         Law parameters (see :mod:`solver.laws`).
 
@@ -462,7 +487,7 @@ def sweep_until(
     *,
     ds: float,
     law: str = "neo-hookean",
-    mesh: str | int = "default",
+    mesh: str | int | tuple[int, int] = "default",
     law_params: Mapping[str, float] | None = None,
     s_limit: float = 200.0,
 ) -> list[State]:
@@ -489,7 +514,7 @@ def solve_state(
     beta: float,
     *,
     law: str = "neo-hookean",
-    mesh: str | int = "default",
+    mesh: str | int | tuple[int, int] = "default",
     law_params: Mapping[str, float] | None = None,
 ) -> State:
     """Equilibrium at one load ``(alpha, beta)`` (continuation from the sphere).

@@ -20,7 +20,14 @@ from scipy.spatial import Delaunay
 
 #: Named mesh resolutions: number of radial divisions of the unit radius. "default" was chosen by
 #: the mesh-convergence study in ``benchmarks/bench_solver.py`` (see the report there).
-MESH_DIVISIONS: dict[str, int] = {"coarse": 8, "default": 32, "fine": 64}
+MESH_DIVISIONS: dict[str, tuple[int, int]] = {
+    "coarse": (8, 8),
+    "default": (48, 48),
+    "fine": (96, 96),
+}
+#: Growth rate of the element size away from the surface on graded meshes (size grows by
+#: this fraction of the distance; 0.5 keeps neighbouring elements within a factor ~1.5).
+GRADING = 0.5
 
 #: Boundary tags of the meridian domain (facet markers).
 TAG_AXIS = 1  # r = 0: u_r = 0
@@ -43,38 +50,73 @@ class MeshArrays:
     cells : ndarray, shape (n_cells, 6), int64
         Nodes of each triangle in DOLFINx order: vertices 0, 1, 2, then the mid-nodes of the
         edges (1, 2), (0, 2), (0, 1).
-    divisions : int
-        Number of radial divisions (the element size is about ``1 / divisions``).
+    divisions : tuple of int
+        ``(core, surface)`` divisions (element sizes about ``1/core`` and ``1/surface``).
     """
 
     x: np.ndarray
     cells: np.ndarray
-    divisions: int
+    divisions: tuple[int, int]
 
 
-def mesh_divisions(mesh: str | int) -> int:
-    """Number of radial divisions for a named mesh (``"coarse"|"default"|"fine"``) or an int."""
-    if isinstance(mesh, bool):
-        raise ValueError(f"mesh must be one of {sorted(MESH_DIVISIONS)} or an int >= 2")
-    if isinstance(mesh, int | np.integer):
-        if mesh < 2:
-            raise ValueError(f"mesh divisions must be >= 2, got {mesh}")
-        return int(mesh)
-    try:
-        return MESH_DIVISIONS[mesh]
-    except KeyError:
-        raise ValueError(
-            f"unknown mesh {mesh!r}: expected one of {sorted(MESH_DIVISIONS)} or an int >= 2"
-        ) from None
+def mesh_divisions(mesh: str | int | tuple[int, int]) -> tuple[int, int]:
+    """``(core, surface)`` divisions of a named mesh, an int (uniform) or a pair.
+
+    Parameters
+    ----------
+    mesh : {"coarse", "default", "fine"}, int or (int, int)
+        A name of :data:`MESH_DIVISIONS`, ``n`` (uniform size ``1/n``) or ``(n, m)``: size
+        ``1/n`` in the core graded to ``1/m`` at the curved surface (``m >= n >= 2``).
+    """
+    if isinstance(mesh, str):
+        try:
+            return MESH_DIVISIONS[mesh]
+        except KeyError:
+            raise ValueError(
+                f"unknown mesh {mesh!r}: expected one of {sorted(MESH_DIVISIONS)}, an int or "
+                "a pair (core, surface) of divisions"
+            ) from None
+    if isinstance(mesh, int | np.integer) and not isinstance(mesh, bool):
+        pair = (int(mesh), int(mesh))
+    elif isinstance(mesh, tuple | list) and len(mesh) == 2:
+        pair = (int(mesh[0]), int(mesh[1]))
+    else:
+        raise ValueError(f"mesh must be a name of {sorted(MESH_DIVISIONS)}, an int or a pair")
+    if pair[0] < 2 or pair[1] < pair[0]:
+        raise ValueError(f"mesh divisions need surface >= core >= 2, got {pair}")
+    return pair
 
 
-def quarter_disk(divisions: int) -> MeshArrays:
-    """Build the quadratic quarter-disk mesh with ``divisions`` radial divisions.
+def ring_radii(divisions: int, surface_divisions: int | None = None) -> np.ndarray:
+    """Radii of the node rings, from the centre (0) to the surface (1).
+
+    Element size ``h(rho) = min(1/n, 1/m + GRADING * (1 - rho))``: ``1/m`` at the surface,
+    growing linearly inwards up to ``1/n``.
+    """
+    n = int(divisions)
+    m = n if surface_divisions is None else int(surface_divisions)
+    if m == n:
+        return np.arange(n + 1) / n
+    radii = [1.0]
+    while True:
+        rho = radii[-1]
+        h = min(1.0 / n, 1.0 / m + GRADING * (1.0 - rho))
+        if rho - h < 0.5 * h:
+            break
+        radii.append(rho - h)
+    return np.array([0.0, *radii[::-1]])
+
+
+def quarter_disk(divisions: int, surface_divisions: int | None = None) -> MeshArrays:
+    """Build the quadratic quarter-disk mesh.
 
     Parameters
     ----------
     divisions : int
-        Number of concentric rings (>= 2); element size about ``1 / divisions``.
+        Core divisions ``n`` (>= 2): element size about ``1 / n`` away from the surface.
+    surface_divisions : int, optional
+        Surface divisions ``m >= n``: element size ``1 / m`` along the curved boundary, graded
+        inwards (default ``n``, a uniform mesh).
 
     Returns
     -------
@@ -82,12 +124,15 @@ def quarter_disk(divisions: int) -> MeshArrays:
         Nodes ``(r, z)`` and 6-node cells (DOLFINx ordering).
     """
     n = int(divisions)
-    if n < 2:
-        raise ValueError(f"divisions must be >= 2, got {divisions}")
+    m = n if surface_divisions is None else int(surface_divisions)
+    if n < 2 or m < n:
+        raise ValueError(f"need surface_divisions >= divisions >= 2, got ({divisions}, {m})")
+    radii = ring_radii(n, m)
     pts = [np.zeros((1, 2))]
-    for k in range(1, n + 1):
-        rho = k / n
-        n_arc = max(1, round(k * np.pi / 2))
+    for k in range(1, radii.size):
+        rho = radii[k]
+        h = rho - radii[k - 1] if k < radii.size - 1 else 1.0 / m
+        n_arc = max(1, round(rho * np.pi / 2 / h))
         th = np.linspace(0.0, np.pi / 2, n_arc + 1)
         ring = np.column_stack([rho * np.sin(th), rho * np.cos(th)])
         ring[0, 0] = 0.0  # exactly on the axis
@@ -98,7 +143,7 @@ def quarter_disk(divisions: int) -> MeshArrays:
     area = 0.5 * _signed_area2(xv, tri)
     # Co-circular nodes can yield (near-)flat triangles on the hull: drop them; flip the
     # orientation of the rest to counter-clockwise.
-    keep = np.abs(area) > 1e-12 / n**2
+    keep = np.abs(area) > 1e-12 / m**2
     tri, area = tri[keep], area[keep]
     tri[area < 0] = tri[area < 0][:, [0, 2, 1]]
     if np.unique(tri).size != xv.shape[0]:
@@ -120,7 +165,7 @@ def quarter_disk(divisions: int) -> MeshArrays:
     edge_ids = inverse.reshape(3, nt).T + xv.shape[0]
     cells = np.hstack([tri, edge_ids]).astype(np.int64)
     x = np.vstack([xv, mid])
-    return MeshArrays(x=x, cells=cells, divisions=n)
+    return MeshArrays(x=x, cells=cells, divisions=(n, m))
 
 
 def _signed_area2(x: np.ndarray, tri: np.ndarray) -> np.ndarray:

@@ -30,6 +30,10 @@ class State:
         ``beta * A``, ``int W dV0`` and ``int (alpha / 2) R**2 dV0`` over the whole bead.
     newton_iterations : int
         Newton iterations of the last (successful) solve of this state (0 for biaxial).
+    negative_modes : int
+        Unstable directions of the FE energy at fixed volume (0 for a stable, trustworthy
+        state; > 0 flags the spurious boundary oscillations of a too-coarse mesh); 0 for
+        biaxial.
     law : str
         Strain-energy law (``"neo-hookean"``, ...).
     mesh : str
@@ -50,6 +54,7 @@ class State:
     energy_elastic: float
     energy_centrifugal: float
     newton_iterations: int
+    negative_modes: int
     law: str
     mesh: str
     law_params: dict[str, float] = field(default_factory=dict)
@@ -73,6 +78,7 @@ class State:
             "energy_centrifugal": self.energy_centrifugal,
             "energy_total": self.energy_total,
             "newton_iterations": self.newton_iterations,
+            "negative_modes": self.negative_modes,
             "law": self.law,
             "mesh": self.mesh,
             "law_params": dict(self.law_params),

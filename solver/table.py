@@ -1,0 +1,432 @@
+"""The model table: FE aspect ratios and contours on a (sqrt(alpha), beta) grid, interpolated.
+
+Grid. For each node ``beta_j`` the FE sweep runs until ``d >= D_TOP``; ``s_end(beta_j)`` is the
+``sqrt(alpha)`` where it first reached it (interpolated). The table stores, on the grid
+``t_i in [0, 1]`` (``sqrt(alpha) = t_i * s_end(beta_j)``):
+
+- ``g = (d - 1) s_end**2 / alpha``, a smooth function of ``(t, beta)`` that stays finite at
+  ``alpha = 0`` (so ``d = 1 + alpha g / s_end**2`` is C1 in alpha down to 0; at ``t = 0`` it is
+  taken from an FE solve at ``alpha = ALPHA_LINEAR``);
+- the deformed contour ``(r, z)`` at ``N_CONTOUR`` reference polar angles, pole to equator.
+
+Interpolation: bicubic spline of ``g`` in ``(t, beta)`` and a cubic spline of ``s_end(beta)``
+(both C2); contours by tensor-product cubic interpolation. Only :func:`build_table` needs
+DOLFINx; loading and interpolating is numpy/scipy.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import multiprocessing
+import os
+import platform
+import subprocess
+import time
+from datetime import UTC, datetime
+from functools import lru_cache
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from scipy.interpolate import CubicSpline, RectBivariateSpline, RegularGridInterpolator
+
+DATA_DIR = Path(__file__).parent / "data"
+TABLE_PATH = DATA_DIR / "model_table.npz"
+
+#: Aspect ratio up to which each beta sweep runs (the issue asks for d up to at least 8; the
+#: margin keeps the fit's d <= 8 away from the edge of the grid).
+D_TOP = 8.5
+#: Elasto-capillary numbers of the grid (the issue's range [0, 12]).
+BETA_NODES = np.linspace(0.0, 12.0, 25)
+#: Points of the normalised sqrt(alpha) axis t = sqrt(alpha) / s_end(beta).
+N_T = 41
+#: Contour points per grid node (uniform in reference polar angle, pole to equator).
+N_CONTOUR = 65
+#: Step in sqrt(alpha) of the first pass that locates s_end(beta).
+DS_PROBE = 1.0
+#: Load standing in for alpha -> 0 at t = 0: second-order effects are ~1e-5 relative there.
+ALPHA_LINEAR = 1e-4
+
+
+class TableRangeError(ValueError):
+    """A table lookup outside the tabulated (alpha, beta) or d range."""
+
+
+def _git_revision() -> str:
+    try:
+        out = subprocess.run(
+            ["git", "rev-parse", "HEAD"],
+            cwd=Path(__file__).parent,
+            capture_output=True,
+            text=True,
+            timeout=10,
+            check=True,
+        )
+        return out.stdout.strip()
+    except (OSError, subprocess.SubprocessError):
+        return "unknown"
+
+
+def _build_one_beta(args: tuple[float, str, str, int, int]) -> dict[str, Any]:
+    """Worker: FE sweeps at one beta (first to find s_end, then on the t grid)."""
+    beta, mesh, law, n_t, n_contour = args
+    from solver import fem
+    from solver.state import reference_angles
+
+    t0 = time.perf_counter()
+    probe = fem.sweep_until(beta, D_TOP, ds=DS_PROBE, law=law, mesh=mesh)
+    s = np.sqrt([st.alpha for st in probe])
+    d = np.array([st.aspect_ratio for st in probe])
+    # s where d = D_TOP: cubic through the last four probe points (d is smooth, monotone).
+    k = slice(max(0, len(s) - 4), len(s))
+    s_end = float(CubicSpline(d[k], s[k])(D_TOP)) if len(s) >= 4 else float(s[-1])
+    t = np.linspace(0.0, 1.0, n_t)
+    alphas = np.concatenate([[ALPHA_LINEAR], (t[1:] * s_end) ** 2])
+    states = fem.sweep(beta, alphas, law=law, mesh=mesh)
+    from solver.laws import check_law
+
+    prob = fem.get_problem(
+        fem.mesh_divisions(mesh), law, tuple(sorted(check_law(law, None)[1].items()))
+    )
+    theta = reference_angles(n_contour)
+    unstable = [st.alpha for st in [*probe, *states] if st.negative_modes > 0]
+    if unstable:
+        raise RuntimeError(
+            f"mesh {mesh!r} is unstable (spurious boundary oscillation modes) at beta = {beta:g}"
+            f" from alpha = {min(unstable):g}: use a finer mesh for the table"
+        )
+    d_grid = np.array([st.aspect_ratio for st in states])
+    g = (d_grid - 1.0) * s_end**2 / alphas
+    contours = np.array([_resample(st.contour_rz, theta) for st in states])
+    contours[0] = np.column_stack([np.sin(theta), np.cos(theta)])  # the sphere at alpha = 0
+    d_grid[0] = 1.0
+    vol = np.array([st.volume for st in states]) / prob.reference_volume - 1.0
+    return {
+        "beta": beta,
+        "s_end": s_end,
+        "g": g,
+        "d": d_grid,
+        "contours": contours,
+        "max_volume_error": float(np.max(np.abs(vol))),
+        "newton_iterations": int(sum(st.newton_iterations for st in states)),
+        "seconds": time.perf_counter() - t0,
+        "num_dofs": int(prob.num_dofs),
+    }
+
+
+def _resample(contour_rz: np.ndarray, theta: np.ndarray) -> np.ndarray:
+    """Contour at reference angles ``theta`` from one sampled uniformly in reference angle."""
+    theta_src = np.linspace(0.0, 0.5 * np.pi, contour_rz.shape[0])
+    return np.column_stack(
+        [CubicSpline(theta_src, contour_rz[:, c])(theta) for c in range(contour_rz.shape[1])]
+    )
+
+
+def build_table(
+    path: str | os.PathLike = TABLE_PATH,
+    *,
+    mesh: str = "default",
+    law: str = "neo-hookean",
+    betas: np.ndarray | None = None,
+    n_t: int = N_T,
+    n_contour: int = N_CONTOUR,
+    workers: int = 2,
+) -> Path:
+    """Build the model table with the FE solver and write it (atomically) to ``path``.
+
+    Parameters
+    ----------
+    path : path-like, optional
+        Output ``.npz`` (default: the shipped ``solver/data/model_table.npz``).
+    mesh, law : str, optional
+        FE mesh and strain-energy law (the table is neo-Hookean at the default mesh).
+    betas : array_like, optional
+        Grid of beta (default :data:`BETA_NODES`), increasing, >= 0.
+    n_t, n_contour : int, optional
+        Points of the normalised sqrt(alpha) axis and of each contour.
+    workers : int, optional
+        Processes (each runs whole beta sweeps on one core, serial DOLFINx).
+
+    Returns
+    -------
+    Path
+        The written file.
+    """
+    from sdt_pipeline.io import atomic_write
+
+    betas = np.asarray(BETA_NODES if betas is None else betas, dtype=float)
+    if betas.ndim != 1 or betas.size < 4 or np.any(np.diff(betas) <= 0) or betas[0] < 0:
+        raise ValueError("betas must be >= 4 increasing values >= 0")
+    if n_t < 4 or n_contour < 4:
+        raise ValueError("n_t and n_contour must be >= 4")
+    t0 = time.perf_counter()
+    jobs = [(float(b), mesh, law, int(n_t), int(n_contour)) for b in betas]
+    if workers > 1:
+        # spawn: each worker starts its own (serial) MPI/DOLFINx, never a forked copy.
+        ctx = multiprocessing.get_context("spawn")
+        with ctx.Pool(workers) as pool:
+            rows = pool.map(_build_one_beta, jobs, chunksize=1)
+    else:
+        rows = [_build_one_beta(j) for j in jobs]
+    wall = time.perf_counter() - t0
+
+    import dolfinx
+
+    from sdt_pipeline import __version__
+
+    provenance = {
+        "what": "FE aspect ratio d(alpha, beta) and contours of a spinning incompressible bead",
+        "law": law,
+        "mesh": mesh,
+        "mesh_divisions": _divisions(mesh),
+        "num_dofs": rows[0]["num_dofs"],
+        "solver": "solver.fem (P2/P1 Taylor-Hood, quadratic geometry, SNES Newton + MUMPS)",
+        "sdt_pipeline_version": __version__,
+        "dolfinx_version": dolfinx.__version__,
+        "python": platform.python_version(),
+        "git_revision": _git_revision(),
+        "date_utc": datetime.now(UTC).isoformat(timespec="seconds"),
+        "build_seconds": round(wall, 1),
+        "workers": int(workers),
+        "d_top": D_TOP,
+        "alpha_linear": ALPHA_LINEAR,
+        "max_volume_error": max(r["max_volume_error"] for r in rows),
+        "negative_modes": 0,  # checked at every state (Hessian inertia); the build fails otherwise
+        "newton_iterations": sum(r["newton_iterations"] for r in rows),
+        "grid": "t = sqrt(alpha)/s_end(beta) uniform in [0, 1]; g = (d-1) s_end^2 / alpha",
+    }
+    arrays = {
+        "beta": betas,
+        "t": np.linspace(0.0, 1.0, n_t),
+        "s_end": np.array([r["s_end"] for r in rows]),
+        "g": np.array([r["g"] for r in rows]).T,
+        "d": np.array([r["d"] for r in rows]).T,
+        "contours": np.array([r["contours"] for r in rows]).transpose(1, 0, 2, 3),
+        "theta": np.linspace(0.0, 0.5 * np.pi, n_contour),
+        "provenance": np.array(json.dumps(provenance)),
+    }
+
+    def write(tmp: Path) -> None:
+        with open(tmp, "wb") as fh:
+            np.savez_compressed(fh, **arrays)
+
+    out = atomic_write(path, write)
+    load_table.cache_clear()
+    return out
+
+
+def _divisions(mesh: str) -> int:
+    from solver.mesh import mesh_divisions
+
+    return mesh_divisions(mesh)
+
+
+class ModelTable:
+    """Interpolating view of a model table (see the module docstring for the grid).
+
+    All methods are vectorised and broadcast their arguments. Lookups outside the table
+    (``beta`` beyond ``[0, beta_max]``, ``alpha`` beyond ``alpha_max(beta)``, ``d`` beyond
+    ``[1, d_max]``) raise :class:`TableRangeError`, unless ``out_of_range="nan"``.
+    """
+
+    def __init__(self, arrays: dict[str, np.ndarray], *, source: str = "") -> None:
+        self._beta = np.asarray(arrays["beta"], dtype=float)
+        self._t = np.asarray(arrays["t"], dtype=float)
+        self._s_end = np.asarray(arrays["s_end"], dtype=float)
+        self._g = np.asarray(arrays["g"], dtype=float)
+        self._d = np.asarray(arrays["d"], dtype=float)
+        self._contours = np.asarray(arrays["contours"], dtype=float)
+        self._theta = np.asarray(arrays["theta"], dtype=float)
+        self.provenance: dict[str, Any] = json.loads(str(arrays["provenance"]))
+        self.provenance.setdefault("file", source)
+        self._g_spline = RectBivariateSpline(self._t, self._beta, self._g, kx=3, ky=3, s=0)
+        self._s_spline = CubicSpline(self._beta, self._s_end)
+        self._ds_spline = self._s_spline.derivative()
+        nt, nb, nc, _ = self._contours.shape
+        self._contour_interp = RegularGridInterpolator(
+            (self._t, self._beta), self._contours.reshape(nt, nb, nc * 2), method="cubic"
+        )
+
+    @property
+    def beta_nodes(self) -> np.ndarray:
+        """The tabulated beta values."""
+        return self._beta.copy()
+
+    @property
+    def beta_max(self) -> float:
+        """Largest tabulated beta."""
+        return float(self._beta[-1])
+
+    @property
+    def d_max(self) -> float:
+        """Aspect ratio reached at the top of the table, for every beta."""
+        return float(np.min(self._d[-1]))
+
+    @property
+    def theta(self) -> np.ndarray:
+        """Reference polar angles (from the pole) of the contour points."""
+        return self._theta.copy()
+
+    def alpha_max(self, beta) -> np.ndarray:
+        """Largest tabulated alpha at ``beta`` (where d reaches the table's top)."""
+        b = self._check_beta(np.asarray(beta, dtype=float), "raise")
+        return self._s_spline(b) ** 2
+
+    # ------------------------------------------------------------------ checks
+
+    def _check_beta(self, b: np.ndarray, out_of_range: str) -> np.ndarray:
+        bad = ~((b >= self._beta[0]) & (b <= self._beta[-1]))
+        if np.any(bad) and out_of_range == "raise":
+            raise TableRangeError(
+                f"beta outside the model table's range [{self._beta[0]:g}, {self.beta_max:g}]"
+                f" (got {b[bad].ravel()[0]:g})"
+            )
+        return np.clip(np.nan_to_num(b), self._beta[0], self._beta[-1])
+
+    def _coords(self, alpha, beta, out_of_range: str):
+        if out_of_range not in ("raise", "nan"):
+            raise ValueError(f"out_of_range must be 'raise' or 'nan', got {out_of_range!r}")
+        a, b = np.broadcast_arrays(np.asarray(alpha, dtype=float), np.asarray(beta, dtype=float))
+        bc = self._check_beta(b, out_of_range)
+        s_end = self._s_spline(bc)
+        s = np.sqrt(np.clip(np.nan_to_num(a, nan=-1.0), 0.0, None))
+        t = s / s_end
+        bad = ~((a >= 0.0) & (t <= 1.0) & (b >= self._beta[0]) & (b <= self._beta[-1]))
+        if np.any(bad) and out_of_range == "raise":
+            i = np.flatnonzero(bad.ravel())[0]
+            raise TableRangeError(
+                f"(alpha, beta) = ({a.ravel()[i]:g}, {b.ravel()[i]:g}) is outside the model "
+                f"table (alpha in [0, {s_end.ravel()[i] ** 2:.4g}] at this beta, beta in "
+                f"[0, {self.beta_max:g}])"
+            )
+        return a, bc, s_end, np.clip(t, 0.0, 1.0), bad
+
+    # ------------------------------------------------------------------ lookups
+
+    def aspect_ratio(self, alpha, beta, *, out_of_range: str = "raise") -> np.ndarray:
+        """Interpolated FE aspect ratio ``d(alpha, beta)`` (vectorised, broadcasting, C2).
+
+        Parameters
+        ----------
+        alpha, beta : array_like
+            Cauchy and elasto-capillary numbers.
+        out_of_range : {"raise", "nan"}, optional
+            Raise :class:`TableRangeError` for points outside the table, or return NaN there.
+
+        Returns
+        -------
+        ndarray
+            ``d_max / d_min``, shape of the broadcast inputs.
+        """
+        a, b, s_end, t, bad = self._coords(alpha, beta, out_of_range)
+        g = self._g_spline.ev(t, b)
+        d = 1.0 + np.clip(a, 0.0, None) * g / s_end**2
+        return np.where(bad, np.nan, d)
+
+    def gradient(self, alpha, beta, *, out_of_range: str = "raise") -> tuple[np.ndarray, ...]:
+        """Partial derivatives ``(dd/dalpha, dd/dbeta)`` of :meth:`aspect_ratio`.
+
+        Returns
+        -------
+        tuple of ndarray
+            ``(dd_dalpha, dd_dbeta)``, shape of the broadcast inputs.
+        """
+        a, b, s_end, t, bad = self._coords(alpha, beta, out_of_range)
+        a = np.clip(a, 0.0, None)
+        g = self._g_spline.ev(t, b)
+        g_t = self._g_spline.ev(t, b, dx=1)
+        g_b = self._g_spline.ev(t, b, dy=1)
+        s_b = self._ds_spline(b)
+        # d = 1 + a g(t, b) / s_end(b)**2 with t = sqrt(a) / s_end(b)
+        dd_da = (g + 0.5 * t * g_t) / s_end**2
+        dt_db = -t * s_b / s_end
+        dd_db = a * ((g_t * dt_db + g_b) / s_end**2 - 2.0 * g * s_b / s_end**3)
+        return np.where(bad, np.nan, dd_da), np.where(bad, np.nan, dd_db)
+
+    def alpha_for_aspect_ratio(self, d, beta, *, out_of_range: str = "raise") -> np.ndarray:
+        """Inverse in alpha: the ``alpha`` at which the table gives aspect ratio ``d``.
+
+        Parameters
+        ----------
+        d, beta : array_like
+            Aspect ratio (>= 1) and elasto-capillary number.
+        out_of_range : {"raise", "nan"}, optional
+            As in :meth:`aspect_ratio`.
+
+        Returns
+        -------
+        ndarray
+            ``alpha`` (bisection on the monotone table to round-off).
+        """
+        dd, b = np.broadcast_arrays(np.asarray(d, dtype=float), np.asarray(beta, dtype=float))
+        bc = self._check_beta(b, out_of_range)
+        s_end = self._s_spline(bc)
+        lo = np.zeros(dd.shape)
+        hi = np.ones(dd.shape)
+        d_top = 1.0 + self._g_spline.ev(hi, bc)  # t = 1: alpha = s_end**2
+        bad = ~((dd >= 1.0) & (dd <= d_top) & (b >= self._beta[0]) & (b <= self._beta[-1]))
+        if np.any(bad) and out_of_range == "raise":
+            i = np.flatnonzero(bad.ravel())[0]
+            raise TableRangeError(
+                f"aspect ratio {dd.ravel()[i]:g} at beta = {b.ravel()[i]:g} is outside the model "
+                f"table (d in [1, {d_top.ravel()[i]:.4g}])"
+            )
+        target = np.clip(np.nan_to_num(dd, nan=1.0), 1.0, d_top)
+        # 60 bisection steps take t to round-off (2**-60); the function is cheap.
+        for _ in range(60):
+            mid = 0.5 * (lo + hi)
+            d_mid = 1.0 + (mid * s_end) ** 2 * self._g_spline.ev(mid, bc) / s_end**2
+            below = d_mid < target
+            lo = np.where(below, mid, lo)
+            hi = np.where(below, hi, mid)
+        alpha = (0.5 * (lo + hi) * s_end) ** 2
+        return np.where(bad, np.nan, alpha)
+
+    def contour(self, alpha: float, beta: float) -> np.ndarray:
+        """Interpolated deformed contour ``contour_rz`` at one ``(alpha, beta)``.
+
+        Returns
+        -------
+        ndarray, shape (N, 2)
+            Columns ``(r, z)`` in R0 units (``r`` across the axis, ``z`` along it), from the
+            pole to the equator, at reference polar angles :attr:`theta`.
+        """
+        _a, b, _s_end, t, _bad = self._coords(float(alpha), float(beta), "raise")
+        pt = np.array([[float(t), float(b)]])
+        out = self._contour_interp(pt).reshape(-1, 2)
+        out[0, 0] = 0.0
+        out[-1, 1] = 0.0
+        return out
+
+
+@lru_cache(maxsize=4)
+def load_table(path: str | os.PathLike | None = None) -> ModelTable:
+    """Load (and cache) a model table; the shipped one by default.
+
+    Raises
+    ------
+    FileNotFoundError
+        The table file does not exist (rebuild it with ``sdt-model table``).
+    """
+    p = Path(TABLE_PATH if path is None else path)
+    if not p.is_file():
+        raise FileNotFoundError(f"model table {p} not found; build it with `sdt-model table`")
+    with np.load(p, allow_pickle=False) as npz:
+        arrays = {k: npz[k] for k in npz.files}
+    return ModelTable(arrays, source=str(p))
+
+
+def fit_ab(
+    table: ModelTable, beta: float, *, d_range: tuple[float, float] = (2.5, 6.0), n: int = 201
+) -> tuple[float, float]:
+    """Least-squares ``d = a sqrt(alpha) + b`` over ``d`` in ``d_range`` at one ``beta``.
+
+    Points are uniform in ``sqrt(alpha)`` between the alphas where ``d`` equals the ends of
+    ``d_range`` (``n`` of them).
+    """
+    a_lo, a_hi = table.alpha_for_aspect_ratio(np.array(d_range), beta)
+    s = np.linspace(math.sqrt(a_lo), math.sqrt(a_hi), int(n))
+    d = table.aspect_ratio(s**2, beta)
+    slope, intercept = np.polyfit(s, d, 1)
+    return float(slope), float(intercept)
