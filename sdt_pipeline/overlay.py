@@ -15,8 +15,6 @@ from collections.abc import Sequence
 
 import numpy as np
 
-AXES = ("horizontal", "vertical")
-
 # Blank margin around the bead in the cropped overlay, as a fraction of the bead's extent, so the
 # contour is not drawn on the edge of the picture.
 CROP_MARGIN_FRACTION = 0.25
@@ -38,7 +36,7 @@ def model_contour_px_rc(
     pixel_size_um: float,
     refractive_index: float,
     center_px_rc: tuple[float, float],
-    axis: str = "horizontal",
+    axis_angle_rad: float = 0.0,
 ) -> np.ndarray:
     """Map a model meridian contour (R0 units) onto the image as a closed (row, col) polygon.
 
@@ -55,8 +53,11 @@ def model_contour_px_rc(
         distance ``r`` from the axis appears at ``r * refractive_index``.
     center_px_rc : (float, float)
         Image position (row, col) of the bead's centre, pixels.
-    axis : {"horizontal", "vertical"}
-        Direction of the capillary axis in the image: along the columns (image x) or the rows.
+    axis_angle_rad : float
+        Direction of the capillary axis in the image, as in :mod:`sdt_pipeline.boundary`: the
+        angle θ from the column direction, positive toward increasing row (0: horizontal axis,
+        π/2: vertical). The axis frame is ``e_z = (sin θ, cos θ)``, ``e_y = (−cos θ, sin θ)``
+        in (row, col) components.
 
     Returns
     -------
@@ -66,8 +67,8 @@ def model_contour_px_rc(
     contour_rz = np.asarray(contour_rz, dtype=float)
     if contour_rz.ndim != 2 or contour_rz.shape[1] != 2 or len(contour_rz) < 2:
         raise ValueError(f"contour_rz must have shape (N >= 2, 2), got {contour_rz.shape}")
-    if axis not in AXES:
-        raise ValueError(f"axis must be one of {AXES}, got {axis!r}")
+    if not np.isfinite(axis_angle_rad):
+        raise ValueError(f"axis_angle_rad must be finite, got {axis_angle_rad!r}")
     for name, value in (
         ("R0_um", R0_um),
         ("pixel_size_um", pixel_size_um),
@@ -84,10 +85,11 @@ def model_contour_px_rc(
     along = np.concatenate([z, -z[::-1], -z, z[::-1]])
     across_px = across * R0_um * refractive_index / pixel_size_um
     along_px = along * R0_um / pixel_size_um
-    row0, col0 = center_px_rc
-    if axis == "horizontal":
-        return np.column_stack([row0 - across_px, col0 + along_px])
-    return np.column_stack([row0 + along_px, col0 + across_px])
+    e_z = np.array([np.sin(axis_angle_rad), np.cos(axis_angle_rad)])
+    e_y = np.array([-np.cos(axis_angle_rad), np.sin(axis_angle_rad)])
+    return (
+        np.asarray(center_px_rc, dtype=float) + np.outer(along_px, e_z) + np.outer(across_px, e_y)
+    )
 
 
 def _nice_length(target: float) -> float:

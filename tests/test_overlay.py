@@ -42,7 +42,7 @@ def test_sphere_maps_to_ellipse_magnified_across_the_axis():
     assert steps.max() < 0.1 * 200.0
 
 
-def test_prolate_bead_and_vertical_axis():
+def test_prolate_bead_vertical_and_tilted_axis():
     quarter = _quarter_ellipse(0.5, 2.0)[::-1]  # given equator first: must be reordered
     horizontal = model_contour_px_rc(
         quarter, R0_um=100.0, pixel_size_um=1.0, refractive_index=1.0, center_px_rc=(50, 60)
@@ -53,12 +53,25 @@ def test_prolate_bead_and_vertical_axis():
         pixel_size_um=1.0,
         refractive_index=1.0,
         center_px_rc=(50, 60),
-        axis="vertical",
+        axis_angle_rad=np.pi / 2,
     )
     assert np.ptp(horizontal[:, 1]) == pytest.approx(400.0)
     assert np.ptp(horizontal[:, 0]) == pytest.approx(100.0)
     assert np.ptp(vertical[:, 0]) == pytest.approx(400.0)
     assert np.ptp(vertical[:, 1]) == pytest.approx(100.0)
+    # tilted by 30°: the pole lies along e_z = (sin θ, cos θ) from the centre
+    theta = np.radians(30.0)
+    tilted = model_contour_px_rc(
+        quarter,
+        R0_um=100.0,
+        pixel_size_um=1.0,
+        refractive_index=1.0,
+        center_px_rc=(50, 60),
+        axis_angle_rad=theta,
+    )
+    far = tilted[np.argmax(np.hypot(tilted[:, 0] - 50, tilted[:, 1] - 60))]
+    direction = (far - [50, 60]) / np.hypot(*(far - [50, 60]))
+    assert abs(direction @ [np.sin(theta), np.cos(theta)]) == pytest.approx(1.0, abs=1e-6)
 
 
 @pytest.mark.parametrize(
@@ -67,7 +80,7 @@ def test_prolate_bead_and_vertical_axis():
         {"R0_um": -1.0},
         {"pixel_size_um": 0.0},
         {"refractive_index": float("nan")},
-        {"axis": "diagonal"},
+        {"axis_angle_rad": float("inf")},
     ],
 )
 def test_bad_geometry_is_refused(kwargs):
