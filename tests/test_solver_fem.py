@@ -63,3 +63,50 @@ def test_invalid_inputs_raise():
         solver.solve_state(1.0, 1.0, mesh="huge")
     with pytest.raises(ValueError, match="law"):
         solver.solve_state(1.0, 1.0, law="hooke", mesh="coarse")
+
+
+@pytest.mark.parametrize("beta", [0.0, 1.0, 4.0, 8.0])
+def test_energy_never_above_biaxial_minimum(beta):
+    # the homogeneous spheroid is an admissible field of the FE problem
+    fe = solver.solve_state(20.0, beta, mesh="coarse")
+    bi = solver.biaxial_state(20.0, beta)
+    assert fe.energy_total <= bi.energy_total
+    assert fe.aspect_ratio > bi.aspect_ratio
+
+
+def test_fe_and_biaxial_approach_each_other_as_beta_grows():
+    betas = [0.0, 1.0, 4.0, 8.0]
+    gaps = []
+    for beta in betas:
+        fe = solver.solve_state(20.0, beta, mesh="coarse")
+        gaps.append(abs(fe.aspect_ratio / float(solver.biaxial_aspect_ratio(20.0, beta)) - 1))
+    assert np.all(np.diff(gaps) < 0)
+    assert gaps[-1] < 0.2 * gaps[0]
+
+
+@pytest.mark.parametrize(
+    ("law", "params", "rel"),
+    [("mooney-rivlin", {"c2": 0.0}, 1e-12), ("gent", {"Jm": 1e7}, 1e-6)],
+)
+def test_laws_reduce_to_neo_hookean(law, params, rel):
+    nh = solver.solve_state(30.0, 1.0, mesh="coarse")
+    other = solver.solve_state(30.0, 1.0, mesh="coarse", law=law, law_params=params)
+    assert other.law == law and other.law_params == params
+    assert other.aspect_ratio == pytest.approx(nh.aspect_ratio, rel=rel)
+
+
+def test_gent_is_stiffer_and_mooney_rivlin_softer_in_extension():
+    nh = solver.solve_state(30.0, 1.0, mesh="coarse").aspect_ratio
+    gent = solver.solve_state(30.0, 1.0, mesh="coarse", law="gent", law_params={"Jm": 5.0})
+    mr = solver.solve_state(30.0, 1.0, mesh="coarse", law="mooney-rivlin", law_params={"c2": 0.2})
+    assert gent.aspect_ratio < nh < mr.aspect_ratio
+
+
+def test_spurious_boundary_modes_detected_and_move_with_refinement():
+    # At large beta * alpha a too-coarse mesh has extra negative directions of the energy
+    # (Hessian inertia) that a finer mesh does not have: a discretisation artefact.
+    coarse = solver.solve_state(150.0, 8.0, mesh="coarse")
+    finer = solver.solve_state(150.0, 8.0, mesh=16)
+    assert coarse.negative_modes > 0
+    assert finer.negative_modes == 0
+    assert solver.solve_state(50.0, 1.0, mesh="coarse").negative_modes == 0
