@@ -29,22 +29,41 @@ from __future__ import annotations
 
 import math
 from dataclasses import asdict, dataclass
+from pathlib import Path
 from typing import Literal
 
 import numpy as np
+import pandas as pd
 from numpy.typing import ArrayLike, NDArray
 from scipy.interpolate import PchipInterpolator
 from scipy.ndimage import binary_dilation, gaussian_filter
 
 from sdt_pipeline.errors import SDTError
+from sdt_pipeline.io import atomic_write, atomic_write_bytes, atomic_write_json, atomic_write_text
 
 __all__ = [
+    "FORMATS",
+    "FRAME_COLUMNS",
+    "BeadShapes",
     "RenderSettings",
+    "SynthBead",
     "SynthInputError",
+    "bead_shapes",
+    "binned_settings",
+    "buoyancy_offset_um",
     "contour_volume_um3",
+    "dimensionless_load",
+    "experiment_toml",
+    "omega_rad_s",
     "projected_thickness_um",
+    "random_dust",
+    "recording_name",
     "render_frame",
+    "render_recording",
     "spheroid_contour_rz",
+    "stretched_contour",
+    "synthesize_bead",
+    "write_recording",
 ]
 
 # Pixels whose centre lies within this distance (px) of the bead's edge are supersampled: the
@@ -636,3 +655,869 @@ def _footprint_mask(bead: NDArray, box: tuple[slice, slice], shape: tuple[int, i
     mask[box] = bead > 0
     k = math.ceil(DUST_BEAD_CLEARANCE_PX)
     return binary_dilation(mask, iterations=k) if mask.any() else mask
+
+
+# --------------------------------------------------------------------------------------------
+# Shapes of a bead at a series of rotation speeds
+# --------------------------------------------------------------------------------------------
+
+SHAPE_SOURCES = ("auto", "fe", "table", "biaxial")
+
+# Standard gravity (m/s²), for the buoyancy offset.
+G_M_S2 = 9.80665
+
+
+def omega_rad_s(rpm: ArrayLike) -> NDArray:
+    """Angular velocity ``2 π rpm / 60`` (rad/s)."""
+    return 2.0 * np.pi * np.asarray(rpm, dtype=float) / 60.0
+
+
+def buoyancy_offset_um(
+    rpm: ArrayLike,
+    *,
+    rho_bead_kg_m3: float,
+    rho_fluid_kg_m3: float,
+    R0_um: float | None = None,
+    viscosity_Pa_s: float | None = None,
+) -> NDArray:
+    """Vertical (camera-visible) off-axis offset of a lighter bead in a horizontal SDT (µm, true).
+
+    Inviscid limit (Currie & Van Nieuwkoop 1982): ``δ0 = Δρ g / (ρ_fluid ω²)``, upwards. With a
+    viscosity, the Stokes-sphere drag reduces the offset to ``δ0 / sqrt(1 + x²)`` and turns it
+    by ``atan x`` towards the rotation, ``x = 9 μ / (2 ρ_fluid ω R0²)``; the camera sees its
+    vertical component ``δ0 / (1 + x²)``.
+
+    Parameters
+    ----------
+    rpm : array_like
+        Rotation speeds.
+    rho_bead_kg_m3, rho_fluid_kg_m3 : float
+        Densities (the fluid denser than the bead).
+    R0_um : float, optional
+        Bead radius at rest, needed with ``viscosity_Pa_s``.
+    viscosity_Pa_s : float, optional
+        Dynamic viscosity of the outer fluid; ``None`` = inviscid limit (the largest offset).
+
+    Returns
+    -------
+    ndarray
+        Offset in µm (positive = up, against gravity), one per rpm.
+    """
+    omega = omega_rad_s(rpm)
+    if np.any(omega <= 0):
+        raise SynthInputError(f"rpm: must be > 0, got {np.asarray(rpm).tolist()}")
+    delta0 = (rho_fluid_kg_m3 - rho_bead_kg_m3) * G_M_S2 / (rho_fluid_kg_m3 * omega**2)
+    if viscosity_Pa_s is not None:
+        if R0_um is None or R0_um <= 0 or viscosity_Pa_s < 0:
+            raise SynthInputError("buoyancy_offset_um: a viscosity needs R0_um > 0 and mu >= 0")
+        x = 9.0 * viscosity_Pa_s / (2.0 * rho_fluid_kg_m3 * omega * (R0_um * 1e-6) ** 2)
+        delta0 = delta0 / (1.0 + x**2)
+    return delta0 * 1e6
+
+
+@dataclass(frozen=True)
+class BeadShapes:
+    """Equilibrium contours of one bead, one per rotation speed.
+
+    Attributes
+    ----------
+    rpm : tuple of float
+        Rotation speeds, in the order of the contours.
+    contours_rz_um : tuple of ndarray
+        ``(N, 2)`` meridian contours (``r, z`` in µm, pole to equator).
+    source : str
+        ``"fe"`` (DOLFINx solve), ``"table"`` (the model table's stored contours), ``"biaxial"``
+        (the homogeneous spheroid) or ``"explicit"`` (given by the caller).
+    alpha : tuple of float or None
+        Cauchy number per rpm (``None`` for explicit shapes without parameters).
+    beta : float or None
+        Elasto-capillary number.
+    detail : dict
+        How the shapes were made (mesh, law, ...), for ``truth.json``.
+    """
+
+    rpm: tuple[float, ...]
+    contours_rz_um: tuple[NDArray, ...]
+    source: str
+    alpha: tuple[float, ...] | None = None
+    beta: float | None = None
+    detail: dict = None  # type: ignore[assignment]
+
+    def __post_init__(self) -> None:
+        if len(self.rpm) != len(self.contours_rz_um) or not self.rpm:
+            raise SynthInputError("BeadShapes: need one contour per rpm (and at least one)")
+        for rpm, contour in zip(self.rpm, self.contours_rz_um, strict=True):
+            if not rpm > 0:
+                raise SynthInputError(f"BeadShapes: rpm must be > 0, got {rpm}")
+            _profile(contour)
+        if self.detail is None:
+            object.__setattr__(self, "detail", {})
+
+    @property
+    def aspect_ratio(self) -> NDArray:
+        """True ``d = d_max / d_min`` of each contour."""
+        return np.array([_aspect_ratio(c) for c in self.contours_rz_um])
+
+
+def _aspect_ratio(contour_rz: ArrayLike) -> float:
+    prof = _profile(contour_rz)
+    return prof.half_length_um / prof.r_max_um
+
+
+def dimensionless_load(
+    rpm: ArrayLike,
+    *,
+    G0_Pa: float,
+    Gamma_N_m: float,
+    R0_um: float,
+    rho_bead_kg_m3: float,
+    rho_fluid_kg_m3: float,
+) -> tuple[NDArray, float]:
+    """``alpha = Δρ R0² ω² / G0`` per rpm and ``beta = Γ / (G0 R0)``."""
+    checks = {
+        "G0_Pa": G0_Pa,
+        "R0_um": R0_um,
+        "rho_bead_kg_m3": rho_bead_kg_m3,
+        "rho_fluid_kg_m3": rho_fluid_kg_m3,
+    }
+    for key, value in checks.items():
+        if not (value is not None and math.isfinite(value) and value > 0):
+            raise SynthInputError(f"{key}: must be a positive number, got {value!r}")
+    if not (Gamma_N_m is not None and math.isfinite(Gamma_N_m) and Gamma_N_m >= 0):
+        raise SynthInputError(f"Gamma_N_m: must be a number >= 0, got {Gamma_N_m!r}")
+    if rho_fluid_kg_m3 <= rho_bead_kg_m3:
+        raise SynthInputError(
+            f"rho_fluid_kg_m3 = {rho_fluid_kg_m3} must exceed rho_bead_kg_m3 = {rho_bead_kg_m3} "
+            "(the outer fluid must be denser to centre the bead)"
+        )
+    r0_m = R0_um * 1e-6
+    alpha = (rho_fluid_kg_m3 - rho_bead_kg_m3) * r0_m**2 * omega_rad_s(rpm) ** 2 / G0_Pa
+    return alpha, Gamma_N_m / (G0_Pa * r0_m)
+
+
+def bead_shapes(
+    rpm: ArrayLike,
+    *,
+    G0_Pa: float,
+    Gamma_N_m: float,
+    R0_um: float,
+    rho_bead_kg_m3: float,
+    rho_fluid_kg_m3: float,
+    source: str = "auto",
+    mesh: str | int = "default",
+) -> BeadShapes:
+    """Equilibrium contours of a bead at each rpm from the forward model.
+
+    Parameters
+    ----------
+    rpm : array_like
+        Rotation speeds (> 0).
+    G0_Pa, Gamma_N_m, R0_um, rho_bead_kg_m3, rho_fluid_kg_m3 : float
+        The bead and the fluid.
+    source : {"auto", "fe", "table", "biaxial"}, optional
+        ``"fe"``: DOLFINx continuation (:func:`solver.sweep`); ``"table"``: the shipped model
+        table's interpolated contours; ``"biaxial"``: the homogeneous spheroid. ``"auto"`` takes
+        the first available in that order.
+    mesh : str or int, optional
+        FE mesh (for ``"fe"``).
+
+    Returns
+    -------
+    BeadShapes
+        Contours in µm (the solver's R0 = 1 units times ``R0_um``).
+    """
+    if source not in SHAPE_SOURCES:
+        raise SynthInputError(f"source: expected one of {SHAPE_SOURCES}, got {source!r}")
+    rpm_arr = np.asarray(rpm, dtype=float).ravel()
+    if rpm_arr.size == 0 or not np.all(np.isfinite(rpm_arr)) or np.any(rpm_arr <= 0):
+        raise SynthInputError(f"rpm: expected positive numbers, got {rpm_arr.tolist()}")
+    alpha, beta = dimensionless_load(
+        rpm_arr,
+        G0_Pa=G0_Pa,
+        Gamma_N_m=Gamma_N_m,
+        R0_um=R0_um,
+        rho_bead_kg_m3=rho_bead_kg_m3,
+        rho_fluid_kg_m3=rho_fluid_kg_m3,
+    )
+    import solver
+
+    chosen = source
+    if source == "auto":
+        chosen = "fe" if solver.fem_available() else ("table" if _table_available() else "biaxial")
+    detail: dict = {}
+    if chosen == "fe":
+        try:
+            states = solver.sweep(beta, alpha, mesh=mesh)
+        except solver.SolverConvergenceError as exc:
+            raise SynthInputError(
+                f"FE shapes for beta = {beta:.4g}, alpha up to {alpha.max():.4g}: {exc}"
+            ) from exc
+        contours = [s.contour_rz for s in states]
+        detail = {"mesh": states[0].mesh, "law": states[0].law, "function": "solver.sweep"}
+    elif chosen == "table":
+        table = solver.load_table()
+        try:
+            contours = [table.contour(a, beta) for a in alpha]
+        except solver.TableRangeError as exc:
+            raise SynthInputError(f"model-table shapes: {exc}") from exc
+        detail = {"function": "solver.load_table().contour", "provenance": table.provenance}
+    else:
+        states = [solver.biaxial_state(a, beta) for a in alpha]
+        contours = [s.contour_rz for s in states]
+        detail = {"function": "solver.biaxial_state"}
+    return BeadShapes(
+        rpm=tuple(float(r) for r in rpm_arr),
+        contours_rz_um=tuple(np.asarray(c, dtype=float) * R0_um for c in contours),
+        source=chosen,
+        alpha=tuple(float(a) for a in alpha),
+        beta=float(beta),
+        detail=detail,
+    )
+
+
+def _table_available() -> bool:
+    import solver
+
+    try:
+        solver.load_table()
+    except (OSError, ValueError, AttributeError):
+        return False
+    return True
+
+
+def stretched_contour(contour_rz_um: ArrayLike, aspect_ratio: float) -> NDArray:
+    """The contour stretched along its axis (volume kept) to the aspect ratio ``aspect_ratio``.
+
+    ``z → λ z``, ``r → r / sqrt(λ)`` multiplies ``d`` by ``λ^{3/2}``; used for the transient
+    frames at the start of a recording, where the bead is still elongating.
+    """
+    c = np.asarray(contour_rz_um, dtype=float)
+    lam = (aspect_ratio / _aspect_ratio(c)) ** (2.0 / 3.0)
+    return np.column_stack([c[:, 0] / math.sqrt(lam), c[:, 1] * lam])
+
+
+# --------------------------------------------------------------------------------------------
+# Recordings
+# --------------------------------------------------------------------------------------------
+
+# Each transient frame closes this fraction of the remaining gap to the steady shape: the
+# relaxation after a change of speed, sampled at about one frame per half-life.
+TRANSIENT_DECAY = 0.5
+
+FRAME_COLUMNS = (
+    "frame",
+    "transient",
+    "aspect_ratio",
+    "d_max_um",
+    "d_min_um",
+    "centre_row_px",
+    "centre_col_px",
+    "offset_um",
+    "offset_apparent_um",
+)
+
+
+def random_dust(
+    settings: RenderSettings, rng: np.random.Generator, *, avoid_mask: NDArray | None = None
+) -> NDArray:
+    """``settings.n_dust`` random dust specks for :func:`render_frame`'s ``dust_px_rc``.
+
+    Parameters
+    ----------
+    settings : RenderSettings
+        Frame shape and number of specks.
+    rng : numpy.random.Generator
+        Source of the positions, sizes and contrasts.
+    avoid_mask : ndarray of bool, optional
+        ``(row, col)`` frame mask the specks' centres keep out of (dilated by
+        ``DUST_BEAD_CLEARANCE_PX``), typically where the bead is.
+
+    Returns
+    -------
+    ndarray, shape (K, 4)
+        Rows ``(row, col, sigma_px, amplitude)``; amplitude is a fraction of full scale,
+        negative for a dark speck.
+    """
+    if avoid_mask is not None and avoid_mask.any():
+        avoid_mask = binary_dilation(avoid_mask, iterations=math.ceil(DUST_BEAD_CLEARANCE_PX))
+    return _random_dust(settings, rng, avoid_mask)
+
+
+def _footprint(
+    contours: list[NDArray],
+    centres: list[NDArray],
+    offsets: list[float],
+    *,
+    settings: RenderSettings,
+    tilt_deg: float,
+) -> NDArray:
+    """Union of the frames' bead masks (where the exact path length is > 0)."""
+    mask = np.zeros(settings.frame_shape, dtype=bool)
+    for contour, centre, offset in zip(contours, centres, offsets, strict=True):
+        img = render_frame(
+            contour,
+            settings=settings,
+            centre_px_rc=tuple(centre),
+            tilt_deg=tilt_deg,
+            offset_um=offset,
+            exact=True,
+        )
+        mask |= img > 0
+    return mask
+
+
+def _touches_border(mask: NDArray) -> bool:
+    return bool(mask[0].any() or mask[-1].any() or mask[:, 0].any() or mask[:, -1].any())
+
+
+def render_recording(
+    contour_rz_um: ArrayLike,
+    *,
+    rng: np.random.Generator,
+    settings: RenderSettings | None = None,
+    n_frames: int = 6,
+    n_transient: int = 2,
+    start_aspect_ratio: float = 1.0,
+    centre_px_rc: tuple[float, float] | None = None,
+    tilt_deg: float = 0.0,
+    offset_um: float = 0.0,
+    transient_offset_um: float = 20.0,
+    jitter_px: float = 0.3,
+    dust_px_rc: ArrayLike | None = None,
+    allow_clipping: bool = False,
+) -> tuple[NDArray, pd.DataFrame]:
+    """Render the frames of one recording at one rotation speed.
+
+    The first ``n_transient`` frames show the bead still settling: its aspect ratio relaxes from
+    ``start_aspect_ratio`` towards the steady one (each frame closing ``TRANSIENT_DECAY`` of the
+    gap, volume kept, see :func:`stretched_contour`) and it sits ``transient_offset_um`` (times
+    the same decay) further off the axis. Every frame's centre jitters by a Gaussian of
+    ``jitter_px`` in row and column. Dust is the same in every frame.
+
+    Parameters
+    ----------
+    contour_rz_um : (N, 2) array_like
+        Steady meridian contour (µm, ``r, z``, pole to equator).
+    rng : numpy.random.Generator
+        Source of all randomness.
+    settings : RenderSettings, optional
+        Optics and camera (default ``RenderSettings()``).
+    n_frames, n_transient : int, optional
+        Frames in the recording, of which the first ``n_transient`` are transient.
+    start_aspect_ratio : float, optional
+        Aspect ratio the transient starts from (the previous speed's, 1 from rest).
+    centre_px_rc : (float, float), optional
+        Mean ``(row, col)`` of the image of the axis point at the bead's equator (default the
+        frame centre).
+    tilt_deg : float, optional
+        Tilt of the axis (see :func:`render_frame`).
+    offset_um : float, optional
+        Steady true offset of the bead from the axis (e.g. :func:`buoyancy_offset_um`).
+    transient_offset_um : float, optional
+        Extra offset of the transient frames before decay.
+    jitter_px : float, optional
+        Standard deviation of the centre's frame-to-frame jitter (px).
+    dust_px_rc : (K, 4) array_like, optional
+        Dust specks (see :func:`render_frame`); default :func:`random_dust` away from the bead.
+    allow_clipping : bool, optional
+        Allow the bead to touch the frame's border (otherwise :class:`SynthInputError`).
+
+    Returns
+    -------
+    frames : ndarray, shape (n_frames, rows, cols)
+        ``uint8``/``uint16`` frames, each ``(row, col)``.
+    truth : pandas.DataFrame
+        One row per frame, columns ``FRAME_COLUMNS`` (true geometry of each frame).
+    """
+    s = settings if settings is not None else RenderSettings()
+    if not (int(n_frames) == n_frames and n_frames >= 1):
+        raise SynthInputError(f"n_frames: must be an int >= 1, got {n_frames!r}")
+    if not (int(n_transient) == n_transient and 0 <= n_transient < n_frames):
+        raise SynthInputError(f"n_transient: must be an int in [0, n_frames), got {n_transient!r}")
+    if not start_aspect_ratio >= 1.0:
+        raise SynthInputError(f"start_aspect_ratio: must be >= 1, got {start_aspect_ratio!r}")
+    if not jitter_px >= 0:
+        raise SynthInputError(f"jitter_px: must be >= 0, got {jitter_px!r}")
+    steady = np.asarray(contour_rz_um, dtype=float)
+    d_steady = _aspect_ratio(steady)
+    rows, cols = s.frame_shape
+    base = (
+        np.array([(rows - 1) / 2.0, (cols - 1) / 2.0])
+        if centre_px_rc is None
+        else np.asarray(centre_px_rc, dtype=float)
+    )
+    contours, centres, offsets, records = [], [], [], []
+    for i in range(n_frames):
+        transient = i < n_transient
+        if transient:
+            remaining = TRANSIENT_DECAY ** (i + 1)
+            d = d_steady + (start_aspect_ratio - d_steady) * remaining
+            contour = stretched_contour(steady, d)
+            offset = offset_um + transient_offset_um * remaining
+        else:
+            contour, offset = steady, offset_um
+        centre = base + rng.normal(0.0, jitter_px, size=2) if jitter_px > 0 else base.copy()
+        prof = _profile(contour)
+        contours.append(contour)
+        centres.append(centre)
+        offsets.append(offset)
+        records.append(
+            {
+                "frame": i,
+                "transient": transient,
+                "aspect_ratio": prof.half_length_um / prof.r_max_um,
+                "d_max_um": 2.0 * prof.half_length_um,
+                "d_min_um": 2.0 * prof.r_max_um,
+                "centre_row_px": centre[0],
+                "centre_col_px": centre[1],
+                "offset_um": offset,
+                "offset_apparent_um": s.refractive_index * offset,
+            }
+        )
+    footprint = _footprint(contours, centres, offsets, settings=s, tilt_deg=tilt_deg)
+    if not allow_clipping and _touches_border(footprint):
+        raise SynthInputError(
+            f"the bead (d = {d_steady:.3g}, length {records[-1]['d_max_um']:.0f} µm) does not fit "
+            f"in the {rows} x {cols} px frame at {s.pixel_size_um} µm/px; use a larger frame, "
+            "smaller pixels or allow_clipping"
+        )
+    dust = (
+        random_dust(s, rng, avoid_mask=footprint)
+        if dust_px_rc is None
+        else np.asarray(dust_px_rc, dtype=float).reshape(-1, 4)
+    )
+    frames = np.stack(
+        [
+            render_frame(
+                contour,
+                settings=s,
+                centre_px_rc=tuple(centre),
+                tilt_deg=tilt_deg,
+                offset_um=offset,
+                dust_px_rc=dust,
+                rng=rng,
+            )
+            for contour, centre, offset in zip(contours, centres, offsets, strict=True)
+        ]
+    )
+    return frames, pd.DataFrame.from_records(records, columns=list(FRAME_COLUMNS))
+
+
+# --------------------------------------------------------------------------------------------
+# Files: recordings, experiment.toml, truth.json
+# --------------------------------------------------------------------------------------------
+
+FORMATS = ("png", "tiff", "avi")
+TRUTH_NAME = "truth.json"
+EXPERIMENT_NAME = "experiment.toml"
+# A lossless AVI codec that OpenCV's FFmpeg writes and reads back bit for bit (8-bit grey,
+# even frame sizes); other codecs (MJPG, ...) would bias sub-pixel edges.
+AVI_FOURCC = "FFV1"
+AVI_FPS = 10.0
+
+
+def binned_settings(settings: RenderSettings, binning: int) -> RenderSettings:
+    """Settings of a camera read out with ``binning × binning`` pixels summed into one.
+
+    The pixel size grows and the frame shrinks by ``binning``; the summed pixel collects
+    ``binning²`` times the electrons and ``binning`` times the read noise, scaled back to the
+    same bit depth (so the photon noise in ADU falls by ``binning``). Optical lengths (PSF, wall
+    width) are object-side and unchanged.
+    """
+    if not (int(binning) == binning and binning >= 1):
+        raise SynthInputError(f"binning: must be an int >= 1, got {binning!r}")
+    b = int(binning)
+    if b == 1:
+        return settings
+    rows, cols = settings.frame_shape
+    return RenderSettings(
+        **{
+            **settings.to_dict(),
+            "pixel_size_um": settings.pixel_size_um * b,
+            "frame_shape": (rows // b, cols // b),
+            "full_well_e": settings.full_well_e * b * b,
+            "read_noise_e": settings.read_noise_e * b,
+        }
+    )
+
+
+def recording_name(bead: str, rpm: float) -> str:
+    """File/folder stem of a recording, ``<bead>_<rpm>rpm`` (the rpm readable from the name)."""
+    return f"{bead}_{rpm:g}rpm"
+
+
+def write_recording(stem: Path, frames: NDArray, *, fmt: str) -> Path:
+    """Write ``frames`` ((n, rows, cols) uint8/uint16) losslessly as one recording.
+
+    Parameters
+    ----------
+    stem : Path
+        Path without extension: ``stem/frame_0001.png``... (``"png"``), ``stem.tif``
+        (``"tiff"``: multi-page, deflate with a horizontal predictor) or ``stem.avi``
+        (``"avi"``: FFV1, 8-bit, even frame sizes only).
+    frames : ndarray
+        The frames, ``(row, col)`` each.
+    fmt : {"png", "tiff", "avi"}
+        Format.
+
+    Returns
+    -------
+    Path
+        The recording's file or folder.
+    """
+    import cv2
+    import tifffile
+
+    if fmt not in FORMATS:
+        raise SynthInputError(f"format: expected one of {FORMATS}, got {fmt!r}")
+    frames = np.asarray(frames)
+    if frames.ndim != 3 or frames.dtype not in (np.uint8, np.uint16):
+        raise SynthInputError("frames: expected an (n, rows, cols) uint8 or uint16 array")
+    if fmt == "png":
+        # noisy frames defeat LZ77 matching: Huffman-only deflate is as small (smaller, here)
+        # and about a hundred times faster than level 9
+        png_params = [cv2.IMWRITE_PNG_STRATEGY, cv2.IMWRITE_PNG_STRATEGY_HUFFMAN_ONLY]
+        folder = Path(stem)
+        folder.mkdir(parents=True, exist_ok=True)
+        for i, frame in enumerate(frames, start=1):
+            ok, buf = cv2.imencode(".png", frame, png_params)
+            if not ok:
+                raise SynthInputError(f"{folder}: OpenCV could not encode frame {i} as PNG")
+            atomic_write_bytes(folder / f"frame_{i:04d}.png", buf.tobytes())
+        return folder
+    if fmt == "tiff":
+        path = Path(stem).with_name(Path(stem).name + ".tif")
+        atomic_write(
+            path,
+            lambda p: tifffile.imwrite(
+                p, frames, compression="zlib", predictor=True, photometric="minisblack"
+            ),
+        )
+        return path
+    path = Path(stem).with_name(Path(stem).name + ".avi")
+    rows, cols = frames.shape[1:]
+    if frames.dtype != np.uint8 or rows % 2 or cols % 2:
+        raise SynthInputError(
+            f"{path}: AVI ({AVI_FOURCC}) needs 8-bit frames of even size, got "
+            f"{frames.dtype} {rows} x {cols}; use png or tiff"
+        )
+
+    def write_avi(tmp: Path) -> None:
+        video = tmp.with_name(tmp.name + ".avi")  # OpenCV picks the container by extension
+        try:
+            writer = cv2.VideoWriter(
+                str(video),
+                cv2.CAP_FFMPEG,
+                cv2.VideoWriter_fourcc(*AVI_FOURCC),
+                AVI_FPS,
+                (cols, rows),
+                False,
+            )
+            if not writer.isOpened():
+                raise SynthInputError(f"{path}: this OpenCV cannot write {AVI_FOURCC} AVI")
+            for frame in frames:
+                writer.write(frame)
+            writer.release()
+            _check_lossless(video, frames)
+            video.replace(tmp)
+        finally:
+            video.unlink(missing_ok=True)
+
+    atomic_write(path, write_avi)
+    return path
+
+
+def _check_lossless(video: Path, frames: NDArray) -> None:
+    """Decode ``video`` and require it to equal ``frames`` exactly."""
+    import cv2
+
+    cap = cv2.VideoCapture(str(video))
+    try:
+        for i, frame in enumerate(frames):
+            ok, got = cap.read()
+            if not ok:
+                raise SynthInputError(f"{video}: frame {i + 1} cannot be read back")
+            if got.ndim == 3:
+                got = got[:, :, 0]
+            if not np.array_equal(got, frame):
+                raise SynthInputError(f"{video}: the codec altered frame {i + 1}; use png/tiff")
+    finally:
+        cap.release()
+
+
+def experiment_toml(
+    *,
+    settings: RenderSettings,
+    rho_bead_kg_m3: float,
+    rho_fluid_kg_m3: float,
+    videos: dict[str, float],
+    R0_um: float | None = None,
+    R0_err_um: float | None = None,
+) -> str:
+    """Text of an ``experiment.toml`` (the README's format) describing synthetic recordings."""
+    lines = [
+        "# Synthetic recordings made by sdt-synth (sdt-pipeline); the truth is in truth.json.",
+        "[optics]",
+        f"pixel_size_um = {settings.pixel_size_um!r}",
+        f"refractive_index = {settings.refractive_index!r}",
+        f'axis = "{settings.axis}"',
+        "",
+        "[sample]",
+        f"rho_bead_kg_m3 = {float(rho_bead_kg_m3)!r}",
+        f"rho_fluid_kg_m3 = {float(rho_fluid_kg_m3)!r}",
+    ]
+    if R0_um is not None:
+        lines.append(f"R0_um = {float(R0_um)!r}")
+    if R0_err_um is not None:
+        lines.append(f"R0_err_um = {float(R0_err_um)!r}")
+    lines += [f"capillary_diameter_mm = {settings.capillary_diameter_um / 1000.0!r}", ""]
+    lines.append("[videos]")
+    lines += [f'"{name}" = {float(rpm):g}' for name, rpm in videos.items()]
+    return "\n".join(lines) + "\n"
+
+
+@dataclass(frozen=True)
+class SynthBead:
+    """What :func:`synthesize_bead` wrote.
+
+    Attributes
+    ----------
+    bead_dir : Path
+        The bead's folder (recordings, ``experiment.toml``, ``truth.json``).
+    truth : dict
+        The content of ``truth.json``.
+    frames : pandas.DataFrame
+        One row per frame of every recording: ``recording, rpm`` and ``FRAME_COLUMNS``.
+    """
+
+    bead_dir: Path
+    truth: dict
+    frames: pd.DataFrame
+
+
+def synthesize_bead(
+    out_dir: str | Path,
+    *,
+    rpm: ArrayLike | None = None,
+    G0_Pa: float | None = None,
+    Gamma_N_m: float | None = None,
+    R0_um: float | None = None,
+    rho_bead_kg_m3: float = 997.0,
+    rho_fluid_kg_m3: float = 1900.0,
+    shapes: BeadShapes | None = None,
+    source: str = "auto",
+    mesh: str | int = "default",
+    name: str = "B1",
+    settings: RenderSettings | None = None,
+    binning: int = 1,
+    n_frames: int = 6,
+    n_transient: int = 2,
+    fmt: str = "png",
+    seed: int = 0,
+    tilt_deg: float = 0.0,
+    jitter_px: float = 0.3,
+    transient_offset_um: float = 20.0,
+    viscosity_Pa_s: float | None = None,
+    write_R0: bool = True,
+    R0_err_um: float | None = None,
+    allow_clipping: bool = False,
+) -> SynthBead:
+    """Render one bead's recordings (one per rpm) with ``experiment.toml`` and ``truth.json``.
+
+    The shapes come from the forward model for ``(G0_Pa, Gamma_N_m, R0_um, rho_bead_kg_m3,
+    rho_fluid_kg_m3, rpm)`` (see :func:`bead_shapes`) or are given as ``shapes``. Speeds are
+    rendered in increasing order, each recording's transient starting from the previous speed's
+    shape (the first from rest). The steady offset is the inviscid (or viscous) buoyancy offset
+    (:func:`buoyancy_offset_um`). Everything random derives from ``seed``.
+
+    Parameters
+    ----------
+    out_dir : str or Path
+        The ``video_dir``; the bead's files go to ``out_dir/name/``.
+    rpm : array_like, optional
+        Rotation speeds (required unless ``shapes`` is given).
+    G0_Pa, Gamma_N_m, R0_um : float, optional
+        Shear modulus, interfacial energy and rest radius (required unless ``shapes``).
+    rho_bead_kg_m3, rho_fluid_kg_m3 : float, optional
+        Densities (default water in Fomblin Y).
+    shapes : BeadShapes, optional
+        Explicit shapes; ``R0_um`` is then taken from their volume unless given.
+    source, mesh : optional
+        Shape source and FE mesh for :func:`bead_shapes`.
+    name : str, optional
+        Bead name (folder and recording prefix).
+    settings : RenderSettings, optional
+        Camera and optics before binning (default the paper's set-up).
+    binning : int, optional
+        Camera binning (see :func:`binned_settings`).
+    n_frames, n_transient : int, optional
+        Frames per recording and how many of them are transient.
+    fmt : {"png", "tiff", "avi"}, optional
+        Recording format (see :func:`write_recording`).
+    seed : int, optional
+        Seed of ``numpy.random.SeedSequence``.
+    tilt_deg : float, optional
+        Tilt of the capillary axis in the image.
+    jitter_px, transient_offset_um : float, optional
+        See :func:`render_recording`.
+    viscosity_Pa_s : float, optional
+        Outer fluid's viscosity for the buoyancy offset (``None``: inviscid limit).
+    write_R0 : bool, optional
+        Write ``R0_um`` (and ``R0_err_um``) into ``experiment.toml`` as if measured at rest;
+        otherwise the analysis must measure it from the bead's volume.
+    R0_err_um : float, optional
+        Uncertainty written with ``R0_um``.
+    allow_clipping : bool, optional
+        Allow the bead to leave the frame.
+
+    Returns
+    -------
+    SynthBead
+    """
+    if not name or any(ch in name for ch in '/\\"') or name.startswith("."):
+        raise SynthInputError(f"name: {name!r} is not a usable folder name")
+    base_settings = settings if settings is not None else RenderSettings()
+    s = binned_settings(base_settings, binning)
+    if fmt not in FORMATS:
+        raise SynthInputError(f"format: expected one of {FORMATS}, got {fmt!r}")
+    if shapes is None:
+        if rpm is None or G0_Pa is None or Gamma_N_m is None or R0_um is None:
+            raise SynthInputError(
+                "synthesize_bead: give rpm, G0_Pa, Gamma_N_m and R0_um, or shapes"
+            )
+        shapes = bead_shapes(
+            rpm,
+            G0_Pa=G0_Pa,
+            Gamma_N_m=Gamma_N_m,
+            R0_um=R0_um,
+            rho_bead_kg_m3=rho_bead_kg_m3,
+            rho_fluid_kg_m3=rho_fluid_kg_m3,
+            source=source,
+            mesh=mesh,
+        )
+    elif rpm is not None and tuple(np.asarray(rpm, float).ravel()) != shapes.rpm:
+        raise SynthInputError("synthesize_bead: rpm disagrees with shapes.rpm")
+    volumes = np.array([contour_volume_um3(c) for c in shapes.contours_rz_um])
+    r0_volume_um = float((3.0 * volumes.mean() / (4.0 * np.pi)) ** (1.0 / 3.0))
+    r0 = float(R0_um) if R0_um is not None else r0_volume_um
+    if G0_Pa is not None and Gamma_N_m is not None:
+        alpha, beta = dimensionless_load(
+            shapes.rpm,
+            G0_Pa=G0_Pa,
+            Gamma_N_m=Gamma_N_m,
+            R0_um=r0,
+            rho_bead_kg_m3=rho_bead_kg_m3,
+            rho_fluid_kg_m3=rho_fluid_kg_m3,
+        )
+    else:
+        alpha = np.array(shapes.alpha) if shapes.alpha is not None else None
+        beta = shapes.beta
+    offsets = buoyancy_offset_um(
+        shapes.rpm,
+        rho_bead_kg_m3=rho_bead_kg_m3,
+        rho_fluid_kg_m3=rho_fluid_kg_m3,
+        R0_um=r0,
+        viscosity_Pa_s=viscosity_Pa_s,
+    )
+    bead_dir = Path(out_dir) / name
+    bead_dir.mkdir(parents=True, exist_ok=True)
+    seeds = np.random.SeedSequence(seed).spawn(len(shapes.rpm) + 1)
+    bead_rng = np.random.default_rng(seeds[0])
+    rows, cols = s.frame_shape
+    centre = np.array([(rows - 1) / 2.0, (cols - 1) / 2.0]) + bead_rng.uniform(-0.5, 0.5, 2)
+
+    order = np.argsort(shapes.rpm, kind="stable")
+    previous_d = 1.0
+    videos: dict[str, float] = {}
+    recordings: list[dict] = []
+    tables = []
+    for k in order:
+        rpm_k = shapes.rpm[k]
+        contour = shapes.contours_rz_um[k]
+        frames, table = render_recording(
+            contour,
+            rng=np.random.default_rng(seeds[k + 1]),
+            settings=s,
+            n_frames=n_frames,
+            n_transient=n_transient,
+            start_aspect_ratio=previous_d,
+            centre_px_rc=tuple(centre),
+            tilt_deg=tilt_deg,
+            offset_um=float(offsets[k]),
+            transient_offset_um=transient_offset_um,
+            jitter_px=jitter_px,
+            allow_clipping=allow_clipping,
+        )
+        stem = recording_name(name, rpm_k)
+        path = write_recording(bead_dir / stem, frames, fmt=fmt)
+        videos[path.name] = rpm_k
+        prof = _profile(contour)
+        recordings.append(
+            {
+                "name": stem,
+                "path": path.name,
+                "rpm": rpm_k,
+                "omega_rad_s": float(omega_rad_s(rpm_k)),
+                "alpha": None if alpha is None else float(alpha[k]),
+                "aspect_ratio": prof.half_length_um / prof.r_max_um,
+                "d_max_um": 2.0 * prof.half_length_um,
+                "d_min_um": 2.0 * prof.r_max_um,
+                "volume_um3": prof.volume_um3,
+                "offset_um": float(offsets[k]),
+                "offset_apparent_um": s.refractive_index * float(offsets[k]),
+                "n_frames": int(n_frames),
+                "n_transient": int(n_transient),
+                "frames": table.to_dict(orient="records"),
+            }
+        )
+        tables.append(table.assign(recording=stem, rpm=rpm_k))
+        previous_d = _aspect_ratio(contour)
+
+    truth = {
+        "synthetic": True,
+        "generator": f"sdt_pipeline.synth (sdt-pipeline {_version()})",
+        "bead": name,
+        "G0_Pa": G0_Pa,
+        "Gamma_N_m": Gamma_N_m,
+        "Gamma_mN_m": None if Gamma_N_m is None else 1e3 * Gamma_N_m,
+        "R0_um": r0,
+        "R0_from_volume_um": r0_volume_um,
+        "rho_bead_kg_m3": float(rho_bead_kg_m3),
+        "rho_fluid_kg_m3": float(rho_fluid_kg_m3),
+        "delta_rho_kg_m3": float(rho_fluid_kg_m3 - rho_bead_kg_m3),
+        "beta": None if beta is None else float(beta),
+        "shape_source": shapes.source,
+        "shape_detail": shapes.detail,
+        "seed": int(seed),
+        "format": fmt,
+        "binning": int(binning),
+        "settings": s.to_dict(),
+        "tilt_deg": float(tilt_deg),
+        "centre_px_rc": centre.tolist(),
+        "jitter_px": float(jitter_px),
+        "transient_offset_um": float(transient_offset_um),
+        "transient_decay": TRANSIENT_DECAY,
+        "viscosity_Pa_s": viscosity_Pa_s,
+        "R0_written": bool(write_R0),
+        "recordings": [recordings[i] for i in np.argsort([r["rpm"] for r in recordings])],
+    }
+    atomic_write_text(
+        bead_dir / EXPERIMENT_NAME,
+        experiment_toml(
+            settings=s,
+            rho_bead_kg_m3=rho_bead_kg_m3,
+            rho_fluid_kg_m3=rho_fluid_kg_m3,
+            videos=videos,
+            R0_um=r0 if write_R0 else None,
+            R0_err_um=R0_err_um if write_R0 else None,
+        ),
+    )
+    atomic_write_json(bead_dir / TRUTH_NAME, truth)
+    frames_df = pd.concat(tables, ignore_index=True)
+    return SynthBead(bead_dir=bead_dir, truth=truth, frames=frames_df)
+
+
+def _version() -> str:
+    from sdt_pipeline import __version__
+
+    return __version__

@@ -2,18 +2,29 @@
 
 from __future__ import annotations
 
+import json
 import math
 
 import numpy as np
 import pytest
 
+from sdt_pipeline.config import load_experiment
 from sdt_pipeline.errors import SDTError
+from sdt_pipeline.recordings import find_recordings, read_frames
 from sdt_pipeline.synth import (
+    FRAME_COLUMNS,
+    BeadShapes,
     RenderSettings,
     SynthInputError,
+    bead_shapes,
+    binned_settings,
+    buoyancy_offset_um,
     contour_volume_um3,
     render_frame,
+    render_recording,
     spheroid_contour_rz,
+    stretched_contour,
+    synthesize_bead,
 )
 
 N_FLUID = 1.299
@@ -231,3 +242,209 @@ def test_invalid_inputs_raise_specific_errors():
         render_frame(con, settings=SMALL)
     with pytest.raises(SDTError, match="bit_depth"):
         RenderSettings(bit_depth=12)
+
+
+# ------------------------------------------------------------------------------------------
+# recordings and beads
+# ------------------------------------------------------------------------------------------
+
+TINY = RenderSettings(
+    pixel_size_um=10.0,
+    frame_shape=(120, 400),
+    capillary_diameter_um=1200.0,
+    psf_sigma_um=8.0,
+    n_dust=3,
+)
+BEAD = {"G0_Pa": 10.0, "Gamma_N_m": 0.03, "R0_um": 150.0}  # beta = 20, small enough for TINY
+
+
+def test_buoyancy_offset_matches_the_physics_note():
+    # rho 997 in 1900 kg/m³ at omega = 800 rad/s: delta_0 = 7.3 µm (docs: physics.md)
+    rpm = 800.0 * 60.0 / (2.0 * math.pi)
+    off = buoyancy_offset_um([rpm], rho_bead_kg_m3=997.0, rho_fluid_kg_m3=1900.0)
+    assert off[0] == pytest.approx(903 * 9.80665 / (1900 * 800.0**2) * 1e6, rel=1e-12)
+    assert off[0] == pytest.approx(7.28, abs=0.01)
+    viscous = buoyancy_offset_um(
+        [rpm], rho_bead_kg_m3=997.0, rho_fluid_kg_m3=1900.0, R0_um=800.0, viscosity_Pa_s=0.2
+    )
+    assert 0 < viscous[0] < off[0]
+
+
+def test_stretched_contour_keeps_volume_and_reaches_the_aspect_ratio():
+    con = spheroid_contour_rz(A_UM, C_UM)
+    out = stretched_contour(con, 1.7)
+    assert out[0, 1] / out[-1, 0] == pytest.approx(1.7, rel=1e-12)
+    assert contour_volume_um3(out) == pytest.approx(contour_volume_um3(con), rel=1e-9)
+
+
+def test_biaxial_shapes_are_scaled_by_R0():
+    shapes = bead_shapes(
+        [6000, 12000], **BEAD, rho_bead_kg_m3=997.0, rho_fluid_kg_m3=1900.0, source="biaxial"
+    )
+    assert shapes.source == "biaxial" and shapes.beta == pytest.approx(0.03 / (10 * 150e-6))
+    omega = 2 * math.pi * 6000 / 60
+    assert shapes.alpha[0] == pytest.approx(903 * (150e-6) ** 2 * omega**2 / 10.0)
+    for contour in shapes.contours_rz_um:
+        assert contour_volume_um3(contour) == pytest.approx(4 / 3 * math.pi * 150.0**3, rel=1e-4)
+    assert 1.0 < shapes.aspect_ratio[0] < shapes.aspect_ratio[1]
+
+
+def test_recording_transients_relax_to_the_steady_shape():
+    con = spheroid_contour_rz(100.0, 250.0)
+    frames, truth = render_recording(
+        con,
+        rng=np.random.default_rng(1),
+        settings=TINY,
+        n_frames=5,
+        n_transient=2,
+        start_aspect_ratio=1.2,
+        offset_um=3.0,
+        jitter_px=0.25,
+    )
+    assert frames.shape == (5, *TINY.frame_shape) and frames.dtype == np.uint8
+    assert list(truth.columns) == list(FRAME_COLUMNS)
+    assert truth["transient"].tolist() == [True, True, False, False, False]
+    d = truth["aspect_ratio"].to_numpy()
+    assert 1.2 < d[0] < d[1] < d[2] == pytest.approx(2.5)
+    assert np.all(d[2:] == d[2])
+    assert truth["offset_um"].iloc[0] > truth["offset_um"].iloc[1] > 3.0
+    assert np.all(truth["offset_um"].iloc[2:] == 3.0)
+    assert truth["centre_row_px"].std() > 0  # jitter
+    with pytest.raises(SynthInputError, match="does not fit"):
+        render_recording(
+            spheroid_contour_rz(100.0, 2500.0),
+            rng=np.random.default_rng(1),
+            settings=TINY,
+            n_frames=1,
+            n_transient=0,
+        )
+
+
+def _read_bead(bead_dir):
+    exp = load_experiment(bead_dir)
+    recs = find_recordings(bead_dir, exp)
+    return exp, {r.rpm: np.stack(list(read_frames(r.path))) for r in recs}
+
+
+def test_synthesized_bead_is_readable_and_deterministic(tmp_path):
+    kwargs = dict(
+        rpm=[6000, 9000, 12000],
+        **BEAD,
+        settings=TINY,
+        n_frames=3,
+        n_transient=1,
+        source="biaxial",
+        seed=11,
+        tilt_deg=0.5,
+    )
+    a = synthesize_bead(tmp_path / "a", fmt="png", **kwargs)
+    b = synthesize_bead(tmp_path / "b", fmt="tiff", **kwargs)
+    c = synthesize_bead(tmp_path / "c", fmt="png", **{**kwargs, "seed": 12})
+    exp, frames_a = _read_bead(a.bead_dir)
+    assert exp.optics.pixel_size_um == 10.0 and exp.optics.refractive_index == 1.299
+    assert exp.sample.R0_um == 150.0 and exp.sample.rho_fluid_kg_m3 == 1900.0
+    assert sorted(frames_a) == [6000.0, 9000.0, 12000.0]
+    _, frames_b = _read_bead(b.bead_dir)
+    _, frames_c = _read_bead(c.bead_dir)
+    for rpm, stack in frames_a.items():
+        assert stack.shape == (3, *TINY.frame_shape)
+        np.testing.assert_array_equal(stack, frames_b[rpm])  # same seed, lossless formats
+        assert np.any(stack != frames_c[rpm])
+    truth = json.loads((a.bead_dir / "truth.json").read_text())
+    truth_b = json.loads((b.bead_dir / "truth.json").read_text())
+    for rec in truth["recordings"] + truth_b["recordings"]:
+        rec.pop("path")
+    assert truth == truth_b | {"format": "png"}
+    assert truth["shape_source"] == "biaxial" and truth["seed"] == 11
+    assert truth["G0_Pa"] == 10.0 and truth["Gamma_N_m"] == 0.03 and truth["R0_um"] == 150.0
+    assert [r["rpm"] for r in truth["recordings"]] == [6000.0, 9000.0, 12000.0]
+    d = [r["aspect_ratio"] for r in truth["recordings"]]
+    assert d == sorted(d) and d[0] > 1
+    steady = a.frames[~a.frames["transient"]]
+    assert np.allclose(steady.groupby("rpm")["aspect_ratio"].first().to_numpy(), d)
+    # each transient starts from the previous speed's shape
+    first = a.frames[a.frames["transient"]]["aspect_ratio"].to_numpy()
+    assert 1.0 < first[0] < d[0] and d[0] < first[1] < d[1]
+
+
+def test_avi_is_lossless_and_odd_sizes_are_refused(tmp_path):
+    kwargs = dict(
+        rpm=[7000], **BEAD, settings=TINY, n_frames=2, n_transient=0, source="biaxial", seed=3
+    )
+    a = synthesize_bead(tmp_path / "a", fmt="avi", **kwargs)
+    b = synthesize_bead(tmp_path / "b", fmt="png", **kwargs)
+    assert (a.bead_dir / "B1_7000rpm.avi").is_file()
+    np.testing.assert_array_equal(
+        _read_bead(a.bead_dir)[1][7000.0], _read_bead(b.bead_dir)[1][7000.0]
+    )
+    odd = RenderSettings(**{**TINY.to_dict(), "frame_shape": (121, 400)})
+    with pytest.raises(SynthInputError, match="even"):
+        synthesize_bead(tmp_path / "c", fmt="avi", **{**kwargs, "settings": odd})
+
+
+def test_explicit_shapes_and_binning(tmp_path):
+    contours = (spheroid_contour_rz(120.0, 200.0), spheroid_contour_rz(100.0, 288.0))
+    shapes = BeadShapes(rpm=(5000.0, 8000.0), contours_rz_um=contours, source="explicit")
+    fine = RenderSettings(**{**TINY.to_dict(), "pixel_size_um": 5.0, "frame_shape": (240, 800)})
+    out = synthesize_bead(
+        tmp_path,
+        shapes=shapes,
+        settings=fine,
+        binning=2,
+        n_frames=1,
+        n_transient=0,
+        write_R0=False,
+        name="X",
+    )
+    truth = out.truth
+    assert truth["shape_source"] == "explicit" and truth["G0_Pa"] is None
+    assert truth["settings"]["pixel_size_um"] == 10.0
+    assert tuple(truth["settings"]["frame_shape"]) == (120, 400)
+    assert truth["R0_um"] == pytest.approx((120.0**2 * 200.0) ** (1 / 3), rel=1e-6)
+    exp = load_experiment(out.bead_dir)
+    assert exp.sample.R0_um is None and exp.optics.pixel_size_um == 10.0
+    b = binned_settings(fine, 2)
+    assert b.full_well_e == 4 * fine.full_well_e and b.read_noise_e == 2 * fine.read_noise_e
+
+
+def test_synthesize_bead_rejects_bad_inputs(tmp_path):
+    with pytest.raises(SynthInputError, match="G0_Pa"):
+        synthesize_bead(
+            tmp_path,
+            rpm=[6000],
+            G0_Pa=-1,
+            Gamma_N_m=0.03,
+            R0_um=100,
+            settings=TINY,
+            source="biaxial",
+        )
+    with pytest.raises(SynthInputError, match="denser"):
+        synthesize_bead(
+            tmp_path, rpm=[6000], **BEAD, rho_fluid_kg_m3=900.0, settings=TINY, source="biaxial"
+        )
+    with pytest.raises(SynthInputError, match="format"):
+        synthesize_bead(tmp_path, rpm=[6000], **BEAD, settings=TINY, fmt="gif")
+    with pytest.raises(SynthInputError, match="rpm"):
+        synthesize_bead(tmp_path, rpm=[0], **BEAD, settings=TINY, source="biaxial")
+
+
+@pytest.mark.fem
+def test_fe_shapes_come_from_the_solver(tmp_path):
+    import solver
+
+    out = synthesize_bead(
+        tmp_path,
+        rpm=[6000, 12000],
+        **BEAD,
+        settings=TINY,
+        n_frames=1,
+        n_transient=0,
+        source="fe",
+        mesh="coarse",
+    )
+    truth = out.truth
+    assert truth["shape_source"] == "fe" and truth["shape_detail"]["function"] == "solver.sweep"
+    states = solver.sweep(truth["beta"], [r["alpha"] for r in truth["recordings"]], mesh="coarse")
+    for rec, state in zip(truth["recordings"], states, strict=True):
+        assert rec["aspect_ratio"] == pytest.approx(state.aspect_ratio, rel=1e-9)
+        assert rec["d_min_um"] == pytest.approx(state.d_min * 150.0, rel=1e-9)
