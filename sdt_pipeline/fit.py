@@ -85,6 +85,9 @@ _N_START_BETA = 41
 _N_START_ALPHA = 61
 #: Largest-alpha range scanned for the start when the model does not say its own range.
 _DEFAULT_ALPHA_RANGE = (1e-3, 200.0)
+#: How far beyond the model's largest alpha the optimiser may step (the continuation there is
+#: only a guard rail: a fit landing beyond alpha_max is flagged).
+_BEYOND_TABLE_FACTOR = 4.0
 #: Relative step of the numerical derivatives of a(beta), b(beta) and of generic models.
 _REL_STEP = 1e-6
 
@@ -521,7 +524,12 @@ def _positive(name: str, value: float, *, allow_zero: bool = False) -> float:
 
 
 class _Model:
-    """Adapter: ``d(alpha, beta)`` with its gradient and its (alpha, beta) range."""
+    """Adapter: ``d(alpha, beta)`` with its gradient and its (alpha, beta) range.
+
+    A model table covers ``alpha <= alpha_max(beta)`` only; beyond it ``d`` is continued
+    linearly in alpha (C1) so that the optimiser's trial steps and the profile scans never
+    fail, and a fit that ends up there is flagged.
+    """
 
     def __init__(self, model: Any, name: str) -> None:
         self.name = name
@@ -534,14 +542,53 @@ class _Model:
             raise TypeError("model must have .aspect_ratio(alpha, beta) or be callable")
         self._grad = getattr(model, "gradient", None)
         self.beta_max = float(getattr(model, "beta_max", math.inf))
-        self.alpha_max = float(getattr(model, "alpha_max", _DEFAULT_ALPHA_RANGE[1]))
+        amax = getattr(model, "alpha_max", None)
+        if callable(amax):
+            self._amax: Callable[[Any], np.ndarray] | None = amax
+            nodes = getattr(model, "beta_nodes", np.linspace(0.0, self.beta_max, 25))
+            self.alpha_cap = float(np.max(amax(np.asarray(nodes, dtype=float))))
+        elif amax is not None:
+            self._amax = lambda b, a=float(amax): np.full(np.shape(b), a)
+            self.alpha_cap = float(amax)
+        else:
+            self._amax = None
+            self.alpha_cap = _DEFAULT_ALPHA_RANGE[1]
         self.d_max = float(getattr(model, "d_max", math.inf))
         self.has_contour = hasattr(model, "contour")
 
-    def d(self, alpha: np.ndarray, beta: Any) -> np.ndarray:
-        return np.asarray(self._d(alpha, beta), dtype=float)
+    def alpha_max(self, beta: Any) -> np.ndarray:
+        """Largest alpha the model covers at ``beta`` (inf for a formula)."""
+        if self._amax is None:
+            return np.full(np.shape(beta), math.inf)
+        return np.asarray(self._amax(self._clip_beta(beta)), dtype=float)
 
-    def gradient(self, alpha: np.ndarray, beta: Any) -> tuple[np.ndarray, np.ndarray]:
+    def _clip_beta(self, beta: Any) -> np.ndarray:
+        return np.clip(np.asarray(beta, dtype=float), 0.0, self.beta_max)
+
+    def _split(self, alpha: Any, beta: Any):
+        a, b = np.broadcast_arrays(np.asarray(alpha, dtype=float), self._clip_beta(beta))
+        # just inside the edge: the table's own range test is t <= 1 in floating point
+        cap = self.alpha_max(b) * (1.0 - 1e-12)
+        return a, b, np.minimum(a, cap), a > cap
+
+    def d(self, alpha: Any, beta: Any) -> np.ndarray:
+        if self._amax is None:
+            return np.asarray(self._d(alpha, beta), dtype=float)
+        a, b, ac, out = self._split(alpha, beta)
+        d = np.asarray(self._d(ac, b), dtype=float)
+        if np.any(out):
+            slope = self._raw_gradient(ac, b)[0]
+            d = np.where(out, d + slope * (a - ac), d)
+        return d
+
+    def gradient(self, alpha: Any, beta: Any) -> tuple[np.ndarray, np.ndarray]:
+        if self._amax is None:
+            return self._raw_gradient(alpha, beta)
+        _, b, ac, _ = self._split(alpha, beta)
+        # Beyond the edge: the slope in alpha of the edge; d(beta) of the edge (approximate).
+        return self._raw_gradient(ac, b)
+
+    def _raw_gradient(self, alpha: Any, beta: Any) -> tuple[np.ndarray, np.ndarray]:
         if self._grad is not None:
             ga, gb = self._grad(alpha, beta)
             return np.asarray(ga, dtype=float), np.asarray(gb, dtype=float)
@@ -549,12 +596,12 @@ class _Model:
         beta = np.asarray(beta, dtype=float)
         ha = _REL_STEP * np.maximum(np.abs(alpha), 1.0)
         hb = _REL_STEP * np.maximum(np.abs(beta), 1.0)
-        ga = (self.d(alpha + ha, beta) - self.d(np.maximum(alpha - ha, 0.0), beta)) / (
-            alpha + ha - np.maximum(alpha - ha, 0.0)
-        )
+        a_lo = np.maximum(alpha - ha, 0.0)
+        ga = (self._d(alpha + ha, beta) - self._d(a_lo, beta)) / (alpha + ha - a_lo)
         b_lo = np.maximum(beta - hb, 0.0)
-        gb = (self.d(alpha, beta + hb) - self.d(alpha, b_lo)) / (beta + hb - b_lo)
-        return ga, gb
+        b_hi = np.minimum(beta + hb, self.beta_max)
+        gb = (self._d(alpha, b_hi) - self._d(alpha, b_lo)) / (b_hi - b_lo)
+        return np.asarray(ga, dtype=float), np.asarray(gb, dtype=float)
 
     def contour(self, alpha: float, beta: float) -> np.ndarray:
         return np.asarray(self._obj.contour(alpha, beta), dtype=float)
@@ -609,21 +656,24 @@ class _Problem:
         """Best point of a vectorised grid in (alpha at the fastest point, beta)."""
         beta_hi = self.m.beta_max if math.isfinite(self.m.beta_max) else 20.0
         betas = np.linspace(0.0, beta_hi, _N_START_BETA)
-        a_top = np.geomspace(_DEFAULT_ALPHA_RANGE[0], self.m.alpha_max, _N_START_ALPHA)
+        cap = np.minimum(self.m.alpha_max(betas), self.m.alpha_cap)
+        frac = np.geomspace(_DEFAULT_ALPHA_RANGE[0] / _DEFAULT_ALPHA_RANGE[1], 1.0, _N_START_ALPHA)
+        a_top = frac[:, None] * cap[None, :]  # (alpha, beta): alpha of the fastest point
         w2max = self.w2.max()
-        alphas = a_top[:, None, None] * (self.w2 / w2max)[None, None, :]
+        alphas = a_top[:, :, None] * (self.w2 / w2max)[None, None, :]
         with np.errstate(all="ignore"):
             dm = self.m.d(alphas, betas[None, :, None])
         r = (dm - self.s.d) / self.s.sigma
         c2 = np.where(np.isfinite(r), r**2, np.inf).sum(axis=2)
         i, j = np.unravel_index(int(np.argmin(c2)), c2.shape)
-        u = math.log(self.s.k * w2max / a_top[i])
+        u = math.log(self.s.k * w2max / a_top[i, j])
         return u, float(betas[j])
 
     def bounds(self) -> tuple[tuple[float, float], tuple[float, float]]:
+        # Up to a few times beyond the model's range (continued linearly there, and flagged).
         u_lo = (
-            math.log(self.s.k * self.w2.max() / self.m.alpha_max)
-            if math.isfinite(self.m.alpha_max)
+            math.log(self.s.k * self.w2.max() / (_BEYOND_TABLE_FACTOR * self.m.alpha_cap))
+            if math.isfinite(self.m.alpha_cap)
             else -math.inf
         )
         u_hi = math.log(self.s.k * self.w2.min() / 1e-9)
@@ -1048,7 +1098,7 @@ def _finish(
         beta=beta,
         beta_max=problem.m.beta_max,
         alpha_max_fit=float(alpha_all[used].max()),
-        alpha_max_model=problem.m.alpha_max,
+        alpha_max_model=float(problem.m.alpha_max(beta)),
         Gamma=Gamma,
         Gamma_err=Gamma_err,
         Gamma_int=Gamma_int,
@@ -1165,8 +1215,9 @@ def _diagnose(
         )
     if alpha_max_fit > alpha_max_model * (1 - 1e-9):
         warnings.append(
-            f"the fastest point is at the model's largest alpha ({alpha_max_model:g}): G0 is"
-            " at a bound of the model's range"
+            f"the fastest point's alpha ({alpha_max_fit:.4g}) is beyond the model's range"
+            f" (alpha <= {alpha_max_model:.4g} at this beta): the fit extrapolates the table"
+            " and its G0 is not trustworthy"
         )
 
 
@@ -1360,7 +1411,7 @@ def _fit_paper(
     beta_max = float(getattr(coef, "beta_max", math.inf))
     m = _Model(_asymptote_model(coef), f"asymptote-{coef_name}")
     m.beta_max = beta_max
-    m.alpha_max = math.inf
+    m.alpha_cap = math.inf
     series = _Series(omega=w, d=y, sigma=s, k=k, R0=common["R0"])
     problem = _Problem(series, m)
 
