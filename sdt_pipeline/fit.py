@@ -88,6 +88,14 @@ _DEFAULT_ALPHA_RANGE = (1e-3, 200.0)
 #: How far beyond the model's largest alpha the optimiser may step (the continuation there is
 #: only a guard rail: a fit landing beyond alpha_max is flagged).
 _BEYOND_TABLE_FACTOR = 4.0
+#: Inner 1-D fits of the profiles: iteration limits and the relative step that ends them.
+_INNER_MAX_STEPS = 50
+_INNER_MAX_HALVINGS = 30
+_INNER_XTOL = 1e-8
+#: Profile interval ends are located to this fraction of the parameter's standard error.
+_PROFILE_XTOL = 1e-4
+#: Steps out of the optimum (each x1.6) before an interval end is declared unbounded.
+_PROFILE_MAX_STEPS = 60
 #: Relative step of the numerical derivatives of a(beta), b(beta) and of generic models.
 _REL_STEP = 1e-6
 
@@ -705,15 +713,11 @@ class _Problem:
     def profile_G0(self, u: float, b_start: float) -> tuple[float, float]:
         """min over beta of chi² at fixed u; returns (chi2, beta)."""
         _, (b_lo, b_hi) = self.bounds()
-        sol = optimize.least_squares(
-            lambda p: self.residuals(u, p[0]),
-            [min(max(b_start, b_lo), b_hi)],
-            jac=lambda p: self.jacobian(u, p[0])[:, 1:],
-            bounds=([b_lo], [b_hi]),
-            xtol=1e-10,
-            ftol=1e-12,
-        )
-        return float(2.0 * sol.cost), float(sol.x[0])
+
+        def rj(b: float) -> tuple[np.ndarray, np.ndarray]:
+            return self.residuals(u, b), self.jacobian(u, b)[:, 1]
+
+        return _minimize_1d(rj, b_start, b_lo, b_hi)
 
     def profile_Gamma(self, gamma: float, u_start: float) -> tuple[float, float]:
         """min over u of chi² at fixed Gamma (beta = Gamma / (R0 e^u)); returns (chi2, u)."""
@@ -724,23 +728,44 @@ class _Problem:
         if u_lo >= u_hi:
             return math.inf, u_start
 
-        def res(p: np.ndarray) -> np.ndarray:
-            return self.residuals(p[0], gamma / (self.s.R0 * math.exp(p[0])))
+        def rj(u: float) -> tuple[np.ndarray, np.ndarray]:
+            beta = gamma / (self.s.R0 * math.exp(u))
+            j = self.jacobian(u, beta)
+            return self.residuals(u, beta), j[:, 0] - beta * j[:, 1]
 
-        def jac(p: np.ndarray) -> np.ndarray:
-            beta = gamma / (self.s.R0 * math.exp(p[0]))
-            j = self.jacobian(p[0], beta)
-            return (j[:, 0] - beta * j[:, 1])[:, None]
+        return _minimize_1d(rj, u_start, u_lo, u_hi)
 
-        sol = optimize.least_squares(
-            res,
-            [min(max(u_start, u_lo), u_hi)],
-            jac=jac,
-            bounds=([u_lo], [u_hi]),
-            xtol=1e-10,
-            ftol=1e-12,
-        )
-        return float(2.0 * sol.cost), float(sol.x[0])
+
+def _minimize_1d(
+    rj: Callable[[float], tuple[np.ndarray, np.ndarray]], x0: float, lo: float, hi: float
+) -> tuple[float, float]:
+    """Bounded 1-D Gauss–Newton with step halving: min of ``|r(x)|²``; returns (chi2, x).
+
+    ``rj(x) -> (residuals, d residuals / dx)``. Warm-started from a neighbouring profile point
+    it converges in a few steps, far cheaper than a general optimiser per profile point.
+    """
+    x = min(max(x0, lo), hi)
+    r, j = rj(x)
+    c = float(r @ r)
+    for _ in range(_INNER_MAX_STEPS):
+        jj = float(j @ j)
+        if jj <= 0.0:
+            break
+        step = -float(j @ r) / jj
+        for _ in range(_INNER_MAX_HALVINGS):
+            x_new = min(max(x + step, lo), hi)
+            r_new, j_new = rj(x_new)
+            c_new = float(r_new @ r_new)
+            if c_new <= c:
+                break
+            step *= 0.5
+        else:
+            break
+        moved = abs(x_new - x)
+        x, r, j, c = x_new, r_new, j_new, c_new
+        if moved <= _INNER_XTOL * (1.0 + abs(x)):
+            break
+    return c, x
 
 
 def _profile_interval(
@@ -754,8 +779,9 @@ def _profile_interval(
 ) -> tuple[float, float]:
     """Where the profiled chi² crosses ``level`` on each side of ``x_best``.
 
-    ``profile(x, inner_start) -> (chi2, inner_opt)``; the search steps out by ``step``
-    (doubling) and warm-starts the inner fit. An end is nan when the bound is reached first
+    ``profile(x, inner_start) -> (chi2, inner_opt)``; the search steps out from ``step`` (the
+    standard error, where a quadratic chi² would cross) by factors of 1.6, warm-starting the
+    inner fit, then brackets the crossing. An end is nan when the bound is reached first
     (except a bound at 0, which is then the end: Gamma >= 0 and beta >= 0 are physical).
     """
     ends = []
@@ -764,7 +790,7 @@ def _profile_interval(
         x_in, inner = x_best, inner_best
         h = step
         x_out = math.nan
-        for _ in range(60):
+        for _ in range(_PROFILE_MAX_STEPS):
             x_try = x_best + sign * h
             if (sign < 0 and x_try <= bound) or (sign > 0 and x_try >= bound):
                 x_try = bound
@@ -775,14 +801,11 @@ def _profile_interval(
             if x_try == bound:
                 break
             x_in, inner = x_try, inner_try
-            h *= 2.0
+            h *= 1.6
         if math.isnan(x_out):
             ends.append(bound if bound == 0.0 else math.nan)
             continue
         inner_ref = [inner]
-        if profile(x_in, inner)[0] >= level:  # flat (exact-fit) profile: the interval is a point
-            ends.append(x_in)
-            continue
 
         def f(x: float, inner_ref=inner_ref) -> float:
             c, inner_ref[0] = profile(x, inner_ref[0])
@@ -790,11 +813,7 @@ def _profile_interval(
 
         try:
             x_end = optimize.brentq(
-                f,
-                min(x_in, x_out),
-                max(x_in, x_out),
-                xtol=1e-10 * max(1, abs(x_best)) + 1e-14,
-                rtol=1e-8,
+                f, min(x_in, x_out), max(x_in, x_out), xtol=_PROFILE_XTOL * step, rtol=1e-12
             )
         except ValueError:  # the warm-started inner fits disagree at round-off level
             x_end = x_out
@@ -1050,7 +1069,7 @@ def _finish(
     elif math.isfinite(level) and math.isfinite(var_u) and var_u > 0:
         (u_lo, u_hi), (b_lo, b_hi) = problem.bounds()
         su = math.sqrt(var_u)
-        ulo, uhi = _profile_interval(problem.profile_G0, u, beta, 0.5 * su, u_lo, u_hi, level)
+        ulo, uhi = _profile_interval(problem.profile_G0, u, beta, su, u_lo, u_hi, level)
         G0_int = (
             math.exp(ulo) if math.isfinite(ulo) else math.nan,
             math.exp(uhi) if math.isfinite(uhi) else math.nan,
@@ -1058,22 +1077,17 @@ def _finish(
         s_gam = max(Gamma_stat, 1e-6 * max(Gamma, G0 * R0))
         gam_hi_bound = b_hi * R0 * math.exp(u_hi) if math.isfinite(b_hi) else math.inf
         Gamma_int = _profile_interval(
-            problem.profile_Gamma, Gamma, u, 0.5 * s_gam, 0.0, gam_hi_bound, level
+            problem.profile_Gamma, Gamma, u, s_gam, 0.0, gam_hi_bound, level
         )
         s_b = max(beta_err, 1e-6)
 
         def profile_beta(b: float, u_start: float) -> tuple[float, float]:
-            sol = optimize.least_squares(
-                lambda p: problem.residuals(p[0], b),
-                [u_start],
-                jac=lambda p: problem.jacobian(p[0], b)[:, :1],
-                bounds=([u_lo], [u_hi]),
-                xtol=1e-10,
-                ftol=1e-12,
-            )
-            return float(2.0 * sol.cost), float(sol.x[0])
+            def rj(uu: float) -> tuple[np.ndarray, np.ndarray]:
+                return problem.residuals(uu, b), problem.jacobian(uu, b)[:, 0]
 
-        beta_int = _profile_interval(profile_beta, beta, u, 0.5 * s_b, b_lo, b_hi, level)
+            return _minimize_1d(rj, u_start, u_lo, u_hi)
+
+        beta_int = _profile_interval(profile_beta, beta, u, s_b, b_lo, b_hi, level)
     else:
         G0_int = Gamma_int = beta_int = (math.nan, math.nan)
 
