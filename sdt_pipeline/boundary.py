@@ -1,0 +1,730 @@
+"""Sub-pixel boundary of the bead, the capillary axis, and the bead's shape as a body of revolution.
+
+Why a model fit and not an iso-line: the bead's image is a projection. Its intensity is
+proportional to the path length through it, which near the silhouette at inward distance ``u``
+is ``t(u) ∝ sqrt(u (2ρ − u))`` (``ρ``: half the chord of the bead along the profile; exact for a
+spheroid along rows and columns), then blurred by the PSF. A half-maximum iso-line therefore
+sits ~13 % of the radius inside the true edge. Each edge profile (a row or a column of pixels
+across the edge, whichever is closer to the edge normal) is fitted with::
+
+    I(t) = B + A · [t ∝ sqrt(u (2ρ − u))] ⊗ Gaussian(σ),    u = e − t
+
+whose blurred square-root edge is tabulated once (``Φ_k`` below), leaving four parameters per
+profile: the edge position ``e`` (sub-pixel), the blur ``σ`` (the PSF, widened where the edge is
+oblique to the profile), the brightness ``A`` and the local background ``B`` (the glow varies
+over hundreds of pixels: a sloped background would only trade off against the edge). They are
+fitted for all profiles at once (batched Levenberg–Marquardt with analytic derivatives).
+
+Coordinates: images and points are ``(row, col)`` pixels, pixel centres at integers. The axis
+direction is given by its angle ``θ`` from the column direction, positive toward increasing
+row (so a vertical axis has ``θ = π/2``). The axis frame has unit vectors
+``e_z = (sin θ, cos θ)`` and ``e_y = (−cos θ, sin θ)`` in ``(row, col)`` components: for a
+horizontal axis ``+z`` is along increasing column and ``+y`` *up* the image (decreasing row), as in
+:mod:`sdt_pipeline.synth`. Heights across the axis are *apparent* (magnified by the refractive
+index ``n``) until divided by ``n``; :class:`BeadShape` says which is which in each name.
+"""
+
+from __future__ import annotations
+
+import functools
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+from sdt_pipeline.segment import OUTLINE_LEVEL, Segmentation, coarse_to_full
+
+__all__ = [
+    "BeadShape",
+    "EdgeFit",
+    "WallAxis",
+    "axis_vectors",
+    "bead_shape",
+    "blurred_edge",
+    "find_walls",
+    "fit_edges",
+]
+
+# --- the blurred square-root edge --------------------------------------------------------------
+
+# Φ_k(x) = ∫_0^∞ v^k φ(x − v) dv (φ: standard normal density) is tabulated on [X_MIN, X_MAX];
+# below X_MIN it is < 1e-15, above X_MAX its asymptotic series (Gaussian moments) is exact to
+# ~1e-7 relative.
+_X_MIN, _X_MAX, _X_STEP = -8.0, 12.0, 0.002
+_GL_NODES = 160  # Gauss–Legendre nodes of the tabulation integral (smooth integrand in √v)
+_ORDERS = (-0.5, 0.5, 1.5, 2.5)
+
+
+@functools.cache
+def _phi_tables() -> tuple[np.ndarray, dict[float, np.ndarray]]:
+    x = np.arange(_X_MIN, _X_MAX + _X_STEP / 2, _X_STEP)
+    nodes, weights = np.polynomial.legendre.leggauss(_GL_NODES)
+    # substitute v = w²: ∫ 2 w^(2k+1) φ(x − w²) dw, over the w-range where φ is not negligible
+    w_lo = np.sqrt(np.maximum(x - 9.0, 0.0))[:, None]
+    w_hi = np.sqrt(np.maximum(x + 9.0, 0.0))[:, None]
+    w = 0.5 * (w_hi - w_lo) * nodes[None, :] + 0.5 * (w_hi + w_lo)
+    jac = 0.5 * (w_hi - w_lo)
+    dens = np.exp(-0.5 * (x[:, None] - w**2) ** 2) / np.sqrt(2 * np.pi)
+    tables = {k: ((2 * w ** (2 * k + 1) * dens) * weights).sum(axis=1) * jac[:, 0] for k in _ORDERS}
+    return x, tables
+
+
+def _phis(x: np.ndarray) -> dict[float, np.ndarray]:
+    """``Φ_k(x)`` for every tabulated order (one shared index computation)."""
+    grid, tables = _phi_tables()
+    x = np.atleast_1d(x)
+    pos = (np.clip(x, _X_MIN, _X_MAX) - _X_MIN) / _X_STEP
+    i = np.minimum(pos.astype(np.intp), grid.size - 2)
+    f = pos - i
+    out = {k: tab[i] * (1.0 - f) + tab[i + 1] * f for k, tab in tables.items()}
+    far = x > _X_MAX
+    if np.any(far):
+        xf = x[far]
+        for k in _ORDERS:
+            series = 1 + k * (k - 1) / (2 * xf**2) + k * (k - 1) * (k - 2) * (k - 3) / (8 * xf**4)
+            out[k][far] = xf**k * series
+    low = x < _X_MIN
+    if np.any(low):
+        for k in _ORDERS:
+            out[k][low] = 0.0
+    return out
+
+
+def blurred_edge(u: np.ndarray, sigma: np.ndarray, rho: np.ndarray, *, derivatives: bool = False):
+    """The blurred projected-thickness edge ``h(u)`` and optionally ``∂h/∂u``, ``∂h/∂σ``.
+
+    ``h`` is ``sqrt(u (2ρ − u)) / sqrt(2ρ)`` (0 for ``u < 0``) convolved with a Gaussian of
+    standard deviation ``sigma``, to second order in ``u/ρ`` (valid for ``u`` up to ~``ρ/2``).
+
+    Parameters
+    ----------
+    u : ndarray
+        Inward distance from the true edge (px); broadcasts with ``sigma`` and ``rho``.
+    sigma : ndarray
+        Blur (px), > 0.
+    rho : ndarray
+        Half-chord of the body along the profile (px), the scale of the thickness's curvature.
+    derivatives : bool, keyword-only
+        Also return the derivatives with respect to ``u`` and ``sigma``.
+    """
+    u, sigma, rho = np.broadcast_arrays(*(np.asarray(a, float) for a in (u, sigma, rho)))
+    x = u / sigma
+    coef = {0.5: 1.0, 1.5: -1.0 / (4 * rho), 2.5: -1.0 / (32 * rho**2)}
+    phis = {k: v.reshape(x.shape) for k, v in _phis(x).items()}
+    h = sum(c * sigma**k * phis[k] for k, c in coef.items())
+    if not derivatives:
+        return h
+    dh_du = sum(c * k * sigma ** (k - 1) * phis[k - 1] for k, c in coef.items())
+    dh_ds = sum(c * k * sigma ** (k - 1) * (phis[k] - x * phis[k - 1]) for k, c in coef.items())
+    return h, dh_du, dh_ds
+
+
+# --- edge profiles ----------------------------------------------------------------------------
+
+# Profile extent outside the coarse edge (px): covers the blur (a few σ) and the coarse outline's
+# error (about half a coarse pixel), leaving background on the far side for B0, B1.
+PROFILE_OUT_PX = 16
+# Largest profile extent inside the coarse edge (px); also limited to half the local chord so the
+# second-order expansion of the thickness holds.
+PROFILE_IN_MAX_PX = 24
+PROFILE_IN_MIN_PX = 6
+# Number of edge profiles around the bead: ~one per 6-10 px of perimeter for a millimetre bead.
+N_PROFILES = 400
+# Blur bounds of the fit (px): below, the edge is sharper than a pixel; above, it is no edge.
+SIGMA_MIN_PX, SIGMA_MAX_PX, SIGMA_START_PX = 0.3, 12.0, 1.5
+LM_ITERATIONS = 12
+# The fit starts this many blur widths outside the profile's low-level crossing (the
+# blurred square-root edge reaches OUTLINE_LEVEL of its rise about there).
+START_SHIFT_SIGMA = 0.5
+# A profile's fit has converged when its edge moves less than this (px), or has stalled when
+# its damping exceeds LM_GIVE_UP.
+LM_TOLERANCE_PX, LM_GIVE_UP, LM_START_DAMPING = 1e-3, 1e6, 1e-3
+# Outline smoothing (coarse px): removes the staircase of the mask's pixels.
+OUTLINE_SMOOTH_PX = 5
+# Re-centring passes for profiles whose edge is off their window.
+RECENTRE_PASSES = 2
+# An edge fitted closer than this (px) to an end of its window is fitted again, re-centred.
+EDGE_MARGIN_PX = 4
+# A profile needs data on this fraction of its window (the rest: off the frame or saturated).
+MIN_PROFILE_FILL = 0.6
+# A profile whose rms residual exceeds this multiple of the median one is rejected (dust, a wall
+# reflection or a neighbour crossing it).
+RESIDUAL_REJECT_FACTOR = 3.0
+
+
+@dataclass(frozen=True)
+class EdgeFit:
+    """Sub-pixel edge points of the bead.
+
+    Attributes
+    ----------
+    boundary_px_rc : ndarray, shape (N, 2)
+        Edge points, ``(row, col)`` full-resolution pixels (apparent across the axis).
+    normal_rc : ndarray, shape (N, 2)
+        Outward unit normals of the coarse outline at the points (``(row, col)`` components).
+    sigma_px : ndarray, shape (N,)
+        Fitted blur along each profile.
+    residual : ndarray, shape (N,)
+        Rms residual of each profile fit (frame units).
+    saturated_fraction : float
+        Fraction of profile samples at the sensor ceiling (excluded from the fits).
+    n_rejected : int
+        Profiles dropped (fit failed, outside the frame, outlier residual).
+    """
+
+    boundary_px_rc: np.ndarray
+    normal_rc: np.ndarray
+    sigma_px: np.ndarray
+    residual: np.ndarray
+    saturated_fraction: float
+    n_rejected: int
+
+
+def _coarse_outline(seg: Segmentation) -> tuple[np.ndarray, np.ndarray]:
+    """Outline points (full-res ``(row, col)``) and outward normals, spaced evenly in arc length
+    plus turning angle (so that the sharp poles of a long bead get their share of points)."""
+    contours, _ = cv2.findContours(
+        seg.mask.astype(np.uint8), cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE
+    )
+    pts = max(contours, key=len)[:, 0, ::-1].astype(float)  # (x, y) -> (row, col)
+    # smooth the pixel staircase over a few coarse pixels, circularly
+    k = OUTLINE_SMOOTH_PX
+    ker = np.ones(k) / k
+    ext = np.concatenate([pts[-k:], pts, pts[:k]])
+    sm = np.column_stack([np.convolve(ext[:, i], ker, mode="same")[k:-k] for i in (0, 1)])
+    closed = np.vstack([sm, sm[:1]])
+    step = np.diff(closed, axis=0)
+    seg_len = np.linalg.norm(step, axis=1)
+    heading = np.unwrap(np.arctan2(step[:, 0], step[:, 1]))
+    turn = np.abs(np.diff(np.concatenate([heading, heading[:1] + 2 * np.pi])))
+    perimeter = seg_len.sum()
+    # one radian of turning counts as much as perimeter / 2π of arc length
+    weight = seg_len + turn * perimeter / (2 * np.pi)
+    param = np.concatenate([[0.0], np.cumsum(weight)])
+    arc = np.concatenate([[0.0], np.cumsum(seg_len)])
+    m = min(N_PROFILES, max(16, int(perimeter * seg.factor / 2)))
+    s = np.interp(np.linspace(0.0, param[-1], m, endpoint=False), param, arc)
+    p = np.column_stack([np.interp(s, arc, closed[:, i]) for i in (0, 1)])
+    tang = np.column_stack(
+        [np.interp((s + 1.0) % arc[-1], arc, closed[:, i]) for i in (0, 1)]
+    ) - np.column_stack([np.interp((s - 1.0) % arc[-1], arc, closed[:, i]) for i in (0, 1)])
+    normal = np.column_stack([tang[:, 1], -tang[:, 0]])
+    normal /= np.linalg.norm(normal, axis=1, keepdims=True) + 1e-12
+    centre = p.mean(axis=0)
+    if np.mean(np.sum((p - centre) * normal, axis=1)) < 0:
+        normal = -normal
+    # the outline runs through the centres of the mask's last pixels: move it to their outer side
+    return coarse_to_full(p + 0.5 * normal, seg.factor), normal
+
+
+def _chords(mask: np.ndarray, factor: int) -> tuple[np.ndarray, np.ndarray]:
+    """Mask extent (full px) of each coarse row and each coarse column."""
+
+    def extent(m):
+        any_ = m.any(axis=1)
+        first = np.argmax(m, axis=1)
+        last = m.shape[1] - 1 - np.argmax(m[:, ::-1], axis=1)
+        return np.where(any_, (last - first + 1) * factor, 0)
+
+    return extent(mask), extent(mask.T)
+
+
+def fit_edges(image: np.ndarray, seg: Segmentation, *, saturation: float | None = None) -> EdgeFit:
+    """Fit the blurred projected-thickness edge on profiles all around the bead.
+
+    Parameters
+    ----------
+    image : ndarray
+        The full-resolution 2-D ``(row, col)`` frame (any numeric dtype).
+    seg : Segmentation
+        The bead found by :func:`sdt_pipeline.segment.segment_bead` (``found`` must be true).
+    saturation : float, keyword-only, optional
+        Sensor ceiling; samples at or above it are left out of the fits.
+
+    Returns
+    -------
+    EdgeFit
+    """
+    pts, normal = _coarse_outline(seg)
+    row_chord, col_chord = _chords(seg.mask, seg.factor)
+    horiz = np.abs(normal[:, 1]) >= np.abs(normal[:, 0])  # profile along a row
+    step = np.where(horiz, np.sign(normal[:, 1]), np.sign(normal[:, 0])).astype(int)
+    base = np.rint(pts).astype(int)
+    ci = np.clip(base // seg.factor, 0, np.array(seg.mask.shape) - 1)
+    chord = np.where(horiz, row_chord[ci[:, 0]], col_chord[ci[:, 1]]).astype(float)
+    rho = np.maximum(chord / 2.0, 2.0 * PROFILE_IN_MIN_PX)
+    w_in = np.clip(rho / 2.0, PROFILE_IN_MIN_PX, PROFILE_IN_MAX_PX)
+    direction = np.where(horiz[:, None], [[0, 1]], [[1, 0]]) * step[:, None]
+
+    e, sigma, resid, ok, start, n_sat, n_valid = _sample_and_fit(
+        image, base, direction, rho, w_in, saturation
+    )
+    # profiles whose edge lies near an end of the window (or beyond it: the coarse outline cuts
+    # sharp poles short) are re-centred on their edge (or their level crossing) and fitted again
+    for _ in range(RECENTRE_PASSES):
+        redo = ~ok | (e > PROFILE_OUT_PX - EDGE_MARGIN_PX) | (e < -w_in + EDGE_MARGIN_PX)
+        if not redo.any():
+            break
+        shift = np.rint(np.where(ok, e, start)[redo]).astype(int)
+        base2 = base[redo] + direction[redo] * shift[:, None]
+        e2, s2, r2, ok2, st2, _, _ = _sample_and_fit(
+            image, base2, direction[redo], rho[redo], w_in[redo], saturation
+        )
+        idx = np.nonzero(redo)[0]
+        base[idx], e[idx], sigma[idx], resid[idx], ok[idx], start[idx] = base2, e2, s2, r2, ok2, st2
+    if ok.any():
+        ok &= resid <= RESIDUAL_REJECT_FACTOR * np.median(resid[ok])
+    boundary = base + direction * e[:, None]
+    return EdgeFit(
+        boundary_px_rc=boundary[ok],
+        normal_rc=normal[ok],
+        sigma_px=sigma[ok],
+        residual=resid[ok],
+        saturated_fraction=n_sat / max(n_valid, 1),
+        n_rejected=int((~ok).sum()),
+    )
+
+
+def _sample_and_fit(image, base, direction, rho, w_in, saturation):
+    """Sample the profiles (integer pixels along a row or column) and fit them."""
+    # t: position along the profile, outward, 0 at the base point
+    t = np.arange(-PROFILE_IN_MAX_PX, PROFILE_OUT_PX + 1)
+    rows = base[:, :1] + direction[:, :1] * t[None, :]
+    cols = base[:, 1:] + direction[:, 1:] * t[None, :]
+    inside = (rows >= 0) & (rows < image.shape[0]) & (cols >= 0) & (cols < image.shape[1])
+    vals = image[np.clip(rows, 0, image.shape[0] - 1), np.clip(cols, 0, image.shape[1] - 1)]
+    vals = vals.astype(float)
+    wts = (inside & (t[None, :] >= -w_in[:, None])).astype(float)
+    n_valid = float(wts.sum())
+    n_sat = 0.0
+    if saturation is not None:
+        sat = vals >= saturation
+        n_sat = float((sat & (wts > 0)).sum())
+        wts[sat] = 0.0
+    t = t.astype(float)
+    start = _crossing_start(t, vals, wts)
+    e, sigma, resid, ok = _fit_profiles(t, vals, wts, rho, start)
+    # the edge must lie well within the profile, on enough data
+    ok &= (e > -w_in + 2) & (e < PROFILE_OUT_PX - 3)
+    ok &= wts.sum(axis=1) > MIN_PROFILE_FILL * (w_in + PROFILE_OUT_PX)
+    return e, sigma, resid, ok, start, n_sat, n_valid
+
+
+def _fit_profiles(t, vals, wts, rho, start):
+    """Batched Levenberg–Marquardt of ``B + A h(e − t; σ, ρ)`` on each row of ``vals``.
+
+    The start is where the profile crosses :data:`OUTLINE_LEVEL` of its rise, moved outward by
+    :data:`START_SHIFT_SIGMA` blur widths (the cost is flat in ``e`` far from the edge).
+    """
+    m = vals.shape[0]
+    rho_b = rho[:, None]
+    sw = wts.sum(axis=1)
+
+    def linear(h):  # weighted least squares of vals ≈ B + A h, all rows at once
+        hm = (wts * h).sum(axis=1) / sw
+        vm = (wts * vals).sum(axis=1) / sw
+        hc, vc = h - hm[:, None], vals - vm[:, None]
+        amp = (wts * hc * vc).sum(axis=1) / np.maximum((wts * hc * hc).sum(axis=1), 1e-12)
+        cost = (wts * (vc - amp[:, None] * hc) ** 2).sum(axis=1)
+        return vm - amp * hm, amp, cost
+
+    sigma = np.full(m, SIGMA_START_PX)
+    e = start + START_SHIFT_SIGMA * SIGMA_START_PX
+    b0, amp, _ = linear(blurred_edge(e[:, None] - t[None, :], sigma[:, None], rho_b))
+    params = np.column_stack([b0, amp, e, sigma])  # B, A, e, sigma
+
+    def residuals(p, idx=slice(None)):
+        h, dh_du, dh_ds = blurred_edge(
+            p[:, 2:3] - t[None, :], p[:, 3:4], rho_b[idx], derivatives=True
+        )
+        model = p[:, 0:1] + p[:, 1:2] * h
+        jac = np.stack([np.ones_like(h), h, p[:, 1:2] * dh_du, p[:, 1:2] * dh_ds], axis=-1)
+        return (vals[idx] - model) * wts[idx], jac
+
+    r, jac = residuals(params)
+    cost = (r**2).sum(axis=1)
+    lam = np.full(m, LM_START_DAMPING)
+    active = np.ones(m, bool)
+    eye = np.eye(4)
+    for _ in range(LM_ITERATIONS):
+        idx = np.nonzero(active)[0]
+        if idx.size == 0:
+            break
+        jw = jac[idx] * wts[idx, :, None]
+        jtj = np.matmul(jw.transpose(0, 2, 1), jac[idx])
+        g = np.matmul(jw.transpose(0, 2, 1), r[idx, :, None])[..., 0]
+        diag = np.einsum("mjj->mj", jtj)
+        a = jtj + (lam[idx, None] * (diag + 1e-12))[:, :, None] * eye
+        delta = np.linalg.solve(a, g[..., None])[..., 0]
+        trial = params[idx] + delta
+        trial[:, 3] = np.clip(trial[:, 3], SIGMA_MIN_PX, SIGMA_MAX_PX)
+        trial[:, 2] = np.clip(trial[:, 2], t[0], t[-1])
+        r_t, jac_t = residuals(trial, idx)
+        cost_t = (r_t**2).sum(axis=1)
+        better = cost_t < cost[idx]
+        bi = idx[better]
+        params[bi], r[bi], jac[bi], cost[bi] = (
+            trial[better],
+            r_t[better],
+            jac_t[better],
+            cost_t[better],
+        )
+        lam[idx] = np.where(better, lam[idx] * 0.3, lam[idx] * 10.0)
+        done = (better & (np.abs(delta[:, 2]) < LM_TOLERANCE_PX)) | (lam[idx] > LM_GIVE_UP)
+        active[idx[done]] = False
+    resid = np.sqrt(cost / np.maximum(sw - 4, 1))
+    ok = np.isfinite(params).all(axis=1) & (params[:, 1] > 0)
+    return params[:, 2], params[:, 3], resid, ok
+
+
+def _crossing_start(t, vals, wts) -> np.ndarray:
+    """Outermost position (along ``t``, outward) where each profile is above the outline level."""
+    n_end = 4  # samples averaged at each end for the inner and outer levels
+    w_out = wts[:, -n_end:]
+    outer = (vals[:, -n_end:] * w_out).sum(axis=1) / np.maximum(w_out.sum(axis=1), 1)
+    first_in = np.argmax(wts > 0, axis=1)
+    idx = first_in[:, None] + np.arange(n_end)[None, :]
+    inner = np.take_along_axis(vals, np.minimum(idx, vals.shape[1] - 1), axis=1).mean(axis=1)
+    level = outer + OUTLINE_LEVEL * (inner - outer)
+    above = (vals > level[:, None]) & (wts > 0)
+    last = vals.shape[1] - 1 - np.argmax(above[:, ::-1], axis=1)
+    last = np.where(above.any(axis=1), last, 0)
+    nxt = np.minimum(last + 1, vals.shape[1] - 1)
+    v0 = np.take_along_axis(vals, last[:, None], axis=1)[:, 0]
+    v1 = np.take_along_axis(vals, nxt[:, None], axis=1)[:, 0]
+    frac = np.clip((v0 - level) / np.where(v0 > v1, v0 - v1, 1.0), 0.0, 1.0)
+    return t[last] + frac * (t[nxt] - t[last])
+
+
+# --- capillary walls --------------------------------------------------------------------------
+
+# Walls are searched in strips of the frame clear of the bead by this margin (px).
+WALL_BEAD_CLEARANCE_PX = 20
+# High-pass window (px) of the across-axis profile: wider than a wall line, narrower than the glow.
+WALL_HIGHPASS_PX = 41
+# A wall line must stand this many noise levels above its surroundings.
+WALL_MIN_SNR = 5.0
+# Columns (rows) averaged per strip: every WALL_SUBSAMPLE-th, enough to beat the noise.
+WALL_SUBSAMPLE = 4
+# Strip length along the axis (px): short enough that a tilt of a few degrees moves a wall by
+# only a few px within it.
+WALL_STRIP_PX = 128
+# Strips whose wall separation differs from the median by more than this (px) saw something else.
+WALL_CONSISTENCY_PX = 6.0
+# The two walls' midpoint must be within this fraction of the frame height of the bead centre.
+WALL_AXIS_TOLERANCE = 0.25
+
+
+@dataclass(frozen=True)
+class WallAxis:
+    """The capillary axis found from the two walls' images.
+
+    Attributes
+    ----------
+    point_rc : tuple[float, float]
+        A point of the axis (midway between the walls), full-resolution ``(row, col)`` px.
+    angle_rad : float
+        Axis angle from the column direction (positive toward increasing row); NaN when the
+        walls were seen in one strip only (no direction).
+    separation_px : float
+        Apparent distance between the walls (``n`` × the capillary's inner diameter).
+    """
+
+    point_rc: tuple[float, float]
+    angle_rad: float
+    separation_px: float
+
+
+def _wall_pair(profile: np.ndarray, centre: float, noise: float) -> tuple[float, float] | None:
+    from scipy.ndimage import median_filter
+
+    hp = profile - median_filter(profile, size=WALL_HIGHPASS_PX, mode="nearest")
+    mad = 1.4826 * np.median(np.abs(hp - np.median(hp)))
+    level = WALL_MIN_SNR * max(mad, noise, 1e-9)
+    idx = np.arange(1, hp.size - 1)
+    peaks = idx[(hp[idx] > hp[idx - 1]) & (hp[idx] >= hp[idx + 1]) & (np.abs(hp[idx]) > level)]
+    above, below = peaks[peaks < centre], peaks[peaks > centre]
+    if above.size == 0 or below.size == 0:
+        return None
+    # the strongest line on each side of the bead
+    a = above[np.argmax(hp[above])]
+    b = below[np.argmax(hp[below])]
+
+    def sub(i):  # parabolic sub-pixel peak
+        y0, y1, y2 = hp[i - 1], hp[i], hp[i + 1]
+        den = y0 - 2 * y1 + y2
+        return i + (0.5 * (y0 - y2) / den if den < 0 else 0.0)
+
+    return sub(a), sub(b)
+
+
+def find_walls(image: np.ndarray, seg: Segmentation, *, vertical: bool = False) -> WallAxis | None:
+    """The capillary axis midway between the walls' images, if both walls are visible.
+
+    The walls are searched in strips of the frame along the axis on either side of the bead (and
+    clear of it): in each strip the frame is averaged along the axis, high-pass filtered, and
+    the strongest line on each side of the bead is taken as a wall.
+
+    Parameters
+    ----------
+    image : ndarray
+        Full-resolution ``(row, col)`` frame.
+    seg : Segmentation
+        The bead (its mask tells where the strips may be).
+    vertical : bool, keyword-only
+        The axis runs along the rows (else along the columns).
+
+    Returns
+    -------
+    WallAxis or None
+    """
+    img = image.T if vertical else image
+    mask = seg.mask.T if vertical else seg.mask
+    cols_any = np.nonzero(mask.any(axis=0))[0]
+    if cols_any.size == 0:
+        return None
+    c_lo = coarse_to_full(cols_any[0], seg.factor) - WALL_BEAD_CLEARANCE_PX
+    c_hi = coarse_to_full(cols_any[-1], seg.factor) + WALL_BEAD_CLEARANCE_PX
+    centre = seg.centroid_rc[1] if vertical else seg.centroid_rc[0]
+    found = []
+    for lo, hi in ((0, c_lo), (c_hi, img.shape[1])):
+        lo, hi = int(max(lo, 0)), int(min(hi, img.shape[1]))
+        for s0 in range(lo, hi - WALL_STRIP_PX + 1, WALL_STRIP_PX):
+            strip = img[:, s0 : s0 + WALL_STRIP_PX : WALL_SUBSAMPLE]
+            profile = strip.mean(axis=1, dtype=np.float64)
+            pair = _wall_pair(profile, centre, seg.noise / np.sqrt(strip.shape[1]))
+            if (
+                pair is None
+                or abs(0.5 * (pair[0] + pair[1]) - centre) > WALL_AXIS_TOLERANCE * (img.shape[0])
+            ):
+                continue
+            found.append((s0 + 0.5 * WALL_STRIP_PX, pair[0], pair[1]))
+    if not found:
+        return None
+    along, upper, lower = (np.array(v) for v in zip(*found, strict=True))
+    sep = lower - upper
+    keep = np.abs(sep - np.median(sep)) <= WALL_CONSISTENCY_PX  # strips that saw the same walls
+    along, upper, lower = along[keep], upper[keep], lower[keep]
+    mid = 0.5 * (upper + lower)
+    if along.size >= 2 and np.ptp(along) > 0:
+        slope, intercept = np.polyfit(along, mid, 1)
+        a_mid = float(along.mean())
+        c_mid = float(intercept + slope * a_mid)
+        angle = float(np.arctan(slope))
+    else:
+        a_mid, c_mid, angle = float(along.mean()), float(mid.mean()), np.nan
+    sep_px = float(np.mean(lower - upper))
+    if vertical:
+        # transposed: 'along' is the row, 'across' the column; angle measured from the columns
+        return WallAxis(point_rc=(a_mid, c_mid), angle_rad=np.pi / 2 - angle, separation_px=sep_px)
+    return WallAxis(point_rc=(c_mid, a_mid), angle_rad=angle, separation_px=sep_px)
+
+
+# --- the bead as a body of revolution -----------------------------------------------------------
+
+# Edge points whose normal is within this angle of the axis belong to a pole cap.
+CAP_HALF_ANGLE_DEG = 35.0
+# Below this relative difference of its principal moments the outline is round: any direction
+# is a symmetry axis, and the given one is kept.
+ROUND_MOMENT_TOLERANCE = 0.01
+# Window (fraction of the length) around the widest point where the width is fitted by a parabola.
+EQUATOR_WINDOW_FRACTION = 0.12
+
+
+def axis_vectors(angle_rad: float) -> tuple[np.ndarray, np.ndarray]:
+    """Unit vectors ``e_z`` (along the axis) and ``e_y`` (across it), ``(row, col)`` components."""
+    s, c = np.sin(angle_rad), np.cos(angle_rad)
+    return np.array([s, c]), np.array([-c, s])
+
+
+@dataclass(frozen=True)
+class BeadShape:
+    """The bead's shape from its edge points, in full-resolution pixels.
+
+    Lengths along the axis are in px; across it ``_app`` means apparent (magnified by ``n``)
+    and ``_true`` divided by ``n``; volumes in true px³.
+
+    Attributes
+    ----------
+    length_px : float
+        Pole-to-pole length ``d_max``.
+    width_app_px, width_true_px : float
+        Largest width across the axis, ``d_min`` apparent and true.
+    volume_px3 : float
+        Volume of the solid of revolution of the true radius profile.
+    area_true_px2 : float
+        Area of the true (unmagnified) silhouette.
+    centroid_rc : tuple[float, float]
+        Volume centroid, image ``(row, col)`` px.
+    axis_angle_rad : float
+        Direction of the bead's symmetry axis used (see module docstring).
+    ellipse_residual : float
+        Rms deviation of the half-width profile from the ellipse with the same length and width,
+        as a fraction of the half-width.
+    z_px, radius_true_px : ndarray
+        The radius profile ``r(z)`` (true), ``z`` from the volume centroid along ``e_z``.
+    """
+
+    length_px: float
+    width_app_px: float
+    width_true_px: float
+    volume_px3: float
+    area_true_px2: float
+    centroid_rc: tuple[float, float]
+    axis_angle_rad: float
+    ellipse_residual: float
+    z_px: np.ndarray
+    radius_true_px: np.ndarray
+
+
+def _symmetry_axis(pts: np.ndarray, start: float) -> float:
+    """Principal axis of the outline polygon's area moments nearest ``start`` (angle from the
+    columns, toward increasing row). The image of a body of revolution is mirror-symmetric about
+    its axis, which is therefore a principal axis of the silhouette."""
+    centre = pts.mean(axis=0)
+    order = np.argsort(np.arctan2(pts[:, 0] - centre[0], pts[:, 1] - centre[1]))
+    y, x = (pts[order] - centre).T  # rows, cols
+    x1, y1 = np.roll(x, -1), np.roll(y, -1)
+    cross = x * y1 - x1 * y
+    area = cross.sum() / 2
+    if abs(area) < 1e-9:
+        return start
+    cx = ((x + x1) * cross).sum() / (6 * area)
+    cy = ((y + y1) * cross).sum() / (6 * area)
+    ixx = ((x**2 + x * x1 + x1**2) * cross).sum() / (12 * area) - cx**2
+    iyy = ((y**2 + y * y1 + y1**2) * cross).sum() / (12 * area) - cy**2
+    ixy = ((x * y1 + 2 * x * y + 2 * x1 * y1 + x1 * y) * cross).sum() / (24 * area) - cx * cy
+    spread = np.hypot((ixx - iyy) / 2, ixy)
+    if spread < ROUND_MOMENT_TOLERANCE * (ixx + iyy) / 2:
+        return start
+    theta = 0.5 * np.arctan2(2 * ixy, ixx - iyy)
+    # the two principal axes: take the one nearest the start (angles modulo π)
+    cands = np.array([theta, theta + np.pi / 2])
+    dist = np.abs((cands - start + np.pi / 2) % np.pi - np.pi / 2)
+    best = cands[np.argmin(dist)]
+    return float(start + ((best - start + np.pi / 2) % np.pi - np.pi / 2))
+
+
+def _pole(z: np.ndarray, y: np.ndarray, sign: int) -> float:
+    """Pole position from cap points ``z(y)``: even quartic in ``y``, vertex at ``y = 0``."""
+    if z.size >= 5:
+        basis = np.column_stack([np.ones_like(y), y**2, y**4])
+        coef = np.linalg.lstsq(basis, z, rcond=None)[0]
+        return float(coef[0])
+    return float(z.max() if sign > 0 else z.min())
+
+
+def _side_profiles(z, y, cap):
+    """Top (y > 0) and bottom boundary as functions of z, sorted."""
+    out = []
+    for half in (y > 0, y <= 0):
+        sel = half
+        order = np.argsort(z[sel])
+        out.append((z[sel][order], y[sel][order], cap[sel][order]))
+    return out
+
+
+def bead_shape(
+    edges: EdgeFit, *, refractive_index: float, axis_angle_rad: float, refine_tilt: bool = True
+) -> BeadShape | None:
+    """The bead's length, width, volume and centroid from its edge points.
+
+    With ``refine_tilt`` the axis direction is the principal axis of the outline's area moments
+    nearest ``axis_angle_rad`` (the silhouette of a body of revolution is symmetric about its
+    axis). The points are taken to the axis frame; the top and bottom outlines are interpolated
+    on a common ``z`` grid; the axis is centred between them, and their half-distance is the
+    apparent radius profile. Each
+    pole is the vertex of an even quartic fitted to its cap's points, the widest point that of
+    a parabola fitted to the width near its maximum.
+
+    Parameters
+    ----------
+    edges : EdgeFit
+        Sub-pixel edge points.
+    refractive_index : float, keyword-only
+        ``n``: apparent heights are divided by it.
+    axis_angle_rad : float, keyword-only
+        Starting axis direction (from the walls, or the bead's moments).
+    refine_tilt : bool, keyword-only
+        Correct the direction from the outline's symmetry (leave false when the walls gave it).
+
+    Returns
+    -------
+    BeadShape or None
+        None when too few points are left on either side of the axis.
+    """
+    pts = edges.boundary_px_rc
+    if pts.shape[0] < 12:
+        return None
+    origin = pts.mean(axis=0)
+    angle = axis_angle_rad
+    if refine_tilt:
+        angle = _symmetry_axis(pts, angle)
+    cos_cap = np.cos(np.radians(CAP_HALF_ANGLE_DEG))
+    # centre the axis between the top and bottom outlines
+    e_z, e_y = axis_vectors(angle)
+    z = (pts - origin) @ e_z
+    y = (pts - origin) @ e_y
+    cap = np.abs(edges.normal_rc @ e_z) > cos_cap
+    (zt, yt, _), (zb, yb, _) = _side_profiles(z, y, cap)
+    if zt.size < 4 or zb.size < 4:
+        return None
+    z_lo, z_hi = max(zt[0], zb[0]), min(zt[-1], zb[-1])
+    side = (~cap) & (z > z_lo) & (z < z_hi)
+    if side.sum() >= 4:
+        zs = z[side]
+        origin = origin + np.median(0.5 * (np.interp(zs, zt, yt) + np.interp(zs, zb, yb))) * e_y
+    e_z, e_y = axis_vectors(angle)
+    z = (pts - origin) @ e_z
+    y = (pts - origin) @ e_y
+    cap = np.abs(edges.normal_rc @ e_z) > cos_cap
+    ends = []
+    for sign in (-1, 1):
+        sel = cap & (np.sign(z) == sign)
+        if sel.sum() == 0:
+            sel = np.sign(z) == sign
+        ends.append(_pole(z[sel], y[sel], sign))
+    z_left, z_right = ends
+    if not z_right > z_left:
+        return None
+    (zt, yt, _), (zb, yb, _) = _side_profiles(z, y, cap)
+    zt, yt = np.concatenate([[z_left], zt, [z_right]]), np.concatenate([[0.0], yt, [0.0]])
+    zb, yb = np.concatenate([[z_left], zb, [z_right]]), np.concatenate([[0.0], yb, [0.0]])
+    grid = np.linspace(z_left, z_right, 801)
+    half_app = 0.5 * np.clip(np.interp(grid, zt, yt) - np.interp(grid, zb, yb), 0.0, None)
+    r_true = half_app / refractive_index
+    r2 = r_true**2
+    volume = float(np.pi * np.trapezoid(r2, grid))
+    area = float(np.trapezoid(2 * r_true, grid))
+    z_c = float(np.trapezoid(grid * r2, grid) / np.trapezoid(r2, grid))
+
+    # width: parabola through the side points' half-width around its maximum
+    length = z_right - z_left
+    side = ~cap
+    zs = z[side]
+    hw = 0.5 * (np.interp(zs, zt, yt) - np.interp(zs, zb, yb))
+    i_max = int(np.argmax(hw))
+    win = np.abs(zs - zs[i_max]) < EQUATOR_WINDOW_FRACTION * length
+    y_max = float(hw.max())
+    if win.sum() >= 5:
+        a2, a1, a0 = np.polyfit(zs[win] - zs[i_max], hw[win], 2)
+        if a2 < 0:
+            vertex = -a1 / (2 * a2)
+            if abs(vertex) < EQUATOR_WINDOW_FRACTION * length:
+                y_max = float(a0 - a1**2 / (4 * a2))
+    z_mid = 0.5 * (z_left + z_right)
+    ell = y_max * np.sqrt(np.clip(1 - ((zs - z_mid) / (0.5 * length)) ** 2, 0, None))
+    ellipse_residual = float(np.sqrt(np.mean((hw - ell) ** 2)) / y_max)
+    centroid = origin + z_c * e_z
+    return BeadShape(
+        length_px=float(length),
+        width_app_px=2 * y_max,
+        width_true_px=2 * y_max / refractive_index,
+        volume_px3=volume,
+        area_true_px2=area,
+        centroid_rc=(float(centroid[0]), float(centroid[1])),
+        axis_angle_rad=float(angle),
+        ellipse_residual=ellipse_residual,
+        z_px=grid - z_c,
+        radius_true_px=r_true,
+    )
