@@ -840,7 +840,7 @@ def fit_series(
     model: Any = None,
     paper_min_aspect_ratio: float = PAPER_MIN_ASPECT_RATIO,
     fe_check: bool | None = None,
-    fe_mesh: str = "default",
+    fe_mesh: str | int | None = None,
     source: str = "series",
 ) -> FitResult:
     """Fit G0 and Gamma to aspect ratios d = d_max/d_min measured at angular velocities omega.
@@ -875,8 +875,9 @@ def fit_series(
     fe_check : bool or None
         ``forward`` only: run one direct DOLFINx sweep at the optimum to check the table and
         produce contours. None (default) runs it when DOLFINx is available; True requires it.
-    fe_mesh : str
-        Mesh name for the FE check (``solver.sweep(mesh=...)``).
+    fe_mesh : str or int, optional
+        Mesh of the FE check (``solver.sweep(mesh=...)``); default: the mesh the model table
+        was built with (its provenance), else ``"default"``.
     source : str
         Name of the input used in error messages.
 
@@ -1298,6 +1299,8 @@ def _fit_forward(omega, d, err, sigma, weighted, k, model, fe_check, fe_mesh, co
             if weighted
             else float(np.sqrt(np.mean((d - d_fit) ** 2) * d.size / max(d.size - 2, 1)))
         )
+        if fe_mesh is None:
+            fe_mesh = getattr(model, "provenance", {}).get("mesh", "default")
         check = _fe_check(m, k * omega**2 / G0, beta, omega, fe_mesh, common["R0"], noise, warnings)
 
     return FitResult(
@@ -1326,7 +1329,7 @@ def _fe_check(
     alpha: np.ndarray,
     beta: float,
     omega: np.ndarray,
-    mesh: str,
+    mesh: str | int,
     R0: float,
     noise: float,
     warnings: list[str],

@@ -64,7 +64,12 @@ def build_parser() -> argparse.ArgumentParser:
     fe.add_argument(
         "--no-fe-check", dest="fe_check", action="store_false", help="skip the FE check"
     )
-    p.add_argument("--mesh", default="default", help="mesh of the FE check (default %(default)s)")
+    p.add_argument(
+        "--mesh",
+        default=None,
+        help="mesh of the FE check: coarse|default|fine or a number of divisions"
+        " (default: the model table's mesh)",
+    )
     p.add_argument("--format", choices=("json", "text"), default="text")
     p.add_argument("--out", type=Path, help="write the result here instead of standard output")
     return p
@@ -101,7 +106,7 @@ def _main(argv: Sequence[str] | None) -> int:
         coefficients=args.coefficients,
         paper_min_aspect_ratio=args.min_d,
         fe_check=args.fe_check if args.method == "forward" else False,
-        fe_mesh=args.mesh,
+        fe_mesh=int(args.mesh) if args.mesh and args.mesh.isdigit() else args.mesh,
         source=str(args.table),
     )
     text = dumps_json(result.to_dict()) if args.format == "json" else result.report()
