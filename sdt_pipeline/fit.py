@@ -198,6 +198,9 @@ class FitResult:
         Points entering the fit (all for ``forward``; d >= threshold for ``paper``).
     A_s, A_err_s, B, B_err, AB_correlation : float
         The line d = A omega + B (``paper`` method; ``nan`` for ``forward``).
+    paper_bias_G0_rel, paper_bias_Gamma_rel : float
+        ``paper`` method: its relative error on the forward model's own curve at the fitted
+        values (what the straight-line approximation costs here; nan when not computable).
     warnings : tuple of str
         Diagnostics in plain words.
     fe_check : FECheck or None
@@ -245,6 +248,8 @@ class FitResult:
     B: float = math.nan
     B_err: float = math.nan
     AB_correlation: float = math.nan
+    paper_bias_G0_rel: float = math.nan
+    paper_bias_Gamma_rel: float = math.nan
     warnings: tuple[str, ...] = ()
     fe_check: FECheck | None = None
     _predict: Callable[[np.ndarray], np.ndarray] | None = field(default=None, repr=False)
@@ -366,6 +371,8 @@ class FitResult:
             "B": self.B,
             "B_err": self.B_err,
             "AB_correlation": self.AB_correlation,
+            "paper_bias_G0_rel": self.paper_bias_G0_rel,
+            "paper_bias_Gamma_rel": self.paper_bias_Gamma_rel,
             "warnings": list(self.warnings),
             "points": self.points().to_dict(orient="list"),
             "fe_check": None if self.fe_check is None else self.fe_check.to_dict(),
@@ -406,6 +413,11 @@ class FitResult:
                 f"  line d = A omega + B: A = {self.A_s:.5g} ± {self.A_err_s:.2g} s,"
                 f" B = {self.B:.4g} ± {self.B_err:.2g}, corr {self.AB_correlation:+.3f}"
             )
+            if math.isfinite(self.paper_bias_G0_rel):
+                lines.append(
+                    f"  method bias on the FE curve at these values: G0"
+                    f" {self.paper_bias_G0_rel:+.1%}, Gamma {self.paper_bias_Gamma_rel:+.1%}"
+                )
         if self.fe_check is not None:
             lines.append(
                 f"  FE check ({self.fe_check.mesh} mesh): largest |d_FE - d_table| ="
@@ -868,7 +880,8 @@ def fit_series(
     model : object, optional
         For ``forward``: an object with ``aspect_ratio(alpha, beta)`` (and optionally
         ``gradient``, ``contour``, ``beta_max``, ``alpha_max``) or a callable
-        ``d(alpha, beta)``. Default: :func:`solver.load_table`.
+        ``d(alpha, beta)``. Default: :func:`solver.load_table`. The ``paper`` method uses it
+        only to estimate its own bias (``paper_bias_*``).
     paper_min_aspect_ratio : float
         ``paper`` uses only points with d >= this (default 2.5, the range of the paper's
         a, b fits).
@@ -932,7 +945,17 @@ def fit_series(
 
     if method == "paper":
         return _fit_paper(
-            omega, d, err, sigma, weighted, k, coefficients, paper_min_aspect_ratio, source, common
+            omega,
+            d,
+            err,
+            sigma,
+            weighted,
+            k,
+            coefficients,
+            paper_min_aspect_ratio,
+            model,
+            source,
+            common,
         )
     return _fit_forward(omega, d, err, sigma, weighted, k, model, fe_check, fe_mesh, common)
 
@@ -1386,8 +1409,49 @@ def _coefficients(coefficients: str | Any, source: str) -> tuple[Any, str]:
     return coefficients, str(getattr(coefficients, "source", type(coefficients).__name__))
 
 
+def _line_inversion(
+    w: np.ndarray, y: np.ndarray, s: np.ndarray, coef: Any, k: float, source: str
+) -> tuple[float, float, np.ndarray, float, float]:
+    """Weighted line ``y = A w + B``, then ``b(beta) = B``, ``G0 = k (a(beta) / A)²``.
+
+    Returns ``(A, B, cov_AB, beta, G0)``; ``cov_AB`` from the weights alone (unscaled).
+    """
+    X = np.column_stack([w, np.ones_like(w)]) / s[:, None]
+    (A, B), *_ = np.linalg.lstsq(X, y / s, rcond=None)
+    cov_AB = np.linalg.inv(X.T @ X)
+    if A <= 0:
+        raise FitError(f"{source}: the line d = A omega + B has slope A = {A:.3g} <= 0")
+    beta = _beta_for_b(coef, float(B), source)
+    G0 = k * (float(coef.a(beta)) / A) ** 2
+    return float(A), float(B), cov_AB, beta, G0
+
+
+def _paper_bias(
+    model: Any, w: np.ndarray, s: np.ndarray, coef: Any, k: float, G0: float, beta: float
+) -> tuple[float, float] | None:
+    """Relative bias of the paper method at (G0, beta): what it returns, on the forward
+    model's own curve d(alpha(omega), beta) at the used omegas, minus the truth.
+
+    None when the forward model is unavailable or the curve leaves its range.
+    """
+    import solver
+
+    try:
+        table = _Model(solver.load_table() if model is None else model, "forward")
+        if math.isfinite(table.beta_max) and beta > table.beta_max:
+            return None
+        alpha = k * w**2 / G0
+        if np.any(alpha > table.alpha_max(beta)):
+            return None
+        y = table.d(alpha, beta)
+        _, _, _, beta_b, G0_b = _line_inversion(w, y, s, coef, k, "model curve")
+    except (FileNotFoundError, ValueError, FitError):
+        return None
+    return G0_b / G0 - 1.0, (beta_b * G0_b) / (beta * G0) - 1.0 if beta > 0 else math.nan
+
+
 def _fit_paper(
-    omega, d, err, sigma, weighted, k, coefficients, d_threshold, source, common
+    omega, d, err, sigma, weighted, k, coefficients, d_threshold, model, source, common
 ) -> FitResult:
     coef, coef_name = _coefficients(coefficients, source)
     d_threshold = _positive("paper_min_aspect_ratio", d_threshold)
@@ -1400,32 +1464,23 @@ def _fit_paper(
             " use --method forward, or lower the threshold"
         )
     w, y, s = omega[used], d[used], sigma[used]
-    # Weighted straight line y = A w + B.
-    X = np.column_stack([w, np.ones_like(w)]) / s[:, None]
-    (A, B), *_ = np.linalg.lstsq(X, y / s, rcond=None)
-    cov_AB = np.linalg.inv(X.T @ X)
-    res = (y - (A * w + B)) / s
-    chi2_line = float(res @ res)
-    dof = n_used - 2
+    A, B, cov_AB, beta, G0 = _line_inversion(w, y, s, coef, k, source)
     if not weighted:
-        cov_AB = cov_AB * (chi2_line / dof)
-    if A <= 0:
-        raise FitError(f"{source}: the line d = A omega + B has slope A = {A:.3g} <= 0")
-    beta = _beta_for_b(coef, B, source)
-    G0 = k * (float(coef.a(beta)) / A) ** 2
+        res = y - (A * w + B)
+        cov_AB = cov_AB * (float(res @ res) / (n_used - 2))
     u = math.log(G0)
 
     # Jacobian of (u, beta) in (A, B): b(beta) = B and u = ln k + 2 ln a(beta) - 2 ln A.
+    beta_max = float(getattr(coef, "beta_max", math.inf))
     h = _REL_STEP * max(abs(beta), 1.0)
-    b_lo = max(beta - h, 0.0)
-    db = (float(coef.b(beta + h)) - float(coef.b(b_lo))) / (beta + h - b_lo)
-    da = (float(coef.a(beta + h)) - float(coef.a(b_lo))) / (beta + h - b_lo)
+    b_lo, b_hi = max(beta - h, 0.0), min(beta + h, beta_max)
+    db = (float(coef.b(b_hi)) - float(coef.b(b_lo))) / (b_hi - b_lo)
+    da = (float(coef.a(b_hi)) - float(coef.a(b_lo))) / (b_hi - b_lo)
     dbeta_dB = 1.0 / db
     du_dbeta = 2.0 * da / float(coef.a(beta))
     Jt = np.array([[-2.0 / A, du_dbeta * dbeta_dB], [0.0, dbeta_dB]])
     cov = Jt @ cov_AB @ Jt.T
 
-    beta_max = float(getattr(coef, "beta_max", math.inf))
     m = _Model(_asymptote_model(coef), f"asymptote-{coef_name}")
     m.beta_max = beta_max
     m.alpha_cap = math.inf
@@ -1437,6 +1492,18 @@ def _fit_paper(
 
     sA, sB = math.sqrt(cov_AB[0, 0]), math.sqrt(cov_AB[1, 1])
     warnings: list[str] = []
+    bias = _paper_bias(model, w, s, coef, k, G0, beta)
+    if bias is not None:
+        rel_G0 = math.sqrt(cov[0, 0])
+        if abs(bias[0]) > rel_G0:
+            warnings.append(
+                f"the straight line is only an approximation of the FE curve: on the model's"
+                f" own curve at the fitted values this method returns G0 off by {bias[0]:+.1%}"
+                f" and Gamma by {bias[1]:+.1%}, more than the statistical error"
+                f" ({rel_G0:.1%} in G0); prefer --method forward"
+            )
+    else:
+        bias = (math.nan, math.nan)
     return FitResult(
         **_finish(
             problem=problem,
@@ -1459,6 +1526,8 @@ def _fit_paper(
                 B=float(B),
                 B_err=sB,
                 AB_correlation=float(cov_AB[0, 1] / (sA * sB)),
+                paper_bias_G0_rel=bias[0],
+                paper_bias_Gamma_rel=bias[1],
                 _predict=predict,
             ),
         )

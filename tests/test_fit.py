@@ -71,6 +71,7 @@ def test_paper_method_inverts_its_own_formulas(G0, Gamma, R0):
         delta_rho_kg_m3=DRHO,
         method="paper",
         coefficients=CUBICS,
+        model=asymptote,
         paper_min_aspect_ratio=0.0 + 1e-9,
     )
     assert r.G0_Pa == pytest.approx(G0, rel=1e-9)
@@ -92,6 +93,7 @@ def test_paper_method_uses_only_large_deformations_and_errors_match_profile():
         delta_rho_kg_m3=DRHO,
         method="paper",
         coefficients=CUBICS,
+        model=asymptote,
         rpm_rel_err=0.0,
     )
     assert r.n_used == int(r.used.sum()) >= 3
