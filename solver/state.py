@@ -94,4 +94,4 @@ def reference_angles(n_points: int) -> np.ndarray:
 
 
 #: Number of points of a state's contour (uniform in reference polar angle, pole to equator).
-CONTOUR_POINTS = 97
+CONTOUR_POINTS = 129

@@ -63,7 +63,16 @@ def _git_revision() -> str:
             timeout=10,
             check=True,
         )
-        return out.stdout.strip()
+        status = subprocess.run(
+            ["git", "status", "--porcelain", "--", "."],
+            cwd=Path(__file__).parent,
+            capture_output=True,
+            text=True,
+            timeout=10,
+            check=True,
+        )
+        # "+dirty": the solver sources differ from the recorded commit
+        return out.stdout.strip() + ("+dirty" if status.stdout.strip() else "")
     except (OSError, subprocess.SubprocessError):
         return "unknown"
 
@@ -112,6 +121,7 @@ def _build_one_beta(args: tuple[float, str, str, int, int]) -> dict[str, Any]:
         "newton_iterations": int(sum(st.newton_iterations for st in states)),
         "seconds": time.perf_counter() - t0,
         "num_dofs": int(prob.num_dofs),
+        "dolfinx_version": fem.dolfinx.__version__,
     }
 
 
@@ -165,13 +175,18 @@ def build_table(
     if workers > 1:
         # spawn: each worker starts its own (serial) MPI/DOLFINx, never a forked copy.
         ctx = multiprocessing.get_context("spawn")
-        with ctx.Pool(workers) as pool:
+        pool = ctx.Pool(workers)
+        try:
             rows = pool.map(_build_one_beta, jobs, chunksize=1)
+            pool.close()
+        except BaseException:
+            pool.terminate()
+            raise
+        finally:
+            pool.join()
     else:
         rows = [_build_one_beta(j) for j in jobs]
     wall = time.perf_counter() - t0
-
-    import dolfinx
 
     from sdt_pipeline import __version__
 
@@ -183,7 +198,7 @@ def build_table(
         "num_dofs": rows[0]["num_dofs"],
         "solver": "solver.fem (P2/P1 Taylor-Hood, quadratic geometry, SNES Newton + MUMPS)",
         "sdt_pipeline_version": __version__,
-        "dolfinx_version": dolfinx.__version__,
+        "dolfinx_version": rows[0]["dolfinx_version"],
         "python": platform.python_version(),
         "git_revision": _git_revision(),
         "date_utc": datetime.now(UTC).isoformat(timespec="seconds"),

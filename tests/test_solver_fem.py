@@ -110,3 +110,35 @@ def test_spurious_boundary_modes_detected_and_move_with_refinement():
     assert coarse.negative_modes > 0
     assert finer.negative_modes == 0
     assert solver.solve_state(50.0, 1.0, mesh="coarse").negative_modes == 0
+
+
+@pytest.mark.slow
+def test_mpirun_two_ranks_gives_the_same_state():
+    import json
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    mpirun = Path(sys.executable).parent / "mpirun"
+    if not mpirun.exists():
+        pytest.skip("no mpirun next to the interpreter")
+    code = (
+        "import json, solver\n"
+        "from mpi4py import MPI\n"
+        "st = solver.solve_state(30.0, 2.0, mesh=16)\n"
+        "out = [st.aspect_ratio, st.volume, st.energy_total, st.negative_modes]\n"
+        "if MPI.COMM_WORLD.rank == 0: print(json.dumps(out))\n"
+    )
+    done = subprocess.run(
+        [str(mpirun), "-n", "2", sys.executable, "-c", code],
+        capture_output=True,
+        text=True,
+        check=True,
+        timeout=300,
+    )
+    d, volume, energy, modes = json.loads(done.stdout.strip().splitlines()[-1])
+    st = solver.solve_state(30.0, 2.0, mesh=16)
+    assert d == pytest.approx(st.aspect_ratio, rel=1e-10)
+    assert volume == pytest.approx(st.volume, rel=1e-10)
+    assert energy == pytest.approx(st.energy_total, rel=1e-10)
+    assert modes == st.negative_modes == 0

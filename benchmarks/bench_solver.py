@@ -1,0 +1,195 @@
+"""Forward-model figures: DOFs and timings, mesh convergence, limits, table accuracy, a/b, MPI.
+
+Run: ``.venv/bin/python benchmarks/bench_solver.py [--quick]`` (``--quick`` skips the fine-mesh
+and MPI parts). Prints plain-text figures; nothing is asserted except that the solves run.
+"""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+import solver
+from solver import fem
+from solver.mesh import mesh_divisions
+
+ROOT = Path(__file__).resolve().parent.parent
+LAW = "neo-hookean"
+
+
+def problem(mesh):
+    return fem.get_problem(mesh_divisions(mesh), LAW, ())
+
+
+def timed(fn, *args, **kwargs):
+    t0 = time.perf_counter()
+    out = fn(*args, **kwargs)
+    return out, time.perf_counter() - t0
+
+
+def section(title: str) -> None:
+    print(f"\n## {title}", flush=True)
+
+
+def timings() -> None:
+    section("DOFs and timings (one core; forms compiled and cached before timing)")
+    for mesh in ("coarse", "default", "fine"):
+        prob, t_setup = timed(problem, mesh)
+        print(
+            f"mesh {mesh:8s} divisions {prob.divisions} DOFs {prob.num_dofs:6d} "
+            f"setup {t_setup:.2f} s"
+        )
+    table = solver.load_table()
+    for beta in (1.0, 8.0):
+        alpha6 = float(table.alpha_for_aspect_ratio(6.0, beta))
+        solver.sweep(beta, [1.0], mesh="default")  # warm-up (JIT cache, MUMPS)
+        states, wall = timed(solver.sweep, beta, [alpha6], mesh="default")
+        prob = problem("default")
+        # one load step: re-solve from the converged state after a small change of alpha
+        prob.set_load(alpha6 * 1.01, beta)
+        (ok, _reason, its), t_step = timed(prob.newton)
+        print(
+            f"beta {beta:g}: full sweep 0 -> alpha {alpha6:.1f} (d = "
+            f"{states[0].aspect_ratio:.4f}) {wall:.2f} s; one load step (+1 % alpha) "
+            f"{t_step * 1e3:.0f} ms, {its} Newton its, converged {ok}"
+        )
+
+
+def limits() -> None:
+    section("Small-strain limit: (d-1)/alpha at alpha = 1e-3, default mesh")
+    print(
+        f"{'beta':>5} {'FE':>10} {'exact 1/(38/5+8b)':>18} {'paper 1/(10+8b)':>16} "
+        f"{'FE/exact-1':>11} {'paper/FE-1':>11}"
+    )
+    for beta in (0.0, 1.0, 4.0, 8.0):
+        st = solver.solve_state(1e-3, beta, mesh="default")
+        slope = (st.aspect_ratio - 1) / 1e-3
+        exact, paper = 1 / (7.6 + 8 * beta), 1 / (10 + 8 * beta)
+        print(
+            f"{beta:5g} {slope:10.6f} {exact:18.6f} {paper:16.6f} {slope / exact - 1:11.2e} "
+            f"{paper / slope - 1:11.2%}"
+        )
+
+
+def convergence(quick: bool) -> None:
+    section("Mesh convergence: d on coarse / default / fine (fine = twice finer each way)")
+    table = solver.load_table()
+    cases = [(1.0, 50.0)]
+    for beta in (0.0, 8.0):
+        cases.append((beta, float(table.alpha_for_aspect_ratio(6.0, beta))))
+    meshes = ["coarse", "default"] + ([] if quick else ["fine"])
+    for beta, alpha in cases:
+        ds = {}
+        for mesh in meshes:
+            st, wall = timed(solver.solve_state, alpha, beta, mesh=mesh)
+            ds[mesh] = st
+            print(
+                f"beta {beta:g} alpha {alpha:8.3f} mesh {mesh:8s} d = {st.aspect_ratio:.8f} "
+                f"negative modes {st.negative_modes} ({wall:.1f} s)"
+            )
+        if "fine" in ds:
+            rel = ds["default"].aspect_ratio / ds["fine"].aspect_ratio - 1
+            print(f"  default vs fine: {rel:+.2e} relative")
+    if not quick:
+        section("FE d at beta = 1 on the fine mesh")
+        alphas = [5.0, 10.0, 20.0, 30.0, 50.0]
+        states = solver.sweep(1.0, alphas, mesh="fine")
+        for a, st in zip(alphas, states, strict=True):
+            print(
+                f"alpha {a:5g}: d = {st.aspect_ratio:.6f} (d_max {st.d_max:.5f}, d_min "
+                f"{st.d_min:.5f}, volume error {st.volume / (4 * np.pi / 3) - 1:+.1e})"
+            )
+
+
+def table_accuracy() -> None:
+    table = solver.load_table()
+    prov = table.provenance
+    section("Model table")
+    print(
+        f"built {prov['date_utc']} at git {prov['git_revision'][:10]} on mesh {prov['mesh']} "
+        f"({prov['num_dofs']} DOFs) in {prov['build_seconds']} s with {prov['workers']} "
+        f"workers; beta in [0, {table.beta_max:g}], d up to {table.d_max:.2f}"
+    )
+    rng = np.random.default_rng(3)
+    betas = rng.uniform(0.0, table.beta_max, 8)
+    errs = []
+    for beta in betas:
+        a_max = float(table.alpha_max(beta))
+        alpha = float(rng.uniform(0.02, 1.0) ** 2 * a_max)
+        st = solver.solve_state(alpha, beta, mesh=prov["mesh"])
+        d_tab = float(table.aspect_ratio(alpha, beta))
+        errs.append(d_tab / st.aspect_ratio - 1)
+        c = table.contour(alpha, beta)
+        step = (st.contour_rz.shape[0] - 1) // (c.shape[0] - 1)
+        cerr = np.max(np.abs(c - st.contour_rz[::step])) / st.d_max
+        print(
+            f"beta {beta:6.3f} alpha {alpha:9.3f}: FE d {st.aspect_ratio:.6f} table "
+            f"{d_tab:.6f} rel {errs[-1]:+.1e}; contour max err / d_max {cerr:.1e}"
+        )
+    print(f"max |relative error| of table d at off-grid points: {np.max(np.abs(errs)):.1e}")
+    n = 100_000
+    a = rng.uniform(0, 100, n)
+    b = rng.uniform(0, 12, n)
+    _, wall = timed(table.aspect_ratio, a, b)
+    print(f"table.aspect_ratio on {n} points: {wall * 1e3:.1f} ms")
+
+
+def ab() -> None:
+    section("a(beta), b(beta): FE table fit over d in [2.5, 6] vs the paper's Table I cubics")
+    fe, paper = solver.ab_coefficients("fe"), solver.ab_coefficients("paper")
+    print(
+        f"{'beta':>5} {'a_fe':>8} {'a_paper':>8} {'diff':>7} {'b_fe':>8} {'b_paper':>8} {'diff':>7}"
+    )
+    for beta in (0, 1, 2, 4, 6, 8, 10, 12):
+        af, ap, bf, bp = fe.a(beta), paper.a(beta), fe.b(beta), paper.b(beta)
+        print(
+            f"{beta:5g} {af:8.4f} {ap:8.4f} {af / ap - 1:+7.1%} {bf:8.4f} {bp:8.4f} {bf - bp:+7.3f}"
+        )
+
+
+def mpi() -> None:
+    section("mpirun -n 2 (DOLFINx distributed) vs serial, beta = 1, alpha = 50, default mesh")
+    mpirun = Path(sys.executable).parent / "mpirun"
+    code = (
+        "import json, solver\n"
+        "from mpi4py import MPI\n"
+        "st = solver.solve_state(50.0, 1.0, mesh='default')\n"
+        "if MPI.COMM_WORLD.rank == 0: print(json.dumps([st.aspect_ratio, st.volume]))\n"
+    )
+    t0 = time.perf_counter()
+    out = subprocess.run(
+        [str(mpirun), "-n", "2", sys.executable, "-c", code],
+        capture_output=True,
+        text=True,
+        check=True,
+        cwd=ROOT,
+    )
+    wall = time.perf_counter() - t0
+    d_par, v_par = json.loads(out.stdout.strip().splitlines()[-1])
+    st = solver.solve_state(50.0, 1.0, mesh="default")
+    print(
+        f"serial d = {st.aspect_ratio:.12f}, 2 ranks d = {d_par:.12f} "
+        f"(diff {d_par - st.aspect_ratio:+.1e}); volume diff {v_par - st.volume:+.1e}; "
+        f"mpirun wall {wall:.1f} s incl. start-up"
+    )
+
+
+def main(argv: list[str]) -> int:
+    quick = "--quick" in argv
+    timings()
+    limits()
+    convergence(quick)
+    table_accuracy()
+    ab()
+    if not quick:
+        mpi()
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main(sys.argv[1:]))
