@@ -208,6 +208,19 @@ class RenderSettings:
         """The settings as a JSON-ready dict (for ``truth.json``)."""
         return asdict(self)
 
+    @classmethod
+    def from_dict(cls, data: dict) -> RenderSettings:
+        """Settings from :meth:`to_dict`'s output (e.g. ``truth.json``, where tuples are lists)."""
+        known = set(cls.__dataclass_fields__)
+        unknown = set(data) - known
+        if unknown:
+            raise SynthInputError(f"RenderSettings: unknown keys {sorted(unknown)}")
+        fixed = dict(data)
+        for key in ("frame_shape", "glow_centre_frac_rc"):
+            if key in fixed:
+                fixed[key] = tuple(fixed[key])
+        return cls(**fixed)
+
 
 # --------------------------------------------------------------------------------------------
 # Geometry of a body of revolution
@@ -746,6 +759,8 @@ class BeadShapes:
     def __post_init__(self) -> None:
         if len(self.rpm) != len(self.contours_rz_um) or not self.rpm:
             raise SynthInputError("BeadShapes: need one contour per rpm (and at least one)")
+        if len(set(self.rpm)) != len(self.rpm):
+            raise SynthInputError(f"BeadShapes: rpm values repeat: {list(self.rpm)}")
         for rpm, contour in zip(self.rpm, self.contours_rz_um, strict=True):
             if not rpm > 0:
                 raise SynthInputError(f"BeadShapes: rpm must be > 0, got {rpm}")
@@ -1174,9 +1189,14 @@ def write_recording(stem: Path, frames: NDArray, *, fmt: str) -> Path:
     if frames.ndim != 3 or frames.dtype not in (np.uint8, np.uint16):
         raise SynthInputError("frames: expected an (n, rows, cols) uint8 or uint16 array")
     if fmt == "png":
-        # noisy frames defeat LZ77 matching: Huffman-only deflate is as small (smaller, here)
-        # and about a hundred times faster than level 9
-        png_params = [cv2.IMWRITE_PNG_STRATEGY, cv2.IMWRITE_PNG_STRATEGY_HUFFMAN_ONLY]
+        # on noisy frames the "sub" filter at level 6 compresses best (30 % smaller than the
+        # adaptive default) and ~20 times faster than level 9, which LZ77 matching cannot help
+        png_params = [
+            cv2.IMWRITE_PNG_FILTER,
+            cv2.IMWRITE_PNG_FILTER_SUB,
+            cv2.IMWRITE_PNG_COMPRESSION,
+            6,
+        ]
         folder = Path(stem)
         folder.mkdir(parents=True, exist_ok=True)
         for i, frame in enumerate(frames, start=1):
@@ -1328,7 +1348,11 @@ def synthesize_bead(
     rho_fluid_kg_m3, rpm)`` (see :func:`bead_shapes`) or are given as ``shapes``. Speeds are
     rendered in increasing order, each recording's transient starting from the previous speed's
     shape (the first from rest). The steady offset is the inviscid (or viscous) buoyancy offset
-    (:func:`buoyancy_offset_um`). Everything random derives from ``seed``.
+    (:func:`buoyancy_offset_um`). Everything random derives from ``seed``: with
+    ``children = numpy.random.SeedSequence(seed).spawn(n_rpm + 1)``, ``children[0]`` draws the
+    bead's sub-pixel centre and ``children[k + 1]`` the ``k``-th speed's recording (in increasing
+    rpm) through :func:`render_recording`, so each recording can be re-rendered alone from
+    ``truth.json``.
 
     Parameters
     ----------
@@ -1468,6 +1492,7 @@ def synthesize_bead(
                 "n_frames": int(n_frames),
                 "n_transient": int(n_transient),
                 "frames": table.to_dict(orient="records"),
+                "contour_rz_um": np.asarray(contour).tolist(),
             }
         )
         tables.append(table.assign(recording=stem, rpm=rpm_k))
@@ -1486,12 +1511,16 @@ def synthesize_bead(
         "rho_fluid_kg_m3": float(rho_fluid_kg_m3),
         "delta_rho_kg_m3": float(rho_fluid_kg_m3 - rho_bead_kg_m3),
         "beta": None if beta is None else float(beta),
+        "rpm": [float(r) for r in sorted(shapes.rpm)],
+        "aspect_ratio": [float(shapes.aspect_ratio[i]) for i in order],
+        "alpha": None if alpha is None else [float(alpha[i]) for i in order],
         "shape_source": shapes.source,
         "shape_detail": shapes.detail,
         "seed": int(seed),
         "format": fmt,
         "binning": int(binning),
         "settings": s.to_dict(),
+        "settings_before_binning": base_settings.to_dict(),
         "tilt_deg": float(tilt_deg),
         "centre_px_rc": centre.tolist(),
         "jitter_px": float(jitter_px),
@@ -1499,7 +1528,8 @@ def synthesize_bead(
         "transient_decay": TRANSIENT_DECAY,
         "viscosity_Pa_s": viscosity_Pa_s,
         "R0_written": bool(write_R0),
-        "recordings": [recordings[i] for i in np.argsort([r["rpm"] for r in recordings])],
+        "R0_err_um": R0_err_um if write_R0 else None,
+        "recordings": recordings,
     }
     atomic_write_text(
         bead_dir / EXPERIMENT_NAME,

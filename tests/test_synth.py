@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -448,3 +449,61 @@ def test_fe_shapes_come_from_the_solver(tmp_path):
     for rec, state in zip(truth["recordings"], states, strict=True):
         assert rec["aspect_ratio"] == pytest.approx(state.aspect_ratio, rel=1e-9)
         assert rec["d_min_um"] == pytest.approx(state.d_min * 150.0, rel=1e-9)
+
+
+# ------------------------------------------------------------------------------------------
+# the shipped sample_frames/
+# ------------------------------------------------------------------------------------------
+
+SAMPLE = Path(__file__).resolve().parents[1] / "sample_frames"
+SAMPLE_MAX_BYTES = 20_000_000  # the issue's budget for the shipped example
+
+
+@pytest.mark.skipif(not (SAMPLE / "B1" / "truth.json").is_file(), reason="no sample_frames/")
+def test_sample_frames_are_what_their_truth_says():
+    size = sum(p.stat().st_size for p in SAMPLE.rglob("*") if p.is_file())
+    assert size < SAMPLE_MAX_BYTES
+    beads = sorted(p.parent for p in SAMPLE.glob("*/truth.json"))
+    assert [b.name for b in beads] == ["B1", "B2"]
+    truths = [json.loads((b / "truth.json").read_text()) for b in beads]
+    assert truths[0]["G0_Pa"] != truths[1]["G0_Pa"]
+    assert truths[0]["Gamma_N_m"] != truths[1]["Gamma_N_m"]
+    for bead, truth in zip(beads, truths, strict=True):
+        assert truth["synthetic"] and truth["shape_source"] == "fe"
+        assert min(truth["rpm"]) >= 6000 and max(truth["rpm"]) <= 15000 and len(truth["rpm"]) >= 8
+        exp = load_experiment(bead)
+        assert [r.rpm for r in find_recordings(bead, exp)] == truth["rpm"]
+        assert exp.optics.pixel_size_um == truth["settings"]["pixel_size_um"]
+        assert exp.optics.refractive_index == truth["settings"]["refractive_index"]
+
+
+@pytest.mark.skipif(not (SAMPLE / "B1" / "truth.json").is_file(), reason="no sample_frames/")
+@pytest.mark.parametrize(("bead", "index"), [("B1", 0), ("B1", 7), ("B2", 4)])
+def test_sample_recording_is_reproduced_from_its_truth(bead, index):
+    """Re-render one shipped recording from its truth.json (stored contour, centre, offset,
+    settings, seed): the same pixels, so the files are what this renderer makes and nothing
+    altered them."""
+    truth = json.loads((SAMPLE / bead / "truth.json").read_text())
+    recs = truth["recordings"]
+    rec = recs[index]
+    settings = RenderSettings.from_dict(truth["settings"])
+    before = RenderSettings.from_dict(truth["settings_before_binning"])
+    assert settings == binned_settings(before, truth["binning"])
+    # seeding as documented in synthesize_bead: child k + 1 for the k-th speed
+    seed = np.random.SeedSequence(truth["seed"]).spawn(len(recs) + 1)[index + 1]
+    frames, table = render_recording(
+        np.array(rec["contour_rz_um"]),
+        rng=np.random.default_rng(seed),
+        settings=settings,
+        n_frames=rec["n_frames"],
+        n_transient=rec["n_transient"],
+        start_aspect_ratio=recs[index - 1]["aspect_ratio"] if index else 1.0,
+        centre_px_rc=tuple(truth["centre_px_rc"]),
+        tilt_deg=truth["tilt_deg"],
+        offset_um=rec["offset_um"],
+        transient_offset_um=truth["transient_offset_um"],
+        jitter_px=truth["jitter_px"],
+    )
+    shipped = np.stack(list(read_frames(SAMPLE / bead / rec["path"])))
+    np.testing.assert_array_equal(frames, shipped)
+    assert table.to_dict(orient="records") == rec["frames"]
