@@ -96,6 +96,10 @@ _INNER_XTOL = 1e-8
 _PROFILE_XTOL = 1e-4
 #: Steps out of the optimum (each x1.6) before an interval end is declared unbounded.
 _PROFILE_MAX_STEPS = 60
+#: Samples of a(beta), b(beta) behind the paper method's profile likelihood, and the beta
+#: range assumed for coefficient objects that do not state one (the paper's FE range).
+_ASYMPTOTE_GRID = 1201
+_ASYMPTOTE_DEFAULT_BETA_MAX = 12.0
 #: Relative step of the numerical derivatives of a(beta), b(beta) and of generic models.
 _REL_STEP = 1e-6
 
@@ -627,13 +631,31 @@ class _Model:
         return np.asarray(self._obj.contour(alpha, beta), dtype=float)
 
 
-def _asymptote_model(coef: Any) -> Callable[[np.ndarray, Any], np.ndarray]:
-    """The paper's large-deformation law ``d = a(beta) sqrt(alpha) + b(beta)``."""
+class _Asymptote:
+    """The paper's large-deformation law ``d = a(beta) sqrt(alpha) + b(beta)`` as a model.
 
-    def d(alpha: np.ndarray, beta: Any) -> np.ndarray:
-        return np.asarray(coef.a(beta)) * np.sqrt(np.asarray(alpha)) + np.asarray(coef.b(beta))
+    a and b are sampled once on a fine beta grid and interpolated by cubic splines (exact for
+    the paper's cubics, ~1e-7 from the FE spline): the profile likelihood evaluates them
+    hundreds of times, and that must not cost a spline construction each time.
+    """
 
-    return d
+    def __init__(self, coef: Any) -> None:
+        from scipy.interpolate import CubicSpline
+
+        self.beta_max = float(getattr(coef, "beta_max", _ASYMPTOTE_DEFAULT_BETA_MAX))
+        grid = np.linspace(0.0, self.beta_max, _ASYMPTOTE_GRID)
+        self._a = CubicSpline(grid, np.asarray(coef.a(grid), dtype=float))
+        self._b = CubicSpline(grid, np.asarray(coef.b(grid), dtype=float))
+        self._da, self._db = self._a.derivative(), self._b.derivative()
+
+    def aspect_ratio(self, alpha: Any, beta: Any) -> np.ndarray:
+        return self._a(beta) * np.sqrt(np.asarray(alpha, dtype=float)) + self._b(beta)
+
+    def gradient(self, alpha: Any, beta: Any) -> tuple[np.ndarray, np.ndarray]:
+        s = np.sqrt(np.asarray(alpha, dtype=float))
+        with np.errstate(divide="ignore"):
+            dd_da = self._a(beta) / (2.0 * s)
+        return dd_da, self._da(beta) * s + self._db(beta)
 
 
 # --------------------------------------------------------------------------------------------
@@ -1481,7 +1503,7 @@ def _fit_paper(
     Jt = np.array([[-2.0 / A, du_dbeta * dbeta_dB], [0.0, dbeta_dB]])
     cov = Jt @ cov_AB @ Jt.T
 
-    m = _Model(_asymptote_model(coef), f"asymptote-{coef_name}")
+    m = _Model(_Asymptote(coef), f"asymptote-{coef_name}")
     m.beta_max = beta_max
     m.alpha_cap = math.inf
     series = _Series(omega=w, d=y, sigma=s, k=k, R0=common["R0"])
