@@ -48,3 +48,70 @@ def test_fluid_must_be_denser(tmp_path, capsys):
         capsys, str(path), "--R0-um", "800", "--rho-bead", "1900", "--rho-fluid", "997"
     )
     assert code == 2 and "must exceed" in err
+
+
+def _table_csv(tmp_path, *, with_err=True):
+    import numpy as np
+
+    import solver
+    from sdt_pipeline.fit import omega_from_rpm
+
+    rpm = np.linspace(6000.0, 15000.0, 10)
+    omega = omega_from_rpm(rpm)
+    G0, Gamma, R0 = 5.0, 0.030, 1.0e-3
+    d = solver.load_table().aspect_ratio(903.0 * R0**2 * omega**2 / G0, Gamma / (G0 * R0))
+    d = d + 0.01 * np.cos(np.arange(d.size) * 2.0)  # a fixed, honest-sized scatter
+    path = tmp_path / "B1_measurements.csv"
+    lines = ["rpm,aspect_ratio" + (",aspect_ratio_err" if with_err else "")]
+    lines += [f"{a},{b}" + (",0.01" if with_err else "") for a, b in zip(rpm, d, strict=True)]
+    path.write_text("\n".join(lines) + "\n")
+    return path
+
+
+def test_json_output_has_the_documented_keys(tmp_path, capsys):
+    import json
+
+    path = _table_csv(tmp_path)
+    args = [str(path), "--R0-um", "1000", "--R0-err-um", "10", "--rho-bead", "997"]
+    code, out, err = run(capsys, *args, "--rho-fluid", "1900", "--format", "json", "--no-fe-check")
+    assert code == 0, err
+    res = json.loads(out)
+    for key in (
+        "G0_Pa",
+        "G0_err_Pa",
+        "Gamma_mN_m",
+        "Gamma_err_mN_m",
+        "beta",
+        "beta_err",
+        "method",
+        "n_points",
+        "warnings",
+        "G0_interval_Pa",
+        "Gamma_interval_mN_m",
+    ):
+        assert key in res, key
+    assert res["method"] == "forward" and res["n_points"] == 10
+    assert abs(res["G0_Pa"] - 5.0) < 3 * res["G0_err_Pa"]
+    assert abs(res["Gamma_mN_m"] - 30.0) < 3 * res["Gamma_err_mN_m"]
+    assert res["R0_err_um"] == 10 and res["fe_check"] is None
+
+
+def test_paper_method_text_report_to_file(tmp_path, capsys):
+    path = _table_csv(tmp_path, with_err=False)
+    out_file = tmp_path / "out" / "fit.txt"
+    code, out, err = run(
+        capsys,
+        str(path),
+        *BASE,
+        "--method",
+        "paper",
+        "--coefficients",
+        "paper",
+        "--out",
+        str(out_file),
+    )
+    assert code == 0, err
+    assert out == ""
+    text = out_file.read_text()
+    assert "method paper (paper)" in text and "line d = A omega + B" in text
+    assert "equal weights" in text
