@@ -49,7 +49,7 @@ __all__ = [
 
 # Φ_k(x) = ∫_0^∞ v^k φ(x − v) dv (φ: standard normal density) is tabulated on [X_MIN, X_MAX];
 # below X_MIN it is < 1e-15, above X_MAX its asymptotic series (Gaussian moments) is exact to
-# ~1e-7 relative.
+# ~1e-6 relative.
 _X_MIN, _X_MAX, _X_STEP = -8.0, 12.0, 0.002
 _GL_NODES = 160  # Gauss–Legendre nodes of the tabulation integral (smooth integrand in √v)
 _ORDERS = (-0.5, 0.5, 1.5, 2.5)
@@ -69,24 +69,28 @@ def _phi_tables() -> tuple[np.ndarray, dict[float, np.ndarray]]:
     return x, tables
 
 
+@functools.cache
+def _stacked_tables() -> np.ndarray:
+    _, tables = _phi_tables()
+    return np.stack([tables[k] for k in _ORDERS])
+
+
 def _phis(x: np.ndarray) -> dict[float, np.ndarray]:
-    """``Φ_k(x)`` for every tabulated order (one shared index computation)."""
-    grid, tables = _phi_tables()
+    """``Φ_k(x)`` for every tabulated order (one shared index computation and gather)."""
+    tabs = _stacked_tables()
     x = np.atleast_1d(x)
-    pos = (np.clip(x, _X_MIN, _X_MAX) - _X_MIN) / _X_STEP
-    i = np.minimum(pos.astype(np.intp), grid.size - 2)
+    pos = (np.clip(x, _X_MIN, _X_MAX) - _X_MIN) * (1.0 / _X_STEP)
+    i = np.minimum(pos.astype(np.intp), tabs.shape[1] - 2)
     f = pos - i
-    out = {k: tab[i] * (1.0 - f) + tab[i + 1] * f for k, tab in tables.items()}
+    lo, hi = tabs[:, i], tabs[:, i + 1]
+    vals = lo + (hi - lo) * f
+    out = dict(zip(_ORDERS, vals, strict=True))  # below X_MIN: the table's first value, ~0
     far = x > _X_MAX
-    if np.any(far):
+    if far.any():
         xf = x[far]
         for k in _ORDERS:
             series = 1 + k * (k - 1) / (2 * xf**2) + k * (k - 1) * (k - 2) * (k - 3) / (8 * xf**4)
             out[k][far] = xf**k * series
-    low = x < _X_MIN
-    if np.any(low):
-        for k in _ORDERS:
-            out[k][low] = 0.0
     return out
 
 
@@ -107,15 +111,18 @@ def blurred_edge(u: np.ndarray, sigma: np.ndarray, rho: np.ndarray, *, derivativ
     derivatives : bool, keyword-only
         Also return the derivatives with respect to ``u`` and ``sigma``.
     """
-    u, sigma, rho = np.broadcast_arrays(*(np.asarray(a, float) for a in (u, sigma, rho)))
-    x = u / sigma
-    coef = {0.5: 1.0, 1.5: -1.0 / (4 * rho), 2.5: -1.0 / (32 * rho**2)}
-    phis = {k: v.reshape(x.shape) for k, v in _phis(x).items()}
-    h = sum(c * sigma**k * phis[k] for k, c in coef.items())
+    u, sigma, rho = (np.asarray(a, float) for a in (u, sigma, rho))
+    shape = np.broadcast_shapes(u.shape, sigma.shape, rho.shape)
+    x = np.broadcast_to(u / sigma, shape)
+    phis = {k: v.reshape(shape) for k, v in _phis(x.ravel()).items()}
+    # coefficients of σ^k Φ_k(x), computed at the (small) shape of sigma and rho
+    c = {0.5: np.sqrt(sigma), 1.5: -(sigma**1.5) / (4 * rho), 2.5: -(sigma**2.5) / (32 * rho**2)}
+    h = c[0.5] * phis[0.5] + c[1.5] * phis[1.5] + c[2.5] * phis[2.5]
     if not derivatives:
         return h
-    dh_du = sum(c * k * sigma ** (k - 1) * phis[k - 1] for k, c in coef.items())
-    dh_ds = sum(c * k * sigma ** (k - 1) * (phis[k] - x * phis[k - 1]) for k, c in coef.items())
+    # d/du [σ^k Φ_k(u/σ)] = k σ^(k-1) Φ_(k-1);  d/dσ = k σ^(k-1) (Φ_k − x Φ_(k-1))
+    dh_du = sum((k / sigma) * c[k] * phis[k - 1] for k in c)
+    dh_ds = sum((k / sigma) * c[k] * (phis[k] - x * phis[k - 1]) for k in c)
     return h, dh_du, dh_ds
 
 
@@ -129,10 +136,10 @@ PROFILE_OUT_PX = 16
 PROFILE_IN_MAX_PX = 24
 PROFILE_IN_MIN_PX = 6
 # Number of edge profiles around the bead: ~one per 6-10 px of perimeter for a millimetre bead.
-N_PROFILES = 400
+N_PROFILES = 200
 # Blur bounds of the fit (px): below, the edge is sharper than a pixel; above, it is no edge.
 SIGMA_MIN_PX, SIGMA_MAX_PX, SIGMA_START_PX = 0.3, 12.0, 1.5
-LM_ITERATIONS = 12
+LM_ITERATIONS = 10
 # The fit starts this many blur widths outside the profile's low-level crossing (the
 # blurred square-root edge reaches OUTLINE_LEVEL of its rise about there).
 START_SHIFT_SIGMA = 0.5
@@ -527,6 +534,8 @@ CAP_HALF_ANGLE_DEG = 35.0
 # Below this relative difference of its principal moments the outline is round: any direction
 # is a symmetry axis, and the given one is kept.
 ROUND_MOMENT_TOLERANCE = 0.01
+# Points of the dense outline the volume is integrated on.
+OUTLINE_DENSE_POINTS = 4000
 # Window (fraction of the length) around the widest point where the width is fitted by a parabola.
 EQUATOR_WINDOW_FRACTION = 0.12
 
@@ -605,12 +614,30 @@ def _symmetry_axis(pts: np.ndarray, start: float) -> float:
     return float(start + ((best - start + np.pi / 2) % np.pi - np.pi / 2))
 
 
-def _pole(z: np.ndarray, y: np.ndarray, sign: int) -> float:
-    """Pole position from cap points ``z(y)``: even quartic in ``y``, vertex at ``y = 0``."""
+def _smooth_outline(z: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Dense points of the periodic cubic spline through the outline points (ordered by angle)."""
+    from scipy.interpolate import CubicSpline
+
+    order = np.argsort(np.arctan2(y, z - 0.5 * (z.max() + z.min())))
+    pts = np.column_stack([z[order], y[order]])
+    step = np.linalg.norm(np.diff(pts, axis=0, append=pts[:1]), axis=1)
+    keep = step > 1e-6  # no repeated points
+    pts, step = pts[keep], step[keep]
+    param = np.concatenate([[0.0], np.cumsum(step)])
+    closed = np.vstack([pts, pts[:1]])
+    spline = CubicSpline(param, closed, bc_type="periodic")
+    dense = spline(np.linspace(0.0, param[-1], OUTLINE_DENSE_POINTS, endpoint=False))
+    return dense[:, 0], dense[:, 1]
+
+
+def _pole(z: np.ndarray, y: np.ndarray, sign: int, centre: float) -> float:
+    """Pole position from cap points: ``(z − centre)²`` as an even quadratic in ``y`` (exact for
+    an ellipse, whose cap a polynomial ``z(y)`` only approximates), vertex at ``y = 0``."""
     if z.size >= 5:
         basis = np.column_stack([np.ones_like(y), y**2, y**4])
-        coef = np.linalg.lstsq(basis, z, rcond=None)[0]
-        return float(coef[0])
+        coef = np.linalg.lstsq(basis, (z - centre) ** 2, rcond=None)[0]
+        if coef[0] > 0:
+            return float(centre + sign * np.sqrt(coef[0]))
     return float(z.max() if sign > 0 else z.min())
 
 
@@ -634,7 +661,7 @@ def bead_shape(
     axis). The points are taken to the axis frame; the top and bottom outlines are interpolated
     on a common ``z`` grid; the axis is centred between them, and their half-distance is the
     apparent radius profile. Each
-    pole is the vertex of an even quartic fitted to its cap's points, the widest point that of
+    pole is the vertex of a conic-like curve fitted to its cap's points, the widest point that of
     a parabola fitted to the width near its maximum.
 
     Parameters
@@ -683,11 +710,15 @@ def bead_shape(
         sel = cap & (np.sign(z) == sign)
         if sel.sum() == 0:
             sel = np.sign(z) == sign
-        ends.append(_pole(z[sel], y[sel], sign))
+        ends.append(_pole(z[sel], y[sel], sign, 0.5 * (z.max() + z.min())))
     z_left, z_right = ends
     if not z_right > z_left:
         return None
-    (zt, yt, _), (zb, yb, _) = _side_profiles(z, y, cap)
+    # the outline through the points and the poles, as a smooth closed curve (a polygon through
+    # the points would cut the convex outline short between them and bias the volume)
+    zd, yd = _smooth_outline(np.append(z, [z_left, z_right]), np.append(y, [0.0, 0.0]))
+    inside = (zd >= z_left) & (zd <= z_right)
+    (zt, yt, _), (zb, yb, _) = _side_profiles(zd[inside], yd[inside], np.zeros(inside.sum(), bool))
     zt, yt = np.concatenate([[z_left], zt, [z_right]]), np.concatenate([[0.0], yt, [0.0]])
     zb, yb = np.concatenate([[z_left], zb, [z_right]]), np.concatenate([[0.0], yb, [0.0]])
     grid = np.linspace(z_left, z_right, 801)

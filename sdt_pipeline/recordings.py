@@ -289,7 +289,8 @@ class _ChannelPicker:
             frame = frame[:, :, :3]
         if self.channel is None:
             self.channel = _fluorescence_channel(frame)
-        return frame[:, :, self.channel]
+        # a contiguous copy: later full-frame passes on a strided view cost far more
+        return np.ascontiguousarray(frame[:, :, self.channel])
 
 
 def _iter_video(path: Path) -> Iterator[np.ndarray]:

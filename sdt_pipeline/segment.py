@@ -216,9 +216,13 @@ def saturation_level(max_value: float) -> float:
 
 
 def _otsu(values: np.ndarray) -> float:
-    from skimage.filters import threshold_otsu
-
-    return float(threshold_otsu(values[::2, ::2]))  # every 4th pixel is enough for a histogram
+    """Otsu's threshold (OpenCV's, on the values scaled to 8 bits)."""
+    lo, hi = float(values.min()), float(values.max())
+    if hi <= lo:
+        return hi
+    scaled = ((values - lo) * (255.0 / (hi - lo))).astype(np.uint8)
+    level, _ = cv2.threshold(scaled, 0, 255, cv2.THRESH_BINARY + cv2.THRESH_OTSU)
+    return lo + (level + 0.5) * (hi - lo) / 255.0
 
 
 def _fill_holes(mask: np.ndarray) -> np.ndarray:
@@ -273,17 +277,15 @@ def segment_bead(
     """
     coarse, factor = downsample(image, factor=factor)
     shape = coarse.shape
-    # first guess of the bright regions, then the background outside them, twice
-    bright = coarse > _otsu(coarse)
+    # first guess of the bright regions, then the background outside them
     kernel = cv2.getStructuringElement(
         cv2.MORPH_ELLIPSE, (2 * BACKGROUND_MARGIN_PX + 1, 2 * BACKGROUND_MARGIN_PX + 1)
     )
-    for _ in range(2):
-        exclude = cv2.dilate(bright.astype(np.uint8), kernel).astype(bool)
-        bg, noise_coarse = fit_background(coarse, exclude)
-        resid = coarse - bg
-        thr = _otsu(resid)
-        bright = resid > thr
+    exclude = cv2.dilate((coarse > _otsu(coarse)).astype(np.uint8), kernel).astype(bool)
+    bg, noise_coarse = fit_background(coarse, exclude)
+    resid = coarse - bg
+    thr = _otsu(resid)
+    bright = resid > thr
     # block averaging divides white noise by the factor; report the full-resolution noise
     noise = max(noise_coarse * factor, 1e-12)
     empty = Segmentation(
