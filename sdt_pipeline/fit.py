@@ -1512,6 +1512,12 @@ def _fit_paper(
     def predict(ww: np.ndarray) -> np.ndarray:
         return A * ww + B
 
+    def contour(ww: float) -> np.ndarray:
+        import solver
+
+        shapes = solver.load_table() if model is None else model
+        return np.asarray(shapes.contour(k * ww**2 / G0, beta)) * common["R0"] * 1e6
+
     sA, sB = math.sqrt(cov_AB[0, 0]), math.sqrt(cov_AB[1, 1])
     warnings: list[str] = []
     bias = _paper_bias(model, w, s, coef, k, G0, beta)
@@ -1551,6 +1557,7 @@ def _fit_paper(
                 paper_bias_G0_rel=bias[0],
                 paper_bias_Gamma_rel=bias[1],
                 _predict=predict,
+                _contour=contour if model is None or hasattr(model, "contour") else None,
             ),
         )
     )

@@ -62,6 +62,13 @@ def test_noisy_series_recovered_within_reported_uncertainty(table, G0, Gamma, R0
     assert r.method == "forward" and r.n_points == 10 and r.dof == 8
     assert np.allclose(r.predict_aspect_ratio(omega), r.aspect_ratio_fit)
     assert json.loads(dumps_json(r.to_dict()))["G0_Pa"] == pytest.approx(r.G0_Pa)
+    pts = r.points()
+    assert np.allclose(pts["alpha"], DRHO * R0**2 * omega**2 / r.G0_Pa)
+    assert np.all(pts["beta"] == r.beta)
+    # Without the FE check the predicted shapes come from the table's stored contours.
+    c = r.predicted_contour_rz_um(omega[-1])
+    assert c.shape[1] == 2 and c[0, 0] == 0.0 and c[-1, 1] == 0.0
+    assert c[0, 1] / c[-1, 0] == pytest.approx(r.aspect_ratio_fit[-1], rel=2e-3)
 
 
 def test_noise_free_table_series_is_recovered_exactly(table):
