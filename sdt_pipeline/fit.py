@@ -78,7 +78,8 @@ _AT_BOUND_BETA = 1e-8
 _FE_TABLE_DIFF_FRACTION = 0.2
 #: Profile-likelihood level of a 68.3 % (1 sigma) interval for one parameter.
 PROFILE_DELTA_CHI2 = 1.0
-#: A relative error of Gamma above this is reported as "poorly constrained".
+#: A relative error of Gamma above this is reported as "poorly constrained": the value then
+#: gives little more than an order of magnitude.
 GAMMA_POORLY_CONSTRAINED_REL_ERR = 0.5
 #: Grid sizes of the global start search of the forward fit (vectorised, so cheap).
 _N_START_BETA = 41
