@@ -38,9 +38,10 @@ from mpi4py import MPI  # noqa: E402
 from petsc4py import PETSc  # noqa: E402
 
 #: Quadrature degree of the volume and surface integrals. The integrands are rational in the
-#: reference coordinates (hoop stretch 1/r, quadratic geometry); degree 6 gives energies and d
-#: converged to < 1e-7 relative against degree 10 at the default mesh (see the benchmark).
-QUADRATURE_DEGREE = 6
+#: reference coordinates (hoop stretch 1/r, quadratic geometry); degree 4 gives d within 1e-9
+#: of degree 6 at d ~ 6-8.4 (measured) at half the assembly cost. The boundary volume check is
+#: a degree-5 polynomial on each facet, integrated exactly (3-point Gauss).
+QUADRATURE_DEGREE = 4
 
 #: Newton tolerances: absolute and relative residual norms; the residual is O(alpha) in size.
 SNES_ATOL = 1e-10

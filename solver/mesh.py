@@ -22,12 +22,14 @@ from scipy.spatial import Delaunay
 #: the mesh-convergence study in ``benchmarks/bench_solver.py`` (see the report there).
 MESH_DIVISIONS: dict[str, tuple[int, int]] = {
     "coarse": (8, 8),
-    "default": (48, 48),
-    "fine": (96, 96),
+    "default": (16, 80),
+    "fine": (32, 160),
 }
-#: Growth rate of the element size away from the surface on graded meshes (size grows by
-#: this fraction of the distance; 0.5 keeps neighbouring elements within a factor ~1.5).
-GRADING = 0.5
+#: Growth rate of the element size away from the surface on graded meshes (the size grows by
+#: this fraction of the distance to the surface). The spurious modes at large beta * alpha
+#: live in a surface layer a few elements deep: a slow growth keeps that layer fine (0.5 was
+#: not enough, 0.1 is; see benchmarks/bench_solver.py).
+GRADING = 0.1
 
 #: Boundary tags of the meridian domain (facet markers).
 TAG_AXIS = 1  # r = 0: u_r = 0
