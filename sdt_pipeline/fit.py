@@ -178,7 +178,7 @@ class FitResult:
     Gamma_N_m, Gamma_err_N_m, Gamma_stat_err_N_m, Gamma_sys_err_N_m : float
     beta, beta_err : float
         beta = Gamma / (G0 R0); its error is statistical only (systematics cancel).
-    G0_interval_Pa, Gamma_interval_N_m, beta_interval : tuple of float
+    G0_interval_Pa, Gamma_interval_N_m : tuple of float
         Profile-likelihood intervals; an end is ``nan`` where the likelihood does not rise
         enough before the model's range ends (the parameter is unbounded on that side).
     correlation : float
@@ -226,7 +226,6 @@ class FitResult:
     beta_err: float
     G0_interval_Pa: tuple[float, float]
     Gamma_interval_N_m: tuple[float, float]
-    beta_interval: tuple[float, float]
     correlation: float
     correlation_total: float
     chi2: float
@@ -357,7 +356,6 @@ class FitResult:
             "Gamma_interval_mN_m": [mn * v for v in self.Gamma_interval_N_m],
             "beta": self.beta,
             "beta_err": self.beta_err,
-            "beta_interval": list(self.beta_interval),
             "correlation_G0_Gamma": self.correlation,
             "correlation_G0_Gamma_total": self.correlation_total,
             "chi2": self.chi2,
@@ -403,8 +401,7 @@ class FitResult:
             f"   (stat {1e3 * self.Gamma_stat_err_N_m:.2g},"
             f" sys {1e3 * self.Gamma_sys_err_N_m:.2g});"
             f" profile 68% {interval(*self.Gamma_interval_N_m, scale=1e3)} mN/m",
-            f"  beta  = {self.beta:.4g} ± {self.beta_err:.2g};"
-            f" profile 68% {interval(*self.beta_interval)}",
+            f"  beta  = {self.beta:.4g} ± {self.beta_err:.2g}",
             f"  correlation(G0, Gamma) = {self.correlation:+.3f} (statistical),"
             f" {self.correlation_total:+.3f} (with systematics)",
             f"  chi2 = {self.chi2:.4g} for {self.dof} dof (reduced {self.reduced_chi2:.3g}); "
@@ -1112,9 +1109,9 @@ def _finish(
     level = chi2 + PROFILE_DELTA_CHI2 * (scale2 if math.isfinite(scale2) else math.nan)
     exact = not weighted and math.sqrt(chi2 / max(n_used, 1)) < _EXACT_FIT_RESIDUAL
     if exact or (math.isfinite(level) and level <= chi2):  # exact fit without error bars
-        G0_int, Gamma_int, beta_int = (G0, G0), (Gamma, Gamma), (beta, beta)
+        G0_int, Gamma_int = (G0, G0), (Gamma, Gamma)
     elif math.isfinite(level) and math.isfinite(var_u) and var_u > 0:
-        (u_lo, u_hi), (b_lo, b_hi) = problem.bounds()
+        (u_lo, u_hi), (_, b_hi) = problem.bounds()
         su = math.sqrt(var_u)
         ulo, uhi = _profile_interval(problem.profile_G0, u, beta, su, u_lo, u_hi, level)
         G0_int = (
@@ -1126,17 +1123,8 @@ def _finish(
         Gamma_int = _profile_interval(
             problem.profile_Gamma, Gamma, u, s_gam, 0.0, gam_hi_bound, level
         )
-        s_b = max(beta_err, 1e-6)
-
-        def profile_beta(b: float, u_start: float) -> tuple[float, float]:
-            def rj(uu: float) -> tuple[np.ndarray, np.ndarray]:
-                return problem.residuals(uu, b), problem.jacobian(uu, b)[:, 0]
-
-            return _minimize_1d(rj, u_start, u_lo, u_hi)
-
-        beta_int = _profile_interval(profile_beta, beta, u, s_b, b_lo, b_hi, level)
     else:
-        G0_int = Gamma_int = beta_int = (math.nan, math.nan)
+        G0_int = Gamma_int = (math.nan, math.nan)
 
     # Residuals of all points (unused ones too, against the fitted curve).
     resid = d_all - d_fit_all
@@ -1179,7 +1167,6 @@ def _finish(
         beta_err=beta_err,
         G0_interval_Pa=tuple(G0_int),
         Gamma_interval_N_m=tuple(Gamma_int),
-        beta_interval=tuple(beta_int),
         correlation=corr,
         correlation_total=corr_tot,
         chi2=chi2,
