@@ -91,6 +91,18 @@ def build_parser() -> argparse.ArgumentParser:
         default=d.bead_peak_fraction,
         help="signal of a 2 R0 path, fraction of full scale (> 1 saturates)",
     )
+    cam.add_argument(
+        "--background-fraction",
+        type=float,
+        default=d.background_fraction,
+        help="uniform background, fraction of full scale",
+    )
+    cam.add_argument(
+        "--glow-fraction", type=float, default=d.glow_fraction, help="peak of the uneven glow"
+    )
+    cam.add_argument(
+        "--wall-fraction", type=float, default=d.wall_fraction, help="peak of the wall lines"
+    )
     cam.add_argument("--n-dust", type=int, default=d.n_dust)
     return p
 
@@ -133,6 +145,9 @@ def _main(argv: Sequence[str] | None) -> int:
         full_well_e=args.full_well_e,
         read_noise_e=args.read_noise_e,
         bead_peak_fraction=args.peak_fraction,
+        background_fraction=args.background_fraction,
+        glow_fraction=args.glow_fraction,
+        wall_fraction=args.wall_fraction,
         n_dust=args.n_dust,
     )
     shapes = _shapes_from_file(args.shapes) if args.shapes is not None else None
