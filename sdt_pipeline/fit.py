@@ -451,7 +451,8 @@ def validate_table(table: pd.DataFrame, *, source: str = "table") -> pd.DataFram
     ----------
     table : DataFrame
         Needs ``omega_rad_s`` or ``rpm`` and ``aspect_ratio``; ``aspect_ratio_err`` optional
-        (a column that is entirely empty counts as absent). ``omega_rad_s`` wins over ``rpm``.
+        (empty cells stay NaN: the fit then uses equal weights and says so).
+        ``omega_rad_s`` wins over ``rpm``.
     source : str
         Name of the file or input, used in error messages.
 
@@ -483,10 +484,10 @@ def validate_table(table: pd.DataFrame, *, source: str = "table") -> pd.DataFram
             f"{source}: needs a column 'aspect_ratio'; found {sorted(map(str, cols))}"
         )
 
-    def numeric(col: str) -> np.ndarray:
+    def numeric(col: str, *, allow_missing: bool = False) -> np.ndarray:
         values = pd.to_numeric(table[col], errors="coerce").to_numpy(dtype=float)
         raw_missing = table[col].isna().to_numpy()
-        bad = np.flatnonzero(~np.isfinite(values))
+        bad = np.flatnonzero(~np.isfinite(values) & ~(allow_missing & raw_missing))
         if bad.size:
             row = int(bad[0])
             what = (
@@ -502,7 +503,7 @@ def validate_table(table: pd.DataFrame, *, source: str = "table") -> pd.DataFram
         omega = omega_from_rpm(omega)
     d = numeric("aspect_ratio")
     if "aspect_ratio_err" in cols and not table["aspect_ratio_err"].isna().all():
-        err = numeric("aspect_ratio_err")
+        err = numeric("aspect_ratio_err", allow_missing=True)
         bad = np.flatnonzero(err <= 0)
         if bad.size:
             raise InputTableError(
@@ -882,8 +883,9 @@ def fit_series(
     omega_rad_s, aspect_ratio : array_like
         One value per rotation rate (rad/s; true, refraction-corrected aspect ratio).
     aspect_ratio_err : array_like, optional
-        1-sigma error of each d. Without it the points get equal weights and the residual
-        scatter sets the error scale (then chi²/dof is 1 by construction).
+        1-sigma error of each d. Without it (or when some are NaN, with a warning) the points
+        get equal weights and the residual scatter sets the error scale (then chi²/dof is 1
+        by construction).
     R0_m, delta_rho_kg_m3 : float
         Undeformed bead radius (m) and density difference rho_fluid - rho_bead (kg/m³, > 0).
     R0_err_m, delta_rho_err_kg_m3 : float
@@ -946,8 +948,6 @@ def fit_series(
         raise InputTableError(
             f"{source}: omega, aspect ratio and errors must be numeric arrays of one length ({exc})"
         ) from None
-    if aspect_ratio_err is not None and table["aspect_ratio_err"].isna().any():
-        raise InputTableError(f"{source}: aspect_ratio_err contains NaN")
     data = validate_table(table, source=source)
     R0 = _positive("R0_m", R0_m)
     drho = _positive("delta_rho_kg_m3 (rho_fluid - rho_bead)", delta_rho_kg_m3)
@@ -960,6 +960,14 @@ def fit_series(
     err = data["aspect_ratio_err"].to_numpy()
     weighted = bool(np.isfinite(err).all())
     sigma = err if weighted else np.ones_like(d)
+    notes = []
+    missing = np.flatnonzero(np.isnan(err))
+    if 0 < missing.size < err.size:
+        rows = ", ".join(str(i + 1) for i in missing)
+        notes.append(
+            f"aspect_ratio_err is missing for {missing.size} of {err.size} points (rows {rows}):"
+            " all points were fitted with equal weights, the residual scatter setting the errors"
+        )
     k = drho * R0**2
     common = dict(R0=R0, R0_err=R0_err, drho=drho, drho_err=drho_err, rpm_err=rpm_err)
 
@@ -976,8 +984,9 @@ def fit_series(
             model,
             source,
             common,
+            notes,
         )
-    return _fit_forward(omega, d, err, sigma, weighted, k, model, fe_check, fe_mesh, common)
+    return _fit_forward(omega, d, err, sigma, weighted, k, model, fe_check, fe_mesh, common, notes)
 
 
 def fit_measurements(
@@ -1026,7 +1035,7 @@ def fit_measurements(
     return fit_series(
         data["omega_rad_s"].to_numpy(),
         data["aspect_ratio"].to_numpy(),
-        err if np.isfinite(err).all() else None,
+        err,
         R0_m=_positive("R0_um", R0_um) * 1e-6,
         R0_err_m=_positive("R0_err_um", R0_err_um, allow_zero=True) * 1e-6,
         delta_rho_kg_m3=rho_f - rho_b,
@@ -1293,7 +1302,9 @@ def _runs_test_p(r: np.ndarray) -> float:
     return p
 
 
-def _fit_forward(omega, d, err, sigma, weighted, k, model, fe_check, fe_mesh, common) -> FitResult:
+def _fit_forward(
+    omega, d, err, sigma, weighted, k, model, fe_check, fe_mesh, common, notes
+) -> FitResult:
     import solver
 
     if model is None:
@@ -1304,7 +1315,7 @@ def _fit_forward(omega, d, err, sigma, weighted, k, model, fe_check, fe_mesh, co
     m = _Model(model, str(name))
     series = _Series(omega=omega, d=d, sigma=sigma, k=k, R0=common["R0"])
     problem = _Problem(series, m)
-    warnings: list[str] = []
+    warnings: list[str] = list(notes)
     if math.isfinite(m.d_max) and d.max() > m.d_max:
         warnings.append(
             f"the largest measured d ({d.max():.3g}) is beyond the model table's range"
@@ -1461,7 +1472,7 @@ def _paper_bias(
 
 
 def _fit_paper(
-    omega, d, err, sigma, weighted, k, coefficients, d_threshold, model, source, common
+    omega, d, err, sigma, weighted, k, coefficients, d_threshold, model, source, common, notes
 ) -> FitResult:
     coef, coef_name = _coefficients(coefficients, source)
     d_threshold = _positive("paper_min_aspect_ratio", d_threshold)
@@ -1507,7 +1518,7 @@ def _fit_paper(
         return np.asarray(shapes.contour(k * ww**2 / G0, beta)) * common["R0"] * 1e6
 
     sA, sB = math.sqrt(cov_AB[0, 0]), math.sqrt(cov_AB[1, 1])
-    warnings: list[str] = []
+    warnings: list[str] = list(notes)
     bias = _paper_bias(model, w, s, coef, k, G0, beta)
     if bias is not None:
         rel_G0 = math.sqrt(cov[0, 0])

@@ -357,3 +357,19 @@ def test_fit_measurements_converts_units_and_ignores_extra_columns():
     assert r.R0_err_m == pytest.approx(8e-6)
     assert r.delta_rho_err_kg_m3 == pytest.approx(math.sqrt(2.0))
     assert r.weighted
+
+
+def test_missing_errors_fall_back_to_equal_weights_with_a_warning():
+    _, d = series(10.0, 0.030, 0.8e-3, RPM)
+    noisy = d + 0.02 * np.cos(np.arange(d.size) * 2.0)
+    err = np.full(d.size, 0.02)
+    err[[0, 4]] = np.nan
+    df = pd.DataFrame({"rpm": RPM, "aspect_ratio": noisy, "aspect_ratio_err": err})
+    kw = dict(R0_um=800, rho_bead_kg_m3=997, rho_fluid_kg_m3=1900, model=asymptote)
+    r = fit_measurements(df, fe_check=False, **kw)
+    unweighted = fit_measurements(df.drop(columns="aspect_ratio_err"), fe_check=False, **kw)
+    assert not r.weighted
+    assert any("missing for 2 of 10 points (rows 1, 5)" in w for w in r.warnings)
+    assert r.G0_Pa == pytest.approx(unweighted.G0_Pa, rel=1e-9)
+    assert r.G0_err_Pa == pytest.approx(unweighted.G0_err_Pa, rel=1e-9)
+    assert np.isnan(r.aspect_ratio_err[0]) and r.aspect_ratio_err[1] == 0.02
