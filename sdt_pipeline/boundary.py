@@ -418,8 +418,13 @@ WALL_SUBSAMPLE = 4
 WALL_STRIP_PX = 128
 # Strips whose wall separation differs from the median by more than this (px) saw something else.
 WALL_CONSISTENCY_PX = 6.0
-# The two walls' midpoint must be within this fraction of the frame height of the bead centre.
-WALL_AXIS_TOLERANCE = 0.25
+# The bead sits near the axis: the walls' midpoint must be within this fraction of their
+# separation of the bead's centre.
+WALL_AXIS_TOLERANCE = 0.1
+# A wall's image is a thin line: wider peaks (px at half height) are something else.
+WALL_MAX_WIDTH_PX = 16
+# With the capillary diameter known, the walls must be this close (fraction) to n × diameter.
+WALL_SEPARATION_TOLERANCE = 0.05
 
 
 @dataclass(frozen=True)
@@ -442,6 +447,18 @@ class WallAxis:
     separation_px: float
 
 
+def _peak_width(hp: np.ndarray, i: int) -> int:
+    """Full width (px) of the peak of ``hp`` at ``i`` where it stays above half its height."""
+    above = hp > 0.5 * hp[i]
+    lo = i
+    while lo > 0 and above[lo - 1]:
+        lo -= 1
+    hi = i
+    while hi < hp.size - 1 and above[hi + 1]:
+        hi += 1
+    return hi - lo + 1
+
+
 def _wall_pair(profile: np.ndarray, centre: float, noise: float) -> tuple[float, float] | None:
     from scipy.ndimage import median_filter
 
@@ -449,7 +466,8 @@ def _wall_pair(profile: np.ndarray, centre: float, noise: float) -> tuple[float,
     mad = 1.4826 * np.median(np.abs(hp - np.median(hp)))
     level = WALL_MIN_SNR * max(mad, noise, 1e-9)
     idx = np.arange(1, hp.size - 1)
-    peaks = idx[(hp[idx] > hp[idx - 1]) & (hp[idx] >= hp[idx + 1]) & (np.abs(hp[idx]) > level)]
+    peaks = idx[(hp[idx] > hp[idx - 1]) & (hp[idx] >= hp[idx + 1]) & (hp[idx] > level)]
+    peaks = np.array([i for i in peaks if _peak_width(hp, i) <= WALL_MAX_WIDTH_PX], dtype=int)
     above, below = peaks[peaks < centre], peaks[peaks > centre]
     if above.size == 0 or below.size == 0:
         return None
@@ -465,7 +483,13 @@ def _wall_pair(profile: np.ndarray, centre: float, noise: float) -> tuple[float,
     return sub(a), sub(b)
 
 
-def find_walls(image: np.ndarray, seg: Segmentation, *, vertical: bool = False) -> WallAxis | None:
+def find_walls(
+    image: np.ndarray,
+    seg: Segmentation,
+    *,
+    vertical: bool = False,
+    expected_separation_px: float | None = None,
+) -> WallAxis | None:
     """The capillary axis midway between the walls' images, if both walls are visible.
 
     The walls are searched in strips of the frame along the axis on either side of the bead (and
@@ -480,6 +504,9 @@ def find_walls(image: np.ndarray, seg: Segmentation, *, vertical: bool = False) 
         The bead (its mask tells where the strips may be).
     vertical : bool, keyword-only
         The axis runs along the rows (else along the columns).
+    expected_separation_px : float, keyword-only, optional
+        Apparent wall separation expected from the capillary's diameter (``n D`` in px); walls
+        further than :data:`WALL_SEPARATION_TOLERANCE` from it are rejected.
 
     Returns
     -------
@@ -500,9 +527,13 @@ def find_walls(image: np.ndarray, seg: Segmentation, *, vertical: bool = False) 
             strip = img[:, s0 : s0 + WALL_STRIP_PX : WALL_SUBSAMPLE]
             profile = strip.mean(axis=1, dtype=np.float64)
             pair = _wall_pair(profile, centre, seg.noise / np.sqrt(strip.shape[1]))
-            if (
-                pair is None
-                or abs(0.5 * (pair[0] + pair[1]) - centre) > WALL_AXIS_TOLERANCE * (img.shape[0])
+            if pair is None:
+                continue
+            sep = pair[1] - pair[0]
+            if abs(0.5 * (pair[0] + pair[1]) - centre) > WALL_AXIS_TOLERANCE * sep:
+                continue
+            if expected_separation_px is not None and (
+                abs(sep / expected_separation_px - 1) > WALL_SEPARATION_TOLERANCE
             ):
                 continue
             found.append((s0 + 0.5 * WALL_STRIP_PX, pair[0], pair[1]))

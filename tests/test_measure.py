@@ -1,0 +1,251 @@
+"""Per-recording analysis, steady frames, per-rpm aggregation, quality flags and bad input."""
+
+from __future__ import annotations
+
+import json
+import pickle
+
+import numpy as np
+import pandas as pd
+import pytest
+import tifffile
+
+from sdt_pipeline.config import Experiment, Optics, Sample, load_experiment
+from sdt_pipeline.errors import RecordingError
+from sdt_pipeline.measure import (
+    FRAME_COLUMNS,
+    RPM_COLUMNS,
+    aggregate_recordings,
+    analyze_recording,
+    bead_R0,
+    buoyancy_omega_rad_s,
+    delta0_um,
+    mark_steady,
+    measure_frame,
+)
+from sdt_pipeline.recordings import Recording, find_beads, scan_recordings
+from sdt_pipeline.synth import (
+    RenderSettings,
+    binned_settings,
+    render_frame,
+    spheroid_contour_rz,
+    synthesize_bead,
+)
+
+SAMPLE = Sample(rho_bead_kg_m3=997.0, rho_fluid_kg_m3=1900.0)
+# a 4x4-binned camera (650 x 487 px of 9.2 µm): fast renders, same optics
+SMALL = binned_settings(RenderSettings(), 4)
+OPTICS = Optics(SMALL.pixel_size_um, SMALL.refractive_index, "horizontal")
+EXPERIMENT = Experiment(optics=OPTICS, sample=SAMPLE)
+
+
+def spheroid(d, r0=730.0):
+    b = r0 / d ** (1 / 3)
+    return spheroid_contour_rz(b, d * b)
+
+
+@pytest.fixture(scope="module")
+def bead(tmp_path_factory):
+    """A synthetic bead: 3 rpm x 7 frames (2 transient), 4x4-binned TIFF stacks."""
+    out = tmp_path_factory.mktemp("video")
+    return synthesize_bead(
+        out,
+        rpm=[6000, 10000, 14000],
+        G0_Pa=8.0,
+        Gamma_N_m=0.03,
+        R0_um=730.0,
+        source="table",
+        binning=4,
+        n_frames=7,
+        n_transient=2,
+        fmt="tiff",
+        seed=3,
+        write_R0=False,
+    )
+
+
+@pytest.fixture(scope="module")
+def analysed(bead):
+    (bead_dir,) = find_beads(bead.bead_dir.parent)
+    exp = load_experiment(bead_dir, bead.bead_dir.parent)
+    scan = scan_recordings(bead_dir, exp)
+    assert not scan.problems
+    frames = pd.concat([analyze_recording(r, exp) for r in scan.recordings], ignore_index=True)
+    return exp, frames, aggregate_recordings(frames, experiment=exp)
+
+
+def test_frames_table(analysed, bead):
+    _, frames, _ = analysed
+    assert list(frames.columns) == FRAME_COLUMNS
+    assert len(frames) == 21
+    truth = bead.frames
+    merged = frames.merge(truth, on=["recording", "frame"], suffixes=("", "_true"))
+    # transients are dropped, steady frames kept
+    assert (merged["steady"] == ~merged["transient"]).all()
+    steady = merged[~merged["transient"]]
+    err = steady["aspect_ratio"] / steady["aspect_ratio_true"] - 1
+    assert np.abs(err).max() < 3e-3
+    assert np.abs(steady["offset_um"] - steady["offset_um_true"]).max() < OPTICS.pixel_size_um / (
+        OPTICS.refractive_index
+    )
+
+
+def test_per_rpm_table(analysed, bead):
+    exp, _, per_rpm = analysed
+    assert list(per_rpm.columns) == RPM_COLUMNS
+    assert list(per_rpm["rpm"]) == [6000, 10000, 14000]
+    truth = bead.frames[~bead.frames["transient"]].groupby("rpm")["aspect_ratio"].median()
+    np.testing.assert_allclose(per_rpm["aspect_ratio"], truth.to_numpy(), rtol=3e-3)
+    assert (per_rpm["n_frames"] == 5).all() and (per_rpm["n_transient"] == 2).all()
+    assert (per_rpm["aspect_ratio_err"] > 0).all()
+    assert (per_rpm["aspect_ratio_err"] < 2e-3 * per_rpm["aspect_ratio"]).all()
+    np.testing.assert_allclose(per_rpm["omega_rad_s"], 2 * np.pi * per_rpm["rpm"] / 60)
+    np.testing.assert_allclose(per_rpm["delta0_um"], delta0_um(SAMPLE, per_rpm["omega_rad_s"]))
+    for flags in per_rpm["flags"]:
+        words = set(flags.split(";")) - {""}
+        assert words <= {"transient", "few_frames", "buoyancy"}, flags
+    r0 = bead_R0(per_rpm, experiment=exp)
+    assert r0.source == "volume" and r0.n_rpm == 3
+    assert r0.R0_um == pytest.approx(bead.truth["R0_from_volume_um"], rel=5e-3)
+    assert 0 < r0.R0_err_um < 5 and r0.spread_rel < 0.01
+    assert pickle.loads(pickle.dumps(per_rpm)).equals(per_rpm)
+
+
+def test_buoyancy_threshold_matches_the_paper():
+    # paper: offset below 7 µm for ω > 800 rad/s (water in Fomblin Y, R0 ≈ 730 µm)
+    assert delta0_um(SAMPLE, 800.0) == pytest.approx(7.3, abs=0.1)
+    assert buoyancy_omega_rad_s(SAMPLE, 730.0) == pytest.approx(800, rel=0.01)
+
+
+def frame_rows(rpm, ars, *, r0=730.0, offset=1.0, name=None, d_min=1000.0, **flags):
+    rows = []
+    for i, ar in enumerate(ars):
+        row = dict.fromkeys(FRAME_COLUMNS, np.nan)
+        row.update(dict.fromkeys(["no_bead", "clipped", "saturated", "multiple"], False))
+        row.update(low_contrast=False, no_edge=False, no_axis=False, usable=True, flags="")
+        row.update(recording=name or f"r{rpm}", rpm=rpm, omega_rad_s=2 * np.pi * rpm / 60)
+        row.update(frame=i, aspect_ratio=ar, R0_um=r0, offset_um=offset, d_min_um=d_min)
+        row.update(d_max_um=ar * d_min, **flags)
+        rows.append(row)
+    df = pd.DataFrame(rows, columns=FRAME_COLUMNS)
+    df["steady"] = mark_steady(df)
+    return df
+
+
+def test_steady_state_detection():
+    rng = np.random.default_rng(0)
+    settle = [1.5, 1.7, 1.85, 1.95, 1.99]
+    ars = settle + list(2.0 + 1e-4 * rng.standard_normal(15))
+    df = frame_rows(9000, ars)
+    assert not df["steady"][:4].any() and df["steady"][5:].all()
+    flat = frame_rows(9000, 2.0 + 1e-4 * rng.standard_normal(12))
+    assert flat["steady"].all()
+    few = frame_rows(9000, [1.5, 2.0, 2.0])
+    assert few["steady"].all()  # too few frames to tell
+
+
+def test_aggregate_flags_and_bead_R0():
+    frames = pd.concat(
+        [
+            frame_rows(3000, [1.1] * 6),  # slow: buoyancy not negligible
+            frame_rows(9000, [2.0] * 6, offset=60.0),  # far off the axis
+            frame_rows(10000, [2.2] * 6, offset=30.0, d_min=2000.0),  # > delta0 + 3 px (25 µm)
+            frame_rows(12000, [2.5] * 6, r0=745.0),  # volume drift
+            frame_rows(13000, [2.6] * 3),  # few frames
+            frame_rows(14000, [2.7] * 6, saturated=True),
+        ],
+        ignore_index=True,
+    )
+    out = aggregate_recordings(frames, experiment=Experiment(optics=OPTICS, sample=SAMPLE))
+    flags = dict(zip(out["rpm"], out["flags"], strict=True))
+    assert "buoyancy" in flags[3000] and "buoyancy" not in flags[9000]
+    assert "offset_large" in flags[9000] and "offset_inconsistent" in flags[9000]
+    assert flags[10000] == "offset_inconsistent"
+    assert flags[12000] == "volume_drift"
+    assert flags[13000] == "few_frames"
+    assert flags[14000] == "saturated"
+    assert out.loc[out["rpm"] == 13000, "aspect_ratio_err"].notna().all()
+    r0 = bead_R0(out, experiment=Experiment(optics=OPTICS, sample=SAMPLE))
+    assert r0.source == "volume" and r0.n_rpm == 4  # few_frames and saturated left out
+    assert r0.R0_um == 730.0
+    given = Sample(rho_bead_kg_m3=997, rho_fluid_kg_m3=1900, R0_um=700.0, R0_err_um=5.0)
+    r0 = bead_R0(out, experiment=Experiment(optics=OPTICS, sample=given))
+    assert (r0.R0_um, r0.R0_err_um, r0.source) == (700.0, 5.0, "config")
+
+
+def write_stack(path, frames):
+    tifffile.imwrite(path, np.stack(frames), photometric="minisblack")
+    return Recording(path=path, rpm=9000.0, name=path.stem)
+
+
+def render(contour=None, **kw):
+    rng = np.random.default_rng(kw.pop("seed", 0))
+    return render_frame(
+        contour if contour is not None else spheroid(2.0), settings=SMALL, rng=rng, **kw
+    )
+
+
+def test_bad_recordings_name_the_file(tmp_path):
+    junk = tmp_path / "junk.avi"
+    junk.write_bytes(b"\x00" * 500)
+    with pytest.raises(RecordingError, match=r"junk\.avi: cannot be opened"):
+        analyze_recording(Recording(junk, 9000.0, "junk"), EXPERIMENT)
+
+    no_bead = write_stack(tmp_path / "empty.tif", [render(spheroid(1.0, r0=4.0))] * 3)
+    with pytest.raises(RecordingError, match=r"empty\.tif: no bead found .* in 3 of 3 frames"):
+        analyze_recording(no_bead, EXPERIMENT)
+
+    cut = write_stack(tmp_path / "cut.tif", [render(centre_px_rc=(243.0, 60.0))] * 3)
+    with pytest.raises(RecordingError, match=r"cut\.tif: the bead is cut by the frame edge"):
+        analyze_recording(cut, EXPERIMENT)
+
+    hot = RenderSettings(**{**SMALL.to_dict(), "bead_peak_fraction": 8.0})
+    glare = render_frame(spheroid(2.0), settings=hot, rng=np.random.default_rng(1))
+    sat = write_stack(tmp_path / "sat.tif", [glare] * 3)
+    with pytest.raises(RecordingError, match=r"sat\.tif: the bead is saturated"):
+        analyze_recording(sat, EXPERIMENT)
+
+    no_walls = RenderSettings(**{**SMALL.to_dict(), "wall_fraction": 0.0})
+    small = spheroid(1.5, r0=300.0)
+    a = render_frame(
+        small, settings=no_walls, rng=np.random.default_rng(2), centre_px_rc=(243, 200)
+    )
+    b = render_frame(
+        small, settings=no_walls, rng=np.random.default_rng(3), centre_px_rc=(243, 450)
+    )
+    twins = write_stack(tmp_path / "twins.tif", [np.maximum(a, b)] * 3)
+    with pytest.raises(RecordingError, match=r"twins\.tif: two similar bright objects"):
+        analyze_recording(twins, EXPERIMENT)
+
+
+def test_twin_off_the_axis_is_told_apart_by_the_walls():
+    small = spheroid(1.5, r0=250.0)
+    on_axis = render(small, seed=4)
+    off_axis = render(small, seed=5, centre_px_rc=(243.0, 100.0), offset_um=600.0)
+    row = measure_frame(np.maximum(on_axis, off_axis), optics=OPTICS)
+    assert row["multiple"] and row["usable"]
+    assert row["centroid_col_px"] == pytest.approx((SMALL.frame_shape[1] - 1) / 2, abs=2)
+
+
+def test_other_recordings_still_analysed(tmp_path, bead):
+    bead_dir = tmp_path / "B"
+    bead_dir.mkdir()
+    (bead_dir / "experiment.toml").write_text(
+        "[optics]\npixel_size_um = 9.2\nrefractive_index = 1.299\n"
+        "[sample]\nrho_bead_kg_m3 = 997\nrho_fluid_kg_m3 = 1900\n"
+    )
+    write_stack(bead_dir / "good_9000rpm.tif", [render(seed=s) for s in range(3)])
+    write_stack(bead_dir / "nameless.tif", [render()] * 2)
+    (bead_dir / "broken_6000rpm.tif").write_bytes(b"II*\x00" + b"\xff" * 64)
+    exp = load_experiment(bead_dir)
+    scan = scan_recordings(bead_dir, exp)
+    assert [str(p).split(": ")[0] for p in scan.problems] == [str(bead_dir / "nameless.tif")]
+    results, errors = [], []
+    for rec in scan.recordings:
+        try:
+            results.append(analyze_recording(rec, exp))
+        except RecordingError as exc:
+            errors.append(str(exc))
+    assert len(results) == 1 and results[0]["usable"].all()
+    assert len(errors) == 1 and errors[0].startswith(str(bead_dir / "broken_6000rpm.tif"))
+    json.dumps(results[0].to_dict(orient="list"), default=str)  # plain, serialisable data
