@@ -66,14 +66,13 @@ __all__ = [
     "write_recording",
 ]
 
-# Pixels whose centre lies within this distance (px) of the bead's edge are supersampled: the
-# path length has a square-root edge whose curvature makes the pixel-centre value a biased
-# estimate of the pixel average there; three pixels inside it the bias is below 1e-3 of the
-# local value (it falls as distance^-3/2).
+# Pixels within this many pixels of one that the bead's edge crosses are integrated in strips
+# (exact across the axis, `supersample` strips along it): the path length's square-root edge
+# is too curved there for a low-order rule. Beyond it the interior rule below is enough.
 EDGE_BAND_PX = 3.0
 
-# Gauss–Legendre nodes per pixel side away from the edge, where the path length is smooth: the
-# 2 × 2 rule is exact for cubics, leaving errors below 1e-6 of the local value there.
+# Gauss–Legendre nodes per pixel side in the interior, where the path length is smooth: the
+# 2 × 2 rule is exact for cubics; measured errors are ~1e-6 of the local value (tests).
 INTERIOR_GAUSS_NODES = 2
 
 # A contour's pole may sit this close to the axis (as a fraction of its largest radius) and still
@@ -83,6 +82,13 @@ POLE_RADIUS_TOLERANCE = 0.02
 # Dust specks keep this many PSF-free pixels away from the bead's footprint so that they model
 # dirt on the capillary in the background, not on the bead's edge (which no analysis could undo).
 DUST_BEAD_CLEARANCE_PX = 12.0
+
+# Dust specks: out-of-focus dirt a few µm across, Gaussian of this standard deviation range (px)
+# and peak contrast range (fraction of full scale, either sign: scattering or absorbing).
+DUST_SIGMA_PX = (0.8, 3.0)
+DUST_AMPLITUDE = (0.05, 0.3)
+# Random positions tried per speck before giving up on a crowded frame.
+DUST_TRIES_PER_SPECK = 100
 
 # Gaussian profiles (wall lines, dust, glow) are drawn out to this many standard deviations.
 GAUSS_EXTENT_SIGMA = 5.0
@@ -496,20 +502,26 @@ def _gauss_line(dist_px: NDArray, sigma_px: float) -> NDArray:
 
 
 def _random_dust(
-    settings: RenderSettings, rng: np.random.Generator, footprint: NDArray | None
+    settings: RenderSettings, rng: np.random.Generator, avoid: NDArray | None
 ) -> NDArray:
     """``n_dust`` specks as an (K, 4) array: row, col, sigma_px, amplitude (fraction of full
-    scale, negative = dark). Specks avoid ``footprint`` (a boolean frame mask) if given."""
+    scale, negative = dark), their centres at least ``DUST_BEAD_CLEARANCE_PX`` (Chebyshev) from
+    the pixels of the boolean frame mask ``avoid``."""
     rows, cols = settings.frame_shape
+    k = math.ceil(DUST_BEAD_CLEARANCE_PX)
     out = []
-    tries = 0
-    while len(out) < settings.n_dust and tries < 100 * max(settings.n_dust, 1):
-        tries += 1
+    for _ in range(DUST_TRIES_PER_SPECK * settings.n_dust):
+        if len(out) == settings.n_dust:
+            break
         r, c = rng.uniform(0, rows - 1), rng.uniform(0, cols - 1)
-        if footprint is not None and footprint[round(r), round(c)]:
+        ri, ci = round(r), round(c)
+        if (
+            avoid is not None
+            and avoid[max(ri - k, 0) : ri + k + 1, max(ci - k, 0) : ci + k + 1].any()
+        ):
             continue
-        sigma = rng.uniform(0.8, 3.0)
-        amp = rng.uniform(0.05, 0.3) * (1 if rng.random() < 0.5 else -1)
+        sigma = rng.uniform(*DUST_SIGMA_PX)
+        amp = rng.uniform(*DUST_AMPLITUDE) * (1 if rng.random() < 0.5 else -1)
         out.append((r, c, sigma, amp))
     return np.array(out, dtype=float).reshape(-1, 4)
 
@@ -635,11 +647,9 @@ def render_frame(
         )
         background = background + full * s.wall_fraction * walls
     if dust_px_rc is None:
-        dust = (
-            _random_dust(s, rng, _footprint_mask(bead, box, (rows, cols)))
-            if s.n_dust > 0
-            else np.zeros((0, 4))
-        )
+        footprint = np.zeros((rows, cols), dtype=bool)
+        footprint[box] = bead > 0
+        dust = _random_dust(s, rng, footprint)
     else:
         dust = np.asarray(dust_px_rc, dtype=float).reshape(-1, 4)
     for dr_, dc_, ds_, da_ in dust:
@@ -660,14 +670,6 @@ def render_frame(
         electrons += rng.normal(0.0, s.read_noise_e, size=electrons.shape)
     counts = np.clip(np.rint(electrons / gain), 0, full)
     return counts.astype(np.uint8 if s.bit_depth == 8 else np.uint16)
-
-
-def _footprint_mask(bead: NDArray, box: tuple[slice, slice], shape: tuple[int, int]) -> NDArray:
-    """Boolean frame mask of the bead dilated by ``DUST_BEAD_CLEARANCE_PX``."""
-    mask = np.zeros(shape, dtype=bool)
-    mask[box] = bead > 0
-    k = math.ceil(DUST_BEAD_CLEARANCE_PX)
-    return binary_dilation(mask, iterations=k) if mask.any() else mask
 
 
 # --------------------------------------------------------------------------------------------
@@ -944,8 +946,8 @@ def random_dust(
     rng : numpy.random.Generator
         Source of the positions, sizes and contrasts.
     avoid_mask : ndarray of bool, optional
-        ``(row, col)`` frame mask the specks' centres keep out of (dilated by
-        ``DUST_BEAD_CLEARANCE_PX``), typically where the bead is.
+        ``(row, col)`` frame mask the specks' centres keep ``DUST_BEAD_CLEARANCE_PX`` away from,
+        typically where the bead is. Fewer specks come back if the free area is too small.
 
     Returns
     -------
@@ -953,8 +955,6 @@ def random_dust(
         Rows ``(row, col, sigma_px, amplitude)``; amplitude is a fraction of full scale,
         negative for a dark speck.
     """
-    if avoid_mask is not None and avoid_mask.any():
-        avoid_mask = binary_dilation(avoid_mask, iterations=math.ceil(DUST_BEAD_CLEARANCE_PX))
     return _random_dust(settings, rng, avoid_mask)
 
 

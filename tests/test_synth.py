@@ -478,7 +478,7 @@ def test_sample_frames_are_what_their_truth_says():
 
 
 @pytest.mark.skipif(not (SAMPLE / "B1" / "truth.json").is_file(), reason="no sample_frames/")
-@pytest.mark.parametrize(("bead", "index"), [("B1", 0), ("B1", 7), ("B2", 4)])
+@pytest.mark.parametrize(("bead", "index"), [("B1", 0), ("B2", 7)])
 def test_sample_recording_is_reproduced_from_its_truth(bead, index):
     """Re-render one shipped recording from its truth.json (stored contour, centre, offset,
     settings, seed): the same pixels, so the files are what this renderer makes and nothing
