@@ -69,9 +69,9 @@ LOW_SNR = 15.0
 MIN_EDGE_POINTS = 40
 # Frames of a recording in which the walls are searched (spread evenly): the capillary is fixed.
 WALL_SEARCH_FRAMES = 5
-# Steady-state detection: a rolling median over STEADY_WINDOW frames must stay within
-# max(STEADY_NSIGMA robust deviations, STEADY_REL_TOL) of the median of the recording's last half.
-STEADY_WINDOW, STEADY_NSIGMA, STEADY_REL_TOL = 5, 4.0, 2e-3
+# Steady-state detection: frames count as settled from the first STEADY_RUN consecutive ones
+# within max(STEADY_NSIGMA robust deviations, STEADY_REL_TOL) of the median of the last half.
+STEADY_RUN, STEADY_NSIGMA, STEADY_REL_TOL = 2, 4.0, 2e-3
 # Fewer steady frames than this: the standard error is unreliable.
 MIN_FRAMES = 5
 # Offset flags (see module docstring).
@@ -416,9 +416,8 @@ def mark_steady(frames_df: pd.DataFrame) -> pd.Series:
     """Which frames are past the transient that follows a change of speed.
 
     The reference is the median aspect ratio of the last half of the usable frames; the
-    transient ends at the first frame after which a rolling median (over
-    :data:`STEADY_WINDOW` frames) never leaves the band ``max(STEADY_NSIGMA × robust σ,
-    STEADY_REL_TOL × reference)`` around it.
+    transient ends at the first of :data:`STEADY_RUN` consecutive frames inside the band
+    ``max(STEADY_NSIGMA × robust σ, STEADY_REL_TOL × reference)`` around it.
 
     Parameters
     ----------
@@ -440,10 +439,11 @@ def mark_steady(frames_df: pd.DataFrame) -> pd.Series:
     ref = np.median(tail)
     robust_sd = 1.4826 * np.median(np.abs(tail - ref))
     tol = max(STEADY_NSIGMA * robust_sd, STEADY_REL_TOL * ref)
-    smooth = pd.Series(d).rolling(STEADY_WINDOW, center=True, min_periods=1).median().to_numpy()
-    outside = np.nonzero(np.abs(smooth - ref) > tol)[0]
-    first = outside[-1] + 1 if outside.size else 0
-    first = min(first, d.size - 1)
+    inside = np.abs(d - ref) <= tol
+    # the transient is the leading run before the first STEADY_RUN frames in a row in the band
+    # (later isolated excursions are noise, and the medians downstream are robust to them)
+    run = np.convolve(inside.astype(int), np.ones(STEADY_RUN, int), mode="valid") == STEADY_RUN
+    first = int(np.argmax(run)) if run.any() else d.size - 1
     steady[idx[first:]] = True
     return pd.Series(steady, index=frames_df.index)
 
