@@ -63,7 +63,7 @@ GAMMA_CONSTRAINED_MIN_ASPECT_RATIO = 2.0
 MIN_POINTS = 3
 #: With fewer points than this, chi²/dof and the residual-trend test say little.
 FEW_POINTS = 5
-#: A chi² this improbable (upper tail) means the model or the error bars are wrong.
+#: A chi² this improbable (either tail) means the model or the error bars are wrong.
 CHI2_P_VALUE_WARNING = 0.01
 #: Runs test on the signs of the residuals ordered by omega: this few runs means a trend.
 RUNS_P_VALUE_WARNING = 0.05
@@ -1247,6 +1247,13 @@ def _diagnose(
                 f"chi²/dof = {chi2 / dof:.3g} (p = {p:.2g}): the model does not describe the"
                 " points within their error bars (the errors are underestimated, or a point is"
                 " bad, or the bead is not neo-Hookean); the statistical errors are then too small"
+            )
+        p_low = float(stats.chi2.cdf(chi2, dof))
+        if p_low < CHI2_P_VALUE_WARNING:
+            warnings.append(
+                f"chi²/dof = {chi2 / dof:.3g} is improbably small (p = {p_low:.2g}): the points"
+                " scatter far less than their error bars say, so those are probably"
+                " overestimated and the quoted statistical errors are too large"
             )
     r = norm[used]
     if (

@@ -373,3 +373,28 @@ def test_missing_errors_fall_back_to_equal_weights_with_a_warning():
     assert r.G0_Pa == pytest.approx(unweighted.G0_Pa, rel=1e-9)
     assert r.G0_err_Pa == pytest.approx(unweighted.G0_err_Pa, rel=1e-9)
     assert np.isnan(r.aspect_ratio_err[0]) and r.aspect_ratio_err[1] == 0.02
+
+
+def test_diagnostics_error_bars_far_too_large():
+    omega, d = series(10.0, 0.030, 0.8e-3, RPM)
+    noisy = d + 0.001 * np.cos(np.arange(d.size) * 2.0)
+    r = fit_series(
+        omega,
+        noisy,
+        np.full(d.size, 0.05),
+        R0_m=0.8e-3,
+        delta_rho_kg_m3=DRHO,
+        model=asymptote,
+        fe_check=False,
+    )
+    assert any("improbably small" in w for w in r.warnings)
+    ok = fit_series(
+        omega,
+        noisy,
+        np.full(d.size, 0.001),
+        R0_m=0.8e-3,
+        delta_rho_kg_m3=DRHO,
+        model=asymptote,
+        fe_check=False,
+    )
+    assert not any("chi²/dof" in w for w in ok.warnings)
