@@ -128,6 +128,15 @@ def test_atomic_write_leaves_nothing_on_failure(tmp_path):
     assert [p.name for p in target.parent.iterdir()] == ["result.json"]
 
 
+def test_atomic_write_honours_umask(tmp_path):
+    old = os.umask(0o022)
+    try:
+        target = atomic_write_json(tmp_path / "r.json", {})
+    finally:
+        os.umask(old)
+    assert target.stat().st_mode & 0o777 == 0o644
+
+
 def test_json_of_numpy_and_nan():
     text = dumps_json({"x": np.float64(1.5), "v": np.arange(3), "bad": math.nan, "p": Path("a")})
     assert json.loads(text) == {"x": 1.5, "v": [0, 1, 2], "bad": None, "p": "a"}
