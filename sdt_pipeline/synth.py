@@ -642,10 +642,10 @@ def render_frame(
         y_px = (row_idx - centre[0]) * e_y[0] + (col_idx - centre[1]) * e_y[1]
         wall_px = n * 0.5 * s.capillary_diameter_um / s.pixel_size_um
         wall_sigma_px = max(s.wall_sigma_um / s.pixel_size_um, 0.5)
-        walls = _gauss_line(y_px - wall_px, wall_sigma_px) + _gauss_line(
-            y_px + wall_px, wall_sigma_px
-        )
-        background = background + full * s.wall_fraction * walls
+        for side in (-1.0, 1.0):
+            dist = y_px - side * wall_px
+            near = np.abs(dist) < GAUSS_EXTENT_SIGMA * wall_sigma_px  # the line is thin
+            background[near] += full * s.wall_fraction * _gauss_line(dist[near], wall_sigma_px)
     if dust_px_rc is None:
         footprint = np.zeros((rows, cols), dtype=bool)
         footprint[box] = bead > 0
