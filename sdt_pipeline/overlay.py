@@ -12,8 +12,12 @@ from __future__ import annotations
 
 import io
 from collections.abc import Sequence
+from typing import TYPE_CHECKING
 
 import numpy as np
+
+if TYPE_CHECKING:
+    from matplotlib.figure import Figure
 
 # Blank margin around the bead in the cropped overlay, as a fraction of the bead's extent, so the
 # contour is not drawn on the edge of the picture.
@@ -115,7 +119,14 @@ def _crop_box(shape: tuple[int, int], contours: Sequence[np.ndarray]) -> tuple[i
     return row0, row1, col0, col1
 
 
-def render_overlay_png(
+def render_overlay_png(image: np.ndarray, **kwargs) -> bytes:
+    """PNG content of :func:`overlay_figure` (same arguments); no timestamp metadata."""
+    buffer = io.BytesIO()
+    overlay_figure(image, **kwargs).savefig(buffer, format="png", metadata={"Software": None})
+    return buffer.getvalue()
+
+
+def overlay_figure(
     image: np.ndarray,
     *,
     detected_px_rc: np.ndarray | None,
@@ -124,8 +135,8 @@ def render_overlay_png(
     title: str = "",
     detected_label: str = "detected contour",
     predicted_label: str = "FE model at fitted G0, Γ",
-) -> bytes:
-    """A PNG of ``image`` cropped to the bead with both contours drawn on it.
+) -> Figure:
+    """A figure of ``image`` cropped to the bead with both contours drawn on it.
 
     Parameters
     ----------
@@ -144,8 +155,8 @@ def render_overlay_png(
 
     Returns
     -------
-    bytes
-        The PNG file's content.
+    matplotlib.figure.Figure
+        Not attached to any pyplot state (Agg canvas).
     """
     import matplotlib
 
@@ -168,23 +179,25 @@ def render_overlay_png(
 
     height, width = crop.shape
     fig_width_in = 7.0
-    fig_height_in = float(np.clip(fig_width_in * height / width + 1.3, 3.0, 9.0))
-    fig = Figure(figsize=(fig_width_in, fig_height_in), dpi=OVERLAY_DPI)
+    # the image spans ~85 % of the width; title and axis labels need ~1.1 in of height
+    fig_height_in = float(np.clip(0.85 * fig_width_in * height / width + 1.1, 3.0, 9.0))
+    fig = Figure(figsize=(fig_width_in, fig_height_in), dpi=OVERLAY_DPI, layout="constrained")
     ax = fig.add_subplot()
     # Pixel centres at integer (col, row), matching the (row, col) contour coordinates.
     extent = (col0 - 0.5, col1 - 0.5, row1 - 0.5, row0 - 0.5)
     ax.imshow(crop, cmap="gray", vmin=lo, vmax=hi, extent=extent, interpolation="nearest")
+    if predicted_px_rc is not None:
+        closed = np.vstack([predicted_px_rc, predicted_px_rc[:1]])
+        ax.plot(closed[:, 1], closed[:, 0], color="white", lw=1.8, ls="-.", label=predicted_label)
     if detected_px_rc is not None:
+        # thin and on top, so that the dash-dotted model line stays visible around it
         ax.plot(
             detected_px_rc[:, 1],
             detected_px_rc[:, 0],
             color="#00b4ff",
-            lw=1.2,
+            lw=0.8,
             label=detected_label,
         )
-    if predicted_px_rc is not None:
-        closed = np.vstack([predicted_px_rc, predicted_px_rc[:1]])
-        ax.plot(closed[:, 1], closed[:, 0], color="white", lw=1.6, ls="-.", label=predicted_label)
     bar_um = _nice_length(SCALE_BAR_FRACTION * width * pixel_size_um)
     bar_px = bar_um / pixel_size_um
     x0 = col0 + 0.05 * width
@@ -206,7 +219,4 @@ def render_overlay_png(
     if title:
         ax.set_title(title, fontsize=10)
     ax.legend(loc="upper right", fontsize=8, framealpha=0.6)
-    fig.tight_layout()
-    buffer = io.BytesIO()
-    fig.savefig(buffer, format="png", metadata={"Software": None})
-    return buffer.getvalue()
+    return fig

@@ -97,7 +97,8 @@ def _figure(width_in: float, height_in: float):
     matplotlib.use("Agg")
     from matplotlib.figure import Figure
 
-    return Figure(figsize=(width_in, height_in), dpi=FIGURE_DPI)
+    # constrained layout keeps long tick labels and axis labels inside the picture
+    return Figure(figsize=(width_in, height_in), dpi=FIGURE_DPI, layout="constrained")
 
 
 def figure_png(fig) -> bytes:
@@ -133,7 +134,7 @@ def plot_aspect_ratio(measurements: pd.DataFrame, model: ModelCurves | None):
     d = measurements["aspect_ratio"].to_numpy(float)
     err = measurements["aspect_ratio_err"].to_numpy(float)
     fig = _figure(6.4, 5.2)
-    grid = fig.add_gridspec(2, 1, height_ratios=(3, 1.2), hspace=0.08)
+    grid = fig.add_gridspec(2, 1, height_ratios=(3, 1.2))
     ax = fig.add_subplot(grid[0])
     res_ax = fig.add_subplot(grid[1], sharex=ax)
     ax.errorbar(
@@ -172,9 +173,8 @@ def plot_aspect_ratio(measurements: pd.DataFrame, model: ModelCurves | None):
     ax.grid(alpha=0.3)
     ax.tick_params(labelbottom=False)
     res_ax.set_xlabel(r"angular velocity $\omega$ (rad/s)")
-    res_ax.set_ylabel("residual (–)")
+    res_ax.set_ylabel(r"$d - d_{fit}$ (–)")
     res_ax.grid(alpha=0.3)
-    fig.subplots_adjust(left=0.13, right=0.97, top=0.95, bottom=0.11)
     return fig
 
 
@@ -215,7 +215,6 @@ def plot_collapse(measurements: pd.DataFrame, model: ModelCurves):
     ax.set_ylabel(r"$d = d_{max}/d_{min}$ (–)")
     ax.legend(fontsize=8, loc="upper left")
     ax.grid(alpha=0.3)
-    fig.tight_layout()
     return fig
 
 
@@ -259,9 +258,9 @@ def plot_offset_R0(measurements: pd.DataFrame, model: ModelCurves | None):
         )
     ax_r0.set_xlabel(r"angular velocity $\omega$ (rad/s)")
     ax_r0.set_ylabel(r"$R_0$ (µm)")
+    ax_r0.ticklabel_format(axis="y", useOffset=False)  # absolute µm, not "+7.3e2"
     ax_r0.legend(fontsize=8)
     ax_r0.grid(alpha=0.3)
-    fig.tight_layout()
     return fig
 
 
@@ -314,12 +313,15 @@ h1 { margin-bottom: 0.2em; } h2 { border-bottom: 1px solid #ccc; padding-bottom:
 table.headline td { font-size: 1.5em; padding: 0.2em 1em 0.2em 0.3em; }
 table.headline th { text-align: left; font-size: 1.2em; padding-right: 0.5em; }
 table.details th { text-align: left; padding-right: 1em; font-weight: normal; color: #555; }
-table.data { border-collapse: collapse; font-size: 0.9em; }
+.scroll { overflow-x: auto; }
+table.data { border-collapse: collapse; font-size: 0.85em; }
 table.data td, table.data th { border: 1px solid #ddd; padding: 0.2em 0.5em; text-align: right; }
 ul.warnings li { color: #9a6700; }
 img { max-width: 100%; height: auto; }
 .figs { display: flex; flex-wrap: wrap; gap: 1em; align-items: flex-start; }
-.overlay { margin-bottom: 1em; }
+.overlays { display: grid; grid-template-columns: repeat(auto-fill, minmax(480px, 1fr));
+            gap: 1em; }
+.overlay h3 { margin: 0.3em 0; font-size: 1em; }
 footer { margin-top: 2em; font-size: 0.8em; color: #666; }
 """
 
@@ -366,17 +368,19 @@ def render_html(report: BeadReport) -> str:
             _img(figure_png(plot_offset_R0(m, report.model)), "offset and R0 against omega")
         )
         parts.append("<h2>Measurements (one row per rotation speed)</h2>")
-        parts.append(_measurements_table(m))
+        parts.append('<div class="scroll">' + _measurements_table(m) + "</div>")
     if report.overlays:
         parts.append("<h2>Overlays</h2>")
         parts.append(
             "<p>A representative steady frame of each recording: detected contour (solid) and "
             "the finite-element shape at the fitted G0 and Γ (white, dash-dotted).</p>"
         )
+        parts.append('<div class="overlays">')
         for name, png in report.overlays:
             parts.append(
                 f'<div class="overlay"><h3>{html.escape(name)}</h3>{_img(png, name)}</div>'
             )
+        parts.append("</div>")
     if report.footer:
         parts.append(f"<footer>{html.escape(report.footer)}</footer>")
     parts.append("</body></html>")

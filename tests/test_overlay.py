@@ -8,7 +8,13 @@ import numpy as np
 import pytest
 from matplotlib.image import imread
 
-from sdt_pipeline.overlay import _crop_box, _nice_length, model_contour_px_rc, render_overlay_png
+from sdt_pipeline.overlay import (
+    _crop_box,
+    _nice_length,
+    model_contour_px_rc,
+    overlay_figure,
+    render_overlay_png,
+)
 
 N_REFRACTIVE = 1.3
 
@@ -115,7 +121,7 @@ def _decode(png: bytes) -> np.ndarray:
     return imread(io.BytesIO(png))
 
 
-def test_overlay_png_draws_both_contours():
+def test_overlay_draws_both_contours_on_the_cropped_frame():
     image = _bead_image()
     t = np.linspace(0, 2 * np.pi, 200, endpoint=False)
     detected = np.column_stack([120 + 40 * np.sin(t), 160 + 90 * np.cos(t)])
@@ -126,26 +132,35 @@ def test_overlay_png_draws_both_contours():
         refractive_index=1.2,
         center_px_rc=(120.0, 160.0),
     )
-    plain = _decode(
-        render_overlay_png(image, detected_px_rc=detected, predicted_px_rc=None, pixel_size_um=2.3)
+    fig = overlay_figure(
+        image,
+        detected_px_rc=detected,
+        predicted_px_rc=predicted,
+        pixel_size_um=2.3,
+        title="B1, 9000 rpm",
     )
-    both = _decode(
+    (ax,) = fig.axes
+    lines = {line.get_label(): line for line in ax.get_lines()}
+    model_line = lines["FE model at fitted G0, Γ"]
+    assert model_line.get_linestyle() == "-." and model_line.get_color() == "white"
+    np.testing.assert_allclose(model_line.get_xdata()[:-1], predicted[:, 1])
+    np.testing.assert_allclose(model_line.get_ydata()[:-1], predicted[:, 0])
+    detected_line = lines["detected contour"]
+    np.testing.assert_allclose(detected_line.get_xdata(), detected[:, 1])
+    assert detected_line.get_zorder() >= model_line.get_zorder()
+    # cropped around the bead with a margin, rows increasing downwards like the image
+    x0, x1 = ax.get_xlim()
+    y_bottom, y_top = ax.get_ylim()
+    assert x0 < 70 and x1 > 250 and x1 - x0 < image.shape[1]
+    assert y_top < 80 < 160 < y_bottom
+    assert ax.get_xlabel() == "image column (px)" and ax.get_title() == "B1, 9000 rpm"
+    assert any(text.get_text().endswith("µm") for text in ax.texts)  # the scale bar
+    png = _decode(
         render_overlay_png(
-            image,
-            detected_px_rc=detected,
-            predicted_px_rc=predicted,
-            pixel_size_um=2.3,
-            title="B1, 9000 rpm",
+            image, detected_px_rc=detected, predicted_px_rc=predicted, pixel_size_um=2.3
         )
     )
-    assert both.ndim == 3 and both.shape[0] > 200 and both.shape[1] > 400
-    # the dash-dotted white model contour adds pure-white pixels that the plain picture lacks
-    white = np.all(both[..., :3] > 0.99, axis=-1).sum()
-    white_plain = np.all(plain[..., :3] > 0.99, axis=-1).sum()
-    assert white > white_plain
-    # the detected contour is drawn in its own colour (blue channel high, red low)
-    blue = (both[..., 2] > 0.9) & (both[..., 0] < 0.2)
-    assert blue.sum() > 100
+    assert png.ndim == 3 and png.shape[0] > 200 and png.shape[1] > 400
 
 
 def test_overlay_needs_a_contour_and_a_2d_image():

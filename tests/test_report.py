@@ -76,7 +76,7 @@ def test_figures_have_labelled_axes_with_units():
     model = _model(m)
     d_fig = plot_aspect_ratio(m, model)
     text = _texts(d_fig)
-    assert "(rad/s)" in text and "residual" in text and "model (test)" in text
+    assert "(rad/s)" in text and "d_{fit}" in text and "model (test)" in text
     assert "flagged" in text  # the 15000 rpm row is flagged: drawn apart
     assert "a(\\beta)" in _texts(plot_collapse(m, model))
     offset_text = _texts(plot_offset_R0(m, model))

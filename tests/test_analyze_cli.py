@@ -1,0 +1,183 @@
+"""`sdt-analyze` usage errors, planning and the per-recording cache key (no frame analysis)."""
+
+from __future__ import annotations
+
+import dataclasses
+from pathlib import Path
+
+import numpy as np
+import pytest
+import tifffile
+
+from sdt_pipeline import pipeline
+from sdt_pipeline.cli import analyze
+from sdt_pipeline.config import load_experiment
+from sdt_pipeline.errors import ConfigError
+from sdt_pipeline.recordings import find_recordings
+
+TOML = """
+[optics]
+pixel_size_um = 2.3
+refractive_index = 1.299
+[sample]
+rho_bead_kg_m3 = 997
+rho_fluid_kg_m3 = 1900
+"""
+
+
+def _bead(folder: Path, rpms=(6000, 9000), toml: str = TOML) -> Path:
+    folder.mkdir(parents=True, exist_ok=True)
+    (folder / "experiment.toml").write_text(toml)
+    rng = np.random.default_rng(0)
+    for rpm in rpms:
+        stack = rng.integers(0, 255, size=(2, 8, 8), dtype=np.uint8)
+        tifffile.imwrite(folder / f"{folder.name}_{rpm}rpm.tif", stack)
+    return folder
+
+
+def test_help_lists_every_option(capsys):
+    with pytest.raises(SystemExit) as exc:
+        analyze.main(["--help"])
+    assert exc.value.code == 0
+    out = capsys.readouterr().out
+    for option in (
+        "--out",
+        "--jobs",
+        "--method",
+        "--config",
+        "--overlays",
+        "--no-fem",
+        "--force",
+        "--quiet",
+        "VIDEO_DIR",
+    ):
+        assert option in out
+
+
+@pytest.mark.parametrize(
+    "argv_tail",
+    [["--method", "magic"], ["--overlays", "some"], ["--jobs", "x"]],
+)
+def test_bad_option_values_are_usage_errors(tmp_path, argv_tail):
+    with pytest.raises(SystemExit) as exc:
+        analyze.main([str(tmp_path), *argv_tail])
+    assert exc.value.code == 2
+
+
+def test_usage_errors_exit_2_with_one_line(tmp_path, capsys):
+    assert analyze.main([str(tmp_path / "nowhere"), "--quiet"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "nowhere" in err[0] and "no such folder" in err[0]
+
+    empty = tmp_path / "empty"
+    empty.mkdir()
+    assert analyze.main([str(empty), "--quiet"]) == 2
+    assert "no recordings found" in capsys.readouterr().err
+
+    _bead(tmp_path / "vd" / "B1")
+    assert analyze.main([str(tmp_path / "vd"), "--jobs", "0", "--quiet"]) == 2
+    assert "--jobs" in capsys.readouterr().err
+    missing = tmp_path / "missing.toml"
+    assert analyze.main([str(tmp_path / "vd"), "--config", str(missing), "--quiet"]) == 2
+    assert "missing.toml" in capsys.readouterr().err
+
+
+def test_invalid_shared_config_is_a_usage_error(tmp_path, capsys):
+    video_dir = tmp_path / "vd"
+    _bead(video_dir / "B1")
+    (video_dir / "experiment.toml").write_text("[optics\npixel_size_um = ")
+    assert analyze.main([str(video_dir), "--quiet"]) == 2
+    err = capsys.readouterr().err
+    assert str(video_dir / "experiment.toml") in err and "TOML" in err
+
+
+def test_no_configurable_bead_is_a_usage_error(tmp_path, capsys):
+    video_dir = tmp_path / "vd"
+    _bead(video_dir / "B1", toml=TOML.replace("pixel_size_um = 2.3", "pixel_size_um = -1"))
+    assert analyze.main([str(video_dir), "--quiet"]) == 2
+    assert "pixel_size_um" in capsys.readouterr().err
+
+
+def test_plan_finds_beads_skips_results_and_keeps_bad_beads(tmp_path):
+    video_dir = tmp_path / "vd"
+    _bead(video_dir / "B1")
+    _bead(video_dir / "B2", toml="[optics]\n")  # missing keys: this bead fails, not the run
+    (video_dir / "B1" / "notes_norpm.tif").write_bytes(b"not read at planning time")
+    plan = pipeline.plan_run(video_dir)
+    assert plan.out_dir == video_dir / "sdt_results"
+    assert [b.name for b in plan.beads] == ["B1", "B2"]
+    b1, b2 = plan.beads
+    assert [r.rpm for r in b1.recordings] == [6000.0, 9000.0]
+    assert any("notes_norpm" in p and "no rpm" in p for p in b1.problems)
+    assert b2.experiment is None and "pixel_size_um" in b2.error
+    assert plan.n_steps == 2 + 2
+    # an output folder inside VIDEO_DIR is never taken for a bead or a recording
+    (plan.out_dir / "B1" / "overlays").mkdir(parents=True)
+    tifffile.imwrite(plan.out_dir / "B1" / "9000rpm.tif", np.zeros((4, 4), np.uint8))
+    assert [b.name for b in pipeline.plan_run(video_dir).beads] == ["B1", "B2"]
+
+
+def test_config_option_replaces_the_shared_file(tmp_path):
+    video_dir = tmp_path / "vd"
+    bead = _bead(video_dir / "B1", toml="[sample]\nR0_um = 700\n")
+    shared = tmp_path / "lab settings.toml"
+    shared.write_text(TOML)
+    plan = pipeline.plan_run(video_dir, options=pipeline.AnalyzeOptions(config=shared))
+    experiment = plan.beads[0].experiment
+    assert experiment.optics.pixel_size_um == 2.3 and experiment.sample.R0_um == 700
+    assert bead.name == plan.beads[0].name
+    # errors name the user's file, not the copy made for reading it
+    shared.write_text(TOML + "[optics2]\n")
+    with pytest.raises(ConfigError, match=r"lab settings\.toml"):
+        pipeline.plan_run(video_dir, options=pipeline.AnalyzeOptions(config=shared))
+
+
+def test_options_are_validated():
+    with pytest.raises(ConfigError, match="--method"):
+        pipeline.AnalyzeOptions(method="fast")
+    with pytest.raises(ConfigError, match="--overlays"):
+        pipeline.AnalyzeOptions(overlays="few")
+    with pytest.raises(ConfigError, match="--jobs"):
+        pipeline.AnalyzeOptions(jobs=0)
+
+
+def test_cache_key_follows_content_settings_and_version(tmp_path, monkeypatch):
+    bead = _bead(tmp_path / "B1")
+    experiment = load_experiment(bead)
+    rec6000, rec9000 = find_recordings(bead, experiment)
+    key = pipeline.recording_cache_key(rec6000, experiment)
+    assert key == pipeline.recording_cache_key(rec6000, experiment)
+    assert len(key) == pipeline.CACHE_KEY_HEX
+    assert key != pipeline.recording_cache_key(rec9000, experiment)  # other content and rpm
+    # same content, other rpm
+    assert key != pipeline.recording_cache_key(dataclasses.replace(rec6000, rpm=6001.0), experiment)
+    # other analysis settings
+    optics = dataclasses.replace(experiment.optics, refractive_index=1.33)
+    other = dataclasses.replace(experiment, optics=optics)
+    assert key != pipeline.recording_cache_key(rec6000, other)
+    # where the settings came from does not matter
+    moved = dataclasses.replace(experiment, sources=(tmp_path / "elsewhere.toml",))
+    assert key == pipeline.recording_cache_key(rec6000, moved)
+    # content: one byte changed
+    data = bytearray(rec6000.path.read_bytes())
+    data[-1] ^= 0xFF
+    rec6000.path.write_bytes(bytes(data))
+    assert key != pipeline.recording_cache_key(rec6000, experiment)
+    # package version
+    key_now = pipeline.recording_cache_key(rec6000, experiment)
+    monkeypatch.setattr(pipeline, "__version__", "99.0")
+    assert key_now != pipeline.recording_cache_key(rec6000, experiment)
+
+
+def test_cache_key_of_a_frame_folder_sees_every_frame(tmp_path):
+    bead = tmp_path / "B1"
+    frames = bead / "6000rpm"
+    frames.mkdir(parents=True)
+    (bead / "experiment.toml").write_text(TOML)
+    for i in range(3):
+        tifffile.imwrite(frames / f"f{i}.tif", np.full((4, 4), i, np.uint8))
+    experiment = load_experiment(bead)
+    (recording,) = find_recordings(bead, experiment)
+    key = pipeline.recording_cache_key(recording, experiment)
+    tifffile.imwrite(frames / "f1.tif", np.full((4, 4), 7, np.uint8))
+    assert key != pipeline.recording_cache_key(recording, experiment)

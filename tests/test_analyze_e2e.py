@@ -1,0 +1,198 @@
+"""`sdt-analyze` end to end on the shipped ``sample_frames/`` and on damaged copies of it.
+
+One full run (module fixture) is checked against ``truth.json``; the other runs compare their
+files with it byte for byte: ``--jobs 2``, a run killed mid-way then completed, a rerun from
+the cache.
+"""
+
+from __future__ import annotations
+
+import base64
+import json
+import os
+import re
+import shutil
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pandas as pd
+import pytest
+
+from sdt_pipeline.cli import analyze
+
+ROOT = Path(__file__).resolve().parents[1]
+SHIPPED = ROOT / "sample_frames"
+SDT_ANALYZE = Path(sys.executable).parent / "sdt-analyze"
+
+# Accuracy asked of the whole pipeline on the sample beads (issue 7 asks 5 % and 15 %; the
+# pipeline does better on these synthetic beads, so the tests hold it to it).
+G0_REL_TOL = 0.02
+GAMMA_REL_TOL = 0.05
+
+MEASUREMENT_COLUMNS = {
+    "rpm",
+    "omega_rad_s",
+    "aspect_ratio",
+    "aspect_ratio_err",
+    "d_max_um",
+    "d_min_um",
+    "R0_um",
+    "offset_um",
+    "n_frames",
+    "flags",
+}
+RESULT_FILES = ("frames.csv", "measurements.csv", "fit.json", "report.html")
+# Killing the first run this long after its first cache file appears leaves it mid-way.
+KILL_WAIT_S = 60.0
+
+pytestmark = pytest.mark.skipif(
+    not any(SHIPPED.glob("*/truth.json")), reason="sample_frames/ not shipped yet"
+)
+
+
+@pytest.fixture(scope="module")
+def sample(tmp_path_factory) -> Path:
+    """A private copy of sample_frames/ (the tests never write next to the shipped files)."""
+    copy = tmp_path_factory.mktemp("sample") / "sample_frames"
+    shutil.copytree(SHIPPED, copy)
+    return copy
+
+
+def _beads(sample: Path) -> list[Path]:
+    return sorted(p.parent for p in sample.glob("*/truth.json"))
+
+
+def _result_files(out: Path) -> dict[str, bytes]:
+    """Every result file under ``out`` (not the cache), by relative path."""
+    files = {}
+    for path in sorted(out.rglob("*")):
+        rel = path.relative_to(out)
+        if path.is_file() and ".cache" not in rel.parts and ".config" not in rel.parts:
+            files[rel.as_posix()] = path.read_bytes()
+    return files
+
+
+@pytest.fixture(scope="module")
+def full_run(sample, tmp_path_factory):
+    out = tmp_path_factory.mktemp("full") / "results"
+    code = analyze.main([str(sample), "--out", str(out), "--quiet"])
+    return code, out
+
+
+def test_sample_frames_end_to_end(sample, full_run):
+    code, out = full_run
+    assert code == 0
+    summary = pd.read_csv(out / "summary.csv")
+    assert list(summary["bead"]) == [b.name for b in _beads(sample)]
+    assert (summary["status"] == "fitted").all(), summary["message"].tolist()
+    for bead_dir in _beads(sample):
+        truth = json.loads((bead_dir / "truth.json").read_text())
+        bead_out = out / bead_dir.name
+        for name in RESULT_FILES:
+            assert (bead_out / name).is_file(), name
+        frames = pd.read_csv(bead_out / "frames.csv")
+        assert len(frames) >= len(truth["recordings"])
+        measurements = pd.read_csv(bead_out / "measurements.csv")
+        assert set(measurements.columns) >= MEASUREMENT_COLUMNS
+        assert sorted(measurements["rpm"]) == sorted(r["rpm"] for r in truth["recordings"])
+        fit = json.loads((bead_out / "fit.json").read_text())
+        assert {"fit", "inputs", "settings", "version", "solver"} <= set(fit)
+        G0, Gamma = fit["fit"]["G0_Pa"], fit["fit"]["Gamma_mN_m"]
+        assert abs(G0 / truth["G0_Pa"] - 1) < G0_REL_TOL, (G0, truth["G0_Pa"])
+        assert abs(Gamma / truth["Gamma_mN_m"] - 1) < GAMMA_REL_TOL, (Gamma, truth["Gamma_mN_m"])
+        row = summary.set_index("bead").loc[bead_dir.name]
+        assert row["G0_Pa"] == pytest.approx(G0) and row["Gamma_mN_m"] == pytest.approx(Gamma)
+        assert row["G0_err_Pa"] > 0 and row["Gamma_err_mN_m"] > 0
+        page = (bead_out / "report.html").read_text()
+        images = re.findall(r'src="data:image/png;base64,([^"]+)"', page)
+        overlays = sorted((bead_out / "overlays").glob("*.png"))
+        assert len(overlays) == len(truth["recordings"])
+        assert len(images) == 3 + len(overlays)
+        assert all(base64.b64decode(i)[:4] == b"\x89PNG" for i in images)
+        assert "G0" in page and "mN/m" in page
+    assert not list(out.rglob("*.tmp"))
+
+
+def test_rerun_uses_the_cache_and_gives_identical_files(sample, full_run, tmp_path, caplog):
+    _, out = full_run
+    copy = tmp_path / "copy"
+    shutil.copytree(out, copy)
+    before = _result_files(copy)
+    caplog.set_level("INFO", logger="sdt_pipeline")
+    assert analyze.main([str(sample), "--out", str(copy)]) == 0
+    messages = [r.getMessage() for r in caplog.records]
+    n_recordings = sum(
+        len(json.loads((b / "truth.json").read_text())["recordings"]) for b in _beads(sample)
+    )
+    assert sum("using cached analysis" in m for m in messages) == n_recordings
+    assert sum("results up to date" in m for m in messages) == len(_beads(sample))
+    assert _result_files(copy) == before
+    # --force redoes everything, to the same result
+    caches = {p: p.stat().st_mtime_ns for p in copy.rglob(".cache/*")}
+    caplog.clear()
+    assert analyze.main([str(sample), "--out", str(copy), "--force"]) == 0
+    assert not any("using cached" in r.getMessage() for r in caplog.records)
+    assert all(p.stat().st_mtime_ns > t for p, t in caches.items() if p.exists())
+    assert _result_files(copy) == before
+
+
+def test_jobs_2_equals_jobs_1(sample, full_run, tmp_path):
+    _, out = full_run
+    parallel = tmp_path / "parallel"
+    assert analyze.main([str(sample), "--out", str(parallel), "--jobs", "2", "--quiet"]) == 0
+    assert _result_files(parallel) == _result_files(out)
+
+
+def test_killed_run_then_rerun_is_complete_and_identical(sample, full_run, tmp_path):
+    _, out = full_run
+    target = tmp_path / "killed"
+    cache_dirs = [target / b.name / ".cache" for b in _beads(sample)]
+    proc = subprocess.Popen(
+        [str(SDT_ANALYZE), str(sample), "--out", str(target), "--quiet"],
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+    )
+    deadline = time.monotonic() + KILL_WAIT_S
+    while time.monotonic() < deadline and proc.poll() is None:
+        if any(d.is_dir() and any(d.glob("*.csv")) for d in cache_dirs):
+            break
+        time.sleep(0.05)
+    assert proc.poll() is None, "the run finished before it could be interrupted"
+    os.kill(proc.pid, signal.SIGKILL)
+    proc.wait()
+    assert not (target / "summary.csv").exists()
+    assert analyze.main([str(sample), "--out", str(target), "--quiet"]) == 0
+    assert _result_files(target) == _result_files(out)
+    assert not list(target.rglob("*.tmp"))
+
+
+def test_corrupt_recording_and_unreadable_config(sample, tmp_path, capsys):
+    first, second = _beads(sample)[:2]
+    video_dir = tmp_path / "videos"
+    shutil.copytree(first, video_dir / first.name)
+    shutil.copytree(second, video_dir / second.name)
+    corrupt = video_dir / first.name / f"{first.name}_11000rpm.avi"
+    corrupt.write_bytes(b"RIFF\x00\x00\x00\x00AVI garbage, not a video")
+    bad_toml = video_dir / second.name / "experiment.toml"
+    bad_toml.write_text("[optics]\npixel_size_um = 2.3\nrefractive_index = \n")
+    results = tmp_path / "results"
+    code = analyze.main([str(video_dir), "--out", str(results), "--quiet", "--no-fem"])
+    captured = capsys.readouterr()
+    assert code == 1
+    assert str(corrupt) in captured.err and str(bad_toml) in captured.err
+    summary = pd.read_csv(results / "summary.csv").set_index("bead")
+    assert summary.loc[first.name, "status"] == "fitted"
+    assert corrupt.name in summary.loc[first.name, "message"]
+    assert summary.loc[second.name, "status"] == "failed"
+    assert str(bad_toml) in summary.loc[second.name, "message"]
+    # the good bead is complete; the failed one has a report saying why
+    for name in RESULT_FILES:
+        assert (results / first.name / name).is_file()
+    assert "failed" in (results / second.name / "report.html").read_text()
+    truth = json.loads((first / "truth.json").read_text())
+    G0 = json.loads((results / first.name / "fit.json").read_text())["fit"]["G0_Pa"]
+    assert abs(G0 / truth["G0_Pa"] - 1) < G0_REL_TOL
+    assert f"{first.name}:" in captured.out and "report" in captured.out
