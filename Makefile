@@ -42,8 +42,11 @@ $(STAMP): pyproject.toml
 test: setup
 	$(PY) -m pytest $(PYTEST_ARGS)
 
+# Results go to sample_frames/sdt_results/ (git-ignored); a rerun reuses them (cached).
 demo: setup
-	$(VENV)/bin/sdt-analyze sample_frames/
+	$(VENV)/bin/sdt-analyze sample_frames/ --jobs 2
+	@echo "demo: reports: $$(ls sample_frames/sdt_results/*/report.html | tr '\n' ' ')"
+	@echo "demo: summary: sample_frames/sdt_results/summary.csv"
 
 bench: setup
 	$(PY) benchmarks/run_all.py
