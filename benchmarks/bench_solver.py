@@ -20,6 +20,7 @@ from solver.mesh import mesh_divisions
 
 ROOT = Path(__file__).resolve().parent.parent
 LAW = "neo-hookean"
+QUICK = "--quick" in sys.argv
 
 
 def problem(mesh):
@@ -38,7 +39,7 @@ def section(title: str) -> None:
 
 def timings() -> None:
     section("DOFs and timings (one core; forms compiled and cached before timing)")
-    for mesh in ("coarse", "default", "fine"):
+    for mesh in ("coarse", "default") + (() if QUICK else ("fine",)):
         prob, t_setup = timed(problem, mesh)
         print(
             f"mesh {mesh:8s} divisions {prob.divisions} DOFs {prob.num_dofs:6d} "
@@ -86,7 +87,11 @@ def convergence(quick: bool) -> None:
     for beta, alpha in cases:
         ds = {}
         for mesh in meshes:
-            st, wall = timed(solver.solve_state, alpha, beta, mesh=mesh)
+            try:
+                st, wall = timed(solver.solve_state, alpha, beta, mesh=mesh)
+            except solver.SolverConvergenceError as exc:
+                print(f"beta {beta:g} alpha {alpha:8.3f} mesh {mesh:8s} FAILED: {exc}")
+                continue
             ds[mesh] = st
             print(
                 f"beta {beta:g} alpha {alpha:8.3f} mesh {mesh:8s} d = {st.aspect_ratio:.8f} "
@@ -103,6 +108,36 @@ def convergence(quick: bool) -> None:
             print(
                 f"alpha {a:5g}: d = {st.aspect_ratio:.6f} (d_max {st.d_max:.5f}, d_min "
                 f"{st.d_min:.5f}, volume error {st.volume / (4 * np.pi / 3) - 1:+.1e})"
+            )
+
+
+def spurious_modes() -> None:
+    section("Spurious mesh-scale modes at beta = 12: first alpha with negative modes (inertia)")
+    alphas = np.arange(15.0, 33.5, 1.0) ** 2
+    for mesh in (16, 32, 48, (16, 80), "default"):
+        onset, d_onset, last = None, None, None
+        try:
+            for st in solver.sweep(12.0, alphas, mesh=mesh):
+                last = st
+                if st.negative_modes > 0:
+                    onset, d_onset = st.alpha, st.aspect_ratio
+                    break
+        except solver.SolverConvergenceError as exc:
+            print(
+                f"mesh {fem.mesh_name(mesh):8s}: Newton failed ({exc.reason}) after alpha "
+                f"{exc.last_alpha:.0f}"
+            )
+            continue
+        dofs = problem(mesh).num_dofs
+        if onset is None:
+            print(
+                f"mesh {fem.mesh_name(mesh):8s} ({dofs} DOFs): none up to alpha "
+                f"{last.alpha:.0f} (d = {last.aspect_ratio:.2f})"
+            )
+        else:
+            print(
+                f"mesh {fem.mesh_name(mesh):8s} ({dofs} DOFs): from alpha {onset:.0f} "
+                f"(d = {d_onset:.2f})"
             )
 
 
@@ -184,6 +219,8 @@ def main(argv: list[str]) -> int:
     timings()
     limits()
     convergence(quick)
+    if not quick:
+        spurious_modes()
     table_accuracy()
     ab()
     if not quick:
