@@ -71,6 +71,8 @@ def main(argv: list[str]) -> int:
         f"{time.perf_counter() - t0:.1f} s; {n_frames} frames per recording; one core"
     )
     optics = Optics(settings.pixel_size_um, settings.refractive_index, "horizontal")
+    # one-time set-up (lazy imports, the edge model's table) is not a per-frame cost
+    measure_recording(frames[:1], optics=optics, rpm=9000)
     with tempfile.TemporaryDirectory() as tmp:
         paths = _write_all(Path(tmp), frames)
         print("fps: frames per second, wall clock (CPU time of this process in brackets)")

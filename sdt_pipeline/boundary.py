@@ -47,50 +47,61 @@ __all__ = [
 
 # --- the blurred square-root edge --------------------------------------------------------------
 
-# Φ_k(x) = ∫_0^∞ v^k φ(x − v) dv (φ: standard normal density) is tabulated on [X_MIN, X_MAX];
-# below X_MIN it is < 1e-15, above X_MAX its asymptotic series (Gaussian moments) is exact to
-# ~1e-6 relative.
-_X_MIN, _X_MAX, _X_STEP = -8.0, 12.0, 0.002
+# Φ_k(x) = ∫_0^∞ v^k φ(x − v) dv (φ: standard normal density) is tabulated on [X_MIN, X_MAX]:
+# by quadrature up to X_SERIES, beyond by its asymptotic series (Gaussian moments, exact there
+# to ~1e-6 relative); X_MAX covers the longest profile over the smallest blur, so the fit never
+# leaves the table. Below X_MIN, Φ_k < 1e-15.
+_X_MIN, _X_SERIES, _X_MAX, _X_STEP = -8.0, 12.0, 160.0, 0.002
 _GL_NODES = 160  # Gauss–Legendre nodes of the tabulation integral (smooth integrand in √v)
 _ORDERS = (-0.5, 0.5, 1.5, 2.5)
+
+
+def _phi_series(k: float, x: np.ndarray) -> np.ndarray:
+    return x**k * (1 + k * (k - 1) / (2 * x**2) + k * (k - 1) * (k - 2) * (k - 3) / (8 * x**4))
 
 
 @functools.cache
 def _phi_tables() -> tuple[np.ndarray, dict[float, np.ndarray]]:
     x = np.arange(_X_MIN, _X_MAX + _X_STEP / 2, _X_STEP)
+    near = x <= _X_SERIES
+    xn = x[near]
     nodes, weights = np.polynomial.legendre.leggauss(_GL_NODES)
     # substitute v = w²: ∫ 2 w^(2k+1) φ(x − w²) dw, over the w-range where φ is not negligible
-    w_lo = np.sqrt(np.maximum(x - 9.0, 0.0))[:, None]
-    w_hi = np.sqrt(np.maximum(x + 9.0, 0.0))[:, None]
+    w_lo = np.sqrt(np.maximum(xn - 9.0, 0.0))[:, None]
+    w_hi = np.sqrt(np.maximum(xn + 9.0, 0.0))[:, None]
     w = 0.5 * (w_hi - w_lo) * nodes[None, :] + 0.5 * (w_hi + w_lo)
-    jac = 0.5 * (w_hi - w_lo)
-    dens = np.exp(-0.5 * (x[:, None] - w**2) ** 2) / np.sqrt(2 * np.pi)
-    tables = {k: ((2 * w ** (2 * k + 1) * dens) * weights).sum(axis=1) * jac[:, 0] for k in _ORDERS}
+    jac = 0.5 * (w_hi - w_lo)[:, 0]
+    dens = np.exp(-0.5 * (xn[:, None] - w**2) ** 2) / np.sqrt(2 * np.pi)
+    tables = {}
+    for k in _ORDERS:
+        tab = np.empty_like(x)
+        tab[near] = ((2 * w ** (2 * k + 1) * dens) * weights).sum(axis=1) * jac
+        tab[~near] = _phi_series(k, x[~near])
+        tables[k] = tab
     return x, tables
 
 
 @functools.cache
-def _stacked_tables() -> np.ndarray:
+def _stacked_tables() -> tuple[np.ndarray, np.ndarray]:
+    """Values and slopes (per table step) of all orders, ``(n_orders, n_nodes)``."""
     _, tables = _phi_tables()
-    return np.stack([tables[k] for k in _ORDERS])
+    vals = np.stack([tables[k] for k in _ORDERS])
+    slopes = np.diff(vals, axis=1, append=vals[:, -1:])
+    return vals, slopes
 
 
-def _phis(x: np.ndarray) -> dict[float, np.ndarray]:
-    """``Φ_k(x)`` for every tabulated order (one shared index computation and gather)."""
-    tabs = _stacked_tables()
-    x = np.atleast_1d(x)
+def _phi_stack(x: np.ndarray) -> np.ndarray:
+    """``Φ_k(x)`` for the orders ``_ORDERS`` along a new first axis (one shared index)."""
+    vals, slopes = _stacked_tables()
     pos = (np.clip(x, _X_MIN, _X_MAX) - _X_MIN) * (1.0 / _X_STEP)
-    i = np.minimum(pos.astype(np.intp), tabs.shape[1] - 2)
-    f = pos - i
-    lo, hi = tabs[:, i], tabs[:, i + 1]
-    vals = lo + (hi - lo) * f
-    out = dict(zip(_ORDERS, vals, strict=True))  # below X_MIN: the table's first value, ~0
+    i = pos.astype(np.intp)
+    # np.take: much faster than fancy indexing for this gather
+    out = np.take(vals, i, axis=1)
+    out += np.take(slopes, i, axis=1) * (pos - i)  # below X_MIN: the first node, ~0
     far = x > _X_MAX
-    if far.any():
-        xf = x[far]
-        for k in _ORDERS:
-            series = 1 + k * (k - 1) / (2 * xf**2) + k * (k - 1) * (k - 2) * (k - 3) / (8 * xf**4)
-            out[k][far] = xf**k * series
+    if far.any():  # beyond any profile; kept for completeness
+        for j, k in enumerate(_ORDERS):
+            out[j][far] = _phi_series(k, x[far])
     return out
 
 
@@ -112,17 +123,18 @@ def blurred_edge(u: np.ndarray, sigma: np.ndarray, rho: np.ndarray, *, derivativ
         Also return the derivatives with respect to ``u`` and ``sigma``.
     """
     u, sigma, rho = (np.asarray(a, float) for a in (u, sigma, rho))
-    shape = np.broadcast_shapes(u.shape, sigma.shape, rho.shape)
-    x = np.broadcast_to(u / sigma, shape)
-    phis = {k: v.reshape(shape) for k, v in _phis(x.ravel()).items()}
-    # coefficients of σ^k Φ_k(x), computed at the (small) shape of sigma and rho
-    c = {0.5: np.sqrt(sigma), 1.5: -(sigma**1.5) / (4 * rho), 2.5: -(sigma**2.5) / (32 * rho**2)}
-    h = c[0.5] * phis[0.5] + c[1.5] * phis[1.5] + c[2.5] * phis[2.5]
+    x = np.asarray(u / sigma)
+    x = np.broadcast_to(x, np.broadcast_shapes(x.shape, rho.shape))
+    phi = _phi_stack(x)  # Φ_-1/2, Φ_1/2, Φ_3/2, Φ_5/2
+    # h = Σ c_k σ^k Φ_k(x), k = 1/2, 3/2, 5/2; coefficients at the (small) shape of sigma, rho
+    c1, c2, c3 = np.sqrt(sigma), -(sigma**1.5) / (4 * rho), -(sigma**2.5) / (32 * rho**2)
+    h = c1 * phi[1] + c2 * phi[2] + c3 * phi[3]
     if not derivatives:
         return h
     # d/du [σ^k Φ_k(u/σ)] = k σ^(k-1) Φ_(k-1);  d/dσ = k σ^(k-1) (Φ_k − x Φ_(k-1))
-    dh_du = sum((k / sigma) * c[k] * phis[k - 1] for k in c)
-    dh_ds = sum((k / sigma) * c[k] * (phis[k] - x * phis[k - 1]) for k in c)
+    d1, d2, d3 = 0.5 * c1 / sigma, 1.5 * c2 / sigma, 2.5 * c3 / sigma
+    dh_du = d1 * phi[0] + d2 * phi[1] + d3 * phi[2]
+    dh_ds = d1 * phi[1] + d2 * phi[2] + d3 * phi[3] - x * dh_du
     return h, dh_du, dh_ds
 
 

@@ -340,6 +340,7 @@ def measure_recording(
             img,
             optics=optics,
             walls=None if searching else walls,
+            find_axis=searching,
             capillary_diameter_mm=capillary_diameter_mm,
         )
         if searching:

@@ -134,7 +134,8 @@ def downsample(image: np.ndarray, *, factor: int | None = None) -> tuple[np.ndar
         src = src.astype(np.float32)
     if factor == 1:
         return np.ascontiguousarray(src, dtype=np.float32), 1
-    coarse = cv2.resize(np.ascontiguousarray(src), (cols, rows), interpolation=cv2.INTER_AREA)
+    # OpenCV reads the cropped view in place (rows may be strided): no full-frame copy
+    coarse = cv2.resize(src, (cols, rows), interpolation=cv2.INTER_AREA)
     return coarse.astype(np.float32, copy=False), factor
 
 
