@@ -69,6 +69,9 @@ MODEL_CURVE_POINTS = 200
 # saturation pulls the detected edge inward, a second bright object corrupts the outline.
 # Such rotation speeds are left out of the fit (and said so); other flags are only reported.
 EXCLUDED_FLAGS = ("saturated", "multiple")
+# Per-rpm flags that say what the analysis did rather than what is wrong (transient frames were
+# dropped, as they should be): shown in the measurements table, not repeated as warnings.
+INFORMATIVE_FLAGS = ("transient",)
 
 SUMMARY_COLUMNS = (
     "bead",
@@ -253,6 +256,9 @@ def plan_run(
         bead_out = out / name
         try:
             experiment = config.load_experiment(bead_dir, top_dir)
+            if staged is not None:  # report the user's --config file, not our copy
+                sources = tuple(options.config if p == staged else p for p in experiment.sources)
+                experiment = dataclasses.replace(experiment, sources=sources)
             scan = recordings.scan_recordings(bead_dir, experiment)
         except SDTError as exc:
             message = str(exc)
@@ -400,6 +406,11 @@ def _analyze_task(task: _Task) -> str | None:
         frames = measure.analyze_recording(task.recording, task.experiment)
     except SDTError as exc:
         return str(exc)
+    except Exception as exc:  # a batch must survive one odd file; the message says it is a bug
+        return (
+            f"{task.recording.path}: unexpected {type(exc).__name__} in the frame analysis "
+            f"({exc}); please report it"
+        )
     if frames is None or len(frames) == 0:
         return f"{task.recording.path}: no frame could be measured"
     frames = frames.copy()
@@ -643,8 +654,8 @@ def _rows_to_fit(measurements: pd.DataFrame) -> tuple[pd.DataFrame, list[str]]:
         elif excluded:
             keep[i] = False
             warnings.append(f"{label}: not fitted ({', '.join(excluded)})")
-        elif flags:
-            warnings.append(f"{label}: flagged {', '.join(flags)}")
+        elif worrying := [f for f in flags if f not in INFORMATIVE_FLAGS]:
+            warnings.append(f"{label}: flagged {', '.join(worrying)}")
     return measurements[keep].reset_index(drop=True), warnings
 
 
@@ -882,6 +893,7 @@ def _write_overlays(
     optics = bead.experiment.optics
     R0_um = 1e6 * result.R0_m
     pngs = []
+    written: set[str] = set()
     for recording in _overlay_recordings(bead, measurements, options):
         frame = _representative_frame(frames[frames["recording"].astype(str) == recording.name])
         if frame is None:
@@ -914,8 +926,17 @@ def _write_overlays(
                 f"d = {float(frame['aspect_ratio']):.3f} measured, {d_model:.3f} model"
             ),
         )
-        atomic_write_bytes(bead.out_dir / "overlays" / f"{_safe_name(recording.name)}.png", png)
+        path = atomic_write_bytes(
+            bead.out_dir / "overlays" / f"{_safe_name(recording.name)}.png", png
+        )
+        written.add(path.name)
         pngs.append((recording.name, png))
+    # overlays of an earlier run with other settings or recordings would contradict the report
+    folder = bead.out_dir / "overlays"
+    if folder.is_dir():
+        for old in folder.glob("*.png"):
+            if old.name not in written:
+                old.unlink()
     return pngs
 
 
@@ -948,7 +969,7 @@ def _write_report(
         ("correlation(G0, Γ)", f"{result.correlation:+.3f} (statistical)"),
         ("method", f"{result.method} ({result.coefficients})"),
         ("model", _solver_label(solver_info)),
-        ("R0", f"{R0_um:.1f} ± {1e6 * result.R0_err_m:.1f} µm ({R0_source})"),
+        ("R0", f"{R0_um:.1f} ± {1e6 * result.R0_err_m:.2g} µm ({R0_source})"),
         ("ρ bead, ρ fluid", f"{sample.rho_bead_kg_m3:g}, {sample.rho_fluid_kg_m3:g} kg/m³"),
         (
             "optics",

@@ -22,6 +22,7 @@ import pandas as pd
 import pytest
 
 from sdt_pipeline.cli import analyze
+from sdt_pipeline.fit import PAPER_MIN_ASPECT_RATIO
 
 ROOT = Path(__file__).resolve().parents[1]
 SHIPPED = ROOT / "sample_frames"
@@ -196,3 +197,34 @@ def test_corrupt_recording_and_unreadable_config(sample, tmp_path, capsys):
     G0 = json.loads((results / first.name / "fit.json").read_text())["fit"]["G0_Pa"]
     assert abs(G0 / truth["G0_Pa"] - 1) < G0_REL_TOL
     assert f"{first.name}:" in captured.out and "report" in captured.out
+
+
+BLOCK_FEM = (
+    "import sys\n"
+    "for m in ('dolfinx', 'dolfinx_solver', 'petsc4py', 'mpi4py', 'ufl', 'basix'):\n"
+    "    sys.modules[m] = None\n"
+)
+
+
+def test_without_dolfinx_paper_method_best_overlay(sample, full_run, tmp_path):
+    _, out = full_run
+    copy = tmp_path / "copy"
+    shutil.copytree(out, copy)  # the per-recording cache is reused; the fits are redone
+    code = BLOCK_FEM + (
+        "from sdt_pipeline.cli.analyze import main\n"
+        f"sys.exit(main([{str(sample)!r}, '--out', {str(copy)!r}, '--method', 'paper',"
+        " '--overlays', 'best', '--quiet']))\n"
+    )
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=600)
+    assert done.returncode == 0, done.stderr
+    assert "DOLFINx is not available: using the model table only" in done.stderr
+    for bead_dir in _beads(sample):
+        fit = json.loads((copy / bead_dir.name / "fit.json").read_text())
+        assert fit["settings"] == {"method": "paper", "overlays": "best", "use_fem": False}
+        assert fit["fit"]["method"] == "paper" and fit["solver"]["fe_check"] is False
+        measurements = pd.read_csv(copy / bead_dir.name / "measurements.csv")
+        (overlay,) = (copy / bead_dir.name / "overlays").glob("*.png")  # stale ones removed
+        used = measurements[measurements["aspect_ratio"] >= PAPER_MIN_ASPECT_RATIO]
+        assert overlay.stem == used.loc[used["aspect_ratio"].idxmax(), "recording"]
+        page = (copy / bead_dir.name / "report.html").read_text()
+        assert "paper" in page and page.count("data:image/png;base64,") == 4
