@@ -205,8 +205,12 @@ def measure_frame(
         if capillary_diameter_mm is not None:
             expected = n * capillary_diameter_mm * 1e3 / px
         walls = find_walls(image, seg, vertical=vertical, expected_separation_px=expected)
+        if walls is None and optics.axis == "auto":  # the walls tell the orientation
+            walls = find_walls(image, seg, vertical=not vertical, expected_separation_px=expected)
         if walls is not None and seg.multiple:
             seg = segment(walls)  # two candidates: take the one on the capillary axis
+    if walls is not None and np.isfinite(walls.angle_rad):
+        nominal = walls.angle_rad
     row["snr"] = seg.snr if seg.found else 0.0
     if not seg.found:
         row["no_bead"] = True

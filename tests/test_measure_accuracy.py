@@ -97,3 +97,20 @@ def test_tilt_of_three_degrees_changes_d_by_less_than_0p1_percent(fe_contours, w
         assert df["offset_um"].median() == pytest.approx(-6.0, abs=ONE_PX_TRUE_UM)
     else:
         assert df["no_axis"].all() and df["offset_um"].isna().all()
+
+
+def test_vertical_capillary_found_automatically(fe_contours):
+    contour = fe_contours[1]
+    d_true, r0_true = truth(contour)
+    settings = RenderSettings(
+        axis="vertical", frame_shape=(1950, 2600)
+    )  # axis across the long side
+    rng = np.random.default_rng(21)
+    frames = [render_frame(contour, settings=settings, rng=rng, offset_um=5.0)]
+    auto = Optics(SETTINGS.pixel_size_um, SETTINGS.refractive_index, "auto")
+    df = measure_recording(frames, optics=auto, rpm=9000)
+    assert df["flags"].iloc[0] == ""
+    assert df["axis_angle_deg"].iloc[0] == pytest.approx(90.0, abs=0.1)
+    assert df["aspect_ratio"].iloc[0] == pytest.approx(d_true, rel=3e-3)
+    assert df["R0_um"].iloc[0] == pytest.approx(r0_true, rel=5e-3)
+    assert df["offset_um"].iloc[0] == pytest.approx(5.0, abs=ONE_PX_TRUE_UM)
