@@ -507,3 +507,19 @@ def test_sample_recording_is_reproduced_from_its_truth(bead, index):
     shipped = np.stack(list(read_frames(SAMPLE / bead / rec["path"])))
     np.testing.assert_array_equal(frames, shipped)
     assert table.to_dict(orient="records") == rec["frames"]
+
+
+def test_table_shapes_are_the_tables_contours():
+    import solver
+
+    table = solver.load_table()
+    bead = {"G0_Pa": 10.0, "Gamma_N_m": 0.03, "R0_um": 400.0}  # beta = 7.5, inside the table
+    fluid = {"rho_bead_kg_m3": 997.0, "rho_fluid_kg_m3": 1900.0}
+    shapes = bead_shapes([6000, 9000], **bead, **fluid, source="table")
+    assert shapes.source == "table" and shapes.detail["function"].startswith("solver.load_table")
+    for alpha, contour in zip(shapes.alpha, shapes.contours_rz_um, strict=True):
+        np.testing.assert_allclose(contour, table.contour(alpha, shapes.beta) * 400.0)
+    with pytest.raises(SynthInputError, match="model-table"):
+        bead_shapes([6000], **BEAD, **fluid, source="table")  # beta = 20: beyond the table
+    with pytest.raises(SynthInputError, match="source"):
+        bead_shapes([6000], **bead, **fluid, source="exact")
