@@ -249,3 +249,31 @@ def test_other_recordings_still_analysed(tmp_path, bead):
     assert len(results) == 1 and results[0]["usable"].all()
     assert len(errors) == 1 and errors[0].startswith(str(bead_dir / "broken_6000rpm.tif"))
     json.dumps(results[0].to_dict(orient="list"), default=str)  # plain, serialisable data
+
+
+def test_16_bit_colour_video_and_low_contrast(tmp_path):
+    import cv2
+
+    contour = spheroid(2.5)
+    deep = RenderSettings(**{**SMALL.to_dict(), "bit_depth": 16})
+    frame16 = render_frame(contour, settings=deep, rng=np.random.default_rng(8))
+    row16 = measure_frame(frame16, optics=OPTICS)
+    assert row16["flags"] == "" and row16["aspect_ratio"] == pytest.approx(2.5, rel=3e-3)
+
+    # colour: the bead in green, a flat glare in red and nothing in blue (OpenCV's BGR order)
+    frame8 = render_frame(contour, settings=SMALL, rng=np.random.default_rng(9))[:486, :650]
+    bgr = np.stack([np.zeros_like(frame8), frame8, np.full_like(frame8, 90)], axis=-1)
+    path = tmp_path / "green_9000rpm.avi"
+    writer = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"FFV1"), 10, (650, 486))
+    for _ in range(3):
+        writer.write(bgr)
+    writer.release()
+    df = analyze_recording(Recording(path, 9000.0, "green"), EXPERIMENT)
+    assert len(df) == 3 and df["usable"].all()
+    assert df["aspect_ratio"].median() == pytest.approx(2.5, rel=3e-3)
+
+    dim = RenderSettings(**{**SMALL.to_dict(), "bead_peak_fraction": 0.03})
+    row = measure_frame(
+        render_frame(contour, settings=dim, rng=np.random.default_rng(10)), optics=OPTICS
+    )
+    assert row["low_contrast"] and "low_contrast" in row["flags"]
