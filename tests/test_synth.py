@@ -523,3 +523,20 @@ def test_table_shapes_are_the_tables_contours():
         bead_shapes([6000], **BEAD, **fluid, source="table")  # beta = 20: beyond the table
     with pytest.raises(SynthInputError, match="source"):
         bead_shapes([6000], **bead, **fluid, source="exact")
+
+
+# The shipped shapes (fine mesh) and a default-mesh solve agree far better than this; a larger
+# gap means the solver changed and sample_frames/ must be regenerated (its README's commands).
+SAMPLE_SHAPE_REL_TOL = 1e-3
+
+
+@pytest.mark.fem
+@pytest.mark.skipif(not (SAMPLE / "B1" / "truth.json").is_file(), reason="no sample_frames/")
+def test_sample_shapes_are_the_current_solvers():
+    import solver
+
+    truth = json.loads((SAMPLE / "B1" / "truth.json").read_text())
+    rec = truth["recordings"][-1]  # the most deformed
+    state = solver.solve_state(rec["alpha"], truth["beta"], mesh="default")
+    assert state.aspect_ratio == pytest.approx(rec["aspect_ratio"], rel=SAMPLE_SHAPE_REL_TOL)
+    assert state.d_min * truth["R0_um"] == pytest.approx(rec["d_min_um"], rel=SAMPLE_SHAPE_REL_TOL)
