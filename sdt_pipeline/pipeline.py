@@ -538,11 +538,19 @@ def _bead_key(
         "problems": list(bead.problems),
         "sources": [str(p) for p in bead.experiment.sources],
         "options": [options.method, options.overlays, options.use_fem],
+        "model_table": _table_provenance(),
         "version": __version__,
         "schema": CACHE_SCHEMA,
     }
     blob = json.dumps(parts, sort_keys=True, default=str).encode()
     return hashlib.sha256(blob).hexdigest()[:CACHE_KEY_HEX]
+
+
+def _table_provenance() -> dict:
+    """Provenance of the shipped model table (a rebuilt table invalidates the fits)."""
+    import solver
+
+    return solver.load_table().provenance
 
 
 def _finish_bead_cached(
