@@ -479,8 +479,9 @@ def render_frame(
     -----
     A pixel at offset ``(Δrow, Δcol)`` from the centre has ``z = (Δrow, Δcol)·e_z × pixel_size``
     and apparent height ``y_app = (Δrow, Δcol)·e_y × pixel_size``, with the unit vectors of the
-    module docstring; its path length is ``2 sqrt(r(z)² − (y_app/n − offset)²)``. Hence the
-    sum of an ``exact`` frame times ``pixel_size²`` is ``n`` times the bead's volume.
+    package docstring (:mod:`sdt_pipeline.synth`); its path length is
+    ``2 sqrt(r(z)² − (y_app/n − offset)²)``. Hence the sum of an ``exact`` frame times
+    ``pixel_size²`` is ``n`` times the bead's volume.
     """
     s = settings if settings is not None else RenderSettings()
     prof = _profile(contour_rz_um)
