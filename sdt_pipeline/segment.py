@@ -26,6 +26,8 @@ __all__ = [
 # Long side of the coarse image: enough pixels for a bead of ~1/10 of the field to be ~50 px
 # wide, few enough for the whole segmentation to cost ~1 ms.
 COARSE_LONG_SIDE_PX = 325
+# From this (even) block size on, every other row is enough for the coarse image.
+ROW_SUBSAMPLE_MIN_FACTOR = 4
 # Background pixels used for the fit: plenty for a handful of coefficients.
 BACKGROUND_SAMPLES = 4000
 # Degree of the 2-D polynomial background: the lamp's glow varies smoothly across the field.
@@ -113,6 +115,10 @@ def coarse_to_full(coarse: np.ndarray | float, factor: int) -> np.ndarray | floa
 def downsample(image: np.ndarray, *, factor: int | None = None) -> tuple[np.ndarray, int]:
     """Block-average ``image`` (2-D, any dtype) by an integer factor.
 
+    For an even factor >= :data:`ROW_SUBSAMPLE_MIN_FACTOR` only every other row enters the mean
+    (a third of the cost; the coarse image only guides the sub-pixel stage): a coarse row is then
+    centred half a full pixel above :func:`coarse_to_full`'s value, well below its own size.
+
     Parameters
     ----------
     image : ndarray
@@ -134,9 +140,18 @@ def downsample(image: np.ndarray, *, factor: int | None = None) -> tuple[np.ndar
         src = src.astype(np.float32)
     if factor == 1:
         return np.ascontiguousarray(src, dtype=np.float32), 1
+    if factor % 2 == 0 and factor >= ROW_SUBSAMPLE_MIN_FACTOR:
+        src = src[::2]
     # OpenCV reads the cropped view in place (rows may be strided): no full-frame copy
     coarse = cv2.resize(src, (cols, rows), interpolation=cv2.INTER_AREA)
     return coarse.astype(np.float32, copy=False), factor
+
+
+def _pixels_per_coarse(factor: int) -> int:
+    """Full-resolution pixels averaged into one coarse pixel by :func:`downsample`."""
+    if factor > 1 and factor % 2 == 0 and factor >= ROW_SUBSAMPLE_MIN_FACTOR:
+        return factor * factor // 2
+    return factor * factor
 
 
 def _powers(degree: int) -> list[tuple[int, int]]:
@@ -287,8 +302,8 @@ def segment_bead(
     resid = coarse - bg
     thr = _otsu(resid)
     bright = resid > thr
-    # block averaging divides white noise by the factor; report the full-resolution noise
-    noise = max(noise_coarse * factor, 1e-12)
+    # block averaging divides white noise by √(pixels averaged); report the full-res noise
+    noise = max(noise_coarse * np.sqrt(_pixels_per_coarse(factor)), 1e-12)
     empty = Segmentation(
         factor=factor,
         mask=np.zeros(shape, bool),
