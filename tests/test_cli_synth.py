@@ -56,3 +56,12 @@ def test_synth_errors_are_one_line(tmp_path, capsys):
     assert len(err) == 1 and "does not fit" in err[0]
     assert main([str(tmp_path), "--shapes", str(tmp_path / "none.npz"), *SMALL]) == 2
     assert "none.npz" in capsys.readouterr().err
+
+
+def test_synth_refuses_a_used_bead_folder_unless_overwrite(tmp_path, capsys):
+    argv = [str(tmp_path), "--G0-Pa", "10", "--Gamma-mN-m", "30", "--R0-um", "150", "--rpm",
+            "6000", "--frames", "1", "--transient", "0", "--source", "biaxial", *SMALL]  # fmt: skip
+    assert main(argv) == 0
+    assert main(argv) == 2
+    assert "not empty" in capsys.readouterr().err
+    assert main([*argv, "--overwrite"]) == 0

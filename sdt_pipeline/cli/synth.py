@@ -71,6 +71,9 @@ def build_parser() -> argparse.ArgumentParser:
     rec.add_argument("--no-R0", action="store_true", help="leave R0_um out of experiment.toml")
     rec.add_argument("--R0-err-um", type=float, help="R0_err_um written with R0_um")
     rec.add_argument("--allow-clipping", action="store_true", help="let the bead leave the frame")
+    rec.add_argument(
+        "--overwrite", action="store_true", help="write into an existing, non-empty bead folder"
+    )
 
     cam = p.add_argument_group("optics and camera (before binning)")
     cam.add_argument("--binning", type=int, default=1, help="camera binning (1)")
@@ -189,6 +192,7 @@ def _main(argv: Sequence[str] | None) -> int:
         write_R0=not args.no_R0,
         R0_err_um=args.R0_err_um,
         allow_clipping=args.allow_clipping,
+        overwrite=args.overwrite,
     )
     truth = result.truth
     beta = truth["beta"]

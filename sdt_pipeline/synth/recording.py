@@ -445,6 +445,7 @@ def synthesize_bead(
     write_R0: bool = True,
     R0_err_um: float | None = None,
     allow_clipping: bool = False,
+    overwrite: bool = False,
 ) -> SynthBead:
     """Render one bead's recordings (one per rpm) with ``experiment.toml`` and ``truth.json``.
 
@@ -497,6 +498,10 @@ def synthesize_bead(
         Uncertainty written with ``R0_um``.
     allow_clipping : bool, optional
         Allow the bead to leave the frame.
+    overwrite : bool, optional
+        Write into an existing, non-empty bead folder (same-named files are replaced, others
+        left alone); otherwise such a folder is an error, so that stale recordings of another
+        run cannot mix with these.
 
     Returns
     -------
@@ -548,6 +553,8 @@ def synthesize_bead(
         viscosity_Pa_s=viscosity_Pa_s,
     )
     bead_dir = Path(out_dir) / name
+    if not overwrite and bead_dir.is_dir() and any(bead_dir.iterdir()):
+        raise SynthInputError(f"{bead_dir}: exists and is not empty (use overwrite)")
     bead_dir.mkdir(parents=True, exist_ok=True)
     seeds = np.random.SeedSequence(seed).spawn(len(shapes.rpm) + 1)
     bead_rng = np.random.default_rng(seeds[0])
