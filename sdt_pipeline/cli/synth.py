@@ -77,36 +77,74 @@ def build_parser() -> argparse.ArgumentParser:
 
     cam = p.add_argument_group("optics and camera (before binning)")
     cam.add_argument("--binning", type=int, default=1, help="camera binning (1)")
-    cam.add_argument("--pixel-size-um", type=float, default=d.pixel_size_um)
     cam.add_argument(
-        "--frame-shape", type=int, nargs=2, metavar=("ROWS", "COLS"), default=d.frame_shape
+        "--pixel-size-um", type=float, default=d.pixel_size_um, help="along the axis (%(default)s)"
     )
-    cam.add_argument("--refractive-index", type=float, default=d.refractive_index)
-    cam.add_argument("--axis", choices=("horizontal", "vertical"), default=d.axis)
-    cam.add_argument("--capillary-diameter-um", type=float, default=d.capillary_diameter_um)
-    cam.add_argument("--psf-sigma-um", type=float, default=d.psf_sigma_um)
-    cam.add_argument("--bit-depth", type=int, choices=(8, 16), default=d.bit_depth)
-    cam.add_argument("--full-well-e", type=float, default=d.full_well_e)
-    cam.add_argument("--read-noise-e", type=float, default=d.read_noise_e)
+    cam.add_argument(
+        "--frame-shape",
+        type=int,
+        nargs=2,
+        metavar=("ROWS", "COLS"),
+        default=d.frame_shape,
+        help="frame size in pixels (%(default)s)",
+    )
+    cam.add_argument(
+        "--refractive-index",
+        type=float,
+        default=d.refractive_index,
+        help="of the outer fluid: magnification across the axis (%(default)s)",
+    )
+    cam.add_argument(
+        "--axis", choices=("horizontal", "vertical"), default=d.axis, help="(%(default)s)"
+    )
+    cam.add_argument(
+        "--capillary-diameter-um",
+        type=float,
+        default=d.capillary_diameter_um,
+        help="inner diameter: where the wall lines are (%(default)s)",
+    )
+    cam.add_argument(
+        "--psf-sigma-um", type=float, default=d.psf_sigma_um, help="Gaussian PSF (%(default)s)"
+    )
+    cam.add_argument(
+        "--bit-depth", type=int, choices=(8, 16), default=d.bit_depth, help="(%(default)s)"
+    )
+    cam.add_argument(
+        "--full-well-e",
+        type=float,
+        default=d.full_well_e,
+        help="electrons at full scale: sets the photon noise (%(default)s)",
+    )
+    cam.add_argument(
+        "--read-noise-e", type=float, default=d.read_noise_e, help="electrons rms (%(default)s)"
+    )
     cam.add_argument(
         "--peak-fraction",
         type=float,
         default=d.bead_peak_fraction,
-        help="signal of a 2 R0 path, fraction of full scale (> 1 saturates)",
+        help="signal of a 2 R0 path, fraction of full scale; > 1 saturates (%(default)s)",
     )
     cam.add_argument(
         "--background-fraction",
         type=float,
         default=d.background_fraction,
-        help="uniform background, fraction of full scale",
+        help="uniform background, fraction of full scale (%(default)s)",
     )
     cam.add_argument(
-        "--glow-fraction", type=float, default=d.glow_fraction, help="peak of the uneven glow"
+        "--glow-fraction",
+        type=float,
+        default=d.glow_fraction,
+        help="peak of the uneven glow (%(default)s)",
     )
     cam.add_argument(
-        "--wall-fraction", type=float, default=d.wall_fraction, help="peak of the wall lines"
+        "--wall-fraction",
+        type=float,
+        default=d.wall_fraction,
+        help="peak of the wall lines (%(default)s)",
     )
-    cam.add_argument("--n-dust", type=int, default=d.n_dust)
+    cam.add_argument(
+        "--n-dust", type=int, default=d.n_dust, help="dust specks per recording (%(default)s)"
+    )
     return p
 
 
