@@ -3,8 +3,8 @@ aggregate per rpm, fit G0 and Γ, and write every result file atomically.
 
 Two steps, so that usage errors surface before any work is done:
 
->>> plan = plan_run(video_dir, options=AnalyzeOptions())     # doctest: +SKIP
->>> result = run_plan(plan, progress=bar.update)              # doctest: +SKIP
+>>> plan = plan_run(video_dir, options=AnalyzeOptions(jobs=2))     # doctest: +SKIP
+>>> result = run_plan(plan, progress=lambda what: bar.update())     # doctest: +SKIP
 
 Result layout (``plan.out_dir``, by default ``VIDEO_DIR/sdt_results``)::
 
@@ -19,10 +19,10 @@ Result layout (``plan.out_dir``, by default ``VIDEO_DIR/sdt_results``)::
 
 Per-recording results are cached under a key that hashes the recording's content, the analysis
 settings (the bead's experiment settings and rpm) and the package version. A bead whose
-recordings, settings and options are all unchanged keeps its fit and report (its key hashes
-those of its recordings and the options). Whether a frame table
-was computed now or read from the cache, the bead's results are built from the cache file, so a
-rerun, an interrupted-then-completed run and a parallel run give identical files.
+recordings, settings, options and model table are all unchanged keeps its fit and report.
+Whether a frame table was computed now or read from the cache, the bead's results are built
+from the cache file, so a rerun, an interrupted-then-completed run and a parallel run give
+identical files.
 
 Log lines (what was skipped and why, cache use) go to the ``logging`` logger of this module; no
 printing here.
@@ -101,12 +101,12 @@ class AnalyzeOptions:
     method : {"forward", "paper"}
         Fit method passed to :func:`sdt_pipeline.fit.fit_measurements`.
     overlays : {"all", "best", "none"}
-        Overlay every recording, only the most deformed unflagged one per bead, or none.
+        Overlay every recording, only the most deformed one that entered the fit, or none.
     use_fem : bool
         Use DOLFINx for the predicted contours (and where the fit supports it); ``False`` uses
         the precomputed model table only.
     force : bool
-        Ignore (and overwrite) cached per-recording results.
+        Ignore (and overwrite) cached results: redo every recording and every fit.
     jobs : int
         Number of processes that analyse recordings (1: in this process).
     config : Path or None
@@ -230,9 +230,10 @@ def plan_run(
     Raises
     ------
     ConfigError
-        ``video_dir`` is not a folder, or ``options.config`` is missing or invalid.
+        ``video_dir`` is not a folder, the shared settings (``options.config`` or
+        ``video_dir/experiment.toml``) are missing or not TOML, or no bead's settings load.
     RecordingError
-        No bead with recordings was found in ``video_dir``.
+        No bead has a recording with a known rpm.
     """
     from sdt_pipeline import config, recordings
 
@@ -247,12 +248,8 @@ def plan_run(
     if not bead_dirs:
         raise RecordingError(f"{video_dir}: no recordings found (in it or in its sub-folders)")
     beads = []
-    names_seen: set[str] = set()
-    for bead_dir in bead_dirs:
+    for bead_dir in bead_dirs:  # VIDEO_DIR itself, or its direct sub-folders
         name = bead_dir.name if bead_dir.resolve() != video_dir.resolve() else video_dir.name
-        if name in names_seen:  # two folders with the same name at different depths
-            name = "_".join(bead_dir.relative_to(video_dir).parts)
-        names_seen.add(name)
         bead_out = out / name
         try:
             experiment = config.load_experiment(bead_dir, top_dir)
@@ -273,9 +270,11 @@ def plan_run(
             log.warning("%s: %s", name, problem)
         error = None if found else f"{bead_dir}: no recording with a known rpm"
         beads.append(BeadPlan(name, bead_dir, bead_out, experiment, found, error, problems))
-    if all(b.experiment is None for b in beads):
-        # No bead could be configured: a usage error, not a per-bead failure.
-        raise ConfigError(beads[0].error)
+    if not any(b.recordings for b in beads):
+        # Nothing at all can be analysed: a usage error, not a per-bead failure.
+        if all(b.experiment is None for b in beads):
+            raise ConfigError(beads[0].error)
+        raise RecordingError(next(b.error for b in beads if b.experiment is not None))
     return RunPlan(video_dir, out, tuple(beads), options)
 
 
@@ -329,10 +328,7 @@ def _hash_path(digest: Any, path: Path) -> None:
 
 def _settings_blob(experiment: Any, rpm: float) -> str:
     """The analysis settings that a frame table depends on, as canonical JSON."""
-    if dataclasses.is_dataclass(experiment):
-        settings = dataclasses.asdict(experiment)
-    else:
-        settings = dict(vars(experiment))
+    settings = dataclasses.asdict(experiment)
     # Where the settings came from, and the other recordings' rpm, do not change this table.
     settings.pop("sources", None)
     settings.pop("videos", None)
@@ -411,11 +407,6 @@ def _analyze_task(task: _Task) -> str | None:
             f"{task.recording.path}: unexpected {type(exc).__name__} in the frame analysis "
             f"({exc}); please report it"
         )
-    if frames is None or len(frames) == 0:
-        return f"{task.recording.path}: no frame could be measured"
-    frames = frames.copy()
-    if "recording" not in frames.columns:
-        frames.insert(0, "recording", task.recording.name)
     _write_csv(task.cache_file, frames)
     return None
 
