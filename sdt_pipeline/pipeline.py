@@ -585,7 +585,9 @@ def _finish_bead_cached(
 def _failed(bead: BeadPlan, message: str, warnings: Sequence[str] = ()) -> BeadOutcome:
     log.error("%s: failed: %s", bead.name, message)
     row = dict.fromkeys(SUMMARY_COLUMNS, math.nan)
-    row.update(bead=bead.name, status="failed", message=message, method="", solver="")
+    # the summary says why, including the recordings skipped on the way
+    full = "; ".join([message, *warnings])
+    row.update(bead=bead.name, status="failed", message=full, method="", solver="")
     row["n_rpm"] = 0
     return BeadOutcome(bead.name, "failed", message, row, tuple(warnings))
 

@@ -6,6 +6,7 @@ import dataclasses
 from pathlib import Path
 
 import numpy as np
+import pandas as pd
 import pytest
 import tifffile
 
@@ -181,3 +182,32 @@ def test_cache_key_of_a_frame_folder_sees_every_frame(tmp_path):
     key = pipeline.recording_cache_key(recording, experiment)
     tifffile.imwrite(frames / "f1.tif", np.full((4, 4), 7, np.uint8))
     assert key != pipeline.recording_cache_key(recording, experiment)
+
+
+def test_no_recording_with_an_rpm_is_a_usage_error(tmp_path, capsys):
+    bead = tmp_path / "B1"
+    bead.mkdir()
+    (bead / "experiment.toml").write_text(TOML)
+    tifffile.imwrite(bead / "first_try.tif", np.zeros((2, 8, 8), np.uint8))
+    assert analyze.main([str(bead), "--quiet"]) == 2
+    err = capsys.readouterr().err
+    assert "first_try.tif" in err and "no rpm" in err
+
+
+@pytest.mark.parametrize("quiet", [False, True])
+def test_unmeasurable_bead_fails_with_exit_1_and_says_why(tmp_path, capsys, quiet):
+    video_dir = tmp_path / "vd"
+    _bead(video_dir / "B1")  # frames of pure noise: no bead in them
+    out = tmp_path / "out"
+    argv = [str(video_dir), "--out", str(out), "--no-fem"] + (["--quiet"] if quiet else [])
+    assert analyze.main(argv) == 1
+    captured = capsys.readouterr()
+    assert "skipped B1_6000rpm" in captured.err and "skipped B1_9000rpm" in captured.err
+    assert "B1 failed: no recording could be analysed" in captured.err
+    assert ("step" in captured.err) is not quiet  # the progress bar
+    summary = pd.read_csv(out / "summary.csv")
+    assert summary.loc[0, "bead"] == "B1" and summary.loc[0, "status"] == "failed"
+    assert "B1_6000rpm" in summary.loc[0, "message"]
+    page = (out / "B1" / "report.html").read_text()
+    assert "failed" in page and "no recording could be analysed" in page
+    assert not (out / "B1" / "fit.json").exists()
