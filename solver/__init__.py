@@ -17,7 +17,7 @@ import numpy as np
 from solver._dolfinx import fem_available, import_dolfinx
 from solver.ab import ABCoefficients, ab_coefficients
 from solver.biaxial import biaxial_aspect_ratio, biaxial_state
-from solver.errors import FEMUnavailableError, SolverConvergenceError
+from solver.errors import FEMUnavailableError, SolverConvergenceError, SpuriousModeWarning
 from solver.state import State
 from solver.table import ModelTable, TableRangeError, load_table
 
@@ -26,6 +26,7 @@ __all__ = [
     "FEMUnavailableError",
     "ModelTable",
     "SolverConvergenceError",
+    "SpuriousModeWarning",
     "State",
     "TableRangeError",
     "ab_coefficients",
@@ -81,6 +82,11 @@ def sweep(
         Invalid load, law or mesh.
     SolverConvergenceError
         Newton failed even after step cutting (``.reason``, ``.last_alpha``).
+
+    Warns
+    -----
+    SpuriousModeWarning
+        A state has unstable directions (``State.negative_modes > 0``): mesh too coarse.
     """
     return _fem().sweep(beta, alphas, law=law, mesh=mesh, law_params=law_params)
 

@@ -31,3 +31,12 @@ class SolverConvergenceError(RuntimeError):
         super().__init__(f"{message} (SNES reason {reason}; last converged alpha = {last_alpha:g})")
         self.reason = reason
         self.last_alpha = last_alpha
+
+
+class SpuriousModeWarning(UserWarning):
+    """An FE state has unstable directions at fixed volume (``State.negative_modes > 0``).
+
+    On a mesh too coarse for the load (large beta * alpha) these are mesh-scale artefacts, not
+    physics: the state is not trustworthy; use a finer mesh (the default mesh is free of them
+    over the whole model table).
+    """

@@ -19,13 +19,14 @@ from __future__ import annotations
 
 import itertools
 import math
+import warnings
 from collections.abc import Iterator, Mapping, Sequence
 from functools import lru_cache
 
 import numpy as np
 
 from solver._dolfinx import import_dolfinx
-from solver.errors import SolverConvergenceError
+from solver.errors import SolverConvergenceError, SpuriousModeWarning
 from solver.laws import check_law, strain_energy
 from solver.mesh import TAG_AXIS, TAG_EQUATOR, TAG_SURFACE, mesh_divisions, quarter_disk
 from solver.state import CONTOUR_POINTS, State, reference_angles
@@ -418,9 +419,24 @@ def sweep(
     SolverConvergenceError
         Newton failed even at the smallest continuation step; carries the SNES reason name and
         the last converged alpha.
+
+    Warns
+    -----
+    SpuriousModeWarning
+        Some state has ``negative_modes > 0`` (mesh too coarse for the load).
     """
     prob, alpha_arr, name = _sweep_states(beta, alphas, law, mesh, law_params)
     states = {st.alpha: st for st in _continuation(prob, float(beta), alpha_arr, name)}
+    unstable = [st for st in states.values() if st.negative_modes > 0]
+    if unstable:
+        first = min(unstable, key=lambda st: st.alpha)
+        warnings.warn(
+            f"FE states at beta = {beta:g} from alpha = {first.alpha:g} on mesh {name!r} have "
+            f"{first.negative_modes} unstable direction(s) (spurious mesh-scale modes): use a "
+            "finer mesh",
+            SpuriousModeWarning,
+            stacklevel=2,
+        )
     return [states[float(a)] for a in alpha_arr]
 
 

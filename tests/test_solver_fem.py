@@ -105,7 +105,8 @@ def test_gent_is_stiffer_and_mooney_rivlin_softer_in_extension():
 def test_spurious_boundary_modes_detected_and_move_with_refinement():
     # At large beta * alpha a too-coarse mesh has extra negative directions of the energy
     # (Hessian inertia) that a finer mesh does not have: a discretisation artefact.
-    coarse = solver.solve_state(150.0, 8.0, mesh="coarse")
+    with pytest.warns(solver.SpuriousModeWarning, match="unstable direction"):
+        coarse = solver.solve_state(150.0, 8.0, mesh="coarse")
     finer = solver.solve_state(150.0, 8.0, mesh=16)
     assert coarse.negative_modes > 0
     assert finer.negative_modes == 0

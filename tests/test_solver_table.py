@@ -141,3 +141,18 @@ def test_table_agrees_with_fresh_fe_solves(table, alpha, beta):
     c = table.contour(alpha, beta)
     fe_c = st.contour_rz[:: (st.contour_rz.shape[0] - 1) // (c.shape[0] - 1)]
     assert np.max(np.abs(c - fe_c)) < 2e-3 * st.d_max
+
+
+@pytest.mark.fem
+def test_build_small_table_round_trip(tmp_path):
+    from solver.table import build_table, load_table
+
+    path = build_table(
+        tmp_path / "t.npz", mesh=16, betas=np.array([0.0, 0.5, 1.0, 1.5]), n_t=8, workers=1
+    )
+    small = load_table(path)
+    assert small.provenance["mesh"] == 16 and small.provenance["negative_modes"] == 0
+    assert small.d_max == pytest.approx(8.5, rel=1e-3)
+    st = solver.solve_state(60.0, 0.75, mesh=16)
+    # a coarse 8 x 4 grid: a loose check of the whole build -> load -> interpolate chain
+    assert float(small.aspect_ratio(60.0, 0.75)) == pytest.approx(st.aspect_ratio, rel=1e-2)

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import argparse
 import sys
+import warnings
 from collections.abc import Sequence
 from pathlib import Path
 
@@ -138,7 +139,11 @@ def _cmd_sweep(args) -> int:
     except ValueError as exc:
         raise ConfigError(f"--law/--law-param: {exc}") from None
     try:
-        states = solver.sweep(args.beta, args.alpha, law=law, mesh=args.mesh, law_params=params)
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always", solver.SpuriousModeWarning)
+            states = solver.sweep(args.beta, args.alpha, law=law, mesh=args.mesh, law_params=params)
+        for w in caught:
+            print(f"{PROG}: warning: {w.message}", file=sys.stderr)
     except ValueError as exc:
         raise ConfigError(f"--alpha/--beta: {exc}") from None
     except solver.SolverConvergenceError as exc:
