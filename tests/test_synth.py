@@ -99,6 +99,41 @@ def test_exact_profile_along_the_axis_near_the_pole():
     np.testing.assert_allclose(img[99, cols], ref, atol=0.05, rtol=2e-4)
 
 
+def _capsule_contour(radius, half_cyl, n_cap=400, n_cyl=50):
+    """Cylinder of half-length ``half_cyl`` with hemispherical caps: pole to equator."""
+    t = np.linspace(0.0, 0.5 * np.pi, n_cap)
+    cap = np.column_stack([radius * np.sin(t), half_cyl + radius * np.cos(t)])
+    cyl = np.column_stack([np.full(n_cyl, radius), np.linspace(half_cyl, 0.0, n_cyl)])
+    return np.vstack([cap, cyl[1:]])
+
+
+def _capsule_area_integral(z0, z1, radius, half_cyl):
+    """∫ π r(z)² dz over [z0, z1] for the capsule (closed form)."""
+
+    def prim(z):  # antiderivative of r(z)² for z >= 0
+        z = np.clip(z, 0.0, half_cyl + radius)
+        u = np.clip(z - half_cyl, 0.0, None)
+        return radius**2 * np.minimum(z, half_cyl) + radius**2 * u - u**3 / 3.0
+
+    def signed(z):
+        return np.sign(z) * prim(np.abs(z))
+
+    return np.pi * (signed(z1) - signed(z0))
+
+
+def test_column_sums_are_the_cross_sections_of_a_capsule():
+    radius, half_cyl = 200.0, 300.0
+    con = _capsule_contour(radius, half_cyl)
+    centre = (99.6, 150.3)
+    img = render_frame(con, settings=SMALL, exact=True, centre_px_rc=centre)
+    cols = np.arange(90, 211)
+    z0 = (cols - 0.5 - centre[1]) * PX_UM
+    ref = _capsule_area_integral(z0, z0 + PX_UM, radius, half_cyl) / PX_UM  # mean π r² (µm²)
+    # a column's sum × pixel / n is the mean cross-section π r(z)² over the column
+    got = img[:, cols].sum(axis=0) * PX_UM / N_FLUID
+    np.testing.assert_allclose(got, ref, rtol=2e-5, atol=3e-5 * np.pi * radius**2)
+
+
 @pytest.mark.parametrize(
     ("axis", "tilt_deg", "offset_um"),
     [("horizontal", 0.0, 0.0), ("horizontal", 3.7, 12.0), ("vertical", -20.0, -7.0)],
