@@ -6,6 +6,8 @@ import cv2
 import numpy as np
 import pytest
 import tifffile
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from sdt_pipeline.config import load_experiment
 from sdt_pipeline.errors import RecordingError
@@ -161,3 +163,15 @@ def test_no_recordings(tmp_path):
         find_beads(tmp_path)
     with pytest.raises(RecordingError, match="not a folder"):
         find_beads(tmp_path / "missing")
+
+
+@settings(max_examples=60, deadline=None)
+@given(
+    rpm=st.integers(min_value=1, max_value=99999),
+    prefix=st.text(alphabet="ABCxyz_- ", max_size=6),
+    sep=st.sampled_from(["", " ", "_", "-"]),
+    unit=st.sampled_from(["rpm", "RPM", "Rpm"]),
+    suffix=st.sampled_from(["", "_a", " take2", "-B"]),
+)
+def test_rpm_from_any_reasonable_name(rpm, prefix, sep, unit, suffix):
+    assert rpm_from_name(f"{prefix}{rpm}{sep}{unit}{suffix}") == rpm
