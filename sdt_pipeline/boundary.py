@@ -251,6 +251,11 @@ def _chords(mask: np.ndarray, factor: int) -> tuple[np.ndarray, np.ndarray]:
 def fit_edges(image: np.ndarray, seg: Segmentation, *, saturation: float | None = None) -> EdgeFit:
     """Fit the blurred projected-thickness edge on profiles all around the bead.
 
+    :data:`N_PROFILES` points are spread along the coarse outline (evenly in arc length plus
+    turning angle); through each, the row or column of pixels closest to the outline's normal
+    is the profile. Profiles whose fitted edge falls near an end of their window are re-centred
+    on it and fitted again (:data:`RECENTRE_PASSES`); outliers in residual are dropped.
+
     Parameters
     ----------
     image : ndarray
