@@ -454,13 +454,39 @@ def mark_steady(frames_df: pd.DataFrame) -> pd.Series:
 
 
 def delta0_um(sample: Sample, omega_rad_s) -> np.ndarray:
-    """Largest buoyancy offset ``Δρ g / (ρ_fluid ω²)`` of the bead from the axis (µm)."""
+    """Largest buoyancy offset ``Δρ g / (ρ_fluid ω²)`` of the bead from the axis.
+
+    Parameters
+    ----------
+    sample : Sample
+        Densities of the bead and the fluid.
+    omega_rad_s : array_like
+        Angular velocities (rad/s).
+
+    Returns
+    -------
+    ndarray
+        The inviscid bound (µm, true); viscous drag only reduces the offset.
+    """
     omega = np.asarray(omega_rad_s, float)
     return sample.delta_rho_kg_m3 * G_M_S2 / (sample.rho_fluid_kg_m3 * omega**2) * 1e6
 
 
 def buoyancy_omega_rad_s(sample: Sample, R0_um: float) -> float:
-    """ω above which buoyancy is negligible: ``delta0 < BUOYANCY_REL_TOLERANCE × R0``."""
+    """ω above which buoyancy is negligible: ``delta0 < BUOYANCY_REL_TOLERANCE × R0``.
+
+    Parameters
+    ----------
+    sample : Sample
+        Densities of the bead and the fluid.
+    R0_um : float
+        The bead's radius at rest.
+
+    Returns
+    -------
+    float
+        Angular velocity (rad/s).
+    """
     return float(
         np.sqrt(
             sample.delta_rho_kg_m3
