@@ -143,3 +143,31 @@ def test_mpirun_two_ranks_gives_the_same_state():
     assert volume == pytest.approx(st.volume, rel=1e-10)
     assert energy == pytest.approx(st.energy_total, rel=1e-10)
     assert modes == st.negative_modes == 0
+
+
+def test_inertia_count_matches_the_constrained_hessian_spectrum():
+    """negative_modes (MUMPS LDL^T inertia) equals the number of negative eigenvalues of the
+    Hessian restricted to volume-preserving (B u = 0), BC-respecting displacements."""
+    import warnings
+
+    import scipy.linalg
+
+    from solver import fem
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", solver.SpuriousModeWarning)
+        st = fem.sweep(8.0, [150.0], mesh="coarse")[0]
+    prob = fem.get_problem((8, 8), "neo-hookean", ())
+    K = prob.problem.A.convert("dense").getDenseArray().copy()
+    assert np.max(np.abs(K - K.T)) < 1e-9 * np.max(np.abs(K))
+
+    def dofs(space):
+        m = space.collapse()[1]
+        return np.asarray(m[0] if isinstance(m, list) else m).ravel()
+
+    fixed = np.concatenate([bc.dof_indices()[0] for bc in prob.bcs])
+    u = np.setdiff1d(dofs(prob.W.sub(0)), fixed)
+    p = dofs(prob.W.sub(1))
+    Z = scipy.linalg.null_space(K[np.ix_(p, u)])
+    eig = np.linalg.eigvalsh(Z.T @ K[np.ix_(u, u)] @ Z)
+    assert st.negative_modes == int(np.sum(eig < 0)) > 0
