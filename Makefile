@@ -44,7 +44,7 @@ test: setup
 
 # Results go to sample_frames/sdt_results/ (git-ignored); a rerun reuses them (cached).
 demo: setup
-	$(VENV)/bin/sdt-analyze sample_frames/ --jobs 2
+	$(VENV)/bin/sdt-analyze sample_frames/
 	@echo "demo: reports: $$(ls sample_frames/sdt_results/*/report.html | tr '\n' ' ')"
 	@echo "demo: summary: sample_frames/sdt_results/summary.csv"
 
