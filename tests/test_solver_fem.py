@@ -171,3 +171,20 @@ def test_inertia_count_matches_the_constrained_hessian_spectrum():
     Z = scipy.linalg.null_space(K[np.ix_(p, u)])
     eig = np.linalg.eigvalsh(Z.T @ K[np.ix_(u, u)] @ Z)
     assert st.negative_modes == int(np.sum(eig < 0)) > 0
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize(
+    ("beta", "d_target", "rel"), [(1.0, None, 1e-4), (0.0, 6.0, 3e-4), (8.0, 6.0, 3e-4)]
+)
+def test_default_mesh_is_converged(beta, d_target, rel):
+    """default vs a mesh twice finer each way ("fine"): beta = 1 at alpha = 50, and d ~ 6."""
+    alpha = (
+        50.0
+        if d_target is None
+        else float(solver.load_table().alpha_for_aspect_ratio(d_target, beta))
+    )
+    default = solver.solve_state(alpha, beta, mesh="default")
+    fine = solver.solve_state(alpha, beta, mesh="fine")
+    assert default.negative_modes == fine.negative_modes == 0
+    assert default.aspect_ratio == pytest.approx(fine.aspect_ratio, rel=rel)
