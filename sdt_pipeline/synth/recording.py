@@ -35,11 +35,11 @@ __all__ = [
 ]
 
 
-# Each transient frame closes this fraction of the remaining gap to the steady shape: the
-# relaxation after a change of speed, sampled at about one frame per half-life.
+# Each transient frame keeps this fraction of the previous frame's gap to the steady shape (and
+# offset): the relaxation after a change of speed, sampled at about one frame per half-life.
 TRANSIENT_DECAY = 0.5
 
-
+# Columns of the per-frame truth table of a recording (true, unmagnified lengths).
 FRAME_COLUMNS = (
     "frame",
     "transient",
@@ -99,9 +99,9 @@ def render_recording(
     """Render the frames of one recording at one rotation speed.
 
     The first ``n_transient`` frames show the bead still settling: its aspect ratio relaxes from
-    ``start_aspect_ratio`` towards the steady one (each frame closing ``TRANSIENT_DECAY`` of the
-    gap, volume kept, see :func:`stretched_contour`) and it sits ``transient_offset_um`` (times
-    the same decay) further off the axis. Every frame's centre jitters by a Gaussian of
+    ``start_aspect_ratio`` towards the steady one, frame ``i`` keeping ``TRANSIENT_DECAY**(i+1)``
+    of the gap (volume kept, see :func:`stretched_contour`), and it sits ``transient_offset_um``
+    times the same factor further off the axis. Every frame's centre jitters by a Gaussian of
     ``jitter_px`` in row and column. Dust is the same in every frame.
 
     Parameters
