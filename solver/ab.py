@@ -12,7 +12,7 @@ Two sources behind one type:
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from functools import lru_cache
+from functools import cached_property, lru_cache
 
 import numpy as np
 from scipy.interpolate import CubicSpline
@@ -53,19 +53,25 @@ class ABCoefficients:
             raise ValueError(f"beta outside [0, {self.beta_max:g}] of the {self.source} a, b")
         return b
 
+    @cached_property
+    def _splines(self) -> tuple[CubicSpline, CubicSpline]:
+        return CubicSpline(self.beta_nodes, self.a_nodes), CubicSpline(
+            self.beta_nodes, self.b_nodes
+        )
+
     def a(self, beta) -> np.ndarray:
         """Slope a(beta) (vectorised)."""
         b = self._check(beta)
         if self.source == "paper":
             return np.polynomial.polynomial.polyval(b, PAPER_A)
-        return CubicSpline(self.beta_nodes, self.a_nodes)(b)
+        return self._splines[0](b)
 
     def b(self, beta) -> np.ndarray:
         """Intercept b(beta) (vectorised)."""
         bb = self._check(beta)
         if self.source == "paper":
             return np.polynomial.polynomial.polyval(bb, PAPER_B)
-        return CubicSpline(self.beta_nodes, self.b_nodes)(bb)
+        return self._splines[1](bb)
 
     def beta_for_b(self, intercept) -> np.ndarray:
         """Inverse of the (decreasing) b(beta): the beta whose intercept is ``intercept``.

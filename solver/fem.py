@@ -57,6 +57,9 @@ DS_MIN = 1e-3
 DS_GROW = 1.5
 DS_CUT = 0.5
 EASY_ITERATIONS = 4
+#: A step that would stop short of a target by less than this fraction of the step goes all
+#: the way instead (no sliver steps).
+SLIVER = 0.2
 
 _problem_ids = itertools.count()
 
@@ -110,7 +113,7 @@ class BeadProblem:
         msh.topology.create_connectivity(fdim, tdim)
         msh.topology.create_connectivity(tdim, fdim)
 
-        tol = 1e-9
+        tol = 1e-9  # nodes are placed exactly on the axis, equator and circle (mesh.py)
 
         def on_axis(p):
             return np.abs(p[0]) < tol
@@ -460,7 +463,7 @@ def _continuation(prob: BeadProblem, beta: float, alphas: np.ndarray, name: str)
         s_target = math.sqrt(a_target)
         while s_prev < s_target:
             s_new = min(s_prev + ds, s_target)
-            if s_target - s_new < 0.2 * ds:  # avoid a sliver step just before a target
+            if s_target - s_new < SLIVER * ds:
                 s_new = s_target
             if s_prev2 is not None:  # secant predictor in s
                 slope = (s_new - s_prev) / (s_prev - s_prev2)

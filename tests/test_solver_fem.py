@@ -158,7 +158,7 @@ def test_inertia_count_matches_the_constrained_hessian_spectrum():
         warnings.simplefilter("ignore", solver.SpuriousModeWarning)
         st = fem.sweep(8.0, [150.0], mesh="coarse")[0]
     prob = fem.get_problem((8, 8), "neo-hookean", ())
-    K = prob.problem.A.convert("dense").getDenseArray().copy()
+    K = prob.problem.A.copy().convert("dense").getDenseArray().copy()  # convert is in place
     assert np.max(np.abs(K - K.T)) < 1e-9 * np.max(np.abs(K))
 
     def dofs(space):
