@@ -230,8 +230,9 @@ def plan_run(
     Raises
     ------
     ConfigError
-        ``video_dir`` is not a folder, the shared settings (``options.config`` or
-        ``video_dir/experiment.toml``) are missing or not TOML, or no bead's settings load.
+        ``video_dir`` is not a folder, the output folder cannot be written, the shared
+        settings (``options.config`` or ``video_dir/experiment.toml``) are missing or not TOML,
+        or no bead's settings load.
     RecordingError
         No bead has a recording with a known rpm.
     """
@@ -242,6 +243,12 @@ def plan_run(
     if not video_dir.is_dir():
         raise ConfigError(f"{video_dir}: no such folder")
     out = Path(out_dir) if out_dir is not None else video_dir / DEFAULT_OUT_NAME
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise ConfigError(f"{out}: cannot create the output folder ({exc.strerror})") from None
+    if not os.access(out, os.W_OK):
+        raise ConfigError(f"{out}: the output folder is not writable")
 
     top_dir, staged = _shared_settings(video_dir, out, options)
     bead_dirs = [b for b in recordings.find_beads(video_dir) if not _is_inside(b, out)]

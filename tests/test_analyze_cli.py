@@ -78,6 +78,10 @@ def test_usage_errors_exit_2_with_one_line(tmp_path, capsys):
     _bead(tmp_path / "vd" / "B1")
     assert analyze.main([str(tmp_path / "vd"), "--jobs", "0", "--quiet"]) == 2
     assert "--jobs" in capsys.readouterr().err
+    blocker = tmp_path / "a_file"
+    blocker.write_text("")
+    assert analyze.main([str(tmp_path / "vd"), "--out", str(blocker / "out"), "--quiet"]) == 2
+    assert "cannot create the output folder" in capsys.readouterr().err
     missing = tmp_path / "missing.toml"
     assert analyze.main([str(tmp_path / "vd"), "--config", str(missing), "--quiet"]) == 2
     assert "missing.toml" in capsys.readouterr().err
