@@ -246,7 +246,10 @@ class BeadProblem:
 
     def newton(self) -> tuple[bool, str, int]:
         """One Newton solve from the current ``w``; returns ``(converged, reason name, its)``."""
-        self.problem.solve()
+        try:
+            self.problem.solve()
+        except PETSc.Error as exc:  # e.g. a MUMPS failure on a singular Jacobian
+            return False, f"PETSC_ERROR_{exc.ierr}", 0
         snes = self.problem.solver
         reason = snes.getConvergedReason()
         its = snes.getIterationNumber()
