@@ -491,14 +491,14 @@ def test_fe_shapes_come_from_the_solver(tmp_path):
 # ------------------------------------------------------------------------------------------
 
 SAMPLE = Path(__file__).resolve().parents[1] / "sample_frames"
-SAMPLE_MAX_BYTES = 20_000_000  # the budget for the shipped example
+SAMPLE_MAX_BYTES = 20_000_000  # the budget for the shipped example (not sdt_results/)
 
 
 @pytest.mark.skipif(not (SAMPLE / "B1" / "truth.json").is_file(), reason="no sample_frames/")
 def test_sample_frames_are_what_their_truth_says():
-    size = sum(p.stat().st_size for p in SAMPLE.rglob("*") if p.is_file())
-    assert size < SAMPLE_MAX_BYTES
     beads = sorted(p.parent for p in SAMPLE.glob("*/truth.json"))
+    shipped = [p for b in beads for p in b.rglob("*")] + list(SAMPLE.glob("*.*"))
+    assert sum(p.stat().st_size for p in shipped if p.is_file()) < SAMPLE_MAX_BYTES
     assert [b.name for b in beads] == ["B1", "B2"]
     truths = [json.loads((b / "truth.json").read_text()) for b in beads]
     assert truths[0]["G0_Pa"] != truths[1]["G0_Pa"]

@@ -213,21 +213,14 @@ def render_recording(
     return frames, pd.DataFrame.from_records(records, columns=list(FRAME_COLUMNS))
 
 
+# Recording formats (all lossless), and the names of a bead folder's two text files.
 FORMATS = ("png", "tiff", "avi")
-
-
 TRUTH_NAME = "truth.json"
-
-
 EXPERIMENT_NAME = "experiment.toml"
-
-
 # A lossless AVI codec that OpenCV's FFmpeg writes and reads back bit for bit (8-bit grey,
 # even frame sizes); other codecs (MJPG, ...) would bias sub-pixel edges.
 AVI_FOURCC = "FFV1"
-
-
-AVI_FPS = 10.0
+AVI_FPS = 10.0  # nominal: the analysis does not use time
 
 
 def recording_name(bead: str, rpm: float) -> str:

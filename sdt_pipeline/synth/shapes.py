@@ -21,8 +21,8 @@ __all__ = [
 ]
 
 
+# Where bead_shapes takes its contours from; "auto" = the first of the others available here.
 SHAPE_SOURCES = ("auto", "fe", "table", "biaxial")
-
 
 # Standard gravity (m/s²), for the buoyancy offset.
 G_M_S2 = 9.80665
