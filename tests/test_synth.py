@@ -21,6 +21,7 @@ from sdt_pipeline.synth import (
     binned_settings,
     buoyancy_offset_um,
     contour_volume_um3,
+    projected_thickness_um,
     render_frame,
     render_recording,
     spheroid_contour_rz,
@@ -64,6 +65,15 @@ def test_spheroid_contour_and_volume():
     assert contour_volume_um3(con) == pytest.approx(_spheroid_volume(A_UM, C_UM), rel=1e-6)
     # given from the equator to the pole it is the same body
     assert contour_volume_um3(con[::-1]) == pytest.approx(contour_volume_um3(con), rel=1e-12)
+
+
+def test_projected_thickness_of_a_spheroid():
+    con = spheroid_contour_rz(A_UM, C_UM)
+    z = np.array([0.0, 300.0, -450.0, 899.0, 950.0])
+    y = np.array([0.0, 100.0, 250.0, 5.0, 0.0])
+    expected = 2.0 * np.sqrt(np.clip(A_UM**2 * (1 - (z / C_UM) ** 2) - y**2, 0.0, None))
+    np.testing.assert_allclose(projected_thickness_um(con, z, y), expected, rtol=1e-6, atol=1e-6)
+    assert projected_thickness_um(con, 0.0, A_UM + 1.0) == 0.0
 
 
 def test_exact_profile_across_the_bead_is_the_magnified_projected_thickness():
