@@ -851,20 +851,27 @@ def _read_frame(path: Path, index: int) -> np.ndarray:
     raise RecordingError(f"{path}: frame {index} not found on rereading")
 
 
-def _detected_boundary_px_rc(image: np.ndarray, optics: Any) -> np.ndarray | None:
+def _detected_boundary_px_rc(image: np.ndarray, frame: pd.Series, optics: Any) -> np.ndarray | None:
     """The sub-pixel edge points of the bead, ordered around it, as the frame analysis fits them.
 
-    Uses the same steps as :func:`sdt_pipeline.measure.measure_frame` (segmentation, then the
+    Repeats the steps of :func:`sdt_pipeline.measure.measure_frame` (segmentation near the
+    capillary axis found for this frame, the saturation ceiling of the bead's box, the
     projection-aware edge fit), which does not return its points.
     """
     from sdt_pipeline.boundary import fit_edges
     from sdt_pipeline.segment import saturation_level, segment_bead
 
     horizontal = None if optics.axis == "auto" else optics.axis == "horizontal"
-    seg = segment_bead(image, axis_horizontal=horizontal)
+    line = None
+    if np.isfinite(frame["wall_row_px"]) and np.isfinite(frame["wall_angle_deg"]):
+        line = ((frame["wall_row_px"], frame["wall_col_px"]), np.radians(frame["wall_angle_deg"]))
+    seg = segment_bead(image, axis_line=line, axis_horizontal=horizontal)
     if not seg.found:
         return None
-    points = fit_edges(image, seg, saturation=saturation_level(float(image.max()))).boundary_px_rc
+    rows, cols = np.nonzero(seg.mask)
+    f = seg.factor
+    box = image[rows.min() * f : (rows.max() + 1) * f, cols.min() * f : (cols.max() + 1) * f]
+    points = fit_edges(image, seg, saturation=saturation_level(float(box.max()))).boundary_px_rc
     if len(points) < 3:
         return None
     centre = points.mean(axis=0)
@@ -912,7 +919,7 @@ def _write_overlays(
         except SDTError as exc:
             warnings.append(f"overlay of {recording.name} not drawn: {exc}")
             continue
-        detected = _detected_boundary_px_rc(image, optics)
+        detected = _detected_boundary_px_rc(image, frame, optics)
         omega = float(recording.omega_rad_s)
         contour_um = result.predicted_contour_rz_um(omega)
         predicted = overlay.model_contour_px_rc(
