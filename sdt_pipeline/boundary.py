@@ -51,13 +51,19 @@ __all__ = [
 # by quadrature up to X_SERIES, beyond by its asymptotic series (Gaussian moments, exact there
 # to ~1e-6 relative); X_MAX covers the longest profile over the smallest blur, so the fit never
 # leaves the table. Below X_MIN, Φ_k < 1e-15.
-_X_MIN, _X_SERIES, _X_MAX, _X_STEP = -8.0, 12.0, 160.0, 0.002
+_X_MIN, _X_SERIES, _X_MAX, _X_STEP = -8.0, 12.0, 300.0, 0.002
 _GL_NODES = 160  # Gauss–Legendre nodes of the tabulation integral (smooth integrand in √v)
-_ORDERS = (-0.5, 0.5, 1.5, 2.5)
+# Φ_k for k = −1/2 … 7/2: the model uses 1/2, 3/2, 5/2, their derivatives one order lower and
+# their pixel averages (antiderivatives) one order higher.
+_ORDERS = (-0.5, 0.5, 1.5, 2.5, 3.5)
 
 
 def _phi_series(k: float, x: np.ndarray) -> np.ndarray:
-    return x**k * (1 + k * (k - 1) / (2 * x**2) + k * (k - 1) * (k - 2) * (k - 3) / (8 * x**4))
+    """``E[(x + ε)^k]``, ε standard normal, from its moments (asymptotic for large ``x``)."""
+    c2 = k * (k - 1) / 2
+    c4 = c2 * (k - 2) * (k - 3) / 4
+    c6 = c4 * (k - 4) * (k - 5) / 6
+    return x**k * (1 + c2 / x**2 + c4 / x**4 + c6 / x**6)
 
 
 @functools.cache
@@ -105,11 +111,22 @@ def _phi_stack(x: np.ndarray) -> np.ndarray:
     return out
 
 
-def blurred_edge(u: np.ndarray, sigma: np.ndarray, rho: np.ndarray, *, derivatives: bool = False):
+def blurred_edge(
+    u: np.ndarray,
+    sigma: np.ndarray,
+    rho: np.ndarray,
+    *,
+    pixel: float = 0.0,
+    derivatives: bool = False,
+):
     """The blurred projected-thickness edge ``h(u)`` and optionally ``∂h/∂u``, ``∂h/∂σ``.
 
     ``h`` is ``sqrt(u (2ρ − u)) / sqrt(2ρ)`` (0 for ``u < 0``) convolved with a Gaussian of
-    standard deviation ``sigma``, to second order in ``u/ρ`` (valid for ``u`` up to ~``ρ/2``).
+    standard deviation ``sigma`` and averaged over a pixel of width ``pixel`` centred at ``u``,
+    to second order in ``u/ρ`` (valid for ``u`` up to ~``ρ/2``). With
+    ``Φ_k(x) = ∫_0^∞ v^k φ(x − v) dv``: ``h = Σ γ_k σ^k ⟨Φ_k⟩(u/σ)``, ``γ = 1, −1/(4ρ),
+    −1/(32ρ²)`` for ``k = 1/2, 3/2, 5/2``, where the pixel average ``⟨Φ_k⟩`` over ``x ± a``,
+    ``a = pixel/(2σ)``, is ``[Φ_(k+1)(x+a) − Φ_(k+1)(x−a)] / (2a (k+1))``.
 
     Parameters
     ----------
@@ -119,23 +136,40 @@ def blurred_edge(u: np.ndarray, sigma: np.ndarray, rho: np.ndarray, *, derivativ
         Blur (px), > 0.
     rho : ndarray
         Half-chord of the body along the profile (px), the scale of the thickness's curvature.
+    pixel : float, keyword-only
+        Width of the pixels along the profile (px); 0 for point samples. For blurs below about a
+        pixel, a pixel's average is not a Gaussian blur and must be modelled as such.
     derivatives : bool, keyword-only
         Also return the derivatives with respect to ``u`` and ``sigma``.
     """
-    u, sigma, rho = (np.asarray(a, float) for a in (u, sigma, rho))
+    u, sigma, rho = (np.asarray(v, float) for v in (u, sigma, rho))
     x = np.asarray(u / sigma)
     x = np.broadcast_to(x, np.broadcast_shapes(x.shape, rho.shape))
-    phi = _phi_stack(x)  # Φ_-1/2, Φ_1/2, Φ_3/2, Φ_5/2
-    # h = Σ c_k σ^k Φ_k(x), k = 1/2, 3/2, 5/2; coefficients at the (small) shape of sigma, rho
-    c1, c2, c3 = np.sqrt(sigma), -(sigma**1.5) / (4 * rho), -(sigma**2.5) / (32 * rho**2)
-    h = c1 * phi[1] + c2 * phi[2] + c3 * phi[3]
-    if not derivatives:
-        return h
-    # d/du [σ^k Φ_k(u/σ)] = k σ^(k-1) Φ_(k-1);  d/dσ = k σ^(k-1) (Φ_k − x Φ_(k-1))
-    d1, d2, d3 = 0.5 * c1 / sigma, 1.5 * c2 / sigma, 2.5 * c3 / sigma
-    dh_du = d1 * phi[0] + d2 * phi[1] + d3 * phi[2]
-    dh_ds = d1 * phi[1] + d2 * phi[2] + d3 * phi[3] - x * dh_du
-    return h, dh_du, dh_ds
+    gam = ((0.5, 1.0), (1.5, -1.0 / (4 * rho)), (2.5, -1.0 / (32 * rho**2)))
+    j = {k: _ORDERS.index(k) for k in _ORDERS}
+    if pixel <= 0:
+        phi = _phi_stack(x)
+        h = sum(g * sigma**k * phi[j[k]] for k, g in gam)
+        if not derivatives:
+            return h
+        # d/du [σ^k Φ_k(u/σ)] = k σ^(k-1) Φ_(k-1);  d/dσ = k σ^(k-1) (Φ_k − x Φ_(k-1))
+        dh_du = sum(g * k * sigma ** (k - 1) * phi[j[k - 1]] for k, g in gam)
+        dh_ds = sum(g * k * sigma ** (k - 1) * phi[j[k]] for k, g in gam) - x * dh_du
+        return h, dh_du, dh_ds
+    a = pixel / (2 * sigma)
+    hi, lo = _phi_stack(x + a), _phi_stack(x - a)
+    h, dh_du, dh_ds = 0.0, 0.0, 0.0
+    for k, g in gam:
+        box = (hi[j[k + 1]] - lo[j[k + 1]]) / (2 * a * (k + 1))  # ⟨Φ_k⟩
+        if not derivatives:
+            h = h + g * sigma**k * box
+            continue
+        d_x = (hi[j[k]] - lo[j[k]]) / (2 * a)  # ∂⟨Φ_k⟩/∂x
+        a_d_a = 0.5 * (hi[j[k]] + lo[j[k]]) - box  # a ∂⟨Φ_k⟩/∂a
+        h = h + g * sigma**k * box
+        dh_du = dh_du + g * sigma ** (k - 1) * d_x
+        dh_ds = dh_ds + g * sigma ** (k - 1) * (k * box - x * d_x - a_d_a)
+    return (h, dh_du, dh_ds) if derivatives else h
 
 
 # --- edge profiles ----------------------------------------------------------------------------
@@ -149,8 +183,10 @@ PROFILE_IN_MAX_PX = 24
 PROFILE_IN_MIN_PX = 6
 # Number of edge profiles around the bead: ~one per 6-10 px of perimeter for a millimetre bead.
 N_PROFILES = 200
-# Blur bounds of the fit (px): below, the edge is sharper than a pixel; above, it is no edge.
-SIGMA_MIN_PX, SIGMA_MAX_PX, SIGMA_START_PX = 0.3, 12.0, 1.5
+# Bounds of the fitted Gaussian blur (px; the pixel's own width is modelled apart): below, the
+# fit would be blind to it; above, it is no edge. X_MAX covers the longest profile over the
+# smallest blur.
+SIGMA_MIN_PX, SIGMA_MAX_PX, SIGMA_START_PX = 0.15, 12.0, 1.5
 LM_ITERATIONS = 10
 # The fit starts this many blur widths outside the profile's low-level crossing (the
 # blurred square-root edge reaches OUTLINE_LEVEL of its rise about there).
@@ -158,8 +194,9 @@ START_SHIFT_SIGMA = 0.5
 # A profile's fit has converged when its edge moves less than this (px), or has stalled when
 # its damping exceeds LM_GIVE_UP.
 LM_TOLERANCE_PX, LM_GIVE_UP, LM_START_DAMPING = 1e-3, 1e6, 1e-3
-# Outline smoothing (coarse px): removes the staircase of the mask's pixels.
-OUTLINE_SMOOTH_PX = 5
+# Outline smoothing (coarse px): removes the staircase of the mask's pixels; the turning angle
+# that spreads the profiles is taken on a smoother copy still.
+OUTLINE_SMOOTH_PX, TURNING_SMOOTH_PX = 5, 9
 # Re-centring passes for profiles whose edge is off their window.
 RECENTRE_PASSES = 2
 # An edge fitted closer than this (px) to an end of its window is fitted again, re-centred.
@@ -214,8 +251,15 @@ def _coarse_outline(seg: Segmentation) -> tuple[np.ndarray, np.ndarray]:
     closed = np.vstack([sm, sm[:1]])
     step = np.diff(closed, axis=0)
     seg_len = np.linalg.norm(step, axis=1)
-    heading = np.unwrap(np.arctan2(step[:, 0], step[:, 1]))
-    turn = np.abs(np.diff(np.concatenate([heading, heading[:1] + 2 * np.pi])))
+    # turning from a more smoothed copy: the pixel staircase of a nearly straight side would
+    # otherwise count as turning and draw points to whichever side happens to be stepped
+    kt = TURNING_SMOOTH_PX
+    ext = np.concatenate([step[-kt:], step, step[:kt]])
+    smooth_step = np.column_stack(
+        [np.convolve(ext[:, i], np.ones(kt) / kt, mode="same")[kt:-kt] for i in (0, 1)]
+    )
+    heading = np.unwrap(np.arctan2(smooth_step[:, 0], smooth_step[:, 1]))
+    turn = np.abs(np.diff(heading, append=heading[:1] + (heading[-1] - heading[0])))
     perimeter = seg_len.sum()
     # one radian of turning counts as much as perimeter / 2π of arc length
     weight = seg_len + turn * perimeter / (2 * np.pi)
@@ -354,12 +398,12 @@ def _fit_profiles(t, vals, wts, rho, start):
 
     sigma = np.full(m, SIGMA_START_PX)
     e = start + START_SHIFT_SIGMA * SIGMA_START_PX
-    b0, amp, _ = linear(blurred_edge(e[:, None] - t[None, :], sigma[:, None], rho_b))
+    b0, amp, _ = linear(blurred_edge(e[:, None] - t[None, :], sigma[:, None], rho_b, pixel=1.0))
     params = np.column_stack([b0, amp, e, sigma])  # B, A, e, sigma
 
     def residuals(p, idx=slice(None)):
         h, dh_du, dh_ds = blurred_edge(
-            p[:, 2:3] - t[None, :], p[:, 3:4], rho_b[idx], derivatives=True
+            p[:, 2:3] - t[None, :], p[:, 3:4], rho_b[idx], pixel=1.0, derivatives=True
         )
         model = p[:, 0:1] + p[:, 1:2] * h
         jac = np.stack([np.ones_like(h), h, p[:, 1:2] * dh_du, p[:, 1:2] * dh_ds], axis=-1)
@@ -422,7 +466,7 @@ def _crossing_start(t, vals, wts) -> np.ndarray:
 
 # --- capillary walls --------------------------------------------------------------------------
 
-# Walls are searched in strips of the frame clear of the bead by this margin (px).
+# Rows within this margin (px) of the bead are not searched for walls.
 WALL_BEAD_CLEARANCE_PX = 20
 # High-pass window (px) of the across-axis profile: wider than a wall line, narrower than the glow.
 WALL_HIGHPASS_PX = 41
@@ -476,7 +520,10 @@ def _peak_width(hp: np.ndarray, i: int) -> int:
     return hi - lo + 1
 
 
-def _wall_pair(profile: np.ndarray, centre: float, noise: float) -> tuple[float, float] | None:
+def _wall_pair(
+    profile: np.ndarray, centre: float, noise: float, exclude: tuple[float, float] | None
+) -> tuple[float, float] | None:
+    """The strongest thin line on each side of ``centre`` (outside ``exclude``), sub-pixel."""
     from scipy.ndimage import median_filter
 
     hp = profile - median_filter(profile, size=WALL_HIGHPASS_PX, mode="nearest")
@@ -484,6 +531,8 @@ def _wall_pair(profile: np.ndarray, centre: float, noise: float) -> tuple[float,
     level = WALL_MIN_SNR * max(mad, noise, 1e-9)
     idx = np.arange(1, hp.size - 1)
     peaks = idx[(hp[idx] > hp[idx - 1]) & (hp[idx] >= hp[idx + 1]) & (hp[idx] > level)]
+    if exclude is not None:
+        peaks = peaks[(peaks < exclude[0]) | (peaks > exclude[1])]
     peaks = np.array([i for i in peaks if _peak_width(hp, i) <= WALL_MAX_WIDTH_PX], dtype=int)
     above, below = peaks[peaks < centre], peaks[peaks > centre]
     if above.size == 0 or below.size == 0:
@@ -509,9 +558,10 @@ def find_walls(
 ) -> WallAxis | None:
     """The capillary axis midway between the walls' images, if both walls are visible.
 
-    The walls are searched in strips of the frame along the axis on either side of the bead (and
-    clear of it): in each strip the frame is averaged along the axis, high-pass filtered, and
-    the strongest line on each side of the bead is taken as a wall.
+    The frame is cut into strips along the axis; in each, it is averaged along the axis and
+    high-pass filtered, and the strongest thin line on each side of the bead (away from the
+    bead's own rows) is taken as a wall. Strips that agree on the separation give the axis: a
+    line fitted through their midpoints (its direction too when two or more strips agree).
 
     Parameters
     ----------
@@ -531,29 +581,33 @@ def find_walls(
     """
     img = image.T if vertical else image
     mask = seg.mask.T if vertical else seg.mask
-    cols_any = np.nonzero(mask.any(axis=0))[0]
-    if cols_any.size == 0:
+    if not mask.any():
         return None
-    c_lo = coarse_to_full(cols_any[0], seg.factor) - WALL_BEAD_CLEARANCE_PX
-    c_hi = coarse_to_full(cols_any[-1], seg.factor) + WALL_BEAD_CLEARANCE_PX
     centre = seg.centroid_rc[1] if vertical else seg.centroid_rc[0]
+    margin = WALL_BEAD_CLEARANCE_PX + WALL_HIGHPASS_PX // 2  # the bead's edges upset the high-pass
     found = []
-    for lo, hi in ((0, c_lo), (c_hi, img.shape[1])):
-        lo, hi = int(max(lo, 0)), int(min(hi, img.shape[1]))
-        for s0 in range(lo, hi - WALL_STRIP_PX + 1, WALL_STRIP_PX):
-            strip = img[:, s0 : s0 + WALL_STRIP_PX : WALL_SUBSAMPLE]
-            profile = strip.mean(axis=1, dtype=np.float64)
-            pair = _wall_pair(profile, centre, seg.noise / np.sqrt(strip.shape[1]))
-            if pair is None:
-                continue
-            sep = pair[1] - pair[0]
-            if abs(0.5 * (pair[0] + pair[1]) - centre) > WALL_AXIS_TOLERANCE * sep:
-                continue
-            if expected_separation_px is not None and (
-                abs(sep / expected_separation_px - 1) > WALL_SEPARATION_TOLERANCE
-            ):
-                continue
-            found.append((s0 + 0.5 * WALL_STRIP_PX, pair[0], pair[1]))
+    for s0 in range(0, img.shape[1] - WALL_STRIP_PX + 1, WALL_STRIP_PX):
+        strip = img[:, s0 : s0 + WALL_STRIP_PX : WALL_SUBSAMPLE]
+        profile = strip.mean(axis=1, dtype=np.float64)
+        c0, c1 = s0 // seg.factor, (s0 + WALL_STRIP_PX) // seg.factor + 1
+        bead_rows = np.nonzero(mask[:, c0:c1].any(axis=1))[0]
+        exclude = None
+        if bead_rows.size:
+            exclude = (
+                coarse_to_full(bead_rows[0], seg.factor) - margin,
+                coarse_to_full(bead_rows[-1], seg.factor) + margin,
+            )
+        pair = _wall_pair(profile, centre, seg.noise / np.sqrt(strip.shape[1]), exclude)
+        if pair is None:
+            continue
+        sep = pair[1] - pair[0]
+        if abs(0.5 * (pair[0] + pair[1]) - centre) > WALL_AXIS_TOLERANCE * sep:
+            continue
+        if expected_separation_px is not None and (
+            abs(sep / expected_separation_px - 1) > WALL_SEPARATION_TOLERANCE
+        ):
+            continue
+        found.append((s0 + 0.5 * WALL_STRIP_PX, pair[0], pair[1]))
     if not found:
         return None
     along, upper, lower = (np.array(v) for v in zip(*found, strict=True))
@@ -584,8 +638,9 @@ CAP_HALF_ANGLE_DEG = 35.0
 ROUND_MOMENT_TOLERANCE = 0.01
 # Points of the dense outline the volume is integrated on.
 OUTLINE_DENSE_POINTS = 4000
-# Window (fraction of the length) around the widest point where the width is fitted by a parabola.
-EQUATOR_WINDOW_FRACTION = 0.12
+# The width is fitted within this fraction of the half-length of the equator, by an even
+# polynomial with this many terms (1, u², u⁴, u⁶: exact to ~1e-4 for a spheroid there).
+EQUATOR_WINDOW, EQUATOR_POLY_TERMS = 0.5, 4
 
 
 def axis_vectors(angle_rad: float) -> tuple[np.ndarray, np.ndarray]:
@@ -709,8 +764,8 @@ def bead_shape(
     axis). The points are taken to the axis frame; the top and bottom outlines are interpolated
     on a common ``z`` grid; the axis is centred between them, and their half-distance is the
     apparent radius profile. Each
-    pole is the vertex of a conic-like curve fitted to its cap's points, the widest point that of
-    a parabola fitted to the width near its maximum.
+    pole is the vertex of a conic-like curve fitted to its cap's points; the width is the
+    maximum of an even polynomial fitted to the half-width around the equator.
 
     Parameters
     ----------
@@ -777,21 +832,27 @@ def bead_shape(
     area = float(np.trapezoid(2 * r_true, grid))
     z_c = float(np.trapezoid(grid * r2, grid) / np.trapezoid(r2, grid))
 
-    # width: parabola through the side points' half-width around its maximum
+    # width: the bead is symmetric about its equator, so near it the top and the bottom outline
+    # are each fitted with an even polynomial in the distance from the equator (separately: their
+    # sum does not depend on where the axis is drawn between them, nor on how many points each has)
     length = z_right - z_left
+    z_mid = 0.5 * (z_left + z_right)
     side = ~cap
     zs = z[side]
     hw = 0.5 * (np.interp(zs, zt, yt) - np.interp(zs, zb, yb))
-    i_max = int(np.argmax(hw))
-    win = np.abs(zs - zs[i_max]) < EQUATOR_WINDOW_FRACTION * length
     y_max = float(hw.max())
-    if win.sum() >= 5:
-        a2, a1, a0 = np.polyfit(zs[win] - zs[i_max], hw[win], 2)
-        if a2 < 0:
-            vertex = -a1 / (2 * a2)
-            if abs(vertex) < EQUATOR_WINDOW_FRACTION * length:
-                y_max = float(a0 - a1**2 / (4 * a2))
-    z_mid = 0.5 * (z_left + z_right)
+    powers = 2 * np.arange(EQUATOR_POLY_TERMS)
+    fine = np.linspace(-EQUATOR_WINDOW, EQUATOR_WINDOW, 201)[:, None] ** powers
+    u = (z - z_mid) / (0.5 * length)
+    halves = []
+    for sel in (side & (y > 0), side & (y < 0)):
+        win = sel & (np.abs(u) < EQUATOR_WINDOW)
+        if win.sum() < 2 * EQUATOR_POLY_TERMS:
+            break
+        coef = np.linalg.lstsq(u[win, None] ** powers, np.abs(y[win]), rcond=None)[0]
+        halves.append(fine @ coef)
+    if len(halves) == 2:
+        y_max = float(np.max(0.5 * (halves[0] + halves[1])))
     ell = y_max * np.sqrt(np.clip(1 - ((zs - z_mid) / (0.5 * length)) ** 2, 0, None))
     ellipse_residual = float(np.sqrt(np.mean((hw - ell) ** 2)) / y_max)
     centroid = origin + z_c * e_z

@@ -39,30 +39,42 @@ def analyse(img, *, angle=0.0, refine=True):
     )
 
 
+@pytest.mark.parametrize("pixel", [0.0, 1.0])
 @pytest.mark.parametrize("x", [-3.0, -0.5, 0.0, 0.7, 2.0, 6.0, 11.5, 12.5, 23.0])
-def test_blurred_edge_matches_direct_integration(x):
+def test_blurred_edge_matches_direct_integration(x, pixel):
     sigma, rho = 1.7, 80.0
     u = x * sigma
 
-    def integrand(v):
-        thickness = np.sqrt(max(v * (2 * rho - v), 0.0)) / np.sqrt(2 * rho)
-        return thickness * np.exp(-0.5 * ((u - v) / sigma) ** 2) / (np.sqrt(2 * np.pi) * sigma)
+    def blurred(uu):
+        def integrand(v):
+            thickness = np.sqrt(max(v * (2 * rho - v), 0.0)) / np.sqrt(2 * rho)
+            return thickness * np.exp(-0.5 * ((uu - v) / sigma) ** 2) / (np.sqrt(2 * np.pi) * sigma)
 
-    lo, hi = max(0.0, u - 10 * sigma), u + 10 * sigma
-    exact = integrate.quad(integrand, lo, hi, points=[0.0] if lo == 0 else None, limit=200)[0]
-    model = float(blurred_edge(np.array(u), sigma, rho))
+        lo, hi = max(0.0, uu - 10 * sigma), uu + 10 * sigma
+        return integrate.quad(integrand, lo, hi, points=[0.0] if lo == 0 else None, limit=200)[0]
+
+    if pixel:
+        exact = integrate.quad(blurred, u - pixel / 2, u + pixel / 2)[0] / pixel
+    else:
+        exact = blurred(u)
+    model = float(blurred_edge(np.array(u), sigma, rho, pixel=pixel))
     # the model is second order in u/ρ: within 2e-3 up to u = ρ/2, the longest profile used
     assert model == pytest.approx(exact, rel=2e-3 if u > rho / 4 else 2e-4, abs=1e-6)
 
 
-def test_blurred_edge_derivatives():
-    # (below the switch from the table to the asymptotic series at u/σ = 12, where the values
-    # join to 1e-6 relative: too little for the fit, enough to spoil a finite difference)
+@pytest.mark.parametrize("pixel", [0.0, 1.0])
+def test_blurred_edge_derivatives(pixel):
+    # (below the switch from the quadrature to the asymptotic series at u/σ = 12, where the
+    # values join to 1e-6 relative: too little for the fit, enough to spoil a finite difference)
     u = np.linspace(-4, 14, 50)
-    sigma, rho, eps = 1.3, 60.0, 1e-3
-    _, du, ds = blurred_edge(u, sigma, rho, derivatives=True)
-    num_du = (blurred_edge(u + eps, sigma, rho) - blurred_edge(u - eps, sigma, rho)) / (2 * eps)
-    num_ds = (blurred_edge(u, sigma + eps, rho) - blurred_edge(u, sigma - eps, rho)) / (2 * eps)
+    sigma, rho, eps = 1.3, 60.0, 1e-2  # a step spanning table nodes: their kinks average out
+    _, du, ds = blurred_edge(u, sigma, rho, pixel=pixel, derivatives=True)
+
+    def h(uu, ss):
+        return blurred_edge(uu, ss, rho, pixel=pixel)
+
+    num_du = (h(u + eps, sigma) - h(u - eps, sigma)) / (2 * eps)
+    num_ds = (h(u, sigma + eps) - h(u, sigma - eps)) / (2 * eps)
     np.testing.assert_allclose(du, num_du, rtol=2e-3, atol=1e-5)
     np.testing.assert_allclose(ds, num_ds, rtol=2e-3, atol=1e-5)
 
