@@ -206,13 +206,14 @@ def _cmd_ab(args) -> int:
 
     from sdt_pipeline.io import atomic_write_json, dumps_json
     from solver.ab import ab_coefficients
-    from solver.table import TABLE_PATH
+    from solver.table import TABLE_PATH, load_table
 
     try:
         fe = ab_coefficients("fe")
     except FileNotFoundError as exc:
         raise ConfigError(str(exc)) from None
     paper = ab_coefficients("paper")
+    prov = load_table().provenance
     beta = fe.beta_nodes
     pb = beta[beta <= paper.beta_max]
     payload = {
@@ -224,7 +225,7 @@ def _cmd_ab(args) -> int:
         "b_paper": np.asarray(paper.b(pb)).tolist(),
         "paper_K_a": paper.to_dict()["K_a"],
         "paper_K_b": paper.to_dict()["K_b"],
-        "table": str(TABLE_PATH),
+        "table": {k: prov.get(k) for k in ("mesh", "law", "date_utc", "git_revision")},
     }
     if not args.no_save:
         out = args.out or (TABLE_PATH.parent / "ab_fe.json")
