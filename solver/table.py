@@ -320,7 +320,9 @@ class ModelTable:
     # ------------------------------------------------------------------ lookups
 
     def aspect_ratio(self, alpha, beta, *, out_of_range: str = "raise") -> np.ndarray:
-        """Interpolated FE aspect ratio ``d(alpha, beta)`` (vectorised, broadcasting, C2).
+        """Interpolated FE aspect ratio ``d(alpha, beta)`` (vectorised, broadcasting, C1).
+
+        C1 everywhere and C2 for alpha > 0 (``d - 1`` is tabulated as ``alpha * g``).
 
         Parameters
         ----------
