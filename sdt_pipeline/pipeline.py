@@ -11,7 +11,8 @@ Result layout (``plan.out_dir``, by default ``VIDEO_DIR/sdt_results``)::
     summary.csv                 one row per bead (SUMMARY_COLUMNS)
     <bead>/frames.csv           one row per frame, all recordings
     <bead>/measurements.csv     one row per rpm
-    <bead>/fit.json             fit result + inputs, settings, version, solver
+    <bead>/fit.json             FitResult.to_dict() (as sdt-fit) + bead, inputs, settings,
+                                version, solver
     <bead>/report.html          self-contained report
     <bead>/overlays/<recording>.png
     <bead>/.cache/<recording>.<key>.csv   per-recording frame tables, reused by reruns
@@ -704,8 +705,9 @@ def _fit_and_report(
     atomic_write_json(
         bead.out_dir / "fit.json",
         {
+            # the keys of `sdt-fit --format json` (FitResult.to_dict), then what produced them
+            **result.to_dict(),
             "bead": bead.name,
-            "fit": result.to_dict(),
             "inputs": {
                 "bead_dir": str(bead.bead_dir),
                 "recordings": [

@@ -100,8 +100,9 @@ def test_sample_frames_end_to_end(sample, full_run):
         assert set(measurements.columns) >= MEASUREMENT_COLUMNS
         assert sorted(measurements["rpm"]) == sorted(r["rpm"] for r in truth["recordings"])
         fit = json.loads((bead_out / "fit.json").read_text())
-        assert {"fit", "inputs", "settings", "version", "solver"} <= set(fit)
-        G0, Gamma = fit["fit"]["G0_Pa"], fit["fit"]["Gamma_mN_m"]
+        assert {"bead", "inputs", "settings", "version", "solver", "points", "warnings"} <= set(fit)
+        assert fit["G0_err_Pa"] > 0 and fit["Gamma_err_mN_m"] > 0
+        G0, Gamma = fit["G0_Pa"], fit["Gamma_mN_m"]
         assert abs(G0 / truth["G0_Pa"] - 1) < G0_REL_TOL, (G0, truth["G0_Pa"])
         assert abs(Gamma / truth["Gamma_mN_m"] - 1) < GAMMA_REL_TOL, (Gamma, truth["Gamma_mN_m"])
         row = summary.set_index("bead").loc[bead_dir.name]
@@ -194,7 +195,7 @@ def test_corrupt_recording_and_unreadable_config(sample, tmp_path, capsys):
         assert (results / first.name / name).is_file()
     assert "failed" in (results / second.name / "report.html").read_text()
     truth = json.loads((first / "truth.json").read_text())
-    G0 = json.loads((results / first.name / "fit.json").read_text())["fit"]["G0_Pa"]
+    G0 = json.loads((results / first.name / "fit.json").read_text())["G0_Pa"]
     assert abs(G0 / truth["G0_Pa"] - 1) < G0_REL_TOL
     assert f"{first.name}:" in captured.out and "report" in captured.out
 
@@ -221,7 +222,7 @@ def test_without_dolfinx_paper_method_best_overlay(sample, full_run, tmp_path):
     for bead_dir in _beads(sample):
         fit = json.loads((copy / bead_dir.name / "fit.json").read_text())
         assert fit["settings"] == {"method": "paper", "overlays": "best", "use_fem": False}
-        assert fit["fit"]["method"] == "paper" and fit["solver"]["fe_check"] is False
+        assert fit["method"] == "paper" and fit["solver"]["fe_check"] is False
         measurements = pd.read_csv(copy / bead_dir.name / "measurements.csv")
         (overlay,) = (copy / bead_dir.name / "overlays").glob("*.png")  # stale ones removed
         used = measurements[measurements["aspect_ratio"] >= PAPER_MIN_ASPECT_RATIO]
