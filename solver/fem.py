@@ -86,11 +86,13 @@ class BeadProblem:
         Complete, validated law parameters.
     comm : MPI communicator, optional
         Defaults to ``MPI.COMM_WORLD``.
+    quadrature_degree : int, optional
+        Quadrature degree of all integrals (default :data:`QUADRATURE_DEGREE`).
     """
 
     def __init__(
         self,
-        divisions: int,
+        divisions: tuple[int, int],
         law: str,
         law_params: Mapping[str, float],
         *,
