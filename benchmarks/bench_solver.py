@@ -10,6 +10,7 @@ import json
 import subprocess
 import sys
 import time
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -117,7 +118,10 @@ def spurious_modes() -> None:
     for mesh in (16, 32, 48, (16, 80), "default"):
         onset, d_onset, last = None, None, None
         try:
-            for st in solver.sweep(12.0, alphas, mesh=mesh):
+            with warnings.catch_warnings():  # the modes are what this section measures
+                warnings.simplefilter("ignore", solver.SpuriousModeWarning)
+                states = solver.sweep(12.0, alphas, mesh=mesh)
+            for st in states:
                 last = st
                 if st.negative_modes > 0:
                     onset, d_onset = st.alpha, st.aspect_ratio
