@@ -88,17 +88,18 @@ def _phi_tables() -> tuple[np.ndarray, dict[float, np.ndarray]]:
 
 
 @functools.cache
-def _stacked_tables() -> tuple[np.ndarray, np.ndarray]:
-    """Values and slopes (per table step) of all orders, ``(n_orders, n_nodes)``."""
+def _stacked_tables(dtype: str = "float64") -> tuple[np.ndarray, np.ndarray]:
+    """Values and slopes (per table step) of all orders, ``(n_orders, n_nodes)``, in ``dtype``
+    (the fits run in single precision: ample for 1e-4 px, and half the memory traffic)."""
     _, tables = _phi_tables()
     vals = np.stack([tables[k] for k in _ORDERS])
     slopes = np.diff(vals, axis=1, append=vals[:, -1:])
-    return vals, slopes
+    return vals.astype(dtype), slopes.astype(dtype)
 
 
 def _phi_stack(x: np.ndarray) -> np.ndarray:
     """``Φ_k(x)`` for the orders ``_ORDERS`` along a new first axis (one shared index)."""
-    vals, slopes = _stacked_tables()
+    vals, slopes = _stacked_tables("float32" if x.dtype == np.float32 else "float64")
     pos = (np.clip(x, _X_MIN, _X_MAX) - _X_MIN) * (1.0 / _X_STEP)
     i = pos.astype(np.intp)
     # np.take: much faster than fancy indexing for this gather
@@ -142,7 +143,7 @@ def blurred_edge(
     derivatives : bool, keyword-only
         Also return the derivatives with respect to ``u`` and ``sigma``.
     """
-    u, sigma, rho = (np.asarray(v, float) for v in (u, sigma, rho))
+    u, sigma, rho = (np.asarray(v) for v in (u, sigma, rho))
     x = np.asarray(u / sigma)
     x = np.broadcast_to(x, np.broadcast_shapes(x.shape, rho.shape))
     gam = ((0.5, 1.0), (1.5, -1.0 / (4 * rho)), (2.5, -1.0 / (32 * rho**2)))
@@ -361,17 +362,19 @@ def _sample_and_fit(image, base, direction, rho, w_in, saturation):
     cols = base[:, 1:] + direction[:, 1:] * t[None, :]
     inside = (rows >= 0) & (rows < image.shape[0]) & (cols >= 0) & (cols < image.shape[1])
     vals = image[np.clip(rows, 0, image.shape[0] - 1), np.clip(cols, 0, image.shape[1] - 1)]
-    vals = vals.astype(float)
-    wts = (inside & (t[None, :] >= -w_in[:, None])).astype(float)
+    # single precision throughout the fit: enough for 1e-4 px, and twice as fast
+    vals = vals.astype(np.float32)
+    wts = (inside & (t[None, :] >= -w_in[:, None])).astype(np.float32)
     n_valid = float(wts.sum())
     n_sat = 0.0
     if saturation is not None:
         sat = vals >= saturation
         n_sat = float((sat & (wts > 0)).sum())
         wts[sat] = 0.0
-    t = t.astype(float)
+    t = t.astype(np.float32)
     start = _crossing_start(t, vals, wts)
-    e, sigma, resid, ok = _fit_profiles(t, vals, wts, rho, start)
+    e, sigma, resid, ok = _fit_profiles(t, vals, wts, rho.astype(np.float32), start)
+    e, sigma, resid = (v.astype(float) for v in (e, sigma, resid))
     # the edge must lie well within the profile, on enough data
     ok &= (e > -w_in + 2) & (e < PROFILE_OUT_PX - 3)
     ok &= wts.sum(axis=1) > MIN_PROFILE_FILL * (w_in + PROFILE_OUT_PX)
@@ -396,8 +399,8 @@ def _fit_profiles(t, vals, wts, rho, start):
         cost = (wts * (vc - amp[:, None] * hc) ** 2).sum(axis=1)
         return vm - amp * hm, amp, cost
 
-    sigma = np.full(m, SIGMA_START_PX)
-    e = start + START_SHIFT_SIGMA * SIGMA_START_PX
+    sigma = np.full(m, SIGMA_START_PX, dtype=vals.dtype)
+    e = (start + START_SHIFT_SIGMA * SIGMA_START_PX).astype(vals.dtype)
     b0, amp, _ = linear(blurred_edge(e[:, None] - t[None, :], sigma[:, None], rho_b, pixel=1.0))
     params = np.column_stack([b0, amp, e, sigma])  # B, A, e, sigma
 
