@@ -76,6 +76,11 @@ def _result_files(out: Path) -> dict[str, bytes]:
     return files
 
 
+def _differing(a: dict[str, bytes], b: dict[str, bytes]) -> list[str]:
+    """Relative paths present in only one of two result trees, or with different content."""
+    return sorted(k for k in a.keys() | b.keys() if a.get(k) != b.get(k))
+
+
 @pytest.fixture(scope="module")
 def full_run(sample, tmp_path_factory):
     out = tmp_path_factory.mktemp("full") / "results"
@@ -131,21 +136,21 @@ def test_rerun_uses_the_cache_and_gives_identical_files(sample, full_run, tmp_pa
     )
     assert sum("using cached analysis" in m for m in messages) == n_recordings
     assert sum("results up to date" in m for m in messages) == len(_beads(sample))
-    assert _result_files(copy) == before
+    assert _differing(_result_files(copy), before) == []
     # --force redoes everything, to the same result
     caches = {p: p.stat().st_mtime_ns for p in copy.rglob(".cache/*")}
     caplog.clear()
     assert analyze.main([str(sample), "--out", str(copy), "--force"]) == 0
     assert not any("using cached" in r.getMessage() for r in caplog.records)
     assert all(p.stat().st_mtime_ns > t for p, t in caches.items() if p.exists())
-    assert _result_files(copy) == before
+    assert _differing(_result_files(copy), before) == []
 
 
 def test_jobs_2_equals_jobs_1(sample, full_run, tmp_path):
     _, out = full_run
     parallel = tmp_path / "parallel"
     assert analyze.main([str(sample), "--out", str(parallel), "--jobs", "2", "--quiet"]) == 0
-    assert _result_files(parallel) == _result_files(out)
+    assert _differing(_result_files(parallel), _result_files(out)) == []
 
 
 def test_killed_run_then_rerun_is_complete_and_identical(sample, full_run, tmp_path):
@@ -167,7 +172,7 @@ def test_killed_run_then_rerun_is_complete_and_identical(sample, full_run, tmp_p
     proc.wait()
     assert not (target / "summary.csv").exists()
     assert analyze.main([str(sample), "--out", str(target), "--quiet"]) == 0
-    assert _result_files(target) == _result_files(out)
+    assert _differing(_result_files(target), _result_files(out)) == []
     assert not list(target.rglob("*.tmp"))
 
 
