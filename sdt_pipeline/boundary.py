@@ -183,7 +183,7 @@ PROFILE_OUT_PX = 16
 PROFILE_IN_MAX_PX = 24
 PROFILE_IN_MIN_PX = 6
 # Number of edge profiles around the bead: ~one per 6-10 px of perimeter for a millimetre bead.
-N_PROFILES = 200
+N_PROFILES = 160
 # Bounds of the fitted Gaussian blur (px; the pixel's own width is modelled apart): below, the
 # fit would be blind to it; above, it is no edge. X_MAX covers the longest profile over the
 # smallest blur.
@@ -192,9 +192,9 @@ LM_ITERATIONS = 10
 # The fit starts this many blur widths outside the profile's low-level crossing (the
 # blurred square-root edge reaches OUTLINE_LEVEL of its rise about there).
 START_SHIFT_SIGMA = 0.5
-# A profile's fit has converged when its edge moves less than this (px), or has stalled when
-# its damping exceeds LM_GIVE_UP.
-LM_TOLERANCE_PX, LM_GIVE_UP, LM_START_DAMPING = 1e-3, 1e6, 1e-3
+# A profile's fit has converged when its edge moves less than this (px; far below the scatter
+# of the edge points, ~0.05 px), or has stalled when its damping exceeds LM_GIVE_UP.
+LM_TOLERANCE_PX, LM_GIVE_UP, LM_START_DAMPING = 5e-3, 1e6, 1e-3
 # Outline smoothing (coarse px): removes the staircase of the mask's pixels; the turning angle
 # that spreads the profiles is taken on a smoother copy still.
 OUTLINE_SMOOTH_PX, TURNING_SMOOTH_PX = 5, 9
@@ -475,8 +475,6 @@ WALL_BEAD_CLEARANCE_PX = 20
 WALL_HIGHPASS_PX = 41
 # A wall line must stand this many noise levels above its surroundings.
 WALL_MIN_SNR = 5.0
-# Columns (rows) averaged per strip: every WALL_SUBSAMPLE-th, enough to beat the noise.
-WALL_SUBSAMPLE = 4
 # Strip length along the axis (px): short enough that a tilt of a few degrees moves a wall by
 # only a few px within it.
 WALL_STRIP_PX = 128
@@ -589,9 +587,18 @@ def find_walls(
     centre = seg.centroid_rc[1] if vertical else seg.centroid_rc[0]
     margin = WALL_BEAD_CLEARANCE_PX + WALL_HIGHPASS_PX // 2  # the bead's edges upset the high-pass
     found = []
-    for s0 in range(0, img.shape[1] - WALL_STRIP_PX + 1, WALL_STRIP_PX):
-        strip = img[:, s0 : s0 + WALL_STRIP_PX : WALL_SUBSAMPLE]
-        profile = strip.mean(axis=1, dtype=np.float64)
+    n_strips = img.shape[1] // WALL_STRIP_PX
+    if n_strips == 0:
+        return None
+    src = img[:, : n_strips * WALL_STRIP_PX]
+    if src.dtype not in (np.uint8, np.uint16, np.float32):
+        src = src.astype(np.float32)
+    # all strip means in one pass (OpenCV reads the transposed or cropped view in place)
+    means = cv2.resize(src, (n_strips, img.shape[0]), interpolation=cv2.INTER_AREA)
+    noise = seg.noise / np.sqrt(WALL_STRIP_PX)
+    for n_s in range(n_strips):
+        s0 = n_s * WALL_STRIP_PX
+        profile = means[:, n_s].astype(np.float64)
         c0, c1 = s0 // seg.factor, (s0 + WALL_STRIP_PX) // seg.factor + 1
         bead_rows = np.nonzero(mask[:, c0:c1].any(axis=1))[0]
         exclude = None
@@ -600,7 +607,7 @@ def find_walls(
                 coarse_to_full(bead_rows[0], seg.factor) - margin,
                 coarse_to_full(bead_rows[-1], seg.factor) + margin,
             )
-        pair = _wall_pair(profile, centre, seg.noise / np.sqrt(strip.shape[1]), exclude)
+        pair = _wall_pair(profile, centre, noise, exclude)
         if pair is None:
             continue
         sep = pair[1] - pair[0]
@@ -640,7 +647,7 @@ CAP_HALF_ANGLE_DEG = 35.0
 # is a symmetry axis, and the given one is kept.
 ROUND_MOMENT_TOLERANCE = 0.01
 # Points of the dense outline the volume is integrated on.
-OUTLINE_DENSE_POINTS = 4000
+OUTLINE_DENSE_POINTS = 2000
 # The width is fitted within this fraction of the half-length of the equator, by an even
 # polynomial with this many terms (1, u², u⁴, u⁶: exact to ~1e-4 for a spheroid there).
 EQUATOR_WINDOW, EQUATOR_POLY_TERMS = 0.5, 4
@@ -856,8 +863,9 @@ def bead_shape(
         halves.append(fine @ coef)
     if len(halves) == 2:
         y_max = float(np.max(0.5 * (halves[0] + halves[1])))
-    ell = y_max * np.sqrt(np.clip(1 - ((zs - z_mid) / (0.5 * length)) ** 2, 0, None))
-    ellipse_residual = float(np.sqrt(np.mean((hw - ell) ** 2)) / y_max)
+    # on the dense outline, evenly in z (independent of where the profiles happened to fall)
+    ell = y_max * np.sqrt(np.clip(1 - ((grid - z_mid) / (0.5 * length)) ** 2, 0, None))
+    ellipse_residual = float(np.sqrt(np.mean((half_app - ell) ** 2)) / y_max)
     centroid = origin + z_c * e_z
     return BeadShape(
         length_px=float(length),

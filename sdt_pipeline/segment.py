@@ -67,7 +67,7 @@ class Segmentation:
     found : bool
         A bead was found.
     background : float
-        Median background level under the bead (frame units).
+        Mean background level under the bead (frame units).
     noise : float
         Standard deviation of the full-resolution background noise (frame units).
     peak : float
@@ -347,7 +347,7 @@ def segment_bead(
     _, low_labels = cv2.connectedComponents(low.astype(np.uint8), connectivity=8)
     keep = np.unique(low_labels[core])
     keep = keep[keep > 0]
-    mask = _fill_holes(np.isin(low_labels, keep))
+    mask = _fill_holes(low_labels == keep[0] if keep.size == 1 else np.isin(low_labels, keep))
     clipped = bool(mask[0].any() or mask[-1].any() or mask[:, 0].any() or mask[:, -1].any())
 
     m = cv2.moments(mask.astype(np.uint8), binaryImage=True)
@@ -360,7 +360,7 @@ def segment_bead(
         factor=factor,
         mask=mask,
         found=True,
-        background=float(np.median(bg[mask])),
+        background=float(bg[mask].mean()),  # the background is smooth under the bead
         noise=noise,
         peak=peak,
         centroid_rc=(float(coarse_to_full(cy, factor)), float(coarse_to_full(cx, factor))),
