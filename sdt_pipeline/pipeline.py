@@ -1008,6 +1008,7 @@ def _write_report(
             measurements=measurements,
             model=_model_curves(measurements, result, R0_um, label),
             overlays=tuple(overlays),
+            fit_text=result.report(),
             footer=_FOOTER,
         )
     )

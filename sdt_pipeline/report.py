@@ -76,6 +76,8 @@ class BeadReport:
         The fitted model; ``None`` when the fit failed.
     overlays : sequence of (str, bytes)
         (recording name, PNG content) pairs.
+    fit_text : str
+        The fit's plain-text report (``FitResult.report()``), shown folded.
     footer : str
         Small print at the bottom (package version, how to cite).
     """
@@ -88,6 +90,7 @@ class BeadReport:
     measurements: pd.DataFrame | None = None
     model: ModelCurves | None = None
     overlays: Sequence[tuple[str, bytes]] = field(default_factory=tuple)
+    fit_text: str = ""
     footer: str = ""
 
 
@@ -381,6 +384,11 @@ def render_html(report: BeadReport) -> str:
                 f'<div class="overlay"><h3>{html.escape(name)}</h3>{_img(png, name)}</div>'
             )
         parts.append("</div>")
+    if report.fit_text:
+        parts.append(
+            "<details><summary>Fit details (text report)</summary>"
+            f"<pre>{html.escape(report.fit_text)}</pre></details>"
+        )
     if report.footer:
         parts.append(f"<footer>{html.escape(report.footer)}</footer>")
     parts.append("</body></html>")

@@ -110,6 +110,7 @@ def test_report_is_self_contained_and_complete():
             measurements=m,
             model=_model(m),
             overlays=(("B1_9000rpm", overlay),),
+            fit_text="chi2 < 1 & all fine",
             footer="sdt-pipeline test",
         )
     )
@@ -123,6 +124,7 @@ def test_report_is_self_contained_and_complete():
         assert base64.b64decode(src.split(",", 1)[1])[:4] == b"\x89PNG"
     assert "http://" not in page and "https://" not in page
     assert "unsteady" in page and "B1_9000rpm" in page
+    assert "<pre>chi2 &lt; 1 &amp; all fine</pre>" in page
 
 
 def test_failed_bead_report_without_data():
