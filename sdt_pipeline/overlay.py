@@ -120,9 +120,14 @@ def _crop_box(shape: tuple[int, int], contours: Sequence[np.ndarray]) -> tuple[i
 
 
 def render_overlay_png(image: np.ndarray, **kwargs) -> bytes:
-    """PNG content of :func:`overlay_figure` (same arguments); no timestamp metadata."""
+    """PNG content of :func:`overlay_figure` (same arguments), drawn in matplotlib's default
+    style (whatever the user's matplotlibrc); no timestamp metadata."""
+    from sdt_pipeline.report import default_style
+
     buffer = io.BytesIO()
-    overlay_figure(image, **kwargs).savefig(buffer, format="png", metadata={"Software": None})
+    with default_style():
+        fig = overlay_figure(image, **kwargs)
+        fig.savefig(buffer, format="png", metadata={"Software": None})
     return buffer.getvalue()
 
 

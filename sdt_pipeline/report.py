@@ -104,6 +104,14 @@ def _figure(width_in: float, height_in: float):
     return Figure(figsize=(width_in, height_in), dpi=FIGURE_DPI, layout="constrained")
 
 
+def default_style():
+    """Context manager: matplotlib's default style, so a user's matplotlibrc (fonts, usetex...)
+    neither changes nor breaks the report's figures; figures must be drawn inside it."""
+    import matplotlib.style
+
+    return matplotlib.style.context("default")
+
+
 def figure_png(fig) -> bytes:
     """PNG content of a matplotlib figure (no timestamp metadata, so reruns are identical)."""
     buffer = io.BytesIO()
@@ -342,6 +350,11 @@ def render_html(report: BeadReport) -> str:
     str
         A complete HTML document.
     """
+    with default_style():
+        return _render_html(report)
+
+
+def _render_html(report: BeadReport) -> str:
     title = f"SDT analysis of bead {report.bead}"
     parts = [
         "<!DOCTYPE html>",

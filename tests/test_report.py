@@ -135,3 +135,14 @@ def test_failed_bead_report_without_data():
 def test_missing_columns_are_refused():
     with pytest.raises(ValueError, match="offset_um"):
         plot_offset_R0(_measurements().drop(columns="offset_um"), None)
+
+
+def test_report_ignores_the_users_matplotlib_style():
+    import matplotlib
+
+    m = _measurements()
+    report = BeadReport(bead="B1", status="fitted", measurements=m, model=_model(m))
+    plain = render_html(report)
+    with matplotlib.rc_context({"lines.linewidth": 7.0, "font.size": 30.0, "axes.grid": True}):
+        styled = render_html(report)
+    assert styled == plain
