@@ -182,8 +182,12 @@ PROFILE_OUT_PX = 16
 # second-order expansion of the thickness holds.
 PROFILE_IN_MAX_PX = 24
 PROFILE_IN_MIN_PX = 6
-# Number of edge profiles around the bead: ~one per 6-10 px of perimeter for a millimetre bead.
+# Number of edge profiles around the bead: ~one per 10-25 px of outline for a millimetre bead,
+# half spread by arc length, half by turning angle (the caps get their share).
 N_PROFILES = 160
+# Fewer profiles for a small bead: at least this spacing (px) along its outline, and never fewer
+# than MIN_PROFILES.
+MIN_PROFILE_SPACING_PX, MIN_PROFILES = 2.0, 16
 # Bounds of the fitted Gaussian blur (px; the pixel's own width is modelled apart): below, the
 # fit would be blind to it; above, it is no edge. X_MAX covers the longest profile over the
 # smallest blur.
@@ -266,7 +270,7 @@ def _coarse_outline(seg: Segmentation) -> tuple[np.ndarray, np.ndarray]:
     weight = seg_len + turn * perimeter / (2 * np.pi)
     param = np.concatenate([[0.0], np.cumsum(weight)])
     arc = np.concatenate([[0.0], np.cumsum(seg_len)])
-    m = min(N_PROFILES, max(16, int(perimeter * seg.factor / 2)))
+    m = min(N_PROFILES, max(MIN_PROFILES, int(perimeter * seg.factor / MIN_PROFILE_SPACING_PX)))
     s = np.interp(np.linspace(0.0, param[-1], m, endpoint=False), param, arc)
     p = np.column_stack([np.interp(s, arc, closed[:, i]) for i in (0, 1)])
     tang = np.column_stack(

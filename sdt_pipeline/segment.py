@@ -205,9 +205,10 @@ def fit_background(coarse: np.ndarray, exclude: np.ndarray, *, degree: int = BAC
     if keep.sum() < 4 * n_terms:  # nothing left to fit: a flat background at a low percentile
         level = float(np.percentile(coarse, 5))
         return np.full(coarse.shape, level, np.float32), float(np.std(coarse))
-    rr, cc = np.nonzero(keep)
-    step = max(1, rr.size // BACKGROUND_SAMPLES)
-    rr, cc = rr[::step], cc[::step]
+    # a regular sub-grid of about BACKGROUND_SAMPLES pixels (before looking for the kept ones)
+    stride = max(1, int(np.sqrt(keep.sum() / BACKGROUND_SAMPLES)))
+    rr, cc = np.nonzero(keep[::stride, ::stride])
+    rr, cc = rr * stride, cc * stride
     vals = coarse[rr, cc].astype(np.float64)
     terms = _poly_terms(rr, cc, coarse.shape, degree)
     coef = _lstsq(terms, vals)
