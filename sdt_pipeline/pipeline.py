@@ -896,6 +896,85 @@ def _overlay_recordings(bead: BeadPlan, measurements: pd.DataFrame, options: Ana
     return chosen
 
 
+@dataclass(frozen=True, eq=False)
+class OverlayData:
+    """What an overlay shows: one frame, the detected and the predicted contours.
+
+    Attributes
+    ----------
+    image : ndarray
+        The frame, ``(row, col)``, float64.
+    frame : int
+        Its index in the recording.
+    detected_px_rc : ndarray or None
+        Detected edge points ordered around the bead, closed, ``(N, 2)`` (row, col) px.
+    predicted_px_rc : ndarray
+        The fitted model's contour at the recording's ω, centred on the frame's bead centroid
+        along its axis, ``(M, 2)`` (row, col) px.
+    aspect_ratio, aspect_ratio_model : float
+        d of this frame and of the model at the recording's ω.
+    """
+
+    image: np.ndarray
+    frame: int
+    detected_px_rc: np.ndarray | None
+    predicted_px_rc: np.ndarray
+    aspect_ratio: float
+    aspect_ratio_model: float
+
+
+def overlay_contours(
+    recording: Any, frames: pd.DataFrame, result: Any, optics: Any
+) -> OverlayData | None:
+    """The representative steady frame of a recording with its detected and predicted contours.
+
+    Parameters
+    ----------
+    recording : recordings.Recording
+    frames : DataFrame
+        The recording's rows of the frame table (``measure.FRAME_COLUMNS``).
+    result : fit.FitResult
+        The bead's fit (its ``predicted_contour_rz_um``: the FE check's contour when it ran at
+        this ω, else the model table's).
+    optics : config.Optics
+
+    Returns
+    -------
+    OverlayData or None
+        None when no frame of the recording was usable.
+
+    Raises
+    ------
+    RecordingError
+        The frame cannot be read again.
+    """
+    from sdt_pipeline import overlay
+
+    frame = _representative_frame(frames)
+    if frame is None:
+        return None
+    index = int(frame["frame"])
+    image = np.asarray(_read_frame(Path(recording.path), index), dtype=float)
+    R0_um = 1e6 * result.R0_m
+    omega = float(recording.omega_rad_s)
+    predicted = overlay.model_contour_px_rc(
+        np.asarray(result.predicted_contour_rz_um(omega)) / R0_um,
+        R0_um=R0_um,
+        pixel_size_um=optics.pixel_size_um,
+        refractive_index=optics.refractive_index,
+        center_px_rc=(float(frame["centroid_row_px"]), float(frame["centroid_col_px"])),
+        axis_angle_rad=float(np.radians(frame["axis_angle_deg"])),
+    )
+    return OverlayData(
+        image=image,
+        frame=index,
+        detected_px_rc=_detected_boundary_px_rc(image, frame, optics),
+        predicted_px_rc=predicted,
+        aspect_ratio=float(frame["aspect_ratio"]),
+        aspect_ratio_model=float(result.predict_aspect_ratio(omega)),
+    )
+
+
 def _write_overlays(
     bead: BeadPlan,
     frames: pd.DataFrame,
@@ -908,39 +987,25 @@ def _write_overlays(
     from sdt_pipeline import overlay
 
     optics = bead.experiment.optics
-    R0_um = 1e6 * result.R0_m
     pngs = []
     written: set[str] = set()
     for recording in _overlay_recordings(bead, measurements, options):
-        frame = _representative_frame(frames[frames["recording"].astype(str) == recording.name])
-        if frame is None:
-            continue
-        index = int(frame["frame"])
+        rows = frames[frames["recording"].astype(str) == recording.name]
         try:
-            image = _read_frame(Path(recording.path), index)
+            data = overlay_contours(recording, rows, result, optics)
         except SDTError as exc:
             warnings.append(f"overlay of {recording.name} not drawn: {exc}")
             continue
-        detected = _detected_boundary_px_rc(image, frame, optics)
-        omega = float(recording.omega_rad_s)
-        contour_um = result.predicted_contour_rz_um(omega)
-        predicted = overlay.model_contour_px_rc(
-            np.asarray(contour_um) / R0_um,
-            R0_um=R0_um,
-            pixel_size_um=optics.pixel_size_um,
-            refractive_index=optics.refractive_index,
-            center_px_rc=(float(frame["centroid_row_px"]), float(frame["centroid_col_px"])),
-            axis_angle_rad=float(np.radians(frame["axis_angle_deg"])),
-        )
-        d_model = float(result.predict_aspect_ratio(omega))
+        if data is None:
+            continue
         png = overlay.render_overlay_png(
-            np.asarray(image, dtype=float),
-            detected_px_rc=detected,
-            predicted_px_rc=predicted,
+            data.image,
+            detected_px_rc=data.detected_px_rc,
+            predicted_px_rc=data.predicted_px_rc,
             pixel_size_um=optics.pixel_size_um,
             title=(
-                f"{bead.name}, {recording.name}: {recording.rpm:g} rpm, frame {index}; "
-                f"d = {float(frame['aspect_ratio']):.3f} measured, {d_model:.3f} model"
+                f"{bead.name}, {recording.name}: {recording.rpm:g} rpm, frame {data.frame}; "
+                f"d = {data.aspect_ratio:.3f} measured, {data.aspect_ratio_model:.3f} model"
             ),
         )
         path = atomic_write_bytes(
@@ -1050,9 +1115,11 @@ __all__ = [
     "AnalyzeOptions",
     "BeadOutcome",
     "BeadPlan",
+    "OverlayData",
     "RunPlan",
     "RunResult",
     "cache_path",
+    "overlay_contours",
     "plan_run",
     "read_table",
     "recording_cache_key",

@@ -18,11 +18,15 @@ import sys
 import time
 from pathlib import Path
 
+import numpy as np
 import pandas as pd
 import pytest
 
+from sdt_pipeline import pipeline
 from sdt_pipeline.cli import analyze
-from sdt_pipeline.fit import PAPER_MIN_ASPECT_RATIO
+from sdt_pipeline.config import load_experiment
+from sdt_pipeline.fit import PAPER_MIN_ASPECT_RATIO, fit_measurements
+from sdt_pipeline.recordings import find_recordings
 
 ROOT = Path(__file__).resolve().parents[1]
 SHIPPED = ROOT / "sample_frames"
@@ -234,3 +238,40 @@ def test_without_dolfinx_paper_method_best_overlay(sample, full_run, tmp_path):
         assert overlay.stem == used.loc[used["aspect_ratio"].idxmax(), "recording"]
         page = (copy / bead_dir.name / "report.html").read_text()
         assert "paper" in page and page.count("data:image/png;base64,") == 4
+
+
+# The predicted contour must sit on the bead: within a pixel of every detected edge point
+# (it is ~0.3 px on the sample beads; a missed refraction correction would be ~100 px off).
+CONTOUR_MAX_DISTANCE_PX = 1.0
+
+
+def _distances_to_polygon(points: np.ndarray, polygon: np.ndarray) -> np.ndarray:
+    closed = np.vstack([polygon, polygon[:1]])
+    t = np.linspace(0.0, 1.0, 20)[:, None, None]
+    dense = (closed[:-1][None] * (1 - t) + closed[1:][None] * t).reshape(-1, 2)
+    return np.sqrt(((points[:, None, :] - dense[None]) ** 2).sum(-1)).min(axis=1)
+
+
+def test_predicted_contour_sits_on_the_detected_bead(sample, full_run):
+    _, out = full_run
+    for bead_dir in _beads(sample):
+        experiment = load_experiment(bead_dir, sample)
+        frames = pipeline.read_table(out / bead_dir.name / "frames.csv")
+        measurements = pipeline.read_table(out / bead_dir.name / "measurements.csv")
+        saved = json.loads((out / bead_dir.name / "fit.json").read_text())
+        result = fit_measurements(
+            measurements,
+            R0_um=saved["inputs"]["R0_um"],
+            R0_err_um=saved["inputs"]["R0_err_um"],
+            rho_bead_kg_m3=experiment.sample.rho_bead_kg_m3,
+            rho_fluid_kg_m3=experiment.sample.rho_fluid_kg_m3,
+            fe_check=False,  # the model table's contours
+        )
+        assert result.G0_Pa == pytest.approx(saved["G0_Pa"], rel=1e-9)
+        for recording in find_recordings(bead_dir, experiment):
+            rows = frames[frames["recording"] == recording.name]
+            data = pipeline.overlay_contours(recording, rows, result, experiment.optics)
+            assert data.detected_px_rc is not None and len(data.detected_px_rc) > 50
+            distance = _distances_to_polygon(data.detected_px_rc, data.predicted_px_rc)
+            assert distance.max() < CONTOUR_MAX_DISTANCE_PX, (recording.name, distance.max())
+            assert data.aspect_ratio_model == pytest.approx(data.aspect_ratio, rel=0.01)
