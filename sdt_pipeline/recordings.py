@@ -339,6 +339,9 @@ def _iter_tiff(path: Path) -> Iterator[np.ndarray]:
                 data = page.asarray()
             except Exception as exc:
                 raise RecordingError(f"{path}: page {i} cannot be decoded ({exc})") from None
+            rgb = page.photometric == tifffile.PHOTOMETRIC.RGB
+            if rgb and data.ndim == 3 and data.shape[0] in (3, 4) and data.shape[-1] not in (3, 4):
+                data = np.moveaxis(data, 0, -1)  # planar (channel-first) colour
             # ImageJ-style stacks may put several frames in one page array
             frames = data if data.ndim == 3 and data.shape[-1] not in (3, 4) else [data]
             for frame in frames:

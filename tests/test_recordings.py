@@ -175,3 +175,13 @@ def test_no_recordings(tmp_path):
 )
 def test_rpm_from_any_reasonable_name(rpm, prefix, sep, unit, suffix):
     assert rpm_from_name(f"{prefix}{rpm}{sep}{unit}{suffix}") == rpm
+
+
+def test_planar_rgb_tiff_is_one_colour_frame(tmp_path):
+    planar = np.zeros((3, 48, 64), np.uint8)
+    planar[1] = blob()  # green plane
+    planar[0] = 40
+    tifffile.imwrite(tmp_path / "p.tif", planar, photometric="rgb", planarconfig="separate")
+    out = list(read_frames(tmp_path / "p.tif", native=True))
+    assert len(out) == 1
+    np.testing.assert_array_equal(out[0], blob())
