@@ -157,10 +157,17 @@ def test_jobs_2_equals_jobs_1(sample, full_run, tmp_path):
     assert _differing(_result_files(parallel), _result_files(out)) == []
 
 
-def test_killed_run_then_rerun_is_complete_and_identical(sample, full_run, tmp_path):
+@pytest.mark.parametrize("when", ["analysing", "fitting"])
+def test_killed_run_then_rerun_is_complete_and_identical(sample, full_run, tmp_path, when):
     _, out = full_run
     target = tmp_path / "killed"
-    cache_dirs = [target / b.name / ".cache" for b in _beads(sample)]
+    first = _beads(sample)[0].name
+    # kill once the first recording is cached, or once the first bead's fit is written (its
+    # overlays, report and the other bead are then still to come)
+    signs = {
+        "analysing": lambda: any((target / first / ".cache").glob("*.csv")),
+        "fitting": lambda: (target / first / "fit.json").exists(),
+    }
     proc = subprocess.Popen(
         [str(SDT_ANALYZE), str(sample), "--out", str(target), "--quiet"],
         stdout=subprocess.DEVNULL,
@@ -168,7 +175,7 @@ def test_killed_run_then_rerun_is_complete_and_identical(sample, full_run, tmp_p
     )
     deadline = time.monotonic() + KILL_WAIT_S
     while time.monotonic() < deadline and proc.poll() is None:
-        if any(d.is_dir() and any(d.glob("*.csv")) for d in cache_dirs):
+        if (target / first).is_dir() and signs[when]():
             break
         time.sleep(0.05)
     assert proc.poll() is None, "the run finished before it could be interrupted"
