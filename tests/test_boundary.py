@@ -104,6 +104,9 @@ def test_walls_give_the_axis(frame_d2):
     expected_sep = 2 * N * 0.5 * SETTINGS.capillary_diameter_um / PX
     assert walls.separation_px == pytest.approx(expected_sep, abs=2.0)
     assert find_walls(img, seg, vertical=True) is None  # no walls across a horizontal capillary
+    # with the capillary's diameter known, lines at another separation are not its walls
+    assert find_walls(img, seg, expected_separation_px=expected_sep) is not None
+    assert find_walls(img, seg, expected_separation_px=1.2 * expected_sep) is None
 
 
 @pytest.mark.parametrize("walls_visible", [True, False])
