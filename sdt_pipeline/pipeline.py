@@ -994,9 +994,12 @@ def _write_overlays(
         try:
             data = overlay_contours(recording, rows, result, optics)
         except SDTError as exc:
-            warnings.append(f"overlay of {recording.name} not drawn: {exc}")
-            continue
+            data, why = None, str(exc)
+        else:
+            why = "no usable frame"
         if data is None:
+            warnings.append(f"overlay of {recording.name} not drawn: {why}")
+            log.warning("%s: overlay of %s not drawn: %s", bead.name, recording.name, why)
             continue
         png = overlay.render_overlay_png(
             data.image,
