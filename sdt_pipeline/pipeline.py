@@ -19,8 +19,9 @@ Result layout (``plan.out_dir``, by default ``VIDEO_DIR/sdt_results``)::
     <bead>/.cache/bead.<key>.json         a fitted bead's summary row, written last
 
 Per-recording results are cached under a key that hashes the recording's content, the analysis
-settings (the bead's experiment settings and rpm) and the package version. A bead whose
-recordings, settings, options and model table are all unchanged keeps its fit and report.
+settings (the bead's experiment settings and rpm), the package version and the source of the
+frame-analysis modules (``FRAME_CODE_MODULES``). A bead whose recordings, settings, options,
+model table and fit/report code (``FIT_CODE_MODULES``) are all unchanged keeps its fit and report.
 Whether a frame table was computed now or read from the cache, the bead's results are built
 from the cache file, so a rerun, an interrupted-then-completed run and a parallel run give
 identical files.
@@ -33,7 +34,9 @@ from __future__ import annotations
 
 import concurrent.futures
 import dataclasses
+import functools
 import hashlib
+import importlib.util
 import json
 import logging
 import math
@@ -334,6 +337,38 @@ def _hash_path(digest: Any, path: Path) -> None:
         digest.update(b"\0")
 
 
+# The modules whose code a cached result depends on: editing any of them (even without a
+# version bump, as in a development checkout) invalidates the cache.
+FRAME_CODE_MODULES = (
+    "sdt_pipeline.config",
+    "sdt_pipeline.recordings",
+    "sdt_pipeline.segment",
+    "sdt_pipeline.boundary",
+    "sdt_pipeline.measure",
+)
+FIT_CODE_MODULES = (
+    "sdt_pipeline.fit",
+    "sdt_pipeline.pipeline",
+    "sdt_pipeline.overlay",
+    "sdt_pipeline.report",
+    "solver.table",
+    "solver.ab",
+)
+
+
+@functools.cache
+def code_fingerprint(modules: tuple[str, ...]) -> str:
+    """Hash of the source files of ``modules`` (part of the cache keys)."""
+    digest = hashlib.sha256()
+    for name in modules:
+        spec = importlib.util.find_spec(name)
+        origin = spec.origin if spec is not None else None
+        digest.update(name.encode() + b"\0")
+        if origin and Path(origin).is_file():
+            digest.update(Path(origin).read_bytes())
+    return digest.hexdigest()[:CACHE_KEY_HEX]
+
+
 def _settings_blob(experiment: Any, rpm: float) -> str:
     """The analysis settings that a frame table depends on, as canonical JSON."""
     settings = dataclasses.asdict(experiment)
@@ -341,7 +376,13 @@ def _settings_blob(experiment: Any, rpm: float) -> str:
     settings.pop("sources", None)
     settings.pop("videos", None)
     return json.dumps(
-        {"settings": settings, "rpm": rpm, "version": __version__, "schema": CACHE_SCHEMA},
+        {
+            "settings": settings,
+            "rpm": rpm,
+            "version": __version__,
+            "code": code_fingerprint(FRAME_CODE_MODULES),
+            "schema": CACHE_SCHEMA,
+        },
         sort_keys=True,
         default=str,
     )
@@ -539,6 +580,7 @@ def _bead_key(
         "options": [options.method, options.overlays, options.use_fem],
         "model_table": _table_provenance(),
         "version": __version__,
+        "code": code_fingerprint(FIT_CODE_MODULES),
         "schema": CACHE_SCHEMA,
     }
     blob = json.dumps(parts, sort_keys=True, default=str).encode()

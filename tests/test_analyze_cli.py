@@ -172,6 +172,23 @@ def test_cache_key_follows_content_settings_and_version(tmp_path, monkeypatch):
     key_now = pipeline.recording_cache_key(rec6000, experiment)
     monkeypatch.setattr(pipeline, "__version__", "99.0")
     assert key_now != pipeline.recording_cache_key(rec6000, experiment)
+    # the analysis code itself (a development checkout edits it without a version bump)
+    key_now = pipeline.recording_cache_key(rec6000, experiment)
+    monkeypatch.setattr(pipeline, "code_fingerprint", lambda modules: "edited")
+    assert key_now != pipeline.recording_cache_key(rec6000, experiment)
+
+
+def test_code_fingerprint_reads_the_named_modules(tmp_path, monkeypatch):
+    frame_code = pipeline.code_fingerprint(pipeline.FRAME_CODE_MODULES)
+    assert frame_code == pipeline.code_fingerprint(pipeline.FRAME_CODE_MODULES)
+    assert frame_code != pipeline.code_fingerprint(pipeline.FIT_CODE_MODULES)
+    module = tmp_path / "sdt_fingerprint_probe.py"
+    module.write_text("x = 1\n")
+    monkeypatch.syspath_prepend(str(tmp_path))
+    before = pipeline.code_fingerprint(("sdt_fingerprint_probe",))
+    module.write_text("x = 2\n")
+    pipeline.code_fingerprint.cache_clear()
+    assert before != pipeline.code_fingerprint(("sdt_fingerprint_probe",))
 
 
 def test_cache_key_of_a_frame_folder_sees_every_frame(tmp_path):
