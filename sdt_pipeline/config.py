@@ -153,7 +153,12 @@ def _check_unknown(entries, table: str, allowed: set[str]) -> None:
             )
 
 
-def load_experiment(bead_dir: str | Path, top_dir: str | Path | None = None) -> Experiment:
+def load_experiment(
+    bead_dir: str | Path,
+    top_dir: str | Path | None = None,
+    *,
+    shared_file: str | Path | None = None,
+) -> Experiment:
     """Read and validate the settings of the bead in ``bead_dir``.
 
     Parameters
@@ -163,6 +168,10 @@ def load_experiment(bead_dir: str | Path, top_dir: str | Path | None = None) -> 
     top_dir : path, optional
         The ``video_dir/`` above ``bead_dir`` whose ``experiment.toml`` (if any) is shared by all
         beads. Ignored when it is ``bead_dir`` itself.
+    shared_file : path, optional
+        A settings file of any name shared by all beads, read instead of
+        ``top_dir/experiment.toml`` (e.g. ``sdt-analyze --config FILE``); messages name it.
+        It must exist. Ignored when it is ``bead_dir``'s own ``experiment.toml``.
 
     Returns
     -------
@@ -172,16 +181,28 @@ def load_experiment(bead_dir: str | Path, top_dir: str | Path | None = None) -> 
     ------
     ConfigError
         No ``experiment.toml`` at all, invalid TOML, a missing, unknown or malformed key (the
-        message names the file and the key), a bead not lighter than the fluid.
+        message names the file and the key), a bead not lighter than the fluid, a
+        ``shared_file`` that is not a file.
+    ValueError
+        Both ``top_dir`` and ``shared_file`` given.
     """
     bead_dir = Path(bead_dir)
-    candidates = []
+    own = bead_dir / CONFIG_NAME
+    if top_dir is not None and shared_file is not None:
+        raise ValueError("load_experiment: give top_dir or shared_file, not both")
     if top_dir is not None and Path(top_dir).resolve() != bead_dir.resolve():
-        candidates.append(Path(top_dir) / CONFIG_NAME)
-    candidates.append(bead_dir / CONFIG_NAME)
+        shared_file = Path(top_dir) / CONFIG_NAME
+    elif shared_file is not None:
+        shared_file = Path(shared_file)
+        if not shared_file.is_file():
+            raise ConfigError(f"{shared_file}: shared settings file not found")
+    candidates = []
+    if shared_file is not None and shared_file.resolve() != own.resolve():
+        candidates.append(shared_file)
+    candidates.append(own)
     paths = [p for p in candidates if p.is_file()]
     if not paths:
-        raise ConfigError(f"{bead_dir / CONFIG_NAME}: not found (every bead needs its settings)")
+        raise ConfigError(f"{own}: not found (every bead needs its settings)")
     merged = _merge([(p, _read_toml(p)) for p in paths])
 
     opt = merged["optics"]

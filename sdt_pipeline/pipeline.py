@@ -254,7 +254,7 @@ def plan_run(
     if not os.access(out, os.W_OK):
         raise ConfigError(f"{out}: the output folder is not writable")
 
-    top_dir, staged = _shared_settings(video_dir, out, options)
+    top_dir, shared_file = _shared_settings(video_dir, options)
     bead_dirs = [b for b in recordings.find_beads(video_dir) if not _is_inside(b, out)]
     if not bead_dirs:
         raise RecordingError(f"{video_dir}: no recordings found (in it or in its sub-folders)")
@@ -263,15 +263,10 @@ def plan_run(
         name = bead_dir.name if bead_dir.resolve() != video_dir.resolve() else video_dir.name
         bead_out = out / name
         try:
-            experiment = config.load_experiment(bead_dir, top_dir)
-            if staged is not None:  # report the user's --config file, not our copy
-                sources = tuple(options.config if p == staged else p for p in experiment.sources)
-                experiment = dataclasses.replace(experiment, sources=sources)
+            experiment = config.load_experiment(bead_dir, top_dir, shared_file=shared_file)
             scan = recordings.scan_recordings(bead_dir, experiment)
         except SDTError as exc:
             message = str(exc)
-            if staged is not None:  # name the user's file, not our copy of it
-                message = message.replace(str(staged), str(options.config))
             log.warning("%s: cannot be analysed: %s", name, message)
             beads.append(BeadPlan(name, bead_dir, bead_out, error=message))
             continue
@@ -289,36 +284,29 @@ def plan_run(
     return RunPlan(video_dir, out, tuple(beads), options)
 
 
-def _shared_settings(
-    video_dir: Path, out: Path, options: AnalyzeOptions
-) -> tuple[Path, Path | None]:
-    """The folder whose ``experiment.toml`` all beads share, and our copy of ``--config``.
+def _shared_settings(video_dir: Path, options: AnalyzeOptions) -> tuple[Path | None, Path | None]:
+    """The ``(top_dir, shared_file)`` pair for ``config.load_experiment``, one of them None.
 
-    ``config.load_experiment`` reads ``top_dir/experiment.toml``; a ``--config`` file of any
-    name is copied (atomically) to ``out/.config/experiment.toml`` to be read from there.
-    A shared file that is not valid TOML is a usage error for the whole run.
+    ``--config`` names the shared file directly; otherwise it is ``video_dir/experiment.toml``
+    (if any). A shared file that is not valid TOML is a usage error for the whole run.
     """
     from sdt_pipeline.config import CONFIG_NAME
 
     if options.config is None:
-        shared, top_dir, staged = video_dir / CONFIG_NAME, video_dir, None
+        shared, top_dir, shared_file = video_dir / CONFIG_NAME, video_dir, None
     else:
         shared = Path(options.config)
         if not shared.is_file():
             raise ConfigError(f"{shared}: --config file not found")
-        top_dir = out / ".config"
-        staged = top_dir / CONFIG_NAME
+        top_dir, shared_file = None, shared
     if shared.is_file():
         try:
-            text = shared.read_text(encoding="utf-8")
-            tomllib.loads(text)
+            tomllib.loads(shared.read_text(encoding="utf-8"))
         except (OSError, UnicodeDecodeError) as exc:
             raise ConfigError(f"{shared}: cannot be read ({exc})") from None
         except tomllib.TOMLDecodeError as exc:
             raise ConfigError(f"{shared}: not valid TOML ({exc})") from None
-        if staged is not None:
-            atomic_write_text(staged, text)
-    return top_dir, staged
+    return top_dir, shared_file
 
 
 # --------------------------------------------------------------------------------------------

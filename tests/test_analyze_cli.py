@@ -131,7 +131,9 @@ def test_config_option_replaces_the_shared_file(tmp_path):
     experiment = plan.beads[0].experiment
     assert experiment.optics.pixel_size_um == 2.3 and experiment.sample.R0_um == 700
     assert bead.name == plan.beads[0].name
-    # errors name the user's file, not the copy made for reading it
+    assert experiment.sources == (shared, bead / "experiment.toml")
+    assert not (plan.out_dir / ".config").exists()  # the file is read where it is
+    # errors name the user's file
     shared.write_text(TOML + "[optics2]\n")
     with pytest.raises(ConfigError, match=r"lab settings\.toml"):
         pipeline.plan_run(video_dir, options=pipeline.AnalyzeOptions(config=shared))

@@ -75,7 +75,7 @@ def _result_files(out: Path) -> dict[str, bytes]:
     files = {}
     for path in sorted(out.rglob("*")):
         rel = path.relative_to(out)
-        if path.is_file() and ".cache" not in rel.parts and ".config" not in rel.parts:
+        if path.is_file() and ".cache" not in rel.parts:
             files[rel.as_posix()] = path.read_bytes()
     return files
 

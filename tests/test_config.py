@@ -59,6 +59,28 @@ def test_shared_file_alone_is_enough(tmp_path):
     assert exp.sample.rho_fluid_kg_m3 == 1900
 
 
+def test_shared_file_of_any_name_replaces_the_top_dir_one(tmp_path):
+    shared = tmp_path / "lab settings.toml"
+    shared.write_text(FULL)
+    write(tmp_path / "B1", "[sample]\nR0_um = 730\n")
+    exp = load_experiment(tmp_path / "B1", shared_file=shared)
+    assert exp.sample.R0_um == 730 and exp.sample.rho_fluid_kg_m3 == 1900
+    assert exp.sources == (shared, tmp_path / "B1" / "experiment.toml")
+    shared.write_text(FULL.replace("[videos]", "[video]"))
+    with pytest.raises(ConfigError, match=r"lab settings\.toml: unknown table or key 'video'"):
+        load_experiment(tmp_path / "B1", shared_file=shared)
+    with pytest.raises(ConfigError, match=r"missing\.toml: shared settings file not found"):
+        load_experiment(tmp_path / "B1", shared_file=tmp_path / "missing.toml")
+    with pytest.raises(ValueError, match="not both"):
+        load_experiment(tmp_path / "B1", tmp_path, shared_file=shared)
+
+
+def test_shared_file_that_is_the_beads_own_is_read_once(tmp_path):
+    write(tmp_path, FULL)
+    exp = load_experiment(tmp_path, shared_file=tmp_path / "experiment.toml")
+    assert exp.sources == (tmp_path / "experiment.toml",)
+
+
 def test_no_file_at_all(tmp_path):
     with pytest.raises(ConfigError, match=r"experiment\.toml: not found"):
         load_experiment(tmp_path)
