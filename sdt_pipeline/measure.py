@@ -38,7 +38,14 @@ from dataclasses import dataclass
 import numpy as np
 import pandas as pd
 
-from sdt_pipeline.boundary import WallAxis, axis_vectors, bead_shape, find_walls, fit_edges
+from sdt_pipeline.boundary import (
+    EdgeFit,
+    WallAxis,
+    axis_vectors,
+    bead_shape,
+    find_walls,
+    fit_edges,
+)
 from sdt_pipeline.config import Experiment, Optics, Sample
 from sdt_pipeline.errors import RecordingError
 from sdt_pipeline.recordings import Recording, read_frames
@@ -53,6 +60,8 @@ __all__ = [
     "bead_R0",
     "buoyancy_omega_rad_s",
     "delta0_um",
+    "frame_edges",
+    "frame_wall_options",
     "mark_steady",
     "measure_frame",
     "measure_recording",
@@ -152,36 +161,25 @@ def _nominal_angle(optics: Optics, shape: tuple[int, int]) -> float:
     return 0.0 if shape[1] >= shape[0] else np.pi / 2  # the capillary runs along the long side
 
 
-def measure_frame(
+@dataclass
+class _FrameEdges:
+    """The first stage of :func:`measure_frame`: the row so far, the edge fit and the axis."""
+
+    row: dict
+    edges: EdgeFit | None  # None when no bead was found
+    walls: WallAxis | None
+    nominal: float  # axis angle to start from when the walls did not give one (rad)
+
+
+def _frame_edges(
     image: np.ndarray,
     *,
     optics: Optics,
-    walls: WallAxis | None = None,
-    find_axis: bool = True,
-    capillary_diameter_mm: float | None = None,
-) -> dict:
-    """Measure the bead in one frame.
-
-    Parameters
-    ----------
-    image : ndarray
-        2-D ``(row, col)`` frame, any numeric dtype (integer frames are not converted).
-    optics : Optics
-        Pixel size, refractive index, axis direction.
-    walls : WallAxis, keyword-only, optional
-        The capillary axis, when already known (e.g. from other frames of the recording).
-    find_axis : bool, keyword-only
-        Look for the capillary walls in this frame when ``walls`` is not given.
-    capillary_diameter_mm : float, keyword-only, optional
-        Inner diameter of the capillary (``[sample]``); when given, only walls at the apparent
-        separation ``n D`` are accepted.
-
-    Returns
-    -------
-    dict
-        The per-frame quantities of :data:`FRAME_COLUMNS` (without ``recording``, ``rpm``,
-        ``omega_rad_s``, ``frame``, ``steady``); NaN where unknown.
-    """
+    walls: WallAxis | None,
+    find_axis: bool,
+    capillary_diameter_mm: float | None,
+) -> _FrameEdges:
+    """Segmentation near the capillary axis, image-quality figures and the edge fit."""
     n = optics.refractive_index
     px = optics.pixel_size_um
     nominal = _nominal_angle(optics, image.shape)
@@ -214,7 +212,7 @@ def measure_frame(
     row["snr"] = seg.snr if seg.found else 0.0
     if not seg.found:
         row["no_bead"] = True
-        return _finish(row)
+        return _FrameEdges(row, None, walls, nominal)
     row.update(
         contrast=seg.peak / (seg.peak + max(seg.background, 0.0)),
         clipped=seg.clipped,
@@ -237,14 +235,126 @@ def measure_frame(
             wall_angle_deg=np.degrees(walls.angle_rad),
             wall_separation_px=walls.separation_px,
         )
-    edges = fit_edges(image, seg, saturation=ceiling)
+    return _FrameEdges(row, fit_edges(image, seg, saturation=ceiling), walls, nominal)
+
+
+def frame_edges(
+    image: np.ndarray,
+    *,
+    optics: Optics,
+    walls: WallAxis | None = None,
+    find_axis: bool = True,
+    capillary_diameter_mm: float | None = None,
+) -> np.ndarray:
+    """The sub-pixel edge points of the bead that :func:`measure_frame` measures.
+
+    The same segmentation and edge fit as :func:`measure_frame` with the same arguments (it
+    stops before the shape); pass the arguments it got (:func:`frame_wall_options` gives those
+    :func:`measure_recording` used for a frame) to get the points its measurement used.
+
+    Parameters
+    ----------
+    image : ndarray
+        2-D ``(row, col)`` frame, as given to :func:`measure_frame` (same dtype for the same
+        points).
+    optics, walls, find_axis, capillary_diameter_mm
+        As for :func:`measure_frame`.
+
+    Returns
+    -------
+    ndarray
+        ``(N, 2)`` edge points ``boundary_px_rc``: (row, col) in full-resolution pixels, in the
+        order of the edge profiles (along the coarse outline); ``(0, 2)`` when no bead is found.
+    """
+    stage = _frame_edges(
+        image,
+        optics=optics,
+        walls=walls,
+        find_axis=find_axis,
+        capillary_diameter_mm=capillary_diameter_mm,
+    )
+    if stage.edges is None:
+        return np.empty((0, 2))
+    return stage.edges.boundary_px_rc
+
+
+def frame_wall_options(frame_row) -> dict:
+    """The ``walls`` and ``find_axis`` arguments :func:`measure_recording` gave a frame.
+
+    Parameters
+    ----------
+    frame_row : mapping or Series
+        The frame's row of the frame table (:data:`FRAME_COLUMNS`: ``frame``, ``wall_*``).
+
+    Returns
+    -------
+    dict
+        ``{"walls": WallAxis or None, "find_axis": bool}``, keywords of :func:`measure_frame`
+        and :func:`frame_edges`: the first :data:`WALL_SEARCH_FRAMES` frames searched the walls
+        themselves, the later ones got the recording's axis recorded in their row.
+    """
+    if int(frame_row["frame"]) < WALL_SEARCH_FRAMES:
+        return {"walls": None, "find_axis": True}
+    walls = None
+    if np.isfinite(frame_row["wall_row_px"]):
+        walls = WallAxis(
+            point_rc=(float(frame_row["wall_row_px"]), float(frame_row["wall_col_px"])),
+            angle_rad=float(np.radians(frame_row["wall_angle_deg"])),
+            separation_px=float(frame_row["wall_separation_px"]),
+        )
+    return {"walls": walls, "find_axis": False}
+
+
+def measure_frame(
+    image: np.ndarray,
+    *,
+    optics: Optics,
+    walls: WallAxis | None = None,
+    find_axis: bool = True,
+    capillary_diameter_mm: float | None = None,
+) -> dict:
+    """Measure the bead in one frame.
+
+    Parameters
+    ----------
+    image : ndarray
+        2-D ``(row, col)`` frame, any numeric dtype (integer frames are not converted).
+    optics : Optics
+        Pixel size, refractive index, axis direction.
+    walls : WallAxis, keyword-only, optional
+        The capillary axis, when already known (e.g. from other frames of the recording).
+    find_axis : bool, keyword-only
+        Look for the capillary walls in this frame when ``walls`` is not given.
+    capillary_diameter_mm : float, keyword-only, optional
+        Inner diameter of the capillary (``[sample]``); when given, only walls at the apparent
+        separation ``n D`` are accepted.
+
+    Returns
+    -------
+    dict
+        The per-frame quantities of :data:`FRAME_COLUMNS` (without ``recording``, ``rpm``,
+        ``omega_rad_s``, ``frame``, ``steady``); NaN where unknown. The edge points measured
+        are those of :func:`frame_edges` with the same arguments.
+    """
+    stage = _frame_edges(
+        image,
+        optics=optics,
+        walls=walls,
+        find_axis=find_axis,
+        capillary_diameter_mm=capillary_diameter_mm,
+    )
+    row, edges, walls = stage.row, stage.edges, stage.walls
+    if edges is None:
+        return _finish(row)
+    n = optics.refractive_index
+    px = optics.pixel_size_um
     row["n_edge_points"] = int(edges.boundary_px_rc.shape[0])
     if row["n_edge_points"] >= MIN_EDGE_POINTS:
         row["edge_sigma_px"] = float(np.median(edges.sigma_px))
     wall_angle = walls.angle_rad if walls is not None else np.nan
     shape = None
     if row["n_edge_points"] >= MIN_EDGE_POINTS:
-        start = wall_angle if np.isfinite(wall_angle) else nominal
+        start = wall_angle if np.isfinite(wall_angle) else stage.nominal
         shape = bead_shape(
             edges,
             refractive_index=n,

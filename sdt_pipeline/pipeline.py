@@ -883,32 +883,13 @@ def _read_frame(path: Path, index: int) -> np.ndarray:
     raise RecordingError(f"{path}: frame {index} not found on rereading")
 
 
-def _detected_boundary_px_rc(image: np.ndarray, frame: pd.Series, optics: Any) -> np.ndarray | None:
-    """The sub-pixel edge points of the bead, ordered around it, as the frame analysis fits them.
-
-    Repeats the steps of :func:`sdt_pipeline.measure.measure_frame` (segmentation near the
-    capillary axis found for this frame, the saturation ceiling of the bead's box, the
-    projection-aware edge fit), which does not return its points.
-    """
-    from sdt_pipeline.boundary import fit_edges
-    from sdt_pipeline.segment import saturation_level, segment_bead
-
-    horizontal = None if optics.axis == "auto" else optics.axis == "horizontal"
-    line = None
-    if np.isfinite(frame["wall_row_px"]) and np.isfinite(frame["wall_angle_deg"]):
-        line = ((frame["wall_row_px"], frame["wall_col_px"]), np.radians(frame["wall_angle_deg"]))
-    seg = segment_bead(image, axis_line=line, axis_horizontal=horizontal)
-    if not seg.found:
+def _closed_outline(points_rc: np.ndarray) -> np.ndarray | None:
+    """Edge points ordered by angle around their mean and closed, for drawing; None if < 3."""
+    if len(points_rc) < 3:
         return None
-    rows, cols = np.nonzero(seg.mask)
-    f = seg.factor
-    box = image[rows.min() * f : (rows.max() + 1) * f, cols.min() * f : (cols.max() + 1) * f]
-    points = fit_edges(image, seg, saturation=saturation_level(float(box.max()))).boundary_px_rc
-    if len(points) < 3:
-        return None
-    centre = points.mean(axis=0)
-    order = np.argsort(np.arctan2(points[:, 0] - centre[0], points[:, 1] - centre[1]))
-    return np.vstack([points[order], points[order][:1]])
+    centre = points_rc.mean(axis=0)
+    order = np.argsort(np.arctan2(points_rc[:, 0] - centre[0], points_rc[:, 1] - centre[1]))
+    return np.vstack([points_rc[order], points_rc[order][:1]])
 
 
 def _overlay_recordings(bead: BeadPlan, measurements: pd.DataFrame, options: AnalyzeOptions):
@@ -937,7 +918,8 @@ class OverlayData:
     frame : int
         Its index in the recording.
     detected_px_rc : ndarray or None
-        Detected edge points ordered around the bead, closed, ``(N, 2)`` (row, col) px.
+        The edge points the frame's measurement used (:func:`sdt_pipeline.measure.frame_edges`)
+        ordered around the bead, closed, ``(N + 1, 2)`` (row, col) px; None below 3 points.
     predicted_px_rc : ndarray
         The fitted model's contour at the recording's ω, centred on the frame's bead centroid
         along its axis, ``(M, 2)`` (row, col) px.
@@ -954,7 +936,12 @@ class OverlayData:
 
 
 def overlay_contours(
-    recording: Any, frames: pd.DataFrame, result: Any, optics: Any
+    recording: Any,
+    frames: pd.DataFrame,
+    result: Any,
+    optics: Any,
+    *,
+    capillary_diameter_mm: float | None = None,
 ) -> OverlayData | None:
     """The representative steady frame of a recording with its detected and predicted contours.
 
@@ -967,6 +954,9 @@ def overlay_contours(
         The bead's fit (its ``predicted_contour_rz_um``: the FE check's contour when it ran at
         this ω, else the model table's).
     optics : config.Optics
+    capillary_diameter_mm : float, keyword-only, optional
+        The ``[sample]`` value the recording was measured with: the detected edge is that of
+        :func:`sdt_pipeline.measure.frame_edges` with the frame's arguments of the analysis.
 
     Returns
     -------
@@ -978,13 +968,20 @@ def overlay_contours(
     RecordingError
         The frame cannot be read again.
     """
-    from sdt_pipeline import overlay
+    from sdt_pipeline import measure, overlay
 
     frame = _representative_frame(frames)
     if frame is None:
         return None
     index = int(frame["frame"])
-    image = np.asarray(_read_frame(Path(recording.path), index), dtype=float)
+    native = _read_frame(Path(recording.path), index)
+    edges = measure.frame_edges(
+        native,
+        optics=optics,
+        capillary_diameter_mm=capillary_diameter_mm,
+        **measure.frame_wall_options(frame),
+    )
+    image = np.asarray(native, dtype=float)
     R0_um = 1e6 * result.R0_m
     omega = float(recording.omega_rad_s)
     predicted = overlay.model_contour_px_rc(
@@ -998,7 +995,7 @@ def overlay_contours(
     return OverlayData(
         image=image,
         frame=index,
-        detected_px_rc=_detected_boundary_px_rc(image, frame, optics),
+        detected_px_rc=_closed_outline(edges),
         predicted_px_rc=predicted,
         aspect_ratio=float(frame["aspect_ratio"]),
         aspect_ratio_model=float(result.predict_aspect_ratio(omega)),
@@ -1022,7 +1019,13 @@ def _write_overlays(
     for recording in _overlay_recordings(bead, measurements, options):
         rows = frames[frames["recording"].astype(str) == recording.name]
         try:
-            data = overlay_contours(recording, rows, result, optics)
+            data = overlay_contours(
+                recording,
+                rows,
+                result,
+                optics,
+                capillary_diameter_mm=bead.experiment.sample.capillary_diameter_mm,
+            )
         except SDTError as exc:
             data, why = None, str(exc)
         else:

@@ -8,6 +8,7 @@ the cache.
 from __future__ import annotations
 
 import base64
+import itertools
 import json
 import os
 import re
@@ -22,11 +23,11 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from sdt_pipeline import pipeline
+from sdt_pipeline import measure, pipeline
 from sdt_pipeline.cli import analyze
 from sdt_pipeline.config import load_experiment
 from sdt_pipeline.fit import PAPER_MIN_ASPECT_RATIO, fit_measurements
-from sdt_pipeline.recordings import find_recordings
+from sdt_pipeline.recordings import find_recordings, read_frames
 
 ROOT = Path(__file__).resolve().parents[1]
 SHIPPED = ROOT / "sample_frames"
@@ -277,8 +278,25 @@ def test_predicted_contour_sits_on_the_detected_bead(sample, full_run):
         assert result.G0_Pa == pytest.approx(saved["G0_Pa"], rel=1e-9)
         for recording in find_recordings(bead_dir, experiment):
             rows = frames[frames["recording"] == recording.name]
-            data = pipeline.overlay_contours(recording, rows, result, experiment.optics)
+            capillary_mm = experiment.sample.capillary_diameter_mm
+            data = pipeline.overlay_contours(
+                recording, rows, result, experiment.optics, capillary_diameter_mm=capillary_mm
+            )
             assert data.detected_px_rc is not None and len(data.detected_px_rc) > 50
+            # the overlay draws the edge points the frame's measurement used
+            (row,) = [r for _, r in rows.iterrows() if r["frame"] == data.frame]
+            native = next(
+                itertools.islice(read_frames(recording.path, native=True), data.frame, None)
+            )
+            options = measure.frame_wall_options(row)
+            settings = {"optics": experiment.optics, "capillary_diameter_mm": capillary_mm}
+            remeasured = measure.measure_frame(native, **settings, **options)
+            assert remeasured["aspect_ratio"] == row["aspect_ratio"]
+            edges = measure.frame_edges(native, **settings, **options)
+            assert np.array_equal(data.detected_px_rc[0], data.detected_px_rc[-1])  # closed
+            assert len(data.detected_px_rc) == len(edges) + 1
+            drawn = data.detected_px_rc[:-1]
+            np.testing.assert_array_equal(np.unique(drawn, axis=0), np.unique(edges, axis=0))
             distance = _distances_to_polygon(data.detected_px_rc, data.predicted_px_rc)
             assert distance.max() < CONTOUR_MAX_DISTANCE_PX, (recording.name, distance.max())
             assert data.aspect_ratio_model == pytest.approx(data.aspect_ratio, rel=0.01)

@@ -10,6 +10,7 @@ import pandas as pd
 import pytest
 import tifffile
 
+from sdt_pipeline import measure
 from sdt_pipeline.config import Experiment, Optics, Sample, load_experiment
 from sdt_pipeline.errors import RecordingError
 from sdt_pipeline.measure import (
@@ -20,10 +21,12 @@ from sdt_pipeline.measure import (
     bead_R0,
     buoyancy_omega_rad_s,
     delta0_um,
+    frame_edges,
+    frame_wall_options,
     mark_steady,
     measure_frame,
 )
-from sdt_pipeline.recordings import Recording, find_beads, scan_recordings
+from sdt_pipeline.recordings import Recording, find_beads, read_frames, scan_recordings
 from sdt_pipeline.synth import (
     RenderSettings,
     binned_settings,
@@ -109,6 +112,39 @@ def test_per_rpm_table(analysed, bead):
     assert r0.R0_um == pytest.approx(bead.truth["R0_from_volume_um"], rel=5e-3)
     assert 0 < r0.R0_err_um < 5 and r0.spread_rel < 0.01
     assert pickle.loads(pickle.dumps(per_rpm)).equals(per_rpm)
+
+
+def test_frame_edges_are_the_points_the_measurement_used(analysed, monkeypatch):
+    exp, frames, _ = analysed
+    recording = scan_recordings(exp.sources[-1].parent, exp).recordings[0]
+    rows = frames[frames["recording"] == recording.name].reset_index(drop=True)
+    images = list(read_frames(recording.path, native=True))
+    fit_edges = measure.fit_edges
+    fitted = []
+
+    def keep_fit(*args, **kwargs):  # the real edge fit, its points kept
+        edges = fit_edges(*args, **kwargs)
+        fitted.append(edges.boundary_px_rc)
+        return edges
+
+    monkeypatch.setattr(measure, "fit_edges", keep_fit)
+    settings = {"optics": exp.optics, "capillary_diameter_mm": exp.sample.capillary_diameter_mm}
+    # a frame that searched the walls itself and one that got the recording's axis
+    for index in (1, measure.WALL_SEARCH_FRAMES + 1):
+        options = frame_wall_options(rows.iloc[index])
+        assert options["find_axis"] == (index < measure.WALL_SEARCH_FRAMES)
+        row = measure_frame(images[index], **settings, **options)
+        # the options are the analysis's: the same measurement as in the frame table
+        assert row["d_max_um"] == rows.loc[index, "d_max_um"]
+        assert row["aspect_ratio"] == rows.loc[index, "aspect_ratio"]
+        edges = frame_edges(images[index], **settings, **options)
+        assert edges.shape == (row["n_edge_points"], 2) and edges.shape[0] > 0
+        np.testing.assert_array_equal(edges, fitted[-2])  # the points measure_frame fitted
+
+
+def test_frame_edges_of_a_frame_without_bead():
+    edges = frame_edges(np.zeros((64, 96)), optics=OPTICS)
+    assert edges.shape == (0, 2)
 
 
 def test_buoyancy_threshold_matches_the_paper():
