@@ -134,6 +134,23 @@ def _used_mask(measurements: pd.DataFrame) -> np.ndarray:
     return (flags.fillna("").astype(str).str.strip() == "").to_numpy()
 
 
+def _data_points(ax, x, y, err, used, *, legend: bool) -> None:
+    """Per-rpm points with error bars: used in the fit solid, the others open."""
+    labels = ("measured", "flagged / not fitted") if legend else (None, None)
+    ax.errorbar(x[used], y[used], yerr=err[used], fmt="o", color="C0", capsize=3, label=labels[0])
+    if (~used).any():
+        ax.errorbar(
+            x[~used],
+            y[~used],
+            yerr=err[~used],
+            fmt="o",
+            mfc="none",
+            color="C3",
+            capsize=3,
+            label=labels[1],
+        )
+
+
 def plot_aspect_ratio(measurements: pd.DataFrame, model: ModelCurves | None):
     """d = d_max/d_min against ω with the fitted model, and the residuals below.
 
@@ -148,35 +165,12 @@ def plot_aspect_ratio(measurements: pd.DataFrame, model: ModelCurves | None):
     grid = fig.add_gridspec(2, 1, height_ratios=(3, 1.2))
     ax = fig.add_subplot(grid[0])
     res_ax = fig.add_subplot(grid[1], sharex=ax)
-    ax.errorbar(
-        omega[used], d[used], yerr=err[used], fmt="o", color="C0", capsize=3, label="measured"
-    )
-    if (~used).any():
-        ax.errorbar(
-            omega[~used],
-            d[~used],
-            yerr=err[~used],
-            fmt="o",
-            mfc="none",
-            color="C3",
-            capsize=3,
-            label="flagged / not fitted",
-        )
+    _data_points(ax, omega, d, err, used, legend=True)
     if model is not None:
         ax.plot(model.omega_rad_s, model.aspect_ratio, color="k", lw=1.3, label=model.label)
         residual = d - model.aspect_ratio_at_data
         res_ax.axhline(0.0, color="k", lw=0.8)
-        res_ax.errorbar(omega[used], residual[used], yerr=err[used], fmt="o", color="C0", capsize=3)
-        if (~used).any():
-            res_ax.errorbar(
-                omega[~used],
-                residual[~used],
-                yerr=err[~used],
-                fmt="o",
-                mfc="none",
-                color="C3",
-                capsize=3,
-            )
+        _data_points(res_ax, omega, residual, err, used, legend=False)
     else:
         res_ax.text(0.5, 0.5, "no fit", transform=res_ax.transAxes, ha="center", va="center")
     ax.set_ylabel(r"$d = d_{max}/d_{min}$ (–)")
@@ -210,18 +204,7 @@ def plot_collapse(measurements: pd.DataFrame, model: ModelCurves):
         label=r"$d = a\sqrt{\alpha}+b$",
     )
     ax.plot(model.collapse_curve_x, model.collapse_curve_d, color="k", lw=1.3, label=model.label)
-    ax.errorbar(x[used], d[used], yerr=err[used], fmt="o", color="C0", capsize=3, label="measured")
-    if (~used).any():
-        ax.errorbar(
-            x[~used],
-            d[~used],
-            yerr=err[~used],
-            fmt="o",
-            mfc="none",
-            color="C3",
-            capsize=3,
-            label="flagged / not fitted",
-        )
+    _data_points(ax, x, d, err, used, legend=True)
     ax.set_xlabel(r"$a(\beta)\sqrt{\alpha} + b(\beta)$ (–)")
     ax.set_ylabel(r"$d = d_{max}/d_{min}$ (–)")
     ax.legend(fontsize=8, loc="upper left")
