@@ -1049,11 +1049,14 @@ def fit_measurements(
 # The two methods
 
 
+def _relative_input_errors(common: dict) -> tuple[float, float, float]:
+    """Relative errors of R0, delta_rho and the rpm scale (the sources of the systematics)."""
+    return common["R0_err"] / common["R0"], common["drho_err"] / common["drho"], common["rpm_err"]
+
+
 def _systematics(common: dict) -> tuple[float, float]:
     """Relative systematic errors of (G0, Gamma) from R0, delta_rho and the rpm scale."""
-    rR = common["R0_err"] / common["R0"]
-    rr = common["drho_err"] / common["drho"]
-    rs = common["rpm_err"]
+    rR, rr, rs = _relative_input_errors(common)
     return math.hypot(2 * rR, rr, 2 * rs), math.hypot(3 * rR, rr, 2 * rs)
 
 
@@ -1071,12 +1074,13 @@ def _finish(
     coefficients: str,
     common: dict,
     cov_override: np.ndarray | None,
-    d_fit_all: np.ndarray,
+    predict: Callable[[np.ndarray], np.ndarray],
     warnings: list[str],
     extra: dict,
-) -> dict:
-    """Errors, intervals, chi² and diagnostics shared by both methods (as FitResult kwargs)."""
+) -> FitResult:
+    """Errors, intervals, chi² and diagnostics shared by both methods; ``predict``: d(ω)."""
     R0 = common["R0"]
+    d_fit_all = predict(omega_all)
     n_used = int(used.sum())
     dof = n_used - 2
     chi2 = problem.chi2(u, beta)
@@ -1104,9 +1108,7 @@ def _finish(
     relG, relGam = _systematics(common)
     G0_sys, Gamma_sys = relG * G0, relGam * Gamma
     # The systematic parts are fully correlated (each source moves G0 and Gamma the same way).
-    rR = common["R0_err"] / R0
-    rr = common["drho_err"] / common["drho"]
-    rs = common["rpm_err"]
+    rR, rr, rs = _relative_input_errors(common)
     cov_sys = G0 * Gamma * (2 * rR * 3 * rR + rr * rr + 4 * rs * rs)
     G0_err = math.hypot(G0_stat, G0_sys)
     Gamma_err = math.hypot(Gamma_stat, Gamma_sys)
@@ -1161,7 +1163,7 @@ def _finish(
         Gamma_err=Gamma_err,
         Gamma_int=Gamma_int,
     )
-    return dict(
+    return FitResult(
         method=method,
         coefficients=coefficients,
         G0_Pa=G0,
@@ -1198,6 +1200,7 @@ def _finish(
         alpha=alpha_all,
         used=used,
         warnings=tuple(warnings),
+        _predict=predict,
         **extra,
     )
 
@@ -1354,24 +1357,22 @@ def _fit_forward(
             fe_mesh = getattr(model, "provenance", {}).get("mesh", "default")
         check = _fe_check(m, k * omega**2 / G0, beta, omega, fe_mesh, common["R0"], noise, warnings)
 
-    return FitResult(
-        **_finish(
-            problem=problem,
-            u=u,
-            beta=beta,
-            weighted=weighted,
-            omega_all=omega,
-            d_all=d,
-            err_all=err,
-            used=np.ones(d.size, dtype=bool),
-            method="forward",
-            coefficients=m.name,
-            common=common,
-            cov_override=None,
-            d_fit_all=predict(omega),
-            warnings=warnings,
-            extra=dict(fe_check=check, _predict=predict, _contour=contour),
-        )
+    return _finish(
+        problem=problem,
+        u=u,
+        beta=beta,
+        weighted=weighted,
+        omega_all=omega,
+        d_all=d,
+        err_all=err,
+        used=np.ones(d.size, dtype=bool),
+        method="forward",
+        coefficients=m.name,
+        common=common,
+        cov_override=None,
+        predict=predict,
+        warnings=warnings,
+        extra=dict(fe_check=check, _contour=contour),
     )
 
 
@@ -1538,34 +1539,31 @@ def _fit_paper(
             )
     else:
         bias = (math.nan, math.nan)
-    return FitResult(
-        **_finish(
-            problem=problem,
-            u=u,
-            beta=beta,
-            weighted=weighted,
-            omega_all=omega,
-            d_all=d,
-            err_all=err,
-            used=used,
-            method="paper",
-            coefficients=coef_name,
-            common=common,
-            cov_override=cov,
-            d_fit_all=predict(omega),
-            warnings=warnings,
-            extra=dict(
-                A_s=float(A),
-                A_err_s=sA,
-                B=float(B),
-                B_err=sB,
-                AB_correlation=float(cov_AB[0, 1] / (sA * sB)),
-                paper_bias_G0_rel=bias[0],
-                paper_bias_Gamma_rel=bias[1],
-                _predict=predict,
-                _contour=contour if model is None or hasattr(model, "contour") else None,
-            ),
-        )
+    return _finish(
+        problem=problem,
+        u=u,
+        beta=beta,
+        weighted=weighted,
+        omega_all=omega,
+        d_all=d,
+        err_all=err,
+        used=used,
+        method="paper",
+        coefficients=coef_name,
+        common=common,
+        cov_override=cov,
+        predict=predict,
+        warnings=warnings,
+        extra=dict(
+            A_s=float(A),
+            A_err_s=sA,
+            B=float(B),
+            B_err=sB,
+            AB_correlation=float(cov_AB[0, 1] / (sA * sB)),
+            paper_bias_G0_rel=bias[0],
+            paper_bias_Gamma_rel=bias[1],
+            _contour=contour if model is None or hasattr(model, "contour") else None,
+        ),
     )
 
 
