@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import pytest
+from helpers import FIT_RESULT_KEYS
 
 from sdt_pipeline.cli.fit import main
 
@@ -76,19 +77,7 @@ def test_json_output_has_the_documented_keys(tmp_path, capsys):
     code, out, err = run(capsys, *args, "--rho-fluid", "1900", "--format", "json", "--no-fe-check")
     assert code == 0, err
     res = json.loads(out)
-    for key in (
-        "G0_Pa",
-        "G0_err_Pa",
-        "Gamma_mN_m",
-        "Gamma_err_mN_m",
-        "beta",
-        "beta_err",
-        "method",
-        "n_points",
-        "warnings",
-        "G0_interval_Pa",
-        "Gamma_interval_mN_m",
-    ):
+    for key in FIT_RESULT_KEYS:
         assert key in res, key
     assert res["method"] == "forward" and res["n_points"] == 10
     assert abs(res["G0_Pa"] - 5.0) < 3 * res["G0_err_Pa"]

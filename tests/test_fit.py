@@ -12,6 +12,7 @@ import math
 import numpy as np
 import pandas as pd
 import pytest
+from helpers import FIT_RESULT_KEYS
 from numpy.polynomial import polynomial as P
 from scipy import optimize
 
@@ -227,21 +228,7 @@ def test_result_is_frozen_and_serialises():
     with pytest.raises(ValueError):
         r.residuals[0] = 1.0
     out = json.loads(dumps_json(r.to_dict()))
-    for key in (
-        "G0_Pa",
-        "G0_err_Pa",
-        "Gamma_mN_m",
-        "Gamma_err_mN_m",
-        "beta",
-        "beta_err",
-        "method",
-        "n_points",
-        "warnings",
-        "G0_interval_Pa",
-        "Gamma_interval_mN_m",
-        "correlation_G0_Gamma",
-        "reduced_chi2",
-    ):
+    for key in FIT_RESULT_KEYS:
         assert key in out, key
     assert out["Gamma_mN_m"] == pytest.approx(1e3 * r.Gamma_N_m)
     assert out["n_points"] == 10 and out["method"] == "forward"

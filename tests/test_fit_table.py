@@ -32,11 +32,6 @@ BEADS = [  # G0 [Pa], Gamma [N/m], R0 [m]
 ]
 
 
-@pytest.fixture(scope="module")
-def table():
-    return solver.load_table()
-
-
 def truth(table, G0, Gamma, R0, rpm=RPM):
     omega = omega_from_rpm(rpm)
     return omega, table.aspect_ratio(DRHO * R0**2 * omega**2 / G0, Gamma / (G0 * R0))

@@ -13,11 +13,6 @@ import solver
 from solver.table import TableRangeError
 
 
-@pytest.fixture(scope="module")
-def table():
-    return solver.load_table()
-
-
 def test_provenance_and_range(table):
     prov = table.provenance
     for key in ("law", "mesh", "date_utc", "git_revision", "dolfinx_version", "build_seconds"):

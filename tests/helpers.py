@@ -1,0 +1,24 @@
+"""Expectations shared by several test modules (``from helpers import ...``: pytest puts
+``tests/`` on the import path, the folder having no ``__init__.py``)."""
+
+from __future__ import annotations
+
+# The keys docs/design.md promises in FitResult.to_dict() (and so in `sdt-fit --format json`).
+FIT_RESULT_KEYS = (
+    "G0_Pa",
+    "G0_err_Pa",
+    "Gamma_mN_m",
+    "Gamma_err_mN_m",
+    "beta",
+    "beta_err",
+    "G0_interval_Pa",
+    "Gamma_interval_mN_m",
+    "correlation_G0_Gamma",
+    "chi2",
+    "reduced_chi2",
+    "method",
+    "n_points",
+    "warnings",
+    "points",
+    "fe_check",
+)
