@@ -501,12 +501,12 @@ def run_plan(plan: RunPlan, *, progress: ProgressCallback | None = None) -> RunR
     options = plan.options
     _remove_stale_temporaries(plan.out_dir)
     tasks: list[_Task] = []
-    cached: dict[tuple[str, str], Path] = {}
+    analyses = {bead.name: _BeadAnalyses() for bead in plan.beads}
     for bead in plan.beads:
         for recording in bead.recordings:
             key = recording_cache_key(recording, bead.experiment)
             path = cache_path(bead.out_dir, recording, key)
-            cached[(bead.name, recording.name)] = path
+            analyses[bead.name].cache_files[recording.name] = path
             if path.is_file() and not options.force:
                 log.info("%s: %s: using cached analysis (%s)", bead.name, recording.name, path.name)
                 if progress is not None:
@@ -514,23 +514,31 @@ def run_plan(plan: RunPlan, *, progress: ProgressCallback | None = None) -> RunR
                 continue
             tasks.append(_Task(bead.name, recording, bead.experiment, path))
     outcomes = _run_tasks(tasks, jobs=options.jobs, progress=progress)
-    skipped: dict[tuple[str, str], str] = {}
     for i, task in enumerate(tasks):
         if outcomes[i] is not None:
-            skipped[(task.bead, task.recording.name)] = outcomes[i]
+            analyses[task.bead].skipped[task.recording.name] = outcomes[i]
             log.warning("%s: skipped %s: %s", task.bead, task.recording.name, outcomes[i])
         else:
             _prune_cache(task.cache_file)
 
     results = []
     for bead in plan.beads:
-        results.append(_finish_bead_cached(bead, cached, skipped, options))
+        results.append(_finish_bead_cached(bead, analyses[bead.name], options))
         if progress is not None:
             progress(f"{bead.name} fitted" if results[-1].status == "fitted" else bead.name)
     summary = pd.DataFrame([r.row for r in results], columns=list(SUMMARY_COLUMNS))
     summary_path = plan.out_dir / "summary.csv"
     _write_csv(summary_path, summary)
     return RunResult(tuple(results), summary, summary_path)
+
+
+@dataclass
+class _BeadAnalyses:
+    """A bead's recording analyses: each recording's cached frame table, by recording name,
+    and why the recordings that could not be analysed were skipped (in plan order)."""
+
+    cache_files: dict[str, Path] = field(default_factory=dict)
+    skipped: dict[str, str] = field(default_factory=dict)
 
 
 def _remove_stale_temporaries(out_dir: Path) -> None:
@@ -550,17 +558,12 @@ def _prune_cache(current: Path) -> None:
             other.unlink(missing_ok=True)
 
 
-def _bead_key(
-    bead: BeadPlan,
-    cached: dict[tuple[str, str], Path],
-    skipped: dict[tuple[str, str], str],
-    options: AnalyzeOptions,
-) -> str:
+def _bead_key(bead: BeadPlan, analyses: _BeadAnalyses, options: AnalyzeOptions) -> str:
     """Key of a bead's results: its recordings' keys, what was skipped, settings, version."""
     parts = {
         "bead_dir": str(bead.bead_dir),
         "recordings": [
-            [r.name, cached[(bead.name, r.name)].name, skipped.get((bead.name, r.name))]
+            [r.name, analyses.cache_files[r.name].name, analyses.skipped.get(r.name)]
             for r in bead.recordings
         ],
         "problems": list(bead.problems),
@@ -583,10 +586,7 @@ def _table_provenance() -> dict:
 
 
 def _finish_bead_cached(
-    bead: BeadPlan,
-    cached: dict[tuple[str, str], Path],
-    skipped: dict[tuple[str, str], str],
-    options: AnalyzeOptions,
+    bead: BeadPlan, analyses: _BeadAnalyses, options: AnalyzeOptions
 ) -> BeadOutcome:
     """:func:`_finish_bead`, or its recorded outcome when nothing it depends on changed.
 
@@ -594,8 +594,8 @@ def _finish_bead_cached(
     if a run is interrupted before, the next run redoes the bead.
     """
     if bead.error is not None:
-        return _finish_bead(bead, cached, skipped, options)
-    key = _bead_key(bead, cached, skipped, options)
+        return _finish_bead(bead, analyses, options)
+    key = _bead_key(bead, analyses, options)
     marker = bead.out_dir / CACHE_DIR_NAME / f"bead.{key}.json"
     record = None
     if marker.is_file() and not options.force:
@@ -606,7 +606,7 @@ def _finish_bead_cached(
         log.info("%s: results up to date, fit reused (%s)", bead.name, marker.name)
         row = {k: math.nan if v is None else v for k, v in record["row"].items()}
         return BeadOutcome(bead.name, "fitted", row["message"], row, tuple(record["warnings"]))
-    outcome = _finish_bead(bead, cached, skipped, options)
+    outcome = _finish_bead(bead, analyses, options)
     if outcome.status == "fitted":
         for old in marker.parent.glob("bead.*.json"):
             old.unlink(missing_ok=True)
@@ -630,12 +630,7 @@ def _failed(bead: BeadPlan, message: str, warnings: Sequence[str] = ()) -> BeadO
     return BeadOutcome(bead.name, "failed", message, row, tuple(warnings))
 
 
-def _finish_bead(
-    bead: BeadPlan,
-    cached: dict[tuple[str, str], Path],
-    skipped: dict[tuple[str, str], str],
-    options: AnalyzeOptions,
-) -> BeadOutcome:
+def _finish_bead(bead: BeadPlan, analyses: _BeadAnalyses, options: AnalyzeOptions) -> BeadOutcome:
     """Aggregate, fit, draw and write everything of one bead."""
     from sdt_pipeline import measure
 
@@ -644,13 +639,13 @@ def _finish_bead(
         _write_failure_report(bead, outcome, None)
         return outcome
     warnings = [*bead.problems] + [
-        f"skipped {name}: {why}" for (b, name), why in skipped.items() if b == bead.name
+        f"skipped {name}: {why}" for name, why in analyses.skipped.items()
     ]
     tables = []
     for recording in bead.recordings:
-        if (bead.name, recording.name) in skipped:
+        if recording.name in analyses.skipped:
             continue
-        tables.append(read_table(cached[(bead.name, recording.name)]))
+        tables.append(read_table(analyses.cache_files[recording.name]))
     if not tables:
         outcome = _failed(bead, "no recording could be analysed", warnings)
         _write_failure_report(bead, outcome, None)

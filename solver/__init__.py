@@ -61,11 +61,12 @@ def sweep(
     beta : float
         Elasto-capillary number Gamma / (G0 R0), >= 0.
     alphas : sequence of float
-        Cauchy numbers delta_rho R0**2 omega**2 / G0, >= 0, any order.
+        Cauchy numbers delta_rho R0**2 omega**2 / G0, >= 0, any order (the continuation
+        visits them in increasing order).
     law : {"neo-hookean", "mooney-rivlin", "gent"}, optional
         Strain-energy law (see :mod:`solver.laws`).
     mesh : {"coarse", "default", "fine"}, int or (int, int), optional
-        Named mesh or number of radial divisions of the quarter-disk mesh.
+        Named mesh, uniform divisions, or (core, surface) divisions (see :mod:`solver.mesh`).
     law_params : mapping, optional
         Parameters of the law (``{"c2": ...}`` for Mooney–Rivlin, ``{"Jm": ...}`` for Gent).
 
@@ -79,9 +80,10 @@ def sweep(
     FEMUnavailableError
         DOLFINx cannot be imported.
     ValueError
-        Invalid load, law or mesh.
+        Negative or non-finite loads, unknown law or mesh.
     SolverConvergenceError
-        Newton failed even after step cutting (``.reason``, ``.last_alpha``).
+        Newton failed even at the smallest continuation step (``.reason``: the SNES reason
+        name, ``.last_alpha``: the last converged alpha).
 
     Warns
     -----

@@ -402,36 +402,8 @@ def sweep(
 ) -> list[State]:
     """Equilibria at fixed ``beta`` for each ``alpha``, by continuation from the sphere.
 
-    Parameters
-    ----------
-    beta : float
-        Elasto-capillary number (>= 0).
-    alphas : sequence of float
-        Cauchy numbers (>= 0), any order; the continuation visits them in increasing order.
-    law : {"neo-hookean", "mooney-rivlin", "gent"}
-        Strain-energy law.
-    mesh : {"coarse", "default", "fine"}, int or (int, int)
-        Named mesh, uniform divisions, or (core, surface) divisions (see :mod:`solver.mesh`).
-    law_params : mapping, optional
-        Law parameters (see :mod:`solver.laws`).
-
-    Returns
-    -------
-    list of State
-        One state per entry of ``alphas``, in the same order.
-
-    Raises
-    ------
-    ValueError
-        Negative or non-finite loads, unknown law or mesh.
-    SolverConvergenceError
-        Newton failed even at the smallest continuation step; carries the SNES reason name and
-        the last converged alpha.
-
-    Warns
-    -----
-    SpuriousModeWarning
-        Some state has ``negative_modes > 0`` (mesh too coarse for the load).
+    The implementation behind :func:`solver.sweep`, where the parameters, the result, the
+    errors and the warning are documented.
     """
     prob, alpha_arr, name = _sweep_states(beta, alphas, law, mesh, law_params)
     states = {st.alpha: st for st in _continuation(prob, float(beta), alpha_arr, name)}
