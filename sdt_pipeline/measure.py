@@ -173,7 +173,6 @@ class _FrameEdges:
 
 def _frame_edges(
     image: np.ndarray,
-    *,
     optics: Optics,
     walls: WallAxis | None,
     find_axis: bool,
@@ -266,13 +265,7 @@ def frame_edges(
         ``(N, 2)`` edge points ``boundary_px_rc``: (row, col) in full-resolution pixels, in the
         order of the edge profiles (along the coarse outline); ``(0, 2)`` when no bead is found.
     """
-    stage = _frame_edges(
-        image,
-        optics=optics,
-        walls=walls,
-        find_axis=find_axis,
-        capillary_diameter_mm=capillary_diameter_mm,
-    )
+    stage = _frame_edges(image, optics, walls, find_axis, capillary_diameter_mm)
     if stage.edges is None:
         return np.empty((0, 2))
     return stage.edges.boundary_px_rc
@@ -336,13 +329,7 @@ def measure_frame(
         ``omega_rad_s``, ``frame``, ``steady``); NaN where unknown. The edge points measured
         are those of :func:`frame_edges` with the same arguments.
     """
-    stage = _frame_edges(
-        image,
-        optics=optics,
-        walls=walls,
-        find_axis=find_axis,
-        capillary_diameter_mm=capillary_diameter_mm,
-    )
+    stage = _frame_edges(image, optics, walls, find_axis, capillary_diameter_mm)
     row, edges, walls = stage.row, stage.edges, stage.walls
     if edges is None:
         return _finish(row)
