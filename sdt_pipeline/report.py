@@ -269,19 +269,32 @@ def _rows(pairs: Sequence[tuple[str, str]]) -> str:
     )
 
 
+# Significant digits of the errors in the measurements table.
+ERROR_DIGITS = 2
+
+
+def _significant(value: float, digits: int = ERROR_DIGITS) -> str:
+    """``value`` to ``digits`` significant digits in plain notation (0.020, 2.0, 120)."""
+    if value == 0 or not np.isfinite(value):
+        return f"{value:g}"
+    rounded = float(f"{value:.{digits - 1}e}")  # rounding first: 0.0996 -> 0.10, not 0.100
+    decimals = max(digits - 1 - int(np.floor(np.log10(abs(rounded)))), 0)
+    return f"{rounded:.{decimals}f}"
+
+
 def _measurements_table(measurements: pd.DataFrame) -> str:
     formats = {
-        "rpm": "{:.0f}",
-        "omega_rad_s": "{:.1f}",
-        "aspect_ratio": "{:.4f}",
-        "aspect_ratio_err": "{:.2g}",
-        "d_max_um": "{:.1f}",
-        "d_min_um": "{:.1f}",
-        "R0_um": "{:.1f}",
-        "R0_err_um": "{:.2g}",
-        "offset_um": "{:.2f}",
-        "delta0_um": "{:.2f}",
-        "n_frames": "{:.0f}",
+        "rpm": "{:.0f}".format,
+        "omega_rad_s": "{:.1f}".format,
+        "aspect_ratio": "{:.4f}".format,
+        "aspect_ratio_err": _significant,
+        "d_max_um": "{:.1f}".format,
+        "d_min_um": "{:.1f}".format,
+        "R0_um": "{:.1f}".format,
+        "R0_err_um": _significant,
+        "offset_um": "{:.2f}".format,
+        "delta0_um": "{:.2f}".format,
+        "n_frames": "{:.0f}".format,
     }
     columns = [c for c in (*formats, "flags") if c in measurements.columns]
     head = "".join(f"<th>{html.escape(c)}</th>" for c in columns)
@@ -291,7 +304,7 @@ def _measurements_table(measurements: pd.DataFrame) -> str:
         for c in columns:
             value = row[c]
             if c in formats and pd.notna(value):
-                text = formats[c].format(float(value))
+                text = formats[c](float(value))
             else:
                 text = "" if pd.isna(value) else str(value)
             cells.append(f"<td>{html.escape(text)}</td>")

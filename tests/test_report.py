@@ -127,6 +127,20 @@ def test_report_is_self_contained_and_complete():
     assert "<pre>chi2 &lt; 1 &amp; all fine</pre>" in page
 
 
+def test_errors_in_the_table_have_two_significant_digits():
+    m = _measurements()
+    m["R0_err_um"] = [0.02, 0.0234, 2.0, 123.4]
+    m["aspect_ratio_err"] = [0.0996, 0.0031, 0.0, 1.5e-4]
+    page = render_html(BeadReport(bead="B1", status="fitted", measurements=m))
+    rows = re.findall(r"<tr>(<td>.*?</td>)</tr>", page)
+    cells = [re.findall(r"<td>(.*?)</td>", row) for row in rows]
+    columns = re.findall(r"<th>(\w+)</th>", page.split('<table class="data">')[1])
+    r0_err = [row[columns.index("R0_err_um")] for row in cells]
+    d_err = [row[columns.index("aspect_ratio_err")] for row in cells]
+    assert r0_err == ["0.020", "0.023", "2.0", "120"]
+    assert d_err == ["0.10", "0.0031", "0", "0.00015"]
+
+
 def test_failed_bead_report_without_data():
     page = render_html(BeadReport(bead="B2", status="failed", headline=(("error", "bad toml"),)))
     assert "failed" in page and "bad toml" in page and "<img" not in page
