@@ -57,7 +57,8 @@ RPM_RELATIVE_ACCURACY = 0.01
 #: The paper's a(beta), b(beta) were fitted on d in [2.5, 6]; its line uses only those points.
 PAPER_MIN_ASPECT_RATIO = 2.5
 #: Below this largest d the curve is still close to its small-deformation limit
-#: d - 1 ~ alpha / (10 + 8 beta), where G0 and Gamma enter only through one combination.
+#: d - 1 ~ alpha / (38/5 + 8 beta) (exact incompressible sphere; the paper's biaxial estimate
+#: has 10 for 38/5), where G0 and Gamma enter only through one combination.
 GAMMA_CONSTRAINED_MIN_ASPECT_RATIO = 2.0
 #: Two parameters need at least three points to leave one degree of freedom.
 MIN_POINTS = 3
@@ -1227,7 +1228,7 @@ def _diagnose(
     if d.max() < GAMMA_CONSTRAINED_MIN_ASPECT_RATIO:
         warnings.append(
             f"no point reaches d >= {GAMMA_CONSTRAINED_MIN_ASPECT_RATIO:g} (largest d ="
-            f" {d.max():.3g}): in small deformations d depends mainly on alpha/(10 + 8 beta),"
+            f" {d.max():.3g}): in small deformations d depends mainly on alpha/(7.6 + 8 beta),"
             " so Gamma is poorly constrained; spin faster to separate G0 and Gamma"
         )
     elif beta > 0 and (
