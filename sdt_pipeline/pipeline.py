@@ -663,8 +663,9 @@ def _finish_bead(bead: BeadPlan, analyses: _BeadAnalyses, options: AnalyzeOption
     return _fit_and_report(bead, frames, measurements, warnings, options)
 
 
-def _bead_radius(bead: BeadPlan, measurements: pd.DataFrame) -> tuple[float, float, str]:
-    """R0 and its error (µm) for the fit, and where they come from."""
+def _bead_radius(bead: BeadPlan, measurements: pd.DataFrame) -> tuple[Any, str]:
+    """The bead's R0 for the fit (``measure.BeadR0``: radius, error, volume drift, buoyancy
+    speed) and a phrase saying where the radius comes from."""
     from sdt_pipeline import measure
 
     r0 = measure.bead_R0(measurements, experiment=bead.experiment)
@@ -672,7 +673,7 @@ def _bead_radius(bead: BeadPlan, measurements: pd.DataFrame) -> tuple[float, flo
         "config": "experiment.toml",
         "volume": f"median volume-equivalent radius over {r0.n_rpm} rpm",
     }.get(r0.source, r0.source)
-    return r0.R0_um, r0.R0_err_um, source
+    return r0, source
 
 
 def _rows_to_fit(measurements: pd.DataFrame) -> tuple[pd.DataFrame, list[str]]:
@@ -709,7 +710,8 @@ def _fit_and_report(
     to_fit, row_warnings = _rows_to_fit(measurements)
     warnings = [*warnings, *row_warnings]
     try:
-        R0_um, R0_err_um, R0_source = _bead_radius(bead, measurements)
+        r0, R0_source = _bead_radius(bead, measurements)
+        R0_um, R0_err_um = r0.R0_um, r0.R0_err_um
         result = fitting.fit_measurements(
             to_fit,
             R0_um=R0_um,
@@ -744,6 +746,9 @@ def _fit_and_report(
                 "R0_um": R0_um,
                 "R0_err_um": R0_err_um,
                 "R0_source": R0_source,
+                # the volume check: relative spread (max - min over median) of R0 over the rpms
+                "R0_spread_rel": r0.spread_rel,
+                "omega_buoyancy_negligible_rad_s": r0.omega_buoyancy_rad_s,
             },
             "settings": {
                 "method": options.method,
@@ -758,7 +763,7 @@ def _fit_and_report(
     table["used_in_fit"] = _used_in_fit(measurements, result)
     overlays = _write_overlays(bead, frames, table, result, options, all_warnings)
     row = _summary_row(bead, result, R0_um, solver_info, all_warnings)
-    _write_report(bead, table, result, overlays, all_warnings, R0_um, R0_source, solver_info)
+    _write_report(bead, table, result, overlays, all_warnings, r0, R0_source, solver_info)
     log.info(
         "%s: G0 = %.4g ± %.2g Pa, Gamma = %.4g ± %.2g mN/m",
         bead.name,
@@ -1059,11 +1064,13 @@ def _write_report(
     result: Any,
     overlays: Sequence[tuple[str, bytes]],
     warnings: Sequence[str],
-    R0_um: float,
+    r0: Any,
     R0_source: str,
     solver_info: dict,
 ) -> None:
     from sdt_pipeline import report
+
+    R0_um = r0.R0_um
 
     label = f"fit ({result.method}, {_solver_label(solver_info)})"
     sample = bead.experiment.sample
@@ -1083,6 +1090,17 @@ def _write_report(
         ("method", f"{result.method} ({result.coefficients})"),
         ("model", _solver_label(solver_info)),
         ("R0", f"{R0_um:.1f} ± {1e6 * result.R0_err_m:.2g} µm ({R0_source})"),
+        (
+            "volume check",
+            f"R0 from the volume varies by {100 * r0.spread_rel:.2g} % across the rpms"
+            if math.isfinite(r0.spread_rel)
+            else "R0 from the volume not measured",
+        ),
+        (
+            "buoyancy",
+            f"negligible above ω = {r0.omega_buoyancy_rad_s:.0f} rad/s "
+            f"({60 * r0.omega_buoyancy_rad_s / (2 * math.pi):.0f} rpm)",
+        ),
         ("ρ bead, ρ fluid", f"{sample.rho_bead_kg_m3:g}, {sample.rho_fluid_kg_m3:g} kg/m³"),
         (
             "optics",

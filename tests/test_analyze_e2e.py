@@ -112,6 +112,13 @@ def test_sample_frames_end_to_end(sample, full_run):
         fit = json.loads((bead_out / "fit.json").read_text())
         assert {"bead", "inputs", "settings", "version", "solver", "points", "warnings"} <= set(fit)
         assert fit["G0_err_Pa"] > 0 and fit["Gamma_err_mN_m"] > 0
+        # the bead-level checks: R0 from the volume is steady, and the buoyancy speed is reported
+        assert 0 <= fit["inputs"]["R0_spread_rel"] < 0.005
+        delta_rho = truth["rho_fluid_kg_m3"] - truth["rho_bead_kg_m3"]
+        omega_b = fit["inputs"]["omega_buoyancy_negligible_rad_s"]
+        # delta0(omega_b) = delta_rho g / (rho_fluid omega_b^2) is the "negligible" offset
+        delta0_um = 1e6 * delta_rho * 9.80665 / (truth["rho_fluid_kg_m3"] * omega_b**2)
+        assert 0 < delta0_um < 0.05 * truth["R0_um"]
         G0, Gamma = fit["G0_Pa"], fit["Gamma_mN_m"]
         assert abs(G0 / truth["G0_Pa"] - 1) < G0_REL_TOL, (G0, truth["G0_Pa"])
         assert abs(Gamma / truth["Gamma_mN_m"] - 1) < GAMMA_REL_TOL, (Gamma, truth["Gamma_mN_m"])
@@ -125,6 +132,7 @@ def test_sample_frames_end_to_end(sample, full_run):
         assert len(images) == 3 + len(overlays)
         assert all(base64.b64decode(i)[:4] == b"\x89PNG" for i in images)
         assert "G0" in page and "mN/m" in page
+        assert "volume check" in page and "negligible above" in page
     assert not list(out.rglob("*.tmp"))
 
 
