@@ -17,6 +17,9 @@ Uncertainties
     and from the profile likelihood (intervals where chi² rises by 1 above its minimum, the
     other parameter re-optimised). Without per-point errors the points get equal weights and
     the scatter of the residuals sets the scale (chi²/dof), as in an ordinary least-squares fit.
+    With per-point errors, the error bars set the scale unless chi² is improbably large
+    (p < ``CHI2_P_VALUE_WARNING``): then the statistical errors and intervals are inflated by
+    the Birge ratio sqrt(chi²/dof) (``stat_error_scale``), and a warning says so.
 
     *Systematic*: the data fix ``alpha_i / omega_i² = delta_rho R0² / G0`` and ``beta``
     exactly, so a relative error of R0, of delta_rho, or a common relative scale error ``s`` of
@@ -191,6 +194,9 @@ class FitResult:
     n_points, n_used, dof : int
     weighted : bool
         Whether per-point errors were given (else equal weights, scale from residuals).
+    stat_error_scale : float
+        Factor applied to the statistical errors and intervals: 1, or the Birge ratio
+        sqrt(chi²/dof) when weighted points scatter improbably far beyond their error bars.
     R0_m, R0_err_m, delta_rho_kg_m3, delta_rho_err_kg_m3, rpm_rel_err : float
         The inputs of the conversion to SI, as used.
     omega_rad_s, aspect_ratio, aspect_ratio_err : ndarray
@@ -255,6 +261,7 @@ class FitResult:
     AB_correlation: float = math.nan
     paper_bias_G0_rel: float = math.nan
     paper_bias_Gamma_rel: float = math.nan
+    stat_error_scale: float = 1.0
     warnings: tuple[str, ...] = ()
     fe_check: FECheck | None = None
     _predict: Callable[[np.ndarray], np.ndarray] | None = field(default=None, repr=False)
@@ -365,6 +372,7 @@ class FitResult:
             "n_points": self.n_points,
             "n_used": self.n_used,
             "weighted": self.weighted,
+            "stat_error_scale": self.stat_error_scale,
             "R0_um": 1e6 * self.R0_m,
             "R0_err_um": 1e6 * self.R0_err_m,
             "delta_rho_kg_m3": self.delta_rho_kg_m3,
@@ -1085,11 +1093,15 @@ def _finish(
     n_used = int(used.sum())
     dof = n_used - 2
     chi2 = problem.chi2(u, beta)
-    # Unweighted: the residual scatter is the error scale (ordinary least squares).
-    scale2 = (chi2 / dof if dof > 0 else math.nan) if not weighted else 1.0
+    # Unweighted: the residual scatter is the error scale (ordinary least squares). Weighted:
+    # the error bars are the scale, unless the points scatter improbably far beyond them; then
+    # the statistical errors are inflated by the Birge ratio sqrt(chi²/dof) rather than quoted
+    # too small (the diagnostics say so).
+    birge2 = _birge_ratio2(chi2, dof) if weighted else 1.0
+    scale2 = (chi2 / dof if dof > 0 else math.nan) if not weighted else birge2
     J = problem.jacobian(u, beta)
     if cov_override is not None:
-        cov = cov_override
+        cov = cov_override * birge2
     else:
         try:
             cov = np.linalg.inv(J.T @ J) * scale2
@@ -1187,6 +1199,7 @@ def _finish(
         n_used=n_used,
         dof=dof,
         weighted=weighted,
+        stat_error_scale=math.sqrt(birge2),
         R0_m=R0,
         R0_err_m=common["R0_err"],
         delta_rho_kg_m3=common["drho"],
@@ -1204,6 +1217,13 @@ def _finish(
         _predict=predict,
         **extra,
     )
+
+
+def _birge_ratio2(chi2: float, dof: int) -> float:
+    """chi²/dof when chi² is improbably large (p < CHI2_P_VALUE_WARNING), else 1."""
+    if dof > 0 and float(stats.chi2.sf(chi2, dof)) < CHI2_P_VALUE_WARNING:
+        return chi2 / dof
+    return 1.0
 
 
 def _diagnose(
@@ -1250,7 +1270,8 @@ def _diagnose(
             warnings.append(
                 f"chi²/dof = {chi2 / dof:.3g} (p = {p:.2g}): the model does not describe the"
                 " points within their error bars (the errors are underestimated, or a point is"
-                " bad, or the bead is not neo-Hookean); the statistical errors are then too small"
+                " bad, or the bead is not neo-Hookean); the statistical errors were therefore"
+                f" scaled up by sqrt(chi²/dof) = {math.sqrt(chi2 / dof):.3g}"
             )
         p_low = float(stats.chi2.cdf(chi2, dof))
         if p_low < CHI2_P_VALUE_WARNING:

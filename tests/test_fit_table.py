@@ -186,3 +186,30 @@ def test_noise_free_fe_series_and_fe_check(table):
     assert json.loads(dumps_json(r.to_dict()))["fe_check"]["max_abs_diff"] == pytest.approx(
         check.max_abs_diff
     )
+
+
+def test_errors_inflated_by_the_birge_ratio_when_the_error_bars_are_too_small(table):
+    G0, Gamma, R0 = BEADS[1]
+    omega, d = truth(table, G0, Gamma, R0)
+    noisy = d + np.random.default_rng(11).normal(0.0, SIGMA_D, d.size)
+    kw = dict(R0_m=R0, delta_rho_kg_m3=DRHO, fe_check=False)
+    honest = fit_series(omega, noisy, np.full(d.size, SIGMA_D), **kw)
+    assert honest.stat_error_scale == 1.0
+    # error bars ten times too small: chi² is a hundred times larger and improbable
+    small = fit_series(omega, noisy, np.full(d.size, SIGMA_D / 10), **kw)
+    ratio = math.sqrt(small.reduced_chi2)
+    assert small.stat_error_scale == pytest.approx(ratio)
+    assert small.G0_Pa == pytest.approx(honest.G0_Pa, rel=1e-6)
+    # the inflated errors are those of the honest error bars rescaled to the observed scatter
+    rescale = math.sqrt(honest.reduced_chi2)
+    assert small.G0_stat_err_Pa == pytest.approx(honest.G0_stat_err_Pa * rescale, rel=1e-3)
+    assert small.Gamma_stat_err_N_m == pytest.approx(honest.Gamma_stat_err_N_m * rescale, rel=1e-3)
+    assert any("scaled up by sqrt(chi²/dof)" in w for w in small.warnings)
+    assert small.to_dict()["stat_error_scale"] == pytest.approx(ratio)
+    # the paper method's propagated errors are inflated the same way
+    paper_honest = fit_series(omega, noisy, np.full(d.size, SIGMA_D), method="paper", **kw)
+    paper_small = fit_series(omega, noisy, np.full(d.size, SIGMA_D / 10), method="paper", **kw)
+    rescale = math.sqrt(paper_honest.reduced_chi2)
+    assert paper_small.G0_stat_err_Pa == pytest.approx(
+        paper_honest.G0_stat_err_Pa * rescale, rel=1e-3
+    )
