@@ -27,7 +27,9 @@ Uncertainties
     points) moves the results by exactly ``d ln G0 = 2 dR0/R0 + d delta_rho/delta_rho + 2 s``
     and ``d ln Gamma = 3 dR0/R0 + d delta_rho/delta_rho + 2 s`` and leaves beta unchanged. These
     are added in quadrature to the statistical errors (``*_err_*``); the profile-likelihood
-    intervals are statistical only.
+    intervals are statistical only. A relative accuracy of the measured d itself
+    (``aspect_ratio_rel_sys``: the shape measurement's bias, invisible in the scatter) adds a
+    systematic part through the fit's linearisation.
 
 This is the one place where the solver's R0 = G0 = 1 units meet SI units.
 """
@@ -197,6 +199,8 @@ class FitResult:
     stat_error_scale : float
         Factor applied to the statistical errors and intervals: 1, or the Birge ratio
         sqrt(chi²/dof) when weighted points scatter improbably far beyond their error bars.
+    aspect_ratio_rel_sys : float
+        Relative accuracy of the measured d propagated into the systematic errors (0: none).
     R0_m, R0_err_m, delta_rho_kg_m3, delta_rho_err_kg_m3, rpm_rel_err : float
         The inputs of the conversion to SI, as used.
     omega_rad_s, aspect_ratio, aspect_ratio_err : ndarray
@@ -262,6 +266,7 @@ class FitResult:
     paper_bias_G0_rel: float = math.nan
     paper_bias_Gamma_rel: float = math.nan
     stat_error_scale: float = 1.0
+    aspect_ratio_rel_sys: float = 0.0
     warnings: tuple[str, ...] = ()
     fe_check: FECheck | None = None
     _predict: Callable[[np.ndarray], np.ndarray] | None = field(default=None, repr=False)
@@ -373,6 +378,7 @@ class FitResult:
             "n_used": self.n_used,
             "weighted": self.weighted,
             "stat_error_scale": self.stat_error_scale,
+            "aspect_ratio_rel_sys": self.aspect_ratio_rel_sys,
             "R0_um": 1e6 * self.R0_m,
             "R0_err_um": 1e6 * self.R0_err_m,
             "delta_rho_kg_m3": self.delta_rho_kg_m3,
@@ -877,6 +883,7 @@ def fit_series(
     R0_err_m: float = 0.0,
     delta_rho_err_kg_m3: float = 0.0,
     rpm_rel_err: float = RPM_RELATIVE_ACCURACY,
+    aspect_ratio_rel_sys: float = 0.0,
     method: str = "forward",
     coefficients: str | Any = "fe",
     model: Any = None,
@@ -902,6 +909,12 @@ def fit_series(
     rpm_rel_err : float
         Relative accuracy of the rotation rate, treated as one common scale error of all
         omegas (a calibration error, which does not average out). Default 1 %.
+    aspect_ratio_rel_sys : float
+        Relative accuracy of the measured d itself (the bias of the shape measurement, which
+        the scatter between frames does not show; ``sdt-analyze`` passes the image analysis's
+        validated accuracy). Propagated, linearised, as two systematic patterns of this
+        relative size: a common scale of all d and a ramp from -1 to +1 times it across the
+        measured d range. Default 0 (the errors given are complete).
     method : {"forward", "paper"}
         See the module docstring.
     coefficients : {"fe", "paper"} or object
@@ -963,6 +976,7 @@ def fit_series(
     R0_err = _positive("R0_err_m", R0_err_m, allow_zero=True)
     drho_err = _positive("delta_rho_err_kg_m3", delta_rho_err_kg_m3, allow_zero=True)
     rpm_err = _positive("rpm_rel_err", rpm_rel_err, allow_zero=True)
+    d_sys = _positive("aspect_ratio_rel_sys", aspect_ratio_rel_sys, allow_zero=True)
 
     omega = data["omega_rad_s"].to_numpy()
     d = data["aspect_ratio"].to_numpy()
@@ -978,7 +992,9 @@ def fit_series(
             " all points were fitted with equal weights, the residual scatter setting the errors"
         )
     k = drho * R0**2
-    common = dict(R0=R0, R0_err=R0_err, drho=drho, drho_err=drho_err, rpm_err=rpm_err)
+    common = dict(
+        R0=R0, R0_err=R0_err, drho=drho, drho_err=drho_err, rpm_err=rpm_err, d_rel_sys=d_sys
+    )
 
     if method == "paper":
         return _fit_paper(
@@ -1119,10 +1135,16 @@ def _finish(
     cov_G_Gamma = G0 * R0 * G0 * (beta * var_u + cov_ub)
     corr = cov_G_Gamma / (G0_stat * Gamma_stat) if G0_stat > 0 and Gamma_stat > 0 else math.nan
     relG, relGam = _systematics(common)
-    G0_sys, Gamma_sys = relG * G0, relGam * Gamma
     # The systematic parts are fully correlated (each source moves G0 and Gamma the same way).
     rR, rr, rs = _relative_input_errors(common)
     cov_sys = G0 * Gamma * (2 * rR * 3 * rR + rr * rr + 4 * rs * rs)
+    # The shape measurement's own bias, propagated through the fit's linearisation.
+    cm = _shape_bias_covariance(J, problem.s.d, problem.s.sigma, common.get("d_rel_sys", 0.0))
+    var_G0_shape = G0**2 * cm[0, 0]
+    var_Gamma_shape = (R0 * G0) ** 2 * (beta**2 * cm[0, 0] + cm[1, 1] + 2 * beta * cm[0, 1])
+    G0_sys = math.sqrt((relG * G0) ** 2 + max(var_G0_shape, 0.0))
+    Gamma_sys = math.sqrt((relGam * Gamma) ** 2 + max(var_Gamma_shape, 0.0))
+    cov_sys += G0 * R0 * G0 * (beta * cm[0, 0] + cm[0, 1])
     G0_err = math.hypot(G0_stat, G0_sys)
     Gamma_err = math.hypot(Gamma_stat, Gamma_sys)
     corr_tot = (
@@ -1200,6 +1222,7 @@ def _finish(
         dof=dof,
         weighted=weighted,
         stat_error_scale=math.sqrt(birge2),
+        aspect_ratio_rel_sys=common.get("d_rel_sys", 0.0),
         R0_m=R0,
         R0_err_m=common["R0_err"],
         delta_rho_kg_m3=common["drho"],
@@ -1217,6 +1240,24 @@ def _finish(
         _predict=predict,
         **extra,
     )
+
+
+def _shape_bias_covariance(
+    J: np.ndarray, d: np.ndarray, sigma: np.ndarray, rel: float
+) -> np.ndarray:
+    """Covariance of (ln G0, beta) from a bias of the measured d of relative size ``rel``.
+
+    Two independent patterns, each of amplitude ``rel``: a common scale (``rel * d``) and a
+    ramp across the fitted d range (``rel * d * t``, t from -1 to +1). Each shifts the
+    weighted least-squares optimum by ``pinv(J) @ (delta_d / sigma)`` (linearised).
+    """
+    if rel <= 0 or d.size < 2 or not np.all(np.isfinite(J)):
+        return np.zeros((2, 2))
+    span = d.max() - d.min()
+    t = 2.0 * (d - d.min()) / span - 1.0 if span > 0 else np.zeros_like(d)
+    pinv = np.linalg.pinv(J)
+    shifts = [pinv @ (rel * d * pattern / sigma) for pattern in (np.ones_like(d), t)]
+    return sum(np.outer(x, x) for x in shifts)
 
 
 def _birge_ratio2(chi2: float, dof: int) -> float:

@@ -52,6 +52,7 @@ from sdt_pipeline.recordings import Recording, read_frames
 from sdt_pipeline.segment import saturation_level, segment_bead
 
 __all__ = [
+    "ASPECT_RATIO_REL_ACCURACY",
     "FRAME_COLUMNS",
     "RPM_COLUMNS",
     "BeadR0",
@@ -68,6 +69,11 @@ __all__ = [
 ]
 
 G_M_S2 = 9.80665
+#: Relative accuracy of a measured aspect ratio beyond its frame-to-frame scatter: the bias of
+#: the edge model on renders with known truth stayed below 0.06 % over d = 1-6 (tilt, blur,
+#: noise; tests/test_measure_accuracy.py enforces 0.3 %); twice that, rounded up, is what the
+#: fit propagates as the shape measurement's systematic error.
+ASPECT_RATIO_REL_ACCURACY = 1e-3
 # Fraction of the bead's pixels at the sensor ceiling above which a frame is flagged saturated
 # (its edges may still be good: saturated samples are left out of the edge fits), and above
 # which it is unusable (the bead is a flat blob, its edge profiles mostly clipped).

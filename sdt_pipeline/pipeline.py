@@ -704,6 +704,7 @@ def _fit_and_report(
     """Fit G0 and Gamma, then write fit.json, the overlays and report.html of one bead."""
     import solver
     from sdt_pipeline import fit as fitting
+    from sdt_pipeline import measure
 
     sample = bead.experiment.sample
     source = str(bead.out_dir / "measurements.csv")
@@ -719,6 +720,7 @@ def _fit_and_report(
             rho_bead_kg_m3=sample.rho_bead_kg_m3,
             rho_fluid_kg_m3=sample.rho_fluid_kg_m3,
             method=options.method,
+            aspect_ratio_rel_sys=measure.ASPECT_RATIO_REL_ACCURACY,
             # None: the fit runs its direct DOLFINx check when DOLFINx is there.
             fe_check=None if options.use_fem else False,
             source=source,

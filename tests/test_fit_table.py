@@ -14,6 +14,7 @@ import pytest
 from numpy.polynomial import polynomial as P
 
 import solver
+from sdt_pipeline.errors import InputTableError
 from sdt_pipeline.fit import fit_series, omega_from_rpm
 from sdt_pipeline.io import dumps_json
 
@@ -213,3 +214,30 @@ def test_errors_inflated_by_the_birge_ratio_when_the_error_bars_are_too_small(ta
     assert paper_small.G0_stat_err_Pa == pytest.approx(
         paper_honest.G0_stat_err_Pa * rescale, rel=1e-3
     )
+
+
+@pytest.mark.parametrize("method", ["forward", "paper"])
+def test_shape_measurement_accuracy_propagates_like_refits_with_biased_d(table, method):
+    G0, Gamma, R0 = BEADS[0]
+    omega, d = truth(table, G0, Gamma, R0)
+    err = np.full(d.size, SIGMA_D)
+    rel = 1e-3
+    kw = dict(R0_m=R0, delta_rho_kg_m3=DRHO, rpm_rel_err=0.0, fe_check=False, method=method)
+    base = fit_series(omega, d, err, **kw)
+    assert base.G0_sys_err_Pa == 0.0 and base.aspect_ratio_rel_sys == 0.0
+    with_sys = fit_series(omega, d, err, aspect_ratio_rel_sys=rel, **kw)
+    assert with_sys.G0_Pa == base.G0_Pa and with_sys.G0_stat_err_Pa == base.G0_stat_err_Pa
+    assert with_sys.to_dict()["aspect_ratio_rel_sys"] == rel
+    # the two documented bias patterns, applied to the data and refitted
+    used = base.used
+    lo, hi = d[used].min(), d[used].max()
+    ramp = 2 * (d - lo) / (hi - lo) - 1
+    shifts_G0, shifts_Gamma = [], []
+    for pattern in (np.ones_like(d), ramp):
+        r = fit_series(omega, d * (1 + rel * pattern), err, **kw)
+        shifts_G0.append(r.G0_Pa - base.G0_Pa)
+        shifts_Gamma.append(r.Gamma_N_m - base.Gamma_N_m)
+    assert with_sys.G0_sys_err_Pa == pytest.approx(math.hypot(*shifts_G0), rel=0.05)
+    assert with_sys.Gamma_sys_err_N_m == pytest.approx(math.hypot(*shifts_Gamma), rel=0.05)
+    with pytest.raises(InputTableError, match="aspect_ratio_rel_sys"):
+        fit_series(omega, d, err, aspect_ratio_rel_sys=-1e-3, **kw)
