@@ -183,7 +183,8 @@ class FitResult:
     G0_Pa, G0_err_Pa, G0_stat_err_Pa, G0_sys_err_Pa : float
     Gamma_N_m, Gamma_err_N_m, Gamma_stat_err_N_m, Gamma_sys_err_N_m : float
     beta, beta_err : float
-        beta = Gamma / (G0 R0); its error is statistical only (systematics cancel).
+        beta = Gamma / (G0 R0); its error is the statistical one plus the shape measurement's
+        (``aspect_ratio_rel_sys``): R0, delta_rho and the rpm scale cancel in beta.
     G0_interval_Pa, Gamma_interval_N_m : tuple of float
         Profile-likelihood intervals; an end is ``nan`` where the likelihood does not rise
         enough before the model's range ends (the parameter is unbounded on that side).
@@ -1131,7 +1132,6 @@ def _finish(
     var_u, var_b, cov_ub = cov[0, 0], cov[1, 1], cov[0, 1]
     G0_stat = G0 * math.sqrt(max(var_u, 0.0))
     Gamma_stat = R0 * G0 * math.sqrt(max(beta**2 * var_u + var_b + 2 * beta * cov_ub, 0.0))
-    beta_err = math.sqrt(max(var_b, 0.0))
     cov_G_Gamma = G0 * R0 * G0 * (beta * var_u + cov_ub)
     corr = cov_G_Gamma / (G0_stat * Gamma_stat) if G0_stat > 0 and Gamma_stat > 0 else math.nan
     relG, relGam = _systematics(common)
@@ -1145,6 +1145,7 @@ def _finish(
     G0_sys = math.sqrt((relG * G0) ** 2 + max(var_G0_shape, 0.0))
     Gamma_sys = math.sqrt((relGam * Gamma) ** 2 + max(var_Gamma_shape, 0.0))
     cov_sys += G0 * R0 * G0 * (beta * cm[0, 0] + cm[0, 1])
+    beta_err = math.sqrt(max(var_b + cm[1, 1], 0.0))
     G0_err = math.hypot(G0_stat, G0_sys)
     Gamma_err = math.hypot(Gamma_stat, Gamma_sys)
     corr_tot = (

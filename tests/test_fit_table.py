@@ -232,12 +232,15 @@ def test_shape_measurement_accuracy_propagates_like_refits_with_biased_d(table, 
     used = base.used
     lo, hi = d[used].min(), d[used].max()
     ramp = 2 * (d - lo) / (hi - lo) - 1
-    shifts_G0, shifts_Gamma = [], []
+    shifts_G0, shifts_Gamma, shifts_beta = [], [], []
     for pattern in (np.ones_like(d), ramp):
         r = fit_series(omega, d * (1 + rel * pattern), err, **kw)
         shifts_G0.append(r.G0_Pa - base.G0_Pa)
         shifts_Gamma.append(r.Gamma_N_m - base.Gamma_N_m)
+        shifts_beta.append(r.beta - base.beta)
     assert with_sys.G0_sys_err_Pa == pytest.approx(math.hypot(*shifts_G0), rel=0.05)
     assert with_sys.Gamma_sys_err_N_m == pytest.approx(math.hypot(*shifts_Gamma), rel=0.05)
+    beta_shape = math.sqrt(with_sys.beta_err**2 - base.beta_err**2)
+    assert beta_shape == pytest.approx(math.hypot(*shifts_beta), rel=0.05)
     with pytest.raises(InputTableError, match="aspect_ratio_rel_sys"):
         fit_series(omega, d, err, aspect_ratio_rel_sys=-1e-3, **kw)
