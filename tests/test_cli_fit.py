@@ -104,3 +104,20 @@ def test_paper_method_text_report_to_file(tmp_path, capsys):
     text = out_file.read_text()
     assert "method paper (paper)" in text and "line d = A omega + B" in text
     assert "equal weights" in text
+
+
+def test_shape_accuracy_option_widens_the_systematic_errors(tmp_path, capsys):
+    import json
+
+    path = _table_csv(tmp_path)
+    args = [str(path), *BASE, "--rpm-rel-err", "0", "--format", "json", "--no-fe-check"]
+    code, out, err = run(capsys, *args)
+    assert code == 0, err
+    plain = json.loads(out)
+    code, out, err = run(capsys, *args, "--d-rel-sys", "5e-4")
+    assert code == 0, err
+    res = json.loads(out)
+    assert plain["G0_sys_err_Pa"] == 0.0 and res["G0_sys_err_Pa"] > 0
+    assert res["aspect_ratio_rel_sys"] == 5e-4 and res["G0_Pa"] == plain["G0_Pa"]
+    code, _, err = run(capsys, *args, "--d-rel-sys", "-1")
+    assert code == 2 and "aspect_ratio_rel_sys" in err

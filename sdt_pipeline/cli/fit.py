@@ -38,6 +38,13 @@ def build_parser() -> argparse.ArgumentParser:
         default=RPM_RELATIVE_ACCURACY,
         help="relative accuracy of the rotation rate, a common scale error (default %(default)g)",
     )
+    p.add_argument(
+        "--d-rel-sys",
+        type=float,
+        default=0.0,
+        help="relative accuracy of the measured aspect ratios beyond their error bars (a"
+        " systematic of the shape measurement; sdt-analyze uses 5e-4; default %(default)g)",
+    )
     p.add_argument("--method", choices=("forward", "paper"), default="forward")
     p.add_argument(
         "--coefficients",
@@ -102,6 +109,7 @@ def _main(argv: Sequence[str] | None) -> int:
         rho_fluid_kg_m3=args.rho_fluid,
         rho_err_kg_m3=args.rho_err,
         rpm_rel_err=args.rpm_rel_err,
+        aspect_ratio_rel_sys=args.d_rel_sys,
         method=args.method,
         coefficients=args.coefficients,
         paper_min_aspect_ratio=args.min_d,
