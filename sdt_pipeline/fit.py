@@ -1139,7 +1139,7 @@ def _finish(
     rR, rr, rs = _relative_input_errors(common)
     cov_sys = G0 * Gamma * (2 * rR * 3 * rR + rr * rr + 4 * rs * rs)
     # The shape measurement's own bias, propagated through the fit's linearisation.
-    cm = _shape_bias_covariance(J, problem.s.d, problem.s.sigma, common.get("d_rel_sys", 0.0))
+    cm = _shape_bias_covariance(J, problem.s.d, problem.s.sigma, common["d_rel_sys"])
     var_G0_shape = G0**2 * cm[0, 0]
     var_Gamma_shape = (R0 * G0) ** 2 * (beta**2 * cm[0, 0] + cm[1, 1] + 2 * beta * cm[0, 1])
     G0_sys = math.sqrt((relG * G0) ** 2 + max(var_G0_shape, 0.0))
@@ -1223,7 +1223,7 @@ def _finish(
         dof=dof,
         weighted=weighted,
         stat_error_scale=math.sqrt(birge2),
-        aspect_ratio_rel_sys=common.get("d_rel_sys", 0.0),
+        aspect_ratio_rel_sys=common["d_rel_sys"],
         R0_m=R0,
         R0_err_m=common["R0_err"],
         delta_rho_kg_m3=common["drho"],
