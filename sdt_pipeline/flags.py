@@ -1,0 +1,66 @@
+"""Flag words: the one list of them, what each means, and which leave a speed out of the fit.
+
+Flags are stored in the ``flags`` columns of ``frames.csv`` and ``measurements.csv`` as short
+words joined by ``;`` (:func:`join`, :func:`split`). The meaning of each word is in
+:data:`FRAME_FLAGS` and :data:`RPM_FLAGS`; the README's table is written from the same text.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable
+
+__all__ = [
+    "EXCLUDED_FLAGS",
+    "FRAME_FLAGS",
+    "INFORMATIVE_FLAGS",
+    "RPM_FLAGS",
+    "SEPARATOR",
+    "excluded",
+    "join",
+    "split",
+]
+
+SEPARATOR = ";"
+
+#: Per-frame flags (a column of the same name in ``frames.csv``), in column order.
+FRAME_FLAGS: dict[str, str] = {
+    "no_bead": "nothing bright enough and large enough",
+    "clipped": "the object touches the frame edge",
+    "saturated": "part of the object at the sensor ceiling",
+    "multiple": "another bright object about as strong",
+    "low_contrast": "peak signal too close to the noise",
+    "no_edge": "too few edge profiles could be fitted",
+    "no_axis": "the capillary walls were not seen (offset unknown)",
+}
+
+#: Per-rpm flags beyond the frame flags carried by most frames.
+RPM_FLAGS: dict[str, str] = {
+    "transient": "frames dropped while the shape settled",
+    "few_frames": "fewer steady frames than needed for a reliable error bar",
+    "offset_large": "offset from the axis large against the width",
+    "offset_inconsistent": "offset beyond the buoyancy bound",
+    "buoyancy": "speed below that at which the buoyancy offset is negligible",
+    "volume_drift": "volume-equivalent radius off the bead's median",
+}
+
+#: Speeds carrying one of these are left out of the fit.
+EXCLUDED_FLAGS: tuple[str, ...] = ("saturated", "multiple")
+#: Flags that say something about the data without casting doubt on the speed's point.
+INFORMATIVE_FLAGS: tuple[str, ...] = ("transient",)
+
+
+def split(flags: object) -> list[str]:
+    """The words of a ``;``-joined flags cell (empty, NaN or None: no word)."""
+    if flags is None or (isinstance(flags, float) and flags != flags):
+        return []
+    return [f for f in str(flags).split(SEPARATOR) if f]
+
+
+def join(words: Iterable[str]) -> str:
+    """One ``;``-joined cell of the words given (empty words dropped, order kept)."""
+    return SEPARATOR.join(w for w in words if w)
+
+
+def excluded(flags: object) -> list[str]:
+    """The words of ``flags`` that leave the speed out of the fit, sorted."""
+    return sorted(set(split(flags)) & set(EXCLUDED_FLAGS))

@@ -1,0 +1,61 @@
+"""Physical constants and conversion formulas, each written once.
+
+Everything here is a pure function of numbers or arrays, in SI units unless a name says
+otherwise (``_um``). Imported by the measurement, the fit, the synthetic renderer and the
+reports; it imports nothing of the package.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+__all__ = [
+    "G_M_S2",
+    "MAD_TO_SIGMA",
+    "buoyancy_bound_m",
+    "buoyancy_omega_rad_s",
+    "omega_from_rpm",
+    "robust_sigma",
+    "rpm_from_omega",
+]
+
+#: Standard gravity (m/s²).
+G_M_S2 = 9.80665
+#: σ of a normal distribution over its median absolute deviation (1 / Φ⁻¹(3/4)).
+MAD_TO_SIGMA = 1.4826
+
+
+def omega_from_rpm(rpm: ArrayLike) -> NDArray:
+    """Angular velocity ``2 π rpm / 60`` (rad/s) of a rotation rate in revolutions per minute."""
+    return 2.0 * np.pi * np.asarray(rpm, dtype=float) / 60.0
+
+
+def rpm_from_omega(omega_rad_s: ArrayLike) -> NDArray:
+    """Rotation rate in revolutions per minute of an angular velocity (rad/s)."""
+    return np.asarray(omega_rad_s, dtype=float) * 60.0 / (2.0 * np.pi)
+
+
+def buoyancy_bound_m(
+    omega_rad_s: ArrayLike, *, delta_rho_kg_m3: float, rho_fluid_kg_m3: float
+) -> NDArray:
+    """Largest buoyancy offset ``Δρ g / (ρ_fluid ω²)`` (m) of a light object from the axis.
+
+    The inviscid limit (Currie & Van Nieuwkoop 1982); viscous drag only reduces the offset.
+    """
+    omega = np.asarray(omega_rad_s, dtype=float)
+    return delta_rho_kg_m3 * G_M_S2 / (rho_fluid_kg_m3 * omega**2)
+
+
+def buoyancy_omega_rad_s(
+    bound_m: float, *, delta_rho_kg_m3: float, rho_fluid_kg_m3: float
+) -> float:
+    """The ω (rad/s) at which :func:`buoyancy_bound_m` equals ``bound_m``."""
+    return float(np.sqrt(delta_rho_kg_m3 * G_M_S2 / (rho_fluid_kg_m3 * bound_m)))
+
+
+def robust_sigma(values: ArrayLike, *, centre: float | None = None) -> float:
+    """Robust standard deviation ``1.4826 × median |x − centre|`` (centre: the median)."""
+    x = np.asarray(values, dtype=float)
+    ref = np.median(x) if centre is None else centre
+    return float(MAD_TO_SIGMA * np.median(np.abs(x - ref)))
