@@ -7,8 +7,16 @@ import numpy as np
 import pytest
 from scipy import integrate
 
-from sdt_pipeline.boundary import axis_vectors, bead_shape, blurred_edge, find_walls, fit_edges
-from sdt_pipeline.segment import saturation_level, segment_bead
+from sdt_pipeline import boundary, image, segment
+from sdt_pipeline.image import (
+    axis_vectors,
+    bead_shape,
+    blurred_edge,
+    find_walls,
+    fit_edges,
+    saturation_level,
+    segment_bead,
+)
 from sdt_pipeline.synth import RenderSettings, render_frame, spheroid_contour_rz
 
 R0_UM = 730.0
@@ -146,3 +154,9 @@ def test_vertical_axis():
     shape = bead_shape(edges, refractive_index=N, axis_angle_rad=walls.angle_rad, refine_tilt=False)
     assert shape.length_px * PX == pytest.approx(length, rel=1e-3)
     assert shape.width_true_px * PX == pytest.approx(width, rel=1e-3)
+
+
+def test_old_import_paths_are_the_image_package():
+    for module in (boundary, segment):
+        for name in module.__all__:
+            assert getattr(module, name) is getattr(image, name), (module.__name__, name)

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from sdt_pipeline.segment import (
+from sdt_pipeline.image.segment import (
     coarse_to_full,
     downsample,
     fit_background,

@@ -1,0 +1,49 @@
+"""Per-frame image analysis: pure functions of one frame's pixels.
+
+The stages, in the order a frame goes through them:
+
+- :mod:`~sdt_pipeline.image.segment`: the bright bead on a block-averaged copy of the frame
+  (background model, automatic threshold, connected components) -> :class:`Segmentation`;
+- :mod:`~sdt_pipeline.image.walls`: the capillary axis from the images of its two walls
+  -> :class:`WallAxis`;
+- :mod:`~sdt_pipeline.image.edges`: sub-pixel edge points from a projection-aware edge model
+  fitted on profiles across the coarse outline -> :class:`EdgeFit`;
+- :mod:`~sdt_pipeline.image.shape`: the bead as a body of revolution (length, width, volume,
+  centroid) -> :class:`BeadShape`.
+
+:mod:`~sdt_pipeline.image.axis` fixes the coordinates they share (``(row, col)`` pixels, the
+axis frame of :func:`axis_vectors`). Turning these into per-frame rows in physical units is
+:mod:`sdt_pipeline.measure`'s.
+"""
+
+from sdt_pipeline.image.axis import axis_vectors
+from sdt_pipeline.image.edges import EdgeFit, blurred_edge, fit_edges
+from sdt_pipeline.image.segment import (
+    OUTLINE_LEVEL,
+    Segmentation,
+    coarse_to_full,
+    downsample,
+    fit_background,
+    saturation_level,
+    segment_bead,
+)
+from sdt_pipeline.image.shape import BeadShape, bead_shape
+from sdt_pipeline.image.walls import WallAxis, find_walls
+
+__all__ = [
+    "OUTLINE_LEVEL",
+    "BeadShape",
+    "EdgeFit",
+    "Segmentation",
+    "WallAxis",
+    "axis_vectors",
+    "bead_shape",
+    "blurred_edge",
+    "coarse_to_full",
+    "downsample",
+    "find_walls",
+    "fit_background",
+    "fit_edges",
+    "saturation_level",
+    "segment_bead",
+]

@@ -1,0 +1,457 @@
+"""The bead's sub-pixel edge points: a projection-aware edge model fitted on profiles.
+
+Why a model fit and not an iso-line: the bead's image is a projection. Its intensity is
+proportional to the path length through it, which near the silhouette at inward distance ``u``
+is ``t(u) ∝ sqrt(u (2ρ − u))`` (``ρ``: half the chord of the bead along the profile; exact for a
+spheroid along rows and columns), then blurred by the PSF. A half-maximum iso-line therefore
+sits ~13 % of the radius inside the true edge. Each edge profile (a row or a column of pixels
+across the edge, whichever is closer to the edge normal) is fitted with::
+
+    I(t) = B + A · [t ∝ sqrt(u (2ρ − u))] ⊗ Gaussian(σ),    u = e − t
+
+whose blurred square-root edge is tabulated once (``Φ_k`` below), leaving four parameters per
+profile: the edge position ``e`` (sub-pixel), the blur ``σ`` (the PSF, widened where the edge is
+oblique to the profile), the brightness ``A`` and the local background ``B`` (the glow varies
+over hundreds of pixels: a sloped background would only trade off against the edge). They are
+fitted for all profiles at once (batched Levenberg–Marquardt with analytic derivatives).
+
+Points are ``(row, col)`` full-resolution pixels, pixel centres at integers; heights across the
+capillary axis are apparent (magnified by the refractive index), see :mod:`sdt_pipeline.image.axis`.
+"""
+
+from __future__ import annotations
+
+import functools
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+from sdt_pipeline.image.segment import OUTLINE_LEVEL, Segmentation, coarse_to_full
+
+__all__ = ["EdgeFit", "blurred_edge", "fit_edges"]
+
+# --- the blurred square-root edge --------------------------------------------------------------
+
+# Φ_k(x) = ∫_0^∞ v^k φ(x − v) dv (φ: standard normal density) is tabulated on [X_MIN, X_MAX]:
+# by quadrature up to X_SERIES, beyond by its asymptotic series (Gaussian moments, exact there
+# to ~1e-6 relative); X_MAX covers the longest profile over the smallest blur, so the fit never
+# leaves the table. Below X_MIN, Φ_k < 1e-15.
+_X_MIN, _X_SERIES, _X_MAX, _X_STEP = -8.0, 12.0, 300.0, 0.002
+_GL_NODES = 160  # Gauss–Legendre nodes of the tabulation integral (smooth integrand in √v)
+# Φ_k for k = −1/2 … 7/2: the model uses 1/2, 3/2, 5/2, their derivatives one order lower and
+# their pixel averages (antiderivatives) one order higher.
+_ORDERS = (-0.5, 0.5, 1.5, 2.5, 3.5)
+
+
+def _phi_series(k: float, x: np.ndarray) -> np.ndarray:
+    """``E[(x + ε)^k]``, ε standard normal, from its moments (asymptotic for large ``x``)."""
+    c2 = k * (k - 1) / 2
+    c4 = c2 * (k - 2) * (k - 3) / 4
+    c6 = c4 * (k - 4) * (k - 5) / 6
+    return x**k * (1 + c2 / x**2 + c4 / x**4 + c6 / x**6)
+
+
+@functools.cache
+def _phi_tables() -> tuple[np.ndarray, dict[float, np.ndarray]]:
+    x = np.arange(_X_MIN, _X_MAX + _X_STEP / 2, _X_STEP)
+    near = x <= _X_SERIES
+    xn = x[near]
+    nodes, weights = np.polynomial.legendre.leggauss(_GL_NODES)
+    # substitute v = w²: ∫ 2 w^(2k+1) φ(x − w²) dw, over the w-range where φ is not negligible
+    w_lo = np.sqrt(np.maximum(xn - 9.0, 0.0))[:, None]
+    w_hi = np.sqrt(np.maximum(xn + 9.0, 0.0))[:, None]
+    w = 0.5 * (w_hi - w_lo) * nodes[None, :] + 0.5 * (w_hi + w_lo)
+    jac = 0.5 * (w_hi - w_lo)[:, 0]
+    dens = np.exp(-0.5 * (xn[:, None] - w**2) ** 2) / np.sqrt(2 * np.pi)
+    tables = {}
+    for k in _ORDERS:
+        tab = np.empty_like(x)
+        tab[near] = ((2 * w ** (2 * k + 1) * dens) * weights).sum(axis=1) * jac
+        tab[~near] = _phi_series(k, x[~near])
+        tables[k] = tab
+    return x, tables
+
+
+@functools.cache
+def _stacked_tables(dtype: str = "float64") -> tuple[np.ndarray, np.ndarray]:
+    """Values and slopes (per table step) of all orders, ``(n_orders, n_nodes)``, in ``dtype``
+    (the fits run in single precision: ample for 1e-4 px, and half the memory traffic)."""
+    _, tables = _phi_tables()
+    vals = np.stack([tables[k] for k in _ORDERS])
+    slopes = np.diff(vals, axis=1, append=vals[:, -1:])
+    return vals.astype(dtype), slopes.astype(dtype)
+
+
+def _phi_stack(x: np.ndarray) -> np.ndarray:
+    """``Φ_k(x)`` for the orders ``_ORDERS`` along a new first axis (one shared index)."""
+    vals, slopes = _stacked_tables("float32" if x.dtype == np.float32 else "float64")
+    pos = (np.clip(x, _X_MIN, _X_MAX) - _X_MIN) * (1.0 / _X_STEP)
+    i = pos.astype(np.intp)
+    # np.take: much faster than fancy indexing for this gather
+    out = np.take(vals, i, axis=1)
+    out += np.take(slopes, i, axis=1) * (pos - i)  # below X_MIN: the first node, ~0
+    far = x > _X_MAX
+    if far.any():  # beyond any profile; kept for completeness
+        for j, k in enumerate(_ORDERS):
+            out[j][far] = _phi_series(k, x[far])
+    return out
+
+
+def blurred_edge(
+    u: np.ndarray,
+    sigma: np.ndarray,
+    rho: np.ndarray,
+    *,
+    pixel: float = 0.0,
+    derivatives: bool = False,
+):
+    """The blurred projected-thickness edge ``h(u)`` and optionally ``∂h/∂u``, ``∂h/∂σ``.
+
+    ``h`` is ``sqrt(u (2ρ − u)) / sqrt(2ρ)`` (0 for ``u < 0``) convolved with a Gaussian of
+    standard deviation ``sigma`` and averaged over a pixel of width ``pixel`` centred at ``u``,
+    to second order in ``u/ρ`` (valid for ``u`` up to ~``ρ/2``). With
+    ``Φ_k(x) = ∫_0^∞ v^k φ(x − v) dv``: ``h = Σ γ_k σ^k ⟨Φ_k⟩(u/σ)``, ``γ = 1, −1/(4ρ),
+    −1/(32ρ²)`` for ``k = 1/2, 3/2, 5/2``, where the pixel average ``⟨Φ_k⟩`` over ``x ± a``,
+    ``a = pixel/(2σ)``, is ``[Φ_(k+1)(x+a) − Φ_(k+1)(x−a)] / (2a (k+1))``.
+
+    Parameters
+    ----------
+    u : ndarray
+        Inward distance from the true edge (px); broadcasts with ``sigma`` and ``rho``.
+    sigma : ndarray
+        Blur (px), > 0.
+    rho : ndarray
+        Half-chord of the body along the profile (px), the scale of the thickness's curvature.
+    pixel : float, keyword-only
+        Width of the pixels along the profile (px); 0 for point samples. For blurs below about a
+        pixel, a pixel's average is not a Gaussian blur and must be modelled as such.
+    derivatives : bool, keyword-only
+        Also return the derivatives with respect to ``u`` and ``sigma``.
+    """
+    u, sigma, rho = (np.asarray(v) for v in (u, sigma, rho))
+    x = np.asarray(u / sigma)
+    x = np.broadcast_to(x, np.broadcast_shapes(x.shape, rho.shape))
+    gam = ((0.5, 1.0), (1.5, -1.0 / (4 * rho)), (2.5, -1.0 / (32 * rho**2)))
+    j = {k: _ORDERS.index(k) for k in _ORDERS}
+    if pixel <= 0:
+        phi = _phi_stack(x)
+        h = sum(g * sigma**k * phi[j[k]] for k, g in gam)
+        if not derivatives:
+            return h
+        # d/du [σ^k Φ_k(u/σ)] = k σ^(k-1) Φ_(k-1);  d/dσ = k σ^(k-1) (Φ_k − x Φ_(k-1))
+        dh_du = sum(g * k * sigma ** (k - 1) * phi[j[k - 1]] for k, g in gam)
+        dh_ds = sum(g * k * sigma ** (k - 1) * phi[j[k]] for k, g in gam) - x * dh_du
+        return h, dh_du, dh_ds
+    a = pixel / (2 * sigma)
+    hi, lo = _phi_stack(x + a), _phi_stack(x - a)
+    h, dh_du, dh_ds = 0.0, 0.0, 0.0
+    for k, g in gam:
+        box = (hi[j[k + 1]] - lo[j[k + 1]]) / (2 * a * (k + 1))  # ⟨Φ_k⟩
+        if not derivatives:
+            h = h + g * sigma**k * box
+            continue
+        d_x = (hi[j[k]] - lo[j[k]]) / (2 * a)  # ∂⟨Φ_k⟩/∂x
+        a_d_a = 0.5 * (hi[j[k]] + lo[j[k]]) - box  # a ∂⟨Φ_k⟩/∂a
+        h = h + g * sigma**k * box
+        dh_du = dh_du + g * sigma ** (k - 1) * d_x
+        dh_ds = dh_ds + g * sigma ** (k - 1) * (k * box - x * d_x - a_d_a)
+    return (h, dh_du, dh_ds) if derivatives else h
+
+
+# --- edge profiles ----------------------------------------------------------------------------
+
+# Profile extent outside the coarse edge (px): covers the blur (a few σ) and the coarse outline's
+# error (about half a coarse pixel), leaving background on the far side for B0, B1.
+PROFILE_OUT_PX = 16
+# Largest profile extent inside the coarse edge (px); also limited to half the local chord so the
+# second-order expansion of the thickness holds.
+PROFILE_IN_MAX_PX = 24
+PROFILE_IN_MIN_PX = 6
+# Number of edge profiles around the bead: ~one per 10-25 px of outline for a millimetre bead,
+# half spread by arc length, half by turning angle (the caps get their share).
+N_PROFILES = 160
+# Fewer profiles for a small bead: at least this spacing (px) along its outline, and never fewer
+# than MIN_PROFILES.
+MIN_PROFILE_SPACING_PX, MIN_PROFILES = 2.0, 16
+# Bounds of the fitted Gaussian blur (px; the pixel's own width is modelled apart): below, the
+# fit would be blind to it; above, it is no edge. X_MAX covers the longest profile over the
+# smallest blur.
+SIGMA_MIN_PX, SIGMA_MAX_PX, SIGMA_START_PX = 0.15, 12.0, 1.5
+LM_ITERATIONS = 10
+# The fit starts this many blur widths outside the profile's low-level crossing (the
+# blurred square-root edge reaches OUTLINE_LEVEL of its rise about there).
+START_SHIFT_SIGMA = 0.5
+# A profile's fit has converged when its edge moves less than this (px; far below the scatter
+# of the edge points, ~0.05 px), or has stalled when its damping exceeds LM_GIVE_UP.
+LM_TOLERANCE_PX, LM_GIVE_UP, LM_START_DAMPING = 5e-3, 1e6, 1e-3
+# Outline smoothing (coarse px): removes the staircase of the mask's pixels; the turning angle
+# that spreads the profiles is taken on a smoother copy still.
+OUTLINE_SMOOTH_PX, TURNING_SMOOTH_PX = 5, 9
+# Re-centring passes for profiles whose edge is off their window.
+RECENTRE_PASSES = 2
+# An edge fitted closer than this (px) to an end of its window is fitted again, re-centred.
+EDGE_MARGIN_PX = 4
+# A profile needs data on this fraction of its window (the rest: off the frame or saturated).
+MIN_PROFILE_FILL = 0.6
+# A profile whose rms residual exceeds this multiple of the median one is rejected (dust, a wall
+# reflection or a neighbour crossing it).
+RESIDUAL_REJECT_FACTOR = 3.0
+
+
+@dataclass(frozen=True)
+class EdgeFit:
+    """Sub-pixel edge points of the bead.
+
+    Attributes
+    ----------
+    boundary_px_rc : ndarray, shape (N, 2)
+        Edge points, ``(row, col)`` full-resolution pixels (apparent across the axis).
+    normal_rc : ndarray, shape (N, 2)
+        Outward unit normals of the coarse outline at the points (``(row, col)`` components).
+    sigma_px : ndarray, shape (N,)
+        Fitted blur along each profile.
+    residual : ndarray, shape (N,)
+        Rms residual of each profile fit (frame units).
+    saturated_fraction : float
+        Fraction of profile samples at the sensor ceiling (excluded from the fits).
+    n_rejected : int
+        Profiles dropped (fit failed, outside the frame, outlier residual).
+    """
+
+    boundary_px_rc: np.ndarray
+    normal_rc: np.ndarray
+    sigma_px: np.ndarray
+    residual: np.ndarray
+    saturated_fraction: float
+    n_rejected: int
+
+
+def _coarse_outline(seg: Segmentation) -> tuple[np.ndarray, np.ndarray]:
+    """Outline points (full-res ``(row, col)``) and outward normals, spaced evenly in arc length
+    plus turning angle (so that the sharp poles of a long bead get their share of points)."""
+    contours, _ = cv2.findContours(
+        seg.mask.astype(np.uint8), cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE
+    )
+    pts = max(contours, key=len)[:, 0, ::-1].astype(float)  # (x, y) -> (row, col)
+    # smooth the pixel staircase over a few coarse pixels, circularly
+    k = OUTLINE_SMOOTH_PX
+    ker = np.ones(k) / k
+    ext = np.concatenate([pts[-k:], pts, pts[:k]])
+    sm = np.column_stack([np.convolve(ext[:, i], ker, mode="same")[k:-k] for i in (0, 1)])
+    closed = np.vstack([sm, sm[:1]])
+    step = np.diff(closed, axis=0)
+    seg_len = np.linalg.norm(step, axis=1)
+    # turning from a more smoothed copy: the pixel staircase of a nearly straight side would
+    # otherwise count as turning and draw points to whichever side happens to be stepped
+    kt = TURNING_SMOOTH_PX
+    ext = np.concatenate([step[-kt:], step, step[:kt]])
+    smooth_step = np.column_stack(
+        [np.convolve(ext[:, i], np.ones(kt) / kt, mode="same")[kt:-kt] for i in (0, 1)]
+    )
+    heading = np.unwrap(np.arctan2(smooth_step[:, 0], smooth_step[:, 1]))
+    turn = np.abs(np.diff(heading, append=heading[:1] + (heading[-1] - heading[0])))
+    perimeter = seg_len.sum()
+    # one radian of turning counts as much as perimeter / 2π of arc length
+    weight = seg_len + turn * perimeter / (2 * np.pi)
+    param = np.concatenate([[0.0], np.cumsum(weight)])
+    arc = np.concatenate([[0.0], np.cumsum(seg_len)])
+    m = min(N_PROFILES, max(MIN_PROFILES, int(perimeter * seg.factor / MIN_PROFILE_SPACING_PX)))
+    s = np.interp(np.linspace(0.0, param[-1], m, endpoint=False), param, arc)
+    p = np.column_stack([np.interp(s, arc, closed[:, i]) for i in (0, 1)])
+    tang = np.column_stack(
+        [np.interp((s + 1.0) % arc[-1], arc, closed[:, i]) for i in (0, 1)]
+    ) - np.column_stack([np.interp((s - 1.0) % arc[-1], arc, closed[:, i]) for i in (0, 1)])
+    normal = np.column_stack([tang[:, 1], -tang[:, 0]])
+    normal /= np.linalg.norm(normal, axis=1, keepdims=True) + 1e-12
+    centre = p.mean(axis=0)
+    if np.mean(np.sum((p - centre) * normal, axis=1)) < 0:
+        normal = -normal
+    # the outline runs through the centres of the mask's last pixels: move it to their outer side
+    return coarse_to_full(p + 0.5 * normal, seg.factor), normal
+
+
+def _chords(mask: np.ndarray, factor: int) -> tuple[np.ndarray, np.ndarray]:
+    """Mask extent (full px) of each coarse row and each coarse column."""
+
+    def extent(m):
+        any_ = m.any(axis=1)
+        first = np.argmax(m, axis=1)
+        last = m.shape[1] - 1 - np.argmax(m[:, ::-1], axis=1)
+        return np.where(any_, (last - first + 1) * factor, 0)
+
+    return extent(mask), extent(mask.T)
+
+
+def fit_edges(image: np.ndarray, seg: Segmentation, *, saturation: float | None = None) -> EdgeFit:
+    """Fit the blurred projected-thickness edge on profiles all around the bead.
+
+    :data:`N_PROFILES` points are spread along the coarse outline (evenly in arc length plus
+    turning angle); through each, the row or column of pixels closest to the outline's normal
+    is the profile. Profiles whose fitted edge falls near an end of their window are re-centred
+    on it and fitted again (:data:`RECENTRE_PASSES`); outliers in residual are dropped.
+
+    Parameters
+    ----------
+    image : ndarray
+        The full-resolution 2-D ``(row, col)`` frame (any numeric dtype).
+    seg : Segmentation
+        The bead found by :func:`sdt_pipeline.image.segment.segment_bead` (``found`` must be true).
+    saturation : float, keyword-only, optional
+        Sensor ceiling; samples at or above it are left out of the fits.
+
+    Returns
+    -------
+    EdgeFit
+    """
+    pts, normal = _coarse_outline(seg)
+    row_chord, col_chord = _chords(seg.mask, seg.factor)
+    horiz = np.abs(normal[:, 1]) >= np.abs(normal[:, 0])  # profile along a row
+    step = np.where(horiz, np.sign(normal[:, 1]), np.sign(normal[:, 0])).astype(int)
+    base = np.rint(pts).astype(int)
+    ci = np.clip(base // seg.factor, 0, np.array(seg.mask.shape) - 1)
+    chord = np.where(horiz, row_chord[ci[:, 0]], col_chord[ci[:, 1]]).astype(float)
+    rho = np.maximum(chord / 2.0, 2.0 * PROFILE_IN_MIN_PX)
+    w_in = np.clip(rho / 2.0, PROFILE_IN_MIN_PX, PROFILE_IN_MAX_PX)
+    direction = np.where(horiz[:, None], [[0, 1]], [[1, 0]]) * step[:, None]
+
+    e, sigma, resid, ok, start, n_sat, n_valid = _sample_and_fit(
+        image, base, direction, rho, w_in, saturation
+    )
+    # profiles whose edge lies near an end of the window (or beyond it: the coarse outline cuts
+    # sharp poles short) are re-centred on their edge (or their level crossing) and fitted again
+    for _ in range(RECENTRE_PASSES):
+        redo = ~ok | (e > PROFILE_OUT_PX - EDGE_MARGIN_PX) | (e < -w_in + EDGE_MARGIN_PX)
+        if not redo.any():
+            break
+        shift = np.rint(np.where(ok, e, start)[redo]).astype(int)
+        base2 = base[redo] + direction[redo] * shift[:, None]
+        e2, s2, r2, ok2, st2, _, _ = _sample_and_fit(
+            image, base2, direction[redo], rho[redo], w_in[redo], saturation
+        )
+        idx = np.nonzero(redo)[0]
+        base[idx], e[idx], sigma[idx], resid[idx], ok[idx], start[idx] = base2, e2, s2, r2, ok2, st2
+    if ok.any():
+        ok &= resid <= RESIDUAL_REJECT_FACTOR * np.median(resid[ok])
+    boundary = base + direction * e[:, None]
+    return EdgeFit(
+        boundary_px_rc=boundary[ok],
+        normal_rc=normal[ok],
+        sigma_px=sigma[ok],
+        residual=resid[ok],
+        saturated_fraction=n_sat / max(n_valid, 1),
+        n_rejected=int((~ok).sum()),
+    )
+
+
+def _sample_and_fit(image, base, direction, rho, w_in, saturation):
+    """Sample the profiles (integer pixels along a row or column) and fit them."""
+    # t: position along the profile, outward, 0 at the base point
+    t = np.arange(-PROFILE_IN_MAX_PX, PROFILE_OUT_PX + 1)
+    rows = base[:, :1] + direction[:, :1] * t[None, :]
+    cols = base[:, 1:] + direction[:, 1:] * t[None, :]
+    inside = (rows >= 0) & (rows < image.shape[0]) & (cols >= 0) & (cols < image.shape[1])
+    vals = image[np.clip(rows, 0, image.shape[0] - 1), np.clip(cols, 0, image.shape[1] - 1)]
+    # single precision throughout the fit: enough for 1e-4 px, and twice as fast
+    vals = vals.astype(np.float32)
+    wts = (inside & (t[None, :] >= -w_in[:, None])).astype(np.float32)
+    n_valid = float(wts.sum())
+    n_sat = 0.0
+    if saturation is not None:
+        sat = vals >= saturation
+        n_sat = float((sat & (wts > 0)).sum())
+        wts[sat] = 0.0
+    t = t.astype(np.float32)
+    start = _crossing_start(t, vals, wts)
+    e, sigma, resid, ok = _fit_profiles(t, vals, wts, rho.astype(np.float32), start)
+    e, sigma, resid = (v.astype(float) for v in (e, sigma, resid))
+    # the edge must lie well within the profile, on enough data
+    ok &= (e > -w_in + 2) & (e < PROFILE_OUT_PX - 3)
+    ok &= wts.sum(axis=1) > MIN_PROFILE_FILL * (w_in + PROFILE_OUT_PX)
+    return e, sigma, resid, ok, start, n_sat, n_valid
+
+
+def _fit_profiles(t, vals, wts, rho, start):
+    """Batched Levenberg–Marquardt of ``B + A h(e − t; σ, ρ)`` on each row of ``vals``.
+
+    The start is where the profile crosses :data:`OUTLINE_LEVEL` of its rise, moved outward by
+    :data:`START_SHIFT_SIGMA` blur widths (the cost is flat in ``e`` far from the edge).
+    """
+    m = vals.shape[0]
+    rho_b = rho[:, None]
+    sw = wts.sum(axis=1)
+
+    def linear(h):  # weighted least squares of vals ≈ B + A h, all rows at once
+        hm = (wts * h).sum(axis=1) / sw
+        vm = (wts * vals).sum(axis=1) / sw
+        hc, vc = h - hm[:, None], vals - vm[:, None]
+        amp = (wts * hc * vc).sum(axis=1) / np.maximum((wts * hc * hc).sum(axis=1), 1e-12)
+        cost = (wts * (vc - amp[:, None] * hc) ** 2).sum(axis=1)
+        return vm - amp * hm, amp, cost
+
+    sigma = np.full(m, SIGMA_START_PX, dtype=vals.dtype)
+    e = (start + START_SHIFT_SIGMA * SIGMA_START_PX).astype(vals.dtype)
+    b0, amp, _ = linear(blurred_edge(e[:, None] - t[None, :], sigma[:, None], rho_b, pixel=1.0))
+    params = np.column_stack([b0, amp, e, sigma])  # B, A, e, sigma
+
+    def residuals(p, idx=slice(None)):
+        h, dh_du, dh_ds = blurred_edge(
+            p[:, 2:3] - t[None, :], p[:, 3:4], rho_b[idx], pixel=1.0, derivatives=True
+        )
+        model = p[:, 0:1] + p[:, 1:2] * h
+        jac = np.stack([np.ones_like(h), h, p[:, 1:2] * dh_du, p[:, 1:2] * dh_ds], axis=-1)
+        return (vals[idx] - model) * wts[idx], jac
+
+    r, jac = residuals(params)
+    cost = (r**2).sum(axis=1)
+    lam = np.full(m, LM_START_DAMPING)
+    active = np.ones(m, bool)
+    eye = np.eye(4)
+    for _ in range(LM_ITERATIONS):
+        idx = np.nonzero(active)[0]
+        if idx.size == 0:
+            break
+        jw = jac[idx] * wts[idx, :, None]
+        jtj = np.matmul(jw.transpose(0, 2, 1), jac[idx])
+        g = np.matmul(jw.transpose(0, 2, 1), r[idx, :, None])[..., 0]
+        diag = np.einsum("mjj->mj", jtj)
+        a = jtj + (lam[idx, None] * (diag + 1e-12))[:, :, None] * eye
+        delta = np.linalg.solve(a, g[..., None])[..., 0]
+        trial = params[idx] + delta
+        trial[:, 3] = np.clip(trial[:, 3], SIGMA_MIN_PX, SIGMA_MAX_PX)
+        trial[:, 2] = np.clip(trial[:, 2], t[0], t[-1])
+        r_t, jac_t = residuals(trial, idx)
+        cost_t = (r_t**2).sum(axis=1)
+        better = cost_t < cost[idx]
+        bi = idx[better]
+        params[bi], r[bi], jac[bi], cost[bi] = (
+            trial[better],
+            r_t[better],
+            jac_t[better],
+            cost_t[better],
+        )
+        lam[idx] = np.where(better, lam[idx] * 0.3, lam[idx] * 10.0)
+        done = (better & (np.abs(delta[:, 2]) < LM_TOLERANCE_PX)) | (lam[idx] > LM_GIVE_UP)
+        active[idx[done]] = False
+    resid = np.sqrt(cost / np.maximum(sw - 4, 1))
+    ok = np.isfinite(params).all(axis=1) & (params[:, 1] > 0)
+    return params[:, 2], params[:, 3], resid, ok
+
+
+def _crossing_start(t, vals, wts) -> np.ndarray:
+    """Outermost position (along ``t``, outward) where each profile is above the outline level."""
+    n_end = 4  # samples averaged at each end for the inner and outer levels
+    w_out = wts[:, -n_end:]
+    outer = (vals[:, -n_end:] * w_out).sum(axis=1) / np.maximum(w_out.sum(axis=1), 1)
+    first_in = np.argmax(wts > 0, axis=1)
+    idx = first_in[:, None] + np.arange(n_end)[None, :]
+    inner = np.take_along_axis(vals, np.minimum(idx, vals.shape[1] - 1), axis=1).mean(axis=1)
+    level = outer + OUTLINE_LEVEL * (inner - outer)
+    above = (vals > level[:, None]) & (wts > 0)
+    last = vals.shape[1] - 1 - np.argmax(above[:, ::-1], axis=1)
+    last = np.where(above.any(axis=1), last, 0)
+    nxt = np.minimum(last + 1, vals.shape[1] - 1)
+    v0 = np.take_along_axis(vals, last[:, None], axis=1)[:, 0]
+    v1 = np.take_along_axis(vals, nxt[:, None], axis=1)[:, 0]
+    frac = np.clip((v0 - level) / np.where(v0 > v1, v0 - v1, 1.0), 0.0, 1.0)
+    return t[last] + frac * (t[nxt] - t[last])
