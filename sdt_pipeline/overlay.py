@@ -1,5 +1,8 @@
 """Overlays: a recorded frame with the detected bead contour and the predicted FE contour.
 
+:func:`overlay_contours` chooses the frame and computes both contours (:class:`OverlayData`);
+:func:`overlay_figure` / :func:`render_overlay_png` draw them.
+
 Like Fig. 6 of the paper, the model contour (at the fitted G0 and Gamma) is drawn dash-dotted on
 the frame, so a reader sees at a glance whether the fitted model reproduces the observed shape.
 
@@ -10,13 +13,24 @@ pole to the equator (one quarter of the meridian section), as returned by ``solv
 
 from __future__ import annotations
 
-import io
 from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
 from typing import TYPE_CHECKING
 
 import numpy as np
+import pandas as pd
+
+from sdt_pipeline.config import Optics
+from sdt_pipeline.errors import RecordingError
+from sdt_pipeline.fit import FitResult
+from sdt_pipeline.measure import frame_edges, frame_wall_options
+from sdt_pipeline.recordings import Recording, read_frames
+from sdt_pipeline.report import default_style, figure_png
 
 if TYPE_CHECKING:
+    # matplotlib itself is imported where a figure is drawn: it is slow to import and most
+    # users of this module (the frame-analysis workers, sdt-fit) never draw.
     from matplotlib.figure import Figure
 
 # Blank margin around the bead in the cropped overlay, as a fraction of the bead's extent, so the
@@ -96,6 +110,138 @@ def model_contour_px_rc(
     )
 
 
+@dataclass(frozen=True, eq=False)
+class OverlayData:
+    """What an overlay shows: one frame, the detected and the predicted contours.
+
+    Attributes
+    ----------
+    image : ndarray
+        The frame, ``(row, col)``, float64.
+    frame : int
+        Its index in the recording.
+    detected_px_rc : ndarray or None
+        The edge points the frame's measurement used (:func:`sdt_pipeline.measure.frame_edges`)
+        ordered around the bead, closed, ``(N + 1, 2)`` (row, col) px; None below 3 points.
+    predicted_px_rc : ndarray
+        The fitted model's contour at the recording's ω, centred on the frame's bead centroid
+        along its axis, ``(M, 2)`` (row, col) px.
+    aspect_ratio, aspect_ratio_model : float
+        d of this frame and of the model at the recording's ω.
+    """
+
+    image: np.ndarray
+    frame: int
+    detected_px_rc: np.ndarray | None
+    predicted_px_rc: np.ndarray
+    aspect_ratio: float
+    aspect_ratio_model: float
+
+
+def representative_frame(frames: pd.DataFrame) -> pd.Series | None:
+    """The steady, usable frame whose aspect ratio is closest to the recording's median.
+
+    Parameters
+    ----------
+    frames : DataFrame
+        One recording's rows of the frame table (``steady``, ``usable``, ``aspect_ratio``).
+
+    Returns
+    -------
+    Series or None
+        Its row; a usable unsteady one when no frame is steady; None when none is usable.
+    """
+    good = frames[frames["steady"].astype(bool) & frames["usable"].astype(bool)]
+    if good.empty:
+        good = frames[frames["usable"].astype(bool)]
+    if good.empty:
+        return None
+    d = good["aspect_ratio"].to_numpy(float)
+    # stable argmin: the earliest of equally typical frames
+    return good.iloc[int(np.argmin(np.abs(d - np.median(d))))]
+
+
+def _read_frame(path: Path, index: int) -> np.ndarray:
+    """Frame ``index`` of a recording, in its stored dtype."""
+    for i, frame in enumerate(read_frames(path, native=True)):
+        if i == index:
+            return frame
+    raise RecordingError(f"{path}: frame {index} not found on rereading")
+
+
+def _closed_outline(points_rc: np.ndarray) -> np.ndarray | None:
+    """Edge points ordered by angle around their mean and closed, for drawing; None if < 3."""
+    if len(points_rc) < 3:
+        return None
+    centre = points_rc.mean(axis=0)
+    order = np.argsort(np.arctan2(points_rc[:, 0] - centre[0], points_rc[:, 1] - centre[1]))
+    return np.vstack([points_rc[order], points_rc[order][:1]])
+
+
+def overlay_contours(
+    recording: Recording,
+    frames: pd.DataFrame,
+    result: FitResult,
+    optics: Optics,
+    *,
+    capillary_diameter_mm: float | None = None,
+) -> OverlayData | None:
+    """The representative steady frame of a recording with its detected and predicted contours.
+
+    Parameters
+    ----------
+    recording : recordings.Recording
+    frames : DataFrame
+        The recording's rows of the frame table (``measure.FRAME_COLUMNS``).
+    result : fit.FitResult
+        The bead's fit (its ``predicted_contour_rz_um``: the FE check's contour when it ran at
+        this ω, else the model table's).
+    optics : config.Optics
+    capillary_diameter_mm : float, keyword-only, optional
+        The ``[sample]`` value the recording was measured with: the detected edge is that of
+        :func:`sdt_pipeline.measure.frame_edges` with the frame's arguments of the analysis.
+
+    Returns
+    -------
+    OverlayData or None
+        None when no frame of the recording was usable.
+
+    Raises
+    ------
+    RecordingError
+        The frame cannot be read again.
+    """
+    frame = representative_frame(frames)
+    if frame is None:
+        return None
+    index = int(frame["frame"])
+    native = _read_frame(Path(recording.path), index)
+    edges = frame_edges(
+        native,
+        optics=optics,
+        capillary_diameter_mm=capillary_diameter_mm,
+        **frame_wall_options(frame),
+    )
+    R0_um = 1e6 * result.R0_m
+    omega = float(recording.omega_rad_s)
+    predicted = model_contour_px_rc(
+        np.asarray(result.predicted_contour_rz_um(omega)) / R0_um,
+        R0_um=R0_um,
+        pixel_size_um=optics.pixel_size_um,
+        refractive_index=optics.refractive_index,
+        center_px_rc=(float(frame["centroid_row_px"]), float(frame["centroid_col_px"])),
+        axis_angle_rad=float(np.radians(frame["axis_angle_deg"])),
+    )
+    return OverlayData(
+        image=np.asarray(native, dtype=float),
+        frame=index,
+        detected_px_rc=_closed_outline(edges),
+        predicted_px_rc=predicted,
+        aspect_ratio=float(frame["aspect_ratio"]),
+        aspect_ratio_model=float(result.predict_aspect_ratio(omega)),
+    )
+
+
 def _nice_length(target: float) -> float:
     """The largest 1-2-5 × 10^k value not above ``target`` (> 0)."""
     exponent = np.floor(np.log10(target))
@@ -122,13 +268,8 @@ def _crop_box(shape: tuple[int, int], contours: Sequence[np.ndarray]) -> tuple[i
 def render_overlay_png(image: np.ndarray, **kwargs) -> bytes:
     """PNG content of :func:`overlay_figure` (same arguments), drawn in matplotlib's default
     style (whatever the user's matplotlibrc); no timestamp metadata."""
-    from sdt_pipeline.report import default_style
-
-    buffer = io.BytesIO()
     with default_style():
-        fig = overlay_figure(image, **kwargs)
-        fig.savefig(buffer, format="png", metadata={"Software": None})
-    return buffer.getvalue()
+        return figure_png(overlay_figure(image, **kwargs))
 
 
 def overlay_figure(
@@ -163,7 +304,7 @@ def overlay_figure(
     matplotlib.figure.Figure
         Not attached to any pyplot state (Agg canvas).
     """
-    import matplotlib
+    import matplotlib  # lazy: see the TYPE_CHECKING import above
 
     matplotlib.use("Agg")
     from matplotlib.figure import Figure

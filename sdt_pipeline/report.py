@@ -14,13 +14,34 @@ from __future__ import annotations
 import base64
 import html
 import io
+import math
 from collections.abc import Sequence
+from contextlib import AbstractContextManager
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 import numpy as np
 import pandas as pd
 
+from sdt_pipeline import __version__
+from sdt_pipeline.physics import rpm_from_omega
+
+if TYPE_CHECKING:
+    # Only the types: this module draws plain data and needs neither the fit nor the
+    # measurement code at run time; matplotlib (slow to import) is imported where a figure
+    # is drawn.
+    from matplotlib.figure import Figure
+
+    from sdt_pipeline.config import Experiment
+    from sdt_pipeline.fit import FitResult
+    from sdt_pipeline.measure import BeadR0
+
 FIGURE_DPI = 110
+# Small print at the bottom of every report.
+FOOTER = (
+    f"sdt-pipeline {__version__}. Method of A. Carbonaro et al., Spinning elastic beads: a route "
+    "for simultaneous measurements of shear modulus and interfacial energy of soft materials."
+)
 REQUIRED_COLUMNS = ("rpm", "omega_rad_s", "aspect_ratio", "aspect_ratio_err", "R0_um", "offset_um")
 
 
@@ -94,8 +115,8 @@ class BeadReport:
     footer: str = ""
 
 
-def _figure(width_in: float, height_in: float):
-    import matplotlib
+def _figure(width_in: float, height_in: float) -> Figure:
+    import matplotlib  # lazy: see the TYPE_CHECKING imports above
 
     matplotlib.use("Agg")
     from matplotlib.figure import Figure
@@ -104,15 +125,15 @@ def _figure(width_in: float, height_in: float):
     return Figure(figsize=(width_in, height_in), dpi=FIGURE_DPI, layout="constrained")
 
 
-def default_style():
+def default_style() -> AbstractContextManager:
     """Context manager: matplotlib's default style, so a user's matplotlibrc (fonts, usetex...)
     neither changes nor breaks the report's figures; figures must be drawn inside it."""
-    import matplotlib.style
+    import matplotlib.style  # lazy: see the TYPE_CHECKING imports above
 
     return matplotlib.style.context("default")
 
 
-def figure_png(fig) -> bytes:
+def figure_png(fig: Figure) -> bytes:
     """PNG content of a matplotlib figure (no timestamp metadata, so reruns are identical)."""
     buffer = io.BytesIO()
     fig.savefig(buffer, format="png", metadata={"Software": None})
@@ -151,7 +172,7 @@ def _data_points(ax, x, y, err, used, *, legend: bool) -> None:
         )
 
 
-def plot_aspect_ratio(measurements: pd.DataFrame, model: ModelCurves | None):
+def plot_aspect_ratio(measurements: pd.DataFrame, model: ModelCurves | None) -> Figure:
     """d = d_max/d_min against ω with the fitted model, and the residuals below.
 
     Rows not used in the fit (``used_in_fit`` false, or flagged) are drawn as open symbols.
@@ -183,7 +204,7 @@ def plot_aspect_ratio(measurements: pd.DataFrame, model: ModelCurves | None):
     return fig
 
 
-def plot_collapse(measurements: pd.DataFrame, model: ModelCurves):
+def plot_collapse(measurements: pd.DataFrame, model: ModelCurves) -> Figure:
     """d against ``a(β) sqrt(α) + b(β)`` at the fitted G0, Γ (the paper's Figs. 5 and 8)."""
     _check_measurements(measurements)
     used = _used_mask(measurements)
@@ -212,7 +233,7 @@ def plot_collapse(measurements: pd.DataFrame, model: ModelCurves):
     return fig
 
 
-def plot_offset_R0(measurements: pd.DataFrame, model: ModelCurves | None):
+def plot_offset_R0(measurements: pd.DataFrame, model: ModelCurves | None) -> Figure:
     """Off-axis offset (with the buoyancy bound δ0 when known) and R0 against ω."""
     _check_measurements(measurements)
     omega = measurements["omega_rad_s"].to_numpy(float)
@@ -256,6 +277,68 @@ def plot_offset_R0(measurements: pd.DataFrame, model: ModelCurves | None):
     ax_r0.legend(fontsize=8)
     ax_r0.grid(alpha=0.3)
     return fig
+
+
+def fit_headline(result: FitResult) -> tuple[tuple[str, str], ...]:
+    """The results of a fit in large type: G0, Γ and β with their errors."""
+    return (
+        ("G0", f"{result.G0_Pa:.4g} ± {result.G0_err_Pa:.2g} Pa"),
+        ("Γ", f"{result.Gamma_mN_m:.4g} ± {result.Gamma_err_mN_m:.2g} mN/m"),
+        ("β = Γ/(G0 R0)", f"{result.beta:.3g} ± {result.beta_err:.2g}"),
+    )
+
+
+def fit_details(
+    result: FitResult, *, r0: BeadR0, R0_source: str, experiment: Experiment, model: str
+) -> tuple[tuple[str, str], ...]:
+    """The inputs and settings of a fit, as the report's details table.
+
+    Parameters
+    ----------
+    result : fit.FitResult
+    r0 : measure.BeadR0
+        The bead's radius as fitted, its volume check and buoyancy speed.
+    R0_source : str
+        Where the radius comes from, as a phrase.
+    experiment : config.Experiment
+        The bead's settings.
+    model : str
+        The forward model's short name.
+    """
+    sample, optics = experiment.sample, experiment.optics
+    omega_buoyancy = r0.omega_buoyancy_rad_s
+    return (
+        ("G0 errors", f"stat {result.G0_stat_err_Pa:.2g} Pa, sys {result.G0_sys_err_Pa:.2g} Pa"),
+        (
+            "Γ errors",
+            f"stat {1e3 * result.Gamma_stat_err_N_m:.2g} mN/m, "
+            f"sys {1e3 * result.Gamma_sys_err_N_m:.2g} mN/m",
+        ),
+        ("correlation(G0, Γ)", f"{result.correlation:+.3f} (statistical)"),
+        ("method", f"{result.method} ({result.coefficients})"),
+        ("model", model),
+        ("R0", f"{r0.R0_um:.1f} ± {1e6 * result.R0_err_m:.2g} µm ({R0_source})"),
+        (
+            "volume check",
+            f"R0 from the volume varies by {100 * r0.spread_rel:.2g} % across the rpms"
+            if math.isfinite(r0.spread_rel)
+            else "R0 from the volume not measured",
+        ),
+        (
+            "buoyancy",
+            f"negligible above ω = {omega_buoyancy:.0f} rad/s "
+            f"({float(rpm_from_omega(omega_buoyancy)):.0f} rpm)",
+        ),
+        ("ρ bead, ρ fluid", f"{sample.rho_bead_kg_m3:g}, {sample.rho_fluid_kg_m3:g} kg/m³"),
+        (
+            "optics",
+            f"{optics.pixel_size_um:g} µm/px, n = {optics.refractive_index:g}, axis {optics.axis}",
+        ),
+        ("points used", f"{result.n_used} of {result.n_points}"),
+        ("χ²/dof", f"{result.chi2:.3g} / {result.dof} = {result.reduced_chi2:.3g}"),
+        ("settings", ", ".join(str(p) for p in experiment.sources)),
+        ("sdt-pipeline", __version__),
+    )
 
 
 def _img(png: bytes, alt: str) -> str:

@@ -14,6 +14,7 @@ from sdt_pipeline import pipeline
 from sdt_pipeline.cli import analyze
 from sdt_pipeline.config import load_experiment
 from sdt_pipeline.errors import ConfigError
+from sdt_pipeline.pipeline import cache
 from sdt_pipeline.recordings import find_recordings
 
 TOML = """
@@ -57,7 +58,7 @@ def test_help_lists_every_option(capsys):
 
 @pytest.mark.parametrize(
     "argv_tail",
-    [["--method", "magic"], ["--overlays", "some"], ["--jobs", "x"]],
+    [["--method", "magic"], ["--overlays", "some"], ["--jobs", "x"], ["--jobs", "0"]],
 )
 def test_bad_option_values_are_usage_errors(tmp_path, argv_tail):
     with pytest.raises(SystemExit) as exc:
@@ -76,7 +77,9 @@ def test_usage_errors_exit_2_with_one_line(tmp_path, capsys):
     assert "no recordings found" in capsys.readouterr().err
 
     _bead(tmp_path / "vd" / "B1")
-    assert analyze.main([str(tmp_path / "vd"), "--jobs", "0", "--quiet"]) == 2
+    with pytest.raises(SystemExit) as exc:
+        analyze.main([str(tmp_path / "vd"), "--jobs", "0", "--quiet"])
+    assert exc.value.code == 2
     assert "--jobs" in capsys.readouterr().err
     blocker = tmp_path / "a_file"
     blocker.write_text("")
@@ -140,12 +143,15 @@ def test_config_option_replaces_the_shared_file(tmp_path):
 
 
 def test_options_are_validated():
-    with pytest.raises(ConfigError, match="--method"):
+    # the library names its own arguments, not the command line's flags
+    with pytest.raises(ConfigError, match=r"^method: .*'fast'"):
         pipeline.AnalyzeOptions(method="fast")
-    with pytest.raises(ConfigError, match="--overlays"):
+    with pytest.raises(ConfigError, match=r"^overlays: .*'few'"):
         pipeline.AnalyzeOptions(overlays="few")
-    with pytest.raises(ConfigError, match="--jobs"):
+    with pytest.raises(ConfigError, match=r"^jobs: "):
         pipeline.AnalyzeOptions(jobs=0)
+    for method in pipeline.METHODS:
+        assert pipeline.AnalyzeOptions(method=method).method == method
 
 
 def test_cache_key_follows_content_settings_and_version(tmp_path, monkeypatch):
@@ -172,11 +178,11 @@ def test_cache_key_follows_content_settings_and_version(tmp_path, monkeypatch):
     assert key != pipeline.recording_cache_key(rec6000, experiment)
     # package version
     key_now = pipeline.recording_cache_key(rec6000, experiment)
-    monkeypatch.setattr(pipeline, "__version__", "99.0")
+    monkeypatch.setattr(cache, "__version__", "99.0")
     assert key_now != pipeline.recording_cache_key(rec6000, experiment)
     # the analysis code itself (a development checkout edits it without a version bump)
     key_now = pipeline.recording_cache_key(rec6000, experiment)
-    monkeypatch.setattr(pipeline, "code_fingerprint", lambda modules: "edited")
+    monkeypatch.setattr(cache, "code_fingerprint", lambda modules: "edited")
     assert key_now != pipeline.recording_cache_key(rec6000, experiment)
 
 
@@ -191,6 +197,42 @@ def test_code_fingerprint_reads_the_named_modules(tmp_path, monkeypatch):
     module.write_text("x = 2\n")
     pipeline.code_fingerprint.cache_clear()
     assert before != pipeline.code_fingerprint(("sdt_fingerprint_probe",))
+
+
+def test_code_fingerprint_reads_every_file_of_a_package(tmp_path, monkeypatch):
+    package = tmp_path / "sdt_fingerprint_package"
+    (package / "sub").mkdir(parents=True)
+    (package / "__init__.py").write_text("")
+    (package / "sub" / "deep.py").write_text("x = 1\n")
+    monkeypatch.syspath_prepend(str(tmp_path))
+    names = ("sdt_fingerprint_package",)
+    before = pipeline.code_fingerprint(names)
+    (package / "sub" / "deep.py").write_text("x = 2\n")
+    pipeline.code_fingerprint.cache_clear()
+    edited = pipeline.code_fingerprint(names)
+    assert edited != before
+    (package / "sub" / "deep.py").rename(package / "sub" / "moved.py")  # same code, moved
+    pipeline.code_fingerprint.cache_clear()
+    assert pipeline.code_fingerprint(names) != edited
+    # a name that does not exist (yet, or any more) is allowed and counts as absent
+    absent = pipeline.code_fingerprint(("sdt_pipeline.no_such_module",))
+    assert absent == pipeline.code_fingerprint(("sdt_pipeline.no_such_module",))
+    assert absent != pipeline.code_fingerprint(("sdt_pipeline.config",))
+
+
+def test_the_code_modules_cover_the_frame_and_fit_code():
+    for listed in (pipeline.FRAME_CODE_MODULES, pipeline.FIT_CODE_MODULES):
+        assert len(set(listed)) == len(listed)
+    for name in (
+        "sdt_pipeline.config",
+        "sdt_pipeline.physics",
+        "sdt_pipeline.flags",
+        "sdt_pipeline.recordings",
+        "sdt_pipeline.measure",
+    ):
+        assert name in pipeline.FRAME_CODE_MODULES
+    for name in ("sdt_pipeline.fit", "sdt_pipeline.pipeline", "solver.table", "solver.ab"):
+        assert name in pipeline.FIT_CODE_MODULES
 
 
 def test_cache_key_of_a_frame_folder_sees_every_frame(tmp_path):

@@ -8,6 +8,7 @@ from collections.abc import Callable, Sequence
 
 from sdt_pipeline import __version__
 from sdt_pipeline.errors import SDTError
+from solver.errors import FEMUnavailableError
 
 EXIT_OK = 0
 EXIT_SOME_FAILED = 1
@@ -26,8 +27,6 @@ def run(
 ) -> int:
     """Run ``command(argv)``; report an :class:`SDTError` (or a FEM/import problem) as one line on
     stderr and return exit code 2 instead of a traceback."""
-    from solver.errors import FEMUnavailableError
-
     try:
         return command(argv)
     except (SDTError, FEMUnavailableError) as exc:

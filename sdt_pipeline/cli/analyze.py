@@ -8,15 +8,28 @@ import sys
 from collections.abc import Sequence
 from pathlib import Path
 
+from tqdm import tqdm
+
+import solver
+from sdt_pipeline import pipeline
 from sdt_pipeline.cli._common import EXIT_OK, EXIT_SOME_FAILED, make_parser, run
 
 PROG = "sdt-analyze"
 
 
+def _positive_int(text: str) -> int:
+    """An argparse type: a positive integer (so that the library's errors need not name flags)."""
+    try:
+        value = int(text)
+    except ValueError:
+        value = None
+    if value is None or value < 1:
+        raise argparse.ArgumentTypeError(f"expected a positive integer, got {text!r}")
+    return value
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of ``sdt-analyze``."""
-    from sdt_pipeline.pipeline import DEFAULT_OUT_NAME, METHODS, OVERLAY_MODES
-
     parser = make_parser(
         PROG, "Analyse a folder of SDT recordings (one per rotation speed): G0, Gamma, report."
     )
@@ -31,17 +44,20 @@ def build_parser() -> argparse.ArgumentParser:
         type=Path,
         default=None,
         metavar="DIR",
-        help=f"output folder (default: VIDEO_DIR/{DEFAULT_OUT_NAME})",
+        help=f"output folder (default: VIDEO_DIR/{pipeline.DEFAULT_OUT_NAME})",
     )
     parser.add_argument(
         "--jobs",
-        type=int,
+        type=_positive_int,
         default=1,
         metavar="N",
         help="analyse recordings in N parallel processes (default: 1)",
     )
     parser.add_argument(
-        "--method", choices=METHODS, default="forward", help="fit method (default: forward)"
+        "--method",
+        choices=pipeline.METHODS,
+        default="forward",
+        help="fit method (default: forward)",
     )
     parser.add_argument(
         "--config",
@@ -53,7 +69,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     parser.add_argument(
         "--overlays",
-        choices=OVERLAY_MODES,
+        choices=pipeline.OVERLAY_MODES,
         default="all",
         help="overlay images: every recording, the most deformed one per bead, or none "
         "(default: all)",
@@ -76,18 +92,11 @@ class _TqdmHandler(logging.Handler):
     """Log lines on stderr that do not break the progress bar."""
 
     def emit(self, record: logging.LogRecord) -> None:
-        from tqdm import tqdm
-
         prefix = "" if record.levelno < logging.WARNING else f"{record.levelname.lower()}: "
         tqdm.write(f"{PROG}: {prefix}{record.getMessage()}", file=sys.stderr)
 
 
 def _main(argv: Sequence[str] | None) -> int:
-    from tqdm import tqdm
-
-    import solver
-    from sdt_pipeline import pipeline
-
     args = build_parser().parse_args(argv)
     logger = logging.getLogger("sdt_pipeline")
     handler = _TqdmHandler()

@@ -1,0 +1,90 @@
+"""The batch analysis behind ``sdt-analyze``: find beads, analyse recordings (cached, in parallel),
+aggregate per rpm, fit G0 and Γ, and write every result file atomically.
+
+Two steps, so that usage errors surface before any work is done:
+
+>>> plan = plan_run(video_dir, options=AnalyzeOptions(jobs=2))     # doctest: +SKIP
+>>> result = run_plan(plan, progress=lambda what: bar.update())     # doctest: +SKIP
+
+One concern per module:
+
+- :mod:`~sdt_pipeline.pipeline.plan`: the options, the beads and recordings (:func:`plan_run`);
+- :mod:`~sdt_pipeline.pipeline.cache`: hashes of recordings, settings and code; cache files;
+- :mod:`~sdt_pipeline.pipeline.execute`: the process pool and the run (:func:`run_plan`);
+- :mod:`~sdt_pipeline.pipeline.bead`: one bead from its frame tables to its results;
+- :mod:`~sdt_pipeline.pipeline.outputs`: the files written (layout below).
+
+Result layout (``plan.out_dir``, by default ``VIDEO_DIR/sdt_results``)::
+
+    summary.csv                 one row per bead (SUMMARY_COLUMNS)
+    <bead>/frames.csv           one row per frame, all recordings
+    <bead>/measurements.csv     one row per rpm
+    <bead>/fit.json             FitResult.to_dict() (as sdt-fit) + bead, inputs, settings,
+                                version, solver
+    <bead>/report.html          self-contained report
+    <bead>/overlays/<recording>.png
+    <bead>/.cache/<recording>.<key>.csv   per-recording frame tables, reused by reruns
+    <bead>/.cache/bead.<key>.json         a fitted bead's summary row, written last
+
+Per-recording results are cached under a key that hashes the recording's content, the analysis
+settings (the bead's experiment settings and rpm), the package version and the source of the
+frame-analysis code (``FRAME_CODE_MODULES``). A bead whose recordings, settings, options,
+model table and fit/report code (``FIT_CODE_MODULES``) are all unchanged keeps its fit and
+report.
+
+Log lines (what was skipped and why, cache use) go to the ``logging`` loggers of these modules
+(children of ``sdt_pipeline.pipeline``); no printing here.
+"""
+
+from sdt_pipeline import __version__
+from sdt_pipeline.flags import EXCLUDED_FLAGS, INFORMATIVE_FLAGS
+from sdt_pipeline.overlay import OverlayData, overlay_contours
+from sdt_pipeline.pipeline.bead import BeadOutcome
+from sdt_pipeline.pipeline.cache import (
+    CACHE_DIR_NAME,
+    CACHE_KEY_HEX,
+    FIT_CODE_MODULES,
+    FRAME_CODE_MODULES,
+    cache_path,
+    code_fingerprint,
+    recording_cache_key,
+)
+from sdt_pipeline.pipeline.execute import ProgressCallback, RunResult, run_plan
+from sdt_pipeline.pipeline.outputs import SUMMARY_COLUMNS, read_table
+from sdt_pipeline.pipeline.plan import (
+    DEFAULT_OUT_NAME,
+    METHODS,
+    OVERLAY_MODES,
+    AnalyzeOptions,
+    BeadPlan,
+    RunPlan,
+    plan_run,
+)
+
+__all__ = [
+    "CACHE_DIR_NAME",
+    "CACHE_KEY_HEX",
+    "DEFAULT_OUT_NAME",
+    "EXCLUDED_FLAGS",
+    "FIT_CODE_MODULES",
+    "FRAME_CODE_MODULES",
+    "INFORMATIVE_FLAGS",
+    "METHODS",
+    "OVERLAY_MODES",
+    "SUMMARY_COLUMNS",
+    "AnalyzeOptions",
+    "BeadOutcome",
+    "BeadPlan",
+    "OverlayData",
+    "ProgressCallback",
+    "RunPlan",
+    "RunResult",
+    "__version__",
+    "cache_path",
+    "code_fingerprint",
+    "overlay_contours",
+    "plan_run",
+    "read_table",
+    "recording_cache_key",
+    "run_plan",
+]

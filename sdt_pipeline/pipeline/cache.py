@@ -1,0 +1,246 @@
+"""What a cached result depends on: hashes of recordings, settings and code; cache file names.
+
+Two kinds of entries live in ``<out>/<bead>/.cache/``:
+
+- ``<recording>.<key>.csv``: a recording's frame table, keyed by :func:`recording_cache_key`
+  (the recording's content, the analysis settings, the version, the frame-analysis code);
+- ``bead.<key>.json``: a fitted bead's summary row and file list, keyed by :func:`bead_key`
+  (its recordings' keys, the options, the model table, the fit and report code). It is
+  written last, so a bead interrupted before is redone.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import functools
+import hashlib
+import importlib.util
+import json
+import math
+from collections.abc import Iterator, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import solver
+from sdt_pipeline import __version__
+from sdt_pipeline.config import Experiment
+from sdt_pipeline.io import atomic_write_json
+from sdt_pipeline.pipeline.plan import AnalyzeOptions, BeadPlan
+from sdt_pipeline.recordings import Recording
+
+__all__ = [
+    "CACHE_DIR_NAME",
+    "CACHE_KEY_HEX",
+    "FIT_CODE_MODULES",
+    "FRAME_CODE_MODULES",
+    "BeadAnalyses",
+    "bead_key",
+    "cache_path",
+    "code_fingerprint",
+    "recording_cache_key",
+]
+
+CACHE_DIR_NAME = ".cache"
+# Bumped when the content of a cache file changes meaning, so that old entries are not reused.
+CACHE_SCHEMA = 1
+# Bytes read at a time while hashing recordings (videos can be large).
+HASH_CHUNK_BYTES = 1 << 20
+# Hex digits of the SHA-256 kept in cache file names: 80 bits, collisions are not a concern.
+CACHE_KEY_HEX = 20
+
+# The code a cached result depends on: editing any of it (even without a version bump, as in
+# a development checkout) invalidates the cache. A name is a module (its file) or a package
+# (all its .py files); a name that does not exist is hashed as absent, so that these lists
+# may name a module before or after it moves (issue 10: recordings, image, measure, fit).
+FRAME_CODE_MODULES = (
+    "sdt_pipeline.config",
+    "sdt_pipeline.physics",
+    "sdt_pipeline.flags",
+    "sdt_pipeline.recordings",
+    "sdt_pipeline.image",
+    "sdt_pipeline.segment",
+    "sdt_pipeline.boundary",
+    "sdt_pipeline.measure",
+)
+FIT_CODE_MODULES = (
+    "sdt_pipeline.fit",
+    "sdt_pipeline.pipeline",
+    "sdt_pipeline.overlay",
+    "sdt_pipeline.report",
+    # fit.json's bytes are written by io.dumps_json
+    "sdt_pipeline.io",
+    "solver.table",
+    "solver.build",
+    "solver.ab",
+)
+
+
+def _source_files(name: str) -> list[tuple[str, Path]]:
+    """The source files of module or package ``name``, as (label, path), sorted; [] if none."""
+    spec = importlib.util.find_spec(name)
+    if spec is None:
+        return []
+    if spec.submodule_search_locations:  # a package: every .py file under it
+        files = []
+        for location in spec.submodule_search_locations:
+            root = Path(location)
+            files += [(p.relative_to(root).as_posix(), p) for p in root.rglob("*.py")]
+        return sorted(files)
+    if spec.origin and Path(spec.origin).is_file():
+        return [("", Path(spec.origin))]
+    return []
+
+
+@functools.cache
+def code_fingerprint(modules: tuple[str, ...]) -> str:
+    """Hash of the source files of ``modules`` (part of the cache keys).
+
+    Parameters
+    ----------
+    modules : tuple of str
+        Importable names of modules (their file) or packages (all their ``.py`` files).
+        Names that cannot be found add only their name.
+
+    Returns
+    -------
+    str
+        Hex digest (``CACHE_KEY_HEX`` digits).
+    """
+    digest = hashlib.sha256()
+    for name in modules:
+        digest.update(name.encode() + b"\0")
+        for label, path in _source_files(name):
+            digest.update(label.encode() + b"\0")
+            digest.update(path.read_bytes())
+            digest.update(b"\0")
+    return digest.hexdigest()[:CACHE_KEY_HEX]
+
+
+def _path_chunks(path: Path) -> Iterator[bytes]:
+    """The content of a file, or of every file of a folder (sorted by name), with their names."""
+    files = [path] if path.is_file() else sorted(p for p in path.rglob("*") if p.is_file())
+    for file in files:
+        yield file.relative_to(path).as_posix().encode() if file != path else b""
+        yield b"\0"
+        with open(file, "rb") as handle:
+            while chunk := handle.read(HASH_CHUNK_BYTES):
+                yield chunk
+        yield b"\0"
+
+
+def _settings_blob(experiment: Experiment, rpm: float) -> str:
+    """The analysis settings that a frame table depends on, as canonical JSON."""
+    settings = dataclasses.asdict(experiment)
+    # Where the settings came from, and the other recordings' rpm, do not change this table.
+    settings.pop("sources", None)
+    settings.pop("videos", None)
+    return json.dumps(
+        {
+            "settings": settings,
+            "rpm": rpm,
+            "version": __version__,
+            "code": code_fingerprint(FRAME_CODE_MODULES),
+            "schema": CACHE_SCHEMA,
+        },
+        sort_keys=True,
+        default=str,
+    )
+
+
+def recording_cache_key(recording: Recording, experiment: Experiment) -> str:
+    """Cache key of one recording: hash of its content, the analysis settings and the version.
+
+    Parameters
+    ----------
+    recording : recordings.Recording
+        With ``path`` (a file or a folder of frames) and ``rpm``.
+    experiment : config.Experiment
+        The bead's settings.
+
+    Returns
+    -------
+    str
+        Hex digest (``CACHE_KEY_HEX`` digits).
+    """
+    digest = hashlib.sha256()
+    digest.update(_settings_blob(experiment, float(recording.rpm)).encode())
+    for chunk in _path_chunks(Path(recording.path)):
+        digest.update(chunk)
+    return digest.hexdigest()[:CACHE_KEY_HEX]
+
+
+def safe_name(name: str) -> str:
+    """``name`` with every character but letters, digits and ``-_.`` replaced by ``_``."""
+    return "".join(c if c.isalnum() or c in "-_." else "_" for c in name)
+
+
+def cache_path(bead_out: Path, recording: Recording, key: str) -> Path:
+    """Where the frame table of ``recording`` under ``key`` is cached."""
+    return bead_out / CACHE_DIR_NAME / f"{safe_name(recording.name)}.{key}.csv"
+
+
+def prune_cache(current: Path) -> None:
+    """Remove the other cache entries of the same recording (older settings or content)."""
+    stem = current.name.rsplit(".", 2)[0]
+    for other in current.parent.glob(f"{stem}.*.csv"):
+        if other != current and other.name.rsplit(".", 2)[0] == stem:
+            other.unlink(missing_ok=True)
+
+
+@dataclass
+class BeadAnalyses:
+    """A bead's recording analyses: each recording's cached frame table, by recording name,
+    and why the recordings that could not be analysed were skipped (in plan order)."""
+
+    cache_files: dict[str, Path] = field(default_factory=dict)
+    skipped: dict[str, str] = field(default_factory=dict)
+
+
+def bead_key(bead: BeadPlan, analyses: BeadAnalyses, options: AnalyzeOptions) -> str:
+    """Key of a bead's results: its recordings' keys, what was skipped, settings, version."""
+    parts = {
+        "bead_dir": str(bead.bead_dir),
+        "recordings": [
+            [r.name, analyses.cache_files[r.name].name, analyses.skipped.get(r.name)]
+            for r in bead.recordings
+        ],
+        "problems": list(bead.problems),
+        "sources": [str(p) for p in bead.experiment.sources],
+        "options": [options.method, options.overlays, options.use_fem],
+        # a rebuilt model table invalidates the fits
+        "model_table": solver.load_table().provenance,
+        "version": __version__,
+        "code": code_fingerprint(FIT_CODE_MODULES),
+        "schema": CACHE_SCHEMA,
+    }
+    blob = json.dumps(parts, sort_keys=True, default=str).encode()
+    return hashlib.sha256(blob).hexdigest()[:CACHE_KEY_HEX]
+
+
+def bead_record_path(bead_out: Path, key: str) -> Path:
+    """Where a fitted bead's record (summary row, warnings, files) under ``key`` is kept."""
+    return bead_out / CACHE_DIR_NAME / f"bead.{key}.json"
+
+
+def read_bead_record(bead_out: Path, marker: Path) -> tuple[dict, tuple[str, ...]] | None:
+    """The summary row and warnings recorded in ``marker``; None when there is no record or
+    one of the result files it lists was removed (the bead must be redone)."""
+    if not marker.is_file():
+        return None
+    record = json.loads(marker.read_text(encoding="utf-8"))
+    if not all((bead_out / name).is_file() for name in record["files"]):
+        return None
+    row = {k: math.nan if v is None else v for k, v in record["row"].items()}
+    return row, tuple(record["warnings"])
+
+
+def write_bead_record(bead_out: Path, marker: Path, row: dict, warnings: Sequence[str]) -> None:
+    """Record a fitted bead (after all its files are written): replaces older records."""
+    for old in marker.parent.glob("bead.*.json"):
+        old.unlink(missing_ok=True)
+    files = sorted(
+        p.relative_to(bead_out).as_posix()
+        for p in bead_out.rglob("*")
+        if p.is_file() and CACHE_DIR_NAME not in p.relative_to(bead_out).parts
+    )
+    atomic_write_json(marker, {"row": row, "warnings": list(warnings), "files": files})

@@ -1,0 +1,229 @@
+"""Planning a run: the options, the beads of a video folder and their recordings.
+
+Everything that can be wrong with the command line or the settings is found here, before any
+recording is analysed (:func:`plan_run` raises; a bead whose own settings fail stays in the
+plan with its ``error``).
+"""
+
+from __future__ import annotations
+
+import logging
+import os
+import tomllib
+from dataclasses import dataclass
+from pathlib import Path
+
+from sdt_pipeline.config import CONFIG_NAME, Experiment, load_experiment
+from sdt_pipeline.errors import ConfigError, RecordingError, SDTError
+from sdt_pipeline.recordings import Recording, find_beads, scan_recordings
+
+__all__ = [
+    "DEFAULT_OUT_NAME",
+    "METHODS",
+    "OVERLAY_MODES",
+    "AnalyzeOptions",
+    "BeadPlan",
+    "RunPlan",
+    "plan_run",
+]
+
+log = logging.getLogger(__name__)
+
+# TODO(issue 10): take the names from the fit's METHODS registry once sdt_pipeline.fit has one.
+METHODS = ("forward", "paper")
+OVERLAY_MODES = ("all", "best", "none")
+DEFAULT_OUT_NAME = "sdt_results"
+
+
+@dataclass(frozen=True)
+class AnalyzeOptions:
+    """Settings of a batch run (the options of ``sdt-analyze``).
+
+    Attributes
+    ----------
+    method : {"forward", "paper"}
+        Fit method passed to :func:`sdt_pipeline.fit.fit_measurements`.
+    overlays : {"all", "best", "none"}
+        Overlay every recording, only the most deformed one that entered the fit, or none.
+    use_fem : bool
+        Use DOLFINx for the predicted contours (and where the fit supports it); ``False`` uses
+        the precomputed model table only.
+    force : bool
+        Ignore (and overwrite) cached results: redo every recording and every fit.
+    jobs : int
+        Number of processes that analyse recordings (1: in this process).
+    config : Path or None
+        An ``experiment.toml`` used instead of ``VIDEO_DIR/experiment.toml`` as the shared
+        settings (each bead's own file still overrides it).
+
+    Raises
+    ------
+    ConfigError
+        An option out of its range (the message names the attribute).
+    """
+
+    method: str = "forward"
+    overlays: str = "all"
+    use_fem: bool = True
+    force: bool = False
+    jobs: int = 1
+    config: Path | None = None
+
+    def __post_init__(self) -> None:
+        if self.method not in METHODS:
+            raise ConfigError(f"method: expected one of {', '.join(METHODS)}, got {self.method!r}")
+        if self.overlays not in OVERLAY_MODES:
+            raise ConfigError(
+                f"overlays: expected one of {', '.join(OVERLAY_MODES)}, got {self.overlays!r}"
+            )
+        if not isinstance(self.jobs, int) or self.jobs < 1:
+            raise ConfigError(f"jobs: expected a positive integer, got {self.jobs!r}")
+
+
+@dataclass(frozen=True)
+class BeadPlan:
+    """One bead to analyse: its folder, settings and recordings, or why it cannot be.
+
+    ``experiment`` is None (and ``error`` says why) when its settings could not be loaded;
+    ``problems`` are the recordings left out while listing them (e.g. no rpm), as log lines.
+    """
+
+    name: str
+    bead_dir: Path
+    out_dir: Path
+    experiment: Experiment | None = None
+    recordings: tuple[Recording, ...] = ()
+    error: str | None = None
+    problems: tuple[str, ...] = ()
+
+
+@dataclass(frozen=True)
+class RunPlan:
+    """What :func:`~sdt_pipeline.pipeline.run_plan` will do: output folder, beads, options."""
+
+    video_dir: Path
+    out_dir: Path
+    beads: tuple[BeadPlan, ...]
+    options: AnalyzeOptions
+
+    @property
+    def n_steps(self) -> int:
+        """Units of progress: one per recording plus one per bead (its fit and report)."""
+        return sum(len(b.recordings) for b in self.beads) + len(self.beads)
+
+
+def plan_run(
+    video_dir: str | os.PathLike,
+    *,
+    out_dir: str | os.PathLike | None = None,
+    options: AnalyzeOptions | None = None,
+) -> RunPlan:
+    """Find the beads of ``video_dir``, load their settings and list their recordings.
+
+    A bead whose settings cannot be loaded is kept in the plan with its ``error`` (it will be
+    reported as failed); a recording-less bead likewise.
+
+    Parameters
+    ----------
+    video_dir : path
+        A bead folder, or a folder of bead folders (see README).
+    out_dir : path, optional
+        Where results go; default ``video_dir/sdt_results``.
+    options : AnalyzeOptions, optional
+        Run settings; defaults when omitted.
+
+    Returns
+    -------
+    RunPlan
+
+    Raises
+    ------
+    ConfigError
+        ``video_dir`` is not a folder, the output folder cannot be written, the shared
+        settings (``options.config`` or ``video_dir/experiment.toml``) are missing or not TOML,
+        or no bead's settings load.
+    RecordingError
+        No bead has a recording with a known rpm.
+    """
+    options = options or AnalyzeOptions()
+    video_dir = Path(video_dir)
+    if not video_dir.is_dir():
+        raise ConfigError(f"{video_dir}: no such folder")
+    out = Path(out_dir) if out_dir is not None else video_dir / DEFAULT_OUT_NAME
+    _make_output_folder(out)
+    top_dir, shared_file = _shared_settings(video_dir, options)
+    bead_dirs = [b for b in find_beads(video_dir) if not _is_inside(b, out)]
+    if not bead_dirs:
+        raise RecordingError(f"{video_dir}: no recordings found (in it or in its sub-folders)")
+    beads = []
+    for bead_dir in bead_dirs:  # VIDEO_DIR itself, or its direct sub-folders
+        name = bead_dir.name if bead_dir.resolve() != video_dir.resolve() else video_dir.name
+        beads.append(_plan_bead(name, bead_dir, out, top_dir, shared_file))
+    if not any(b.recordings for b in beads):
+        # Nothing at all can be analysed: a usage error, not a per-bead failure.
+        if all(b.experiment is None for b in beads):
+            raise ConfigError(beads[0].error)
+        raise RecordingError(next(b.error for b in beads if b.experiment is not None))
+    return RunPlan(video_dir, out, tuple(beads), options)
+
+
+def _is_inside(path: Path, folder: Path) -> bool:
+    try:
+        path.resolve().relative_to(folder.resolve())
+    except ValueError:
+        return False
+    return True
+
+
+def _make_output_folder(out: Path) -> None:
+    """Create ``out`` (and its parents); a usage error when it cannot be created or written."""
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise ConfigError(f"{out}: cannot create the output folder ({exc.strerror})") from None
+    if not os.access(out, os.W_OK):
+        raise ConfigError(f"{out}: the output folder is not writable")
+
+
+def _plan_bead(
+    name: str, bead_dir: Path, out: Path, top_dir: Path | None, shared_file: Path | None
+) -> BeadPlan:
+    """One bead's settings and recordings (results folders under ``out`` left out)."""
+    bead_out = out / name
+    try:
+        experiment = load_experiment(bead_dir, top_dir, shared_file=shared_file)
+        scan = scan_recordings(bead_dir, experiment)
+    except SDTError as exc:
+        message = str(exc)
+        log.warning("%s: cannot be analysed: %s", name, message)
+        return BeadPlan(name, bead_dir, bead_out, error=message)
+    found = tuple(r for r in scan.recordings if not _is_inside(Path(r.path), out))
+    problems = tuple(f"skipped: {p}" for p in scan.problems)
+    for problem in problems:
+        log.warning("%s: %s", name, problem)
+    error = None if found else f"{bead_dir}: no recording with a known rpm"
+    return BeadPlan(name, bead_dir, bead_out, experiment, found, error, problems)
+
+
+def _shared_settings(video_dir: Path, options: AnalyzeOptions) -> tuple[Path | None, Path | None]:
+    """The ``(top_dir, shared_file)`` pair for ``config.load_experiment``, one of them None.
+
+    ``options.config`` names the shared file directly; otherwise it is
+    ``video_dir/experiment.toml`` (if any). A shared file that is not valid TOML is a usage
+    error for the whole run.
+    """
+    if options.config is None:
+        shared, top_dir, shared_file = video_dir / CONFIG_NAME, video_dir, None
+    else:
+        shared = Path(options.config)
+        if not shared.is_file():
+            raise ConfigError(f"{shared}: shared settings file not found")
+        top_dir, shared_file = None, shared
+    if shared.is_file():
+        try:
+            tomllib.loads(shared.read_text(encoding="utf-8"))
+        except (OSError, UnicodeDecodeError) as exc:
+            raise ConfigError(f"{shared}: cannot be read ({exc})") from None
+        except tomllib.TOMLDecodeError as exc:
+            raise ConfigError(f"{shared}: not valid TOML ({exc})") from None
+    return top_dir, shared_file
