@@ -19,5 +19,9 @@ class InputTableError(SDTError, ValueError):
     """A table of measurements that cannot be fitted (missing columns, NaN, too few rows...)."""
 
 
+class FitInputError(SDTError, ValueError):
+    """An argument of the fit that is not a table: R0, densities, method, thresholds..."""
+
+
 class FitError(SDTError):
     """A fit that could not produce a result."""
