@@ -10,11 +10,14 @@ from __future__ import annotations
 from collections.abc import Iterable
 
 __all__ = [
+    "CARRIED_FRAME_FLAGS",
     "EXCLUDED_FLAGS",
     "FRAME_FLAGS",
     "INFORMATIVE_FLAGS",
+    "R0_EXCLUDED_FLAGS",
     "RPM_FLAGS",
     "SEPARATOR",
+    "UNUSABLE_FRAME_FLAGS",
     "excluded",
     "join",
     "split",
@@ -47,6 +50,15 @@ RPM_FLAGS: dict[str, str] = {
 EXCLUDED_FLAGS: tuple[str, ...] = ("saturated", "multiple")
 #: Flags that say something about the data without casting doubt on the speed's point.
 INFORMATIVE_FLAGS: tuple[str, ...] = ("transient",)
+
+#: Frames carrying one of these give no shape (they enter no per-rpm value).
+UNUSABLE_FRAME_FLAGS: tuple[str, ...] = ("no_bead", "clipped", "no_edge")
+#: Frame flags a speed carries when more than half of its frames used carry them.
+CARRIED_FRAME_FLAGS: tuple[str, ...] = ("saturated", "multiple", "low_contrast", "no_axis")
+#: Speeds carrying one of these are left out of the bead's R0 from the volume (the median over
+#: the speeds): a cut, saturated or doubtful object biases the volume, and few frames make it
+#: too uncertain. (All speeds are used when every one carries such a flag.)
+R0_EXCLUDED_FLAGS: tuple[str, ...] = ("clipped", "saturated", "multiple", "few_frames")
 
 
 def split(flags: object) -> list[str]:

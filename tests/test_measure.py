@@ -119,7 +119,7 @@ def test_frame_edges_are_the_points_the_measurement_used(analysed, monkeypatch):
     recording = scan_recordings(exp.sources[-1].parent, exp).recordings[0]
     rows = frames[frames["recording"] == recording.name].reset_index(drop=True)
     images = list(read_frames(recording.path, native=True))
-    fit_edges = measure.fit_edges
+    fit_edges = measure.frame.fit_edges
     fitted = []
 
     def keep_fit(*args, **kwargs):  # the real edge fit, its points kept
@@ -127,7 +127,7 @@ def test_frame_edges_are_the_points_the_measurement_used(analysed, monkeypatch):
         fitted.append(edges.boundary_px_rc)
         return edges
 
-    monkeypatch.setattr(measure, "fit_edges", keep_fit)
+    monkeypatch.setattr(measure.frame, "fit_edges", keep_fit)  # where measure_frame finds it
     settings = {"optics": exp.optics, "capillary_diameter_mm": exp.sample.capillary_diameter_mm}
     # a frame that searched the walls itself and one that got the recording's axis
     for index in (1, measure.WALL_SEARCH_FRAMES + 1):

@@ -1,0 +1,78 @@
+"""The bead measured: per frame, per recording, per rotation speed.
+
+- :mod:`~sdt_pipeline.measure.frame`: one frame -> one row of the frame table
+  (:func:`measure_frame`, :data:`FRAME_COLUMNS`; :func:`frame_edges`, the edge points it
+  fitted; :func:`frame_wall_options`, the arguments a recording gave a frame);
+- :mod:`~sdt_pipeline.measure.recording`: one recording -> its frame table, steady frames
+  marked (:func:`measure_recording`, :func:`analyze_recording`, :func:`mark_steady`);
+- :mod:`~sdt_pipeline.measure.aggregate`: a bead's frame tables -> one row per rpm with the
+  quality flags (:func:`aggregate_recordings`, :data:`RPM_COLUMNS`) and the bead's radius
+  (:func:`bead_R0`, :class:`BeadR0`; :func:`delta0_um`, :func:`buoyancy_omega_rad_s`).
+
+The image analysis itself is :mod:`sdt_pipeline.image`'s; the flag words and their meaning are
+:mod:`sdt_pipeline.flags`'.
+"""
+
+from sdt_pipeline.measure.aggregate import (
+    BUOYANCY_REL_TOLERANCE,
+    OFFSET_LARGE_FRACTION,
+    OFFSET_TOLERANCE_PX,
+    RPM_COLUMNS,
+    VOLUME_DRIFT_TOLERANCE,
+    BeadR0,
+    aggregate_recordings,
+    bead_R0,
+    buoyancy_omega_rad_s,
+    delta0_um,
+)
+from sdt_pipeline.measure.frame import (
+    ASPECT_RATIO_REL_ACCURACY,
+    FRAME_COLUMNS,
+    LOW_SNR,
+    MIN_EDGE_POINTS,
+    SATURATED_FLAG_FRACTION,
+    SATURATED_UNUSABLE_FRACTION,
+    WALL_SEARCH_FRAMES,
+    frame_edges,
+    frame_wall_options,
+    measure_frame,
+)
+from sdt_pipeline.measure.recording import (
+    MIN_FRAMES,
+    STEADY_NSIGMA,
+    STEADY_REL_TOL,
+    STEADY_RUN,
+    analyze_recording,
+    mark_steady,
+    measure_recording,
+)
+
+__all__ = [
+    "ASPECT_RATIO_REL_ACCURACY",
+    "BUOYANCY_REL_TOLERANCE",
+    "FRAME_COLUMNS",
+    "LOW_SNR",
+    "MIN_EDGE_POINTS",
+    "MIN_FRAMES",
+    "OFFSET_LARGE_FRACTION",
+    "OFFSET_TOLERANCE_PX",
+    "RPM_COLUMNS",
+    "SATURATED_FLAG_FRACTION",
+    "SATURATED_UNUSABLE_FRACTION",
+    "STEADY_NSIGMA",
+    "STEADY_REL_TOL",
+    "STEADY_RUN",
+    "VOLUME_DRIFT_TOLERANCE",
+    "WALL_SEARCH_FRAMES",
+    "BeadR0",
+    "aggregate_recordings",
+    "analyze_recording",
+    "bead_R0",
+    "buoyancy_omega_rad_s",
+    "delta0_um",
+    "frame_edges",
+    "frame_wall_options",
+    "mark_steady",
+    "measure_frame",
+    "measure_recording",
+]

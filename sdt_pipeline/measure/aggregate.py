@@ -1,0 +1,285 @@
+"""One row per rotation speed from a bead's frames, the quality checks, and the bead's R0.
+
+:func:`aggregate_recordings` gives the per-rpm table (:data:`RPM_COLUMNS`): the steady frames'
+median aspect ratio with its standard error, sizes, offset, the buoyancy bound, and the flags
+of :data:`sdt_pipeline.flags.RPM_FLAGS` (thresholds: :data:`OFFSET_LARGE_FRACTION`,
+:data:`OFFSET_TOLERANCE_PX`, :data:`BUOYANCY_REL_TOLERANCE`, :data:`VOLUME_DRIFT_TOLERANCE`,
+:data:`~sdt_pipeline.measure.recording.MIN_FRAMES`) plus the frame flags of
+:data:`~sdt_pipeline.flags.CARRIED_FRAME_FLAGS` carried by most of the frames used.
+:func:`bead_R0` gives the radius used downstream.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import pandas as pd
+from numpy.typing import ArrayLike
+
+from sdt_pipeline import flags
+from sdt_pipeline.config import Experiment, Sample
+from sdt_pipeline.measure.recording import MIN_FRAMES
+from sdt_pipeline.physics import G_M_S2, buoyancy_bound_m, omega_from_rpm
+
+__all__ = [
+    "RPM_COLUMNS",
+    "BeadR0",
+    "aggregate_recordings",
+    "bead_R0",
+    "buoyancy_omega_rad_s",
+    "delta0_um",
+]
+
+# Offset flags: above this fraction of d_min the offset is large; beyond the buoyancy bound by
+# more than this many apparent pixels it is inconsistent.
+OFFSET_LARGE_FRACTION = 0.02
+OFFSET_TOLERANCE_PX = 3.0
+# Buoyancy is negligible when its offset bound delta0 is below this fraction of R0 (for the
+# paper's beads, R0 ≈ 730 µm, this gives the quoted "< 7 µm for ω > 800 rad/s").
+BUOYANCY_REL_TOLERANCE = 0.01
+# The bead is incompressible: R0 from the volume should agree at all rpm to this fraction.
+VOLUME_DRIFT_TOLERANCE = 0.01
+# Standard error of the median of n normal values is this factor times σ/√n.
+_MEDIAN_SE_FACTOR = np.sqrt(np.pi / 2)
+
+#: Columns of the per-rpm table (``measurements.csv``).
+RPM_COLUMNS = [
+    "recording",
+    "rpm",
+    "omega_rad_s",
+    "aspect_ratio",
+    "aspect_ratio_err",
+    "d_max_um",
+    "d_min_um",
+    "R0_um",
+    "R0_err_um",
+    "offset_um",
+    "delta0_um",
+    "n_frames",
+    "n_transient",
+    "flags",
+]
+
+
+def delta0_um(sample: Sample, omega_rad_s: ArrayLike) -> np.ndarray:
+    """Largest buoyancy offset ``Δρ g / (ρ_fluid ω²)`` of the bead from the axis.
+
+    Parameters
+    ----------
+    sample : Sample
+        Densities of the bead and the fluid.
+    omega_rad_s : array_like
+        Angular velocities (rad/s).
+
+    Returns
+    -------
+    ndarray
+        The inviscid bound (µm, true); viscous drag only reduces the offset.
+    """
+    bound_m = buoyancy_bound_m(
+        omega_rad_s,
+        delta_rho_kg_m3=sample.delta_rho_kg_m3,
+        rho_fluid_kg_m3=sample.rho_fluid_kg_m3,
+    )
+    return bound_m * 1e6
+
+
+def buoyancy_omega_rad_s(sample: Sample, R0_um: float) -> float:
+    """ω above which buoyancy is negligible: ``delta0 < BUOYANCY_REL_TOLERANCE × R0``.
+
+    Parameters
+    ----------
+    sample : Sample
+        Densities of the bead and the fluid.
+    R0_um : float
+        The bead's radius at rest.
+
+    Returns
+    -------
+    float
+        Angular velocity (rad/s).
+    """
+    # physics.buoyancy_omega_rad_s(BUOYANCY_REL_TOLERANCE * R0_um * 1e-6, ...) is the same
+    # formula, but its product order differs in the last bit for a quarter of the inputs, and
+    # this value is written to fit.json: the order of the first implementation is kept.
+    return float(
+        np.sqrt(
+            sample.delta_rho_kg_m3
+            * G_M_S2
+            / (sample.rho_fluid_kg_m3 * BUOYANCY_REL_TOLERANCE * R0_um * 1e-6)
+        )
+    )
+
+
+@dataclass(frozen=True)
+class BeadR0:
+    """The bead's radius at rest used downstream.
+
+    Attributes
+    ----------
+    R0_um, R0_err_um : float
+        Radius and its uncertainty.
+    source : str
+        ``"config"`` (``[sample] R0_um``) or ``"volume"`` (median over the steady rpms).
+    spread_rel : float
+        Relative spread (max − min over median) of the per-rpm ``R0_um`` (volume drift).
+    n_rpm : int
+        Recordings the median was taken over.
+    omega_buoyancy_rad_s : float
+        ω above which buoyancy is negligible for this bead.
+    """
+
+    R0_um: float
+    R0_err_um: float
+    source: str
+    spread_rel: float
+    n_rpm: int
+    omega_buoyancy_rad_s: float
+
+
+def _se_median(values: np.ndarray) -> float:
+    if values.size < 2:
+        return np.nan
+    return float(_MEDIAN_SE_FACTOR * np.std(values, ddof=1) / np.sqrt(values.size))
+
+
+def bead_R0(rpm_df: pd.DataFrame, *, experiment: Experiment) -> BeadR0:
+    """The bead's R0: ``[sample] R0_um`` if set, else the median of the per-rpm ``R0_um``.
+
+    The median leaves out the speeds flagged with one of
+    :data:`sdt_pipeline.flags.R0_EXCLUDED_FLAGS` (unless all are).
+
+    Parameters
+    ----------
+    rpm_df : DataFrame
+        Output of :func:`aggregate_recordings` (or its per-rpm part), with ``R0_um``,
+        ``R0_err_um`` and ``flags``.
+    experiment : Experiment, keyword-only
+
+    Returns
+    -------
+    BeadR0
+    """
+    excluded = rpm_df["flags"].map(
+        lambda cell: any(word in flags.R0_EXCLUDED_FLAGS for word in flags.split(cell))
+    )
+    good = rpm_df[~excluded.astype(bool)]
+    if good.empty:
+        good = rpm_df
+    r0 = good["R0_um"].to_numpy(float)
+    r0 = r0[np.isfinite(r0)]
+    med = float(np.median(r0)) if r0.size else np.nan
+    spread = float(np.ptp(r0) / med) if r0.size >= 2 else 0.0
+    if r0.size >= 2:
+        err = _se_median(r0)
+    elif r0.size == 1:
+        err = float(good["R0_err_um"].to_numpy(float)[0])
+    else:
+        err = np.nan
+    sample = experiment.sample
+    if sample.R0_um is not None:
+        value = sample.R0_um
+        value_err = sample.R0_err_um if sample.R0_err_um is not None else 0.0
+        source = "config"
+    else:
+        value, value_err, source = med, err, "volume"
+    omega_b = buoyancy_omega_rad_s(sample, value) if np.isfinite(value) else np.nan
+    return BeadR0(
+        R0_um=float(value),
+        R0_err_um=float(value_err),
+        source=source,
+        spread_rel=spread,
+        n_rpm=int(r0.size),
+        omega_buoyancy_rad_s=omega_b,
+    )
+
+
+def _rpm_row(name: str, rpm: float, grp: pd.DataFrame, experiment: Experiment) -> dict:
+    """The per-rpm row of one recording's frames, with its own flags (not the bead's)."""
+    optics, sample = experiment.optics, experiment.sample
+    used = grp[grp["steady"] & grp["usable"]]
+    words = []
+    n_transient = int((grp["usable"] & ~grp["steady"]).sum())
+    if n_transient:
+        words.append("transient")
+    for flag in flags.CARRIED_FRAME_FLAGS:
+        if len(used) and used[flag].mean() > 0.5:
+            words.append(flag)
+    if len(used) < MIN_FRAMES:
+        words.append("few_frames")
+    omega = float(omega_from_rpm(rpm))
+    ar = used["aspect_ratio"].to_numpy(float)
+    r0 = used["R0_um"].to_numpy(float)
+    offs = used["offset_um"].to_numpy(float)
+    offs = offs[np.isfinite(offs)]
+    row = {
+        "recording": name,
+        "rpm": float(rpm),
+        "omega_rad_s": omega,
+        "aspect_ratio": float(np.median(ar)) if ar.size else np.nan,
+        "aspect_ratio_err": _se_median(ar),
+        "d_max_um": float(used["d_max_um"].median()) if len(used) else np.nan,
+        "d_min_um": float(used["d_min_um"].median()) if len(used) else np.nan,
+        "R0_um": float(np.median(r0)) if r0.size else np.nan,
+        "R0_err_um": _se_median(r0),
+        "offset_um": float(np.median(offs)) if offs.size else np.nan,
+        "delta0_um": float(delta0_um(sample, omega)),
+        "n_frames": len(used),
+        "n_transient": n_transient,
+    }
+    if np.isfinite(row["offset_um"]):
+        off = abs(row["offset_um"])
+        if off > OFFSET_LARGE_FRACTION * row["d_min_um"]:
+            words.append("offset_large")
+        slack = OFFSET_TOLERANCE_PX * optics.pixel_size_um / optics.refractive_index
+        if off > row["delta0_um"] + slack:
+            words.append("offset_inconsistent")
+    row["flags"] = flags.join(words)
+    return row
+
+
+def _add_bead_flags(out: pd.DataFrame, bead: BeadR0) -> None:
+    """Add, in place, the flags that compare each speed with the whole bead: ``buoyancy`` (ω
+    below the bead's buoyancy speed) and ``volume_drift`` (R0 off the bead's median)."""
+    ref = bead.R0_um if bead.source == "volume" else float(np.nanmedian(out["R0_um"]))
+    for i in out.index:
+        extra = []
+        if np.isfinite(bead.omega_buoyancy_rad_s) and out.at[i, "omega_rad_s"] < (
+            bead.omega_buoyancy_rad_s
+        ):
+            extra.append("buoyancy")
+        r0 = out.at[i, "R0_um"]
+        if np.isfinite(r0) and np.isfinite(ref) and abs(r0 / ref - 1) > VOLUME_DRIFT_TOLERANCE:
+            extra.append("volume_drift")
+        if extra:
+            out.at[i, "flags"] = flags.join([out.at[i, "flags"], *extra])
+
+
+def aggregate_recordings(frames_df: pd.DataFrame, *, experiment: Experiment) -> pd.DataFrame:
+    """One row per recording from the steady, usable frames, with the quality flags.
+
+    Parameters
+    ----------
+    frames_df : DataFrame
+        Per-frame rows of one bead's recordings
+        (:data:`~sdt_pipeline.measure.frame.FRAME_COLUMNS`), e.g. the concatenated outputs of
+        :func:`~sdt_pipeline.measure.recording.analyze_recording`.
+    experiment : Experiment, keyword-only
+
+    Returns
+    -------
+    DataFrame
+        Columns :data:`RPM_COLUMNS`, sorted by rpm. ``aspect_ratio`` is the median over the
+        steady frames and ``aspect_ratio_err`` its standard error (``sqrt(π/2) σ/√n``).
+    """
+    rows = [
+        _rpm_row(name, rpm, grp, experiment)
+        for (name, rpm), grp in frames_df.groupby(["recording", "rpm"], sort=False)
+    ]
+    out = pd.DataFrame(rows, columns=RPM_COLUMNS)
+    if out.empty:
+        return out
+    out = out.sort_values(["rpm", "recording"], ignore_index=True)
+    _add_bead_flags(out, bead_R0(out, experiment=experiment))
+    return out
