@@ -6,6 +6,13 @@ precomputed model table work everywhere; finite-element features import DOLFINx 
 naming the ``fem`` extra when it is missing.
 
 All quantities are dimensionless: G0 = 1, R0 = 1, Gamma = beta, delta_rho * omega**2 = alpha.
+
+Modules: :mod:`~solver.laws` (the strain-energy laws, :data:`LAWS`), :mod:`~solver.mesh` (the
+quarter-disk mesh), :mod:`~solver.fem` (the DOLFINx problem and the continuation),
+:mod:`~solver.state` (:class:`State`), :mod:`~solver.biaxial` (the homogeneous model),
+:mod:`~solver.table` (loading and interpolating the model table), :mod:`~solver.build`
+(building it; the caller passes the file writer and its version), :mod:`~solver.ab` (the
+a(beta), b(beta) coefficients). Nothing here imports ``sdt_pipeline``.
 """
 
 from __future__ import annotations
@@ -18,10 +25,12 @@ from solver._dolfinx import fem_available, import_dolfinx
 from solver.ab import ABCoefficients, ab_coefficients
 from solver.biaxial import biaxial_aspect_ratio, biaxial_state
 from solver.errors import FEMUnavailableError, SolverConvergenceError, SpuriousModeWarning
+from solver.laws import LAWS
 from solver.state import State
 from solver.table import ModelTable, TableRangeError, load_table
 
 __all__ = [
+    "LAWS",
     "ABCoefficients",
     "FEMUnavailableError",
     "ModelTable",
@@ -63,12 +72,14 @@ def sweep(
     alphas : sequence of float
         Cauchy numbers delta_rho R0**2 omega**2 / G0, >= 0, any order (the continuation
         visits them in increasing order).
-    law : {"neo-hookean", "mooney-rivlin", "gent"}, optional
-        Strain-energy law (see :mod:`solver.laws`).
+    law : str, optional
+        Strain-energy law, a name of :data:`LAWS` (``"neo-hookean"``, ``"mooney-rivlin"``,
+        ``"gent"``; see :mod:`solver.laws`).
     mesh : {"coarse", "default", "fine"}, int or (int, int), optional
         Named mesh, uniform divisions, or (core, surface) divisions (see :mod:`solver.mesh`).
     law_params : mapping, optional
-        Parameters of the law (``{"c2": ...}`` for Mooney–Rivlin, ``{"Jm": ...}`` for Gent).
+        Parameters of the law (``{"c2": ...}`` for Mooney–Rivlin, ``{"Jm": ...}`` for Gent);
+        defaults for the missing ones (``LAWS[law].parameters``).
 
     Returns
     -------

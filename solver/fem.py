@@ -63,6 +63,68 @@ SLIVER = 0.2
 
 _problem_ids = itertools.count()
 
+#: PETSc options of every problem's SNES/KSP (each under its own prefix, so problems on different
+#: meshes or laws never share or overwrite them).
+PETSC_OPTIONS: dict[str, str | float | int | bool] = {
+    "snes_type": "newtonls",
+    "snes_linesearch_type": "none",
+    "snes_atol": SNES_ATOL,
+    "snes_rtol": SNES_RTOL,
+    "snes_stol": 0.0,
+    "snes_max_it": SNES_MAX_IT,
+    "snes_error_if_not_converged": False,
+    "ksp_type": "preonly",
+    # LDL^T of the symmetric (indefinite, saddle-point) Jacobian: its inertia is the stability
+    # check (see `BeadProblem.negative_modes`); ICNTL(13) = 1 makes it exact in parallel.
+    "pc_type": "cholesky",
+    "mat_mumps_icntl_13": 1,
+    "pc_factor_mat_solver_type": "mumps",
+    "ksp_error_if_not_converged": False,
+}
+
+#: Nodes are placed exactly on the axis, the equator and the circle (solver.mesh): only
+#: round-off needs absorbing when the boundary facets are located.
+_BOUNDARY_TOL = 1e-9
+
+
+def _create_mesh(comm: MPI.Comm, divisions: tuple[int, int]) -> dolfinx.mesh.Mesh:
+    """The quadratic quarter-disk mesh of :mod:`solver.mesh` as a DOLFINx mesh (built on rank 0,
+    distributed by DOLFINx), with the facet-cell connectivity the boundary queries need."""
+    arrays = quarter_disk(*divisions)
+    if comm.rank == 0:
+        cells, x = arrays.cells, arrays.x
+    else:
+        cells, x = np.empty((0, 6), np.int64), np.empty((0, 2), np.float64)
+    coord_el = basix.ufl.element("Lagrange", "triangle", 2, shape=(2,), dtype=np.float64)
+    msh = dolfinx.mesh.create_mesh(comm, cells, coord_el, x)
+    tdim, fdim = 2, 1
+    msh.topology.create_connectivity(fdim, tdim)
+    msh.topology.create_connectivity(tdim, fdim)
+    return msh
+
+
+def _boundary_facets(msh: dolfinx.mesh.Mesh) -> dict[int, np.ndarray]:
+    """Local boundary facets of the axis, the equator and the curved surface, by tag."""
+    markers = {
+        TAG_AXIS: lambda p: np.abs(p[0]) < _BOUNDARY_TOL,
+        TAG_EQUATOR: lambda p: np.abs(p[1]) < _BOUNDARY_TOL,
+        TAG_SURFACE: lambda p: np.abs(np.hypot(p[0], p[1]) - 1.0) < _BOUNDARY_TOL,
+    }
+    return {
+        tag: dolfinx.mesh.locate_entities_boundary(msh, 1, marker)
+        for tag, marker in markers.items()
+    }
+
+
+def _facet_tags(
+    msh: dolfinx.mesh.Mesh, boundary: Mapping[int, np.ndarray]
+) -> dolfinx.mesh.MeshTags:
+    """``meshtags`` of the boundary facets (sorted, as DOLFINx requires)."""
+    facets = np.concatenate(list(boundary.values()))
+    values = np.concatenate([np.full(f.size, tag, dtype=np.int32) for tag, f in boundary.items()])
+    order = np.argsort(facets)
+    return dolfinx.mesh.meshtags(msh, 1, facets[order].astype(np.int32), values[order])
+
 
 def mesh_name(mesh: str | int | tuple[int, int]) -> str:
     """Canonical name of a mesh argument: names are kept, ``n`` becomes ``"n<n>"`` and a pair
@@ -75,6 +137,11 @@ def mesh_name(mesh: str | int | tuple[int, int]) -> str:
 
 class BeadProblem:
     """The compiled FE problem for one mesh and strain-energy law; reusable across loads.
+
+    Set up top-down as in the DOLFINx demos: the mesh and its boundary tags, the spaces and
+    boundary conditions, the energy and its forms (the loads ``alpha``, ``beta`` are
+    Constants, so the forms compile once), and the Newton solver with its PETSc options
+    (:data:`PETSC_OPTIONS` under a prefix of its own).
 
     Parameters
     ----------
@@ -103,70 +170,73 @@ class BeadProblem:
         self.divisions = (int(divisions[0]), int(divisions[1]))
         self.law = law
         self.law_params = dict(law_params)
-        arrays = quarter_disk(*self.divisions)
-        if self.comm.rank == 0:
-            cells, x = arrays.cells, arrays.x
-        else:
-            cells, x = np.empty((0, 6), np.int64), np.empty((0, 2), np.float64)
-        coord_el = basix.ufl.element("Lagrange", "triangle", 2, shape=(2,), dtype=np.float64)
-        msh = dolfinx.mesh.create_mesh(self.comm, cells, coord_el, x)
-        self.mesh = msh
-        tdim, fdim = 2, 1
-        msh.topology.create_connectivity(fdim, tdim)
-        msh.topology.create_connectivity(tdim, fdim)
-
-        tol = 1e-9  # nodes are placed exactly on the axis, equator and circle (mesh.py)
-
-        def on_axis(p):
-            return np.abs(p[0]) < tol
-
-        def on_equator(p):
-            return np.abs(p[1]) < tol
-
-        def on_surface(p):
-            return np.abs(np.hypot(p[0], p[1]) - 1.0) < tol
-
-        facets, values = [], []
-        for tag, marker in (
-            (TAG_AXIS, on_axis),
-            (TAG_EQUATOR, on_equator),
-            (TAG_SURFACE, on_surface),
-        ):
-            f = dolfinx.mesh.locate_entities_boundary(msh, fdim, marker)
-            facets.append(f)
-            values.append(np.full(f.size, tag, dtype=np.int32))
-        facets_all = np.concatenate(facets)
-        order = np.argsort(facets_all)
-        self.facet_tags = dolfinx.mesh.meshtags(
-            msh, fdim, facets_all[order].astype(np.int32), np.concatenate(values)[order]
+        # 1. the mesh and its boundary
+        self.mesh = _create_mesh(self.comm, self.divisions)
+        boundary = _boundary_facets(self.mesh)
+        self.facet_tags = _facet_tags(self.mesh, boundary)
+        self._surface_facets = boundary[TAG_SURFACE]
+        # 2. spaces, unknowns, loads and boundary conditions
+        self._create_spaces()
+        self.bcs = self._boundary_conditions(boundary)
+        # 3. the energy and its forms (compiled once; the loads are Constants)
+        residual, jacobian = self._create_forms(int(quadrature_degree))
+        # 4. the Newton solver, under its own PETSc options prefix
+        self.prefix = f"sdt_bead_{next(_problem_ids)}_"
+        self.problem = dolfinx.fem.petsc.NonlinearProblem(
+            residual,
+            self.w,
+            J=jacobian,
+            bcs=self.bcs,
+            petsc_options_prefix=self.prefix,
+            petsc_options=dict(PETSC_OPTIONS),
         )
-        self._surface_facets = facets[2]
+        self.num_dofs = self.W.dofmap.index_map.size_global * self.W.dofmap.index_map_bs
+        q_space, _ = self.W.sub(1).collapse()
+        self.num_pressure_dofs = q_space.dofmap.index_map.size_global
+        self._surface_layout = self._surface_node_layout()
+        self.reference_volume = self._assemble("volume")
 
-        p2 = basix.ufl.element("Lagrange", msh.basix_cell(), 2, shape=(2,))
-        p1 = basix.ufl.element("Lagrange", msh.basix_cell(), 1)
-        self.W = dolfinx.fem.functionspace(msh, basix.ufl.mixed_element([p2, p1]))
+    # ------------------------------------------------------------------ set-up steps
+
+    def _create_spaces(self) -> None:
+        """Taylor–Hood space ``W = P2^2 x P1``, the unknown ``w = (u, p)`` and the loads."""
+        cell = self.mesh.basix_cell()
+        p2 = basix.ufl.element("Lagrange", cell, 2, shape=(2,))
+        p1 = basix.ufl.element("Lagrange", cell, 1)
+        self.W = dolfinx.fem.functionspace(self.mesh, basix.ufl.mixed_element([p2, p1]))
         self.V, v_to_w = self.W.sub(0).collapse()
         # Unrolled map (blocked V dof * bs + component -> W dof); a list of one array in 0.11.
         self._v_to_w = np.asarray(v_to_w[0] if isinstance(v_to_w, list) else v_to_w)
         self.w = dolfinx.fem.Function(self.W)
-        self.alpha = dolfinx.fem.Constant(msh, PETSc.ScalarType(0.0))
-        self.beta = dolfinx.fem.Constant(msh, PETSc.ScalarType(0.0))
+        self.alpha = dolfinx.fem.Constant(self.mesh, PETSc.ScalarType(0.0))
+        self.beta = dolfinx.fem.Constant(self.mesh, PETSc.ScalarType(0.0))
 
-        ur_dofs = dolfinx.fem.locate_dofs_topological(self.W.sub(0).sub(0), fdim, facets[0])
-        uz_dofs = dolfinx.fem.locate_dofs_topological(self.W.sub(0).sub(1), fdim, facets[1])
+    def _boundary_conditions(
+        self, boundary: Mapping[int, np.ndarray]
+    ) -> list[dolfinx.fem.DirichletBC]:
+        """``u_r = 0`` on the axis and ``u_z = 0`` on the equator (mirror symmetry)."""
+        fdim = 1
+        u_r, u_z = self.W.sub(0).sub(0), self.W.sub(0).sub(1)
+        ur_dofs = dolfinx.fem.locate_dofs_topological(u_r, fdim, boundary[TAG_AXIS])
+        uz_dofs = dolfinx.fem.locate_dofs_topological(u_z, fdim, boundary[TAG_EQUATOR])
         zero = PETSc.ScalarType(0.0)
-        self.bcs = [
-            dolfinx.fem.dirichletbc(zero, ur_dofs, self.W.sub(0).sub(0)),
-            dolfinx.fem.dirichletbc(zero, uz_dofs, self.W.sub(0).sub(1)),
+        return [
+            dolfinx.fem.dirichletbc(zero, ur_dofs, u_r),
+            dolfinx.fem.dirichletbc(zero, uz_dofs, u_z),
         ]
 
-        md = {"quadrature_degree": int(quadrature_degree)}
+    def _create_forms(self, quadrature_degree: int) -> tuple[ufl.Form, ufl.Form]:
+        """The Lagrangian (written once, see the module docstring), its first and second
+        variations, and the compiled forms of the energies and the volume check."""
+        msh = self.mesh
+        md = {"quadrature_degree": quadrature_degree}
         dx = ufl.Measure("dx", domain=msh, metadata=md)
         ds = ufl.Measure("ds", domain=msh, subdomain_data=self.facet_tags, metadata=md)
         u, p = ufl.split(self.w)
         X = ufl.SpatialCoordinate(msh)
         r = X[0]
         g = ufl.grad(u)
+        # cylindrical deformation gradient: meridian block, hoop stretch 1 + u_r / r
         F = ufl.as_matrix(
             [
                 [1.0 + g[0, 0], g[0, 1], 0.0],
@@ -187,7 +257,7 @@ class BeadProblem:
         Ft = F2 * t
         stretch = ufl.sqrt(ufl.dot(Ft, Ft))
         area_density = 4.0 * math.pi * R * stretch
-        W_el = strain_energy(law, self.law_params, I1, I2)
+        W_el = strain_energy(self.law, self.law_params, I1, I2)
 
         e_el = W_el * vol * dx
         e_cf = 0.5 * self.alpha * R**2 * vol * dx
@@ -208,36 +278,7 @@ class BeadProblem:
             "energy_surface": dolfinx.fem.form(e_sf),
             "volume": dolfinx.fem.form(volume),
         }
-        self.prefix = f"sdt_bead_{next(_problem_ids)}_"
-        opts = {
-            "snes_type": "newtonls",
-            "snes_linesearch_type": "none",
-            "snes_atol": SNES_ATOL,
-            "snes_rtol": SNES_RTOL,
-            "snes_stol": 0.0,
-            "snes_max_it": SNES_MAX_IT,
-            "snes_error_if_not_converged": False,
-            "ksp_type": "preonly",
-            # LDL^T of the symmetric (indefinite, saddle-point) Jacobian: its inertia is the
-            # stability check (see `negative_modes`); ICNTL(13) = 1 makes it exact in parallel.
-            "pc_type": "cholesky",
-            "mat_mumps_icntl_13": 1,
-            "pc_factor_mat_solver_type": "mumps",
-            "ksp_error_if_not_converged": False,
-        }
-        self.problem = dolfinx.fem.petsc.NonlinearProblem(
-            residual,
-            self.w,
-            J=jacobian,
-            bcs=self.bcs,
-            petsc_options_prefix=self.prefix,
-            petsc_options=opts,
-        )
-        self.num_dofs = self.W.dofmap.index_map.size_global * self.W.dofmap.index_map_bs
-        q_space, _ = self.W.sub(1).collapse()
-        self.num_pressure_dofs = q_space.dofmap.index_map.size_global
-        self._surface_layout = self._surface_node_layout()
-        self.reference_volume = self._assemble("volume")
+        return residual, jacobian
 
     # ------------------------------------------------------------------ solving
 

@@ -10,20 +10,16 @@ Grid. For each node ``beta_j`` the FE sweep runs until ``d >= D_TOP``; ``s_end(b
 - the deformed contour ``(r, z)`` at ``N_CONTOUR`` reference polar angles, pole to equator.
 
 Interpolation: bicubic spline of ``g`` in ``(t, beta)`` and a cubic spline of ``s_end(beta)``
-(both C2); contours by tensor-product cubic interpolation. Only :func:`build_table` needs
-DOLFINx; loading and interpolating is numpy/scipy.
+(both C2); contours by tensor-product cubic interpolation. This module loads and interpolates
+(numpy/scipy only); building a table (DOLFINx) is :mod:`solver.build`, where ``D_TOP``,
+``ALPHA_LINEAR`` and the other grid settings are defined.
 """
 
 from __future__ import annotations
 
 import json
 import math
-import multiprocessing
 import os
-import platform
-import subprocess
-import time
-from datetime import UTC, datetime
 from functools import lru_cache
 from pathlib import Path
 from typing import Any
@@ -34,207 +30,29 @@ from scipy.interpolate import CubicSpline, RectBivariateSpline, RegularGridInter
 DATA_DIR = Path(__file__).parent / "data"
 TABLE_PATH = DATA_DIR / "model_table.npz"
 
-#: Aspect ratio up to which each beta sweep runs (the issue asks for d up to at least 8; the
-#: margin keeps the fit's d <= 8 away from the edge of the grid).
-D_TOP = 8.5
-#: Elasto-capillary numbers of the grid (the issue's range [0, 12]).
-BETA_NODES = np.linspace(0.0, 12.0, 25)
-#: Points of the normalised sqrt(alpha) axis t = sqrt(alpha) / s_end(beta).
-N_T = 41
-#: Contour points per grid node (uniform in reference polar angle, pole to equator).
-N_CONTOUR = 65
-#: Step in sqrt(alpha) of the first pass that locates s_end(beta).
-DS_PROBE = 1.0
-#: Load standing in for alpha -> 0 at t = 0: second-order effects are ~1e-5 relative there.
-ALPHA_LINEAR = 1e-4
+# Moved to solver.build with table building; still importable from here.
+_MOVED_TO_BUILD = (
+    "build_table",
+    "D_TOP",
+    "BETA_NODES",
+    "N_T",
+    "N_CONTOUR",
+    "DS_PROBE",
+    "ALPHA_LINEAR",
+)
+
+
+def __getattr__(name: str) -> object:
+    # lazy: solver.build imports this module (TABLE_PATH, load_table)
+    if name in _MOVED_TO_BUILD:
+        from solver import build
+
+        return getattr(build, name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 
 class TableRangeError(ValueError):
     """A table lookup outside the tabulated (alpha, beta) or d range."""
-
-
-def _git_revision() -> str:
-    try:
-        out = subprocess.run(
-            ["git", "rev-parse", "HEAD"],
-            cwd=Path(__file__).parent,
-            capture_output=True,
-            text=True,
-            timeout=10,
-            check=True,
-        )
-        status = subprocess.run(
-            ["git", "status", "--porcelain", "--", "."],
-            cwd=Path(__file__).parent,
-            capture_output=True,
-            text=True,
-            timeout=10,
-            check=True,
-        )
-        # "+dirty": the solver sources differ from the recorded commit
-        return out.stdout.strip() + ("+dirty" if status.stdout.strip() else "")
-    except (OSError, subprocess.SubprocessError):
-        return "unknown"
-
-
-def _build_one_beta(args: tuple[float, str, str, int, int]) -> dict[str, Any]:
-    """Worker: FE sweeps at one beta (first to find s_end, then on the t grid)."""
-    beta, mesh, law, n_t, n_contour = args
-    from solver import fem
-    from solver.state import reference_angles
-
-    t0 = time.perf_counter()
-    probe = fem.sweep_until(beta, D_TOP, ds=DS_PROBE, law=law, mesh=mesh)
-    s = np.sqrt([st.alpha for st in probe])
-    d = np.array([st.aspect_ratio for st in probe])
-    # s where d = D_TOP: cubic through the last four probe points (d is smooth, monotone).
-    k = slice(max(0, len(s) - 4), len(s))
-    s_end = float(CubicSpline(d[k], s[k])(D_TOP)) if len(s) >= 4 else float(s[-1])
-    t = np.linspace(0.0, 1.0, n_t)
-    alphas = np.concatenate([[ALPHA_LINEAR], (t[1:] * s_end) ** 2])
-    states = fem.sweep(beta, alphas, law=law, mesh=mesh)
-    from solver.laws import check_law
-
-    prob = fem.get_problem(
-        fem.mesh_divisions(mesh), law, tuple(sorted(check_law(law, None)[1].items()))
-    )
-    theta = reference_angles(n_contour)
-    unstable = [st.alpha for st in [*probe, *states] if st.negative_modes > 0]
-    if unstable:
-        raise RuntimeError(
-            f"mesh {mesh!r} is unstable (spurious boundary oscillation modes) at beta = {beta:g}"
-            f" from alpha = {min(unstable):g}: use a finer mesh for the table"
-        )
-    d_grid = np.array([st.aspect_ratio for st in states])
-    g = (d_grid - 1.0) * s_end**2 / alphas
-    contours = np.array([_resample(st.contour_rz, theta) for st in states])
-    contours[0] = np.column_stack([np.sin(theta), np.cos(theta)])  # the sphere at alpha = 0
-    d_grid[0] = 1.0
-    vol = np.array([st.volume for st in states]) / prob.reference_volume - 1.0
-    return {
-        "beta": beta,
-        "s_end": s_end,
-        "g": g,
-        "d": d_grid,
-        "contours": contours,
-        "max_volume_error": float(np.max(np.abs(vol))),
-        "newton_iterations": int(sum(st.newton_iterations for st in states)),
-        "seconds": time.perf_counter() - t0,
-        "num_dofs": int(prob.num_dofs),
-        "dolfinx_version": fem.dolfinx.__version__,
-    }
-
-
-def _resample(contour_rz: np.ndarray, theta: np.ndarray) -> np.ndarray:
-    """Contour at reference angles ``theta`` from one sampled uniformly in reference angle."""
-    theta_src = np.linspace(0.0, 0.5 * np.pi, contour_rz.shape[0])
-    return np.column_stack(
-        [CubicSpline(theta_src, contour_rz[:, c])(theta) for c in range(contour_rz.shape[1])]
-    )
-
-
-def build_table(
-    path: str | os.PathLike = TABLE_PATH,
-    *,
-    mesh: str = "default",
-    law: str = "neo-hookean",
-    betas: np.ndarray | None = None,
-    n_t: int = N_T,
-    n_contour: int = N_CONTOUR,
-    workers: int = 2,
-) -> Path:
-    """Build the model table with the FE solver and write it (atomically) to ``path``.
-
-    Parameters
-    ----------
-    path : path-like, optional
-        Output ``.npz`` (default: the shipped ``solver/data/model_table.npz``).
-    mesh, law : str, optional
-        FE mesh and strain-energy law (the table is neo-Hookean at the default mesh).
-    betas : array_like, optional
-        Grid of beta (default :data:`BETA_NODES`), increasing, >= 0.
-    n_t, n_contour : int, optional
-        Points of the normalised sqrt(alpha) axis and of each contour.
-    workers : int, optional
-        Processes (each runs whole beta sweeps on one core, serial DOLFINx).
-
-    Returns
-    -------
-    Path
-        The written file.
-    """
-    from sdt_pipeline.io import atomic_write
-
-    betas = np.asarray(BETA_NODES if betas is None else betas, dtype=float)
-    if betas.ndim != 1 or betas.size < 4 or np.any(np.diff(betas) <= 0) or betas[0] < 0:
-        raise ValueError("betas must be >= 4 increasing values >= 0")
-    if n_t < 4 or n_contour < 4:
-        raise ValueError("n_t and n_contour must be >= 4")
-    t0 = time.perf_counter()
-    jobs = [(float(b), mesh, law, int(n_t), int(n_contour)) for b in betas]
-    if workers > 1:
-        # spawn: each worker starts its own (serial) MPI/DOLFINx, never a forked copy.
-        ctx = multiprocessing.get_context("spawn")
-        pool = ctx.Pool(workers)
-        try:
-            rows = pool.map(_build_one_beta, jobs, chunksize=1)
-            pool.close()
-        except BaseException:
-            pool.terminate()
-            raise
-        finally:
-            pool.join()
-    else:
-        rows = [_build_one_beta(j) for j in jobs]
-    wall = time.perf_counter() - t0
-
-    from sdt_pipeline import __version__
-
-    provenance = {
-        "what": "FE aspect ratio d(alpha, beta) and contours of a spinning incompressible bead",
-        "law": law,
-        "mesh": mesh,
-        "mesh_divisions": _divisions(mesh),
-        "num_dofs": rows[0]["num_dofs"],
-        "solver": "solver.fem (P2/P1 Taylor-Hood, quadratic geometry, SNES Newton + MUMPS)",
-        "sdt_pipeline_version": __version__,
-        "dolfinx_version": rows[0]["dolfinx_version"],
-        "python": platform.python_version(),
-        "git_revision": _git_revision(),
-        "date_utc": datetime.now(UTC).isoformat(timespec="seconds"),
-        "build_seconds": round(wall, 1),
-        "workers": int(workers),
-        "d_top": D_TOP,
-        "alpha_linear": ALPHA_LINEAR,
-        "max_volume_error": max(r["max_volume_error"] for r in rows),
-        "negative_modes": 0,  # checked at every state (Hessian inertia); the build fails otherwise
-        "newton_iterations": sum(r["newton_iterations"] for r in rows),
-        "grid": "t = sqrt(alpha)/s_end(beta) uniform in [0, 1]; g = (d-1) s_end^2 / alpha",
-    }
-    arrays = {
-        "beta": betas,
-        "t": np.linspace(0.0, 1.0, n_t),
-        "s_end": np.array([r["s_end"] for r in rows]),
-        "g": np.array([r["g"] for r in rows]).T,
-        "d": np.array([r["d"] for r in rows]).T,
-        "contours": np.array([r["contours"] for r in rows]).transpose(1, 0, 2, 3),
-        "theta": np.linspace(0.0, 0.5 * np.pi, n_contour),
-        "provenance": np.array(json.dumps(provenance)),
-    }
-
-    def write(tmp: Path) -> None:
-        with open(tmp, "wb") as fh:
-            np.savez_compressed(fh, **arrays)
-
-    out = atomic_write(path, write)
-    load_table.cache_clear()
-    return out
-
-
-def _divisions(mesh: str) -> int:
-    from solver.mesh import mesh_divisions
-
-    return mesh_divisions(mesh)
 
 
 class ModelTable:

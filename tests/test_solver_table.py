@@ -140,14 +140,48 @@ def test_table_agrees_with_fresh_fe_solves(table, alpha, beta):
 
 @pytest.mark.fem
 def test_build_small_table_round_trip(tmp_path):
-    from solver.table import build_table, load_table
+    from sdt_pipeline import __version__
+    from sdt_pipeline.io import atomic_write
+    from solver.build import build_table
+    from solver.table import load_table
 
     path = build_table(
-        tmp_path / "t.npz", mesh=16, betas=np.array([0.0, 0.5, 1.0, 1.5]), n_t=8, workers=1
+        tmp_path / "t.npz",
+        writer=atomic_write,
+        version=__version__,
+        mesh=16,
+        betas=np.array([0.0, 0.5, 1.0, 1.5]),
+        n_t=8,
+        workers=1,
     )
     small = load_table(path)
     assert small.provenance["mesh"] == 16 and small.provenance["negative_modes"] == 0
+    assert small.provenance["law"] == "neo-hookean" and small.provenance["law_params"] == {}
+    assert small.provenance["sdt_pipeline_version"] == __version__
     assert small.d_max == pytest.approx(8.5, rel=1e-3)
     st = solver.solve_state(60.0, 0.75, mesh=16)
     # a coarse 8 x 4 grid: a loose check of the whole build -> load -> interpolate chain
     assert float(small.aspect_ratio(60.0, 0.75)) == pytest.approx(st.aspect_ratio, rel=1e-2)
+
+
+@pytest.mark.fem
+def test_build_passes_the_law_and_its_parameters_to_the_sweeps(tmp_path):
+    from sdt_pipeline.io import atomic_write
+    from solver.build import build_table
+    from solver.table import load_table
+
+    grid = {"mesh": 16, "betas": np.array([0.0, 0.5, 1.0, 1.5]), "n_t": 4, "workers": 1}
+    nh = build_table(tmp_path / "nh.npz", writer=atomic_write, version="test", **grid)
+    # c2 = 0 is neo-Hookean (the default c2 = 0.1 is not): the same table only if passed through
+    mr = build_table(
+        tmp_path / "mr.npz",
+        writer=atomic_write,
+        version="test",
+        law="mooney-rivlin",
+        law_params={"c2": 0.0},
+        **grid,
+    )
+    t_nh, t_mr = load_table(nh), load_table(mr)
+    assert t_mr.provenance["law"] == "mooney-rivlin"
+    assert t_mr.provenance["law_params"] == {"c2": 0.0}
+    assert t_mr.aspect_ratio(40.0, 0.7) == pytest.approx(t_nh.aspect_ratio(40.0, 0.7), rel=1e-9)

@@ -19,10 +19,17 @@ from pathlib import Path
 
 from sdt_pipeline.cli._common import EXIT_OK, EXIT_SOME_FAILED, make_parser, run
 from sdt_pipeline.errors import ConfigError
+from solver.laws import LAWS
+from solver.mesh import MESH_DIVISIONS
 
 PROG = "sdt-model"
-MESHES = ("coarse", "default", "fine")
-LAWS = ("neo-hookean", "mooney-rivlin", "gent")
+MESHES = tuple(MESH_DIVISIONS)
+# "mooney-rivlin: c2; gent: Jm": the parameters of the laws that have any
+LAW_PARAMS_HELP = "; ".join(
+    f"{name}: {', '.join(p.name for p in law.parameters)}"
+    for name, law in LAWS.items()
+    if law.parameters
+)
 
 
 def _float_list(text: str) -> list[float]:
@@ -62,14 +69,14 @@ def build_parser() -> argparse.ArgumentParser:
         p.add_argument("--format", choices=("json", "text"), default="json")
         p.add_argument("--contours", action="store_true", help="add the boundary contours")
         if fe:
-            p.add_argument("--law", choices=LAWS, default="neo-hookean")
+            p.add_argument("--law", choices=tuple(LAWS), default="neo-hookean")
             p.add_argument(
                 "--law-param",
                 type=_law_param,
                 action="append",
                 default=[],
                 metavar="KEY=VALUE",
-                help="law parameter (mooney-rivlin: c2; gent: Jm); repeatable",
+                help=f"law parameter ({LAW_PARAMS_HELP}); repeatable",
             )
             p.add_argument("--mesh", choices=MESHES, default="default")
 
@@ -183,8 +190,10 @@ def _cmd_biaxial(args) -> int:
 
 
 def _cmd_table(args) -> int:
-    from sdt_pipeline.io import dumps_json
-    from solver.table import TABLE_PATH, build_table, load_table
+    from sdt_pipeline import __version__
+    from sdt_pipeline.io import atomic_write, dumps_json
+    from solver.build import build_table
+    from solver.table import TABLE_PATH, load_table
 
     path = args.out or TABLE_PATH
     if args.info:
@@ -196,7 +205,9 @@ def _cmd_table(args) -> int:
         return EXIT_OK
     if args.workers < 1:
         raise ConfigError(f"--workers must be >= 1, got {args.workers}")
-    out = build_table(path, mesh=args.mesh, workers=args.workers)
+    out = build_table(
+        path, writer=atomic_write, version=__version__, mesh=args.mesh, workers=args.workers
+    )
     print(dumps_json({"path": str(out), "provenance": load_table(out).provenance}))
     return EXIT_OK
 

@@ -1,0 +1,300 @@
+"""Building the model table (see :mod:`solver.table` for its grid and interpolation) with the FE
+solver.
+
+For each node ``beta_j`` a first sweep in steps of :data:`DS_PROBE` in ``sqrt(alpha)`` finds
+``s_end(beta_j)``, where the aspect ratio reaches :data:`D_TOP`; a second sweep solves on the
+grid ``sqrt(alpha) = t_i s_end`` (``t_0 = 0`` stands for the load :data:`ALPHA_LINEAR`). Each
+beta runs in its own process (serial DOLFINx); every state is checked for spurious modes.
+
+This package imports nothing of the application around it: the caller passes the file writer
+(an atomic write, e.g. ``sdt_pipeline.io.atomic_write``) and the version string recorded in
+the provenance. Importing this module does not import DOLFINx; the sweeps do.
+"""
+
+from __future__ import annotations
+
+import json
+import multiprocessing
+import os
+import platform
+import subprocess
+import time
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass
+from datetime import UTC, datetime
+from pathlib import Path
+
+import numpy as np
+from scipy.interpolate import CubicSpline
+
+from solver.laws import check_law
+from solver.mesh import mesh_divisions
+from solver.state import reference_angles
+from solver.table import TABLE_PATH, load_table
+
+__all__ = [
+    "ALPHA_LINEAR",
+    "BETA_NODES",
+    "DS_PROBE",
+    "D_TOP",
+    "N_CONTOUR",
+    "N_T",
+    "FileWriter",
+    "build_table",
+]
+
+#: Aspect ratio up to which each beta sweep runs (the issue asks for d up to at least 8; the
+#: margin keeps the fit's d <= 8 away from the edge of the grid).
+D_TOP = 8.5
+#: Elasto-capillary numbers of the grid (the issue's range [0, 12]).
+BETA_NODES = np.linspace(0.0, 12.0, 25)
+#: Points of the normalised sqrt(alpha) axis t = sqrt(alpha) / s_end(beta).
+N_T = 41
+#: Contour points per grid node (uniform in reference polar angle, pole to equator).
+N_CONTOUR = 65
+#: Step in sqrt(alpha) of the first pass that locates s_end(beta).
+DS_PROBE = 1.0
+#: Load standing in for alpha -> 0 at t = 0: second-order effects are ~1e-5 relative there.
+ALPHA_LINEAR = 1e-4
+
+#: ``writer(path, write) -> path``: calls ``write(tmp)`` on a temporary file and moves it to
+#: ``path`` (the signature of ``sdt_pipeline.io.atomic_write``).
+FileWriter = Callable[[str | os.PathLike, Callable[[Path], None]], Path]
+
+
+@dataclass(frozen=True)
+class _BetaJob:
+    """What one worker computes: the sweeps at one beta."""
+
+    beta: float
+    mesh: str | int | tuple[int, int]
+    law: str
+    law_params: dict[str, float]
+    n_t: int
+    n_contour: int
+
+
+@dataclass(frozen=True)
+class _BetaColumn:
+    """One beta's column of the table and its figures for the provenance."""
+
+    beta: float
+    s_end: float
+    g: np.ndarray
+    d: np.ndarray
+    contours: np.ndarray
+    max_volume_error: float
+    newton_iterations: int
+    seconds: float
+    num_dofs: int
+    dolfinx_version: str
+
+
+def _git_revision() -> str:
+    try:
+        out = subprocess.run(
+            ["git", "rev-parse", "HEAD"],
+            cwd=Path(__file__).parent,
+            capture_output=True,
+            text=True,
+            timeout=10,
+            check=True,
+        )
+        status = subprocess.run(
+            ["git", "status", "--porcelain", "--", "."],
+            cwd=Path(__file__).parent,
+            capture_output=True,
+            text=True,
+            timeout=10,
+            check=True,
+        )
+        # "+dirty": the solver sources differ from the recorded commit
+        return out.stdout.strip() + ("+dirty" if status.stdout.strip() else "")
+    except (OSError, subprocess.SubprocessError):
+        return "unknown"
+
+
+def _build_one_beta(job: _BetaJob) -> _BetaColumn:
+    """Worker: FE sweeps at one beta (first to find s_end, then on the t grid)."""
+    from solver import fem  # DOLFINx: in the worker only
+
+    t0 = time.perf_counter()
+    beta, mesh, law, law_params = job.beta, job.mesh, job.law, job.law_params
+    probe = fem.sweep_until(beta, D_TOP, ds=DS_PROBE, law=law, mesh=mesh, law_params=law_params)
+    s = np.sqrt([st.alpha for st in probe])
+    d = np.array([st.aspect_ratio for st in probe])
+    # s where d = D_TOP: cubic through the last four probe points (d is smooth, monotone).
+    k = slice(max(0, len(s) - 4), len(s))
+    s_end = float(CubicSpline(d[k], s[k])(D_TOP)) if len(s) >= 4 else float(s[-1])
+    t = np.linspace(0.0, 1.0, job.n_t)
+    alphas = np.concatenate([[ALPHA_LINEAR], (t[1:] * s_end) ** 2])
+    states = fem.sweep(beta, alphas, law=law, mesh=mesh, law_params=law_params)
+    prob = fem.get_problem(fem.mesh_divisions(mesh), law, tuple(sorted(law_params.items())))
+    theta = reference_angles(job.n_contour)
+    unstable = [st.alpha for st in [*probe, *states] if st.negative_modes > 0]
+    if unstable:
+        raise RuntimeError(
+            f"mesh {mesh!r} is unstable (spurious boundary oscillation modes) at beta = {beta:g}"
+            f" from alpha = {min(unstable):g}: use a finer mesh for the table"
+        )
+    d_grid = np.array([st.aspect_ratio for st in states])
+    g = (d_grid - 1.0) * s_end**2 / alphas
+    contours = np.array([_resample(st.contour_rz, theta) for st in states])
+    contours[0] = np.column_stack([np.sin(theta), np.cos(theta)])  # the sphere at alpha = 0
+    d_grid[0] = 1.0
+    vol = np.array([st.volume for st in states]) / prob.reference_volume - 1.0
+    return _BetaColumn(
+        beta=beta,
+        s_end=s_end,
+        g=g,
+        d=d_grid,
+        contours=contours,
+        max_volume_error=float(np.max(np.abs(vol))),
+        newton_iterations=int(sum(st.newton_iterations for st in states)),
+        seconds=time.perf_counter() - t0,
+        num_dofs=int(prob.num_dofs),
+        dolfinx_version=fem.dolfinx.__version__,
+    )
+
+
+def _resample(contour_rz: np.ndarray, theta: np.ndarray) -> np.ndarray:
+    """Contour at reference angles ``theta`` from one sampled uniformly in reference angle."""
+    theta_src = np.linspace(0.0, 0.5 * np.pi, contour_rz.shape[0])
+    return np.column_stack(
+        [CubicSpline(theta_src, contour_rz[:, c])(theta) for c in range(contour_rz.shape[1])]
+    )
+
+
+def _run_jobs(jobs: list[_BetaJob], workers: int) -> list[_BetaColumn]:
+    if workers <= 1:
+        return [_build_one_beta(j) for j in jobs]
+    # spawn: each worker starts its own (serial) MPI/DOLFINx, never a forked copy.
+    ctx = multiprocessing.get_context("spawn")
+    pool = ctx.Pool(workers)
+    try:
+        rows = pool.map(_build_one_beta, jobs, chunksize=1)
+        pool.close()
+    except BaseException:
+        pool.terminate()
+        raise
+    finally:
+        pool.join()
+    return rows
+
+
+def _provenance(
+    rows: list[_BetaColumn],
+    *,
+    law: str,
+    law_params: dict[str, float],
+    mesh: str | int | tuple[int, int],
+    version: str,
+    wall_seconds: float,
+    workers: int,
+) -> dict[str, object]:
+    return {
+        "what": "FE aspect ratio d(alpha, beta) and contours of a spinning incompressible bead",
+        "law": law,
+        "law_params": law_params,
+        "mesh": mesh,
+        "mesh_divisions": mesh_divisions(mesh),
+        "num_dofs": rows[0].num_dofs,
+        "solver": "solver.fem (P2/P1 Taylor-Hood, quadratic geometry, SNES Newton + MUMPS)",
+        "sdt_pipeline_version": version,
+        "dolfinx_version": rows[0].dolfinx_version,
+        "python": platform.python_version(),
+        "git_revision": _git_revision(),
+        "date_utc": datetime.now(UTC).isoformat(timespec="seconds"),
+        "build_seconds": round(wall_seconds, 1),
+        "workers": int(workers),
+        "d_top": D_TOP,
+        "alpha_linear": ALPHA_LINEAR,
+        "max_volume_error": max(r.max_volume_error for r in rows),
+        "negative_modes": 0,  # checked at every state (Hessian inertia); the build fails otherwise
+        "newton_iterations": sum(r.newton_iterations for r in rows),
+        "grid": "t = sqrt(alpha)/s_end(beta) uniform in [0, 1]; g = (d-1) s_end^2 / alpha",
+    }
+
+
+def build_table(
+    path: str | os.PathLike = TABLE_PATH,
+    *,
+    writer: FileWriter,
+    version: str,
+    mesh: str | int | tuple[int, int] = "default",
+    law: str = "neo-hookean",
+    law_params: Mapping[str, float] | None = None,
+    betas: np.ndarray | None = None,
+    n_t: int = N_T,
+    n_contour: int = N_CONTOUR,
+    workers: int = 2,
+) -> Path:
+    """Build the model table with the FE solver and write it to ``path`` through ``writer``.
+
+    Parameters
+    ----------
+    path : path-like, optional
+        Output ``.npz`` (default: the shipped ``solver/data/model_table.npz``).
+    writer : callable
+        ``writer(path, write) -> Path`` (:data:`FileWriter`), e.g. ``sdt_pipeline.io.atomic_write``.
+    version : str
+        Version of the calling application, recorded as ``sdt_pipeline_version``.
+    mesh : str, int or (int, int), optional
+        FE mesh (the shipped table is on the default mesh).
+    law : str, optional
+        Strain-energy law (a name of :data:`solver.laws.LAWS`).
+    law_params : mapping, optional
+        Its parameters (defaults for the missing ones); recorded in the provenance.
+    betas : array_like, optional
+        Grid of beta (default :data:`BETA_NODES`), increasing, >= 0.
+    n_t, n_contour : int, optional
+        Points of the normalised sqrt(alpha) axis and of each contour.
+    workers : int, optional
+        Processes (each runs whole beta sweeps on one core, serial DOLFINx).
+
+    Returns
+    -------
+    Path
+        The written file.
+
+    Raises
+    ------
+    ValueError
+        A bad grid, or an unknown law or parameter.
+    """
+    betas = np.asarray(BETA_NODES if betas is None else betas, dtype=float)
+    if betas.ndim != 1 or betas.size < 4 or np.any(np.diff(betas) <= 0) or betas[0] < 0:
+        raise ValueError("betas must be >= 4 increasing values >= 0")
+    if n_t < 4 or n_contour < 4:
+        raise ValueError("n_t and n_contour must be >= 4")
+    law, params = check_law(law, law_params)
+    t0 = time.perf_counter()
+    jobs = [_BetaJob(float(b), mesh, law, params, int(n_t), int(n_contour)) for b in betas]
+    rows = _run_jobs(jobs, workers)
+    provenance = _provenance(
+        rows,
+        law=law,
+        law_params=params,
+        mesh=mesh,
+        version=version,
+        wall_seconds=time.perf_counter() - t0,
+        workers=workers,
+    )
+    arrays = {
+        "beta": betas,
+        "t": np.linspace(0.0, 1.0, n_t),
+        "s_end": np.array([r.s_end for r in rows]),
+        "g": np.array([r.g for r in rows]).T,
+        "d": np.array([r.d for r in rows]).T,
+        "contours": np.array([r.contours for r in rows]).transpose(1, 0, 2, 3),
+        "theta": np.linspace(0.0, 0.5 * np.pi, n_contour),
+        "provenance": np.array(json.dumps(provenance)),
+    }
+
+    def write(tmp: Path) -> None:
+        with open(tmp, "wb") as fh:
+            np.savez_compressed(fh, **arrays)
+
+    out = writer(path, write)
+    load_table.cache_clear()
+    return out
