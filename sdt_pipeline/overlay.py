@@ -31,6 +31,7 @@ from sdt_pipeline.report import default_style, figure_png
 if TYPE_CHECKING:
     # matplotlib itself is imported where a figure is drawn: it is slow to import and most
     # users of this module (the frame-analysis workers, sdt-fit) never draw.
+    from matplotlib.axes import Axes
     from matplotlib.figure import Figure
 
 # Blank margin around the bead in the cropped overlay, as a fraction of the bead's extent, so the
@@ -265,6 +266,28 @@ def _crop_box(shape: tuple[int, int], contours: Sequence[np.ndarray]) -> tuple[i
     return row0, row1, col0, col1
 
 
+def _draw_scale_bar(
+    ax: Axes, *, col0: int, row1: int, shape: tuple[int, int], pixel_size_um: float
+) -> None:
+    """A 1-2-5 µm scale bar with its length, at the lower left of a crop of ``shape`` whose
+    first column is ``col0`` and whose end row is ``row1``."""
+    height, width = shape
+    bar_um = _nice_length(SCALE_BAR_FRACTION * width * pixel_size_um)
+    bar_px = bar_um / pixel_size_um
+    x0 = col0 + 0.05 * width
+    y0 = row1 - 0.07 * height
+    ax.plot([x0, x0 + bar_px], [y0, y0], color="yellow", lw=3, solid_capstyle="butt")
+    ax.text(
+        x0 + bar_px / 2,
+        y0 - 0.02 * height,
+        f"{bar_um:g} µm",
+        color="yellow",
+        ha="center",
+        va="bottom",
+        fontsize=9,
+    )
+
+
 def render_overlay_png(image: np.ndarray, **kwargs) -> bytes:
     """PNG content of :func:`overlay_figure` (same arguments), drawn in matplotlib's default
     style (whatever the user's matplotlibrc); no timestamp metadata."""
@@ -344,20 +367,7 @@ def overlay_figure(
             lw=0.8,
             label=detected_label,
         )
-    bar_um = _nice_length(SCALE_BAR_FRACTION * width * pixel_size_um)
-    bar_px = bar_um / pixel_size_um
-    x0 = col0 + 0.05 * width
-    y0 = row1 - 0.07 * height
-    ax.plot([x0, x0 + bar_px], [y0, y0], color="yellow", lw=3, solid_capstyle="butt")
-    ax.text(
-        x0 + bar_px / 2,
-        y0 - 0.02 * height,
-        f"{bar_um:g} µm",
-        color="yellow",
-        ha="center",
-        va="bottom",
-        fontsize=9,
-    )
+    _draw_scale_bar(ax, col0=col0, row1=row1, shape=crop.shape, pixel_size_um=pixel_size_um)
     ax.set_xlim(extent[0], extent[1])
     ax.set_ylim(extent[2], extent[3])
     ax.set_xlabel("image column (px)")

@@ -5,15 +5,18 @@ from __future__ import annotations
 import io
 
 import numpy as np
+import pandas as pd
 import pytest
 from matplotlib.image import imread
 
 from sdt_pipeline.overlay import (
+    _closed_outline,
     _crop_box,
     _nice_length,
     model_contour_px_rc,
     overlay_figure,
     render_overlay_png,
+    representative_frame,
 )
 
 N_REFRACTIVE = 1.3
@@ -175,3 +178,29 @@ def test_overlay_needs_a_contour_and_a_2d_image():
             predicted_px_rc=None,
             pixel_size_um=1.0,
         )
+
+
+def test_representative_frame_is_the_typical_steady_usable_one():
+    frames = pd.DataFrame(
+        {
+            "frame": [0, 1, 2, 3, 4],
+            "steady": [False, True, True, True, True],
+            "usable": [True, True, False, True, True],
+            "aspect_ratio": [1.50, 1.20, 1.30, 1.30, 1.40],
+        }
+    )
+    # steady and usable: frames 1, 3, 4; median 1.30
+    assert int(representative_frame(frames)["frame"]) == 3
+    # none steady: the usable ones; equally typical frames give the earliest
+    unsteady = frames.assign(steady=False, aspect_ratio=[1.0, 2.0, 9.0, 3.0, 4.0])
+    assert int(representative_frame(unsteady)["frame"]) == 1
+    assert representative_frame(frames.assign(usable=False)) is None
+
+
+def test_closed_outline_orders_points_around_their_centre():
+    square = np.array([[0.0, 0.0], [2.0, 2.0], [0.0, 2.0], [2.0, 0.0]])
+    outline = _closed_outline(square)
+    assert np.array_equal(outline[0], outline[-1]) and len(outline) == 5
+    angles = np.arctan2(outline[:-1, 0] - 1.0, outline[:-1, 1] - 1.0)
+    assert np.all(np.diff(angles) > 0)
+    assert _closed_outline(square[:2]) is None

@@ -3,18 +3,26 @@
 from __future__ import annotations
 
 import base64
+import dataclasses
 import io
+import math
 import re
+from pathlib import Path
+from types import SimpleNamespace
 
 import numpy as np
 import pandas as pd
 import pytest
 from matplotlib.image import imread
 
+from sdt_pipeline.config import Experiment, Optics, Sample
+from sdt_pipeline.measure import BeadR0
 from sdt_pipeline.report import (
     BeadReport,
     ModelCurves,
     figure_png,
+    fit_details,
+    fit_headline,
     plot_aspect_ratio,
     plot_collapse,
     plot_offset_R0,
@@ -160,3 +168,58 @@ def test_report_ignores_the_users_matplotlib_style():
     with matplotlib.rc_context({"lines.linewidth": 7.0, "font.size": 30.0, "axes.grid": True}):
         styled = render_html(report)
     assert styled == plain
+
+
+def _fit_result(**fields) -> SimpleNamespace:
+    """The attributes of a FitResult that the headline and details read."""
+    values = {
+        "G0_Pa": 12.34,
+        "G0_err_Pa": 0.41,
+        "G0_stat_err_Pa": 0.3,
+        "G0_sys_err_Pa": 0.28,
+        "Gamma_mN_m": 31.2,
+        "Gamma_err_mN_m": 3.1,
+        "Gamma_stat_err_N_m": 2e-3,
+        "Gamma_sys_err_N_m": 2.4e-3,
+        "beta": 3.3,
+        "beta_err": 0.21,
+        "correlation": 0.5,
+        "method": "forward",
+        "coefficients": "fe",
+        "R0_err_m": 2e-6,
+        "n_used": 4,
+        "n_points": 5,
+        "chi2": 3.0,
+        "dof": 2,
+        "reduced_chi2": 1.5,
+    }
+    return SimpleNamespace(**(values | fields))
+
+
+def test_fit_headline_and_details():
+    result = _fit_result()
+    assert fit_headline(result) == (
+        ("G0", "12.34 ± 0.41 Pa"),
+        ("Γ", "31.2 ± 3.1 mN/m"),
+        ("β = Γ/(G0 R0)", "3.3 ± 0.21"),
+    )
+    experiment = Experiment(
+        optics=Optics(pixel_size_um=2.3, refractive_index=1.299),
+        sample=Sample(rho_bead_kg_m3=997.0, rho_fluid_kg_m3=1900.0),
+        sources=(Path("a/experiment.toml"),),
+    )
+    omega = 2 * math.pi * 6000 / 60
+    r0 = BeadR0(750.0, 2.0, "volume", 0.004, 4, omega)
+    details = dict(
+        fit_details(result, r0=r0, R0_source="volume", experiment=experiment, model="FE table")
+    )
+    assert details["R0"] == "750.0 ± 2 µm (volume)"
+    assert details["volume check"] == "R0 from the volume varies by 0.4 % across the rpms"
+    assert details["buoyancy"] == "negligible above ω = 628 rad/s (6000 rpm)"
+    assert details["model"] == "FE table" and details["points used"] == "4 of 5"
+    assert details["settings"] == str(Path("a/experiment.toml"))
+    unmeasured = dataclasses.replace(r0, spread_rel=math.nan)
+    details = dict(
+        fit_details(result, r0=unmeasured, R0_source="x", experiment=experiment, model="m")
+    )
+    assert details["volume check"] == "R0 from the volume not measured"
