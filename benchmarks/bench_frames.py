@@ -24,7 +24,7 @@ import tifffile
 
 from sdt_pipeline.config import Optics
 from sdt_pipeline.measure import measure_recording
-from sdt_pipeline.recordings import read_frames
+from sdt_pipeline.recordings import count_frames, read_frames
 from sdt_pipeline.synth import RenderSettings, render_frame, spheroid_contour_rz, write_recording
 
 N_DISTINCT = 4  # distinct renders (each takes ~2 s); the recording cycles through them
@@ -71,7 +71,7 @@ def main(argv: list[str]) -> int:
         f"{time.perf_counter() - t0:.1f} s; {n_frames} frames per recording; one core"
     )
     optics = Optics(settings.pixel_size_um, settings.refractive_index, "horizontal")
-    # one-time set-up (lazy imports, the edge model's table) is not a per-frame cost
+    # one-time set-up (the edge model's tables) is not a per-frame cost
     measure_recording(frames[:1], optics=optics, rpm=9000)
     with tempfile.TemporaryDirectory() as tmp:
         paths = _write_all(Path(tmp), frames)
@@ -82,7 +82,7 @@ def main(argv: list[str]) -> int:
         )
         for label, path in paths.items():
             t, c = time.perf_counter(), time.process_time()
-            n = sum(1 for _ in read_frames(path, native=True))
+            n = count_frames(path)  # decoding alone
             dec = n / (time.perf_counter() - t), n / (time.process_time() - c)
             t, c = time.perf_counter(), time.process_time()
             df = measure_recording(read_frames(path, native=True), optics=optics, rpm=9000)

@@ -153,6 +153,68 @@ def _check_unknown(entries, table: str, allowed: set[str]) -> None:
             )
 
 
+def _settings_files(
+    bead_dir: Path, top_dir: str | Path | None, shared_file: str | Path | None
+) -> list[Path]:
+    """The settings files to read for ``bead_dir``, the shared one first (see
+    :func:`load_experiment`)."""
+    own = bead_dir / CONFIG_NAME
+    if top_dir is not None and shared_file is not None:
+        raise ValueError("load_experiment: give top_dir or shared_file, not both")
+    if top_dir is not None and Path(top_dir).resolve() != bead_dir.resolve():
+        shared_file = Path(top_dir) / CONFIG_NAME
+    elif shared_file is not None:
+        shared_file = Path(shared_file)
+        if not shared_file.is_file():
+            raise ConfigError(f"{shared_file}: shared settings file not found")
+    candidates = []
+    if shared_file is not None and shared_file.resolve() != own.resolve():
+        candidates.append(shared_file)
+    candidates.append(own)
+    paths = [p for p in candidates if p.is_file()]
+    if not paths:
+        raise ConfigError(f"{own}: not found (every bead needs its settings)")
+    return paths
+
+
+def _optics(opt: dict[str, tuple[Any, Path]], paths: list[Path]) -> Optics:
+    """The ``[optics]`` table, checked."""
+    _check_unknown(opt, "optics", _OPTICS_KEYS)
+    pixel = _number(_required(opt, "optics", "pixel_size_um", paths), "optics", "pixel_size_um")
+    n_entry = _required(opt, "optics", "refractive_index", paths)
+    n = _number(n_entry, "optics", "refractive_index")
+    if n < 1.0:
+        raise ConfigError(f"{n_entry[1]}: [optics] refractive_index must be >= 1, got {n}")
+    axis = "auto"
+    if "axis" in opt:
+        axis, path = opt["axis"]
+        if axis not in AXIS_CHOICES:
+            raise ConfigError(f"{path}: [optics] axis must be one of {AXIS_CHOICES}, got {axis!r}")
+    return Optics(pixel_size_um=pixel, refractive_index=n, axis=axis)
+
+
+def _sample(smp: dict[str, tuple[Any, Path]], paths: list[Path]) -> Sample:
+    """The ``[sample]`` table, checked (a bead lighter than the fluid; no error without R0)."""
+    _check_unknown(smp, "sample", set(_SAMPLE_REQUIRED) | set(_SAMPLE_OPTIONAL))
+    values: dict[str, float | None] = {}
+    for key in _SAMPLE_REQUIRED:
+        values[key] = _number(_required(smp, "sample", key, paths), "sample", key)
+    for key in _SAMPLE_OPTIONAL:
+        if key in smp:
+            values[key] = _number(smp[key], "sample", key, positive=key != "temperature_C")
+    sample = Sample(**values)
+    if sample.delta_rho_kg_m3 <= 0:
+        path = smp["rho_fluid_kg_m3"][1]
+        raise ConfigError(
+            f"{path}: [sample] rho_fluid_kg_m3 ({sample.rho_fluid_kg_m3}) must exceed "
+            f"rho_bead_kg_m3 ({sample.rho_bead_kg_m3}); a denser bead is not held on the axis"
+        )
+    if sample.R0_err_um is not None and sample.R0_um is None:
+        path = smp["R0_err_um"][1]
+        raise ConfigError(f"{path}: [sample] R0_err_um given without R0_um")
+    return sample
+
+
 def load_experiment(
     bead_dir: str | Path,
     top_dir: str | Path | None = None,
@@ -186,58 +248,10 @@ def load_experiment(
     ValueError
         Both ``top_dir`` and ``shared_file`` given.
     """
-    bead_dir = Path(bead_dir)
-    own = bead_dir / CONFIG_NAME
-    if top_dir is not None and shared_file is not None:
-        raise ValueError("load_experiment: give top_dir or shared_file, not both")
-    if top_dir is not None and Path(top_dir).resolve() != bead_dir.resolve():
-        shared_file = Path(top_dir) / CONFIG_NAME
-    elif shared_file is not None:
-        shared_file = Path(shared_file)
-        if not shared_file.is_file():
-            raise ConfigError(f"{shared_file}: shared settings file not found")
-    candidates = []
-    if shared_file is not None and shared_file.resolve() != own.resolve():
-        candidates.append(shared_file)
-    candidates.append(own)
-    paths = [p for p in candidates if p.is_file()]
-    if not paths:
-        raise ConfigError(f"{own}: not found (every bead needs its settings)")
+    paths = _settings_files(Path(bead_dir), top_dir, shared_file)
     merged = _merge([(p, _read_toml(p)) for p in paths])
-
-    opt = merged["optics"]
-    _check_unknown(opt, "optics", _OPTICS_KEYS)
-    pixel = _number(_required(opt, "optics", "pixel_size_um", paths), "optics", "pixel_size_um")
-    n_entry = _required(opt, "optics", "refractive_index", paths)
-    n = _number(n_entry, "optics", "refractive_index")
-    if n < 1.0:
-        raise ConfigError(f"{n_entry[1]}: [optics] refractive_index must be >= 1, got {n}")
-    axis = "auto"
-    if "axis" in opt:
-        axis, path = opt["axis"]
-        if axis not in AXIS_CHOICES:
-            raise ConfigError(f"{path}: [optics] axis must be one of {AXIS_CHOICES}, got {axis!r}")
-    optics = Optics(pixel_size_um=pixel, refractive_index=n, axis=axis)
-
-    smp = merged["sample"]
-    _check_unknown(smp, "sample", set(_SAMPLE_REQUIRED) | set(_SAMPLE_OPTIONAL))
-    values: dict[str, float | None] = {}
-    for key in _SAMPLE_REQUIRED:
-        values[key] = _number(_required(smp, "sample", key, paths), "sample", key)
-    for key in _SAMPLE_OPTIONAL:
-        if key in smp:
-            values[key] = _number(smp[key], "sample", key, positive=key != "temperature_C")
-    sample = Sample(**values)
-    if sample.delta_rho_kg_m3 <= 0:
-        path = smp["rho_fluid_kg_m3"][1]
-        raise ConfigError(
-            f"{path}: [sample] rho_fluid_kg_m3 ({sample.rho_fluid_kg_m3}) must exceed "
-            f"rho_bead_kg_m3 ({sample.rho_bead_kg_m3}); a denser bead is not held on the axis"
-        )
-    if sample.R0_err_um is not None and sample.R0_um is None:
-        path = smp["R0_err_um"][1]
-        raise ConfigError(f"{path}: [sample] R0_err_um given without R0_um")
-
+    optics = _optics(merged["optics"], paths)
+    sample = _sample(merged["sample"], paths)
     videos = {}
     for name, entry in merged["videos"].items():
         videos[name] = _number(entry, "videos", f'"{name}"')
