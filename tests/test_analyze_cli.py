@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import importlib.util
 from pathlib import Path
 
 import numpy as np
@@ -223,11 +224,14 @@ def test_code_fingerprint_reads_every_file_of_a_package(tmp_path, monkeypatch):
 def test_the_code_modules_cover_the_frame_and_fit_code():
     for listed in (pipeline.FRAME_CODE_MODULES, pipeline.FIT_CODE_MODULES):
         assert len(set(listed)) == len(listed)
+        for name in listed:  # a moved module must be renamed here, not silently dropped
+            assert importlib.util.find_spec(name) is not None, name
     for name in (
         "sdt_pipeline.config",
         "sdt_pipeline.physics",
         "sdt_pipeline.flags",
         "sdt_pipeline.recordings",
+        "sdt_pipeline.image",
         "sdt_pipeline.measure",
     ):
         assert name in pipeline.FRAME_CODE_MODULES

@@ -50,16 +50,14 @@ CACHE_KEY_HEX = 20
 
 # The code a cached result depends on: editing any of it (even without a version bump, as in
 # a development checkout) invalidates the cache. A name is a module (its file) or a package
-# (all its .py files); a name that does not exist is hashed as absent, so that these lists
-# may name a module before or after it moves (issue 10: recordings, image, measure, fit).
+# (all its .py files, so moving code inside a package needs no edit here); a name that does not
+# exist is hashed as absent (tests check that every name listed exists).
 FRAME_CODE_MODULES = (
     "sdt_pipeline.config",
     "sdt_pipeline.physics",
     "sdt_pipeline.flags",
     "sdt_pipeline.recordings",
     "sdt_pipeline.image",
-    "sdt_pipeline.segment",
-    "sdt_pipeline.boundary",
     "sdt_pipeline.measure",
 )
 FIT_CODE_MODULES = (
