@@ -8,7 +8,8 @@ naming the ``fem`` extra when it is missing.
 All quantities are dimensionless: G0 = 1, R0 = 1, Gamma = beta, delta_rho * omega**2 = alpha.
 
 Modules: :mod:`~solver.laws` (the strain-energy laws, :data:`LAWS`), :mod:`~solver.mesh` (the
-quarter-disk mesh), :mod:`~solver.fem` (the DOLFINx problem and the continuation),
+quarter-disk mesh), :mod:`~solver.problem` (the DOLFINx problem), :mod:`~solver.fem` (the
+continuation in the load, on cached problems),
 :mod:`~solver.state` (:class:`State`), :mod:`~solver.biaxial` (the homogeneous model),
 :mod:`~solver.table` (loading and interpolating the model table), :mod:`~solver.build`
 (building it; the caller passes the file writer and its version), :mod:`~solver.ab` (the

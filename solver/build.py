@@ -129,7 +129,7 @@ def _build_one_beta(job: _BetaJob) -> _BetaColumn:
     t = np.linspace(0.0, 1.0, job.n_t)
     alphas = np.concatenate([[ALPHA_LINEAR], (t[1:] * s_end) ** 2])
     states = fem.sweep(beta, alphas, law=law, mesh=mesh, law_params=law_params)
-    prob = fem.get_problem(fem.mesh_divisions(mesh), law, tuple(sorted(law_params.items())))
+    prob = fem.get_problem(mesh_divisions(mesh), law, tuple(sorted(law_params.items())))
     theta = reference_angles(job.n_contour)
     unstable = [st.alpha for st in [*probe, *states] if st.negative_modes > 0]
     if unstable:
