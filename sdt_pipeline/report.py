@@ -23,7 +23,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 import pandas as pd
 
-from sdt_pipeline import __version__
+from sdt_pipeline import __version__, flags
 from sdt_pipeline.physics import rpm_from_omega
 
 if TYPE_CHECKING:
@@ -147,12 +147,12 @@ def _check_measurements(measurements: pd.DataFrame) -> None:
 
 
 def _used_mask(measurements: pd.DataFrame) -> np.ndarray:
+    """Rows drawn as fitted: ``used_in_fit``, else those without a flag."""
     if "used_in_fit" in measurements.columns:
         return measurements["used_in_fit"].to_numpy(dtype=bool)
-    flags = measurements["flags"] if "flags" in measurements.columns else None
-    if flags is None:
+    if "flags" not in measurements.columns:
         return np.ones(len(measurements), dtype=bool)
-    return (flags.fillna("").astype(str).str.strip() == "").to_numpy()
+    return np.array([not flags.split(cell) for cell in measurements["flags"]], dtype=bool)
 
 
 def _data_points(ax, x, y, err, used, *, legend: bool) -> None:
