@@ -13,7 +13,9 @@ continuation in the load, on cached problems),
 :mod:`~solver.state` (:class:`State`), :mod:`~solver.biaxial` (the homogeneous model),
 :mod:`~solver.table` (loading and interpolating the model table), :mod:`~solver.build`
 (building it; the caller passes the file writer and its version), :mod:`~solver.ab` (the
-a(beta), b(beta) coefficients). Nothing here imports ``sdt_pipeline``.
+a(beta), b(beta) coefficients), :mod:`~solver.drop` and :mod:`~solver.drop_model` (the
+rotating liquid drop: exact shapes, the Vonnegut correction, its forward model; in SI or
+units of the apex radius, not the bead's). Nothing here imports ``sdt_pipeline``.
 """
 
 from __future__ import annotations
@@ -25,6 +27,18 @@ import numpy as np
 from solver._dolfinx import fem_available, import_dolfinx
 from solver.ab import ABCoefficients, ab_coefficients
 from solver.biaxial import biaxial_aspect_ratio, biaxial_state
+from solver.drop import (
+    DropShape,
+    alpha_for_aspect_ratio,
+    aspect_ratio_for_bond,
+    drop_for_aspect_ratio,
+    drop_profile,
+    gamma_from_shape,
+    volume_over_r3,
+    vonnegut_factor,
+    vonnegut_gamma,
+)
+from solver.drop_model import DropModel, DropPrediction
 from solver.errors import FEMUnavailableError, SolverConvergenceError, SpuriousModeWarning
 from solver.laws import LAWS
 from solver.state import State
@@ -33,6 +47,9 @@ from solver.table import ModelTable, TableRangeError, load_table
 __all__ = [
     "LAWS",
     "ABCoefficients",
+    "DropModel",
+    "DropPrediction",
+    "DropShape",
     "FEMUnavailableError",
     "ModelTable",
     "SolverConvergenceError",
@@ -40,12 +57,20 @@ __all__ = [
     "State",
     "TableRangeError",
     "ab_coefficients",
+    "alpha_for_aspect_ratio",
+    "aspect_ratio_for_bond",
     "biaxial_aspect_ratio",
     "biaxial_state",
+    "drop_for_aspect_ratio",
+    "drop_profile",
     "fem_available",
+    "gamma_from_shape",
     "load_table",
     "solve_state",
     "sweep",
+    "volume_over_r3",
+    "vonnegut_factor",
+    "vonnegut_gamma",
 ]
 
 

@@ -6,7 +6,9 @@ Sub-commands (all dimensionless, G0 = R0 = 1):
 - ``biaxial``: the same from the paper's biaxial (homogeneous spheroid) model;
 - ``table``: build the model table shipped in ``solver/data/`` (or ``--info``: its provenance);
 - ``ab``: a(beta), b(beta) of ``d = a sqrt(alpha) + b`` over d in [2.5, 6] from the FE table,
-  next to the paper's Table I cubics; saved as JSON.
+  next to the paper's Table I cubics; saved as JSON;
+- ``drop``: the liquid drop (rotating Young–Laplace) for given L/D: alpha, the Vonnegut
+  correction factor and V/r**3.
 """
 
 from __future__ import annotations
@@ -95,6 +97,7 @@ def build_parser() -> argparse.ArgumentParser:
         "--out", type=Path, default=None, help="JSON output (default: solver/data/ab_fe.json)"
     )
     p.add_argument("--no-save", action="store_true", help="print only")
+    _add_drop_parser(sub)
     return parser
 
 
@@ -255,6 +258,48 @@ def _cmd_ab(args) -> int:
     return EXIT_OK
 
 
+def _add_drop_parser(sub) -> None:
+    p = sub.add_parser(
+        "drop", help="liquid drop: alpha, Vonnegut factor f and V/r**3 for given L/D (exact)"
+    )
+    p.add_argument(
+        "--aspect-ratio", type=_float_list, required=True, help="true L/D values, e.g. 1.5,2,4"
+    )
+    p.add_argument("--format", choices=("json", "text"), default="json")
+
+
+def _cmd_drop(args) -> int:
+    from sdt_pipeline.io import dumps_json
+    from solver.drop import drop_for_aspect_ratio
+
+    rows = []
+    for x in args.aspect_ratio:
+        try:
+            # the first-integral quadrature: ~1e-13 at any L/D (the ODE agrees to 1e-9)
+            shape = drop_for_aspect_ratio(x, n_points=2, method="first-integral")
+        except ValueError as exc:
+            raise ConfigError(f"--aspect-ratio: {exc}") from None
+        rows.append(
+            {
+                "aspect_ratio": x,
+                "alpha": shape.alpha,
+                "alpha_gap": shape.alpha_gap,
+                "vonnegut_factor": shape.vonnegut_factor,
+                "volume_over_r3": shape.volume_over_r3,
+            }
+        )
+    if args.format == "json":
+        print(dumps_json(rows))
+        return EXIT_OK
+    print(f"{'L/D':>10} {'alpha':>18} {'4/27-alpha':>12} {'f':>16} {'V/r^3':>16}")
+    for r in rows:
+        print(
+            f"{r['aspect_ratio']:10.6g} {r['alpha']:18.15f} {r['alpha_gap']:12.6e} "
+            f"{r['vonnegut_factor']:16.12f} {r['volume_over_r3']:16.12f}"
+        )
+    return EXIT_OK
+
+
 def _main(argv: Sequence[str] | None) -> int:
     args = build_parser().parse_args(argv)
     commands = {
@@ -262,6 +307,7 @@ def _main(argv: Sequence[str] | None) -> int:
         "biaxial": _cmd_biaxial,
         "table": _cmd_table,
         "ab": _cmd_ab,
+        "drop": _cmd_drop,
     }
     return commands[args.command](args)
 
