@@ -235,7 +235,7 @@ def test_the_code_modules_cover_the_frame_and_fit_code():
         "sdt_pipeline.measure",
     ):
         assert name in pipeline.FRAME_CODE_MODULES
-    for name in ("sdt_pipeline.fit", "sdt_pipeline.pipeline", "solver.table", "solver.ab"):
+    for name in ("sdt_pipeline.fit", "sdt_pipeline.pipeline", "sdt_pipeline.report", "solver"):
         assert name in pipeline.FIT_CODE_MODULES
 
 

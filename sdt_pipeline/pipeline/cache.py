@@ -67,9 +67,9 @@ FIT_CODE_MODULES = (
     "sdt_pipeline.report",
     # fit.json's bytes are written by io.dumps_json
     "sdt_pipeline.io",
-    "solver.table",
-    "solver.build",
-    "solver.ab",
+    # all of it: the model table and a(beta), b(beta), but also the DOLFINx check (fem,
+    # problem, mesh, laws) whose numbers fit.json and the overlays show
+    "solver",
 )
 
 
