@@ -476,7 +476,10 @@ def gamma_from_shape(
     """
     length, diameter = np.asarray(length_m, dtype=float), np.asarray(diameter_m, dtype=float)
     if np.any(~(diameter > 0)) or np.any(~(np.asarray(delta_rho_kg_m3) > 0)):
-        raise ValueError("diameter_m and delta_rho_kg_m3 (fluid minus drop) must be > 0")
+        raise ValueError(
+            "diameter_m must be > 0 and delta_rho_kg_m3 = rho_fluid - rho_drop > 0 (the drop "
+            "must be lighter than the outer fluid)"
+        )
     raw = vonnegut_gamma(
         diameter_m=diameter, omega_rad_s=omega_rad_s, delta_rho_kg_m3=delta_rho_kg_m3
     )
