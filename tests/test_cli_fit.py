@@ -121,3 +121,11 @@ def test_shape_accuracy_option_widens_the_systematic_errors(tmp_path, capsys):
     assert res["aspect_ratio_rel_sys"] == 5e-4 and res["G0_Pa"] == plain["G0_Pa"]
     code, _, err = run(capsys, *args, "--d-rel-sys", "-1")
     assert code == 2 and "aspect_ratio_rel_sys" in err
+
+
+def test_method_choices_are_the_registry():
+    from sdt_pipeline.cli.fit import build_parser
+    from sdt_pipeline.fit import METHODS
+
+    action = next(a for a in build_parser()._actions if a.dest == "method")
+    assert tuple(action.choices) == tuple(METHODS) and action.default == "forward"

@@ -16,8 +16,17 @@ from helpers import FIT_RESULT_KEYS
 from numpy.polynomial import polynomial as P
 from scipy import optimize
 
-from sdt_pipeline.errors import FitError, InputTableError
-from sdt_pipeline.fit import fit_measurements, fit_series, omega_from_rpm, validate_table
+from sdt_pipeline.errors import FitError, FitInputError, InputTableError, SDTError
+from sdt_pipeline.fit import (
+    DEFAULT_METHOD,
+    METHODS,
+    ElasticModel,
+    ForwardModel,
+    fit_measurements,
+    fit_series,
+    omega_from_rpm,
+    validate_table,
+)
 from sdt_pipeline.io import dumps_json
 
 # Table I of Carbonaro et al.: a(beta), b(beta) = K1 + K2 beta + K3 beta² + K4 beta³.
@@ -126,7 +135,8 @@ def test_paper_method_uses_only_large_deformations_and_errors_match_profile():
 
 def test_paper_method_needs_large_deformation_points():
     omega, d = series(10.0, 0.030, 0.8e-3, RPM)
-    with pytest.raises(FitError, match=r"d >= 4\.5.*only 0 of 10"):
+    # the library names its keyword arguments, not the CLI's flags
+    with pytest.raises(FitError, match=r"d >= 4\.5.*only 0 of 10.*paper_min_aspect_ratio$"):
         fit_series(
             omega,
             d,
@@ -315,12 +325,22 @@ def test_bad_tables_give_clear_errors(table, message):
 
 def test_bad_parameters_give_clear_errors():
     df = pd.DataFrame({"rpm": [6e3, 7e3, 8e3], "aspect_ratio": [1.5, 2.0, 2.5]})
-    with pytest.raises(InputTableError, match=r"rho_fluid_kg_m3 .* must exceed"):
+    # Arguments that are not the table: FitInputError (a ValueError), naming the keyword.
+    with pytest.raises(FitInputError, match=r"rho_fluid_kg_m3 .* must exceed"):
         fit_measurements(df, R0_um=800, rho_bead_kg_m3=1900, rho_fluid_kg_m3=997)
-    with pytest.raises(InputTableError, match="R0_um must be > 0"):
+    with pytest.raises(FitInputError, match="R0_um must be > 0"):
         fit_measurements(df, R0_um=-1, rho_bead_kg_m3=997, rho_fluid_kg_m3=1900)
-    with pytest.raises(InputTableError, match="method must be one of"):
+    with pytest.raises(FitInputError, match="method must be one of"):
         fit_measurements(df, R0_um=800, rho_bead_kg_m3=997, rho_fluid_kg_m3=1900, method="x")
+    with pytest.raises(FitInputError, match="not_a_table: expected a table"):
+        validate_table([[6e3, 1.5]], source="not_a_table")
+    with pytest.raises(ValueError, match="paper_min_aspect_ratio must be > 0"):
+        fit_measurements(
+            df, R0_um=800, rho_bead_kg_m3=997, rho_fluid_kg_m3=1900, method="paper",
+            paper_min_aspect_ratio=0,
+        )  # fmt: skip
+    assert issubclass(FitInputError, SDTError)
+    # The arrays of a series are its table.
     with pytest.raises(InputTableError, match="one length"):
         fit_series([1, 2, 3], [1, 2], R0_m=1e-3, delta_rho_kg_m3=900)
 
@@ -385,3 +405,38 @@ def test_diagnostics_error_bars_far_too_large():
         fe_check=False,
     )
     assert not any("chi²/dof" in w for w in ok.warnings)
+
+
+def test_fit_methods_come_from_one_registry():
+    assert tuple(METHODS) == ("forward", "paper") and DEFAULT_METHOD == "forward"
+    for name, method in METHODS.items():
+        assert method.name == name and method.summary and callable(method.fit)
+    with pytest.raises(TypeError):
+        METHODS["new"] = METHODS["forward"]  # type: ignore[index]  # read-only
+
+
+def test_elastic_model_speaks_the_forward_model_protocol():
+    model = ElasticModel(asymptote, name="asymptote", beta_max=CUBICS.beta_max)
+    assert isinstance(model, ForwardModel)
+    names = [(p.name, p.unit, p.fitted) for p in model.parameters]
+    assert names == [("ln_G0", "ln(Pa)", True), ("beta", "1", True)]
+    assert model.parameters[1].lower == 0.0 and model.parameters[1].upper == CUBICS.beta_max
+    omega = omega_from_rpm(RPM)
+    sample = dict(R0_m=0.8e-3, delta_rho_kg_m3=DRHO)
+    params = (math.log(10.0), 3.0)
+    alpha = DRHO * 0.8e-3**2 * omega**2 / 10.0
+    assert np.allclose(model.predict(params, omega, **sample), asymptote(alpha, 3.0), rtol=1e-12)
+    jac = model.jacobian(params, omega, **sample)
+    assert jac.shape == (omega.size, 2)
+    for i, h in enumerate(np.eye(2) * 1e-6):
+        up = model.predict(np.add(params, h), omega, **sample)
+        down = model.predict(np.subtract(params, h), omega, **sample)
+        assert np.allclose(jac[:, i], (up - down) / 2e-6, rtol=1e-5)
+    (u_lo, u_hi), (b_lo, b_hi) = model.search_bounds(omega, **sample)
+    assert u_lo < params[0] < u_hi and (b_lo, b_hi) == (0.0, CUBICS.beta_max)
+    # a fit through the protocol object is the fit through the callable
+    omega, d = series(10.0, 0.030, 0.8e-3, RPM)
+    kw = dict(R0_m=0.8e-3, delta_rho_kg_m3=DRHO, fe_check=False)
+    plain = fit_series(omega, d, model=asymptote, **kw)
+    wrapped = fit_series(omega, d, model=ElasticModel(asymptote, name="asymptote"), **kw)
+    assert wrapped.G0_Pa == plain.G0_Pa and wrapped.coefficients == "asymptote"

@@ -8,14 +8,15 @@ from __future__ import annotations
 
 import json
 import math
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
 from numpy.polynomial import polynomial as P
 
 import solver
-from sdt_pipeline.errors import InputTableError
-from sdt_pipeline.fit import fit_series, omega_from_rpm
+from sdt_pipeline.errors import FitInputError
+from sdt_pipeline.fit import ElasticModel, fit_series, omega_from_rpm
 from sdt_pipeline.io import dumps_json
 
 DRHO = 1900.0 - 997.0
@@ -242,5 +243,54 @@ def test_shape_measurement_accuracy_propagates_like_refits_with_biased_d(table, 
     assert with_sys.Gamma_sys_err_N_m == pytest.approx(math.hypot(*shifts_Gamma), rel=0.05)
     beta_shape = math.sqrt(with_sys.beta_err**2 - base.beta_err**2)
     assert beta_shape == pytest.approx(math.hypot(*shifts_beta), rel=0.05)
-    with pytest.raises(InputTableError, match="aspect_ratio_rel_sys"):
+    with pytest.raises(FitInputError, match="aspect_ratio_rel_sys"):
         fit_series(omega, d, err, aspect_ratio_rel_sys=-1e-3, **kw)
+
+
+class _OtherLawTable:
+    """The shipped table presented as the table of another law (its provenance says so)."""
+
+    def __init__(self, table):
+        self._table = table
+        self.provenance = {"law": "mooney-rivlin", "law_params": {"c2": 0.2}, "mesh": "coarse"}
+
+    def __getattr__(self, name):
+        return getattr(self._table, name)
+
+
+def test_fe_check_solves_the_law_of_the_table(table, monkeypatch):
+    """The direct FE check solves the law, law parameters and mesh the table was built with
+    (not always neo-Hookean); here the sweep is replaced by the table itself."""
+    calls = []
+
+    def fake_sweep(beta, alphas, *, law, mesh, law_params):
+        calls.append({"law": law, "mesh": mesh, "law_params": law_params})
+        return [
+            SimpleNamespace(
+                aspect_ratio=float(table.aspect_ratio(a, beta)), contour_rz=table.contour(a, beta)
+            )
+            for a in alphas
+        ]
+
+    monkeypatch.setattr(solver, "sweep", fake_sweep)
+    G0, Gamma, R0 = BEADS[1]
+    omega, d = truth(table, G0, Gamma, R0)
+    model = _OtherLawTable(table)
+    fixed = [(p.name, p.value) for p in ElasticModel(model, name="x").parameters if not p.fitted]
+    assert fixed == [("c2", 0.2)]
+    r = fit_series(
+        omega,
+        d,
+        np.full(d.size, SIGMA_D),
+        R0_m=R0,
+        delta_rho_kg_m3=DRHO,
+        model=model,
+        fe_check=True,
+    )
+    assert calls == [{"law": "mooney-rivlin", "mesh": "coarse", "law_params": {"c2": 0.2}}]
+    assert r.fe_check is not None and r.fe_check.mesh == "coarse"
+    assert r.fe_check.max_abs_diff < 1e-9
+    # the shipped table says neo-Hookean (and no law parameters)
+    calls.clear()
+    fit_series(omega, d, R0_m=R0, delta_rho_kg_m3=DRHO, fe_check=True, fe_mesh=8)
+    assert calls == [{"law": "neo-hookean", "mesh": 8, "law_params": None}]

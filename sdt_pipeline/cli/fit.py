@@ -7,16 +7,25 @@ import sys
 from collections.abc import Sequence
 from pathlib import Path
 
+import pandas as pd
+
 from sdt_pipeline.cli._common import EXIT_OK, make_parser, run
 from sdt_pipeline.errors import InputTableError
+from sdt_pipeline.fit import (
+    COEFFICIENT_SOURCES,
+    DEFAULT_METHOD,
+    METHODS,
+    PAPER_MIN_ASPECT_RATIO,
+    RPM_RELATIVE_ACCURACY,
+    fit_measurements,
+)
+from sdt_pipeline.io import atomic_write_text, dumps_json
 
 PROG = "sdt-fit"
 
 
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of ``sdt-fit``."""
-    from sdt_pipeline.fit import PAPER_MIN_ASPECT_RATIO, RPM_RELATIVE_ACCURACY
-
     p = make_parser(PROG, "Fit G0 and Gamma to a table of rotation speed and aspect ratio.")
     p.add_argument(
         "table",
@@ -45,10 +54,15 @@ def build_parser() -> argparse.ArgumentParser:
         help="relative accuracy of the measured aspect ratios beyond their error bars (a"
         " systematic of the shape measurement; sdt-analyze uses 5e-4; default %(default)g)",
     )
-    p.add_argument("--method", choices=("forward", "paper"), default="forward")
+    p.add_argument(
+        "--method",
+        choices=tuple(METHODS),
+        default=DEFAULT_METHOD,
+        help="; ".join(f"{m.name}: {m.summary}" for m in METHODS.values()),
+    )
     p.add_argument(
         "--coefficients",
-        choices=("fe", "paper"),
+        choices=COEFFICIENT_SOURCES,
         default="fe",
         help="a(beta), b(beta) of the paper method: this project's FE fit or the paper's"
         " Table I cubics (default %(default)s)",
@@ -82,10 +96,8 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
-def read_table(path: Path):
+def read_table(path: Path) -> pd.DataFrame:
     """Read ``path`` as CSV into a DataFrame; :class:`InputTableError` names the file."""
-    import pandas as pd
-
     if not path.is_file():
         raise InputTableError(f"{path}: no such file")
     try:
@@ -96,9 +108,6 @@ def read_table(path: Path):
 
 
 def _main(argv: Sequence[str] | None) -> int:
-    from sdt_pipeline.fit import fit_measurements
-    from sdt_pipeline.io import atomic_write_text, dumps_json
-
     args = build_parser().parse_args(argv)
     table = read_table(args.table)
     result = fit_measurements(
@@ -113,7 +122,7 @@ def _main(argv: Sequence[str] | None) -> int:
         method=args.method,
         coefficients=args.coefficients,
         paper_min_aspect_ratio=args.min_d,
-        fe_check=args.fe_check if args.method == "forward" else False,
+        fe_check=args.fe_check,  # the methods without an FE check ignore it
         fe_mesh=int(args.mesh) if args.mesh and args.mesh.isdigit() else args.mesh,
         source=str(args.table),
     )

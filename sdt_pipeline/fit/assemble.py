@@ -1,0 +1,180 @@
+"""From a method's optimum to a :class:`FitResult`: the steps every method shares.
+
+A method finds ``(ln G0, beta)`` and hands an :class:`Optimum` to :func:`assemble_result`,
+which computes, in this order: chi² and the error scale, the covariance, the statistical and
+systematic errors, the profile-likelihood intervals, the residuals of all points, the
+diagnostics; then builds the result.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+
+from sdt_pipeline.fit.diagnostics import FitFigures, diagnose
+from sdt_pipeline.fit.inputs import FitInputs, MeasuredSeries
+from sdt_pipeline.fit.models import ElasticModel
+from sdt_pipeline.fit.problem import LeastSquaresProblem
+from sdt_pipeline.fit.result import FitResult
+from sdt_pipeline.fit.uncertainty import (
+    ErrorScale,
+    error_scale,
+    parameter_covariance,
+    profile_intervals,
+    statistical_errors,
+    systematic_errors,
+    total_errors,
+)
+
+__all__ = ["Optimum", "assemble_result"]
+
+#: The warning when the Jacobian is singular.
+_DEGENERATE = "the fit is degenerate (G0 and Gamma cannot be separated by these points)"
+
+
+@dataclass(frozen=True, eq=False)
+class Optimum:
+    """What a method found, handed to :func:`assemble_result`.
+
+    Attributes
+    ----------
+    method, coefficients : str
+        The method's name and the model or coefficients it used (reported).
+    problem : LeastSquaresProblem
+        The used points against the model whose Jacobian and profiles give the errors.
+    model : ElasticModel
+        That model (its range enters the diagnostics).
+    u, beta : float
+        The optimum, ``u = ln G0``.
+    used : ndarray of bool
+        The points of the series in the fit.
+    predict : callable
+        The fitted curve ``d(omega)`` (vectorised, rad/s).
+    warnings : tuple of str
+        The method's own warnings so far (the diagnostics follow them).
+    cov_override : ndarray, optional
+        The method's own covariance of (ln G0, beta) from the error bars (else the Jacobian's).
+    """
+
+    method: str
+    coefficients: str
+    problem: LeastSquaresProblem
+    model: ElasticModel
+    u: float
+    beta: float
+    used: np.ndarray
+    predict: Callable[[np.ndarray], np.ndarray]
+    warnings: tuple[str, ...]
+    cov_override: np.ndarray | None = None
+
+
+def assemble_result(opt: Optimum, series: MeasuredSeries, inputs: FitInputs) -> FitResult:
+    """Errors, intervals, chi² and diagnostics of ``opt``; the method adds its own fields
+    (``dataclasses.replace``)."""
+    warnings = list(opt.warnings)
+    problem, u, beta = opt.problem, opt.u, opt.beta
+    R0 = inputs.R0_m
+    d_fit_all = opt.predict(series.omega_rad_s)
+    n_used = int(opt.used.sum())
+    dof = n_used - 2
+    chi2 = problem.chi2((u, beta))
+    scale = error_scale(chi2, dof, weighted=series.weighted)
+    J = problem.jacobian((u, beta))
+    cov = parameter_covariance(J, scale, override=opt.cov_override)
+    if cov is None:
+        cov = np.full((2, 2), np.nan)
+        warnings.append(_DEGENERATE)
+    G0 = math.exp(u)
+    Gamma = beta * R0 * G0
+    stat = statistical_errors(cov, G0_Pa=G0, beta=beta, R0_m=R0)
+    syst = systematic_errors(inputs, problem, J, G0_Pa=G0, Gamma_N_m=Gamma, beta=beta)
+    beta_err = math.sqrt(max(cov[1, 1] + syst.var_beta_shape, 0.0))
+    G0_err, Gamma_err, corr_tot = total_errors(stat, syst)
+    G0_int, Gamma_int = profile_intervals(
+        problem,
+        u=u,
+        beta=beta,
+        chi2=chi2,
+        scale=scale,
+        var_u=cov[0, 0],
+        Gamma_stat=stat.Gamma,
+        weighted=series.weighted,
+        n_used=n_used,
+    )
+    # Residuals of all points (unused ones too, against the fitted curve).
+    resid = series.aspect_ratio - d_fit_all
+    norm = _normalized_residuals(resid, series, scale)
+    alpha_all = inputs.alpha(series.omega_rad_s, G0_Pa=G0)
+    warnings.extend(
+        diagnose(
+            FitFigures(
+                d=series.aspect_ratio,
+                used=opt.used,
+                norm=norm,
+                chi2=chi2,
+                dof=dof,
+                weighted=series.weighted,
+                beta=beta,
+                beta_max=opt.model.beta_max,
+                alpha_max_fit=float(alpha_all[opt.used].max()),
+                alpha_max_model=float(opt.model.alpha_max(beta)),
+                Gamma=Gamma,
+                Gamma_err=Gamma_err,
+                Gamma_int=Gamma_int,
+            )
+        )
+    )
+    return FitResult(
+        method=opt.method,
+        coefficients=opt.coefficients,
+        G0_Pa=G0,
+        G0_err_Pa=G0_err,
+        G0_stat_err_Pa=stat.G0,
+        G0_sys_err_Pa=syst.G0,
+        Gamma_N_m=Gamma,
+        Gamma_err_N_m=Gamma_err,
+        Gamma_stat_err_N_m=stat.Gamma,
+        Gamma_sys_err_N_m=syst.Gamma,
+        beta=beta,
+        beta_err=beta_err,
+        G0_interval_Pa=tuple(G0_int),
+        Gamma_interval_N_m=tuple(Gamma_int),
+        correlation=stat.correlation,
+        correlation_total=corr_tot,
+        chi2=chi2,
+        reduced_chi2=chi2 / dof if dof > 0 else math.nan,
+        n_points=int(series.aspect_ratio.size),
+        n_used=n_used,
+        dof=dof,
+        weighted=series.weighted,
+        stat_error_scale=math.sqrt(scale.birge2),
+        aspect_ratio_rel_sys=inputs.aspect_ratio_rel_sys,
+        R0_m=R0,
+        R0_err_m=inputs.R0_err_m,
+        delta_rho_kg_m3=inputs.delta_rho_kg_m3,
+        delta_rho_err_kg_m3=inputs.delta_rho_err_kg_m3,
+        rpm_rel_err=inputs.rpm_rel_err,
+        omega_rad_s=series.omega_rad_s,
+        aspect_ratio=series.aspect_ratio,
+        aspect_ratio_err=series.aspect_ratio_err,
+        aspect_ratio_fit=d_fit_all,
+        residuals=resid,
+        normalized_residuals=norm,
+        alpha=alpha_all,
+        used=opt.used,
+        warnings=tuple(warnings),
+        _predict=opt.predict,
+    )
+
+
+def _normalized_residuals(
+    resid: np.ndarray, series: MeasuredSeries, scale: ErrorScale
+) -> np.ndarray:
+    """Residuals over the point's error, or over the residual scale when unweighted."""
+    if series.weighted:
+        return resid / series.aspect_ratio_err
+    scale2 = scale.scale2
+    return resid / math.sqrt(scale2) if math.isfinite(scale2) and scale2 > 0 else resid * math.nan

@@ -1,0 +1,197 @@
+"""Plain-words warnings about a fit: how well Gamma is constrained, how many points, chi², a
+trend in the residuals, parameters at a bound, points beyond the model's range.
+
+:func:`diagnose` runs every check in a fixed order; each check is a function of the fit's
+numbers returning its warnings.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from scipy import stats
+
+from sdt_pipeline.fit.uncertainty import CHI2_P_VALUE_WARNING, EXACT_FIT_RESIDUAL
+
+__all__ = [
+    "FEW_POINTS",
+    "GAMMA_CONSTRAINED_MIN_ASPECT_RATIO",
+    "GAMMA_POORLY_CONSTRAINED_REL_ERR",
+    "RUNS_P_VALUE_WARNING",
+    "RUNS_TEST_MIN_POINTS",
+    "FitFigures",
+    "diagnose",
+    "runs_test_p",
+]
+
+#: Below this largest d the curve is still close to its small-deformation limit
+#: d - 1 ~ alpha / (38/5 + 8 beta) (exact incompressible sphere; the paper's biaxial estimate
+#: has 10 for 38/5), where G0 and Gamma enter only through one combination.
+GAMMA_CONSTRAINED_MIN_ASPECT_RATIO = 2.0
+#: With fewer points than this, chi²/dof and the residual-trend test say little.
+FEW_POINTS = 5
+#: Runs test on the signs of the residuals ordered by omega: this few runs means a trend.
+RUNS_P_VALUE_WARNING = 0.05
+#: The runs test needs this many points to ever reach the level above.
+RUNS_TEST_MIN_POINTS = 6
+#: A relative error of Gamma above this is reported as "poorly constrained": the value then
+#: gives little more than an order of magnitude.
+GAMMA_POORLY_CONSTRAINED_REL_ERR = 0.5
+#: Relative margin within which a value is at its bound (against round-off).
+_AT_EDGE_REL = 1e-9
+
+
+@dataclass(frozen=True, eq=False)
+class FitFigures:
+    """The numbers of a finished fit that the checks look at.
+
+    ``d``: all measured d; ``used``: the points in the fit; ``norm``: normalised residuals;
+    ``alpha_max_fit``: alpha of the fastest used point; ``beta_max``, ``alpha_max_model``: the
+    model's range (at the fitted beta); ``Gamma_int``: Gamma's profile interval.
+    """
+
+    d: np.ndarray
+    used: np.ndarray
+    norm: np.ndarray
+    chi2: float
+    dof: int
+    weighted: bool
+    beta: float
+    beta_max: float
+    alpha_max_fit: float
+    alpha_max_model: float
+    Gamma: float
+    Gamma_err: float
+    Gamma_int: tuple[float, float]
+
+
+def diagnose(fit: FitFigures) -> list[str]:
+    """All warnings about ``fit``, in a fixed order."""
+    return [
+        *_gamma_constraint(fit),
+        *_few_points(fit),
+        *_chi2_tails(fit),
+        *_residual_trend(fit),
+        *_beta_at_bound(fit),
+        *_beyond_model_range(fit),
+    ]
+
+
+def _gamma_constraint(fit: FitFigures) -> list[str]:
+    d_top = fit.d.max()
+    if d_top < GAMMA_CONSTRAINED_MIN_ASPECT_RATIO:
+        return [
+            f"no point reaches d >= {GAMMA_CONSTRAINED_MIN_ASPECT_RATIO:g} (largest d ="
+            f" {d_top:.3g}): in small deformations d depends mainly on alpha/(7.6 + 8 beta),"
+            " so Gamma is poorly constrained; spin faster to separate G0 and Gamma"
+        ]
+    open_interval = not math.isfinite(fit.Gamma_int[1])
+    if fit.beta > 0 and (
+        fit.Gamma_err > GAMMA_POORLY_CONSTRAINED_REL_ERR * fit.Gamma or open_interval
+    ):
+        return [
+            "Gamma is poorly constrained (its interval is open)"
+            if open_interval
+            else f"Gamma is poorly constrained (relative error {fit.Gamma_err / fit.Gamma:.0%})"
+        ]
+    return []
+
+
+def _few_points(fit: FitFigures) -> list[str]:
+    n_used = int(fit.used.sum())
+    if n_used >= FEW_POINTS:
+        return []
+    return [
+        f"only {n_used} points enter the fit of 2 parameters ({fit.dof} degree(s) of freedom):"
+        " chi² and the residual checks say little; measure more rotation rates"
+    ]
+
+
+def _chi2_tails(fit: FitFigures) -> list[str]:
+    if not (fit.weighted and fit.dof > 0):
+        return []
+    out = []
+    chi2, dof = fit.chi2, fit.dof
+    p = float(stats.chi2.sf(chi2, dof))
+    if p < CHI2_P_VALUE_WARNING:
+        out.append(
+            f"chi²/dof = {chi2 / dof:.3g} (p = {p:.2g}): the model does not describe the"
+            " points within their error bars (the errors are underestimated, or a point is"
+            " bad, or the bead is not neo-Hookean); the statistical errors were therefore"
+            f" scaled up by sqrt(chi²/dof) = {math.sqrt(chi2 / dof):.3g}"
+        )
+    p_low = float(stats.chi2.cdf(chi2, dof))
+    if p_low < CHI2_P_VALUE_WARNING:
+        out.append(
+            f"chi²/dof = {chi2 / dof:.3g} is improbably small (p = {p_low:.2g}): the points"
+            " scatter far less than their error bars say, so those are probably"
+            " overestimated and the quoted statistical errors are too large"
+        )
+    return out
+
+
+def _residual_trend(fit: FitFigures) -> list[str]:
+    r = fit.norm[fit.used]
+    if not (
+        r.size >= RUNS_TEST_MIN_POINTS
+        and np.all(np.isfinite(r))
+        and np.max(np.abs(r)) > EXACT_FIT_RESIDUAL
+    ):
+        return []
+    p_runs = runs_test_p(r)
+    if not p_runs < RUNS_P_VALUE_WARNING:
+        return []
+    return [
+        f"the residuals have a trend with omega (runs test p = {p_runs:.2g}): the"
+        " model's curve does not follow the shape of the data"
+    ]
+
+
+def _beta_at_bound(fit: FitFigures) -> list[str]:
+    if fit.beta <= 0.0:
+        return [
+            "the fit is at the bound Gamma = 0: the data prefer no interfacial energy; the"
+            " quoted Gamma error (from the Jacobian) is not reliable, use the interval"
+        ]
+    if math.isfinite(fit.beta_max) and fit.beta >= fit.beta_max * (1 - _AT_EDGE_REL):
+        return [
+            f"the fit is at the largest beta of the model ({fit.beta_max:g}): Gamma is only a"
+            " lower estimate; the model table does not reach this bead's beta"
+        ]
+    return []
+
+
+def _beyond_model_range(fit: FitFigures) -> list[str]:
+    if not fit.alpha_max_fit > fit.alpha_max_model * (1 - _AT_EDGE_REL):  # nan: no warning
+        return []
+    return [
+        f"the fastest point's alpha ({fit.alpha_max_fit:.4g}) is beyond the model's range"
+        f" (alpha <= {fit.alpha_max_model:.4g} at this beta): the fit extrapolates the table"
+        " and its G0 is not trustworthy"
+    ]
+
+
+def runs_test_p(r: np.ndarray) -> float:
+    """One-sided Wald–Wolfowitz p-value for too few sign runs in ``r`` (exact for small n)."""
+    s = r > 0
+    n1 = int(s.sum())
+    n2 = int(s.size - n1)
+    if n1 == 0 or n2 == 0:
+        return 0.0 if s.size >= RUNS_TEST_MIN_POINTS else 1.0
+    runs = 1 + int(np.count_nonzero(s[1:] != s[:-1]))
+    # Exact distribution of the number of runs given n1, n2.
+    total = math.comb(n1 + n2, n1)
+    p = 0.0
+    for k in range(2, runs + 1):
+        if k % 2 == 0:
+            m = k // 2
+            ways = 2 * math.comb(n1 - 1, m - 1) * math.comb(n2 - 1, m - 1)
+        else:
+            m = (k - 1) // 2
+            ways = math.comb(n1 - 1, m) * math.comb(n2 - 1, m - 1) + math.comb(
+                n1 - 1, m - 1
+            ) * math.comb(n2 - 1, m)
+        p += ways / total
+    return p
