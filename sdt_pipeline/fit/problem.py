@@ -92,7 +92,9 @@ class LeastSquaresProblem:
         search box (the model's range) and start strictly inside it.
         """
         box = self.bounds()
-        physical = [math.isfinite(p.lower) or math.isfinite(p.upper) for p in self._fitted()]
+        physical = [
+            math.isfinite(p.lower) or math.isfinite(p.upper) for p in fitted_parameters(self.model)
+        ]
         x0 = [
             min(max(x, lo), hi) if phys else min(max(x, lo + _START_MARGIN), hi - _START_MARGIN)
             for x, (lo, hi), phys in zip(start, box, physical, strict=True)
@@ -117,9 +119,6 @@ class LeastSquaresProblem:
                 x = hi
             out.append(x)
         return tuple(out)
-
-    def _fitted(self):
-        return fitted_parameters(self.model)
 
     def profile_first(self, value: float, other_start: float) -> tuple[float, float]:
         """min of chi² over the second parameter with the first fixed at ``value`` (a

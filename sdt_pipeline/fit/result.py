@@ -88,7 +88,8 @@ class FitResult:
     Attributes
     ----------
     method, coefficients : str
-        ``"forward"`` or ``"paper"``; the a(beta), b(beta) source (paper method) or the model.
+        A name in :data:`sdt_pipeline.fit.METHODS` (``"forward"``, ``"paper"``); the model
+        (``forward``) or the a(beta), b(beta) source (``paper``).
     G0_Pa, G0_err_Pa, G0_stat_err_Pa, G0_sys_err_Pa : float
     Gamma_N_m, Gamma_err_N_m, Gamma_stat_err_N_m, Gamma_sys_err_N_m : float
     beta, beta_err : float

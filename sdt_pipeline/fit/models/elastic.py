@@ -59,6 +59,7 @@ ElasticSource = AspectRatioSource | Callable[[np.ndarray, np.ndarray | float], n
 
 
 def elastic_parameters(beta_max: float, law_params: Mapping[str, float]) -> tuple[Parameter, ...]:
+    """``ln_G0`` and ``beta`` (in ``[0, beta_max]``) fitted; the law's parameters fixed."""
     fixed = tuple(
         Parameter(name=str(k), unit="1", fitted=False, value=float(v))
         for k, v in sorted(law_params.items())
@@ -229,7 +230,10 @@ class ElasticModel:
     def _clip_beta(self, beta: ArrayLike) -> np.ndarray:
         return np.clip(np.asarray(beta, dtype=float), 0.0, self.beta_max)
 
-    def _split(self, alpha: ArrayLike, beta: ArrayLike):
+    def _split(
+        self, alpha: ArrayLike, beta: ArrayLike
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """Broadcast (alpha, beta clipped), alpha capped at the edge, and where it was beyond."""
         a, b = np.broadcast_arrays(np.asarray(alpha, dtype=float), self._clip_beta(beta))
         # just inside the edge: the table's own range test is t <= 1 in floating point
         cap = self.alpha_max(b) * (1.0 - 1e-12)
