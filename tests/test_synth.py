@@ -453,6 +453,63 @@ def test_explicit_shapes_and_binning(tmp_path):
     assert b.full_well_e == 4 * fine.full_well_e and b.read_noise_e == 2 * fine.read_noise_e
 
 
+def test_grouped_settings_write_the_same_bead_as_the_keywords(tmp_path):
+    from sdt_pipeline.synth import (
+        RecordingTiming,
+        SynthCamera,
+        SynthOutput,
+        SynthSample,
+        synthesize,
+    )
+
+    flat = synthesize_bead(
+        tmp_path / "flat",
+        rpm=[9000, 6000],
+        **BEAD,
+        viscosity_Pa_s=0.1,
+        settings=TINY,
+        tilt_deg=0.4,
+        n_frames=2,
+        n_transient=1,
+        jitter_px=0.2,
+        source="biaxial",
+        seed=5,
+        fmt="tiff",
+        name="G",
+        write_R0=False,
+    )
+    grouped = synthesize(
+        tmp_path / "grouped",
+        rpm=[9000, 6000],
+        source="biaxial",
+        seed=5,
+        sample=SynthSample(**BEAD, viscosity_Pa_s=0.1),
+        camera=SynthCamera(settings=TINY, tilt_deg=0.4),
+        timing=RecordingTiming(n_frames=2, n_transient=1, jitter_px=0.2),
+        output=SynthOutput(name="G", fmt="tiff", write_R0=False),
+    )
+    files = sorted(p.relative_to(flat.bead_dir) for p in flat.bead_dir.rglob("*"))
+    assert files == sorted(p.relative_to(grouped.bead_dir) for p in grouped.bead_dir.rglob("*"))
+    for rel in files:
+        assert (flat.bead_dir / rel).read_bytes() == (grouped.bead_dir / rel).read_bytes()
+    assert flat.truth == grouped.truth
+
+
+def test_moved_names_and_physics_formulas():
+    import sdt_pipeline.synth as synth
+    from sdt_pipeline import physics
+    from sdt_pipeline.synth import recording, render
+
+    assert recording.synthesize_bead is synth.synthesize_bead
+    assert recording.write_recording is synth.write_recording
+    assert render.RenderSettings is synth.RenderSettings
+    assert synth.omega_rad_s is physics.omega_from_rpm
+    omega = physics.omega_from_rpm([7000.0])
+    bound_um = 1e6 * physics.buoyancy_bound_m(omega, delta_rho_kg_m3=903.0, rho_fluid_kg_m3=1900.0)
+    got = buoyancy_offset_um([7000.0], rho_bead_kg_m3=997.0, rho_fluid_kg_m3=1900.0)
+    assert got.tobytes() == bound_um.tobytes()
+
+
 def test_synthesize_bead_rejects_bad_inputs(tmp_path):
     with pytest.raises(SynthInputError, match="G0_Pa"):
         synthesize_bead(
@@ -534,7 +591,7 @@ def test_sample_recording_is_reproduced_from_its_truth(bead, index):
     settings = RenderSettings.from_dict(truth["settings"])
     before = RenderSettings.from_dict(truth["settings_before_binning"])
     assert settings == binned_settings(before, truth["binning"])
-    # seeding as documented in synthesize_bead: child k + 1 for the k-th speed
+    # seeding as documented in synthesize: child k + 1 for the k-th speed
     seed = np.random.SeedSequence(truth["seed"]).spawn(len(recs) + 1)[index + 1]
     frames, table = render_recording(
         np.array(rec["contour_rz_um"]),

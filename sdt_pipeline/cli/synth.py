@@ -6,7 +6,22 @@ import argparse
 from collections.abc import Sequence
 from pathlib import Path
 
+import numpy as np
+
 from sdt_pipeline.cli._common import EXIT_OK, make_parser, run
+from sdt_pipeline.synth import (
+    FORMATS,
+    SHAPE_SOURCES,
+    BeadShapes,
+    RecordingTiming,
+    RenderSettings,
+    SynthBead,
+    SynthCamera,
+    SynthInputError,
+    SynthOutput,
+    SynthSample,
+    synthesize,
+)
 
 PROG = "sdt-synth"
 
@@ -23,16 +38,18 @@ example:
 
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of ``sdt-synth``."""
-    from sdt_pipeline.synth import FORMATS, SHAPE_SOURCES, RenderSettings
-
-    d = RenderSettings()
     p = make_parser(PROG, "Render synthetic SDT recordings of a bead with known G0 and Gamma.")
     p.formatter_class = argparse.RawDescriptionHelpFormatter
     p.epilog = EPILOG
     p.add_argument("out_dir", metavar="OUT_DIR", type=Path, help="video_dir to write into")
     p.add_argument("--name", default="B1", help="bead name: folder and file prefix (B1)")
+    _add_bead_arguments(p.add_argument_group("bead and fluid"))
+    _add_recording_arguments(p.add_argument_group("recordings"))
+    _add_camera_arguments(p.add_argument_group("optics and camera (before binning)"))
+    return p
 
-    bead = p.add_argument_group("bead and fluid")
+
+def _add_bead_arguments(bead: argparse._ArgumentGroup) -> None:
     bead.add_argument("--G0-Pa", type=float, help="shear modulus (Pa)")
     bead.add_argument("--Gamma-mN-m", type=float, help="interfacial energy (mN/m)")
     bead.add_argument("--R0-um", type=float, help="radius at rest (µm)")
@@ -58,7 +75,8 @@ def build_parser() -> argparse.ArgumentParser:
         help="outer fluid viscosity for the buoyancy offset (default: inviscid limit)",
     )
 
-    rec = p.add_argument_group("recordings")
+
+def _add_recording_arguments(rec: argparse._ArgumentGroup) -> None:
     rec.add_argument("--frames", type=int, default=6, help="frames per recording (6)")
     rec.add_argument("--transient", type=int, default=2, help="transient frames first (2)")
     rec.add_argument("--format", choices=FORMATS, default="png", help="png folders, tiff, avi")
@@ -75,84 +93,83 @@ def build_parser() -> argparse.ArgumentParser:
         "--overwrite", action="store_true", help="write into an existing, non-empty bead folder"
     )
 
-    cam = p.add_argument_group("optics and camera (before binning)")
-    cam.add_argument("--binning", type=int, default=1, help="camera binning (1)")
-    cam.add_argument(
-        "--pixel-size-um", type=float, default=d.pixel_size_um, help="along the axis (%(default)s)"
-    )
-    cam.add_argument(
+
+# The camera options: flag, the RenderSettings field it sets (default: the field's), and the
+# other add_argument keywords.
+CAMERA_OPTIONS: tuple[tuple[str, str, dict[str, object]], ...] = (
+    ("--pixel-size-um", "pixel_size_um", {"type": float, "help": "along the axis (%(default)s)"}),
+    (
         "--frame-shape",
-        type=int,
-        nargs=2,
-        metavar=("ROWS", "COLS"),
-        default=d.frame_shape,
-        help="frame size in pixels (%(default)s)",
-    )
-    cam.add_argument(
+        "frame_shape",
+        {
+            "type": int,
+            "nargs": 2,
+            "metavar": ("ROWS", "COLS"),
+            "help": "frame size in pixels (%(default)s)",
+        },
+    ),
+    (
         "--refractive-index",
-        type=float,
-        default=d.refractive_index,
-        help="of the outer fluid: magnification across the axis (%(default)s)",
-    )
-    cam.add_argument(
-        "--axis", choices=("horizontal", "vertical"), default=d.axis, help="(%(default)s)"
-    )
-    cam.add_argument(
+        "refractive_index",
+        {"type": float, "help": "of the outer fluid: magnification across the axis (%(default)s)"},
+    ),
+    ("--axis", "axis", {"choices": ("horizontal", "vertical"), "help": "(%(default)s)"}),
+    (
         "--capillary-diameter-um",
-        type=float,
-        default=d.capillary_diameter_um,
-        help="inner diameter: where the wall lines are (%(default)s)",
-    )
-    cam.add_argument(
-        "--psf-sigma-um", type=float, default=d.psf_sigma_um, help="Gaussian PSF (%(default)s)"
-    )
-    cam.add_argument(
-        "--bit-depth", type=int, choices=(8, 16), default=d.bit_depth, help="(%(default)s)"
-    )
-    cam.add_argument(
+        "capillary_diameter_um",
+        {"type": float, "help": "inner diameter: where the wall lines are (%(default)s)"},
+    ),
+    ("--psf-sigma-um", "psf_sigma_um", {"type": float, "help": "Gaussian PSF (%(default)s)"}),
+    ("--bit-depth", "bit_depth", {"type": int, "choices": (8, 16), "help": "(%(default)s)"}),
+    (
         "--full-well-e",
-        type=float,
-        default=d.full_well_e,
-        help="electrons at full scale: sets the photon noise (%(default)s)",
-    )
-    cam.add_argument(
-        "--read-noise-e", type=float, default=d.read_noise_e, help="electrons rms (%(default)s)"
-    )
-    cam.add_argument(
+        "full_well_e",
+        {"type": float, "help": "electrons at full scale: sets the photon noise (%(default)s)"},
+    ),
+    ("--read-noise-e", "read_noise_e", {"type": float, "help": "electrons rms (%(default)s)"}),
+    (
         "--peak-fraction",
-        type=float,
-        default=d.bead_peak_fraction,
-        help="signal of a 2 R0 path, fraction of full scale; > 1 saturates (%(default)s)",
-    )
-    cam.add_argument(
+        "bead_peak_fraction",
+        {
+            "type": float,
+            "metavar": "PEAK_FRACTION",
+            "help": "signal of a 2 R0 path, fraction of full scale; > 1 saturates (%(default)s)",
+        },
+    ),
+    (
         "--background-fraction",
-        type=float,
-        default=d.background_fraction,
-        help="uniform background, fraction of full scale (%(default)s)",
-    )
-    cam.add_argument(
+        "background_fraction",
+        {"type": float, "help": "uniform background, fraction of full scale (%(default)s)"},
+    ),
+    (
         "--glow-fraction",
-        type=float,
-        default=d.glow_fraction,
-        help="peak of the uneven glow (%(default)s)",
-    )
-    cam.add_argument(
+        "glow_fraction",
+        {"type": float, "help": "peak of the uneven glow (%(default)s)"},
+    ),
+    (
         "--wall-fraction",
-        type=float,
-        default=d.wall_fraction,
-        help="peak of the wall lines (%(default)s)",
-    )
-    cam.add_argument(
-        "--n-dust", type=int, default=d.n_dust, help="dust specks per recording (%(default)s)"
-    )
-    return p
+        "wall_fraction",
+        {"type": float, "help": "peak of the wall lines (%(default)s)"},
+    ),
+    ("--n-dust", "n_dust", {"type": int, "help": "dust specks per recording (%(default)s)"}),
+)
 
 
-def _shapes_from_file(path: Path):
-    import numpy as np
+def _add_camera_arguments(cam: argparse._ArgumentGroup) -> None:
+    cam.add_argument("--binning", type=int, default=1, help="camera binning (1)")
+    defaults = RenderSettings()
+    for flag, field, kwargs in CAMERA_OPTIONS:
+        cam.add_argument(flag, dest=field, default=getattr(defaults, field), **kwargs)
 
-    from sdt_pipeline.synth import BeadShapes, SynthInputError
 
+def _render_settings(args: argparse.Namespace) -> RenderSettings:
+    """The camera options as :class:`RenderSettings` (before binning)."""
+    values = {field: getattr(args, field) for _flag, field, _kwargs in CAMERA_OPTIONS}
+    values["frame_shape"] = tuple(values["frame_shape"])
+    return RenderSettings(**values)
+
+
+def _shapes_from_file(path: Path) -> BeadShapes:
     try:
         with np.load(path) as data:
             rpm = np.asarray(data["rpm"], dtype=float).ravel()
@@ -171,67 +188,20 @@ def _shapes_from_file(path: Path):
     )
 
 
-def _main(argv: Sequence[str] | None) -> int:
-    args = build_parser().parse_args(argv)
-    from sdt_pipeline.synth import RenderSettings, SynthInputError, synthesize_bead
+def _check_model_inputs(args: argparse.Namespace) -> None:
+    """Without --shapes, the model needs the bead's parameters and the speeds."""
+    required = (
+        ("--G0-Pa", args.G0_Pa),
+        ("--Gamma-mN-m", args.Gamma_mN_m),
+        ("--R0-um", args.R0_um),
+        ("--rpm", args.rpm),
+    )
+    missing = [flag for flag, value in required if value is None]
+    if missing:
+        raise SynthInputError(f"missing {', '.join(missing)} (or give --shapes FILE.npz)")
 
-    settings = RenderSettings(
-        pixel_size_um=args.pixel_size_um,
-        frame_shape=tuple(args.frame_shape),
-        refractive_index=args.refractive_index,
-        axis=args.axis,
-        capillary_diameter_um=args.capillary_diameter_um,
-        psf_sigma_um=args.psf_sigma_um,
-        bit_depth=args.bit_depth,
-        full_well_e=args.full_well_e,
-        read_noise_e=args.read_noise_e,
-        bead_peak_fraction=args.peak_fraction,
-        background_fraction=args.background_fraction,
-        glow_fraction=args.glow_fraction,
-        wall_fraction=args.wall_fraction,
-        n_dust=args.n_dust,
-    )
-    shapes = _shapes_from_file(args.shapes) if args.shapes is not None else None
-    if shapes is None:
-        missing = [
-            flag
-            for flag, value in (
-                ("--G0-Pa", args.G0_Pa),
-                ("--Gamma-mN-m", args.Gamma_mN_m),
-                ("--R0-um", args.R0_um),
-                ("--rpm", args.rpm),
-            )
-            if value is None
-        ]
-        if missing:
-            raise SynthInputError(f"missing {', '.join(missing)} (or give --shapes FILE.npz)")
-    result = synthesize_bead(
-        args.out_dir,
-        rpm=args.rpm,
-        G0_Pa=args.G0_Pa,
-        Gamma_N_m=None if args.Gamma_mN_m is None else args.Gamma_mN_m * 1e-3,
-        R0_um=args.R0_um,
-        rho_bead_kg_m3=args.rho_bead,
-        rho_fluid_kg_m3=args.rho_fluid,
-        shapes=shapes,
-        source=args.source,
-        mesh=args.mesh,
-        name=args.name,
-        settings=settings,
-        binning=args.binning,
-        n_frames=args.frames,
-        n_transient=args.transient,
-        fmt=args.format,
-        seed=args.seed,
-        tilt_deg=args.tilt_deg,
-        jitter_px=args.jitter_px,
-        transient_offset_um=args.transient_offset_um,
-        viscosity_Pa_s=args.viscosity_Pa_s,
-        write_R0=not args.no_R0,
-        R0_err_um=args.R0_err_um,
-        allow_clipping=args.allow_clipping,
-        overwrite=args.overwrite,
-    )
+
+def _print_summary(result: SynthBead) -> None:
     truth = result.truth
     beta = truth["beta"]
     print(
@@ -245,6 +215,50 @@ def _main(argv: Sequence[str] | None) -> int:
             f"  {rec['path']:<24} {rec['rpm']:>8g} rpm  {alpha}d = {rec['aspect_ratio']:.4f}  "
             f"offset = {rec['offset_um']:.2f} um"
         )
+
+
+def _main(argv: Sequence[str] | None) -> int:
+    args = build_parser().parse_args(argv)
+    settings = _render_settings(args)
+    shapes = _shapes_from_file(args.shapes) if args.shapes is not None else None
+    if shapes is None:
+        _check_model_inputs(args)
+    result = synthesize(
+        args.out_dir,
+        rpm=args.rpm,
+        shapes=shapes,
+        source=args.source,
+        mesh=args.mesh,
+        seed=args.seed,
+        sample=SynthSample(
+            G0_Pa=args.G0_Pa,
+            Gamma_N_m=None if args.Gamma_mN_m is None else args.Gamma_mN_m * 1e-3,
+            R0_um=args.R0_um,
+            rho_bead_kg_m3=args.rho_bead,
+            rho_fluid_kg_m3=args.rho_fluid,
+            viscosity_Pa_s=args.viscosity_Pa_s,
+        ),
+        camera=SynthCamera(
+            settings=settings,
+            binning=args.binning,
+            tilt_deg=args.tilt_deg,
+            allow_clipping=args.allow_clipping,
+        ),
+        timing=RecordingTiming(
+            n_frames=args.frames,
+            n_transient=args.transient,
+            jitter_px=args.jitter_px,
+            transient_offset_um=args.transient_offset_um,
+        ),
+        output=SynthOutput(
+            name=args.name,
+            fmt=args.format,
+            write_R0=not args.no_R0,
+            R0_err_um=args.R0_err_um,
+            overwrite=args.overwrite,
+        ),
+    )
+    _print_summary(result)
     return EXIT_OK
 
 

@@ -1,8 +1,11 @@
 """Synthetic spinning-drop-tensiometer frames and recordings with known truth.
 
-Modules: :mod:`~sdt_pipeline.synth.geometry` (bodies of revolution), :mod:`~.render` (one
-frame), :mod:`~.shapes` (forward-model shapes per rpm), :mod:`~.recording` (recordings and
-the files of a bead). Everything public is importable from ``sdt_pipeline.synth``.
+Modules: :mod:`~sdt_pipeline.synth.geometry` (bodies of revolution), :mod:`~.settings` (optics
+and camera, binning), :mod:`~.projection` (the pixel-averaged path length), :mod:`~.render` (one
+frame), :mod:`~.shapes` (forward-model shapes per rpm), :mod:`~.recording` (the frames of one
+recording), :mod:`~.files` (recording files, ``experiment.toml``), :mod:`~.spec` (a bead's
+settings in groups) and :mod:`~.bead` (a bead's folder: :func:`synthesize`). Everything public
+is importable from ``sdt_pipeline.synth``.
 
 The renderer is a forward model of the camera image of a fluorescent bead (a body of revolution
 about the capillary axis) seen from the side through the liquid-filled capillary:
@@ -31,25 +34,24 @@ axis; across the axis the image is magnified by ``n`` on top of it.
 
 from __future__ import annotations
 
+from sdt_pipeline.synth.bead import synthesize, synthesize_bead
+from sdt_pipeline.synth.files import (
+    EXPERIMENT_NAME,
+    FORMATS,
+    TRUTH_NAME,
+    experiment_toml,
+    recording_name,
+    write_recording,
+)
 from sdt_pipeline.synth.geometry import (
     SynthInputError,
     contour_volume_um3,
     projected_thickness_um,
     spheroid_contour_rz,
 )
-from sdt_pipeline.synth.recording import (
-    EXPERIMENT_NAME,
-    FORMATS,
-    FRAME_COLUMNS,
-    TRUTH_NAME,
-    SynthBead,
-    experiment_toml,
-    recording_name,
-    render_recording,
-    synthesize_bead,
-    write_recording,
-)
-from sdt_pipeline.synth.render import RenderSettings, binned_settings, random_dust, render_frame
+from sdt_pipeline.synth.recording import FRAME_COLUMNS, render_recording
+from sdt_pipeline.synth.render import random_dust, render_frame
+from sdt_pipeline.synth.settings import RenderSettings, binned_settings
 from sdt_pipeline.synth.shapes import (
     SHAPE_SOURCES,
     BeadShapes,
@@ -59,6 +61,13 @@ from sdt_pipeline.synth.shapes import (
     omega_rad_s,
     stretched_contour,
 )
+from sdt_pipeline.synth.spec import (
+    RecordingTiming,
+    SynthBead,
+    SynthCamera,
+    SynthOutput,
+    SynthSample,
+)
 
 __all__ = [
     "EXPERIMENT_NAME",
@@ -67,9 +76,13 @@ __all__ = [
     "SHAPE_SOURCES",
     "TRUTH_NAME",
     "BeadShapes",
+    "RecordingTiming",
     "RenderSettings",
     "SynthBead",
+    "SynthCamera",
     "SynthInputError",
+    "SynthOutput",
+    "SynthSample",
     "bead_shapes",
     "binned_settings",
     "buoyancy_offset_um",
@@ -84,6 +97,7 @@ __all__ = [
     "render_recording",
     "spheroid_contour_rz",
     "stretched_contour",
+    "synthesize",
     "synthesize_bead",
     "write_recording",
 ]

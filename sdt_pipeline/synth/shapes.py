@@ -8,6 +8,8 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+import solver
+from sdt_pipeline.physics import buoyancy_bound_m, omega_from_rpm
 from sdt_pipeline.synth.geometry import SynthInputError, _aspect_ratio, _profile
 
 __all__ = [
@@ -24,24 +26,9 @@ __all__ = [
 # Where bead_shapes takes its contours from; "auto" = the first of the others available here.
 SHAPE_SOURCES = ("auto", "fe", "table", "biaxial")
 
-# Standard gravity (m/s²), for the buoyancy offset.
-G_M_S2 = 9.80665
-
-
-def omega_rad_s(rpm: ArrayLike) -> NDArray:
-    """Angular velocity of a rotation speed.
-
-    Parameters
-    ----------
-    rpm : array_like
-        Revolutions per minute.
-
-    Returns
-    -------
-    ndarray
-        ``2 π rpm / 60`` in rad/s.
-    """
-    return 2.0 * np.pi * np.asarray(rpm, dtype=float) / 60.0
+#: Angular velocity (rad/s) of rotation speeds (rpm), ``2 π rpm / 60``: the physics module's
+#: formula under the name this package has always exported.
+omega_rad_s = omega_from_rpm
 
 
 def buoyancy_offset_um(
@@ -78,7 +65,9 @@ def buoyancy_offset_um(
     omega = omega_rad_s(rpm)
     if np.any(omega <= 0):
         raise SynthInputError(f"rpm: must be > 0, got {np.asarray(rpm).tolist()}")
-    delta0 = (rho_fluid_kg_m3 - rho_bead_kg_m3) * G_M_S2 / (rho_fluid_kg_m3 * omega**2)
+    delta0 = buoyancy_bound_m(
+        omega, delta_rho_kg_m3=rho_fluid_kg_m3 - rho_bead_kg_m3, rho_fluid_kg_m3=rho_fluid_kg_m3
+    )
     if viscosity_Pa_s is not None:
         if R0_um is None or R0_um <= 0 or viscosity_Pa_s < 0:
             raise SynthInputError("buoyancy_offset_um: a viscosity needs R0_um > 0 and mu >= 0")
@@ -226,8 +215,6 @@ def bead_shapes(
         rho_bead_kg_m3=rho_bead_kg_m3,
         rho_fluid_kg_m3=rho_fluid_kg_m3,
     )
-    import solver
-
     chosen = source
     if source == "auto":
         chosen = "fe" if solver.fem_available() else ("table" if _table_available() else "biaxial")
@@ -263,8 +250,6 @@ def bead_shapes(
 
 
 def _table_available() -> bool:
-    import solver
-
     try:
         solver.load_table()
     except (OSError, ValueError, AttributeError):
