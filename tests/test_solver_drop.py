@@ -76,6 +76,20 @@ def test_vonnegut_limit_cylinder(gap):
     assert s.volume_over_r3 == pytest.approx(asymptote, rel=1e-5 if gap > 1e-20 else 1e-12)
 
 
+def test_long_drop_closed_forms():
+    # the alpha = 4/27 separatrix integrates in closed form (docs/drop.md): for long drops
+    # L/D = -ln(81 gap / 4) / (2 sqrt 3) + 2C/3 and f - 1 = K exp(-sqrt(3) L/D), K = exp(2C/sqrt 3)
+    s3 = math.sqrt(3.0)
+    c = 3 - 1.5 * s3 + s3 * math.log(6 * (2 - s3))
+    for gap in (1e-20, 1e-40):
+        s = drop_profile(alpha_gap=gap, n_points=2)
+        expected = -math.log(20.25 * gap) / (2 * s3) + 2 * c / 3
+        assert s.aspect_ratio == pytest.approx(expected, rel=1e-9)
+    for x, rel in ((8.0, 1e-4), (12.0, 1e-6)):  # corrections ~ exp(-sqrt(3) L/D)
+        expected = math.exp(2 * c / s3 - s3 * x)
+        assert float(vonnegut_factor(x)) - 1 == pytest.approx(expected, rel=rel)
+
+
 def test_vonnegut_limit_from_the_ode():
     s = drop_profile(alpha_gap=1e-8, method="ode")
     assert s.equatorial_radius == pytest.approx(1.5 - 2.25e-4, abs=1e-6)
