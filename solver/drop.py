@@ -65,7 +65,7 @@ __all__ = [
 #: Points of a drop's contour (uniform in arc length, pole to equator).
 CONTOUR_POINTS = 129
 #: Below this ``4/27 - alpha`` the ODE integrated from the pole loses accuracy (its error grows
-#: like 1e-16 / gap: ~3e-8 relative at 1e-8, i.e. L/D ~ 5.1); "auto" then uses the first integral.
+#: like 1e-16 / gap: 2e-8 relative at 1e-8, i.e. L/D = 5.3); "auto" then uses the first integral.
 ODE_MIN_GAP = 1e-8
 #: Smallest L/D the inverse and the lookups accept (closer to a sphere, L/D - 1 is not resolved).
 ASPECT_RATIO_MIN = 1.0 + 1e-8
@@ -242,6 +242,7 @@ def _profile_first_integral(p: float, t: float, n_points: int) -> DropShape:
 
 
 def shape_from_pt(p: float, t: float, n_points: int, method: str) -> DropShape:
+    """The shape of the family member ``(p, t) = (rho - 1, 3/2 - rho)`` (checks the options)."""
     if method not in METHODS:
         raise ValueError(f"method must be one of {METHODS}, got {method!r}")
     if int(n_points) < 2:
@@ -337,7 +338,7 @@ def alpha_for_aspect_ratio(aspect_ratio: ArrayLike) -> NDArray:
     """``alpha`` of the drop with each given ``L/D`` (exact inverse; one root-find per value).
 
     Monotone: ``alpha -> 0`` as L/D -> 1 and ``alpha -> 4/27`` for long drops, where it rounds to
-    4/27 in double precision beyond L/D ~ 12 (``drop_for_aspect_ratio(x).alpha_gap`` resolves it).
+    4/27 in double precision from L/D ~ 11 (``drop_for_aspect_ratio(x).alpha_gap`` resolves it).
 
     Parameters
     ----------
