@@ -13,6 +13,7 @@ from tqdm import tqdm
 import solver
 from sdt_pipeline import pipeline
 from sdt_pipeline.cli._common import EXIT_OK, EXIT_SOME_FAILED, make_parser, run
+from sdt_pipeline.fit import DEFAULT_METHOD, METHODS
 
 PROG = "sdt-analyze"
 
@@ -55,9 +56,9 @@ def build_parser() -> argparse.ArgumentParser:
     )
     parser.add_argument(
         "--method",
-        choices=pipeline.METHODS,
-        default="forward",
-        help="fit method (default: forward)",
+        choices=tuple(METHODS),
+        default=DEFAULT_METHOD,
+        help=f"fit method (default: {DEFAULT_METHOD})",
     )
     parser.add_argument(
         "--config",

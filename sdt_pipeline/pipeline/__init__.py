@@ -37,6 +37,7 @@ Log lines (what was skipped and why, cache use) go to the ``logging`` loggers of
 """
 
 from sdt_pipeline import __version__
+from sdt_pipeline.fit import METHODS
 from sdt_pipeline.flags import EXCLUDED_FLAGS, INFORMATIVE_FLAGS
 from sdt_pipeline.overlay import OverlayData, overlay_contours
 from sdt_pipeline.pipeline.bead import BeadOutcome
@@ -53,7 +54,6 @@ from sdt_pipeline.pipeline.execute import ProgressCallback, RunResult, run_plan
 from sdt_pipeline.pipeline.outputs import SUMMARY_COLUMNS, read_table
 from sdt_pipeline.pipeline.plan import (
     DEFAULT_OUT_NAME,
-    METHODS,
     OVERLAY_MODES,
     AnalyzeOptions,
     BeadPlan,

@@ -15,11 +15,11 @@ from pathlib import Path
 
 from sdt_pipeline.config import CONFIG_NAME, Experiment, load_experiment
 from sdt_pipeline.errors import ConfigError, RecordingError, SDTError
+from sdt_pipeline.fit import DEFAULT_METHOD, METHODS
 from sdt_pipeline.recordings import Recording, find_beads, scan_recordings
 
 __all__ = [
     "DEFAULT_OUT_NAME",
-    "METHODS",
     "OVERLAY_MODES",
     "AnalyzeOptions",
     "BeadPlan",
@@ -29,8 +29,6 @@ __all__ = [
 
 log = logging.getLogger(__name__)
 
-# TODO(issue 10): take the names from the fit's METHODS registry once sdt_pipeline.fit has one.
-METHODS = ("forward", "paper")
 OVERLAY_MODES = ("all", "best", "none")
 DEFAULT_OUT_NAME = "sdt_results"
 
@@ -41,8 +39,9 @@ class AnalyzeOptions:
 
     Attributes
     ----------
-    method : {"forward", "paper"}
-        Fit method passed to :func:`sdt_pipeline.fit.fit_measurements`.
+    method : str
+        Fit method passed to :func:`sdt_pipeline.fit.fit_measurements`: a name of the
+        registry :data:`sdt_pipeline.fit.METHODS` (default ``DEFAULT_METHOD``, "forward").
     overlays : {"all", "best", "none"}
         Overlay every recording, only the most deformed one that entered the fit, or none.
     use_fem : bool
@@ -62,7 +61,7 @@ class AnalyzeOptions:
         An option out of its range (the message names the attribute).
     """
 
-    method: str = "forward"
+    method: str = DEFAULT_METHOD
     overlays: str = "all"
     use_fem: bool = True
     force: bool = False
