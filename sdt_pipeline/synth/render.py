@@ -227,17 +227,22 @@ def _bead_signal(
         signal[r0:r1, c0:c1] = gaussian_filter(signal[r0:r1, c0:c1], sigma_px, mode="constant")
     if s.illumination_gradient_fraction:
         # excitation falls off across the field: the bead's brightness varies along the columns
-        col_idx = np.arange(cols, dtype=float)[None, :]
+        _, col_idx = _pixel_indices(s)
         signal *= 1.0 + s.illumination_gradient_fraction * (col_idx / (cols - 1) - 0.5)
     return signal
+
+
+def _pixel_indices(s: RenderSettings) -> tuple[NDArray, NDArray]:
+    """Row indices as a column and column indices as a row (float), for broadcasting."""
+    rows, cols = s.frame_shape
+    return np.arange(rows, dtype=float)[:, None], np.arange(cols, dtype=float)[None, :]
 
 
 def _background(s: RenderSettings, centre: NDArray, e_y: NDArray) -> NDArray:
     """Uniform background, the uneven glow and the capillary-wall lines (ADU)."""
     rows, cols = s.frame_shape
     full = float(s.max_value)
-    row_idx = np.arange(rows, dtype=float)[:, None]
-    col_idx = np.arange(cols, dtype=float)[None, :]
+    row_idx, col_idx = _pixel_indices(s)
     # uneven glow: one broad Gaussian (stray light), separable in rows and cols
     glow_sigma = s.glow_sigma_frac * math.hypot(rows, cols)
     gr, gc = s.glow_centre_frac_rc[0] * rows, s.glow_centre_frac_rc[1] * cols
@@ -260,8 +265,7 @@ def _add_dust(background: NDArray, dust: NDArray, s: RenderSettings) -> None:
     """Add the Gaussian dust specks (rows ``row, col, sigma_px, amplitude``) in place."""
     rows, cols = s.frame_shape
     full = float(s.max_value)
-    row_idx = np.arange(rows, dtype=float)[:, None]
-    col_idx = np.arange(cols, dtype=float)[None, :]
+    row_idx, col_idx = _pixel_indices(s)
     for dr_, dc_, ds_, da_ in dust:
         ext = math.ceil(GAUSS_EXTENT_SIGMA * ds_) + 1
         r0, r1 = max(int(dr_) - ext, 0), min(int(dr_) + ext + 1, rows)
