@@ -14,7 +14,6 @@ __all__ = [
     "G_M_S2",
     "MAD_TO_SIGMA",
     "buoyancy_bound_m",
-    "buoyancy_omega_rad_s",
     "omega_from_rpm",
     "robust_sigma",
     "rpm_from_omega",
@@ -45,13 +44,6 @@ def buoyancy_bound_m(
     """
     omega = np.asarray(omega_rad_s, dtype=float)
     return delta_rho_kg_m3 * G_M_S2 / (rho_fluid_kg_m3 * omega**2)
-
-
-def buoyancy_omega_rad_s(
-    bound_m: float, *, delta_rho_kg_m3: float, rho_fluid_kg_m3: float
-) -> float:
-    """The ω (rad/s) at which :func:`buoyancy_bound_m` equals ``bound_m``."""
-    return float(np.sqrt(delta_rho_kg_m3 * G_M_S2 / (rho_fluid_kg_m3 * bound_m)))
 
 
 def robust_sigma(values: ArrayLike, *, centre: float | None = None) -> float:
