@@ -100,9 +100,7 @@ def buoyancy_omega_rad_s(sample: Sample, R0_um: float) -> float:
     float
         Angular velocity (rad/s).
     """
-    # physics.buoyancy_omega_rad_s(BUOYANCY_REL_TOLERANCE * R0_um * 1e-6, ...) is the same
-    # formula, but its product order differs in the last bit for a quarter of the inputs, and
-    # this value is written to fit.json: the order of the first implementation is kept.
+    # physics.buoyancy_bound_m solved for omega (the bound set to a fraction of R0).
     return float(
         np.sqrt(
             sample.delta_rho_kg_m3
