@@ -4,10 +4,21 @@ A bead folder may hold its own ``experiment.toml``; the ``video_dir/`` above it 
 shared by all beads. Keys of the bead's file override the shared file's, key by key inside each
 table; either file alone is enough. Layout (see README)::
 
-    [optics]   pixel_size_um (required), refractive_index (required), axis = "auto"
-    [sample]   rho_bead_kg_m3, rho_fluid_kg_m3 (required); R0_um, R0_err_um,
-               capillary_diameter_mm, temperature_C (optional)
-    [videos]   "file name" = rpm  (optional)
+    [optics]      pixel_size_um (required), refractive_index (required), axis = "auto",
+                  roi_px = [row0, col0, row1, col1] (optional)
+    [sample]      rho_bead_kg_m3, rho_fluid_kg_m3 (required); R0_um, R0_err_um,
+                  capillary_diameter_mm, temperature_C (optional)
+    [videos]      "file name" = rpm  (optional)
+    [recordings]  exclude = ["name", "pattern*", ...], skip_frames = N or [i, j, ...]
+                  (optional)
+
+``roi_px`` is the region of interest of every frame: rows ``row0 <= r < row1`` and columns
+``col0 <= c < col1`` (0-based pixels, as numpy slices); the rest of the frame is not looked at,
+and positions in the results stay in full-frame pixels. ``exclude`` leaves recordings out
+without moving files: each entry is a recording's file or folder name, with or without
+extension, or a shell pattern (``*``, ``?``, ``[...]``) matched against both. ``skip_frames``
+leaves frames of every recording out of the analysis: an integer ``N`` skips the first ``N``
+frames, a list the frames of those numbers (0-based, the ``frame`` column of ``frames.csv``).
 
 Every problem is a :class:`~sdt_pipeline.errors.ConfigError` naming the file and the key.
 """
@@ -22,15 +33,16 @@ from typing import Any
 
 from sdt_pipeline.errors import ConfigError
 
-__all__ = ["CONFIG_NAME", "Experiment", "Optics", "Sample", "load_experiment"]
+__all__ = ["CONFIG_NAME", "Experiment", "FrameSkip", "Optics", "Sample", "load_experiment"]
 
 CONFIG_NAME = "experiment.toml"
 AXIS_CHOICES = ("horizontal", "vertical", "auto")
 
-_OPTICS_KEYS = {"pixel_size_um", "refractive_index", "axis"}
+_OPTICS_KEYS = {"pixel_size_um", "refractive_index", "axis", "roi_px"}
+_RECORDINGS_KEYS = {"exclude", "skip_frames"}
 _SAMPLE_REQUIRED = ("rho_bead_kg_m3", "rho_fluid_kg_m3")
 _SAMPLE_OPTIONAL = ("R0_um", "R0_err_um", "capillary_diameter_mm", "temperature_C")
-_TABLES = ("optics", "sample", "videos")
+_TABLES = ("optics", "sample", "videos", "recordings")
 
 
 @dataclass(frozen=True)
@@ -47,11 +59,15 @@ class Optics:
     axis : str
         Direction of the capillary axis in the image: ``"horizontal"`` (along the columns),
         ``"vertical"`` (along the rows) or ``"auto"`` (found from the images).
+    roi_px : tuple[int, int, int, int] or None
+        Region of interest ``(row0, col0, row1, col1)``: only rows ``row0 <= r < row1`` and
+        columns ``col0 <= c < col1`` of each frame are analysed; None (default): all of it.
     """
 
     pixel_size_um: float
     refractive_index: float
     axis: str = "auto"
+    roi_px: tuple[int, int, int, int] | None = None
 
 
 @dataclass(frozen=True)
@@ -83,6 +99,29 @@ class Sample:
 
 
 @dataclass(frozen=True)
+class FrameSkip:
+    """The frames of every recording left out of the analysis (``[recordings] skip_frames``).
+
+    Attributes
+    ----------
+    first : int
+        The first ``first`` frames are skipped.
+    frames : tuple[int, ...]
+        These frame numbers (0-based, sorted) are skipped too.
+    """
+
+    first: int = 0
+    frames: tuple[int, ...] = ()
+
+    def __contains__(self, index: object) -> bool:
+        """Whether frame ``index`` is skipped."""
+        return isinstance(index, int) and (index < self.first or index in self.frames)
+
+    def __bool__(self) -> bool:
+        return self.first > 0 or bool(self.frames)
+
+
+@dataclass(frozen=True)
 class Experiment:
     """Everything ``experiment.toml`` says about one bead.
 
@@ -94,12 +133,18 @@ class Experiment:
         Recording file (or folder) name -> rpm, from the ``[videos]`` table.
     sources : tuple[Path, ...]
         The ``experiment.toml`` files read, shared one first.
+    exclude : tuple[str, ...]
+        Recordings left out (``[recordings] exclude``): names or shell patterns.
+    skip_frames : FrameSkip
+        Frames of every recording left out (``[recordings] skip_frames``).
     """
 
     optics: Optics
     sample: Sample
     videos: dict[str, float] = field(default_factory=dict)
     sources: tuple[Path, ...] = ()
+    exclude: tuple[str, ...] = ()
+    skip_frames: FrameSkip = field(default_factory=FrameSkip)
 
 
 def _read_toml(path: Path) -> dict[str, Any]:
@@ -190,7 +235,63 @@ def _optics(opt: dict[str, tuple[Any, Path]], paths: list[Path]) -> Optics:
         axis, path = opt["axis"]
         if axis not in AXIS_CHOICES:
             raise ConfigError(f"{path}: [optics] axis must be one of {AXIS_CHOICES}, got {axis!r}")
-    return Optics(pixel_size_um=pixel, refractive_index=n, axis=axis)
+    roi = _roi(opt["roi_px"]) if "roi_px" in opt else None
+    return Optics(pixel_size_um=pixel, refractive_index=n, axis=axis, roi_px=roi)
+
+
+def _int_list(value: Any) -> list[int] | None:
+    """``value`` as a list of non-negative integers, or None when it is not one."""
+    if not isinstance(value, list):
+        return None
+    if not all(isinstance(v, int) and not isinstance(v, bool) and v >= 0 for v in value):
+        return None
+    return list(value)
+
+
+def _roi(entry: tuple[Any, Path]) -> tuple[int, int, int, int]:
+    """``[optics] roi_px``: four pixel indices ``[row0, col0, row1, col1]``, a non-empty box."""
+    value, path = entry
+    box = _int_list(value)
+    if box is None or len(box) != 4:
+        raise ConfigError(
+            f"{path}: [optics] roi_px must be four non-negative integers "
+            f"[row0, col0, row1, col1], got {value!r}"
+        )
+    row0, col0, row1, col1 = box
+    if row1 <= row0 or col1 <= col0:
+        raise ConfigError(
+            f"{path}: [optics] roi_px {box} is empty: it needs row0 < row1 and col0 < col1"
+        )
+    return row0, col0, row1, col1
+
+
+def _recordings(rec: dict[str, tuple[Any, Path]]) -> tuple[tuple[str, ...], FrameSkip]:
+    """The ``[recordings]`` table: ``exclude`` (names or patterns) and ``skip_frames``."""
+    _check_unknown(rec, "recordings", _RECORDINGS_KEYS)
+    exclude: tuple[str, ...] = ()
+    if "exclude" in rec:
+        value, path = rec["exclude"]
+        if isinstance(value, str):
+            value = [value]
+        if not isinstance(value, list) or not all(isinstance(v, str) and v for v in value):
+            raise ConfigError(
+                f"{path}: [recordings] exclude must be a list of recording names, got {value!r}"
+            )
+        exclude = tuple(value)
+    skip = FrameSkip()
+    if "skip_frames" in rec:
+        value, path = rec["skip_frames"]
+        frames = _int_list(value)
+        if isinstance(value, int) and not isinstance(value, bool) and value >= 0:
+            skip = FrameSkip(first=value)
+        elif frames is not None:
+            skip = FrameSkip(frames=tuple(sorted(set(frames))))
+        else:
+            raise ConfigError(
+                f"{path}: [recordings] skip_frames must be a number of first frames (e.g. 5) or "
+                f"a list of frame numbers from 0 (e.g. [0, 1, 7]), got {value!r}"
+            )
+    return exclude, skip
 
 
 def _sample(smp: dict[str, tuple[Any, Path]], paths: list[Path]) -> Sample:
@@ -255,4 +356,12 @@ def load_experiment(
     videos = {}
     for name, entry in merged["videos"].items():
         videos[name] = _number(entry, "videos", f'"{name}"')
-    return Experiment(optics=optics, sample=sample, videos=videos, sources=tuple(paths))
+    exclude, skip = _recordings(merged["recordings"])
+    return Experiment(
+        optics=optics,
+        sample=sample,
+        videos=videos,
+        sources=tuple(paths),
+        exclude=exclude,
+        skip_frames=skip,
+    )

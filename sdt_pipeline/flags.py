@@ -14,6 +14,7 @@ __all__ = [
     "EXCLUDED_FLAGS",
     "FRAME_FLAGS",
     "INFORMATIVE_FLAGS",
+    "LOST_FRAME_FLAGS",
     "R0_EXCLUDED_FLAGS",
     "RPM_FLAGS",
     "SEPARATOR",
@@ -34,6 +35,9 @@ FRAME_FLAGS: dict[str, str] = {
     "low_contrast": "peak signal too close to the noise",
     "no_edge": "too few edge profiles could be fitted",
     "no_axis": "the capillary walls were not seen (offset unknown)",
+    "unreadable": "the frame could not be decoded, or differs in size from the others (dropped)",
+    "missing": "announced by the video's header but not in the file: truncated (dropped)",
+    "skipped": "left out by [recordings] skip_frames (not measured)",
 }
 
 #: Per-rpm flags beyond the frame flags carried by most frames.
@@ -44,15 +48,29 @@ RPM_FLAGS: dict[str, str] = {
     "offset_inconsistent": "offset beyond the buoyancy bound",
     "buoyancy": "speed below that at which the buoyancy offset is negligible",
     "volume_drift": "volume-equivalent radius off the bead's median",
+    "frames_dropped": "frames that could not be decoded or had another size were dropped "
+    "(count in n_frames_dropped)",
+    "truncated": "the video ends before the frames its header announces (the decodable ones "
+    "are used; count in n_frames_dropped)",
+    "not_steady": "the shape was still changing in its last frames (no steady state): not fitted",
 }
 
 #: Speeds carrying one of these are left out of the fit.
-EXCLUDED_FLAGS: tuple[str, ...] = ("saturated", "multiple")
+EXCLUDED_FLAGS: tuple[str, ...] = ("saturated", "multiple", "not_steady")
 #: Flags that say something about the data without casting doubt on the speed's point.
 INFORMATIVE_FLAGS: tuple[str, ...] = ("transient",)
 
 #: Frames carrying one of these give no shape (they enter no per-rpm value).
-UNUSABLE_FRAME_FLAGS: tuple[str, ...] = ("no_bead", "clipped", "no_edge")
+UNUSABLE_FRAME_FLAGS: tuple[str, ...] = (
+    "no_bead",
+    "clipped",
+    "no_edge",
+    "unreadable",
+    "missing",
+    "skipped",
+)
+#: Frames without an image (the reader lost them): counted in ``n_frames_dropped``.
+LOST_FRAME_FLAGS: tuple[str, ...] = ("unreadable", "missing")
 #: Frame flags a speed carries when more than half of its frames used carry them.
 CARRIED_FRAME_FLAGS: tuple[str, ...] = ("saturated", "multiple", "low_contrast", "no_axis")
 #: Speeds carrying one of these are left out of the bead's R0 from the volume (the median over

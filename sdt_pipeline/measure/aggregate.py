@@ -1,12 +1,25 @@
 """One row per rotation speed from a bead's frames, the quality checks, and the bead's R0.
 
 :func:`aggregate_recordings` gives the per-rpm table (:data:`RPM_COLUMNS`): the steady frames'
-median aspect ratio with its standard error, sizes, offset, the buoyancy bound, and the flags
-of :data:`sdt_pipeline.flags.RPM_FLAGS` (thresholds: :data:`OFFSET_LARGE_FRACTION`,
-:data:`OFFSET_TOLERANCE_PX`, :data:`BUOYANCY_REL_TOLERANCE`, :data:`VOLUME_DRIFT_TOLERANCE`,
+median aspect ratio with its standard error, sizes, offset, the buoyancy bound, the frames
+lost by the reader (``n_frames_dropped``), and the flags of :data:`sdt_pipeline.flags.RPM_FLAGS`
+(thresholds: :data:`OFFSET_LARGE_FRACTION`, :data:`OFFSET_TOLERANCE_PX`,
+:data:`BUOYANCY_REL_TOLERANCE`, :data:`VOLUME_DRIFT_TOLERANCE`, :data:`NOT_STEADY_REL`,
 :data:`~sdt_pipeline.measure.recording.MIN_FRAMES`) plus the frame flags of
 :data:`~sdt_pipeline.flags.CARRIED_FRAME_FLAGS` carried by most of the frames used.
 :func:`bead_R0` gives the radius used downstream.
+
+Error bars: ``aspect_ratio_err`` is the standard error of the median of the steady frames. A
+speed with fewer than ``MIN_FRAMES`` steady frames cannot estimate its own scatter, so it gets
+(at least) the error of a pooled model: the robust relative scatter of ``d`` from frame to
+frame over the bead's other recordings, times ``d``, over ``sqrt(n)`` (:func:`pooled_scatter`).
+It stays NaN only when no recording of the bead has two steady frames (then every point lacks
+an error, and the fit weighs them equally, saying so).
+
+A speed is ``not_steady`` when no frame settled (:func:`~sdt_pipeline.measure.mark_steady`
+found no steady run), or when its steady frames still move one way by more than
+:data:`NOT_STEADY_REL` (twice the steady band) and beyond their scatter: its median is then a
+point of the transient, not of the equilibrium, and it is left out of the fit.
 """
 
 from __future__ import annotations
@@ -19,8 +32,8 @@ from numpy.typing import ArrayLike
 
 from sdt_pipeline import flags
 from sdt_pipeline.config import Experiment, Sample
-from sdt_pipeline.measure.recording import MIN_FRAMES
-from sdt_pipeline.physics import G_M_S2, buoyancy_bound_m, omega_from_rpm
+from sdt_pipeline.measure.recording import MIN_FRAMES, STEADY_REL_TOL
+from sdt_pipeline.physics import G_M_S2, buoyancy_bound_m, omega_from_rpm, robust_sigma
 
 __all__ = [
     "RPM_COLUMNS",
@@ -29,6 +42,7 @@ __all__ = [
     "bead_R0",
     "buoyancy_omega_rad_s",
     "delta0_um",
+    "pooled_scatter",
 ]
 
 # Offset flags: above this fraction of d_min the offset is large; beyond the buoyancy bound by
@@ -42,6 +56,14 @@ BUOYANCY_REL_TOLERANCE = 0.01
 VOLUME_DRIFT_TOLERANCE = 0.01
 # Standard error of the median of n normal values is this factor times σ/√n.
 _MEDIAN_SE_FACTOR = np.sqrt(np.pi / 2)
+#: Steady frames still moving one way by more than this fraction of d, twice the half-width of
+#: the steady band (``STEADY_REL_TOL``), sweep across the whole band: the bead has not settled.
+NOT_STEADY_REL = 2 * STEADY_REL_TOL
+# ...and by more than this many of the pooled frame-to-frame scatters (noise cannot do that).
+NOT_STEADY_NSIGMA = 4.0
+# The pooled relative scatter is at least this (identical frames would give a zero error bar,
+# which no weighted fit accepts).
+POOLED_REL_FLOOR = 1e-6
 
 #: Columns of the per-rpm table (``measurements.csv``).
 RPM_COLUMNS = [
@@ -58,6 +80,7 @@ RPM_COLUMNS = [
     "delta0_um",
     "n_frames",
     "n_transient",
+    "n_frames_dropped",
     "flags",
 ]
 
@@ -211,6 +234,7 @@ def _rpm_row(name: str, rpm: float, grp: pd.DataFrame, experiment: Experiment) -
     r0 = used["R0_um"].to_numpy(float)
     offs = used["offset_um"].to_numpy(float)
     offs = offs[np.isfinite(offs)]
+    lost = {f: int(grp[f].sum()) if f in grp else 0 for f in flags.LOST_FRAME_FLAGS}
     row = {
         "recording": name,
         "rpm": float(rpm),
@@ -225,6 +249,7 @@ def _rpm_row(name: str, rpm: float, grp: pd.DataFrame, experiment: Experiment) -
         "delta0_um": float(delta0_um(sample, omega)),
         "n_frames": len(used),
         "n_transient": n_transient,
+        "n_frames_dropped": sum(lost.values()),
     }
     if np.isfinite(row["offset_um"]):
         off = abs(row["offset_um"])
@@ -233,8 +258,87 @@ def _rpm_row(name: str, rpm: float, grp: pd.DataFrame, experiment: Experiment) -
         slack = OFFSET_TOLERANCE_PX * optics.pixel_size_um / optics.refractive_index
         if off > row["delta0_um"] + slack:
             words.append("offset_inconsistent")
+    if lost["unreadable"]:
+        words.append("frames_dropped")
+    if lost["missing"]:
+        words.append("truncated")
+    if n_transient and used.empty:
+        words.append("not_steady")  # usable frames, none settled
     row["flags"] = flags.join(words)
     return row
+
+
+def _steady_d(grp: pd.DataFrame) -> tuple[np.ndarray, float | None]:
+    """A recording's steady frames' d in frame order, and the d of the usable frame before."""
+    grp = grp.sort_values("frame")
+    usable = grp[grp["usable"].astype(bool)]
+    steady = usable["steady"].to_numpy(bool)
+    d = usable["aspect_ratio"].to_numpy(float)
+    before = d[: int(np.argmax(steady))] if steady.any() else d
+    return d[steady], (float(before[-1]) if before.size and steady.any() else None)
+
+
+def pooled_scatter(frames_df: pd.DataFrame) -> float:
+    """Robust relative scatter of ``d`` from frame to frame, pooled over a bead's recordings.
+
+    The steady frames' deviations ``d / median − 1`` of every recording with at least
+    ``MIN_FRAMES`` steady frames (of every one with two, when none has that many), as one robust
+    σ (1.4826 × MAD), floored at :data:`POOLED_REL_FLOOR`.
+
+    Parameters
+    ----------
+    frames_df : DataFrame
+        A bead's frame table (``recording``, ``frame``, ``aspect_ratio``, ``usable``,
+        ``steady``).
+
+    Returns
+    -------
+    float
+        The relative σ of one frame's ``d``; NaN when no recording has two steady frames.
+    """
+    devs: dict[bool, list[np.ndarray]] = {True: [], False: []}
+    for _, grp in frames_df.groupby(["recording", "rpm"], sort=False):
+        d, _ = _steady_d(grp)
+        if d.size >= 2:
+            devs[d.size >= MIN_FRAMES].append(d / np.median(d) - 1.0)
+    pool = devs[True] or devs[False]
+    if not pool:
+        return np.nan
+    return max(robust_sigma(np.concatenate(pool), centre=0.0), POOLED_REL_FLOOR)
+
+
+def _still_changing(d: np.ndarray, before: float | None, sigma_rel: float) -> bool:
+    """Whether steady frames ``d`` keep moving one way beyond the steady band and the noise."""
+    if d.size < 2:
+        return False
+    change = d[-1] - d[0]
+    ref = float(np.median(d))
+    noise = NOT_STEADY_NSIGMA * np.sqrt(2.0) * sigma_rel * ref if np.isfinite(sigma_rel) else 0.0
+    if abs(change) <= max(NOT_STEADY_REL * ref, noise):
+        return False
+    if not np.all(np.sign(np.diff(d)) == np.sign(change)):
+        return False
+    # two frames alone say little: the transient before them must lead the same way
+    return d.size > 2 or (before is not None and np.sign(d[0] - before) == np.sign(change))
+
+
+def _pool_and_settle(out: pd.DataFrame, frames_df: pd.DataFrame) -> None:
+    """In place: ``not_steady`` for speeds whose steady frames still drift, and the pooled
+    error bar for those with too few steady frames."""
+    sigma_rel = pooled_scatter(frames_df)
+    groups = dict(iter(frames_df.groupby(["recording", "rpm"], sort=False)))
+    for i in out.index:
+        grp = groups[(out.at[i, "recording"], out.at[i, "rpm"])]
+        words = flags.split(out.at[i, "flags"])
+        d, before = _steady_d(grp)
+        if "not_steady" not in words and _still_changing(d, before, sigma_rel):
+            out.at[i, "flags"] = flags.join([*words, "not_steady"])
+        n = int(out.at[i, "n_frames"])
+        if 0 < n < MIN_FRAMES and np.isfinite(sigma_rel):
+            factor = _MEDIAN_SE_FACTOR / np.sqrt(n) if n > 1 else 1.0
+            pooled = factor * sigma_rel * abs(float(out.at[i, "aspect_ratio"]))
+            own = float(out.at[i, "aspect_ratio_err"])
+            out.at[i, "aspect_ratio_err"] = max(own, pooled) if np.isfinite(own) else pooled
 
 
 def _add_bead_flags(out: pd.DataFrame, bead: BeadR0) -> None:
@@ -269,7 +373,9 @@ def aggregate_recordings(frames_df: pd.DataFrame, *, experiment: Experiment) -> 
     -------
     DataFrame
         Columns :data:`RPM_COLUMNS`, sorted by rpm. ``aspect_ratio`` is the median over the
-        steady frames and ``aspect_ratio_err`` its standard error (``sqrt(π/2) σ/√n``).
+        steady frames and ``aspect_ratio_err`` its standard error (``sqrt(π/2) σ/√n``; with
+        fewer than ``MIN_FRAMES`` steady frames, at least that of the pooled scatter, see the
+        module docstring).
     """
     rows = [
         _rpm_row(name, rpm, grp, experiment)
@@ -279,5 +385,6 @@ def aggregate_recordings(frames_df: pd.DataFrame, *, experiment: Experiment) -> 
     if out.empty:
         return out
     out = out.sort_values(["rpm", "recording"], ignore_index=True)
+    _pool_and_settle(out, frames_df)
     _add_bead_flags(out, bead_R0(out, experiment=experiment))
     return out

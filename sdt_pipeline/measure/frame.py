@@ -8,8 +8,13 @@ image-quality figures and the flags of :data:`sdt_pipeline.flags.FRAME_FLAGS` (t
 :func:`frame_edges` gives the edge points that measurement fitted, :func:`frame_wall_options`
 the arguments :func:`~sdt_pipeline.measure.recording.measure_recording` gave a frame.
 
-Image coordinates are ``(row, col)`` pixels. Offsets are signed along ``e_y`` of
+Image coordinates are ``(row, col)`` pixels of the full frame, also with a region of interest
+(``Optics.roi_px``: only that box of the frame is analysed). Offsets are signed along ``e_y`` of
 :func:`sdt_pipeline.image.axis_vectors` (for a horizontal axis: positive = up the image).
+``wall_lines_separation_px`` is the separation of the two wall lines a frame's own wall search
+saw, even when they do not match ``capillary_diameter_mm`` (then the walls are not used, and
+:mod:`sdt_pipeline.checks` compares the two). ``read_error`` says why a frame the reader lost
+(flags ``unreadable``, ``missing``) has no image, naming its file.
 """
 
 from __future__ import annotations
@@ -22,6 +27,7 @@ import numpy as np
 
 from sdt_pipeline import flags
 from sdt_pipeline.config import Optics
+from sdt_pipeline.errors import RecordingError
 from sdt_pipeline.image import (
     EdgeFit,
     Segmentation,
@@ -41,8 +47,10 @@ __all__ = [
     "ASPECT_RATIO_REL_ACCURACY",
     "FRAME_COLUMNS",
     "axis_offset_um",
+    "blank_frame_row",
     "frame_edges",
     "frame_wall_options",
+    "frame_walls",
     "measure_frame",
     "set_frame_flags",
 ]
@@ -92,6 +100,8 @@ FRAME_COLUMNS = [
     "wall_col_px",
     "wall_angle_deg",
     "wall_separation_px",
+    "wall_lines_separation_px",
+    "read_error",
     "usable",
     "steady",
     *flags.FRAME_FLAGS,
@@ -107,6 +117,53 @@ def _nominal_angle(optics: Optics, shape: tuple[int, int]) -> float:
     if optics.axis == "vertical":
         return np.pi / 2
     return 0.0 if shape[1] >= shape[0] else np.pi / 2  # the capillary runs along the long side
+
+
+def blank_frame_row(flag: str | None = None) -> dict:
+    """A frame's measured quantities before (or without) a measurement: NaN, flags false, not
+    usable; ``flag`` (e.g. ``"unreadable"``) set when given."""
+    row = dict.fromkeys(_MEASURED_COLUMNS, np.nan)
+    row.update(dict.fromkeys(flags.FRAME_FLAGS, False))
+    row["usable"] = False
+    row["n_edge_points"] = 0
+    row["read_error"] = ""
+    if flag is not None:
+        row[flag] = True
+    return row
+
+
+def _roi_view(image: np.ndarray, optics: Optics) -> tuple[np.ndarray, tuple[int, int]]:
+    """The region of interest of a frame and its top-left corner ``(row0, col0)``."""
+    if optics.roi_px is None:
+        return image, (0, 0)
+    row0, col0, row1, col1 = optics.roi_px
+    if row1 > image.shape[0] or col1 > image.shape[1]:
+        raise RecordingError(
+            f"[optics] roi_px {list(optics.roi_px)} reaches beyond the "
+            f"{image.shape[0]} x {image.shape[1]} px frame (rows x columns)"
+        )
+    return np.ascontiguousarray(image[row0:row1, col0:col1]), (row0, col0)
+
+
+def _walls_moved(walls: WallAxis | None, shift_rc: tuple[float, float]) -> WallAxis | None:
+    """``walls`` with its point moved by ``shift_rc`` (between frame and ROI pixels)."""
+    if walls is None or shift_rc == (0, 0):
+        return walls
+    point = (walls.point_rc[0] + shift_rc[0], walls.point_rc[1] + shift_rc[1])
+    return WallAxis(point_rc=point, angle_rad=walls.angle_rad, separation_px=walls.separation_px)
+
+
+def _row_to_frame(row: dict, origin: tuple[int, int]) -> dict:
+    """A row measured in ROI pixels with its positions in frame pixels (in place)."""
+    if origin != (0, 0):
+        for key, add in (
+            ("centroid_row_px", origin[0]),
+            ("centroid_col_px", origin[1]),
+            ("wall_row_px", origin[0]),
+            ("wall_col_px", origin[1]),
+        ):
+            row[key] = row[key] + add
+    return row
 
 
 @dataclass
@@ -126,12 +183,14 @@ def _segment_near_axis(
     find_axis: bool,
     capillary_diameter_mm: float | None,
     nominal: float,
-) -> tuple[Segmentation, WallAxis | None]:
-    """The bead (the candidate on the capillary axis when it is known) and the axis.
+) -> tuple[Segmentation, WallAxis | None, float]:
+    """The bead (the candidate on the capillary axis when it is known), the axis, and the
+    separation (px) of the wall lines this search saw (NaN when it did not search or saw none).
 
     Without ``walls``, and with ``find_axis``, the walls are searched along the nominal
     direction, then (``axis = "auto"``) across it; two similar candidates are then decided by
-    the axis found.
+    the axis found. When ``capillary_diameter_mm`` rejects every pair of lines, they are
+    searched once more without it, for the record only (the settings may be wrong).
     """
     vertical = abs(np.sin(nominal)) > np.sqrt(0.5)
     horizontal = None if optics.axis == "auto" else not vertical
@@ -144,16 +203,30 @@ def _segment_near_axis(
         return segment_bead(image, axis_line=line, axis_horizontal=horizontal)
 
     seg = segment(walls)
+    lines_px = np.nan
     if walls is None and find_axis and seg.found:
         expected = None
         if capillary_diameter_mm is not None:
             expected = optics.refractive_index * capillary_diameter_mm * 1e3 / optics.pixel_size_um
-        walls = find_walls(image, seg, vertical=vertical, expected_separation_px=expected)
-        if walls is None and optics.axis == "auto":  # the walls tell the orientation
-            walls = find_walls(image, seg, vertical=not vertical, expected_separation_px=expected)
+        walls = _search_walls(image, seg, optics, vertical, expected)
+        lines = walls
+        if walls is None and expected is not None:
+            lines = _search_walls(image, seg, optics, vertical, None)
+        if lines is not None:
+            lines_px = lines.separation_px
         if walls is not None and seg.multiple:
             seg = segment(walls)  # two candidates: take the one on the capillary axis
-    return seg, walls
+    return seg, walls, lines_px
+
+
+def _search_walls(
+    image: np.ndarray, seg: Segmentation, optics: Optics, vertical: bool, expected: float | None
+) -> WallAxis | None:
+    """The walls along the nominal direction, then (``axis = "auto"``) across it."""
+    walls = find_walls(image, seg, vertical=vertical, expected_separation_px=expected)
+    if walls is None and optics.axis == "auto":  # the walls tell the orientation
+        walls = find_walls(image, seg, vertical=not vertical, expected_separation_px=expected)
+    return walls
 
 
 def _image_quality(row: dict, image: np.ndarray, seg: Segmentation) -> float:
@@ -184,11 +257,11 @@ def _frame_edges(
 ) -> _FrameEdges:
     """Segmentation near the capillary axis, image-quality figures and the edge fit."""
     nominal = _nominal_angle(optics, image.shape)
-    row = dict.fromkeys(_MEASURED_COLUMNS, np.nan)
-    row.update(dict.fromkeys(flags.FRAME_FLAGS, False))
-    row["usable"] = False
-    row["n_edge_points"] = 0
-    seg, walls = _segment_near_axis(image, optics, walls, find_axis, capillary_diameter_mm, nominal)
+    row = blank_frame_row()
+    seg, walls, lines_px = _segment_near_axis(
+        image, optics, walls, find_axis, capillary_diameter_mm, nominal
+    )
+    row["wall_lines_separation_px"] = lines_px
     if walls is not None and np.isfinite(walls.angle_rad):
         nominal = walls.angle_rad
     row["snr"] = seg.snr if seg.found else 0.0
@@ -236,10 +309,33 @@ def frame_edges(
         ``(N, 2)`` edge points ``boundary_px_rc``: (row, col) in full-resolution pixels, in the
         order of the edge profiles (along the coarse outline); ``(0, 2)`` when no bead is found.
     """
-    stage = _frame_edges(image, optics, walls, find_axis, capillary_diameter_mm)
+    local, origin = _roi_view(image, optics)
+    walls = _walls_moved(walls, (-origin[0], -origin[1]))
+    stage = _frame_edges(local, optics, walls, find_axis, capillary_diameter_mm)
     if stage.edges is None:
         return np.empty((0, 2))
-    return stage.edges.boundary_px_rc
+    if origin == (0, 0):
+        return stage.edges.boundary_px_rc
+    return stage.edges.boundary_px_rc + np.asarray(origin, dtype=float)
+
+
+def frame_walls(
+    image: np.ndarray, *, optics: Optics, capillary_diameter_mm: float | None = None
+) -> tuple[WallAxis | None, float]:
+    """The capillary walls of a frame without measuring the bead (a skipped frame's search).
+
+    Returns
+    -------
+    (WallAxis or None, float)
+        The walls as :func:`measure_frame` would find them (frame pixels), and the separation
+        of the lines seen (``wall_lines_separation_px``).
+    """
+    local, origin = _roi_view(image, optics)
+    nominal = _nominal_angle(optics, local.shape)
+    _, walls, lines_px = _segment_near_axis(
+        local, optics, None, True, capillary_diameter_mm, nominal
+    )
+    return _walls_moved(walls, origin), lines_px
 
 
 def frame_wall_options(frame_row: Mapping[str, object] | pd.Series) -> dict:
@@ -299,7 +395,25 @@ def measure_frame(
         The per-frame quantities of :data:`FRAME_COLUMNS` (without ``recording``, ``rpm``,
         ``omega_rad_s``, ``frame``, ``steady``); NaN where unknown. The edge points measured
         are those of :func:`frame_edges` with the same arguments.
+
+    Raises
+    ------
+    RecordingError
+        ``optics.roi_px`` reaches beyond the frame.
     """
+    local, origin = _roi_view(image, optics)
+    walls = _walls_moved(walls, (-origin[0], -origin[1]))
+    return _row_to_frame(_measure(local, optics, walls, find_axis, capillary_diameter_mm), origin)
+
+
+def _measure(
+    image: np.ndarray,
+    optics: Optics,
+    walls: WallAxis | None,
+    find_axis: bool,
+    capillary_diameter_mm: float | None,
+) -> dict:
+    """:func:`measure_frame` on the region of interest (positions in its pixels)."""
     stage = _frame_edges(image, optics, walls, find_axis, capillary_diameter_mm)
     row, edges, walls = stage.row, stage.edges, stage.walls
     if edges is None:

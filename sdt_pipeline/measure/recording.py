@@ -4,6 +4,11 @@
 with the capillary axis of the whole recording and marks the steady frames
 (:func:`mark_steady`); :func:`analyze_recording` reads the recording's file first and refuses a
 recording in which the bead cannot be measured.
+
+A frame the reader lost (:class:`~sdt_pipeline.recordings.FrameRead` without image) is one row
+flagged ``unreadable`` or ``missing``; a frame left out by ``[recordings] skip_frames`` is one
+row flagged ``skipped`` (not measured; the first ones still serve the search for the capillary
+walls, which do not move). Neither is usable; every loss stays visible in the table.
 """
 
 from __future__ import annotations
@@ -13,7 +18,8 @@ from collections.abc import Iterable
 import numpy as np
 import pandas as pd
 
-from sdt_pipeline.config import Experiment, Optics
+from sdt_pipeline import flags
+from sdt_pipeline.config import Experiment, FrameSkip, Optics
 from sdt_pipeline.errors import RecordingError
 from sdt_pipeline.image import WallAxis
 from sdt_pipeline.measure.frame import (
@@ -21,11 +27,13 @@ from sdt_pipeline.measure.frame import (
     SATURATED_UNUSABLE_FRACTION,
     WALL_SEARCH_FRAMES,
     axis_offset_um,
+    blank_frame_row,
+    frame_walls,
     measure_frame,
     set_frame_flags,
 )
 from sdt_pipeline.physics import omega_from_rpm, robust_sigma
-from sdt_pipeline.recordings import Recording, read_frames
+from sdt_pipeline.recordings import FrameRead, Recording, iter_frames
 
 __all__ = ["MIN_FRAMES", "analyze_recording", "mark_steady", "measure_recording"]
 
@@ -53,13 +61,34 @@ def _median_walls(rows: list[dict]) -> WallAxis | None:
     )
 
 
+def _skipped_row(
+    image: np.ndarray, optics: Optics, capillary_diameter_mm: float | None, searching: bool
+) -> dict:
+    """The row of a frame left out by ``skip_frames``: walls only (when searched), no bead."""
+    row = blank_frame_row("skipped")
+    if searching:
+        walls, lines_px = frame_walls(
+            image, optics=optics, capillary_diameter_mm=capillary_diameter_mm
+        )
+        row["wall_lines_separation_px"] = lines_px
+        if walls is not None:
+            row.update(
+                wall_row_px=walls.point_rc[0],
+                wall_col_px=walls.point_rc[1],
+                wall_angle_deg=np.degrees(walls.angle_rad),
+                wall_separation_px=walls.separation_px,
+            )
+    return row
+
+
 def measure_recording(
-    frames: Iterable[np.ndarray],
+    frames: Iterable[np.ndarray | FrameRead],
     *,
     optics: Optics,
     rpm: float,
     name: str = "",
     capillary_diameter_mm: float | None = None,
+    skip_frames: FrameSkip | None = None,
 ) -> pd.DataFrame:
     """Measure every frame of a recording (streamed: frames are not kept).
 
@@ -71,8 +100,10 @@ def measure_recording(
 
     Parameters
     ----------
-    frames : iterable of ndarray
-        The recording's 2-D ``(row, col)`` frames.
+    frames : iterable of ndarray or FrameRead
+        The recording's 2-D ``(row, col)`` frames, or the frame slots of
+        :func:`~sdt_pipeline.recordings.iter_frames` (a lost frame becomes a row flagged
+        ``unreadable`` or ``missing``).
     optics : Optics, keyword-only
     rpm : float, keyword-only
         Rotation speed of the recording.
@@ -80,6 +111,8 @@ def measure_recording(
         Recording name for the ``recording`` column.
     capillary_diameter_mm : float, keyword-only, optional
         See :func:`~sdt_pipeline.measure.frame.measure_frame`.
+    skip_frames : FrameSkip, keyword-only, optional
+        Frames not measured (rows flagged ``skipped``).
 
     Returns
     -------
@@ -89,21 +122,31 @@ def measure_recording(
     rows: list[dict] = []
     walls = None
     omega = float(omega_from_rpm(rpm))
-    for i, img in enumerate(frames):
-        searching = i < WALL_SEARCH_FRAMES
-        row = measure_frame(
-            img,
-            optics=optics,
-            walls=None if searching else walls,
-            find_axis=searching,
-            capillary_diameter_mm=capillary_diameter_mm,
-        )
+    for i, item in enumerate(frames):
+        read = item if isinstance(item, FrameRead) else FrameRead(i, item)
+        searching = read.index < WALL_SEARCH_FRAMES
+        if read.image is None:
+            row = blank_frame_row(read.loss or "unreadable")
+            row["read_error"] = read.reason
+        elif skip_frames and read.index in skip_frames:
+            row = _skipped_row(read.image, optics, capillary_diameter_mm, searching)
+        else:
+            row = measure_frame(
+                read.image,
+                optics=optics,
+                walls=None if searching else walls,
+                find_axis=searching,
+                capillary_diameter_mm=capillary_diameter_mm,
+            )
         if searching:
             walls = _median_walls([*rows, row])
-        row.update(recording=name, rpm=float(rpm), omega_rad_s=omega, frame=i)
+        row.update(recording=name, rpm=float(rpm), omega_rad_s=omega, frame=read.index)
         rows.append(row)
     walls = _median_walls(rows)
     for row in rows:
+        if not _measured(row):
+            set_frame_flags(row)
+            continue
         row["no_axis"] = walls is None
         if walls is not None and np.isfinite(row["centroid_row_px"]):
             centroid = (row["centroid_row_px"], row["centroid_col_px"])
@@ -116,26 +159,46 @@ def measure_recording(
     return df
 
 
+def _measured(row: dict | pd.Series) -> bool:
+    """Whether a frame was measured (neither lost by the reader nor skipped)."""
+    return not (any(row[f] for f in flags.LOST_FRAME_FLAGS) or row["skipped"])
+
+
 def _refuse_unmeasurable(df: pd.DataFrame, recording: Recording) -> None:
-    """Raise :class:`RecordingError` when most frames share one reason not to be measured."""
-    n = len(df)
+    """Raise :class:`RecordingError` when no frame could be measured, or most measured frames
+    share one reason not to be measured."""
+    lost = df[list(flags.LOST_FRAME_FLAGS)].any(axis=1).to_numpy(bool)
+    skipped = df["skipped"].to_numpy(bool)
+    if lost.all():
+        raise RecordingError(
+            f"{recording.path}: none of its {len(df)} frames could be read "
+            f"(first: {df['read_error'].iloc[0]})"
+        )
+    measured = df[~lost & ~skipped]
+    if measured.empty:
+        raise RecordingError(
+            f"{recording.path}: every frame that could be read is left out by "
+            "[recordings] skip_frames"
+        )
+    n = len(measured)
     reasons = {
-        "no_bead": (df["no_bead"], "no bead found (nothing bright and large enough)"),
-        "clipped": (df["clipped"], "the bead is cut by the frame edge"),
+        "no_bead": (measured["no_bead"], "no bead found (nothing bright and large enough)"),
+        "clipped": (measured["clipped"], "the bead is cut by the frame edge"),
         "saturated": (
-            df["saturation_fraction"] > SATURATED_UNUSABLE_FRACTION,
+            measured["saturation_fraction"] > SATURATED_UNUSABLE_FRACTION,
             "the bead is saturated (over half of it at the sensor ceiling)",
         ),
         "multiple": (
-            df["multiple"] & df["no_axis"],
+            measured["multiple"] & measured["no_axis"],
             "two similar bright objects and no capillary axis to tell which is the bead",
         ),
-        "no_edge": (df["no_edge"], "the bead's edge could not be fitted"),
+        "no_edge": (measured["no_edge"], "the bead's edge could not be fitted"),
     }
+    of = "" if n == len(df) else " measured"
     for hit, text in reasons.values():
         if hit.sum() > n / 2:
-            raise RecordingError(f"{recording.path}: {text} in {int(hit.sum())} of {n} frames")
-    if not df["usable"].any():
+            raise RecordingError(f"{recording.path}: {text} in {int(hit.sum())} of {n}{of} frames")
+    if not measured["usable"].any():
         raise RecordingError(f"{recording.path}: the bead could not be measured in any frame")
 
 
@@ -152,21 +215,32 @@ def analyze_recording(recording: Recording, experiment: Experiment) -> pd.DataFr
     DataFrame
         One row per frame (:data:`~sdt_pipeline.measure.frame.FRAME_COLUMNS`).
 
+    Frames that cannot be read are rows flagged ``unreadable`` (or ``missing`` for the end of a
+    truncated video), frames of ``experiment.skip_frames`` rows flagged ``skipped``; the
+    recording is kept as long as some frame can be measured.
+
     Raises
     ------
     RecordingError
-        Unreadable or truncated file; no frame in which the bead could be measured (no bead,
-        bead cut by the frame edge, all frames saturated, two similar blobs in most frames...),
-        the message naming the file and the reason.
+        The file cannot be read at all (empty, not a video, no frame decodable); no frame in
+        which the bead could be measured (no bead, bead cut by the frame edge, all frames
+        saturated, two similar blobs in most frames, every frame skipped...); a region of
+        interest beyond the frame. The message names the file and the reason.
     """
-    frames = read_frames(recording.path, native=True)
-    df = measure_recording(
-        frames,
-        optics=experiment.optics,
-        rpm=recording.rpm,
-        name=recording.name,
-        capillary_diameter_mm=experiment.sample.capillary_diameter_mm,
-    )
+    try:
+        df = measure_recording(
+            iter_frames(recording.path, native=True),
+            optics=experiment.optics,
+            rpm=recording.rpm,
+            name=recording.name,
+            capillary_diameter_mm=experiment.sample.capillary_diameter_mm,
+            skip_frames=experiment.skip_frames,
+        )
+    except RecordingError as exc:
+        message = str(exc)
+        if not message.startswith(str(recording.path)):
+            message = f"{recording.path}: {message}"
+        raise RecordingError(message) from None
     if len(df) == 0:
         raise RecordingError(f"{recording.path}: no frames")
     _refuse_unmeasurable(df, recording)
@@ -178,7 +252,8 @@ def mark_steady(frames_df: pd.DataFrame) -> pd.Series:
 
     The reference is the median aspect ratio of the last half of the usable frames; the
     transient ends at the first of :data:`STEADY_RUN` consecutive frames inside the band
-    ``max(STEADY_NSIGMA × robust σ, STEADY_REL_TOL × reference)`` around it.
+    ``max(STEADY_NSIGMA × robust σ, STEADY_REL_TOL × reference)`` around it. When no such run
+    exists, no frame is steady; with fewer than :data:`MIN_FRAMES` usable frames, all are.
 
     Parameters
     ----------
@@ -193,7 +268,7 @@ def mark_steady(frames_df: pd.DataFrame) -> pd.Series:
     steady = np.zeros(len(frames_df), bool)
     idx = np.nonzero(usable)[0]
     if idx.size < MIN_FRAMES:
-        steady[idx] = True  # too few frames to tell a transient
+        steady[idx] = True  # too few frames to tell a transient (the speed: few_frames)
         return pd.Series(steady, index=frames_df.index)
     d = frames_df["aspect_ratio"].to_numpy(float)[idx]
     tail = d[d.size // 2 :]
@@ -203,6 +278,6 @@ def mark_steady(frames_df: pd.DataFrame) -> pd.Series:
     # the transient is the leading run before the first STEADY_RUN frames in a row in the band
     # (later isolated excursions are noise, and the medians downstream are robust to them)
     run = np.convolve(inside.astype(int), np.ones(STEADY_RUN, int), mode="valid") == STEADY_RUN
-    first = int(np.argmax(run)) if run.any() else d.size - 1
-    steady[idx[first:]] = True
+    if run.any():  # else no frame settled: none is steady (the speed is flagged not_steady)
+        steady[idx[int(np.argmax(run)) :]] = True
     return pd.Series(steady, index=frames_df.index)

@@ -2,19 +2,33 @@
 
 - :mod:`~sdt_pipeline.recordings.discover`: the bead folders of a ``video_dir``
   (:func:`find_beads`), their recordings and each one's rpm (:func:`scan_recordings`,
-  :func:`find_recordings`, :class:`Recording`, :func:`rpm_from_name`);
-- :mod:`~sdt_pipeline.recordings.readers`: the frames of a recording (:func:`read_frames`),
-  through a table from file suffix to reader (:data:`READERS`: videos, multi-page TIFF, single
-  images) plus folders of frames.
+  :func:`find_recordings`, :class:`Recording`, :func:`rpm_source`, :func:`duplicate_rpms`);
+- :mod:`~sdt_pipeline.recordings.naming`: what names say (:func:`rpm_from_name`, the numbering
+  pattern of frames);
+- :mod:`~sdt_pipeline.recordings.readers`: the frames of a recording (:func:`iter_frames`, every
+  frame slot with its image or why it was lost; :func:`read_frames`, strict), through a table
+  from file suffix to reader (:data:`READERS`: videos, multi-page TIFF, single images) plus
+  folders of frames (:func:`frame_files`);
+- :mod:`~sdt_pipeline.recordings.describe`: what a run would analyse, as plain data
+  (:func:`describe_run`, behind ``sdt-analyze --list``).
 """
 
+from sdt_pipeline.recordings.describe import (
+    BeadListing,
+    RecordingListing,
+    RunListing,
+    describe_run,
+)
 from sdt_pipeline.recordings.discover import (
     IGNORED_DIRS,
+    RPM_REFINEMENT_REL,
     Recording,
     RecordingScan,
+    duplicate_rpms,
     find_beads,
     find_recordings,
     rpm_from_name,
+    rpm_source,
     scan_recordings,
 )
 from sdt_pipeline.recordings.readers import (
@@ -22,8 +36,14 @@ from sdt_pipeline.recordings.readers import (
     READERS,
     TIFF_SUFFIXES,
     VIDEO_SUFFIXES,
+    FolderFrames,
+    FrameRead,
     Reader,
+    announced_frames,
     count_frames,
+    frame_files,
+    iter_frames,
+    read_frame,
     read_frames,
 )
 
@@ -31,15 +51,28 @@ __all__ = [
     "IGNORED_DIRS",
     "IMAGE_SUFFIXES",
     "READERS",
+    "RPM_REFINEMENT_REL",
     "TIFF_SUFFIXES",
     "VIDEO_SUFFIXES",
+    "BeadListing",
+    "FolderFrames",
+    "FrameRead",
     "Reader",
     "Recording",
+    "RecordingListing",
     "RecordingScan",
+    "RunListing",
+    "announced_frames",
     "count_frames",
+    "describe_run",
+    "duplicate_rpms",
     "find_beads",
     "find_recordings",
+    "frame_files",
+    "iter_frames",
+    "read_frame",
     "read_frames",
     "rpm_from_name",
+    "rpm_source",
     "scan_recordings",
 ]

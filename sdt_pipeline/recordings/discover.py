@@ -1,42 +1,67 @@
 """Find the beads and recordings in a folder and give each recording its rpm.
 
-A *bead folder* is a folder holding recordings (files of a suffix in
-:data:`~sdt_pipeline.recordings.readers.READERS`, and frame folders). A *frame folder* is a
-sub-folder holding image files and nothing that makes it a bead folder (no ``experiment.toml``,
-no video, no image whose name carries an rpm or is listed in ``[videos]``).
+A *bead folder* is a folder holding recordings: files of a suffix in
+:data:`~sdt_pipeline.recordings.readers.READERS`, and frame folders. A *frame folder* is a
+sub-folder whose images follow one numbering pattern (``frame_0001.png`` ...; see
+:func:`~sdt_pipeline.recordings.readers.frame_files`) and which is not itself a bead folder: it
+holds no ``experiment.toml``, no frame folder, no video carrying an rpm (in its name or in
+``[videos]``), at most one other image or stack carrying an rpm, and its frames' names do not
+carry different rpm values (``B1_6000rpm.png``, ``B1_9000rpm.png`` are two one-image
+recordings). Stray files in a frame folder (a ``preview.avi``, a ``snapshot_9000rpm.png``) are
+ignored and listed, as are hidden and macOS AppleDouble (``._*``) files everywhere.
 ``find_beads(video_dir)`` returns ``video_dir`` itself when it holds recordings, else each
-sub-folder that does.
+sub-folder that does; when none does, the error says where deeper recordings were seen.
 
 The rpm of a recording is taken from the ``[videos]`` table of ``experiment.toml`` (key: the file
 or folder name, with or without extension) or, failing that, from its name (``B1_6000rpm.avi``,
-``6000 RPM.tif``, case-insensitive).
+``6000 RPM.tif``, case-insensitive) or, for a frame folder, from its frames' names. When both
+``[videos]`` and the name give an rpm and they differ by more than :data:`RPM_REFINEMENT_REL`,
+the recording is left out with a problem naming both (an ambiguity the user must resolve: a
+typo in either is as likely); within it, the ``[videos]`` value is taken as a calibrated rate.
+Two recordings at one rpm are kept (a repeated measurement); :func:`duplicate_rpms` lists them,
+and :func:`sdt_pipeline.checks.check_bead` fails the bead when their shapes disagree.
+
+``[recordings] exclude`` leaves recordings out without moving files (listed as ignored); an
+entry matching no recording is a problem.
 """
 
 from __future__ import annotations
 
-import re
+import fnmatch
+import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 
 from sdt_pipeline.config import CONFIG_NAME, Experiment
 from sdt_pipeline.errors import RecordingError
 from sdt_pipeline.physics import omega_from_rpm
-from sdt_pipeline.recordings.readers import IMAGE_SUFFIXES, READERS, VIDEO_SUFFIXES
+from sdt_pipeline.recordings.naming import has_rpm, is_apple_double, is_hidden, rpm_from_name
+from sdt_pipeline.recordings.readers import READERS, VIDEO_SUFFIXES, frame_files
 
 __all__ = [
     "IGNORED_DIRS",
+    "NESTED_SEARCH_DEPTH",
+    "RPM_REFINEMENT_REL",
     "Recording",
     "RecordingScan",
+    "duplicate_rpms",
     "find_beads",
     "find_recordings",
     "rpm_from_name",
+    "rpm_source",
     "scan_recordings",
 ]
 
 # Folders the pipeline itself writes into a video_dir; never recordings.
 IGNORED_DIRS = frozenset({"sdt_results", "__pycache__"})
+#: A [videos] rpm within this fraction of the rpm in the file's name is a calibrated value of
+#: the same speed (rotation rates are accurate to about 1 %); further apart, one of them is wrong.
+RPM_REFINEMENT_REL = 0.01
+#: How many levels below a video_dir are looked at, when it and its sub-folders hold no
+#: recording, to say where recordings are (``video_dir/2026-12-01/B1/...``).
+NESTED_SEARCH_DEPTH = 3
 
-_RPM_RE = re.compile(r"(\d+(?:\.\d+)?)\s*[-_]?\s*rpm(?![a-z])", re.IGNORECASE)
+Ignored = tuple[Path, str]
 
 
 @dataclass(frozen=True)
@@ -51,11 +76,15 @@ class Recording:
         Rotation speed in revolutions per minute.
     name : str
         Short name (file name without extension, or folder name).
+    rpm_source : str
+        Where the rpm came from (``[videos] "B1_a.avi" in .../experiment.toml``, ``its name``);
+        informative, not compared.
     """
 
     path: Path
     rpm: float
     name: str
+    rpm_source: str = field(default="", compare=False)
 
     @property
     def omega_rad_s(self) -> float:
@@ -72,60 +101,140 @@ class RecordingScan:
     recordings : tuple[Recording, ...]
         Recordings with an rpm, sorted by rpm then name.
     problems : tuple[RecordingError, ...]
-        One error per recording that was left out (each message names the file).
+        One error per recording that was left out for a reason the user must resolve (no rpm,
+        an rpm in the name contradicting ``[videos]``), and per ``[videos]`` or
+        ``[recordings] exclude`` entry that matches no recording (each message names the file).
+    ignored : tuple[tuple[Path, str], ...]
+        Everything else that was not taken as a recording or a frame, with the reason: hidden
+        and AppleDouble files, files that are not recordings, stray files in frame folders,
+        recordings excluded by ``[recordings] exclude``.
     """
 
     recordings: tuple[Recording, ...]
     problems: tuple[RecordingError, ...] = field(default=())
+    ignored: tuple[Ignored, ...] = field(default=())
 
 
-def rpm_from_name(name: str) -> float | None:
-    """The rpm written in a file or folder name (``B1_6000rpm.avi``, ``6000 RPM``), or ``None``.
-
-    Raises
-    ------
-    RecordingError
-        The name carries two different rpm values.
-    """
-    values = {float(m.group(1)) for m in _RPM_RE.finditer(name)}
-    if len(values) > 1:
-        raise RecordingError(f"{name}: the name carries several rpm values {sorted(values)}")
-    return values.pop() if values else None
-
-
-def _visible(path: Path) -> bool:
-    return not path.name.startswith(".")
+def _frame_rpms(names: list[str]) -> set[float] | None:
+    """The rpm values carried by frame names; None when a name carries several."""
+    values: set[float] = set()
+    for name in names:
+        try:
+            value = rpm_from_name(Path(name).stem)
+        except RecordingError:
+            return None
+        if value is not None:
+            values.add(value)
+    return values
 
 
-def _is_frame_folder(folder: Path, videos: dict[str, float] | None = None) -> bool:
-    if not folder.is_dir() or folder.name in IGNORED_DIRS or not _visible(folder):
+def _is_frame_folder(
+    folder: Path, videos: dict[str, float] | None = None, *, look_inside: bool = True
+) -> bool:
+    """Whether ``folder`` is a folder of frames (one recording), per the module docstring."""
+    if not folder.is_dir() or folder.name in IGNORED_DIRS or is_hidden(folder.name):
+        return False
+    if (folder / CONFIG_NAME).is_file():
+        return False
+    frames = frame_files(folder).frames
+    if not frames:
         return False
     listed = set(videos or {})
-    images = 0
+    names = [f.name for f in frames]
+    rpms = _frame_rpms(names)
+    if rpms is None or len(rpms) > 1 or (len(frames) == 1 and rpms):
+        return False  # images at several rpm, or one image with an rpm: recordings
+    if any(f.name in listed or f.stem in listed for f in frames):
+        return False
+    in_frames = set(names)
+    other_rpm = 0
     for p in folder.iterdir():
-        if not _visible(p):
+        if p.name in in_frames or is_hidden(p.name):
             continue
-        if p.name == CONFIG_NAME or p.suffix.lower() in VIDEO_SUFFIXES:
-            return False
-        if p.is_file() and p.suffix.lower() in IMAGE_SUFFIXES:
-            if p.name in listed or p.stem in listed or _RPM_RE.search(p.stem):
-                return False
-            images += 1
-    return images > 0
+        if p.is_dir():
+            if look_inside and _is_frame_folder(p, videos, look_inside=False):
+                return False  # it holds a frame folder: a bead folder
+            continue
+        if p.suffix.lower() not in READERS:
+            continue
+        carries = has_rpm(p.stem) or p.name in listed or p.stem in listed
+        if carries and p.suffix.lower() in VIDEO_SUFFIXES:
+            return False  # a video at some rpm: a bead folder
+        other_rpm += carries
+    return other_rpm < 2
+
+
+def _classify(folder: Path, videos: dict[str, float] | None) -> tuple[list[Path], list[Ignored]]:
+    """Recordings directly in ``folder`` (files and frame folders, sorted) and what is not."""
+    if _is_frame_folder(folder, videos):
+        return [], []  # a folder of frames is a recording, not a bead
+    paths: list[Path] = []
+    ignored: list[Ignored] = []
+    for p in sorted(folder.iterdir()):
+        if is_apple_double(p.name):
+            ignored.append((p, "macOS metadata file (AppleDouble '._' copy), not a recording"))
+        elif is_hidden(p.name):
+            ignored.append((p, "hidden file"))
+        elif p.is_file() and p.suffix.lower() in READERS:
+            paths.append(p)
+        elif p.is_dir():
+            if p.name in IGNORED_DIRS:
+                continue
+            if _is_frame_folder(p, videos):
+                paths.append(p)
+            else:
+                ignored.append((p, "a folder that is not a folder of frames"))
+        elif p.name != CONFIG_NAME:
+            ignored.append(
+                (
+                    p,
+                    f"not a recording (suffix '{p.suffix}')"
+                    if p.suffix
+                    else "not a recording (no suffix)",
+                )
+            )
+    return paths, ignored
 
 
 def _recording_paths(folder: Path, videos: dict[str, float] | None = None) -> list[Path]:
     """Recordings directly in ``folder`` (files and frame folders), sorted by name."""
-    if _is_frame_folder(folder, videos):
-        return []  # a folder of frames is a recording, not a bead
-    out = []
-    for p in sorted(folder.iterdir()):
-        if not _visible(p):
-            continue
-        is_file = p.is_file() and p.suffix.lower() in READERS
-        if is_file or _is_frame_folder(p, videos):
-            out.append(p)
-    return out
+    return _classify(folder, videos)[0]
+
+
+def _deeper_recordings(video_dir: Path) -> list[Path]:
+    """Folders up to :data:`NESTED_SEARCH_DEPTH` levels below ``video_dir`` that hold
+    recordings (not searched below the first such folder of a branch)."""
+    found: list[Path] = []
+    level = [video_dir]
+    for _ in range(NESTED_SEARCH_DEPTH):
+        below = []
+        for folder in level:
+            for p in sorted(folder.iterdir()):
+                if not p.is_dir() or is_hidden(p.name) or p.name in IGNORED_DIRS:
+                    continue
+                (found if _recording_paths(p) else below).append(p)
+        level = below
+    return found
+
+
+def _nothing_found(video_dir: Path) -> RecordingError:
+    """The error for a folder without beads, with a hint where recordings are."""
+    base = f"{video_dir}: no recordings found (videos, TIFF stacks or folders of frames)"
+    if _is_frame_folder(video_dir):
+        return RecordingError(
+            f"{base}: it is itself a folder of frames (one recording); give the bead folder "
+            f"that holds it ({video_dir.parent})"
+        )
+    deeper = [p for p in _deeper_recordings(video_dir) if p.parent != video_dir]
+    if not deeper:
+        return RecordingError(f"{base} in it or in its sub-folders")
+    shown = ", ".join(str(p.relative_to(video_dir)) for p in deeper[:3])
+    more = f" and {len(deeper) - 3} more" if len(deeper) > 3 else ""
+    return RecordingError(
+        f"{base} in it or in its sub-folders (the beads are looked for one level down); "
+        f"recordings were seen deeper, in {shown}{more}: give the folder that holds the bead "
+        f"folders, e.g. {deeper[0].parent}"
+    )
 
 
 def find_beads(video_dir: str | Path) -> list[Path]:
@@ -144,7 +253,8 @@ def find_beads(video_dir: str | Path) -> list[Path]:
     Raises
     ------
     RecordingError
-        ``video_dir`` is not a folder or holds no recording at all.
+        ``video_dir`` is not a folder or holds no recording at all (the message says where
+        recordings were seen deeper down, or that ``video_dir`` is itself a frame folder).
     """
     video_dir = Path(video_dir)
     if not video_dir.is_dir():
@@ -154,17 +264,91 @@ def find_beads(video_dir: str | Path) -> list[Path]:
     beads = [
         p
         for p in sorted(video_dir.iterdir())
-        if p.is_dir() and _visible(p) and p.name not in IGNORED_DIRS and _recording_paths(p)
+        if p.is_dir()
+        and not is_hidden(p.name)
+        and p.name not in IGNORED_DIRS
+        and _recording_paths(p)
     ]
     if not beads:
-        raise RecordingError(
-            f"{video_dir}: no recordings found (videos, TIFF stacks or folders of frames)"
-        )
+        raise _nothing_found(video_dir)
     return beads
 
 
 def _name_of(path: Path) -> str:
     return path.name if path.is_dir() else path.stem
+
+
+def videos_source(key: str, experiment: Experiment) -> Path | None:
+    """The settings file whose ``[videos]`` table holds ``key`` (the last one read), or None."""
+    for path in reversed(experiment.sources):
+        try:
+            with path.open("rb") as fh:
+                if key in tomllib.load(fh).get("videos", {}):
+                    return path
+        except (OSError, tomllib.TOMLDecodeError):
+            continue
+    return None
+
+
+def rpm_source(name: str, experiment: Experiment) -> str:
+    """Where a recording's rpm comes from, in words, from its name (as in ``recording``).
+
+    ``[videos] "<key>" in <file>`` when a ``[videos]`` entry names it (file or folder name,
+    with or without extension), else ``its name``.
+    """
+    for key in experiment.videos:
+        if key == name or Path(key).stem == name:
+            src = videos_source(key, experiment)
+            return f'[videos] "{key}"' + (f" in {src}" if src else "")
+    return "its name"
+
+
+def _excluded_by(path: Path, patterns: tuple[str, ...]) -> str | None:
+    """The ``[recordings] exclude`` entry that matches ``path`` (name or stem), if any."""
+    for pattern in patterns:
+        if fnmatch.fnmatchcase(path.name, pattern) or fnmatch.fnmatchcase(_name_of(path), pattern):
+            return pattern
+    return None
+
+
+def _rpm_of(path: Path, experiment: Experiment, used: set[str]) -> tuple[float, str]:
+    """``(rpm, where it came from)`` of one recording; ``used`` collects the [videos] keys used.
+
+    Raises
+    ------
+    RecordingError
+        No rpm, several in the name, or the name and ``[videos]`` disagree (naming both).
+    """
+    videos = experiment.videos
+    key = path.name if path.name in videos else _name_of(path)
+    try:
+        named = rpm_from_name(_name_of(path))
+    except RecordingError as exc:
+        if key not in videos:
+            raise RecordingError(f"{path}: {str(exc).split(': ', 1)[-1]}") from None
+        named = None  # [videos] decides
+    if key in videos:
+        used.add(key)
+        rpm = float(videos[key])
+        src = videos_source(key, experiment)
+        source = f'[videos] "{key}"' + (f" in {src}" if src else "")
+        if named is not None and abs(rpm - named) > RPM_REFINEMENT_REL * max(rpm, named):
+            raise RecordingError(
+                f"{path}: its name says {named:g} rpm but {source} says {rpm:g} rpm; correct "
+                "the one that is wrong (rename the file, or change or remove the [videos] "
+                "entry): left out until they agree"
+            )
+        return rpm, source
+    if named is not None:
+        return named, "its name"
+    if path.is_dir():
+        common = _frame_rpms([f.name for f in frame_files(path).frames])
+        if common is not None and len(common) == 1:
+            return common.pop(), "its frames' names"
+    raise RecordingError(
+        f"{path}: no rpm (not in the [videos] table of {CONFIG_NAME} and none in the name, "
+        "e.g. 'B1_6000rpm.avi')"
+    )
 
 
 def scan_recordings(bead_dir: str | Path, experiment: Experiment) -> RecordingScan:
@@ -175,44 +359,58 @@ def scan_recordings(bead_dir: str | Path, experiment: Experiment) -> RecordingSc
     bead_dir : path
         A bead folder (see :func:`find_beads`).
     experiment : Experiment
-        Its settings; ``experiment.videos`` maps file names to rpm.
+        Its settings: ``experiment.videos`` maps file names to rpm, ``experiment.exclude``
+        leaves recordings out.
 
     Returns
     -------
     RecordingScan
-        The good recordings, plus one :class:`RecordingError` per recording without an rpm and
-        per ``[videos]`` entry that matches no file.
+        The good recordings; one :class:`RecordingError` per recording without an rpm, per
+        recording whose name and ``[videos]`` entry disagree, and per ``[videos]`` or
+        ``[recordings] exclude`` entry that matches no recording; everything ignored with the
+        reason.
     """
     bead_dir = Path(bead_dir)
-    videos = experiment.videos
-    good, problems, used = [], [], set()
-    for path in _recording_paths(bead_dir, videos):
-        key = path.name if path.name in videos else _name_of(path)
-        try:
-            if key in videos:
-                rpm = videos[key]
-                used.add(key)
-            else:
-                rpm = rpm_from_name(_name_of(path))
-        except RecordingError as exc:
-            problems.append(RecordingError(f"{path}: {str(exc).split(': ', 1)[-1]}"))
+    paths, ignored = _classify(bead_dir, experiment.videos)
+    good, problems, used, excluding = [], [], set(), set()
+    for path in paths:
+        pattern = _excluded_by(path, experiment.exclude)
+        if pattern is not None:
+            excluding.add(pattern)
+            ignored.append((path, f"excluded by [recordings] exclude '{pattern}'"))
             continue
-        if rpm is None:
+        if path.is_dir():
+            ignored.extend(frame_files(path).ignored)
+        try:
+            rpm, source = _rpm_of(path, experiment, used)
+        except RecordingError as exc:
+            problems.append(exc)
+            continue
+        good.append(Recording(path=path, rpm=rpm, name=_name_of(path), rpm_source=source))
+    src = experiment.sources[-1] if experiment.sources else bead_dir / CONFIG_NAME
+    for key in sorted(set(experiment.videos) - used):
+        where = videos_source(key, experiment) or src
+        problems.append(
+            RecordingError(f"{where}: [videos] '{key}' matches no recording in {bead_dir}")
+        )
+    for pattern in experiment.exclude:
+        if pattern not in excluding:
             problems.append(
                 RecordingError(
-                    f"{path}: no rpm (not in the [videos] table of {CONFIG_NAME} and none in "
-                    "the name, e.g. 'B1_6000rpm.avi')"
+                    f"{src}: [recordings] exclude '{pattern}' matches no recording in {bead_dir}"
                 )
             )
-            continue
-        good.append(Recording(path=path, rpm=float(rpm), name=_name_of(path)))
-    for key in sorted(set(videos) - used):
-        src = experiment.sources[-1] if experiment.sources else bead_dir / CONFIG_NAME
-        problems.append(
-            RecordingError(f"{src}: [videos] '{key}' matches no recording in {bead_dir}")
-        )
     good.sort(key=lambda r: (r.rpm, r.name))
-    return RecordingScan(recordings=tuple(good), problems=tuple(problems))
+    ignored.sort(key=lambda item: str(item[0]))
+    return RecordingScan(recordings=tuple(good), problems=tuple(problems), ignored=tuple(ignored))
+
+
+def duplicate_rpms(recordings: tuple[Recording, ...] | list[Recording]) -> list[list[Recording]]:
+    """The groups of two or more recordings at one rpm (each group sorted by name)."""
+    groups: dict[float, list[Recording]] = {}
+    for rec in recordings:
+        groups.setdefault(float(rec.rpm), []).append(rec)
+    return [sorted(g, key=lambda r: r.name) for _, g in sorted(groups.items()) if len(g) > 1]
 
 
 def find_recordings(

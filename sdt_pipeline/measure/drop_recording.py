@@ -1,0 +1,325 @@
+"""A liquid drop's recording measured frame by frame: Γ(t), its plateau, equilibrium.
+
+:func:`measure_drop_recording` measures every frame with
+:func:`sdt_pipeline.measure.drop_frame.measure_drop_frame` (a full-contour rotating
+Young–Laplace fit, or the corrected Vonnegut value for long drops) and gives each frame its time
+``time_s = start_s + frame / fps`` (:func:`recording_timing`). :func:`find_plateau` then decides
+where Γ(t) reached its plateau and whether it did at all; :func:`analyze_drop_recording` reads
+the file first and refuses a recording in which the drop cannot be measured.
+
+**The plateau rule** (equilibrium detection; dynamic interfacial tension relaxes, e.g. while a
+surfactant adsorbs, and a drop also needs a moment to take its shape after a change of speed).
+On the usable frames with a Γ, in order:
+
+1. the reference is the median Γ of the last half; the band around it is
+   ``max(PLATEAU_NSIGMA × robust σ of the last half, PLATEAU_REL_TOL × reference)``;
+2. the plateau starts at the first of :data:`PLATEAU_RUN` consecutive frames inside the band
+   (earlier frames are the transient: ``steady`` false);
+3. the recording **equilibrated** unless the plateau frames still drift: a straight line
+   through Γ(t) over the plateau (least squares, against time, or the frame index without a
+   frame rate) changes by more than ``PLATEAU_REL_TOL`` of the reference from the plateau's
+   first to its last frame *and* its slope is significant (two-sided p <
+   :data:`PLATEAU_DRIFT_P`, t-distribution on the line's residuals); or the plateau has
+   fewer than :data:`MIN_PLATEAU_FRAMES` frames (reached, if at all, only at the very end).
+
+Fewer than :data:`~sdt_pipeline.measure.recording.MIN_FRAMES` usable frames cannot show a
+plateau: all are kept and the recording counts as equilibrated (its speed is flagged
+``few_frames``). A recording that did not equilibrate is flagged ``not_equilibrated`` per rpm
+and left out of the drop's Γ; its frames stay in ``frames.csv`` and in the report's Γ(t) plot.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Iterable
+from dataclasses import dataclass
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pandas as pd
+from scipy import stats
+
+from sdt_pipeline import flags
+from sdt_pipeline.config import Experiment
+from sdt_pipeline.errors import RecordingError
+from sdt_pipeline.measure.recording import MIN_FRAMES
+from sdt_pipeline.physics import omega_from_rpm, robust_sigma
+from sdt_pipeline.recordings import VIDEO_SUFFIXES, Recording, read_frames
+
+__all__ = [
+    "DROP_ID_COLUMNS",
+    "MIN_PLATEAU_FRAMES",
+    "PLATEAU_DRIFT_P",
+    "PLATEAU_NSIGMA",
+    "PLATEAU_REL_TOL",
+    "PLATEAU_RUN",
+    "Plateau",
+    "RecordingTiming",
+    "analyze_drop_recording",
+    "find_plateau",
+    "measure_drop_recording",
+    "recording_timing",
+]
+
+# The plateau rule (module docstring): band, run length, drift significance, shortest plateau.
+PLATEAU_RUN, PLATEAU_NSIGMA, PLATEAU_REL_TOL = 2, 4.0, 2e-3
+PLATEAU_DRIFT_P = 0.01
+MIN_PLATEAU_FRAMES = 3
+
+#: Columns the recording adds before the frame's own (identification and time), and after it.
+DROP_ID_COLUMNS = ["recording", "rpm", "omega_rad_s", "frame", "time_s", "start_s"]
+_DROP_TAIL_COLUMNS = ["steady", "equilibrated"]
+
+
+@dataclass(frozen=True)
+class RecordingTiming:
+    """When the frames of a recording were taken.
+
+    Attributes
+    ----------
+    fps : float or None
+        Frames per second: ``[optics] fps`` when set (the acquisition rate: high-speed cameras
+        often store a slower playback rate in their videos), else a video's own rate; None for
+        image folders and stacks without ``[optics] fps``.
+    start_s : float or None
+        Time of the first frame on the experiment's clock (``[videos] "name" = {rpm = ...,
+        start_s = ...}``); None: unknown, the frames' times count from the recording's start.
+    source : str
+        Where ``fps`` came from: ``"[optics] fps"``, ``"video"`` or ``"none"``.
+    """
+
+    fps: float | None
+    start_s: float | None
+    source: str
+
+    def times_s(self, n_frames: int) -> np.ndarray:
+        """``start_s + frame / fps`` for frames ``0 .. n_frames - 1`` (nan without a rate)."""
+        frame = np.arange(n_frames, dtype=float)
+        if self.fps is None:
+            return np.full(n_frames, math.nan)
+        return (self.start_s or 0.0) + frame / self.fps
+
+
+def _video_fps(path: Path) -> float | None:
+    """The frame rate a video's container declares, or None."""
+    capture = cv2.VideoCapture(str(path))
+    try:
+        fps = float(capture.get(cv2.CAP_PROP_FPS)) if capture.isOpened() else 0.0
+    finally:
+        capture.release()
+    return fps if math.isfinite(fps) and fps > 0 else None
+
+
+def recording_timing(recording: Recording, experiment: Experiment) -> RecordingTiming:
+    """The frame rate and start time of one recording (see :class:`RecordingTiming`)."""
+    path = Path(recording.path)
+    starts = experiment.start_times_s
+    start = starts.get(path.name, starts.get(recording.name))
+    if experiment.optics.fps is not None:
+        return RecordingTiming(experiment.optics.fps, start, "[optics] fps")
+    if path.is_file() and path.suffix.lower() in VIDEO_SUFFIXES:
+        fps = _video_fps(path)
+        if fps is not None:
+            return RecordingTiming(fps, start, "video")
+    return RecordingTiming(None, start, "none")
+
+
+@dataclass(frozen=True)
+class Plateau:
+    """Where Γ(t) of one recording reached its plateau (see the module docstring).
+
+    Attributes
+    ----------
+    steady : ndarray of bool
+        Per frame: inside the plateau (and usable).
+    equilibrated : bool
+        Whether the recording reached a plateau that no longer drifts.
+    start_frame : int
+        Index of the plateau's first frame (-1 when no frame is usable).
+    drift_rel : float
+        Change of the plateau's straight line from its first to its last frame, over the
+        reference (nan below 3 plateau frames).
+    drift_p : float
+        Two-sided p-value of that slope.
+    reason : str
+        Why the recording did not equilibrate ("" when it did).
+    """
+
+    steady: np.ndarray
+    equilibrated: bool
+    start_frame: int
+    drift_rel: float
+    drift_p: float
+    reason: str
+
+
+def _drift(x: np.ndarray, y: np.ndarray, ref: float) -> tuple[float, float]:
+    """Relative change of the least-squares line over ``x``'s range, and its slope's p."""
+    if x.size < 3 or np.ptp(x) <= 0:
+        return math.nan, math.nan
+    xm = x.mean()
+    sxx = float(np.sum((x - xm) ** 2))
+    slope = float(np.sum((x - xm) * (y - y.mean())) / sxx)
+    resid = y - y.mean() - slope * (x - xm)
+    s2 = float(np.sum(resid**2) / (x.size - 2))
+    if s2 <= 0:
+        return slope * float(np.ptp(x)) / ref, 0.0 if slope != 0 else 1.0
+    t = slope / math.sqrt(s2 / sxx)
+    return slope * float(np.ptp(x)) / ref, float(2.0 * stats.t(x.size - 2).sf(abs(t)))
+
+
+def find_plateau(
+    gamma: np.ndarray, usable: np.ndarray, *, time_s: np.ndarray | None = None
+) -> Plateau:
+    """Where Γ(t) reached a plateau, and whether it is one (the rule of the module docstring).
+
+    Parameters
+    ----------
+    gamma : ndarray
+        Γ per frame, in frame order (any unit; nan where not measured).
+    usable : ndarray of bool
+        Frames that give a shape.
+    time_s : ndarray, keyword-only, optional
+        Per frame; the drift is measured against it when finite, else against the frame index.
+
+    Returns
+    -------
+    Plateau
+    """
+    gamma = np.asarray(gamma, dtype=float)
+    good = np.asarray(usable, bool) & np.isfinite(gamma)
+    steady = np.zeros(gamma.size, bool)
+    idx = np.nonzero(good)[0]
+    if idx.size == 0:
+        return Plateau(steady, False, -1, math.nan, math.nan, "no frame with a Γ")
+    if idx.size < MIN_FRAMES:  # too few frames to tell a transient or a drift
+        steady[idx] = True
+        return Plateau(steady, True, int(idx[0]), math.nan, math.nan, "")
+    g = gamma[idx]
+    tail = g[g.size // 2 :]
+    ref = float(np.median(tail))
+    tol = max(PLATEAU_NSIGMA * robust_sigma(tail, centre=ref), PLATEAU_REL_TOL * abs(ref))
+    inside = np.abs(g - ref) <= tol
+    run = np.convolve(inside.astype(int), np.ones(PLATEAU_RUN, int), "valid") == PLATEAU_RUN
+    first = int(np.argmax(run)) if run.any() else g.size - 1
+    steady[idx[first:]] = True
+    x = idx[first:].astype(float)
+    if time_s is not None and np.all(np.isfinite(np.asarray(time_s, float)[idx[first:]])):
+        x = np.asarray(time_s, float)[idx[first:]]
+    drift, p = _drift(x, g[first:], ref)
+    reason = ""
+    if g.size - first < MIN_PLATEAU_FRAMES:
+        reason = f"Γ settled only in the last {g.size - first} frame(s)"
+    elif math.isfinite(drift) and abs(drift) > PLATEAU_REL_TOL and p < PLATEAU_DRIFT_P:
+        reason = f"Γ still drifting by {100 * drift:+.2f} % over the plateau (p = {p:.2g})"
+    return Plateau(steady, not reason, int(idx[first]), drift, p, reason)
+
+
+def _frame_function():
+    """:func:`sdt_pipeline.measure.drop_frame.measure_drop_frame` (imported on first use: it
+    pulls in the drop's image analysis, which bead runs never need)."""
+    from sdt_pipeline.measure.drop_frame import measure_drop_frame
+
+    return measure_drop_frame
+
+
+def measure_drop_recording(
+    frames: Iterable[np.ndarray],
+    *,
+    experiment: Experiment,
+    rpm: float,
+    name: str = "",
+    timing: RecordingTiming | None = None,
+) -> pd.DataFrame:
+    """Measure every frame of a drop's recording, give it its time, mark the plateau.
+
+    Parameters
+    ----------
+    frames : iterable of ndarray
+        The recording's 2-D ``(row, col)`` frames (streamed: they are not kept).
+    experiment : Experiment, keyword-only
+        The drop's settings (optics, imaging, densities, capillary).
+    rpm : float, keyword-only
+    name : str, keyword-only
+        Recording name for the ``recording`` column.
+    timing : RecordingTiming, keyword-only, optional
+        Frame rate and start time; default: no rate, no start (``time_s`` nan).
+
+    Returns
+    -------
+    DataFrame
+        One row per frame: :data:`DROP_ID_COLUMNS`, the columns of ``measure_drop_frame``'s
+        row, then ``steady`` (in the plateau) and ``equilibrated`` (the recording's verdict).
+    """
+    measure = _frame_function()
+    timing = timing or RecordingTiming(None, None, "none")
+    optics, sample = experiment.optics, experiment.sample
+    omega = float(omega_from_rpm(rpm))
+    rows = []
+    for i, img in enumerate(frames):
+        row = measure(
+            img,
+            optics=optics,
+            imaging=optics.imaging,
+            omega_rad_s=omega,
+            delta_rho_kg_m3=sample.delta_rho_kg_m3,
+            capillary_diameter_mm=sample.capillary_diameter_mm,
+        )
+        rows.append({"recording": name, "rpm": float(rpm), "omega_rad_s": omega, "frame": i, **row})
+    df = pd.DataFrame(rows)
+    if df.empty:
+        return df
+    df["time_s"] = timing.times_s(len(df))
+    df["start_s"] = math.nan if timing.start_s is None else float(timing.start_s)
+    plateau = find_plateau(
+        df["Gamma_mN_m"].to_numpy(float), frame_usable(df), time_s=df["time_s"].to_numpy(float)
+    )
+    df["steady"] = plateau.steady
+    df["equilibrated"] = plateau.equilibrated
+    own = [c for c in df.columns if c not in DROP_ID_COLUMNS + _DROP_TAIL_COLUMNS]
+    return df[DROP_ID_COLUMNS + own + _DROP_TAIL_COLUMNS]
+
+
+def frame_usable(df: pd.DataFrame) -> np.ndarray:
+    """Per frame: gives a Γ (its ``usable`` column when the frame analysis writes one, else no
+    flag of :data:`sdt_pipeline.flags.DROP_UNUSABLE_FRAME_FLAGS`)."""
+    if "usable" in df.columns:
+        return df["usable"].to_numpy(bool)
+    bad = set(flags.DROP_UNUSABLE_FRAME_FLAGS)
+    return np.array([not (set(flags.split(c)) & bad) for c in df["flags"]], bool)
+
+
+def analyze_drop_recording(recording: Recording, experiment: Experiment) -> pd.DataFrame:
+    """Read and measure one drop recording; a pure function of the file and the settings.
+
+    Returns
+    -------
+    DataFrame
+        As :func:`measure_drop_recording`.
+
+    Raises
+    ------
+    RecordingError
+        Unreadable file, no frames, or no frame in which the drop could be measured (the
+        message names the file and the commonest reason).
+    """
+    frames = read_frames(recording.path, native=True)
+    df = measure_drop_recording(
+        frames,
+        experiment=experiment,
+        rpm=recording.rpm,
+        name=recording.name,
+        timing=recording_timing(recording, experiment),
+    )
+    if df.empty:
+        raise RecordingError(f"{recording.path}: no frames")
+    usable = frame_usable(df)
+    if not usable.any():
+        words = [w for cell in df["flags"] for w in flags.split(cell)]
+        common = max(set(words), key=words.count) if words else "no drop found"
+        raise RecordingError(
+            f"{recording.path}: the drop could not be measured in any frame ({common} in "
+            f"{words.count(common) if words else len(df)} of {len(df)} frames)"
+        )
+    return df
