@@ -5,10 +5,14 @@ shared by all beads. Keys of the bead's file override the shared file's, key by 
 table; either file alone is enough. Layout (see README)::
 
     [optics]      pixel_size_um (required), refractive_index (required), axis = "auto",
-                  roi_px = [row0, col0, row1, col1] (optional)
-    [sample]      rho_bead_kg_m3, rho_fluid_kg_m3 (required); R0_um, R0_err_um,
+                  roi_px = [row0, col0, row1, col1] (optional); imaging = "fluorescence"
+                  | "brightfield", fps, pixel_size_err_um, refractive_index_err (optional)
+    [sample]      kind = "bead" (default) | "drop";
+                  a bead: rho_bead_kg_m3, rho_fluid_kg_m3 (required); R0_um, R0_err_um,
+                  capillary_diameter_mm, temperature_C (optional);
+                  a drop: rho_drop_kg_m3, rho_fluid_kg_m3 (required); rho_err_kg_m3,
                   capillary_diameter_mm, temperature_C (optional)
-    [videos]      "file name" = rpm  (optional)
+    [videos]      "file name" = rpm, or "file name" = {rpm = ..., start_s = ...}  (optional)
     [recordings]  exclude = ["name", "pattern*", ...], skip_frames = N or [i, j, ...]
                   (optional)
 
@@ -19,6 +23,14 @@ without moving files: each entry is a recording's file or folder name, with or w
 extension, or a shell pattern (``*``, ``?``, ``[...]``) matched against both. ``skip_frames``
 leaves frames of every recording out of the analysis: an integer ``N`` skips the first ``N``
 frames, a list the frames of those numbers (0-based, the ``frame`` column of ``frames.csv``).
+
+Liquid drops (``[sample] kind = "drop"``, :class:`DropSample`): ``imaging = "brightfield"`` is
+for backlit drops (a dark silhouette on a bright background); ``fps`` is the acquisition frame
+rate (it wins over a video's own, often a playback rate), ``start_s`` in ``[videos]`` the time
+of a recording's first frame on the experiment's clock (for the tension against time). The
+``*_err`` keys are 1-sigma errors propagated as systematic errors of the drop's Γ. In a shared
+file, the keys of the other kind (``rho_bead_kg_m3`` for a drop...) are left to the folders of
+that kind; in a folder's own file they are an error.
 
 Every problem is a :class:`~sdt_pipeline.errors.ConfigError` naming the file and the key.
 """
@@ -33,12 +45,36 @@ from typing import Any
 
 from sdt_pipeline.errors import ConfigError
 
-__all__ = ["CONFIG_NAME", "Experiment", "FrameSkip", "Optics", "Sample", "load_experiment"]
+__all__ = [
+    "CONFIG_NAME",
+    "IMAGING_CHOICES",
+    "SAMPLE_KINDS",
+    "DropSample",
+    "Experiment",
+    "FrameSkip",
+    "Optics",
+    "Sample",
+    "load_experiment",
+]
 
 CONFIG_NAME = "experiment.toml"
 AXIS_CHOICES = ("horizontal", "vertical", "auto")
 
-_OPTICS_KEYS = {"pixel_size_um", "refractive_index", "axis", "roi_px"}
+_OPTICS_KEYS = {
+    "pixel_size_um",
+    "refractive_index",
+    "axis",
+    "roi_px",
+    "imaging",
+    "fps",
+    "pixel_size_err_um",
+    "refractive_index_err",
+}
+IMAGING_CHOICES = ("fluorescence", "brightfield")
+SAMPLE_KINDS = ("bead", "drop")
+_DROP_REQUIRED = ("rho_drop_kg_m3", "rho_fluid_kg_m3")
+_DROP_OPTIONAL = ("rho_err_kg_m3", "capillary_diameter_mm", "temperature_C")
+_VIDEO_KEYS = {"rpm", "start_s"}
 _RECORDINGS_KEYS = {"exclude", "skip_frames"}
 _SAMPLE_REQUIRED = ("rho_bead_kg_m3", "rho_fluid_kg_m3")
 _SAMPLE_OPTIONAL = ("R0_um", "R0_err_um", "capillary_diameter_mm", "temperature_C")
@@ -62,12 +98,23 @@ class Optics:
     roi_px : tuple[int, int, int, int] or None
         Region of interest ``(row0, col0, row1, col1)``: only rows ``row0 <= r < row1`` and
         columns ``col0 <= c < col1`` of each frame are analysed; None (default): all of it.
+    imaging : {"fluorescence", "brightfield"}
+        How the sample is seen: fluorescence (bright on dark; beads and drops) or brightfield
+        (backlit: a dark silhouette on a bright background; drops only).
+    fps : float or None
+        Acquisition frame rate (frames per second); None: a video's own rate, none for images.
+    pixel_size_err_um, refractive_index_err : float
+        1-sigma errors of the pixel size and of ``n`` (drops: systematic errors of Γ).
     """
 
     pixel_size_um: float
     refractive_index: float
     axis: str = "auto"
     roi_px: tuple[int, int, int, int] | None = None
+    imaging: str = "fluorescence"
+    fps: float | None = None
+    pixel_size_err_um: float = 0.0
+    refractive_index_err: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -96,6 +143,47 @@ class Sample:
     def delta_rho_kg_m3(self) -> float:
         """Density difference ``rho_fluid - rho_bead`` (positive)."""
         return self.rho_fluid_kg_m3 - self.rho_bead_kg_m3
+
+    @property
+    def kind(self) -> str:
+        """``"bead"``."""
+        return "bead"
+
+
+@dataclass(frozen=True)
+class DropSample:
+    """A liquid drop and the outer fluid (``[sample] kind = "drop"``).
+
+    Attributes
+    ----------
+    rho_drop_kg_m3, rho_fluid_kg_m3 : float
+        Densities of the drop and of the (denser) outer fluid.
+    rho_err_kg_m3 : float
+        1-sigma error of each density (independent; ``sqrt(2)`` times it on their difference).
+    capillary_diameter_mm, temperature_C : float or None
+        Informative; the capillary diameter tells the walls from the drop.
+    """
+
+    rho_drop_kg_m3: float
+    rho_fluid_kg_m3: float
+    rho_err_kg_m3: float = 0.0
+    capillary_diameter_mm: float | None = None
+    temperature_C: float | None = None
+
+    @property
+    def delta_rho_kg_m3(self) -> float:
+        """Density difference ``rho_fluid - rho_drop`` (positive)."""
+        return self.rho_fluid_kg_m3 - self.rho_drop_kg_m3
+
+    @property
+    def delta_rho_err_kg_m3(self) -> float:
+        """1-sigma error of the difference (two independent densities)."""
+        return math.sqrt(2.0) * self.rho_err_kg_m3
+
+    @property
+    def kind(self) -> str:
+        """``"drop"``."""
+        return "drop"
 
 
 @dataclass(frozen=True)
@@ -128,7 +216,8 @@ class Experiment:
     Attributes
     ----------
     optics : Optics
-    sample : Sample
+    sample : Sample or DropSample
+        A bead's or a liquid drop's (``[sample] kind``; :attr:`kind`).
     videos : dict[str, float]
         Recording file (or folder) name -> rpm, from the ``[videos]`` table.
     sources : tuple[Path, ...]
@@ -137,14 +226,22 @@ class Experiment:
         Recordings left out (``[recordings] exclude``): names or shell patterns.
     skip_frames : FrameSkip
         Frames of every recording left out (``[recordings] skip_frames``).
+    start_times_s : dict[str, float]
+        Recording name -> time of its first frame (``[videos] "name" = {start_s = ...}``).
     """
 
     optics: Optics
-    sample: Sample
+    sample: Sample | DropSample
     videos: dict[str, float] = field(default_factory=dict)
     sources: tuple[Path, ...] = ()
     exclude: tuple[str, ...] = ()
     skip_frames: FrameSkip = field(default_factory=FrameSkip)
+    start_times_s: dict[str, float] = field(default_factory=dict)
+
+    @property
+    def kind(self) -> str:
+        """``"bead"`` or ``"drop"`` (``[sample] kind``)."""
+        return self.sample.kind
 
 
 def _read_toml(path: Path) -> dict[str, Any]:
@@ -236,7 +333,31 @@ def _optics(opt: dict[str, tuple[Any, Path]], paths: list[Path]) -> Optics:
         if axis not in AXIS_CHOICES:
             raise ConfigError(f"{path}: [optics] axis must be one of {AXIS_CHOICES}, got {axis!r}")
     roi = _roi(opt["roi_px"]) if "roi_px" in opt else None
-    return Optics(pixel_size_um=pixel, refractive_index=n, axis=axis, roi_px=roi)
+    imaging = "fluorescence"
+    if "imaging" in opt:
+        imaging, path = opt["imaging"]
+        if imaging not in IMAGING_CHOICES:
+            raise ConfigError(
+                f"{path}: [optics] imaging must be one of {IMAGING_CHOICES}, got {imaging!r}"
+            )
+    fps = _number(opt["fps"], "optics", "fps") if "fps" in opt else None
+    errors = {
+        key: _number(opt[key], "optics", key, positive=False)
+        for key in ("pixel_size_err_um", "refractive_index_err")
+        if key in opt
+    }
+    for key, value in errors.items():
+        if value < 0:
+            raise ConfigError(f"{opt[key][1]}: [optics] {key} must be >= 0, got {value}")
+    return Optics(
+        pixel_size_um=pixel,
+        refractive_index=n,
+        axis=axis,
+        roi_px=roi,
+        imaging=imaging,
+        fps=fps,
+        **errors,
+    )
 
 
 def _int_list(value: Any) -> list[int] | None:
@@ -295,7 +416,7 @@ def _recordings(rec: dict[str, tuple[Any, Path]]) -> tuple[tuple[str, ...], Fram
 
 
 def _sample(smp: dict[str, tuple[Any, Path]], paths: list[Path]) -> Sample:
-    """The ``[sample]`` table, checked (a bead lighter than the fluid; no error without R0)."""
+    """The ``[sample]`` table of a bead, checked (lighter than the fluid; no error without R0)."""
     _check_unknown(smp, "sample", set(_SAMPLE_REQUIRED) | set(_SAMPLE_OPTIONAL))
     values: dict[str, float | None] = {}
     for key in _SAMPLE_REQUIRED:
@@ -314,6 +435,82 @@ def _sample(smp: dict[str, tuple[Any, Path]], paths: list[Path]) -> Sample:
         path = smp["R0_err_um"][1]
         raise ConfigError(f"{path}: [sample] R0_err_um given without R0_um")
     return sample
+
+
+# --- liquid drops ([sample] kind = "drop", [videos] start times) ------------------------------
+
+
+def _kind(smp: dict[str, tuple[Any, Path]]) -> str:
+    """``[sample] kind``, checked (default ``"bead"``)."""
+    if "kind" not in smp:
+        return "bead"
+    kind, path = smp["kind"]
+    if kind not in SAMPLE_KINDS:
+        raise ConfigError(f"{path}: [sample] kind must be one of {SAMPLE_KINDS}, got {kind!r}")
+    return kind
+
+
+def _own_keys(
+    smp: dict[str, tuple[Any, Path]], kind: str, own: Path
+) -> dict[str, tuple[Any, Path]]:
+    """``[sample]`` without ``kind`` and without the other kind's keys from a shared file (they
+    are for the folders of that kind); in the folder's own file such a key is an error."""
+    mine = (
+        {*_DROP_REQUIRED, *_DROP_OPTIONAL}
+        if kind == "drop"
+        else {*_SAMPLE_REQUIRED, *_SAMPLE_OPTIONAL}
+    )
+    out = {}
+    for key, (value, path) in smp.items():
+        if key == "kind" or (key not in mine and path != own and key in _ALL_SAMPLE_KEYS):
+            continue
+        if key not in mine and key in _ALL_SAMPLE_KEYS:
+            raise ConfigError(
+                f'{path}: [sample] {key} is not a key of a {kind} ([sample] kind = "{kind}" '
+                f"takes {sorted(mine)})"
+            )
+        out[key] = (value, path)
+    return out
+
+
+_ALL_SAMPLE_KEYS = {*_SAMPLE_REQUIRED, *_SAMPLE_OPTIONAL, *_DROP_REQUIRED, *_DROP_OPTIONAL}
+
+
+def _drop_sample(smp: dict[str, tuple[Any, Path]], paths: list[Path]) -> DropSample:
+    """The ``[sample]`` table of a liquid drop, checked: the drop must be lighter."""
+    _check_unknown(smp, "sample", {*_DROP_REQUIRED, *_DROP_OPTIONAL})
+    values: dict[str, float] = {}
+    for key in _DROP_REQUIRED:
+        values[key] = _number(_required(smp, "sample", key, paths), "sample", key)
+    for key in _DROP_OPTIONAL:
+        if key in smp:
+            values[key] = _number(smp[key], "sample", key, positive=key == "capillary_diameter_mm")
+    if values.get("rho_err_kg_m3", 0.0) < 0:
+        raise ConfigError(f"{smp['rho_err_kg_m3'][1]}: [sample] rho_err_kg_m3 must be >= 0")
+    sample = DropSample(**values)
+    if sample.delta_rho_kg_m3 <= 0:
+        files = sorted({str(smp[k][1]) for k in _DROP_REQUIRED})
+        raise ConfigError(
+            f"{' and '.join(files)}: [sample] rho_drop_kg_m3 ({sample.rho_drop_kg_m3:g}) must be "
+            f"below rho_fluid_kg_m3 ({sample.rho_fluid_kg_m3:g}): only a drop lighter than the "
+            "outer fluid is held on the axis of a spinning drop tensiometer"
+        )
+    return sample
+
+
+def _videos(entries: dict[str, tuple[Any, Path]]) -> tuple[dict[str, float], dict[str, float]]:
+    """``[videos]``: name -> rpm, and name -> start time for entries ``{rpm, start_s}``."""
+    videos, starts = {}, {}
+    for name, (value, path) in entries.items():
+        if not isinstance(value, dict):
+            videos[name] = _number((value, path), "videos", f'"{name}"')
+            continue
+        table = {k: (v, path) for k, v in value.items()}
+        _check_unknown(table, f'videos."{name}"', _VIDEO_KEYS)
+        videos[name] = _number(_required(table, f'videos."{name}"', "rpm", [path]), "videos", name)
+        if "start_s" in table:
+            starts[name] = _number(table["start_s"], f'videos."{name}"', "start_s", positive=False)
+    return videos, starts
 
 
 def load_experiment(
@@ -344,7 +541,7 @@ def load_experiment(
     ------
     ConfigError
         No ``experiment.toml`` at all, invalid TOML, a missing, unknown or malformed key (the
-        message names the file and the key), a bead not lighter than the fluid, a
+        message names the file and the key), a bead or drop not lighter than the fluid, a
         ``shared_file`` that is not a file.
     ValueError
         Both ``top_dir`` and ``shared_file`` given.
@@ -352,10 +549,15 @@ def load_experiment(
     paths = _settings_files(Path(bead_dir), top_dir, shared_file)
     merged = _merge([(p, _read_toml(p)) for p in paths])
     optics = _optics(merged["optics"], paths)
-    sample = _sample(merged["sample"], paths)
-    videos = {}
-    for name, entry in merged["videos"].items():
-        videos[name] = _number(entry, "videos", f'"{name}"')
+    kind = _kind(merged["sample"])
+    entries = _own_keys(merged["sample"], kind, paths[-1])
+    sample = _drop_sample(entries, paths) if kind == "drop" else _sample(entries, paths)
+    if kind == "bead" and optics.imaging != "fluorescence":
+        raise ConfigError(
+            f"{merged['optics']['imaging'][1]}: [optics] imaging = {optics.imaging!r} is for "
+            'liquid drops ([sample] kind = "drop"); a bead is measured in fluorescence'
+        )
+    videos, starts = _videos(merged["videos"])
     exclude, skip = _recordings(merged["recordings"])
     return Experiment(
         optics=optics,
@@ -364,4 +566,5 @@ def load_experiment(
         sources=tuple(paths),
         exclude=exclude,
         skip_frames=skip,
+        start_times_s=starts,
     )

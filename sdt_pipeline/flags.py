@@ -11,6 +11,7 @@ from collections.abc import Iterable
 
 __all__ = [
     "CARRIED_FRAME_FLAGS",
+    "DROP_EXCLUDED_FLAGS",
     "EXCLUDED_FLAGS",
     "FRAME_FLAGS",
     "INFORMATIVE_FLAGS",
@@ -53,10 +54,15 @@ RPM_FLAGS: dict[str, str] = {
     "truncated": "the video ends before the frames its header announces (the decodable ones "
     "are used; count in n_frames_dropped)",
     "not_steady": "the shape was still changing in its last frames (no steady state): not fitted",
+    # liquid drops (sdt_pipeline.measure.drop_recording's plateau rule)
+    "not_equilibrated": "a drop's tension reached no plateau in the recording (still relaxing: "
+    "dynamic tension): left out of the drop's Γ",
 }
 
 #: Speeds carrying one of these are left out of the fit.
 EXCLUDED_FLAGS: tuple[str, ...] = ("saturated", "multiple", "not_steady")
+#: A liquid drop's speeds carrying one of these are left out of the drop's Γ.
+DROP_EXCLUDED_FLAGS: tuple[str, ...] = ("multiple", "not_equilibrated")
 #: Flags that say something about the data without casting doubt on the speed's point.
 INFORMATIVE_FLAGS: tuple[str, ...] = ("transient",)
 
