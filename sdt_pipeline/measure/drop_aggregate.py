@@ -120,7 +120,10 @@ def _offset_words(row: dict, experiment: Experiment) -> list[str]:
     off, words = abs(row["offset_um"]), []
     if off > OFFSET_LARGE_FRACTION * row["d_min_um"]:
         words.append("offset_large")
-    if off > row["delta0_um"] + OFFSET_TOLERANCE_PX * optics.pixel_size_um / optics.refractive_index:
+    if (
+        off
+        > row["delta0_um"] + OFFSET_TOLERANCE_PX * optics.pixel_size_um / optics.refractive_index
+    ):
         words.append("offset_inconsistent")
     return words
 
@@ -157,9 +160,7 @@ def _rpm_row(name: str, rpm: float, grp: pd.DataFrame, experiment: Experiment) -
         "Gamma_mN_m": _median(gamma),
         "Gamma_err_mN_m": _gamma_err(gamma[ok], _column(used, "Gamma_err_mN_m")[ok]),
         "Gamma_vonnegut_mN_m": _median(_column(used, "Gamma_vonnegut_mN_m")),
-        "Gamma_vonnegut_corrected_mN_m": _median(
-            _column(used, "Gamma_vonnegut_corrected_mN_m")
-        ),
+        "Gamma_vonnegut_corrected_mN_m": _median(_column(used, "Gamma_vonnegut_corrected_mN_m")),
         "yl_rms_px": _median(_column(used, "yl_rms_px")),
         # on the experiment's clock only: without a start time, times count per recording
         "time_s": _median(_column(used, "time_s")) if np.isfinite(start).any() else math.nan,

@@ -70,6 +70,8 @@ MIN_PLATEAU_FRAMES = 3
 #: Columns the recording adds before the frame's own (identification and time), and after it.
 DROP_ID_COLUMNS = ["recording", "rpm", "omega_rad_s", "frame", "time_s", "start_s"]
 _DROP_TAIL_COLUMNS = ["steady", "equilibrated"]
+# Frame flags that leave a frame without a Γ when the frame table has no ``usable`` column.
+_UNUSABLE = (*flags.UNUSABLE_FRAME_FLAGS, "touches_wall", "no_drop")
 
 
 @dataclass(frozen=True)
@@ -283,10 +285,10 @@ def measure_drop_recording(
 
 def frame_usable(df: pd.DataFrame) -> np.ndarray:
     """Per frame: gives a Γ (its ``usable`` column when the frame analysis writes one, else no
-    flag of :data:`sdt_pipeline.flags.DROP_UNUSABLE_FRAME_FLAGS`)."""
+    flag of :data:`_UNUSABLE`)."""
     if "usable" in df.columns:
         return df["usable"].to_numpy(bool)
-    bad = set(flags.DROP_UNUSABLE_FRAME_FLAGS)
+    bad = set(_UNUSABLE)
     return np.array([not (set(flags.split(c)) & bad) for c in df["flags"]], bool)
 
 

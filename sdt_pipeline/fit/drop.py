@@ -1,0 +1,482 @@
+"""A liquid drop's interfacial tension Γ from its per-rpm values: weighted mean, honest errors.
+
+Each rotation speed gives one Γ (the median over the frames of its plateau, with the standard
+error of that median; :mod:`sdt_pipeline.measure.drop_aggregate`). A liquid drop at equilibrium
+has one Γ, so the drop's value is their weighted mean (:func:`weighted_mean`), and the test that
+the points agree — no trend with ω, no scatter beyond the bars — is part of the result
+(:mod:`~sdt_pipeline.fit.drop_checks`).
+
+Errors, 1 sigma:
+
+*Statistical*: ``1 / sqrt(Σ w_i)``, ``w_i = 1/σ_i²``, times the Birge ratio
+``R = sqrt(χ²/(N − 1))`` when ``R > 1``: the mean of repeated measurements of one constant, so
+a scatter beyond the bars is direct evidence that the bars are too small (the Particle Data
+Group's rule for averages; a bead's fit, with a model between data and result, inflates only
+when χ² is improbable). Without usable bars the scatter sets the error (``std / sqrt(N)``).
+
+*Systematic* (common to every speed, so they do not average out; added in quadrature):
+Γ ∝ Δρ ω² × length³ at fixed L/D, hence ``δΓ/Γ = δΔρ/Δρ`` (density difference),
+``2 δω/ω`` (the rpm scale, :data:`~sdt_pipeline.fit.RPM_RELATIVE_ACCURACY`), ``3 δp/p``
+(pixel size: every length), and ``|s̄| δn/n`` for the refractive index, which divides only the
+across-axis lengths: ``s = d ln Γ / d ln n = −3 + d ln f / d ln(L/D)``
+(:func:`~sdt_pipeline.fit.drop_checks.index_sensitivity`), averaged with the weights.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+import pandas as pd
+from scipy import stats
+
+from sdt_pipeline import flags
+from sdt_pipeline.errors import FitError, InputTableError
+from sdt_pipeline.fit.drop_checks import (
+    Check,
+    DropEvidence,
+    IndexHypothesis,
+    TrendTest,
+    drop_checks,
+    index_sensitivity,
+    refractive_index_hypothesis,
+    shape_consistency,
+    trend_test,
+)
+from sdt_pipeline.fit.inputs import RPM_RELATIVE_ACCURACY
+from sdt_pipeline.fit.uncertainty import CHI2_P_VALUE_WARNING
+
+__all__ = [
+    "DROP_METHOD",
+    "DropFitResult",
+    "SystematicPart",
+    "WeightedMean",
+    "fit_drop",
+    "weighted_mean",
+]
+
+#: How the per-rpm values are combined (fit.json's ``combination``).
+DROP_METHOD = "weighted-mean"
+#: Columns :func:`fit_drop` needs in the per-rpm table.
+_REQUIRED = ("recording", "rpm", "omega_rad_s", "aspect_ratio", "Gamma_mN_m", "Gamma_err_mN_m")
+
+
+@dataclass(frozen=True)
+class WeightedMean:
+    """The weighted mean of values with 1-sigma errors, and how well they agree.
+
+    Attributes
+    ----------
+    mean : float
+    err : float
+        Its error: ``err_unscaled × scale``.
+    err_unscaled : float
+        ``1/sqrt(Σ w)`` (or ``std/sqrt(N)`` without usable errors).
+    scale : float
+        The Birge ratio ``sqrt(χ²/dof)`` when above 1 (and the errors were used), else 1.
+    chi2, p_value : float
+        χ² of the values about the mean and its upper-tail probability (nan without errors).
+    dof : int
+        ``N − 1``.
+    weighted : bool
+        Whether the errors were used as weights.
+    """
+
+    mean: float
+    err: float
+    err_unscaled: float
+    scale: float
+    chi2: float
+    p_value: float
+    dof: int
+    weighted: bool
+
+
+def weighted_mean(
+    values: Sequence[float] | np.ndarray, errors: Sequence[float] | np.ndarray
+) -> WeightedMean:
+    """The inverse-variance weighted mean, with the Birge ratio applied when ``R > 1``.
+
+    Parameters
+    ----------
+    values, errors : array_like
+        One or more values and their 1-sigma errors. When an error is missing or not positive,
+        all values get equal weights and their scatter sets the error (``std/sqrt(N)``; nan
+        for a single value).
+
+    Returns
+    -------
+    WeightedMean
+
+    Raises
+    ------
+    ValueError
+        No value.
+    """
+    y, e = np.asarray(values, dtype=float), np.asarray(errors, dtype=float)
+    n = int(y.size)
+    if n == 0:
+        raise ValueError("weighted_mean: no value")
+    dof = n - 1
+    if np.all(np.isfinite(e)) and np.all(e > 0):
+        w = 1.0 / e**2
+        mean = float(np.sum(w * y) / np.sum(w))
+        err0 = float(1.0 / math.sqrt(np.sum(w)))
+        chi2 = float(np.sum(w * (y - mean) ** 2))
+        p = float(stats.chi2.sf(chi2, dof)) if dof > 0 else math.nan
+        scale = max(1.0, math.sqrt(chi2 / dof)) if dof > 0 else 1.0
+        return WeightedMean(mean, err0 * scale, err0, scale, chi2, p, dof, True)
+    mean = float(np.mean(y))
+    err0 = float(np.std(y, ddof=1) / math.sqrt(n)) if n > 1 else math.nan
+    return WeightedMean(mean, err0, err0, 1.0, math.nan, math.nan, dof, False)
+
+
+@dataclass(frozen=True)
+class SystematicPart:
+    """One systematic error source of Γ: its input, how strongly Γ depends on it, the result.
+
+    Attributes
+    ----------
+    source : str
+        ``"delta_rho"``, ``"rpm"``, ``"pixel_size"``, ``"refractive_index"``.
+    input_rel_err : float
+        Relative 1-sigma error of the input.
+    sensitivity : float
+        ``d ln Γ / d ln input`` (1, 2, 3 and about −3).
+    rel_err : float
+        ``|sensitivity| × input_rel_err``: the relative error it gives Γ.
+    """
+
+    source: str
+    input_rel_err: float
+    sensitivity: float
+    rel_err: float
+
+    def to_dict(self) -> dict[str, object]:
+        """The fields as a JSON-ready dict."""
+        return {
+            "source": self.source,
+            "input_rel_err": self.input_rel_err,
+            "sensitivity": self.sensitivity,
+            "rel_err": self.rel_err,
+        }
+
+
+@dataclass(frozen=True, eq=False)
+class DropFitResult:
+    """The interfacial tension of one liquid drop, from its per-rpm values.
+
+    Attributes
+    ----------
+    Gamma_N_m, Gamma_err_N_m, Gamma_stat_err_N_m, Gamma_sys_err_N_m : float
+        Γ and its 1-sigma errors: total, statistical (Birge-scaled), systematic.
+    mean : WeightedMean
+        The combination of the used points.
+    systematic : tuple of SystematicPart
+    omega_trend, time_trend : TrendTest, TrendTest or None
+    index : IndexHypothesis
+    checks : tuple of Check
+    points : DataFrame
+        One row per speed: ``recording, rpm, omega_rad_s, aspect_ratio, Gamma_mN_m,
+        Gamma_err_mN_m, Gamma_vonnegut_mN_m, used, normalized_residual``.
+    warnings : tuple of str
+    """
+
+    Gamma_N_m: float
+    Gamma_err_N_m: float
+    Gamma_stat_err_N_m: float
+    Gamma_sys_err_N_m: float
+    mean: WeightedMean
+    systematic: tuple[SystematicPart, ...]
+    omega_trend: TrendTest
+    time_trend: TrendTest | None
+    index: IndexHypothesis
+    checks: tuple[Check, ...]
+    points: pd.DataFrame = field(repr=False)
+    warnings: tuple[str, ...] = ()
+
+    method: str = DROP_METHOD
+
+    @property
+    def Gamma_mN_m(self) -> float:
+        """Γ in mN/m."""
+        return 1e3 * self.Gamma_N_m
+
+    @property
+    def Gamma_err_mN_m(self) -> float:
+        """Total error of Γ in mN/m."""
+        return 1e3 * self.Gamma_err_N_m
+
+    @property
+    def n_points(self) -> int:
+        """Speeds in the table."""
+        return len(self.points)
+
+    @property
+    def n_used(self) -> int:
+        """Speeds that entered the mean."""
+        return int(self.points["used"].sum())
+
+    def to_dict(self) -> dict[str, object]:
+        """JSON-ready dict: Γ (mN/m) and its parts, the combination, checks and points."""
+        m = self.mean
+        return {
+            "kind": "drop",
+            "Gamma_mN_m": self.Gamma_mN_m,
+            "Gamma_err_mN_m": self.Gamma_err_mN_m,
+            "Gamma_stat_err_mN_m": 1e3 * self.Gamma_stat_err_N_m,
+            "Gamma_sys_err_mN_m": 1e3 * self.Gamma_sys_err_N_m,
+            "combination": self.method,
+            "chi2": m.chi2,
+            "dof": m.dof,
+            "p_value": m.p_value,
+            "birge_ratio": math.sqrt(m.chi2 / m.dof) if m.weighted and m.dof > 0 else math.nan,
+            "stat_error_scale": m.scale,
+            "weighted": m.weighted,
+            "n_points": self.n_points,
+            "n_used": self.n_used,
+            "systematic": [s.to_dict() for s in self.systematic],
+            "omega_trend": self.omega_trend.to_dict(),
+            "time_trend": None if self.time_trend is None else self.time_trend.to_dict(),
+            "refractive_index_hypothesis": self.index.to_dict(),
+            "checks": [c.to_dict() for c in self.checks],
+            "warnings": list(self.warnings),
+            "points": self.points.to_dict(orient="records"),
+        }
+
+    def report(self) -> str:
+        """A plain-text summary for a physicist."""
+        m = self.mean
+        lines = [
+            f"Interfacial tension of a liquid drop: {self.method} of {self.n_used} of "
+            f"{self.n_points} speeds",
+            f"  Gamma = {self.Gamma_mN_m:.5g} ± {self.Gamma_err_mN_m:.2g} mN/m   (stat "
+            f"{1e3 * self.Gamma_stat_err_N_m:.2g}, sys {1e3 * self.Gamma_sys_err_N_m:.2g})",
+            f"  chi2 = {m.chi2:.4g} for {m.dof} dof (p = {m.p_value:.3g}); statistical error "
+            f"scaled by {m.scale:.3g}",
+            "  systematic: "
+            + ", ".join(f"{s.source} {100 * s.rel_err:.2g} %" for s in self.systematic),
+        ]
+        lines += [f"  [{c.status}] {c.name}: {c.text}" for c in self.checks]
+        lines.append("  points: rpm, L/D, Gamma [mN/m], err, used")
+        for row in self.points.itertuples(index=False):
+            lines.append(
+                f"    {row.rpm:8.1f} {row.aspect_ratio:7.4f} {row.Gamma_mN_m:10.5g}"
+                f" {row.Gamma_err_mN_m:9.2g} {'yes' if row.used else 'no'}"
+            )
+        return "\n".join(lines)
+
+
+def _rel(err: float, value: float, name: str) -> float:
+    if not (math.isfinite(err) and err >= 0):
+        raise InputTableError(f"{name} must be a non-negative number, got {err!r}")
+    return err / value
+
+
+def _systematics(
+    points: pd.DataFrame,
+    w_gamma: np.ndarray,
+    *,
+    delta_rho_kg_m3: float,
+    delta_rho_err_kg_m3: float,
+    refractive_index: float,
+    refractive_index_err: float,
+    pixel_size_um: float,
+    pixel_size_err_um: float,
+    rpm_rel_err: float,
+) -> tuple[SystematicPart, ...]:
+    """The four systematic parts; the index sensitivity averaged with the mean's weights × Γ."""
+    s = index_sensitivity(points["aspect_ratio"].to_numpy(float))
+    s_mean = float(np.sum(w_gamma * s) / np.sum(w_gamma)) if np.all(np.isfinite(s)) else -3.0
+    parts = (
+        ("delta_rho", _rel(delta_rho_err_kg_m3, delta_rho_kg_m3, "delta_rho_err_kg_m3"), 1.0),
+        ("rpm", _rel(rpm_rel_err, 1.0, "rpm_rel_err"), 2.0),
+        ("pixel_size", _rel(pixel_size_err_um, pixel_size_um, "pixel_size_err_um"), 3.0),
+        (
+            "refractive_index",
+            _rel(refractive_index_err, refractive_index, "refractive_index_err"),
+            s_mean,
+        ),
+    )
+    return tuple(SystematicPart(name, r, k, abs(k) * r) for name, r, k in parts)
+
+
+def _used_rows(table: pd.DataFrame, excluded: Sequence[str]) -> tuple[np.ndarray, list[str]]:
+    """Which speeds enter the mean, and a warning per speed left out or flagged."""
+    gamma = table["Gamma_mN_m"].to_numpy(float)
+    used = np.isfinite(gamma) & (gamma > 0)
+    warnings = []
+    for i, row in table.iterrows():
+        label = f"{row['rpm']:g} rpm ({row['recording']})"
+        words = flags.split(row.get("flags", ""))
+        out = sorted(set(words) & set(excluded))
+        if not used[i]:
+            warnings.append(f"{label}: no Γ measured, not used")
+        elif out:
+            used[i] = False
+            warnings.append(f"{label}: not used ({', '.join(out)})")
+        elif worrying := [f for f in words if f not in flags.INFORMATIVE_FLAGS]:
+            warnings.append(f"{label}: flagged {', '.join(worrying)}")
+    return used, warnings
+
+
+def _evidence(
+    points: pd.DataFrame, table: pd.DataFrame, mean: WeightedMean, refractive_index: float
+) -> DropEvidence:
+    """The tests of :mod:`~sdt_pipeline.fit.drop_checks` on the used points."""
+    use = points[points["used"]]
+    g, e = use["Gamma_mN_m"].to_numpy(float), use["Gamma_err_mN_m"].to_numpy(float)
+    x = use["aspect_ratio"].to_numpy(float)
+    omega_trend = trend_test(use["omega_rad_s"], g, e, variable="omega_rad_s")
+    time_trend, corr = None, math.nan
+    if "time_s" in use.columns and np.all(np.isfinite(use["time_s"].to_numpy(float))):
+        t = use["time_s"].to_numpy(float)
+        time_trend = trend_test(t, g, e, variable="time_s")
+        if len(t) >= 3 and np.ptp(t) > 0 and np.ptp(use["omega_rad_s"]) > 0:
+            corr = float(np.corrcoef(use["omega_rad_s"].to_numpy(float), t)[0, 1])
+    shape_rel = np.full(len(use), math.nan)
+    if "Gamma_vonnegut_corrected_mN_m" in use.columns:
+        shape_rel = shape_consistency(g, use["Gamma_vonnegut_corrected_mN_m"].to_numpy(float))
+    r0 = use["R0_um"].to_numpy(float) if "R0_um" in use.columns else np.array([])
+    r0 = r0[np.isfinite(r0)]
+    spread = float(np.ptp(r0) / np.median(r0)) if r0.size >= 2 else math.nan
+    not_eq = tuple(
+        str(r["recording"])
+        for _, r in table.iterrows()
+        if "not_equilibrated" in flags.split(r.get("flags", ""))
+    )
+    index = refractive_index_hypothesis(x, g, e, refractive_index=refractive_index)
+    return DropEvidence(
+        omega_trend=omega_trend,
+        constancy_p=mean.p_value,
+        time_trend=time_trend,
+        omega_time_correlation=corr,
+        index=index,
+        shape_rel=shape_rel,
+        aspect_ratio=x,
+        volume_spread_rel=spread,
+        not_equilibrated=not_eq,
+        refractive_index=refractive_index,
+    )
+
+
+def fit_drop(
+    measurements: pd.DataFrame,
+    *,
+    delta_rho_kg_m3: float,
+    refractive_index: float,
+    pixel_size_um: float,
+    delta_rho_err_kg_m3: float = 0.0,
+    refractive_index_err: float = 0.0,
+    pixel_size_err_um: float = 0.0,
+    rpm_rel_err: float = RPM_RELATIVE_ACCURACY,
+    excluded_flags: Sequence[str] = flags.DROP_EXCLUDED_FLAGS,
+    source: str = "measurements",
+) -> DropFitResult:
+    """The drop's Γ from its per-rpm table: weighted mean, errors, checks.
+
+    Parameters
+    ----------
+    measurements : DataFrame
+        One row per speed (:data:`sdt_pipeline.measure.drop_aggregate.DROP_RPM_COLUMNS`):
+        needs ``recording, rpm, omega_rad_s, aspect_ratio, Gamma_mN_m, Gamma_err_mN_m``; uses
+        ``flags``, ``time_s``, ``R0_um``, ``Gamma_vonnegut_mN_m`` and
+        ``Gamma_vonnegut_corrected_mN_m`` when present.
+    delta_rho_kg_m3 : float, keyword-only
+        ``rho_fluid − rho_drop`` (> 0).
+    refractive_index, pixel_size_um : float, keyword-only
+        As used by the measurement (for the systematic errors and the index check).
+    delta_rho_err_kg_m3, refractive_index_err, pixel_size_err_um : float, keyword-only
+        1-sigma errors of those inputs (default 0: not propagated).
+    rpm_rel_err : float, keyword-only
+        Relative accuracy of the rotation rate (a common scale error; default 1 %).
+    excluded_flags : sequence of str, keyword-only
+        Speeds with one of these flags are left out of the mean (reported).
+    source : str, keyword-only
+        Name of the table in messages.
+
+    Returns
+    -------
+    DropFitResult
+
+    Raises
+    ------
+    InputTableError
+        Missing columns or bad error inputs.
+    FitError
+        No speed with a usable Γ.
+    """
+    missing = [c for c in _REQUIRED if c not in measurements.columns]
+    if missing:
+        raise InputTableError(f"{source}: missing columns {missing}")
+    if not (math.isfinite(delta_rho_kg_m3) and delta_rho_kg_m3 > 0):
+        raise InputTableError(
+            f"{source}: delta_rho_kg_m3 = rho_fluid - rho_drop must be > 0, got "
+            f"{delta_rho_kg_m3!r} (a drop must be lighter than the outer fluid)"
+        )
+    table = measurements.reset_index(drop=True)
+    used, warnings = _used_rows(table, excluded_flags)
+    if not used.any():
+        raise FitError(f"{source}: no speed with a Γ at equilibrium to combine")
+    extra = ("Gamma_vonnegut_mN_m", "Gamma_vonnegut_corrected_mN_m", "time_s")
+    points = table[[*_REQUIRED, *(c for c in extra if c in table.columns)]].copy()
+    if "R0_um" in table.columns:
+        points["R0_um"] = table["R0_um"]
+    points["used"] = used
+    g = points.loc[used, "Gamma_mN_m"].to_numpy(float)
+    e = points.loc[used, "Gamma_err_mN_m"].to_numpy(float)
+    mean = weighted_mean(g, e)
+    points["normalized_residual"] = (points["Gamma_mN_m"] - mean.mean) / (
+        points["Gamma_err_mN_m"] * mean.scale
+    )
+    w = 1.0 / e**2 if mean.weighted else np.ones_like(g)
+    systematic = _systematics(
+        points[used],
+        w * g,
+        delta_rho_kg_m3=delta_rho_kg_m3,
+        delta_rho_err_kg_m3=delta_rho_err_kg_m3,
+        refractive_index=refractive_index,
+        refractive_index_err=refractive_index_err,
+        pixel_size_um=pixel_size_um,
+        pixel_size_err_um=pixel_size_err_um,
+        rpm_rel_err=rpm_rel_err,
+    )
+    evidence = _evidence(points, table, mean, refractive_index)
+    checks = drop_checks(evidence)
+    warnings += _fit_warnings(mean, checks)
+    gamma = 1e-3 * mean.mean
+    stat = 1e-3 * mean.err
+    sys = gamma * math.sqrt(sum(s.rel_err**2 for s in systematic))
+    return DropFitResult(
+        Gamma_N_m=gamma,
+        Gamma_err_N_m=math.hypot(stat, sys) if math.isfinite(stat) else sys,
+        Gamma_stat_err_N_m=stat,
+        Gamma_sys_err_N_m=sys,
+        mean=mean,
+        systematic=systematic,
+        omega_trend=evidence.omega_trend,
+        time_trend=evidence.time_trend,
+        index=evidence.index,
+        checks=checks,
+        points=points.drop(columns=[c for c in ("R0_um",) if c in points.columns]),
+        warnings=tuple(warnings),
+    )
+
+
+def _fit_warnings(mean: WeightedMean, checks: Sequence[Check]) -> list[str]:
+    """The result's own warnings: scatter beyond the bars, one speed only, failed checks."""
+    out = []
+    if mean.weighted and mean.dof > 0 and mean.p_value < CHI2_P_VALUE_WARNING:
+        out.append(
+            f"the per-rpm Γ scatter beyond their error bars (χ²/dof = {mean.chi2:.3g}/"
+            f"{mean.dof}, p = {mean.p_value:.2g}): statistical error scaled by the Birge ratio "
+            f"{mean.scale:.3g}"
+        )
+    if mean.dof == 0:
+        out.append("one speed only: Γ cannot be tested for independence of ω")
+    if not mean.weighted:
+        out.append("per-rpm errors missing: equal weights, the scatter sets the error")
+    out += [f"{c.name}: {c.text}" for c in checks if c.status == "warning"]
+    return out

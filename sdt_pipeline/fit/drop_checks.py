@@ -1,0 +1,522 @@
+"""Checks of a liquid drop's Γ across rotation speeds: is it independent of ω, and if not, why.
+
+At equilibrium the interfacial tension of a liquid drop is a property of the liquid pair, so the
+per-rpm values must agree. A trend with ω means that something in the measurement or the
+sample is not what the analysis assumes. The candidates leave different fingerprints:
+
+- **pixel size** (all lengths scale by ``s``): Γ ∝ ω² × length³ at fixed L/D, so Γ scales by
+  ``s³`` at every rpm. It biases Γ but causes *no* trend (calibrate it with a liquid pair of
+  known Γ).
+- **rpm scale** (a tachometer calibration error): Γ ∝ ω², the same factor at every rpm, *no*
+  trend.
+- **refractive index n** (across-axis lengths are divided by ``n``): a wrong ``n`` changes the
+  true D, so ``Γ ∝ D³ f(L/D)`` moves by ``d ln Γ / d ln n = -3 + g(L/D)`` with
+  ``g = d ln f / d ln(L/D)``, which differs between short and long drops: a trend in L/D.
+  :func:`refractive_index_hypothesis` fits the one ``n`` error that would explain the points.
+- **no equilibrium** (the tension still relaxing: surfactant adsorption, mass transfer): Γ
+  follows the *time* of the recordings, not ω; see :func:`trend_test` against the recordings'
+  times and the per-recording ``not_equilibrated`` flags.
+- **elastic skin** (a rigid or viscoelastic interfacial film): the contour is not a
+  Young–Laplace shape, so the full-contour Γ and the corrected Vonnegut Γ (from L and D only)
+  disagree, increasingly with deformation (:func:`shape_consistency`).
+
+Each check returns a :class:`Check` (name, status ``"ok"``, ``"warning"`` or ``"n/a"``, and a
+sentence for the report).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import ArrayLike
+from scipy import stats
+
+from solver.drop import vonnegut_factor
+
+__all__ = [
+    "SCALE_CHECKS",
+    "SHAPE_CONSISTENCY_REL",
+    "TREND_MIN_REL",
+    "TREND_P_VALUE",
+    "Check",
+    "DropEvidence",
+    "IndexHypothesis",
+    "TrendTest",
+    "drop_checks",
+    "index_sensitivity",
+    "refractive_index_hypothesis",
+    "shape_consistency",
+    "trend_test",
+]
+
+#: A slope is a trend when its two-sided p-value is below this...
+TREND_P_VALUE = 0.01
+#: ...and it changes Γ by at least this fraction across the measured range (smaller changes are
+#: within the per-frame method's accuracy and are not called a trend however significant).
+TREND_MIN_REL = 0.005
+#: The full-contour Γ and the corrected Vonnegut Γ of a Young–Laplace shape agree; beyond this
+#: relative difference (median over the frames of a speed) the contour is not one.
+SHAPE_CONSISTENCY_REL = 0.01
+#: Relative step in ln(L/D) of the numerical derivative g = d ln f / d ln(L/D).
+_LOG_STEP = 1e-4
+# Lowest L/D at which f(L/D) is looked up (its table starts at 1 + 1e-8).
+_MIN_ASPECT_RATIO = 1.0 + 1e-6
+
+
+@dataclass(frozen=True)
+class Check:
+    """One check of the drop's result, for fit.json and the report.
+
+    Attributes
+    ----------
+    name : str
+        Short name (``"omega_trend"``, ``"time_trend"``, ``"refractive_index"``...).
+    status : {"ok", "warning", "n/a"}
+        ``"warning"``: the check points at a problem; ``"n/a"``: it could not be made.
+    text : str
+        One or two sentences saying what was tested, what was found and what it means.
+    """
+
+    name: str
+    status: str
+    text: str
+
+    def to_dict(self) -> dict[str, str]:
+        """``{"name", "status", "text"}``."""
+        return {"name": self.name, "status": self.status, "text": self.text}
+
+
+@dataclass(frozen=True)
+class TrendTest:
+    """A weighted straight line through ``(x_i, Γ_i)`` and whether its slope is a trend.
+
+    Attributes
+    ----------
+    variable : str
+        What ``x`` is (``"omega_rad_s"``, ``"time_s"``).
+    slope : float
+        dΓ/dx (Γ's unit per x's unit).
+    slope_err : float
+        Its 1-sigma error, from the error bars, inflated by the line's own Birge ratio when the
+        points scatter beyond their bars around the line as well.
+    rel_change : float
+        ``slope × (x_max − x_min) / mean``: the relative change of Γ across the range.
+    p_value : float
+        Two-sided p-value of the slope (nan below 3 points).
+    significant : bool
+        ``p_value < TREND_P_VALUE`` and ``|rel_change| >= TREND_MIN_REL``.
+    n_points : int
+    """
+
+    variable: str
+    slope: float
+    slope_err: float
+    rel_change: float
+    p_value: float
+    significant: bool
+    n_points: int
+
+    def to_dict(self) -> dict[str, object]:
+        """The fields as a JSON-ready dict."""
+        return {
+            "variable": self.variable,
+            "slope": self.slope,
+            "slope_err": self.slope_err,
+            "rel_change": self.rel_change,
+            "p_value": self.p_value,
+            "significant": self.significant,
+            "n_points": self.n_points,
+        }
+
+
+def _weights(errors: np.ndarray) -> np.ndarray:
+    """1/σ² where every σ is a positive number; equal weights otherwise."""
+    if errors.size and np.all(np.isfinite(errors)) and np.all(errors > 0):
+        return 1.0 / errors**2
+    return np.ones_like(errors)
+
+
+def trend_test(
+    x: ArrayLike, values: ArrayLike, errors: ArrayLike, *, variable: str = "omega_rad_s"
+) -> TrendTest:
+    """Is there a trend of ``values`` with ``x``? A weighted straight-line fit and its slope.
+
+    Parameters
+    ----------
+    x, values, errors : array_like
+        One entry per point; ``errors`` are 1-sigma (equal weights when one is missing).
+    variable : str, keyword-only
+        Name of ``x`` for the result.
+
+    Returns
+    -------
+    TrendTest
+        With nan slope and ``significant`` False below 3 points or when ``x`` does not vary.
+    """
+    x, y, err = (np.asarray(a, dtype=float) for a in (x, values, errors))
+    n = int(x.size)
+    if n < 3 or np.ptp(x) <= 0:
+        return TrendTest(variable, math.nan, math.nan, math.nan, math.nan, False, n)
+    w = _weights(err)
+    weighted = bool(np.all(np.isfinite(err)) and np.all(err > 0))
+    xm = np.sum(w * x) / np.sum(w)
+    ym = np.sum(w * y) / np.sum(w)
+    sxx = np.sum(w * (x - xm) ** 2)
+    slope = float(np.sum(w * (x - xm) * (y - ym)) / sxx)
+    chi2_line = float(np.sum(w * (y - ym - slope * (x - xm)) ** 2))
+    scale2 = chi2_line / (n - 2)
+    if weighted:
+        scale2 = max(scale2, 1.0)  # the bars set the scale unless the points exceed them
+    slope_err = float(math.sqrt(scale2 / sxx))
+    t = slope / slope_err if slope_err > 0 else math.inf
+    # with a scale from the residuals, the slope's t has n - 2 degrees of freedom
+    dist = stats.t(n - 2) if (not weighted or scale2 > 1.0) else stats.norm
+    p = float(2.0 * dist.sf(abs(t)))
+    rel = float(slope * np.ptp(x) / ym) if ym != 0 else math.nan
+    significant = bool(p < TREND_P_VALUE and abs(rel) >= TREND_MIN_REL)
+    return TrendTest(variable, slope, slope_err, rel, p, significant, n)
+
+
+def index_sensitivity(aspect_ratio: ArrayLike) -> np.ndarray:
+    """``d ln Γ / d ln n`` at each true L/D: ``-3 + g``, ``g = d ln f / d ln(L/D)``.
+
+    A relative error ``ε`` of the refractive index divides every true D by ``1 + ε`` and
+    multiplies L/D by it: ``Γ = f(L/D) Δρ ω² (D/2)³ / 4`` moves by ``(-3 + g) ε``. ``g`` is
+    negative (f falls toward 1 as drops lengthen) and large for short drops (about -1.2 at
+    L/D = 2, -0.05 at 4), so the sensitivity differs from rpm to rpm.
+
+    Parameters
+    ----------
+    aspect_ratio : array_like
+        True L/D (> 1).
+
+    Returns
+    -------
+    ndarray
+    """
+    x = np.maximum(np.asarray(aspect_ratio, dtype=float), _MIN_ASPECT_RATIO * (1 + _LOG_STEP))
+    up = vonnegut_factor(x * (1.0 + _LOG_STEP), out_of_range="nan")
+    down = vonnegut_factor(x / (1.0 + _LOG_STEP), out_of_range="nan")
+    g = (np.log(up) - np.log(down)) / (2.0 * math.log1p(_LOG_STEP))
+    return -3.0 + g
+
+
+@dataclass(frozen=True)
+class IndexHypothesis:
+    """The one refractive-index error that best explains the per-rpm Γ (see
+    :func:`refractive_index_hypothesis`).
+
+    Attributes
+    ----------
+    rel_error : float
+        ``ε``: the index used is ``(1 + ε)`` times the one that makes Γ flat.
+    rel_error_err : float
+        Its 1-sigma error.
+    n_suggested : float
+        ``n / (1 + ε)``.
+    p_value : float
+        Goodness of fit of the points once ``ε`` is removed (nan below 3 points).
+    sensitivity_spread : float
+        ``max − min`` of ``d ln Γ / d ln n`` over the points: near 0 (long drops) an index
+        error cannot make a trend, whatever its size.
+    """
+
+    rel_error: float
+    rel_error_err: float
+    n_suggested: float
+    p_value: float
+    sensitivity_spread: float
+
+    def to_dict(self) -> dict[str, float]:
+        """The fields as a JSON-ready dict."""
+        return {
+            "rel_error": self.rel_error,
+            "rel_error_err": self.rel_error_err,
+            "n_suggested": self.n_suggested,
+            "p_value": self.p_value,
+            "sensitivity_spread": self.sensitivity_spread,
+        }
+
+
+def refractive_index_hypothesis(
+    aspect_ratio: ArrayLike, values: ArrayLike, errors: ArrayLike, *, refractive_index: float
+) -> IndexHypothesis:
+    """Fit ``Γ_i = Γ0 (1 + ε (s_i − s̄))``, ``s_i = d ln Γ/d ln n`` at the measured L/D.
+
+    If the index used is ``(1 + ε)`` times the right one, the measured Γ_i carry the relative
+    error ``ε s_i``; the part common to all points (``ε s̄``) is a scale, invisible here, and the
+    rest is what this weighted linear fit finds. A good fit (``p_value`` not small) with a
+    plausible ``ε`` points at n; a bad one says n alone does not explain the points.
+
+    Parameters
+    ----------
+    aspect_ratio, values, errors : array_like
+        Per point: true L/D, Γ and its 1-sigma error (equal weights when one is missing).
+    refractive_index : float, keyword-only
+        The index the analysis used.
+
+    Returns
+    -------
+    IndexHypothesis
+        nan fields below 3 points or when the sensitivities do not vary.
+    """
+    x, y, err = (np.asarray(a, dtype=float) for a in (aspect_ratio, values, errors))
+    s = index_sensitivity(x)
+    spread = float(np.ptp(s)) if s.size else math.nan
+    nan = math.nan
+    if x.size < 3 or not np.all(np.isfinite(s)) or spread <= 0:
+        return IndexHypothesis(nan, nan, nan, nan, spread)
+    w = _weights(err)
+    sm = np.sum(w * s) / np.sum(w)
+    design = np.column_stack([np.ones_like(s), s - sm])
+    sw = np.sqrt(w)
+    (g0, g0_eps), *_ = np.linalg.lstsq(design * sw[:, None], y * sw, rcond=None)
+    cov = np.linalg.inv((design * w[:, None]).T @ design)
+    chi2 = float(np.sum(w * (y - design @ np.array([g0, g0_eps])) ** 2))
+    eps = float(g0_eps / g0)
+    eps_err = float(math.sqrt(cov[1, 1]) / abs(g0))
+    p = float(stats.chi2.sf(chi2, x.size - 2))
+    return IndexHypothesis(eps, eps_err, refractive_index / (1.0 + eps), p, spread)
+
+
+def shape_consistency(
+    gamma_contour: Sequence[float] | np.ndarray, gamma_corrected_vonnegut: Sequence[float]
+) -> np.ndarray:
+    """Per point, ``Γ_contour / Γ_corrected Vonnegut − 1`` (0 for a Young–Laplace shape).
+
+    The full-contour fit uses the whole outline, the corrected Vonnegut value only L and D:
+    both are exact for a Young–Laplace drop, so a difference beyond
+    :data:`SHAPE_CONSISTENCY_REL` says the outline is not one (an elastic or viscous skin, a
+    drop not at rest, a bad edge).
+    """
+    a = np.asarray(gamma_contour, dtype=float)
+    b = np.asarray(gamma_corrected_vonnegut, dtype=float)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        return a / b - 1.0
+
+
+@dataclass(frozen=True)
+class DropEvidence:
+    """What :func:`drop_checks` judges: the tests on the points used for the drop's Γ.
+
+    Attributes
+    ----------
+    omega_trend : TrendTest
+        Γ against ω.
+    constancy_p : float
+        Upper-tail probability of the points' χ² about their weighted mean (nan without
+        error bars or with one point): small when they disagree beyond their bars.
+    time_trend : TrendTest or None
+        Γ against the recordings' times (None when they are not known).
+    omega_time_correlation : float
+        Correlation coefficient of ω and time over the points (nan when unknown).
+    index : IndexHypothesis
+        The refractive-index error that would explain the points.
+    shape_rel : ndarray
+        Per point, :func:`shape_consistency` (nan where the contour fit fell back).
+    aspect_ratio : ndarray
+        Per point, L/D.
+    volume_spread_rel : float
+        ``(max − min) / median`` of the volume-equivalent radius over the points.
+    not_equilibrated : tuple of str
+        Recordings left out because Γ never reached a plateau.
+    refractive_index : float
+        The index used.
+    """
+
+    omega_trend: TrendTest
+    constancy_p: float
+    time_trend: TrendTest | None
+    omega_time_correlation: float
+    index: IndexHypothesis
+    shape_rel: np.ndarray
+    aspect_ratio: np.ndarray
+    volume_spread_rel: float
+    not_equilibrated: tuple[str, ...]
+    refractive_index: float
+
+    @property
+    def inconsistent(self) -> bool:
+        """Γ depends on the speed: a significant slope in ω, or a scatter beyond the bars."""
+        return self.omega_trend.significant or self.constancy_p < TREND_P_VALUE
+
+
+#: Beyond this |correlation| of ω and time the two cannot be told apart.
+CONFOUNDED_CORRELATION = 0.9
+#: Sensitivity spreads d ln Γ / d ln n below this: an index error makes no visible trend.
+INDEX_SPREAD_MIN = 0.05
+#: Index errors beyond this fraction are not a plausible explanation.
+INDEX_PLAUSIBLE_REL = 0.05
+#: Relative spread of the volume-equivalent radius above which the drop's volume drifted.
+VOLUME_SPREAD_REL = 0.01
+
+
+def _omega_check(ev: DropEvidence) -> Check:
+    t = ev.omega_trend
+    if not math.isfinite(t.p_value):
+        return Check("omega_trend", "n/a", f"Γ against ω needs 3 speeds or more ({t.n_points}).")
+    found = (
+        f"Γ changes by {100 * t.rel_change:+.2f} % across the speeds (slope p = {t.p_value:.2g})"
+    )
+    causes = (
+        "A liquid drop at equilibrium has one Γ: no equilibrium, an elastic skin or a wrong "
+        "refractive index can cause this; the checks below say which fits."
+    )
+    if t.significant:
+        return Check("omega_trend", "warning", f"{found}. {causes}")
+    if ev.constancy_p < TREND_P_VALUE:
+        return Check(
+            "omega_trend",
+            "warning",
+            f"The speeds' Γ disagree beyond their error bars (χ² p = {ev.constancy_p:.2g}), "
+            f"though not along a straight line in ω ({found}). {causes}",
+        )
+    return Check("omega_trend", "ok", f"{found}: no trend, Γ does not depend on ω.")
+
+
+def _equilibrium_check(ev: DropEvidence) -> Check:
+    parts, status = [], "ok"
+    if ev.not_equilibrated:
+        status = "warning"
+        parts.append(
+            f"Γ never reached a plateau in {', '.join(ev.not_equilibrated)} (left out): the "
+            "tension was still relaxing (dynamic tension; wait longer at each speed)."
+        )
+    t = ev.time_trend
+    if t is None or not math.isfinite(t.p_value):
+        parts.append("Γ against the time of the recordings: times unknown or too few.")
+        if not ev.not_equilibrated:
+            status = "n/a"
+    elif t.significant:
+        status = "warning"
+        parts.append(
+            f"Γ follows the time of the recordings ({100 * t.rel_change:+.2f} % over their "
+            f"time span; p = {t.p_value:.2g}): the interface was not at equilibrium."
+        )
+    else:
+        parts.append(f"No trend with the time of the recordings (p = {t.p_value:.2g}).")
+    if abs(ev.omega_time_correlation) > CONFOUNDED_CORRELATION:
+        if ev.inconsistent:
+            status = "warning"
+        parts.append(
+            "The speeds were recorded in the order of time, so a trend with ω cannot be told "
+            "from one with time: record them in a shuffled order to tell."
+        )
+    return Check("equilibrium", status, " ".join(parts))
+
+
+def _index_check(ev: DropEvidence) -> Check:
+    h, trend = ev.index, ev.inconsistent
+    s_text = f"d ln Γ/d ln n varies by {h.sensitivity_spread:.2g} across these L/D"
+    if not math.isfinite(h.sensitivity_spread) or ev.aspect_ratio.size < 3:
+        return Check("refractive_index", "n/a", "Too few speeds to test the refractive index.")
+    if not trend:
+        return Check(
+            "refractive_index",
+            "ok",
+            f"Nothing to explain ({s_text}); an error of n still scales Γ (about -3 times "
+            "it): it is in the systematic error.",
+        )
+    if h.sensitivity_spread < INDEX_SPREAD_MIN:
+        return Check(
+            "refractive_index",
+            "ok",
+            f"Not the cause: the drops are long ({s_text}), so a wrong n scales Γ without a trend.",
+        )
+    eps = f"an index {100 * h.rel_error:+.1f} ± {100 * h.rel_error_err:.1f} % off"
+    if h.p_value >= TREND_P_VALUE and abs(h.rel_error) <= INDEX_PLAUSIBLE_REL:
+        return Check(
+            "refractive_index",
+            "warning",
+            f"Fits: {eps} (n = {h.n_suggested:.4g} instead of {ev.refractive_index:.4g}) "
+            f"explains the points (p = {h.p_value:.2g}). Check n of the outer fluid at the "
+            "temperature of the measurement.",
+        )
+    why = "implausibly large" if abs(h.rel_error) > INDEX_PLAUSIBLE_REL else "a poor fit"
+    return Check(
+        "refractive_index",
+        "ok",
+        f"Unlikely: the best index error ({eps}, p = {h.p_value:.2g}) is {why}.",
+    )
+
+
+def _shape_check(ev: DropEvidence) -> Check:
+    rel = ev.shape_rel
+    ok = np.isfinite(rel)
+    if not ok.any():
+        return Check(
+            "shape",
+            "n/a",
+            "No full-contour fit to compare with L and D (long drops: corrected Vonnegut).",
+        )
+    worst = int(np.nanargmax(np.abs(np.where(ok, rel, np.nan))))
+    found = (
+        f"the full-contour Γ and the corrected Vonnegut Γ (L and D only) differ by up to "
+        f"{100 * rel[worst]:+.2f} % (L/D = {ev.aspect_ratio[worst]:.3g})"
+    )
+    if abs(rel[worst]) > SHAPE_CONSISTENCY_REL:
+        return Check(
+            "shape",
+            "warning",
+            f"Not a Young–Laplace outline: {found}. An elastic or viscous skin on the "
+            "interface, or a drop not at rest, deforms it so.",
+        )
+    return Check("shape", "ok", f"Young–Laplace outlines: {found}.")
+
+
+def _volume_check(ev: DropEvidence) -> Check:
+    spread = ev.volume_spread_rel
+    if not math.isfinite(spread):
+        return Check("volume", "n/a", "The drop's volume was not measured at two speeds.")
+    text = f"the volume-equivalent radius varies by {100 * spread:.2g} % across the speeds"
+    if spread > VOLUME_SPREAD_REL:
+        return Check(
+            "volume",
+            "warning",
+            f"The drop's volume changed: {text} (dissolution, evaporation, or satellite "
+            "drops lost).",
+        )
+    return Check("volume", "ok", f"Volume conserved: {text}.")
+
+
+#: What the data cannot show, stated once (scales of Γ, propagated as systematic errors).
+SCALE_CHECKS = (
+    Check(
+        "pixel_size",
+        "n/a",
+        "A pixel-size error s scales every length, so Γ by s³ at every speed: no trend, "
+        "invisible here. It is in the systematic error; calibrate it with a liquid of known Γ.",
+    ),
+    Check(
+        "rpm_scale",
+        "n/a",
+        "A common error of the rotation rate scales Γ by its square at every speed: no trend. "
+        "It is in the systematic error.",
+    ),
+)
+
+
+def drop_checks(ev: DropEvidence) -> tuple[Check, ...]:
+    """The checks of a drop's per-rpm Γ, in the order the report lists them.
+
+    Parameters
+    ----------
+    ev : DropEvidence
+
+    Returns
+    -------
+    tuple of Check
+        ``omega_trend``, ``equilibrium``, ``refractive_index``, ``shape``, ``volume``, then
+        :data:`SCALE_CHECKS` (what the data cannot show).
+    """
+    return (
+        _omega_check(ev),
+        _equilibrium_check(ev),
+        _index_check(ev),
+        _shape_check(ev),
+        _volume_check(ev),
+        *SCALE_CHECKS,
+    )

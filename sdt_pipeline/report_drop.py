@@ -1,0 +1,344 @@
+"""Figures and the self-contained HTML report of one liquid drop.
+
+A pure function of plain data (a :class:`DropReport`), like :mod:`sdt_pipeline.report` for a
+bead: Γ against ω (with the weighted mean and the raw Vonnegut values, which the correction
+f(L/D) lifts), Γ against time for each recording with the plateau marked, L/D against ω with
+the rotating-drop model at the drop's Γ and volume, the checks, the per-rpm table and the
+overlays of the fitted Young–Laplace contour.
+"""
+
+from __future__ import annotations
+
+import base64
+import html
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
+
+import numpy as np
+import pandas as pd
+
+from sdt_pipeline import __version__
+from sdt_pipeline.report import FIGURE_DPI, default_style, figure_png
+
+if TYPE_CHECKING:  # matplotlib (slow to import) is imported where a figure is drawn
+    from matplotlib.axes import Axes
+    from matplotlib.figure import Figure
+
+__all__ = [
+    "DROP_FOOTER",
+    "DropCurve",
+    "DropReport",
+    "plot_aspect_ratio_drop",
+    "plot_gamma_omega",
+    "plot_gamma_time",
+    "render_drop_html",
+]
+
+DROP_FOOTER = (
+    f"sdt-pipeline {__version__}. Rotating-drop tensiometry: B. Vonnegut, Rev. Sci. Instrum. 13, "
+    "6 (1942); H. M. Princen, I. Y. Z. Zia, S. G. Mason, J. Colloid Interface Sci. 23, 99 (1967)."
+)
+
+
+@dataclass(frozen=True)
+class DropCurve:
+    """L/D of the rotating-drop model at the drop's Γ and volume, on a grid of ω."""
+
+    omega_rad_s: np.ndarray
+    aspect_ratio: np.ndarray
+    label: str
+
+
+@dataclass(frozen=True)
+class DropReport:
+    """What the report of one drop shows.
+
+    Attributes
+    ----------
+    name, status : str
+        The drop's folder name and status (as a bead's).
+    status_notes : sequence of str
+        The warnings that set the status, in a few words each.
+    headline, details : sequence of (str, str)
+        Results in large type; inputs and settings.
+    warnings : sequence of str
+    checks : sequence of (str, str, str)
+        ``(name, status, text)`` of each check of the result.
+    measurements : DataFrame or None
+        The per-rpm table with a boolean ``used`` column.
+    frames : DataFrame or None
+        The frame table (``recording, frame, time_s, Gamma_mN_m, Gamma_err_mN_m, steady,
+        equilibrated``; ``usable`` when present).
+    Gamma_mN_m, Gamma_stat_err_mN_m : float
+        The drop's Γ and its statistical error (the band on the Γ(ω) plot); nan when failed.
+    curve : DropCurve or None
+    overlays : sequence of (str, bytes)
+    fit_text, footer : str
+    """
+
+    name: str
+    status: str
+    status_notes: Sequence[str] = ()
+    headline: Sequence[tuple[str, str]] = ()
+    details: Sequence[tuple[str, str]] = ()
+    warnings: Sequence[str] = ()
+    checks: Sequence[tuple[str, str, str]] = ()
+    measurements: pd.DataFrame | None = None
+    frames: pd.DataFrame | None = None
+    Gamma_mN_m: float = math.nan
+    Gamma_stat_err_mN_m: float = math.nan
+    curve: DropCurve | None = None
+    overlays: Sequence[tuple[str, bytes]] = field(default_factory=tuple)
+    fit_text: str = ""
+    footer: str = DROP_FOOTER
+
+
+def _figure(width_in: float, height_in: float) -> Figure:
+    import matplotlib  # lazy: see the TYPE_CHECKING import
+
+    matplotlib.use("Agg")
+    from matplotlib.figure import Figure
+
+    return Figure(figsize=(width_in, height_in), dpi=FIGURE_DPI, layout="constrained")
+
+
+def _points(ax: Axes, x, y, err, used, *, label: str, colour: str = "C0") -> None:
+    """Points with error bars: used solid, the others open and red."""
+    ax.errorbar(x[used], y[used], yerr=err[used], fmt="o", color=colour, capsize=3, label=label)
+    if (~used).any():
+        ax.errorbar(
+            x[~used], y[~used], yerr=err[~used], fmt="o", mfc="none", color="C3", capsize=3,
+            label="left out",
+        )  # fmt: skip
+
+
+def _used(measurements: pd.DataFrame) -> np.ndarray:
+    if "used" in measurements.columns:
+        return measurements["used"].to_numpy(bool)
+    return np.isfinite(measurements["Gamma_mN_m"].to_numpy(float))
+
+
+def plot_gamma_omega(
+    measurements: pd.DataFrame, *, Gamma_mN_m: float, Gamma_stat_err_mN_m: float
+) -> Figure:
+    """Γ per speed against ω, the drop's weighted mean with its statistical band, and the raw
+    Vonnegut values (which underestimate Γ for short drops)."""
+    omega = measurements["omega_rad_s"].to_numpy(float)
+    gamma = measurements["Gamma_mN_m"].to_numpy(float)
+    err = measurements["Gamma_err_mN_m"].to_numpy(float)
+    fig = _figure(6.4, 4.4)
+    ax = fig.add_subplot()
+    if math.isfinite(Gamma_mN_m):
+        band = Gamma_stat_err_mN_m if math.isfinite(Gamma_stat_err_mN_m) else 0.0
+        ax.axhspan(Gamma_mN_m - band, Gamma_mN_m + band, color="0.85", zorder=0)
+        ax.axhline(Gamma_mN_m, color="k", lw=1.2, label=f"drop: Γ = {Gamma_mN_m:.4g} mN/m")
+    _points(ax, omega, gamma, err, _used(measurements), label="per speed (median of plateau)")
+    if "Gamma_vonnegut_mN_m" in measurements.columns:
+        raw = measurements["Gamma_vonnegut_mN_m"].to_numpy(float)
+        ax.plot(omega, raw, "x", color="0.45", label="Vonnegut Δρω²r³/4 (uncorrected)")
+    ax.set_xlabel(r"angular velocity $\omega$ (rad/s)")
+    ax.set_ylabel("Γ (mN/m)")
+    ax.ticklabel_format(axis="y", useOffset=False)
+    ax.legend(fontsize=8)
+    ax.grid(alpha=0.3)
+    return fig
+
+
+def plot_gamma_time(frames: pd.DataFrame) -> Figure:
+    """Γ of every frame against time, one colour per recording: transient frames open, plateau
+    frames solid, a dashed line where the plateau starts; recordings that never equilibrated
+    are labelled so. Without a frame rate the frame index is the time axis."""
+    have_time = bool(np.isfinite(frames["time_s"].to_numpy(float)).any())
+    xcol = "time_s" if have_time else "frame"
+    fig = _figure(6.4, 4.4)
+    ax = fig.add_subplot()
+    for k, (name, grp) in enumerate(frames.groupby("recording", sort=False)):
+        colour = f"C{k % 10}"
+        x, g = grp[xcol].to_numpy(float), grp["Gamma_mN_m"].to_numpy(float)
+        steady = grp["steady"].to_numpy(bool)
+        ok = bool(grp["equilibrated"].iloc[0]) if "equilibrated" in grp.columns else True
+        label = f"{name}" + ("" if ok else " (not equilibrated)")
+        ax.plot(x[steady], g[steady], "o", ms=3.5, color=colour, label=label)
+        ax.plot(x[~steady], g[~steady], "o", ms=3.5, mfc="none", color=colour)
+        if steady.any() and (~steady).any():
+            ax.axvline(x[steady][0], color=colour, ls="--", lw=0.8)
+    ax.set_xlabel("time (s)" if have_time else "frame")
+    ax.set_ylabel("Γ (mN/m)")
+    ax.ticklabel_format(axis="y", useOffset=False)
+    ax.legend(fontsize=7, ncol=2)
+    ax.grid(alpha=0.3)
+    return fig
+
+
+def plot_aspect_ratio_drop(measurements: pd.DataFrame, curve: DropCurve | None) -> Figure:
+    """L/D against ω, with the rotating-drop model at the drop's Γ and volume."""
+    omega = measurements["omega_rad_s"].to_numpy(float)
+    x = measurements["aspect_ratio"].to_numpy(float)
+    err = measurements["aspect_ratio_err"].to_numpy(float)
+    fig = _figure(6.4, 4.4)
+    ax = fig.add_subplot()
+    if curve is not None:
+        ax.plot(curve.omega_rad_s, curve.aspect_ratio, color="k", lw=1.2, label=curve.label)
+    _points(ax, omega, x, err, _used(measurements), label="measured L/D")
+    ax.set_xlabel(r"angular velocity $\omega$ (rad/s)")
+    ax.set_ylabel("L/D (–)")
+    ax.legend(fontsize=8)
+    ax.grid(alpha=0.3)
+    return fig
+
+
+def _img(png: bytes, alt: str) -> str:
+    data = base64.b64encode(png).decode("ascii")
+    return f'<img alt="{html.escape(alt)}" src="data:image/png;base64,{data}">'
+
+
+def _rows(pairs: Sequence[tuple[str, str]]) -> str:
+    return "\n".join(
+        f"<tr><th>{html.escape(str(k))}</th><td>{html.escape(str(v))}</td></tr>" for k, v in pairs
+    )
+
+
+_FORMATS = {
+    "rpm": "{:.0f}",
+    "omega_rad_s": "{:.1f}",
+    "aspect_ratio": "{:.4f}",
+    "d_max_um": "{:.1f}",
+    "d_min_um": "{:.1f}",
+    "R0_um": "{:.1f}",
+    "Gamma_mN_m": "{:.5g}",
+    "Gamma_err_mN_m": "{:.2g}",
+    "Gamma_vonnegut_mN_m": "{:.5g}",
+    "yl_rms_px": "{:.2g}",
+    "time_s": "{:.4g}",
+    "n_frames": "{:.0f}",
+}
+
+
+def _table(measurements: pd.DataFrame) -> str:
+    columns = [c for c in (*_FORMATS, "flags") if c in measurements.columns]
+    head = "".join(f"<th>{html.escape(c)}</th>" for c in columns)
+    body = []
+    for _, row in measurements.iterrows():
+        cells = []
+        for c in columns:
+            value = row[c]
+            text = "" if pd.isna(value) else str(value)
+            if c in _FORMATS and pd.notna(value):
+                text = _FORMATS[c].format(float(value))
+            cells.append(f"<td>{html.escape(text)}</td>")
+        body.append("<tr>" + "".join(cells) + "</tr>")
+    return f'<table class="data"><tr>{head}</tr>{"".join(body)}</table>'
+
+
+_CSS = """
+body { font-family: system-ui, sans-serif; max-width: 1100px; margin: 1.5em auto; color: #222;
+       padding: 0 1em; }
+h2 { border-bottom: 1px solid #ccc; padding-bottom: 0.2em; }
+.status-fitted { color: #1a7f37; } .status-failed { color: #b42318; }
+.status-fitted_with_warnings { color: #9a6700; } .status-skipped { color: #555; }
+table.headline td { font-size: 1.5em; padding: 0.2em 1em 0.2em 0.3em; }
+table.headline th { text-align: left; font-size: 1.2em; padding-right: 0.5em; }
+table.details th { text-align: left; padding-right: 1em; font-weight: normal; color: #555; }
+table.data { border-collapse: collapse; font-size: 0.85em; }
+table.data td, table.data th { border: 1px solid #ddd; padding: 0.2em 0.5em; text-align: right; }
+table.checks td { padding: 0.2em 0.6em; vertical-align: top; }
+.check-ok { color: #1a7f37; } .check-warning { color: #9a6700; } .check-na { color: #777; }
+ul.warnings li { color: #9a6700; } img { max-width: 100%; height: auto; }
+.figs { display: flex; flex-wrap: wrap; gap: 1em; align-items: flex-start; }
+.overlays { display: grid; grid-template-columns: repeat(auto-fill, minmax(480px, 1fr));
+            gap: 1em; }
+footer { margin-top: 2em; font-size: 0.8em; color: #666; }
+"""
+
+
+def _checks_table(checks: Sequence[tuple[str, str, str]]) -> str:
+    rows = []
+    for name, status, text in checks:
+        css = "check-na" if status == "n/a" else f"check-{status}"
+        rows.append(
+            f'<tr><td class="{css}"><b>{html.escape(status)}</b></td>'
+            f"<td>{html.escape(name)}</td><td>{html.escape(text)}</td></tr>"
+        )
+    return '<table class="checks">' + "".join(rows) + "</table>"
+
+
+def render_drop_html(report: DropReport) -> str:
+    """The self-contained HTML report of one drop (figures embedded as base64 PNG)."""
+    with default_style():
+        return "\n".join(_sections(report)) + "\n"
+
+
+def _sections(report: DropReport) -> list[str]:
+    title = f"SDT analysis of liquid drop {report.name}"
+    status = html.escape(report.status)
+    notes = "; ".join(html.escape(n) for n in report.status_notes)
+    parts = [
+        "<!DOCTYPE html>",
+        '<html lang="en"><head><meta charset="utf-8">',
+        f"<title>{html.escape(title)}</title><style>{_CSS}</style></head><body>",
+        f"<h1>{html.escape(title)}</h1>",
+        f'<p class="status-{status}"><b>{status.replace("_", " ")}</b>'
+        + (f": {notes}" if notes else "")
+        + "</p>",
+    ]
+    if report.headline:
+        parts.append(f'<table class="headline">{_rows(report.headline)}</table>')
+    if report.warnings:
+        items = "".join(f"<li>{html.escape(w)}</li>" for w in report.warnings)
+        parts.append(f'<h2>Warnings</h2><ul class="warnings">{items}</ul>')
+    if report.checks:
+        parts.append("<h2>Checks</h2>" + _checks_table(report.checks))
+    if report.details:
+        parts.append(
+            f'<h2>Inputs and settings</h2><table class="details">{_rows(report.details)}</table>'
+        )
+    parts += _figures(report)
+    if report.overlays:
+        parts.append("<h2>Overlays</h2><p>A plateau frame of each recording: the detected edge "
+                     "(solid) and the fitted rotating Young–Laplace contour (white, "
+                     "dash-dotted).</p><div class=\"overlays\">")  # fmt: skip
+        for name, png in report.overlays:
+            parts.append(f"<div><h3>{html.escape(name)}</h3>{_img(png, name)}</div>")
+        parts.append("</div>")
+    if report.fit_text:
+        parts.append(
+            "<details><summary>Details (text report)</summary>"
+            f"<pre>{html.escape(report.fit_text)}</pre></details>"
+        )
+    parts.append(f"<footer>{html.escape(report.footer)}</footer></body></html>")
+    return parts
+
+
+def _figures(report: DropReport) -> list[str]:
+    parts = []
+    m = report.measurements
+    if m is not None and len(m):
+        parts.append("<h2>Γ against angular velocity</h2>")
+        figs = [
+            _img(
+                figure_png(
+                    plot_gamma_omega(
+                        m,
+                        Gamma_mN_m=report.Gamma_mN_m,
+                        Gamma_stat_err_mN_m=report.Gamma_stat_err_mN_m,
+                    )
+                ),
+                "Gamma against omega",
+            ),
+            _img(figure_png(plot_aspect_ratio_drop(m, report.curve)), "L/D against omega"),
+        ]
+        parts.append('<div class="figs">' + "".join(figs) + "</div>")
+    f = report.frames
+    if f is not None and len(f) and "Gamma_mN_m" in f.columns:
+        parts.append(
+            "<h2>Γ against time (dynamic tension)</h2><p>Each frame's Γ; open symbols before "
+            "the plateau (dashed line: where it starts), solid on it. Only plateau frames of "
+            "equilibrated recordings enter the drop's Γ.</p>"
+        )
+        parts.append(_img(figure_png(plot_gamma_time(f)), "Gamma against time"))
+    if m is not None and len(m):
+        parts.append("<h2>Measurements (one row per rotation speed)</h2>")
+        parts.append('<div style="overflow-x:auto">' + _table(m) + "</div>")
+    return parts
