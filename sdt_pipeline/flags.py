@@ -2,7 +2,8 @@
 
 Flags are stored in the ``flags`` columns of ``frames.csv`` and ``measurements.csv`` as short
 words joined by ``;`` (:func:`join`, :func:`split`). The meaning of each word is in
-:data:`FRAME_FLAGS` and :data:`RPM_FLAGS`; the README's table is written from the same text.
+:data:`FRAME_FLAGS` (a drop's frames also :data:`DROP_FRAME_FLAGS`) and :data:`RPM_FLAGS`; the
+README's table is written from the same text.
 """
 
 from __future__ import annotations
@@ -12,6 +13,8 @@ from collections.abc import Iterable
 __all__ = [
     "CARRIED_FRAME_FLAGS",
     "DROP_EXCLUDED_FLAGS",
+    "DROP_FRAME_FLAGS",
+    "DROP_UNUSABLE_FRAME_FLAGS",
     "EXCLUDED_FLAGS",
     "FRAME_FLAGS",
     "INFORMATIVE_FLAGS",
@@ -39,6 +42,14 @@ FRAME_FLAGS: dict[str, str] = {
     "unreadable": "the frame could not be decoded, or differs in size from the others (dropped)",
     "missing": "announced by the video's header but not in the file: truncated (dropped)",
     "skipped": "left out by [recordings] skip_frames (not measured)",
+}
+
+#: Per-frame flags of a liquid drop beyond :data:`FRAME_FLAGS` (a drop's ``frames.csv`` has a
+#: column for each word of both, in that order: ``sdt_pipeline.measure.drop_frame``).
+DROP_FRAME_FLAGS: dict[str, str] = {
+    "touches_wall": "the drop touches a capillary wall (its shape is not free): not used",
+    "imaging_mismatch": "the frame contradicts [optics] imaging (a bright object on a dark "
+    "background is fluorescence, a dark silhouette on a bright one brightfield): not measured",
 }
 
 #: Per-rpm flags beyond the frame flags carried by most frames.
@@ -74,6 +85,12 @@ UNUSABLE_FRAME_FLAGS: tuple[str, ...] = (
     "unreadable",
     "missing",
     "skipped",
+)
+#: Frames of a liquid drop carrying one of these give no shape and no Γ.
+DROP_UNUSABLE_FRAME_FLAGS: tuple[str, ...] = (
+    *UNUSABLE_FRAME_FLAGS,
+    "touches_wall",
+    "imaging_mismatch",
 )
 #: Frames without an image (the reader lost them): counted in ``n_frames_dropped``.
 LOST_FRAME_FLAGS: tuple[str, ...] = ("unreadable", "missing")
