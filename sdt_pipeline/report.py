@@ -84,7 +84,11 @@ class BeadReport:
     bead : str
         Name of the bead (its folder).
     status : str
-        ``"fitted"`` or ``"failed"``.
+        ``"fitted"``, ``"fitted_with_warnings"``, ``"failed"`` or ``"skipped"`` (see
+        :mod:`sdt_pipeline.pipeline.status`).
+    status_notes : sequence of str
+        The warnings that change what the numbers are worth, in a few words each (shown with
+        the status).
     headline : sequence of (str, str)
         The results in large type, e.g. ``("G0", "12.3 ± 0.4 Pa")``.
     details : sequence of (str, str)
@@ -105,6 +109,7 @@ class BeadReport:
 
     bead: str
     status: str
+    status_notes: Sequence[str] = ()
     headline: Sequence[tuple[str, str]] = ()
     details: Sequence[tuple[str, str]] = ()
     warnings: Sequence[str] = ()
@@ -395,6 +400,10 @@ def _measurements_table(measurements: pd.DataFrame) -> str:
     return f'<table class="data"><tr>{head}</tr>{"".join(body)}</table>'
 
 
+# Colours of the statuses beyond those of _CSS (inline, so that the pages of fitted and failed
+# beads stay as they were).
+_STATUS_STYLE = {"fitted_with_warnings": "color: #9a6700", "skipped": "color: #555"}
+
 _CSS = """
 body { font-family: system-ui, sans-serif; max-width: 1100px; margin: 1.5em auto; color: #222;
        padding: 0 1em; }
@@ -433,6 +442,21 @@ def render_html(report: BeadReport) -> str:
         return _render_html(report)
 
 
+def _status_line(report: BeadReport) -> str:
+    """The status in words, and the warnings that set it."""
+    status = html.escape(report.status)
+    style = _STATUS_STYLE.get(report.status)
+    if style is None:
+        return f'<p class="status-{status}"><b>{status}</b></p>'
+    notes = "; ".join(html.escape(n) for n in report.status_notes)
+    words = html.escape(report.status.replace("_", " "))
+    return (
+        f'<p class="status-{status}" style="{style}"><b>{words}</b>'
+        + (f": {notes}" if notes else "")
+        + "</p>"
+    )
+
+
 def _render_html(report: BeadReport) -> str:
     title = f"SDT analysis of bead {report.bead}"
     parts = [
@@ -440,7 +464,7 @@ def _render_html(report: BeadReport) -> str:
         '<html lang="en"><head><meta charset="utf-8">',
         f"<title>{html.escape(title)}</title><style>{_CSS}</style></head><body>",
         f"<h1>{html.escape(title)}</h1>",
-        f'<p class="status-{html.escape(report.status)}"><b>{html.escape(report.status)}</b></p>',
+        _status_line(report),
     ]
     if report.headline:
         parts.append(f'<table class="headline">{_rows(report.headline)}</table>')

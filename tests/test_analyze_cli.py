@@ -271,8 +271,10 @@ def test_unmeasurable_bead_fails_with_exit_1_and_says_why(tmp_path, capsys, quie
     argv = [str(video_dir), "--out", str(out), "--no-fem"] + (["--quiet"] if quiet else [])
     assert analyze.main(argv) == 1
     captured = capsys.readouterr()
-    assert "skipped B1_6000rpm" in captured.err and "skipped B1_9000rpm" in captured.err
-    assert "B1 failed: no recording could be analysed" in captured.err
+    # each problem once: the skipped recordings as they happen, the bead's failure at the end
+    assert captured.err.count("skipped B1_6000rpm") == 1
+    assert captured.err.count("skipped B1_9000rpm") == 1
+    assert captured.err.count("B1: failed: no recording could be analysed") == 1
     assert ("step" in captured.err) is not quiet  # the progress bar
     summary = pd.read_csv(out / "summary.csv")
     assert summary.loc[0, "bead"] == "B1" and summary.loc[0, "status"] == "failed"

@@ -25,6 +25,7 @@ import pytest
 
 from sdt_pipeline import measure, pipeline
 from sdt_pipeline.cli import analyze
+from sdt_pipeline.cli._capture import LOG_NAME
 from sdt_pipeline.config import load_experiment
 from sdt_pipeline.fit import PAPER_MIN_ASPECT_RATIO, fit_measurements
 from sdt_pipeline.recordings import find_recordings, read_frames
@@ -51,6 +52,8 @@ MEASUREMENT_COLUMNS = {
     "flags",
 }
 RESULT_FILES = ("frames.csv", "measurements.csv", "fit.json", "report.html")
+# Files about the run rather than its results.
+RUN_FILES = (LOG_NAME, pipeline.LOCK_NAME)
 # Killing the first run this long after its first cache file appears leaves it mid-way.
 KILL_WAIT_S = 60.0
 
@@ -72,13 +75,26 @@ def _beads(sample: Path) -> list[Path]:
 
 
 def _result_files(out: Path) -> dict[str, bytes]:
-    """Every result file under ``out`` (not the cache), by relative path."""
+    """Every result file under ``out`` (not the cache, the run's log or its lock), by relative
+    path; what records the run itself (fit.json's ``run``, summary.csv's ``run_id``) left out."""
     files = {}
     for path in sorted(out.rglob("*")):
         rel = path.relative_to(out)
-        if path.is_file() and ".cache" not in rel.parts:
-            files[rel.as_posix()] = path.read_bytes()
+        if path.is_file() and ".cache" not in rel.parts and path.name not in RUN_FILES:
+            files[rel.as_posix()] = _without_run(path)
     return files
+
+
+def _without_run(path: Path) -> bytes:
+    if path.name == "fit.json":
+        document = json.loads(path.read_text())
+        assert set(document.pop("run")) == {"id", "started_utc", "version", "settings_hash"}
+        return json.dumps(document).encode()
+    if path.name == "summary.csv":
+        summary = pd.read_csv(path, keep_default_na=False)
+        assert summary["run_id"].nunique() == 1  # one run's beads only
+        return summary.drop(columns="run_id").to_csv(index=False).encode()
+    return path.read_bytes()
 
 
 def _differing(a: dict[str, bytes], b: dict[str, bytes]) -> list[str]:

@@ -3,6 +3,9 @@
 from __future__ import annotations
 
 import argparse
+import contextlib
+import io
+import os
 import sys
 from collections.abc import Callable, Sequence
 
@@ -13,6 +16,8 @@ from solver.errors import FEMUnavailableError
 EXIT_OK = 0
 EXIT_SOME_FAILED = 1
 EXIT_USAGE = 2
+# Standard output closed by its reader (``| head``): as Python's documentation advises.
+EXIT_BROKEN_PIPE = 1
 
 
 def make_parser(prog: str, description: str) -> argparse.ArgumentParser:
@@ -26,12 +31,27 @@ def run(
     command: Callable[[Sequence[str] | None], int], argv: Sequence[str] | None, prog: str
 ) -> int:
     """Run ``command(argv)``; report an :class:`SDTError` (or a FEM/import problem) as one line on
-    stderr and return exit code 2 instead of a traceback."""
+    stderr and return exit code 2 instead of a traceback. A reader that closes standard output
+    early (``sdt-model ... | head``) ends the command quietly."""
     try:
-        return command(argv)
+        code = command(argv)
+        sys.stdout.flush()  # a closed pipe shows here, not in the interpreter's exit
+        return code
+    except BrokenPipeError:
+        _silence_stdout()
+        return EXIT_BROKEN_PIPE
     except (SDTError, FEMUnavailableError) as exc:
         print(f"{prog}: error: {exc}", file=sys.stderr)
         return EXIT_USAGE
     except KeyboardInterrupt:
         print(f"{prog}: interrupted", file=sys.stderr)
         return 130
+
+
+def _silence_stdout() -> None:
+    """Point standard output at /dev/null, so that flushing it at exit raises nothing (the
+    recipe of Python's documentation on SIGPIPE)."""
+    with contextlib.suppress(OSError, ValueError, io.UnsupportedOperation):
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+        os.close(devnull)

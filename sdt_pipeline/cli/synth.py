@@ -3,7 +3,9 @@
 from __future__ import annotations
 
 import argparse
-from collections.abc import Sequence
+import contextlib
+import shutil
+from collections.abc import Iterator, Sequence
 from pathlib import Path
 
 import numpy as np
@@ -217,13 +219,48 @@ def _print_summary(result: SynthBead) -> None:
         )
 
 
+@contextlib.contextmanager
+def _removed_on_failure(out_dir: Path, name: str) -> Iterator[None]:
+    """Remove the bead folder (and the folders above it) this command created when it fails, so
+    that a failed run leaves no empty or half-written bead behind; a folder that held files
+    before is left alone."""
+    bead_dir = out_dir / name
+    existed = bead_dir.exists()
+    was_empty = existed and bead_dir.is_dir() and not any(bead_dir.iterdir())
+    new_parents = [p for p in (out_dir, *out_dir.parents) if not p.exists()]
+    try:
+        yield
+    except BaseException:
+        if not existed and bead_dir.is_dir():
+            shutil.rmtree(bead_dir, ignore_errors=True)
+        elif was_empty:  # back to the empty folder it was
+            for child in bead_dir.iterdir():
+                if child.is_dir():
+                    shutil.rmtree(child, ignore_errors=True)
+                else:
+                    child.unlink(missing_ok=True)
+        for folder in new_parents:  # deepest first
+            with contextlib.suppress(OSError):
+                folder.rmdir()
+        raise
+
+
 def _main(argv: Sequence[str] | None) -> int:
     args = build_parser().parse_args(argv)
     settings = _render_settings(args)
     shapes = _shapes_from_file(args.shapes) if args.shapes is not None else None
     if shapes is None:
         _check_model_inputs(args)
-    result = synthesize(
+    with _removed_on_failure(args.out_dir, args.name):
+        result = _synthesize(args, settings, shapes)
+    _print_summary(result)
+    return EXIT_OK
+
+
+def _synthesize(
+    args: argparse.Namespace, settings: RenderSettings, shapes: BeadShapes | None
+) -> SynthBead:
+    return synthesize(
         args.out_dir,
         rpm=args.rpm,
         shapes=shapes,
@@ -258,8 +295,6 @@ def _main(argv: Sequence[str] | None) -> int:
             overwrite=args.overwrite,
         ),
     )
-    _print_summary(result)
-    return EXIT_OK
 
 
 def main(argv: Sequence[str] | None = None) -> int:

@@ -3,27 +3,44 @@ trend in the residuals, parameters at a bound, points beyond the model's range.
 
 :func:`diagnose` runs every check in a fixed order; each check is a function of the fit's
 numbers returning its warnings.
+
+What each warning of the fit package means for the numbers is written once, here
+(:data:`FIT_WARNING_KINDS`, :func:`classify_fit_warning`): severity ``"warning"`` when G0, Γ
+or their errors cannot be taken at face value (errors scaled by the Birge ratio, a fit at the
+edge of the model's range, a trend in the residuals, equal weights, Γ poorly constrained, the
+DOLFINx check disagreeing or failing...), ``"info"`` when the numbers stand as quoted (few
+points, so that the checks say little; error bars larger than the scatter, so that the errors
+are conservative). A warning no kind recognises counts as ``"warning"``.
 """
 
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 from scipy import stats
 
 from sdt_pipeline.fit.uncertainty import CHI2_P_VALUE_WARNING, EXACT_FIT_RESIDUAL
 
+if TYPE_CHECKING:
+    from sdt_pipeline.fit.result import FitResult
+
 __all__ = [
     "FEW_POINTS",
+    "FIT_WARNING_KINDS",
     "GAMMA_CONSTRAINED_MIN_ASPECT_RATIO",
     "GAMMA_POORLY_CONSTRAINED_REL_ERR",
     "RUNS_P_VALUE_WARNING",
     "RUNS_TEST_MIN_POINTS",
+    "SEVERITIES",
     "FitFigures",
+    "FitWarningKind",
+    "classify_fit_warning",
     "diagnose",
     "runs_test_p",
+    "short_fit_warning",
 ]
 
 #: Below this largest d the curve is still close to its small-deformation limit
@@ -41,6 +58,8 @@ RUNS_TEST_MIN_POINTS = 6
 GAMMA_POORLY_CONSTRAINED_REL_ERR = 0.5
 #: Relative margin within which a value is at its bound (against round-off).
 _AT_EDGE_REL = 1e-9
+#: Severities of a warning: "warning" changes what a number is worth, "info" does not.
+SEVERITIES = ("warning", "info")
 
 
 @dataclass(frozen=True, eq=False)
@@ -171,6 +190,116 @@ def _beyond_model_range(fit: FitFigures) -> list[str]:
         f" (alpha <= {fit.alpha_max_model:.4g} at this beta): the fit extrapolates the table"
         " and its G0 is not trustworthy"
     ]
+
+
+@dataclass(frozen=True)
+class FitWarningKind:
+    """One kind of fit warning: how to recognise it and what it means for the numbers.
+
+    Attributes
+    ----------
+    name : str
+        Short identifier.
+    marker : str
+        A fixed part of the warning's text (a test checks that each is in the fit's sources).
+    severity : {"warning", "info"}
+        See the module docstring.
+    short : str
+        The warning in a few words for a terminal line; ``{r.<attribute>}`` fields are filled
+        from the :class:`~sdt_pipeline.fit.FitResult`.
+    """
+
+    name: str
+    marker: str
+    severity: str
+    short: str
+
+
+#: Every warning the fit package gives, first match wins (see the module docstring).
+FIT_WARNING_KINDS: tuple[FitWarningKind, ...] = (
+    FitWarningKind(
+        "equal_weights",
+        "all points were fitted with equal weights",
+        "warning",
+        "equal weights (error bars missing for some speeds)",
+    ),
+    FitWarningKind(
+        "beyond_table", "is beyond the model table's range", "warning", "d beyond the model table"
+    ),
+    FitWarningKind(
+        "fe_check_failed",
+        "the direct FE check at the optimum did not converge",
+        "warning",
+        "the DOLFINx check at the optimum did not converge",
+    ),
+    FitWarningKind(
+        "fe_check_differs",
+        "the model table differs from the direct FE solution",
+        "warning",
+        "the DOLFINx check disagrees with the model table",
+    ),
+    FitWarningKind(
+        "degenerate", "the fit is degenerate", "warning", "G0 and Γ cannot be separated"
+    ),
+    FitWarningKind(
+        "small_deformation",
+        "no point reaches d >=",
+        "warning",
+        "Γ poorly constrained (no speed reaches d = 2)",
+    ),
+    FitWarningKind(
+        "gamma_poor", "Gamma is poorly constrained (", "warning", "Γ poorly constrained"
+    ),
+    FitWarningKind("few_points", "points enter the fit of 2 parameters", "info", "few speeds"),
+    FitWarningKind(
+        "chi2_large",
+        "scaled up by sqrt(chi²/dof)",
+        "warning",
+        "chi²/dof = {r.reduced_chi2:.3g} (errors ×{r.stat_error_scale:.2g})",
+    ),
+    FitWarningKind(
+        "chi2_small", "is improbably small", "info", "error bars larger than the scatter"
+    ),
+    FitWarningKind(
+        "residual_trend",
+        "the residuals have a trend with omega",
+        "warning",
+        "the residuals trend with ω",
+    ),
+    FitWarningKind(
+        "gamma_zero", "the fit is at the bound Gamma = 0", "warning", "fit at the bound Γ = 0"
+    ),
+    FitWarningKind(
+        "beta_max",
+        "the fit is at the largest beta of the model",
+        "warning",
+        "fit at the largest β of the model ({r.beta:.3g}): Γ a lower estimate",
+    ),
+    FitWarningKind(
+        "alpha_beyond", "is beyond the model's range", "warning", "beyond the model's range"
+    ),
+    FitWarningKind(
+        "paper_bias",
+        "the straight line is only an approximation",
+        "warning",
+        "paper method biased by {r.paper_bias_G0_rel:+.1%} in G0",
+    ),
+)
+#: A warning no kind recognises: worth-changing, shown as its first clause.
+_UNKNOWN = FitWarningKind("other", "", "warning", "")
+
+
+def classify_fit_warning(text: str) -> FitWarningKind:
+    """The kind of a warning of :attr:`FitResult.warnings` (unknown: severity "warning")."""
+    return next((k for k in FIT_WARNING_KINDS if k.marker in text), _UNKNOWN)
+
+
+def short_fit_warning(text: str, result: FitResult) -> str:
+    """A fit warning in a few words (its kind's ``short``, filled from ``result``)."""
+    kind = classify_fit_warning(text)
+    if not kind.short:
+        return text.split(":")[0].split(";")[0].strip()
+    return kind.short.format(r=result)
 
 
 def runs_test_p(r: np.ndarray) -> float:

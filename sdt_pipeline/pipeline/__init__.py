@@ -12,15 +12,20 @@ One concern per module:
 - :mod:`~sdt_pipeline.pipeline.cache`: hashes of recordings, settings and code; cache files;
 - :mod:`~sdt_pipeline.pipeline.execute`: the process pool and the run (:func:`run_plan`);
 - :mod:`~sdt_pipeline.pipeline.bead`: one bead from its frame tables to its results;
+- :mod:`~sdt_pipeline.pipeline.status`: what a result is worth (statuses, warning severities);
+- :mod:`~sdt_pipeline.pipeline.run`: the output folder's lock, the run's identity, the mark of
+  an unfinished run;
 - :mod:`~sdt_pipeline.pipeline.outputs`: the files written (layout below).
 
 Result layout (``plan.out_dir``, by default ``VIDEO_DIR/sdt_results``)::
 
-    summary.csv                 one row per bead (SUMMARY_COLUMNS)
+    summary.csv                 one row per bead of the last run (SUMMARY_COLUMNS, run_id)
+    .lock                       while a run writes here: its pid, host, start time
+    INCOMPLETE                  while a run writes here, or after it was interrupted
     <bead>/frames.csv           one row per frame, all recordings
     <bead>/measurements.csv     one row per rpm
     <bead>/fit.json             FitResult.to_dict() (as sdt-fit) + bead, inputs, settings,
-                                version, solver
+                                version, solver, status, bead_warnings, run
     <bead>/report.html          self-contained report
     <bead>/overlays/<recording>.png
     <bead>/.cache/<recording>.<key>.csv   per-recording frame tables, reused by reruns
@@ -60,6 +65,14 @@ from sdt_pipeline.pipeline.plan import (
     RunPlan,
     plan_run,
 )
+from sdt_pipeline.pipeline.run import (
+    INCOMPLETE_NAME,
+    LOCK_NAME,
+    OutputLockedError,
+    RunIdentity,
+    lock_output,
+)
+from sdt_pipeline.pipeline.status import NEUTRAL_FLAGS, STATUSES, Issue
 
 __all__ = [
     "CACHE_DIR_NAME",
@@ -68,20 +81,28 @@ __all__ = [
     "EXCLUDED_FLAGS",
     "FIT_CODE_MODULES",
     "FRAME_CODE_MODULES",
+    "INCOMPLETE_NAME",
     "INFORMATIVE_FLAGS",
+    "LOCK_NAME",
     "METHODS",
+    "NEUTRAL_FLAGS",
     "OVERLAY_MODES",
+    "STATUSES",
     "SUMMARY_COLUMNS",
     "AnalyzeOptions",
     "BeadOutcome",
     "BeadPlan",
+    "Issue",
+    "OutputLockedError",
     "OverlayData",
     "ProgressCallback",
+    "RunIdentity",
     "RunPlan",
     "RunResult",
     "__version__",
     "cache_path",
     "code_fingerprint",
+    "lock_output",
     "overlay_contours",
     "plan_run",
     "read_table",

@@ -1,19 +1,23 @@
 """One bead, from its cached frame tables to its results: aggregate, choose the speeds to fit,
-fit G0 and Γ, write every file; or reuse the results of an earlier run when nothing they depend
-on changed (:func:`finish_bead_cached`)."""
+check the settings against the images, fit G0 and Γ, write every file; or reuse the results of
+an earlier run when nothing they depend on changed (:func:`finish_bead_cached`).
+
+A bead's status and warnings follow :mod:`sdt_pipeline.pipeline.status`. Any error reading or
+writing one bead's files (permissions, a full disk) fails that bead, not the run.
+"""
 
 from __future__ import annotations
 
 import logging
+import warnings as pywarnings
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
 import pandas as pd
 
-from sdt_pipeline import flags
 from sdt_pipeline.errors import SDTError
-from sdt_pipeline.fit import FitResult, fit_measurements
+from sdt_pipeline.fit import MIN_POINTS, FitResult, fit_measurements
 from sdt_pipeline.measure import ASPECT_RATIO_REL_ACCURACY, BeadR0, aggregate_recordings, bead_R0
 from sdt_pipeline.pipeline import outputs
 from sdt_pipeline.pipeline.cache import (
@@ -24,18 +28,36 @@ from sdt_pipeline.pipeline.cache import (
     write_bead_record,
 )
 from sdt_pipeline.pipeline.plan import AnalyzeOptions, BeadPlan
+from sdt_pipeline.pipeline.run import RunIdentity
+from sdt_pipeline.pipeline.status import (
+    Issue,
+    check_issues,
+    fit_issues,
+    speed_issues,
+    status_of,
+    worth_changing,
+)
 from solver import SolverConvergenceError
+
+try:  # the checks of the settings against the images (sdt_pipeline.checks), when present
+    from sdt_pipeline import checks
+except ImportError:  # pragma: no cover - until the module lands
+    checks = None
 
 __all__ = ["BeadOutcome", "finish_bead", "finish_bead_cached", "rows_to_fit"]
 
 log = logging.getLogger(__name__)
+# The fitted statuses (a bead record is kept for them).
+FITTED = ("fitted", "fitted_with_warnings")
 
 
 @dataclass(frozen=True)
 class BeadOutcome:
-    """The result of one bead: ``status`` is ``"fitted"`` or ``"failed"``.
+    """The result of one bead: ``status`` is one of :data:`~sdt_pipeline.pipeline.status.STATUSES`.
 
-    ``row`` is its summary row (``SUMMARY_COLUMNS``), ``warnings`` what the report lists.
+    ``row`` is its summary row (``SUMMARY_COLUMNS`` but ``run_id``), ``warnings`` the texts the
+    report lists, ``issues`` the same with their severity, ``library_warnings`` the Python
+    warnings raised while fitting and drawing (for the run's log, not stored).
     """
 
     name: str
@@ -43,36 +65,69 @@ class BeadOutcome:
     message: str
     row: dict = field(default_factory=dict)
     warnings: tuple[str, ...] = ()
+    issues: tuple[Issue, ...] = ()
+    library_warnings: tuple[str, ...] = ()
+
+    @property
+    def worth_changing(self) -> tuple[Issue, ...]:
+        """The issues that change what the numbers are worth."""
+        return tuple(worth_changing(self.issues))
+
+    @property
+    def recordings_skipped(self) -> int:
+        """How many of the bead's recordings were skipped (unreadable, no rpm...)."""
+        return sum(i.kind == "recording_skipped" for i in self.issues)
 
 
 def finish_bead_cached(
-    bead: BeadPlan, analyses: BeadAnalyses, options: AnalyzeOptions
+    bead: BeadPlan, analyses: BeadAnalyses, options: AnalyzeOptions, run: RunIdentity
 ) -> BeadOutcome:
     """:func:`finish_bead`, or its recorded outcome when nothing it depends on changed.
 
     A fitted bead's outcome is recorded last (``.cache/bead.<key>.json``), after all its files:
-    if a run is interrupted before, the next run redoes the bead.
+    if a run is interrupted before, the next run redoes the bead. An ``OSError`` on the bead's
+    files fails the bead with one line naming the file.
     """
-    if bead.error is not None:
-        return finish_bead(bead, analyses, options)
-    marker = bead_record_path(bead.out_dir, bead_key(bead, analyses, options))
-    record = None if options.force else read_bead_record(bead.out_dir, marker)
-    if record is not None:
-        log.info("%s: results up to date, fit reused (%s)", bead.name, marker.name)
-        row, warnings = record
-        return BeadOutcome(bead.name, "fitted", row["message"], row, warnings)
-    outcome = finish_bead(bead, analyses, options)
-    if outcome.status == "fitted":
-        write_bead_record(bead.out_dir, marker, outcome.row, outcome.warnings)
-    return outcome
+    try:
+        if bead.error is not None or analyses.write_error is not None:
+            return finish_bead(bead, analyses, options, run)
+        marker = bead_record_path(bead.out_dir, bead_key(bead, analyses, options))
+        record = None if options.force else read_bead_record(bead.out_dir, marker)
+        if record is not None:
+            log.info("%s: results up to date, fit reused (%s)", bead.name, marker.name)
+            return _reused(bead, record, run)
+        outcome = finish_bead(bead, analyses, options, run)
+        if outcome.status in FITTED:
+            issues = [i.to_dict() for i in outcome.issues]
+            write_bead_record(bead.out_dir, marker, outcome.row, issues)
+        return outcome
+    except OSError as exc:
+        return _failed(bead, outputs.os_error_message(exc))
 
 
-def finish_bead(bead: BeadPlan, analyses: BeadAnalyses, options: AnalyzeOptions) -> BeadOutcome:
-    """Aggregate, fit, draw and write everything of one bead."""
+def _reused(bead: BeadPlan, record: tuple[dict, tuple[dict, ...]], run: RunIdentity) -> BeadOutcome:
+    """The recorded outcome of a bead, its ``fit.json`` stamped with this run."""
+    row, issue_dicts = record
+    issues = tuple(Issue.from_dict(d) for d in issue_dicts)
+    outputs.stamp_fit_json(bead.out_dir, run)
+    return BeadOutcome(
+        bead.name, row["status"], row["message"], row, tuple(i.text for i in issues), issues
+    )
+
+
+def finish_bead(
+    bead: BeadPlan, analyses: BeadAnalyses, options: AnalyzeOptions, run: RunIdentity
+) -> BeadOutcome:
+    """Aggregate, check, fit, draw and write everything of one bead."""
+    if bead.skip_reason is not None:
+        return _skipped(bead, bead.skip_reason)
     if bead.error is not None:
-        return _failed(bead, bead.error, bead.problems)
-    warnings = [*bead.problems] + [
-        f"skipped {name}: {why}" for name, why in analyses.skipped.items()
+        return _failed(bead, bead.error, _plan_issues(bead))
+    if analyses.write_error is not None:
+        return _failed(bead, analyses.write_error, _plan_issues(bead))
+    issues = _plan_issues(bead) + [
+        Issue(f"skipped {name}: {why}", "info", f"skipped {name}", "recording_skipped")
+        for name, why in analyses.skipped.items()
     ]
     tables = [
         outputs.read_table(analyses.cache_files[r.name])
@@ -80,31 +135,70 @@ def finish_bead(bead: BeadPlan, analyses: BeadAnalyses, options: AnalyzeOptions)
         if r.name not in analyses.skipped
     ]
     if not tables:
-        return _failed(bead, "no recording could be analysed", warnings)
+        return _failed(bead, "no recording could be analysed", issues)
     frames = pd.concat(tables, ignore_index=True)
     outputs.write_csv(bead.out_dir / "frames.csv", frames)
     try:
         measurements = aggregate_recordings(frames, experiment=bead.experiment)
     except SDTError as exc:
-        return _failed(bead, str(exc), warnings)
+        return _failed(bead, str(exc), issues, written=("frames.csv",))
     outputs.write_csv(bead.out_dir / "measurements.csv", measurements)
     # the fit reads the table as written, as sdt-fit would
     measurements = outputs.read_table(bead.out_dir / "measurements.csv")
-    return _fit_and_report(bead, frames, measurements, warnings, options)
+    with pywarnings.catch_warnings(record=True) as caught:
+        outcome = _fit_and_report(bead, frames, measurements, issues, options, run)
+    library = tuple(f"{bead.name}: {w.category.__name__}: {w.message}" for w in caught)
+    return outcome if not library else _with_library_warnings(outcome, library)
+
+
+def _with_library_warnings(outcome: BeadOutcome, library: tuple[str, ...]) -> BeadOutcome:
+    return BeadOutcome(
+        outcome.name,
+        outcome.status,
+        outcome.message,
+        outcome.row,
+        outcome.warnings,
+        outcome.issues,
+        library,
+    )
+
+
+def _plan_issues(bead: BeadPlan) -> list[Issue]:
+    """The recordings left out while listing them (no rpm...)."""
+    return [Issue(p, "info", p, "recording_skipped") for p in bead.problems]
 
 
 def _failed(
     bead: BeadPlan,
     message: str,
-    warnings: Sequence[str] = (),
+    issues: Sequence[Issue] = (),
     measurements: pd.DataFrame | None = None,
+    *,
+    written: Sequence[str] = (),
 ) -> BeadOutcome:
-    """Log a bead's failure and write its failure report."""
-    log.error("%s: failed: %s", bead.name, message)
-    row = outputs.failed_row(bead.name, message, warnings)
-    outcome = BeadOutcome(bead.name, "failed", message, row, tuple(warnings))
-    outputs.write_failure_report(bead, message, outcome.warnings, measurements)
-    return outcome
+    """A bead's failure: its failure report, and none of its earlier runs' results but the
+    tables this run ``written`` (so that its folder does not mix runs)."""
+    log.info("%s: failed: %s", bead.name, message, extra={"bead_outcome": True})
+    texts = tuple(i.text for i in issues)
+    row = outputs.failed_row(bead.name, message, texts)
+    try:
+        outputs.remove_stale_results(bead.out_dir, keep=written)
+        outputs.write_failure_report(bead, message, texts, measurements)
+    except OSError as exc:  # the message already says why the bead failed
+        log.debug("%s: failure report not written: %s", bead.name, exc)
+    return BeadOutcome(bead.name, "failed", message, row, texts, tuple(issues))
+
+
+def _skipped(bead: BeadPlan, reason: str) -> BeadOutcome:
+    """A bead with nothing to analyse: its report says why."""
+    log.info("%s: skipped: %s", bead.name, reason, extra={"bead_outcome": True})
+    row = outputs.failed_row(bead.name, reason, (), status="skipped")
+    try:
+        outputs.remove_stale_results(bead.out_dir, keep=())
+        outputs.write_failure_report(bead, reason, (), None, status="skipped")
+    except OSError as exc:
+        log.debug("%s: report not written: %s", bead.name, exc)
+    return BeadOutcome(bead.name, "skipped", reason, row)
 
 
 def rows_to_fit(measurements: pd.DataFrame) -> tuple[pd.DataFrame, list[str]]:
@@ -114,20 +208,21 @@ def rows_to_fit(measurements: pd.DataFrame) -> tuple[pd.DataFrame, list[str]]:
     (:data:`sdt_pipeline.flags.EXCLUDED_FLAGS`) are left out; other flags, but the
     informative ones, are only reported.
     """
-    warnings = []
-    keep = np.isfinite(measurements["aspect_ratio"].to_numpy(float))
+    to_fit, issues = speeds_to_fit(measurements)
+    return to_fit, [i.text for i in issues]
+
+
+def speeds_to_fit(measurements: pd.DataFrame) -> tuple[pd.DataFrame, list[Issue]]:
+    """:func:`rows_to_fit` with the severity of each warning."""
+    issues = []
+    measured = np.isfinite(measurements["aspect_ratio"].to_numpy(float))
+    keep = measured.copy()
     for i, row in measurements.iterrows():
-        words = flags.split(row["flags"])
-        excluded = flags.excluded(row["flags"])
         label = f"{row['rpm']:g} rpm ({row.get('recording', '')})"
-        if not keep[i]:
-            warnings.append(f"{label}: no steady frame measured, not fitted")
-        elif excluded:
-            keep[i] = False
-            warnings.append(f"{label}: not fitted ({', '.join(excluded)})")
-        elif worrying := [f for f in words if f not in flags.INFORMATIVE_FLAGS]:
-            warnings.append(f"{label}: flagged {', '.join(worrying)}")
-    return measurements[keep].reset_index(drop=True), warnings
+        keep[i], issue = speed_issues(label, row["rpm"], row["flags"], measured=bool(measured[i]))
+        if issue is not None:
+            issues.append(issue)
+    return measurements[keep].reset_index(drop=True), issues
 
 
 def _bead_radius(bead: BeadPlan, measurements: pd.DataFrame) -> tuple[BeadR0, str]:
@@ -138,6 +233,28 @@ def _bead_radius(bead: BeadPlan, measurements: pd.DataFrame) -> tuple[BeadR0, st
         "volume": f"median volume-equivalent radius over {r0.n_rpm} rpm",
     }.get(r0.source, r0.source)
     return r0, source
+
+
+def _check_settings(
+    bead: BeadPlan, frames: pd.DataFrame, measurements: pd.DataFrame, r0: BeadR0
+) -> list[Issue]:
+    """The checks of the settings against the images (none until ``sdt_pipeline.checks``)."""
+    if checks is None:
+        return []
+    return check_issues(checks.check_bead(frames, measurements, bead.experiment, r0))
+
+
+def _too_few_speeds(to_fit: pd.DataFrame, measurements: pd.DataFrame, issues: list[Issue]) -> str:
+    """Why a bead cannot be fitted with the speeds left, naming those left out (empty when it
+    can be fitted)."""
+    if len(to_fit) >= MIN_POINTS:
+        return ""
+    left_out = [i.short for i in issues if i.kind == "speed" and " left out " in i.short]
+    why = f": {'; '.join(left_out)}" if left_out else ""
+    return (
+        f"{len(to_fit)} of {len(measurements)} speed(s) can be fitted, fitting G0 and Gamma "
+        f"needs at least {MIN_POINTS}{why}"
+    )
 
 
 def _fit(bead: BeadPlan, to_fit: pd.DataFrame, r0: BeadR0, options: AnalyzeOptions) -> FitResult:
@@ -161,32 +278,68 @@ def _fit_and_report(
     bead: BeadPlan,
     frames: pd.DataFrame,
     measurements: pd.DataFrame,
-    warnings: list[str],
+    issues: list[Issue],
     options: AnalyzeOptions,
+    run: RunIdentity,
 ) -> BeadOutcome:
-    """Fit G0 and Gamma, then write fit.json, the overlays and report.html of one bead."""
-    to_fit, row_warnings = rows_to_fit(measurements)
-    warnings = [*warnings, *row_warnings]
+    """Check, fit G0 and Gamma, then write the overlays, fit.json and report.html of a bead."""
+    to_fit, speed_warnings = speeds_to_fit(measurements)
+    issues = [*issues, *speed_warnings]
+    tables = ("frames.csv", "measurements.csv")
     try:
         r0, R0_source = _bead_radius(bead, measurements)
+        issues += _check_settings(bead, frames, measurements, r0)
+        failures = [i.text for i in issues if i.severity == "failure"]
+        if not failures and (too_few := _too_few_speeds(to_fit, measurements, issues)):
+            failures = [too_few]
+        if failures:
+            return _failed(bead, "; ".join(failures), issues, measurements, written=tables)
         result = _fit(bead, to_fit, r0, options)
     except (SDTError, SolverConvergenceError) as exc:
-        return _failed(bead, str(exc), warnings, measurements)
-    all_warnings = [*warnings, *result.warnings]
+        return _failed(bead, str(exc), issues, measurements, written=tables)
+    issues += fit_issues(result)
     info = outputs.solver_info(result, options)
-    outputs.write_fit_json(bead, result, r0, R0_source, warnings, options, info)
     table = measurements.copy()
     table["used_in_fit"] = outputs.used_in_fit(measurements, result)
     overlays, overlay_warnings = outputs.write_overlays(bead, frames, table, result, options)
-    all_warnings += overlay_warnings
-    row = outputs.fitted_row(bead.name, result, r0.R0_um, info, all_warnings)
-    outputs.write_report(bead, table, result, overlays, all_warnings, r0, R0_source, info)
+    issues += [Issue(w, "info", w, "overlay") for w in overlay_warnings]
+    status = status_of(issues)
+    texts = [i.text for i in issues]
+    fit_texts = set(result.warnings)
+    bead_texts = [t for t in texts if t not in fit_texts]
+    outputs.write_fit_json(
+        bead,
+        result,
+        r0,
+        R0_source,
+        bead_texts,
+        options,
+        info,
+        status=status,
+        issues=issues,
+        run=run,
+    )
+    row = outputs.fitted_row(bead.name, result, r0.R0_um, info, texts, status=status)
+    outputs.write_report(
+        bead,
+        table,
+        result,
+        overlays,
+        texts,
+        r0,
+        R0_source,
+        info,
+        status=status,
+        status_notes=[i.terminal for i in worth_changing(issues)],
+    )
     log.info(
-        "%s: G0 = %.4g ± %.2g Pa, Gamma = %.4g ± %.2g mN/m",
+        "%s: %s: G0 = %.4g ± %.2g Pa, Gamma = %.4g ± %.2g mN/m",
         bead.name,
+        status,
         result.G0_Pa,
         result.G0_err_Pa,
         result.Gamma_mN_m,
         result.Gamma_err_mN_m,
+        extra={"bead_outcome": True},
     )
-    return BeadOutcome(bead.name, "fitted", row["message"], row, tuple(all_warnings))
+    return BeadOutcome(bead.name, status, row["message"], row, tuple(texts), tuple(issues))

@@ -188,10 +188,12 @@ def prune_cache(current: Path) -> None:
 @dataclass
 class BeadAnalyses:
     """A bead's recording analyses: each recording's cached frame table, by recording name,
-    and why the recordings that could not be analysed were skipped (in plan order)."""
+    why the recordings that could not be analysed were skipped (in plan order), and the first
+    error writing a cache file (the bead then fails with it)."""
 
     cache_files: dict[str, Path] = field(default_factory=dict)
     skipped: dict[str, str] = field(default_factory=dict)
+    write_error: str | None = None
 
 
 def bead_key(bead: BeadPlan, analyses: BeadAnalyses, options: AnalyzeOptions) -> str:
@@ -220,19 +222,24 @@ def bead_record_path(bead_out: Path, key: str) -> Path:
     return bead_out / CACHE_DIR_NAME / f"bead.{key}.json"
 
 
-def read_bead_record(bead_out: Path, marker: Path) -> tuple[dict, tuple[str, ...]] | None:
-    """The summary row and warnings recorded in ``marker``; None when there is no record or
-    one of the result files it lists was removed (the bead must be redone)."""
+def read_bead_record(bead_out: Path, marker: Path) -> tuple[dict, tuple[dict, ...]] | None:
+    """The summary row and issues (as dicts) recorded in ``marker``; None when there is no
+    record, it cannot be read, or one of the result files it lists was removed (the bead must
+    be redone)."""
     if not marker.is_file():
         return None
-    record = json.loads(marker.read_text(encoding="utf-8"))
-    if not all((bead_out / name).is_file() for name in record["files"]):
+    try:
+        record = json.loads(marker.read_text(encoding="utf-8"))
+        files, row, issues = record["files"], record["row"], record["issues"]
+    except (OSError, ValueError, KeyError, TypeError):
         return None
-    row = {k: math.nan if v is None else v for k, v in record["row"].items()}
-    return row, tuple(record["warnings"])
+    if not all((bead_out / name).is_file() for name in files):
+        return None
+    row = {k: math.nan if v is None else v for k, v in row.items()}
+    return row, tuple(issues)
 
 
-def write_bead_record(bead_out: Path, marker: Path, row: dict, warnings: Sequence[str]) -> None:
+def write_bead_record(bead_out: Path, marker: Path, row: dict, issues: Sequence[dict]) -> None:
     """Record a fitted bead (after all its files are written): replaces older records."""
     for old in marker.parent.glob("bead.*.json"):
         old.unlink(missing_ok=True)
@@ -241,4 +248,4 @@ def write_bead_record(bead_out: Path, marker: Path, row: dict, warnings: Sequenc
         for p in bead_out.rglob("*")
         if p.is_file() and CACHE_DIR_NAME not in p.relative_to(bead_out).parts
     )
-    atomic_write_json(marker, {"row": row, "warnings": list(warnings), "files": files})
+    atomic_write_json(marker, {"row": row, "issues": list(issues), "files": files})

@@ -2,7 +2,10 @@
 
 Whether a frame table was computed now or read from the cache, a bead's results are built from
 the cache file, so a rerun, an interrupted-then-completed run and a parallel run give identical
-files.
+files. The run holds the output folder's lock throughout, marks the folder ``INCOMPLETE`` until
+its ``summary.csv`` (this run's beads only) is written, and stamps its identity on every bead
+(:mod:`~sdt_pipeline.pipeline.run`). Python warnings raised by the libraries while analysing go
+to the log (``sdt_pipeline.pipeline.library``, debug level), not to standard error.
 """
 
 from __future__ import annotations
@@ -10,6 +13,7 @@ from __future__ import annotations
 import concurrent.futures
 import logging
 import multiprocessing
+import warnings
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -23,27 +27,68 @@ from sdt_pipeline.pipeline import outputs
 from sdt_pipeline.pipeline.bead import BeadOutcome, finish_bead_cached
 from sdt_pipeline.pipeline.cache import BeadAnalyses, cache_path, prune_cache, recording_cache_key
 from sdt_pipeline.pipeline.plan import RunPlan
+from sdt_pipeline.pipeline.run import RunIdentity, lock_output, mark_complete, mark_incomplete
 from sdt_pipeline.recordings import Recording
 
 __all__ = ["ProgressCallback", "RunResult", "run_plan"]
 
 log = logging.getLogger(__name__)
+# Python warnings of numpy, OpenCV, matplotlib... raised while analysing, with what they concern.
+library_log = logging.getLogger("sdt_pipeline.pipeline.library")
 
 ProgressCallback = Callable[[str], None]
 
 
 @dataclass(frozen=True)
 class RunResult:
-    """All beads of a run and the summary table written to ``summary_path``."""
+    """All beads of a run and the summary table written to ``summary_path``.
+
+    ``summary_error`` says why ``summary.csv`` could not be written (else None);
+    ``library_warnings`` are the Python warnings the libraries raised (each with the bead or
+    recording it concerns), which went to the log.
+    """
 
     beads: tuple[BeadOutcome, ...]
     summary: pd.DataFrame
     summary_path: Path
+    run: RunIdentity | None = None
+    summary_error: str | None = None
+    library_warnings: tuple[str, ...] = ()
 
     @property
     def all_fitted(self) -> bool:
-        """True when every bead was fitted."""
-        return all(b.status == "fitted" for b in self.beads)
+        """True when every bead was fitted (with or without warnings) or skipped."""
+        return not self.any_failed
+
+    @property
+    def any_failed(self) -> bool:
+        """True when a bead failed or the summary could not be written."""
+        return self.summary_error is not None or any(b.status == "failed" for b in self.beads)
+
+    @property
+    def recordings_skipped(self) -> int:
+        """Recordings skipped over all beads (unreadable, no rpm...)."""
+        return sum(b.recordings_skipped for b in self.beads)
+
+    @property
+    def strictly_fitted(self) -> bool:
+        """True when every bead is plain ``fitted`` and no recording was skipped
+        (``sdt-analyze --strict``)."""
+        return (
+            not self.any_failed
+            and all(b.status == "fitted" for b in self.beads)
+            and self.recordings_skipped == 0
+        )
+
+
+@dataclass(frozen=True)
+class _TaskOutcome:
+    """What became of one recording: None or why it was skipped, None or the error writing its
+    cache file, and the Python warnings raised meanwhile (plain, picklable data)."""
+
+    skipped: str | None = None
+    write_error: str | None = None
+    warnings: tuple[str, ...] = ()
 
 
 @dataclass(frozen=True)
@@ -71,23 +116,63 @@ def run_plan(plan: RunPlan, *, progress: ProgressCallback | None = None) -> RunR
     -------
     RunResult
         One outcome per bead, in plan order, and the summary table.
+
+    Raises
+    ------
+    OutputLockedError
+        Another run is writing into ``plan.out_dir``.
     """
-    outputs.remove_stale_temporaries(plan.out_dir)
-    analyses, tasks = _cached_analyses(plan, progress)
-    outcomes = _run_tasks(tasks, jobs=plan.options.jobs, progress=progress)
+    with lock_output(plan.out_dir) as lock:
+        run = RunIdentity.start(plan)
+        outputs.remove_stale_temporaries(plan.out_dir)
+        mark_incomplete(plan.out_dir, run, lock=lock)
+        # the summary of an earlier run would describe beads this run is about to rewrite
+        (plan.out_dir / "summary.csv").unlink(missing_ok=True)
+        analyses, tasks = _cached_analyses(plan, progress)
+        outcomes = _run_tasks(tasks, jobs=plan.options.jobs, progress=progress)
+        library = _record_outcomes(tasks, outcomes, analyses)
+        results = []
+        for bead in plan.beads:
+            results.append(finish_bead_cached(bead, analyses[bead.name], plan.options, run))
+            if progress is not None:
+                progress(f"{bead.name} {results[-1].status}")
+        for outcome in results:
+            library += _log_library_warnings(outcome.library_warnings)
+        summary_path = plan.out_dir / "summary.csv"
+        try:
+            summary, summary_path = outputs.write_summary(
+                plan.out_dir, [r.row for r in results], run_id=run.id
+            )
+        except OSError as exc:
+            error = f"{summary_path}: cannot be written ({exc.strerror or exc})"
+            return RunResult(tuple(results), pd.DataFrame(), summary_path, run, error, library)
+        mark_complete(plan.out_dir)
+    return RunResult(tuple(results), summary, summary_path, run, None, library)
+
+
+def _record_outcomes(
+    tasks: Sequence[_Task], outcomes: dict[int, _TaskOutcome], analyses: dict[str, BeadAnalyses]
+) -> tuple[str, ...]:
+    """Note each recording's outcome in its bead's analyses; the library warnings raised."""
+    library: tuple[str, ...] = ()
     for i, task in enumerate(tasks):
-        if outcomes[i] is not None:
-            analyses[task.bead].skipped[task.recording.name] = outcomes[i]
-            log.warning("%s: skipped %s: %s", task.bead, task.recording.name, outcomes[i])
+        outcome = outcomes[i]
+        library += _log_library_warnings(outcome.warnings)
+        if outcome.write_error is not None:
+            bead = analyses[task.bead]
+            bead.write_error = bead.write_error or outcome.write_error
+        elif outcome.skipped is not None:
+            analyses[task.bead].skipped[task.recording.name] = outcome.skipped
+            log.warning("%s: skipped %s: %s", task.bead, task.recording.name, outcome.skipped)
         else:
             prune_cache(task.cache_file)
-    results = []
-    for bead in plan.beads:
-        results.append(finish_bead_cached(bead, analyses[bead.name], plan.options))
-        if progress is not None:
-            progress(f"{bead.name} fitted" if results[-1].status == "fitted" else bead.name)
-    summary, summary_path = outputs.write_summary(plan.out_dir, [r.row for r in results])
-    return RunResult(tuple(results), summary, summary_path)
+    return library
+
+
+def _log_library_warnings(messages: Sequence[str]) -> tuple[str, ...]:
+    for message in messages:
+        library_log.debug("%s", message)
+    return tuple(messages)
 
 
 def _cached_analyses(
@@ -111,31 +196,44 @@ def _cached_analyses(
     return analyses, tasks
 
 
-def _analyze_task(task: _Task) -> str | None:
-    """Analyse one recording and cache its frame table; return None, or why it was skipped.
+def _analyze_task(task: _Task) -> _TaskOutcome:
+    """Analyse one recording and cache its frame table.
 
     Runs in worker processes, so it takes and returns plain picklable data.
     """
+    with warnings.catch_warnings(record=True) as caught:
+        outcome = _analyze_and_cache(task)
+    if not caught:
+        return outcome
+    context = f"{task.bead}/{task.recording.name}"
+    found = tuple(f"{context}: {w.category.__name__}: {w.message}" for w in caught)
+    return _TaskOutcome(outcome.skipped, outcome.write_error, found)
+
+
+def _analyze_and_cache(task: _Task) -> _TaskOutcome:
     try:
         frames = analyze_recording(task.recording, task.experiment)
     except SDTError as exc:
-        return str(exc)
+        return _TaskOutcome(skipped=str(exc))
     except Exception as exc:  # a batch must survive one odd file; the message says it is a bug
-        return (
-            f"{task.recording.path}: unexpected {type(exc).__name__} in the frame analysis "
-            f"({exc}); please report it"
+        return _TaskOutcome(
+            skipped=f"{task.recording.path}: unexpected {type(exc).__name__} in the frame "
+            f"analysis ({exc}); please report it"
         )
-    outputs.write_csv(task.cache_file, frames)
-    return None
+    try:
+        outputs.write_csv(task.cache_file, frames)
+    except OSError as exc:
+        return _TaskOutcome(write_error=outputs.os_error_message(exc))
+    return _TaskOutcome()
 
 
 def _run_tasks(
     tasks: Sequence[_Task], *, jobs: int, progress: ProgressCallback | None
-) -> dict[int, str | None]:
+) -> dict[int, _TaskOutcome]:
     """Run ``_analyze_task`` on every task (in a process pool when ``jobs > 1``)."""
-    outcomes: dict[int, str | None] = {}
+    outcomes: dict[int, _TaskOutcome] = {}
 
-    def done(i: int, outcome: str | None) -> None:
+    def done(i: int, outcome: _TaskOutcome) -> None:
         outcomes[i] = outcome
         if progress is not None:
             progress(f"{tasks[i].bead}/{tasks[i].recording.name}")

@@ -5,7 +5,8 @@ Layout (``<out>`` is the plan's ``out_dir``)::
     <out>/summary.csv                 one row per bead (SUMMARY_COLUMNS)
     <out>/<bead>/frames.csv           one row per frame, all recordings
     <out>/<bead>/measurements.csv     one row per rpm
-    <out>/<bead>/fit.json             FitResult.to_dict() + bead, inputs, settings, version, solver
+    <out>/<bead>/fit.json             FitResult.to_dict() + bead, inputs, settings, version, solver,
+                                      status, bead_warnings, run
     <out>/<bead>/report.html          self-contained report
     <out>/<bead>/overlays/<recording>.png
 
@@ -15,6 +16,7 @@ Every file is written atomically (:mod:`sdt_pipeline.io`).
 from __future__ import annotations
 
 import dataclasses
+import json
 import logging
 import math
 import os
@@ -33,6 +35,8 @@ from sdt_pipeline.measure import BeadR0
 from sdt_pipeline.overlay import overlay_contours, render_overlay_png
 from sdt_pipeline.pipeline.cache import safe_name
 from sdt_pipeline.pipeline.plan import AnalyzeOptions, BeadPlan
+from sdt_pipeline.pipeline.run import RunIdentity
+from sdt_pipeline.pipeline.status import Issue
 from sdt_pipeline.recordings import Recording
 
 __all__ = ["SUMMARY_COLUMNS", "read_table"]
@@ -53,9 +57,14 @@ SUMMARY_COLUMNS = (
     "method",
     "solver",
     "message",
+    # which run wrote the row (RunIdentity.id; the same in every row)
+    "run_id",
 )
 # Points of the dense model curve d(omega) drawn in the report.
 MODEL_CURVE_POINTS = 200
+# A bead's result files, removed when the bead fails or is skipped (but for the tables the
+# failing run wrote), so that its folder holds nothing of an earlier run.
+BEAD_RESULT_FILES = ("frames.csv", "measurements.csv", "fit.json")
 # The model named in solver_info["model"] and the summary's solver column.
 _TABLE_MODEL = "FE model table"
 _AB_MODEL = "a(beta) sqrt(alpha) + b(beta)"
@@ -87,6 +96,25 @@ def remove_stale_temporaries(out_dir: Path) -> None:
     for tmp in out_dir.rglob(".*.tmp"):
         log.info("removing %s, left by an interrupted run", tmp)
         tmp.unlink(missing_ok=True)
+
+
+def os_error_message(exc: OSError) -> str:
+    """One line for an error reading or writing a bead's files: what and which file."""
+    what = exc.strerror or type(exc).__name__
+    where = f" ({exc.filename})" if exc.filename else ""
+    return f"cannot write its results: {what}{where}"
+
+
+def remove_stale_results(bead_out: Path, *, keep: Sequence[str]) -> None:
+    """Remove the result files of an earlier run from a bead's folder (but those in ``keep``,
+    written by this run): a failed or skipped bead shows none of an earlier fit."""
+    if not bead_out.is_dir():
+        return
+    for name in BEAD_RESULT_FILES:
+        if name not in keep:
+            (bead_out / name).unlink(missing_ok=True)
+    for old in (bead_out / "overlays").glob("*.png"):
+        old.unlink()
 
 
 def used_in_fit(measurements: pd.DataFrame, result: FitResult) -> np.ndarray:
@@ -125,12 +153,18 @@ def solver_label(info: dict) -> str:
 
 
 def fitted_row(
-    name: str, result: FitResult, R0_um: float, info: dict, warnings: Sequence[str]
+    name: str,
+    result: FitResult,
+    R0_um: float,
+    info: dict,
+    warnings: Sequence[str],
+    *,
+    status: str = "fitted",
 ) -> dict:
-    """The summary row of a fitted bead."""
+    """The summary row of a fitted bead (``status``: fitted or fitted_with_warnings)."""
     return {
         "bead": name,
-        "status": "fitted",
+        "status": status,
         "G0_Pa": result.G0_Pa,
         "G0_err_Pa": result.G0_err_Pa,
         "Gamma_mN_m": result.Gamma_mN_m,
@@ -145,18 +179,21 @@ def fitted_row(
     }
 
 
-def failed_row(name: str, message: str, warnings: Sequence[str]) -> dict:
-    """The summary row of a failed bead: why, including the recordings skipped on the way."""
+def failed_row(name: str, message: str, warnings: Sequence[str], *, status: str = "failed") -> dict:
+    """The summary row of a failed (or skipped) bead: why, including the recordings skipped on
+    the way."""
     row = dict.fromkeys(SUMMARY_COLUMNS, math.nan)
-    row.update(bead=name, status="failed", message="; ".join([message, *warnings]))
+    row.update(bead=name, status=status, message="; ".join([message, *warnings]))
     row.update(method="", solver="")
     row["n_rpm"] = 0
+    row.pop("run_id")
     return row
 
 
-def write_summary(out_dir: Path, rows: Sequence[dict]) -> tuple[pd.DataFrame, Path]:
-    """Write ``summary.csv`` (one row per bead, ``SUMMARY_COLUMNS``); the table and its path."""
-    summary = pd.DataFrame(list(rows), columns=list(SUMMARY_COLUMNS))
+def write_summary(out_dir: Path, rows: Sequence[dict], *, run_id: str) -> tuple[pd.DataFrame, Path]:
+    """Write ``summary.csv`` (one row per bead of this run, ``SUMMARY_COLUMNS``, ``run_id`` in
+    each); the table and its path."""
+    summary = pd.DataFrame([{**r, "run_id": run_id} for r in rows], columns=list(SUMMARY_COLUMNS))
     path = out_dir / "summary.csv"
     write_csv(path, summary)
     return summary, path
@@ -174,9 +211,14 @@ def write_fit_json(
     warnings: Sequence[str],
     options: AnalyzeOptions,
     info: dict,
+    *,
+    status: str,
+    issues: Sequence[Issue],
+    run: RunIdentity,
 ) -> Path:
     """``fit.json``: the keys of ``sdt-fit --format json`` (``FitResult.to_dict``), then what
-    produced them (``bead, inputs, settings, version, solver``)."""
+    produced them (``bead, inputs, settings, version, solver``), the bead's ``status``, all
+    its warnings with their severity (``bead_warnings``) and the ``run`` that wrote it."""
     settings = dataclasses.asdict(bead.experiment)
     settings["sources"] = [str(p) for p in bead.experiment.sources]
     inputs = {
@@ -204,8 +246,21 @@ def write_fit_json(
         },
         "version": __version__,
         "solver": info,
+        "status": status,
+        "bead_warnings": [i.to_dict() for i in issues],
+        "run": run.to_dict(),
     }
     return atomic_write_json(bead.out_dir / "fit.json", document)
+
+
+def stamp_fit_json(bead_out: Path, run: RunIdentity) -> None:
+    """Write ``run`` into a bead's ``fit.json`` kept from an earlier run (its results are
+    reused: nothing they depend on changed), so that every file says which run it belongs to."""
+    path = bead_out / "fit.json"
+    document = json.loads(path.read_text(encoding="utf-8"))
+    if document.get("run") != run.to_dict():
+        document["run"] = run.to_dict()
+        atomic_write_json(path, document)
 
 
 # --------------------------------------------------------------------------------------------
@@ -342,13 +397,18 @@ def write_report(
     r0: BeadR0,
     R0_source: str,
     info: dict,
+    *,
+    status: str = "fitted",
+    status_notes: Sequence[str] = (),
 ) -> Path:
-    """``report.html`` of a fitted bead (``measurements`` with its ``used_in_fit`` column)."""
+    """``report.html`` of a fitted bead (``measurements`` with its ``used_in_fit`` column);
+    ``status_notes``: the warnings that change what the numbers are worth, in few words."""
     model = solver_label(info)
     page = report.render_html(
         report.BeadReport(
             bead=bead.name,
-            status="fitted",
+            status=status,
+            status_notes=tuple(status_notes),
             headline=report.fit_headline(result),
             details=report.fit_details(
                 result, r0=r0, R0_source=R0_source, experiment=bead.experiment, model=model
@@ -365,14 +425,20 @@ def write_report(
 
 
 def write_failure_report(
-    bead: BeadPlan, message: str, warnings: Sequence[str], measurements: pd.DataFrame | None
+    bead: BeadPlan,
+    message: str,
+    warnings: Sequence[str],
+    measurements: pd.DataFrame | None,
+    *,
+    status: str = "failed",
 ) -> Path:
-    """``report.html`` of a bead that failed: why, its warnings and what was measured."""
+    """``report.html`` of a bead that failed (or was skipped): why, its warnings and what was
+    measured."""
     page = report.render_html(
         report.BeadReport(
             bead=bead.name,
-            status="failed",
-            headline=(("error", message),),
+            status=status,
+            headline=(("error" if status == "failed" else "skipped", message),),
             warnings=tuple(warnings),
             measurements=measurements,
             footer=report.FOOTER,

@@ -24,6 +24,7 @@ __all__ = [
     "AnalyzeOptions",
     "BeadPlan",
     "RunPlan",
+    "check_video_dir",
     "plan_run",
 ]
 
@@ -84,7 +85,9 @@ class BeadPlan:
     """One bead to analyse: its folder, settings and recordings, or why it cannot be.
 
     ``experiment`` is None (and ``error`` says why) when its settings could not be loaded;
-    ``problems`` are the recordings left out while listing them (e.g. no rpm), as log lines.
+    ``problems`` are the recordings left out while listing them (e.g. no rpm), as log lines;
+    ``skip_reason`` says why a bead with nothing to analyse (every recording excluded by its
+    settings, nothing else wrong) is skipped.
     """
 
     name: str
@@ -94,6 +97,7 @@ class BeadPlan:
     recordings: tuple[Recording, ...] = ()
     error: str | None = None
     problems: tuple[str, ...] = ()
+    skip_reason: str | None = None
 
 
 @dataclass(frozen=True)
@@ -138,16 +142,15 @@ def plan_run(
     Raises
     ------
     ConfigError
-        ``video_dir`` is not a folder, the output folder cannot be written, the shared
+        ``video_dir`` is not a folder (missing, or a file), the output folder cannot be
+        written, the shared
         settings (``options.config`` or ``video_dir/experiment.toml``) are missing or not TOML,
         or no bead's settings load.
     RecordingError
         No bead has a recording with a known rpm.
     """
     options = options or AnalyzeOptions()
-    video_dir = Path(video_dir)
-    if not video_dir.is_dir():
-        raise ConfigError(f"{video_dir}: no such folder")
+    video_dir = check_video_dir(video_dir)
     out = Path(out_dir) if out_dir is not None else video_dir / DEFAULT_OUT_NAME
     _make_output_folder(out)
     top_dir, shared_file = _shared_settings(video_dir, options)
@@ -158,12 +161,25 @@ def plan_run(
     for bead_dir in bead_dirs:  # VIDEO_DIR itself, or its direct sub-folders
         name = bead_dir.name if bead_dir.resolve() != video_dir.resolve() else video_dir.name
         beads.append(_plan_bead(name, bead_dir, out, top_dir, shared_file))
-    if not any(b.recordings for b in beads):
+    if not any(b.recordings or b.skip_reason for b in beads):
         # Nothing at all can be analysed: a usage error, not a per-bead failure.
         if all(b.experiment is None for b in beads):
             raise ConfigError(beads[0].error)
         raise RecordingError(next(b.error for b in beads if b.experiment is not None))
     return RunPlan(video_dir, out, tuple(beads), options)
+
+
+def check_video_dir(video_dir: str | os.PathLike) -> Path:
+    """``video_dir`` as a Path; :class:`ConfigError` when it is missing or a file."""
+    video_dir = Path(video_dir)
+    if video_dir.exists() and not video_dir.is_dir():
+        raise ConfigError(
+            f"{video_dir}: is a file, not a folder; give the bead folder that holds the "
+            f"recordings ({video_dir.parent}) or a folder of bead folders"
+        )
+    if not video_dir.is_dir():
+        raise ConfigError(f"{video_dir}: no such folder")
+    return video_dir
 
 
 def _is_inside(path: Path, folder: Path) -> bool:
@@ -192,16 +208,17 @@ def _plan_bead(
     try:
         experiment = load_experiment(bead_dir, top_dir, shared_file=shared_file)
         scan = scan_recordings(bead_dir, experiment)
-    except SDTError as exc:
-        message = str(exc)
-        log.warning("%s: cannot be analysed: %s", name, message)
-        return BeadPlan(name, bead_dir, bead_out, error=message)
+    except SDTError as exc:  # the bead fails with it (said once, by its outcome)
+        return BeadPlan(name, bead_dir, bead_out, error=str(exc))
     found = tuple(r for r in scan.recordings if not _is_inside(Path(r.path), out))
     problems = tuple(f"skipped: {p}" for p in scan.problems)
     for problem in problems:
         log.warning("%s: %s", name, problem)
-    error = None if found else f"{bead_dir}: no recording with a known rpm"
-    return BeadPlan(name, bead_dir, bead_out, experiment, found, error, problems)
+    if found or problems:
+        error = None if found else f"{bead_dir}: no recording with a known rpm"
+        return BeadPlan(name, bead_dir, bead_out, experiment, found, error, problems)
+    reason = f"{bead_dir}: no recording left to analyse (its settings exclude them all)"
+    return BeadPlan(name, bead_dir, bead_out, experiment, skip_reason=reason)
 
 
 def _shared_settings(video_dir: Path, options: AnalyzeOptions) -> tuple[Path | None, Path | None]:

@@ -1,0 +1,180 @@
+"""What a bead's result is worth: its status, and the warnings that set it.
+
+Statuses (``summary.csv``'s ``status``, ``fit.json``'s ``status``, the report's headline, the
+terminal line of each bead; :data:`STATUSES`):
+
+- ``fitted``: G0 and Γ with errors that can be taken at face value; any warning is informative.
+- ``fitted_with_warnings``: fitted, but at least one warning changes what the numbers are worth
+  (each listed on the terminal line, at the top of the report and in ``fit.json``).
+- ``failed``: the bead had something to analyse but gave no result (settings that do not load,
+  no recording readable, too few speeds left, the fit failed, a check of the settings against
+  the images failed, its results could not be written).
+- ``skipped``: the bead had nothing to analyse (none of its recordings is left once those its
+  settings exclude are left out); nothing was written for it but its report saying so.
+
+Every warning of a bead is an :class:`Issue` whose severity is set where it is made:
+
+- ``"warning"`` (changes what a number is worth): a speed left out of the fit (an excluding
+  flag, :data:`sdt_pipeline.flags.EXCLUDED_FLAGS`, or no steady frame); a speed flagged with a
+  word not in :data:`NEUTRAL_FLAGS`; a fit warning of severity "warning" (the classification of
+  :mod:`sdt_pipeline.fit.diagnostics`: χ² improbably large and errors scaled by the Birge ratio,
+  a fit at the edge of the model's range, equal weights, Γ poorly constrained, the DOLFINx
+  check disagreeing...); a check of the settings against the images of severity "warning".
+- ``"info"`` (the numbers stand as quoted): a recording skipped (unreadable, no rpm; the others
+  are fitted and ``--strict`` counts it), an overlay not drawn, the flags of
+  :data:`NEUTRAL_FLAGS`, the fit's informative warnings (few points, error bars larger than the
+  scatter).
+- ``"failure"``: a check whose failure fails the bead with its message.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable, Sequence
+from dataclasses import asdict, dataclass
+from typing import Protocol
+
+from sdt_pipeline import flags
+from sdt_pipeline.fit import FitResult
+from sdt_pipeline.fit.diagnostics import classify_fit_warning, short_fit_warning
+
+__all__ = [
+    "NEUTRAL_FLAGS",
+    "SEVERITIES",
+    "STATUSES",
+    "Finding",
+    "Issue",
+    "check_issues",
+    "fit_issues",
+    "speed_issues",
+    "status_of",
+    "worth_changing",
+]
+
+#: Each status and what it means (the README's table is checked against it).
+STATUSES: dict[str, str] = {
+    "fitted": "G0 and Γ with errors that can be taken at face value",
+    "fitted_with_warnings": "fitted, but a warning changes what the numbers are worth",
+    "failed": "something to analyse, but no result (the message says why)",
+    "skipped": "nothing to analyse (every recording excluded by the settings)",
+}
+#: "warning" changes what a number is worth, "info" does not, "failure" fails the bead.
+SEVERITIES = ("warning", "info", "failure")
+#: Per-rpm flags that do not change what the bead's numbers are worth: the speed is fitted as
+#: it is and the flag only informs (the settling frames were dropped; the buoyancy offset is
+#: not negligible yet, but the offset checks flag one that matters; the walls were not seen, so
+#: the offset is unknown; frames lost by the reader, the recording keeping enough of them).
+NEUTRAL_FLAGS: tuple[str, ...] = (
+    *flags.INFORMATIVE_FLAGS,
+    "buoyancy",
+    "no_axis",
+    "frames_dropped",
+    "truncated",
+)
+
+
+@dataclass(frozen=True)
+class Issue:
+    """One warning of a bead.
+
+    Attributes
+    ----------
+    text : str
+        The full warning (``summary.csv``'s message, the report, ``fit.json``).
+    severity : {"warning", "info", "failure"}
+        See the module docstring.
+    short : str
+        A few words for the terminal line (``text`` when empty).
+    kind : str
+        Where it comes from: ``recording_skipped``, ``speed``, ``fit``, ``check``, ``overlay``.
+    """
+
+    text: str
+    severity: str
+    short: str = ""
+    kind: str = ""
+
+    def to_dict(self) -> dict:
+        """The issue as a JSON object (``fit.json``'s ``bead_warnings``)."""
+        return asdict(self)
+
+    @classmethod
+    def from_dict(cls, data: dict) -> Issue:
+        """Inverse of :meth:`to_dict`."""
+        return cls(**{k: str(data.get(k, "")) for k in ("text", "severity", "short", "kind")})
+
+    @property
+    def terminal(self) -> str:
+        """The words printed on the bead's terminal line."""
+        return self.short or self.text
+
+
+def speed_issues(
+    label: str, rpm: float, cell: object, *, measured: bool
+) -> tuple[bool, Issue | None]:
+    """Whether a speed enters the fit, and its warning (if any).
+
+    Parameters
+    ----------
+    label : str
+        How the speed is named, e.g. ``"9000 rpm (B1_9000rpm)"``.
+    rpm : float
+        Its rotation rate.
+    cell : str
+        Its ``flags`` cell.
+    measured : bool
+        Whether it has a measured aspect ratio.
+    """
+    if not measured:
+        text = f"{label}: no steady frame measured, not fitted"
+        return False, Issue(text, "warning", f"{rpm:g} rpm left out (no steady frame)", "speed")
+    if excluded := flags.excluded(cell):
+        words = ", ".join(excluded)
+        short = f"{rpm:g} rpm left out ({words})"
+        return False, Issue(f"{label}: not fitted ({words})", "warning", short, "speed")
+    words = flags.split(cell)
+    if shown := [f for f in words if f not in flags.INFORMATIVE_FLAGS]:
+        worrying = [f for f in shown if f not in NEUTRAL_FLAGS]
+        severity = "warning" if worrying else "info"
+        short = f"{rpm:g} rpm flagged {', '.join(worrying or shown)}"
+        return True, Issue(f"{label}: flagged {', '.join(shown)}", severity, short, "speed")
+    return True, None
+
+
+def fit_issues(result: FitResult) -> list[Issue]:
+    """The fit's warnings, with the severity :mod:`sdt_pipeline.fit.diagnostics` gives them."""
+    return [
+        Issue(
+            w,
+            classify_fit_warning(w).severity,
+            short_fit_warning(w, result),
+            "fit",
+        )
+        for w in result.warnings
+    ]
+
+
+class Finding(Protocol):
+    """A result of a check of the settings against the images (``sdt_pipeline.checks``)."""
+
+    check: str
+    severity: str  # "warning" | "failure"
+    message: str
+    keys: tuple[str, ...]
+
+
+def check_issues(findings: Iterable[Finding]) -> list[Issue]:
+    """Issues of the checks of the settings against the images (their severity kept)."""
+    return [
+        Issue(str(f.message), str(f.severity), str(f.message), f"check:{f.check}") for f in findings
+    ]
+
+
+def worth_changing(issues: Iterable[Issue]) -> list[Issue]:
+    """The issues that change what the numbers are worth (severity "warning")."""
+    return [i for i in issues if i.severity == "warning"]
+
+
+def status_of(issues: Sequence[Issue]) -> str:
+    """``fitted_with_warnings`` when an issue changes what the numbers are worth, else
+    ``fitted`` (for a bead that was fitted)."""
+    return "fitted_with_warnings" if worth_changing(issues) else "fitted"
