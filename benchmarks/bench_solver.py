@@ -1,14 +1,24 @@
-"""Forward-model figures: DOFs and timings, mesh convergence, limits, table accuracy, a/b, MPI.
+"""Forward-model figures: sweep speed, DOFs and timings, mesh convergence, limits, table
+accuracy, a/b, MPI.
 
-Run: ``.venv/bin/python benchmarks/bench_solver.py [--quick]`` (``--quick`` skips the fine-mesh
-and MPI parts). Prints plain-text figures; nothing is asserted except that the solves run.
+Run: ``.venv/bin/python benchmarks/bench_solver.py [--quick] [--speed]`` (``--quick`` skips the
+fine-mesh and MPI parts; ``--speed`` runs only the sweep-speed comparison). Prints plain-text
+figures; nothing is asserted except that the solves run.
+
+Sweep speed (issue 15, item 2): ``sdt-model sweep --beta 1`` over 57 alphas (sqrt(alpha) = 0.25,
+0.5, ..., 14.25; d ~ 6 at the top) as a process, with the solver of :data:`BEFORE_COMMIT` (a
+secant predictor and plain SNES Newton) and with the current one (Hermite predictor on load
+tangents, chord steps, lazy imports), alternately, best of three each; against the 6.85 s of an
+independent solver (7,657 DOFs) measured for the issue.
 """
 
 from __future__ import annotations
 
 import json
+import os
 import subprocess
 import sys
+import tempfile
 import time
 import warnings
 from pathlib import Path
@@ -22,6 +32,13 @@ from solver.mesh import mesh_divisions
 ROOT = Path(__file__).resolve().parent.parent
 LAW = "neo-hookean"
 QUICK = "--quick" in sys.argv
+#: The solver before the tangent predictor and chord steps (issue 15, item 2).
+BEFORE_COMMIT = "5b93461"
+#: An independent solver's time for the same sweep, as measured for issue 15 (s).
+REFERENCE_SECONDS = 6.85
+#: The issue's sweep: 57 alphas up to d ~ 6 at beta = 1.
+SPEED_ALPHAS = (0.25 * np.arange(1, 58)) ** 2
+SPEED_REPEATS = 3
 
 
 def problem(mesh):
@@ -36,6 +53,59 @@ def timed(fn, *args, **kwargs):
 
 def section(title: str) -> None:
     print(f"\n## {title}", flush=True)
+
+
+def _sweep_process(env: dict[str, str]) -> tuple[float, dict]:
+    """One ``sdt-model sweep`` process over :data:`SPEED_ALPHAS`: (wall seconds, its JSON)."""
+    alphas = ",".join(repr(float(a)) for a in SPEED_ALPHAS)
+    cmd = [str(Path(sys.executable).parent / "sdt-model"), "sweep", "--beta", "1"]
+    t0 = time.perf_counter()
+    out = subprocess.run(
+        [*cmd, "--alpha", alphas, "--format", "json"],
+        capture_output=True,
+        text=True,
+        check=True,
+        env=env,
+        cwd=ROOT,
+    )
+    return time.perf_counter() - t0, json.loads(out.stdout)
+
+
+def sweep_speed() -> None:
+    section(
+        f"Sweep speed: sdt-model sweep --beta 1 over {SPEED_ALPHAS.size} alphas (d up to ~6), "
+        f"as a process, best of {SPEED_REPEATS}"
+    )
+    with tempfile.TemporaryDirectory() as tmp:
+        # the solver package as it was, put first on the path of the "before" processes
+        archive = subprocess.run(
+            ["git", "archive", BEFORE_COMMIT, "solver"], cwd=ROOT, capture_output=True, check=True
+        )
+        subprocess.run(["tar", "-x", "-C", tmp], input=archive.stdout, check=True)
+        envs = {
+            "before": {**os.environ, "PYTHONPATH": tmp},
+            "after": {k: v for k, v in os.environ.items() if k != "PYTHONPATH"},
+        }
+        best: dict[str, float] = {}
+        payload: dict[str, dict] = {}
+        for _ in range(SPEED_REPEATS):
+            for name, env in envs.items():  # alternately: both see the same machine load
+                wall, payload[name] = _sweep_process(env)
+                best[name] = min(best.get(name, float("inf")), wall)
+    d_diff = np.max(
+        np.abs(np.subtract(payload["after"]["aspect_ratio"], payload["before"]["aspect_ratio"]))
+    )
+    for name in envs:
+        its = sum(payload[name]["newton_iterations"])
+        print(
+            f"{name:6s} ({BEFORE_COMMIT if name == 'before' else 'now'}): {best[name]:.2f} s,"
+            f" {its} Newton(+chord) iterations; {best[name] / REFERENCE_SECONDS:.2f} x the"
+            f" independent solver's {REFERENCE_SECONDS} s"
+        )
+    print(
+        f"after / before = {best['after'] / best['before']:.2f}; largest |d_after - d_before| ="
+        f" {d_diff:.1e} (target: after <= 0.5 x {REFERENCE_SECONDS} s, d within 1e-6)"
+    )
 
 
 def timings() -> None:
@@ -220,6 +290,9 @@ def mpi() -> None:
 
 def main(argv: list[str]) -> int:
     quick = "--quick" in argv
+    sweep_speed()
+    if "--speed" in argv:
+        return 0
     timings()
     limits()
     convergence(quick)

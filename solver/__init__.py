@@ -20,29 +20,75 @@ units of the apex radius, not the bead's). Nothing here imports ``sdt_pipeline``
 
 from __future__ import annotations
 
+import importlib
 from collections.abc import Mapping, Sequence
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from solver._dolfinx import fem_available, import_dolfinx
-from solver.ab import ABCoefficients, ab_coefficients
-from solver.biaxial import biaxial_aspect_ratio, biaxial_state
-from solver.drop import (
-    DropShape,
-    alpha_for_aspect_ratio,
-    aspect_ratio_for_bond,
-    drop_for_aspect_ratio,
-    drop_profile,
-    gamma_from_shape,
-    volume_over_r3,
-    vonnegut_factor,
-    vonnegut_gamma,
-)
-from solver.drop_model import DropModel, DropPrediction
 from solver.errors import FEMUnavailableError, SolverConvergenceError, SpuriousModeWarning
 from solver.laws import LAWS
 from solver.state import State
-from solver.table import ModelTable, TableRangeError, load_table
+
+if TYPE_CHECKING:
+    from solver.ab import ABCoefficients, ab_coefficients
+    from solver.biaxial import biaxial_aspect_ratio, biaxial_state
+    from solver.drop import (
+        DropShape,
+        alpha_for_aspect_ratio,
+        aspect_ratio_for_bond,
+        drop_for_aspect_ratio,
+        drop_profile,
+        gamma_from_shape,
+        volume_over_r3,
+        vonnegut_factor,
+        vonnegut_gamma,
+    )
+    from solver.drop_model import DropModel, DropPrediction
+    from solver.table import ModelTable, TableRangeError, load_table
+
+#: Public names imported on first use (scipy's interpolation and integration cost ~0.3 s of
+#: start-up that an FE sweep does not need): name -> module.
+_LAZY: dict[str, str] = {
+    "ABCoefficients": "solver.ab",
+    "ab_coefficients": "solver.ab",
+    "biaxial_aspect_ratio": "solver.biaxial",
+    "biaxial_state": "solver.biaxial",
+    **dict.fromkeys(
+        (
+            "DropShape",
+            "alpha_for_aspect_ratio",
+            "aspect_ratio_for_bond",
+            "drop_for_aspect_ratio",
+            "drop_profile",
+            "gamma_from_shape",
+            "volume_over_r3",
+            "vonnegut_factor",
+            "vonnegut_gamma",
+        ),
+        "solver.drop",
+    ),
+    "DropModel": "solver.drop_model",
+    "DropPrediction": "solver.drop_model",
+    "ModelTable": "solver.table",
+    "TableRangeError": "solver.table",
+    "load_table": "solver.table",
+}
+
+
+def __getattr__(name: str) -> object:
+    module = _LAZY.get(name)
+    if module is None:
+        raise AttributeError(f"module 'solver' has no attribute {name!r}")
+    value = getattr(importlib.import_module(module), name)
+    globals()[name] = value  # once
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted({*globals(), *_LAZY})
+
 
 __all__ = [
     "LAWS",

@@ -9,9 +9,11 @@ Unknowns on the meridian quarter disk (coordinates ``(r, z)``, R0 = G0 = 1): dis
 with ``dV0 = 2 pi r dr dz`` over both hemispheres, ``F`` the cylindrical deformation gradient
 (hoop stretch ``1 + u_r / r``), ``R = r + u_r`` and ``A`` the deformed area of revolution of the
 curved boundary; its first variation is the residual and the second the Jacobian (UFL
-``derivative``). Newton (PETSc SNES) with a MUMPS LDL^T factorisation, whose inertia is the
-stability check. Runs unchanged under ``mpirun``. The continuation in the load is
-:mod:`solver.fem`.
+``derivative``). The loads and the law's parameters are Constants, so the forms of a law
+compile once for all its parameter values. Newton with chord steps (:mod:`solver.newton`) on a
+MUMPS LDL^T factorisation, whose inertia is the stability check and which also gives the load
+tangent of the continuation's predictor. Runs unchanged under ``mpirun``. The continuation in
+the load is :mod:`solver.fem`.
 
 Importing this module imports DOLFINx; :mod:`solver` imports it lazily.
 """
@@ -24,6 +26,7 @@ from collections.abc import Mapping
 
 import numpy as np
 
+from solver import newton
 from solver._dolfinx import import_dolfinx
 from solver.laws import strain_energy
 from solver.mesh import TAG_AXIS, TAG_EQUATOR, TAG_SURFACE, quarter_disk
@@ -42,23 +45,17 @@ from petsc4py import PETSc  # noqa: E402
 #: a degree-5 polynomial on each facet, integrated exactly (3-point Gauss).
 QUADRATURE_DEGREE = 4
 
-#: Newton tolerances: absolute and relative residual norms; the residual is O(alpha) in size.
-SNES_ATOL = 1e-10
-SNES_RTOL = 1e-10
-SNES_MAX_IT = 25
+#: Newton tolerances: absolute and relative residual norms (the residual is O(alpha) in size),
+#: and the iteration limit (see :mod:`solver.newton`; kept under their former names).
+SNES_ATOL = newton.ATOL
+SNES_RTOL = newton.RTOL
+SNES_MAX_IT = newton.MAX_IT
 
 _problem_ids = itertools.count()
 
-#: PETSc options of every problem's SNES/KSP (each under its own prefix, so problems on different
-#: meshes or laws never share or overwrite them).
+#: PETSc options of every problem's linear solver (each under its own prefix, so problems on
+#: different meshes or laws never share or overwrite them).
 PETSC_OPTIONS: dict[str, str | float | int | bool] = {
-    "snes_type": "newtonls",
-    "snes_linesearch_type": "none",
-    "snes_atol": SNES_ATOL,
-    "snes_rtol": SNES_RTOL,
-    "snes_stol": 0.0,
-    "snes_max_it": SNES_MAX_IT,
-    "snes_error_if_not_converged": False,
     "ksp_type": "preonly",
     # LDL^T of the symmetric (indefinite, saddle-point) Jacobian: its inertia is the stability
     # check (see `BeadProblem.negative_modes`); ICNTL(13) = 1 makes it exact in parallel.
@@ -116,9 +113,9 @@ class BeadProblem:
     """The compiled FE problem for one mesh and strain-energy law; reusable across loads.
 
     Set up top-down as in the DOLFINx demos: the mesh and its boundary tags, the spaces and
-    boundary conditions, the energy and its forms (the loads ``alpha``, ``beta`` are
-    Constants, so the forms compile once), and the Newton solver with its PETSc options
-    (:data:`PETSC_OPTIONS` under a prefix of its own).
+    boundary conditions, the energy and its forms (the loads ``alpha``, ``beta`` and the law's
+    parameters are Constants, so the forms compile once per law), and the Newton solver with
+    its PETSc options (:data:`PETSC_OPTIONS` under a prefix of its own).
 
     Parameters
     ----------
@@ -127,7 +124,7 @@ class BeadProblem:
     law : str
         Strain-energy law name (see :mod:`solver.laws`).
     law_params : mapping
-        Complete, validated law parameters.
+        Complete, validated law parameters (changed later by :meth:`set_law_params`).
     comm : MPI communicator, optional
         Defaults to ``MPI.COMM_WORLD``.
     quadrature_degree : int, optional
@@ -146,7 +143,7 @@ class BeadProblem:
         self.comm = MPI.COMM_WORLD if comm is None else comm
         self.divisions = (int(divisions[0]), int(divisions[1]))
         self.law = law
-        self.law_params = dict(law_params)
+        self.law_params = {k: float(v) for k, v in law_params.items()}
         # 1. the mesh and its boundary
         self.mesh = _create_mesh(self.comm, self.divisions)
         boundary = _boundary_facets(self.mesh)
@@ -157,16 +154,12 @@ class BeadProblem:
         self.bcs = self._boundary_conditions(boundary)
         # 3. the energy and its forms (compiled once; the loads are Constants)
         residual, jacobian = self._create_forms(int(quadrature_degree))
-        # 4. the Newton solver, under its own PETSc options prefix
+        # 4. the Newton solver, its linear solver under its own PETSc options prefix
         self.prefix = f"sdt_bead_{next(_problem_ids)}_"
-        self.problem = dolfinx.fem.petsc.NonlinearProblem(
-            residual,
-            self.w,
-            J=jacobian,
-            bcs=self.bcs,
-            petsc_options_prefix=self.prefix,
-            petsc_options=dict(PETSC_OPTIONS),
+        self.solver = newton.Newton(
+            residual, jacobian, self.w, self.bcs, prefix=self.prefix, ksp_options=PETSC_OPTIONS
         )
+        self.last_outcome: newton.NewtonOutcome | None = None
         self.num_dofs = self.W.dofmap.index_map.size_global * self.W.dofmap.index_map_bs
         q_space, _ = self.W.sub(1).collapse()
         self.num_pressure_dofs = q_space.dofmap.index_map.size_global
@@ -187,6 +180,10 @@ class BeadProblem:
         self.w = dolfinx.fem.Function(self.W)
         self.alpha = dolfinx.fem.Constant(self.mesh, PETSc.ScalarType(0.0))
         self.beta = dolfinx.fem.Constant(self.mesh, PETSc.ScalarType(0.0))
+        self._law_constants = {
+            k: dolfinx.fem.Constant(self.mesh, PETSc.ScalarType(v))
+            for k, v in self.law_params.items()
+        }
 
     def _boundary_conditions(
         self, boundary: Mapping[int, np.ndarray]
@@ -202,9 +199,10 @@ class BeadProblem:
             dolfinx.fem.dirichletbc(zero, uz_dofs, u_z),
         ]
 
-    def _create_forms(self, quadrature_degree: int) -> tuple[ufl.Form, ufl.Form]:
+    def _create_forms(self, quadrature_degree: int) -> tuple[dolfinx.fem.Form, dolfinx.fem.Form]:
         """The Lagrangian (written once, see the module docstring), its first and second
-        variations, and the compiled forms of the energies and the volume check."""
+        variations and the first's derivative by alpha (compiled), and the compiled forms of
+        the energies and the volume check."""
         msh = self.mesh
         md = {"quadrature_degree": quadrature_degree}
         dx = ufl.Measure("dx", domain=msh, metadata=md)
@@ -234,14 +232,17 @@ class BeadProblem:
         Ft = F2 * t
         stretch = ufl.sqrt(ufl.dot(Ft, Ft))
         area_density = 4.0 * math.pi * R * stretch
-        W_el = strain_energy(self.law, self.law_params, I1, I2)
+        W_el = strain_energy(self.law, self._law_constants, I1, I2)
 
         e_el = W_el * vol * dx
         e_cf = 0.5 * self.alpha * R**2 * vol * dx
         e_sf = self.beta * area_density * ds(TAG_SURFACE)
         lagrangian = e_el + e_cf + e_sf - p * (J - 1.0) * vol * dx
-        residual = ufl.derivative(lagrangian, self.w, ufl.TestFunction(self.W))
+        v = ufl.TestFunction(self.W)
+        residual = ufl.derivative(lagrangian, self.w, v)
         jacobian = ufl.derivative(residual, self.w, ufl.TrialFunction(self.W))
+        # dR/dalpha: the centrifugal term's variation per unit alpha (the predictor's tangent)
+        residual_alpha = ufl.derivative(0.5 * R**2 * vol * dx, self.w, v)
 
         # Volume from the deformed boundary (divergence theorem with G = (0, 2 pi R Z)): an
         # independent check of incompressibility, not the constraint itself.
@@ -254,8 +255,9 @@ class BeadProblem:
             "energy_centrifugal": dolfinx.fem.form(e_cf),
             "energy_surface": dolfinx.fem.form(e_sf),
             "volume": dolfinx.fem.form(volume),
+            "residual_alpha": dolfinx.fem.form(residual_alpha),
         }
-        return residual, jacobian
+        return dolfinx.fem.form(residual), dolfinx.fem.form(jacobian)
 
     # ------------------------------------------------------------------ solving
 
@@ -264,18 +266,30 @@ class BeadProblem:
         self.alpha.value = float(alpha)
         self.beta.value = float(beta)
 
+    def set_law_params(self, law_params: Mapping[str, float]) -> None:
+        """Set the law's parameters (complete and validated; the same keys as at set-up)."""
+        if set(law_params) != set(self._law_constants):
+            raise ValueError(
+                f"law {self.law!r} takes {sorted(self._law_constants)}, got {sorted(law_params)}"
+            )
+        for key, value in law_params.items():
+            self._law_constants[key].value = float(value)
+        self.law_params = {k: float(v) for k, v in law_params.items()}
+
     def newton(self) -> tuple[bool, str, int]:
-        """One Newton solve from the current ``w``; returns ``(converged, reason name, its)``."""
-        try:
-            self.problem.solve()
-        except PETSc.Error as exc:  # e.g. a MUMPS failure on a singular Jacobian
-            return False, f"PETSC_ERROR_{exc.ierr}", 0
-        snes = self.problem.solver
-        reason = snes.getConvergedReason()
-        its = snes.getIterationNumber()
+        """One Newton solve from the current ``w``; returns ``(converged, reason name, its)``
+        (``its``: Newton and chord steps; :attr:`last_outcome` also counts the
+        factorisations)."""
+        out = self.solver.solve()
+        self.last_outcome = out
         finite = bool(np.all(np.isfinite(self.w.x.array)))
         finite = self.comm.allreduce(finite, op=MPI.LAND)
-        return reason > 0 and finite, _reason_name(reason), int(its)
+        return out.converged and finite, out.reason, out.iterations
+
+    def tangent(self) -> np.ndarray:
+        """``dw/dalpha`` at the current solution (local dof values), from the last
+        factorisation: one back-substitution."""
+        return self.solver.tangent(self._forms["residual_alpha"])
 
     def negative_modes(self) -> int:
         """Unstable directions of the last factorised Jacobian.
@@ -286,9 +300,7 @@ class BeadProblem:
         lowers the energy at fixed volume; on coarse meshes at large beta * alpha these are the
         spurious element-scale boundary oscillations.
         """
-        factor = self.problem.solver.getKSP().getPC().getFactorMatrix()
-        n_neg = factor.getMumpsInfog(12)  # INFOG(12): negative pivots of LDL^T (global)
-        return int(n_neg) - self.num_pressure_dofs
+        return self.solver.inertia_negative() - self.num_pressure_dofs
 
     # ------------------------------------------------------------------ outputs
 
@@ -388,8 +400,3 @@ def _eval_facets(xr: np.ndarray, uv: np.ndarray, theta: np.ndarray) -> np.ndarra
         xs = np.einsum("nk,nkc->nc", shape(s), xr[k])
         s = np.clip(s + (theta - np.arctan2(xs[:, 0], xs[:, 1])) / span, 0.0, 1.0)
     return np.einsum("nk,nkc->nc", shape(s), xr[k] + uv[k])
-
-
-def _reason_name(reason: int) -> str:
-    names = {v: k for k, v in vars(PETSc.SNES.ConvergedReason).items() if isinstance(v, int)}
-    return names.get(int(reason), str(reason))

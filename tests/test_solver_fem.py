@@ -158,7 +158,7 @@ def test_inertia_count_matches_the_constrained_hessian_spectrum():
         warnings.simplefilter("ignore", solver.SpuriousModeWarning)
         st = fem.sweep(8.0, [150.0], mesh="coarse")[0]
     prob = fem.get_problem((8, 8), "neo-hookean", ())
-    K = prob.problem.A.copy().convert("dense").getDenseArray().copy()  # convert is in place
+    K = prob.solver.A.copy().convert("dense").getDenseArray().copy()  # convert is in place
     assert np.max(np.abs(K - K.T)) < 1e-9 * np.max(np.abs(K))
 
     def dofs(space):
@@ -188,3 +188,38 @@ def test_default_mesh_is_converged(beta, d_target, rel):
     fine = solver.solve_state(alpha, beta, mesh="fine")
     assert default.negative_modes == fine.negative_modes == 0
     assert default.aspect_ratio == pytest.approx(fine.aspect_ratio, rel=rel)
+
+
+def test_continuation_needs_about_one_factorisation_per_state():
+    # the Hermite predictor on load tangents starts Newton close; chord steps finish
+    from solver import fem
+
+    prob = fem.get_problem((8, 8), "neo-hookean", ())
+    counts = []
+    newton = prob.newton
+
+    def counting():
+        out = newton()
+        counts.append(prob.last_outcome.factorisations)
+        return out
+
+    prob.newton = counting
+    try:
+        fem.sweep(1.0, (0.25 * np.arange(1, 41)) ** 2, mesh="coarse")
+    finally:
+        del prob.newton
+    assert len(counts) == 41  # the sphere and 40 states, no step cut
+    assert sum(counts[1:]) <= 42
+
+
+def test_law_parameters_are_set_on_one_compiled_problem():
+    from solver import fem
+
+    a = fem.get_problem((8, 8), "gent", (("Jm", 5.0),))
+    b = fem.get_problem((8, 8), "gent", (("Jm", 20.0),))
+    assert a is b and b.law_params == {"Jm": 20.0}
+    d20 = solver.solve_state(30.0, 1.0, mesh="coarse", law="gent", law_params={"Jm": 20.0})
+    d5 = solver.solve_state(30.0, 1.0, mesh="coarse", law="gent", law_params={"Jm": 5.0})
+    assert d5.law_params == {"Jm": 5.0} and d5.aspect_ratio < d20.aspect_ratio
+    again = solver.solve_state(30.0, 1.0, mesh="coarse", law="gent", law_params={"Jm": 20.0})
+    assert again.aspect_ratio == pytest.approx(d20.aspect_ratio, rel=1e-12)
