@@ -1,9 +1,10 @@
 """The capillary axis from the images of the capillary's two walls.
 
 The walls of the capillary show as two thin bright lines along the axis, one on each side of the
-bead. Finding them gives the axis (midway between them) independently of the bead, hence the
-bead's offset from it, and their apparent separation (``n`` × the inner diameter) checks the
-optics. Coordinates as in :mod:`sdt_pipeline.image.axis`.
+bead (dark lines in backlit, brightfield frames: ``dark_lines``). Finding them gives the axis
+(midway between them) independently of the bead, hence the bead's offset from it, and their
+apparent separation (``n`` × the inner diameter) checks the optics. Coordinates as in
+:mod:`sdt_pipeline.image.axis`.
 """
 
 from __future__ import annotations
@@ -99,7 +100,12 @@ def _wall_pair(
 
 
 def _strip_walls(
-    image: np.ndarray, seg: Segmentation, *, vertical: bool, expected_separation_px: float | None
+    image: np.ndarray,
+    seg: Segmentation,
+    *,
+    vertical: bool,
+    expected_separation_px: float | None,
+    dark_lines: bool = False,
 ) -> list[tuple[float, float, float]]:
     """``(along, upper, lower)`` of the walls seen in each strip along the axis (px).
 
@@ -124,6 +130,8 @@ def _strip_walls(
     for n_s in range(n_strips):
         s0 = n_s * WALL_STRIP_PX
         profile = means[:, n_s].astype(np.float64)
+        if dark_lines:  # backlit: the walls are dark lines, found as peaks of the negative
+            profile = -profile
         c0, c1 = s0 // seg.factor, (s0 + WALL_STRIP_PX) // seg.factor + 1
         bead_rows = np.nonzero(mask[:, c0:c1].any(axis=1))[0]
         exclude = None
@@ -151,6 +159,11 @@ def _axis_from_strips(found: list[tuple[float, float, float]], *, vertical: bool
     along, upper, lower = (np.array(v) for v in zip(*found, strict=True))
     sep = lower - upper
     keep = np.abs(sep - np.median(sep)) <= WALL_CONSISTENCY_PX  # strips that saw the same walls
+    if not keep.any():
+        # two groups of strips that disagree: the median falls between them; keep the strips
+        # agreeing with the one nearest it (an actual separation)
+        nearest = sep[np.argmin(np.abs(sep - np.median(sep)))]
+        keep = np.abs(sep - nearest) <= WALL_CONSISTENCY_PX
     along, upper, lower = along[keep], upper[keep], lower[keep]
     mid = 0.5 * (upper + lower)
     if along.size >= 2 and np.ptp(along) > 0:
@@ -173,6 +186,7 @@ def find_walls(
     *,
     vertical: bool = False,
     expected_separation_px: float | None = None,
+    dark_lines: bool = False,
 ) -> WallAxis | None:
     """The capillary axis midway between the walls' images, if both walls are visible.
 
@@ -192,6 +206,9 @@ def find_walls(
     expected_separation_px : float, keyword-only, optional
         Apparent wall separation expected from the capillary's diameter (``n D`` in px); walls
         further than :data:`WALL_SEPARATION_TOLERANCE` from it are rejected.
+    dark_lines : bool, keyword-only
+        The walls are dark lines on a bright background (backlit, brightfield imaging) rather
+        than bright ones.
 
     Returns
     -------
@@ -200,7 +217,11 @@ def find_walls(
     if not seg.mask.any():
         return None
     found = _strip_walls(
-        image, seg, vertical=vertical, expected_separation_px=expected_separation_px
+        image,
+        seg,
+        vertical=vertical,
+        expected_separation_px=expected_separation_px,
+        dark_lines=dark_lines,
     )
     if not found:
         return None

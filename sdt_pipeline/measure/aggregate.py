@@ -17,9 +17,10 @@ It stays NaN only when no recording of the bead has two steady frames (then ever
 an error, and the fit weighs them equally, saying so).
 
 A speed is ``not_steady`` when no frame settled (:func:`~sdt_pipeline.measure.mark_steady`
-found no steady run), or when its steady frames still move one way by more than
-:data:`NOT_STEADY_REL` (twice the steady band) and beyond their scatter: its median is then a
-point of the transient, not of the equilibrium, and it is left out of the fit.
+found no steady run), or when its steady frames only rise (or only fall) by more than
+:data:`NOT_STEADY_REL` (twice the steady band) and beyond the scatter of the recordings that
+did settle (noise that large would show there): its median is then a point of the transient,
+not of the equilibrium, and it is left out of the fit.
 """
 
 from __future__ import annotations
@@ -278,17 +279,44 @@ def _steady_d(grp: pd.DataFrame) -> tuple[np.ndarray, float | None]:
     return d[steady], (float(before[-1]) if before.size and steady.any() else None)
 
 
+def _monotone(d: np.ndarray) -> bool:
+    """Whether a sequence only rises or only falls (two values always do)."""
+    steps = np.sign(np.diff(d))
+    return bool(steps.size) and (bool(np.all(steps > 0)) or bool(np.all(steps < 0)))
+
+
+def _scatter_pool(frames_df: pd.DataFrame, *, settled_only: bool) -> float:
+    """Robust relative σ of ``d`` per frame over the first non-empty group of recordings among:
+    settled (not monotone) ones with ``MIN_FRAMES`` steady frames, settled ones with three, and
+    (unless ``settled_only``) any with two."""
+    tiers: list[list[np.ndarray]] = [[], [], []]
+    for _, grp in frames_df.groupby(["recording", "rpm"], sort=False):
+        d, _ = _steady_d(grp)
+        if d.size < 2:
+            continue
+        dev = d / np.median(d) - 1.0
+        if _monotone(d):
+            tiers[2].append(dev)
+        else:
+            tiers[0 if d.size >= MIN_FRAMES else 1].append(dev)
+    for pool in tiers[:2] if settled_only else tiers:
+        if pool:
+            return max(robust_sigma(np.concatenate(pool), centre=0.0), POOLED_REL_FLOOR)
+    return np.nan
+
+
 def pooled_scatter(frames_df: pd.DataFrame) -> float:
     """Robust relative scatter of ``d`` from frame to frame, pooled over a bead's recordings.
 
-    The steady frames' deviations ``d / median − 1`` of every recording with at least
-    ``MIN_FRAMES`` steady frames (of every one with two, when none has that many), as one robust
-    σ (1.4826 × MAD), floored at :data:`POOLED_REL_FLOOR`.
+    The steady frames' deviations ``d / median − 1`` of the recordings that look settled (their
+    steady frames do not only rise or only fall) with at least ``MIN_FRAMES`` steady frames, or
+    with three when none has that many, or else of every recording with two, as one robust σ
+    (1.4826 × MAD), floored at :data:`POOLED_REL_FLOOR`.
 
     Parameters
     ----------
     frames_df : DataFrame
-        A bead's frame table (``recording``, ``frame``, ``aspect_ratio``, ``usable``,
+        A bead's frame table (``recording``, ``rpm``, ``frame``, ``aspect_ratio``, ``usable``,
         ``steady``).
 
     Returns
@@ -296,27 +324,18 @@ def pooled_scatter(frames_df: pd.DataFrame) -> float:
     float
         The relative σ of one frame's ``d``; NaN when no recording has two steady frames.
     """
-    devs: dict[bool, list[np.ndarray]] = {True: [], False: []}
-    for _, grp in frames_df.groupby(["recording", "rpm"], sort=False):
-        d, _ = _steady_d(grp)
-        if d.size >= 2:
-            devs[d.size >= MIN_FRAMES].append(d / np.median(d) - 1.0)
-    pool = devs[True] or devs[False]
-    if not pool:
-        return np.nan
-    return max(robust_sigma(np.concatenate(pool), centre=0.0), POOLED_REL_FLOOR)
+    return _scatter_pool(frames_df, settled_only=False)
 
 
 def _still_changing(d: np.ndarray, before: float | None, sigma_rel: float) -> bool:
-    """Whether steady frames ``d`` keep moving one way beyond the steady band and the noise."""
-    if d.size < 2:
+    """Whether steady frames ``d`` keep moving one way beyond the steady band and the noise
+    (``sigma_rel``: the settled recordings' scatter; NaN when none looks settled)."""
+    if d.size < 2 or not _monotone(d):
         return False
     change = d[-1] - d[0]
     ref = float(np.median(d))
     noise = NOT_STEADY_NSIGMA * np.sqrt(2.0) * sigma_rel * ref if np.isfinite(sigma_rel) else 0.0
     if abs(change) <= max(NOT_STEADY_REL * ref, noise):
-        return False
-    if not np.all(np.sign(np.diff(d)) == np.sign(change)):
         return False
     # two frames alone say little: the transient before them must lead the same way
     return d.size > 2 or (before is not None and np.sign(d[0] - before) == np.sign(change))
@@ -326,12 +345,13 @@ def _pool_and_settle(out: pd.DataFrame, frames_df: pd.DataFrame) -> None:
     """In place: ``not_steady`` for speeds whose steady frames still drift, and the pooled
     error bar for those with too few steady frames."""
     sigma_rel = pooled_scatter(frames_df)
+    noise_rel = _scatter_pool(frames_df, settled_only=True)
     groups = dict(iter(frames_df.groupby(["recording", "rpm"], sort=False)))
     for i in out.index:
         grp = groups[(out.at[i, "recording"], out.at[i, "rpm"])]
         words = flags.split(out.at[i, "flags"])
         d, before = _steady_d(grp)
-        if "not_steady" not in words and _still_changing(d, before, sigma_rel):
+        if "not_steady" not in words and _still_changing(d, before, noise_rel):
             out.at[i, "flags"] = flags.join([*words, "not_steady"])
         n = int(out.at[i, "n_frames"])
         if 0 < n < MIN_FRAMES and np.isfinite(sigma_rel):

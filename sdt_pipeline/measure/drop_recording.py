@@ -45,7 +45,7 @@ from sdt_pipeline.config import Experiment
 from sdt_pipeline.errors import RecordingError
 from sdt_pipeline.measure.recording import MIN_FRAMES
 from sdt_pipeline.physics import omega_from_rpm, robust_sigma
-from sdt_pipeline.recordings import VIDEO_SUFFIXES, Recording, read_frames
+from sdt_pipeline.recordings import VIDEO_SUFFIXES, FrameRead, Recording, iter_frames
 
 __all__ = [
     "DROP_ID_COLUMNS",
@@ -70,8 +70,6 @@ MIN_PLATEAU_FRAMES = 3
 #: Columns the recording adds before the frame's own (identification and time), and after it.
 DROP_ID_COLUMNS = ["recording", "rpm", "omega_rad_s", "frame", "time_s", "start_s"]
 _DROP_TAIL_COLUMNS = ["steady", "equilibrated"]
-# Frame flags that leave a frame without a Γ when the frame table has no ``usable`` column.
-_UNUSABLE = (*flags.UNUSABLE_FRAME_FLAGS, "touches_wall", "no_drop")
 
 
 @dataclass(frozen=True)
@@ -226,8 +224,21 @@ def _frame_function():
     return measure_drop_frame
 
 
+def _unmeasured_row(word: str, reason: str = "") -> dict:
+    """The row of a frame lost by the reader or left out by ``skip_frames``: no drop, its flag."""
+    return {"usable": False, word: True, "flags": word, "read_error": reason}
+
+
+def _fill_flag_columns(df: pd.DataFrame) -> None:
+    """Boolean columns left empty by unmeasured rows are False (so the CSV keeps booleans)."""
+    for column in df.columns:
+        values = df[column].dropna()
+        if len(values) < len(df) and len(values) and values.map(type).eq(bool).all():
+            df[column] = df[column].fillna(False).astype(bool)
+
+
 def measure_drop_recording(
-    frames: Iterable[np.ndarray],
+    frames: Iterable[np.ndarray | FrameRead],
     *,
     experiment: Experiment,
     rpm: float,
@@ -238,8 +249,10 @@ def measure_drop_recording(
 
     Parameters
     ----------
-    frames : iterable of ndarray
-        The recording's 2-D ``(row, col)`` frames (streamed: they are not kept).
+    frames : iterable of ndarray or FrameRead
+        The recording's 2-D ``(row, col)`` frames (streamed: they are not kept), or the frame
+        slots of :func:`~sdt_pipeline.recordings.iter_frames` (a lost frame is a row flagged
+        ``unreadable`` or ``missing``; ``experiment.skip_frames`` rows are flagged ``skipped``).
     experiment : Experiment, keyword-only
         The drop's settings (optics, imaging, densities, capillary).
     rpm : float, keyword-only
@@ -259,20 +272,30 @@ def measure_drop_recording(
     optics, sample = experiment.optics, experiment.sample
     omega = float(omega_from_rpm(rpm))
     rows = []
-    for i, img in enumerate(frames):
-        row = measure(
-            img,
-            optics=optics,
-            imaging=optics.imaging,
-            omega_rad_s=omega,
-            delta_rho_kg_m3=sample.delta_rho_kg_m3,
-            capillary_diameter_mm=sample.capillary_diameter_mm,
-        )
-        rows.append({"recording": name, "rpm": float(rpm), "omega_rad_s": omega, "frame": i, **row})
+    for i, item in enumerate(frames):
+        read = item if isinstance(item, FrameRead) else FrameRead(i, item)
+        if read.image is None:
+            row = _unmeasured_row(read.loss or "unreadable", read.reason or "")
+        elif experiment.skip_frames and read.index in experiment.skip_frames:
+            row = _unmeasured_row("skipped")
+        else:
+            row = measure(
+                read.image,
+                optics=optics,
+                imaging=optics.imaging,
+                omega_rad_s=omega,
+                delta_rho_kg_m3=sample.delta_rho_kg_m3,
+                capillary_diameter_mm=sample.capillary_diameter_mm,
+            )
+        ident = {"recording": name, "rpm": float(rpm), "omega_rad_s": omega, "frame": read.index}
+        rows.append({**ident, **row})
     df = pd.DataFrame(rows)
     if df.empty:
         return df
-    df["time_s"] = timing.times_s(len(df))
+    _fill_flag_columns(df)
+    if "Gamma_mN_m" not in df.columns:  # no frame measured at all
+        df["Gamma_mN_m"] = math.nan
+    df["time_s"] = timing.times_s(int(df["frame"].max()) + 1)[df["frame"].to_numpy(int)]
     df["start_s"] = math.nan if timing.start_s is None else float(timing.start_s)
     plateau = find_plateau(
         df["Gamma_mN_m"].to_numpy(float), frame_usable(df), time_s=df["time_s"].to_numpy(float)
@@ -285,10 +308,10 @@ def measure_drop_recording(
 
 def frame_usable(df: pd.DataFrame) -> np.ndarray:
     """Per frame: gives a Γ (its ``usable`` column when the frame analysis writes one, else no
-    flag of :data:`_UNUSABLE`)."""
+    flag of :data:`sdt_pipeline.flags.DROP_UNUSABLE_FRAME_FLAGS`)."""
     if "usable" in df.columns:
         return df["usable"].to_numpy(bool)
-    bad = set(_UNUSABLE)
+    bad = set(flags.DROP_UNUSABLE_FRAME_FLAGS)
     return np.array([not (set(flags.split(c)) & bad) for c in df["flags"]], bool)
 
 
@@ -306,9 +329,8 @@ def analyze_drop_recording(recording: Recording, experiment: Experiment) -> pd.D
         Unreadable file, no frames, or no frame in which the drop could be measured (the
         message names the file and the commonest reason).
     """
-    frames = read_frames(recording.path, native=True)
     df = measure_drop_recording(
-        frames,
+        iter_frames(recording.path, native=True),
         experiment=experiment,
         rpm=recording.rpm,
         name=recording.name,

@@ -377,6 +377,7 @@ def scan_recordings(bead_dir: str | Path, experiment: Experiment) -> RecordingSc
         pattern = _excluded_by(path, experiment.exclude)
         if pattern is not None:
             excluding.add(pattern)
+            used.update({path.name, _name_of(path)})  # its [videos] entry is not stray
             ignored.append((path, f"excluded by [recordings] exclude '{pattern}'"))
             continue
         if path.is_dir():

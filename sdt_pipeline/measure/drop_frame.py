@@ -1,0 +1,530 @@
+"""One frame of a liquid drop measured: its shape, Γ from the Young–Laplace fit, the flags.
+
+The interface (the per-rpm, per-drop and time-series code calls it frame by frame)::
+
+    measure_drop_frame(image, *, optics, imaging, omega_rad_s, delta_rho_kg_m3, walls=None,
+                       find_axis=True, capillary_diameter_mm=None) -> dict
+    drop_frame_edges(image, *, optics, imaging, ...same...) -> (N, 2) edge points (row, col) px
+    drop_contour_px_rc(row, *, optics) -> (M, 2) the fitted Young–Laplace contour (row, col) px
+
+:func:`measure_drop_frame` returns one row with the keys of :data:`DROP_FRAME_COLUMNS` (no
+identification: the recording adds ``recording, rpm, omega_rad_s, frame, time_s``...):
+
+- ``imaging`` (as declared) and ``imaging_detected`` (``"fluorescence"``, ``"brightfield"`` or
+  ``""`` when no object stands out: :func:`~sdt_pipeline.image.brightfield.detect_polarity`);
+- the model-free shape, as for beads (:func:`~sdt_pipeline.image.bead_shape` on the edge
+  points): ``d_max_um`` (L), ``d_min_um`` (true D: apparent width divided by ``n``),
+  ``d_min_apparent_um``, ``aspect_ratio`` (L/D), ``volume_um3``, ``R0_um`` (volume-equivalent
+  radius); ``centroid_row_px``, ``centroid_col_px``, ``axis_angle_deg`` (the Young–Laplace
+  fit's centre and axis when it converged, else the shape's), ``offset_um`` (from the walls);
+- image quality: ``saturation_fraction`` (of the edge profiles' samples), ``contrast`` (a
+  bright object: peak / (peak + background); a silhouette: rim depth / background), ``snr``,
+  ``edge_sigma_px``, ``n_edge_points``; the capillary axis ``wall_row_px, wall_col_px,
+  wall_angle_deg, wall_separation_px`` (as for beads: :func:`~.frame.frame_wall_options`
+  applies to these rows);
+- Γ: ``Gamma_mN_m`` and ``Gamma_err_mN_m`` (by ``method``), ``Gamma_vonnegut_mN_m`` (raw
+  Vonnegut ``Δρ ω² (D/2)³ / 4``), ``Gamma_vonnegut_corrected_mN_m`` (times ``f(L/D)``, from
+  the measured L and D); the fit: ``yl_alpha``, ``yl_lambda``, ``yl_b_um`` (apex radius),
+  ``yl_aspect_ratio``, ``yl_rms_px`` (rms residual, image px); ``method`` and ``note``;
+- ``usable``, one boolean column per flag word of :data:`sdt_pipeline.flags.FRAME_FLAGS` then
+  :data:`~sdt_pipeline.flags.DROP_FRAME_FLAGS` (``touches_wall``, ``imaging_mismatch``), and
+  ``flags`` (joined).
+
+**Γ per frame.** The full-contour rotating Young–Laplace fit
+(:mod:`~sdt_pipeline.measure.young_laplace`: b, λ, the centre, the axis angle; across the axis
+the model is magnified by ``n``) gives ``Γ = Δρ ω² b³ / (8 α)``, its error from the fit's
+covariance scaled by the residual scatter (``method = "young-laplace"``). Near the cylinder
+limit (fitted L/D ≥ :data:`VONNEGUT_ASPECT_RATIO`: ``4/27 − α`` < 1e-9, α no longer resolved,
+b and α degenerate, and the caps say nothing about Γ beyond the radius: ``f − 1`` < 2e-4),
+and when the fit does not converge, ``Gamma_mN_m`` is the corrected Vonnegut value from the
+measured L and D (``method = "vonnegut-corrected"``, with its relative error taken from the
+fit's when there is one), and ``note`` says so.
+
+**Frames not used** (``usable`` false; every Γ column NaN, so that no wrong number is silent):
+no object found, the drop leaves the field (``clipped``), touches a capillary wall
+(``touches_wall``: its edge within :data:`WALL_CONTACT_PX` of a wall line, or its silhouette
+merging with one), too few edge points (``no_edge``), mostly saturated profiles, or a frame
+whose polarity contradicts ``imaging`` (``imaging_mismatch``: a dark-rimmed silhouette on a
+bright background declared ``"fluorescence"``, or the reverse; nothing is measured then).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass
+
+import numpy as np
+
+from sdt_pipeline import flags
+from sdt_pipeline.config import Optics
+from sdt_pipeline.image import (
+    EdgeFit,
+    Segmentation,
+    WallAxis,
+    axis_vectors,
+    bead_shape,
+    find_walls,
+    fit_edges,
+    saturation_level,
+    segment_bead,
+)
+from sdt_pipeline.image.brightfield import detect_polarity, fit_step_edges, segment_silhouette
+from sdt_pipeline.image.shape import BeadShape
+from sdt_pipeline.measure.frame import (
+    LOW_SNR,
+    MIN_EDGE_POINTS,
+    SATURATED_FLAG_FRACTION,
+    SATURATED_UNUSABLE_FRACTION,
+    axis_offset_um,
+)
+from sdt_pipeline.measure.young_laplace import (
+    YoungLaplaceFit,
+    fit_young_laplace,
+    lam_for_aspect_ratio,
+    model_contour_px_rc,
+)
+from solver._drop_family import pt_from_lam
+from solver.drop import vonnegut_factor, vonnegut_gamma
+
+__all__ = [
+    "DROP_FLAG_COLUMNS",
+    "DROP_FRAME_COLUMNS",
+    "IMAGING_CHOICES",
+    "VONNEGUT_ASPECT_RATIO",
+    "WALL_CONTACT_PX",
+    "drop_contour_px_rc",
+    "drop_frame_edges",
+    "measure_drop_frame",
+]
+
+#: The two imaging modes and the polarity each expects (see the module docstring).
+IMAGING_CHOICES = ("fluorescence", "brightfield")
+_POLARITY = {"fluorescence": "bright", "brightfield": "dark"}
+_IMAGING_OF = {"bright": "fluorescence", "dark": "brightfield"}
+_LOOKS = {
+    "bright": "a bright object on a dark background",
+    "dark": "a dark silhouette on a bright background",
+}
+#: From this fitted L/D on, Γ is the corrected Vonnegut value (f − 1 = 1.3e-4 at 6).
+VONNEGUT_ASPECT_RATIO = 6.0
+#: An edge point this close (image px) to a wall line's centre means the drop touches the wall.
+WALL_CONTACT_PX = 5.0
+
+#: The flag columns of a drop's frame row, in order.
+DROP_FLAG_COLUMNS = (*flags.FRAME_FLAGS, *flags.DROP_FRAME_FLAGS)
+#: Keys of :func:`measure_drop_frame`'s row, in order.
+DROP_FRAME_COLUMNS = [
+    "imaging",
+    "imaging_detected",
+    "d_max_um",
+    "d_min_um",
+    "d_min_apparent_um",
+    "aspect_ratio",
+    "R0_um",
+    "volume_um3",
+    "centroid_row_px",
+    "centroid_col_px",
+    "axis_angle_deg",
+    "offset_um",
+    "saturation_fraction",
+    "contrast",
+    "snr",
+    "edge_sigma_px",
+    "n_edge_points",
+    "wall_row_px",
+    "wall_col_px",
+    "wall_angle_deg",
+    "wall_separation_px",
+    "Gamma_mN_m",
+    "Gamma_err_mN_m",
+    "Gamma_vonnegut_mN_m",
+    "Gamma_vonnegut_corrected_mN_m",
+    "yl_alpha",
+    "yl_lambda",
+    "yl_b_um",
+    "yl_aspect_ratio",
+    "yl_rms_px",
+    "method",
+    "note",
+    "usable",
+    *DROP_FLAG_COLUMNS,
+    "flags",
+]
+_NUMERIC = [
+    c for c in DROP_FRAME_COLUMNS[2 : DROP_FRAME_COLUMNS.index("method")] if c != "n_edge_points"
+]
+
+
+@dataclass
+class _DropEdges:
+    """The first stage of :func:`measure_drop_frame`: the row so far, the edges, the axis."""
+
+    row: dict
+    edges: EdgeFit | None  # None: nothing to measure (no drop, or the wrong imaging)
+    walls: WallAxis | None
+    nominal: float  # axis angle to start from when the walls did not give one (rad)
+    wall_contact: bool  # the silhouette merges with a wall line (brightfield)
+
+
+def _nominal_angle(optics: Optics, shape: tuple[int, ...]) -> float:
+    if optics.axis == "horizontal":
+        return 0.0
+    if optics.axis == "vertical":
+        return np.pi / 2
+    return 0.0 if shape[1] >= shape[0] else np.pi / 2
+
+
+def _blank_row(imaging: str) -> dict:
+    row: dict = dict.fromkeys(_NUMERIC, np.nan)
+    row.update(dict.fromkeys(DROP_FLAG_COLUMNS, False))
+    row.update(imaging=imaging, imaging_detected="", n_edge_points=0, method="", note="")
+    row["usable"] = False
+    return row
+
+
+def _segment(
+    image: np.ndarray,
+    optics: Optics,
+    imaging: str,
+    walls: WallAxis | None,
+    nominal: float,
+) -> tuple[Segmentation, bool]:
+    """The drop (bright blob or dark silhouette) and whether it merges with a wall line."""
+    vertical = abs(np.sin(nominal)) > np.sqrt(0.5)
+    horizontal = None if optics.axis == "auto" else not vertical
+    if imaging == "brightfield":
+        sil = segment_silhouette(image, axis_horizontal=horizontal)
+        return sil.segmentation, sil.wall_contact
+    line = None
+    if walls is not None:
+        line = (walls.point_rc, walls.angle_rad if np.isfinite(walls.angle_rad) else nominal)
+    return segment_bead(image, axis_line=line, axis_horizontal=horizontal), False
+
+
+def _find_walls(
+    image: np.ndarray,
+    seg: Segmentation,
+    optics: Optics,
+    imaging: str,
+    capillary_diameter_mm: float | None,
+    nominal: float,
+) -> WallAxis | None:
+    vertical = abs(np.sin(nominal)) > np.sqrt(0.5)
+    expected = None
+    if capillary_diameter_mm is not None:
+        expected = optics.refractive_index * capillary_diameter_mm * 1e3 / optics.pixel_size_um
+    dark = imaging == "brightfield"
+    walls = find_walls(
+        image, seg, vertical=vertical, expected_separation_px=expected, dark_lines=dark
+    )
+    if walls is None and optics.axis == "auto":
+        walls = find_walls(
+            image, seg, vertical=not vertical, expected_separation_px=expected, dark_lines=dark
+        )
+    return walls
+
+
+def _ceiling(image: np.ndarray, seg: Segmentation, imaging: str) -> float:
+    """The sensor ceiling: from the drop's box (fluorescence) or the bright field (backlit)."""
+    if imaging == "brightfield":
+        return saturation_level(float(image[::2, ::2].max()))
+    rr, cc = np.nonzero(seg.mask)
+    f = seg.factor
+    box = image[rr.min() * f : (rr.max() + 1) * f : 2, cc.min() * f : (cc.max() + 1) * f : 2]
+    return saturation_level(float(box.max()))
+
+
+def _drop_edges(
+    image: np.ndarray,
+    optics: Optics,
+    imaging: str,
+    walls: WallAxis | None,
+    find_axis: bool,
+    capillary_diameter_mm: float | None,
+) -> _DropEdges:
+    """Polarity check, segmentation, the capillary axis, image quality and the edge fit."""
+    if imaging not in IMAGING_CHOICES:
+        raise ValueError(f"imaging must be one of {IMAGING_CHOICES}, got {imaging!r}")
+    row = _blank_row(imaging)
+    nominal = _nominal_angle(optics, image.shape)
+    polarity = detect_polarity(image)
+    row["imaging_detected"] = _IMAGING_OF.get(polarity.kind or "", "")
+    if polarity.kind is not None and polarity.kind != _POLARITY[imaging]:
+        row["imaging_mismatch"] = True
+        row["note"] = (
+            f"the frame shows {_LOOKS[polarity.kind]} ({row['imaging_detected']}), not "
+            f"{imaging} as [optics] imaging says: not measured"
+        )
+        return _DropEdges(row, None, walls, nominal, False)
+    seg, wall_contact = _segment(image, optics, imaging, walls, nominal)
+    if walls is None and find_axis and seg.found:
+        walls = _find_walls(image, seg, optics, imaging, capillary_diameter_mm, nominal)
+    if walls is not None and np.isfinite(walls.angle_rad):
+        nominal = walls.angle_rad
+    row["snr"] = seg.snr if seg.found else 0.0
+    if not seg.found:
+        row["no_bead"] = True
+        row["note"] = "no drop found"
+        return _DropEdges(row, None, walls, nominal, wall_contact)
+    bg = max(seg.background, 0.0)
+    contrast = seg.peak / bg if imaging == "brightfield" and bg > 0 else seg.peak / (seg.peak + bg)
+    row.update(
+        contrast=contrast,
+        clipped=seg.clipped,
+        multiple=seg.multiple,
+        low_contrast=seg.snr < LOW_SNR,
+        no_axis=walls is None,
+    )
+    if walls is not None:
+        row.update(
+            wall_row_px=walls.point_rc[0],
+            wall_col_px=walls.point_rc[1],
+            wall_angle_deg=np.degrees(walls.angle_rad),
+            wall_separation_px=walls.separation_px,
+        )
+    ceiling = _ceiling(image, seg, imaging)
+    if imaging == "brightfield":
+        edges = fit_step_edges(image, seg, saturation=ceiling)
+    else:
+        edges = fit_edges(image, seg, saturation=ceiling)
+    row["saturation_fraction"] = edges.saturated_fraction
+    row["saturated"] = edges.saturated_fraction > SATURATED_FLAG_FRACTION
+    return _DropEdges(row, edges, walls, nominal, wall_contact)
+
+
+def drop_frame_edges(
+    image: np.ndarray,
+    *,
+    optics: Optics,
+    imaging: str,
+    walls: WallAxis | None = None,
+    find_axis: bool = True,
+    capillary_diameter_mm: float | None = None,
+) -> np.ndarray:
+    """The sub-pixel edge points of the drop that :func:`measure_drop_frame` measures.
+
+    Parameters
+    ----------
+    image, optics, imaging, walls, find_axis, capillary_diameter_mm
+        As for :func:`measure_drop_frame` (the same arguments give the same points).
+
+    Returns
+    -------
+    ndarray
+        ``(N, 2)`` edge points ``(row, col)`` in full-resolution pixels, along the outline;
+        ``(0, 2)`` when no drop is found or the imaging does not match.
+    """
+    stage = _drop_edges(image, optics, imaging, walls, find_axis, capillary_diameter_mm)
+    if stage.edges is None:
+        return np.empty((0, 2))
+    return stage.edges.boundary_px_rc
+
+
+def _touches_wall(edges: EdgeFit, walls: WallAxis | None, angle: float) -> bool:
+    """Whether an edge point comes within :data:`WALL_CONTACT_PX` of a wall line."""
+    if walls is None or edges.boundary_px_rc.shape[0] == 0:
+        return False
+    _, e_y = axis_vectors(walls.angle_rad if np.isfinite(walls.angle_rad) else angle)
+    y = (edges.boundary_px_rc - np.asarray(walls.point_rc)) @ e_y
+    return bool(np.max(np.abs(y)) >= 0.5 * walls.separation_px - WALL_CONTACT_PX)
+
+
+def _shape_columns(row: dict, shape: BeadShape, optics: Optics) -> None:
+    px = optics.pixel_size_um
+    volume = shape.volume_px3 * px**3
+    row.update(
+        d_max_um=shape.length_px * px,
+        d_min_um=shape.width_true_px * px,
+        d_min_apparent_um=shape.width_app_px * px,
+        aspect_ratio=shape.length_px / shape.width_true_px,
+        volume_um3=volume,
+        R0_um=(3.0 * volume / (4.0 * np.pi)) ** (1.0 / 3.0),
+        centroid_row_px=shape.centroid_rc[0],
+        centroid_col_px=shape.centroid_rc[1],
+        axis_angle_deg=np.degrees(shape.axis_angle_rad),
+    )
+
+
+def _fit(edges: EdgeFit, shape: BeadShape, optics: Optics) -> YoungLaplaceFit | None:
+    """The Young–Laplace fit started from the model-free shape."""
+    lam = lam_for_aspect_ratio(shape.length_px / shape.width_true_px)
+    rho = 1.0 + float(pt_from_lam(lam)[0])
+    return fit_young_laplace(
+        edges.boundary_px_rc,
+        refractive_index=optics.refractive_index,
+        centre_rc=shape.centroid_rc,
+        axis_angle_rad=shape.axis_angle_rad,
+        apex_radius_px=0.5 * shape.width_true_px / rho,
+        lam=lam,
+    )
+
+
+def _gamma_columns(
+    row: dict,
+    fit: YoungLaplaceFit | None,
+    optics: Optics,
+    omega_rad_s: float,
+    delta_rho_kg_m3: float,
+) -> None:
+    """Vonnegut raw and corrected, the fit's Γ, the method and its note into ``row``."""
+    px = optics.pixel_size_um
+    raw = float(
+        vonnegut_gamma(
+            diameter_m=row["d_min_um"] * 1e-6,
+            omega_rad_s=omega_rad_s,
+            delta_rho_kg_m3=delta_rho_kg_m3,
+        )
+    )
+    corrected = raw * float(vonnegut_factor(row["aspect_ratio"], out_of_range="nan"))
+    row["Gamma_vonnegut_mN_m"] = 1e3 * raw
+    row["Gamma_vonnegut_corrected_mN_m"] = 1e3 * corrected
+    rel_err = math.nan
+    if fit is not None:
+        gamma, err = fit.gamma_N_m(
+            omega_rad_s=omega_rad_s, delta_rho_kg_m3=delta_rho_kg_m3, pixel_size_um=px
+        )
+        rel_err = err / gamma
+        row.update(
+            yl_alpha=fit.alpha,
+            yl_lambda=fit.lam,
+            yl_b_um=fit.apex_radius_px * px,
+            yl_aspect_ratio=fit.aspect_ratio,
+            yl_rms_px=fit.rms_px,
+            centroid_row_px=fit.centre_rc[0],
+            centroid_col_px=fit.centre_rc[1],
+            axis_angle_deg=np.degrees(fit.axis_angle_rad),
+        )
+    if fit is not None and fit.converged and fit.aspect_ratio < VONNEGUT_ASPECT_RATIO:
+        row.update(Gamma_mN_m=1e3 * gamma, Gamma_err_mN_m=1e3 * err, method="young-laplace")
+        return
+    if fit is None or not fit.converged:
+        row["note"] = (
+            "the Young–Laplace fit did not converge: Γ from the corrected Vonnegut formula"
+        )
+    else:
+        row["note"] = (
+            f"near the cylinder limit (fitted L/D = {fit.aspect_ratio:.2f} >= "
+            f"{VONNEGUT_ASPECT_RATIO:g}, 4/27 - alpha = {fit.alpha_gap:.1e}): b and alpha "
+            "degenerate, Γ from the corrected Vonnegut formula"
+        )
+    row.update(
+        Gamma_mN_m=1e3 * corrected,
+        Gamma_err_mN_m=1e3 * corrected * rel_err,
+        method="vonnegut-corrected",
+    )
+
+
+def measure_drop_frame(
+    image: np.ndarray,
+    *,
+    optics: Optics,
+    imaging: str,
+    omega_rad_s: float,
+    delta_rho_kg_m3: float,
+    walls: WallAxis | None = None,
+    find_axis: bool = True,
+    capillary_diameter_mm: float | None = None,
+) -> dict:
+    """Measure a liquid drop in one frame: its shape and Γ (see the module docstring).
+
+    Parameters
+    ----------
+    image : ndarray
+        2-D ``(row, col)`` frame, any numeric dtype.
+    optics : Optics
+        Pixel size, refractive index ``n`` of the outer fluid, axis direction.
+    imaging : {"fluorescence", "brightfield"}, keyword-only
+        A fluorescent drop on a dark background, or a backlit one (a dark-rimmed silhouette).
+    omega_rad_s : float, keyword-only
+        Angular velocity of the capillary.
+    delta_rho_kg_m3 : float, keyword-only
+        ``rho_fluid - rho_drop`` (> 0).
+    walls : WallAxis, keyword-only, optional
+        The capillary axis when already known (other frames of the recording).
+    find_axis : bool, keyword-only
+        Look for the capillary walls in this frame when ``walls`` is not given.
+    capillary_diameter_mm : float, keyword-only, optional
+        Inner diameter of the capillary: only walls at the apparent separation ``n D`` count.
+
+    Returns
+    -------
+    dict
+        The keys of :data:`DROP_FRAME_COLUMNS`; NaN where unknown.
+
+    Raises
+    ------
+    ValueError
+        ``imaging`` not one of :data:`IMAGING_CHOICES`.
+    """
+    stage = _drop_edges(image, optics, imaging, walls, find_axis, capillary_diameter_mm)
+    row, edges, walls = stage.row, stage.edges, stage.walls
+    if edges is None:
+        return _finish(row)
+    row["n_edge_points"] = int(edges.boundary_px_rc.shape[0])
+    shape = None
+    if row["n_edge_points"] >= MIN_EDGE_POINTS:
+        row["edge_sigma_px"] = float(np.median(edges.sigma_px))
+        wall_angle = walls.angle_rad if walls is not None else np.nan
+        start = wall_angle if np.isfinite(wall_angle) else stage.nominal
+        shape = bead_shape(edges, refractive_index=optics.refractive_index, axis_angle_rad=start)
+    if shape is None:
+        row["no_edge"] = True
+        row["note"] = "too few edge points"
+        return _finish(row)
+    _shape_columns(row, shape, optics)
+    row["touches_wall"] = stage.wall_contact or _touches_wall(edges, walls, shape.axis_angle_rad)
+    unusable = [k for k in flags.DROP_UNUSABLE_FRAME_FLAGS if row[k]]
+    if row["saturation_fraction"] > SATURATED_UNUSABLE_FRACTION:
+        unusable.append("mostly saturated edges")
+    if unusable:
+        row["note"] = f"not used: {', '.join(unusable)}"
+    elif not (omega_rad_s > 0 and delta_rho_kg_m3 > 0):
+        row["note"] = "no Γ: needs omega_rad_s > 0 and delta_rho_kg_m3 > 0"
+    else:
+        _gamma_columns(row, _fit(edges, shape, optics), optics, omega_rad_s, delta_rho_kg_m3)
+        row["usable"] = bool(np.isfinite(row["Gamma_mN_m"]))
+    if walls is not None:
+        angle = np.radians(row["axis_angle_deg"])
+        centre = (row["centroid_row_px"], row["centroid_col_px"])
+        row["offset_um"] = axis_offset_um(centre, walls, angle, optics)
+    return _finish(row)
+
+
+def _finish(row: dict) -> dict:
+    """``row`` in :data:`DROP_FRAME_COLUMNS` order with its ``flags`` cell joined."""
+    row["flags"] = flags.join(k for k in DROP_FLAG_COLUMNS if row[k])
+    return {k: row[k] for k in DROP_FRAME_COLUMNS}
+
+
+def drop_contour_px_rc(row: Mapping[str, object], *, optics: Optics) -> np.ndarray:
+    """The fitted Young–Laplace contour of a frame, closed, in image ``(row, col)`` px.
+
+    Parameters
+    ----------
+    row : mapping
+        A row of :func:`measure_drop_frame` (or of a drop's ``frames.csv``): its
+        ``centroid_row_px``, ``centroid_col_px``, ``axis_angle_deg``, ``yl_b_um`` and
+        ``yl_lambda``.
+    optics : Optics
+        Pixel size and refractive index (the contour is magnified by ``n`` across the axis).
+
+    Returns
+    -------
+    ndarray
+        ``(M, 2)`` points (apparent, as the edge points); ``(0, 2)`` when the row has no fit.
+    """
+    values = [
+        float(row[k])  # type: ignore[arg-type]
+        for k in ("centroid_row_px", "centroid_col_px", "axis_angle_deg", "yl_b_um", "yl_lambda")
+    ]
+    if not all(math.isfinite(v) for v in values):
+        return np.empty((0, 2))
+    r0, c0, angle_deg, b_um, lam = values
+    return model_contour_px_rc(
+        centre_rc=(r0, c0),
+        axis_angle_rad=math.radians(angle_deg),
+        apex_radius_px=b_um / optics.pixel_size_um,
+        lam=lam,
+        refractive_index=optics.refractive_index,
+    )

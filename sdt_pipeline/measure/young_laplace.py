@@ -1,0 +1,421 @@
+"""The rotating Young–Laplace fit of a drop's whole contour: b, λ, the centre and the axis angle.
+
+The model is the exact rotating-drop meridian of :mod:`solver.drop` (docs/drop.md), held by the
+family variable ``λ = log(p / t)`` of :mod:`solver._drop_family` (``p = ρ − 1``, ``t = 3/2 − ρ``,
+``ρ = r / b``): from −∞ (sphere) to +∞ (cylinder), with L/D linear in λ for long drops, so the
+fit stays well conditioned where ``α = p / ρ³`` itself saturates at 4/27. The meridian comes from
+the first integral ``sin φ = R − α R³`` in the variable τ that resolves the cylinder
+(:func:`solver._drop_family.first_integral`): R is closed-form, X a Gauss–Legendre quadrature per
+node interval, ~60 µs per meridian (:func:`meridian`).
+
+Fitted: the centre ``(row, col)`` (the drop's equator on its axis), the axis angle θ (as in
+:func:`sdt_pipeline.image.axis_vectors`), ``log b`` (b the apex radius in px, object side) and
+λ. Residuals are the signed orthogonal distances (px, outward positive) from the edge points to
+the model's *apparent* contour ``(z, y) = (b X, n b R)``: across the axis the capillary
+magnifies by ``n``, so the model is stretched rather than the points shrunk, and the distances
+stay in the image's own (isotropic) metric. The points are folded into the first quadrant of
+the axis frame (the model is symmetric about its axis and its equator); each one's foot point is
+found on the model polyline (nearest vertex, the two segments next to it, and a second-order
+sag correction from the exact curvature ``κ = 1 − 3αR²``), so the residuals and their analytic
+Jacobian (centre, angle and scale exactly; λ by one forward difference of the meridian) cost
+~0.3 ms per evaluation for ~160 points. Levenberg–Marquardt, with one pass that drops outliers
+(dust, a wall reflection), converges in ~5-15 evaluations.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from sdt_pipeline.image.axis import axis_vectors
+from sdt_pipeline.physics import robust_sigma
+from solver._drop_family import (
+    drop_table,
+    first_integral,
+    pt_from_lam,
+    rho_alpha_gap,
+    tau_max,
+    zeta,
+)
+
+__all__ = [
+    "LAM_BOUNDS",
+    "Meridian",
+    "YoungLaplaceFit",
+    "fit_young_laplace",
+    "lam_for_aspect_ratio",
+    "meridian",
+    "model_contour_px_rc",
+]
+
+# Meridian nodes in tau (equator 0 .. pole tau_max): the caps (the last CAP_SPAN_TAU of tau,
+# where all the curvature is) CAP_DENSITY times denser than the near-cylinder body; the layout
+# is continuous in lam, so a finite difference in lam compares corresponding points.
+MERIDIAN_NODES = 257
+CAP_SPAN_TAU, BODY_DENSITY = 8.0, 0.1
+# Gauss–Legendre nodes per interval for X (exact to ~1e-12 with the layout above).
+_GL_NODES, _GL_WEIGHTS = np.polynomial.legendre.leggauss(4)
+#: Range of lam the fit may explore: L/D from ~1 + 1e-6 (sphere) to ~35.
+LAM_BOUNDS = (-15.0, 60.0)
+# Forward-difference step in lam for the Jacobian column of lam.
+LAM_STEP = 1e-5
+# Levenberg–Marquardt: iterations at most, start damping, convergence when no residual would
+# move by more than CONVERGED_PX, outlier rejection beyond OUTLIER_NSIGMA robust sigmas (at
+# least OUTLIER_MIN_PX) once converged.
+MAX_ITERATIONS, START_DAMPING, CONVERGED_PX = 60, 1e-3, 1e-5
+OUTLIER_NSIGMA, OUTLIER_MIN_PX = 4.0, 0.3
+N_PARAMETERS = 5  # centre row, centre col, angle, log b, lam
+# The nearest vertex is searched among every NEAREST_STRIDE-th vertex, then around it.
+NEAREST_STRIDE = 8
+
+
+@dataclass(frozen=True)
+class Meridian:
+    """A quarter meridian of the rotating drop in units of b, from the equator to the pole.
+
+    Attributes
+    ----------
+    lam, rho, alpha, alpha_gap : float
+        The family member (``ρ = r/b``, ``α``, ``4/27 − α``).
+    r, x, sin_phi : ndarray
+        Distance from the axis ``R``, position along it from the equator ``X`` and ``sin φ`` at
+        the nodes (equator ``(ρ, 0)`` first, pole ``(0, L/2)`` last).
+    """
+
+    lam: float
+    rho: float
+    alpha: float
+    alpha_gap: float
+    r: np.ndarray
+    x: np.ndarray
+    sin_phi: np.ndarray
+
+    @property
+    def half_length(self) -> float:
+        """``L / 2`` in units of b."""
+        return float(self.x[-1])
+
+    @property
+    def aspect_ratio(self) -> float:
+        """``L / D`` (true lengths)."""
+        return float(self.x[-1] / self.rho)
+
+    @property
+    def curvature(self) -> np.ndarray:
+        """Meridional curvature ``dφ/ds = 1 − 3 α R²`` at the nodes (1/b)."""
+        return 1.0 - 3.0 * self.alpha * self.r**2
+
+
+def _tau_nodes(tmax: float) -> np.ndarray:
+    """Node layout: piecewise uniform, the body BODY_DENSITY times coarser than the caps."""
+    split = max(tmax - CAP_SPAN_TAU, 0.0)
+    body = BODY_DENSITY * split
+    u = np.linspace(0.0, body + (tmax - split), MERIDIAN_NODES)
+    return np.where(u < body, u / BODY_DENSITY, split + (u - body))
+
+
+def meridian(lam: float) -> Meridian:
+    """The exact quarter meridian of the family member ``lam`` (see the module docstring)."""
+    p, t = (float(v) for v in pt_from_lam(lam))
+    rho, alpha, gap = (float(v) for v in rho_alpha_gap(p, t))
+    tau = _tau_nodes(float(tau_max(p, t)))
+    lo, hi = tau[:-1, None], tau[1:, None]
+    half = 0.5 * (hi - lo)
+    _, h, g = first_integral(p, t, lo + half * (_GL_NODES + 1.0))
+    x = np.concatenate([[0.0], np.cumsum((half * _GL_WEIGHTS * h * g).sum(axis=1))])
+    r, sin_phi, _ = first_integral(p, t, tau)
+    r[-1], sin_phi[0] = 0.0, 1.0  # the pole exactly on the axis; the equator's tangent
+    return Meridian(lam, rho, alpha, gap, r, x, np.clip(sin_phi, -1.0, 1.0))
+
+
+def lam_for_aspect_ratio(aspect_ratio: float) -> float:
+    """``lam`` of the drop with this true ``L/D`` (table, ~1e-9; clipped to a start range)."""
+    x = float(np.clip(aspect_ratio, 1.0 + 1e-4, 30.0))
+    return float(np.clip(drop_table().lam_of_zx(zeta(x - 1.0)), *LAM_BOUNDS))
+
+
+@dataclass(frozen=True)
+class _Curve:
+    """The model's apparent quarter contour ``(z, y)`` px and its curvature at the vertices."""
+
+    zy: np.ndarray
+    kappa: np.ndarray
+
+
+def _apparent_curve(m: Meridian, b: float, n: float) -> _Curve:
+    zy = np.column_stack([b * m.x, n * b * m.r])
+    cos2 = np.maximum(1.0 - m.sin_phi**2, 0.0)
+    kappa = n * m.curvature / (b * (m.sin_phi**2 + n * n * cos2) ** 1.5)
+    return _Curve(zy, kappa)
+
+
+@dataclass(frozen=True)
+class _Foot:
+    """Foot points of folded points on a curve: signed distance, normal, segment and position."""
+
+    distance: np.ndarray
+    normal: np.ndarray
+    point: np.ndarray
+    start: np.ndarray
+    frac: np.ndarray
+
+
+def _nearest_vertex(pts: np.ndarray, c: np.ndarray) -> np.ndarray:
+    """Index of each point's nearest vertex: among every NEAREST_STRIDE-th vertex first, then
+    within one stride of it (the distance along a convex curve is unimodal near its minimum)."""
+    m = c.shape[0]
+    coarse = np.arange(0, m, NEAREST_STRIDE)
+    cz, cy = c[coarse, 0], c[coarse, 1]
+    d2 = (pts[:, :1] - cz) ** 2 + (pts[:, 1:] - cy) ** 2
+    j0 = coarse[np.argmin(d2, axis=1)]
+    window = np.clip(j0[:, None] + np.arange(-NEAREST_STRIDE, NEAREST_STRIDE + 1), 0, m - 1)
+    local = c[window]
+    d2 = (pts[:, None, 0] - local[..., 0]) ** 2 + (pts[:, None, 1] - local[..., 1]) ** 2
+    return np.take_along_axis(window, np.argmin(d2, axis=1)[:, None], axis=1)[:, 0]
+
+
+def _project(pts: np.ndarray, curve: _Curve) -> _Foot:
+    """Signed distances (outward +) of folded ``(z, y)`` points to the convex model polyline,
+    with the sag of the true curve over each chord (second order in the vertex spacing)."""
+    c = curve.zy
+    m = c.shape[0]
+    j = _nearest_vertex(pts, c)
+    best = None
+    for start in (np.clip(j - 1, 0, m - 2), np.clip(j, 0, m - 2)):
+        a, seg = c[start], c[start + 1] - c[start]
+        length = np.maximum(np.hypot(seg[:, 0], seg[:, 1]), 1e-12)
+        u = seg / length[:, None]
+        normal = np.column_stack([-u[:, 1], u[:, 0]])
+        rel = pts - a
+        frac = np.clip((rel * u).sum(axis=1) / length, 0.0, 1.0)
+        kappa = (1.0 - frac) * curve.kappa[start] + frac * curve.kappa[start + 1]
+        sag = 0.5 * kappa * length**2 * frac * (1.0 - frac)
+        foot = a + seg * frac[:, None] + sag[:, None] * normal
+        gap = pts - foot
+        dist = np.hypot(gap[:, 0], gap[:, 1]) * np.sign((gap * normal).sum(axis=1))
+        cand = _Foot(dist, normal, foot, start, frac)
+        if best is None:
+            best = cand
+            continue
+        take = np.abs(dist) < np.abs(best.distance)
+        best = _Foot(
+            *(np.where(take[:, None] if v.ndim == 2 else take, w, v)
+              for v, w in zip(
+                  (best.distance, best.normal, best.point, best.start, best.frac),
+                  (cand.distance, cand.normal, cand.point, cand.start, cand.frac),
+                  strict=True,
+              ))
+        )  # fmt: skip
+    return best
+
+
+def _residuals(
+    q: np.ndarray, pts_rc: np.ndarray, n: float, *, jacobian: bool
+) -> tuple[np.ndarray, np.ndarray | None]:
+    """Signed distances of the points to the model ``q`` and (optionally) their Jacobian."""
+    centre, angle, b, lam = q[:2], q[2], math.exp(q[3]), q[4]
+    e_z, e_y = axis_vectors(angle)
+    rel = pts_rc - centre
+    z, y = rel @ e_z, rel @ e_y
+    sz, sy = np.where(z < 0, -1.0, 1.0), np.where(y < 0, -1.0, 1.0)
+    folded = np.column_stack([np.abs(z), np.abs(y)])
+    m = meridian(lam)
+    foot = _project(folded, _apparent_curve(m, b, n))
+    if not jacobian:
+        return foot.distance, None
+    nz, ny = sz * foot.normal[:, 0], sy * foot.normal[:, 1]  # unfolded normal, axis frame
+    jac = np.empty((pts_rc.shape[0], N_PARAMETERS))
+    jac[:, 0:2] = -(nz[:, None] * e_z + ny[:, None] * e_y)
+    jac[:, 2] = -nz * y + ny * z
+    jac[:, 3] = -(foot.point * foot.normal).sum(axis=1)
+    # lam: the model's displacement at the foot point, by a forward difference of the meridian
+    step = LAM_STEP if lam + LAM_STEP <= LAM_BOUNDS[1] else -LAM_STEP
+    c0 = _apparent_curve(m, b, n).zy
+    c1 = _apparent_curve(meridian(lam + step), b, n).zy
+    dc = (c1 - c0) / step
+    f = foot.frac[:, None]
+    moved = (1.0 - f) * dc[foot.start] + f * dc[foot.start + 1]
+    jac[:, 4] = -(moved * foot.normal).sum(axis=1)
+    return foot.distance, jac
+
+
+@dataclass(frozen=True)
+class YoungLaplaceFit:
+    """The fitted rotating-drop contour of one frame (lengths in px: object side along the axis,
+    true across it; the image across the axis is ``n`` times larger).
+
+    Attributes
+    ----------
+    centre_rc : tuple[float, float]
+        The drop's centre (its equator on its axis), image ``(row, col)`` px.
+    axis_angle_rad : float
+        Direction of the drop's axis (as :func:`sdt_pipeline.image.axis_vectors`).
+    apex_radius_px : float
+        ``b``, the radius of curvature at the poles.
+    lam, alpha, alpha_gap, rho : float
+        The family member: ``λ``, ``α = Δρω²b³/(8Γ)``, ``4/27 − α``, ``ρ = r/b``.
+    aspect_ratio : float
+        Its true ``L / D``.
+    rms_px : float
+        Rms residual of the points kept (image px).
+    covariance : ndarray, shape (5, 5)
+        Of (centre row, centre col, angle, log b, λ): ``s² (JᵀJ)⁻¹`` with the residual scatter
+        ``s² = Σ r² / (N − 5)``.
+    n_points, n_rejected, iterations : int
+        Points kept, points dropped as outliers, residual evaluations.
+    converged : bool
+        The last step moved no residual by more than :data:`CONVERGED_PX`.
+    """
+
+    centre_rc: tuple[float, float]
+    axis_angle_rad: float
+    apex_radius_px: float
+    lam: float
+    alpha: float
+    alpha_gap: float
+    rho: float
+    aspect_ratio: float
+    rms_px: float
+    covariance: np.ndarray
+    n_points: int
+    n_rejected: int
+    iterations: int
+    converged: bool
+
+    @property
+    def length_px(self) -> float:
+        """Full length ``L`` (px)."""
+        return 2.0 * self.rho * self.apex_radius_px * self.aspect_ratio
+
+    @property
+    def diameter_px(self) -> float:
+        """True equatorial diameter ``D = 2 ρ b`` (px)."""
+        return 2.0 * self.rho * self.apex_radius_px
+
+    def gamma_N_m(self, *, omega_rad_s: float, delta_rho_kg_m3: float, pixel_size_um: float):
+        """``Γ = Δρ ω² b³ / (8 α)`` (N/m) and its standard error from :attr:`covariance`."""
+        b_m = self.apex_radius_px * pixel_size_um * 1e-6
+        gamma = delta_rho_kg_m3 * omega_rad_s**2 * b_m**3 / (8.0 * self.alpha)
+        t = float(pt_from_lam(self.lam)[1])  # 3/2 - rho to full precision
+        grad = np.array([0.0, 0.0, 0.0, 3.0, -4.0 * t * t / self.rho])  # d log Gamma / d q
+        var = float(grad @ self.covariance @ grad)
+        return gamma, gamma * math.sqrt(max(var, 0.0))
+
+
+def _start_vector(
+    centre_rc: tuple[float, float], angle_rad: float, apex_px: float, lam: float
+) -> np.ndarray:
+    return np.array([centre_rc[0], centre_rc[1], angle_rad, math.log(apex_px), lam], dtype=float)
+
+
+def _levenberg_marquardt(
+    q: np.ndarray, pts: np.ndarray, n: float, budget: int
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, int, bool]:
+    """Minimise the squared distances from ``q``; returns ``q, r, J, evaluations, converged``."""
+    r, jac = _residuals(q, pts, n, jacobian=True)
+    cost, damping, evals = float(r @ r), START_DAMPING, 1
+    while evals < budget:
+        a = jac.T @ jac
+        g = jac.T @ r
+        step = np.linalg.solve(a + damping * np.diag(np.diag(a) + 1e-12), -g)
+        trial = q + step
+        trial[4] = float(np.clip(trial[4], *LAM_BOUNDS))
+        r_t, jac_t = _residuals(trial, pts, n, jacobian=True)
+        evals += 1
+        cost_t = float(r_t @ r_t)
+        if cost_t <= cost:
+            moved = float(np.max(np.abs(jac @ step)))
+            q, r, jac, cost = trial, r_t, jac_t, cost_t
+            damping = max(damping * 0.3, 1e-9)
+            if moved < CONVERGED_PX:
+                return q, r, jac, evals, True
+        else:
+            damping *= 10.0
+            if damping > 1e8:  # no step lowers the cost: a minimum within numerical noise
+                return q, r, jac, evals, True
+    return q, r, jac, evals, False
+
+
+def fit_young_laplace(
+    points_rc: np.ndarray,
+    *,
+    refractive_index: float,
+    centre_rc: tuple[float, float],
+    axis_angle_rad: float,
+    apex_radius_px: float,
+    lam: float,
+) -> YoungLaplaceFit | None:
+    """Fit the rotating Young–Laplace contour to a drop's edge points.
+
+    Parameters
+    ----------
+    points_rc : ndarray, shape (N, 2)
+        Edge points, image ``(row, col)`` px (apparent across the axis).
+    refractive_index : float, keyword-only
+        ``n``: the image is magnified by it across the axis.
+    centre_rc, axis_angle_rad, apex_radius_px, lam : keyword-only
+        The start: centre, axis direction, ``b`` (px) and ``λ`` (e.g. from the measured L/D by
+        :func:`lam_for_aspect_ratio`).
+
+    Returns
+    -------
+    YoungLaplaceFit or None
+        None with fewer than 12 points or a singular fit.
+    """
+    pts = np.asarray(points_rc, dtype=float)
+    if pts.shape[0] < 12 or not apex_radius_px > 0:
+        return None
+    n = float(refractive_index)
+    q = _start_vector(centre_rc, axis_angle_rad, apex_radius_px, lam)
+    keep = np.ones(pts.shape[0], bool)
+    evals_total = 0
+    q, r, jac, evals, converged = _levenberg_marquardt(q, pts, n, MAX_ITERATIONS)
+    evals_total += evals
+    # one pass without the outliers (dust, a reflection), from the converged model
+    limit = max(OUTLIER_NSIGMA * robust_sigma(r, centre=0.0), OUTLIER_MIN_PX)
+    if np.any(np.abs(r) > limit) and (np.abs(r) <= limit).sum() >= 12:
+        keep = np.abs(r) <= limit
+        q, r, jac, evals, converged = _levenberg_marquardt(q, pts[keep], n, MAX_ITERATIONS)
+        evals_total += evals
+    dof = max(r.size - N_PARAMETERS, 1)
+    try:
+        cov = np.linalg.inv(jac.T @ jac) * float(r @ r) / dof
+    except np.linalg.LinAlgError:
+        return None
+    m = meridian(float(q[4]))
+    return YoungLaplaceFit(
+        centre_rc=(float(q[0]), float(q[1])),
+        axis_angle_rad=float(q[2]),
+        apex_radius_px=math.exp(q[3]),
+        lam=float(q[4]),
+        alpha=m.alpha,
+        alpha_gap=m.alpha_gap,
+        rho=m.rho,
+        aspect_ratio=m.aspect_ratio,
+        rms_px=float(np.sqrt(np.mean(r**2))),
+        covariance=cov,
+        n_points=int(r.size),
+        n_rejected=int((~keep).sum()),
+        iterations=evals_total,
+        converged=bool(converged and LAM_BOUNDS[0] < q[4] < LAM_BOUNDS[1]),
+    )
+
+
+def model_contour_px_rc(
+    *,
+    centre_rc: tuple[float, float],
+    axis_angle_rad: float,
+    apex_radius_px: float,
+    lam: float,
+    refractive_index: float,
+) -> np.ndarray:
+    """The model's closed apparent contour in image ``(row, col)`` px (4 quarters mirrored,
+    ``4 (MERIDIAN_NODES − 1)`` points, counter-clockwise in the axis frame from the right pole)."""
+    m = meridian(lam)
+    q = _apparent_curve(m, apex_radius_px, refractive_index).zy[::-1]  # pole -> equator
+    z = np.concatenate([q[:-1, 0], -q[::-1][:-1, 0], -q[:-1, 0], q[::-1][:-1, 0]])
+    y = np.concatenate([q[:-1, 1], q[::-1][:-1, 1], -q[:-1, 1], -q[::-1][:-1, 1]])
+    e_z, e_y = axis_vectors(axis_angle_rad)
+    return np.asarray(centre_rc, dtype=float) + z[:, None] * e_z + y[:, None] * e_y
