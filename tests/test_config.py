@@ -100,6 +100,11 @@ def test_no_file_at_all(tmp_path):
         (("axis =", "axes ="), r"unknown key \[optics\] axes"),
         (("[videos]", "[video]"), r"unknown table or key 'video'"),
         (("= 2.3", "= "), r"not valid TOML"),
+        (("axis =", "roi_px = [0, 0, 10]\naxis ="), r"\[optics\] roi_px must be four"),
+        (("axis =", "roi_px = [5, 0, 5, 10]\naxis ="), r"roi_px \[5, 0, 5, 10\] is empty"),
+        (("[videos]", "[recordings]\nexclude = 3\n[videos]"), r"exclude must be a list"),
+        (("[videos]", "[recordings]\nskip_frames = -1\n[videos]"), r"skip_frames must be a"),
+        (("[videos]", "[recordings]\nskip = 1\n[videos]"), r"unknown key \[recordings\] skip"),
     ],
 )
 def test_errors_name_file_and_key(tmp_path, edit, pattern):
@@ -114,3 +119,21 @@ def test_error_names_the_file_that_holds_the_bad_key(tmp_path):
     write(tmp_path / "B1", "[sample]\nR0_um = 'x'\n")
     with pytest.raises(ConfigError, match=r"B1/experiment.toml: \[sample\] R0_um"):
         load_experiment(tmp_path / "B1", tmp_path)
+
+
+def test_recordings_table_and_region_of_interest(tmp_path):
+    write(tmp_path, FULL)
+    write(
+        tmp_path / "B1",
+        "[optics]\nroi_px = [10, 20, 900, 1200]\n"
+        '[recordings]\nexclude = ["B1_6000rpm", "*_old"]\nskip_frames = [3, 0, 3]\n',
+    )
+    exp = load_experiment(tmp_path / "B1", tmp_path)
+    assert exp.optics.roi_px == (10, 20, 900, 1200)
+    assert exp.exclude == ("B1_6000rpm", "*_old")
+    assert exp.skip_frames.frames == (0, 3) and 3 in exp.skip_frames and 1 not in exp.skip_frames
+    write(tmp_path / "B2", "[recordings]\nskip_frames = 4\n")
+    skip = load_experiment(tmp_path / "B2", tmp_path).skip_frames
+    assert skip.first == 4 and 3 in skip and 4 not in skip and bool(skip)
+    plain = load_experiment(tmp_path)
+    assert plain.optics.roi_px is None and plain.exclude == () and not plain.skip_frames

@@ -313,3 +313,72 @@ def test_16_bit_colour_video_and_low_contrast(tmp_path):
         render_frame(contour, settings=dim, rng=np.random.default_rng(10)), optics=OPTICS
     )
     assert row["low_contrast"] and "low_contrast" in row["flags"]
+
+
+def model_d(rpm, *, G0_Pa=8.0, Gamma_N_m=0.03, R0_um=730.0):
+    """The model's aspect ratio of a bead at ``rpm`` (water in Fomblin)."""
+    import solver
+
+    omega = 2 * np.pi * np.asarray(rpm, float) / 60
+    alpha = 903.0 * (R0_um * 1e-6) ** 2 * omega**2 / G0_Pa
+    return solver.load_table().aspect_ratio(alpha, Gamma_N_m / (G0_Pa * R0_um * 1e-6))
+
+
+def test_one_frame_speed_gets_the_pooled_error_and_the_fit_stays_weighted():
+    from sdt_pipeline.fit import fit_measurements
+
+    rng = np.random.default_rng(4)
+    rpms = [6000, 8000, 10000, 12000, 14000]
+    ds = model_d(rpms)
+    frames = pd.concat(
+        [
+            frame_rows(r, d * (1 + 1e-3 * rng.standard_normal(8 if r != 10000 else 1)))
+            for r, d in zip(rpms, ds, strict=True)
+        ],
+        ignore_index=True,
+    )
+    out = aggregate_recordings(frames, experiment=EXPERIMENT)
+    one = out.set_index("rpm").loc[10000.0]
+    assert one["n_frames"] == 1 and "few_frames" in one["flags"]
+    sigma = measure.pooled_scatter(frames)
+    assert sigma == pytest.approx(1e-3, rel=0.5)
+    assert one["aspect_ratio_err"] == pytest.approx(sigma * one["aspect_ratio"])
+    assert np.isfinite(out["aspect_ratio_err"]).all()
+    result = fit_measurements(
+        out, R0_um=730.0, rho_bead_kg_m3=997.0, rho_fluid_kg_m3=1900.0, fe_check=False
+    )
+    assert not any("equal weights" in w for w in result.warnings)
+    assert result.G0_Pa == pytest.approx(8.0, rel=0.05)
+
+
+def test_no_error_anywhere_when_every_speed_has_one_frame():
+    frames = pd.concat([frame_rows(r, [d]) for r, d in zip([6000, 9000], [1.5, 2.0], strict=True)])
+    out = aggregate_recordings(frames, experiment=EXPERIMENT)
+    assert out["aspect_ratio_err"].isna().all()  # the fit then weighs them equally, saying so
+
+
+def test_a_speed_still_elongating_is_not_steady_and_left_out():
+    from sdt_pipeline import flags
+
+    rng = np.random.default_rng(5)
+    settling = np.array([1.34, 1.51, 1.596, 1.638, 1.660, 1.681])  # never settles
+    settled = [
+        frame_rows(r, d * (1 + 1e-4 * rng.standard_normal(8)))
+        for r, d in [(6000, 1.6), (12000, 3.0), (15000, 4.5)]
+    ]
+    frames = pd.concat([*settled, frame_rows(9000, 1.4 * settling)], ignore_index=True)
+    out = aggregate_recordings(frames, experiment=EXPERIMENT).set_index("rpm")
+    assert "not_steady" in out.loc[9000.0, "flags"]
+    assert flags.excluded(out.loc[9000.0, "flags"]) == ["not_steady"]
+    assert not any("not_steady" in out.loc[r, "flags"] for r in (6000.0, 12000.0, 15000.0))
+    # a whole bead recorded too early: every speed still elongating
+    frames = pd.concat([frame_rows(r, k * settling) for r, k in [(6000, 1.0), (9000, 1.4)]])
+    out = aggregate_recordings(frames, experiment=EXPERIMENT)
+    assert all("not_steady" in f for f in out["flags"])
+
+
+def test_no_steady_run_at_all_means_no_steady_frame():
+    df = frame_rows(9000, [1.0, 1.0, 1.0, 1.0, 1.0, 2.0, 5.0, 2.0, 9.0, 2.0])
+    assert not df["steady"].any()
+    out = aggregate_recordings(df, experiment=EXPERIMENT)
+    assert "not_steady" in out["flags"].iloc[0] and np.isnan(out["aspect_ratio"].iloc[0])

@@ -13,13 +13,17 @@ from sdt_pipeline.config import load_experiment
 from sdt_pipeline.errors import RecordingError
 from sdt_pipeline.recordings import (
     Recording,
+    announced_frames,
     count_frames,
     find_beads,
     find_recordings,
+    iter_frames,
+    read_frame,
     read_frames,
     rpm_from_name,
     scan_recordings,
 )
+from sdt_pipeline.recordings.naming import frame_sequence
 
 TOML = """
 [optics]
@@ -185,3 +189,37 @@ def test_planar_rgb_tiff_is_one_colour_frame(tmp_path):
     out = list(read_frames(tmp_path / "p.tif", native=True))
     assert len(out) == 1
     np.testing.assert_array_equal(out[0], blob())
+
+
+def test_iter_frames_goes_on_past_lost_frames(tmp_path):
+    folder = tmp_path / "9000rpm"
+    folder.mkdir()
+    cv2.imwrite(str(folder / "frame_1.png"), np.zeros((10, 10), np.uint8))  # odd one first
+    for i in (2, 3, 4):
+        cv2.imwrite(str(folder / f"frame_{i}.png"), blob(shift=i))
+    (folder / "frame_5.png").write_bytes(b"\x89PNG not really")
+    reads = list(iter_frames(folder, native=True))
+    assert [r.index for r in reads] == [0, 1, 2, 3, 4]
+    assert [r.loss for r in reads] == ["unreadable", None, None, None, "unreadable"]
+    assert "frame_1.png: size (10, 10) differs from the other frames (48, 64)" in reads[0].reason
+    assert "frame_5.png: cannot be read as an image" in reads[4].reason
+    assert count_frames(folder) == 3
+    np.testing.assert_array_equal(read_frame(folder, 2), blob(shift=3).astype(float))
+    with pytest.raises(RecordingError, match=r"frame_5\.png"):
+        read_frame(folder, 4)
+    rng = np.random.default_rng(1)
+    write_avi(tmp_path / "a.avi", [rng.integers(0, 255, (48, 64), dtype=np.uint8)] * 20)
+    data = (tmp_path / "a.avi").read_bytes()
+    (tmp_path / "cut.avi").write_bytes(data[: len(data) // 2])
+    reads = list(iter_frames(tmp_path / "cut.avi"))
+    assert len(reads) == 20 == announced_frames(tmp_path / "cut.avi")
+    lost = [r for r in reads if r.image is None]
+    assert lost and all(r.loss == "missing" for r in lost)
+    assert lost[0].index == 20 - len(lost)
+
+
+def test_frame_folder_by_naming_pattern():
+    seq = frame_sequence(["frame_0002.png", "frame_0010.png", "snap_9000rpm.png", "frame_0001.png"])
+    assert seq.frames == ("frame_0001.png", "frame_0002.png", "frame_0010.png")
+    assert seq.others == ("snap_9000rpm.png",) and seq.template == "frame_#.png"
+    assert frame_sequence(["a.png", "b.png"]).frames == ("a.png", "b.png")  # no numbering

@@ -6,8 +6,9 @@
 - :mod:`~sdt_pipeline.measure.recording`: one recording -> its frame table, steady frames
   marked (:func:`measure_recording`, :func:`analyze_recording`, :func:`mark_steady`);
 - :mod:`~sdt_pipeline.measure.aggregate`: a bead's frame tables -> one row per rpm with the
-  quality flags (:func:`aggregate_recordings`, :data:`RPM_COLUMNS`) and the bead's radius
-  (:func:`bead_R0`, :class:`BeadR0`; :func:`delta0_um`, :func:`buoyancy_omega_rad_s`).
+  quality flags (:func:`aggregate_recordings`, :data:`RPM_COLUMNS`; :func:`pooled_scatter`,
+  the error model of speeds with few frames) and the bead's radius (:func:`bead_R0`,
+  :class:`BeadR0`; :func:`delta0_um`, :func:`buoyancy_omega_rad_s`).
 
 The image analysis itself is :mod:`sdt_pipeline.image`'s; the flag words and their meaning are
 :mod:`sdt_pipeline.flags`'.
@@ -15,6 +16,7 @@ The image analysis itself is :mod:`sdt_pipeline.image`'s; the flag words and the
 
 from sdt_pipeline.measure.aggregate import (
     BUOYANCY_REL_TOLERANCE,
+    NOT_STEADY_REL,
     OFFSET_LARGE_FRACTION,
     OFFSET_TOLERANCE_PX,
     RPM_COLUMNS,
@@ -24,6 +26,7 @@ from sdt_pipeline.measure.aggregate import (
     bead_R0,
     buoyancy_omega_rad_s,
     delta0_um,
+    pooled_scatter,
 )
 from sdt_pipeline.measure.frame import (
     ASPECT_RATIO_REL_ACCURACY,
@@ -33,8 +36,10 @@ from sdt_pipeline.measure.frame import (
     SATURATED_FLAG_FRACTION,
     SATURATED_UNUSABLE_FRACTION,
     WALL_SEARCH_FRAMES,
+    blank_frame_row,
     frame_edges,
     frame_wall_options,
+    frame_walls,
     measure_frame,
 )
 from sdt_pipeline.measure.recording import (
@@ -54,6 +59,7 @@ __all__ = [
     "LOW_SNR",
     "MIN_EDGE_POINTS",
     "MIN_FRAMES",
+    "NOT_STEADY_REL",
     "OFFSET_LARGE_FRACTION",
     "OFFSET_TOLERANCE_PX",
     "RPM_COLUMNS",
@@ -68,11 +74,14 @@ __all__ = [
     "aggregate_recordings",
     "analyze_recording",
     "bead_R0",
+    "blank_frame_row",
     "buoyancy_omega_rad_s",
     "delta0_um",
     "frame_edges",
     "frame_wall_options",
+    "frame_walls",
     "mark_steady",
     "measure_frame",
     "measure_recording",
+    "pooled_scatter",
 ]
