@@ -33,9 +33,12 @@ check                     what disagrees                                        
                           rpm is wrong) / agree (a repeated measurement)           warning
 ``rising``                a speed less elongated than the slower one before it,    warning
                           beyond their errors (d must rise with ω)
-``frames_lost``           frames a recording lost (unreadable, another size, a     warning
-                          truncated video), naming the files; not a setting
 ========================  =======================================================  ========
+
+Not a check of the settings, and not a warning (the speed keeps its remaining frames and
+its error bar; ``few_frames`` says when too few are left): :func:`frame_losses` gives one
+line per recording that lost frames (unreadable, another size, a truncated video), naming
+the files, for the log and the report.
 
 What the images cannot tell: a wrong ``refractive_index`` when neither the walls with
 ``capillary_diameter_mm`` nor ``R0_um`` are there to compare with, unless a speed is slow
@@ -68,10 +71,10 @@ __all__ = [
     "check_bead",
     "check_bead_size",
     "check_duplicate_rpm",
-    "check_frames_lost",
     "check_long_axis",
     "check_rising",
     "check_walls",
+    "frame_losses",
 ]
 
 Severity = Literal["warning", "failure"]
@@ -421,10 +424,22 @@ def check_rising(rpm_df: pd.DataFrame, experiment: Experiment) -> list[Finding]:
     return out
 
 
-def check_frames_lost(frames_df: pd.DataFrame) -> list[Finding]:
-    """One warning per recording that lost frames, naming the first file or frame lost."""
-    lost_flags = [f for f in flags.LOST_FRAME_FLAGS if f in frames_df]
-    if not lost_flags or "read_error" not in frames_df:
+def frame_losses(frames_df: pd.DataFrame) -> list[str]:
+    """One line per recording that lost frames, naming the first file or frame lost.
+
+    Parameters
+    ----------
+    frames_df : DataFrame
+        The frame table (``recording``, the flags ``unreadable`` and ``missing``,
+        ``read_error``).
+
+    Returns
+    -------
+    list[str]
+        E.g. ``"B1_9000rpm: 1 frame(s) dropped (.../frame_0003.png: cannot be read as an image
+        (libpng error: Read Error)); the other frames are used"``.
+    """
+    if "read_error" not in frames_df or not any(f in frames_df for f in flags.LOST_FRAME_FLAGS):
         return []
     out = []
     for name, grp in frames_df.groupby("recording", sort=False):
@@ -441,8 +456,7 @@ def check_frames_lost(frames_df: pd.DataFrame) -> list[Finding]:
                 f"missing ({missing['read_error'].iloc[0]})"
             )
         if parts:
-            message = f"{name}: {'; '.join(parts)}; the other frames are used"
-            out.append(Finding("frames_lost", "warning", message))
+            out.append(f"{name}: {'; '.join(parts)}; the other frames are used")
     return out
 
 
@@ -454,7 +468,6 @@ CHECKS: dict[str, str] = {
     "bead_size": "failure",
     "duplicate_rpm": "failure when the shapes disagree, else warning",
     "rising": "warning",
-    "frames_lost": "warning",
 }
 
 
@@ -492,5 +505,4 @@ def check_bead(
             findings += check_bead_size(rpm_df, experiment, r0)
         findings += check_rising(rpm_df, experiment)
     findings += check_duplicate_rpm(rpm_df, experiment)
-    findings += check_frames_lost(frames_df)
     return sorted(findings, key=lambda f: f.severity != "failure")

@@ -17,10 +17,10 @@ from sdt_pipeline.checks import (
     CHECKS,
     Finding,
     check_bead,
-    check_frames_lost,
     check_long_axis,
     check_rising,
     check_walls,
+    frame_losses,
 )
 from sdt_pipeline.config import load_experiment
 from sdt_pipeline.synth import RenderSettings, synthesize_bead
@@ -264,13 +264,9 @@ def test_frames_lost_name_the_file():
             "read_error": ["", "x/frame_2.png: cannot be read", "", "", "B.avi: truncated", ""],
         }
     )
-    a, b = check_frames_lost(frames)
-    assert (
-        a.message
-        == "A: 1 frame(s) dropped (x/frame_2.png: cannot be read); the other frames are used"
-    )
-    assert b.message.startswith("B: truncated: 2 of the 3 frames its header announces are missing")
-    assert a.keys == () and a.severity == "warning"
+    a, b = frame_losses(frames)
+    assert a == "A: 1 frame(s) dropped (x/frame_2.png: cannot be read); the other frames are used"
+    assert b.startswith("B: truncated: 2 of the 3 frames its header announces are missing")
 
 
 def test_every_check_is_documented():
