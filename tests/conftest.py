@@ -3,10 +3,15 @@ fixtures used by several modules."""
 
 from __future__ import annotations
 
+import shutil
+from pathlib import Path
+
 import pytest
 
 import solver
 from solver import fem_available
+
+SHIPPED_SAMPLE = Path(__file__).resolve().parents[1] / "sample_frames"
 
 
 def pytest_collection_modifyitems(config, items):
@@ -22,3 +27,24 @@ def pytest_collection_modifyitems(config, items):
 def table():
     """The shipped model table (``solver.load_table()``)."""
     return solver.load_table()
+
+
+@pytest.fixture(scope="session")
+def sample(tmp_path_factory) -> Path:
+    """A private copy of sample_frames/ (the tests never write next to the shipped files)."""
+    if not any(SHIPPED_SAMPLE.glob("*/truth.json")):
+        pytest.skip("sample_frames/ not shipped yet")
+    copy = tmp_path_factory.mktemp("sample") / "sample_frames"
+    shutil.copytree(SHIPPED_SAMPLE, copy)
+    return copy
+
+
+@pytest.fixture(scope="session")
+def full_run(sample, tmp_path_factory) -> tuple[int, Path]:
+    """``sdt-analyze`` on the sample beads (DOLFINx check where available): exit code and the
+    output folder. Tests copy the folder before writing into it."""
+    from sdt_pipeline.cli import analyze  # the package's import cost only where it is used
+
+    out = tmp_path_factory.mktemp("full") / "results"
+    code = analyze.main([str(sample), "--out", str(out), "--quiet"])
+    return code, out

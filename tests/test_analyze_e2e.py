@@ -1,8 +1,8 @@
 """`sdt-analyze` end to end on the shipped ``sample_frames/`` and on damaged copies of it.
 
-One full run (module fixture) is checked against ``truth.json``; the other runs compare their
-files with it byte for byte: ``--jobs 2``, a run killed mid-way then completed, a rerun from
-the cache.
+One full run (the session fixture ``full_run`` of conftest.py) is checked against
+``truth.json``; the other runs compare their files with it byte for byte (but what records the
+run itself): ``--jobs 2``, a run killed mid-way then completed, a rerun from the cache.
 """
 
 from __future__ import annotations
@@ -62,14 +62,6 @@ pytestmark = pytest.mark.skipif(
 )
 
 
-@pytest.fixture(scope="module")
-def sample(tmp_path_factory) -> Path:
-    """A private copy of sample_frames/ (the tests never write next to the shipped files)."""
-    copy = tmp_path_factory.mktemp("sample") / "sample_frames"
-    shutil.copytree(SHIPPED, copy)
-    return copy
-
-
 def _beads(sample: Path) -> list[Path]:
     return sorted(p.parent for p in sample.glob("*/truth.json"))
 
@@ -100,13 +92,6 @@ def _without_run(path: Path) -> bytes:
 def _differing(a: dict[str, bytes], b: dict[str, bytes]) -> list[str]:
     """Relative paths present in only one of two result trees, or with different content."""
     return sorted(k for k in a.keys() | b.keys() if a.get(k) != b.get(k))
-
-
-@pytest.fixture(scope="module")
-def full_run(sample, tmp_path_factory):
-    out = tmp_path_factory.mktemp("full") / "results"
-    code = analyze.main([str(sample), "--out", str(out), "--quiet"])
-    return code, out
 
 
 def test_sample_frames_end_to_end(sample, full_run):
@@ -183,7 +168,7 @@ def test_jobs_2_equals_jobs_1(sample, full_run, tmp_path):
 
 
 @pytest.mark.parametrize("when", ["analysing", "fitting"])
-def test_killed_run_then_rerun_is_complete_and_identical(sample, full_run, tmp_path, when):
+def test_killed_run_then_rerun_is_complete_and_identical(sample, full_run, tmp_path, when, capsys):
     _, out = full_run
     target = tmp_path / "killed"
     first = _beads(sample)[0].name
@@ -204,11 +189,21 @@ def test_killed_run_then_rerun_is_complete_and_identical(sample, full_run, tmp_p
             break
         time.sleep(0.05)
     assert proc.poll() is None, "the run finished before it could be interrupted"
+    # one run per output folder: a second one is refused while the first is at work
+    assert analyze.main([str(sample), "--out", str(target), "--quiet"]) == 2
+    refused = capsys.readouterr().err
+    assert f"another sdt-analyze run is writing here (pid {proc.pid} on" in refused
+    assert len(refused.strip().splitlines()) == 1
     os.kill(proc.pid, signal.SIGKILL)
     proc.wait()
     assert not (target / "summary.csv").exists()
+    assert (target / pipeline.INCOMPLETE_NAME).is_file() and (target / pipeline.LOCK_NAME).is_file()
     assert analyze.main([str(sample), "--out", str(target), "--quiet"]) == 0
+    # the dead run's lock is taken over, said once
+    assert capsys.readouterr().err.count("an earlier run did not finish") == 1
     assert _differing(_result_files(target), _result_files(out)) == []
+    assert not (target / pipeline.INCOMPLETE_NAME).exists()
+    assert not (target / pipeline.LOCK_NAME).exists()
     assert not list(target.rglob("*.tmp"))
 
 
@@ -225,7 +220,9 @@ def test_corrupt_recording_and_unreadable_config(sample, tmp_path, capsys):
     code = analyze.main([str(video_dir), "--out", str(results), "--quiet", "--no-fem"])
     captured = capsys.readouterr()
     assert code == 1
-    assert str(corrupt) in captured.err and str(bad_toml) in captured.err
+    # each problem once, naming the file
+    assert captured.err.count(str(corrupt)) == 1 and captured.err.count(str(bad_toml)) == 1
+    assert f"{second.name}: failed: {bad_toml}" in captured.err
     summary = pd.read_csv(results / "summary.csv").set_index("bead")
     assert summary.loc[first.name, "status"] == "fitted"
     assert corrupt.name in summary.loc[first.name, "message"]

@@ -90,7 +90,8 @@ class RunLog:
         self._own_terminal = False
 
     def __enter__(self) -> RunLog:
-        handler = logging.FileHandler(self.path, mode="w", encoding="utf-8")
+        self.path.write_bytes(b"")  # this run only; then both writers append (O_APPEND)
+        handler = logging.FileHandler(self.path, mode="a", encoding="utf-8")
         handler.setLevel(logging.DEBUG)
         handler.setFormatter(logging.Formatter(LOG_FORMAT))
         if self._early is not None:

@@ -25,7 +25,13 @@ from sdt_pipeline.errors import SDTError
 from sdt_pipeline.measure import analyze_recording
 from sdt_pipeline.pipeline import outputs
 from sdt_pipeline.pipeline.bead import BeadOutcome, finish_bead_cached
-from sdt_pipeline.pipeline.cache import BeadAnalyses, cache_path, prune_cache, recording_cache_key
+from sdt_pipeline.pipeline.cache import (
+    CACHE_DIR_NAME,
+    BeadAnalyses,
+    cache_path,
+    prune_cache,
+    recording_cache_key,
+)
 from sdt_pipeline.pipeline.plan import RunPlan
 from sdt_pipeline.pipeline.run import RunIdentity, lock_output, mark_complete, mark_incomplete
 from sdt_pipeline.recordings import Recording
@@ -183,6 +189,9 @@ def _cached_analyses(
     tasks: list[_Task] = []
     analyses = {bead.name: BeadAnalyses() for bead in plan.beads}
     for bead in plan.beads:
+        if bead.recordings and (error := _cache_folder_error(bead.out_dir)):
+            analyses[bead.name].write_error = error  # the bead fails; nothing to analyse for it
+            continue
         for recording in bead.recordings:
             key = recording_cache_key(recording, bead.experiment)
             path = cache_path(bead.out_dir, recording, key)
@@ -194,6 +203,15 @@ def _cached_analyses(
                 continue
             tasks.append(_Task(bead.name, recording, bead.experiment, path))
     return analyses, tasks
+
+
+def _cache_folder_error(bead_out: Path) -> str | None:
+    """Why the bead's cache folder cannot be made (a file in its place...), else None."""
+    try:
+        (bead_out / CACHE_DIR_NAME).mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        return outputs.os_error_message(exc)
+    return None
 
 
 def _analyze_task(task: _Task) -> _TaskOutcome:

@@ -45,6 +45,7 @@ __all__ = [
     "Issue",
     "check_issues",
     "fit_issues",
+    "flags_markdown",
     "speed_issues",
     "status_of",
     "worth_changing",
@@ -52,7 +53,7 @@ __all__ = [
 
 #: Each status and what it means (the README's table is checked against it).
 STATUSES: dict[str, str] = {
-    "fitted": "G0 and Γ with errors that can be taken at face value",
+    "fitted": "G0 and Γ with errors that can be taken at face value; any warning is informative",
     "fitted_with_warnings": "fitted, but a warning changes what the numbers are worth",
     "failed": "something to analyse, but no result (the message says why)",
     "skipped": "nothing to analyse (every recording excluded by the settings)",
@@ -178,3 +179,41 @@ def status_of(issues: Sequence[Issue]) -> str:
     """``fitted_with_warnings`` when an issue changes what the numbers are worth, else
     ``fitted`` (for a bead that was fitted)."""
     return "fitted_with_warnings" if worth_changing(issues) else "fitted"
+
+
+def _flag_row(word: str, meaning: str, *, frame: bool, drop: bool) -> str:
+    """One row of :func:`flags_markdown`."""
+    carried = frame and word in flags.CARRIED_FRAME_FLAGS
+    per_speed = not frame or carried
+    if word in flags.EXCLUDED_FLAGS:
+        fit = "speed left out"
+    elif word in flags.DROP_EXCLUDED_FLAGS:
+        fit = "speed left out of a drop's Γ"
+    elif frame and word in flags.DROP_UNUSABLE_FRAME_FLAGS:
+        fit = "frame not used"
+    else:
+        fit = "fitted"
+    where = "frame" if frame else "speed"
+    if carried:
+        where = "frame; speed when most of its frames"
+    if drop:
+        where += " (drops)"
+    neutral = word in NEUTRAL_FLAGS or drop
+    status = "fitted_with_warnings" if per_speed and not neutral else "–"
+    return f"| `{word}` | {where} | {meaning} | {fit} | {status} |"
+
+
+def flags_markdown() -> str:
+    """The README's table of every flag word (:mod:`sdt_pipeline.flags`): where it is set, what
+    it means, whether it leaves the speed out of the fit, and whether it makes a fitted bead
+    ``fitted_with_warnings``."""
+    rows = [
+        "| flag | set on | meaning | in the fit | bead status |",
+        "| --- | --- | --- | --- | --- |",
+    ]
+    rows += [_flag_row(w, m, frame=True, drop=False) for w, m in flags.FRAME_FLAGS.items()]
+    rows += [_flag_row(w, m, frame=True, drop=True) for w, m in flags.DROP_FRAME_FLAGS.items()]
+    for word, meaning in flags.RPM_FLAGS.items():
+        drop = word in flags.DROP_EXCLUDED_FLAGS and word not in flags.EXCLUDED_FLAGS
+        rows.append(_flag_row(word, meaning, frame=False, drop=drop))
+    return "\n".join(rows) + "\n"

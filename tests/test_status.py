@@ -1,0 +1,193 @@
+"""What a result is worth: the severity of every warning, the bead's status, its terminal line,
+``--strict``, and the README's tables of statuses and flags."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import re
+import shutil
+from pathlib import Path
+
+import pandas as pd
+import pytest
+
+from sdt_pipeline import pipeline
+from sdt_pipeline.cli import analyze
+from sdt_pipeline.fit import diagnostics
+from sdt_pipeline.pipeline import bead as bead_module
+from sdt_pipeline.pipeline.status import Issue, flags_markdown, speed_issues, status_of
+
+ROOT = Path(__file__).resolve().parents[1]
+FIT_SOURCES = "\n".join(p.read_text() for p in (ROOT / "sdt_pipeline" / "fit").rglob("*.py"))
+CHI2_WARNING = (
+    "chi²/dof = 40 (p = 1e-30): the model does not describe the points within their error"
+    " bars (...); the statistical errors were therefore scaled up by sqrt(chi²/dof) = 6.32"
+)
+
+
+def test_every_fit_warning_kind_is_in_the_fit_sources():
+    for kind in diagnostics.FIT_WARNING_KINDS:
+        assert kind.marker in FIT_SOURCES, kind.name
+        assert kind.severity in diagnostics.SEVERITIES
+    markers = [k.marker for k in diagnostics.FIT_WARNING_KINDS]
+    assert len(set(markers)) == len(markers)
+
+
+@pytest.mark.parametrize(
+    ("text", "severity"),
+    [
+        (CHI2_WARNING, "warning"),
+        ("the fit is at the largest beta of the model (12): Gamma is only a lower", "warning"),
+        ("only 3 points enter the fit of 2 parameters (1 degree(s) of freedom)", "info"),
+        ("chi²/dof = 0.01 is improbably small (p = 0.001): the points scatter", "info"),
+        ("a warning nobody classified", "warning"),
+    ],
+)
+def test_fit_warnings_are_classified(text, severity):
+    assert diagnostics.classify_fit_warning(text).severity == severity
+
+
+def test_short_form_of_a_fit_warning_has_its_numbers():
+    result = type("R", (), {"reduced_chi2": 40.0, "stat_error_scale": 6.32})()
+    assert diagnostics.short_fit_warning(CHI2_WARNING, result) == "chi²/dof = 40 (errors ×6.3)"
+
+
+@pytest.mark.parametrize(
+    ("cell", "measured", "kept", "severity", "short"),
+    [
+        ("transient", True, True, None, None),
+        ("transient;buoyancy", True, True, "info", None),
+        ("few_frames", True, True, "warning", "9000 rpm flagged few_frames"),
+        ("transient;saturated", True, False, "warning", "9000 rpm left out (saturated)"),
+        ("", False, False, "warning", "9000 rpm left out (no steady frame)"),
+    ],
+)
+def test_speed_warnings(cell, measured, kept, severity, short):
+    keep, issue = speed_issues("9000 rpm (B1_9000rpm)", 9000.0, cell, measured=measured)
+    assert keep is kept
+    assert (issue.severity if issue else None) == severity
+    if short is not None:
+        assert issue.short == short
+
+
+def test_status_follows_the_worth_changing_warnings():
+    assert status_of([]) == "fitted"
+    assert status_of([Issue("x", "info")]) == "fitted"
+    assert status_of([Issue("x", "info"), Issue("y", "warning")]) == "fitted_with_warnings"
+
+
+def test_too_few_speeds_names_the_cause():
+    measurements = pd.DataFrame(
+        {
+            "recording": ["a", "b", "c"],
+            "rpm": [6000.0, 9000.0, 12000.0],
+            "aspect_ratio": [1.5, 2.0, 2.5],
+            "flags": ["", "saturated", "saturated"],
+        }
+    )
+    to_fit, issues = bead_module.speeds_to_fit(measurements)
+    why = bead_module._too_few_speeds(to_fit, measurements, issues)
+    assert why.startswith("1 of 3 speed(s) can be fitted")
+    assert "9000 rpm left out (saturated); 12000 rpm left out (saturated)" in why
+
+
+def test_readme_lists_every_status_and_flag():
+    readme = (ROOT / "README.md").read_text()
+    for status, meaning in pipeline.STATUSES.items():
+        assert f"| `{status}` | {meaning} |" in readme
+    start = readme.index("<!-- flags:")
+    table = readme[readme.index("\n", start) + 1 : readme.index("<!-- end of flags -->")]
+    assert table == flags_markdown(), "regenerate the README's table with flags_markdown()"
+
+
+def test_sample_beads_stay_plain_fitted(full_run):
+    code, out = full_run
+    assert code == 0
+    summary = pd.read_csv(out / "summary.csv")
+    assert (summary["status"] == "fitted").all(), summary["message"].tolist()
+    assert summary["run_id"].nunique() == 1
+    for name in summary["bead"]:
+        fit = json.loads((out / name / "fit.json").read_text())
+        assert fit["status"] == "fitted"
+        assert all(w["severity"] == "info" for w in fit["bead_warnings"])
+        assert fit["run"]["id"] == summary["run_id"][0]
+
+
+@pytest.fixture
+def copied_run(full_run, tmp_path) -> Path:
+    """A copy of the sample run's folder: its recordings are cached, its fits are redone when
+    the options change (here --no-fem, --overlays none)."""
+    copy = tmp_path / "results"
+    shutil.copytree(full_run[1], copy)
+    return copy
+
+
+def _scaled_chi2_fit(monkeypatch, bead_name: str) -> None:
+    """Make the fit of ``bead_name`` carry a chi² warning (errors scaled ×6.3)."""
+    real = bead_module._fit
+
+    def fit(bead, to_fit, r0, options):
+        result = real(bead, to_fit, r0, options)
+        if bead.name != bead_name:
+            return result
+        return dataclasses.replace(
+            result,
+            warnings=(*result.warnings, CHI2_WARNING),
+            reduced_chi2=40.0,
+            stat_error_scale=6.32,
+        )
+
+    monkeypatch.setattr(bead_module, "_fit", fit)
+
+
+FAST = ["--no-fem", "--overlays", "none", "--quiet"]
+
+
+def test_a_warned_bead_says_so_everywhere(sample, copied_run, monkeypatch, capsys):
+    _scaled_chi2_fit(monkeypatch, "B1")
+    assert analyze.main([str(sample), "--out", str(copied_run), *FAST]) == 0
+    out = capsys.readouterr().out
+    line = next(x for x in out.splitlines() if x.startswith("B1:"))
+    assert re.fullmatch(
+        r"B1: fitted_with_warnings: G0 = \S+ ± \S+ Pa, Gamma = \S+ ± \S+ mN/m; "
+        r"1 warning: chi²/dof = 40 \(errors ×6\.3\); report: \S+report\.html",
+        line,
+    ), line
+    assert next(x for x in out.splitlines() if x.startswith("B2:")).startswith("B2: fitted: ")
+    summary = pd.read_csv(copied_run / "summary.csv").set_index("bead")
+    assert summary.loc["B1", "status"] == "fitted_with_warnings"
+    assert CHI2_WARNING in summary.loc["B1", "message"]
+    fit = json.loads((copied_run / "B1" / "fit.json").read_text())
+    assert fit["status"] == "fitted_with_warnings"
+    assert {"text": CHI2_WARNING, "severity": "warning"}.items() <= fit["bead_warnings"][-1].items()
+    page = (copied_run / "B1" / "report.html").read_text()
+    assert "<b>fitted with warnings</b>: chi²/dof = 40 (errors ×6.3)" in page
+    # --strict: exit 1 and why; the recorded outcome is reused with its status
+    assert analyze.main([str(sample), "--out", str(copied_run), *FAST, "--strict"]) == 1
+    assert "--strict: 1 bead(s) fitted_with_warnings" in capsys.readouterr().err
+
+
+def test_strict_passes_plain_fitted_beads(sample, copied_run, capsys):
+    argv = [str(sample), "--out", str(copied_run), "--quiet", "--strict"]
+    assert analyze.main(argv) == 0  # the recorded fits, reused
+    assert "--strict" not in capsys.readouterr().err
+
+
+def test_a_failed_check_fails_the_bead_with_its_message(sample, copied_run, monkeypatch, capsys):
+    message = "[sample] R0_um = 1600 µm but the bead's volume gives R0 = 800.0 µm"
+    finding = type("Finding", (), {"check": "R0", "severity": "failure", "message": message})
+
+    def check_bead(frames_df, rpm_df, experiment, r0):
+        return [finding] if frames_df["recording"].iloc[0].startswith("B2") else []
+
+    monkeypatch.setattr(bead_module, "checks", type("checks", (), {"check_bead": check_bead}))
+    assert analyze.main([str(sample), "--out", str(copied_run), *FAST]) == 1
+    err = capsys.readouterr().err
+    assert err.count(message) == 1 and f"B2: failed: {message}" in err
+    summary = pd.read_csv(copied_run / "summary.csv").set_index("bead")
+    assert summary.loc["B2", "status"] == "failed" and summary.loc["B1", "status"] == "fitted"
+    # the failed bead keeps none of the earlier run's fit
+    assert not (copied_run / "B2" / "fit.json").exists()
+    assert not list((copied_run / "B2" / "overlays").glob("*.png"))
+    assert (copied_run / "B2" / "measurements.csv").is_file()
