@@ -1,4 +1,5 @@
-"""`sdt-synth`: Render synthetic SDT recordings of a bead with known G0 and Gamma."""
+"""`sdt-synth`: Render synthetic SDT recordings of a bead with known G0 and Gamma, or of a liquid
+drop with known Gamma (``--kind drop``)."""
 
 from __future__ import annotations
 
@@ -13,16 +14,20 @@ import numpy as np
 from sdt_pipeline.cli._common import EXIT_OK, make_parser, run
 from sdt_pipeline.synth import (
     FORMATS,
+    IMAGING_MODES,
     SHAPE_SOURCES,
     BeadShapes,
+    DropSample,
     RecordingTiming,
     RenderSettings,
     SynthBead,
     SynthCamera,
+    SynthDrop,
     SynthInputError,
     SynthOutput,
     SynthSample,
     synthesize,
+    synthesize_drop,
 )
 
 PROG = "sdt-synth"
@@ -35,6 +40,13 @@ shape source). Run it once per bead with the same OUT_DIR to make a multi-bead v
 example:
   sdt-synth demo/ --name B1 --G0-Pa 12 --Gamma-mN-m 30 --R0-um 800 \\
       --rpm 6000 9000 12000 15000 --binning 2 --frames 6 --transient 2 --seed 1
+
+A liquid drop (--kind drop) goes to OUT_DIR/NAME/ (D1) the same way, its shape the exact
+rotating-drop profile; truth.json has kind, Gamma (or its time law), radius, densities, imaging
+and L/D per rpm. With --Gamma-final-mN-m and --relaxation-s, Gamma relaxes exponentially from
+--Gamma-mN-m (frames 1/fps apart, recordings back to back):
+  sdt-synth demo/ --kind drop --Gamma-mN-m 0.05 --radius-um 300 --rho-drop 800 \\
+      --rho-fluid 1000 --rpm 4000 6000 8000 --imaging brightfield --frames 6 --fps 2
 """
 
 
@@ -44,8 +56,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.formatter_class = argparse.RawDescriptionHelpFormatter
     p.epilog = EPILOG
     p.add_argument("out_dir", metavar="OUT_DIR", type=Path, help="video_dir to write into")
-    p.add_argument("--name", default="B1", help="bead name: folder and file prefix (B1)")
+    p.add_argument(
+        "--kind", choices=("bead", "drop"), default="bead", help="an elastic bead or a liquid drop"
+    )
+    p.add_argument("--name", help="folder and file prefix (B1; D1 for --kind drop)")
     _add_bead_arguments(p.add_argument_group("bead and fluid"))
+    _add_drop_arguments(p.add_argument_group("liquid drop (--kind drop)"))
     _add_recording_arguments(p.add_argument_group("recordings"))
     _add_camera_arguments(p.add_argument_group("optics and camera (before binning)"))
     return p
@@ -80,7 +96,7 @@ def _add_bead_arguments(bead: argparse._ArgumentGroup) -> None:
 
 def _add_recording_arguments(rec: argparse._ArgumentGroup) -> None:
     rec.add_argument("--frames", type=int, default=6, help="frames per recording (6)")
-    rec.add_argument("--transient", type=int, default=2, help="transient frames first (2)")
+    rec.add_argument("--transient", type=int, help="transient frames first (2; beads only)")
     rec.add_argument("--format", choices=FORMATS, default="png", help="png folders, tiff, avi")
     rec.add_argument("--seed", type=int, default=0, help="random seed (0)")
     rec.add_argument("--tilt-deg", type=float, default=0.0, help="tilt of the axis (0)")
@@ -94,6 +110,19 @@ def _add_recording_arguments(rec: argparse._ArgumentGroup) -> None:
     rec.add_argument(
         "--overwrite", action="store_true", help="write into an existing, non-empty bead folder"
     )
+
+
+def _add_drop_arguments(drop: argparse._ArgumentGroup) -> None:
+    drop.add_argument("--radius-um", type=float, help="volume-equivalent radius of the drop (µm)")
+    drop.add_argument("--rho-drop", type=float, help="kg/m3 (lighter than --rho-fluid)")
+    drop.add_argument(
+        "--imaging", choices=IMAGING_MODES, default="fluorescence", help="(%(default)s)"
+    )
+    drop.add_argument(
+        "--Gamma-final-mN-m", type=float, help="Gamma relaxes from --Gamma-mN-m to this value"
+    )
+    drop.add_argument("--relaxation-s", type=float, help="time constant of that relaxation (s)")
+    drop.add_argument("--fps", type=float, help="frame rate (needed with a relaxation)")
 
 
 # The camera options: flag, the RenderSettings field it sets (default: the field's), and the
@@ -245,13 +274,98 @@ def _removed_on_failure(out_dir: Path, name: str) -> Iterator[None]:
         raise
 
 
+def _drop_main(args: argparse.Namespace, settings: RenderSettings) -> int:
+    """``--kind drop``: one drop's recordings (the bead-only options are refused)."""
+    bead_only = (
+        ("--G0-Pa", args.G0_Pa),
+        ("--R0-um", args.R0_um),
+        ("--shapes", args.shapes),
+        ("--transient", args.transient),
+        ("--viscosity-Pa-s", args.viscosity_Pa_s),
+    )
+    given = [flag for flag, value in bead_only if value is not None]
+    if given:
+        raise SynthInputError(f"{', '.join(given)}: for beads, not with --kind drop")
+    required = (
+        ("--Gamma-mN-m", args.Gamma_mN_m),
+        ("--radius-um", args.radius_um),
+        ("--rho-drop", args.rho_drop),
+        ("--rpm", args.rpm),
+    )
+    missing = [flag for flag, value in required if value is None]
+    if missing:
+        raise SynthInputError(f"--kind drop: missing {', '.join(missing)}")
+    name = args.name or "D1"
+    with _removed_on_failure(args.out_dir, name):
+        result = _synthesize_drop(args, settings, name)
+    _print_drop_summary(result)
+    return EXIT_OK
+
+
+def _synthesize_drop(args: argparse.Namespace, settings: RenderSettings, name: str) -> SynthDrop:
+    final = args.Gamma_final_mN_m
+    return synthesize_drop(
+        args.out_dir,
+        rpm=args.rpm,
+        sample=DropSample(
+            Gamma_N_m=args.Gamma_mN_m * 1e-3,
+            radius_um=args.radius_um,
+            rho_drop_kg_m3=args.rho_drop,
+            rho_fluid_kg_m3=args.rho_fluid,
+            Gamma_final_N_m=None if final is None else final * 1e-3,
+            relaxation_s=args.relaxation_s,
+        ),
+        imaging=args.imaging,
+        camera=SynthCamera(
+            settings=settings,
+            binning=args.binning,
+            tilt_deg=args.tilt_deg,
+            allow_clipping=args.allow_clipping,
+        ),
+        n_frames=args.frames,
+        fps=args.fps,
+        jitter_px=args.jitter_px,
+        name=name,
+        fmt=args.format,
+        seed=args.seed,
+        overwrite=args.overwrite,
+    )
+
+
+def _print_drop_summary(result: SynthDrop) -> None:
+    truth = result.truth
+    law = truth["Gamma_law"]
+    gamma = (
+        f"Gamma = {truth['Gamma_mN_m']:.4g} mN/m"
+        if law is None
+        else f"Gamma {law['Gamma0_mN_m']:.4g} -> {law['Gamma_inf_mN_m']:.4g} mN/m "
+        f"(tau = {law['tau_s']:g} s)"
+    )
+    print(
+        f"{result.drop_dir}: {len(truth['recordings'])} recordings of a drop "
+        f"({truth['imaging']}), {gamma}, radius {truth['radius_um']:.1f} um"
+    )
+    for rec in truth["recordings"]:
+        print(
+            f"  {rec['path']:<24} {rec['rpm']:>8g} rpm  L/D = {rec['aspect_ratio']:.4f}  "
+            f"offset = {rec['offset_um']:.2f} um"
+        )
+
+
 def _main(argv: Sequence[str] | None) -> int:
     args = build_parser().parse_args(argv)
     settings = _render_settings(args)
+    if args.kind == "drop":
+        return _drop_main(args, settings)
+    drop_only = (("--radius-um", args.radius_um), ("--rho-drop", args.rho_drop))
+    drop_only += (("--Gamma-final-mN-m", args.Gamma_final_mN_m), ("--fps", args.fps))
+    given = [flag for flag, value in drop_only if value is not None]
+    if given:
+        raise SynthInputError(f"{', '.join(given)}: for --kind drop")
     shapes = _shapes_from_file(args.shapes) if args.shapes is not None else None
     if shapes is None:
         _check_model_inputs(args)
-    with _removed_on_failure(args.out_dir, args.name):
+    with _removed_on_failure(args.out_dir, args.name or "B1"):
         result = _synthesize(args, settings, shapes)
     _print_summary(result)
     return EXIT_OK
@@ -283,12 +397,12 @@ def _synthesize(
         ),
         timing=RecordingTiming(
             n_frames=args.frames,
-            n_transient=args.transient,
+            n_transient=2 if args.transient is None else args.transient,
             jitter_px=args.jitter_px,
             transient_offset_um=args.transient_offset_um,
         ),
         output=SynthOutput(
-            name=args.name,
+            name=args.name or "B1",
             fmt=args.format,
             write_R0=not args.no_R0,
             R0_err_um=args.R0_err_um,

@@ -69,7 +69,13 @@ from sdt_pipeline.image import (
     saturation_level,
     segment_bead,
 )
-from sdt_pipeline.image.brightfield import detect_polarity, fit_step_edges, segment_silhouette
+from sdt_pipeline.image.brightfield import (
+    CoarseResidual,
+    coarse_residual,
+    detect_polarity,
+    fit_step_edges,
+    segment_silhouette,
+)
 from sdt_pipeline.image.shape import BeadShape
 from sdt_pipeline.measure.frame import (
     LOW_SNR,
@@ -189,12 +195,13 @@ def _segment(
     imaging: str,
     walls: WallAxis | None,
     nominal: float,
+    residual: CoarseResidual,
 ) -> tuple[Segmentation, bool]:
     """The drop (bright blob or dark silhouette) and whether it merges with a wall line."""
     vertical = abs(np.sin(nominal)) > np.sqrt(0.5)
     horizontal = None if optics.axis == "auto" else not vertical
     if imaging == "brightfield":
-        sil = segment_silhouette(image, axis_horizontal=horizontal)
+        sil = segment_silhouette(image, axis_horizontal=horizontal, residual=residual)
         return sil.segmentation, sil.wall_contact
     line = None
     if walls is not None:
@@ -248,7 +255,8 @@ def _drop_edges(
         raise ValueError(f"imaging must be one of {IMAGING_CHOICES}, got {imaging!r}")
     row = _blank_row(imaging)
     nominal = _nominal_angle(optics, image.shape)
-    polarity = detect_polarity(image)
+    residual = coarse_residual(image)
+    polarity = detect_polarity(image, residual=residual)
     row["imaging_detected"] = _IMAGING_OF.get(polarity.kind or "", "")
     if polarity.kind is not None and polarity.kind != _POLARITY[imaging]:
         row["imaging_mismatch"] = True
@@ -257,7 +265,7 @@ def _drop_edges(
             f"{imaging} as [optics] imaging says: not measured"
         )
         return _DropEdges(row, None, walls, nominal, False)
-    seg, wall_contact = _segment(image, optics, imaging, walls, nominal)
+    seg, wall_contact = _segment(image, optics, imaging, walls, nominal, residual)
     if walls is None and find_axis and seg.found:
         walls = _find_walls(image, seg, optics, imaging, capillary_diameter_mm, nominal)
     if walls is not None and np.isfinite(walls.angle_rad):
@@ -321,11 +329,12 @@ def drop_frame_edges(
     return stage.edges.boundary_px_rc
 
 
-def _touches_wall(edges: EdgeFit, walls: WallAxis | None, angle: float) -> bool:
-    """Whether an edge point comes within :data:`WALL_CONTACT_PX` of a wall line."""
-    if walls is None or edges.boundary_px_rc.shape[0] == 0:
+def _touches_wall(edges: EdgeFit, walls: WallAxis | None) -> bool:
+    """Whether an edge point comes within :data:`WALL_CONTACT_PX` of a wall line (walls seen in
+    one strip only, without a direction, are too weak a sign to reject a frame on)."""
+    if walls is None or not np.isfinite(walls.angle_rad) or edges.boundary_px_rc.shape[0] == 0:
         return False
-    _, e_y = axis_vectors(walls.angle_rad if np.isfinite(walls.angle_rad) else angle)
+    _, e_y = axis_vectors(walls.angle_rad)
     y = (edges.boundary_px_rc - np.asarray(walls.point_rc)) @ e_y
     return bool(np.max(np.abs(y)) >= 0.5 * walls.separation_px - WALL_CONTACT_PX)
 
@@ -473,7 +482,7 @@ def measure_drop_frame(
         row["note"] = "too few edge points"
         return _finish(row)
     _shape_columns(row, shape, optics)
-    row["touches_wall"] = stage.wall_contact or _touches_wall(edges, walls, shape.axis_angle_rad)
+    row["touches_wall"] = stage.wall_contact or _touches_wall(edges, walls)
     unusable = [k for k in flags.DROP_UNUSABLE_FRAME_FLAGS if row[k]]
     if row["saturation_fraction"] > SATURATED_UNUSABLE_FRACTION:
         unusable.append("mostly saturated edges")

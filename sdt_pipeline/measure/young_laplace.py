@@ -138,17 +138,30 @@ def lam_for_aspect_ratio(aspect_ratio: float) -> float:
 
 @dataclass(frozen=True)
 class _Curve:
-    """The model's apparent quarter contour ``(z, y)`` px and its curvature at the vertices."""
+    """The model's apparent quarter contour ``(z, y)`` px: vertices, their curvature, and each
+    segment's unit direction, outward normal and length."""
 
     zy: np.ndarray
     kappa: np.ndarray
+    unit: np.ndarray
+    normal: np.ndarray
+    length: np.ndarray
+
+
+def _apparent_zy(m: Meridian, b: float, n: float) -> np.ndarray:
+    return np.column_stack([b * m.x, n * b * m.r])
 
 
 def _apparent_curve(m: Meridian, b: float, n: float) -> _Curve:
-    zy = np.column_stack([b * m.x, n * b * m.r])
+    zy = _apparent_zy(m, b, n)
     cos2 = np.maximum(1.0 - m.sin_phi**2, 0.0)
     kappa = n * m.curvature / (b * (m.sin_phi**2 + n * n * cos2) ** 1.5)
-    return _Curve(zy, kappa)
+    seg = np.diff(zy, axis=0)
+    length = np.maximum(np.hypot(seg[:, 0], seg[:, 1]), 1e-12)
+    unit = seg / length[:, None]
+    # the curve runs from the equator to the pole: outward is the direction turned by +90°
+    normal = np.column_stack([-unit[:, 1], unit[:, 0]])
+    return _Curve(zy, kappa, unit, normal, length)
 
 
 @dataclass(frozen=True)
@@ -167,48 +180,32 @@ def _nearest_vertex(pts: np.ndarray, c: np.ndarray) -> np.ndarray:
     within one stride of it (the distance along a convex curve is unimodal near its minimum)."""
     m = c.shape[0]
     coarse = np.arange(0, m, NEAREST_STRIDE)
-    cz, cy = c[coarse, 0], c[coarse, 1]
-    d2 = (pts[:, :1] - cz) ** 2 + (pts[:, 1:] - cy) ** 2
+    d2 = (pts[:, :1] - c[coarse, 0]) ** 2 + (pts[:, 1:] - c[coarse, 1]) ** 2
     j0 = coarse[np.argmin(d2, axis=1)]
     window = np.clip(j0[:, None] + np.arange(-NEAREST_STRIDE, NEAREST_STRIDE + 1), 0, m - 1)
-    local = c[window]
-    d2 = (pts[:, None, 0] - local[..., 0]) ** 2 + (pts[:, None, 1] - local[..., 1]) ** 2
+    d2 = (pts[:, None, 0] - c[window, 0]) ** 2 + (pts[:, None, 1] - c[window, 1]) ** 2
     return np.take_along_axis(window, np.argmin(d2, axis=1)[:, None], axis=1)[:, 0]
 
 
 def _project(pts: np.ndarray, curve: _Curve) -> _Foot:
     """Signed distances (outward +) of folded ``(z, y)`` points to the convex model polyline,
     with the sag of the true curve over each chord (second order in the vertex spacing)."""
-    c = curve.zy
-    m = c.shape[0]
-    j = _nearest_vertex(pts, c)
-    best = None
-    for start in (np.clip(j - 1, 0, m - 2), np.clip(j, 0, m - 2)):
-        a, seg = c[start], c[start + 1] - c[start]
-        length = np.maximum(np.hypot(seg[:, 0], seg[:, 1]), 1e-12)
-        u = seg / length[:, None]
-        normal = np.column_stack([-u[:, 1], u[:, 0]])
-        rel = pts - a
-        frac = np.clip((rel * u).sum(axis=1) / length, 0.0, 1.0)
-        kappa = (1.0 - frac) * curve.kappa[start] + frac * curve.kappa[start + 1]
-        sag = 0.5 * kappa * length**2 * frac * (1.0 - frac)
-        foot = a + seg * frac[:, None] + sag[:, None] * normal
-        gap = pts - foot
-        dist = np.hypot(gap[:, 0], gap[:, 1]) * np.sign((gap * normal).sum(axis=1))
-        cand = _Foot(dist, normal, foot, start, frac)
-        if best is None:
-            best = cand
-            continue
-        take = np.abs(dist) < np.abs(best.distance)
-        best = _Foot(
-            *(np.where(take[:, None] if v.ndim == 2 else take, w, v)
-              for v, w in zip(
-                  (best.distance, best.normal, best.point, best.start, best.frac),
-                  (cand.distance, cand.normal, cand.point, cand.start, cand.frac),
-                  strict=True,
-              ))
-        )  # fmt: skip
-    return best
+    n_seg = curve.length.size
+    j = _nearest_vertex(pts, curve.zy)
+    start = np.stack([np.clip(j - 1, 0, n_seg - 1), np.clip(j, 0, n_seg - 1)])  # the two segments
+    a, unit, normal = curve.zy[start], curve.unit[start], curve.normal[start]
+    length = curve.length[start]
+    rel = pts[None] - a
+    frac = np.clip((rel * unit).sum(axis=2) / length, 0.0, 1.0)
+    kappa = (1.0 - frac) * curve.kappa[start] + frac * curve.kappa[start + 1]
+    along = (frac * length)[..., None] * unit
+    sag = 0.5 * kappa * length**2 * frac * (1.0 - frac)
+    foot = a + along + sag[..., None] * normal
+    gap = pts[None] - foot
+    dist = np.hypot(gap[..., 0], gap[..., 1]) * np.sign((gap * normal).sum(axis=2))
+    k = np.argmin(np.abs(dist), axis=0)[None]
+    pick = lambda v: np.take_along_axis(v, k if v.ndim == 2 else k[..., None], axis=0)[0]  # noqa: E731
+    return _Foot(pick(dist), pick(normal), pick(foot), pick(start), pick(frac))
 
 
 def _residuals(
@@ -222,7 +219,8 @@ def _residuals(
     sz, sy = np.where(z < 0, -1.0, 1.0), np.where(y < 0, -1.0, 1.0)
     folded = np.column_stack([np.abs(z), np.abs(y)])
     m = meridian(lam)
-    foot = _project(folded, _apparent_curve(m, b, n))
+    curve = _apparent_curve(m, b, n)
+    foot = _project(folded, curve)
     if not jacobian:
         return foot.distance, None
     nz, ny = sz * foot.normal[:, 0], sy * foot.normal[:, 1]  # unfolded normal, axis frame
@@ -232,9 +230,7 @@ def _residuals(
     jac[:, 3] = -(foot.point * foot.normal).sum(axis=1)
     # lam: the model's displacement at the foot point, by a forward difference of the meridian
     step = LAM_STEP if lam + LAM_STEP <= LAM_BOUNDS[1] else -LAM_STEP
-    c0 = _apparent_curve(m, b, n).zy
-    c1 = _apparent_curve(meridian(lam + step), b, n).zy
-    dc = (c1 - c0) / step
+    dc = (_apparent_zy(meridian(lam + step), b, n) - curve.zy) / step
     f = foot.frac[:, None]
     moved = (1.0 - f) * dc[foot.start] + f * dc[foot.start + 1]
     jac[:, 4] = -(moved * foot.normal).sum(axis=1)
@@ -414,7 +410,7 @@ def model_contour_px_rc(
     """The model's closed apparent contour in image ``(row, col)`` px (4 quarters mirrored,
     ``4 (MERIDIAN_NODES − 1)`` points, counter-clockwise in the axis frame from the right pole)."""
     m = meridian(lam)
-    q = _apparent_curve(m, apex_radius_px, refractive_index).zy[::-1]  # pole -> equator
+    q = _apparent_zy(m, apex_radius_px, refractive_index)[::-1]  # pole -> equator
     z = np.concatenate([q[:-1, 0], -q[::-1][:-1, 0], -q[:-1, 0], q[::-1][:-1, 0]])
     y = np.concatenate([q[:-1, 1], q[::-1][:-1, 1], -q[:-1, 1], -q[::-1][:-1, 1]])
     e_z, e_y = axis_vectors(axis_angle_rad)

@@ -4,8 +4,10 @@ Modules: :mod:`~sdt_pipeline.synth.geometry` (bodies of revolution), :mod:`~.set
 and camera, binning), :mod:`~.projection` (the pixel-averaged path length), :mod:`~.render` (one
 frame), :mod:`~.shapes` (forward-model shapes per rpm), :mod:`~.recording` (the frames of one
 recording), :mod:`~.files` (recording files, ``experiment.toml``), :mod:`~.spec` (a bead's
-settings in groups) and :mod:`~.bead` (a bead's folder: :func:`synthesize`). Everything public
-is importable from ``sdt_pipeline.synth``.
+settings in groups) and :mod:`~.bead` (a bead's folder: :func:`synthesize`); liquid drops:
+:mod:`~.drop` (a drop's folder: :func:`synthesize_drop`, both imaging modes, Γ constant or
+relaxing in time) and :mod:`~.brightfield` (a backlit frame). Everything public is importable
+from ``sdt_pipeline.synth``.
 
 The renderer is a forward model of the camera image of a fluorescent bead (a body of revolution
 about the capillary axis) seen from the side through the liquid-filled capillary:
@@ -35,6 +37,16 @@ axis; across the axis the image is magnified by ``n`` on top of it.
 from __future__ import annotations
 
 from sdt_pipeline.synth.bead import synthesize, synthesize_bead
+from sdt_pipeline.synth.brightfield import BrightfieldLook, render_brightfield_frame
+from sdt_pipeline.synth.drop import (
+    IMAGING_MODES,
+    DropSample,
+    SynthDrop,
+    drop_contour_rz_um,
+    drop_experiment_toml,
+    render_drop_frame,
+    synthesize_drop,
+)
 from sdt_pipeline.synth.files import (
     EXPERIMENT_NAME,
     FORMATS,
@@ -73,13 +85,17 @@ __all__ = [
     "EXPERIMENT_NAME",
     "FORMATS",
     "FRAME_COLUMNS",
+    "IMAGING_MODES",
     "SHAPE_SOURCES",
     "TRUTH_NAME",
     "BeadShapes",
+    "BrightfieldLook",
+    "DropSample",
     "RecordingTiming",
     "RenderSettings",
     "SynthBead",
     "SynthCamera",
+    "SynthDrop",
     "SynthInputError",
     "SynthOutput",
     "SynthSample",
@@ -88,16 +104,21 @@ __all__ = [
     "buoyancy_offset_um",
     "contour_volume_um3",
     "dimensionless_load",
+    "drop_contour_rz_um",
+    "drop_experiment_toml",
     "experiment_toml",
     "omega_rad_s",
     "projected_thickness_um",
     "random_dust",
     "recording_name",
+    "render_brightfield_frame",
+    "render_drop_frame",
     "render_frame",
     "render_recording",
     "spheroid_contour_rz",
     "stretched_contour",
     "synthesize",
     "synthesize_bead",
+    "synthesize_drop",
     "write_recording",
 ]

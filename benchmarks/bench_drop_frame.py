@@ -1,0 +1,160 @@
+"""Per-frame drop measurement on one core: edge detection, the Young–Laplace fit, end to end.
+
+Renders 2600 x 1950 frames of a liquid drop (the paper's camera, L/D ~ 3, a ~ 500 µm) in both
+imaging modes (:func:`sdt_pipeline.synth.render_drop_frame`), then prints per frame (best of
+several runs, ms): the polarity check, the edge detection (segmentation, walls and the sub-pixel
+edge fit), the model-free shape, the rotating Young–Laplace fit alone (target <= 20 ms) and
+:func:`~sdt_pipeline.measure.drop_frame.measure_drop_frame` end to end; and, on a lossless
+recording of those frames, the decode-only rate against decode + measurement (frames per
+second), with the recovered Γ and L/D against the truth.
+
+Usage: ``python benchmarks/bench_drop_frame.py [N_FRAMES]`` (default 12 frames per recording).
+"""
+
+from __future__ import annotations
+
+import os
+import sys
+import tempfile
+import time
+from collections.abc import Callable
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+from sdt_pipeline.config import Optics
+from sdt_pipeline.image import bead_shape, fit_edges, segment_bead
+from sdt_pipeline.image.brightfield import detect_polarity, fit_step_edges, segment_silhouette
+from sdt_pipeline.measure.drop_frame import measure_drop_frame
+from sdt_pipeline.measure.young_laplace import fit_young_laplace, lam_for_aspect_ratio
+from sdt_pipeline.physics import omega_from_rpm
+from sdt_pipeline.recordings import read_frames
+from sdt_pipeline.synth import (
+    RenderSettings,
+    drop_contour_rz_um,
+    render_drop_frame,
+    write_recording,
+)
+from solver._drop_family import pt_from_lam
+
+GAMMA_N_M, RADIUS_UM, DELTA_RHO, RPM = 7.0e-4, 500.0, 200.0, 6000.0
+N_DISTINCT = 3  # distinct renders per mode; the recording cycles through them
+
+
+def _one_core() -> None:
+    """Pin the process (OpenCV, BLAS and all) to one core."""
+    cv2.setNumThreads(1)
+    if hasattr(os, "sched_setaffinity"):
+        os.sched_setaffinity(0, {min(os.sched_getaffinity(0))})
+
+
+def best_ms(fn: Callable[[], object], *, repeat: int = 5) -> float:
+    """Best wall time of one call of ``fn`` (ms)."""
+    best = float("inf")
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        fn()
+        best = min(best, time.perf_counter() - t0)
+    return 1e3 * best
+
+
+def _stages(frame: np.ndarray, optics: Optics, imaging: str) -> dict[str, float]:
+    """Per-stage times (ms) of one frame."""
+    if imaging == "brightfield":
+        segment = lambda: segment_silhouette(frame, axis_horizontal=True).segmentation  # noqa: E731
+        edges_of = lambda seg: fit_step_edges(frame, seg, saturation=255.0)  # noqa: E731
+    else:
+        segment = lambda: segment_bead(frame, axis_horizontal=True)  # noqa: E731
+        edges_of = lambda seg: fit_edges(frame, seg, saturation=255.0)  # noqa: E731
+    seg = segment()
+    edges = edges_of(seg)
+    shape = bead_shape(edges, refractive_index=optics.refractive_index, axis_angle_rad=0.0)
+    lam = lam_for_aspect_ratio(shape.length_px / shape.width_true_px)
+    start = {
+        "refractive_index": optics.refractive_index,
+        "centre_rc": shape.centroid_rc,
+        "axis_angle_rad": shape.axis_angle_rad,
+        "apex_radius_px": 0.5 * shape.width_true_px / (1.0 + float(pt_from_lam(lam)[0])),
+        "lam": lam,
+    }
+    return {
+        "polarity": best_ms(lambda: detect_polarity(frame)),
+        "segmentation": best_ms(segment),
+        "edge fit": best_ms(lambda: edges_of(seg)),
+        "shape": best_ms(
+            lambda: bead_shape(edges, refractive_index=optics.refractive_index, axis_angle_rad=0.0)
+        ),
+        "Young-Laplace fit": best_ms(lambda: fit_young_laplace(edges.boundary_px_rc, **start)),
+    }
+
+
+def main(argv: list[str]) -> int:
+    n_frames = int(argv[0]) if argv else 12
+    _one_core()
+    settings = RenderSettings()
+    optics = Optics(settings.pixel_size_um, settings.refractive_index, "horizontal")
+    omega = float(omega_from_rpm(RPM))
+    contour, shape, apex_um = drop_contour_rz_um(
+        Gamma_N_m=GAMMA_N_M, delta_rho_kg_m3=DELTA_RHO, radius_um=RADIUS_UM, omega_rad_s=omega
+    )
+    print(
+        f"drop: Gamma {1e3 * GAMMA_N_M:g} mN/m, a = {RADIUS_UM:g} um, L/D = "
+        f"{shape.aspect_ratio:.3f}, L = {shape.length * apex_um:.0f} um; frames "
+        f"{settings.frame_shape[0]} x {settings.frame_shape[1]} px; one core"
+    )
+    rng = np.random.default_rng(0)
+    for imaging in ("fluorescence", "brightfield"):
+        _bench_mode(imaging, contour, settings, optics, omega, shape.aspect_ratio, n_frames, rng)
+    return 0
+
+
+def _bench_mode(
+    imaging: str,
+    contour: np.ndarray,
+    settings: RenderSettings,
+    optics: Optics,
+    omega: float,
+    aspect_ratio: float,
+    n_frames: int,
+    rng: np.random.Generator,
+) -> None:
+    """Stage timings, end-to-end and decode rates, and accuracy in one imaging mode."""
+    t0 = time.perf_counter()
+    distinct = [
+        render_drop_frame(contour, imaging=imaging, settings=settings, rng=rng, offset_um=3.0)
+        for _ in range(N_DISTINCT)
+    ]
+    print(f"\n## {imaging} (rendered {N_DISTINCT} frames in {time.perf_counter() - t0:.1f} s)")
+    kwargs = {"optics": optics, "imaging": imaging, "omega_rad_s": omega,
+              "delta_rho_kg_m3": DELTA_RHO}  # fmt: skip
+    first = distinct[0]
+    measure_drop_frame(first, **kwargs)  # one-time set-up (tables) is not a per-frame cost
+    for stage, ms in _stages(first, optics, imaging).items():
+        print(f"{stage:<20}{ms:8.1f} ms per frame")
+    end_to_end = best_ms(lambda: measure_drop_frame(first, **kwargs))
+    print(f"{'end to end':<20}{end_to_end:8.1f} ms per frame (measure_drop_frame)")
+    frames = np.stack([distinct[i % N_DISTINCT] for i in range(n_frames)])
+    with tempfile.TemporaryDirectory() as tmp:
+        path = write_recording(Path(tmp) / "rec", frames, fmt="avi")
+        t0 = time.perf_counter()
+        n = sum(1 for _ in read_frames(path, native=True))
+        decode = n / (time.perf_counter() - t0)
+        t0 = time.perf_counter()
+        rows = [measure_drop_frame(f, **kwargs) for f in read_frames(path, native=True)]
+        full = len(rows) / (time.perf_counter() - t0)
+    gamma = np.array([r["Gamma_mN_m"] for r in rows])
+    ld = np.array([r["aspect_ratio"] for r in rows])
+    print(
+        f"FFV1 AVI, {n} frames: decode only {decode:6.1f} fps, decode + measurement "
+        f"{full:6.1f} fps (ratio {full / decode:.2f})"
+    )
+    print(
+        f"median Gamma {np.median(gamma) / (1e3 * GAMMA_N_M) - 1:+.2e} relative to the truth "
+        f"(frame scatter {np.std(gamma) / np.median(gamma):.1e}); median L/D "
+        f"{np.median(ld) / aspect_ratio - 1:+.2e}; method {rows[0]['method']}"
+    )
+
+
+if __name__ == "__main__":
+    raise SystemExit(main(sys.argv[1:]))

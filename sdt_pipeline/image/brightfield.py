@@ -1,0 +1,513 @@
+"""Backlit (brightfield) frames: the polarity of a frame, the dark silhouette and its outer edge.
+
+A backlit drop is a silhouette: a bright background, and inside the drop's outline a dark rim
+(rays refracted out of the objective's aperture), often a brighter core; the capillary's walls
+are dark lines. Nothing here is a projection: the edge is the *outer step* of the silhouette.
+
+- :func:`detect_polarity`: is the object a bright blob on a dark background (fluorescence) or
+  a dark-rimmed silhouette on a bright one (brightfield)? The sign of the residual (frame minus
+  a smooth background) in the outermost band of the object decides: a bright core inside a dark
+  rim does not fool it, nor walls of either sign (thin lines spanning the field are left out).
+- :func:`segment_silhouette`: the drop at coarse resolution (as
+  :func:`~sdt_pipeline.image.segment.segment_bead`, with the sign turned): the dark residual
+  thresholded at :data:`~sdt_pipeline.image.segment.OUTLINE_LEVEL` of the rim's depth, the
+  rim's ring closed and filled. Wall lines (dark across the whole field along the axis) are cut
+  out first; a drop that reaches one is reported as touching the wall.
+- :func:`fit_step_edges`: on profiles across the coarse outline (as
+  :func:`~sdt_pipeline.image.edges.fit_edges`), the model of a dark band seen through a Gaussian
+  PSF and pixel averaging::
+
+      I(t) = B + (D − B) S(e − t) + (C − D) S(e − w − t),
+      S(x) = pixel average of Φ(x / σ) = σ [Ψ((x + ½)/σ) − Ψ((x − ½)/σ)],  Ψ(u) = u Φ(u) + φ(u)
+
+  (``t`` outward; ``B`` background, ``D`` rim, ``C`` core, ``e`` the outer edge, ``w`` the rim
+  width, ``σ`` the blur along the profile). The outer step's position is unbiased for any
+  symmetric blur; the rim's inner side is modelled so that a narrow rim does not pull it.
+
+Coordinates as in :mod:`sdt_pipeline.image.axis`; the results are the same dataclasses as for the
+fluorescent bead (:class:`~sdt_pipeline.image.segment.Segmentation`,
+:class:`~sdt_pipeline.image.edges.EdgeFit`), so :func:`~sdt_pipeline.image.shape.bead_shape`
+applies unchanged.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Literal
+
+import cv2
+import numpy as np
+from scipy.special import ndtr
+
+from sdt_pipeline.image.edges import (
+    EDGE_MARGIN_PX,
+    MIN_PROFILE_FILL,
+    PROFILE_IN_MIN_PX,
+    RECENTRE_PASSES,
+    RESIDUAL_REJECT_FACTOR,
+    EdgeFit,
+    _chords,
+    _coarse_outline,
+)
+from sdt_pipeline.image.segment import (
+    MIN_BEAD_AREA_FRACTION,
+    MIN_SNR,
+    OUTLINE_LEVEL,
+    SIMILAR_SIGNAL_FRACTION,
+    Segmentation,
+    _fill_holes,
+    _is_wall_like,
+    _mask_moments,
+    _otsu,
+    _pixels_per_coarse,
+    downsample,
+    fit_background,
+)
+from sdt_pipeline.physics import robust_sigma
+
+__all__ = [
+    "POLARITY_MIN_SCORE",
+    "CoarseResidual",
+    "Polarity",
+    "Silhouette",
+    "blurred_step",
+    "coarse_residual",
+    "detect_polarity",
+    "fit_step_edges",
+    "segment_silhouette",
+]
+
+# --- polarity ---------------------------------------------------------------------------------
+
+#: The object's outer band must differ from the background by this many (coarse) noise levels
+#: for the polarity to be decided.
+POLARITY_MIN_SCORE = 5.0
+# Pixels further than this many robust sigmas from the frame's median are left out of the
+# background fit (the object, walls, dust), after dilation by BACKGROUND_MARGIN (coarse px).
+POLARITY_EXCLUDE_NSIGMA, BACKGROUND_MARGIN_PX = 3.0, 4
+# The object is where the residual exceeds max(MIN_SNR noise, this fraction of its 99.9th
+# percentile); its outer band is this many coarse pixels deep.
+OBJECT_LEVEL_FRACTION, OUTER_BAND_PX = 0.2, 1
+
+
+@dataclass(frozen=True)
+class Polarity:
+    """What kind of image a frame is.
+
+    Attributes
+    ----------
+    kind : {"bright", "dark"} or None
+        ``"bright"``: a bright object on a dark background (fluorescence); ``"dark"``: a
+        dark-rimmed silhouette on a bright background (brightfield); None: no object stands out.
+    score : float
+        Mean residual of the object's outer band over the coarse noise (signed: > 0 bright).
+    """
+
+    kind: Literal["bright", "dark"] | None
+    score: float
+
+
+@dataclass(frozen=True)
+class CoarseResidual:
+    """A frame's block-averaged copy minus its smooth background (shared by the polarity check
+    and the silhouette's segmentation).
+
+    Attributes
+    ----------
+    coarse : ndarray
+        The block-averaged frame (:func:`~sdt_pipeline.image.downsample`).
+    factor : int
+        Its block size.
+    resid : ndarray
+        ``coarse`` minus a smooth polynomial background fitted away from outliers of either
+        sign (the object, walls, dust).
+    noise : float
+        Robust standard deviation of the background residual (coarse pixels).
+    """
+
+    coarse: np.ndarray
+    factor: int
+    resid: np.ndarray
+    noise: float
+
+
+def coarse_residual(image: np.ndarray, *, factor: int | None = None) -> CoarseResidual:
+    """The :class:`CoarseResidual` of a frame (``factor``: see :func:`downsample`)."""
+    coarse, factor = downsample(image, factor=factor)
+    sample = coarse[::2, ::2]  # the statistics need no more
+    med = float(np.median(sample))
+    spread = max(robust_sigma(sample, centre=med), 1e-9)
+    kernel = np.ones((2 * BACKGROUND_MARGIN_PX + 1,) * 2, np.uint8)
+    outlier = (np.abs(coarse - med) > POLARITY_EXCLUDE_NSIGMA * spread).astype(np.uint8)
+    bg, noise = fit_background(coarse, cv2.dilate(outlier, kernel).astype(bool))
+    return CoarseResidual(coarse, factor, coarse - bg, max(noise, 1e-9))
+
+
+def detect_polarity(
+    image: np.ndarray, *, factor: int | None = None, residual: CoarseResidual | None = None
+) -> Polarity:
+    """Decide whether a frame shows a bright object on dark or a dark silhouette on bright.
+
+    Parameters
+    ----------
+    image : ndarray
+        2-D ``(row, col)`` frame, any numeric dtype.
+    factor : int, keyword-only, optional
+        Block size of the coarse image (default: see :func:`~sdt_pipeline.image.downsample`).
+    residual : CoarseResidual, keyword-only, optional
+        The frame's :func:`coarse_residual`, when already computed.
+
+    Returns
+    -------
+    Polarity
+    """
+    res = residual if residual is not None else coarse_residual(image, factor=factor)
+    resid, noise = res.resid, res.noise
+    level = max(MIN_SNR * noise, OBJECT_LEVEL_FRACTION * float(np.percentile(np.abs(resid), 99.9)))
+    strong = (np.abs(resid) > level).astype(np.uint8)
+    strong = cv2.morphologyEx(strong, cv2.MORPH_CLOSE, np.ones((3, 3), np.uint8))
+    n_lab, labels, stats, _ = cv2.connectedComponentsWithStats(strong, connectivity=8)
+    weight = np.bincount(labels.ravel(), weights=np.abs(resid).ravel(), minlength=n_lab)
+    cands = [k for k in range(1, n_lab) if not _is_wall_like(stats[k], resid.shape, None)]
+    if not cands:
+        return Polarity(None, 0.0)
+    mask = _fill_holes(labels == max(cands, key=lambda k: weight[k]))
+    inner = cv2.erode(mask.astype(np.uint8), np.ones((3, 3), np.uint8), iterations=OUTER_BAND_PX)
+    band = mask & ~inner.astype(bool)
+    if not band.any():
+        return Polarity(None, 0.0)
+    score = float(resid[band].mean() / noise)
+    if abs(score) < POLARITY_MIN_SCORE:
+        return Polarity(None, score)
+    return Polarity("bright" if score > 0 else "dark", score)
+
+
+# --- the silhouette ---------------------------------------------------------------------------
+
+# A row (column, for a vertical axis) dark over at least this fraction of its length is a wall
+# line, not the drop (a drop that long would leave the field anyway).
+WALL_ROW_FRACTION = 0.9
+
+
+@dataclass(frozen=True)
+class Silhouette:
+    """The backlit drop found in one frame.
+
+    Attributes
+    ----------
+    segmentation : Segmentation
+        As for a bead: ``peak`` is the rim's depth below the background (frame units, > 0),
+        ``background`` the bright level around the drop.
+    wall_contact : bool
+        The drop's mask reaches a wall line (it touches the capillary wall).
+    wall_lines : bool
+        Wall lines were seen (and cut out) at coarse resolution.
+    """
+
+    segmentation: Segmentation
+    wall_contact: bool
+    wall_lines: bool
+
+
+def _wall_rows(dark: np.ndarray, axis_horizontal: bool | None) -> np.ndarray:
+    """Coarse pixels of the rows (or columns) that are dark across the whole field."""
+    walls = np.zeros(dark.shape, bool)
+    if axis_horizontal in (True, None):
+        walls |= (dark.mean(axis=1) >= WALL_ROW_FRACTION)[:, None]
+    if axis_horizontal in (False, None):
+        walls |= (dark.mean(axis=0) >= WALL_ROW_FRACTION)[None, :]
+    return walls
+
+
+def segment_silhouette(
+    image: np.ndarray,
+    *,
+    factor: int | None = None,
+    axis_horizontal: bool | None = None,
+    residual: CoarseResidual | None = None,
+) -> Silhouette:
+    """Find the dark silhouette of a backlit drop in one frame.
+
+    Parameters
+    ----------
+    image : ndarray
+        2-D ``(row, col)`` frame, any numeric dtype.
+    factor : int, keyword-only, optional
+        Block size of the coarse image.
+    axis_horizontal : bool, keyword-only, optional
+        The axis direction when known (which way wall lines run; both are tried when None).
+    residual : CoarseResidual, keyword-only, optional
+        The frame's :func:`coarse_residual`, when already computed.
+
+    Returns
+    -------
+    Silhouette
+        Its segmentation's ``found`` is false when no dark object large enough stands out.
+    """
+    res = residual if residual is not None else coarse_residual(image, factor=factor)
+    coarse, factor, resid, noise_c = res.coarse, res.factor, res.resid, res.noise
+    darkness = -resid
+    noise = max(noise_c * np.sqrt(_pixels_per_coarse(factor)), 1e-12)
+    core_level = max(_otsu(darkness), MIN_SNR * noise_c)
+    empty = Segmentation(factor, np.zeros(coarse.shape, bool), False, float(np.median(coarse)),
+                         noise, 0.0)  # fmt: skip
+    if not (darkness > core_level).any():
+        return Silhouette(empty, False, False)
+    depth = float(np.percentile(darkness[darkness > core_level], 99.0))
+    dark = darkness > max(OUTLINE_LEVEL * depth, MIN_SNR * noise_c)
+    walls = _wall_rows(dark, axis_horizontal)
+    walls = cv2.dilate(walls.astype(np.uint8), np.ones((3, 3), np.uint8)).astype(bool)
+    dark &= ~walls
+    closed = cv2.morphologyEx(dark.astype(np.uint8), cv2.MORPH_CLOSE, np.ones((3, 3), np.uint8))
+    n_lab, labels, stats, _ = cv2.connectedComponentsWithStats(closed, connectivity=8)
+    min_area = MIN_BEAD_AREA_FRACTION * coarse.size
+    # a component's filled area is at most its box's: fill only those that may be large enough
+    big = [
+        k for k in range(1, n_lab)
+        if stats[k, cv2.CC_STAT_WIDTH] * stats[k, cv2.CC_STAT_HEIGHT] >= min_area
+    ]  # fmt: skip
+    filled = [_fill_holes(labels == k) for k in big]
+    cands = [(m, float(darkness[m].sum())) for m in filled if m.sum() >= min_area]
+    if not cands:
+        return Silhouette(empty, False, bool(walls.any()))
+    cands.sort(key=lambda ms: -ms[1])
+    mask, signal = cands[0]
+    grown = cv2.dilate(mask.astype(np.uint8), np.ones((3, 3), np.uint8)).astype(bool)
+    centroid, orientation, elongation = _mask_moments(mask, factor)
+    seg = Segmentation(
+        factor=factor,
+        mask=mask,
+        found=True,
+        background=float(np.median(coarse[~grown & ~walls])) if (~grown & ~walls).any() else 0.0,
+        noise=noise,
+        peak=float(np.percentile(darkness[mask], 99.0)),
+        centroid_rc=centroid,
+        orientation_rad=orientation,
+        elongation=elongation,
+        n_candidates=len(cands),
+        multiple=any(s >= SIMILAR_SIGNAL_FRACTION * signal for _, s in cands[1:]),
+        clipped=bool(mask[0].any() or mask[-1].any() or mask[:, 0].any() or mask[:, -1].any()),
+    )
+    return Silhouette(seg, bool((grown & walls).any()), bool(walls.any()))
+
+
+# --- the outer step edge ----------------------------------------------------------------------
+
+# Profile extents (px) outside and (at most) inside the coarse edge; inside also at most a
+# quarter of the local chord. Outside covers the blur and the coarse outline's error.
+STEP_PROFILE_OUT_PX, STEP_PROFILE_IN_MAX_PX = 14, 24
+# Bounds and start of the blur (px) and the rim width (px); LM iterations and tolerances.
+STEP_SIGMA_MIN_PX, STEP_SIGMA_MAX_PX, STEP_SIGMA_START_PX = 0.3, 8.0, 1.2
+STEP_RIM_MIN_PX = 0.5
+STEP_LM_ITERATIONS, STEP_LM_TOLERANCE_PX, STEP_LM_GIVE_UP = 15, 2e-3, 1e6
+# The step (background minus rim) must stand this many noise levels above the noise.
+STEP_MIN_SNR = 4.0
+_N_STEP_PARAMS = 6  # B, D, C, e, w, sigma
+_SQRT_2PI = np.sqrt(2.0 * np.pi)
+
+
+def _pdf(u: np.ndarray) -> np.ndarray:
+    return np.exp(-0.5 * u * u) / _SQRT_2PI
+
+
+def blurred_step(x: np.ndarray, sigma: np.ndarray, *, derivatives: bool = False):
+    """Pixel-averaged blurred unit step ``S(x)`` (0 outside, 1 inside; ``x`` inward distance
+    from the edge, px) and optionally ``∂S/∂x``, ``∂S/∂σ`` (see the module docstring)."""
+    hi, lo = (x + 0.5) / sigma, (x - 0.5) / sigma
+    p_hi, p_lo = _pdf(hi), _pdf(lo)
+    c_hi, c_lo = ndtr(hi), ndtr(lo)
+    s = sigma * (hi * c_hi + p_hi - lo * c_lo - p_lo)
+    if not derivatives:
+        return s
+    return s, c_hi - c_lo, p_hi - p_lo
+
+
+def _step_model(params: np.ndarray, t: np.ndarray, *, jacobian: bool):
+    """Model values ``(m, n_t)`` of the dark-band profile and its Jacobian ``(m, n_t, 6)``."""
+    b, d, c, e, w, sig = (params[:, k : k + 1] for k in range(_N_STEP_PARAMS))
+    s1, ds1, dsig1 = blurred_step(e - t, sig, derivatives=True)
+    s2, ds2, dsig2 = blurred_step(e - w - t, sig, derivatives=True)
+    model = b + (d - b) * s1 + (c - d) * s2
+    if not jacobian:
+        return model, None
+    jac = np.stack(
+        [
+            1.0 - s1,
+            s1 - s2,
+            s2,
+            (d - b) * ds1 + (c - d) * ds2,
+            -(c - d) * ds2,
+            (d - b) * dsig1 + (c - d) * dsig2,
+        ],
+        axis=-1,
+    )
+    return model, jac
+
+
+def _step_start(t: np.ndarray, vals: np.ndarray, wts: np.ndarray) -> np.ndarray:
+    """Start parameters per profile: levels from the ends and the minimum, crossings."""
+    n_end = 4
+    valid = wts > 0
+    outer = (vals[:, -n_end:] * wts[:, -n_end:]).sum(1) / np.maximum(wts[:, -n_end:].sum(1), 1)
+    masked = np.where(valid, vals, np.inf)
+    k_min = np.argmin(masked, axis=1)
+    rim = np.take_along_axis(vals, k_min[:, None], axis=1)[:, 0]
+    first = np.argmax(valid, axis=1)
+    idx = np.minimum(first[:, None] + np.arange(n_end), vals.shape[1] - 1)
+    core = np.take_along_axis(vals, idx, axis=1).mean(axis=1)
+    # outer edge: the outermost sample darker than halfway between background and rim
+    below = (vals < 0.5 * (outer + rim)[:, None]) & valid
+    last = vals.shape[1] - 1 - np.argmax(below[:, ::-1], axis=1)
+    last = np.where(below.any(axis=1), last, k_min)
+    nxt = np.minimum(last + 1, vals.shape[1] - 1)
+    v0 = np.take_along_axis(vals, last[:, None], axis=1)[:, 0]
+    v1 = np.take_along_axis(vals, nxt[:, None], axis=1)[:, 0]
+    half = 0.5 * (outer + rim)
+    frac = np.clip((half - v0) / np.where(v1 > v0, v1 - v0, 1.0), 0.0, 1.0)
+    edge = t[last] + frac * (t[nxt] - t[last])
+    # rim width: from the minimum inward to where the profile is back halfway to the core
+    rises = (vals > 0.5 * (rim + core)[:, None]) & valid & (np.arange(t.size) < k_min[:, None])
+    inner = np.where(rises.any(axis=1), t.size - 1 - np.argmax(rises[:, ::-1], axis=1), first)
+    width = np.maximum(edge - t[inner], 2.0)
+    sigma = np.full(edge.shape, STEP_SIGMA_START_PX)
+    return np.column_stack([outer, rim, core, edge, width, sigma])
+
+
+def _fit_step_profiles(t, vals, wts, w_in):
+    """Batched Levenberg–Marquardt of the dark-band model on each row of ``vals``."""
+    m = vals.shape[0]
+    params = _step_start(t, vals, wts)
+    lo = np.array([-np.inf, -np.inf, -np.inf, t[0], STEP_RIM_MIN_PX, STEP_SIGMA_MIN_PX])
+    hi_w = w_in + 4.0
+
+    def residuals(p, idx):
+        model, jac = _step_model(p, t, jacobian=True)
+        return (vals[idx] - model) * wts[idx], jac
+
+    r, jac = residuals(params, slice(None))
+    cost = (r**2).sum(axis=1)
+    damping = np.full(m, 1e-3)
+    active = np.ones(m, bool)
+    eye = np.eye(_N_STEP_PARAMS)
+    for _ in range(STEP_LM_ITERATIONS):
+        idx = np.nonzero(active)[0]
+        if idx.size == 0:
+            break
+        jw = jac[idx] * wts[idx, :, None]
+        jtj = np.matmul(jw.transpose(0, 2, 1), jac[idx])
+        g = np.matmul(jw.transpose(0, 2, 1), r[idx, :, None])[..., 0]
+        diag = np.einsum("mjj->mj", jtj)
+        a = jtj + (damping[idx, None] * (diag + 1e-12))[:, :, None] * eye
+        try:
+            delta = np.linalg.solve(a, g[..., None])[..., 0]
+        except np.linalg.LinAlgError:
+            break
+        trial = params[idx] + delta
+        trial = np.maximum(trial, lo)
+        trial[:, 3] = np.minimum(trial[:, 3], t[-1])
+        trial[:, 4] = np.minimum(trial[:, 4], hi_w[idx])
+        trial[:, 5] = np.minimum(trial[:, 5], STEP_SIGMA_MAX_PX)
+        r_t, jac_t = residuals(trial, idx)
+        cost_t = (r_t**2).sum(axis=1)
+        better = cost_t < cost[idx]
+        bi = idx[better]
+        params[bi], r[bi], jac[bi], cost[bi] = (
+            trial[better],
+            r_t[better],
+            jac_t[better],
+            cost_t[better],
+        )
+        damping[idx] = np.where(better, damping[idx] * 0.3, damping[idx] * 10.0)
+        done = (better & (np.abs(delta[:, 3]) < STEP_LM_TOLERANCE_PX)) | (
+            damping[idx] > STEP_LM_GIVE_UP
+        )
+        active[idx[done]] = False
+    resid = np.sqrt(cost / np.maximum(wts.sum(axis=1) - _N_STEP_PARAMS, 1))
+    ok = np.isfinite(params).all(axis=1) & (params[:, 0] > params[:, 1])
+    return params, resid, ok
+
+
+def _sample_and_fit_steps(image, base, direction, w_in, saturation, noise):
+    """Sample the profiles (integer pixels along a row or column) and fit the step model."""
+    t = np.arange(-STEP_PROFILE_IN_MAX_PX, STEP_PROFILE_OUT_PX + 1)
+    rows = base[:, :1] + direction[:, :1] * t[None, :]
+    cols = base[:, 1:] + direction[:, 1:] * t[None, :]
+    inside = (rows >= 0) & (rows < image.shape[0]) & (cols >= 0) & (cols < image.shape[1])
+    vals = image[np.clip(rows, 0, image.shape[0] - 1), np.clip(cols, 0, image.shape[1] - 1)]
+    vals = vals.astype(float)
+    wts = (inside & (t[None, :] >= -w_in[:, None])).astype(float)
+    n_valid = float(wts.sum())
+    n_sat = 0.0
+    if saturation is not None:
+        sat = vals >= saturation
+        n_sat = float((sat & (wts > 0)).sum())
+        wts[sat] = 0.0
+    t = t.astype(float)
+    params, resid, ok = _fit_step_profiles(t, vals, wts, w_in)
+    e = params[:, 3]
+    ok &= (e > -w_in + 2) & (e < STEP_PROFILE_OUT_PX - 3)
+    ok &= wts.sum(axis=1) > MIN_PROFILE_FILL * (w_in + STEP_PROFILE_OUT_PX)
+    ok &= params[:, 0] - params[:, 1] > STEP_MIN_SNR * noise
+    return params, resid, ok, n_sat, n_valid
+
+
+def fit_step_edges(
+    image: np.ndarray, seg: Segmentation, *, saturation: float | None = None
+) -> EdgeFit:
+    """Fit the blurred dark-band step on profiles all around a backlit drop's silhouette.
+
+    The profiles are placed as by :func:`~sdt_pipeline.image.edges.fit_edges` (evenly along the
+    coarse outline in arc length plus turning angle, each along the row or column nearest the
+    outline's normal); profiles whose edge falls near an end of their window are re-centred and
+    fitted again, outliers in residual are dropped.
+
+    Parameters
+    ----------
+    image : ndarray
+        The full-resolution 2-D ``(row, col)`` frame.
+    seg : Segmentation
+        The silhouette (:func:`segment_silhouette`; ``found`` must be true).
+    saturation : float, keyword-only, optional
+        Sensor ceiling; samples at or above it are left out of the fits.
+
+    Returns
+    -------
+    EdgeFit
+        ``boundary_px_rc`` are the outer edge's points; ``sigma_px`` the blur along each profile.
+    """
+    pts, normal = _coarse_outline(seg)
+    row_chord, col_chord = _chords(seg.mask, seg.factor)
+    horiz = np.abs(normal[:, 1]) >= np.abs(normal[:, 0])
+    step = np.where(horiz, np.sign(normal[:, 1]), np.sign(normal[:, 0])).astype(int)
+    base = np.rint(pts).astype(int)
+    ci = np.clip(base // seg.factor, 0, np.array(seg.mask.shape) - 1)
+    chord = np.where(horiz, row_chord[ci[:, 0]], col_chord[ci[:, 1]]).astype(float)
+    w_in = np.clip(chord / 4.0, PROFILE_IN_MIN_PX, STEP_PROFILE_IN_MAX_PX)
+    direction = np.where(horiz[:, None], [[0, 1]], [[1, 0]]) * step[:, None]
+    params, resid, ok, n_sat, n_valid = _sample_and_fit_steps(
+        image, base, direction, w_in, saturation, seg.noise
+    )
+    e = params[:, 3]
+    for _ in range(RECENTRE_PASSES):
+        redo = ~ok | (e > STEP_PROFILE_OUT_PX - EDGE_MARGIN_PX) | (e < -w_in + EDGE_MARGIN_PX)
+        if not redo.any():
+            break
+        shift = np.rint(np.where(np.isfinite(e), e, 0.0)[redo]).astype(int)
+        base2 = base[redo] + direction[redo] * shift[:, None]
+        p2, r2, ok2, _, _ = _sample_and_fit_steps(
+            image, base2, direction[redo], w_in[redo], saturation, seg.noise
+        )
+        idx = np.nonzero(redo)[0]
+        base[idx], params[idx], resid[idx], ok[idx] = base2, p2, r2, ok2
+        e = params[:, 3]
+    if ok.any():
+        ok &= resid <= RESIDUAL_REJECT_FACTOR * np.median(resid[ok])
+    boundary = base + direction * e[:, None]
+    return EdgeFit(
+        boundary_px_rc=boundary[ok],
+        normal_rc=normal[ok],
+        sigma_px=params[ok, 5],
+        residual=resid[ok],
+        saturated_fraction=n_sat / max(n_valid, 1.0),
+        n_rejected=int((~ok).sum()),
+    )

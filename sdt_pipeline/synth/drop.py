@@ -1,0 +1,581 @@
+"""A synthetic liquid drop's folder: one recording per rpm, ``experiment.toml``, ``truth.json``.
+
+The drop's shape at each speed is the exact rotating-drop profile (:class:`solver.DropModel`:
+Γ, Δρ and the volume-equivalent radius ``a``, conserved as ω changes). Γ may relax in time,
+``Γ(t) = Γ∞ + (Γ0 − Γ∞) exp(−t / τ)`` (dynamic interfacial tension, e.g. a surfactant
+adsorbing), with frames ``1 / fps`` apart and the recordings back to back in increasing rpm from
+``t = 0``; every frame then has its own shape. Both imaging modes: ``"fluorescence"`` (a dyed
+drop: the path-length projection of :func:`~sdt_pipeline.synth.render_frame`, as for beads) and
+``"brightfield"`` (backlit: :func:`~sdt_pipeline.synth.brightfield.render_brightfield_frame`).
+The drop sits at the inviscid buoyancy offset above the axis, its centre jittering from frame to
+frame.
+
+``truth.json`` (``kind = "drop"``): ``Gamma_mN_m`` (the constant Γ, or Γ∞ of the law) and
+``Gamma_law`` (None, or the law's parameters), ``radius_um``, the densities, ``imaging``,
+``fps``, per rpm ``rpm``, ``aspect_ratio`` (true L/D at Γ, or at Γ∞), and ``recordings`` with
+each frame's ``time_s``, Γ, L/D, L, D, centre and offset; the settings and the seed.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+from numpy.typing import ArrayLike, NDArray
+
+from sdt_pipeline import __version__
+from sdt_pipeline.io import atomic_write_json, atomic_write_text
+from sdt_pipeline.synth.brightfield import BrightfieldLook, render_brightfield_frame
+from sdt_pipeline.synth.files import (
+    EXPERIMENT_NAME,
+    FORMATS,
+    TRUTH_NAME,
+    recording_name,
+    write_recording,
+)
+from sdt_pipeline.synth.geometry import SynthInputError
+from sdt_pipeline.synth.projection import _axis_vectors
+from sdt_pipeline.synth.render import random_dust, render_frame
+from sdt_pipeline.synth.settings import RenderSettings, binned_settings
+from sdt_pipeline.synth.shapes import buoyancy_offset_um, omega_rad_s
+from sdt_pipeline.synth.spec import SynthCamera
+from solver.drop import DropShape
+from solver.drop_model import DropModel
+
+__all__ = [
+    "DROP_FRAME_COLUMNS",
+    "IMAGING_MODES",
+    "DropSample",
+    "SynthDrop",
+    "drop_contour_rz_um",
+    "drop_experiment_toml",
+    "render_drop_frame",
+    "synthesize_drop",
+]
+
+#: The imaging modes a drop can be rendered in.
+IMAGING_MODES = ("fluorescence", "brightfield")
+# Contour points handed to the renderers: dense, since the silhouette is their monotone cubic
+# interpolant (129 rows would leave ~0.01 px of interpolation error on a millimetre drop).
+DENSE_CONTOUR_POINTS = 2049
+# The drop's footprint keeps this many px from the frame's border unless clipping is allowed.
+BORDER_MARGIN_PX = 3.0
+
+#: Columns of the per-frame truth table (true, unmagnified lengths).
+DROP_FRAME_COLUMNS = (
+    "frame",
+    "time_s",
+    "Gamma_mN_m",
+    "aspect_ratio",
+    "d_max_um",
+    "d_min_um",
+    "apex_radius_um",
+    "alpha",
+    "centre_row_px",
+    "centre_col_px",
+    "offset_um",
+    "offset_apparent_um",
+)
+
+
+@dataclass(frozen=True)
+class DropSample:
+    """The drop, the outer fluid and the tension: the truth an analysis should recover.
+
+    Attributes
+    ----------
+    Gamma_N_m : float
+        Interfacial tension (N/m); with a relaxation, its value ``Γ0`` at ``t = 0``.
+    radius_um : float
+        Volume-equivalent radius ``a`` of the drop (µm).
+    rho_drop_kg_m3, rho_fluid_kg_m3 : float
+        Densities; the drop must be lighter than the fluid.
+    Gamma_final_N_m, relaxation_s : float or None
+        ``Γ∞`` and ``τ`` of an exponential relaxation (both or neither).
+    """
+
+    Gamma_N_m: float
+    radius_um: float
+    rho_drop_kg_m3: float
+    rho_fluid_kg_m3: float
+    Gamma_final_N_m: float | None = None
+    relaxation_s: float | None = None
+
+    def __post_init__(self) -> None:
+        for name in ("Gamma_N_m", "radius_um", "rho_drop_kg_m3", "rho_fluid_kg_m3"):
+            value = getattr(self, name)
+            if not (isinstance(value, int | float) and math.isfinite(value) and value > 0):
+                raise SynthInputError(f"DropSample.{name}: must be a number > 0, got {value!r}")
+        if not self.rho_drop_kg_m3 < self.rho_fluid_kg_m3:
+            raise SynthInputError(
+                f"DropSample: the drop ({self.rho_drop_kg_m3} kg/m3) must be lighter than the "
+                f"fluid ({self.rho_fluid_kg_m3} kg/m3) to stay on the axis"
+            )
+        if (self.Gamma_final_N_m is None) != (self.relaxation_s is None):
+            raise SynthInputError(
+                "DropSample: give both Gamma_final_N_m and relaxation_s, or neither"
+            )
+        if self.dynamic and not (self.Gamma_final_N_m > 0 and self.relaxation_s > 0):  # type: ignore[operator]
+            raise SynthInputError("DropSample: Gamma_final_N_m and relaxation_s must be > 0")
+
+    @property
+    def delta_rho_kg_m3(self) -> float:
+        """``rho_fluid - rho_drop`` (> 0)."""
+        return self.rho_fluid_kg_m3 - self.rho_drop_kg_m3
+
+    @property
+    def dynamic(self) -> bool:
+        """Whether Γ relaxes in time."""
+        return self.relaxation_s is not None
+
+    @property
+    def equilibrium_N_m(self) -> float:
+        """Γ reached at long times (the constant Γ without a relaxation)."""
+        return self.Gamma_final_N_m if self.Gamma_final_N_m is not None else self.Gamma_N_m
+
+    def gamma_N_m(self, time_s: ArrayLike) -> NDArray:
+        """Γ at each time (s): ``Γ∞ + (Γ0 − Γ∞) exp(−t / τ)``, or the constant Γ."""
+        t = np.asarray(time_s, dtype=float)
+        if not self.dynamic:
+            return np.full(t.shape, self.Gamma_N_m)
+        g_inf = float(self.Gamma_final_N_m)  # type: ignore[arg-type]
+        return g_inf + (self.Gamma_N_m - g_inf) * np.exp(-t / float(self.relaxation_s))  # type: ignore[arg-type]
+
+    def law(self) -> dict | None:
+        """The time law for ``truth.json`` (None for a constant Γ)."""
+        if not self.dynamic:
+            return None
+        return {
+            "law": "exponential",
+            "formula": "Gamma(t) = Gamma_inf + (Gamma0 - Gamma_inf) * exp(-t / tau)",
+            "Gamma0_mN_m": 1e3 * self.Gamma_N_m,
+            "Gamma_inf_mN_m": 1e3 * float(self.Gamma_final_N_m),  # type: ignore[arg-type]
+            "tau_s": float(self.relaxation_s),  # type: ignore[arg-type]
+        }
+
+
+@dataclass(frozen=True)
+class SynthDrop:
+    """What :func:`synthesize_drop` wrote.
+
+    Attributes
+    ----------
+    drop_dir : Path
+        The drop's folder (recordings, ``experiment.toml``, ``truth.json``).
+    truth : dict
+        The content of ``truth.json``.
+    frames : pandas.DataFrame
+        One row per frame of every recording: ``recording, rpm`` and :data:`DROP_FRAME_COLUMNS`.
+    """
+
+    drop_dir: Path
+    truth: dict
+    frames: pd.DataFrame = field(repr=False)
+
+
+def drop_contour_rz_um(
+    *,
+    Gamma_N_m: float,
+    delta_rho_kg_m3: float,
+    radius_um: float,
+    omega_rad_s: float,
+    n_points: int = DENSE_CONTOUR_POINTS,
+) -> tuple[NDArray, DropShape, float]:
+    """The exact meridian of a drop at one ω: ``(contour_rz_um, shape, apex_radius_um)``.
+
+    ``contour_rz_um`` is ``(n_points, 2)``: ``r, z`` in µm from the pole to the equator (the
+    renderers' input); ``shape`` the dimensionless :class:`solver.drop.DropShape`.
+    """
+    model = DropModel(
+        Gamma_N_m=Gamma_N_m, delta_rho_kg_m3=delta_rho_kg_m3, radius_m=radius_um * 1e-6
+    )
+    try:
+        shape = model.shape(omega_rad_s, n_points=n_points)
+    except ValueError as exc:
+        raise SynthInputError(f"drop shape at omega = {omega_rad_s:.6g} rad/s: {exc}") from None
+    apex_um = radius_um / shape.equivalent_radius
+    return shape.contour_rz * apex_um, shape, apex_um
+
+
+def render_drop_frame(
+    contour_rz_um: ArrayLike,
+    *,
+    imaging: str,
+    settings: RenderSettings,
+    look: BrightfieldLook | None = None,
+    centre_px_rc: tuple[float, float] | None = None,
+    tilt_deg: float = 0.0,
+    offset_um: float = 0.0,
+    dust_px_rc: ArrayLike | None = None,
+    rng: np.random.Generator | None = None,
+    noise: bool = True,
+) -> NDArray:
+    """One camera frame of a drop in either imaging mode (parameters as the two renderers')."""
+    if imaging not in IMAGING_MODES:
+        raise SynthInputError(f"imaging: expected one of {IMAGING_MODES}, got {imaging!r}")
+    common = {
+        "settings": settings,
+        "centre_px_rc": centre_px_rc,
+        "tilt_deg": tilt_deg,
+        "offset_um": offset_um,
+        "rng": rng,
+        "noise": noise,
+    }
+    if imaging == "brightfield":
+        return render_brightfield_frame(contour_rz_um, look=look, dust_px_rc=dust_px_rc, **common)
+    dust = np.empty((0, 4)) if dust_px_rc is None else dust_px_rc
+    return render_frame(contour_rz_um, dust_px_rc=dust, **common)
+
+
+def drop_experiment_toml(
+    *,
+    settings: RenderSettings,
+    imaging: str,
+    fps: float | None,
+    rho_drop_kg_m3: float,
+    rho_fluid_kg_m3: float,
+    videos: dict[str, tuple[float, float | None]],
+) -> str:
+    """Text of a drop's ``experiment.toml`` (``[sample] kind = "drop"``).
+
+    Parameters
+    ----------
+    settings : RenderSettings
+        The optics as rendered.
+    imaging : str
+        ``[optics] imaging``.
+    fps : float or None
+        ``[optics] fps`` (written when given).
+    rho_drop_kg_m3, rho_fluid_kg_m3 : float
+        Densities.
+    videos : dict of str to (rpm, start_s)
+        Recording name -> its rpm and the time of its first frame (None: not written).
+    """
+    lines = [
+        "# Synthetic recordings made by sdt-synth (sdt-pipeline); the truth is in truth.json.",
+        "[optics]",
+        f"pixel_size_um = {settings.pixel_size_um!r}",
+        f"refractive_index = {settings.refractive_index!r}",
+        f'axis = "{settings.axis}"',
+        f'imaging = "{imaging}"',
+    ]
+    if fps is not None:
+        lines.append(f"fps = {float(fps)!r}")
+    lines += [
+        "",
+        "[sample]",
+        'kind = "drop"',
+        f"rho_drop_kg_m3 = {float(rho_drop_kg_m3)!r}",
+        f"rho_fluid_kg_m3 = {float(rho_fluid_kg_m3)!r}",
+        f"capillary_diameter_mm = {settings.capillary_diameter_um / 1000.0!r}",
+        "",
+        "[videos]",
+    ]
+    for name, (rpm, start) in videos.items():
+        if start is None:
+            lines.append(f'"{name}" = {float(rpm):g}')
+        else:
+            lines.append(f'"{name}" = {{rpm = {float(rpm):g}, start_s = {float(start)!r}}}')
+    return "\n".join(lines) + "\n"
+
+
+def _check_fits(
+    contour_um: NDArray, centre: NDArray, offset_um: float, s: RenderSettings, tilt_deg: float
+) -> None:
+    """Raise unless the drop's apparent bounding box lies inside the frame (with a margin)."""
+    e_z, e_y = _axis_vectors(s.axis, tilt_deg)
+    half_z = float(np.max(contour_um[:, 1])) / s.pixel_size_um
+    half_y = s.refractive_index * (float(np.max(contour_um[:, 0])) + abs(offset_um))
+    half_y /= s.pixel_size_um
+    pad = BORDER_MARGIN_PX + 3.0 * s.psf_sigma_um / s.pixel_size_um
+    corners = [centre + a * half_z * e_z + b * half_y * e_y for a in (-1, 1) for b in (-1, 1)]
+    lo, hi = np.min(corners, axis=0) - pad, np.max(corners, axis=0) + pad
+    if np.all(lo >= 0) and np.all(hi <= np.array(s.frame_shape) - 1):
+        return
+    raise SynthInputError(
+        f"the drop ({2 * half_z:.0f} x {2 * half_y:.0f} px) does not fit in the "
+        f"{s.frame_shape[0]} x {s.frame_shape[1]} px frame at {s.pixel_size_um} µm/px; use a "
+        "larger frame, smaller pixels or allow_clipping"
+    )
+
+
+@dataclass(frozen=True)
+class _Recording:
+    """What one speed's recording needs: its rpm, offset, frame times and seed."""
+
+    rpm: float
+    offset_um: float
+    times_s: NDArray
+    seed: np.random.SeedSequence
+
+
+def _render_recording(
+    rec: _Recording,
+    sample: DropSample,
+    *,
+    imaging: str,
+    settings: RenderSettings,
+    look: BrightfieldLook,
+    centre: NDArray,
+    camera: SynthCamera,
+    jitter_px: float,
+) -> tuple[NDArray, list[dict]]:
+    """The frames of one speed and their truth records."""
+    rng = np.random.default_rng(rec.seed)
+    omega = float(omega_rad_s(rec.rpm))
+    gammas = sample.gamma_N_m(rec.times_s)
+    cache: dict[float, tuple[NDArray, DropShape, float]] = {}
+    frames, records = [], []
+    dust = random_dust(settings, rng) if settings.n_dust > 0 else np.empty((0, 4))
+    for i, (t, gamma) in enumerate(zip(rec.times_s, gammas, strict=True)):
+        key = float(gamma)
+        if key not in cache:
+            cache[key] = drop_contour_rz_um(
+                Gamma_N_m=key,
+                delta_rho_kg_m3=sample.delta_rho_kg_m3,
+                radius_um=sample.radius_um,
+                omega_rad_s=omega,
+            )
+        contour, shape, apex_um = cache[key]
+        c = centre + rng.normal(0.0, jitter_px, size=2) if jitter_px > 0 else centre.copy()
+        if not camera.allow_clipping:
+            _check_fits(contour, c, rec.offset_um, settings, camera.tilt_deg)
+        frames.append(
+            render_drop_frame(
+                contour,
+                imaging=imaging,
+                settings=settings,
+                look=look,
+                centre_px_rc=(float(c[0]), float(c[1])),
+                tilt_deg=camera.tilt_deg,
+                offset_um=rec.offset_um,
+                dust_px_rc=dust,
+                rng=rng,
+            )
+        )
+        records.append(
+            {
+                "frame": i,
+                "time_s": float(t),
+                "Gamma_mN_m": 1e3 * key,
+                "aspect_ratio": shape.aspect_ratio,
+                "d_max_um": shape.length * apex_um,
+                "d_min_um": shape.diameter * apex_um,
+                "apex_radius_um": apex_um,
+                "alpha": shape.alpha,
+                "centre_row_px": float(c[0]),
+                "centre_col_px": float(c[1]),
+                "offset_um": rec.offset_um,
+                "offset_apparent_um": settings.refractive_index * rec.offset_um,
+            }
+        )
+    return np.stack(frames), records
+
+
+def _drop_dir(out_dir: str | Path, name: str, overwrite: bool) -> Path:
+    if not name or any(ch in name for ch in '/\\"') or name.startswith("."):
+        raise SynthInputError(f"name: {name!r} is not a usable folder name")
+    drop_dir = Path(out_dir) / name
+    if not overwrite and drop_dir.is_dir() and any(drop_dir.iterdir()):
+        raise SynthInputError(f"{drop_dir}: exists and is not empty (use overwrite)")
+    drop_dir.mkdir(parents=True, exist_ok=True)
+    return drop_dir
+
+
+def _recordings(
+    rpm: ArrayLike, sample: DropSample, *, n_frames: int, fps: float | None, seed: int
+) -> tuple[list[_Recording], np.random.SeedSequence]:
+    """One :class:`_Recording` per speed in increasing rpm (frames back to back from t = 0)."""
+    speeds = np.asarray(rpm, dtype=float).ravel()
+    if speeds.size == 0 or not np.all(speeds > 0) or np.unique(speeds).size != speeds.size:
+        raise SynthInputError(f"rpm: need distinct speeds > 0, got {speeds.tolist()}")
+    if not (int(n_frames) == n_frames and n_frames >= 1):
+        raise SynthInputError(f"n_frames: must be an int >= 1, got {n_frames!r}")
+    if fps is not None and not (math.isfinite(fps) and fps > 0):
+        raise SynthInputError(f"fps: must be > 0, got {fps!r}")
+    if sample.dynamic and fps is None:
+        raise SynthInputError("a tension that relaxes in time needs the frame rate (fps)")
+    offsets = buoyancy_offset_um(
+        speeds, rho_bead_kg_m3=sample.rho_drop_kg_m3, rho_fluid_kg_m3=sample.rho_fluid_kg_m3
+    )
+    seeds = np.random.SeedSequence(seed).spawn(speeds.size + 1)
+    order = np.argsort(speeds, kind="stable")
+    frame = np.arange(int(n_frames), dtype=float)
+    out = []
+    for k, i in enumerate(order):
+        times = (
+            (k * int(n_frames) + frame) / fps if fps is not None else np.full(frame.size, np.nan)
+        )
+        out.append(_Recording(float(speeds[i]), float(offsets[i]), times, seeds[k + 1]))
+    return out, seeds[0]
+
+
+def synthesize_drop(
+    out_dir: str | Path,
+    *,
+    rpm: ArrayLike,
+    sample: DropSample,
+    imaging: str = "fluorescence",
+    camera: SynthCamera | None = None,
+    look: BrightfieldLook | None = None,
+    n_frames: int = 6,
+    fps: float | None = None,
+    jitter_px: float = 0.3,
+    name: str = "D1",
+    fmt: str = "png",
+    seed: int = 0,
+    overwrite: bool = False,
+) -> SynthDrop:
+    """Render one drop's recordings (one per rpm) with ``experiment.toml`` and ``truth.json``.
+
+    Parameters
+    ----------
+    out_dir : str or Path
+        The ``video_dir``; the drop's files go to ``out_dir/name/``.
+    rpm : array_like
+        Rotation speeds (rendered in increasing order, back to back in time).
+    sample : DropSample
+        The drop, the fluid and Γ (constant, or relaxing in time: then ``fps`` is needed).
+    imaging : {"fluorescence", "brightfield"}, optional
+        How the drop is seen (see the module docstring).
+    camera : SynthCamera, optional
+        Settings before binning, binning, axis tilt, whether the drop may leave the frame.
+    look : BrightfieldLook, optional
+        The backlit look (rim, core, light, walls); brightfield only.
+    n_frames : int, optional
+        Frames per recording.
+    fps : float, optional
+        Frame rate: frame ``i`` of the ``k``-th speed is at ``(k n_frames + i) / fps``;
+        written to ``[optics] fps`` and, per recording, its ``start_s``.
+    jitter_px : float, optional
+        Standard deviation of the centre's frame-to-frame jitter (px).
+    name, fmt, seed, overwrite : optional
+        Folder name, recording format, seed of ``numpy.random.SeedSequence`` (child 0: the
+        sub-pixel centre; child ``k + 1``: the ``k``-th speed's noise, dust and jitter), and
+        whether an existing non-empty folder may be written into.
+
+    Returns
+    -------
+    SynthDrop
+    """
+    if imaging not in IMAGING_MODES:
+        raise SynthInputError(f"imaging: expected one of {IMAGING_MODES}, got {imaging!r}")
+    if fmt not in FORMATS:
+        raise SynthInputError(f"format: expected one of {FORMATS}, got {fmt!r}")
+    camera = camera if camera is not None else SynthCamera()
+    look = look if look is not None else BrightfieldLook()
+    s = binned_settings(camera.settings, camera.binning)
+    recs, centre_seed = _recordings(rpm, sample, n_frames=n_frames, fps=fps, seed=seed)
+    drop_dir = _drop_dir(out_dir, name, overwrite)
+    rows, cols = s.frame_shape
+    centre = np.array([(rows - 1) / 2.0, (cols - 1) / 2.0])
+    centre += np.random.default_rng(centre_seed).uniform(-0.5, 0.5, 2)
+    videos: dict[str, tuple[float, float | None]] = {}
+    records, tables = [], []
+    for rec in recs:
+        frames, frame_records = _render_recording(
+            rec, sample, imaging=imaging, settings=s, look=look, centre=centre, camera=camera,
+            jitter_px=jitter_px,
+        )  # fmt: skip
+        stem = recording_name(name, rec.rpm)
+        path = write_recording(drop_dir / stem, frames, fmt=fmt)
+        start = float(rec.times_s[0]) if fps is not None else None
+        videos[path.name] = (rec.rpm, start)
+        records.append(
+            {
+                "name": stem,
+                **_recording_truth(rec, path.name, frame_records, sample, s.refractive_index),
+            }
+        )
+        tables.append(pd.DataFrame(frame_records, columns=list(DROP_FRAME_COLUMNS)).assign(
+            recording=stem, rpm=rec.rpm))  # fmt: skip
+    truth = _truth(
+        sample, records, imaging=imaging, camera=camera, settings=s, look=look, fps=fps,
+        name=name, fmt=fmt, seed=seed, centre=centre, jitter_px=jitter_px,
+    )  # fmt: skip
+    atomic_write_text(
+        drop_dir / EXPERIMENT_NAME,
+        drop_experiment_toml(
+            settings=s,
+            imaging=imaging,
+            fps=fps,
+            rho_drop_kg_m3=sample.rho_drop_kg_m3,
+            rho_fluid_kg_m3=sample.rho_fluid_kg_m3,
+            videos=videos,
+        ),
+    )
+    atomic_write_json(drop_dir / TRUTH_NAME, truth)
+    frames_df = pd.concat(tables, ignore_index=True)
+    return SynthDrop(drop_dir=drop_dir, truth=truth, frames=frames_df)
+
+
+def _recording_truth(
+    rec: _Recording, path: str, frames: list[dict], sample: DropSample, refractive_index: float
+) -> dict:
+    """One recording's entry in ``truth.json``."""
+    omega = float(omega_rad_s(rec.rpm))
+    model = DropModel(
+        Gamma_N_m=sample.equilibrium_N_m,
+        delta_rho_kg_m3=sample.delta_rho_kg_m3,
+        radius_m=sample.radius_um * 1e-6,
+    )
+    return {
+        "path": path,
+        "rpm": rec.rpm,
+        "omega_rad_s": omega,
+        "start_s": None if not np.isfinite(rec.times_s[0]) else float(rec.times_s[0]),
+        "aspect_ratio": float(model.aspect_ratio(omega)),
+        "offset_um": rec.offset_um,
+        "offset_apparent_um": refractive_index * rec.offset_um,
+        "n_frames": len(frames),
+        "frames": frames,
+    }
+
+
+def _truth(
+    sample: DropSample,
+    recordings: list[dict],
+    *,
+    imaging: str,
+    camera: SynthCamera,
+    settings: RenderSettings,
+    look: BrightfieldLook,
+    fps: float | None,
+    name: str,
+    fmt: str,
+    seed: int,
+    centre: NDArray,
+    jitter_px: float,
+) -> dict:
+    """The content of ``truth.json`` (see the module docstring)."""
+    return {
+        "synthetic": True,
+        "generator": f"sdt_pipeline.synth (sdt-pipeline {__version__})",
+        "kind": "drop",
+        "drop": name,
+        "Gamma_mN_m": 1e3 * sample.equilibrium_N_m,
+        "Gamma_N_m": sample.equilibrium_N_m,
+        "Gamma_law": sample.law(),
+        "radius_um": float(sample.radius_um),
+        "volume_um3": 4.0 * math.pi * float(sample.radius_um) ** 3 / 3.0,
+        "rho_drop_kg_m3": float(sample.rho_drop_kg_m3),
+        "rho_fluid_kg_m3": float(sample.rho_fluid_kg_m3),
+        "delta_rho_kg_m3": float(sample.delta_rho_kg_m3),
+        "imaging": imaging,
+        "fps": None if fps is None else float(fps),
+        "rpm": [rec["rpm"] for rec in recordings],
+        "aspect_ratio": [rec["aspect_ratio"] for rec in recordings],
+        "seed": int(seed),
+        "format": fmt,
+        "binning": int(camera.binning),
+        "settings": settings.to_dict(),
+        "settings_before_binning": camera.settings.to_dict(),
+        "brightfield_look": look.to_dict() if imaging == "brightfield" else None,
+        "tilt_deg": float(camera.tilt_deg),
+        "centre_px_rc": centre.tolist(),
+        "jitter_px": float(jitter_px),
+        "recordings": recordings,
+    }
