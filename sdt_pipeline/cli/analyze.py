@@ -182,10 +182,12 @@ def bead_line(bead: BeadOutcome, out_dir: Path) -> str:
     if bead.status in ("failed", "skipped"):
         return f"{bead.name}: {bead.status}: {bead.message}"
     row = bead.row
-    parts = [
-        f"{bead.name}: {bead.status}: G0 = {row['G0_Pa']:.4g} ± {row['G0_err_Pa']:.2g} Pa, "
-        f"Gamma = {row['Gamma_mN_m']:.4g} ± {row['Gamma_err_mN_m']:.2g} mN/m"
-    ]
+    gamma = f"Gamma = {row['Gamma_mN_m']:.4g} ± {row['Gamma_err_mN_m']:.2g} mN/m"
+    if row.get("kind") == "drop":  # a liquid drop: no G0
+        parts = [f"{bead.name}: {bead.status}: {gamma} (liquid drop)"]
+    else:
+        G0 = f"G0 = {row['G0_Pa']:.4g} ± {row['G0_err_Pa']:.2g} Pa"
+        parts = [f"{bead.name}: {bead.status}: {G0}, {gamma}"]
     if worth := bead.worth_changing:
         words = "; ".join(i.terminal for i in worth)
         parts.append(f"{len(worth)} warning{'s' if len(worth) > 1 else ''}: {words}")

@@ -180,8 +180,12 @@ class DropFitResult:
     checks : tuple of Check
     points : DataFrame
         One row per speed: ``recording, rpm, omega_rad_s, aspect_ratio, Gamma_mN_m,
-        Gamma_err_mN_m, Gamma_vonnegut_mN_m, used, normalized_residual``.
-    warnings : tuple of str
+        Gamma_err_mN_m``, the Vonnegut values and ``time_s`` when given, ``used``,
+        ``normalized_residual``.
+    speed_warnings : tuple of str
+        One per speed left out or flagged.
+    fit_warnings : tuple of str
+        The result's own: scatter beyond the bars, one speed, no error bars, failed checks.
     """
 
     Gamma_N_m: float
@@ -195,9 +199,14 @@ class DropFitResult:
     index: IndexHypothesis
     checks: tuple[Check, ...]
     points: pd.DataFrame = field(repr=False)
-    warnings: tuple[str, ...] = ()
-
+    speed_warnings: tuple[str, ...] = ()
+    fit_warnings: tuple[str, ...] = ()
     method: str = DROP_METHOD
+
+    @property
+    def warnings(self) -> tuple[str, ...]:
+        """All warnings: the speeds', then the result's."""
+        return (*self.speed_warnings, *self.fit_warnings)
 
     @property
     def Gamma_mN_m(self) -> float:
@@ -417,7 +426,7 @@ def fit_drop(
             f"{delta_rho_kg_m3!r} (a drop must be lighter than the outer fluid)"
         )
     table = measurements.reset_index(drop=True)
-    used, warnings = _used_rows(table, excluded_flags)
+    used, speed_warnings = _used_rows(table, excluded_flags)
     if not used.any():
         raise FitError(f"{source}: no speed with a Γ at equilibrium to combine")
     extra = ("Gamma_vonnegut_mN_m", "Gamma_vonnegut_corrected_mN_m", "time_s")
@@ -445,7 +454,6 @@ def fit_drop(
     )
     evidence = _evidence(points, table, mean, refractive_index)
     checks = drop_checks(evidence)
-    warnings += _fit_warnings(mean, checks)
     gamma = 1e-3 * mean.mean
     stat = 1e-3 * mean.err
     sys = gamma * math.sqrt(sum(s.rel_err**2 for s in systematic))
@@ -461,7 +469,8 @@ def fit_drop(
         index=evidence.index,
         checks=checks,
         points=points.drop(columns=[c for c in ("R0_um",) if c in points.columns]),
-        warnings=tuple(warnings),
+        speed_warnings=tuple(speed_warnings),
+        fit_warnings=tuple(_fit_warnings(mean, checks)),
     )
 
 

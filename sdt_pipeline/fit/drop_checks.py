@@ -185,8 +185,8 @@ def index_sensitivity(aspect_ratio: ArrayLike) -> np.ndarray:
 
     A relative error ``ε`` of the refractive index divides every true D by ``1 + ε`` and
     multiplies L/D by it: ``Γ = f(L/D) Δρ ω² (D/2)³ / 4`` moves by ``(-3 + g) ε``. ``g`` is
-    negative (f falls toward 1 as drops lengthen) and large for short drops (about -1.2 at
-    L/D = 2, -0.05 at 4), so the sensitivity differs from rpm to rpm.
+    negative (f falls toward 1 as drops lengthen) and large for short drops (about -1.7 at
+    L/D = 1.5, -0.6 at 2, -0.03 at 4), so the sensitivity differs from rpm to rpm.
 
     Parameters
     ----------

@@ -138,7 +138,10 @@ def _rpm_row(name: str, rpm: float, grp: pd.DataFrame, experiment: Experiment) -
     gamma = _column(used, "Gamma_mN_m")
     ok = np.isfinite(gamma)
     length, diameter = _column(used, "d_max_um"), _column(used, "d_min_um")
-    radius = drop_volume_radius_um(length, diameter)
+    # the frames' own volume-equivalent radius (of the outline), else from L and D
+    radius = _column(used, "R0_um")
+    if not np.isfinite(radius).any():
+        radius = drop_volume_radius_um(length, diameter)
     radius = radius[np.isfinite(radius)]
     ar = _column(used, "aspect_ratio")
     ar = ar[np.isfinite(ar)]

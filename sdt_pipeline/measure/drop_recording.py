@@ -12,7 +12,9 @@ surfactant adsorbs, and a drop also needs a moment to take its shape after a cha
 On the usable frames with a Γ, in order:
 
 1. the reference is the median Γ of the last half; the band around it is
-   ``max(PLATEAU_NSIGMA × robust σ of the last half, PLATEAU_REL_TOL × reference)``;
+   ``max(PLATEAU_NSIGMA × σ, PLATEAU_REL_TOL × reference)``, σ the larger of the robust σ of
+   the last half and the frames' median own error (a few frames' scatter can come out small by
+   chance);
 2. the plateau starts at the first of :data:`PLATEAU_RUN` consecutive frames inside the band
    (earlier frames are the transient: ``steady`` false);
 3. the recording **equilibrated** unless the plateau frames still drift: a straight line
@@ -43,7 +45,14 @@ from scipy import stats
 from sdt_pipeline import flags
 from sdt_pipeline.config import Experiment
 from sdt_pipeline.errors import RecordingError
+from sdt_pipeline.measure.drop_frame import (
+    DROP_FLAG_COLUMNS,
+    DROP_FRAME_COLUMNS,
+    measure_drop_frame,
+)
+from sdt_pipeline.measure.frame import WALL_SEARCH_FRAMES, axis_offset_um
 from sdt_pipeline.measure.recording import MIN_FRAMES
+from sdt_pipeline.measure.recording import _median_walls as median_walls  # a bead's rule
 from sdt_pipeline.physics import omega_from_rpm, robust_sigma
 from sdt_pipeline.recordings import VIDEO_SUFFIXES, FrameRead, Recording, iter_frames
 
@@ -69,7 +78,6 @@ MIN_PLATEAU_FRAMES = 3
 
 #: Columns the recording adds before the frame's own (identification and time), and after it.
 DROP_ID_COLUMNS = ["recording", "rpm", "omega_rad_s", "frame", "time_s", "start_s"]
-_DROP_TAIL_COLUMNS = ["steady", "equilibrated"]
 
 
 @dataclass(frozen=True)
@@ -170,7 +178,11 @@ def _drift(x: np.ndarray, y: np.ndarray, ref: float) -> tuple[float, float]:
 
 
 def find_plateau(
-    gamma: np.ndarray, usable: np.ndarray, *, time_s: np.ndarray | None = None
+    gamma: np.ndarray,
+    usable: np.ndarray,
+    *,
+    time_s: np.ndarray | None = None,
+    gamma_err: np.ndarray | None = None,
 ) -> Plateau:
     """Where Γ(t) reached a plateau, and whether it is one (the rule of the module docstring).
 
@@ -182,6 +194,8 @@ def find_plateau(
         Frames that give a shape.
     time_s : ndarray, keyword-only, optional
         Per frame; the drift is measured against it when finite, else against the frame index.
+    gamma_err : ndarray, keyword-only, optional
+        Per frame, Γ's own 1-sigma error (a floor of the band's σ).
 
     Returns
     -------
@@ -199,7 +213,12 @@ def find_plateau(
     g = gamma[idx]
     tail = g[g.size // 2 :]
     ref = float(np.median(tail))
-    tol = max(PLATEAU_NSIGMA * robust_sigma(tail, centre=ref), PLATEAU_REL_TOL * abs(ref))
+    sigma = robust_sigma(tail, centre=ref)
+    if gamma_err is not None:
+        own = np.asarray(gamma_err, float)[idx]
+        if np.isfinite(own).any():
+            sigma = max(sigma, float(np.nanmedian(own)))
+    tol = max(PLATEAU_NSIGMA * sigma, PLATEAU_REL_TOL * abs(ref))
     inside = np.abs(g - ref) <= tol
     run = np.convolve(inside.astype(int), np.ones(PLATEAU_RUN, int), "valid") == PLATEAU_RUN
     first = int(np.argmax(run)) if run.any() else g.size - 1
@@ -216,25 +235,23 @@ def find_plateau(
     return Plateau(steady, not reason, int(idx[first]), drift, p, reason)
 
 
-def _frame_function():
-    """:func:`sdt_pipeline.measure.drop_frame.measure_drop_frame` (imported on first use: it
-    pulls in the drop's image analysis, which bead runs never need)."""
-    from sdt_pipeline.measure.drop_frame import measure_drop_frame
-
-    return measure_drop_frame
-
-
 def _unmeasured_row(word: str, reason: str = "") -> dict:
     """The row of a frame lost by the reader or left out by ``skip_frames``: no drop, its flag."""
     return {"usable": False, word: True, "flags": word, "read_error": reason}
 
 
-def _fill_flag_columns(df: pd.DataFrame) -> None:
-    """Boolean columns left empty by unmeasured rows are False (so the CSV keeps booleans)."""
-    for column in df.columns:
-        values = df[column].dropna()
-        if len(values) < len(df) and len(values) and values.map(type).eq(bool).all():
-            df[column] = df[column].fillna(False).astype(bool)
+def _offsets_from_axis(rows: list[dict], walls, experiment: Experiment) -> None:
+    """Every measured frame's offset from the recording's median axis (as for beads), and
+    ``no_axis`` when no frame saw the walls; the ``flags`` cell follows."""
+    for row in rows:
+        if "no_axis" not in row or not row.get("usable", False):
+            continue
+        row["no_axis"] = walls is None
+        if walls is not None and np.isfinite(row["centroid_row_px"]):
+            centre = (row["centroid_row_px"], row["centroid_col_px"])
+            angle = np.radians(row["axis_angle_deg"])
+            row["offset_um"] = axis_offset_um(centre, walls, angle, experiment.optics)
+        row["flags"] = flags.join(k for k in DROP_FLAG_COLUMNS if row.get(k))
 
 
 def measure_drop_recording(
@@ -264,46 +281,57 @@ def measure_drop_recording(
     Returns
     -------
     DataFrame
-        One row per frame: :data:`DROP_ID_COLUMNS`, the columns of ``measure_drop_frame``'s
-        row, then ``steady`` (in the plateau) and ``equilibrated`` (the recording's verdict).
+        One row per frame: :data:`DROP_ID_COLUMNS`, the frame's own
+        (:data:`~sdt_pipeline.measure.drop_frame.DROP_FRAME_COLUMNS`), ``read_error`` (why a
+        lost frame was lost), then ``steady`` (on the plateau) and ``equilibrated`` (the
+        recording's verdict).
     """
-    measure = _frame_function()
     timing = timing or RecordingTiming(None, None, "none")
     optics, sample = experiment.optics, experiment.sample
     omega = float(omega_from_rpm(rpm))
-    rows = []
+    rows, walls = [], None
     for i, item in enumerate(frames):
         read = item if isinstance(item, FrameRead) else FrameRead(i, item)
+        # as for beads: the first frames search the walls, the others get their median
+        searching = read.index < WALL_SEARCH_FRAMES
         if read.image is None:
             row = _unmeasured_row(read.loss or "unreadable", read.reason or "")
         elif experiment.skip_frames and read.index in experiment.skip_frames:
             row = _unmeasured_row("skipped")
         else:
-            row = measure(
+            row = measure_drop_frame(
                 read.image,
                 optics=optics,
                 imaging=optics.imaging,
                 omega_rad_s=omega,
                 delta_rho_kg_m3=sample.delta_rho_kg_m3,
+                walls=None if searching else walls,
+                find_axis=searching,
                 capillary_diameter_mm=sample.capillary_diameter_mm,
             )
+            if searching:
+                walls = median_walls([r for r in [*rows, row] if "wall_row_px" in r])
         ident = {"recording": name, "rpm": float(rpm), "omega_rad_s": omega, "frame": read.index}
         rows.append({**ident, **row})
-    df = pd.DataFrame(rows)
+    _offsets_from_axis(rows, median_walls([r for r in rows if "wall_row_px" in r]), experiment)
+    df = pd.DataFrame(rows, columns=[*DROP_ID_COLUMNS, *DROP_FRAME_COLUMNS, "read_error"])
     if df.empty:
         return df
-    _fill_flag_columns(df)
-    if "Gamma_mN_m" not in df.columns:  # no frame measured at all
-        df["Gamma_mN_m"] = math.nan
+    # unmeasured rows (lost, skipped) carry only their own flag
+    booleans = ["usable", *DROP_FLAG_COLUMNS]
+    df[booleans] = df[booleans].fillna(False).astype(bool)
+    df["read_error"] = df["read_error"].fillna("")
     df["time_s"] = timing.times_s(int(df["frame"].max()) + 1)[df["frame"].to_numpy(int)]
     df["start_s"] = math.nan if timing.start_s is None else float(timing.start_s)
     plateau = find_plateau(
-        df["Gamma_mN_m"].to_numpy(float), frame_usable(df), time_s=df["time_s"].to_numpy(float)
+        df["Gamma_mN_m"].to_numpy(float),
+        frame_usable(df),
+        time_s=df["time_s"].to_numpy(float),
+        gamma_err=df["Gamma_err_mN_m"].to_numpy(float),
     )
     df["steady"] = plateau.steady
     df["equilibrated"] = plateau.equilibrated
-    own = [c for c in df.columns if c not in DROP_ID_COLUMNS + _DROP_TAIL_COLUMNS]
-    return df[DROP_ID_COLUMNS + own + _DROP_TAIL_COLUMNS]
+    return df
 
 
 def frame_usable(df: pd.DataFrame) -> np.ndarray:

@@ -23,6 +23,7 @@ import pandas as pd
 from sdt_pipeline.config import Experiment
 from sdt_pipeline.errors import SDTError
 from sdt_pipeline.measure import analyze_recording
+from sdt_pipeline.measure.drop_recording import analyze_drop_recording
 from sdt_pipeline.pipeline import outputs
 from sdt_pipeline.pipeline.bead import BeadOutcome, finish_bead_cached
 from sdt_pipeline.pipeline.cache import (
@@ -32,7 +33,8 @@ from sdt_pipeline.pipeline.cache import (
     prune_cache,
     recording_cache_key,
 )
-from sdt_pipeline.pipeline.plan import RunPlan
+from sdt_pipeline.pipeline.drop import finish_drop_cached, is_drop
+from sdt_pipeline.pipeline.plan import BeadPlan, RunPlan
 from sdt_pipeline.pipeline.run import RunIdentity, lock_output, mark_complete, mark_incomplete
 from sdt_pipeline.recordings import Recording
 
@@ -139,21 +141,28 @@ def run_plan(plan: RunPlan, *, progress: ProgressCallback | None = None) -> RunR
         library = _record_outcomes(tasks, outcomes, analyses)
         results = []
         for bead in plan.beads:
-            results.append(finish_bead_cached(bead, analyses[bead.name], plan.options, run))
+            finish = finish_drop_cached if is_drop(bead) else finish_bead_cached  # a liquid drop
+            results.append(finish(bead, analyses[bead.name], plan.options, run))
             if progress is not None:
                 progress(f"{bead.name} {results[-1].status}")
         for outcome in results:
             library += _log_library_warnings(outcome.library_warnings)
         summary_path = plan.out_dir / "summary.csv"
         try:
-            summary, summary_path = outputs.write_summary(
-                plan.out_dir, [r.row for r in results], run_id=run.id
-            )
+            rows = [_with_kind(b, r.row) for b, r in zip(plan.beads, results, strict=True)]
+            summary, summary_path = outputs.write_summary(plan.out_dir, rows, run_id=run.id)
         except OSError as exc:
             error = f"{summary_path}: cannot be written ({exc.strerror or exc})"
             return RunResult(tuple(results), pd.DataFrame(), summary_path, run, error, library)
         mark_complete(plan.out_dir)
     return RunResult(tuple(results), summary, summary_path, run, None, library)
+
+
+def _with_kind(bead: BeadPlan, row: dict) -> dict:
+    """The summary row with its ``kind`` (the sample's; empty when the settings did not load)."""
+    if isinstance(row.get("kind"), str):
+        return row
+    return {**row, "kind": bead.experiment.kind if bead.experiment is not None else ""}
 
 
 def _record_outcomes(
@@ -230,7 +239,8 @@ def _analyze_task(task: _Task) -> _TaskOutcome:
 
 def _analyze_and_cache(task: _Task) -> _TaskOutcome:
     try:
-        frames = analyze_recording(task.recording, task.experiment)
+        analyze = analyze_drop_recording if task.experiment.kind == "drop" else analyze_recording
+        frames = analyze(task.recording, task.experiment)
     except SDTError as exc:
         return _TaskOutcome(skipped=str(exc))
     except Exception as exc:  # a batch must survive one odd file; the message says it is a bug

@@ -45,6 +45,9 @@ log = logging.getLogger(__name__)
 
 SUMMARY_COLUMNS = (
     "bead",
+    # "bead" or "drop" ([sample] kind; empty when the settings did not load); G0, beta empty
+    # for a drop
+    "kind",
     "status",
     "G0_Pa",
     "G0_err_Pa",

@@ -1,0 +1,386 @@
+"""One liquid drop (``[sample] kind = "drop"``), from its cached frame tables to its results.
+
+The drop's folder gets the files a bead's gets (``frames.csv``, ``measurements.csv``,
+``fit.json``, ``report.html``, ``overlays/``) and one row of ``summary.csv`` (``kind`` drop,
+G0 and β empty). Its Γ is the weighted mean of the per-rpm values
+(:func:`sdt_pipeline.fit.drop.fit_drop`); the status follows
+:mod:`sdt_pipeline.pipeline.status`: a speed left out, a flag that is not neutral, a scatter
+beyond the error bars or a failed check (Γ depends on ω, no equilibrium, not a Young–Laplace
+outline, the volume drifted, a wrong refractive index) make it ``fitted_with_warnings``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import logging
+import math
+from collections.abc import Sequence
+
+import numpy as np
+import pandas as pd
+
+from sdt_pipeline import __version__, flags
+from sdt_pipeline.errors import SDTError
+from sdt_pipeline.fit.drop import DropFitResult, fit_drop
+from sdt_pipeline.io import atomic_write_json, atomic_write_text
+from sdt_pipeline.measure.drop_aggregate import aggregate_drop_recordings
+from sdt_pipeline.measure.drop_recording import PLATEAU_REL_TOL
+from sdt_pipeline.pipeline import outputs
+from sdt_pipeline.pipeline.bead import BeadOutcome
+from sdt_pipeline.pipeline.cache import (
+    CACHE_KEY_HEX,
+    BeadAnalyses,
+    bead_key,
+    bead_record_path,
+    code_fingerprint,
+    read_bead_record,
+    write_bead_record,
+)
+from sdt_pipeline.pipeline.drop_overlays import write_drop_overlays
+from sdt_pipeline.pipeline.plan import AnalyzeOptions, BeadPlan
+from sdt_pipeline.pipeline.run import RunIdentity
+from sdt_pipeline.pipeline.status import NEUTRAL_FLAGS, Issue, status_of, worth_changing
+from sdt_pipeline.report_drop import DropCurve, DropReport, render_drop_html
+from solver.drop_model import DropModel
+
+__all__ = ["DROP_SOLVER", "finish_drop", "finish_drop_cached", "is_drop"]
+
+log = logging.getLogger(__name__)
+
+#: The summary's ``solver`` of a drop.
+DROP_SOLVER = "rotating drop (solver.drop)"
+# Code a drop's results depend on beyond the bead's FIT_CODE_MODULES.
+_DROP_CODE = ("sdt_pipeline.report_drop",)
+_FITTED = ("fitted", "fitted_with_warnings")
+# Points of the model curve L/D(ω) in the report.
+_CURVE_POINTS = 200
+
+
+def is_drop(bead: BeadPlan) -> bool:
+    """Whether a planned folder is a liquid drop (its settings say ``kind = "drop"``)."""
+    return bead.experiment is not None and bead.experiment.kind == "drop"
+
+
+def _drop_key(bead: BeadPlan, analyses: BeadAnalyses, options: AnalyzeOptions) -> str:
+    blob = f"{bead_key(bead, analyses, options)}:{code_fingerprint(_DROP_CODE)}:drop"
+    return hashlib.sha256(blob.encode()).hexdigest()[:CACHE_KEY_HEX]
+
+
+def finish_drop_cached(
+    bead: BeadPlan, analyses: BeadAnalyses, options: AnalyzeOptions, run: RunIdentity
+) -> BeadOutcome:
+    """:func:`finish_drop`, or its recorded outcome when nothing it depends on changed (the
+    record is written last, as a bead's)."""
+    try:
+        if bead.error is not None or bead.skip_reason is not None or analyses.write_error:
+            return finish_drop(bead, analyses, options, run)
+        marker = bead_record_path(bead.out_dir, _drop_key(bead, analyses, options))
+        record = None if options.force else read_bead_record(bead.out_dir, marker)
+        if record is not None:
+            log.info("%s: results up to date, reused (%s)", bead.name, marker.name)
+            row, issue_dicts = record
+            issues = tuple(Issue.from_dict(d) for d in issue_dicts)
+            outputs.stamp_fit_json(bead.out_dir, run)
+            texts = tuple(i.text for i in issues)
+            return BeadOutcome(bead.name, row["status"], row["message"], row, texts, issues)
+        outcome = finish_drop(bead, analyses, options, run)
+        if outcome.status in _FITTED:
+            write_bead_record(
+                bead.out_dir, marker, outcome.row, [i.to_dict() for i in outcome.issues]
+            )
+        return outcome
+    except OSError as exc:
+        return _failed(bead, outputs.os_error_message(exc))
+
+
+def finish_drop(
+    bead: BeadPlan, analyses: BeadAnalyses, options: AnalyzeOptions, run: RunIdentity
+) -> BeadOutcome:
+    """Aggregate per rpm, combine Γ, check, draw and write everything of one drop."""
+    if bead.skip_reason is not None:
+        return _failed(bead, bead.skip_reason, status="skipped")
+    issues = [Issue(p, "info", p, "recording_skipped") for p in bead.problems]
+    if bead.error is not None or analyses.write_error is not None:
+        return _failed(bead, bead.error or analyses.write_error, issues)
+    issues += [
+        Issue(f"skipped {name}: {why}", "info", f"skipped {name}", "recording_skipped")
+        for name, why in analyses.skipped.items()
+    ]
+    tables = [
+        outputs.read_table(analyses.cache_files[r.name])
+        for r in bead.recordings
+        if r.name not in analyses.skipped
+    ]
+    if not tables:
+        return _failed(bead, "no recording could be analysed", issues)
+    frames = pd.concat(tables, ignore_index=True)
+    outputs.write_csv(bead.out_dir / "frames.csv", frames)
+    measurements = aggregate_drop_recordings(frames, experiment=bead.experiment)
+    outputs.write_csv(bead.out_dir / "measurements.csv", measurements)
+    measurements = outputs.read_table(bead.out_dir / "measurements.csv")  # as written
+    written = ("frames.csv", "measurements.csv")
+    try:
+        result = _fit(bead, measurements)
+    except SDTError as exc:
+        return _failed(bead, str(exc), issues, measurements, frames, written=written)
+    issues += _speed_issues(measurements) + _result_issues(result)
+    table = measurements.assign(used=result.points["used"].to_numpy(bool))
+    overlays, overlay_warnings = write_drop_overlays(bead, frames, table, options)
+    issues += [Issue(w, "info", w, "overlay") for w in overlay_warnings]
+    status = status_of(issues)
+    _write_fit_json(bead, result, frames, options, status, issues, run)
+    row = _row(bead, result, measurements, frames, status, [i.text for i in issues])
+    page = render_drop_html(_report(bead, result, table, frames, overlays, status, issues))
+    atomic_write_text(bead.out_dir / "report.html", page)
+    log.info(
+        "%s: %s: Gamma = %.5g ± %.2g mN/m (liquid drop)",
+        bead.name,
+        status,
+        result.Gamma_mN_m,
+        result.Gamma_err_mN_m,
+        extra={"bead_outcome": True},
+    )
+    texts = tuple(i.text for i in issues)
+    return BeadOutcome(bead.name, status, row["message"], row, texts, tuple(issues))
+
+
+def _fit(bead: BeadPlan, measurements: pd.DataFrame) -> DropFitResult:
+    optics, sample = bead.experiment.optics, bead.experiment.sample
+    return fit_drop(
+        measurements,
+        delta_rho_kg_m3=sample.delta_rho_kg_m3,
+        delta_rho_err_kg_m3=sample.delta_rho_err_kg_m3,
+        refractive_index=optics.refractive_index,
+        refractive_index_err=optics.refractive_index_err,
+        pixel_size_um=optics.pixel_size_um,
+        pixel_size_err_um=optics.pixel_size_err_um,
+        source=str(bead.out_dir / "measurements.csv"),
+    )
+
+
+def _speed_issues(measurements: pd.DataFrame) -> list[Issue]:
+    """A speed left out (no Γ, or an excluding flag) changes the result; a flag does unless
+    it is neutral (as for beads)."""
+    issues = []
+    for _, row in measurements.iterrows():
+        label, rpm = f"{row['rpm']:g} rpm ({row['recording']})", f"{row['rpm']:g} rpm"
+        words = flags.split(row["flags"])
+        out = sorted(set(words) & set(flags.DROP_EXCLUDED_FLAGS))
+        if not math.isfinite(row["Gamma_mN_m"]):
+            issues.append(Issue(f"{label}: no Γ measured, not used", "warning", f"{rpm} left out"))
+        elif out:
+            text = f"{label}: not used ({', '.join(out)})"
+            issues.append(Issue(text, "warning", f"{rpm} left out ({', '.join(out)})", "speed"))
+        elif shown := [w for w in words if w not in flags.INFORMATIVE_FLAGS]:
+            worrying = [w for w in shown if w not in NEUTRAL_FLAGS]
+            short = f"{rpm} flagged {', '.join(worrying)}"
+            severity = "warning" if worrying else "info"
+            issues.append(Issue(f"{label}: flagged {', '.join(shown)}", severity, short, "speed"))
+    return issues
+
+
+def _result_issues(result: DropFitResult) -> list[Issue]:
+    """The result's own warnings all change what Γ is worth."""
+    return [Issue(w, "warning", w.split(":")[0], "fit") for w in result.fit_warnings]
+
+
+def _frame_methods(frames: pd.DataFrame) -> dict[str, int]:
+    """How many plateau frames each per-frame method gave (Young–Laplace, corrected Vonnegut)."""
+    if "method" not in frames.columns:
+        return {}
+    used = frames[frames["steady"].astype(bool)]
+    counts = used["method"].dropna().astype(str).value_counts()
+    return {str(k): int(v) for k, v in sorted(counts.items())}
+
+
+def _method_label(frames: pd.DataFrame) -> str:
+    """The per-frame method(s), joined by ``+`` (``young-laplace``...)."""
+    return "+".join(_frame_methods(frames)) or "unknown"
+
+
+def _drop_radius_um(result: DropFitResult, measurements: pd.DataFrame) -> float:
+    """Median volume-equivalent radius over the speeds used."""
+    used = measurements["R0_um"].to_numpy(float)[result.points["used"].to_numpy(bool)]
+    used = used[np.isfinite(used)]
+    return float(np.median(used)) if used.size else math.nan
+
+
+def _row(
+    bead: BeadPlan,
+    result: DropFitResult,
+    measurements: pd.DataFrame,
+    frames: pd.DataFrame,
+    status: str,
+    texts: Sequence[str],
+) -> dict:
+    """The summary row of a drop (``SUMMARY_COLUMNS``; G0 and β empty)."""
+    row = dict.fromkeys(outputs.SUMMARY_COLUMNS, math.nan)
+    row.pop("run_id", None)
+    row.update(
+        bead=bead.name,
+        kind="drop",
+        status=status,
+        Gamma_mN_m=result.Gamma_mN_m,
+        Gamma_err_mN_m=result.Gamma_err_mN_m,
+        R0_um=_drop_radius_um(result, measurements),
+        n_rpm=result.n_used,
+        method=_method_label(frames),
+        solver=DROP_SOLVER,
+        message="; ".join(texts),
+    )
+    return row
+
+
+def _inputs(bead: BeadPlan, frames: pd.DataFrame) -> dict:
+    settings = dataclasses.asdict(bead.experiment)
+    settings["sources"] = [str(p) for p in bead.experiment.sources]
+    times = {}
+    for name, grp in frames.groupby("recording", sort=False):
+        t = grp["time_s"].to_numpy(float)
+        start = grp["start_s"].to_numpy(float) if "start_s" in grp.columns else t * math.nan
+        times[str(name)] = {
+            "frame_interval_s": float(np.median(np.diff(t))) if t.size > 1 else math.nan,
+            "start_s": float(start[0]) if start.size else math.nan,
+            "equilibrated": bool(grp["equilibrated"].iloc[0]),
+        }
+    return {
+        "drop_dir": str(bead.bead_dir),
+        "recordings": [
+            {"name": r.name, "path": str(r.path), "rpm": float(r.rpm), **times.get(r.name, {})}
+            for r in bead.recordings
+        ],
+        "experiment": settings,
+        "frame_methods": _frame_methods(frames),
+        "plateau_rel_tol": PLATEAU_REL_TOL,
+    }
+
+
+def _write_fit_json(
+    bead: BeadPlan,
+    result: DropFitResult,
+    frames: pd.DataFrame,
+    options: AnalyzeOptions,
+    status: str,
+    issues: Sequence[Issue],
+    run: RunIdentity,
+) -> None:
+    document = {
+        **result.to_dict(),
+        "method": _method_label(frames),
+        "bead": bead.name,
+        "inputs": _inputs(bead, frames),
+        "settings": {"overlays": options.overlays},
+        "version": __version__,
+        "solver": {"model": DROP_SOLVER},
+        "status": status,
+        "bead_warnings": [i.to_dict() for i in issues],
+        "run": run.to_dict(),
+    }
+    atomic_write_json(bead.out_dir / "fit.json", document)
+
+
+def _curve(result: DropFitResult, measurements: pd.DataFrame, bead: BeadPlan) -> DropCurve | None:
+    """L/D(ω) of the rotating-drop model at the drop's Γ and median volume."""
+    radius = _drop_radius_um(result, measurements)
+    if not (math.isfinite(radius) and result.Gamma_N_m > 0):
+        return None
+    model = DropModel(result.Gamma_N_m, bead.experiment.sample.delta_rho_kg_m3, 1e-6 * radius)
+    omega = measurements["omega_rad_s"].to_numpy(float)
+    span = np.ptp(omega) if omega.size > 1 else 0.5 * omega.max()
+    grid = np.linspace(
+        max(omega.min() - 0.05 * span, 1.0), omega.max() + 0.05 * span, _CURVE_POINTS
+    )
+    try:
+        ratio = model.aspect_ratio(grid)
+    except ValueError:  # beyond the model's range (L/D > ~350)
+        return None
+    label = f"rotating drop at Γ = {result.Gamma_mN_m:.4g} mN/m, a = {radius:.0f} µm"
+    return DropCurve(grid, ratio, label)
+
+
+def _details(bead: BeadPlan, result: DropFitResult, frames: pd.DataFrame) -> list[tuple[str, str]]:
+    optics, sample = bead.experiment.optics, bead.experiment.sample
+    m = result.mean
+    methods = ", ".join(f"{k}: {v} frames" for k, v in _frame_methods(frames).items())
+    return [
+        ("Γ errors", f"stat {1e3 * result.Gamma_stat_err_N_m:.2g} mN/m "
+         f"(Birge scale {m.scale:.3g}), sys {1e3 * result.Gamma_sys_err_N_m:.2g} mN/m"),
+        ("systematic parts", ", ".join(
+            f"{s.source} {100 * s.rel_err:.2g} % (×{s.sensitivity:.3g})" for s in result.systematic
+        )),
+        ("χ²/dof", f"{m.chi2:.3g} / {m.dof} (p = {m.p_value:.2g})"),
+        ("speeds used", f"{result.n_used} of {result.n_points}"),
+        ("per-frame method", methods or "–"),
+        ("ρ drop, ρ fluid", f"{sample.rho_drop_kg_m3:g}, {sample.rho_fluid_kg_m3:g} kg/m³ "
+         f"(± {sample.rho_err_kg_m3:g} each)"),
+        ("optics", f"{optics.pixel_size_um:g} ± {optics.pixel_size_err_um:g} µm/px, "
+         f"n = {optics.refractive_index:g} ± {optics.refractive_index_err:g}, "
+         f"{optics.imaging}, axis {optics.axis}"),
+        ("frame rate", f"{optics.fps:g} fps ([optics] fps)" if optics.fps else "from each video"),
+        ("settings", ", ".join(str(p) for p in bead.experiment.sources)),
+        ("sdt-pipeline", __version__),
+    ]  # fmt: skip
+
+
+def _report(
+    bead: BeadPlan,
+    result: DropFitResult,
+    table: pd.DataFrame,
+    frames: pd.DataFrame,
+    overlays: Sequence[tuple[str, bytes]],
+    status: str,
+    issues: Sequence[Issue],
+) -> DropReport:
+    return DropReport(
+        name=bead.name,
+        status=status,
+        status_notes=tuple(i.terminal for i in worth_changing(issues)),
+        headline=(
+            ("Γ", f"{result.Gamma_mN_m:.5g} ± {result.Gamma_err_mN_m:.2g} mN/m"),
+            ("speeds", f"{result.n_used} of {result.n_points} used"),
+        ),
+        details=tuple(_details(bead, result, frames)),
+        warnings=tuple(i.text for i in issues),
+        checks=tuple((c.name, c.status, c.text) for c in result.checks),
+        measurements=table,
+        frames=frames,
+        Gamma_mN_m=result.Gamma_mN_m,
+        Gamma_stat_err_mN_m=1e3 * result.Gamma_stat_err_N_m,
+        curve=_curve(result, table, bead),
+        overlays=tuple(overlays),
+        fit_text=result.report(),
+    )
+
+
+def _failed(
+    bead: BeadPlan,
+    message: str,
+    issues: Sequence[Issue] = (),
+    measurements: pd.DataFrame | None = None,
+    frames: pd.DataFrame | None = None,
+    *,
+    written: Sequence[str] = (),
+    status: str = "failed",
+) -> BeadOutcome:
+    """A drop that failed (or had nothing to analyse): its report says why; none of an earlier
+    run's results stay but the tables this run ``written``."""
+    log.info("%s: %s: %s", bead.name, status, message, extra={"bead_outcome": True})
+    texts = tuple(i.text for i in issues)
+    row = {**outputs.failed_row(bead.name, message, texts, status=status), "kind": "drop"}
+    try:
+        outputs.remove_stale_results(bead.out_dir, keep=written)
+        page = render_drop_html(
+            DropReport(
+                name=bead.name,
+                status=status,
+                headline=(("error" if status == "failed" else "skipped", message),),
+                warnings=texts,
+                measurements=measurements,
+                frames=frames,
+            )
+        )
+        atomic_write_text(bead.out_dir / "report.html", page)
+    except OSError as exc:  # the message already says why the drop failed
+        log.debug("%s: report not written: %s", bead.name, exc)
+    return BeadOutcome(bead.name, status, message, row, texts, tuple(issues))
