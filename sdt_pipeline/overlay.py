@@ -304,6 +304,7 @@ def overlay_figure(
     title: str = "",
     detected_label: str = "detected contour",
     predicted_label: str = "FE model at fitted G0, Γ",
+    predicted_colour: str = "white",
 ) -> Figure:
     """A figure of ``image`` cropped to the bead with both contours drawn on it.
 
@@ -321,6 +322,9 @@ def overlay_figure(
         Drawn above the picture.
     detected_label, predicted_label : str
         Legend entries.
+    predicted_colour : str
+        Colour of the predicted contour (white on fluorescence; a backlit drop's bright
+        background needs another).
 
     Returns
     -------
@@ -357,7 +361,14 @@ def overlay_figure(
     ax.imshow(crop, cmap="gray", vmin=lo, vmax=hi, extent=extent, interpolation="nearest")
     if predicted_px_rc is not None:
         closed = np.vstack([predicted_px_rc, predicted_px_rc[:1]])
-        ax.plot(closed[:, 1], closed[:, 0], color="white", lw=1.8, ls="-.", label=predicted_label)
+        ax.plot(
+            closed[:, 1],
+            closed[:, 0],
+            color=predicted_colour,
+            lw=1.8,
+            ls="-.",
+            label=predicted_label,
+        )
     if detected_px_rc is not None:
         # thin and on top, so that the dash-dotted model line stays visible around it
         ax.plot(

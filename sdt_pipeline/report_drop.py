@@ -253,6 +253,13 @@ footer { margin-top: 2em; font-size: 0.8em; color: #666; }
 """
 
 
+_OVERLAY_NOTE = (
+    "<h2>Overlays</h2><p>A plateau frame of each recording: the detected edge (solid) and the "
+    "fitted rotating Young–Laplace contour (dash-dotted: white on fluorescence, red on "
+    'brightfield).</p><div class="overlays">'
+)
+
+
 def _checks_table(checks: Sequence[tuple[str, str, str]]) -> str:
     rows = []
     for name, status, text in checks:
@@ -296,9 +303,7 @@ def _sections(report: DropReport) -> list[str]:
         )
     parts += _figures(report)
     if report.overlays:
-        parts.append("<h2>Overlays</h2><p>A plateau frame of each recording: the detected edge "
-                     "(solid) and the fitted rotating Young–Laplace contour (white, "
-                     "dash-dotted).</p><div class=\"overlays\">")  # fmt: skip
+        parts.append(_OVERLAY_NOTE)
         for name, png in report.overlays:
             parts.append(f"<div><h3>{html.escape(name)}</h3>{_img(png, name)}</div>")
         parts.append("</div>")

@@ -76,6 +76,7 @@ def _overlay_png(bead: BeadPlan, recording: Recording, frames: pd.DataFrame) -> 
         title=title,
         detected_label="detected edge",
         predicted_label="rotating Young–Laplace fit",
+        predicted_colour="white" if optics.imaging == "fluorescence" else "#d62728",
     )
 
 
