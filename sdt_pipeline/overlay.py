@@ -22,10 +22,9 @@ import numpy as np
 import pandas as pd
 
 from sdt_pipeline.config import Optics
-from sdt_pipeline.errors import RecordingError
 from sdt_pipeline.fit import FitResult
 from sdt_pipeline.measure import frame_edges, frame_wall_options
-from sdt_pipeline.recordings import Recording, read_frames
+from sdt_pipeline.recordings import Recording, read_frame
 from sdt_pipeline.report import default_style, figure_png
 
 if TYPE_CHECKING:
@@ -163,11 +162,9 @@ def representative_frame(frames: pd.DataFrame) -> pd.Series | None:
 
 
 def _read_frame(path: Path, index: int) -> np.ndarray:
-    """Frame ``index`` of a recording, in its stored dtype."""
-    for i, frame in enumerate(read_frames(path, native=True)):
-        if i == index:
-            return frame
-    raise RecordingError(f"{path}: frame {index} not found on rereading")
+    """Frame ``index`` of a recording, in its stored dtype (numbered as the analysis numbered
+    them: frames lost by the reader keep their numbers)."""
+    return read_frame(path, index, native=True)
 
 
 def _closed_outline(points_rc: np.ndarray) -> np.ndarray | None:
