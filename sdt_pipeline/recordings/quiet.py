@@ -3,9 +3,9 @@
 OpenCV's PNG decoder lets libpng print ``libpng error: ...`` to the process's standard error,
 and ffmpeg prints ``[ffv1 @ 0x...] ...`` lines for damaged video packets; neither goes through
 Python, so neither can be caught as a warning. :class:`NativeStderr` points file descriptor 2 at
-a temporary file while a decoding call runs and hands what was written to the logger (and to
-the message of the frame it concerns); :func:`quiet_ffmpeg` asks OpenCV to keep ffmpeg silent
-in the first place.
+a temporary file while a decoding call runs, and hands what was written to the logger at DEBUG
+level (the run's log file, not the terminal) and to the message of the frame it concerns;
+:func:`quiet_ffmpeg` asks OpenCV to keep ffmpeg silent in the first place.
 """
 
 from __future__ import annotations
@@ -84,7 +84,7 @@ class NativeStderr:
             new = os.pread(fd, size - self._read_to, self._read_to).decode(errors="replace")
             self._read_to = size
             self.text += new
-            log.info("%s: the decoder said: %s", self.source, new.strip())
+            log.debug("%s: the decoder said: %s", self.source, new.strip())
 
     def close(self) -> None:
         """Free the temporary file (the text is kept)."""
