@@ -58,7 +58,8 @@ def test_short_form_of_a_fit_warning_has_its_numbers():
     [
         ("transient", True, True, None, None),
         ("transient;buoyancy", True, True, "info", None),
-        ("few_frames", True, True, "warning", "9000 rpm flagged few_frames"),
+        ("few_frames;frames_dropped", True, True, "info", None),
+        ("few_frames;low_contrast", True, True, "warning", "9000 rpm flagged low_contrast"),
         ("transient;saturated", True, False, "warning", "9000 rpm left out (saturated)"),
         ("", False, False, "warning", "9000 rpm left out (no steady frame)"),
     ],

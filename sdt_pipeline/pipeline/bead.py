@@ -16,6 +16,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import pandas as pd
 
+from sdt_pipeline import checks
 from sdt_pipeline.errors import SDTError
 from sdt_pipeline.fit import MIN_POINTS, FitResult, fit_measurements
 from sdt_pipeline.measure import ASPECT_RATIO_REL_ACCURACY, BeadR0, aggregate_recordings, bead_R0
@@ -38,11 +39,6 @@ from sdt_pipeline.pipeline.status import (
     worth_changing,
 )
 from solver import SolverConvergenceError
-
-try:  # the checks of the settings against the images (sdt_pipeline.checks), when present
-    from sdt_pipeline import checks
-except ImportError:  # pragma: no cover - until the module lands
-    checks = None
 
 __all__ = ["BeadOutcome", "finish_bead", "finish_bead_cached", "rows_to_fit"]
 
@@ -238,10 +234,13 @@ def _bead_radius(bead: BeadPlan, measurements: pd.DataFrame) -> tuple[BeadR0, st
 def _check_settings(
     bead: BeadPlan, frames: pd.DataFrame, measurements: pd.DataFrame, r0: BeadR0
 ) -> list[Issue]:
-    """The checks of the settings against the images (none until ``sdt_pipeline.checks``)."""
-    if checks is None:
-        return []
-    return check_issues(checks.check_bead(frames, measurements, bead.experiment, r0))
+    """The checks of the settings against the images (:mod:`sdt_pipeline.checks`), and the
+    frames each recording lost (information, said once on the terminal)."""
+    losses = checks.frame_losses(frames)
+    for line in losses:
+        log.warning("%s: %s", bead.name, line)
+    issues = check_issues(checks.check_bead(frames, measurements, bead.experiment, r0))
+    return [*issues, *(Issue(line, "info", line, "frames_lost") for line in losses)]
 
 
 def _too_few_speeds(to_fit: pd.DataFrame, measurements: pd.DataFrame, issues: list[Issue]) -> str:
