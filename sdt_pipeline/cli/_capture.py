@@ -87,6 +87,7 @@ class RunLog:
         self._handler: logging.FileHandler | None = None
         self._saved_fd: int | None = None
         self._saved_stderr: TextIO | None = None
+        self._stream: TextIO | None = None
         self._own_terminal = False
 
     def __enter__(self) -> RunLog:
@@ -111,7 +112,8 @@ class RunLog:
         except OSError:  # no file descriptor 2 to redirect: Python's stderr still is
             self._saved_fd = None
         self._saved_stderr = sys.stderr
-        sys.stderr = open(2, "w", buffering=1, closefd=False, errors="backslashreplace")
+        self._stream = open(2, "w", buffering=1, closefd=False, errors="backslashreplace")
+        sys.stderr = self._stream
         return self
 
     def __exit__(
@@ -120,8 +122,10 @@ class RunLog:
         exc: BaseException | None,
         tb: TracebackType | None,
     ) -> None:
-        with contextlib.suppress(OSError, ValueError):
-            sys.stderr.flush()
+        if self._stream is not None:
+            with contextlib.suppress(OSError, ValueError):
+                self._stream.close()  # closefd=False: fd 2 stays open
+            self._stream = None
         sys.stderr = self._saved_stderr
         if self._saved_fd is not None:
             os.dup2(self._saved_fd, 2)
