@@ -22,7 +22,11 @@ are dark lines. Nothing here is a projection: the edge is the *outer step* of th
 
   (``t`` outward; ``B`` background, ``D`` rim, ``C`` core, ``e`` the outer edge, ``w`` the rim
   width, ``σ`` the blur along the profile). The outer step's position is unbiased for any
-  symmetric blur; the rim's inner side is modelled so that a narrow rim does not pull it.
+  symmetric blur; the rim's inner side is modelled so that a narrow rim does not pull it. A
+  second pass holds each profile's blur at the PSF's (the median over the profiles, widened by
+  ``1/cos`` along oblique ones), which would otherwise trade off against ``e`` and ``w`` where
+  the rim is only about two blurs wide. (Narrower than ~2.5 blurs, the rim's two sides merge
+  into one dip and noise biases the edge outward: ~0.1 px at 2 blurs, on synthetic drops.)
 
 Coordinates as in :mod:`sdt_pipeline.image.axis`; the results are the same dataclasses as for the
 fluorescent bead (:class:`~sdt_pipeline.image.segment.Segmentation`,
@@ -185,7 +189,7 @@ def detect_polarity(
 # --- the silhouette ---------------------------------------------------------------------------
 
 # A row (column, for a vertical axis) dark over at least this fraction of its length is a wall
-# line, not the drop (a drop that long would leave the field anyway).
+# line, or the rim of a drop longer than the field (told apart by :func:`_spanning_bands`).
 WALL_ROW_FRACTION = 0.9
 
 
@@ -209,13 +213,26 @@ class Silhouette:
     wall_lines: bool
 
 
+def _spanning_bands(dark_fraction: np.ndarray) -> np.ndarray:
+    """Rows (or columns) of the wall lines among those dark across the field: all of them when
+    they form one or two bands, else only the outermost two bands (the ones inside are a drop
+    longer than the field, its rim seen as dark lines too)."""
+    spanning = dark_fraction >= WALL_ROW_FRACTION
+    edges = np.diff(np.concatenate([[0], spanning.astype(int), [0]]))
+    starts, stops = np.nonzero(edges == 1)[0], np.nonzero(edges == -1)[0]
+    if starts.size > 2:
+        for a, b in zip(starts[1:-1], stops[1:-1], strict=True):
+            spanning[a:b] = False
+    return spanning
+
+
 def _wall_rows(dark: np.ndarray, axis_horizontal: bool | None) -> np.ndarray:
-    """Coarse pixels of the rows (or columns) that are dark across the whole field."""
+    """Coarse pixels of the wall lines: rows (or columns) dark across the whole field."""
     walls = np.zeros(dark.shape, bool)
     if axis_horizontal in (True, None):
-        walls |= (dark.mean(axis=1) >= WALL_ROW_FRACTION)[:, None]
+        walls |= _spanning_bands(dark.mean(axis=1))[:, None]
     if axis_horizontal in (False, None):
-        walls |= (dark.mean(axis=0) >= WALL_ROW_FRACTION)[None, :]
+        walls |= _spanning_bands(dark.mean(axis=0))[None, :]
     return walls
 
 
@@ -303,6 +320,8 @@ STEP_LM_ITERATIONS, STEP_LM_TOLERANCE_PX, STEP_LM_GIVE_UP = 15, 2e-3, 1e6
 # The step (background minus rim) must stand this many noise levels above the noise.
 STEP_MIN_SNR = 4.0
 _N_STEP_PARAMS = 6  # B, D, C, e, w, sigma
+# With this many fitted profiles, the PSF's blur is taken from them and held in a second pass.
+MIN_PSF_PROFILES = 16
 _SQRT_2PI = np.sqrt(2.0 * np.pi)
 
 
@@ -373,15 +392,20 @@ def _step_start(t: np.ndarray, vals: np.ndarray, wts: np.ndarray) -> np.ndarray:
     return np.column_stack([outer, rim, core, edge, width, sigma])
 
 
-def _fit_step_profiles(t, vals, wts, w_in):
-    """Batched Levenberg–Marquardt of the dark-band model on each row of ``vals``."""
+def _fit_step_profiles(t, vals, wts, w_in, *, start=None, sigma=None):
+    """Batched Levenberg–Marquardt of the dark-band model on each row of ``vals`` (from
+    ``start`` when given; with ``sigma``, the blur of each profile is held at it)."""
     m = vals.shape[0]
-    params = _step_start(t, vals, wts)
+    params = _step_start(t, vals, wts) if start is None else np.array(start, dtype=float)
+    if sigma is not None:
+        params[:, 5] = sigma
     lo = np.array([-np.inf, -np.inf, -np.inf, t[0], STEP_RIM_MIN_PX, STEP_SIGMA_MIN_PX])
     hi_w = w_in + 4.0
 
     def residuals(p, idx):
         model, jac = _step_model(p, t, jacobian=True)
+        if sigma is not None:
+            jac[..., 5] = 0.0  # held: the step then never moves it
         return (vals[idx] - model) * wts[idx], jac
 
     r, jac = residuals(params, slice(None))
@@ -427,8 +451,9 @@ def _fit_step_profiles(t, vals, wts, w_in):
     return params, resid, ok
 
 
-def _sample_and_fit_steps(image, base, direction, w_in, saturation, noise):
-    """Sample the profiles (integer pixels along a row or column) and fit the step model."""
+def _sample_and_fit_steps(image, base, direction, w_in, saturation, noise, **fixed):
+    """Sample the profiles (integer pixels along a row or column) and fit the step model
+    (``fixed``: the ``start`` and ``sigma`` of :func:`_fit_step_profiles`)."""
     t = np.arange(-STEP_PROFILE_IN_MAX_PX, STEP_PROFILE_OUT_PX + 1)
     rows = base[:, :1] + direction[:, :1] * t[None, :]
     cols = base[:, 1:] + direction[:, 1:] * t[None, :]
@@ -443,7 +468,7 @@ def _sample_and_fit_steps(image, base, direction, w_in, saturation, noise):
         n_sat = float((sat & (wts > 0)).sum())
         wts[sat] = 0.0
     t = t.astype(float)
-    params, resid, ok = _fit_step_profiles(t, vals, wts, w_in)
+    params, resid, ok = _fit_step_profiles(t, vals, wts, w_in, **fixed)
     e = params[:, 3]
     ok &= (e > -w_in + 2) & (e < STEP_PROFILE_OUT_PX - 3)
     ok &= wts.sum(axis=1) > MIN_PROFILE_FILL * (w_in + STEP_PROFILE_OUT_PX)
@@ -499,6 +524,15 @@ def fit_step_edges(
         )
         idx = np.nonzero(redo)[0]
         base[idx], params[idx], resid[idx], ok[idx] = base2, p2, r2, ok2
+        e = params[:, 3]
+    if ok.sum() >= MIN_PSF_PROFILES:
+        # the blur is the PSF's everywhere, widened by 1/cos along oblique profiles: held at
+        # that, it no longer trades off against the edge where the rim is only ~2 blurs wide
+        cos = np.maximum(np.abs((normal * direction).sum(axis=1)), 0.5)
+        psf = float(np.median(params[ok, 5] * cos[ok]))
+        params, resid, ok, _, _ = _sample_and_fit_steps(
+            image, base, direction, w_in, saturation, seg.noise, start=params, sigma=psf / cos
+        )
         e = params[:, 3]
     if ok.any():
         ok &= resid <= RESIDUAL_REJECT_FACTOR * np.median(resid[ok])

@@ -76,6 +76,7 @@ from sdt_pipeline.image.brightfield import (
     fit_step_edges,
     segment_silhouette,
 )
+from sdt_pipeline.image.drop_edges import fit_projection_edges
 from sdt_pipeline.image.shape import BeadShape
 from sdt_pipeline.measure.frame import (
     LOW_SNR,
@@ -89,6 +90,7 @@ from sdt_pipeline.measure.young_laplace import (
     fit_young_laplace,
     lam_for_aspect_ratio,
     model_contour_px_rc,
+    thickness_scale_px,
 )
 from solver._drop_family import pt_from_lam
 from solver.drop import vonnegut_factor, vonnegut_gamma
@@ -296,9 +298,48 @@ def _drop_edges(
         edges = fit_step_edges(image, seg, saturation=ceiling)
     else:
         edges = fit_edges(image, seg, saturation=ceiling)
+        edges = _refine_projection(image, seg, edges, optics, walls, nominal, ceiling)
     row["saturation_fraction"] = edges.saturated_fraction
     row["saturated"] = edges.saturated_fraction > SATURATED_FLAG_FRACTION
     return _DropEdges(row, edges, walls, nominal, wall_contact)
+
+
+def _shape(
+    edges: EdgeFit, optics: Optics, walls: WallAxis | None, nominal: float
+) -> BeadShape | None:
+    """The model-free shape of the edge points (the walls' direction to start from)."""
+    if edges.boundary_px_rc.shape[0] < MIN_EDGE_POINTS:
+        return None
+    wall_angle = walls.angle_rad if walls is not None else np.nan
+    start = wall_angle if np.isfinite(wall_angle) else nominal
+    return bead_shape(edges, refractive_index=optics.refractive_index, axis_angle_rad=start)
+
+
+def _refine_projection(
+    image: np.ndarray,
+    seg: Segmentation,
+    edges: EdgeFit,
+    optics: Optics,
+    walls: WallAxis | None,
+    nominal: float,
+    ceiling: float,
+) -> EdgeFit:
+    """A fluorescent drop's edges fitted again with each profile's thickness scale from a first
+    Young–Laplace fit (:mod:`sdt_pipeline.image.drop_edges`: a drop's caps are blunter than the
+    spheroid the bead's edge model assumes); the first edges when that fit fails."""
+    shape = _shape(edges, optics, walls, nominal)
+    fit = _fit(edges, shape, optics) if shape is not None else None
+    if fit is None or not fit.converged:
+        return edges
+    n = optics.refractive_index
+    return fit_projection_edges(
+        image,
+        seg,
+        thickness_scale=lambda pts, inward: thickness_scale_px(
+            fit, pts, inward, refractive_index=n
+        ),
+        saturation=ceiling,
+    )
 
 
 def drop_frame_edges(
@@ -471,12 +512,9 @@ def measure_drop_frame(
     if edges is None:
         return _finish(row)
     row["n_edge_points"] = int(edges.boundary_px_rc.shape[0])
-    shape = None
-    if row["n_edge_points"] >= MIN_EDGE_POINTS:
+    if row["n_edge_points"] > 0:
         row["edge_sigma_px"] = float(np.median(edges.sigma_px))
-        wall_angle = walls.angle_rad if walls is not None else np.nan
-        start = wall_angle if np.isfinite(wall_angle) else stage.nominal
-        shape = bead_shape(edges, refractive_index=optics.refractive_index, axis_angle_rad=start)
+    shape = _shape(edges, optics, walls, stage.nominal)
     if shape is None:
         row["no_edge"] = True
         row["note"] = "too few edge points"

@@ -48,6 +48,7 @@ __all__ = [
     "lam_for_aspect_ratio",
     "meridian",
     "model_contour_px_rc",
+    "thickness_scale_px",
 ]
 
 # Meridian nodes in tau (equator 0 .. pole tau_max): the caps (the last CAP_SPAN_TAU of tau,
@@ -69,6 +70,8 @@ OUTLIER_NSIGMA, OUTLIER_MIN_PX = 4.0, 0.3
 N_PARAMETERS = 5  # centre row, centre col, angle, log b, lam
 # The nearest vertex is searched among every NEAREST_STRIDE-th vertex, then around it.
 NEAREST_STRIDE = 8
+# Profile span (px) over which thickness_scale_px fits the squared half path length.
+THICKNESS_SPAN_PX = 24.0
 
 
 @dataclass(frozen=True)
@@ -298,6 +301,41 @@ class YoungLaplaceFit:
         grad = np.array([0.0, 0.0, 0.0, 3.0, -4.0 * t * t / self.rho])  # d log Gamma / d q
         var = float(grad @ self.covariance @ grad)
         return gamma, gamma * math.sqrt(max(var, 0.0))
+
+
+def thickness_scale_px(
+    fit: YoungLaplaceFit,
+    points_rc: np.ndarray,
+    inward_rc: np.ndarray,
+    *,
+    refractive_index: float,
+    span_px: float = THICKNESS_SPAN_PX,
+) -> np.ndarray:
+    """The path length's curvature scale ``ρ`` (px) on profiles through a fitted drop's edge.
+
+    Along each profile (from ``points_rc`` along the unit vectors ``inward_rc``, image px) the
+    squared half path length through the model drop is ``F(u) = r(z)² − (y/n)²``; its least
+    squares quadratic over ``u ∈ [0, span_px]`` gives, at its root ``u0`` (the edge),
+    ``ρ = −F′(u0) / F″``: the ``ρ`` of :func:`sdt_pipeline.image.blurred_edge`'s
+    ``sqrt(u (2ρ − u))`` (NaN where ``F″ >= 0``: a flat thickness).
+    """
+    m = meridian(fit.lam)
+    b, n = fit.apex_radius_px, float(refractive_index)
+    e_z, e_y = axis_vectors(fit.axis_angle_rad)
+    u = np.arange(0.0, span_px + 0.5)
+    pts = points_rc[:, None, :] + u[None, :, None] * inward_rc[:, None, :]
+    rel = pts - np.asarray(fit.centre_rc)
+    x = np.abs(rel @ e_z) / b
+    y = (rel @ e_y) / (n * b)
+    f = np.interp(x, m.x, m.r**2, right=0.0) - y**2  # units of b**2
+    basis = np.vander(u, 3)  # u**2, u, 1
+    c2, c1, c0 = np.linalg.lstsq(basis, f.T, rcond=None)[0]
+    disc = np.maximum(c1 * c1 - 4.0 * c2 * c0, 0.0)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        # the root nearest the start: the stable form of the quadratic formula
+        u0 = np.where(np.abs(c2) > 1e-300, -2.0 * c0 / (c1 + np.sign(c1) * np.sqrt(disc)), -c0 / c1)
+        rho = -(c1 + 2.0 * c2 * u0) / (2.0 * c2)
+    return np.where(c2 < 0, rho, np.nan)
 
 
 def _start_vector(

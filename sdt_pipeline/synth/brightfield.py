@@ -62,7 +62,7 @@ class BrightfieldLook:
     """
 
     illumination_fraction: float = 0.7
-    rim_fraction: float = 0.08
+    rim_fraction: float = 0.15
     rim_transmission: float = 0.15
     core_transmission: float = 0.95
     wall_transmission: float = 0.35
