@@ -52,9 +52,12 @@ def test_help_lists_every_option(capsys):
         "--no-fem",
         "--force",
         "--quiet",
+        "--strict",
+        "--list",
         "VIDEO_DIR",
     ):
         assert option in out
+    assert "Exit status: 0" in " ".join(out.split())
 
 
 @pytest.mark.parametrize(

@@ -44,6 +44,12 @@ def build_parser() -> argparse.ArgumentParser:
     parser = make_parser(
         PROG, "Analyse a folder of SDT recordings (one per rotation speed): G0, Gamma, report."
     )
+    parser.epilog = (
+        "Each bead ends fitted, fitted_with_warnings, failed or skipped (README). The run's log "
+        f"is OUT/{LOG_NAME}; OUT/{pipeline.LOCK_NAME} keeps a second run out. Exit status: 0 "
+        "when no bead failed; 1 when one failed (with --strict: also when a bead is not plain "
+        "fitted or a recording was skipped); 2 for usage errors and an output folder in use."
+    )
     parser.add_argument(
         "video_dir",
         metavar="VIDEO_DIR",
