@@ -2,11 +2,12 @@
 
 Renders 2600 x 1950 frames of a liquid drop (the paper's camera, L/D ~ 3, a ~ 500 µm) in both
 imaging modes (:func:`sdt_pipeline.synth.render_drop_frame`), then prints per frame (best of
-several runs, ms): the polarity check, the edge detection (segmentation, walls and the sub-pixel
-edge fit), the model-free shape, the rotating Young–Laplace fit alone (target <= 20 ms) and
+several runs, ms of CPU time): the polarity check, the edge detection (segmentation and the
+sub-pixel edge fit), the model-free shape, the rotating Young–Laplace fit alone (target <= 20
+ms) and
 :func:`~sdt_pipeline.measure.drop_frame.measure_drop_frame` end to end; and, on a lossless
 recording of those frames, the decode-only rate against decode + measurement (frames per
-second), with the recovered Γ and L/D against the truth.
+second, wall clock and CPU time), with the recovered Γ and L/D against the truth.
 
 Usage: ``python benchmarks/bench_drop_frame.py [N_FRAMES]`` (default 12 frames per recording).
 """
@@ -50,12 +51,13 @@ def _one_core() -> None:
 
 
 def best_ms(fn: Callable[[], object], *, repeat: int = 5) -> float:
-    """Best wall time of one call of ``fn`` (ms)."""
+    """Best CPU time of this process for one call of ``fn`` (ms): on a shared machine the wall
+    clock also counts the other processes' turns on the core."""
     best = float("inf")
     for _ in range(repeat):
-        t0 = time.perf_counter()
+        t0 = time.process_time()
         fn()
-        best = min(best, time.perf_counter() - t0)
+        best = min(best, time.process_time() - t0)
     return 1e3 * best
 
 
@@ -137,17 +139,18 @@ def _bench_mode(
     frames = np.stack([distinct[i % N_DISTINCT] for i in range(n_frames)])
     with tempfile.TemporaryDirectory() as tmp:
         path = write_recording(Path(tmp) / "rec", frames, fmt="avi")
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         n = sum(1 for _ in read_frames(path, native=True))
-        decode = n / (time.perf_counter() - t0)
-        t0 = time.perf_counter()
+        decode = n / (time.perf_counter() - t0), n / (time.process_time() - c0)
+        t0, c0 = time.perf_counter(), time.process_time()
         rows = [measure_drop_frame(f, **kwargs) for f in read_frames(path, native=True)]
-        full = len(rows) / (time.perf_counter() - t0)
+        full = len(rows) / (time.perf_counter() - t0), len(rows) / (time.process_time() - c0)
     gamma = np.array([r["Gamma_mN_m"] for r in rows])
     ld = np.array([r["aspect_ratio"] for r in rows])
     print(
-        f"FFV1 AVI, {n} frames: decode only {decode:6.1f} fps, decode + measurement "
-        f"{full:6.1f} fps (ratio {full / decode:.2f})"
+        f"FFV1 AVI, {n} frames: decode only {decode[0]:6.1f} fps ({decode[1]:.1f} CPU), "
+        f"decode + measurement {full[0]:6.1f} fps ({full[1]:.1f} CPU); ratio "
+        f"{full[0] / decode[0]:.2f} ({full[1] / decode[1]:.2f} CPU)"
     )
     print(
         f"median Gamma {np.median(gamma) / (1e3 * GAMMA_N_M) - 1:+.2e} relative to the truth "
