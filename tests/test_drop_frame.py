@@ -216,6 +216,27 @@ def test_polarity_of_an_empty_frame_is_undecided():
     assert row["no_bead"] and not row["imaging_mismatch"] and not row["usable"]
 
 
+@pytest.mark.parametrize(
+    ("imaging", "axis", "tilt_deg"),
+    [("brightfield", "horizontal", 4.0), ("fluorescence", "vertical", -3.0),
+     ("brightfield", "vertical", 0.0)],
+)  # fmt: skip
+def test_tilted_or_vertical_capillary(imaging, axis, tilt_deg):
+    shape_rc = (400, 640) if axis == "horizontal" else (640, 400)
+    settings = RenderSettings(
+        frame_shape=shape_rc, capillary_diameter_um=600.0, n_dust=0, axis=axis
+    )
+    img, shape = _render(imaging, settings=settings, tilt_deg=tilt_deg)
+    row = _measure(img, imaging, optics=Optics(pixel_size_um=2.3, refractive_index=N, axis="auto"))
+    assert row["usable"] and row["flags"] == "", row["note"]
+    nominal = 0.0 if axis == "horizontal" else 90.0
+    # tilt is counter-clockwise on screen: toward decreasing row
+    assert row["axis_angle_deg"] == pytest.approx(nominal - tilt_deg, abs=0.1)
+    assert row["wall_angle_deg"] == pytest.approx(nominal - tilt_deg, abs=0.1)
+    assert row["Gamma_mN_m"] == pytest.approx(1e3 * GAMMA_N_M, rel=0.01)
+    assert row["aspect_ratio"] == pytest.approx(shape.aspect_ratio, rel=3e-3)
+
+
 @pytest.mark.parametrize("imaging", ["fluorescence", "brightfield"])
 def test_long_drop_falls_back_to_corrected_vonnegut(imaging):
     # L/D ~ 8: 4/27 - alpha ~ 1e-12, the caps carry nothing about Gamma beyond the radius

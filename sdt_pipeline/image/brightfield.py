@@ -190,7 +190,10 @@ def detect_polarity(
 
 # A row (column, for a vertical axis) dark over at least this fraction of its length is a wall
 # line, or the rim of a drop longer than the field (told apart by :func:`_spanning_bands`).
+# A tilted wall is a thin component across the field instead: at most this fraction of the
+# field's height thick on average.
 WALL_ROW_FRACTION = 0.9
+WALL_LINE_THICKNESS_FRACTION = 0.04
 
 
 @dataclass(frozen=True)
@@ -236,6 +239,27 @@ def _wall_rows(dark: np.ndarray, axis_horizontal: bool | None) -> np.ndarray:
     return walls
 
 
+def _wall_lines(
+    stats: np.ndarray, cents: np.ndarray, shape: tuple[int, ...], axis_horizontal: bool | None
+) -> list[int]:
+    """Labels of the components that are wall lines: across the field along the axis and thin
+    (at most :data:`WALL_LINE_THICKNESS_FRACTION` of the field across it, on average); of more
+    than two, the outermost two (the others are the rim of a drop longer than the field)."""
+    found: dict[int, float] = {}
+    for horizontal in (True, False) if axis_horizontal is None else (axis_horizontal,):
+        along, across = (cv2.CC_STAT_WIDTH, 0) if horizontal else (cv2.CC_STAT_HEIGHT, 1)
+        length, width = (shape[1], shape[0]) if horizontal else (shape[0], shape[1])
+        for k in range(1, stats.shape[0]):
+            span = stats[k, along]
+            thin = stats[k, cv2.CC_STAT_AREA] / max(span, 1) <= WALL_LINE_THICKNESS_FRACTION * width
+            if span >= WALL_ROW_FRACTION * length and thin:
+                found[k] = float(cents[k, 1 - across])  # OpenCV centroids are (x, y)
+    if len(found) > 2:
+        order = sorted(found, key=found.get)
+        return [order[0], order[-1]]
+    return list(found)
+
+
 def segment_silhouette(
     image: np.ndarray,
     *,
@@ -276,12 +300,17 @@ def segment_silhouette(
     walls = cv2.dilate(walls.astype(np.uint8), np.ones((3, 3), np.uint8)).astype(bool)
     dark &= ~walls
     closed = cv2.morphologyEx(dark.astype(np.uint8), cv2.MORPH_CLOSE, np.ones((3, 3), np.uint8))
-    n_lab, labels, stats, _ = cv2.connectedComponentsWithStats(closed, connectivity=8)
+    n_lab, labels, stats, cents = cv2.connectedComponentsWithStats(closed, connectivity=8)
+    # tilted walls (when no whole row is dark): thin dark lines across the field
+    lines = [] if walls.any() else _wall_lines(stats, cents, coarse.shape, axis_horizontal)
+    if lines:
+        walls |= cv2.dilate(np.isin(labels, lines).astype(np.uint8), np.ones((3, 3), np.uint8)) > 0
     min_area = MIN_BEAD_AREA_FRACTION * coarse.size
     # a component's filled area is at most its box's: fill only those that may be large enough
     big = [
         k for k in range(1, n_lab)
         if stats[k, cv2.CC_STAT_WIDTH] * stats[k, cv2.CC_STAT_HEIGHT] >= min_area
+        and k not in lines
     ]  # fmt: skip
     filled = [_fill_holes(labels == k) for k in big]
     cands = [(m, float(darkness[m].sum())) for m in filled if m.sum() >= min_area]

@@ -6,8 +6,8 @@ frame), :mod:`~.shapes` (forward-model shapes per rpm), :mod:`~.recording` (the 
 recording), :mod:`~.files` (recording files, ``experiment.toml``), :mod:`~.spec` (a bead's
 settings in groups) and :mod:`~.bead` (a bead's folder: :func:`synthesize`); liquid drops:
 :mod:`~.drop` (a drop's folder: :func:`synthesize_drop`, both imaging modes, Γ constant or
-relaxing in time) and :mod:`~.brightfield` (a backlit frame). Everything public is importable
-from ``sdt_pipeline.synth``.
+relaxing in time), :mod:`~.drop_spec` (its settings) and :mod:`~.brightfield` (a backlit
+frame). Everything public is importable from ``sdt_pipeline.synth``.
 
 The renderer is a forward model of the camera image of a fluorescent bead (a body of revolution
 about the capillary axis) seen from the side through the liquid-filled capillary:

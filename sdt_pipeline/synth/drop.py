@@ -19,7 +19,7 @@ each frame's ``time_s``, Γ, L/D, L, D, centre and offset; the settings and the 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -29,6 +29,7 @@ from numpy.typing import ArrayLike, NDArray
 from sdt_pipeline import __version__
 from sdt_pipeline.io import atomic_write_json, atomic_write_text
 from sdt_pipeline.synth.brightfield import BrightfieldLook, render_brightfield_frame
+from sdt_pipeline.synth.drop_spec import DropSample, SynthDrop
 from sdt_pipeline.synth.files import (
     EXPERIMENT_NAME,
     FORMATS,
@@ -79,101 +80,6 @@ DROP_FRAME_COLUMNS = (
     "offset_um",
     "offset_apparent_um",
 )
-
-
-@dataclass(frozen=True)
-class DropSample:
-    """The drop, the outer fluid and the tension: the truth an analysis should recover.
-
-    Attributes
-    ----------
-    Gamma_N_m : float
-        Interfacial tension (N/m); with a relaxation, its value ``Γ0`` at ``t = 0``.
-    radius_um : float
-        Volume-equivalent radius ``a`` of the drop (µm).
-    rho_drop_kg_m3, rho_fluid_kg_m3 : float
-        Densities; the drop must be lighter than the fluid.
-    Gamma_final_N_m, relaxation_s : float or None
-        ``Γ∞`` and ``τ`` of an exponential relaxation (both or neither).
-    """
-
-    Gamma_N_m: float
-    radius_um: float
-    rho_drop_kg_m3: float
-    rho_fluid_kg_m3: float
-    Gamma_final_N_m: float | None = None
-    relaxation_s: float | None = None
-
-    def __post_init__(self) -> None:
-        for name in ("Gamma_N_m", "radius_um", "rho_drop_kg_m3", "rho_fluid_kg_m3"):
-            value = getattr(self, name)
-            if not (isinstance(value, int | float) and math.isfinite(value) and value > 0):
-                raise SynthInputError(f"DropSample.{name}: must be a number > 0, got {value!r}")
-        if not self.rho_drop_kg_m3 < self.rho_fluid_kg_m3:
-            raise SynthInputError(
-                f"DropSample: the drop ({self.rho_drop_kg_m3} kg/m3) must be lighter than the "
-                f"fluid ({self.rho_fluid_kg_m3} kg/m3) to stay on the axis"
-            )
-        if (self.Gamma_final_N_m is None) != (self.relaxation_s is None):
-            raise SynthInputError(
-                "DropSample: give both Gamma_final_N_m and relaxation_s, or neither"
-            )
-        if self.dynamic and not (self.Gamma_final_N_m > 0 and self.relaxation_s > 0):  # type: ignore[operator]
-            raise SynthInputError("DropSample: Gamma_final_N_m and relaxation_s must be > 0")
-
-    @property
-    def delta_rho_kg_m3(self) -> float:
-        """``rho_fluid - rho_drop`` (> 0)."""
-        return self.rho_fluid_kg_m3 - self.rho_drop_kg_m3
-
-    @property
-    def dynamic(self) -> bool:
-        """Whether Γ relaxes in time."""
-        return self.relaxation_s is not None
-
-    @property
-    def equilibrium_N_m(self) -> float:
-        """Γ reached at long times (the constant Γ without a relaxation)."""
-        return self.Gamma_final_N_m if self.Gamma_final_N_m is not None else self.Gamma_N_m
-
-    def gamma_N_m(self, time_s: ArrayLike) -> NDArray:
-        """Γ at each time (s): ``Γ∞ + (Γ0 − Γ∞) exp(−t / τ)``, or the constant Γ."""
-        t = np.asarray(time_s, dtype=float)
-        if not self.dynamic:
-            return np.full(t.shape, self.Gamma_N_m)
-        g_inf = float(self.Gamma_final_N_m)  # type: ignore[arg-type]
-        return g_inf + (self.Gamma_N_m - g_inf) * np.exp(-t / float(self.relaxation_s))  # type: ignore[arg-type]
-
-    def law(self) -> dict | None:
-        """The time law for ``truth.json`` (None for a constant Γ)."""
-        if not self.dynamic:
-            return None
-        return {
-            "law": "exponential",
-            "formula": "Gamma(t) = Gamma_inf + (Gamma0 - Gamma_inf) * exp(-t / tau)",
-            "Gamma0_mN_m": 1e3 * self.Gamma_N_m,
-            "Gamma_inf_mN_m": 1e3 * float(self.Gamma_final_N_m),  # type: ignore[arg-type]
-            "tau_s": float(self.relaxation_s),  # type: ignore[arg-type]
-        }
-
-
-@dataclass(frozen=True)
-class SynthDrop:
-    """What :func:`synthesize_drop` wrote.
-
-    Attributes
-    ----------
-    drop_dir : Path
-        The drop's folder (recordings, ``experiment.toml``, ``truth.json``).
-    truth : dict
-        The content of ``truth.json``.
-    frames : pandas.DataFrame
-        One row per frame of every recording: ``recording, rpm`` and :data:`DROP_FRAME_COLUMNS`.
-    """
-
-    drop_dir: Path
-    truth: dict
-    frames: pd.DataFrame = field(repr=False)
 
 
 def drop_contour_rz_um(
@@ -282,24 +188,44 @@ def drop_experiment_toml(
     return "\n".join(lines) + "\n"
 
 
-def _check_fits(
+def _corners(
     contour_um: NDArray, centre: NDArray, offset_um: float, s: RenderSettings, tilt_deg: float
-) -> None:
-    """Raise unless the drop's apparent bounding box lies inside the frame (with a margin)."""
+) -> tuple[NDArray, NDArray, float, float]:
+    """The drop's apparent bounding box (with the PSF and a margin): its low and high
+    ``(row, col)`` corners, and its size along and across the axis (px)."""
     e_z, e_y = _axis_vectors(s.axis, tilt_deg)
     half_z = float(np.max(contour_um[:, 1])) / s.pixel_size_um
     half_y = s.refractive_index * (float(np.max(contour_um[:, 0])) + abs(offset_um))
     half_y /= s.pixel_size_um
     pad = BORDER_MARGIN_PX + 3.0 * s.psf_sigma_um / s.pixel_size_um
     corners = [centre + a * half_z * e_z + b * half_y * e_y for a in (-1, 1) for b in (-1, 1)]
-    lo, hi = np.min(corners, axis=0) - pad, np.max(corners, axis=0) + pad
+    return np.min(corners, axis=0) - pad, np.max(corners, axis=0) + pad, 2 * half_z, 2 * half_y
+
+
+def _check_fits(
+    contour_um: NDArray, centre: NDArray, offset_um: float, s: RenderSettings, tilt_deg: float
+) -> None:
+    """Raise unless the drop's apparent bounding box lies inside the frame (with a margin)."""
+    lo, hi, length, width = _corners(contour_um, centre, offset_um, s, tilt_deg)
     if np.all(lo >= 0) and np.all(hi <= np.array(s.frame_shape) - 1):
         return
     raise SynthInputError(
-        f"the drop ({2 * half_z:.0f} x {2 * half_y:.0f} px) does not fit in the "
+        f"the drop ({length:.0f} x {width:.0f} px) does not fit in the "
         f"{s.frame_shape[0]} x {s.frame_shape[1]} px frame at {s.pixel_size_um} µm/px; use a "
         "larger frame, smaller pixels or allow_clipping"
     )
+
+
+def _footprint(
+    contour_um: NDArray, centre: NDArray, offset_um: float, s: RenderSettings, tilt_deg: float
+) -> NDArray:
+    """A frame mask covering the drop (its bounding box), for dust to keep away from."""
+    lo, hi, _, _ = _corners(contour_um, centre, offset_um, s, tilt_deg)
+    lo = np.clip(np.floor(lo).astype(int), 0, s.frame_shape)
+    hi = np.clip(np.ceil(hi).astype(int) + 1, 0, s.frame_shape)
+    mask = np.zeros(s.frame_shape, bool)
+    mask[lo[0] : hi[0], lo[1] : hi[1]] = True
+    return mask
 
 
 @dataclass(frozen=True)
@@ -329,7 +255,7 @@ def _render_recording(
     gammas = sample.gamma_N_m(rec.times_s)
     cache: dict[float, tuple[NDArray, DropShape, float]] = {}
     frames, records = [], []
-    dust = random_dust(settings, rng) if settings.n_dust > 0 else np.empty((0, 4))
+    dust = None
     for i, (t, gamma) in enumerate(zip(rec.times_s, gammas, strict=True)):
         key = float(gamma)
         if key not in cache:
@@ -340,6 +266,9 @@ def _render_recording(
                 omega_rad_s=omega,
             )
         contour, shape, apex_um = cache[key]
+        if dust is None:  # the same specks in every frame, on the capillary, not on the drop
+            avoid = _footprint(contour, centre, rec.offset_um, settings, camera.tilt_deg)
+            dust = random_dust(settings, rng, avoid_mask=avoid)
         c = centre + rng.normal(0.0, jitter_px, size=2) if jitter_px > 0 else centre.copy()
         if not camera.allow_clipping:
             _check_fits(contour, c, rec.offset_um, settings, camera.tilt_deg)
