@@ -27,7 +27,12 @@ from sdt_pipeline.measure.young_laplace import (
     model_contour_px_rc,
 )
 from sdt_pipeline.physics import omega_from_rpm
-from sdt_pipeline.synth import RenderSettings, drop_contour_rz_um, render_drop_frame
+from sdt_pipeline.synth import (
+    BrightfieldLook,
+    RenderSettings,
+    drop_contour_rz_um,
+    render_drop_frame,
+)
 from solver.drop import drop_for_aspect_ratio
 
 N = 1.299
@@ -207,6 +212,17 @@ def test_imaging_declared_wrong_is_flagged_not_measured(rendered):
     assert math.isnan(row["Gamma_mN_m"]) and math.isnan(row["d_max_um"])
     assert imaging in row["note"] and other in row["note"]
     assert drop_frame_edges(frames[0], optics=OPTICS, imaging=other).shape == (0, 2)
+
+
+@pytest.mark.parametrize("rim_fraction", [0.05, 0.3])
+def test_a_bright_core_does_not_fool_the_polarity(rim_fraction):
+    # a refracting drop can focus the light: its core brighter than the background
+    look = BrightfieldLook(core_transmission=1.8, rim_fraction=rim_fraction)
+    img, _ = _render("brightfield", look=look, seed=4)
+    assert detect_polarity(img).kind == "dark"
+    row = _measure(img, "brightfield")
+    assert row["usable"] and row["Gamma_mN_m"] == pytest.approx(1e3 * GAMMA_N_M, rel=0.01)
+    assert _measure(img, "fluorescence")["imaging_mismatch"]
 
 
 def test_polarity_of_an_empty_frame_is_undecided():

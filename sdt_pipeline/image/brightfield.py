@@ -490,17 +490,20 @@ def _sample_and_fit_steps(image, base, direction, w_in, saturation, noise, **fix
     vals = image[np.clip(rows, 0, image.shape[0] - 1), np.clip(cols, 0, image.shape[1] - 1)]
     vals = vals.astype(float)
     wts = (inside & (t[None, :] >= -w_in[:, None])).astype(float)
-    n_valid = float(wts.sum())
-    n_sat = 0.0
-    if saturation is not None:
-        sat = vals >= saturation
-        n_sat = float((sat & (wts > 0)).sum())
-        wts[sat] = 0.0
+    in_frame = wts.sum(axis=1)
+    sat = np.zeros(vals.shape, bool) if saturation is None else vals >= saturation
+    used = wts > 0
+    wts[sat] = 0.0
     t = t.astype(float)
     params, resid, ok = _fit_step_profiles(t, vals, wts, w_in, **fixed)
     e = params[:, 3]
+    # saturation that matters is the background's, beyond the edge (it clips the step's top);
+    # a saturated core (common: the drop focuses the light) leaves the outer step intact
+    outer = used & (t[None, :] > e[:, None])
+    n_sat, n_valid = float((sat & outer).sum()), float(outer.sum())
     ok &= (e > -w_in + 2) & (e < STEP_PROFILE_OUT_PX - 3)
-    ok &= wts.sum(axis=1) > MIN_PROFILE_FILL * (w_in + STEP_PROFILE_OUT_PX)
+    ok &= in_frame > MIN_PROFILE_FILL * (w_in + STEP_PROFILE_OUT_PX)
+    ok &= wts.sum(axis=1) >= 2 * _N_STEP_PARAMS
     ok &= params[:, 0] - params[:, 1] > STEP_MIN_SNR * noise
     return params, resid, ok, n_sat, n_valid
 
@@ -527,7 +530,9 @@ def fit_step_edges(
     Returns
     -------
     EdgeFit
-        ``boundary_px_rc`` are the outer edge's points; ``sigma_px`` the blur along each profile.
+        ``boundary_px_rc`` are the outer edge's points; ``sigma_px`` the blur along each profile;
+        ``saturated_fraction`` that of the samples beyond the edge (the background's: a
+        saturated core leaves the outer step intact).
     """
     pts, normal = _coarse_outline(seg)
     row_chord, col_chord = _chords(seg.mask, seg.factor)

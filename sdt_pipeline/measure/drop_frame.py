@@ -17,7 +17,8 @@ identification: the recording adds ``recording, rpm, omega_rad_s, frame, time_s`
   ``d_min_apparent_um``, ``aspect_ratio`` (L/D), ``volume_um3``, ``R0_um`` (volume-equivalent
   radius); ``centroid_row_px``, ``centroid_col_px``, ``axis_angle_deg`` (the Young–Laplace
   fit's centre and axis when it converged, else the shape's), ``offset_um`` (from the walls);
-- image quality: ``saturation_fraction`` (of the edge profiles' samples), ``contrast`` (a
+- image quality: ``saturation_fraction`` (of the edge profiles' samples; backlit: of those
+  beyond the edge, the background's, since a saturated core is harmless), ``contrast`` (a
   bright object: peak / (peak + background); a silhouette: rim depth / background), ``snr``,
   ``edge_sigma_px``, ``n_edge_points``; the capillary axis ``wall_row_px, wall_col_px,
   wall_angle_deg, wall_separation_px`` (as for beads: :func:`~.frame.frame_wall_options`
