@@ -26,7 +26,8 @@ import numpy as np
 
 from sdt_pipeline.config import Optics
 from sdt_pipeline.image import bead_shape, fit_edges, segment_bead
-from sdt_pipeline.image.brightfield import detect_polarity, fit_step_edges, segment_silhouette
+from sdt_pipeline.image.brightfield import fit_step_edges, segment_silhouette
+from sdt_pipeline.image.polarity import detect_polarity
 from sdt_pipeline.measure.drop_frame import measure_drop_frame
 from sdt_pipeline.measure.young_laplace import fit_young_laplace, lam_for_aspect_ratio
 from sdt_pipeline.physics import omega_from_rpm

@@ -11,7 +11,8 @@ import pytest
 from sdt_pipeline import flags
 from sdt_pipeline.config import Optics
 from sdt_pipeline.image import axis_vectors
-from sdt_pipeline.image.brightfield import blurred_step, detect_polarity
+from sdt_pipeline.image.brightfield import blurred_step
+from sdt_pipeline.image.polarity import detect_polarity
 from sdt_pipeline.measure.drop_frame import (
     DROP_FLAG_COLUMNS,
     DROP_FRAME_COLUMNS,

@@ -11,13 +11,21 @@ The stages, in the order a frame goes through them:
 - :mod:`~sdt_pipeline.image.shape`: the bead as a body of revolution (length, width, volume,
   centroid) -> :class:`BeadShape`.
 
+Liquid drops also use :mod:`~sdt_pipeline.image.polarity` (a bright object on dark, or a dark
+silhouette on bright? -> :class:`Polarity`), :mod:`~sdt_pipeline.image.brightfield` (backlit
+frames: the silhouette -> :class:`Silhouette`, its outer step edge) and
+:mod:`~sdt_pipeline.image.drop_edges` (a fluorescent drop's edges with its fitted shape).
+
 :mod:`~sdt_pipeline.image.axis` fixes the coordinates they share (``(row, col)`` pixels, the
 axis frame of :func:`axis_vectors`). Turning these into per-frame rows in physical units is
 :mod:`sdt_pipeline.measure`'s.
 """
 
 from sdt_pipeline.image.axis import axis_vectors
+from sdt_pipeline.image.brightfield import Silhouette, fit_step_edges, segment_silhouette
+from sdt_pipeline.image.drop_edges import fit_projection_edges
 from sdt_pipeline.image.edges import EdgeFit, blurred_edge, fit_edges
+from sdt_pipeline.image.polarity import Polarity, detect_polarity
 from sdt_pipeline.image.segment import (
     OUTLINE_LEVEL,
     Segmentation,
@@ -34,16 +42,22 @@ __all__ = [
     "OUTLINE_LEVEL",
     "BeadShape",
     "EdgeFit",
+    "Polarity",
     "Segmentation",
+    "Silhouette",
     "WallAxis",
     "axis_vectors",
     "bead_shape",
     "blurred_edge",
     "coarse_to_full",
+    "detect_polarity",
     "downsample",
     "find_walls",
     "fit_background",
     "fit_edges",
+    "fit_projection_edges",
+    "fit_step_edges",
     "saturation_level",
     "segment_bead",
+    "segment_silhouette",
 ]

@@ -1,18 +1,16 @@
-"""Backlit (brightfield) frames: the polarity of a frame, the dark silhouette and its outer edge.
+"""Backlit (brightfield) frames: the dark silhouette of a drop and its outer step edge.
 
 A backlit drop is a silhouette: a bright background, and inside the drop's outline a dark rim
 (rays refracted out of the objective's aperture), often a brighter core; the capillary's walls
 are dark lines. Nothing here is a projection: the edge is the *outer step* of the silhouette.
+(Whether a frame is backlit at all: :func:`sdt_pipeline.image.polarity.detect_polarity`.)
 
-- :func:`detect_polarity`: is the object a bright blob on a dark background (fluorescence) or
-  a dark-rimmed silhouette on a bright one (brightfield)? The sign of the residual (frame minus
-  a smooth background) in the outermost band of the object decides: a bright core inside a dark
-  rim does not fool it, nor walls of either sign (thin lines spanning the field are left out).
 - :func:`segment_silhouette`: the drop at coarse resolution (as
   :func:`~sdt_pipeline.image.segment.segment_bead`, with the sign turned): the dark residual
   thresholded at :data:`~sdt_pipeline.image.segment.OUTLINE_LEVEL` of the rim's depth, the
-  rim's ring closed and filled. Wall lines (dark across the whole field along the axis) are cut
-  out first; a drop that reaches one is reported as touching the wall.
+  rim's ring closed and filled. Wall lines (dark across the whole field along the axis, or thin
+  dark lines across it when the capillary is tilted) are cut out first; a drop that reaches one
+  is reported as touching the wall.
 - :func:`fit_step_edges`: on profiles across the coarse outline (as
   :func:`~sdt_pipeline.image.edges.fit_edges`), the model of a dark band seen through a Gaussian
   PSF and pixel averaging::
@@ -37,7 +35,6 @@ applies unchanged.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Literal
 
 import cv2
 import numpy as np
@@ -53,6 +50,7 @@ from sdt_pipeline.image.edges import (
     _chords,
     _coarse_outline,
 )
+from sdt_pipeline.image.polarity import CoarseResidual, coarse_residual
 from sdt_pipeline.image.segment import (
     MIN_BEAD_AREA_FRACTION,
     MIN_SNR,
@@ -60,131 +58,12 @@ from sdt_pipeline.image.segment import (
     SIMILAR_SIGNAL_FRACTION,
     Segmentation,
     _fill_holes,
-    _is_wall_like,
     _mask_moments,
     _otsu,
     _pixels_per_coarse,
-    downsample,
-    fit_background,
 )
-from sdt_pipeline.physics import robust_sigma
 
-__all__ = [
-    "POLARITY_MIN_SCORE",
-    "CoarseResidual",
-    "Polarity",
-    "Silhouette",
-    "blurred_step",
-    "coarse_residual",
-    "detect_polarity",
-    "fit_step_edges",
-    "segment_silhouette",
-]
-
-# --- polarity ---------------------------------------------------------------------------------
-
-#: The object's outer band must differ from the background by this many (coarse) noise levels
-#: for the polarity to be decided.
-POLARITY_MIN_SCORE = 5.0
-# Pixels further than this many robust sigmas from the frame's median are left out of the
-# background fit (the object, walls, dust), after dilation by BACKGROUND_MARGIN (coarse px).
-POLARITY_EXCLUDE_NSIGMA, BACKGROUND_MARGIN_PX = 3.0, 4
-# The object is where the residual exceeds max(MIN_SNR noise, this fraction of its 99.9th
-# percentile); its outer band is this many coarse pixels deep.
-OBJECT_LEVEL_FRACTION, OUTER_BAND_PX = 0.2, 1
-
-
-@dataclass(frozen=True)
-class Polarity:
-    """What kind of image a frame is.
-
-    Attributes
-    ----------
-    kind : {"bright", "dark"} or None
-        ``"bright"``: a bright object on a dark background (fluorescence); ``"dark"``: a
-        dark-rimmed silhouette on a bright background (brightfield); None: no object stands out.
-    score : float
-        Mean residual of the object's outer band over the coarse noise (signed: > 0 bright).
-    """
-
-    kind: Literal["bright", "dark"] | None
-    score: float
-
-
-@dataclass(frozen=True)
-class CoarseResidual:
-    """A frame's block-averaged copy minus its smooth background (shared by the polarity check
-    and the silhouette's segmentation).
-
-    Attributes
-    ----------
-    coarse : ndarray
-        The block-averaged frame (:func:`~sdt_pipeline.image.downsample`).
-    factor : int
-        Its block size.
-    resid : ndarray
-        ``coarse`` minus a smooth polynomial background fitted away from outliers of either
-        sign (the object, walls, dust).
-    noise : float
-        Robust standard deviation of the background residual (coarse pixels).
-    """
-
-    coarse: np.ndarray
-    factor: int
-    resid: np.ndarray
-    noise: float
-
-
-def coarse_residual(image: np.ndarray, *, factor: int | None = None) -> CoarseResidual:
-    """The :class:`CoarseResidual` of a frame (``factor``: see :func:`downsample`)."""
-    coarse, factor = downsample(image, factor=factor)
-    sample = coarse[::2, ::2]  # the statistics need no more
-    med = float(np.median(sample))
-    spread = max(robust_sigma(sample, centre=med), 1e-9)
-    kernel = np.ones((2 * BACKGROUND_MARGIN_PX + 1,) * 2, np.uint8)
-    outlier = (np.abs(coarse - med) > POLARITY_EXCLUDE_NSIGMA * spread).astype(np.uint8)
-    bg, noise = fit_background(coarse, cv2.dilate(outlier, kernel).astype(bool))
-    return CoarseResidual(coarse, factor, coarse - bg, max(noise, 1e-9))
-
-
-def detect_polarity(
-    image: np.ndarray, *, factor: int | None = None, residual: CoarseResidual | None = None
-) -> Polarity:
-    """Decide whether a frame shows a bright object on dark or a dark silhouette on bright.
-
-    Parameters
-    ----------
-    image : ndarray
-        2-D ``(row, col)`` frame, any numeric dtype.
-    factor : int, keyword-only, optional
-        Block size of the coarse image (default: see :func:`~sdt_pipeline.image.downsample`).
-    residual : CoarseResidual, keyword-only, optional
-        The frame's :func:`coarse_residual`, when already computed.
-
-    Returns
-    -------
-    Polarity
-    """
-    res = residual if residual is not None else coarse_residual(image, factor=factor)
-    resid, noise = res.resid, res.noise
-    level = max(MIN_SNR * noise, OBJECT_LEVEL_FRACTION * float(np.percentile(np.abs(resid), 99.9)))
-    strong = (np.abs(resid) > level).astype(np.uint8)
-    strong = cv2.morphologyEx(strong, cv2.MORPH_CLOSE, np.ones((3, 3), np.uint8))
-    n_lab, labels, stats, _ = cv2.connectedComponentsWithStats(strong, connectivity=8)
-    weight = np.bincount(labels.ravel(), weights=np.abs(resid).ravel(), minlength=n_lab)
-    cands = [k for k in range(1, n_lab) if not _is_wall_like(stats[k], resid.shape, None)]
-    if not cands:
-        return Polarity(None, 0.0)
-    mask = _fill_holes(labels == max(cands, key=lambda k: weight[k]))
-    inner = cv2.erode(mask.astype(np.uint8), np.ones((3, 3), np.uint8), iterations=OUTER_BAND_PX)
-    band = mask & ~inner.astype(bool)
-    if not band.any():
-        return Polarity(None, 0.0)
-    score = float(resid[band].mean() / noise)
-    if abs(score) < POLARITY_MIN_SCORE:
-        return Polarity(None, score)
-    return Polarity("bright" if score > 0 else "dark", score)
-
+__all__ = ["Silhouette", "blurred_step", "fit_step_edges", "segment_silhouette"]
 
 # --- the silhouette ---------------------------------------------------------------------------
 

@@ -11,7 +11,7 @@ The interface (the per-rpm, per-drop and time-series code calls it frame by fram
 identification: the recording adds ``recording, rpm, omega_rad_s, frame, time_s``...):
 
 - ``imaging`` (as declared) and ``imaging_detected`` (``"fluorescence"``, ``"brightfield"`` or
-  ``""`` when no object stands out: :func:`~sdt_pipeline.image.brightfield.detect_polarity`);
+  ``""`` when no object stands out: :func:`~sdt_pipeline.image.polarity.detect_polarity`);
 - the model-free shape, as for beads (:func:`~sdt_pipeline.image.bead_shape` on the edge
   points): ``d_max_um`` (L), ``d_min_um`` (true D: apparent width divided by ``n``),
   ``d_min_apparent_um``, ``aspect_ratio`` (L/D), ``volume_um3``, ``R0_um`` (volume-equivalent
@@ -70,14 +70,9 @@ from sdt_pipeline.image import (
     saturation_level,
     segment_bead,
 )
-from sdt_pipeline.image.brightfield import (
-    CoarseResidual,
-    coarse_residual,
-    detect_polarity,
-    fit_step_edges,
-    segment_silhouette,
-)
+from sdt_pipeline.image.brightfield import fit_step_edges, segment_silhouette
 from sdt_pipeline.image.drop_edges import fit_projection_edges
+from sdt_pipeline.image.polarity import CoarseResidual, coarse_residual, detect_polarity
 from sdt_pipeline.image.shape import BeadShape
 from sdt_pipeline.measure.frame import (
     LOW_SNR,
