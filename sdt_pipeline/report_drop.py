@@ -260,6 +260,24 @@ _OVERLAY_NOTE = (
 )
 
 
+def _plateau_table(frames: pd.DataFrame) -> str:
+    """Per recording: frames, frames on the plateau, where it starts, the verdict."""
+    head = "<tr><th>recording</th><th>frames</th><th>on the plateau</th><th>plateau from</th>"
+    rows = [head + "<th>equilibrium</th></tr>"]
+    for name, grp in frames.groupby("recording", sort=False):
+        steady = grp["steady"].to_numpy(bool)
+        ok = bool(grp["equilibrated"].iloc[0]) if "equilibrated" in grp.columns else True
+        start = "–"
+        if steady.any():
+            first = grp[steady].iloc[0]
+            t = float(first["time_s"])
+            start = f"{t:.4g} s" if math.isfinite(t) else f"frame {int(first['frame'])}"
+        verdict = "reached" if ok else "not equilibrated (left out)"
+        cells = (str(name), str(len(grp)), str(int(steady.sum())), start, verdict)
+        rows.append("<tr>" + "".join(f"<td>{html.escape(c)}</td>" for c in cells) + "</tr>")
+    return '<table class="data">' + "".join(rows) + "</table>"
+
+
 def _checks_table(checks: Sequence[tuple[str, str, str]]) -> str:
     rows = []
     for name, status, text in checks:
@@ -343,6 +361,7 @@ def _figures(report: DropReport) -> list[str]:
             "equilibrated recordings enter the drop's Γ.</p>"
         )
         parts.append(_img(figure_png(plot_gamma_time(f)), "Gamma against time"))
+        parts.append(_plateau_table(f))
     if m is not None and len(m):
         parts.append("<h2>Measurements (one row per rotation speed)</h2>")
         parts.append('<div style="overflow-x:auto">' + _table(m) + "</div>")

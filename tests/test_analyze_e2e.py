@@ -62,8 +62,16 @@ pytestmark = pytest.mark.skipif(
 )
 
 
-def _beads(sample: Path) -> list[Path]:
+def _samples(sample: Path) -> list[Path]:
+    """Every shipped folder: the beads and the liquid drop (tests/test_drop_e2e.py's)."""
     return sorted(p.parent for p in sample.glob("*/truth.json"))
+
+
+def _beads(sample: Path) -> list[Path]:
+    kinds = {
+        b: json.loads((b / "truth.json").read_text()).get("kind", "bead") for b in _samples(sample)
+    }
+    return [b for b, kind in kinds.items() if kind == "bead"]
 
 
 def _result_files(out: Path) -> dict[str, bytes]:
@@ -98,7 +106,7 @@ def test_sample_frames_end_to_end(sample, full_run):
     code, out = full_run
     assert code == 0
     summary = pd.read_csv(out / "summary.csv")
-    assert list(summary["bead"]) == [b.name for b in _beads(sample)]
+    assert list(summary["bead"]) == [b.name for b in _samples(sample)]
     assert (summary["status"] == "fitted").all(), summary["message"].tolist()
     for bead_dir in _beads(sample):
         truth = json.loads((bead_dir / "truth.json").read_text())
@@ -146,10 +154,10 @@ def test_rerun_uses_the_cache_and_gives_identical_files(sample, full_run, tmp_pa
     assert analyze.main([str(sample), "--out", str(copy)]) == 0
     messages = [r.getMessage() for r in caplog.records]
     n_recordings = sum(
-        len(json.loads((b / "truth.json").read_text())["recordings"]) for b in _beads(sample)
+        len(json.loads((b / "truth.json").read_text())["recordings"]) for b in _samples(sample)
     )
     assert sum("using cached analysis" in m for m in messages) == n_recordings
-    assert sum("results up to date" in m for m in messages) == len(_beads(sample))
+    assert sum("results up to date" in m for m in messages) == len(_samples(sample))
     assert _differing(_result_files(copy), before) == []
     # --force redoes everything, to the same result
     caches = {p: p.stat().st_mtime_ns for p in copy.rglob(".cache/*")}

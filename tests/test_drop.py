@@ -12,7 +12,7 @@ import pandas as pd
 import pytest
 
 from sdt_pipeline.config import Experiment, Optics, load_experiment
-from sdt_pipeline.errors import ConfigError
+from sdt_pipeline.errors import ConfigError, FitError
 from sdt_pipeline.fit.drop import fit_drop, weighted_mean
 from sdt_pipeline.fit.drop_checks import index_sensitivity, trend_test
 from sdt_pipeline.measure.aggregate import RPM_COLUMNS
@@ -305,3 +305,10 @@ def test_keys_of_the_other_kind_in_a_folder_file_are_errors(tmp_path):
     )
     with pytest.raises(ConfigError, match="a bead is measured in fluorescence"):
         load_experiment(bead)
+
+
+def test_no_speed_at_equilibrium_is_a_clear_failure():
+    table = _table(np.full(N_RPM, GAMMA), 0.02)
+    table["flags"] = "not_equilibrated"
+    with pytest.raises(FitError, match="no speed with a Γ at equilibrium"):
+        _fit(table)

@@ -88,7 +88,7 @@ def test_a_full_disk_fails_the_bead_being_written(sample, copied_run, monkeypatc
     )
     assert captured.out.startswith("B2: fitted: ")
     summary = pd.read_csv(copied_run / "summary.csv").set_index("bead")
-    assert list(summary["status"]) == ["failed", "fitted"]
+    assert list(summary.loc[["B1", "B2"], "status"]) == ["failed", "fitted"]
     assert not full.exists()  # no fit of an earlier run left beside the failure
 
 

@@ -558,14 +558,17 @@ def test_fe_shapes_come_from_the_solver(tmp_path):
 # ------------------------------------------------------------------------------------------
 
 SAMPLE = Path(__file__).resolve().parents[1] / "sample_frames"
-SAMPLE_MAX_BYTES = 20_000_000  # the issue's budget for the shipped example (not sdt_results/)
+# the budget for the shipped examples (not sdt_results/): 20 MB for the beads, 25 MB since the
+# liquid drop D1 (issue 14)
+SAMPLE_MAX_BYTES = 25_000_000
 
 
 @pytest.mark.skipif(not (SAMPLE / "B1" / "truth.json").is_file(), reason="no sample_frames/")
 def test_sample_frames_are_what_their_truth_says():
-    beads = sorted(p.parent for p in SAMPLE.glob("*/truth.json"))
-    shipped = [p for b in beads for p in b.rglob("*")] + list(SAMPLE.glob("*.*"))
+    folders = sorted(p.parent for p in SAMPLE.glob("*/truth.json"))
+    shipped = [p for b in folders for p in b.rglob("*")] + list(SAMPLE.glob("*.*"))
     assert sum(p.stat().st_size for p in shipped if p.is_file()) < SAMPLE_MAX_BYTES
+    beads = [b for b in folders if b.name != "D1"]  # D1: the liquid drop (test_drop_e2e.py)
     assert [b.name for b in beads] == ["B1", "B2"]
     truths = [json.loads((b / "truth.json").read_text()) for b in beads]
     assert truths[0]["G0_Pa"] != truths[1]["G0_Pa"]

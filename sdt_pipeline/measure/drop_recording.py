@@ -20,9 +20,13 @@ On the usable frames with a Γ, in order:
 3. the recording **equilibrated** unless the plateau frames still drift: a straight line
    through Γ(t) over the plateau (least squares, against time, or the frame index without a
    frame rate) changes by more than ``PLATEAU_REL_TOL`` of the reference from the plateau's
-   first to its last frame *and* its slope is significant (two-sided p <
-   :data:`PLATEAU_DRIFT_P`, t-distribution on the line's residuals); or the plateau has
-   fewer than :data:`MIN_PLATEAU_FRAMES` frames (reached, if at all, only at the very end).
+   first to its last frame *and* that change is not noise: its slope is significant against
+   the line's residuals (two-sided p < :data:`PLATEAU_DRIFT_P`, t-distribution), or it exceeds
+   :data:`PLATEAU_DRIFT_Z` times its error from the frame-to-frame noise (σ: the larger of the
+   frames' median own error and the scatter of Γ's second differences, ``sqrt(mean(Δ²Γ²)/6)``,
+   which a smooth relaxation hardly raises, whereas its curvature does raise the residuals
+   about a line); or the plateau has fewer than :data:`MIN_PLATEAU_FRAMES` frames (reached, if
+   at all, only at the very end).
 
 Fewer than :data:`~sdt_pipeline.measure.recording.MIN_FRAMES` usable frames cannot show a
 plateau: all are kept and the recording counts as equilibrated (its speed is flagged
@@ -60,6 +64,7 @@ __all__ = [
     "DROP_ID_COLUMNS",
     "MIN_PLATEAU_FRAMES",
     "PLATEAU_DRIFT_P",
+    "PLATEAU_DRIFT_Z",
     "PLATEAU_NSIGMA",
     "PLATEAU_REL_TOL",
     "PLATEAU_RUN",
@@ -73,7 +78,7 @@ __all__ = [
 
 # The plateau rule (module docstring): band, run length, drift significance, shortest plateau.
 PLATEAU_RUN, PLATEAU_NSIGMA, PLATEAU_REL_TOL = 2, 4.0, 2e-3
-PLATEAU_DRIFT_P = 0.01
+PLATEAU_DRIFT_P, PLATEAU_DRIFT_Z = 0.01, 5.0
 MIN_PLATEAU_FRAMES = 3
 
 #: Columns the recording adds before the frame's own (identification and time), and after it.
@@ -162,19 +167,38 @@ class Plateau:
     reason: str
 
 
-def _drift(x: np.ndarray, y: np.ndarray, ref: float) -> tuple[float, float]:
-    """Relative change of the least-squares line over ``x``'s range, and its slope's p."""
+@dataclass(frozen=True)
+class _Drift:
+    """The plateau's straight line: its change over the plateau relative to the reference, its
+    slope's p against the residuals, and that change over its error from the frame noise."""
+
+    rel: float
+    p: float
+    z: float
+
+    @property
+    def drifting(self) -> bool:
+        """The rule's step 3 (module docstring)."""
+        big = math.isfinite(self.rel) and abs(self.rel) > PLATEAU_REL_TOL
+        return big and (self.p < PLATEAU_DRIFT_P or self.z > PLATEAU_DRIFT_Z)
+
+
+def _drift(x: np.ndarray, y: np.ndarray, ref: float, own_sigma: float) -> _Drift:
+    """The plateau's line through ``(x, y)`` (see :class:`_Drift`)."""
     if x.size < 3 or np.ptp(x) <= 0:
-        return math.nan, math.nan
+        return _Drift(math.nan, math.nan, math.nan)
     xm = x.mean()
     sxx = float(np.sum((x - xm) ** 2))
     slope = float(np.sum((x - xm) * (y - y.mean())) / sxx)
+    change = slope * float(np.ptp(x))
     resid = y - y.mean() - slope * (x - xm)
     s2 = float(np.sum(resid**2) / (x.size - 2))
-    if s2 <= 0:
-        return slope * float(np.ptp(x)) / ref, 0.0 if slope != 0 else 1.0
-    t = slope / math.sqrt(s2 / sxx)
-    return slope * float(np.ptp(x)) / ref, float(2.0 * stats.t(x.size - 2).sf(abs(t)))
+    p = 0.0 if slope != 0 else 1.0
+    if s2 > 0:
+        p = float(2.0 * stats.t(x.size - 2).sf(abs(slope) / math.sqrt(s2 / sxx)))
+    noise = max(math.sqrt(float(np.mean(np.diff(y, 2) ** 2)) / 6.0), own_sigma)
+    z = abs(change) / (noise * float(np.ptp(x)) / math.sqrt(sxx)) if noise > 0 else math.inf
+    return _Drift(change / ref, p, z)
 
 
 def find_plateau(
@@ -213,11 +237,10 @@ def find_plateau(
     g = gamma[idx]
     tail = g[g.size // 2 :]
     ref = float(np.median(tail))
-    sigma = robust_sigma(tail, centre=ref)
-    if gamma_err is not None:
-        own = np.asarray(gamma_err, float)[idx]
-        if np.isfinite(own).any():
-            sigma = max(sigma, float(np.nanmedian(own)))
+    own = 0.0
+    if gamma_err is not None and np.isfinite(np.asarray(gamma_err, float)[idx]).any():
+        own = float(np.nanmedian(np.asarray(gamma_err, float)[idx]))
+    sigma = max(robust_sigma(tail, centre=ref), own)
     tol = max(PLATEAU_NSIGMA * sigma, PLATEAU_REL_TOL * abs(ref))
     inside = np.abs(g - ref) <= tol
     run = np.convolve(inside.astype(int), np.ones(PLATEAU_RUN, int), "valid") == PLATEAU_RUN
@@ -226,13 +249,16 @@ def find_plateau(
     x = idx[first:].astype(float)
     if time_s is not None and np.all(np.isfinite(np.asarray(time_s, float)[idx[first:]])):
         x = np.asarray(time_s, float)[idx[first:]]
-    drift, p = _drift(x, g[first:], ref)
+    drift = _drift(x, g[first:], ref, own)
     reason = ""
     if g.size - first < MIN_PLATEAU_FRAMES:
         reason = f"Γ settled only in the last {g.size - first} frame(s)"
-    elif math.isfinite(drift) and abs(drift) > PLATEAU_REL_TOL and p < PLATEAU_DRIFT_P:
-        reason = f"Γ still drifting by {100 * drift:+.2f} % over the plateau (p = {p:.2g})"
-    return Plateau(steady, not reason, int(idx[first]), drift, p, reason)
+    elif drift.drifting:
+        reason = (
+            f"Γ still drifting by {100 * drift.rel:+.2f} % over the plateau (p = {drift.p:.2g},"
+            f" {drift.z:.1f} times the frame noise)"
+        )
+    return Plateau(steady, not reason, int(idx[first]), drift.rel, drift.p, reason)
 
 
 def _unmeasured_row(word: str, reason: str = "") -> dict:
@@ -312,7 +338,7 @@ def measure_drop_recording(
             if searching:
                 walls = median_walls([r for r in [*rows, row] if "wall_row_px" in r])
         ident = {"recording": name, "rpm": float(rpm), "omega_rad_s": omega, "frame": read.index}
-        rows.append({**ident, **row})
+        rows.append({**ident, "read_error": "", **row})
     _offsets_from_axis(rows, median_walls([r for r in rows if "wall_row_px" in r]), experiment)
     df = pd.DataFrame(rows, columns=[*DROP_ID_COLUMNS, *DROP_FRAME_COLUMNS, "read_error"])
     if df.empty:
@@ -320,7 +346,6 @@ def measure_drop_recording(
     # unmeasured rows (lost, skipped) carry only their own flag
     booleans = ["usable", *DROP_FLAG_COLUMNS]
     df[booleans] = df[booleans].fillna(False).astype(bool)
-    df["read_error"] = df["read_error"].fillna("")
     df["time_s"] = timing.times_s(int(df["frame"].max()) + 1)[df["frame"].to_numpy(int)]
     df["start_s"] = math.nan if timing.start_s is None else float(timing.start_s)
     plateau = find_plateau(
