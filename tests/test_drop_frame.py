@@ -203,6 +203,24 @@ def test_edges_and_fitted_contour_for_overlays(rendered):
     assert drop_contour_px_rc({**row, "yl_b_um": math.nan}, optics=OPTICS).shape == (0, 2)
 
 
+def test_region_of_interest_gives_frame_positions(rendered):
+    imaging, frames, _ = rendered
+    full = _measure(frames[0], imaging)
+    roi = Optics(
+        pixel_size_um=2.3, refractive_index=N, axis="horizontal", roi_px=(20, 60, 390, 620)
+    )
+    row = _measure(frames[0], imaging, optics=roi)
+    assert row["usable"]
+    assert row["centroid_row_px"] == pytest.approx(full["centroid_row_px"], abs=0.05)
+    assert row["centroid_col_px"] == pytest.approx(full["centroid_col_px"], abs=0.05)
+    assert row["wall_row_px"] == pytest.approx(full["wall_row_px"], abs=0.5)
+    assert row["Gamma_mN_m"] == pytest.approx(full["Gamma_mN_m"], rel=2e-3)
+    edges = drop_frame_edges(frames[0], optics=roi, imaging=imaging)
+    contour = drop_contour_px_rc(row, optics=roi)
+    nearest = np.min(np.linalg.norm(edges[:, None] - contour[None], axis=2), axis=1)
+    assert np.median(nearest) < 0.5
+
+
 def test_imaging_declared_wrong_is_flagged_not_measured(rendered):
     imaging, frames, _ = rendered
     other = "brightfield" if imaging == "fluorescence" else "fluorescence"

@@ -41,6 +41,9 @@ and when the fit does not converge, ``Gamma_mN_m`` is the corrected Vonnegut val
 measured L and D (``method = "vonnegut-corrected"``, with its relative error taken from the
 fit's when there is one), and ``note`` says so.
 
+Positions are in frame pixels; with ``optics.roi_px`` only that box of the frame is analysed
+(as for beads).
+
 **Frames not used** (``usable`` false; every Γ column NaN, so that no wrong number is silent):
 no object found, the drop leaves the field (``clipped``), touches a capillary wall
 (``touches_wall``: its edge within :data:`WALL_CONTACT_PX` of a wall line, or its silhouette
@@ -79,6 +82,9 @@ from sdt_pipeline.measure.frame import (
     MIN_EDGE_POINTS,
     SATURATED_FLAG_FRACTION,
     SATURATED_UNUSABLE_FRACTION,
+    _roi_view,
+    _row_to_frame,
+    _walls_moved,
     axis_offset_um,
 )
 from sdt_pipeline.measure.young_laplace import (
@@ -360,10 +366,12 @@ def drop_frame_edges(
         ``(N, 2)`` edge points ``(row, col)`` in full-resolution pixels, along the outline;
         ``(0, 2)`` when no drop is found or the imaging does not match.
     """
-    stage = _drop_edges(image, optics, imaging, walls, find_axis, capillary_diameter_mm)
+    local, origin = _roi_view(image, optics)
+    walls = _walls_moved(walls, (-origin[0], -origin[1]))
+    stage = _drop_edges(local, optics, imaging, walls, find_axis, capillary_diameter_mm)
     if stage.edges is None:
         return np.empty((0, 2))
-    return stage.edges.boundary_px_rc
+    return stage.edges.boundary_px_rc + np.asarray(origin, dtype=float)
 
 
 def _touches_wall(edges: EdgeFit, walls: WallAxis | None) -> bool:
@@ -487,7 +495,7 @@ def measure_drop_frame(
     delta_rho_kg_m3 : float, keyword-only
         ``rho_fluid - rho_drop`` (> 0).
     walls : WallAxis, keyword-only, optional
-        The capillary axis when already known (other frames of the recording).
+        The capillary axis when already known (other frames of the recording; frame pixels).
     find_axis : bool, keyword-only
         Look for the capillary walls in this frame when ``walls`` is not given.
     capillary_diameter_mm : float, keyword-only, optional
@@ -502,11 +510,30 @@ def measure_drop_frame(
     ------
     ValueError
         ``imaging`` not one of :data:`IMAGING_CHOICES`.
+    RecordingError
+        ``optics.roi_px`` reaches beyond the frame.
     """
+    local, origin = _roi_view(image, optics)
+    walls = _walls_moved(walls, (-origin[0], -origin[1]))
+    args = (optics, imaging, omega_rad_s, delta_rho_kg_m3, walls, find_axis, capillary_diameter_mm)
+    return _finish(_row_to_frame(_measure(local, *args), origin))
+
+
+def _measure(
+    image: np.ndarray,
+    optics: Optics,
+    imaging: str,
+    omega_rad_s: float,
+    delta_rho_kg_m3: float,
+    walls: WallAxis | None,
+    find_axis: bool,
+    capillary_diameter_mm: float | None,
+) -> dict:
+    """:func:`measure_drop_frame` on the region of interest (positions in its pixels)."""
     stage = _drop_edges(image, optics, imaging, walls, find_axis, capillary_diameter_mm)
     row, edges, walls = stage.row, stage.edges, stage.walls
     if edges is None:
-        return _finish(row)
+        return row
     row["n_edge_points"] = int(edges.boundary_px_rc.shape[0])
     if row["n_edge_points"] > 0:
         row["edge_sigma_px"] = float(np.median(edges.sigma_px))
@@ -514,7 +541,7 @@ def measure_drop_frame(
     if shape is None:
         row["no_edge"] = True
         row["note"] = "too few edge points"
-        return _finish(row)
+        return row
     _shape_columns(row, shape, optics)
     row["touches_wall"] = stage.wall_contact or _touches_wall(edges, walls)
     unusable = [k for k in flags.DROP_UNUSABLE_FRAME_FLAGS if row[k]]
@@ -531,7 +558,7 @@ def measure_drop_frame(
         angle = np.radians(row["axis_angle_deg"])
         centre = (row["centroid_row_px"], row["centroid_col_px"])
         row["offset_um"] = axis_offset_um(centre, walls, angle, optics)
-    return _finish(row)
+    return row
 
 
 def _finish(row: dict) -> dict:
