@@ -182,7 +182,7 @@ def test_a_failed_check_fails_the_bead_with_its_message(sample, copied_run, monk
     def check_bead(frames_df, rpm_df, experiment, r0):
         return [finding] if frames_df["recording"].iloc[0].startswith("B2") else []
 
-    monkeypatch.setattr(bead_module, "checks", type("checks", (), {"check_bead": check_bead}))
+    monkeypatch.setattr(bead_module.checks, "check_bead", check_bead)
     assert analyze.main([str(sample), "--out", str(copied_run), *FAST]) == 1
     err = capsys.readouterr().err
     assert err.count(message) == 1 and f"B2: failed: {message}" in err
