@@ -15,6 +15,7 @@ table; either file alone is enough. Layout (see README)::
     [videos]      "file name" = rpm, or "file name" = {rpm = ..., start_s = ...}  (optional)
     [recordings]  exclude = ["name", "pattern*", ...], skip_frames = N or [i, j, ...]
                   (optional)
+    [model]       law = "neo-hookean" | "mooney-rivlin" | "gent" | "auto", c2, Jm (optional)
 
 ``roi_px`` is the region of interest of every frame: rows ``row0 <= r < row1`` and columns
 ``col0 <= c < col1`` (0-based pixels, as numpy slices); the rest of the frame is not looked at,
@@ -44,6 +45,7 @@ from pathlib import Path
 from typing import Any
 
 from sdt_pipeline.errors import ConfigError
+from solver.laws import LAWS
 
 __all__ = [
     "CONFIG_NAME",
@@ -52,6 +54,7 @@ __all__ = [
     "DropSample",
     "Experiment",
     "FrameSkip",
+    "ModelSettings",
     "Optics",
     "Sample",
     "load_experiment",
@@ -78,7 +81,7 @@ _VIDEO_KEYS = {"rpm", "start_s"}
 _RECORDINGS_KEYS = {"exclude", "skip_frames"}
 _SAMPLE_REQUIRED = ("rho_bead_kg_m3", "rho_fluid_kg_m3")
 _SAMPLE_OPTIONAL = ("R0_um", "R0_err_um", "capillary_diameter_mm", "temperature_C")
-_TABLES = ("optics", "sample", "videos", "recordings")
+_TABLES = ("optics", "sample", "videos", "recordings", "model")
 
 
 @dataclass(frozen=True)
@@ -210,6 +213,14 @@ class FrameSkip:
 
 
 @dataclass(frozen=True)
+class ModelSettings:
+    """``[model]``: the strain-energy law (None: the fit's default) and its fixed parameters."""
+
+    law: str | None = None
+    law_params: dict[str, float] = field(default_factory=dict)
+
+
+@dataclass(frozen=True)
 class Experiment:
     """Everything ``experiment.toml`` says about one bead.
 
@@ -228,6 +239,8 @@ class Experiment:
         Frames of every recording left out (``[recordings] skip_frames``).
     start_times_s : dict[str, float]
         Recording name -> time of its first frame (``[videos] "name" = {start_s = ...}``).
+    model : ModelSettings
+        The bead's strain-energy law and fixed law parameters (``[model]``).
     """
 
     optics: Optics
@@ -237,6 +250,7 @@ class Experiment:
     exclude: tuple[str, ...] = ()
     skip_frames: FrameSkip = field(default_factory=FrameSkip)
     start_times_s: dict[str, float] = field(default_factory=dict)
+    model: ModelSettings = field(default_factory=ModelSettings)
 
     @property
     def kind(self) -> str:
@@ -513,6 +527,21 @@ def _videos(entries: dict[str, tuple[Any, Path]]) -> tuple[dict[str, float], dic
     return videos, starts
 
 
+def _model(entries: dict[str, tuple[Any, Path]]) -> ModelSettings:
+    """``[model]``: ``law`` (a name of ``solver.LAWS`` or "auto") and fixed law parameters."""
+    owner, laws = {p.name: n for n, law in LAWS.items() for p in law.parameters}, (*LAWS, "auto")
+    _check_unknown(entries, "model", {"law", *owner})
+    law, path = entries.get("law", (None, None))
+    if law is not None and law not in laws:
+        raise ConfigError(f"{path}: [model] law must be one of {laws}, got {law!r}")
+    params = {k: _number(e, "model", k, positive=False) for k, e in entries.items() if k != "law"}
+    for key in params:
+        if law not in ("auto", owner[key]):
+            where = f"{entries[key][1]}: [model] {key}"
+            raise ConfigError(f"{where} is a parameter of {owner[key]}, not of law = {law!r}")
+    return ModelSettings(law=law, law_params=params)
+
+
 def load_experiment(
     bead_dir: str | Path,
     top_dir: str | Path | None = None,
@@ -567,4 +596,5 @@ def load_experiment(
         exclude=exclude,
         skip_frames=skip,
         start_times_s=starts,
+        model=_model(merged["model"]),
     )
