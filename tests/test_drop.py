@@ -312,3 +312,32 @@ def test_no_speed_at_equilibrium_is_a_clear_failure():
     table["flags"] = "not_equilibrated"
     with pytest.raises(FitError, match="no speed with a Γ at equilibrium"):
         _fit(table)
+
+
+def test_a_recording_keeps_its_lost_frames_and_their_times(monkeypatch):
+    from sdt_pipeline.measure import drop_recording
+    from sdt_pipeline.measure.drop_frame import DROP_FLAG_COLUMNS, DROP_FRAME_COLUMNS
+    from sdt_pipeline.recordings import FrameRead
+
+    def fake_frame(image, **_):
+        row = dict.fromkeys(DROP_FRAME_COLUMNS, np.nan)
+        row.update(dict.fromkeys(DROP_FLAG_COLUMNS, False), usable=True, flags="", method="x")
+        row.update(Gamma_mN_m=float(image[0, 0]), Gamma_err_mN_m=0.01, no_axis=True)
+        return row
+
+    monkeypatch.setattr(drop_recording, "measure_drop_frame", fake_frame)
+    reads = [FrameRead(i, np.full((2, 2), GAMMA)) for i in range(6)]
+    reads[3] = FrameRead(3, None, "unreadable", "frame 3: broken")
+    timing = drop_recording.RecordingTiming(fps=4.0, start_s=10.0, source="[optics] fps")
+    df = drop_recording.measure_drop_recording(
+        reads, experiment=_drop_experiment(), rpm=6000.0, name="D_6000", timing=timing
+    )
+    assert df["time_s"].tolist() == pytest.approx([10.0, 10.25, 10.5, 10.75, 11.0, 11.25])
+    assert (
+        df.loc[3, "unreadable"] and not df.loc[3, "usable"] and df.loc[3, "flags"] == "unreadable"
+    )
+    assert df["read_error"].tolist()[3] == "frame 3: broken" and df["equilibrated"].all()
+    assert df["steady"].tolist() == [True, True, True, False, True, True]
+    row = aggregate_drop_recordings(df, experiment=_drop_experiment()).iloc[0]
+    assert row["n_frames_dropped"] == 1 and "frames_dropped" in row["flags"]
+    assert row["time_s"] == pytest.approx(10.5)  # median of the plateau frames' times

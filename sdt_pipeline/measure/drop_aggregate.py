@@ -13,7 +13,8 @@ alone can come out small by chance.
 
 Flags (:data:`sdt_pipeline.flags.RPM_FLAGS`): ``transient``, ``few_frames``,
 ``not_equilibrated`` (Γ reached no plateau: left out of the drop's Γ), ``offset_large``,
-``offset_inconsistent``, ``buoyancy``, ``volume_drift`` as for beads, and the frame flags that
+``offset_inconsistent``, ``buoyancy``, ``volume_drift``, ``frames_dropped``, ``truncated`` as
+for beads (``n_frames_dropped`` counts the frames the reader lost), and the frame flags that
 most of the frames used carry.
 """
 
@@ -110,7 +111,17 @@ def _flag_words(grp: pd.DataFrame, used: pd.DataFrame, n_transient: int) -> list
         words.append("few_frames")
     if "equilibrated" in grp.columns and not bool(grp["equilibrated"].iloc[0]):
         words.append("not_equilibrated")
+    lost = _lost(grp)
+    if lost["unreadable"]:
+        words.append("frames_dropped")
+    if lost["missing"]:
+        words.append("truncated")
     return words
+
+
+def _lost(grp: pd.DataFrame) -> dict[str, int]:
+    """Frames the reader lost, by reason (:data:`sdt_pipeline.flags.LOST_FRAME_FLAGS`)."""
+    return {f: int(grp[f].astype(bool).sum()) if f in grp else 0 for f in flags.LOST_FRAME_FLAGS}
 
 
 def _offset_words(row: dict, experiment: Experiment) -> list[str]:
@@ -160,6 +171,7 @@ def _rpm_row(name: str, rpm: float, grp: pd.DataFrame, experiment: Experiment) -
         "delta0_um": float(delta0_um(experiment.sample, omega)),
         "n_frames": len(used),
         "n_transient": n_transient,
+        "n_frames_dropped": sum(_lost(grp).values()),
         "Gamma_mN_m": _median(gamma),
         "Gamma_err_mN_m": _gamma_err(gamma[ok], _column(used, "Gamma_err_mN_m")[ok]),
         "Gamma_vonnegut_mN_m": _median(_column(used, "Gamma_vonnegut_mN_m")),
