@@ -25,13 +25,8 @@ extension, or a shell pattern (``*``, ``?``, ``[...]``) matched against both. ``
 leaves frames of every recording out of the analysis: an integer ``N`` skips the first ``N``
 frames, a list the frames of those numbers (0-based, the ``frame`` column of ``frames.csv``).
 
-Liquid drops (``[sample] kind = "drop"``, :class:`DropSample`): ``imaging = "brightfield"`` is
-for backlit drops (a dark silhouette on a bright background); ``fps`` is the acquisition frame
-rate (it wins over a video's own, often a playback rate), ``start_s`` in ``[videos]`` the time
-of a recording's first frame on the experiment's clock (for the tension against time). The
-``*_err`` keys are 1-sigma errors propagated as systematic errors of the drop's Γ. In a shared
-file, the keys of the other kind (``rho_bead_kg_m3`` for a drop...) are left to the folders of
-that kind; in a folder's own file they are an error.
+Liquid drops (``[sample] kind = "drop"``, :class:`DropSample`; docs/drop_analysis.md): in a
+shared file the other kind's keys are left to its folders; in a folder's own file, an error.
 
 Every problem is a :class:`~sdt_pipeline.errors.ConfigError` naming the file and the key.
 """
@@ -464,30 +459,20 @@ def _kind(smp: dict[str, tuple[Any, Path]]) -> str:
     return kind
 
 
-def _own_keys(
-    smp: dict[str, tuple[Any, Path]], kind: str, own: Path
-) -> dict[str, tuple[Any, Path]]:
-    """``[sample]`` without ``kind`` and without the other kind's keys from a shared file (they
-    are for the folders of that kind); in the folder's own file such a key is an error."""
+def _own_keys(smp: dict[str, tuple[Any, Path]], kind: str, own: Path) -> dict:
+    """``[sample]`` but ``kind`` and the other kind's keys from a shared file; in the folder's
+    own file such a key is an error."""
     mine = (
         {*_DROP_REQUIRED, *_DROP_OPTIONAL}
         if kind == "drop"
         else {*_SAMPLE_REQUIRED, *_SAMPLE_OPTIONAL}
     )
-    out = {}
-    for key, (value, path) in smp.items():
-        if key == "kind" or (key not in mine and path != own and key in _ALL_SAMPLE_KEYS):
-            continue
-        if key not in mine and key in _ALL_SAMPLE_KEYS:
-            raise ConfigError(
-                f'{path}: [sample] {key} is not a key of a {kind} ([sample] kind = "{kind}" '
-                f"takes {sorted(mine)})"
-            )
-        out[key] = (value, path)
-    return out
-
-
-_ALL_SAMPLE_KEYS = {*_SAMPLE_REQUIRED, *_SAMPLE_OPTIONAL, *_DROP_REQUIRED, *_DROP_OPTIONAL}
+    other = {*_SAMPLE_REQUIRED, *_SAMPLE_OPTIONAL, *_DROP_REQUIRED, *_DROP_OPTIONAL} - mine
+    for key, (_, path) in smp.items():
+        if key in other and path == own:
+            takes = f'[sample] kind = "{kind}" takes {sorted(mine)}'
+            raise ConfigError(f"{path}: [sample] {key} is not a key of a {kind} ({takes})")
+    return {k: e for k, e in smp.items() if k != "kind" and k not in other}
 
 
 def _drop_sample(smp: dict[str, tuple[Any, Path]], paths: list[Path]) -> DropSample:

@@ -371,6 +371,24 @@ def _evidence(
     )
 
 
+def _combine(
+    table: pd.DataFrame, used: np.ndarray
+) -> tuple[pd.DataFrame, WeightedMean, np.ndarray]:
+    """The per-speed points (with ``used`` and the normalised residuals), their weighted mean,
+    and each used point's weight in it times its Γ (for averaging sensitivities over Γ)."""
+    extra = ("Gamma_vonnegut_mN_m", "Gamma_vonnegut_corrected_mN_m", "time_s", "R0_um")
+    points = table[[*_REQUIRED, *(c for c in extra if c in table.columns)]].copy()
+    points["used"] = used
+    g = points.loc[used, "Gamma_mN_m"].to_numpy(float)
+    e = points.loc[used, "Gamma_err_mN_m"].to_numpy(float)
+    mean = weighted_mean(g, e)
+    points["normalized_residual"] = (points["Gamma_mN_m"] - mean.mean) / (
+        points["Gamma_err_mN_m"] * mean.scale
+    )
+    w = 1.0 / e**2 if mean.weighted else np.ones_like(g)
+    return points, mean, w * g
+
+
 def fit_drop(
     measurements: pd.DataFrame,
     *,
@@ -429,21 +447,10 @@ def fit_drop(
     used, speed_warnings = _used_rows(table, excluded_flags)
     if not used.any():
         raise FitError(f"{source}: no speed with a Γ at equilibrium to combine")
-    extra = ("Gamma_vonnegut_mN_m", "Gamma_vonnegut_corrected_mN_m", "time_s")
-    points = table[[*_REQUIRED, *(c for c in extra if c in table.columns)]].copy()
-    if "R0_um" in table.columns:
-        points["R0_um"] = table["R0_um"]
-    points["used"] = used
-    g = points.loc[used, "Gamma_mN_m"].to_numpy(float)
-    e = points.loc[used, "Gamma_err_mN_m"].to_numpy(float)
-    mean = weighted_mean(g, e)
-    points["normalized_residual"] = (points["Gamma_mN_m"] - mean.mean) / (
-        points["Gamma_err_mN_m"] * mean.scale
-    )
-    w = 1.0 / e**2 if mean.weighted else np.ones_like(g)
+    points, mean, weights = _combine(table, used)
     systematic = _systematics(
         points[used],
-        w * g,
+        weights,
         delta_rho_kg_m3=delta_rho_kg_m3,
         delta_rho_err_kg_m3=delta_rho_err_kg_m3,
         refractive_index=refractive_index,
