@@ -168,7 +168,8 @@ def _speed_issues(measurements: pd.DataFrame) -> list[Issue]:
         words = flags.split(row["flags"])
         out = sorted(set(words) & set(flags.DROP_EXCLUDED_FLAGS))
         if not math.isfinite(row["Gamma_mN_m"]):
-            issues.append(Issue(f"{label}: no Γ measured, not used", "warning", f"{rpm} left out"))
+            text = f"{label}: no Γ measured, not used"
+            issues.append(Issue(text, "warning", f"{rpm} left out (no Γ)", "speed"))
         elif out:
             text = f"{label}: not used ({', '.join(out)})"
             issues.append(Issue(text, "warning", f"{rpm} left out ({', '.join(out)})", "speed"))
