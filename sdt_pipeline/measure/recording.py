@@ -13,7 +13,7 @@ walls, which do not move). Neither is usable; every loss stays visible in the ta
 
 from __future__ import annotations
 
-from collections.abc import Iterable
+from collections.abc import Iterable, Sequence
 
 import numpy as np
 import pandas as pd
@@ -21,64 +21,30 @@ import pandas as pd
 from sdt_pipeline import flags
 from sdt_pipeline.config import Experiment, FrameSkip, Optics
 from sdt_pipeline.errors import RecordingError
-from sdt_pipeline.image import WallAxis
 from sdt_pipeline.measure.frame import (
     FRAME_COLUMNS,
     SATURATED_UNUSABLE_FRACTION,
-    WALL_SEARCH_FRAMES,
     axis_offset_um,
-    blank_frame_row,
-    frame_walls,
-    measure_frame,
     set_frame_flags,
 )
-from sdt_pipeline.physics import omega_from_rpm, robust_sigma
-from sdt_pipeline.recordings import FrameRead, Recording, iter_frames
+from sdt_pipeline.measure.spans import measure_frame_rows, measure_whole
+from sdt_pipeline.measure.spans import median_walls as _median_walls  # also drop_recording's
+from sdt_pipeline.physics import robust_sigma
+from sdt_pipeline.recordings import FrameRead, Recording
 
-__all__ = ["MIN_FRAMES", "analyze_recording", "mark_steady", "measure_recording"]
+__all__ = [
+    "MIN_FRAMES",
+    "analyze_recording",
+    "finish_recording",
+    "mark_steady",
+    "measure_recording",
+]
 
 # Steady-state detection: frames count as settled from the first STEADY_RUN consecutive ones
 # within max(STEADY_NSIGMA robust deviations, STEADY_REL_TOL) of the median of the last half.
 STEADY_RUN, STEADY_NSIGMA, STEADY_REL_TOL = 2, 4.0, 2e-3
 #: Fewer steady frames than this: the standard error is unreliable (and no transient is told).
 MIN_FRAMES = 5
-
-
-def _median_walls(rows: list[dict]) -> WallAxis | None:
-    """The capillary axis from the frames that saw the walls (median of each quantity)."""
-    seen = [r for r in rows if np.isfinite(r["wall_row_px"])]
-    if not seen:
-        return None
-    angles = np.array([r["wall_angle_deg"] for r in seen], float)
-    finite = angles[np.isfinite(angles)]
-    return WallAxis(
-        point_rc=(
-            float(np.median([r["wall_row_px"] for r in seen])),
-            float(np.median([r["wall_col_px"] for r in seen])),
-        ),
-        angle_rad=float(np.radians(np.median(finite))) if finite.size else np.nan,
-        separation_px=float(np.median([r["wall_separation_px"] for r in seen])),
-    )
-
-
-def _skipped_row(
-    image: np.ndarray, optics: Optics, capillary_diameter_mm: float | None, searching: bool
-) -> dict:
-    """The row of a frame left out by ``skip_frames``: walls only (when searched), no bead."""
-    row = blank_frame_row("skipped")
-    if searching:
-        walls, lines_px = frame_walls(
-            image, optics=optics, capillary_diameter_mm=capillary_diameter_mm
-        )
-        row["wall_lines_separation_px"] = lines_px
-        if walls is not None:
-            row.update(
-                wall_row_px=walls.point_rc[0],
-                wall_col_px=walls.point_rc[1],
-                wall_angle_deg=np.degrees(walls.angle_rad),
-                wall_separation_px=walls.separation_px,
-            )
-    return row
 
 
 def measure_recording(
@@ -119,29 +85,22 @@ def measure_recording(
     DataFrame
         One row per frame, columns :data:`~sdt_pipeline.measure.frame.FRAME_COLUMNS`.
     """
-    rows: list[dict] = []
-    walls = None
-    omega = float(omega_from_rpm(rpm))
-    for i, item in enumerate(frames):
-        read = item if isinstance(item, FrameRead) else FrameRead(i, item)
-        searching = read.index < WALL_SEARCH_FRAMES
-        if read.image is None:
-            row = blank_frame_row(read.loss or "unreadable")
-            row["read_error"] = read.reason
-        elif skip_frames and read.index in skip_frames:
-            row = _skipped_row(read.image, optics, capillary_diameter_mm, searching)
-        else:
-            row = measure_frame(
-                read.image,
-                optics=optics,
-                walls=None if searching else walls,
-                find_axis=searching,
-                capillary_diameter_mm=capillary_diameter_mm,
-            )
-        if searching:
-            walls = _median_walls([*rows, row])
-        row.update(recording=name, rpm=float(rpm), omega_rad_s=omega, frame=read.index)
-        rows.append(row)
+    rows = list(
+        measure_frame_rows(
+            frames,
+            optics=optics,
+            rpm=rpm,
+            name=name,
+            capillary_diameter_mm=capillary_diameter_mm,
+            skip_frames=skip_frames,
+        )
+    )
+    return _frame_table(rows, optics)
+
+
+def _frame_table(rows: list[dict], optics: Optics) -> pd.DataFrame:
+    """The recording-wide pass: every frame's offset from the recording's median axis, the
+    flags, the table and its steady frames."""
     walls = _median_walls(rows)
     for row in rows:
         if not _measured(row):
@@ -228,19 +187,42 @@ def analyze_recording(recording: Recording, experiment: Experiment) -> pd.DataFr
         interest beyond the frame. The message names the file and the reason.
     """
     try:
-        df = measure_recording(
-            iter_frames(recording.path, native=True),
-            optics=experiment.optics,
-            rpm=recording.rpm,
-            name=recording.name,
-            capillary_diameter_mm=experiment.sample.capillary_diameter_mm,
-            skip_frames=experiment.skip_frames,
-        )
+        rows = measure_whole(recording, experiment)  # decoding ahead in a thread
     except RecordingError as exc:
-        message = str(exc)
-        if not message.startswith(str(recording.path)):
-            message = f"{recording.path}: {message}"
+        return finish_recording((), recording, experiment, error=str(exc))
+    return finish_recording(rows, recording, experiment)
+
+
+def finish_recording(
+    rows: Sequence[dict], recording: Recording, experiment: Experiment, *, error: str | None = None
+) -> pd.DataFrame:
+    """A recording's frame table from the rows of its frames (measured in one pass or in spans,
+    :mod:`~sdt_pipeline.measure.spans`), refused as :func:`analyze_recording` refuses it.
+
+    Parameters
+    ----------
+    rows : sequence of dict
+        One row per frame slot, in order.
+    recording : Recording
+    experiment : Experiment
+    error : str, keyword-only, optional
+        Why measuring the rows failed (a :class:`RecordingError` is raised with it, naming the
+        file).
+
+    Returns
+    -------
+    DataFrame
+        One row per frame (:data:`~sdt_pipeline.measure.frame.FRAME_COLUMNS`).
+
+    Raises
+    ------
+    RecordingError
+        As :func:`analyze_recording`.
+    """
+    if error is not None:
+        message = error if error.startswith(str(recording.path)) else f"{recording.path}: {error}"
         raise RecordingError(message) from None
+    df = _frame_table(list(rows), experiment.optics)
     if len(df) == 0:
         raise RecordingError(f"{recording.path}: no frames")
     _refuse_unmeasurable(df, recording)

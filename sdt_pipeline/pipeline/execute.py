@@ -10,9 +10,7 @@ to the log (``sdt_pipeline.pipeline.library``, debug level), not to standard err
 
 from __future__ import annotations
 
-import concurrent.futures
 import logging
-import multiprocessing
 import warnings
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
@@ -20,7 +18,6 @@ from pathlib import Path
 
 import pandas as pd
 
-from sdt_pipeline.config import Experiment
 from sdt_pipeline.errors import SDTError
 from sdt_pipeline.measure import analyze_recording
 from sdt_pipeline.measure.drop_recording import analyze_drop_recording
@@ -34,9 +31,11 @@ from sdt_pipeline.pipeline.cache import (
     recording_cache_key,
 )
 from sdt_pipeline.pipeline.drop import finish_drop_cached, is_drop
+from sdt_pipeline.pipeline.frame_tasks import FrameTask as _Task
+from sdt_pipeline.pipeline.frame_tasks import TaskOutcome as _TaskOutcome
+from sdt_pipeline.pipeline.frame_tasks import run_frame_tasks
 from sdt_pipeline.pipeline.plan import BeadPlan, RunPlan
 from sdt_pipeline.pipeline.run import RunIdentity, lock_output, mark_complete, mark_incomplete
-from sdt_pipeline.recordings import Recording
 
 __all__ = ["ProgressCallback", "RunResult", "run_plan"]
 
@@ -87,26 +86,6 @@ class RunResult:
             and all(b.status == "fitted" for b in self.beads)
             and self.recordings_skipped == 0
         )
-
-
-@dataclass(frozen=True)
-class _TaskOutcome:
-    """What became of one recording: None or why it was skipped, None or the error writing its
-    cache file, and the Python warnings raised meanwhile (plain, picklable data)."""
-
-    skipped: str | None = None
-    write_error: str | None = None
-    warnings: tuple[str, ...] = ()
-
-
-@dataclass(frozen=True)
-class _Task:
-    """One recording to analyse, and where its frame table goes (plain, picklable data)."""
-
-    bead: str
-    recording: Recording
-    experiment: Experiment
-    cache_file: Path
 
 
 def run_plan(plan: RunPlan, *, progress: ProgressCallback | None = None) -> RunResult:
@@ -258,7 +237,7 @@ def _analyze_and_cache(task: _Task) -> _TaskOutcome:
 def _run_tasks(
     tasks: Sequence[_Task], *, jobs: int, progress: ProgressCallback | None
 ) -> dict[int, _TaskOutcome]:
-    """Run ``_analyze_task`` on every task (in a process pool when ``jobs > 1``)."""
+    """Run ``_analyze_task`` on every task (in worker processes when ``jobs > 1``)."""
     outcomes: dict[int, _TaskOutcome] = {}
 
     def done(i: int, outcome: _TaskOutcome) -> None:
@@ -266,20 +245,10 @@ def _run_tasks(
         if progress is not None:
             progress(f"{tasks[i].bead}/{tasks[i].recording.name}")
 
-    if jobs <= 1 or len(tasks) <= 1:
+    if jobs <= 1 or not tasks:
         for i, task in enumerate(tasks):
             done(i, _analyze_task(task))
         return outcomes
-    # "spawn": workers start clean, without this process's threads (progress bar) or MPI state.
-    context = multiprocessing.get_context("spawn")
-    with concurrent.futures.ProcessPoolExecutor(
-        max_workers=min(jobs, len(tasks)), mp_context=context
-    ) as pool:
-        futures = {pool.submit(_analyze_task, task): i for i, task in enumerate(tasks)}
-        try:
-            for future in concurrent.futures.as_completed(futures):
-                done(futures[future], future.result())
-        except BaseException:
-            pool.shutdown(wait=False, cancel_futures=True)
-            raise
+    # in worker processes, long recordings in spans of frames (pipeline.frame_tasks)
+    run_frame_tasks(tasks, jobs=jobs, done=done)
     return outcomes

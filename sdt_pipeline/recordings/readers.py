@@ -95,21 +95,23 @@ def _fluorescence_channel(frame: np.ndarray) -> int:
 
 
 class _ChannelPicker:
-    """Reduce colour frames to one channel, chosen on the first colour frame."""
+    """Reduce colour frames to one channel, chosen on the first colour frame (or given: the
+    recording's, when reading a range of its frames)."""
 
-    def __init__(self, path: Path):
-        self.path, self.channel = path, None
+    def __init__(self, path: Path, channel: int | None = None):
+        self.path, self.channel = path, channel
 
     def __call__(self, frame: np.ndarray) -> np.ndarray:
         if frame.ndim == 2:
             return frame
         if frame.ndim != 3 or frame.shape[2] not in (3, 4):
             raise RecordingError(f"{self.path}: unsupported frame shape {frame.shape}")
-        if frame.shape[2] == 4:  # drop alpha
-            frame = frame[:, :, :3]
         if self.channel is None:
-            self.channel = _fluorescence_channel(frame)
-        # a contiguous copy: later full-frame passes on a strided view cost far more
+            self.channel = _fluorescence_channel(frame[:, :, :3])  # alpha is never the one
+        # a contiguous copy: later full-frame passes on a strided view cost far more; OpenCV's
+        # copy of a camera's 8/16-bit channel costs a third of numpy's
+        if frame.dtype in (np.uint8, np.uint16) and frame.flags.c_contiguous:
+            return cv2.extractChannel(frame, self.channel)
         return np.ascontiguousarray(frame[:, :, self.channel])
 
 

@@ -1,0 +1,210 @@
+"""The frame analyses of a run: every recording measured, in parallel where it pays.
+
+With ``jobs`` > 1 the recordings go to a pool of worker processes, a long recording in spans of
+frames (:mod:`sdt_pipeline.measure.spans`): first the head of every recording (the frames that
+find the capillary walls), then, as each head comes back, the rest of its recording cut into
+spans (:data:`SPAN_FRAMES` frames, and at least one per worker), so that all the workers stay
+busy whatever the number and length of the recordings. The rows of a recording's spans are put
+back in order here and its frame table is written to its cache file; the table is the one a
+single pass over the recording gives, whatever ``jobs``. Every process decodes its next frames
+in a thread while it measures the current one.
+
+The workers import only the frame stage (no pandas, scipy, fit or report): they start in a
+fraction of a second. A liquid drop's recording is analysed whole by one worker.
+"""
+
+from __future__ import annotations
+
+import concurrent.futures
+import math
+import multiprocessing
+import os
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from sdt_pipeline.config import Experiment
+from sdt_pipeline.errors import SDTError
+from sdt_pipeline.measure.recording import finish_recording
+from sdt_pipeline.measure.spans import (
+    MIN_SPAN_FRAMES,
+    Span,
+    SpanRows,
+    WholeTable,
+    analyze_whole,
+    measure_head,
+    measure_span,
+    merge_spans,
+    split_spans,
+)
+from sdt_pipeline.pipeline import outputs
+from sdt_pipeline.recordings import Recording, announced_frames
+
+__all__ = ["SPAN_FRAMES", "FrameTask", "TaskOutcome", "default_jobs", "run_frame_tasks"]
+
+#: Frames per span of a long recording: enough that a span's start (a seek, a thread) is
+#: negligible, few enough that the last spans even out the workers' loads.
+SPAN_FRAMES = 32
+# One recording of fewer frames than this: not worth starting worker processes.
+MIN_POOL_FRAMES = 48
+
+
+def default_jobs() -> int:
+    """The number of cores this process may use (the default of ``sdt-analyze --jobs``)."""
+    count = os.process_cpu_count() if hasattr(os, "process_cpu_count") else os.cpu_count()
+    return max(1, count or 1)
+
+
+@dataclass(frozen=True)
+class FrameTask:
+    """One recording to analyse, and where its frame table goes (plain, picklable data)."""
+
+    bead: str
+    recording: Recording
+    experiment: Experiment
+    cache_file: Path
+
+
+@dataclass(frozen=True)
+class TaskOutcome:
+    """What became of one recording: None or why it was skipped, None or the error writing its
+    cache file, and the Python warnings raised meanwhile (plain, picklable data)."""
+
+    skipped: str | None = None
+    write_error: str | None = None
+    warnings: tuple[str, ...] = ()
+
+
+@dataclass
+class _Pending:
+    """A recording being measured in spans."""
+
+    head: SpanRows
+    spans: list[Span]
+    results: dict[int, SpanRows] = field(default_factory=dict)
+
+
+def _unexpected(task: FrameTask, what: str) -> str:
+    return f"{task.recording.path}: unexpected {what} in the frame analysis; please report it"
+
+
+def _finish(task: FrameTask, pieces: Sequence[SpanRows], rows: Sequence[dict]) -> TaskOutcome:
+    """Write a recording's frame table from its rows; what became of it."""
+    context = f"{task.bead}/{task.recording.name}"
+    found = tuple(f"{context}: {w}" for piece in pieces for w in piece.warnings)
+    failed = next((p for p in pieces if p.error is not None), None)
+    if failed is not None and failed.unexpected:
+        return TaskOutcome(skipped=_unexpected(task, failed.error), warnings=found)
+    try:
+        error = failed.error if failed is not None else None
+        table = finish_recording(rows, task.recording, task.experiment, error=error)
+    except SDTError as exc:
+        return TaskOutcome(skipped=str(exc), warnings=found)
+    try:
+        outputs.write_csv(task.cache_file, table)
+    except OSError as exc:
+        return TaskOutcome(write_error=outputs.os_error_message(exc), warnings=found)
+    return TaskOutcome(warnings=found)
+
+
+def _whole(task: FrameTask, result: SpanRows | WholeTable) -> TaskOutcome:
+    """The outcome of a recording analysed whole (a bead's rows, or a drop's table)."""
+    if isinstance(result, SpanRows):
+        return _finish(task, [result], result.rows)
+    context = f"{task.bead}/{task.recording.name}"
+    found = tuple(f"{context}: {w}" for w in result.warnings)
+    if result.error is not None:
+        why = _unexpected(task, result.error) if result.unexpected else result.error
+        return TaskOutcome(skipped=why, warnings=found)
+    try:
+        outputs.write_csv(task.cache_file, result.table)
+    except OSError as exc:
+        return TaskOutcome(write_error=outputs.os_error_message(exc), warnings=found)
+    return TaskOutcome(warnings=found)
+
+
+def _is_drop(task: FrameTask) -> bool:
+    return task.experiment.kind == "drop"
+
+
+def _n_spans(remaining: int, jobs: int) -> int:
+    """Spans for ``remaining`` frames: :data:`SPAN_FRAMES` each, at least one per worker."""
+    return max(math.ceil(remaining / SPAN_FRAMES), min(jobs, remaining // MIN_SPAN_FRAMES), 1)
+
+
+def _run_serial(tasks: Sequence[FrameTask], done: Callable[[int, TaskOutcome], None]) -> None:
+    for i, task in enumerate(tasks):
+        if _is_drop(task):
+            done(i, _whole(task, analyze_whole(task.recording, task.experiment)))
+        else:
+            done(i, _whole(task, measure_head(task.recording, task.experiment, split=False)))
+
+
+def run_frame_tasks(
+    tasks: Sequence[FrameTask], *, jobs: int, done: Callable[[int, TaskOutcome], None]
+) -> None:
+    """Analyse every task's recording and write its frame table; ``done(i, outcome)`` as each
+    recording is finished (in the order they finish).
+
+    Parameters
+    ----------
+    tasks : sequence of FrameTask
+    jobs : int
+        Worker processes (1: everything in this process).
+    done : callable
+        Called once per task.
+    """
+    short = len(tasks) == 1 and (announced_frames(tasks[0].recording.path) or 0) < MIN_POOL_FRAMES
+    if jobs <= 1 or not tasks or short:
+        _run_serial(tasks, done)
+        return
+    # "spawn": workers start clean, without this process's threads (progress bar) or MPI state.
+    context = multiprocessing.get_context("spawn")
+    with concurrent.futures.ProcessPoolExecutor(max_workers=jobs, mp_context=context) as pool:
+        try:
+            _run_pool(pool, tasks, jobs, done)
+        except BaseException:
+            pool.shutdown(wait=False, cancel_futures=True)
+            raise
+
+
+def _run_pool(pool, tasks: Sequence[FrameTask], jobs: int, done) -> None:
+    """Heads (and drops) first, then each recording's spans as its head comes back."""
+    futures: dict[concurrent.futures.Future, tuple[int, int | None]] = {}
+    for i, task in enumerate(tasks):
+        if _is_drop(task):
+            futures[pool.submit(analyze_whole, task.recording, task.experiment)] = (i, None)
+        else:
+            futures[pool.submit(measure_head, task.recording, task.experiment)] = (i, None)
+    pending: dict[int, _Pending] = {}
+    while futures:
+        finished, _ = concurrent.futures.wait(
+            futures, return_when=concurrent.futures.FIRST_COMPLETED
+        )
+        for future in finished:
+            i, part = futures.pop(future)
+            task, result = tasks[i], future.result()
+            if part is not None:
+                state = pending[i]
+                state.results[part] = result
+                if len(state.results) == len(state.spans):
+                    del pending[i]
+                    done(i, _merged(task, state))
+                continue
+            if _is_drop(task) or result.ranges is None or result.error is not None:
+                done(i, _whole(task, result))
+                continue
+            bounds = split_spans(result.ranges, result.end, _n_spans(result.ranges.n_slots, jobs))
+            spans = [Span(a, b, result.walls, result.ranges) for a, b in bounds]
+            pending[i] = _Pending(result, spans)
+            for k, span in enumerate(spans):
+                futures[pool.submit(measure_span, task.recording, task.experiment, span)] = (i, k)
+
+
+def _merged(task: FrameTask, state: _Pending) -> TaskOutcome:
+    results = [state.results[k] for k in range(len(state.spans))]
+    pieces = [state.head, *results]
+    if any(p.error is not None for p in pieces):
+        return _finish(task, pieces, ())
+    rows = merge_spans(state.head, list(zip(state.spans, results, strict=True)))
+    return _finish(task, pieces, rows)
