@@ -83,17 +83,18 @@ def _stacked_tables(dtype: str = "float64") -> tuple[np.ndarray, np.ndarray]:
     return vals.astype(dtype), slopes.astype(dtype)
 
 
-def _phi_stack(x: np.ndarray) -> np.ndarray:
-    """``Φ_k(x)`` for the orders ``_ORDERS`` along a new first axis (one shared index)."""
+def _phi_stack(x: np.ndarray, first: int = 0) -> np.ndarray:
+    """``Φ_k(x)`` for the orders ``_ORDERS[first:]`` along a new first axis (one shared
+    index)."""
     vals, slopes = _stacked_tables("float32" if x.dtype == np.float32 else "float64")
     pos = (np.clip(x, _X_MIN, _X_MAX) - _X_MIN) * (1.0 / _X_STEP)
     i = pos.astype(np.intp)
     # np.take: much faster than fancy indexing for this gather
-    out = np.take(vals, i, axis=1)
-    out += np.take(slopes, i, axis=1) * (pos - i)  # below X_MIN: the first node, ~0
+    out = np.take(vals[first:], i, axis=1)
+    out += np.take(slopes[first:], i, axis=1) * (pos - i)  # below X_MIN: the first node, ~0
     far = x > _X_MAX
     if far.any():  # beyond any profile; kept for completeness
-        for j, k in enumerate(_ORDERS):
+        for j, k in enumerate(_ORDERS[first:]):
             out[j][far] = _phi_series(k, x[far])
     return out
 
@@ -144,19 +145,25 @@ def blurred_edge(
         dh_ds = sum(g * k * sigma ** (k - 1) * phi[j[k]] for k, g in gam) - x * dh_du
         return h, dh_du, dh_ds
     a = pixel / (2 * sigma)
-    hi, lo = _phi_stack(x + a), _phi_stack(x - a)
-    h, dh_du, dh_ds = 0.0, 0.0, 0.0
-    for k, g in gam:
-        box = (hi[j[k + 1]] - lo[j[k + 1]]) / (2 * a * (k + 1))  # ⟨Φ_k⟩
-        if not derivatives:
-            h = h + g * sigma**k * box
-            continue
-        d_x = (hi[j[k]] - lo[j[k]]) / (2 * a)  # ∂⟨Φ_k⟩/∂x
-        a_d_a = 0.5 * (hi[j[k]] + lo[j[k]]) - box  # a ∂⟨Φ_k⟩/∂a
-        h = h + g * sigma**k * box
-        dh_du = dh_du + g * sigma ** (k - 1) * d_x
-        dh_ds = dh_ds + g * sigma ** (k - 1) * (k * box - x * d_x - a_d_a)
-    return (h, dh_du, dh_ds) if derivatives else h
+    # Φ_k for k = 1/2 .. 7/2 at both ends of the pixel, in one gather: ends[i] is Φ_(i + 1/2)
+    ends = _phi_stack(np.stack([x + a, x - a]), first=1)
+    diff = ends[:, 0] - ends[:, 1]
+    inv_2a = 1.0 / (2 * a)
+    coef = [g * sigma**k for k, g in gam]
+    box = [diff[i + 1] * (inv_2a / (k + 1)) for i, (k, _) in enumerate(gam)]  # ⟨Φ_k⟩
+    h = coef[0] * box[0] + coef[1] * box[1] + coef[2] * box[2]
+    if not derivatives:
+        return h
+    inv_sigma = 1.0 / sigma
+    d_x = [diff[i] * inv_2a for i in range(3)]  # ∂⟨Φ_k⟩/∂x
+    # a ∂⟨Φ_k⟩/∂a = (Φ_k(x+a) + Φ_k(x−a)) / 2 − ⟨Φ_k⟩
+    d_s = [
+        k * box[i] - x * d_x[i] - (0.5 * (ends[i, 0] + ends[i, 1]) - box[i])
+        for i, (k, _) in enumerate(gam)
+    ]
+    dh_du = (coef[0] * d_x[0] + coef[1] * d_x[1] + coef[2] * d_x[2]) * inv_sigma
+    dh_ds = (coef[0] * d_s[0] + coef[1] * d_s[1] + coef[2] * d_s[2]) * inv_sigma
+    return h, dh_du, dh_ds
 
 
 # --- edge profiles ----------------------------------------------------------------------------
@@ -395,14 +402,17 @@ def _fit_profiles(t, vals, wts, rho, start):
     params = np.column_stack([b0, amp, e, sigma])  # B, A, e, sigma
 
     def residuals(p, idx=slice(None)):
+        """Weighted residuals and weighted Jacobian (the weights are 0 or 1: ``JᵀWJ`` is
+        ``(WJ)ᵀ(WJ)``)."""
         h, dh_du, dh_ds = blurred_edge(
             p[:, 2:3] - t[None, :], p[:, 3:4], rho_b[idx], pixel=1.0, derivatives=True
         )
+        w = wts[idx]
         model = p[:, 0:1] + p[:, 1:2] * h
-        jac = np.stack([np.ones_like(h), h, p[:, 1:2] * dh_du, p[:, 1:2] * dh_ds], axis=-1)
-        return (vals[idx] - model) * wts[idx], jac
+        jac = np.stack([w, h * w, (p[:, 1:2] * w) * dh_du, (p[:, 1:2] * w) * dh_ds], axis=-1)
+        return (vals[idx] - model) * w, jac
 
-    r, jac = residuals(params)
+    r, jw = residuals(params)
     cost = (r**2).sum(axis=1)
     lam = np.full(m, LM_START_DAMPING)
     active = np.ones(m, bool)
@@ -411,27 +421,29 @@ def _fit_profiles(t, vals, wts, rho, start):
         idx = np.nonzero(active)[0]
         if idx.size == 0:
             break
-        jw = jac[idx] * wts[idx, :, None]
-        jtj = np.matmul(jw.transpose(0, 2, 1), jac[idx])
-        g = np.matmul(jw.transpose(0, 2, 1), r[idx, :, None])[..., 0]
+        rows = slice(None) if idx.size == m else idx  # views while every profile is active
+        jw_i = jw[rows]
+        jtj = np.matmul(jw_i.transpose(0, 2, 1), jw_i)
+        g = np.matmul(jw_i.transpose(0, 2, 1), r[rows, :, None])[..., 0]
         diag = np.einsum("mjj->mj", jtj)
         a = jtj + (lam[idx, None] * (diag + 1e-12))[:, :, None] * eye
         delta = np.linalg.solve(a, g[..., None])[..., 0]
-        trial = params[idx] + delta
+        trial = params[rows] + delta
         trial[:, 3] = np.clip(trial[:, 3], SIGMA_MIN_PX, SIGMA_MAX_PX)
         trial[:, 2] = np.clip(trial[:, 2], t[0], t[-1])
-        r_t, jac_t = residuals(trial, idx)
+        r_t, jw_t = residuals(trial, rows)
         cost_t = (r_t**2).sum(axis=1)
         better = cost_t < cost[idx]
         bi = idx[better]
-        params[bi], r[bi], jac[bi], cost[bi] = (
+        params[bi], r[bi], jw[bi], cost[bi] = (
             trial[better],
             r_t[better],
-            jac_t[better],
+            jw_t[better],
             cost_t[better],
         )
         lam[idx] = np.where(better, lam[idx] * 0.3, lam[idx] * 10.0)
-        done = (better & (np.abs(delta[:, 2]) < LM_TOLERANCE_PX)) | (lam[idx] > LM_GIVE_UP)
+        # a step below the tolerance, taken or not (float32 noise at the optimum): converged
+        done = (np.abs(delta[:, 2]) < LM_TOLERANCE_PX) | (lam[idx] > LM_GIVE_UP)
         active[idx[done]] = False
     resid = np.sqrt(cost / np.maximum(sw - 4, 1))
     ok = np.isfinite(params).all(axis=1) & (params[:, 1] > 0)

@@ -381,19 +381,22 @@ def segment_bead(
     thr = _otsu(resid)
     # block averaging divides white noise by √(pixels averaged); report the full-res noise
     noise = max(noise_coarse * np.sqrt(_pixels_per_coarse(factor)), 1e-12)
-    empty = Segmentation(
-        factor=factor,
-        mask=np.zeros(coarse.shape, bool),
-        found=False,
-        background=float(np.median(bg)),
-        noise=noise,
-        peak=0.0,
-    )
+
+    def empty() -> Segmentation:  # built only when nothing is found (the median costs)
+        return Segmentation(
+            factor=factor,
+            mask=np.zeros(coarse.shape, bool),
+            found=False,
+            background=float(np.median(bg)),
+            noise=noise,
+            peak=0.0,
+        )
+
     if thr < MIN_SNR * noise_coarse:
-        return empty
+        return empty()
     labels, cents, cands = _candidates(resid, resid > thr, axis_horizontal)
     if not cands:
-        return empty
+        return empty()
     cands = _rank_candidates(cands, cents, factor, axis_line)
     chosen, signal = cands[0]
     multiple = any(s >= SIMILAR_SIGNAL_FRACTION * signal for _, s in cands[1:])
