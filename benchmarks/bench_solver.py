@@ -1,9 +1,15 @@
 """Forward-model figures: sweep speed, DOFs and timings, mesh convergence, limits, table
 accuracy, a/b, MPI.
 
-Run: ``.venv/bin/python benchmarks/bench_solver.py [--quick] [--speed]`` (``--quick`` skips the
-fine-mesh and MPI parts; ``--speed`` runs only the sweep-speed comparison). Prints plain-text
-figures; nothing is asserted except that the solves run.
+Run: ``.venv/bin/python benchmarks/bench_solver.py [--quick] [--speed] [--law-builds]``
+(``--quick`` skips the fine-mesh, MPI and law-build parts; ``--speed`` runs only the sweep-speed
+comparison, ``--law-builds`` only the law tables' build times). Prints plain-text figures;
+nothing is asserted except that the solves run.
+
+Law tables (issue 13): the shipped tables' provenance (build time, processes, accuracy against
+fresh FE solves), and the build time of a reduced grid (every law node at beta = 0, 4, 12:
+the columns are independent, so a full build's time is the reduced one's times the ratio of
+columns, to the extent these three betas are typical) on 1 and 2 MPI processes.
 
 Sweep speed (issue 15, item 2): ``sdt-model sweep --beta 1`` over 57 alphas (sqrt(alpha) = 0.25,
 0.5, ..., 14.25; d ~ 6 at the top) as a process, with the solver of :data:`BEFORE_COMMIT` (a
@@ -39,6 +45,8 @@ REFERENCE_SECONDS = 6.85
 #: The issue's sweep: 57 alphas up to d ~ 6 at beta = 1.
 SPEED_ALPHAS = (0.25 * np.arange(1, 58)) ** 2
 SPEED_REPEATS = 3
+#: The reduced grid of the law-table build timings.
+BUILD_BETAS = (0.0, 4.0, 12.0)
 
 
 def problem(mesh):
@@ -106,6 +114,51 @@ def sweep_speed() -> None:
         f"after / before = {best['after'] / best['before']:.2f}; largest |d_after - d_before| ="
         f" {d_diff:.1e} (target: after <= 0.5 x {REFERENCE_SECONDS} s, d within 1e-6)"
     )
+
+
+def law_tables() -> None:
+    section("Law tables: the shipped ones (provenance) and build times on 1 and 2 processes")
+    from solver.law_table import LAW_BETA_NODES, LAW_GRIDS, law_table_path
+
+    for law in LAW_GRIDS:
+        try:
+            prov = solver.load_law_table(law).provenance
+        except FileNotFoundError:
+            print(f"{law}: no shipped table")
+            continue
+        acc = prov["accuracy"]
+        size = law_table_path(law).stat().st_size / 1e6
+        print(
+            f"{law}: {len(prov['q_nodes'])} {prov['coordinate']} nodes x {len(LAW_BETA_NODES)}"
+            f" beta nodes, built in {prov['build_seconds']} s on {prov['processes']} processes"
+            f" ({prov['cpu_seconds_columns']} s of columns); |d_table - d_FE| <="
+            f" {acc['max_abs_d_error']:.1e} (rms {acc['rms_d_error']:.1e}) at"
+            f" {acc['n_points']} random points; {size:.1f} MB"
+        )
+    mpirun = Path(sys.executable).parent / "mpirun"
+    for law, grid in LAW_GRIDS.items():
+        n_full = len(grid.nodes) * len(LAW_BETA_NODES)
+        n_small = len(grid.nodes) * len(BUILD_BETAS)
+        for n in (1, 2):
+            with tempfile.TemporaryDirectory() as tmp:
+                code = (
+                    "from sdt_pipeline.io import atomic_write\n"
+                    "from solver.build_law import build_law_table\n"
+                    f"build_law_table({tmp!r} + '/t.npz', law={law!r}, writer=atomic_write,"
+                    f" version='bench', betas={list(BUILD_BETAS)!r}, n_check=0)\n"
+                )
+                t0 = time.perf_counter()
+                subprocess.run(
+                    [str(mpirun), "-n", str(n), sys.executable, "-c", code],
+                    check=True,
+                    capture_output=True,
+                    cwd=ROOT,
+                )
+                wall = time.perf_counter() - t0
+            print(
+                f"{law}: {n_small} columns on {n} process(es): {wall:.0f} s; the full"
+                f" {n_full} columns ~ {wall * n_full / n_small:.0f} s (without the accuracy check)"
+            )
 
 
 def timings() -> None:
@@ -221,8 +274,9 @@ def table_accuracy() -> None:
     section("Model table")
     print(
         f"built {prov['date_utc']} at git {prov['git_revision'][:10]} on mesh {prov['mesh']} "
-        f"({prov['num_dofs']} DOFs) in {prov['build_seconds']} s with {prov['workers']} "
-        f"workers; beta in [0, {table.beta_max:g}], d up to {table.d_max:.2f}"
+        f"({prov['num_dofs']} DOFs) in {prov['build_seconds']} s with "
+        f"{prov.get('processes', prov.get('workers'))} processes; beta in"
+        f" [0, {table.beta_max:g}], d up to {table.d_max:.2f}"
     )
     rng = np.random.default_rng(3)
     betas = rng.uniform(0.0, table.beta_max, 8)
@@ -290,6 +344,9 @@ def mpi() -> None:
 
 def main(argv: list[str]) -> int:
     quick = "--quick" in argv
+    if "--law-builds" in argv:
+        law_tables()
+        return 0
     sweep_speed()
     if "--speed" in argv:
         return 0
@@ -302,6 +359,7 @@ def main(argv: list[str]) -> int:
     ab()
     if not quick:
         mpi()
+        law_tables()
     return 0
 
 

@@ -46,6 +46,7 @@ if TYPE_CHECKING:
         vonnegut_gamma,
     )
     from solver.drop_model import DropModel, DropPrediction
+    from solver.law_table import LawTable, load_law_table
     from solver.table import ModelTable, TableRangeError, load_table
 
 #: Public names imported on first use (scipy's interpolation and integration cost ~0.3 s of
@@ -71,6 +72,8 @@ _LAZY: dict[str, str] = {
     ),
     "DropModel": "solver.drop_model",
     "DropPrediction": "solver.drop_model",
+    "LawTable": "solver.law_table",
+    "load_law_table": "solver.law_table",
     "ModelTable": "solver.table",
     "TableRangeError": "solver.table",
     "load_table": "solver.table",
@@ -97,6 +100,7 @@ __all__ = [
     "DropPrediction",
     "DropShape",
     "FEMUnavailableError",
+    "LawTable",
     "ModelTable",
     "SolverConvergenceError",
     "SpuriousModeWarning",
@@ -111,6 +115,7 @@ __all__ = [
     "drop_profile",
     "fem_available",
     "gamma_from_shape",
+    "load_law_table",
     "load_table",
     "solve_state",
     "sweep",

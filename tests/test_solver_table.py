@@ -152,7 +152,6 @@ def test_build_small_table_round_trip(tmp_path):
         mesh=16,
         betas=np.array([0.0, 0.5, 1.0, 1.5]),
         n_t=8,
-        workers=1,
     )
     small = load_table(path)
     assert small.provenance["mesh"] == 16 and small.provenance["negative_modes"] == 0
@@ -170,7 +169,7 @@ def test_build_passes_the_law_and_its_parameters_to_the_sweeps(tmp_path):
     from solver.build import build_table
     from solver.table import load_table
 
-    grid = {"mesh": 16, "betas": np.array([0.0, 0.5, 1.0, 1.5]), "n_t": 4, "workers": 1}
+    grid = {"mesh": 16, "betas": np.array([0.0, 0.5, 1.0, 1.5]), "n_t": 4}
     nh = build_table(tmp_path / "nh.npz", writer=atomic_write, version="test", **grid)
     # c2 = 0 is neo-Hookean (the default c2 = 0.1 is not): the same table only if passed through
     mr = build_table(

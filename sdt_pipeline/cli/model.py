@@ -4,7 +4,9 @@ Sub-commands (all dimensionless, G0 = R0 = 1):
 
 - ``sweep``: FE equilibria at fixed beta for a list of alpha (DOLFINx);
 - ``biaxial``: the same from the paper's biaxial (homogeneous spheroid) model;
-- ``table``: build the model table shipped in ``solver/data/`` (or ``--info``: its provenance);
+- ``table``: build a model table shipped in ``solver/data/`` (``--law``: the neo-Hookean table or
+  a law's table over its parameter; in parallel under ``mpirun -n N``), or ``--info``: its
+  provenance;
 - ``ab``: a(beta), b(beta) of ``d = a sqrt(alpha) + b`` over d in [2.5, 6] from the FE table,
   next to the paper's Table I cubics; saved as JSON;
 - ``drop``: the liquid drop (rotating Young–Laplace) for given L/D: alpha, the Vonnegut
@@ -85,10 +87,27 @@ def build_parser() -> argparse.ArgumentParser:
     load_args(sub.add_parser("sweep", help="FE sweep over alpha at fixed beta"), fe=True)
     load_args(sub.add_parser("biaxial", help="biaxial model over alpha at fixed beta"), fe=False)
 
-    p = sub.add_parser("table", help="build the model table (FE, minutes) or show its provenance")
+    p = sub.add_parser(
+        "table",
+        help="build a model table (FE, minutes; run under `mpirun -n N` to share the columns"
+        " among N processes) or show its provenance",
+    )
+    p.add_argument(
+        "--law",
+        choices=tuple(LAWS),
+        default="neo-hookean",
+        help="neo-hookean: the table over (alpha, beta); a law with a parameter: its table over"
+        " (alpha, beta, parameter) (default %(default)s)",
+    )
     p.add_argument("--out", type=Path, default=None, help="output .npz (default: shipped table)")
-    p.add_argument("--workers", type=int, default=2, help="processes over beta (default 2)")
     p.add_argument("--mesh", choices=MESHES, default="default")
+    p.add_argument(
+        "--check",
+        type=int,
+        default=None,
+        metavar="N",
+        help="law tables: random off-grid FE solves of the accuracy check (default 32)",
+    )
     p.add_argument("--info", action="store_true", help="print the table's provenance only")
 
     p = sub.add_parser("ab", help="a(beta), b(beta) from the FE table vs the paper's cubics")
@@ -195,23 +214,40 @@ def _cmd_biaxial(args) -> int:
 def _cmd_table(args) -> int:
     from sdt_pipeline import __version__
     from sdt_pipeline.io import atomic_write, dumps_json
-    from solver.build import build_table
+    from solver.law_table import LAW_GRIDS, law_table_path, load_law_table
     from solver.table import TABLE_PATH, load_table
 
-    path = args.out or TABLE_PATH
+    tabulated = args.law in LAW_GRIDS
+    if args.law != "neo-hookean" and not tabulated:
+        raise ConfigError(f"--law: no table for {args.law!r}")
+    path = args.out or (law_table_path(args.law) if tabulated else TABLE_PATH)
+
+    def load(p: Path):
+        return load_law_table(args.law, p) if tabulated else load_table(p)
+
     if args.info:
         try:
-            table = load_table(path)
+            table = load(path)
         except FileNotFoundError as exc:
             raise ConfigError(str(exc)) from None
         print(dumps_json(table.provenance))
         return EXIT_OK
-    if args.workers < 1:
-        raise ConfigError(f"--workers must be >= 1, got {args.workers}")
-    out = build_table(
-        path, writer=atomic_write, version=__version__, mesh=args.mesh, workers=args.workers
-    )
-    print(dumps_json({"path": str(out), "provenance": load_table(out).provenance}))
+    if args.check is not None and (not tabulated or args.check < 0):
+        raise ConfigError("--check: a number >= 0, for the tables of a law with a parameter")
+    kw = {"writer": atomic_write, "version": __version__, "mesh": args.mesh}
+    if tabulated:
+        from solver.build_law import N_CHECK, build_law_table
+
+        n_check = N_CHECK if args.check is None else args.check
+        out = build_law_table(path, law=args.law, n_check=n_check, **kw)
+    else:
+        from solver.build import build_table
+
+        out = build_table(path, **kw)
+    from mpi4py import MPI  # loaded by the build (after DOLFINx, as the wheel needs)
+
+    if MPI.COMM_WORLD.rank == 0:  # one report, not one per rank
+        print(dumps_json({"path": str(out), "provenance": load(out).provenance}))
     return EXIT_OK
 
 
