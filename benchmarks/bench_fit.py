@@ -2,9 +2,13 @@
 
 - time of ``fit_series`` on the model table for 10 points (target <= 0.2 s), forward and paper;
 - time of the forward fit with the final direct DOLFINx check (coarse and default mesh);
-- coverage of the standard errors and profile intervals over many noise seeds.
+- coverage of the standard errors and profile intervals over many noise seeds;
+- laws (issue 13): a fit with a free law parameter (Gent Jm, on its table; target <= 1 s) and
+  with ``law="auto"``, and the coverage of the errors of Jm, G0 and Gamma over seeds on a Gent
+  bead (Jm = 15) rendered from its table with noise.
 
-Usage: ``.venv/bin/python benchmarks/bench_fit.py [N_SEEDS]`` (default 400).
+Usage: ``.venv/bin/python benchmarks/bench_fit.py [N_SEEDS]`` (default 400; the law coverage
+uses N_SEEDS / 4).
 """
 
 from __future__ import annotations
@@ -39,6 +43,45 @@ def timed(fn, repeat):
         fn()
         times.append(time.perf_counter() - t)
     return statistics.median(times), min(times)
+
+
+def laws(n_seeds: int) -> None:
+    """Timings of a free-law fit and of auto; coverage of the law fit's errors."""
+    gent = solver.load_law_table("gent").at({"Jm": 15.0})
+    omega, d = truth_series(gent)
+    sig = np.full(d.size, SIGMA_D / 4)
+    kw = dict(R0_m=R0_M, delta_rho_kg_m3=DRHO, fe_check=False)
+    rng = np.random.default_rng(7)
+    noisy = d + rng.normal(0.0, SIGMA_D / 4, d.size)
+    for law in ("gent", "auto"):
+        fit_series(omega, noisy, sig, law=law, **kw)  # warm the tables' caches
+        cpu = time.process_time()
+        med, best = timed(lambda law=law: fit_series(omega, noisy, sig, law=law, **kw), 5)
+        cpu = (time.process_time() - cpu) / 5
+        r = fit_series(omega, noisy, sig, law=law, **kw)
+        print(
+            f"law={law}: median {med:.2f} s, best {best:.2f} s, CPU {cpu:.2f} s per fit"
+            f" (target <= 1 s for a free parameter); chosen {r.law}, Jm ="
+            f" {r.law_params.get('Jm', float('nan')):.3g} ± {r.law_params_err.get('Jm', 0):.2g}"
+        )
+    hits = np.zeros(3)
+    n = max(n_seeds // 4, 10)
+    for seed in range(n):
+        rng = np.random.default_rng(seed)
+        r = fit_series(
+            omega, d + rng.normal(0.0, SIGMA_D / 4, d.size), sig, law="gent", rpm_rel_err=0.0, **kw
+        )
+        hits += [
+            abs(r.law_params["Jm"] - 15.0) <= r.law_params_err["Jm"],
+            abs(r.G0_Pa - G0_PA) <= r.G0_err_Pa,
+            abs(r.Gamma_N_m - GAMMA_N_M) <= r.Gamma_err_N_m,
+        ]
+    half = 100 * np.sqrt(0.683 * 0.317 / n)
+    print(
+        f"coverage of the gent fit's 1-sigma errors over {n} seeds (Jm = 15, sigma_d ="
+        f" {SIGMA_D / 4}; expected 68.3 % ± {half:.1f} %): Jm {100 * hits[0] / n:.1f} %,"
+        f" G0 {100 * hits[1] / n:.1f} %, Gamma {100 * hits[2] / n:.1f} %"
+    )
 
 
 def main(argv: list[str]) -> int:
@@ -102,6 +145,7 @@ def main(argv: list[str]) -> int:
         f" Gamma {np.mean(pulls_Gam):+.3f}/{np.std(pulls_Gam):.3f}"
         f"  ({dt / n_seeds * 1e3:.0f} ms per fit)"
     )
+    laws(n_seeds)
     return 0
 
 

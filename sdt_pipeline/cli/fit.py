@@ -6,6 +6,7 @@ import argparse
 import sys
 from collections.abc import Sequence
 from pathlib import Path
+from typing import Any
 
 import pandas as pd
 
@@ -14,14 +15,59 @@ from sdt_pipeline.errors import InputTableError
 from sdt_pipeline.fit import (
     COEFFICIENT_SOURCES,
     DEFAULT_METHOD,
+    LAW_CHOICES,
     METHODS,
     PAPER_MIN_ASPECT_RATIO,
     RPM_RELATIVE_ACCURACY,
     fit_measurements,
 )
 from sdt_pipeline.io import atomic_write_text, dumps_json
+from solver.laws import LAWS
 
 PROG = "sdt-fit"
+
+
+def law_param(text: str) -> tuple[str, float]:
+    """``KEY=NUMBER`` of ``--law-param``."""
+    key, sep, value = text.partition("=")
+    try:
+        if not sep:
+            raise ValueError
+        return key.strip(), float(value)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected KEY=NUMBER, got {text!r}") from None
+
+
+def add_law_options(p: argparse.ArgumentParser) -> None:
+    """``--law`` and ``--law-param`` (shared by sdt-fit and sdt-analyze)."""
+    params = "; ".join(
+        f"{name}: {', '.join(q.name for q in law.parameters)}"
+        for name, law in LAWS.items()
+        if law.parameters
+    )
+    p.add_argument(
+        "--law",
+        choices=LAW_CHOICES,
+        default=None,
+        help="strain-energy law of the bead: neo-hookean (default), mooney-rivlin, gent (their"
+        " parameter fitted with G0 and Gamma unless --law-param fixes it), or auto (fit every"
+        " law, choose by AIC, say when the data cannot tell them apart)",
+    )
+    p.add_argument(
+        "--law-param",
+        type=law_param,
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help=f"fix a law parameter ({params}); repeatable",
+    )
+
+
+def law_options(args: argparse.Namespace) -> dict[str, Any]:
+    """The fit keywords of ``--law``/``--law-param`` (none when neither was given)."""
+    if args.law is None and not args.law_param:
+        return {}
+    return {"law": args.law, "law_params": dict(args.law_param)}
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -85,6 +131,7 @@ def build_parser() -> argparse.ArgumentParser:
     fe.add_argument(
         "--no-fe-check", dest="fe_check", action="store_false", help="skip the FE check"
     )
+    add_law_options(p)
     p.add_argument(
         "--mesh",
         default=None,
@@ -125,6 +172,7 @@ def _main(argv: Sequence[str] | None) -> int:
         fe_check=args.fe_check,  # the methods without an FE check ignore it
         fe_mesh=int(args.mesh) if args.mesh and args.mesh.isdigit() else args.mesh,
         source=str(args.table),
+        **law_options(args),
     )
     text = dumps_json(result.to_dict()) if args.format == "json" else result.report()
     if args.out is not None:

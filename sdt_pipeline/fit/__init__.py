@@ -12,6 +12,12 @@ Methods (the registry :data:`METHODS`; see :func:`fit_series`):
     through the large-deformation points, then ``b(beta) = B``, ``G0 = delta_rho (a(beta) R0 /
     A)²`` and ``Gamma = beta R0 G0``.
 
+Laws (:mod:`~sdt_pipeline.fit.laws`)
+    ``law="mooney-rivlin"|"gent"`` fits with that law's model table, its parameter fixed
+    (``law_params``) or fitted with G0 and Gamma; ``law="auto"`` fits every law and chooses by
+    AIC, reporting the simplest law and the spread across the laws as a model systematic when
+    the data cannot tell them apart (ΔAIC < 2).
+
 Uncertainties (:mod:`~sdt_pipeline.fit.uncertainty`)
     *Statistical*: from the Jacobian of the weighted residuals (standard errors, correlation)
     and from the profile likelihood (intervals where chi² rises by 1 above its minimum, the
@@ -32,8 +38,9 @@ Uncertainties (:mod:`~sdt_pipeline.fit.uncertainty`)
     systematic part through the fit's linearisation.
 
 Modules: ``inputs`` (checks; what a method receives), ``models`` (the forward-model protocol
-and its adapters), ``problem`` (the least-squares problem), ``uncertainty``, ``diagnostics``,
-``assemble`` (optimum -> result), ``forward``, ``paper``, ``result``, ``registry``, ``api``.
+and its adapters), ``laws`` (the law options and their comparison), ``problem`` (the
+least-squares problem), ``uncertainty``, ``diagnostics``, ``assemble`` (optimum -> result),
+``forward``, ``paper``, ``result``, ``registry``, ``api``.
 This package is the one place where the solver's R0 = G0 = 1 units meet SI units.
 """
 
@@ -55,26 +62,31 @@ from sdt_pipeline.fit.inputs import (
     MeasuredSeries,
     validate_table,
 )
+from sdt_pipeline.fit.laws import AIC_INDISTINGUISHABLE, LAW_CHOICES
 from sdt_pipeline.fit.models import (
     ElasticModel,
     FEModel,
     ForwardModel,
+    LawModel,
+    LawSpec,
     Parameter,
     cauchy_number,
 )
 from sdt_pipeline.fit.paper import COEFFICIENT_SOURCES, PAPER_MIN_ASPECT_RATIO
 from sdt_pipeline.fit.registry import DEFAULT_METHOD, METHODS
-from sdt_pipeline.fit.result import FECheck, FitResult
+from sdt_pipeline.fit.result import FECheck, FitResult, LawComparison, LawFit
 from sdt_pipeline.fit.uncertainty import CHI2_P_VALUE_WARNING, PROFILE_DELTA_CHI2
 from sdt_pipeline.physics import omega_from_rpm
 
 __all__ = [
+    "AIC_INDISTINGUISHABLE",
     "CHI2_P_VALUE_WARNING",
     "COEFFICIENT_SOURCES",
     "DEFAULT_METHOD",
     "FEW_POINTS",
     "GAMMA_CONSTRAINED_MIN_ASPECT_RATIO",
     "GAMMA_POORLY_CONSTRAINED_REL_ERR",
+    "LAW_CHOICES",
     "METHODS",
     "MIN_POINTS",
     "PAPER_MIN_ASPECT_RATIO",
@@ -93,6 +105,10 @@ __all__ = [
     "FitResult",
     "ForwardModel",
     "InputTableError",
+    "LawComparison",
+    "LawFit",
+    "LawModel",
+    "LawSpec",
     "MeasuredSeries",
     "Parameter",
     "cauchy_number",

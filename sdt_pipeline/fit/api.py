@@ -5,7 +5,7 @@ registry (:data:`~sdt_pipeline.fit.registry.METHODS`)."""
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 
 import numpy as np
 import pandas as pd
@@ -19,6 +19,7 @@ from sdt_pipeline.fit.inputs import (
     positive,
     validate_table,
 )
+from sdt_pipeline.fit.laws import check_law_options
 from sdt_pipeline.fit.models import ElasticModel, ElasticSource
 from sdt_pipeline.fit.paper import PAPER_MIN_ASPECT_RATIO, Coefficients
 from sdt_pipeline.fit.registry import DEFAULT_METHOD, METHODS
@@ -44,6 +45,8 @@ def fit_series(
     paper_min_aspect_ratio: float = PAPER_MIN_ASPECT_RATIO,
     fe_check: bool | None = None,
     fe_mesh: str | int | None = None,
+    law: str | None = None,
+    law_params: Mapping[str, float] | None = None,
     source: str = "series",
 ) -> FitResult:
     """Fit G0 and Gamma to aspect ratios d = d_max/d_min measured at angular velocities omega.
@@ -93,6 +96,15 @@ def fit_series(
     fe_mesh : str or int, optional
         Mesh of the FE check (``solver.sweep(mesh=...)``); default: the mesh the model table
         was built with (its provenance), else ``"default"``.
+    law : str, optional
+        ``forward`` only: the strain-energy law, ``"neo-hookean"`` (the default model),
+        ``"mooney-rivlin"``, ``"gent"`` (their model tables over ``c2``, ``Jm``) or ``"auto"``
+        (fit every law, choose by AIC, say when the data cannot tell them apart; see
+        :mod:`sdt_pipeline.fit.laws`). Default: the model's own law.
+    law_params : mapping, optional
+        Fixed law parameters (``{"Jm": 15.0}``); a parameter of the law left out is fitted
+        with G0 and Gamma (its error and profile interval in the result). A value outside
+        the law's table is an error.
     source : str
         Name of the input used in error messages.
 
@@ -114,6 +126,10 @@ def fit_series(
     """
     if method not in METHODS:
         raise FitInputError(f"{source}: method must be one of {tuple(METHODS)}, got {method!r}")
+    try:
+        law, law_params = check_law_options(law, law_params, method=method, model=model)
+    except FitInputError as exc:
+        raise FitInputError(f"{source}: {exc}") from None
     series = measured_series(omega_rad_s, aspect_ratio, aspect_ratio_err, source=source)
     inputs = fit_inputs(
         R0_m=R0_m,
@@ -129,6 +145,8 @@ def fit_series(
         paper_min_aspect_ratio=paper_min_aspect_ratio,
         fe_check=fe_check,
         fe_mesh=fe_mesh,
+        law=law,
+        law_params=law_params,
     )
     return METHODS[method].fit(series, inputs, options)
 

@@ -1,27 +1,30 @@
 """From a method's optimum to a :class:`FitResult`: the steps every method shares.
 
-A method finds ``(ln G0, beta)`` and hands an :class:`Optimum` to :func:`assemble_result`,
-which computes, in this order: chi² and the error scale, the covariance, the statistical and
-systematic errors, the profile-likelihood intervals, the residuals of all points, the
-diagnostics; then builds the result.
+A method finds ``(ln G0, beta)`` (and the coordinates of a law's fitted parameters) and hands
+an :class:`Optimum` to :func:`assemble_result`, which computes, in this order: chi² and the
+error scale, the covariance, the statistical and systematic errors, the profile-likelihood
+intervals, the law's parameters with their errors and intervals, the residuals of all points,
+the diagnostics; then builds the result.
 """
 
 from __future__ import annotations
 
 import math
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
 from sdt_pipeline.fit.diagnostics import FitFigures, diagnose
 from sdt_pipeline.fit.inputs import FitInputs, MeasuredSeries
-from sdt_pipeline.fit.models import ElasticModel
+from sdt_pipeline.fit.models import ElasticModel, LawSpec
 from sdt_pipeline.fit.problem import LeastSquaresProblem
-from sdt_pipeline.fit.result import FitResult
+from sdt_pipeline.fit.result import FitResult, LawParameters
 from sdt_pipeline.fit.uncertainty import (
     ErrorScale,
+    SystematicErrors,
     error_scale,
+    law_intervals,
     parameter_covariance,
     profile_intervals,
     statistical_errors,
@@ -46,7 +49,7 @@ class Optimum:
     problem : LeastSquaresProblem
         The used points against the model whose Jacobian and profiles give the errors.
     model : ElasticModel
-        That model (its range enters the diagnostics).
+        The model at the optimum in ``(ln G0, beta)`` (its range enters the diagnostics).
     u, beta : float
         The optimum, ``u = ln G0``.
     used : ndarray of bool
@@ -57,6 +60,14 @@ class Optimum:
         The method's own warnings so far (the diagnostics follow them).
     cov_override : ndarray, optional
         The method's own covariance of (ln G0, beta) from the error bars (else the Jacobian's).
+    law : LawSpec, optional
+        The law (default neo-Hookean); with a ``grid``, its parameter was fitted and
+        ``law_values`` holds the coordinate's optimum (the problem's third parameter).
+    law_values : tuple of float, optional
+        The optimum of the problem's parameters after ``(ln G0, beta)``.
+    suggest_law_auto : bool, optional
+        Whether a neo-Hookean fit that the data reject says to compare the laws (not when it
+        is one of a comparison).
     """
 
     method: str
@@ -69,6 +80,9 @@ class Optimum:
     predict: Callable[[np.ndarray], np.ndarray]
     warnings: tuple[str, ...]
     cov_override: np.ndarray | None = None
+    law: LawSpec = field(default_factory=LawSpec)
+    law_values: tuple[float, ...] = ()
+    suggest_law_auto: bool = True
 
 
 def assemble_result(opt: Optimum, series: MeasuredSeries, inputs: FitInputs) -> FitResult:
@@ -78,14 +92,15 @@ def assemble_result(opt: Optimum, series: MeasuredSeries, inputs: FitInputs) -> 
     problem, u, beta = opt.problem, opt.u, opt.beta
     R0 = inputs.R0_m
     d_fit_all = opt.predict(series.omega_rad_s)
+    params = (u, beta, *opt.law_values)
     n_used = int(opt.used.sum())
-    dof = n_used - 2
-    chi2 = problem.chi2((u, beta))
+    dof = n_used - len(params)
+    chi2 = problem.chi2(params)
     scale = error_scale(chi2, dof, weighted=series.weighted)
-    J = problem.jacobian((u, beta))
+    J = problem.jacobian(params)
     cov = parameter_covariance(J, scale, override=opt.cov_override)
     if cov is None:
-        cov = np.full((2, 2), np.nan)
+        cov = np.full((len(params), len(params)), np.nan)
         warnings.append(_DEGENERATE)
     G0 = math.exp(u)
     Gamma = beta * R0 * G0
@@ -103,6 +118,10 @@ def assemble_result(opt: Optimum, series: MeasuredSeries, inputs: FitInputs) -> 
         Gamma_stat=stat.Gamma,
         weighted=series.weighted,
         n_used=n_used,
+        rest=opt.law_values,
+    )
+    law = _law_parameters(
+        opt, problem, params, cov=cov, syst=syst, chi2=chi2, scale=scale, weighted=series.weighted
     )
     # Residuals of all points (unused ones too, against the fitted curve).
     resid = series.aspect_ratio - d_fit_all
@@ -124,6 +143,8 @@ def assemble_result(opt: Optimum, series: MeasuredSeries, inputs: FitInputs) -> 
                 Gamma=Gamma,
                 Gamma_err=Gamma_err,
                 Gamma_int=Gamma_int,
+                law=opt.law.law,
+                suggest_law_auto=opt.suggest_law_auto,
             )
         )
     )
@@ -166,8 +187,54 @@ def assemble_result(opt: Optimum, series: MeasuredSeries, inputs: FitInputs) -> 
         alpha=alpha_all,
         used=opt.used,
         warnings=tuple(warnings),
+        law=law.law,
+        law_params=law.values,
+        law_params_err=law.errors,
+        law_params_interval=law.intervals,
         _predict=opt.predict,
     )
+
+
+def _law_parameters(
+    opt: Optimum,
+    problem: LeastSquaresProblem,
+    params: tuple[float, ...],
+    *,
+    cov: np.ndarray,
+    syst: SystematicErrors,
+    chi2: float,
+    scale: ErrorScale,
+    weighted: bool,
+) -> LawParameters:
+    """The law's parameters in their own units: the fixed ones (error nan), and a fitted one
+    from its coordinate with the error (statistical and the shape measurement's, as beta's)
+    and the profile interval converted (``Jm = 1/q``: ``q = 0`` is ``Jm = inf``)."""
+    spec = opt.law
+    values = {k: float(v) for k, v in spec.fixed.items()}
+    errors = dict.fromkeys(values, math.nan)
+    intervals = {k: (math.nan, math.nan) for k in values}
+    if spec.grid is not None and opt.law_values:
+        grid = spec.grid
+        q = opt.law_values[0]
+        var_shape = syst.var_rest_shape[0] if syst.var_rest_shape else 0.0
+        q_err = math.sqrt(max(cov[2, 2] + var_shape, 0.0)) if math.isfinite(cov[2, 2]) else math.nan
+        q_lo, q_hi = law_intervals(
+            problem,
+            params,
+            cov=cov,
+            chi2=chi2,
+            scale=scale,
+            weighted=weighted,
+            n_used=int(opt.used.sum()),
+        )[0]
+        value = grid.to_parameter(q)
+        values[grid.parameter] = value
+        # d value / dq: 1 for the parameter itself, -1/q**2 for its inverse
+        slope = (1.0 / q**2 if q > 0 else math.nan) if grid.inverse else 1.0
+        errors[grid.parameter] = q_err * slope
+        ends = [grid.to_parameter(x) if math.isfinite(x) else math.nan for x in (q_lo, q_hi)]
+        intervals[grid.parameter] = (ends[1], ends[0]) if grid.inverse else (ends[0], ends[1])
+    return LawParameters(law=spec.law, values=values, errors=errors, intervals=intervals)
 
 
 def _normalized_residuals(

@@ -1,5 +1,6 @@
 """Plain-words warnings about a fit: how well Gamma is constrained, how many points, chi², a
-trend in the residuals, parameters at a bound, points beyond the model's range.
+trend in the residuals, a neo-Hookean law the data reject, parameters at a bound, points beyond
+the model's range.
 
 :func:`diagnose` runs every check in a fixed order; each check is a function of the fit's
 numbers returning its warnings.
@@ -32,6 +33,7 @@ __all__ = [
     "FIT_WARNING_KINDS",
     "GAMMA_CONSTRAINED_MIN_ASPECT_RATIO",
     "GAMMA_POORLY_CONSTRAINED_REL_ERR",
+    "LAW_INADEQUATE_P_VALUE",
     "RUNS_P_VALUE_WARNING",
     "RUNS_TEST_MIN_POINTS",
     "SEVERITIES",
@@ -58,6 +60,11 @@ RUNS_TEST_MIN_POINTS = 6
 GAMMA_POORLY_CONSTRAINED_REL_ERR = 0.5
 #: Relative margin within which a value is at its bound (against round-off).
 _AT_EDGE_REL = 1e-9
+#: A neo-Hookean fit whose chi² is this improbable *and* whose residuals trend with omega is
+#: clearly inadequate: the warning suggests comparing the laws (``law="auto"``).
+LAW_INADEQUATE_P_VALUE = 1e-3
+#: How each law is named in the chi² warning (the bead "is not neo-Hookean").
+_LAW_WORDS = {"neo-hookean": "neo-Hookean", "mooney-rivlin": "Mooney-Rivlin", "gent": "Gent"}
 #: Severities of a warning: "warning" changes what a number is worth, "info" does not.
 SEVERITIES = ("warning", "info")
 
@@ -84,6 +91,8 @@ class FitFigures:
     Gamma: float
     Gamma_err: float
     Gamma_int: tuple[float, float]
+    law: str = "neo-hookean"
+    suggest_law_auto: bool = True
 
 
 def diagnose(fit: FitFigures) -> list[str]:
@@ -93,6 +102,7 @@ def diagnose(fit: FitFigures) -> list[str]:
         *_few_points(fit),
         *_chi2_tails(fit),
         *_residual_trend(fit),
+        *_law_inadequate(fit),
         *_beta_at_bound(fit),
         *_beyond_model_range(fit),
     ]
@@ -123,8 +133,9 @@ def _few_points(fit: FitFigures) -> list[str]:
     if n_used >= FEW_POINTS:
         return []
     return [
-        f"only {n_used} points enter the fit of 2 parameters ({fit.dof} degree(s) of freedom):"
-        " chi² and the residual checks say little; measure more rotation rates"
+        f"only {n_used} points enter the fit of {n_used - fit.dof} parameters ({fit.dof}"
+        " degree(s) of freedom): chi² and the residual checks say little; measure more"
+        " rotation rates"
     ]
 
 
@@ -138,8 +149,8 @@ def _chi2_tails(fit: FitFigures) -> list[str]:
         out.append(
             f"chi²/dof = {chi2 / dof:.3g} (p = {p:.2g}): the model does not describe the"
             " points within their error bars (the errors are underestimated, or a point is"
-            " bad, or the bead is not neo-Hookean); the statistical errors were therefore"
-            f" scaled up by sqrt(chi²/dof) = {math.sqrt(chi2 / dof):.3g}"
+            f" bad, or the bead is not {_LAW_WORDS.get(fit.law, fit.law)}); the statistical"
+            f" errors were therefore scaled up by sqrt(chi²/dof) = {math.sqrt(chi2 / dof):.3g}"
         )
     p_low = float(stats.chi2.cdf(chi2, dof))
     if p_low < CHI2_P_VALUE_WARNING:
@@ -165,6 +176,24 @@ def _residual_trend(fit: FitFigures) -> list[str]:
     return [
         f"the residuals have a trend with omega (runs test p = {p_runs:.2g}): the"
         " model's curve does not follow the shape of the data"
+    ]
+
+
+def _law_inadequate(fit: FitFigures) -> list[str]:
+    """A neo-Hookean fit with chi² far too large *and* a residual trend: another law?"""
+    if not (fit.law == "neo-hookean" and fit.suggest_law_auto and fit.weighted and fit.dof > 0):
+        return []
+    if not float(stats.chi2.sf(fit.chi2, fit.dof)) < LAW_INADEQUATE_P_VALUE:
+        return []
+    r = fit.norm[fit.used]
+    if not (r.size >= RUNS_TEST_MIN_POINTS and np.all(np.isfinite(r))):
+        return []
+    if not runs_test_p(r) < RUNS_P_VALUE_WARNING:
+        return []
+    return [
+        "the neo-Hookean law does not describe these data (chi² far too large, and the"
+        " residuals trend with omega): the bead may stiffen or soften with strain, and G0 and"
+        ' Gamma are then biased; compare the elastic laws with law="auto" (--law auto)'
     ]
 
 
@@ -250,7 +279,20 @@ FIT_WARNING_KINDS: tuple[FitWarningKind, ...] = (
     FitWarningKind(
         "gamma_poor", "Gamma is poorly constrained (", "warning", "Γ poorly constrained"
     ),
-    FitWarningKind("few_points", "points enter the fit of 2 parameters", "info", "few speeds"),
+    FitWarningKind("few_points", "points enter the fit of", "info", "few speeds"),
+    FitWarningKind(
+        "law_inadequate",
+        "the neo-Hookean law does not describe these data",
+        "warning",
+        "not neo-Hookean: compare the laws (--law auto)",
+    ),
+    FitWarningKind(
+        "laws_indistinguishable",
+        "the data cannot tell the elastic laws apart",
+        "info",
+        "the laws are indistinguishable (model spread in the errors)",
+    ),
+    FitWarningKind("law_chosen", "law comparison (AIC):", "info", "law chosen by AIC"),
     FitWarningKind(
         "chi2_large",
         "scaled up by sqrt(chi²/dof)",

@@ -1,9 +1,13 @@
 """The ``forward`` method: weighted nonlinear least squares of *all* points against the model.
 
-The model is the shipped FE model table (:func:`solver.load_table`) unless another is given;
-parameters ``(ln G0, beta)`` (:class:`~sdt_pipeline.fit.models.ElasticModel`). When DOLFINx is
-there, one direct FE sweep at the optimum checks the table (:func:`check_against_fe`), with the
-table's own law, law parameters and mesh, and gives the contours of the overlays.
+The model is the shipped FE model table (:func:`solver.load_table`, neo-Hookean) unless another
+is given, parameters ``(ln G0, beta)`` (:class:`~sdt_pipeline.fit.models.ElasticModel`); with
+``law`` (:mod:`sdt_pipeline.fit.laws`) the table of that law, its parameter fixed (the table's
+slice, an ElasticModel) or fitted too (:class:`~sdt_pipeline.fit.models.LawModel`, parameters
+``(ln G0, beta, q)``), and ``law="auto"`` compares the laws (:func:`laws.compare_laws`). When
+DOLFINx is there, one direct FE sweep at the optimum checks the table
+(:func:`check_against_fe`), with the table's own law, law parameters and mesh, and gives the
+contours of the overlays.
 """
 
 from __future__ import annotations
@@ -14,18 +18,20 @@ from dataclasses import replace
 import numpy as np
 
 import solver
+from sdt_pipeline.fit import laws
 from sdt_pipeline.fit.assemble import Optimum, assemble_result
 from sdt_pipeline.fit.inputs import FitInputs, FitMethod, FitOptions, MeasuredSeries
-from sdt_pipeline.fit.models import ElasticModel, ElasticSource, FEModel
+from sdt_pipeline.fit.models import ElasticModel, ElasticSource, FEModel, LawModel, LawSpec
 from sdt_pipeline.fit.problem import LeastSquaresProblem
 from sdt_pipeline.fit.result import FECheck, FitResult
+from solver.law_table import LAW_GRIDS, LawTableSlice
 
 __all__ = ["FE_TABLE_DIFF_FRACTION", "METHOD", "check_against_fe", "elastic_model", "fit_forward"]
 
 #: The table is trusted when it matches the direct FE solve to this fraction of the data's
 #: error: a bias that small moves the fit by much less than its own uncertainty.
 FE_TABLE_DIFF_FRACTION = 0.2
-#: Name of the shipped model table as a model.
+#: Name of the shipped model table as a model (a law's table: ``fe-table-<law>``).
 TABLE_MODEL_NAME = "fe-table"
 
 
@@ -39,9 +45,51 @@ def elastic_model(model: ElasticModel | ElasticSource | None) -> ElasticModel:
 
 
 def fit_forward(series: MeasuredSeries, inputs: FitInputs, options: FitOptions) -> FitResult:
-    """The forward method (see the module docstring); options ``model``, ``fe_check``,
-    ``fe_mesh``."""
-    model = elastic_model(options.model)
+    """The forward method (see the module docstring); options ``model``, ``law``,
+    ``law_params``, ``fe_check``, ``fe_mesh``."""
+    if options.law == laws.AUTO:
+        return laws.compare_laws(series, inputs, options, fit_one=fit_one_law)
+    return fit_one_law(series, inputs, options)
+
+
+def fit_one_law(
+    series: MeasuredSeries,
+    inputs: FitInputs,
+    options: FitOptions,
+    *,
+    suggest_law_auto: bool = True,
+) -> FitResult:
+    """The forward fit with one law: the model's (neo-Hookean by default), or ``options.law``
+    with its parameter fixed (``options.law_params``) or fitted."""
+    law = options.law or "neo-hookean"
+    if law == "neo-hookean" or law not in LAW_GRIDS:
+        model = elastic_model(options.model)
+        spec = LawSpec(model.law, dict(model.law_params))
+        return _fit(series, inputs, options, model, spec, suggest_law_auto=suggest_law_auto)
+    table = laws.law_table(law)
+    fixed = laws.fixed_law_params(law, options.law_params)
+    name = f"{TABLE_MODEL_NAME}-{law}"
+    if fixed:
+        q = table.coordinate(fixed[table.parameter])
+        model = ElasticModel(LawTableSlice(table, q), name=name)
+        spec = LawSpec(law, fixed)
+        return _fit(series, inputs, options, model, spec, suggest_law_auto=suggest_law_auto)
+    free = LawModel(table, name=name)
+    spec = LawSpec(law, {}, table.grid)
+    return _fit(series, inputs, options, free, spec, suggest_law_auto=suggest_law_auto)
+
+
+def _fit(
+    series: MeasuredSeries,
+    inputs: FitInputs,
+    options: FitOptions,
+    model: ElasticModel | LawModel,
+    law: LawSpec,
+    *,
+    suggest_law_auto: bool = True,
+) -> FitResult:
+    """Optimum, FE check and result of ``model``: an ElasticModel (2 parameters), or a LawModel
+    (3), whose slice at the fitted q then predicts, gives the contours and is checked."""
     problem = LeastSquaresProblem(
         model,
         series.omega_rad_s,
@@ -50,18 +98,19 @@ def fit_forward(series: MeasuredSeries, inputs: FitInputs, options: FitOptions) 
         R0_m=inputs.R0_m,
         delta_rho_kg_m3=inputs.delta_rho_kg_m3,
     )
-    warnings = [*series.notes, *_table_range_warnings(model, series.aspect_ratio)]
-    u, beta = problem.optimum(problem.start())
+    u, beta, *law_values = problem.optimum(problem.start())
+    at = model.at(law_values[0]) if isinstance(model, LawModel) else model
+    warnings = [*series.notes, *_table_range_warnings(at, series.aspect_ratio)]
     G0 = math.exp(u)
 
     def predict(w: np.ndarray) -> np.ndarray:
-        return model.d(inputs.alpha(w, G0_Pa=G0), beta)
+        return at.d(inputs.alpha(w, G0_Pa=G0), beta)
 
     contour = None
-    if model.has_contour:
+    if at.has_contour:
 
         def contour(w: float) -> np.ndarray:
-            return model.contour_rz_um(
+            return at.contour_rz_um(
                 (u, beta), w, R0_m=inputs.R0_m, delta_rho_kg_m3=inputs.delta_rho_kg_m3
             )
 
@@ -69,7 +118,7 @@ def fit_forward(series: MeasuredSeries, inputs: FitInputs, options: FitOptions) 
     run_check = options.fe_check if options.fe_check is not None else solver.fem_available()
     if run_check:
         check = check_against_fe(
-            model,
+            at,
             (u, beta),
             series,
             inputs,
@@ -81,12 +130,15 @@ def fit_forward(series: MeasuredSeries, inputs: FitInputs, options: FitOptions) 
         method=METHOD.name,
         coefficients=model.name,
         problem=problem,
-        model=model,
+        model=at,
         u=u,
         beta=beta,
         used=np.ones(series.aspect_ratio.size, dtype=bool),
         predict=predict,
         warnings=tuple(warnings),
+        law=law,
+        law_values=tuple(law_values),
+        suggest_law_auto=suggest_law_auto,
     )
     return replace(assemble_result(optimum, series, inputs), fe_check=check, _contour=contour)
 

@@ -10,8 +10,8 @@ the systematic errors). :class:`FitMethod` is what the registry
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
-from dataclasses import dataclass
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass, field
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -314,6 +314,8 @@ class FitOptions:
     paper_min_aspect_ratio: float
     fe_check: bool | None
     fe_mesh: str | int | None
+    law: str | None = None
+    law_params: Mapping[str, float] = field(default_factory=dict)
 
 
 @dataclass(frozen=True)

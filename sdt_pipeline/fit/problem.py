@@ -2,8 +2,8 @@
 
 ``chi²(p) = sum(((model.predict(p, omega) - d) / sigma)²)`` over the fitted parameters ``p``
 of a :class:`~sdt_pipeline.fit.models.ForwardModel`: its global start and local optimum, and
-the 1-D profiles (one parameter fixed, the other re-optimised) behind the profile-likelihood
-intervals.
+the profiles (one parameter fixed, the others re-optimised) behind the profile-likelihood
+intervals: one other parameter by :func:`minimize_1d`, several by :func:`minimize_nd`.
 """
 
 from __future__ import annotations
@@ -16,7 +16,7 @@ from scipy import optimize
 
 from sdt_pipeline.fit.models import ForwardModel, fitted_parameters
 
-__all__ = ["LeastSquaresProblem", "minimize_1d"]
+__all__ = ["LeastSquaresProblem", "minimize_1d", "minimize_nd"]
 
 #: A fitted parameter this close to a physical bound is at it (well below the optimiser's
 #: tolerance on beta).
@@ -130,6 +130,30 @@ class LeastSquaresProblem:
 
         return minimize_1d(rj, other_start, lo, hi)
 
+    def profile(
+        self, index: int, value: float, start: Sequence[float]
+    ) -> tuple[float, tuple[float, ...]]:
+        """min of chi² over the other parameters with parameter ``index`` fixed at ``value``,
+        from ``start`` (all parameters); returns (chi2, all parameters at that minimum)."""
+        box = self.bounds()
+        free = [i for i in range(len(box)) if i != index]
+
+        def full(x: np.ndarray) -> list[float]:
+            p = [0.0] * len(box)
+            p[index] = value
+            for i, xi in zip(free, x, strict=True):
+                p[i] = float(xi)
+            return p
+
+        def rj(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+            p = full(x)
+            return self.residuals(p), self.jacobian(p)[:, free]
+
+        c, x = minimize_nd(
+            rj, [start[i] for i in free], [box[i][0] for i in free], [box[i][1] for i in free]
+        )
+        return c, tuple(full(x))
+
 
 def minimize_1d(
     rj: Callable[[float], tuple[np.ndarray, np.ndarray]], x0: float, lo: float, hi: float
@@ -161,3 +185,59 @@ def minimize_1d(
         if moved <= _INNER_XTOL * (1.0 + abs(x)):
             break
     return c, x
+
+
+def minimize_nd(
+    rj: Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]],
+    x0: Sequence[float],
+    lo: Sequence[float],
+    hi: Sequence[float],
+) -> tuple[float, np.ndarray]:
+    """Bounded Gauss–Newton in several parameters with step halving: min of ``|r(x)|²``.
+
+    ``rj(x) -> (residuals, Jacobian (N, k))``. A parameter on a bound whose step points out of
+    the box is held there for that step (an active set), so a minimum on a bound (a law at its
+    neo-Hookean limit) is reached. Returns (chi2, x). Warm-started, as in the profiles, it
+    needs a few steps.
+    """
+    lo_a, hi_a = np.asarray(lo, dtype=float), np.asarray(hi, dtype=float)
+    x = np.clip(np.asarray(x0, dtype=float), lo_a, hi_a)
+    r, j = rj(x)
+    c = float(r @ r)
+    for _ in range(_INNER_MAX_STEPS):
+        step = _projected_step(r, j, x, lo_a, hi_a)
+        if step is None:
+            break
+        for _ in range(_INNER_MAX_HALVINGS):
+            x_new = np.clip(x + step, lo_a, hi_a)
+            r_new, j_new = rj(x_new)
+            c_new = float(r_new @ r_new)
+            if c_new <= c:
+                break
+            step = 0.5 * step
+        else:
+            break
+        moved = np.abs(x_new - x)
+        x, r, j, c = x_new, r_new, j_new, c_new
+        if np.all(moved <= _INNER_XTOL * (1.0 + np.abs(x))):
+            break
+    return c, x
+
+
+def _projected_step(
+    r: np.ndarray, j: np.ndarray, x: np.ndarray, lo: np.ndarray, hi: np.ndarray
+) -> np.ndarray | None:
+    """The Gauss–Newton step with the parameters held that sit on a bound and would leave it;
+    None when no parameter can move."""
+    free = np.ones(x.size, dtype=bool)
+    for _ in range(x.size):
+        step = np.zeros(x.size)
+        if not free.any():
+            return None
+        sol, *_ = np.linalg.lstsq(j[:, free], -r, rcond=None)
+        step[free] = sol
+        out = free & (((x <= lo) & (step < 0)) | ((x >= hi) & (step > 0)))
+        if not out.any():
+            return step if np.any(step != 0) else None
+        free &= ~out
+    return None

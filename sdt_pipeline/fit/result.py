@@ -1,6 +1,8 @@
-"""The result of a fit: :class:`FitResult` (G0, Gamma, errors, diagnostics, the fitted curve)
-and :class:`FECheck` (the direct DOLFINx check of the model table), with their JSON form and
-plain-text report. Fields are SI; the dictionaries add mN/m for Gamma."""
+"""The result of a fit: :class:`FitResult` (G0, Gamma, errors, diagnostics, the fitted curve),
+:class:`FECheck` (the direct DOLFINx check of the model table), :class:`LawParameters` (the
+law's parameters of a fit) and :class:`LawComparison` (the fits of every law and the verdict,
+``law="auto"``), with their JSON form and plain-text report. Fields are SI; the dictionaries add
+mN/m for Gamma."""
 
 from __future__ import annotations
 
@@ -16,7 +18,7 @@ from sdt_pipeline.errors import FitError
 from sdt_pipeline.fit.models import cauchy_number
 from sdt_pipeline.physics import rpm_from_omega
 
-__all__ = ["FECheck", "FitResult"]
+__all__ = ["FECheck", "FitResult", "LawComparison", "LawFit", "LawParameters"]
 
 #: The per-point arrays of a FitResult (stored read-only).
 _ARRAY_FIELDS = (
@@ -76,6 +78,21 @@ class FECheck:
         }
 
 
+@dataclass(frozen=True)
+class LawParameters:
+    """A fit's strain-energy law and its parameters (their own units: ``c2``, ``Jm``).
+
+    ``errors``: 1-sigma, nan for a fixed parameter; ``intervals``: statistical profile
+    intervals (nan ends where the table ends first; ``Jm`` may reach ``inf``, the neo-Hookean
+    limit).
+    """
+
+    law: str
+    values: dict[str, float]
+    errors: dict[str, float]
+    intervals: dict[str, tuple[float, float]]
+
+
 @dataclass(frozen=True, eq=False)
 class FitResult:
     """G0 and Gamma fitted to one omega-series, with uncertainties and diagnostics.
@@ -132,6 +149,13 @@ class FitResult:
         Diagnostics in plain words.
     fe_check : FECheck or None
         The direct DOLFINx check at the optimum, when it ran.
+    law : str
+        The strain-energy law of the model (``"neo-hookean"``, ``"mooney-rivlin"``, ``"gent"``).
+    law_params, law_params_err, law_params_interval : dict
+        Its parameters (fixed or fitted), their 1-sigma errors (nan when fixed) and profile
+        intervals (see :class:`LawParameters`).
+    law_comparison : LawComparison or None
+        With ``law="auto"``: every law's fit and the verdict.
     """
 
     method: str
@@ -180,6 +204,11 @@ class FitResult:
     aspect_ratio_rel_sys: float = 0.0
     warnings: tuple[str, ...] = ()
     fe_check: FECheck | None = None
+    law: str = "neo-hookean"
+    law_params: dict[str, float] = field(default_factory=dict)
+    law_params_err: dict[str, float] = field(default_factory=dict)
+    law_params_interval: dict[str, tuple[float, float]] = field(default_factory=dict)
+    law_comparison: LawComparison | None = None
     _predict: Callable[[np.ndarray], np.ndarray] | None = field(default=None, repr=False)
     _contour: Callable[[float], np.ndarray] | None = field(default=None, repr=False)
 
@@ -263,6 +292,13 @@ class FitResult:
         out = {
             "method": self.method,
             "coefficients": self.coefficients,
+            "law": self.law,
+            "law_params": dict(self.law_params),
+            "law_params_err": dict(self.law_params_err),
+            "law_params_interval": {k: list(v) for k, v in self.law_params_interval.items()},
+            "law_comparison": (
+                None if self.law_comparison is None else self.law_comparison.to_list()
+            ),
             "G0_Pa": self.G0_Pa,
             "G0_err_Pa": self.G0_err_Pa,
             "G0_stat_err_Pa": self.G0_stat_err_Pa,
@@ -303,6 +339,26 @@ class FitResult:
         }
         return out
 
+    def _law_lines(self) -> list[str]:
+        """The law and its parameters, and the comparison of the laws (``law="auto"``); none
+        for the default neo-Hookean fit (whose report stays as it was)."""
+        if self.law == "neo-hookean" and self.law_comparison is None:
+            return []
+        parts = []
+        for key, value in self.law_params.items():
+            err = self.law_params_err.get(key, math.nan)
+            lo, hi = self.law_params_interval.get(key, (math.nan, math.nan))
+            fixed = math.isnan(err) and math.isnan(lo) and math.isnan(hi)
+            parts.append(
+                f"{key} = {value:.4g} (fixed)"
+                if fixed
+                else f"{key} = {value:.4g} ± {err:.2g}; profile 68% {_interval_text(lo, hi)}"
+            )
+        lines = [f"  law   = {self.law}" + (": " + ", ".join(parts) if parts else "")]
+        if self.law_comparison is not None:
+            lines.extend(self.law_comparison.report_lines())
+        return lines
+
     def report(self) -> str:
         """A plain-text report of the fit for a physicist."""
         interval = _interval_text
@@ -317,6 +373,7 @@ class FitResult:
             f" sys {1e3 * self.Gamma_sys_err_N_m:.2g});"
             f" profile 68% {interval(*self.Gamma_interval_N_m, scale=1e3)} mN/m",
             f"  beta  = {self.beta:.4g} ± {self.beta_err:.2g}",
+            *self._law_lines(),
             f"  correlation(G0, Gamma) = {self.correlation:+.3f} (statistical),"
             f" {self.correlation_total:+.3f} (with systematics)",
             f"  chi2 = {self.chi2:.4g} for {self.dof} dof (reduced {self.reduced_chi2:.3g}); "
@@ -362,3 +419,88 @@ def _interval_text(lo: float, hi: float, scale: float = 1.0, fmt: str = ".4g") -
         return "unbounded" if not math.isfinite(v) else format(scale * v, fmt)
 
     return f"[{one(lo)}, {one(hi)}]"
+
+
+@dataclass(frozen=True, eq=False)
+class LawFit:
+    """One law's fit in a comparison: the fit, its number of fitted parameters, its AIC
+    (``chi2 + 2 k``) and the difference to the smallest."""
+
+    result: FitResult
+    n_fitted: int
+    aic: float
+    delta_aic: float
+
+    @property
+    def law(self) -> str:
+        """The law's name."""
+        return self.result.law
+
+    def to_dict(self, *, chosen: bool) -> dict:
+        """One entry of fit.json's ``law_comparison``."""
+        r = self.result
+        return {
+            "law": r.law,
+            "chosen": chosen,
+            "law_params": dict(r.law_params),
+            "law_params_err": dict(r.law_params_err),
+            "n_fitted_parameters": self.n_fitted,
+            "chi2": r.chi2,
+            "reduced_chi2": r.reduced_chi2,
+            "aic": self.aic,
+            "delta_aic": self.delta_aic,
+            "G0_Pa": r.G0_Pa,
+            "G0_err_Pa": r.G0_err_Pa,
+            "Gamma_mN_m": r.Gamma_mN_m,
+            "Gamma_err_mN_m": r.Gamma_err_mN_m,
+        }
+
+
+@dataclass(frozen=True, eq=False)
+class LawComparison:
+    """Every law fitted to one series, and which one the result reports.
+
+    Attributes
+    ----------
+    fits : tuple of LawFit
+        In the order of :data:`solver.laws.LAWS` (simplest first).
+    chosen : str
+        The law reported: the smallest AIC, or, when the data cannot tell the laws apart, the
+        simplest of those within the threshold of it.
+    indistinguishable : tuple of str
+        The laws within the threshold of the smallest AIC (the best included).
+    G0_spread_Pa, Gamma_spread_N_m : float
+        Half the range of G0 and Gamma across ``indistinguishable`` (0 when one law): the
+        model systematic, included in the reported errors.
+    verdict : str
+        The comparison in words.
+    """
+
+    fits: tuple[LawFit, ...]
+    chosen: str
+    indistinguishable: tuple[str, ...]
+    G0_spread_Pa: float
+    Gamma_spread_N_m: float
+    verdict: str
+
+    def fit(self, law: str) -> LawFit:
+        """The fit of ``law``."""
+        return next(f for f in self.fits if f.law == law)
+
+    def to_list(self) -> list[dict]:
+        """fit.json's ``law_comparison``: one entry per law."""
+        return [f.to_dict(chosen=f.law == self.chosen) for f in self.fits]
+
+    def report_lines(self) -> list[str]:
+        """The comparison as lines of :meth:`FitResult.report`."""
+        lines = ["  law comparison (AIC = chi2 + 2 k, the tables' accuracy with the errors):"]
+        for f in self.fits:
+            r = f.result
+            params = ", ".join(f"{k} = {v:.4g}" for k, v in r.law_params.items())
+            lines.append(
+                f"    {'*' if f.law == self.chosen else ' '} {f.law:14s} dAIC {f.delta_aic:7.2f}"
+                f"  chi2 {r.chi2:9.4g}  G0 {r.G0_Pa:8.4g} Pa  Gamma {r.Gamma_mN_m:8.4g} mN/m"
+                + (f"  ({params})" if params else "")
+            )
+        lines.append(f"    {self.verdict}")
+        return lines

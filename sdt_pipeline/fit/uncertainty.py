@@ -23,7 +23,7 @@ import numpy as np
 from scipy import optimize, stats
 
 from sdt_pipeline.fit.inputs import FitInputs
-from sdt_pipeline.fit.problem import LeastSquaresProblem, minimize_1d
+from sdt_pipeline.fit.problem import LeastSquaresProblem, minimize_1d, minimize_nd
 
 __all__ = [
     "CHI2_P_VALUE_WARNING",
@@ -34,6 +34,7 @@ __all__ = [
     "SystematicErrors",
     "birge_ratio2",
     "error_scale",
+    "law_intervals",
     "parameter_covariance",
     "profile_interval",
     "profile_intervals",
@@ -122,12 +123,14 @@ def statistical_errors(
 @dataclass(frozen=True)
 class SystematicErrors:
     """1-sigma systematic errors of G0 and Gamma, their covariance (the parts are fully
-    correlated), and the shape measurement's variance of beta."""
+    correlated), and the shape measurement's variance of beta and of any further fitted
+    parameter (a law's, in ``var_rest_shape``)."""
 
     G0: float
     Gamma: float
     cov_G0_Gamma: float
     var_beta_shape: float
+    var_rest_shape: tuple[float, ...] = ()
 
 
 def shape_bias_covariance(
@@ -140,7 +143,7 @@ def shape_bias_covariance(
     weighted least-squares optimum by ``pinv(J) @ (delta_d / sigma)`` (linearised).
     """
     if rel <= 0 or d.size < 2 or not np.all(np.isfinite(J)):
-        return np.zeros((2, 2))
+        return np.zeros((J.shape[1], J.shape[1]))
     span = d.max() - d.min()
     t = 2.0 * (d - d.min()) / span - 1.0 if span > 0 else np.zeros_like(d)
     pinv = np.linalg.pinv(J)
@@ -171,7 +174,11 @@ def systematic_errors(
     Gamma_sys = math.sqrt((relGam * Gamma) ** 2 + max(var_Gamma_shape, 0.0))
     cov_sys += G0 * R0 * G0 * (beta * cm[0, 0] + cm[0, 1])
     return SystematicErrors(
-        G0=G0_sys, Gamma=Gamma_sys, cov_G0_Gamma=cov_sys, var_beta_shape=cm[1, 1]
+        G0=G0_sys,
+        Gamma=Gamma_sys,
+        cov_G0_Gamma=cov_sys,
+        var_beta_shape=cm[1, 1],
+        var_rest_shape=tuple(float(cm[i, i]) for i in range(2, cm.shape[0])),
     )
 
 
@@ -192,7 +199,7 @@ def _profile_Gamma(
     problem: LeastSquaresProblem, gamma: float, u_start: float
 ) -> tuple[float, float]:
     """min over u = ln G0 of chi² at fixed Gamma (beta = Gamma / (R0 e^u)); (chi2, u)."""
-    (u_lo, u_hi), (_, b_hi) = problem.bounds()
+    (u_lo, u_hi), (_, b_hi) = problem.bounds()[:2]
     R0 = problem.R0_m
     if gamma > 0 and math.isfinite(b_hi):
         # beta <= beta_max means e^u >= Gamma / (R0 beta_max)
@@ -206,6 +213,34 @@ def _profile_Gamma(
         return problem.residuals((u, beta)), j[:, 0] - beta * j[:, 1]
 
     return minimize_1d(rj, u_start, u_lo, u_hi)
+
+
+def _profile_Gamma_rest(
+    problem: LeastSquaresProblem, gamma: float, start: tuple[float, ...]
+) -> tuple[float, tuple[float, ...]]:
+    """As :func:`_profile_Gamma` with further fitted parameters (a law's), re-optimised with
+    u; ``start`` and the result's second part are ``(u, *rest)``."""
+    box = problem.bounds()
+    (u_lo, u_hi), (_, b_hi) = box[:2]
+    R0 = problem.R0_m
+    if gamma > 0 and math.isfinite(b_hi):
+        u_lo = max(u_lo, math.log(gamma / (R0 * b_hi)))
+    if u_lo >= u_hi:
+        return math.inf, start
+
+    def params(x: np.ndarray) -> tuple[float, ...]:
+        return (float(x[0]), gamma / (R0 * math.exp(x[0])), *map(float, x[1:]))
+
+    def rj(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        p = params(x)
+        j = problem.jacobian(p)
+        cols = np.column_stack([j[:, 0] - p[1] * j[:, 1], j[:, 2:]])
+        return problem.residuals(p), cols
+
+    lo = [u_lo, *(b[0] for b in box[2:])]
+    hi = [u_hi, *(b[1] for b in box[2:])]
+    c, x = minimize_nd(rj, start, lo, hi)
+    return c, tuple(map(float, x))
 
 
 def profile_interval(
@@ -272,6 +307,16 @@ def _interval_end(
         return x_out
 
 
+def _profile_level(chi2: float, scale: ErrorScale, *, weighted: bool, n_used: int) -> float:
+    """The chi² level of the intervals; -inf for an exact fit without error bars."""
+    scale2 = scale.scale2
+    level = chi2 + PROFILE_DELTA_CHI2 * (scale2 if math.isfinite(scale2) else math.nan)
+    exact = not weighted and math.sqrt(chi2 / max(n_used, 1)) < EXACT_FIT_RESIDUAL
+    if exact or (math.isfinite(level) and level <= chi2):
+        return -math.inf
+    return level
+
+
 def profile_intervals(
     problem: LeastSquaresProblem,
     *,
@@ -283,25 +328,33 @@ def profile_intervals(
     Gamma_stat: float,
     weighted: bool,
     n_used: int,
+    rest: tuple[float, ...] = (),
 ) -> tuple[tuple[float, float], tuple[float, float]]:
     """Statistical profile-likelihood intervals of G0 and Gamma (Pa, N/m).
 
-    An exact fit without error bars has zero-width intervals; nan ends where the likelihood
-    does not rise enough before the model's range ends.
+    ``rest``: the optimum of further fitted parameters (a law's), re-optimised in each
+    profile. An exact fit without error bars has zero-width intervals; nan ends where the
+    likelihood does not rise enough before the model's range ends.
     """
     R0 = problem.R0_m
     G0 = math.exp(u)
     Gamma = beta * R0 * G0
-    scale2 = scale.scale2
-    level = chi2 + PROFILE_DELTA_CHI2 * (scale2 if math.isfinite(scale2) else math.nan)
-    exact = not weighted and math.sqrt(chi2 / max(n_used, 1)) < EXACT_FIT_RESIDUAL
-    if exact or (math.isfinite(level) and level <= chi2):  # exact fit without error bars
+    level = _profile_level(chi2, scale, weighted=weighted, n_used=n_used)
+    if level == -math.inf:  # exact fit without error bars
         return (G0, G0), (Gamma, Gamma)
     if not (math.isfinite(level) and math.isfinite(var_u) and var_u > 0):
         return (math.nan, math.nan), (math.nan, math.nan)
-    (u_lo, u_hi), (_, b_hi) = problem.bounds()
+    (u_lo, u_hi), (_, b_hi) = problem.bounds()[:2]
     su = math.sqrt(var_u)
-    ulo, uhi = profile_interval(problem.profile_first, u, beta, su, u_lo, u_hi, level)
+    if rest:
+
+        def profile_u(value: float, inner: tuple[float, ...]) -> tuple[float, tuple]:
+            c, p = problem.profile(0, value, (value, *inner))
+            return c, p[1:]
+
+        ulo, uhi = profile_interval(profile_u, u, (beta, *rest), su, u_lo, u_hi, level)
+    else:
+        ulo, uhi = profile_interval(problem.profile_first, u, beta, su, u_lo, u_hi, level)
     G0_int = (
         math.exp(ulo) if math.isfinite(ulo) else math.nan,
         math.exp(uhi) if math.isfinite(uhi) else math.nan,
@@ -309,8 +362,52 @@ def profile_intervals(
     s_gam = max(Gamma_stat, _GAMMA_MIN_STEP_REL * max(Gamma, G0 * R0))
     gam_hi_bound = b_hi * R0 * math.exp(u_hi) if math.isfinite(b_hi) else math.inf
 
+    if rest:
+
+        def profile_Gamma_rest(gamma: float, start: tuple[float, ...]) -> tuple[float, tuple]:
+            return _profile_Gamma_rest(problem, gamma, start)
+
+        Gamma_int = profile_interval(
+            profile_Gamma_rest, Gamma, (u, *rest), s_gam, 0.0, gam_hi_bound, level
+        )
+        return G0_int, Gamma_int
+
     def profile_Gamma(gamma: float, u_start: float) -> tuple[float, float]:
         return _profile_Gamma(problem, gamma, u_start)
 
     Gamma_int = profile_interval(profile_Gamma, Gamma, u, s_gam, 0.0, gam_hi_bound, level)
     return G0_int, Gamma_int
+
+
+def law_intervals(
+    problem: LeastSquaresProblem,
+    params: tuple[float, ...],
+    *,
+    cov: np.ndarray,
+    chi2: float,
+    scale: ErrorScale,
+    weighted: bool,
+    n_used: int,
+) -> tuple[tuple[float, float], ...]:
+    """Profile-likelihood intervals of the fitted parameters after ``(ln G0, beta)`` (a law's,
+    in the model's coordinates), the others re-optimised; an end on a bound at 0 is 0 (the
+    neo-Hookean limit), nan where the table ends first."""
+    level = _profile_level(chi2, scale, weighted=weighted, n_used=n_used)
+    box = problem.bounds()
+    out = []
+    for i in range(2, len(params)):
+        x = params[i]
+        var = cov[i, i]
+        if level == -math.inf:
+            out.append((x, x))
+            continue
+        if not (math.isfinite(level) and math.isfinite(var) and var > 0):
+            out.append((math.nan, math.nan))
+            continue
+
+        def profile_i(value: float, inner: tuple[float, ...], i: int = i) -> tuple[float, tuple]:
+            return problem.profile(i, value, inner)
+
+        lo, hi = box[i]
+        out.append(profile_interval(profile_i, x, params, math.sqrt(var), lo, hi, level))
+    return tuple(out)

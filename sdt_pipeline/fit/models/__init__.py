@@ -12,12 +12,17 @@ density difference delta_rho, from a few named parameters. :class:`ForwardModel`
     strain-energy law (:func:`solver.load_table`), the paper's asymptote, or any callable.
     Parameters ``(ln_G0, beta)``; the law's own parameters (``law_params`` of the table's
     provenance) are fixed ones.
+:class:`LawModel` (:mod:`.law`)
+    The model table of a law over its parameter (:func:`solver.load_law_table`: Mooney–Rivlin
+    ``c2``, Gent ``1/Jm``) with that parameter fitted too: ``(ln_G0, beta, q)``. With the
+    parameter fixed, the table's slice is an :class:`ElasticModel` (:meth:`LawModel.at`).
+    :class:`LawSpec`: what a fit reports about its law.
 :class:`FEModel` (:mod:`.fe`)
     The direct DOLFINx solve (:func:`solver.sweep`) of one law, with the same parameters:
     the reference a table is checked against (the law and law parameters are the table's).
 
-A further model (a table per elastic law with its law parameter fixed, a rotating liquid drop
-with the one parameter Gamma) is one more module implementing :class:`ForwardModel`.
+A further model (a rotating liquid drop with the one parameter Gamma) is one more module
+implementing :class:`ForwardModel`.
 """
 
 from sdt_pipeline.fit.models.elastic import (
@@ -27,6 +32,7 @@ from sdt_pipeline.fit.models.elastic import (
     ElasticSource,
 )
 from sdt_pipeline.fit.models.fe import FEModel, FESolution
+from sdt_pipeline.fit.models.law import LawModel, LawSpec, coordinate_name
 from sdt_pipeline.fit.models.protocol import (
     ForwardModel,
     Parameter,
@@ -42,7 +48,10 @@ __all__ = [
     "FEModel",
     "FESolution",
     "ForwardModel",
+    "LawModel",
+    "LawSpec",
     "Parameter",
     "cauchy_number",
+    "coordinate_name",
     "fitted_parameters",
 ]

@@ -57,6 +57,9 @@ class FEModel:
         mesh it was built with unless ``mesh`` is given."""
         if mesh is None:
             mesh = table.provenance.get("mesh", "default")
+        # a law table's slice at its neo-Hookean limit (Jm = inf) is solved as neo-Hookean
+        if table.provenance.get("solved_law") == "neo-hookean":
+            return cls(law="neo-hookean", law_params={}, mesh=mesh)
         return cls(law=table.law, law_params=dict(table.law_params), mesh=mesh)
 
     @property

@@ -1,0 +1,231 @@
+"""The strain-energy law of a fit: the ``law``/``law_params`` options, and comparing the laws.
+
+``law`` is a name of :data:`solver.laws.LAWS` or ``"auto"`` (:data:`LAW_CHOICES`). A law with a
+parameter uses its model table (:func:`solver.load_law_table`); a parameter given in
+``law_params`` is fixed (it must lie in the table: :func:`fixed_law_params`), one left out is
+fitted with G0 and Gamma (:class:`~sdt_pipeline.fit.models.LawModel`).
+
+``auto`` (:func:`compare_laws`) fits every law and ranks them by Akaike's information criterion,
+``AIC = chi² + 2 k`` with ``k`` the fitted parameters (``n ln(RSS/n) + 2 k`` without error
+bars); the chi² of the comparison counts each point's error and the tables' accuracy
+(:data:`TABLE_ACCURACY_D`) in quadrature, so that a misfit within what the tables can tell
+(very precise data against a table's interpolation) does not pick a law. Laws within
+:data:`AIC_INDISTINGUISHABLE` of the smallest AIC are not told apart by the data: the result
+is then the simplest of them (the fewest parameters, the first in ``LAWS``), and half the
+range of G0 and Gamma across them is added to the systematic errors as a model systematic.
+Otherwise the law with the smallest AIC is reported. The verdict is one of the result's
+warnings (in words) and the comparison is :attr:`FitResult.law_comparison`.
+
+This module does not fit: :func:`compare_laws` is given the function that fits one law (the
+``forward`` method's), so that the method can offer ``auto`` without a circular import.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Mapping
+from dataclasses import replace
+
+import numpy as np
+
+import solver
+from sdt_pipeline.errors import FitError, FitInputError
+from sdt_pipeline.fit.inputs import FitInputs, FitOptions, MeasuredSeries
+from sdt_pipeline.fit.result import FitResult, LawComparison, LawFit
+from solver.law_table import LAW_GRIDS, LawTable
+from solver.laws import LAWS, check_law
+
+__all__ = [
+    "AIC_INDISTINGUISHABLE",
+    "AUTO",
+    "LAW_CHOICES",
+    "TABLE_ACCURACY_D",
+    "aic",
+    "check_law_options",
+    "compare_laws",
+    "fixed_law_params",
+    "law_table",
+]
+
+#: The ``law`` option's value that compares every law.
+AUTO = "auto"
+#: What ``law`` takes (the CLIs' ``--law`` choices).
+LAW_CHOICES: tuple[str, ...] = (*LAWS, AUTO)
+#: Laws whose AIC is within this of the smallest are not told apart by the data (a
+#: difference below 2 is "substantial support" for both, Burnham & Anderson).
+AIC_INDISTINGUISHABLE = 2.0
+#: The model tables' accuracy in d (what the builds check against fresh FE solves): added in
+#: quadrature to the points' errors in the comparison's chi².
+TABLE_ACCURACY_D = 1e-3
+
+#: ``fit_one(series, inputs, options, suggest_law_auto=...) -> FitResult`` for one law.
+FitOne = Callable[..., FitResult]
+
+
+def _law_of_parameter() -> dict[str, str]:
+    return {p.name: name for name, law in LAWS.items() for p in law.parameters}
+
+
+def check_law_options(
+    law: str | None, law_params: Mapping[str, float] | None, *, method: str, model: object
+) -> tuple[str | None, dict[str, float]]:
+    """Check ``law`` and ``law_params`` (:class:`FitInputError` naming the keyword).
+
+    Returns ``(law, law_params)``: ``law`` None when not given (the model's own law), the
+    parameters as floats. Each parameter must belong to ``law`` (to one of the laws for
+    ``auto``) and lie in its table; the ``paper`` method and a ``model`` of one's own take
+    no law.
+    """
+    params = {str(k): v for k, v in (law_params or {}).items()}
+    if law is None and not params:
+        return None, {}
+    if law is not None and law not in LAW_CHOICES:
+        raise FitInputError(f"law must be one of {LAW_CHOICES}, got {law!r}")
+    if law is None:
+        raise FitInputError("law_params needs law (the law the parameters belong to)")
+    if law != "neo-hookean" and method != "forward":
+        raise FitInputError(f"method {method!r} is neo-Hookean only; law={law!r} needs 'forward'")
+    if law != "neo-hookean" and model is not None:
+        raise FitInputError("give model or law, not both (a model has its own law)")
+    owners = _law_of_parameter()
+    for key in params:
+        if key not in owners or (law != AUTO and owners[key] != law):
+            expected = sorted(owners) if law == AUTO else [p.name for p in LAWS[law].parameters]
+            raise FitInputError(
+                f"law_params: {law} has no parameter {key!r} (its parameters: {expected or 'none'})"
+            )
+    out = {}
+    for key, value in params.items():
+        try:
+            out[key] = float(value)
+        except (TypeError, ValueError):
+            raise FitInputError(f"law_params: {key} must be a number, got {value!r}") from None
+        fixed_law_params(owners[key], {key: out[key]})  # admissible and in the table
+    return law, out
+
+
+def law_table(law: str) -> LawTable:
+    """The shipped table of ``law`` (:class:`FitError` when it is missing)."""
+    try:
+        return solver.load_law_table(law)
+    except FileNotFoundError as exc:
+        raise FitError(str(exc)) from None
+
+
+def fixed_law_params(law: str, law_params: Mapping[str, float]) -> dict[str, float]:
+    """The parameters of ``law`` among ``law_params``, checked against the law and its table
+    (:class:`FitInputError`: "gent Jm = 2 is outside the gent model table (Jm >= 3)")."""
+    mine = {p.name for p in LAWS[law].parameters}
+    chosen = {k: float(v) for k, v in law_params.items() if k in mine}
+    try:
+        check_law(law, chosen)
+        if law in LAW_GRIDS:
+            for value in chosen.values():
+                law_table(law).coordinate(value)
+    except ValueError as exc:  # TableRangeError is one
+        raise FitInputError(f"law_params: {exc}") from None
+    return chosen
+
+
+def aic(result: FitResult) -> float:
+    """Akaike's criterion of a fit: ``chi² + 2 k`` with the errors and the tables' accuracy
+    in quadrature (weighted), ``n ln(RSS/n) + 2 k`` (not)."""
+    k = result.n_used - result.dof
+    if result.weighted:
+        used = result.used
+        var = result.aspect_ratio_err[used] ** 2 + TABLE_ACCURACY_D**2
+        return float(np.sum(result.residuals[used] ** 2 / var)) + 2.0 * k
+    n = result.n_used
+    rss = max(result.chi2, 1e-300)
+    return n * math.log(rss / n) + 2.0 * k
+
+
+def compare_laws(
+    series: MeasuredSeries, inputs: FitInputs, options: FitOptions, *, fit_one: FitOne
+) -> FitResult:
+    """Fit every law, choose by AIC, and return the chosen law's fit with the comparison
+    (see the module docstring). The candidates are fitted without the FE check; the chosen
+    law is fitted again with its FE check when one is to run."""
+    fits: list[FitResult] = []
+    skipped: list[str] = []
+    for law in LAWS:
+        one = replace(options, law=law, law_params=_own(law, options.law_params), fe_check=False)
+        try:
+            fits.append(fit_one(series, inputs, one, suggest_law_auto=False))
+        except FitError as exc:
+            skipped.append(f"{law} ({exc})")
+    if not fits:
+        raise FitError(f"{series.source}: no law could be fitted: {'; '.join(skipped)}")
+    crit = np.array([aic(r) for r in fits])
+    delta = crit - crit.min()
+    close = [r for r, dlt in zip(fits, delta, strict=True) if dlt < AIC_INDISTINGUISHABLE]
+    chosen = min(close, key=lambda r: (r.n_used - r.dof, list(LAWS).index(r.law)))
+    G0s = np.array([r.G0_Pa for r in close])
+    Gammas = np.array([r.Gamma_N_m for r in close])
+    spread_G0 = 0.5 * float(np.ptp(G0s))
+    spread_Gamma = 0.5 * float(np.ptp(Gammas))
+    verdict = _verdict(fits, delta, chosen.law, close, spread_G0, spread_Gamma, skipped)
+    comparison = LawComparison(
+        fits=tuple(
+            LawFit(result=r, n_fitted=r.n_used - r.dof, aic=float(a), delta_aic=float(dlt))
+            for r, a, dlt in zip(fits, crit, delta, strict=True)
+        ),
+        chosen=chosen.law,
+        indistinguishable=tuple(r.law for r in close),
+        G0_spread_Pa=spread_G0,
+        Gamma_spread_N_m=spread_Gamma,
+        verdict=verdict,
+    )
+    run_check = options.fe_check if options.fe_check is not None else solver.fem_available()
+    if run_check:  # the chosen law again, with its FE check (and the check's contours)
+        final_options = replace(
+            options, law=chosen.law, law_params=_own(chosen.law, options.law_params)
+        )
+        chosen = fit_one(series, inputs, final_options, suggest_law_auto=False)
+    return _with_comparison(chosen, comparison)
+
+
+def _own(law: str, law_params: Mapping[str, float]) -> dict[str, float]:
+    names = {p.name for p in LAWS[law].parameters}
+    return {k: v for k, v in law_params.items() if k in names}
+
+
+def _verdict(
+    fits: list[FitResult],
+    delta: np.ndarray,
+    chosen: str,
+    close: list[FitResult],
+    spread_G0: float,
+    spread_Gamma: float,
+    skipped: list[str],
+) -> str:
+    """The comparison in words (one of the result's warnings)."""
+    order = np.argsort(delta)
+    ranking = ", ".join(f"{fits[i].law} {delta[i]:+.1f}" for i in order)
+    not_fitted = f"; not fitted: {', '.join(skipped)}" if skipped else ""
+    if len(close) > 1:
+        names = ", ".join(r.law for r in close)
+        return (
+            f"the data cannot tell the elastic laws apart (ΔAIC < {AIC_INDISTINGUISHABLE:g}"
+            f" among {names}; ΔAIC: {ranking}): the simplest, {chosen}, is reported, and the"
+            f" spread across them (G0 ± {spread_G0:.2g} Pa, Gamma ±"
+            f" {1e3 * spread_Gamma:.2g} mN/m) is included in the errors as a model"
+            f" systematic{not_fitted}"
+        )
+    second = fits[order[1]] if len(order) > 1 else None
+    margin = f" (ΔAIC to the next, {second.law}: {delta[order[1]]:.1f})" if second else ""
+    return f"law comparison (AIC): {chosen} is preferred{margin}; ΔAIC: {ranking}{not_fitted}"
+
+
+def _with_comparison(result: FitResult, comparison: LawComparison) -> FitResult:
+    """The chosen law's fit with the comparison, its verdict and the model systematic."""
+    dG0, dGamma = comparison.G0_spread_Pa, comparison.Gamma_spread_N_m
+    return replace(
+        result,
+        G0_sys_err_Pa=math.hypot(result.G0_sys_err_Pa, dG0),
+        G0_err_Pa=math.hypot(result.G0_err_Pa, dG0),
+        Gamma_sys_err_N_m=math.hypot(result.Gamma_sys_err_N_m, dGamma),
+        Gamma_err_N_m=math.hypot(result.Gamma_err_N_m, dGamma),
+        warnings=(*result.warnings, comparison.verdict),
+        law_comparison=comparison,
+    )
