@@ -9,6 +9,7 @@ with every setting a keyword (the original interface).
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -89,6 +90,8 @@ def synthesize_bead(
     jitter_px: float = 0.3,
     transient_offset_um: float = 20.0,
     viscosity_Pa_s: float | None = None,
+    law: str = "neo-hookean",
+    law_params: Mapping[str, float] | None = None,
     write_R0: bool = True,
     R0_err_um: float | None = None,
     allow_clipping: bool = False,
@@ -107,6 +110,8 @@ def synthesize_bead(
         As in :func:`synthesize`.
     G0_Pa, Gamma_N_m, R0_um, rho_bead_kg_m3, rho_fluid_kg_m3, viscosity_Pa_s : optional
         The bead and the fluid: the fields of :class:`SynthSample`.
+    law, law_params : optional
+        The bead's strain-energy law and its parameters (fields of :class:`SynthSample`).
     settings, binning, tilt_deg, allow_clipping : optional
         The camera: the fields of :class:`SynthCamera` (``settings`` default
         ``RenderSettings()``, the paper's set-up).
@@ -133,6 +138,8 @@ def synthesize_bead(
             rho_bead_kg_m3=rho_bead_kg_m3,
             rho_fluid_kg_m3=rho_fluid_kg_m3,
             viscosity_Pa_s=viscosity_Pa_s,
+            law=law,
+            law_params=dict(law_params or {}),
         ),
         camera=SynthCamera(
             settings=settings if settings is not None else RenderSettings(),
@@ -296,6 +303,8 @@ def _resolve_shapes(
         rho_fluid_kg_m3=sample.rho_fluid_kg_m3,
         source=source,
         mesh=mesh,
+        law=sample.law,
+        law_params=sample.law_params,
     )
 
 
@@ -421,6 +430,8 @@ def _truth(
         "rho_fluid_kg_m3": float(rho_fluid),
         "delta_rho_kg_m3": float(rho_fluid - rho_bead),
         "beta": None if beta is None else float(beta),
+        "law": shapes.detail.get("law", sample.law if shapes.source != "explicit" else None),
+        "law_params": shapes.detail.get("law_params", dict(sample.law_params)),
         "rpm": [float(r) for r in sorted(shapes.rpm)],
         "aspect_ratio": [float(shapes.aspect_ratio[i]) for i in order],
         "alpha": None if alpha is None else [float(alpha[i]) for i in order],

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -11,6 +12,8 @@ from numpy.typing import ArrayLike, NDArray
 import solver
 from sdt_pipeline.physics import buoyancy_bound_m, omega_from_rpm
 from sdt_pipeline.synth.geometry import SynthInputError, _aspect_ratio, _profile
+from solver.law_table import LawTableSlice
+from solver.laws import check_law
 
 __all__ = [
     "SHAPE_SOURCES",
@@ -181,6 +184,8 @@ def bead_shapes(
     rho_fluid_kg_m3: float,
     source: str = "auto",
     mesh: str | int = "default",
+    law: str = "neo-hookean",
+    law_params: Mapping[str, float] | None = None,
 ) -> BeadShapes:
     """Equilibrium contours of a bead at each rpm from the forward model.
 
@@ -192,10 +197,15 @@ def bead_shapes(
         The bead and the fluid.
     source : {"auto", "fe", "table", "biaxial"}, optional
         ``"fe"``: DOLFINx continuation (:func:`solver.sweep`); ``"table"``: the shipped model
-        table's interpolated contours; ``"biaxial"``: the homogeneous spheroid. ``"auto"`` takes
-        the first available in that order.
+        table's interpolated contours (a law's table at its parameters); ``"biaxial"``: the
+        homogeneous spheroid (neo-Hookean only). ``"auto"`` takes the first available in that
+        order.
     mesh : str or int, optional
         FE mesh (for ``"fe"``).
+    law, law_params : optional
+        The strain-energy law and its parameters (:data:`solver.LAWS`; defaults for missing
+        parameters). The small-strain limit is the same for every law (the same shear
+        modulus G0).
 
     Returns
     -------
@@ -215,30 +225,41 @@ def bead_shapes(
         rho_bead_kg_m3=rho_bead_kg_m3,
         rho_fluid_kg_m3=rho_fluid_kg_m3,
     )
+    try:
+        law, params = check_law(law, law_params)
+    except ValueError as exc:
+        raise SynthInputError(f"law: {exc}") from None
     chosen = source
     if source == "auto":
-        chosen = "fe" if solver.fem_available() else ("table" if _table_available() else "biaxial")
-    detail: dict = {}
+        chosen = (
+            "fe" if solver.fem_available() else ("table" if _table_available(law) else "biaxial")
+        )
+    if chosen == "biaxial" and law != "neo-hookean":
+        raise SynthInputError(f"the biaxial model is neo-Hookean only, not {law}")
+    law_detail = {"law": law, "law_params": params}
     if chosen == "fe":
         try:
-            states = solver.sweep(beta, alpha, mesh=mesh)
+            states = solver.sweep(beta, alpha, mesh=mesh, law=law, law_params=params)
         except solver.SolverConvergenceError as exc:
             raise SynthInputError(
                 f"FE shapes for beta = {beta:.4g}, alpha up to {alpha.max():.4g}: {exc}"
             ) from exc
         contours = [s.contour_rz for s in states]
-        detail = {"mesh": states[0].mesh, "law": states[0].law, "function": "solver.sweep"}
+        detail = {"mesh": states[0].mesh, **law_detail, "function": "solver.sweep"}
     elif chosen == "table":
-        table = solver.load_table()
         try:
+            table = _table(law, params)
             contours = [table.contour(a, beta) for a in alpha]
-        except solver.TableRangeError as exc:
+        except (solver.TableRangeError, FileNotFoundError) as exc:
             raise SynthInputError(f"model-table shapes: {exc}") from exc
-        detail = {"function": "solver.load_table().contour", "provenance": table.provenance}
+        function = "solver.load_table().contour"
+        if law != "neo-hookean":
+            function = f"solver.load_law_table({law!r}).at({params}).contour"
+        detail = {**law_detail, "function": function, "provenance": table.provenance}
     else:
         states = [solver.biaxial_state(a, beta) for a in alpha]
         contours = [s.contour_rz for s in states]
-        detail = {"function": "solver.biaxial_state"}
+        detail = {**law_detail, "function": "solver.biaxial_state"}
     return BeadShapes(
         rpm=tuple(float(r) for r in rpm_arr),
         contours_rz_um=tuple(np.asarray(c, dtype=float) * R0_um for c in contours),
@@ -249,9 +270,19 @@ def bead_shapes(
     )
 
 
-def _table_available() -> bool:
+def _table(law: str, params: Mapping[str, float]) -> solver.ModelTable | LawTableSlice:
+    """The shipped table of ``law`` at ``params`` (neo-Hookean: the 2-D table)."""
+    if law == "neo-hookean":
+        return solver.load_table()
+    return solver.load_law_table(law).at(params)
+
+
+def _table_available(law: str = "neo-hookean") -> bool:
     try:
-        solver.load_table()
+        if law == "neo-hookean":
+            solver.load_table()
+        else:
+            solver.load_law_table(law)
     except (OSError, ValueError, AttributeError):
         return False
     return True

@@ -31,6 +31,10 @@ class SynthSample:
         Densities (default water in Fomblin Y).
     viscosity_Pa_s : float or None
         Outer fluid's viscosity for the buoyancy offset (``None``: the inviscid limit).
+    law : str
+        The bead's strain-energy law (a name of :data:`solver.LAWS`; default neo-Hookean).
+    law_params : dict
+        Its parameters (``{"Jm": 15.0}``; defaults for the missing ones).
     """
 
     G0_Pa: float | None = None
@@ -39,6 +43,8 @@ class SynthSample:
     rho_bead_kg_m3: float = 997.0
     rho_fluid_kg_m3: float = 1900.0
     viscosity_Pa_s: float | None = None
+    law: str = "neo-hookean"
+    law_params: dict[str, float] = field(default_factory=dict)
 
 
 @dataclass(frozen=True)
