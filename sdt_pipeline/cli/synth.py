@@ -12,6 +12,7 @@ from pathlib import Path
 import numpy as np
 
 from sdt_pipeline.cli._common import EXIT_OK, make_parser, run
+from sdt_pipeline.cli.fit import law_param
 from sdt_pipeline.synth import (
     FORMATS,
     IMAGING_MODES,
@@ -29,6 +30,7 @@ from sdt_pipeline.synth import (
     synthesize,
     synthesize_drop,
 )
+from solver.laws import LAWS
 
 PROG = "sdt-synth"
 
@@ -87,6 +89,17 @@ def _add_bead_arguments(bead: argparse._ArgumentGroup) -> None:
         help="shape model (auto: fe, table, biaxial)",
     )
     bead.add_argument("--mesh", default="default", help="FE mesh for --source fe (default)")
+    bead.add_argument(
+        "--law", choices=tuple(LAWS), default="neo-hookean", help="strain-energy law (neo-hookean)"
+    )
+    bead.add_argument(
+        "--law-param",
+        type=law_param,
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="law parameter (mooney-rivlin: c2; gent: Jm); repeatable",
+    )
     bead.add_argument(
         "--viscosity-Pa-s",
         type=float,
@@ -388,6 +401,8 @@ def _synthesize(
             rho_bead_kg_m3=args.rho_bead,
             rho_fluid_kg_m3=args.rho_fluid,
             viscosity_Pa_s=args.viscosity_Pa_s,
+            law=args.law,
+            law_params=dict(args.law_param),
         ),
         camera=SynthCamera(
             settings=settings,
