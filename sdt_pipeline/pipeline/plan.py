@@ -10,12 +10,12 @@ from __future__ import annotations
 import logging
 import os
 import tomllib
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 from sdt_pipeline.config import CONFIG_NAME, Experiment, load_experiment
 from sdt_pipeline.errors import ConfigError, RecordingError, SDTError
-from sdt_pipeline.fit import DEFAULT_METHOD, METHODS
+from sdt_pipeline.fit import DEFAULT_METHOD, LAW_CHOICES, METHODS
 from sdt_pipeline.recordings import Recording, find_beads, scan_recordings
 
 __all__ = [
@@ -24,6 +24,7 @@ __all__ = [
     "AnalyzeOptions",
     "BeadPlan",
     "RunPlan",
+    "bead_law_options",
     "check_video_dir",
     "plan_run",
 ]
@@ -55,6 +56,12 @@ class AnalyzeOptions:
     config : Path or None
         An ``experiment.toml`` used instead of ``VIDEO_DIR/experiment.toml`` as the shared
         settings (each bead's own file still overrides it).
+    law : str or None
+        The strain-energy law of every bead (``sdt-analyze --law``: a name of
+        :data:`sdt_pipeline.fit.LAW_CHOICES`); None: each bead's ``[model] law``, else the
+        fit's default (neo-Hookean).
+    law_params : dict
+        Fixed law parameters with ``law`` (``--law-param``).
 
     Raises
     ------
@@ -68,6 +75,8 @@ class AnalyzeOptions:
     force: bool = False
     jobs: int = 1
     config: Path | None = None
+    law: str | None = None
+    law_params: dict[str, float] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
         if self.method not in METHODS:
@@ -78,6 +87,21 @@ class AnalyzeOptions:
             )
         if not isinstance(self.jobs, int) or self.jobs < 1:
             raise ConfigError(f"jobs: expected a positive integer, got {self.jobs!r}")
+        if self.law is not None and self.law not in LAW_CHOICES:
+            raise ConfigError(f"law: expected one of {', '.join(LAW_CHOICES)}, got {self.law!r}")
+        if self.law_params and self.law is None:
+            raise ConfigError("law_params: needs law (the law the parameters belong to)")
+
+
+def bead_law_options(bead: BeadPlan, options: AnalyzeOptions) -> dict:
+    """The fit's ``law``/``law_params`` for a bead: ``--law`` (with its ``--law-param``), else
+    the bead's ``[model]``; none when neither says (the fit's default, neo-Hookean)."""
+    model = bead.experiment.model
+    if options.law:
+        law, params = options.law, options.law_params
+    else:
+        law, params = model.law, model.law_params
+    return {"law": law, "law_params": dict(params)} if law is not None else {}
 
 
 @dataclass(frozen=True)
