@@ -28,7 +28,7 @@ from sdt_pipeline.pipeline.cache import (
     read_bead_record,
     write_bead_record,
 )
-from sdt_pipeline.pipeline.plan import AnalyzeOptions, BeadPlan
+from sdt_pipeline.pipeline.plan import AnalyzeOptions, BeadPlan, bead_law_options
 from sdt_pipeline.pipeline.run import RunIdentity
 from sdt_pipeline.pipeline.status import (
     Issue,
@@ -270,6 +270,7 @@ def _fit(bead: BeadPlan, to_fit: pd.DataFrame, r0: BeadR0, options: AnalyzeOptio
         # None: the fit runs its direct DOLFINx check when DOLFINx is there.
         fe_check=None if options.use_fem else False,
         source=str(bead.out_dir / "measurements.csv"),
+        **bead_law_options(bead, options),
     )
 
 
