@@ -25,8 +25,9 @@ import solver
 from sdt_pipeline import __version__
 from sdt_pipeline.config import Experiment
 from sdt_pipeline.io import atomic_write_json
-from sdt_pipeline.pipeline.plan import AnalyzeOptions, BeadPlan
+from sdt_pipeline.pipeline.plan import AnalyzeOptions, BeadPlan, bead_law_options
 from sdt_pipeline.recordings import Recording
+from solver.law_table import LAW_GRIDS
 
 __all__ = [
     "CACHE_DIR_NAME",
@@ -132,6 +133,7 @@ def _settings_blob(experiment: Experiment, rpm: float) -> str:
     # Where the settings came from, and the other recordings' rpm, do not change this table.
     settings.pop("sources", None)
     settings.pop("videos", None)
+    settings.pop("model", None)  # the fit's law: not the frames'
     return json.dumps(
         {
             "settings": settings,
@@ -213,6 +215,12 @@ def bead_key(bead: BeadPlan, analyses: BeadAnalyses, options: AnalyzeOptions) ->
         "code": code_fingerprint(FIT_CODE_MODULES),
         "schema": CACHE_SCHEMA,
     }
+    if law := bead_law_options(bead, options):  # only then: the keys of other fits stay
+        law_name = law["law"]
+        parts["law"] = law
+        if law_name in LAW_GRIDS or law_name == "auto":
+            tables = sorted(LAW_GRIDS) if law_name == "auto" else [law_name]
+            parts["law_tables"] = [solver.load_law_table(t).provenance for t in tables]
     blob = json.dumps(parts, sort_keys=True, default=str).encode()
     return hashlib.sha256(blob).hexdigest()[:CACHE_KEY_HEX]
 
