@@ -76,6 +76,18 @@ class ModelCurves:
 
 
 @dataclass(frozen=True)
+class LawCurve:
+    """One strain-energy law's fitted curve d(ω) (``law="auto"``), for the laws' figure:
+    ``label`` (law, parameter, ΔAIC), the dense curve, the model at the data, ``chosen``."""
+
+    label: str
+    omega_rad_s: np.ndarray
+    aspect_ratio: np.ndarray
+    aspect_ratio_at_data: np.ndarray
+    chosen: bool
+
+
+@dataclass(frozen=True)
 class BeadReport:
     """What the report of one bead shows.
 
@@ -105,6 +117,9 @@ class BeadReport:
         The fit's plain-text report (``FitResult.report()``), shown folded.
     footer : str
         Small print at the bottom (package version, how to cite).
+    law_curves : sequence of LawCurve
+        Every law's fit when the laws were compared (``law="auto"``), with ``law_verdict``
+        (the comparison in words).
     """
 
     bead: str
@@ -118,6 +133,8 @@ class BeadReport:
     overlays: Sequence[tuple[str, bytes]] = field(default_factory=tuple)
     fit_text: str = ""
     footer: str = ""
+    law_curves: Sequence[LawCurve] = ()
+    law_verdict: str = ""
 
 
 def _figure(width_in: float, height_in: float) -> Figure:
@@ -209,6 +226,35 @@ def plot_aspect_ratio(measurements: pd.DataFrame, model: ModelCurves | None) -> 
     return fig
 
 
+def plot_laws(measurements: pd.DataFrame, curves: Sequence[LawCurve]) -> Figure:
+    """d against ω with every law's fitted curve, and each law's residuals below (the chosen
+    law solid, the others dashed)."""
+    _check_measurements(measurements)
+    used = _used_mask(measurements)
+    omega = measurements["omega_rad_s"].to_numpy(float)
+    d = measurements["aspect_ratio"].to_numpy(float)
+    err = measurements["aspect_ratio_err"].to_numpy(float)
+    fig = _figure(6.4, 5.2)
+    grid = fig.add_gridspec(2, 1, height_ratios=(3, 1.6))
+    ax = fig.add_subplot(grid[0])
+    res_ax = fig.add_subplot(grid[1], sharex=ax)
+    _data_points(ax, omega, d, err, used, legend=True)
+    res_ax.axhline(0.0, color="k", lw=0.8)
+    for k, curve in enumerate(curves):
+        style = {"color": f"C{k + 1}", "lw": 1.6 if curve.chosen else 1.1}
+        style["ls"] = "-" if curve.chosen else "--"
+        ax.plot(curve.omega_rad_s, curve.aspect_ratio, label=curve.label, **style)
+        res_ax.plot(omega, d - curve.aspect_ratio_at_data, marker="o", ms=3, **style)
+    ax.set_ylabel(r"$d = d_{max}/d_{min}$ (–)")
+    ax.legend(fontsize=7, loc="upper left")
+    ax.grid(alpha=0.3)
+    ax.tick_params(labelbottom=False)
+    res_ax.set_xlabel(r"angular velocity $\omega$ (rad/s)")
+    res_ax.set_ylabel(r"$d - d_{law}$ (–)")
+    res_ax.grid(alpha=0.3)
+    return fig
+
+
 def plot_collapse(measurements: pd.DataFrame, model: ModelCurves) -> Figure:
     """d against ``a(β) sqrt(α) + b(β)`` at the fitted G0, Γ (the paper's Figs. 5 and 8)."""
     _check_measurements(measurements)
@@ -285,12 +331,22 @@ def plot_offset_R0(measurements: pd.DataFrame, model: ModelCurves | None) -> Fig
 
 
 def fit_headline(result: FitResult) -> tuple[tuple[str, str], ...]:
-    """The results of a fit in large type: G0, Γ and β with their errors."""
-    return (
+    """The results of a fit in large type: G0, Γ and β with their errors (and the law, unless
+    it is the default neo-Hookean)."""
+    rows = (
         ("G0", f"{result.G0_Pa:.4g} ± {result.G0_err_Pa:.2g} Pa"),
         ("Γ", f"{result.Gamma_mN_m:.4g} ± {result.Gamma_err_mN_m:.2g} mN/m"),
         ("β = Γ/(G0 R0)", f"{result.beta:.3g} ± {result.beta_err:.2g}"),
     )
+    law = getattr(result, "law", "neo-hookean")  # a result of before the laws has none
+    if law == "neo-hookean" and getattr(result, "law_comparison", None) is None:
+        return rows
+    params = ", ".join(
+        f"{k} = {v:.4g}"
+        + (f" ± {result.law_params_err[k]:.2g}" if math.isfinite(result.law_params_err[k]) else "")
+        for k, v in result.law_params.items()
+    )
+    return (*rows, ("law", law + (f": {params}" if params else "")))
 
 
 def fit_details(
@@ -482,6 +538,10 @@ def _render_html(report: BeadReport) -> str:
         if report.model is not None:
             figs.append(_img(figure_png(plot_collapse(m, report.model)), "collapse"))
         parts.append('<div class="figs">' + "".join(figs) + "</div>")
+        if report.law_curves:
+            parts.append("<h2>Elastic laws compared</h2>")
+            parts.append(f"<p>{html.escape(report.law_verdict)}</p>")
+            parts.append(_img(figure_png(plot_laws(m, report.law_curves)), "the laws' fits"))
         parts.append("<h2>Position and size checks</h2>")
         parts.append(
             _img(figure_png(plot_offset_R0(m, report.model)), "offset and R0 against omega")
