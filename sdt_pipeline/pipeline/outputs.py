@@ -38,6 +38,7 @@ from sdt_pipeline.pipeline.plan import AnalyzeOptions, BeadPlan
 from sdt_pipeline.pipeline.run import RunIdentity
 from sdt_pipeline.pipeline.status import Issue
 from sdt_pipeline.recordings import Recording
+from solver.law_table import LAW_GRIDS
 
 __all__ = ["SUMMARY_COLUMNS", "read_table"]
 
@@ -145,14 +146,23 @@ def solver_info(result: FitResult, options: AnalyzeOptions) -> dict:
     if result.fe_check is not None:
         info["fe_check_mesh"] = result.fe_check.mesh
         info["fe_check_max_abs_diff"] = result.fe_check.max_abs_diff
+    if result.law != "neo-hookean" or result.law_comparison is not None:
+        info["law"] = result.law
+        laws = [f.law for f in result.law_comparison.fits] if result.law_comparison else []
+        info["law_table_provenance"] = {
+            law: solver.load_law_table(law).provenance
+            for law in dict.fromkeys([result.law, *laws])
+            if law in LAW_GRIDS
+        }
     return info
 
 
 def solver_label(info: dict) -> str:
     """Short name of the model of :func:`solver_info` (summary column, report)."""
+    law = f" of {info['law']}" if "law" in info else ""
     if info["fe_check"]:
-        return f"FE table + DOLFINx check ({info['fe_check_mesh']} mesh)"
-    return "FE table" if info["model"] == _TABLE_MODEL else info["model"]
+        return f"FE table{law} + DOLFINx check ({info['fe_check_mesh']} mesh)"
+    return f"FE table{law}" if info["model"] == _TABLE_MODEL else info["model"]
 
 
 def fitted_row(
@@ -391,6 +401,31 @@ def model_curves(
     )
 
 
+def law_curves(measurements: pd.DataFrame, result: FitResult) -> tuple[report.LawCurve, ...]:
+    """Every law's fitted curve when the laws were compared (none otherwise)."""
+    if result.law_comparison is None:
+        return ()
+    omega = measurements["omega_rad_s"].to_numpy(float)
+    lo, hi = omega.min(), omega.max()
+    span = hi - lo if hi > lo else hi
+    grid = np.linspace(max(lo - 0.05 * span, 0.0), hi + 0.05 * span, MODEL_CURVE_POINTS)
+    grid = grid[grid > 0.0]
+    curves = []
+    for fit in result.law_comparison.fits:
+        r = fit.result
+        params = ", ".join(f"{k} = {v:.3g}" for k, v in r.law_params.items())
+        curves.append(
+            report.LawCurve(
+                label=f"{r.law}{f' ({params})' if params else ''}, ΔAIC {fit.delta_aic:.1f}",
+                omega_rad_s=grid,
+                aspect_ratio=r.predict_aspect_ratio(grid),
+                aspect_ratio_at_data=r.predict_aspect_ratio(omega),
+                chosen=r.law == result.law_comparison.chosen,
+            )
+        )
+    return tuple(curves)
+
+
 def write_report(
     bead: BeadPlan,
     measurements: pd.DataFrame,
@@ -422,6 +457,8 @@ def write_report(
             overlays=tuple(overlays),
             fit_text=result.report(),
             footer=report.FOOTER,
+            law_curves=law_curves(measurements, result),
+            law_verdict=result.law_comparison.verdict if result.law_comparison else "",
         )
     )
     return atomic_write_text(bead.out_dir / "report.html", page)
