@@ -20,6 +20,7 @@ import solver
 from sdt_pipeline import pipeline
 from sdt_pipeline.cli._capture import LOG_NAME, EarlyRecords, RunLog, library_note
 from sdt_pipeline.cli._common import EXIT_OK, EXIT_SOME_FAILED, make_parser, run
+from sdt_pipeline.cli.fit import add_law_options
 from sdt_pipeline.fit import DEFAULT_METHOD, METHODS
 from sdt_pipeline.pipeline import BeadOutcome, RunResult
 from sdt_pipeline.pipeline.plan import check_video_dir
@@ -76,6 +77,7 @@ def build_parser() -> argparse.ArgumentParser:
         default=DEFAULT_METHOD,
         help=f"fit method (default: {DEFAULT_METHOD})",
     )
+    add_law_options(parser)  # --law, --law-param (as sdt-fit; [model] law in experiment.toml)
     parser.add_argument(
         "--config",
         type=Path,
@@ -153,6 +155,8 @@ def _options(args: argparse.Namespace, logger: logging.Logger) -> pipeline.Analy
         force=args.force,
         jobs=args.jobs,
         config=args.config,
+        law=args.law,
+        law_params=dict(args.law_param),
     )
 
 
