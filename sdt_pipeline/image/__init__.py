@@ -19,24 +19,58 @@ frames: the silhouette -> :class:`Silhouette`, its outer step edge) and
 :mod:`~sdt_pipeline.image.axis` fixes the coordinates they share (``(row, col)`` pixels, the
 axis frame of :func:`axis_vectors`). Turning these into per-frame rows in physical units is
 :mod:`sdt_pipeline.measure`'s.
+
+Each name is imported from its module when first used (:mod:`sdt_pipeline._lazy`), so that
+using one module does not import the others.
 """
 
-from sdt_pipeline.image.axis import axis_vectors
-from sdt_pipeline.image.brightfield import Silhouette, fit_step_edges, segment_silhouette
-from sdt_pipeline.image.drop_edges import fit_projection_edges
-from sdt_pipeline.image.edges import EdgeFit, blurred_edge, fit_edges
-from sdt_pipeline.image.polarity import Polarity, detect_polarity
-from sdt_pipeline.image.segment import (
-    OUTLINE_LEVEL,
-    Segmentation,
-    coarse_to_full,
-    downsample,
-    fit_background,
-    saturation_level,
-    segment_bead,
-)
-from sdt_pipeline.image.shape import BeadShape, bead_shape
-from sdt_pipeline.image.walls import WallAxis, find_walls
+from typing import TYPE_CHECKING
+
+from sdt_pipeline._lazy import lazy_exports
+
+if TYPE_CHECKING:
+    from sdt_pipeline.image.axis import axis_vectors
+    from sdt_pipeline.image.brightfield import Silhouette, fit_step_edges, segment_silhouette
+    from sdt_pipeline.image.drop_edges import fit_projection_edges
+    from sdt_pipeline.image.edges import EdgeFit, blurred_edge, fit_edges
+    from sdt_pipeline.image.polarity import Polarity, detect_polarity
+    from sdt_pipeline.image.segment import (
+        OUTLINE_LEVEL,
+        Segmentation,
+        coarse_to_full,
+        downsample,
+        fit_background,
+        saturation_level,
+        segment_bead,
+    )
+    from sdt_pipeline.image.shape import BeadShape, bead_shape
+    from sdt_pipeline.image.walls import WallAxis, find_walls
+
+# name -> the module that defines it (imported when the name is first used)
+_EXPORTS = {
+    "axis_vectors": "axis",
+    "Silhouette": "brightfield",
+    "fit_step_edges": "brightfield",
+    "segment_silhouette": "brightfield",
+    "fit_projection_edges": "drop_edges",
+    "EdgeFit": "edges",
+    "blurred_edge": "edges",
+    "fit_edges": "edges",
+    "Polarity": "polarity",
+    "detect_polarity": "polarity",
+    "OUTLINE_LEVEL": "segment",
+    "Segmentation": "segment",
+    "coarse_to_full": "segment",
+    "downsample": "segment",
+    "fit_background": "segment",
+    "saturation_level": "segment",
+    "segment_bead": "segment",
+    "BeadShape": "shape",
+    "bead_shape": "shape",
+    "WallAxis": "walls",
+    "find_walls": "walls",
+}
+__getattr__, __dir__ = lazy_exports(__name__, _EXPORTS, globals())
 
 __all__ = [
     "OUTLINE_LEVEL",

@@ -12,45 +12,89 @@
 
 The image analysis itself is :mod:`sdt_pipeline.image`'s; the flag words and their meaning are
 :mod:`sdt_pipeline.flags`'.
+
+Each name is imported from its module when first used (:mod:`sdt_pipeline._lazy`), so that
+using one module does not import the others.
 """
 
-from sdt_pipeline.measure.aggregate import (
-    BUOYANCY_REL_TOLERANCE,
-    NOT_STEADY_REL,
-    OFFSET_LARGE_FRACTION,
-    OFFSET_TOLERANCE_PX,
-    RPM_COLUMNS,
-    VOLUME_DRIFT_TOLERANCE,
-    BeadR0,
-    aggregate_recordings,
-    bead_R0,
-    buoyancy_omega_rad_s,
-    delta0_um,
-    pooled_scatter,
-)
-from sdt_pipeline.measure.frame import (
-    ASPECT_RATIO_REL_ACCURACY,
-    FRAME_COLUMNS,
-    LOW_SNR,
-    MIN_EDGE_POINTS,
-    SATURATED_FLAG_FRACTION,
-    SATURATED_UNUSABLE_FRACTION,
-    WALL_SEARCH_FRAMES,
-    blank_frame_row,
-    frame_edges,
-    frame_wall_options,
-    frame_walls,
-    measure_frame,
-)
-from sdt_pipeline.measure.recording import (
-    MIN_FRAMES,
-    STEADY_NSIGMA,
-    STEADY_REL_TOL,
-    STEADY_RUN,
-    analyze_recording,
-    mark_steady,
-    measure_recording,
-)
+from typing import TYPE_CHECKING
+
+from sdt_pipeline._lazy import lazy_exports
+
+if TYPE_CHECKING:
+    from sdt_pipeline.measure.aggregate import (
+        BUOYANCY_REL_TOLERANCE,
+        NOT_STEADY_REL,
+        OFFSET_LARGE_FRACTION,
+        OFFSET_TOLERANCE_PX,
+        RPM_COLUMNS,
+        VOLUME_DRIFT_TOLERANCE,
+        BeadR0,
+        aggregate_recordings,
+        bead_R0,
+        buoyancy_omega_rad_s,
+        delta0_um,
+        pooled_scatter,
+    )
+    from sdt_pipeline.measure.frame import (
+        ASPECT_RATIO_REL_ACCURACY,
+        FRAME_COLUMNS,
+        LOW_SNR,
+        MIN_EDGE_POINTS,
+        SATURATED_FLAG_FRACTION,
+        SATURATED_UNUSABLE_FRACTION,
+        WALL_SEARCH_FRAMES,
+        blank_frame_row,
+        frame_edges,
+        frame_wall_options,
+        frame_walls,
+        measure_frame,
+    )
+    from sdt_pipeline.measure.recording import (
+        MIN_FRAMES,
+        STEADY_NSIGMA,
+        STEADY_REL_TOL,
+        STEADY_RUN,
+        analyze_recording,
+        mark_steady,
+        measure_recording,
+    )
+
+# name -> the module that defines it (imported when the name is first used)
+_EXPORTS = {
+    "BUOYANCY_REL_TOLERANCE": "aggregate",
+    "NOT_STEADY_REL": "aggregate",
+    "OFFSET_LARGE_FRACTION": "aggregate",
+    "OFFSET_TOLERANCE_PX": "aggregate",
+    "RPM_COLUMNS": "aggregate",
+    "VOLUME_DRIFT_TOLERANCE": "aggregate",
+    "BeadR0": "aggregate",
+    "aggregate_recordings": "aggregate",
+    "bead_R0": "aggregate",
+    "buoyancy_omega_rad_s": "aggregate",
+    "delta0_um": "aggregate",
+    "pooled_scatter": "aggregate",
+    "ASPECT_RATIO_REL_ACCURACY": "frame",
+    "FRAME_COLUMNS": "frame",
+    "LOW_SNR": "frame",
+    "MIN_EDGE_POINTS": "frame",
+    "SATURATED_FLAG_FRACTION": "frame",
+    "SATURATED_UNUSABLE_FRACTION": "frame",
+    "WALL_SEARCH_FRAMES": "frame",
+    "blank_frame_row": "frame",
+    "frame_edges": "frame",
+    "frame_wall_options": "frame",
+    "frame_walls": "frame",
+    "measure_frame": "frame",
+    "MIN_FRAMES": "recording",
+    "STEADY_NSIGMA": "recording",
+    "STEADY_REL_TOL": "recording",
+    "STEADY_RUN": "recording",
+    "analyze_recording": "recording",
+    "mark_steady": "recording",
+    "measure_recording": "recording",
+}
+__getattr__, __dir__ = lazy_exports(__name__, _EXPORTS, globals())
 
 __all__ = [
     "ASPECT_RATIO_REL_ACCURACY",

@@ -23,6 +23,7 @@ from collections.abc import Iterable, Iterator, Sequence
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
+import cv2
 import numpy as np
 
 from sdt_pipeline.config import Experiment, FrameSkip, Optics
@@ -57,6 +58,7 @@ __all__ = [
     "median_walls",
     "merge_spans",
     "split_spans",
+    "start_worker",
 ]
 
 #: The head of a recording: the frames that search the capillary walls.
@@ -308,6 +310,12 @@ def analyze_whole(recording: Recording, experiment: Experiment) -> WholeTable:
             result = WholeTable(error=f"{type(exc).__name__} ({exc})", unexpected=True)
     found = tuple(f"{w.category.__name__}: {w.message}" for w in caught)
     return WholeTable(result.table, result.error, result.unexpected, found)
+
+
+def start_worker() -> None:
+    """Set up a worker process of the frame stage: one thread for OpenCV's own loops (the
+    workers share the cores; each already decodes in a thread of its own)."""
+    cv2.setNumThreads(1)
 
 
 def split_spans(ranges: FrameRanges, start: int, n_spans: int) -> list[tuple[int, int | None]]:

@@ -36,6 +36,7 @@ from sdt_pipeline.measure.spans import (
     measure_span,
     merge_spans,
     split_spans,
+    start_worker,
 )
 from sdt_pipeline.pipeline import outputs
 from sdt_pipeline.recordings import Recording, announced_frames
@@ -158,9 +159,14 @@ def run_frame_tasks(
     if jobs <= 1 or not tasks or short:
         _run_serial(tasks, done)
         return
-    # "spawn": workers start clean, without this process's threads (progress bar) or MPI state.
+    # "spawn": workers start clean, without this process's threads (progress bar) or MPI state;
+    # one BLAS thread each (inherited by the workers: they share the cores between them)
+    for name in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+        os.environ.setdefault(name, "1")
     context = multiprocessing.get_context("spawn")
-    with concurrent.futures.ProcessPoolExecutor(max_workers=jobs, mp_context=context) as pool:
+    with concurrent.futures.ProcessPoolExecutor(
+        max_workers=jobs, mp_context=context, initializer=start_worker
+    ) as pool:
         try:
             _run_pool(pool, tasks, jobs, done)
         except BaseException:

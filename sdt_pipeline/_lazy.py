@@ -1,0 +1,51 @@
+"""Lazy re-exports for packages: a name is imported from its module when first used.
+
+A package's ``__init__`` that imported all its modules would make every user of one module
+pay for all of them (scipy, pandas...): the frame stage's worker processes would start in a
+second instead of a fraction of one. With :func:`lazy_exports` the package still offers every
+name (``from sdt_pipeline.measure import measure_frame``), and its submodules as attributes,
+but imports each module only when one of its names is asked for (PEP 562).
+"""
+
+from __future__ import annotations
+
+import importlib
+from collections.abc import Callable, Mapping
+
+__all__ = ["lazy_exports"]
+
+
+def lazy_exports(
+    package: str, exports: Mapping[str, str], namespace: dict
+) -> tuple[Callable[[str], object], Callable[[], list[str]]]:
+    """The ``__getattr__`` and ``__dir__`` of a package whose names are imported on demand.
+
+    Parameters
+    ----------
+    package : str
+        The package's ``__name__``.
+    exports : mapping
+        Exported name -> the submodule (relative name) that defines it.
+    namespace : dict
+        The package's ``globals()`` (a name, once imported, is kept there).
+
+    Returns
+    -------
+    (__getattr__, __dir__)
+    """
+    submodules = set(exports.values())
+
+    def __getattr__(name: str) -> object:
+        if name in exports:
+            value = getattr(importlib.import_module(f"{package}.{exports[name]}"), name)
+        elif name in submodules:
+            value = importlib.import_module(f"{package}.{name}")
+        else:
+            raise AttributeError(f"module {package!r} has no attribute {name!r}")
+        namespace[name] = value
+        return value
+
+    def __dir__() -> list[str]:
+        return sorted({*namespace, *exports, *submodules})
+
+    return __getattr__, __dir__
