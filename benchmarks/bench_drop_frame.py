@@ -4,10 +4,10 @@ Renders 2600 x 1950 frames of a liquid drop (the paper's camera, L/D ~ 3, a ~ 50
 imaging modes (:func:`sdt_pipeline.synth.render_drop_frame`), then prints per frame (best of
 several runs, ms of CPU time): the polarity check, the edge detection (segmentation and the
 sub-pixel edge fit), the model-free shape, the rotating Young–Laplace fit alone (target <= 20
-ms) and
-:func:`~sdt_pipeline.measure.drop_frame.measure_drop_frame` end to end; and, on a lossless
-recording of those frames, the decode-only rate against decode + measurement (frames per
-second, wall clock and CPU time), with the recovered Γ and L/D against the truth.
+ms) and :func:`~sdt_pipeline.measure.drop_frame.measure_drop_frame` end to end; and, on
+recordings of those frames (lossless FFV1 AVI, uncompressed TIFF), the decode-only rate against
+decode + measurement (frames per second, wall clock and CPU time), with the recovered Γ and L/D
+against the truth.
 
 Usage: ``python benchmarks/bench_drop_frame.py [N_FRAMES]`` (default 12 frames per recording).
 """
@@ -23,6 +23,7 @@ from pathlib import Path
 
 import cv2
 import numpy as np
+import tifffile
 
 from sdt_pipeline.config import Optics
 from sdt_pipeline.image import bead_shape, fit_edges, segment_bead
@@ -112,6 +113,22 @@ def main(argv: list[str]) -> int:
     return 0
 
 
+def _rates(label: str, path: Path, kwargs: dict) -> list[dict]:
+    """Print the decode-only and decode + measurement rates of one recording; its rows."""
+    t0, c0 = time.perf_counter(), time.process_time()
+    n = sum(1 for _ in read_frames(path, native=True))
+    decode = n / (time.perf_counter() - t0), n / (time.process_time() - c0)
+    t0, c0 = time.perf_counter(), time.process_time()
+    rows = [measure_drop_frame(f, **kwargs) for f in read_frames(path, native=True)]
+    full = len(rows) / (time.perf_counter() - t0), len(rows) / (time.process_time() - c0)
+    print(
+        f"{label:<11} {n} frames: decode only {decode[0]:6.1f} fps ({decode[1]:.1f} CPU), "
+        f"decode + measurement {full[0]:6.1f} fps ({full[1]:.1f} CPU); ratio "
+        f"{full[0] / decode[0]:.2f} ({full[1] / decode[1]:.2f} CPU)"
+    )
+    return rows
+
+
 def _bench_mode(
     imaging: str,
     contour: np.ndarray,
@@ -139,20 +156,13 @@ def _bench_mode(
     print(f"{'end to end':<20}{end_to_end:8.1f} ms per frame (measure_drop_frame)")
     frames = np.stack([distinct[i % N_DISTINCT] for i in range(n_frames)])
     with tempfile.TemporaryDirectory() as tmp:
-        path = write_recording(Path(tmp) / "rec", frames, fmt="avi")
-        t0, c0 = time.perf_counter(), time.process_time()
-        n = sum(1 for _ in read_frames(path, native=True))
-        decode = n / (time.perf_counter() - t0), n / (time.process_time() - c0)
-        t0, c0 = time.perf_counter(), time.process_time()
-        rows = [measure_drop_frame(f, **kwargs) for f in read_frames(path, native=True)]
-        full = len(rows) / (time.perf_counter() - t0), len(rows) / (time.process_time() - c0)
+        paths = {"FFV1 AVI": write_recording(Path(tmp) / "rec", frames, fmt="avi")}
+        paths["TIFF (raw)"] = Path(tmp) / "raw.tif"
+        tifffile.imwrite(paths["TIFF (raw)"], frames)
+        for label, path in paths.items():
+            rows = _rates(label, path, kwargs)
     gamma = np.array([r["Gamma_mN_m"] for r in rows])
     ld = np.array([r["aspect_ratio"] for r in rows])
-    print(
-        f"FFV1 AVI, {n} frames: decode only {decode[0]:6.1f} fps ({decode[1]:.1f} CPU), "
-        f"decode + measurement {full[0]:6.1f} fps ({full[1]:.1f} CPU); ratio "
-        f"{full[0] / decode[0]:.2f} ({full[1] / decode[1]:.2f} CPU)"
-    )
     print(
         f"median Gamma {np.median(gamma) / (1e3 * GAMMA_N_M) - 1:+.2e} relative to the truth "
         f"(frame scatter {np.std(gamma) / np.median(gamma):.1e}); median L/D "

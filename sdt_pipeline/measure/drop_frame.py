@@ -175,6 +175,7 @@ class _DropEdges:
     walls: WallAxis | None
     nominal: float  # axis angle to start from when the walls did not give one (rad)
     wall_contact: bool  # the silhouette merges with a wall line (brightfield)
+    first_fit: YoungLaplaceFit | None = None  # the fit the refined edges came from
 
 
 def _nominal_angle(optics: Optics, shape: tuple[int, ...]) -> float:
@@ -298,12 +299,13 @@ def _drop_edges(
     ceiling = _ceiling(image, seg, imaging)
     if imaging == "brightfield":
         edges = fit_step_edges(image, seg, saturation=ceiling)
+        first = None
     else:
         edges = fit_edges(image, seg, saturation=ceiling)
-        edges = _refine_projection(image, seg, edges, optics, walls, nominal, ceiling)
+        edges, first = _refine_projection(image, seg, edges, optics, walls, nominal, ceiling)
     row["saturation_fraction"] = edges.saturated_fraction
     row["saturated"] = edges.saturated_fraction > SATURATED_FLAG_FRACTION
-    return _DropEdges(row, edges, walls, nominal, wall_contact)
+    return _DropEdges(row, edges, walls, nominal, wall_contact, first)
 
 
 def _shape(
@@ -325,16 +327,16 @@ def _refine_projection(
     walls: WallAxis | None,
     nominal: float,
     ceiling: float,
-) -> EdgeFit:
+) -> tuple[EdgeFit, YoungLaplaceFit | None]:
     """A fluorescent drop's edges fitted again with each profile's thickness scale from a first
     Young–Laplace fit (:mod:`sdt_pipeline.image.drop_edges`: a drop's caps are blunter than the
-    spheroid the bead's edge model assumes); the first edges when that fit fails."""
+    spheroid the bead's edge model assumes), and that fit; the first edges when it fails."""
     shape = _shape(edges, optics, walls, nominal)
     fit = _fit(edges, shape, optics) if shape is not None else None
     if fit is None or not fit.converged:
-        return edges
+        return edges, None
     n = optics.refractive_index
-    return fit_projection_edges(
+    refined = fit_projection_edges(
         image,
         seg,
         thickness_scale=lambda pts, inward: thickness_scale_px(
@@ -342,6 +344,7 @@ def _refine_projection(
         ),
         saturation=ceiling,
     )
+    return refined, fit
 
 
 def drop_frame_edges(
@@ -400,16 +403,27 @@ def _shape_columns(row: dict, shape: BeadShape, optics: Optics) -> None:
     )
 
 
-def _fit(edges: EdgeFit, shape: BeadShape, optics: Optics) -> YoungLaplaceFit | None:
-    """The Young–Laplace fit started from the model-free shape."""
-    lam = lam_for_aspect_ratio(shape.length_px / shape.width_true_px)
-    rho = 1.0 + float(pt_from_lam(lam)[0])
+def _fit(
+    edges: EdgeFit, shape: BeadShape, optics: Optics, start: YoungLaplaceFit | None = None
+) -> YoungLaplaceFit | None:
+    """The Young–Laplace fit started from an earlier fit, or else from the model-free shape."""
+    if start is not None:
+        centre, angle, apex, lam = (
+            start.centre_rc,
+            start.axis_angle_rad,
+            start.apex_radius_px,
+            start.lam,
+        )
+    else:
+        lam = lam_for_aspect_ratio(shape.length_px / shape.width_true_px)
+        centre, angle = shape.centroid_rc, shape.axis_angle_rad
+        apex = 0.5 * shape.width_true_px / (1.0 + float(pt_from_lam(lam)[0]))
     return fit_young_laplace(
         edges.boundary_px_rc,
         refractive_index=optics.refractive_index,
-        centre_rc=shape.centroid_rc,
-        axis_angle_rad=shape.axis_angle_rad,
-        apex_radius_px=0.5 * shape.width_true_px / rho,
+        centre_rc=centre,
+        axis_angle_rad=angle,
+        apex_radius_px=apex,
         lam=lam,
     )
 
@@ -552,7 +566,8 @@ def _measure(
     elif not (omega_rad_s > 0 and delta_rho_kg_m3 > 0):
         row["note"] = "no Γ: needs omega_rad_s > 0 and delta_rho_kg_m3 > 0"
     else:
-        _gamma_columns(row, _fit(edges, shape, optics), optics, omega_rad_s, delta_rho_kg_m3)
+        fit = _fit(edges, shape, optics, stage.first_fit)
+        _gamma_columns(row, fit, optics, omega_rad_s, delta_rho_kg_m3)
         row["usable"] = bool(np.isfinite(row["Gamma_mN_m"]))
     if walls is not None:
         angle = np.radians(row["axis_angle_deg"])

@@ -65,7 +65,7 @@ LAM_STEP = 1e-5
 # Levenberg–Marquardt: iterations at most, start damping, convergence when no residual would
 # move by more than CONVERGED_PX, outlier rejection beyond OUTLIER_NSIGMA robust sigmas (at
 # least OUTLIER_MIN_PX) once converged.
-MAX_ITERATIONS, START_DAMPING, CONVERGED_PX = 60, 1e-3, 1e-5
+MAX_ITERATIONS, START_DAMPING, CONVERGED_PX = 60, 1e-3, 1e-4
 OUTLIER_NSIGMA, OUTLIER_MIN_PX = 4.0, 0.3
 N_PARAMETERS = 5  # centre row, centre col, angle, log b, lam
 # The nearest vertex is searched among every NEAREST_STRIDE-th vertex, then around it.
@@ -359,16 +359,16 @@ def _levenberg_marquardt(
         r_t, jac_t = _residuals(trial, pts, n, jacobian=True)
         evals += 1
         cost_t = float(r_t @ r_t)
+        moved = float(np.max(np.abs(jac @ step)))
         if cost_t <= cost:
-            moved = float(np.max(np.abs(jac @ step)))
             q, r, jac, cost = trial, r_t, jac_t, cost_t
             damping = max(damping * 0.3, 1e-9)
-            if moved < CONVERGED_PX:
-                return q, r, jac, evals, True
         else:
             damping *= 10.0
-            if damping > 1e8:  # no step lowers the cost: a minimum within numerical noise
-                return q, r, jac, evals, True
+        # a step that moves no residual by CONVERGED_PX, taken or not: the minimum, within the
+        # numerical noise of the foot points (a damped step that does not lower the cost either)
+        if moved < CONVERGED_PX or damping > 1e8:
+            return q, r, jac, evals, True
     return q, r, jac, evals, False
 
 
