@@ -30,6 +30,7 @@ if TYPE_CHECKING:
     # Only the types: this module draws plain data and needs neither the fit nor the
     # measurement code at run time; matplotlib (slow to import) is imported where a figure
     # is drawn.
+    from matplotlib.axes import Axes
     from matplotlib.figure import Figure
 
     from sdt_pipeline.config import Experiment
@@ -194,65 +195,72 @@ def _data_points(ax, x, y, err, used, *, legend: bool) -> None:
         )
 
 
+@dataclass(frozen=True)
+class _DataPanels:
+    """d against ω above, its residuals below (a shared ω axis), with the measured points."""
+
+    fig: Figure
+    ax: Axes
+    res_ax: Axes
+    omega: np.ndarray
+    d: np.ndarray
+    err: np.ndarray
+    used: np.ndarray
+
+
+def _data_panels(measurements: pd.DataFrame, *, residual_height: float) -> _DataPanels:
+    _check_measurements(measurements)
+    used = _used_mask(measurements)
+    omega = measurements["omega_rad_s"].to_numpy(float)
+    d = measurements["aspect_ratio"].to_numpy(float)
+    err = measurements["aspect_ratio_err"].to_numpy(float)
+    fig = _figure(6.4, 5.2)
+    grid = fig.add_gridspec(2, 1, height_ratios=(3, residual_height))
+    ax = fig.add_subplot(grid[0])
+    res_ax = fig.add_subplot(grid[1], sharex=ax)
+    _data_points(ax, omega, d, err, used, legend=True)
+    return _DataPanels(fig, ax, res_ax, omega, d, err, used)
+
+
+def _finish_panels(panels: _DataPanels, *, legend_size: float, residual_label: str) -> Figure:
+    ax, res_ax = panels.ax, panels.res_ax
+    ax.set_ylabel(r"$d = d_{max}/d_{min}$ (–)")
+    ax.legend(fontsize=legend_size, loc="upper left")
+    ax.grid(alpha=0.3)
+    ax.tick_params(labelbottom=False)
+    res_ax.set_xlabel(r"angular velocity $\omega$ (rad/s)")
+    res_ax.set_ylabel(residual_label)
+    res_ax.grid(alpha=0.3)
+    return panels.fig
+
+
 def plot_aspect_ratio(measurements: pd.DataFrame, model: ModelCurves | None) -> Figure:
     """d = d_max/d_min against ω with the fitted model, and the residuals below.
 
     Rows not used in the fit (``used_in_fit`` false, or flagged) are drawn as open symbols.
     """
-    _check_measurements(measurements)
-    used = _used_mask(measurements)
-    omega = measurements["omega_rad_s"].to_numpy(float)
-    d = measurements["aspect_ratio"].to_numpy(float)
-    err = measurements["aspect_ratio_err"].to_numpy(float)
-    fig = _figure(6.4, 5.2)
-    grid = fig.add_gridspec(2, 1, height_ratios=(3, 1.2))
-    ax = fig.add_subplot(grid[0])
-    res_ax = fig.add_subplot(grid[1], sharex=ax)
-    _data_points(ax, omega, d, err, used, legend=True)
+    p = _data_panels(measurements, residual_height=1.2)
     if model is not None:
-        ax.plot(model.omega_rad_s, model.aspect_ratio, color="k", lw=1.3, label=model.label)
-        residual = d - model.aspect_ratio_at_data
-        res_ax.axhline(0.0, color="k", lw=0.8)
-        _data_points(res_ax, omega, residual, err, used, legend=False)
+        p.ax.plot(model.omega_rad_s, model.aspect_ratio, color="k", lw=1.3, label=model.label)
+        residual = p.d - model.aspect_ratio_at_data
+        p.res_ax.axhline(0.0, color="k", lw=0.8)
+        _data_points(p.res_ax, p.omega, residual, p.err, p.used, legend=False)
     else:
-        res_ax.text(0.5, 0.5, "no fit", transform=res_ax.transAxes, ha="center", va="center")
-    ax.set_ylabel(r"$d = d_{max}/d_{min}$ (–)")
-    ax.legend(fontsize=8, loc="upper left")
-    ax.grid(alpha=0.3)
-    ax.tick_params(labelbottom=False)
-    res_ax.set_xlabel(r"angular velocity $\omega$ (rad/s)")
-    res_ax.set_ylabel(r"$d - d_{fit}$ (–)")
-    res_ax.grid(alpha=0.3)
-    return fig
+        p.res_ax.text(0.5, 0.5, "no fit", transform=p.res_ax.transAxes, ha="center", va="center")
+    return _finish_panels(p, legend_size=8, residual_label=r"$d - d_{fit}$ (–)")
 
 
 def plot_laws(measurements: pd.DataFrame, curves: Sequence[LawCurve]) -> Figure:
     """d against ω with every law's fitted curve, and each law's residuals below (the chosen
     law solid, the others dashed)."""
-    _check_measurements(measurements)
-    used = _used_mask(measurements)
-    omega = measurements["omega_rad_s"].to_numpy(float)
-    d = measurements["aspect_ratio"].to_numpy(float)
-    err = measurements["aspect_ratio_err"].to_numpy(float)
-    fig = _figure(6.4, 5.2)
-    grid = fig.add_gridspec(2, 1, height_ratios=(3, 1.6))
-    ax = fig.add_subplot(grid[0])
-    res_ax = fig.add_subplot(grid[1], sharex=ax)
-    _data_points(ax, omega, d, err, used, legend=True)
-    res_ax.axhline(0.0, color="k", lw=0.8)
+    p = _data_panels(measurements, residual_height=1.6)
+    p.res_ax.axhline(0.0, color="k", lw=0.8)
     for k, curve in enumerate(curves):
         style = {"color": f"C{k + 1}", "lw": 1.6 if curve.chosen else 1.1}
         style["ls"] = "-" if curve.chosen else "--"
-        ax.plot(curve.omega_rad_s, curve.aspect_ratio, label=curve.label, **style)
-        res_ax.plot(omega, d - curve.aspect_ratio_at_data, marker="o", ms=3, **style)
-    ax.set_ylabel(r"$d = d_{max}/d_{min}$ (–)")
-    ax.legend(fontsize=7, loc="upper left")
-    ax.grid(alpha=0.3)
-    ax.tick_params(labelbottom=False)
-    res_ax.set_xlabel(r"angular velocity $\omega$ (rad/s)")
-    res_ax.set_ylabel(r"$d - d_{law}$ (–)")
-    res_ax.grid(alpha=0.3)
-    return fig
+        p.ax.plot(curve.omega_rad_s, curve.aspect_ratio, label=curve.label, **style)
+        p.res_ax.plot(p.omega, p.d - curve.aspect_ratio_at_data, marker="o", ms=3, **style)
+    return _finish_panels(p, legend_size=7, residual_label=r"$d - d_{law}$ (–)")
 
 
 def plot_collapse(measurements: pd.DataFrame, model: ModelCurves) -> Figure:

@@ -3,6 +3,16 @@
 
 from __future__ import annotations
 
+# The settings of a fluorescent bead in sample_frames' set-up (an experiment.toml).
+BEAD_TOML = """
+[optics]
+pixel_size_um = 2.3
+refractive_index = 1.299
+[sample]
+rho_bead_kg_m3 = 997
+rho_fluid_kg_m3 = 1900
+"""
+
 # The keys docs/design.md promises in FitResult.to_dict() (and so in `sdt-fit --format json`).
 FIT_RESULT_KEYS = (
     "G0_Pa",

@@ -10,6 +10,7 @@ import numpy as np
 import pandas as pd
 import pytest
 import tifffile
+from helpers import BEAD_TOML as TOML
 
 from sdt_pipeline import pipeline
 from sdt_pipeline.cli import analyze
@@ -17,15 +18,6 @@ from sdt_pipeline.config import load_experiment
 from sdt_pipeline.errors import ConfigError
 from sdt_pipeline.pipeline import cache
 from sdt_pipeline.recordings import find_recordings
-
-TOML = """
-[optics]
-pixel_size_um = 2.3
-refractive_index = 1.299
-[sample]
-rho_bead_kg_m3 = 997
-rho_fluid_kg_m3 = 1900
-"""
 
 
 def _bead(folder: Path, rpms=(6000, 9000), toml: str = TOML) -> Path:

@@ -19,6 +19,7 @@ import numpy as np
 import pandas as pd
 import pytest
 import tifffile
+from helpers import BEAD_TOML as TOML
 
 from sdt_pipeline import pipeline
 from sdt_pipeline.cli import analyze, synth
@@ -27,14 +28,6 @@ from sdt_pipeline.errors import RecordingError
 from sdt_pipeline.pipeline import execute, outputs
 
 BIN = Path(sys.executable).parent
-TOML = """
-[optics]
-pixel_size_um = 2.3
-refractive_index = 1.299
-[sample]
-rho_bead_kg_m3 = 997
-rho_fluid_kg_m3 = 1900
-"""
 FAST = ["--no-fem", "--overlays", "none", "--quiet"]
 # How long a helper process may take to start (imports) before the test gives up.
 START_TIMEOUT_S = 60.0

@@ -6,6 +6,7 @@ import cv2
 import numpy as np
 import pytest
 import tifffile
+from helpers import BEAD_TOML as TOML
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
@@ -24,15 +25,6 @@ from sdt_pipeline.recordings import (
     scan_recordings,
 )
 from sdt_pipeline.recordings.naming import frame_sequence
-
-TOML = """
-[optics]
-pixel_size_um = 2.3
-refractive_index = 1.299
-[sample]
-rho_bead_kg_m3 = 997
-rho_fluid_kg_m3 = 1900
-"""
 
 
 def blob(shape=(48, 64), peak=200, dtype=np.uint8, shift=0):

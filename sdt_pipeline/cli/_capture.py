@@ -24,6 +24,8 @@ from pathlib import Path
 from types import TracebackType
 from typing import TextIO
 
+from sdt_pipeline.recordings.quiet import point_fd2_at, restore_fd2
+
 __all__ = ["LOG_NAME", "EarlyRecords", "RunLog", "library_note"]
 
 LOG_NAME = "sdt-analyze.log"
@@ -102,15 +104,13 @@ class RunLog:
         logging.getLogger().addHandler(handler)
         self._handler = handler
         self.terminal, self._own_terminal = _terminal_stream()
-        with contextlib.suppress(AttributeError, OSError, ValueError):
-            sys.stderr.flush()
         try:  # fd 2 in append mode onto the log: its lines interleave with the records
             fd = os.open(self.path, os.O_WRONLY | os.O_APPEND)
-            self._saved_fd = os.dup(2)
-            os.dup2(fd, 2)
-            os.close(fd)
-        except OSError:  # no file descriptor 2 to redirect: Python's stderr still is
+        except OSError:  # the log cannot be opened again: Python's stderr still is redirected
             self._saved_fd = None
+        else:  # None: no file descriptor 2 to redirect
+            self._saved_fd = point_fd2_at(fd)
+            os.close(fd)
         self._saved_stderr = sys.stderr
         self._stream = open(2, "w", buffering=1, closefd=False, errors="backslashreplace")
         sys.stderr = self._stream
@@ -127,10 +127,8 @@ class RunLog:
                 self._stream.close()  # closefd=False: fd 2 stays open
             self._stream = None
         sys.stderr = self._saved_stderr
-        if self._saved_fd is not None:
-            os.dup2(self._saved_fd, 2)
-            os.close(self._saved_fd)
-            self._saved_fd = None
+        restore_fd2(self._saved_fd)
+        self._saved_fd = None
         if self._own_terminal:
             self.terminal.close()
         self.terminal = sys.stderr

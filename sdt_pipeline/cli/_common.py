@@ -27,6 +27,17 @@ def make_parser(prog: str, description: str) -> argparse.ArgumentParser:
     return parser
 
 
+def law_param(text: str) -> tuple[str, float]:
+    """``KEY=NUMBER`` of ``--law-param`` (sdt-fit, sdt-analyze, sdt-model, sdt-synth)."""
+    key, sep, value = text.partition("=")
+    try:
+        if not sep:
+            raise ValueError
+        return key.strip(), float(value)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected KEY=NUMBER, got {text!r}") from None
+
+
 def run(
     command: Callable[[Sequence[str] | None], int], argv: Sequence[str] | None, prog: str
 ) -> int:

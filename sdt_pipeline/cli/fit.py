@@ -10,7 +10,7 @@ from typing import Any
 
 import pandas as pd
 
-from sdt_pipeline.cli._common import EXIT_OK, make_parser, run
+from sdt_pipeline.cli._common import EXIT_OK, law_param, make_parser, run
 from sdt_pipeline.errors import InputTableError
 from sdt_pipeline.fit import (
     COEFFICIENT_SOURCES,
@@ -25,17 +25,6 @@ from sdt_pipeline.io import atomic_write_text, dumps_json
 from solver.laws import LAWS
 
 PROG = "sdt-fit"
-
-
-def law_param(text: str) -> tuple[str, float]:
-    """``KEY=NUMBER`` of ``--law-param``."""
-    key, sep, value = text.partition("=")
-    try:
-        if not sep:
-            raise ValueError
-        return key.strip(), float(value)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected KEY=NUMBER, got {text!r}") from None
 
 
 def add_law_options(p: argparse.ArgumentParser) -> None:

@@ -21,7 +21,7 @@ import warnings
 from collections.abc import Sequence
 from pathlib import Path
 
-from sdt_pipeline.cli._common import EXIT_OK, EXIT_SOME_FAILED, make_parser, run
+from sdt_pipeline.cli._common import EXIT_OK, EXIT_SOME_FAILED, law_param, make_parser, run
 from sdt_pipeline.errors import ConfigError
 from solver.laws import LAWS
 from solver.mesh import MESH_DIVISIONS
@@ -48,16 +48,6 @@ def _float_list(text: str) -> list[float]:
     return values
 
 
-def _law_param(text: str) -> tuple[str, float]:
-    key, sep, value = text.partition("=")
-    try:
-        if not sep:
-            raise ValueError
-        return key.strip(), float(value)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected KEY=NUMBER, got {text!r}") from None
-
-
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of ``sdt-model``."""
     parser = make_parser(
@@ -76,7 +66,7 @@ def build_parser() -> argparse.ArgumentParser:
             p.add_argument("--law", choices=tuple(LAWS), default="neo-hookean")
             p.add_argument(
                 "--law-param",
-                type=_law_param,
+                type=law_param,
                 action="append",
                 default=[],
                 metavar="KEY=VALUE",

@@ -11,8 +11,7 @@ from pathlib import Path
 
 import numpy as np
 
-from sdt_pipeline.cli._common import EXIT_OK, make_parser, run
-from sdt_pipeline.cli.fit import law_param
+from sdt_pipeline.cli._common import EXIT_OK, law_param, make_parser, run
 from sdt_pipeline.synth import (
     FORMATS,
     IMAGING_MODES,

@@ -39,6 +39,7 @@ from sdt_pipeline.physics import G_M_S2, buoyancy_bound_m, omega_from_rpm, robus
 __all__ = [
     "RPM_COLUMNS",
     "BeadR0",
+    "add_speed_flags",
     "aggregate_recordings",
     "bead_R0",
     "buoyancy_omega_rad_s",
@@ -365,14 +366,23 @@ def _add_bead_flags(out: pd.DataFrame, bead: BeadR0) -> None:
     """Add, in place, the flags that compare each speed with the whole bead: ``buoyancy`` (ω
     below the bead's buoyancy speed) and ``volume_drift`` (R0 off the bead's median)."""
     ref = bead.R0_um if bead.source == "volume" else float(np.nanmedian(out["R0_um"]))
+    add_speed_flags(out, omega_buoyancy_rad_s=bead.omega_buoyancy_rad_s, R0_ref_um=ref)
+
+
+def add_speed_flags(out: pd.DataFrame, *, omega_buoyancy_rad_s: float, R0_ref_um: float) -> None:
+    """Add, in place, ``buoyancy`` (ω below ``omega_buoyancy_rad_s``) and ``volume_drift``
+    (``R0_um`` off ``R0_ref_um`` by more than :data:`VOLUME_DRIFT_TOLERANCE`) to each row's
+    flags (a bead's and a drop's rule; a NaN bound or reference flags nothing)."""
     for i in out.index:
         extra = []
-        if np.isfinite(bead.omega_buoyancy_rad_s) and out.at[i, "omega_rad_s"] < (
-            bead.omega_buoyancy_rad_s
-        ):
+        if np.isfinite(omega_buoyancy_rad_s) and out.at[i, "omega_rad_s"] < omega_buoyancy_rad_s:
             extra.append("buoyancy")
         r0 = out.at[i, "R0_um"]
-        if np.isfinite(r0) and np.isfinite(ref) and abs(r0 / ref - 1) > VOLUME_DRIFT_TOLERANCE:
+        if (
+            np.isfinite(r0)
+            and np.isfinite(R0_ref_um)
+            and abs(r0 / R0_ref_um - 1) > VOLUME_DRIFT_TOLERANCE
+        ):
             extra.append("volume_drift")
         if extra:
             out.at[i, "flags"] = flags.join([out.at[i, "flags"], *extra])

@@ -31,7 +31,7 @@ from sdt_pipeline.measure.aggregate import (
     OFFSET_LARGE_FRACTION,
     OFFSET_TOLERANCE_PX,
     RPM_COLUMNS,
-    VOLUME_DRIFT_TOLERANCE,
+    add_speed_flags,
     buoyancy_omega_rad_s,
     delta0_um,
 )
@@ -193,15 +193,7 @@ def _add_drop_flags(out: pd.DataFrame, experiment: Experiment) -> None:
     good = ~out["flags"].map(lambda c: "not_equilibrated" in flags.split(c)).astype(bool)
     ref = _median(out.loc[good if good.any() else out.index, "R0_um"].to_numpy(float))
     omega_b = buoyancy_omega_rad_s(experiment.sample, ref) if math.isfinite(ref) else math.nan
-    for i in out.index:
-        extra = []
-        if math.isfinite(omega_b) and out.at[i, "omega_rad_s"] < omega_b:
-            extra.append("buoyancy")
-        r0 = out.at[i, "R0_um"]
-        if math.isfinite(r0) and math.isfinite(ref) and abs(r0 / ref - 1) > VOLUME_DRIFT_TOLERANCE:
-            extra.append("volume_drift")
-        if extra:
-            out.at[i, "flags"] = flags.join([out.at[i, "flags"], *extra])
+    add_speed_flags(out, omega_buoyancy_rad_s=omega_b, R0_ref_um=ref)
 
 
 def aggregate_drop_recordings(frames_df: pd.DataFrame, *, experiment: Experiment) -> pd.DataFrame:

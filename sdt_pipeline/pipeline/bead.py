@@ -121,26 +121,15 @@ def finish_bead(
         return _failed(bead, bead.error, _plan_issues(bead))
     if analyses.write_error is not None:
         return _failed(bead, analyses.write_error, _plan_issues(bead))
-    issues = _plan_issues(bead) + [
-        Issue(f"skipped {name}: {why}", "info", f"skipped {name}", "recording_skipped")
-        for name, why in analyses.skipped.items()
-    ]
-    tables = [
-        outputs.read_table(analyses.cache_files[r.name])
-        for r in bead.recordings
-        if r.name not in analyses.skipped
-    ]
-    if not tables:
+    issues = _plan_issues(bead) + outputs.skipped_issues(analyses)
+    frames = outputs.write_frames(bead, analyses)
+    if frames is None:
         return _failed(bead, "no recording could be analysed", issues)
-    frames = pd.concat(tables, ignore_index=True)
-    outputs.write_csv(bead.out_dir / "frames.csv", frames)
     try:
         measurements = aggregate_recordings(frames, experiment=bead.experiment)
     except SDTError as exc:
         return _failed(bead, str(exc), issues, written=("frames.csv",))
-    outputs.write_csv(bead.out_dir / "measurements.csv", measurements)
-    # the fit reads the table as written, as sdt-fit would
-    measurements = outputs.read_table(bead.out_dir / "measurements.csv")
+    measurements = outputs.write_measurements(bead, measurements)
     with pywarnings.catch_warnings(record=True) as caught:
         outcome = _fit_and_report(bead, frames, measurements, issues, options, run)
     library = tuple(f"{bead.name}: {w.category.__name__}: {w.message}" for w in caught)

@@ -103,22 +103,12 @@ def finish_drop(
     issues = [Issue(p, "info", p, "recording_skipped") for p in bead.problems]
     if bead.error is not None or analyses.write_error is not None:
         return _failed(bead, bead.error or analyses.write_error, issues)
-    issues += [
-        Issue(f"skipped {name}: {why}", "info", f"skipped {name}", "recording_skipped")
-        for name, why in analyses.skipped.items()
-    ]
-    tables = [
-        outputs.read_table(analyses.cache_files[r.name])
-        for r in bead.recordings
-        if r.name not in analyses.skipped
-    ]
-    if not tables:
+    issues += outputs.skipped_issues(analyses)
+    frames = outputs.write_frames(bead, analyses)
+    if frames is None:
         return _failed(bead, "no recording could be analysed", issues)
-    frames = pd.concat(tables, ignore_index=True)
-    outputs.write_csv(bead.out_dir / "frames.csv", frames)
     measurements = aggregate_drop_recordings(frames, experiment=bead.experiment)
-    outputs.write_csv(bead.out_dir / "measurements.csv", measurements)
-    measurements = outputs.read_table(bead.out_dir / "measurements.csv")  # as written
+    measurements = outputs.write_measurements(bead, measurements)
     written = ("frames.csv", "measurements.csv")
     try:
         result = _fit(bead, measurements)

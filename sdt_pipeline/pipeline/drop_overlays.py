@@ -9,13 +9,12 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from sdt_pipeline.errors import RecordingError, SDTError
-from sdt_pipeline.io import atomic_write_bytes
+from sdt_pipeline.errors import RecordingError
 from sdt_pipeline.measure.drop_frame import drop_contour_px_rc, drop_frame_edges
 from sdt_pipeline.measure.drop_recording import frame_usable
 from sdt_pipeline.measure.frame import frame_wall_options
 from sdt_pipeline.overlay import render_overlay_png
-from sdt_pipeline.pipeline.cache import safe_name
+from sdt_pipeline.pipeline.outputs import write_overlay_pngs
 from sdt_pipeline.pipeline.plan import AnalyzeOptions, BeadPlan
 from sdt_pipeline.recordings import Recording, read_frame
 
@@ -111,21 +110,9 @@ def write_drop_overlays(
     warnings : list of str
         One per overlay that could not be drawn.
     """
-    folder = bead.out_dir / "overlays"
-    pngs, warnings, written = [], [], set()
-    for recording in _chosen(bead, measurements, options):
-        rows = frames[frames["recording"].astype(str) == recording.name]
-        try:
-            png = _overlay_png(bead, recording, rows)
-        except SDTError as exc:
-            warnings.append(f"overlay of {recording.name} not drawn: {exc}")
-            log.warning("%s: overlay of %s not drawn: %s", bead.name, recording.name, exc)
-            continue
-        path = atomic_write_bytes(folder / f"{safe_name(recording.name)}.png", png)
-        written.add(path.name)
-        pngs.append((recording.name, png))
-    if folder.is_dir():  # an earlier run's overlays would contradict the report
-        for old in folder.glob("*.png"):
-            if old.name not in written:
-                old.unlink()
-    return pngs, warnings
+    recordings = _chosen(bead, measurements, options)
+    return write_overlay_pngs(
+        bead,
+        recordings,
+        lambda r: _overlay_png(bead, r, frames[frames["recording"].astype(str) == r.name]),
+    )

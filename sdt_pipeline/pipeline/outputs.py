@@ -20,7 +20,7 @@ import json
 import logging
 import math
 import os
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from pathlib import Path
 
 import numpy as np
@@ -33,7 +33,7 @@ from sdt_pipeline.fit import FitResult
 from sdt_pipeline.io import atomic_write, atomic_write_bytes, atomic_write_json, atomic_write_text
 from sdt_pipeline.measure import BeadR0
 from sdt_pipeline.overlay import overlay_contours, render_overlay_png
-from sdt_pipeline.pipeline.cache import safe_name
+from sdt_pipeline.pipeline.cache import BeadAnalyses, safe_name
 from sdt_pipeline.pipeline.plan import AnalyzeOptions, BeadPlan
 from sdt_pipeline.pipeline.run import RunIdentity
 from sdt_pipeline.pipeline.status import Issue
@@ -91,6 +91,36 @@ def read_table(path: str | os.PathLike) -> pd.DataFrame:
     if "flags" in df.columns:
         df["flags"] = df["flags"].fillna("")
     return df
+
+
+def skipped_issues(analyses: BeadAnalyses) -> list[Issue]:
+    """One informative issue per recording that could not be analysed."""
+    return [
+        Issue(f"skipped {name}: {why}", "info", f"skipped {name}", "recording_skipped")
+        for name, why in analyses.skipped.items()
+    ]
+
+
+def write_frames(bead: BeadPlan, analyses: BeadAnalyses) -> pd.DataFrame | None:
+    """The cached frame tables of the analysed recordings, concatenated and written as
+    ``frames.csv`` (None when no recording could be analysed)."""
+    tables = [
+        read_table(analyses.cache_files[r.name])
+        for r in bead.recordings
+        if r.name not in analyses.skipped
+    ]
+    if not tables:
+        return None
+    frames = pd.concat(tables, ignore_index=True)
+    write_csv(bead.out_dir / "frames.csv", frames)
+    return frames
+
+
+def write_measurements(bead: BeadPlan, measurements: pd.DataFrame) -> pd.DataFrame:
+    """Write ``measurements.csv`` and return it read back: the fit reads the table as written,
+    as ``sdt-fit`` would."""
+    write_csv(bead.out_dir / "measurements.csv", measurements)
+    return read_table(bead.out_dir / "measurements.csv")
 
 
 def remove_stale_temporaries(out_dir: Path) -> None:
@@ -346,12 +376,29 @@ def write_overlays(
     warnings : list of str
         One per overlay that could not be drawn, saying why.
     """
+    recordings = _overlay_recordings(bead, measurements, options)
+    return write_overlay_pngs(bead, recordings, lambda r: _overlay_png(bead, r, frames, result))
+
+
+def write_overlay_pngs(
+    bead: BeadPlan, recordings: Sequence[Recording], draw: Callable[[Recording], bytes]
+) -> tuple[list[tuple[str, bytes]], list[str]]:
+    """Write ``overlays/<recording>.png`` of each recording as ``draw`` makes it (a bead's or a
+    drop's), a warning for each that raises an :class:`SDTError`; remove the other PNGs there.
+
+    Returns
+    -------
+    pngs : list of (str, bytes)
+        (recording name, PNG content) pairs for the report.
+    warnings : list of str
+        One per overlay that could not be drawn, saying why.
+    """
     folder = bead.out_dir / "overlays"
     pngs, warnings = [], []
     written: set[str] = set()
-    for recording in _overlay_recordings(bead, measurements, options):
+    for recording in recordings:
         try:
-            png = _overlay_png(bead, recording, frames, result)
+            png = draw(recording)
         except SDTError as exc:
             warnings.append(f"overlay of {recording.name} not drawn: {exc}")
             log.warning("%s: overlay of %s not drawn: %s", bead.name, recording.name, exc)

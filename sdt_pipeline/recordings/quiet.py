@@ -18,7 +18,7 @@ import tempfile
 from pathlib import Path
 from types import TracebackType
 
-__all__ = ["NativeStderr", "quiet_ffmpeg"]
+__all__ = ["NativeStderr", "point_fd2_at", "quiet_ffmpeg", "restore_fd2"]
 
 log = logging.getLogger("sdt_pipeline.recordings.readers")
 
@@ -33,6 +33,32 @@ def quiet_ffmpeg() -> None:
     calls change nothing (:class:`NativeStderr` still catches what is printed then).
     """
     os.environ.setdefault("OPENCV_FFMPEG_LOGLEVEL", _FFMPEG_QUIET_LEVEL)
+
+
+def point_fd2_at(fd: int) -> int | None:
+    """Point file descriptor 2 at ``fd`` (Python's pending ``sys.stderr`` output flushed first);
+    return a copy of the old descriptor 2 for :func:`restore_fd2`, None when there is no usable
+    descriptor 2 (a daemon: nothing is redirected)."""
+    with contextlib.suppress(AttributeError, OSError, ValueError):
+        sys.stderr.flush()  # what Python wrote before goes where it was meant to
+    try:
+        saved = os.dup(2)
+    except OSError:
+        return None
+    try:
+        os.dup2(fd, 2)
+    except OSError:
+        os.close(saved)
+        return None
+    return saved
+
+
+def restore_fd2(saved: int | None) -> None:
+    """Point file descriptor 2 back at ``saved`` (from :func:`point_fd2_at`) and close it."""
+    if saved is None:
+        return
+    os.dup2(saved, 2)
+    os.close(saved)
 
 
 class NativeStderr:
@@ -56,15 +82,13 @@ class NativeStderr:
         self._read_to = 0
 
     def __enter__(self) -> NativeStderr:
-        with contextlib.suppress(AttributeError, OSError, ValueError):
-            sys.stderr.flush()  # what Python wrote before goes where it was meant to
         try:
             if self._file is None:
                 self._file = tempfile.TemporaryFile(buffering=0)
-            self._saved = os.dup(2)
-            os.dup2(self._file.fileno(), 2)
-        except OSError:  # no usable descriptor 2 (a daemon): nothing to capture
+        except OSError:  # no temporary file: nothing to capture
             self._saved = None
+            return self
+        self._saved = point_fd2_at(self._file.fileno())
         return self
 
     def __exit__(
@@ -75,8 +99,7 @@ class NativeStderr:
     ) -> None:
         if self._saved is None:
             return
-        os.dup2(self._saved, 2)
-        os.close(self._saved)
+        restore_fd2(self._saved)
         self._saved = None
         fd = self._file.fileno()
         size = os.fstat(fd).st_size
