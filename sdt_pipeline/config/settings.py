@@ -1,0 +1,200 @@
+"""The settings of an experiment as frozen dataclasses (what ``experiment.toml`` says; read by
+:mod:`sdt_pipeline.config.load`)."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+
+__all__ = [
+    "AXIS_CHOICES",
+    "CONFIG_NAME",
+    "IMAGING_CHOICES",
+    "SAMPLE_KINDS",
+    "DropSample",
+    "Experiment",
+    "FrameSkip",
+    "ModelSettings",
+    "Optics",
+    "Sample",
+]
+
+CONFIG_NAME = "experiment.toml"
+AXIS_CHOICES = ("horizontal", "vertical", "auto")
+IMAGING_CHOICES = ("fluorescence", "brightfield")
+SAMPLE_KINDS = ("bead", "drop")
+
+
+@dataclass(frozen=True)
+class Optics:
+    """Imaging settings.
+
+    Attributes
+    ----------
+    pixel_size_um : float
+        Size of a pixel on the object side, along the capillary axis (µm). Pixels are square.
+    refractive_index : float
+        Refractive index ``n`` of the outer fluid; the capillary magnifies the image across its
+        axis by ``n``. ``1.0`` means the images are already corrected.
+    axis : str
+        Direction of the capillary axis in the image: ``"horizontal"`` (along the columns),
+        ``"vertical"`` (along the rows) or ``"auto"`` (found from the images).
+    roi_px : tuple[int, int, int, int] or None
+        Region of interest ``(row0, col0, row1, col1)``: only rows ``row0 <= r < row1`` and
+        columns ``col0 <= c < col1`` of each frame are analysed; None (default): all of it.
+    imaging : {"fluorescence", "brightfield"}
+        How the sample is seen: fluorescence (bright on dark; beads and drops) or brightfield
+        (backlit: a dark silhouette on a bright background; drops only).
+    fps : float or None
+        Acquisition frame rate (frames per second); None: a video's own rate, none for images.
+    pixel_size_err_um, refractive_index_err : float
+        1-sigma errors of the pixel size and of ``n`` (drops: systematic errors of Γ).
+    """
+
+    pixel_size_um: float
+    refractive_index: float
+    axis: str = "auto"
+    roi_px: tuple[int, int, int, int] | None = None
+    imaging: str = "fluorescence"
+    fps: float | None = None
+    pixel_size_err_um: float = 0.0
+    refractive_index_err: float = 0.0
+
+
+@dataclass(frozen=True)
+class Sample:
+    """The bead and the outer fluid.
+
+    Attributes
+    ----------
+    rho_bead_kg_m3, rho_fluid_kg_m3 : float
+        Densities of the bead and of the (denser) outer fluid.
+    R0_um, R0_err_um : float or None
+        Radius of the bead at rest and its uncertainty when measured independently; ``None``
+        means it is measured from the bead's volume in the recordings.
+    capillary_diameter_mm, temperature_C : float or None
+        Informative; the capillary diameter bounds the plausible bead size.
+    """
+
+    rho_bead_kg_m3: float
+    rho_fluid_kg_m3: float
+    R0_um: float | None = None
+    R0_err_um: float | None = None
+    capillary_diameter_mm: float | None = None
+    temperature_C: float | None = None
+
+    @property
+    def delta_rho_kg_m3(self) -> float:
+        """Density difference ``rho_fluid - rho_bead`` (positive)."""
+        return self.rho_fluid_kg_m3 - self.rho_bead_kg_m3
+
+    @property
+    def kind(self) -> str:
+        """``"bead"``."""
+        return "bead"
+
+
+@dataclass(frozen=True)
+class DropSample:
+    """A liquid drop and the outer fluid (``[sample] kind = "drop"``).
+
+    Attributes
+    ----------
+    rho_drop_kg_m3, rho_fluid_kg_m3 : float
+        Densities of the drop and of the (denser) outer fluid.
+    rho_err_kg_m3 : float
+        1-sigma error of each density (independent; ``sqrt(2)`` times it on their difference).
+    capillary_diameter_mm, temperature_C : float or None
+        Informative; the capillary diameter tells the walls from the drop.
+    """
+
+    rho_drop_kg_m3: float
+    rho_fluid_kg_m3: float
+    rho_err_kg_m3: float = 0.0
+    capillary_diameter_mm: float | None = None
+    temperature_C: float | None = None
+
+    @property
+    def delta_rho_kg_m3(self) -> float:
+        """Density difference ``rho_fluid - rho_drop`` (positive)."""
+        return self.rho_fluid_kg_m3 - self.rho_drop_kg_m3
+
+    @property
+    def delta_rho_err_kg_m3(self) -> float:
+        """1-sigma error of the difference (two independent densities)."""
+        return math.sqrt(2.0) * self.rho_err_kg_m3
+
+    @property
+    def kind(self) -> str:
+        """``"drop"``."""
+        return "drop"
+
+
+@dataclass(frozen=True)
+class FrameSkip:
+    """The frames of every recording left out of the analysis (``[recordings] skip_frames``).
+
+    Attributes
+    ----------
+    first : int
+        The first ``first`` frames are skipped.
+    frames : tuple[int, ...]
+        These frame numbers (0-based, sorted) are skipped too.
+    """
+
+    first: int = 0
+    frames: tuple[int, ...] = ()
+
+    def __contains__(self, index: object) -> bool:
+        """Whether frame ``index`` is skipped."""
+        return isinstance(index, int) and (index < self.first or index in self.frames)
+
+    def __bool__(self) -> bool:
+        return self.first > 0 or bool(self.frames)
+
+
+@dataclass(frozen=True)
+class ModelSettings:
+    """``[model]``: the strain-energy law (None: the fit's default) and its fixed parameters."""
+
+    law: str | None = None
+    law_params: dict[str, float] = field(default_factory=dict)
+
+
+@dataclass(frozen=True)
+class Experiment:
+    """Everything ``experiment.toml`` says about one bead.
+
+    Attributes
+    ----------
+    optics : Optics
+    sample : Sample or DropSample
+        A bead's or a liquid drop's (``[sample] kind``; :attr:`kind`).
+    videos : dict[str, float]
+        Recording file (or folder) name -> rpm, from the ``[videos]`` table.
+    sources : tuple[Path, ...]
+        The ``experiment.toml`` files read, shared one first.
+    exclude : tuple[str, ...]
+        Recordings left out (``[recordings] exclude``): names or shell patterns.
+    skip_frames : FrameSkip
+        Frames of every recording left out (``[recordings] skip_frames``).
+    start_times_s : dict[str, float]
+        Recording name -> time of its first frame (``[videos] "name" = {start_s = ...}``).
+    model : ModelSettings
+        The bead's strain-energy law and fixed law parameters (``[model]``).
+    """
+
+    optics: Optics
+    sample: Sample | DropSample
+    videos: dict[str, float] = field(default_factory=dict)
+    sources: tuple[Path, ...] = ()
+    exclude: tuple[str, ...] = ()
+    skip_frames: FrameSkip = field(default_factory=FrameSkip)
+    start_times_s: dict[str, float] = field(default_factory=dict)
+    model: ModelSettings = field(default_factory=ModelSettings)
+
+    @property
+    def kind(self) -> str:
+        """``"bead"`` or ``"drop"`` (``[sample] kind``)."""
+        return self.sample.kind
