@@ -12,19 +12,18 @@ import logging
 import sys
 from collections.abc import Sequence
 from pathlib import Path
-from typing import TextIO
+from typing import TYPE_CHECKING, TextIO
 
-from tqdm import tqdm
-
-import solver
-from sdt_pipeline import pipeline
 from sdt_pipeline.cli._capture import LOG_NAME, EarlyRecords, RunLog, library_note
 from sdt_pipeline.cli._common import EXIT_OK, EXIT_SOME_FAILED, make_parser, run
-from sdt_pipeline.cli.fit import add_law_options
-from sdt_pipeline.fit import DEFAULT_METHOD, METHODS
-from sdt_pipeline.pipeline import BeadOutcome, RunResult
-from sdt_pipeline.pipeline.plan import check_video_dir
-from sdt_pipeline.recordings import describe_run
+
+if TYPE_CHECKING:
+    from sdt_pipeline import pipeline
+    from sdt_pipeline.pipeline import BeadOutcome, RunResult
+
+# The pipeline, the fit and the progress bar are imported where the command uses them, not
+# here: the frame stage's worker processes import this module (it is the program's main
+# module) and need none of them; they start in a fraction of a second instead of seconds.
 
 PROG = "sdt-analyze"
 
@@ -42,6 +41,12 @@ def _positive_int(text: str) -> int:
 
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of ``sdt-analyze``."""
+    from sdt_pipeline import pipeline  # lazy: see the note at the top
+    from sdt_pipeline.cli.fit import add_law_options
+    from sdt_pipeline.fit import DEFAULT_METHOD, METHODS
+    from sdt_pipeline.pipeline.frame_tasks import default_jobs
+
+    jobs = default_jobs()
     parser = make_parser(
         PROG, "Analyse a folder of SDT recordings (one per rotation speed): G0, Gamma, report."
     )
@@ -67,9 +72,10 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument(
         "--jobs",
         type=_positive_int,
-        default=1,
+        default=jobs,
         metavar="N",
-        help="analyse recordings in N parallel processes (default: 1)",
+        help="analyse recordings in N parallel processes, long ones in spans of frames "
+        f"(default: the cores this process may use, {jobs})",
     )
     parser.add_argument(
         "--method",
@@ -127,6 +133,8 @@ class _TqdmHandler(logging.Handler):
         self.stream = stream
 
     def emit(self, record: logging.LogRecord) -> None:
+        from tqdm import tqdm  # lazy: see the note at the top
+
         if getattr(record, "bead_outcome", False):
             return
         prefix = "" if record.levelno < logging.WARNING else f"{record.levelname.lower()}: "
@@ -135,6 +143,10 @@ class _TqdmHandler(logging.Handler):
 
 def _list(args: argparse.Namespace) -> int:
     """``--list``: what a run would analyse, nothing analysed."""
+    from sdt_pipeline import pipeline  # lazy: see the note at the top
+    from sdt_pipeline.pipeline.plan import check_video_dir
+    from sdt_pipeline.recordings import describe_run
+
     check_video_dir(args.video_dir)
     out = args.out if args.out is not None else args.video_dir / pipeline.DEFAULT_OUT_NAME
     listing = describe_run(args.video_dir, shared_file=args.config, out_dir=out)
@@ -144,6 +156,9 @@ def _list(args: argparse.Namespace) -> int:
 
 
 def _options(args: argparse.Namespace, logger: logging.Logger) -> pipeline.AnalyzeOptions:
+    import solver  # lazy: see the note at the top
+    from sdt_pipeline import pipeline
+
     use_fem = not args.no_fem
     if use_fem and not solver.fem_available():
         logger.warning("DOLFINx is not available: using the model table only (as --no-fem)")
@@ -164,6 +179,10 @@ def _analyse(
     args: argparse.Namespace, logger: logging.Logger, handler: _TqdmHandler, early: EarlyRecords
 ) -> tuple[RunResult, pipeline.RunPlan, str]:
     """Plan, take the output folder, run with standard error in the log; the library note."""
+    from tqdm import tqdm  # lazy: see the note at the top
+
+    from sdt_pipeline import pipeline
+
     plan = pipeline.plan_run(args.video_dir, out_dir=args.out, options=_options(args, logger))
     with pipeline.lock_output(plan.out_dir), RunLog(plan.out_dir / LOG_NAME, early=early) as log:
         handler.stream = log.terminal
