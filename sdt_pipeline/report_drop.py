@@ -9,7 +9,6 @@ overlays of the fitted Young–Laplace contour.
 
 from __future__ import annotations
 
-import base64
 import html
 import math
 from collections.abc import Sequence
@@ -20,7 +19,7 @@ import numpy as np
 import pandas as pd
 
 from sdt_pipeline import __version__
-from sdt_pipeline.report import FIGURE_DPI, default_style, figure_png
+from sdt_pipeline.report import _figure, _img, _rows, default_style, figure_png
 
 if TYPE_CHECKING:  # matplotlib (slow to import) is imported where a figure is drawn
     from matplotlib.axes import Axes
@@ -93,15 +92,6 @@ class DropReport:
     overlays: Sequence[tuple[str, bytes]] = field(default_factory=tuple)
     fit_text: str = ""
     footer: str = DROP_FOOTER
-
-
-def _figure(width_in: float, height_in: float) -> Figure:
-    import matplotlib  # lazy: see the TYPE_CHECKING import
-
-    matplotlib.use("Agg")
-    from matplotlib.figure import Figure
-
-    return Figure(figsize=(width_in, height_in), dpi=FIGURE_DPI, layout="constrained")
 
 
 def _points(ax: Axes, x, y, err, used, *, label: str, colour: str = "C0") -> None:
@@ -187,17 +177,6 @@ def plot_aspect_ratio_drop(measurements: pd.DataFrame, curve: DropCurve | None) 
     ax.legend(fontsize=8)
     ax.grid(alpha=0.3)
     return fig
-
-
-def _img(png: bytes, alt: str) -> str:
-    data = base64.b64encode(png).decode("ascii")
-    return f'<img alt="{html.escape(alt)}" src="data:image/png;base64,{data}">'
-
-
-def _rows(pairs: Sequence[tuple[str, str]]) -> str:
-    return "\n".join(
-        f"<tr><th>{html.escape(str(k))}</th><td>{html.escape(str(v))}</td></tr>" for k, v in pairs
-    )
 
 
 _FORMATS = {
