@@ -156,7 +156,8 @@ def test_library_output_goes_to_the_log_not_the_terminal(tmp_path, monkeypatch, 
     _noise_bead(video_dir / "B1")
     out = tmp_path / "out"
     monkeypatch.setattr(execute, "analyze_recording", _library_noise)
-    assert analyze.main([str(video_dir), "--out", str(out), "--no-fem"]) == 1
+    # in this process (--jobs 1), where the patched analysis runs
+    assert analyze.main([str(video_dir), "--out", str(out), "--no-fem", "--jobs", "1"]) == 1
     err = capfd.readouterr().err
     (note,) = [x for x in err.splitlines() if "library output kept in" in x]
     others = [x for x in err.splitlines() if x != note]
