@@ -1,0 +1,203 @@
+"""The frame analysis as a user runs it, against decoding alone, on a full-size bead.
+
+The bead (:mod:`pipeline_input`): three 2600 x 1950 colour MJPG recordings of 100 frames,
+rendered once by ``sdt-synth`` and cached. In one run this prints, side by side:
+
+1. decoding alone with OpenCV (one core: the reference), and ``sdt-analyze DIR --no-fem
+   --overlays none`` as a process with the default ``--jobs``, ``--jobs 1`` and ``--jobs 2``:
+   wall time, CPU time (all processes), the ratio decode/analysis (target >= 0.6, aim 0.8),
+   the peak memory (largest process, and all processes together);
+2. where a default run's time goes (imports, planning, frame stage, fit, checks, report);
+3. the per-frame analysis on one core, by stage (decode, segmentation, walls, edges, shape),
+   against the decoding cost (target: the analysis costs no more than decoding);
+4. the frame stage in isolation (what ``bench_frames.py`` times) against the same stage inside
+   the pipeline, and why they differ;
+5. the peak memory for beads of 50 and 200 frames (flat in the number of frames).
+
+Usage: ``python benchmarks/bench_pipeline.py [--quick]`` (``--quick``: fewer runs, no memory
+figures). Timings on a shared machine move with its load (printed with them): compare the
+ratios, measured back to back, rather than absolute times.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import cv2
+
+HERE = Path(__file__).resolve().parent
+sys.path.insert(0, str(HERE))
+from pipeline_input import mjpg_bead  # noqa: E402  (the benchmark's own helper)
+
+BIN = Path(sys.executable).parent
+ANALYZE = [str(BIN / "sdt-analyze")]
+FLAGS = ["--no-fem", "--overlays", "none", "--quiet"]
+RATIO_TARGET, RATIO_AIM = 0.6, 0.8
+
+
+def _load() -> str:
+    one, five, fifteen = os.getloadavg()
+    return f"load average {one:.1f} {five:.1f} {fifteen:.1f}"
+
+
+def decode_only(bead: Path) -> tuple[float, float, int]:
+    """Wall and CPU seconds to decode every recording with OpenCV (one thread), frames."""
+    cv2.setNumThreads(1)
+    wall, cpu, n = time.perf_counter(), time.process_time(), 0
+    for path in sorted(bead.glob("B1/*.avi")):
+        cap = cv2.VideoCapture(str(path))
+        while cap.read()[0]:
+            n += 1
+        cap.release()
+    return time.perf_counter() - wall, time.process_time() - cpu, n
+
+
+def _tree_rss_kb(root: int) -> int:
+    """Resident memory (kB) of ``root`` and all its descendants."""
+    parents, rss = {}, {}
+    for entry in Path("/proc").iterdir():
+        if not entry.name.isdigit():
+            continue
+        try:
+            fields = (entry / "stat").read_text().rsplit(")", 1)[1].split()
+            status = (entry / "status").read_text()
+        except OSError:
+            continue
+        parents[int(entry.name)] = int(fields[1])
+        line = next((x for x in status.splitlines() if x.startswith("VmRSS:")), "VmRSS: 0 kB")
+        rss[int(entry.name)] = int(line.split()[1])
+    tree, frontier = {root}, [root]
+    while frontier:
+        p = frontier.pop()
+        kids = [c for c, pp in parents.items() if pp == p and c not in tree]
+        tree.update(kids)
+        frontier.extend(kids)
+    return sum(rss.get(p, 0) for p in tree)
+
+
+def run_measured(argv: list[str]) -> dict:
+    """Run a command; its wall time, CPU time (with its children), peak RSS of its largest
+    process and of all its processes together (sampled)."""
+    wrapper = (
+        "import resource, subprocess, sys, time; t = time.perf_counter(); "
+        "r = subprocess.run(sys.argv[1:], stdout=subprocess.DEVNULL); "
+        "u = resource.getrusage(resource.RUSAGE_CHILDREN); "
+        "print(r.returncode, time.perf_counter() - t, u.ru_utime + u.ru_stime, u.ru_maxrss)"
+    )
+    proc = subprocess.Popen(
+        [sys.executable, "-c", wrapper, *argv], stdout=subprocess.PIPE, text=True
+    )
+    peak = 0
+    while proc.poll() is None:
+        peak = max(peak, _tree_rss_kb(proc.pid))
+        time.sleep(0.05)
+    code, wall, cpu, maxrss = proc.stdout.read().split()
+    if int(code) != 0:
+        raise SystemExit(f"{' '.join(argv)} failed (exit {code})")
+    mb = {"rss_mb": int(maxrss) / 1024, "tree_mb": peak / 1024}
+    return {"wall": float(wall), "cpu": float(cpu), **mb}
+
+
+def analyze_runs(bead: Path, decode_wall: float, jobs_list: list[str]) -> None:
+    print(f"\nsdt-analyze DIR {' '.join(FLAGS[:-1])} (a process; {_load()})")
+    head = f"{'wall s':>8}{'CPU s':>8}{'decode/analysis':>17}{'peak MB':>9}{'all procs MB':>14}"
+    print(f"{'':<16}{head}")
+    print(f"{'decode only':<16}{decode_wall:>8.2f}{'':>8}{1.0:>17.2f}")
+    for label in jobs_list:
+        extra = [] if label == "default" else ["--jobs", label]
+        with tempfile.TemporaryDirectory() as out:
+            m = run_measured([*ANALYZE, str(bead), "--out", out, *FLAGS, *extra])
+        name = "default" if label == "default" else f"--jobs {label}"
+        print(
+            f"{name:<16}{m['wall']:>8.2f}{m['cpu']:>8.2f}{decode_wall / m['wall']:>17.2f}"
+            f"{m['rss_mb']:>9.0f}{m['tree_mb']:>14.0f}"
+        )
+    print(f"(target decode/analysis >= {RATIO_TARGET}, aim {RATIO_AIM})")
+
+
+def _child(mode: str, *args: str) -> dict:
+    """Run this script in a child process in ``mode``; its JSON result."""
+    out = subprocess.run(
+        [sys.executable, __file__, f"--{mode}", *args], capture_output=True, text=True
+    )
+    if out.returncode != 0:
+        raise SystemExit(f"--{mode} failed:\n{out.stderr}")
+    return json.loads(out.stdout.strip().splitlines()[-1])
+
+
+def print_phases(bead: Path) -> None:
+    r = _child("phases", str(bead))
+    print(f"\nwhere a default run's time goes (in-process, {r['jobs']} job(s); wall s, CPU s of")
+    print("this process; workers' CPU in 'frame stage')")
+    for name, (wall, cpu) in r["phases"].items():
+        print(f"  {name:<38}{wall:>7.2f}{cpu:>8.2f}")
+    print(f"  {'total':<38}{r['total'][0]:>7.2f}{r['total'][1]:>8.2f}")
+
+
+def print_stages(bead: Path) -> dict:
+    r = _child("stages", str(bead))
+    n = r["frames"]
+    print(f"\nper-frame cost on one core, ms (ms CPU), {n} frames of {r['recording']}:")
+    for name, ms in r["stages"].items():
+        print(f"  {name:<58}{ms:>7.2f}")
+    print(
+        f"  {'analysis (all but decode)':<58}{r['analysis']:>7.2f}  = "
+        f"{r['analysis'] / r['stages']['decode (+ channel)']:.2f} x decoding (target <= 1)"
+    )
+    return r
+
+
+def print_isolation(bead: Path, stages: dict, decode_wall: float, n_frames: int) -> None:
+    r = _child("isolated", str(bead))
+    print("\nthe frame stage alone (as bench_frames.py times it: measure_recording on frames")
+    print("read in this process, one core, no pipeline) against decoding alone:")
+    print(
+        f"  isolated: {r['wall']:.2f} s for {r['frames']} frames -> decode/analysis "
+        f"{decode_wall * r['frames'] / n_frames / r['wall']:.2f}"
+    )
+    print("  the pipeline adds: process start and imports, planning (hashing the files for the")
+    print("  cache key), worker start-up, the fit, the checks and the report (see 'where a")
+    print("  default run's time goes'); it gains: decoding overlapped with analysis and the")
+    print("  recordings spread over the cores.")
+
+
+def print_memory(n_list: tuple[int, ...]) -> None:
+    print(f"\npeak memory, one recording of N frames ({_load()}):")
+    print(f"{'frames':>8}{'jobs':>6}{'largest MB':>12}{'all MB':>9}{'wall s':>8}")
+    for n in n_list:
+        bead = mjpg_bead(n, n_recordings=1)
+        for jobs in ("1", "2"):
+            with tempfile.TemporaryDirectory() as out:
+                m = run_measured([*ANALYZE, str(bead), "--out", out, *FLAGS, "--jobs", jobs])
+            print(f"{n:>8}{jobs:>6}{m['rss_mb']:>12.0f}{m['tree_mb']:>9.0f}{m['wall']:>8.2f}")
+
+
+def main(argv: list[str]) -> int:
+    quick = "--quick" in argv
+    bead = mjpg_bead()
+    print(f"bead: {bead} (3 x 100 frames, 2600 x 1950 colour MJPG); {os.cpu_count()} cores")
+    wall, cpu, n = decode_only(bead)
+    print(f"decoding alone (OpenCV, one thread): {wall:.2f} s wall, {cpu:.2f} s CPU, {n} frames,")
+    print(f"  {wall / n * 1e3:.1f} ms per frame ({_load()})")
+    analyze_runs(bead, wall, ["default"] if quick else ["default", "1", "2"])
+    print_phases(bead)
+    stages = print_stages(bead)
+    print_isolation(bead, stages, wall, n)
+    if not quick:
+        print_memory((50, 200))
+    return 0
+
+
+if __name__ == "__main__":
+    if len(sys.argv) > 1 and sys.argv[1] in ("--phases", "--stages", "--isolated"):
+        from pipeline_probes import PROBES
+
+        print(json.dumps(PROBES[sys.argv[1][2:]](Path(sys.argv[2]))))
+        sys.exit(0)
+    sys.exit(main(sys.argv[1:]))

@@ -1,0 +1,187 @@
+"""The in-process measurements of ``bench_pipeline.py``, each run in a child process.
+
+``phases``: a default ``sdt-analyze`` run with its stages timed (the library's functions wrapped
+where the pipeline calls them); ``stages``: the per-frame analysis on one core, by stage;
+``isolated``: the frame stage alone, as ``bench_frames.py`` times it. Each returns a dict (printed
+as JSON by ``bench_pipeline.py``).
+"""
+
+from __future__ import annotations
+
+import collections
+import functools
+import itertools
+import os
+import resource
+import sys
+import tempfile
+import time
+from collections.abc import Callable
+from pathlib import Path
+
+STAGE_FRAMES = 40  # frames of one recording timed by stage
+HEAD_FRAMES = 5  # frames that search the capillary walls (measure.spans.HEAD_FRAMES)
+
+
+def _clock() -> tuple[float, float]:
+    children = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return time.perf_counter(), time.process_time() + children.ru_utime + children.ru_stime
+
+
+def _wrap(module, name: str, label: str, acc: dict) -> None:
+    """Accumulate the wall and CPU time of ``module.name`` under ``label``."""
+    fn = getattr(module, name)
+
+    @functools.wraps(fn)
+    def timed(*args, **kwargs):
+        w0, c0 = _clock()
+        try:
+            return fn(*args, **kwargs)
+        finally:
+            w1, c1 = _clock()
+            acc[label][0] += w1 - w0
+            acc[label][1] += c1 - c0
+
+    setattr(module, name, timed)
+
+
+def phases(bead: Path) -> dict:
+    """A default ``sdt-analyze bead --no-fem --overlays none`` in this process, by phase."""
+    start = _clock()
+    from sdt_pipeline.cli import analyze  # the command's own import cost
+
+    imported = _clock()
+    from sdt_pipeline import pipeline
+    from sdt_pipeline.pipeline import bead as bead_mod
+    from sdt_pipeline.pipeline import execute, outputs
+
+    acc: dict[str, list[float]] = collections.defaultdict(lambda: [0.0, 0.0])
+    _wrap(pipeline, "plan_run", "planning (find beads, settings)", acc)
+    jobs_used = [0]
+    run_plan = pipeline.run_plan
+
+    def run_noting_jobs(plan, **kwargs):
+        jobs_used[0] = plan.options.jobs
+        return run_plan(plan, **kwargs)
+
+    pipeline.run_plan = run_noting_jobs
+    _wrap(execute, "_cached_analyses", "cache keys (hashing the files)", acc)
+    _wrap(execute, "_run_tasks", "frame stage (all processes' CPU)", acc)
+    _wrap(bead_mod, "aggregate_recordings", "per-rpm table", acc)
+    _wrap(bead_mod, "_check_settings", "checks", acc)
+    _wrap(bead_mod, "_fit", "fit (model table)", acc)
+    _wrap(outputs, "write_report", "report (figures, HTML)", acc)
+    with tempfile.TemporaryDirectory() as out:
+        code = analyze.main([str(bead), "--out", out, "--no-fem", "--overlays", "none", "--quiet"])
+    end = _clock()
+    if code != 0:
+        raise SystemExit(f"sdt-analyze exit {code}")
+    result = {"imports (sdt_pipeline.cli.analyze)": [imported[i] - start[i] for i in (0, 1)]}
+    result.update(acc)
+    accounted = [sum(v[i] for v in result.values()) for i in (0, 1)]
+    total = [end[0] - start[0], end[1] - start[1]]
+    result["rest (locks, CSV, fit.json, summary)"] = [total[i] - accounted[i] for i in (0, 1)]
+    return {"phases": result, "total": total, "jobs": jobs_used[0]}
+
+
+def _one_core() -> None:
+    import cv2
+
+    cv2.setNumThreads(1)
+    os.sched_setaffinity(0, {min(os.sched_getaffinity(0))})
+
+
+def stages(bead: Path) -> dict:
+    """Per-frame ms (CPU) by stage, on one core, for the first frames of the most deformed
+    recording."""
+    _one_core()
+    from sdt_pipeline.config import load_experiment
+    from sdt_pipeline.measure import frame as frame_mod
+    from sdt_pipeline.measure.spans import measure_frame_rows
+    from sdt_pipeline.recordings import find_recordings, iter_frames
+
+    bead_dir = bead / "B1"
+    experiment = load_experiment(bead_dir)
+    recording = max(find_recordings(bead_dir, experiment), key=lambda r: r.rpm)
+    c0 = time.process_time()
+    reads = list(itertools.islice(iter_frames(recording.path, native=True), STAGE_FRAMES))
+    decode = time.process_time() - c0
+    acc: dict[str, list[float]] = collections.defaultdict(lambda: [0.0, 0.0])
+    labels = {
+        "segment_bead": "segmentation",
+        "_image_quality": "segmentation",
+        "find_walls": "walls",
+        "fit_edges": "edges",
+        "bead_shape": "shape",
+    }
+    for name, label in labels.items():
+        _wrap(frame_mod, name, label, acc)
+
+    def rows(frames):
+        return list(
+            measure_frame_rows(
+                frames,
+                optics=experiment.optics,
+                rpm=recording.rpm,
+                capillary_diameter_mm=experiment.sample.capillary_diameter_mm,
+            )
+        )
+
+    rows(reads[:1])  # one-time set-up (the edge model's tables) is not a per-frame cost
+    acc.clear()
+    c0 = time.process_time()
+    rows(reads)
+    analysis = time.process_time() - c0
+    n = len(reads)
+    per = {k: v[1] * 1e3 / n for k, v in acc.items()}
+    walls_per_search = acc["walls"][1] * 1e3 / HEAD_FRAMES
+    out = {"decode (+ channel)": decode * 1e3 / n}
+    out["segmentation (+ image quality)"] = per.get("segmentation", 0.0)
+    out[f"walls ({walls_per_search:.1f} ms in each of {HEAD_FRAMES} frames; per frame of 100)"] = (
+        walls_per_search * HEAD_FRAMES / 100
+    )
+    out["edges"] = per.get("edges", 0.0)
+    out["shape"] = per.get("shape", 0.0)
+    walls_here = per.get("walls", 0.0)
+    other = analysis * 1e3 / n - sum(per.values())
+    out["other (rows, flags)"] = other
+    total = analysis * 1e3 / n - walls_here + walls_per_search * HEAD_FRAMES / 100
+    return {"stages": out, "analysis": total, "frames": n, "recording": recording.name}
+
+
+def isolated(bead: Path) -> dict:
+    """``measure_recording(read_frames(...))`` over every recording, one core (bench_frames)."""
+    _one_core()
+    from sdt_pipeline.config import load_experiment
+    from sdt_pipeline.measure import measure_recording
+    from sdt_pipeline.recordings import find_recordings, read_frames
+
+    bead_dir = bead / "B1"
+    experiment = load_experiment(bead_dir)
+    recordings = find_recordings(bead_dir, experiment)
+    measure_recording(
+        itertools.islice(read_frames(recordings[0].path, native=True), 1),
+        optics=experiment.optics,
+        rpm=recordings[0].rpm,
+    )
+    w0 = time.perf_counter()
+    n = 0
+    for rec in recordings:
+        df = measure_recording(
+            read_frames(rec.path, native=True),
+            optics=experiment.optics,
+            rpm=rec.rpm,
+            capillary_diameter_mm=experiment.sample.capillary_diameter_mm,
+        )
+        n += len(df)
+    return {"wall": time.perf_counter() - w0, "frames": n}
+
+
+PROBES: dict[str, Callable[[Path], dict]] = {
+    "phases": phases,
+    "stages": stages,
+    "isolated": isolated,
+}
+
+if __name__ == "__main__":
+    print(PROBES[sys.argv[1]](Path(sys.argv[2])))
