@@ -37,7 +37,7 @@ and left out of the drop's Γ; its frames stay in ``frames.csv`` and in the repo
 from __future__ import annotations
 
 import math
-from collections.abc import Iterable
+from collections.abc import Iterable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -49,6 +49,7 @@ from scipy import stats
 from sdt_pipeline import flags
 from sdt_pipeline.config import Experiment
 from sdt_pipeline.errors import RecordingError
+from sdt_pipeline.image import WallAxis
 from sdt_pipeline.measure.drop_frame import (
     DROP_FLAG_COLUMNS,
     DROP_FRAME_COLUMNS,
@@ -59,6 +60,7 @@ from sdt_pipeline.measure.recording import MIN_FRAMES
 from sdt_pipeline.measure.recording import _median_walls as median_walls  # a bead's rule
 from sdt_pipeline.physics import omega_from_rpm, robust_sigma
 from sdt_pipeline.recordings import VIDEO_SUFFIXES, FrameRead, Recording, iter_frames
+from sdt_pipeline.recordings.ahead import read_ahead
 
 __all__ = [
     "DROP_ID_COLUMNS",
@@ -71,7 +73,10 @@ __all__ = [
     "Plateau",
     "RecordingTiming",
     "analyze_drop_recording",
+    "drop_frame_rows",
     "find_plateau",
+    "finish_drop_recording",
+    "finish_drop_rows",
     "measure_drop_recording",
     "recording_timing",
 ]
@@ -312,10 +317,25 @@ def measure_drop_recording(
         lost frame was lost), then ``steady`` (on the plateau) and ``equilibrated`` (the
         recording's verdict).
     """
-    timing = timing or RecordingTiming(None, None, "none")
+    rows = list(drop_frame_rows(frames, experiment=experiment, rpm=rpm, name=name))
+    return finish_drop_rows(rows, experiment=experiment, timing=timing)
+
+
+def drop_frame_rows(
+    frames: Iterable[np.ndarray | FrameRead],
+    *,
+    experiment: Experiment,
+    rpm: float,
+    name: str = "",
+    walls: WallAxis | None = None,
+) -> Iterator[dict]:
+    """The rows of a drop's frames in order, as :func:`measure_drop_recording` measures them
+    (also in spans of frames: :mod:`sdt_pipeline.measure.spans`); ``walls`` is the recording's
+    capillary axis for the frames after the first ones (found from them when among
+    ``frames``)."""
     optics, sample = experiment.optics, experiment.sample
     omega = float(omega_from_rpm(rpm))
-    rows, walls = [], None
+    head: list[dict] = []
     for i, item in enumerate(frames):
         read = item if isinstance(item, FrameRead) else FrameRead(i, item)
         # as for beads: the first frames search the walls, the others get their median
@@ -336,9 +356,18 @@ def measure_drop_recording(
                 capillary_diameter_mm=sample.capillary_diameter_mm,
             )
             if searching:
-                walls = median_walls([r for r in [*rows, row] if "wall_row_px" in r])
+                head.append(row)
+                walls = median_walls([r for r in head if "wall_row_px" in r])
         ident = {"recording": name, "rpm": float(rpm), "omega_rad_s": omega, "frame": read.index}
-        rows.append({**ident, "read_error": "", **row})
+        yield {**ident, "read_error": "", **row}
+
+
+def finish_drop_rows(
+    rows: list[dict], *, experiment: Experiment, timing: RecordingTiming | None = None
+) -> pd.DataFrame:
+    """The recording-wide pass of :func:`measure_drop_recording` on its rows (in order): the
+    offsets from the median axis, the table, the frames' times and the plateau."""
+    timing = timing or RecordingTiming(None, None, "none")
     _offsets_from_axis(rows, median_walls([r for r in rows if "wall_row_px" in r]), experiment)
     df = pd.DataFrame(rows, columns=[*DROP_ID_COLUMNS, *DROP_FRAME_COLUMNS, "read_error"])
     if df.empty:
@@ -382,12 +411,23 @@ def analyze_drop_recording(recording: Recording, experiment: Experiment) -> pd.D
         Unreadable file, no frames, or no frame in which the drop could be measured (the
         message names the file and the commonest reason).
     """
-    df = measure_drop_recording(
-        iter_frames(recording.path, native=True),
-        experiment=experiment,
-        rpm=recording.rpm,
-        name=recording.name,
-        timing=recording_timing(recording, experiment),
+    frames = read_ahead(iter_frames(recording.path, native=True))  # decoding in a thread
+    try:
+        rows = list(
+            drop_frame_rows(frames, experiment=experiment, rpm=recording.rpm, name=recording.name)
+        )
+    finally:
+        frames.close()
+    return finish_drop_recording(rows, recording, experiment)
+
+
+def finish_drop_recording(
+    rows: list[dict], recording: Recording, experiment: Experiment
+) -> pd.DataFrame:
+    """A drop recording's frame table from its rows (measured in one pass or in spans), refused
+    as :func:`analyze_drop_recording` refuses it."""
+    df = finish_drop_rows(
+        rows, experiment=experiment, timing=recording_timing(recording, experiment)
     )
     if df.empty:
         raise RecordingError(f"{recording.path}: no frames")

@@ -11,7 +11,8 @@ then cut into spans (:func:`split_spans`) measured in any order or at once
 a truncated video lost accounted for as a one-pass read accounts for them. A recording that
 cannot be read in ranges is measured whole by :func:`measure_head`.
 
-This module imports no pandas and no scipy: process-pool workers that run it start quickly.
+This module imports no pandas and no scipy (a liquid drop's analysis does, when asked for):
+process-pool workers that run it start quickly.
 Its functions take and return plain, picklable data.
 """
 
@@ -21,7 +22,6 @@ import itertools
 import warnings
 from collections.abc import Iterable, Iterator, Sequence
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
 
 import cv2
 import numpy as np
@@ -40,16 +40,11 @@ from sdt_pipeline.recordings import FrameRead, Recording, iter_frames
 from sdt_pipeline.recordings.ahead import read_ahead
 from sdt_pipeline.recordings.ranges import FrameRanges, frame_ranges, iter_range
 
-if TYPE_CHECKING:
-    import pandas as pd
-
 __all__ = [
     "HEAD_FRAMES",
     "MIN_SPAN_FRAMES",
     "Span",
     "SpanRows",
-    "WholeTable",
-    "analyze_whole",
     "frame_row",
     "measure_frame_rows",
     "measure_head",
@@ -209,6 +204,14 @@ def measure_frame_rows(
 
 
 def _rows(frames: Iterable[FrameRead], recording: Recording, experiment: Experiment, walls):
+    """The rows of ``frames``: a bead's, or a liquid drop's (``experiment.kind``)."""
+    if experiment.kind == "drop":
+        # imported here: the drop analysis needs scipy, which bead workers never load
+        from sdt_pipeline.measure.drop_recording import drop_frame_rows
+
+        return drop_frame_rows(
+            frames, experiment=experiment, rpm=recording.rpm, name=recording.name, walls=walls
+        )
     return measure_frame_rows(
         frames,
         optics=experiment.optics,
@@ -254,12 +257,18 @@ def _measure_head(recording: Recording, experiment: Experiment, split: bool) -> 
         head = list(_rows(head_reads, recording, experiment, None))
         ranges = frame_ranges(recording.path, head_reads) if split else None
         if ranges is not None:
-            return SpanRows(tuple(head), len(head), median_walls(head), ranges)
-        rest = list(_rows(frames, recording, experiment, median_walls(head)))
+            return SpanRows(tuple(head), len(head), _axis(head), ranges)
+        rest = list(_rows(frames, recording, experiment, _axis(head)))
     finally:
         frames.close()
     rows = (*head, *rest)
-    return SpanRows(rows, len(rows), median_walls(head))
+    return SpanRows(rows, len(rows), _axis(head))
+
+
+def _axis(head: Sequence[dict]) -> WallAxis | None:
+    """The capillary axis the head's frames found (the frames measured: a drop's lost and
+    skipped rows carry no wall columns)."""
+    return median_walls([r for r in head if "wall_row_px" in r])
 
 
 def measure_whole(recording: Recording, experiment: Experiment) -> tuple[dict, ...]:
@@ -283,35 +292,6 @@ def _measure_span(recording: Recording, experiment: Experiment, span: Span) -> S
     return SpanRows(rows, span.start + len(rows))
 
 
-@dataclass(frozen=True)
-class WholeTable:
-    """A recording's frame table analysed whole (a liquid drop's), or why not; the Python
-    warnings raised meanwhile (``Category: message``)."""
-
-    table: pd.DataFrame | None = None
-    error: str | None = None
-    unexpected: bool = False
-    warnings: tuple[str, ...] = ()
-
-
-def analyze_whole(recording: Recording, experiment: Experiment) -> WholeTable:
-    """A liquid drop's recording analysed whole
-    (:func:`~sdt_pipeline.measure.drop_recording.analyze_drop_recording`); errors and warnings
-    returned."""
-    # imported here: the drop analysis needs scipy, which bead workers never load
-    from sdt_pipeline.measure.drop_recording import analyze_drop_recording
-
-    with warnings.catch_warnings(record=True) as caught:
-        try:
-            result = WholeTable(analyze_drop_recording(recording, experiment))
-        except SDTError as exc:
-            result = WholeTable(error=str(exc))
-        except Exception as exc:  # a batch must survive one odd file: said, not raised
-            result = WholeTable(error=f"{type(exc).__name__} ({exc})", unexpected=True)
-    found = tuple(f"{w.category.__name__}: {w.message}" for w in caught)
-    return WholeTable(result.table, result.error, result.unexpected, found)
-
-
 def start_worker() -> None:
     """Set up a worker process of the frame stage: one thread for OpenCV's own loops (the
     workers share the cores; each already decodes in a thread of its own)."""
@@ -328,12 +308,14 @@ def split_spans(ranges: FrameRanges, start: int, n_spans: int) -> list[tuple[int
     return [(a, b) for a, b in zip(edges, [*edges[1:], None], strict=True)]
 
 
-def merge_spans(head: SpanRows, spans: Sequence[tuple[Span, SpanRows]]) -> list[dict]:
+def merge_spans(
+    head: SpanRows, spans: Sequence[tuple[Span, SpanRows]], *, drop: bool = False
+) -> list[dict]:
     """The rows of a recording from its head and its spans (in order), as one pass gives them.
 
     Where a video stops decoding before the end of a span (truncated or damaged), a one-pass
     read stops there and counts every later frame its header announced as ``missing``: the
-    rows from that frame on are such lost-frame rows.
+    rows from that frame on are such lost-frame rows (a liquid drop's with ``drop``).
     """
     rows = list(head.rows)
     end = head.end
@@ -344,13 +326,23 @@ def merge_spans(head: SpanRows, spans: Sequence[tuple[Span, SpanRows]]) -> list[
         if end < (span.stop if span.stop is not None else announced):
             break  # decoding stopped here
     first = head.rows[0]
+    ident = {k: first[k] for k in ("recording", "rpm", "omega_rad_s")}
     for i in range(end, announced):
-        row = blank_frame_row("missing")
-        row["read_error"] = (
+        reason = (
             f"{head.ranges.path}: truncated video (decoded {end} of the {announced} frames its "
             f"header announces; frame {i} is missing)"
         )
-        row.update(recording=first["recording"], rpm=first["rpm"], omega_rad_s=first["omega_rad_s"])
-        row["frame"] = i
-        rows.append(row)
+        rows.append(_missing_row(ident, i, reason, drop=drop))
     return rows
+
+
+def _missing_row(ident: dict, frame: int, reason: str, *, drop: bool) -> dict:
+    """The row of a frame a truncated video lost, as a bead's or a drop's one-pass read makes
+    it."""
+    if drop:
+        lost = {"usable": False, "missing": True, "flags": "missing", "read_error": reason}
+        return {**ident, "frame": frame, **lost}
+    row = blank_frame_row("missing")
+    row["read_error"] = reason
+    row.update(ident, frame=frame)
+    return row

@@ -9,8 +9,9 @@ back in order here and its frame table is written to its cache file; the table i
 single pass over the recording gives, whatever ``jobs``. Every process decodes its next frames
 in a thread while it measures the current one.
 
-The workers import only the frame stage (no pandas, scipy, fit or report): they start in a
-fraction of a second. A liquid drop's recording is analysed whole by one worker.
+The workers import only the frame stage (no pandas, scipy, fit or report; a liquid drop's
+analysis needs scipy): they start in a fraction of a second. A liquid drop's recordings go the
+same way (:func:`sdt_pipeline.measure.drop_recording.drop_frame_rows`).
 """
 
 from __future__ import annotations
@@ -25,13 +26,12 @@ from pathlib import Path
 
 from sdt_pipeline.config import Experiment
 from sdt_pipeline.errors import SDTError
+from sdt_pipeline.measure.drop_recording import finish_drop_recording
 from sdt_pipeline.measure.recording import finish_recording
 from sdt_pipeline.measure.spans import (
     MIN_SPAN_FRAMES,
     Span,
     SpanRows,
-    WholeTable,
-    analyze_whole,
     measure_head,
     measure_span,
     merge_spans,
@@ -96,29 +96,18 @@ def _finish(task: FrameTask, pieces: Sequence[SpanRows], rows: Sequence[dict]) -
     failed = next((p for p in pieces if p.error is not None), None)
     if failed is not None and failed.unexpected:
         return TaskOutcome(skipped=_unexpected(task, failed.error), warnings=found)
+    error = failed.error if failed is not None else None
     try:
-        error = failed.error if failed is not None else None
-        table = finish_recording(rows, task.recording, task.experiment, error=error)
+        if not _is_drop(task):
+            table = finish_recording(rows, task.recording, task.experiment, error=error)
+        elif error is not None:
+            return TaskOutcome(skipped=error, warnings=found)  # as analyze_drop_recording says
+        else:
+            table = finish_drop_recording(list(rows), task.recording, task.experiment)
     except SDTError as exc:
         return TaskOutcome(skipped=str(exc), warnings=found)
     try:
         outputs.write_csv(task.cache_file, table)
-    except OSError as exc:
-        return TaskOutcome(write_error=outputs.os_error_message(exc), warnings=found)
-    return TaskOutcome(warnings=found)
-
-
-def _whole(task: FrameTask, result: SpanRows | WholeTable) -> TaskOutcome:
-    """The outcome of a recording analysed whole (a bead's rows, or a drop's table)."""
-    if isinstance(result, SpanRows):
-        return _finish(task, [result], result.rows)
-    context = f"{task.bead}/{task.recording.name}"
-    found = tuple(f"{context}: {w}" for w in result.warnings)
-    if result.error is not None:
-        why = _unexpected(task, result.error) if result.unexpected else result.error
-        return TaskOutcome(skipped=why, warnings=found)
-    try:
-        outputs.write_csv(task.cache_file, result.table)
     except OSError as exc:
         return TaskOutcome(write_error=outputs.os_error_message(exc), warnings=found)
     return TaskOutcome(warnings=found)
@@ -135,10 +124,8 @@ def _n_spans(remaining: int, jobs: int) -> int:
 
 def _run_serial(tasks: Sequence[FrameTask], done: Callable[[int, TaskOutcome], None]) -> None:
     for i, task in enumerate(tasks):
-        if _is_drop(task):
-            done(i, _whole(task, analyze_whole(task.recording, task.experiment)))
-        else:
-            done(i, _whole(task, measure_head(task.recording, task.experiment, split=False)))
+        result = measure_head(task.recording, task.experiment, split=False)
+        done(i, _finish(task, [result], result.rows))
 
 
 def run_frame_tasks(
@@ -175,13 +162,10 @@ def run_frame_tasks(
 
 
 def _run_pool(pool, tasks: Sequence[FrameTask], jobs: int, done) -> None:
-    """Heads (and drops) first, then each recording's spans as its head comes back."""
+    """Heads first, then each recording's spans as its head comes back."""
     futures: dict[concurrent.futures.Future, tuple[int, int | None]] = {}
     for i, task in enumerate(tasks):
-        if _is_drop(task):
-            futures[pool.submit(analyze_whole, task.recording, task.experiment)] = (i, None)
-        else:
-            futures[pool.submit(measure_head, task.recording, task.experiment)] = (i, None)
+        futures[pool.submit(measure_head, task.recording, task.experiment)] = (i, None)
     pending: dict[int, _Pending] = {}
     while futures:
         finished, _ = concurrent.futures.wait(
@@ -197,8 +181,8 @@ def _run_pool(pool, tasks: Sequence[FrameTask], jobs: int, done) -> None:
                     del pending[i]
                     done(i, _merged(task, state))
                 continue
-            if _is_drop(task) or result.ranges is None or result.error is not None:
-                done(i, _whole(task, result))
+            if result.ranges is None or result.error is not None:
+                done(i, _finish(task, [result], result.rows))
                 continue
             bounds = split_spans(result.ranges, result.end, _n_spans(result.ranges.n_slots, jobs))
             spans = [Span(a, b, result.walls, result.ranges) for a, b in bounds]
@@ -212,5 +196,6 @@ def _merged(task: FrameTask, state: _Pending) -> TaskOutcome:
     pieces = [state.head, *results]
     if any(p.error is not None for p in pieces):
         return _finish(task, pieces, ())
-    rows = merge_spans(state.head, list(zip(state.spans, results, strict=True)))
+    pairs = list(zip(state.spans, results, strict=True))
+    rows = merge_spans(state.head, pairs, drop=_is_drop(task))
     return _finish(task, pieces, rows)
