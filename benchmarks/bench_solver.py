@@ -7,9 +7,9 @@ comparison, ``--law-builds`` only the law tables' build times). Prints plain-tex
 nothing is asserted except that the solves run.
 
 Law tables (issue 13): the shipped tables' provenance (build time, processes, accuracy against
-fresh FE solves), and the build time of a reduced grid (every law node at beta = 0, 4, 12:
+fresh FE solves), and the build time of a reduced grid (every law node at beta = 0, 2, 6, 12:
 the columns are independent, so a full build's time is the reduced one's times the ratio of
-columns, to the extent these three betas are typical) on 1 and 2 MPI processes.
+columns, to the extent these four betas are typical) on 1 and 2 MPI processes.
 
 Sweep speed (issue 15, item 2): ``sdt-model sweep --beta 1`` over 57 alphas (sqrt(alpha) = 0.25,
 0.5, ..., 14.25; d ~ 6 at the top) as a process, with the solver of :data:`BEFORE_COMMIT` (a
@@ -46,7 +46,7 @@ REFERENCE_SECONDS = 6.85
 SPEED_ALPHAS = (0.25 * np.arange(1, 58)) ** 2
 SPEED_REPEATS = 3
 #: The reduced grid of the law-table build timings.
-BUILD_BETAS = (0.0, 4.0, 12.0)
+BUILD_BETAS = (0.0, 2.0, 6.0, 12.0)
 
 
 def problem(mesh):
@@ -148,13 +148,16 @@ def law_tables() -> None:
                     f" version='bench', betas={list(BUILD_BETAS)!r}, n_check=0)\n"
                 )
                 t0 = time.perf_counter()
-                subprocess.run(
+                done = subprocess.run(
                     [str(mpirun), "-n", str(n), sys.executable, "-c", code],
-                    check=True,
                     capture_output=True,
+                    text=True,
                     cwd=ROOT,
                 )
                 wall = time.perf_counter() - t0
+            if done.returncode != 0:
+                print(f"{law} on {n} process(es) FAILED: {done.stderr.strip()[-500:]}")
+                continue
             print(
                 f"{law}: {n_small} columns on {n} process(es): {wall:.0f} s; the full"
                 f" {n_full} columns ~ {wall * n_full / n_small:.0f} s (without the accuracy check)"

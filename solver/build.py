@@ -192,6 +192,12 @@ def build_column(job: ColumnJob, comm: MPI.Comm) -> Column:
     )
 
 
+def column_cost(job: ColumnJob) -> float:
+    """A column's relative cost: its probe and sweep are longer at large beta (the top's
+    sqrt(alpha) grows from ~18 at beta = 0 to ~31 at 12)."""
+    return 18.0 + job.beta
+
+
 def _resample(contour_rz: np.ndarray, theta: np.ndarray) -> np.ndarray:
     """Contour at reference angles ``theta`` from one sampled uniformly in reference angle."""
     theta_src = np.linspace(0.0, 0.5 * np.pi, contour_rz.shape[0])
@@ -200,16 +206,26 @@ def _resample(contour_rz: np.ndarray, theta: np.ndarray) -> np.ndarray:
     )
 
 
-def run_jobs[T, R](jobs: Sequence[T], work: Callable[[T, MPI.Comm], R], comm: MPI.Comm) -> list[R]:
+def run_jobs[T, R](
+    jobs: Sequence[T],
+    work: Callable[[T, MPI.Comm], R],
+    comm: MPI.Comm,
+    *,
+    cost: Callable[[T], float] | None = None,
+) -> list[R]:
     """``[work(job, COMM_SELF) for job in jobs]``, shared among the ranks of ``comm``.
 
-    Rank ``r`` runs jobs ``r, r + size, ...``; the results are gathered, in the jobs' order, on
+    The jobs are dealt to the ranks in turn, the most expensive first when ``cost`` estimates
+    it (so that each rank gets a like share); the results are gathered, in the jobs' order, on
     every rank. A job that raises makes every rank raise (no rank waits for a dead one).
     """
     from mpi4py import MPI
 
+    order = list(range(len(jobs)))
+    if cost is not None:
+        order.sort(key=lambda i: -cost(jobs[i]))
     mine: list[tuple[int, R | None, str | None]] = []
-    for i in range(comm.rank, len(jobs), comm.size):
+    for i in order[comm.rank :: comm.size]:
         try:
             mine.append((i, work(jobs[i], MPI.COMM_SELF), None))
         except Exception as exc:  # reported on every rank below
@@ -331,7 +347,7 @@ def build_table(
     jobs = [
         ColumnJob(float(b), mesh, law, params, law, params, int(n_t), int(n_contour)) for b in betas
     ]
-    rows = run_jobs(jobs, build_column, comm)
+    rows = run_jobs(jobs, build_column, comm, cost=column_cost)
     prov = provenance(
         rows,
         law=law,

@@ -30,6 +30,7 @@ from solver.build import (
     FileWriter,
     build_column,
     check_grid,
+    column_cost,
     provenance,
     run_jobs,
     world,
@@ -174,7 +175,7 @@ def build_law_table(
     comm = world() if comm is None else comm
     t0 = time.perf_counter()
     jobs = _law_jobs(law, b, q, mesh, int(n_t), int(n_contour))
-    rows = run_jobs(jobs, build_column, comm)
+    rows = run_jobs(jobs, build_column, comm, cost=column_cost)
     seconds_columns = time.perf_counter() - t0
     prov = provenance(
         rows,
