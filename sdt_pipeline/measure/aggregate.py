@@ -25,6 +25,7 @@ not of the equilibrium, and it is left out of the fit.
 
 from __future__ import annotations
 
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -44,6 +45,7 @@ __all__ = [
     "bead_R0",
     "buoyancy_omega_rad_s",
     "delta0_um",
+    "per_recording_table",
     "pooled_scatter",
 ]
 
@@ -388,6 +390,25 @@ def add_speed_flags(out: pd.DataFrame, *, omega_buoyancy_rad_s: float, R0_ref_um
             out.at[i, "flags"] = flags.join([out.at[i, "flags"], *extra])
 
 
+def per_recording_table(
+    frames_df: pd.DataFrame,
+    row: Callable[[str, float, pd.DataFrame, Experiment], dict],
+    columns: Sequence[str],
+    *,
+    experiment: Experiment,
+) -> pd.DataFrame:
+    """One ``row(recording, rpm, frames, experiment)`` per recording of ``frames_df`` (a bead's
+    or a drop's per-rpm row), as a table of ``columns`` sorted by rpm then recording."""
+    rows = [
+        row(name, rpm, grp, experiment)
+        for (name, rpm), grp in frames_df.groupby(["recording", "rpm"], sort=False)
+    ]
+    out = pd.DataFrame(rows, columns=columns)
+    if out.empty:
+        return out
+    return out.sort_values(["rpm", "recording"], ignore_index=True)
+
+
 def aggregate_recordings(frames_df: pd.DataFrame, *, experiment: Experiment) -> pd.DataFrame:
     """One row per recording from the steady, usable frames, with the quality flags.
 
@@ -407,14 +428,9 @@ def aggregate_recordings(frames_df: pd.DataFrame, *, experiment: Experiment) -> 
         fewer than ``MIN_FRAMES`` steady frames, at least that of the pooled scatter, see the
         module docstring).
     """
-    rows = [
-        _rpm_row(name, rpm, grp, experiment)
-        for (name, rpm), grp in frames_df.groupby(["recording", "rpm"], sort=False)
-    ]
-    out = pd.DataFrame(rows, columns=RPM_COLUMNS)
+    out = per_recording_table(frames_df, _rpm_row, RPM_COLUMNS, experiment=experiment)
     if out.empty:
         return out
-    out = out.sort_values(["rpm", "recording"], ignore_index=True)
     _pool_and_settle(out, frames_df)
     _add_bead_flags(out, bead_R0(out, experiment=experiment))
     return out

@@ -34,6 +34,7 @@ from sdt_pipeline.measure.aggregate import (
     add_speed_flags,
     buoyancy_omega_rad_s,
     delta0_um,
+    per_recording_table,
 )
 from sdt_pipeline.measure.drop_recording import frame_usable
 from sdt_pipeline.measure.recording import MIN_FRAMES
@@ -211,13 +212,8 @@ def aggregate_drop_recordings(frames_df: pd.DataFrame, *, experiment: Experiment
     DataFrame
         Columns :data:`DROP_RPM_COLUMNS`, sorted by rpm then recording.
     """
-    rows = [
-        _rpm_row(name, rpm, grp, experiment)
-        for (name, rpm), grp in frames_df.groupby(["recording", "rpm"], sort=False)
-    ]
-    out = pd.DataFrame(rows, columns=DROP_RPM_COLUMNS)
+    out = per_recording_table(frames_df, _rpm_row, DROP_RPM_COLUMNS, experiment=experiment)
     if out.empty:
         return out
-    out = out.sort_values(["rpm", "recording"], ignore_index=True)
     _add_drop_flags(out, experiment)
     return out
