@@ -398,21 +398,25 @@ def _fit_profiles(t, vals, wts, rho, start):
 
     sigma = np.full(m, SIGMA_START_PX, dtype=vals.dtype)
     e = (start + START_SHIFT_SIGMA * SIGMA_START_PX).astype(vals.dtype)
-    b0, amp, _ = linear(blurred_edge(e[:, None] - t[None, :], sigma[:, None], rho_b, pixel=1.0))
+    # the edge and its derivatives at the start, once: B and A from it, then the residuals
+    edge = blurred_edge(e[:, None] - t[None, :], sigma[:, None], rho_b, pixel=1.0, derivatives=True)
+    b0, amp, _ = linear(edge[0])
     params = np.column_stack([b0, amp, e, sigma])  # B, A, e, sigma
 
-    def residuals(p, idx=slice(None)):
+    def residuals(p, idx=slice(None), edge=None):
         """Weighted residuals and weighted Jacobian (the weights are 0 or 1: ``JᵀWJ`` is
-        ``(WJ)ᵀ(WJ)``)."""
-        h, dh_du, dh_ds = blurred_edge(
-            p[:, 2:3] - t[None, :], p[:, 3:4], rho_b[idx], pixel=1.0, derivatives=True
-        )
+        ``(WJ)ᵀ(WJ)``); ``edge``: ``blurred_edge`` at ``p`` when already known."""
+        if edge is None:
+            edge = blurred_edge(
+                p[:, 2:3] - t[None, :], p[:, 3:4], rho_b[idx], pixel=1.0, derivatives=True
+            )
+        h, dh_du, dh_ds = edge
         w = wts[idx]
         model = p[:, 0:1] + p[:, 1:2] * h
         jac = np.stack([w, h * w, (p[:, 1:2] * w) * dh_du, (p[:, 1:2] * w) * dh_ds], axis=-1)
         return (vals[idx] - model) * w, jac
 
-    r, jw = residuals(params)
+    r, jw = residuals(params, edge=edge)
     cost = (r**2).sum(axis=1)
     lam = np.full(m, LM_START_DAMPING)
     active = np.ones(m, bool)
