@@ -12,10 +12,10 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.interpolate import CubicSpline
 
 from sdt_pipeline.image.axis import axis_vectors
 from sdt_pipeline.image.edges import EdgeFit
+from sdt_pipeline.image.spline import periodic_cubic
 
 __all__ = ["BeadShape", "bead_shape"]
 
@@ -112,8 +112,9 @@ def _smooth_outline(z: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarra
     pts, step = pts[keep], step[keep]
     param = np.concatenate([[0.0], np.cumsum(step)])
     closed = np.vstack([pts, pts[:1]])
-    spline = CubicSpline(param, closed, bc_type="periodic")
-    dense = spline(np.linspace(0.0, param[-1], OUTLINE_DENSE_POINTS, endpoint=False))
+    dense = periodic_cubic(
+        param, closed, np.linspace(0.0, param[-1], OUTLINE_DENSE_POINTS, endpoint=False)
+    )
     return dense[:, 0], dense[:, 1]
 
 

@@ -13,7 +13,6 @@ from dataclasses import dataclass
 
 import cv2
 import numpy as np
-from scipy.ndimage import median_filter
 
 from sdt_pipeline.image.segment import Segmentation, coarse_to_full
 from sdt_pipeline.physics import robust_sigma
@@ -72,11 +71,22 @@ def _peak_width(hp: np.ndarray, i: int) -> int:
     return hi - lo + 1
 
 
+def _highpass(profiles: np.ndarray) -> np.ndarray:
+    """Each column of ``profiles`` minus its running median over :data:`WALL_HIGHPASS_PX`
+    samples (the ends extended by their value): all the strips at once, exactly as
+    ``scipy.ndimage.median_filter(..., mode="nearest")`` (an odd window's median is one of its
+    samples), without importing scipy into the frame stage."""
+    half = WALL_HIGHPASS_PX // 2
+    padded = np.pad(profiles, ((half, half), (0, 0)), mode="edge")
+    windows = np.lib.stride_tricks.sliding_window_view(padded, WALL_HIGHPASS_PX, axis=0)
+    return profiles - np.partition(windows, half, axis=-1)[..., half]
+
+
 def _wall_pair(
-    profile: np.ndarray, centre: float, noise: float, exclude: tuple[float, float] | None
+    hp: np.ndarray, centre: float, noise: float, exclude: tuple[float, float] | None
 ) -> tuple[float, float] | None:
-    """The strongest thin line on each side of ``centre`` (outside ``exclude``), sub-pixel."""
-    hp = profile - median_filter(profile, size=WALL_HIGHPASS_PX, mode="nearest")
+    """The strongest thin line on each side of ``centre`` (outside ``exclude``) in a high-passed
+    profile (:func:`_highpass`), sub-pixel."""
     mad = robust_sigma(hp)
     level = WALL_MIN_SNR * max(mad, noise, 1e-9)
     idx = np.arange(1, hp.size - 1)
@@ -127,11 +137,12 @@ def _strip_walls(
     # all strip means in one pass (OpenCV reads the transposed or cropped view in place)
     means = cv2.resize(src, (n_strips, img.shape[0]), interpolation=cv2.INTER_AREA)
     noise = seg.noise / np.sqrt(WALL_STRIP_PX)
+    profiles = means.astype(np.float64)
+    if dark_lines:  # backlit: the walls are dark lines, found as peaks of the negative
+        profiles = -profiles
+    hp_all = _highpass(profiles)
     for n_s in range(n_strips):
         s0 = n_s * WALL_STRIP_PX
-        profile = means[:, n_s].astype(np.float64)
-        if dark_lines:  # backlit: the walls are dark lines, found as peaks of the negative
-            profile = -profile
         c0, c1 = s0 // seg.factor, (s0 + WALL_STRIP_PX) // seg.factor + 1
         bead_rows = np.nonzero(mask[:, c0:c1].any(axis=1))[0]
         exclude = None
@@ -140,7 +151,7 @@ def _strip_walls(
                 coarse_to_full(bead_rows[0], seg.factor) - margin,
                 coarse_to_full(bead_rows[-1], seg.factor) + margin,
             )
-        pair = _wall_pair(profile, centre, noise, exclude)
+        pair = _wall_pair(hp_all[:, n_s], centre, noise, exclude)
         if pair is None:
             continue
         sep = pair[1] - pair[0]
