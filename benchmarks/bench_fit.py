@@ -61,7 +61,8 @@ def laws(n_seeds: int) -> None:
         r = fit_series(omega, noisy, sig, law=law, **kw)
         print(
             f"law={law}: median {med:.2f} s, best {best:.2f} s, CPU {cpu:.2f} s per fit"
-            f" (target <= 1 s for a free parameter); chosen {r.law}, Jm ="
+            + (" (target <= 1 s)" if law == "gent" else "")
+            + f"; chosen {r.law}, Jm ="
             f" {r.law_params.get('Jm', float('nan')):.3g} ± {r.law_params_err.get('Jm', 0):.2g}"
         )
     hits = np.zeros(3)

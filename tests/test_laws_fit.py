@@ -177,3 +177,13 @@ def test_coverage_of_the_law_parameter_error_over_seeds():
         ]
     half = 3.0 * math.sqrt(0.683 * 0.317 / n)  # three standard deviations of the rate
     assert np.all(np.abs(hits / n - 0.683) < half), hits / n
+
+
+def test_a_bend_in_the_residuals_is_a_trend_the_runs_test_misses():
+    x = np.linspace(5000.0, 15000.0, 8)
+    bend = np.array([-399.0, 195.0, 369.0, 428.0, 299.0, 125.0, -182.0, -389.0])
+    assert diagnostics.runs_test_p(bend) > 0.1  # -,+,+,+,+,+,-,-: three runs
+    assert diagnostics.quadratic_trend_p(x, bend) < diagnostics.TREND_P_VALUE
+    noise = np.random.default_rng(0).normal(size=(200, 8))
+    rate = np.mean([diagnostics.quadratic_trend_p(x, r) < diagnostics.TREND_P_VALUE for r in noise])
+    assert rate < 0.05

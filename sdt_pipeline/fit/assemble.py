@@ -145,6 +145,7 @@ def assemble_result(opt: Optimum, series: MeasuredSeries, inputs: FitInputs) -> 
                 Gamma_int=Gamma_int,
                 law=opt.law.law,
                 suggest_law_auto=opt.suggest_law_auto,
+                omega=series.omega_rad_s,
             )
         )
     )

@@ -63,6 +63,11 @@ _AT_EDGE_REL = 1e-9
 #: A neo-Hookean fit whose chi² is this improbable *and* whose residuals trend with omega is
 #: clearly inadequate: the warning suggests comparing the laws (``law="auto"``).
 LAW_INADEQUATE_P_VALUE = 1e-3
+#: The trend: too few sign runs (the runs test), or a smooth curve in omega, a quadratic
+#: explaining the normalised residuals' scatter with an F-test p-value below this (the
+#: signature of a wrong law: a bend across the speeds, which the runs test misses with few
+#: points).
+TREND_P_VALUE = 0.01
 #: How each law is named in the chi² warning (the bead "is not neo-Hookean").
 _LAW_WORDS = {"neo-hookean": "neo-Hookean", "mooney-rivlin": "Mooney-Rivlin", "gent": "Gent"}
 #: Severities of a warning: "warning" changes what a number is worth, "info" does not.
@@ -93,6 +98,7 @@ class FitFigures:
     Gamma_int: tuple[float, float]
     law: str = "neo-hookean"
     suggest_law_auto: bool = True
+    omega: np.ndarray | None = None
 
 
 def diagnose(fit: FitFigures) -> list[str]:
@@ -188,7 +194,8 @@ def _law_inadequate(fit: FitFigures) -> list[str]:
     r = fit.norm[fit.used]
     if not (r.size >= RUNS_TEST_MIN_POINTS and np.all(np.isfinite(r))):
         return []
-    if not runs_test_p(r) < RUNS_P_VALUE_WARNING:
+    bend = fit.omega is not None and quadratic_trend_p(fit.omega[fit.used], r) < TREND_P_VALUE
+    if not (runs_test_p(r) < RUNS_P_VALUE_WARNING or bend):
         return []
     return [
         "the neo-Hookean law does not describe these data (chi² far too large, and the"
@@ -342,6 +349,25 @@ def short_fit_warning(text: str, result: FitResult) -> str:
     if not kind.short:
         return text.split(":")[0].split(";")[0].strip()
     return kind.short.format(r=result)
+
+
+def quadratic_trend_p(x: np.ndarray, r: np.ndarray) -> float:
+    """F-test p-value of a quadratic in ``x`` explaining the scatter of ``r`` about its mean
+    (small: the residuals follow a smooth curve rather than scatter)."""
+    n = r.size
+    if n < 4:
+        return 1.0
+    u = (x - x.mean()) / (x.std() or 1.0)
+    design = np.column_stack([np.ones(n), u, u**2])
+    coef, *_ = np.linalg.lstsq(design, r, rcond=None)
+    ss_res = float(np.sum((r - design @ coef) ** 2))
+    ss_tot = float(np.sum((r - r.mean()) ** 2))
+    if ss_tot <= 0.0:
+        return 1.0
+    if ss_res <= 0.0:
+        return 0.0
+    f = ((ss_tot - ss_res) / 2.0) / (ss_res / (n - 3))
+    return float(stats.f.sf(f, 2, n - 3))
 
 
 def runs_test_p(r: np.ndarray) -> float:
