@@ -12,11 +12,15 @@ rendered once by ``sdt-synth`` and cached. In one run this prints, side by side:
    against the decoding cost (target: the analysis costs no more than decoding);
 4. the frame stage in isolation (what ``bench_frames.py`` times) against the same stage inside
    the pipeline, and why they differ;
-5. the peak memory for beads of 50 and 200 frames (flat in the number of frames).
+5. a liquid drop (two fluorescent recordings of 40 frames): decoding against ``sdt-analyze``,
+   and the per-frame cost by stage (the Young-Laplace fits among them);
+6. the peak memory for beads of 50 and 200 frames (flat in the number of frames).
 
-Usage: ``python benchmarks/bench_pipeline.py [--quick]`` (``--quick``: fewer runs, no memory
-figures). Timings on a shared machine move with its load (printed with them): compare the
-ratios, measured back to back, rather than absolute times.
+Usage: ``python benchmarks/bench_pipeline.py [--quick] [--other SRC]`` (``--quick``: fewer runs,
+no memory figures; ``--other SRC``: also run ``sdt-analyze`` from the source tree SRC, e.g. a
+``git worktree`` of an earlier commit, for before/after figures). Timings on a shared machine
+move with its load (printed with them): compare the ratios, measured back to back, rather than
+absolute times.
 """
 
 from __future__ import annotations
@@ -33,7 +37,7 @@ import cv2
 
 HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE))
-from pipeline_input import mjpg_bead  # noqa: E402  (the benchmark's own helper)
+from pipeline_input import DROP_FRAMES, DROP_RPM, mjpg_bead  # noqa: E402  (the benchmark's helper)
 
 BIN = Path(sys.executable).parent
 ANALYZE = [str(BIN / "sdt-analyze")]
@@ -50,7 +54,7 @@ def decode_only(bead: Path) -> tuple[float, float, int]:
     """Wall and CPU seconds to decode every recording with OpenCV (one thread), frames."""
     cv2.setNumThreads(1)
     wall, cpu, n = time.perf_counter(), time.process_time(), 0
-    for path in sorted(bead.glob("B1/*.avi")):
+    for path in sorted(bead.glob("*/*.avi")):
         cap = cv2.VideoCapture(str(path))
         while cap.read()[0]:
             n += 1
@@ -81,7 +85,7 @@ def _tree_rss_kb(root: int) -> int:
     return sum(rss.get(p, 0) for p in tree)
 
 
-def run_measured(argv: list[str]) -> dict:
+def run_measured(argv: list[str], *, env: dict | None = None) -> dict:
     """Run a command; its wall time, CPU time (with its children), peak RSS of its largest
     process and of all its processes together (sampled)."""
     wrapper = (
@@ -91,7 +95,7 @@ def run_measured(argv: list[str]) -> dict:
         "print(r.returncode, time.perf_counter() - t, u.ru_utime + u.ru_stime, u.ru_maxrss)"
     )
     proc = subprocess.Popen(
-        [sys.executable, "-c", wrapper, *argv], stdout=subprocess.PIPE, text=True
+        [sys.executable, "-c", wrapper, *argv], stdout=subprocess.PIPE, text=True, env=env
     )
     peak = 0
     while proc.poll() is None:
@@ -104,20 +108,31 @@ def run_measured(argv: list[str]) -> dict:
     return {"wall": float(wall), "cpu": float(cpu), **mb}
 
 
-def analyze_runs(bead: Path, decode_wall: float, jobs_list: list[str]) -> None:
+def analyze_runs(
+    bead: Path, decode_wall: float, jobs_list: list[str], *, other: Path | None = None
+) -> None:
+    """``sdt-analyze`` on ``bead`` with each ``--jobs``; also with the source tree ``other``
+    (another version of the code, e.g. a git worktree of an earlier commit) when given."""
     print(f"\nsdt-analyze DIR {' '.join(FLAGS[:-1])} (a process; {_load()})")
     head = f"{'wall s':>8}{'CPU s':>8}{'decode/analysis':>17}{'peak MB':>9}{'all procs MB':>14}"
     print(f"{'':<16}{head}")
     print(f"{'decode only':<16}{decode_wall:>8.2f}{'':>8}{1.0:>17.2f}")
-    for label in jobs_list:
+    runs = [(label, None) for label in jobs_list]
+    if other is not None:
+        runs += [(label, other) for label in jobs_list]
+    for label, source in runs:
         extra = [] if label == "default" else ["--jobs", label]
+        env = None if source is None else {**os.environ, "PYTHONPATH": str(source)}
         with tempfile.TemporaryDirectory() as out:
-            m = run_measured([*ANALYZE, str(bead), "--out", out, *FLAGS, *extra])
+            m = run_measured([*ANALYZE, str(bead), "--out", out, *FLAGS, *extra], env=env)
         name = "default" if label == "default" else f"--jobs {label}"
+        name = name if source is None else f"{name} (other)"
         print(
             f"{name:<16}{m['wall']:>8.2f}{m['cpu']:>8.2f}{decode_wall / m['wall']:>17.2f}"
             f"{m['rss_mb']:>9.0f}{m['tree_mb']:>14.0f}"
         )
+    if other is not None:
+        print(f"(other: the code in {other})")
     print(f"(target decode/analysis >= {RATIO_TARGET}, aim {RATIO_AIM})")
 
 
@@ -167,6 +182,27 @@ def print_isolation(bead: Path, stages: dict, decode_wall: float, n_frames: int)
     print("  recordings spread over the cores.")
 
 
+def print_drop(quick: bool) -> None:
+    drop = mjpg_bead(DROP_FRAMES, n_recordings=len(DROP_RPM), drop=True)
+    wall, cpu, n = decode_only(drop)
+    print(
+        f"\nliquid drop: {drop} ({len(DROP_RPM)} x {DROP_FRAMES} frames, fluorescent, colour MJPG)"
+    )
+    print(f"decoding alone: {wall:.2f} s wall, {cpu:.2f} s CPU, {n} frames")
+    analyze_runs(drop, wall, ["default"] if quick else ["default", "1"])
+    r = _child("drop_stages", str(drop))
+    print(
+        f"per-frame cost of a drop on one core, ms CPU, {r['frames']} frames of {r['recording']}:"
+    )
+    for name, ms in r["stages"].items():
+        print(f"  {name:<58}{ms:>7.2f}")
+    decode = r["stages"]["decode (+ channel)"]
+    print(
+        f"  {'analysis (all but decode)':<58}{r['analysis']:>7.2f}  = {r['analysis'] / decode:.2f}"
+    )
+    print("  x decoding")
+
+
 def print_memory(n_list: tuple[int, ...]) -> None:
     print(f"\npeak memory, one recording of N frames ({_load()}):")
     print(f"{'frames':>8}{'jobs':>6}{'largest MB':>12}{'all MB':>9}{'wall s':>8}")
@@ -180,22 +216,24 @@ def print_memory(n_list: tuple[int, ...]) -> None:
 
 def main(argv: list[str]) -> int:
     quick = "--quick" in argv
+    other = Path(argv[argv.index("--other") + 1]) if "--other" in argv else None
     bead = mjpg_bead()
     print(f"bead: {bead} (3 x 100 frames, 2600 x 1950 colour MJPG); {os.cpu_count()} cores")
     wall, cpu, n = decode_only(bead)
     print(f"decoding alone (OpenCV, one thread): {wall:.2f} s wall, {cpu:.2f} s CPU, {n} frames,")
     print(f"  {wall / n * 1e3:.1f} ms per frame ({_load()})")
-    analyze_runs(bead, wall, ["default"] if quick else ["default", "1", "2"])
+    analyze_runs(bead, wall, ["default"] if quick else ["default", "1", "2"], other=other)
     print_phases(bead)
     stages = print_stages(bead)
     print_isolation(bead, stages, wall, n)
+    print_drop(quick)
     if not quick:
         print_memory((50, 200))
     return 0
 
 
 if __name__ == "__main__":
-    if len(sys.argv) > 1 and sys.argv[1] in ("--phases", "--stages", "--isolated"):
+    if len(sys.argv) > 1 and sys.argv[1] in ("--phases", "--stages", "--isolated", "--drop_stages"):
         from pipeline_probes import PROBES
 
         print(json.dumps(PROBES[sys.argv[1][2:]](Path(sys.argv[2]))))

@@ -91,6 +91,37 @@ def _one_core() -> None:
     os.sched_setaffinity(0, {min(os.sched_getaffinity(0))})
 
 
+def _timed_reads(reads, clock: list[float]):
+    """``reads`` (an iterator) with the CPU time of producing each item added to ``clock[0]``
+    (the frames are decoded one at a time, as the pipeline decodes them: holding them all
+    would cost page faults decoding does not)."""
+    while True:
+        c0 = time.process_time()
+        try:
+            item = next(reads)
+        except StopIteration:
+            return
+        finally:
+            clock[0] += time.process_time() - c0
+        yield item
+
+
+def _stage_split(frame_mod, labels: dict[str, str], run_rows) -> tuple[dict, float, float, int]:
+    """Per-frame CPU ms by stage of ``run_rows(frames)`` over the timed reads."""
+    acc: dict[str, list[float]] = collections.defaultdict(lambda: [0.0, 0.0])
+    for name, label in labels.items():
+        if hasattr(frame_mod, name):
+            _wrap(frame_mod, name, label, acc)
+    run_rows(warm_up=True)  # one-time set-up (the edge model's tables) is not a per-frame cost
+    acc.clear()
+    decode = [0.0]
+    c0 = time.process_time()
+    n = run_rows(clock=decode)
+    total = time.process_time() - c0
+    per = {k: v[1] * 1e3 / n for k, v in acc.items()}
+    return per, decode[0] * 1e3 / n, (total - decode[0]) * 1e3 / n, n
+
+
 def stages(bead: Path) -> dict:
     """Per-frame ms (CPU) by stage, on one core, for the first frames of the most deformed
     recording."""
@@ -103,10 +134,18 @@ def stages(bead: Path) -> dict:
     bead_dir = bead / "B1"
     experiment = load_experiment(bead_dir)
     recording = max(find_recordings(bead_dir, experiment), key=lambda r: r.rpm)
-    c0 = time.process_time()
-    reads = list(itertools.islice(iter_frames(recording.path, native=True), STAGE_FRAMES))
-    decode = time.process_time() - c0
-    acc: dict[str, list[float]] = collections.defaultdict(lambda: [0.0, 0.0])
+
+    def run_rows(*, warm_up: bool = False, clock: list[float] | None = None) -> int:
+        reads = itertools.islice(iter_frames(recording.path, native=True), STAGE_FRAMES)
+        frames = itertools.islice(reads, 1) if warm_up else _timed_reads(reads, clock)
+        rows = measure_frame_rows(
+            frames,
+            optics=experiment.optics,
+            rpm=recording.rpm,
+            capillary_diameter_mm=experiment.sample.capillary_diameter_mm,
+        )
+        return sum(1 for _ in rows)
+
     labels = {
         "segment_bead": "segmentation",
         "_image_quality": "segmentation",
@@ -114,39 +153,53 @@ def stages(bead: Path) -> dict:
         "fit_edges": "edges",
         "bead_shape": "shape",
     }
-    for name, label in labels.items():
-        _wrap(frame_mod, name, label, acc)
-
-    def rows(frames):
-        return list(
-            measure_frame_rows(
-                frames,
-                optics=experiment.optics,
-                rpm=recording.rpm,
-                capillary_diameter_mm=experiment.sample.capillary_diameter_mm,
-            )
-        )
-
-    rows(reads[:1])  # one-time set-up (the edge model's tables) is not a per-frame cost
-    acc.clear()
-    c0 = time.process_time()
-    rows(reads)
-    analysis = time.process_time() - c0
-    n = len(reads)
-    per = {k: v[1] * 1e3 / n for k, v in acc.items()}
-    walls_per_search = acc["walls"][1] * 1e3 / HEAD_FRAMES
-    out = {"decode (+ channel)": decode * 1e3 / n}
+    per, decode, analysis, n = _stage_split(frame_mod, labels, run_rows)
+    walls_per_search = per.get("walls", 0.0) * n / HEAD_FRAMES
+    walls_amortised = walls_per_search * HEAD_FRAMES / 100  # a recording of 100 frames
+    out = {"decode (+ channel)": decode}
     out["segmentation (+ image quality)"] = per.get("segmentation", 0.0)
-    out[f"walls ({walls_per_search:.1f} ms in each of {HEAD_FRAMES} frames; per frame of 100)"] = (
-        walls_per_search * HEAD_FRAMES / 100
-    )
+    label = f"walls ({walls_per_search:.1f} ms in each of {HEAD_FRAMES} frames; per frame of 100)"
+    out[label] = walls_amortised
     out["edges"] = per.get("edges", 0.0)
     out["shape"] = per.get("shape", 0.0)
-    walls_here = per.get("walls", 0.0)
-    other = analysis * 1e3 / n - sum(per.values())
-    out["other (rows, flags)"] = other
-    total = analysis * 1e3 / n - walls_here + walls_per_search * HEAD_FRAMES / 100
+    out["other (rows, flags)"] = analysis - sum(per.values())
+    total = analysis - per.get("walls", 0.0) + walls_amortised
     return {"stages": out, "analysis": total, "frames": n, "recording": recording.name}
+
+
+def drop_stages(drop: Path) -> dict:
+    """Per-frame ms (CPU) of a liquid drop's frames by stage, on one core."""
+    _one_core()
+    from sdt_pipeline.config import load_experiment
+    from sdt_pipeline.measure import drop_frame
+    from sdt_pipeline.measure.drop_recording import drop_frame_rows
+    from sdt_pipeline.recordings import find_recordings, iter_frames
+
+    drop_dir = drop / "D1"
+    experiment = load_experiment(drop_dir)
+    recording = max(find_recordings(drop_dir, experiment), key=lambda r: r.rpm)
+
+    def run_rows(*, warm_up: bool = False, clock: list[float] | None = None) -> int:
+        reads = itertools.islice(iter_frames(recording.path, native=True), STAGE_FRAMES)
+        frames = itertools.islice(reads, 1) if warm_up else _timed_reads(reads, clock)
+        rows = drop_frame_rows(frames, experiment=experiment, rpm=recording.rpm)
+        return sum(1 for _ in rows)
+
+    labels = {
+        "coarse_residual": "polarity and segmentation",
+        "detect_polarity": "polarity and segmentation",
+        "segment_bead": "polarity and segmentation",
+        "segment_silhouette": "polarity and segmentation",
+        "find_walls": "walls (first frames only)",
+        "fit_edges": "edges",
+        "fit_step_edges": "edges",
+        "fit_projection_edges": "edges, second pass (shape-aware)",
+        "bead_shape": "model-free shape",
+        "fit_young_laplace": "Young-Laplace fits",
+    }
+    per, decode, analysis, n = _stage_split(drop_frame, labels, run_rows)
+    out = {"decode (+ channel)": decode, **per, "other": analysis - sum(per.values())}
+    return {"stages": out, "analysis": analysis, "frames": n, "recording": recording.name}
 
 
 def isolated(bead: Path) -> dict:
@@ -181,6 +234,7 @@ PROBES: dict[str, Callable[[Path], dict]] = {
     "phases": phases,
     "stages": stages,
     "isolated": isolated,
+    "drop_stages": drop_stages,
 }
 
 if __name__ == "__main__":

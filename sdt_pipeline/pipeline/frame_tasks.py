@@ -17,9 +17,11 @@ same way (:func:`sdt_pipeline.measure.drop_recording.drop_frame_rows`).
 from __future__ import annotations
 
 import concurrent.futures
+import importlib
 import math
 import multiprocessing
 import os
+import threading
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -48,6 +50,9 @@ __all__ = ["SPAN_FRAMES", "FrameTask", "TaskOutcome", "default_jobs", "run_frame
 SPAN_FRAMES = 32
 # One recording of fewer frames than this: not worth starting worker processes.
 MIN_POOL_FRAMES = 48
+# What this process draws the reports with once the frames are measured: imported while the
+# workers measure (this process waits for them meanwhile), not after.
+REPORT_MODULES = ("matplotlib.figure", "matplotlib.backends.backend_agg")
 
 
 def default_jobs() -> int:
@@ -151,6 +156,7 @@ def run_frame_tasks(
     for name in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
         os.environ.setdefault(name, "1")
     context = multiprocessing.get_context("spawn")
+    threading.Thread(target=_import_report_modules, daemon=True).start()
     with concurrent.futures.ProcessPoolExecutor(
         max_workers=jobs, mp_context=context, initializer=start_worker
     ) as pool:
@@ -159,6 +165,11 @@ def run_frame_tasks(
         except BaseException:
             pool.shutdown(wait=False, cancel_futures=True)
             raise
+
+
+def _import_report_modules() -> None:
+    for name in REPORT_MODULES:
+        importlib.import_module(name)
 
 
 def _run_pool(pool, tasks: Sequence[FrameTask], jobs: int, done) -> None:
