@@ -42,6 +42,7 @@ def fit_projection_edges(
     *,
     thickness_scale: Callable[[np.ndarray, np.ndarray], np.ndarray],
     saturation: float | None = None,
+    previous: EdgeFit | None = None,
 ) -> EdgeFit:
     """:func:`~sdt_pipeline.image.fit_edges` with each profile's ``ρ`` from a shape model.
 
@@ -59,6 +60,10 @@ def fit_projection_edges(
         non-positive: the chord's half, as for beads).
     saturation : float, keyword-only, optional
         Sensor ceiling; samples at or above it are left out of the fits.
+    previous : EdgeFit, keyword-only, optional
+        A fit of the same profiles (:func:`~sdt_pipeline.image.fit_edges` on the same
+        segmentation): its re-centred profiles and their parameters are where this fit starts
+        (a few iterations instead of ten).
 
     Returns
     -------
@@ -69,12 +74,16 @@ def fit_projection_edges(
     step = np.where(horiz, np.sign(normal[:, 1]), np.sign(normal[:, 0])).astype(int)
     base = np.rint(pts).astype(int)
     direction = np.where(horiz[:, None], [[0, 1]], [[1, 0]]) * step[:, None]
+    init = None
+    first = previous.profiles.start(direction) if previous and previous.profiles else None
+    if first is not None:
+        base, init = first
     rho = np.asarray(thickness_scale(base.astype(float), -direction.astype(float)), dtype=float)
     rho = np.where(np.isfinite(rho) & (rho > 0), rho, RHO_MAX_PX)
     rho = np.clip(rho, 2.0 * PROFILE_IN_MIN_PX, RHO_MAX_PX)
     w_in = np.clip(rho / 2.0, PROFILE_IN_MIN_PX, PROFILE_IN_MAX_PX)
     e, sigma, resid, ok, start, n_sat, n_valid = _sample_and_fit(
-        image, base, direction, rho, w_in, saturation
+        image, base, direction, rho, w_in, saturation, init
     )
     for _ in range(RECENTRE_PASSES):
         redo = ~ok | (e > PROFILE_OUT_PX - EDGE_MARGIN_PX) | (e < -w_in + EDGE_MARGIN_PX)

@@ -29,7 +29,7 @@ import numpy as np
 
 from sdt_pipeline.image.segment import OUTLINE_LEVEL, Segmentation, coarse_to_full
 
-__all__ = ["EdgeFit", "blurred_edge", "fit_edges"]
+__all__ = ["EdgeFit", "EdgeProfiles", "blurred_edge", "fit_edges"]
 
 # --- the blurred square-root edge --------------------------------------------------------------
 
@@ -207,6 +207,41 @@ RESIDUAL_REJECT_FACTOR = 3.0
 
 
 @dataclass(frozen=True)
+class EdgeProfiles:
+    """Every edge profile of a fit and what was fitted on it: where another fit of the same
+    frame starts (e.g. a drop's second pass with its own thickness scale,
+    :func:`~sdt_pipeline.image.drop_edges.fit_projection_edges`).
+
+    Attributes
+    ----------
+    base_rc, direction_rc : ndarray of int, shape (M, 2)
+        Each profile's base pixel (after re-centring) and outward unit step.
+    params : ndarray of float32, shape (M, 4)
+        Fitted ``B, A, e, σ`` (``e`` from the base along the direction, px).
+    kept : ndarray of bool, shape (M,)
+        Profiles whose edge point was kept.
+    fitted : ndarray of bool, shape (M,)
+        Profiles whose fit succeeded (kept, or dropped only for an outlier residual).
+    """
+
+    base_rc: np.ndarray
+    direction_rc: np.ndarray
+    params: np.ndarray
+    kept: np.ndarray
+    fitted: np.ndarray
+
+    def start(self, direction_rc: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
+        """``(base_rc, init)`` for a fit of the same profiles (``direction_rc`` as laid out):
+        these bases and the fitted profiles' parameters (NaN rows: fitted afresh); None when
+        the profiles are not the same."""
+        if direction_rc.shape != self.direction_rc.shape:
+            return None
+        if not np.array_equal(direction_rc, self.direction_rc):
+            return None
+        return self.base_rc.copy(), np.where(self.fitted[:, None], self.params, np.nan)
+
+
+@dataclass(frozen=True)
 class EdgeFit:
     """Sub-pixel edge points of the bead.
 
@@ -224,6 +259,8 @@ class EdgeFit:
         Fraction of profile samples at the sensor ceiling (excluded from the fits).
     n_rejected : int
         Profiles dropped (fit failed, outside the frame, outlier residual).
+    profiles : EdgeProfiles or None
+        All the profiles and their fits.
     """
 
     boundary_px_rc: np.ndarray
@@ -232,6 +269,7 @@ class EdgeFit:
     residual: np.ndarray
     saturated_fraction: float
     n_rejected: int
+    profiles: EdgeProfiles | None = None
 
 
 def _coarse_outline(seg: Segmentation) -> tuple[np.ndarray, np.ndarray]:
@@ -322,24 +360,27 @@ def fit_edges(image: np.ndarray, seg: Segmentation, *, saturation: float | None 
     w_in = np.clip(rho / 2.0, PROFILE_IN_MIN_PX, PROFILE_IN_MAX_PX)
     direction = np.where(horiz[:, None], [[0, 1]], [[1, 0]]) * step[:, None]
 
-    e, sigma, resid, ok, start, n_sat, n_valid = _sample_and_fit(
+    params, resid, ok, start, n_sat, n_valid = _fit_window(
         image, base, direction, rho, w_in, saturation
     )
     # profiles whose edge lies near an end of the window (or beyond it: the coarse outline cuts
     # sharp poles short) are re-centred on their edge (or their level crossing) and fitted again
     for _ in range(RECENTRE_PASSES):
+        e = params[:, 2].astype(float)
         redo = ~ok | (e > PROFILE_OUT_PX - EDGE_MARGIN_PX) | (e < -w_in + EDGE_MARGIN_PX)
         if not redo.any():
             break
         shift = np.rint(np.where(ok, e, start)[redo]).astype(int)
         base2 = base[redo] + direction[redo] * shift[:, None]
-        e2, s2, r2, ok2, st2, _, _ = _sample_and_fit(
+        p2, r2, ok2, st2, _, _ = _fit_window(
             image, base2, direction[redo], rho[redo], w_in[redo], saturation
         )
         idx = np.nonzero(redo)[0]
-        base[idx], e[idx], sigma[idx], resid[idx], ok[idx], start[idx] = base2, e2, s2, r2, ok2, st2
+        base[idx], params[idx], resid[idx], ok[idx], start[idx] = base2, p2, r2, ok2, st2
+    fitted = ok.copy()
     if ok.any():
         ok &= resid <= RESIDUAL_REJECT_FACTOR * np.median(resid[ok])
+    e, sigma = params[:, 2].astype(float), params[:, 3].astype(float)
     boundary = base + direction * e[:, None]
     return EdgeFit(
         boundary_px_rc=boundary[ok],
@@ -348,11 +389,24 @@ def fit_edges(image: np.ndarray, seg: Segmentation, *, saturation: float | None 
         residual=resid[ok],
         saturated_fraction=n_sat / max(n_valid, 1),
         n_rejected=int((~ok).sum()),
+        profiles=EdgeProfiles(base, direction, params, ok, fitted),
     )
 
 
-def _sample_and_fit(image, base, direction, rho, w_in, saturation):
-    """Sample the profiles (integer pixels along a row or column) and fit them."""
+def _sample_and_fit(image, base, direction, rho, w_in, saturation, init=None):
+    """Sample the profiles and fit them (from ``init``, see :func:`_fit_window`): ``(e, sigma,
+    resid, ok, start, n_sat, n_valid)``."""
+    params, resid, ok, start, n_sat, n_valid = _fit_window(
+        image, base, direction, rho, w_in, saturation, init
+    )
+    e, sigma = params[:, 2].astype(float), params[:, 3].astype(float)
+    return e, sigma, resid, ok, start, n_sat, n_valid
+
+
+def _fit_window(image, base, direction, rho, w_in, saturation, init=None):
+    """Sample the profiles (integer pixels along a row or column) and fit them, from ``init``
+    (``(M, 4)`` ``B, A, e, σ``; rows with NaN, or no ``init``: from the level crossing):
+    ``(params, resid, ok, start, n_sat, n_valid)``."""
     # t: position along the profile, outward, 0 at the base point
     t = np.arange(-PROFILE_IN_MAX_PX, PROFILE_OUT_PX + 1)
     rows = base[:, :1] + direction[:, :1] * t[None, :]
@@ -370,18 +424,20 @@ def _sample_and_fit(image, base, direction, rho, w_in, saturation):
         wts[sat] = 0.0
     t = t.astype(np.float32)
     start = _crossing_start(t, vals, wts)
-    e, sigma, resid, ok = _fit_profiles(t, vals, wts, rho.astype(np.float32), start)
-    e, sigma, resid = (v.astype(float) for v in (e, sigma, resid))
+    params, resid, ok = _fit_profiles(t, vals, wts, rho.astype(np.float32), start, init)
+    e, resid = params[:, 2].astype(float), resid.astype(float)
     # the edge must lie well within the profile, on enough data
     ok &= (e > -w_in + 2) & (e < PROFILE_OUT_PX - 3)
     ok &= wts.sum(axis=1) > MIN_PROFILE_FILL * (w_in + PROFILE_OUT_PX)
-    return e, sigma, resid, ok, start, n_sat, n_valid
+    return params, resid, ok, start, n_sat, n_valid
 
 
-def _fit_profiles(t, vals, wts, rho, start):
-    """Batched Levenberg–Marquardt of ``B + A h(e − t; σ, ρ)`` on each row of ``vals``.
+def _fit_profiles(t, vals, wts, rho, start, init=None):
+    """Batched Levenberg–Marquardt of ``B + A h(e − t; σ, ρ)`` on each row of ``vals``:
+    ``(params, resid, ok)``.
 
-    The start is where the profile crosses :data:`OUTLINE_LEVEL` of its rise, moved outward by
+    The start is ``init`` where given (rows without NaN: another fit of the same profiles),
+    else where the profile crosses :data:`OUTLINE_LEVEL` of its rise, moved outward by
     :data:`START_SHIFT_SIGMA` blur widths (the cost is flat in ``e`` far from the edge).
     """
     m = vals.shape[0]
@@ -396,12 +452,21 @@ def _fit_profiles(t, vals, wts, rho, start):
         cost = (wts * (vc - amp[:, None] * hc) ** 2).sum(axis=1)
         return vm - amp * hm, amp, cost
 
-    sigma = np.full(m, SIGMA_START_PX, dtype=vals.dtype)
-    e = (start + START_SHIFT_SIGMA * SIGMA_START_PX).astype(vals.dtype)
-    # the edge and its derivatives at the start, once: B and A from it, then the residuals
-    edge = blurred_edge(e[:, None] - t[None, :], sigma[:, None], rho_b, pixel=1.0, derivatives=True)
-    b0, amp, _ = linear(edge[0])
-    params = np.column_stack([b0, amp, e, sigma])  # B, A, e, sigma
+    given = np.zeros(m, bool) if init is None else np.isfinite(init).all(axis=1)
+    if given.all():  # another fit of the same profiles: start there
+        params, edge = init.astype(vals.dtype), None
+    else:
+        sigma = np.full(m, SIGMA_START_PX, dtype=vals.dtype)
+        e = (start + START_SHIFT_SIGMA * SIGMA_START_PX).astype(vals.dtype)
+        # the edge and its derivatives at the start, once: B, A from it, then the residuals
+        edge = blurred_edge(
+            e[:, None] - t[None, :], sigma[:, None], rho_b, pixel=1.0, derivatives=True
+        )
+        b0, amp, _ = linear(edge[0])
+        params = np.column_stack([b0, amp, e, sigma])  # B, A, e, sigma
+        if given.any():  # another fit's parameters where it has them
+            params[given] = init[given]
+            edge = None
 
     def residuals(p, idx=slice(None), edge=None):
         """Weighted residuals and weighted Jacobian (the weights are 0 or 1: ``JᵀWJ`` is
@@ -451,7 +516,7 @@ def _fit_profiles(t, vals, wts, rho, start):
         active[idx[done]] = False
     resid = np.sqrt(cost / np.maximum(sw - 4, 1))
     ok = np.isfinite(params).all(axis=1) & (params[:, 1] > 0)
-    return params[:, 2], params[:, 3], resid, ok
+    return params, resid, ok
 
 
 def _crossing_start(t, vals, wts) -> np.ndarray:

@@ -343,6 +343,7 @@ def _refine_projection(
             fit, pts, inward, refractive_index=n
         ),
         saturation=ceiling,
+        previous=edges,  # the same profiles: from the first fit (a few iterations)
     )
     return refined, fit
 
