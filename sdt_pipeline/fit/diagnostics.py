@@ -21,7 +21,7 @@ from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
 import numpy as np
-from scipy import stats
+from scipy import special  # the distributions' tails (scipy.stats: slow to import)
 
 from sdt_pipeline.fit.uncertainty import CHI2_P_VALUE_WARNING, EXACT_FIT_RESIDUAL
 
@@ -150,7 +150,7 @@ def _chi2_tails(fit: FitFigures) -> list[str]:
         return []
     out = []
     chi2, dof = fit.chi2, fit.dof
-    p = float(stats.chi2.sf(chi2, dof))
+    p = float(special.chdtrc(dof, chi2))  # chi2.sf
     if p < CHI2_P_VALUE_WARNING:
         out.append(
             f"chi²/dof = {chi2 / dof:.3g} (p = {p:.2g}): the model does not describe the"
@@ -158,7 +158,7 @@ def _chi2_tails(fit: FitFigures) -> list[str]:
             f" bad, or the bead is not {_LAW_WORDS.get(fit.law, fit.law)}); the statistical"
             f" errors were therefore scaled up by sqrt(chi²/dof) = {math.sqrt(chi2 / dof):.3g}"
         )
-    p_low = float(stats.chi2.cdf(chi2, dof))
+    p_low = float(special.chdtr(dof, chi2))  # chi2.cdf
     if p_low < CHI2_P_VALUE_WARNING:
         out.append(
             f"chi²/dof = {chi2 / dof:.3g} is improbably small (p = {p_low:.2g}): the points"
@@ -189,7 +189,7 @@ def _law_inadequate(fit: FitFigures) -> list[str]:
     """A neo-Hookean fit with chi² far too large *and* a residual trend: another law?"""
     if not (fit.law == "neo-hookean" and fit.suggest_law_auto and fit.weighted and fit.dof > 0):
         return []
-    if not float(stats.chi2.sf(fit.chi2, fit.dof)) < LAW_INADEQUATE_P_VALUE:
+    if not float(special.chdtrc(fit.dof, fit.chi2)) < LAW_INADEQUATE_P_VALUE:  # chi2.sf
         return []
     r = fit.norm[fit.used]
     if not (r.size >= RUNS_TEST_MIN_POINTS and np.all(np.isfinite(r))):
@@ -367,7 +367,7 @@ def quadratic_trend_p(x: np.ndarray, r: np.ndarray) -> float:
     if ss_res <= 0.0:
         return 0.0
     f = ((ss_tot - ss_res) / 2.0) / (ss_res / (n - 3))
-    return float(stats.f.sf(f, 2, n - 3))
+    return float(special.fdtrc(2, n - 3, f))  # f.sf
 
 
 def runs_test_p(r: np.ndarray) -> float:

@@ -30,7 +30,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 import pandas as pd
-from scipy import stats
+from scipy import special  # the chi² tail (scipy.stats: slow to import)
 
 from sdt_pipeline import flags
 from sdt_pipeline.errors import FitError, InputTableError
@@ -125,7 +125,7 @@ def weighted_mean(
         mean = float(np.sum(w * y) / np.sum(w))
         err0 = float(1.0 / math.sqrt(np.sum(w)))
         chi2 = float(np.sum(w * (y - mean) ** 2))
-        p = float(stats.chi2.sf(chi2, dof)) if dof > 0 else math.nan
+        p = float(special.chdtrc(dof, chi2)) if dof > 0 else math.nan  # chi2.sf
         scale = max(1.0, math.sqrt(chi2 / dof)) if dof > 0 else 1.0
         return WeightedMean(mean, err0 * scale, err0, scale, chi2, p, dof, True)
     mean = float(np.mean(y))

@@ -32,7 +32,7 @@ from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import ArrayLike
-from scipy import stats
+from scipy import special  # the distributions' tails (scipy.stats: slow to import)
 
 from solver.drop import vonnegut_factor
 
@@ -173,8 +173,10 @@ def trend_test(
     slope_err = float(math.sqrt(scale2 / sxx))
     t = slope / slope_err if slope_err > 0 else math.inf
     # with a scale from the residuals, the slope's t has n - 2 degrees of freedom
-    dist = stats.t(n - 2) if (not weighted or scale2 > 1.0) else stats.norm
-    p = float(2.0 * dist.sf(abs(t)))
+    if not weighted or scale2 > 1.0:
+        p = float(2.0 * special.stdtr(n - 2, -abs(t)))  # t(n - 2).sf
+    else:
+        p = float(2.0 * special.ndtr(-abs(t)))  # norm.sf
     rel = float(slope * np.ptp(x) / ym) if ym != 0 else math.nan
     significant = bool(p < TREND_P_VALUE and abs(rel) >= TREND_MIN_REL)
     return TrendTest(variable, slope, slope_err, rel, p, significant, n)
@@ -278,7 +280,7 @@ def refractive_index_hypothesis(
     chi2 = float(np.sum(w * (y - design @ np.array([g0, g0_eps])) ** 2))
     eps = float(g0_eps / g0)
     eps_err = float(math.sqrt(cov[1, 1]) / abs(g0))
-    p = float(stats.chi2.sf(chi2, x.size - 2))
+    p = float(special.chdtrc(x.size - 2, chi2))  # chi2.sf
     return IndexHypothesis(eps, eps_err, refractive_index / (1.0 + eps), p, spread)
 
 

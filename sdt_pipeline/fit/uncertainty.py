@@ -20,7 +20,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
-from scipy import optimize, stats
+from scipy import optimize, special  # special.chdtrc: chi2.sf without scipy.stats
 
 from sdt_pipeline.fit.inputs import FitInputs
 from sdt_pipeline.fit.problem import LeastSquaresProblem, minimize_1d, minimize_nd
@@ -61,7 +61,7 @@ _GAMMA_MIN_STEP_REL = 1e-6
 
 def birge_ratio2(chi2: float, dof: int) -> float:
     """chi²/dof when chi² is improbably large (p < CHI2_P_VALUE_WARNING), else 1."""
-    if dof > 0 and float(stats.chi2.sf(chi2, dof)) < CHI2_P_VALUE_WARNING:
+    if dof > 0 and float(special.chdtrc(dof, chi2)) < CHI2_P_VALUE_WARNING:
         return chi2 / dof
     return 1.0
 

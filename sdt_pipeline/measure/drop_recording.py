@@ -44,7 +44,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 import pandas as pd
-from scipy import stats
+from scipy import special  # the t tail (scipy.stats: slow to import)
 
 from sdt_pipeline import flags
 from sdt_pipeline.config import Experiment
@@ -200,7 +200,7 @@ def _drift(x: np.ndarray, y: np.ndarray, ref: float, own_sigma: float) -> _Drift
     s2 = float(np.sum(resid**2) / (x.size - 2))
     p = 0.0 if slope != 0 else 1.0
     if s2 > 0:
-        p = float(2.0 * stats.t(x.size - 2).sf(abs(slope) / math.sqrt(s2 / sxx)))
+        p = float(2.0 * special.stdtr(x.size - 2, -abs(slope) / math.sqrt(s2 / sxx)))  # t.sf
     noise = max(math.sqrt(float(np.mean(np.diff(y, 2) ** 2)) / 6.0), own_sigma)
     z = abs(change) / (noise * float(np.ptp(x)) / math.sqrt(sxx)) if noise > 0 else math.inf
     return _Drift(change / ref, p, z)
