@@ -55,8 +55,11 @@ lint: setup
 	$(VENV)/bin/ruff check .
 	$(VENV)/bin/ruff format --check .
 
+# `make table LAW=gent NP=2`: the model table of a law, built by NP MPI ranks.
+LAW ?= neo-hookean
+NP ?= 2
 table: setup
-	$(VENV)/bin/sdt-model table
+	$(VENV)/bin/mpirun -n $(NP) $(VENV)/bin/sdt-model table --law $(LAW)
 
 clean:
 	rm -rf $(VENV) .pytest_cache build *.egg-info
