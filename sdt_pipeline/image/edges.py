@@ -9,11 +9,12 @@ across the edge, whichever is closer to the edge normal) is fitted with::
 
     I(t) = B + A · [t ∝ sqrt(u (2ρ − u))] ⊗ Gaussian(σ),    u = e − t
 
-whose blurred square-root edge is tabulated once (``Φ_k`` below), leaving four parameters per
-profile: the edge position ``e`` (sub-pixel), the blur ``σ`` (the PSF, widened where the edge is
-oblique to the profile), the brightness ``A`` and the local background ``B`` (the glow varies
-over hundreds of pixels: a sloped background would only trade off against the edge). They are
-fitted for all profiles at once (batched Levenberg–Marquardt with analytic derivatives).
+whose blurred square-root edge is tabulated once (``Φ_k``: :mod:`~sdt_pipeline.image.edge_model`),
+leaving four parameters per profile: the edge position ``e`` (sub-pixel), the blur ``σ`` (the
+PSF, widened where the edge is oblique to the profile), the brightness ``A`` and the local
+background ``B`` (the glow varies over hundreds of pixels: a sloped background would only trade
+off against the edge). They are fitted for all profiles at once (batched Levenberg–Marquardt
+with analytic derivatives).
 
 Points are ``(row, col)`` full-resolution pixels, pixel centres at integers; heights across the
 capillary axis are apparent (magnified by the refractive index), see :mod:`sdt_pipeline.image.axis`.
@@ -21,150 +22,15 @@ capillary axis are apparent (magnified by the refractive index), see :mod:`sdt_p
 
 from __future__ import annotations
 
-import functools
 from dataclasses import dataclass
 
 import cv2
 import numpy as np
 
+from sdt_pipeline.image.edge_model import blurred_edge
 from sdt_pipeline.image.segment import OUTLINE_LEVEL, Segmentation, coarse_to_full
 
 __all__ = ["EdgeFit", "EdgeProfiles", "blurred_edge", "fit_edges"]
-
-# --- the blurred square-root edge --------------------------------------------------------------
-
-# Φ_k(x) = ∫_0^∞ v^k φ(x − v) dv (φ: standard normal density) is tabulated on [X_MIN, X_MAX]:
-# by quadrature up to X_SERIES, beyond by its asymptotic series (Gaussian moments, exact there
-# to ~1e-6 relative); X_MAX covers the longest profile over the smallest blur, so the fit never
-# leaves the table. Below X_MIN, Φ_k < 1e-15.
-_X_MIN, _X_SERIES, _X_MAX, _X_STEP = -8.0, 12.0, 300.0, 0.002
-_GL_NODES = 160  # Gauss–Legendre nodes of the tabulation integral (smooth integrand in √v)
-# Φ_k for k = −1/2 … 7/2: the model uses 1/2, 3/2, 5/2, their derivatives one order lower and
-# their pixel averages (antiderivatives) one order higher.
-_ORDERS = (-0.5, 0.5, 1.5, 2.5, 3.5)
-
-
-def _phi_series(k: float, x: np.ndarray) -> np.ndarray:
-    """``E[(x + ε)^k]``, ε standard normal, from its moments (asymptotic for large ``x``)."""
-    c2 = k * (k - 1) / 2
-    c4 = c2 * (k - 2) * (k - 3) / 4
-    c6 = c4 * (k - 4) * (k - 5) / 6
-    return x**k * (1 + c2 / x**2 + c4 / x**4 + c6 / x**6)
-
-
-@functools.cache
-def _phi_tables() -> tuple[np.ndarray, dict[float, np.ndarray]]:
-    x = np.arange(_X_MIN, _X_MAX + _X_STEP / 2, _X_STEP)
-    near = x <= _X_SERIES
-    xn = x[near]
-    nodes, weights = np.polynomial.legendre.leggauss(_GL_NODES)
-    # substitute v = w²: ∫ 2 w^(2k+1) φ(x − w²) dw, over the w-range where φ is not negligible
-    w_lo = np.sqrt(np.maximum(xn - 9.0, 0.0))[:, None]
-    w_hi = np.sqrt(np.maximum(xn + 9.0, 0.0))[:, None]
-    w = 0.5 * (w_hi - w_lo) * nodes[None, :] + 0.5 * (w_hi + w_lo)
-    jac = 0.5 * (w_hi - w_lo)[:, 0]
-    dens = np.exp(-0.5 * (xn[:, None] - w**2) ** 2) / np.sqrt(2 * np.pi)
-    tables = {}
-    for k in _ORDERS:
-        tab = np.empty_like(x)
-        tab[near] = ((2 * w ** (2 * k + 1) * dens) * weights).sum(axis=1) * jac
-        tab[~near] = _phi_series(k, x[~near])
-        tables[k] = tab
-    return x, tables
-
-
-@functools.cache
-def _stacked_tables(dtype: str = "float64") -> tuple[np.ndarray, np.ndarray]:
-    """Values and slopes (per table step) of all orders, ``(n_orders, n_nodes)``, in ``dtype``
-    (the fits run in single precision: ample for 1e-4 px, and half the memory traffic)."""
-    _, tables = _phi_tables()
-    vals = np.stack([tables[k] for k in _ORDERS])
-    slopes = np.diff(vals, axis=1, append=vals[:, -1:])
-    return vals.astype(dtype), slopes.astype(dtype)
-
-
-def _phi_stack(x: np.ndarray, first: int = 0) -> np.ndarray:
-    """``Φ_k(x)`` for the orders ``_ORDERS[first:]`` along a new first axis (one shared
-    index)."""
-    vals, slopes = _stacked_tables("float32" if x.dtype == np.float32 else "float64")
-    pos = (np.clip(x, _X_MIN, _X_MAX) - _X_MIN) * (1.0 / _X_STEP)
-    i = pos.astype(np.intp)
-    # np.take: much faster than fancy indexing for this gather
-    out = np.take(vals[first:], i, axis=1)
-    out += np.take(slopes[first:], i, axis=1) * (pos - i)  # below X_MIN: the first node, ~0
-    far = x > _X_MAX
-    if far.any():  # beyond any profile; kept for completeness
-        for j, k in enumerate(_ORDERS[first:]):
-            out[j][far] = _phi_series(k, x[far])
-    return out
-
-
-def blurred_edge(
-    u: np.ndarray,
-    sigma: np.ndarray,
-    rho: np.ndarray,
-    *,
-    pixel: float = 0.0,
-    derivatives: bool = False,
-):
-    """The blurred projected-thickness edge ``h(u)`` and optionally ``∂h/∂u``, ``∂h/∂σ``.
-
-    ``h`` is ``sqrt(u (2ρ − u)) / sqrt(2ρ)`` (0 for ``u < 0``) convolved with a Gaussian of
-    standard deviation ``sigma`` and averaged over a pixel of width ``pixel`` centred at ``u``,
-    to second order in ``u/ρ`` (valid for ``u`` up to ~``ρ/2``). With
-    ``Φ_k(x) = ∫_0^∞ v^k φ(x − v) dv``: ``h = Σ γ_k σ^k ⟨Φ_k⟩(u/σ)``, ``γ = 1, −1/(4ρ),
-    −1/(32ρ²)`` for ``k = 1/2, 3/2, 5/2``, where the pixel average ``⟨Φ_k⟩`` over ``x ± a``,
-    ``a = pixel/(2σ)``, is ``[Φ_(k+1)(x+a) − Φ_(k+1)(x−a)] / (2a (k+1))``.
-
-    Parameters
-    ----------
-    u : ndarray
-        Inward distance from the true edge (px); broadcasts with ``sigma`` and ``rho``.
-    sigma : ndarray
-        Blur (px), > 0.
-    rho : ndarray
-        Half-chord of the body along the profile (px), the scale of the thickness's curvature.
-    pixel : float, keyword-only
-        Width of the pixels along the profile (px); 0 for point samples. For blurs below about a
-        pixel, a pixel's average is not a Gaussian blur and must be modelled as such.
-    derivatives : bool, keyword-only
-        Also return the derivatives with respect to ``u`` and ``sigma``.
-    """
-    u, sigma, rho = (np.asarray(v) for v in (u, sigma, rho))
-    x = np.asarray(u / sigma)
-    x = np.broadcast_to(x, np.broadcast_shapes(x.shape, rho.shape))
-    gam = ((0.5, 1.0), (1.5, -1.0 / (4 * rho)), (2.5, -1.0 / (32 * rho**2)))
-    j = {k: _ORDERS.index(k) for k in _ORDERS}
-    if pixel <= 0:
-        phi = _phi_stack(x)
-        h = sum(g * sigma**k * phi[j[k]] for k, g in gam)
-        if not derivatives:
-            return h
-        # d/du [σ^k Φ_k(u/σ)] = k σ^(k-1) Φ_(k-1);  d/dσ = k σ^(k-1) (Φ_k − x Φ_(k-1))
-        dh_du = sum(g * k * sigma ** (k - 1) * phi[j[k - 1]] for k, g in gam)
-        dh_ds = sum(g * k * sigma ** (k - 1) * phi[j[k]] for k, g in gam) - x * dh_du
-        return h, dh_du, dh_ds
-    a = pixel / (2 * sigma)
-    # Φ_k for k = 1/2 .. 7/2 at both ends of the pixel, in one gather: ends[i] is Φ_(i + 1/2)
-    ends = _phi_stack(np.stack([x + a, x - a]), first=1)
-    diff = ends[:, 0] - ends[:, 1]
-    inv_2a = 1.0 / (2 * a)
-    coef = [g * sigma**k for k, g in gam]
-    box = [diff[i + 1] * (inv_2a / (k + 1)) for i, (k, _) in enumerate(gam)]  # ⟨Φ_k⟩
-    h = coef[0] * box[0] + coef[1] * box[1] + coef[2] * box[2]
-    if not derivatives:
-        return h
-    inv_sigma = 1.0 / sigma
-    d_x = [diff[i] * inv_2a for i in range(3)]  # ∂⟨Φ_k⟩/∂x
-    # a ∂⟨Φ_k⟩/∂a = (Φ_k(x+a) + Φ_k(x−a)) / 2 − ⟨Φ_k⟩
-    d_s = [
-        k * box[i] - x * d_x[i] - (0.5 * (ends[i, 0] + ends[i, 1]) - box[i])
-        for i, (k, _) in enumerate(gam)
-    ]
-    dh_du = (coef[0] * d_x[0] + coef[1] * d_x[1] + coef[2] * d_x[2]) * inv_sigma
-    dh_ds = (coef[0] * d_s[0] + coef[1] * d_s[1] + coef[2] * d_s[2]) * inv_sigma
-    return h, dh_du, dh_ds
-
 
 # --- edge profiles ----------------------------------------------------------------------------
 
