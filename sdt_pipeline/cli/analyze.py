@@ -75,7 +75,8 @@ def build_parser() -> argparse.ArgumentParser:
         default=jobs,
         metavar="N",
         help="analyse recordings in N parallel processes, long ones in spans of frames "
-        f"(default: the cores this process may use, {jobs})",
+        f"(default: half the cores this process may use, {jobs}: each process decodes in a "
+        "thread while it measures)",
     )
     parser.add_argument(
         "--method",

@@ -56,9 +56,15 @@ REPORT_MODULES = ("matplotlib.figure", "matplotlib.backends.backend_agg")
 
 
 def default_jobs() -> int:
-    """The number of cores this process may use (the default of ``sdt-analyze --jobs``)."""
+    """The default of ``sdt-analyze --jobs``: half the cores this process may use, at least one.
+
+    Each process keeps about two cores busy: it decodes in a thread (the decoder's own threads
+    besides) while it measures the current frame. On two cores one process is the fastest (a
+    second one only adds its start and the cores' contention: measured by
+    ``benchmarks/bench_pipeline.py``); on more, the workers share the recordings.
+    """
     count = os.process_cpu_count() if hasattr(os, "process_cpu_count") else os.cpu_count()
-    return max(1, count or 1)
+    return max(1, (count or 1) // 2)
 
 
 @dataclass(frozen=True)
