@@ -85,7 +85,7 @@ def _tree_rss_kb(root: int) -> int:
     return sum(rss.get(p, 0) for p in tree)
 
 
-def run_measured(argv: list[str], *, env: dict | None = None) -> dict:
+def run_measured(argv: list[str], *, env: dict | None = None, check: bool = True) -> dict:
     """Run a command; its wall time, CPU time (with its children), peak RSS of its largest
     process and of all its processes together (sampled)."""
     wrapper = (
@@ -94,15 +94,20 @@ def run_measured(argv: list[str], *, env: dict | None = None) -> dict:
         "u = resource.getrusage(resource.RUSAGE_CHILDREN); "
         "print(r.returncode, time.perf_counter() - t, u.ru_utime + u.ru_stime, u.ru_maxrss)"
     )
+    err = None if check else subprocess.DEVNULL  # an expected failure need not be shown
     proc = subprocess.Popen(
-        [sys.executable, "-c", wrapper, *argv], stdout=subprocess.PIPE, text=True, env=env
+        [sys.executable, "-c", wrapper, *argv],
+        stdout=subprocess.PIPE,
+        stderr=err,
+        text=True,
+        env=env,
     )
     peak = 0
     while proc.poll() is None:
         peak = max(peak, _tree_rss_kb(proc.pid))
         time.sleep(0.05)
     code, wall, cpu, maxrss = proc.stdout.read().split()
-    if int(code) != 0:
+    if check and int(code) != 0:
         raise SystemExit(f"{' '.join(argv)} failed (exit {code})")
     mb = {"rss_mb": int(maxrss) / 1024, "tree_mb": peak / 1024}
     return {"wall": float(wall), "cpu": float(cpu), **mb}
@@ -204,13 +209,15 @@ def print_drop(quick: bool) -> None:
 
 
 def print_memory(n_list: tuple[int, ...]) -> None:
-    print(f"\npeak memory, one recording of N frames ({_load()}):")
+    print(f"\npeak memory, one recording of N frames ({_load()}; the bead cannot be fitted from")
+    print("one speed: the run fails after its frame stage, which is what is measured):")
     print(f"{'frames':>8}{'jobs':>6}{'largest MB':>12}{'all MB':>9}{'wall s':>8}")
     for n in n_list:
         bead = mjpg_bead(n, n_recordings=1)
         for jobs in ("1", "2"):
             with tempfile.TemporaryDirectory() as out:
-                m = run_measured([*ANALYZE, str(bead), "--out", out, *FLAGS, "--jobs", jobs])
+                argv = [*ANALYZE, str(bead), "--out", out, *FLAGS, "--jobs", jobs]
+                m = run_measured(argv, check=False)
             print(f"{n:>8}{jobs:>6}{m['rss_mb']:>12.0f}{m['tree_mb']:>9.0f}{m['wall']:>8.2f}")
 
 
