@@ -33,7 +33,7 @@ from sdt_pipeline.pipeline.cache import (
 from sdt_pipeline.pipeline.drop import finish_drop_cached, is_drop
 from sdt_pipeline.pipeline.frame_tasks import FrameTask as _Task
 from sdt_pipeline.pipeline.frame_tasks import TaskOutcome as _TaskOutcome
-from sdt_pipeline.pipeline.frame_tasks import run_frame_tasks
+from sdt_pipeline.pipeline.frame_tasks import preload_report_modules, run_frame_tasks
 from sdt_pipeline.pipeline.plan import BeadPlan, RunPlan
 from sdt_pipeline.pipeline.run import RunIdentity, lock_output, mark_complete, mark_incomplete
 
@@ -245,6 +245,8 @@ def _run_tasks(
         if progress is not None:
             progress(f"{tasks[i].bead}/{tasks[i].recording.name}")
 
+    if tasks:
+        preload_report_modules()  # the report's matplotlib, while the frames are measured
     if jobs <= 1 or not tasks:
         for i, task in enumerate(tasks):
             done(i, _analyze_task(task))

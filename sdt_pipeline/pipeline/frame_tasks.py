@@ -43,7 +43,14 @@ from sdt_pipeline.measure.spans import (
 from sdt_pipeline.pipeline import outputs
 from sdt_pipeline.recordings import Recording, announced_frames
 
-__all__ = ["SPAN_FRAMES", "FrameTask", "TaskOutcome", "default_jobs", "run_frame_tasks"]
+__all__ = [
+    "SPAN_FRAMES",
+    "FrameTask",
+    "TaskOutcome",
+    "default_jobs",
+    "preload_report_modules",
+    "run_frame_tasks",
+]
 
 #: Frames per span of a long recording: enough that a span's start (a seek, a thread) is
 #: negligible, few enough that the last spans even out the workers' loads.
@@ -162,7 +169,6 @@ def run_frame_tasks(
     for name in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
         os.environ.setdefault(name, "1")
     context = multiprocessing.get_context("spawn")
-    threading.Thread(target=_import_report_modules, daemon=True).start()
     with concurrent.futures.ProcessPoolExecutor(
         max_workers=jobs, mp_context=context, initializer=start_worker
     ) as pool:
@@ -173,9 +179,16 @@ def run_frame_tasks(
             raise
 
 
-def _import_report_modules() -> None:
-    for name in REPORT_MODULES:
-        importlib.import_module(name)
+def preload_report_modules() -> None:
+    """Import :data:`REPORT_MODULES` in a background thread: the frame stage leaves this
+    process's thread (waiting for workers) or a core (decoding ahead) idle now and then, and
+    the report needs them right after it."""
+
+    def load() -> None:
+        for name in REPORT_MODULES:
+            importlib.import_module(name)
+
+    threading.Thread(target=load, daemon=True).start()
 
 
 def _run_pool(pool, tasks: Sequence[FrameTask], jobs: int, done) -> None:
