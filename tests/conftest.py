@@ -35,7 +35,8 @@ def sample(tmp_path_factory) -> Path:
     if not any(SHIPPED_SAMPLE.glob("*/truth.json")):
         pytest.skip("sample_frames/ not shipped yet")
     copy = tmp_path_factory.mktemp("sample") / "sample_frames"
-    shutil.copytree(SHIPPED_SAMPLE, copy)
+    # only the shipped files: not the results `make demo` leaves in sample_frames/sdt_results
+    shutil.copytree(SHIPPED_SAMPLE, copy, ignore=shutil.ignore_patterns("sdt_results"))
     return copy
 
 
