@@ -55,7 +55,6 @@ bright background declared ``"fluorescence"``, or the reverse; nothing is measur
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping
 from dataclasses import dataclass
 
 import numpy as np
@@ -89,9 +88,9 @@ from sdt_pipeline.measure.frame import (
 )
 from sdt_pipeline.measure.young_laplace import (
     YoungLaplaceFit,
+    drop_contour_px_rc,
     fit_young_laplace,
     lam_for_aspect_ratio,
-    model_contour_px_rc,
     thickness_scale_px,
 )
 from solver._drop_family import pt_from_lam
@@ -581,36 +580,3 @@ def _finish(row: dict) -> dict:
     """``row`` in :data:`DROP_FRAME_COLUMNS` order with its ``flags`` cell joined."""
     row["flags"] = flags.join(k for k in DROP_FLAG_COLUMNS if row[k])
     return {k: row[k] for k in DROP_FRAME_COLUMNS}
-
-
-def drop_contour_px_rc(row: Mapping[str, object], *, optics: Optics) -> np.ndarray:
-    """The fitted Young–Laplace contour of a frame, closed, in image ``(row, col)`` px.
-
-    Parameters
-    ----------
-    row : mapping
-        A row of :func:`measure_drop_frame` (or of a drop's ``frames.csv``): its
-        ``centroid_row_px``, ``centroid_col_px``, ``axis_angle_deg``, ``yl_b_um`` and
-        ``yl_lambda``.
-    optics : Optics
-        Pixel size and refractive index (the contour is magnified by ``n`` across the axis).
-
-    Returns
-    -------
-    ndarray
-        ``(M, 2)`` points (apparent, as the edge points); ``(0, 2)`` when the row has no fit.
-    """
-    values = [
-        float(row[k])  # type: ignore[arg-type]
-        for k in ("centroid_row_px", "centroid_col_px", "axis_angle_deg", "yl_b_um", "yl_lambda")
-    ]
-    if not all(math.isfinite(v) for v in values):
-        return np.empty((0, 2))
-    r0, c0, angle_deg, b_um, lam = values
-    return model_contour_px_rc(
-        centre_rc=(r0, c0),
-        axis_angle_rad=math.radians(angle_deg),
-        apex_radius_px=b_um / optics.pixel_size_um,
-        lam=lam,
-        refractive_index=optics.refractive_index,
-    )

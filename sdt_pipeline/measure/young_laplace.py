@@ -25,12 +25,17 @@ Jacobian (centre, angle and scale exactly; λ by one forward difference of the m
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from sdt_pipeline.image.axis import axis_vectors
 from sdt_pipeline.physics import robust_sigma
+
+if TYPE_CHECKING:
+    from sdt_pipeline.config import Optics
 from solver._drop_family import (
     drop_table,
     first_integral,
@@ -44,6 +49,7 @@ __all__ = [
     "LAM_BOUNDS",
     "Meridian",
     "YoungLaplaceFit",
+    "drop_contour_px_rc",
     "fit_young_laplace",
     "lam_for_aspect_ratio",
     "meridian",
@@ -453,3 +459,36 @@ def model_contour_px_rc(
     y = np.concatenate([q[:-1, 1], q[::-1][:-1, 1], -q[:-1, 1], -q[::-1][:-1, 1]])
     e_z, e_y = axis_vectors(axis_angle_rad)
     return np.asarray(centre_rc, dtype=float) + z[:, None] * e_z + y[:, None] * e_y
+
+
+def drop_contour_px_rc(row: Mapping[str, object], *, optics: Optics) -> np.ndarray:
+    """The fitted Young–Laplace contour of a frame, closed, in image ``(row, col)`` px.
+
+    Parameters
+    ----------
+    row : mapping
+        A row of :func:`measure_drop_frame` (or of a drop's ``frames.csv``): its
+        ``centroid_row_px``, ``centroid_col_px``, ``axis_angle_deg``, ``yl_b_um`` and
+        ``yl_lambda``.
+    optics : Optics
+        Pixel size and refractive index (the contour is magnified by ``n`` across the axis).
+
+    Returns
+    -------
+    ndarray
+        ``(M, 2)`` points (apparent, as the edge points); ``(0, 2)`` when the row has no fit.
+    """
+    values = [
+        float(row[k])  # type: ignore[arg-type]
+        for k in ("centroid_row_px", "centroid_col_px", "axis_angle_deg", "yl_b_um", "yl_lambda")
+    ]
+    if not all(math.isfinite(v) for v in values):
+        return np.empty((0, 2))
+    r0, c0, angle_deg, b_um, lam = values
+    return model_contour_px_rc(
+        centre_rc=(r0, c0),
+        axis_angle_rad=math.radians(angle_deg),
+        apex_radius_px=b_um / optics.pixel_size_um,
+        lam=lam,
+        refractive_index=optics.refractive_index,
+    )
