@@ -35,6 +35,7 @@ from sdt_pipeline.synth.render import (
     _camera_counts,
     _frame_centre,
     _pixel_indices,
+    dust_specks,
 )
 from sdt_pipeline.synth.settings import RenderSettings
 
@@ -190,16 +191,8 @@ def _walls_and_light(
 
 def _apply_dust(frame: NDArray, dust: NDArray, s: RenderSettings) -> None:
     """Dust specks as multiplicative Gaussians (amplitude: fraction of the light), in place."""
-    rows, cols = s.frame_shape
-    row_idx, col_idx = _pixel_indices(s)
-    for dr_, dc_, ds_, da_ in dust:
-        ext = math.ceil(GAUSS_EXTENT_SIGMA * ds_) + 1
-        r0, r1 = max(int(dr_) - ext, 0), min(int(dr_) + ext + 1, rows)
-        c0, c1 = max(int(dc_) - ext, 0), min(int(dc_) + ext + 1, cols)
-        if r0 >= r1 or c0 >= c1:
-            continue
-        d2 = (row_idx[r0:r1] - dr_) ** 2 + (col_idx[:, c0:c1] - dc_) ** 2
-        frame[r0:r1, c0:c1] *= 1.0 + da_ * np.exp(-0.5 * d2 / ds_**2)
+    for rs, cs, da_, gauss in dust_specks(dust, s):
+        frame[rs, cs] *= 1.0 + da_ * gauss
 
 
 def render_brightfield_frame(

@@ -10,6 +10,7 @@ camera (photon and read noise, quantisation).
 from __future__ import annotations
 
 import math
+from collections.abc import Iterator
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -261,10 +262,13 @@ def _background(s: RenderSettings, centre: NDArray, e_y: NDArray) -> NDArray:
     return background
 
 
-def _add_dust(background: NDArray, dust: NDArray, s: RenderSettings) -> None:
-    """Add the Gaussian dust specks (rows ``row, col, sigma_px, amplitude``) in place."""
+def dust_specks(dust: NDArray, s: RenderSettings) -> Iterator[tuple[slice, slice, float, NDArray]]:
+    """Each dust speck's window in the frame, its amplitude and unit Gaussian there.
+
+    ``dust`` rows are ``row, col, sigma_px, amplitude``; specks wholly off the frame are skipped.
+    The bead renderer adds them to the background, the backlit one multiplies the light.
+    """
     rows, cols = s.frame_shape
-    full = float(s.max_value)
     row_idx, col_idx = _pixel_indices(s)
     for dr_, dc_, ds_, da_ in dust:
         ext = math.ceil(GAUSS_EXTENT_SIGMA * ds_) + 1
@@ -273,7 +277,14 @@ def _add_dust(background: NDArray, dust: NDArray, s: RenderSettings) -> None:
         if r0 >= r1 or c0 >= c1:
             continue
         d2 = (row_idx[r0:r1] - dr_) ** 2 + (col_idx[:, c0:c1] - dc_) ** 2
-        background[r0:r1, c0:c1] += full * da_ * np.exp(-0.5 * d2 / ds_**2)
+        yield slice(r0, r1), slice(c0, c1), da_, np.exp(-0.5 * d2 / ds_**2)
+
+
+def _add_dust(background: NDArray, dust: NDArray, s: RenderSettings) -> None:
+    """Add the Gaussian dust specks (rows ``row, col, sigma_px, amplitude``) in place."""
+    full = float(s.max_value)
+    for rs, cs, da_, gauss in dust_specks(dust, s):
+        background[rs, cs] += full * da_ * gauss
 
 
 def _camera_counts(expected: NDArray, s: RenderSettings, rng: np.random.Generator) -> NDArray:
