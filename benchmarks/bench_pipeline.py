@@ -6,7 +6,8 @@ rendered once by ``sdt-synth`` and cached. In one run this prints, side by side:
 1. decoding alone with OpenCV (one core: the reference), and ``sdt-analyze DIR --no-fem
    --overlays none`` as a process with the default ``--jobs``, ``--jobs 1`` and ``--jobs 2``:
    wall time, CPU time (all processes), the ratio decode/analysis (target >= 0.6, aim 0.8),
-   the peak memory (largest process, and all processes together);
+   the peak memory (largest process, and all processes together); three rounds, each right
+   after its own decoding-alone run, and the median ratio;
 2. where a default run's time goes (imports, planning, frame stage, fit, checks, report);
 3. the per-frame analysis on one core, by stage (decode, segmentation, walls, edges, shape),
    against the decoding cost (target: the analysis costs no more than decoding);
@@ -27,6 +28,7 @@ from __future__ import annotations
 
 import json
 import os
+import statistics
 import subprocess
 import sys
 import tempfile
@@ -114,31 +116,41 @@ def run_measured(argv: list[str], *, env: dict | None = None, check: bool = True
 
 
 def analyze_runs(
-    bead: Path, decode_wall: float, jobs_list: list[str], *, other: Path | None = None
-) -> None:
-    """``sdt-analyze`` on ``bead`` with each ``--jobs``; also with the source tree ``other``
-    (another version of the code, e.g. a git worktree of an earlier commit) when given."""
+    bead: Path, jobs_list: list[str], *, repeats: int = 1, other: Path | None = None
+) -> float:
+    """``sdt-analyze`` on ``bead`` with each ``--jobs`` (also with the source tree ``other``,
+    another version of the code such as a git worktree of an earlier commit, when given),
+    ``repeats`` times, each round right after decoding alone (the machine's load moves both
+    alike): the round's ratio, then the median ratio per run. Returns the default run's."""
     print(f"\nsdt-analyze DIR {' '.join(FLAGS[:-1])} (a process; {_load()})")
     head = f"{'wall s':>8}{'CPU s':>8}{'decode/analysis':>17}{'peak MB':>9}{'all procs MB':>14}"
     print(f"{'':<16}{head}")
-    print(f"{'decode only':<16}{decode_wall:>8.2f}{'':>8}{1.0:>17.2f}")
     runs = [(label, None) for label in jobs_list]
     if other is not None:
         runs += [(label, other) for label in jobs_list]
-    for label, source in runs:
-        extra = [] if label == "default" else ["--jobs", label]
-        env = None if source is None else {**os.environ, "PYTHONPATH": str(source)}
-        with tempfile.TemporaryDirectory() as out:
-            m = run_measured([*ANALYZE, str(bead), "--out", out, *FLAGS, *extra], env=env)
-        name = "default" if label == "default" else f"--jobs {label}"
-        name = name if source is None else f"{name} (other)"
-        print(
-            f"{name:<16}{m['wall']:>8.2f}{m['cpu']:>8.2f}{decode_wall / m['wall']:>17.2f}"
-            f"{m['rss_mb']:>9.0f}{m['tree_mb']:>14.0f}"
-        )
+    ratios: dict[str, list[float]] = {}
+    for _ in range(repeats):
+        decode_wall = decode_only(bead)[0]
+        print(f"{'decode only':<16}{decode_wall:>8.2f}{'':>8}{1.0:>17.2f}")
+        for label, source in runs:
+            extra = [] if label == "default" else ["--jobs", label]
+            env = None if source is None else {**os.environ, "PYTHONPATH": str(source)}
+            with tempfile.TemporaryDirectory() as out:
+                m = run_measured([*ANALYZE, str(bead), "--out", out, *FLAGS, *extra], env=env)
+            name = "default" if label == "default" else f"--jobs {label}"
+            name = name if source is None else f"{name} (other)"
+            ratios.setdefault(name, []).append(decode_wall / m["wall"])
+            print(
+                f"{name:<16}{m['wall']:>8.2f}{m['cpu']:>8.2f}{decode_wall / m['wall']:>17.2f}"
+                f"{m['rss_mb']:>9.0f}{m['tree_mb']:>14.0f}"
+            )
+    if repeats > 1:
+        medians = ", ".join(f"{k} {statistics.median(v):.2f}" for k, v in ratios.items())
+        print(f"median decode/analysis over {repeats} rounds: {medians}")
     if other is not None:
         print(f"(other: the code in {other})")
     print(f"(target decode/analysis >= {RATIO_TARGET}, aim {RATIO_AIM})")
+    return statistics.median(ratios["default"])
 
 
 def _child(mode: str, *args: str) -> dict:
@@ -194,7 +206,7 @@ def print_drop(quick: bool) -> None:
         f"\nliquid drop: {drop} ({len(DROP_RPM)} x {DROP_FRAMES} frames, fluorescent, colour MJPG)"
     )
     print(f"decoding alone: {wall:.2f} s wall, {cpu:.2f} s CPU, {n} frames")
-    analyze_runs(drop, wall, ["default"] if quick else ["default", "1"])
+    analyze_runs(drop, ["default"] if quick else ["default", "1"])
     r = _child("drop_stages", str(drop))
     print(
         f"per-frame cost of a drop on one core, ms CPU, {r['frames']} frames of {r['recording']}:"
@@ -229,7 +241,9 @@ def main(argv: list[str]) -> int:
     wall, cpu, n = decode_only(bead)
     print(f"decoding alone (OpenCV, one thread): {wall:.2f} s wall, {cpu:.2f} s CPU, {n} frames,")
     print(f"  {wall / n * 1e3:.1f} ms per frame ({_load()})")
-    analyze_runs(bead, wall, ["default"] if quick else ["default", "1", "2"], other=other)
+    repeats = 1 if quick else 3
+    jobs = ["default"] if quick else ["default", "1", "2"]
+    analyze_runs(bead, jobs, repeats=repeats, other=other)
     print_phases(bead)
     stages = print_stages(bead)
     print_isolation(bead, stages, wall, n)

@@ -51,9 +51,12 @@ def phases(bead: Path) -> dict:
     from sdt_pipeline.cli import analyze  # the command's own import cost
 
     imported = _clock()
+    # what the command imports when it builds its parser (the pipeline, the fit), here first
     from sdt_pipeline import pipeline
     from sdt_pipeline.pipeline import bead as bead_mod
     from sdt_pipeline.pipeline import execute, outputs
+
+    pipeline_imported = _clock()
 
     acc: dict[str, list[float]] = collections.defaultdict(lambda: [0.0, 0.0])
     _wrap(pipeline, "plan_run", "planning (find beads, settings)", acc)
@@ -76,7 +79,10 @@ def phases(bead: Path) -> dict:
     end = _clock()
     if code != 0:
         raise SystemExit(f"sdt-analyze exit {code}")
-    result = {"imports (sdt_pipeline.cli.analyze)": [imported[i] - start[i] for i in (0, 1)]}
+    result = {
+        "imports (sdt_pipeline.cli.analyze)": [imported[i] - start[i] for i in (0, 1)],
+        "imports (the pipeline, the fit)": [pipeline_imported[i] - imported[i] for i in (0, 1)],
+    }
     result.update(acc)
     accounted = [sum(v[i] for v in result.values()) for i in (0, 1)]
     total = [end[0] - start[0], end[1] - start[1]]
