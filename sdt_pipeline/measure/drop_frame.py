@@ -75,7 +75,7 @@ from sdt_pipeline.image import (
 from sdt_pipeline.image.brightfield import fit_step_edges, segment_silhouette
 from sdt_pipeline.image.drop_edges import fit_projection_edges
 from sdt_pipeline.image.polarity import CoarseResidual, coarse_residual, detect_polarity
-from sdt_pipeline.image.shape import BeadShape
+from sdt_pipeline.image.shape import BeadShape, _symmetry_axis
 from sdt_pipeline.measure.frame import (
     LOW_SNR,
     MIN_EDGE_POINTS,
@@ -91,6 +91,7 @@ from sdt_pipeline.measure.young_laplace import (
     drop_contour_px_rc,
     fit_young_laplace,
     lam_for_aspect_ratio,
+    start_from_points,
     thickness_scale_px,
 )
 from solver._drop_family import pt_from_lam
@@ -119,6 +120,10 @@ _LOOKS = {
 VONNEGUT_ASPECT_RATIO = 6.0
 #: An edge point this close (image px) to a wall line's centre means the drop touches the wall.
 WALL_CONTACT_PX = 5.0
+#: Convergence (px) of the first Young–Laplace fit, which only sets the second edge pass's
+#: thickness scales (an edge moves ~0.2 px per unit relative change of its scale: 1e-2 px of
+#: the model moves the edges by ~1e-5 px) and the final fit's start.
+FIRST_FIT_CONVERGED_PX = 1e-2
 
 #: The flag columns of a drop's frame row, in order.
 DROP_FLAG_COLUMNS = (*flags.FRAME_FLAGS, *flags.DROP_FRAME_FLAGS)
@@ -318,6 +323,21 @@ def _shape(
     return bead_shape(edges, refractive_index=optics.refractive_index, axis_angle_rad=start)
 
 
+def _first_fit(
+    edges: EdgeFit, optics: Optics, walls: WallAxis | None, nominal: float
+) -> YoungLaplaceFit | None:
+    """The Young–Laplace fit the shape-aware edge pass takes its thickness scales from: started
+    from the points' box about their symmetry axis, to :data:`FIRST_FIT_CONVERGED_PX`."""
+    pts = edges.boundary_px_rc
+    if pts.shape[0] < MIN_EDGE_POINTS:
+        return None
+    wall_angle = walls.angle_rad if walls is not None else np.nan
+    angle = _symmetry_axis(pts, wall_angle if np.isfinite(wall_angle) else nominal)
+    n = optics.refractive_index
+    start = start_from_points(pts, refractive_index=n, axis_angle_rad=angle)
+    return fit_young_laplace(pts, refractive_index=n, converged_px=FIRST_FIT_CONVERGED_PX, **start)
+
+
 def _refine_projection(
     image: np.ndarray,
     seg: Segmentation,
@@ -330,8 +350,7 @@ def _refine_projection(
     """A fluorescent drop's edges fitted again with each profile's thickness scale from a first
     Young–Laplace fit (:mod:`sdt_pipeline.image.drop_edges`: a drop's caps are blunter than the
     spheroid the bead's edge model assumes), and that fit; the first edges when it fails."""
-    shape = _shape(edges, optics, walls, nominal)
-    fit = _fit(edges, shape, optics) if shape is not None else None
+    fit = _first_fit(edges, optics, walls, nominal)
     if fit is None or not fit.converged:
         return edges, None
     n = optics.refractive_index

@@ -19,14 +19,17 @@ found on the model polyline (nearest vertex, the two segments next to it, and a 
 sag correction from the exact curvature ``κ = 1 − 3αR²``), so the residuals and their analytic
 Jacobian (centre, angle and scale exactly; λ by one forward difference of the meridian) cost
 ~0.3 ms per evaluation for ~160 points. Levenberg–Marquardt, with one pass that drops outliers
-(dust, a wall reflection), converges in ~5-15 evaluations.
+(dust, a wall reflection; it starts from the first pass's residuals and Jacobian), stops before
+evaluating a step that would move no residual by :data:`CONVERGED_PX`, or on a rejected step
+lost in the cost's numerical noise: 2-5 evaluations from a good start
+(:func:`start_from_points`, or a fit of nearby points).
 """
 
 from __future__ import annotations
 
 import math
 from collections.abc import Mapping
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -54,6 +57,7 @@ __all__ = [
     "lam_for_aspect_ratio",
     "meridian",
     "model_contour_px_rc",
+    "start_from_points",
     "thickness_scale_px",
 ]
 
@@ -68,10 +72,13 @@ _GL_NODES, _GL_WEIGHTS = np.polynomial.legendre.leggauss(4)
 LAM_BOUNDS = (-15.0, 60.0)
 # Forward-difference step in lam for the Jacobian column of lam.
 LAM_STEP = 1e-5
-# Levenberg–Marquardt: iterations at most, start damping, convergence when no residual would
+# Levenberg–Marquardt: evaluations at most, start damping, convergence when no residual would
 # move by more than CONVERGED_PX, outlier rejection beyond OUTLIER_NSIGMA robust sigmas (at
 # least OUTLIER_MIN_PX) once converged.
 MAX_ITERATIONS, START_DAMPING, CONVERGED_PX = 60, 1e-3, 1e-4
+# The cost's numerical noise (the foot points' ~1e-7 px) relative to it: a rejected step that
+# would have gained less than this fraction was lost in it, and the fit is at its minimum.
+NOISE_COST_FRACTION = 1e-6
 OUTLIER_NSIGMA, OUTLIER_MIN_PX = 4.0, 0.3
 N_PARAMETERS = 5  # centre row, centre col, angle, log b, lam
 # The nearest vertex is searched among every NEAREST_STRIDE-th vertex, then around it.
@@ -143,6 +150,43 @@ def lam_for_aspect_ratio(aspect_ratio: float) -> float:
     """``lam`` of the drop with this true ``L/D`` (table, ~1e-9; clipped to a start range)."""
     x = float(np.clip(aspect_ratio, 1.0 + 1e-4, 30.0))
     return float(np.clip(drop_table().lam_of_zx(zeta(x - 1.0)), *LAM_BOUNDS))
+
+
+def start_from_points(
+    points_rc: np.ndarray, *, refractive_index: float, axis_angle_rad: float
+) -> dict[str, object]:
+    """A start for :func:`fit_young_laplace` from the edge points' extent along and across the
+    axis (their box in the axis frame: its centre, ``L`` and ``n D``; cheaper than the
+    model-free shape, and as good a start).
+
+    Parameters
+    ----------
+    points_rc : ndarray, shape (N, 2)
+        Edge points, image ``(row, col)`` px (apparent across the axis).
+    refractive_index : float, keyword-only
+        ``n``.
+    axis_angle_rad : float, keyword-only
+        The axis direction (e.g. the outline's symmetry axis).
+
+    Returns
+    -------
+    dict
+        ``centre_rc``, ``axis_angle_rad``, ``apex_radius_px`` and ``lam``.
+    """
+    pts = np.asarray(points_rc, dtype=float)
+    e_z, e_y = axis_vectors(axis_angle_rad)
+    z, y = pts @ e_z, pts @ e_y
+    length = float(z.max() - z.min())
+    width = float(y.max() - y.min()) / float(refractive_index)
+    mid_z, mid_y = 0.5 * float(z.max() + z.min()), 0.5 * float(y.max() + y.min())
+    lam = lam_for_aspect_ratio(length / width)
+    centre = mid_z * e_z + mid_y * e_y
+    return {
+        "centre_rc": (float(centre[0]), float(centre[1])),
+        "axis_angle_rad": float(axis_angle_rad),
+        "apex_radius_px": 0.5 * width / (1.0 + float(pt_from_lam(lam)[0])),
+        "lam": lam,
+    }
 
 
 @dataclass(frozen=True)
@@ -219,8 +263,9 @@ def _project(pts: np.ndarray, curve: _Curve) -> _Foot:
 
 def _residuals(
     q: np.ndarray, pts_rc: np.ndarray, n: float, *, jacobian: bool
-) -> tuple[np.ndarray, np.ndarray | None]:
-    """Signed distances of the points to the model ``q`` and (optionally) their Jacobian."""
+) -> tuple[np.ndarray, np.ndarray | None, Meridian]:
+    """Signed distances of the points to the model ``q``, (optionally) their Jacobian, and the
+    model's meridian."""
     centre, angle, b, lam = q[:2], q[2], math.exp(q[3]), q[4]
     e_z, e_y = axis_vectors(angle)
     rel = pts_rc - centre
@@ -231,7 +276,7 @@ def _residuals(
     curve = _apparent_curve(m, b, n)
     foot = _project(folded, curve)
     if not jacobian:
-        return foot.distance, None
+        return foot.distance, None, m
     nz, ny = sz * foot.normal[:, 0], sy * foot.normal[:, 1]  # unfolded normal, axis frame
     jac = np.empty((pts_rc.shape[0], N_PARAMETERS))
     jac[:, 0:2] = -(nz[:, None] * e_z + ny[:, None] * e_y)
@@ -243,7 +288,7 @@ def _residuals(
     f = foot.frac[:, None]
     moved = (1.0 - f) * dc[foot.start] + f * dc[foot.start + 1]
     jac[:, 4] = -(moved * foot.normal).sum(axis=1)
-    return foot.distance, jac
+    return foot.distance, jac, m
 
 
 @dataclass(frozen=True)
@@ -271,7 +316,10 @@ class YoungLaplaceFit:
     n_points, n_rejected, iterations : int
         Points kept, points dropped as outliers, residual evaluations.
     converged : bool
-        The last step moved no residual by more than :data:`CONVERGED_PX`.
+        The next step would move no residual by more than :data:`CONVERGED_PX` (or the
+        ``converged_px`` the fit was given).
+    meridian : Meridian or None
+        The fitted member's meridian (:func:`meridian` of :attr:`lam`), when the fit kept it.
     """
 
     centre_rc: tuple[float, float]
@@ -288,6 +336,7 @@ class YoungLaplaceFit:
     n_rejected: int
     iterations: int
     converged: bool
+    meridian: Meridian | None = field(default=None, repr=False, compare=False)
 
     @property
     def length_px(self) -> float:
@@ -325,7 +374,7 @@ def thickness_scale_px(
     ``ρ = −F′(u0) / F″``: the ``ρ`` of :func:`sdt_pipeline.image.blurred_edge`'s
     ``sqrt(u (2ρ − u))`` (NaN where ``F″ >= 0``: a flat thickness).
     """
-    m = meridian(fit.lam)
+    m = fit.meridian if fit.meridian is not None else meridian(fit.lam)
     b, n = fit.apex_radius_px, float(refractive_index)
     e_z, e_y = axis_vectors(fit.axis_angle_rad)
     u = np.arange(0.0, span_px + 0.5)
@@ -350,32 +399,49 @@ def _start_vector(
     return np.array([centre_rc[0], centre_rc[1], angle_rad, math.log(apex_px), lam], dtype=float)
 
 
+@dataclass
+class _State:
+    """Where Levenberg–Marquardt stands: the parameters, residuals, Jacobian and meridian (the
+    last two from the last evaluation: after a last step taken on the linear model, a step
+    behind)."""
+
+    q: np.ndarray
+    r: np.ndarray
+    jac: np.ndarray
+    m: Meridian
+
+
 def _levenberg_marquardt(
-    q: np.ndarray, pts: np.ndarray, n: float, budget: int
-) -> tuple[np.ndarray, np.ndarray, np.ndarray, int, bool]:
-    """Minimise the squared distances from ``q``; returns ``q, r, J, evaluations, converged``."""
-    r, jac = _residuals(q, pts, n, jacobian=True)
-    cost, damping, evals = float(r @ r), START_DAMPING, 1
+    state: _State, pts: np.ndarray, n: float, budget: int, converged_px: float
+) -> tuple[_State, int, bool]:
+    """Minimise the squared distances from ``state`` (evaluated on ``pts``); returns the final
+    state, the evaluations made and whether it converged."""
+    q, r, jac, m = state.q, state.r, state.jac, state.m
+    cost, damping, evals = float(r @ r), START_DAMPING, 0
     while evals < budget:
         a = jac.T @ jac
         g = jac.T @ r
         step = np.linalg.solve(a + damping * np.diag(np.diag(a) + 1e-12), -g)
         trial = q + step
         trial[4] = float(np.clip(trial[4], *LAM_BOUNDS))
-        r_t, jac_t = _residuals(trial, pts, n, jacobian=True)
+        moved = jac @ (trial - q)
+        # a step that moves no residual by converged_px: the minimum, within the numerical noise
+        # of the foot points; taken on the linear model (not worth a model evaluation)
+        if float(np.max(np.abs(moved))) < converged_px:
+            return _State(trial, r + moved, jac, m), evals, True
+        r_t, jac_t, m_t = _residuals(trial, pts, n, jacobian=True)
         evals += 1
         cost_t = float(r_t @ r_t)
-        moved = float(np.max(np.abs(jac @ step)))
         if cost_t <= cost:
-            q, r, jac, cost = trial, r_t, jac_t, cost_t
+            q, r, jac, m, cost = trial, r_t, jac_t, m_t, cost_t
             damping = max(damping * 0.3, 1e-9)
-        else:
-            damping *= 10.0
-        # a step that moves no residual by CONVERGED_PX, taken or not: the minimum, within the
-        # numerical noise of the foot points (a damped step that does not lower the cost either)
-        if moved < CONVERGED_PX or damping > 1e8:
-            return q, r, jac, evals, True
-    return q, r, jac, evals, False
+            continue
+        predicted = cost - float(np.sum((r + jac @ step) ** 2))
+        # no step lowers the cost, or the cost's numerical noise outweighs what it would gain
+        if damping > 1e8 or predicted < NOISE_COST_FRACTION * cost:
+            return _State(q, r, jac, m), evals, True
+        damping *= 10.0
+    return _State(q, r, jac, m), evals, False
 
 
 def fit_young_laplace(
@@ -386,6 +452,7 @@ def fit_young_laplace(
     axis_angle_rad: float,
     apex_radius_px: float,
     lam: float,
+    converged_px: float = CONVERGED_PX,
 ) -> YoungLaplaceFit | None:
     """Fit the rotating Young–Laplace contour to a drop's edge points.
 
@@ -398,6 +465,8 @@ def fit_young_laplace(
     centre_rc, axis_angle_rad, apex_radius_px, lam : keyword-only
         The start: centre, axis direction, ``b`` (px) and ``λ`` (e.g. from the measured L/D by
         :func:`lam_for_aspect_ratio`).
+    converged_px : float, keyword-only
+        Converged when the next step would move no residual by more than this (px).
 
     Returns
     -------
@@ -410,21 +479,27 @@ def fit_young_laplace(
     n = float(refractive_index)
     q = _start_vector(centre_rc, axis_angle_rad, apex_radius_px, lam)
     keep = np.ones(pts.shape[0], bool)
-    evals_total = 0
-    q, r, jac, evals, converged = _levenberg_marquardt(q, pts, n, MAX_ITERATIONS)
-    evals_total += evals
-    # one pass without the outliers (dust, a reflection), from the converged model
+    state = _State(q, *_residuals(q, pts, n, jacobian=True))
+    state, evals, converged = _levenberg_marquardt(state, pts, n, MAX_ITERATIONS, converged_px)
+    evals_total = evals + 1
+    # one pass without the outliers (dust, a reflection), from the converged model (its
+    # residuals and Jacobian there are the kept points' rows)
+    r = state.r
     limit = max(OUTLIER_NSIGMA * robust_sigma(r, centre=0.0), OUTLIER_MIN_PX)
     if np.any(np.abs(r) > limit) and (np.abs(r) <= limit).sum() >= 12:
         keep = np.abs(r) <= limit
-        q, r, jac, evals, converged = _levenberg_marquardt(q, pts[keep], n, MAX_ITERATIONS)
+        state = _State(state.q, r[keep], state.jac[keep], state.m)
+        state, evals, converged = _levenberg_marquardt(
+            state, pts[keep], n, MAX_ITERATIONS, converged_px
+        )
         evals_total += evals
+    q, r, jac = state.q, state.r, state.jac
+    m = state.m if state.m.lam == q[4] else meridian(float(q[4]))
     dof = max(r.size - N_PARAMETERS, 1)
     try:
         cov = np.linalg.inv(jac.T @ jac) * float(r @ r) / dof
     except np.linalg.LinAlgError:
         return None
-    m = meridian(float(q[4]))
     return YoungLaplaceFit(
         centre_rc=(float(q[0]), float(q[1])),
         axis_angle_rad=float(q[2]),
@@ -440,6 +515,7 @@ def fit_young_laplace(
         n_rejected=int((~keep).sum()),
         iterations=evals_total,
         converged=bool(converged and LAM_BOUNDS[0] < q[4] < LAM_BOUNDS[1]),
+        meridian=m,
     )
 
 
