@@ -312,14 +312,19 @@ def _drop_edges(
     return _DropEdges(row, edges, walls, nominal, wall_contact, first)
 
 
+def _start_angle(walls: WallAxis | None, nominal: float) -> float:
+    """The axis direction a shape starts from: the walls', else the nominal one."""
+    wall_angle = walls.angle_rad if walls is not None else np.nan
+    return wall_angle if np.isfinite(wall_angle) else nominal
+
+
 def _shape(
     edges: EdgeFit, optics: Optics, walls: WallAxis | None, nominal: float
 ) -> BeadShape | None:
     """The model-free shape of the edge points (the walls' direction to start from)."""
     if edges.boundary_px_rc.shape[0] < MIN_EDGE_POINTS:
         return None
-    wall_angle = walls.angle_rad if walls is not None else np.nan
-    start = wall_angle if np.isfinite(wall_angle) else nominal
+    start = _start_angle(walls, nominal)
     return bead_shape(edges, refractive_index=optics.refractive_index, axis_angle_rad=start)
 
 
@@ -328,12 +333,10 @@ def _first_fit(
 ) -> YoungLaplaceFit | None:
     """The Young–Laplace fit the shape-aware edge pass takes its thickness scales from: started
     from the points' box about their symmetry axis, to :data:`FIRST_FIT_CONVERGED_PX`."""
-    pts = edges.boundary_px_rc
+    pts, n = edges.boundary_px_rc, optics.refractive_index
     if pts.shape[0] < MIN_EDGE_POINTS:
         return None
-    wall_angle = walls.angle_rad if walls is not None else np.nan
-    angle = _symmetry_axis(pts, wall_angle if np.isfinite(wall_angle) else nominal)
-    n = optics.refractive_index
+    angle = _symmetry_axis(pts, _start_angle(walls, nominal))
     start = start_from_points(pts, refractive_index=n, axis_angle_rad=angle)
     return fit_young_laplace(pts, refractive_index=n, converged_px=FIRST_FIT_CONVERGED_PX, **start)
 
@@ -427,23 +430,14 @@ def _fit(
 ) -> YoungLaplaceFit | None:
     """The Young–Laplace fit started from an earlier fit, or else from the model-free shape."""
     if start is not None:
-        centre, angle, apex, lam = (
-            start.centre_rc,
-            start.axis_angle_rad,
-            start.apex_radius_px,
-            start.lam,
-        )
+        begin = start.start
     else:
         lam = lam_for_aspect_ratio(shape.length_px / shape.width_true_px)
-        centre, angle = shape.centroid_rc, shape.axis_angle_rad
         apex = 0.5 * shape.width_true_px / (1.0 + float(pt_from_lam(lam)[0]))
+        begin = {"centre_rc": shape.centroid_rc, "axis_angle_rad": shape.axis_angle_rad}
+        begin.update(apex_radius_px=apex, lam=lam)
     return fit_young_laplace(
-        edges.boundary_px_rc,
-        refractive_index=optics.refractive_index,
-        centre_rc=centre,
-        axis_angle_rad=angle,
-        apex_radius_px=apex,
-        lam=lam,
+        edges.boundary_px_rc, refractive_index=optics.refractive_index, **begin
     )
 
 

@@ -124,26 +124,45 @@ class Meridian:
         return 1.0 - 3.0 * self.alpha * self.r**2
 
 
-def _tau_nodes(tmax: float) -> np.ndarray:
-    """Node layout: piecewise uniform, the body BODY_DENSITY times coarser than the caps."""
-    split = max(tmax - CAP_SPAN_TAU, 0.0)
+def _tau_nodes(tmax: np.ndarray) -> np.ndarray:
+    """Node layout (a row per ``tmax``): piecewise uniform, the body BODY_DENSITY times coarser
+    than the caps."""
+    split = np.maximum(tmax - CAP_SPAN_TAU, 0.0)
     body = BODY_DENSITY * split
-    u = np.linspace(0.0, body + (tmax - split), MERIDIAN_NODES)
-    return np.where(u < body, u / BODY_DENSITY, split + (u - body))
+    u = np.linspace(0.0, body + (tmax - split), MERIDIAN_NODES, axis=-1)
+    return np.where(u < body[:, None], u / BODY_DENSITY, split[:, None] + (u - body[:, None]))
+
+
+def _meridians(lams: tuple[float, ...]) -> list[Meridian]:
+    """:func:`meridian` of each ``lam``, computed together (one pass of numpy calls)."""
+    lam = np.asarray(lams, dtype=float)
+    p, t = pt_from_lam(lam)
+    rho, alpha, gap = rho_alpha_gap(p, t)
+    tau = _tau_nodes(tau_max(p, t))
+    lo, hi = tau[:, :-1, None], tau[:, 1:, None]
+    half = 0.5 * (hi - lo)
+    quad = lo + half * (_GL_NODES + 1.0)
+    # the first integral at the nodes and at the quadrature's points in one evaluation
+    r, h, g = first_integral(
+        p[:, None], t[:, None], np.concatenate([tau, quad.reshape(lam.size, -1)], axis=1)
+    )
+    h_q, g_q = (v[:, MERIDIAN_NODES:].reshape(quad.shape) for v in (h, g))
+    x = np.cumsum((half * _GL_WEIGHTS * h_q * g_q).sum(axis=2), axis=1)
+    x = np.concatenate([np.zeros((lam.size, 1)), x], axis=1)
+    r, sin_phi = r[:, :MERIDIAN_NODES], h[:, :MERIDIAN_NODES]
+    r[:, -1], sin_phi[:, 0] = 0.0, 1.0  # the pole exactly on the axis; the equator's tangent
+    sin_phi = np.clip(sin_phi, -1.0, 1.0)
+    return [
+        Meridian(
+            float(lam[i]), float(rho[i]), float(alpha[i]), float(gap[i]), r[i], x[i], sin_phi[i]
+        )
+        for i in range(lam.size)
+    ]
 
 
 def meridian(lam: float) -> Meridian:
     """The exact quarter meridian of the family member ``lam`` (see the module docstring)."""
-    p, t = (float(v) for v in pt_from_lam(lam))
-    rho, alpha, gap = (float(v) for v in rho_alpha_gap(p, t))
-    tau = _tau_nodes(float(tau_max(p, t)))
-    lo, hi = tau[:-1, None], tau[1:, None]
-    half = 0.5 * (hi - lo)
-    _, h, g = first_integral(p, t, lo + half * (_GL_NODES + 1.0))
-    x = np.concatenate([[0.0], np.cumsum((half * _GL_WEIGHTS * h * g).sum(axis=1))])
-    r, sin_phi, _ = first_integral(p, t, tau)
-    r[-1], sin_phi[0] = 0.0, 1.0  # the pole exactly on the axis; the equator's tangent
-    return Meridian(lam, rho, alpha, gap, r, x, np.clip(sin_phi, -1.0, 1.0))
+    return _meridians((lam,))[0]
 
 
 def lam_for_aspect_ratio(aspect_ratio: float) -> float:
@@ -237,7 +256,7 @@ def _nearest_vertex(pts: np.ndarray, c: np.ndarray) -> np.ndarray:
     j0 = coarse[np.argmin(d2, axis=1)]
     window = np.clip(j0[:, None] + np.arange(-NEAREST_STRIDE, NEAREST_STRIDE + 1), 0, m - 1)
     d2 = (pts[:, None, 0] - c[window, 0]) ** 2 + (pts[:, None, 1] - c[window, 1]) ** 2
-    return np.take_along_axis(window, np.argmin(d2, axis=1)[:, None], axis=1)[:, 0]
+    return window[np.arange(pts.shape[0]), np.argmin(d2, axis=1)]
 
 
 def _project(pts: np.ndarray, curve: _Curve) -> _Foot:
@@ -256,9 +275,8 @@ def _project(pts: np.ndarray, curve: _Curve) -> _Foot:
     foot = a + along + sag[..., None] * normal
     gap = pts[None] - foot
     dist = np.hypot(gap[..., 0], gap[..., 1]) * np.sign((gap * normal).sum(axis=2))
-    k = np.argmin(np.abs(dist), axis=0)[None]
-    pick = lambda v: np.take_along_axis(v, k if v.ndim == 2 else k[..., None], axis=0)[0]  # noqa: E731
-    return _Foot(pick(dist), pick(normal), pick(foot), pick(start), pick(frac))
+    k, i = np.argmin(np.abs(dist), axis=0), np.arange(pts.shape[0])
+    return _Foot(dist[k, i], normal[k, i], foot[k, i], start[k, i], frac[k, i])
 
 
 def _residuals(
@@ -272,19 +290,20 @@ def _residuals(
     z, y = rel @ e_z, rel @ e_y
     sz, sy = np.where(z < 0, -1.0, 1.0), np.where(y < 0, -1.0, 1.0)
     folded = np.column_stack([np.abs(z), np.abs(y)])
-    m = meridian(lam)
+    if not jacobian:
+        m = meridian(lam)
+        return _project(folded, _apparent_curve(m, b, n)).distance, None, m
+    # lam's column: the model's displacement at the foot point, by a forward difference
+    step = LAM_STEP if lam + LAM_STEP <= LAM_BOUNDS[1] else -LAM_STEP
+    m, m_step = _meridians((lam, lam + step))
     curve = _apparent_curve(m, b, n)
     foot = _project(folded, curve)
-    if not jacobian:
-        return foot.distance, None, m
     nz, ny = sz * foot.normal[:, 0], sy * foot.normal[:, 1]  # unfolded normal, axis frame
     jac = np.empty((pts_rc.shape[0], N_PARAMETERS))
     jac[:, 0:2] = -(nz[:, None] * e_z + ny[:, None] * e_y)
     jac[:, 2] = -nz * y + ny * z
     jac[:, 3] = -(foot.point * foot.normal).sum(axis=1)
-    # lam: the model's displacement at the foot point, by a forward difference of the meridian
-    step = LAM_STEP if lam + LAM_STEP <= LAM_BOUNDS[1] else -LAM_STEP
-    dc = (_apparent_zy(meridian(lam + step), b, n) - curve.zy) / step
+    dc = (_apparent_zy(m_step, b, n) - curve.zy) / step
     f = foot.frac[:, None]
     moved = (1.0 - f) * dc[foot.start] + f * dc[foot.start + 1]
     jac[:, 4] = -(moved * foot.normal).sum(axis=1)
@@ -348,6 +367,16 @@ class YoungLaplaceFit:
         """True equatorial diameter ``D = 2 ρ b`` (px)."""
         return 2.0 * self.rho * self.apex_radius_px
 
+    @property
+    def start(self) -> dict[str, object]:
+        """The keywords that start :func:`fit_young_laplace` from this fit."""
+        return {
+            "centre_rc": self.centre_rc,
+            "axis_angle_rad": self.axis_angle_rad,
+            "apex_radius_px": self.apex_radius_px,
+            "lam": self.lam,
+        }
+
     def gamma_N_m(self, *, omega_rad_s: float, delta_rho_kg_m3: float, pixel_size_um: float):
         """``Γ = Δρ ω² b³ / (8 α)`` (N/m) and its standard error from :attr:`covariance`."""
         b_m = self.apex_radius_px * pixel_size_um * 1e-6
@@ -378,13 +407,12 @@ def thickness_scale_px(
     b, n = fit.apex_radius_px, float(refractive_index)
     e_z, e_y = axis_vectors(fit.axis_angle_rad)
     u = np.arange(0.0, span_px + 0.5)
-    pts = points_rc[:, None, :] + u[None, :, None] * inward_rc[:, None, :]
-    rel = pts - np.asarray(fit.centre_rc)
-    x = np.abs(rel @ e_z) / b
-    y = (rel @ e_y) / (n * b)
+    rel = np.asarray(points_rc, dtype=float) - np.asarray(fit.centre_rc)
+    z0, y0, dz, dy = rel @ e_z, rel @ e_y, inward_rc @ e_z, inward_rc @ e_y
+    x = np.abs(z0[:, None] + u * dz[:, None]) / b
+    y = (y0[:, None] + u * dy[:, None]) / (n * b)
     f = np.interp(x, m.x, m.r**2, right=0.0) - y**2  # units of b**2
-    basis = np.vander(u, 3)  # u**2, u, 1
-    c2, c1, c0 = np.linalg.lstsq(basis, f.T, rcond=None)[0]
+    c2, c1, c0 = np.linalg.pinv(np.vander(u, 3)) @ f.T  # least squares in u**2, u, 1
     disc = np.maximum(c1 * c1 - 4.0 * c2 * c0, 0.0)
     with np.errstate(divide="ignore", invalid="ignore"):
         # the root nearest the start: the stable form of the quadratic formula
