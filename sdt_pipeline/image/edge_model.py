@@ -143,3 +143,113 @@ def blurred_edge(
     dh_du = (coef[0] * d_x[0] + coef[1] * d_x[1] + coef[2] * d_x[2]) * inv_sigma
     dh_ds = (coef[0] * d_s[0] + coef[1] * d_s[1] + coef[2] * d_s[2]) * inv_sigma
     return h, dh_du, dh_ds
+
+
+@functools.cache
+def _node_table() -> np.ndarray:
+    """All orders' values then slopes at each table node, ``(n_nodes, 2 n_orders)`` float32:
+    one gather fetches every order at a point (one cache line instead of one per order)."""
+    vals, slopes = _stacked_tables("float32")
+    return np.ascontiguousarray(np.concatenate([vals, slopes]).T)
+
+
+# The point edge's antiderivative P, H = ∂P/∂u, S = ∂P/∂σ, Q₁, Q₂ (see pixel_edge_grid) are
+# Σ_k γ_k σ^(k+s) K_k Φ_(k+o) over k = 1/2, 3/2, 5/2, where γ_k σ^k = √σ g_j (σ/ρ)^j with
+# j = k − 1/2, g = 1, −1/4, −1/32. Per combination: the power s, the order shift o, K_k.
+_K = np.array([0.5, 1.5, 2.5])
+_G = np.array([1.0, -1 / 4, -1 / 32])
+_COMBINATIONS = (  # (s, o, K)
+    (1, 1, 1 / (_K + 1)),  # P = Σ γ_k σ^(k+1) Φ_(k+1) / (k+1)
+    (0, 0, np.ones(3)),  # H = Σ γ_k σ^k Φ_k
+    (0, -1, _K),  # S = Σ γ_k k σ^k Φ_(k−1)
+    (-1, 0, _K),  # Q₁ = Σ γ_k k σ^(k−1) Φ_k
+    (-1, -1, _K * _K),  # Q₂ = Σ γ_k k² σ^(k−1) Φ_(k−1)
+)
+
+
+@functools.cache
+def _combination_layout(n_out: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """For :func:`_grid_weights`: each term's flat place in the ``(2 n_out, 2 n_orders)``
+    weight matrix (values' block, then slopes'), its column among the ``√σ σ^s (σ/ρ)^j``
+    (``s = 1, 0, −1``, ``j = 0, 1, 2``, s-major) and its constant ``g_j K_k``."""
+    n_orders = len(_ORDERS)
+    place, basis, const = [], [], []
+    for c, (s, o, k) in enumerate(_COMBINATIONS[:n_out]):
+        for j in range(3):
+            place.append(c * 2 * n_orders + j + 1 + o)  # Φ_(k+o): _ORDERS index j + 1 + o
+            basis.append((1 - s) * 3 + j)
+            const.append(_G[j] * k[j])
+    place = np.array(place)
+    # the slopes' block: the same weights, n_out rows and n_orders columns on
+    place = np.concatenate([place, place + n_out * 2 * n_orders + n_orders])
+    return place, np.tile(basis, 2), np.tile(const, 2)
+
+
+def _grid_weights(sigma: np.ndarray, rho: np.ndarray, n_out: int) -> np.ndarray:
+    """Per profile, the weights of the orders' values (then slopes) in the first ``n_out`` of
+    ``P, H, S, Q₁, Q₂`` (see :func:`pixel_edge_grid`), then the same for the slopes:
+    ``(M, 2 n_out, 2 n_orders)``, in ``sigma``'s dtype."""
+    place, basis, const = _combination_layout(n_out)
+    root, z = np.sqrt(sigma), sigma / rho
+    powers_s = np.stack([root * sigma, root, root / sigma], axis=1)
+    powers_z = np.stack([np.ones_like(z), z, z * z], axis=1)
+    terms = (powers_s[:, :, None] * powers_z[:, None, :]).reshape(sigma.size, 9)
+    n_cols = 2 * len(_ORDERS)
+    w = np.zeros((sigma.size, 2 * n_out * n_cols), dtype=sigma.dtype)
+    w[:, place] = terms[:, basis] * const.astype(sigma.dtype)
+    return w.reshape(sigma.size, 2 * n_out, n_cols)
+
+
+def pixel_edge_grid(
+    u0: np.ndarray, sigma: np.ndarray, rho: np.ndarray, n: int, *, second: bool = False
+) -> np.ndarray:
+    """:func:`blurred_edge` (``pixel=1``) and its derivatives on ``n`` adjacent unit pixels of
+    each profile, centred at ``u = u0 − j`` (``j = 0 … n−1``).
+
+    The same model as :func:`blurred_edge`, evaluated at the ``n + 1`` pixel boundaries that
+    adjacent pixels share: a pixel's average is the difference of the point edge's
+    antiderivative ``P`` at its ends, its derivatives those of ``P``'s derivatives:
+    ``∂P/∂u = H = Σ γ_k σ^k Φ_k`` and ``∂P/∂σ = S = Σ γ_k k σ^k Φ_(k−1)`` (from
+    ``Φ_(k+1)(x) − x Φ_k(x) = k Φ_(k−1)(x)``, by parts: no cancellation between terms); the
+    second derivatives are ``∂H/∂u = S/σ``, ``∂H/∂σ = Q₁ − x S/σ`` and
+    ``∂S/∂σ = Q₂ − x ∂H/∂σ`` with ``Q₁ = Σ γ_k k σ^(k−1) Φ_k``, ``Q₂ = Σ γ_k k² σ^(k−1)
+    Φ_(k−1)`` and ``x = u/σ``.
+
+    Parameters
+    ----------
+    u0 : ndarray, shape (M,)
+        ``u`` at each profile's first pixel (px); its dtype is the result's.
+    sigma, rho : ndarray, shape (M,)
+        Blur and thickness scale (px), as for :func:`blurred_edge`.
+    n : int
+        Pixels per profile.
+    second : bool, keyword-only
+        Also the second derivatives.
+
+    Returns
+    -------
+    ndarray, shape (M, 3, n) or (M, 6, n)
+        ``h, ∂h/∂u, ∂h/∂σ`` and with ``second``, ``∂²h/∂u², ∂²h/∂u∂σ, ∂²h/∂σ²``.
+    """
+    dtype = u0.dtype
+    sigma, rho = sigma.astype(dtype), rho.astype(dtype)
+    edges = (u0 + dtype.type(0.5))[:, None] - np.arange(n + 1, dtype=dtype)[None, :]
+    x = edges * (1 / sigma)[:, None]  # the pixel boundaries in blur widths
+    pos = (np.clip(x, _X_MIN, _X_MAX) - dtype.type(_X_MIN)) * dtype.type(1.0 / _X_STEP)
+    i = pos.astype(np.intp)
+    nodes = np.take(_node_table(), i, axis=0)  # (M, n + 1, 2 n_orders)
+    far = x > _X_MAX
+    if far.any():  # beyond any profile (kept for completeness): the series, as values
+        n_orders = len(_ORDERS)
+        for j, k in enumerate(_ORDERS):
+            nodes[..., j][far] = _phi_series(k, x[far])
+            nodes[..., n_orders + j][far] = 0.0
+    # combine the orders first, then interpolate (linear in both): (M, n_out, n + 1)
+    n_out = 5 if second else 3
+    comb = np.matmul(_grid_weights(sigma, rho, n_out), nodes.transpose(0, 2, 1))
+    at = comb[:, :n_out] + comb[:, n_out:] * (pos - i)[:, None, :]
+    if second:
+        q0 = at[:, 2] * (1 / sigma)[:, None]  # ∂H/∂u
+        q1 = at[:, 3] - x * q0  # ∂H/∂σ
+        at = np.concatenate([at[:, :3], np.stack([q0, q1, at[:, 4] - x * q1], axis=1)], axis=1)
+    return at[..., :-1] - at[..., 1:]

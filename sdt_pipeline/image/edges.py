@@ -27,7 +27,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-from sdt_pipeline.image.edge_model import blurred_edge
+from sdt_pipeline.image.edge_model import blurred_edge, pixel_edge_grid
 from sdt_pipeline.image.segment import OUTLINE_LEVEL, Segmentation, coarse_to_full
 
 __all__ = ["EdgeFit", "EdgeProfiles", "blurred_edge", "fit_edges"]
@@ -58,6 +58,12 @@ START_SHIFT_SIGMA = 0.5
 # A profile's fit has converged when its edge moves less than this (px; far below the scatter
 # of the edge points, ~0.05 px), or has stalled when its damping exceeds LM_GIVE_UP.
 LM_TOLERANCE_PX, LM_GIVE_UP, LM_START_DAMPING = 5e-3, 1e6, 1e-3
+# The damping after a step that failed: at least this (the quadratic model failed there, a
+# barely damped step would fail again).
+LM_REJECT_DAMPING = 1.0
+# The largest step of a fit iteration: in the edge (px), and in the blur (the factors it may
+# grow or shrink by: from the start, sharp edges reach SIGMA_MIN_PX in two steps).
+MAX_STEP_PX, MAX_SIGMA_GROWTH, MAX_SIGMA_SHRINK = 1.0, 2.0, 4.0
 # Outline smoothing (coarse px): removes the staircase of the mask's pixels; the turning angle
 # that spreads the profiles is taken on a smoother copy still.
 OUTLINE_SMOOTH_PX, TURNING_SMOOTH_PX = 5, 9
@@ -299,90 +305,130 @@ def _fit_window(image, base, direction, rho, w_in, saturation, init=None):
 
 
 def _fit_profiles(t, vals, wts, rho, start, init=None):
-    """Batched Levenberg–Marquardt of ``B + A h(e − t; σ, ρ)`` on each row of ``vals``:
+    """Batched damped Newton fit of ``B + A h(e − t; σ, ρ)`` on each row of ``vals``:
     ``(params, resid, ok)``.
 
-    The start is ``init`` where given (rows without NaN: another fit of the same profiles),
-    else where the profile crosses :data:`OUTLINE_LEVEL` of its rise, moved outward by
-    :data:`START_SHIFT_SIGMA` blur widths (the cost is flat in ``e`` far from the edge).
+    Variable projection: ``B, A`` enter linearly, so they are solved in closed form at each
+    ``(e, σ)`` and the steps are taken on ``e, σ`` alone, with the exact Hessian of that
+    reduced cost where it is positive definite (else its Gauss–Newton part), damped
+    Levenberg–Marquardt style. The start is ``init`` where given (rows without NaN: another
+    fit of the same profiles), else where the profile crosses :data:`OUTLINE_LEVEL` of its
+    rise, moved outward by :data:`START_SHIFT_SIGMA` blur widths (the cost is flat in ``e``
+    far from the edge).
     """
     m = vals.shape[0]
-    rho_b = rho[:, None]
-    sw = wts.sum(axis=1)
-
-    def linear(h):  # weighted least squares of vals ≈ B + A h, all rows at once
-        hm = (wts * h).sum(axis=1) / sw
-        vm = (wts * vals).sum(axis=1) / sw
-        hc, vc = h - hm[:, None], vals - vm[:, None]
-        amp = (wts * hc * vc).sum(axis=1) / np.maximum((wts * hc * hc).sum(axis=1), 1e-12)
-        cost = (wts * (vc - amp[:, None] * hc) ** 2).sum(axis=1)
-        return vm - amp * hm, amp, cost
-
     given = np.zeros(m, bool) if init is None else np.isfinite(init).all(axis=1)
-    if given.all():  # another fit of the same profiles: start there
-        params, edge = init.astype(vals.dtype), None
-    else:
-        sigma = np.full(m, SIGMA_START_PX, dtype=vals.dtype)
-        e = (start + START_SHIFT_SIGMA * SIGMA_START_PX).astype(vals.dtype)
-        # the edge and its derivatives at the start, once: B, A from it, then the residuals
-        edge = blurred_edge(
-            e[:, None] - t[None, :], sigma[:, None], rho_b, pixel=1.0, derivatives=True
-        )
-        b0, amp, _ = linear(edge[0])
-        params = np.column_stack([b0, amp, e, sigma])  # B, A, e, sigma
-        if given.any():  # another fit's parameters where it has them
-            params[given] = init[given]
-            edge = None
-
-    def residuals(p, idx=slice(None), edge=None):
-        """Weighted residuals and weighted Jacobian (the weights are 0 or 1: ``JᵀWJ`` is
-        ``(WJ)ᵀ(WJ)``); ``edge``: ``blurred_edge`` at ``p`` when already known."""
-        if edge is None:
-            edge = blurred_edge(
-                p[:, 2:3] - t[None, :], p[:, 3:4], rho_b[idx], pixel=1.0, derivatives=True
-            )
-        h, dh_du, dh_ds = edge
-        w = wts[idx]
-        model = p[:, 0:1] + p[:, 1:2] * h
-        jac = np.stack([w, h * w, (p[:, 1:2] * w) * dh_du, (p[:, 1:2] * w) * dh_ds], axis=-1)
-        return (vals[idx] - model) * w, jac
-
-    r, jw = residuals(params, edge=edge)
-    cost = (r**2).sum(axis=1)
+    e = (start + START_SHIFT_SIGMA * SIGMA_START_PX).astype(vals.dtype)
+    sigma = np.full(m, SIGMA_START_PX, dtype=vals.dtype)
+    if given.any():  # another fit's edge and blur where it has them
+        e[given], sigma[given] = init[given, 2], init[given, 3]
+    data = _ProfileData(t, vals, wts, rho)
+    lin, deriv = data.solve(slice(None), e, sigma)
     lam = np.full(m, LM_START_DAMPING)
     active = np.ones(m, bool)
-    eye = np.eye(4)
     for _ in range(LM_ITERATIONS):
         idx = np.nonzero(active)[0]
         if idx.size == 0:
             break
         rows = slice(None) if idx.size == m else idx  # views while every profile is active
-        jw_i = jw[rows]
-        jtj = np.matmul(jw_i.transpose(0, 2, 1), jw_i)
-        g = np.matmul(jw_i.transpose(0, 2, 1), r[rows, :, None])[..., 0]
-        diag = np.einsum("mjj->mj", jtj)
-        a = jtj + (lam[idx, None] * (diag + 1e-12))[:, :, None] * eye
-        delta = np.linalg.solve(a, g[..., None])[..., 0]
-        trial = params[rows] + delta
-        trial[:, 3] = np.clip(trial[:, 3], SIGMA_MIN_PX, SIGMA_MAX_PX)
-        trial[:, 2] = np.clip(trial[:, 2], t[0], t[-1])
-        r_t, jw_t = residuals(trial, rows)
-        cost_t = (r_t**2).sum(axis=1)
-        better = cost_t < cost[idx]
-        bi = idx[better]
-        params[bi], r[bi], jw[bi], cost[bi] = (
-            trial[better],
-            r_t[better],
-            jw_t[better],
-            cost_t[better],
-        )
-        lam[idx] = np.where(better, lam[idx] * 0.3, lam[idx] * 10.0)
-        # a step below the tolerance, taken or not (float32 noise at the optimum): converged
-        done = (np.abs(delta[:, 2]) < LM_TOLERANCE_PX) | (lam[idx] > LM_GIVE_UP)
+        de, ds, limited = _damped_step(deriv[:, rows], lam[idx], sigma[rows])
+        e_t = np.clip(e[rows] + de, t[0], t[-1]).astype(vals.dtype)
+        s_t = np.clip(sigma[rows] + ds, SIGMA_MIN_PX, SIGMA_MAX_PX).astype(vals.dtype)
+        # a step below the tolerance: converged, the step taken (a Newton step there is
+        # exact to its square)
+        done = (np.abs(de) < LM_TOLERANCE_PX) & ~limited
+        e[idx[done]], sigma[idx[done]] = e_t[done], s_t[done]
         active[idx[done]] = False
-    resid = np.sqrt(cost / np.maximum(sw - 4, 1))
+        try_ = ~done
+        idx, e_t, s_t = idx[try_], e_t[try_], s_t[try_]
+        if idx.size == 0:
+            break
+        lin_t, deriv_t = data.solve(idx, e_t, s_t)
+        better = lin_t[2] < lin[2, idx]
+        bi = idx[better]
+        e[bi], sigma[bi] = e_t[better], s_t[better]
+        lin[:, bi], deriv[:, bi] = lin_t[:, better], deriv_t[:, better]
+        lam[idx] = np.where(better, lam[idx] * 0.3, np.maximum(lam[idx] * 10.0, LM_REJECT_DAMPING))
+        active[idx[lam[idx] > LM_GIVE_UP]] = False  # stalled
+    params = np.column_stack([lin[0], lin[1], e, sigma]).astype(vals.dtype)
+    resid = np.sqrt(np.maximum(lin[2], 0.0) / np.maximum(data.sw - 4, 1))
     ok = np.isfinite(params).all(axis=1) & (params[:, 1] > 0)
     return params, resid, ok
+
+
+def _damped_step(deriv, lam, sigma):
+    """The damped Newton step ``(Δe, Δσ)`` from :meth:`_ProfileData.solve`'s derivatives; in
+    ``e`` alone where ``σ`` sits at a bound it would cross."""
+    g_e, g_s, n_ee, n_es, n_ss, h_ee, h_es, h_ss = deriv
+    newton = (h_ee > 0) & (h_ss > 0) & (h_ee * h_ss > h_es * h_es)
+    m_ee, m_es, m_ss = (
+        np.where(newton, hh, nn) for hh, nn in ((h_ee, n_ee), (h_es, n_es), (h_ss, n_ss))
+    )
+    d_ee, d_ss = m_ee * (1 + lam) + 1e-12, m_ss * (1 + lam) + 1e-12
+    det = d_ee * d_ss - m_es * m_es
+    de = (d_ss * g_e - m_es * g_s) / det
+    ds = (d_ee * g_s - m_es * g_e) / det
+    pinned = ((sigma <= SIGMA_MIN_PX) & (ds < 0)) | ((sigma >= SIGMA_MAX_PX) & (ds > 0))
+    de = np.where(pinned, g_e / d_ee, de)
+    ds = np.where(pinned, 0.0, ds)
+    # a trust region: the quadratic model is poor farther out (the cost in σ is far from
+    # quadratic for sharp edges), and a step there would only be rejected
+    room = sigma * np.where(ds > 0, MAX_SIGMA_GROWTH - 1, 1 - 1 / MAX_SIGMA_SHRINK)
+    scale = np.minimum(
+        1.0, np.minimum(MAX_STEP_PX / (np.abs(de) + 1e-30), room / (np.abs(ds) + 1e-30))
+    )
+    return de * scale, ds * scale, scale < 1
+
+
+class _ProfileData:
+    """The profiles of a fit, with what the linear solve and the steps reuse."""
+
+    def __init__(self, t, vals, wts, rho):
+        self.n = vals.shape[1]
+        self.u_first = -t[0]  # e − t at the first sample, less e
+        self.vals, self.wts, self.rho = vals, wts, rho
+        self.sw = wts.sum(axis=1, dtype=np.float64)
+        self.vm = (wts * vals).sum(axis=1, dtype=np.float64) / self.sw
+        self.vc = (vals - self.vm[:, None].astype(vals.dtype)) * wts  # centred, weighted
+
+    def solve(self, rows, e, sigma):
+        """At ``(e, σ)`` of the profiles ``rows``: ``B, A`` and the cost, ``(3, k)``; and half
+        the reduced cost's descent gradient, Gauss–Newton matrix and Hessian in ``e, σ``:
+        ``(g_e, g_s, n_ee, n_es, n_ss, h_ee, h_es, h_ss)``, ``(8, k)``."""
+        model = pixel_edge_grid(e + self.u_first, sigma, self.rho[rows], self.n, second=True)
+        h = model[:, 0]
+        w, vc, sw = self.wts[rows], self.vc[rows], self.sw[rows]
+
+        def dot(a, b):  # in double precision: the cost decides the steps to the last digits
+            return np.einsum("mj,mj->m", a, b, dtype=np.float64)
+
+        hm = dot(w, h) / sw
+        hc = (h - hm[:, None].astype(h.dtype)) * w  # centred on the weighted mean
+        s_hh = np.maximum(dot(hc, hc), 1e-12)
+        amp = dot(hc, vc) / s_hh
+        r = vc - amp[:, None].astype(h.dtype) * hc  # weighted residuals
+        cost = dot(r, r)
+        base = self.vm[rows] - amp * hm
+        # every product the steps need, at once: the derivatives (∂h/∂u, ∂h/∂σ, then the
+        # second ones) against w, hc, r, w ∂h/∂u, w ∂h/∂σ (the weights are 0 or 1)
+        jac = model[:, 1:3] * w[:, None, :]
+        prod = np.matmul(model[:, 1:], np.stack([w, hc, r, jac[:, 0], jac[:, 1]], axis=-1))
+        (me, pe, re, c_ee, c_es), (ms, ps, rs, _, c_ss) = prod[:, 0].T, prod[:, 1].T
+        r_ee, r_es, r_ss = prod[:, 2:, 2].T
+        c_ee, c_es, c_ss = c_ee - me * me / sw, c_es - me * ms / sw, c_ss - ms * ms / sw
+        a2 = amp * amp
+        # ∂(model)/∂e = A ∂h/∂u; the Jacobian projected off the span of 1 and h (Kaufman)
+        n_ee = a2 * (c_ee - pe * pe / s_hh)
+        n_es = a2 * (c_es - pe * ps / s_hh)
+        n_ss = a2 * (c_ss - ps * ps / s_hh)
+        # the exact Hessian adds the terms in the residuals (those of B, A's own change too)
+        qe, qs = re - amp * pe, rs - amp * ps
+        hess = (
+            a2 * c_ee - qe * qe / s_hh - amp * r_ee,
+            a2 * c_es - qe * qs / s_hh - amp * r_es,
+            a2 * c_ss - qs * qs / s_hh - amp * r_ss,
+        )
+        return np.stack([base, amp, cost]), np.stack([amp * re, amp * rs, n_ee, n_es, n_ss, *hess])
 
 
 def _crossing_start(t, vals, wts) -> np.ndarray:
