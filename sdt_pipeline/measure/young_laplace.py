@@ -279,23 +279,52 @@ def _project(pts: np.ndarray, curve: _Curve) -> _Foot:
     return _Foot(dist[k, i], normal[k, i], foot[k, i], start[k, i], frac[k, i])
 
 
+def _lam_step(lam: float) -> float:
+    """The forward-difference step in ``lam`` (backward at the upper bound)."""
+    return LAM_STEP if lam + LAM_STEP <= LAM_BOUNDS[1] else -LAM_STEP
+
+
+def _meridian_pair(lam: float) -> tuple[Meridian, Meridian]:
+    """The meridians of ``lam`` and of ``lam`` plus its forward-difference step."""
+    m, m_step = _meridians((lam, lam + _lam_step(lam)))
+    return m, m_step
+
+
+def _moved_pair(pair: tuple[Meridian, Meridian], lam: float) -> tuple[Meridian, Meridian]:
+    """``pair`` moved to a nearby ``lam`` (a last step taken on the linear model) along its own
+    forward difference: ρ, α and the gap exact, the nodes to second order in the move (~1e-12 b
+    for the steps below CONVERGED_PX)."""
+    m, m_step = pair
+    if lam == m.lam:
+        return pair
+    w = (lam - m.lam) / (m_step.lam - m.lam)
+    lams = (lam, lam + (m_step.lam - m.lam))
+    rho, alpha, gap = rho_alpha_gap(*pt_from_lam(np.array(lams)))
+
+    def moved(i: int, a: Meridian) -> Meridian:
+        r, x, sin_phi = (a.r + w * (m_step.r - m.r), a.x + w * (m_step.x - m.x), a.sin_phi)
+        sin_phi = np.clip(sin_phi + w * (m_step.sin_phi - m.sin_phi), -1.0, 1.0)
+        return Meridian(lams[i], float(rho[i]), float(alpha[i]), float(gap[i]), r, x, sin_phi)
+
+    return moved(0, m), moved(1, m_step)
+
+
 def _residuals(
-    q: np.ndarray, pts_rc: np.ndarray, n: float, *, jacobian: bool
-) -> tuple[np.ndarray, np.ndarray | None, Meridian]:
-    """Signed distances of the points to the model ``q``, (optionally) their Jacobian, and the
-    model's meridian."""
+    q: np.ndarray, pts_rc: np.ndarray, n: float, pair: tuple[Meridian, Meridian] | None = None
+) -> tuple[np.ndarray, np.ndarray, tuple[Meridian, Meridian]]:
+    """Signed distances of the points to the model ``q``, their Jacobian, and the meridians of
+    ``q``'s ``lam`` and of its forward-difference step (``pair``, when already known)."""
     centre, angle, b, lam = q[:2], q[2], math.exp(q[3]), q[4]
     e_z, e_y = axis_vectors(angle)
     rel = pts_rc - centre
     z, y = rel @ e_z, rel @ e_y
     sz, sy = np.where(z < 0, -1.0, 1.0), np.where(y < 0, -1.0, 1.0)
     folded = np.column_stack([np.abs(z), np.abs(y)])
-    if not jacobian:
-        m = meridian(lam)
-        return _project(folded, _apparent_curve(m, b, n)).distance, None, m
     # lam's column: the model's displacement at the foot point, by a forward difference
-    step = LAM_STEP if lam + LAM_STEP <= LAM_BOUNDS[1] else -LAM_STEP
-    m, m_step = _meridians((lam, lam + step))
+    if pair is None or pair[0].lam != lam:
+        pair = _meridian_pair(lam)
+    m, m_step = pair
+    step = _lam_step(lam)
     curve = _apparent_curve(m, b, n)
     foot = _project(folded, curve)
     nz, ny = sz * foot.normal[:, 0], sy * foot.normal[:, 1]  # unfolded normal, axis frame
@@ -307,7 +336,7 @@ def _residuals(
     f = foot.frac[:, None]
     moved = (1.0 - f) * dc[foot.start] + f * dc[foot.start + 1]
     jac[:, 4] = -(moved * foot.normal).sum(axis=1)
-    return foot.distance, jac, m
+    return foot.distance, jac, pair
 
 
 @dataclass(frozen=True)
@@ -337,8 +366,9 @@ class YoungLaplaceFit:
     converged : bool
         The next step would move no residual by more than :data:`CONVERGED_PX` (or the
         ``converged_px`` the fit was given).
-    meridian : Meridian or None
-        The fitted member's meridian (:func:`meridian` of :attr:`lam`), when the fit kept it.
+    meridians : tuple of Meridian or None
+        The fitted member's meridian (:func:`meridian` of :attr:`lam`) and that of its
+        forward-difference step, when the fit kept them.
     """
 
     centre_rc: tuple[float, float]
@@ -355,7 +385,7 @@ class YoungLaplaceFit:
     n_rejected: int
     iterations: int
     converged: bool
-    meridian: Meridian | None = field(default=None, repr=False, compare=False)
+    meridians: tuple[Meridian, Meridian] | None = field(default=None, repr=False, compare=False)
 
     @property
     def length_px(self) -> float:
@@ -375,6 +405,7 @@ class YoungLaplaceFit:
             "axis_angle_rad": self.axis_angle_rad,
             "apex_radius_px": self.apex_radius_px,
             "lam": self.lam,
+            "meridians": self.meridians,
         }
 
     def gamma_N_m(self, *, omega_rad_s: float, delta_rho_kg_m3: float, pixel_size_um: float):
@@ -403,7 +434,7 @@ def thickness_scale_px(
     ``ρ = −F′(u0) / F″``: the ``ρ`` of :func:`sdt_pipeline.image.blurred_edge`'s
     ``sqrt(u (2ρ − u))`` (NaN where ``F″ >= 0``: a flat thickness).
     """
-    m = fit.meridian if fit.meridian is not None else meridian(fit.lam)
+    m = fit.meridians[0] if fit.meridians is not None else meridian(fit.lam)
     b, n = fit.apex_radius_px, float(refractive_index)
     e_z, e_y = axis_vectors(fit.axis_angle_rad)
     u = np.arange(0.0, span_px + 0.5)
@@ -429,14 +460,14 @@ def _start_vector(
 
 @dataclass
 class _State:
-    """Where Levenberg–Marquardt stands: the parameters, residuals, Jacobian and meridian (the
+    """Where Levenberg–Marquardt stands: the parameters, residuals, Jacobian and meridians (the
     last two from the last evaluation: after a last step taken on the linear model, a step
     behind)."""
 
     q: np.ndarray
     r: np.ndarray
     jac: np.ndarray
-    m: Meridian
+    pair: tuple[Meridian, Meridian]
 
 
 def _levenberg_marquardt(
@@ -444,7 +475,7 @@ def _levenberg_marquardt(
 ) -> tuple[_State, int, bool]:
     """Minimise the squared distances from ``state`` (evaluated on ``pts``); returns the final
     state, the evaluations made and whether it converged."""
-    q, r, jac, m = state.q, state.r, state.jac, state.m
+    q, r, jac, pair = state.q, state.r, state.jac, state.pair
     cost, damping, evals = float(r @ r), START_DAMPING, 0
     while evals < budget:
         a = jac.T @ jac
@@ -456,20 +487,20 @@ def _levenberg_marquardt(
         # a step that moves no residual by converged_px: the minimum, within the numerical noise
         # of the foot points; taken on the linear model (not worth a model evaluation)
         if float(np.max(np.abs(moved))) < converged_px:
-            return _State(trial, r + moved, jac, m), evals, True
-        r_t, jac_t, m_t = _residuals(trial, pts, n, jacobian=True)
+            return _State(trial, r + moved, jac, pair), evals, True
+        r_t, jac_t, pair_t = _residuals(trial, pts, n)
         evals += 1
         cost_t = float(r_t @ r_t)
         if cost_t <= cost:
-            q, r, jac, m, cost = trial, r_t, jac_t, m_t, cost_t
+            q, r, jac, pair, cost = trial, r_t, jac_t, pair_t, cost_t
             damping = max(damping * 0.3, 1e-9)
             continue
         predicted = cost - float(np.sum((r + jac @ step) ** 2))
         # no step lowers the cost, or the cost's numerical noise outweighs what it would gain
         if damping > 1e8 or predicted < NOISE_COST_FRACTION * cost:
-            return _State(q, r, jac, m), evals, True
+            return _State(q, r, jac, pair), evals, True
         damping *= 10.0
-    return _State(q, r, jac, m), evals, False
+    return _State(q, r, jac, pair), evals, False
 
 
 def fit_young_laplace(
@@ -481,6 +512,7 @@ def fit_young_laplace(
     apex_radius_px: float,
     lam: float,
     converged_px: float = CONVERGED_PX,
+    meridians: tuple[Meridian, Meridian] | None = None,
 ) -> YoungLaplaceFit | None:
     """Fit the rotating Young–Laplace contour to a drop's edge points.
 
@@ -495,6 +527,9 @@ def fit_young_laplace(
         :func:`lam_for_aspect_ratio`).
     converged_px : float, keyword-only
         Converged when the next step would move no residual by more than this (px).
+    meridians : tuple of Meridian, keyword-only, optional
+        The meridians of ``lam`` and of its forward-difference step when known
+        (:attr:`YoungLaplaceFit.meridians` of the fit this one starts from).
 
     Returns
     -------
@@ -507,7 +542,7 @@ def fit_young_laplace(
     n = float(refractive_index)
     q = _start_vector(centre_rc, axis_angle_rad, apex_radius_px, lam)
     keep = np.ones(pts.shape[0], bool)
-    state = _State(q, *_residuals(q, pts, n, jacobian=True))
+    state = _State(q, *_residuals(q, pts, n, meridians))
     state, evals, converged = _levenberg_marquardt(state, pts, n, MAX_ITERATIONS, converged_px)
     evals_total = evals + 1
     # one pass without the outliers (dust, a reflection), from the converged model (its
@@ -516,13 +551,14 @@ def fit_young_laplace(
     limit = max(OUTLIER_NSIGMA * robust_sigma(r, centre=0.0), OUTLIER_MIN_PX)
     if np.any(np.abs(r) > limit) and (np.abs(r) <= limit).sum() >= 12:
         keep = np.abs(r) <= limit
-        state = _State(state.q, r[keep], state.jac[keep], state.m)
+        state = _State(state.q, r[keep], state.jac[keep], state.pair)
         state, evals, converged = _levenberg_marquardt(
             state, pts[keep], n, MAX_ITERATIONS, converged_px
         )
         evals_total += evals
     q, r, jac = state.q, state.r, state.jac
-    m = state.m if state.m.lam == q[4] else meridian(float(q[4]))
+    pair = _moved_pair(state.pair, float(q[4]))
+    m = pair[0]
     dof = max(r.size - N_PARAMETERS, 1)
     try:
         cov = np.linalg.inv(jac.T @ jac) * float(r @ r) / dof
@@ -543,7 +579,7 @@ def fit_young_laplace(
         n_rejected=int((~keep).sum()),
         iterations=evals_total,
         converged=bool(converged and LAM_BOUNDS[0] < q[4] < LAM_BOUNDS[1]),
-        meridian=m,
+        meridians=pair,
     )
 
 
