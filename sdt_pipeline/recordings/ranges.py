@@ -15,16 +15,16 @@ pass.
 
 from __future__ import annotations
 
+import itertools
 from collections.abc import Iterator, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
-import cv2
 import numpy as np
 import tifffile
 
 from sdt_pipeline.errors import RecordingError
-from sdt_pipeline.recordings.quiet import NativeStderr, quiet_ffmpeg
+from sdt_pipeline.recordings.mjpeg import VideoFrames
 from sdt_pipeline.recordings.readers import (
     READERS,
     TIFF_SUFFIXES,
@@ -32,6 +32,7 @@ from sdt_pipeline.recordings.readers import (
     _ChannelPicker,
     _check_size,
     _fluorescence_channel,
+    _video_slot,
     frame_files,
 )
 
@@ -59,6 +60,9 @@ class FrameRanges:
         The size of its frames (a frame of another size is lost, as in a full read).
     channel : int or None
         The channel of colour frames that carries the fluorescence (None: grey frames).
+    jpeg_packets : bool
+        A video whose frames are decoded from their JPEG packets (the decision its full read
+        makes: :mod:`~sdt_pipeline.recordings.mjpeg`).
     """
 
     path: Path
@@ -66,32 +70,21 @@ class FrameRanges:
     n_slots: int
     shape: tuple[int, ...]
     channel: int | None
+    jpeg_packets: bool = False
 
 
-def _fourcc(cap: cv2.VideoCapture) -> str:
-    code = int(cap.get(cv2.CAP_PROP_FOURCC))
-    return "".join(chr((code >> (8 * i)) & 0xFF) for i in range(4))
-
-
-def _video_layout(path: Path) -> tuple[int, int | None] | None:
-    """``(frames announced, fluorescence channel)`` of a video whose frames can be sought
-    exactly, else None."""
+def _video_layout(path: Path) -> tuple[int, int | None, bool] | None:
+    """``(frames announced, fluorescence channel, decoded from JPEG packets)`` of a video whose
+    frames can be sought exactly, else None."""
     if path.suffix.lower() not in _SEEKABLE_CONTAINERS:
         return None
-    quiet_ffmpeg()
-    with NativeStderr(path) as stderr:
-        cap = cv2.VideoCapture(str(path))
-        try:
-            if not cap.isOpened() or _fourcc(cap).upper() not in SEEKABLE_FOURCCS:
-                return None
-            n = int(cap.get(cv2.CAP_PROP_FRAME_COUNT))
-            ok, first = cap.read()  # the frame iter_frames chose the channel on
-        finally:
-            cap.release()
-    stderr.close()
-    if n <= 0 or not ok:
+    with VideoFrames(path) as video:  # decides how to decode as iter_frames does
+        if not video.opened or video.codec.upper() not in SEEKABLE_FOURCCS:
+            return None
+        first = video.read()  # the frame iter_frames chose the channel on
+    if video.announced <= 0 or not isinstance(first, np.ndarray):
         return None
-    return n, _channel_of(first)
+    return video.announced, _channel_of(first), video.packets
 
 
 def _channel_of(frame: np.ndarray) -> int | None:
@@ -119,26 +112,26 @@ def _one_frame_page(page: tifffile.TiffPage) -> bool:
     return len(shape) == 3 and (shape[-1] in (3, 4) or planar)
 
 
-def _tiff_layout(path: Path) -> tuple[int, int | None] | None:
-    """``(pages, fluorescence channel)`` of a TIFF of one frame per page, else None."""
+def _tiff_layout(path: Path) -> tuple[int, int | None, bool] | None:
+    """``(pages, fluorescence channel, False)`` of a TIFF of one frame per page, else None."""
     with tifffile.TiffFile(path) as tif:
         pages = list(tif.pages)
         if not pages or not all(_one_frame_page(p) for p in pages):
             return None
         for page in pages:  # the first page that decodes is the one the channel was chosen on
             try:
-                return len(pages), _channel_of(_tiff_page_image(page))
+                return len(pages), _channel_of(_tiff_page_image(page)), False
             except Exception:  # a damaged page: as the full read, try the next one
                 continue
     return None
 
 
-def _folder_layout(path: Path) -> tuple[int, int | None] | None:
-    """``(frames, fluorescence channel)`` of a frame folder."""
+def _folder_layout(path: Path) -> tuple[int, int | None, bool] | None:
+    """``(frames, fluorescence channel, False)`` of a frame folder."""
     files = frame_files(path).frames
     for f in files:
         try:
-            return len(files), _channel_of(READERS[f.suffix.lower()].image(f))
+            return len(files), _channel_of(READERS[f.suffix.lower()].image(f)), False
         except RecordingError:
             continue
     return None
@@ -174,32 +167,20 @@ def frame_ranges(path: str | Path, head: Sequence[FrameRead]) -> FrameRanges | N
         return None
     if layout is None or layout[0] <= len(head):
         return None
-    return FrameRanges(path, kind, layout[0], tuple(images[0].shape), layout[1])
+    n_slots, channel, jpeg_packets = layout
+    return FrameRanges(path, kind, n_slots, tuple(images[0].shape), channel, jpeg_packets)
 
 
 def _video_range(ranges: FrameRanges, start: int, stop: int | None) -> Iterator[FrameRead]:
-    path = ranges.path
-    quiet_ffmpeg()
-    stderr = NativeStderr(path)
-    with stderr:
-        cap = cv2.VideoCapture(str(path))
-    try:
-        with stderr:
-            sought = cap.set(cv2.CAP_PROP_POS_FRAMES, start)
-        if not sought or int(cap.get(cv2.CAP_PROP_POS_FRAMES)) != start:
+    with VideoFrames(ranges.path, packets=ranges.jpeg_packets) as video:
+        if not video.seek(start):
             return  # past the decodable end: nothing read (a truncated video)
-        pick = _ChannelPicker(path, ranges.channel)
-        i = start
-        while stop is None or i < stop:
-            with stderr:
-                ok, frame = cap.read()
-            if not ok:
-                return  # the end of what can be decoded
-            yield FrameRead(i, pick(frame))
-            i += 1
-    finally:
-        cap.release()
-        stderr.close()
+        pick = _ChannelPicker(ranges.path, ranges.channel)
+        for i in itertools.count(start) if stop is None else range(start, stop):
+            frame = video.read()
+            if frame is None:
+                return  # the end of what the file holds
+            yield _video_slot(i, frame, pick)
 
 
 def _tiff_range(ranges: FrameRanges, start: int, stop: int | None) -> Iterator[FrameRead]:

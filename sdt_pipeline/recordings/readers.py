@@ -2,7 +2,8 @@
 
 A recording is one of
 
-- a video file (``.avi``, ``.mp4``, ``.mov``, ``.mkv``; decoded by OpenCV),
+- a video file (``.avi``, ``.mp4``, ``.mov``, ``.mkv``; read by OpenCV and decoded by FFmpeg,
+  or from its JPEG packets by libjpeg-turbo: :mod:`~sdt_pipeline.recordings.mjpeg`),
 - a TIFF file (``.tif``, ``.tiff``; one frame per page, read by tifffile), or another single
   image (``.png``, ``.bmp``: a one-frame recording),
 - a *frame folder*: a folder of image files (PNG/TIFF/BMP) named in one numbering pattern
@@ -19,8 +20,9 @@ Losing a frame does not lose the recording: :func:`iter_frames` yields one :clas
 per frame slot, with the image or the reason it has none (``unreadable``: cannot be decoded or
 has another size than the recording's frames; ``missing``: announced by a video's header but
 not in the file, i.e. truncated). :func:`read_frames` is the strict form (an error at the first
-loss). What the decoding libraries print (libpng, ffmpeg) is kept off the terminal: it goes to
-the ``sdt_pipeline.recordings.readers`` logger and into the reason of the frame it concerns.
+loss). What the decoding libraries print (libpng, libjpeg, ffmpeg) is kept off the terminal: it
+goes to the ``sdt_pipeline.recordings.readers`` logger and into the reason of the frame it
+concerns.
 """
 
 from __future__ import annotations
@@ -36,6 +38,8 @@ import numpy as np
 import tifffile
 
 from sdt_pipeline.errors import RecordingError
+from sdt_pipeline.recordings.mjpeg import VideoFrames
+from sdt_pipeline.recordings.mjpeg import native_said as _said
 from sdt_pipeline.recordings.naming import frame_sequence, is_apple_double, is_hidden
 from sdt_pipeline.recordings.quiet import NativeStderr, quiet_ffmpeg
 
@@ -115,47 +119,36 @@ class _ChannelPicker:
         return np.ascontiguousarray(frame[:, :, self.channel])
 
 
-def _said(text: str) -> str:
-    """What a library printed, as a short parenthesis for a message (or nothing)."""
-    lines = [line.strip() for line in text.splitlines() if line.strip()]
-    return f" ({lines[0]})" if lines else ""
+def _video_slot(index: int, frame: np.ndarray | str, pick: _ChannelPicker) -> FrameRead:
+    """Frame slot ``index`` of a video from what :meth:`VideoFrames.read` gave."""
+    if isinstance(frame, str):
+        return FrameRead(index, None, "unreadable", frame)
+    return FrameRead(index, pick(frame))
 
 
-def _iter_video(path: Path) -> Iterator[np.ndarray | FrameRead]:
-    """The frames of a video file, decoded by OpenCV, then one loss per frame its header
-    announced that could not be decoded (a truncated file)."""
-    quiet_ffmpeg()
-    stderr = NativeStderr(path)
-    with stderr:
-        cap = cv2.VideoCapture(str(path))
-    try:
-        if not cap.isOpened():
-            raise RecordingError(f"{path}: cannot be opened as a video{_said(stderr.text)}")
-        announced = int(cap.get(cv2.CAP_PROP_FRAME_COUNT))
+def _iter_video(path: Path) -> Iterator[FrameRead]:
+    """The frames of a video file (decoded as :mod:`~sdt_pipeline.recordings.mjpeg` says),
+    then one loss per frame its header announced that is not in the file (a truncated file)."""
+    with VideoFrames(path) as video:
+        if not video.opened:
+            raise RecordingError(f"{path}: cannot be opened as a video{_said(video.stderr.text)}")
         pick = _ChannelPicker(path)
         n = 0
-        while True:
-            with stderr:
-                ok, frame = cap.read()
-            if not ok:
-                break
+        while (frame := video.read()) is not None:
+            yield _video_slot(n, frame, pick)
             n += 1
-            yield pick(frame)
         if n == 0:
             raise RecordingError(
-                f"{path}: no frame could be decoded (unreadable video){_said(stderr.text)}"
+                f"{path}: no frame could be decoded (unreadable video){_said(video.stderr.text)}"
             )
-        for i in range(n, announced):
+        for i in range(n, video.announced):
             yield FrameRead(
                 i,
                 None,
                 "missing",
-                f"{path}: truncated video (decoded {n} of the {announced} frames its header "
-                f"announces; frame {i} is missing)",
+                f"{path}: truncated video (decoded {n} of the {video.announced} frames its "
+                f"header announces; frame {i} is missing)",
             )
-    finally:
-        cap.release()
-        stderr.close()
 
 
 def _tiff_pages(path: Path) -> Iterator[np.ndarray | FrameRead]:

@@ -1,0 +1,288 @@
+"""Decode the frames of a video file: by FFmpeg, or (MJPG) from its JPEG packets by libjpeg.
+
+Why JPEG packets: the frame stage is limited by decoding, and most camera videos are MJPG AVI
+files, each packet one whole JPEG image. ``cv2.VideoCapture.read()`` decodes them with
+FFmpeg's MJPEG decoder and converts its YCbCr to BGR with swscale: about 16 ms of CPU per
+2600x1950 frame, with the fluorescence channel taken out. In OpenCV's raw mode
+(``CAP_PROP_FORMAT = -1``) a read gives the packet itself (a ``1 x N`` ``uint8`` array, about
+0.04 ms), and ``cv2.imdecode`` decodes it with libjpeg-turbo: about 12.5 ms for the same
+frame. Pixel values differ from FFmpeg's by up to a few levels (another YCbCr-to-BGR
+rounding, IDCT and chroma upsampling).
+
+Which codecs: those of :data:`PACKET_FOURCCS` (compared upper case), made for ``MJPG``, whose
+AVI packets are whole JPEG images. It is empty for now, so FFmpeg decodes every file as
+before: libjpeg's decode moves the aspect ratios measured on the benchmark's MJPG beads by up
+to 4e-4 relative (its green is one level above FFmpeg's on most pixels, and its chroma
+upsampling differs at the edges; closer to the rendered truth at some speeds, farther at
+others), a change of results to be accepted first. ``frozenset({"MJPG"})`` turns it on. Every
+other codec (FFV1, uncompressed, H.264 ...) is always decoded by FFmpeg.
+
+The fallback: a file is read from its packets only if OpenCV's backend can give them (raw mode
+can be set) and its first packet is a whole JPEG (:func:`jpeg_frame`) that decodes to the
+frame size the capture reports; otherwise (another backend, interlaced two-field MJPEG, data
+after the JPEG's end, a JPEG flavour libjpeg cannot read ...) FFmpeg decodes the whole file.
+The decision is made on the file alone, so the full read and every range of its frames
+(:mod:`sdt_pipeline.recordings.ranges`, which passes the decision on) decode it the same way,
+bit for bit.
+
+Damaged files read from their packets: a packet libjpeg cannot decode is one lost frame (a
+reason naming the file and frame, with what libjpeg said) and the decoding goes on with the
+next packet. A packet cut short (no end-of-image marker ``FF D9`` at its end, trailing zero
+padding aside) is lost too: libjpeg may fill its missing part with grey. When such a packet is
+the last of the file, the file was truncated inside that frame: the stream ends there, and the
+reader counts that frame and the later ones its header announces as missing. (FFmpeg skips or
+conceals what it cannot decode.) What FFmpeg and libjpeg print goes through a
+:class:`~sdt_pipeline.recordings.quiet.NativeStderr` (the log file, not the terminal): every
+native call here runs inside it.
+
+OpenCV's raw-mode seek to frame 1 lands on frame 2 (it seeks without the margin it keeps for
+decoded frames), and in a file without an index (a truncated one) it cannot seek at all;
+:meth:`VideoFrames.seek` then reaches the frame by reading the packets from the start (about
+0.04 ms each).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from types import TracebackType
+
+import cv2
+import numpy as np
+
+from sdt_pipeline.errors import RecordingError
+from sdt_pipeline.recordings.quiet import NativeStderr, quiet_ffmpeg
+
+__all__ = ["CUT_SHORT", "PACKET_FOURCCS", "VideoFrames", "fourcc", "jpeg_frame", "native_said"]
+
+#: Video codecs (FourCC, upper case) decoded from their packets, each one whole JPEG image
+#: (``"MJPG"``): none for now, see the module docstring.
+PACKET_FOURCCS: frozenset[str] = frozenset()
+#: Why a packet without the JPEG end-of-image marker is a lost frame.
+CUT_SHORT = "the JPEG packet is cut short (no end-of-image marker)"
+_JPEG_EOI = b"\xff\xd9"
+# The end-of-image marker is looked for in this many last bytes of a packet, past zero padding
+# (a packet that ends in more zeros than this is searched as a whole).
+_EOI_TAIL_BYTES = 4096
+# OpenCV's raw-mode seek is exact from this frame on (a seek to frame 1 lands on frame 2): the
+# frames before it are reached by reading the packets from the start.
+_RAW_SEEK_EXACT_FROM = 2
+# CAP_PROP_FORMAT value of OpenCV's raw mode (packets, not decoded frames).
+_RAW_FORMAT = -1
+
+
+def native_said(text: str) -> str:
+    """What a native library printed, as a short parenthesis for a message (or nothing)."""
+    lines = [line.strip() for line in text.splitlines() if line.strip()]
+    return f" ({lines[0]})" if lines else ""
+
+
+def fourcc(cap: cv2.VideoCapture) -> str:
+    """The FourCC of an opened video's codec (as stored: case kept)."""
+    code = int(cap.get(cv2.CAP_PROP_FOURCC))
+    return "".join(chr((code >> (8 * i)) & 0xFF) for i in range(4))
+
+
+def _whole_jpeg(data: np.ndarray) -> bool:
+    """Whether a packet's bytes end with the JPEG end-of-image marker (zero padding aside)."""
+    tail = data[-_EOI_TAIL_BYTES:].tobytes().rstrip(b"\0")
+    if not tail and data.size > _EOI_TAIL_BYTES:
+        tail = data.tobytes().rstrip(b"\0")
+    return tail.endswith(_JPEG_EOI)
+
+
+def jpeg_frame(packet: np.ndarray) -> np.ndarray | str:
+    """Decode one JPEG packet (by libjpeg-turbo, through ``cv2.imdecode``).
+
+    Parameters
+    ----------
+    packet : ndarray
+        The packet's bytes (``uint8``; OpenCV's raw mode gives them as a ``1 x N`` array).
+
+    Returns
+    -------
+    ndarray or str
+        The image as stored (``(row, col)`` grey or ``(row, col, 3)`` BGR), or why there is
+        none (:data:`CUT_SHORT`, or the packet cannot be decoded). Call it inside a
+        :class:`~sdt_pipeline.recordings.quiet.NativeStderr`: libjpeg prints its warnings.
+    """
+    data = packet.reshape(-1)
+    if data.size == 0:
+        return "the packet is empty"
+    if not _whole_jpeg(data):
+        return CUT_SHORT
+    try:
+        image = cv2.imdecode(data, cv2.IMREAD_UNCHANGED)
+    except cv2.error as exc:  # OpenCV mostly returns None, but may raise on odd headers
+        return f"the JPEG packet cannot be decoded ({str(exc).strip()})"
+    return "the JPEG packet cannot be decoded" if image is None else image
+
+
+class VideoFrames:
+    """The frames of one video file, read in order (from its start, or from where sought).
+
+    A context manager: leaving it releases the capture and the captured standard error.
+
+    Parameters
+    ----------
+    path : Path
+        The video file.
+    packets : bool or None, keyword-only
+        Decode its JPEG packets (True) or let FFmpeg decode (False); None: decide as the
+        module docstring says. A range of a recording passes the decision its full read made
+        (:attr:`packets`).
+
+    Attributes
+    ----------
+    opened : bool
+        Whether OpenCV could open the file as a video.
+    codec : str
+        Its FourCC (``""`` when not opened).
+    announced : int
+        The frame count its header announces (can be wrong: only decoding tells).
+    packets : bool
+        Whether the frames are decoded from their JPEG packets.
+    stderr : NativeStderr
+        What the native libraries printed (:attr:`~NativeStderr.text`).
+
+    Raises
+    ------
+    RecordingError
+        ``packets=True`` but OpenCV cannot give this file's packets.
+    """
+
+    def __init__(self, path: Path, *, packets: bool | None = None):
+        quiet_ffmpeg()
+        self.path = path
+        self.stderr = NativeStderr(path)
+        self._decoded: np.ndarray | None = None  # the first frame, decoded while deciding
+        self._ahead: np.ndarray | None = None  # a packet read past a cut-short one
+        self._index = 0
+        try:
+            self._open()
+            self.opened = bool(self._cap.isOpened())
+            self.codec = fourcc(self._cap) if self.opened else ""
+            self.announced = int(self._cap.get(cv2.CAP_PROP_FRAME_COUNT)) if self.opened else 0
+            if packets is None:
+                packets = self._first_packet_decodes()
+            elif packets and self.opened and not self._raw():
+                raise RecordingError(f"{path}: OpenCV cannot give the video's JPEG packets")
+            self.packets = bool(packets)
+        except BaseException:
+            self.close()
+            raise
+
+    def __enter__(self) -> VideoFrames:
+        return self
+
+    def __exit__(
+        self,
+        exc_type: type[BaseException] | None,
+        exc: BaseException | None,
+        tb: TracebackType | None,
+    ) -> None:
+        self.close()
+
+    def close(self) -> None:
+        """Release the capture and the captured standard error (its text is kept)."""
+        cap = getattr(self, "_cap", None)
+        if cap is not None:
+            cap.release()
+        self.stderr.close()
+
+    def _open(self) -> None:
+        with self.stderr:
+            self._cap = cv2.VideoCapture(str(self.path))
+
+    def _raw(self) -> bool:
+        """Switch the capture to raw mode (before any read); whether it took."""
+        with self.stderr:
+            done = self._cap.set(cv2.CAP_PROP_FORMAT, _RAW_FORMAT)
+        return bool(done) and int(self._cap.get(cv2.CAP_PROP_FORMAT)) == _RAW_FORMAT
+
+    def _first_packet_decodes(self) -> bool:
+        """Whether this file is read from its JPEG packets (then its first frame, decoded on
+        the way, is kept for the first read); if not, the capture is opened again for FFmpeg."""
+        if not self.opened or self.codec.upper() not in PACKET_FOURCCS or not self._raw():
+            return False
+        with self.stderr:
+            ok, packet = self._cap.read()
+            frame = jpeg_frame(packet) if ok else None
+        rows = int(self._cap.get(cv2.CAP_PROP_FRAME_HEIGHT))
+        size = (rows, int(self._cap.get(cv2.CAP_PROP_FRAME_WIDTH)))
+        if isinstance(frame, np.ndarray) and frame.shape[:2] == size:
+            self._decoded = frame
+            return True
+        self._cap.release()
+        self._open()  # FFmpeg decodes the whole file, from its first frame
+        return False
+
+    def _packet(self) -> np.ndarray | None:
+        """The next packet (None at the end of the stream)."""
+        if self._ahead is not None:
+            packet, self._ahead = self._ahead, None
+            return packet
+        with self.stderr:
+            ok, packet = self._cap.read()
+        return packet if ok else None
+
+    def read(self) -> np.ndarray | str | None:
+        """The next frame, or why it has none, or None past the last frame.
+
+        Returns
+        -------
+        ndarray, str or None
+            The frame as decoded (grey, or colour in BGR order); a reason naming the file and
+            frame for a packet that cannot be decoded (the next read goes on with the next
+            frame); None at the end of what the file holds.
+        """
+        index = self._index
+        if self._decoded is not None:
+            frame, self._decoded = self._decoded, None
+        elif not self.packets:
+            with self.stderr:
+                ok, frame = self._cap.read()
+            if not ok:
+                return None
+        else:
+            said_from = len(self.stderr.text)
+            packet = self._packet()
+            if packet is None:
+                return None
+            with self.stderr:
+                frame = jpeg_frame(packet)
+            if isinstance(frame, str):
+                if frame == CUT_SHORT:
+                    self._ahead = self._packet()
+                    if self._ahead is None:
+                        return None  # the file ends inside this frame: a truncated file
+                said = native_said(self.stderr.text[said_from:])
+                frame = f"{self.path}: frame {index}: {frame}{said}"
+        self._index = index + 1
+        return frame
+
+    def seek(self, index: int) -> bool:
+        """Make frame ``index`` the next one read; False when it cannot be reached (past the
+        end of what the file holds)."""
+        self._decoded = self._ahead = None
+        if not self.packets:
+            ok = self._set_position(index)
+        elif index >= _RAW_SEEK_EXACT_FROM and self._set_position(index):
+            ok = True
+        else:
+            # raw mode lands on frame 2 for frame 1, and cannot seek in a file without an index
+            # (a truncated one) while it reports frame 0: read the packets from a fresh start
+            self._cap.release()
+            self._open()
+            ok = self._raw()
+            with self.stderr:
+                for _ in range(index):
+                    ok = ok and self._cap.grab()
+        if ok:
+            self._index = index
+        return ok
+
+    def _set_position(self, index: int) -> bool:
+        """Seek the capture to frame ``index``; whether it got there."""
+        with self.stderr:
+            sought = self._cap.set(cv2.CAP_PROP_POS_FRAMES, index)
+        return bool(sought) and int(self._cap.get(cv2.CAP_PROP_POS_FRAMES)) == index
