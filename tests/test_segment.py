@@ -2,16 +2,29 @@
 
 from __future__ import annotations
 
+import dataclasses
+
+import cv2
 import numpy as np
 import pytest
 
+from sdt_pipeline.image.polarity import coarse_residual, detect_polarity
 from sdt_pipeline.image.segment import (
+    OUTLINE_LEVEL,
+    _fill_holes,
+    _mask_moments,
+    _median,
+    _outline_mask,
+    _percentile,
+    _robust_sigma,
+    box_saturation,
     coarse_to_full,
     downsample,
     fit_background,
     saturation_level,
     segment_bead,
 )
+from sdt_pipeline.physics import robust_sigma
 
 SHAPE = (480, 640)
 
@@ -103,3 +116,97 @@ def test_orientation_of_an_elongated_blob():
 @pytest.mark.parametrize(("top", "level"), [(200, 255), (255, 255), (3000, 4095), (65535, 65535)])
 def test_saturation_level(top, level):
     assert saturation_level(top) == level
+
+
+def _bits(x) -> bytes:
+    return np.asarray(x).tobytes()
+
+
+@pytest.mark.parametrize("dtype", [np.float32, np.float64])
+def test_order_statistics_are_numpys_to_the_bit(dtype):
+    rng = np.random.default_rng(3)
+    for n in [1, 2, 3, 4, 5, 100, 101, 4324, 9167]:
+        for x in (rng.normal(size=n), rng.integers(0, 5, size=n), rng.exponential(size=n)):
+            x = x.astype(dtype)
+            assert _bits(_median(x)) == _bits(np.median(x)), n
+            assert _robust_sigma(x) == robust_sigma(x)
+            for q in (0.0, 5.0, 50.0, 99.0, 99.9, 100.0):
+                assert _percentile(x, q) == float(np.percentile(x, q)), (n, q)
+    with_nan = np.array([1.0, np.nan, 2.0, 3.0], dtype)
+    assert np.isnan(_median(with_nan)) and np.isnan(_percentile(with_nan, 99.0))
+
+
+def _outline_reference(resid, core):
+    """The outline mask as first written: label the low level, keep the core's labels, fill."""
+    low = resid > OUTLINE_LEVEL * float(np.percentile(resid[core], 99.0))
+    _, labels = cv2.connectedComponents(low.astype(np.uint8), connectivity=8)
+    keep = np.unique(labels[core])
+    return _fill_holes(np.isin(labels, keep[keep > 0]))
+
+
+@pytest.mark.parametrize("core_level", [0.5, 0.1])  # core inside the low level, or not
+def test_outline_mask_as_labelling_the_low_level(core_level):
+    rng = np.random.default_rng(5)
+    rows, cols = np.mgrid[:120, :160]
+    for _ in range(10):
+        r0, c0, rad = rng.uniform(30, 90), rng.uniform(30, 130), rng.uniform(8, 30)
+        resid = np.clip(1 - ((rows - r0) ** 2 + (cols - c0) ** 2) / rad**2, 0, None)
+        resid = (resid + rng.normal(0, 0.05, resid.shape)).astype(np.float32)
+        resid[int(r0), int(c0)] = -1.0  # a hole to fill
+        _, labels = cv2.connectedComponents((resid > core_level).astype(np.uint8), connectivity=8)
+        core = labels == np.bincount(labels[labels > 0]).argmax()
+        mask, _, (r_0, r_1, c_0, c_1) = _outline_mask(resid, np.flatnonzero(core))
+        assert np.array_equal(mask, _outline_reference(resid, core))
+        rr, cc = np.nonzero(mask)
+        assert (r_0, r_1, c_0, c_1) == (rr.min(), rr.max() + 1, cc.min(), cc.max() + 1)
+
+
+def test_mask_moments_are_opencvs():
+    rng = np.random.default_rng(7)
+    rows, cols = np.mgrid[:243, :325]
+    for _ in range(20):
+        r0, c0, a, b, th = *rng.uniform(60, 180, 2), *rng.uniform(5, 60, 2), rng.uniform(0, 3)
+        u = (rows - r0) * np.cos(th) + (cols - c0) * np.sin(th)
+        v = -(rows - r0) * np.sin(th) + (cols - c0) * np.cos(th)
+        mask = (u / a) ** 2 + (v / b) ** 2 < 1
+        m = cv2.moments(mask.astype(np.uint8), binaryImage=True)
+        mu20, mu02, mu11 = (m[k] / m["m00"] for k in ("mu20", "mu02", "mu11"))
+        spread = np.sqrt(((mu20 - mu02) / 2) ** 2 + mu11**2)
+        elong = ((mu20 + mu02) / 2 + spread) / max((mu20 + mu02) / 2 - spread, 1e-12)
+        centroid = tuple(float(coarse_to_full(m[k] / m["m00"], 8)) for k in ("m01", "m10"))
+        orient = float(0.5 * np.arctan2(2 * mu11, mu20 - mu02))
+        assert _mask_moments(mask, 8) == (centroid, orient, float(elong))
+
+
+def test_segmentation_from_a_given_coarse_image():
+    img = scene([(240, 300, 90, 150), (60, 80, 4, 120)])
+    coarse = downsample(img)
+    kept = coarse[0].copy()
+    seg = segment_bead(img, coarse=coarse)
+    assert np.array_equal(coarse[0], kept)  # not modified
+    ref = segment_bead(img)
+    for field in dataclasses.fields(ref):
+        assert _bits(getattr(seg, field.name)) == _bits(getattr(ref, field.name)), field.name
+    res = coarse_residual(img, coarse=coarse)
+    assert res.coarse is coarse[0] and _bits(res.resid) == _bits(coarse_residual(img).resid)
+    assert detect_polarity(img, coarse=coarse) == detect_polarity(img)
+    with pytest.raises(ValueError, match="block size"):
+        segment_bead(img, factor=coarse[1] + 1, coarse=coarse)
+    with pytest.raises(ValueError, match="frame"):
+        segment_bead(img[:-40], coarse=coarse)
+
+
+@pytest.mark.parametrize("dtype", [np.uint8, np.uint16])
+def test_box_saturation_counts_every_other_pixel_of_the_box(dtype):
+    img = scene([(240, 300, 90, 150)]).astype(dtype) * (1 if dtype == np.uint8 else 16)
+    seg = segment_bead(img)
+    rr, cc = np.nonzero(seg.mask)
+    f = seg.factor
+    box = (slice(rr.min() * f, (rr.max() + 1) * f, 2), slice(cc.min() * f, (cc.max() + 1) * f, 2))
+    top = np.iinfo(dtype).max if dtype == np.uint8 else 4095
+    assert box_saturation(img, seg) == (saturation_level(img[box].max()), 0)
+    img[box[0].start + 1, box[1].start : box[1].stop] = top  # an odd row: not sampled
+    assert box_saturation(img, seg) == (saturation_level(img[box].max()), 0)
+    img[box[0].start + 2, box[1].start + 1 : box[1].start + 40] = top  # 39 columns, 19 sampled
+    ceiling, n_saturated = box_saturation(img, seg)
+    assert (ceiling, n_saturated) == (top, 19)

@@ -19,12 +19,14 @@ import numpy as np
 
 from sdt_pipeline.image.segment import (
     MIN_SNR,
+    _coarse_of,
     _fill_holes,
-    _is_wall_like,
-    downsample,
+    _median,
+    _percentile,
+    _robust_sigma,
+    _wall_like,
     fit_background,
 )
-from sdt_pipeline.physics import robust_sigma
 
 __all__ = ["POLARITY_MIN_SCORE", "CoarseResidual", "Polarity", "coarse_residual", "detect_polarity"]
 
@@ -80,12 +82,29 @@ class CoarseResidual:
     noise: float
 
 
-def coarse_residual(image: np.ndarray, *, factor: int | None = None) -> CoarseResidual:
-    """The :class:`CoarseResidual` of a frame (``factor``: see :func:`downsample`)."""
-    coarse, factor = downsample(image, factor=factor)
-    sample = coarse[::2, ::2]  # the statistics need no more
-    med = float(np.median(sample))
-    spread = max(robust_sigma(sample, centre=med), 1e-9)
+def coarse_residual(
+    image: np.ndarray, *, factor: int | None = None, coarse: tuple[np.ndarray, int] | None = None
+) -> CoarseResidual:
+    """The :class:`CoarseResidual` of a frame.
+
+    Parameters
+    ----------
+    image : ndarray
+        2-D ``(row, col)`` frame, any numeric dtype.
+    factor : int, keyword-only, optional
+        Block size of the coarse image (default: see :func:`~sdt_pipeline.image.downsample`).
+    coarse : (ndarray, int), keyword-only, optional
+        ``downsample(image, factor=factor)`` when already computed (kept, not modified, as
+        :attr:`CoarseResidual.coarse`): the frame is then not read again.
+
+    Returns
+    -------
+    CoarseResidual
+    """
+    coarse, factor = _coarse_of(image, factor, coarse)
+    sample = coarse[::2, ::2].ravel()  # the statistics need no more
+    med = float(_median(sample))
+    spread = max(_robust_sigma(sample, centre=med), 1e-9)
     kernel = np.ones((2 * BACKGROUND_MARGIN_PX + 1,) * 2, np.uint8)
     outlier = (np.abs(coarse - med) > POLARITY_EXCLUDE_NSIGMA * spread).astype(np.uint8)
     bg, noise = fit_background(coarse, cv2.dilate(outlier, kernel).astype(bool))
@@ -93,7 +112,11 @@ def coarse_residual(image: np.ndarray, *, factor: int | None = None) -> CoarseRe
 
 
 def detect_polarity(
-    image: np.ndarray, *, factor: int | None = None, residual: CoarseResidual | None = None
+    image: np.ndarray,
+    *,
+    factor: int | None = None,
+    residual: CoarseResidual | None = None,
+    coarse: tuple[np.ndarray, int] | None = None,
 ) -> Polarity:
     """Decide whether a frame shows a bright object on dark or a dark silhouette on bright.
 
@@ -105,19 +128,28 @@ def detect_polarity(
         Block size of the coarse image (default: see :func:`~sdt_pipeline.image.downsample`).
     residual : CoarseResidual, keyword-only, optional
         The frame's :func:`coarse_residual`, when already computed.
+    coarse : (ndarray, int), keyword-only, optional
+        ``downsample(image, factor=factor)`` when already computed (used when ``residual`` is
+        not given).
 
     Returns
     -------
     Polarity
     """
-    res = residual if residual is not None else coarse_residual(image, factor=factor)
+    res = residual
+    if res is None:
+        res = coarse_residual(image, factor=factor, coarse=coarse)
     resid, noise = res.resid, res.noise
-    level = max(MIN_SNR * noise, OBJECT_LEVEL_FRACTION * float(np.percentile(np.abs(resid), 99.9)))
-    strong = (np.abs(resid) > level).astype(np.uint8)
+    magnitude = np.abs(resid)
+    level = max(MIN_SNR * noise, OBJECT_LEVEL_FRACTION * _percentile(magnitude.ravel(), 99.9))
+    strong = (magnitude > level).view(np.uint8)
     strong = cv2.morphologyEx(strong, cv2.MORPH_CLOSE, np.ones((3, 3), np.uint8))
     n_lab, labels, stats, _ = cv2.connectedComponentsWithStats(strong, connectivity=8)
-    weight = np.bincount(labels.ravel(), weights=np.abs(resid).ravel(), minlength=n_lab)
-    cands = [k for k in range(1, n_lab) if not _is_wall_like(stats[k], resid.shape, None)]
+    # each component's weight from its own pixels (the labelled ones), in raster order
+    where = np.flatnonzero(strong)
+    weight = np.bincount(labels.ravel()[where], weights=magnitude.ravel()[where], minlength=n_lab)
+    width, height = stats[:, cv2.CC_STAT_WIDTH], stats[:, cv2.CC_STAT_HEIGHT]
+    cands = [k for k in range(1, n_lab) if not _wall_like(width[k], height[k], resid.shape, None)]
     if not cands:
         return Polarity(None, 0.0)
     mask = _fill_holes(labels == max(cands, key=lambda k: weight[k]))

@@ -9,15 +9,18 @@ being :attr:`Segmentation.factor`; :func:`coarse_to_full` maps coarse to full co
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
+from functools import lru_cache
 
 import cv2
 import numpy as np
 
-from sdt_pipeline.physics import robust_sigma
+from sdt_pipeline.physics import MAD_TO_SIGMA
 
 __all__ = [
     "Segmentation",
+    "box_saturation",
     "coarse_to_full",
     "downsample",
     "fit_background",
@@ -53,6 +56,8 @@ WALL_SPAN_FRACTION, WALL_THICKNESS_FRACTION = 0.8, 0.06
 OUTLINE_LEVEL = 0.15
 # Percentile of the bead's pixels taken as its peak signal (robust to hot pixels).
 PEAK_PERCENTILE = 99.0
+# Coarse image sizes whose polynomial basis is kept (a recording has one; tests a few more).
+BASIS_CACHE_SIZE = 8
 
 
 @dataclass(frozen=True)
@@ -156,25 +161,87 @@ def _pixels_per_coarse(factor: int) -> int:
     return factor * factor
 
 
+def _median(values: np.ndarray):
+    """``np.median`` of a 1-D float array (NaN when it holds one), to the bit.
+
+    One partition at the middle (a second order statistic costs as much again): the value just
+    below it is the largest of the lower part.
+    """
+    n = values.size
+    if n < 2 or values.dtype.kind != "f":
+        return np.median(values)
+    h = n // 2
+    part = np.partition(values, h)
+    upper = part[h:].max()  # NaN when there is one: NaNs sort last, max propagates them
+    if np.isnan(upper):
+        return upper
+    # numpy's mean of the two middle values: their sum, halved, in the array's precision
+    return part[h] if n % 2 else (part[:h].max() + part[h]) / 2
+
+
+def _robust_sigma(values: np.ndarray, *, centre: float | None = None) -> float:
+    """:func:`sdt_pipeline.physics.robust_sigma` of a 1-D array, to the bit (two partitions)."""
+    x = np.asarray(values, dtype=float)
+    ref = _median(x) if centre is None else centre
+    return float(MAD_TO_SIGMA * _median(np.abs(x - ref)))
+
+
+def _percentile(values: np.ndarray, q: float) -> float:
+    """``float(np.percentile(values, q))`` (linear interpolation) of a 1-D float array, to the
+    bit: the two order statistics around ``q`` interpolated as numpy does (in the array's
+    precision, from the nearer one)."""
+    n = values.size
+    virtual = (n - 1) * (q / 100)
+    if values.dtype.kind != "f" or not 0 <= virtual < n - 1:
+        return float(np.percentile(values, q))
+    lo = int(virtual)
+    part = np.partition(values, lo)
+    a, b = part[lo], part[lo + 1 :].min()  # NaNs sort last, min propagates them
+    if np.isnan(a) or np.isnan(b):
+        return math.nan
+    t = virtual - lo
+    diff = b - a
+    return float(b - diff * (1 - t) if t >= 0.5 else a + diff * t)
+
+
 def _powers(degree: int) -> list[tuple[int, int]]:
     return [(i, j) for i in range(degree + 1) for j in range(degree + 1 - i)]
 
 
 def _poly_terms(rows: np.ndarray, cols: np.ndarray, shape, degree: int) -> np.ndarray:
+    """``x**i * y**j`` for each term of :func:`_powers` (a factor ``x**0`` or ``y**0``, exactly
+    1, left out), one row per point."""
     y = rows / max(shape[0], 1) - 0.5
     x = cols / max(shape[1], 1) - 0.5
-    return np.stack([x**i * y**j for i, j in _powers(degree)], -1)
+    xp, yp = (
+        [1.0, x, *(x**i for i in range(2, degree + 1))],
+        [1.0, y, *(y**j for j in range(2, degree + 1))],
+    )
+    powers = _powers(degree)
+    terms = np.empty((x.size, len(powers)))
+    for k, (i, j) in enumerate(powers):
+        terms[:, k] = xp[i] * yp[j] if i and j else (xp[i] if i else yp[j])
+    return terms
+
+
+@lru_cache(maxsize=BASIS_CACHE_SIZE)
+def _grid_powers(shape: tuple[int, int], degree: int) -> tuple[np.ndarray, np.ndarray]:
+    """Powers ``0..degree`` of the row and of the column coordinates of a grid (read-only; a
+    function of the shape alone, kept for the next frame of that size)."""
+    y = np.arange(shape[0]) / max(shape[0], 1) - 0.5
+    x = np.arange(shape[1]) / max(shape[1], 1) - 0.5
+    vy = y[:, None] ** np.arange(degree + 1)[None, :]
+    vx = x[:, None] ** np.arange(degree + 1)[None, :]
+    vy.flags.writeable = vx.flags.writeable = False
+    return vy, vx
 
 
 def _poly_grid(coef: np.ndarray, shape, degree: int) -> np.ndarray:
     """The polynomial of :func:`_poly_terms` evaluated on the whole grid (separably)."""
-    y = np.arange(shape[0]) / max(shape[0], 1) - 0.5
-    x = np.arange(shape[1]) / max(shape[1], 1) - 0.5
     cmat = np.zeros((degree + 1, degree + 1))
     for c, (i, j) in zip(coef, _powers(degree), strict=True):
         cmat[j, i] = c
-    vy = y[:, None] ** np.arange(degree + 1)[None, :]
-    vx = x[:, None] ** np.arange(degree + 1)[None, :]
+    vy, vx = _grid_powers(tuple(shape), degree)
     return (vy @ cmat @ vx.T).astype(np.float32)
 
 
@@ -203,26 +270,26 @@ def fit_background(coarse: np.ndarray, exclude: np.ndarray, *, degree: int = BAC
         Robust standard deviation (:func:`~sdt_pipeline.physics.robust_sigma`) of the residual
         at the fitted pixels.
     """
-    keep = ~exclude
+    n_keep = exclude.size - np.count_nonzero(exclude)
     n_terms = (degree + 1) * (degree + 2) // 2
-    if keep.sum() < 4 * n_terms:  # nothing left to fit: a flat background at a low percentile
+    if n_keep < 4 * n_terms:  # nothing left to fit: a flat background at a low percentile
         level = float(np.percentile(coarse, 5))
         return np.full(coarse.shape, level, np.float32), float(np.std(coarse))
     # a regular sub-grid of about BACKGROUND_SAMPLES pixels (before looking for the kept ones)
-    stride = max(1, int(np.sqrt(keep.sum() / BACKGROUND_SAMPLES)))
-    rr, cc = np.nonzero(keep[::stride, ::stride])
-    rr, cc = rr * stride, cc * stride
-    vals = coarse[rr, cc].astype(np.float64)
-    terms = _poly_terms(rr, cc, coarse.shape, degree)
+    stride = max(1, int(np.sqrt(n_keep / BACKGROUND_SAMPLES)))
+    keep = ~exclude[::stride, ::stride]
+    rr, cc = np.nonzero(keep)
+    vals = coarse[::stride, ::stride][keep].astype(np.float64)
+    terms = _poly_terms(rr * stride, cc * stride, coarse.shape, degree)
     coef = _lstsq(terms, vals)
-    resid = vals - terms @ coef
     # one robust re-fit: drop dust and reflections that survived the exclusion
-    mad = robust_sigma(resid)
+    resid = vals - terms @ coef
+    mad = _robust_sigma(resid)
     good = np.abs(resid) < 4 * max(mad, 1e-12)
-    if good.sum() > 4 * n_terms:
-        coef = _lstsq(terms[good], vals[good])
-        resid = vals[good] - terms[good] @ coef
-        mad = robust_sigma(resid)
+    if np.count_nonzero(good) > 4 * n_terms:
+        terms, vals = np.compress(good, terms, axis=0), vals[good]
+        coef = _lstsq(terms, vals)
+        mad = _robust_sigma(vals - terms @ coef)
     return _poly_grid(coef, coarse.shape, degree), float(mad)
 
 
@@ -235,13 +302,48 @@ def saturation_level(max_value: float) -> float:
     return float(max_value)
 
 
+def box_saturation(image: np.ndarray, seg: Segmentation) -> tuple[float, int]:
+    """The sensor ceiling (:func:`saturation_level`) and the samples at it in the bead's box
+    (``seg.mask``'s at full resolution, every other row and column).
+
+    Parameters
+    ----------
+    image : ndarray
+        The full-resolution frame ``seg`` was found in.
+    seg : Segmentation
+        A bead found (``found`` true).
+
+    Returns
+    -------
+    (float, int)
+        The ceiling of the box's largest sample, and the samples at or above it.
+    """
+    x, y, w, h = cv2.boundingRect(seg.mask.view(np.uint8))
+    f = seg.factor
+    rows = image[y * f : (y + h) * f : 2, x * f : (x + w) * f]
+    box = rows[:, ::2]
+    if image.dtype != np.uint8:
+        ceiling = saturation_level(float(box.max()))
+        return ceiling, int(np.count_nonzero(box >= ceiling))
+    # 8 bits: that ceiling whatever the largest sample; none at it unless a pixel of the rows
+    # (all columns: one pass of OpenCV's, not numpy's over every other one) reaches it
+    ceiling = saturation_level(0)
+    if cv2.minMaxLoc(rows)[1] < ceiling:
+        return ceiling, 0
+    return ceiling, int(np.count_nonzero(box >= ceiling))
+
+
 def _otsu(values: np.ndarray) -> float:
     """Otsu's threshold (OpenCV's, on the values scaled to 8 bits)."""
-    lo, hi = float(values.min()), float(values.max())
+    if values.ndim == 2 and values.dtype == np.float32:
+        lo, hi, _, _ = cv2.minMaxLoc(values)  # one pass for both
+    else:
+        lo, hi = float(values.min()), float(values.max())
     if hi <= lo:
         return hi
-    scaled = ((values - lo) * (255.0 / (hi - lo))).astype(np.uint8)
-    level, _ = cv2.threshold(scaled, 0, 255, cv2.THRESH_BINARY + cv2.THRESH_OTSU)
+    scaled = values - lo
+    np.multiply(scaled, 255.0 / (hi - lo), out=scaled)
+    level, _ = cv2.threshold(scaled.astype(np.uint8), 0, 255, cv2.THRESH_BINARY + cv2.THRESH_OTSU)
     return lo + (level + 0.5) * (hi - lo) / 255.0
 
 
@@ -253,49 +355,60 @@ def _fill_holes(mask: np.ndarray) -> np.ndarray:
     return out.astype(bool)
 
 
-def _is_wall_like(stat, shape, axis_horizontal: bool | None) -> bool:
-    w, h = stat[cv2.CC_STAT_WIDTH], stat[cv2.CC_STAT_HEIGHT]
-    horiz = w >= WALL_SPAN_FRACTION * shape[1] and h <= WALL_THICKNESS_FRACTION * shape[0]
-    vert = h >= WALL_SPAN_FRACTION * shape[0] and w <= WALL_THICKNESS_FRACTION * shape[1]
+def _wall_like(width: int, height: int, shape, axis_horizontal: bool | None) -> bool:
+    """A component of this bounding box is shaped like a wall reflection."""
+    horiz = width >= WALL_SPAN_FRACTION * shape[1] and height <= WALL_THICKNESS_FRACTION * shape[0]
+    vert = height >= WALL_SPAN_FRACTION * shape[0] and width <= WALL_THICKNESS_FRACTION * shape[1]
     if axis_horizontal is None:
         return horiz or vert
     return horiz if axis_horizontal else vert
 
 
+_BACKGROUND_KERNEL = cv2.getStructuringElement(
+    cv2.MORPH_ELLIPSE, (2 * BACKGROUND_MARGIN_PX + 1, 2 * BACKGROUND_MARGIN_PX + 1)
+)
+
+
 def _subtract_background(coarse: np.ndarray) -> tuple[np.ndarray, np.ndarray, float]:
     """Background outside a first guess of the bright regions: ``(background, residual,
     coarse noise)``."""
-    kernel = cv2.getStructuringElement(
-        cv2.MORPH_ELLIPSE, (2 * BACKGROUND_MARGIN_PX + 1, 2 * BACKGROUND_MARGIN_PX + 1)
-    )
-    exclude = cv2.dilate((coarse > _otsu(coarse)).astype(np.uint8), kernel).astype(bool)
+    bright = np.greater(coarse, _otsu(coarse)).view(np.uint8)
+    exclude = cv2.dilate(bright, _BACKGROUND_KERNEL).view(bool)
     bg, noise_coarse = fit_background(coarse, exclude)
     return bg, coarse - bg, noise_coarse
 
 
 def _candidates(
     resid: np.ndarray, bright: np.ndarray, axis_horizontal: bool | None
-) -> tuple[np.ndarray, np.ndarray, list[tuple[int, float]]]:
-    """Bright components that may be the bead: ``(labels, centroids, [(label, signal)])``.
+) -> tuple[tuple[np.ndarray, np.ndarray], np.ndarray, list[tuple[int, float]]]:
+    """Bright components that may be the bead: ``((pixels, labels), centroids, [(label,
+    signal)])``, the pixels the bright ones' flat indices (in raster order).
 
     Kept: large enough, not shaped like a wall reflection, and carrying at least
-    :data:`CANDIDATE_SIGNAL_FRACTION` of the strongest one's signal. Centroids are OpenCV's
-    coarse ``(x, y) = (col, row)``.
+    :data:`CANDIDATE_SIGNAL_FRACTION` of the strongest one's signal. Centroids are coarse
+    ``(x, y) = (col, row)`` as OpenCV's (NaN but for the kept components).
     """
     shape = resid.shape
-    n_lab, labels, stats, cents = cv2.connectedComponentsWithStats(bright.astype(np.uint8), 8)
+    n_lab, labels = cv2.connectedComponents(bright.view(np.uint8), connectivity=8)
+    # statistics from the bright pixels only (the labelled ones), in raster order as OpenCV's
+    where = np.flatnonzero(bright)
+    lab = labels.ravel()[where]
+    area = np.bincount(lab, minlength=n_lab)
+    signals = np.bincount(lab, weights=resid.ravel()[where], minlength=n_lab)
     min_area = MIN_BEAD_AREA_FRACTION * shape[0] * shape[1]
-    signals = np.bincount(labels.ravel(), weights=resid.ravel(), minlength=n_lab)
-    cands = [
-        (k, float(signals[k]))
-        for k in range(1, n_lab)
-        if stats[k, cv2.CC_STAT_AREA] >= min_area
-        and not _is_wall_like(stats[k], shape, axis_horizontal)
-    ]
+    cents = np.full((n_lab, 2), np.nan)
+    cands = []
+    for k in np.flatnonzero(area[1:] >= min_area) + 1:
+        rows, cols = np.divmod(where[lab == k], shape[1])
+        width, height = cols.max() - cols.min() + 1, rows.max() - rows.min() + 1
+        if _wall_like(width, height, shape, axis_horizontal):
+            continue
+        cents[k] = cols.sum() / area[k], rows.sum() / area[k]
+        cands.append((int(k), float(signals[k])))
     if cands:
         top_signal = max(s for _, s in cands)
         cands = [(k, s) for k, s in cands if s >= CANDIDATE_SIGNAL_FRACTION * top_signal]
-    return labels, cents, cands
+    return (where, lab), cents, cands
 
 
 def _rank_candidates(
@@ -317,25 +430,68 @@ def _rank_candidates(
     return sorted(cands, key=lambda ks: dist(ks[0]))
 
 
-def _outline_mask(resid: np.ndarray, core: np.ndarray) -> tuple[np.ndarray, float]:
-    """The bead's mask redrawn at :data:`OUTLINE_LEVEL` of its peak, holes filled, and the peak.
-
-    The low-level components that overlap the thresholded ``core`` make up the mask.
-    """
-    peak = float(np.percentile(resid[core], PEAK_PERCENTILE))
-    low = resid > OUTLINE_LEVEL * peak
-    _, low_labels = cv2.connectedComponents(low.astype(np.uint8), connectivity=8)
-    keep = np.unique(low_labels[core])
+def _outline_component(
+    low: np.ndarray, core: np.ndarray, core_in_low: bool
+) -> tuple[np.ndarray, tuple[int, ...]]:
+    """The components of ``low`` that overlap the (connected) ``core`` (flat pixel indices),
+    and their box ``(x, y, w, h)``."""
+    if core_in_low:  # the core lies in one component: fill it from a core pixel
+        row, col = divmod(int(core[0]), low.shape[1])
+        filled = np.zeros((low.shape[0] + 2, low.shape[1] + 2), np.uint8)
+        flags = 8 | cv2.FLOODFILL_MASK_ONLY | (1 << 8)  # 8-connected, mark the mask with 1
+        _, _, _, box = cv2.floodFill(low.view(np.uint8), filled, (col, row), 1, 0, 0, flags)
+        return filled[1:-1, 1:-1].view(bool), box
+    _, low_labels = cv2.connectedComponents(low.view(np.uint8), connectivity=8)
+    keep = np.unique(low_labels.ravel()[core])
     keep = keep[keep > 0]
-    mask = _fill_holes(low_labels == keep[0] if keep.size == 1 else np.isin(low_labels, keep))
-    return mask, peak
+    comp = low_labels == keep[0] if keep.size == 1 else np.isin(low_labels, keep)
+    return comp, cv2.boundingRect(comp.view(np.uint8))
 
 
-def _mask_moments(mask: np.ndarray, factor: int) -> tuple[tuple[float, float], float, float]:
-    """Centroid (full-resolution ``(row, col)``), major-axis angle and elongation of a mask."""
-    m = cv2.moments(mask.astype(np.uint8), binaryImage=True)
-    cy, cx = m["m01"] / m["m00"], m["m10"] / m["m00"]
-    mu20, mu02, mu11 = m["mu20"] / m["m00"], m["mu02"] / m["m00"], m["mu11"] / m["m00"]
+def _outline_mask(
+    resid: np.ndarray, core: np.ndarray
+) -> tuple[np.ndarray, float, tuple[int, int, int, int]]:
+    """The bead's mask redrawn at :data:`OUTLINE_LEVEL` of its peak, holes filled, the peak, and
+    the mask's box ``(row0, row1, col0, col1)`` (end exclusive).
+
+    The low-level components that overlap the thresholded ``core`` (a component's flat pixel
+    indices, in raster order) make up the mask.
+    """
+    core_values = resid.ravel()[core]
+    peak = _percentile(core_values, PEAK_PERCENTILE)
+    level = OUTLINE_LEVEL * peak
+    comp, (x, y, w, h) = _outline_component(resid > level, core, bool((core_values > level).all()))
+    # holes filled within the box and a pixel of margin (the same contours as in the frame)
+    r0, r1 = max(y - 1, 0), min(y + h + 1, comp.shape[0])
+    c0, c1 = max(x - 1, 0), min(x + w + 1, comp.shape[1])
+    mask = np.zeros(comp.shape, bool)
+    mask[r0:r1, c0:c1] = _fill_holes(comp[r0:r1, c0:c1])
+    return mask, peak, (y, y + h, x, x + w)
+
+
+def _mask_moments(
+    mask: np.ndarray, factor: int, *, origin_rc: tuple[int, int] | None = None
+) -> tuple[tuple[float, float], float, float]:
+    """Centroid (full-resolution ``(row, col)``), major-axis angle and elongation of a mask
+    (``origin_rc``: the frame position of its corner when it is a crop of the frame's mask).
+
+    The raw moments are sums of integers, exact in double precision as OpenCV's; the central
+    ones follow from them by OpenCV's formulas, so that the results are OpenCV's to the bit.
+    """
+    if origin_rc is None:  # crop to its box: the rest adds nothing
+        x, y, w, h = cv2.boundingRect(mask.view(np.uint8) if mask.dtype == bool else mask)
+        mask, origin_rc = mask[y : y + h, x : x + w], (y, x)
+    y = np.arange(origin_rc[0], origin_rc[0] + mask.shape[0], dtype=np.int64)
+    x = np.arange(origin_rc[1], origin_rc[1] + mask.shape[1], dtype=np.int64)
+    per_row, per_col = np.count_nonzero(mask, axis=1), np.count_nonzero(mask, axis=0)
+    m00, m10, m01 = float(per_row.sum()), float(per_col @ x), float(per_row @ y)
+    m20, m02, m11 = float(per_col @ (x * x)), float(per_row @ (y * y)), float(y @ (mask @ x))
+    inv_m00 = 1.0 / m00
+    cx_cv, cy_cv = m10 * inv_m00, m01 * inv_m00  # as cv::moments
+    mu20 = (m20 - m10 * cx_cv) / m00
+    mu11 = (m11 - m10 * cy_cv) / m00
+    mu02 = (m02 - m01 * cy_cv) / m00
+    cy, cx = m01 / m00, m10 / m00
     orientation = 0.5 * np.arctan2(2 * mu11, mu20 - mu02)
     spread = np.sqrt(((mu20 - mu02) / 2) ** 2 + mu11**2)
     lam1, lam2 = (mu20 + mu02) / 2 + spread, (mu20 + mu02) / 2 - spread
@@ -349,6 +505,7 @@ def segment_bead(
     factor: int | None = None,
     axis_line: tuple[tuple[float, float], float] | None = None,
     axis_horizontal: bool | None = None,
+    coarse: tuple[np.ndarray, int] | None = None,
 ) -> Segmentation:
     """Find the bead in one frame.
 
@@ -370,14 +527,17 @@ def segment_bead(
         direction; used to prefer the candidate on the axis.
     axis_horizontal : bool, keyword-only, optional
         The axis direction when known (for telling wall reflections from beads).
+    coarse : (ndarray, int), keyword-only, optional
+        ``downsample(image, factor=factor)`` when already computed (it is not modified): the
+        same result without a second pass over the frame.
 
     Returns
     -------
     Segmentation
         ``found`` is false when nothing in the frame can be a bead.
     """
-    coarse, factor = downsample(image, factor=factor)
-    bg, resid, noise_coarse = _subtract_background(coarse)
+    coarse_img, factor = _coarse_of(image, factor, coarse)
+    bg, resid, noise_coarse = _subtract_background(coarse_img)
     thr = _otsu(resid)
     # block averaging divides white noise by √(pixels averaged); report the full-res noise
     noise = max(noise_coarse * np.sqrt(_pixels_per_coarse(factor)), 1e-12)
@@ -385,7 +545,7 @@ def segment_bead(
     def empty() -> Segmentation:  # built only when nothing is found (the median costs)
         return Segmentation(
             factor=factor,
-            mask=np.zeros(coarse.shape, bool),
+            mask=np.zeros(coarse_img.shape, bool),
             found=False,
             background=float(np.median(bg)),
             noise=noise,
@@ -394,20 +554,20 @@ def segment_bead(
 
     if thr < MIN_SNR * noise_coarse:
         return empty()
-    labels, cents, cands = _candidates(resid, resid > thr, axis_horizontal)
+    (pixels, labels), cents, cands = _candidates(resid, resid > thr, axis_horizontal)
     if not cands:
         return empty()
     cands = _rank_candidates(cands, cents, factor, axis_line)
     chosen, signal = cands[0]
     multiple = any(s >= SIMILAR_SIGNAL_FRACTION * signal for _, s in cands[1:])
-    mask, peak = _outline_mask(resid, labels == chosen)
-    clipped = bool(mask[0].any() or mask[-1].any() or mask[:, 0].any() or mask[:, -1].any())
-    centroid, orientation, elongation = _mask_moments(mask, factor)
+    mask, peak, (r0, r1, c0, c1) = _outline_mask(resid, pixels[labels == chosen])
+    crop = mask[r0:r1, c0:c1]
+    centroid, orientation, elongation = _mask_moments(crop, factor, origin_rc=(r0, c0))
     return Segmentation(
         factor=factor,
         mask=mask,
         found=True,
-        background=float(bg[mask].mean()),  # the background is smooth under the bead
+        background=float(bg[r0:r1, c0:c1][crop].mean()),  # the background is smooth under it
         noise=noise,
         peak=peak,
         centroid_rc=centroid,
@@ -415,5 +575,19 @@ def segment_bead(
         elongation=elongation,
         n_candidates=len(cands),
         multiple=bool(multiple),
-        clipped=clipped,
+        clipped=r0 == 0 or c0 == 0 or r1 == mask.shape[0] or c1 == mask.shape[1],
     )
+
+
+def _coarse_of(
+    image: np.ndarray, factor: int | None, coarse: tuple[np.ndarray, int] | None
+) -> tuple[np.ndarray, int]:
+    """The frame's :func:`downsample`, or the one given (checked against ``factor``)."""
+    if coarse is None:
+        return downsample(image, factor=factor)
+    img, f = coarse
+    if factor is not None and f != factor:
+        raise ValueError(f"coarse image of block size {f} given with factor={factor}")
+    if img.shape != (image.shape[0] // f, image.shape[1] // f):
+        raise ValueError(f"coarse image {img.shape} is not the {image.shape} frame's by {f}")
+    return img, f

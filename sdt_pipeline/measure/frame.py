@@ -34,11 +34,12 @@ from sdt_pipeline.image import (
     WallAxis,
     axis_vectors,
     bead_shape,
+    downsample,
     find_walls,
     fit_edges,
-    saturation_level,
     segment_bead,
 )
+from sdt_pipeline.image.segment import box_saturation
 
 if TYPE_CHECKING:
     import pandas as pd
@@ -194,13 +195,14 @@ def _segment_near_axis(
     """
     vertical = abs(np.sin(nominal)) > np.sqrt(0.5)
     horizontal = None if optics.axis == "auto" else not vertical
+    coarse = downsample(image)  # once, for both segmentations
 
     def segment(axis: WallAxis | None) -> Segmentation:
         line = None
         if axis is not None:
             angle = axis.angle_rad if np.isfinite(axis.angle_rad) else nominal
             line = (axis.point_rc, angle)
-        return segment_bead(image, axis_line=line, axis_horizontal=horizontal)
+        return segment_bead(image, axis_line=line, axis_horizontal=horizontal, coarse=coarse)
 
     seg = segment(walls)
     lines_px = np.nan
@@ -238,12 +240,10 @@ def _image_quality(row: dict, image: np.ndarray, seg: Segmentation) -> float:
         low_contrast=seg.snr < LOW_SNR,
     )
     # saturation: the bead's box at full resolution, every other pixel
-    rr, cc = np.nonzero(seg.mask)
+    ceiling, n_saturated = box_saturation(image, seg)
     f = seg.factor
-    box = image[rr.min() * f : (rr.max() + 1) * f : 2, cc.min() * f : (cc.max() + 1) * f : 2]
-    ceiling = saturation_level(float(box.max()))
-    n_bead = max(seg.mask.sum() * f * f / 4.0, 1.0)
-    row["saturation_fraction"] = float(np.count_nonzero(box >= ceiling) / n_bead)
+    n_bead = max(np.count_nonzero(seg.mask) * f * f / 4.0, 1.0)
+    row["saturation_fraction"] = float(n_saturated / n_bead)
     row["saturated"] = row["saturation_fraction"] > SATURATED_FLAG_FRACTION
     return ceiling
 
