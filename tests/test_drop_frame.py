@@ -7,12 +7,14 @@ import math
 
 import numpy as np
 import pytest
+from scipy.optimize import least_squares
 
 from sdt_pipeline import flags
 from sdt_pipeline.config import Optics
 from sdt_pipeline.image import axis_vectors
 from sdt_pipeline.image.brightfield import blurred_step
 from sdt_pipeline.image.polarity import detect_polarity
+from sdt_pipeline.measure import young_laplace
 from sdt_pipeline.measure.drop_frame import (
     DROP_FLAG_COLUMNS,
     DROP_FRAME_COLUMNS,
@@ -97,6 +99,29 @@ def test_fit_recovers_an_exact_contour(aspect_ratio):
     assert fit.axis_angle_rad == pytest.approx(0.02, abs=1e-7)
     gamma, _ = fit.gamma_N_m(omega_rad_s=1.0, delta_rho_kg_m3=1.0, pixel_size_um=1.0)
     assert gamma == pytest.approx((120e-6) ** 3 / (8 * shape.alpha), rel=1e-6)
+
+
+@pytest.mark.parametrize("aspect_ratio", [1.2, 1.5, 2.4])
+def test_fit_stops_at_the_least_squares_minimum(aspect_ratio):
+    """On scattered points Γ is that of the cost's minimum (an independent minimiser's, started
+    from the fit) to 3e-7: the chord's normal in the Jacobian used to stall the fit up to ~3e-6
+    short of it (the most near a sphere, where b and λ trade off)."""
+
+    def log_gamma(v):
+        return 3.0 * v[3] - math.log(meridian(v[4]).alpha)
+
+    def distances(v, pts):
+        return young_laplace._residuals(v, pts, N)[0]
+
+    for seed in (0, 2, 3, 4):  # seed 1 draws an outlier: the fit's points would not be these
+        _, pts = _points(aspect_ratio, 120.0, noise=0.2, seed=seed)
+        fit = _fit(pts, aspect_ratio * 1.03, 124.0)
+        assert fit.converged and fit.n_rejected == 0
+        q = np.array([*fit.centre_rc, fit.axis_angle_rad, math.log(fit.apex_radius_px), fit.lam])
+        scale = [1.0, 1.0, 1e-3, 1e-3, 1e-2]
+        tight = {"xtol": 1e-15, "ftol": 1e-15, "gtol": 1e-15, "diff_step": 1e-7}
+        best = least_squares(distances, q, args=(pts,), x_scale=scale, **tight).x
+        assert log_gamma(q) == pytest.approx(log_gamma(best), abs=3e-7)
 
 
 def test_fit_error_matches_the_scatter():

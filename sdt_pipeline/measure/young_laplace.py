@@ -17,11 +17,12 @@ stay in the image's own (isotropic) metric. The points are folded into the first
 the axis frame (the model is symmetric about its axis and its equator); each one's foot point is
 found on the model polyline (nearest vertex, the two segments next to it, and a second-order
 sag correction from the exact curvature ``κ = 1 − 3αR²``), so the residuals and their analytic
-Jacobian (centre, angle and scale exactly; λ by one forward difference of the meridian) cost
-~0.3 ms per evaluation for ~160 points. Levenberg–Marquardt, with one pass that drops outliers
-(dust, a wall reflection; it starts from the first pass's residuals and Jacobian), stops before
-evaluating a step that would move no residual by :data:`CONVERGED_PX`, or on a rejected step
-lost in the cost's numerical noise: 2-5 evaluations from a good start
+Jacobian (centre, angle and scale exactly, along the sagged curve's normal at the foot; λ by one
+forward difference of the meridian) cost ~0.4 ms per evaluation for ~160 points.
+Levenberg–Marquardt, with one pass that drops outliers (dust, a wall reflection; it starts from
+the first pass's residuals and Jacobian), takes a step that moves no residual by
+:data:`CONVERGED_PX` on the linear model without evaluating it, and stops there (or on a
+rejected step lost in the cost's numerical noise): 2-4 evaluations from a good start
 (:func:`start_from_points`, or a fit of nearby points).
 """
 
@@ -73,9 +74,10 @@ LAM_BOUNDS = (-15.0, 60.0)
 # Forward-difference step in lam for the Jacobian column of lam.
 LAM_STEP = 1e-5
 # Levenberg–Marquardt: evaluations at most, start damping, convergence when no residual would
-# move by more than CONVERGED_PX, outlier rejection beyond OUTLIER_NSIGMA robust sigmas (at
-# least OUTLIER_MIN_PX) once converged.
-MAX_ITERATIONS, START_DAMPING, CONVERGED_PX = 60, 1e-3, 1e-4
+# move by more than CONVERGED_PX (the step then taken on the linear model: Gauss–Newton's next
+# one would be ~100 times smaller still, below 1e-5 px), outlier rejection beyond OUTLIER_NSIGMA
+# robust sigmas (at least OUTLIER_MIN_PX) once converged.
+MAX_ITERATIONS, START_DAMPING, CONVERGED_PX = 60, 1e-3, 1e-3
 # The cost's numerical noise (the foot points' ~1e-7 px) relative to it: a rejected step that
 # would have gained less than this fraction was lost in it, and the fit is at its minimum.
 NOISE_COST_FRACTION = 1e-6
@@ -276,7 +278,13 @@ def _project(pts: np.ndarray, curve: _Curve) -> _Foot:
     gap = pts[None] - foot
     dist = np.hypot(gap[..., 0], gap[..., 1]) * np.sign((gap * normal).sum(axis=2))
     k, i = np.argmin(np.abs(dist), axis=0), np.arange(pts.shape[0])
-    return _Foot(dist[k, i], normal[k, i], foot[k, i], start[k, i], frac[k, i])
+    # the normal of the curve (the chord's turned by the sag's slope) at the foot: the distance's
+    # gradient, which the chord's normal misses by up to ~1 %, enough to stall the fit short of
+    # its minimum (~1e-5 in Γ)
+    slope = (0.5 * kappa * length * (1.0 - 2.0 * frac))[k, i]
+    local = normal[k, i] - slope[:, None] * unit[k, i]
+    local /= np.sqrt(1.0 + slope * slope)[:, None]
+    return _Foot(dist[k, i], local, foot[k, i], start[k, i], frac[k, i])
 
 
 def _lam_step(lam: float) -> float:
