@@ -8,7 +8,7 @@ import functools
 
 import numpy as np
 
-__all__ = ["blurred_edge"]
+__all__ = ["blurred_edge", "pixel_edge_grid", "pixel_edge_terms"]
 
 # --- the blurred square-root edge --------------------------------------------------------------
 
@@ -148,7 +148,7 @@ def blurred_edge(
 @functools.cache
 def _node_table() -> np.ndarray:
     """All orders' values then slopes at each table node, ``(n_nodes, 2 n_orders)`` float32:
-    one gather fetches every order at a point (one cache line instead of one per order)."""
+    one gather fetches every order at a point (side by side in memory, not one table each)."""
     vals, slopes = _stacked_tables("float32")
     return np.ascontiguousarray(np.concatenate([vals, slopes]).T)
 
@@ -175,8 +175,8 @@ def _combination_layout(n_out: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]
     n_orders = len(_ORDERS)
     place, basis, const = [], [], []
     for c, (s, o, k) in enumerate(_COMBINATIONS[:n_out]):
-        for j in range(3):
-            place.append(c * 2 * n_orders + j + 1 + o)  # Φ_(k+o): _ORDERS index j + 1 + o
+        for j in range(3):  # Φ_(k+o) is _ORDERS[j + 1 + o]
+            place.append(c * 2 * n_orders + j + 1 + o)
             basis.append((1 - s) * 3 + j)
             const.append(_G[j] * k[j])
     place = np.array(place)
@@ -231,6 +231,23 @@ def pixel_edge_grid(
     ndarray, shape (M, 3, n) or (M, 6, n)
         ``h, ∂h/∂u, ∂h/∂σ`` and with ``second``, ``∂²h/∂u², ∂²h/∂u∂σ, ∂²h/∂σ²``.
     """
+    first, at, x = pixel_edge_terms(u0, sigma, rho, n, second=second)
+    if not second:
+        return first
+    q0 = at[:, 2] * (1 / sigma.astype(u0.dtype))[:, None]  # ∂H/∂u
+    q1 = at[:, 3] - x * q0  # ∂H/∂σ
+    q = np.stack([q0, q1, at[:, 4] - x * q1], axis=1)
+    return np.concatenate([first, q[..., :-1] - q[..., 1:]], axis=1)
+
+
+def pixel_edge_terms(
+    u0: np.ndarray, sigma: np.ndarray, rho: np.ndarray, n: int, *, second: bool = False
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """:func:`pixel_edge_grid`'s first derivatives and what its second ones are made of:
+    ``(first, at, x)``: ``h, ∂h/∂u, ∂h/∂σ`` ``(M, 3, n)``; ``P, H, S`` and with ``second``
+    ``Q₁, Q₂`` at the pixel boundaries ``(M, 3 or 5, n + 1)``; the boundaries ``x = u/σ``
+    ``(M, n + 1)``. (A fit's sums of residuals times second derivatives need no second
+    derivative of each pixel: summed by parts, they are sums over the boundaries.)"""
     dtype = u0.dtype
     sigma, rho = sigma.astype(dtype), rho.astype(dtype)
     edges = (u0 + dtype.type(0.5))[:, None] - np.arange(n + 1, dtype=dtype)[None, :]
@@ -248,8 +265,4 @@ def pixel_edge_grid(
     n_out = 5 if second else 3
     comb = np.matmul(_grid_weights(sigma, rho, n_out), nodes.transpose(0, 2, 1))
     at = comb[:, :n_out] + comb[:, n_out:] * (pos - i)[:, None, :]
-    if second:
-        q0 = at[:, 2] * (1 / sigma)[:, None]  # ∂H/∂u
-        q1 = at[:, 3] - x * q0  # ∂H/∂σ
-        at = np.concatenate([at[:, :3], np.stack([q0, q1, at[:, 4] - x * q1], axis=1)], axis=1)
-    return at[..., :-1] - at[..., 1:]
+    return at[:, :3, :-1] - at[:, :3, 1:], at, x

@@ -13,8 +13,9 @@ whose blurred square-root edge is tabulated once (``Φ_k``: :mod:`~sdt_pipeline.
 leaving four parameters per profile: the edge position ``e`` (sub-pixel), the blur ``σ`` (the
 PSF, widened where the edge is oblique to the profile), the brightness ``A`` and the local
 background ``B`` (the glow varies over hundreds of pixels: a sloped background would only trade
-off against the edge). They are fitted for all profiles at once (batched Levenberg–Marquardt
-with analytic derivatives).
+off against the edge). They are fitted for all profiles at once: ``B, A`` in closed form at each
+``(e, σ)`` (variable projection), ``e, σ`` by damped Newton steps on that reduced cost, with
+analytic first and second derivatives.
 
 Points are ``(row, col)`` full-resolution pixels, pixel centres at integers; heights across the
 capillary axis are apparent (magnified by the refractive index), see :mod:`sdt_pipeline.image.axis`.
@@ -27,7 +28,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-from sdt_pipeline.image.edge_model import blurred_edge, pixel_edge_grid
+from sdt_pipeline.image.edge_model import blurred_edge, pixel_edge_terms
 from sdt_pipeline.image.segment import OUTLINE_LEVEL, Segmentation, coarse_to_full
 
 __all__ = ["EdgeFit", "EdgeProfiles", "blurred_edge", "fit_edges"]
@@ -58,9 +59,10 @@ START_SHIFT_SIGMA = 0.5
 # A profile's fit has converged when its edge moves less than this (px; far below the scatter
 # of the edge points, ~0.05 px), or has stalled when its damping exceeds LM_GIVE_UP.
 LM_TOLERANCE_PX, LM_GIVE_UP, LM_START_DAMPING = 5e-3, 1e6, 1e-3
-# The damping after a step that failed: at least this (the quadratic model failed there, a
-# barely damped step would fail again).
-LM_REJECT_DAMPING = 1.0
+# The damping's factor after a step that lowered the cost, and after one that did not; then it
+# is at least LM_REJECT_DAMPING (the quadratic model failed there: a barely damped step would
+# fail again).
+LM_DAMPING_DOWN, LM_DAMPING_UP, LM_REJECT_DAMPING = 0.3, 10.0, 1.0
 # The largest step of a fit iteration: in the edge (px), and in the blur (the factors it may
 # grow or shrink by: from the start, sharp edges reach SIGMA_MIN_PX in two steps).
 MAX_STEP_PX, MAX_SIGMA_GROWTH, MAX_SIGMA_SHRINK = 1.0, 2.0, 4.0
@@ -200,6 +202,18 @@ def _chords(mask: np.ndarray, factor: int) -> tuple[np.ndarray, np.ndarray]:
     return extent(mask), extent(mask.T)
 
 
+def _chords_at(mask: np.ndarray, factor: int, line: np.ndarray, along_row: np.ndarray):
+    """:func:`_chords` of the coarse rows ``line[along_row]`` and the coarse columns
+    ``line[~along_row]``, in that one order (float): only the lines the profiles lie on."""
+    out = np.zeros(line.size)
+    for sel, m in ((along_row, mask), (~along_row, mask.T)):
+        if sel.any():
+            fwd, rev = m[line[sel]], m[line[sel], ::-1]  # gathered: contiguous either way
+            span = m.shape[1] - np.argmax(rev, axis=1) - np.argmax(fwd, axis=1)
+            out[sel] = np.where(fwd.any(axis=1), span * factor, 0)
+    return out
+
+
 def fit_edges(image: np.ndarray, seg: Segmentation, *, saturation: float | None = None) -> EdgeFit:
     """Fit the blurred projected-thickness edge on profiles all around the bead.
 
@@ -222,12 +236,11 @@ def fit_edges(image: np.ndarray, seg: Segmentation, *, saturation: float | None 
     EdgeFit
     """
     pts, normal = _coarse_outline(seg)
-    row_chord, col_chord = _chords(seg.mask, seg.factor)
     horiz = np.abs(normal[:, 1]) >= np.abs(normal[:, 0])  # profile along a row
     step = np.where(horiz, np.sign(normal[:, 1]), np.sign(normal[:, 0])).astype(int)
     base = np.rint(pts).astype(int)
     ci = np.clip(base // seg.factor, 0, np.array(seg.mask.shape) - 1)
-    chord = np.where(horiz, row_chord[ci[:, 0]], col_chord[ci[:, 1]]).astype(float)
+    chord = _chords_at(seg.mask, seg.factor, np.where(horiz, ci[:, 0], ci[:, 1]), horiz)
     rho = np.maximum(chord / 2.0, 2.0 * PROFILE_IN_MIN_PX)
     w_in = np.clip(rho / 2.0, PROFILE_IN_MIN_PX, PROFILE_IN_MAX_PX)
     direction = np.where(horiz[:, None], [[0, 1]], [[1, 0]]) * step[:, None]
@@ -311,73 +324,84 @@ def _fit_profiles(t, vals, wts, rho, start, init=None):
     Variable projection: ``B, A`` enter linearly, so they are solved in closed form at each
     ``(e, σ)`` and the steps are taken on ``e, σ`` alone, with the exact Hessian of that
     reduced cost where it is positive definite (else its Gauss–Newton part), damped
-    Levenberg–Marquardt style. The start is ``init`` where given (rows without NaN: another
-    fit of the same profiles), else where the profile crosses :data:`OUTLINE_LEVEL` of its
-    rise, moved outward by :data:`START_SHIFT_SIGMA` blur widths (the cost is flat in ``e``
-    far from the edge).
+    Levenberg–Marquardt style within a trust region. The start is ``init`` where given (rows
+    without NaN: another fit of the same profiles), else where the profile crosses
+    :data:`OUTLINE_LEVEL` of its rise, moved outward by :data:`START_SHIFT_SIGMA` blur widths
+    (the cost is flat in ``e`` far from the edge).
     """
     m = vals.shape[0]
     given = np.zeros(m, bool) if init is None else np.isfinite(init).all(axis=1)
-    e = (start + START_SHIFT_SIGMA * SIGMA_START_PX).astype(vals.dtype)
-    sigma = np.full(m, SIGMA_START_PX, dtype=vals.dtype)
+    e = start + START_SHIFT_SIGMA * SIGMA_START_PX
+    sigma = np.full(m, SIGMA_START_PX)
     if given.any():  # another fit's edge and blur where it has them
         e[given], sigma[given] = init[given, 2], init[given, 3]
     data = _ProfileData(t, vals, wts, rho)
-    lin, deriv = data.solve(slice(None), e, sigma)
-    lam = np.full(m, LM_START_DAMPING)
-    active = np.ones(m, bool)
+    # the profiles still fitted (idx) and their state, by rows: e, σ, damping, solve()'s rows
+    state = np.concatenate([[e, sigma, np.full(m, LM_START_DAMPING)], data.solve(None, e, sigma)])
+    idx = np.arange(m)
+    final = np.empty((_COST + 1, m))  # the first rows of the state of the profiles done
     for _ in range(LM_ITERATIONS):
-        idx = np.nonzero(active)[0]
-        if idx.size == 0:
-            break
-        rows = slice(None) if idx.size == m else idx  # views while every profile is active
-        de, ds, limited = _damped_step(deriv[:, rows], lam[idx], sigma[rows])
-        e_t = np.clip(e[rows] + de, t[0], t[-1]).astype(vals.dtype)
-        s_t = np.clip(sigma[rows] + ds, SIGMA_MIN_PX, SIGMA_MAX_PX).astype(vals.dtype)
-        # a step below the tolerance: converged, the step taken (a Newton step there is
-        # exact to its square)
-        done = (np.abs(de) < LM_TOLERANCE_PX) & ~limited
-        e[idx[done]], sigma[idx[done]] = e_t[done], s_t[done]
-        active[idx[done]] = False
-        try_ = ~done
-        idx, e_t, s_t = idx[try_], e_t[try_], s_t[try_]
-        if idx.size == 0:
-            break
-        lin_t, deriv_t = data.solve(idx, e_t, s_t)
-        better = lin_t[2] < lin[2, idx]
-        bi = idx[better]
-        e[bi], sigma[bi] = e_t[better], s_t[better]
-        lin[:, bi], deriv[:, bi] = lin_t[:, better], deriv_t[:, better]
-        lam[idx] = np.where(better, lam[idx] * 0.3, np.maximum(lam[idx] * 10.0, LM_REJECT_DAMPING))
-        active[idx[lam[idx] > LM_GIVE_UP]] = False  # stalled
-    params = np.column_stack([lin[0], lin[1], e, sigma]).astype(vals.dtype)
-    resid = np.sqrt(np.maximum(lin[2], 0.0) / np.maximum(data.sw - 4, 1))
+        de, ds, limited = _damped_step(state)
+        e_t = np.clip(state[0] + de, t[0], t[-1])
+        s_t = np.clip(state[1] + ds, SIGMA_MIN_PX, SIGMA_MAX_PX)
+        # a step below the tolerance: converged, the step taken (a Newton step's own error is
+        # about its square); or stalled
+        done = (np.abs(de) < LM_TOLERANCE_PX) & ~limited | (state[_DAMPING] > LM_GIVE_UP)
+        if done.any():
+            final[:, idx[done]] = np.concatenate(
+                [[e_t[done], s_t[done]], state[2 : _COST + 1, done]]
+            )
+            keep = ~done
+            state, idx, e_t, s_t = state[:, keep], idx[keep], e_t[keep], s_t[keep]
+            if idx.size == 0:
+                break
+        trial = data.solve(None if idx.size == m else idx, e_t, s_t)
+        better = trial[_COST - 3] < state[_COST]
+        state[0], state[1] = (
+            np.where(better, e_t, state[0]),
+            np.where(better, s_t, state[1]),
+        )
+        state[3:] = np.where(better, trial, state[3:])
+        lam = state[_DAMPING]
+        state[_DAMPING] = np.where(
+            better,
+            lam * LM_DAMPING_DOWN,
+            np.maximum(lam * LM_DAMPING_UP, LM_REJECT_DAMPING),
+        )
+    final[:, idx] = state[: _COST + 1]  # out of iterations
+    params = final[[3, 4, 0, 1]].T.astype(vals.dtype)  # B, A, e, σ
+    resid = np.sqrt(np.maximum(final[_COST], 0.0) / np.maximum(data.sw - 4, 1))
     ok = np.isfinite(params).all(axis=1) & (params[:, 1] > 0)
     return params, resid, ok
 
 
-def _damped_step(deriv, lam, sigma):
-    """The damped Newton step ``(Δe, Δσ)`` from :meth:`_ProfileData.solve`'s derivatives; in
-    ``e`` alone where ``σ`` sits at a bound it would cross."""
-    g_e, g_s, n_ee, n_es, n_ss, h_ee, h_es, h_ss = deriv
+# Rows of a fit's state (_fit_profiles): e, σ, the damping, then _ProfileData.solve's: B, A, the
+# cost, the gradient (2), the Gauss–Newton matrix (3: ee, eσ, σσ) and the Hessian (3).
+_DAMPING, _COST, _GAUSS_NEWTON, _HESSIAN = 2, 5, slice(8, 11), slice(11, 14)
+
+
+def _damped_step(state):
+    """The damped Newton step ``(Δe, Δσ)`` of a fit's state (see :func:`_fit_profiles`), in
+    ``e`` alone where ``σ`` sits at a bound it would cross, and whether the trust region cut
+    it."""
+    sigma, lam = state[1], state[_DAMPING]
+    g_e, g_s = state[_COST + 1 : _COST + 3]
+    h_ee, h_es, h_ss = state[_HESSIAN]
     newton = (h_ee > 0) & (h_ss > 0) & (h_ee * h_ss > h_es * h_es)
-    m_ee, m_es, m_ss = (
-        np.where(newton, hh, nn) for hh, nn in ((h_ee, n_ee), (h_es, n_es), (h_ss, n_ss))
-    )
+    m_ee, m_es, m_ss = np.where(newton, state[_HESSIAN], state[_GAUSS_NEWTON])
     d_ee, d_ss = m_ee * (1 + lam) + 1e-12, m_ss * (1 + lam) + 1e-12
     det = d_ee * d_ss - m_es * m_es
     de = (d_ss * g_e - m_es * g_s) / det
     ds = (d_ee * g_s - m_es * g_e) / det
-    pinned = ((sigma <= SIGMA_MIN_PX) & (ds < 0)) | ((sigma >= SIGMA_MAX_PX) & (ds > 0))
+    pinned = np.where(ds < 0, sigma <= SIGMA_MIN_PX, sigma >= SIGMA_MAX_PX)
     de = np.where(pinned, g_e / d_ee, de)
     ds = np.where(pinned, 0.0, ds)
     # a trust region: the quadratic model is poor farther out (the cost in σ is far from
     # quadratic for sharp edges), and a step there would only be rejected
     room = sigma * np.where(ds > 0, MAX_SIGMA_GROWTH - 1, 1 - 1 / MAX_SIGMA_SHRINK)
-    scale = np.minimum(
-        1.0, np.minimum(MAX_STEP_PX / (np.abs(de) + 1e-30), room / (np.abs(ds) + 1e-30))
-    )
-    return de * scale, ds * scale, scale < 1
+    over = np.maximum(np.abs(de) * (1 / MAX_STEP_PX), np.abs(ds) / room)
+    scale = 1 / np.maximum(over, 1)
+    return de * scale, ds * scale, over > 1
 
 
 class _ProfileData:
@@ -388,16 +412,21 @@ class _ProfileData:
         self.u_first = -t[0]  # e − t at the first sample, less e
         self.vals, self.wts, self.rho = vals, wts, rho
         self.sw = wts.sum(axis=1, dtype=np.float64)
-        self.vm = (wts * vals).sum(axis=1, dtype=np.float64) / self.sw
+        self.sw_safe = np.maximum(self.sw, 1)  # a profile without data: all its sums are 0
+        self.vm = (wts * vals).sum(axis=1, dtype=np.float64) / self.sw_safe
         self.vc = (vals - self.vm[:, None].astype(vals.dtype)) * wts  # centred, weighted
 
     def solve(self, rows, e, sigma):
-        """At ``(e, σ)`` of the profiles ``rows``: ``B, A`` and the cost, ``(3, k)``; and half
-        the reduced cost's descent gradient, Gauss–Newton matrix and Hessian in ``e, σ``:
-        ``(g_e, g_s, n_ee, n_es, n_ss, h_ee, h_es, h_ss)``, ``(8, k)``."""
-        model = pixel_edge_grid(e + self.u_first, sigma, self.rho[rows], self.n, second=True)
+        """At ``(e, σ)`` of the profiles ``rows`` (None: all): ``B, A``, the cost, and half the
+        reduced cost's descent gradient, Gauss–Newton matrix and Hessian in ``e, σ``
+        (``g_e, g_s, n_ee, n_es, n_ss, h_ee, h_es, h_ss``), ``(11, k)``."""
+        rows = slice(None) if rows is None else rows
+        e32, sigma32 = e.astype(np.float32), sigma.astype(np.float32)
+        model, at, x = pixel_edge_terms(
+            e32 + self.u_first, sigma32, self.rho[rows], self.n, second=True
+        )
         h = model[:, 0]
-        w, vc, sw = self.wts[rows], self.vc[rows], self.sw[rows]
+        w, vc, sw = self.wts[rows], self.vc[rows], self.sw_safe[rows]
 
         def dot(a, b):  # in double precision: the cost decides the steps to the last digits
             return np.einsum("mj,mj->m", a, b, dtype=np.float64)
@@ -409,26 +438,46 @@ class _ProfileData:
         r = vc - amp[:, None].astype(h.dtype) * hc  # weighted residuals
         cost = dot(r, r)
         base = self.vm[rows] - amp * hm
-        # every product the steps need, at once: the derivatives (∂h/∂u, ∂h/∂σ, then the
-        # second ones) against w, hc, r, w ∂h/∂u, w ∂h/∂σ (the weights are 0 or 1)
+        # the products the steps need, at once: ∂h/∂u, ∂h/∂σ against w, hc, r, w ∂h/∂u,
+        # w ∂h/∂σ (the weights are 0 or 1)
         jac = model[:, 1:3] * w[:, None, :]
-        prod = np.matmul(model[:, 1:], np.stack([w, hc, r, jac[:, 0], jac[:, 1]], axis=-1))
+        prod = np.matmul(model[:, 1:3], np.stack([w, hc, r, jac[:, 0], jac[:, 1]], axis=-1))
         (me, pe, re, c_ee, c_es), (ms, ps, rs, _, c_ss) = prod[:, 0].T, prod[:, 1].T
-        r_ee, r_es, r_ss = prod[:, 2:, 2].T
         c_ee, c_es, c_ss = c_ee - me * me / sw, c_es - me * ms / sw, c_ss - ms * ms / sw
         a2 = amp * amp
         # ∂(model)/∂e = A ∂h/∂u; the Jacobian projected off the span of 1 and h (Kaufman)
-        n_ee = a2 * (c_ee - pe * pe / s_hh)
-        n_es = a2 * (c_es - pe * ps / s_hh)
-        n_ss = a2 * (c_ss - ps * ps / s_hh)
+        gauss_newton = (
+            a2 * (c_ee - pe * pe / s_hh),
+            a2 * (c_es - pe * ps / s_hh),
+            a2 * (c_ss - ps * ps / s_hh),
+        )
         # the exact Hessian adds the terms in the residuals (those of B, A's own change too)
+        r_ee, r_es, r_ss = _residual_curvature(r, at, x, sigma32)
         qe, qs = re - amp * pe, rs - amp * ps
-        hess = (
+        hessian = (
             a2 * c_ee - qe * qe / s_hh - amp * r_ee,
             a2 * c_es - qe * qs / s_hh - amp * r_es,
             a2 * c_ss - qs * qs / s_hh - amp * r_ss,
         )
-        return np.stack([base, amp, cost]), np.stack([amp * re, amp * rs, n_ee, n_es, n_ss, *hess])
+        return np.stack([base, amp, cost, amp * re, amp * rs, *gauss_newton, *hessian])
+
+
+def _residual_curvature(r, at, x, sigma):
+    """``Σ r ∂²h/∂u²``, ``Σ r ∂²h/∂u∂σ``, ``Σ r ∂²h/∂σ²`` of each profile, by parts over
+    the pixel boundaries (:func:`~sdt_pipeline.image.edge_model.pixel_edge_terms`): with
+    ``d`` the residuals' differences there and ``S, Q₁, Q₂`` the boundary terms, ``∂²/∂u² ↔
+    S/σ``, ``∂²/∂u∂σ ↔ Q₁ − x S/σ``, ``∂²/∂σ² ↔ Q₂ − x Q₁ + x² S/σ``."""
+    d = np.zeros((r.shape[0], r.shape[1] + 1), dtype=r.dtype)
+    d[:, :-1] = r
+    d[:, 1:] -= r
+    dx = d * x
+    sums = np.matmul(np.stack([d, dx, dx * x], axis=1), at[:, 2:5].transpose(0, 2, 1))
+    inv_sigma = 1 / sigma.astype(np.float64)
+    return (
+        sums[:, 0, 0] * inv_sigma,
+        sums[:, 0, 1] - sums[:, 1, 0] * inv_sigma,
+        sums[:, 0, 2] - sums[:, 1, 1] + sums[:, 2, 0] * inv_sigma,
+    )
 
 
 def _crossing_start(t, vals, wts) -> np.ndarray:
