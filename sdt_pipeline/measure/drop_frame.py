@@ -121,9 +121,10 @@ VONNEGUT_ASPECT_RATIO = 6.0
 #: An edge point this close (image px) to a wall line's centre means the drop touches the wall.
 WALL_CONTACT_PX = 5.0
 #: Convergence (px) of the first Young–Laplace fit, which only sets the second edge pass's
-#: thickness scales (an edge moves ~0.2 px per unit relative change of its scale: 1e-2 px of
-#: the model moves the edges by ~1e-5 px) and the final fit's start.
-FIRST_FIT_CONVERGED_PX = 1e-2
+#: thickness scales (an edge moves ~0.2 px per unit relative change of its scale) and the last
+#: fit's start: one Gauss–Newton step from the points' box, taken on the linear model when it
+#: moves no residual by more than this, lands within ~5e-3 px of its minimum (edges ~1e-5 px).
+FIRST_FIT_CONVERGED_PX = 0.5
 
 #: The flag columns of a drop's frame row, in order.
 DROP_FLAG_COLUMNS = (*flags.FRAME_FLAGS, *flags.DROP_FRAME_FLAGS)
