@@ -216,7 +216,8 @@ def _segment(
     line = None
     if walls is not None:
         line = (walls.point_rc, walls.angle_rad if np.isfinite(walls.angle_rad) else nominal)
-    return segment_bead(image, axis_line=line, axis_horizontal=horizontal), False
+    coarse = (residual.coarse, residual.factor)  # the frame downsampled once
+    return segment_bead(image, axis_line=line, axis_horizontal=horizontal, coarse=coarse), False
 
 
 def _find_walls(
@@ -244,6 +245,8 @@ def _find_walls(
 
 def _ceiling(image: np.ndarray, seg: Segmentation, imaging: str) -> float:
     """The sensor ceiling: from the drop's box (fluorescence) or the bright field (backlit)."""
+    if image.dtype == np.uint8:  # whatever its largest value
+        return saturation_level(0.0)
     if imaging == "brightfield":
         return saturation_level(float(image[::2, ::2].max()))
     rr, cc = np.nonzero(seg.mask)
