@@ -33,6 +33,15 @@ EQUATOR_WINDOW, EQUATOR_POLY_TERMS = 0.5, 4
 PROFILE_GRID_POINTS = 801
 # At least this many edge points, and this many on each side of the axis, make a shape.
 MIN_SHAPE_POINTS, MIN_SIDE_POINTS = 12, 4
+# Points of the window the equator's polynomials are evaluated on (for their maximum).
+EQUATOR_FINE_POINTS = 201
+
+_EQUATOR_POWERS = 2 * np.arange(EQUATOR_POLY_TERMS)
+# the equator's basis on its window, once
+_EQUATOR_FINE = (
+    np.linspace(-EQUATOR_WINDOW, EQUATOR_WINDOW, EQUATOR_FINE_POINTS)[:, None] ** _EQUATOR_POWERS
+)
+_EQUATOR_FINE.flags.writeable = False
 
 
 @dataclass(frozen=True)
@@ -107,7 +116,8 @@ def _smooth_outline(z: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarra
     """Dense points of the periodic cubic spline through the outline points (ordered by angle)."""
     order = np.argsort(np.arctan2(y, z - 0.5 * (z.max() + z.min())))
     pts = np.column_stack([z[order], y[order]])
-    step = np.linalg.norm(np.diff(pts, axis=0, append=pts[:1]), axis=1)
+    chord = np.diff(pts, axis=0, append=pts[:1])
+    step = np.sqrt(np.add.reduce(chord * chord, axis=1))  # as np.linalg.norm(chord, axis=1)
     keep = step > 1e-6  # no repeated points
     pts, step = pts[keep], step[keep]
     param = np.concatenate([[0.0], np.cumsum(step)])
@@ -134,9 +144,11 @@ def _side_profiles(
 ) -> tuple[tuple[np.ndarray, np.ndarray], tuple[np.ndarray, np.ndarray]]:
     """Top (y > 0) and bottom boundary points as ``(z, y)``, sorted by z."""
     out = []
-    for half in (y > 0, y <= 0):
-        order = np.argsort(z[half])
-        out.append((z[half][order], y[half][order]))
+    top = y > 0
+    for half in (top, ~top):
+        zh, yh = z[half], y[half]
+        order = np.argsort(zh)
+        out.append((zh[order], yh[order]))
     return out[0], out[1]
 
 
@@ -145,14 +157,14 @@ def _centre_between_sides(
 ) -> np.ndarray | None:
     """``origin`` moved across the axis to midway between the top and bottom outlines (the
     median over the side points where both are seen); None when a side has too few points."""
-    z = (pts - origin) @ e_z
-    y = (pts - origin) @ e_y
+    rel = pts - origin
+    z, y = rel @ e_z, rel @ e_y
     (zt, yt), (zb, yb) = _side_profiles(z, y)
     if zt.size < MIN_SIDE_POINTS or zb.size < MIN_SIDE_POINTS:
         return None
     z_lo, z_hi = max(zt[0], zb[0]), min(zt[-1], zb[-1])
     side = (~cap) & (z > z_lo) & (z < z_hi)
-    if side.sum() >= MIN_SIDE_POINTS:
+    if np.count_nonzero(side) >= MIN_SIDE_POINTS:
         zs = z[side]
         origin = origin + np.median(0.5 * (np.interp(zs, zt, yt) + np.interp(zs, zb, yb))) * e_y
     return origin
@@ -162,11 +174,13 @@ def _poles(z: np.ndarray, y: np.ndarray, cap: np.ndarray) -> tuple[float, float]
     """``(z_left, z_right)``: each pole from its cap's points (all points of its side when the
     cap has none)."""
     ends = []
+    sign_z = np.sign(z)
+    centre = 0.5 * (z.max() + z.min())
     for sign in (-1, 1):
-        sel = cap & (np.sign(z) == sign)
-        if sel.sum() == 0:
-            sel = np.sign(z) == sign
-        ends.append(_pole(z[sel], y[sel], sign, 0.5 * (z.max() + z.min())))
+        sel = cap & (sign_z == sign)
+        if not sel.any():
+            sel = sign_z == sign
+        ends.append(_pole(z[sel], y[sel], sign, centre))
     return ends[0], ends[1]
 
 
@@ -182,9 +196,15 @@ def _dense_sides(
     zd, yd = _smooth_outline(np.append(z, [z_left, z_right]), np.append(y, [0.0, 0.0]))
     inside = (zd >= z_left) & (zd <= z_right)
     (zt, yt), (zb, yb) = _side_profiles(zd[inside], yd[inside])
-    zt, yt = np.concatenate([[z_left], zt, [z_right]]), np.concatenate([[0.0], yt, [0.0]])
-    zb, yb = np.concatenate([[z_left], zb, [z_right]]), np.concatenate([[0.0], yb, [0.0]])
+    ends_z, zero = ([z_left], [z_right]), ([0.0], [0.0])
+    zt, yt = np.concatenate([ends_z[0], zt, ends_z[1]]), np.concatenate([zero[0], yt, zero[1]])
+    zb, yb = np.concatenate([ends_z[0], zb, ends_z[1]]), np.concatenate([zero[0], yb, zero[1]])
     return zt, yt, zb, yb
+
+
+def _trapezoid(values: np.ndarray, step: np.ndarray) -> np.float64:
+    """``np.trapezoid(values, x)`` with ``step = np.diff(x)`` (numpy's own sum, to the bit)."""
+    return (step * (values[1:] + values[:-1]) / 2.0).sum()
 
 
 def _equator_half_width(
@@ -201,25 +221,19 @@ def _equator_half_width(
     fitted with an even polynomial in the distance from the equator (separately: their sum does
     not depend on where the axis is drawn between them, nor on how many points each has).
     """
-    zt, yt, zb, yb = sides
-    length = z_right - z_left
-    z_mid = 0.5 * (z_left + z_right)
-    zs = z[side]
-    hw = 0.5 * (np.interp(zs, zt, yt) - np.interp(zs, zb, yb))
-    y_max = float(hw.max())
-    powers = 2 * np.arange(EQUATOR_POLY_TERMS)
-    fine = np.linspace(-EQUATOR_WINDOW, EQUATOR_WINDOW, 201)[:, None] ** powers
-    u = (z - z_mid) / (0.5 * length)
+    u = (z - 0.5 * (z_left + z_right)) / (0.5 * (z_right - z_left))
+    near = side & (np.abs(u) < EQUATOR_WINDOW)
     halves = []
-    for sel in (side & (y > 0), side & (y < 0)):
-        win = sel & (np.abs(u) < EQUATOR_WINDOW)
-        if win.sum() < 2 * EQUATOR_POLY_TERMS:
+    for win in (near & (y > 0), near & (y < 0)):
+        if np.count_nonzero(win) < 2 * EQUATOR_POLY_TERMS:
             break
-        coef = np.linalg.lstsq(u[win, None] ** powers, np.abs(y[win]), rcond=None)[0]
-        halves.append(fine @ coef)
+        coef = np.linalg.lstsq(u[win, None] ** _EQUATOR_POWERS, np.abs(y[win]), rcond=None)[0]
+        halves.append(_EQUATOR_FINE @ coef)
     if len(halves) == 2:
-        y_max = float(np.max(0.5 * (halves[0] + halves[1])))
-    return y_max
+        return float(np.max(0.5 * (halves[0] + halves[1])))
+    zt, yt, zb, yb = sides  # too few points near the equator: the outline's widest
+    zs = z[side]
+    return float((0.5 * (np.interp(zs, zt, yt) - np.interp(zs, zb, yb))).max())
 
 
 def bead_shape(
@@ -260,8 +274,8 @@ def bead_shape(
     origin = _centre_between_sides(pts, pts.mean(axis=0), cap, e_z, e_y)
     if origin is None:
         return None
-    z = (pts - origin) @ e_z
-    y = (pts - origin) @ e_y
+    rel = pts - origin
+    z, y = rel @ e_z, rel @ e_y
     z_left, z_right = _poles(z, y, cap)
     if not z_right > z_left:
         return None
@@ -272,9 +286,11 @@ def bead_shape(
     half_app = 0.5 * np.clip(np.interp(grid, zt, yt) - np.interp(grid, zb, yb), 0.0, None)
     r_true = half_app / refractive_index
     r2 = r_true**2
-    volume = float(np.pi * np.trapezoid(r2, grid))
-    area = float(np.trapezoid(2 * r_true, grid))
-    z_c = float(np.trapezoid(grid * r2, grid) / np.trapezoid(r2, grid))
+    step = np.diff(grid)
+    r2_integral = _trapezoid(r2, step)
+    volume = float(np.pi * r2_integral)
+    area = float(_trapezoid(2 * r_true, step))
+    z_c = float(_trapezoid(grid * r2, step) / r2_integral)
     y_max = _equator_half_width(z, y, ~cap, sides, z_left, z_right)
     # on the dense outline, evenly in z (independent of where the profiles happened to fall)
     length = z_right - z_left

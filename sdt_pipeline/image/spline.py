@@ -18,24 +18,31 @@ __all__ = ["periodic_cubic"]
 def _thomas(sub: list[float], diag: list[float], sup: list[float], rhs: np.ndarray) -> np.ndarray:
     """Solve a tridiagonal system (``sub[i]`` at ``(i, i-1)``, ``sup[i]`` at ``(i, i+1)``)
     without pivoting (diagonally dominant), for the columns of ``rhs`` ``(n, k)``; plain floats:
-    a loop over a few hundred rows costs less in Python than in numpy's per-call overhead."""
+    a loop over a few hundred rows costs less in Python than in numpy's per-call overhead. The
+    elimination's pivots once, then each column's two sweeps as a scalar recurrence."""
     n = len(diag)
-    rows = rhs.tolist()
-    c = [0.0] * n
-    d = [rows[0]] * n
+    ratio, pivot = [0.0] * n, [0.0] * n
     den = diag[0]
-    c[0] = sup[0] / den
-    d[0] = [v / den for v in rows[0]]
+    pivot[0], ratio[0] = den, sup[0] / den
     for i in range(1, n):
-        den = diag[i] - sub[i] * c[i - 1]
-        c[i] = sup[i] / den
-        prev, s_i = d[i - 1], sub[i]
-        d[i] = [(v - s_i * p) / den for v, p in zip(rows[i], prev, strict=True)]
-    x = [d[-1]] * n
-    for i in range(n - 2, -1, -1):
-        nxt, c_i = x[i + 1], c[i]
-        x[i] = [v - c_i * q for v, q in zip(d[i], nxt, strict=True)]
-    return np.array(x)
+        den = diag[i] - sub[i] * ratio[i - 1]
+        pivot[i], ratio[i] = den, sup[i] / den
+    sub_pivot = list(zip(sub[1:], pivot[1:], strict=True))
+    ratio_down = ratio[-2::-1]
+    out = np.empty(rhs.shape)
+    for j, col in enumerate(rhs.T.tolist()):
+        d = col[0] / pivot[0]
+        forward = [d]
+        for v, (s_i, den) in zip(col[1:], sub_pivot, strict=True):
+            d = (v - s_i * d) / den
+            forward.append(d)
+        x = forward[-1]
+        back = [x]
+        for d_i, c_i in zip(forward[-2::-1], ratio_down, strict=True):
+            x = d_i - c_i * x
+            back.append(x)
+        out[:, j] = back[::-1]
+    return out
 
 
 def _second_derivatives(h: np.ndarray, slope: np.ndarray) -> np.ndarray:
@@ -43,19 +50,20 @@ def _second_derivatives(h: np.ndarray, slope: np.ndarray) -> np.ndarray:
     (indices modulo ``n``), ``h[i-1] M[i-1] + 2 (h[i-1] + h[i]) M[i] + h[i] M[i+1] =
     6 (slope[i] - slope[i-1])``; ``h`` the knot spacings, ``slope`` the chords' slopes."""
     n = h.size
-    diag = 2.0 * (np.roll(h, 1) + h)
-    rhs = 6.0 * (slope - np.roll(slope, 1, axis=0))
+    h_list = h.tolist()
+    diag = [2.0 * (a + b) for a, b in zip([h_list[-1], *h_list[:-1]], h_list, strict=True)]
+    # the right-hand sides, and a last column for u (below)
+    rhs = np.zeros((n, slope.shape[1] + 1))
+    np.subtract(slope[1:], slope[:-1], out=rhs[1:, :-1])
+    np.subtract(slope[0], slope[-1], out=rhs[0, :-1])
+    rhs[:, :-1] *= 6.0
     # the matrix is T + u vᵀ, T tridiagonal: the corners (0, n-1) and (n-1, 0) are h[n-1]
-    corner = float(h[-1])
-    gamma = -float(diag[0])
-    t_diag = diag.copy()
-    t_diag[0] -= gamma
-    t_diag[-1] -= corner * corner / gamma
-    sub = [0.0, *h[:-1].tolist()]
-    sup = [*h[:-1].tolist(), 0.0]
-    u = np.zeros((n, 1))
-    u[0, 0], u[-1, 0] = gamma, corner
-    sol = _thomas(sub, t_diag.tolist(), sup, np.hstack([rhs, u]))
+    corner = h_list[-1]
+    gamma = -diag[0]
+    diag[0] -= gamma
+    diag[-1] -= corner * corner / gamma
+    rhs[0, -1], rhs[-1, -1] = gamma, corner
+    sol = _thomas([0.0, *h_list[:-1]], diag, [*h_list[:-1], 0.0], rhs)
     y, z = sol[:, :-1], sol[:, -1]
     ratio = corner / gamma  # v = (1, 0, ..., 0, corner / gamma)
     v_y = y[0] + ratio * y[-1]
@@ -78,18 +86,23 @@ def periodic_cubic(knots: np.ndarray, values: np.ndarray, at: np.ndarray) -> np.
     Returns
     -------
     ndarray, shape (m, k)
+        (The transpose of a ``(k, m)`` array: each column contiguous.)
     """
-    h = np.diff(knots)
-    slope = np.diff(values, axis=0) / h[:, None]
+    h = knots[1:] - knots[:-1]
+    slope = (values[1:] - values[:-1]) / h[:, None]
     m_knot = _second_derivatives(h, slope)
-    m_next = np.roll(m_knot, -1, axis=0)
+    m_next = np.concatenate([m_knot[1:], m_knot[:1]])
+    # each piece as a cubic in the distance t from its first knot, (k, 4, n): one gather
+    hc = h[:, None]
+    coef = np.stack(
+        [
+            values[:-1],
+            slope - hc * (2.0 * m_knot + m_next) / 6.0,
+            0.5 * m_knot,
+            (m_next - m_knot) / (6.0 * hc),
+        ]
+    ).transpose(2, 0, 1)
     k = np.clip(np.searchsorted(knots, at, side="right") - 1, 0, h.size - 1)
-    hk = h[k][:, None]
-    lo = (at - knots[k])[:, None]
-    hi = (knots[k + 1] - at)[:, None]
-    mk, mn = m_knot[k], m_next[k]
-    return (
-        (mk * hi**3 + mn * lo**3) / (6.0 * hk)
-        + (values[k] / hk - mk * hk / 6.0) * hi
-        + (values[k + 1] / hk - mn * hk / 6.0) * lo
-    )
+    c = np.take(coef, k, axis=2)  # (faster than indexing the last axis)
+    t = at - knots[k]
+    return (((c[:, 3] * t + c[:, 2]) * t + c[:, 1]) * t + c[:, 0]).T
