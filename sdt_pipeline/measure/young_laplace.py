@@ -256,7 +256,8 @@ def _nearest_vertex(pts: np.ndarray, c: np.ndarray) -> np.ndarray:
     coarse = np.arange(0, m, NEAREST_STRIDE)
     d2 = (pts[:, :1] - c[coarse, 0]) ** 2 + (pts[:, 1:] - c[coarse, 1]) ** 2
     j0 = coarse[np.argmin(d2, axis=1)]
-    window = np.clip(j0[:, None] + np.arange(-NEAREST_STRIDE, NEAREST_STRIDE + 1), 0, m - 1)
+    window = j0[:, None] + np.arange(-NEAREST_STRIDE, NEAREST_STRIDE + 1)
+    window = np.minimum(np.maximum(window, 0), m - 1)  # (np.clip's overhead: ~5 us a call)
     d2 = (pts[:, None, 0] - c[window, 0]) ** 2 + (pts[:, None, 1] - c[window, 1]) ** 2
     return window[np.arange(pts.shape[0]), np.argmin(d2, axis=1)]
 
@@ -266,11 +267,11 @@ def _project(pts: np.ndarray, curve: _Curve) -> _Foot:
     with the sag of the true curve over each chord (second order in the vertex spacing)."""
     n_seg = curve.length.size
     j = _nearest_vertex(pts, curve.zy)
-    start = np.stack([np.clip(j - 1, 0, n_seg - 1), np.clip(j, 0, n_seg - 1)])  # the two segments
+    start = np.stack([np.maximum(j - 1, 0), np.minimum(j, n_seg - 1)])  # the two segments
     a, unit, normal = curve.zy[start], curve.unit[start], curve.normal[start]
     length = curve.length[start]
     rel = pts[None] - a
-    frac = np.clip((rel * unit).sum(axis=2) / length, 0.0, 1.0)
+    frac = np.minimum(np.maximum((rel * unit).sum(axis=2) / length, 0.0), 1.0)
     kappa = (1.0 - frac) * curve.kappa[start] + frac * curve.kappa[start + 1]
     along = (frac * length)[..., None] * unit
     sag = 0.5 * kappa * length**2 * frac * (1.0 - frac)
@@ -490,7 +491,7 @@ def _levenberg_marquardt(
         g = jac.T @ r
         step = np.linalg.solve(a + damping * np.diag(np.diag(a) + 1e-12), -g)
         trial = q + step
-        trial[4] = float(np.clip(trial[4], *LAM_BOUNDS))
+        trial[4] = min(max(float(trial[4]), LAM_BOUNDS[0]), LAM_BOUNDS[1])
         moved = jac @ (trial - q)
         # a step that moves no residual by converged_px: the minimum, within the numerical noise
         # of the foot points; taken on the linear model (not worth a model evaluation)
