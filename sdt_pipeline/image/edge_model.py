@@ -243,11 +243,27 @@ def pixel_edge_grid(
 def pixel_edge_terms(
     u0: np.ndarray, sigma: np.ndarray, rho: np.ndarray, n: int, *, second: bool = False
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """:func:`pixel_edge_grid`'s first derivatives and what its second ones are made of:
-    ``(first, at, x)``: ``h, ∂h/∂u, ∂h/∂σ`` ``(M, 3, n)``; ``P, H, S`` and with ``second``
-    ``Q₁, Q₂`` at the pixel boundaries ``(M, 3 or 5, n + 1)``; the boundaries ``x = u/σ``
-    ``(M, n + 1)``. (A fit's sums of residuals times second derivatives need no second
-    derivative of each pixel: summed by parts, they are sums over the boundaries.)"""
+    """:func:`pixel_edge_grid`'s first derivatives and what its second ones are made of.
+
+    A fit's sums of residuals times second derivatives need no second derivative of each
+    pixel: summed by parts, they are sums over the pixel boundaries of these terms.
+
+    Parameters
+    ----------
+    u0, sigma, rho, n
+        As for :func:`pixel_edge_grid`.
+    second : bool, keyword-only
+        Also ``Q₁, Q₂`` at the boundaries.
+
+    Returns
+    -------
+    first : ndarray, shape (M, 3, n)
+        ``h, ∂h/∂u, ∂h/∂σ`` of each pixel.
+    at : ndarray, shape (M, 3, n + 1) or (M, 5, n + 1)
+        ``P, H, S`` and with ``second`` ``Q₁, Q₂`` at the pixel boundaries.
+    x : ndarray, shape (M, n + 1)
+        The boundaries in blur widths, ``u/σ``.
+    """
     dtype = u0.dtype
     sigma, rho = sigma.astype(dtype), rho.astype(dtype)
     edges = (u0 + dtype.type(0.5))[:, None] - np.arange(n + 1, dtype=dtype)[None, :]
