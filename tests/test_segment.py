@@ -176,6 +176,7 @@ def test_mask_moments_are_opencvs():
         centroid = tuple(float(coarse_to_full(m[k] / m["m00"], 8)) for k in ("m01", "m10"))
         orient = float(0.5 * np.arctan2(2 * mu11, mu20 - mu02))
         assert _mask_moments(mask, 8) == (centroid, orient, float(elong))
+        assert _mask_moments(mask.astype(np.uint8) * 255, 8) == (centroid, orient, float(elong))
 
 
 def test_segmentation_from_a_given_coarse_image():

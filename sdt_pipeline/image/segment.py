@@ -481,11 +481,13 @@ def _mask_moments(
     if origin_rc is None:  # crop to its box: the rest adds nothing
         x, y, w, h = cv2.boundingRect(mask.view(np.uint8) if mask.dtype == bool else mask)
         mask, origin_rc = mask[y : y + h, x : x + w], (y, x)
-    y = np.arange(origin_rc[0], origin_rc[0] + mask.shape[0], dtype=np.int64)
-    x = np.arange(origin_rc[1], origin_rc[1] + mask.shape[1], dtype=np.int64)
-    per_row, per_col = np.count_nonzero(mask, axis=1), np.count_nonzero(mask, axis=0)
+    # (as floating-point matrix products: all integers well below 2**53, so exact)
+    y = np.arange(origin_rc[0], origin_rc[0] + mask.shape[0], dtype=float)
+    x = np.arange(origin_rc[1], origin_rc[1] + mask.shape[1], dtype=float)
+    m = (mask if mask.dtype == bool else mask != 0).astype(float)  # as binaryImage=True
+    per_row, per_col, row_x = m @ np.ones(m.shape[1]), np.ones(m.shape[0]) @ m, m @ x
     m00, m10, m01 = float(per_row.sum()), float(per_col @ x), float(per_row @ y)
-    m20, m02, m11 = float(per_col @ (x * x)), float(per_row @ (y * y)), float(y @ (mask @ x))
+    m20, m02, m11 = float(per_col @ (x * x)), float(per_row @ (y * y)), float(y @ row_x)
     inv_m00 = 1.0 / m00
     cx_cv, cy_cv = m10 * inv_m00, m01 * inv_m00  # as cv::moments
     mu20 = (m20 - m10 * cx_cv) / m00
