@@ -15,6 +15,7 @@ import numpy as np
 
 from sdt_pipeline.image.axis import axis_vectors
 from sdt_pipeline.image.edges import EdgeFit
+from sdt_pipeline.image.segment import _median
 from sdt_pipeline.image.spline import periodic_cubic
 
 __all__ = ["BeadShape", "bead_shape"]
@@ -147,6 +148,9 @@ def _side_profiles(
     top = y > 0
     for half in (top, ~top):
         zh, yh = z[half], y[half]
+        if zh.size > 1 and (zh[1:] < zh[:-1]).all():  # a dense outline's side runs backward:
+            out.append((zh[::-1], yh[::-1]))  # the same order as argsort's (no ties), faster
+            continue
         order = np.argsort(zh)
         out.append((zh[order], yh[order]))
     return out[0], out[1]
@@ -166,7 +170,8 @@ def _centre_between_sides(
     side = (~cap) & (z > z_lo) & (z < z_hi)
     if np.count_nonzero(side) >= MIN_SIDE_POINTS:
         zs = z[side]
-        origin = origin + np.median(0.5 * (np.interp(zs, zt, yt) + np.interp(zs, zb, yb))) * e_y
+        mid = 0.5 * (np.interp(zs, zt, yt) + np.interp(zs, zb, yb))
+        origin = origin + _median(mid) * e_y
     return origin
 
 
