@@ -19,11 +19,9 @@ found on the model polyline (nearest vertex, the two segments next to it, and a 
 sag correction from the exact curvature ``κ = 1 − 3αR²``), so the residuals and their analytic
 Jacobian (centre, angle and scale exactly, along the sagged curve's normal at the foot; λ by one
 forward difference of the meridian) cost ~0.4 ms per evaluation for ~160 points.
-Levenberg–Marquardt, with one pass that drops outliers (dust, a wall reflection; it starts from
-the first pass's residuals and Jacobian), takes a step that moves no residual by
-:data:`CONVERGED_PX` on the linear model without evaluating it, and stops there (or on a
-rejected step lost in the cost's numerical noise): 2-4 evaluations from a good start
-(:func:`start_from_points`, or a fit of nearby points).
+Levenberg–Marquardt, with one pass that drops outliers (dust, a wall reflection), takes a step
+that moves no residual by :data:`CONVERGED_PX` on the linear model, unevaluated, and stops there
+(or on a rejected step lost in the cost's noise): 2-4 evaluations from a good start.
 """
 
 from __future__ import annotations
@@ -176,24 +174,10 @@ def lam_for_aspect_ratio(aspect_ratio: float) -> float:
 def start_from_points(
     points_rc: np.ndarray, *, refractive_index: float, axis_angle_rad: float
 ) -> dict[str, object]:
-    """A start for :func:`fit_young_laplace` from the edge points' extent along and across the
-    axis (their box in the axis frame: its centre, ``L`` and ``n D``; cheaper than the
-    model-free shape, and as good a start).
-
-    Parameters
-    ----------
-    points_rc : ndarray, shape (N, 2)
-        Edge points, image ``(row, col)`` px (apparent across the axis).
-    refractive_index : float, keyword-only
-        ``n``.
-    axis_angle_rad : float, keyword-only
-        The axis direction (e.g. the outline's symmetry axis).
-
-    Returns
-    -------
-    dict
-        ``centre_rc``, ``axis_angle_rad``, ``apex_radius_px`` and ``lam``.
-    """
+    """The keywords ``centre_rc, axis_angle_rad, apex_radius_px, lam`` that start
+    :func:`fit_young_laplace` on edge points ``(N, 2)`` (image ``(row, col)`` px, apparent) from
+    their box about the axis ``axis_angle_rad``: its centre, ``L`` and ``n D`` (cheaper than the
+    model-free shape, and as good a start)."""
     pts = np.asarray(points_rc, dtype=float)
     e_z, e_y = axis_vectors(axis_angle_rad)
     z, y = pts @ e_z, pts @ e_y
@@ -202,12 +186,9 @@ def start_from_points(
     mid_z, mid_y = 0.5 * float(z.max() + z.min()), 0.5 * float(y.max() + y.min())
     lam = lam_for_aspect_ratio(length / width)
     centre = mid_z * e_z + mid_y * e_y
-    return {
-        "centre_rc": (float(centre[0]), float(centre[1])),
-        "axis_angle_rad": float(axis_angle_rad),
-        "apex_radius_px": 0.5 * width / (1.0 + float(pt_from_lam(lam)[0])),
-        "lam": lam,
-    }
+    apex = 0.5 * width / (1.0 + float(pt_from_lam(lam)[0]))
+    start = {"centre_rc": (float(centre[0]), float(centre[1])), "axis_angle_rad": axis_angle_rad}
+    return {**start, "apex_radius_px": apex, "lam": lam}
 
 
 @dataclass(frozen=True)
@@ -288,21 +269,9 @@ def _project(pts: np.ndarray, curve: _Curve) -> _Foot:
     return _Foot(dist[k, i], local, foot[k, i], start[k, i], frac[k, i])
 
 
-def _lam_step(lam: float) -> float:
-    """The forward-difference step in ``lam`` (backward at the upper bound)."""
-    return LAM_STEP if lam + LAM_STEP <= LAM_BOUNDS[1] else -LAM_STEP
-
-
-def _meridian_pair(lam: float) -> tuple[Meridian, Meridian]:
-    """The meridians of ``lam`` and of ``lam`` plus its forward-difference step."""
-    m, m_step = _meridians((lam, lam + _lam_step(lam)))
-    return m, m_step
-
-
 def _moved_pair(pair: tuple[Meridian, Meridian], lam: float) -> tuple[Meridian, Meridian]:
-    """``pair`` moved to a nearby ``lam`` (a last step taken on the linear model) along its own
-    forward difference: ρ, α and the gap exact, the nodes to second order in the move (~1e-12 b
-    for the steps below CONVERGED_PX)."""
+    """``pair`` moved to a nearby ``lam`` (a last, linear step) along its own forward difference:
+    ρ, α and the gap exact, the nodes to second order (~1e-12 b for steps below CONVERGED_PX)."""
     m, m_step = pair
     if lam == m.lam:
         return pair
@@ -330,10 +299,10 @@ def _residuals(
     sz, sy = np.where(z < 0, -1.0, 1.0), np.where(y < 0, -1.0, 1.0)
     folded = np.column_stack([np.abs(z), np.abs(y)])
     # lam's column: the model's displacement at the foot point, by a forward difference
+    step = LAM_STEP if lam + LAM_STEP <= LAM_BOUNDS[1] else -LAM_STEP
     if pair is None or pair[0].lam != lam:
-        pair = _meridian_pair(lam)
+        pair = tuple(_meridians((lam, lam + step)))
     m, m_step = pair
-    step = _lam_step(lam)
     curve = _apparent_curve(m, b, n)
     foot = _project(folded, curve)
     nz, ny = sz * foot.normal[:, 0], sy * foot.normal[:, 1]  # unfolded normal, axis frame
@@ -373,11 +342,9 @@ class YoungLaplaceFit:
     n_points, n_rejected, iterations : int
         Points kept, points dropped as outliers, residual evaluations.
     converged : bool
-        The next step would move no residual by more than :data:`CONVERGED_PX` (or the
-        ``converged_px`` the fit was given).
+        No step left moves a residual by the fit's ``converged_px`` (:data:`CONVERGED_PX`).
     meridians : tuple of Meridian or None
-        The fitted member's meridian (:func:`meridian` of :attr:`lam`) and that of its
-        forward-difference step, when the fit kept them.
+        The meridians of :attr:`lam` and of its forward-difference step, when kept.
     """
 
     centre_rc: tuple[float, float]
@@ -409,13 +376,8 @@ class YoungLaplaceFit:
     @property
     def start(self) -> dict[str, object]:
         """The keywords that start :func:`fit_young_laplace` from this fit."""
-        return {
-            "centre_rc": self.centre_rc,
-            "axis_angle_rad": self.axis_angle_rad,
-            "apex_radius_px": self.apex_radius_px,
-            "lam": self.lam,
-            "meridians": self.meridians,
-        }
+        keys = ("centre_rc", "axis_angle_rad", "apex_radius_px", "lam", "meridians")
+        return {k: getattr(self, k) for k in keys}
 
     def gamma_N_m(self, *, omega_rad_s: float, delta_rho_kg_m3: float, pixel_size_um: float):
         """``Γ = Δρ ω² b³ / (8 α)`` (N/m) and its standard error from :attr:`covariance`."""
@@ -461,17 +423,10 @@ def thickness_scale_px(
     return np.where(c2 < 0, rho, np.nan)
 
 
-def _start_vector(
-    centre_rc: tuple[float, float], angle_rad: float, apex_px: float, lam: float
-) -> np.ndarray:
-    return np.array([centre_rc[0], centre_rc[1], angle_rad, math.log(apex_px), lam], dtype=float)
-
-
 @dataclass
 class _State:
-    """Where Levenberg–Marquardt stands: the parameters, residuals, Jacobian and meridians (the
-    last two from the last evaluation: after a last step taken on the linear model, a step
-    behind)."""
+    """Levenberg–Marquardt's parameters, residuals, Jacobian and meridians (the last two a step
+    behind after a last step taken on the linear model)."""
 
     q: np.ndarray
     r: np.ndarray
@@ -549,7 +504,7 @@ def fit_young_laplace(
     if pts.shape[0] < 12 or not apex_radius_px > 0:
         return None
     n = float(refractive_index)
-    q = _start_vector(centre_rc, axis_angle_rad, apex_radius_px, lam)
+    q = np.array([*centre_rc, axis_angle_rad, math.log(apex_radius_px), lam], dtype=float)
     keep = np.ones(pts.shape[0], bool)
     state = _State(q, *_residuals(q, pts, n, meridians))
     state, evals, converged = _levenberg_marquardt(state, pts, n, MAX_ITERATIONS, converged_px)
