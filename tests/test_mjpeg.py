@@ -221,3 +221,22 @@ def test_ranges_read_the_frames_the_full_read_gives(tmp_path, packets, damage):
         assert video.seek(1)
         np.testing.assert_array_equal(video.read()[:, :, 1], full[1].image)
         assert not video.seek(N_FRAMES + 3)
+
+
+@pytest.mark.parametrize("colour", [True, False])
+def test_frames_kept_are_not_overwritten_by_the_reused_decode(tmp_path, colour):
+    """FFmpeg decodes every frame into one array: the frames handed out are copies of theirs,
+    every one the frame a fresh decode gives (colour: the green channel; grey: its own)."""
+    path = _write(tmp_path / "a.avi", colour=colour)
+    kept = [read.image for read in iter_frames(path, native=True)]
+    with VideoFrames(path, reuse=True) as video:
+        assert video.reuses_frames and not video.packets
+    fresh = []
+    cap = cv2.VideoCapture(str(path))
+    while (got := cap.read())[0]:
+        fresh.append(got[1][:, :, 1])  # a grey video too comes as three equal channels
+    cap.release()
+    assert len(kept) == len(fresh) == N_FRAMES
+    for a, b in zip(kept, fresh, strict=True):
+        np.testing.assert_array_equal(a, b)
+    assert len({a.tobytes() for a in kept}) == N_FRAMES  # the frames differ (the blob moves)

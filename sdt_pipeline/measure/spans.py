@@ -18,6 +18,7 @@ Its functions take and return plain, picklable data.
 
 from __future__ import annotations
 
+import contextlib
 import itertools
 import warnings
 from collections.abc import Iterable, Iterator, Sequence
@@ -52,6 +53,7 @@ __all__ = [
     "measure_whole",
     "median_walls",
     "merge_spans",
+    "one_opencv_thread",
     "split_spans",
     "start_worker",
 ]
@@ -296,6 +298,19 @@ def start_worker() -> None:
     """Set up a worker process of the frame stage: one thread for OpenCV's own loops (the
     workers share the cores; each already decodes in a thread of its own)."""
     cv2.setNumThreads(1)
+
+
+@contextlib.contextmanager
+def one_opencv_thread() -> Iterator[None]:
+    """The frame stage in this process: one thread for OpenCV's own loops meanwhile (the
+    decoding thread and the measuring one keep the cores busy; OpenCV's pool would wait on
+    them spinning: ~2 ms more of decoding per 2600x1950 frame on two cores)."""
+    before = cv2.getNumThreads()
+    cv2.setNumThreads(1)
+    try:
+        yield
+    finally:
+        cv2.setNumThreads(before)
 
 
 def split_spans(ranges: FrameRanges, start: int, n_spans: int) -> list[tuple[int, int | None]]:

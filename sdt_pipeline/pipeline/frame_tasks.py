@@ -37,6 +37,7 @@ from sdt_pipeline.measure.spans import (
     measure_head,
     measure_span,
     merge_spans,
+    one_opencv_thread,
     split_spans,
     start_worker,
 )
@@ -142,7 +143,8 @@ def _n_spans(remaining: int, jobs: int) -> int:
 
 def _run_serial(tasks: Sequence[FrameTask], done: Callable[[int, TaskOutcome], None]) -> None:
     for i, task in enumerate(tasks):
-        result = measure_head(task.recording, task.experiment, split=False)
+        with one_opencv_thread():
+            result = measure_head(task.recording, task.experiment, split=False)
         done(i, _finish(task, [result], result.rows))
 
 

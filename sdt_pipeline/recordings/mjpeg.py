@@ -130,6 +130,11 @@ class VideoFrames:
         Decode its JPEG packets (True) or let FFmpeg decode (False); None: decide as the
         module docstring says. A range of a recording passes the decision its full read made
         (:attr:`packets`).
+    reuse : bool, keyword-only
+        Let FFmpeg decode every frame into the same array (:attr:`reuses_frames`): a frame
+        :meth:`read` returns is then overwritten by the next read, so the caller copies what
+        it keeps (as taking the fluorescence channel out does). A new 15 MB frame per read
+        costs its page faults and cache misses: ~2 ms of a 2600x1950 frame's ~14.
 
     Attributes
     ----------
@@ -141,6 +146,8 @@ class VideoFrames:
         The frame count its header announces (can be wrong: only decoding tells).
     packets : bool
         Whether the frames are decoded from their JPEG packets.
+    reuses_frames : bool
+        Whether each read overwrites the array the previous read returned.
     stderr : NativeStderr
         What the native libraries printed (:attr:`~NativeStderr.text`).
 
@@ -150,12 +157,13 @@ class VideoFrames:
         ``packets=True`` but OpenCV cannot give this file's packets.
     """
 
-    def __init__(self, path: Path, *, packets: bool | None = None):
+    def __init__(self, path: Path, *, packets: bool | None = None, reuse: bool = False):
         quiet_ffmpeg()
         self.path = path
         self.stderr = NativeStderr(path)
         self._decoded: np.ndarray | None = None  # the first frame, decoded while deciding
         self._ahead: np.ndarray | None = None  # a packet read past a cut-short one
+        self._buffer: np.ndarray | None = None  # FFmpeg's frames, with reuse
         self._index = 0
         try:
             self._open()
@@ -167,6 +175,7 @@ class VideoFrames:
             elif packets and self.opened and not self._raw():
                 raise RecordingError(f"{path}: OpenCV cannot give the video's JPEG packets")
             self.packets = bool(packets)
+            self.reuses_frames = reuse and not self.packets
         except BaseException:
             self.close()
             raise
@@ -240,9 +249,11 @@ class VideoFrames:
             frame, self._decoded = self._decoded, None
         elif not self.packets:
             with self.stderr:
-                ok, frame = self._cap.read()
+                ok, frame = self._cap.read(self._buffer)
             if not ok:
                 return None
+            if self.reuses_frames:
+                self._buffer = frame  # OpenCV decodes into it when its size fits
         else:
             said_from = len(self.stderr.text)
             packet = self._packet()

@@ -119,23 +119,29 @@ class _ChannelPicker:
         return np.ascontiguousarray(frame[:, :, self.channel])
 
 
-def _video_slot(index: int, frame: np.ndarray | str, pick: _ChannelPicker) -> FrameRead:
-    """Frame slot ``index`` of a video from what :meth:`VideoFrames.read` gave."""
+def _video_slot(
+    index: int, frame: np.ndarray | str, pick: _ChannelPicker, video: VideoFrames
+) -> FrameRead:
+    """Frame slot ``index`` of a video from what ``video.read()`` gave (a frame of its own,
+    also when the reader decodes every frame into the same array)."""
     if isinstance(frame, str):
         return FrameRead(index, None, "unreadable", frame)
-    return FrameRead(index, pick(frame))
+    image = pick(frame)
+    if video.reuses_frames and np.may_share_memory(image, frame):
+        image = image.copy()  # a grey frame is its own channel: the next read overwrites it
+    return FrameRead(index, image)
 
 
 def _iter_video(path: Path) -> Iterator[FrameRead]:
     """The frames of a video file (decoded as :mod:`~sdt_pipeline.recordings.mjpeg` says),
     then one loss per frame its header announced that is not in the file (a truncated file)."""
-    with VideoFrames(path) as video:
+    with VideoFrames(path, reuse=True) as video:
         if not video.opened:
             raise RecordingError(f"{path}: cannot be opened as a video{_said(video.stderr.text)}")
         pick = _ChannelPicker(path)
         n = 0
         while (frame := video.read()) is not None:
-            yield _video_slot(n, frame, pick)
+            yield _video_slot(n, frame, pick, video)
             n += 1
         if n == 0:
             raise RecordingError(
