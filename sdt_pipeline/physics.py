@@ -7,6 +7,8 @@ reports; it imports nothing of the package.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
@@ -14,7 +16,9 @@ __all__ = [
     "G_M_S2",
     "MAD_TO_SIGMA",
     "buoyancy_bound_m",
+    "median",
     "omega_from_rpm",
+    "percentile",
     "robust_sigma",
     "rpm_from_omega",
 ]
@@ -46,8 +50,48 @@ def buoyancy_bound_m(
     return delta_rho_kg_m3 * G_M_S2 / (rho_fluid_kg_m3 * omega**2)
 
 
+def median(values: ArrayLike):
+    """``np.median(values)`` (of all the values; NaN when one is NaN), to the bit.
+
+    For a float array one partition at the middle (a second order statistic costs as much
+    again): the value just below it is the largest of the lower part.
+    """
+    values = np.asarray(values).ravel()
+    n = values.size
+    if n < 2 or values.dtype.kind != "f":
+        return np.median(values)
+    h = n // 2
+    part = np.partition(values, h)
+    upper = part[h:].max()  # NaN when there is one: NaNs sort last, max propagates them
+    if np.isnan(upper):
+        return upper
+    # numpy's mean of the two middle values: their sum, halved, in the array's precision
+    return part[h] if n % 2 else (part[:h].max() + part[h]) / 2
+
+
+def percentile(values: ArrayLike, q: float) -> float:
+    """``float(np.percentile(values, q))`` (linear interpolation), to the bit.
+
+    For a float array the two order statistics around ``q`` from one partition, interpolated
+    as numpy does (in the array's precision, from the nearer one).
+    """
+    values = np.asarray(values).ravel()
+    n = values.size
+    virtual = (n - 1) * (q / 100)
+    if values.dtype.kind != "f" or not 0 <= virtual < n - 1:
+        return float(np.percentile(values, q))
+    lo = int(virtual)
+    part = np.partition(values, lo)
+    a, b = part[lo], part[lo + 1 :].min()  # NaNs sort last, min propagates them
+    if np.isnan(a) or np.isnan(b):
+        return math.nan
+    t = virtual - lo
+    diff = b - a
+    return float(b - diff * (1 - t) if t >= 0.5 else a + diff * t)
+
+
 def robust_sigma(values: ArrayLike, *, centre: float | None = None) -> float:
     """Robust standard deviation ``1.4826 × median |x − centre|`` (centre: the median)."""
     x = np.asarray(values, dtype=float)
-    ref = np.median(x) if centre is None else centre
-    return float(MAD_TO_SIGMA * np.median(np.abs(x - ref)))
+    ref = median(x) if centre is None else centre
+    return float(MAD_TO_SIGMA * median(np.abs(x - ref)))

@@ -13,10 +13,7 @@ from sdt_pipeline.image.segment import (
     OUTLINE_LEVEL,
     _fill_holes,
     _mask_moments,
-    _median,
     _outline_mask,
-    _percentile,
-    _robust_sigma,
     box_saturation,
     coarse_to_full,
     downsample,
@@ -24,7 +21,7 @@ from sdt_pipeline.image.segment import (
     saturation_level,
     segment_bead,
 )
-from sdt_pipeline.physics import robust_sigma
+from sdt_pipeline.physics import MAD_TO_SIGMA, median, percentile, robust_sigma
 
 SHAPE = (480, 640)
 
@@ -128,12 +125,15 @@ def test_order_statistics_are_numpys_to_the_bit(dtype):
     for n in [1, 2, 3, 4, 5, 100, 101, 4324, 9167]:
         for x in (rng.normal(size=n), rng.integers(0, 5, size=n), rng.exponential(size=n)):
             x = x.astype(dtype)
-            assert _bits(_median(x)) == _bits(np.median(x)), n
-            assert _robust_sigma(x) == robust_sigma(x)
+            assert _bits(median(x)) == _bits(np.median(x)), n
+            mad = MAD_TO_SIGMA * np.median(np.abs(x.astype(float) - np.median(x.astype(float))))
+            assert robust_sigma(x) == float(mad)
             for q in (0.0, 5.0, 50.0, 99.0, 99.9, 100.0):
-                assert _percentile(x, q) == float(np.percentile(x, q)), (n, q)
+                assert percentile(x, q) == float(np.percentile(x, q)), (n, q)
     with_nan = np.array([1.0, np.nan, 2.0, 3.0], dtype)
-    assert np.isnan(_median(with_nan)) and np.isnan(_percentile(with_nan, 99.0))
+    assert np.isnan(median(with_nan)) and np.isnan(percentile(with_nan, 99.0))
+    grid = np.arange(12.0).reshape(3, 4)[:, ::-1]  # not 1-D, not contiguous: all the values
+    assert median(grid) == np.median(grid) and percentile(grid, 30) == np.percentile(grid, 30)
 
 
 def _outline_reference(resid, core):

@@ -21,12 +21,10 @@ from sdt_pipeline.image.segment import (
     MIN_SNR,
     _coarse_of,
     _fill_holes,
-    _median,
-    _percentile,
-    _robust_sigma,
     _wall_like,
     fit_background,
 )
+from sdt_pipeline.physics import median, percentile, robust_sigma
 
 __all__ = ["POLARITY_MIN_SCORE", "CoarseResidual", "Polarity", "coarse_residual", "detect_polarity"]
 
@@ -103,8 +101,8 @@ def coarse_residual(
     """
     coarse, factor = _coarse_of(image, factor, coarse)
     sample = coarse[::2, ::2].ravel()  # the statistics need no more
-    med = float(_median(sample))
-    spread = max(_robust_sigma(sample, centre=med), 1e-9)
+    med = float(median(sample))
+    spread = max(robust_sigma(sample, centre=med), 1e-9)
     kernel = np.ones((2 * BACKGROUND_MARGIN_PX + 1,) * 2, np.uint8)
     outlier = (np.abs(coarse - med) > POLARITY_EXCLUDE_NSIGMA * spread).astype(np.uint8)
     bg, noise = fit_background(coarse, cv2.dilate(outlier, kernel).astype(bool))
@@ -141,7 +139,7 @@ def detect_polarity(
         res = coarse_residual(image, factor=factor, coarse=coarse)
     resid, noise = res.resid, res.noise
     magnitude = np.abs(resid)
-    level = max(MIN_SNR * noise, OBJECT_LEVEL_FRACTION * _percentile(magnitude.ravel(), 99.9))
+    level = max(MIN_SNR * noise, OBJECT_LEVEL_FRACTION * percentile(magnitude.ravel(), 99.9))
     strong = (magnitude > level).view(np.uint8)
     strong = cv2.morphologyEx(strong, cv2.MORPH_CLOSE, np.ones((3, 3), np.uint8))
     n_lab, labels, stats, _ = cv2.connectedComponentsWithStats(strong, connectivity=8)

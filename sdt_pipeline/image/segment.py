@@ -9,14 +9,13 @@ being :attr:`Segmentation.factor`; :func:`coarse_to_full` maps coarse to full co
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 from functools import lru_cache
 
 import cv2
 import numpy as np
 
-from sdt_pipeline.physics import MAD_TO_SIGMA
+from sdt_pipeline.physics import percentile, robust_sigma
 
 __all__ = [
     "Segmentation",
@@ -161,49 +160,6 @@ def _pixels_per_coarse(factor: int) -> int:
     return factor * factor
 
 
-def _median(values: np.ndarray):
-    """``np.median`` of a 1-D float array (NaN when it holds one), to the bit.
-
-    One partition at the middle (a second order statistic costs as much again): the value just
-    below it is the largest of the lower part.
-    """
-    n = values.size
-    if n < 2 or values.dtype.kind != "f":
-        return np.median(values)
-    h = n // 2
-    part = np.partition(values, h)
-    upper = part[h:].max()  # NaN when there is one: NaNs sort last, max propagates them
-    if np.isnan(upper):
-        return upper
-    # numpy's mean of the two middle values: their sum, halved, in the array's precision
-    return part[h] if n % 2 else (part[:h].max() + part[h]) / 2
-
-
-def _robust_sigma(values: np.ndarray, *, centre: float | None = None) -> float:
-    """:func:`sdt_pipeline.physics.robust_sigma` of a 1-D array, to the bit (two partitions)."""
-    x = np.asarray(values, dtype=float)
-    ref = _median(x) if centre is None else centre
-    return float(MAD_TO_SIGMA * _median(np.abs(x - ref)))
-
-
-def _percentile(values: np.ndarray, q: float) -> float:
-    """``float(np.percentile(values, q))`` (linear interpolation) of a 1-D float array, to the
-    bit: the two order statistics around ``q`` interpolated as numpy does (in the array's
-    precision, from the nearer one)."""
-    n = values.size
-    virtual = (n - 1) * (q / 100)
-    if values.dtype.kind != "f" or not 0 <= virtual < n - 1:
-        return float(np.percentile(values, q))
-    lo = int(virtual)
-    part = np.partition(values, lo)
-    a, b = part[lo], part[lo + 1 :].min()  # NaNs sort last, min propagates them
-    if np.isnan(a) or np.isnan(b):
-        return math.nan
-    t = virtual - lo
-    diff = b - a
-    return float(b - diff * (1 - t) if t >= 0.5 else a + diff * t)
-
-
 def _powers(degree: int) -> list[tuple[int, int]]:
     return [(i, j) for i in range(degree + 1) for j in range(degree + 1 - i)]
 
@@ -284,12 +240,12 @@ def fit_background(coarse: np.ndarray, exclude: np.ndarray, *, degree: int = BAC
     coef = _lstsq(terms, vals)
     # one robust re-fit: drop dust and reflections that survived the exclusion
     resid = vals - terms @ coef
-    mad = _robust_sigma(resid)
+    mad = robust_sigma(resid)
     good = np.abs(resid) < 4 * max(mad, 1e-12)
     if np.count_nonzero(good) > 4 * n_terms:
         terms, vals = np.compress(good, terms, axis=0), vals[good]
         coef = _lstsq(terms, vals)
-        mad = _robust_sigma(vals - terms @ coef)
+        mad = robust_sigma(vals - terms @ coef)
     return _poly_grid(coef, coarse.shape, degree), float(mad)
 
 
@@ -458,7 +414,7 @@ def _outline_mask(
     indices, in raster order) make up the mask.
     """
     core_values = resid.ravel()[core]
-    peak = _percentile(core_values, PEAK_PERCENTILE)
+    peak = percentile(core_values, PEAK_PERCENTILE)
     level = OUTLINE_LEVEL * peak
     comp, (x, y, w, h) = _outline_component(resid > level, core, bool((core_values > level).all()))
     # holes filled within the box and a pixel of margin (the same contours as in the frame)

@@ -15,8 +15,8 @@ import numpy as np
 
 from sdt_pipeline.image.axis import axis_vectors
 from sdt_pipeline.image.edges import EdgeFit
-from sdt_pipeline.image.segment import _median
 from sdt_pipeline.image.spline import periodic_cubic
+from sdt_pipeline.physics import median
 
 __all__ = ["BeadShape", "bead_shape"]
 
@@ -171,7 +171,7 @@ def _centre_between_sides(
     if np.count_nonzero(side) >= MIN_SIDE_POINTS:
         zs = z[side]
         mid = 0.5 * (np.interp(zs, zt, yt) + np.interp(zs, zb, yb))
-        origin = origin + _median(mid) * e_y
+        origin = origin + median(mid) * e_y
     return origin
 
 
