@@ -40,6 +40,7 @@ from sdt_pipeline.physics import omega_from_rpm
 from sdt_pipeline.recordings import FrameRead, Recording, iter_frames
 from sdt_pipeline.recordings.ahead import read_ahead
 from sdt_pipeline.recordings.ranges import FrameRanges, frame_ranges, iter_range
+from sdt_pipeline.recordings.readers import truncated_reason
 
 __all__ = [
     "HEAD_FRAMES",
@@ -343,10 +344,7 @@ def merge_spans(
     first = head.rows[0]
     ident = {k: first[k] for k in ("recording", "rpm", "omega_rad_s")}
     for i in range(end, announced):
-        reason = (
-            f"{head.ranges.path}: truncated video (decoded {end} of the {announced} frames its "
-            f"header announces; frame {i} is missing)"
-        )
+        reason = truncated_reason(head.ranges.path, decoded=end, announced=announced, frame=i)
         rows.append(_missing_row(ident, i, reason, drop=drop))
     return rows
 

@@ -50,9 +50,9 @@ import cv2
 import numpy as np
 
 from sdt_pipeline.errors import RecordingError
-from sdt_pipeline.recordings.quiet import NativeStderr, quiet_ffmpeg
+from sdt_pipeline.recordings.quiet import NativeStderr, native_said, quiet_ffmpeg
 
-__all__ = ["CUT_SHORT", "PACKET_FOURCCS", "VideoFrames", "fourcc", "jpeg_frame", "native_said"]
+__all__ = ["CUT_SHORT", "PACKET_FOURCCS", "VideoFrames", "fourcc", "jpeg_frame"]
 
 #: Video codecs (FourCC, upper case) decoded from their packets, each one whole JPEG image
 #: (``"MJPG"``): none for now, see the module docstring.
@@ -68,12 +68,6 @@ _EOI_TAIL_BYTES = 4096
 _RAW_SEEK_EXACT_FROM = 2
 # CAP_PROP_FORMAT value of OpenCV's raw mode (packets, not decoded frames).
 _RAW_FORMAT = -1
-
-
-def native_said(text: str) -> str:
-    """What a native library printed, as a short parenthesis for a message (or nothing)."""
-    lines = [line.strip() for line in text.splitlines() if line.strip()]
-    return f" ({lines[0]})" if lines else ""
 
 
 def fourcc(cap: cv2.VideoCapture) -> str:

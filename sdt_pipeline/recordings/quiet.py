@@ -18,7 +18,7 @@ import tempfile
 from pathlib import Path
 from types import TracebackType
 
-__all__ = ["NativeStderr", "point_fd2_at", "quiet_ffmpeg", "restore_fd2"]
+__all__ = ["NativeStderr", "native_said", "point_fd2_at", "quiet_ffmpeg", "restore_fd2"]
 
 log = logging.getLogger("sdt_pipeline.recordings.readers")
 
@@ -33,6 +33,13 @@ def quiet_ffmpeg() -> None:
     calls change nothing (:class:`NativeStderr` still catches what is printed then).
     """
     os.environ.setdefault("OPENCV_FFMPEG_LOGLEVEL", _FFMPEG_QUIET_LEVEL)
+
+
+def native_said(text: str) -> str:
+    """What a native library printed (:attr:`NativeStderr.text`), as a short parenthesis for a
+    message (or nothing)."""
+    lines = [line.strip() for line in text.splitlines() if line.strip()]
+    return f" ({lines[0]})" if lines else ""
 
 
 def point_fd2_at(fd: int) -> int | None:

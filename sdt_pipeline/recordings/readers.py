@@ -39,9 +39,9 @@ import tifffile
 
 from sdt_pipeline.errors import RecordingError
 from sdt_pipeline.recordings.mjpeg import VideoFrames
-from sdt_pipeline.recordings.mjpeg import native_said as _said
 from sdt_pipeline.recordings.naming import frame_sequence, is_apple_double, is_hidden
 from sdt_pipeline.recordings.quiet import NativeStderr, quiet_ffmpeg
+from sdt_pipeline.recordings.quiet import native_said as _said
 
 __all__ = [
     "IMAGE_SUFFIXES",
@@ -57,6 +57,7 @@ __all__ = [
     "iter_frames",
     "read_frame",
     "read_frames",
+    "truncated_reason",
 ]
 
 log = logging.getLogger(__name__)
@@ -119,6 +120,15 @@ class _ChannelPicker:
         return np.ascontiguousarray(frame[:, :, self.channel])
 
 
+def truncated_reason(path: Path, *, decoded: int, announced: int, frame: int) -> str:
+    """Why frame ``frame`` of a truncated video is missing (its header announced ``announced``
+    frames; ``decoded`` could be decoded)."""
+    return (
+        f"{path}: truncated video (decoded {decoded} of the {announced} frames its header "
+        f"announces; frame {frame} is missing)"
+    )
+
+
 def _video_slot(
     index: int, frame: np.ndarray | str, pick: _ChannelPicker, video: VideoFrames
 ) -> FrameRead:
@@ -148,13 +158,8 @@ def _iter_video(path: Path) -> Iterator[FrameRead]:
                 f"{path}: no frame could be decoded (unreadable video){_said(video.stderr.text)}"
             )
         for i in range(n, video.announced):
-            yield FrameRead(
-                i,
-                None,
-                "missing",
-                f"{path}: truncated video (decoded {n} of the {video.announced} frames its "
-                f"header announces; frame {i} is missing)",
-            )
+            reason = truncated_reason(path, decoded=n, announced=video.announced, frame=i)
+            yield FrameRead(i, None, "missing", reason)
 
 
 def _tiff_pages(path: Path) -> Iterator[np.ndarray | FrameRead]:
