@@ -169,7 +169,12 @@ def test_chords_at_the_profiles_lines_are_the_chords(seed):
     mask[rng.integers(0, 60, 5), rng.integers(0, 80, 5)] = True  # stray pixels widen a line
     line_row, line_col = rng.integers(0, 60, 50), rng.integers(0, 80, 50)
     along_row = rng.random(50) < 0.5
-    row_chord, col_chord = edges._chords(mask, 4)
-    expected = np.where(along_row, row_chord[line_row], col_chord[line_col])
+
+    def extent(m, line):  # first to last pixel of each line, the mask's extent along it
+        first = np.argmax(m, axis=1)
+        last = m.shape[1] - 1 - np.argmax(m[:, ::-1], axis=1)
+        return np.where(m.any(axis=1), (last - first + 1) * 4, 0)[line]
+
+    expected = np.where(along_row, extent(mask, line_row), extent(mask.T, line_col))
     got = edges._chords_at(mask, 4, np.where(along_row, line_row, line_col), along_row)
     np.testing.assert_array_equal(got, expected)

@@ -47,8 +47,8 @@ from sdt_pipeline.image.edges import (
     RECENTRE_PASSES,
     RESIDUAL_REJECT_FACTOR,
     EdgeFit,
-    _chords,
-    _coarse_outline,
+    _profile_chords,
+    _profile_lines,
 )
 from sdt_pipeline.image.polarity import CoarseResidual, coarse_residual
 from sdt_pipeline.image.segment import (
@@ -413,15 +413,9 @@ def fit_step_edges(
         ``saturated_fraction`` that of the samples beyond the edge (the background's: a
         saturated core leaves the outer step intact).
     """
-    pts, normal = _coarse_outline(seg)
-    row_chord, col_chord = _chords(seg.mask, seg.factor)
-    horiz = np.abs(normal[:, 1]) >= np.abs(normal[:, 0])
-    step = np.where(horiz, np.sign(normal[:, 1]), np.sign(normal[:, 0])).astype(int)
-    base = np.rint(pts).astype(int)
-    ci = np.clip(base // seg.factor, 0, np.array(seg.mask.shape) - 1)
-    chord = np.where(horiz, row_chord[ci[:, 0]], col_chord[ci[:, 1]]).astype(float)
+    normal, base, direction, along_row = _profile_lines(seg)
+    chord = _profile_chords(seg, base, along_row)
     w_in = np.clip(chord / 4.0, PROFILE_IN_MIN_PX, STEP_PROFILE_IN_MAX_PX)
-    direction = np.where(horiz[:, None], [[0, 1]], [[1, 0]]) * step[:, None]
     params, resid, ok, n_sat, n_valid = _sample_and_fit_steps(
         image, base, direction, w_in, saturation, seg.noise
     )

@@ -25,7 +25,7 @@ from sdt_pipeline.image.edges import (
     RECENTRE_PASSES,
     RESIDUAL_REJECT_FACTOR,
     EdgeFit,
-    _coarse_outline,
+    _profile_lines,
     _sample_and_fit,
 )
 from sdt_pipeline.image.segment import Segmentation
@@ -69,11 +69,7 @@ def fit_projection_edges(
     -------
     EdgeFit
     """
-    pts, normal = _coarse_outline(seg)
-    horiz = np.abs(normal[:, 1]) >= np.abs(normal[:, 0])
-    step = np.where(horiz, np.sign(normal[:, 1]), np.sign(normal[:, 0])).astype(int)
-    base = np.rint(pts).astype(int)
-    direction = np.where(horiz[:, None], [[0, 1]], [[1, 0]]) * step[:, None]
+    normal, base, direction, _ = _profile_lines(seg)
     init = None
     first = previous.profiles.start(direction) if previous and previous.profiles else None
     if first is not None:

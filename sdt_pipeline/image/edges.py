@@ -190,21 +190,30 @@ def _coarse_outline(seg: Segmentation) -> tuple[np.ndarray, np.ndarray]:
     return coarse_to_full(p + 0.5 * normal, seg.factor), normal
 
 
-def _chords(mask: np.ndarray, factor: int) -> tuple[np.ndarray, np.ndarray]:
-    """Mask extent (full px) of each coarse row and each coarse column."""
+def _profile_lines(seg: Segmentation) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """The edge profiles around the coarse outline: ``(normal, base, direction, along_row)``.
 
-    def extent(m):
-        any_ = m.any(axis=1)
-        first = np.argmax(m, axis=1)
-        last = m.shape[1] - 1 - np.argmax(m[:, ::-1], axis=1)
-        return np.where(any_, (last - first + 1) * factor, 0)
+    Through each outline point (:func:`_coarse_outline`; ``normal`` its outward normal), the
+    profile is the row (``along_row``) or column of pixels closest to the normal: from its
+    ``base`` pixel, outward by the unit step ``direction``.
+    """
+    pts, normal = _coarse_outline(seg)
+    along_row = np.abs(normal[:, 1]) >= np.abs(normal[:, 0])
+    step = np.where(along_row, np.sign(normal[:, 1]), np.sign(normal[:, 0])).astype(int)
+    base = np.rint(pts).astype(int)
+    direction = np.where(along_row[:, None], [[0, 1]], [[1, 0]]) * step[:, None]
+    return normal, base, direction, along_row
 
-    return extent(mask), extent(mask.T)
+
+def _profile_chords(seg: Segmentation, base: np.ndarray, along_row: np.ndarray) -> np.ndarray:
+    """The mask's extent (full px, float) along each profile's coarse row or column."""
+    ci = np.clip(base // seg.factor, 0, np.array(seg.mask.shape) - 1)
+    return _chords_at(seg.mask, seg.factor, np.where(along_row, ci[:, 0], ci[:, 1]), along_row)
 
 
 def _chords_at(mask: np.ndarray, factor: int, line: np.ndarray, along_row: np.ndarray):
-    """:func:`_chords` of the coarse rows ``line[along_row]`` and the coarse columns
-    ``line[~along_row]``, in that one order (float): only the lines the profiles lie on."""
+    """The mask's extent (full px) along the coarse rows ``line[along_row]`` and the coarse
+    columns ``line[~along_row]``, in that one order (float): only the lines asked for."""
     out = np.zeros(line.size)
     for sel, m in ((along_row, mask), (~along_row, mask.T)):
         if sel.any():
@@ -235,15 +244,9 @@ def fit_edges(image: np.ndarray, seg: Segmentation, *, saturation: float | None 
     -------
     EdgeFit
     """
-    pts, normal = _coarse_outline(seg)
-    horiz = np.abs(normal[:, 1]) >= np.abs(normal[:, 0])  # profile along a row
-    step = np.where(horiz, np.sign(normal[:, 1]), np.sign(normal[:, 0])).astype(int)
-    base = np.rint(pts).astype(int)
-    ci = np.clip(base // seg.factor, 0, np.array(seg.mask.shape) - 1)
-    chord = _chords_at(seg.mask, seg.factor, np.where(horiz, ci[:, 0], ci[:, 1]), horiz)
-    rho = np.maximum(chord / 2.0, 2.0 * PROFILE_IN_MIN_PX)
+    normal, base, direction, along_row = _profile_lines(seg)
+    rho = np.maximum(_profile_chords(seg, base, along_row) / 2.0, 2.0 * PROFILE_IN_MIN_PX)
     w_in = np.clip(rho / 2.0, PROFILE_IN_MIN_PX, PROFILE_IN_MAX_PX)
-    direction = np.where(horiz[:, None], [[0, 1]], [[1, 0]]) * step[:, None]
 
     params, resid, ok, start, n_sat, n_valid = _fit_window(
         image, base, direction, rho, w_in, saturation
