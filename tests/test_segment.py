@@ -14,12 +14,14 @@ from sdt_pipeline.image.segment import (
     _fill_holes,
     _mask_moments,
     _outline_mask,
+    box_ceiling,
     box_saturation,
     coarse_to_full,
     downsample,
     fit_background,
     saturation_level,
     segment_bead,
+    sensor_ceiling,
 )
 from sdt_pipeline.physics import MAD_TO_SIGMA, median, percentile, robust_sigma
 
@@ -211,3 +213,4 @@ def test_box_saturation_counts_every_other_pixel_of_the_box(dtype):
     img[box[0].start + 2, box[1].start + 1 : box[1].start + 40] = top  # 39 columns, 19 sampled
     ceiling, n_saturated = box_saturation(img, seg)
     assert (ceiling, n_saturated) == (top, 19)
+    assert box_ceiling(img, seg) == ceiling == sensor_ceiling(img[box])

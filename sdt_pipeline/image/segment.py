@@ -19,12 +19,14 @@ from sdt_pipeline.physics import percentile, robust_sigma
 
 __all__ = [
     "Segmentation",
+    "box_ceiling",
     "box_saturation",
     "coarse_to_full",
     "downsample",
     "fit_background",
     "saturation_level",
     "segment_bead",
+    "sensor_ceiling",
 ]
 
 # Long side of the coarse image: enough pixels for a bead of ~1/10 of the field to be ~50 px
@@ -258,6 +260,27 @@ def saturation_level(max_value: float) -> float:
     return float(max_value)
 
 
+def sensor_ceiling(values: np.ndarray) -> float:
+    """:func:`saturation_level` of the largest of ``values``; for 8-bit data 255 without a pass
+    over them (no 8-bit value lies above it)."""
+    if values.dtype == np.uint8:
+        return saturation_level(0.0)
+    return saturation_level(float(values.max()))
+
+
+def _box_rows(image: np.ndarray, seg: Segmentation) -> np.ndarray:
+    """Every other row of the bead's box (``seg.mask``'s at full resolution), all columns."""
+    x, y, w, h = cv2.boundingRect(seg.mask.view(np.uint8))
+    f = seg.factor
+    return image[y * f : (y + h) * f : 2, x * f : (x + w) * f]
+
+
+def box_ceiling(image: np.ndarray, seg: Segmentation) -> float:
+    """The sensor ceiling (:func:`sensor_ceiling`) of the bead's box, every other row and
+    column (``seg``: a bead found in ``image``)."""
+    return sensor_ceiling(_box_rows(image, seg)[:, ::2])
+
+
 def box_saturation(image: np.ndarray, seg: Segmentation) -> tuple[float, int]:
     """The sensor ceiling (:func:`saturation_level`) and the samples at it in the bead's box
     (``seg.mask``'s at full resolution, every other row and column).
@@ -274,17 +297,12 @@ def box_saturation(image: np.ndarray, seg: Segmentation) -> tuple[float, int]:
     (float, int)
         The ceiling of the box's largest sample, and the samples at or above it.
     """
-    x, y, w, h = cv2.boundingRect(seg.mask.view(np.uint8))
-    f = seg.factor
-    rows = image[y * f : (y + h) * f : 2, x * f : (x + w) * f]
+    rows = _box_rows(image, seg)
     box = rows[:, ::2]
-    if image.dtype != np.uint8:
-        ceiling = saturation_level(float(box.max()))
-        return ceiling, int(np.count_nonzero(box >= ceiling))
-    # 8 bits: that ceiling whatever the largest sample; none at it unless a pixel of the rows
-    # (all columns: one pass of OpenCV's, not numpy's over every other one) reaches it
-    ceiling = saturation_level(0)
-    if cv2.minMaxLoc(rows)[1] < ceiling:
+    ceiling = sensor_ceiling(box)
+    # 8 bits: none at the ceiling unless a pixel of the rows (all columns: one pass of
+    # OpenCV's, not numpy's over every other one) reaches it
+    if image.dtype == np.uint8 and cv2.minMaxLoc(rows)[1] < ceiling:
         return ceiling, 0
     return ceiling, int(np.count_nonzero(box >= ceiling))
 

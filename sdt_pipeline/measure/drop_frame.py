@@ -69,12 +69,12 @@ from sdt_pipeline.image import (
     bead_shape,
     find_walls,
     fit_edges,
-    saturation_level,
     segment_bead,
 )
 from sdt_pipeline.image.brightfield import fit_step_edges, segment_silhouette
 from sdt_pipeline.image.drop_edges import fit_projection_edges
 from sdt_pipeline.image.polarity import CoarseResidual, coarse_residual, detect_polarity
+from sdt_pipeline.image.segment import box_ceiling, sensor_ceiling
 from sdt_pipeline.image.shape import BeadShape, _symmetry_axis
 from sdt_pipeline.measure.frame import (
     LOW_SNR,
@@ -245,14 +245,9 @@ def _find_walls(
 
 def _ceiling(image: np.ndarray, seg: Segmentation, imaging: str) -> float:
     """The sensor ceiling: from the drop's box (fluorescence) or the bright field (backlit)."""
-    if image.dtype == np.uint8:  # whatever its largest value
-        return saturation_level(0.0)
     if imaging == "brightfield":
-        return saturation_level(float(image[::2, ::2].max()))
-    rr, cc = np.nonzero(seg.mask)
-    f = seg.factor
-    box = image[rr.min() * f : (rr.max() + 1) * f : 2, cc.min() * f : (cc.max() + 1) * f : 2]
-    return saturation_level(float(box.max()))
+        return sensor_ceiling(image[::2, ::2])
+    return box_ceiling(image, seg)
 
 
 def _drop_edges(
