@@ -90,11 +90,9 @@ from sdt_pipeline.measure.young_laplace import (
     YoungLaplaceFit,
     drop_contour_px_rc,
     fit_young_laplace,
-    lam_for_aspect_ratio,
-    start_from_points,
     thickness_scale_px,
 )
-from solver._drop_family import pt_from_lam
+from sdt_pipeline.measure.young_laplace_start import start_from_points, start_from_size
 from solver.drop import vonnegut_factor, vonnegut_gamma
 
 __all__ = [
@@ -431,10 +429,12 @@ def _fit(
     if start is not None:
         begin = start.start
     else:
-        lam = lam_for_aspect_ratio(shape.length_px / shape.width_true_px)
-        apex = 0.5 * shape.width_true_px / (1.0 + float(pt_from_lam(lam)[0]))
-        begin = {"centre_rc": shape.centroid_rc, "axis_angle_rad": shape.axis_angle_rad}
-        begin.update(apex_radius_px=apex, lam=lam)
+        begin = start_from_size(
+            centre_rc=shape.centroid_rc,
+            axis_angle_rad=shape.axis_angle_rad,
+            length_px=shape.length_px,
+            width_px=shape.width_true_px,
+        )
     return fit_young_laplace(
         edges.boundary_px_rc, refractive_index=optics.refractive_index, **begin
     )

@@ -56,7 +56,6 @@ __all__ = [
     "lam_for_aspect_ratio",
     "meridian",
     "model_contour_px_rc",
-    "start_from_points",
     "thickness_scale_px",
 ]
 
@@ -169,26 +168,6 @@ def lam_for_aspect_ratio(aspect_ratio: float) -> float:
     """``lam`` of the drop with this true ``L/D`` (table, ~1e-9; clipped to a start range)."""
     x = float(np.clip(aspect_ratio, 1.0 + 1e-4, 30.0))
     return float(np.clip(drop_table().lam_of_zx(zeta(x - 1.0)), *LAM_BOUNDS))
-
-
-def start_from_points(
-    points_rc: np.ndarray, *, refractive_index: float, axis_angle_rad: float
-) -> dict[str, object]:
-    """The keywords ``centre_rc, axis_angle_rad, apex_radius_px, lam`` that start
-    :func:`fit_young_laplace` on edge points ``(N, 2)`` (image ``(row, col)`` px, apparent) from
-    their box about the axis ``axis_angle_rad``: its centre, ``L`` and ``n D`` (cheaper than the
-    model-free shape, and as good a start)."""
-    pts = np.asarray(points_rc, dtype=float)
-    e_z, e_y = axis_vectors(axis_angle_rad)
-    z, y = pts @ e_z, pts @ e_y
-    length = float(z.max() - z.min())
-    width = float(y.max() - y.min()) / float(refractive_index)
-    mid_z, mid_y = 0.5 * float(z.max() + z.min()), 0.5 * float(y.max() + y.min())
-    lam = lam_for_aspect_ratio(length / width)
-    centre = mid_z * e_z + mid_y * e_y
-    apex = 0.5 * width / (1.0 + float(pt_from_lam(lam)[0]))
-    start = {"centre_rc": (float(centre[0]), float(centre[1])), "axis_angle_rad": axis_angle_rad}
-    return {**start, "apex_radius_px": apex, "lam": lam}
 
 
 @dataclass(frozen=True)
