@@ -201,9 +201,8 @@ def _dense_sides(
     zd, yd = _smooth_outline(np.append(z, [z_left, z_right]), np.append(y, [0.0, 0.0]))
     inside = (zd >= z_left) & (zd <= z_right)
     (zt, yt), (zb, yb) = _side_profiles(zd[inside], yd[inside])
-    ends_z, zero = ([z_left], [z_right]), ([0.0], [0.0])
-    zt, yt = np.concatenate([ends_z[0], zt, ends_z[1]]), np.concatenate([zero[0], yt, zero[1]])
-    zb, yb = np.concatenate([ends_z[0], zb, ends_z[1]]), np.concatenate([zero[0], yb, zero[1]])
+    zt, yt = np.concatenate([[z_left], zt, [z_right]]), np.concatenate([[0.0], yt, [0.0]])
+    zb, yb = np.concatenate([[z_left], zb, [z_right]]), np.concatenate([[0.0], yb, [0.0]])
     return zt, yt, zb, yb
 
 
