@@ -33,8 +33,9 @@ from sdt_pipeline.pipeline.cache import (
 from sdt_pipeline.pipeline.drop import finish_drop_cached, is_drop
 from sdt_pipeline.pipeline.frame_tasks import FrameTask as _Task
 from sdt_pipeline.pipeline.frame_tasks import TaskOutcome as _TaskOutcome
-from sdt_pipeline.pipeline.frame_tasks import preload_report_modules, run_frame_tasks
+from sdt_pipeline.pipeline.frame_tasks import run_frame_tasks
 from sdt_pipeline.pipeline.plan import BeadPlan, RunPlan
+from sdt_pipeline.pipeline.preload import preload_report_modules
 from sdt_pipeline.pipeline.run import RunIdentity, lock_output, mark_complete, mark_incomplete
 
 __all__ = ["ProgressCallback", "RunResult", "run_plan"]

@@ -17,11 +17,9 @@ same way (:func:`sdt_pipeline.measure.drop_recording.drop_frame_rows`).
 from __future__ import annotations
 
 import concurrent.futures
-import importlib
 import math
 import multiprocessing
 import os
-import threading
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -49,7 +47,6 @@ __all__ = [
     "FrameTask",
     "TaskOutcome",
     "default_jobs",
-    "preload_report_modules",
     "run_frame_tasks",
 ]
 
@@ -58,9 +55,6 @@ __all__ = [
 SPAN_FRAMES = 32
 # One recording of fewer frames than this: not worth starting worker processes.
 MIN_POOL_FRAMES = 48
-# What this process draws the reports with once the frames are measured: imported while the
-# workers measure (this process waits for them meanwhile), not after.
-REPORT_MODULES = ("matplotlib.figure", "matplotlib.backends.backend_agg")
 
 
 def default_jobs() -> int:
@@ -179,18 +173,6 @@ def run_frame_tasks(
         except BaseException:
             pool.shutdown(wait=False, cancel_futures=True)
             raise
-
-
-def preload_report_modules() -> None:
-    """Import :data:`REPORT_MODULES` in a background thread: the frame stage leaves this
-    process's thread (waiting for workers) or a core (decoding ahead) idle now and then, and
-    the report needs them right after it."""
-
-    def load() -> None:
-        for name in REPORT_MODULES:
-            importlib.import_module(name)
-
-    threading.Thread(target=load, daemon=True).start()
 
 
 def _run_pool(pool, tasks: Sequence[FrameTask], jobs: int, done) -> None:
