@@ -25,7 +25,8 @@ from sdt_pipeline import pipeline
 from sdt_pipeline.cli import analyze, synth
 from sdt_pipeline.cli._capture import LOG_NAME
 from sdt_pipeline.errors import RecordingError
-from sdt_pipeline.pipeline import execute, outputs
+from sdt_pipeline.measure import streams
+from sdt_pipeline.pipeline import outputs
 
 BIN = Path(sys.executable).parent
 FAST = ["--no-fem", "--overlays", "none", "--quiet"]
@@ -144,18 +145,19 @@ def test_a_killed_force_rerun_leaves_no_summary_and_says_incomplete(sample, copi
     assert marker.startswith("run ") and not any(i in marker for i in old_ids)
 
 
-def _library_noise(recording, experiment):
+def _library_noise(frames, recording, experiment, walls):
     """A frame analysis that makes the noise libraries make, then skips the recording."""
     os.write(2, b"libpng error: IDAT: incorrect data check\n")
     warnings.warn("overflow encountered in exp", RuntimeWarning, stacklevel=1)
     raise RecordingError(f"{recording.path}: frame 2 unreadable")
+    yield  # a generator of rows, as the frame analysis is
 
 
 def test_library_output_goes_to_the_log_not_the_terminal(tmp_path, monkeypatch, capfd):
     video_dir = tmp_path / "vd"
     _noise_bead(video_dir / "B1")
     out = tmp_path / "out"
-    monkeypatch.setattr(execute, "analyze_recording", _library_noise)
+    monkeypatch.setattr(streams, "recording_rows", _library_noise)
     # in this process (--jobs 1), where the patched analysis runs
     assert analyze.main([str(video_dir), "--out", str(out), "--no-fem", "--jobs", "1"]) == 1
     err = capfd.readouterr().err

@@ -48,6 +48,7 @@ __all__ = [
     "Span",
     "SpanRows",
     "frame_row",
+    "head_axis",
     "measure_frame_rows",
     "measure_head",
     "measure_span",
@@ -55,6 +56,7 @@ __all__ = [
     "median_walls",
     "merge_spans",
     "one_opencv_thread",
+    "recording_rows",
     "split_spans",
     "start_worker",
 ]
@@ -206,8 +208,11 @@ def measure_frame_rows(
         yield row
 
 
-def _rows(frames: Iterable[FrameRead], recording: Recording, experiment: Experiment, walls):
-    """The rows of ``frames``: a bead's, or a liquid drop's (``experiment.kind``)."""
+def recording_rows(
+    frames: Iterable[FrameRead], recording: Recording, experiment: Experiment, walls
+) -> Iterator[dict]:
+    """The rows of ``frames`` (lazily, in order): a bead's, or a liquid drop's
+    (``experiment.kind``), ``walls`` the capillary axis for the frames after the head."""
     if experiment.kind == "drop":
         # imported here: the drop analysis needs scipy, which bead workers never load
         from sdt_pipeline.measure.drop_recording import drop_frame_rows
@@ -257,18 +262,18 @@ def _measure_head(recording: Recording, experiment: Experiment, split: bool) -> 
     frames = read_ahead(iter_frames(recording.path, native=True))
     try:
         head_reads = list(itertools.islice(frames, HEAD_FRAMES))
-        head = list(_rows(head_reads, recording, experiment, None))
+        head = list(recording_rows(head_reads, recording, experiment, None))
         ranges = frame_ranges(recording.path, head_reads) if split else None
         if ranges is not None:
-            return SpanRows(tuple(head), len(head), _axis(head), ranges)
-        rest = list(_rows(frames, recording, experiment, _axis(head)))
+            return SpanRows(tuple(head), len(head), head_axis(head), ranges)
+        rest = list(recording_rows(frames, recording, experiment, head_axis(head)))
     finally:
         frames.close()
     rows = (*head, *rest)
-    return SpanRows(rows, len(rows), _axis(head))
+    return SpanRows(rows, len(rows), head_axis(head))
 
 
-def _axis(head: Sequence[dict]) -> WallAxis | None:
+def head_axis(head: Sequence[dict]) -> WallAxis | None:
     """The capillary axis the head's frames found (the frames measured: a drop's lost and
     skipped rows carry no wall columns)."""
     return median_walls([r for r in head if "wall_row_px" in r])
@@ -289,7 +294,7 @@ def measure_span(recording: Recording, experiment: Experiment, span: Span) -> Sp
 def _measure_span(recording: Recording, experiment: Experiment, span: Span) -> SpanRows:
     frames = read_ahead(iter_range(span.ranges, span.start, span.stop, native=True))
     try:
-        rows = tuple(_rows(frames, recording, experiment, span.walls))
+        rows = tuple(recording_rows(frames, recording, experiment, span.walls))
     finally:
         frames.close()
     return SpanRows(rows, span.start + len(rows))

@@ -11,16 +11,12 @@ to the log (``sdt_pipeline.pipeline.library``, debug level), not to standard err
 from __future__ import annotations
 
 import logging
-import warnings
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
 import pandas as pd
 
-from sdt_pipeline.errors import SDTError
-from sdt_pipeline.measure import analyze_recording
-from sdt_pipeline.measure.drop_recording import analyze_drop_recording
 from sdt_pipeline.pipeline import outputs
 from sdt_pipeline.pipeline.bead import BeadOutcome, finish_bead_cached
 from sdt_pipeline.pipeline.cache import (
@@ -203,42 +199,11 @@ def _cache_folder_error(bead_out: Path) -> str | None:
     return None
 
 
-def _analyze_task(task: _Task) -> _TaskOutcome:
-    """Analyse one recording and cache its frame table.
-
-    Runs in worker processes, so it takes and returns plain picklable data.
-    """
-    with warnings.catch_warnings(record=True) as caught:
-        outcome = _analyze_and_cache(task)
-    if not caught:
-        return outcome
-    context = f"{task.bead}/{task.recording.name}"
-    found = tuple(f"{context}: {w.category.__name__}: {w.message}" for w in caught)
-    return _TaskOutcome(outcome.skipped, outcome.write_error, found)
-
-
-def _analyze_and_cache(task: _Task) -> _TaskOutcome:
-    try:
-        analyze = analyze_drop_recording if task.experiment.kind == "drop" else analyze_recording
-        frames = analyze(task.recording, task.experiment)
-    except SDTError as exc:
-        return _TaskOutcome(skipped=str(exc))
-    except Exception as exc:  # a batch must survive one odd file; the message says it is a bug
-        return _TaskOutcome(
-            skipped=f"{task.recording.path}: unexpected {type(exc).__name__} in the frame "
-            f"analysis ({exc}); please report it"
-        )
-    try:
-        outputs.write_csv(task.cache_file, frames)
-    except OSError as exc:
-        return _TaskOutcome(write_error=outputs.os_error_message(exc))
-    return _TaskOutcome()
-
-
 def _run_tasks(
     tasks: Sequence[_Task], *, jobs: int, progress: ProgressCallback | None
 ) -> dict[int, _TaskOutcome]:
-    """Run ``_analyze_task`` on every task (in worker processes when ``jobs > 1``)."""
+    """Analyse every task's recording and cache its frame table (in worker processes when
+    ``jobs > 1``; :mod:`~sdt_pipeline.pipeline.frame_tasks`)."""
     outcomes: dict[int, _TaskOutcome] = {}
 
     def done(i: int, outcome: _TaskOutcome) -> None:
@@ -248,10 +213,5 @@ def _run_tasks(
 
     if tasks:
         preload_report_modules()  # the report's matplotlib, while the frames are measured
-    if jobs <= 1 or not tasks:
-        for i, task in enumerate(tasks):
-            done(i, _analyze_task(task))
-        return outcomes
-    # in worker processes, long recordings in spans of frames (pipeline.frame_tasks)
-    run_frame_tasks(tasks, jobs=jobs, done=done)
+        run_frame_tasks(tasks, jobs=jobs, done=done)
     return outcomes

@@ -15,6 +15,7 @@ import logging
 import os
 import sys
 import tempfile
+import threading
 from pathlib import Path
 from types import TracebackType
 
@@ -68,12 +69,64 @@ def restore_fd2(saved: int | None) -> None:
     os.close(saved)
 
 
+class _SharedCapture:
+    """File descriptor 2 pointed at one temporary file while any thread is inside a
+    :class:`NativeStderr` block (several threads decode at once; fd 2 is the process's)."""
+
+    def __init__(self):
+        self.lock = threading.Lock()
+        self.file = None
+        self.depth = 0
+        self.saved: int | None = None
+        self.taken = 0  # how far the blocks that ended have taken the file's text
+
+    def enter(self) -> bool:
+        """Start a block; whether anything is captured (there is a temporary file and a usable
+        descriptor 2)."""
+        with self.lock:
+            if self.depth == 0:
+                try:
+                    if self.file is None:
+                        # kept open for the process: every block shares it
+                        self.file = tempfile.TemporaryFile(buffering=0)  # noqa: SIM115
+                except OSError:  # no temporary file: nothing to capture
+                    return False
+                self.saved = point_fd2_at(self.file.fileno())
+                if self.saved is None:
+                    return False
+            self.depth += 1
+            return True
+
+    def leave(self) -> str:
+        """End a block; what was written that no block ending earlier took (each line goes
+        to one block, though maybe to another thread's, written meanwhile)."""
+        with self.lock:
+            fd = self.file.fileno()
+            size = os.fstat(fd).st_size
+            text = os.pread(fd, size - self.taken, self.taken) if size > self.taken else b""
+            self.taken = max(self.taken, size)
+            self.depth -= 1
+            if self.depth == 0:
+                restore_fd2(self.saved)
+                self.saved = None
+                os.ftruncate(fd, 0)  # nobody reads it now: start again from empty
+                os.lseek(fd, 0, os.SEEK_SET)  # (fd 2 wrote through the same offset)
+                self.taken = 0
+            return text.decode(errors="replace")
+
+
+_CAPTURE = _SharedCapture()
+
+
 class NativeStderr:
     """Capture what native code writes to file descriptor 2 inside ``with`` blocks.
 
     Reusable: each ``with`` block appends what was written during it to :attr:`text` (and logs
-    it, naming ``source``); :meth:`close` frees the temporary file. Not for concurrent use by
-    several threads (file descriptor 2 is the process's).
+    it, naming ``source``). Safe with several threads: while any of them is inside a block,
+    fd 2 points at one shared temporary file, and each block that ends takes what was written
+    to it that no block ending earlier took (so a line another thread's decoder printed at the
+    same moment may be named with this source; native decoders print only for damaged data,
+    and ffmpeg is asked to keep quiet).
 
     Parameters
     ----------
@@ -84,18 +137,10 @@ class NativeStderr:
     def __init__(self, source: Path | str):
         self.source = source
         self.text = ""
-        self._file = None
-        self._saved: int | None = None
-        self._read_to = 0
+        self._capturing = False
 
     def __enter__(self) -> NativeStderr:
-        try:
-            if self._file is None:
-                self._file = tempfile.TemporaryFile(buffering=0)
-        except OSError:  # no temporary file: nothing to capture
-            self._saved = None
-            return self
-        self._saved = point_fd2_at(self._file.fileno())
+        self._capturing = _CAPTURE.enter()
         return self
 
     def __exit__(
@@ -104,20 +149,14 @@ class NativeStderr:
         exc: BaseException | None,
         tb: TracebackType | None,
     ) -> None:
-        if self._saved is None:
+        if not self._capturing:
             return
-        restore_fd2(self._saved)
-        self._saved = None
-        fd = self._file.fileno()
-        size = os.fstat(fd).st_size
-        if size > self._read_to:
-            new = os.pread(fd, size - self._read_to, self._read_to).decode(errors="replace")
-            self._read_to = size
+        new = _CAPTURE.leave()
+        self._capturing = False
+        if new:
             self.text += new
             log.debug("%s: the decoder said: %s", self.source, new.strip())
 
     def close(self) -> None:
-        """Free the temporary file (the text is kept)."""
-        if self._file is not None:
-            self._file.close()
-            self._file = None
+        """Kept for the callers that free their capture when done (the text is kept; the
+        shared temporary file stays open for the process)."""
