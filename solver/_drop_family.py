@@ -15,11 +15,12 @@ from __future__ import annotations
 from collections.abc import Callable
 from dataclasses import dataclass
 from functools import cache
+from typing import TYPE_CHECKING
 
 import numpy as np
-from scipy.interpolate import BSpline, make_interp_spline
-from scipy.optimize import brentq
-from scipy.special import expit
+
+if TYPE_CHECKING:
+    from scipy.interpolate import BSpline
 
 #: Upper end of closed drops: at ``alpha = 4/27`` the drop is an infinite cylinder of radius 3b/2.
 ALPHA_MAX = 4.0 / 27.0
@@ -39,6 +40,8 @@ _TABLE_LAM = np.concatenate([np.linspace(-19.0, 40.0, 656), np.linspace(40.0, 60
 
 def pt_from_lam(lam):
     """``(p, t)`` from ``lam = log(p/t)`` (vectorised, both to full relative precision)."""
+    from scipy.special import expit  # lazy: scipy is slow to import (see solver.law_table)
+
     return 0.5 * expit(lam), 0.5 * expit(-np.asarray(lam, dtype=float))
 
 
@@ -53,6 +56,8 @@ def pt_from_alpha(alpha: float) -> tuple[float, float]:
         return pt_from_gap(ALPHA_MAX - alpha)
     if alpha == 0.0:
         return 0.0, 0.5
+    from scipy.optimize import brentq  # lazy: scipy is slow to import (see solver.law_table)
+
     # rho = 1 + p is the root of alpha rho**3 - rho + 1 = 0 in (1, 3/2)
     p = brentq(lambda q: alpha * (1.0 + q) ** 3 - q, 0.0, 0.5, xtol=1e-300, maxiter=500)
     return p, 0.5 - p
@@ -61,6 +66,8 @@ def pt_from_alpha(alpha: float) -> tuple[float, float]:
 def pt_from_gap(gap: float) -> tuple[float, float]:
     if gap > 0.5 * ALPHA_MAX:
         return pt_from_alpha(ALPHA_MAX - gap)
+    from scipy.optimize import brentq  # lazy: scipy is slow to import (see solver.law_table)
+
     # the cubic factorised at the double root 3/2 of alpha = 4/27: no cancellation for tiny gaps
     t = brentq(
         lambda u: (4.0 / 27.0) * u * u * (4.5 - u) - gap * (1.5 - u) ** 3,
@@ -127,6 +134,8 @@ def solve_lam(target: float, quantity: Callable[[float], float], guess: float) -
     while residual(hi) < 0.0:
         step *= 4.0
         hi += step
+    from scipy.optimize import brentq  # lazy: scipy is slow to import (see solver.law_table)
+
     return brentq(residual, lo, hi, xtol=1e-14, rtol=1e-15, maxiter=200)
 
 
@@ -161,6 +170,8 @@ class _Spline:
 
     @classmethod
     def fit(cls, x: np.ndarray, y: np.ndarray, *, linear_below: bool = True) -> _Spline:
+        from scipy.interpolate import make_interp_spline  # lazy: see solver.law_table
+
         s = make_interp_spline(x, y, k=5)
         d = s.derivative()
         ends = (float(x[0]), float(x[-1]))

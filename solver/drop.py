@@ -31,7 +31,6 @@ from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
-from scipy.integrate import solve_ivp
 
 from solver._drop_family import (
     ALPHA_MAX,
@@ -175,6 +174,8 @@ def _check_parameter(alpha: float | None, alpha_gap: float | None) -> tuple[floa
 
 
 def _profile_ode(p: float, t: float, n_points: int) -> DropShape:
+    from scipy.integrate import solve_ivp  # lazy: scipy is slow to import (see solver.law_table)
+
     _, alpha, gap = (float(v) for v in rho_alpha_gap(p, t))
 
     def rhs(_s, y):
@@ -212,6 +213,8 @@ def _profile_ode(p: float, t: float, n_points: int) -> DropShape:
 
 
 def _profile_first_integral(p: float, t: float, n_points: int) -> DropShape:
+    from scipy.integrate import solve_ivp  # lazy: scipy is slow to import (see solver.law_table)
+
     if p <= 0.0:
         raise ValueError("the first integral needs alpha > 0 (use method='ode' for the sphere)")
     rho, alpha, gap = (float(v) for v in rho_alpha_gap(p, t))

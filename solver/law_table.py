@@ -23,7 +23,9 @@ at small strain: a pilot study on a cheaper mesh put the interpolation error at 
 against ~1e-2 for g itself in ``1/Jm``), of ``s_end`` in ``(ln(1 + beta), q)``, and of the
 contours. The build checks the table against fresh FE solves at random off-grid points and
 records the result in the provenance (``accuracy``). This module is numpy/scipy only; building
-is :mod:`solver.build`.
+is :mod:`solver.build`. scipy is imported where a table is read or evaluated, not with the module:
+the pipeline's cache keys need only :data:`LAW_GRIDS`, before the frames are measured, and scipy
+is then imported in the background (:mod:`sdt_pipeline.pipeline.preload`).
 """
 
 from __future__ import annotations
@@ -35,12 +37,14 @@ from collections.abc import Mapping
 from dataclasses import dataclass, replace
 from functools import lru_cache
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
-from scipy.interpolate import BSpline, NdBSpline, make_interp_spline
 
 from solver.table import DATA_DIR, TableRangeError
+
+if TYPE_CHECKING:
+    from scipy.interpolate import BSpline, NdBSpline
 
 __all__ = [
     "LAW_BETA_NODES",
@@ -163,6 +167,8 @@ def law_table_path(law: str) -> Path:
 def _tensor_spline(axes: tuple[np.ndarray, ...], values: np.ndarray) -> NdBSpline:
     """The tensor-product cubic not-a-knot interpolant of ``values`` on the grid ``axes``
     (trailing dimensions of ``values`` beyond ``len(axes)`` are batch dimensions)."""
+    from scipy.interpolate import NdBSpline, make_interp_spline  # lazy: see the module docstring
+
     coef = np.asarray(values, dtype=float)
     knots = []
     for axis, x in enumerate(axes):
@@ -196,6 +202,8 @@ class LawTable:
         s_end = _tensor_spline((x, self._q), np.asarray(arrays["s_end"], dtype=float))
         # Evaluated at one q at a time (a fit has one law parameter): the coefficients are
         # contracted with the q basis (exact), then with the x basis for each distinct beta.
+        from scipy.interpolate import BSpline  # lazy: see the module docstring
+
         (self._kt, self._kx, kq), self._ch = h.t, h.c
         self._cs = s_end.c
         self._bx = BSpline(self._kx, np.eye(len(self._kx) - 4), 3)
@@ -269,6 +277,8 @@ class LawTable:
         if at is None:
             if len(self._at_q) > 16:
                 self._at_q.clear()
+            from scipy.interpolate import BSpline  # lazy: see the module docstring
+
             bq, bq1 = self._bq(q), self._bq1(q)
             s = BSpline(self._kx, self._cs @ bq, 3)
             at = self._at_q[q] = _AtQ(
@@ -304,6 +314,8 @@ class LawTable:
 
     def _h_parts(self, at: _AtQ, t: np.ndarray, x: np.ndarray, derivatives: bool):
         """h and, with ``derivatives``, (h_t, h_x, h_q) at the points (t, x), at q."""
+        from scipy.interpolate import BSpline, NdBSpline  # lazy: see the module docstring
+
         n_out = 4 if derivatives else 1
         out = [np.empty(t.shape) for _ in range(n_out)]
         ux, inverse = np.unique(x.ravel(), return_inverse=True)

@@ -11,7 +11,8 @@ Grid. For each node ``beta_j`` the FE sweep runs until ``d >= D_TOP``; ``s_end(b
 
 Interpolation: bicubic spline of ``g`` in ``(t, beta)`` and a cubic spline of ``s_end(beta)``
 (both C2); contours by tensor-product cubic interpolation. This module loads and interpolates
-(numpy/scipy only); building a table (DOLFINx) is :mod:`solver.build`, where ``D_TOP``,
+(numpy/scipy only; scipy imported when a table is read, not with the module: see
+:mod:`solver.law_table`); building a table (DOLFINx) is :mod:`solver.build`, where ``D_TOP``,
 ``ALPHA_LINEAR`` and the other grid settings are defined.
 """
 
@@ -25,7 +26,6 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from scipy.interpolate import CubicSpline, RectBivariateSpline, RegularGridInterpolator
 
 DATA_DIR = Path(__file__).parent / "data"
 TABLE_PATH = DATA_DIR / "model_table.npz"
@@ -73,6 +73,9 @@ class ModelTable:
         self._theta = np.asarray(arrays["theta"], dtype=float)
         self.provenance: dict[str, Any] = json.loads(str(arrays["provenance"]))
         self.provenance.setdefault("file", source)
+        # lazy: see the module docstring
+        from scipy.interpolate import CubicSpline, RectBivariateSpline, RegularGridInterpolator
+
         self._g_spline = RectBivariateSpline(self._t, self._beta, self._g, kx=3, ky=3, s=0)
         self._s_spline = CubicSpline(self._beta, self._s_end)
         self._ds_spline = self._s_spline.derivative()

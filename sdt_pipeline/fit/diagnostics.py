@@ -21,7 +21,6 @@ from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
 import numpy as np
-from scipy import special  # the distributions' tails (scipy.stats: slow to import)
 
 from sdt_pipeline.fit.uncertainty import CHI2_P_VALUE_WARNING, EXACT_FIT_RESIDUAL
 
@@ -146,6 +145,8 @@ def _few_points(fit: FitFigures) -> list[str]:
 
 
 def _chi2_tails(fit: FitFigures) -> list[str]:
+    from scipy import special  # lazy (see solver.law_table); scipy.stats: slower still
+
     if not (fit.weighted and fit.dof > 0):
         return []
     out = []
@@ -187,6 +188,8 @@ def _residual_trend(fit: FitFigures) -> list[str]:
 
 def _law_inadequate(fit: FitFigures) -> list[str]:
     """A neo-Hookean fit with chi² far too large *and* a residual trend: another law?"""
+    from scipy import special  # lazy (see solver.law_table); scipy.stats: slower still
+
     if not (fit.law == "neo-hookean" and fit.suggest_law_auto and fit.weighted and fit.dof > 0):
         return []
     if not float(special.chdtrc(fit.dof, fit.chi2)) < LAW_INADEQUATE_P_VALUE:  # chi2.sf
@@ -354,6 +357,8 @@ def short_fit_warning(text: str, result: FitResult) -> str:
 def quadratic_trend_p(x: np.ndarray, r: np.ndarray) -> float:
     """F-test p-value of a quadratic in ``x`` explaining the scatter of ``r`` about its mean
     (small: the residuals follow a smooth curve rather than scatter)."""
+    from scipy import special  # lazy (see solver.law_table); scipy.stats: slower still
+
     n = r.size
     if n < 4:
         return 1.0

@@ -30,7 +30,6 @@ from dataclasses import dataclass, field
 
 import numpy as np
 import pandas as pd
-from scipy import special  # the chi² tail (scipy.stats: slow to import)
 
 from sdt_pipeline import flags
 from sdt_pipeline.errors import FitError, InputTableError
@@ -115,6 +114,8 @@ def weighted_mean(
     ValueError
         No value.
     """
+    from scipy import special  # lazy (see solver.law_table); scipy.stats: slower still
+
     y, e = np.asarray(values, dtype=float), np.asarray(errors, dtype=float)
     n = int(y.size)
     if n == 0:

@@ -32,7 +32,6 @@ from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import ArrayLike
-from scipy import special  # the distributions' tails (scipy.stats: slow to import)
 
 from solver.drop import vonnegut_factor
 
@@ -156,6 +155,8 @@ def trend_test(
     TrendTest
         With nan slope and ``significant`` False below 3 points or when ``x`` does not vary.
     """
+    from scipy import special  # lazy (see solver.law_table); scipy.stats: slower still
+
     x, y, err = (np.asarray(a, dtype=float) for a in (x, values, errors))
     n = int(x.size)
     if n < 3 or np.ptp(x) <= 0:
@@ -265,6 +266,8 @@ def refractive_index_hypothesis(
     IndexHypothesis
         nan fields below 3 points or when the sensitivities do not vary.
     """
+    from scipy import special  # lazy (see solver.law_table); scipy.stats: slower still
+
     x, y, err = (np.asarray(a, dtype=float) for a in (aspect_ratio, values, errors))
     s = index_sensitivity(x)
     spread = float(np.ptp(s)) if s.size else math.nan

@@ -17,7 +17,6 @@ from typing import Protocol
 
 import numpy as np
 from numpy.typing import ArrayLike
-from scipy.interpolate import CubicSpline
 
 import solver
 from sdt_pipeline.errors import FitError, FitInputError
@@ -74,6 +73,8 @@ class AsymptoteLaw:
     """
 
     def __init__(self, coef: Coefficients) -> None:
+        from scipy.interpolate import CubicSpline  # lazy: see solver.law_table
+
         self.beta_max = float(getattr(coef, "beta_max", _ASYMPTOTE_DEFAULT_BETA_MAX))
         grid = np.linspace(0.0, self.beta_max, _ASYMPTOTE_GRID)
         self._a = CubicSpline(grid, np.asarray(coef.a(grid), dtype=float))

@@ -12,7 +12,6 @@ import math
 from collections.abc import Callable, Sequence
 
 import numpy as np
-from scipy import optimize
 
 from sdt_pipeline.fit.models import ForwardModel, fitted_parameters
 
@@ -91,6 +90,8 @@ class LeastSquaresProblem:
         is put exactly there when within :data:`AT_BOUND`; the others are bounded only by the
         search box (the model's range) and start strictly inside it.
         """
+        from scipy import optimize  # lazy: scipy is slow to import (see solver.law_table)
+
         box = self.bounds()
         physical = [
             math.isfinite(p.lower) or math.isfinite(p.upper) for p in fitted_parameters(self.model)

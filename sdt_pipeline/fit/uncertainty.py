@@ -20,7 +20,6 @@ from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
-from scipy import optimize, special  # special.chdtrc: chi2.sf without scipy.stats
 
 from sdt_pipeline.fit.inputs import FitInputs
 from sdt_pipeline.fit.problem import LeastSquaresProblem, minimize_1d, minimize_nd
@@ -61,6 +60,8 @@ _GAMMA_MIN_STEP_REL = 1e-6
 
 def birge_ratio2(chi2: float, dof: int) -> float:
     """chi²/dof when chi² is improbably large (p < CHI2_P_VALUE_WARNING), else 1."""
+    from scipy import special  # lazy (see solver.law_table); chdtrc: chi2.sf without scipy.stats
+
     if dof > 0 and float(special.chdtrc(dof, chi2)) < CHI2_P_VALUE_WARNING:
         return chi2 / dof
     return 1.0
@@ -276,6 +277,8 @@ def _interval_end(
     sign: float,
 ) -> float:
     """One end of :func:`profile_interval`: step out, then bracket the crossing."""
+    from scipy import optimize  # lazy: see solver.law_table
+
     x_in, inner = x_best, inner_best
     h = step
     x_out = math.nan

@@ -38,7 +38,6 @@ from dataclasses import dataclass
 
 import cv2
 import numpy as np
-from scipy.special import ndtr
 
 from sdt_pipeline.image.edges import (
     EDGE_MARGIN_PX,
@@ -240,6 +239,8 @@ def _pdf(u: np.ndarray) -> np.ndarray:
 def blurred_step(x: np.ndarray, sigma: np.ndarray, *, derivatives: bool = False):
     """Pixel-averaged blurred unit step ``S(x)`` (0 outside, 1 inside; ``x`` inward distance
     from the edge, px) and optionally ``∂S/∂x``, ``∂S/∂σ`` (see the module docstring)."""
+    from scipy.special import ndtr  # lazy: scipy is slow to import (see solver.law_table)
+
     hi, lo = (x + 0.5) / sigma, (x - 0.5) / sigma
     p_hi, p_lo = _pdf(hi), _pdf(lo)
     c_hi, c_lo = ndtr(hi), ndtr(lo)

@@ -44,7 +44,6 @@ from pathlib import Path
 import cv2
 import numpy as np
 import pandas as pd
-from scipy import special  # the t tail (scipy.stats: slow to import)
 
 from sdt_pipeline import flags
 from sdt_pipeline.config import Experiment
@@ -190,6 +189,8 @@ class _Drift:
 
 def _drift(x: np.ndarray, y: np.ndarray, ref: float, own_sigma: float) -> _Drift:
     """The plateau's line through ``(x, y)`` (see :class:`_Drift`)."""
+    from scipy import special  # lazy: see solver.law_table; scipy.stats: slower still
+
     if x.size < 3 or np.ptp(x) <= 0:
         return _Drift(math.nan, math.nan, math.nan)
     xm = x.mean()
