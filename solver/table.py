@@ -21,7 +21,7 @@ from __future__ import annotations
 import json
 import math
 import os
-from functools import lru_cache
+from functools import cached_property, lru_cache
 from pathlib import Path
 from typing import Any
 
@@ -73,14 +73,20 @@ class ModelTable:
         self._theta = np.asarray(arrays["theta"], dtype=float)
         self.provenance: dict[str, Any] = json.loads(str(arrays["provenance"]))
         self.provenance.setdefault("file", source)
-        # lazy: see the module docstring
-        from scipy.interpolate import CubicSpline, RectBivariateSpline, RegularGridInterpolator
+        from scipy.interpolate import CubicSpline, RectBivariateSpline  # lazy: module docstring
 
         self._g_spline = RectBivariateSpline(self._t, self._beta, self._g, kx=3, ky=3, s=0)
         self._s_spline = CubicSpline(self._beta, self._s_end)
         self._ds_spline = self._s_spline.derivative()
+
+    @cached_property
+    def _contour_interp(self):
+        """The contours' cubic interpolant, built when a contour is first asked for (it takes
+        most of a table's load, and a fit without overlays never asks)."""
+        from scipy.interpolate import RegularGridInterpolator  # lazy: see the module docstring
+
         nt, nb, nc, _ = self._contours.shape
-        self._contour_interp = RegularGridInterpolator(
+        return RegularGridInterpolator(
             (self._t, self._beta), self._contours.reshape(nt, nb, nc * 2), method="cubic"
         )
 
