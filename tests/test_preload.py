@@ -1,0 +1,75 @@
+"""What ``sdt-analyze`` imports before its frame stage, and what it imports in the background
+meanwhile (:mod:`sdt_pipeline.pipeline.preload`)."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+from scipy.interpolate import RegularGridInterpolator
+
+from sdt_pipeline.pipeline.preload import FIT_MODULES, PRELOADED_MODULES, REPORT_MODULES
+from solver import TableRangeError
+from solver.table import TABLE_PATH, ModelTable
+
+
+def _run(code: str) -> None:
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300)
+    assert out.returncode == 0, out.stderr
+
+
+def test_the_pipeline_imports_no_scipy_and_no_matplotlib():
+    # the frame stage starts as soon as these are imported: scipy and matplotlib come later
+    _run(
+        "import sys\n"
+        "import sdt_pipeline.cli.analyze, sdt_pipeline.pipeline\n"
+        "import sdt_pipeline.pipeline.frame_tasks, sdt_pipeline.pipeline.execute\n"
+        "import solver.table, solver.law_table, solver.drop\n"
+        "bad = sorted(m for m in sys.modules if m.split('.')[0] in ('scipy', 'matplotlib'))\n"
+        "assert not bad, bad[:10]\n"
+    )
+
+
+def test_preload_imports_the_fit_and_report_modules_and_loads_the_table():
+    _run(
+        "import sys, threading\n"
+        "import solver\n"
+        "from sdt_pipeline.pipeline.preload import PRELOADED_MODULES, preload_report_modules\n"
+        "assert solver.load_table.cache_info().currsize == 0\n"
+        "preload_report_modules()\n"
+        "for t in threading.enumerate():\n"
+        "    if t.name == 'sdt-preload':\n"
+        "        t.join(timeout=240)\n"
+        "missing = [m for m in PRELOADED_MODULES if m not in sys.modules]\n"
+        "assert not missing, missing\n"
+        "assert solver.load_table.cache_info().currsize == 1\n"
+    )
+
+
+def test_the_fit_is_imported_before_the_report():
+    # the fit comes first after the frame stage
+    assert PRELOADED_MODULES == FIT_MODULES + REPORT_MODULES
+    assert any(m.startswith("scipy") for m in FIT_MODULES)
+    assert all(m.startswith("matplotlib") for m in REPORT_MODULES)
+
+
+def test_the_table_contour_interpolant_is_built_on_first_use():
+    # as the table built it on loading before: the same interpolant, the same contours
+    with np.load(TABLE_PATH, allow_pickle=False) as npz:
+        arrays = {k: npz[k] for k in npz.files}
+    table = ModelTable(arrays, source=str(TABLE_PATH))
+    assert "_contour_interp" not in vars(table)
+    got = table.contour(0.5, 0.3)
+    assert "_contour_interp" in vars(table)
+    nt, nb, nc, _ = arrays["contours"].shape
+    eager = RegularGridInterpolator(
+        (arrays["t"], arrays["beta"]), arrays["contours"].reshape(nt, nb, nc * 2), method="cubic"
+    )
+    _a, b, _s, t, _bad = table._coords(0.5, 0.3, "raise")
+    want = eager(np.array([[float(t), float(b)]])).reshape(-1, 2)
+    want[0, 0], want[-1, 1] = 0.0, 0.0
+    np.testing.assert_array_equal(got, want)
+    with pytest.raises(TableRangeError):
+        table.contour(1e6, 0.3)
