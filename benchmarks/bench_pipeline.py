@@ -16,7 +16,7 @@ rendered once by ``sdt-synth`` and cached. In one run this prints, side by side:
    against two parts of the work decoded at once (``measure.streams``, what ``--jobs 1`` runs);
 5. a liquid drop (two fluorescent recordings of 40 frames): decoding against ``sdt-analyze``,
    and the per-frame cost by stage (the Young-Laplace fits among them);
-6. the peak memory for beads of 80 and 200 frames (flat in the number of frames).
+6. the peak memory for beads of 50 and 200 frames (flat in the number of frames).
 
 Usage: ``python benchmarks/bench_pipeline.py [--quick] [--other SRC]`` (``--quick``: fewer runs,
 no memory figures; ``--other SRC``: also run ``sdt-analyze`` from the source tree SRC, e.g. a
@@ -264,7 +264,7 @@ def main(argv: list[str]) -> int:
     print_streams(bead)
     print_drop(quick)
     if not quick:
-        print_memory((80, 200))  # both cut in two parts in one process (measure.streams)
+        print_memory((50, 200))
     return 0
 
 
