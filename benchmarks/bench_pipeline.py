@@ -12,8 +12,7 @@ rendered once by ``sdt-synth`` and cached. In one run this prints, side by side:
 3. the per-frame analysis on one core, by stage (decode, segmentation, walls, edges, shape),
    against the decoding cost (target: the analysis costs no more than decoding);
 4. the frame stage in isolation (what ``bench_frames.py`` times) against the same stage inside
-   the pipeline, and why they differ; the frame stage in one process with one decoding thread
-   against two parts of the work decoded at once (``measure.streams``, what ``--jobs 1`` runs);
+   the pipeline, and why they differ;
 5. a liquid drop (two fluorescent recordings of 40 frames): decoding against ``sdt-analyze``,
    and the per-frame cost by stage (the Young-Laplace fits among them);
 6. the peak memory for beads of 50 and 200 frames (flat in the number of frames).
@@ -200,19 +199,6 @@ def print_isolation(bead: Path, stages: dict, decode_wall: float, n_frames: int)
     print("  recordings spread over the cores.")
 
 
-def print_streams(bead: Path) -> None:
-    r = _child("streams", str(bead))
-    n = r["frames"]
-    print(f"\nthe frame stage in this process ({n} frames; {_load()}): a recording at a time with")
-    print("one decoding thread, against parts of the work decoded at once (measure.streams);")
-    print("ms per frame: wall, CPU of the process, CPU of the measuring thread")
-    for name, runs in r["runs"].items():
-        cells = "   ".join(
-            f"{w / n * 1e3:5.1f} {c / n * 1e3:5.1f} {m / n * 1e3:5.1f}" for w, c, m in runs
-        )
-        print(f"  {name:<22}{cells}")
-
-
 def print_drop(quick: bool) -> None:
     drop = mjpg_bead(DROP_FRAMES, n_recordings=len(DROP_RPM), drop=True)
     wall, cpu, n = decode_only(drop)
@@ -261,7 +247,6 @@ def main(argv: list[str]) -> int:
     print_phases(bead)
     stages = print_stages(bead)
     print_isolation(bead, stages, wall, n)
-    print_streams(bead)
     print_drop(quick)
     if not quick:
         print_memory((50, 200))
@@ -269,13 +254,7 @@ def main(argv: list[str]) -> int:
 
 
 if __name__ == "__main__":
-    if len(sys.argv) > 1 and sys.argv[1] in (
-        "--phases",
-        "--stages",
-        "--isolated",
-        "--drop_stages",
-        "--streams",
-    ):
+    if len(sys.argv) > 1 and sys.argv[1] in ("--phases", "--stages", "--isolated", "--drop_stages"):
         from pipeline_probes import PROBES
 
         print(json.dumps(PROBES[sys.argv[1][2:]](Path(sys.argv[2]))))

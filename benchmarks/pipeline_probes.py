@@ -2,9 +2,8 @@
 
 ``phases``: a default ``sdt-analyze`` run with its stages timed (the library's functions wrapped
 where the pipeline calls them); ``stages``: the per-frame analysis on one core, by stage;
-``isolated``: the frame stage alone, as ``bench_frames.py`` times it; ``streams``: the frame
-stage in this process, one decoding thread against two parts decoded at once
-(``measure.streams``). Each returns a dict (printed as JSON by ``bench_pipeline.py``).
+``isolated``: the frame stage alone, as ``bench_frames.py`` times it. Each returns a dict (printed
+as JSON by ``bench_pipeline.py``).
 """
 
 from __future__ import annotations
@@ -237,48 +236,11 @@ def isolated(bead: Path) -> dict:
     return {"wall": time.perf_counter() - w0, "frames": n}
 
 
-def streams(bead: Path) -> dict:
-    """The frame stage in this process (both cores): a recording at a time with one decoding
-    thread, against ``measure.streams`` (``STREAMS`` parts decoded at once); two rounds each,
-    alternated. Wall, CPU of the process and of the measuring thread (seconds)."""
-    import cv2
-
-    from sdt_pipeline.config import load_experiment
-    from sdt_pipeline.measure import streams as streams_mod
-    from sdt_pipeline.measure.spans import measure_whole
-    from sdt_pipeline.recordings import announced_frames, find_recordings
-
-    cv2.setNumThreads(1)  # as the pipeline's frame stage (spans.one_opencv_thread)
-    bead_dir = bead / "B1"
-    experiment = load_experiment(bead_dir)
-    recordings = find_recordings(bead_dir, experiment)
-
-    def one_thread() -> None:
-        for rec in recordings:
-            measure_whole(rec, experiment)
-
-    def in_streams() -> None:
-        items = [(rec, experiment) for rec in recordings]
-        streams_mod.measure_streams(items, done=lambda i, result: None)
-
-    ways = {"one decoding thread": one_thread, f"{streams_mod.STREAMS} streams": in_streams}
-    out: dict[str, list[list[float]]] = {name: [] for name in ways}
-    for _ in range(2):
-        for name, run in ways.items():
-            w0, c0, m0 = time.perf_counter(), time.process_time(), time.thread_time()
-            run()
-            out[name].append(
-                [time.perf_counter() - w0, time.process_time() - c0, time.thread_time() - m0]
-            )
-    return {"runs": out, "frames": sum(announced_frames(r.path) or 0 for r in recordings)}
-
-
 PROBES: dict[str, Callable[[Path], dict]] = {
     "phases": phases,
     "stages": stages,
     "isolated": isolated,
     "drop_stages": drop_stages,
-    "streams": streams,
 }
 
 if __name__ == "__main__":
