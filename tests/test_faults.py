@@ -25,7 +25,7 @@ from sdt_pipeline import pipeline
 from sdt_pipeline.cli import analyze, synth
 from sdt_pipeline.cli._capture import LOG_NAME
 from sdt_pipeline.errors import RecordingError
-from sdt_pipeline.measure import streams
+from sdt_pipeline.measure import spans
 from sdt_pipeline.pipeline import outputs
 
 BIN = Path(sys.executable).parent
@@ -157,7 +157,7 @@ def test_library_output_goes_to_the_log_not_the_terminal(tmp_path, monkeypatch, 
     video_dir = tmp_path / "vd"
     _noise_bead(video_dir / "B1")
     out = tmp_path / "out"
-    monkeypatch.setattr(streams, "recording_rows", _library_noise)
+    monkeypatch.setattr(spans, "recording_rows", _library_noise)
     # in this process (--jobs 1), where the patched analysis runs
     assert analyze.main([str(video_dir), "--out", str(out), "--no-fem", "--jobs", "1"]) == 1
     err = capfd.readouterr().err

@@ -19,7 +19,6 @@ from sdt_pipeline.image.spline import periodic_cubic
 from sdt_pipeline.image.walls import WALL_HIGHPASS_PX, _highpass
 from sdt_pipeline.measure import analyze_recording
 from sdt_pipeline.measure import spans as S
-from sdt_pipeline.measure import streams as ST
 from sdt_pipeline.measure.recording import finish_recording
 from sdt_pipeline.pipeline.frame_tasks import SPAN_FRAMES, _n_spans
 from sdt_pipeline.recordings import find_recordings, iter_frames
@@ -148,85 +147,6 @@ def test_wall_highpass_is_scipys_median_filter():
         [p - median_filter(p, size=WALL_HIGHPASS_PX, mode="nearest") for p in profiles.T]
     )
     np.testing.assert_array_equal(_highpass(profiles), expected)
-
-
-def _streamed(items, streams, min_part, monkeypatch):
-    """measure_streams' results, by recording (each reported once)."""
-    monkeypatch.setattr(ST, "MIN_PART_FRAMES", min_part)
-    got = {}
-
-    def done(i, result):
-        assert i not in got
-        got[i] = result
-
-    ST.measure_streams(items, done=done, streams=streams)
-    assert sorted(got) == list(range(len(items)))
-    return [got[i] for i in range(len(items))]
-
-
-def test_plan_streams_cuts_the_work_evenly_and_orders_each_stream():
-    assert ST.plan_streams([100, 100, 100], 2) == [
-        [ST.Part(1, 0, 50), ST.Part(0, 0, None)],
-        [ST.Part(2, 0, None), ST.Part(1, 50, None)],
-    ]
-    assert ST.plan_streams([200], 2) == [[ST.Part(0, 0, 100)], [ST.Part(0, 100, None)]]
-    assert ST.plan_streams([40], 2) == [[ST.Part(0, 0, None)]]  # too short to cut
-    assert ST.plan_streams([100, 100, 100], 1) == [[ST.Part(i, 0, None) for i in range(3)]]
-    rng = np.random.default_rng(4)
-    for _ in range(200):
-        slots = rng.integers(0, 400, size=rng.integers(1, 6)).tolist()
-        streams, min_part = int(rng.integers(1, 5)), int(rng.integers(1, 9))
-        plan = ST.plan_streams(slots, streams, min_part=min_part)
-        assert 1 <= len(plan) <= streams and all(plan)
-        covered = {i: [] for i in range(len(slots))}
-        for stream in plan:
-            kinds = [ST._order(p) for p in stream]
-            assert kinds == sorted(kinds)  # head parts first, tail parts last
-            for p in stream:
-                covered[p.item].append((p.start, p.stop))
-        for i, n in enumerate(slots):  # every slot once, the last part open-ended
-            parts = sorted(covered[i])
-            assert parts[0][0] == 0 and parts[-1][1] is None
-            assert all(a[1] == b[0] for a, b in itertools.pairwise(parts))
-            assert len(parts) == 1 or parts[0][1] >= max(S.HEAD_FRAMES, min_part)
-            assert all(b - a >= min_part for a, b in parts[1:] if b is not None)
-            assert all(max(1, n) - a >= min_part for a, b in parts[1:] if b is None)
-    with pytest.raises(ValueError, match="streams"):
-        ST.plan_streams([10], 0)
-
-
-def test_streams_give_the_one_pass_table_however_cut(recording, monkeypatch):
-    rec, experiment = recording
-    whole = analyze_recording(rec, experiment)
-    for streams in (1, 2, 3):
-        (result,) = _streamed([(rec, experiment)], streams, 3, monkeypatch)
-        assert result.error is None
-        pd.testing.assert_frame_equal(finish_recording(result.rows, rec, experiment), whole)
-
-
-def test_streams_of_several_recordings_a_truncated_and_a_broken_one(
-    recording, tmp_path, monkeypatch
-):
-    rec, experiment = recording
-    if rec.path.suffix != ".avi":
-        pytest.skip("only a video can be truncated")
-    data = rec.path.read_bytes()
-    cuts = {}
-    for name, keep in (("early", 0.6), ("late", 0.9)):
-        path = tmp_path / f"{name}.avi"
-        path.write_bytes(data[: int(len(data) * keep)])
-        cuts[name] = type(rec)(path, rec.rpm, rec.name)
-    broken = tmp_path / "broken.avi"
-    broken.write_bytes(b"not a video" * 100)
-    items = [(cuts["early"], experiment), (rec, experiment), (cuts["late"], experiment)]
-    items.append((type(rec)(broken, rec.rpm, rec.name), experiment))
-    for streams in (2, 3, 4):
-        results = _streamed(items, streams, 3, monkeypatch)
-        for (r, _), result in zip(items[:3], results[:3], strict=True):
-            one_pass = analyze_recording(r, experiment)
-            table = finish_recording(result.rows, r, experiment)
-            pd.testing.assert_frame_equal(table, one_pass)
-        assert "broken.avi" in results[3].error and not results[3].unexpected
 
 
 def test_native_stderr_is_shared_by_threads_and_restored(tmp_path):

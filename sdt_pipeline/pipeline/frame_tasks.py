@@ -1,15 +1,14 @@
 """The frame analyses of a run: every recording measured, in parallel where it pays.
 
-With ``jobs`` 1 (the default on two cores) they run in this process, two parts of the work
-decoded at once by threads and measured in turn (:mod:`sdt_pipeline.measure.streams`). With
-``jobs`` > 1 the recordings go to a pool of worker processes, a long recording in spans of
-frames (:mod:`sdt_pipeline.measure.spans`): first the head of every recording (the frames that
-find the capillary walls), then, as each head comes back, the rest of its recording cut into
-spans (:data:`SPAN_FRAMES` frames, and at least one per worker), so that all the workers stay
-busy whatever the number and length of the recordings. The rows of a recording's spans are put
-back in order here and its frame table is written to its cache file; the table is the one a
-single pass over the recording gives, whatever ``jobs``. Every process decodes its next frames
-in a thread while it measures the current one.
+With ``jobs`` 1 (the default on two cores) they run in this process, a recording at a time,
+decoding ahead in a thread. With ``jobs`` > 1 the recordings go to a pool of worker processes,
+a long recording in spans of frames (:mod:`sdt_pipeline.measure.spans`): first the head of
+every recording (the frames that find the capillary walls), then, as each head comes back, the
+rest of its recording cut into spans (:data:`SPAN_FRAMES` frames, and at least one per
+worker), so that all the workers stay busy whatever the number and length of the recordings.
+The rows of a recording's spans are put back in order here and its frame table is written to
+its cache file; the table is the one a single pass over the recording gives, whatever
+``jobs``. Every process decodes its next frames in a thread while it measures the current one.
 
 The workers import only the frame stage (no pandas, scipy, fit or report; a liquid drop's
 analysis needs scipy): they start in a fraction of a second. A liquid drop's recordings go the
@@ -41,7 +40,6 @@ from sdt_pipeline.measure.spans import (
     split_spans,
     start_worker,
 )
-from sdt_pipeline.measure.streams import measure_streams
 from sdt_pipeline.pipeline import outputs
 from sdt_pipeline.recordings import Recording, announced_frames
 
@@ -139,14 +137,11 @@ def _n_spans(remaining: int, jobs: int) -> int:
 
 
 def _run_serial(tasks: Sequence[FrameTask], done: Callable[[int, TaskOutcome], None]) -> None:
-    """In this process: two parts of the work decoded at once, their frames measured in turn
-    (:mod:`sdt_pipeline.measure.streams`)."""
-
-    def finished(i: int, result: SpanRows) -> None:
-        done(i, _finish(tasks[i], [result], result.rows))
-
+    """In this process, a recording at a time (decoding ahead in a thread)."""
     with one_opencv_thread():
-        measure_streams([(t.recording, t.experiment) for t in tasks], done=finished)
+        for i, task in enumerate(tasks):
+            result = measure_head(task.recording, task.experiment, split=False)
+            done(i, _finish(task, [result], result.rows))
 
 
 def run_frame_tasks(
