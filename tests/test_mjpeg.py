@@ -4,12 +4,13 @@ the fallback to FFmpeg, damaged packets as lost frames, and ranges read as the f
 from __future__ import annotations
 
 import logging
+import time
 
 import cv2
 import numpy as np
 import pytest
 
-from sdt_pipeline.recordings import iter_frames, mjpeg
+from sdt_pipeline.recordings import iter_frames, iter_frames_ahead, mjpeg
 from sdt_pipeline.recordings.mjpeg import CUT_SHORT, VideoFrames, jpeg_frame
 from sdt_pipeline.recordings.ranges import frame_ranges, iter_range
 
@@ -225,12 +226,20 @@ def test_ranges_read_the_frames_the_full_read_gives(tmp_path, packets, damage):
 
 @pytest.mark.parametrize("colour", [True, False])
 def test_frames_kept_are_not_overwritten_by_the_reused_decode(tmp_path, colour):
-    """FFmpeg decodes every frame into one array: the frames handed out are copies of theirs,
-    every one the frame a fresh decode gives (colour: the green channel; grey: its own)."""
+    """FFmpeg decodes every frame into one array (into a ring of them when decoding ahead in a
+    thread, the channel taken out in the caller's): the frames handed out are copies of
+    theirs, every one the frame a fresh decode gives (colour: the green channel; grey: its
+    own), also when the caller is slow and the decoder laps the ring."""
     path = _write(tmp_path / "a.avi", colour=colour)
     kept = [read.image for read in iter_frames(path, native=True)]
-    with VideoFrames(path, reuse=True) as video:
-        assert video.reuses_frames and not video.packets
+    ahead = []
+    for read in iter_frames_ahead(path, native=True, depth=1):
+        time.sleep(0.01)  # the decoder fills its queue and comes round to this array again
+        ahead.append(read.image)
+    for a, b in zip(kept, ahead, strict=True):
+        np.testing.assert_array_equal(a, b)
+    with VideoFrames(path, reuse=1) as video:
+        assert video.reuses_frames == 1 and not video.packets
     fresh = []
     cap = cv2.VideoCapture(str(path))
     while (got := cap.read())[0]:

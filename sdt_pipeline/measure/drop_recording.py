@@ -58,8 +58,7 @@ from sdt_pipeline.measure.frame import WALL_SEARCH_FRAMES, axis_offset_um
 from sdt_pipeline.measure.recording import MIN_FRAMES
 from sdt_pipeline.measure.recording import _median_walls as median_walls  # a bead's rule
 from sdt_pipeline.physics import omega_from_rpm, robust_sigma
-from sdt_pipeline.recordings import VIDEO_SUFFIXES, FrameRead, Recording, iter_frames
-from sdt_pipeline.recordings.ahead import read_ahead
+from sdt_pipeline.recordings import VIDEO_SUFFIXES, FrameRead, Recording, iter_frames_ahead
 
 __all__ = [
     "DROP_ID_COLUMNS",
@@ -412,7 +411,7 @@ def analyze_drop_recording(recording: Recording, experiment: Experiment) -> pd.D
         Unreadable file, no frames, or no frame in which the drop could be measured (the
         message names the file and the commonest reason).
     """
-    frames = read_ahead(iter_frames(recording.path, native=True))  # decoding in a thread
+    frames = iter_frames_ahead(recording.path, native=True)  # decoding in a thread
     try:
         rows = list(
             drop_frame_rows(frames, experiment=experiment, rpm=recording.rpm, name=recording.name)

@@ -37,7 +37,7 @@ from sdt_pipeline.measure.frame import (
     measure_frame,
 )
 from sdt_pipeline.physics import omega_from_rpm
-from sdt_pipeline.recordings import FrameRead, Recording, iter_frames
+from sdt_pipeline.recordings import FrameRead, Recording, iter_frames_ahead
 from sdt_pipeline.recordings.ahead import read_ahead
 from sdt_pipeline.recordings.ranges import FrameRanges, frame_ranges, iter_range
 from sdt_pipeline.recordings.readers import truncated_reason
@@ -259,7 +259,7 @@ def measure_head(recording: Recording, experiment: Experiment, *, split: bool = 
 
 
 def _measure_head(recording: Recording, experiment: Experiment, split: bool) -> SpanRows:
-    frames = read_ahead(iter_frames(recording.path, native=True))
+    frames = iter_frames_ahead(recording.path, native=True)
     try:
         head_reads = list(itertools.islice(frames, HEAD_FRAMES))
         head = list(recording_rows(head_reads, recording, experiment, None))

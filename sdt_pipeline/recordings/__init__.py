@@ -43,6 +43,7 @@ from sdt_pipeline.recordings.readers import (
     count_frames,
     frame_files,
     iter_frames,
+    iter_frames_ahead,
     read_frame,
     read_frames,
 )
@@ -70,6 +71,7 @@ __all__ = [
     "find_recordings",
     "frame_files",
     "iter_frames",
+    "iter_frames_ahead",
     "read_frame",
     "read_frames",
     "rpm_from_name",

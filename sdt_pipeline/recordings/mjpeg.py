@@ -124,11 +124,13 @@ class VideoFrames:
         Decode its JPEG packets (True) or let FFmpeg decode (False); None: decide as the
         module docstring says. A range of a recording passes the decision its full read made
         (:attr:`packets`).
-    reuse : bool, keyword-only
-        Let FFmpeg decode every frame into the same array (:attr:`reuses_frames`): a frame
-        :meth:`read` returns is then overwritten by the next read, so the caller copies what
-        it keeps (as taking the fluorescence channel out does). A new 15 MB frame per read
-        costs its page faults and cache misses: ~2 ms of a 2600x1950 frame's ~14.
+    reuse : int, keyword-only
+        Let FFmpeg decode the frames into a ring of this many arrays (0: a new array per read;
+        :attr:`reuses_frames`): a frame :meth:`read` returns is then overwritten ``reuse``
+        reads later, so the caller copies what it keeps (as taking the fluorescence channel
+        out does). A new 15 MB frame per read costs its page faults and cache misses: ~2 ms of
+        a 2600x1950 frame's ~14. More than one array lets a frame decoded in one thread be
+        reduced to its channel in another (:func:`~sdt_pipeline.recordings.iter_frames_ahead`).
 
     Attributes
     ----------
@@ -140,8 +142,8 @@ class VideoFrames:
         The frame count its header announces (can be wrong: only decoding tells).
     packets : bool
         Whether the frames are decoded from their JPEG packets.
-    reuses_frames : bool
-        Whether each read overwrites the array the previous read returned.
+    reuses_frames : int
+        How many reads later a read overwrites the array it returned (0: never).
     stderr : NativeStderr
         What the native libraries printed (:attr:`~NativeStderr.text`).
 
@@ -151,13 +153,13 @@ class VideoFrames:
         ``packets=True`` but OpenCV cannot give this file's packets.
     """
 
-    def __init__(self, path: Path, *, packets: bool | None = None, reuse: bool = False):
+    def __init__(self, path: Path, *, packets: bool | None = None, reuse: int = 0):
         quiet_ffmpeg()
         self.path = path
         self.stderr = NativeStderr(path)
         self._decoded: np.ndarray | None = None  # the first frame, decoded while deciding
         self._ahead: np.ndarray | None = None  # a packet read past a cut-short one
-        self._buffer: np.ndarray | None = None  # FFmpeg's frames, with reuse
+        self._ring: list[np.ndarray | None] = []  # FFmpeg's frames, with reuse
         self._index = 0
         try:
             self._open()
@@ -169,7 +171,8 @@ class VideoFrames:
             elif packets and self.opened and not self._raw():
                 raise RecordingError(f"{path}: OpenCV cannot give the video's JPEG packets")
             self.packets = bool(packets)
-            self.reuses_frames = reuse and not self.packets
+            self.reuses_frames = 0 if self.packets else max(0, int(reuse))
+            self._ring = [None] * self.reuses_frames
         except BaseException:
             self.close()
             raise
@@ -242,12 +245,13 @@ class VideoFrames:
         if self._decoded is not None:
             frame, self._decoded = self._decoded, None
         elif not self.packets:
+            slot = index % self.reuses_frames if self.reuses_frames else None
             with self.stderr:
-                ok, frame = self._cap.read(self._buffer)
+                ok, frame = self._cap.read(None if slot is None else self._ring[slot])
             if not ok:
                 return None
-            if self.reuses_frames:
-                self._buffer = frame  # OpenCV decodes into it when its size fits
+            if slot is not None:
+                self._ring[slot] = frame  # OpenCV decodes into it when its size fits
         else:
             said_from = len(self.stderr.text)
             packet = self._packet()

@@ -172,7 +172,7 @@ def frame_ranges(path: str | Path, head: Sequence[FrameRead]) -> FrameRanges | N
 
 
 def _video_range(ranges: FrameRanges, start: int, stop: int | None) -> Iterator[FrameRead]:
-    with VideoFrames(ranges.path, packets=ranges.jpeg_packets, reuse=True) as video:
+    with VideoFrames(ranges.path, packets=ranges.jpeg_packets, reuse=1) as video:
         if not video.seek(start):
             return  # past the decodable end: nothing read (a truncated video)
         pick = _ChannelPicker(ranges.path, ranges.channel)

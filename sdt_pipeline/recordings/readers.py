@@ -38,6 +38,7 @@ import numpy as np
 import tifffile
 
 from sdt_pipeline.errors import RecordingError
+from sdt_pipeline.recordings.ahead import READ_AHEAD_FRAMES, read_ahead
 from sdt_pipeline.recordings.mjpeg import VideoFrames
 from sdt_pipeline.recordings.naming import frame_sequence, is_apple_double, is_hidden
 from sdt_pipeline.recordings.quiet import NativeStderr, quiet_ffmpeg
@@ -55,6 +56,7 @@ __all__ = [
     "count_frames",
     "frame_files",
     "iter_frames",
+    "iter_frames_ahead",
     "read_frame",
     "read_frames",
     "truncated_reason",
@@ -136,22 +138,34 @@ def _video_slot(
     also when the reader decodes every frame into the same array)."""
     if isinstance(frame, str):
         return FrameRead(index, None, "unreadable", frame)
+    return FrameRead(index, _own_channel(frame, pick, video.reuses_frames))
+
+
+def _own_channel(frame: np.ndarray, pick: _ChannelPicker, reused: int) -> np.ndarray:
+    """The fluorescence channel of ``frame`` in an array of its own (the decoder writes into
+    ``frame`` again ``reused`` reads later, when not 0)."""
     image = pick(frame)
-    if video.reuses_frames and np.may_share_memory(image, frame):
-        image = image.copy()  # a grey frame is its own channel: the next read overwrites it
-    return FrameRead(index, image)
+    if reused and np.may_share_memory(image, frame):
+        image = image.copy()  # a grey frame is its own channel
+    return image
 
 
-def _iter_video(path: Path) -> Iterator[FrameRead]:
-    """The frames of a video file (decoded as :mod:`~sdt_pipeline.recordings.mjpeg` says),
-    then one loss per frame its header announced that is not in the file (a truncated file)."""
-    with VideoFrames(path, reuse=True) as video:
+def _video_reads(path: Path, pick: _ChannelPicker | None, reuse: int) -> Iterator[FrameRead]:
+    """The frame slots of a video file (decoded as :mod:`~sdt_pipeline.recordings.mjpeg`
+    says; reduced to their channel by ``pick``, or as decoded when None: then each stays valid
+    for ``reuse`` - 1 more reads), then one loss per frame its header announced that is not in
+    the file (a truncated file)."""
+    with VideoFrames(path, reuse=reuse) as video:
         if not video.opened:
             raise RecordingError(f"{path}: cannot be opened as a video{_said(video.stderr.text)}")
-        pick = _ChannelPicker(path)
         n = 0
         while (frame := video.read()) is not None:
-            yield _video_slot(n, frame, pick, video)
+            if pick is not None:
+                yield _video_slot(n, frame, pick, video)
+            elif isinstance(frame, str):
+                yield FrameRead(n, None, "unreadable", frame)
+            else:
+                yield FrameRead(n, frame)
             n += 1
         if n == 0:
             raise RecordingError(
@@ -160,6 +174,11 @@ def _iter_video(path: Path) -> Iterator[FrameRead]:
         for i in range(n, video.announced):
             reason = truncated_reason(path, decoded=n, announced=video.announced, frame=i)
             yield FrameRead(i, None, "missing", reason)
+
+
+def _iter_video(path: Path) -> Iterator[FrameRead]:
+    """The frames of a video file, each reduced to its fluorescence channel as it is decoded."""
+    return _video_reads(path, _ChannelPicker(path), reuse=1)
 
 
 def _tiff_pages(path: Path) -> Iterator[np.ndarray | FrameRead]:
@@ -392,11 +411,32 @@ def iter_frames(path: str | Path, *, native: bool = False) -> Iterator[FrameRead
         The recording as a whole cannot be read: no such file, an empty (0-byte) file, unknown
         type, not a video/TIFF/image, no frame at all. Naming the file.
     """
-    path = Path(path)
+    return _iter_frames(Path(path), native=native, ahead=0)
+
+
+def iter_frames_ahead(
+    path: str | Path, *, native: bool = False, depth: int = READ_AHEAD_FRAMES
+) -> Iterator[FrameRead]:
+    """The frame slots of :func:`iter_frames`, decoded up to ``depth`` ahead by a thread while
+    the caller measures the current one (:func:`~sdt_pipeline.recordings.ahead.read_ahead`).
+
+    A video's frames are decoded into a ring of arrays and reduced to their fluorescence
+    channel in the caller's thread: taking the channel out (~2 ms of a 2600x1950 colour frame)
+    then falls on the measuring side, which costs less per frame than the decoding (the two
+    run at once, so the slower sets the pace). Other recordings are read wholly in the thread.
+    The slots are those :func:`iter_frames` gives; closing the iterator stops the thread.
+    """
+    return _iter_frames(Path(path), native=native, ahead=max(1, depth))
+
+
+def _iter_frames(path: Path, *, native: bool, ahead: int) -> Iterator[FrameRead]:
+    """:func:`iter_frames` (``ahead`` 0) and :func:`iter_frames_ahead` (decoding ``ahead``
+    frames ahead)."""
 
     def label(i: int) -> str:
         return f"{path}: frame {i}"
 
+    reads = None
     if path.is_dir():
         files = frame_files(path).frames
         items = _iter_folder(path, files)
@@ -410,11 +450,33 @@ def iter_frames(path: str | Path, *, native: bool = False) -> Iterator[FrameRead
         raise RecordingError(f"{path}: unknown recording type '{path.suffix}'")
     elif path.stat().st_size == 0:
         raise RecordingError(f"{path}: empty file (0 bytes)")
+    elif ahead and path.suffix.lower() in VIDEO_SUFFIXES:
+        # the frame decoded, the ones queued, the one the caller takes its channel from
+        ring = ahead + 2
+        reads = read_ahead(_video_reads(path, None, reuse=ring), depth=ahead)
+        items = _own_channels(reads, _ChannelPicker(path), ring)
     else:
         items = READERS[path.suffix.lower()].frames(path)
-    for read in _same_size(items, label):
-        if read.image is not None and not native:
-            read = FrameRead(read.index, read.image.astype(np.float64))
+        if ahead:
+            reads = items = read_ahead(items, depth=ahead)
+    try:
+        for read in _same_size(items, label):
+            if read.image is not None and not native:
+                read = FrameRead(read.index, read.image.astype(np.float64))
+            yield read
+    finally:
+        if reads is not None:
+            reads.close()  # stops the decoding thread
+
+
+def _own_channels(
+    reads: Iterator[FrameRead], pick: _ChannelPicker, reused: int
+) -> Iterator[FrameRead]:
+    """Decoded video frames reduced to their channel, each as soon as it arrives (before the
+    next is asked for: the decoder writes into its array again ``reused`` frames later)."""
+    for read in reads:
+        if read.image is not None:
+            read = FrameRead(read.index, _own_channel(read.image, pick, reused))
         yield read
 
 
