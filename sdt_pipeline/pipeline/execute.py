@@ -212,6 +212,6 @@ def _run_tasks(
             progress(f"{tasks[i].bead}/{tasks[i].recording.name}")
 
     if tasks:
-        preload_report_modules()  # the report's matplotlib, while the frames are measured
+        preload_report_modules()  # the fit's and the report's modules, meanwhile
         run_frame_tasks(tasks, jobs=jobs, done=done)
     return outcomes

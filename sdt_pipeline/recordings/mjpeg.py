@@ -68,6 +68,11 @@ _EOI_TAIL_BYTES = 4096
 _RAW_SEEK_EXACT_FROM = 2
 # CAP_PROP_FORMAT value of OpenCV's raw mode (packets, not decoded frames).
 _RAW_FORMAT = -1
+# FFmpeg decodes in the reading thread alone: by default it also keeps a thread of its own
+# busy, for ~15 % more CPU and no less wall time per frame (2600x1950 colour MJPG: 13.4 vs
+# 14.2 ms wall, 13.4 vs 15.8 ms CPU), while the frame stage keeps the cores busy itself
+# (decoding ahead of the measurement, worker processes). The frames are the same, bit for bit.
+_ONE_THREAD = [cv2.CAP_PROP_N_THREADS, 1]
 
 
 def fourcc(cap: cv2.VideoCapture) -> str:
@@ -197,7 +202,9 @@ class VideoFrames:
 
     def _open(self) -> None:
         with self.stderr:
-            self._cap = cv2.VideoCapture(str(self.path))
+            self._cap = cv2.VideoCapture(str(self.path), cv2.CAP_ANY, _ONE_THREAD)
+            if not self._cap.isOpened():  # a backend that takes no thread count: as before
+                self._cap = cv2.VideoCapture(str(self.path))
 
     def _raw(self) -> bool:
         """Switch the capture to raw mode (before any read); whether it took."""
