@@ -119,7 +119,7 @@ def jpeg_frame(packet: np.ndarray) -> np.ndarray | str:
 class VideoFrames:
     """The frames of one video file, read in order (from its start, or from where sought).
 
-    A context manager: leaving it releases the capture and the captured standard error.
+    A context manager: leaving it releases the capture.
 
     Parameters
     ----------
@@ -194,11 +194,10 @@ class VideoFrames:
         self.close()
 
     def close(self) -> None:
-        """Release the capture and the captured standard error (its text is kept)."""
+        """Release the capture."""
         cap = getattr(self, "_cap", None)
         if cap is not None:
             cap.release()
-        self.stderr.close()
 
     def _open(self) -> None:
         with self.stderr:

@@ -156,7 +156,3 @@ class NativeStderr:
         if new:
             self.text += new
             log.debug("%s: the decoder said: %s", self.source, new.strip())
-
-    def close(self) -> None:
-        """Kept for the callers that free their capture when done (the text is kept; the
-        shared temporary file stays open for the process)."""

@@ -180,7 +180,7 @@ def _video_range(ranges: FrameRanges, start: int, stop: int | None) -> Iterator[
             frame = video.read()
             if frame is None:
                 return  # the end of what the file holds
-            yield _video_slot(i, frame, pick, video)
+            yield _video_slot(i, frame, pick, video.reuses_frames)
 
 
 def _tiff_range(ranges: FrameRanges, start: int, stop: int | None) -> Iterator[FrameRead]:

@@ -132,13 +132,14 @@ def truncated_reason(path: Path, *, decoded: int, announced: int, frame: int) ->
 
 
 def _video_slot(
-    index: int, frame: np.ndarray | str, pick: _ChannelPicker, video: VideoFrames
+    index: int, frame: np.ndarray | str, pick: _ChannelPicker | None, reused: int
 ) -> FrameRead:
-    """Frame slot ``index`` of a video from what ``video.read()`` gave (a frame of its own,
-    also when the reader decodes every frame into the same array)."""
+    """Frame slot ``index`` of a video from what ``video.read()`` gave: its channel in an array
+    of its own (``pick``), or the frame as decoded (None; the decoder writes into it again
+    ``reused`` reads later), or why it was lost."""
     if isinstance(frame, str):
         return FrameRead(index, None, "unreadable", frame)
-    return FrameRead(index, _own_channel(frame, pick, video.reuses_frames))
+    return FrameRead(index, frame if pick is None else _own_channel(frame, pick, reused))
 
 
 def _own_channel(frame: np.ndarray, pick: _ChannelPicker, reused: int) -> np.ndarray:
@@ -160,12 +161,7 @@ def _video_reads(path: Path, pick: _ChannelPicker | None, reuse: int) -> Iterato
             raise RecordingError(f"{path}: cannot be opened as a video{_said(video.stderr.text)}")
         n = 0
         while (frame := video.read()) is not None:
-            if pick is not None:
-                yield _video_slot(n, frame, pick, video)
-            elif isinstance(frame, str):
-                yield FrameRead(n, None, "unreadable", frame)
-            else:
-                yield FrameRead(n, frame)
+            yield _video_slot(n, frame, pick, video.reuses_frames)
             n += 1
         if n == 0:
             raise RecordingError(
@@ -227,7 +223,6 @@ def _read_opencv_image(path: Path) -> np.ndarray:
         raise RecordingError(f"{path}: empty file (0 bytes)")
     with NativeStderr(path) as stderr:
         data = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
-    stderr.close()
     if data is None:
         raise RecordingError(f"{path}: cannot be read as an image{_said(stderr.text)}")
     if data.ndim == 3:  # OpenCV gives BGR(A); make it RGB(A) like tifffile
@@ -548,11 +543,10 @@ def announced_frames(path: str | Path) -> int | None:
         if suffix in IMAGE_SUFFIXES:
             return 1
         quiet_ffmpeg()
-        with NativeStderr(path) as stderr:
+        with NativeStderr(path):
             cap = cv2.VideoCapture(str(path))
             count = int(cap.get(cv2.CAP_PROP_FRAME_COUNT)) if cap.isOpened() else None
             cap.release()
-        stderr.close()
         return count if count is None or count >= 0 else None
     except Exception:  # a listing must survive any damaged file; reading it will say why
         return None
