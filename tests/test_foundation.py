@@ -29,6 +29,51 @@ def test_console_script_answers_help(script):
     assert script in out.stdout
 
 
+def test_console_script_output_is_whole_after_the_fast_exit(sample, capsys):
+    from sdt_pipeline.cli import analyze
+
+    assert analyze.main([str(sample), "--list"]) == 0
+    listing = capsys.readouterr().out
+    done = subprocess.run(
+        [str(BIN / "sdt-analyze"), str(sample), "--list"],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert done.returncode == 0, done.stderr
+    assert done.stdout == listing and listing.count("\n") > 3
+    missing = sample / "no such folder"
+    failed = subprocess.run(
+        [str(BIN / "sdt-analyze"), str(missing)], capture_output=True, text=True, timeout=120
+    )
+    assert failed.returncode == 2 and str(missing) in failed.stderr
+    assert len(failed.stderr.splitlines()) == 1
+
+
+def test_exit_process_flushes_then_skips_the_teardown():
+    code = (
+        "import atexit, sys\n"
+        "atexit.register(print, 'teardown')\n"
+        "from sdt_pipeline.cli._common import exit_process\n"
+        "print('out', end='')\n"
+        "print('err', end='', file=sys.stderr)\n"
+        "exit_process(3)\n"
+    )
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
+    assert (done.returncode, done.stdout, done.stderr) == (3, "out", "err")
+
+
+def test_exit_process_leaves_an_mpi_process_to_the_interpreter(monkeypatch):
+    import types
+
+    from sdt_pipeline.cli._common import exit_process
+
+    monkeypatch.setitem(sys.modules, "mpi4py", types.ModuleType("mpi4py"))
+    with pytest.raises(SystemExit) as ended:
+        exit_process(1)
+    assert ended.value.code == 1
+
+
 BLOCK_FEM = (
     "import sys\n"
     "for m in ('dolfinx', 'dolfinx_solver', 'petsc4py', 'mpi4py', 'ufl', 'basix'):\n"

@@ -5,9 +5,11 @@ from __future__ import annotations
 import argparse
 import contextlib
 import io
+import logging
 import os
 import sys
 from collections.abc import Callable, Sequence
+from typing import NoReturn
 
 from sdt_pipeline import __version__
 from sdt_pipeline.errors import SDTError
@@ -57,6 +59,35 @@ def run(
     except KeyboardInterrupt:
         print(f"{prog}: interrupted", file=sys.stderr)
         return 130
+
+
+def exit_process(code: int) -> NoReturn:
+    """End a command's process with exit code ``code``, its output flushed, without tearing the
+    interpreter down.
+
+    Everything a run writes is closed by then (files in ``with`` blocks, the log by its
+    :class:`~sdt_pipeline.cli._capture.RunLog`); the log records are flushed here. What the
+    interpreter would still do is free the ~1,300 modules a run imports (numpy, pandas, scipy,
+    matplotlib): about 0.2 s of every run, for nothing (mypy's ``hard_exit`` does the same). A
+    process that loaded MPI (DOLFINx, through mpi4py) exits the usual way: MPI is finalised in
+    that teardown.
+
+    Parameters
+    ----------
+    code : int
+        The exit code (a command's ``main()``).
+    """
+    if "mpi4py" in sys.modules:
+        sys.exit(code)
+    logging.shutdown()
+    for stream in (sys.stdout, sys.stderr):
+        try:
+            stream.flush()
+        except BrokenPipeError:
+            _silence_stdout()
+        except (OSError, ValueError, AttributeError):  # closed or missing: nothing to flush
+            pass
+    os._exit(code)
 
 
 def _silence_stdout() -> None:

@@ -12,10 +12,10 @@ import logging
 import sys
 from collections.abc import Sequence
 from pathlib import Path
-from typing import TYPE_CHECKING, TextIO
+from typing import TYPE_CHECKING, NoReturn, TextIO
 
 from sdt_pipeline.cli._capture import LOG_NAME, EarlyRecords, RunLog, library_note
-from sdt_pipeline.cli._common import EXIT_OK, EXIT_SOME_FAILED, make_parser, run
+from sdt_pipeline.cli._common import EXIT_OK, EXIT_SOME_FAILED, exit_process, make_parser, run
 
 if TYPE_CHECKING:
     from sdt_pipeline import pipeline
@@ -279,3 +279,9 @@ def _not_strictly_fitted(result: RunResult) -> str:
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of ``sdt-analyze``; returns the exit code."""
     return run(_main, argv, PROG)
+
+
+def console() -> NoReturn:
+    """The ``sdt-analyze`` program: :func:`main` on the command line, then the process ends
+    (:func:`~sdt_pipeline.cli._common.exit_process`)."""
+    exit_process(main())

@@ -6,11 +6,11 @@ import argparse
 import sys
 from collections.abc import Sequence
 from pathlib import Path
-from typing import Any
+from typing import Any, NoReturn
 
 import pandas as pd
 
-from sdt_pipeline.cli._common import EXIT_OK, law_param, make_parser, run
+from sdt_pipeline.cli._common import EXIT_OK, exit_process, law_param, make_parser, run
 from sdt_pipeline.errors import InputTableError
 from sdt_pipeline.fit import (
     COEFFICIENT_SOURCES,
@@ -174,3 +174,9 @@ def _main(argv: Sequence[str] | None) -> int:
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of ``sdt-fit``; returns the exit code."""
     return run(_main, argv, PROG)
+
+
+def console() -> NoReturn:
+    """The ``sdt-fit`` program: :func:`main` on the command line, then the process ends
+    (:func:`~sdt_pipeline.cli._common.exit_process`)."""
+    exit_process(main())

@@ -20,8 +20,16 @@ import sys
 import warnings
 from collections.abc import Sequence
 from pathlib import Path
+from typing import NoReturn
 
-from sdt_pipeline.cli._common import EXIT_OK, EXIT_SOME_FAILED, law_param, make_parser, run
+from sdt_pipeline.cli._common import (
+    EXIT_OK,
+    EXIT_SOME_FAILED,
+    exit_process,
+    law_param,
+    make_parser,
+    run,
+)
 from sdt_pipeline.errors import ConfigError
 from solver.laws import LAWS
 from solver.mesh import MESH_DIVISIONS
@@ -341,3 +349,9 @@ def _main(argv: Sequence[str] | None) -> int:
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of ``sdt-model``; returns the exit code."""
     return run(_main, argv, PROG)
+
+
+def console() -> NoReturn:
+    """The ``sdt-model`` program: :func:`main` on the command line, then the process ends
+    (:func:`~sdt_pipeline.cli._common.exit_process`)."""
+    exit_process(main())

@@ -8,10 +8,11 @@ import contextlib
 import shutil
 from collections.abc import Iterator, Sequence
 from pathlib import Path
+from typing import NoReturn
 
 import numpy as np
 
-from sdt_pipeline.cli._common import EXIT_OK, law_param, make_parser, run
+from sdt_pipeline.cli._common import EXIT_OK, exit_process, law_param, make_parser, run
 from sdt_pipeline.synth import (
     FORMATS,
     IMAGING_MODES,
@@ -428,3 +429,9 @@ def _synthesize(
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of ``sdt-synth``; returns the exit code."""
     return run(_main, argv, PROG)
+
+
+def console() -> NoReturn:
+    """The ``sdt-synth`` program: :func:`main` on the command line, then the process ends
+    (:func:`~sdt_pipeline.cli._common.exit_process`)."""
+    exit_process(main())
