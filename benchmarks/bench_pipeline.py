@@ -41,8 +41,14 @@ HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE))
 from pipeline_input import DROP_FRAMES, DROP_RPM, mjpg_bead  # noqa: E402  (the benchmark's helper)
 
-BIN = Path(sys.executable).parent
-ANALYZE = [str(BIN / "sdt-analyze")]
+# ``sdt-analyze`` as its console script runs it, from whichever source tree PYTHONPATH names
+# (an earlier commit's, for ``--other``, may have no ``console()`` yet: its ``main()`` then)
+ANALYZE = [
+    sys.executable,
+    "-c",
+    "import sys, sdt_pipeline.cli.analyze as m; "
+    "sys.exit(m.console() if hasattr(m, 'console') else m.main())",
+]
 FLAGS = ["--no-fem", "--overlays", "none", "--quiet"]
 RATIO_TARGET, RATIO_AIM = 0.6, 0.8
 
