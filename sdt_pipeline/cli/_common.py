@@ -81,12 +81,9 @@ def exit_process(code: int) -> NoReturn:
         sys.exit(code)
     logging.shutdown()
     for stream in (sys.stdout, sys.stderr):
-        try:
+        # a closed pipe (``| head``), a closed or missing stream: nobody left to read it
+        with contextlib.suppress(OSError, ValueError, AttributeError):
             stream.flush()
-        except BrokenPipeError:
-            _silence_stdout()
-        except (OSError, ValueError, AttributeError):  # closed or missing: nothing to flush
-            pass
     os._exit(code)
 
 
