@@ -63,6 +63,20 @@ def test_exit_process_flushes_then_skips_the_teardown():
     assert (done.returncode, done.stdout, done.stderr) == (3, "out", "err")
 
 
+def test_exit_process_waits_for_a_thread_still_working():
+    code = (
+        "import threading, time\n"
+        "from sdt_pipeline.cli._common import exit_process\n"
+        "def work():\n"
+        "    time.sleep(0.3)\n"
+        "    print('finished', flush=True)\n"
+        "threading.Thread(target=work).start()\n"
+        "exit_process(0)\n"
+    )
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
+    assert (done.returncode, done.stdout) == (0, "finished\n")
+
+
 def test_exit_process_leaves_an_mpi_process_to_the_interpreter(monkeypatch):
     import types
 

@@ -8,6 +8,7 @@ import io
 import logging
 import os
 import sys
+import threading
 from collections.abc import Callable, Sequence
 from typing import NoReturn
 
@@ -68,16 +69,17 @@ def exit_process(code: int) -> NoReturn:
     Everything a run writes is closed by then (files in ``with`` blocks, the log by its
     :class:`~sdt_pipeline.cli._capture.RunLog`); the log records are flushed here. What the
     interpreter would still do is free the ~1,300 modules a run imports (numpy, pandas, scipy,
-    matplotlib): about 0.2 s of every run, for nothing (mypy's ``hard_exit`` does the same). A
-    process that loaded MPI (DOLFINx, through mpi4py) exits the usual way: MPI is finalised in
-    that teardown.
+    matplotlib): about 0.2 s of every run, for nothing (mypy's ``hard_exit`` does the same).
+    A process exits the usual way when that teardown still has work to do: it loaded MPI
+    (DOLFINx, through mpi4py: MPI is finalised there), or a thread of its own or a child
+    process is still running (the interpreter waits for them).
 
     Parameters
     ----------
     code : int
         The exit code (a command's ``main()``).
     """
-    if "mpi4py" in sys.modules:
+    if "mpi4py" in sys.modules or _still_running():
         sys.exit(code)
     logging.shutdown()
     for stream in (sys.stdout, sys.stderr):
@@ -85,6 +87,15 @@ def exit_process(code: int) -> NoReturn:
         with contextlib.suppress(OSError, ValueError, AttributeError):
             stream.flush()
     os._exit(code)
+
+
+def _still_running() -> bool:
+    """A thread other than daemons and this one, or a child process, is still running."""
+    me = threading.current_thread()
+    if any(t is not me and t.is_alive() and not t.daemon for t in threading.enumerate()):
+        return True
+    started = sys.modules.get("multiprocessing")  # not imported: no child started by it
+    return started is not None and bool(started.active_children())
 
 
 def _silence_stdout() -> None:
