@@ -229,3 +229,28 @@ def test_list_shows_what_would_be_analysed_and_analyses_nothing(sample, capsys):
     out = capsys.readouterr().out
     assert "B1_6000rpm: 6000 rpm (from" in out and "B2_15000rpm: 15000 rpm" in out
     assert not (sample / pipeline.DEFAULT_OUT_NAME).exists()
+
+
+def test_a_bead_rewritten_in_part_is_not_taken_as_up_to_date(tmp_path, monkeypatch):
+    from sample_copies import copy_bead
+
+    video_dir = tmp_path / "vd"
+    toml = copy_bead(video_dir / "B1") / "experiment.toml"
+    out = tmp_path / "out"
+    argv = [str(video_dir), "--out", str(out), *FAST]
+    assert analyze.main(argv) == 0
+    first = (out / "B1" / "measurements.csv").read_bytes()
+    original = toml.read_text()
+    toml.write_text(original.replace("refractive_index = 1.299", "refractive_index = 1.33"))
+
+    def interrupted(*args, **kwargs):
+        raise KeyboardInterrupt  # Ctrl-C once frames.csv and measurements.csv are rewritten
+
+    with monkeypatch.context() as patch:
+        patch.setattr(outputs, "write_report", interrupted)
+        assert analyze.main(argv) == 130
+    assert (out / "B1" / "measurements.csv").read_bytes() != first
+    toml.write_text(original)  # back to the first run's settings: its record's key again
+    assert analyze.main(argv) == 0
+    assert (out / "B1" / "measurements.csv").read_bytes() == first
+    assert "results up to date" not in (out / LOG_NAME).read_text()

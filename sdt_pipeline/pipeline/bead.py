@@ -25,6 +25,7 @@ from sdt_pipeline.pipeline.cache import (
     BeadAnalyses,
     bead_key,
     bead_record_path,
+    forget_bead_records,
     read_bead_record,
     write_bead_record,
 )
@@ -80,18 +81,21 @@ def finish_bead_cached(
 ) -> BeadOutcome:
     """:func:`finish_bead`, or its recorded outcome when nothing it depends on changed.
 
-    A fitted bead's outcome is recorded last (``.cache/bead.<key>.json``), after all its files:
-    if a run is interrupted before, the next run redoes the bead. An ``OSError`` on the bead's
-    files fails the bead with one line naming the file.
+    A fitted bead's outcome is recorded last (``.cache/bead.<key>.json``), after all its files,
+    and every older record is removed before the first of them is written: if a run is
+    interrupted in between, or the bead fails, the next run redoes the bead. An ``OSError`` on
+    the bead's files fails the bead with one line naming the file.
     """
     try:
         if bead.error is not None or analyses.write_error is not None:
+            forget_bead_records(bead.out_dir)
             return finish_bead(bead, analyses, options, run)
         marker = bead_record_path(bead.out_dir, bead_key(bead, analyses, options))
         record = None if options.force else read_bead_record(bead.out_dir, marker)
         if record is not None:
             log.info("%s: results up to date, fit reused (%s)", bead.name, marker.name)
             return _reused(bead, record, run)
+        forget_bead_records(bead.out_dir)
         outcome = finish_bead(bead, analyses, options, run)
         if outcome.status in FITTED:
             issues = [i.to_dict() for i in outcome.issues]

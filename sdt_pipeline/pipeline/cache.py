@@ -247,10 +247,17 @@ def read_bead_record(bead_out: Path, marker: Path) -> tuple[dict, tuple[dict, ..
     return row, tuple(issues)
 
 
+def forget_bead_records(bead_out: Path) -> None:
+    """Remove every record of a bead's outcome: done before any of its files is written again,
+    so that no record vouches for files a run rewrote in part (an interrupted run, a bead that
+    fails this time) when a later run asks for that record's key again."""
+    for old in (bead_out / CACHE_DIR_NAME).glob("bead.*.json"):
+        old.unlink(missing_ok=True)
+
+
 def write_bead_record(bead_out: Path, marker: Path, row: dict, issues: Sequence[dict]) -> None:
     """Record a fitted bead (after all its files are written): replaces older records."""
-    for old in marker.parent.glob("bead.*.json"):
-        old.unlink(missing_ok=True)
+    forget_bead_records(bead_out)
     files = sorted(
         p.relative_to(bead_out).as_posix()
         for p in bead_out.rglob("*")

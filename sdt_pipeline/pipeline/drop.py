@@ -34,6 +34,7 @@ from sdt_pipeline.pipeline.cache import (
     bead_key,
     bead_record_path,
     code_fingerprint,
+    forget_bead_records,
     read_bead_record,
     write_bead_record,
 )
@@ -71,9 +72,10 @@ def finish_drop_cached(
     bead: BeadPlan, analyses: BeadAnalyses, options: AnalyzeOptions, run: RunIdentity
 ) -> BeadOutcome:
     """:func:`finish_drop`, or its recorded outcome when nothing it depends on changed (the
-    record is written last, as a bead's)."""
+    record is written last and the older ones removed first, as a bead's)."""
     try:
         if bead.error is not None or bead.skip_reason is not None or analyses.write_error:
+            forget_bead_records(bead.out_dir)
             return finish_drop(bead, analyses, options, run)
         marker = bead_record_path(bead.out_dir, _drop_key(bead, analyses, options))
         record = None if options.force else read_bead_record(bead.out_dir, marker)
@@ -84,6 +86,7 @@ def finish_drop_cached(
             outputs.stamp_fit_json(bead.out_dir, run)
             texts = tuple(i.text for i in issues)
             return BeadOutcome(bead.name, row["status"], row["message"], row, texts, issues)
+        forget_bead_records(bead.out_dir)
         outcome = finish_drop(bead, analyses, options, run)
         if outcome.status in _FITTED:
             write_bead_record(
