@@ -50,6 +50,17 @@ def test_console_script_output_is_whole_after_the_fast_exit(sample, capsys):
     assert len(failed.stderr.splitlines()) == 1
 
 
+def test_a_program_started_with_standard_output_closed():
+    exe = str(BIN / "sdt-model")
+    done = subprocess.run(
+        ["bash", "-c", f"'{exe}' biaxial --beta 2 --alpha 5 >&-"],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert (done.returncode, done.stderr) == (0, "")
+
+
 def test_exit_process_flushes_then_skips_the_teardown():
     code = (
         "import atexit, sys\n"

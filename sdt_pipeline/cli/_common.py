@@ -49,7 +49,8 @@ def run(
     early (``sdt-model ... | head``) ends the command quietly."""
     try:
         code = command(argv)
-        sys.stdout.flush()  # a closed pipe shows here, not in the interpreter's exit
+        if sys.stdout is not None:  # None: started with standard output closed (``>&-``)
+            sys.stdout.flush()  # a closed pipe shows here, not in the interpreter's exit
         return code
     except BrokenPipeError:
         _silence_stdout()
