@@ -96,6 +96,21 @@ def test_a_truncated_video_loses_the_same_frames_in_spans(recording, tmp_path, m
     pd.testing.assert_frame_equal(table, whole)
 
 
+def test_a_video_that_ends_within_the_head_is_read_in_one_pass(recording, tmp_path):
+    rec, experiment = recording
+    if rec.path.suffix != ".avi":
+        pytest.skip("only a video can be truncated")
+    cut = tmp_path / rec.path.name
+    data = rec.path.read_bytes()
+    cut.write_bytes(data[: int(len(data) * 0.3)])  # 3 of its 12 frames left
+    truncated = type(rec)(cut, rec.rpm, rec.name)
+    whole = analyze_recording(truncated, experiment)
+    assert 0 < (~whole["missing"]).sum() < S.HEAD_FRAMES
+    head = S.measure_head(truncated, experiment)
+    assert head.ranges is None  # nothing left to cut into spans
+    pd.testing.assert_frame_equal(finish_recording(head.rows, truncated, experiment), whole)
+
+
 def test_long_recordings_are_cut_for_every_worker():
     assert _n_spans(1000, 2) == -(-1000 // SPAN_FRAMES)
     assert _n_spans(60, 4) == max(-(-60 // SPAN_FRAMES), 60 // S.MIN_SPAN_FRAMES)
