@@ -105,6 +105,21 @@ def test_multipage_tiff_16bit_and_colour(tmp_path):
         list(read_frames(tmp_path / "bad.tif"))
 
 
+def test_compressed_tiff_stacks_and_frames_read_as_uncompressed(tmp_path):
+    stack = np.stack([blob(peak=40000, dtype=np.uint16, shift=i) for i in range(3)])
+    for compression in ("lzw", "zlib"):
+        path = tmp_path / f"{compression}.tif"
+        tifffile.imwrite(path, stack, compression=compression, photometric="minisblack")
+        assert len(tifffile.TiffFile(path).pages) == len(stack)
+        np.testing.assert_array_equal(np.stack(list(read_frames(path, native=True))), stack)
+    folder = tmp_path / "9000rpm"
+    folder.mkdir()
+    for i, frame in enumerate(stack):
+        cv2.imwrite(str(folder / f"frame_{i}.tif"), frame)  # OpenCV's TIFF: LZW by default
+    assert tifffile.TiffFile(folder / "frame_0.tif").pages[0].compression == 5  # LZW
+    np.testing.assert_array_equal(np.stack(list(read_frames(folder, native=True))), stack)
+
+
 def test_image_folder_natural_order_and_size_check(tmp_path):
     folder = tmp_path / "9000rpm"
     folder.mkdir()
