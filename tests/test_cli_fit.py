@@ -129,3 +129,12 @@ def test_method_choices_are_the_registry():
 
     action = next(a for a in build_parser()._actions if a.dest == "method")
     assert tuple(action.choices) == tuple(METHODS) and action.default == "forward"
+
+
+def test_an_unwritable_out_is_one_line_error(tmp_path, capsys):
+    path = _table_csv(tmp_path)
+    (tmp_path / "a_file").write_text("")
+    target = tmp_path / "a_file" / "fit.json"  # its folder is a file
+    code, out, err = run(capsys, str(path), *BASE, "--no-fe-check", "--out", str(target))
+    assert code == 2 and out == ""
+    assert len(err.splitlines()) == 1 and "a_file" in err and err.startswith("sdt-fit: error:")

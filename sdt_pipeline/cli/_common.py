@@ -44,8 +44,9 @@ def law_param(text: str) -> tuple[str, float]:
 def run(
     command: Callable[[Sequence[str] | None], int], argv: Sequence[str] | None, prog: str
 ) -> int:
-    """Run ``command(argv)``; report an :class:`SDTError` (or a FEM/import problem) as one line on
-    stderr and return exit code 2 instead of a traceback. A reader that closes standard output
+    """Run ``command(argv)``; report an :class:`SDTError` (or a FEM/import problem, or a file
+    that cannot be read or written) as one line on stderr and return exit code 2 instead of a
+    traceback. A reader that closes standard output
     early (``sdt-model ... | head``) ends the command quietly."""
     try:
         code = command(argv)
@@ -57,6 +58,11 @@ def run(
         return EXIT_BROKEN_PIPE
     except (SDTError, FEMUnavailableError) as exc:
         print(f"{prog}: error: {exc}", file=sys.stderr)
+        return EXIT_USAGE
+    except OSError as exc:
+        if exc.filename is None:
+            raise  # not about a file the command was given: a bug to see whole
+        print(f"{prog}: error: {exc.filename}: {exc.strerror or exc}", file=sys.stderr)
         return EXIT_USAGE
     except KeyboardInterrupt:
         print(f"{prog}: interrupted", file=sys.stderr)
