@@ -63,5 +63,5 @@ def test_synth_refuses_a_used_bead_folder_unless_overwrite(tmp_path, capsys):
             "6000", "--frames", "1", "--transient", "0", "--source", "biaxial", *SMALL]  # fmt: skip
     assert main(argv) == 0
     assert main(argv) == 2
-    assert "not empty" in capsys.readouterr().err
+    assert "not empty (sdt-synth --overwrite" in capsys.readouterr().err
     assert main([*argv, "--overwrite"]) == 0

@@ -25,6 +25,7 @@ from sdt_pipeline.synth.files import (
     TRUTH_NAME,
     experiment_toml,
     recording_name,
+    sample_folder,
     write_recording,
 )
 from sdt_pipeline.synth.geometry import SynthInputError, _aspect_ratio, _profile, contour_volume_um3
@@ -330,11 +331,7 @@ def _load(shapes: BeadShapes, sample: SynthSample) -> _Load:
 
 def _bead_dir(out_dir: str | Path, output: SynthOutput) -> Path:
     """The bead's folder, created; refused when it holds files and ``overwrite`` is off."""
-    bead_dir = Path(out_dir) / output.name
-    if not output.overwrite and bead_dir.is_dir() and any(bead_dir.iterdir()):
-        raise SynthInputError(f"{bead_dir}: exists and is not empty (use overwrite)")
-    bead_dir.mkdir(parents=True, exist_ok=True)
-    return bead_dir
+    return sample_folder(out_dir, output.name, overwrite=output.overwrite)
 
 
 def _render_speeds(

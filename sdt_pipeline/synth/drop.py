@@ -35,6 +35,7 @@ from sdt_pipeline.synth.files import (
     FORMATS,
     TRUTH_NAME,
     recording_name,
+    sample_folder,
     write_recording,
 )
 from sdt_pipeline.synth.geometry import SynthInputError
@@ -307,11 +308,7 @@ def _render_recording(
 def _drop_dir(out_dir: str | Path, name: str, overwrite: bool) -> Path:
     if not name or any(ch in name for ch in '/\\"') or name.startswith("."):
         raise SynthInputError(f"name: {name!r} is not a usable folder name")
-    drop_dir = Path(out_dir) / name
-    if not overwrite and drop_dir.is_dir() and any(drop_dir.iterdir()):
-        raise SynthInputError(f"{drop_dir}: exists and is not empty (use overwrite)")
-    drop_dir.mkdir(parents=True, exist_ok=True)
-    return drop_dir
+    return sample_folder(out_dir, name, overwrite=overwrite)
 
 
 def _recordings(

@@ -20,6 +20,7 @@ __all__ = [
     "TRUTH_NAME",
     "experiment_toml",
     "recording_name",
+    "sample_folder",
     "write_recording",
 ]
 
@@ -209,3 +210,16 @@ def experiment_toml(
     lines.append("[videos]")
     lines += [f'"{name}" = {float(rpm):g}' for name, rpm in videos.items()]
     return "\n".join(lines) + "\n"
+
+
+def sample_folder(out_dir: str | Path, name: str, *, overwrite: bool) -> Path:
+    """The folder ``out_dir/name`` of a synthetic bead or drop, created; refused when it holds
+    files and ``overwrite`` is off."""
+    folder = Path(out_dir) / name
+    if not overwrite and folder.is_dir() and any(folder.iterdir()):
+        raise SynthInputError(
+            f"{folder}: exists and is not empty (sdt-synth --overwrite, or overwrite=True, "
+            "writes into it)"
+        )
+    folder.mkdir(parents=True, exist_ok=True)
+    return folder
