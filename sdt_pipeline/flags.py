@@ -62,8 +62,8 @@ RPM_FLAGS: dict[str, str] = {
     "volume_drift": "volume-equivalent radius off the bead's median",
     "frames_dropped": "frames that could not be decoded or had another size were dropped "
     "(count in n_frames_dropped)",
-    "truncated": "the video ends before the frames its header announces (the decodable ones "
-    "are used; count in n_frames_dropped)",
+    "truncated": "the video ends, or cannot be decoded further, before the frames its header "
+    "announces (the frames decoded up to there are used; count in n_frames_dropped)",
     "not_steady": "the shape was still changing in its last frames (no steady state): not fitted",
     # liquid drops (sdt_pipeline.measure.drop_recording's plateau rule)
     "not_equilibrated": "a drop's tension reached no plateau in the recording (still relaxing: "

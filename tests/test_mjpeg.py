@@ -192,7 +192,7 @@ def test_a_packet_cut_short_is_lost_never_grey(tmp_path, packets):
     short.write_bytes(path.read_bytes()[: at + size // 2])
     reads = list(iter_frames(short, native=True))
     assert [r.loss for r in reads] == [None] * (N_FRAMES - 1) + ["missing"]
-    assert f"truncated video (decoded {N_FRAMES - 1} of the {N_FRAMES} frames" in reads[-1].reason
+    assert f"decoding stopped after {N_FRAMES - 1} of the {N_FRAMES} frames" in reads[-1].reason
 
 
 @pytest.mark.parametrize("damage", ["none", "header", "truncated"])

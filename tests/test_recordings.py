@@ -80,7 +80,8 @@ def test_truncated_and_unreadable_videos(tmp_path):
     write_avi(tmp_path / "a.avi", [rng.integers(0, 255, (48, 64), dtype=np.uint8)] * 20)
     data = (tmp_path / "a.avi").read_bytes()
     (tmp_path / "cut.avi").write_bytes(data[: len(data) // 2])
-    with pytest.raises(RecordingError, match=r"cut.avi: truncated video \(decoded \d+ of"):
+    cut_short = r"cut.avi: truncated or damaged video \(decoding stopped after \d+ of"
+    with pytest.raises(RecordingError, match=cut_short):
         list(read_frames(tmp_path / "cut.avi"))
     (tmp_path / "junk.avi").write_bytes(b"not a video" * 50)
     with pytest.raises(RecordingError, match=r"junk\.avi: cannot be opened as a video"):

@@ -214,7 +214,7 @@ def test_truncated_video_keeps_its_decodable_frames(tmp_path, capfd):
     missing = cut[cut["missing"]]
     assert len(cut) == 40 and 1 <= len(missing) <= 4  # below the old 10 % that passed silently
     assert missing["frame"].tolist() == list(range(40 - len(missing), 40))
-    assert "truncated video (decoded" in missing["read_error"].iloc[0]
+    assert "truncated or damaged video (decoding stopped after" in missing["read_error"].iloc[0]
     per_rpm = aggregate_recordings(pd.concat([whole, cut]), experiment=exp)
     row = per_rpm.set_index("recording").loc["B1_9000rpm"]
     assert "truncated" in row["flags"] and row["n_frames_dropped"] == len(missing)

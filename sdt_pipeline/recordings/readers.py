@@ -124,10 +124,11 @@ class _ChannelPicker:
 
 def truncated_reason(path: Path, *, decoded: int, announced: int, frame: int) -> str:
     """Why frame ``frame`` of a truncated video is missing (its header announced ``announced``
-    frames; ``decoded`` could be decoded)."""
+    frames; ``decoded`` could be decoded). Decoding also stops at a frame FFmpeg cannot decode
+    inside the file: the frames it gives after one are not to be trusted (concealed, shifted)."""
     return (
-        f"{path}: truncated video (decoded {decoded} of the {announced} frames its header "
-        f"announces; frame {frame} is missing)"
+        f"{path}: truncated or damaged video (decoding stopped after {decoded} of the "
+        f"{announced} frames its header announces; frame {frame} is missing)"
     )
 
 
