@@ -262,10 +262,7 @@ def _measure_head(recording: Recording, experiment: Experiment, split: bool) -> 
     try:
         head_reads = list(itertools.islice(frames, HEAD_FRAMES))
         head = list(recording_rows(head_reads, recording, experiment, None))
-        # a file that ended within the head (truncated) is read in one pass: its later frames
-        # are its header's missing ones, which only that pass counts as it says
-        ended = any(r.loss == "missing" for r in head_reads)
-        ranges = frame_ranges(recording.path, head_reads) if split and not ended else None
+        ranges = frame_ranges(recording.path, head_reads) if split else None
         if ranges is not None:
             return SpanRows(tuple(head), len(head), _axis(head), ranges)
         rest = list(recording_rows(frames, recording, experiment, _axis(head)))

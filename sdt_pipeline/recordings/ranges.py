@@ -146,7 +146,8 @@ def frame_ranges(path: str | Path, head: Sequence[FrameRead]) -> FrameRanges | N
         The recording.
     head : sequence of FrameRead
         Its first frame slots as :func:`~sdt_pipeline.recordings.iter_frames` gave them; at
-        least three decoded frames (so that the recording's frame size is settled).
+        least three decoded frames (so that the recording's frame size is settled), and not
+        the end of the file (no ``missing`` slot).
 
     Returns
     -------
@@ -155,6 +156,10 @@ def frame_ranges(path: str | Path, head: Sequence[FrameRead]) -> FrameRanges | N
     path = Path(path)
     images = [r.image for r in head if r.image is not None]
     if len(images) < 3:  # iter_frames settles the frame size on three decoded frames
+        return None
+    if any(r.loss == "missing" for r in head):
+        # the file ended within the head (truncated there): nothing after it to read, and
+        # only the one-pass read counts its header's missing frames as it says
         return None
     try:
         if path.is_dir():
