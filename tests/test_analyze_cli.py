@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 import importlib.util
+import shutil
 from pathlib import Path
 
 import numpy as np
@@ -16,7 +17,7 @@ from sdt_pipeline import pipeline
 from sdt_pipeline.cli import analyze
 from sdt_pipeline.config import load_experiment
 from sdt_pipeline.errors import ConfigError
-from sdt_pipeline.pipeline import cache
+from sdt_pipeline.pipeline import cache, code_graph
 from sdt_pipeline.recordings import find_recordings
 
 
@@ -216,22 +217,75 @@ def test_code_fingerprint_reads_every_file_of_a_package(tmp_path, monkeypatch):
     assert absent != pipeline.code_fingerprint(("sdt_pipeline.config",))
 
 
-def test_the_code_modules_cover_the_frame_and_fit_code():
+def test_the_code_modules_exist_and_reach_what_each_stage_runs():
     for listed in (pipeline.FRAME_CODE_MODULES, pipeline.FIT_CODE_MODULES):
         assert len(set(listed)) == len(listed)
-        for name in listed:  # a moved module must be renamed here, not silently dropped
+        for name in listed:  # a moved module must be renamed there, not silently dropped
             assert importlib.util.find_spec(name) is not None, name
-    for name in (
-        "sdt_pipeline.config",
-        "sdt_pipeline.physics",
-        "sdt_pipeline.flags",
-        "sdt_pipeline.recordings",
-        "sdt_pipeline.image",
-        "sdt_pipeline.measure",
-    ):
-        assert name in pipeline.FRAME_CODE_MODULES
-    for name in ("sdt_pipeline.fit", "sdt_pipeline.pipeline", "sdt_pipeline.report", "solver"):
-        assert name in pipeline.FIT_CODE_MODULES
+    frame = set(code_graph.reached_modules(pipeline.FRAME_CODE_MODULES))
+    fit = set(code_graph.reached_modules(pipeline.FIT_CODE_MODULES))
+    # the frame stage's own modules, whatever imports them: a bead's and a drop's measurement
+    for package in ("sdt_pipeline.image", "sdt_pipeline.measure", "sdt_pipeline.recordings"):
+        runs = {m for m in frame if m.startswith(package + ".")}
+        assert runs, package
+    # a drop's per-frame Young-Laplace fit is solver's: its code is in the frame key
+    assert {"solver.drop", "solver._drop_family"} <= frame
+    assert not {m for m in frame if m.startswith(("sdt_pipeline.fit", "sdt_pipeline.report"))}
+    assert {"sdt_pipeline.report", "sdt_pipeline.report_drop", "solver.table", "solver.fem"} <= fit
+    assert {m for m in fit if m.startswith("sdt_pipeline.fit.")}
+
+
+def _source_copy(tmp_path):
+    """The packages' source (their .py files) copied under ``tmp_path``."""
+    for top in code_graph.PROJECT_PACKAGES:
+        origin = code_graph.module_file(top).parent
+        shutil.copytree(
+            origin, tmp_path / top, ignore=shutil.ignore_patterns("__pycache__", "*.npz", "*.json")
+        )
+    return tmp_path
+
+
+def test_an_edited_solver_file_changes_the_frame_and_fit_keys(tmp_path):
+    root = _source_copy(tmp_path)
+    stages = (pipeline.FRAME_CODE_MODULES, pipeline.FIT_CODE_MODULES)
+    before = [pipeline.code_fingerprint(m, root) for m in stages]
+    assert before == [pipeline.code_fingerprint(m) for m in stages]  # the copy: the same code
+    for name in ("solver/drop.py", "solver/_drop_family.py"):
+        (root / name).write_text((root / name).read_text() + "\n# edited\n")
+        pipeline.code_fingerprint.cache_clear()
+        after = [pipeline.code_fingerprint(m, root) for m in stages]
+        assert all(a != b for a, b in zip(after, before, strict=True)), name
+        before = after
+    # a module no stage imports changes neither key
+    (root / "sdt_pipeline" / "cli" / "synth.py").write_text("# edited\n")
+    pipeline.code_fingerprint.cache_clear()
+    assert [pipeline.code_fingerprint(m, root) for m in stages] == before
+
+
+def test_the_import_graph_follows_lazy_relative_and_type_checking_imports(tmp_path):
+    package = tmp_path / "probe_pkg"
+    package.mkdir()
+    (package / "__init__.py").write_text(
+        "from typing import TYPE_CHECKING\nif TYPE_CHECKING:\n    from probe_pkg.listed import x\n"
+    )
+    (package / "listed.py").write_text("x = 1\n")
+    (package / "a.py").write_text("def f():\n    from . import b\n    return b\n")
+    (package / "b.py").write_text("from .c import y\n")
+    (package / "c.py").write_text("y = 2\n")
+    (package / "unused.py").write_text("z = 3\n")
+    reached = code_graph.reached_modules(("probe_pkg.a",), tmp_path)
+    assert tuple(reached) == (
+        "probe_pkg",
+        "probe_pkg.a",
+        "probe_pkg.b",
+        "probe_pkg.c",
+        "probe_pkg.listed",
+    )
+    assert code_graph.import_cycles(("probe_pkg",), tmp_path) == []
+    (package / "c.py").write_text("import probe_pkg.a\n")
+    assert code_graph.import_cycles(("probe_pkg",), tmp_path) == [
+        ["probe_pkg.a", "probe_pkg.b", "probe_pkg.c"]
+    ]
 
 
 def test_cache_key_of_a_frame_folder_sees_every_frame(tmp_path):

@@ -10,6 +10,7 @@ One concern per module:
 
 - :mod:`~sdt_pipeline.pipeline.plan`: the options, the beads and recordings (:func:`plan_run`);
 - :mod:`~sdt_pipeline.pipeline.cache`: hashes of recordings, settings and code; cache files;
+- :mod:`~sdt_pipeline.pipeline.code_graph`: the import graph (what a stage's code is);
 - :mod:`~sdt_pipeline.pipeline.execute`: the process pool and the run (:func:`run_plan`);
 - :mod:`~sdt_pipeline.pipeline.bead`: one bead from its frame tables to its results;
 - :mod:`~sdt_pipeline.pipeline.status`: what a result is worth (statuses, warning severities);
@@ -33,9 +34,10 @@ Result layout (``plan.out_dir``, by default ``VIDEO_DIR/sdt_results``)::
 
 Per-recording results are cached under a key that hashes the recording's content, the analysis
 settings (the bead's experiment settings and rpm), the package version and the source of the
-frame-analysis code (``FRAME_CODE_MODULES``). A bead whose recordings, settings, options,
-model table and fit/report code (``FIT_CODE_MODULES``) are all unchanged keeps its fit and
-report.
+frame-analysis code (every module ``FRAME_CODE_MODULES`` import, solver's included:
+:mod:`~sdt_pipeline.pipeline.code_graph`). A bead whose recordings, settings, options, model
+table and fit/report code (what ``FIT_CODE_MODULES`` import) are all unchanged keeps its fit
+and report.
 
 Log lines (what was skipped and why, cache use) go to the ``logging`` loggers of these modules
 (children of ``sdt_pipeline.pipeline``); no printing here.

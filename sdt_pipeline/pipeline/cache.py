@@ -14,7 +14,6 @@ from __future__ import annotations
 import dataclasses
 import functools
 import hashlib
-import importlib.util
 import json
 import math
 from collections.abc import Iterator, Sequence
@@ -25,6 +24,7 @@ import solver
 from sdt_pipeline import __version__
 from sdt_pipeline.config import Experiment
 from sdt_pipeline.io import atomic_write_json
+from sdt_pipeline.pipeline.code_graph import reached_modules
 from sdt_pipeline.pipeline.plan import AnalyzeOptions, BeadPlan, bead_law_options
 from sdt_pipeline.recordings import Recording
 from solver.law_table import LAW_GRIDS
@@ -49,56 +49,41 @@ HASH_CHUNK_BYTES = 1 << 20
 # Hex digits of the SHA-256 kept in cache file names: 80 bits, collisions are not a concern.
 CACHE_KEY_HEX = 20
 
-# The code a cached result depends on: editing any of it (even without a version bump, as in
-# a development checkout) invalidates the cache. A name is a module (its file) or a package
-# (all its .py files, so moving code inside a package needs no edit here); a name that does not
-# exist is hashed as absent (tests check that every name listed exists).
+# Where each stage's code starts: a cached result depends on every module these import,
+# transitively, in sdt_pipeline and solver (read from the source by code_graph.reached_modules,
+# lazy imports inside functions included), so that editing any of it (even without a version
+# bump, as in a development checkout) invalidates the cache. A package named here stands for
+# all its modules; a name that does not exist is hashed as absent (a test checks they exist).
+# The frame stage: what a worker runs to measure a recording (a bead's, a liquid drop's) and
+# to finish its table; a drop's per-frame Young-Laplace fit reaches solver.drop through them.
 FRAME_CODE_MODULES = (
-    "sdt_pipeline.config",
-    "sdt_pipeline.physics",
-    "sdt_pipeline.flags",
-    "sdt_pipeline.recordings",
-    "sdt_pipeline.image",
-    "sdt_pipeline.measure",
+    "sdt_pipeline.measure.spans",
+    "sdt_pipeline.measure.recording",
+    "sdt_pipeline.measure.drop_recording",
 )
+# The fit stage: a bead's and a drop's finish (aggregation, fit, checks, overlays, report,
+# fit.json), the model table's code and the DOLFINx check (fem, problem, mesh, laws) with it.
 FIT_CODE_MODULES = (
-    "sdt_pipeline.fit",
-    "sdt_pipeline.pipeline",
-    "sdt_pipeline.overlay",
-    "sdt_pipeline.report",
-    # fit.json's bytes are written by io.dumps_json
-    "sdt_pipeline.io",
-    # all of it: the model table and a(beta), b(beta), but also the DOLFINx check (fem,
-    # problem, mesh, laws) whose numbers fit.json and the overlays show
-    "solver",
+    "sdt_pipeline.pipeline.bead",
+    "sdt_pipeline.pipeline.drop",
 )
-
-
-def _source_files(name: str) -> list[tuple[str, Path]]:
-    """The source files of module or package ``name``, as (label, path), sorted; [] if none."""
-    spec = importlib.util.find_spec(name)
-    if spec is None:
-        return []
-    if spec.submodule_search_locations:  # a package: every .py file under it
-        files = []
-        for location in spec.submodule_search_locations:
-            root = Path(location)
-            files += [(p.relative_to(root).as_posix(), p) for p in root.rglob("*.py")]
-        return sorted(files)
-    if spec.origin and Path(spec.origin).is_file():
-        return [("", Path(spec.origin))]
-    return []
 
 
 @functools.cache
-def code_fingerprint(modules: tuple[str, ...]) -> str:
-    """Hash of the source files of ``modules`` (part of the cache keys).
+def code_fingerprint(modules: tuple[str, ...], root: Path | None = None) -> str:
+    """Hash of the source of ``modules`` and of every module they import (part of the cache
+    keys).
 
     Parameters
     ----------
     modules : tuple of str
-        Importable names of modules (their file) or packages (all their ``.py`` files).
-        Names that cannot be found add only their name.
+        Importable names of modules or packages (all their modules) where the code starts;
+        what they import is followed within ``sdt_pipeline``, ``solver`` and their own
+        top-level package (:func:`~sdt_pipeline.pipeline.code_graph.reached_modules`). Names
+        that cannot be found add only their name.
+    root : Path, optional
+        The folder that holds the packages (a copy of the source tree); by default where
+        Python finds them.
 
     Returns
     -------
@@ -108,10 +93,10 @@ def code_fingerprint(modules: tuple[str, ...]) -> str:
     digest = hashlib.sha256()
     for name in modules:
         digest.update(name.encode() + b"\0")
-        for label, path in _source_files(name):
-            digest.update(label.encode() + b"\0")
-            digest.update(path.read_bytes())
-            digest.update(b"\0")
+    for name, path in reached_modules(modules, root).items():
+        digest.update(name.encode() + b"\0" + path.name.encode() + b"\0")
+        digest.update(path.read_bytes())
+        digest.update(b"\0")
     return digest.hexdigest()[:CACHE_KEY_HEX]
 
 
