@@ -1,9 +1,9 @@
-"""Fit timings and 1-sigma coverage of the fit (issue 6). Prints its figures.
+"""Fit timings and 1-sigma coverage of the fit. Prints its figures.
 
 - time of ``fit_series`` on the model table for 10 points (target <= 0.2 s), forward and paper;
 - time of the forward fit with the final direct DOLFINx check (coarse and default mesh);
 - coverage of the standard errors and profile intervals over many noise seeds;
-- laws (issue 13): a fit with a free law parameter (Gent Jm, on its table; target <= 1 s) and
+- laws: a fit with a free law parameter (Gent Jm, on its table; target <= 1 s) and
   with ``law="auto"``, and the coverage of the errors of Jm, G0 and Gamma over seeds on a Gent
   bead (Jm = 15) rendered from its table with noise.
 

@@ -6,16 +6,16 @@ Run: ``.venv/bin/python benchmarks/bench_solver.py [--quick] [--speed] [--law-bu
 comparison, ``--law-builds`` only the law tables' build times). Prints plain-text figures;
 nothing is asserted except that the solves run.
 
-Law tables (issue 13): the shipped tables' provenance (build time, processes, accuracy against
+Law tables: the shipped tables' provenance (build time, processes, accuracy against
 fresh FE solves), and the build time of a reduced grid (every law node at beta = 0, 2, 6, 12:
 the columns are independent, so a full build's time is the reduced one's times the ratio of
 columns, to the extent these four betas are typical) on 1 and 2 MPI processes.
 
-Sweep speed (issue 15, item 2): ``sdt-model sweep --beta 1`` over 57 alphas (sqrt(alpha) = 0.25,
+Sweep speed: ``sdt-model sweep --beta 1`` over 57 alphas (sqrt(alpha) = 0.25,
 0.5, ..., 14.25; d ~ 6 at the top) as a process, with the solver of :data:`BEFORE_COMMIT` (a
 secant predictor and plain SNES Newton) and with the current one (Hermite predictor on load
 tangents, chord steps, lazy imports), alternately, best of three each; against the 6.85 s of an
-independent solver (7,657 DOFs) measured for the issue.
+independent solver (7,657 DOFs) on the same sweep.
 """
 
 from __future__ import annotations
@@ -38,11 +38,11 @@ from solver.mesh import mesh_divisions
 ROOT = Path(__file__).resolve().parent.parent
 LAW = "neo-hookean"
 QUICK = "--quick" in sys.argv
-#: The solver before the tangent predictor and chord steps (issue 15, item 2).
+#: The solver before the tangent predictor and chord steps.
 BEFORE_COMMIT = "5b93461"
-#: An independent solver's time for the same sweep, as measured for issue 15 (s).
+#: An independent solver's time for the same sweep, 7,657 DOFs (s).
 REFERENCE_SECONDS = 6.85
-#: The issue's sweep: 57 alphas up to d ~ 6 at beta = 1.
+#: The reference sweep: 57 alphas up to d ~ 6 at beta = 1.
 SPEED_ALPHAS = (0.25 * np.arange(1, 58)) ** 2
 SPEED_REPEATS = 3
 #: The reduced grid of the law-table build timings.

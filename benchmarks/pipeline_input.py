@@ -2,8 +2,8 @@
 
 ``sdt-synth`` renders the bead (2600 x 1950 px, lossless grey FFV1 AVI, one recording per
 speed, ``N_FRAMES`` frames each); every recording is then re-encoded as a colour MJPG AVI (the
-fluorescence in the green channel, weaker copies in red and blue), the format of the issue's
-measurements. Rendering takes minutes, so the result is kept in
+fluorescence in the green channel, weaker copies in red and blue), the format of the
+recordings the tool is meant for. Rendering takes minutes, so the result is kept in
 ``$SDT_BENCH_CACHE`` (default ``~/.cache/sdt-pipeline/bench_pipeline``), keyed by the settings;
 a rerun finds it there. Longer and shorter beads for the memory figures are cut from or cycled
 over the rendered frames (re-encoding only).

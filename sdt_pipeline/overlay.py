@@ -72,10 +72,10 @@ def model_contour_px_rc(
     center_px_rc : (float, float)
         Image position (row, col) of the bead's centre, pixels.
     axis_angle_rad : float
-        Direction of the capillary axis in the image, as in :mod:`sdt_pipeline.boundary`: the
-        angle θ from the column direction, positive toward increasing row (0: horizontal axis,
-        π/2: vertical). The axis frame is ``e_z = (sin θ, cos θ)``, ``e_y = (−cos θ, sin θ)``
-        in (row, col) components.
+        Direction of the capillary axis in the image, as in
+        :func:`sdt_pipeline.image.axis_vectors`: the angle θ from the column direction, positive
+        toward increasing row (0: horizontal axis, π/2: vertical). The axis frame is
+        ``e_z = (sin θ, cos θ)``, ``e_y = (−cos θ, sin θ)`` in (row, col) components.
 
     Returns
     -------

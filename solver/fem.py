@@ -29,9 +29,6 @@ from solver.mesh import mesh_divisions
 from solver.problem import (  # noqa: F401  (re-exported: solver.fem.BeadProblem, ...)
     PETSC_OPTIONS,
     QUADRATURE_DEGREE,
-    SNES_ATOL,
-    SNES_MAX_IT,
-    SNES_RTOL,
     BeadProblem,
     dolfinx,
 )

@@ -45,12 +45,6 @@ from petsc4py import PETSc  # noqa: E402
 #: a degree-5 polynomial on each facet, integrated exactly (3-point Gauss).
 QUADRATURE_DEGREE = 4
 
-#: Newton tolerances: absolute and relative residual norms (the residual is O(alpha) in size),
-#: and the iteration limit (see :mod:`solver.newton`; kept under their former names).
-SNES_ATOL = newton.ATOL
-SNES_RTOL = newton.RTOL
-SNES_MAX_IT = newton.MAX_IT
-
 _problem_ids = itertools.count()
 
 #: PETSc options of every problem's linear solver (each under its own prefix, so problems on

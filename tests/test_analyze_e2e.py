@@ -34,8 +34,9 @@ ROOT = Path(__file__).resolve().parents[1]
 SHIPPED = ROOT / "sample_frames"
 SDT_ANALYZE = Path(sys.executable).parent / "sdt-analyze"
 
-# Accuracy asked of the whole pipeline on the sample beads (issue 7 asks 5 % and 15 %; the
-# pipeline does better on these synthetic beads, so the tests hold it to it).
+# Accuracy asked of the whole pipeline on the sample beads against their truth.json (the
+# project asks 5 % on G0 and 15 % on Γ; the pipeline does better on these synthetic beads, so
+# the tests hold it to it).
 G0_REL_TOL = 0.02
 GAMMA_REL_TOL = 0.05
 

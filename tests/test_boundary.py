@@ -7,7 +7,6 @@ import numpy as np
 import pytest
 from scipy import integrate
 
-from sdt_pipeline import boundary, image, segment
 from sdt_pipeline.image import (
     axis_vectors,
     bead_shape,
@@ -154,9 +153,3 @@ def test_vertical_axis():
     shape = bead_shape(edges, refractive_index=N, axis_angle_rad=walls.angle_rad, refine_tilt=False)
     assert shape.length_px * PX == pytest.approx(length, rel=1e-3)
     assert shape.width_true_px * PX == pytest.approx(width, rel=1e-3)
-
-
-def test_old_import_paths_are_the_image_package():
-    for module in (boundary, segment):
-        for name in module.__all__:
-            assert getattr(module, name) is getattr(image, name), (module.__name__, name)

@@ -16,7 +16,7 @@ from sdt_pipeline.measure.aggregate import RPM_COLUMNS
 from sdt_pipeline.measure.drop_aggregate import DROP_RPM_COLUMNS
 
 SHIPPED_DROP = Path(__file__).resolve().parents[1] / "sample_frames" / "D1"
-# Issue 14: Γ within 1 %, L/D within 0.3 % on rendered drops.
+# The liquid drop's accuracy targets: Γ within 1 %, L/D within 0.3 % on rendered drops.
 GAMMA_REL_TOL = 0.01
 ASPECT_RATIO_REL_TOL = 0.003
 FIT_KEYS = {

@@ -83,7 +83,7 @@ def test_one_sigma_coverage_is_near_68_percent(table):
     """Over many noise seeds the truth lies within the 1-sigma errors / profile intervals in
     about 68.3 % of the fits. With 150 seeds the binomial spread is ±3.8 %; the bounds are
     ±4 of those (so the test fails for errors that are 25 % too small or too large).
-    Measured (seeds 1000-1149): see the final report of issue 6 / benchmarks/bench_fit.py."""
+    Measured over more seeds: benchmarks/bench_fit.py."""
     G0, Gamma, R0 = 10.0, 0.030, 0.8e-3
     omega, d = truth(table, G0, Gamma, R0)
     sig = np.full(d.size, SIGMA_D)

@@ -1,4 +1,4 @@
-"""Accuracy targets of the frame analysis, on renders with known truth (issue 4):
+"""Accuracy targets of the frame analysis, on renders with known truth:
 aspect ratio within 0.3 % (median over frames, realistic noise, d in [1, 6]), R0 within 0.5 %,
 offset within 1 px, a 3° tilt changing d by less than 0.1 %."""
 

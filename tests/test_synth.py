@@ -559,7 +559,7 @@ def test_fe_shapes_come_from_the_solver(tmp_path):
 
 SAMPLE = Path(__file__).resolve().parents[1] / "sample_frames"
 # the budget for the shipped examples (not sdt_results/): 20 MB for the beads, 25 MB since the
-# liquid drop D1 (issue 14)
+# liquid drop D1
 SAMPLE_MAX_BYTES = 25_000_000
 
 

@@ -4,8 +4,8 @@
 :func:`sdt_pipeline.measure.drop_frame.measure_drop_frame` (a full-contour rotating
 Young–Laplace fit, or the corrected Vonnegut value for long drops) and gives each frame its time
 ``time_s = start_s + frame / fps`` (:func:`recording_timing`). :func:`find_plateau` then decides
-where Γ(t) reached its plateau and whether it did at all; :func:`analyze_drop_recording` reads
-the file first and refuses a recording in which the drop cannot be measured.
+where Γ(t) reached its plateau and whether it did at all; :func:`finish_drop_recording` makes
+a recording's table from its rows and refuses a recording in which the drop cannot be measured.
 
 **The plateau rule** (equilibrium detection; dynamic interfacial tension relaxes, e.g. while a
 surfactant adsorbs, and a drop also needs a moment to take its shape after a change of speed).
@@ -58,7 +58,7 @@ from sdt_pipeline.measure.frame import WALL_SEARCH_FRAMES, axis_offset_um
 from sdt_pipeline.measure.recording import MIN_FRAMES
 from sdt_pipeline.measure.recording import _median_walls as median_walls  # a bead's rule
 from sdt_pipeline.physics import omega_from_rpm, robust_sigma
-from sdt_pipeline.recordings import VIDEO_SUFFIXES, FrameRead, Recording, iter_frames_ahead
+from sdt_pipeline.recordings import VIDEO_SUFFIXES, FrameRead, Recording
 
 __all__ = [
     "DROP_ID_COLUMNS",
@@ -70,7 +70,6 @@ __all__ = [
     "PLATEAU_RUN",
     "Plateau",
     "RecordingTiming",
-    "analyze_drop_recording",
     "drop_frame_rows",
     "find_plateau",
     "finish_drop_recording",
@@ -397,35 +396,18 @@ def frame_usable(df: pd.DataFrame) -> np.ndarray:
     return np.array([not (set(flags.split(c)) & bad) for c in df["flags"]], bool)
 
 
-def analyze_drop_recording(recording: Recording, experiment: Experiment) -> pd.DataFrame:
-    """Read and measure one drop recording; a pure function of the file and the settings.
-
-    Returns
-    -------
-    DataFrame
-        As :func:`measure_drop_recording`.
+def finish_drop_recording(
+    rows: list[dict], recording: Recording, experiment: Experiment
+) -> pd.DataFrame:
+    """A drop recording's frame table from its rows (:func:`drop_frame_rows`, in one pass or
+    in spans).
 
     Raises
     ------
     RecordingError
-        Unreadable file, no frames, or no frame in which the drop could be measured (the
-        message names the file and the commonest reason).
+        No frames, or no frame in which the drop could be measured (the message names the file
+        and the commonest reason).
     """
-    frames = iter_frames_ahead(recording.path, native=True)  # decoding in a thread
-    try:
-        rows = list(
-            drop_frame_rows(frames, experiment=experiment, rpm=recording.rpm, name=recording.name)
-        )
-    finally:
-        frames.close()
-    return finish_drop_recording(rows, recording, experiment)
-
-
-def finish_drop_recording(
-    rows: list[dict], recording: Recording, experiment: Experiment
-) -> pd.DataFrame:
-    """A drop recording's frame table from its rows (measured in one pass or in spans), refused
-    as :func:`analyze_drop_recording` refuses it."""
     df = finish_drop_rows(
         rows, experiment=experiment, timing=recording_timing(recording, experiment)
     )

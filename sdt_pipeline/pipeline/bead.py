@@ -41,7 +41,7 @@ from sdt_pipeline.pipeline.status import (
 )
 from solver import SolverConvergenceError
 
-__all__ = ["BeadOutcome", "finish_bead", "finish_bead_cached", "rows_to_fit"]
+__all__ = ["BeadOutcome", "finish_bead", "finish_bead_cached", "speeds_to_fit"]
 
 log = logging.getLogger(__name__)
 # The fitted statuses (a bead record is kept for them).
@@ -190,19 +190,13 @@ def _skipped(bead: BeadPlan, reason: str) -> BeadOutcome:
     return BeadOutcome(bead.name, "skipped", reason, row)
 
 
-def rows_to_fit(measurements: pd.DataFrame) -> tuple[pd.DataFrame, list[str]]:
-    """The rotation speeds the fit uses, and a warning per speed left out or flagged.
+def speeds_to_fit(measurements: pd.DataFrame) -> tuple[pd.DataFrame, list[Issue]]:
+    """The rotation speeds the fit uses, and an issue per speed left out or flagged.
 
     Speeds without a measured aspect ratio and those carrying an excluding flag
     (:data:`sdt_pipeline.flags.EXCLUDED_FLAGS`) are left out; other flags, but the
     informative ones, are only reported.
     """
-    to_fit, issues = speeds_to_fit(measurements)
-    return to_fit, [i.text for i in issues]
-
-
-def speeds_to_fit(measurements: pd.DataFrame) -> tuple[pd.DataFrame, list[Issue]]:
-    """:func:`rows_to_fit` with the severity of each warning."""
     issues = []
     measured = np.isfinite(measurements["aspect_ratio"].to_numpy(float))
     keep = measured.copy()

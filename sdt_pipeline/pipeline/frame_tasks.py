@@ -115,7 +115,7 @@ def _finish(task: FrameTask, pieces: Sequence[SpanRows], rows: Sequence[dict]) -
         if not _is_drop(task):
             table = finish_recording(rows, task.recording, task.experiment, error=error)
         elif error is not None:
-            return TaskOutcome(skipped=error, warnings=found)  # as analyze_drop_recording says
+            return TaskOutcome(skipped=error, warnings=found)  # the file could not be read
         else:
             table = finish_drop_recording(list(rows), task.recording, task.experiment)
     except SDTError as exc:
