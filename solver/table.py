@@ -30,27 +30,6 @@ import numpy as np
 DATA_DIR = Path(__file__).parent / "data"
 TABLE_PATH = DATA_DIR / "model_table.npz"
 
-# Moved to solver.build with table building; still importable from here.
-_MOVED_TO_BUILD = (
-    "build_table",
-    "D_TOP",
-    "BETA_NODES",
-    "N_T",
-    "N_CONTOUR",
-    "DS_PROBE",
-    "ALPHA_LINEAR",
-)
-
-
-def __getattr__(name: str) -> object:
-    # lazy: solver.build imports this module (TABLE_PATH, load_table)
-    if name in _MOVED_TO_BUILD:
-        from solver import build
-
-        return getattr(build, name)
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
-
-
 class TableRangeError(ValueError):
     """A table lookup outside the tabulated (alpha, beta) or d range."""
 

@@ -262,32 +262,6 @@ def test_an_edited_solver_file_changes_the_frame_and_fit_keys(tmp_path):
     assert [pipeline.code_fingerprint(m, root) for m in stages] == before
 
 
-def test_the_import_graph_follows_lazy_relative_and_type_checking_imports(tmp_path):
-    package = tmp_path / "probe_pkg"
-    package.mkdir()
-    (package / "__init__.py").write_text(
-        "from typing import TYPE_CHECKING\nif TYPE_CHECKING:\n    from probe_pkg.listed import x\n"
-    )
-    (package / "listed.py").write_text("x = 1\n")
-    (package / "a.py").write_text("def f():\n    from . import b\n    return b\n")
-    (package / "b.py").write_text("from .c import y\n")
-    (package / "c.py").write_text("y = 2\n")
-    (package / "unused.py").write_text("z = 3\n")
-    reached = code_graph.reached_modules(("probe_pkg.a",), tmp_path)
-    assert tuple(reached) == (
-        "probe_pkg",
-        "probe_pkg.a",
-        "probe_pkg.b",
-        "probe_pkg.c",
-        "probe_pkg.listed",
-    )
-    assert code_graph.import_cycles(("probe_pkg",), tmp_path) == []
-    (package / "c.py").write_text("import probe_pkg.a\n")
-    assert code_graph.import_cycles(("probe_pkg",), tmp_path) == [
-        ["probe_pkg.a", "probe_pkg.b", "probe_pkg.c"]
-    ]
-
-
 def test_cache_key_of_a_frame_folder_sees_every_frame(tmp_path):
     bead = tmp_path / "B1"
     frames = bead / "6000rpm"

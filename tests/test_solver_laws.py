@@ -80,15 +80,6 @@ def test_solver_imports_nothing_of_sdt_pipeline():
             assert not any(n.split(".")[0] == "sdt_pipeline" for n in names), path.name
 
 
-def test_build_table_moved_but_importable_from_table():
-    from solver import build, table
-
-    assert table.build_table is build.build_table
-    assert table.D_TOP == build.D_TOP == 8.5
-    with pytest.raises(AttributeError):
-        _ = table.no_such_name
-
-
 def test_build_table_checks_the_law_before_solving(tmp_path):
     from solver.build import build_table
 

@@ -40,7 +40,8 @@ Uncertainties (:mod:`~sdt_pipeline.fit.uncertainty`)
 Modules: ``inputs`` (checks; what a method receives), ``models`` (the forward-model protocol
 and its adapters), ``laws`` (the law options and their comparison), ``problem`` (the
 least-squares problem), ``uncertainty``, ``diagnostics``, ``assemble`` (optimum -> result),
-``forward``, ``paper``, ``result``, ``registry``, ``api``.
+``forward``, ``paper`` (with ``coefficients``, the type of its a(beta), b(beta)), ``result``,
+``registry``, ``api``.
 This package is the one place where the solver's R0 = G0 = 1 units meet SI units.
 """
 

@@ -22,8 +22,8 @@ from sdt_pipeline.errors import FitInputError, InputTableError
 from sdt_pipeline.fit.models import ElasticModel, ElasticSource, cauchy_number
 from sdt_pipeline.physics import omega_from_rpm
 
-if TYPE_CHECKING:  # the types only: paper.py and result.py import this module
-    from sdt_pipeline.fit.paper import Coefficients
+if TYPE_CHECKING:  # the types only (imported at run time, they would make circles)
+    from sdt_pipeline.fit.coefficients import Coefficients
     from sdt_pipeline.fit.result import FitResult
 
 __all__ = [

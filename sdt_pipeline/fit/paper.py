@@ -13,7 +13,6 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, replace
-from typing import Protocol
 
 import numpy as np
 from numpy.typing import ArrayLike
@@ -21,6 +20,7 @@ from numpy.typing import ArrayLike
 import solver
 from sdt_pipeline.errors import FitError, FitInputError
 from sdt_pipeline.fit.assemble import Optimum, assemble_result
+from sdt_pipeline.fit.coefficients import Coefficients
 from sdt_pipeline.fit.inputs import (
     MIN_POINTS,
     FitInputs,
@@ -51,17 +51,6 @@ COEFFICIENT_SOURCES = ("fe", "paper")
 #: coefficient objects that do not state one (the paper's FE range).
 _ASYMPTOTE_GRID = 1201
 _ASYMPTOTE_DEFAULT_BETA_MAX = 12.0
-
-
-class Coefficients(Protocol):
-    """a(beta), b(beta) of the large-deformation law (as :class:`solver.ABCoefficients`);
-    optional ``beta_max`` and ``source``."""
-
-    def a(self, beta: ArrayLike) -> np.ndarray: ...
-
-    def b(self, beta: ArrayLike) -> np.ndarray: ...
-
-    def beta_for_b(self, B: float) -> float | np.ndarray: ...
 
 
 class AsymptoteLaw:

@@ -8,7 +8,9 @@
 - :mod:`~sdt_pipeline.measure.aggregate`: a bead's frame tables -> one row per rpm with the
   quality flags (:func:`aggregate_recordings`, :data:`RPM_COLUMNS`; :func:`pooled_scatter`,
   the error model of speeds with few frames) and the bead's radius (:func:`bead_R0`,
-  :class:`BeadR0`; :func:`delta0_um`, :func:`buoyancy_omega_rad_s`).
+  :class:`BeadR0`; :func:`delta0_um`, :func:`buoyancy_omega_rad_s`);
+- :mod:`~sdt_pipeline.measure.shared`: what a bead's and a drop's recording rules share
+  (:func:`median_walls`, :data:`MIN_FRAMES`).
 
 The image analysis itself is :mod:`sdt_pipeline.image`'s; the flag words and their meaning are
 :mod:`sdt_pipeline.flags`'.
@@ -51,7 +53,6 @@ if TYPE_CHECKING:
         measure_frame,
     )
     from sdt_pipeline.measure.recording import (
-        MIN_FRAMES,
         STEADY_NSIGMA,
         STEADY_REL_TOL,
         STEADY_RUN,
@@ -59,6 +60,7 @@ if TYPE_CHECKING:
         mark_steady,
         measure_recording,
     )
+    from sdt_pipeline.measure.shared import MIN_FRAMES, median_walls
 
 # name -> the module that defines it (imported when the name is first used)
 _EXPORTS = {
@@ -86,7 +88,8 @@ _EXPORTS = {
     "frame_wall_options": "frame",
     "frame_walls": "frame",
     "measure_frame": "frame",
-    "MIN_FRAMES": "recording",
+    "MIN_FRAMES": "shared",
+    "median_walls": "shared",
     "STEADY_NSIGMA": "recording",
     "STEADY_REL_TOL": "recording",
     "STEADY_RUN": "recording",
@@ -127,5 +130,6 @@ __all__ = [
     "mark_steady",
     "measure_frame",
     "measure_recording",
+    "median_walls",
     "pooled_scatter",
 ]

@@ -37,7 +37,7 @@ from sdt_pipeline.measure.aggregate import (
     per_recording_table,
 )
 from sdt_pipeline.measure.drop_recording import frame_usable
-from sdt_pipeline.measure.recording import MIN_FRAMES
+from sdt_pipeline.measure.shared import MIN_FRAMES
 from sdt_pipeline.physics import omega_from_rpm
 from solver.drop import volume_over_r3
 

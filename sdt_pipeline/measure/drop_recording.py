@@ -28,7 +28,7 @@ On the usable frames with a Γ, in order:
    about a line); or the plateau has fewer than :data:`MIN_PLATEAU_FRAMES` frames (reached, if
    at all, only at the very end).
 
-Fewer than :data:`~sdt_pipeline.measure.recording.MIN_FRAMES` usable frames cannot show a
+Fewer than :data:`~sdt_pipeline.measure.shared.MIN_FRAMES` usable frames cannot show a
 plateau: all are kept and the recording counts as equilibrated (its speed is flagged
 ``few_frames``). A recording that did not equilibrate is flagged ``not_equilibrated`` per rpm
 and left out of the drop's Γ; its frames stay in ``frames.csv`` and in the report's Γ(t) plot.
@@ -55,8 +55,7 @@ from sdt_pipeline.measure.drop_frame import (
     measure_drop_frame,
 )
 from sdt_pipeline.measure.frame import WALL_SEARCH_FRAMES, axis_offset_um
-from sdt_pipeline.measure.recording import MIN_FRAMES
-from sdt_pipeline.measure.recording import _median_walls as median_walls  # a bead's rule
+from sdt_pipeline.measure.shared import MIN_FRAMES, median_walls  # a bead's rules too
 from sdt_pipeline.physics import omega_from_rpm, robust_sigma
 from sdt_pipeline.recordings import VIDEO_SUFFIXES, FrameRead, Recording
 

@@ -27,8 +27,8 @@ from sdt_pipeline.measure.frame import (
     axis_offset_um,
     set_frame_flags,
 )
+from sdt_pipeline.measure.shared import MIN_FRAMES, median_walls
 from sdt_pipeline.measure.spans import measure_frame_rows, measure_whole
-from sdt_pipeline.measure.spans import median_walls as _median_walls  # also drop_recording's
 from sdt_pipeline.physics import robust_sigma
 from sdt_pipeline.recordings import FrameRead, Recording
 
@@ -43,8 +43,6 @@ __all__ = [
 # Steady-state detection: frames count as settled from the first STEADY_RUN consecutive ones
 # within max(STEADY_NSIGMA robust deviations, STEADY_REL_TOL) of the median of the last half.
 STEADY_RUN, STEADY_NSIGMA, STEADY_REL_TOL = 2, 4.0, 2e-3
-#: Fewer steady frames than this: the standard error is unreliable (and no transient is told).
-MIN_FRAMES = 5
 
 
 def measure_recording(
@@ -101,7 +99,7 @@ def measure_recording(
 def _frame_table(rows: list[dict], optics: Optics) -> pd.DataFrame:
     """The recording-wide pass: every frame's offset from the recording's median axis, the
     flags, the table and its steady frames."""
-    walls = _median_walls(rows)
+    walls = median_walls(rows)
     for row in rows:
         if not _measured(row):
             set_frame_flags(row)

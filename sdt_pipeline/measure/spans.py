@@ -36,6 +36,7 @@ from sdt_pipeline.measure.frame import (
     frame_walls,
     measure_frame,
 )
+from sdt_pipeline.measure.shared import median_walls
 from sdt_pipeline.physics import omega_from_rpm
 from sdt_pipeline.recordings import FrameRead, Recording, iter_frames_ahead
 from sdt_pipeline.recordings.ahead import read_ahead
@@ -52,7 +53,6 @@ __all__ = [
     "measure_head",
     "measure_span",
     "measure_whole",
-    "median_walls",
     "merge_spans",
     "one_opencv_thread",
     "recording_rows",
@@ -108,23 +108,6 @@ class SpanRows:
     error: str | None = None
     unexpected: bool = False
     warnings: tuple[str, ...] = ()
-
-
-def median_walls(rows: Sequence[dict]) -> WallAxis | None:
-    """The capillary axis from the frames that saw the walls (median of each quantity)."""
-    seen = [r for r in rows if np.isfinite(r["wall_row_px"])]
-    if not seen:
-        return None
-    angles = np.array([r["wall_angle_deg"] for r in seen], float)
-    finite = angles[np.isfinite(angles)]
-    return WallAxis(
-        point_rc=(
-            float(np.median([r["wall_row_px"] for r in seen])),
-            float(np.median([r["wall_col_px"] for r in seen])),
-        ),
-        angle_rad=float(np.radians(np.median(finite))) if finite.size else np.nan,
-        separation_px=float(np.median([r["wall_separation_px"] for r in seen])),
-    )
 
 
 def _skipped_row(
