@@ -11,14 +11,14 @@ import pytest
 from sdt_pipeline.image.polarity import coarse_residual, detect_polarity
 from sdt_pipeline.image.segment import (
     OUTLINE_LEVEL,
-    _fill_holes,
-    _mask_moments,
     _outline_mask,
     box_ceiling,
     box_saturation,
     coarse_to_full,
     downsample,
+    fill_holes,
     fit_background,
+    mask_moments,
     saturation_level,
     segment_bead,
     sensor_ceiling,
@@ -143,7 +143,7 @@ def _outline_reference(resid, core):
     low = resid > OUTLINE_LEVEL * float(np.percentile(resid[core], 99.0))
     _, labels = cv2.connectedComponents(low.astype(np.uint8), connectivity=8)
     keep = np.unique(labels[core])
-    return _fill_holes(np.isin(labels, keep[keep > 0]))
+    return fill_holes(np.isin(labels, keep[keep > 0]))
 
 
 @pytest.mark.parametrize("core_level", [0.5, 0.1])  # core inside the low level, or not
@@ -177,8 +177,8 @@ def test_mask_moments_are_opencvs():
         elong = ((mu20 + mu02) / 2 + spread) / max((mu20 + mu02) / 2 - spread, 1e-12)
         centroid = tuple(float(coarse_to_full(m[k] / m["m00"], 8)) for k in ("m01", "m10"))
         orient = float(0.5 * np.arctan2(2 * mu11, mu20 - mu02))
-        assert _mask_moments(mask, 8) == (centroid, orient, float(elong))
-        assert _mask_moments(mask.astype(np.uint8) * 255, 8) == (centroid, orient, float(elong))
+        assert mask_moments(mask, 8) == (centroid, orient, float(elong))
+        assert mask_moments(mask.astype(np.uint8) * 255, 8) == (centroid, orient, float(elong))
 
 
 def test_segmentation_from_a_given_coarse_image():

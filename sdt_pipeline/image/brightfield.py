@@ -46,8 +46,8 @@ from sdt_pipeline.image.edges import (
     RECENTRE_PASSES,
     RESIDUAL_REJECT_FACTOR,
     EdgeFit,
-    _profile_chords,
-    _profile_lines,
+    profile_chords,
+    profile_lines,
 )
 from sdt_pipeline.image.polarity import CoarseResidual, coarse_residual
 from sdt_pipeline.image.segment import (
@@ -56,10 +56,10 @@ from sdt_pipeline.image.segment import (
     OUTLINE_LEVEL,
     SIMILAR_SIGNAL_FRACTION,
     Segmentation,
-    _fill_holes,
-    _mask_moments,
-    _otsu,
-    _pixels_per_coarse,
+    fill_holes,
+    mask_moments,
+    otsu,
+    pixels_per_coarse,
 )
 
 __all__ = ["Silhouette", "blurred_step", "fit_step_edges", "segment_silhouette"]
@@ -166,8 +166,8 @@ def segment_silhouette(
     res = residual if residual is not None else coarse_residual(image, factor=factor)
     coarse, factor, resid, noise_c = res.coarse, res.factor, res.resid, res.noise
     darkness = -resid
-    noise = max(noise_c * np.sqrt(_pixels_per_coarse(factor)), 1e-12)
-    core_level = max(_otsu(darkness), MIN_SNR * noise_c)
+    noise = max(noise_c * np.sqrt(pixels_per_coarse(factor)), 1e-12)
+    core_level = max(otsu(darkness), MIN_SNR * noise_c)
     empty = Segmentation(factor, np.zeros(coarse.shape, bool), False, float(np.median(coarse)),
                          noise, 0.0)  # fmt: skip
     if not (darkness > core_level).any():
@@ -190,14 +190,14 @@ def segment_silhouette(
         if stats[k, cv2.CC_STAT_WIDTH] * stats[k, cv2.CC_STAT_HEIGHT] >= min_area
         and k not in lines
     ]  # fmt: skip
-    filled = [_fill_holes(labels == k) for k in big]
+    filled = [fill_holes(labels == k) for k in big]
     cands = [(m, float(darkness[m].sum())) for m in filled if m.sum() >= min_area]
     if not cands:
         return Silhouette(empty, False, bool(walls.any()))
     cands.sort(key=lambda ms: -ms[1])
     mask, signal = cands[0]
     grown = cv2.dilate(mask.astype(np.uint8), np.ones((3, 3), np.uint8)).astype(bool)
-    centroid, orientation, elongation = _mask_moments(mask, factor)
+    centroid, orientation, elongation = mask_moments(mask, factor)
     seg = Segmentation(
         factor=factor,
         mask=mask,
@@ -414,8 +414,8 @@ def fit_step_edges(
         ``saturated_fraction`` that of the samples beyond the edge (the background's: a
         saturated core leaves the outer step intact).
     """
-    normal, base, direction, along_row = _profile_lines(seg)
-    chord = _profile_chords(seg, base, along_row)
+    normal, base, direction, along_row = profile_lines(seg)
+    chord = profile_chords(seg, base, along_row)
     w_in = np.clip(chord / 4.0, PROFILE_IN_MIN_PX, STEP_PROFILE_IN_MAX_PX)
     params, resid, ok, n_sat, n_valid = _sample_and_fit_steps(
         image, base, direction, w_in, saturation, seg.noise

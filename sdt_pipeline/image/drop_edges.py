@@ -25,8 +25,8 @@ from sdt_pipeline.image.edges import (
     RECENTRE_PASSES,
     RESIDUAL_REJECT_FACTOR,
     EdgeFit,
-    _profile_lines,
-    _sample_and_fit,
+    profile_lines,
+    sample_and_fit,
 )
 from sdt_pipeline.image.segment import Segmentation
 
@@ -69,7 +69,7 @@ def fit_projection_edges(
     -------
     EdgeFit
     """
-    normal, base, direction, _ = _profile_lines(seg)
+    normal, base, direction, _ = profile_lines(seg)
     init = None
     first = previous.profiles.start(direction) if previous and previous.profiles else None
     if first is not None:
@@ -78,7 +78,7 @@ def fit_projection_edges(
     rho = np.where(np.isfinite(rho) & (rho > 0), rho, RHO_MAX_PX)
     rho = np.clip(rho, 2.0 * PROFILE_IN_MIN_PX, RHO_MAX_PX)
     w_in = np.clip(rho / 2.0, PROFILE_IN_MIN_PX, PROFILE_IN_MAX_PX)
-    e, sigma, resid, ok, start, n_sat, n_valid = _sample_and_fit(
+    e, sigma, resid, ok, start, n_sat, n_valid = sample_and_fit(
         image, base, direction, rho, w_in, saturation, init
     )
     for _ in range(RECENTRE_PASSES):
@@ -87,7 +87,7 @@ def fit_projection_edges(
             break
         shift = np.rint(np.where(ok, e, start)[redo]).astype(int)
         base2 = base[redo] + direction[redo] * shift[:, None]
-        e2, s2, r2, ok2, st2, _, _ = _sample_and_fit(
+        e2, s2, r2, ok2, st2, _, _ = sample_and_fit(
             image, base2, direction[redo], rho[redo], w_in[redo], saturation
         )
         idx = np.nonzero(redo)[0]

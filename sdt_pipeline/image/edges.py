@@ -31,7 +31,15 @@ import numpy as np
 from sdt_pipeline.image.edge_model import blurred_edge, pixel_edge_terms
 from sdt_pipeline.image.segment import OUTLINE_LEVEL, Segmentation, coarse_to_full
 
-__all__ = ["EdgeFit", "EdgeProfiles", "blurred_edge", "fit_edges"]
+__all__ = [
+    "EdgeFit",
+    "EdgeProfiles",
+    "blurred_edge",
+    "fit_edges",
+    "profile_chords",
+    "profile_lines",
+    "sample_and_fit",
+]
 
 # --- edge profiles ----------------------------------------------------------------------------
 
@@ -190,7 +198,7 @@ def _coarse_outline(seg: Segmentation) -> tuple[np.ndarray, np.ndarray]:
     return coarse_to_full(p + 0.5 * normal, seg.factor), normal
 
 
-def _profile_lines(seg: Segmentation) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+def profile_lines(seg: Segmentation) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """The edge profiles around the coarse outline: ``(normal, base, direction, along_row)``.
 
     Through each outline point (:func:`_coarse_outline`; ``normal`` its outward normal), the
@@ -205,7 +213,7 @@ def _profile_lines(seg: Segmentation) -> tuple[np.ndarray, np.ndarray, np.ndarra
     return normal, base, direction, along_row
 
 
-def _profile_chords(seg: Segmentation, base: np.ndarray, along_row: np.ndarray) -> np.ndarray:
+def profile_chords(seg: Segmentation, base: np.ndarray, along_row: np.ndarray) -> np.ndarray:
     """The mask's extent (full px, float) along each profile's coarse row or column."""
     ci = np.clip(base // seg.factor, 0, np.array(seg.mask.shape) - 1)
     return _chords_at(seg.mask, seg.factor, np.where(along_row, ci[:, 0], ci[:, 1]), along_row)
@@ -244,8 +252,8 @@ def fit_edges(image: np.ndarray, seg: Segmentation, *, saturation: float | None 
     -------
     EdgeFit
     """
-    normal, base, direction, along_row = _profile_lines(seg)
-    rho = np.maximum(_profile_chords(seg, base, along_row) / 2.0, 2.0 * PROFILE_IN_MIN_PX)
+    normal, base, direction, along_row = profile_lines(seg)
+    rho = np.maximum(profile_chords(seg, base, along_row) / 2.0, 2.0 * PROFILE_IN_MIN_PX)
     w_in = np.clip(rho / 2.0, PROFILE_IN_MIN_PX, PROFILE_IN_MAX_PX)
 
     params, resid, ok, start, n_sat, n_valid = _fit_window(
@@ -281,7 +289,7 @@ def fit_edges(image: np.ndarray, seg: Segmentation, *, saturation: float | None 
     )
 
 
-def _sample_and_fit(image, base, direction, rho, w_in, saturation, init=None):
+def sample_and_fit(image, base, direction, rho, w_in, saturation, init=None):
     """Sample the profiles and fit them (from ``init``, see :func:`_fit_window`): ``(e, sigma,
     resid, ok, start, n_sat, n_valid)``."""
     params, resid, ok, start, n_sat, n_valid = _fit_window(

@@ -19,10 +19,10 @@ import numpy as np
 
 from sdt_pipeline.image.segment import (
     MIN_SNR,
-    _coarse_of,
-    _fill_holes,
-    _wall_like,
+    coarse_of,
+    fill_holes,
     fit_background,
+    wall_like,
 )
 from sdt_pipeline.physics import median, percentile, robust_sigma
 
@@ -99,7 +99,7 @@ def coarse_residual(
     -------
     CoarseResidual
     """
-    coarse, factor = _coarse_of(image, factor, coarse)
+    coarse, factor = coarse_of(image, factor, coarse)
     sample = coarse[::2, ::2].ravel()  # the statistics need no more
     med = float(median(sample))
     spread = max(robust_sigma(sample, centre=med), 1e-9)
@@ -147,10 +147,10 @@ def detect_polarity(
     where = np.flatnonzero(strong)
     weight = np.bincount(labels.ravel()[where], weights=magnitude.ravel()[where], minlength=n_lab)
     width, height = stats[:, cv2.CC_STAT_WIDTH], stats[:, cv2.CC_STAT_HEIGHT]
-    cands = [k for k in range(1, n_lab) if not _wall_like(width[k], height[k], resid.shape, None)]
+    cands = [k for k in range(1, n_lab) if not wall_like(width[k], height[k], resid.shape, None)]
     if not cands:
         return Polarity(None, 0.0)
-    mask = _fill_holes(labels == max(cands, key=lambda k: weight[k]))
+    mask = fill_holes(labels == max(cands, key=lambda k: weight[k]))
     inner = cv2.erode(mask.astype(np.uint8), np.ones((3, 3), np.uint8), iterations=OUTER_BAND_PX)
     band = mask & ~inner.astype(bool)
     if not band.any():

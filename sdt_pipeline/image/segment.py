@@ -21,12 +21,18 @@ __all__ = [
     "Segmentation",
     "box_ceiling",
     "box_saturation",
+    "coarse_of",
     "coarse_to_full",
     "downsample",
+    "fill_holes",
     "fit_background",
+    "mask_moments",
+    "otsu",
+    "pixels_per_coarse",
     "saturation_level",
     "segment_bead",
     "sensor_ceiling",
+    "wall_like",
 ]
 
 # Long side of the coarse image: enough pixels for a bead of ~1/10 of the field to be ~50 px
@@ -155,7 +161,7 @@ def downsample(image: np.ndarray, *, factor: int | None = None) -> tuple[np.ndar
     return coarse.astype(np.float32, copy=False), factor
 
 
-def _pixels_per_coarse(factor: int) -> int:
+def pixels_per_coarse(factor: int) -> int:
     """Full-resolution pixels averaged into one coarse pixel by :func:`downsample`."""
     if factor > 1 and factor % 2 == 0 and factor >= ROW_SUBSAMPLE_MIN_FACTOR:
         return factor * factor // 2
@@ -307,7 +313,7 @@ def box_saturation(image: np.ndarray, seg: Segmentation) -> tuple[float, int]:
     return ceiling, int(np.count_nonzero(box >= ceiling))
 
 
-def _otsu(values: np.ndarray) -> float:
+def otsu(values: np.ndarray) -> float:
     """Otsu's threshold (OpenCV's, on the values scaled to 8 bits)."""
     if values.ndim == 2 and values.dtype == np.float32:
         lo, hi, _, _ = cv2.minMaxLoc(values)  # one pass for both
@@ -321,7 +327,7 @@ def _otsu(values: np.ndarray) -> float:
     return lo + (level + 0.5) * (hi - lo) / 255.0
 
 
-def _fill_holes(mask: np.ndarray) -> np.ndarray:
+def fill_holes(mask: np.ndarray) -> np.ndarray:
     """``mask`` with its holes filled (outer contours drawn filled)."""
     contours, _ = cv2.findContours(mask.astype(np.uint8), cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
     out = np.zeros(mask.shape, np.uint8)
@@ -329,7 +335,7 @@ def _fill_holes(mask: np.ndarray) -> np.ndarray:
     return out.astype(bool)
 
 
-def _wall_like(width: int, height: int, shape, axis_horizontal: bool | None) -> bool:
+def wall_like(width: int, height: int, shape, axis_horizontal: bool | None) -> bool:
     """A component of this bounding box is shaped like a wall reflection."""
     horiz = width >= WALL_SPAN_FRACTION * shape[1] and height <= WALL_THICKNESS_FRACTION * shape[0]
     vert = height >= WALL_SPAN_FRACTION * shape[0] and width <= WALL_THICKNESS_FRACTION * shape[1]
@@ -346,7 +352,7 @@ _BACKGROUND_KERNEL = cv2.getStructuringElement(
 def _subtract_background(coarse: np.ndarray) -> tuple[np.ndarray, np.ndarray, float]:
     """Background outside a first guess of the bright regions: ``(background, residual,
     coarse noise)``."""
-    bright = np.greater(coarse, _otsu(coarse)).view(np.uint8)
+    bright = np.greater(coarse, otsu(coarse)).view(np.uint8)
     exclude = cv2.dilate(bright, _BACKGROUND_KERNEL).view(bool)
     bg, noise_coarse = fit_background(coarse, exclude)
     return bg, coarse - bg, noise_coarse
@@ -375,7 +381,7 @@ def _candidates(
     for k in np.flatnonzero(area[1:] >= min_area) + 1:
         rows, cols = np.divmod(where[lab == k], shape[1])
         width, height = cols.max() - cols.min() + 1, rows.max() - rows.min() + 1
-        if _wall_like(width, height, shape, axis_horizontal):
+        if wall_like(width, height, shape, axis_horizontal):
             continue
         cents[k] = cols.sum() / area[k], rows.sum() / area[k]
         cands.append((int(k), float(signals[k])))
@@ -439,11 +445,11 @@ def _outline_mask(
     r0, r1 = max(y - 1, 0), min(y + h + 1, comp.shape[0])
     c0, c1 = max(x - 1, 0), min(x + w + 1, comp.shape[1])
     mask = np.zeros(comp.shape, bool)
-    mask[r0:r1, c0:c1] = _fill_holes(comp[r0:r1, c0:c1])
+    mask[r0:r1, c0:c1] = fill_holes(comp[r0:r1, c0:c1])
     return mask, peak, (y, y + h, x, x + w)
 
 
-def _mask_moments(
+def mask_moments(
     mask: np.ndarray, factor: int, *, origin_rc: tuple[int, int] | None = None
 ) -> tuple[tuple[float, float], float, float]:
     """Centroid (full-resolution ``(row, col)``), major-axis angle and elongation of a mask
@@ -512,11 +518,11 @@ def segment_bead(
     Segmentation
         ``found`` is false when nothing in the frame can be a bead.
     """
-    coarse_img, factor = _coarse_of(image, factor, coarse)
+    coarse_img, factor = coarse_of(image, factor, coarse)
     bg, resid, noise_coarse = _subtract_background(coarse_img)
-    thr = _otsu(resid)
+    thr = otsu(resid)
     # block averaging divides white noise by √(pixels averaged); report the full-res noise
-    noise = max(noise_coarse * np.sqrt(_pixels_per_coarse(factor)), 1e-12)
+    noise = max(noise_coarse * np.sqrt(pixels_per_coarse(factor)), 1e-12)
 
     def empty() -> Segmentation:  # built only when nothing is found (the median costs)
         return Segmentation(
@@ -538,7 +544,7 @@ def segment_bead(
     multiple = any(s >= SIMILAR_SIGNAL_FRACTION * signal for _, s in cands[1:])
     mask, peak, (r0, r1, c0, c1) = _outline_mask(resid, pixels[labels == chosen])
     crop = mask[r0:r1, c0:c1]
-    centroid, orientation, elongation = _mask_moments(crop, factor, origin_rc=(r0, c0))
+    centroid, orientation, elongation = mask_moments(crop, factor, origin_rc=(r0, c0))
     return Segmentation(
         factor=factor,
         mask=mask,
@@ -555,7 +561,7 @@ def segment_bead(
     )
 
 
-def _coarse_of(
+def coarse_of(
     image: np.ndarray, factor: int | None, coarse: tuple[np.ndarray, int] | None
 ) -> tuple[np.ndarray, int]:
     """The frame's :func:`downsample`, or the one given (checked against ``factor``)."""

@@ -18,7 +18,11 @@ from sdt_pipeline.image.edges import EdgeFit
 from sdt_pipeline.image.spline import periodic_cubic
 from sdt_pipeline.physics import median
 
-__all__ = ["BeadShape", "bead_shape"]
+__all__ = [
+    "BeadShape",
+    "bead_shape",
+    "symmetry_axis",
+]
 
 # Edge points whose normal is within this angle of the axis belong to a pole cap.
 CAP_HALF_ANGLE_DEG = 35.0
@@ -85,7 +89,7 @@ class BeadShape:
     radius_true_px: np.ndarray
 
 
-def _symmetry_axis(pts: np.ndarray, start: float) -> float:
+def symmetry_axis(pts: np.ndarray, start: float) -> float:
     """Principal axis of the outline polygon's area moments nearest ``start`` (angle from the
     columns, toward increasing row). The image of a body of revolution is mirror-symmetric about
     its axis, which is therefore a principal axis of the silhouette."""
@@ -272,7 +276,7 @@ def bead_shape(
     pts = edges.boundary_px_rc
     if pts.shape[0] < MIN_SHAPE_POINTS:
         return None
-    angle = _symmetry_axis(pts, axis_angle_rad) if refine_tilt else axis_angle_rad
+    angle = symmetry_axis(pts, axis_angle_rad) if refine_tilt else axis_angle_rad
     e_z, e_y = axis_vectors(angle)
     cap = np.abs(edges.normal_rc @ e_z) > np.cos(np.radians(CAP_HALF_ANGLE_DEG))
     origin = _centre_between_sides(pts, pts.mean(axis=0), cap, e_z, e_y)

@@ -75,16 +75,16 @@ from sdt_pipeline.image.brightfield import fit_step_edges, segment_silhouette
 from sdt_pipeline.image.drop_edges import fit_projection_edges
 from sdt_pipeline.image.polarity import CoarseResidual, coarse_residual, detect_polarity
 from sdt_pipeline.image.segment import box_ceiling, sensor_ceiling
-from sdt_pipeline.image.shape import BeadShape, _symmetry_axis
+from sdt_pipeline.image.shape import BeadShape, symmetry_axis
 from sdt_pipeline.measure.frame import (
     LOW_SNR,
     MIN_EDGE_POINTS,
     SATURATED_FLAG_FRACTION,
     SATURATED_UNUSABLE_FRACTION,
-    _roi_view,
-    _row_to_frame,
-    _walls_moved,
     axis_offset_um,
+    roi_view,
+    row_to_frame,
+    walls_moved,
 )
 from sdt_pipeline.measure.young_laplace import (
     YoungLaplaceFit,
@@ -333,7 +333,7 @@ def _first_fit(
     pts, n = edges.boundary_px_rc, optics.refractive_index
     if pts.shape[0] < MIN_EDGE_POINTS:
         return None
-    angle = _symmetry_axis(pts, _start_angle(walls, nominal))
+    angle = symmetry_axis(pts, _start_angle(walls, nominal))
     start = start_from_points(pts, refractive_index=n, axis_angle_rad=angle)
     return fit_young_laplace(pts, refractive_index=n, converged_px=FIRST_FIT_CONVERGED_PX, **start)
 
@@ -388,8 +388,8 @@ def drop_frame_edges(
         ``(N, 2)`` edge points ``(row, col)`` in full-resolution pixels, along the outline;
         ``(0, 2)`` when no drop is found or the imaging does not match.
     """
-    local, origin = _roi_view(image, optics)
-    walls = _walls_moved(walls, (-origin[0], -origin[1]))
+    local, origin = roi_view(image, optics)
+    walls = walls_moved(walls, (-origin[0], -origin[1]))
     stage = _drop_edges(local, optics, imaging, walls, find_axis, capillary_diameter_mm)
     if stage.edges is None:
         return np.empty((0, 2))
@@ -539,10 +539,10 @@ def measure_drop_frame(
     RecordingError
         ``optics.roi_px`` reaches beyond the frame.
     """
-    local, origin = _roi_view(image, optics)
-    walls = _walls_moved(walls, (-origin[0], -origin[1]))
+    local, origin = roi_view(image, optics)
+    walls = walls_moved(walls, (-origin[0], -origin[1]))
     args = (optics, imaging, omega_rad_s, delta_rho_kg_m3, walls, find_axis, capillary_diameter_mm)
-    return _finish(_row_to_frame(_measure(local, *args), origin))
+    return _finish(row_to_frame(_measure(local, *args), origin))
 
 
 def _measure(

@@ -53,7 +53,10 @@ __all__ = [
     "frame_wall_options",
     "frame_walls",
     "measure_frame",
+    "roi_view",
+    "row_to_frame",
     "set_frame_flags",
+    "walls_moved",
 ]
 
 #: Relative accuracy (1 sigma) of a measured aspect ratio beyond its frame-to-frame scatter:
@@ -133,7 +136,7 @@ def blank_frame_row(flag: str | None = None) -> dict:
     return row
 
 
-def _roi_view(image: np.ndarray, optics: Optics) -> tuple[np.ndarray, tuple[int, int]]:
+def roi_view(image: np.ndarray, optics: Optics) -> tuple[np.ndarray, tuple[int, int]]:
     """The region of interest of a frame and its top-left corner ``(row0, col0)``."""
     if optics.roi_px is None:
         return image, (0, 0)
@@ -146,7 +149,7 @@ def _roi_view(image: np.ndarray, optics: Optics) -> tuple[np.ndarray, tuple[int,
     return np.ascontiguousarray(image[row0:row1, col0:col1]), (row0, col0)
 
 
-def _walls_moved(walls: WallAxis | None, shift_rc: tuple[float, float]) -> WallAxis | None:
+def walls_moved(walls: WallAxis | None, shift_rc: tuple[float, float]) -> WallAxis | None:
     """``walls`` with its point moved by ``shift_rc`` (between frame and ROI pixels)."""
     if walls is None or shift_rc == (0, 0):
         return walls
@@ -154,7 +157,7 @@ def _walls_moved(walls: WallAxis | None, shift_rc: tuple[float, float]) -> WallA
     return WallAxis(point_rc=point, angle_rad=walls.angle_rad, separation_px=walls.separation_px)
 
 
-def _row_to_frame(row: dict, origin: tuple[int, int]) -> dict:
+def row_to_frame(row: dict, origin: tuple[int, int]) -> dict:
     """A row measured in ROI pixels with its positions in frame pixels (in place)."""
     if origin != (0, 0):
         for key, add in (
@@ -309,8 +312,8 @@ def frame_edges(
         ``(N, 2)`` edge points ``boundary_px_rc``: (row, col) in full-resolution pixels, in the
         order of the edge profiles (along the coarse outline); ``(0, 2)`` when no bead is found.
     """
-    local, origin = _roi_view(image, optics)
-    walls = _walls_moved(walls, (-origin[0], -origin[1]))
+    local, origin = roi_view(image, optics)
+    walls = walls_moved(walls, (-origin[0], -origin[1]))
     stage = _frame_edges(local, optics, walls, find_axis, capillary_diameter_mm)
     if stage.edges is None:
         return np.empty((0, 2))
@@ -330,12 +333,12 @@ def frame_walls(
         The walls as :func:`measure_frame` would find them (frame pixels), and the separation
         of the lines seen (``wall_lines_separation_px``).
     """
-    local, origin = _roi_view(image, optics)
+    local, origin = roi_view(image, optics)
     nominal = _nominal_angle(optics, local.shape)
     _, walls, lines_px = _segment_near_axis(
         local, optics, None, True, capillary_diameter_mm, nominal
     )
-    return _walls_moved(walls, origin), lines_px
+    return walls_moved(walls, origin), lines_px
 
 
 def frame_wall_options(frame_row: Mapping[str, object] | pd.Series) -> dict:
@@ -401,9 +404,9 @@ def measure_frame(
     RecordingError
         ``optics.roi_px`` reaches beyond the frame.
     """
-    local, origin = _roi_view(image, optics)
-    walls = _walls_moved(walls, (-origin[0], -origin[1]))
-    return _row_to_frame(_measure(local, optics, walls, find_axis, capillary_diameter_mm), origin)
+    local, origin = roi_view(image, optics)
+    walls = walls_moved(walls, (-origin[0], -origin[1]))
+    return row_to_frame(_measure(local, optics, walls, find_axis, capillary_diameter_mm), origin)
 
 
 def _measure(

@@ -28,12 +28,12 @@ from sdt_pipeline.recordings.mjpeg import VideoFrames
 from sdt_pipeline.recordings.readers import (
     READERS,
     TIFF_SUFFIXES,
+    ChannelPicker,
     FrameRead,
-    _ChannelPicker,
-    _check_size,
-    _fluorescence_channel,
-    _video_slot,
+    check_size,
+    fluorescence_channel,
     frame_files,
+    video_slot,
 )
 
 __all__ = ["SEEKABLE_FOURCCS", "FrameRanges", "frame_ranges", "iter_range"]
@@ -88,10 +88,10 @@ def _video_layout(path: Path) -> tuple[int, int | None, bool] | None:
 
 
 def _channel_of(frame: np.ndarray) -> int | None:
-    """The channel :class:`_ChannelPicker` chooses on this (first colour) frame."""
+    """The channel :class:`ChannelPicker` chooses on this (first colour) frame."""
     if frame.ndim != 3 or frame.shape[2] not in (3, 4):
         return None
-    return _fluorescence_channel(frame[:, :, :3])
+    return fluorescence_channel(frame[:, :, :3])
 
 
 def _tiff_page_image(page: tifffile.TiffPage) -> np.ndarray:
@@ -180,17 +180,17 @@ def _video_range(ranges: FrameRanges, start: int, stop: int | None) -> Iterator[
     with VideoFrames(ranges.path, packets=ranges.jpeg_packets, reuse=1) as video:
         if not video.seek(start):
             return  # past the decodable end: nothing read (a truncated video)
-        pick = _ChannelPicker(ranges.path, ranges.channel)
+        pick = ChannelPicker(ranges.path, ranges.channel)
         for i in itertools.count(start) if stop is None else range(start, stop):
             frame = video.read()
             if frame is None:
                 return  # the end of what the file holds
-            yield _video_slot(i, frame, pick, video.reuses_frames)
+            yield video_slot(i, frame, pick, video.reuses_frames)
 
 
 def _tiff_range(ranges: FrameRanges, start: int, stop: int | None) -> Iterator[FrameRead]:
     path = ranges.path
-    pick = _ChannelPicker(path, ranges.channel)
+    pick = ChannelPicker(path, ranges.channel)
     with tifffile.TiffFile(path) as tif:
         end = len(tif.pages) if stop is None else min(stop, len(tif.pages))
         for i in range(start, end):
@@ -206,7 +206,7 @@ def _tiff_range(ranges: FrameRanges, start: int, stop: int | None) -> Iterator[F
 
 def _folder_range(ranges: FrameRanges, start: int, stop: int | None) -> Iterator[FrameRead]:
     files = frame_files(ranges.path).frames
-    pick = _ChannelPicker(ranges.path, ranges.channel)
+    pick = ChannelPicker(ranges.path, ranges.channel)
     for i in range(start, len(files) if stop is None else min(stop, len(files))):
         f = files[i]
         try:
@@ -248,7 +248,7 @@ def iter_range(
         return str(files[i]) if files else f"{path}: frame {i}"
 
     for read in _RANGE_READERS[ranges.kind](ranges, start, stop):
-        read = _check_size(read, ranges.shape, label)
+        read = check_size(read, ranges.shape, label)
         if read.image is not None and not native:
             read = FrameRead(read.index, read.image.astype(np.float64))
         yield read

@@ -49,17 +49,21 @@ __all__ = [
     "READERS",
     "TIFF_SUFFIXES",
     "VIDEO_SUFFIXES",
+    "ChannelPicker",
     "FolderFrames",
     "FrameRead",
     "Reader",
     "announced_frames",
+    "check_size",
     "count_frames",
+    "fluorescence_channel",
     "frame_files",
     "iter_frames",
     "iter_frames_ahead",
     "read_frame",
     "read_frames",
     "truncated_reason",
+    "video_slot",
 ]
 
 log = logging.getLogger(__name__)
@@ -93,7 +97,7 @@ class FrameRead:
     reason: str = ""
 
 
-def _fluorescence_channel(frame: np.ndarray) -> int:
+def fluorescence_channel(frame: np.ndarray) -> int:
     """Index of the channel with the largest background-to-bright spread."""
     step = max(1, min(frame.shape[:2]) // 256)  # a subsample is enough to rank channels
     sub = frame[::step, ::step].reshape(-1, frame.shape[2]).astype(np.float32)
@@ -101,7 +105,7 @@ def _fluorescence_channel(frame: np.ndarray) -> int:
     return int(np.argmax(hi - lo))
 
 
-class _ChannelPicker:
+class ChannelPicker:
     """Reduce colour frames to one channel, chosen on the first colour frame (or given: the
     recording's, when reading a range of its frames)."""
 
@@ -114,7 +118,7 @@ class _ChannelPicker:
         if frame.ndim != 3 or frame.shape[2] not in (3, 4):
             raise RecordingError(f"{self.path}: unsupported frame shape {frame.shape}")
         if self.channel is None:
-            self.channel = _fluorescence_channel(frame[:, :, :3])  # alpha is never the one
+            self.channel = fluorescence_channel(frame[:, :, :3])  # alpha is never the one
         # a contiguous copy: later full-frame passes on a strided view cost far more; OpenCV's
         # copy of a camera's 8/16-bit channel costs a third of numpy's
         if frame.dtype in (np.uint8, np.uint16) and frame.flags.c_contiguous:
@@ -132,8 +136,8 @@ def truncated_reason(path: Path, *, decoded: int, announced: int, frame: int) ->
     )
 
 
-def _video_slot(
-    index: int, frame: np.ndarray | str, pick: _ChannelPicker | None, reused: int
+def video_slot(
+    index: int, frame: np.ndarray | str, pick: ChannelPicker | None, reused: int
 ) -> FrameRead:
     """Frame slot ``index`` of a video from what ``video.read()`` gave: its channel in an array
     of its own (``pick``), or the frame as decoded (None; the decoder writes into it again
@@ -143,7 +147,7 @@ def _video_slot(
     return FrameRead(index, frame if pick is None else _own_channel(frame, pick, reused))
 
 
-def _own_channel(frame: np.ndarray, pick: _ChannelPicker, reused: int) -> np.ndarray:
+def _own_channel(frame: np.ndarray, pick: ChannelPicker, reused: int) -> np.ndarray:
     """The fluorescence channel of ``frame`` in an array of its own (the decoder writes into
     ``frame`` again ``reused`` reads later, when not 0)."""
     image = pick(frame)
@@ -152,7 +156,7 @@ def _own_channel(frame: np.ndarray, pick: _ChannelPicker, reused: int) -> np.nda
     return image
 
 
-def _video_reads(path: Path, pick: _ChannelPicker | None, reuse: int) -> Iterator[FrameRead]:
+def _video_reads(path: Path, pick: ChannelPicker | None, reuse: int) -> Iterator[FrameRead]:
     """The frame slots of a video file (decoded as :mod:`~sdt_pipeline.recordings.mjpeg`
     says; reduced to their channel by ``pick``, or as decoded when None: then each stays valid
     for ``reuse`` - 1 more reads), then one loss per frame its header announced that is not in
@@ -162,7 +166,7 @@ def _video_reads(path: Path, pick: _ChannelPicker | None, reuse: int) -> Iterato
             raise RecordingError(f"{path}: cannot be opened as a video{_said(video.stderr.text)}")
         n = 0
         while (frame := video.read()) is not None:
-            yield _video_slot(n, frame, pick, video.reuses_frames)
+            yield video_slot(n, frame, pick, video.reuses_frames)
             n += 1
         if n == 0:
             raise RecordingError(
@@ -175,7 +179,7 @@ def _video_reads(path: Path, pick: _ChannelPicker | None, reuse: int) -> Iterato
 
 def _iter_video(path: Path) -> Iterator[FrameRead]:
     """The frames of a video file, each reduced to its fluorescence channel as it is decoded."""
-    return _video_reads(path, _ChannelPicker(path), reuse=1)
+    return _video_reads(path, ChannelPicker(path), reuse=1)
 
 
 def _tiff_pages(path: Path) -> Iterator[np.ndarray | FrameRead]:
@@ -186,7 +190,7 @@ def _tiff_pages(path: Path) -> Iterator[np.ndarray | FrameRead]:
     except Exception as exc:  # tifffile raises many types for a damaged file
         raise RecordingError(f"{path}: cannot be read as a TIFF ({exc})") from None
     with tif:
-        pick = _ChannelPicker(path)
+        pick = ChannelPicker(path)
         n = 0
         for i, page in enumerate(tif.pages):
             try:
@@ -233,7 +237,7 @@ def _read_opencv_image(path: Path) -> np.ndarray:
 
 def _iter_single_image(path: Path) -> Iterator[np.ndarray]:
     """A one-frame recording."""
-    yield _ChannelPicker(path)(_read_opencv_image(path))
+    yield ChannelPicker(path)(_read_opencv_image(path))
 
 
 @dataclass(frozen=True)
@@ -336,7 +340,7 @@ def _iter_folder(path: Path, files: tuple[Path, ...]) -> Iterator[np.ndarray | F
     """The frames (``files``) of a frame folder; a file that cannot be read is one lost frame."""
     if not files:
         raise RecordingError(f"{path}: the folder holds no PNG/TIFF/BMP image")
-    pick = _ChannelPicker(path)
+    pick = ChannelPicker(path)
     for i, f in enumerate(files):
         try:
             frame = pick(READERS[f.suffix.lower()].image(f))
@@ -359,20 +363,20 @@ def _same_size(
     for i, item in enumerate(items):
         read = item if isinstance(item, FrameRead) else FrameRead(i, item)
         if shape is not None:
-            yield _check_size(read, shape, label)
+            yield check_size(read, shape, label)
             continue
         held.append(read)
         shapes = [h.image.shape for h in held if h.image is not None]
         if len(shapes) >= _SHAPE_VOTE_FRAMES:
             shape = Counter(shapes).most_common(1)[0][0]
-            yield from (_check_size(h, shape, label) for h in held)
+            yield from (check_size(h, shape, label) for h in held)
             held = []
     shapes = [h.image.shape for h in held if h.image is not None]
     last = Counter(shapes).most_common(1)[0][0] if shapes else None
-    yield from (_check_size(h, last, label) for h in held)
+    yield from (check_size(h, last, label) for h in held)
 
 
-def _check_size(
+def check_size(
     read: FrameRead, shape: tuple[int, ...] | None, label: Callable[[int], str]
 ) -> FrameRead:
     """``read``, or a lost frame when its image is not of ``shape``."""
@@ -450,7 +454,7 @@ def _iter_frames(path: Path, *, native: bool, ahead: int) -> Iterator[FrameRead]
         # the frame decoded, the ones queued, the one the caller takes its channel from
         ring = ahead + 2
         reads = read_ahead(_video_reads(path, None, reuse=ring), depth=ahead)
-        items = _own_channels(reads, _ChannelPicker(path), ring)
+        items = _own_channels(reads, ChannelPicker(path), ring)
     else:
         items = READERS[path.suffix.lower()].frames(path)
         if ahead:
@@ -466,7 +470,7 @@ def _iter_frames(path: Path, *, native: bool, ahead: int) -> Iterator[FrameRead]
 
 
 def _own_channels(
-    reads: Iterator[FrameRead], pick: _ChannelPicker, reused: int
+    reads: Iterator[FrameRead], pick: ChannelPicker, reused: int
 ) -> Iterator[FrameRead]:
     """Decoded video frames reduced to their channel, each as soon as it arrives (before the
     next is asked for: the decoder writes into its array again ``reused`` frames later)."""

@@ -28,7 +28,12 @@ from sdt_pipeline.synth.files import (
     sample_folder,
     write_recording,
 )
-from sdt_pipeline.synth.geometry import SynthInputError, _aspect_ratio, _profile, contour_volume_um3
+from sdt_pipeline.synth.geometry import (
+    SynthInputError,
+    contour_aspect_ratio,
+    contour_profile,
+    contour_volume_um3,
+)
 from sdt_pipeline.synth.recording import TRANSIENT_DECAY, render_recording
 from sdt_pipeline.synth.settings import RenderSettings, binned_settings
 from sdt_pipeline.synth.shapes import (
@@ -371,7 +376,7 @@ def _render_speeds(
         stem = recording_name(output.name, rpm_k)
         path = write_recording(bead_dir / stem, frames, fmt=output.fmt)
         rendered.videos[path.name] = rpm_k
-        prof = _profile(contour)
+        prof = contour_profile(contour)
         rendered.recordings.append(
             {
                 "name": stem,
@@ -392,7 +397,7 @@ def _render_speeds(
             }
         )
         rendered.tables.append(table.assign(recording=stem, rpm=rpm_k))
-        previous_d = _aspect_ratio(contour)
+        previous_d = contour_aspect_ratio(contour)
     return rendered
 
 

@@ -28,14 +28,14 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy.ndimage import binary_dilation, gaussian_filter
 
-from sdt_pipeline.synth.geometry import SynthInputError, _Profile, _profile
-from sdt_pipeline.synth.projection import _axis_vectors
+from sdt_pipeline.synth.geometry import ContourProfile, SynthInputError, contour_profile
+from sdt_pipeline.synth.projection import tilted_axis_vectors
 from sdt_pipeline.synth.render import (
     GAUSS_EXTENT_SIGMA,
-    _camera_counts,
-    _frame_centre,
-    _pixel_indices,
+    camera_counts,
     dust_specks,
+    frame_centre,
+    pixel_indices,
 )
 from sdt_pipeline.synth.settings import RenderSettings
 
@@ -98,7 +98,7 @@ class BrightfieldLook:
 class _Geometry:
     """Where the drop is: its profile, centre (px), axis vectors, pixel size, n, offset (µm)."""
 
-    prof: _Profile
+    prof: ContourProfile
     centre: NDArray
     e_z: NDArray
     e_y: NDArray
@@ -168,7 +168,7 @@ def _walls_and_light(
     """The illumination (ADU) times the walls' transmission, over the whole frame."""
     rows, cols = s.frame_shape
     full = float(s.max_value)
-    row_idx, col_idx = _pixel_indices(s)
+    row_idx, col_idx = pixel_indices(s)
     glow_sigma = s.glow_sigma_frac * math.hypot(rows, cols)
     gr, gc = s.glow_centre_frac_rc[0] * rows, s.glow_centre_frac_rc[1] * cols
     glow = np.exp(-0.5 * ((row_idx - gr) / glow_sigma) ** 2) * np.exp(
@@ -247,9 +247,9 @@ def render_brightfield_frame(
         raise SynthInputError(
             "render_brightfield_frame: rng (a numpy.random.Generator) is required"
         )
-    e_z, e_y = _axis_vectors(s.axis, tilt_deg)
-    centre = _frame_centre(s, centre_px_rc)
-    g = _Geometry(_profile(contour_rz_um), centre, e_z, e_y, s.pixel_size_um,
+    e_z, e_y = tilted_axis_vectors(s.axis, tilt_deg)
+    centre = frame_centre(s, centre_px_rc)
+    g = _Geometry(contour_profile(contour_rz_um), centre, e_z, e_y, s.pixel_size_um,
                   s.refractive_index, float(offset_um))  # fmt: skip
     sigma_px = s.psf_sigma_um / s.pixel_size_um
     pad = GAUSS_EXTENT_SIGMA * sigma_px + 3.0
@@ -268,4 +268,4 @@ def render_brightfield_frame(
     expected = np.maximum(frame, 0.0)
     if not noise:
         return np.minimum(expected, float(s.max_value))
-    return _camera_counts(expected, s, rng)
+    return camera_counts(expected, s, rng)

@@ -39,7 +39,7 @@ from sdt_pipeline.synth.files import (
     write_recording,
 )
 from sdt_pipeline.synth.geometry import SynthInputError
-from sdt_pipeline.synth.projection import _axis_vectors
+from sdt_pipeline.synth.projection import tilted_axis_vectors
 from sdt_pipeline.synth.render import random_dust, render_frame
 from sdt_pipeline.synth.settings import RenderSettings, binned_settings
 from sdt_pipeline.synth.shapes import buoyancy_offset_um, omega_rad_s
@@ -194,7 +194,7 @@ def _corners(
 ) -> tuple[NDArray, NDArray, float, float]:
     """The drop's apparent bounding box (with the PSF and a margin): its low and high
     ``(row, col)`` corners, and its size along and across the axis (px)."""
-    e_z, e_y = _axis_vectors(s.axis, tilt_deg)
+    e_z, e_y = tilted_axis_vectors(s.axis, tilt_deg)
     half_z = float(np.max(contour_um[:, 1])) / s.pixel_size_um
     half_y = s.refractive_index * (float(np.max(contour_um[:, 0])) + abs(offset_um))
     half_y /= s.pixel_size_um

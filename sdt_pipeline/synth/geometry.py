@@ -11,7 +11,10 @@ from scipy.interpolate import PchipInterpolator
 from sdt_pipeline.errors import SDTError
 
 __all__ = [
+    "ContourProfile",
     "SynthInputError",
+    "contour_aspect_ratio",
+    "contour_profile",
     "contour_volume_um3",
     "projected_thickness_um",
     "spheroid_contour_rz",
@@ -55,7 +58,7 @@ def spheroid_contour_rz(r_eq: float, z_pole: float, *, n_points: int = 2001) -> 
 
 
 @dataclass(frozen=True)
-class _Profile:
+class ContourProfile:
     """``r²`` as a function of the distance ``s = |z − z_eq|`` from the equator (µm)."""
 
     r2: PchipInterpolator
@@ -71,7 +74,7 @@ class _Profile:
         return out
 
 
-def _profile(contour_rz_um: ArrayLike) -> _Profile:
+def contour_profile(contour_rz_um: ArrayLike) -> ContourProfile:
     """Validate a meridian contour and build its ``r²(s)`` interpolant (monotone cubic in ``s``,
     which is smooth through the pole where ``r`` itself has a square-root behaviour)."""
     c = np.asarray(contour_rz_um, dtype=float)
@@ -103,11 +106,11 @@ def _profile(contour_rz_um: ArrayLike) -> _Profile:
     interp = PchipInterpolator(s, r2, extrapolate=False)
     half_length = float(s[-1])
     volume = 2.0 * np.pi * float(interp.integrate(0.0, half_length))
-    return _Profile(r2=interp, half_length_um=half_length, r_max_um=r_max, volume_um3=volume)
+    return ContourProfile(r2=interp, half_length_um=half_length, r_max_um=r_max, volume_um3=volume)
 
 
-def _aspect_ratio(contour_rz: ArrayLike) -> float:
-    prof = _profile(contour_rz)
+def contour_aspect_ratio(contour_rz: ArrayLike) -> float:
+    prof = contour_profile(contour_rz)
     return prof.half_length_um / prof.r_max_um
 
 
@@ -124,7 +127,7 @@ def contour_volume_um3(contour_rz_um: ArrayLike) -> float:
     float
         Volume in the cube of the contour's unit (µm³ for µm).
     """
-    return _profile(contour_rz_um).volume_um3
+    return contour_profile(contour_rz_um).volume_um3
 
 
 def projected_thickness_um(contour_rz_um: ArrayLike, z_um: ArrayLike, y_um: ArrayLike) -> NDArray:
@@ -142,6 +145,6 @@ def projected_thickness_um(contour_rz_um: ArrayLike, z_um: ArrayLike, y_um: Arra
     ndarray
         Path length in µm, broadcast over ``z_um`` and ``y_um``.
     """
-    prof = _profile(contour_rz_um)
+    prof = contour_profile(contour_rz_um)
     z, y = np.broadcast_arrays(np.asarray(z_um, float), np.asarray(y_um, float))
     return 2.0 * np.sqrt(np.maximum(prof.r2_at(z.ravel()).reshape(z.shape) - y**2, 0.0))

@@ -14,7 +14,7 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy.ndimage import binary_dilation
 
-from sdt_pipeline.synth.geometry import _Profile
+from sdt_pipeline.synth.geometry import ContourProfile
 
 # Pixels within this many pixels of one that the bead's edge crosses are integrated in strips
 # (exact across the axis, `supersample` strips along it): the path length's square-root edge
@@ -27,8 +27,9 @@ EDGE_BAND_PX = 3.0
 INTERIOR_GAUSS_NODES = 2
 
 
-def _axis_vectors(axis: str, tilt_deg: float) -> tuple[NDArray, NDArray]:
-    """Unit vectors ``e_z`` and ``e_y`` in (row, col) pixel components."""
+def tilted_axis_vectors(axis: str, tilt_deg: float) -> tuple[NDArray, NDArray]:
+    """Unit vectors ``e_z`` and ``e_y`` in (row, col) pixel components of a ``"horizontal"`` or
+    ``"vertical"`` capillary axis turned by ``tilt_deg`` (the renderer's convention)."""
     phi = math.radians(tilt_deg) - (0.5 * math.pi if axis == "vertical" else 0.0)
     e_z = np.array([-math.sin(phi), math.cos(phi)])  # (d_row, d_col)
     e_y = np.array([-math.cos(phi), -math.sin(phi)])
@@ -45,7 +46,7 @@ def _chord_integral(u: NDArray, r2: NDArray) -> NDArray:
 
 
 def _thickness_at(
-    prof: _Profile,
+    prof: ContourProfile,
     dr: NDArray,
     dc: NDArray,
     *,
@@ -62,7 +63,7 @@ def _thickness_at(
 
 
 def _pixel_average(
-    prof: _Profile,
+    prof: ContourProfile,
     dr: NDArray,
     dc: NDArray,
     *,
@@ -111,8 +112,8 @@ def _pixel_average(
     return total / area
 
 
-def _bead_thickness_image(
-    prof: _Profile,
+def bead_thickness_image(
+    prof: ContourProfile,
     shape: tuple[int, int],
     *,
     centre_rc: NDArray,

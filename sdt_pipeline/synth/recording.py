@@ -6,7 +6,7 @@ import numpy as np
 import pandas as pd
 from numpy.typing import ArrayLike, NDArray
 
-from sdt_pipeline.synth.geometry import SynthInputError, _aspect_ratio, _profile
+from sdt_pipeline.synth.geometry import SynthInputError, contour_aspect_ratio, contour_profile
 from sdt_pipeline.synth.render import random_dust, render_frame
 from sdt_pipeline.synth.settings import RenderSettings
 from sdt_pipeline.synth.shapes import stretched_contour
@@ -153,7 +153,7 @@ def render_recording(
     if not jitter_px >= 0:
         raise SynthInputError(f"jitter_px: must be >= 0, got {jitter_px!r}")
     steady = np.asarray(contour_rz_um, dtype=float)
-    d_steady = _aspect_ratio(steady)
+    d_steady = contour_aspect_ratio(steady)
     rows, cols = s.frame_shape
     base = (
         np.array([(rows - 1) / 2.0, (cols - 1) / 2.0])
@@ -171,7 +171,7 @@ def render_recording(
         else:
             contour, offset = steady, offset_um
         centre = base + rng.normal(0.0, jitter_px, size=2) if jitter_px > 0 else base.copy()
-        prof = _profile(contour)
+        prof = contour_profile(contour)
         contours.append(contour)
         centres.append(centre)
         offsets.append(offset)

@@ -16,13 +16,16 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy.ndimage import gaussian_filter
 
-from sdt_pipeline.synth.geometry import SynthInputError, _Profile, _profile
-from sdt_pipeline.synth.projection import _axis_vectors, _bead_thickness_image
+from sdt_pipeline.synth.geometry import ContourProfile, SynthInputError, contour_profile
+from sdt_pipeline.synth.projection import bead_thickness_image, tilted_axis_vectors
 from sdt_pipeline.synth.settings import RenderSettings, binned_settings
 
 __all__ = [
     "RenderSettings",
     "binned_settings",
+    "camera_counts",
+    "frame_centre",
+    "pixel_indices",
     "random_dust",
     "render_frame",
 ]
@@ -157,16 +160,16 @@ def render_frame(
     ``pixel_size²`` is ``n`` times the bead's volume.
     """
     s = settings if settings is not None else RenderSettings()
-    prof = _profile(contour_rz_um)
-    centre = _frame_centre(s, centre_px_rc)
+    prof = contour_profile(contour_rz_um)
+    centre = frame_centre(s, centre_px_rc)
     if not (math.isfinite(tilt_deg) and math.isfinite(offset_um)):
         raise SynthInputError("tilt_deg and offset_um must be finite")
     needs_rng = not exact and (noise or (dust_px_rc is None and s.n_dust > 0))
     if needs_rng and rng is None:
         raise SynthInputError("render_frame: rng (a numpy.random.Generator) is required here")
 
-    e_z, e_y = _axis_vectors(s.axis, tilt_deg)
-    bead, box = _bead_thickness_image(
+    e_z, e_y = tilted_axis_vectors(s.axis, tilt_deg)
+    bead, box = bead_thickness_image(
         prof,
         s.frame_shape,
         centre_rc=centre,
@@ -194,10 +197,10 @@ def render_frame(
     expected = np.maximum(signal + background, 0.0)
     if not noise:
         return np.minimum(expected, float(s.max_value))
-    return _camera_counts(expected, s, rng)
+    return camera_counts(expected, s, rng)
 
 
-def _frame_centre(s: RenderSettings, centre_px_rc: tuple[float, float] | None) -> NDArray:
+def frame_centre(s: RenderSettings, centre_px_rc: tuple[float, float] | None) -> NDArray:
     """The ``(row, col)`` of the bead's centre: given, or the frame's centre."""
     rows, cols = s.frame_shape
     if centre_px_rc is None:
@@ -209,7 +212,7 @@ def _frame_centre(s: RenderSettings, centre_px_rc: tuple[float, float] | None) -
 
 
 def _bead_signal(
-    bead: NDArray, box: tuple[slice, slice], prof: _Profile, s: RenderSettings
+    bead: NDArray, box: tuple[slice, slice], prof: ContourProfile, s: RenderSettings
 ) -> NDArray:
     """The bead's signal (ADU): path length times brightness, blurred by the PSF, times the
     uneven excitation across the field."""
@@ -228,12 +231,12 @@ def _bead_signal(
         signal[r0:r1, c0:c1] = gaussian_filter(signal[r0:r1, c0:c1], sigma_px, mode="constant")
     if s.illumination_gradient_fraction:
         # excitation falls off across the field: the bead's brightness varies along the columns
-        _, col_idx = _pixel_indices(s)
+        _, col_idx = pixel_indices(s)
         signal *= 1.0 + s.illumination_gradient_fraction * (col_idx / (cols - 1) - 0.5)
     return signal
 
 
-def _pixel_indices(s: RenderSettings) -> tuple[NDArray, NDArray]:
+def pixel_indices(s: RenderSettings) -> tuple[NDArray, NDArray]:
     """Row indices as a column and column indices as a row (float), for broadcasting."""
     rows, cols = s.frame_shape
     return np.arange(rows, dtype=float)[:, None], np.arange(cols, dtype=float)[None, :]
@@ -243,7 +246,7 @@ def _background(s: RenderSettings, centre: NDArray, e_y: NDArray) -> NDArray:
     """Uniform background, the uneven glow and the capillary-wall lines (ADU)."""
     rows, cols = s.frame_shape
     full = float(s.max_value)
-    row_idx, col_idx = _pixel_indices(s)
+    row_idx, col_idx = pixel_indices(s)
     # uneven glow: one broad Gaussian (stray light), separable in rows and cols
     glow_sigma = s.glow_sigma_frac * math.hypot(rows, cols)
     gr, gc = s.glow_centre_frac_rc[0] * rows, s.glow_centre_frac_rc[1] * cols
@@ -269,7 +272,7 @@ def dust_specks(dust: NDArray, s: RenderSettings) -> Iterator[tuple[slice, slice
     The bead renderer adds them to the background, the backlit one multiplies the light.
     """
     rows, cols = s.frame_shape
-    row_idx, col_idx = _pixel_indices(s)
+    row_idx, col_idx = pixel_indices(s)
     for dr_, dc_, ds_, da_ in dust:
         ext = math.ceil(GAUSS_EXTENT_SIGMA * ds_) + 1
         r0, r1 = max(int(dr_) - ext, 0), min(int(dr_) + ext + 1, rows)
@@ -287,7 +290,7 @@ def _add_dust(background: NDArray, dust: NDArray, s: RenderSettings) -> None:
         background[rs, cs] += full * da_ * gauss
 
 
-def _camera_counts(expected: NDArray, s: RenderSettings, rng: np.random.Generator) -> NDArray:
+def camera_counts(expected: NDArray, s: RenderSettings, rng: np.random.Generator) -> NDArray:
     """Photon (Poisson) and read noise on the expected ADU, quantised and saturated."""
     full = float(s.max_value)
     gain = s.full_well_e / full  # electrons per ADU

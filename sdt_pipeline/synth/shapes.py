@@ -11,7 +11,7 @@ from numpy.typing import ArrayLike, NDArray
 
 import solver
 from sdt_pipeline.physics import buoyancy_bound_m, omega_from_rpm
-from sdt_pipeline.synth.geometry import SynthInputError, _aspect_ratio, _profile
+from sdt_pipeline.synth.geometry import SynthInputError, contour_aspect_ratio, contour_profile
 from solver.law_table import LawTableSlice
 from solver.laws import check_law
 
@@ -115,12 +115,12 @@ class BeadShapes:
         for rpm, contour in zip(self.rpm, self.contours_rz_um, strict=True):
             if not rpm > 0:
                 raise SynthInputError(f"BeadShapes: rpm must be > 0, got {rpm}")
-            _profile(contour)
+            contour_profile(contour)
 
     @property
     def aspect_ratio(self) -> NDArray:
         """True ``d = d_max / d_min`` of each contour."""
-        return np.array([_aspect_ratio(c) for c in self.contours_rz_um])
+        return np.array([contour_aspect_ratio(c) for c in self.contours_rz_um])
 
 
 def dimensionless_load(
@@ -307,5 +307,5 @@ def stretched_contour(contour_rz_um: ArrayLike, aspect_ratio: float) -> NDArray:
         The stretched contour.
     """
     c = np.asarray(contour_rz_um, dtype=float)
-    lam = (aspect_ratio / _aspect_ratio(c)) ** (2.0 / 3.0)
+    lam = (aspect_ratio / contour_aspect_ratio(c)) ** (2.0 / 3.0)
     return np.column_stack([c[:, 0] / math.sqrt(lam), c[:, 1] * lam])
