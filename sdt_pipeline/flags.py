@@ -1,105 +1,243 @@
-"""Flag words: the one list of them, what each means, and which leave a speed out of the fit.
+"""Flag words: the one table of them (:data:`FLAGS`), what each means, where it is set and what
+it does to a frame, a speed, a bead or a drop.
 
 Flags are stored in the ``flags`` columns of ``frames.csv`` and ``measurements.csv`` as short
-words joined by ``;`` (:func:`join`, :func:`split`). The meaning of each word is in
-:data:`FRAME_FLAGS` (a drop's frames also :data:`DROP_FRAME_FLAGS`) and :data:`RPM_FLAGS`; the
-README's table is written from the same text.
+words joined by ``;`` (:func:`join`, :func:`split`). Each word is one :class:`Flag` record of
+:data:`FLAGS`; every rule about flags is a field of those records, and the tuples and dicts the
+rest of the package uses (:data:`FRAME_FLAGS`, :data:`EXCLUDED_FLAGS`, :data:`NEUTRAL_FLAGS`,
+...) are derived from the table here. The README's table is written from the same records
+(``sdt_pipeline.pipeline.status.flags_markdown``).
 """
 
 from __future__ import annotations
 
 from collections.abc import Iterable
+from dataclasses import dataclass
 
 __all__ = [
+    "BEAD",
+    "BOTH",
     "CARRIED_FRAME_FLAGS",
+    "DROP",
     "DROP_EXCLUDED_FLAGS",
     "DROP_FRAME_FLAGS",
     "DROP_UNUSABLE_FRAME_FLAGS",
     "EXCLUDED_FLAGS",
+    "FLAGS",
     "FRAME_FLAGS",
     "INFORMATIVE_FLAGS",
     "LOST_FRAME_FLAGS",
+    "NEUTRAL_FLAGS",
     "R0_EXCLUDED_FLAGS",
     "RPM_FLAGS",
     "SEPARATOR",
     "UNUSABLE_FRAME_FLAGS",
+    "Flag",
     "excluded",
     "join",
     "split",
 ]
 
 SEPARATOR = ";"
+#: The sample kinds a flag can concern.
+BOTH: tuple[str, ...] = ("bead", "drop")
+BEAD: tuple[str, ...] = ("bead",)
+DROP: tuple[str, ...] = ("drop",)
 
-#: Per-frame flags (a column of the same name in ``frames.csv``), in column order.
+
+@dataclass(frozen=True)
+class Flag:
+    """One flag word and every rule about it.
+
+    Attributes
+    ----------
+    word : str
+        The word in the ``flags`` cells (and a boolean column of a frame flag's name).
+    level : {"frame", "speed"}
+        Set on a frame (``frames.csv``) or on a speed (``measurements.csv``).
+    meaning : str
+        What it says (the README's table).
+    kinds : tuple of str
+        The sample kinds it is set on: ``("bead", "drop")``, ``("bead",)`` or ``("drop",)``.
+    excludes_frame : tuple of str
+        The kinds whose frame carrying it gives no shape (it enters no per-rpm value).
+    excludes_speed : tuple of str
+        The kinds whose speed carrying it is left out: of the fit (a bead), of the drop's Γ.
+    severity : {"warning", "info", "informative"}
+        What a speed carrying it is worth: ``"warning"`` changes what the numbers are worth
+        (a fitted bead is ``fitted_with_warnings``), ``"info"`` informs only (the speed is
+        fitted as it is), ``"informative"`` says something about the data without casting doubt
+        on the speed's point (not even listed as a speed's warning).
+    carried : bool
+        A frame flag that a speed carries when more than half of its frames used carry it.
+    lost : bool
+        A frame without an image (the reader lost it): counted in ``n_frames_dropped``.
+    excludes_r0 : bool
+        A speed carrying it is left out of the bead's R0 from the volume (the median over the
+        speeds): a cut, saturated or doubtful object biases the volume, and few frames make it
+        too uncertain (all speeds are used when every one carries such a flag).
+    """
+
+    word: str
+    level: str
+    meaning: str
+    kinds: tuple[str, ...] = BOTH
+    excludes_frame: tuple[str, ...] = ()
+    excludes_speed: tuple[str, ...] = ()
+    severity: str = "warning"
+    carried: bool = False
+    lost: bool = False
+    excludes_r0: bool = False
+
+
+def _frame(word: str, meaning: str, **rules) -> Flag:
+    return Flag(word, "frame", meaning, **rules)
+
+
+def _speed(word: str, meaning: str, **rules) -> Flag:
+    return Flag(word, "speed", meaning, **rules)
+
+
+#: Every flag word, in the order of the frame table's columns (a bead's frame flags, then a
+#: drop's), then the speeds' words.
+FLAGS: tuple[Flag, ...] = (
+    _frame("no_bead", "nothing bright enough and large enough", excludes_frame=BOTH),
+    _frame("clipped", "the object touches the frame edge", excludes_frame=BOTH, excludes_r0=True),
+    _frame(
+        "saturated",
+        "part of the object at the sensor ceiling",
+        excludes_speed=BEAD,
+        carried=True,
+        excludes_r0=True,
+    ),
+    _frame(
+        "multiple",
+        "another bright object about as strong",
+        excludes_speed=BOTH,
+        carried=True,
+        excludes_r0=True,
+    ),
+    _frame("low_contrast", "peak signal too close to the noise", carried=True),
+    _frame("no_edge", "too few edge profiles could be fitted", excludes_frame=BOTH),
+    _frame(
+        "no_axis",
+        "the capillary walls were not seen (offset unknown)",
+        severity="info",
+        carried=True,
+    ),
+    _frame(
+        "unreadable",
+        "the frame could not be decoded, or differs in size from the others (dropped)",
+        excludes_frame=BOTH,
+        lost=True,
+    ),
+    _frame(
+        "missing",
+        "announced by the video's header but not in the file: truncated (dropped)",
+        excludes_frame=BOTH,
+        lost=True,
+    ),
+    _frame("skipped", "left out by [recordings] skip_frames (not measured)", excludes_frame=BOTH),
+    # a liquid drop's frames (sdt_pipeline.measure.drop_frame)
+    _frame(
+        "touches_wall",
+        "the drop touches a capillary wall (its shape is not free): not used",
+        kinds=DROP,
+        excludes_frame=DROP,
+    ),
+    _frame(
+        "imaging_mismatch",
+        "the frame contradicts [optics] imaging (a bright object on a dark "
+        "background is fluorescence, a dark silhouette on a bright one brightfield): not measured",
+        kinds=DROP,
+        excludes_frame=DROP,
+    ),
+    _speed("transient", "frames dropped while the shape settled", severity="informative"),
+    _speed(
+        "few_frames",
+        "fewer steady frames than needed for a reliable error bar",
+        # its error bar is then at least that of the bead's pooled frame-to-frame scatter
+        # (measure.aggregate)
+        severity="info",
+        excludes_r0=True,
+    ),
+    _speed("offset_large", "offset from the axis large against the width"),
+    _speed("offset_inconsistent", "offset beyond the buoyancy bound"),
+    _speed(
+        "buoyancy",
+        "speed below that at which the buoyancy offset is negligible",
+        # the offset checks flag an offset that matters
+        kinds=BEAD,
+        severity="info",
+    ),
+    _speed("volume_drift", "volume-equivalent radius off the bead's median", kinds=BEAD),
+    _speed(
+        "frames_dropped",
+        "frames that could not be decoded or had another size were dropped "
+        "(count in n_frames_dropped)",
+        severity="info",
+    ),
+    _speed(
+        "truncated",
+        "the video ends, or cannot be decoded further, before the frames its header "
+        "announces (the frames decoded up to there are used; count in n_frames_dropped)",
+        severity="info",
+    ),
+    _speed(
+        "not_steady",
+        "the shape was still changing in its last frames (no steady state): not fitted",
+        kinds=BEAD,
+        excludes_speed=BEAD,
+    ),
+    # liquid drops (sdt_pipeline.measure.drop_recording's plateau rule)
+    _speed(
+        "not_equilibrated",
+        "a drop's tension reached no plateau in the recording (still relaxing: "
+        "dynamic tension): left out of the drop's Γ",
+        kinds=DROP,
+        excludes_speed=DROP,
+    ),
+)
+
+
+def _words(keep) -> tuple[str, ...]:
+    return tuple(f.word for f in FLAGS if keep(f))
+
+
+#: Per-frame flags (a column of the same name in ``frames.csv``), in column order: word ->
+#: meaning.
 FRAME_FLAGS: dict[str, str] = {
-    "no_bead": "nothing bright enough and large enough",
-    "clipped": "the object touches the frame edge",
-    "saturated": "part of the object at the sensor ceiling",
-    "multiple": "another bright object about as strong",
-    "low_contrast": "peak signal too close to the noise",
-    "no_edge": "too few edge profiles could be fitted",
-    "no_axis": "the capillary walls were not seen (offset unknown)",
-    "unreadable": "the frame could not be decoded, or differs in size from the others (dropped)",
-    "missing": "announced by the video's header but not in the file: truncated (dropped)",
-    "skipped": "left out by [recordings] skip_frames (not measured)",
+    f.word: f.meaning for f in FLAGS if f.level == "frame" and "bead" in f.kinds
 }
-
 #: Per-frame flags of a liquid drop beyond :data:`FRAME_FLAGS` (a drop's ``frames.csv`` has a
 #: column for each word of both, in that order: ``sdt_pipeline.measure.drop_frame``).
 DROP_FRAME_FLAGS: dict[str, str] = {
-    "touches_wall": "the drop touches a capillary wall (its shape is not free): not used",
-    "imaging_mismatch": "the frame contradicts [optics] imaging (a bright object on a dark "
-    "background is fluorescence, a dark silhouette on a bright one brightfield): not measured",
+    f.word: f.meaning for f in FLAGS if f.level == "frame" and f.kinds == DROP
 }
-
 #: Per-rpm flags beyond the frame flags carried by most frames.
-RPM_FLAGS: dict[str, str] = {
-    "transient": "frames dropped while the shape settled",
-    "few_frames": "fewer steady frames than needed for a reliable error bar",
-    "offset_large": "offset from the axis large against the width",
-    "offset_inconsistent": "offset beyond the buoyancy bound",
-    "buoyancy": "speed below that at which the buoyancy offset is negligible",
-    "volume_drift": "volume-equivalent radius off the bead's median",
-    "frames_dropped": "frames that could not be decoded or had another size were dropped "
-    "(count in n_frames_dropped)",
-    "truncated": "the video ends, or cannot be decoded further, before the frames its header "
-    "announces (the frames decoded up to there are used; count in n_frames_dropped)",
-    "not_steady": "the shape was still changing in its last frames (no steady state): not fitted",
-    # liquid drops (sdt_pipeline.measure.drop_recording's plateau rule)
-    "not_equilibrated": "a drop's tension reached no plateau in the recording (still relaxing: "
-    "dynamic tension): left out of the drop's Γ",
-}
+RPM_FLAGS: dict[str, str] = {f.word: f.meaning for f in FLAGS if f.level == "speed"}
 
 #: Speeds carrying one of these are left out of the fit.
-EXCLUDED_FLAGS: tuple[str, ...] = ("saturated", "multiple", "not_steady")
+EXCLUDED_FLAGS: tuple[str, ...] = _words(lambda f: "bead" in f.excludes_speed)
 #: A liquid drop's speeds carrying one of these are left out of the drop's Γ.
-DROP_EXCLUDED_FLAGS: tuple[str, ...] = ("multiple", "not_equilibrated")
+DROP_EXCLUDED_FLAGS: tuple[str, ...] = _words(lambda f: "drop" in f.excludes_speed)
 #: Flags that say something about the data without casting doubt on the speed's point.
-INFORMATIVE_FLAGS: tuple[str, ...] = ("transient",)
+INFORMATIVE_FLAGS: tuple[str, ...] = _words(lambda f: f.severity == "informative")
+#: Flags that do not change what the numbers are worth: the speed is fitted as it is and the
+#: flag only informs (``sdt_pipeline.pipeline.status``).
+NEUTRAL_FLAGS: tuple[str, ...] = _words(lambda f: f.severity in ("informative", "info"))
 
 #: Frames carrying one of these give no shape (they enter no per-rpm value).
-UNUSABLE_FRAME_FLAGS: tuple[str, ...] = (
-    "no_bead",
-    "clipped",
-    "no_edge",
-    "unreadable",
-    "missing",
-    "skipped",
-)
+UNUSABLE_FRAME_FLAGS: tuple[str, ...] = _words(lambda f: "bead" in f.excludes_frame)
 #: Frames of a liquid drop carrying one of these give no shape and no Γ.
-DROP_UNUSABLE_FRAME_FLAGS: tuple[str, ...] = (
-    *UNUSABLE_FRAME_FLAGS,
-    "touches_wall",
-    "imaging_mismatch",
-)
+DROP_UNUSABLE_FRAME_FLAGS: tuple[str, ...] = _words(lambda f: "drop" in f.excludes_frame)
 #: Frames without an image (the reader lost them): counted in ``n_frames_dropped``.
-LOST_FRAME_FLAGS: tuple[str, ...] = ("unreadable", "missing")
+LOST_FRAME_FLAGS: tuple[str, ...] = _words(lambda f: f.lost)
 #: Frame flags a speed carries when more than half of its frames used carry them.
-CARRIED_FRAME_FLAGS: tuple[str, ...] = ("saturated", "multiple", "low_contrast", "no_axis")
-#: Speeds carrying one of these are left out of the bead's R0 from the volume (the median over
-#: the speeds): a cut, saturated or doubtful object biases the volume, and few frames make it
-#: too uncertain. (All speeds are used when every one carries such a flag.)
-R0_EXCLUDED_FLAGS: tuple[str, ...] = ("clipped", "saturated", "multiple", "few_frames")
+CARRIED_FRAME_FLAGS: tuple[str, ...] = _words(lambda f: f.carried)
+#: Speeds carrying one of these are left out of the bead's R0 from the volume
+#: (:attr:`Flag.excludes_r0`).
+R0_EXCLUDED_FLAGS: tuple[str, ...] = _words(lambda f: f.excludes_r0)
 
 
 def split(flags: object) -> list[str]:

@@ -61,19 +61,9 @@ STATUSES: dict[str, str] = {
 #: "warning" changes what a number is worth, "info" does not, "failure" fails the bead.
 SEVERITIES = ("warning", "info", "failure")
 #: Per-rpm flags that do not change what the bead's numbers are worth: the speed is fitted as
-#: it is and the flag only informs (the settling frames were dropped; the buoyancy offset is
-#: not negligible yet, but the offset checks flag one that matters; the walls were not seen, so
-#: the offset is unknown; few steady frames, whose error bar is then at least that of the
-#: bead's pooled frame-to-frame scatter, see ``measure.aggregate``; frames lost by the reader,
-#: the recording keeping the others).
-NEUTRAL_FLAGS: tuple[str, ...] = (
-    *flags.INFORMATIVE_FLAGS,
-    "buoyancy",
-    "no_axis",
-    "few_frames",
-    "frames_dropped",
-    "truncated",
-)
+#: it is and the flag only informs (the records of :data:`sdt_pipeline.flags.FLAGS` whose
+#: severity is "info" or "informative").
+NEUTRAL_FLAGS: tuple[str, ...] = flags.NEUTRAL_FLAGS
 
 
 @dataclass(frozen=True)
