@@ -22,6 +22,7 @@ from sdt_pipeline.fit.problem import LeastSquaresProblem
 from sdt_pipeline.fit.result import FitResult, LawParameters
 from sdt_pipeline.fit.uncertainty import (
     ErrorScale,
+    StatisticalErrors,
     SystematicErrors,
     error_scale,
     law_intervals,
@@ -85,96 +86,76 @@ class Optimum:
     suggest_law_auto: bool = True
 
 
+@dataclass(frozen=True, eq=False)
+class _Errors:
+    """The optimum's chi² and errors (:func:`_errors`)."""
+
+    params: tuple[float, ...]
+    n_used: int
+    dof: int
+    chi2: float
+    scale: ErrorScale
+    cov: np.ndarray
+    G0: float
+    Gamma: float
+    stat: StatisticalErrors
+    syst: SystematicErrors
+    beta_err: float
+    G0_err: float
+    Gamma_err: float
+    correlation_total: float
+    G0_int: tuple[float, float]
+    Gamma_int: tuple[float, float]
+    degenerate: bool
+
+
 def assemble_result(opt: Optimum, series: MeasuredSeries, inputs: FitInputs) -> FitResult:
     """Errors, intervals, chi² and diagnostics of ``opt``; the method adds its own fields
     (``dataclasses.replace``)."""
-    warnings = list(opt.warnings)
-    problem, u, beta = opt.problem, opt.u, opt.beta
-    R0 = inputs.R0_m
-    d_fit_all = opt.predict(series.omega_rad_s)
-    params = (u, beta, *opt.law_values)
-    n_used = int(opt.used.sum())
-    dof = n_used - len(params)
-    chi2 = problem.chi2(params)
-    scale = error_scale(chi2, dof, weighted=series.weighted)
-    J = problem.jacobian(params)
-    cov = parameter_covariance(J, scale, override=opt.cov_override)
-    if cov is None:
-        cov = np.full((len(params), len(params)), np.nan)
-        warnings.append(_DEGENERATE)
-    G0 = math.exp(u)
-    Gamma = beta * R0 * G0
-    stat = statistical_errors(cov, G0_Pa=G0, beta=beta, R0_m=R0)
-    syst = systematic_errors(inputs, problem, J, G0_Pa=G0, Gamma_N_m=Gamma, beta=beta)
-    beta_err = math.sqrt(max(cov[1, 1] + syst.var_beta_shape, 0.0))
-    G0_err, Gamma_err, corr_tot = total_errors(stat, syst)
-    G0_int, Gamma_int = profile_intervals(
-        problem,
-        u=u,
-        beta=beta,
-        chi2=chi2,
-        scale=scale,
-        var_u=cov[0, 0],
-        Gamma_stat=stat.Gamma,
-        weighted=series.weighted,
-        n_used=n_used,
-        rest=opt.law_values,
-    )
+    errors = _errors(opt, series, inputs)
     law = _law_parameters(
-        opt, problem, params, cov=cov, syst=syst, chi2=chi2, scale=scale, weighted=series.weighted
+        opt,
+        opt.problem,
+        errors.params,
+        cov=errors.cov,
+        syst=errors.syst,
+        chi2=errors.chi2,
+        scale=errors.scale,
+        weighted=series.weighted,
     )
     # Residuals of all points (unused ones too, against the fitted curve).
+    d_fit_all = opt.predict(series.omega_rad_s)
     resid = series.aspect_ratio - d_fit_all
-    norm = _normalized_residuals(resid, series, scale)
-    alpha_all = inputs.alpha(series.omega_rad_s, G0_Pa=G0)
-    warnings.extend(
-        diagnose(
-            FitFigures(
-                d=series.aspect_ratio,
-                used=opt.used,
-                norm=norm,
-                chi2=chi2,
-                dof=dof,
-                weighted=series.weighted,
-                beta=beta,
-                beta_max=opt.model.beta_max,
-                alpha_max_fit=float(alpha_all[opt.used].max()),
-                alpha_max_model=float(opt.model.alpha_max(beta)),
-                Gamma=Gamma,
-                Gamma_err=Gamma_err,
-                Gamma_int=Gamma_int,
-                law=opt.law.law,
-                suggest_law_auto=opt.suggest_law_auto,
-                omega=series.omega_rad_s,
-            )
-        )
-    )
+    norm = _normalized_residuals(resid, series, errors.scale)
+    alpha_all = inputs.alpha(series.omega_rad_s, G0_Pa=errors.G0)
+    warnings = [*opt.warnings, *([_DEGENERATE] if errors.degenerate else [])]
+    warnings += diagnose(_figures(opt, series, errors, norm=norm, alpha_all=alpha_all))
     return FitResult(
         method=opt.method,
         coefficients=opt.coefficients,
-        G0_Pa=G0,
-        G0_err_Pa=G0_err,
-        G0_stat_err_Pa=stat.G0,
-        G0_sys_err_Pa=syst.G0,
-        Gamma_N_m=Gamma,
-        Gamma_err_N_m=Gamma_err,
-        Gamma_stat_err_N_m=stat.Gamma,
-        Gamma_sys_err_N_m=syst.Gamma,
-        beta=beta,
-        beta_err=beta_err,
-        G0_interval_Pa=tuple(G0_int),
-        Gamma_interval_N_m=tuple(Gamma_int),
-        correlation=stat.correlation,
-        correlation_total=corr_tot,
-        chi2=chi2,
-        reduced_chi2=chi2 / dof if dof > 0 else math.nan,
+        G0_Pa=errors.G0,
+        G0_err_Pa=errors.G0_err,
+        G0_stat_err_Pa=errors.stat.G0,
+        G0_sys_err_Pa=errors.syst.G0,
+        Gamma_N_m=errors.Gamma,
+        Gamma_err_N_m=errors.Gamma_err,
+        Gamma_stat_err_N_m=errors.stat.Gamma,
+        Gamma_sys_err_N_m=errors.syst.Gamma,
+        beta=opt.beta,
+        beta_err=errors.beta_err,
+        G0_interval_Pa=tuple(errors.G0_int),
+        Gamma_interval_N_m=tuple(errors.Gamma_int),
+        correlation=errors.stat.correlation,
+        correlation_total=errors.correlation_total,
+        chi2=errors.chi2,
+        reduced_chi2=errors.chi2 / errors.dof if errors.dof > 0 else math.nan,
         n_points=int(series.aspect_ratio.size),
-        n_used=n_used,
-        dof=dof,
+        n_used=errors.n_used,
+        dof=errors.dof,
         weighted=series.weighted,
-        stat_error_scale=math.sqrt(scale.birge2),
+        stat_error_scale=math.sqrt(errors.scale.birge2),
         aspect_ratio_rel_sys=inputs.aspect_ratio_rel_sys,
-        R0_m=R0,
+        R0_m=inputs.R0_m,
         R0_err_m=inputs.R0_err_m,
         delta_rho_kg_m3=inputs.delta_rho_kg_m3,
         delta_rho_err_kg_m3=inputs.delta_rho_err_kg_m3,
@@ -193,6 +174,88 @@ def assemble_result(opt: Optimum, series: MeasuredSeries, inputs: FitInputs) -> 
         law_params_err=law.errors,
         law_params_interval=law.intervals,
         _predict=opt.predict,
+    )
+
+
+def _errors(opt: Optimum, series: MeasuredSeries, inputs: FitInputs) -> _Errors:
+    """chi² and the error scale, the covariance, the statistical and systematic errors and the
+    profile-likelihood intervals at the optimum (a singular Jacobian: nan covariance)."""
+    problem, u, beta = opt.problem, opt.u, opt.beta
+    R0 = inputs.R0_m
+    params = (u, beta, *opt.law_values)
+    n_used = int(opt.used.sum())
+    dof = n_used - len(params)
+    chi2 = problem.chi2(params)
+    scale = error_scale(chi2, dof, weighted=series.weighted)
+    J = problem.jacobian(params)
+    cov = parameter_covariance(J, scale, override=opt.cov_override)
+    degenerate = cov is None
+    if degenerate:
+        cov = np.full((len(params), len(params)), np.nan)
+    G0 = math.exp(u)
+    Gamma = beta * R0 * G0
+    stat = statistical_errors(cov, G0_Pa=G0, beta=beta, R0_m=R0)
+    syst = systematic_errors(inputs, problem, J, G0_Pa=G0, Gamma_N_m=Gamma, beta=beta)
+    G0_err, Gamma_err, corr_tot = total_errors(stat, syst)
+    G0_int, Gamma_int = profile_intervals(
+        problem,
+        u=u,
+        beta=beta,
+        chi2=chi2,
+        scale=scale,
+        var_u=cov[0, 0],
+        Gamma_stat=stat.Gamma,
+        weighted=series.weighted,
+        n_used=n_used,
+        rest=opt.law_values,
+    )
+    return _Errors(
+        params=params,
+        n_used=n_used,
+        dof=dof,
+        chi2=chi2,
+        scale=scale,
+        cov=cov,
+        G0=G0,
+        Gamma=Gamma,
+        stat=stat,
+        syst=syst,
+        beta_err=math.sqrt(max(cov[1, 1] + syst.var_beta_shape, 0.0)),
+        G0_err=G0_err,
+        Gamma_err=Gamma_err,
+        correlation_total=corr_tot,
+        G0_int=G0_int,
+        Gamma_int=Gamma_int,
+        degenerate=degenerate,
+    )
+
+
+def _figures(
+    opt: Optimum,
+    series: MeasuredSeries,
+    errors: _Errors,
+    *,
+    norm: np.ndarray,
+    alpha_all: np.ndarray,
+) -> FitFigures:
+    """What the diagnostics look at."""
+    return FitFigures(
+        d=series.aspect_ratio,
+        used=opt.used,
+        norm=norm,
+        chi2=errors.chi2,
+        dof=errors.dof,
+        weighted=series.weighted,
+        beta=opt.beta,
+        beta_max=opt.model.beta_max,
+        alpha_max_fit=float(alpha_all[opt.used].max()),
+        alpha_max_model=float(opt.model.alpha_max(opt.beta)),
+        Gamma=errors.Gamma,
+        Gamma_err=errors.Gamma_err,
+        Gamma_int=errors.Gamma_int,
+        law=opt.law.law,
+        suggest_law_auto=opt.suggest_law_auto,
+        omega=series.omega_rad_s,
     )
 
 
