@@ -495,13 +495,11 @@ def test_grouped_settings_write_the_same_bead_as_the_keywords(tmp_path):
     assert flat.truth == grouped.truth
 
 
-def test_moved_names_and_physics_formulas():
+def test_synth_names_and_physics_formulas():
     import sdt_pipeline.synth as synth
     from sdt_pipeline import physics
-    from sdt_pipeline.synth import recording, render
+    from sdt_pipeline.synth import render
 
-    assert recording.synthesize_bead is synth.synthesize_bead
-    assert recording.write_recording is synth.write_recording
     assert render.RenderSettings is synth.RenderSettings
     assert synth.omega_rad_s is physics.omega_from_rpm
     omega = physics.omega_from_rpm([7000.0])

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 import pandas as pd
 from numpy.typing import ArrayLike, NDArray
@@ -16,28 +18,6 @@ __all__ = [
     "TRANSIENT_DECAY",
     "render_recording",
 ]
-
-# Moved to synth.files and synth.bead; still importable from here.
-_MOVED = {
-    "EXPERIMENT_NAME": "files",
-    "FORMATS": "files",
-    "TRUTH_NAME": "files",
-    "experiment_toml": "files",
-    "recording_name": "files",
-    "write_recording": "files",
-    "SynthBead": "bead",
-    "synthesize_bead": "bead",
-}
-
-
-def __getattr__(name: str) -> object:
-    # lazy: synth.bead imports this module
-    if name in _MOVED:
-        import importlib
-
-        return getattr(importlib.import_module(f"sdt_pipeline.synth.{_MOVED[name]}"), name)
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
-
 
 # Each transient frame keeps this fraction of the previous frame's gap to the steady shape (and
 # offset): the relaxation after a change of speed, sampled at about one frame per half-life.
@@ -144,56 +124,35 @@ def render_recording(
         One row per frame, columns ``FRAME_COLUMNS`` (true geometry of each frame).
     """
     s = settings if settings is not None else RenderSettings()
-    if not (int(n_frames) == n_frames and n_frames >= 1):
-        raise SynthInputError(f"n_frames: must be an int >= 1, got {n_frames!r}")
-    if not (int(n_transient) == n_transient and 0 <= n_transient < n_frames):
-        raise SynthInputError(f"n_transient: must be an int in [0, n_frames), got {n_transient!r}")
-    if not start_aspect_ratio >= 1.0:
-        raise SynthInputError(f"start_aspect_ratio: must be >= 1, got {start_aspect_ratio!r}")
-    if not jitter_px >= 0:
-        raise SynthInputError(f"jitter_px: must be >= 0, got {jitter_px!r}")
+    _check_recording(n_frames, n_transient, start_aspect_ratio, jitter_px)
     steady = np.asarray(contour_rz_um, dtype=float)
-    d_steady = contour_aspect_ratio(steady)
     rows, cols = s.frame_shape
     base = (
         np.array([(rows - 1) / 2.0, (cols - 1) / 2.0])
         if centre_px_rc is None
         else np.asarray(centre_px_rc, dtype=float)
     )
-    contours, centres, offsets, records = [], [], [], []
-    for i in range(n_frames):
-        transient = i < n_transient
-        if transient:
-            remaining = TRANSIENT_DECAY ** (i + 1)
-            d = d_steady + (start_aspect_ratio - d_steady) * remaining
-            contour = stretched_contour(steady, d)
-            offset = offset_um + transient_offset_um * remaining
-        else:
-            contour, offset = steady, offset_um
-        centre = base + rng.normal(0.0, jitter_px, size=2) if jitter_px > 0 else base.copy()
-        prof = contour_profile(contour)
-        contours.append(contour)
-        centres.append(centre)
-        offsets.append(offset)
-        records.append(
-            {
-                "frame": i,
-                "transient": transient,
-                "aspect_ratio": prof.half_length_um / prof.r_max_um,
-                "d_max_um": 2.0 * prof.half_length_um,
-                "d_min_um": 2.0 * prof.r_max_um,
-                "centre_row_px": centre[0],
-                "centre_col_px": centre[1],
-                "offset_um": offset,
-                "offset_apparent_um": s.refractive_index * offset,
-            }
-        )
-    footprint = _footprint(contours, centres, offsets, settings=s, tilt_deg=tilt_deg)
+    poses = _frame_poses(
+        steady,
+        base,
+        rng=rng,
+        settings=s,
+        n_frames=n_frames,
+        n_transient=n_transient,
+        start_aspect_ratio=start_aspect_ratio,
+        offset_um=offset_um,
+        transient_offset_um=transient_offset_um,
+        jitter_px=jitter_px,
+    )
+    footprint = _footprint(
+        poses.contours, poses.centres, poses.offsets, settings=s, tilt_deg=tilt_deg
+    )
     if not allow_clipping and _touches_border(footprint):
         raise SynthInputError(
-            f"the bead (d = {d_steady:.3g}, length {records[-1]['d_max_um']:.0f} µm) does not fit "
-            f"in the {rows} x {cols} px frame at {s.pixel_size_um} µm/px; use a larger frame, "
-            "smaller pixels or allow_clipping"
+            f"the bead (d = {contour_aspect_ratio(steady):.3g}, length "
+            f"{poses.records[-1]['d_max_um']:.0f} µm) does not fit in the {rows} x {cols} px "
+            f"frame at {s.pixel_size_um} µm/px; use a larger frame, smaller pixels or "
+            "allow_clipping"
         )
     dust = (
         random_dust(s, rng, avoid_mask=footprint)
@@ -211,7 +170,80 @@ def render_recording(
                 dust_px_rc=dust,
                 rng=rng,
             )
-            for contour, centre, offset in zip(contours, centres, offsets, strict=True)
+            for contour, centre, offset in zip(
+                poses.contours, poses.centres, poses.offsets, strict=True
+            )
         ]
     )
-    return frames, pd.DataFrame.from_records(records, columns=list(FRAME_COLUMNS))
+    return frames, pd.DataFrame.from_records(poses.records, columns=list(FRAME_COLUMNS))
+
+
+def _check_recording(
+    n_frames: int, n_transient: int, start_aspect_ratio: float, jitter_px: float
+) -> None:
+    """:class:`SynthInputError` for a frame count, transient, start or jitter out of range."""
+    if not (int(n_frames) == n_frames and n_frames >= 1):
+        raise SynthInputError(f"n_frames: must be an int >= 1, got {n_frames!r}")
+    if not (int(n_transient) == n_transient and 0 <= n_transient < n_frames):
+        raise SynthInputError(f"n_transient: must be an int in [0, n_frames), got {n_transient!r}")
+    if not start_aspect_ratio >= 1.0:
+        raise SynthInputError(f"start_aspect_ratio: must be >= 1, got {start_aspect_ratio!r}")
+    if not jitter_px >= 0:
+        raise SynthInputError(f"jitter_px: must be >= 0, got {jitter_px!r}")
+
+
+@dataclass(frozen=True)
+class _Poses:
+    """Each frame's contour, centre (px) and offset (µm), and its truth record."""
+
+    contours: list[NDArray]
+    centres: list[NDArray]
+    offsets: list[float]
+    records: list[dict]
+
+
+def _frame_poses(
+    steady: NDArray,
+    base: NDArray,
+    *,
+    rng: np.random.Generator,
+    settings: RenderSettings,
+    n_frames: int,
+    n_transient: int,
+    start_aspect_ratio: float,
+    offset_um: float,
+    transient_offset_um: float,
+    jitter_px: float,
+) -> _Poses:
+    """The shape, place and truth of every frame (the transient relaxing, the centre jittered:
+    one draw of ``rng`` per frame, in order)."""
+    d_steady = contour_aspect_ratio(steady)
+    poses = _Poses([], [], [], [])
+    for i in range(n_frames):
+        transient = i < n_transient
+        if transient:
+            remaining = TRANSIENT_DECAY ** (i + 1)
+            d = d_steady + (start_aspect_ratio - d_steady) * remaining
+            contour = stretched_contour(steady, d)
+            offset = offset_um + transient_offset_um * remaining
+        else:
+            contour, offset = steady, offset_um
+        centre = base + rng.normal(0.0, jitter_px, size=2) if jitter_px > 0 else base.copy()
+        prof = contour_profile(contour)
+        poses.contours.append(contour)
+        poses.centres.append(centre)
+        poses.offsets.append(offset)
+        poses.records.append(
+            {
+                "frame": i,
+                "transient": transient,
+                "aspect_ratio": prof.half_length_um / prof.r_max_um,
+                "d_max_um": 2.0 * prof.half_length_um,
+                "d_min_um": 2.0 * prof.r_max_um,
+                "centre_row_px": centre[0],
+                "centre_col_px": centre[1],
+                "offset_um": offset,
+                "offset_apparent_um": settings.refractive_index * offset,
+            }
+        )
+    return poses
