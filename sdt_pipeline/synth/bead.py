@@ -231,9 +231,7 @@ def synthesize(
     )
     bead_dir = _bead_dir(out_dir, output)
     seeds = np.random.SeedSequence(seed).spawn(len(shapes.rpm) + 1)
-    bead_rng = np.random.default_rng(seeds[0])
-    rows, cols = s.frame_shape
-    centre = np.array([(rows - 1) / 2.0, (cols - 1) / 2.0]) + bead_rng.uniform(-0.5, 0.5, 2)
+    centre = _bead_centre(s, np.random.default_rng(seeds[0]))
     rendered = _render_speeds(
         bead_dir,
         shapes,
@@ -258,10 +256,26 @@ def synthesize(
         centre=centre,
         seed=seed,
     )
+    _write_texts(bead_dir, truth, rendered, load, sample=sample, output=output, settings=s)
+    frames_df = pd.concat(rendered.tables, ignore_index=True)
+    return SynthBead(bead_dir=bead_dir, truth=truth, frames=frames_df)
+
+
+def _write_texts(
+    bead_dir: Path,
+    truth: dict,
+    rendered: _Rendered,
+    load: _Load,
+    *,
+    sample: SynthSample,
+    output: SynthOutput,
+    settings: RenderSettings,
+) -> None:
+    """Write the bead's ``experiment.toml`` (what the analysis is told) and ``truth.json``."""
     atomic_write_text(
         bead_dir / EXPERIMENT_NAME,
         experiment_toml(
-            settings=s,
+            settings=settings,
             rho_bead_kg_m3=sample.rho_bead_kg_m3,
             rho_fluid_kg_m3=sample.rho_fluid_kg_m3,
             videos=rendered.videos,
@@ -270,8 +284,12 @@ def synthesize(
         ),
     )
     atomic_write_json(bead_dir / TRUTH_NAME, truth)
-    frames_df = pd.concat(rendered.tables, ignore_index=True)
-    return SynthBead(bead_dir=bead_dir, truth=truth, frames=frames_df)
+
+
+def _bead_centre(settings: RenderSettings, rng: np.random.Generator) -> NDArray:
+    """The bead's mean centre: the frame's centre, moved by up to half a pixel each way."""
+    rows, cols = settings.frame_shape
+    return np.array([(rows - 1) / 2.0, (cols - 1) / 2.0]) + rng.uniform(-0.5, 0.5, 2)
 
 
 def _binned_camera(camera: SynthCamera, output: SynthOutput) -> RenderSettings:
