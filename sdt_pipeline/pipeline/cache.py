@@ -27,7 +27,7 @@ from sdt_pipeline.io import atomic_write_json
 from sdt_pipeline.pipeline.code_graph import reached_modules
 from sdt_pipeline.pipeline.plan import AnalyzeOptions, BeadPlan, bead_law_options
 from sdt_pipeline.recordings import Recording
-from solver.law_table import LAW_GRIDS
+from solver.law_grids import LAW_GRIDS
 
 __all__ = [
     "CACHE_DIR_NAME",
