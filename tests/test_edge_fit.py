@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 from scipy import optimize
 
-from sdt_pipeline.image import edges
+from sdt_pipeline.image import edges, profiles
 from sdt_pipeline.image.edge_model import blurred_edge, pixel_edge_grid, pixel_edge_terms
 
 T_PX = np.arange(-edges.PROFILE_IN_MAX_PX, edges.PROFILE_OUT_PX + 1).astype(np.float32)
@@ -176,5 +176,5 @@ def test_chords_at_the_profiles_lines_are_the_chords(seed):
         return np.where(m.any(axis=1), (last - first + 1) * 4, 0)[line]
 
     expected = np.where(along_row, extent(mask, line_row), extent(mask.T, line_col))
-    got = edges._chords_at(mask, 4, np.where(along_row, line_row, line_col), along_row)
+    got = profiles._chords_at(mask, 4, np.where(along_row, line_row, line_col), along_row)
     np.testing.assert_array_equal(got, expected)

@@ -8,6 +8,7 @@ import cv2
 import numpy as np
 import pytest
 
+from sdt_pipeline.image.background import fit_background
 from sdt_pipeline.image.polarity import coarse_residual, detect_polarity
 from sdt_pipeline.image.segment import (
     OUTLINE_LEVEL,
@@ -17,7 +18,6 @@ from sdt_pipeline.image.segment import (
     coarse_to_full,
     downsample,
     fill_holes,
-    fit_background,
     mask_moments,
     saturation_level,
     segment_bead,

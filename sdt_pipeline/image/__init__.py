@@ -4,8 +4,11 @@ The stages, in the order a frame goes through them:
 
 - :mod:`~sdt_pipeline.image.segment`: the bright bead on a block-averaged copy of the frame
   (background model, automatic threshold, connected components) -> :class:`Segmentation`;
+- :mod:`~sdt_pipeline.image.background`: the smooth background of a coarse frame
+  (:func:`fit_background`);
 - :mod:`~sdt_pipeline.image.walls`: the capillary axis from the images of its two walls
   -> :class:`WallAxis`;
+- :mod:`~sdt_pipeline.image.profiles`: where the edge profiles lie, across the coarse outline;
 - :mod:`~sdt_pipeline.image.edges`: sub-pixel edge points from a projection-aware edge model
   fitted on profiles across the coarse outline -> :class:`EdgeFit`;
 - :mod:`~sdt_pipeline.image.shape`: the bead as a body of revolution (length, width, volume,
@@ -30,6 +33,7 @@ from sdt_pipeline._lazy import lazy_exports
 
 if TYPE_CHECKING:
     from sdt_pipeline.image.axis import axis_vectors
+    from sdt_pipeline.image.background import fit_background
     from sdt_pipeline.image.brightfield import Silhouette, fit_step_edges, segment_silhouette
     from sdt_pipeline.image.drop_edges import fit_projection_edges
     from sdt_pipeline.image.edges import EdgeFit, blurred_edge, fit_edges
@@ -39,7 +43,6 @@ if TYPE_CHECKING:
         Segmentation,
         coarse_to_full,
         downsample,
-        fit_background,
         saturation_level,
         segment_bead,
     )
@@ -62,7 +65,7 @@ _EXPORTS = {
     "Segmentation": "segment",
     "coarse_to_full": "segment",
     "downsample": "segment",
-    "fit_background": "segment",
+    "fit_background": "background",
     "saturation_level": "segment",
     "segment_bead": "segment",
     "BeadShape": "shape",

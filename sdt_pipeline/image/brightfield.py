@@ -46,10 +46,9 @@ from sdt_pipeline.image.edges import (
     RECENTRE_PASSES,
     RESIDUAL_REJECT_FACTOR,
     EdgeFit,
-    profile_chords,
-    profile_lines,
 )
 from sdt_pipeline.image.polarity import CoarseResidual, coarse_residual
+from sdt_pipeline.image.profiles import profile_chords, profile_lines
 from sdt_pipeline.image.segment import (
     MIN_BEAD_AREA_FRACTION,
     MIN_SNR,

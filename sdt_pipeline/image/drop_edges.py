@@ -25,9 +25,9 @@ from sdt_pipeline.image.edges import (
     RECENTRE_PASSES,
     RESIDUAL_REJECT_FACTOR,
     EdgeFit,
-    profile_lines,
     sample_and_fit,
 )
+from sdt_pipeline.image.profiles import profile_lines
 from sdt_pipeline.image.segment import Segmentation
 
 __all__ = ["RHO_MAX_PX", "fit_projection_edges"]

@@ -25,19 +25,17 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-import cv2
 import numpy as np
 
 from sdt_pipeline.image.edge_model import blurred_edge, pixel_edge_terms
-from sdt_pipeline.image.segment import OUTLINE_LEVEL, Segmentation, coarse_to_full
+from sdt_pipeline.image.profiles import profile_chords, profile_lines
+from sdt_pipeline.image.segment import OUTLINE_LEVEL, Segmentation
 
 __all__ = [
     "EdgeFit",
     "EdgeProfiles",
     "blurred_edge",
     "fit_edges",
-    "profile_chords",
-    "profile_lines",
     "sample_and_fit",
 ]
 
@@ -50,12 +48,6 @@ PROFILE_OUT_PX = 16
 # second-order expansion of the thickness holds.
 PROFILE_IN_MAX_PX = 24
 PROFILE_IN_MIN_PX = 6
-# Number of edge profiles around the bead: ~one per 10-25 px of outline for a millimetre bead,
-# half spread by arc length, half by turning angle (the caps get their share).
-N_PROFILES = 160
-# Fewer profiles for a small bead: at least this spacing (px) along its outline, and never fewer
-# than MIN_PROFILES.
-MIN_PROFILE_SPACING_PX, MIN_PROFILES = 2.0, 16
 # Bounds of the fitted Gaussian blur (px; the pixel's own width is modelled apart): below, the
 # fit would be blind to it; above, it is no edge. X_MAX covers the longest profile over the
 # smallest blur.
@@ -74,9 +66,6 @@ LM_DAMPING_DOWN, LM_DAMPING_UP, LM_REJECT_DAMPING = 0.3, 10.0, 1.0
 # The largest step of a fit iteration: in the edge (px), and in the blur (the factors it may
 # grow or shrink by: from the start, sharp edges reach SIGMA_MIN_PX in two steps).
 MAX_STEP_PX, MAX_SIGMA_GROWTH, MAX_SIGMA_SHRINK = 1.0, 2.0, 4.0
-# Outline smoothing (coarse px): removes the staircase of the mask's pixels; the turning angle
-# that spreads the profiles is taken on a smoother copy still.
-OUTLINE_SMOOTH_PX, TURNING_SMOOTH_PX = 5, 9
 # Re-centring passes for profiles whose edge is off their window.
 RECENTRE_PASSES = 2
 # An edge fitted closer than this (px) to an end of its window is fitted again, re-centred.
@@ -152,83 +141,6 @@ class EdgeFit:
     saturated_fraction: float
     n_rejected: int
     profiles: EdgeProfiles | None = None
-
-
-def _coarse_outline(seg: Segmentation) -> tuple[np.ndarray, np.ndarray]:
-    """Outline points (full-res ``(row, col)``) and outward normals, spaced evenly in arc length
-    plus turning angle (so that the sharp poles of a long bead get their share of points)."""
-    contours, _ = cv2.findContours(
-        seg.mask.astype(np.uint8), cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE
-    )
-    pts = max(contours, key=len)[:, 0, ::-1].astype(float)  # (x, y) -> (row, col)
-    # smooth the pixel staircase over a few coarse pixels, circularly
-    k = OUTLINE_SMOOTH_PX
-    ker = np.ones(k) / k
-    ext = np.concatenate([pts[-k:], pts, pts[:k]])
-    sm = np.column_stack([np.convolve(ext[:, i], ker, mode="same")[k:-k] for i in (0, 1)])
-    closed = np.vstack([sm, sm[:1]])
-    step = np.diff(closed, axis=0)
-    seg_len = np.linalg.norm(step, axis=1)
-    # turning from a more smoothed copy: the pixel staircase of a nearly straight side would
-    # otherwise count as turning and draw points to whichever side happens to be stepped
-    kt = TURNING_SMOOTH_PX
-    ext = np.concatenate([step[-kt:], step, step[:kt]])
-    smooth_step = np.column_stack(
-        [np.convolve(ext[:, i], np.ones(kt) / kt, mode="same")[kt:-kt] for i in (0, 1)]
-    )
-    heading = np.unwrap(np.arctan2(smooth_step[:, 0], smooth_step[:, 1]))
-    turn = np.abs(np.diff(heading, append=heading[:1] + (heading[-1] - heading[0])))
-    perimeter = seg_len.sum()
-    # one radian of turning counts as much as perimeter / 2π of arc length
-    weight = seg_len + turn * perimeter / (2 * np.pi)
-    param = np.concatenate([[0.0], np.cumsum(weight)])
-    arc = np.concatenate([[0.0], np.cumsum(seg_len)])
-    m = min(N_PROFILES, max(MIN_PROFILES, int(perimeter * seg.factor / MIN_PROFILE_SPACING_PX)))
-    s = np.interp(np.linspace(0.0, param[-1], m, endpoint=False), param, arc)
-    p = np.column_stack([np.interp(s, arc, closed[:, i]) for i in (0, 1)])
-    tang = np.column_stack(
-        [np.interp((s + 1.0) % arc[-1], arc, closed[:, i]) for i in (0, 1)]
-    ) - np.column_stack([np.interp((s - 1.0) % arc[-1], arc, closed[:, i]) for i in (0, 1)])
-    normal = np.column_stack([tang[:, 1], -tang[:, 0]])
-    normal /= np.linalg.norm(normal, axis=1, keepdims=True) + 1e-12
-    centre = p.mean(axis=0)
-    if np.mean(np.sum((p - centre) * normal, axis=1)) < 0:
-        normal = -normal
-    # the outline runs through the centres of the mask's last pixels: move it to their outer side
-    return coarse_to_full(p + 0.5 * normal, seg.factor), normal
-
-
-def profile_lines(seg: Segmentation) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """The edge profiles around the coarse outline: ``(normal, base, direction, along_row)``.
-
-    Through each outline point (:func:`_coarse_outline`; ``normal`` its outward normal), the
-    profile is the row (``along_row``) or column of pixels closest to the normal: from its
-    ``base`` pixel, outward by the unit step ``direction``.
-    """
-    pts, normal = _coarse_outline(seg)
-    along_row = np.abs(normal[:, 1]) >= np.abs(normal[:, 0])
-    step = np.where(along_row, np.sign(normal[:, 1]), np.sign(normal[:, 0])).astype(int)
-    base = np.rint(pts).astype(int)
-    direction = np.where(along_row[:, None], [[0, 1]], [[1, 0]]) * step[:, None]
-    return normal, base, direction, along_row
-
-
-def profile_chords(seg: Segmentation, base: np.ndarray, along_row: np.ndarray) -> np.ndarray:
-    """The mask's extent (full px, float) along each profile's coarse row or column."""
-    ci = np.clip(base // seg.factor, 0, np.array(seg.mask.shape) - 1)
-    return _chords_at(seg.mask, seg.factor, np.where(along_row, ci[:, 0], ci[:, 1]), along_row)
-
-
-def _chords_at(mask: np.ndarray, factor: int, line: np.ndarray, along_row: np.ndarray):
-    """The mask's extent (full px) along the coarse rows ``line[along_row]`` and the coarse
-    columns ``line[~along_row]``, in that one order (float): only the lines asked for."""
-    out = np.zeros(line.size)
-    for sel, m in ((along_row, mask), (~along_row, mask.T)):
-        if sel.any():
-            fwd, rev = m[line[sel]], m[line[sel], ::-1]  # gathered: contiguous either way
-            span = m.shape[1] - np.argmax(rev, axis=1) - np.argmax(fwd, axis=1)
-            out[sel] = np.where(fwd.any(axis=1), span * factor, 0)
-    return out
 
 
 def fit_edges(image: np.ndarray, seg: Segmentation, *, saturation: float | None = None) -> EdgeFit:

@@ -17,11 +17,11 @@ from typing import Literal
 import cv2
 import numpy as np
 
+from sdt_pipeline.image.background import fit_background
 from sdt_pipeline.image.segment import (
     MIN_SNR,
     coarse_of,
     fill_holes,
-    fit_background,
     wall_like,
 )
 from sdt_pipeline.physics import median, percentile, robust_sigma
