@@ -40,8 +40,8 @@ from sdt_pipeline.measure.shared import median_walls
 from sdt_pipeline.physics import omega_from_rpm
 from sdt_pipeline.recordings import FrameRead, Recording, iter_frames_ahead
 from sdt_pipeline.recordings.ahead import read_ahead
+from sdt_pipeline.recordings.formats import truncated_reason
 from sdt_pipeline.recordings.ranges import FrameRanges, frame_ranges, iter_range
-from sdt_pipeline.recordings.readers import truncated_reason
 
 __all__ = [
     "HEAD_FRAMES",

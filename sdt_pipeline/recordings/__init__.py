@@ -6,9 +6,11 @@
 - :mod:`~sdt_pipeline.recordings.naming`: what names say (:func:`rpm_from_name`, the numbering
   pattern of frames);
 - :mod:`~sdt_pipeline.recordings.readers`: the frames of a recording (:func:`iter_frames`, every
-  frame slot with its image or why it was lost; :func:`read_frames`, strict), through a table
-  from file suffix to reader (:data:`READERS`: videos, multi-page TIFF, single images) plus
-  folders of frames (:func:`frame_files`);
+  frame slot with its image or why it was lost; :func:`read_frames`, strict), from a file or a
+  folder of frames (:func:`frame_files`);
+- :mod:`~sdt_pipeline.recordings.formats`: how each file format is read, a table from file
+  suffix to reader (:data:`READERS`: videos, multi-page TIFF, single images), and the colour
+  channel kept;
 - :mod:`~sdt_pipeline.recordings.describe`: what a run would analyse, as plain data
   (:func:`describe_run`, behind ``sdt-analyze --list``).
 """
@@ -31,14 +33,16 @@ from sdt_pipeline.recordings.discover import (
     rpm_source,
     scan_recordings,
 )
-from sdt_pipeline.recordings.readers import (
+from sdt_pipeline.recordings.formats import (
     IMAGE_SUFFIXES,
     READERS,
     TIFF_SUFFIXES,
     VIDEO_SUFFIXES,
-    FolderFrames,
     FrameRead,
     Reader,
+)
+from sdt_pipeline.recordings.readers import (
+    FolderFrames,
     announced_frames,
     count_frames,
     frame_files,

@@ -13,7 +13,8 @@ from pathlib import Path
 from sdt_pipeline.config import load_experiment
 from sdt_pipeline.errors import SDTError
 from sdt_pipeline.recordings.discover import duplicate_rpms, find_beads, scan_recordings
-from sdt_pipeline.recordings.readers import TIFF_SUFFIXES, VIDEO_SUFFIXES, announced_frames
+from sdt_pipeline.recordings.formats import TIFF_SUFFIXES, VIDEO_SUFFIXES
+from sdt_pipeline.recordings.readers import announced_frames
 
 __all__ = ["BeadListing", "RecordingListing", "RunListing", "describe_run"]
 

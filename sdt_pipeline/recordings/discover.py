@@ -1,7 +1,7 @@
 """Find the beads and recordings in a folder and give each recording its rpm.
 
 A *bead folder* is a folder holding recordings: files of a suffix in
-:data:`~sdt_pipeline.recordings.readers.READERS`, and frame folders. A *frame folder* is a
+:data:`~sdt_pipeline.recordings.formats.READERS`, and frame folders. A *frame folder* is a
 sub-folder whose images follow one numbering pattern (``frame_0001.png`` ...; see
 :func:`~sdt_pipeline.recordings.readers.frame_files`) and which is not itself a bead folder: it
 holds no ``experiment.toml``, no frame folder, no video carrying an rpm (in its name or in
@@ -35,8 +35,9 @@ from pathlib import Path
 from sdt_pipeline.config import CONFIG_NAME, Experiment
 from sdt_pipeline.errors import RecordingError
 from sdt_pipeline.physics import omega_from_rpm
+from sdt_pipeline.recordings.formats import READERS, VIDEO_SUFFIXES
 from sdt_pipeline.recordings.naming import has_rpm, is_apple_double, is_hidden, rpm_from_name
-from sdt_pipeline.recordings.readers import READERS, VIDEO_SUFFIXES, frame_files
+from sdt_pipeline.recordings.readers import frame_files
 
 __all__ = [
     "IGNORED_DIRS",

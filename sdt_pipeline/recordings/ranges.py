@@ -24,17 +24,16 @@ import numpy as np
 import tifffile
 
 from sdt_pipeline.errors import RecordingError
-from sdt_pipeline.recordings.mjpeg import VideoFrames
-from sdt_pipeline.recordings.readers import (
+from sdt_pipeline.recordings.formats import (
     READERS,
     TIFF_SUFFIXES,
     ChannelPicker,
     FrameRead,
-    check_size,
     fluorescence_channel,
-    frame_files,
     video_slot,
 )
+from sdt_pipeline.recordings.mjpeg import VideoFrames
+from sdt_pipeline.recordings.readers import check_size, frame_files
 
 __all__ = ["SEEKABLE_FOURCCS", "FrameRanges", "frame_ranges", "iter_range"]
 

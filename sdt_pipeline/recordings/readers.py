@@ -1,4 +1,4 @@
-"""Read the frames of a recording: one reader per file suffix, and folders of frames.
+"""Read the frames of a recording: its frame slots, from a file or a folder of frames.
 
 A recording is one of
 
@@ -10,11 +10,11 @@ A recording is one of
   (``frame_0001.png`` ...), read in natural order (:func:`frame_files`; other files in it are
   ignored and listed).
 
-:data:`READERS` maps each file suffix to its :class:`Reader`; a new format is a reader function
-and an entry there. Frames are 2-D arrays indexed ``(row, col)``. A colour recording is reduced
-to the channel that carries the fluorescence (the one with the largest spread between
-background and bright pixels, chosen once per recording on its first frame), not to a grey
-average.
+:data:`~sdt_pipeline.recordings.formats.READERS` maps each file suffix to its reader
+(:mod:`~sdt_pipeline.recordings.formats`); a new format is a reader function and an entry there.
+Frames are 2-D arrays indexed ``(row, col)``. A colour recording is reduced to the channel that
+carries the fluorescence (the one with the largest spread between background and bright pixels,
+chosen once per recording on its first frame), not to a grey average.
 
 Losing a frame does not lose the recording: :func:`iter_frames` yields one :class:`FrameRead`
 per frame slot, with the image or the reason it has none (``unreadable``: cannot be decoded or
@@ -39,247 +39,36 @@ import tifffile
 
 from sdt_pipeline.errors import RecordingError
 from sdt_pipeline.recordings.ahead import READ_AHEAD_FRAMES, read_ahead
-from sdt_pipeline.recordings.mjpeg import VideoFrames
+from sdt_pipeline.recordings.formats import (
+    IMAGE_SUFFIXES,
+    READERS,
+    TIFF_SUFFIXES,
+    VIDEO_SUFFIXES,
+    ChannelPicker,
+    FrameRead,
+    own_channel,
+    video_reads,
+)
 from sdt_pipeline.recordings.naming import frame_sequence, is_apple_double, is_hidden
 from sdt_pipeline.recordings.quiet import NativeStderr, quiet_ffmpeg
-from sdt_pipeline.recordings.quiet import native_said as _said
 
 __all__ = [
-    "IMAGE_SUFFIXES",
-    "READERS",
-    "TIFF_SUFFIXES",
-    "VIDEO_SUFFIXES",
-    "ChannelPicker",
     "FolderFrames",
-    "FrameRead",
-    "Reader",
     "announced_frames",
     "check_size",
     "count_frames",
-    "fluorescence_channel",
     "frame_files",
     "iter_frames",
     "iter_frames_ahead",
     "read_frame",
     "read_frames",
-    "truncated_reason",
-    "video_slot",
 ]
 
 log = logging.getLogger(__name__)
 
-# Percentiles of a channel giving its background level and its bright (bead) level.
-_CHANNEL_LOW_PCT, _CHANNEL_HIGH_PCT = 50.0, 99.5
 # The frame size of a recording is the most common one among its first few decoded frames
 # (so that one odd first frame does not make every other frame "of another size").
 _SHAPE_VOTE_FRAMES = 3
-
-
-@dataclass(frozen=True)
-class FrameRead:
-    """One frame slot of a recording: its image, or why it has none.
-
-    Attributes
-    ----------
-    index : int
-        Position in the recording (0-based; the ``frame`` column of the frame table).
-    image : ndarray or None
-        The frame, or None when it was lost.
-    loss : str or None
-        ``"unreadable"`` or ``"missing"`` (frame flag words) when lost.
-    reason : str
-        Why it was lost, naming the file (empty when not lost).
-    """
-
-    index: int
-    image: np.ndarray | None
-    loss: str | None = None
-    reason: str = ""
-
-
-def fluorescence_channel(frame: np.ndarray) -> int:
-    """Index of the channel with the largest background-to-bright spread."""
-    step = max(1, min(frame.shape[:2]) // 256)  # a subsample is enough to rank channels
-    sub = frame[::step, ::step].reshape(-1, frame.shape[2]).astype(np.float32)
-    lo, hi = np.percentile(sub, [_CHANNEL_LOW_PCT, _CHANNEL_HIGH_PCT], axis=0)
-    return int(np.argmax(hi - lo))
-
-
-class ChannelPicker:
-    """Reduce colour frames to one channel, chosen on the first colour frame (or given: the
-    recording's, when reading a range of its frames)."""
-
-    def __init__(self, path: Path, channel: int | None = None):
-        self.path, self.channel = path, channel
-
-    def __call__(self, frame: np.ndarray) -> np.ndarray:
-        if frame.ndim == 2:
-            return frame
-        if frame.ndim != 3 or frame.shape[2] not in (3, 4):
-            raise RecordingError(f"{self.path}: unsupported frame shape {frame.shape}")
-        if self.channel is None:
-            self.channel = fluorescence_channel(frame[:, :, :3])  # alpha is never the one
-        # a contiguous copy: later full-frame passes on a strided view cost far more; OpenCV's
-        # copy of a camera's 8/16-bit channel costs a third of numpy's
-        if frame.dtype in (np.uint8, np.uint16) and frame.flags.c_contiguous:
-            return cv2.extractChannel(frame, self.channel)
-        return np.ascontiguousarray(frame[:, :, self.channel])
-
-
-def truncated_reason(path: Path, *, decoded: int, announced: int, frame: int) -> str:
-    """Why frame ``frame`` of a truncated video is missing (its header announced ``announced``
-    frames; ``decoded`` could be decoded). Decoding also stops at a frame FFmpeg cannot decode
-    inside the file: the frames it gives after one are not to be trusted (concealed, shifted)."""
-    return (
-        f"{path}: truncated or damaged video (decoding stopped after {decoded} of the "
-        f"{announced} frames its header announces; frame {frame} is missing)"
-    )
-
-
-def video_slot(
-    index: int, frame: np.ndarray | str, pick: ChannelPicker | None, reused: int
-) -> FrameRead:
-    """Frame slot ``index`` of a video from what ``video.read()`` gave: its channel in an array
-    of its own (``pick``), or the frame as decoded (None; the decoder writes into it again
-    ``reused`` reads later), or why it was lost."""
-    if isinstance(frame, str):
-        return FrameRead(index, None, "unreadable", frame)
-    return FrameRead(index, frame if pick is None else _own_channel(frame, pick, reused))
-
-
-def _own_channel(frame: np.ndarray, pick: ChannelPicker, reused: int) -> np.ndarray:
-    """The fluorescence channel of ``frame`` in an array of its own (the decoder writes into
-    ``frame`` again ``reused`` reads later, when not 0)."""
-    image = pick(frame)
-    if reused and np.may_share_memory(image, frame):
-        image = image.copy()  # a grey frame is its own channel
-    return image
-
-
-def _video_reads(path: Path, pick: ChannelPicker | None, reuse: int) -> Iterator[FrameRead]:
-    """The frame slots of a video file (decoded as :mod:`~sdt_pipeline.recordings.mjpeg`
-    says; reduced to their channel by ``pick``, or as decoded when None: then each stays valid
-    for ``reuse`` - 1 more reads), then one loss per frame its header announced that is not in
-    the file (a truncated file)."""
-    with VideoFrames(path, reuse=reuse) as video:
-        if not video.opened:
-            raise RecordingError(f"{path}: cannot be opened as a video{_said(video.stderr.text)}")
-        n = 0
-        while (frame := video.read()) is not None:
-            yield video_slot(n, frame, pick, video.reuses_frames)
-            n += 1
-        if n == 0:
-            raise RecordingError(
-                f"{path}: no frame could be decoded (unreadable video){_said(video.stderr.text)}"
-            )
-        for i in range(n, video.announced):
-            reason = truncated_reason(path, decoded=n, announced=video.announced, frame=i)
-            yield FrameRead(i, None, "missing", reason)
-
-
-def _iter_video(path: Path) -> Iterator[FrameRead]:
-    """The frames of a video file, each reduced to its fluorescence channel as it is decoded."""
-    return _video_reads(path, ChannelPicker(path), reuse=1)
-
-
-def _tiff_pages(path: Path) -> Iterator[np.ndarray | FrameRead]:
-    """The frames of a TIFF file: one per page (several per page for ImageJ-style stacks); a
-    page that cannot be decoded is one lost frame."""
-    try:
-        tif = tifffile.TiffFile(path)
-    except Exception as exc:  # tifffile raises many types for a damaged file
-        raise RecordingError(f"{path}: cannot be read as a TIFF ({exc})") from None
-    with tif:
-        pick = ChannelPicker(path)
-        n = 0
-        for i, page in enumerate(tif.pages):
-            try:
-                data = page.asarray()
-            except Exception as exc:
-                reason = f"{path}: page {i} cannot be decoded ({exc})"
-                yield FrameRead(n, None, "unreadable", reason)
-                n += 1
-                continue
-            rgb = page.photometric == tifffile.PHOTOMETRIC.RGB
-            if rgb and data.ndim == 3 and data.shape[0] in (3, 4) and data.shape[-1] not in (3, 4):
-                data = np.moveaxis(data, 0, -1)  # planar (channel-first) colour
-            # ImageJ-style stacks may put several frames in one page array
-            frames = data if data.ndim == 3 and data.shape[-1] not in (3, 4) else [data]
-            for frame in frames:
-                n += 1
-                yield pick(np.asarray(frame))
-        if n == 0:
-            raise RecordingError(f"{path}: the TIFF holds no image")
-
-
-def _read_tiff_image(path: Path) -> np.ndarray:
-    """The one image of a TIFF file that is a frame of a folder."""
-    frames = list(_tiff_pages(path))
-    if len(frames) != 1:
-        raise RecordingError(f"{path}: a frame of a folder must be a single image")
-    if isinstance(frames[0], FrameRead):
-        raise RecordingError(frames[0].reason)
-    return frames[0]
-
-
-def _read_opencv_image(path: Path) -> np.ndarray:
-    """One PNG/BMP image, colour channels in RGB(A) order like tifffile's."""
-    if path.stat().st_size == 0:
-        raise RecordingError(f"{path}: empty file (0 bytes)")
-    with NativeStderr(path) as stderr:
-        data = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
-    if data is None:
-        raise RecordingError(f"{path}: cannot be read as an image{_said(stderr.text)}")
-    if data.ndim == 3:  # OpenCV gives BGR(A); make it RGB(A) like tifffile
-        data = data[:, :, [2, 1, 0, *range(3, data.shape[2])]]
-    return data
-
-
-def _iter_single_image(path: Path) -> Iterator[np.ndarray]:
-    """A one-frame recording."""
-    yield ChannelPicker(path)(_read_opencv_image(path))
-
-
-@dataclass(frozen=True)
-class Reader:
-    """How a file of one suffix is read.
-
-    Attributes
-    ----------
-    frames : callable
-        ``frames(path)`` yields the frames of a recording stored in such a file (2-D, or colour
-        ``(row, col, channel)`` reduced by the reader to the fluorescence channel), and a
-        :class:`FrameRead` without image for each frame lost on the way.
-    image : callable or None
-        ``image(path)`` reads one such file as one frame of a frame folder (a colour frame may
-        be returned as such: the folder's reader picks one channel for all its frames); None
-        for formats that are recordings only (videos).
-    """
-
-    frames: Callable[[Path], Iterator[np.ndarray | FrameRead]]
-    image: Callable[[Path], np.ndarray] | None = None
-
-
-_VIDEO = Reader(frames=_iter_video)
-_TIFF = Reader(frames=_tiff_pages, image=_read_tiff_image)
-_OPENCV_IMAGE = Reader(frames=_iter_single_image, image=_read_opencv_image)
-
-#: File suffix (lower case) -> its reader.
-READERS: dict[str, Reader] = {
-    ".avi": _VIDEO,
-    ".mp4": _VIDEO,
-    ".mov": _VIDEO,
-    ".mkv": _VIDEO,
-    ".tif": _TIFF,
-    ".tiff": _TIFF,
-    ".png": _OPENCV_IMAGE,
-    ".bmp": _OPENCV_IMAGE,
-}
-#: Suffixes of files that are recordings only (never a frame of a folder).
-VIDEO_SUFFIXES = frozenset(s for s, r in READERS.items() if r.image is None)
-#: Suffixes of images: a one-frame (or multi-page TIFF) recording, or a frame of a folder.
-IMAGE_SUFFIXES = frozenset(s for s, r in READERS.items() if r.image is not None)
-TIFF_SUFFIXES = frozenset(s for s, r in READERS.items() if r is _TIFF)
 
 
 @dataclass(frozen=True)
@@ -453,7 +242,7 @@ def _iter_frames(path: Path, *, native: bool, ahead: int) -> Iterator[FrameRead]
     elif ahead and path.suffix.lower() in VIDEO_SUFFIXES:
         # the frame decoded, the ones queued, the one the caller takes its channel from
         ring = ahead + 2
-        reads = read_ahead(_video_reads(path, None, reuse=ring), depth=ahead)
+        reads = read_ahead(video_reads(path, None, reuse=ring), depth=ahead)
         items = _own_channels(reads, ChannelPicker(path), ring)
     else:
         items = READERS[path.suffix.lower()].frames(path)
@@ -476,7 +265,7 @@ def _own_channels(
     next is asked for: the decoder writes into its array again ``reused`` frames later)."""
     for read in reads:
         if read.image is not None:
-            read = FrameRead(read.index, _own_channel(read.image, pick, reused))
+            read = FrameRead(read.index, own_channel(read.image, pick, reused))
         yield read
 
 
