@@ -16,7 +16,8 @@ One concern per module:
 - :mod:`~sdt_pipeline.pipeline.status`: what a result is worth (statuses, warning severities);
 - :mod:`~sdt_pipeline.pipeline.run`: the output folder's lock, the run's identity, the mark of
   an unfinished run;
-- :mod:`~sdt_pipeline.pipeline.outputs`: the files written (layout below).
+- :mod:`~sdt_pipeline.pipeline.outputs`: the files written (layout below);
+- :mod:`~sdt_pipeline.pipeline.overlay_files`: the overlay figures.
 
 Result layout (``plan.out_dir``, by default ``VIDEO_DIR/sdt_results``)::
 

@@ -20,7 +20,7 @@ from sdt_pipeline import checks
 from sdt_pipeline.errors import SDTError
 from sdt_pipeline.fit import MIN_POINTS, FitResult, fit_measurements
 from sdt_pipeline.measure import ASPECT_RATIO_REL_ACCURACY, BeadR0, aggregate_recordings, bead_R0
-from sdt_pipeline.pipeline import outputs
+from sdt_pipeline.pipeline import outputs, overlay_files
 from sdt_pipeline.pipeline.cache import (
     BeadAnalyses,
     bead_key,
@@ -288,7 +288,7 @@ def _fit_and_report(
     info = outputs.solver_info(result, options)
     table = measurements.copy()
     table["used_in_fit"] = outputs.used_in_fit(measurements, result)
-    overlays, overlay_warnings = outputs.write_overlays(bead, frames, table, result, options)
+    overlays, overlay_warnings = overlay_files.write_overlays(bead, frames, table, result, options)
     issues += [Issue(w, "info", w, "overlay") for w in overlay_warnings]
     status = status_of(issues)
     texts = [i.text for i in issues]

@@ -14,7 +14,7 @@ from sdt_pipeline.measure.drop_frame import drop_contour_px_rc, drop_frame_edges
 from sdt_pipeline.measure.drop_recording import frame_usable
 from sdt_pipeline.measure.frame import frame_wall_options
 from sdt_pipeline.overlay import render_overlay_png
-from sdt_pipeline.pipeline.outputs import write_overlay_pngs
+from sdt_pipeline.pipeline.overlay_files import write_overlay_pngs
 from sdt_pipeline.pipeline.plan import AnalyzeOptions, BeadPlan
 from sdt_pipeline.recordings import Recording, read_frame
 
