@@ -159,11 +159,24 @@ def render_recording(
         if dust_px_rc is None
         else np.asarray(dust_px_rc, dtype=float).reshape(-1, 4)
     )
-    frames = np.stack(
+    frames = _render_poses(poses, settings=s, tilt_deg=tilt_deg, dust=dust, rng=rng)
+    return frames, pd.DataFrame.from_records(poses.records, columns=list(FRAME_COLUMNS))
+
+
+def _render_poses(
+    poses: _Poses,
+    *,
+    settings: RenderSettings,
+    tilt_deg: float,
+    dust: NDArray,
+    rng: np.random.Generator,
+) -> NDArray:
+    """Every frame rendered, in order (each frame's noise drawn from ``rng`` in turn)."""
+    return np.stack(
         [
             render_frame(
                 contour,
-                settings=s,
+                settings=settings,
                 centre_px_rc=tuple(centre),
                 tilt_deg=tilt_deg,
                 offset_um=offset,
@@ -175,7 +188,6 @@ def render_recording(
             )
         ]
     )
-    return frames, pd.DataFrame.from_records(poses.records, columns=list(FRAME_COLUMNS))
 
 
 def _check_recording(
