@@ -13,7 +13,7 @@ rho_bead_kg_m3 = 997
 rho_fluid_kg_m3 = 1900
 """
 
-# The keys docs/design.md promises in FitResult.to_dict() (and so in `sdt-fit --format json`).
+# The keys FitResult.to_dict() promises (and so `sdt-fit --format json` and fit.json).
 FIT_RESULT_KEYS = (
     "G0_Pa",
     "G0_err_Pa",
