@@ -3,6 +3,8 @@ and that the project's modules import each other without circles."""
 
 from __future__ import annotations
 
+import ast
+
 from sdt_pipeline.pipeline import code_graph
 
 
@@ -39,4 +41,41 @@ def test_the_import_graph_follows_lazy_relative_and_type_checking_imports(tmp_pa
     (package / "c.py").write_text("import probe_pkg.a\n")
     assert code_graph.import_cycles(("probe_pkg",), tmp_path) == [
         ["probe_pkg.a", "probe_pkg.b", "probe_pkg.c"]
+    ]
+
+
+def test_the_import_scan_finds_what_parsing_the_whole_module_finds():
+    # the cache keys read only the lines that start an import (faster); the project's modules
+    # must give the same statements as a full parse (a string line that reads as an import of
+    # the project would add an edge: this test then says where)
+    for top in code_graph.PROJECT_PACKAGES:
+        folder = code_graph.module_file(top).parent
+        for path in sorted(folder.rglob("*.py")):
+            source = path.read_text(encoding="utf-8")
+            scanned = sorted(ast.dump(n) for n in code_graph.import_statements(source))
+            parsed = sorted(ast.dump(n) for n in code_graph.parsed_import_statements(source))
+            assert scanned == parsed, path
+
+
+def test_the_import_scan_reads_continued_and_indented_statements():
+    source = (
+        '"""Doc: from the frames import nothing."""\n'
+        "import os, sys\n"
+        "from a.b import (\n    c,  # a comment with )\n    d,\n)\n"
+        "def f():\n    from . import e\n    import g.h as k\n"
+        "if X:\n    from a import \\\n        m\n"
+        'text = """\nfrom not_code import x, or so\n"""\n'
+    )
+    names = [
+        (n.module, n.level, [a.name for a in n.names])
+        if isinstance(n, ast.ImportFrom)
+        else (None, 0, [a.name for a in n.names])
+        for n in code_graph.import_statements(source)
+    ]
+    assert names == [
+        (None, 0, ["os", "sys"]),
+        ("a.b", 0, ["c", "d"]),
+        (None, 1, ["e"]),
+        (None, 0, ["g.h"]),
+        ("a", 0, ["m"]),
     ]

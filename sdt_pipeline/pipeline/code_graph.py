@@ -14,8 +14,12 @@ default, besides the entries' own): third-party code is the installed version's.
 from __future__ import annotations
 
 import ast
+import bisect
 import functools
 import importlib.util
+import itertools
+import re
+import textwrap
 from collections.abc import Iterable, Sequence
 from pathlib import Path
 
@@ -23,7 +27,9 @@ __all__ = [
     "PROJECT_PACKAGES",
     "import_cycles",
     "import_edges",
+    "import_statements",
     "module_file",
+    "parsed_import_statements",
     "reached_modules",
 ]
 
@@ -62,24 +68,71 @@ def module_file(name: str, root: Path | None = None) -> Path | None:
     return None
 
 
-def _statements(body: list[ast.stmt]) -> Iterable[ast.stmt]:
-    """Every statement of ``body`` and of the blocks inside it (functions, ``if``, ``try``,
-    ...); expressions are not visited (an import is a statement)."""
-    for node in body:
-        yield node
-        for block in ("body", "orelse", "finalbody"):
-            inner = getattr(node, block, None)
-            if isinstance(inner, list):
-                yield from _statements(inner)
-        for part in (*getattr(node, "handlers", ()), *getattr(node, "cases", ())):
-            yield from _statements(part.body)
+# A line that starts an import statement (at any indentation: a lazy import in a function,
+# one under ``if TYPE_CHECKING:``).
+_IMPORT_LINE = re.compile(r"^[ \t]*(?:import[ \t]+[\w.]|from[ \t]+[\w.]+[ \t]+import\b)", re.M)
+# The longest import statement looked for (lines, a parenthesised list of names included).
+_MAX_IMPORT_LINES = 60
 
 
-def _imported_names(tree: ast.Module, me: str, is_package: bool) -> Iterable[tuple[str, ...]]:
+def import_statements(source: str) -> list[ast.Import | ast.ImportFrom]:
+    """The import statements of a module's source, wherever they are, in order.
+
+    Only the lines that start one are parsed (each with the lines that complete it), not the
+    whole module: several times faster, which every run's cache keys pay. A line inside a string
+    that reads as an import counts as one (``tests/test_code_graph.py`` checks that the
+    project's modules give what parsing them whole gives).
+    """
+    lines = source.splitlines()
+    spans = list(_statement_spans(source, lines))
+    try:  # all at once: one parse
+        tree = ast.parse("\n".join(textwrap.dedent("\n".join(lines[i:j])) for i, j in spans))
+    except SyntaxError:  # a span is not one whole statement: each on its own, grown as needed
+        return [n for i, _ in spans for n in _statement_at(lines, i)]
+    return [n for n in tree.body if isinstance(n, (ast.Import, ast.ImportFrom))]
+
+
+def _statement_spans(source: str, lines: list[str]) -> Iterable[tuple[int, int]]:
+    """The lines ``[i, j)`` of each import statement, as far as their brackets tell."""
+    starts = list(itertools.accumulate((len(line) + 1 for line in lines), initial=0))
+    done = 0  # lines before this one belong to a statement already found
+    for match in _IMPORT_LINE.finditer(source):
+        i = bisect.bisect_right(starts, match.start()) - 1
+        if i < done:
+            continue
+        j = i + 1
+        if "(" in lines[i] and ")" not in lines[i]:  # a parenthesised list: to its ")"
+            j = next((k + 1 for k in range(i + 1, len(lines)) if ")" in lines[k]), j)
+        while lines[j - 1].rstrip().endswith("\\") and j < len(lines):
+            j += 1
+        done = j
+        yield i, j
+
+
+def _statement_at(lines: list[str], i: int) -> list[ast.Import | ast.ImportFrom]:
+    """The import statement that starts on line ``i``: the shortest run of lines from there
+    that parses ([] if none does: a line of a string that looks like one)."""
+    for j in range(i + 1, min(i + _MAX_IMPORT_LINES, len(lines)) + 1):
+        try:
+            tree = ast.parse(textwrap.dedent("\n".join(lines[i:j])))
+        except SyntaxError:
+            continue
+        return [n for n in tree.body if isinstance(n, (ast.Import, ast.ImportFrom))]
+    return []
+
+
+def parsed_import_statements(source: str) -> list[ast.Import | ast.ImportFrom]:
+    """:func:`import_statements` by parsing the whole module (slower; the reference)."""
+    return [n for n in ast.walk(ast.parse(source)) if isinstance(n, (ast.Import, ast.ImportFrom))]
+
+
+def _imported_names(
+    statements: Iterable[ast.Import | ast.ImportFrom], me: str, is_package: bool
+) -> Iterable[tuple[str, ...]]:
     """For each name an import statement brings, the module names it may be, first choice
     first: ``import a.b`` is ``a.b``; ``from a import b`` is ``a.b`` if that is a module, else
     ``a`` (relative imports made absolute)."""
-    for node in _statements(tree.body):
+    for node in statements:
         if isinstance(node, ast.Import):
             yield from ((alias.name,) for alias in node.names)
         elif isinstance(node, ast.ImportFrom):
@@ -94,11 +147,11 @@ def _imported_names(tree: ast.Module, me: str, is_package: bool) -> Iterable[tup
 
 @functools.lru_cache(maxsize=4096)
 def _file_imports(path: str, name: str, mtime_ns: int, size: int) -> tuple[tuple[str, ...], ...]:
-    """:func:`_imported_names` of one file, parsed once per version of it (its time and size
+    """:func:`_imported_names` of one file, read once per version of it (its time and size
     are part of the key)."""
     file = Path(path)
-    tree = ast.parse(file.read_bytes(), filename=path)
-    return tuple(_imported_names(tree, name, file.name == "__init__.py"))
+    statements = import_statements(file.read_text(encoding="utf-8"))
+    return tuple(_imported_names(statements, name, file.name == "__init__.py"))
 
 
 def _module_index(tops: Iterable[str], root: Path | None) -> dict[str, Path]:
