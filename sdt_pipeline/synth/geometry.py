@@ -110,6 +110,7 @@ def contour_profile(contour_rz_um: ArrayLike) -> ContourProfile:
 
 
 def contour_aspect_ratio(contour_rz: ArrayLike) -> float:
+    """Full length over full width of the body of revolution of a meridian contour."""
     prof = contour_profile(contour_rz)
     return prof.half_length_um / prof.r_max_um
 
