@@ -30,6 +30,7 @@ import numpy as np
 DATA_DIR = Path(__file__).parent / "data"
 TABLE_PATH = DATA_DIR / "model_table.npz"
 
+
 class TableRangeError(ValueError):
     """A table lookup outside the tabulated (alpha, beta) or d range."""
 
