@@ -22,10 +22,10 @@ import numpy as np
 import pandas as pd
 
 from sdt_pipeline.config import Optics
+from sdt_pipeline.figures import default_style, figure_png
 from sdt_pipeline.fit import FitResult
 from sdt_pipeline.measure import frame_edges, frame_wall_options
 from sdt_pipeline.recordings import Recording, read_frame
-from sdt_pipeline.report import default_style, figure_png
 
 if TYPE_CHECKING:
     # matplotlib itself is imported where a figure is drawn: it is slow to import and most
@@ -267,13 +267,24 @@ def _draw_scale_bar(
     ax: Axes, *, col0: int, row1: int, shape: tuple[int, int], pixel_size_um: float
 ) -> None:
     """A 1-2-5 µm scale bar with its length, at the lower left of a crop of ``shape`` whose
-    first column is ``col0`` and whose end row is ``row1``."""
+    first column is ``col0`` and whose end row is ``row1``: yellow outlined in black, so that
+    it shows on a dark fluorescence image and on a white backlit one alike."""
+    from matplotlib import patheffects
+
+    outline = [patheffects.withStroke(linewidth=3, foreground="black")]
     height, width = shape
     bar_um = _nice_length(SCALE_BAR_FRACTION * width * pixel_size_um)
     bar_px = bar_um / pixel_size_um
     x0 = col0 + 0.05 * width
     y0 = row1 - 0.07 * height
-    ax.plot([x0, x0 + bar_px], [y0, y0], color="yellow", lw=3, solid_capstyle="butt")
+    ax.plot(
+        [x0, x0 + bar_px],
+        [y0, y0],
+        color="yellow",
+        lw=3,
+        solid_capstyle="butt",
+        path_effects=[patheffects.withStroke(linewidth=5.5, foreground="black")],
+    )
     ax.text(
         x0 + bar_px / 2,
         y0 - 0.02 * height,
@@ -282,6 +293,8 @@ def _draw_scale_bar(
         ha="center",
         va="bottom",
         fontsize=9,
+        fontweight="bold",
+        path_effects=outline,
     )
 
 

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import html
 import math
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING
 
@@ -19,16 +19,27 @@ import numpy as np
 import pandas as pd
 
 from sdt_pipeline import __version__
-from sdt_pipeline.report import _figure, _img, _rows, default_style, figure_png
+from sdt_pipeline.display import human_name
+from sdt_pipeline.figures import add_rpm_axis, default_style, figure_png, new_figure
+from sdt_pipeline.report_html import (
+    img,
+    issues_section,
+    measurements_table,
+    page,
+    rows,
+    status_line,
+)
 
 if TYPE_CHECKING:  # matplotlib (slow to import) is imported where a figure is drawn
     from matplotlib.axes import Axes
     from matplotlib.figure import Figure
 
 __all__ = [
+    "DROP_FIGURES",
     "DROP_FOOTER",
     "DropCurve",
     "DropReport",
+    "drop_figures",
     "plot_aspect_ratio_drop",
     "plot_gamma_omega",
     "plot_gamma_time",
@@ -39,6 +50,12 @@ DROP_FOOTER = (
     f"sdt-pipeline {__version__}. Rotating-drop tensiometry: B. Vonnegut, Rev. Sci. Instrum. 13, "
     "6 (1942); H. M. Princen, I. Y. Z. Zia, S. G. Mason, J. Colloid Interface Sci. 23, 99 (1967)."
 )
+#: The figures of a drop's report: file name (without extension) -> what it shows.
+DROP_FIGURES = {
+    "gamma_omega": "Γ against ω",
+    "aspect_ratio": "L/D against ω with the rotating-drop model",
+    "gamma_time": "Γ of every frame against time",
+}
 
 
 @dataclass(frozen=True)
@@ -63,6 +80,9 @@ class DropReport:
     headline, details : sequence of (str, str)
         Results in large type; inputs and settings.
     warnings : sequence of str
+        The warnings that change what Γ is worth.
+    notes : sequence of str
+        Information that leaves Γ as it is, shown apart from the warnings.
     checks : sequence of (str, str, str)
         ``(name, status, text)`` of each check of the result.
     measurements : DataFrame or None
@@ -83,6 +103,7 @@ class DropReport:
     headline: Sequence[tuple[str, str]] = ()
     details: Sequence[tuple[str, str]] = ()
     warnings: Sequence[str] = ()
+    notes: Sequence[str] = ()
     checks: Sequence[tuple[str, str, str]] = ()
     measurements: pd.DataFrame | None = None
     frames: pd.DataFrame | None = None
@@ -118,7 +139,7 @@ def plot_gamma_omega(
     omega = measurements["omega_rad_s"].to_numpy(float)
     gamma = measurements["Gamma_mN_m"].to_numpy(float)
     err = measurements["Gamma_err_mN_m"].to_numpy(float)
-    fig = _figure(6.4, 4.4)
+    fig = new_figure(6.4, 4.4)
     ax = fig.add_subplot()
     if math.isfinite(Gamma_mN_m):
         band = Gamma_stat_err_mN_m if math.isfinite(Gamma_stat_err_mN_m) else 0.0
@@ -129,6 +150,7 @@ def plot_gamma_omega(
         raw = measurements["Gamma_vonnegut_mN_m"].to_numpy(float)
         ax.plot(omega, raw, "x", color="0.45", label="Vonnegut Δρω²r³/4 (uncorrected)")
     ax.set_xlabel(r"angular velocity $\omega$ (rad/s)")
+    add_rpm_axis(ax)
     ax.set_ylabel("Γ (mN/m)")
     ax.ticklabel_format(axis="y", useOffset=False)
     ax.legend(fontsize=8)
@@ -142,7 +164,7 @@ def plot_gamma_time(frames: pd.DataFrame) -> Figure:
     are labelled so. Without a frame rate the frame index is the time axis."""
     have_time = bool(np.isfinite(frames["time_s"].to_numpy(float)).any())
     xcol = "time_s" if have_time else "frame"
-    fig = _figure(6.4, 4.4)
+    fig = new_figure(6.4, 4.4)
     ax = fig.add_subplot()
     for k, (name, grp) in enumerate(frames.groupby("recording", sort=False)):
         colour = f"C{k % 10}"
@@ -167,69 +189,17 @@ def plot_aspect_ratio_drop(measurements: pd.DataFrame, curve: DropCurve | None) 
     omega = measurements["omega_rad_s"].to_numpy(float)
     x = measurements["aspect_ratio"].to_numpy(float)
     err = measurements["aspect_ratio_err"].to_numpy(float)
-    fig = _figure(6.4, 4.4)
+    fig = new_figure(6.4, 4.4)
     ax = fig.add_subplot()
     if curve is not None:
         ax.plot(curve.omega_rad_s, curve.aspect_ratio, color="k", lw=1.2, label=curve.label)
     _points(ax, omega, x, err, _used(measurements), label="measured L/D")
     ax.set_xlabel(r"angular velocity $\omega$ (rad/s)")
+    add_rpm_axis(ax)
     ax.set_ylabel("L/D (–)")
     ax.legend(fontsize=8)
     ax.grid(alpha=0.3)
     return fig
-
-
-_FORMATS = {
-    "rpm": "{:.0f}",
-    "omega_rad_s": "{:.1f}",
-    "aspect_ratio": "{:.4f}",
-    "d_max_um": "{:.1f}",
-    "d_min_um": "{:.1f}",
-    "R0_um": "{:.1f}",
-    "Gamma_mN_m": "{:.5g}",
-    "Gamma_err_mN_m": "{:.2g}",
-    "Gamma_vonnegut_mN_m": "{:.5g}",
-    "yl_rms_px": "{:.2g}",
-    "time_s": "{:.4g}",
-    "n_frames": "{:.0f}",
-}
-
-
-def _table(measurements: pd.DataFrame) -> str:
-    columns = [c for c in (*_FORMATS, "flags") if c in measurements.columns]
-    head = "".join(f"<th>{html.escape(c)}</th>" for c in columns)
-    body = []
-    for _, row in measurements.iterrows():
-        cells = []
-        for c in columns:
-            value = row[c]
-            text = "" if pd.isna(value) else str(value)
-            if c in _FORMATS and pd.notna(value):
-                text = _FORMATS[c].format(float(value))
-            cells.append(f"<td>{html.escape(text)}</td>")
-        body.append("<tr>" + "".join(cells) + "</tr>")
-    return f'<table class="data"><tr>{head}</tr>{"".join(body)}</table>'
-
-
-_CSS = """
-body { font-family: system-ui, sans-serif; max-width: 1100px; margin: 1.5em auto; color: #222;
-       padding: 0 1em; }
-h2 { border-bottom: 1px solid #ccc; padding-bottom: 0.2em; }
-.status-fitted { color: #1a7f37; } .status-failed { color: #b42318; }
-.status-fitted_with_warnings { color: #9a6700; } .status-skipped { color: #555; }
-table.headline td { font-size: 1.5em; padding: 0.2em 1em 0.2em 0.3em; }
-table.headline th { text-align: left; font-size: 1.2em; padding-right: 0.5em; }
-table.details th { text-align: left; padding-right: 1em; font-weight: normal; color: #555; }
-table.data { border-collapse: collapse; font-size: 0.85em; }
-table.data td, table.data th { border: 1px solid #ddd; padding: 0.2em 0.5em; text-align: right; }
-table.checks td { padding: 0.2em 0.6em; vertical-align: top; }
-.check-ok { color: #1a7f37; } .check-warning { color: #9a6700; } .check-na { color: #777; }
-ul.warnings li { color: #9a6700; } img { max-width: 100%; height: auto; }
-.figs { display: flex; flex-wrap: wrap; gap: 1em; align-items: flex-start; }
-.overlays { display: grid; grid-template-columns: repeat(auto-fill, minmax(480px, 1fr));
-            gap: 1em; }
-footer { margin-top: 2em; font-size: 0.8em; color: #666; }
-"""
 
 
 _OVERLAY_NOTE = (
@@ -254,7 +224,7 @@ def _plateau_table(frames: pd.DataFrame) -> str:
         verdict = "reached" if ok else "not equilibrated (left out)"
         cells = (str(name), str(len(grp)), str(int(steady.sum())), start, verdict)
         rows.append("<tr>" + "".join(f"<td>{html.escape(c)}</td>" for c in cells) + "</tr>")
-    return '<table class="data">' + "".join(rows) + "</table>"
+    return '<div class="scroll"><table class="data">' + "".join(rows) + "</table></div>"
 
 
 def _checks_table(checks: Sequence[tuple[str, str, str]]) -> str:
@@ -263,85 +233,80 @@ def _checks_table(checks: Sequence[tuple[str, str, str]]) -> str:
         css = "check-na" if status == "n/a" else f"check-{status}"
         rows.append(
             f'<tr><td class="{css}"><b>{html.escape(status)}</b></td>'
-            f"<td>{html.escape(name)}</td><td>{html.escape(text)}</td></tr>"
+            f"<td>{html.escape(human_name(name))}</td><td>{html.escape(text)}</td></tr>"
         )
     return '<table class="checks">' + "".join(rows) + "</table>"
 
 
-def render_drop_html(report: DropReport) -> str:
-    """The self-contained HTML report of one drop (figures embedded as base64 PNG)."""
+def drop_figures(report: DropReport) -> dict[str, Figure]:
+    """The figures of a drop's report by file name (:data:`DROP_FIGURES`), those it has data
+    for; draw inside :func:`~sdt_pipeline.figures.default_style`."""
+    figures = {}
+    m = report.measurements
+    if m is not None and len(m):
+        figures["gamma_omega"] = plot_gamma_omega(
+            m, Gamma_mN_m=report.Gamma_mN_m, Gamma_stat_err_mN_m=report.Gamma_stat_err_mN_m
+        )
+        figures["aspect_ratio"] = plot_aspect_ratio_drop(m, report.curve)
+    f = report.frames
+    if f is not None and len(f) and "Gamma_mN_m" in f.columns:
+        figures["gamma_time"] = plot_gamma_time(f)
+    return figures
+
+
+def render_drop_html(report: DropReport, pngs: Mapping[str, bytes] | None = None) -> str:
+    """The self-contained HTML report of one drop (figures embedded as base64 PNG; ``pngs``:
+    those of :func:`drop_figures` by name, drawn here when omitted)."""
     with default_style():
-        return "\n".join(_sections(report)) + "\n"
+        if pngs is None:
+            pngs = {name: figure_png(fig) for name, fig in drop_figures(report).items()}
+        return page(f"SDT analysis of liquid drop {report.name}", _sections(report, pngs))
 
 
-def _sections(report: DropReport) -> list[str]:
-    title = f"SDT analysis of liquid drop {report.name}"
-    status = html.escape(report.status)
-    notes = "; ".join(html.escape(n) for n in report.status_notes)
-    parts = [
-        "<!DOCTYPE html>",
-        '<html lang="en"><head><meta charset="utf-8">',
-        f"<title>{html.escape(title)}</title><style>{_CSS}</style></head><body>",
-        f"<h1>{html.escape(title)}</h1>",
-        f'<p class="status-{status}"><b>{status.replace("_", " ")}</b>'
-        + (f": {notes}" if notes else "")
-        + "</p>",
-    ]
+def _sections(report: DropReport, pngs: Mapping[str, bytes]) -> list[str]:
+    parts = [status_line(report.status, report.status_notes)]
     if report.headline:
-        parts.append(f'<table class="headline">{_rows(report.headline)}</table>')
-    if report.warnings:
-        items = "".join(f"<li>{html.escape(w)}</li>" for w in report.warnings)
-        parts.append(f'<h2>Warnings</h2><ul class="warnings">{items}</ul>')
+        parts.append(f'<table class="headline">{rows(report.headline)}</table>')
+    m = report.measurements
+    cells = m["flags"] if m is not None and "flags" in m.columns else ()
+    parts += issues_section(report.warnings, report.notes, cells)
     if report.checks:
         parts.append("<h2>Checks</h2>" + _checks_table(report.checks))
     if report.details:
         parts.append(
-            f'<h2>Inputs and settings</h2><table class="details">{_rows(report.details)}</table>'
+            f'<h2>Inputs and settings</h2><table class="details">{rows(report.details)}</table>'
         )
-    parts += _figures(report)
+    parts += _figures(report, pngs)
     if report.overlays:
         parts.append(_OVERLAY_NOTE)
         for name, png in report.overlays:
-            parts.append(f"<div><h3>{html.escape(name)}</h3>{_img(png, name)}</div>")
+            parts.append(f"<div><h3>{html.escape(name)}</h3>{img(png, name)}</div>")
         parts.append("</div>")
     if report.fit_text:
         parts.append(
             "<details><summary>Details (text report)</summary>"
             f"<pre>{html.escape(report.fit_text)}</pre></details>"
         )
-    parts.append(f"<footer>{html.escape(report.footer)}</footer></body></html>")
+    parts.append(f"<footer>{html.escape(report.footer)}</footer>")
     return parts
 
 
-def _figures(report: DropReport) -> list[str]:
+def _figures(report: DropReport, pngs: Mapping[str, bytes]) -> list[str]:
     parts = []
-    m = report.measurements
-    if m is not None and len(m):
+    if "gamma_omega" in pngs:
         parts.append("<h2>Γ against angular velocity</h2>")
-        figs = [
-            _img(
-                figure_png(
-                    plot_gamma_omega(
-                        m,
-                        Gamma_mN_m=report.Gamma_mN_m,
-                        Gamma_stat_err_mN_m=report.Gamma_stat_err_mN_m,
-                    )
-                ),
-                "Gamma against omega",
-            ),
-            _img(figure_png(plot_aspect_ratio_drop(m, report.curve)), "L/D against omega"),
-        ]
+        figs = [img(pngs[n], DROP_FIGURES[n]) for n in ("gamma_omega", "aspect_ratio")]
         parts.append('<div class="figs">' + "".join(figs) + "</div>")
-    f = report.frames
-    if f is not None and len(f) and "Gamma_mN_m" in f.columns:
+    if "gamma_time" in pngs:
         parts.append(
             "<h2>Γ against time (dynamic tension)</h2><p>Each frame's Γ; open symbols before "
             "the plateau (dashed line: where it starts), solid on it. Only plateau frames of "
             "equilibrated recordings enter the drop's Γ.</p>"
         )
-        parts.append(_img(figure_png(plot_gamma_time(f)), "Gamma against time"))
-        parts.append(_plateau_table(f))
+        parts.append(img(pngs["gamma_time"], DROP_FIGURES["gamma_time"]))
+        parts.append(_plateau_table(report.frames))
+    m = report.measurements
     if m is not None and len(m):
         parts.append("<h2>Measurements (one row per rotation speed)</h2>")
-        parts.append('<div style="overflow-x:auto">' + _table(m) + "</div>")
+        parts.append(measurements_table(m, {"time_s": lambda row, c: f"{row[c]:.4g}"}))
     return parts

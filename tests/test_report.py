@@ -16,17 +16,14 @@ import pytest
 from matplotlib.image import imread
 
 from sdt_pipeline.config import Experiment, Optics, Sample
+from sdt_pipeline.figures import figure_png
 from sdt_pipeline.measure import BeadR0
-from sdt_pipeline.report import (
-    BeadReport,
+from sdt_pipeline.report import BeadReport, bead_figures, fit_details, fit_headline, render_html
+from sdt_pipeline.report_plots import (
     ModelCurves,
-    figure_png,
-    fit_details,
-    fit_headline,
     plot_aspect_ratio,
     plot_collapse,
     plot_offset_R0,
-    render_html,
 )
 
 A_SLOPE, B_OFFSET = 0.004, -0.8  # a made-up linear model d = A omega + B
@@ -142,11 +139,16 @@ def test_errors_in_the_table_have_two_significant_digits():
     page = render_html(BeadReport(bead="B1", status="fitted", measurements=m))
     rows = re.findall(r"<tr>(<td>.*?</td>)</tr>", page)
     cells = [re.findall(r"<td>(.*?)</td>", row) for row in rows]
-    columns = re.findall(r"<th>(\w+)</th>", page.split('<table class="data">')[1])
+    columns = re.findall(r'<th title="(\w+)">', page.split('<table class="data">')[1])
     r0_err = [row[columns.index("R0_err_um")] for row in cells]
     d_err = [row[columns.index("aspect_ratio_err")] for row in cells]
     assert r0_err == ["0.020", "0.023", "2.0", "120"]
     assert d_err == ["0.10", "0.0031", "0", "0.00015"]
+    # each value to the decimal place of its error (no error: four significant digits)
+    r0 = [row[columns.index("R0_um")] for row in cells]
+    d = [row[columns.index("aspect_ratio")] for row in cells]
+    assert r0 == ["750.000", "751.000", "749.5", "750"]
+    assert d[0] == f"{m['aspect_ratio'][0]:.2f}" and d[2] == f"{m['aspect_ratio'][2]:.4g}"
 
 
 def test_failed_bead_report_without_data():
@@ -201,7 +203,7 @@ def test_fit_headline_and_details():
     assert fit_headline(result) == (
         ("G0", "12.34 ± 0.41 Pa"),
         ("Γ", "31.2 ± 3.1 mN/m"),
-        ("β = Γ/(G0 R0)", "3.3 ± 0.21"),
+        ("β = Γ/(G0 R0)", "3.30 ± 0.21"),
     )
     experiment = Experiment(
         optics=Optics(pixel_size_um=2.3, refractive_index=1.299),
@@ -213,7 +215,11 @@ def test_fit_headline_and_details():
     details = dict(
         fit_details(result, r0=r0, R0_source="volume", experiment=experiment, model="FE table")
     )
-    assert details["R0"] == "750.0 ± 2 µm (volume)"
+    assert details["R0"] == "750.0 ± 2.0 µm (volume)"
+    assert details["optics"] == (
+        "pixel size 2.3 µm/px (error not given), refractive index 1.299 (error not given), "
+        "axis auto"
+    )
     assert details["volume check"] == "R0 from the volume varies by 0.4 % across the rpms"
     assert details["buoyancy"] == "negligible above ω = 628 rad/s (6000 rpm)"
     assert details["model"] == "FE table" and details["points used"] == "4 of 5"
@@ -223,3 +229,43 @@ def test_fit_headline_and_details():
         fit_details(result, r0=unmeasured, R0_source="x", experiment=experiment, model="m")
     )
     assert details["volume check"] == "R0 from the volume not measured"
+
+
+def test_notes_apart_from_warnings_with_a_legend_of_the_flags():
+    m = _measurements()
+    m.loc[0, "flags"] = "buoyancy;no_axis"
+    page = render_html(
+        BeadReport(
+            bead="B1",
+            status="fitted",
+            warnings=("12000 rpm: flagged offset_large",),
+            notes=("6000 rpm: flagged buoyancy, no_axis",),
+            measurements=m,
+        )
+    )
+    warnings = page.split("<h2>Warnings</h2>")[1].split("</ul>")[0]
+    notes = page.split("<h2>Notes</h2>")[1].split("</ul>")[0]
+    assert "offset_large" in warnings and "buoyancy" not in warnings
+    assert "buoyancy" in notes
+    legend = page.split('<dl class="legend">')[1].split("</dl>")[0]
+    for word, meaning in (
+        ("buoyancy", "negligible"),
+        ("no_axis", "capillary walls"),
+        ("offset_large", "large against the width"),
+    ):
+        assert f"<dt>{word}</dt>" in legend and meaning in legend
+    assert "unsteady" not in legend  # a word flags.py does not know has no meaning to show
+
+
+def test_figures_by_stable_name_with_rpm_beside_omega():
+    m = _measurements()
+    figures = bead_figures(BeadReport(bead="B1", status="fitted", measurements=m, model=_model(m)))
+    assert list(figures) == ["aspect_ratio", "collapse", "offset_R0"]
+    for name in ("aspect_ratio", "offset_R0"):
+        top = [a for ax in figures[name].axes for a in ax.child_axes]
+        assert any(a.get_xlabel() == "rotation speed (rpm)" for a in top), name
+        # the top axis reads rpm where the bottom reads rad/s
+        ax = next(ax for ax in figures[name].axes if ax.child_axes)
+        forward = ax.child_axes[0]._functions[0]
+        assert forward(2 * math.pi * 100 / 60) == pytest.approx(100.0)
+    assert bead_figures(BeadReport(bead="B1", status="failed")) == {}

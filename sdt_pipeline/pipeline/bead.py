@@ -172,7 +172,7 @@ def _failed(
     row = outputs.failed_row(bead.name, message, texts)
     try:
         outputs.remove_stale_results(bead.out_dir, keep=written)
-        outputs.write_failure_report(bead, message, texts, measurements)
+        outputs.write_failure_report(bead, message, issues, measurements)
     except OSError as exc:  # the message already says why the bead failed
         log.debug("%s: failure report not written: %s", bead.name, exc)
     return BeadOutcome(bead.name, "failed", message, row, texts, tuple(issues))
@@ -314,16 +314,7 @@ def _fit_and_report(
     )
     row = outputs.fitted_row(bead.name, result, r0.R0_um, info, texts, status=status)
     outputs.write_report(
-        bead,
-        table,
-        result,
-        overlays,
-        texts,
-        r0,
-        R0_source,
-        info,
-        status=status,
-        status_notes=[i.terminal for i in worth_changing(issues)],
+        bead, table, result, overlays, issues, r0, R0_source, info, options, status=status
     )
     log.info(
         "%s: %s: G0 = %.4g ± %.2g Pa, Gamma = %.4g ± %.2g mN/m",

@@ -66,6 +66,10 @@ FIT_CODE_MODULES = (
     "sdt_pipeline.pipeline",
     "sdt_pipeline.overlay",
     "sdt_pipeline.report",
+    "sdt_pipeline.report_html",
+    "sdt_pipeline.report_plots",
+    "sdt_pipeline.figures",
+    "sdt_pipeline.display",
     # fit.json's bytes are written by io.dumps_json
     "sdt_pipeline.io",
     # all of it: the model table and a(beta), b(beta), but also the DOLFINx check (fem,
@@ -208,7 +212,7 @@ def bead_key(bead: BeadPlan, analyses: BeadAnalyses, options: AnalyzeOptions) ->
         ],
         "problems": list(bead.problems),
         "sources": [str(p) for p in bead.experiment.sources],
-        "options": [options.method, options.overlays, options.use_fem],
+        "options": [options.method, options.overlays, options.use_fem, list(options.figures)],
         # a rebuilt model table invalidates the fits
         "model_table": solver.load_table().provenance,
         "version": __version__,

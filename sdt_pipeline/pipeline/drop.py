@@ -21,6 +21,7 @@ import numpy as np
 import pandas as pd
 
 from sdt_pipeline import __version__, flags
+from sdt_pipeline.display import human_name, significant, value_error
 from sdt_pipeline.errors import SDTError
 from sdt_pipeline.fit.drop import DropFitResult, fit_drop
 from sdt_pipeline.io import atomic_write_json, atomic_write_text
@@ -42,7 +43,7 @@ from sdt_pipeline.pipeline.drop_overlays import write_drop_overlays
 from sdt_pipeline.pipeline.plan import AnalyzeOptions, BeadPlan
 from sdt_pipeline.pipeline.run import RunIdentity
 from sdt_pipeline.pipeline.status import NEUTRAL_FLAGS, Issue, status_of, worth_changing
-from sdt_pipeline.report_drop import DropCurve, DropReport, render_drop_html
+from sdt_pipeline.report_drop import DropCurve, DropReport, drop_figures, render_drop_html
 from solver.drop_model import DropModel
 
 __all__ = ["DROP_SOLVER", "finish_drop", "finish_drop_cached", "is_drop"]
@@ -124,8 +125,9 @@ def finish_drop(
     status = status_of(issues)
     _write_fit_json(bead, result, frames, options, status, issues, run)
     row = _row(bead, result, measurements, frames, status, [i.text for i in issues])
-    page = render_drop_html(_report(bead, result, table, frames, overlays, status, issues))
-    atomic_write_text(bead.out_dir / "report.html", page)
+    content = _report(bead, result, table, frames, overlays, status, issues)
+    pngs = outputs.write_figures(bead.out_dir, lambda: drop_figures(content), options.figures)
+    atomic_write_text(bead.out_dir / "report.html", render_drop_html(content, pngs))
     log.info(
         "%s: %s: Gamma = %.5g ± %.2g mN/m (liquid drop)",
         bead.name,
@@ -297,24 +299,35 @@ def _details(bead: BeadPlan, result: DropFitResult, frames: pd.DataFrame) -> lis
     optics, sample = bead.experiment.optics, bead.experiment.sample
     m = result.mean
     methods = ", ".join(f"{k}: {v} frames" for k, v in _frame_methods(frames).items())
+    rho_err = f"± {sample.rho_err_kg_m3:g} each" if sample.rho_err_kg_m3 > 0 else "errors not given"
+    pixel = value_error(optics.pixel_size_um, optics.pixel_size_err_um, "µm/px")
+    index = value_error(optics.refractive_index, optics.refractive_index_err)
     return [
-        ("Γ errors", f"stat {1e3 * result.Gamma_stat_err_N_m:.2g} mN/m "
-         f"(Birge scale {m.scale:.3g}), sys {1e3 * result.Gamma_sys_err_N_m:.2g} mN/m"),
+        ("Γ errors", f"statistical {significant(1e3 * result.Gamma_stat_err_N_m)} mN/m "
+         f"(Birge scale {m.scale:.3g}), "
+         f"systematic {significant(1e3 * result.Gamma_sys_err_N_m)} mN/m"),
         ("systematic parts", ", ".join(
-            f"{s.source} {100 * s.rel_err:.2g} % (×{s.sensitivity:.3g})" for s in result.systematic
+            f"{human_name(s.source)} {_percent(s)} (sensitivity {s.sensitivity:.3g})"
+            for s in result.systematic
         )),
         ("χ²/dof", f"{m.chi2:.3g} / {m.dof} (p = {m.p_value:.2g})"),
         ("speeds used", f"{result.n_used} of {result.n_points}"),
         ("per-frame method", methods or "–"),
         ("ρ drop, ρ fluid", f"{sample.rho_drop_kg_m3:g}, {sample.rho_fluid_kg_m3:g} kg/m³ "
-         f"(± {sample.rho_err_kg_m3:g} each)"),
-        ("optics", f"{optics.pixel_size_um:g} ± {optics.pixel_size_err_um:g} µm/px, "
-         f"n = {optics.refractive_index:g} ± {optics.refractive_index_err:g}, "
+         f"({rho_err})"),
+        ("optics", f"pixel size {pixel}, refractive index {index}, "
          f"{optics.imaging}, axis {optics.axis}"),
         ("frame rate", f"{optics.fps:g} fps ([optics] fps)" if optics.fps else "from each video"),
         ("settings", ", ".join(str(p) for p in bead.experiment.sources)),
         ("sdt-pipeline", __version__),
     ]  # fmt: skip
+
+
+def _percent(part: object) -> str:
+    """A systematic part's share of Γ in percent, or that its input's error was not given."""
+    if part.input_rel_err > 0:
+        return f"{significant(100 * part.rel_err)} %"
+    return "error not given"
 
 
 def _report(
@@ -331,11 +344,12 @@ def _report(
         status=status,
         status_notes=tuple(i.terminal for i in worth_changing(issues)),
         headline=(
-            ("Γ", f"{result.Gamma_mN_m:.5g} ± {result.Gamma_err_mN_m:.2g} mN/m"),
+            ("Γ", value_error(result.Gamma_mN_m, result.Gamma_err_mN_m, "mN/m")),
             ("speeds", f"{result.n_used} of {result.n_points} used"),
         ),
         details=tuple(_details(bead, result, frames)),
-        warnings=tuple(i.text for i in issues),
+        warnings=tuple(i.text for i in issues if i.severity != "info"),
+        notes=tuple(i.text for i in issues if i.severity == "info"),
         checks=tuple((c.name, c.status, c.text) for c in result.checks),
         measurements=table,
         frames=frames,
@@ -369,7 +383,8 @@ def _failed(
                 name=bead.name,
                 status=status,
                 headline=(("error" if status == "failed" else "skipped", message),),
-                warnings=texts,
+                warnings=tuple(i.text for i in issues if i.severity != "info"),
+                notes=tuple(i.text for i in issues if i.severity == "info"),
                 measurements=measurements,
                 frames=frames,
             )

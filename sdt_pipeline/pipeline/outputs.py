@@ -8,6 +8,7 @@ Layout (``<out>`` is the plan's ``out_dir``)::
     <out>/<bead>/fit.json             FitResult.to_dict() + bead, inputs, settings, version, solver,
                                       status, bead_warnings, run
     <out>/<bead>/report.html          self-contained report
+    <out>/<bead>/figures/<name>.png   the report's figures as files (and .svg/.pdf: --figures)
     <out>/<bead>/overlays/<recording>.png
 
 Every file is written atomically (:mod:`sdt_pipeline.io`).
@@ -22,13 +23,16 @@ import math
 import os
 from collections.abc import Callable, Sequence
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 import pandas as pd
 
 import solver
 from sdt_pipeline import __version__, report
+from sdt_pipeline.display import value_error
 from sdt_pipeline.errors import RecordingError, SDTError
+from sdt_pipeline.figures import FIGURES_DIR_NAME, default_style, figure_png, save_figures
 from sdt_pipeline.fit import FitResult
 from sdt_pipeline.io import atomic_write, atomic_write_bytes, atomic_write_json, atomic_write_text
 from sdt_pipeline.measure import BeadR0
@@ -36,11 +40,15 @@ from sdt_pipeline.overlay import overlay_contours, render_overlay_png
 from sdt_pipeline.pipeline.cache import BeadAnalyses, safe_name
 from sdt_pipeline.pipeline.plan import AnalyzeOptions, BeadPlan
 from sdt_pipeline.pipeline.run import RunIdentity
-from sdt_pipeline.pipeline.status import Issue
+from sdt_pipeline.pipeline.status import Issue, worth_changing
 from sdt_pipeline.recordings import Recording
+from sdt_pipeline.report_plots import LawCurve, ModelCurves
 from solver.law_table import LAW_GRIDS
 
-__all__ = ["SUMMARY_COLUMNS", "read_table"]
+if TYPE_CHECKING:
+    from matplotlib.figure import Figure
+
+__all__ = ["SUMMARY_COLUMNS", "read_table", "result_text"]
 
 log = logging.getLogger(__name__)
 
@@ -50,6 +58,9 @@ SUMMARY_COLUMNS = (
     # for a drop
     "kind",
     "status",
+    # the results as text by the one rule for digits (sdt_pipeline.display), as the terminal
+    # line and the report show them; the columns after it keep every digit
+    "result",
     "G0_Pa",
     "G0_err_Pa",
     "Gamma_mN_m",
@@ -149,6 +160,7 @@ def remove_stale_results(bead_out: Path, *, keep: Sequence[str]) -> None:
             (bead_out / name).unlink(missing_ok=True)
     for old in (bead_out / "overlays").glob("*.png"):
         old.unlink()
+    save_figures({}, bead_out / FIGURES_DIR_NAME, ())  # figures are a fitted sample's
 
 
 def used_in_fit(measurements: pd.DataFrame, result: FitResult) -> np.ndarray:
@@ -195,6 +207,18 @@ def solver_label(info: dict) -> str:
     return f"FE table{law}" if info["model"] == _TABLE_MODEL else info["model"]
 
 
+def result_text(row: dict) -> str:
+    """The results of a summary row in words, by the one rule for digits:
+    ``"G0 = 6.00 ± 0.20 Pa, Gamma = 28.0 ± 1.2 mN/m"`` (a drop: Gamma only); empty for a
+    failed or skipped row."""
+    if row.get("status") not in ("fitted", "fitted_with_warnings"):
+        return ""
+    gamma = f"Gamma = {value_error(row['Gamma_mN_m'], row['Gamma_err_mN_m'], 'mN/m')}"
+    if row.get("kind") == "drop":
+        return gamma
+    return f"G0 = {value_error(row['G0_Pa'], row['G0_err_Pa'], 'Pa')}, {gamma}"
+
+
 def fitted_row(
     name: str,
     result: FitResult,
@@ -226,7 +250,7 @@ def failed_row(name: str, message: str, warnings: Sequence[str], *, status: str 
     """The summary row of a failed (or skipped) bead: why, including the recordings skipped on
     the way."""
     row = dict.fromkeys(SUMMARY_COLUMNS, math.nan)
-    row.update(bead=name, status=status, message="; ".join([message, *warnings]))
+    row.update(bead=name, status=status, result="", message="; ".join([message, *warnings]))
     row.update(method="", solver="")
     row["n_rpm"] = 0
     row.pop("run_id")
@@ -236,7 +260,8 @@ def failed_row(name: str, message: str, warnings: Sequence[str], *, status: str 
 def write_summary(out_dir: Path, rows: Sequence[dict], *, run_id: str) -> tuple[pd.DataFrame, Path]:
     """Write ``summary.csv`` (one row per bead of this run, ``SUMMARY_COLUMNS``, ``run_id`` in
     each); the table and its path."""
-    summary = pd.DataFrame([{**r, "run_id": run_id} for r in rows], columns=list(SUMMARY_COLUMNS))
+    rows = [{**r, "result": result_text(r), "run_id": run_id} for r in rows]
+    summary = pd.DataFrame(rows, columns=list(SUMMARY_COLUMNS))
     path = out_dir / "summary.csv"
     write_csv(path, summary)
     return summary, path
@@ -420,7 +445,7 @@ def write_overlay_pngs(
 
 def model_curves(
     measurements: pd.DataFrame, result: FitResult, R0_um: float, label: str
-) -> report.ModelCurves:
+) -> ModelCurves:
     """The fitted model on a dense omega grid and at the data, for the report's figures."""
     omega = measurements["omega_rad_s"].to_numpy(float)
     if result.method == "forward":
@@ -436,7 +461,7 @@ def model_curves(
     ab = solver.ab_coefficients(coefficients if coefficients in ("fe", "paper") else "fe")
     a, b = float(ab.a(result.beta)), float(ab.b(result.beta))
     d_grid = result.predict_aspect_ratio(grid)
-    return report.ModelCurves(
+    return ModelCurves(
         omega_rad_s=grid,
         aspect_ratio=d_grid,
         aspect_ratio_at_data=result.predict_aspect_ratio(omega),
@@ -448,7 +473,7 @@ def model_curves(
     )
 
 
-def law_curves(measurements: pd.DataFrame, result: FitResult) -> tuple[report.LawCurve, ...]:
+def law_curves(measurements: pd.DataFrame, result: FitResult) -> tuple[LawCurve, ...]:
     """Every law's fitted curve when the laws were compared (none otherwise)."""
     if result.law_comparison is None:
         return ()
@@ -462,7 +487,7 @@ def law_curves(measurements: pd.DataFrame, result: FitResult) -> tuple[report.La
         r = fit.result
         params = ", ".join(f"{k} = {v:.3g}" for k, v in r.law_params.items())
         curves.append(
-            report.LawCurve(
+            LawCurve(
                 label=f"{r.law}{f' ({params})' if params else ''}, ΔAIC {fit.delta_aic:.1f}",
                 omega_rad_s=grid,
                 aspect_ratio=r.predict_aspect_ratio(grid),
@@ -473,60 +498,74 @@ def law_curves(measurements: pd.DataFrame, result: FitResult) -> tuple[report.La
     return tuple(curves)
 
 
+def write_figures(
+    bead_out: Path, draw: Callable[[], dict[str, Figure]], formats: Sequence[str]
+) -> dict[str, bytes]:
+    """Draw a report's figures (in the default style), write them as
+    ``figures/<name>.<format>`` for each of ``formats`` (removing those of earlier runs) and
+    return them as PNG by name, for the page."""
+    with default_style():
+        figures = draw()
+        save_figures(figures, bead_out / FIGURES_DIR_NAME, formats)
+        return {name: figure_png(fig) for name, fig in figures.items()}
+
+
 def write_report(
     bead: BeadPlan,
     measurements: pd.DataFrame,
     result: FitResult,
     overlays: Sequence[tuple[str, bytes]],
-    warnings: Sequence[str],
+    issues: Sequence[Issue],
     r0: BeadR0,
     R0_source: str,
     info: dict,
+    options: AnalyzeOptions,
     *,
     status: str = "fitted",
-    status_notes: Sequence[str] = (),
 ) -> Path:
-    """``report.html`` of a fitted bead (``measurements`` with its ``used_in_fit`` column);
-    ``status_notes``: the warnings that change what the numbers are worth, in few words."""
+    """``report.html`` of a fitted bead (``measurements`` with its ``used_in_fit`` column) and
+    its figures as files; the issues that change what the numbers are worth are its warnings
+    (and set its status line), the others its notes."""
     model = solver_label(info)
-    page = report.render_html(
-        report.BeadReport(
-            bead=bead.name,
-            status=status,
-            status_notes=tuple(status_notes),
-            headline=report.fit_headline(result),
-            details=report.fit_details(
-                result, r0=r0, R0_source=R0_source, experiment=bead.experiment, model=model
-            ),
-            warnings=tuple(warnings),
-            measurements=measurements,
-            model=model_curves(measurements, result, r0.R0_um, f"fit ({result.method}, {model})"),
-            overlays=tuple(overlays),
-            fit_text=result.report(),
-            footer=report.FOOTER,
-            law_curves=law_curves(measurements, result),
-            law_verdict=result.law_comparison.verdict if result.law_comparison else "",
-        )
+    content = report.BeadReport(
+        bead=bead.name,
+        status=status,
+        status_notes=tuple(i.terminal for i in worth_changing(issues)),
+        headline=report.fit_headline(result),
+        details=report.fit_details(
+            result, r0=r0, R0_source=R0_source, experiment=bead.experiment, model=model
+        ),
+        warnings=tuple(i.text for i in issues if i.severity != "info"),
+        notes=tuple(i.text for i in issues if i.severity == "info"),
+        measurements=measurements,
+        model=model_curves(measurements, result, r0.R0_um, f"fit ({result.method}, {model})"),
+        overlays=tuple(overlays),
+        fit_text=result.report(),
+        footer=report.FOOTER,
+        law_curves=law_curves(measurements, result),
+        law_verdict=result.law_comparison.verdict if result.law_comparison else "",
     )
-    return atomic_write_text(bead.out_dir / "report.html", page)
+    pngs = write_figures(bead.out_dir, lambda: report.bead_figures(content), options.figures)
+    return atomic_write_text(bead.out_dir / "report.html", report.render_html(content, pngs))
 
 
 def write_failure_report(
     bead: BeadPlan,
     message: str,
-    warnings: Sequence[str],
+    issues: Sequence[Issue],
     measurements: pd.DataFrame | None,
     *,
     status: str = "failed",
 ) -> Path:
-    """``report.html`` of a bead that failed (or was skipped): why, its warnings and what was
-    measured."""
+    """``report.html`` of a bead that failed (or was skipped): why, its warnings and notes,
+    and what was measured (no figure files: those are a fitted bead's)."""
     page = report.render_html(
         report.BeadReport(
             bead=bead.name,
             status=status,
             headline=(("error" if status == "failed" else "skipped", message),),
-            warnings=tuple(warnings),
+            warnings=tuple(i.text for i in issues if i.severity != "info"),
+            notes=tuple(i.text for i in issues if i.severity == "info"),
             measurements=measurements,
             footer=report.FOOTER,
         )

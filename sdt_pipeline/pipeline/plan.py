@@ -15,6 +15,7 @@ from pathlib import Path
 
 from sdt_pipeline.config import CONFIG_NAME, Experiment, load_experiment
 from sdt_pipeline.errors import ConfigError, RecordingError, SDTError
+from sdt_pipeline.figures import DEFAULT_FIGURE_FORMATS, parse_figure_formats
 from sdt_pipeline.fit import DEFAULT_METHOD, LAW_CHOICES, METHODS
 from sdt_pipeline.recordings import Recording, find_beads, scan_recordings
 
@@ -62,6 +63,11 @@ class AnalyzeOptions:
         fit's default (neo-Hookean).
     law_params : dict
         Fixed law parameters with ``law`` (``--law-param``).
+    figures : tuple of str
+        The formats each report's figures are also written in, as
+        ``<sample>/figures/<name>.<format>`` (``--figures``: a subset of
+        :data:`sdt_pipeline.figures.FIGURE_FORMATS`; empty: no files). A string
+        (``"png,svg"``, ``"none"``) is accepted and parsed.
 
     Raises
     ------
@@ -77,8 +83,10 @@ class AnalyzeOptions:
     config: Path | None = None
     law: str | None = None
     law_params: dict[str, float] = field(default_factory=dict)
+    figures: tuple[str, ...] = DEFAULT_FIGURE_FORMATS
 
     def __post_init__(self) -> None:
+        object.__setattr__(self, "figures", parse_figure_formats(self.figures))
         if self.method not in METHODS:
             raise ConfigError(f"method: expected one of {', '.join(METHODS)}, got {self.method!r}")
         if self.overlays not in OVERLAY_MODES:
