@@ -16,7 +16,11 @@ __all__ = ["lazy_exports"]
 
 
 def lazy_exports(
-    package: str, exports: Mapping[str, str], namespace: dict
+    package: str,
+    exports: Mapping[str, str],
+    namespace: dict,
+    *,
+    elsewhere: Mapping[str, str] | None = None,
 ) -> tuple[Callable[[str], object], Callable[[], list[str]]]:
     """The ``__getattr__`` and ``__dir__`` of a package whose names are imported on demand.
 
@@ -28,16 +32,21 @@ def lazy_exports(
         Exported name -> the submodule (relative name) that defines it.
     namespace : dict
         The package's ``globals()`` (a name, once imported, is kept there).
+    elsewhere : mapping, optional
+        Exported name -> the module (absolute name, outside the package) that defines it.
 
     Returns
     -------
     (__getattr__, __dir__)
     """
     submodules = set(exports.values())
+    elsewhere = dict(elsewhere or {})
 
     def __getattr__(name: str) -> object:
         if name in exports:
             value = getattr(importlib.import_module(f"{package}.{exports[name]}"), name)
+        elif name in elsewhere:
+            value = getattr(importlib.import_module(elsewhere[name]), name)
         elif name in submodules:
             value = importlib.import_module(f"{package}.{name}")
         else:
@@ -46,6 +55,6 @@ def lazy_exports(
         return value
 
     def __dir__() -> list[str]:
-        return sorted({*namespace, *exports, *submodules})
+        return sorted({*namespace, *exports, *elsewhere, *submodules})
 
     return __getattr__, __dir__

@@ -8,9 +8,10 @@ usage errors and when another run holds the output folder.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import logging
 import sys
-from collections.abc import Sequence
+from collections.abc import Callable, Iterator, Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, NoReturn, TextIO
 
@@ -43,6 +44,7 @@ def build_parser() -> argparse.ArgumentParser:
     """The argument parser of ``sdt-analyze``."""
     from sdt_pipeline import pipeline  # lazy: see the note at the top
     from sdt_pipeline.cli.fit import add_law_options
+    from sdt_pipeline.figures import DEFAULT_FIGURE_FORMATS, FIGURE_FORMATS
     from sdt_pipeline.fit import DEFAULT_METHOD, METHODS
     from sdt_pipeline.pipeline.frame_tasks import default_jobs
 
@@ -101,6 +103,14 @@ def build_parser() -> argparse.ArgumentParser:
         "(default: all)",
     )
     parser.add_argument(
+        "--figures",
+        default=",".join(DEFAULT_FIGURE_FORMATS),
+        metavar="FORMATS",
+        help="write each report's figures also as SAMPLE/figures/NAME.FORMAT, in the formats "
+        f"among {', '.join(FIGURE_FORMATS)} joined by commas, or none "
+        f"(default: {','.join(DEFAULT_FIGURE_FORMATS)})",
+    )
+    parser.add_argument(
         "--no-fem",
         action="store_true",
         help="use the precomputed model table only, not DOLFINx (automatic when it is absent)",
@@ -156,18 +166,16 @@ def _list(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
-def _options(args: argparse.Namespace, logger: logging.Logger) -> pipeline.AnalyzeOptions:
-    import solver  # lazy: see the note at the top
-    from sdt_pipeline import pipeline
+def options_from_args(args: argparse.Namespace) -> pipeline.AnalyzeOptions:
+    """The run's options from the command line, by the one function that also checks
+    :func:`sdt_pipeline.analyze`'s keywords."""
+    from sdt_pipeline.pipeline.session import options_from_keywords  # lazy: see the top
 
-    use_fem = not args.no_fem
-    if use_fem and not solver.fem_available():
-        logger.warning("DOLFINx is not available: using the model table only (as --no-fem)")
-        use_fem = False
-    return pipeline.AnalyzeOptions(
+    return options_from_keywords(
         method=args.method,
         overlays=args.overlays,
-        use_fem=use_fem,
+        figures=args.figures,
+        use_fem=not args.no_fem,
         force=args.force,
         jobs=args.jobs,
         config=args.config,
@@ -176,33 +184,55 @@ def _options(args: argparse.Namespace, logger: logging.Logger) -> pipeline.Analy
     )
 
 
+class _Session:
+    """The command line's context of a run: the log file (standard error in it) and the
+    progress bar; the library note once it is over."""
+
+    def __init__(self, args: argparse.Namespace, handler: _TqdmHandler, early: EarlyRecords):
+        self.args, self.handler, self.early = args, handler, early
+        self.log: RunLog | None = None
+
+    @contextlib.contextmanager
+    def __call__(self, plan: pipeline.RunPlan) -> Iterator[Callable[[str], None]]:
+        from tqdm import tqdm  # lazy: see the note at the top
+
+        logger = logging.getLogger("sdt_pipeline")
+        with RunLog(plan.out_dir / LOG_NAME, early=self.early) as log:
+            self.log = log
+            self.handler.stream = log.terminal
+            try:
+                n_recordings = sum(len(b.recordings) for b in plan.beads)
+                logger.info("%d bead(s), %d recording(s)", len(plan.beads), n_recordings)
+                logger.info("results in %s (log: %s)", plan.out_dir, LOG_NAME)
+                with tqdm(
+                    total=plan.n_steps,
+                    file=log.terminal,
+                    disable=self.args.quiet,
+                    unit="step",
+                    leave=False,
+                ) as bar:
+
+                    def progress(what: str) -> None:
+                        bar.set_postfix_str(what, refresh=False)
+                        bar.update()
+
+                    yield progress
+            finally:
+                self.handler.stream = sys.stderr
+
+
 def _analyse(
-    args: argparse.Namespace, logger: logging.Logger, handler: _TqdmHandler, early: EarlyRecords
+    args: argparse.Namespace, handler: _TqdmHandler, early: EarlyRecords
 ) -> tuple[RunResult, pipeline.RunPlan, str]:
-    """Plan, take the output folder, run with standard error in the log; the library note."""
-    from tqdm import tqdm  # lazy: see the note at the top
+    """The run (:func:`~sdt_pipeline.pipeline.session.analyze_folder`, as the Python API's),
+    with standard error in the log; the library note."""
+    from sdt_pipeline.pipeline.session import analyze_folder  # lazy: see the note at the top
 
-    from sdt_pipeline import pipeline
-
-    plan = pipeline.plan_run(args.video_dir, out_dir=args.out, options=_options(args, logger))
-    with pipeline.lock_output(plan.out_dir), RunLog(plan.out_dir / LOG_NAME, early=early) as log:
-        handler.stream = log.terminal
-        try:
-            n_recordings = sum(len(b.recordings) for b in plan.beads)
-            logger.info("%d bead(s), %d recording(s)", len(plan.beads), n_recordings)
-            logger.info("results in %s (log: %s)", plan.out_dir, LOG_NAME)
-            with tqdm(
-                total=plan.n_steps, file=log.terminal, disable=args.quiet, unit="step", leave=False
-            ) as bar:
-
-                def progress(what: str) -> None:
-                    bar.set_postfix_str(what, refresh=False)
-                    bar.update()
-
-                result = pipeline.run_plan(plan, progress=progress)
-        finally:
-            handler.stream = sys.stderr
-    note = library_note(log.raw_lines(), result.library_warnings, log.path)
+    session = _Session(args, handler, early)
+    plan, result = analyze_folder(
+        args.video_dir, out_dir=args.out, options=options_from_args(args), session=session
+    )
+    note = library_note(session.log.raw_lines(), result.library_warnings, session.log.path)
     return result, plan, note
 
 
@@ -211,13 +241,11 @@ def bead_line(bead: BeadOutcome, out_dir: Path) -> str:
     they are worth (in a few words each), how many recordings were skipped."""
     if bead.status in ("failed", "skipped"):
         return f"{bead.name}: {bead.status}: {bead.message}"
-    row = bead.row
-    gamma = f"Gamma = {row['Gamma_mN_m']:.4g} ± {row['Gamma_err_mN_m']:.2g} mN/m"
-    if row.get("kind") == "drop":  # a liquid drop: no G0
-        parts = [f"{bead.name}: {bead.status}: {gamma} (liquid drop)"]
-    else:
-        G0 = f"G0 = {row['G0_Pa']:.4g} ± {row['G0_err_Pa']:.2g} Pa"
-        parts = [f"{bead.name}: {bead.status}: {G0}, {gamma}"]
+    from sdt_pipeline.pipeline.outputs import result_text  # lazy: see the note at the top
+
+    text = result_text({**bead.row, "status": bead.status})
+    drop = " (liquid drop)" if bead.row.get("kind") == "drop" else ""
+    parts = [f"{bead.name}: {bead.status}: {text}{drop}"]
     if worth := bead.worth_changing:
         words = "; ".join(i.terminal for i in worth)
         parts.append(f"{len(worth)} warning{'s' if len(worth) > 1 else ''}: {words}")
@@ -240,7 +268,7 @@ def _main(argv: Sequence[str] | None) -> int:
     logger.setLevel(logging.DEBUG)  # everything to the log file; the terminal filters
     logging.captureWarnings(True)
     try:
-        result, plan, note = _analyse(args, logger, handler, early)
+        result, plan, note = _analyse(args, handler, early)
     finally:
         logging.captureWarnings(False)
         root.removeHandler(early)

@@ -15,7 +15,9 @@ One concern per module:
 - :mod:`~sdt_pipeline.pipeline.status`: what a result is worth (statuses, warning severities);
 - :mod:`~sdt_pipeline.pipeline.run`: the output folder's lock, the run's identity, the mark of
   an unfinished run;
-- :mod:`~sdt_pipeline.pipeline.outputs`: the files written (layout below).
+- :mod:`~sdt_pipeline.pipeline.outputs`: the files written (layout below);
+- :mod:`~sdt_pipeline.pipeline.session`: the options by name and the one call of a whole run
+  (:func:`analyze_folder`), behind both ``sdt-analyze`` and :func:`sdt_pipeline.analyze`.
 
 Result layout (``plan.out_dir``, by default ``VIDEO_DIR/sdt_results``)::
 
@@ -27,6 +29,7 @@ Result layout (``plan.out_dir``, by default ``VIDEO_DIR/sdt_results``)::
     <bead>/fit.json             FitResult.to_dict() (as sdt-fit) + bead, inputs, settings,
                                 version, solver, status, bead_warnings, run
     <bead>/report.html          self-contained report
+    <bead>/figures/<name>.png   the report's figures as files (.svg/.pdf too: options.figures)
     <bead>/overlays/<recording>.png
     <bead>/.cache/<recording>.<key>.csv   per-recording frame tables, reused by reruns
     <bead>/.cache/bead.<key>.json         a fitted bead's summary row, written last
@@ -72,6 +75,7 @@ from sdt_pipeline.pipeline.run import (
     RunIdentity,
     lock_output,
 )
+from sdt_pipeline.pipeline.session import analyze_folder, options_from_keywords
 from sdt_pipeline.pipeline.status import NEUTRAL_FLAGS, STATUSES, Issue
 
 __all__ = [
@@ -100,9 +104,11 @@ __all__ = [
     "RunPlan",
     "RunResult",
     "__version__",
+    "analyze_folder",
     "cache_path",
     "code_fingerprint",
     "lock_output",
+    "options_from_keywords",
     "overlay_contours",
     "plan_run",
     "read_table",
