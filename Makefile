@@ -9,13 +9,14 @@ comma := ,
 STAMP := $(VENV)/.installed-$(subst $(comma),-,$(EXTRAS))
 PYTEST_ARGS ?=
 
-.PHONY: setup test demo bench lint clean table help
+.PHONY: setup test demo bench lint clean table help docs
 
 help:
 	@echo "make demo   set up, then analyse the shipped sample_frames/"
 	@echo "make test   set up, then run the test suite"
 	@echo "make bench  run the benchmarks and print their figures"
 	@echo "make lint   ruff check and format check"
+	@echo "make docs   build the documentation site into docs/_build/html/"
 
 # The venv is rebuilt only when pyproject.toml changes (or the stamp is missing).
 setup: $(STAMP)
@@ -55,6 +56,12 @@ lint: setup
 	$(VENV)/bin/ruff check .
 	$(VENV)/bin/ruff format --check .
 
+# The site (Sphinx, numpydoc, myst-parser: the dev extra); warnings fail the build. Its tutorial
+# analyses a copy of sample_frames/ (cached in docs/_build/tutorial-run/).
+docs: setup
+	$(PY) -m sphinx -W --keep-going -q -b html docs docs/_build/html
+	@echo "docs: docs/_build/html/index.html"
+
 # `make table LAW=gent NP=2`: the model table of a law, built by NP MPI ranks.
 LAW ?= neo-hookean
 NP ?= 2
@@ -62,4 +69,4 @@ table: setup
 	$(VENV)/bin/mpirun -n $(NP) $(VENV)/bin/sdt-model table --law $(LAW)
 
 clean:
-	rm -rf $(VENV) .pytest_cache build *.egg-info
+	rm -rf $(VENV) .pytest_cache build *.egg-info docs/_build docs/_generated
