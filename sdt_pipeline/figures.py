@@ -75,9 +75,13 @@ def add_rpm_axis(ax: Axes) -> Axes:
 def figure_bytes(fig: Figure, fmt: str) -> bytes:
     """The content of a figure in ``fmt`` (png, svg, pdf) without a date or software stamp,
     so that reruns write the same bytes."""
+    import matplotlib
+
     buffer = io.BytesIO()
     metadata = {"png": {"Software": None}, "svg": {"Date": None}, "pdf": {"CreationDate": None}}
-    fig.savefig(buffer, format=fmt, metadata=metadata[fmt])
+    # the SVG's element ids are salted by a random number unless a salt is given
+    with matplotlib.rc_context({"svg.hashsalt": "sdt-pipeline"}):
+        fig.savefig(buffer, format=fmt, metadata=metadata[fmt])
     return buffer.getvalue()
 
 
