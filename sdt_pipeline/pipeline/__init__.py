@@ -16,6 +16,7 @@ One concern per module:
 - :mod:`~sdt_pipeline.pipeline.run`: the output folder's lock, the run's identity, the mark of
   an unfinished run;
 - :mod:`~sdt_pipeline.pipeline.outputs`: the files written (layout below);
+- :mod:`~sdt_pipeline.pipeline.bead_report`: a bead's report and its figures as files;
 - :mod:`~sdt_pipeline.pipeline.session`: the options by name and the one call of a whole run
   (:func:`analyze_folder`), behind both ``sdt-analyze`` and :func:`sdt_pipeline.analyze`.
 

@@ -20,7 +20,7 @@ from sdt_pipeline import checks
 from sdt_pipeline.errors import SDTError
 from sdt_pipeline.fit import MIN_POINTS, FitResult, fit_measurements
 from sdt_pipeline.measure import ASPECT_RATIO_REL_ACCURACY, BeadR0, aggregate_recordings, bead_R0
-from sdt_pipeline.pipeline import outputs
+from sdt_pipeline.pipeline import bead_report, outputs
 from sdt_pipeline.pipeline.cache import (
     BeadAnalyses,
     bead_key,
@@ -172,7 +172,7 @@ def _failed(
     row = outputs.failed_row(bead.name, message, texts)
     try:
         outputs.remove_stale_results(bead.out_dir, keep=written)
-        outputs.write_failure_report(bead, message, issues, measurements)
+        bead_report.write_failure_report(bead, message, issues, measurements)
     except OSError as exc:  # the message already says why the bead failed
         log.debug("%s: failure report not written: %s", bead.name, exc)
     return BeadOutcome(bead.name, "failed", message, row, texts, tuple(issues))
@@ -184,7 +184,7 @@ def _skipped(bead: BeadPlan, reason: str) -> BeadOutcome:
     row = outputs.failed_row(bead.name, reason, (), status="skipped")
     try:
         outputs.remove_stale_results(bead.out_dir, keep=())
-        outputs.write_failure_report(bead, reason, (), None, status="skipped")
+        bead_report.write_failure_report(bead, reason, (), None, status="skipped")
     except OSError as exc:
         log.debug("%s: report not written: %s", bead.name, exc)
     return BeadOutcome(bead.name, "skipped", reason, row)
@@ -313,7 +313,7 @@ def _fit_and_report(
         run=run,
     )
     row = outputs.fitted_row(bead.name, result, r0.R0_um, info, texts, status=status)
-    outputs.write_report(
+    bead_report.write_report(
         bead, table, result, overlays, issues, r0, R0_source, info, options, status=status
     )
     log.info(

@@ -27,7 +27,7 @@ from sdt_pipeline.fit.drop import DropFitResult, fit_drop
 from sdt_pipeline.io import atomic_write_json, atomic_write_text
 from sdt_pipeline.measure.drop_aggregate import aggregate_drop_recordings
 from sdt_pipeline.measure.drop_recording import PLATEAU_REL_TOL
-from sdt_pipeline.pipeline import outputs
+from sdt_pipeline.pipeline import bead_report, outputs
 from sdt_pipeline.pipeline.bead import BeadOutcome
 from sdt_pipeline.pipeline.cache import (
     CACHE_KEY_HEX,
@@ -126,7 +126,7 @@ def finish_drop(
     _write_fit_json(bead, result, frames, options, status, issues, run)
     row = _row(bead, result, measurements, frames, status, [i.text for i in issues])
     content = _report(bead, result, table, frames, overlays, status, issues)
-    pngs = outputs.write_figures(bead.out_dir, lambda: drop_figures(content), options.figures)
+    pngs = bead_report.write_figures(bead.out_dir, lambda: drop_figures(content), options.figures)
     atomic_write_text(bead.out_dir / "report.html", render_drop_html(content, pngs))
     log.info(
         "%s: %s: Gamma = %.5g ± %.2g mN/m (liquid drop)",

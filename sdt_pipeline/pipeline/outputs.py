@@ -7,7 +7,7 @@ Layout (``<out>`` is the plan's ``out_dir``)::
     <out>/<bead>/measurements.csv     one row per rpm
     <out>/<bead>/fit.json             FitResult.to_dict() + bead, inputs, settings, version, solver,
                                       status, bead_warnings, run
-    <out>/<bead>/report.html          self-contained report
+    <out>/<bead>/report.html          self-contained report (pipeline.bead_report)
     <out>/<bead>/figures/<name>.png   the report's figures as files (and .svg/.pdf: --figures)
     <out>/<bead>/overlays/<recording>.png
 
@@ -23,30 +23,25 @@ import math
 import os
 from collections.abc import Callable, Sequence
 from pathlib import Path
-from typing import TYPE_CHECKING
 
 import numpy as np
 import pandas as pd
 
 import solver
-from sdt_pipeline import __version__, report
+from sdt_pipeline import __version__
 from sdt_pipeline.display import value_error
 from sdt_pipeline.errors import RecordingError, SDTError
-from sdt_pipeline.figures import FIGURES_DIR_NAME, default_style, figure_png, save_figures
+from sdt_pipeline.figures import FIGURES_DIR_NAME, save_figures
 from sdt_pipeline.fit import FitResult
-from sdt_pipeline.io import atomic_write, atomic_write_bytes, atomic_write_json, atomic_write_text
+from sdt_pipeline.io import atomic_write, atomic_write_bytes, atomic_write_json
 from sdt_pipeline.measure import BeadR0
 from sdt_pipeline.overlay import overlay_contours, render_overlay_png
 from sdt_pipeline.pipeline.cache import BeadAnalyses, safe_name
 from sdt_pipeline.pipeline.plan import AnalyzeOptions, BeadPlan
 from sdt_pipeline.pipeline.run import RunIdentity
-from sdt_pipeline.pipeline.status import Issue, worth_changing
+from sdt_pipeline.pipeline.status import Issue
 from sdt_pipeline.recordings import Recording
-from sdt_pipeline.report_plots import LawCurve, ModelCurves
 from solver.law_table import LAW_GRIDS
-
-if TYPE_CHECKING:
-    from matplotlib.figure import Figure
 
 __all__ = ["SUMMARY_COLUMNS", "read_table", "result_text"]
 
@@ -75,8 +70,6 @@ SUMMARY_COLUMNS = (
     # which run wrote the row (RunIdentity.id; the same in every row)
     "run_id",
 )
-# Points of the dense model curve d(omega) drawn in the report.
-MODEL_CURVE_POINTS = 200
 # A bead's result files, removed when the bead fails or is skipped (but for the tables the
 # failing run wrote), so that its folder holds nothing of an earlier run.
 BEAD_RESULT_FILES = ("frames.csv", "measurements.csv", "fit.json")
@@ -437,137 +430,3 @@ def write_overlay_pngs(
             if old.name not in written:
                 old.unlink()
     return pngs, warnings
-
-
-# --------------------------------------------------------------------------------------------
-# the report
-
-
-def model_curves(
-    measurements: pd.DataFrame, result: FitResult, R0_um: float, label: str
-) -> ModelCurves:
-    """The fitted model on a dense omega grid and at the data, for the report's figures."""
-    omega = measurements["omega_rad_s"].to_numpy(float)
-    if result.method == "forward":
-        lo, hi = omega.min(), omega.max()
-    else:  # the paper method's line holds only over the speeds it was fitted to
-        used_omega = result.omega_rad_s[result.used] if result.used.any() else omega
-        lo, hi = used_omega.min(), used_omega.max()
-    span = hi - lo if hi > lo else hi
-    grid = np.linspace(max(lo - 0.05 * span, 0.0), hi + 0.05 * span, MODEL_CURVE_POINTS)
-    if grid[0] == 0.0:
-        grid = grid[1:]
-    coefficients = result.coefficients if result.method == "paper" else "fe"
-    ab = solver.ab_coefficients(coefficients if coefficients in ("fe", "paper") else "fe")
-    a, b = float(ab.a(result.beta)), float(ab.b(result.beta))
-    d_grid = result.predict_aspect_ratio(grid)
-    return ModelCurves(
-        omega_rad_s=grid,
-        aspect_ratio=d_grid,
-        aspect_ratio_at_data=result.predict_aspect_ratio(omega),
-        collapse_at_data=a * np.sqrt(result.alpha_at(omega)) + b,
-        collapse_curve_x=a * np.sqrt(result.alpha_at(grid)) + b,
-        collapse_curve_d=d_grid,
-        label=label,
-        R0_um=R0_um,
-    )
-
-
-def law_curves(measurements: pd.DataFrame, result: FitResult) -> tuple[LawCurve, ...]:
-    """Every law's fitted curve when the laws were compared (none otherwise)."""
-    if result.law_comparison is None:
-        return ()
-    omega = measurements["omega_rad_s"].to_numpy(float)
-    lo, hi = omega.min(), omega.max()
-    span = hi - lo if hi > lo else hi
-    grid = np.linspace(max(lo - 0.05 * span, 0.0), hi + 0.05 * span, MODEL_CURVE_POINTS)
-    grid = grid[grid > 0.0]
-    curves = []
-    for fit in result.law_comparison.fits:
-        r = fit.result
-        params = ", ".join(f"{k} = {v:.3g}" for k, v in r.law_params.items())
-        curves.append(
-            LawCurve(
-                label=f"{r.law}{f' ({params})' if params else ''}, ΔAIC {fit.delta_aic:.1f}",
-                omega_rad_s=grid,
-                aspect_ratio=r.predict_aspect_ratio(grid),
-                aspect_ratio_at_data=r.predict_aspect_ratio(omega),
-                chosen=r.law == result.law_comparison.chosen,
-            )
-        )
-    return tuple(curves)
-
-
-def write_figures(
-    bead_out: Path, draw: Callable[[], dict[str, Figure]], formats: Sequence[str]
-) -> dict[str, bytes]:
-    """Draw a report's figures (in the default style), write them as
-    ``figures/<name>.<format>`` for each of ``formats`` (removing those of earlier runs) and
-    return them as PNG by name, for the page."""
-    with default_style():
-        figures = draw()
-        save_figures(figures, bead_out / FIGURES_DIR_NAME, formats)
-        return {name: figure_png(fig) for name, fig in figures.items()}
-
-
-def write_report(
-    bead: BeadPlan,
-    measurements: pd.DataFrame,
-    result: FitResult,
-    overlays: Sequence[tuple[str, bytes]],
-    issues: Sequence[Issue],
-    r0: BeadR0,
-    R0_source: str,
-    info: dict,
-    options: AnalyzeOptions,
-    *,
-    status: str = "fitted",
-) -> Path:
-    """``report.html`` of a fitted bead (``measurements`` with its ``used_in_fit`` column) and
-    its figures as files; the issues that change what the numbers are worth are its warnings
-    (and set its status line), the others its notes."""
-    model = solver_label(info)
-    content = report.BeadReport(
-        bead=bead.name,
-        status=status,
-        status_notes=tuple(i.terminal for i in worth_changing(issues)),
-        headline=report.fit_headline(result),
-        details=report.fit_details(
-            result, r0=r0, R0_source=R0_source, experiment=bead.experiment, model=model
-        ),
-        warnings=tuple(i.text for i in issues if i.severity != "info"),
-        notes=tuple(i.text for i in issues if i.severity == "info"),
-        measurements=measurements,
-        model=model_curves(measurements, result, r0.R0_um, f"fit ({result.method}, {model})"),
-        overlays=tuple(overlays),
-        fit_text=result.report(),
-        footer=report.FOOTER,
-        law_curves=law_curves(measurements, result),
-        law_verdict=result.law_comparison.verdict if result.law_comparison else "",
-    )
-    pngs = write_figures(bead.out_dir, lambda: report.bead_figures(content), options.figures)
-    return atomic_write_text(bead.out_dir / "report.html", report.render_html(content, pngs))
-
-
-def write_failure_report(
-    bead: BeadPlan,
-    message: str,
-    issues: Sequence[Issue],
-    measurements: pd.DataFrame | None,
-    *,
-    status: str = "failed",
-) -> Path:
-    """``report.html`` of a bead that failed (or was skipped): why, its warnings and notes,
-    and what was measured (no figure files: those are a fitted bead's)."""
-    page = report.render_html(
-        report.BeadReport(
-            bead=bead.name,
-            status=status,
-            headline=(("error" if status == "failed" else "skipped", message),),
-            warnings=tuple(i.text for i in issues if i.severity != "info"),
-            notes=tuple(i.text for i in issues if i.severity == "info"),
-            measurements=measurements,
-            footer=report.FOOTER,
-        )
-    )
-    return atomic_write_text(bead.out_dir / "report.html", page)
