@@ -142,3 +142,27 @@ def test_figures_none_writes_no_files(sample, full_run, tmp_path):
     result = sdt_pipeline.analyze(sample / "B2", out=copy, figures="none", use_fem=False)
     assert result["B2"].status == "fitted"
     assert not list((copy / "B2" / "figures").glob("*"))
+
+
+def test_the_cli_and_the_api_make_the_same_options(tmp_path, capsys):
+    from sdt_pipeline.cli import analyze as cli
+    from sdt_pipeline.pipeline import options_from_keywords
+
+    argv = [str(tmp_path), "--method", "paper", "--figures", "png,pdf", "--overlays", "best"]
+    argv += ["--law", "gent", "--law-param", "Jm=15", "--no-fem", "--jobs", "3", "--force"]
+    from_cli = cli.options_from_args(cli.build_parser().parse_args(argv))
+    from_api = options_from_keywords(
+        method="paper",
+        figures=["png", "pdf"],
+        overlays="best",
+        law="gent",
+        law_params={"Jm": 15},
+        use_fem=False,
+        jobs=3,
+        force=True,
+    )
+    assert from_cli == from_api and from_api.figures == ("png", "pdf")
+    # a bad format is the same one-line usage error on the command line, before any work
+    assert cli.main([str(tmp_path), "--figures", "gif", "--out", str(tmp_path / "o")]) == 2
+    assert "figures: expected 'none' or formats" in capsys.readouterr().err
+    assert not (tmp_path / "o").exists()
