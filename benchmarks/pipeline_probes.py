@@ -52,28 +52,28 @@ def phases(bead: Path) -> dict:
 
     imported = _clock()
     # what the command imports when it builds its parser (the pipeline, the fit), here first
-    from sdt_pipeline import pipeline
     from sdt_pipeline.pipeline import bead as bead_mod
-    from sdt_pipeline.pipeline import execute, outputs
+    from sdt_pipeline.pipeline import bead_report, execute, session
 
     pipeline_imported = _clock()
 
     acc: dict[str, list[float]] = collections.defaultdict(lambda: [0.0, 0.0])
-    _wrap(pipeline, "plan_run", "planning (find beads, settings)", acc)
+    # sdt-analyze plans and runs through pipeline.session.analyze_folder
+    _wrap(session, "plan_run", "planning (find beads, settings)", acc)
     jobs_used = [0]
-    run_plan = pipeline.run_plan
+    run_plan = session.run_plan
 
     def run_noting_jobs(plan, **kwargs):
         jobs_used[0] = plan.options.jobs
         return run_plan(plan, **kwargs)
 
-    pipeline.run_plan = run_noting_jobs
+    session.run_plan = run_noting_jobs
     _wrap(execute, "_cached_analyses", "cache keys (hashing the files)", acc)
     _wrap(execute, "_run_tasks", "frame stage (all processes' CPU)", acc)
     _wrap(bead_mod, "aggregate_recordings", "per-rpm table", acc)
     _wrap(bead_mod, "_check_settings", "checks", acc)
     _wrap(bead_mod, "_fit", "fit (model table)", acc)
-    _wrap(outputs, "write_report", "report (figures, HTML)", acc)
+    _wrap(bead_report, "write_report", "report (figures and their files, HTML)", acc)
     with tempfile.TemporaryDirectory() as out:
         code = analyze.main([str(bead), "--out", out, "--no-fem", "--overlays", "none", "--quiet"])
     end = _clock()

@@ -26,7 +26,7 @@ from sdt_pipeline.cli import analyze, synth
 from sdt_pipeline.cli._capture import LOG_NAME
 from sdt_pipeline.errors import RecordingError
 from sdt_pipeline.measure import spans
-from sdt_pipeline.pipeline import outputs
+from sdt_pipeline.pipeline import bead_report, outputs
 
 BIN = Path(sys.executable).parent
 FAST = ["--no-fem", "--overlays", "none", "--quiet"]
@@ -247,7 +247,7 @@ def test_a_bead_rewritten_in_part_is_not_taken_as_up_to_date(tmp_path, monkeypat
         raise KeyboardInterrupt  # Ctrl-C once frames.csv and measurements.csv are rewritten
 
     with monkeypatch.context() as patch:
-        patch.setattr(outputs, "write_report", interrupted)
+        patch.setattr(bead_report, "write_report", interrupted)
         assert analyze.main(argv) == 130
     assert (out / "B1" / "measurements.csv").read_bytes() != first
     toml.write_text(original)  # back to the first run's settings: its record's key again
