@@ -87,7 +87,7 @@ def analyze(
     return Analysis.load(plan.out_dir, result=result)
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, repr=False)
 class SampleResult:
     """One sample (bead or drop) of an analysis: its tables, fit, status and files.
 
@@ -140,6 +140,15 @@ class SampleResult:
             measurements=table("measurements.csv"),
             fit=fit,
         )
+
+    def __repr__(self) -> str:
+        return f"SampleResult({self.name!r}, {self.kind or 'unknown kind'}, {self.status})"
+
+    @property
+    def warnings(self) -> list[dict]:
+        """Its warnings as fit.json records them (``text``, ``severity``: "warning" changes
+        what a number is worth, "info" does not; ``short``, ``kind``)."""
+        return list(self.fit.get("bead_warnings", []))
 
     @property
     def report_path(self) -> Path:
@@ -285,7 +294,7 @@ class SampleResult:
         return DropCurve(grid, ratio, label)
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, repr=False)
 class Analysis:
     """The results of a run: the summary and each sample by name (``analysis["B1"]``).
 
@@ -329,6 +338,10 @@ class Analysis:
             for row in summary.to_dict("records")
         }
         return cls(out_dir, summary, samples, result)
+
+    def __repr__(self) -> str:
+        samples = ", ".join(f"{n}: {s.status}" for n, s in self.samples.items())
+        return f"Analysis({str(self.out_dir)!r}; {samples})"
 
     def __getitem__(self, name: str) -> SampleResult:
         try:
