@@ -18,6 +18,9 @@ One concern per module:
   an unfinished run;
 - :mod:`~sdt_pipeline.pipeline.outputs`: the files written (layout below);
 - :mod:`~sdt_pipeline.pipeline.overlay_files`: the overlay figures.
+- :mod:`~sdt_pipeline.pipeline.bead_report`: a bead's report and its figures as files;
+- :mod:`~sdt_pipeline.pipeline.session`: the options by name and the one call of a whole run
+  (:func:`analyze_folder`), behind both ``sdt-analyze`` and :func:`sdt_pipeline.analyze`.
 
 Result layout (``plan.out_dir``, by default ``VIDEO_DIR/sdt_results``)::
 
@@ -29,6 +32,7 @@ Result layout (``plan.out_dir``, by default ``VIDEO_DIR/sdt_results``)::
     <bead>/fit.json             FitResult.to_dict() (as sdt-fit) + bead, inputs, settings,
                                 version, solver, status, bead_warnings, run
     <bead>/report.html          self-contained report
+    <bead>/figures/<name>.png   the report's figures as files (.svg/.pdf too: options.figures)
     <bead>/overlays/<recording>.png
     <bead>/.cache/<recording>.<key>.csv   per-recording frame tables, reused by reruns
     <bead>/.cache/bead.<key>.json         a fitted bead's summary row, written last
@@ -75,6 +79,7 @@ from sdt_pipeline.pipeline.run import (
     RunIdentity,
     lock_output,
 )
+from sdt_pipeline.pipeline.session import analyze_folder, options_from_keywords
 from sdt_pipeline.pipeline.status import NEUTRAL_FLAGS, STATUSES, Issue
 
 __all__ = [
@@ -103,9 +108,11 @@ __all__ = [
     "RunPlan",
     "RunResult",
     "__version__",
+    "analyze_folder",
     "cache_path",
     "code_fingerprint",
     "lock_output",
+    "options_from_keywords",
     "overlay_contours",
     "plan_run",
     "read_table",

@@ -193,7 +193,7 @@ def bead_key(bead: BeadPlan, analyses: BeadAnalyses, options: AnalyzeOptions) ->
         ],
         "problems": list(bead.problems),
         "sources": [str(p) for p in bead.experiment.sources],
-        "options": [options.method, options.overlays, options.use_fem],
+        "options": [options.method, options.overlays, options.use_fem, list(options.figures)],
         # a rebuilt model table invalidates the fits
         "model_table": solver.load_table().provenance,
         "version": __version__,

@@ -7,7 +7,8 @@ Layout (``<out>`` is the plan's ``out_dir``)::
     <out>/<bead>/measurements.csv     one row per rpm
     <out>/<bead>/fit.json             FitResult.to_dict() + bead, inputs, settings, version, solver,
                                       status, bead_warnings, run
-    <out>/<bead>/report.html          self-contained report
+    <out>/<bead>/report.html          self-contained report (pipeline.bead_report)
+    <out>/<bead>/figures/<name>.png   the report's figures as files (and .svg/.pdf: --figures)
     <out>/<bead>/overlays/<recording>.png
 
 The overlays are :mod:`~sdt_pipeline.pipeline.overlay_files`' (a liquid drop's:
@@ -29,9 +30,12 @@ import numpy as np
 import pandas as pd
 
 import solver
-from sdt_pipeline import __version__, report
+from sdt_pipeline import __version__
+from sdt_pipeline.display import value_error
+from sdt_pipeline.errors import RecordingError, SDTError
+from sdt_pipeline.figures import FIGURES_DIR_NAME, save_figures
 from sdt_pipeline.fit import FitResult
-from sdt_pipeline.io import atomic_write, atomic_write_json, atomic_write_text
+from sdt_pipeline.io import atomic_write, atomic_write_bytes, atomic_write_json
 from sdt_pipeline.measure import BeadR0
 from sdt_pipeline.pipeline.cache import BeadAnalyses
 from sdt_pipeline.pipeline.plan import AnalyzeOptions, BeadPlan
@@ -39,7 +43,7 @@ from sdt_pipeline.pipeline.run import RunIdentity
 from sdt_pipeline.pipeline.status import Issue
 from solver.law_table import LAW_GRIDS
 
-__all__ = ["SUMMARY_COLUMNS", "read_table"]
+__all__ = ["SUMMARY_COLUMNS", "read_table", "result_text"]
 
 log = logging.getLogger(__name__)
 
@@ -49,6 +53,9 @@ SUMMARY_COLUMNS = (
     # for a drop
     "kind",
     "status",
+    # the results as text by the one rule for digits (sdt_pipeline.display), as the terminal
+    # line and the report show them; the columns after it keep every digit
+    "result",
     "G0_Pa",
     "G0_err_Pa",
     "Gamma_mN_m",
@@ -63,8 +70,6 @@ SUMMARY_COLUMNS = (
     # which run wrote the row (RunIdentity.id; the same in every row)
     "run_id",
 )
-# Points of the dense model curve d(omega) drawn in the report.
-MODEL_CURVE_POINTS = 200
 # A bead's result files, removed when the bead fails or is skipped (but for the tables the
 # failing run wrote), so that its folder holds nothing of an earlier run.
 BEAD_RESULT_FILES = ("frames.csv", "measurements.csv", "fit.json")
@@ -148,6 +153,7 @@ def remove_stale_results(bead_out: Path, *, keep: Sequence[str]) -> None:
             (bead_out / name).unlink(missing_ok=True)
     for old in (bead_out / "overlays").glob("*.png"):
         old.unlink()
+    save_figures({}, bead_out / FIGURES_DIR_NAME, ())  # figures are a fitted sample's
 
 
 def used_in_fit(measurements: pd.DataFrame, result: FitResult) -> np.ndarray:
@@ -194,6 +200,18 @@ def solver_label(info: dict) -> str:
     return f"FE table{law}" if info["model"] == _TABLE_MODEL else info["model"]
 
 
+def result_text(row: dict) -> str:
+    """The results of a summary row in words, by the one rule for digits:
+    ``"G0 = 6.00 ± 0.20 Pa, Gamma = 28.0 ± 1.2 mN/m"`` (a drop: Gamma only); empty for a
+    failed or skipped row."""
+    if row.get("status") not in ("fitted", "fitted_with_warnings"):
+        return ""
+    gamma = f"Gamma = {value_error(row['Gamma_mN_m'], row['Gamma_err_mN_m'], 'mN/m')}"
+    if row.get("kind") == "drop":
+        return gamma
+    return f"G0 = {value_error(row['G0_Pa'], row['G0_err_Pa'], 'Pa')}, {gamma}"
+
+
 def fitted_row(
     name: str,
     result: FitResult,
@@ -225,7 +243,7 @@ def failed_row(name: str, message: str, warnings: Sequence[str], *, status: str 
     """The summary row of a failed (or skipped) bead: why, including the recordings skipped on
     the way."""
     row = dict.fromkeys(SUMMARY_COLUMNS, math.nan)
-    row.update(bead=name, status=status, message="; ".join([message, *warnings]))
+    row.update(bead=name, status=status, result="", message="; ".join([message, *warnings]))
     row.update(method="", solver="")
     row["n_rpm"] = 0
     row.pop("run_id")
@@ -235,7 +253,8 @@ def failed_row(name: str, message: str, warnings: Sequence[str], *, status: str 
 def write_summary(out_dir: Path, rows: Sequence[dict], *, run_id: str) -> tuple[pd.DataFrame, Path]:
     """Write ``summary.csv`` (one row per bead of this run, ``SUMMARY_COLUMNS``, ``run_id`` in
     each); the table and its path."""
-    summary = pd.DataFrame([{**r, "run_id": run_id} for r in rows], columns=list(SUMMARY_COLUMNS))
+    rows = [{**r, "result": result_text(r), "run_id": run_id} for r in rows]
+    summary = pd.DataFrame(rows, columns=list(SUMMARY_COLUMNS))
     path = out_dir / "summary.csv"
     write_csv(path, summary)
     return summary, path
@@ -306,120 +325,3 @@ def stamp_fit_json(bead_out: Path, run: RunIdentity) -> None:
 
 
 # --------------------------------------------------------------------------------------------
-# the report
-
-
-def model_curves(
-    measurements: pd.DataFrame, result: FitResult, R0_um: float, label: str
-) -> report.ModelCurves:
-    """The fitted model on a dense omega grid and at the data, for the report's figures."""
-    omega = measurements["omega_rad_s"].to_numpy(float)
-    if result.method == "forward":
-        lo, hi = omega.min(), omega.max()
-    else:  # the paper method's line holds only over the speeds it was fitted to
-        used_omega = result.omega_rad_s[result.used] if result.used.any() else omega
-        lo, hi = used_omega.min(), used_omega.max()
-    span = hi - lo if hi > lo else hi
-    grid = np.linspace(max(lo - 0.05 * span, 0.0), hi + 0.05 * span, MODEL_CURVE_POINTS)
-    if grid[0] == 0.0:
-        grid = grid[1:]
-    coefficients = result.coefficients if result.method == "paper" else "fe"
-    ab = solver.ab_coefficients(coefficients if coefficients in ("fe", "paper") else "fe")
-    a, b = float(ab.a(result.beta)), float(ab.b(result.beta))
-    d_grid = result.predict_aspect_ratio(grid)
-    return report.ModelCurves(
-        omega_rad_s=grid,
-        aspect_ratio=d_grid,
-        aspect_ratio_at_data=result.predict_aspect_ratio(omega),
-        collapse_at_data=a * np.sqrt(result.alpha_at(omega)) + b,
-        collapse_curve_x=a * np.sqrt(result.alpha_at(grid)) + b,
-        collapse_curve_d=d_grid,
-        label=label,
-        R0_um=R0_um,
-    )
-
-
-def law_curves(measurements: pd.DataFrame, result: FitResult) -> tuple[report.LawCurve, ...]:
-    """Every law's fitted curve when the laws were compared (none otherwise)."""
-    if result.law_comparison is None:
-        return ()
-    omega = measurements["omega_rad_s"].to_numpy(float)
-    lo, hi = omega.min(), omega.max()
-    span = hi - lo if hi > lo else hi
-    grid = np.linspace(max(lo - 0.05 * span, 0.0), hi + 0.05 * span, MODEL_CURVE_POINTS)
-    grid = grid[grid > 0.0]
-    curves = []
-    for fit in result.law_comparison.fits:
-        r = fit.result
-        params = ", ".join(f"{k} = {v:.3g}" for k, v in r.law_params.items())
-        curves.append(
-            report.LawCurve(
-                label=f"{r.law}{f' ({params})' if params else ''}, ΔAIC {fit.delta_aic:.1f}",
-                omega_rad_s=grid,
-                aspect_ratio=r.predict_aspect_ratio(grid),
-                aspect_ratio_at_data=r.predict_aspect_ratio(omega),
-                chosen=r.law == result.law_comparison.chosen,
-            )
-        )
-    return tuple(curves)
-
-
-def write_report(
-    bead: BeadPlan,
-    measurements: pd.DataFrame,
-    result: FitResult,
-    overlays: Sequence[tuple[str, bytes]],
-    warnings: Sequence[str],
-    r0: BeadR0,
-    R0_source: str,
-    info: dict,
-    *,
-    status: str = "fitted",
-    status_notes: Sequence[str] = (),
-) -> Path:
-    """``report.html`` of a fitted bead (``measurements`` with its ``used_in_fit`` column);
-    ``status_notes``: the warnings that change what the numbers are worth, in few words."""
-    model = solver_label(info)
-    page = report.render_html(
-        report.BeadReport(
-            bead=bead.name,
-            status=status,
-            status_notes=tuple(status_notes),
-            headline=report.fit_headline(result),
-            details=report.fit_details(
-                result, r0=r0, R0_source=R0_source, experiment=bead.experiment, model=model
-            ),
-            warnings=tuple(warnings),
-            measurements=measurements,
-            model=model_curves(measurements, result, r0.R0_um, f"fit ({result.method}, {model})"),
-            overlays=tuple(overlays),
-            fit_text=result.report(),
-            footer=report.FOOTER,
-            law_curves=law_curves(measurements, result),
-            law_verdict=result.law_comparison.verdict if result.law_comparison else "",
-        )
-    )
-    return atomic_write_text(bead.out_dir / "report.html", page)
-
-
-def write_failure_report(
-    bead: BeadPlan,
-    message: str,
-    warnings: Sequence[str],
-    measurements: pd.DataFrame | None,
-    *,
-    status: str = "failed",
-) -> Path:
-    """``report.html`` of a bead that failed (or was skipped): why, its warnings and what was
-    measured."""
-    page = report.render_html(
-        report.BeadReport(
-            bead=bead.name,
-            status=status,
-            headline=(("error" if status == "failed" else "skipped", message),),
-            warnings=tuple(warnings),
-            measurements=measurements,
-            footer=report.FOOTER,
-        )
-    )
-    return atomic_write_text(bead.out_dir / "report.html", page)
