@@ -32,10 +32,9 @@ import pandas as pd
 import solver
 from sdt_pipeline import __version__
 from sdt_pipeline.display import value_error
-from sdt_pipeline.errors import RecordingError, SDTError
 from sdt_pipeline.figures import FIGURES_DIR_NAME, save_figures
 from sdt_pipeline.fit import FitResult
-from sdt_pipeline.io import atomic_write, atomic_write_bytes, atomic_write_json
+from sdt_pipeline.io import atomic_write, atomic_write_json
 from sdt_pipeline.measure import BeadR0
 from sdt_pipeline.pipeline.cache import BeadAnalyses
 from sdt_pipeline.pipeline.plan import AnalyzeOptions, BeadPlan
