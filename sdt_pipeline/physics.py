@@ -15,7 +15,9 @@ from numpy.typing import ArrayLike, NDArray
 __all__ = [
     "G_M_S2",
     "MAD_TO_SIGMA",
+    "RPM_RELATIVE_ACCURACY",
     "buoyancy_bound_m",
+    "density_difference_err",
     "median",
     "omega_from_rpm",
     "percentile",
@@ -27,11 +29,20 @@ __all__ = [
 G_M_S2 = 9.80665
 #: σ of a normal distribution over its median absolute deviation (1 / Φ⁻¹(3/4)).
 MAD_TO_SIGMA = 1.4826
+#: Relative accuracy of an SDT's rotation rate (paper, Sec. IV A: "accurate to 1 %"): the
+#: default of ``[instrument] rpm_rel_err`` and of ``sdt-fit --rpm-rel-err``.
+RPM_RELATIVE_ACCURACY = 0.01
 
 
 def omega_from_rpm(rpm: ArrayLike) -> NDArray:
     """Angular velocity ``2 π rpm / 60`` (rad/s) of a rotation rate in revolutions per minute."""
     return 2.0 * np.pi * np.asarray(rpm, dtype=float) / 60.0
+
+
+def density_difference_err(rho_err_kg_m3: float) -> float:
+    """1-sigma error of ``rho_fluid - rho_sample`` when each density has the independent error
+    ``rho_err_kg_m3``: ``sqrt(2)`` times it."""
+    return math.sqrt(2.0) * rho_err_kg_m3
 
 
 def rpm_from_omega(omega_rad_s: ArrayLike) -> NDArray:

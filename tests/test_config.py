@@ -93,7 +93,10 @@ def test_no_file_at_all(tmp_path):
         (("rho_fluid_kg_m3 = 1900\n", ""), r"missing required key \[sample\] rho_fluid_kg_m3"),
         (("= 2.3", "= 'big'"), r"\[optics\] pixel_size_um must be a number"),
         (("= 2.3", "= -1"), r"\[optics\] pixel_size_um must be a positive number"),
-        (("= 1.299", "= 0.9"), r"refractive_index must be >= 1"),
+        (
+            ("= 1.299", "= 0.9"),
+            r"refractive_index = 0.9 is not a plausible refractive index \(plausible: 1 to 2.5\)",
+        ),
         (('"horizontal"', '"diagonal"'), r"\[optics\] axis must be one of"),
         (("= 1900", "= 900"), r"rho_fluid_kg_m3 .* must exceed"),
         (("= 6000", "= 'fast'"), r'\[videos\] "a.avi" must be a number'),

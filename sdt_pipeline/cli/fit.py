@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import difflib
 import sys
 from collections.abc import Sequence
 from pathlib import Path
@@ -11,7 +12,8 @@ from typing import Any, NoReturn
 import pandas as pd
 
 from sdt_pipeline.cli._common import EXIT_OK, exit_process, law_param, make_parser, run
-from sdt_pipeline.errors import InputTableError
+from sdt_pipeline.config.ranges import check_plausible
+from sdt_pipeline.errors import ConfigError, InputTableError
 from sdt_pipeline.fit import (
     COEFFICIENT_SOURCES,
     DEFAULT_METHOD,
@@ -21,6 +23,7 @@ from sdt_pipeline.fit import (
     RPM_RELATIVE_ACCURACY,
     fit_measurements,
 )
+from sdt_pipeline.fit.inputs import format_cell, validate_table
 from sdt_pipeline.io import atomic_write_text, dumps_json
 from solver.laws import LAWS
 
@@ -143,9 +146,66 @@ def read_table(path: Path) -> pd.DataFrame:
         raise InputTableError(f"{path}: not a readable CSV table ({first})") from None
 
 
+#: The columns sdt-fit reads.
+READ_COLUMNS = ("rpm", "omega_rad_s", "aspect_ratio", "aspect_ratio_err")
+
+
+def _written_columns() -> set[str]:
+    """The columns of sdt-analyze's per-rpm tables (``measurements.csv``): known, not read."""
+    # lazy: the measurement package loads OpenCV, which sdt-fit needs for nothing else
+    from sdt_pipeline.measure.drop_aggregate import DROP_RPM_COLUMNS
+
+    return {*DROP_RPM_COLUMNS, "used_in_fit"}
+
+
+def table_notes(table: pd.DataFrame) -> list[str]:
+    """What the fit of ``table`` would pass over in silence: a column it does not read
+    (neither one of :data:`READ_COLUMNS` nor one sdt-analyze writes), named with the closest
+    column it reads; and rows that repeat a point (the same values in the columns read),
+    which the fit counts as independent points."""
+    notes = []
+    unknown = [str(c) for c in table.columns if str(c) not in READ_COLUMNS]
+    if unknown:
+        written = _written_columns()
+        for col in (c for c in unknown if c not in written):
+            close = difflib.get_close_matches(col, READ_COLUMNS, n=1, cutoff=0.6)
+            hint = f"did you mean '{close[0]}'?" if close else f"it reads {', '.join(READ_COLUMNS)}"
+            notes.append(f"column '{col}' is not read ({hint})")
+    read = [c for c in READ_COLUMNS if c in table.columns]
+    if read:
+        rows = table[read].reset_index(drop=True)
+        for _, group in rows[rows.duplicated(keep=False)].groupby(read, dropna=False):
+            numbers = " and ".join(str(i + 1) for i in group.index)
+            values = ", ".join(f"{c} {format_cell(group.iloc[0][c])}" for c in read)
+            notes.append(
+                f"rows {numbers} are the same point ({values}): the fit counts each as an "
+                "independent measurement; remove the copies if they are one"
+            )
+    return notes
+
+
+#: The options checked against the plausible values of their settings key.
+_PLAUSIBLE = (("--rho-bead", "rho_bead_kg_m3"), ("--rho-fluid", "rho_fluid_kg_m3"),
+              ("--R0-um", "R0_um"), ("--rpm-rel-err", "rpm_rel_err"))  # fmt: skip
+
+
+def check_options(args: argparse.Namespace) -> None:
+    """A value of ``--rho-bead``, ``--rho-fluid``, ``--R0-um``, ``--rpm-rel-err`` outside its
+    plausible range (:mod:`sdt_pipeline.config.ranges`) is a :class:`ConfigError` saying the
+    likely unit slip."""
+    for option, key in _PLAUSIBLE:
+        value = getattr(args, option.lstrip("-").replace("-", "_"))
+        if (problem := check_plausible(key, value, name=option)) is not None:
+            raise ConfigError(problem)
+
+
 def _main(argv: Sequence[str] | None) -> int:
     args = build_parser().parse_args(argv)
+    check_options(args)
     table = read_table(args.table)
+    validate_table(table, source=str(args.table))  # its errors before the notes
+    for note in table_notes(table):
+        print(f"{PROG}: warning: {args.table}: {note}", file=sys.stderr)
     result = fit_measurements(
         table,
         R0_um=args.R0_um,

@@ -8,14 +8,18 @@ table; either file alone is enough. Layout (see README)::
                   roi_px = [row0, col0, row1, col1] (optional); imaging = "fluorescence"
                   | "brightfield", fps, pixel_size_err_um, refractive_index_err (optional)
     [sample]      kind = "bead" (default) | "drop";
-                  a bead: rho_bead_kg_m3, rho_fluid_kg_m3 (required); R0_um, R0_err_um,
-                  capillary_diameter_mm, temperature_C (optional);
+                  a bead: rho_bead_kg_m3, rho_fluid_kg_m3 (required); rho_err_kg_m3,
+                  R0_um, R0_err_um, capillary_diameter_mm, temperature_C (optional);
                   a drop: rho_drop_kg_m3, rho_fluid_kg_m3 (required); rho_err_kg_m3,
                   capillary_diameter_mm, temperature_C (optional)
     [videos]      "file name" = rpm, or "file name" = {rpm = ..., start_s = ...}  (optional)
     [recordings]  exclude = ["name", "pattern*", ...], skip_frames = N or [i, j, ...]
                   (optional)
     [model]       law = "neo-hookean" | "mooney-rivlin" | "gent" | "auto", c2, Jm (optional)
+    [instrument]  rpm_rel_err = 0.01 (optional: the rotation rate's relative accuracy)
+
+Every number must be plausible for its key (:mod:`sdt_pipeline.config.ranges`: a density in
+g/cm³, a pixel size in nm... is an error saying the value to write).
 
 ``roi_px`` is the region of interest of every frame: rows ``row0 <= r < row1`` and columns
 ``col0 <= c < col1`` (0-based pixels, as numpy slices); the rest of the frame is not looked at,
@@ -32,8 +36,9 @@ Every problem is a :class:`~sdt_pipeline.errors.ConfigError` naming the file and
 
 Modules: :mod:`~sdt_pipeline.config.settings` (the frozen dataclasses: :class:`Optics`,
 :class:`Sample`, :class:`DropSample`, :class:`FrameSkip`, :class:`ModelSettings`,
+:class:`Instrument`,
 :class:`Experiment`), :mod:`~sdt_pipeline.config.load` (reading and checking the files:
-:func:`load_experiment`).
+:func:`load_experiment`), :mod:`~sdt_pipeline.config.ranges` (the plausible value of each key).
 """
 
 from sdt_pipeline.config.load import load_experiment
@@ -45,6 +50,7 @@ from sdt_pipeline.config.settings import (
     DropSample,
     Experiment,
     FrameSkip,
+    Instrument,
     ModelSettings,
     Optics,
     Sample,
@@ -58,6 +64,7 @@ __all__ = [
     "DropSample",
     "Experiment",
     "FrameSkip",
+    "Instrument",
     "ModelSettings",
     "Optics",
     "Sample",

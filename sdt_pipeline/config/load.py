@@ -10,6 +10,7 @@ import tomllib
 from pathlib import Path
 from typing import Any
 
+from sdt_pipeline.config.ranges import check_error_size, check_plausible
 from sdt_pipeline.config.settings import (
     AXIS_CHOICES,
     CONFIG_NAME,
@@ -18,6 +19,7 @@ from sdt_pipeline.config.settings import (
     DropSample,
     Experiment,
     FrameSkip,
+    Instrument,
     ModelSettings,
     Optics,
     Sample,
@@ -42,8 +44,15 @@ _DROP_OPTIONAL = ("rho_err_kg_m3", "capillary_diameter_mm", "temperature_C")
 _VIDEO_KEYS = {"rpm", "start_s"}
 _RECORDINGS_KEYS = {"exclude", "skip_frames"}
 _SAMPLE_REQUIRED = ("rho_bead_kg_m3", "rho_fluid_kg_m3")
-_SAMPLE_OPTIONAL = ("R0_um", "R0_err_um", "capillary_diameter_mm", "temperature_C")
-_TABLES = ("optics", "sample", "videos", "recordings", "model")
+_SAMPLE_OPTIONAL = (
+    "rho_err_kg_m3",
+    "R0_um",
+    "R0_err_um",
+    "capillary_diameter_mm",
+    "temperature_C",
+)
+_INSTRUMENT_KEYS = {"rpm_rel_err"}
+_TABLES = ("optics", "sample", "videos", "recordings", "model", "instrument")
 
 
 def _read_toml(path: Path) -> dict[str, Any]:
@@ -72,14 +81,33 @@ def _merge(files: list[tuple[Path, dict[str, Any]]]) -> dict[str, dict[str, tupl
     return merged
 
 
-def _number(entry: tuple[Any, Path], table: str, key: str, *, positive: bool = True) -> float:
+def _number(
+    entry: tuple[Any, Path],
+    table: str,
+    key: str,
+    *,
+    positive: bool = True,
+    range_key: str | None = None,
+) -> float:
+    """A number of the settings, checked: finite, positive (unless told), and plausible for
+    its key (``range_key``, default ``key``: :mod:`sdt_pipeline.config.ranges`)."""
     value, path = entry
     if isinstance(value, bool) or not isinstance(value, int | float):
         raise ConfigError(f"{path}: [{table}] {key} must be a number, got {value!r}")
     value = float(value)
     if not math.isfinite(value) or (positive and value <= 0):
-        raise ConfigError(f"{path}: [{table}] {key} must be a positive number, got {value!r}")
+        raise ConfigError(f"{path}: [{table}] {key} must be a positive number, got {value:g}")
+    if (problem := check_plausible(range_key or key, value, name=key)) is not None:
+        raise ConfigError(f"{path}: [{table}] {problem}")
     return value
+
+
+def _error_sizes(table: str, entries: dict[str, tuple[Any, Path]], values: dict) -> None:
+    """Each error key of ``values`` below half the value it is the error of (a percentage
+    typed for an error is the likely slip: :func:`~sdt_pipeline.config.ranges.check_error_size`)."""
+    for key, error in values.items():
+        if key in entries and (problem := check_error_size(key, error, values)) is not None:
+            raise ConfigError(f"{entries[key][1]}: [{table}] {problem}")
 
 
 def _required(table_entries, table: str, key: str, files: list[Path]) -> tuple[Any, Path]:
@@ -126,9 +154,7 @@ def _optics(opt: dict[str, tuple[Any, Path]], paths: list[Path]) -> Optics:
     _check_unknown(opt, "optics", _OPTICS_KEYS)
     pixel = _number(_required(opt, "optics", "pixel_size_um", paths), "optics", "pixel_size_um")
     n_entry = _required(opt, "optics", "refractive_index", paths)
-    n = _number(n_entry, "optics", "refractive_index")
-    if n < 1.0:
-        raise ConfigError(f"{n_entry[1]}: [optics] refractive_index must be >= 1, got {n}")
+    n = _number(n_entry, "optics", "refractive_index")  # >= 1: its plausible range
     axis = "auto"
     if "axis" in opt:
         axis, path = opt["axis"]
@@ -150,7 +176,8 @@ def _optics(opt: dict[str, tuple[Any, Path]], paths: list[Path]) -> Optics:
     }
     for key, value in errors.items():
         if value < 0:
-            raise ConfigError(f"{opt[key][1]}: [optics] {key} must be >= 0, got {value}")
+            raise ConfigError(f"{opt[key][1]}: [optics] {key} must be >= 0, got {value:g}")
+    _error_sizes("optics", opt, {"pixel_size_um": pixel, "refractive_index": n, **errors})
     return Optics(
         pixel_size_um=pixel,
         refractive_index=n,
@@ -225,7 +252,10 @@ def _sample(smp: dict[str, tuple[Any, Path]], paths: list[Path]) -> Sample:
         values[key] = _number(_required(smp, "sample", key, paths), "sample", key)
     for key in _SAMPLE_OPTIONAL:
         if key in smp:
-            values[key] = _number(smp[key], "sample", key, positive=key != "temperature_C")
+            positive = key not in ("temperature_C", "rho_err_kg_m3")
+            values[key] = _number(smp[key], "sample", key, positive=positive)
+    _check_density_error(smp, values)
+    _error_sizes("sample", smp, values)
     sample = Sample(**values)
     if sample.delta_rho_kg_m3 <= 0:
         path = smp["rho_fluid_kg_m3"][1]
@@ -268,6 +298,11 @@ def _own_keys(smp: dict[str, tuple[Any, Path]], kind: str, own: Path) -> dict:
     return {k: e for k, e in smp.items() if k != "kind" and k not in other}
 
 
+def _check_density_error(smp: dict[str, tuple[Any, Path]], values: dict) -> None:
+    if values.get("rho_err_kg_m3", 0.0) < 0:
+        raise ConfigError(f"{smp['rho_err_kg_m3'][1]}: [sample] rho_err_kg_m3 must be >= 0")
+
+
 def _drop_sample(smp: dict[str, tuple[Any, Path]], paths: list[Path]) -> DropSample:
     """The ``[sample]`` table of a liquid drop, checked: the drop must be lighter."""
     _check_unknown(smp, "sample", {*_DROP_REQUIRED, *_DROP_OPTIONAL})
@@ -277,8 +312,8 @@ def _drop_sample(smp: dict[str, tuple[Any, Path]], paths: list[Path]) -> DropSam
     for key in _DROP_OPTIONAL:
         if key in smp:
             values[key] = _number(smp[key], "sample", key, positive=key == "capillary_diameter_mm")
-    if values.get("rho_err_kg_m3", 0.0) < 0:
-        raise ConfigError(f"{smp['rho_err_kg_m3'][1]}: [sample] rho_err_kg_m3 must be >= 0")
+    _check_density_error(smp, values)
+    _error_sizes("sample", smp, values)
     sample = DropSample(**values)
     if sample.delta_rho_kg_m3 <= 0:
         files = sorted({str(smp[k][1]) for k in _DROP_REQUIRED})
@@ -295,14 +330,26 @@ def _videos(entries: dict[str, tuple[Any, Path]]) -> tuple[dict[str, float], dic
     videos, starts = {}, {}
     for name, (value, path) in entries.items():
         if not isinstance(value, dict):
-            videos[name] = _number((value, path), "videos", f'"{name}"')
+            videos[name] = _number((value, path), "videos", f'"{name}"', range_key="rpm")
             continue
         table = {k: (v, path) for k, v in value.items()}
         _check_unknown(table, f'videos."{name}"', _VIDEO_KEYS)
-        videos[name] = _number(_required(table, f'videos."{name}"', "rpm", [path]), "videos", name)
+        entry = _required(table, f'videos."{name}"', "rpm", [path])
+        videos[name] = _number(entry, f'videos."{name}"', "rpm")
         if "start_s" in table:
             starts[name] = _number(table["start_s"], f'videos."{name}"', "start_s", positive=False)
     return videos, starts
+
+
+def _instrument(entries: dict[str, tuple[Any, Path]]) -> Instrument:
+    """``[instrument]``: ``rpm_rel_err`` (default
+    :data:`~sdt_pipeline.physics.RPM_RELATIVE_ACCURACY`)."""
+    _check_unknown(entries, "instrument", _INSTRUMENT_KEYS)
+    if "rpm_rel_err" not in entries:
+        return Instrument()
+    return Instrument(
+        rpm_rel_err=_number(entries["rpm_rel_err"], "instrument", "rpm_rel_err", positive=False)
+    )
 
 
 def _model(entries: dict[str, tuple[Any, Path]]) -> ModelSettings:
@@ -375,4 +422,5 @@ def load_experiment(
         skip_frames=skip,
         start_times_s=starts,
         model=_model(merged["model"]),
+        instrument=_instrument(merged["instrument"]),
     )

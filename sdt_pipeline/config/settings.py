@@ -3,9 +3,10 @@
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, field
 from pathlib import Path
+
+from sdt_pipeline.physics import RPM_RELATIVE_ACCURACY, density_difference_err
 
 __all__ = [
     "AXIS_CHOICES",
@@ -15,6 +16,7 @@ __all__ = [
     "DropSample",
     "Experiment",
     "FrameSkip",
+    "Instrument",
     "ModelSettings",
     "Optics",
     "Sample",
@@ -70,6 +72,8 @@ class Sample:
     ----------
     rho_bead_kg_m3, rho_fluid_kg_m3 : float
         Densities of the bead and of the (denser) outer fluid.
+    rho_err_kg_m3 : float
+        1-sigma error of each density (independent; ``sqrt(2)`` times it on their difference).
     R0_um, R0_err_um : float or None
         Radius of the bead at rest and its uncertainty when measured independently; ``None``
         means it is measured from the bead's volume in the recordings.
@@ -79,6 +83,7 @@ class Sample:
 
     rho_bead_kg_m3: float
     rho_fluid_kg_m3: float
+    rho_err_kg_m3: float = 0.0
     R0_um: float | None = None
     R0_err_um: float | None = None
     capillary_diameter_mm: float | None = None
@@ -88,6 +93,11 @@ class Sample:
     def delta_rho_kg_m3(self) -> float:
         """Density difference ``rho_fluid - rho_bead`` (positive)."""
         return self.rho_fluid_kg_m3 - self.rho_bead_kg_m3
+
+    @property
+    def delta_rho_err_kg_m3(self) -> float:
+        """1-sigma error of the difference (two independent densities)."""
+        return density_difference_err(self.rho_err_kg_m3)
 
     @property
     def kind(self) -> str:
@@ -123,12 +133,26 @@ class DropSample:
     @property
     def delta_rho_err_kg_m3(self) -> float:
         """1-sigma error of the difference (two independent densities)."""
-        return math.sqrt(2.0) * self.rho_err_kg_m3
+        return density_difference_err(self.rho_err_kg_m3)
 
     @property
     def kind(self) -> str:
         """``"drop"``."""
         return "drop"
+
+
+@dataclass(frozen=True)
+class Instrument:
+    """``[instrument]``: the tensiometer itself.
+
+    Attributes
+    ----------
+    rpm_rel_err : float
+        Relative 1-sigma accuracy of its rotation rate, one scale error common to every speed
+        (a systematic of G0 and Γ; default 1 %, the paper's instrument).
+    """
+
+    rpm_rel_err: float = RPM_RELATIVE_ACCURACY
 
 
 @dataclass(frozen=True)
@@ -183,6 +207,8 @@ class Experiment:
         Recording name -> time of its first frame (``[videos] "name" = {start_s = ...}``).
     model : ModelSettings
         The bead's strain-energy law and fixed law parameters (``[model]``).
+    instrument : Instrument
+        The tensiometer's rotation-rate accuracy (``[instrument]``).
     """
 
     optics: Optics
@@ -193,6 +219,7 @@ class Experiment:
     skip_frames: FrameSkip = field(default_factory=FrameSkip)
     start_times_s: dict[str, float] = field(default_factory=dict)
     model: ModelSettings = field(default_factory=ModelSettings)
+    instrument: Instrument = field(default_factory=Instrument)
 
     @property
     def kind(self) -> str:

@@ -20,7 +20,7 @@ from numpy.typing import ArrayLike
 
 from sdt_pipeline.errors import FitInputError, InputTableError
 from sdt_pipeline.fit.models import ElasticModel, ElasticSource, cauchy_number
-from sdt_pipeline.physics import omega_from_rpm
+from sdt_pipeline.physics import RPM_RELATIVE_ACCURACY, omega_from_rpm
 
 if TYPE_CHECKING:  # the types only: paper.py and result.py import this module
     from sdt_pipeline.fit.paper import Coefficients
@@ -34,13 +34,12 @@ __all__ = [
     "FitOptions",
     "MeasuredSeries",
     "fit_inputs",
+    "format_cell",
     "measured_series",
     "positive",
     "validate_table",
 ]
 
-#: Relative accuracy of the SDT's rotation rate (paper, Sec. IV A: "accurate to 1 %").
-RPM_RELATIVE_ACCURACY = 0.01
 #: Two parameters need at least three points to leave one degree of freedom.
 MIN_POINTS = 3
 
@@ -118,7 +117,7 @@ def _numeric_column(
         what = (
             "is empty/NaN"
             if raw_missing[row]
-            else f"is not a finite number ({table[col].iloc[row]!r})"
+            else f"is not a finite number ({format_cell(table[col].iloc[row])})"
         )
         raise InputTableError(f"{source}: column '{col}' row {row + 1} {what}")
     return values
@@ -138,13 +137,22 @@ def _error_column(table: pd.DataFrame, shape: tuple[int, ...], source: str) -> n
     return err
 
 
+def format_cell(value: object) -> str:
+    """A table cell in a message: a number as a number (``-9000``, not ``np.int64(-9000)``),
+    anything else quoted."""
+    if isinstance(value, int | float | np.number) and not isinstance(value, bool):
+        return f"{float(value):g}"
+    return repr(value)
+
+
 def _check_positive_rows(
     values: np.ndarray, raw: pd.Series, col: str, source: str, rule: str
 ) -> None:
     bad = np.flatnonzero(values <= 0)
     if bad.size:
         raise InputTableError(
-            f"{source}: column '{col}' row {int(bad[0]) + 1} is {raw.iloc[bad[0]]!r}; {rule}"
+            f"{source}: column '{col}' row {int(bad[0]) + 1} is "
+            f"{format_cell(raw.iloc[bad[0]])}; {rule}"
         )
 
 
