@@ -383,6 +383,7 @@ def fit_details(
             f"stat {1e3 * result.Gamma_stat_err_N_m:.2g} mN/m, "
             f"sys {1e3 * result.Gamma_sys_err_N_m:.2g} mN/m",
         ),
+        ("systematic parts", result.systematic_text()),
         ("correlation(G0, Γ)", f"{result.correlation:+.3f} (statistical)"),
         ("method", f"{result.method} ({result.coefficients})"),
         ("model", model),
@@ -398,10 +399,19 @@ def fit_details(
             f"negligible above ω = {omega_buoyancy:.0f} rad/s "
             f"({float(rpm_from_omega(omega_buoyancy)):.0f} rpm)",
         ),
-        ("ρ bead, ρ fluid", f"{sample.rho_bead_kg_m3:g}, {sample.rho_fluid_kg_m3:g} kg/m³"),
+        (
+            "ρ bead, ρ fluid",
+            f"{sample.rho_bead_kg_m3:g}, {sample.rho_fluid_kg_m3:g} kg/m³ "
+            f"(± {sample.rho_err_kg_m3:g} each)",
+        ),
         (
             "optics",
-            f"{optics.pixel_size_um:g} µm/px, n = {optics.refractive_index:g}, axis {optics.axis}",
+            f"{optics.pixel_size_um:g} ± {optics.pixel_size_err_um:g} µm/px, "
+            f"n = {optics.refractive_index:g} ± {optics.refractive_index_err:g}, axis {optics.axis}",
+        ),
+        (
+            "rpm accuracy",
+            f"{100 * experiment.instrument.rpm_rel_err:g} % ([instrument] rpm_rel_err)",
         ),
         ("points used", f"{result.n_used} of {result.n_points}"),
         ("χ²/dof", f"{result.chi2:.3g} / {result.dof} = {result.reduced_chi2:.3g}"),

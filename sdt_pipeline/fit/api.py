@@ -4,7 +4,6 @@ registry (:data:`~sdt_pipeline.fit.registry.METHODS`)."""
 
 from __future__ import annotations
 
-import math
 from collections.abc import Mapping, Sequence
 
 import numpy as np
@@ -24,6 +23,7 @@ from sdt_pipeline.fit.models import ElasticModel, ElasticSource
 from sdt_pipeline.fit.paper import PAPER_MIN_ASPECT_RATIO, Coefficients
 from sdt_pipeline.fit.registry import DEFAULT_METHOD, METHODS
 from sdt_pipeline.fit.result import FitResult
+from sdt_pipeline.physics import density_difference_err
 
 __all__ = ["fit_measurements", "fit_series"]
 
@@ -39,6 +39,9 @@ def fit_series(
     delta_rho_err_kg_m3: float = 0.0,
     rpm_rel_err: float = RPM_RELATIVE_ACCURACY,
     aspect_ratio_rel_sys: float = 0.0,
+    pixel_size_rel_err: float = 0.0,
+    refractive_index_rel_err: float = 0.0,
+    R0_from_images: bool = False,
     method: str = DEFAULT_METHOD,
     coefficients: str | Coefficients = "fe",
     model: ElasticModel | ElasticSource | None = None,
@@ -72,6 +75,13 @@ def fit_series(
         validated accuracy). Propagated, linearised, as two systematic patterns of this
         relative size: a common scale of all d and a ramp from -1 to +1 times it across the
         measured d range. Default 0 (the errors given are complete).
+    pixel_size_rel_err, refractive_index_rel_err : float
+        Relative 1-sigma errors of the pixel size and of the refractive index the aspect
+        ratios (and R0, ``R0_from_images``) were measured with, propagated as systematic
+        parts (:mod:`~sdt_pipeline.fit.systematics`). Default 0.
+    R0_from_images : bool
+        Whether R0 is the bead's volume-equivalent radius measured in the same images (it
+        then scales with the pixel size and as ``n^(-2/3)``). Default False (R0 given).
     method : str
         A name in :data:`METHODS`: ``"forward"`` (:mod:`sdt_pipeline.fit.forward`) or
         ``"paper"`` (:mod:`sdt_pipeline.fit.paper`).
@@ -138,6 +148,9 @@ def fit_series(
         delta_rho_err_kg_m3=delta_rho_err_kg_m3,
         rpm_rel_err=rpm_rel_err,
         aspect_ratio_rel_sys=aspect_ratio_rel_sys,
+        pixel_size_rel_err=pixel_size_rel_err,
+        refractive_index_rel_err=refractive_index_rel_err,
+        R0_from_images=R0_from_images,
     )
     options = FitOptions(
         model=model,
@@ -206,7 +219,7 @@ def fit_measurements(
         R0_m=positive("R0_um", R0_um) * 1e-6,
         R0_err_m=positive("R0_err_um", R0_err_um, allow_zero=True) * 1e-6,
         delta_rho_kg_m3=rho_f - rho_b,
-        delta_rho_err_kg_m3=math.sqrt(2.0) * rho_err,
+        delta_rho_err_kg_m3=density_difference_err(rho_err),
         source=source,
         **options,
     )

@@ -192,6 +192,7 @@ def assemble_result(opt: Optimum, series: MeasuredSeries, inputs: FitInputs) -> 
         law_params=law.values,
         law_params_err=law.errors,
         law_params_interval=law.intervals,
+        systematic_parts=syst.parts,
         _predict=opt.predict,
     )
 

@@ -44,8 +44,9 @@ from sdt_pipeline.fit.drop_checks import (
     shape_consistency,
     trend_test,
 )
-from sdt_pipeline.fit.inputs import RPM_RELATIVE_ACCURACY
+from sdt_pipeline.fit.systematics import variance_share
 from sdt_pipeline.fit.uncertainty import CHI2_P_VALUE_WARNING
+from sdt_pipeline.physics import RPM_RELATIVE_ACCURACY
 
 __all__ = [
     "DROP_METHOD",
@@ -229,6 +230,20 @@ class DropFitResult:
         """Speeds that entered the mean."""
         return int(self.points["used"].sum())
 
+    def share(self, part: SystematicPart) -> float:
+        """The fraction of Γ's total error variance ``part`` makes."""
+        return variance_share(part.rel_err * self.Gamma_N_m, self.Gamma_err_N_m)
+
+    def systematic_text(self) -> str:
+        """The systematic parts and their shares in one line (the report's): the rpm accuracy
+        always, the others when given ("rpm 1 %: Γ 2 % (×2, share 80 %)")."""
+        return "; ".join(
+            f"{s.source} {100 * s.input_rel_err:.2g} %: Γ {100 * s.rel_err:.2g} % "
+            f"(×{s.sensitivity:.3g}, share {100 * self.share(s):.2g} %)"
+            for s in self.systematic
+            if s.source == "rpm" or s.input_rel_err > 0
+        )
+
     def to_dict(self) -> dict[str, object]:
         """JSON-ready dict: Γ (mN/m) and its parts, the combination, checks and points."""
         m = self.mean
@@ -247,7 +262,7 @@ class DropFitResult:
             "weighted": m.weighted,
             "n_points": self.n_points,
             "n_used": self.n_used,
-            "systematic": [s.to_dict() for s in self.systematic],
+            "systematic": [{**s.to_dict(), "share": self.share(s)} for s in self.systematic],
             "omega_trend": self.omega_trend.to_dict(),
             "time_trend": None if self.time_trend is None else self.time_trend.to_dict(),
             "refractive_index_hypothesis": self.index.to_dict(),
@@ -266,8 +281,7 @@ class DropFitResult:
             f"{1e3 * self.Gamma_stat_err_N_m:.2g}, sys {1e3 * self.Gamma_sys_err_N_m:.2g})",
             f"  chi2 = {m.chi2:.4g} for {m.dof} dof (p = {m.p_value:.3g}); statistical error "
             f"scaled by {m.scale:.3g}",
-            "  systematic: "
-            + ", ".join(f"{s.source} {100 * s.rel_err:.2g} %" for s in self.systematic),
+            f"  systematic parts: {self.systematic_text()}",
         ]
         lines += [f"  [{c.status}] {c.name}: {c.text}" for c in self.checks]
         lines.append("  points: rpm, L/D, Gamma [mN/m], err, used")

@@ -261,6 +261,12 @@ class FitInputs:
         Common relative scale error of every omega.
     aspect_ratio_rel_sys : float
         Relative accuracy of the measured d itself (0: none).
+    pixel_size_rel_err, refractive_index_rel_err : float
+        Relative 1-sigma errors of the pixel size and of ``n`` the measurement used (0: not
+        propagated; see :mod:`~sdt_pipeline.fit.systematics`).
+    R0_from_images : bool
+        Whether R0 was measured from the bead's volume in the images (then it scales with
+        the pixel size and as ``n^(-2/3)``).
     """
 
     R0_m: float
@@ -269,6 +275,9 @@ class FitInputs:
     delta_rho_err_kg_m3: float
     rpm_rel_err: float
     aspect_ratio_rel_sys: float
+    pixel_size_rel_err: float = 0.0
+    refractive_index_rel_err: float = 0.0
+    R0_from_images: bool = False
 
     @property
     def k_kg_m(self) -> float:
@@ -281,14 +290,6 @@ class FitInputs:
             omega_rad_s, G0_Pa=G0_Pa, R0_m=self.R0_m, delta_rho_kg_m3=self.delta_rho_kg_m3
         )
 
-    def relative_errors(self) -> tuple[float, float, float]:
-        """Relative errors of R0, delta_rho and the rpm scale (the sources of the systematics)."""
-        return (
-            self.R0_err_m / self.R0_m,
-            self.delta_rho_err_kg_m3 / self.delta_rho_kg_m3,
-            (self.rpm_rel_err),
-        )
-
 
 def fit_inputs(
     *,
@@ -298,6 +299,9 @@ def fit_inputs(
     delta_rho_err_kg_m3: float,
     rpm_rel_err: float,
     aspect_ratio_rel_sys: float,
+    pixel_size_rel_err: float = 0.0,
+    refractive_index_rel_err: float = 0.0,
+    R0_from_images: bool = False,
 ) -> FitInputs:
     """Check the common inputs (each named by its keyword in errors) into :class:`FitInputs`."""
     return FitInputs(
@@ -309,6 +313,11 @@ def fit_inputs(
         aspect_ratio_rel_sys=positive(
             "aspect_ratio_rel_sys", aspect_ratio_rel_sys, allow_zero=True
         ),
+        pixel_size_rel_err=positive("pixel_size_rel_err", pixel_size_rel_err, allow_zero=True),
+        refractive_index_rel_err=positive(
+            "refractive_index_rel_err", refractive_index_rel_err, allow_zero=True
+        ),
+        R0_from_images=bool(R0_from_images),
     )
 
 

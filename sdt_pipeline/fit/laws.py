@@ -32,6 +32,7 @@ import solver
 from sdt_pipeline.errors import FitError, FitInputError
 from sdt_pipeline.fit.inputs import FitInputs, FitOptions, MeasuredSeries
 from sdt_pipeline.fit.result import FitResult, LawComparison, LawFit
+from sdt_pipeline.fit.systematics import ErrorPart
 from solver.law_table import LAW_GRIDS, LawTable
 from solver.laws import LAWS, check_law
 
@@ -228,4 +229,8 @@ def _with_comparison(result: FitResult, comparison: LawComparison) -> FitResult:
         Gamma_err_N_m=math.hypot(result.Gamma_err_N_m, dGamma),
         warnings=(*result.warnings, comparison.verdict),
         law_comparison=comparison,
+        systematic_parts=(
+            *result.systematic_parts,
+            ErrorPart("law", math.nan, math.nan, math.nan, dG0, dGamma),
+        ),
     )

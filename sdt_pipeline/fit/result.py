@@ -16,6 +16,7 @@ from numpy.typing import ArrayLike
 
 from sdt_pipeline.errors import FitError
 from sdt_pipeline.fit.models import cauchy_number
+from sdt_pipeline.fit.systematics import ErrorPart, parts_dicts, parts_text
 from sdt_pipeline.physics import rpm_from_omega
 
 __all__ = ["FECheck", "FitResult", "LawComparison", "LawFit", "LawParameters"]
@@ -156,6 +157,8 @@ class FitResult:
         intervals (see :class:`LawParameters`).
     law_comparison : LawComparison or None
         With ``law="auto"``: every law's fit and the verdict.
+    systematic_parts : tuple of ErrorPart
+        What the systematic errors are made of (:mod:`~sdt_pipeline.fit.systematics`).
     """
 
     method: str
@@ -209,6 +212,7 @@ class FitResult:
     law_params_err: dict[str, float] = field(default_factory=dict)
     law_params_interval: dict[str, tuple[float, float]] = field(default_factory=dict)
     law_comparison: LawComparison | None = None
+    systematic_parts: tuple[ErrorPart, ...] = ()
     _predict: Callable[[np.ndarray], np.ndarray] | None = field(default=None, repr=False)
     _contour: Callable[[float], np.ndarray] | None = field(default=None, repr=False)
 
@@ -326,6 +330,7 @@ class FitResult:
             "delta_rho_kg_m3": self.delta_rho_kg_m3,
             "delta_rho_err_kg_m3": self.delta_rho_err_kg_m3,
             "rpm_rel_err": self.rpm_rel_err,
+            "systematic": parts_dicts(self),
             "A_s": self.A_s,
             "A_err_s": self.A_err_s,
             "B": self.B,
@@ -338,6 +343,10 @@ class FitResult:
             "fe_check": None if self.fe_check is None else self.fe_check.to_dict(),
         }
         return out
+
+    def systematic_text(self) -> str:
+        """The systematic parts and their shares in one line (the reports')."""
+        return parts_text(self)
 
     def _law_lines(self) -> list[str]:
         """The law and its parameters, and the comparison of the laws (``law="auto"``); none
@@ -381,6 +390,7 @@ class FitResult:
             f"  inputs: R0 = {1e6 * self.R0_m:.4g} ± {1e6 * self.R0_err_m:.2g} um,"
             f" delta_rho = {self.delta_rho_kg_m3:.4g} ± {self.delta_rho_err_kg_m3:.2g} kg/m3,"
             f" rpm accuracy {100 * self.rpm_rel_err:.3g} % (common scale error)",
+            f"  systematic parts: {self.systematic_text()}",
         ]
         if self.method == "paper":
             lines.append(

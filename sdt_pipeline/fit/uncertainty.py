@@ -6,11 +6,10 @@ points scatter improbably far beyond their error bars (:func:`error_scale`); and
 profile-likelihood intervals, where chi² rises by ``PROFILE_DELTA_CHI2`` (times that scale)
 with the other parameter re-optimised (:func:`profile_intervals`).
 
-*Systematic* (:func:`systematic_errors`): the data fix ``alpha_i / omega_i² = delta_rho R0² /
-G0`` and ``beta`` exactly, so relative errors of R0, of delta_rho and a common scale error of
-the omegas move ``ln G0`` by ``2, 1, 2`` times and ``ln Gamma`` by ``3, 1, 2`` times
-themselves, fully correlated; the shape measurement's own bias is propagated through the
-fit's linearisation (:func:`shape_bias_covariance`).
+*Systematic* (:func:`systematic_errors`): one part per stated input error (R0, delta_rho, the
+rpm scale, the pixel size, the refractive index: :mod:`sdt_pipeline.fit.systematics`), and
+the shape measurement's own bias propagated through the fit's linearisation
+(:func:`shape_bias_covariance`).
 """
 
 from __future__ import annotations
@@ -23,6 +22,7 @@ import numpy as np
 
 from sdt_pipeline.fit.inputs import FitInputs
 from sdt_pipeline.fit.problem import LeastSquaresProblem, minimize_1d, minimize_nd
+from sdt_pipeline.fit.systematics import ErrorPart, input_parts
 
 __all__ = [
     "CHI2_P_VALUE_WARNING",
@@ -123,15 +123,16 @@ def statistical_errors(
 
 @dataclass(frozen=True)
 class SystematicErrors:
-    """1-sigma systematic errors of G0 and Gamma, their covariance (the parts are fully
-    correlated), and the shape measurement's variance of beta and of any further fitted
-    parameter (a law's, in ``var_rest_shape``)."""
+    """1-sigma systematic errors of G0 and Gamma, their covariance (each part is fully
+    correlated), the shape measurement's and the refractive index's variance of beta and of
+    any further fitted parameter (a law's, in ``var_rest_shape``), and the parts."""
 
     G0: float
     Gamma: float
     cov_G0_Gamma: float
     var_beta_shape: float
     var_rest_shape: tuple[float, ...] = ()
+    parts: tuple[ErrorPart, ...] = ()
 
 
 def shape_bias_covariance(
@@ -161,25 +162,38 @@ def systematic_errors(
     Gamma_N_m: float,
     beta: float,
 ) -> SystematicErrors:
-    """The systematic errors from R0, delta_rho, the rpm scale and the shape measurement."""
-    R0, G0, Gamma = inputs.R0_m, G0_Pa, Gamma_N_m
-    rR, rr, rs = inputs.relative_errors()
-    relG, relGam = math.hypot(2 * rR, rr, 2 * rs), math.hypot(3 * rR, rr, 2 * rs)
-    # The systematic parts are fully correlated (each source moves G0 and Gamma the same way).
-    cov_sys = G0 * Gamma * (2 * rR * 3 * rR + rr * rr + 4 * rs * rs)
+    """The systematic errors: each stated input error's part
+    (:func:`~sdt_pipeline.fit.systematics.input_parts`) and the shape measurement's."""
+    R0, G0 = inputs.R0_m, G0_Pa
+    parts, index_shift = input_parts(
+        inputs, problem.d, problem.sigma, jacobian, G0_Pa=G0, beta=beta
+    )
     # The shape measurement's own bias, propagated through the fit's linearisation.
     cm = shape_bias_covariance(jacobian, problem.d, problem.sigma, inputs.aspect_ratio_rel_sys)
-    var_G0_shape = G0**2 * cm[0, 0]
-    var_Gamma_shape = (R0 * G0) ** 2 * (beta**2 * cm[0, 0] + cm[1, 1] + 2 * beta * cm[0, 1])
-    G0_sys = math.sqrt((relG * G0) ** 2 + max(var_G0_shape, 0.0))
-    Gamma_sys = math.sqrt((relGam * Gamma) ** 2 + max(var_Gamma_shape, 0.0))
-    cov_sys += G0 * R0 * G0 * (beta * cm[0, 0] + cm[0, 1])
+    var_G0_shape = max(G0**2 * cm[0, 0], 0.0)
+    var_Gamma_shape = max(
+        (R0 * G0) ** 2 * (beta**2 * cm[0, 0] + cm[1, 1] + 2 * beta * cm[0, 1]), 0.0
+    )
+    rel = inputs.aspect_ratio_rel_sys
+    shape = ErrorPart(
+        "shape",
+        rel,
+        math.sqrt(var_G0_shape) / (G0 * rel) if rel > 0 else 0.0,
+        math.sqrt(var_Gamma_shape) / (Gamma_N_m * rel) if rel > 0 and Gamma_N_m > 0 else 0.0,
+        math.sqrt(var_G0_shape),
+        math.sqrt(var_Gamma_shape),
+        G0 * R0 * G0 * (beta * cm[0, 0] + cm[0, 1]),
+    )
+    parts = (*parts, shape)
+    # the refractive index moves the law's parameters too (fully correlated with G0's part)
+    index_var = np.where(np.isfinite(index_shift), index_shift, 0.0) ** 2
     return SystematicErrors(
-        G0=G0_sys,
-        Gamma=Gamma_sys,
-        cov_G0_Gamma=cov_sys,
-        var_beta_shape=cm[1, 1],
-        var_rest_shape=tuple(float(cm[i, i]) for i in range(2, cm.shape[0])),
+        G0=math.sqrt(sum(p.G0_err_Pa**2 for p in parts)),
+        Gamma=math.sqrt(sum(p.Gamma_err_N_m**2 for p in parts)),
+        cov_G0_Gamma=sum(p.cov_G0_Gamma for p in parts),
+        var_beta_shape=cm[1, 1] + float(index_var[1]),
+        var_rest_shape=tuple(float(cm[i, i] + index_var[i]) for i in range(2, cm.shape[0])),
+        parts=parts,
     )
 
 

@@ -251,13 +251,18 @@ def _too_few_speeds(to_fit: pd.DataFrame, measurements: pd.DataFrame, issues: li
 
 def _fit(bead: BeadPlan, to_fit: pd.DataFrame, r0: BeadR0, options: AnalyzeOptions) -> FitResult:
     """G0 and Γ of the bead from the speeds ``to_fit`` (as ``sdt-fit measurements.csv``)."""
-    sample = bead.experiment.sample
+    sample, optics = bead.experiment.sample, bead.experiment.optics
     return fit_measurements(
         to_fit,
         R0_um=r0.R0_um,
         R0_err_um=r0.R0_err_um,
         rho_bead_kg_m3=sample.rho_bead_kg_m3,
         rho_fluid_kg_m3=sample.rho_fluid_kg_m3,
+        rho_err_kg_m3=sample.rho_err_kg_m3,
+        rpm_rel_err=bead.experiment.instrument.rpm_rel_err,
+        pixel_size_rel_err=optics.pixel_size_err_um / optics.pixel_size_um,
+        refractive_index_rel_err=optics.refractive_index_err / optics.refractive_index,
+        R0_from_images=r0.source == "volume",
         method=options.method,
         aspect_ratio_rel_sys=ASPECT_RATIO_REL_ACCURACY,
         # None: the fit runs its direct DOLFINx check when DOLFINx is there.

@@ -148,6 +148,7 @@ def _fit(bead: BeadPlan, measurements: pd.DataFrame) -> DropFitResult:
         refractive_index_err=optics.refractive_index_err,
         pixel_size_um=optics.pixel_size_um,
         pixel_size_err_um=optics.pixel_size_err_um,
+        rpm_rel_err=bead.experiment.instrument.rpm_rel_err,
         source=str(bead.out_dir / "measurements.csv"),
     )
 
@@ -300,9 +301,9 @@ def _details(bead: BeadPlan, result: DropFitResult, frames: pd.DataFrame) -> lis
     return [
         ("Γ errors", f"stat {1e3 * result.Gamma_stat_err_N_m:.2g} mN/m "
          f"(Birge scale {m.scale:.3g}), sys {1e3 * result.Gamma_sys_err_N_m:.2g} mN/m"),
-        ("systematic parts", ", ".join(
-            f"{s.source} {100 * s.rel_err:.2g} % (×{s.sensitivity:.3g})" for s in result.systematic
-        )),
+        ("systematic parts", result.systematic_text()),
+        ("rpm accuracy", f"{100 * bead.experiment.instrument.rpm_rel_err:g} % ([instrument] "
+         "rpm_rel_err)"),
         ("χ²/dof", f"{m.chi2:.3g} / {m.dof} (p = {m.p_value:.2g})"),
         ("speeds used", f"{result.n_used} of {result.n_points}"),
         ("per-frame method", methods or "–"),

@@ -1,0 +1,182 @@
+"""The systematic parts of a bead's G0 and Γ, one per stated input error, each with its share.
+
+The data fix ``alpha_i / omega_i² = delta_rho R0² / G0`` and ``beta`` exactly, so a relative
+error ``r`` of an input moves ``ln G0`` and ``ln Γ`` (``Γ = beta R0 G0``) by fixed multiples
+of it, fully correlated (the *sensitivities* ``d ln G0 / d ln x``, ``d ln Γ / d ln x``):
+
+* ``R0`` (its own error): 2 and 3; ``delta_rho``: 1 and 1; ``rpm`` (one scale error of every
+  omega): 2 and 2.
+* ``pixel_size``: only through R0 when R0 is measured from the bead's volume (R0 ∝ pixel
+  size): 2 and 3; none when R0 is given (the aspect ratio is a ratio of lengths).
+* ``refractive_index``: the across-axis lengths are divided by ``n``, so every measured
+  ``d`` scales as ``n`` (a common scale of the data, propagated through the fit's
+  linearisation, ``pinv(J) @ (d / sigma)``) and a volume-measured R0 as ``n^(-2/3)``.
+* ``shape``: the shape measurement's own bias (:func:`~sdt_pipeline.fit.uncertainty.
+  shape_bias_covariance`), and ``law``: the spread across elastic laws the data cannot tell
+  apart (``law="auto"``).
+
+Each part's *share* is its variance over the total variance of the value (statistical and
+systematic): what the error is made of, on the report and in ``fit.json``.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from sdt_pipeline.fit.inputs import FitInputs
+
+if TYPE_CHECKING:  # the type only: result.py imports this module
+    from sdt_pipeline.fit.result import FitResult
+
+__all__ = [
+    "R0_VOLUME_INDEX_EXPONENT",
+    "ErrorPart",
+    "input_parts",
+    "parts_dicts",
+    "parts_text",
+    "variance_share",
+]
+
+#: ``d ln R0 / d ln n`` of a volume-measured R0: the volume is ``∝ length × width²`` and each
+#: across-axis width is divided by ``n``, so ``R0³ ∝ n⁻²``.
+R0_VOLUME_INDEX_EXPONENT = -2.0 / 3.0
+
+
+def variance_share(part: float, total: float) -> float:
+    """``(part / total)²``: the fraction of a total error's variance one part makes (nan
+    without a total)."""
+    return (part / total) ** 2 if total > 0 and math.isfinite(total) else math.nan
+
+
+@dataclass(frozen=True)
+class ErrorPart:
+    """One systematic source of a bead's G0 and Γ.
+
+    Attributes
+    ----------
+    source : str
+        ``"R0"``, ``"delta_rho"``, ``"rpm"``, ``"pixel_size"``, ``"refractive_index"``,
+        ``"shape"`` or ``"law"``.
+    input_rel_err : float
+        Relative 1-sigma error of the input (nan for ``law``).
+    G0_sensitivity, Gamma_sensitivity : float
+        ``d ln G0 / d ln input`` and ``d ln Γ / d ln input`` (for ``shape``, the rms over
+        its two patterns; nan for ``law``).
+    G0_err_Pa, Gamma_err_N_m : float
+        The 1-sigma error it gives G0 and Γ.
+    cov_G0_Gamma : float
+        Its covariance of G0 and Γ (Pa·N/m).
+    """
+
+    source: str
+    input_rel_err: float
+    G0_sensitivity: float
+    Gamma_sensitivity: float
+    G0_err_Pa: float
+    Gamma_err_N_m: float
+    cov_G0_Gamma: float = 0.0
+
+    def to_dict(self, *, G0_Pa: float, Gamma_N_m: float, G0_err_Pa: float,
+                Gamma_err_N_m: float) -> dict[str, object]:  # fmt: skip
+        """JSON-ready, with the relative errors and the shares of the totals given."""
+        return {
+            "source": self.source,
+            "input_rel_err": self.input_rel_err,
+            "G0_sensitivity": self.G0_sensitivity,
+            "Gamma_sensitivity": self.Gamma_sensitivity,
+            "G0_rel_err": self.G0_err_Pa / G0_Pa if G0_Pa > 0 else math.nan,
+            "Gamma_rel_err": self.Gamma_err_N_m / Gamma_N_m if Gamma_N_m > 0 else math.nan,
+            "G0_share": variance_share(self.G0_err_Pa, G0_err_Pa),
+            "Gamma_share": variance_share(self.Gamma_err_N_m, Gamma_err_N_m),
+        }
+
+
+def _linear_part(source: str, rel: float, sG: float, sGam: float, G0: float, Gamma: float):
+    """A part whose input moves ``ln G0`` and ``ln Γ`` by ``sG`` and ``sGam`` times ``rel``."""
+    dG, dGam = sG * rel * G0, sGam * rel * Gamma
+    return ErrorPart(source, rel, sG, sGam, abs(dG), abs(dGam), dG * dGam)
+
+
+def _index_part(
+    inputs: FitInputs, d: np.ndarray, sigma: np.ndarray, J: np.ndarray, *, G0: float, beta: float
+) -> tuple[ErrorPart, np.ndarray]:
+    """The refractive index's part, and its shift of the fitted parameters per unit ``δn/n``
+    (for the law parameters' errors)."""
+    rel, R0 = inputs.refractive_index_rel_err, inputs.R0_m
+    if d.size >= 2 and np.all(np.isfinite(J)):
+        shift = np.linalg.pinv(J) @ (d / sigma)  # every d scaled by (1 + δn/n)
+    else:
+        shift = np.full(J.shape[1], math.nan)
+    r_exp = R0_VOLUME_INDEX_EXPONENT if inputs.R0_from_images else 0.0
+    du = float(shift[0]) + 2.0 * r_exp  # G0 ∝ R0² at fixed data
+    # Γ = beta R0 G0: absolute per unit δn/n (beta may be 0)
+    dGamma = R0 * G0 * (beta * (float(shift[0]) + 3.0 * r_exp) + float(shift[1]))
+    Gamma = beta * R0 * G0
+    sGam = dGamma / Gamma if Gamma > 0 else math.nan
+    dG, dGam = du * rel * G0, dGamma * rel
+    part = ErrorPart("refractive_index", rel, du, sGam, abs(dG), abs(dGam), dG * dGam)
+    return part, shift * rel
+
+
+def input_parts(
+    inputs: FitInputs,
+    d: np.ndarray,
+    sigma: np.ndarray,
+    J: np.ndarray,
+    *,
+    G0_Pa: float,
+    beta: float,
+) -> tuple[tuple[ErrorPart, ...], np.ndarray]:
+    """The parts of the stated input errors (see the module doc), and the refractive index's
+    shift of every fitted parameter (1 sigma; its square adds to their systematic variance).
+
+    ``d, sigma, J``: the fitted points, their errors and the Jacobian of the weighted
+    residuals at the optimum.
+    """
+    G0, R0 = G0_Pa, inputs.R0_m
+    Gamma = beta * R0 * G0
+    pixel = (2.0, 3.0) if inputs.R0_from_images else (0.0, 0.0)
+    parts = [
+        _linear_part("R0", inputs.R0_err_m / R0, 2.0, 3.0, G0, Gamma),
+        _linear_part(
+            "delta_rho", inputs.delta_rho_err_kg_m3 / inputs.delta_rho_kg_m3, 1.0, 1.0, G0, Gamma
+        ),
+        _linear_part("rpm", inputs.rpm_rel_err, 2.0, 2.0, G0, Gamma),
+        _linear_part("pixel_size", inputs.pixel_size_rel_err, *pixel, G0, Gamma),
+    ]
+    index, shift = _index_part(inputs, d, sigma, J, G0=G0, beta=beta)
+    return (*parts, index), shift
+
+
+def _totals(result: FitResult) -> dict[str, float]:
+    return {"G0_Pa": result.G0_Pa, "Gamma_N_m": result.Gamma_N_m,
+            "G0_err_Pa": result.G0_err_Pa, "Gamma_err_N_m": result.Gamma_err_N_m}  # fmt: skip
+
+
+def parts_dicts(result: FitResult) -> list[dict[str, object]]:
+    """A fit's systematic parts as JSON-ready dicts, with their shares of its total errors."""
+    return [p.to_dict(**_totals(result)) for p in result.systematic_parts]
+
+
+def parts_text(result: FitResult) -> str:
+    """A fit's systematic parts in one line: each input error, what it gives G0 and Γ, and its
+    share of their errors ("rpm 1 %: G0 2 %, Γ 2 % (share 61 %, 58 %)"); the rpm accuracy
+    always, other parts when they give something."""
+    out = []
+    for p, d in zip(result.systematic_parts, parts_dicts(result), strict=True):
+        if p.source != "rpm" and p.G0_err_Pa == 0 and p.Gamma_err_N_m == 0:
+            continue
+        given = "" if math.isnan(p.input_rel_err) else f" {_pct(p.input_rel_err)}"
+        out.append(
+            f"{p.source}{given}: G0 {_pct(d['G0_rel_err'])}, Γ {_pct(d['Gamma_rel_err'])}"
+            f" (share {_pct(d['G0_share'])}, {_pct(d['Gamma_share'])})"
+        )
+    return "; ".join(out)
+
+
+def _pct(x: float) -> str:
+    return "–" if not math.isfinite(x) else f"{100 * x:.2g} %"
