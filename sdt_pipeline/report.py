@@ -407,7 +407,8 @@ def fit_details(
         (
             "optics",
             f"{optics.pixel_size_um:g} ± {optics.pixel_size_err_um:g} µm/px, "
-            f"n = {optics.refractive_index:g} ± {optics.refractive_index_err:g}, axis {optics.axis}",
+            f"n = {optics.refractive_index:g} ± {optics.refractive_index_err:g}, "
+            f"axis {optics.axis}",
         ),
         (
             "rpm accuracy",

@@ -197,7 +197,8 @@ def _fit_result(**fields) -> SimpleNamespace:
 
 
 def test_fit_headline_and_details():
-    result = _fit_result()
+    parts = "rpm 1 %: G0 2 %, Γ 2 % (share 50 %, 40 %)"
+    result = _fit_result(systematic_text=lambda: parts)
     assert fit_headline(result) == (
         ("G0", "12.34 ± 0.41 Pa"),
         ("Γ", "31.2 ± 3.1 mN/m"),
@@ -218,6 +219,8 @@ def test_fit_headline_and_details():
     assert details["buoyancy"] == "negligible above ω = 628 rad/s (6000 rpm)"
     assert details["model"] == "FE table" and details["points used"] == "4 of 5"
     assert details["settings"] == str(Path("a/experiment.toml"))
+    assert details["systematic parts"] == parts
+    assert details["rpm accuracy"] == "1 % ([instrument] rpm_rel_err)"
     unmeasured = dataclasses.replace(r0, spread_rel=math.nan)
     details = dict(
         fit_details(result, r0=unmeasured, R0_source="x", experiment=experiment, model="m")

@@ -55,8 +55,10 @@ def test_pixel_size_one_percent_with_R0_from_the_volume():
     d = _d()
     vol = _fit(d, pixel_size_rel_err=0.01, R0_from_images=True, rpm_rel_err=0.0)
     part = _part(vol, "pixel_size")
-    assert part["G0_rel_err"] == pytest.approx(0.02) and part["Gamma_rel_err"] == pytest.approx(0.03)
-    assert vol.G0_sys_err_Pa >= 0.02 * vol.G0_Pa and vol.Gamma_sys_err_N_m >= 0.03 * vol.Gamma_N_m
+    assert part["G0_rel_err"] == pytest.approx(0.02)
+    assert part["Gamma_rel_err"] == pytest.approx(0.03)
+    assert vol.G0_sys_err_Pa >= 0.02 * vol.G0_Pa
+    assert vol.Gamma_sys_err_N_m >= 0.03 * vol.Gamma_N_m
     moved = _fit(d, R0_m=R0 * 1.01, rpm_rel_err=0.0)  # a pixel 1 % larger: R0 1 % larger
     assert moved.G0_Pa / vol.G0_Pa - 1 == pytest.approx(0.02, rel=0.02)
     assert moved.Gamma_N_m / vol.Gamma_N_m - 1 == pytest.approx(0.0303, rel=0.02)
@@ -73,9 +75,7 @@ def test_parts_add_up_and_shares_say_what_the_error_is_made_of():
     assert [p["source"] for p in parts] == [
         "R0", "delta_rho", "rpm", "pixel_size", "refractive_index", "shape"
     ]  # fmt: skip
-    assert math.hypot(*(p["G0_rel_err"] for p in parts)) * r.G0_Pa == pytest.approx(
-        r.G0_sys_err_Pa
-    )
+    assert math.hypot(*(p["G0_rel_err"] for p in parts)) * r.G0_Pa == pytest.approx(r.G0_sys_err_Pa)
     assert math.hypot(*(p["Gamma_rel_err"] for p in parts)) * r.Gamma_N_m == pytest.approx(
         r.Gamma_sys_err_N_m
     )
@@ -94,16 +94,16 @@ def test_rpm_accuracy_is_shown_even_when_zero():
 def test_settings_reach_the_bead_and_drop_fits(tmp_path):
     """[instrument] rpm_rel_err, rho_err_kg_m3 and the optics errors enter the bead's and the
     drop's systematic parts, fit.json and report.html (D1 with rpm_rel_err = 0.001: Γ's
-    error at most 0.5 %)."""
-    from sample_copies import SAMPLE, copy_bead
+    error at most 0.5 %); a drop's short warning texts are not empty."""
+    from sample_copies import SAMPLE, copy_bead, optics_line
 
     from sdt_pipeline.cli.analyze import main as analyze
 
     copy_bead(tmp_path / "in" / "D1", ("5000", "7000", "9000", "11000"), bead="D1",
               edit=lambda t: t + "[instrument]\nrpm_rel_err = 0.001\n")  # fmt: skip
-    copy_bead(tmp_path / "in" / "B2", ("6000", "10000", "15000"), bead="B2",
-              edit=lambda t: t.replace("[sample]", "[sample]\nrho_err_kg_m3 = 4.5").replace(
-                  'axis = "horizontal"', 'axis = "horizontal"\npixel_size_err_um = 0.046'))  # fmt: skip
+    errors = optics_line("pixel_size_err_um = 0.046")
+    edit = lambda t: errors(t).replace("[sample]", "[sample]\nrho_err_kg_m3 = 4.5")  # noqa: E731
+    copy_bead(tmp_path / "in" / "B2", ("6000", "10000", "15000"), bead="B2", edit=edit)
     assert SAMPLE.is_dir()
     code = analyze([str(tmp_path / "in"), "--out", str(tmp_path / "out"), "--no-fem"])
     assert code == 0
@@ -112,6 +112,9 @@ def test_settings_reach_the_bead_and_drop_fits(tmp_path):
     assert drop["Gamma_err_mN_m"] <= 0.005 * drop["Gamma_mN_m"]
     rpm = next(p for p in drop["systematic"] if p["source"] == "rpm")
     assert rpm["input_rel_err"] == 0.001 and 0 < rpm["share"] < 1
+    shorts = [w["short"] for w in json.loads((tmp_path / "out" / "D1" / "fit.json").read_text())[
+        "bead_warnings"]]  # fmt: skip
+    assert "5000 rpm flagged buoyancy" in shorts  # not "5000 rpm flagged "
     page = (tmp_path / "out" / "D1" / "report.html").read_text()
     assert "0.1 % ([instrument] rpm_rel_err)" in page and "rpm 0.1 %: Γ 0.2 %" in page
     bead = json.loads((tmp_path / "out" / "B2" / "fit.json").read_text())

@@ -223,6 +223,7 @@ def bead_line(bead: BeadOutcome, out_dir: Path) -> str:
         parts.append(f"{len(worth)} warning{'s' if len(worth) > 1 else ''}: {words}")
     if n := bead.recordings_skipped:
         parts.append(f"{n} recording(s) skipped")
+    parts.extend(bead.unmatched_entries)
     parts.append(f"report: {out_dir / bead.name / 'report.html'}")
     return "; ".join(parts)
 

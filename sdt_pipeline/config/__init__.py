@@ -41,7 +41,7 @@ Modules: :mod:`~sdt_pipeline.config.settings` (the frozen dataclasses: :class:`O
 :func:`load_experiment`), :mod:`~sdt_pipeline.config.ranges` (the plausible value of each key).
 """
 
-from sdt_pipeline.config.load import load_experiment
+from sdt_pipeline.config.load import declared_kind, load_experiment
 from sdt_pipeline.config.settings import (
     AXIS_CHOICES,
     CONFIG_NAME,
@@ -68,5 +68,6 @@ __all__ = [
     "ModelSettings",
     "Optics",
     "Sample",
+    "declared_kind",
     "load_experiment",
 ]

@@ -27,7 +27,7 @@ from sdt_pipeline.config.settings import (
 from sdt_pipeline.errors import ConfigError
 from solver.laws import LAWS
 
-__all__ = ["load_experiment"]
+__all__ = ["declared_kind", "load_experiment"]
 
 _OPTICS_KEYS = {
     "pixel_size_um",
@@ -365,6 +365,23 @@ def _model(entries: dict[str, tuple[Any, Path]]) -> ModelSettings:
             where = f"{entries[key][1]}: [model] {key}"
             raise ConfigError(f"{where} is a parameter of {owner[key]}, not of law = {law!r}")
     return ModelSettings(law=law, law_params=params)
+
+
+def declared_kind(
+    bead_dir: str | Path,
+    top_dir: str | Path | None = None,
+    *,
+    shared_file: str | Path | None = None,
+) -> str | None:
+    """``"bead"`` or ``"drop"`` as the settings of ``bead_dir`` declare it (``[sample] kind``),
+    read even when the settings are otherwise wrong; None when the files cannot be read or
+    the kind is not one of :data:`SAMPLE_KINDS` (arguments as :func:`load_experiment`)."""
+    try:
+        paths = _settings_files(Path(bead_dir), top_dir, shared_file)
+        merged = _merge([(p, _read_toml(p)) for p in paths])
+        return _kind(merged["sample"])
+    except (ConfigError, ValueError):
+        return None
 
 
 def load_experiment(

@@ -461,7 +461,7 @@ def fit_drop(
     table = measurements.reset_index(drop=True)
     used, speed_warnings = _used_rows(table, excluded_flags)
     if not used.any():
-        raise FitError(f"{source}: no speed with a Γ at equilibrium to combine")
+        raise FitError(_nothing_to_combine(table, speed_warnings, excluded_flags))
     points, mean, weights = _combine(table, used)
     systematic = _systematics(
         points[used],
@@ -494,6 +494,24 @@ def fit_drop(
         speed_warnings=tuple(speed_warnings),
         fit_warnings=tuple(_fit_warnings(mean, checks)),
     )
+
+
+def _nothing_to_combine(
+    table: pd.DataFrame, speed_warnings: Sequence[str], excluded: Sequence[str]
+) -> str:
+    """Why no speed gives the drop's Γ, speed by speed, and what the flags that left them out
+    mean (the user's next step: record until Γ is steady, for a relaxing drop)."""
+    words = {w for cell in table.get("flags", pd.Series(dtype=str)) for w in flags.split(cell)}
+    meanings = [f"{w}: {flags.RPM_FLAGS[w]}" for w in sorted(words & set(excluded))
+                if w in flags.RPM_FLAGS]  # fmt: skip
+    advice = (
+        "; record each speed until Γ is steady (a longer recording, or a longer wait after "
+        "each speed change)"
+        if "not_equilibrated" in words
+        else ""
+    )
+    why = "; ".join([*speed_warnings, *meanings])
+    return f"no speed with a Γ at equilibrium to combine ({why}){advice}"
 
 
 def _fit_warnings(mean: WeightedMean, checks: Sequence[Check]) -> list[str]:

@@ -438,5 +438,20 @@ def finish_drop_recording(
         raise RecordingError(
             f"{recording.path}: the drop could not be measured in any frame ({common} in "
             f"{words.count(common) if words else len(df)} of {len(df)} frames)"
+            + (_imaging_fix(df, experiment) if common == "imaging_mismatch" else "")
         )
     return df
+
+
+def _imaging_fix(df: pd.DataFrame, experiment: Experiment) -> str:
+    """The key to change when the frames contradict ``[optics] imaging``."""
+    seen = df.loc[df["imaging_mismatch"].astype(bool), "imaging_detected"].astype(str)
+    seen = seen[seen != ""]
+    said = experiment.optics.imaging
+    if seen.empty:
+        return f': the frames contradict [optics] imaging = "{said}"'
+    detected = seen.mode().iloc[0]
+    return (
+        f': the frames show {detected} imaging, not [optics] imaging = "{said}"; '
+        f'set [optics] imaging = "{detected}"'
+    )

@@ -35,6 +35,7 @@ from sdt_pipeline.pipeline.status import (
     Issue,
     check_issues,
     fit_issues,
+    plan_issues,
     speed_issues,
     status_of,
     worth_changing,
@@ -74,6 +75,11 @@ class BeadOutcome:
     def recordings_skipped(self) -> int:
         """How many of the bead's recordings were skipped (unreadable, no rpm...)."""
         return sum(i.kind == "recording_skipped" for i in self.issues)
+
+    @property
+    def unmatched_entries(self) -> tuple[str, ...]:
+        """The bead's settings entries that match no recording, in a few words each."""
+        return tuple(i.terminal for i in self.issues if i.kind == "setting_unmatched")
 
 
 def finish_bead_cached(
@@ -154,7 +160,7 @@ def _with_library_warnings(outcome: BeadOutcome, library: tuple[str, ...]) -> Be
 
 def _plan_issues(bead: BeadPlan) -> list[Issue]:
     """The recordings left out while listing them (no rpm...)."""
-    return [Issue(p, "info", p, "recording_skipped") for p in bead.problems]
+    return plan_issues(bead.problems, bead.unmatched)
 
 
 def _failed(
@@ -169,7 +175,7 @@ def _failed(
     tables this run ``written`` (so that its folder does not mix runs)."""
     log.info("%s: failed: %s", bead.name, message, extra={"bead_outcome": True})
     texts = tuple(i.text for i in issues)
-    row = outputs.failed_row(bead.name, message, texts)
+    row = outputs.failed_row(bead.name, message, texts, kind=bead.kind)
     try:
         outputs.remove_stale_results(bead.out_dir, keep=written)
         outputs.write_failure_report(bead, message, texts, measurements)
@@ -181,7 +187,7 @@ def _failed(
 def _skipped(bead: BeadPlan, reason: str) -> BeadOutcome:
     """A bead with nothing to analyse: its report says why."""
     log.info("%s: skipped: %s", bead.name, reason, extra={"bead_outcome": True})
-    row = outputs.failed_row(bead.name, reason, (), status="skipped")
+    row = outputs.failed_row(bead.name, reason, (), status="skipped", kind=bead.kind)
     try:
         outputs.remove_stale_results(bead.out_dir, keep=())
         outputs.write_failure_report(bead, reason, (), None, status="skipped")

@@ -207,6 +207,7 @@ def bead_key(bead: BeadPlan, analyses: BeadAnalyses, options: AnalyzeOptions) ->
             for r in bead.recordings
         ],
         "problems": list(bead.problems),
+        "unmatched": list(bead.unmatched),
         "sources": [str(p) for p in bead.experiment.sources],
         "options": [options.method, options.overlays, options.use_fem],
         # a rebuilt model table invalidates the fits

@@ -41,7 +41,13 @@ from sdt_pipeline.pipeline.cache import (
 from sdt_pipeline.pipeline.drop_overlays import write_drop_overlays
 from sdt_pipeline.pipeline.plan import AnalyzeOptions, BeadPlan
 from sdt_pipeline.pipeline.run import RunIdentity
-from sdt_pipeline.pipeline.status import NEUTRAL_FLAGS, Issue, status_of, worth_changing
+from sdt_pipeline.pipeline.status import (
+    NEUTRAL_FLAGS,
+    Issue,
+    plan_issues,
+    status_of,
+    worth_changing,
+)
 from sdt_pipeline.report_drop import DropCurve, DropReport, render_drop_html
 from solver.drop_model import DropModel
 
@@ -103,7 +109,7 @@ def finish_drop(
     """Aggregate per rpm, combine Γ, check, draw and write everything of one drop."""
     if bead.skip_reason is not None:
         return _failed(bead, bead.skip_reason, status="skipped")
-    issues = [Issue(p, "info", p, "recording_skipped") for p in bead.problems]
+    issues = plan_issues(bead.problems, bead.unmatched)
     if bead.error is not None or analyses.write_error is not None:
         return _failed(bead, bead.error or analyses.write_error, issues)
     issues += outputs.skipped_issues(analyses)
@@ -169,7 +175,7 @@ def _speed_issues(measurements: pd.DataFrame) -> list[Issue]:
             issues.append(Issue(text, "warning", f"{rpm} left out ({', '.join(out)})", "speed"))
         elif shown := [w for w in words if w not in flags.INFORMATIVE_FLAGS]:
             worrying = [w for w in shown if w not in NEUTRAL_FLAGS]
-            short = f"{rpm} flagged {', '.join(worrying)}"
+            short = f"{rpm} flagged {', '.join(worrying or shown)}"
             severity = "warning" if worrying else "info"
             issues.append(Issue(f"{label}: flagged {', '.join(shown)}", severity, short, "speed"))
     return issues
@@ -362,7 +368,7 @@ def _failed(
     run's results stay but the tables this run ``written``."""
     log.info("%s: %s: %s", bead.name, status, message, extra={"bead_outcome": True})
     texts = tuple(i.text for i in issues)
-    row = {**outputs.failed_row(bead.name, message, texts, status=status), "kind": "drop"}
+    row = outputs.failed_row(bead.name, message, texts, status=status, kind="drop")
     try:
         outputs.remove_stale_results(bead.out_dir, keep=written)
         page = render_drop_html(

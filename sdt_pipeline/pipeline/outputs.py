@@ -46,7 +46,7 @@ log = logging.getLogger(__name__)
 
 SUMMARY_COLUMNS = (
     "bead",
-    # "bead" or "drop" ([sample] kind; empty when the settings did not load); G0, beta empty
+    # "bead" or "drop" ([sample] kind; empty when not even it could be read); G0, beta empty
     # for a drop
     "kind",
     "status",
@@ -222,11 +222,13 @@ def fitted_row(
     }
 
 
-def failed_row(name: str, message: str, warnings: Sequence[str], *, status: str = "failed") -> dict:
-    """The summary row of a failed (or skipped) bead: why, including the recordings skipped on
-    the way."""
+def failed_row(
+    name: str, message: str, warnings: Sequence[str], *, status: str = "failed", kind: str = ""
+) -> dict:
+    """The summary row of a failed (or skipped) bead or drop (``kind``): why, including the
+    recordings skipped on the way."""
     row = dict.fromkeys(SUMMARY_COLUMNS, math.nan)
-    row.update(bead=name, status=status, message="; ".join([message, *warnings]))
+    row.update(bead=name, kind=kind, status=status, message="; ".join([message, *warnings]))
     row.update(method="", solver="")
     row["n_rpm"] = 0
     row.pop("run_id")

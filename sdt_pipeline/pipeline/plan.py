@@ -13,7 +13,7 @@ import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from sdt_pipeline.config import CONFIG_NAME, Experiment, load_experiment
+from sdt_pipeline.config import CONFIG_NAME, Experiment, declared_kind, load_experiment
 from sdt_pipeline.errors import ConfigError, RecordingError, SDTError
 from sdt_pipeline.fit import DEFAULT_METHOD, LAW_CHOICES, METHODS
 from sdt_pipeline.recordings import Recording, find_beads, scan_recordings
@@ -109,7 +109,10 @@ class BeadPlan:
     """One bead to analyse: its folder, settings and recordings, or why it cannot be.
 
     ``experiment`` is None (and ``error`` says why) when its settings could not be loaded;
-    ``problems`` are the recordings left out while listing them (e.g. no rpm), as log lines;
+    ``problems`` are the recordings left out while listing them (e.g. no rpm), as log lines,
+    ``unmatched`` the settings entries that match no recording (``[videos]``, ``exclude``:
+    the message and its few words); ``declared_kind`` the kind settings that did not load
+    declare (:func:`~sdt_pipeline.config.declared_kind`);
     ``skip_reason`` says why a bead with nothing to analyse (every recording excluded by its
     settings, nothing else wrong) is skipped.
     """
@@ -122,6 +125,14 @@ class BeadPlan:
     error: str | None = None
     problems: tuple[str, ...] = ()
     skip_reason: str | None = None
+    unmatched: tuple[tuple[str, str], ...] = ()
+    declared_kind: str = ""
+
+    @property
+    def kind(self) -> str:
+        """``"bead"`` or ``"drop"``: its settings' ``[sample] kind`` (as far as they could be
+        read when they did not load; empty when not even that)."""
+        return self.experiment.kind if self.experiment is not None else self.declared_kind
 
 
 @dataclass(frozen=True)
@@ -233,14 +244,18 @@ def _plan_bead(
         experiment = load_experiment(bead_dir, top_dir, shared_file=shared_file)
         scan = scan_recordings(bead_dir, experiment)
     except SDTError as exc:  # the bead fails with it (said once, by its outcome)
-        return BeadPlan(name, bead_dir, bead_out, error=str(exc))
+        kind = declared_kind(bead_dir, top_dir, shared_file=shared_file) or ""
+        return BeadPlan(name, bead_dir, bead_out, error=str(exc), declared_kind=kind)
     found = tuple(r for r in scan.recordings if not _is_inside(Path(r.path), out))
-    problems = tuple(f"skipped: {p}" for p in scan.problems)
-    for problem in problems:
+    problems = tuple(f"skipped: {p}" for p in scan.left_out)
+    unmatched = tuple((u.message, u.short) for u in scan.unmatched)
+    for problem in (*problems, *(text for text, _ in unmatched)):
         log.warning("%s: %s", name, problem)
-    if found or problems:
+    if found or problems or unmatched:
         error = None if found else f"{bead_dir}: no recording with a known rpm"
-        return BeadPlan(name, bead_dir, bead_out, experiment, found, error, problems)
+        return BeadPlan(
+            name, bead_dir, bead_out, experiment, found, error, problems, unmatched=unmatched
+        )
     reason = f"{bead_dir}: no recording left to analyse (its settings exclude them all)"
     return BeadPlan(name, bead_dir, bead_out, experiment, skip_reason=reason)
 

@@ -89,7 +89,8 @@ class Issue:
     short : str
         A few words for the terminal line (``text`` when empty).
     kind : str
-        Where it comes from: ``recording_skipped``, ``speed``, ``fit``, ``check``, ``overlay``.
+        Where it comes from: ``recording_skipped``, ``setting_unmatched``, ``speed``, ``fit``,
+        ``check``, ``overlay``.
     """
 
     text: str
@@ -110,6 +111,15 @@ class Issue:
     def terminal(self) -> str:
         """The words printed on the bead's terminal line."""
         return self.short or self.text
+
+
+def plan_issues(problems: tuple[str, ...], unmatched: tuple[tuple[str, str], ...]) -> list[Issue]:
+    """The issues of a bead's listing: each recording left out (``recording_skipped``) and
+    each settings entry matching no recording (``setting_unmatched``, said as such)."""
+    return [
+        *(Issue(p, "info", p, "recording_skipped") for p in problems),
+        *(Issue(text, "info", short, "setting_unmatched") for text, short in unmatched),
+    ]
 
 
 def speed_issues(

@@ -108,11 +108,41 @@ class RecordingScan:
         Everything else that was not taken as a recording or a frame, with the reason: hidden
         and AppleDouble files, files that are not recordings, stray files in frame folders,
         recordings excluded by ``[recordings] exclude``.
+    unmatched : tuple[UnmatchedEntry, ...]
+        The settings entries matching no recording (also in ``problems``: not a recording
+        left out).
     """
 
     recordings: tuple[Recording, ...]
     problems: tuple[RecordingError, ...] = field(default=())
     ignored: tuple[Ignored, ...] = field(default=())
+    unmatched: tuple[UnmatchedEntry, ...] = field(default=())
+
+    @property
+    def left_out(self) -> tuple[RecordingError, ...]:
+        """The problems that are recordings left out (the others: :attr:`unmatched`)."""
+        entries = {u.message for u in self.unmatched}
+        return tuple(p for p in self.problems if str(p) not in entries)
+
+
+@dataclass(frozen=True)
+class UnmatchedEntry:
+    """A ``[videos]`` or ``[recordings] exclude`` entry of ``source`` that matches no recording
+    of ``bead_dir``; ``entry`` names it (``[videos] 'B1_6000rpm'``)."""
+
+    source: Path
+    entry: str
+    bead_dir: Path
+
+    @property
+    def short(self) -> str:
+        """A few words: the entry and what is wrong with it."""
+        return f"{self.entry} matches no recording"
+
+    @property
+    def message(self) -> str:
+        """The whole message, naming the file and the folder."""
+        return f"{self.source}: {self.short} in {self.bead_dir}"
 
 
 def _frame_rpms(names: list[str]) -> set[float] | None:
@@ -389,21 +419,23 @@ def scan_recordings(bead_dir: str | Path, experiment: Experiment) -> RecordingSc
             continue
         good.append(Recording(path=path, rpm=rpm, name=_name_of(path), rpm_source=source))
     src = experiment.sources[-1] if experiment.sources else bead_dir / CONFIG_NAME
-    for key in sorted(set(experiment.videos) - used):
-        where = videos_source(key, experiment) or src
-        problems.append(
-            RecordingError(f"{where}: [videos] '{key}' matches no recording in {bead_dir}")
-        )
-    for pattern in experiment.exclude:
-        if pattern not in excluding:
-            problems.append(
-                RecordingError(
-                    f"{src}: [recordings] exclude '{pattern}' matches no recording in {bead_dir}"
-                )
-            )
+    unmatched = [
+        UnmatchedEntry(videos_source(key, experiment) or src, f"[videos] '{key}'", bead_dir)
+        for key in sorted(set(experiment.videos) - used)
+    ]
+    unmatched += [
+        UnmatchedEntry(src, f"[recordings] exclude '{pattern}'", bead_dir)
+        for pattern in experiment.exclude
+        if pattern not in excluding
+    ]
     good.sort(key=lambda r: (r.rpm, r.name))
     ignored.sort(key=lambda item: str(item[0]))
-    return RecordingScan(recordings=tuple(good), problems=tuple(problems), ignored=tuple(ignored))
+    return RecordingScan(
+        recordings=tuple(good),
+        problems=(*problems, *(RecordingError(u.message) for u in unmatched)),
+        ignored=tuple(ignored),
+        unmatched=tuple(unmatched),
+    )
 
 
 def duplicate_rpms(recordings: tuple[Recording, ...] | list[Recording]) -> list[list[Recording]]:
