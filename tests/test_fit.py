@@ -135,8 +135,8 @@ def test_paper_method_uses_only_large_deformations_and_errors_match_profile():
 
 def test_paper_method_needs_large_deformation_points():
     omega, d = series(10.0, 0.030, 0.8e-3, RPM)
-    # the library names its keyword arguments, not the CLI's flags
-    with pytest.raises(FitError, match=r"d >= 4\.5.*only 0 of 10.*paper_min_aspect_ratio$"):
+    # the library names its keyword argument first, then what each CLI's user can change
+    with pytest.raises(FitError, match=r"d >= 4\.5.*only 0 of 10.*paper_min_aspect_ratio \(sdt"):
         fit_series(
             omega,
             d,

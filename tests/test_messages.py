@@ -59,7 +59,8 @@ def test_paper_method_says_what_the_user_can_change():
         fit_series(omega, [1.1, 1.3, 1.6, 2.0], R0_m=8e-4, delta_rho_kg_m3=903.0,
                    method="paper")  # fmt: skip
     text = str(info.value)
-    assert "--method forward" in text and "sdt-fit --method paper --min-d" in text
+    assert "sdt-fit --min-d" in text and "sdt-analyze keeps the paper's range" in text
+    assert "use its --method forward" in text
 
 
 def test_an_unmatched_videos_entry_is_said_as_such(tmp_path):

@@ -213,9 +213,8 @@ def _used_points(series: MeasuredSeries, d_threshold: float) -> np.ndarray:
         raise FitError(
             f"{series.source}: the paper method fits a line through the points with d >="
             f" {d_threshold:g}, and only {n_used} of {series.aspect_ratio.size} reach it (needs"
-            f" {MIN_POINTS}); use --method forward, or fit the table with sdt-fit --method"
-            f" paper --min-d D for a lower threshold D (paper_min_aspect_ratio of the Python"
-            f" API; the paper's a, b fits hold from d = {PAPER_MIN_ASPECT_RATIO:g})"
+            f" {MIN_POINTS}); use method 'forward', or lower paper_min_aspect_ratio (sdt-fit"
+            " --min-d; sdt-analyze keeps the paper's range: use its --method forward)"
         )
     return used
 
