@@ -105,7 +105,8 @@ RANGES: dict[str, PlausibleRange] = {
     "rho_drop_kg_m3": _DENSITY,
     "rho_fluid_kg_m3": _DENSITY,
     "pixel_size_um": PlausibleRange(0.02, 200.0, "µm", "pixel size", _LENGTH_UM),
-    "R0_um": PlausibleRange(5.0, 5000.0, "µm", "bead radius", _LENGTH_UM),
+    # up to the widest capillary's radius; a 10× error inside it is for the volume check
+    "R0_um": PlausibleRange(5.0, 25000.0, "µm", "bead radius", _LENGTH_UM[:2]),
     "capillary_diameter_mm": PlausibleRange(0.3, 50.0, "mm", "capillary diameter", _LENGTH_MM),
     "refractive_index": PlausibleRange(1.0, 2.5, "", "refractive index"),
     "temperature_C": PlausibleRange(

@@ -117,7 +117,8 @@ def _index_part(
     dGamma = R0 * G0 * (beta * (float(shift[0]) + 3.0 * r_exp) + float(shift[1]))
     Gamma = beta * R0 * G0
     sGam = dGamma / Gamma if Gamma > 0 else math.nan
-    dG, dGam = du * rel * G0, dGamma * rel
+    # no stated error, no part (even where the linearisation fails: nan, then)
+    dG, dGam = (du * rel * G0, dGamma * rel) if rel > 0 else (0.0, 0.0)
     part = ErrorPart("refractive_index", rel, du, sGam, abs(dG), abs(dGam), dG * dGam)
     return part, shift * rel
 
