@@ -44,7 +44,7 @@ from sdt_pipeline.fit.drop_checks import (
     shape_consistency,
     trend_test,
 )
-from sdt_pipeline.fit.systematics import variance_share
+from sdt_pipeline.fit.systematics import percent, variance_share
 from sdt_pipeline.fit.uncertainty import CHI2_P_VALUE_WARNING
 from sdt_pipeline.physics import RPM_RELATIVE_ACCURACY
 
@@ -238,8 +238,8 @@ class DropFitResult:
         """The systematic parts and their shares in one line (the report's): the rpm accuracy
         always, the others when given ("rpm 1 %: Γ 2 % (×2, share 80 %)")."""
         return "; ".join(
-            f"{s.source} {100 * s.input_rel_err:.2g} %: Γ {100 * s.rel_err:.2g} % "
-            f"(×{s.sensitivity:.3g}, share {100 * self.share(s):.2g} %)"
+            f"{s.source} {percent(s.input_rel_err)}: Γ {percent(s.rel_err)} "
+            f"(×{s.sensitivity:.3g}, share {percent(self.share(s))})"
             for s in self.systematic
             if s.source == "rpm" or s.input_rel_err > 0
         )

@@ -38,6 +38,7 @@ __all__ = [
     "input_parts",
     "parts_dicts",
     "parts_text",
+    "percent",
     "variance_share",
 ]
 
@@ -171,13 +172,22 @@ def parts_text(result: FitResult) -> str:
     for p, d in zip(result.systematic_parts, parts_dicts(result), strict=True):
         if p.source != "rpm" and p.G0_err_Pa == 0 and p.Gamma_err_N_m == 0:
             continue
-        given = "" if math.isnan(p.input_rel_err) else f" {_pct(p.input_rel_err)}"
+        given = "" if math.isnan(p.input_rel_err) else f" {percent(p.input_rel_err)}"
         out.append(
-            f"{p.source}{given}: G0 {_pct(d['G0_rel_err'])}, Γ {_pct(d['Gamma_rel_err'])}"
-            f" (share {_pct(d['G0_share'])}, {_pct(d['Gamma_share'])})"
+            f"{p.source}{given}: G0 {percent(d['G0_rel_err'])}, Γ {percent(d['Gamma_rel_err'])}"
+            f" (share {percent(d['G0_share'])}, {percent(d['Gamma_share'])})"
         )
     return "; ".join(out)
 
 
-def _pct(x: float) -> str:
-    return "–" if not math.isfinite(x) else f"{100 * x:.2g} %"
+def percent(x: float) -> str:
+    """A fraction as a percentage for people: 2 significant digits, whole numbers from 10 %,
+    "< 0.01 %" below that, "–" when not finite (no ``1e+02 %``)."""
+    if not math.isfinite(x):
+        return "–"
+    v = 100 * x
+    if v == 0:
+        return "0 %"
+    if abs(v) < 0.01:
+        return "< 0.01 %"
+    return f"{v:.0f} %" if abs(v) >= 10 else f"{v:.2g} %"
