@@ -19,6 +19,7 @@ from sdt_pipeline.measure.drop_recording import analyze_drop_recording
 from sdt_pipeline.pipeline.bead import BeadOutcome
 from sdt_pipeline.pipeline.status import plan_issues
 from sdt_pipeline.recordings import scan_recordings
+from sdt_pipeline.recordings.describe import describe_run
 
 
 def test_imaging_mismatch_names_the_key_and_the_value_to_write(tmp_path):
@@ -76,6 +77,8 @@ def test_an_unmatched_videos_entry_is_said_as_such(tmp_path):
     assert outcome.recordings_skipped == 0
     line = bead_line(outcome, tmp_path)
     assert "[videos] 'B1_9999rpm' matches no recording" in line and "skipped" not in line
+    listing = "\n".join(describe_run(folder).lines())  # sdt-analyze --list
+    assert "settings entry: " in listing and "left out" not in listing
 
 
 def test_densities_in_g_cm3_fail_the_bead_and_the_drop_naming_the_key(tmp_path, capsys):

@@ -71,12 +71,13 @@ class BeadListing:
     ignored : tuple[tuple[Path, str], ...]
         Files and folders not taken as recordings or frames, with the reason.
     problems : tuple[str, ...]
-        Recordings left out for a reason to resolve (no rpm, name against ``[videos]``), and
-        settings entries that match nothing.
+        Recordings left out for a reason to resolve (no rpm, name against ``[videos]``).
     duplicates : tuple[str, ...]
         One line per rpm claimed by two or more recordings, naming them and their sources.
     error : str or None
         Why the bead cannot be analysed at all (its settings), else None.
+    unmatched : tuple[str, ...]
+        Settings entries (``[videos]``, ``[recordings] exclude``) that match no recording.
     """
 
     name: str
@@ -87,6 +88,7 @@ class BeadListing:
     problems: tuple[str, ...]
     duplicates: tuple[str, ...]
     error: str | None = None
+    unmatched: tuple[str, ...] = ()
 
     def to_dict(self) -> dict:
         """Plain JSON-able data."""
@@ -99,6 +101,7 @@ class BeadListing:
             "problems": list(self.problems),
             "duplicates": list(self.duplicates),
             "error": self.error,
+            "unmatched": list(self.unmatched),
         }
 
 
@@ -129,6 +132,7 @@ class RunListing:
                 )
             out.extend(f"  duplicate: {line}" for line in bead.duplicates)
             out.extend(f"  left out: {line}" for line in bead.problems)
+            out.extend(f"  settings entry: {line}" for line in bead.unmatched)
             out.extend(f"  ignored: {p}: {why}" for p, why in bead.ignored)
         return out
 
@@ -173,9 +177,10 @@ def _bead_listing(
         experiment.sources,
         recordings,
         scan.ignored,
-        tuple(str(p) for p in scan.problems),
+        tuple(str(p) for p in scan.left_out),
         duplicates,
         error=None if kept else f"{bead_dir}: no recording with a known rpm",
+        unmatched=tuple(u.message for u in scan.unmatched),
     )
 
 
