@@ -167,6 +167,7 @@ def fit_details(
             f"statistical {significant(1e3 * result.Gamma_stat_err_N_m)} mN/m, "
             f"systematic {significant(1e3 * result.Gamma_sys_err_N_m)} mN/m",
         ),
+        ("systematic parts", result.systematic_text()),
         ("correlation(G0, Γ)", f"{result.correlation:+.3f} (statistical)"),
         ("method", f"{result.method} ({result.coefficients})"),
         ("model", model),
@@ -182,12 +183,20 @@ def fit_details(
             f"negligible above ω = {omega_buoyancy:.0f} rad/s "
             f"({float(rpm_from_omega(omega_buoyancy)):.0f} rpm)",
         ),
-        ("ρ bead, ρ fluid", f"{sample.rho_bead_kg_m3:g}, {sample.rho_fluid_kg_m3:g} kg/m³"),
+        (
+            "ρ bead, ρ fluid",
+            f"{sample.rho_bead_kg_m3:g}, {sample.rho_fluid_kg_m3:g} kg/m³ "
+            f"(± {sample.rho_err_kg_m3:g} each)",
+        ),
         (
             "optics",
             f"pixel size {value_error(optics.pixel_size_um, optics.pixel_size_err_um, 'µm/px')}, "
             f"refractive index {value_error(optics.refractive_index, optics.refractive_index_err)}"
             f", axis {optics.axis}",
+        ),
+        (
+            "rpm accuracy",
+            f"{100 * experiment.instrument.rpm_rel_err:g} % ([instrument] rpm_rel_err)",
         ),
         ("points used", f"{result.n_used} of {result.n_points}"),
         ("χ²/dof", f"{result.chi2:.3g} / {result.dof} = {result.reduced_chi2:.3g}"),

@@ -32,6 +32,7 @@ import numpy as np
 import pandas as pd
 
 from sdt_pipeline import flags
+from sdt_pipeline.display import human_name
 from sdt_pipeline.errors import FitError, InputTableError
 from sdt_pipeline.fit.drop_checks import (
     Check,
@@ -44,8 +45,9 @@ from sdt_pipeline.fit.drop_checks import (
     shape_consistency,
     trend_test,
 )
-from sdt_pipeline.fit.inputs import RPM_RELATIVE_ACCURACY
+from sdt_pipeline.fit.systematics import percent, variance_share
 from sdt_pipeline.fit.uncertainty import CHI2_P_VALUE_WARNING
+from sdt_pipeline.physics import RPM_RELATIVE_ACCURACY
 
 __all__ = [
     "DROP_METHOD",
@@ -229,6 +231,20 @@ class DropFitResult:
         """Speeds that entered the mean."""
         return int(self.points["used"].sum())
 
+    def share(self, part: SystematicPart) -> float:
+        """The fraction of Γ's total error variance ``part`` makes."""
+        return variance_share(part.rel_err * self.Gamma_N_m, self.Gamma_err_N_m)
+
+    def systematic_text(self) -> str:
+        """The systematic parts and their shares in one line (the report's): the rpm accuracy
+        always, the others when given ("rpm 1 %: Γ 2 % (×2, share 80 %)")."""
+        return "; ".join(
+            f"{human_name(s.source)} {percent(s.input_rel_err)}: Γ {percent(s.rel_err)} "
+            f"(×{s.sensitivity:.3g}, share {percent(self.share(s))})"
+            for s in self.systematic
+            if s.source == "rpm" or s.input_rel_err > 0
+        )
+
     def to_dict(self) -> dict[str, object]:
         """JSON-ready dict: Γ (mN/m) and its parts, the combination, checks and points."""
         m = self.mean
@@ -247,7 +263,7 @@ class DropFitResult:
             "weighted": m.weighted,
             "n_points": self.n_points,
             "n_used": self.n_used,
-            "systematic": [s.to_dict() for s in self.systematic],
+            "systematic": [{**s.to_dict(), "share": self.share(s)} for s in self.systematic],
             "omega_trend": self.omega_trend.to_dict(),
             "time_trend": None if self.time_trend is None else self.time_trend.to_dict(),
             "refractive_index_hypothesis": self.index.to_dict(),
@@ -266,8 +282,7 @@ class DropFitResult:
             f"{1e3 * self.Gamma_stat_err_N_m:.2g}, sys {1e3 * self.Gamma_sys_err_N_m:.2g})",
             f"  chi2 = {m.chi2:.4g} for {m.dof} dof (p = {m.p_value:.3g}); statistical error "
             f"scaled by {m.scale:.3g}",
-            "  systematic: "
-            + ", ".join(f"{s.source} {100 * s.rel_err:.2g} %" for s in self.systematic),
+            f"  systematic parts: {self.systematic_text()}",
         ]
         lines += [f"  [{c.status}] {c.name}: {c.text}" for c in self.checks]
         lines.append("  points: rpm, L/D, Gamma [mN/m], err, used")
@@ -447,7 +462,7 @@ def fit_drop(
     table = measurements.reset_index(drop=True)
     used, speed_warnings = _used_rows(table, excluded_flags)
     if not used.any():
-        raise FitError(f"{source}: no speed with a Γ at equilibrium to combine")
+        raise FitError(_nothing_to_combine(table, speed_warnings, excluded_flags))
     points, mean, weights = _combine(table, used)
     systematic = _systematics(
         points[used],
@@ -480,6 +495,24 @@ def fit_drop(
         speed_warnings=tuple(speed_warnings),
         fit_warnings=tuple(_fit_warnings(mean, checks)),
     )
+
+
+def _nothing_to_combine(
+    table: pd.DataFrame, speed_warnings: Sequence[str], excluded: Sequence[str]
+) -> str:
+    """Why no speed gives the drop's Γ, speed by speed, and what the flags that left them out
+    mean (the user's next step: record until Γ is steady, for a relaxing drop)."""
+    words = {w for cell in table.get("flags", pd.Series(dtype=str)) for w in flags.split(cell)}
+    meanings = [f"{w}: {flags.RPM_FLAGS[w]}" for w in sorted(words & set(excluded))
+                if w in flags.RPM_FLAGS]  # fmt: skip
+    advice = (
+        "; record each speed until Γ is steady (a longer recording, or a longer wait after "
+        "each speed change)"
+        if "not_equilibrated" in words
+        else ""
+    )
+    why = "; ".join([*speed_warnings, *meanings])
+    return f"no speed with a Γ at equilibrium to combine ({why}){advice}"
 
 
 def _fit_warnings(mean: WeightedMean, checks: Sequence[Check]) -> list[str]:

@@ -20,7 +20,7 @@ from numpy.typing import ArrayLike
 
 from sdt_pipeline.errors import FitInputError, InputTableError
 from sdt_pipeline.fit.models import ElasticModel, ElasticSource, cauchy_number
-from sdt_pipeline.physics import omega_from_rpm
+from sdt_pipeline.physics import RPM_RELATIVE_ACCURACY, omega_from_rpm
 
 if TYPE_CHECKING:  # the types only (imported at run time, they would make circles)
     from sdt_pipeline.fit.coefficients import Coefficients
@@ -34,13 +34,12 @@ __all__ = [
     "FitOptions",
     "MeasuredSeries",
     "fit_inputs",
+    "format_cell",
     "measured_series",
     "positive",
     "validate_table",
 ]
 
-#: Relative accuracy of the SDT's rotation rate (paper, Sec. IV A: "accurate to 1 %").
-RPM_RELATIVE_ACCURACY = 0.01
 #: Two parameters need at least three points to leave one degree of freedom.
 MIN_POINTS = 3
 
@@ -118,7 +117,7 @@ def _numeric_column(
         what = (
             "is empty/NaN"
             if raw_missing[row]
-            else f"is not a finite number ({table[col].iloc[row]!r})"
+            else f"is not a finite number ({format_cell(table[col].iloc[row])})"
         )
         raise InputTableError(f"{source}: column '{col}' row {row + 1} {what}")
     return values
@@ -138,13 +137,22 @@ def _error_column(table: pd.DataFrame, shape: tuple[int, ...], source: str) -> n
     return err
 
 
+def format_cell(value: object) -> str:
+    """A table cell in a message: a number as a number (``-9000``, not ``np.int64(-9000)``),
+    anything else quoted."""
+    if isinstance(value, int | float | np.number) and not isinstance(value, bool):
+        return f"{float(value):g}"
+    return repr(value)
+
+
 def _check_positive_rows(
     values: np.ndarray, raw: pd.Series, col: str, source: str, rule: str
 ) -> None:
     bad = np.flatnonzero(values <= 0)
     if bad.size:
         raise InputTableError(
-            f"{source}: column '{col}' row {int(bad[0]) + 1} is {raw.iloc[bad[0]]!r}; {rule}"
+            f"{source}: column '{col}' row {int(bad[0]) + 1} is "
+            f"{format_cell(raw.iloc[bad[0]])}; {rule}"
         )
 
 
@@ -253,6 +261,12 @@ class FitInputs:
         Common relative scale error of every omega.
     aspect_ratio_rel_sys : float
         Relative accuracy of the measured d itself (0: none).
+    pixel_size_rel_err, refractive_index_rel_err : float
+        Relative 1-sigma errors of the pixel size and of ``n`` the measurement used (0: not
+        propagated; see :mod:`~sdt_pipeline.fit.systematics`).
+    R0_from_images : bool
+        Whether R0 was measured from the bead's volume in the images (then it scales with
+        the pixel size and as ``n^(-2/3)``).
     """
 
     R0_m: float
@@ -261,6 +275,9 @@ class FitInputs:
     delta_rho_err_kg_m3: float
     rpm_rel_err: float
     aspect_ratio_rel_sys: float
+    pixel_size_rel_err: float = 0.0
+    refractive_index_rel_err: float = 0.0
+    R0_from_images: bool = False
 
     @property
     def k_kg_m(self) -> float:
@@ -273,14 +290,6 @@ class FitInputs:
             omega_rad_s, G0_Pa=G0_Pa, R0_m=self.R0_m, delta_rho_kg_m3=self.delta_rho_kg_m3
         )
 
-    def relative_errors(self) -> tuple[float, float, float]:
-        """Relative errors of R0, delta_rho and the rpm scale (the sources of the systematics)."""
-        return (
-            self.R0_err_m / self.R0_m,
-            self.delta_rho_err_kg_m3 / self.delta_rho_kg_m3,
-            (self.rpm_rel_err),
-        )
-
 
 def fit_inputs(
     *,
@@ -290,6 +299,9 @@ def fit_inputs(
     delta_rho_err_kg_m3: float,
     rpm_rel_err: float,
     aspect_ratio_rel_sys: float,
+    pixel_size_rel_err: float = 0.0,
+    refractive_index_rel_err: float = 0.0,
+    R0_from_images: bool = False,
 ) -> FitInputs:
     """Check the common inputs (each named by its keyword in errors) into :class:`FitInputs`."""
     return FitInputs(
@@ -301,6 +313,11 @@ def fit_inputs(
         aspect_ratio_rel_sys=positive(
             "aspect_ratio_rel_sys", aspect_ratio_rel_sys, allow_zero=True
         ),
+        pixel_size_rel_err=positive("pixel_size_rel_err", pixel_size_rel_err, allow_zero=True),
+        refractive_index_rel_err=positive(
+            "refractive_index_rel_err", refractive_index_rel_err, allow_zero=True
+        ),
+        R0_from_images=bool(R0_from_images),
     )
 
 

@@ -21,7 +21,7 @@ import numpy as np
 import pandas as pd
 
 from sdt_pipeline import __version__, flags
-from sdt_pipeline.display import human_name, significant, value_error
+from sdt_pipeline.display import significant, value_error
 from sdt_pipeline.errors import SDTError
 from sdt_pipeline.fit.drop import DropFitResult, fit_drop
 from sdt_pipeline.io import atomic_write_json, atomic_write_text
@@ -42,7 +42,13 @@ from sdt_pipeline.pipeline.cache import (
 from sdt_pipeline.pipeline.drop_overlays import write_drop_overlays
 from sdt_pipeline.pipeline.plan import AnalyzeOptions, BeadPlan
 from sdt_pipeline.pipeline.run import RunIdentity
-from sdt_pipeline.pipeline.status import NEUTRAL_FLAGS, Issue, status_of, worth_changing
+from sdt_pipeline.pipeline.status import (
+    NEUTRAL_FLAGS,
+    Issue,
+    plan_issues,
+    status_of,
+    worth_changing,
+)
 from sdt_pipeline.report_drop import DropCurve, DropReport, drop_figures, render_drop_html
 from solver.drop_model import DropModel
 
@@ -104,7 +110,7 @@ def finish_drop(
     """Aggregate per rpm, combine Γ, check, draw and write everything of one drop."""
     if bead.skip_reason is not None:
         return _failed(bead, bead.skip_reason, status="skipped")
-    issues = [Issue(p, "info", p, "recording_skipped") for p in bead.problems]
+    issues = plan_issues(bead.problems, bead.unmatched)
     if bead.error is not None or analyses.write_error is not None:
         return _failed(bead, bead.error or analyses.write_error, issues)
     issues += outputs.skipped_issues(analyses)
@@ -150,6 +156,7 @@ def _fit(bead: BeadPlan, measurements: pd.DataFrame) -> DropFitResult:
         refractive_index_err=optics.refractive_index_err,
         pixel_size_um=optics.pixel_size_um,
         pixel_size_err_um=optics.pixel_size_err_um,
+        rpm_rel_err=bead.experiment.instrument.rpm_rel_err,
         source=str(bead.out_dir / "measurements.csv"),
     )
 
@@ -170,7 +177,7 @@ def _speed_issues(measurements: pd.DataFrame) -> list[Issue]:
             issues.append(Issue(text, "warning", f"{rpm} left out ({', '.join(out)})", "speed"))
         elif shown := [w for w in words if w not in flags.INFORMATIVE_FLAGS]:
             worrying = [w for w in shown if w not in NEUTRAL_FLAGS]
-            short = f"{rpm} flagged {', '.join(worrying)}"
+            short = f"{rpm} flagged {', '.join(worrying or shown)}"
             severity = "warning" if worrying else "info"
             issues.append(Issue(f"{label}: flagged {', '.join(shown)}", severity, short, "speed"))
     return issues
@@ -306,10 +313,9 @@ def _details(bead: BeadPlan, result: DropFitResult, frames: pd.DataFrame) -> lis
         ("Γ errors", f"statistical {significant(1e3 * result.Gamma_stat_err_N_m)} mN/m "
          f"(Birge scale {m.scale:.3g}), "
          f"systematic {significant(1e3 * result.Gamma_sys_err_N_m)} mN/m"),
-        ("systematic parts", ", ".join(
-            f"{human_name(s.source)} {_percent(s)} (sensitivity {s.sensitivity:.3g})"
-            for s in result.systematic
-        )),
+        ("systematic parts", result.systematic_text()),
+        ("rpm accuracy", f"{100 * bead.experiment.instrument.rpm_rel_err:g} % ([instrument] "
+         "rpm_rel_err)"),
         ("χ²/dof", f"{m.chi2:.3g} / {m.dof} (p = {m.p_value:.2g})"),
         ("speeds used", f"{result.n_used} of {result.n_points}"),
         ("per-frame method", methods or "–"),
@@ -321,13 +327,6 @@ def _details(bead: BeadPlan, result: DropFitResult, frames: pd.DataFrame) -> lis
         ("settings", ", ".join(str(p) for p in bead.experiment.sources)),
         ("sdt-pipeline", __version__),
     ]  # fmt: skip
-
-
-def _percent(part: object) -> str:
-    """A systematic part's share of Γ in percent, or that its input's error was not given."""
-    if part.input_rel_err > 0:
-        return f"{significant(100 * part.rel_err)} %"
-    return "error not given"
 
 
 def _report(
@@ -375,7 +374,7 @@ def _failed(
     run's results stay but the tables this run ``written``."""
     log.info("%s: %s: %s", bead.name, status, message, extra={"bead_outcome": True})
     texts = tuple(i.text for i in issues)
-    row = {**outputs.failed_row(bead.name, message, texts, status=status), "kind": "drop"}
+    row = outputs.failed_row(bead.name, message, texts, status=status, kind="drop")
     try:
         outputs.remove_stale_results(bead.out_dir, keep=written)
         page = render_drop_html(

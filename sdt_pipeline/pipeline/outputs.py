@@ -48,7 +48,7 @@ log = logging.getLogger(__name__)
 
 SUMMARY_COLUMNS = (
     "bead",
-    # "bead" or "drop" ([sample] kind; empty when the settings did not load); G0, beta empty
+    # "bead" or "drop" ([sample] kind; empty when not even it could be read); G0, beta empty
     # for a drop
     "kind",
     "status",
@@ -238,11 +238,15 @@ def fitted_row(
     }
 
 
-def failed_row(name: str, message: str, warnings: Sequence[str], *, status: str = "failed") -> dict:
-    """The summary row of a failed (or skipped) bead: why, including the recordings skipped on
-    the way."""
+def failed_row(
+    name: str, message: str, warnings: Sequence[str], *, status: str = "failed", kind: str = ""
+) -> dict:
+    """The summary row of a failed (or skipped) bead or drop (``kind``): why, including the
+    recordings skipped on the way."""
     row = dict.fromkeys(SUMMARY_COLUMNS, math.nan)
-    row.update(bead=name, status=status, result="", message="; ".join([message, *warnings]))
+    row.update(
+        bead=name, kind=kind, status=status, result="", message="; ".join([message, *warnings])
+    )
     row.update(method="", solver="")
     row["n_rpm"] = 0
     row.pop("run_id")
