@@ -117,6 +117,19 @@ def build_parser() -> argparse.ArgumentParser:
         help="exit 1 unless every bead is plain 'fitted' and no recording was skipped",
     )
     parser.add_argument(
+        "--watch",
+        action="store_true",
+        help="follow VIDEO_DIR while a camera fills it: measure each frame as it lands, keep "
+        "the results and OUT/live.html current, end on Ctrl-C (or --until-idle) as a batch run",
+    )
+    parser.add_argument(
+        "--until-idle",
+        type=float,
+        default=None,
+        metavar="S",
+        help="with --watch: stop after S seconds without a new file",
+    )
+    parser.add_argument(
         "--list",
         action="store_true",
         help="list what would be analysed (beads, recordings, rpm and its source, frames, "
@@ -184,6 +197,11 @@ def _analyse(
 
     from sdt_pipeline import pipeline
 
+    if args.watch:
+        from sdt_pipeline.cli.watch import watch_run
+
+        return watch_run(args, _options(args, logger), handler, early)
+
     plan = pipeline.plan_run(args.video_dir, out_dir=args.out, options=_options(args, logger))
     with pipeline.lock_output(plan.out_dir), RunLog(plan.out_dir / LOG_NAME, early=early) as log:
         handler.stream = log.terminal
@@ -228,11 +246,15 @@ def bead_line(bead: BeadOutcome, out_dir: Path) -> str:
 
 
 def _main(argv: Sequence[str] | None) -> int:
-    args = build_parser().parse_args(argv)
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    if args.until_idle is not None and (not args.watch or not args.until_idle >= 0):
+        parser.error("--until-idle S needs --watch and S >= 0 seconds")
     if args.list:
         return _list(args)
     logger, root = logging.getLogger("sdt_pipeline"), logging.getLogger()
-    handler = _TqdmHandler(sys.stderr, logging.WARNING if args.quiet else logging.INFO)
+    quiet = args.quiet or args.watch  # a watch shows its live lines, and what is wrong
+    handler = _TqdmHandler(sys.stderr, logging.WARNING if quiet else logging.INFO)
     early = EarlyRecords()
     previous_level = logger.level
     logger.addHandler(handler)

@@ -48,6 +48,7 @@ __all__ = [
     "Span",
     "SpanRows",
     "frame_row",
+    "head_axis",
     "measure_frame_rows",
     "measure_head",
     "measure_span",
@@ -264,15 +265,15 @@ def _measure_head(recording: Recording, experiment: Experiment, split: bool) -> 
         head = list(recording_rows(head_reads, recording, experiment, None))
         ranges = frame_ranges(recording.path, head_reads) if split else None
         if ranges is not None:
-            return SpanRows(tuple(head), len(head), _axis(head), ranges)
-        rest = list(recording_rows(frames, recording, experiment, _axis(head)))
+            return SpanRows(tuple(head), len(head), head_axis(head), ranges)
+        rest = list(recording_rows(frames, recording, experiment, head_axis(head)))
     finally:
         frames.close()
     rows = (*head, *rest)
-    return SpanRows(rows, len(rows), _axis(head))
+    return SpanRows(rows, len(rows), head_axis(head))
 
 
-def _axis(head: Sequence[dict]) -> WallAxis | None:
+def head_axis(head: Sequence[dict]) -> WallAxis | None:
     """The capillary axis the head's frames found (the frames measured: a drop's lost and
     skipped rows carry no wall columns)."""
     return median_walls([r for r in head if "wall_row_px" in r])

@@ -38,6 +38,7 @@ __all__ = [
     "bead_key",
     "cache_path",
     "code_fingerprint",
+    "frame_settings_key",
     "recording_cache_key",
 ]
 
@@ -145,6 +146,14 @@ def _settings_blob(experiment: Experiment, rpm: float) -> str:
         sort_keys=True,
         default=str,
     )
+
+
+def frame_settings_key(experiment: Experiment, rpm: float) -> str:
+    """Hash of what a recording's frame rows depend on besides its images (the analysis
+    settings, the rpm, the version, the frame-analysis code): the part of
+    :func:`recording_cache_key` that its content leaves out."""
+    blob = _settings_blob(experiment, float(rpm)).encode()
+    return hashlib.sha256(blob).hexdigest()[:CACHE_KEY_HEX]
 
 
 def recording_cache_key(recording: Recording, experiment: Experiment) -> str:

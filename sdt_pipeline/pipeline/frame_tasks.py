@@ -48,6 +48,7 @@ __all__ = [
     "FrameTask",
     "TaskOutcome",
     "default_jobs",
+    "finish_task",
     "run_frame_tasks",
 ]
 
@@ -103,8 +104,9 @@ def _unexpected(task: FrameTask, what: str) -> str:
     return f"{task.recording.path}: unexpected {what} in the frame analysis; please report it"
 
 
-def _finish(task: FrameTask, pieces: Sequence[SpanRows], rows: Sequence[dict]) -> TaskOutcome:
-    """Write a recording's frame table from its rows; what became of it."""
+def finish_task(task: FrameTask, pieces: Sequence[SpanRows], rows: Sequence[dict]) -> TaskOutcome:
+    """Write a recording's frame table from its rows (to ``task.cache_file``); what became of
+    it. ``pieces`` are the parts the rows were measured in (their errors and warnings)."""
     context = f"{task.bead}/{task.recording.name}"
     found = tuple(f"{context}: {w}" for piece in pieces for w in piece.warnings)
     failed = next((p for p in pieces if p.error is not None), None)
@@ -141,7 +143,7 @@ def _run_serial(tasks: Sequence[FrameTask], done: Callable[[int, TaskOutcome], N
     with one_opencv_thread():
         for i, task in enumerate(tasks):
             result = measure_head(task.recording, task.experiment, split=False)
-            done(i, _finish(task, [result], result.rows))
+            done(i, finish_task(task, [result], result.rows))
 
 
 def run_frame_tasks(
@@ -198,7 +200,7 @@ def _run_pool(pool, tasks: Sequence[FrameTask], jobs: int, done) -> None:
                     done(i, _merged(task, state))
                 continue
             if result.ranges is None or result.error is not None:
-                done(i, _finish(task, [result], result.rows))
+                done(i, finish_task(task, [result], result.rows))
                 continue
             bounds = split_spans(result.ranges, result.end, _n_spans(result.ranges.n_slots, jobs))
             spans = [Span(a, b, result.walls, result.ranges) for a, b in bounds]
@@ -211,7 +213,7 @@ def _merged(task: FrameTask, state: _Pending) -> TaskOutcome:
     results = [state.results[k] for k in range(len(state.spans))]
     pieces = [state.head, *results]
     if any(p.error is not None for p in pieces):
-        return _finish(task, pieces, ())
+        return finish_task(task, pieces, ())
     pairs = list(zip(state.spans, results, strict=True))
     rows = merge_spans(state.head, pairs, drop=_is_drop(task))
-    return _finish(task, pieces, rows)
+    return finish_task(task, pieces, rows)

@@ -1,0 +1,230 @@
+"""A frame folder that grows while it is watched, measured a frame at a time as it grows.
+
+A frame's row depends only on its pixels, on whether it is one of the head's
+:data:`~sdt_pipeline.measure.spans.HEAD_FRAMES` frames (they search the capillary walls), and for
+the later ones on the head's axis (:mod:`sdt_pipeline.measure.spans`). So once a folder holds
+more frames than its head, the head is measured as a batch run measures it
+(:func:`~sdt_pipeline.measure.spans.measure_head`), and every later frame as the span of a
+batch run (:func:`~sdt_pipeline.measure.spans.measure_span`) as it lands: the rows are those of a
+batch run on the folder as it is, and so is the frame table made of them
+(:func:`~sdt_pipeline.pipeline.frame_tasks.finish_task`).
+
+Only *settled* frames are measured (:mod:`~sdt_pipeline.watch.settle`): a file still being
+written is not read. The rows are journalled as they are measured (``<bead
+out>/.cache/live/<recording>.jsonl``, one JSON line per frame, floats exactly), so a watch that
+was killed resumes where it stopped. Each row remembers its file (name, size, modification
+time): a measured frame that vanishes or changes costs the rows from it on, measured again (said
+once), so the rows always match the folder.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from sdt_pipeline.config import Experiment
+from sdt_pipeline.measure.spans import (
+    HEAD_FRAMES,
+    Span,
+    SpanRows,
+    head_axis,
+    measure_head,
+    measure_span,
+)
+from sdt_pipeline.pipeline.cache import CACHE_DIR_NAME, frame_settings_key, safe_name
+from sdt_pipeline.pipeline.frame_tasks import FrameTask, TaskOutcome, finish_task
+from sdt_pipeline.recordings import Recording
+from sdt_pipeline.recordings.ranges import FrameRanges
+from sdt_pipeline.watch.settle import FileSig
+
+__all__ = ["LIVE_DIR_NAME", "GrowingFolder", "live_table_path"]
+
+log = logging.getLogger(__name__)
+
+#: The folder (under a bead's cache folder) of the watch's journals and live frame tables.
+LIVE_DIR_NAME = "live"
+
+
+def live_table_path(bead_out: Path, recording: Recording) -> Path:
+    """Where the watch keeps a recording's current frame table."""
+    return bead_out / CACHE_DIR_NAME / LIVE_DIR_NAME / f"{safe_name(recording.name)}.csv"
+
+
+def _json_value(value: object) -> object:
+    """A row's numpy scalars as Python ones (floats keep every bit through JSON)."""
+    item = getattr(value, "item", None)
+    return item() if callable(item) else value
+
+
+@dataclass
+class GrowingFolder:
+    """The rows measured so far of one frame folder, and its journal.
+
+    Attributes
+    ----------
+    bead : str
+    recording : Recording
+    experiment : Experiment
+    journal : Path
+    files : list of FileSig
+        The frame files measured, in order (one per row).
+    rows : list of dict
+        Their rows (the head's first).
+    head : SpanRows or None
+        The head's walls and how to read the later frames (None until measured).
+    incremental : bool
+        False when the folder cannot be read in ranges (fewer than three decodable frames in
+        its head, an unexpected error): the caller measures it whole, as a batch run does.
+    """
+
+    bead: str
+    recording: Recording
+    experiment: Experiment
+    journal: Path
+    files: list[FileSig] = field(default_factory=list)
+    rows: list[dict] = field(default_factory=list)
+    head: SpanRows | None = None
+    incremental: bool = True
+
+    @classmethod
+    def open(cls, bead: str, bead_out: Path, recording: Recording, experiment: Experiment):
+        """The folder's state, resumed from its journal when one matches the settings."""
+        table = live_table_path(bead_out, recording)
+        state = cls(bead, recording, experiment, table.with_suffix(".jsonl"))
+        state._resume()
+        return state
+
+    # -- journal -------------------------------------------------------------------------
+
+    def _header(self) -> dict:
+        return {
+            "settings": frame_settings_key(self.experiment, self.recording.rpm),
+            "path": str(self.recording.path),
+        }
+
+    def _resume(self) -> None:
+        """Load the journal (a torn last line, from a kill, is left out)."""
+        try:
+            lines = self.journal.read_text(encoding="utf-8").splitlines()
+        except OSError:
+            return
+        records = []
+        for line in lines:
+            try:
+                records.append(json.loads(line))
+            except ValueError:
+                break
+        if len(records) < 2 + HEAD_FRAMES or records[0] != self._header():
+            return
+        head = records[1].get("head")
+        if not isinstance(head, dict):
+            return
+        frames = records[2:]
+        self.files = [FileSig(*f["file"]) for f in frames]
+        self.rows = [f["row"] for f in frames]
+        ranges = FrameRanges(
+            Path(self.recording.path), "folder", len(frames), tuple(head["shape"]), head["channel"]
+        )
+        head_rows = tuple(self.rows[:HEAD_FRAMES])
+        self.head = SpanRows(head_rows, HEAD_FRAMES, head_axis(head_rows), ranges)
+
+    def _rewrite_journal(self) -> None:
+        from sdt_pipeline.io import atomic_write_text
+
+        if self.head is None:
+            self.journal.unlink(missing_ok=True)
+            return
+        ranges = self.head.ranges
+        lines = [self._header(), {"head": {"shape": list(ranges.shape), "channel": ranges.channel}}]
+        lines += [self._line(f, r) for f, r in zip(self.files, self.rows, strict=True)]
+        atomic_write_text(self.journal, "".join(json.dumps(x) + "\n" for x in lines))
+
+    @staticmethod
+    def _line(sig: FileSig, row: dict) -> dict:
+        return {"file": list(sig), "row": {k: _json_value(v) for k, v in row.items()}}
+
+    def _append(self, sigs: Sequence[FileSig], rows: Sequence[dict]) -> None:
+        with open(self.journal, "a", encoding="utf-8") as handle:
+            for sig, row in zip(sigs, rows, strict=True):
+                handle.write(json.dumps(self._line(sig, row)) + "\n")
+
+    # -- measuring -----------------------------------------------------------------------
+
+    def forget_from(self, index: int, why: str) -> None:
+        """Drop the rows from frame ``index`` on (the head's: all of them), saying why once."""
+        if index >= len(self.rows):
+            return
+        log.warning("%s/%s: %s; measuring again from it", self.bead, self.recording.name, why)
+        if index < HEAD_FRAMES:
+            self.files, self.rows, self.head = [], [], None
+        else:
+            del self.files[index:], self.rows[index:]
+        self._rewrite_journal()
+
+    def sync(self, settled: Sequence[FileSig]) -> None:
+        """Compare the measured files with the folder's settled frames (in order); a frame
+        that vanished or changed costs the rows from it on."""
+        for i, sig in enumerate(self.files):
+            if i >= len(settled):
+                self.forget_from(i, f"frame {sig.name} vanished")
+                return
+            if settled[i] != sig:
+                what = "changed" if settled[i].name == sig.name else "vanished or was replaced"
+                self.forget_from(i, f"frame {sig.name} {what} after it was measured")
+                return
+
+    def pending(self, settled: Sequence[FileSig]) -> int:
+        """How many settled frames are not measured yet (none while the folder is too short
+        for its head: the caller measures it whole)."""
+        if not self.incremental or (self.head is None and len(settled) <= HEAD_FRAMES):
+            return 0
+        return max(0, len(settled) - len(self.files))
+
+    def measure(self, settled: Sequence[FileSig], *, max_frames: int) -> int:
+        """Measure up to ``max_frames`` of the settled frames not measured yet; how many were.
+
+        The head waits for the folder to hold more than :data:`HEAD_FRAMES` settled frames
+        (the caller measures a folder that stops short of it whole).
+        """
+        if not self.incremental:
+            return 0
+        if self.head is None:
+            if len(settled) <= HEAD_FRAMES:
+                return 0
+            head = measure_head(self.recording, self.experiment)
+            if head.error is not None or head.ranges is None or head.end != HEAD_FRAMES:
+                self.incremental = False  # read in one pass, as a batch run reads it
+                return 0
+            self.head = head
+            self.files, self.rows = list(settled[:HEAD_FRAMES]), list(head.rows)
+            self._rewrite_journal()
+            return HEAD_FRAMES
+        start = len(self.files)
+        stop = min(len(settled), start + max_frames)
+        if stop <= start:
+            return 0
+        span = Span(start, stop, self.head.walls, self.head.ranges)
+        result = measure_span(self.recording, self.experiment, span)
+        if result.error is not None or len(result.rows) != stop - start:
+            self.incremental = False
+            return 0
+        self.files += settled[start:stop]
+        self.rows += result.rows
+        self._append(settled[start:stop], result.rows)
+        return stop - start
+
+    def table(self, bead_out: Path) -> TaskOutcome:
+        """Write the frame table of the rows measured so far (as a batch run would make it of
+        a folder holding these frames) to :func:`live_table_path`."""
+        task = FrameTask(
+            self.bead, self.recording, self.experiment, live_table_path(bead_out, self.recording)
+        )
+        return finish_task(task, (), self.rows)
+
+    def write_table(self, path: Path) -> TaskOutcome:
+        """Write the frame table to ``path`` (the batch run's cache file, at the end)."""
+        task = FrameTask(self.bead, self.recording, self.experiment, path)
+        return finish_task(task, (), self.rows)

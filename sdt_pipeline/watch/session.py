@@ -1,0 +1,613 @@
+"""``sdt-analyze DIR --watch``: follow a folder while a camera fills it, and end as a batch run.
+
+The loop (:func:`watch_folder`), until Ctrl-C, ``stop`` or ``until_idle_s`` without new files:
+
+1. wait for file-system events (``watchfiles``) or a short tick; plan the folder again
+   (:func:`~sdt_pipeline.pipeline.plan_run`) when something else than a frame of a known frame
+   folder changed (a new recording, a new bead, settings);
+2. measure the settled frames not measured yet (:mod:`~sdt_pipeline.watch.frames`; a recording
+   in one file, or a folder of no more frames than its head, is measured whole once it is
+   settled, through the batch run's own code and cache) for at most :data:`MEASURE_SLICE_S` at
+   a time, the oldest work first; when frames wait longer than :data:`BEHIND_S`, say so, and
+   say when it caught up (nothing is ever skipped);
+3. at most every :data:`UPDATE_S` seconds (or twice the time an update takes), rewrite each
+   changed bead's results as a batch run would on the frames measured so far (``frames.csv``,
+   ``measurements.csv``, ``fit.json``, ``report.html``, overlays, ``summary.csv``: each
+   atomically), then the live page and the terminal lines (:mod:`~sdt_pipeline.watch.live`).
+
+At the end the measured tables go into the batch run's cache (when they are those of the
+folder as it is then) and :func:`~sdt_pipeline.pipeline.run_plan` runs: the results are the
+batch run's. A killed watch leaves every file whole (``INCOMPLETE`` says the folder is
+mid-run) and its journals; the next watch resumes from them.
+"""
+
+from __future__ import annotations
+
+import concurrent.futures
+import contextlib
+import contextvars
+import dataclasses
+import logging
+import threading
+import time
+from collections.abc import Callable, Iterator
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from sdt_pipeline.errors import SDTError
+from sdt_pipeline.pipeline import outputs
+from sdt_pipeline.pipeline.bead import BeadOutcome, finish_bead
+from sdt_pipeline.pipeline.cache import (
+    BeadAnalyses,
+    cache_path,
+    forget_bead_records,
+    prune_cache,
+    recording_cache_key,
+)
+from sdt_pipeline.pipeline.drop import finish_drop, is_drop
+from sdt_pipeline.pipeline.execute import RunResult, run_plan
+from sdt_pipeline.pipeline.frame_tasks import FrameTask, run_frame_tasks
+from sdt_pipeline.pipeline.plan import AnalyzeOptions, BeadPlan, RunPlan, plan_run
+from sdt_pipeline.pipeline.preload import PRELOADED_MODULES
+from sdt_pipeline.pipeline.run import RunIdentity, lock_output, mark_complete, mark_incomplete
+from sdt_pipeline.recordings import Recording, frame_files
+from sdt_pipeline.watch.frames import GrowingFolder, live_table_path
+from sdt_pipeline.watch.live import LivePage, Sample, sample_view
+from sdt_pipeline.watch.settle import SETTLE_S, Settler
+
+__all__ = [
+    "BEHIND_S",
+    "MEASURE_SLICE_S",
+    "UPDATE_S",
+    "WatchOptions",
+    "hidden_from_terminal",
+    "watch_folder",
+]
+
+log = logging.getLogger(__name__)
+
+#: Seconds between two rewrites of the results, at least (more when an update takes longer).
+UPDATE_S = 2.0
+#: Seconds of measuring before the loop looks at the folder and the results again.
+MEASURE_SLICE_S = 1.0
+#: Frames settled for longer than this and not yet measured: the watch is behind (said).
+BEHIND_S = 5.0
+# Seconds between two rewrites of frames.csv alone, at least (between full updates).
+_FRAMES_S = 0.5
+# Seconds the loop waits for file-system events before it looks again anyway.
+_TICK_S = 0.2
+
+_IN_LOOP = contextvars.ContextVar("sdt_watch_loop", default=False)
+
+
+def hidden_from_terminal(record: logging.LogRecord) -> bool:
+    """Whether a log record belongs in the log file only: anything the pipeline logs while the
+    watch rewrites its live results (a speed not recorded yet is not worth a line), but the
+    watch's own messages and errors."""
+    if not _IN_LOOP.get() or record.levelno >= logging.ERROR:
+        return False
+    return not record.name.startswith(__name__.rsplit(".", 1)[0])
+
+
+@contextlib.contextmanager
+def _in_loop() -> Iterator[None]:
+    token = _IN_LOOP.set(True)
+    try:
+        yield
+    finally:
+        _IN_LOOP.reset(token)
+
+
+@dataclass(frozen=True)
+class WatchOptions:
+    """How the watch runs.
+
+    Attributes
+    ----------
+    until_idle_s : float or None
+        Stop after this many seconds without a new file (and nothing left to measure); None:
+        until Ctrl-C or ``stop``.
+    update_s : float
+        Seconds between two rewrites of the results, at least.
+    settle_s : float
+        Seconds a file must stay unchanged before it is read.
+    """
+
+    until_idle_s: float | None = None
+    update_s: float = UPDATE_S
+    settle_s: float = SETTLE_S
+
+
+@dataclass
+class _Whole:
+    """A recording measured whole (one file, or a short folder): what it was measured at."""
+
+    sig: tuple = ()
+    table: Path | None = None
+    skipped: str | None = None
+
+
+@dataclass
+class _State:
+    plan: RunPlan | None = None
+    folders: dict[tuple[str, str], GrowingFolder] = field(default_factory=dict)
+    whole: dict[tuple[str, str], _Whole] = field(default_factory=dict)
+    dirty_beads: set[str] = field(default_factory=set)
+    samples: dict[str, Sample] = field(default_factory=dict)
+    outcomes: dict[str, BeadOutcome] = field(default_factory=dict)
+    waiting_since: dict[tuple[str, str], float] = field(default_factory=dict)
+    last_new: float = 0.0
+    behind: bool = False
+    said: set[str] = field(default_factory=set)
+    replan: bool = True
+    pending: dict[tuple[str, str], int] = field(default_factory=dict)
+    fresh: set[tuple[str, str]] = field(default_factory=set)
+    new_rows: set[str] = field(default_factory=set)
+    current: dict[str, str] = field(default_factory=dict)
+    changed: set[str] = field(default_factory=set)
+
+
+class _Session:
+    def __init__(self, video_dir: Path, out_dir: Path | None, options: AnalyzeOptions, watch):
+        self.video_dir, self.options, self.watch = Path(video_dir), options, watch
+        self.out_dir = out_dir
+        self.settler = Settler(watch.settle_s)
+        self.state = _State(last_new=time.monotonic())
+        self.measured = 0
+        self.started = time.monotonic()
+
+    # -- planning ------------------------------------------------------------------------
+
+    def plan(self) -> None:
+        """Plan the folder again; while it cannot be planned (no recording yet...), wait."""
+        try:
+            plan = plan_run(self.video_dir, out_dir=self.out_dir, options=self.options)
+        except SDTError as exc:
+            self._say_once(f"waiting: {exc}", level=logging.INFO)
+            return
+        self.state.plan, self.state.replan = plan, False
+        for bead in plan.beads:
+            if bead.experiment is None:
+                continue
+            for rec in bead.recordings:
+                key = (bead.name, rec.name)
+                folder = self.state.folders.get(key)
+                stale = folder is not None and (
+                    folder.recording != rec or folder.experiment != bead.experiment
+                )
+                if Path(rec.path).is_dir() and (folder is None or stale):
+                    self.state.folders[key] = GrowingFolder.open(
+                        bead.name, bead.out_dir, rec, bead.experiment
+                    )
+                    self.state.dirty_beads.add(bead.name)
+
+    def _say_once(self, text: str, level: int = logging.WARNING) -> None:
+        if text not in self.state.said:
+            self.state.said.add(text)
+            log.log(level, "%s", text)
+
+    # -- measuring -----------------------------------------------------------------------
+
+    def measure(self, budget_s: float) -> int:
+        """Measure what is settled, oldest first, for about ``budget_s``; frames measured."""
+        plan = self.state.plan
+        if plan is None:
+            return 0
+        deadline = time.monotonic() + budget_s
+        done = 0
+        for bead in plan.beads:
+            if bead.experiment is None:
+                continue
+            for rec in bead.recordings:
+                if time.monotonic() > deadline:
+                    return done
+                n = self._measure_recording(bead, rec, deadline)
+                if n:
+                    done += n
+                    self.state.dirty_beads.add(bead.name)
+                    self.state.new_rows.add(bead.name)
+                    self.state.fresh.add((bead.name, rec.name))
+        return done
+
+    def _measure_recording(self, bead: BeadPlan, rec: Recording, deadline: float) -> int:
+        key = (bead.name, rec.name)
+        path = Path(rec.path)
+        folder = self.state.folders.get(key)
+        if folder is not None and folder.incremental:
+            files = frame_files(path).frames if path.is_dir() else ()
+            self._check_measured(folder, files)
+            new, complete = self.settler.settled_prefix(files[len(folder.files) :])
+            settled = [*folder.files, *new]
+            self._note_waiting(key, folder.pending(settled))
+            n = 0
+            while folder.incremental and folder.pending(settled) and time.monotonic() < deadline:
+                before = len(folder.rows)
+                got = folder.measure(settled, max_frames=8)
+                if not got:
+                    break
+                n += got
+                self._say_lost(folder.rows[before:])
+            if n:
+                self.settler.forget(path / s.name for s in folder.files[-n:])
+                self.state.current[bead.name] = rec.name
+                self.measured += n
+            self._note_waiting(key, folder.pending(settled))
+            if folder.incremental and (folder.head is not None or not complete):
+                return n
+            if len(settled) == 0:
+                return n
+        return self._measure_whole(bead, rec) if self._whole_due(key, path) else 0
+
+    def _check_measured(self, folder: GrowingFolder, files) -> None:
+        """A measured frame whose file vanished, or changed (an event said so), is measured
+        again, with every frame after it."""
+        names = [f.name for f in files]
+        for i, sig in enumerate(folder.files):
+            if i >= len(names) or names[i] != sig.name:
+                folder.forget_from(i, f"frame {sig.name} vanished (or another took its place)")
+                return
+            if str(Path(folder.recording.path) / sig.name) in self.state.changed:
+                folder.forget_from(i, f"frame {sig.name} changed after it was measured")
+                return
+
+    def _say_lost(self, rows: list[dict]) -> None:
+        for row in rows:
+            if row.get("read_error"):
+                self._say_once(f"{row['read_error']} (that frame is left out)")
+
+    def _note_waiting(self, key: tuple[str, str], pending: int) -> None:
+        self.state.pending[key] = pending
+        if pending:
+            self.state.waiting_since.setdefault(key, time.monotonic())
+        else:
+            self.state.waiting_since.pop(key, None)
+
+    def _whole_due(self, key: tuple[str, str], path: Path) -> bool:
+        """A recording measured whole: due when it is settled and not measured as it is."""
+        files = frame_files(path).frames if path.is_dir() else (path,)
+        sigs, complete = self.settler.settled_prefix(files)
+        if not complete or not sigs:
+            return False
+        return self.state.whole.get(key, _Whole()).sig != tuple(sigs)
+
+    def _measure_whole(self, bead: BeadPlan, rec: Recording) -> int:
+        key = (bead.name, rec.name)
+        path = Path(rec.path)
+        files = frame_files(path).frames if path.is_dir() else (path,)
+        sigs, _ = self.settler.settled_prefix(files)
+        cache_key = recording_cache_key(rec, bead.experiment)
+        cached = cache_path(bead.out_dir, rec, cache_key)
+        whole = _Whole(tuple(sigs), cached)
+        if not cached.is_file():
+            cached.parent.mkdir(parents=True, exist_ok=True)
+            outcomes = []
+            run_frame_tasks(
+                [FrameTask(bead.name, rec, bead.experiment, cached)],
+                jobs=1,
+                done=lambda i, o: outcomes.append(o),
+            )
+            whole.skipped = outcomes[0].skipped or outcomes[0].write_error
+            if whole.skipped is None:
+                prune_cache(cached)
+            else:
+                self._say_once(f"{bead.name}: {rec.name}: {whole.skipped}")
+        self.state.whole[key] = whole
+        self.state.dirty_beads.add(bead.name)
+        self.state.current[bead.name] = rec.name
+        self.measured += len(sigs)
+        return len(sigs)
+
+    # -- results -------------------------------------------------------------------------
+
+    def behind_check(self) -> None:
+        """Say when frames wait to be measured for longer than :data:`BEHIND_S`, and when the
+        watch caught up."""
+        now = time.monotonic()
+        oldest = min(self.state.waiting_since.values(), default=now)
+        if now - oldest > BEHIND_S and not self.state.behind:
+            self.state.behind = True
+            log.warning(
+                "behind: %d settled frame(s) wait, the oldest for %.0f s (%.1f frames/s "
+                "measured); catching up, none skipped",
+                sum(self.state.pending.values()),
+                now - oldest,
+                self.measured / max(time.monotonic() - self.started, 1e-9),
+            )
+        elif self.state.behind and not self.state.waiting_since:
+            self.state.behind = False
+            log.warning("caught up: every frame that arrived is measured")
+
+    def start_update(self, run: RunIdentity, pool) -> concurrent.futures.Future | None:
+        """Start rewriting the results of the beads that changed, in ``pool``'s thread (the
+        frame tables written here first), while this thread goes on measuring."""
+        plan = self.state.plan
+        if plan is None:
+            return None
+        jobs = []
+        for bead in plan.beads:
+            if bead.name in self.state.dirty_beads and (inputs := self._live_inputs(bead)):
+                jobs.append((bead, *inputs))
+        self.state.dirty_beads.clear()
+        self.state.new_rows.clear()
+        if not jobs:
+            return None
+        context = contextvars.copy_context()  # its records are the loop's, as this thread's
+        return pool.submit(context.run, self._finish_live, jobs, run)
+
+    def _finish_live(self, jobs, run: RunIdentity) -> list:
+        """Each bead's results from its frames measured so far (in the update thread)."""
+        done = []
+        for bead, live, analyses in jobs:
+            forget_bead_records(bead.out_dir)  # no record vouches for these files any more
+            finish = finish_drop if is_drop(bead) else finish_bead
+            outcome = finish(live, analyses, self.options, run)
+            frames = None
+            with contextlib.suppress(OSError, ValueError):
+                frames = outputs.read_table(bead.out_dir / "frames.csv")
+            done.append((bead, outcome, frames))
+        return done
+
+    def end_update(self, done: list, run: RunIdentity, page: LivePage, show) -> None:
+        """The summary, the live page and the lines from a finished update."""
+        plan = self.state.plan
+        for bead, outcome, frames in done:
+            self.state.outcomes[bead.name] = outcome
+            current = self.state.current.get(bead.name)
+            self.state.samples[bead.name] = sample_view(
+                bead, outcome, frames, plan.out_dir, current
+            )
+        rows = [o.row for o in self.state.outcomes.values()]
+        if rows:
+            outputs.write_summary(plan.out_dir, rows, run_id=run.id)
+        self._show(page, show, final=False)
+
+    def _show(self, page: LivePage, show, *, final: bool) -> None:
+        samples = list(self.state.samples.values())
+        extra = self._behind_words()
+        page.write(samples, final=final, note=extra)
+        if show is not None:
+            show([s.line + (f"; {extra}" if extra else "") for s in samples])
+
+    def _behind_words(self) -> str:
+        if not self.state.waiting_since:
+            return ""
+        waited = time.monotonic() - min(self.state.waiting_since.values())
+        return f"behind by {waited:.0f} s, catching up" if waited > BEHIND_S else ""
+
+    def _live_inputs(self, bead: BeadPlan) -> tuple[BeadPlan, BeadAnalyses] | None:
+        """The bead as planned with the recordings measured so far, and their frame tables
+        (each written now from its rows); None when there is none yet."""
+        if bead.experiment is None:
+            return None
+        tables, skipped = {}, {}
+        for rec in bead.recordings:
+            key = (bead.name, rec.name)
+            whole = self.state.whole.get(key)
+            folder = self.state.folders.get(key)
+            if folder is not None and folder.incremental and folder.head is not None:
+                if key in self.state.fresh:
+                    outcome = folder.table(bead.out_dir)
+                    self.state.fresh.discard(key)
+                    if outcome.skipped is not None or outcome.write_error is not None:
+                        self.state.fresh.add(key)  # not a table yet (no usable frame...)
+                        continue
+                if key not in self.state.fresh:
+                    tables[rec.name] = live_table_path(bead.out_dir, rec)
+            elif whole is not None:
+                if whole.skipped is not None:
+                    skipped[rec.name] = whole.skipped
+                elif whole.table is not None and whole.table.is_file():
+                    tables[rec.name] = whole.table
+        if not tables:
+            return None
+        recs = tuple(r for r in bead.recordings if r.name in tables or r.name in skipped)
+        return dataclasses.replace(bead, recordings=recs), BeadAnalyses(tables, skipped)
+
+    def write_frames(self) -> None:
+        """Rewrite the ``frames.csv`` of the beads with new rows (between two full updates:
+        the rows' table costs little, the fit and the report more)."""
+        plan = self.state.plan
+        for bead in plan.beads if plan is not None else ():
+            if bead.name in self.state.new_rows and (inputs := self._live_inputs(bead)):
+                forget_bead_records(bead.out_dir)
+                outputs.write_frames(*inputs)
+        self.state.new_rows.clear()
+
+    # -- the end -------------------------------------------------------------------------
+
+    def finish(self) -> RunResult:
+        """Hand the measured tables to the batch run's cache, then run it."""
+        plan = plan_run(self.video_dir, out_dir=self.out_dir, options=self.options)
+        for bead in plan.beads:
+            if bead.experiment is None:
+                continue
+            for rec in bead.recordings:
+                folder = self.state.folders.get((bead.name, rec.name))
+                if folder is None or folder.head is None or not folder.incremental:
+                    continue
+                if len(folder.files) != len(folder.rows) or not _is_whole(folder):
+                    continue
+                path = cache_path(bead.out_dir, rec, recording_cache_key(rec, bead.experiment))
+                if not path.is_file() and folder.write_table(path).skipped is None:
+                    prune_cache(path)
+        mark_complete(plan.out_dir)  # the batch run marks the folder again, as its own
+        return run_plan(plan)
+
+
+def _is_whole(folder: GrowingFolder) -> bool:
+    """Whether the measured frames are every frame of the folder now, unchanged."""
+    from sdt_pipeline.watch.settle import file_sig
+
+    files = frame_files(folder.recording.path).frames
+    return len(files) == len(folder.files) and all(
+        file_sig(p) == s for p, s in zip(files, folder.files, strict=True)
+    )
+
+
+def watch_folder(
+    video_dir: str | Path,
+    *,
+    out_dir: str | Path | None = None,
+    options: AnalyzeOptions | None = None,
+    watch: WatchOptions | None = None,
+    show: Callable[[list[str]], None] | None = None,
+    stop: threading.Event | None = None,
+) -> RunResult:
+    """Follow ``video_dir`` while recordings land in it; end with a batch run.
+
+    Parameters
+    ----------
+    video_dir : path
+        As for :func:`~sdt_pipeline.pipeline.plan_run` (it may be empty at first).
+    out_dir : path, optional
+        Where results go; default ``video_dir/sdt_results``.
+    options : AnalyzeOptions, optional
+    watch : WatchOptions, optional
+    show : callable, optional
+        Called with the live lines (one per sample) after each update.
+    stop : threading.Event, optional
+        Set it to end the watch (as Ctrl-C does).
+
+    Returns
+    -------
+    RunResult
+        The batch run's, on the folder as it is at the end.
+
+    Raises
+    ------
+    ConfigError
+        ``video_dir`` is not a folder; or, at the end, what a batch run raises.
+    OutputLockedError
+        Another run writes into the output folder.
+    """
+    from sdt_pipeline.pipeline.plan import check_video_dir
+
+    options, watch = options or AnalyzeOptions(), watch or WatchOptions()
+    video_dir = check_video_dir(video_dir)
+    out = Path(out_dir) if out_dir is not None else video_dir / "sdt_results"
+    out.mkdir(parents=True, exist_ok=True)
+    _warm_up()  # before the page says it is watching: a frame is then measured as it lands
+    session = _Session(video_dir, out, options, watch)
+    stop = stop or threading.Event()
+    with lock_output(out) as lock:
+        with _in_loop():
+            session.plan()
+        plan_for_id = session.state.plan
+        run = RunIdentity.start(plan_for_id) if plan_for_id else _identity(video_dir, out, options)
+        outputs.remove_stale_temporaries(out)
+        mark_incomplete(out, run, lock=lock)
+        page = LivePage(out)
+        try:
+            _loop(session, run, page, show, stop, video_dir, out)
+        except KeyboardInterrupt:
+            log.warning("stopping (Ctrl-C): finishing the results as a batch run would")
+        result = session.finish()
+        session.state.samples = {}
+        for bead in result.beads:
+            bead_plan = (
+                next(b for b in session.state.plan.beads if b.name == bead.name)
+                if (session.state.plan)
+                else None
+            )
+            if bead_plan is None:
+                continue
+            frames = None
+            with contextlib.suppress(OSError, ValueError):
+                frames = outputs.read_table(out / bead.name / "frames.csv")
+            session.state.samples[bead.name] = sample_view(bead_plan, bead, frames, out)
+        session.state.waiting_since.clear()
+        session._show(page, show, final=True)
+    return result
+
+
+def _warm_up() -> None:
+    """Import what measuring, fitting and drawing need (seconds, the first time), now."""
+    import importlib
+
+    import watchfiles  # noqa: F401
+
+    import sdt_pipeline.measure.drop_recording  # noqa: F401 (a drop's frames need scipy)
+
+    for name in PRELOADED_MODULES:
+        importlib.import_module(name)
+
+
+def _identity(video_dir: Path, out: Path, options: AnalyzeOptions) -> RunIdentity:
+    """A run's identity before anything can be planned (an empty folder)."""
+    return RunIdentity.start(RunPlan(video_dir, out, (), options))
+
+
+def _loop(session: _Session, run, page, show, stop, video_dir: Path, out: Path) -> None:
+    import watchfiles
+
+    out_prefix = str(out.resolve())
+
+    def wanted(change, path: str) -> bool:
+        return not str(Path(path).resolve()).startswith(out_prefix)
+
+    watcher = watchfiles.watch(
+        video_dir,
+        watch_filter=wanted,
+        debounce=50,
+        step=20,
+        rust_timeout=int(1000 * _TICK_S),
+        yield_on_timeout=True,
+        stop_event=stop,
+    )
+    next_update = next_frames = started = 0.0
+    with _in_loop(), concurrent.futures.ThreadPoolExecutor(1, "sdt-watch-update") as pool:
+        running = None
+        for changes in watcher:
+            session.state.changed = set()
+            _note_changes(session, changes)
+            if not changes and running is None and _idle(session):
+                break  # nothing new came in while it worked, nor since
+            if session.state.replan:
+                tic = time.monotonic()
+                session.plan()
+                log.debug("planned in %.2f s", time.monotonic() - tic)
+            tic = time.monotonic()
+            if n := session.measure(MEASURE_SLICE_S):
+                log.debug("measured %d frame(s) in %.2f s", n, time.monotonic() - tic)
+            session.behind_check()
+            if running is not None and running.done():
+                session.end_update(running.result(), run, page, show)
+                log.debug("results rewritten in %.2f s", time.monotonic() - started)
+                next_update = time.monotonic() + session.watch.update_s
+                running = None
+            now = time.monotonic()
+            if session.state.new_rows and now >= next_frames:
+                session.write_frames()
+                log.debug("frames.csv written in %.2f s", time.monotonic() - now)
+                next_frames = time.monotonic() + max(_FRAMES_S, 4 * (time.monotonic() - now))
+            if running is None and session.state.dirty_beads and now >= next_update:
+                started = now
+                running = session.start_update(run, pool)
+        if running is not None:
+            session.end_update(running.result(), run, page, show)
+
+
+def _note_changes(session: _Session, changes) -> None:
+    """Mark what the events concern: a frame of a known folder, or something to plan anew."""
+    import watchfiles
+
+    folders = {str(Path(f.recording.path)): f for f in session.state.folders.values()}
+    files = set()
+    if session.state.plan is not None:
+        files = {str(Path(r.path)) for b in session.state.plan.beads for r in b.recordings}
+    for change, path in changes:
+        if change is watchfiles.Change.added:
+            session.state.last_new = time.monotonic()
+        parent = str(Path(path).parent)
+        if parent in folders:
+            session.state.changed.add(path)
+        elif path not in files:
+            session.state.replan = True
+
+
+def _idle(session: _Session) -> bool:
+    limit = session.watch.until_idle_s
+    if limit is None:
+        return False
+    quiet = time.monotonic() - session.state.last_new >= limit
+    return quiet and not session.state.waiting_since and not session.state.dirty_beads

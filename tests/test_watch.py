@@ -1,0 +1,262 @@
+"""``sdt-analyze --watch``: a folder fed frame by frame (each frame appearing by rename) gives,
+while the frames arrive, rows soon after each frame, and at the end the batch run's results.
+
+The fast tests feed D1 of sample_frames (its 5 frames per speed, then the same 5 again: 10 per
+speed, so that each recording is measured a frame at a time after its head). The bar
+``live-watch`` (a hidden backlit drop rendered by sdt-synth, 5 speeds x 10 frames, 0.3 s apart)
+is the slow test.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import signal
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from sdt_pipeline.pipeline import AnalyzeOptions, plan_run, run_plan
+from sdt_pipeline.watch import WatchOptions, watch_folder
+
+ROOT = Path(__file__).resolve().parents[1]
+D1 = ROOT / "sample_frames" / "D1"
+# the console script, run from this source tree
+ANALYZE = [sys.executable, "-c", "from sdt_pipeline.cli.analyze import console; console()"]
+
+
+def _stretched_d1(dst: Path, repeat: int = 2, speeds: int = 3) -> Path:
+    """D1 with each recording's frames repeated ``repeat`` times (frame_0001 .. 0010)."""
+    dst.mkdir(parents=True)
+    shutil.copy(D1 / "experiment.toml", dst / "experiment.toml")
+    toml = (dst / "experiment.toml").read_text()
+    recordings = sorted(p for p in D1.iterdir() if p.is_dir())
+    kept = recordings[:speeds]
+    for rec in recordings[speeds:]:  # fewer speeds: their [videos] entries go
+        toml = "\n".join(line for line in toml.splitlines() if rec.name not in line) + "\n"
+    (dst / "experiment.toml").write_text(toml)
+    for rec in kept:
+        (dst / rec.name).mkdir()
+        frames = sorted(rec.glob("*.png")) * repeat
+        for i, f in enumerate(frames, 1):
+            shutil.copyfile(f, dst / rec.name / f"frame_{i:04d}.png")
+    return dst
+
+
+def _feed(src: Path, dst: Path, interval_s: float, arrivals: dict, skip=()) -> None:
+    """Copy ``src`` (a sample folder) into ``dst`` frame by frame, each frame by rename."""
+    dst.mkdir(parents=True, exist_ok=True)
+    shutil.copy(src / "experiment.toml", dst / "experiment.toml")
+    recordings = sorted((p for p in src.iterdir() if p.is_dir()), key=_rpm_order)
+    for rec in recordings:
+        (dst / rec.name).mkdir(exist_ok=True)
+        for f in sorted(rec.glob("*.png")):
+            target = dst / rec.name / f.name
+            if target.exists() or f.name in skip:
+                continue
+            tmp = dst / rec.name / f".{f.name}.part"
+            shutil.copyfile(f, tmp)
+            os.rename(tmp, target)
+            arrivals[(rec.name, int(f.stem.split("_")[-1]) - 1)] = time.time()
+            time.sleep(interval_s)
+
+
+def _rpm_order(path: Path) -> float:
+    return float("".join(c for c in path.name.split("_")[-1] if c.isdigit()))
+
+
+def _batch(video_dir: Path, out: Path) -> Path:
+    run_plan(plan_run(video_dir, out_dir=out, options=AnalyzeOptions(use_fem=False)))
+    return out / video_dir.name
+
+
+def _same_results(watched: Path, batch: Path) -> None:
+    a = pd.read_csv(watched / "frames.csv")
+    b = pd.read_csv(batch / "frames.csv")
+    assert list(a["recording"]) == list(b["recording"]) and list(a["frame"]) == list(b["frame"])
+    np.testing.assert_allclose(a["Gamma_mN_m"], b["Gamma_mN_m"], rtol=0, atol=1e-9)
+    fa = json.loads((watched / "fit.json").read_text())
+    fb = json.loads((batch / "fit.json").read_text())
+    assert abs(fa["Gamma_mN_m"] - fb["Gamma_mN_m"]) <= 1e-9
+    assert fa["status"] == fb["status"]
+
+
+def _poll_rows(frames_csv: Path, seen: dict, stop: threading.Event) -> None:
+    """Note when each (recording, frame) row first appears in ``frames_csv``."""
+    while not stop.is_set():
+        try:
+            table = pd.read_csv(frames_csv, usecols=["recording", "frame"])
+        except (OSError, ValueError, pd.errors.EmptyDataError):
+            table = None
+        now = time.time()
+        if table is not None:
+            for key in zip(table["recording"], table["frame"], strict=True):
+                seen.setdefault((str(key[0]), int(key[1])), now)
+        time.sleep(0.1)
+
+
+def _watch_while_feeding(src: Path, tmp_path: Path, interval_s: float, idle_s: float = 3.0):
+    """Run ``sdt-analyze --watch`` in a subprocess while ``src`` is fed in; the exit code, the
+    arrival and row times, the output folder and the terminal output."""
+    video, out = tmp_path / "live", tmp_path / "out"
+    video.mkdir()
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    command = [*ANALYZE, str(video), "--out", str(out)]
+    command += ["--watch", "--until-idle", str(idle_s), "--no-fem"]
+    proc = subprocess.Popen(command, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    arrivals, rows, stop = {}, {}, threading.Event()
+    poller = threading.Thread(target=_poll_rows, args=(out / video.name / "frames.csv", rows, stop))
+    poller.start()
+    try:
+        deadline = time.time() + 120  # the watch starts on an empty folder
+        while not (out / "live.html").exists() and time.time() < deadline:
+            time.sleep(0.1)  # watching (its page says so)
+        _feed(src, video, interval_s, arrivals)
+        stdout, stderr = proc.communicate(timeout=300)
+    finally:
+        stop.set()
+        poller.join()
+        if proc.poll() is None:
+            proc.kill()
+    return proc.returncode, arrivals, rows, video, out, stdout.decode(), stderr.decode()
+
+
+def _delays(arrivals: dict, rows: dict) -> list[float]:
+    return [rows[k] - t for k, t in arrivals.items() if k in rows]
+
+
+def test_watch_fed_frame_by_frame_ends_as_the_batch_run(tmp_path):
+    src = _stretched_d1(tmp_path / "src" / "D1")
+    code, arrivals, rows, video, out, stdout, stderr = _watch_while_feeding(src, tmp_path, 0.3)
+    assert code == 0, stderr
+    delays = _delays(arrivals, rows)
+    assert len(delays) == len(arrivals) == 30
+    assert float(np.median(delays)) <= 5.0, delays
+    # rows appeared while frames still arrived
+    assert min(rows.values()) < max(arrivals.values())
+    _same_results(out / video.name, _batch(video, tmp_path / "batch"))
+    assert not (out / "INCOMPLETE").exists()
+    assert "plateau since" in stdout + stderr
+    assert "error" not in stderr.lower(), stderr
+
+
+def test_watch_in_a_thread_resumes_from_its_journal(tmp_path):
+    """A watch stopped mid-way (its stop event) and a second one on the same folder: the second
+    measures only the new frames and still ends as the batch run."""
+    src = _stretched_d1(tmp_path / "src" / "D1", speeds=1)
+    video, out = tmp_path / "live", tmp_path / "out"
+    arrivals: dict = {}
+    _feed(src, video, 0.0, arrivals, skip={f"frame_{i:04d}.png" for i in range(8, 11)})
+    stop = threading.Event()
+    options, watch = AnalyzeOptions(use_fem=False), WatchOptions(settle_s=0.2, update_s=0.5)
+    lines: list[list[str]] = []
+
+    def stop_when_measured():
+        journal = next(iter((out / "live" / ".cache" / "live").glob("*.jsonl")), None)
+        while journal is None or len(journal.read_text().splitlines()) < 2 + 7:
+            time.sleep(0.1)
+            journal = next(iter((out / "live" / ".cache" / "live").glob("*.jsonl")), None)
+        stop.set()
+
+    stopper = threading.Thread(target=stop_when_measured, daemon=True)
+    stopper.start()
+    watch_folder(video, out_dir=out, options=options, watch=watch, show=lines.append, stop=stop)
+    journal = next((out / "live" / ".cache" / "live").glob("*.jsonl"))
+    assert len(journal.read_text().splitlines()) == 2 + 7
+    assert any("frames" in line for block in lines for line in block)
+    _feed(src, video, 0.0, arrivals)  # the last three frames
+    # a torn last line (a kill while writing) costs only that line
+    with open(journal, "a") as handle:
+        handle.write('{"file": ["frame_00')
+    watch = WatchOptions(until_idle_s=0.5, settle_s=0.2, update_s=0.5)
+    result = watch_folder(video, out_dir=out, options=options, watch=watch)
+    assert result.beads[0].status in ("fitted", "fitted_with_warnings")
+    assert len(journal.read_text().splitlines()) == 2 + 10
+    _same_results(out / "live", _batch(video, tmp_path / "batch"))
+
+
+def test_a_damaged_frame_costs_that_frame_said_once(tmp_path):
+    src = _stretched_d1(tmp_path / "src" / "D1", speeds=1)
+    video, out = tmp_path / "live", tmp_path / "out"
+    _feed(src, video, 0.0, {})
+    (video / "D1_5000rpm" / "frame_0008.png").write_bytes(b"\x89PNG\r\n\x1a\n damaged")
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    command = [*ANALYZE, str(video), "--out", str(out)]
+    done = subprocess.run(
+        [*command, "--watch", "--until-idle", "0", "--no-fem"],
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+    assert done.returncode == 0, done.stderr
+    said = [line for line in done.stderr.splitlines() if "frame_0008.png" in line]
+    assert len(said) == 1, done.stderr
+    frames = pd.read_csv(out / "live" / "frames.csv")
+    assert frames.loc[frames["frame"] == 7, "flags"].str.contains("unreadable").all()
+    _same_results(out / "live", _batch(video, tmp_path / "batch"))
+
+
+def test_a_killed_watch_leaves_whole_files_and_the_next_one_resumes(tmp_path):
+    src = _stretched_d1(tmp_path / "src" / "D1", speeds=1)
+    video, out = tmp_path / "live", tmp_path / "out"
+    _feed(src, video, 0.0, {})
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    command = [*ANALYZE, str(video), "--out", str(out)]
+    proc = subprocess.Popen([*command, "--watch", "--no-fem"], env=env, stderr=subprocess.PIPE)
+    frames_csv = out / "live" / "frames.csv"
+    deadline = time.time() + 120
+    while not frames_csv.exists() and time.time() < deadline:
+        time.sleep(0.2)
+    proc.send_signal(signal.SIGKILL)
+    proc.wait()
+    assert (out / "INCOMPLETE").exists()
+    pd.read_csv(frames_csv)  # whole, not torn
+    json.loads((out / "live" / "fit.json").read_text())
+    done = subprocess.run(
+        [*command, "--watch", "--until-idle", "0", "--no-fem"],
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+    assert done.returncode == 0, done.stderr
+    assert not (out / "INCOMPLETE").exists()
+    _same_results(out / "live", _batch(video, tmp_path / "batch"))
+
+
+def test_until_idle_needs_watch(capsys):
+    from sdt_pipeline.cli.analyze import main
+
+    assert main([str(D1), "--until-idle", "3"]) == 2
+    assert "--until-idle S needs --watch" in capsys.readouterr().err
+
+
+@pytest.mark.slow
+def test_bar_live_watch_hidden_backlit_drop(tmp_path):
+    """Bar ``live-watch``: a hidden backlit drop, 5 speeds x 10 PNG frames, 0.3 s apart, each
+    by rename: exit 0; rows while frames arrive, median delay <= 5 s; Γ as the batch run's."""
+    from sdt_pipeline.cli.synth import main as synth
+
+    src = tmp_path / "src"
+    words = "--kind drop --name H1 --Gamma-mN-m 2.2 --radius-um 300 --rho-drop 730 "
+    words += "--rho-fluid 998 --refractive-index 1.333 --rpm 5000 6500 8000 9500 11000 "
+    words += "--imaging brightfield --frames 10 --fps 4 --binning 2 --frame-shape 1950 800"
+    assert synth([str(src), *words.split(), "--seed", "11"]) == 0
+    code, arrivals, rows, video, out, _, stderr = _watch_while_feeding(src / "H1", tmp_path, 0.3)
+    assert code == 0, stderr
+    delays = _delays(arrivals, rows)
+    assert len(delays) == len(arrivals) == 50
+    assert float(np.median(delays)) <= 5.0, delays
+    assert min(rows.values()) < max(arrivals.values())
+    _same_results(out / video.name, _batch(video, tmp_path / "batch"))
+    truth = json.loads((src / "H1" / "truth.json").read_text())
+    fit = json.loads((out / video.name / "fit.json").read_text())
+    assert abs(fit["Gamma_mN_m"] / truth["Gamma_mN_m"] - 1) < 0.01
