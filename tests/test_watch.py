@@ -186,7 +186,8 @@ def test_a_damaged_frame_costs_that_frame_said_once(tmp_path):
     src = _stretched_d1(tmp_path / "src" / "D1", speeds=1)
     video, out = tmp_path / "live", tmp_path / "out"
     _feed(src, video, 0.0, {})
-    (video / "D1_5000rpm" / "frame_0008.png").write_bytes(b"\x89PNG\r\n\x1a\n damaged")
+    (rec,) = (p for p in video.iterdir() if p.is_dir())
+    (rec / "frame_0008.png").write_bytes(b"\x89PNG\r\n\x1a\n damaged")
     env = {**os.environ, "PYTHONPATH": str(ROOT)}
     command = [*ANALYZE, str(video), "--out", str(out)]
     done = subprocess.run(
@@ -211,15 +212,16 @@ def test_a_killed_watch_leaves_whole_files_and_the_next_one_resumes(tmp_path):
     env = {**os.environ, "PYTHONPATH": str(ROOT)}
     command = [*ANALYZE, str(video), "--out", str(out)]
     proc = subprocess.Popen([*command, "--watch", "--no-fem"], env=env, stderr=subprocess.PIPE)
-    frames_csv = out / "live" / "frames.csv"
+    frames_csv, fit_json = out / "live" / "frames.csv", out / "live" / "fit.json"
     deadline = time.time() + 120
-    while not frames_csv.exists() and time.time() < deadline:
+    while not fit_json.exists() and time.time() < deadline:
         time.sleep(0.2)
     proc.send_signal(signal.SIGKILL)
     proc.wait()
     assert (out / "INCOMPLETE").exists()
     pd.read_csv(frames_csv)  # whole, not torn
-    json.loads((out / "live" / "fit.json").read_text())
+    json.loads(fit_json.read_text())
+    assert list((out / "live" / ".cache" / "live").glob("*.jsonl"))  # what it measured
     done = subprocess.run(
         [*command, "--watch", "--until-idle", "0", "--no-fem"],
         env=env,
@@ -235,7 +237,9 @@ def test_a_killed_watch_leaves_whole_files_and_the_next_one_resumes(tmp_path):
 def test_until_idle_needs_watch(capsys):
     from sdt_pipeline.cli.analyze import main
 
-    assert main([str(D1), "--until-idle", "3"]) == 2
+    with pytest.raises(SystemExit) as stopped:
+        main([str(D1), "--until-idle", "3"])
+    assert stopped.value.code == 2
     assert "--until-idle S needs --watch" in capsys.readouterr().err
 
 

@@ -142,6 +142,7 @@ class _State:
     replan: bool = True
     pending: dict[tuple[str, str], int] = field(default_factory=dict)
     fresh: set[tuple[str, str]] = field(default_factory=set)
+    unsettled: set[tuple[str, str]] = field(default_factory=set)
     new_rows: set[str] = field(default_factory=set)
     current: dict[str, str] = field(default_factory=dict)
     changed: set[str] = field(default_factory=set)
@@ -217,6 +218,7 @@ class _Session:
             files = frame_files(path).frames if path.is_dir() else ()
             self._check_measured(folder, files)
             new, complete = self.settler.settled_prefix(files[len(folder.files) :])
+            self._note_unsettled(key, complete)
             settled = [*folder.files, *new]
             self._note_waiting(key, folder.pending(settled))
             n = 0
@@ -255,6 +257,12 @@ class _Session:
             if row.get("read_error"):
                 self._say_once(f"{row['read_error']} (that frame is left out)")
 
+    def _note_unsettled(self, key: tuple[str, str], complete: bool) -> None:
+        if complete:
+            self.state.unsettled.discard(key)
+        else:
+            self.state.unsettled.add(key)
+
     def _note_waiting(self, key: tuple[str, str], pending: int) -> None:
         self.state.pending[key] = pending
         if pending:
@@ -266,6 +274,7 @@ class _Session:
         """A recording measured whole: due when it is settled and not measured as it is."""
         files = frame_files(path).frames if path.is_dir() else (path,)
         sigs, complete = self.settler.settled_prefix(files)
+        self._note_unsettled(key, complete)
         if not complete or not sigs:
             return False
         return self.state.whole.get(key, _Whole()).sig != tuple(sigs)
@@ -610,4 +619,5 @@ def _idle(session: _Session) -> bool:
     if limit is None:
         return False
     quiet = time.monotonic() - session.state.last_new >= limit
-    return quiet and not session.state.waiting_since and not session.state.dirty_beads
+    state = session.state
+    return quiet and not (state.waiting_since or state.unsettled or state.dirty_beads)
