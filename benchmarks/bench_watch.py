@@ -1,0 +1,196 @@
+"""Keeping up: how many 2600 x 1950 frames per second ``sdt-analyze --watch`` follows.
+
+A backlit liquid drop (the paper's camera, 2600 x 1950 px, 8-bit PNG; three distinct renders
+cycled) is fed into a watched frame folder at ``RATE`` frames per second, each frame by rename,
+while :func:`sdt_pipeline.watch.watch_folder` runs in this process (one measuring thread, the
+fit and report in another). Printed: the rate fed, the rate the rows came out at, the delay
+from a frame's arrival to its row in ``frames.csv`` (median, 90th percentile, last), how long
+the watch needed after the last frame, whether it said it fell behind, and the memory (RSS) per
+frame between the middle and the end of the feed (no frame is kept after its row: the growth is
+the rows). Then the same with every frame there at once (the measuring rate when behind).
+
+On a shared machine the figures are noisy (other processes take turns on the two cores): read
+them as an order of magnitude, and run it again when they matter.
+
+Usage: ``python benchmarks/bench_watch.py [N_FRAMES [RATE]]`` (default 60 frames at 10 fps).
+"""
+
+from __future__ import annotations
+
+import logging
+import os
+import sys
+import tempfile
+import threading
+import time
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pandas as pd
+
+from sdt_pipeline.physics import omega_from_rpm
+from sdt_pipeline.pipeline import AnalyzeOptions
+from sdt_pipeline.synth import RenderSettings, drop_contour_rz_um, render_drop_frame
+from sdt_pipeline.synth.drop import drop_experiment_toml
+from sdt_pipeline.watch import WatchOptions, watch_folder
+
+GAMMA_N_M, RADIUS_UM, RHO_DROP, RHO_FLUID, RPM = 7.0e-4, 500.0, 800.0, 1000.0, 6000.0
+N_DISTINCT = 3
+
+
+def _rss_kb() -> float:
+    for line in Path("/proc/self/status").read_text().splitlines():
+        if line.startswith("VmRSS:"):
+            return float(line.split()[1])
+    return float("nan")
+
+
+def _frames(tmp: Path) -> list[bytes]:
+    """PNG bytes of a few distinct renders of the drop."""
+    settings = RenderSettings()
+    contour, _, _ = drop_contour_rz_um(
+        Gamma_N_m=GAMMA_N_M,
+        delta_rho_kg_m3=RHO_FLUID - RHO_DROP,
+        radius_um=RADIUS_UM,
+        omega_rad_s=float(omega_from_rpm(RPM)),
+    )
+    rng = np.random.default_rng(0)
+    out = []
+    for _ in range(N_DISTINCT):
+        frame = render_drop_frame(
+            contour, imaging="brightfield", settings=settings, rng=rng, offset_um=3.0
+        )
+        ok, data = cv2.imencode(".png", frame)
+        assert ok
+        out.append(data.tobytes())
+    toml = drop_experiment_toml(
+        settings=settings,
+        imaging="brightfield",
+        fps=10.0,
+        rho_drop_kg_m3=RHO_DROP,
+        rho_fluid_kg_m3=RHO_FLUID,
+        videos={"W1_6000rpm": (RPM, 0.0)},
+    )
+    (tmp / "experiment.toml").write_text(toml)
+    return out
+
+
+def _feed(folder: Path, frames: list[bytes], n: int, rate: float, arrivals: dict) -> None:
+    folder.mkdir(exist_ok=True)
+    start = time.monotonic()
+    for i in range(n):
+        if rate > 0:
+            time.sleep(max(0.0, start + i / rate - time.monotonic()))
+        tmp = folder / f".frame_{i + 1:05d}.png.part"
+        tmp.write_bytes(frames[i % len(frames)])
+        os.rename(tmp, folder / f"frame_{i + 1:05d}.png")
+        arrivals[i] = time.monotonic()
+
+
+def _poll(frames_csv: Path, seen: dict, stop: threading.Event, rss: dict, n: int) -> None:
+    while not stop.is_set():
+        try:
+            table = pd.read_csv(frames_csv, usecols=["frame"])
+        except (OSError, ValueError):
+            table = None
+        now = time.monotonic()
+        if table is not None:
+            for f in table["frame"]:
+                seen.setdefault(int(f), now)
+            rss.setdefault(len(seen) >= n // 2 and "middle", _rss_kb())
+        time.sleep(0.1)
+
+
+def run(frames: list[bytes], toml: Path, n: int, rate: float) -> None:
+    with tempfile.TemporaryDirectory() as tmp:
+        video, out = Path(tmp) / "W1", Path(tmp) / "out"
+        video.mkdir()
+        (video / "experiment.toml").write_text(toml.read_text())
+        folder = video / "W1_6000rpm"
+        if rate <= 0:
+            _feed(folder, frames, n, 0.0, {})
+        arrivals: dict = {}
+        seen: dict = {}
+        rss: dict = {}
+        stop, done = threading.Event(), threading.Event()
+        poller = threading.Thread(
+            target=_poll, args=(out / "W1" / "frames.csv", seen, stop, rss, n)
+        )
+        poller.start()
+        said: list[str] = []
+        handler = logging.Handler()
+        handler.emit = lambda record: said.append(record.getMessage())
+        logging.getLogger("sdt_pipeline.watch").addHandler(handler)
+
+        def feed_then_wait() -> None:
+            if rate > 0:
+                _feed(folder, frames, n, rate, arrivals)
+            while len(seen) < n and not done.is_set():
+                time.sleep(0.05)
+            done.set()
+
+        feeder = threading.Thread(target=feed_then_wait)
+        t0 = time.monotonic()
+        feeder.start()
+        watch = WatchOptions()
+        # the watch ends when every row is out (the batch run at its end is not timed here)
+        threading.Thread(target=lambda: (done.wait(), time.sleep(0.5), stop.set())).start()
+        watch_folder(video, out_dir=out, options=AnalyzeOptions(use_fem=False), watch=watch,
+                     stop=_Both(stop, done))  # fmt: skip
+        feeder.join()
+        poller.join()
+        logging.getLogger("sdt_pipeline.watch").removeHandler(handler)
+        rss.setdefault("end", _rss_kb())
+        if rate > 0:
+            delays = np.array([seen[i] - arrivals[i] for i in arrivals if i in seen])
+            fed = (n - 1) / (arrivals[n - 1] - arrivals[0])
+            out_rate = (n - 1) / (max(seen.values()) - min(seen.values()))
+            print(
+                f"fed {n} frames at {fed:.1f} fps: rows at {out_rate:.1f} fps; delay arrival -> "
+                f"row: median {np.median(delays):.1f} s, 90 % {np.percentile(delays, 90):.1f} s,"
+                f" last {delays[-1]:.1f} s"
+            )
+        else:
+            first, last = min(seen.values()), max(seen.values())
+            print(
+                f"{n} frames there at once: all rows after {last - t0:.1f} s; measured at "
+                f"{(n - 1) / (last - first):.1f} fps once started"
+            )
+        behind = [s for s in said if s.startswith(("behind", "caught up"))]
+        print(f"  said: {'; '.join(behind) if behind else 'never behind'}")
+        middle = rss.get("middle", float("nan"))
+        print(
+            f"  memory: RSS {middle / 1024:.0f} MB at half the rows, {rss['end'] / 1024:.0f} MB "
+            f"at the end: {(rss['end'] - middle) / max(n - n // 2, 1):+.0f} kB per frame"
+        )
+
+
+class _Both:
+    """An event set when either of two is (the watch's stop)."""
+
+    def __init__(self, *events: threading.Event):
+        self.events = events
+
+    def is_set(self) -> bool:
+        return any(e.is_set() for e in self.events)
+
+
+def main(argv: list[str]) -> int:
+    n = int(argv[0]) if argv else 60
+    rate = float(argv[1]) if len(argv) > 1 else 10.0
+    with tempfile.TemporaryDirectory() as tmp:
+        t0 = time.perf_counter()
+        frames = _frames(Path(tmp))
+        toml = Path(tmp) / "experiment.toml"
+        print(
+            f"backlit drop, 2600 x 1950 px PNG ({len(frames[0]) / 1e6:.1f} MB each; rendered in "
+            f"{time.perf_counter() - t0:.1f} s); {os.cpu_count()} cores, shared: figures noisy"
+        )
+        run(frames, toml, n, rate)
+        run(frames, toml, n, 0.0)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main(sys.argv[1:]))
