@@ -375,7 +375,8 @@ class _Session:
         extra = self._behind_words()
         page.write(samples, final=final, note=extra)
         if show is not None:
-            show([s.line + (f"; {extra}" if extra else "") for s in samples])
+            lines = [s.line + (f"; {extra}" if extra else "") for s in samples]
+            show(lines or [f"watching {self.video_dir}: no frames yet"])
 
     def _behind_words(self) -> str:
         if not self.state.waiting_since:
