@@ -10,6 +10,7 @@ is the slow test.
 from __future__ import annotations
 
 import json
+import logging
 import os
 import shutil
 import signal
@@ -182,29 +183,23 @@ def test_watch_in_a_thread_resumes_from_its_journal(tmp_path):
     _same_results(out / "live", _batch(video, tmp_path / "batch"))
 
 
-def test_a_damaged_frame_costs_that_frame_said_once(tmp_path):
+def test_a_damaged_frame_costs_that_frame_said_once(tmp_path, caplog):
     src = _stretched_d1(tmp_path / "src" / "D1", speeds=1)
     video, out = tmp_path / "live", tmp_path / "out"
     _feed(src, video, 0.0, {})
     (rec,) = (p for p in video.iterdir() if p.is_dir())
     (rec / "frame_0008.png").write_bytes(b"\x89PNG\r\n\x1a\n damaged")
-    env = {**os.environ, "PYTHONPATH": str(ROOT)}
-    command = [*ANALYZE, str(video), "--out", str(out)]
-    done = subprocess.run(
-        [*command, "--watch", "--until-idle", "0", "--no-fem"],
-        env=env,
-        capture_output=True,
-        text=True,
-        timeout=300,
-    )
-    assert done.returncode == 0, done.stderr
-    said = [line for line in done.stderr.splitlines() if "frame_0008.png" in line]
-    assert len(said) == 1, done.stderr
+    watch = WatchOptions(until_idle_s=0.0, settle_s=0.2, update_s=0.5)
+    with caplog.at_level(logging.WARNING, logger="sdt_pipeline.watch"):
+        watch_folder(video, out_dir=out, options=AnalyzeOptions(use_fem=False), watch=watch)
+    said = [r for r in caplog.records if "frame_0008.png" in r.getMessage()]
+    assert len(said) == 1 and "left out" in said[0].getMessage(), caplog.text
     frames = pd.read_csv(out / "live" / "frames.csv")
     assert frames.loc[frames["frame"] == 7, "flags"].str.contains("unreadable").all()
     _same_results(out / "live", _batch(video, tmp_path / "batch"))
 
 
+@pytest.mark.slow
 def test_a_killed_watch_leaves_whole_files_and_the_next_one_resumes(tmp_path):
     src = _stretched_d1(tmp_path / "src" / "D1", speeds=1)
     video, out = tmp_path / "live", tmp_path / "out"
