@@ -1,24 +1,7 @@
-"""``sdt-analyze DIR --watch``: follow a folder while a camera fills it, and end as a batch run.
-
-The loop (:func:`watch_folder`), until Ctrl-C, ``stop`` or ``until_idle_s`` without new files:
-
-1. wait for file-system events (``watchfiles``) or a short tick; plan the folder again
-   (:func:`~sdt_pipeline.pipeline.plan_run`) when something else than a frame of a known frame
-   folder changed (a new recording, a new bead, settings);
-2. measure the settled frames not measured yet (:mod:`~sdt_pipeline.watch.frames`; a recording
-   in one file, or a folder of no more frames than its head, is measured whole once it is
-   settled, through the batch run's own code and cache) for at most :data:`MEASURE_SLICE_S` at
-   a time, the oldest work first; when frames wait longer than :data:`BEHIND_S`, say so, and
-   say when it caught up (nothing is ever skipped);
-3. at most every :data:`UPDATE_S` seconds (or twice the time an update takes), rewrite each
-   changed bead's results as a batch run would on the frames measured so far (``frames.csv``,
-   ``measurements.csv``, ``fit.json``, ``report.html``, overlays, ``summary.csv``: each
-   atomically), then the live page and the terminal lines (:mod:`~sdt_pipeline.watch.live`).
-
-At the end the measured tables go into the batch run's cache (when they are those of the
-folder as it is then) and :func:`~sdt_pipeline.pipeline.run_plan` runs: the results are the
-batch run's. A killed watch leaves every file whole (``INCOMPLETE`` says the folder is
-mid-run) and its journals; the next watch resumes from them.
+"""The state of ``sdt-analyze --watch`` (:class:`Session`): planning the folder again, measuring
+what settled, rewriting the results as a batch run would on the frames measured so far, and
+at the end handing the measured tables to the batch run (:mod:`~sdt_pipeline.watch.follow`
+runs the loop).
 """
 
 from __future__ import annotations
@@ -28,9 +11,8 @@ import contextlib
 import contextvars
 import dataclasses
 import logging
-import threading
 import time
-from collections.abc import Callable, Iterator
+from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -48,8 +30,7 @@ from sdt_pipeline.pipeline.drop import finish_drop, is_drop
 from sdt_pipeline.pipeline.execute import RunResult, run_plan
 from sdt_pipeline.pipeline.frame_tasks import FrameTask, run_frame_tasks
 from sdt_pipeline.pipeline.plan import AnalyzeOptions, BeadPlan, RunPlan, plan_run
-from sdt_pipeline.pipeline.preload import PRELOADED_MODULES
-from sdt_pipeline.pipeline.run import RunIdentity, lock_output, mark_complete, mark_incomplete
+from sdt_pipeline.pipeline.run import RunIdentity, mark_complete
 from sdt_pipeline.recordings import Recording, frame_files
 from sdt_pipeline.watch.frames import GrowingFolder, live_table_path
 from sdt_pipeline.watch.live import LivePage, Sample, sample_view
@@ -59,9 +40,10 @@ __all__ = [
     "BEHIND_S",
     "MEASURE_SLICE_S",
     "UPDATE_S",
+    "Session",
     "WatchOptions",
     "hidden_from_terminal",
-    "watch_folder",
+    "in_loop",
 ]
 
 log = logging.getLogger(__name__)
@@ -72,10 +54,10 @@ UPDATE_S = 2.0
 MEASURE_SLICE_S = 1.0
 #: Frames settled for longer than this and not yet measured: the watch is behind (said).
 BEHIND_S = 5.0
-# Seconds between two rewrites of frames.csv alone, at least (between full updates).
-_FRAMES_S = 0.5
-# Seconds the loop waits for file-system events before it looks again anyway.
-_TICK_S = 0.2
+#: Seconds between two rewrites of frames.csv alone, at least (between full updates).
+FRAMES_S = 0.5
+#: Seconds the loop waits for file-system events before it looks again anyway.
+TICK_S = 0.2
 
 _IN_LOOP = contextvars.ContextVar("sdt_watch_loop", default=False)
 
@@ -90,7 +72,8 @@ def hidden_from_terminal(record: logging.LogRecord) -> bool:
 
 
 @contextlib.contextmanager
-def _in_loop() -> Iterator[None]:
+def in_loop() -> Iterator[None]:
+    """Inside, what the pipeline logs goes to the log file only (:func:`hidden_from_terminal`)."""
     token = _IN_LOOP.set(True)
     try:
         yield
@@ -148,7 +131,10 @@ class _State:
     changed: set[str] = field(default_factory=set)
 
 
-class _Session:
+class Session:
+    """The state of a watch: what is planned, measured and shown (:mod:`~sdt_pipeline.watch.follow`
+    drives it)."""
+
     def __init__(self, video_dir: Path, out_dir: Path | None, options: AnalyzeOptions, watch):
         self.video_dir, self.options, self.watch = Path(video_dir), options, watch
         self.out_dir = out_dir
@@ -441,7 +427,20 @@ class _Session:
                 if not path.is_file() and folder.write_table(path).skipped is None:
                     prune_cache(path)
         mark_complete(plan.out_dir)  # the batch run marks the folder again, as its own
+        self.state.plan = plan
         return run_plan(plan)
+
+    def show_final(self, result: RunResult, page: LivePage, show) -> None:
+        """The page and the lines of the batch run's results (the page stops reloading)."""
+        planned = {b.name: b for b in self.state.plan.beads}
+        self.state.samples, self.state.waiting_since = {}, {}
+        for outcome in result.beads:
+            frames = None
+            with contextlib.suppress(OSError, ValueError):
+                frames = outputs.read_table(planned[outcome.name].out_dir / "frames.csv")
+            view = sample_view(planned[outcome.name], outcome, frames, self.state.plan.out_dir)
+            self.state.samples[outcome.name] = view
+        self._show(page, show, final=True)
 
 
 def _is_whole(folder: GrowingFolder) -> bool:
@@ -452,173 +451,3 @@ def _is_whole(folder: GrowingFolder) -> bool:
     return len(files) == len(folder.files) and all(
         file_sig(p) == s for p, s in zip(files, folder.files, strict=True)
     )
-
-
-def watch_folder(
-    video_dir: str | Path,
-    *,
-    out_dir: str | Path | None = None,
-    options: AnalyzeOptions | None = None,
-    watch: WatchOptions | None = None,
-    show: Callable[[list[str]], None] | None = None,
-    stop: threading.Event | None = None,
-) -> RunResult:
-    """Follow ``video_dir`` while recordings land in it; end with a batch run.
-
-    Parameters
-    ----------
-    video_dir : path
-        As for :func:`~sdt_pipeline.pipeline.plan_run` (it may be empty at first).
-    out_dir : path, optional
-        Where results go; default ``video_dir/sdt_results``.
-    options : AnalyzeOptions, optional
-    watch : WatchOptions, optional
-    show : callable, optional
-        Called with the live lines (one per sample) after each update.
-    stop : threading.Event, optional
-        Set it to end the watch (as Ctrl-C does).
-
-    Returns
-    -------
-    RunResult
-        The batch run's, on the folder as it is at the end.
-
-    Raises
-    ------
-    ConfigError
-        ``video_dir`` is not a folder; or, at the end, what a batch run raises.
-    OutputLockedError
-        Another run writes into the output folder.
-    """
-    from sdt_pipeline.pipeline.plan import check_video_dir
-
-    options, watch = options or AnalyzeOptions(), watch or WatchOptions()
-    video_dir = check_video_dir(video_dir)
-    out = Path(out_dir) if out_dir is not None else video_dir / "sdt_results"
-    out.mkdir(parents=True, exist_ok=True)
-    _warm_up()  # before the page says it is watching: a frame is then measured as it lands
-    session = _Session(video_dir, out, options, watch)
-    stop = stop or threading.Event()
-    with lock_output(out) as lock:
-        with _in_loop():
-            session.plan()
-        plan_for_id = session.state.plan
-        run = RunIdentity.start(plan_for_id) if plan_for_id else _identity(video_dir, out, options)
-        outputs.remove_stale_temporaries(out)
-        mark_incomplete(out, run, lock=lock)
-        page = LivePage(out)
-        try:
-            _loop(session, run, page, show, stop, video_dir, out)
-        except KeyboardInterrupt:
-            log.warning("stopping (Ctrl-C): finishing the results as a batch run would")
-        result = session.finish()
-        session.state.samples = {}
-        for bead in result.beads:
-            bead_plan = (
-                next(b for b in session.state.plan.beads if b.name == bead.name)
-                if (session.state.plan)
-                else None
-            )
-            if bead_plan is None:
-                continue
-            frames = None
-            with contextlib.suppress(OSError, ValueError):
-                frames = outputs.read_table(out / bead.name / "frames.csv")
-            session.state.samples[bead.name] = sample_view(bead_plan, bead, frames, out)
-        session.state.waiting_since.clear()
-        session._show(page, show, final=True)
-    return result
-
-
-def _warm_up() -> None:
-    """Import what measuring, fitting and drawing need (seconds, the first time), now."""
-    import importlib
-
-    import watchfiles  # noqa: F401
-
-    import sdt_pipeline.measure.drop_recording  # noqa: F401 (a drop's frames need scipy)
-
-    for name in PRELOADED_MODULES:
-        importlib.import_module(name)
-
-
-def _identity(video_dir: Path, out: Path, options: AnalyzeOptions) -> RunIdentity:
-    """A run's identity before anything can be planned (an empty folder)."""
-    return RunIdentity.start(RunPlan(video_dir, out, (), options))
-
-
-def _loop(session: _Session, run, page, show, stop, video_dir: Path, out: Path) -> None:
-    import watchfiles
-
-    out_prefix = str(out.resolve())
-
-    def wanted(change, path: str) -> bool:
-        return not str(Path(path).resolve()).startswith(out_prefix)
-
-    watcher = watchfiles.watch(
-        video_dir,
-        watch_filter=wanted,
-        debounce=50,
-        step=20,
-        rust_timeout=int(1000 * _TICK_S),
-        yield_on_timeout=True,
-        stop_event=stop,
-    )
-    next_update = next_frames = started = 0.0
-    with _in_loop(), concurrent.futures.ThreadPoolExecutor(1, "sdt-watch-update") as pool:
-        running = None
-        for changes in watcher:
-            session.state.changed = set()
-            _note_changes(session, changes)
-            if not changes and running is None and _idle(session):
-                break  # nothing new came in while it worked, nor since
-            if session.state.replan:
-                tic = time.monotonic()
-                session.plan()
-                log.debug("planned in %.2f s", time.monotonic() - tic)
-            tic = time.monotonic()
-            if n := session.measure(MEASURE_SLICE_S):
-                log.debug("measured %d frame(s) in %.2f s", n, time.monotonic() - tic)
-            session.behind_check()
-            if running is not None and running.done():
-                session.end_update(running.result(), run, page, show)
-                log.debug("results rewritten in %.2f s", time.monotonic() - started)
-                next_update = time.monotonic() + session.watch.update_s
-                running = None
-            now = time.monotonic()
-            if session.state.new_rows and now >= next_frames:
-                session.write_frames()
-                log.debug("frames.csv written in %.2f s", time.monotonic() - now)
-                next_frames = time.monotonic() + max(_FRAMES_S, 4 * (time.monotonic() - now))
-            if running is None and session.state.dirty_beads and now >= next_update:
-                started = now
-                running = session.start_update(run, pool)
-        if running is not None:
-            session.end_update(running.result(), run, page, show)
-
-
-def _note_changes(session: _Session, changes) -> None:
-    """Mark what the events concern: a frame of a known folder, or something to plan anew."""
-    import watchfiles
-
-    folders = {str(Path(f.recording.path)): f for f in session.state.folders.values()}
-    files = set()
-    if session.state.plan is not None:
-        files = {str(Path(r.path)) for b in session.state.plan.beads for r in b.recordings}
-    for change, path in changes:
-        if change is watchfiles.Change.added:
-            session.state.last_new = time.monotonic()
-        parent = str(Path(path).parent)
-        if parent in folders:
-            session.state.changed.add(path)
-        elif path not in files:
-            session.state.replan = True
-
-
-def _idle(session: _Session) -> bool:
-    limit = session.watch.until_idle_s
-    if limit is None:
-        return False
-    quiet = time.monotonic() - session.state.last_new >= limit
-    state = session.state
-    return quiet and not (state.waiting_since or state.unsettled or state.dirty_beads)
