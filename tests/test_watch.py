@@ -229,6 +229,23 @@ def test_a_killed_watch_leaves_whole_files_and_the_next_one_resumes(tmp_path):
     _same_results(out / "live", _batch(video, tmp_path / "batch"))
 
 
+def test_ctrl_c_ends_the_watch_as_the_batch_run(tmp_path):
+    src = _stretched_d1(tmp_path / "src" / "D1", speeds=1)
+    video, out = tmp_path / "live", tmp_path / "out"
+    _feed(src, video, 0.0, {})
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    command = [*ANALYZE, str(video), "--out", str(out), "--watch", "--no-fem"]
+    proc = subprocess.Popen(command, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    deadline = time.time() + 120
+    while not (out / "live" / "fit.json").exists() and time.time() < deadline:
+        time.sleep(0.2)
+    proc.send_signal(signal.SIGINT)
+    stdout, stderr = proc.communicate(timeout=300)
+    assert proc.returncode == 0, stderr
+    assert "summary:" in stdout.decode() and not (out / "INCOMPLETE").exists()
+    _same_results(out / "live", _batch(video, tmp_path / "batch"))
+
+
 def test_until_idle_needs_watch(capsys):
     from sdt_pipeline.cli.analyze import main
 
