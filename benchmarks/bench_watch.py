@@ -7,7 +7,8 @@ fit and report in another). Printed: the rate fed, the rate the rows came out at
 from a frame's arrival to its row in ``frames.csv`` (median, 90th percentile, last), how long
 the watch needed after the last frame, whether it said it fell behind, and the memory (RSS) per
 frame between the middle and the end of the feed (no frame is kept after its row: the growth is
-the rows). Then the same with every frame there at once (the measuring rate when behind).
+the rows), and the CPU time per frame (what an idle machine would allow). Then the same with
+every frame there at once (the measuring rate when behind).
 
 On a shared machine the figures are noisy (other processes take turns on the two cores): read
 them as an order of magnitude, and run it again when they matter.
@@ -131,7 +132,7 @@ def run(frames: list[bytes], toml: Path, n: int, rate: float) -> None:
             done.set()
 
         feeder = threading.Thread(target=feed_then_wait)
-        t0 = time.monotonic()
+        t0, c0 = time.monotonic(), time.process_time()
         feeder.start()
         watch = WatchOptions()
         # the watch ends when every row is out (the batch run at its end is not timed here)
@@ -140,6 +141,7 @@ def run(frames: list[bytes], toml: Path, n: int, rate: float) -> None:
                      stop=_Both(stop, done))  # fmt: skip
         feeder.join()
         poller.join()
+        cpu = (time.process_time() - c0) / n  # both threads, the batch run at the end too
         logging.getLogger("sdt_pipeline.watch").removeHandler(handler)
         rss.setdefault("end", _rss_kb())
         if rate > 0:
@@ -157,6 +159,10 @@ def run(frames: list[bytes], toml: Path, n: int, rate: float) -> None:
                 f"{n} frames there at once: all rows after {last - t0:.1f} s; measured at "
                 f"{(n - 1) / (last - first):.1f} fps once started"
             )
+        print(
+            f"  CPU {1e3 * cpu:.0f} ms per frame (this process, the final batch run included):"
+            f" on 2 idle cores at best ~{2 / cpu:.0f} fps"
+        )
         behind = [s for s in said if s.startswith(("behind", "caught up"))]
         print(f"  said: {'; '.join(behind) if behind else 'never behind'}")
         middle = rss.get("middle", float("nan"))
