@@ -145,7 +145,6 @@ def _loop(session: Session, run, page, show, stop, video_dir: Path, out: Path) -
     with in_loop(), concurrent.futures.ThreadPoolExecutor(1, "sdt-watch-update") as pool:
         running = None
         for changes in watcher:
-            session.state.changed = set()
             _note_changes(session, changes)
             if not changes and running is None and _idle(session):
                 break  # nothing new came in while it worked, nor since
@@ -188,6 +187,7 @@ def _note_changes(session: Session, changes) -> None:
         parent = str(Path(path).parent)
         if parent in folders:
             session.state.changed.add(path)
+            session.state.touched.add(parent)
         elif path not in files:
             session.state.replan = True
 

@@ -34,7 +34,7 @@ from sdt_pipeline.pipeline.run import RunIdentity, mark_complete
 from sdt_pipeline.recordings import Recording, frame_files
 from sdt_pipeline.watch.frames import GrowingFolder, live_table_path
 from sdt_pipeline.watch.live import LivePage, Sample, sample_view
-from sdt_pipeline.watch.settle import SETTLE_S, Settler
+from sdt_pipeline.watch.settle import SETTLE_S, Settler, file_sig
 
 __all__ = [
     "BEHIND_S",
@@ -126,6 +126,8 @@ class _State:
     pending: dict[tuple[str, str], int] = field(default_factory=dict)
     fresh: set[tuple[str, str]] = field(default_factory=set)
     unsettled: set[tuple[str, str]] = field(default_factory=set)
+    touched: set[str] = field(default_factory=set)
+    looked: set[tuple[str, str]] = field(default_factory=set)
     new_rows: set[str] = field(default_factory=set)
     current: dict[str, str] = field(default_factory=dict)
     changed: set[str] = field(default_factory=set)
@@ -201,6 +203,8 @@ class Session:
         path = Path(rec.path)
         folder = self.state.folders.get(key)
         if folder is not None and folder.incremental:
+            if self._quiet(key, str(path)):
+                return 0  # nothing happened in it since it was last looked at
             files = frame_files(path).frames if path.is_dir() else ()
             self._check_measured(folder, files)
             new, complete = self.settler.settled_prefix(files[len(folder.files) :])
@@ -226,15 +230,32 @@ class Session:
                 return n
         return self._measure_whole(bead, rec) if self._whole_due(key, path) else 0
 
+    def _quiet(self, key: tuple[str, str], path: str) -> bool:
+        """Whether a frame folder need not be listed now: it was, no event came from it
+        since, nothing in it waits to settle or to be measured."""
+        if key not in self.state.looked:  # the first look: the files as the journal has them?
+            self.state.looked.add(key)
+            folder = self.state.folders[key]
+            files = frame_files(path).frames
+            folder.sync([file_sig(f) for f in files[: len(folder.files)]])
+            return False
+        if path in self.state.touched:
+            self.state.touched.discard(path)
+            return False
+        return key not in self.state.unsettled and not self.state.pending.get(key)
+
     def _check_measured(self, folder: GrowingFolder, files) -> None:
         """A measured frame whose file vanished, or changed (an event said so), is measured
         again, with every frame after it."""
         names = [f.name for f in files]
+        prefix = str(Path(folder.recording.path)) + "/"
+        changed = {p[len(prefix) :] for p in self.state.changed if p.startswith(prefix)}
+        self.state.changed -= {prefix + name for name in changed}
         for i, sig in enumerate(folder.files):
             if i >= len(names) or names[i] != sig.name:
                 folder.forget_from(i, f"frame {sig.name} vanished (or another took its place)")
                 return
-            if str(Path(folder.recording.path) / sig.name) in self.state.changed:
+            if sig.name in changed and file_sig(files[i]) != sig:
                 folder.forget_from(i, f"frame {sig.name} changed after it was measured")
                 return
 

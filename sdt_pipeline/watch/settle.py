@@ -15,7 +15,7 @@ from collections.abc import Iterable
 from pathlib import Path
 from typing import NamedTuple
 
-__all__ = ["SETTLE_S", "FileSig", "Settler"]
+__all__ = ["SETTLE_S", "FileSig", "Settler", "file_sig"]
 
 #: Seconds a file's size and modification time must stay the same before it is read.
 SETTLE_S = 1.0
