@@ -144,6 +144,7 @@ def test_watch_fed_frame_by_frame_ends_as_the_batch_run(tmp_path):
     assert min(rows.values()) < max(arrivals.values())
     _same_results(out / video.name, _batch(video, tmp_path / "batch"))
     assert not (out / "INCOMPLETE").exists()
+    assert 'http-equiv="refresh"' not in (out / video.name / "report.html").read_text()
     assert "plateau since" in stdout + stderr
     assert "error" not in stderr.lower(), stderr
 
@@ -208,8 +209,13 @@ def test_a_killed_watch_leaves_whole_files_and_the_next_one_resumes(tmp_path):
     command = [*ANALYZE, str(video), "--out", str(out)]
     proc = subprocess.Popen([*command, "--watch", "--no-fem"], env=env, stderr=subprocess.PIPE)
     frames_csv, fit_json = out / "live" / "frames.csv", out / "live" / "fit.json"
+    report = out / "live" / "report.html"
+
+    def live_report() -> bool:  # the last file a live update writes: a report that reloads
+        return report.exists() and 'http-equiv="refresh"' in report.read_text()
+
     deadline = time.time() + 120
-    while not fit_json.exists() and time.time() < deadline:
+    while not live_report() and time.time() < deadline:
         time.sleep(0.2)
     proc.send_signal(signal.SIGKILL)
     proc.wait()
@@ -244,6 +250,18 @@ def test_ctrl_c_ends_the_watch_as_the_batch_run(tmp_path):
     assert proc.returncode == 0, stderr
     assert "summary:" in stdout.decode() and not (out / "INCOMPLETE").exists()
     _same_results(out / "live", _batch(video, tmp_path / "batch"))
+
+
+def test_a_live_report_reloads_itself_once(tmp_path):
+    from sdt_pipeline.watch.live import make_report_refresh
+
+    report = tmp_path / "report.html"
+    report.write_text("<!DOCTYPE html><html><head><title>x</title></head><body><h1>B</h1></body>")
+    make_report_refresh(report)
+    make_report_refresh(report)
+    text = report.read_text()
+    assert text.count('<meta http-equiv="refresh" content="5">') == 1
+    assert text.count("live page") == 1 and text.index("live page") > text.index("<body>")
 
 
 def test_until_idle_needs_watch(capsys):

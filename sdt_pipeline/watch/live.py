@@ -16,6 +16,7 @@ from __future__ import annotations
 import html
 import json
 import math
+import re
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -25,13 +26,27 @@ import pandas as pd
 from sdt_pipeline import flags
 from sdt_pipeline.io import atomic_write_text
 
-__all__ = ["LIVE_PAGE_NAME", "REFRESH_S", "LivePage", "Sample", "sample_line", "sample_view"]
+__all__ = [
+    "LIVE_PAGE_NAME",
+    "REFRESH_S",
+    "REPORT_REFRESH_S",
+    "LivePage",
+    "Sample",
+    "make_report_refresh",
+    "sample_line",
+    "sample_view",
+]
 
 LIVE_PAGE_NAME = "live.html"
 _DATA_NAME = "live.js"
 #: Seconds between two reloads of the page's data.
 REFRESH_S = 2.0
+#: Seconds between two reloads of a sample's ``report.html`` while the watch rewrites it.
+REPORT_REFRESH_S = 5
 _SVG_W, _SVG_H, _PAD = 560, 200, 42
+_HEAD = re.compile(r"<head[^>]*>", re.IGNORECASE)
+_BODY = re.compile(r"<body[^>]*>", re.IGNORECASE)
+_REFRESH = 'http-equiv="refresh"'
 
 
 @dataclass(frozen=True)
@@ -337,3 +352,24 @@ class LivePage:
         body = "".join(_sample_html(s) for s in samples) or "<p>waiting for recordings…</p>"
         data = {"html": body, "state": state, "final": final, "version": self.version}
         atomic_write_text(self.out_dir / _DATA_NAME, f"sdtLive({json.dumps(data)});\n")
+
+
+def make_report_refresh(report: Path) -> None:
+    """Make a sample's ``report.html`` (as the batch code wrote it) reload itself every
+    :data:`REPORT_REFRESH_S` seconds and say it is live, while the watch runs (the batch run at
+    its end writes the report again, without)."""
+    try:
+        text = report.read_text(encoding="utf-8")
+    except OSError:
+        return
+    head, body = _HEAD.search(text), _BODY.search(text)
+    if head is None or body is None or _REFRESH in text[: body.start()]:
+        return
+    meta = f'<meta {_REFRESH} content="{REPORT_REFRESH_S}">'
+    note = (
+        '<p class="live-note" style="background:#fff3cd;padding:.3em .6em">live: sdt-analyze '
+        "--watch rewrites this report as frames arrive (the "
+        f'<a href="../{LIVE_PAGE_NAME}">live page</a> follows every sample)</p>'
+    )
+    text = text[: head.end()] + meta + text[head.end() : body.end()] + note + text[body.end() :]
+    atomic_write_text(report, text)

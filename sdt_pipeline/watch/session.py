@@ -33,7 +33,7 @@ from sdt_pipeline.pipeline.plan import AnalyzeOptions, BeadPlan, RunPlan, plan_r
 from sdt_pipeline.pipeline.run import RunIdentity, mark_complete
 from sdt_pipeline.recordings import Recording, frame_files
 from sdt_pipeline.watch.frames import GrowingFolder, live_table_path
-from sdt_pipeline.watch.live import LivePage, Sample, sample_view
+from sdt_pipeline.watch.live import LivePage, Sample, make_report_refresh, sample_view
 from sdt_pipeline.watch.settle import SETTLE_S, Settler, file_sig
 
 __all__ = [
@@ -357,6 +357,7 @@ class Session:
             forget_bead_records(bead.out_dir)  # no record vouches for these files any more
             finish = finish_drop if is_drop(bead) else finish_bead
             outcome = finish(live, analyses, self.options, run)
+            make_report_refresh(bead.out_dir / "report.html")  # until the batch run's report
             frames = None
             with contextlib.suppress(OSError, ValueError):
                 frames = outputs.read_table(bead.out_dir / "frames.csv")
