@@ -200,6 +200,35 @@ def test_a_damaged_frame_costs_that_frame_said_once(tmp_path, caplog):
     _same_results(out / "live", _batch(video, tmp_path / "batch"))
 
 
+def test_a_vanished_frame_costs_that_frame_said_once(tmp_path, caplog):
+    src = _stretched_d1(tmp_path / "src" / "D1", speeds=1)
+    video, out = tmp_path / "live", tmp_path / "out"
+    _feed(src, video, 0.0, {})
+    (rec,) = (p for p in video.iterdir() if p.is_dir())
+    journal = out / "live" / ".cache" / "live" / f"{rec.name}.jsonl"
+    stop = threading.Event()
+
+    def remove_one_when_measured() -> None:
+        deadline = time.time() + 120
+        while time.time() < deadline and not (
+            journal.exists() and len(journal.read_text().splitlines()) == 2 + 10
+        ):
+            time.sleep(0.1)
+        (rec / "frame_0009.png").unlink()
+        time.sleep(2.0)
+        stop.set()
+
+    threading.Thread(target=remove_one_when_measured, daemon=True).start()
+    watch = WatchOptions(settle_s=0.2, update_s=0.5)
+    with caplog.at_level(logging.WARNING, logger="sdt_pipeline.watch"):
+        watch_folder(video, out_dir=out, options=AnalyzeOptions(use_fem=False), watch=watch,
+                     stop=stop)  # fmt: skip
+    said = [r for r in caplog.records if "frame_0009.png" in r.getMessage()]
+    assert len(said) == 1 and "vanished" in said[0].getMessage(), caplog.text
+    assert len(journal.read_text().splitlines()) == 2 + 9
+    _same_results(out / "live", _batch(video, tmp_path / "batch"))
+
+
 @pytest.mark.slow
 def test_a_killed_watch_leaves_whole_files_and_the_next_one_resumes(tmp_path):
     src = _stretched_d1(tmp_path / "src" / "D1", speeds=1)

@@ -120,7 +120,8 @@ def build_parser() -> argparse.ArgumentParser:
         "--watch",
         action="store_true",
         help="follow VIDEO_DIR while a camera fills it: measure each frame as it lands, keep "
-        "the results and OUT/live.html current, end on Ctrl-C (or --until-idle) as a batch run",
+        "the results and OUT/live.html current, one live line per sample (none with --quiet); "
+        "end on Ctrl-C (or --until-idle) as a batch run",
     )
     parser.add_argument(
         "--until-idle",

@@ -105,7 +105,7 @@ def watch_run(
                 out_dir=out,
                 options=options,
                 watch=WatchOptions(until_idle_s=args.until_idle),
-                show=lines.show,
+                show=None if args.quiet else lines.show,  # --quiet: what is wrong only
             )
         finally:
             logger.removeHandler(mine)
