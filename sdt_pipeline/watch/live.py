@@ -87,6 +87,14 @@ def _num(x: float, digits: int = 4) -> str:
     return f"{x:.{digits}g}" if _finite(x) else "–"
 
 
+def _pm(value: float, err: float) -> str:
+    """``value ± err``, the value to the digits of the error's two significant ones."""
+    if not (_finite(value) and _finite(err) and err > 0):
+        return f"{_num(value)} ± {_num(err, 2)}"
+    decimals = max(0, 1 - math.floor(math.log10(err)))
+    return f"{value:.{decimals}f} ± {err:.2g}"
+
+
 def sample_line(name: str, frames: pd.DataFrame | None, measurements: pd.DataFrame | None,
                 kind: str, current: str | None) -> str:  # fmt: skip
     """The live terminal line of one sample: frames, the current speed's value, its plateau."""
@@ -103,7 +111,7 @@ def sample_line(name: str, frames: pd.DataFrame | None, measurements: pd.DataFra
     values = values[np.isfinite(values)]
     if not values.size:
         return f"{head}; {rpm}: no value yet"
-    now = f"Γ = {_num(values[-1])} mN/m" if drop else f"L/D = {_num(values[-1])}"
+    now = f"Γ = {_num(values[-1], 5)} mN/m" if drop else f"L/D = {_num(values[-1], 5)}"
     row = None
     if measurements is not None and not measurements.empty:
         match = measurements[measurements["recording"] == rec]
@@ -112,11 +120,11 @@ def sample_line(name: str, frames: pd.DataFrame | None, measurements: pd.DataFra
         return f"{head}; {rpm}: {now}; not enough frames for a plateau yet"
     words = set(flags.split(str(row.get("flags", "") or "")))
     if drop:
-        value = f"Γ = {_num(row['Gamma_mN_m'])} ± {_num(row['Gamma_err_mN_m'], 2)} mN/m"
+        value = f"Γ = {_pm(row['Gamma_mN_m'], row['Gamma_err_mN_m'])} mN/m"
         start = row.get("plateau_start_s", math.nan)
         since = f"t = {_num(start, 3)} s" if _finite(start) else _first_steady(mine)
     else:
-        value = f"L/D = {_num(row['aspect_ratio'])} ± {_num(row['aspect_ratio_err'], 2)}"
+        value = f"L/D = {_pm(row['aspect_ratio'], row['aspect_ratio_err'])}"
         since = _first_steady(mine)
     if "not_equilibrated" in words:
         return f"{head}; {rpm}: {now}; no plateau yet ({value} so far): wait"
@@ -174,9 +182,9 @@ def _speeds(measurements: pd.DataFrame | None, drop: bool) -> tuple[tuple[str, .
     rows = []
     for _, m in measurements.iterrows():
         value = (
-            f"{_num(m['Gamma_mN_m'])} ± {_num(m['Gamma_err_mN_m'], 2)} mN/m"
+            f"{_pm(m['Gamma_mN_m'], m['Gamma_err_mN_m'])} mN/m"
             if drop
-            else f"{_num(m['aspect_ratio'])} ± {_num(m['aspect_ratio_err'], 2)}"
+            else f"{_pm(m['aspect_ratio'], m['aspect_ratio_err'])}"
         )
         words = str(m.get("flags", "") or "")
         verdict = "no plateau yet" if "not_equilibrated" in flags.split(words) else "plateau"
@@ -198,9 +206,9 @@ def sample_view(bead, outcome, frames: pd.DataFrame | None, out_dir: Path,
         line = f"{line} [{outcome.status}: {outcome.message}]"
     row = outcome.row or {}
     value_name = "Gamma_mN_m"
-    headline = f"Γ = {_num(row.get('Gamma_mN_m'))} ± {_num(row.get('Gamma_err_mN_m'), 2)} mN/m"
+    headline = f"Γ = {_pm(row.get('Gamma_mN_m'), row.get('Gamma_err_mN_m'))} mN/m"
     if not drop and _finite(row.get("G0_Pa")):
-        headline = f"G0 = {_num(row['G0_Pa'])} ± {_num(row.get('G0_err_Pa'), 2)} Pa, {headline}"
+        headline = f"G0 = {_pm(row['G0_Pa'], row.get('G0_err_Pa'))} Pa, {headline}"
     main, ratio, use_time = (), (), False
     if frames is not None and not frames.empty:
         times = frames["time_s"].to_numpy(float) if "time_s" in frames.columns else [math.nan]
