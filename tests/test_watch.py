@@ -323,3 +323,33 @@ def test_bar_live_watch_hidden_backlit_drop(tmp_path):
     truth = json.loads((src / "H1" / "truth.json").read_text())
     fit = json.loads((out / video.name / "fit.json").read_text())
     assert abs(fit["Gamma_mN_m"] / truth["Gamma_mN_m"] - 1) < 0.01
+
+
+def test_no_frame_is_kept_after_its_row(tmp_path):
+    """Memory grows by the rows only: measuring 20 more frames of 975 x 500 px (0.5 MB each)
+    adds far less than one frame."""
+    import tracemalloc
+
+    from sdt_pipeline.config import load_experiment
+    from sdt_pipeline.recordings import frame_files, scan_recordings
+    from sdt_pipeline.watch.frames import GrowingFolder
+    from sdt_pipeline.watch.settle import file_sig
+
+    bead = _stretched_d1(tmp_path / "D1", repeat=6, speeds=1)
+    experiment = load_experiment(bead, None)
+    (recording,) = scan_recordings(bead, experiment).recordings
+    folder = GrowingFolder.open("D1", tmp_path / "out", recording, experiment)
+    folder.journal.parent.mkdir(parents=True)
+    settled = [file_sig(p) for p in frame_files(recording.path).frames]
+    while len(folder.rows) < 10:
+        folder.measure(settled, max_frames=5)
+    tracemalloc.start()
+    try:
+        before = tracemalloc.get_traced_memory()[0]
+        while len(folder.rows) < 30:
+            folder.measure(settled, max_frames=5)
+        grown = tracemalloc.get_traced_memory()[0] - before
+    finally:
+        tracemalloc.stop()
+    assert len(folder.rows) == 30
+    assert grown / 20 < 50_000, f"{grown / 20:.0f} bytes per frame"
