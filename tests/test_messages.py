@@ -15,11 +15,23 @@ from sdt_pipeline.config import load_experiment
 from sdt_pipeline.errors import FitError, RecordingError
 from sdt_pipeline.fit import fit_series, omega_from_rpm
 from sdt_pipeline.fit.drop import fit_drop
-from sdt_pipeline.measure.drop_recording import analyze_drop_recording
+from sdt_pipeline.measure.drop_recording import drop_frame_rows, finish_drop_recording
 from sdt_pipeline.pipeline.bead import BeadOutcome
 from sdt_pipeline.pipeline.status import plan_issues
-from sdt_pipeline.recordings import scan_recordings
+from sdt_pipeline.recordings import iter_frames_ahead, scan_recordings
 from sdt_pipeline.recordings.describe import describe_run
+
+
+def analyze_drop_recording(recording, experiment):
+    """A drop recording read and measured in one pass, as the runner does."""
+    frames = iter_frames_ahead(recording.path, native=True)
+    try:
+        rows = list(
+            drop_frame_rows(frames, experiment=experiment, rpm=recording.rpm, name=recording.name)
+        )
+    finally:
+        frames.close()
+    return finish_drop_recording(rows, recording, experiment)
 
 
 def test_imaging_mismatch_names_the_key_and_the_value_to_write(tmp_path):
