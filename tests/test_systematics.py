@@ -116,7 +116,7 @@ def test_settings_reach_the_bead_and_drop_fits(tmp_path):
         "bead_warnings"]]  # fmt: skip
     assert "5000 rpm flagged buoyancy" in shorts  # not "5000 rpm flagged "
     page = (tmp_path / "out" / "D1" / "report.html").read_text()
-    assert "0.1 % ([instrument] rpm_rel_err)" in page and "rpm 0.1 %: Γ 0.2 %" in page
+    assert "0.1 % ([instrument] rpm_rel_err)" in page and "rotation speed 0.1 %: Γ 0.2 %" in page
     bead = json.loads((tmp_path / "out" / "B2" / "fit.json").read_text())
     bead = bead.get("fit", bead)
     parts = {p["source"]: p for p in bead["systematic"]}
