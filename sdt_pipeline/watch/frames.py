@@ -53,6 +53,10 @@ def live_table_path(bead_out: Path, recording: Recording) -> Path:
     return bead_out / CACHE_DIR_NAME / LIVE_DIR_NAME / f"{safe_name(recording.name)}.csv"
 
 
+# What a row's values come back from JSON as they went in.
+_SCALARS = (bool, int, float, str, type(None))
+
+
 def _json_value(value: object) -> object:
     """A row's numpy scalars as Python ones (floats keep every bit through JSON)."""
     item = getattr(value, "item", None)
@@ -123,6 +127,8 @@ class GrowingFolder:
         if not isinstance(head, dict):
             return
         frames = records[2:]
+        if not all(isinstance(v, _SCALARS) for f in frames for v in f["row"].values()):
+            return  # a value JSON does not give back as it was: measure again
         self.files = [FileSig(*f["file"]) for f in frames]
         self.rows = [f["row"] for f in frames]
         ranges = FrameRanges(
