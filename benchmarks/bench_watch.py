@@ -129,8 +129,10 @@ def run(frames: list[bytes], toml: Path, n: int, rate: float) -> None:
                 _feed(folder, frames, n, rate, arrivals)
             while len(seen) < n and not done.is_set():
                 time.sleep(0.05)
+            cpu_at[0] = time.process_time()  # every row out (the batch run at the end not yet)
             done.set()
 
+        cpu_at = [0.0]
         feeder = threading.Thread(target=feed_then_wait)
         t0, c0 = time.monotonic(), time.process_time()
         feeder.start()
@@ -141,7 +143,7 @@ def run(frames: list[bytes], toml: Path, n: int, rate: float) -> None:
                      stop=_Both(stop, done))  # fmt: skip
         feeder.join()
         poller.join()
-        cpu = (time.process_time() - c0) / n  # both threads, the batch run at the end too
+        cpu = (cpu_at[0] - c0) / n  # every thread of this process, until the last row
         logging.getLogger("sdt_pipeline.watch").removeHandler(handler)
         rss.setdefault("end", _rss_kb())
         if rate > 0:
@@ -160,7 +162,7 @@ def run(frames: list[bytes], toml: Path, n: int, rate: float) -> None:
                 f"{(n - 1) / (last - first):.1f} fps once started"
             )
         print(
-            f"  CPU {1e3 * cpu:.0f} ms per frame (this process, the final batch run included):"
+            f"  CPU {1e3 * cpu:.0f} ms per frame (this process: measuring, the live results):"
             f" on 2 idle cores at best ~{2 / cpu:.0f} fps"
         )
         behind = [s for s in said if s.startswith(("behind", "caught up"))]
@@ -169,6 +171,34 @@ def run(frames: list[bytes], toml: Path, n: int, rate: float) -> None:
         print(
             f"  memory: RSS {middle / 1024:.0f} MB at half the rows, {rss['end'] / 1024:.0f} MB "
             f"at the end: {(rss['end'] - middle) / max(n - n // 2, 1):+.0f} kB per frame"
+        )
+
+
+def measuring_alone(frames: list[bytes], toml: Path, n: int) -> None:
+    """The frames measured as the watch measures them (its head, then spans of 8), nothing
+    else: the rate the frame stage allows."""
+    from sdt_pipeline.config import load_experiment
+    from sdt_pipeline.recordings import frame_files, scan_recordings
+    from sdt_pipeline.watch.frames import GrowingFolder
+    from sdt_pipeline.watch.settle import file_sig
+
+    with tempfile.TemporaryDirectory() as tmp:
+        bead = Path(tmp) / "W1"
+        bead.mkdir()
+        (bead / "experiment.toml").write_text(toml.read_text())
+        _feed(bead / "W1_6000rpm", frames, n, 0.0, {})
+        experiment = load_experiment(bead, None)
+        (recording,) = scan_recordings(bead, experiment).recordings
+        folder = GrowingFolder.open("W1", Path(tmp) / "out", recording, experiment)
+        folder.journal.parent.mkdir(parents=True)
+        settled = [file_sig(p) for p in frame_files(recording.path).frames]
+        t0, c0 = time.perf_counter(), time.process_time()
+        while len(folder.rows) < n:
+            folder.measure(settled, max_frames=8)
+        wall, cpu = time.perf_counter() - t0, time.process_time() - c0
+        print(
+            f"measuring alone (decode in a thread, measure in this one): {n / wall:.1f} fps, "
+            f"CPU {1e3 * cpu / n:.0f} ms per frame"
         )
 
 
@@ -195,6 +225,7 @@ def main(argv: list[str]) -> int:
         )
         run(frames, toml, n, rate)
         run(frames, toml, n, 0.0)
+        measuring_alone(frames, toml, n)
     return 0
 
 

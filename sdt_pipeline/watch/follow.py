@@ -10,7 +10,8 @@ The loop (:func:`watch_folder`), until Ctrl-C, ``stop`` or ``until_idle_s`` with
    settled, through the batch run's own code and cache) for at most :data:`MEASURE_SLICE_S` at
    a time, the oldest work first; when frames wait longer than :data:`BEHIND_S`, say so, and
    say when it caught up (nothing is ever skipped);
-3. at most every :data:`UPDATE_S` seconds (or twice the time an update takes), rewrite each
+3. at most every :data:`UPDATE_S` seconds (and no more than half the time, a quarter while
+   frames wait to be measured: the fit and report need seconds for big frames), rewrite each
    changed bead's results as a batch run would on the frames measured so far (``frames.csv``,
    ``measurements.csv``, ``fit.json``, ``report.html``, overlays, ``summary.csv``: each
    atomically), then the live page and the terminal lines (:mod:`~sdt_pipeline.watch.live`).
@@ -158,8 +159,11 @@ def _loop(session: Session, run, page, show, stop, video_dir: Path, out: Path) -
             session.behind_check()
             if running is not None and running.done():
                 session.end_update(running.result(), run, page, show)
-                log.debug("results rewritten in %.2f s", time.monotonic() - started)
-                next_update = time.monotonic() + session.watch.update_s
+                took = time.monotonic() - started
+                log.debug("results rewritten in %.2f s", took)
+                # the fit and report take at most half a core, a quarter while frames wait
+                share = 3.0 if session.state.waiting_since else 1.0
+                next_update = time.monotonic() + max(session.watch.update_s, share * took)
                 running = None
             now = time.monotonic()
             if session.state.new_rows and now >= next_frames:
