@@ -408,7 +408,7 @@ def test_diagnostics_error_bars_far_too_large():
 
 
 def test_fit_methods_come_from_one_registry():
-    assert tuple(METHODS) == ("forward", "paper") and DEFAULT_METHOD == "forward"
+    assert tuple(METHODS) == ("forward", "paper", "contour") and DEFAULT_METHOD == "forward"
     for name, method in METHODS.items():
         assert method.name == name and method.summary and callable(method.fit)
     with pytest.raises(TypeError):

@@ -47,6 +47,7 @@ def fit_series(
     fe_mesh: str | int | None = None,
     law: str | None = None,
     law_params: Mapping[str, float] | None = None,
+    contours: object | None = None,
     source: str = "series",
 ) -> FitResult:
     """Fit G0 and Gamma to aspect ratios d = d_max/d_min measured at angular velocities omega.
@@ -73,8 +74,9 @@ def fit_series(
         relative size: a common scale of all d and a ramp from -1 to +1 times it across the
         measured d range. Default 0 (the errors given are complete).
     method : str
-        A name in :data:`METHODS`: ``"forward"`` (:mod:`sdt_pipeline.fit.forward`) or
-        ``"paper"`` (:mod:`sdt_pipeline.fit.paper`).
+        A name in :data:`METHODS`: ``"forward"`` (:mod:`sdt_pipeline.fit.forward`),
+        ``"paper"`` (:mod:`sdt_pipeline.fit.paper`) or ``"contour"``
+        (:mod:`sdt_pipeline.fit.contour_method`: needs ``contours``; one speed is enough).
     coefficients : {"fe", "paper"} or object
         For ``paper``: the a(beta), b(beta) source passed to :func:`solver.ab_coefficients`
         (``"fe"``: this project's FE fit; ``"paper"``: the paper's Table I cubics), or any
@@ -105,6 +107,9 @@ def fit_series(
         Fixed law parameters (``{"Jm": 15.0}``); a parameter of the law left out is fitted
         with G0 and Gamma (its error and profile interval in the result). A value outside
         the law's table is an error.
+    contours : ContourData, optional
+        ``contour`` only: the steady frames' outlines and the optics
+        (:class:`sdt_pipeline.fit.contour_method.ContourData`).
     source : str
         Name of the input used in error messages.
 
@@ -130,7 +135,13 @@ def fit_series(
         law, law_params = check_law_options(law, law_params, method=method, model=model)
     except FitInputError as exc:
         raise FitInputError(f"{source}: {exc}") from None
-    series = measured_series(omega_rad_s, aspect_ratio, aspect_ratio_err, source=source)
+    series = measured_series(
+        omega_rad_s,
+        aspect_ratio,
+        aspect_ratio_err,
+        source=source,
+        min_points=METHODS[method].min_points,
+    )
     inputs = fit_inputs(
         R0_m=R0_m,
         delta_rho_kg_m3=delta_rho_kg_m3,
@@ -147,6 +158,7 @@ def fit_series(
         fe_mesh=fe_mesh,
         law=law,
         law_params=law_params,
+        contours=contours,
     )
     return METHODS[method].fit(series, inputs, options)
 
@@ -189,7 +201,9 @@ def fit_measurements(
     InputTableError, FitInputError, FitError
         As :func:`fit_series`.
     """
-    data = validate_table(measurements, source=source)
+    method = str(options.get("method", DEFAULT_METHOD))
+    min_points = METHODS[method].min_points if method in METHODS else 1
+    data = validate_table(measurements, source=source, min_points=min_points)
     rho_b = positive("rho_bead_kg_m3", rho_bead_kg_m3)
     rho_f = positive("rho_fluid_kg_m3", rho_fluid_kg_m3)
     if rho_f <= rho_b:

@@ -45,7 +45,9 @@ RPM_RELATIVE_ACCURACY = 0.01
 MIN_POINTS = 3
 
 
-def validate_table(table: pd.DataFrame, *, source: str = "table") -> pd.DataFrame:
+def validate_table(
+    table: pd.DataFrame, *, source: str = "table", min_points: int = MIN_POINTS
+) -> pd.DataFrame:
     """Check a table of measurements and return ``omega_rad_s, aspect_ratio, aspect_ratio_err``.
 
     Parameters
@@ -56,6 +58,8 @@ def validate_table(table: pd.DataFrame, *, source: str = "table") -> pd.DataFram
         ``omega_rad_s`` wins over ``rpm``.
     source : str
         Name of the file or input, used in error messages.
+    min_points : int
+        Fewest rows the method fits (:attr:`FitMethod.min_points`).
 
     Returns
     -------
@@ -67,7 +71,7 @@ def validate_table(table: pd.DataFrame, *, source: str = "table") -> pd.DataFram
     ------
     InputTableError
         Missing columns, non-numeric or non-finite values, non-positive rpm/omega, aspect
-        ratios <= 0, errors <= 0, or fewer than three rows.
+        ratios <= 0, errors <= 0, or fewer than ``min_points`` rows.
     FitInputError
         ``table`` is not a DataFrame.
     """
@@ -98,10 +102,10 @@ def validate_table(table: pd.DataFrame, *, source: str = "table") -> pd.DataFram
             f"{source}: column 'aspect_ratio' row {int(bad[0]) + 1} is {d[bad[0]]:g};"
             " aspect ratios d_max/d_min must be > 0"
         )
-    if d.size < MIN_POINTS:
+    if d.size < min_points:
         raise InputTableError(
-            f"{source}: {d.size} row(s); fitting G0 and Gamma needs at least {MIN_POINTS}"
-            " rotation rates"
+            f"{source}: {d.size} row(s); fitting G0 and Gamma needs at least {min_points}"
+            " rotation rates" + (" (or method 'contour')" if min_points > 1 else "")
         )
     return pd.DataFrame({"omega_rad_s": omega, "aspect_ratio": d, "aspect_ratio_err": err})
 
@@ -193,6 +197,7 @@ def measured_series(
     aspect_ratio_err: ArrayLike | None,
     *,
     source: str,
+    min_points: int = MIN_POINTS,
 ) -> MeasuredSeries:
     """Check the arrays (as :func:`validate_table`) into a :class:`MeasuredSeries`."""
     try:
@@ -211,7 +216,7 @@ def measured_series(
         raise InputTableError(
             f"{source}: omega, aspect ratio and errors must be numeric arrays of one length ({exc})"
         ) from None
-    data = validate_table(table, source=source)
+    data = validate_table(table, source=source, min_points=min_points)
     return _series_from_table(data, source=source)
 
 
@@ -316,6 +321,8 @@ class FitOptions:
     fe_mesh: str | int | None
     law: str | None = None
     law_params: Mapping[str, float] = field(default_factory=dict)
+    #: The outlines of the ``contour`` method (``fit.contour_method.ContourData``).
+    contours: object | None = None
 
 
 @dataclass(frozen=True)
@@ -330,8 +337,11 @@ class FitMethod:
         One line for help texts.
     fit : callable
         ``fit(series, inputs, options) -> FitResult``.
+    min_points : int
+        Fewest speeds it fits (two parameters from d alone need three; the outline, one).
     """
 
     name: str
     summary: str
     fit: Callable[[MeasuredSeries, FitInputs, FitOptions], FitResult]
+    min_points: int = MIN_POINTS

@@ -10,14 +10,14 @@ from __future__ import annotations
 from collections.abc import Mapping
 from types import MappingProxyType
 
-from sdt_pipeline.fit import forward, paper
+from sdt_pipeline.fit import contour_method, forward, paper
 from sdt_pipeline.fit.inputs import FitMethod
 
 __all__ = ["DEFAULT_METHOD", "METHODS"]
 
 #: name -> method, in the order the help texts list them (read-only).
 METHODS: Mapping[str, FitMethod] = MappingProxyType(
-    {method.name: method for method in (forward.METHOD, paper.METHOD)}
+    {method.name: method for method in (forward.METHOD, paper.METHOD, contour_method.METHOD)}
 )
 #: The method used when none is named.
 DEFAULT_METHOD = forward.METHOD.name

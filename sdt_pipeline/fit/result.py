@@ -156,6 +156,9 @@ class FitResult:
         intervals (see :class:`LawParameters`).
     law_comparison : LawComparison or None
         With ``law="auto"``: every law's fit and the verdict.
+    contour : dict or None
+        ``contour`` method: the outline fit's figures, each speed alone and the consistency
+        check (JSON-ready; :mod:`sdt_pipeline.fit.contour_checks`).
     """
 
     method: str
@@ -209,6 +212,7 @@ class FitResult:
     law_params_err: dict[str, float] = field(default_factory=dict)
     law_params_interval: dict[str, tuple[float, float]] = field(default_factory=dict)
     law_comparison: LawComparison | None = None
+    contour: dict | None = None
     _predict: Callable[[np.ndarray], np.ndarray] | None = field(default=None, repr=False)
     _contour: Callable[[float], np.ndarray] | None = field(default=None, repr=False)
 
@@ -337,6 +341,8 @@ class FitResult:
             "points": self.points().to_dict(orient="list"),
             "fe_check": None if self.fe_check is None else self.fe_check.to_dict(),
         }
+        if self.contour is not None:
+            out["contour"] = self.contour
         return out
 
     def _law_lines(self) -> list[str]:

@@ -18,9 +18,9 @@ import pandas as pd
 
 from sdt_pipeline import checks
 from sdt_pipeline.errors import SDTError
-from sdt_pipeline.fit import MIN_POINTS, FitResult, fit_measurements
+from sdt_pipeline.fit import METHODS, FitResult, fit_measurements
 from sdt_pipeline.measure import ASPECT_RATIO_REL_ACCURACY, BeadR0, aggregate_recordings, bead_R0
-from sdt_pipeline.pipeline import outputs
+from sdt_pipeline.pipeline import contour, outputs
 from sdt_pipeline.pipeline.cache import (
     BeadAnalyses,
     bead_key,
@@ -236,22 +236,32 @@ def _check_settings(
     return [*issues, *(Issue(line, "info", line, "frames_lost") for line in losses)]
 
 
-def _too_few_speeds(to_fit: pd.DataFrame, measurements: pd.DataFrame, issues: list[Issue]) -> str:
+def _too_few_speeds(
+    to_fit: pd.DataFrame, measurements: pd.DataFrame, issues: list[Issue], method: str
+) -> str:
     """Why a bead cannot be fitted with the speeds left, naming those left out (empty when it
     can be fitted)."""
-    if len(to_fit) >= MIN_POINTS:
+    min_points = METHODS[method].min_points
+    if len(to_fit) >= min_points:
         return ""
     left_out = [i.short for i in issues if i.kind == "speed" and " left out " in i.short]
     why = f": {'; '.join(left_out)}" if left_out else ""
     return (
         f"{len(to_fit)} of {len(measurements)} speed(s) can be fitted, fitting G0 and Gamma "
-        f"needs at least {MIN_POINTS}{why}"
+        f"needs at least {min_points}{why}"
+        + (" (or --method contour: one speed)" if min_points > 1 else "")
     )
 
 
-def _fit(bead: BeadPlan, to_fit: pd.DataFrame, r0: BeadR0, options: AnalyzeOptions) -> FitResult:
-    """G0 and Γ of the bead from the speeds ``to_fit`` (as ``sdt-fit measurements.csv``)."""
+def _fit(
+    bead: BeadPlan, frames: pd.DataFrame, to_fit: pd.DataFrame, r0: BeadR0, options: AnalyzeOptions
+) -> FitResult:
+    """G0 and Γ of the bead from the speeds ``to_fit`` (as ``sdt-fit measurements.csv``; the
+    contour method also from the steady frames' outlines)."""
     sample = bead.experiment.sample
+    extra = {}
+    if options.method == "contour":
+        extra["contours"] = contour.bead_outlines(bead, frames, to_fit)
     return fit_measurements(
         to_fit,
         R0_um=r0.R0_um,
@@ -264,6 +274,7 @@ def _fit(bead: BeadPlan, to_fit: pd.DataFrame, r0: BeadR0, options: AnalyzeOptio
         fe_check=None if options.use_fem else False,
         source=str(bead.out_dir / "measurements.csv"),
         **bead_law_options(bead, options),
+        **extra,
     )
 
 
@@ -283,11 +294,13 @@ def _fit_and_report(
         r0, R0_source = _bead_radius(bead, measurements)
         issues += _check_settings(bead, frames, measurements, r0)
         failures = [i.text for i in issues if i.severity == "failure"]
-        if not failures and (too_few := _too_few_speeds(to_fit, measurements, issues)):
+        if not failures and (
+            too_few := _too_few_speeds(to_fit, measurements, issues, options.method)
+        ):
             failures = [too_few]
         if failures:
             return _failed(bead, "; ".join(failures), issues, measurements, written=tables)
-        result = _fit(bead, to_fit, r0, options)
+        result = _fit(bead, frames, to_fit, r0, options)
     except (SDTError, SolverConvergenceError) as exc:
         return _failed(bead, str(exc), issues, measurements, written=tables)
     issues += fit_issues(result)

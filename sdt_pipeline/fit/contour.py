@@ -1,0 +1,366 @@
+"""The whole-contour fit: alpha, beta and R0 from the sub-pixel outlines of steady frames.
+
+Every edge point of every steady frame (the points :func:`sdt_pipeline.measure.frame_edges`
+gives, the ones the d measurement fits) is compared with the model's outline at the frame's
+speed, ``alpha_s = delta_rho R0² omega_s² / G0`` and a common ``beta`` (and the law's fixed
+parameters): the residual is the point's distance from the outline along its normal, in pixels
+(:mod:`~sdt_pipeline.fit.contour_model`). Fitted by least squares: ``ln G0``, ``beta`` and
+``ln R0`` shared by all frames (the bead keeps its volume), and each frame's pose (centre and
+axis angle) free. One speed is enough: the outline's shape at one ``alpha`` fixes ``beta``
+(capillary-dominated beads are drop-like, elastic-dominated ones spindle-like at equal d).
+
+Errors (:class:`OutlineFit`): the statistical covariance from the Jacobian with the residual
+scatter, inflated by the correlation of neighbouring edge points (``tau``); and the
+sensitivities of the three shared parameters to the systematic sources the scatter does not
+show: a common outward offset of the detected edge (``edge_sys_px``: blur, projection model,
+pixel-locking; :data:`EDGE_SYS_PX`), the refractive index (across-axis scale) and the pixel size
+(which only moves R0). The model outline comes from the model table (its contour interpolation's
+accuracy: :data:`TABLE_CONTOUR_ERROR_R0`).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from sdt_pipeline.errors import FitError
+from sdt_pipeline.fit.contour_model import apparent_outline, normal_distances_px
+
+__all__ = [
+    "EDGE_SYS_PX",
+    "TABLE_CONTOUR_ERROR_R0",
+    "OutlineFit",
+    "SpeedOutlines",
+    "fit_outlines",
+]
+
+#: 1-sigma systematic offset (px) of the detected edge along its normal, common to all points:
+#: the largest bias of the edge model seen on renders of several optical models (PSF 1-6 µm,
+#: 8/16-bit, MJPG, no supersampling), see tests/test_contour_fit.py and docs/contour.md.
+EDGE_SYS_PX = 0.15
+#: Accuracy of the table's interpolated contours (R0 units, largest normal distance from direct
+#: DOLFINx contours at off-grid points on the same mesh; tests/test_contour_fit.py).
+TABLE_CONTOUR_ERROR_R0 = 2e-4
+#: Points farther than this many robust sigmas from the first fit's outline are left out.
+OUTLIER_SIGMAS = 5.0
+#: beta values of the start search.
+_START_BETAS = (0.0, 0.5, 1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 8.0, 10.0, 12.0)
+#: alpha is kept this far inside the table's top (the fit ending there is reported).
+_ALPHA_TOP = 1.0 - 1e-9
+#: Forward-difference steps: ln G0, beta, ln R0, then the pose (px, px, rad).
+_STEPS = (1e-6, 1e-6, 1e-7, 1e-4, 1e-4, 1e-7)
+#: Largest lag of the residuals' autocorrelation along the outline.
+_MAX_LAG = 8
+
+
+@dataclass(frozen=True, eq=False)
+class SpeedOutlines:
+    """The edge points of the steady frames of one speed.
+
+    Attributes
+    ----------
+    label : str
+        Names the speed in messages (the recording).
+    omega_rad_s : float
+    points_px_rc : tuple of ndarray
+        Per frame, ``(N, 2)`` edge points (row, col) px, apparent across the axis.
+    poses : ndarray, shape (F, 3)
+        Per frame, the start pose: centre row, centre col (px) and axis angle (rad).
+    aspect_ratio : float
+        The measured (true) d of the speed: the start of alpha.
+    """
+
+    label: str
+    omega_rad_s: float
+    points_px_rc: tuple[np.ndarray, ...]
+    poses: np.ndarray
+    aspect_ratio: float
+
+
+@dataclass(frozen=True, eq=False)
+class OutlineFit:
+    """The optimum of :func:`fit_outlines`.
+
+    Attributes
+    ----------
+    G0_Pa, beta, R0_m : float
+    alpha : ndarray
+        Per speed, at the optimum.
+    cov : ndarray, shape (3, 3)
+        Statistical covariance of ``(ln G0, beta, ln R0)`` (scatter and tau included).
+    sys : dict of str to ndarray
+        1-sigma shifts of ``(ln G0, beta, ln R0)`` per systematic source (``edge``,
+        ``refractive_index``); independent of each other.
+    rms_px, tau : float
+        Residual scatter (px) and its inflation by correlated neighbours (variance factor).
+    n_points, n_frames, n_outliers : int
+    at_table_top, at_beta_max : bool
+        The optimum is at the table's largest alpha (d) or beta: outside its range.
+    residual_rms_px : ndarray
+        Per speed, the residual scatter.
+    poses : ndarray, shape (F, 3)
+        Fitted pose of every frame.
+    """
+
+    G0_Pa: float
+    beta: float
+    R0_m: float
+    alpha: np.ndarray
+    cov: np.ndarray
+    sys: dict
+    rms_px: float
+    tau: float
+    n_points: int
+    n_frames: int
+    n_outliers: int
+    at_table_top: bool
+    at_beta_max: bool
+    residual_rms_px: np.ndarray
+    poses: np.ndarray
+
+
+@dataclass(frozen=True)
+class _Problem:
+    speeds: tuple[SpeedOutlines, ...]
+    source: object
+    pixel_size_um: float
+    refractive_index: float
+    k_kg_m_per_R0sq: float  # delta_rho (kg/m³)
+    starts: np.ndarray  # (F, 3) start poses
+    points: tuple[np.ndarray, ...]  # per frame
+    speed_of_frame: np.ndarray
+
+    def alphas(self, x: np.ndarray) -> np.ndarray:
+        G0, R0 = math.exp(x[0]), math.exp(x[2])
+        omega = np.array([s.omega_rad_s for s in self.speeds])
+        return self.k_kg_m_per_R0sq * R0**2 * omega**2 / G0
+
+    def clipped(self, x: np.ndarray) -> tuple[np.ndarray, float, np.ndarray]:
+        """alpha per speed and beta inside the table, and whether alpha was at its top."""
+        beta = float(np.clip(x[1], 0.0, self.source.beta_max))
+        top = float(self.source.alpha_max(beta)) * _ALPHA_TOP
+        alpha = self.alphas(x)
+        return np.minimum(alpha, top), beta, alpha >= top
+
+    def residuals(self, x: np.ndarray, *, n: float | None = None, keep=None) -> np.ndarray:
+        alpha, beta, _ = self.clipped(x)
+        R0_um = math.exp(x[2]) * 1e6
+        outlines = [
+            apparent_outline(
+                self.source.contour(float(a), beta),
+                R0_um=R0_um,
+                pixel_size_um=self.pixel_size_um,
+                refractive_index=self.refractive_index if n is None else n,
+            )
+            for a in alpha
+        ]
+        out = []
+        for i, pts in enumerate(self.points):
+            pose = self.starts[i] + x[3 + 3 * i : 6 + 3 * i]
+            r = normal_distances_px(outlines[self.speed_of_frame[i]], pts, pose[:2], pose[2])
+            out.append(r if keep is None else r[keep[i]])
+        return np.concatenate(out)
+
+    def jacobian(self, x: np.ndarray, keep=None) -> np.ndarray:
+        """Dense Jacobian by forward differences: one residual evaluation per shared parameter
+        and one per pose component for all frames at once (frames have disjoint rows)."""
+        r0 = self.residuals(x, keep=keep)
+        sizes = [
+            len(p) if keep is None else int(np.count_nonzero(keep[i]))
+            for i, p in enumerate(self.points)
+        ]
+        rows = np.repeat(np.arange(len(sizes)), sizes)
+        J = np.zeros((len(r0), len(x)))
+        for j, h in enumerate(_STEPS[:3]):
+            xh = x.copy()
+            xh[j] += h
+            J[:, j] = (self.residuals(xh, keep=keep) - r0) / h
+        for j, h in enumerate(_STEPS[3:]):
+            xh = x.copy()
+            xh[3 + j :: 3] += h
+            col = (self.residuals(xh, keep=keep) - r0) / h
+            J[np.arange(len(r0)), 3 + 3 * rows + j] = col
+        return J
+
+
+def _problem(speeds, source, pixel_size_um, refractive_index, delta_rho_kg_m3) -> _Problem:
+    points, starts, speed_of = [], [], []
+    for s, speed in enumerate(speeds):
+        for pts, pose in zip(speed.points_px_rc, np.asarray(speed.poses, dtype=float), strict=True):
+            points.append(np.asarray(pts, dtype=float))
+            starts.append(pose)
+            speed_of.append(s)
+    if not points:
+        raise FitError("no steady frame with edge points to fit the outline to")
+    return _Problem(
+        speeds=tuple(speeds),
+        source=source,
+        pixel_size_um=float(pixel_size_um),
+        refractive_index=float(refractive_index),
+        k_kg_m_per_R0sq=float(delta_rho_kg_m3),
+        starts=np.array(starts),
+        points=tuple(points),
+        speed_of_frame=np.array(speed_of),
+    )
+
+
+def _start(problem: _Problem, R0_m: float) -> np.ndarray:
+    """The start: for each beta of a coarse list, alpha from the measured d of the speeds;
+    the beta whose outlines fit the start poses best."""
+    nf = len(problem.points)
+    best, best_cost = None, math.inf
+    omega = np.array([s.omega_rad_s for s in problem.speeds])
+    d = np.array([s.aspect_ratio for s in problem.speeds])
+    k = problem.k_kg_m_per_R0sq * R0_m**2
+    for beta in _START_BETAS:
+        if beta > problem.source.beta_max:
+            continue
+        d_top = problem.source.aspect_ratio(problem.source.alpha_max(beta) * 0.999, beta)
+        alpha = problem.source.alpha_for_aspect_ratio(np.clip(d, 1.0 + 1e-6, d_top), beta)
+        G0 = float(np.exp(np.median(np.log(k * omega**2 / np.maximum(alpha, 1e-12)))))
+        x = np.concatenate([[math.log(G0), beta, math.log(R0_m)], np.zeros(3 * nf)])
+        cost = float(np.sum(problem.residuals(x) ** 2))
+        if cost < best_cost:
+            best, best_cost = x, cost
+    return best
+
+
+def _solve(problem: _Problem, x0: np.ndarray, keep=None):
+    from scipy.optimize import least_squares
+
+    nf = len(problem.points)
+    lower = np.concatenate([[-np.inf, 0.0, -np.inf], np.full(3 * nf, -np.inf)])
+    upper = np.concatenate([[np.inf, problem.source.beta_max, np.inf], np.full(3 * nf, np.inf)])
+    x0 = np.clip(x0, lower, upper)
+    return least_squares(
+        lambda x: problem.residuals(x, keep=keep),
+        x0,
+        jac=lambda x: problem.jacobian(x, keep),
+        bounds=(lower, upper),
+        x_scale="jac",
+        method="trf",
+        tr_solver="exact",
+        xtol=1e-10,
+        ftol=1e-10,
+        max_nfev=200,
+    )
+
+
+def _tau(residuals: np.ndarray, sizes: Sequence[int]) -> float:
+    """Variance inflation of a mean of residuals correlated along each frame's outline:
+    ``1 + 2 sum_k rho_k`` over the lags while the pooled autocorrelation stays positive."""
+    chunks, start = [], 0
+    for size in sizes:
+        chunks.append(residuals[start : start + size])
+        start += size
+    var = np.mean(residuals**2)
+    tau = 1.0
+    for lag in range(1, _MAX_LAG + 1):
+        prods = [np.sum(c[lag:] * c[:-lag]) for c in chunks if len(c) > lag]
+        count = sum(len(c) - lag for c in chunks if len(c) > lag)
+        if not count:
+            break
+        rho = float(np.sum(prods)) / count / var
+        if rho <= 0:
+            break
+        tau += 2.0 * rho
+    return tau
+
+
+def _shift(JtJ_inv: np.ndarray, J: np.ndarray, dr: np.ndarray) -> np.ndarray:
+    """The change of the shared parameters when the residuals change by ``dr`` (re-fitted)."""
+    return -(JtJ_inv @ (J.T @ dr))[:3]
+
+
+def fit_outlines(
+    speeds: Sequence[SpeedOutlines],
+    *,
+    source,
+    pixel_size_um: float,
+    refractive_index: float,
+    refractive_index_err: float = 0.0,
+    R0_m: float,
+    delta_rho_kg_m3: float,
+    edge_sys_px: float = EDGE_SYS_PX,
+) -> OutlineFit:
+    """Fit ``G0``, ``beta`` and ``R0`` (and each frame's pose) to the outlines of all speeds.
+
+    Parameters
+    ----------
+    speeds : sequence of SpeedOutlines
+    source : object
+        The model in solver units with ``contour(alpha, beta)``, ``aspect_ratio``,
+        ``alpha_for_aspect_ratio``, ``alpha_max(beta)``, ``beta_max`` (a
+        :class:`solver.ModelTable` or a law table's slice).
+    pixel_size_um, refractive_index, refractive_index_err : float
+        The optics (``n`` divides the across-axis coordinates; its error is propagated).
+    R0_m : float
+        The start of R0 (the volume-equivalent or the configured radius).
+    delta_rho_kg_m3 : float
+    edge_sys_px : float
+        1-sigma common offset of the detected edge (px), propagated.
+
+    Raises
+    ------
+    FitError
+        No frame, or the optimiser failed.
+    """
+    problem = _problem(speeds, source, pixel_size_um, refractive_index, delta_rho_kg_m3)
+    x0 = _start(problem, R0_m)
+    first = _solve(problem, x0)
+    r = first.fun
+    sigma = 1.4826 * np.median(np.abs(r - np.median(r)))
+    keep, start = [], 0
+    for pts in problem.points:
+        keep.append(np.abs(r[start : start + len(pts)]) <= OUTLIER_SIGMAS * max(sigma, 1e-6))
+        start += len(pts)
+    sol = _solve(problem, first.x, keep)
+    if not sol.success and sol.status <= 0:
+        raise FitError(f"the contour fit did not converge ({sol.message})")
+    return _optimum(problem, sol, keep, refractive_index_err, edge_sys_px)
+
+
+def _optimum(problem: _Problem, sol, keep, refractive_index_err, edge_sys_px) -> OutlineFit:
+    J = np.asarray(sol.jac)
+    r = sol.fun
+    npar = J.shape[1]
+    dof = max(len(r) - npar, 1)
+    s2 = float(np.sum(r**2)) / dof
+    sizes = [int(np.count_nonzero(k)) for k in keep]
+    tau = _tau(r, sizes)
+    JtJ_inv = np.linalg.pinv(J.T @ J)
+    cov = JtJ_inv[:3, :3] * s2 * tau
+    sys = {"edge": _shift(JtJ_inv, J, np.full(len(r), -edge_sys_px))}
+    if refractive_index_err > 0:
+        h = 1e-4 * problem.refractive_index
+        dr = (problem.residuals(sol.x, n=problem.refractive_index + h, keep=keep) - r) / h
+        sys["refractive_index"] = _shift(JtJ_inv, J, dr * refractive_index_err)
+    alpha_raw = problem.alphas(sol.x)
+    _, beta, at_top = problem.clipped(sol.x)
+    per_speed, start = [], 0
+    speed_rows = [[] for _ in problem.speeds]
+    for i, size in enumerate(sizes):
+        speed_rows[problem.speed_of_frame[i]].append(r[start : start + size])
+        start += size
+    per_speed = np.array([np.sqrt(np.mean(np.concatenate(c) ** 2)) for c in speed_rows])
+    poses = problem.starts + sol.x[3:].reshape(-1, 3)
+    return OutlineFit(
+        G0_Pa=math.exp(sol.x[0]),
+        beta=beta,
+        R0_m=math.exp(sol.x[2]),
+        alpha=np.asarray(alpha_raw),
+        cov=cov,
+        sys=sys,
+        rms_px=math.sqrt(s2),
+        tau=tau,
+        n_points=len(r),
+        n_frames=len(problem.points),
+        n_outliers=int(sum(len(p) for p in problem.points) - len(r)),
+        at_table_top=bool(np.any(at_top)),
+        at_beta_max=bool(beta >= problem.source.beta_max * (1 - 1e-6)),
+        residual_rms_px=per_speed,
+        poses=poses,
+    )

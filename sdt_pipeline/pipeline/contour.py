@@ -1,0 +1,143 @@
+"""The outlines of a bead's steady frames, for the contour fit (``sdt-analyze --method contour``).
+
+The frame stage keeps one row per frame, not its edge points; the contour fit reads the steady,
+usable frames of each speed to fit again and finds their edges exactly as their measurement did
+(:func:`sdt_pipeline.measure.frame_edges` with :func:`~sdt_pipeline.measure.frame_wall_options`:
+the points the frame's d came from). At most :data:`MAX_FRAMES_PER_SPEED` frames per speed,
+spread over the recording. The points are written to ``contour_edges.npz`` in the bead's
+output folder (:data:`EDGES_FILE`: ``points_px_rc`` of all frames, ``frame_start`` where each
+frame's points begin, ``recording``, ``frame``, ``omega_rad_s``), so that a fit can be redone
+or checked without the recordings.
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from sdt_pipeline.fit.contour import SpeedOutlines
+from sdt_pipeline.fit.contour_method import ContourData
+from sdt_pipeline.io import atomic_write_bytes
+from sdt_pipeline.measure import frame_edges, frame_wall_options
+from sdt_pipeline.measure.frame import MIN_EDGE_POINTS
+from sdt_pipeline.recordings import read_frame
+
+__all__ = ["EDGES_FILE", "MAX_FRAMES_PER_SPEED", "bead_outlines", "read_outlines"]
+
+#: Frames per speed the contour fit reads again (spread evenly over the steady ones).
+MAX_FRAMES_PER_SPEED = 20
+#: The file of the outlines in a bead's output folder.
+EDGES_FILE = "contour_edges.npz"
+
+
+def _fit_frames(rows: pd.DataFrame) -> pd.DataFrame:
+    """The steady, usable frames with enough edge points, at most MAX_FRAMES_PER_SPEED."""
+    good = rows["usable"].astype(bool) & rows["steady"].astype(bool)
+    good &= rows["n_edge_points"].fillna(0) >= MIN_EDGE_POINTS
+    if "outlier" in rows.columns:
+        good &= ~rows["outlier"].astype(bool)
+    rows = rows[good]
+    if len(rows) > MAX_FRAMES_PER_SPEED:
+        pick = np.unique(np.linspace(0, len(rows) - 1, MAX_FRAMES_PER_SPEED).round().astype(int))
+        rows = rows.iloc[pick]
+    return rows
+
+
+def bead_outlines(bead, frames: pd.DataFrame, to_fit: pd.DataFrame) -> ContourData:
+    """The outlines of the speeds ``to_fit`` (rows of the bead's measurements), written to
+    :data:`EDGES_FILE`.
+
+    Raises
+    ------
+    RecordingError
+        A frame cannot be read again.
+    """
+    experiment = bead.experiment
+    optics = experiment.optics
+    recordings = {r.name: r for r in bead.recordings}
+    speeds = []
+    for _, m in to_fit.iterrows():
+        name = str(m["recording"])
+        rows = _fit_frames(frames[frames["recording"].astype(str) == name])
+        points, poses = [], []
+        for _, row in rows.iterrows():
+            image = read_frame(Path(recordings[name].path), int(row["frame"]), native=True)
+            points.append(
+                frame_edges(
+                    image,
+                    optics=optics,
+                    capillary_diameter_mm=experiment.sample.capillary_diameter_mm,
+                    **frame_wall_options(row),
+                )
+            )
+            poses.append(
+                (
+                    float(row["centroid_row_px"]),
+                    float(row["centroid_col_px"]),
+                    math.radians(float(row["axis_angle_deg"])),
+                )
+            )
+        speeds.append(
+            SpeedOutlines(
+                label=name,
+                omega_rad_s=float(m["omega_rad_s"]),
+                points_px_rc=tuple(points),
+                poses=np.asarray(poses, dtype=float).reshape(-1, 3),
+                aspect_ratio=float(m["aspect_ratio"]),
+            )
+        )
+    _write(bead.out_dir / EDGES_FILE, speeds, rows_of=frames)
+    return ContourData(
+        speeds=tuple(speeds),
+        pixel_size_um=optics.pixel_size_um,
+        refractive_index=optics.refractive_index,
+        pixel_size_err_um=getattr(optics, "pixel_size_err_um", 0.0),
+        refractive_index_err=getattr(optics, "refractive_index_err", 0.0),
+        source=str(bead.out_dir / EDGES_FILE),
+    )
+
+
+def _write(path: Path, speeds: list[SpeedOutlines], *, rows_of: pd.DataFrame) -> None:
+    import io
+
+    points = [p for s in speeds for p in s.points_px_rc]
+    sizes = [len(p) for p in points]
+    arrays = {
+        "points_px_rc": np.concatenate(points) if points else np.empty((0, 2)),
+        "frame_start": np.concatenate([[0], np.cumsum(sizes)]).astype(np.int64),
+        "recording": np.array([s.label for s in speeds for _ in s.points_px_rc], dtype=str),
+        "omega_rad_s": np.array([s.omega_rad_s for s in speeds for _ in s.points_px_rc]),
+        "poses": np.concatenate([s.poses for s in speeds]) if speeds else np.empty((0, 3)),
+        "aspect_ratio": np.array([s.aspect_ratio for s in speeds for _ in s.points_px_rc]),
+    }
+    buf = io.BytesIO()
+    np.savez_compressed(buf, **arrays)
+    atomic_write_bytes(path, buf.getvalue())
+
+
+def read_outlines(path: str | Path) -> tuple[SpeedOutlines, ...]:
+    """The outlines :func:`bead_outlines` wrote (``contour_edges.npz``), per speed."""
+    with np.load(path, allow_pickle=False) as npz:
+        pts, start = npz["points_px_rc"], npz["frame_start"]
+        rec, omega, poses, d = (
+            npz["recording"],
+            npz["omega_rad_s"],
+            npz["poses"],
+            npz["aspect_ratio"],
+        )
+    speeds = []
+    for name in dict.fromkeys(rec.tolist()):
+        idx = np.flatnonzero(rec == name)
+        speeds.append(
+            SpeedOutlines(
+                label=str(name),
+                omega_rad_s=float(omega[idx[0]]),
+                points_px_rc=tuple(pts[start[i] : start[i + 1]] for i in idx),
+                poses=poses[idx],
+                aspect_ratio=float(d[idx[0]]),
+            )
+        )
+    return tuple(speeds)
