@@ -89,13 +89,18 @@ class OutlineFit:
     G0_Pa, beta, R0_m : float
     alpha : ndarray
         Per speed, at the optimum.
+    x : ndarray
+        The shared parameters ``(ln G0, beta, ln R0)`` at the optimum (a start for another).
     cov : ndarray, shape (3, 3)
         Statistical covariance of ``(ln G0, beta, ln R0)`` (scatter and tau included).
     sys : dict of str to ndarray
         1-sigma shifts of ``(ln G0, beta, ln R0)`` per systematic source (``edge``,
         ``refractive_index``); independent of each other.
     rms_px, tau : float
-        Residual scatter (px) and its inflation by correlated neighbours (variance factor).
+        Residual scatter (px, per degree of freedom) and its inflation by correlated
+        neighbours (variance factor).
+    rss_px2 : float
+        Sum of the squared residuals (px²).
     n_points, n_frames, n_outliers : int
     at_table_top, at_beta_max : bool
         The optimum is at the table's largest alpha (d) or beta: outside its range.
@@ -109,10 +114,12 @@ class OutlineFit:
     beta: float
     R0_m: float
     alpha: np.ndarray
+    x: np.ndarray
     cov: np.ndarray
     sys: dict
     rms_px: float
     tau: float
+    rss_px2: float
     n_points: int
     n_frames: int
     n_outliers: int
@@ -285,6 +292,7 @@ def fit_outlines(
     R0_m: float,
     delta_rho_kg_m3: float,
     edge_sys_px: float = EDGE_SYS_PX,
+    start: Sequence[float] | None = None,
 ) -> OutlineFit:
     """Fit ``G0``, ``beta`` and ``R0`` (and each frame's pose) to the outlines of all speeds.
 
@@ -302,6 +310,9 @@ def fit_outlines(
     delta_rho_kg_m3 : float
     edge_sys_px : float
         1-sigma common offset of the detected edge (px), propagated.
+    start : (float, float, float), optional
+        ``(ln G0, beta, ln R0)`` to start from instead of the start search (a neighbouring
+        fit's optimum).
 
     Raises
     ------
@@ -309,7 +320,10 @@ def fit_outlines(
         No frame, or the optimiser failed.
     """
     problem = _problem(speeds, source, pixel_size_um, refractive_index, delta_rho_kg_m3)
-    x0 = _start(problem, R0_m)
+    if start is None:
+        x0 = _start(problem, R0_m)
+    else:
+        x0 = np.concatenate([np.asarray(start, dtype=float), np.zeros(3 * len(problem.points))])
     first = _solve(problem, x0)
     r = first.fun
     sigma = 1.4826 * np.median(np.abs(r - np.median(r)))
@@ -352,10 +366,12 @@ def _optimum(problem: _Problem, sol, keep, refractive_index_err, edge_sys_px) ->
         beta=beta,
         R0_m=math.exp(sol.x[2]),
         alpha=np.asarray(alpha_raw),
+        x=np.asarray(sol.x[:3], dtype=float),
         cov=cov,
         sys=sys,
         rms_px=math.sqrt(s2),
         tau=tau,
+        rss_px2=float(np.sum(r**2)),
         n_points=len(r),
         n_frames=len(problem.points),
         n_outliers=int(sum(len(p) for p in problem.points) - len(r)),

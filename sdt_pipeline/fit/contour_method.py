@@ -21,28 +21,30 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-import solver
 from sdt_pipeline.errors import FitError, FitInputError
 from sdt_pipeline.fit import laws
-from sdt_pipeline.fit.contour import EDGE_SYS_PX, OutlineFit, SpeedOutlines, fit_outlines
+from sdt_pipeline.fit.contour import EDGE_SYS_PX, OutlineFit, SpeedOutlines
+from sdt_pipeline.fit.contour_laws import LawCandidate, choose_law, fit_law
 from sdt_pipeline.fit.inputs import FitInputs, FitMethod, FitOptions, MeasuredSeries
-from sdt_pipeline.fit.result import FitResult
-from solver.law_table import LAW_GRIDS, LawTableSlice
+from sdt_pipeline.fit.result import FitResult, LawComparison, LawFit
 
 __all__ = [
     "G0_FAIL_REL_ERR",
     "GAMMA_WARN_REL_ERR",
     "METHOD",
+    "TAU_MISFIT",
     "ContourData",
     "ContourErrors",
     "contour_errors",
-    "contour_source",
     "fit_contour",
 ]
 
 #: Above this relative error of Gamma the result carries a warning: the outline barely tells
 #: capillary from elastic stiffness (small deformation).
 GAMMA_WARN_REL_ERR = 0.2
+#: A variance factor of the residuals' correlation along the outline above this says the model's
+#: shape misses the bead's (a good fit's residuals are nearly independent: tau ~ 1.0).
+TAU_MISFIT = 1.15
 #: Above this relative error of G0 (or of Gamma, twice it) no number is given: the outline
 #: cannot separate alpha and beta (d too close to 1).
 G0_FAIL_REL_ERR = 0.25
@@ -93,25 +95,6 @@ class ContourErrors:
         return math.hypot(self.Gamma_stat, self.Gamma_sys)
 
 
-def contour_source(options: FitOptions) -> tuple[object, str, dict]:
-    """The model (solver units, with contours), its name and the law's fixed parameters."""
-    law = options.law or "neo-hookean"
-    if law == laws.AUTO:
-        raise FitInputError("method 'contour' takes one law (law 'auto' compares d series)")
-    if options.model is not None:
-        return options.model, str(getattr(options.model, "name", "model")), {}
-    if law == "neo-hookean" or law not in LAW_GRIDS:
-        return solver.load_table(), "fe-table", {}
-    fixed = laws.fixed_law_params(law, options.law_params)
-    table = laws.law_table(law)
-    if not fixed:
-        raise FitInputError(
-            f"method 'contour' needs the {law} parameter {table.parameter} fixed"
-            f" (law_params, e.g. {table.parameter}=...)"
-        )
-    return LawTableSlice(table, table.coordinate(fixed[table.parameter])), f"fe-table-{law}", fixed
-
-
 def contour_errors(fit: OutlineFit, inputs: FitInputs, data: ContourData) -> ContourErrors:
     """The errors of G0, Gamma and beta from an optimum (see the module docstring)."""
     g = np.array([1.0, 1.0 / max(fit.beta, 1e-12), 1.0])  # d ln Gamma / d(ln G0, beta, ln R0)
@@ -150,16 +133,6 @@ def _ordered(data: ContourData, series: MeasuredSeries) -> tuple[SpeedOutlines, 
     return tuple(out)
 
 
-def _power_failure(err: ContourErrors, d: np.ndarray) -> str:
-    if err.G0_total > G0_FAIL_REL_ERR or err.Gamma_total > 2 * G0_FAIL_REL_ERR:
-        return (
-            f"the outline at d = {np.max(d):.3g} does not separate G0 and Gamma (relative errors"
-            f" {err.G0_total:.0%} and {err.Gamma_total:.0%}): too little deformation for"
-            " a contour fit; measure a faster speed or use a d series (method 'forward')"
-        )
-    return ""
-
-
 def fit_contour(series: MeasuredSeries, inputs: FitInputs, options: FitOptions) -> FitResult:
     """The contour method (see the module docstring); options ``contours``, ``law``,
     ``law_params``, ``model``, ``fe_check``."""
@@ -169,11 +142,8 @@ def fit_contour(series: MeasuredSeries, inputs: FitInputs, options: FitOptions) 
             f"{series.source}: method 'contour' needs the edge points of the steady frames"
             " (sdt-analyze --method contour gathers them)"
         )
-    source, name, fixed = contour_source(options)
     speeds = _ordered(data, series)
-    fit = fit_outlines(
-        speeds,
-        source=source,
+    fit_kwargs = dict(
         pixel_size_um=data.pixel_size_um,
         refractive_index=data.refractive_index,
         refractive_index_err=data.refractive_index_err,
@@ -181,6 +151,34 @@ def fit_contour(series: MeasuredSeries, inputs: FitInputs, options: FitOptions) 
         delta_rho_kg_m3=inputs.delta_rho_kg_m3,
         edge_sys_px=data.edge_sys_px,
     )
+    law = options.law or "neo-hookean"
+    if law == laws.AUTO:
+        cand, ranked, failed = choose_law(speeds, options.law_params, fit_kwargs)
+    else:
+        cand = fit_law(speeds, law, options.law_params, fit_kwargs, model=options.model)
+    warnings = [*series.notes, *_checked(cand, series)]
+    if law != laws.AUTO and cand.fit.tau > TAU_MISFIT:
+        warnings.append(
+            f"the outline's residuals are correlated along it (variance factor tau ="
+            f" {cand.fit.tau:.2f}): the {cand.law} model's shape misses the bead's; another law"
+            " may fit it (--law auto compares them on the outline)"
+        )
+    from sdt_pipeline.fit.contour_checks import check_fe_contour, speed_consistency
+
+    warnings += check_fe_contour(cand.fit, cand.source, data, options)
+    err = contour_errors(cand.fit, inputs, data)
+    result = _result(cand, err, series, inputs, warnings)
+    if law == laws.AUTO:
+        result = _with_law_comparison(result, ranked, failed, series, inputs, data)
+    if len(speeds) > 1:
+        result = speed_consistency(result, speeds, cand.source, inputs, data)
+    return result
+
+
+def _checked(cand: LawCandidate, series: MeasuredSeries) -> list[str]:
+    """Failures (raised) where the outline leaves the model's range or cannot tell G0 from
+    Gamma; the warning of a poorly constrained Gamma."""
+    fit, source = cand.fit, cand.source
     if fit.at_table_top:
         raise FitError(
             f"the outline is more deformed than the model table reaches (d > "
@@ -192,26 +190,75 @@ def fit_contour(series: MeasuredSeries, inputs: FitInputs, options: FitOptions) 
             f"the outline's best beta is at the model table's largest ({source.beta_max:g}):"
             " Gamma / (G0 R0) beyond the table, no contour fit"
         )
-    err = contour_errors(fit, inputs, data)
-    failure = _power_failure(err, series.aspect_ratio)
-    if failure:
-        raise FitError(failure)
-    warnings = list(series.notes)
-    if err.Gamma_total > GAMMA_WARN_REL_ERR:
-        warnings.append(
-            f"Gamma is poorly constrained by the outline (±{err.Gamma_total:.0%}): little"
-            " deformation; a faster speed fixes it better"
+    g = np.array([1.0, 1.0 / max(fit.beta, 1e-12), 1.0])
+    stat_G0 = math.sqrt(fit.cov[0, 0] + fit.sys["edge"][0] ** 2)
+    stat_Gamma = math.sqrt(g @ fit.cov @ g + (g @ fit.sys["edge"]) ** 2)
+    if stat_G0 > G0_FAIL_REL_ERR or stat_Gamma > 2 * G0_FAIL_REL_ERR:
+        raise FitError(
+            f"the outline at d = {np.max(series.aspect_ratio):.3g} does not separate G0 and"
+            f" Gamma (relative errors {stat_G0:.0%} and {stat_Gamma:.0%}): too little"
+            " deformation for a contour fit; measure a faster speed or fit a d series"
+            " (method 'forward')"
         )
-    from sdt_pipeline.fit.contour_checks import check_fe_contour, speed_consistency
+    if stat_Gamma > GAMMA_WARN_REL_ERR:
+        return [
+            f"Gamma is poorly constrained by the outline (±{stat_Gamma:.0%}): little"
+            " deformation; a faster speed fixes it better"
+        ]
+    return []
 
-    warnings += check_fe_contour(fit, source, data, options)
-    result = _result(fit, err, series, inputs, source, name, fixed, warnings)
-    if len(speeds) > 1:
-        result = speed_consistency(result, speeds, source, inputs, data)
-    return result
+
+def _with_law_comparison(result, ranked, failed, series, inputs, data) -> FitResult:
+    """The chosen law's result with the comparison of the laws on the outline, its verdict
+    and (when laws are not told apart) half their spread as a model systematic."""
+    fits = tuple(
+        LawFit(
+            result=_result(c, contour_errors(c.fit, inputs, data), series, inputs, []),
+            n_fitted=c.n_fitted,
+            aic=float(d),
+            delta_aic=float(d),
+        )
+        for c, d in ranked
+    )
+    close = [f for f in fits if f.delta_aic < laws.AIC_INDISTINGUISHABLE]
+    dG0 = 0.5 * float(np.ptp([f.result.G0_Pa for f in close]))
+    dGamma = 0.5 * float(np.ptp([f.result.Gamma_N_m for f in close]))
+    ranking = ", ".join(f"{f.law} {f.delta_aic:+.1f}" for f in sorted(fits, key=lambda f: f.aic))
+    skipped = f"; not fitted: {', '.join(failed)}" if failed else ""
+    if len(close) > 1:
+        verdict = (
+            f"the outline cannot tell the elastic laws apart (ΔAIC < "
+            f"{laws.AIC_INDISTINGUISHABLE:g} among {', '.join(f.law for f in close)}; ΔAIC:"
+            f" {ranking}): {result.law} is reported, the spread (G0 ± {dG0:.2g} Pa, Gamma ±"
+            f" {1e3 * dGamma:.2g} mN/m) included in the errors{skipped}"
+        )
+    else:
+        verdict = (
+            f"law comparison on the outline (AIC): {result.law} is preferred; ΔAIC:"
+            f" {ranking}{skipped}"
+        )
+    comparison = LawComparison(
+        fits=fits,
+        chosen=result.law,
+        indistinguishable=tuple(f.law for f in close),
+        G0_spread_Pa=dG0,
+        Gamma_spread_N_m=dGamma,
+        verdict=verdict,
+    )
+    return replace(
+        result,
+        G0_sys_err_Pa=math.hypot(result.G0_sys_err_Pa, dG0),
+        G0_err_Pa=math.hypot(result.G0_err_Pa, dG0),
+        Gamma_sys_err_N_m=math.hypot(result.Gamma_sys_err_N_m, dGamma),
+        Gamma_err_N_m=math.hypot(result.Gamma_err_N_m, dGamma),
+        warnings=(*result.warnings, verdict),
+        law_comparison=comparison,
+    )
 
 
-def _result(fit, err, series, inputs, source, name, fixed, warnings) -> FitResult:
+def _result(cand: LawCandidate, err, series, inputs, warnings) -> FitResult:
+    """The FitResult of one law's contour fit."""
+    fit, source = cand.fit, cand.source
     G0, R0 = fit.G0_Pa, fit.R0_m
     Gamma = fit.beta * G0 * R0
     d_fit = np.asarray(source.aspect_ratio(fit.alpha, fit.beta), dtype=float)
@@ -229,7 +276,7 @@ def _result(fit, err, series, inputs, source, name, fixed, warnings) -> FitResul
 
     return FitResult(
         method=METHOD.name,
-        coefficients=name,
+        coefficients=cand.name,
         G0_Pa=G0,
         G0_err_Pa=G0 * err.G0_total,
         G0_stat_err_Pa=G0 * err.G0_stat,
@@ -264,17 +311,21 @@ def _result(fit, err, series, inputs, source, name, fixed, warnings) -> FitResul
         alpha=fit.alpha,
         used=np.ones(series.aspect_ratio.size, dtype=bool),
         warnings=tuple(warnings),
-        law=getattr(source, "provenance", {}).get("law", "neo-hookean")
-        if not fixed
-        else _law_name(name),
-        law_params=dict(fixed),
+        law=cand.law,
+        law_params=dict(cand.law_params),
+        law_params_err=dict(cand.law_params_err),
+        contour={
+            "rms_px": fit.rms_px,
+            "tau": fit.tau,
+            "n_edge_points": fit.n_points,
+            "n_frames": fit.n_frames,
+            "n_outliers": fit.n_outliers,
+            "error_parts": {k: list(v) for k, v in err.parts.items()},
+            "residual_rms_px_per_speed": [float(v) for v in fit.residual_rms_px],
+        },
         _predict=predict,
         _contour=contour,
     )
-
-
-def _law_name(name: str) -> str:
-    return name.removeprefix("fe-table-")
 
 
 def with_warnings(result: FitResult, extra: list[str]) -> FitResult:

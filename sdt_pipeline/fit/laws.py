@@ -83,8 +83,10 @@ def check_law_options(
         raise FitInputError(f"law must be one of {LAW_CHOICES}, got {law!r}")
     if law is None:
         raise FitInputError("law_params needs law (the law the parameters belong to)")
-    if law != "neo-hookean" and method != "forward":
-        raise FitInputError(f"method {method!r} is neo-Hookean only; law={law!r} needs 'forward'")
+    if law != "neo-hookean" and method not in ("forward", "contour"):
+        raise FitInputError(
+            f"method {method!r} is neo-Hookean only; law={law!r} needs 'forward' or 'contour'"
+        )
     if law != "neo-hookean" and model is not None:
         raise FitInputError("give model or law, not both (a model has its own law)")
     owners = _law_of_parameter()

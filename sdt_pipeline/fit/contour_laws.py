@@ -1,0 +1,157 @@
+"""The strain-energy law of a contour fit: one law (its parameter fixed or fitted), or all.
+
+Mooney–Rivlin and Gent change the outline at equal d (at one speed already: the neo-Hookean
+outline fitted to a Mooney–Rivlin bead of c2 = 0.3 leaves residuals correlated along the
+outline and a larger scatter). A law's parameter left free is fitted by a profile: the contour
+fit at nodes of the parameter's table coordinate ``q``, then a bounded scalar minimisation of
+the residual sum of squares around the best node; its error is where chi² (the residuals over
+the best fit's scatter, ``tau`` included) rises by 1, and G0, beta and R0, which follow the
+parameter along the profile, gain its error times their slope (``sys["law_parameter"]``).
+
+``law="auto"`` (:func:`choose_law`) fits every law and ranks them by AIC, ``chi² + 2 k``, with
+chi² on the scatter of the best-fitting law and ``k`` the shared parameters (3, plus the law's
+parameter); as in the d-series fit (:mod:`sdt_pipeline.fit.laws`), laws within
+:data:`~sdt_pipeline.fit.laws.AIC_INDISTINGUISHABLE` are not told apart and the simplest is
+reported. How many speeds a law needs: one, when its parameter is fixed; one for a free
+parameter as well when the outline is deformed enough (d >~ 2.5), the profile's error saying
+how well.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass, replace
+
+import numpy as np
+
+import solver
+from sdt_pipeline.errors import FitError, FitInputError
+from sdt_pipeline.fit import laws
+from sdt_pipeline.fit.contour import OutlineFit, fit_outlines
+from solver.law_table import LAW_GRIDS, LawTableSlice
+from solver.laws import LAWS
+
+__all__ = ["LawCandidate", "choose_law", "fit_law"]
+
+#: Nodes of the profile over a free law parameter (fractions of its coordinate's range).
+_PROFILE_NODES = (0.0, 0.25, 0.5, 0.75, 1.0)
+
+
+@dataclass(frozen=True, eq=False)
+class LawCandidate:
+    """One law fitted to the outlines.
+
+    Attributes
+    ----------
+    law : str
+    source : object
+        The model (solver units) at the law's parameter.
+    name : str
+        The model's name (``fe-table``, ``fe-table-<law>``).
+    law_params, law_params_err : dict
+        The parameter's value (fixed or fitted) and its error (nan when fixed).
+    fit : OutlineFit
+    n_fitted : int
+        Shared parameters fitted (3, or 4 with the law's parameter).
+    """
+
+    law: str
+    source: object
+    name: str
+    law_params: dict
+    law_params_err: dict
+    fit: OutlineFit
+    n_fitted: int
+
+
+def _profile(table, speeds, fit_kwargs) -> tuple[float, float, OutlineFit]:
+    """The best coordinate q of a law's free parameter, its error, and the fit there."""
+    from scipy.optimize import minimize_scalar
+
+    lo, hi = table.q_range
+    cache: dict[float, OutlineFit] = {}
+
+    def fit_at(q: float, start=None) -> OutlineFit:
+        q = float(np.clip(q, lo, hi))
+        if q not in cache:
+            cache[q] = fit_outlines(
+                speeds, source=LawTableSlice(table, q), start=start, **fit_kwargs
+            )
+        return cache[q]
+
+    nodes = [lo + f * (hi - lo) for f in _PROFILE_NODES]
+    fits = [fit_at(q) for q in nodes]
+    i = int(np.argmin([f.rss_px2 for f in fits]))
+    a, b = nodes[max(i - 1, 0)], nodes[min(i + 1, len(nodes) - 1)]
+    start = fits[i].x
+    res = minimize_scalar(
+        lambda q: fit_at(q, start).rss_px2,
+        bounds=(a, b),
+        method="bounded",
+        options={"xatol": 1e-3 * (hi - lo)},
+    )
+    q = float(res.x) if res.fun < fits[i].rss_px2 else nodes[i]
+    best = fit_at(q, start)
+    # chi² = rss / (s² tau); q error where it rises by 1 (parabola through neighbours)
+    scale = best.rms_px**2 * best.tau
+    h = 0.02 * (hi - lo)
+    qs = [min(max(q - h, lo), hi - 2 * h), None, None]
+    qs[1], qs[2] = qs[0] + h, qs[0] + 2 * h
+    around = [fit_at(x, start) for x in qs]
+    c = [f.rss_px2 / scale for f in around]
+    curv = (c[0] - 2 * c[1] + c[2]) / h**2
+    q_err = math.sqrt(2.0 / curv) if curv > 0 else math.inf
+    # the shared parameters follow q along the profile: their error gains slope * q_err
+    slope = (around[2].x - around[0].x) / (qs[2] - qs[0])
+    shift = slope * q_err if math.isfinite(q_err) else np.full(3, math.inf)
+    return q, q_err, replace(best, sys={**best.sys, "law_parameter": shift})
+
+
+def fit_law(
+    speeds, law: str, law_params: Mapping[str, float], fit_kwargs: dict, model=None
+) -> LawCandidate:
+    """One law's contour fit: neo-Hookean (the shipped table, or ``model``), a law's table at
+    its fixed parameter, or its profile over the free one."""
+    if model is not None or law == "neo-hookean" or law not in LAW_GRIDS:
+        source = solver.load_table() if model is None else model
+        name = "fe-table" if model is None else str(getattr(model, "name", "model"))
+        fit = fit_outlines(speeds, source=source, **fit_kwargs)
+        return LawCandidate(law, source, name, {}, {}, fit, 3)
+    table = laws.law_table(law)
+    fixed = laws.fixed_law_params(law, law_params)
+    name = f"fe-table-{law}"
+    if fixed:
+        source = LawTableSlice(table, table.coordinate(fixed[table.parameter]))
+        fit = fit_outlines(speeds, source=source, **fit_kwargs)
+        return LawCandidate(law, source, name, fixed, {table.parameter: math.nan}, fit, 3)
+    q, q_err, fit = _profile(table, speeds, fit_kwargs)
+    value = table.grid.to_parameter(q)
+    # the parameter's error from the coordinate's (1/Jm for Gent)
+    dvalue = abs(table.grid.to_parameter(q + 1e-6) - value) / 1e-6 if math.isfinite(value) else 0
+    err = dvalue * q_err if math.isfinite(q_err) else math.inf
+    source = LawTableSlice(table, q)
+    return LawCandidate(law, source, name, {table.parameter: value}, {table.parameter: err}, fit, 4)
+
+
+def choose_law(
+    speeds, law_params: Mapping[str, float], fit_kwargs: dict
+) -> tuple[LawCandidate, list[tuple[LawCandidate, float]], list[str]]:
+    """Every law fitted; the chosen one, each with its ΔAIC, and the laws that failed."""
+    cands, failed = [], []
+    for law in LAWS:
+        mine = {p.name for p in LAWS[law].parameters}
+        own = {k: v for k, v in law_params.items() if k in mine}
+        try:
+            cands.append(fit_law(speeds, law, own, fit_kwargs))
+        except (FitError, FitInputError) as exc:
+            failed.append(f"{law} ({exc})")
+    if not cands:
+        raise FitError(f"no law could be fitted to the outlines: {'; '.join(failed)}")
+    best = min(cands, key=lambda c: c.fit.rss_px2)
+    scale = best.fit.rss_px2 / max(best.fit.n_points, 1) * best.fit.tau
+    aic = np.array([c.fit.rss_px2 / scale + 2 * c.n_fitted for c in cands])
+    delta = aic - aic.min()
+    close = [c for c, d in zip(cands, delta, strict=True) if d < laws.AIC_INDISTINGUISHABLE]
+    chosen = min(close, key=lambda c: (c.n_fitted, list(LAWS).index(c.law)))
+    return chosen, list(zip(cands, delta.tolist(), strict=True)), failed
