@@ -27,7 +27,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from sdt_pipeline.errors import FitError
-from sdt_pipeline.fit.contour_model import apparent_outline, normal_distances_px
+from sdt_pipeline.fit.contour_model import apparent_outline, normal_distances_px, polar_points
 
 __all__ = [
     "EDGE_SYS_PX",
@@ -52,6 +52,10 @@ _START_BETAS = (0.0, 0.5, 1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 8.0, 10.0, 12.0)
 _ALPHA_TOP = 1.0 - 1e-9
 #: Forward-difference steps: ln G0, beta, ln R0, then the pose (px, px, rad).
 _STEPS = (1e-6, 1e-6, 1e-7, 1e-4, 1e-4, 1e-7)
+#: Shared parameters: ln G0, beta, ln R0.
+NS = 3
+#: Polar-angle bins (pole to equator) of the misfit profile.
+N_MISFIT_BINS = 16
 #: Largest lag of the residuals' autocorrelation along the outline.
 _MAX_LAG = 8
 
@@ -90,7 +94,8 @@ class OutlineFit:
     alpha : ndarray
         Per speed, at the optimum.
     x : ndarray
-        The shared parameters ``(ln G0, beta, ln R0)`` at the optimum (a start for another).
+        The shared parameters ``(ln G0, beta, ln R0)`` at the optimum (a start for another
+        fit).
     cov : ndarray, shape (3, 3)
         Statistical covariance of ``(ln G0, beta, ln R0)`` (scatter and tau included).
     sys : dict of str to ndarray
@@ -108,6 +113,11 @@ class OutlineFit:
         Per speed, the residual scatter.
     poses : ndarray, shape (F, 3)
         Fitted pose of every frame.
+    misfit_px : ndarray
+        Per speed, the rms over polar-angle bins (:data:`N_MISFIT_BINS`) of the residual
+        averaged over the frames and the bin, less what the points' scatter alone gives it
+        (in quadrature): the outline's shape the model misses (the edge's noise averages out
+        over the frames, a wrong shape or an edge offset varying around the outline does not).
     """
 
     G0_Pa: float
@@ -127,6 +137,7 @@ class OutlineFit:
     at_beta_max: bool
     residual_rms_px: np.ndarray
     poses: np.ndarray
+    misfit_px: np.ndarray
 
 
 @dataclass(frozen=True)
@@ -166,7 +177,7 @@ class _Problem:
         ]
         out = []
         for i, pts in enumerate(self.points):
-            pose = self.starts[i] + x[3 + 3 * i : 6 + 3 * i]
+            pose = self.starts[i] + x[NS + 3 * i : NS + 3 + 3 * i]
             r = normal_distances_px(outlines[self.speed_of_frame[i]], pts, pose[:2], pose[2])
             out.append(r if keep is None else r[keep[i]])
         return np.concatenate(out)
@@ -181,15 +192,15 @@ class _Problem:
         ]
         rows = np.repeat(np.arange(len(sizes)), sizes)
         J = np.zeros((len(r0), len(x)))
-        for j, h in enumerate(_STEPS[:3]):
+        for j, h in enumerate(_STEPS[:NS]):
             xh = x.copy()
             xh[j] += h
             J[:, j] = (self.residuals(xh, keep=keep) - r0) / h
-        for j, h in enumerate(_STEPS[3:]):
+        for j, h in enumerate(_STEPS[NS:]):
             xh = x.copy()
-            xh[3 + j :: 3] += h
+            xh[NS + j :: 3] += h
             col = (self.residuals(xh, keep=keep) - r0) / h
-            J[np.arange(len(r0)), 3 + 3 * rows + j] = col
+            J[np.arange(len(r0)), NS + 3 * rows + j] = col
         return J
 
 
@@ -360,13 +371,14 @@ def _optimum(problem: _Problem, sol, keep, refractive_index_err, edge_sys_px) ->
         speed_rows[problem.speed_of_frame[i]].append(r[start : start + size])
         start += size
     per_speed = np.array([np.sqrt(np.mean(np.concatenate(c) ** 2)) for c in speed_rows])
-    poses = problem.starts + sol.x[3:].reshape(-1, 3)
+    poses = problem.starts + sol.x[NS:].reshape(-1, 3)
+    misfit = _misfit(problem, poses, keep, r, sizes)
     return OutlineFit(
         G0_Pa=math.exp(sol.x[0]),
         beta=beta,
         R0_m=math.exp(sol.x[2]),
         alpha=np.asarray(alpha_raw),
-        x=np.asarray(sol.x[:3], dtype=float),
+        x=np.asarray(sol.x[:NS], dtype=float),
         cov=cov,
         sys=sys,
         rms_px=math.sqrt(s2),
@@ -379,4 +391,30 @@ def _optimum(problem: _Problem, sol, keep, refractive_index_err, edge_sys_px) ->
         at_beta_max=bool(beta >= problem.source.beta_max * (1 - 1e-6)),
         residual_rms_px=per_speed,
         poses=poses,
+        misfit_px=misfit,
     )
+
+
+def _misfit(problem: _Problem, poses: np.ndarray, keep, r: np.ndarray, sizes) -> np.ndarray:
+    """Per speed, the rms over polar-angle bins of the bin's mean residual (see OutlineFit)."""
+    phis = []
+    for i, pts in enumerate(problem.points):
+        phi, _ = polar_points(pts[keep[i]], poses[i, :2], poses[i, 2])
+        phis.append(phi)
+    phi = np.concatenate(phis)
+    speed = np.repeat(problem.speed_of_frame, sizes)
+    bins = np.minimum((phi / (0.5 * np.pi) * N_MISFIT_BINS).astype(int), N_MISFIT_BINS - 1)
+    out = []
+    for s in range(len(problem.speeds)):
+        on = speed == s
+        sums = np.bincount(bins[on], weights=r[on], minlength=N_MISFIT_BINS)
+        counts = np.bincount(bins[on], minlength=N_MISFIT_BINS)
+        filled = counts > 0
+        means = sums[filled] / counts[filled]
+        if not means.size:
+            out.append(math.nan)
+            continue
+        # the bins' means scatter by rms / sqrt(count) from noise alone: the excess is shape
+        noise = np.mean(np.sum(r[on] ** 2) / np.count_nonzero(on) / counts[filled])
+        out.append(float(np.sqrt(max(np.mean(means**2) - noise, 0.0))))
+    return np.array(out)

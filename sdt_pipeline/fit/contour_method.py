@@ -32,7 +32,8 @@ __all__ = [
     "G0_FAIL_REL_ERR",
     "GAMMA_WARN_REL_ERR",
     "METHOD",
-    "TAU_MISFIT",
+    "MISFIT_SYS_PER_PX",
+    "MISFIT_WARN_PX",
     "ContourData",
     "ContourErrors",
     "contour_errors",
@@ -42,9 +43,13 @@ __all__ = [
 #: Above this relative error of Gamma the result carries a warning: the outline barely tells
 #: capillary from elastic stiffness (small deformation).
 GAMMA_WARN_REL_ERR = 0.2
-#: A variance factor of the residuals' correlation along the outline above this says the model's
-#: shape misses the bead's (a good fit's residuals are nearly independent: tau ~ 1.0).
-TAU_MISFIT = 1.15
+#: The outline's shape misfit (:attr:`OutlineFit.misfit_px`) above this is a warning.
+MISFIT_WARN_PX = 0.04
+#: Relative systematic error of G0 and Gamma (and beta) per px of shape misfit: calibrated on
+#: renders whose edges the edge model does not describe (a step silhouette, a bright rim, a
+#: defocus disk, a gamma response: G0 off by 1-10 % at misfits of 0.03-0.35 px,
+#: tests/test_contour_fit.py); renders it describes have misfits <= 0.02 px.
+MISFIT_SYS_PER_PX = 0.15
 #: Above this relative error of G0 (or of Gamma, twice it) no number is given: the outline
 #: cannot separate alpha and beta (d too close to 1).
 G0_FAIL_REL_ERR = 0.25
@@ -103,6 +108,8 @@ def contour_errors(fit: OutlineFit, inputs: FitInputs, data: ContourData) -> Con
     parts = {  # (ln G0, ln Gamma, beta) shifts per source
         name: (float(v[0]), float(g @ v), float(v[1])) for name, v in fit.sys.items()
     }
+    shape = MISFIT_SYS_PER_PX * float(np.nanmax(fit.misfit_px))
+    parts["edge_shape"] = (shape, shape, shape * fit.beta)
     parts["pixel_size"] = (2 * eps, 3 * eps, 0.0)
     parts["delta_rho"] = (drho_rel, drho_rel, 0.0)
     parts["rpm"] = (2 * rpm_rel, 2 * rpm_rel, 0.0)
@@ -157,11 +164,14 @@ def fit_contour(series: MeasuredSeries, inputs: FitInputs, options: FitOptions) 
     else:
         cand = fit_law(speeds, law, options.law_params, fit_kwargs, model=options.model)
     warnings = [*series.notes, *_checked(cand, series)]
-    if law != laws.AUTO and cand.fit.tau > TAU_MISFIT:
+    misfit = float(np.nanmax(cand.fit.misfit_px))
+    if misfit > MISFIT_WARN_PX:
         warnings.append(
-            f"the outline's residuals are correlated along it (variance factor tau ="
-            f" {cand.fit.tau:.2f}): the {cand.law} model's shape misses the bead's; another law"
-            " may fit it (--law auto compares them on the outline)"
+            f"the detected outline departs from the {cand.law} model's by {misfit:.2g} px rms"
+            " in its shape (averaged over the frames): another law (--law auto compares them"
+            " on the outline), or an edge the edge model does not describe (a silhouette, a"
+            " bright rim, compression); the errors include"
+            f" {MISFIT_SYS_PER_PX * misfit:.1%} for it"
         )
     from sdt_pipeline.fit.contour_checks import check_fe_contour, speed_consistency
 
@@ -320,6 +330,7 @@ def _result(cand: LawCandidate, err, series, inputs, warnings) -> FitResult:
             "n_edge_points": fit.n_points,
             "n_frames": fit.n_frames,
             "n_outliers": fit.n_outliers,
+            "misfit_px_per_speed": [float(v) for v in fit.misfit_px],
             "error_parts": {k: list(v) for k, v in err.parts.items()},
             "residual_rms_px_per_speed": [float(v) for v in fit.residual_rms_px],
         },
