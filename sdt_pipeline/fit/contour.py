@@ -41,9 +41,9 @@ __all__ = [
 #: the largest bias of the edge model seen on renders of several optical models (PSF 1-6 µm,
 #: 8/16-bit, MJPG, no supersampling), see tests/test_contour_fit.py and docs/contour.md.
 EDGE_SYS_PX = 0.15
-#: Accuracy of the table's interpolated contours (R0 units, largest normal distance from direct
+#: Accuracy of the table's interpolated contours (R0 units; the largest normal distance from direct
 #: DOLFINx contours at off-grid points on the same mesh; tests/test_contour_fit.py).
-TABLE_CONTOUR_ERROR_R0 = 2e-4
+TABLE_CONTOUR_ERROR_R0 = 1e-4
 #: Points farther than this many robust sigmas from the first fit's outline are left out.
 OUTLIER_SIGMAS = 5.0
 #: beta values of the start search.

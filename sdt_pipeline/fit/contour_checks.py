@@ -22,6 +22,7 @@ import numpy as np
 import solver
 from sdt_pipeline.errors import FitError
 from sdt_pipeline.fit.contour import OutlineFit, SpeedOutlines, fit_outlines
+from sdt_pipeline.fit.contour_method import MISFIT_SYS_PER_PX
 from sdt_pipeline.fit.contour_model import apparent_outline, normal_distances_px
 from sdt_pipeline.fit.result import FitResult
 
@@ -36,8 +37,9 @@ __all__ = [
 #: The table's outline is trusted when it is within this fraction of the edge's systematic
 #: offset of the direct FE outline.
 FE_CONTOUR_FRACTION = 0.5
-#: Speeds disagreeing with p below this are a warning.
-CONSISTENCY_P_VALUE = 0.01
+#: Speeds disagreeing with p below this are a warning (the sample beads' speeds, rendered with
+#: one truth, reach p ~ 0.01: the edge's shape bias differs a little between speeds).
+CONSISTENCY_P_VALUE = 1e-3
 #: The refractive-index change whose effect on each speed's G0 is probed (the explanation of a
 #: trend).
 _DN_PROBE = 0.01
@@ -91,7 +93,8 @@ def check_fe_contour(fit: OutlineFit, source, data, options) -> list[str]:
 
 
 def _alone(speed: SpeedOutlines, source, inputs, data) -> tuple[float, float, float, float, float]:
-    """G0, Gamma of one speed alone, their relative errors (statistical and edge) and the
+    """G0, Gamma of one speed alone, their relative errors (statistical, edge offset and shape
+    misfit: the parts that differ between speeds) and the
     shift of ln G0 for a refractive index higher by :data:`_DN_PROBE`."""
     fit = fit_outlines(
         (speed,),
@@ -105,8 +108,9 @@ def _alone(speed: SpeedOutlines, source, inputs, data) -> tuple[float, float, fl
     )
     g = np.array([1.0, 1.0 / max(fit.beta, 1e-12), 1.0])
     e = fit.sys["edge"]
-    err_G0 = math.hypot(math.sqrt(fit.cov[0, 0]), e[0])
-    err_Gamma = math.hypot(math.sqrt(g @ fit.cov @ g), g @ e)
+    shape = MISFIT_SYS_PER_PX * float(np.nanmax(fit.misfit_px))
+    err_G0 = math.hypot(math.sqrt(fit.cov[0, 0]), e[0], shape)
+    err_Gamma = math.hypot(math.sqrt(g @ fit.cov @ g), g @ e, shape)
     Gamma = fit.beta * fit.G0_Pa * fit.R0_m
     return fit.G0_Pa, Gamma, err_G0, err_Gamma, float(fit.sys["refractive_index"][0])
 
