@@ -249,18 +249,16 @@ def _start(problem: _Problem, R0_m: float) -> np.ndarray:
 def _solve(problem: _Problem, x0: np.ndarray, keep=None):
     from scipy.optimize import least_squares
 
-    nf = len(problem.points)
-    lower = np.concatenate([[-np.inf, 0.0, -np.inf], np.full(3 * nf, -np.inf)])
-    upper = np.concatenate([[np.inf, problem.source.beta_max, np.inf], np.full(3 * nf, np.inf)])
-    x0 = np.clip(x0, lower, upper)
+    # Levenberg-Marquardt (MINPACK, QR of the Jacobian): beta's bounds are kept by the
+    # residuals' clipping (clipped), and an optimum on one is reported as such
+    x0 = x0.copy()
+    x0[1] = float(np.clip(x0[1], 0.0, problem.source.beta_max))
     return least_squares(
         lambda x: problem.residuals(x, keep=keep),
         x0,
         jac=lambda x: problem.jacobian(x, keep),
-        bounds=(lower, upper),
         x_scale="jac",
-        method="trf",
-        tr_solver="exact",
+        method="lm",
         xtol=1e-10,
         ftol=1e-10,
         max_nfev=200,

@@ -182,7 +182,28 @@ def fit_contour(series: MeasuredSeries, inputs: FitInputs, options: FitOptions) 
         result = _with_law_comparison(result, ranked, failed, series, inputs, data)
     if len(speeds) > 1:
         result = speed_consistency(result, speeds, cand.source, inputs, data)
-    return result
+    return _with_d_fit(result, series, inputs, options)
+
+
+def _with_d_fit(result: FitResult, series, inputs, options) -> FitResult:
+    """The d(omega) fit of the same series beside the contour fit (``contour["d_fit"]``),
+    when it has the speeds for it; its failure is recorded, not raised."""
+    from sdt_pipeline.fit import forward  # the default method, for the comparison
+
+    if series.aspect_ratio.size < forward.METHOD.min_points or options.law == laws.AUTO:
+        return result
+    try:
+        d = forward.fit_forward(series, inputs, replace(options, fe_check=False, contours=None))
+        entry = {
+            "G0_Pa": d.G0_Pa,
+            "G0_err_Pa": d.G0_err_Pa,
+            "Gamma_mN_m": d.Gamma_mN_m,
+            "Gamma_err_mN_m": d.Gamma_err_mN_m,
+            "law": d.law,
+        }
+    except (FitError, FitInputError) as exc:
+        entry = {"error": str(exc)}
+    return replace(result, contour={**(result.contour or {}), "d_fit": entry})
 
 
 def _checked(cand: LawCandidate, series: MeasuredSeries) -> list[str]:

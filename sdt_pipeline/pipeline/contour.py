@@ -23,7 +23,7 @@ from sdt_pipeline.fit.contour_method import ContourData
 from sdt_pipeline.io import atomic_write_bytes
 from sdt_pipeline.measure import frame_edges, frame_wall_options
 from sdt_pipeline.measure.frame import MIN_EDGE_POINTS
-from sdt_pipeline.recordings import read_frame
+from sdt_pipeline.recordings import iter_frames
 
 __all__ = ["EDGES_FILE", "MAX_FRAMES_PER_SPEED", "bead_outlines", "read_outlines"]
 
@@ -46,6 +46,25 @@ def _fit_frames(rows: pd.DataFrame) -> pd.DataFrame:
     return rows
 
 
+def _read_frames(path: Path, wanted: set[int]) -> dict[int, np.ndarray]:
+    """The frames ``wanted`` of a recording, in one pass (a video is decoded once, in order:
+    seeking each frame would decode it from the start again)."""
+    images: dict[int, np.ndarray] = {}
+    if not wanted:
+        return images
+    last = max(wanted)
+    reader = iter_frames(path, native=True)
+    try:
+        for slot in reader:
+            if slot.index in wanted and slot.image is not None:
+                images[slot.index] = slot.image
+            if slot.index >= last:
+                break
+    finally:
+        reader.close()
+    return images
+
+
 def bead_outlines(bead, frames: pd.DataFrame, to_fit: pd.DataFrame) -> ContourData:
     """The outlines of the speeds ``to_fit`` (rows of the bead's measurements), written to
     :data:`EDGES_FILE`.
@@ -53,7 +72,7 @@ def bead_outlines(bead, frames: pd.DataFrame, to_fit: pd.DataFrame) -> ContourDa
     Raises
     ------
     RecordingError
-        A frame cannot be read again.
+        A recording cannot be read again (a frame lost on the way is left out).
     """
     experiment = bead.experiment
     optics = experiment.optics
@@ -62,9 +81,12 @@ def bead_outlines(bead, frames: pd.DataFrame, to_fit: pd.DataFrame) -> ContourDa
     for _, m in to_fit.iterrows():
         name = str(m["recording"])
         rows = _fit_frames(frames[frames["recording"].astype(str) == name])
+        images = _read_frames(Path(recordings[name].path), set(rows["frame"].astype(int)))
         points, poses = [], []
         for _, row in rows.iterrows():
-            image = read_frame(Path(recordings[name].path), int(row["frame"]), native=True)
+            image = images.get(int(row["frame"]))
+            if image is None:
+                continue
             points.append(
                 frame_edges(
                     image,

@@ -38,6 +38,7 @@ from sdt_pipeline.pipeline.plan import AnalyzeOptions, BeadPlan
 from sdt_pipeline.pipeline.run import RunIdentity
 from sdt_pipeline.pipeline.status import Issue
 from sdt_pipeline.recordings import Recording
+from sdt_pipeline.report_contour import contour_text
 from solver.law_table import LAW_GRIDS
 
 __all__ = ["SUMMARY_COLUMNS", "read_table"]
@@ -502,7 +503,7 @@ def write_report(
             measurements=measurements,
             model=model_curves(measurements, result, r0.R0_um, f"fit ({result.method}, {model})"),
             overlays=tuple(overlays),
-            fit_text=result.report(),
+            fit_text=result.report() + contour_text(result),
             footer=report.FOOTER,
             law_curves=law_curves(measurements, result),
             law_verdict=result.law_comparison.verdict if result.law_comparison else "",
