@@ -136,6 +136,11 @@ def _ordered(data: ContourData, series: MeasuredSeries) -> tuple[SpeedOutlines, 
                 f"{data.source}: no outlines for the speed at omega = {w:.6g} rad/s"
                 " (method 'contour' needs the steady frames' edge points of every speed)"
             )
+        if not hit[0].points_px_rc:
+            raise FitError(
+                f"{data.source}: {hit[0].label}: no steady, usable frame with edge points to fit"
+                " the outline to"
+            )
         out.append(hit[0])
     return tuple(out)
 
