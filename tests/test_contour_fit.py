@@ -234,3 +234,34 @@ def test_single_speed_render_through_sdt_analyze(tmp_path, name):
     assert abs(res["G0_Pa"] - G0) < 2.5 * res["G0_err_Pa"]
     assert abs(res["Gamma_mN_m"] - Gamma) < 2.5 * res["Gamma_err_mN_m"]
     assert (out / name / "contour_edges.npz").is_file()
+
+
+def test_G0_per_time_window_follows_a_setting_gel():
+    from sdt_pipeline.fit.contour_windows import fit_windows
+
+    rng = np.random.default_rng(4)
+    omega = 1256.6  # Gamma fixed at 30 mN/m, G0 rising
+    G0s = (8.0, 8.0, 9.0, 9.0, 10.0, 10.0)  # two frames each: 3 windows of 4
+    parts = [speed(omega, G0, 30e-3 / (G0 * R0_UM * 1e-6), rng=rng, frames=2) for G0 in G0s]
+    joined = SpeedOutlines(
+        "run",
+        omega,
+        tuple(p for s in parts for p in s.points_px_rc),
+        np.concatenate([s.poses for s in parts]),
+        parts[0].aspect_ratio,
+    )
+    table = fit_windows(
+        joined,
+        range(12),
+        source=TABLE,
+        fps=2.0,
+        window=4,
+        pixel_size_um=PX_UM,
+        refractive_index=N,
+        R0_m=790e-6,
+        delta_rho_kg_m3=DRHO,
+    )
+    assert list(table["n_frames"]) == [4, 4, 4] and list(table["t_s"]) == [0.75, 2.75, 4.75]
+    for G0, row in zip((8.0, 9.0, 10.0), table.itertuples(), strict=True):
+        assert abs(row.G0_Pa - G0) < 3 * row.G0_err_Pa and row.G0_err_Pa / G0 < 0.02
+        assert abs(row.Gamma_mN_m - 30.0) < 3 * row.Gamma_err_mN_m

@@ -32,7 +32,7 @@ from sdt_pipeline.fit.contour import OutlineFit, fit_outlines
 from solver.law_table import LAW_GRIDS, LawTableSlice
 from solver.laws import LAWS
 
-__all__ = ["LawCandidate", "choose_law", "fit_law"]
+__all__ = ["LawCandidate", "choose_law", "fit_law", "source_of"]
 
 #: Nodes of the profile over a free law parameter (fractions of its coordinate's range).
 _PROFILE_NODES = (0.0, 0.25, 0.5, 0.75, 1.0)
@@ -106,6 +106,15 @@ def _profile(table, speeds, fit_kwargs) -> tuple[float, float, OutlineFit]:
     slope = (around[2].x - around[0].x) / (qs[2] - qs[0])
     shift = slope * q_err if math.isfinite(q_err) else np.full(3, math.inf)
     return q, q_err, replace(best, sys={**best.sys, "law_parameter": shift})
+
+
+def source_of(law: str, law_params: Mapping[str, float]):
+    """The model (solver units) of a fitted law at its parameters: the shipped neo-Hookean
+    table, or the law's table sliced at its parameter (e.g. a contour fit's result)."""
+    if law == "neo-hookean" or law not in LAW_GRIDS:
+        return solver.load_table()
+    table = laws.law_table(law)
+    return LawTableSlice(table, table.coordinate(law_params[table.parameter]))
 
 
 def fit_law(

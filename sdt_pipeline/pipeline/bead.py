@@ -262,7 +262,7 @@ def _fit(
     extra = {}
     if options.method == "contour":
         extra["contours"] = contour.bead_outlines(bead, frames, to_fit)
-    return fit_measurements(
+    result = fit_measurements(
         to_fit,
         R0_um=r0.R0_um,
         R0_err_um=r0.R0_err_um,
@@ -276,6 +276,9 @@ def _fit(
         **bead_law_options(bead, options),
         **extra,
     )
+    if options.method == "contour":  # G0(t) of a bead at one speed
+        contour.write_time_windows(bead, frames, to_fit, result)
+    return result
 
 
 def _fit_and_report(

@@ -19,29 +19,45 @@ import numpy as np
 import pandas as pd
 
 from sdt_pipeline.fit.contour import SpeedOutlines
+from sdt_pipeline.fit.contour_laws import source_of
 from sdt_pipeline.fit.contour_method import ContourData
+from sdt_pipeline.fit.contour_windows import WINDOW_FRAMES, fit_windows
 from sdt_pipeline.io import atomic_write_bytes
 from sdt_pipeline.measure import frame_edges, frame_wall_options
 from sdt_pipeline.measure.frame import MIN_EDGE_POINTS
 from sdt_pipeline.recordings import iter_frames
 
-__all__ = ["EDGES_FILE", "MAX_FRAMES_PER_SPEED", "bead_outlines", "read_outlines"]
+__all__ = [
+    "EDGES_FILE",
+    "MAX_FRAMES_PER_SPEED",
+    "MAX_WINDOW_FRAMES",
+    "WINDOWS_FILE",
+    "bead_outlines",
+    "read_outlines",
+    "write_time_windows",
+]
 
 #: Frames per speed the contour fit reads again (spread evenly over the steady ones).
 MAX_FRAMES_PER_SPEED = 20
 #: The file of the outlines in a bead's output folder.
 EDGES_FILE = "contour_edges.npz"
+#: G0(t) of a one-speed bead (:func:`write_time_windows`) and the most frames it reads.
+WINDOWS_FILE, MAX_WINDOW_FRAMES = "contour_windows.csv", 400
 
 
-def _fit_frames(rows: pd.DataFrame) -> pd.DataFrame:
-    """The steady, usable frames with enough edge points, at most MAX_FRAMES_PER_SPEED."""
-    good = rows["usable"].astype(bool) & rows["steady"].astype(bool)
+def _fit_frames(
+    rows: pd.DataFrame, limit: int = MAX_FRAMES_PER_SPEED, *, steady: bool = True
+) -> pd.DataFrame:
+    """The (steady,) usable frames with enough edge points, at most ``limit``."""
+    good = rows["usable"].astype(bool)
+    if steady:
+        good &= rows["steady"].astype(bool)
     good &= rows["n_edge_points"].fillna(0) >= MIN_EDGE_POINTS
     if "outlier" in rows.columns:
         good &= ~rows["outlier"].astype(bool)
     rows = rows[good]
-    if len(rows) > MAX_FRAMES_PER_SPEED:
-        pick = np.unique(np.linspace(0, len(rows) - 1, MAX_FRAMES_PER_SPEED).round().astype(int))
+    if len(rows) > limit:
+        pick = np.unique(np.linspace(0, len(rows) - 1, limit).round().astype(int))
         rows = rows.iloc[pick]
     return rows
 
@@ -65,6 +81,74 @@ def _read_frames(path: Path, wanted: set[int]) -> dict[int, np.ndarray]:
     return images
 
 
+def _outlines(bead, recording, rows: pd.DataFrame, m) -> tuple[SpeedOutlines, list[int]]:
+    """The outlines of the frames ``rows`` of one recording, and their frame indices."""
+    experiment = bead.experiment
+    images = _read_frames(Path(recording.path), set(rows["frame"].astype(int)))
+    points, poses, used = [], [], []
+    for _, row in rows.iterrows():
+        image = images.get(int(row["frame"]))
+        if image is None:
+            continue
+        points.append(
+            frame_edges(
+                image,
+                optics=experiment.optics,
+                capillary_diameter_mm=experiment.sample.capillary_diameter_mm,
+                **frame_wall_options(row),
+            )
+        )
+        poses.append(
+            (
+                float(row["centroid_row_px"]),
+                float(row["centroid_col_px"]),
+                math.radians(float(row["axis_angle_deg"])),
+            )
+        )
+        used.append(int(row["frame"]))
+    speed = SpeedOutlines(
+        label=recording.name,
+        omega_rad_s=float(m["omega_rad_s"]),
+        points_px_rc=tuple(points),
+        poses=np.asarray(poses, dtype=float).reshape(-1, 3),
+        aspect_ratio=float(m["aspect_ratio"]),
+    )
+    return speed, used
+
+
+def write_time_windows(bead, frames: pd.DataFrame, to_fit: pd.DataFrame, result) -> Path | None:
+    """G0(t), Gamma(t) of a bead fitted at one speed: the contour fit per window of its usable
+    frames (steady or not: a setting gel's shape keeps changing) with the law of ``result``
+    (the bead's contour fit), written to :data:`WINDOWS_FILE`; None (nothing written) for
+    several speeds or too few frames."""
+    if len(to_fit) != 1:
+        return None
+    m = to_fit.iloc[0]
+    name = str(m["recording"])
+    rows = _fit_frames(
+        frames[frames["recording"].astype(str) == name], MAX_WINDOW_FRAMES, steady=False
+    )
+    if len(rows) < 2 * WINDOW_FRAMES:
+        return None
+    recording = {r.name: r for r in bead.recordings}[name]
+    speed, used = _outlines(bead, recording, rows, m)
+    optics = bead.experiment.optics
+    table = fit_windows(
+        speed,
+        used,
+        source=source_of(result.law, result.law_params),
+        fps=getattr(optics, "fps", None),
+        pixel_size_um=optics.pixel_size_um,
+        refractive_index=optics.refractive_index,
+        R0_m=result.R0_m,
+        delta_rho_kg_m3=bead.experiment.sample.rho_fluid_kg_m3
+        - bead.experiment.sample.rho_bead_kg_m3,
+    )
+    path = bead.out_dir / WINDOWS_FILE
+    atomic_write_bytes(path, table.to_csv(index=False).encode())
+    return path
+
+
 def bead_outlines(bead, frames: pd.DataFrame, to_fit: pd.DataFrame) -> ContourData:
     """The outlines of the speeds ``to_fit`` (rows of the bead's measurements), written to
     :data:`EDGES_FILE`.
@@ -81,36 +165,7 @@ def bead_outlines(bead, frames: pd.DataFrame, to_fit: pd.DataFrame) -> ContourDa
     for _, m in to_fit.iterrows():
         name = str(m["recording"])
         rows = _fit_frames(frames[frames["recording"].astype(str) == name])
-        images = _read_frames(Path(recordings[name].path), set(rows["frame"].astype(int)))
-        points, poses = [], []
-        for _, row in rows.iterrows():
-            image = images.get(int(row["frame"]))
-            if image is None:
-                continue
-            points.append(
-                frame_edges(
-                    image,
-                    optics=optics,
-                    capillary_diameter_mm=experiment.sample.capillary_diameter_mm,
-                    **frame_wall_options(row),
-                )
-            )
-            poses.append(
-                (
-                    float(row["centroid_row_px"]),
-                    float(row["centroid_col_px"]),
-                    math.radians(float(row["axis_angle_deg"])),
-                )
-            )
-        speeds.append(
-            SpeedOutlines(
-                label=name,
-                omega_rad_s=float(m["omega_rad_s"]),
-                points_px_rc=tuple(points),
-                poses=np.asarray(poses, dtype=float).reshape(-1, 3),
-                aspect_ratio=float(m["aspect_ratio"]),
-            )
-        )
+        speeds.append(_outlines(bead, recordings[name], rows, m)[0])
     _write(bead.out_dir / EDGES_FILE, speeds, rows_of=frames)
     return ContourData(
         speeds=tuple(speeds),

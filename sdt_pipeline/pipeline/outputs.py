@@ -69,7 +69,13 @@ SUMMARY_COLUMNS = (
 MODEL_CURVE_POINTS = 200
 # A bead's result files, removed when the bead fails or is skipped (but for the tables the
 # failing run wrote), so that its folder holds nothing of an earlier run.
-BEAD_RESULT_FILES = ("frames.csv", "measurements.csv", "fit.json")
+BEAD_RESULT_FILES = (
+    "frames.csv",
+    "measurements.csv",
+    "fit.json",
+    "contour_edges.npz",
+    "contour_windows.csv",
+)
 # The model named in solver_info["model"] and the summary's solver column.
 _TABLE_MODEL = "FE model table"
 _AB_MODEL = "a(beta) sqrt(alpha) + b(beta)"
