@@ -12,6 +12,12 @@ Methods (the registry :data:`METHODS`; see :func:`fit_series`):
     through the large-deformation points, then ``b(beta) = B``, ``G0 = delta_rho (a(beta) R0 /
     A)²`` and ``Gamma = beta R0 G0``.
 
+``contour`` (:mod:`~sdt_pipeline.fit.contour_method`)
+    The steady frames' whole sub-pixel outlines against the model table's contour at
+    ``(alpha_s, beta)``, R0 and each frame's pose fitted with them: one speed is enough
+    (``contours``: :class:`~sdt_pipeline.fit.contour_method.ContourData`); each speed alone as
+    a consistency check; G0(t) per window of frames (:mod:`~sdt_pipeline.fit.contour_windows`).
+
 Laws (:mod:`~sdt_pipeline.fit.laws`)
     ``law="mooney-rivlin"|"gent"`` fits with that law's model table, its parameter fixed
     (``law_params``) or fitted with G0 and Gamma; ``law="auto"`` fits every law and chooses by
@@ -40,7 +46,7 @@ Uncertainties (:mod:`~sdt_pipeline.fit.uncertainty`)
 Modules: ``inputs`` (checks; what a method receives), ``models`` (the forward-model protocol
 and its adapters), ``laws`` (the law options and their comparison), ``problem`` (the
 least-squares problem), ``uncertainty``, ``diagnostics``, ``assemble`` (optimum -> result),
-``forward``, ``paper``, ``result``, ``registry``, ``api``.
+``forward``, ``paper``, ``contour*`` (the contour method), ``result``, ``registry``, ``api``.
 This package is the one place where the solver's R0 = G0 = 1 units meet SI units.
 """
 

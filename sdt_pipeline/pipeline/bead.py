@@ -18,7 +18,7 @@ import pandas as pd
 
 from sdt_pipeline import checks
 from sdt_pipeline.errors import SDTError
-from sdt_pipeline.fit import METHODS, FitResult, fit_measurements
+from sdt_pipeline.fit import DEFAULT_METHOD, METHODS, FitResult, fit_measurements
 from sdt_pipeline.measure import ASPECT_RATIO_REL_ACCURACY, BeadR0, aggregate_recordings, bead_R0
 from sdt_pipeline.pipeline import contour, outputs
 from sdt_pipeline.pipeline.cache import (
@@ -237,7 +237,10 @@ def _check_settings(
 
 
 def _too_few_speeds(
-    to_fit: pd.DataFrame, measurements: pd.DataFrame, issues: list[Issue], method: str
+    to_fit: pd.DataFrame,
+    measurements: pd.DataFrame,
+    issues: list[Issue],
+    method: str = DEFAULT_METHOD,
 ) -> str:
     """Why a bead cannot be fitted with the speeds left, naming those left out (empty when it
     can be fitted)."""
@@ -254,10 +257,14 @@ def _too_few_speeds(
 
 
 def _fit(
-    bead: BeadPlan, frames: pd.DataFrame, to_fit: pd.DataFrame, r0: BeadR0, options: AnalyzeOptions
+    bead: BeadPlan,
+    to_fit: pd.DataFrame,
+    r0: BeadR0,
+    options: AnalyzeOptions,
+    frames: pd.DataFrame | None = None,
 ) -> FitResult:
     """G0 and Γ of the bead from the speeds ``to_fit`` (as ``sdt-fit measurements.csv``; the
-    contour method also from the steady frames' outlines)."""
+    contour method also from the steady frames' outlines, ``frames`` the frame table)."""
     sample = bead.experiment.sample
     extra = {}
     if options.method == "contour":
@@ -303,7 +310,9 @@ def _fit_and_report(
             failures = [too_few]
         if failures:
             return _failed(bead, "; ".join(failures), issues, measurements, written=tables)
-        result = _fit(bead, frames, to_fit, r0, options)
+        # the frame table only for the contour method (other fits take none)
+        outlines = (frames,) if options.method == "contour" else ()
+        result = _fit(bead, to_fit, r0, options, *outlines)
     except (SDTError, SolverConvergenceError) as exc:
         return _failed(bead, str(exc), issues, measurements, written=tables)
     issues += fit_issues(result)
