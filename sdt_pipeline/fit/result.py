@@ -159,6 +159,9 @@ class FitResult:
         With ``law="auto"``: every law's fit and the verdict.
     systematic_parts : tuple of ErrorPart
         What the systematic errors are made of (:mod:`~sdt_pipeline.fit.systematics`).
+    contour : dict or None
+        ``contour`` method: the outline fit's figures, each speed alone and the consistency
+        check (JSON-ready; :mod:`sdt_pipeline.fit.contour_checks`).
     """
 
     method: str
@@ -213,6 +216,7 @@ class FitResult:
     law_params_interval: dict[str, tuple[float, float]] = field(default_factory=dict)
     law_comparison: LawComparison | None = None
     systematic_parts: tuple[ErrorPart, ...] = ()
+    contour: dict | None = None
     _predict: Callable[[np.ndarray], np.ndarray] | None = field(default=None, repr=False)
     _contour: Callable[[float], np.ndarray] | None = field(default=None, repr=False)
 
@@ -342,6 +346,8 @@ class FitResult:
             "points": self.points().to_dict(orient="list"),
             "fe_check": None if self.fe_check is None else self.fe_check.to_dict(),
         }
+        if self.contour is not None:
+            out["contour"] = self.contour
         return out
 
     def systematic_text(self) -> str:

@@ -22,6 +22,7 @@ from sdt_pipeline.measure import BeadR0
 from sdt_pipeline.pipeline.outputs import solver_label
 from sdt_pipeline.pipeline.plan import AnalyzeOptions, BeadPlan
 from sdt_pipeline.pipeline.status import Issue, worth_changing
+from sdt_pipeline.report_contour import contour_text
 from sdt_pipeline.report_plots import LawCurve, ModelCurves
 
 if TYPE_CHECKING:
@@ -137,7 +138,7 @@ def write_report(
         measurements=measurements,
         model=model_curves(measurements, result, r0.R0_um, f"fit ({result.method}, {model})"),
         overlays=tuple(overlays),
-        fit_text=result.report(),
+        fit_text=result.report() + contour_text(result),
         footer=report.FOOTER,
         law_curves=law_curves(measurements, result),
         law_verdict=result.law_comparison.verdict if result.law_comparison else "",

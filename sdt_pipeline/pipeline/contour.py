@@ -1,0 +1,220 @@
+"""The outlines of a bead's steady frames, for the contour fit (``sdt-analyze --method contour``).
+
+The frame stage keeps one row per frame, not its edge points; the contour fit reads the steady,
+usable frames of each speed to fit again and finds their edges exactly as their measurement did
+(:func:`sdt_pipeline.measure.frame_edges` with :func:`~sdt_pipeline.measure.frame_wall_options`:
+the points the frame's d came from). At most :data:`MAX_FRAMES_PER_SPEED` frames per speed,
+spread over the recording. The points are written to ``contour_edges.npz`` in the bead's
+output folder (:data:`EDGES_FILE`: ``points_px_rc`` of all frames, ``frame_start`` where each
+frame's points begin, ``recording``, ``frame``, ``omega_rad_s``), so that a fit can be redone
+or checked without the recordings.
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from sdt_pipeline.fit.contour import SpeedOutlines
+from sdt_pipeline.fit.contour_laws import source_of
+from sdt_pipeline.fit.contour_method import ContourData
+from sdt_pipeline.fit.contour_windows import WINDOW_FRAMES, fit_windows
+from sdt_pipeline.io import atomic_write_bytes
+from sdt_pipeline.measure import frame_edges, frame_wall_options
+from sdt_pipeline.measure.frame import MIN_EDGE_POINTS
+from sdt_pipeline.recordings import iter_frames
+
+__all__ = [
+    "EDGES_FILE",
+    "MAX_FRAMES_PER_SPEED",
+    "MAX_WINDOW_FRAMES",
+    "WINDOWS_FILE",
+    "bead_outlines",
+    "read_outlines",
+    "write_time_windows",
+]
+
+#: Frames per speed the contour fit reads again (spread evenly over the steady ones).
+MAX_FRAMES_PER_SPEED = 20
+#: The file of the outlines in a bead's output folder.
+EDGES_FILE = "contour_edges.npz"
+#: G0(t) of a one-speed bead (:func:`write_time_windows`) and the most frames it reads.
+WINDOWS_FILE, MAX_WINDOW_FRAMES = "contour_windows.csv", 400
+
+
+def _fit_frames(
+    rows: pd.DataFrame, limit: int = MAX_FRAMES_PER_SPEED, *, steady: bool = True
+) -> pd.DataFrame:
+    """The (steady,) usable frames with enough edge points, at most ``limit``."""
+    good = rows["usable"].astype(bool)
+    if steady:
+        good &= rows["steady"].astype(bool)
+    good &= rows["n_edge_points"].fillna(0) >= MIN_EDGE_POINTS
+    if "outlier" in rows.columns:
+        good &= ~rows["outlier"].astype(bool)
+    rows = rows[good]
+    if len(rows) > limit:
+        pick = np.unique(np.linspace(0, len(rows) - 1, limit).round().astype(int))
+        rows = rows.iloc[pick]
+    return rows
+
+
+def _read_frames(path: Path, wanted: set[int]) -> dict[int, np.ndarray]:
+    """The frames ``wanted`` of a recording, in one pass (a video is decoded once, in order:
+    seeking each frame would decode it from the start again)."""
+    images: dict[int, np.ndarray] = {}
+    if not wanted:
+        return images
+    last = max(wanted)
+    reader = iter_frames(path, native=True)
+    try:
+        for slot in reader:
+            if slot.index in wanted and slot.image is not None:
+                images[slot.index] = slot.image
+            if slot.index >= last:
+                break
+    finally:
+        reader.close()
+    return images
+
+
+def _outlines(bead, recording, rows: pd.DataFrame, m) -> tuple[SpeedOutlines, list[int]]:
+    """The outlines of the frames ``rows`` of one recording, and their frame indices."""
+    experiment = bead.experiment
+    images = _read_frames(Path(recording.path), set(rows["frame"].astype(int)))
+    points, poses, used = [], [], []
+    for _, row in rows.iterrows():
+        image = images.get(int(row["frame"]))
+        if image is None:
+            continue
+        points.append(
+            frame_edges(
+                image,
+                optics=experiment.optics,
+                capillary_diameter_mm=experiment.sample.capillary_diameter_mm,
+                **frame_wall_options(row),
+            )
+        )
+        poses.append(
+            (
+                float(row["centroid_row_px"]),
+                float(row["centroid_col_px"]),
+                math.radians(float(row["axis_angle_deg"])),
+            )
+        )
+        used.append(int(row["frame"]))
+    speed = SpeedOutlines(
+        label=recording.name,
+        omega_rad_s=float(m["omega_rad_s"]),
+        points_px_rc=tuple(points),
+        poses=np.asarray(poses, dtype=float).reshape(-1, 3),
+        aspect_ratio=float(m["aspect_ratio"]),
+    )
+    return speed, used
+
+
+def write_time_windows(bead, frames: pd.DataFrame, to_fit: pd.DataFrame, result) -> Path | None:
+    """G0(t), Gamma(t) of a bead fitted at one speed: the contour fit per window of its usable
+    frames (steady or not: a setting gel's shape keeps changing) with the law of ``result``
+    (the bead's contour fit), written to :data:`WINDOWS_FILE`; None (nothing written) for
+    several speeds or too few frames."""
+    if len(to_fit) != 1:
+        return None
+    m = to_fit.iloc[0]
+    name = str(m["recording"])
+    rows = _fit_frames(
+        frames[frames["recording"].astype(str) == name], MAX_WINDOW_FRAMES, steady=False
+    )
+    if len(rows) < 2 * WINDOW_FRAMES:
+        return None
+    recording = {r.name: r for r in bead.recordings}[name]
+    speed, used = _outlines(bead, recording, rows, m)
+    optics = bead.experiment.optics
+    table = fit_windows(
+        speed,
+        used,
+        source=source_of(result.law, result.law_params),
+        fps=getattr(optics, "fps", None),
+        pixel_size_um=optics.pixel_size_um,
+        refractive_index=optics.refractive_index,
+        R0_m=result.R0_m,
+        delta_rho_kg_m3=bead.experiment.sample.rho_fluid_kg_m3
+        - bead.experiment.sample.rho_bead_kg_m3,
+    )
+    path = bead.out_dir / WINDOWS_FILE
+    atomic_write_bytes(path, table.to_csv(index=False).encode())
+    return path
+
+
+def bead_outlines(bead, frames: pd.DataFrame, to_fit: pd.DataFrame) -> ContourData:
+    """The outlines of the speeds ``to_fit`` (rows of the bead's measurements), written to
+    :data:`EDGES_FILE`.
+
+    Raises
+    ------
+    RecordingError
+        A recording cannot be read again (a frame lost on the way is left out).
+    """
+    experiment = bead.experiment
+    optics = experiment.optics
+    recordings = {r.name: r for r in bead.recordings}
+    speeds = []
+    for _, m in to_fit.iterrows():
+        name = str(m["recording"])
+        rows = _fit_frames(frames[frames["recording"].astype(str) == name])
+        speeds.append(_outlines(bead, recordings[name], rows, m)[0])
+    _write(bead.out_dir / EDGES_FILE, speeds, rows_of=frames)
+    return ContourData(
+        speeds=tuple(speeds),
+        pixel_size_um=optics.pixel_size_um,
+        refractive_index=optics.refractive_index,
+        pixel_size_err_um=getattr(optics, "pixel_size_err_um", 0.0),
+        refractive_index_err=getattr(optics, "refractive_index_err", 0.0),
+        source=str(bead.out_dir / EDGES_FILE),
+    )
+
+
+def _write(path: Path, speeds: list[SpeedOutlines], *, rows_of: pd.DataFrame) -> None:
+    import io
+
+    points = [p for s in speeds for p in s.points_px_rc]
+    sizes = [len(p) for p in points]
+    arrays = {
+        "points_px_rc": np.concatenate(points) if points else np.empty((0, 2)),
+        "frame_start": np.concatenate([[0], np.cumsum(sizes)]).astype(np.int64),
+        "recording": np.array([s.label for s in speeds for _ in s.points_px_rc], dtype=str),
+        "omega_rad_s": np.array([s.omega_rad_s for s in speeds for _ in s.points_px_rc]),
+        "poses": np.concatenate([s.poses for s in speeds]) if speeds else np.empty((0, 3)),
+        "aspect_ratio": np.array([s.aspect_ratio for s in speeds for _ in s.points_px_rc]),
+    }
+    buf = io.BytesIO()
+    np.savez_compressed(buf, **arrays)
+    atomic_write_bytes(path, buf.getvalue())
+
+
+def read_outlines(path: str | Path) -> tuple[SpeedOutlines, ...]:
+    """The outlines :func:`bead_outlines` wrote (``contour_edges.npz``), per speed."""
+    with np.load(path, allow_pickle=False) as npz:
+        pts, start = npz["points_px_rc"], npz["frame_start"]
+        rec, omega, poses, d = (
+            npz["recording"],
+            npz["omega_rad_s"],
+            npz["poses"],
+            npz["aspect_ratio"],
+        )
+    speeds = []
+    for name in dict.fromkeys(rec.tolist()):
+        idx = np.flatnonzero(rec == name)
+        speeds.append(
+            SpeedOutlines(
+                label=str(name),
+                omega_rad_s=float(omega[idx[0]]),
+                points_px_rc=tuple(pts[start[i] : start[i + 1]] for i in idx),
+                poses=poses[idx],
+                aspect_ratio=float(d[idx[0]]),
+            )
+        )
+    return tuple(speeds)
