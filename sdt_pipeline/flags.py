@@ -68,6 +68,8 @@ RPM_FLAGS: dict[str, str] = {
     # liquid drops (sdt_pipeline.measure.drop_recording's plateau rule)
     "not_equilibrated": "a drop's tension reached no plateau in the recording (still relaxing: "
     "dynamic tension): left out of the drop's Γ",
+    # a run's segments (sdt_pipeline.measure.run_segments)
+    "rpm_wander": "the logged rpm of a run's segment wanders by more than 0.5 %",
 }
 
 #: Speeds carrying one of these are left out of the fit.

@@ -10,6 +10,15 @@ import tomllib
 from pathlib import Path
 from typing import Any
 
+from sdt_pipeline.config.run import (
+    LOG_KEYS,
+    RUN_VIDEO_KEYS,
+    THERMAL_KEYS,
+    RunSource,
+    log_format,
+    run_source,
+    thermal_densities,
+)
 from sdt_pipeline.config.settings import (
     AXIS_CHOICES,
     CONFIG_NAME,
@@ -39,11 +48,11 @@ _OPTICS_KEYS = {
 }
 _DROP_REQUIRED = ("rho_drop_kg_m3", "rho_fluid_kg_m3")
 _DROP_OPTIONAL = ("rho_err_kg_m3", "capillary_diameter_mm", "temperature_C")
-_VIDEO_KEYS = {"rpm", "start_s"}
+_VIDEO_KEYS = {"rpm", "start_s", *RUN_VIDEO_KEYS}
 _RECORDINGS_KEYS = {"exclude", "skip_frames"}
 _SAMPLE_REQUIRED = ("rho_bead_kg_m3", "rho_fluid_kg_m3")
 _SAMPLE_OPTIONAL = ("R0_um", "R0_err_um", "capillary_diameter_mm", "temperature_C")
-_TABLES = ("optics", "sample", "videos", "recordings", "model")
+_TABLES = ("optics", "sample", "videos", "recordings", "model", "log")
 
 
 def _read_toml(path: Path) -> dict[str, Any]:
@@ -290,19 +299,25 @@ def _drop_sample(smp: dict[str, tuple[Any, Path]], paths: list[Path]) -> DropSam
     return sample
 
 
-def _videos(entries: dict[str, tuple[Any, Path]]) -> tuple[dict[str, float], dict[str, float]]:
-    """``[videos]``: name -> rpm, and name -> start time for entries ``{rpm, start_s}``."""
-    videos, starts = {}, {}
+def _videos(
+    entries: dict[str, tuple[Any, Path]],
+) -> tuple[dict[str, float], dict[str, float], dict[str, RunSource]]:
+    """``[videos]``: name -> rpm, name -> start time for entries ``{rpm, start_s}``, and
+    name -> :class:`RunSource` for runs (``{rpm_log | schedule, start_s}``)."""
+    videos, starts, runs = {}, {}, {}
     for name, (value, path) in entries.items():
         if not isinstance(value, dict):
             videos[name] = _number((value, path), "videos", f'"{name}"')
             continue
         table = {k: (v, path) for k, v in value.items()}
         _check_unknown(table, f'videos."{name}"', _VIDEO_KEYS)
+        if any(k in value for k in RUN_VIDEO_KEYS):
+            runs[name] = run_source(name, value, path)
+            continue
         videos[name] = _number(_required(table, f'videos."{name}"', "rpm", [path]), "videos", name)
         if "start_s" in table:
             starts[name] = _number(table["start_s"], f'videos."{name}"', "start_s", positive=False)
-    return videos, starts
+    return videos, starts, runs
 
 
 def _model(entries: dict[str, tuple[Any, Path]]) -> ModelSettings:
@@ -357,6 +372,7 @@ def load_experiment(
     merged = _merge([(p, _read_toml(p)) for p in paths])
     optics = _optics(merged["optics"], paths)
     kind = _kind(merged["sample"])
+    thermal = {k: merged["sample"].pop(k) for k in THERMAL_KEYS if k in merged["sample"]}
     entries = _own_keys(merged["sample"], kind, paths[-1])
     sample = _drop_sample(entries, paths) if kind == "drop" else _sample(entries, paths)
     if kind == "bead" and optics.imaging != "fluorescence":
@@ -364,8 +380,9 @@ def load_experiment(
             f"{merged['optics']['imaging'][1]}: [optics] imaging = {optics.imaging!r} is for "
             'liquid drops ([sample] kind = "drop"); a bead is measured in fluorescence'
         )
-    videos, starts = _videos(merged["videos"])
+    videos, starts, runs = _videos(merged["videos"])
     exclude, skip = _recordings(merged["recordings"])
+    _check_unknown(merged["log"], "log", set(LOG_KEYS))
     return Experiment(
         optics=optics,
         sample=sample,
@@ -375,4 +392,7 @@ def load_experiment(
         skip_frames=skip,
         start_times_s=starts,
         model=_model(merged["model"]),
+        runs=runs,
+        log_format=log_format(merged["log"]),
+        thermal=thermal_densities(thermal, kind),
     )

@@ -7,6 +7,8 @@ import math
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from sdt_pipeline.config.run import LogFormat, RunSource, ThermalDensities
+
 __all__ = [
     "AXIS_CHOICES",
     "CONFIG_NAME",
@@ -183,6 +185,13 @@ class Experiment:
         Recording name -> time of its first frame (``[videos] "name" = {start_s = ...}``).
     model : ModelSettings
         The bead's strain-energy law and fixed law parameters (``[model]``).
+    runs : dict[str, RunSource]
+        Recording name -> where its speeds come from, for a run (one recording with speed
+        steps: ``[videos] "name" = {rpm_log = ..., start_s = ...}`` or ``{schedule = ...}``).
+    log_format : LogFormat
+        How the instrument's logs are laid out (``[log]``; detected where not said).
+    thermal : ThermalDensities or None
+        The densities' thermal coefficients (``[sample] density_reference_C`` ...).
     """
 
     optics: Optics
@@ -193,6 +202,9 @@ class Experiment:
     skip_frames: FrameSkip = field(default_factory=FrameSkip)
     start_times_s: dict[str, float] = field(default_factory=dict)
     model: ModelSettings = field(default_factory=ModelSettings)
+    runs: dict[str, RunSource] = field(default_factory=dict)
+    log_format: LogFormat = field(default_factory=LogFormat)
+    thermal: ThermalDensities | None = None
 
     @property
     def kind(self) -> str:

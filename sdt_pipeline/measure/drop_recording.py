@@ -41,7 +41,6 @@ from collections.abc import Iterable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
 
-import cv2
 import numpy as np
 import pandas as pd
 
@@ -57,8 +56,10 @@ from sdt_pipeline.measure.drop_frame import (
 from sdt_pipeline.measure.frame import WALL_SEARCH_FRAMES, axis_offset_um
 from sdt_pipeline.measure.recording import MIN_FRAMES
 from sdt_pipeline.measure.recording import _median_walls as median_walls  # a bead's rule
+from sdt_pipeline.measure.relaxation import run_frame_columns
 from sdt_pipeline.physics import omega_from_rpm, robust_sigma
 from sdt_pipeline.recordings import VIDEO_SUFFIXES, FrameRead, Recording, iter_frames_ahead
+from sdt_pipeline.recordings.run import video_fps
 
 __all__ = [
     "DROP_ID_COLUMNS",
@@ -102,7 +103,8 @@ class RecordingTiming:
         Time of the first frame on the experiment's clock (``[videos] "name" = {rpm = ...,
         start_s = ...}``); None: unknown, the frames' times count from the recording's start.
     source : str
-        Where ``fps`` came from: ``"[optics] fps"``, ``"video"`` or ``"none"``.
+        Where ``fps`` came from: ``"[optics] fps"``, ``"video"``, ``"run"`` (a segment of a
+        run: its rate and start) or ``"none"``.
     """
 
     fps: float | None
@@ -117,25 +119,17 @@ class RecordingTiming:
         return (self.start_s or 0.0) + frame / self.fps
 
 
-def _video_fps(path: Path) -> float | None:
-    """The frame rate a video's container declares, or None."""
-    capture = cv2.VideoCapture(str(path))
-    try:
-        fps = float(capture.get(cv2.CAP_PROP_FPS)) if capture.isOpened() else 0.0
-    finally:
-        capture.release()
-    return fps if math.isfinite(fps) and fps > 0 else None
-
-
 def recording_timing(recording: Recording, experiment: Experiment) -> RecordingTiming:
     """The frame rate and start time of one recording (see :class:`RecordingTiming`)."""
     path = Path(recording.path)
+    if recording.run is not None:  # a segment of a run: the run's clock
+        return RecordingTiming(recording.run.fps, recording.run.start_s, "run")
     starts = experiment.start_times_s
     start = starts.get(path.name, starts.get(recording.name))
     if experiment.optics.fps is not None:
         return RecordingTiming(experiment.optics.fps, start, "[optics] fps")
     if path.is_file() and path.suffix.lower() in VIDEO_SUFFIXES:
-        fps = _video_fps(path)
+        fps = video_fps(path)
         if fps is not None:
             return RecordingTiming(fps, start, "video")
     return RecordingTiming(None, start, "none")
@@ -439,4 +433,4 @@ def finish_drop_recording(
             f"{recording.path}: the drop could not be measured in any frame ({common} in "
             f"{words.count(common) if words else len(df)} of {len(df)} frames)"
         )
-    return df
+    return run_frame_columns(df, recording)

@@ -27,6 +27,7 @@ from sdt_pipeline.measure.frame import (
     axis_offset_um,
     set_frame_flags,
 )
+from sdt_pipeline.measure.relaxation import run_frame_columns
 from sdt_pipeline.measure.spans import measure_frame_rows, measure_whole
 from sdt_pipeline.measure.spans import median_walls as _median_walls  # also drop_recording's
 from sdt_pipeline.physics import robust_sigma
@@ -226,7 +227,7 @@ def finish_recording(
     if len(df) == 0:
         raise RecordingError(f"{recording.path}: no frames")
     _refuse_unmeasurable(df, recording)
-    return df
+    return run_frame_columns(df, recording)
 
 
 def mark_steady(frames_df: pd.DataFrame) -> pd.Series:

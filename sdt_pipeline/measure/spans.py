@@ -37,7 +37,7 @@ from sdt_pipeline.measure.frame import (
     measure_frame,
 )
 from sdt_pipeline.physics import omega_from_rpm
-from sdt_pipeline.recordings import FrameRead, Recording, iter_frames_ahead
+from sdt_pipeline.recordings import FrameRead, Recording, iter_frames, iter_frames_ahead
 from sdt_pipeline.recordings.ahead import read_ahead
 from sdt_pipeline.recordings.ranges import FrameRanges, frame_ranges, iter_range
 from sdt_pipeline.recordings.readers import truncated_reason
@@ -257,7 +257,45 @@ def measure_head(recording: Recording, experiment: Experiment, *, split: bool = 
     return _captured(_measure_head, recording, experiment, split)
 
 
+def _slice_reads(recording: Recording) -> Iterator[FrameRead]:
+    """The frame slots of a run's segment (``recording.run``), read directly where the file
+    allows it (as a full read reads them), numbered from 0 as a recording of its own."""
+    piece = recording.run
+    first, stop = piece.first_frame, piece.stop_frame
+    probe = iter_frames(recording.path, native=True)
+    try:
+        head = list(itertools.islice(probe, HEAD_FRAMES))
+    finally:
+        probe.close()
+    ranges = frame_ranges(recording.path, head)
+    if ranges is not None:
+        reads = read_ahead(iter_range(ranges, first, stop, native=True))
+    else:
+        reads = itertools.islice(iter_frames_ahead(recording.path, native=True), first, stop)
+    try:
+        for read in reads:
+            yield FrameRead(read.index - first, read.image, read.loss, read.reason)
+    finally:
+        close = getattr(reads, "close", None)
+        if close is not None:
+            close()
+
+
+def _measure_slice(recording: Recording, experiment: Experiment) -> SpanRows:
+    """A run's segment in one pass; its rows carry the file's frame numbers."""
+    reads = _slice_reads(recording)
+    try:
+        rows = list(recording_rows(reads, recording, experiment, None))
+    finally:
+        reads.close()
+    for row in rows:
+        row["frame"] += recording.run.first_frame
+    return SpanRows(tuple(rows), len(rows), _axis(rows[:HEAD_FRAMES]))
+
+
 def _measure_head(recording: Recording, experiment: Experiment, split: bool) -> SpanRows:
+    if recording.run is not None:
+        return _measure_slice(recording, experiment)
     frames = iter_frames_ahead(recording.path, native=True)
     try:
         head_reads = list(itertools.islice(frames, HEAD_FRAMES))

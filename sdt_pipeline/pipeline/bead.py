@@ -20,6 +20,7 @@ from sdt_pipeline import checks
 from sdt_pipeline.errors import SDTError
 from sdt_pipeline.fit import MIN_POINTS, FitResult, fit_measurements
 from sdt_pipeline.measure import ASPECT_RATIO_REL_ACCURACY, BeadR0, aggregate_recordings, bead_R0
+from sdt_pipeline.measure.run_segments import add_run_columns, run_notes
 from sdt_pipeline.pipeline import outputs
 from sdt_pipeline.pipeline.cache import (
     BeadAnalyses,
@@ -133,6 +134,8 @@ def finish_bead(
         measurements = aggregate_recordings(frames, experiment=bead.experiment)
     except SDTError as exc:
         return _failed(bead, str(exc), issues, written=("frames.csv",))
+    measurements = add_run_columns(measurements, frames, bead.recordings, bead.experiment)
+    issues += [Issue(t, sev, short, "run") for sev, t, short in run_notes(measurements, frames)]
     measurements = outputs.write_measurements(bead, measurements)
     with pywarnings.catch_warnings(record=True) as caught:
         outcome = _fit_and_report(bead, frames, measurements, issues, options, run)

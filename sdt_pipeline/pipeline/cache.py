@@ -166,6 +166,8 @@ def recording_cache_key(recording: Recording, experiment: Experiment) -> str:
     digest.update(_settings_blob(experiment, float(recording.rpm)).encode())
     for chunk in _path_chunks(Path(recording.path)):
         digest.update(chunk)
+    if recording.run is not None:  # a run's segment: its slice, speed and log
+        digest.update(repr(recording.run).encode())
     return digest.hexdigest()[:CACHE_KEY_HEX]
 
 

@@ -26,6 +26,7 @@ from sdt_pipeline.fit.drop import DropFitResult, fit_drop
 from sdt_pipeline.io import atomic_write_json, atomic_write_text
 from sdt_pipeline.measure.drop_aggregate import aggregate_drop_recordings
 from sdt_pipeline.measure.drop_recording import PLATEAU_REL_TOL
+from sdt_pipeline.measure.run_segments import add_run_columns, run_notes
 from sdt_pipeline.pipeline import outputs
 from sdt_pipeline.pipeline.bead import BeadOutcome
 from sdt_pipeline.pipeline.cache import (
@@ -111,6 +112,8 @@ def finish_drop(
     if frames is None:
         return _failed(bead, "no recording could be analysed", issues)
     measurements = aggregate_drop_recordings(frames, experiment=bead.experiment)
+    measurements = add_run_columns(measurements, frames, bead.recordings, bead.experiment)
+    issues += [Issue(t, sev, short, "run") for sev, t, short in run_notes(measurements, frames)]
     measurements = outputs.write_measurements(bead, measurements)
     written = ("frames.csv", "measurements.csv")
     try:

@@ -37,6 +37,7 @@ from sdt_pipeline.errors import RecordingError
 from sdt_pipeline.physics import omega_from_rpm
 from sdt_pipeline.recordings.naming import has_rpm, is_apple_double, is_hidden, rpm_from_name
 from sdt_pipeline.recordings.readers import READERS, VIDEO_SUFFIXES, frame_files
+from sdt_pipeline.recordings.run import RunSlice, run_of, run_slices
 
 __all__ = [
     "IGNORED_DIRS",
@@ -79,12 +80,16 @@ class Recording:
     rpm_source : str
         Where the rpm came from (``[videos] "B1_a.avi" in .../experiment.toml``, ``its name``);
         informative, not compared.
+    run : RunSlice or None
+        A segment of a run (one recording with speed steps, :mod:`~.run`): the slice of the
+        file's frames at this speed; None: the whole file is at ``rpm``.
     """
 
     path: Path
     rpm: float
     name: str
     rpm_source: str = field(default="", compare=False)
+    run: RunSlice | None = None
 
     @property
     def omega_rad_s(self) -> float:
@@ -382,6 +387,11 @@ def scan_recordings(bead_dir: str | Path, experiment: Experiment) -> RecordingSc
             continue
         if path.is_dir():
             ignored.extend(frame_files(path).ignored)
+        run = run_of(path, experiment)
+        if run is not None:
+            used.add(run.key)
+            good += _run_recordings(path, run, experiment, problems)
+            continue
         try:
             rpm, source = _rpm_of(path, experiment, used)
         except RecordingError as exc:
@@ -389,7 +399,7 @@ def scan_recordings(bead_dir: str | Path, experiment: Experiment) -> RecordingSc
             continue
         good.append(Recording(path=path, rpm=rpm, name=_name_of(path), rpm_source=source))
     src = experiment.sources[-1] if experiment.sources else bead_dir / CONFIG_NAME
-    for key in sorted(set(experiment.videos) - used):
+    for key in sorted({*experiment.videos, *experiment.runs} - used):
         where = videos_source(key, experiment) or src
         problems.append(
             RecordingError(f"{where}: [videos] '{key}' matches no recording in {bead_dir}")
@@ -404,6 +414,24 @@ def scan_recordings(bead_dir: str | Path, experiment: Experiment) -> RecordingSc
     good.sort(key=lambda r: (r.rpm, r.name))
     ignored.sort(key=lambda item: str(item[0]))
     return RecordingScan(recordings=tuple(good), problems=tuple(problems), ignored=tuple(ignored))
+
+
+def _run_recordings(path: Path, run, experiment: Experiment, problems: list) -> list[Recording]:
+    """One recording per segment of a run (:mod:`~.run`); its problems go to ``problems``."""
+    try:
+        slices, trouble = run_slices(path, run, experiment)
+    except RecordingError as exc:
+        problems.append(exc)
+        return []
+    problems.extend(trouble)
+    stem = _name_of(path)
+    out = []
+    for piece in slices:
+        seg = piece.segment
+        source = f"{piece.log.source}, segment {seg.index} ({seg.start_s:g} to {seg.end_s:g} s)"
+        name = f"{stem}_seg{seg.index:02d}"
+        out.append(Recording(path, seg.rpm, name, rpm_source=source, run=piece))
+    return out
 
 
 def duplicate_rpms(recordings: tuple[Recording, ...] | list[Recording]) -> list[list[Recording]]:
