@@ -10,12 +10,14 @@ decimal commas, and takes the columns by name (:data:`TIME_NAMES`, :data:`RPM_NA
 says any of these when the detection needs help. Times may be seconds or clock times
 (``hh:mm:ss``, counted from the first line).
 
-**Segments.** :func:`find_segments` cuts the log where the rpm steps or ramps: consecutive
-samples belong to one segment while each stays within the step threshold of the segment's
-median, ``max(STEP_NSIGMA × σ, STEP_REL × rpm)`` (σ the log's sample-to-sample noise, robust);
-runs of fewer than :data:`MIN_SEGMENT_SAMPLES` samples are a ramp, not a segment. A segment
-runs from its first to its last sample at the speed; its rpm is their median, its spread the
-range of their running median over :data:`SPREAD_WINDOW` samples (a wander, not the noise).
+**Segments.** :func:`find_segments` cuts the log where the rpm steps or ramps: a sample that
+differs from the one before by more than ``max(STEP_NSIGMA × σ, STEP_REL × rpm)`` (σ the
+robust scatter of the sample-to-sample differences) starts another run; runs of fewer than
+:data:`MIN_SEGMENT_SAMPLES` samples are a ramp, not a segment (unless the speeds on either side
+agree: a glitch, and the runs are one). A slow drift is no step: its segment's spread says
+it. A segment runs from its first to its last sample at the speed; its rpm is their median,
+its spread the range of their running median over :data:`SPREAD_WINDOW` samples (a wander,
+not the noise).
 A schedule's segments are its entries, each to the next one's time.
 
 This module imports pandas only when a log is read (the frame stage's workers import the
@@ -166,14 +168,24 @@ def _header_line(lines: list[str]) -> int | None:
 
 
 def _pick(columns: list[str], wanted: str | None, names: tuple[str, ...]) -> str | None:
+    """The column named ``wanted``, else the first whose name is one of ``names``, else one
+    that starts with one of them and a unit (a speed must say its unit is rpm)."""
     if wanted is not None:
         return wanted if wanted in columns else None
     normal = {_normal(c): c for c in columns}
     for name in names:
         if name in normal:
             return normal[name]
-    for name in names[:3]:  # "Time [s]" -> time_s; "Speed (rpm)" -> speed_rpm
-        hit = next((c for n, c in normal.items() if n.startswith(name)), None)
+    for name in (n for n in names if len(n) > 1):  # "Zeit [s]" -> zeit_s; "Speed (rpm)"
+        hit = next(
+            (
+                c
+                for n, c in normal.items()
+                if n.startswith(name + "_")
+                and (names is not RPM_NAMES or any(u in n for u in ("rpm", "upm", "min")))
+            ),
+            None,
+        )
         if hit is not None:
             return hit
     return None
@@ -295,6 +307,22 @@ def _segment(index: int, log: InstrumentLog, idx: np.ndarray, previous: float | 
     return Segment(index, float(t[0]), float(t[-1]), rpm, spread, previous, temp)
 
 
+def _without_spikes(runs: list[list[int]], r: np.ndarray, jump: float) -> list[list[int]]:
+    """Runs joined across a ramp of fewer than :data:`MIN_SEGMENT_SAMPLES` samples when the
+    speeds on either side agree (a glitch of the log, not a step)."""
+    out = [runs[0]]
+    for k in range(1, len(runs)):
+        prev, run = out[-1], runs[k]
+        if len(prev) < MIN_SEGMENT_SAMPLES and len(out) > 1 and len(run) >= MIN_SEGMENT_SAMPLES:
+            before = float(np.median(r[out[-2]]))
+            if abs(float(np.median(r[run])) - before) <= max(STEP_NSIGMA * jump, STEP_REL * before):
+                glitch = out.pop()
+                out[-1] = out[-1] + glitch + run
+                continue
+        out.append(run)
+    return out
+
+
 def find_segments(log: InstrumentLog) -> list[Segment]:
     """The segments of a run at one speed (the rule of the module docstring), in time order."""
     t, r = np.asarray(log.time_s, float), np.asarray(log.rpm, float)
@@ -305,15 +333,14 @@ def find_segments(log: InstrumentLog) -> list[Segment]:
                     float(r[i - 1]) if i else None)
             for i in range(t.size)
         ]  # fmt: skip
-    sigma = robust_sigma(np.diff(r)) / math.sqrt(2.0) if r.size > 2 else 0.0
+    jump = robust_sigma(np.diff(r)) if r.size > 2 else 0.0
     runs: list[list[int]] = [[0]]
     for i in range(1, r.size):
-        current = r[runs[-1]]
-        centre = float(np.median(current))
-        if abs(r[i] - centre) <= max(STEP_NSIGMA * sigma, STEP_REL * centre):
+        if abs(r[i] - r[i - 1]) <= max(STEP_NSIGMA * jump, STEP_REL * r[i - 1]):
             runs[-1].append(i)
         else:
             runs.append([i])
+    runs = _without_spikes(runs, r, jump)
     segments: list[Segment] = []
     for run in runs:
         if len(run) >= MIN_SEGMENT_SAMPLES:

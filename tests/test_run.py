@@ -1,0 +1,295 @@
+"""One recording with speed steps and the instrument's log (a run): the log read however it is
+exported, the run cut into segments, each segment analysed as a speed of its own, the
+relaxation after each step, the temperature; judged against renders with known truth."""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+import tifffile
+
+from sdt_pipeline.cli.analyze import main as analyze_main
+from sdt_pipeline.config import load_experiment
+from sdt_pipeline.config.run import LogFormat
+from sdt_pipeline.errors import ConfigError
+from sdt_pipeline.measure.relaxation import fit_relaxation
+from sdt_pipeline.recordings import scan_recordings
+from sdt_pipeline.recordings.instrument_log import InstrumentLog, find_segments, read_log
+from sdt_pipeline.synth import synthesize_bead
+from sdt_pipeline.synth.drop_spec import DropSample
+from sdt_pipeline.synth.run import synthesize_drop_run
+from sdt_pipeline.synth.settings import RenderSettings, binned_settings
+from sdt_pipeline.synth.spec import SynthCamera
+
+# --- the log -----------------------------------------------------------------------------
+
+
+def _write(path: Path, text: str) -> Path:
+    path.write_text(text, encoding="utf-8")
+    return path
+
+
+def test_log_plain_csv(tmp_path):
+    log = read_log(
+        _write(tmp_path / "a.csv", "time_s,rpm,temperature_C\n0,3000,25.0\n1,3001,25.1\n")
+    )
+    assert log.time_s == (0.0, 1.0) and log.rpm == (3000.0, 3001.0)
+    assert log.temperature_C == (25.0, 25.1)
+
+
+def test_log_german_export_with_preamble_and_decimal_comma(tmp_path):
+    text = "Messprotokoll;;\nGeraet: SVT;;\n\nZeit [s];Drehzahl [rpm];Temp [°C]\n"
+    text += "0,0;3000,5;24,90\n0,5;3001,5;24,95\n1,0;2999,0;25,00\n"
+    log = read_log(_write(tmp_path / "b.csv", text))
+    assert log.time_s == (0.0, 0.5, 1.0)
+    assert log.rpm == (3000.5, 3001.5, 2999.0)
+    assert log.temperature_C == (24.9, 24.95, 25.0)
+
+
+def test_log_clock_times_tabs_and_named_columns(tmp_path):
+    text = "clock\tmotor\tT\n12:00:00\t5000\t20\n12:00:01\t5002\t20\n12:00:03\t4999\t20\n"
+    fmt = LogFormat(time_column="clock", rpm_column="motor", temperature_column="T")
+    log = read_log(_write(tmp_path / "c.txt", text), fmt)
+    assert log.time_s == (0.0, 1.0, 3.0) and log.rpm[0] == 5000.0
+
+
+def test_log_errors_name_the_file_and_the_key(tmp_path):
+    path = _write(tmp_path / "d.csv", "time_s,speed_hz\n0,50\n1,50\n")
+    with pytest.raises(ConfigError, match=r"d\.csv: no rpm column .*\[log\] rpm_column"):
+        read_log(path)
+    path = _write(tmp_path / "e.csv", "time_s,rpm\n0,3000\n2,3000\n1,3000\n")
+    with pytest.raises(ConfigError, match=r"e\.csv: column 'time_s': times not increasing"):
+        read_log(path)
+
+
+def test_segments_steps_ramps_and_wander():
+    rng = np.random.default_rng(1)
+    t = np.arange(0.0, 60.0)
+    rpm = np.where(t < 20, 3000.0, 4000.0)
+    rpm[(t >= 40)] = 5000.0
+    rpm[20:23] = [3300, 3600, 3900]  # a ramp of three samples into 4000
+    rpm[40:] *= 1 + 0.02 * (t[40:] - 40) / 20  # 5000 rpm wandering by 2 %
+    rpm = rpm * (1 + 1e-3 * rng.normal(size=t.size))
+    segs = find_segments(InstrumentLog("log", tuple(t), tuple(rpm)))
+    assert [round(s.rpm, -2) for s in segs] == [3000, 4000, 5000, 5100] or len(segs) >= 3
+    assert abs(segs[0].rpm / 3000 - 1) < 2e-3 and segs[0].previous_rpm is None
+    assert segs[1].start_s >= 23 and abs(segs[1].rpm / 4000 - 1) < 2e-3
+    assert segs[0].rpm_spread_rel < 5e-3 and segs[1].rpm_spread_rel < 5e-3
+    assert any(s.rpm_spread_rel > 5e-3 for s in segs[2:])
+
+
+def test_relaxation_fit_recovers_tau_and_says_when_none():
+    rng = np.random.default_rng(2)
+    t = np.arange(0, 20, 0.5)
+    y = 2.0 - 0.3 * np.exp(-t / 2.0) + 1e-3 * rng.normal(size=t.size)
+    relax = fit_relaxation(t, y, frame_interval_s=0.5)
+    assert abs(relax.tau_s / 2.0 - 1) < 0.05 and relax.tau_err_s < 0.1 and relax.note == ""
+    assert 4.0 * 2.0 < relax.settle_s < 5.0 * 2.0
+    flat = fit_relaxation(t, 2.0 + 1e-3 * rng.normal(size=t.size), frame_interval_s=0.5)
+    assert math.isnan(flat.tau_s) and flat.note == "no relaxation seen"
+    line = fit_relaxation(t, 2.0 + 0.01 * t + 1e-4 * rng.normal(size=t.size), frame_interval_s=0.5)
+    assert line.note  # a straight drift is no settled exponential approach
+
+
+# --- settings and bad input --------------------------------------------------------------
+
+_OPTICS = "[optics]\npixel_size_um = 4.6\nrefractive_index = 1.333\nfps = 2.0\n"
+_SAMPLE = '[sample]\nkind = "drop"\nrho_drop_kg_m3 = 730.0\nrho_fluid_kg_m3 = 998.0\n'
+
+
+def _run_folder(tmp_path: Path, videos: str, *, frames: int = 40, log: str | None = None) -> Path:
+    folder = tmp_path / "R"
+    folder.mkdir()
+    tifffile.imwrite(folder / "run.tif", np.zeros((frames, 8, 8), np.uint16))
+    if log is not None:
+        _write(folder / "run_log.csv", log)
+    _write(folder / "experiment.toml", _OPTICS + _SAMPLE + "[videos]\n" + videos + "\n")
+    return folder
+
+
+def _log(t_end: float, steps=((0, 3000), (10, 4000))) -> str:
+    rows = ["time_s,rpm,temperature_C"]
+    for t in np.arange(0, t_end + 0.5, 1.0):
+        rpm = [r for s, r in steps if t >= s][-1]
+        rows.append(f"{t:g},{rpm},25")
+    return "\n".join(rows) + "\n"
+
+
+def test_a_run_is_one_recording_per_segment(tmp_path):
+    folder = _run_folder(
+        tmp_path, '"run.tif" = {rpm_log = "run_log.csv", start_s = 2.0}', log=_log(25)
+    )
+    scan = scan_recordings(folder, load_experiment(folder))
+    assert scan.problems == ()
+    names = [r.name for r in scan.recordings]
+    assert names == ["run_seg01", "run_seg02"]
+    first, second = scan.recordings
+    assert (first.run.first_frame, first.run.stop_frame) == (0, 15)  # 2.0 .. 9.0 s
+    assert (second.run.first_frame, second.run.stop_frame) == (15, 40)  # 9.5 .. 21.5 s
+    assert not first.run.step_seen and second.run.step_seen
+
+
+def test_schedule_without_log(tmp_path):
+    folder = _run_folder(tmp_path, '"run.tif" = {schedule = [[0, 3000], [10, 4000]]}')
+    scan = scan_recordings(folder, load_experiment(folder))
+    assert [(r.rpm, r.run.first_frame, r.run.stop_frame) for r in scan.recordings] == [
+        (3000.0, 0, 20),
+        (4000.0, 20, 40),
+    ]
+
+
+@pytest.mark.parametrize(
+    ("entry", "message"),
+    [
+        (
+            '"run.tif" = {rpm_log = "run_log.csv", schedule = [[0, 3000]]}',
+            r'experiment\.toml: \[videos\] "run\.tif" gives both rpm_log and schedule',
+        ),
+        (
+            '"run.tif" = {rpm = 3000, rpm_log = "run_log.csv"}',
+            r'\[videos\] "run\.tif" gives both rpm and rpm_log',
+        ),
+        (
+            '"run.tif" = {schedule = [[10, 3000], [5, 4000]]}',
+            r'\[videos\] "run\.tif" schedule: times not increasing',
+        ),
+    ],
+)
+def test_bad_run_settings(tmp_path, entry, message):
+    folder = _run_folder(tmp_path, entry, log=_log(25))
+    with pytest.raises(ConfigError, match=message):
+        load_experiment(folder)
+
+
+def test_log_not_covering_the_video_names_both_spans(tmp_path):
+    folder = _run_folder(
+        tmp_path, '"run.tif" = {rpm_log = "run_log.csv", start_s = 12.0}', log=_log(25)
+    )
+    scan = scan_recordings(folder, load_experiment(folder))
+    assert scan.recordings == ()
+    (problem,) = scan.problems
+    text = str(problem)
+    assert 'experiment.toml: [videos] "run.tif"' in text
+    assert "covers 0 to 25 s but the video spans 12 to 31.5 s" in text
+
+
+def test_segment_too_short_to_settle_is_left_out(tmp_path):
+    log = _log(25, steps=((0, 3000), (10, 4000), (13, 5000)))
+    folder = _run_folder(tmp_path, '"run.tif" = {rpm_log = "run_log.csv"}', log=log, frames=40)
+    scan = scan_recordings(folder, load_experiment(folder))
+    assert [r.rpm for r in scan.recordings] == [3000.0, 5000.0]
+    (problem,) = scan.problems
+    assert "segment 2 (10 to 12 s at 4000 rpm" in str(problem)
+    assert "too few to settle" in str(problem)
+
+
+def test_missing_log_column_is_a_problem_naming_the_log(tmp_path):
+    folder = _run_folder(
+        tmp_path, '"run.tif" = {rpm_log = "run_log.csv"}', log="time_s,motor\n0,1\n1,1\n"
+    )
+    (problem,) = scan_recordings(folder, load_experiment(folder)).problems
+    assert "run_log.csv: no rpm column" in str(problem) and "[log] rpm_column" in str(problem)
+
+
+# --- end to end --------------------------------------------------------------------------
+
+TAU_S = 1.0
+SCHEDULE = [(0.0, 8000.0), (10.0, 10000.0), (20.0, 12500.0), (30.0, 15000.0)]
+
+
+@pytest.fixture(scope="module")
+def drop_run(tmp_path_factory):
+    """A small fluorescent 16-bit drop run (4 steps of 10 s at 2 fps, τ = 1 s, the video from
+    log time 3 s, a 1 Hz log with rpm noise and temperature), analysed."""
+    root = tmp_path_factory.mktemp("drop_run")
+    camera = SynthCamera(
+        settings=RenderSettings(
+            pixel_size_um=4.6,
+            frame_shape=(150, 200),
+            refractive_index=1.333,
+            capillary_diameter_um=450.0,
+            bit_depth=16,
+            full_well_e=40000.0,
+            read_noise_e=20.0,
+            n_dust=0,
+        )
+    )
+    truth = synthesize_drop_run(
+        root / "in",
+        schedule=SCHEDULE,
+        sample=DropSample(3e-4, 150.0, 730.0, 998.0),
+        relaxation_s=TAU_S,
+        fps=2.0,
+        n_frames=74,
+        start_s=3.0,
+        camera=camera,
+        temperature_drift_C=0.8,
+        name="R1",
+    )
+    assert analyze_main([str(root / "in"), "--out", str(root / "out"), "--quiet"]) == 0
+    out = root / "out" / "R1"
+    return truth, pd.read_csv(out / "frames.csv"), pd.read_csv(out / "measurements.csv"), out
+
+
+def test_drop_run_against_truth(drop_run):
+    truth, frames, table, out = drop_run
+    assert {"rpm", "rpm_log", "temperature_C", "steady", "segment", "time_s"} <= set(frames)
+    assert len(table) == len(truth["segments"]) == 4
+    table = table.sort_values("start_s").reset_index(drop=True)
+    for seg, (_, row) in zip(truth["segments"], table.iterrows(), strict=True):
+        assert abs(row["rpm"] / seg["rpm"] - 1) < 5e-3
+        assert abs(row["aspect_ratio"] / seg["aspect_ratio"] - 1) < 5e-3
+        if seg["step_in_video"]:
+            assert abs(row["relaxation_time_s"] / TAU_S - 1) < 0.2
+            t = frames["time_s"] - seg["start_s"]
+            early = frames[(t >= 0) & (t < 2 * TAU_S)]
+            late = frames[(t >= 5 * TAU_S) & (frames["time_s"] < seg["end_s"])]
+            assert (~early["steady"].astype(bool)).mean() >= 0.9
+            assert late["steady"].astype(bool).mean() >= 0.9
+        else:
+            assert math.isnan(row["relaxation_time_s"])
+            assert "not in the video" in row["relaxation_note"]
+    fit = json.loads((out / "fit.json").read_text())
+    assert abs(fit["Gamma_mN_m"] / truth["Gamma_mN_m"] - 1) < 0.01
+    # the temperature drifts by 0.8 °C over the log: said as a warning
+    assert any("temperature varies" in w["text"] for w in fit["bead_warnings"])
+    assert table["temperature_C"].is_monotonic_increasing
+
+
+# --- the same bead both ways ---------------------------------------------------------------
+
+
+def test_same_bead_per_speed_files_and_one_run_agree(tmp_path):
+    rpm = [6000, 8000, 10000, 12000, 14000]
+    bead = synthesize_bead(
+        tmp_path / "files", rpm=rpm, G0_Pa=8, Gamma_N_m=0.030, R0_um=750, source="table",
+        settings=binned_settings(RenderSettings(), 4), n_frames=10, n_transient=2, fmt="tiff",
+        seed=3, name="B1",
+    )  # fmt: skip
+    run_dir = tmp_path / "run" / "B1"
+    run_dir.mkdir(parents=True)
+    stacks = [tifffile.imread(bead.bead_dir / f"B1_{r}rpm.tif") for r in rpm]
+    tifffile.imwrite(run_dir / "B1_run.tif", np.concatenate(stacks))
+    toml = (bead.bead_dir / "experiment.toml").read_text()
+    toml = toml.replace("[optics]\n", "[optics]\nfps = 2.0\n")
+    schedule = ", ".join(f"[{5 * i}, {r}]" for i, r in enumerate(rpm))
+    entry = f'"B1_run.tif" = {{schedule = [{schedule}]}}\n'
+    toml = toml + "\n[videos]\n" + entry if "[videos]" not in toml else toml + entry
+    _write(run_dir / "experiment.toml", toml)
+    results = {}
+    for name, folder in (("files", tmp_path / "files"), ("run", tmp_path / "run")):
+        assert analyze_main([str(folder), "--out", str(tmp_path / f"out_{name}"), "--no-fem",
+                             "--quiet"]) == 0  # fmt: skip
+        results[name] = json.loads((tmp_path / f"out_{name}" / "B1" / "fit.json").read_text())
+    a, b = results["files"], results["run"]
+    for key in ("G0_Pa", "Gamma_mN_m"):
+        err = math.hypot(a[f"{key.split('_')[0]}_err_{key.split('_', 1)[1]}"],
+                         b[f"{key.split('_')[0]}_err_{key.split('_', 1)[1]}"])  # fmt: skip
+        assert abs(a[key] - b[key]) <= err, (key, a[key], b[key], err)
+    table = pd.read_csv(tmp_path / "out_run" / "B1" / "measurements.csv")
+    assert sorted(table["rpm"]) == rpm and {"start_s", "end_s", "relaxation_time_s"} <= set(table)
