@@ -210,9 +210,9 @@ def drop_run(tmp_path_factory):
     camera = SynthCamera(
         settings=RenderSettings(
             pixel_size_um=4.6,
-            frame_shape=(150, 200),
+            frame_shape=(200, 200),
             refractive_index=1.333,
-            capillary_diameter_um=450.0,
+            capillary_diameter_um=600.0,
             bit_depth=16,
             full_well_e=40000.0,
             read_noise_e=20.0,
@@ -254,6 +254,7 @@ def test_drop_run_against_truth(drop_run):
         else:
             assert math.isnan(row["relaxation_time_s"])
             assert "not in the video" in row["relaxation_note"]
+    assert not frames["no_axis"].any()  # the capillary's walls are in the frames
     fit = json.loads((out / "fit.json").read_text())
     assert abs(fit["Gamma_mN_m"] / truth["Gamma_mN_m"] - 1) < 0.01
     # the temperature drifts by 0.8 °C over the log: said as a warning
@@ -293,3 +294,22 @@ def test_same_bead_per_speed_files_and_one_run_agree(tmp_path):
         assert abs(a[key] - b[key]) <= err, (key, a[key], b[key], err)
     table = pd.read_csv(tmp_path / "out_run" / "B1" / "measurements.csv")
     assert sorted(table["rpm"]) == rpm and {"start_s", "end_s", "relaxation_time_s"} <= set(table)
+
+
+# --- the shipped run (sample_frames/R1, analysed by `make demo`) ----------------------------
+
+
+def test_shipped_run_against_its_truth(sample, full_run):
+    code, out = full_run
+    assert code == 0
+    truth = json.loads((sample / "R1" / "truth.json").read_text())
+    table = pd.read_csv(out / "R1" / "measurements.csv").sort_values("start_s")
+    assert len(table) == len(truth["segments"])
+    for seg, (_, row) in zip(truth["segments"], table.iterrows(), strict=True):
+        assert abs(row["rpm"] / seg["rpm"] - 1) < 5e-3
+        assert abs(row["aspect_ratio"] / seg["aspect_ratio"] - 1) < 5e-3
+        if seg["step_in_video"]:
+            assert abs(row["relaxation_time_s"] / truth["relaxation_s"] - 1) < 0.2
+    fit = json.loads((out / "R1" / "fit.json").read_text())
+    assert abs(fit["Gamma_mN_m"] / truth["Gamma_mN_m"] - 1) < 0.01
+    assert fit["status"] in ("fitted", "fitted_with_warnings")

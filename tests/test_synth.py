@@ -568,7 +568,8 @@ def test_sample_frames_are_what_their_truth_says():
     folders = sorted(p.parent for p in SAMPLE.glob("*/truth.json"))
     shipped = [p for b in folders for p in b.rglob("*")] + list(SAMPLE.glob("*.*"))
     assert sum(p.stat().st_size for p in shipped if p.is_file()) < SAMPLE_MAX_BYTES
-    beads = [b for b in folders if b.name != "D1"]  # D1: the liquid drop (test_drop_e2e.py)
+    # D1: the liquid drop (test_drop_e2e.py); R1: a drop's run (test_run.py)
+    beads = [b for b in folders if b.name not in ("D1", "R1")]
     assert [b.name for b in beads] == ["B1", "B2"]
     truths = [json.loads((b / "truth.json").read_text()) for b in beads]
     assert truths[0]["G0_Pa"] != truths[1]["G0_Pa"]

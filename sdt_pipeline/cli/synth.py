@@ -13,6 +13,7 @@ from typing import NoReturn
 import numpy as np
 
 from sdt_pipeline.cli._common import EXIT_OK, exit_process, law_param, make_parser, run
+from sdt_pipeline.cli._synth_run import add_run_arguments, print_run_summary, synthesize_run
 from sdt_pipeline.synth import (
     FORMATS,
     IMAGING_MODES,
@@ -49,6 +50,12 @@ and L/D per rpm. With --Gamma-final-mN-m and --relaxation-s, Gamma relaxes expon
 --Gamma-mN-m (frames 1/fps apart, recordings back to back):
   sdt-synth demo/ --kind drop --Gamma-mN-m 0.05 --radius-um 300 --rho-drop 800 \\
       --rho-fluid 1000 --rpm 4000 6000 8000 --imaging brightfield --frames 6 --fps 2
+
+A run (--kind drop --schedule T:RPM ...) is one TIFF stack whose speed steps at the log times
+T, the shape approaching each new equilibrium exponentially (--shape-relaxation-s), with the
+instrument's 1 Hz log (rpm noise, temperature) and the video starting at --run-start-s:
+  sdt-synth demo/ --kind drop --name R1 --Gamma-mN-m 1.5 --radius-um 250 --rho-drop 730 \
+      --schedule 0:8000 20:10000 40:12000 --fps 2 --frames 100 --run-start-s 12 --format tiff
 """
 
 
@@ -66,6 +73,7 @@ def build_parser() -> argparse.ArgumentParser:
     _add_drop_arguments(p.add_argument_group("liquid drop (--kind drop)"))
     _add_recording_arguments(p.add_argument_group("recordings"))
     _add_camera_arguments(p.add_argument_group("optics and camera (before binning)"))
+    add_run_arguments(p.add_argument_group("a run: one recording with speed steps (--kind drop)"))
     return p
 
 
@@ -303,12 +311,16 @@ def _drop_main(args: argparse.Namespace, settings: RenderSettings) -> int:
         ("--Gamma-mN-m", args.Gamma_mN_m),
         ("--radius-um", args.radius_um),
         ("--rho-drop", args.rho_drop),
-        ("--rpm", args.rpm),
+        ("--rpm", args.rpm if args.schedule is None else args.schedule),
     )
     missing = [flag for flag, value in required if value is None]
     if missing:
         raise SynthInputError(f"--kind drop: missing {', '.join(missing)}")
     name = args.name or "D1"
+    if args.schedule is not None:
+        with _removed_on_failure(args.out_dir, name):
+            print_run_summary(synthesize_run(args, settings, name))
+        return EXIT_OK
     with _removed_on_failure(args.out_dir, name):
         result = _synthesize_drop(args, settings, name)
     _print_drop_summary(result)

@@ -20,7 +20,9 @@ their log time, the logged rpm and temperature and the segment number; where the
 was fitted, the usable frames from then on are ``steady`` (the shape decides, as it is the
 shape that relaxes: a drop's Γ, whose relative change is several times that of L/D at small
 deformations, would settle later for the same shape), else the recording's own rule holds;
-never before ``t0``.
+never before ``t0``. A drop's segment whose shape approached its new value exponentially and
+settled counts as equilibrated (its shape no longer changes; the tension's drift test would
+read the approach's last 1 % as a drift), one whose shape did not settle does not.
 """
 
 from __future__ import annotations
@@ -196,6 +198,12 @@ def run_frame_columns(frames: pd.DataFrame, recording: Recording) -> pd.DataFram
     if relax is not None and math.isfinite(relax.amplitude):
         settled = t >= piece.segment.start_s + relax.settle_s
         out["steady"] = out["usable"].to_numpy(bool) & settled
+        if "equilibrated" in out.columns and relax.note != "not settled in the segment":
+            # a drop: a good exponential approach that settled is the equilibrium; else its
+            # tension's plateau rule decides
+            out["equilibrated"] = out["equilibrated"].to_numpy(bool) | (relax.note == "")
+        elif "equilibrated" in out.columns:
+            out["equilibrated"] = False
     else:
         out["steady"] = out["steady"].to_numpy(bool) & after
     return out
