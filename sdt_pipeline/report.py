@@ -121,6 +121,8 @@ class BeadReport:
     law_curves : sequence of LawCurve
         Every law's fit when the laws were compared (``law="auto"``), with ``law_verdict``
         (the comparison in words).
+    frames : DataFrame or None
+        The frame table; a run's is drawn on one time axis (:mod:`sdt_pipeline.report_run`).
     """
 
     bead: str
@@ -136,6 +138,7 @@ class BeadReport:
     footer: str = ""
     law_curves: Sequence[LawCurve] = ()
     law_verdict: str = ""
+    frames: pd.DataFrame | None = None
 
 
 def _figure(width_in: float, height_in: float) -> Figure:
@@ -554,6 +557,9 @@ def _render_html(report: BeadReport) -> str:
         parts.append(
             _img(figure_png(plot_offset_R0(m, report.model)), "offset and R0 against omega")
         )
+        from sdt_pipeline.report_run import run_section_html  # it imports this module
+
+        parts.append(run_section_html(report.frames, m))
         parts.append("<h2>Measurements (one row per rotation speed)</h2>")
         parts.append('<div class="scroll">' + _measurements_table(m) + "</div>")
     if report.overlays:

@@ -20,6 +20,7 @@ import pandas as pd
 
 from sdt_pipeline import __version__
 from sdt_pipeline.report import _figure, _img, _rows, default_style, figure_png
+from sdt_pipeline.report_run import run_section_html
 
 if TYPE_CHECKING:  # matplotlib (slow to import) is imported where a figure is drawn
     from matplotlib.axes import Axes
@@ -341,6 +342,7 @@ def _figures(report: DropReport) -> list[str]:
         )
         parts.append(_img(figure_png(plot_gamma_time(f)), "Gamma against time"))
         parts.append(_plateau_table(f))
+    parts.append(run_section_html(f, m))
     if m is not None and len(m):
         parts.append("<h2>Measurements (one row per rotation speed)</h2>")
         parts.append('<div style="overflow-x:auto">' + _table(m) + "</div>")

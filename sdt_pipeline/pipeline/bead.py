@@ -327,6 +327,7 @@ def _fit_and_report(
         info,
         status=status,
         status_notes=[i.terminal for i in worth_changing(issues)],
+        frames=frames,
     )
     log.info(
         "%s: %s: G0 = %.4g ± %.2g Pa, Gamma = %.4g ± %.2g mN/m",

@@ -485,9 +485,11 @@ def write_report(
     *,
     status: str = "fitted",
     status_notes: Sequence[str] = (),
+    frames: pd.DataFrame | None = None,
 ) -> Path:
     """``report.html`` of a fitted bead (``measurements`` with its ``used_in_fit`` column);
-    ``status_notes``: the warnings that change what the numbers are worth, in few words."""
+    ``status_notes``: the warnings that change what the numbers are worth, in few words;
+    ``frames``: a run's frame table, drawn on one time axis."""
     model = solver_label(info)
     page = report.render_html(
         report.BeadReport(
@@ -506,6 +508,7 @@ def write_report(
             footer=report.FOOTER,
             law_curves=law_curves(measurements, result),
             law_verdict=result.law_comparison.verdict if result.law_comparison else "",
+            frames=frames,
         )
     )
     return atomic_write_text(bead.out_dir / "report.html", page)
