@@ -188,6 +188,33 @@ def test_segment_too_short_to_settle_is_left_out(tmp_path):
     assert "too few to settle" in str(problem)
 
 
+def test_capillary_at_rest_is_no_speed(tmp_path):
+    log = _log(25, steps=((0, 0), (5, 3000), (15, 4000)))
+    folder = _run_folder(tmp_path, '"run.tif" = {rpm_log = "run_log.csv"}', log=log)
+    scan = scan_recordings(folder, load_experiment(folder))
+    assert [r.rpm for r in scan.recordings] == [3000.0, 4000.0] and scan.problems == ()
+    assert scan.recordings[0].run.first_frame == 9  # after the last sample at rest (4 s)
+
+
+def test_thermal_densities(tmp_path):
+    folder = _run_folder(tmp_path, '"run.tif" = {schedule = [[0, 3000]]}')
+    toml = (
+        (folder / "experiment.toml")
+        .read_text()
+        .replace(
+            "[videos]",
+            "density_reference_C = 20.0\ndrho_drop_dT_kg_m3_K = -0.9\n"
+            "drho_fluid_dT_kg_m3_K = -0.2\n[videos]",
+        )
+    )
+    (folder / "experiment.toml").write_text(toml)
+    exp = load_experiment(folder)
+    assert exp.thermal.delta_rho_kg_m3(268.0, 30.0) == pytest.approx(268.0 + 0.7 * 10.0)
+    (folder / "experiment.toml").write_text(toml.replace("density_reference_C = 20.0\n", ""))
+    with pytest.raises(ConfigError, match="need density_reference_C"):
+        load_experiment(folder)
+
+
 def test_missing_log_column_is_a_problem_naming_the_log(tmp_path):
     folder = _run_folder(
         tmp_path, '"run.tif" = {rpm_log = "run_log.csv"}', log="time_s,motor\n0,1\n1,1\n"

@@ -11,8 +11,14 @@ table; either file alone is enough. Layout (see README)::
                   a bead: rho_bead_kg_m3, rho_fluid_kg_m3 (required); R0_um, R0_err_um,
                   capillary_diameter_mm, temperature_C (optional);
                   a drop: rho_drop_kg_m3, rho_fluid_kg_m3 (required); rho_err_kg_m3,
-                  capillary_diameter_mm, temperature_C (optional)
-    [videos]      "file name" = rpm, or "file name" = {rpm = ..., start_s = ...}  (optional)
+                  capillary_diameter_mm, temperature_C (optional);
+                  either: density_reference_C with drho_bead_dT_kg_m3_K or
+                  drho_drop_dT_kg_m3_K and drho_fluid_dT_kg_m3_K (optional: Δρ(T) of a run)
+    [videos]      "file name" = rpm, or "file name" = {rpm = ..., start_s = ...}  (optional);
+                  a run: "file name" = {rpm_log = "log.csv" | schedule = [[t, rpm], ...],
+                  start_s = ...} (config.run; docs/run.md)
+    [log]         time_column, rpm_column, temperature_column, separator, decimal, skip_rows
+                  (optional: how a run's log is laid out, detected otherwise)
     [recordings]  exclude = ["name", "pattern*", ...], skip_frames = N or [i, j, ...]
                   (optional)
     [model]       law = "neo-hookean" | "mooney-rivlin" | "gent" | "auto", c2, Jm (optional)

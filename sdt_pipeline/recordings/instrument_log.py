@@ -303,7 +303,7 @@ def _segment(index: int, log: InstrumentLog, idx: np.ndarray, previous: float | 
     temp = math.nan
     if log.temperature_C is not None:
         temp = float(np.median(np.asarray(log.temperature_C)[idx]))
-    spread = float(np.ptp(smooth)) / rpm
+    spread = float(np.ptp(smooth)) / rpm if rpm > 0 else 0.0
     return Segment(index, float(t[0]), float(t[-1]), rpm, spread, previous, temp)
 
 

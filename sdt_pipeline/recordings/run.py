@@ -9,7 +9,9 @@ last one (the first slice from the video's first frame, the last to its end), so
 is measured once; the frames before the segment's first sample at its speed (during the step or
 the ramp into it) are never steady (:mod:`sdt_pipeline.measure.relaxation`). A segment with
 fewer than :data:`MIN_SEGMENT_FRAMES` frames at its speed cannot settle: it is a problem that
-names the log and the segment, and the other segments are analysed.
+names the log and the segment, and the other segments are analysed. A segment below
+:data:`AT_REST_RPM` is the capillary at rest (before the first speed, after the last): not a
+speed, its frames are not measured.
 """
 
 from __future__ import annotations
@@ -26,10 +28,12 @@ from sdt_pipeline.errors import ConfigError, RecordingError
 from sdt_pipeline.recordings.instrument_log import InstrumentLog, Segment, find_segments, run_log
 from sdt_pipeline.recordings.readers import VIDEO_SUFFIXES, announced_frames
 
-__all__ = ["MIN_SEGMENT_FRAMES", "RunSlice", "run_of", "run_slices", "video_fps"]
+__all__ = ["AT_REST_RPM", "MIN_SEGMENT_FRAMES", "RunSlice", "run_of", "run_slices", "video_fps"]
 
 #: Frames a segment needs at its speed to settle and leave enough steady frames.
 MIN_SEGMENT_FRAMES = 8
+#: A segment below this rpm is the capillary at rest, not a speed: its frames are not measured.
+AT_REST_RPM = 100.0
 
 
 @dataclass(frozen=True)
@@ -152,6 +156,8 @@ def run_slices(path: Path, run: RunSource, experiment: Experiment):
         if k == len(segments) - 1:
             hi = n
         prev_end = seg.end_s
+        if seg.rpm < AT_REST_RPM:
+            continue
         if at_speed < MIN_SEGMENT_FRAMES:
             problems.append(
                 RecordingError(
