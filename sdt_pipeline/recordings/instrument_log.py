@@ -16,8 +16,8 @@ robust scatter of the sample-to-sample differences) starts another run; runs of 
 :data:`MIN_SEGMENT_SAMPLES` samples are a ramp, not a segment (unless the speeds on either side
 agree: a glitch, and the runs are one). A slow drift is no step: its segment's spread says
 it. A segment runs from its first to its last sample at the speed; its rpm is their median,
-its spread the range of their running median over :data:`SPREAD_WINDOW` samples (a wander,
-not the noise).
+its spread the range of the medians of its first, middle and last thirds
+(:data:`SPREAD_PARTS`), relative to it: a wander, not the log's noise.
 A schedule's segments are its entries, each to the next one's time.
 
 This module imports pandas only when a log is read (the frame stage's workers import the
@@ -41,7 +41,7 @@ from sdt_pipeline.physics import robust_sigma
 __all__ = [
     "MIN_SEGMENT_SAMPLES",
     "RPM_NAMES",
-    "SPREAD_WINDOW",
+    "SPREAD_PARTS",
     "STEP_NSIGMA",
     "STEP_REL",
     "TEMPERATURE_NAMES",
@@ -62,8 +62,8 @@ TEMPERATURE_NAMES = ("temperature_c", "temperature", "temp_c", "temp", "t_c", "t
 STEP_NSIGMA, STEP_REL = 6.0, 5e-3
 #: Fewer samples at one speed than this: part of a ramp.
 MIN_SEGMENT_SAMPLES = 3
-#: Samples of the running median whose range is a segment's rpm spread.
-SPREAD_WINDOW = 5
+#: A segment's rpm spread is the range of the medians of its first, middle and last parts.
+SPREAD_PARTS = 3
 
 
 @dataclass(frozen=True)
@@ -122,7 +122,7 @@ class Segment:
     rpm : float
         Median of the logged rpm over it.
     rpm_spread_rel : float
-        Range of the running median of the rpm over it, relative to ``rpm``.
+        Range of the medians of its thirds, relative to ``rpm``.
     previous_rpm : float or None
         The speed before it (None for the log's first segment: no step into it is seen).
     temperature_C : float
@@ -289,17 +289,10 @@ def run_log(run: RunSource, fmt: LogFormat | None = None) -> InstrumentLog:
     return read_log(run.log_path, fmt)
 
 
-def _running_median(x: np.ndarray, window: int) -> np.ndarray:
-    if x.size < window:
-        return np.array([np.median(x)])
-    views = np.lib.stride_tricks.sliding_window_view(x, window)
-    return np.median(views, axis=1)
-
-
 def _segment(index: int, log: InstrumentLog, idx: np.ndarray, previous: float | None) -> Segment:
     t, r = np.asarray(log.time_s)[idx], np.asarray(log.rpm)[idx]
     rpm = float(np.median(r))
-    smooth = _running_median(r, SPREAD_WINDOW)
+    smooth = np.array([np.median(part) for part in np.array_split(r, min(SPREAD_PARTS, r.size))])
     temp = math.nan
     if log.temperature_C is not None:
         temp = float(np.median(np.asarray(log.temperature_C)[idx]))
