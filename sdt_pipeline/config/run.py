@@ -181,7 +181,7 @@ def run_source(name: str, table: dict[str, Any], path: Path) -> RunSource:
     log = table["rpm_log"]
     if not isinstance(log, str) or not log:
         raise ConfigError(f"{where} rpm_log must be the log file's path, got {log!r}")
-    return RunSource((path.parent / log).resolve(), None, start, path, name)
+    return RunSource(path.parent / log, None, start, path, name)
 
 
 def log_format(entries: dict[str, tuple[Any, Path]]) -> LogFormat:

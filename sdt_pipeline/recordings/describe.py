@@ -142,6 +142,15 @@ def _counted_from(path: Path) -> str:
     return "header" if suffix in VIDEO_SUFFIXES else "image"
 
 
+def _frame_count(recording) -> tuple[int | None, str]:
+    """How many frames a recording has and what says so (a run's segment: its slice)."""
+    piece = recording.run
+    if piece is not None:
+        span = f"run's frames {piece.first_frame} to {piece.stop_frame - 1}"
+        return piece.stop_frame - piece.first_frame, span
+    return announced_frames(recording.path), _counted_from(recording.path)
+
+
 def _inside(path: Path, folder: Path | None) -> bool:
     return folder is not None and path.resolve().is_relative_to(folder.resolve())
 
@@ -157,10 +166,7 @@ def _bead_listing(
         return BeadListing(name, bead_dir, (), (), (), (), (), error=str(exc))
     kept = [r for r in scan.recordings if not _inside(r.path, out_dir)]
     recordings = tuple(
-        RecordingListing(
-            r.name, r.path, r.rpm, r.rpm_source, announced_frames(r.path), _counted_from(r.path)
-        )
-        for r in kept
+        RecordingListing(r.name, r.path, r.rpm, r.rpm_source, *_frame_count(r)) for r in kept
     )
     duplicates = tuple(
         f"{group[0].rpm:g} rpm claimed by "

@@ -412,6 +412,9 @@ def scan_recordings(bead_dir: str | Path, experiment: Experiment) -> RecordingSc
                 )
             )
     good.sort(key=lambda r: (r.rpm, r.name))
+    logs = {r.run.log.source: r.path.name for r in good if r.run is not None}
+    ignored = [(p, f"the instrument's log of {logs[str(p)]}") if str(p) in logs else (p, why)
+               for p, why in ignored]  # fmt: skip
     ignored.sort(key=lambda item: str(item[0]))
     return RecordingScan(recordings=tuple(good), problems=tuple(problems), ignored=tuple(ignored))
 
