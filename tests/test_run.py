@@ -135,12 +135,14 @@ def test_a_run_is_one_recording_per_segment(tmp_path):
 
 
 def test_schedule_without_log(tmp_path):
-    folder = _run_folder(tmp_path, '"run.tif" = {schedule = [[0, 3000], [10, 4000]]}')
+    entry = '"run.tif" = {schedule = [[-5, 2000], [0, 3000], [10, 4000]]}'
+    folder = _run_folder(tmp_path, entry)
     scan = scan_recordings(folder, load_experiment(folder))
     assert [(r.rpm, r.run.first_frame, r.run.stop_frame) for r in scan.recordings] == [
         (3000.0, 0, 20),
         (4000.0, 20, 40),
     ]
+    assert scan.problems == ()  # 2000 rpm ended as the video began: not in it
 
 
 @pytest.mark.parametrize(
@@ -340,3 +342,24 @@ def test_shipped_run_against_its_truth(sample, full_run):
     fit = json.loads((out / "R1" / "fit.json").read_text())
     assert abs(fit["Gamma_mN_m"] / truth["Gamma_mN_m"] - 1) < 0.01
     assert fit["status"] in ("fitted", "fitted_with_warnings")
+
+
+def test_sdt_synth_renders_a_run_with_its_log(tmp_path, capsys):
+    from sdt_pipeline.cli.synth import main as synth_main
+
+    args = [str(tmp_path), "--kind", "drop", "--name", "R9", "--Gamma-mN-m", "0.3",
+            "--radius-um", "150", "--rho-drop", "730", "--schedule", "0:8000", "5:10000",
+            "--fps", "2", "--frames", "20", "--run-start-s", "0.5", "--pixel-size-um", "4.6",
+            "--frame-shape", "120", "160", "--capillary-diameter-um", "600",
+            "--log-style", "excel-de", "--n-dust", "0"]  # fmt: skip
+    assert synth_main(args) == 0
+    assert "R9_run.tif: a run of a drop" in capsys.readouterr().out
+    folder = tmp_path / "R9"
+    truth = json.loads((folder / "truth.json").read_text())
+    assert [s["rpm"] for s in truth["segments"]] == [8000.0, 10000.0]
+    assert len(truth["frames"]) == 20 and truth["start_s"] == 0.5
+    scan = scan_recordings(folder, load_experiment(folder))  # the German log is read as such
+    assert [round(r.rpm, -2) for r in scan.recordings] == [8000, 10000], scan.problems
+    bad = [*args[:-2], "--rpm", "8000", "--name", "R8"]
+    assert synth_main(bad) == 2  # a run's speeds come from --schedule
+    assert "--rpm: a run's speeds come from --schedule" in capsys.readouterr().err

@@ -156,8 +156,8 @@ def run_slices(path: Path, run: RunSource, experiment: Experiment):
         if k == len(segments) - 1:
             hi = n
         prev_end = seg.end_s
-        if seg.rpm < AT_REST_RPM:
-            continue
+        if seg.rpm < AT_REST_RPM or at_speed == 0:
+            continue  # at rest, or none of its frames in the video
         if at_speed < MIN_SEGMENT_FRAMES:
             problems.append(
                 RecordingError(
@@ -167,6 +167,6 @@ def run_slices(path: Path, run: RunSource, experiment: Experiment):
                 )
             )
             continue
-        seen = seg.previous_rpm is not None and seg.start_s > times[0]
+        seen = seg.previous_rpm is not None and seg.start_s >= times[0]
         slices.append(RunSlice(seg, lo, hi, run.start_s, fps, log, seen))
     return slices, problems
