@@ -87,6 +87,43 @@ def _omega_for(model: DropModel, ratio: float, omega_hi: float) -> float:
     return math.sqrt(lo * hi)
 
 
+def _render_frames(times, rpm, ratio, sample, model, *, settings, camera, imaging, jitter_px,
+                   rng, omega_hi):  # fmt: skip
+    """Every frame of the run and its truth record: the exact profile at each frame's L/D."""
+    rows, cols = settings.frame_shape
+    centre = np.array([(rows - 1) / 2.0, (cols - 1) / 2.0]) + rng.uniform(-0.5, 0.5, 2)
+    frames, records = [], []
+    for k, (t, r, q) in enumerate(zip(times, rpm, ratio, strict=True)):
+        offset = float(
+            buoyancy_offset_um(
+                r, rho_bead_kg_m3=sample.rho_drop_kg_m3, rho_fluid_kg_m3=sample.rho_fluid_kg_m3
+            )
+        )
+        contour, shape, _ = drop_contour_rz_um(
+            Gamma_N_m=sample.Gamma_N_m, delta_rho_kg_m3=sample.delta_rho_kg_m3,
+            radius_um=sample.radius_um, omega_rad_s=_omega_for(model, float(q), omega_hi),
+        )  # fmt: skip
+        c = centre + rng.normal(0.0, jitter_px, 2)
+        frames.append(render_drop_frame(
+            contour, imaging=imaging, settings=settings, centre_px_rc=(float(c[0]), float(c[1])),
+            tilt_deg=camera.tilt_deg, offset_um=offset, rng=rng))  # fmt: skip
+        records.append({"frame": k, "time_s": float(t), "rpm": float(r),
+                        "aspect_ratio": float(shape.aspect_ratio)})  # fmt: skip
+    return frames, records
+
+
+def _log_samples(times, schedule, interval_s, rpm_noise_rel, temperature, rng):
+    """The log: every ``interval_s`` from 0 (or the schedule's start) to past the video's end,
+    the rpm with its noise, the temperature ``(start, drift over the log, noise)``."""
+    t0 = min(0.0, float(min(t for t, _ in schedule)))
+    log_t = np.arange(t0, times[-1] + 2.5 * interval_s, interval_s)
+    log_rpm, _ = run_aspect_ratio(log_t, schedule, lambda r: 1.0, 1.0)
+    log_rpm = log_rpm * (1.0 + rpm_noise_rel * rng.normal(size=log_t.size))
+    start, drift, noise = temperature
+    ramp = drift * (log_t - log_t[0]) / max(np.ptp(log_t), 1e-9)
+    return log_t, log_rpm, start + ramp + noise * rng.normal(size=log_t.size)
+
+
 def synthesize_drop_run(
     out_dir: str | Path,
     *,
@@ -153,33 +190,16 @@ def synthesize_drop_run(
         times, schedule, lambda r: model.aspect_ratio(omega_rad_s(r)), relaxation_s
     )
     folder = sample_folder(out_dir, name, overwrite=overwrite)
-    rows, cols = s.frame_shape
-    centre = np.array([(rows - 1) / 2.0, (cols - 1) / 2.0]) + rng.uniform(-0.5, 0.5, 2)
     omega_hi = 2.0 * float(omega_rad_s(max(r for _, r in schedule)))
-    frames, records = [], []
-    for k, (t, r, q) in enumerate(zip(times, rpm, ratio, strict=True)):
-        offset = float(
-            buoyancy_offset_um(
-                r, rho_bead_kg_m3=sample.rho_drop_kg_m3, rho_fluid_kg_m3=sample.rho_fluid_kg_m3
-            )
-        )
-        contour, shape, _ = drop_contour_rz_um(
-            Gamma_N_m=sample.Gamma_N_m, delta_rho_kg_m3=sample.delta_rho_kg_m3,
-            radius_um=sample.radius_um, omega_rad_s=_omega_for(model, float(q), omega_hi),
-        )  # fmt: skip
-        c = centre + rng.normal(0.0, jitter_px, 2)
-        frames.append(render_drop_frame(
-            contour, imaging=imaging, settings=s, centre_px_rc=(float(c[0]), float(c[1])),
-            tilt_deg=camera.tilt_deg, offset_um=offset, rng=rng))  # fmt: skip
-        records.append({"frame": k, "time_s": float(t), "rpm": float(r),
-                        "aspect_ratio": float(shape.aspect_ratio)})  # fmt: skip
+    frames, records = _render_frames(
+        times, rpm, ratio, sample, model, settings=s, camera=camera, imaging=imaging,
+        jitter_px=jitter_px, rng=rng, omega_hi=omega_hi,
+    )  # fmt: skip
     video = write_recording(folder / f"{name}_run", np.stack(frames), fmt="tiff")
-    t0 = min(0.0, float(min(t for t, _ in schedule)))
-    log_t = np.arange(t0, times[-1] + 2.5 * log_interval_s, log_interval_s)
-    log_rpm, _ = run_aspect_ratio(log_t, schedule, lambda r: 1.0, relaxation_s)
-    log_rpm = log_rpm * (1.0 + rpm_noise_rel * log_rng.normal(size=log_t.size))
-    drift = temperature_drift_C * (log_t - log_t[0]) / max(np.ptp(log_t), 1e-9)
-    temps = temperature_C + drift + temperature_noise_C * log_rng.normal(size=log_t.size)
+    log_t, log_rpm, temps = _log_samples(
+        times, schedule, log_interval_s, rpm_noise_rel,
+        (temperature_C, temperature_drift_C, temperature_noise_C), log_rng,
+    )  # fmt: skip
     log_name = f"{name}_log.csv"
     atomic_write_text(folder / log_name, _log_text(log_t, log_rpm, temps, log_style))
     for rec in records:
