@@ -268,9 +268,9 @@ def drop_run(tmp_path_factory):
 def test_drop_run_against_truth(drop_run):
     truth, frames, table, out = drop_run
     assert {"rpm", "rpm_log", "temperature_C", "steady", "segment", "time_s"} <= set(frames)
-    assert len(table) == len(truth["segments"]) == 4
+    assert len(table) == len(truth["recordings"]) == 4
     table = table.sort_values("start_s").reset_index(drop=True)
-    for seg, (_, row) in zip(truth["segments"], table.iterrows(), strict=True):
+    for seg, (_, row) in zip(truth["recordings"], table.iterrows(), strict=True):
         assert abs(row["rpm"] / seg["rpm"] - 1) < 5e-3
         assert abs(row["aspect_ratio"] / seg["aspect_ratio"] - 1) < 5e-3
         if seg["step_in_video"]:
@@ -333,8 +333,8 @@ def test_shipped_run_against_its_truth(sample, full_run):
     assert code == 0
     truth = json.loads((sample / "R1" / "truth.json").read_text())
     table = pd.read_csv(out / "R1" / "measurements.csv").sort_values("start_s")
-    assert len(table) == len(truth["segments"])
-    for seg, (_, row) in zip(truth["segments"], table.iterrows(), strict=True):
+    assert len(table) == len(truth["recordings"])
+    for seg, (_, row) in zip(truth["recordings"], table.iterrows(), strict=True):
         assert abs(row["rpm"] / seg["rpm"] - 1) < 5e-3
         assert abs(row["aspect_ratio"] / seg["aspect_ratio"] - 1) < 5e-3
         if seg["step_in_video"]:
@@ -356,7 +356,7 @@ def test_sdt_synth_renders_a_run_with_its_log(tmp_path, capsys):
     assert "R9_run.tif: a run of a drop" in capsys.readouterr().out
     folder = tmp_path / "R9"
     truth = json.loads((folder / "truth.json").read_text())
-    assert [s["rpm"] for s in truth["segments"]] == [8000.0, 10000.0]
+    assert [s["rpm"] for s in truth["recordings"]] == [8000.0, 10000.0]
     assert len(truth["frames"]) == 20 and truth["start_s"] == 0.5
     scan = scan_recordings(folder, load_experiment(folder))  # the German log is read as such
     assert [round(r.rpm, -2) for r in scan.recordings] == [8000, 10000], scan.problems

@@ -68,5 +68,5 @@ def print_run_summary(truth: dict) -> None:
         f"{truth['video']}: a run of a drop ({truth['imaging']}), Gamma = "
         f"{truth['Gamma_mN_m']:.4g} mN/m, tau = {truth['relaxation_s']:g} s, log {truth['log']}"
     )
-    for seg in truth["segments"]:
+    for seg in truth["recordings"]:
         print(f"  {seg['start_s']:>7g} s  {seg['rpm']:>8g} rpm  L/D = {seg['aspect_ratio']:.4f}")

@@ -12,8 +12,9 @@ relative rpm noise, and a temperature with a drift and a noise. ``experiment.tom
 run: ``[videos] "<name>_run.tif" = {rpm_log = "<name>_log.csv", start_s = ...}``.
 
 ``truth.json`` (``kind`` "drop", ``run``): Γ, radius, densities, ``relaxation_s``, the
-schedule, per segment (in the video) ``rpm``, ``start_s``, ``end_s``, ``aspect_ratio`` (the
-equilibrium L/D), and per frame ``time_s``, ``rpm``, ``aspect_ratio``, ``temperature_C``.
+schedule, ``recordings`` (per segment in the video, each analysed as a recording: ``rpm``,
+``start_s``, ``end_s``, ``aspect_ratio``, the equilibrium L/D, ``step_in_video``), and
+``frames``: per frame ``time_s``, ``rpm``, ``aspect_ratio``, ``temperature_C``.
 """
 
 from __future__ import annotations
@@ -245,6 +246,6 @@ def _truth(sample, schedule, tau, times, records, model, locals_: dict) -> dict:
         "relaxation_s": float(tau),
         "schedule": [list(p) for p in steps],
         **{k: v for k, v in locals_.items() if k != "name"},
-        "segments": segments,
+        "recordings": segments,  # one per segment in the video, each analysed as a recording
         "frames": records,
     }
