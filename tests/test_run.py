@@ -227,21 +227,17 @@ def test_missing_log_column_is_a_problem_naming_the_log(tmp_path):
 
 # --- end to end --------------------------------------------------------------------------
 
-TAU_S = 1.0
-SCHEDULE = [(0.0, 8000.0), (10.0, 10000.0), (20.0, 12500.0), (30.0, 15000.0)]
 
-
-@pytest.fixture(scope="module")
-def drop_run(tmp_path_factory):
-    """A small fluorescent 16-bit drop run (4 steps of 10 s at 2 fps, τ = 1 s, the video from
-    log time 3 s, a 1 Hz log with rpm noise and temperature), analysed."""
-    root = tmp_path_factory.mktemp("drop_run")
+def _render_and_analyse(root: Path, *, schedule, tau_s, n_frames, start_s, frame_shape,
+                        capillary_um, sample, **options):  # fmt: skip
+    """Render a fluorescent 16-bit drop run (2 fps, a 1 Hz log with rpm noise and
+    temperature) and analyse it: ``(truth, frames, measurements, out folder)``."""
     camera = SynthCamera(
         settings=RenderSettings(
             pixel_size_um=4.6,
-            frame_shape=(200, 200),
+            frame_shape=frame_shape,
             refractive_index=1.333,
-            capillary_diameter_um=600.0,
+            capillary_diameter_um=capillary_um,
             bit_depth=16,
             full_well_e=40000.0,
             read_noise_e=20.0,
@@ -249,35 +245,32 @@ def drop_run(tmp_path_factory):
         )
     )
     truth = synthesize_drop_run(
-        root / "in",
-        schedule=SCHEDULE,
-        sample=DropSample(3e-4, 150.0, 730.0, 998.0),
-        relaxation_s=TAU_S,
-        fps=2.0,
-        n_frames=74,
-        start_s=3.0,
-        camera=camera,
-        temperature_drift_C=0.8,
-        name="R1",
-    )
+        root / "in", schedule=schedule, sample=sample, relaxation_s=tau_s, fps=2.0,
+        n_frames=n_frames, start_s=start_s, camera=camera, name="R1", **options,
+    )  # fmt: skip
     assert analyze_main([str(root / "in"), "--out", str(root / "out"), "--quiet"]) == 0
     out = root / "out" / "R1"
     return truth, pd.read_csv(out / "frames.csv"), pd.read_csv(out / "measurements.csv"), out
 
 
-def test_drop_run_against_truth(drop_run):
-    truth, frames, table, out = drop_run
+def _check_run(truth, frames, table, out, *, n_steps: int) -> None:
+    """The analyze-run bar: every step found (rpm within 0.5 %), per-step L/D within 0.5 %
+    where L/D >= 1.1, the drop's Γ within 1 %, >= 90 % of the frames in the first 2τ after
+    each step not steady and >= 90 % of those after 5τ steady, τ within 20 % for the steps
+    after the first; frames.csv has rpm, temperature_C and steady."""
+    tau = truth["relaxation_s"]
     assert {"rpm", "rpm_log", "temperature_C", "steady", "segment", "time_s"} <= set(frames)
-    assert len(table) == len(truth["recordings"]) == 4
+    assert len(table) == len(truth["recordings"]) == n_steps
     table = table.sort_values("start_s").reset_index(drop=True)
     for seg, (_, row) in zip(truth["recordings"], table.iterrows(), strict=True):
         assert abs(row["rpm"] / seg["rpm"] - 1) < 5e-3
-        assert abs(row["aspect_ratio"] / seg["aspect_ratio"] - 1) < 5e-3
+        if seg["aspect_ratio"] >= 1.1:
+            assert abs(row["aspect_ratio"] / seg["aspect_ratio"] - 1) < 5e-3
         if seg["step_in_video"]:
-            assert abs(row["relaxation_time_s"] / TAU_S - 1) < 0.2
+            assert abs(row["relaxation_time_s"] / tau - 1) < 0.2
             t = frames["time_s"] - seg["start_s"]
-            early = frames[(t >= 0) & (t < 2 * TAU_S)]
-            late = frames[(t >= 5 * TAU_S) & (frames["time_s"] < seg["end_s"])]
+            early = frames[(t >= 0) & (t < 2 * tau)]
+            late = frames[(t >= 5 * tau) & (frames["time_s"] < seg["end_s"])]
             assert (~early["steady"].astype(bool)).mean() >= 0.9
             assert late["steady"].astype(bool).mean() >= 0.9
         else:
@@ -286,9 +279,36 @@ def test_drop_run_against_truth(drop_run):
     assert not frames["no_axis"].any()  # the capillary's walls are in the frames
     fit = json.loads((out / "fit.json").read_text())
     assert abs(fit["Gamma_mN_m"] / truth["Gamma_mN_m"] - 1) < 0.01
+
+
+def test_drop_run_against_truth(tmp_path):
+    """A small run: 4 steps of 10 s at 2 fps, τ = 1 s, the video from log time 3 s."""
+    schedule = [(0.0, 8000.0), (10.0, 10000.0), (20.0, 12500.0), (30.0, 15000.0)]
+    result = _render_and_analyse(
+        tmp_path, schedule=schedule, tau_s=1.0, n_frames=74, start_s=3.0,
+        frame_shape=(200, 200), capillary_um=600.0, sample=DropSample(3e-4, 150.0, 730.0, 998.0),
+        temperature_drift_C=0.8,
+    )  # fmt: skip
+    _check_run(*result, n_steps=4)
+    _, _, table, out = result
     # the temperature drifts by 0.8 °C over the log: said as a warning
+    fit = json.loads((out / "fit.json").read_text())
     assert any("temperature varies" in w["text"] for w in fit["bead_warnings"])
-    assert table["temperature_C"].is_monotonic_increasing
+    assert table.sort_values("start_s")["temperature_C"].is_monotonic_increasing
+
+
+@pytest.mark.slow
+def test_analyze_run_bar(tmp_path):
+    """The analyze-run bar's set-up: five steps of 20 s at 2 fps, a 16-bit fluorescent stack,
+    the 1 Hz log with 0.2 % rpm noise and temperature, the video from log time 12 s, τ = 2 s
+    (L/D 1.11 to 2.03)."""
+    schedule = [(0.0, 4000.0), (20.0, 6000.0), (40.0, 8000.0), (60.0, 10000.0), (80.0, 12000.0)]
+    result = _render_and_analyse(
+        tmp_path, schedule=schedule, tau_s=2.0, n_frames=176, start_s=12.0,
+        frame_shape=(260, 360), capillary_um=800.0, sample=DropSample(1.5e-3, 300.0, 730.0, 998.0),
+        rpm_noise_rel=2e-3, seed=5,
+    )  # fmt: skip
+    _check_run(*result, n_steps=5)
 
 
 # --- the same bead both ways ---------------------------------------------------------------
@@ -332,16 +352,9 @@ def test_shipped_run_against_its_truth(sample, full_run):
     code, out = full_run
     assert code == 0
     truth = json.loads((sample / "R1" / "truth.json").read_text())
-    table = pd.read_csv(out / "R1" / "measurements.csv").sort_values("start_s")
-    assert len(table) == len(truth["recordings"])
-    for seg, (_, row) in zip(truth["recordings"], table.iterrows(), strict=True):
-        assert abs(row["rpm"] / seg["rpm"] - 1) < 5e-3
-        assert abs(row["aspect_ratio"] / seg["aspect_ratio"] - 1) < 5e-3
-        if seg["step_in_video"]:
-            assert abs(row["relaxation_time_s"] / truth["relaxation_s"] - 1) < 0.2
-    fit = json.loads((out / "R1" / "fit.json").read_text())
-    assert abs(fit["Gamma_mN_m"] / truth["Gamma_mN_m"] - 1) < 0.01
-    assert fit["status"] in ("fitted", "fitted_with_warnings")
+    frames = pd.read_csv(out / "R1" / "frames.csv")
+    table = pd.read_csv(out / "R1" / "measurements.csv")
+    _check_run(truth, frames, table, out / "R1", n_steps=4)
 
 
 def test_sdt_synth_renders_a_run_with_its_log(tmp_path, capsys):

@@ -66,6 +66,7 @@ FIT_CODE_MODULES = (
     "sdt_pipeline.pipeline",
     "sdt_pipeline.overlay",
     "sdt_pipeline.report",
+    "sdt_pipeline.report_run",
     # fit.json's bytes are written by io.dumps_json
     "sdt_pipeline.io",
     # all of it: the model table and a(beta), b(beta), but also the DOLFINx check (fem,
