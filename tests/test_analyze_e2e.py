@@ -107,10 +107,7 @@ def test_sample_frames_end_to_end(sample, full_run):
     assert code == 0
     summary = pd.read_csv(out / "summary.csv")
     assert list(summary["bead"]) == [b.name for b in _samples(sample)]
-    # every sample is plain fitted but the run R1 (tests/test_run.py: its per-speed Γ errors,
-    # from ~10 steady frames each, are below its speeds' scatter: fitted_with_warnings)
-    plain = summary[summary["bead"] != "R1"]
-    assert (plain["status"] == "fitted").all(), plain["message"].tolist()
+    assert (summary["status"] == "fitted").all(), summary["message"].tolist()
     for bead_dir in _beads(sample):
         truth = json.loads((bead_dir / "truth.json").read_text())
         bead_out = out / bead_dir.name
