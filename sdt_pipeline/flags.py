@@ -197,6 +197,8 @@ FLAGS: tuple[Flag, ...] = (
         kinds=DROP,
         excludes_speed=DROP,
     ),
+    # a run's segments (sdt_pipeline.measure.run_segments)
+    _speed("rpm_wander", "the logged rpm of a run's segment wanders by more than 0.5 %"),
 )
 
 

@@ -30,6 +30,7 @@ from sdt_pipeline.report_plots import (
     plot_laws,
     plot_offset_R0,
 )
+from sdt_pipeline.report_run import run_section_html
 
 if TYPE_CHECKING:
     # Only the types: this module draws plain data and needs neither the fit nor the
@@ -101,6 +102,8 @@ class BeadReport:
     law_curves : sequence of LawCurve
         Every law's fit when the laws were compared (``law="auto"``), with ``law_verdict``
         (the comparison in words).
+    frames : DataFrame or None
+        The frame table; a run's is drawn on one time axis (:mod:`sdt_pipeline.report_run`).
     """
 
     bead: str
@@ -117,6 +120,7 @@ class BeadReport:
     footer: str = ""
     law_curves: Sequence[LawCurve] = ()
     law_verdict: str = ""
+    frames: pd.DataFrame | None = None
 
 
 def fit_headline(result: FitResult) -> tuple[tuple[str, str], ...]:
@@ -262,6 +266,7 @@ def _sections(report: BeadReport, pngs: Mapping[str, bytes]) -> list[str]:
             parts.append(img(pngs["laws"], BEAD_FIGURES["laws"]))
         parts.append("<h2>Position and size checks</h2>")
         parts.append(img(pngs["offset_R0"], BEAD_FIGURES["offset_R0"]))
+        parts.append(run_section_html(report.frames, m))
         parts.append("<h2>Measurements (one row per rotation speed)</h2>")
         parts.append(measurements_table(m))
     if report.overlays:

@@ -29,6 +29,7 @@ from sdt_pipeline.report_html import (
     rows,
     status_line,
 )
+from sdt_pipeline.report_run import run_section_html
 
 if TYPE_CHECKING:  # matplotlib (slow to import) is imported where a figure is drawn
     from matplotlib.axes import Axes
@@ -306,6 +307,7 @@ def _figures(report: DropReport, pngs: Mapping[str, bytes]) -> list[str]:
         parts.append(img(pngs["gamma_time"], DROP_FIGURES["gamma_time"]))
         parts.append(_plateau_table(report.frames))
     m = report.measurements
+    parts.append(run_section_html(report.frames, m))
     if m is not None and len(m):
         parts.append("<h2>Measurements (one row per rotation speed)</h2>")
         parts.append(measurements_table(m, {"time_s": lambda row, c: f"{row[c]:.4g}"}))

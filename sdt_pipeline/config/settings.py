@@ -6,6 +6,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from sdt_pipeline.config.run import LogFormat, RunSource, ThermalDensities
 from sdt_pipeline.physics import RPM_RELATIVE_ACCURACY, density_difference_err
 
 __all__ = [
@@ -209,6 +210,13 @@ class Experiment:
         The bead's strain-energy law and fixed law parameters (``[model]``).
     instrument : Instrument
         The tensiometer's rotation-rate accuracy (``[instrument]``).
+    runs : dict[str, RunSource]
+        Recording name -> where its speeds come from, for a run (one recording with speed
+        steps: ``[videos] "name" = {rpm_log = ..., start_s = ...}`` or ``{schedule = ...}``).
+    log_format : LogFormat
+        How the instrument's logs are laid out (``[log]``; detected where not said).
+    thermal : ThermalDensities or None
+        The densities' thermal coefficients (``[sample] density_reference_C`` ...).
     """
 
     optics: Optics
@@ -220,6 +228,9 @@ class Experiment:
     start_times_s: dict[str, float] = field(default_factory=dict)
     model: ModelSettings = field(default_factory=ModelSettings)
     instrument: Instrument = field(default_factory=Instrument)
+    runs: dict[str, RunSource] = field(default_factory=dict)
+    log_format: LogFormat = field(default_factory=LogFormat)
+    thermal: ThermalDensities | None = None
 
     @property
     def kind(self) -> str:

@@ -20,6 +20,7 @@ from sdt_pipeline import checks
 from sdt_pipeline.errors import SDTError
 from sdt_pipeline.fit import DEFAULT_METHOD, METHODS, FitResult, fit_measurements
 from sdt_pipeline.measure import ASPECT_RATIO_REL_ACCURACY, BeadR0, aggregate_recordings, bead_R0
+from sdt_pipeline.measure.run_segments import add_run_columns, run_notes
 from sdt_pipeline.pipeline import bead_report, contour, outputs, overlay_files
 from sdt_pipeline.pipeline.cache import (
     BeadAnalyses,
@@ -139,6 +140,8 @@ def finish_bead(
         measurements = aggregate_recordings(frames, experiment=bead.experiment)
     except SDTError as exc:
         return _failed(bead, str(exc), issues, written=("frames.csv",))
+    measurements = add_run_columns(measurements, frames, bead.recordings, bead.experiment)
+    issues += [Issue(t, sev, short, "run") for sev, t, short in run_notes(measurements, frames)]
     measurements = outputs.write_measurements(bead, measurements)
     with pywarnings.catch_warnings(record=True) as caught:
         outcome = _fit_and_report(bead, frames, measurements, issues, options, run)
@@ -344,7 +347,17 @@ def _fit_and_report(
     )
     row = outputs.fitted_row(bead.name, result, r0.R0_um, info, texts, status=status)
     bead_report.write_report(
-        bead, table, result, overlays, issues, r0, R0_source, info, options, status=status
+        bead,
+        table,
+        result,
+        overlays,
+        issues,
+        r0,
+        R0_source,
+        info,
+        options,
+        status=status,
+        frames=frames,
     )
     log.info(
         "%s: %s: G0 = %.4g ± %.2g Pa, Gamma = %.4g ± %.2g mN/m",

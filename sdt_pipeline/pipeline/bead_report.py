@@ -120,10 +120,12 @@ def write_report(
     options: AnalyzeOptions,
     *,
     status: str = "fitted",
+    frames: pd.DataFrame | None = None,
 ) -> Path:
     """``report.html`` of a fitted bead (``measurements`` with its ``used_in_fit`` column) and
     its figures as files; the issues that change what the numbers are worth are its warnings
-    (and set its status line), the others its notes."""
+    (and set its status line), the others its notes; ``frames``: a run's frame table, drawn on
+    one time axis."""
     model = solver_label(info)
     content = report.BeadReport(
         bead=bead.name,
@@ -142,6 +144,7 @@ def write_report(
         footer=report.FOOTER,
         law_curves=law_curves(measurements, result),
         law_verdict=result.law_comparison.verdict if result.law_comparison else "",
+        frames=frames,
     )
     pngs = write_figures(bead.out_dir, lambda: report.bead_figures(content), options.figures)
     return atomic_write_text(bead.out_dir / "report.html", report.render_html(content, pngs))
