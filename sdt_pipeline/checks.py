@@ -1,4 +1,4 @@
-"""Consistency checks of a bead's settings against what its images measure.
+"""Consistency checks of a sample's settings against what its images measure.
 
 On correct settings the pipeline is accurate to a fraction of a per cent; with a wrong setting
 it would return a confident wrong number. The images can tell several settings wrong: each
@@ -46,38 +46,40 @@ enough for the bead to be nearly round (then ``long_axis``); a ``pixel_size_um``
 plausible factor without walls or ``R0_um``; a wrong density. Where a fit lies outside the
 model's range is the fit's to say (its warnings).
 
+A liquid drop gets the checks that apply (:func:`check_drop`, :data:`DROP_CHECKS`): the
+walls (:mod:`sdt_pipeline.wall_check`, shared), ``long_axis``, ``duplicate_rpm``, ``rising``.
+
 Thresholds are the module's constants, each with the reason for its value.
 """
 
 from __future__ import annotations
 
 import dataclasses
-from dataclasses import dataclass
-from typing import Literal
 
 import numpy as np
 import pandas as pd
 
 from sdt_pipeline import flags
 from sdt_pipeline.config import Experiment
-from sdt_pipeline.measure import ASPECT_RATIO_REL_ACCURACY, WALL_SEARCH_FRAMES, BeadR0, bead_R0
-from sdt_pipeline.physics import robust_sigma
+from sdt_pipeline.findings import Finding, Severity
+from sdt_pipeline.measure import ASPECT_RATIO_REL_ACCURACY, BeadR0, bead_R0
 from sdt_pipeline.recordings import rpm_source
+from sdt_pipeline.wall_check import check_walls
 
 __all__ = [
     "CHECKS",
+    "DROP_CHECKS",
     "Finding",
     "check_R0",
     "check_bead",
     "check_bead_size",
+    "check_drop",
     "check_duplicate_rpm",
     "check_long_axis",
     "check_rising",
     "check_walls",
     "frame_losses",
 ]
-
-Severity = Literal["warning", "failure"]
 
 #: Differences are significant beyond this many standard deviations (3 σ: one false alarm in
 #: ~400 comparisons of correct data, while wrong settings are off by tens of σ).
@@ -92,47 +94,12 @@ VOLUME_R0_REL_ACCURACY = 1e-3
 #: Radii (µm) of beads a spinning drop tensiometer can hold (capillaries of ~1-10 mm): outside,
 #: the pixel size is wrong, not the bead.
 R0_PLAUSIBLE_UM = (20.0, 5000.0)
-#: The walls' separation may differ from ``n D / pixel`` by this fraction before a warning (a
-#: capillary's bore is known to ~1 %; the wall lines to a pixel or two in ~900), and by this
-#: before a failure (twice the measurement's own acceptance, 5 %: a wrong setting).
-WALL_WARN_REL, WALL_FAIL_REL = 0.02, 0.10
-#: Wall lines count as seen when at least this fraction of the frames that searched saw them,
-#: agreeing to this relative spread (else they may be other lines, and nothing is said).
-WALL_SEEN_FRACTION, WALL_SPREAD_REL = 0.5, 0.02
-#: Inner diameters (mm) of SDT capillaries; a bore implied by the walls outside is implausible.
-CAPILLARY_PLAUSIBLE_MM = (0.5, 12.0)
 #: An aspect ratio below ``1 −`` this is flagged: a warning beyond the measurement's noise at
 #: d ≈ 1 (0.2 %, four times its accuracy), a failure beyond 1 % (no measurement error does that).
 BELOW_ONE_WARN, BELOW_ONE_FAIL = 0.002, 0.01
 #: Two recordings at one rpm disagree when their d differ by this fraction and NSIGMA: a typo
 #: in an rpm (9000 for 9500) moves d by ~5 %, a repeated measurement by its noise.
 DUPLICATE_REL = 0.01
-#: Refractive indices a check may suggest (liquids in an SDT: water 1.33 to Fomblin 1.30, oils
-#: up to ~1.6).
-PLAUSIBLE_N = (1.0, 1.8)
-
-
-@dataclass(frozen=True)
-class Finding:
-    """One disagreement between a bead's settings and its images.
-
-    Attributes
-    ----------
-    check : str
-        The check that found it (a name of :data:`CHECKS`).
-    severity : {"warning", "failure"}
-        ``failure``: the bead's result cannot be trusted; ``warning``: it may be off.
-    message : str
-        One line naming the keys that could be wrong and the two values that disagree.
-    keys : tuple[str, ...]
-        The settings that could be wrong, as ``table.key`` (``optics.pixel_size_um``); empty
-        when no setting is involved.
-    """
-
-    check: str
-    severity: Severity
-    message: str
-    keys: tuple[str, ...] = ()
 
 
 def _finite(rpm_df: pd.DataFrame) -> pd.DataFrame:
@@ -201,74 +168,6 @@ def check_long_axis(rpm_df: pd.DataFrame, experiment: Experiment) -> list[Findin
         f"{needed:.3g} (Fomblin Y: 1.299), or [optics] axis = '{optics.axis}' is wrong"
     )
     return [Finding("long_axis", severity, message, ("optics.refractive_index", "optics.axis"))]
-
-
-def _wall_lines(frames_df: pd.DataFrame) -> float | None:
-    """Median separation (px) of the wall lines the frames' own searches saw consistently."""
-    if "wall_lines_separation_px" not in frames_df:
-        return None
-    search = frames_df[frames_df["frame"].to_numpy(int) < WALL_SEARCH_FRAMES]
-    lost = search[[f for f in flags.LOST_FRAME_FLAGS if f in search]].any(axis=1)
-    search = search[~lost.to_numpy(bool)]
-    lines = pd.to_numeric(search["wall_lines_separation_px"], errors="coerce").to_numpy(float)
-    lines = lines[np.isfinite(lines)]
-    if lines.size == 0 or lines.size < WALL_SEEN_FRACTION * len(search):
-        return None
-    sep = float(np.median(lines))
-    if robust_sigma(lines) > WALL_SPREAD_REL * sep:
-        return None
-    return sep
-
-
-def check_walls(frames_df: pd.DataFrame, experiment: Experiment) -> list[Finding]:
-    """The capillary walls' apparent separation against ``n × D / pixel_size_um``.
-
-    Parameters
-    ----------
-    frames_df : DataFrame
-        The frame table (``frame``, ``wall_lines_separation_px``, ``wall_separation_px``).
-    experiment : Experiment
-
-    Returns
-    -------
-    list[Finding]
-        At most one; nothing when the walls were not seen.
-    """
-    sep = _wall_lines(frames_df)
-    if sep is None:
-        return []
-    optics, sample = experiment.optics, experiment.sample
-    px, n, diameter = optics.pixel_size_um, optics.refractive_index, sample.capillary_diameter_mm
-    if diameter is None:
-        bore_mm = sep * px / n / 1e3
-        lo, hi = CAPILLARY_PLAUSIBLE_MM
-        if lo <= bore_mm <= hi:
-            return []
-        message = (
-            f"the capillary walls are {sep:.1f} px apart: an inner diameter of {bore_mm:.3g} mm "
-            f"with [optics] pixel_size_um = {px:g} and refractive_index = {n:g}, outside the "
-            f"{lo:g}-{hi:g} mm of SDT capillaries; check pixel_size_um (and give [sample] "
-            "capillary_diameter_mm to check the optics against the walls)"
-        )
-        return [Finding("walls", "warning", message, ("optics.pixel_size_um",))]
-    expected = n * diameter * 1e3 / px
-    ratio = sep / expected
-    if abs(ratio - 1.0) <= WALL_WARN_REL:
-        return []
-    severity: Severity = "failure" if abs(ratio - 1.0) > WALL_FAIL_REL else "warning"
-    fits = [f"pixel_size_um = {px / ratio:.4g}"]
-    if PLAUSIBLE_N[0] <= n * ratio <= PLAUSIBLE_N[1]:
-        fits.append(f"refractive_index = {n * ratio:.4g}")
-    fits.append(f"capillary_diameter_mm = {diameter * ratio:.4g}")
-    used = np.isfinite(pd.to_numeric(frames_df["wall_separation_px"], errors="coerce")).any()
-    message = (
-        f"the capillary walls are {sep:.1f} px apart, but [optics] refractive_index × [sample] "
-        f"capillary_diameter_mm / [optics] pixel_size_um = {n:g} × {diameter:g} mm / {px:g} µm "
-        f"= {expected:.1f} px ({ratio:.4g}×): one of them is wrong; the walls fit "
-        f"{', or '.join(fits)}" + ("" if used else " (the walls were not used for the axis)")
-    )
-    keys = ("optics.pixel_size_um", "optics.refractive_index", "sample.capillary_diameter_mm")
-    return [Finding("walls", severity, message, keys)]
 
 
 def _measured_R0(rpm_df: pd.DataFrame, experiment: Experiment) -> BeadR0:
@@ -458,6 +357,38 @@ def frame_losses(frames_df: pd.DataFrame) -> list[str]:
         if parts:
             out.append(f"{name}: {'; '.join(parts)}; the other frames are used")
     return out
+
+
+#: The checks :func:`check_drop` runs on a liquid drop: those of a bead that apply (a drop
+#: has no ``R0_um`` to compare, and its size is the Young–Laplace fit's).
+DROP_CHECKS = ("long_axis", "walls", "duplicate_rpm", "rising")
+
+
+def check_drop(
+    frames_df: pd.DataFrame, rpm_df: pd.DataFrame, experiment: Experiment
+) -> list[Finding]:
+    """Every check of a bead that applies to a liquid drop (:data:`DROP_CHECKS`), by the same
+    rules: the walls against ``n × D / pixel_size_um``, a wrong axis or index from L/D < 1, two
+    recordings claiming one rpm, a speed less elongated than a slower one.
+
+    Parameters
+    ----------
+    frames_df, rpm_df : DataFrame
+        The drop's frame table and per-rpm table (``aspect_ratio``, ``aspect_ratio_err``,
+        ``rpm``, ``omega_rad_s``, ``recording``, ``flags``).
+    experiment : Experiment
+
+    Returns
+    -------
+    list[Finding]
+        Failures first, then warnings.
+    """
+    findings = check_long_axis(rpm_df, experiment)
+    findings += check_walls(frames_df, experiment)
+    if not any(f.severity == "failure" for f in findings):
+        findings += check_rising(rpm_df, experiment)
+    findings += check_duplicate_rpm(rpm_df, experiment)
+    return sorted(findings, key=lambda f: f.severity != "failure")
 
 
 #: The checks :func:`check_bead` runs, by name, with their severity (see the module docstring).

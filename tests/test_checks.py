@@ -42,7 +42,7 @@ def findings_of(tmp_path, *edits, bead="B1", rpms=None):
 
 
 def only(findings, check, severity):
-    assert [(f.check, f.severity) for f in findings] == [(check, severity)], findings
+    assert [(f.kind, f.severity) for f in findings] == [(check, severity)], findings
     return findings[0]
 
 
@@ -116,7 +116,7 @@ def test_pixel_size_ten_times_too_large_without_walls_to_compare(tmp_path):
         setting(r"^capillary_diameter_mm = .*$", ""),
         bead="B2",
     )
-    assert [(f.check, f.severity) for f in findings] == [
+    assert [(f.kind, f.severity) for f in findings] == [
         ("bead_size", "failure"),
         ("walls", "warning"),
     ]
@@ -229,7 +229,7 @@ def test_rising_ignores_excluded_speeds_and_errors():
     table = rpm_table([1.5, 1.49, 2.0], err=0.01)
     assert check_rising(table, CONFIG) == []  # within the errors
     table = rpm_table([1.5, 1.3, 2.0], err=0.001)
-    assert [f.check for f in check_rising(table, CONFIG)] == ["rising"]
+    assert [f.kind for f in check_rising(table, CONFIG)] == ["rising"]
     table.loc[1, "flags"] = "not_steady"
     assert check_rising(table, CONFIG) == []
 

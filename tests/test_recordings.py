@@ -231,3 +231,33 @@ def test_frame_folder_by_naming_pattern():
     assert seq.frames == ("frame_0001.png", "frame_0002.png", "frame_0010.png")
     assert seq.others == ("snap_9000rpm.png",) and seq.template == "frame_#.png"
     assert frame_sequence(["a.png", "b.png"]).frames == ("a.png", "b.png")  # no numbering
+
+
+def _png_claiming(path, rows, cols):
+    """A small PNG whose header claims ``rows × cols`` pixels (its data cut short)."""
+    import struct
+    import zlib
+
+    def chunk(kind, data):
+        crc = struct.pack(">I", zlib.crc32(kind + data) & 0xFFFFFFFF)
+        return struct.pack(">I", len(data)) + kind + data + crc
+
+    header = struct.pack(">IIBBBBB", cols, rows, 8, 0, 0, 0, 0)
+    body = chunk(b"IHDR", header) + chunk(b"IDAT", zlib.compress(b"\0" * 1000))
+    path.write_bytes(b"\x89PNG\r\n\x1a\n" + body + chunk(b"IEND", b""))
+
+
+def test_a_frame_the_decoder_refuses_costs_only_that_frame(tmp_path):
+    """OpenCV raises (not returns None) on a PNG claiming 1.6 gigapixels: that frame is lost
+    (``unreadable``, its reason naming the file), the folder's other frames are read."""
+    folder = tmp_path / "9000rpm"
+    folder.mkdir()
+    for i in (1, 2, 4):
+        cv2.imwrite(str(folder / f"frame_{i}.png"), blob(shift=i))
+    _png_claiming(folder / "frame_3.png", 40000, 40000)
+    reads = list(iter_frames(folder, native=True))
+    assert [r.loss for r in reads] == [None, None, "unreadable", None]
+    assert "frame_3.png: cannot be decoded as an image" in reads[2].reason
+    assert count_frames(folder) == 3
+    with pytest.raises(RecordingError, match=r"frame_3\.png"):
+        read_frame(folder, 2)

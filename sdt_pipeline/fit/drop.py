@@ -44,6 +44,7 @@ from sdt_pipeline.fit.drop_checks import (
     shape_consistency,
     trend_test,
 )
+from sdt_pipeline.fit.drop_stats import WeightedMean, weighted_mean
 from sdt_pipeline.fit.inputs import RPM_RELATIVE_ACCURACY
 from sdt_pipeline.fit.uncertainty import CHI2_P_VALUE_WARNING
 
@@ -60,78 +61,6 @@ __all__ = [
 DROP_METHOD = "weighted-mean"
 #: Columns :func:`fit_drop` needs in the per-rpm table.
 _REQUIRED = ("recording", "rpm", "omega_rad_s", "aspect_ratio", "Gamma_mN_m", "Gamma_err_mN_m")
-
-
-@dataclass(frozen=True)
-class WeightedMean:
-    """The weighted mean of values with 1-sigma errors, and how well they agree.
-
-    Attributes
-    ----------
-    mean : float
-    err : float
-        Its error: ``err_unscaled × scale``.
-    err_unscaled : float
-        ``1/sqrt(Σ w)`` (or ``std/sqrt(N)`` without usable errors).
-    scale : float
-        The Birge ratio ``sqrt(χ²/dof)`` when above 1 (and the errors were used), else 1.
-    chi2, p_value : float
-        χ² of the values about the mean and its upper-tail probability (nan without errors).
-    dof : int
-        ``N − 1``.
-    weighted : bool
-        Whether the errors were used as weights.
-    """
-
-    mean: float
-    err: float
-    err_unscaled: float
-    scale: float
-    chi2: float
-    p_value: float
-    dof: int
-    weighted: bool
-
-
-def weighted_mean(
-    values: Sequence[float] | np.ndarray, errors: Sequence[float] | np.ndarray
-) -> WeightedMean:
-    """The inverse-variance weighted mean, with the Birge ratio applied when ``R > 1``.
-
-    Parameters
-    ----------
-    values, errors : array_like
-        One or more values and their 1-sigma errors. When an error is missing or not positive,
-        all values get equal weights and their scatter sets the error (``std/sqrt(N)``; nan
-        for a single value).
-
-    Returns
-    -------
-    WeightedMean
-
-    Raises
-    ------
-    ValueError
-        No value.
-    """
-    from scipy import special  # lazy (see solver.law_table); scipy.stats: slower still
-
-    y, e = np.asarray(values, dtype=float), np.asarray(errors, dtype=float)
-    n = int(y.size)
-    if n == 0:
-        raise ValueError("weighted_mean: no value")
-    dof = n - 1
-    if np.all(np.isfinite(e)) and np.all(e > 0):
-        w = 1.0 / e**2
-        mean = float(np.sum(w * y) / np.sum(w))
-        err0 = float(1.0 / math.sqrt(np.sum(w)))
-        chi2 = float(np.sum(w * (y - mean) ** 2))
-        p = float(special.chdtrc(dof, chi2)) if dof > 0 else math.nan  # chi2.sf
-        scale = max(1.0, math.sqrt(chi2 / dof)) if dof > 0 else 1.0
-        return WeightedMean(mean, err0 * scale, err0, scale, chi2, p, dof, True)
-    mean = float(np.mean(y))
-    err0 = float(np.std(y, ddof=1) / math.sqrt(n)) if n > 1 else math.nan
-    return WeightedMean(mean, err0, err0, 1.0, math.nan, math.nan, dof, False)
 
 
 @dataclass(frozen=True)
@@ -333,7 +262,11 @@ def _used_rows(table: pd.DataFrame, excluded: Sequence[str]) -> tuple[np.ndarray
 
 
 def _evidence(
-    points: pd.DataFrame, table: pd.DataFrame, mean: WeightedMean, refractive_index: float
+    points: pd.DataFrame,
+    table: pd.DataFrame,
+    mean: WeightedMean,
+    refractive_index: float,
+    walls: tuple[float, bool],
 ) -> DropEvidence:
     """The tests of :mod:`~sdt_pipeline.fit.drop_checks` on the used points."""
     use = points[points["used"]]
@@ -369,6 +302,8 @@ def _evidence(
         volume_spread_rel=spread,
         not_equilibrated=not_eq,
         refractive_index=refractive_index,
+        wall_ratio=walls[0],
+        walls_agree=walls[1],
     )
 
 
@@ -402,6 +337,8 @@ def fit_drop(
     rpm_rel_err: float = RPM_RELATIVE_ACCURACY,
     excluded_flags: Sequence[str] = flags.DROP_EXCLUDED_FLAGS,
     source: str = "measurements",
+    wall_ratio: float = math.nan,
+    walls_agree: bool = False,
 ) -> DropFitResult:
     """The drop's Γ from its per-rpm table: weighted mean, errors, checks.
 
@@ -424,6 +361,8 @@ def fit_drop(
         Speeds with one of these flags are left out of the mean (reported).
     source : str, keyword-only
         Name of the table in messages.
+    wall_ratio, walls_agree : float, bool, keyword-only
+        The walls against ``n D / pixel_size_um`` (:class:`~.drop_checks.DropEvidence`).
 
     Returns
     -------
@@ -460,7 +399,7 @@ def fit_drop(
         pixel_size_err_um=pixel_size_err_um,
         rpm_rel_err=rpm_rel_err,
     )
-    evidence = _evidence(points, table, mean, refractive_index)
+    evidence = _evidence(points, table, mean, refractive_index, (wall_ratio, walls_agree))
     checks = drop_checks(evidence)
     gamma = 1e-3 * mean.mean
     stat = 1e-3 * mean.err

@@ -33,6 +33,13 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike
 
+from sdt_pipeline.fit.drop_stats import (
+    TREND_MIN_REL,
+    TREND_P_VALUE,
+    TrendTest,
+    trend_test,
+    weights_of,
+)
 from solver.drop import vonnegut_factor
 
 __all__ = [
@@ -51,11 +58,6 @@ __all__ = [
     "trend_test",
 ]
 
-#: A slope is a trend when its two-sided p-value is below this...
-TREND_P_VALUE = 0.01
-#: ...and it changes Γ by at least this fraction across the measured range (smaller changes are
-#: within the per-frame method's accuracy and are not called a trend however significant).
-TREND_MIN_REL = 0.005
 #: The full-contour Γ and the corrected Vonnegut Γ of a Young–Laplace shape agree; beyond this
 #: relative difference (median over the frames of a speed) the contour is not one.
 SHAPE_CONSISTENCY_REL = 0.01
@@ -86,101 +88,6 @@ class Check:
     def to_dict(self) -> dict[str, str]:
         """``{"name", "status", "text"}``."""
         return {"name": self.name, "status": self.status, "text": self.text}
-
-
-@dataclass(frozen=True)
-class TrendTest:
-    """A weighted straight line through ``(x_i, Γ_i)`` and whether its slope is a trend.
-
-    Attributes
-    ----------
-    variable : str
-        What ``x`` is (``"omega_rad_s"``, ``"time_s"``).
-    slope : float
-        dΓ/dx (Γ's unit per x's unit).
-    slope_err : float
-        Its 1-sigma error, from the error bars, inflated by the line's own Birge ratio when the
-        points scatter beyond their bars around the line as well.
-    rel_change : float
-        ``slope × (x_max − x_min) / mean``: the relative change of Γ across the range.
-    p_value : float
-        Two-sided p-value of the slope (nan below 3 points).
-    significant : bool
-        ``p_value < TREND_P_VALUE`` and ``|rel_change| >= TREND_MIN_REL``.
-    n_points : int
-    """
-
-    variable: str
-    slope: float
-    slope_err: float
-    rel_change: float
-    p_value: float
-    significant: bool
-    n_points: int
-
-    def to_dict(self) -> dict[str, object]:
-        """The fields as a JSON-ready dict."""
-        return {
-            "variable": self.variable,
-            "slope": self.slope,
-            "slope_err": self.slope_err,
-            "rel_change": self.rel_change,
-            "p_value": self.p_value,
-            "significant": self.significant,
-            "n_points": self.n_points,
-        }
-
-
-def _weights(errors: np.ndarray) -> np.ndarray:
-    """1/σ² where every σ is a positive number; equal weights otherwise."""
-    if errors.size and np.all(np.isfinite(errors)) and np.all(errors > 0):
-        return 1.0 / errors**2
-    return np.ones_like(errors)
-
-
-def trend_test(
-    x: ArrayLike, values: ArrayLike, errors: ArrayLike, *, variable: str = "omega_rad_s"
-) -> TrendTest:
-    """Is there a trend of ``values`` with ``x``? A weighted straight-line fit and its slope.
-
-    Parameters
-    ----------
-    x, values, errors : array_like
-        One entry per point; ``errors`` are 1-sigma (equal weights when one is missing).
-    variable : str, keyword-only
-        Name of ``x`` for the result.
-
-    Returns
-    -------
-    TrendTest
-        With nan slope and ``significant`` False below 3 points or when ``x`` does not vary.
-    """
-    from scipy import special  # lazy (see solver.law_table); scipy.stats: slower still
-
-    x, y, err = (np.asarray(a, dtype=float) for a in (x, values, errors))
-    n = int(x.size)
-    if n < 3 or np.ptp(x) <= 0:
-        return TrendTest(variable, math.nan, math.nan, math.nan, math.nan, False, n)
-    w = _weights(err)
-    weighted = bool(np.all(np.isfinite(err)) and np.all(err > 0))
-    xm = np.sum(w * x) / np.sum(w)
-    ym = np.sum(w * y) / np.sum(w)
-    sxx = np.sum(w * (x - xm) ** 2)
-    slope = float(np.sum(w * (x - xm) * (y - ym)) / sxx)
-    chi2_line = float(np.sum(w * (y - ym - slope * (x - xm)) ** 2))
-    scale2 = chi2_line / (n - 2)
-    if weighted:
-        scale2 = max(scale2, 1.0)  # the bars set the scale unless the points exceed them
-    slope_err = float(math.sqrt(scale2 / sxx))
-    t = slope / slope_err if slope_err > 0 else math.inf
-    # with a scale from the residuals, the slope's t has n - 2 degrees of freedom
-    if not weighted or scale2 > 1.0:
-        p = float(2.0 * special.stdtr(n - 2, -abs(t)))  # t(n - 2).sf
-    else:
-        p = float(2.0 * special.ndtr(-abs(t)))  # norm.sf
-    rel = float(slope * np.ptp(x) / ym) if ym != 0 else math.nan
-    significant = bool(p < TREND_P_VALUE and abs(rel) >= TREND_MIN_REL)
-    return TrendTest(variable, slope, slope_err, rel, p, significant, n)
 
 
 def index_sensitivity(aspect_ratio: ArrayLike) -> np.ndarray:
@@ -274,7 +181,7 @@ def refractive_index_hypothesis(
     nan = math.nan
     if x.size < 3 or not np.all(np.isfinite(s)) or spread <= 0:
         return IndexHypothesis(nan, nan, nan, nan, spread)
-    w = _weights(err)
+    w = weights_of(err)
     sm = np.sum(w * s) / np.sum(w)
     design = np.column_stack([np.ones_like(s), s - sm])
     sw = np.sqrt(w)
@@ -330,6 +237,12 @@ class DropEvidence:
         Recordings left out because Γ never reached a plateau.
     refractive_index : float
         The index used.
+    wall_ratio : float
+        The capillary walls' separation over ``n × D / pixel_size_um`` (nan when the walls were
+        not seen or the diameter not given): :mod:`sdt_pipeline.wall_check`.
+    walls_agree : bool
+        Whether that ratio is within the walls check's tolerance (the walls confirm ``n``, the
+        pixel size and the diameter together).
     """
 
     omega_trend: TrendTest
@@ -342,6 +255,8 @@ class DropEvidence:
     volume_spread_rel: float
     not_equilibrated: tuple[str, ...]
     refractive_index: float
+    wall_ratio: float = math.nan
+    walls_agree: bool = False
 
     @property
     def inconsistent(self) -> bool:
@@ -413,7 +328,30 @@ def _equilibrium_check(ev: DropEvidence) -> Check:
     return Check("equilibrium", status, " ".join(parts))
 
 
+def _walls_index_check(ev: DropEvidence) -> Check | None:
+    """The walls' evidence on ``n``, weighed before any shape-based hypothesis (None: no walls)."""
+    r = ev.wall_ratio
+    if not math.isfinite(r):
+        return None
+    found = f"the capillary walls are {r:.4g}× n × D / pixel_size_um"
+    if ev.walls_agree:
+        return Check(
+            "refractive_index",
+            "ok",
+            f"Confirmed by the walls: {found}, so n = {ev.refractive_index:.4g} (with the pixel "
+            "size and the diameter) is not the cause of a trend.",
+        )
+    return Check(
+        "refractive_index",
+        "warning",
+        f"The walls disagree: {found}; n = {ev.refractive_index * r:.4g} would fit them (or "
+        "the pixel size, or the capillary diameter, is wrong): see the walls check.",
+    )
+
+
 def _index_check(ev: DropEvidence) -> Check:
+    if (walls := _walls_index_check(ev)) is not None:
+        return walls
     h, trend = ev.index, ev.inconsistent
     s_text = f"d ln Γ/d ln n varies by {h.sensitivity_spread:.2g} across these L/D"
     if not math.isfinite(h.sensitivity_spread) or ev.aspect_ratio.size < 3:

@@ -21,8 +21,8 @@ identification: the recording adds ``recording, rpm, omega_rad_s, frame, time_s`
   beyond the edge, the background's, since a saturated core is harmless), ``contrast`` (a
   bright object: peak / (peak + background); a silhouette: rim depth / background), ``snr``,
   ``edge_sigma_px``, ``n_edge_points``; the capillary axis ``wall_row_px, wall_col_px,
-  wall_angle_deg, wall_separation_px`` (as for beads: :func:`~.frame.frame_wall_options`
-  applies to these rows);
+  wall_angle_deg, wall_separation_px`` and the lines seen ``wall_lines_separation_px`` (as
+  for beads: :func:`~.frame.frame_wall_options` applies to these rows);
 - Γ: ``Gamma_mN_m`` and ``Gamma_err_mN_m`` (by ``method``), ``Gamma_vonnegut_mN_m`` (raw
   Vonnegut ``Δρ ω² (D/2)³ / 4``), ``Gamma_vonnegut_corrected_mN_m`` (times ``f(L/D)``, from
   the measured L and D); the fit: ``yl_alpha``, ``yl_lambda``, ``yl_b_um`` (apex radius),
@@ -149,6 +149,7 @@ DROP_FRAME_COLUMNS = [
     "wall_col_px",
     "wall_angle_deg",
     "wall_separation_px",
+    "wall_lines_separation_px",
     "Gamma_mN_m",
     "Gamma_err_mN_m",
     "Gamma_vonnegut_mN_m",
@@ -225,20 +226,35 @@ def _find_walls(
     imaging: str,
     capillary_diameter_mm: float | None,
     nominal: float,
-) -> WallAxis | None:
+) -> tuple[WallAxis | None, float]:
+    """The walls (at ``n D`` when the diameter is given), and the separation (px) of the wall
+    lines seen: searched once more without ``n D`` when it rejects every pair, for the record
+    only (the settings may be wrong: :func:`sdt_pipeline.checks.check_walls` compares), as a
+    bead's (:mod:`~sdt_pipeline.measure.frame`)."""
     vertical = abs(np.sin(nominal)) > np.sqrt(0.5)
     expected = None
     if capillary_diameter_mm is not None:
         expected = optics.refractive_index * capillary_diameter_mm * 1e3 / optics.pixel_size_um
-    dark = imaging == "brightfield"
-    walls = find_walls(
-        image, seg, vertical=vertical, expected_separation_px=expected, dark_lines=dark
-    )
-    if walls is None and optics.axis == "auto":
+
+    def search(separation: float | None) -> WallAxis | None:
+        dark = imaging == "brightfield"
         walls = find_walls(
-            image, seg, vertical=not vertical, expected_separation_px=expected, dark_lines=dark
+            image, seg, vertical=vertical, expected_separation_px=separation, dark_lines=dark
         )
-    return walls
+        if walls is None and optics.axis == "auto":
+            walls = find_walls(
+                image,
+                seg,
+                vertical=not vertical,
+                expected_separation_px=separation,
+                dark_lines=dark,
+            )
+        return walls
+
+    walls = lines = search(expected)
+    if walls is None and expected is not None:
+        lines = search(None)
+    return walls, (np.nan if lines is None else lines.separation_px)
 
 
 def _ceiling(image: np.ndarray, seg: Segmentation, imaging: str) -> float:
@@ -273,7 +289,8 @@ def _drop_edges(
         return _DropEdges(row, None, walls, nominal, False)
     seg, wall_contact = _segment(image, optics, imaging, walls, nominal, residual)
     if walls is None and find_axis and seg.found:
-        walls = _find_walls(image, seg, optics, imaging, capillary_diameter_mm, nominal)
+        walls, lines_px = _find_walls(image, seg, optics, imaging, capillary_diameter_mm, nominal)
+        row["wall_lines_separation_px"] = lines_px
     if walls is not None and np.isfinite(walls.angle_rad):
         nominal = walls.angle_rad
     row["snr"] = seg.snr if seg.found else 0.0

@@ -20,7 +20,7 @@ from collections.abc import Sequence
 import numpy as np
 import pandas as pd
 
-from sdt_pipeline import __version__, flags
+from sdt_pipeline import __version__, checks, flags
 from sdt_pipeline.errors import SDTError
 from sdt_pipeline.fit.drop import DropFitResult, fit_drop
 from sdt_pipeline.io import atomic_write_json, atomic_write_text
@@ -41,8 +41,15 @@ from sdt_pipeline.pipeline.cache import (
 from sdt_pipeline.pipeline.drop_overlays import write_drop_overlays
 from sdt_pipeline.pipeline.plan import AnalyzeOptions, BeadPlan
 from sdt_pipeline.pipeline.run import RunIdentity
-from sdt_pipeline.pipeline.status import NEUTRAL_FLAGS, Issue, status_of, worth_changing
+from sdt_pipeline.pipeline.status import (
+    NEUTRAL_FLAGS,
+    Issue,
+    check_issues,
+    status_of,
+    worth_changing,
+)
 from sdt_pipeline.report_drop import DropCurve, DropReport, render_drop_html
+from sdt_pipeline.wall_check import WALL_WARN_REL, WallEvidence, wall_evidence
 from solver.drop_model import DropModel
 
 __all__ = ["DROP_SOLVER", "finish_drop", "finish_drop_cached", "is_drop"]
@@ -113,8 +120,11 @@ def finish_drop(
     measurements = aggregate_drop_recordings(frames, experiment=bead.experiment)
     measurements = outputs.write_measurements(bead, measurements)
     written = ("frames.csv", "measurements.csv")
+    issues += check_issues(checks.check_drop(frames, measurements, bead.experiment))
+    if failures := [i.text for i in issues if i.severity == "failure"]:
+        return _failed(bead, "; ".join(failures), issues, measurements, frames, written=written)
     try:
-        result = _fit(bead, measurements)
+        result = _fit(bead, measurements, wall_evidence(frames, bead.experiment))
     except SDTError as exc:
         return _failed(bead, str(exc), issues, measurements, frames, written=written)
     issues += _speed_issues(measurements) + _result_issues(result)
@@ -138,10 +148,12 @@ def finish_drop(
     return BeadOutcome(bead.name, status, row["message"], row, texts, tuple(issues))
 
 
-def _fit(bead: BeadPlan, measurements: pd.DataFrame) -> DropFitResult:
+def _fit(bead: BeadPlan, measurements: pd.DataFrame, walls: WallEvidence | None) -> DropFitResult:
     optics, sample = bead.experiment.optics, bead.experiment.sample
     return fit_drop(
         measurements,
+        wall_ratio=math.nan if walls is None else walls.ratio,
+        walls_agree=walls is not None and abs(walls.ratio - 1.0) <= WALL_WARN_REL,
         delta_rho_kg_m3=sample.delta_rho_kg_m3,
         delta_rho_err_kg_m3=sample.delta_rho_err_kg_m3,
         refractive_index=optics.refractive_index,

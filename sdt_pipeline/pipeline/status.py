@@ -160,7 +160,7 @@ def fit_issues(result: FitResult) -> list[Issue]:
 class Finding(Protocol):
     """A result of a check of the settings against the images (``sdt_pipeline.checks``)."""
 
-    check: str
+    kind: str
     severity: str  # "warning" | "failure"
     message: str
     keys: tuple[str, ...]
@@ -169,7 +169,7 @@ class Finding(Protocol):
 def check_issues(findings: Iterable[Finding]) -> list[Issue]:
     """Issues of the checks of the settings against the images (their severity kept)."""
     return [
-        Issue(str(f.message), str(f.severity), str(f.message), f"check:{f.check}") for f in findings
+        Issue(str(f.message), str(f.severity), str(f.message), f"check:{f.kind}") for f in findings
     ]
 
 

@@ -223,7 +223,11 @@ def _read_opencv_image(path: Path) -> np.ndarray:
     if path.stat().st_size == 0:
         raise RecordingError(f"{path}: empty file (0 bytes)")
     with NativeStderr(path) as stderr:
-        data = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
+        try:
+            data = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
+        except cv2.error as exc:  # OpenCV refuses some files by raising (e.g. > 2^30 pixels)
+            reason = str(exc).strip().splitlines()[-1].split("error: ")[-1]
+            raise RecordingError(f"{path}: cannot be decoded as an image ({reason})") from None
     if data is None:
         raise RecordingError(f"{path}: cannot be read as an image{_said(stderr.text)}")
     if data.ndim == 3:  # OpenCV gives BGR(A); make it RGB(A) like tifffile
@@ -333,7 +337,8 @@ def frame_files(folder: str | Path) -> FolderFrames:
 
 
 def _iter_folder(path: Path, files: tuple[Path, ...]) -> Iterator[np.ndarray | FrameRead]:
-    """The frames (``files``) of a frame folder; a file that cannot be read is one lost frame."""
+    """The frames (``files``) of a frame folder; a file that cannot be read is one lost frame,
+    whatever its decoder raises (a decoder's refusal, out of memory, a library's own error)."""
     if not files:
         raise RecordingError(f"{path}: the folder holds no PNG/TIFF/BMP image")
     pick = _ChannelPicker(path)
@@ -342,6 +347,10 @@ def _iter_folder(path: Path, files: tuple[Path, ...]) -> Iterator[np.ndarray | F
             frame = pick(READERS[f.suffix.lower()].image(f))
         except RecordingError as exc:
             yield FrameRead(i, None, "unreadable", str(exc))
+            continue
+        except Exception as exc:  # any decoder failure costs one frame only
+            reason = f"{f}: cannot be decoded ({type(exc).__name__}: {exc})"
+            yield FrameRead(i, None, "unreadable", reason)
             continue
         yield frame
 
