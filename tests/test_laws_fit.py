@@ -93,10 +93,10 @@ def test_neo_hookean_data_auto_chooses_neo_hookean_or_says_indistinguishable():
     cmp = r.law_comparison
     assert r.law == "neo-hookean" == cmp.chosen
     if len(cmp.indistinguishable) > 1:
-        text = next(w for w in r.warnings if "cannot tell the elastic laws apart" in w)
-        assert "the simplest, neo-hookean, is reported" in text
+        found = next(f for f in r.findings if f.kind == "laws_indistinguishable")
+        assert "the simplest, neo-hookean, is reported" in found.message
         assert r.G0_sys_err_Pa >= cmp.G0_spread_Pa > 0  # the spread is in the errors
-        assert diagnostics.classify_fit_warning(text).severity == "info"
+        assert found.severity == "info"
     nh = fit_series(omega, d, err, **KW)
     assert r.G0_Pa == pytest.approx(nh.G0_Pa, rel=1e-9)
 
@@ -104,12 +104,15 @@ def test_neo_hookean_data_auto_chooses_neo_hookean_or_says_indistinguishable():
 def test_neo_hookean_fit_of_a_stiffening_bead_warns_and_suggests_auto():
     omega, d, err = series("gent", {"Jm": 6.0}, seed=2)
     r = fit_series(omega, d, err, **KW)
-    text = next(w for w in r.warnings if "neo-Hookean law does not describe" in w)
-    assert 'law="auto"' in text
-    kind = diagnostics.classify_fit_warning(text)
-    assert kind.name == "law_inadequate" and kind.severity == "warning"
+    found = next(f for f in r.findings if f.kind == "law_inadequate")
+    assert "neo-Hookean law does not describe" in found.message and 'law="auto"' in found.message
+    assert found.severity == "warning"
+    # the misfit is in the errors: the best law's G0 and Γ within them
+    misfit = next(f for f in r.findings if f.kind == "law_misfit")
+    assert misfit.severity == "warning" and "--law auto" in misfit.message
+    assert within(r.G0_Pa, 8.0, r.G0_err_Pa) and within(r.Gamma_N_m, 0.02, r.Gamma_err_N_m)
     auto = fit_series(omega, d, err, law="auto", **KW)
-    assert not any("neo-Hookean law does not describe" in w for w in auto.warnings)
+    assert not any(f.kind in ("law_inadequate", "law_misfit") for f in auto.findings)
 
 
 @pytest.mark.parametrize(

@@ -176,8 +176,21 @@ def test_steady_state_detection():
     assert not df["steady"][:4].any() and df["steady"][5:].all()
     flat = frame_rows(9000, 2.0 + 1e-4 * rng.standard_normal(12))
     assert flat["steady"].all()
-    few = frame_rows(9000, [1.5, 2.0, 2.0])
-    assert few["steady"].all()  # too few frames to tell
+    assert frame_rows(9000, [1.5])["steady"].all()  # one frame: nothing to tell
+
+
+@pytest.mark.parametrize(
+    ("d", "steady"),
+    [
+        ([2.0, 2.0001, 1.9999], [True] * 3),  # 3 frames agreeing to 1e-4: steady
+        ([2.0, 2.0001, 1.9999, 2.0], [True] * 4),
+        ([1.5, 2.0, 2.0], [False, True, True]),  # a transient still told from 3 frames
+        ([1.43, 1.64, 1.857, 1.8569], [False, False, True, True]),  # sdt-synth's 4 frames
+        ([1.43, 1.64, 1.857], [False] * 3),  # one settled frame: not steady
+    ],
+)
+def test_three_or_four_frames_that_agree_are_steady(d, steady):
+    assert list(frame_rows(9000, d)["steady"]) == steady
 
 
 def test_aggregate_flags_and_bead_R0():

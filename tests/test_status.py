@@ -14,9 +14,16 @@ import pytest
 
 from sdt_pipeline import pipeline
 from sdt_pipeline.cli import analyze
+from sdt_pipeline.findings import Finding
 from sdt_pipeline.fit import diagnostics
 from sdt_pipeline.pipeline import bead as bead_module
-from sdt_pipeline.pipeline.status import Issue, flags_markdown, speed_issues, status_of
+from sdt_pipeline.pipeline.status import (
+    Issue,
+    flags_markdown,
+    issue_of,
+    speed_issues,
+    status_of,
+)
 
 ROOT = Path(__file__).resolve().parents[1]
 FIT_SOURCES = "\n".join(p.read_text() for p in (ROOT / "sdt_pipeline" / "fit").rglob("*.py"))
@@ -26,31 +33,28 @@ CHI2_WARNING = (
 )
 
 
-def test_every_fit_warning_kind_is_in_the_fit_sources():
-    for kind in diagnostics.FIT_WARNING_KINDS:
-        assert kind.marker in FIT_SOURCES, kind.name
-        assert kind.severity in diagnostics.SEVERITIES
-    markers = [k.marker for k in diagnostics.FIT_WARNING_KINDS]
-    assert len(set(markers)) == len(markers)
+CHI2_FINDING = Finding("chi2_large", "warning", CHI2_WARNING, (), "chi²/dof = 40 (errors ×6.3)")
 
 
-@pytest.mark.parametrize(
-    ("text", "severity"),
-    [
-        (CHI2_WARNING, "warning"),
-        ("the fit is at the largest beta of the model (12): Gamma is only a lower", "warning"),
-        ("only 3 points enter the fit of 2 parameters (1 degree(s) of freedom)", "info"),
-        ("chi²/dof = 0.01 is improbably small (p = 0.001): the points scatter", "info"),
-        ("a warning nobody classified", "warning"),
-    ],
-)
-def test_fit_warnings_are_classified(text, severity):
-    assert diagnostics.classify_fit_warning(text).severity == severity
+def test_every_fit_finding_kind_is_made_in_the_fit_sources():
+    """Each kind of FIT_FINDING_KINDS is made in the fit's sources with its severity."""
+    for kind, severity in diagnostics.FIT_FINDING_KINDS.items():
+        assert re.search(rf'Finding\(\s*"{kind}",\s*"{severity}"', FIT_SOURCES), kind
+        assert severity in diagnostics.SEVERITIES
+    made = set(re.findall(r'Finding\(\s*"(\w+)"', FIT_SOURCES))
+    assert made == set(diagnostics.FIT_FINDING_KINDS)
 
 
-def test_short_form_of_a_fit_warning_has_its_numbers():
-    result = type("R", (), {"reduced_chi2": 40.0, "stat_error_scale": 6.32})()
-    assert diagnostics.short_fit_warning(CHI2_WARNING, result) == "chi²/dof = 40 (errors ×6.3)"
+def test_a_status_follows_the_severity_of_the_record_not_its_words():
+    """The same words, severity "info": no warning; reworded, severity "warning": a warning."""
+    quiet = Finding("chi2_large", "info", CHI2_WARNING)
+    loud = Finding("whatever", "warning", "something reworded entirely")
+    assert issue_of(quiet, "fit").severity == "info" and issue_of(loud, "fit").severity == "warning"
+    assert status_of([issue_of(quiet, "fit")]) == "fitted"
+    assert status_of([issue_of(loud, "fit")]) == "fitted_with_warnings"
+    assert issue_of(CHI2_FINDING, "fit").terminal == "chi²/dof = 40 (errors ×6.3)"
+    with pytest.raises(ValueError, match="severity"):
+        Finding("x", "severe", "m")
 
 
 @pytest.mark.parametrize(
@@ -134,7 +138,7 @@ def _scaled_chi2_fit(monkeypatch, bead_name: str) -> None:
             return result
         return dataclasses.replace(
             result,
-            warnings=(*result.warnings, CHI2_WARNING),
+            findings=(*result.findings, CHI2_FINDING),
             reduced_chi2=40.0,
             stat_error_scale=6.32,
         )
@@ -177,7 +181,7 @@ def test_strict_passes_plain_fitted_beads(sample, copied_run, capsys):
 
 def test_a_failed_check_fails_the_bead_with_its_message(sample, copied_run, monkeypatch, capsys):
     message = "[sample] R0_um = 1600 µm but the bead's volume gives R0 = 800.0 µm"
-    finding = type("Finding", (), {"check": "R0", "severity": "failure", "message": message})
+    finding = Finding("R0", "failure", message)
 
     def check_bead(frames_df, rpm_df, experiment, r0):
         return [finding] if frames_df["recording"].iloc[0].startswith("B2") else []

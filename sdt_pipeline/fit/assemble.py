@@ -15,6 +15,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from sdt_pipeline.findings import Finding
 from sdt_pipeline.fit.diagnostics import FitFigures, diagnose
 from sdt_pipeline.fit.inputs import FitInputs, MeasuredSeries
 from sdt_pipeline.fit.models import ElasticModel, LawSpec
@@ -35,7 +36,13 @@ from sdt_pipeline.fit.uncertainty import (
 __all__ = ["Optimum", "assemble_result"]
 
 #: The warning when the Jacobian is singular.
-_DEGENERATE = "the fit is degenerate (G0 and Gamma cannot be separated by these points)"
+_DEGENERATE = Finding(
+    "degenerate",
+    "warning",
+    "the fit is degenerate (G0 and Gamma cannot be separated by these points)",
+    (),
+    "G0 and Γ cannot be separated",
+)
 
 
 @dataclass(frozen=True, eq=False)
@@ -56,7 +63,7 @@ class Optimum:
         The points of the series in the fit.
     predict : callable
         The fitted curve ``d(omega)`` (vectorised, rad/s).
-    warnings : tuple of str
+    findings : tuple of Finding
         The method's own warnings so far (the diagnostics follow them).
     cov_override : ndarray, optional
         The method's own covariance of (ln G0, beta) from the error bars (else the Jacobian's).
@@ -78,7 +85,7 @@ class Optimum:
     beta: float
     used: np.ndarray
     predict: Callable[[np.ndarray], np.ndarray]
-    warnings: tuple[str, ...]
+    findings: tuple[Finding, ...]
     cov_override: np.ndarray | None = None
     law: LawSpec = field(default_factory=LawSpec)
     law_values: tuple[float, ...] = ()
@@ -88,7 +95,7 @@ class Optimum:
 def assemble_result(opt: Optimum, series: MeasuredSeries, inputs: FitInputs) -> FitResult:
     """Errors, intervals, chi² and diagnostics of ``opt``; the method adds its own fields
     (``dataclasses.replace``)."""
-    warnings = list(opt.warnings)
+    warnings = list(opt.findings)
     problem, u, beta = opt.problem, opt.u, opt.beta
     R0 = inputs.R0_m
     d_fit_all = opt.predict(series.omega_rad_s)
@@ -187,7 +194,7 @@ def assemble_result(opt: Optimum, series: MeasuredSeries, inputs: FitInputs) -> 
         normalized_residuals=norm,
         alpha=alpha_all,
         used=opt.used,
-        warnings=tuple(warnings),
+        findings=tuple(warnings),
         law=law.law,
         law_params=law.values,
         law_params_err=law.errors,

@@ -18,6 +18,7 @@ from dataclasses import replace
 import numpy as np
 
 import solver
+from sdt_pipeline.findings import Finding
 from sdt_pipeline.fit import laws
 from sdt_pipeline.fit.assemble import Optimum, assemble_result
 from sdt_pipeline.fit.inputs import FitInputs, FitMethod, FitOptions, MeasuredSeries
@@ -49,7 +50,10 @@ def fit_forward(series: MeasuredSeries, inputs: FitInputs, options: FitOptions) 
     ``law_params``, ``fe_check``, ``fe_mesh``."""
     if options.law == laws.AUTO:
         return laws.compare_laws(series, inputs, options, fit_one=fit_one_law)
-    return fit_one_law(series, inputs, options)
+    result = fit_one_law(series, inputs, options)
+    if options.model is None and any(f.kind == "law_inadequate" for f in result.findings):
+        return laws.with_misfit_systematic(result, series, inputs, options, fit_one=fit_one_law)
+    return result
 
 
 def fit_one_law(
@@ -135,7 +139,7 @@ def _fit(
         beta=beta,
         used=np.ones(series.aspect_ratio.size, dtype=bool),
         predict=predict,
-        warnings=tuple(warnings),
+        findings=tuple(warnings),
         law=law,
         law_values=tuple(law_values),
         suggest_law_auto=suggest_law_auto,
@@ -143,12 +147,13 @@ def _fit(
     return replace(assemble_result(optimum, series, inputs), fe_check=check, _contour=contour)
 
 
-def _table_range_warnings(model: ElasticModel, d: np.ndarray) -> list[str]:
+def _table_range_warnings(model: ElasticModel, d: np.ndarray) -> list[Finding]:
     if math.isfinite(model.d_max) and d.max() > model.d_max:
-        return [
+        message = (
             f"the largest measured d ({d.max():.3g}) is beyond the model table's range"
             f" (d <= {model.d_max:.3g}); such points cannot be matched"
-        ]
+        )
+        return [Finding("beyond_table", "warning", message, (), "d beyond the model table")]
     return []
 
 
@@ -168,7 +173,7 @@ def check_against_fe(
     *,
     noise: float,
     mesh: str | int | None,
-    warnings: list[str],
+    warnings: list[Finding],
 ) -> FECheck | None:
     """One DOLFINx sweep through the fitted alphas at the fitted beta, against ``model``.
 
@@ -186,16 +191,20 @@ def check_against_fe(
             delta_rho_kg_m3=inputs.delta_rho_kg_m3,
         )
     except solver.SolverConvergenceError as exc:
-        warnings.append(f"the direct FE check at the optimum did not converge: {exc}")
+        message = f"the direct FE check at the optimum did not converge: {exc}"
+        short = "the DOLFINx check at the optimum did not converge"
+        warnings.append(Finding("fe_check_failed", "warning", message, (), short))
         return None
     d_tab = model.d(sol.alpha, params[1])
     diff = float(np.max(np.abs(sol.aspect_ratio - d_tab)))
     if diff > FE_TABLE_DIFF_FRACTION * noise:
-        warnings.append(
+        message = (
             f"the model table differs from the direct FE solution by up to {diff:.2g} in d at"
             f" the optimum, not small against the scatter of the data ({noise:.2g}): the"
             " table's interpolation (or the FE mesh) biases this fit; rebuild the table finer"
         )
+        short = "the DOLFINx check disagrees with the model table"
+        warnings.append(Finding("fe_check_differs", "warning", message, (), short))
     return FECheck(
         omega_rad_s=series.omega_rad_s.copy(),
         alpha=sol.alpha.copy(),

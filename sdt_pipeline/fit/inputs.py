@@ -19,6 +19,7 @@ import pandas as pd
 from numpy.typing import ArrayLike
 
 from sdt_pipeline.errors import FitInputError, InputTableError
+from sdt_pipeline.findings import Finding
 from sdt_pipeline.fit.models import ElasticModel, ElasticSource, cauchy_number
 from sdt_pipeline.physics import omega_from_rpm
 
@@ -172,7 +173,7 @@ class MeasuredSeries:
         Whether every point has an error (else equal weights, the scatter setting the scale).
     sigma : ndarray
         The errors the weights use: ``aspect_ratio_err``, or ones when unweighted.
-    notes : tuple of str
+    notes : tuple of Finding
         Warnings about the input (missing errors).
     source : str
         Name of the input in messages.
@@ -183,7 +184,7 @@ class MeasuredSeries:
     aspect_ratio_err: np.ndarray
     weighted: bool
     sigma: np.ndarray
-    notes: tuple[str, ...]
+    notes: tuple[Finding, ...]
     source: str
 
 
@@ -224,10 +225,12 @@ def _series_from_table(data: pd.DataFrame, *, source: str) -> MeasuredSeries:
     missing = np.flatnonzero(np.isnan(err))
     if 0 < missing.size < err.size:
         rows = ", ".join(str(i + 1) for i in missing)
-        notes.append(
+        message = (
             f"aspect_ratio_err is missing for {missing.size} of {err.size} points (rows {rows}):"
             " all points were fitted with equal weights, the residual scatter setting the errors"
         )
+        short = "equal weights (error bars missing for some speeds)"
+        notes.append(Finding("equal_weights", "warning", message, (), short))
     return MeasuredSeries(
         omega_rad_s=omega,
         aspect_ratio=d,

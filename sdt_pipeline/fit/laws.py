@@ -30,6 +30,7 @@ import numpy as np
 
 import solver
 from sdt_pipeline.errors import FitError, FitInputError
+from sdt_pipeline.findings import Finding
 from sdt_pipeline.fit.inputs import FitInputs, FitOptions, MeasuredSeries
 from sdt_pipeline.fit.result import FitResult, LawComparison, LawFit
 from solver.law_table import LAW_GRIDS, LawTable
@@ -45,6 +46,7 @@ __all__ = [
     "compare_laws",
     "fixed_law_params",
     "law_table",
+    "with_misfit_systematic",
 ]
 
 #: The ``law`` option's value that compares every law.
@@ -226,6 +228,60 @@ def _with_comparison(result: FitResult, comparison: LawComparison) -> FitResult:
         G0_err_Pa=math.hypot(result.G0_err_Pa, dG0),
         Gamma_sys_err_N_m=math.hypot(result.Gamma_sys_err_N_m, dGamma),
         Gamma_err_N_m=math.hypot(result.Gamma_err_N_m, dGamma),
-        warnings=(*result.warnings, comparison.verdict),
+        findings=(*result.findings, _verdict_finding(comparison)),
         law_comparison=comparison,
+    )
+
+
+def _verdict_finding(comparison: LawComparison) -> Finding:
+    """The comparison's verdict as a finding (informative: its spread is in the errors)."""
+    if len(comparison.indistinguishable) > 1:
+        short = "the laws are indistinguishable (model spread in the errors)"
+        return Finding("laws_indistinguishable", "info", comparison.verdict, (), short)
+    return Finding("law_chosen", "info", comparison.verdict, (), "law chosen by AIC")
+
+
+def with_misfit_systematic(
+    result: FitResult,
+    series: MeasuredSeries,
+    inputs: FitInputs,
+    options: FitOptions,
+    *,
+    fit_one: FitOne,
+) -> FitResult:
+    """A fit whose law does not describe the data (its ``law_inadequate`` finding), with the
+    misfit in its errors: every law is fitted (:func:`compare_laws`, no FE check), and when
+    another has a smaller AIC, the differences of G0 and Γ to its fit are added in
+    quadrature to the systematic errors as a model-misfit systematic (a warning says so and
+    which law fits best). ``result`` unchanged when no law does better or none can be fitted.
+    """
+    auto = replace(options, law=AUTO, law_params={}, fe_check=False)
+    try:
+        best = compare_laws(series, inputs, auto, fit_one=fit_one).law_comparison
+    except FitError:
+        return result
+    top = min(best.fits, key=lambda f: f.aic)
+    gain = aic(result) - top.aic
+    if (top.law == result.law and top.result.law_params == result.law_params) or gain <= 0:
+        return result
+    r = top.result
+    dG0, dGamma = abs(r.G0_Pa - result.G0_Pa), abs(r.Gamma_N_m - result.Gamma_N_m)
+    params = "".join(f", {k} = {v:.3g}" for k, v in r.law_params.items())
+    message = (
+        f"model misfit: of the laws compared (--law auto), {top.law}{params} fits best (AIC"
+        f" lower by {gain:.3g}) with G0 = {r.G0_Pa:.4g} Pa and Gamma = {r.Gamma_mN_m:.4g} mN/m;"
+        f" the differences (G0 {dG0:.2g} Pa, Gamma {1e3 * dGamma:.2g} mN/m) are included in"
+        " the systematic errors as a model-misfit systematic; fit with --law auto"
+    )
+    short = f"model misfit in the errors ({top.law} fits better: --law auto)"
+    return replace(
+        result,
+        G0_sys_err_Pa=math.hypot(result.G0_sys_err_Pa, dG0),
+        G0_err_Pa=math.hypot(result.G0_err_Pa, dG0),
+        Gamma_sys_err_N_m=math.hypot(result.Gamma_sys_err_N_m, dGamma),
+        Gamma_err_N_m=math.hypot(result.Gamma_err_N_m, dGamma),
+        findings=(
+            *result.findings,
+            Finding("law_misfit", "warning", message, ("model.law",), short),
+        ),
     )

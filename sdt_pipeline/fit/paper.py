@@ -20,6 +20,7 @@ from numpy.typing import ArrayLike
 
 import solver
 from sdt_pipeline.errors import FitError, FitInputError
+from sdt_pipeline.findings import Finding
 from sdt_pipeline.fit.assemble import Optimum, assemble_result
 from sdt_pipeline.fit.inputs import (
     MIN_POINTS,
@@ -195,15 +196,17 @@ def paper_bias(
     return line.G0 / G0 - 1.0, (line.beta * line.G0) / (beta * G0) - 1.0 if beta > 0 else math.nan
 
 
-def _bias_warnings(bias: tuple[float, float], rel_G0: float) -> list[str]:
+def _bias_warnings(bias: tuple[float, float], rel_G0: float) -> list[Finding]:
     if not abs(bias[0]) > rel_G0:  # nan: no warning
         return []
-    return [
+    message = (
         f"the straight line is only an approximation of the FE curve: on the model's"
         f" own curve at the fitted values this method returns G0 off by {bias[0]:+.1%}"
         f" and Gamma by {bias[1]:+.1%}, more than the statistical error"
         f" ({rel_G0:.1%} in G0); prefer method 'forward'"
-    ]
+    )
+    short = f"paper method biased by {bias[0]:+.1%} in G0"
+    return [Finding("paper_bias", "warning", message, ("method",), short)]
 
 
 def _used_points(series: MeasuredSeries, d_threshold: float) -> np.ndarray:
@@ -266,7 +269,7 @@ def fit_paper(series: MeasuredSeries, inputs: FitInputs, options: FitOptions) ->
         beta=beta,
         used=used,
         predict=predict,
-        warnings=tuple(warnings),
+        findings=tuple(warnings),
         cov_override=cov,
     )
     sA, sB = math.sqrt(cov_AB[0, 0]), math.sqrt(cov_AB[1, 1])

@@ -15,6 +15,8 @@ import pandas as pd
 from numpy.typing import ArrayLike
 
 from sdt_pipeline.errors import FitError
+from sdt_pipeline.findings import Finding
+from sdt_pipeline.fit.law_comparison import LawComparison, LawFit
 from sdt_pipeline.fit.models import cauchy_number
 from sdt_pipeline.physics import rpm_from_omega
 
@@ -145,8 +147,9 @@ class FitResult:
     paper_bias_G0_rel, paper_bias_Gamma_rel : float
         ``paper`` method: its relative error on the forward model's own curve at the fitted
         values (what the straight-line approximation costs here; nan when not computable).
-    warnings : tuple of str
-        Diagnostics in plain words.
+    findings : tuple of Finding
+        Diagnostics as records (kind, severity, message, keys), made where each arises;
+        :attr:`warnings` are their messages.
     fe_check : FECheck or None
         The direct DOLFINx check at the optimum, when it ran.
     law : str
@@ -202,7 +205,7 @@ class FitResult:
     paper_bias_Gamma_rel: float = math.nan
     stat_error_scale: float = 1.0
     aspect_ratio_rel_sys: float = 0.0
-    warnings: tuple[str, ...] = ()
+    findings: tuple[Finding, ...] = ()
     fe_check: FECheck | None = None
     law: str = "neo-hookean"
     law_params: dict[str, float] = field(default_factory=dict)
@@ -219,6 +222,11 @@ class FitResult:
             object.__setattr__(self, name, arr)
 
     # ---- derived quantities ----
+
+    @property
+    def warnings(self) -> tuple[str, ...]:
+        """The findings' messages, in order (fit.json's ``warnings``)."""
+        return tuple(f.message for f in self.findings)
 
     @property
     def Gamma_mN_m(self) -> float:
@@ -334,6 +342,7 @@ class FitResult:
             "paper_bias_G0_rel": self.paper_bias_G0_rel,
             "paper_bias_Gamma_rel": self.paper_bias_Gamma_rel,
             "warnings": list(self.warnings),
+            "findings": [f.to_dict() for f in self.findings],
             "points": self.points().to_dict(orient="list"),
             "fe_check": None if self.fe_check is None else self.fe_check.to_dict(),
         }
@@ -419,88 +428,3 @@ def _interval_text(lo: float, hi: float, scale: float = 1.0, fmt: str = ".4g") -
         return "unbounded" if not math.isfinite(v) else format(scale * v, fmt)
 
     return f"[{one(lo)}, {one(hi)}]"
-
-
-@dataclass(frozen=True, eq=False)
-class LawFit:
-    """One law's fit in a comparison: the fit, its number of fitted parameters, its AIC
-    (``chi2 + 2 k``) and the difference to the smallest."""
-
-    result: FitResult
-    n_fitted: int
-    aic: float
-    delta_aic: float
-
-    @property
-    def law(self) -> str:
-        """The law's name."""
-        return self.result.law
-
-    def to_dict(self, *, chosen: bool) -> dict:
-        """One entry of fit.json's ``law_comparison``."""
-        r = self.result
-        return {
-            "law": r.law,
-            "chosen": chosen,
-            "law_params": dict(r.law_params),
-            "law_params_err": dict(r.law_params_err),
-            "n_fitted_parameters": self.n_fitted,
-            "chi2": r.chi2,
-            "reduced_chi2": r.reduced_chi2,
-            "aic": self.aic,
-            "delta_aic": self.delta_aic,
-            "G0_Pa": r.G0_Pa,
-            "G0_err_Pa": r.G0_err_Pa,
-            "Gamma_mN_m": r.Gamma_mN_m,
-            "Gamma_err_mN_m": r.Gamma_err_mN_m,
-        }
-
-
-@dataclass(frozen=True, eq=False)
-class LawComparison:
-    """Every law fitted to one series, and which one the result reports.
-
-    Attributes
-    ----------
-    fits : tuple of LawFit
-        In the order of :data:`solver.laws.LAWS` (simplest first).
-    chosen : str
-        The law reported: the smallest AIC, or, when the data cannot tell the laws apart, the
-        simplest of those within the threshold of it.
-    indistinguishable : tuple of str
-        The laws within the threshold of the smallest AIC (the best included).
-    G0_spread_Pa, Gamma_spread_N_m : float
-        Half the range of G0 and Gamma across ``indistinguishable`` (0 when one law): the
-        model systematic, included in the reported errors.
-    verdict : str
-        The comparison in words.
-    """
-
-    fits: tuple[LawFit, ...]
-    chosen: str
-    indistinguishable: tuple[str, ...]
-    G0_spread_Pa: float
-    Gamma_spread_N_m: float
-    verdict: str
-
-    def fit(self, law: str) -> LawFit:
-        """The fit of ``law``."""
-        return next(f for f in self.fits if f.law == law)
-
-    def to_list(self) -> list[dict]:
-        """fit.json's ``law_comparison``: one entry per law."""
-        return [f.to_dict(chosen=f.law == self.chosen) for f in self.fits]
-
-    def report_lines(self) -> list[str]:
-        """The comparison as lines of :meth:`FitResult.report`."""
-        lines = ["  law comparison (AIC = chi2 + 2 k, the tables' accuracy with the errors):"]
-        for f in self.fits:
-            r = f.result
-            params = ", ".join(f"{k} = {v:.4g}" for k, v in r.law_params.items())
-            lines.append(
-                f"    {'*' if f.law == self.chosen else ' '} {f.law:14s} dAIC {f.delta_aic:7.2f}"
-                f"  chi2 {r.chi2:9.4g}  G0 {r.G0_Pa:8.4g} Pa  Gamma {r.Gamma_mN_m:8.4g} mN/m"
-                + (f"  ({params})" if params else "")
-            )
-        lines.append(f"    {self.verdict}")
-        return lines

@@ -232,10 +232,14 @@ def finish_recording(
 def mark_steady(frames_df: pd.DataFrame) -> pd.Series:
     """Which frames are past the transient that follows a change of speed.
 
-    The reference is the median aspect ratio of the last half of the usable frames; the
-    transient ends at the first of :data:`STEADY_RUN` consecutive frames inside the band
-    ``max(STEADY_NSIGMA × robust σ, STEADY_REL_TOL × reference)`` around it. When no such run
-    exists, no frame is steady; with fewer than :data:`MIN_FRAMES` usable frames, all are.
+    The reference is the median aspect ratio of the last half of the usable frames (at least
+    the last :data:`STEADY_RUN`); the transient ends at the first of :data:`STEADY_RUN`
+    consecutive frames inside the band ``max(STEADY_NSIGMA × robust σ, STEADY_REL_TOL ×
+    reference)`` around it. With fewer than :data:`MIN_FRAMES` usable frames the robust σ of so
+    short a tail is no noise estimate (a transient frame in it would widen the band), so the
+    band is ``STEADY_REL_TOL × reference`` alone: 3 or 4 frames that agree within it are
+    steady, and a transient before them is still told. When no run exists, no frame is steady;
+    with fewer than :data:`STEADY_RUN` usable frames, all are.
 
     Parameters
     ----------
@@ -249,13 +253,15 @@ def mark_steady(frames_df: pd.DataFrame) -> pd.Series:
     usable = frames_df["usable"].to_numpy(bool)
     steady = np.zeros(len(frames_df), bool)
     idx = np.nonzero(usable)[0]
-    if idx.size < MIN_FRAMES:
+    if idx.size < STEADY_RUN:
         steady[idx] = True  # too few frames to tell a transient (the speed: few_frames)
         return pd.Series(steady, index=frames_df.index)
     d = frames_df["aspect_ratio"].to_numpy(float)[idx]
-    tail = d[d.size // 2 :]
+    tail = d[min(d.size // 2, d.size - STEADY_RUN) :]
     ref = np.median(tail)
-    tol = max(STEADY_NSIGMA * robust_sigma(tail, centre=ref), STEADY_REL_TOL * ref)
+    tol = STEADY_REL_TOL * ref
+    if idx.size >= MIN_FRAMES:
+        tol = max(STEADY_NSIGMA * robust_sigma(tail, centre=ref), tol)
     inside = np.abs(d - ref) <= tol
     # the transient is the leading run before the first STEADY_RUN frames in a row in the band
     # (later isolated excursions are noise, and the medians downstream are robust to them)

@@ -180,7 +180,7 @@ def _speed_issues(measurements: pd.DataFrame) -> list[Issue]:
             issues.append(Issue(text, "warning", f"{rpm} left out ({', '.join(out)})", "speed"))
         elif shown := [w for w in words if w not in flags.INFORMATIVE_FLAGS]:
             worrying = [w for w in shown if w not in NEUTRAL_FLAGS]
-            short = f"{rpm} flagged {', '.join(worrying)}"
+            short = f"{rpm} flagged {', '.join(worrying or shown)}"
             severity = "warning" if worrying else "info"
             issues.append(Issue(f"{label}: flagged {', '.join(shown)}", severity, short, "speed"))
     return issues

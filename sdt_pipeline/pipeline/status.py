@@ -16,10 +16,12 @@ Every warning of a bead is an :class:`Issue` whose severity is set where it is m
 
 - ``"warning"`` (changes what a number is worth): a speed left out of the fit (an excluding
   flag, :data:`sdt_pipeline.flags.EXCLUDED_FLAGS`, or no steady frame); a speed flagged with a
-  word not in :data:`NEUTRAL_FLAGS`; a fit warning of severity "warning" (the classification of
+  word not in :data:`NEUTRAL_FLAGS`; a fit finding of severity "warning" (set where it is made,
   :mod:`sdt_pipeline.fit.diagnostics`: χ² improbably large and errors scaled by the Birge ratio,
-  a fit at the edge of the model's range, equal weights, Γ poorly constrained, the DOLFINx
-  check disagreeing...); a check of the settings against the images of severity "warning".
+  a law that does not describe the data, a fit at the edge of the model's range, equal
+  weights, Γ poorly constrained, the DOLFINx check disagreeing...); a check of the settings
+  against the images of severity "warning". Severities are never read from a message's words:
+  every warning is a :class:`~sdt_pipeline.findings.Finding` record (:func:`issue_of`).
 - ``"info"`` (the numbers stand as quoted): a recording skipped (unreadable, no rpm; the others
   are fitted and ``--strict`` counts it), an overlay not drawn, the flags of
   :data:`NEUTRAL_FLAGS`, the fit's informative warnings (few points, error bars larger than the
@@ -31,21 +33,20 @@ from __future__ import annotations
 
 from collections.abc import Iterable, Sequence
 from dataclasses import asdict, dataclass
-from typing import Protocol
 
 from sdt_pipeline import flags
+from sdt_pipeline.findings import Finding
 from sdt_pipeline.fit import FitResult
-from sdt_pipeline.fit.diagnostics import classify_fit_warning, short_fit_warning
 
 __all__ = [
     "NEUTRAL_FLAGS",
     "SEVERITIES",
     "STATUSES",
-    "Finding",
     "Issue",
     "check_issues",
     "fit_issues",
     "flags_markdown",
+    "issue_of",
     "speed_issues",
     "status_of",
     "worth_changing",
@@ -144,33 +145,21 @@ def speed_issues(
     return True, None
 
 
+def issue_of(finding: Finding, source: str) -> Issue:
+    """The :class:`Issue` of a finding made where its warning arose: its severity kept as it
+    was set there (never read from the wording); ``source`` is where it comes from (``fit``,
+    ``check``), the issue's ``kind`` ``source:finding.kind``."""
+    return Issue(finding.message, finding.severity, finding.terminal, f"{source}:{finding.kind}")
+
+
 def fit_issues(result: FitResult) -> list[Issue]:
-    """The fit's warnings, with the severity :mod:`sdt_pipeline.fit.diagnostics` gives them."""
-    return [
-        Issue(
-            w,
-            classify_fit_warning(w).severity,
-            short_fit_warning(w, result),
-            "fit",
-        )
-        for w in result.warnings
-    ]
-
-
-class Finding(Protocol):
-    """A result of a check of the settings against the images (``sdt_pipeline.checks``)."""
-
-    kind: str
-    severity: str  # "warning" | "failure"
-    message: str
-    keys: tuple[str, ...]
+    """The fit's findings (:attr:`FitResult.findings`), with the severity each was made with."""
+    return [issue_of(f, "fit") for f in result.findings]
 
 
 def check_issues(findings: Iterable[Finding]) -> list[Issue]:
     """Issues of the checks of the settings against the images (their severity kept)."""
-    return [
-        Issue(str(f.message), str(f.severity), str(f.message), f"check:{f.kind}") for f in findings
-    ]
+    return [Issue(f.message, f.severity, f.message, f"check:{f.kind}") for f in findings]
 
 
 def worth_changing(issues: Iterable[Issue]) -> list[Issue]:
