@@ -79,6 +79,7 @@ __all__ = [
     "check_rising",
     "check_walls",
     "frame_losses",
+    "frame_outliers",
 ]
 
 #: Differences are significant beyond this many standard deviations (3 σ: one false alarm in
@@ -356,6 +357,31 @@ def frame_losses(frames_df: pd.DataFrame) -> list[str]:
             )
         if parts:
             out.append(f"{name}: {'; '.join(parts)}; the other frames are used")
+    return out
+
+
+def frame_outliers(frames_df: pd.DataFrame) -> list[str]:
+    """One line per recording with ``outlier`` frames, naming them and how far they are.
+
+    E.g. ``"B1_9000rpm: frame 3 is an outlier (d = 2.321 against 2.861 of the other steady
+    frames): not used"``.
+    """
+    if "outlier" not in frames_df or not frames_df["outlier"].astype(bool).any():
+        return []
+    out = []
+    for name, grp in frames_df.groupby("recording", sort=False):
+        odd = grp[grp["outlier"].astype(bool)]
+        if odd.empty:
+            continue
+        rest = grp[grp["steady"].astype(bool) & grp["usable"].astype(bool)]["aspect_ratio"]
+        ref = f" against {float(rest.median()):.4g} of the other steady frames" if len(rest) else ""
+        which = ", ".join(
+            f"{int(r['frame'])} (d = {r['aspect_ratio']:.4g})" for _, r in odd.iterrows()
+        )
+        out.append(
+            f"{name}: frame(s) {which} far from the rest of the speed{ref}: outlier, not used "
+            "(a frame from another speed, or a bad shape?)"
+        )
     return out
 
 

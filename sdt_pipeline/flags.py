@@ -42,6 +42,8 @@ FRAME_FLAGS: dict[str, str] = {
     "unreadable": "the frame could not be decoded, or differs in size from the others (dropped)",
     "missing": "announced by the video's header but not in the file: truncated (dropped)",
     "skipped": "left out by [recordings] skip_frames (not measured)",
+    "outlier": "a steady frame far from the rest of its speed (robust σ: a frame from another "
+    "speed, a bad shape): not used",
 }
 
 #: Per-frame flags of a liquid drop beyond :data:`FRAME_FLAGS` (a drop's ``frames.csv`` has a
@@ -85,6 +87,7 @@ UNUSABLE_FRAME_FLAGS: tuple[str, ...] = (
     "unreadable",
     "missing",
     "skipped",
+    "outlier",
 )
 #: Frames of a liquid drop carrying one of these give no shape and no Γ.
 DROP_UNUSABLE_FRAME_FLAGS: tuple[str, ...] = (

@@ -4,13 +4,16 @@ from __future__ import annotations
 
 import json
 import pickle
+import shutil
 
 import numpy as np
 import pandas as pd
 import pytest
 import tifffile
+from sample_copies import analyse, copy_bead
 
 from sdt_pipeline import measure
+from sdt_pipeline.checks import frame_outliers
 from sdt_pipeline.config import Experiment, Optics, Sample, load_experiment
 from sdt_pipeline.errors import RecordingError
 from sdt_pipeline.measure import (
@@ -26,6 +29,7 @@ from sdt_pipeline.measure import (
     mark_steady,
     measure_frame,
 )
+from sdt_pipeline.measure.recording import mark_outliers
 from sdt_pipeline.recordings import Recording, find_beads, read_frames, scan_recordings
 from sdt_pipeline.synth import (
     RenderSettings,
@@ -395,3 +399,30 @@ def test_no_steady_run_at_all_means_no_steady_frame():
     assert not df["steady"].any()
     out = aggregate_recordings(df, experiment=EXPERIMENT)
     assert "not_steady" in out["flags"].iloc[0] and np.isnan(out["aspect_ratio"].iloc[0])
+
+
+def test_a_frame_far_from_the_rest_of_its_speed_is_an_outlier():
+    """One steady frame at another speed's d among agreeing ones: flagged outlier, not used,
+    the speed's median and error bar those of the others."""
+    d = [2.0, 2.0002, 1.9998, 2.6, 2.0001, 1.9999]
+    df = frame_rows(9000, d)
+    assert list(mark_outliers(df)) == [False, False, False, True, False, False]
+    assert not mark_outliers(frame_rows(9000, [2.0, 2.0004, 1.9996, 2.003, 2.0])).any()
+    assert not mark_outliers(frame_rows(9000, [2.0, 2.6])).any()  # two cannot tell
+
+
+def test_outlier_frames_are_flagged_left_out_and_named(tmp_path):
+    bead = copy_bead(tmp_path / "B1", ("6000", "9000", "15000"))
+    frame = bead / "B1_9000rpm" / "frame_0005.png"
+    shutil.copy(bead / "B1_15000rpm" / "frame_0005.png", frame)
+    frames, rpm, _, _ = analyse(bead)
+    nine = frames[frames["recording"] == "B1_9000rpm"].set_index("frame")
+    assert bool(nine.loc[4, "outlier"]) and "outlier" in nine.loc[4, "flags"]
+    assert not nine.loc[4, "usable"] and nine["outlier"].sum() == 1
+    row = rpm.set_index("recording").loc["B1_9000rpm"]
+    assert (
+        row["n_frames"] == nine["steady"].sum() - 1
+        and row["aspect_ratio_err"] < 1e-3 * row["aspect_ratio"]
+    )
+    (line,) = frame_outliers(frames)
+    assert line.startswith("B1_9000rpm: frame(s) 4 (d = ") and "outlier, not used" in line

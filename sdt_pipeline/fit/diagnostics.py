@@ -34,6 +34,7 @@ __all__ = [
     "RUNS_P_VALUE_WARNING",
     "RUNS_TEST_MIN_POINTS",
     "SEVERITIES",
+    "SINGLE_POINT_CHI2_FRACTION",
     "FitFigures",
     "diagnose",
     "law_words",
@@ -62,6 +63,9 @@ LAW_INADEQUATE_P_VALUE = 1e-3
 #: A chi²/dof this large is a misfit of the law even without a visible trend (with few points
 #: the runs test cannot show one): error bars ten times too small are not a measurement's.
 LAW_MISFIT_REDUCED_CHI2 = 10.0
+#: One point carrying more than this fraction of chi² is a bad point (its rpm, its shape), not
+#: a wrong law, which bends every residual: no law is suggested (the pipeline names the speed).
+SINGLE_POINT_CHI2_FRACTION = 0.6
 #: The trend: too few sign runs (the runs test), or a smooth curve in omega, a quadratic
 #: explaining the normalised residuals' scatter with an F-test p-value below this (the
 #: signature of a wrong law: a bend across the speeds, which the runs test misses with few
@@ -213,6 +217,8 @@ def _law_inadequate(fit: FitFigures) -> list[Finding]:
         return []
     r = fit.norm[fit.used]
     finite = bool(np.all(np.isfinite(r)))
+    if finite and np.max(r**2) > SINGLE_POINT_CHI2_FRACTION * np.sum(r**2):
+        return []
     bend = (
         finite
         and r.size >= RUNS_TEST_MIN_POINTS

@@ -34,8 +34,11 @@ from sdt_pipeline.recordings import FrameRead, Recording
 
 __all__ = [
     "MIN_FRAMES",
+    "OUTLIER_NSIGMA",
+    "OUTLIER_REL_FLOOR",
     "analyze_recording",
     "finish_recording",
+    "mark_outliers",
     "mark_steady",
     "measure_recording",
 ]
@@ -45,6 +48,10 @@ __all__ = [
 STEADY_RUN, STEADY_NSIGMA, STEADY_REL_TOL = 2, 4.0, 2e-3
 #: Fewer steady frames than this: the standard error is unreliable (and no transient is told).
 MIN_FRAMES = 5
+#: A steady frame is an ``outlier`` when its d is further from its speed's median than this
+#: many robust σ of the speed's steady frames (5 σ: no false alarm in ~10⁶ Gaussian frames)
+#: and than this fraction of it (2.5 × the steady band: beyond what a settled shape moves).
+OUTLIER_NSIGMA, OUTLIER_REL_FLOOR = 5.0, 2.5 * STEADY_REL_TOL
 
 
 def measure_recording(
@@ -115,6 +122,12 @@ def _frame_table(rows: list[dict], optics: Optics) -> pd.DataFrame:
     df = pd.DataFrame(rows, columns=FRAME_COLUMNS)
     if len(df):
         df["steady"] = mark_steady(df)
+        if (outlier := mark_outliers(df)).any():
+            df.loc[outlier, "outlier"] = True
+            df.loc[outlier, "usable"] = False
+            df.loc[outlier, "flags"] = df.loc[outlier, "flags"].map(
+                lambda cell: flags.join([*flags.split(cell), "outlier"])
+            )
     return df
 
 
@@ -227,6 +240,36 @@ def finish_recording(
         raise RecordingError(f"{recording.path}: no frames")
     _refuse_unmeasurable(df, recording)
     return df
+
+
+def mark_outliers(frames_df: pd.DataFrame) -> pd.Series:
+    """Which steady frames are ``outlier``: far from the rest of their speed.
+
+    A steady, usable frame whose aspect ratio is further from the median of those frames than
+    ``max(OUTLIER_NSIGMA × robust σ, OUTLIER_REL_FLOOR × median)``
+    (:func:`~sdt_pipeline.physics.robust_sigma`, which the outliers do not widen). Nothing is
+    flagged with fewer than three such frames (two cannot tell which is odd), nor when half
+    of them or more would be (then the speed has no majority shape).
+
+    Parameters
+    ----------
+    frames_df : DataFrame
+        One recording's frames with ``aspect_ratio``, ``usable`` and ``steady``.
+
+    Returns
+    -------
+    Series of bool
+    """
+    out = np.zeros(len(frames_df), bool)
+    idx = np.nonzero(frames_df["usable"].to_numpy(bool) & frames_df["steady"].to_numpy(bool))[0]
+    if idx.size >= 3:
+        d = frames_df["aspect_ratio"].to_numpy(float)[idx]
+        ref = float(np.median(d))
+        tol = max(OUTLIER_NSIGMA * robust_sigma(d, centre=ref), OUTLIER_REL_FLOOR * abs(ref))
+        far = np.abs(d - ref) > tol
+        if 2 * int(far.sum()) < idx.size:
+            out[idx[far]] = True
+    return pd.Series(out, index=frames_df.index)
 
 
 def mark_steady(frames_df: pd.DataFrame) -> pd.Series:

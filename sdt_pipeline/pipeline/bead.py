@@ -39,6 +39,7 @@ from sdt_pipeline.pipeline.status import (
     status_of,
     worth_changing,
 )
+from sdt_pipeline.speed_check import check_speeds
 from solver import SolverConvergenceError
 
 __all__ = ["BeadOutcome", "finish_bead", "finish_bead_cached", "rows_to_fit"]
@@ -233,7 +234,11 @@ def _check_settings(
     for line in losses:
         log.warning("%s: %s", bead.name, line)
     issues = check_issues(checks.check_bead(frames, measurements, bead.experiment, r0))
-    return [*issues, *(Issue(line, "info", line, "frames_lost") for line in losses)]
+    issues += [Issue(line, "info", line, "frames_lost") for line in losses]
+    return [
+        *issues,
+        *(Issue(t, "info", t, "frames_outlier") for t in checks.frame_outliers(frames)),
+    ]
 
 
 def _too_few_speeds(to_fit: pd.DataFrame, measurements: pd.DataFrame, issues: list[Issue]) -> str:
@@ -291,6 +296,7 @@ def _fit_and_report(
     except (SDTError, SolverConvergenceError) as exc:
         return _failed(bead, str(exc), issues, measurements, written=tables)
     issues += fit_issues(result)
+    issues += check_issues(check_speeds(result, to_fit, bead.experiment))
     info = outputs.solver_info(result, options)
     table = measurements.copy()
     table["used_in_fit"] = outputs.used_in_fit(measurements, result)

@@ -159,7 +159,7 @@ def fit_issues(result: FitResult) -> list[Issue]:
 
 def check_issues(findings: Iterable[Finding]) -> list[Issue]:
     """Issues of the checks of the settings against the images (their severity kept)."""
-    return [Issue(f.message, f.severity, f.message, f"check:{f.kind}") for f in findings]
+    return [issue_of(f, "check") for f in findings]
 
 
 def worth_changing(issues: Iterable[Issue]) -> list[Issue]:
