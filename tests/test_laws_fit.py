@@ -190,3 +190,26 @@ def test_a_bend_in_the_residuals_is_a_trend_the_runs_test_misses():
     noise = np.random.default_rng(0).normal(size=(200, 8))
     rate = np.mean([diagnostics.quadratic_trend_p(x, r) < diagnostics.TREND_P_VALUE for r in noise])
     assert rate < 0.05
+
+
+@pytest.mark.parametrize(
+    ("law", "params", "sigma"),
+    [
+        ("mooney-rivlin", {"c2": 0.3}, 0.005),
+        ("mooney-rivlin", {"c2": 0.3}, 0.02),  # the error bars of ~4 frames per speed
+        ("mooney-rivlin", {"c2": 0.1}, 0.001),  # chi² fine, the law comparison tells
+        ("gent", {"Jm": 10.0}, 0.005),
+        ("neo-hookean", None, 0.002),
+    ],
+)
+def test_misfit_of_the_default_law_is_loud_and_in_the_errors(law, params, sigma):
+    """Whatever the true law and its parameter, the fit without a stated law either holds G0
+    within 2 σ of the truth, or warns that its law does not describe the data (suggesting
+    --law auto); and the misfit or the laws' spread is in its errors: never a 3 σ miss."""
+    omega, d, err = series(law, params, seed=7, sigma=sigma)
+    r = fit_series(omega, d, err, **KW, law_systematic=True)  # as sdt-analyze fits
+    kinds = {f.kind: f for f in r.findings}
+    if not within(r.G0_Pa, 8.0, r.G0_err_Pa, k=2.0):
+        loud = kinds.get("law_inadequate") or kinds["law_misfit"]
+        assert loud.severity == "warning" and "--law auto" in loud.message
+    assert within(r.G0_Pa, 8.0, r.G0_err_Pa, k=3.0), (r.G0_Pa, r.G0_err_Pa, sorted(kinds))

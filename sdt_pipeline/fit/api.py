@@ -47,6 +47,7 @@ def fit_series(
     fe_mesh: str | int | None = None,
     law: str | None = None,
     law_params: Mapping[str, float] | None = None,
+    law_systematic: bool = False,
     source: str = "series",
 ) -> FitResult:
     """Fit G0 and Gamma to aspect ratios d = d_max/d_min measured at angular velocities omega.
@@ -105,6 +106,10 @@ def fit_series(
         Fixed law parameters (``{"Jm": 15.0}``); a parameter of the law left out is fitted
         with G0 and Gamma (its error and profile interval in the result). A value outside
         the law's table is an error.
+    law_systematic : bool
+        ``forward`` without ``law``: compare the laws and put what they say in the errors
+        (:func:`sdt_pipeline.fit.laws.with_law_systematic`); ``sdt-analyze`` does. A fit whose
+        law does not describe the data gets its misfit in the errors either way.
     source : str
         Name of the input used in error messages.
 
@@ -147,6 +152,7 @@ def fit_series(
         fe_mesh=fe_mesh,
         law=law,
         law_params=law_params,
+        law_systematic=law_systematic,
     )
     return METHODS[method].fit(series, inputs, options)
 

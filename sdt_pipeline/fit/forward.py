@@ -47,12 +47,19 @@ def elastic_model(model: ElasticModel | ElasticSource | None) -> ElasticModel:
 
 def fit_forward(series: MeasuredSeries, inputs: FitInputs, options: FitOptions) -> FitResult:
     """The forward method (see the module docstring); options ``model``, ``law``,
-    ``law_params``, ``fe_check``, ``fe_mesh``."""
+    ``law_params``, ``fe_check``, ``fe_mesh``, ``law_systematic``: without a law (nor a
+    model) the neo-Hookean fit then carries the other laws' verdict in its errors
+    (:func:`laws.with_law_systematic`), as does a fit whose law does not describe the data."""
     if options.law == laws.AUTO:
         return laws.compare_laws(series, inputs, options, fit_one=fit_one_law)
     result = fit_one_law(series, inputs, options)
-    if options.model is None and any(f.kind == "law_inadequate" for f in result.findings):
-        return laws.with_misfit_systematic(result, series, inputs, options, fit_one=fit_one_law)
+    if options.model is not None:
+        return result
+    # the law not stated: what the other laws say is in the errors; a law stated: only a
+    # misfit is (its law_inadequate finding)
+    unstated = options.law is None and options.law_systematic
+    if unstated or any(f.kind == "law_inadequate" for f in result.findings):
+        return laws.with_law_systematic(result, series, inputs, options, fit_one=fit_one_law)
     return result
 
 

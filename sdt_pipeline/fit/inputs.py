@@ -319,6 +319,7 @@ class FitOptions:
     fe_mesh: str | int | None
     law: str | None = None
     law_params: Mapping[str, float] = field(default_factory=dict)
+    law_systematic: bool = False
 
 
 @dataclass(frozen=True)

@@ -46,7 +46,7 @@ __all__ = [
     "compare_laws",
     "fixed_law_params",
     "law_table",
-    "with_misfit_systematic",
+    "with_law_systematic",
 ]
 
 #: The ``law`` option's value that compares every law.
@@ -241,7 +241,7 @@ def _verdict_finding(comparison: LawComparison) -> Finding:
     return Finding("law_chosen", "info", comparison.verdict, (), "law chosen by AIC")
 
 
-def with_misfit_systematic(
+def with_law_systematic(
     result: FitResult,
     series: MeasuredSeries,
     inputs: FitInputs,
@@ -249,21 +249,59 @@ def with_misfit_systematic(
     *,
     fit_one: FitOne,
 ) -> FitResult:
-    """A fit whose law does not describe the data (its ``law_inadequate`` finding), with the
-    misfit in its errors: every law is fitted (:func:`compare_laws`, no FE check), and when
-    another has a smaller AIC, the differences of G0 and Γ to its fit are added in
-    quadrature to the systematic errors as a model-misfit systematic (a warning says so and
-    which law fits best). ``result`` unchanged when no law does better or none can be fitted.
+    """``result`` (one law's fit) with what the other laws say in its errors.
+
+    Every law is fitted (:func:`compare_laws`, no FE check). A misfit (``result``'s
+    ``law_inadequate`` finding, or another law better by :data:`AIC_INDISTINGUISHABLE` or
+    more): the differences of G0 and Γ to the best law's fit are added in quadrature to the
+    systematic errors as a model-misfit systematic, with a warning naming that law
+    (``law_misfit``, suggesting ``--law auto``). Else half the range of G0 and Γ over the laws
+    the data cannot tell from ``result``'s is added as a model systematic (``info``: the
+    numbers stand with it). ``result`` unchanged when no law could be fitted.
     """
     auto = replace(options, law=AUTO, law_params={}, fe_check=False)
     try:
-        best = compare_laws(series, inputs, auto, fit_one=fit_one).law_comparison
+        fits = compare_laws(series, inputs, auto, fit_one=fit_one).law_comparison.fits
     except FitError:
         return result
-    top = min(best.fits, key=lambda f: f.aic)
-    gain = aic(result) - top.aic
-    if (top.law == result.law and top.result.law_params == result.law_params) or gain <= 0:
+    own = aic(result)
+    top = min(fits, key=lambda f: f.aic)
+    gain = own - top.aic
+    inadequate = any(f.kind == "law_inadequate" for f in result.findings)
+    if (inadequate and gain > 0) or gain >= AIC_INDISTINGUISHABLE:
+        return _misfit(result, top, gain)
+    floor = min(own, top.aic)
+    close = [f.result for f in fits if f.aic - floor < AIC_INDISTINGUISHABLE]
+    dG0 = 0.5 * float(np.ptp([result.G0_Pa, *(r.G0_Pa for r in close)]))
+    dGamma = 0.5 * float(np.ptp([result.Gamma_N_m, *(r.Gamma_N_m for r in close)]))
+    if not (dG0 > 0 or dGamma > 0):
         return result
+    names = ", ".join(sorted({r.law for r in close} - {result.law})) or result.law
+    message = (
+        f"the data cannot tell the {result.law} law from {names} (ΔAIC <"
+        f" {AIC_INDISTINGUISHABLE:g}): half their spread (G0 ± {dG0:.2g} Pa, Gamma ±"
+        f" {1e3 * dGamma:.2g} mN/m) is included in the errors as a model systematic; state the"
+        " law ([model] law, --law) if it is known"
+    )
+    short = "the laws are indistinguishable (model spread in the errors)"
+    found = Finding("laws_indistinguishable", "info", message, ("model.law",), short)
+    return _with_systematic(result, dG0, dGamma, found)
+
+
+def _with_systematic(result: FitResult, dG0: float, dGamma: float, found: Finding) -> FitResult:
+    """``result`` with ``dG0``, ``dGamma`` added in quadrature to its systematic errors."""
+    return replace(
+        result,
+        G0_sys_err_Pa=math.hypot(result.G0_sys_err_Pa, dG0),
+        G0_err_Pa=math.hypot(result.G0_err_Pa, dG0),
+        Gamma_sys_err_N_m=math.hypot(result.Gamma_sys_err_N_m, dGamma),
+        Gamma_err_N_m=math.hypot(result.Gamma_err_N_m, dGamma),
+        findings=(*result.findings, found),
+    )
+
+
+def _misfit(result: FitResult, top: LawFit, gain: float) -> FitResult:
+    """The model-misfit systematic: the differences to the best law's fit (a warning)."""
     r = top.result
     dG0, dGamma = abs(r.G0_Pa - result.G0_Pa), abs(r.Gamma_N_m - result.Gamma_N_m)
     params = "".join(f", {k} = {v:.3g}" for k, v in r.law_params.items())
@@ -274,14 +312,5 @@ def with_misfit_systematic(
         " the systematic errors as a model-misfit systematic; fit with --law auto"
     )
     short = f"model misfit in the errors ({top.law} fits better: --law auto)"
-    return replace(
-        result,
-        G0_sys_err_Pa=math.hypot(result.G0_sys_err_Pa, dG0),
-        G0_err_Pa=math.hypot(result.G0_err_Pa, dG0),
-        Gamma_sys_err_N_m=math.hypot(result.Gamma_sys_err_N_m, dGamma),
-        Gamma_err_N_m=math.hypot(result.Gamma_err_N_m, dGamma),
-        findings=(
-            *result.findings,
-            Finding("law_misfit", "warning", message, ("model.law",), short),
-        ),
-    )
+    found = Finding("law_misfit", "warning", message, ("model.law",), short)
+    return _with_systematic(result, dG0, dGamma, found)

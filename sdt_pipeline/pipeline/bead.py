@@ -267,6 +267,7 @@ def _fit(bead: BeadPlan, to_fit: pd.DataFrame, r0: BeadR0, options: AnalyzeOptio
         aspect_ratio_rel_sys=ASPECT_RATIO_REL_ACCURACY,
         # None: the fit runs its direct DOLFINx check when DOLFINx is there.
         fe_check=None if options.use_fem else False,
+        law_systematic=options.method == "forward",  # the laws' verdict in the errors
         source=str(bead.out_dir / "measurements.csv"),
         **bead_law_options(bead, options),
     )
