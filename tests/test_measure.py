@@ -426,3 +426,17 @@ def test_outlier_frames_are_flagged_left_out_and_named(tmp_path):
     )
     (line,) = frame_outliers(frames)
     assert line.startswith("B1_9000rpm: frame(s) 4 (d = ") and "outlier, not used" in line
+
+
+def test_a_frame_the_decoder_refuses_costs_only_that_frame_of_the_recording(tmp_path):
+    """A PNG claiming 1.6 gigapixels among B1's frames (OpenCV raises on it): that frame is
+    ``unreadable``, named; the recording keeps its other frames and its speed."""
+    from test_recordings import _png_claiming
+
+    bead = copy_bead(tmp_path / "B1", ("6000", "9000", "15000"))
+    _png_claiming(bead / "B1_9000rpm" / "frame_0007.png", 40000, 40000)
+    frames, rpm, _, _ = analyse(bead)
+    nine = frames[frames["recording"] == "B1_9000rpm"].set_index("frame")
+    assert bool(nine.loc[6, "unreadable"]) and "frame_0007.png" in nine.loc[6, "read_error"]
+    assert "frames_dropped" in rpm.set_index("recording").loc["B1_9000rpm", "flags"]
+    assert len(rpm) == 3
