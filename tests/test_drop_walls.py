@@ -51,5 +51,9 @@ def test_pixel_size_three_percent_off_warns_and_the_walls_weigh_on_n(tmp_path):
 def test_correct_settings_walls_confirm_the_index(tmp_path):
     row, fit = run(tmp_path, None)
     assert row["status"] == "fitted", row["message"]
-    index = {c["name"]: c for c in fit["checks"]}["refractive_index"]
-    assert index["status"] == "ok" and "Confirmed by the walls" in index["text"]
+    checks = {c["name"]: c for c in fit["checks"]}
+    assert checks["refractive_index"]["status"] == "ok"
+    assert "Confirmed by the walls" in checks["refractive_index"]["text"]
+    assert (
+        checks["pixel_size"]["status"] == "ok" and "walls confirm" in checks["pixel_size"]["text"]
+    )

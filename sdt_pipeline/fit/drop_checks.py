@@ -442,6 +442,22 @@ SCALE_CHECKS = (
 )
 
 
+def _scale_checks(ev: DropEvidence) -> tuple[Check, ...]:
+    """:data:`SCALE_CHECKS`, the pixel size's said by the walls when they were seen."""
+    if not math.isfinite(ev.wall_ratio):
+        return SCALE_CHECKS
+    status = "ok" if ev.walls_agree else "warning"
+    verb = "confirm" if ev.walls_agree else "contradict"
+    pixel = Check(
+        "pixel_size",
+        status,
+        f"The capillary walls {verb} the pixel size (with n and the diameter): they are "
+        f"{ev.wall_ratio:.4g}× n × D / pixel_size_um. A pixel-size error s scales Γ by s³ at "
+        "every speed (no trend); what remains of it is in the systematic error.",
+    )
+    return (pixel, *SCALE_CHECKS[1:])
+
+
 def drop_checks(ev: DropEvidence) -> tuple[Check, ...]:
     """The checks of a drop's per-rpm Γ, in the order the report lists them.
 
@@ -461,5 +477,5 @@ def drop_checks(ev: DropEvidence) -> tuple[Check, ...]:
         _index_check(ev),
         _shape_check(ev),
         _volume_check(ev),
-        *SCALE_CHECKS,
+        *_scale_checks(ev),
     )

@@ -32,6 +32,7 @@ from sdt_pipeline.pipeline.cache import (
 from sdt_pipeline.pipeline.plan import AnalyzeOptions, BeadPlan, bead_law_options
 from sdt_pipeline.pipeline.run import RunIdentity
 from sdt_pipeline.pipeline.status import (
+    LEFT_OUT,
     Issue,
     check_issues,
     fit_issues,
@@ -246,7 +247,7 @@ def _too_few_speeds(to_fit: pd.DataFrame, measurements: pd.DataFrame, issues: li
     can be fitted)."""
     if len(to_fit) >= MIN_POINTS:
         return ""
-    left_out = [i.short for i in issues if i.kind == "speed" and " left out " in i.short]
+    left_out = [i.short for i in issues if i.kind == LEFT_OUT]
     why = f": {'; '.join(left_out)}" if left_out else ""
     return (
         f"{len(to_fit)} of {len(measurements)} speed(s) can be fitted, fitting G0 and Gamma "

@@ -42,6 +42,7 @@ from sdt_pipeline.pipeline.drop_overlays import write_drop_overlays
 from sdt_pipeline.pipeline.plan import AnalyzeOptions, BeadPlan
 from sdt_pipeline.pipeline.run import RunIdentity
 from sdt_pipeline.pipeline.status import (
+    LEFT_OUT,
     NEUTRAL_FLAGS,
     Issue,
     check_issues,
@@ -174,10 +175,11 @@ def _speed_issues(measurements: pd.DataFrame) -> list[Issue]:
         out = sorted(set(words) & set(flags.DROP_EXCLUDED_FLAGS))
         if not math.isfinite(row["Gamma_mN_m"]):
             text = f"{label}: no Γ measured, not used"
-            issues.append(Issue(text, "warning", f"{rpm} left out (no Γ)", "speed"))
+            issues.append(Issue(text, "warning", f"{rpm} left out (no Γ)", LEFT_OUT))
         elif out:
             text = f"{label}: not used ({', '.join(out)})"
-            issues.append(Issue(text, "warning", f"{rpm} left out ({', '.join(out)})", "speed"))
+            short = f"{rpm} left out ({', '.join(out)})"
+            issues.append(Issue(text, "warning", short, LEFT_OUT))
         elif shown := [w for w in words if w not in flags.INFORMATIVE_FLAGS]:
             worrying = [w for w in shown if w not in NEUTRAL_FLAGS]
             short = f"{rpm} flagged {', '.join(worrying or shown)}"

@@ -39,6 +39,7 @@ from sdt_pipeline.findings import Finding
 from sdt_pipeline.fit import FitResult
 
 __all__ = [
+    "LEFT_OUT",
     "NEUTRAL_FLAGS",
     "SEVERITIES",
     "STATUSES",
@@ -59,6 +60,8 @@ STATUSES: dict[str, str] = {
     "failed": "something to analyse, but no result (the message says why)",
     "skipped": "nothing to analyse (every recording excluded by the settings)",
 }
+#: The kind of the issue of a speed left out of the fit (a flagged one's is ``speed``).
+LEFT_OUT = "speed:left_out"
 #: "warning" changes what a number is worth, "info" does not, "failure" fails the bead.
 SEVERITIES = ("warning", "info", "failure")
 #: Per-rpm flags that do not change what the bead's numbers are worth: the speed is fitted as
@@ -131,11 +134,12 @@ def speed_issues(
     """
     if not measured:
         text = f"{label}: no steady frame measured, not fitted"
-        return False, Issue(text, "warning", f"{rpm:g} rpm left out (no steady frame)", "speed")
+        short = f"{rpm:g} rpm left out (no steady frame)"
+        return False, Issue(text, "warning", short, LEFT_OUT)
     if excluded := flags.excluded(cell):
         words = ", ".join(excluded)
         short = f"{rpm:g} rpm left out ({words})"
-        return False, Issue(f"{label}: not fitted ({words})", "warning", short, "speed")
+        return False, Issue(f"{label}: not fitted ({words})", "warning", short, LEFT_OUT)
     words = flags.split(cell)
     if shown := [f for f in words if f not in flags.INFORMATIVE_FLAGS]:
         worrying = [f for f in shown if f not in NEUTRAL_FLAGS]
