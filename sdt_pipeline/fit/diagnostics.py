@@ -293,6 +293,9 @@ FIT_FINDING_KINDS: dict[str, str] = {
     "beta_max": "warning",
     "alpha_beyond": "warning",
     "paper_bias": "warning",
+    # a liquid drop's Γ (sdt_pipeline.fit.drop; its checks' warnings are "check:<name>")
+    "gamma_scatter": "warning",
+    "one_speed": "warning",
 }
 
 

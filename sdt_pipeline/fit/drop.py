@@ -33,6 +33,7 @@ import pandas as pd
 
 from sdt_pipeline import flags
 from sdt_pipeline.errors import FitError, InputTableError
+from sdt_pipeline.findings import Finding
 from sdt_pipeline.fit.drop_checks import (
     Check,
     DropEvidence,
@@ -114,8 +115,9 @@ class DropFitResult:
         ``normalized_residual``.
     speed_warnings : tuple of str
         One per speed left out or flagged.
-    fit_warnings : tuple of str
-        The result's own: scatter beyond the bars, one speed, no error bars, failed checks.
+    findings : tuple of Finding
+        The result's own warnings as records (severity "warning"): scatter beyond the bars,
+        one speed, no error bars, checks that point at a problem (kind ``check:<name>``).
     """
 
     Gamma_N_m: float
@@ -130,8 +132,13 @@ class DropFitResult:
     checks: tuple[Check, ...]
     points: pd.DataFrame = field(repr=False)
     speed_warnings: tuple[str, ...] = ()
-    fit_warnings: tuple[str, ...] = ()
+    findings: tuple[Finding, ...] = ()
     method: str = DROP_METHOD
+
+    @property
+    def fit_warnings(self) -> tuple[str, ...]:
+        """The findings' messages."""
+        return tuple(f.message for f in self.findings)
 
     @property
     def warnings(self) -> tuple[str, ...]:
@@ -182,6 +189,7 @@ class DropFitResult:
             "refractive_index_hypothesis": self.index.to_dict(),
             "checks": [c.to_dict() for c in self.checks],
             "warnings": list(self.warnings),
+            "findings": [f.to_dict() for f in self.findings],
             "points": self.points.to_dict(orient="records"),
         }
 
@@ -417,22 +425,29 @@ def fit_drop(
         checks=checks,
         points=points.drop(columns=[c for c in ("R0_um",) if c in points.columns]),
         speed_warnings=tuple(speed_warnings),
-        fit_warnings=tuple(_fit_warnings(mean, checks)),
+        findings=tuple(_fit_warnings(mean, checks)),
     )
 
 
-def _fit_warnings(mean: WeightedMean, checks: Sequence[Check]) -> list[str]:
+def _fit_warnings(mean: WeightedMean, checks: Sequence[Check]) -> list[Finding]:
     """The result's own warnings: scatter beyond the bars, one speed only, failed checks."""
     out = []
     if mean.weighted and mean.dof > 0 and mean.p_value < CHI2_P_VALUE_WARNING:
-        out.append(
+        message = (
             f"the per-rpm Γ scatter beyond their error bars (χ²/dof = {mean.chi2:.3g}/"
             f"{mean.dof}, p = {mean.p_value:.2g}): statistical error scaled by the Birge ratio "
             f"{mean.scale:.3g}"
         )
+        out.append(Finding("gamma_scatter", "warning", message, (), message.split(":")[0]))
     if mean.dof == 0:
-        out.append("one speed only: Γ cannot be tested for independence of ω")
+        message = "one speed only: Γ cannot be tested for independence of ω"
+        out.append(Finding("one_speed", "warning", message, (), "one speed only"))
     if not mean.weighted:
-        out.append("per-rpm errors missing: equal weights, the scatter sets the error")
-    out += [f"{c.name}: {c.text}" for c in checks if c.status == "warning"]
+        message = "per-rpm errors missing: equal weights, the scatter sets the error"
+        out.append(Finding("equal_weights", "warning", message, (), "per-rpm errors missing"))
+    out += [
+        Finding(f"check:{c.name}", "warning", f"{c.name}: {c.text}", (), c.name)
+        for c in checks
+        if c.status == "warning"
+    ]
     return out

@@ -46,6 +46,7 @@ from sdt_pipeline.pipeline.status import (
     NEUTRAL_FLAGS,
     Issue,
     check_issues,
+    issue_of,
     status_of,
     worth_changing,
 )
@@ -190,7 +191,7 @@ def _speed_issues(measurements: pd.DataFrame) -> list[Issue]:
 
 def _result_issues(result: DropFitResult) -> list[Issue]:
     """The result's own warnings all change what Γ is worth."""
-    return [Issue(w, "warning", w.split(":")[0], "fit") for w in result.fit_warnings]
+    return [issue_of(f, "fit") for f in result.findings]
 
 
 def _frame_methods(frames: pd.DataFrame) -> dict[str, int]:
