@@ -68,6 +68,11 @@ FIT_CODE_MODULES = (
     "sdt_pipeline.report",
     # fit.json's bytes are written by io.dumps_json
     "sdt_pipeline.io",
+    # the checks of the settings against the images, and the warnings' records
+    "sdt_pipeline.checks",
+    "sdt_pipeline.wall_check",
+    "sdt_pipeline.speed_check",
+    "sdt_pipeline.findings",
     # all of it: the model table and a(beta), b(beta), but also the DOLFINx check (fem,
     # problem, mesh, laws) whose numbers fit.json and the overlays show
     "solver",
