@@ -138,6 +138,12 @@ FLAGS: tuple[Flag, ...] = (
         lost=True,
     ),
     _frame("skipped", "left out by [recordings] skip_frames (not measured)", excludes_frame=BOTH),
+    _frame(
+        "outlier",
+        "a steady frame far from the rest of its speed (robust σ: a frame from another speed, "
+        "a bad shape): not used",
+        excludes_frame=BEAD,
+    ),
     # a liquid drop's frames (sdt_pipeline.measure.drop_frame)
     _frame(
         "touches_wall",

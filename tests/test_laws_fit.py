@@ -93,10 +93,10 @@ def test_neo_hookean_data_auto_chooses_neo_hookean_or_says_indistinguishable():
     cmp = r.law_comparison
     assert r.law == "neo-hookean" == cmp.chosen
     if len(cmp.indistinguishable) > 1:
-        text = next(w for w in r.warnings if "cannot tell the elastic laws apart" in w)
-        assert "the simplest, neo-hookean, is reported" in text
+        found = next(f for f in r.findings if f.kind == "laws_indistinguishable")
+        assert "the simplest, neo-hookean, is reported" in found.message
         assert r.G0_sys_err_Pa >= cmp.G0_spread_Pa > 0  # the spread is in the errors
-        assert diagnostics.classify_fit_warning(text).severity == "info"
+        assert found.severity == "info"
     nh = fit_series(omega, d, err, **KW)
     assert r.G0_Pa == pytest.approx(nh.G0_Pa, rel=1e-9)
 
@@ -104,12 +104,15 @@ def test_neo_hookean_data_auto_chooses_neo_hookean_or_says_indistinguishable():
 def test_neo_hookean_fit_of_a_stiffening_bead_warns_and_suggests_auto():
     omega, d, err = series("gent", {"Jm": 6.0}, seed=2)
     r = fit_series(omega, d, err, **KW)
-    text = next(w for w in r.warnings if "neo-Hookean law does not describe" in w)
-    assert 'law="auto"' in text
-    kind = diagnostics.classify_fit_warning(text)
-    assert kind.name == "law_inadequate" and kind.severity == "warning"
+    found = next(f for f in r.findings if f.kind == "law_inadequate")
+    assert "neo-Hookean law does not describe" in found.message and 'law="auto"' in found.message
+    assert found.severity == "warning"
+    # the misfit is in the errors: the best law's G0 and Γ within them
+    misfit = next(f for f in r.findings if f.kind == "law_misfit")
+    assert misfit.severity == "warning" and "--law auto" in misfit.message
+    assert within(r.G0_Pa, 8.0, r.G0_err_Pa) and within(r.Gamma_N_m, 0.02, r.Gamma_err_N_m)
     auto = fit_series(omega, d, err, law="auto", **KW)
-    assert not any("neo-Hookean law does not describe" in w for w in auto.warnings)
+    assert not any(f.kind in ("law_inadequate", "law_misfit") for f in auto.findings)
 
 
 @pytest.mark.parametrize(
@@ -187,3 +190,26 @@ def test_a_bend_in_the_residuals_is_a_trend_the_runs_test_misses():
     noise = np.random.default_rng(0).normal(size=(200, 8))
     rate = np.mean([diagnostics.quadratic_trend_p(x, r) < diagnostics.TREND_P_VALUE for r in noise])
     assert rate < 0.05
+
+
+@pytest.mark.parametrize(
+    ("law", "params", "sigma"),
+    [
+        ("mooney-rivlin", {"c2": 0.3}, 0.005),
+        ("mooney-rivlin", {"c2": 0.3}, 0.02),  # the error bars of ~4 frames per speed
+        ("mooney-rivlin", {"c2": 0.1}, 0.001),  # chi² fine, the law comparison tells
+        ("gent", {"Jm": 10.0}, 0.005),
+        ("neo-hookean", None, 0.002),
+    ],
+)
+def test_misfit_of_the_default_law_is_loud_and_in_the_errors(law, params, sigma):
+    """Whatever the true law and its parameter, the fit without a stated law either holds G0
+    within 2 σ of the truth, or warns that its law does not describe the data (suggesting
+    --law auto); and the misfit or the laws' spread is in its errors: never a 3 σ miss."""
+    omega, d, err = series(law, params, seed=7, sigma=sigma)
+    r = fit_series(omega, d, err, **KW, law_systematic=True)  # as sdt-analyze fits
+    kinds = {f.kind: f for f in r.findings}
+    if not within(r.G0_Pa, 8.0, r.G0_err_Pa, k=2.0):
+        loud = kinds.get("law_inadequate") or kinds["law_misfit"]
+        assert loud.severity == "warning" and "--law auto" in loud.message
+    assert within(r.G0_Pa, 8.0, r.G0_err_Pa, k=3.0), (r.G0_Pa, r.G0_err_Pa, sorted(kinds))

@@ -4,13 +4,16 @@ from __future__ import annotations
 
 import json
 import pickle
+import shutil
 
 import numpy as np
 import pandas as pd
 import pytest
 import tifffile
+from sample_copies import analyse, copy_bead
 
 from sdt_pipeline import measure
+from sdt_pipeline.checks import frame_outliers
 from sdt_pipeline.config import Experiment, Optics, Sample, load_experiment
 from sdt_pipeline.errors import RecordingError
 from sdt_pipeline.measure import (
@@ -26,6 +29,7 @@ from sdt_pipeline.measure import (
     mark_steady,
     measure_frame,
 )
+from sdt_pipeline.measure.recording import mark_outliers
 from sdt_pipeline.recordings import Recording, find_beads, read_frames, scan_recordings
 from sdt_pipeline.synth import (
     RenderSettings,
@@ -176,8 +180,21 @@ def test_steady_state_detection():
     assert not df["steady"][:4].any() and df["steady"][5:].all()
     flat = frame_rows(9000, 2.0 + 1e-4 * rng.standard_normal(12))
     assert flat["steady"].all()
-    few = frame_rows(9000, [1.5, 2.0, 2.0])
-    assert few["steady"].all()  # too few frames to tell
+    assert frame_rows(9000, [1.5])["steady"].all()  # one frame: nothing to tell
+
+
+@pytest.mark.parametrize(
+    ("d", "steady"),
+    [
+        ([2.0, 2.0001, 1.9999], [True] * 3),  # 3 frames agreeing to 1e-4: steady
+        ([2.0, 2.0001, 1.9999, 2.0], [True] * 4),
+        ([1.5, 2.0, 2.0], [False, True, True]),  # a transient still told from 3 frames
+        ([1.43, 1.64, 1.857, 1.8569], [False, False, True, True]),  # sdt-synth's 4 frames
+        ([1.43, 1.64, 1.857], [False] * 3),  # one settled frame: not steady
+    ],
+)
+def test_three_or_four_frames_that_agree_are_steady(d, steady):
+    assert list(frame_rows(9000, d)["steady"]) == steady
 
 
 def test_aggregate_flags_and_bead_R0():
@@ -382,3 +399,44 @@ def test_no_steady_run_at_all_means_no_steady_frame():
     assert not df["steady"].any()
     out = aggregate_recordings(df, experiment=EXPERIMENT)
     assert "not_steady" in out["flags"].iloc[0] and np.isnan(out["aspect_ratio"].iloc[0])
+
+
+def test_a_frame_far_from_the_rest_of_its_speed_is_an_outlier():
+    """One steady frame at another speed's d among agreeing ones: flagged outlier, not used,
+    the speed's median and error bar those of the others."""
+    d = [2.0, 2.0002, 1.9998, 2.6, 2.0001, 1.9999]
+    df = frame_rows(9000, d)
+    assert list(mark_outliers(df)) == [False, False, False, True, False, False]
+    assert not mark_outliers(frame_rows(9000, [2.0, 2.0004, 1.9996, 2.003, 2.0])).any()
+    assert not mark_outliers(frame_rows(9000, [2.0, 2.6])).any()  # two cannot tell
+
+
+def test_outlier_frames_are_flagged_left_out_and_named(tmp_path):
+    bead = copy_bead(tmp_path / "B1", ("6000", "9000", "15000"))
+    frame = bead / "B1_9000rpm" / "frame_0005.png"
+    shutil.copy(bead / "B1_15000rpm" / "frame_0005.png", frame)
+    frames, rpm, _, _ = analyse(bead)
+    nine = frames[frames["recording"] == "B1_9000rpm"].set_index("frame")
+    assert bool(nine.loc[4, "outlier"]) and "outlier" in nine.loc[4, "flags"]
+    assert not nine.loc[4, "usable"] and nine["outlier"].sum() == 1
+    row = rpm.set_index("recording").loc["B1_9000rpm"]
+    assert (
+        row["n_frames"] == nine["steady"].sum() - 1
+        and row["aspect_ratio_err"] < 1e-3 * row["aspect_ratio"]
+    )
+    (line,) = frame_outliers(frames)
+    assert line.startswith("B1_9000rpm: frame(s) 4 (d = ") and "outlier, not used" in line
+
+
+def test_a_frame_the_decoder_refuses_costs_only_that_frame_of_the_recording(tmp_path):
+    """A PNG claiming 1.6 gigapixels among B1's frames (OpenCV raises on it): that frame is
+    ``unreadable``, named; the recording keeps its other frames and its speed."""
+    from test_recordings import _png_claiming
+
+    bead = copy_bead(tmp_path / "B1", ("6000", "9000", "15000"))
+    _png_claiming(bead / "B1_9000rpm" / "frame_0007.png", 40000, 40000)
+    frames, rpm, _, _ = analyse(bead)
+    nine = frames[frames["recording"] == "B1_9000rpm"].set_index("frame")
+    assert bool(nine.loc[6, "unreadable"]) and "frame_0007.png" in nine.loc[6, "read_error"]
+    assert "frames_dropped" in rpm.set_index("recording").loc["B1_9000rpm", "flags"]
+    assert len(rpm) == 3

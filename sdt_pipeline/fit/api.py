@@ -51,6 +51,7 @@ def fit_series(
     law: str | None = None,
     law_params: Mapping[str, float] | None = None,
     contours: object | None = None,
+    law_systematic: bool = False,
     source: str = "series",
 ) -> FitResult:
     """Fit G0 and Gamma to aspect ratios d = d_max/d_min measured at angular velocities omega.
@@ -120,6 +121,10 @@ def fit_series(
     contours : ContourData, optional
         ``contour`` only: the steady frames' outlines and the optics
         (:class:`sdt_pipeline.fit.contour_method.ContourData`).
+    law_systematic : bool
+        ``forward`` without ``law``: compare the laws and put what they say in the errors
+        (:func:`sdt_pipeline.fit.laws.with_law_systematic`); ``sdt-analyze`` does. A fit whose
+        law does not describe the data gets its misfit in the errors either way.
     source : str
         Name of the input used in error messages.
 
@@ -172,6 +177,7 @@ def fit_series(
         law=law,
         law_params=law_params,
         contours=contours,
+        law_systematic=law_systematic,
     )
     return METHODS[method].fit(series, inputs, options)
 

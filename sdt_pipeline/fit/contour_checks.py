@@ -21,6 +21,7 @@ import numpy as np
 
 import solver
 from sdt_pipeline.errors import FitError
+from sdt_pipeline.findings import Finding
 from sdt_pipeline.fit.contour import OutlineFit, SpeedOutlines, fit_outlines
 from sdt_pipeline.fit.contour_method import MISFIT_SYS_PER_PX
 from sdt_pipeline.fit.contour_model import apparent_outline, normal_distances_px
@@ -57,7 +58,7 @@ def outline_distance_px(
     return float(np.max(np.abs(normal_distances_px(outline, pts, (0.0, 0.0), 0.0))))
 
 
-def check_fe_contour(fit: OutlineFit, source, data, options) -> list[str]:
+def check_fe_contour(fit: OutlineFit, source, data, options) -> list[Finding]:
     """The direct FE outline at the optimum against the table's (warnings; none when DOLFINx
     is not there or ``fe_check`` is False)."""
     run = options.fe_check if options.fe_check is not None else solver.fem_available()
@@ -71,7 +72,8 @@ def check_fe_contour(fit: OutlineFit, source, data, options) -> list[str]:
             fit.beta, fit.alpha, law=law, mesh=prov.get("mesh", "default"), law_params=params
         )
     except solver.SolverConvergenceError as exc:
-        return [f"the direct FE check of the contour fit did not converge: {exc}"]
+        message = f"the direct FE check of the contour fit did not converge: {exc}"
+        return [Finding("fe_check_failed", "warning", message, (), "FE check did not converge")]
     R0_um = fit.R0_m * 1e6
     worst = max(
         outline_distance_px(
@@ -84,11 +86,12 @@ def check_fe_contour(fit: OutlineFit, source, data, options) -> list[str]:
         for a, s in zip(fit.alpha, states, strict=True)
     )
     if worst > FE_CONTOUR_FRACTION * data.edge_sys_px:
-        return [
+        message = (
             f"the model table's outline is up to {worst:.2g} px from the direct FE outline at the"
             f" optimum, not small against the edge's systematic ({data.edge_sys_px:.2g} px):"
             " the table's interpolation biases the contour fit"
-        ]
+        )
+        return [Finding("fe_check_contour", "warning", message, (), "table outline off the FE")]
     return []
 
 
@@ -160,12 +163,14 @@ def speed_consistency(
         verdict.update(chi2_G0=c2G, chi2_Gamma=c2Gam, dof=dof, p_value=p)
         if p < CONSISTENCY_P_VALUE:
             verdict["cause"], text = _cause(table, lnG, eG)
-            warnings.append(
+            message = (
                 f"G0 and Gamma from each speed alone disagree beyond their errors (chi² ="
                 f" {c2G + c2Gam:.3g} for {2 * dof} dof, p = {p:.2g}): {text}"
             )
+            short = "speeds disagree on G0, Γ"
+            warnings.append(Finding("contour_speeds_disagree", "warning", message, (), short))
     contour = {**(result.contour or {}), "speeds": table, "consistency": verdict}
-    return replace(result, contour=contour, warnings=(*result.warnings, *warnings))
+    return replace(result, contour=contour, findings=(*result.findings, *warnings))
 
 
 def _cause(table: list[dict], lnG: np.ndarray, eG: np.ndarray) -> tuple[str, str]:

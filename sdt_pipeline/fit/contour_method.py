@@ -22,6 +22,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from sdt_pipeline.errors import FitError, FitInputError
+from sdt_pipeline.findings import Finding
 from sdt_pipeline.fit import laws
 from sdt_pipeline.fit.contour import EDGE_SYS_PX, OutlineFit, SpeedOutlines
 from sdt_pipeline.fit.contour_laws import LawCandidate, choose_law, fit_law
@@ -172,11 +173,17 @@ def fit_contour(series: MeasuredSeries, inputs: FitInputs, options: FitOptions) 
     misfit = float(np.nanmax(cand.fit.misfit_px))
     if misfit > MISFIT_WARN_PX:
         warnings.append(
-            f"the detected outline departs from the {cand.law} model's by {misfit:.2g} px rms"
-            " in its shape (averaged over the frames): another law (--law auto compares them"
-            " on the outline), or an edge the edge model does not describe (a silhouette, a"
-            " bright rim, compression); the errors include"
-            f" {MISFIT_SYS_PER_PX * misfit:.1%} for it"
+            Finding(
+                "contour_misfit",
+                "warning",
+                f"the detected outline departs from the {cand.law} model's by {misfit:.2g} px rms"
+                " in its shape (averaged over the frames): another law (--law auto compares them"
+                " on the outline), or an edge the edge model does not describe (a silhouette, a"
+                " bright rim, compression); the errors include"
+                f" {MISFIT_SYS_PER_PX * misfit:.1%} for it",
+                ("model.law",),
+                "outline departs from the model",
+            )
         )
     from sdt_pipeline.fit.contour_checks import check_fe_contour, speed_consistency
 
@@ -211,7 +218,7 @@ def _with_d_fit(result: FitResult, series, inputs, options) -> FitResult:
     return replace(result, contour={**(result.contour or {}), "d_fit": entry})
 
 
-def _checked(cand: LawCandidate, series: MeasuredSeries) -> list[str]:
+def _checked(cand: LawCandidate, series: MeasuredSeries) -> list[Finding]:
     """Failures (raised) where the outline leaves the model's range or cannot tell G0 from
     Gamma; the warning of a poorly constrained Gamma."""
     fit, source = cand.fit, cand.source
@@ -237,10 +244,11 @@ def _checked(cand: LawCandidate, series: MeasuredSeries) -> list[str]:
             " (method 'forward')"
         )
     if stat_Gamma > GAMMA_WARN_REL_ERR:
-        return [
+        message = (
             f"Gamma is poorly constrained by the outline (±{stat_Gamma:.0%}): little"
             " deformation; a faster speed fixes it better"
-        ]
+        )
+        return [Finding("contour_gamma_loose", "warning", message, (), "Γ poorly constrained")]
     return []
 
 
@@ -287,7 +295,10 @@ def _with_law_comparison(result, ranked, failed, series, inputs, data) -> FitRes
         G0_err_Pa=math.hypot(result.G0_err_Pa, dG0),
         Gamma_sys_err_N_m=math.hypot(result.Gamma_sys_err_N_m, dGamma),
         Gamma_err_N_m=math.hypot(result.Gamma_err_N_m, dGamma),
-        warnings=(*result.warnings, verdict),
+        findings=(
+            *result.findings,
+            Finding("law_chosen", "info", verdict, (), "law chosen on the outline"),
+        ),
         law_comparison=comparison,
     )
 
@@ -346,7 +357,7 @@ def _result(cand: LawCandidate, err, series, inputs, warnings) -> FitResult:
         normalized_residuals=resid / scale,
         alpha=fit.alpha,
         used=np.ones(series.aspect_ratio.size, dtype=bool),
-        warnings=tuple(warnings),
+        findings=tuple(warnings),
         law=cand.law,
         law_params=dict(cand.law_params),
         law_params_err=dict(cand.law_params_err),
@@ -365,9 +376,9 @@ def _result(cand: LawCandidate, err, series, inputs, warnings) -> FitResult:
     )
 
 
-def with_warnings(result: FitResult, extra: list[str]) -> FitResult:
-    """``result`` with ``extra`` warnings appended."""
-    return replace(result, warnings=(*result.warnings, *extra))
+def with_warnings(result: FitResult, extra: list[Finding]) -> FitResult:
+    """``result`` with ``extra`` findings appended."""
+    return replace(result, findings=(*result.findings, *extra))
 
 
 METHOD = FitMethod(

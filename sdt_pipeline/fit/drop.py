@@ -34,6 +34,7 @@ import pandas as pd
 from sdt_pipeline import flags
 from sdt_pipeline.display import human_name
 from sdt_pipeline.errors import FitError, InputTableError
+from sdt_pipeline.findings import Finding
 from sdt_pipeline.fit.drop_checks import (
     Check,
     DropEvidence,
@@ -45,6 +46,7 @@ from sdt_pipeline.fit.drop_checks import (
     shape_consistency,
     trend_test,
 )
+from sdt_pipeline.fit.drop_stats import WeightedMean, weighted_mean
 from sdt_pipeline.fit.systematics import percent, variance_share
 from sdt_pipeline.fit.uncertainty import CHI2_P_VALUE_WARNING
 from sdt_pipeline.physics import RPM_RELATIVE_ACCURACY
@@ -62,78 +64,6 @@ __all__ = [
 DROP_METHOD = "weighted-mean"
 #: Columns :func:`fit_drop` needs in the per-rpm table.
 _REQUIRED = ("recording", "rpm", "omega_rad_s", "aspect_ratio", "Gamma_mN_m", "Gamma_err_mN_m")
-
-
-@dataclass(frozen=True)
-class WeightedMean:
-    """The weighted mean of values with 1-sigma errors, and how well they agree.
-
-    Attributes
-    ----------
-    mean : float
-    err : float
-        Its error: ``err_unscaled × scale``.
-    err_unscaled : float
-        ``1/sqrt(Σ w)`` (or ``std/sqrt(N)`` without usable errors).
-    scale : float
-        The Birge ratio ``sqrt(χ²/dof)`` when above 1 (and the errors were used), else 1.
-    chi2, p_value : float
-        χ² of the values about the mean and its upper-tail probability (nan without errors).
-    dof : int
-        ``N − 1``.
-    weighted : bool
-        Whether the errors were used as weights.
-    """
-
-    mean: float
-    err: float
-    err_unscaled: float
-    scale: float
-    chi2: float
-    p_value: float
-    dof: int
-    weighted: bool
-
-
-def weighted_mean(
-    values: Sequence[float] | np.ndarray, errors: Sequence[float] | np.ndarray
-) -> WeightedMean:
-    """The inverse-variance weighted mean, with the Birge ratio applied when ``R > 1``.
-
-    Parameters
-    ----------
-    values, errors : array_like
-        One or more values and their 1-sigma errors. When an error is missing or not positive,
-        all values get equal weights and their scatter sets the error (``std/sqrt(N)``; nan
-        for a single value).
-
-    Returns
-    -------
-    WeightedMean
-
-    Raises
-    ------
-    ValueError
-        No value.
-    """
-    from scipy import special  # lazy (see solver.law_table); scipy.stats: slower still
-
-    y, e = np.asarray(values, dtype=float), np.asarray(errors, dtype=float)
-    n = int(y.size)
-    if n == 0:
-        raise ValueError("weighted_mean: no value")
-    dof = n - 1
-    if np.all(np.isfinite(e)) and np.all(e > 0):
-        w = 1.0 / e**2
-        mean = float(np.sum(w * y) / np.sum(w))
-        err0 = float(1.0 / math.sqrt(np.sum(w)))
-        chi2 = float(np.sum(w * (y - mean) ** 2))
-        p = float(special.chdtrc(dof, chi2)) if dof > 0 else math.nan  # chi2.sf
-        scale = max(1.0, math.sqrt(chi2 / dof)) if dof > 0 else 1.0
-        return WeightedMean(mean, err0 * scale, err0, scale, chi2, p, dof, True)
-    mean = float(np.mean(y))
-    err0 = float(np.std(y, ddof=1) / math.sqrt(n)) if n > 1 else math.nan
-    return WeightedMean(mean, err0, err0, 1.0, math.nan, math.nan, dof, False)
 
 
 @dataclass(frozen=True)
@@ -187,8 +117,9 @@ class DropFitResult:
         ``normalized_residual``.
     speed_warnings : tuple of str
         One per speed left out or flagged.
-    fit_warnings : tuple of str
-        The result's own: scatter beyond the bars, one speed, no error bars, failed checks.
+    findings : tuple of Finding
+        The result's own warnings as records (severity "warning"): scatter beyond the bars,
+        one speed, no error bars, checks that point at a problem (kind ``check:<name>``).
     """
 
     Gamma_N_m: float
@@ -203,8 +134,13 @@ class DropFitResult:
     checks: tuple[Check, ...]
     points: pd.DataFrame = field(repr=False)
     speed_warnings: tuple[str, ...] = ()
-    fit_warnings: tuple[str, ...] = ()
+    findings: tuple[Finding, ...] = ()
     method: str = DROP_METHOD
+
+    @property
+    def fit_warnings(self) -> tuple[str, ...]:
+        """The findings' messages."""
+        return tuple(f.message for f in self.findings)
 
     @property
     def warnings(self) -> tuple[str, ...]:
@@ -269,6 +205,7 @@ class DropFitResult:
             "refractive_index_hypothesis": self.index.to_dict(),
             "checks": [c.to_dict() for c in self.checks],
             "warnings": list(self.warnings),
+            "findings": [f.to_dict() for f in self.findings],
             "points": self.points.to_dict(orient="records"),
         }
 
@@ -348,7 +285,11 @@ def _used_rows(table: pd.DataFrame, excluded: Sequence[str]) -> tuple[np.ndarray
 
 
 def _evidence(
-    points: pd.DataFrame, table: pd.DataFrame, mean: WeightedMean, refractive_index: float
+    points: pd.DataFrame,
+    table: pd.DataFrame,
+    mean: WeightedMean,
+    refractive_index: float,
+    walls: tuple[float, bool],
 ) -> DropEvidence:
     """The tests of :mod:`~sdt_pipeline.fit.drop_checks` on the used points."""
     use = points[points["used"]]
@@ -384,6 +325,8 @@ def _evidence(
         volume_spread_rel=spread,
         not_equilibrated=not_eq,
         refractive_index=refractive_index,
+        wall_ratio=walls[0],
+        walls_agree=walls[1],
     )
 
 
@@ -417,6 +360,8 @@ def fit_drop(
     rpm_rel_err: float = RPM_RELATIVE_ACCURACY,
     excluded_flags: Sequence[str] = flags.DROP_EXCLUDED_FLAGS,
     source: str = "measurements",
+    wall_ratio: float = math.nan,
+    walls_agree: bool = False,
 ) -> DropFitResult:
     """The drop's Γ from its per-rpm table: weighted mean, errors, checks.
 
@@ -439,6 +384,8 @@ def fit_drop(
         Speeds with one of these flags are left out of the mean (reported).
     source : str, keyword-only
         Name of the table in messages.
+    wall_ratio, walls_agree : float, bool, keyword-only
+        The walls against ``n D / pixel_size_um`` (:class:`~.drop_checks.DropEvidence`).
 
     Returns
     -------
@@ -475,7 +422,7 @@ def fit_drop(
         pixel_size_err_um=pixel_size_err_um,
         rpm_rel_err=rpm_rel_err,
     )
-    evidence = _evidence(points, table, mean, refractive_index)
+    evidence = _evidence(points, table, mean, refractive_index, (wall_ratio, walls_agree))
     checks = drop_checks(evidence)
     gamma = 1e-3 * mean.mean
     stat = 1e-3 * mean.err
@@ -493,7 +440,7 @@ def fit_drop(
         checks=checks,
         points=points.drop(columns=[c for c in ("R0_um",) if c in points.columns]),
         speed_warnings=tuple(speed_warnings),
-        fit_warnings=tuple(_fit_warnings(mean, checks)),
+        findings=tuple(_fit_warnings(mean, checks)),
     )
 
 
@@ -515,18 +462,25 @@ def _nothing_to_combine(
     return f"no speed with a Γ at equilibrium to combine ({why}){advice}"
 
 
-def _fit_warnings(mean: WeightedMean, checks: Sequence[Check]) -> list[str]:
+def _fit_warnings(mean: WeightedMean, checks: Sequence[Check]) -> list[Finding]:
     """The result's own warnings: scatter beyond the bars, one speed only, failed checks."""
     out = []
     if mean.weighted and mean.dof > 0 and mean.p_value < CHI2_P_VALUE_WARNING:
-        out.append(
+        message = (
             f"the per-rpm Γ scatter beyond their error bars (χ²/dof = {mean.chi2:.3g}/"
             f"{mean.dof}, p = {mean.p_value:.2g}): statistical error scaled by the Birge ratio "
             f"{mean.scale:.3g}"
         )
+        out.append(Finding("gamma_scatter", "warning", message, (), message.split(":")[0]))
     if mean.dof == 0:
-        out.append("one speed only: Γ cannot be tested for independence of ω")
+        message = "one speed only: Γ cannot be tested for independence of ω"
+        out.append(Finding("one_speed", "warning", message, (), "one speed only"))
     if not mean.weighted:
-        out.append("per-rpm errors missing: equal weights, the scatter sets the error")
-    out += [f"{c.name}: {c.text}" for c in checks if c.status == "warning"]
+        message = "per-rpm errors missing: equal weights, the scatter sets the error"
+        out.append(Finding("equal_weights", "warning", message, (), "per-rpm errors missing"))
+    out += [
+        Finding(f"check:{c.name}", "warning", f"{c.name}: {c.text}", (), c.name)
+        for c in checks
+        if c.status == "warning"
+    ]
     return out

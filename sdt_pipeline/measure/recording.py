@@ -35,8 +35,11 @@ from sdt_pipeline.recordings import FrameRead, Recording
 
 __all__ = [
     "MIN_FRAMES",
+    "OUTLIER_NSIGMA",
+    "OUTLIER_REL_FLOOR",
     "analyze_recording",
     "finish_recording",
+    "mark_outliers",
     "mark_steady",
     "measure_recording",
 ]
@@ -44,6 +47,10 @@ __all__ = [
 # Steady-state detection: frames count as settled from the first STEADY_RUN consecutive ones
 # within max(STEADY_NSIGMA robust deviations, STEADY_REL_TOL) of the median of the last half.
 STEADY_RUN, STEADY_NSIGMA, STEADY_REL_TOL = 2, 4.0, 2e-3
+#: A steady frame is an ``outlier`` when its d is further from its speed's median than this
+#: many robust σ of the speed's steady frames (5 σ: no false alarm in ~10⁶ Gaussian frames)
+#: and than this fraction of it (2.5 × the steady band: beyond what a settled shape moves).
+OUTLIER_NSIGMA, OUTLIER_REL_FLOOR = 5.0, 2.5 * STEADY_REL_TOL
 
 
 def measure_recording(
@@ -114,6 +121,12 @@ def _frame_table(rows: list[dict], optics: Optics) -> pd.DataFrame:
     df = pd.DataFrame(rows, columns=FRAME_COLUMNS)
     if len(df):
         df["steady"] = mark_steady(df)
+        if (outlier := mark_outliers(df)).any():
+            df.loc[outlier, "outlier"] = True
+            df.loc[outlier, "usable"] = False
+            df.loc[outlier, "flags"] = df.loc[outlier, "flags"].map(
+                lambda cell: flags.join([*flags.split(cell), "outlier"])
+            )
     return df
 
 
@@ -228,13 +241,47 @@ def finish_recording(
     return run_frame_columns(df, recording)
 
 
+def mark_outliers(frames_df: pd.DataFrame) -> pd.Series:
+    """Which steady frames are ``outlier``: far from the rest of their speed.
+
+    A steady, usable frame whose aspect ratio is further from the median of those frames than
+    ``max(OUTLIER_NSIGMA × robust σ, OUTLIER_REL_FLOOR × median)``
+    (:func:`~sdt_pipeline.physics.robust_sigma`, which the outliers do not widen). Nothing is
+    flagged with fewer than three such frames (two cannot tell which is odd), nor when half
+    of them or more would be (then the speed has no majority shape).
+
+    Parameters
+    ----------
+    frames_df : DataFrame
+        One recording's frames with ``aspect_ratio``, ``usable`` and ``steady``.
+
+    Returns
+    -------
+    Series of bool
+    """
+    out = np.zeros(len(frames_df), bool)
+    idx = np.nonzero(frames_df["usable"].to_numpy(bool) & frames_df["steady"].to_numpy(bool))[0]
+    if idx.size >= 3:
+        d = frames_df["aspect_ratio"].to_numpy(float)[idx]
+        ref = float(np.median(d))
+        tol = max(OUTLIER_NSIGMA * robust_sigma(d, centre=ref), OUTLIER_REL_FLOOR * abs(ref))
+        far = np.abs(d - ref) > tol
+        if 2 * int(far.sum()) < idx.size:
+            out[idx[far]] = True
+    return pd.Series(out, index=frames_df.index)
+
+
 def mark_steady(frames_df: pd.DataFrame) -> pd.Series:
     """Which frames are past the transient that follows a change of speed.
 
-    The reference is the median aspect ratio of the last half of the usable frames; the
-    transient ends at the first of :data:`STEADY_RUN` consecutive frames inside the band
-    ``max(STEADY_NSIGMA × robust σ, STEADY_REL_TOL × reference)`` around it. When no such run
-    exists, no frame is steady; with fewer than :data:`MIN_FRAMES` usable frames, all are.
+    The reference is the median aspect ratio of the last half of the usable frames (at least
+    the last :data:`STEADY_RUN`); the transient ends at the first of :data:`STEADY_RUN`
+    consecutive frames inside the band ``max(STEADY_NSIGMA × robust σ, STEADY_REL_TOL ×
+    reference)`` around it. With fewer than :data:`MIN_FRAMES` usable frames the robust σ of so
+    short a tail is no noise estimate (a transient frame in it would widen the band), so the
+    band is ``STEADY_REL_TOL × reference`` alone: 3 or 4 frames that agree within it are
+    steady, and a transient before them is still told. When no run exists, no frame is steady;
+    with fewer than :data:`STEADY_RUN` usable frames, all are.
 
     Parameters
     ----------
@@ -248,13 +295,15 @@ def mark_steady(frames_df: pd.DataFrame) -> pd.Series:
     usable = frames_df["usable"].to_numpy(bool)
     steady = np.zeros(len(frames_df), bool)
     idx = np.nonzero(usable)[0]
-    if idx.size < MIN_FRAMES:
+    if idx.size < STEADY_RUN:
         steady[idx] = True  # too few frames to tell a transient (the speed: few_frames)
         return pd.Series(steady, index=frames_df.index)
     d = frames_df["aspect_ratio"].to_numpy(float)[idx]
-    tail = d[d.size // 2 :]
+    tail = d[min(d.size // 2, d.size - STEADY_RUN) :]
     ref = np.median(tail)
-    tol = max(STEADY_NSIGMA * robust_sigma(tail, centre=ref), STEADY_REL_TOL * ref)
+    tol = STEADY_REL_TOL * ref
+    if idx.size >= MIN_FRAMES:
+        tol = max(STEADY_NSIGMA * robust_sigma(tail, centre=ref), tol)
     inside = np.abs(d - ref) <= tol
     # the transient is the leading run before the first STEADY_RUN frames in a row in the band
     # (later isolated excursions are noise, and the medians downstream are robust to them)

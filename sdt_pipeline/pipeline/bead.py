@@ -33,6 +33,7 @@ from sdt_pipeline.pipeline.cache import (
 from sdt_pipeline.pipeline.plan import AnalyzeOptions, BeadPlan, bead_law_options
 from sdt_pipeline.pipeline.run import RunIdentity
 from sdt_pipeline.pipeline.status import (
+    LEFT_OUT,
     Issue,
     check_issues,
     fit_issues,
@@ -41,6 +42,7 @@ from sdt_pipeline.pipeline.status import (
     status_of,
     worth_changing,
 )
+from sdt_pipeline.speed_check import check_speeds
 from solver import SolverConvergenceError
 
 __all__ = ["BeadOutcome", "finish_bead", "finish_bead_cached", "speeds_to_fit"]
@@ -236,7 +238,11 @@ def _check_settings(
     for line in losses:
         log.warning("%s: %s", bead.name, line)
     issues = check_issues(checks.check_bead(frames, measurements, bead.experiment, r0))
-    return [*issues, *(Issue(line, "info", line, "frames_lost") for line in losses)]
+    issues += [Issue(line, "info", line, "frames_lost") for line in losses]
+    return [
+        *issues,
+        *(Issue(t, "info", t, "frames_outlier") for t in checks.frame_outliers(frames)),
+    ]
 
 
 def _too_few_speeds(
@@ -250,7 +256,7 @@ def _too_few_speeds(
     min_points = METHODS[method].min_points
     if len(to_fit) >= min_points:
         return ""
-    left_out = [i.short for i in issues if i.kind == "speed" and " left out " in i.short]
+    left_out = [i.short for i in issues if i.kind == LEFT_OUT]
     why = f": {'; '.join(left_out)}" if left_out else ""
     return (
         f"{len(to_fit)} of {len(measurements)} speed(s) can be fitted, fitting G0 and Gamma "
@@ -287,6 +293,7 @@ def _fit(
         aspect_ratio_rel_sys=ASPECT_RATIO_REL_ACCURACY,
         # None: the fit runs its direct DOLFINx check when DOLFINx is there.
         fe_check=None if options.use_fem else False,
+        law_systematic=options.method == "forward",  # the laws' verdict in the errors
         source=str(bead.out_dir / "measurements.csv"),
         **bead_law_options(bead, options),
         **extra,
@@ -324,6 +331,7 @@ def _fit_and_report(
     except (SDTError, SolverConvergenceError) as exc:
         return _failed(bead, str(exc), issues, measurements, written=tables)
     issues += fit_issues(result)
+    issues += check_issues(check_speeds(result, to_fit, bead.experiment))
     info = outputs.solver_info(result, options)
     table = measurements.copy()
     table["used_in_fit"] = outputs.used_in_fit(measurements, result)

@@ -20,7 +20,7 @@ from collections.abc import Sequence
 import numpy as np
 import pandas as pd
 
-from sdt_pipeline import __version__, flags
+from sdt_pipeline import __version__, checks, flags
 from sdt_pipeline.display import significant, value_error
 from sdt_pipeline.errors import SDTError
 from sdt_pipeline.fit.drop import DropFitResult, fit_drop
@@ -44,13 +44,17 @@ from sdt_pipeline.pipeline.drop_overlays import write_drop_overlays
 from sdt_pipeline.pipeline.plan import AnalyzeOptions, BeadPlan
 from sdt_pipeline.pipeline.run import RunIdentity
 from sdt_pipeline.pipeline.status import (
+    LEFT_OUT,
     NEUTRAL_FLAGS,
     Issue,
+    check_issues,
+    issue_of,
     plan_issues,
     status_of,
     worth_changing,
 )
 from sdt_pipeline.report_drop import DropCurve, DropReport, drop_figures, render_drop_html
+from sdt_pipeline.wall_check import WALL_WARN_REL, WallEvidence, wall_evidence
 from solver.drop_model import DropModel
 
 __all__ = ["DROP_SOLVER", "finish_drop", "finish_drop_cached", "is_drop"]
@@ -123,8 +127,11 @@ def finish_drop(
     issues += [Issue(t, sev, short, "run") for sev, t, short in run_notes(measurements, frames)]
     measurements = outputs.write_measurements(bead, measurements)
     written = ("frames.csv", "measurements.csv")
+    issues += check_issues(checks.check_drop(frames, measurements, bead.experiment))
+    if failures := [i.text for i in issues if i.severity == "failure"]:
+        return _failed(bead, "; ".join(failures), issues, measurements, frames, written=written)
     try:
-        result = _fit(bead, measurements)
+        result = _fit(bead, measurements, wall_evidence(frames, bead.experiment))
     except SDTError as exc:
         return _failed(bead, str(exc), issues, measurements, frames, written=written)
     issues += _speed_issues(measurements) + _result_issues(result)
@@ -149,10 +156,12 @@ def finish_drop(
     return BeadOutcome(bead.name, status, row["message"], row, texts, tuple(issues))
 
 
-def _fit(bead: BeadPlan, measurements: pd.DataFrame) -> DropFitResult:
+def _fit(bead: BeadPlan, measurements: pd.DataFrame, walls: WallEvidence | None) -> DropFitResult:
     optics, sample = bead.experiment.optics, bead.experiment.sample
     return fit_drop(
         measurements,
+        wall_ratio=math.nan if walls is None else walls.ratio,
+        walls_agree=walls is not None and abs(walls.ratio - 1.0) <= WALL_WARN_REL,
         delta_rho_kg_m3=sample.delta_rho_kg_m3,
         delta_rho_err_kg_m3=sample.delta_rho_err_kg_m3,
         refractive_index=optics.refractive_index,
@@ -174,10 +183,11 @@ def _speed_issues(measurements: pd.DataFrame) -> list[Issue]:
         out = sorted(set(words) & set(flags.DROP_EXCLUDED_FLAGS))
         if not math.isfinite(row["Gamma_mN_m"]):
             text = f"{label}: no Γ measured, not used"
-            issues.append(Issue(text, "warning", f"{rpm} left out (no Γ)", "speed"))
+            issues.append(Issue(text, "warning", f"{rpm} left out (no Γ)", LEFT_OUT))
         elif out:
             text = f"{label}: not used ({', '.join(out)})"
-            issues.append(Issue(text, "warning", f"{rpm} left out ({', '.join(out)})", "speed"))
+            short = f"{rpm} left out ({', '.join(out)})"
+            issues.append(Issue(text, "warning", short, LEFT_OUT))
         elif shown := [w for w in words if w not in flags.INFORMATIVE_FLAGS]:
             worrying = [w for w in shown if w not in NEUTRAL_FLAGS]
             short = f"{rpm} flagged {', '.join(worrying or shown)}"
@@ -188,7 +198,7 @@ def _speed_issues(measurements: pd.DataFrame) -> list[Issue]:
 
 def _result_issues(result: DropFitResult) -> list[Issue]:
     """The result's own warnings all change what Γ is worth."""
-    return [Issue(w, "warning", w.split(":")[0], "fit") for w in result.fit_warnings]
+    return [issue_of(f, "fit") for f in result.findings]
 
 
 def _frame_methods(frames: pd.DataFrame) -> dict[str, int]:

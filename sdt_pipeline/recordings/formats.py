@@ -193,7 +193,11 @@ def _read_opencv_image(path: Path) -> np.ndarray:
     if path.stat().st_size == 0:
         raise RecordingError(f"{path}: empty file (0 bytes)")
     with NativeStderr(path) as stderr:
-        data = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
+        try:
+            data = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
+        except cv2.error as exc:  # OpenCV refuses some files by raising (e.g. > 2^30 pixels)
+            reason = str(exc).strip().splitlines()[-1].split("error: ")[-1]
+            raise RecordingError(f"{path}: cannot be decoded as an image ({reason})") from None
     if data is None:
         raise RecordingError(f"{path}: cannot be read as an image{_said(stderr.text)}")
     if data.ndim == 3:  # OpenCV gives BGR(A); make it RGB(A) like tifffile

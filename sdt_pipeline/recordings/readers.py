@@ -126,7 +126,8 @@ def frame_files(folder: str | Path) -> FolderFrames:
 
 
 def _iter_folder(path: Path, files: tuple[Path, ...]) -> Iterator[np.ndarray | FrameRead]:
-    """The frames (``files``) of a frame folder; a file that cannot be read is one lost frame."""
+    """The frames (``files``) of a frame folder; a file that cannot be read is one lost frame,
+    whatever its decoder raises (a decoder's refusal, out of memory, a library's own error)."""
     if not files:
         raise RecordingError(f"{path}: the folder holds no PNG/TIFF/BMP image")
     pick = ChannelPicker(path)
@@ -135,6 +136,10 @@ def _iter_folder(path: Path, files: tuple[Path, ...]) -> Iterator[np.ndarray | F
             frame = pick(READERS[f.suffix.lower()].image(f))
         except RecordingError as exc:
             yield FrameRead(i, None, "unreadable", str(exc))
+            continue
+        except Exception as exc:  # any decoder failure costs one frame only
+            reason = f"{f}: cannot be decoded ({type(exc).__name__}: {exc})"
+            yield FrameRead(i, None, "unreadable", reason)
             continue
         yield frame
 
