@@ -59,6 +59,7 @@ __all__ = [
     "volume_over_r3",
     "vonnegut_factor",
     "vonnegut_gamma",
+    "vonnegut_log_slope",
 ]
 
 #: Points of a drop's contour (uniform in arc length, pole to equator).
@@ -394,6 +395,20 @@ def vonnegut_factor(aspect_ratio: ArrayLike, *, out_of_range: str = "raise") -> 
     # lam beyond the table (L/D > ~350) is continued linearly: f - 1 < 1e-260 there anyway
     f = 1.0 + np.exp(-drop_table().lam_of_zx(zeta(x - 1.0)))
     return np.where(bad, np.nan, f)
+
+
+def vonnegut_log_slope(aspect_ratio: ArrayLike) -> NDArray:
+    """``g = d ln f / d ln(L/D)`` of :func:`vonnegut_factor` (central difference, 1e-4 in ln).
+
+    Negative, and large near the sphere (about −1.7 at L/D = 1.5, −0.6 at 2, −0.03 at 4, −10 at
+    1.1): how strongly Γ from a shape answers a change of its L/D. NaN below 1 + 1e-6.
+    """
+    step = 1e-4
+    x = np.asarray(aspect_ratio, dtype=float)
+    x = np.where(x >= 1.0 + 1e-6, np.maximum(x, (1.0 + 1e-6) * (1 + step)), np.nan)
+    up = vonnegut_factor(x * (1.0 + step), out_of_range="nan")
+    down = vonnegut_factor(x / (1.0 + step), out_of_range="nan")
+    return (np.log(up) - np.log(down)) / (2.0 * math.log1p(step))
 
 
 def volume_over_r3(aspect_ratio: ArrayLike, *, out_of_range: str = "raise") -> NDArray:

@@ -207,7 +207,9 @@ def test_round_trip_gamma_and_aspect_ratio(rendered):
         assert row["imaging_detected"] == imaging
         assert row["flags"] == ""  # the walls are in view: no no_axis either
         assert row["Gamma_mN_m"] == pytest.approx(1e3 * GAMMA_N_M, rel=0.01)
-        assert row["Gamma_err_mN_m"] < 0.005 * row["Gamma_mN_m"]
+        assert row["Gamma_stat_err_mN_m"] < 0.005 * row["Gamma_mN_m"]
+        total = np.hypot(row["Gamma_stat_err_mN_m"], row["Gamma_edge_err_mN_m"])
+        assert row["Gamma_edge_err_mN_m"] > 0 and row["Gamma_err_mN_m"] == pytest.approx(total)
         assert row["aspect_ratio"] == pytest.approx(shape.aspect_ratio, rel=3e-3)
         assert row["yl_aspect_ratio"] == pytest.approx(shape.aspect_ratio, rel=3e-3)
         assert row["Gamma_vonnegut_corrected_mN_m"] == pytest.approx(1e3 * GAMMA_N_M, rel=0.02)

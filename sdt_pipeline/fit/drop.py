@@ -44,6 +44,7 @@ from sdt_pipeline.fit.drop_checks import (
     shape_consistency,
     trend_test,
 )
+from sdt_pipeline.fit.drop_mean import WeightedMean, edge_split, weighted_mean
 from sdt_pipeline.fit.inputs import RPM_RELATIVE_ACCURACY
 from sdt_pipeline.fit.uncertainty import CHI2_P_VALUE_WARNING
 
@@ -63,85 +64,14 @@ _REQUIRED = ("recording", "rpm", "omega_rad_s", "aspect_ratio", "Gamma_mN_m", "G
 
 
 @dataclass(frozen=True)
-class WeightedMean:
-    """The weighted mean of values with 1-sigma errors, and how well they agree.
-
-    Attributes
-    ----------
-    mean : float
-    err : float
-        Its error: ``err_unscaled × scale``.
-    err_unscaled : float
-        ``1/sqrt(Σ w)`` (or ``std/sqrt(N)`` without usable errors).
-    scale : float
-        The Birge ratio ``sqrt(χ²/dof)`` when above 1 (and the errors were used), else 1.
-    chi2, p_value : float
-        χ² of the values about the mean and its upper-tail probability (nan without errors).
-    dof : int
-        ``N − 1``.
-    weighted : bool
-        Whether the errors were used as weights.
-    """
-
-    mean: float
-    err: float
-    err_unscaled: float
-    scale: float
-    chi2: float
-    p_value: float
-    dof: int
-    weighted: bool
-
-
-def weighted_mean(
-    values: Sequence[float] | np.ndarray, errors: Sequence[float] | np.ndarray
-) -> WeightedMean:
-    """The inverse-variance weighted mean, with the Birge ratio applied when ``R > 1``.
-
-    Parameters
-    ----------
-    values, errors : array_like
-        One or more values and their 1-sigma errors. When an error is missing or not positive,
-        all values get equal weights and their scatter sets the error (``std/sqrt(N)``; nan
-        for a single value).
-
-    Returns
-    -------
-    WeightedMean
-
-    Raises
-    ------
-    ValueError
-        No value.
-    """
-    from scipy import special  # lazy (see solver.law_table); scipy.stats: slower still
-
-    y, e = np.asarray(values, dtype=float), np.asarray(errors, dtype=float)
-    n = int(y.size)
-    if n == 0:
-        raise ValueError("weighted_mean: no value")
-    dof = n - 1
-    if np.all(np.isfinite(e)) and np.all(e > 0):
-        w = 1.0 / e**2
-        mean = float(np.sum(w * y) / np.sum(w))
-        err0 = float(1.0 / math.sqrt(np.sum(w)))
-        chi2 = float(np.sum(w * (y - mean) ** 2))
-        p = float(special.chdtrc(dof, chi2)) if dof > 0 else math.nan  # chi2.sf
-        scale = max(1.0, math.sqrt(chi2 / dof)) if dof > 0 else 1.0
-        return WeightedMean(mean, err0 * scale, err0, scale, chi2, p, dof, True)
-    mean = float(np.mean(y))
-    err0 = float(np.std(y, ddof=1) / math.sqrt(n)) if n > 1 else math.nan
-    return WeightedMean(mean, err0, err0, 1.0, math.nan, math.nan, dof, False)
-
-
-@dataclass(frozen=True)
 class SystematicPart:
     """One systematic error source of Γ: its input, how strongly Γ depends on it, the result.
 
     Attributes
     ----------
     source : str
-        ``"delta_rho"``, ``"rpm"``, ``"pixel_size"``, ``"refractive_index"``.
+        ``"delta_rho"``, ``"rpm"``, ``"pixel_size"``, ``"refractive_index"``, ``"edge"`` (the
+        edge position's, :func:`~sdt_pipeline.fit.drop_mean.edge_split`).
     input_rel_err : float
         Relative 1-sigma error of the input.
     sensitivity : float
@@ -377,7 +307,8 @@ def _combine(
 ) -> tuple[pd.DataFrame, WeightedMean, np.ndarray]:
     """The per-speed points (with ``used`` and the normalised residuals), their weighted mean,
     and each used point's weight in it times its Γ (for averaging sensitivities over Γ)."""
-    extra = ("Gamma_vonnegut_mN_m", "Gamma_vonnegut_corrected_mN_m", "time_s", "R0_um")
+    extra = ("Gamma_stat_err_mN_m", "Gamma_edge_err_mN_m", "Gamma_vonnegut_mN_m",
+             "Gamma_vonnegut_corrected_mN_m", "time_s", "R0_um")  # fmt: skip
     points = table[[*_REQUIRED, *(c for c in extra if c in table.columns)]].copy()
     points["used"] = used
     g = points.loc[used, "Gamma_mN_m"].to_numpy(float)
@@ -460,10 +391,13 @@ def fit_drop(
         pixel_size_err_um=pixel_size_err_um,
         rpm_rel_err=rpm_rel_err,
     )
+    stat_mN_m, edge = edge_split(points[points["used"]], mean)
+    if edge is not None:
+        systematic = (*systematic, SystematicPart("edge", edge, 1.0, edge))
     evidence = _evidence(points, table, mean, refractive_index)
     checks = drop_checks(evidence)
     gamma = 1e-3 * mean.mean
-    stat = 1e-3 * mean.err
+    stat = 1e-3 * stat_mN_m
     sys = gamma * math.sqrt(sum(s.rel_err**2 for s in systematic))
     return DropFitResult(
         Gamma_N_m=gamma,

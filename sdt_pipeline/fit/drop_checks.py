@@ -33,7 +33,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike
 
-from solver.drop import vonnegut_factor
+from solver.drop import vonnegut_log_slope
 
 __all__ = [
     "SCALE_CHECKS",
@@ -201,10 +201,7 @@ def index_sensitivity(aspect_ratio: ArrayLike) -> np.ndarray:
     ndarray
     """
     x = np.maximum(np.asarray(aspect_ratio, dtype=float), _MIN_ASPECT_RATIO * (1 + _LOG_STEP))
-    up = vonnegut_factor(x * (1.0 + _LOG_STEP), out_of_range="nan")
-    down = vonnegut_factor(x / (1.0 + _LOG_STEP), out_of_range="nan")
-    g = (np.log(up) - np.log(down)) / (2.0 * math.log1p(_LOG_STEP))
-    return -3.0 + g
+    return -3.0 + vonnegut_log_slope(x)
 
 
 @dataclass(frozen=True)

@@ -6,10 +6,12 @@ L/D, ``d_max_um`` L, ``d_min_um`` the true D, ``R0_um`` the volume-equivalent ra
 median Γ over the plateau frames and its error, the raw and corrected Vonnegut values, the
 median Young–Laplace residual, the time of the plateau and when it began.
 
-Γ's error per speed is the larger of two estimates of the standard error of the median: the
-frames' scatter (``sqrt(π/2) σ / sqrt(n)``, as for a bead's aspect ratio) and the frames' own
-fit errors (their median, times ``sqrt(π/2) / sqrt(n)``); with a handful of frames the scatter
-alone can come out small by chance.
+Γ's statistical error per speed (``Gamma_stat_err_mN_m``) is the larger of two estimates of
+the standard error of the median: the frames' scatter (``sqrt(π/2) σ / sqrt(n)``, as for a
+bead's aspect ratio) and the frames' own fit errors (their median, times ``sqrt(π/2) /
+sqrt(n)``); with a handful of frames the scatter alone can come out small by chance. The
+edge's systematic part (``Gamma_edge_err_mN_m``, :mod:`~sdt_pipeline.measure.drop_edge_error`)
+is the frames' median; ``Gamma_err_mN_m`` is the two in quadrature.
 
 Flags (:data:`sdt_pipeline.flags.RPM_FLAGS`): ``transient``, ``few_frames``,
 ``not_equilibrated`` (Γ reached no plateau: left out of the drop's Γ), ``offset_large``,
@@ -52,6 +54,8 @@ DROP_RPM_COLUMNS = [
     *RPM_COLUMNS,
     "Gamma_mN_m",
     "Gamma_err_mN_m",
+    "Gamma_stat_err_mN_m",
+    "Gamma_edge_err_mN_m",
     "Gamma_vonnegut_mN_m",
     "Gamma_vonnegut_corrected_mN_m",
     "yl_rms_px",
@@ -100,6 +104,17 @@ def _gamma_err(gamma: np.ndarray, frame_err: np.ndarray) -> float:
     own = _median(frame_err) * _MEDIAN_SE_FACTOR / math.sqrt(n) if n else math.nan
     candidates = [v for v in (scatter, own) if math.isfinite(v)]
     return max(candidates) if candidates else math.nan
+
+
+def _gamma_errors(gamma: np.ndarray, used: pd.DataFrame) -> dict[str, float]:
+    """Γ's error per speed: the statistical part (:func:`_gamma_err` on the frames' fit errors),
+    the edge's systematic part (the frames' median: common to them, it does not average out)
+    and the two in quadrature (``Gamma_err_mN_m``)."""
+    stat_col = "Gamma_stat_err_mN_m" if "Gamma_stat_err_mN_m" in used.columns else "Gamma_err_mN_m"
+    stat = _gamma_err(gamma, _column(used, stat_col))
+    edge = _median(_column(used, "Gamma_edge_err_mN_m"))
+    total = math.hypot(stat, edge) if math.isfinite(edge) else stat
+    return {"Gamma_err_mN_m": total, "Gamma_stat_err_mN_m": stat, "Gamma_edge_err_mN_m": edge}
 
 
 def _flag_words(grp: pd.DataFrame, used: pd.DataFrame, n_transient: int) -> list[str]:
@@ -174,7 +189,7 @@ def _rpm_row(name: str, rpm: float, grp: pd.DataFrame, experiment: Experiment) -
         "n_transient": n_transient,
         "n_frames_dropped": sum(_lost(grp).values()),
         "Gamma_mN_m": _median(gamma),
-        "Gamma_err_mN_m": _gamma_err(gamma[ok], _column(used, "Gamma_err_mN_m")[ok]),
+        **_gamma_errors(gamma[ok], used[ok]),
         "Gamma_vonnegut_mN_m": _median(_column(used, "Gamma_vonnegut_mN_m")),
         "Gamma_vonnegut_corrected_mN_m": _median(_column(used, "Gamma_vonnegut_corrected_mN_m")),
         "yl_rms_px": _median(_column(used, "yl_rms_px")),

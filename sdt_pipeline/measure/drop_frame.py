@@ -23,7 +23,9 @@ identification: the recording adds ``recording, rpm, omega_rad_s, frame, time_s`
   ``edge_sigma_px``, ``n_edge_points``; the capillary axis ``wall_row_px, wall_col_px,
   wall_angle_deg, wall_separation_px`` (as for beads: :func:`~.frame.frame_wall_options`
   applies to these rows);
-- Γ: ``Gamma_mN_m`` and ``Gamma_err_mN_m`` (by ``method``), ``Gamma_vonnegut_mN_m`` (raw
+- Γ: ``Gamma_mN_m`` and ``Gamma_err_mN_m`` (by ``method``; the total of
+  ``Gamma_stat_err_mN_m``, the fit's, and ``Gamma_edge_err_mN_m``, the edge's systematic part:
+  :mod:`~sdt_pipeline.measure.drop_edge_error`), ``Gamma_vonnegut_mN_m`` (raw
   Vonnegut ``Δρ ω² (D/2)³ / 4``), ``Gamma_vonnegut_corrected_mN_m`` (times ``f(L/D)``, from
   the measured L and D); the fit: ``yl_alpha``, ``yl_lambda``, ``yl_b_um`` (apex radius),
   ``yl_aspect_ratio``, ``yl_rms_px`` (rms residual, image px); ``method`` and ``note``;
@@ -31,15 +33,8 @@ identification: the recording adds ``recording, rpm, omega_rad_s, frame, time_s`
   :data:`~sdt_pipeline.flags.DROP_FRAME_FLAGS` (``touches_wall``, ``imaging_mismatch``), and
   ``flags`` (joined).
 
-**Γ per frame.** The full-contour rotating Young–Laplace fit
-(:mod:`~sdt_pipeline.measure.young_laplace`: b, λ, the centre, the axis angle; across the axis
-the model is magnified by ``n``) gives ``Γ = Δρ ω² b³ / (8 α)``, its error from the fit's
-covariance scaled by the residual scatter (``method = "young-laplace"``). Near the cylinder
-limit (fitted L/D ≥ :data:`VONNEGUT_ASPECT_RATIO`: ``4/27 − α`` < 1e-9, α no longer resolved,
-b and α degenerate, and the caps say nothing about Γ beyond the radius: ``f − 1`` < 2e-4),
-and when the fit does not converge, ``Gamma_mN_m`` is the corrected Vonnegut value from the
-measured L and D (``method = "vonnegut-corrected"``, with its relative error taken from the
-fit's when there is one), and ``note`` says so.
+**Γ per frame**: :mod:`~sdt_pipeline.measure.drop_frame_gamma` (the Young–Laplace fit, the
+corrected Vonnegut fallback, Γ's error with its statistical and edge parts).
 
 Positions are in frame pixels; with ``optics.roi_px`` only that box of the frame is analysed
 (as for beads).
@@ -54,7 +49,6 @@ bright background declared ``"fluorescence"``, or the reverse; nothing is measur
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -72,10 +66,16 @@ from sdt_pipeline.image import (
     segment_bead,
 )
 from sdt_pipeline.image.brightfield import fit_step_edges, segment_silhouette
-from sdt_pipeline.image.drop_edges import fit_projection_edges
 from sdt_pipeline.image.polarity import CoarseResidual, coarse_residual, detect_polarity
 from sdt_pipeline.image.segment import box_ceiling, sensor_ceiling
-from sdt_pipeline.image.shape import BeadShape, _symmetry_axis
+from sdt_pipeline.image.shape import BeadShape
+from sdt_pipeline.measure.drop_frame_gamma import (
+    VONNEGUT_ASPECT_RATIO,
+    fit_frame,
+    gamma_columns,
+    shape_columns,
+)
+from sdt_pipeline.measure.drop_refine import refine_projection, start_angle
 from sdt_pipeline.measure.frame import (
     LOW_SNR,
     MIN_EDGE_POINTS,
@@ -89,11 +89,7 @@ from sdt_pipeline.measure.frame import (
 from sdt_pipeline.measure.young_laplace import (
     YoungLaplaceFit,
     drop_contour_px_rc,
-    fit_young_laplace,
-    thickness_scale_px,
 )
-from sdt_pipeline.measure.young_laplace_start import start_from_points, start_from_size
-from solver.drop import vonnegut_factor, vonnegut_gamma
 
 __all__ = [
     "DROP_FLAG_COLUMNS",
@@ -114,15 +110,8 @@ _LOOKS = {
     "bright": "a bright object on a dark background",
     "dark": "a dark silhouette on a bright background",
 }
-#: From this fitted L/D on, Γ is the corrected Vonnegut value (f − 1 = 1.3e-4 at 6).
-VONNEGUT_ASPECT_RATIO = 6.0
 #: An edge point this close (image px) to a wall line's centre means the drop touches the wall.
 WALL_CONTACT_PX = 5.0
-#: Convergence (px) of the first Young–Laplace fit, which only sets the second edge pass's
-#: thickness scales (an edge moves ~0.2 px per unit relative change of its scale) and the last
-#: fit's start: one Gauss–Newton step from the points' box, taken on the linear model when it
-#: moves no residual by more than this, lands within ~5e-3 px of its minimum (edges ~1e-5 px).
-FIRST_FIT_CONVERGED_PX = 0.5
 
 #: The flag columns of a drop's frame row, in order.
 DROP_FLAG_COLUMNS = (*flags.FRAME_FLAGS, *flags.DROP_FRAME_FLAGS)
@@ -151,6 +140,8 @@ DROP_FRAME_COLUMNS = [
     "wall_separation_px",
     "Gamma_mN_m",
     "Gamma_err_mN_m",
+    "Gamma_stat_err_mN_m",
+    "Gamma_edge_err_mN_m",
     "Gamma_vonnegut_mN_m",
     "Gamma_vonnegut_corrected_mN_m",
     "yl_alpha",
@@ -303,16 +294,10 @@ def _drop_edges(
         first = None
     else:
         edges = fit_edges(image, seg, saturation=ceiling)
-        edges, first = _refine_projection(image, seg, edges, optics, walls, nominal, ceiling)
+        edges, first = refine_projection(image, seg, edges, optics, walls, nominal, ceiling)
     row["saturation_fraction"] = edges.saturated_fraction
     row["saturated"] = edges.saturated_fraction > SATURATED_FLAG_FRACTION
     return _DropEdges(row, edges, walls, nominal, wall_contact, first)
-
-
-def _start_angle(walls: WallAxis | None, nominal: float) -> float:
-    """The axis direction a shape starts from: the walls', else the nominal one."""
-    wall_angle = walls.angle_rad if walls is not None else np.nan
-    return wall_angle if np.isfinite(wall_angle) else nominal
 
 
 def _shape(
@@ -321,49 +306,8 @@ def _shape(
     """The model-free shape of the edge points (the walls' direction to start from)."""
     if edges.boundary_px_rc.shape[0] < MIN_EDGE_POINTS:
         return None
-    start = _start_angle(walls, nominal)
+    start = start_angle(walls, nominal)
     return bead_shape(edges, refractive_index=optics.refractive_index, axis_angle_rad=start)
-
-
-def _first_fit(
-    edges: EdgeFit, optics: Optics, walls: WallAxis | None, nominal: float
-) -> YoungLaplaceFit | None:
-    """The Young–Laplace fit the shape-aware edge pass takes its thickness scales from: started
-    from the points' box about their symmetry axis, to :data:`FIRST_FIT_CONVERGED_PX`."""
-    pts, n = edges.boundary_px_rc, optics.refractive_index
-    if pts.shape[0] < MIN_EDGE_POINTS:
-        return None
-    angle = _symmetry_axis(pts, _start_angle(walls, nominal))
-    start = start_from_points(pts, refractive_index=n, axis_angle_rad=angle)
-    return fit_young_laplace(pts, refractive_index=n, converged_px=FIRST_FIT_CONVERGED_PX, **start)
-
-
-def _refine_projection(
-    image: np.ndarray,
-    seg: Segmentation,
-    edges: EdgeFit,
-    optics: Optics,
-    walls: WallAxis | None,
-    nominal: float,
-    ceiling: float,
-) -> tuple[EdgeFit, YoungLaplaceFit | None]:
-    """A fluorescent drop's edges fitted again with each profile's thickness scale from a first
-    Young–Laplace fit (:mod:`sdt_pipeline.image.drop_edges`: a drop's caps are blunter than the
-    spheroid the bead's edge model assumes), and that fit; the first edges when it fails."""
-    fit = _first_fit(edges, optics, walls, nominal)
-    if fit is None or not fit.converged:
-        return edges, None
-    n = optics.refractive_index
-    refined = fit_projection_edges(
-        image,
-        seg,
-        thickness_scale=lambda pts, inward: thickness_scale_px(
-            fit, pts, inward, refractive_index=n
-        ),
-        saturation=ceiling,
-        previous=edges,  # the same profiles: from the first fit (a few iterations)
-    )
-    return refined, fit
 
 
 def drop_frame_edges(
@@ -404,95 +348,6 @@ def _touches_wall(edges: EdgeFit, walls: WallAxis | None) -> bool:
     _, e_y = axis_vectors(walls.angle_rad)
     y = (edges.boundary_px_rc - np.asarray(walls.point_rc)) @ e_y
     return bool(np.max(np.abs(y)) >= 0.5 * walls.separation_px - WALL_CONTACT_PX)
-
-
-def _shape_columns(row: dict, shape: BeadShape, optics: Optics) -> None:
-    px = optics.pixel_size_um
-    volume = shape.volume_px3 * px**3
-    row.update(
-        d_max_um=shape.length_px * px,
-        d_min_um=shape.width_true_px * px,
-        d_min_apparent_um=shape.width_app_px * px,
-        aspect_ratio=shape.length_px / shape.width_true_px,
-        volume_um3=volume,
-        R0_um=(3.0 * volume / (4.0 * np.pi)) ** (1.0 / 3.0),
-        centroid_row_px=shape.centroid_rc[0],
-        centroid_col_px=shape.centroid_rc[1],
-        axis_angle_deg=np.degrees(shape.axis_angle_rad),
-    )
-
-
-def _fit(
-    edges: EdgeFit, shape: BeadShape, optics: Optics, start: YoungLaplaceFit | None = None
-) -> YoungLaplaceFit | None:
-    """The Young–Laplace fit started from an earlier fit, or else from the model-free shape."""
-    if start is not None:
-        begin = start.start
-    else:
-        begin = start_from_size(
-            centre_rc=shape.centroid_rc,
-            axis_angle_rad=shape.axis_angle_rad,
-            length_px=shape.length_px,
-            width_px=shape.width_true_px,
-        )
-    return fit_young_laplace(
-        edges.boundary_px_rc, refractive_index=optics.refractive_index, **begin
-    )
-
-
-def _gamma_columns(
-    row: dict,
-    fit: YoungLaplaceFit | None,
-    optics: Optics,
-    omega_rad_s: float,
-    delta_rho_kg_m3: float,
-) -> None:
-    """Vonnegut raw and corrected, the fit's Γ, the method and its note into ``row``."""
-    px = optics.pixel_size_um
-    raw = float(
-        vonnegut_gamma(
-            diameter_m=row["d_min_um"] * 1e-6,
-            omega_rad_s=omega_rad_s,
-            delta_rho_kg_m3=delta_rho_kg_m3,
-        )
-    )
-    corrected = raw * float(vonnegut_factor(row["aspect_ratio"], out_of_range="nan"))
-    row["Gamma_vonnegut_mN_m"] = 1e3 * raw
-    row["Gamma_vonnegut_corrected_mN_m"] = 1e3 * corrected
-    rel_err = math.nan
-    if fit is not None:
-        gamma, err = fit.gamma_N_m(
-            omega_rad_s=omega_rad_s, delta_rho_kg_m3=delta_rho_kg_m3, pixel_size_um=px
-        )
-        rel_err = err / gamma
-        row.update(
-            yl_alpha=fit.alpha,
-            yl_lambda=fit.lam,
-            yl_b_um=fit.apex_radius_px * px,
-            yl_aspect_ratio=fit.aspect_ratio,
-            yl_rms_px=fit.rms_px,
-            centroid_row_px=fit.centre_rc[0],
-            centroid_col_px=fit.centre_rc[1],
-            axis_angle_deg=np.degrees(fit.axis_angle_rad),
-        )
-    if fit is not None and fit.converged and fit.aspect_ratio < VONNEGUT_ASPECT_RATIO:
-        row.update(Gamma_mN_m=1e3 * gamma, Gamma_err_mN_m=1e3 * err, method="young-laplace")
-        return
-    if fit is None or not fit.converged:
-        row["note"] = (
-            "the Young–Laplace fit did not converge: Γ from the corrected Vonnegut formula"
-        )
-    else:
-        row["note"] = (
-            f"near the cylinder limit (fitted L/D = {fit.aspect_ratio:.2f} >= "
-            f"{VONNEGUT_ASPECT_RATIO:g}, 4/27 - alpha = {fit.alpha_gap:.1e}): b and alpha "
-            "degenerate, Γ from the corrected Vonnegut formula"
-        )
-    row.update(
-        Gamma_mN_m=1e3 * corrected,
-        Gamma_err_mN_m=1e3 * corrected * rel_err,
-        method="vonnegut-corrected",
-    )
 
 
 def measure_drop_frame(
@@ -568,7 +423,7 @@ def _measure(
         row["no_edge"] = True
         row["note"] = "too few edge points"
         return row
-    _shape_columns(row, shape, optics)
+    shape_columns(row, shape, optics)
     row["touches_wall"] = stage.wall_contact or _touches_wall(edges, walls)
     unusable = [k for k in flags.DROP_UNUSABLE_FRAME_FLAGS if row[k]]
     if row["saturation_fraction"] > SATURATED_UNUSABLE_FRACTION:
@@ -578,8 +433,8 @@ def _measure(
     elif not (omega_rad_s > 0 and delta_rho_kg_m3 > 0):
         row["note"] = "no Γ: needs omega_rad_s > 0 and delta_rho_kg_m3 > 0"
     else:
-        fit = _fit(edges, shape, optics, stage.first_fit)
-        _gamma_columns(row, fit, optics, omega_rad_s, delta_rho_kg_m3)
+        fit = fit_frame(edges, shape, optics, stage.first_fit)
+        gamma_columns(row, fit, optics, omega_rad_s, delta_rho_kg_m3)
         row["usable"] = bool(np.isfinite(row["Gamma_mN_m"]))
     if walls is not None:
         angle = np.radians(row["axis_angle_deg"])

@@ -381,11 +381,15 @@ def finish_drop_rows(
         df["Gamma_mN_m"].to_numpy(float),
         frame_usable(df),
         time_s=df["time_s"].to_numpy(float),
-        gamma_err=df["Gamma_err_mN_m"].to_numpy(float),
+        # the frames' statistical errors: the edge's part is common to them (no scatter)
+        gamma_err=df[_STAT_ERR if _STAT_ERR in df.columns else "Gamma_err_mN_m"].to_numpy(float),
     )
     df["steady"] = plateau.steady
     df["equilibrated"] = plateau.equilibrated
     return df
+
+
+_STAT_ERR = "Gamma_stat_err_mN_m"
 
 
 def frame_usable(df: pd.DataFrame) -> np.ndarray:

@@ -26,10 +26,11 @@ import numpy as np
 import pandas as pd
 from numpy.typing import ArrayLike, NDArray
 
-from sdt_pipeline import __version__
 from sdt_pipeline.io import atomic_write_json, atomic_write_text
+from sdt_pipeline.synth.backlit_camera import BacklitCamera, render_backlit_camera_frame
 from sdt_pipeline.synth.brightfield import BrightfieldLook, render_brightfield_frame
 from sdt_pipeline.synth.drop_spec import DropSample, SynthDrop
+from sdt_pipeline.synth.drop_truth import drop_experiment_toml, drop_truth, recording_truth
 from sdt_pipeline.synth.files import (
     EXPERIMENT_NAME,
     FORMATS,
@@ -80,6 +81,7 @@ DROP_FRAME_COLUMNS = (
     "centre_col_px",
     "offset_um",
     "offset_apparent_um",
+    "tilt_deg",
 )
 
 
@@ -112,7 +114,7 @@ def render_drop_frame(
     *,
     imaging: str,
     settings: RenderSettings,
-    look: BrightfieldLook | None = None,
+    look: BrightfieldLook | BacklitCamera | None = None,
     centre_px_rc: tuple[float, float] | None = None,
     tilt_deg: float = 0.0,
     offset_um: float = 0.0,
@@ -120,9 +122,18 @@ def render_drop_frame(
     rng: np.random.Generator | None = None,
     noise: bool = True,
 ) -> NDArray:
-    """One camera frame of a drop in either imaging mode (parameters as the two renderers')."""
+    """One camera frame of a drop in either imaging mode (parameters as the renderers'; a
+    :class:`~.backlit_camera.BacklitCamera` look draws a backlit drop with that model)."""
     if imaging not in IMAGING_MODES:
         raise SynthInputError(f"imaging: expected one of {IMAGING_MODES}, got {imaging!r}")
+    if isinstance(look, BacklitCamera):
+        if imaging != "brightfield" or centre_px_rc is None:
+            raise SynthInputError("a BacklitCamera look is for imaging = 'brightfield'")
+        return render_backlit_camera_frame(
+            contour_rz_um, settings=settings, look=look, centre_px_rc=centre_px_rc,
+            tilt_deg=tilt_deg, offset_um=offset_um, dust_px_rc=dust_px_rc,
+            rng=rng if noise else None,
+        )  # fmt: skip
     common = {
         "settings": settings,
         "centre_px_rc": centre_px_rc,
@@ -135,58 +146,6 @@ def render_drop_frame(
         return render_brightfield_frame(contour_rz_um, look=look, dust_px_rc=dust_px_rc, **common)
     dust = np.empty((0, 4)) if dust_px_rc is None else dust_px_rc
     return render_frame(contour_rz_um, dust_px_rc=dust, **common)
-
-
-def drop_experiment_toml(
-    *,
-    settings: RenderSettings,
-    imaging: str,
-    fps: float | None,
-    rho_drop_kg_m3: float,
-    rho_fluid_kg_m3: float,
-    videos: dict[str, tuple[float, float | None]],
-) -> str:
-    """Text of a drop's ``experiment.toml`` (``[sample] kind = "drop"``).
-
-    Parameters
-    ----------
-    settings : RenderSettings
-        The optics as rendered.
-    imaging : str
-        ``[optics] imaging``.
-    fps : float or None
-        ``[optics] fps`` (written when given).
-    rho_drop_kg_m3, rho_fluid_kg_m3 : float
-        Densities.
-    videos : dict of str to (rpm, start_s)
-        Recording name -> its rpm and the time of its first frame (None: not written).
-    """
-    lines = [
-        "# Synthetic recordings made by sdt-synth (sdt-pipeline); the truth is in truth.json.",
-        "[optics]",
-        f"pixel_size_um = {settings.pixel_size_um!r}",
-        f"refractive_index = {settings.refractive_index!r}",
-        f'axis = "{settings.axis}"',
-        f'imaging = "{imaging}"',
-    ]
-    if fps is not None:
-        lines.append(f"fps = {float(fps)!r}")
-    lines += [
-        "",
-        "[sample]",
-        'kind = "drop"',
-        f"rho_drop_kg_m3 = {float(rho_drop_kg_m3)!r}",
-        f"rho_fluid_kg_m3 = {float(rho_fluid_kg_m3)!r}",
-        f"capillary_diameter_mm = {settings.capillary_diameter_um / 1000.0!r}",
-        "",
-        "[videos]",
-    ]
-    for name, (rpm, start) in videos.items():
-        if start is None:
-            lines.append(f'"{name}" = {float(rpm):g}')
-        else:
-            lines.append(f'"{name}" = {{rpm = {float(rpm):g}, start_s = {float(start)!r}}}')
-    return "\n".join(lines) + "\n"
 
 
 def _corners(
@@ -245,10 +204,11 @@ def _render_recording(
     *,
     imaging: str,
     settings: RenderSettings,
-    look: BrightfieldLook,
+    look: BrightfieldLook | BacklitCamera,
     centre: NDArray,
     camera: SynthCamera,
     jitter_px: float,
+    wobble_deg: float = 0.0,
 ) -> tuple[NDArray, list[dict]]:
     """The frames of one speed and their truth records."""
     rng = np.random.default_rng(rec.seed)
@@ -271,6 +231,7 @@ def _render_recording(
             avoid = _footprint(contour, centre, rec.offset_um, settings, camera.tilt_deg)
             dust = random_dust(settings, rng, avoid_mask=avoid)
         c = centre + rng.normal(0.0, jitter_px, size=2) if jitter_px > 0 else centre.copy()
+        tilt = camera.tilt_deg + (rng.uniform(-wobble_deg, wobble_deg) if wobble_deg else 0.0)
         if not camera.allow_clipping:
             _check_fits(contour, c, rec.offset_um, settings, camera.tilt_deg)
         frames.append(
@@ -280,7 +241,7 @@ def _render_recording(
                 settings=settings,
                 look=look,
                 centre_px_rc=(float(c[0]), float(c[1])),
-                tilt_deg=camera.tilt_deg,
+                tilt_deg=tilt,
                 offset_um=rec.offset_um,
                 dust_px_rc=dust,
                 rng=rng,
@@ -300,6 +261,7 @@ def _render_recording(
                 "centre_col_px": float(c[1]),
                 "offset_um": rec.offset_um,
                 "offset_apparent_um": settings.refractive_index * rec.offset_um,
+                "tilt_deg": tilt,
             }
         )
     return np.stack(frames), records
@@ -346,10 +308,11 @@ def synthesize_drop(
     sample: DropSample,
     imaging: str = "fluorescence",
     camera: SynthCamera | None = None,
-    look: BrightfieldLook | None = None,
+    look: BrightfieldLook | BacklitCamera | None = None,
     n_frames: int = 6,
     fps: float | None = None,
     jitter_px: float = 0.3,
+    wobble_deg: float = 0.0,
     name: str = "D1",
     fmt: str = "png",
     seed: int = 0,
@@ -369,8 +332,10 @@ def synthesize_drop(
         How the drop is seen (see the module docstring).
     camera : SynthCamera, optional
         Settings before binning, binning, axis tilt, whether the drop may leave the frame.
-    look : BrightfieldLook, optional
-        The backlit look (rim, core, light, walls); brightfield only.
+    look : BrightfieldLook or BacklitCamera, optional
+        The backlit look: the ray-angle model's rim, core, light and walls, or the camera-like
+        model (:mod:`~.backlit_camera`: rim models, camera response, satellite); brightfield
+        only.
     n_frames : int, optional
         Frames per recording.
     fps : float, optional
@@ -378,6 +343,8 @@ def synthesize_drop(
         written to ``[optics] fps`` and, per recording, its ``start_s``.
     jitter_px : float, optional
         Standard deviation of the centre's frame-to-frame jitter (px).
+    wobble_deg : float, optional
+        The axis wobbles from frame to frame, uniformly within ``± wobble_deg`` of the tilt.
     name, fmt, seed, overwrite : optional
         Folder name, recording format, seed of ``numpy.random.SeedSequence`` (child 0: the
         sub-pixel centre; child ``k + 1``: the ``k``-th speed's noise, dust and jitter), and
@@ -404,7 +371,7 @@ def synthesize_drop(
     for rec in recs:
         frames, frame_records = _render_recording(
             rec, sample, imaging=imaging, settings=s, look=look, centre=centre, camera=camera,
-            jitter_px=jitter_px,
+            jitter_px=jitter_px, wobble_deg=wobble_deg,
         )  # fmt: skip
         stem = recording_name(name, rec.rpm)
         path = write_recording(drop_dir / stem, frames, fmt=fmt)
@@ -413,12 +380,12 @@ def synthesize_drop(
         records.append(
             {
                 "name": stem,
-                **_recording_truth(rec, path.name, frame_records, sample, s.refractive_index),
+                **recording_truth(rec, path.name, frame_records, sample, s.refractive_index),
             }
         )
         tables.append(pd.DataFrame(frame_records, columns=list(DROP_FRAME_COLUMNS)).assign(
             recording=stem, rpm=rec.rpm))  # fmt: skip
-    truth = _truth(
+    truth = drop_truth(
         sample, records, imaging=imaging, camera=camera, settings=s, look=look, fps=fps,
         name=name, fmt=fmt, seed=seed, centre=centre, jitter_px=jitter_px,
     )  # fmt: skip
@@ -436,72 +403,3 @@ def synthesize_drop(
     atomic_write_json(drop_dir / TRUTH_NAME, truth)
     frames_df = pd.concat(tables, ignore_index=True)
     return SynthDrop(drop_dir=drop_dir, truth=truth, frames=frames_df)
-
-
-def _recording_truth(
-    rec: _Recording, path: str, frames: list[dict], sample: DropSample, refractive_index: float
-) -> dict:
-    """One recording's entry in ``truth.json``."""
-    omega = float(omega_rad_s(rec.rpm))
-    model = DropModel(
-        Gamma_N_m=sample.equilibrium_N_m,
-        delta_rho_kg_m3=sample.delta_rho_kg_m3,
-        radius_m=sample.radius_um * 1e-6,
-    )
-    return {
-        "path": path,
-        "rpm": rec.rpm,
-        "omega_rad_s": omega,
-        "start_s": None if not np.isfinite(rec.times_s[0]) else float(rec.times_s[0]),
-        "aspect_ratio": float(model.aspect_ratio(omega)),
-        "offset_um": rec.offset_um,
-        "offset_apparent_um": refractive_index * rec.offset_um,
-        "n_frames": len(frames),
-        "frames": frames,
-    }
-
-
-def _truth(
-    sample: DropSample,
-    recordings: list[dict],
-    *,
-    imaging: str,
-    camera: SynthCamera,
-    settings: RenderSettings,
-    look: BrightfieldLook,
-    fps: float | None,
-    name: str,
-    fmt: str,
-    seed: int,
-    centre: NDArray,
-    jitter_px: float,
-) -> dict:
-    """The content of ``truth.json`` (see the module docstring)."""
-    return {
-        "synthetic": True,
-        "generator": f"sdt_pipeline.synth (sdt-pipeline {__version__})",
-        "kind": "drop",
-        "drop": name,
-        "Gamma_mN_m": 1e3 * sample.equilibrium_N_m,
-        "Gamma_N_m": sample.equilibrium_N_m,
-        "Gamma_law": sample.law(),
-        "radius_um": float(sample.radius_um),
-        "volume_um3": 4.0 * math.pi * float(sample.radius_um) ** 3 / 3.0,
-        "rho_drop_kg_m3": float(sample.rho_drop_kg_m3),
-        "rho_fluid_kg_m3": float(sample.rho_fluid_kg_m3),
-        "delta_rho_kg_m3": float(sample.delta_rho_kg_m3),
-        "imaging": imaging,
-        "fps": None if fps is None else float(fps),
-        "rpm": [rec["rpm"] for rec in recordings],
-        "aspect_ratio": [rec["aspect_ratio"] for rec in recordings],
-        "seed": int(seed),
-        "format": fmt,
-        "binning": int(camera.binning),
-        "settings": settings.to_dict(),
-        "settings_before_binning": camera.settings.to_dict(),
-        "brightfield_look": look.to_dict() if imaging == "brightfield" else None,
-        "tilt_deg": float(camera.tilt_deg),
-        "centre_px_rc": centre.tolist(),
-        "jitter_px": float(jitter_px),
-        "recordings": recordings,
-    }
