@@ -16,7 +16,9 @@ from sdt_pipeline.cli._common import EXIT_OK, exit_process, law_param, make_pars
 from sdt_pipeline.synth import (
     FORMATS,
     IMAGING_MODES,
+    RIM_MODELS,
     SHAPE_SOURCES,
+    BacklitCamera,
     BeadShapes,
     DropSample,
     RecordingTiming,
@@ -136,6 +138,44 @@ def _add_drop_arguments(drop: argparse._ArgumentGroup) -> None:
     )
     drop.add_argument("--relaxation-s", type=float, help="time constant of that relaxation (s)")
     drop.add_argument("--fps", type=float, help="frame rate (needed with a relaxation)")
+    drop.add_argument("--wobble-deg", type=float, default=0.0, help="axis wobble per frame (0)")
+    bl = drop.add_argument
+    bl(
+        "--rim",
+        choices=RIM_MODELS,
+        help="backlit: the camera-like model (synth.backlit_camera) with this rim",
+    )
+    for flag, field, kind in BACKLIT_CAMERA_OPTIONS:
+        bl(flag, dest=field, type=kind, help=f"with --rim: BacklitCamera.{field}")
+
+
+# The camera-like backlit model's options (with --rim): flag, BacklitCamera field, type.
+BACKLIT_CAMERA_OPTIONS = (
+    ("--rim-width-px", "rim_width_px", float),
+    ("--edge-level", "edge_level", float),
+    ("--core-level", "core_level", float),
+    ("--lens-spot", "lens_spot", float),
+    ("--gamma", "gamma", float),
+    ("--vignetting", "vignetting", float),
+    ("--illumination-fraction", "illumination_fraction", float),
+    ("--satellite-radius-um", "satellite_radius_um", float),
+    ("--satellite-gap-um", "satellite_gap_um", float),
+    ("--supersample", "supersample", int),
+)
+
+
+def _backlit_look(args: argparse.Namespace) -> BacklitCamera | None:
+    """The camera-like backlit look of ``--rim`` and its options (None without ``--rim``)."""
+    given = {
+        f: getattr(args, f) for _, f, _ in BACKLIT_CAMERA_OPTIONS if getattr(args, f) is not None
+    }
+    if args.rim is None:
+        if given:
+            raise SynthInputError(f"{', '.join(sorted(given))}: need --rim (the camera-like model)")
+        return None
+    if args.imaging != "brightfield":
+        raise SynthInputError("--rim: for --imaging brightfield")
+    return BacklitCamera(rim=args.rim, **given)
 
 
 # The camera options: flag, the RenderSettings field it sets (default: the field's), and the
@@ -335,9 +375,11 @@ def _synthesize_drop(args: argparse.Namespace, settings: RenderSettings, name: s
             tilt_deg=args.tilt_deg,
             allow_clipping=args.allow_clipping,
         ),
+        look=_backlit_look(args),
         n_frames=args.frames,
         fps=args.fps,
         jitter_px=args.jitter_px,
+        wobble_deg=args.wobble_deg,
         name=name,
         fmt=args.format,
         seed=args.seed,

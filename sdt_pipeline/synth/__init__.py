@@ -36,6 +36,7 @@ axis; across the axis the image is magnified by ``n`` on top of it.
 
 from __future__ import annotations
 
+from sdt_pipeline.synth.backlit_camera import RIM_MODELS, BacklitCamera, render_backlit_camera_frame
 from sdt_pipeline.synth.bead import synthesize, synthesize_bead
 from sdt_pipeline.synth.brightfield import BrightfieldLook, render_brightfield_frame
 from sdt_pipeline.synth.drop import (
@@ -86,8 +87,10 @@ __all__ = [
     "FORMATS",
     "FRAME_COLUMNS",
     "IMAGING_MODES",
+    "RIM_MODELS",
     "SHAPE_SOURCES",
     "TRUTH_NAME",
+    "BacklitCamera",
     "BeadShapes",
     "BrightfieldLook",
     "DropSample",
@@ -111,6 +114,7 @@ __all__ = [
     "projected_thickness_um",
     "random_dust",
     "recording_name",
+    "render_backlit_camera_frame",
     "render_brightfield_frame",
     "render_drop_frame",
     "render_frame",
