@@ -139,7 +139,8 @@ def plot_gamma_omega(
 def plot_gamma_time(frames: pd.DataFrame) -> Figure:
     """Γ of every frame against time, one colour per recording: transient frames open, plateau
     frames solid, a dashed line where the plateau starts; recordings that never equilibrated
-    are labelled so. Without a frame rate the frame index is the time axis."""
+    are labelled so; a shaded band of ± the edge's systematic part (``Gamma_edge_err_mN_m``).
+    Without a frame rate the frame index is the time axis."""
     have_time = bool(np.isfinite(frames["time_s"].to_numpy(float)).any())
     xcol = "time_s" if have_time else "frame"
     fig = _figure(6.4, 4.4)
@@ -150,6 +151,9 @@ def plot_gamma_time(frames: pd.DataFrame) -> Figure:
         steady = grp["steady"].to_numpy(bool)
         ok = bool(grp["equilibrated"].iloc[0]) if "equilibrated" in grp.columns else True
         label = f"{name}" + ("" if ok else " (not equilibrated)")
+        if "Gamma_edge_err_mN_m" in grp.columns:  # the edge's systematic part: a band
+            edge = grp["Gamma_edge_err_mN_m"].to_numpy(float)
+            ax.fill_between(x, g - edge, g + edge, color=colour, alpha=0.15, lw=0)
         ax.plot(x[steady], g[steady], "o", ms=3.5, color=colour, label=label)
         ax.plot(x[~steady], g[~steady], "o", ms=3.5, mfc="none", color=colour)
         if steady.any() and (~steady).any():
@@ -188,6 +192,8 @@ _FORMATS = {
     "R0_um": "{:.1f}",
     "Gamma_mN_m": "{:.5g}",
     "Gamma_err_mN_m": "{:.2g}",
+    "Gamma_edge_err_mN_m": "{:.2g}",
+    "edge_err_fraction": "{:.0%}",
     "Gamma_vonnegut_mN_m": "{:.5g}",
     "yl_rms_px": "{:.2g}",
     "time_s": "{:.4g}",

@@ -20,7 +20,7 @@ from solver._drop_family import (
     rho_alpha_gap,
     solve_lam,
 )
-from solver.drop import CONTOUR_POINTS, DropShape, shape_from_pt
+from solver.drop import CONTOUR_POINTS, DropShape, aspect_ratio_for_bond, shape_from_pt
 
 __all__ = ["DropModel", "DropPrediction"]
 
@@ -132,6 +132,21 @@ class DropModel:
     def aspect_ratio(self, omega_rad_s: ArrayLike) -> NDArray:
         """Predicted ``L / D`` at each ``omega`` (vectorised)."""
         return self.predict(omega_rad_s).aspect_ratio
+
+    def omega_for_aspect_ratio(self, aspect_ratio: float) -> float:
+        """The ``omega`` (rad/s) at which the drop's ``L / D`` is ``aspect_ratio`` (> 1):
+        bisection in ``log bond`` on the table (L/D rises with the Bond number)."""
+        if not (math.isfinite(aspect_ratio) and 1.0 < aspect_ratio < 300.0):
+            raise ValueError(f"aspect_ratio must be in (1, 300), got {aspect_ratio!r}")
+        lo, hi = math.log(1e-8), math.log(2000.0)
+        for _ in range(80):
+            mid = 0.5 * (lo + hi)
+            if float(aspect_ratio_for_bond(math.exp(mid))) < aspect_ratio:
+                lo = mid
+            else:
+                hi = mid
+        bond = math.exp(0.5 * (lo + hi))
+        return math.sqrt(bond * self.Gamma_N_m / (self.delta_rho_kg_m3 * self.radius_m**3))
 
     def shape(
         self, omega_rad_s: float, *, n_points: int = CONTOUR_POINTS, method: str = "auto"

@@ -221,6 +221,8 @@ def bead_line(bead: BeadOutcome, out_dir: Path) -> str:
     if worth := bead.worth_changing:
         words = "; ".join(i.terminal for i in worth)
         parts.append(f"{len(worth)} warning{'s' if len(worth) > 1 else ''}: {words}")
+    if advice := [i.terminal for i in bead.issues if i.kind == "advice"]:
+        parts.append(f"advice: {advice[0]}")
     if n := bead.recordings_skipped:
         parts.append(f"{n} recording(s) skipped")
     parts.append(f"report: {out_dir / bead.name / 'report.html'}")

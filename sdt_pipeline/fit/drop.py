@@ -33,6 +33,7 @@ import pandas as pd
 
 from sdt_pipeline import flags
 from sdt_pipeline.errors import FitError, InputTableError
+from sdt_pipeline.fit.drop_advice import small_deformation_advice
 from sdt_pipeline.fit.drop_checks import (
     Check,
     DropEvidence,
@@ -117,6 +118,9 @@ class DropFitResult:
         One per speed left out or flagged.
     fit_warnings : tuple of str
         The result's own: scatter beyond the bars, one speed, no error bars, failed checks.
+    advice : str
+        At small deformation, when the edge sets Γ's error: the rpm that would deform the drop
+        enough (:mod:`~sdt_pipeline.fit.drop_advice`); "" otherwise.
     """
 
     Gamma_N_m: float
@@ -133,6 +137,7 @@ class DropFitResult:
     speed_warnings: tuple[str, ...] = ()
     fit_warnings: tuple[str, ...] = ()
     method: str = DROP_METHOD
+    advice: str = ""
 
     @property
     def warnings(self) -> tuple[str, ...]:
@@ -183,6 +188,7 @@ class DropFitResult:
             "refractive_index_hypothesis": self.index.to_dict(),
             "checks": [c.to_dict() for c in self.checks],
             "warnings": list(self.warnings),
+            "advice": self.advice,
             "points": self.points.to_dict(orient="records"),
         }
 
@@ -413,6 +419,9 @@ def fit_drop(
         points=points.drop(columns=[c for c in ("R0_um",) if c in points.columns]),
         speed_warnings=tuple(speed_warnings),
         fit_warnings=tuple(_fit_warnings(mean, checks)),
+        advice=small_deformation_advice(
+            table[used], Gamma_N_m=gamma, delta_rho_kg_m3=delta_rho_kg_m3
+        ),
     )
 
 

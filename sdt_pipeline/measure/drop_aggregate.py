@@ -11,7 +11,8 @@ the standard error of the median: the frames' scatter (``sqrt(π/2) σ / sqrt(n)
 bead's aspect ratio) and the frames' own fit errors (their median, times ``sqrt(π/2) /
 sqrt(n)``); with a handful of frames the scatter alone can come out small by chance. The
 edge's systematic part (``Gamma_edge_err_mN_m``, :mod:`~sdt_pipeline.measure.drop_edge_error`)
-is the frames' median; ``Gamma_err_mN_m`` is the two in quadrature.
+is the frames' median; ``Gamma_err_mN_m`` is the two in quadrature, ``edge_err_fraction`` the
+edge's share of its variance.
 
 Flags (:data:`sdt_pipeline.flags.RPM_FLAGS`): ``transient``, ``few_frames``,
 ``not_equilibrated`` (Γ reached no plateau: left out of the drop's Γ), ``offset_large``,
@@ -56,6 +57,7 @@ DROP_RPM_COLUMNS = [
     "Gamma_err_mN_m",
     "Gamma_stat_err_mN_m",
     "Gamma_edge_err_mN_m",
+    "edge_err_fraction",
     "Gamma_vonnegut_mN_m",
     "Gamma_vonnegut_corrected_mN_m",
     "yl_rms_px",
@@ -114,7 +116,13 @@ def _gamma_errors(gamma: np.ndarray, used: pd.DataFrame) -> dict[str, float]:
     stat = _gamma_err(gamma, _column(used, stat_col))
     edge = _median(_column(used, "Gamma_edge_err_mN_m"))
     total = math.hypot(stat, edge) if math.isfinite(edge) else stat
-    return {"Gamma_err_mN_m": total, "Gamma_stat_err_mN_m": stat, "Gamma_edge_err_mN_m": edge}
+    frac = (edge / total) ** 2 if math.isfinite(edge) and total > 0 else math.nan
+    return {
+        "Gamma_err_mN_m": total,
+        "Gamma_stat_err_mN_m": stat,
+        "Gamma_edge_err_mN_m": edge,
+        "edge_err_fraction": frac,
+    }
 
 
 def _flag_words(grp: pd.DataFrame, used: pd.DataFrame, n_transient: int) -> list[str]:

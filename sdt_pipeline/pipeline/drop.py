@@ -118,6 +118,9 @@ def finish_drop(
     except SDTError as exc:
         return _failed(bead, str(exc), issues, measurements, frames, written=written)
     issues += _speed_issues(measurements) + _result_issues(result)
+    if result.advice:  # informative: the numbers stand, a faster spin would do better
+        short = "the edge sets Γ's error at small L/D: " + result.advice.split("; ", 1)[-1]
+        issues.append(Issue(result.advice, "info", short, "advice"))
     table = measurements.assign(used=result.points["used"].to_numpy(bool))
     overlays, overlay_warnings = write_drop_overlays(bead, frames, table, options)
     issues += [Issue(w, "info", w, "overlay") for w in overlay_warnings]

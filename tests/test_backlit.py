@@ -1,0 +1,125 @@
+"""Backlit drops drawn by the camera-like model (synth.backlit_camera), not the one the edge
+detector was built on: across rim models and camera responses each frame's Γ lies within its
+stated error (which holds the edge's systematic part), and a camera-like messy drop (gamma 0.6,
+vignetting, a satellite, dust, a wobbling axis, Γ relaxing) gives Γ within 1 %."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from sdt_pipeline.cli import analyze, synth
+from sdt_pipeline.config import Optics
+from sdt_pipeline.measure.drop_edge_error import EDGE_COMMON_PX, edge_rel_error
+from sdt_pipeline.measure.drop_frame import measure_drop_frame
+from sdt_pipeline.synth import BacklitCamera, SynthInputError
+from sdt_pipeline.synth.drop import drop_contour_rz_um, render_drop_frame
+from sdt_pipeline.synth.settings import RenderSettings
+from sdt_pipeline.synth.shapes import omega_rad_s
+
+PX, N, GAMMA, DRHO = 3.2, 1.333, 5e-3, 200.0
+LOOKS = {
+    "flat": BacklitCamera(rim="flat", rim_width_px=5),
+    "thin": BacklitCamera(rim="thin"),
+    "ramp": BacklitCamera(rim="ramp", rim_width_px=6),
+    "exponential, lensing spot": BacklitCamera(rim="exponential", rim_width_px=2.5, lens_spot=0.6),
+    "exponential, gamma 0.6, vignetting": BacklitCamera(
+        rim="exponential", rim_width_px=2.5, gamma=0.6, vignetting=0.35
+    ),
+    "flat, gamma 0.45": BacklitCamera(rim="flat", rim_width_px=5, gamma=0.45),
+}
+
+
+def _frame(look: BacklitCamera, rpm: float, bits: int = 8) -> tuple[dict, float]:
+    s = RenderSettings(pixel_size_um=PX, frame_shape=(300, 420), refractive_index=N,
+                       bit_depth=bits, psf_sigma_um=1.4 * PX, capillary_diameter_um=1350.0,
+                       full_well_e=20000.0, read_noise_e=5.0)  # fmt: skip
+    omega = float(omega_rad_s(rpm))
+    contour, shape, _ = drop_contour_rz_um(
+        Gamma_N_m=GAMMA, delta_rho_kg_m3=DRHO, radius_um=250.0, omega_rad_s=omega
+    )
+    rng = np.random.default_rng(1)
+    img = render_drop_frame(contour, imaging="brightfield", settings=s, look=look,
+                            centre_px_rc=(149.7, 209.6), rng=rng)  # fmt: skip
+    optics = Optics(pixel_size_um=PX, refractive_index=N, axis="horizontal", imaging="brightfield")
+    row = measure_drop_frame(
+        img, optics=optics, imaging="brightfield", omega_rad_s=omega, delta_rho_kg_m3=DRHO
+    )
+    return row, shape.aspect_ratio
+
+
+@pytest.mark.parametrize("name", list(LOOKS))
+def test_gamma_within_its_error_across_rim_models_and_cameras(name):
+    for rpm, bits in ((8000.0, 8), (20000.0, 16)):  # L/D 1.06 and 1.35
+        row, _ = _frame(LOOKS[name], rpm, bits)
+        assert row["usable"], row["note"]
+        err, edge = row["Gamma_err_mN_m"], row["Gamma_edge_err_mN_m"]
+        assert edge > row["Gamma_stat_err_mN_m"]  # the edge dominates at small deformation
+        assert err == pytest.approx(np.hypot(row["Gamma_stat_err_mN_m"], edge))
+        assert abs(row["Gamma_mN_m"] - 1e3 * GAMMA) < 2.5 * err, (name, rpm)
+
+
+def test_rim_models_differ_and_bad_looks_are_refused():
+    rim = {r: BacklitCamera(rim=r).transmission(np.array([0.0, 1.0, 2.5, 4.0, 8.0])) for r in
+           ("flat", "thin", "ramp", "exponential")}  # fmt: skip
+    assert len({tuple(np.round(v, 6)) for v in rim.values()}) == 4
+    assert all(v[0] == pytest.approx(0.05) for v in rim.values())  # dark at the edge
+    with pytest.raises(SynthInputError, match="rim must be one of"):
+        BacklitCamera(rim="fuzzy")
+    with pytest.raises(SynthInputError, match="gamma"):
+        BacklitCamera(gamma=3.0)
+
+
+def test_edge_error_is_gamma_moved_by_the_edge_shift():
+    """The common part: Γ = f(L/D) Δρ ω² D³ / 32 with the outline moved out by δc."""
+    from solver.drop import vonnegut_factor
+
+    n, length, width = 1.333, 400.0, 200.0  # px; L/D = 2.67
+    d = EDGE_COMMON_PX["brightfield"]
+
+    def gamma(ll, ww):
+        return vonnegut_factor(ll / (ww / n)) * (ww / n) ** 3
+
+    moved = gamma(length + 2 * d, width + 2 * d) / gamma(length, width) - 1
+    rel = edge_rel_error(imaging="brightfield", aspect_ratio=length / (width / n),
+                         length_px=length, width_apparent_px=width)  # fmt: skip
+    assert rel == pytest.approx(abs(moved), rel=0.05)  # the differential part is small here
+    fluo = edge_rel_error(imaging="fluorescence", aspect_ratio=1.05, length_px=200,
+                          width_apparent_px=250)  # fmt: skip
+    assert 0 < fluo < edge_rel_error(imaging="brightfield", aspect_ratio=1.05, length_px=200,
+                                     width_apparent_px=250)  # fmt: skip
+
+
+@pytest.mark.slow
+def test_messy_camera_like_drop(tmp_path):
+    """Like the analyze-messy bar: 8-bit PNG folders, gamma 0.6, 35 % vignetting, a satellite,
+    dust, wobble ±0.6°, 3.2 µm/px, L/D 1.06-1.27, Γ relaxing 5 -> 4 mN/m (τ = 8 s)."""
+    argv = [str(tmp_path / "v"), "--kind", "drop", "--name", "M1", "--Gamma-mN-m", "5",
+            "--Gamma-final-mN-m", "4", "--relaxation-s", "8", "--radius-um", "300",
+            "--rho-drop", "800", "--rho-fluid", "1000", "--rpm", "5500", "8500", "12000",
+            "--imaging", "brightfield", "--frames", "8", "--fps", "0.4", "--pixel-size-um",
+            "3.2", "--frame-shape", "400", "600", "--refractive-index", "1.333",
+            "--capillary-diameter-um", "1500", "--psf-sigma-um", "4.48", "--rim", "exponential",
+            "--rim-width-px", "2.5", "--gamma", "0.6", "--vignetting", "0.35",
+            "--satellite-radius-um", "40", "--n-dust", "4", "--wobble-deg", "0.6",
+            "--seed", "3"]  # fmt: skip
+    assert synth.main(argv) == 0
+    out = tmp_path / "out"
+    assert analyze.main([str(tmp_path / "v"), "--out", str(out), "--quiet", "--no-fem"]) == 0
+    truth = json.loads((tmp_path / "v" / "M1" / "truth.json").read_text())
+    fit = json.loads((out / "M1" / "fit.json").read_text())
+    assert fit["Gamma_mN_m"] == pytest.approx(4.0, rel=0.01)
+    assert "edge" in [s["source"] for s in fit["systematic"]]
+    m = pd.read_csv(out / "M1" / "measurements.csv")
+    assert "not_equilibrated" in m["flags"].iloc[0]  # the first recording, still relaxing
+    for _, r in m.iloc[1:].iterrows():
+        assert r["Gamma_mN_m"] == pytest.approx(4.0, rel=0.015)
+        assert abs(r["Gamma_mN_m"] - 4.0) < 2.5 * r["Gamma_err_mN_m"]
+    frames = pd.read_csv(out / "M1" / "frames.csv")
+    first = truth["recordings"][0]
+    true = pd.DataFrame(first["frames"]).set_index("frame")["Gamma_mN_m"]
+    got = frames[frames["recording"] == first["name"]].set_index("frame")["Gamma_mN_m"]
+    assert np.all(np.abs(got / true.loc[got.index] - 1) < 0.03)
