@@ -36,6 +36,7 @@ _OPTICS_KEYS = {
     "fps",
     "pixel_size_err_um",
     "refractive_index_err",
+    "camera_gamma",
 }
 _DROP_REQUIRED = ("rho_drop_kg_m3", "rho_fluid_kg_m3")
 _DROP_OPTIONAL = ("rho_err_kg_m3", "capillary_diameter_mm", "temperature_C")
@@ -151,6 +152,14 @@ def _optics(opt: dict[str, tuple[Any, Path]], paths: list[Path]) -> Optics:
     for key, value in errors.items():
         if value < 0:
             raise ConfigError(f"{opt[key][1]}: [optics] {key} must be >= 0, got {value}")
+    gamma = (
+        _number(opt["camera_gamma"], "optics", "camera_gamma") if "camera_gamma" in opt else None
+    )
+    if gamma is not None and not 0.2 <= gamma <= 1.5:
+        raise ConfigError(
+            f"{opt['camera_gamma'][1]}: [optics] camera_gamma must be in [0.2, 1.5] (the camera's "
+            f"response exponent: 1 linear, 0.45 sRGB-like), got {gamma}"
+        )
     return Optics(
         pixel_size_um=pixel,
         refractive_index=n,
@@ -158,6 +167,7 @@ def _optics(opt: dict[str, tuple[Any, Path]], paths: list[Path]) -> Optics:
         roi_px=roi,
         imaging=imaging,
         fps=fps,
+        camera_gamma=gamma,
         **errors,
     )
 

@@ -50,6 +50,10 @@ class Optics:
         Acquisition frame rate (frames per second); None: a video's own rate, none for images.
     pixel_size_err_um, refractive_index_err : float
         1-sigma errors of the pixel size and of ``n`` (drops: systematic errors of Γ).
+    camera_gamma : float or None
+        The camera's response exponent (recorded value ∝ light^γ; 1 linear, 0.45 sRGB-like);
+        a backlit frame is linearised with it before its edge is fitted. None: not declared
+        (taken as linear, and the edge's systematic error covers the unknown response).
     """
 
     pixel_size_um: float
@@ -60,6 +64,7 @@ class Optics:
     fps: float | None = None
     pixel_size_err_um: float = 0.0
     refractive_index_err: float = 0.0
+    camera_gamma: float | None = None
 
 
 @dataclass(frozen=True)

@@ -62,7 +62,19 @@ from sdt_pipeline.image.segment import (
     _pixels_per_coarse,
 )
 
-__all__ = ["Silhouette", "blurred_step", "fit_step_edges", "segment_silhouette"]
+__all__ = ["Silhouette", "blurred_step", "fit_step_edges", "linearised", "segment_silhouette"]
+
+
+def linearised(image: np.ndarray, camera_gamma: float) -> np.ndarray:
+    """A frame recorded through a camera response ``value ∝ light^γ`` back in light units
+    (float, its largest value kept): a half-level crossing moves with γ, the light does not.
+    The full scale need not be known: it would only scale the result."""
+    img = np.asarray(image, dtype=float)
+    top = float(img.max()) if img.size else 1.0
+    if top <= 0 or camera_gamma == 1.0:
+        return img
+    return top * (np.maximum(img, 0.0) / top) ** (1.0 / camera_gamma)
+
 
 # --- the silhouette ---------------------------------------------------------------------------
 
@@ -229,6 +241,9 @@ STEP_MIN_SNR = 4.0
 _N_STEP_PARAMS = 6  # B, D, C, e, w, sigma
 # With this many fitted profiles, the PSF's blur is taken from them and held in a second pass.
 MIN_PSF_PROFILES = 16
+# The recovering rim's fit may move a flat-model edge by at most this much (px), and replaces it
+# only with a residual at most this factor of the flat model's.
+RIM_MAX_SHIFT_PX, RIM_RESIDUAL_MARGIN = 0.75, 1.02
 _SQRT_2PI = np.sqrt(2.0 * np.pi)
 
 
@@ -360,9 +375,10 @@ def _fit_step_profiles(t, vals, wts, w_in, *, start=None, sigma=None):
     return params, resid, ok
 
 
-def _sample_and_fit_steps(image, base, direction, w_in, saturation, noise, **fixed):
-    """Sample the profiles (integer pixels along a row or column) and fit the step model
-    (``fixed``: the ``start`` and ``sigma`` of :func:`_fit_step_profiles`)."""
+def _samples(image, base, direction, w_in, saturation):
+    """The profiles' samples (integer pixels along a row or column): positions ``t``, values,
+    weights (0 off the frame, beyond ``w_in`` inside, saturated), the in-frame weights and the
+    saturated samples."""
     t = np.arange(-STEP_PROFILE_IN_MAX_PX, STEP_PROFILE_OUT_PX + 1)
     rows = base[:, :1] + direction[:, :1] * t[None, :]
     cols = base[:, 1:] + direction[:, 1:] * t[None, :]
@@ -370,11 +386,18 @@ def _sample_and_fit_steps(image, base, direction, w_in, saturation, noise, **fix
     vals = image[np.clip(rows, 0, image.shape[0] - 1), np.clip(cols, 0, image.shape[1] - 1)]
     vals = vals.astype(float)
     wts = (inside & (t[None, :] >= -w_in[:, None])).astype(float)
-    in_frame = wts.sum(axis=1)
+    in_frame = wts.copy()
     sat = np.zeros(vals.shape, bool) if saturation is None else vals >= saturation
-    used = wts > 0
     wts[sat] = 0.0
-    t = t.astype(float)
+    return t.astype(float), vals, wts, in_frame, sat
+
+
+def _sample_and_fit_steps(image, base, direction, w_in, saturation, noise, **fixed):
+    """Sample the profiles and fit the step model (``fixed``: the ``start`` and ``sigma`` of
+    :func:`_fit_step_profiles`)."""
+    t, vals, wts, in_frame, sat = _samples(image, base, direction, w_in, saturation)
+    used = in_frame > 0
+    in_frame = in_frame.sum(axis=1)
     params, resid, ok = _fit_step_profiles(t, vals, wts, w_in, **fixed)
     e = params[:, 3]
     # saturation that matters is the background's, beyond the edge (it clips the step's top);
@@ -386,6 +409,21 @@ def _sample_and_fit_steps(image, base, direction, w_in, saturation, noise, **fix
     ok &= wts.sum(axis=1) >= 2 * _N_STEP_PARAMS
     ok &= params[:, 0] - params[:, 1] > STEP_MIN_SNR * noise
     return params, resid, ok, n_sat, n_valid
+
+
+def _recovering_rim(image, lines, saturation, params, ok, cos, flat_resid):
+    """The edges and residuals of the rim that recovers inward
+    (:func:`~sdt_pipeline.image.backlit_rim.fit_rim_profiles`, from the flat model's fit);
+    the flat model's where that fit is no better (the common shape does not suit the profile)
+    or moves the edge by more than :data:`RIM_MAX_SHIFT_PX`."""
+    from sdt_pipeline.image.backlit_rim import fit_rim_profiles  # it uses blurred_step
+
+    t, vals, wts, _, _ = _samples(image, *lines, saturation)
+    rim, resid = fit_rim_profiles(t, vals, wts, params, ok, cos)
+    e0 = params[:, 3]
+    good = np.isfinite(rim[:, 3]) & (resid <= flat_resid * RIM_RESIDUAL_MARGIN)
+    good &= np.abs(rim[:, 3] - e0) < RIM_MAX_SHIFT_PX
+    return np.where(good, rim[:, 3], e0), np.where(good, resid, flat_resid)
 
 
 def fit_step_edges(
@@ -442,6 +480,8 @@ def fit_step_edges(
             image, base, direction, w_in, saturation, seg.noise, start=params, sigma=psf / cos
         )
         e = params[:, 3]
+        e, resid = _recovering_rim(image, (base, direction, w_in), saturation, params, ok, cos,
+                                   resid)  # fmt: skip
     if ok.any():
         ok &= resid <= RESIDUAL_REJECT_FACTOR * np.median(resid[ok])
     boundary = base + direction * e[:, None]

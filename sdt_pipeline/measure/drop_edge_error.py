@@ -31,13 +31,17 @@ from solver.drop import vonnegut_log_slope
 
 __all__ = ["EDGE_COMMON_PX", "EDGE_DIFFERENTIAL_PX", "edge_rel_error"]
 
-#: Common shift of the outline (image px, 1 σ) per imaging mode: backlit, the spread of the
-#: detector's offsets over the rim models and camera responses of docs/drop_analysis.md
-#: (−1.25 to +0.52 px); fluorescence, the projection edge model's (synthetic drops, ~0.1 px).
-EDGE_COMMON_PX = {"brightfield": 0.5, "fluorescence": 0.1}
+#: Common shift of the outline (image px, 1 σ) per imaging mode (docs/drop_analysis.md, "The
+#: edge's systematic"): backlit with the camera's response declared (``[optics] camera_gamma``,
+#: the frame linearised), the spread of the detector's offsets over the rim models (−0.05 to
+#: +0.35 px); backlit without it, the offsets through cameras of gamma 0.45-1 too (to −1.7 px,
+#: covered at 2.5 σ); fluorescence, the projection edge model's (synthetic drops, ~0.1 px).
+EDGE_COMMON_PX = {"brightfield": 0.25, "brightfield, response not declared": 0.7,
+                  "fluorescence": 0.1}  # fmt: skip
 #: Caps against sides (image px, 1 σ): backlit, the largest difference seen (0.02 px in one
 #: frame) with room for a wobbling axis and oblique profiles; fluorescence likewise.
-EDGE_DIFFERENTIAL_PX = {"brightfield": 0.05, "fluorescence": 0.03}
+EDGE_DIFFERENTIAL_PX = {"brightfield": 0.05, "brightfield, response not declared": 0.05,
+                        "fluorescence": 0.03}  # fmt: skip
 
 
 def edge_rel_error(
@@ -51,8 +55,9 @@ def edge_rel_error(
 
     Parameters
     ----------
-    imaging : {"brightfield", "fluorescence"}, keyword-only
-        Sets ``δc`` and ``δd``.
+    imaging : str, keyword-only
+        A key of :data:`EDGE_COMMON_PX` (the imaging mode; a backlit one whose camera response
+        was not declared has its own): sets ``δc`` and ``δd``.
     aspect_ratio : array_like, keyword-only
         True L/D.
     length_px, width_apparent_px : array_like, keyword-only

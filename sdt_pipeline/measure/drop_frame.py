@@ -65,7 +65,7 @@ from sdt_pipeline.image import (
     fit_edges,
     segment_bead,
 )
-from sdt_pipeline.image.brightfield import fit_step_edges, segment_silhouette
+from sdt_pipeline.image.brightfield import fit_step_edges, linearised, segment_silhouette
 from sdt_pipeline.image.polarity import CoarseResidual, coarse_residual, detect_polarity
 from sdt_pipeline.image.segment import box_ceiling, sensor_ceiling
 from sdt_pipeline.image.shape import BeadShape
@@ -290,6 +290,9 @@ def _drop_edges(
         )
     ceiling = _ceiling(image, seg, imaging)
     if imaging == "brightfield":
+        if optics.camera_gamma not in (None, 1.0):  # the edge in light units, not recorded
+            image = linearised(image, optics.camera_gamma)
+            ceiling = _ceiling(image, seg, imaging)
         edges = fit_step_edges(image, seg, saturation=ceiling)
         first = None
     else:

@@ -133,8 +133,11 @@ def _edge_columns(row: dict, optics: Optics) -> None:
     """The edge's systematic part of Γ's error (:func:`~.drop_edge_error.edge_rel_error`) and
     the total ``Gamma_err_mN_m`` (the fit's statistical part and it in quadrature)."""
     px = optics.pixel_size_um
+    mode = row["imaging"]
+    if mode == "brightfield" and optics.camera_gamma is None:
+        mode = "brightfield, response not declared"
     rel = edge_rel_error(
-        imaging=row["imaging"],
+        imaging=mode,
         aspect_ratio=row["aspect_ratio"],
         length_px=row["d_max_um"] / px,
         width_apparent_px=row["d_min_apparent_um"] / px,

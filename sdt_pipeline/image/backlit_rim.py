@@ -1,0 +1,161 @@
+"""A backlit edge wherever the inside recovers: the dark band with an exponential recovery.
+
+:func:`~sdt_pipeline.image.brightfield.fit_step_edges` models the inside of the silhouette as a
+flat dark rim then a flat core. Where the light comes back gradually inward (a rim that
+recovers over a pixel or two, a ramp), the blurred profile's dark side rises sooner than a
+flat rim's, and the flat model puts the edge up to half a pixel outside the silhouette. Here
+the inside is a flat rim of width ``w`` that recovers exponentially, length ``λ``, to the
+core::
+
+    T(x) = D                               0 <= x < w       (x inward from the edge e)
+    T(x) = C − (C − D) exp(−(x − w) / λ)   x >= w
+
+seen through the Gaussian PSF and pixel averaging, which has a closed form: with ``S`` the
+pixel-averaged blurred step (:func:`~sdt_pipeline.image.brightfield.blurred_step`) and ``R``
+the pixel-averaged blurred ``exp(−x/λ) H(x)``,
+``R(x) = F(x + ½) − F(x − ½)``, ``F(u) = λ Φ(u/σ) − λ exp(σ²/2λ² − u/λ) Φ(u/σ − σ/λ)``::
+
+    I(t) = B + (D − B) S(e − t) + (C − D) [S(e − w − t) − R(e − w − t)]
+
+``λ → 0`` is the flat band, ``w → 0`` a recovery from the edge. Every profile is fitted with
+all seven parameters (from the flat model's result); then the blur, the rim width and the
+recovery length, common to the whole outline (in px along its normal), are held at their
+medians over the profiles (``/ cos`` along oblique ones) and each profile's levels and edge
+fitted again: four parameters, so that noise no longer trades the edge against the shape.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from sdt_pipeline.image.brightfield import blurred_step
+
+__all__ = ["RIM_PARAMS", "fit_rim_profiles", "rim_model"]
+
+#: The parameters, in order: background, rim, core, edge, rim width, recovery length, blur.
+RIM_PARAMS = ("B", "D", "C", "e", "w", "lam", "sigma")
+# Bounds (px) of w, λ and σ; LM iterations, tolerance, give-up damping; numerical step.
+_LO = np.array([-np.inf, -np.inf, -np.inf, -np.inf, -3.0, 0.15, 0.3])
+_HI = np.array([np.inf, np.inf, np.inf, np.inf, 30.0, 30.0, 8.0])
+_ITERATIONS, _TOLERANCE_PX, _GIVE_UP, _STEP = 25, 1e-3, 1e6, 1e-5
+# Profiles whose shape parameters enter the medians: those that fitted, and this many at least.
+MIN_SHAPE_PROFILES = 12
+
+
+def _recovery(x: np.ndarray, sigma: np.ndarray, lam: np.ndarray) -> np.ndarray:
+    """``R(x)``: pixel-averaged blurred ``exp(−x/λ) H(x)`` (see the module docstring)."""
+    from scipy.special import log_ndtr, ndtr  # lazy: scipy is slow to import
+
+    a = 0.5 * (sigma / lam) ** 2
+
+    def big_f(u):
+        return lam * ndtr(u / sigma) - lam * np.exp(a - u / lam + log_ndtr(u / sigma - sigma / lam))
+
+    return big_f(x + 0.5) - big_f(x - 0.5)
+
+
+def rim_model(params: np.ndarray, t: np.ndarray) -> np.ndarray:
+    """Model values ``(m, n_t)`` of profiles ``(m, 7)`` parameters (:data:`RIM_PARAMS`)."""
+    b, d, c, e, w, lam, sig = (params[:, k : k + 1] for k in range(len(RIM_PARAMS)))
+    x = e - t[None, :]
+    inner = blurred_step(x - w, sig) - _recovery(x - w, sig, lam)
+    return b + (d - b) * blurred_step(x, sig) + (c - d) * inner
+
+
+def _jacobian(params: np.ndarray, t: np.ndarray, free: np.ndarray, base: np.ndarray):
+    """Forward-difference Jacobian ``(m, n_t, 7)`` (zero for held parameters)."""
+    jac = np.zeros((*base.shape, params.shape[1]))
+    for k in np.nonzero(free)[0]:
+        step = _STEP * np.maximum(1.0, np.abs(params[:, k]))
+        p = params.copy()
+        p[:, k] += step
+        jac[..., k] = (rim_model(p, t) - base) / step[:, None]
+    return jac
+
+
+def _lm(t, vals, wts, params, free):
+    """Batched Levenberg–Marquardt of :func:`rim_model` over the ``free`` parameters."""
+    m, n_p = params.shape
+    model = rim_model(params, t)
+    r = (vals - model) * wts
+    cost = (r**2).sum(axis=1)
+    jac = _jacobian(params, t, free, model)
+    damping = np.full(m, 1e-3)
+    active = np.ones(m, bool)
+    eye = np.eye(n_p)
+    fixed = np.diag((~free).astype(float))
+    for _ in range(_ITERATIONS):
+        idx = np.nonzero(active)[0]
+        if idx.size == 0:
+            break
+        jw = jac[idx] * wts[idx, :, None]
+        jtj = np.matmul(jw.transpose(0, 2, 1), jw)
+        g = np.matmul(jw.transpose(0, 2, 1), r[idx, :, None])[..., 0]
+        diag = np.einsum("mjj->mj", jtj)
+        a = jtj + (damping[idx, None] * (diag + 1e-12))[:, :, None] * eye + fixed
+        try:
+            delta = np.linalg.solve(a, g[..., None])[..., 0]
+        except np.linalg.LinAlgError:
+            break
+        trial = np.clip(params[idx] + delta * free, _LO, _HI)
+        trial[:, 3] = np.clip(trial[:, 3], t[0], t[-1])
+        model_t = rim_model(trial, t)
+        r_t = (vals[idx] - model_t) * wts[idx]
+        cost_t = (r_t**2).sum(axis=1)
+        better = cost_t < cost[idx]
+        bi = idx[better]
+        params[bi], r[bi], cost[bi] = trial[better], r_t[better], cost_t[better]
+        if bi.size:
+            jac[bi] = _jacobian(params[bi], t, free, model_t[better])
+        damping[idx] = np.where(better, damping[idx] * 0.3, damping[idx] * 10.0)
+        done = (better & (np.abs(delta[:, 3]) < _TOLERANCE_PX)) | (damping[idx] > _GIVE_UP)
+        active[idx[done]] = False
+    n_free = int(free.sum())
+    resid = np.sqrt(cost / np.maximum(wts.sum(axis=1) - n_free, 1))
+    return params, resid
+
+
+def fit_rim_profiles(
+    t: np.ndarray,
+    vals: np.ndarray,
+    wts: np.ndarray,
+    start: np.ndarray,
+    ok: np.ndarray,
+    cos: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Fit :func:`rim_model` to every profile, the shape held common in a second pass.
+
+    Parameters
+    ----------
+    t : ndarray
+        ``(n_t,)`` sample positions along the profiles (px, outward).
+    vals, wts : ndarray
+        ``(m, n_t)`` samples and their weights (0: left out).
+    start : ndarray
+        ``(m, 6)`` the flat band model's ``B, D, C, e, w, σ`` (the start).
+    ok : ndarray of bool
+        ``(m,)`` the profiles the flat model fitted (they set the common shape).
+    cos : ndarray
+        ``(m,)`` the cosine between each profile and the outline's normal.
+
+    Returns
+    -------
+    (ndarray, ndarray)
+        ``(m, 7)`` parameters (:data:`RIM_PARAMS`) and the rms residual per profile.
+    """
+    m = vals.shape[0]
+    free_all = np.ones(len(RIM_PARAMS), bool)
+    # two starts: the flat band (its rim width, a short recovery) and a recovery from the edge
+    flat = np.column_stack([start[:, :5], np.full(m, 0.3), start[:, 5]])
+    params, cost = _lm(t, vals, wts, flat, free_all)
+    soft = np.column_stack([start[:, :4], np.zeros(m), np.full(m, 2.0), start[:, 5]])
+    soft, cost_soft = _lm(t, vals, wts, soft, free_all)
+    better = cost_soft < cost
+    params[better] = soft[better]
+    use = ok & np.isfinite(params).all(axis=1)
+    if use.sum() < MIN_SHAPE_PROFILES:
+        return params, np.full(m, np.inf)
+    shape = np.median(params[use][:, 4:] * cos[use, None], axis=0)  # along the normal
+    params[:, 4:] = shape[None, :] / cos[:, None]
+    free = np.array([True, True, True, True, False, False, False])
+    return _lm(t, vals, wts, params, free)
