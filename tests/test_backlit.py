@@ -123,3 +123,27 @@ def test_messy_camera_like_drop(tmp_path):
     true = pd.DataFrame(first["frames"]).set_index("frame")["Gamma_mN_m"]
     got = frames[frames["recording"] == first["name"]].set_index("frame")["Gamma_mN_m"]
     assert np.all(np.abs(got / true.loc[got.index] - 1) < 0.03)
+
+
+def test_the_edge_is_weighed_before_a_refractive_index_is_suggested():
+    from sdt_pipeline.fit.drop import fit_drop
+    from sdt_pipeline.fit.drop_checks import index_sensitivity
+
+    aspect, omega = np.linspace(1.8, 5.0, 6), np.linspace(600.0, 1600.0, 6)
+    gamma = 30.0 * (1 + 0.03 * index_sensitivity(aspect))
+    gamma += np.random.default_rng(5).normal(0, 0.02, 6)
+    table = pd.DataFrame({"recording": [f"D_{i}" for i in range(6)], "rpm": omega * 60 / 6.2832,
+                          "omega_rad_s": omega, "aspect_ratio": aspect, "Gamma_mN_m": gamma,
+                          "Gamma_err_mN_m": 0.02, "flags": "", "R0_um": 500.0})  # fmt: skip
+    options = {"delta_rho_kg_m3": 900.0, "refractive_index": 1.3, "pixel_size_um": 2.3}
+
+    def index_check(t):
+        result = fit_drop(t, **options)
+        return next(c for c in result.checks if c.name == "refractive_index")
+
+    assert index_check(table).status == "warning"  # no edge part: n is named
+    edge = 0.01 * gamma  # the edge's part, 1 %: the pattern (2.4 %) is within 2.5 of it
+    weighed = table.assign(Gamma_stat_err_mN_m=0.02, Gamma_edge_err_mN_m=edge,
+                           Gamma_err_mN_m=np.hypot(0.02, edge))  # fmt: skip
+    check = index_check(weighed)  # the edge explains the pattern: no other n suggested
+    assert check.status == "ok" and "instead of" not in check.text, check.text

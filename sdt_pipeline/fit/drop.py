@@ -305,6 +305,9 @@ def _evidence(
         volume_spread_rel=spread,
         not_equilibrated=not_eq,
         refractive_index=refractive_index,
+        edge_rel=(use["Gamma_edge_err_mN_m"] / use["Gamma_mN_m"]).to_numpy(float)
+        if "Gamma_edge_err_mN_m" in use.columns
+        else np.empty(0),
     )
 
 

@@ -28,7 +28,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 from numpy.typing import ArrayLike
@@ -327,6 +327,8 @@ class DropEvidence:
         Recordings left out because Γ never reached a plateau.
     refractive_index : float
         The index used.
+    edge_rel : ndarray
+        Per point, the edge position's relative systematic error of Γ (empty: not known).
     """
 
     omega_trend: TrendTest
@@ -339,6 +341,7 @@ class DropEvidence:
     volume_spread_rel: float
     not_equilibrated: tuple[str, ...]
     refractive_index: float
+    edge_rel: np.ndarray = field(default_factory=lambda: np.empty(0))
 
     @property
     def inconsistent(self) -> bool:
@@ -352,6 +355,8 @@ CONFOUNDED_CORRELATION = 0.9
 INDEX_SPREAD_MIN = 0.05
 #: Index errors beyond this fraction are not a plausible explanation.
 INDEX_PLAUSIBLE_REL = 0.05
+#: The edge's systematic explains an index pattern up to this many times its largest part.
+EDGE_EXPLAINS_SIGMA = 2.5
 #: Relative spread of the volume-equivalent radius above which the drop's volume drifted.
 VOLUME_SPREAD_REL = 0.01
 
@@ -430,6 +435,8 @@ def _index_check(ev: DropEvidence) -> Check:
         )
     eps = f"an index {100 * h.rel_error:+.1f} ± {100 * h.rel_error_err:.1f} % off"
     if h.p_value >= TREND_P_VALUE and abs(h.rel_error) <= INDEX_PLAUSIBLE_REL:
+        if edge := _edge_explains(ev, eps):
+            return edge
         return Check(
             "refractive_index",
             "warning",
@@ -442,6 +449,25 @@ def _index_check(ev: DropEvidence) -> Check:
         "refractive_index",
         "ok",
         f"Unlikely: the best index error ({eps}, p = {h.p_value:.2g}) is {why}.",
+    )
+
+
+def _edge_explains(ev: DropEvidence, eps: str) -> Check | None:
+    """Weighed before an index is suggested: the edge position's systematic, when it could make
+    the pattern the index fit finds (the Γ change across the speeds that the index error would
+    cause, at most :data:`EDGE_EXPLAINS_SIGMA` times the largest edge part), else None."""
+    edge = ev.edge_rel[np.isfinite(ev.edge_rel)] if ev.edge_rel.size else ev.edge_rel
+    s = index_sensitivity(ev.aspect_ratio)
+    pattern = abs(ev.index.rel_error) * float(np.ptp(s))
+    if edge.size == 0 or not pattern <= EDGE_EXPLAINS_SIGMA * float(np.max(edge)):
+        return None
+    return Check(
+        "refractive_index",
+        "ok",
+        f"Not evidence for n: {eps} would explain the points, but so would the edge's position "
+        f"within its systematic error (the pattern is {100 * pattern:.2g} % of Γ across the "
+        f"speeds, the edge's part up to {100 * float(np.max(edge)):.2g} % at these L/D). Keep n "
+        "unless the walls or a liquid of known Γ say otherwise.",
     )
 
 
