@@ -50,6 +50,8 @@ DROP_FRAME_FLAGS: dict[str, str] = {
     "touches_wall": "the drop touches a capillary wall (its shape is not free): not used",
     "imaging_mismatch": "the frame contradicts [optics] imaging (a bright object on a dark "
     "background is fluorescence, a dark silhouette on a bright one brightfield): not measured",
+    "touches_object": "another object (a satellite droplet, a bubble, dust) touches the backlit "
+    "drop's silhouette: cut off at its neck, the edge points near it left out",
 }
 
 #: Per-rpm flags beyond the frame flags carried by most frames.

@@ -39,6 +39,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
+from sdt_pipeline.image.backlit_objects import cut_necks
 from sdt_pipeline.image.edges import (
     EDGE_MARGIN_PX,
     MIN_PROFILE_FILL,
@@ -99,11 +100,15 @@ class Silhouette:
         The drop's mask reaches a wall line (it touches the capillary wall).
     wall_lines : bool
         Wall lines were seen (and cut out) at coarse resolution.
+    others : ndarray of bool or None
+        Coarse mask of other objects that touched the drop's silhouette and were cut off at
+        their neck (:func:`~sdt_pipeline.image.backlit_objects.cut_necks`); None: none.
     """
 
     segmentation: Segmentation
     wall_contact: bool
     wall_lines: bool
+    others: np.ndarray | None = None
 
 
 def _spanning_bands(dark_fraction: np.ndarray) -> np.ndarray:
@@ -208,6 +213,7 @@ def segment_silhouette(
         return Silhouette(empty, False, bool(walls.any()))
     cands.sort(key=lambda ms: -ms[1])
     mask, signal = cands[0]
+    mask, others = cut_necks(mask)  # a satellite or dust merged with it at this resolution
     grown = cv2.dilate(mask.astype(np.uint8), np.ones((3, 3), np.uint8)).astype(bool)
     centroid, orientation, elongation = _mask_moments(mask, factor)
     seg = Segmentation(
@@ -224,7 +230,7 @@ def segment_silhouette(
         multiple=any(s >= SIMILAR_SIGNAL_FRACTION * signal for _, s in cands[1:]),
         clipped=bool(mask[0].any() or mask[-1].any() or mask[:, 0].any() or mask[:, -1].any()),
     )
-    return Silhouette(seg, bool((grown & walls).any()), bool(walls.any()))
+    return Silhouette(seg, bool((grown & walls).any()), bool(walls.any()), others)
 
 
 # --- the outer step edge ----------------------------------------------------------------------
@@ -412,10 +418,9 @@ def _sample_and_fit_steps(image, base, direction, w_in, saturation, noise, **fix
 
 
 def _recovering_rim(image, lines, saturation, params, ok, cos, flat_resid):
-    """The edges and residuals of the rim that recovers inward
-    (:func:`~sdt_pipeline.image.backlit_rim.fit_rim_profiles`, from the flat model's fit);
-    the flat model's where that fit is no better (the common shape does not suit the profile)
-    or moves the edge by more than :data:`RIM_MAX_SHIFT_PX`."""
+    """The edges and residuals of the rim recovering inward (:mod:`~.backlit_rim`, from the flat
+    model's fit); the flat model's where that fit is no better (the common shape does not suit
+    the profile) or moves the edge by more than :data:`RIM_MAX_SHIFT_PX`."""
     from sdt_pipeline.image.backlit_rim import fit_rim_profiles  # it uses blurred_step
 
     t, vals, wts, _, _ = _samples(image, *lines, saturation)

@@ -49,7 +49,7 @@ bright background declared ``"fluorescence"``, or the reverse; nothing is measur
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -65,6 +65,7 @@ from sdt_pipeline.image import (
     fit_edges,
     segment_bead,
 )
+from sdt_pipeline.image.backlit_objects import near_others
 from sdt_pipeline.image.brightfield import fit_step_edges, linearised, segment_silhouette
 from sdt_pipeline.image.polarity import CoarseResidual, coarse_residual, detect_polarity
 from sdt_pipeline.image.segment import box_ceiling, sensor_ceiling
@@ -195,18 +196,20 @@ def _segment(
     walls: WallAxis | None,
     nominal: float,
     residual: CoarseResidual,
-) -> tuple[Segmentation, bool]:
-    """The drop (bright blob or dark silhouette) and whether it merges with a wall line."""
+) -> tuple[Segmentation, bool, np.ndarray | None]:
+    """The drop (bright blob or dark silhouette), whether it merges with a wall line, and the
+    other objects cut off from its silhouette (backlit; coarse mask, or None)."""
     vertical = abs(np.sin(nominal)) > np.sqrt(0.5)
     horizontal = None if optics.axis == "auto" else not vertical
     if imaging == "brightfield":
         sil = segment_silhouette(image, axis_horizontal=horizontal, residual=residual)
-        return sil.segmentation, sil.wall_contact
+        return sil.segmentation, sil.wall_contact, sil.others
     line = None
     if walls is not None:
         line = (walls.point_rc, walls.angle_rad if np.isfinite(walls.angle_rad) else nominal)
     coarse = (residual.coarse, residual.factor)  # the frame downsampled once
-    return segment_bead(image, axis_line=line, axis_horizontal=horizontal, coarse=coarse), False
+    seg = segment_bead(image, axis_line=line, axis_horizontal=horizontal, coarse=coarse)
+    return seg, False, None
 
 
 def _find_walls(
@@ -262,7 +265,7 @@ def _drop_edges(
             f"{imaging} as [optics] imaging says: not measured"
         )
         return _DropEdges(row, None, walls, nominal, False)
-    seg, wall_contact = _segment(image, optics, imaging, walls, nominal, residual)
+    seg, wall_contact, others = _segment(image, optics, imaging, walls, nominal, residual)
     if walls is None and find_axis and seg.found:
         walls = _find_walls(image, seg, optics, imaging, capillary_diameter_mm, nominal)
     if walls is not None and np.isfinite(walls.angle_rad):
@@ -293,7 +296,8 @@ def _drop_edges(
         if optics.camera_gamma not in (None, 1.0):  # the edge in light units, not recorded
             image = linearised(image, optics.camera_gamma)
             ceiling = _ceiling(image, seg, imaging)
-        edges = fit_step_edges(image, seg, saturation=ceiling)
+        edges = _apart_from(fit_step_edges(image, seg, saturation=ceiling), others, seg.factor)
+        row["touches_object"] = others is not None and bool(others.any())
         first = None
     else:
         edges = fit_edges(image, seg, saturation=ceiling)
@@ -311,6 +315,17 @@ def _shape(
         return None
     start = start_angle(walls, nominal)
     return bead_shape(edges, refractive_index=optics.refractive_index, axis_angle_rad=start)
+
+
+def _apart_from(edges: EdgeFit, others: np.ndarray | None, factor: int) -> EdgeFit:
+    """The edge points away from other objects that touched the drop (their profiles cross
+    them: :func:`~sdt_pipeline.image.backlit_objects.near_others`)."""
+    if others is None or not others.any():
+        return edges
+    keep = ~near_others(edges.boundary_px_rc, others, factor)
+    return replace(edges, boundary_px_rc=edges.boundary_px_rc[keep],
+                   normal_rc=edges.normal_rc[keep], sigma_px=edges.sigma_px[keep],
+                   residual=edges.residual[keep])  # fmt: skip
 
 
 def drop_frame_edges(
