@@ -147,3 +147,32 @@ def test_the_edge_is_weighed_before_a_refractive_index_is_suggested():
                            Gamma_err_mN_m=np.hypot(0.02, edge))  # fmt: skip
     check = index_check(weighed)  # the edge explains the pattern: no other n suggested
     assert check.status == "ok" and "instead of" not in check.text, check.text
+
+
+def test_a_satellite_touching_the_drop_never_moves_its_edge():
+    # 10 µm (3 px) from the drop's pole, 40 % of its radius: merged at coarse resolution
+    near = BacklitCamera(rim="exponential", rim_width_px=2.5, satellite_radius_um=100.0,
+                         satellite_gap_um=10.0)  # fmt: skip
+    row, _ = _frame(near, 12000.0)
+    clean, _ = _frame(BacklitCamera(rim="exponential", rim_width_px=2.5), 12000.0)
+    assert row["touches_object"] and row["usable"]
+    assert not clean["touches_object"]
+    assert row["d_max_um"] == pytest.approx(clean["d_max_um"], abs=0.5 * PX)
+    assert row["Gamma_mN_m"] == pytest.approx(1e3 * GAMMA, rel=0.01)
+
+
+def test_camera_gamma_is_read_and_checked(tmp_path):
+    from sdt_pipeline.config import load_experiment
+    from sdt_pipeline.errors import ConfigError
+
+    drop = tmp_path / "D1"
+    drop.mkdir()
+    body = (
+        '[sample]\nkind = "drop"\nrho_drop_kg_m3 = 800\nrho_fluid_kg_m3 = 1000\n[optics]\n'
+        'pixel_size_um = 3.2\nrefractive_index = 1.33\nimaging = "brightfield"\n'
+    )
+    (drop / "experiment.toml").write_text(body + "camera_gamma = 0.6\n")
+    assert load_experiment(drop).optics.camera_gamma == 0.6
+    (drop / "experiment.toml").write_text(body + "camera_gamma = 2.2\n")
+    with pytest.raises(ConfigError, match=r"camera_gamma must be in \[0.2, 1.5\]"):
+        load_experiment(drop)
