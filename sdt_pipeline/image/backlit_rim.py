@@ -30,7 +30,7 @@ import numpy as np
 
 from sdt_pipeline.image.brightfield import blurred_step
 
-__all__ = ["RIM_PARAMS", "fit_rim_profiles", "rim_model"]
+__all__ = ["RIM_PARAMS", "fit_rim_profiles", "linearised", "rim_model"]
 
 #: The parameters, in order: background, rim, core, edge, rim width, recovery length, blur.
 RIM_PARAMS = ("B", "D", "C", "e", "w", "lam", "sigma")
@@ -40,6 +40,17 @@ _HI = np.array([np.inf, np.inf, np.inf, np.inf, 30.0, 30.0, 8.0])
 _ITERATIONS, _TOLERANCE_PX, _GIVE_UP, _STEP = 25, 1e-3, 1e6, 1e-5
 # Profiles whose shape parameters enter the medians: those that fitted, and this many at least.
 MIN_SHAPE_PROFILES = 12
+
+
+def linearised(image: np.ndarray, camera_gamma: float) -> np.ndarray:
+    """A frame recorded through a camera response ``value ∝ light^γ`` back in light units
+    (float, its largest value kept): a half-level crossing moves with γ, the light does not.
+    The full scale need not be known: it would only scale the result."""
+    img = np.asarray(image, dtype=float)
+    top = float(img.max()) if img.size else 1.0
+    if top <= 0 or camera_gamma == 1.0:
+        return img
+    return top * (np.maximum(img, 0.0) / top) ** (1.0 / camera_gamma)
 
 
 def _recovery(x: np.ndarray, sigma: np.ndarray, lam: np.ndarray) -> np.ndarray:

@@ -25,6 +25,9 @@ are dark lines. Nothing here is a projection: the edge is the *outer step* of th
   ``1/cos`` along oblique ones), which would otherwise trade off against ``e`` and ``w`` where
   the rim is only about two blurs wide. (Narrower than ~2.5 blurs, the rim's two sides merge
   into one dip and noise biases the edge outward: ~0.1 px at 2 blurs, on synthetic drops.)
+  A third pass fits a rim that recovers inward (:mod:`~sdt_pipeline.image.backlit_rim`).
+- Another object merged with the silhouette at coarse resolution (a satellite droplet, dust)
+  is cut off at its neck (:mod:`~sdt_pipeline.image.backlit_objects`).
 
 Coordinates as in :mod:`sdt_pipeline.image.axis`; the results are the same dataclasses as for the
 fluorescent bead (:class:`~sdt_pipeline.image.segment.Segmentation`,
@@ -63,18 +66,7 @@ from sdt_pipeline.image.segment import (
     _pixels_per_coarse,
 )
 
-__all__ = ["Silhouette", "blurred_step", "fit_step_edges", "linearised", "segment_silhouette"]
-
-
-def linearised(image: np.ndarray, camera_gamma: float) -> np.ndarray:
-    """A frame recorded through a camera response ``value ∝ light^γ`` back in light units
-    (float, its largest value kept): a half-level crossing moves with γ, the light does not.
-    The full scale need not be known: it would only scale the result."""
-    img = np.asarray(image, dtype=float)
-    top = float(img.max()) if img.size else 1.0
-    if top <= 0 or camera_gamma == 1.0:
-        return img
-    return top * (np.maximum(img, 0.0) / top) ** (1.0 / camera_gamma)
+__all__ = ["Silhouette", "blurred_step", "fit_step_edges", "segment_silhouette"]
 
 
 # --- the silhouette ---------------------------------------------------------------------------

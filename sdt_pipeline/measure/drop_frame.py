@@ -66,7 +66,8 @@ from sdt_pipeline.image import (
     segment_bead,
 )
 from sdt_pipeline.image.backlit_objects import near_others
-from sdt_pipeline.image.brightfield import fit_step_edges, linearised, segment_silhouette
+from sdt_pipeline.image.backlit_rim import linearised
+from sdt_pipeline.image.brightfield import fit_step_edges, segment_silhouette
 from sdt_pipeline.image.polarity import CoarseResidual, coarse_residual, detect_polarity
 from sdt_pipeline.image.segment import box_ceiling, sensor_ceiling
 from sdt_pipeline.image.shape import BeadShape
