@@ -20,8 +20,8 @@ the pixel-averaged blurred ``exp(−x/λ) H(x)``,
 ``λ → 0`` is the flat band, ``w → 0`` a recovery from the edge. Every profile is fitted with
 all seven parameters (from the flat model's result); then the blur, the rim width and the
 recovery length, common to the whole outline (in px along its normal), are held at their
-medians over the profiles (``/ cos`` along oblique ones) and each profile's levels and edge
-fitted again: four parameters, so that noise no longer trades the edge against the shape.
+medians over the profiles (``/ cos`` along oblique ones) and each profile's levels (in closed
+form) and edge fitted again, so that noise no longer trades the edge against the shape.
 """
 
 from __future__ import annotations
@@ -37,9 +37,12 @@ RIM_PARAMS = ("B", "D", "C", "e", "w", "lam", "sigma")
 # Bounds (px) of w, λ and σ; LM iterations, tolerance, give-up damping; numerical step.
 _LO = np.array([-np.inf, -np.inf, -np.inf, -np.inf, -3.0, 0.15, 0.3])
 _HI = np.array([np.inf, np.inf, np.inf, np.inf, 30.0, 30.0, 8.0])
-_ITERATIONS, _TOLERANCE_PX, _GIVE_UP, _STEP = 25, 1e-3, 1e6, 1e-5
-# Profiles whose shape parameters enter the medians: those that fitted, and this many at least.
-MIN_SHAPE_PROFILES = 12
+_ITERATIONS, _TOLERANCE_PX, _GIVE_UP, _STEP = 15, 1e-3, 1e6, 1e-5
+# Gauss–Newton steps of the edges with the shape held, and their largest step (px).
+_HELD_ITERATIONS, MAX_EDGE_STEP_PX = 8, 0.5
+# Profiles whose shape parameters enter the medians: about SHAPE_PROFILES of those the flat
+# model fitted (evenly spread), at least MIN_SHAPE_PROFILES.
+SHAPE_PROFILES, MIN_SHAPE_PROFILES = 48, 12
 
 
 def linearised(image: np.ndarray, camera_gamma: float) -> np.ndarray:
@@ -65,22 +68,31 @@ def _recovery(x: np.ndarray, sigma: np.ndarray, lam: np.ndarray) -> np.ndarray:
     return big_f(x + 0.5) - big_f(x - 0.5)
 
 
+def _parts(params: np.ndarray, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The step ``S(e − t)`` and the inner term ``S(e − w − t) − R(e − w − t)`` per profile."""
+    e, w, lam, sig = (params[:, k : k + 1] for k in range(3, len(RIM_PARAMS)))
+    x = e - t[None, :]
+    return blurred_step(x, sig), blurred_step(x - w, sig) - _recovery(x - w, sig, lam)
+
+
 def rim_model(params: np.ndarray, t: np.ndarray) -> np.ndarray:
     """Model values ``(m, n_t)`` of profiles ``(m, 7)`` parameters (:data:`RIM_PARAMS`)."""
-    b, d, c, e, w, lam, sig = (params[:, k : k + 1] for k in range(len(RIM_PARAMS)))
-    x = e - t[None, :]
-    inner = blurred_step(x - w, sig) - _recovery(x - w, sig, lam)
-    return b + (d - b) * blurred_step(x, sig) + (c - d) * inner
+    step, inner = _parts(params, t)
+    b, d, c = (params[:, k : k + 1] for k in range(3))
+    return b + (d - b) * step + (c - d) * inner
 
 
 def _jacobian(params: np.ndarray, t: np.ndarray, free: np.ndarray, base: np.ndarray):
-    """Forward-difference Jacobian ``(m, n_t, 7)`` (zero for held parameters)."""
+    """Jacobian ``(m, n_t, 7)``: the levels' in closed form (the model is linear in them), the
+    others' by forward differences (zero for held parameters)."""
     jac = np.zeros((*base.shape, params.shape[1]))
-    for k in np.nonzero(free)[0]:
-        step = _STEP * np.maximum(1.0, np.abs(params[:, k]))
+    step, inner = _parts(params, t)
+    jac[..., 0], jac[..., 1], jac[..., 2] = 1.0 - step, step - inner, inner
+    for k in np.nonzero(free[3:])[0] + 3:
+        h = _STEP * np.maximum(1.0, np.abs(params[:, k]))
         p = params.copy()
-        p[:, k] += step
-        jac[..., k] = (rim_model(p, t) - base) / step[:, None]
+        p[:, k] += h
+        jac[..., k] = (rim_model(p, t) - base) / h[:, None]
     return jac
 
 
@@ -156,17 +168,62 @@ def fit_rim_profiles(
     """
     m = vals.shape[0]
     free_all = np.ones(len(RIM_PARAMS), bool)
+    sub = np.nonzero(ok)[0]
+    sub = sub[:: max(1, sub.size // SHAPE_PROFILES)]  # the shape's medians need no more
+    if sub.size < MIN_SHAPE_PROFILES:
+        return np.column_stack([start[:, :5], np.zeros(m), start[:, 5]]), np.full(m, np.inf)
     # two starts: the flat band (its rim width, a short recovery) and a recovery from the edge
-    flat = np.column_stack([start[:, :5], np.full(m, 0.3), start[:, 5]])
-    params, cost = _lm(t, vals, wts, flat, free_all)
-    soft = np.column_stack([start[:, :4], np.zeros(m), np.full(m, 2.0), start[:, 5]])
-    soft, cost_soft = _lm(t, vals, wts, soft, free_all)
-    better = cost_soft < cost
-    params[better] = soft[better]
-    use = ok & np.isfinite(params).all(axis=1)
-    if use.sum() < MIN_SHAPE_PROFILES:
-        return params, np.full(m, np.inf)
-    shape = np.median(params[use][:, 4:] * cos[use, None], axis=0)  # along the normal
+    ones = np.ones(sub.size)
+    flat = np.column_stack([start[sub, :5], 0.3 * ones, start[sub, 5]])
+    fitted, cost = _lm(t, vals[sub], wts[sub], flat, free_all)
+    soft = np.column_stack([start[sub, :4], 0.0 * ones, 2.0 * ones, start[sub, 5]])
+    soft, cost_soft = _lm(t, vals[sub], wts[sub], soft, free_all)
+    fitted[cost_soft < cost] = soft[cost_soft < cost]
+    good = np.isfinite(fitted).all(axis=1)
+    if good.sum() < MIN_SHAPE_PROFILES:
+        return np.column_stack([start[:, :5], np.zeros(m), start[:, 5]]), np.full(m, np.inf)
+    shape = np.median(fitted[good][:, 4:] * cos[sub][good, None], axis=0)  # along the normal
+    params = np.column_stack([start[:, :4], np.zeros((m, 3))])
     params[:, 4:] = shape[None, :] / cos[:, None]
-    free = np.array([True, True, True, True, False, False, False])
-    return _lm(t, vals, wts, params, free)
+    return _fit_held(t, vals, wts, params)
+
+
+def _levels(params, t, vals, wts):
+    """The levels ``B, D, C`` in closed form at each profile's ``e`` (the model is linear in
+    them), and the weighted residuals."""
+    step, inner = _parts(params, t)
+    basis = np.stack([1.0 - step, step - inner, inner], axis=-1) * wts[..., None]
+    target = vals * wts
+    ata = np.matmul(basis.transpose(0, 2, 1), basis) + 1e-12 * np.eye(3)
+    atb = np.matmul(basis.transpose(0, 2, 1), target[..., None])
+    levels = np.linalg.solve(ata, atb)[..., 0]
+    return levels, target - np.matmul(basis, levels[..., None])[..., 0]
+
+
+def _fit_held(t, vals, wts, params):
+    """The edges with the shape held: ``B, D, C`` by linear least squares at each ``e``, ``e``
+    by damped Gauss–Newton steps on the reduced residuals (variable projection)."""
+    h = 1e-4
+    levels, r = _levels(params, t, vals, wts)
+    cost = (r**2).sum(axis=1)
+    for _ in range(_HELD_ITERATIONS):
+        shifted = params.copy()
+        shifted[:, 3] += h
+        _, r_h = _levels(shifted, t, vals, wts)
+        jac = (r_h - r) / h
+        step = -(jac * r).sum(axis=1) / np.maximum((jac * jac).sum(axis=1), 1e-30)
+        trial = params.copy()
+        trial[:, 3] += np.clip(step, -MAX_EDGE_STEP_PX, MAX_EDGE_STEP_PX)
+        levels_t, r_t = _levels(trial, t, vals, wts)
+        cost_t = (r_t**2).sum(axis=1)
+        better = cost_t < cost
+        params[better], levels[better], r[better], cost[better] = (
+            trial[better],
+            levels_t[better],
+            r_t[better],
+            cost_t[better],
+        )
+        if not better.any() or np.all(np.abs(step[better]) < _TOLERANCE_PX):
+            break
+    params[:, :3] = levels
+    return params, np.sqrt(cost / np.maximum(wts.sum(axis=1) - 4, 1))
