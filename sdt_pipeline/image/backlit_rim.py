@@ -17,8 +17,9 @@ the pixel-averaged blurred ``exp(−x/λ) H(x)``,
 
     I(t) = B + (D − B) S(e − t) + (C − D) [S(e − w − t) − R(e − w − t)]
 
-``λ → 0`` is the flat band, ``w → 0`` a recovery from the edge. Every profile is fitted with
-all seven parameters (from the flat model's result); then the blur, the rim width and the
+``λ → 0`` is the flat band, ``w → 0`` a recovery from the edge. About 48 profiles are fitted
+with all seven parameters (from the flat model's result), and again with ``w = 0``, which wins
+when it fits about as well; then the blur, the rim width and the
 recovery length, common to the whole outline (in px along its normal), are held at their
 medians over the profiles (``/ cos`` along oblique ones) and each profile's levels (in closed
 form) and edge fitted again, so that noise no longer trades the edge against the shape.
@@ -43,6 +44,10 @@ _HELD_ITERATIONS, MAX_EDGE_STEP_PX = 8, 0.5
 # Profiles whose shape parameters enter the medians: about SHAPE_PROFILES of those the flat
 # model fitted (evenly spread), at least MIN_SHAPE_PROFILES.
 SHAPE_PROFILES, MIN_SHAPE_PROFILES = 48, 12
+# The recovery from the edge (no flat part) is taken when it raises χ² by at most this much per
+# profile (one parameter's worth: 0.5-0.8 on exponential rims, 1.6-2.5 on a 2 px flat rim, more
+# on wider ones, in the camera-like renders of docs/drop_analysis.md).
+FLAT_PART_CHI2 = 1.0
 
 
 def linearised(image: np.ndarray, camera_gamma: float) -> np.ndarray:
@@ -179,6 +184,7 @@ def fit_rim_profiles(
     soft = np.column_stack([start[sub, :4], 0.0 * ones, 2.0 * ones, start[sub, 5]])
     soft, cost_soft = _lm(t, vals[sub], wts[sub], soft, free_all)
     fitted[cost_soft < cost] = soft[cost_soft < cost]
+    fitted = _no_flat_part(t, vals[sub], wts[sub], soft, fitted, np.minimum(cost, cost_soft))
     good = np.isfinite(fitted).all(axis=1)
     if good.sum() < MIN_SHAPE_PROFILES:
         return np.column_stack([start[:, :5], np.zeros(m), start[:, 5]]), np.full(m, np.inf)
@@ -186,6 +192,25 @@ def fit_rim_profiles(
     params = np.column_stack([start[:, :4], np.zeros((m, 3))])
     params[:, 4:] = shape[None, :] / cos[:, None]
     return _fit_held(t, vals, wts, params)
+
+
+def _no_flat_part(t, vals, wts, soft, fitted, resid):
+    """The recovery from the edge itself (``w = 0``) instead of the free fits when it fits the
+    profiles about as well (χ² at most :data:`FLAT_PART_CHI2` higher per profile): a flat part
+    ``w`` trades against the edge where the blur hides it, and would bias the shape's median
+    outward (a 1 px flat part, 0.15 px of edge, on exponential rims)."""
+    held = np.ones(len(RIM_PARAMS), bool)
+    held[4] = False
+    start = soft.copy()
+    start[:, 4] = 0.0
+    no_flat, resid_0 = _lm(t, vals, wts, start, held)
+    dof = np.maximum(wts.sum(axis=1) - len(RIM_PARAMS), 1)
+    ok = np.isfinite(resid) & np.isfinite(resid_0)
+    if not ok.any():
+        return fitted
+    var = float(np.sum((resid**2 * dof)[ok]) / np.sum(dof[ok]))
+    extra = float(np.sum((resid_0**2 * (dof + 1) - resid**2 * dof)[ok])) / max(var, 1e-300)
+    return no_flat if extra <= FLAT_PART_CHI2 * ok.sum() else fitted
 
 
 def _levels(params, t, vals, wts):
