@@ -11,7 +11,7 @@ core::
     T(x) = C − (C − D) exp(−(x − w) / λ)   x >= w
 
 seen through the Gaussian PSF and pixel averaging, which has a closed form: with ``S`` the
-pixel-averaged blurred step (:func:`~sdt_pipeline.image.brightfield.blurred_step`) and ``R``
+pixel-averaged blurred step (:func:`blurred_step`) and ``R``
 the pixel-averaged blurred ``exp(−x/λ) H(x)``,
 ``R(x) = F(x + ½) − F(x − ½)``, ``F(u) = λ Φ(u/σ) − λ exp(σ²/2λ² − u/λ) Φ(u/σ − σ/λ)``::
 
@@ -29,9 +29,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from sdt_pipeline.image.brightfield import blurred_step
-
-__all__ = ["RIM_PARAMS", "fit_rim_profiles", "linearised", "rim_model"]
+__all__ = ["RIM_PARAMS", "blurred_step", "fit_rim_profiles", "linearised", "rim_model"]
 
 #: The parameters, in order: background, rim, core, edge, rim width, recovery length, blur.
 RIM_PARAMS = ("B", "D", "C", "e", "w", "lam", "sigma")
@@ -48,6 +46,28 @@ SHAPE_PROFILES, MIN_SHAPE_PROFILES = 48, 12
 # profile (one parameter's worth: 0.5-0.8 on exponential rims, 1.6-2.5 on a 2 px flat rim, more
 # on wider ones, in the camera-like renders of docs/drop_analysis.md).
 FLAT_PART_CHI2 = 1.0
+
+
+_SQRT_2PI = np.sqrt(2.0 * np.pi)
+
+
+def _pdf(u: np.ndarray) -> np.ndarray:
+    return np.exp(-0.5 * u * u) / _SQRT_2PI
+
+
+def blurred_step(x: np.ndarray, sigma: np.ndarray, *, derivatives: bool = False):
+    """Pixel-averaged blurred unit step ``S(x)`` (0 outside, 1 inside; ``x`` inward distance
+    from the edge, px) and optionally ``∂S/∂x``, ``∂S/∂σ``:
+    ``S(x) = σ [Ψ((x + ½)/σ) − Ψ((x − ½)/σ)]``, ``Ψ(u) = u Φ(u) + φ(u)``."""
+    from scipy.special import ndtr  # lazy: scipy is slow to import (see solver.law_table)
+
+    hi, lo = (x + 0.5) / sigma, (x - 0.5) / sigma
+    p_hi, p_lo = _pdf(hi), _pdf(lo)
+    c_hi, c_lo = ndtr(hi), ndtr(lo)
+    s = sigma * (hi * c_hi + p_hi - lo * c_lo - p_lo)
+    if not derivatives:
+        return s
+    return s, c_hi - c_lo, p_hi - p_lo
 
 
 def linearised(image: np.ndarray, camera_gamma: float) -> np.ndarray:

@@ -43,6 +43,7 @@ import cv2
 import numpy as np
 
 from sdt_pipeline.image.backlit_objects import cut_necks
+from sdt_pipeline.image.backlit_rim import blurred_step, fit_rim_profiles
 from sdt_pipeline.image.edges import (
     EDGE_MARGIN_PX,
     MIN_PROFILE_FILL,
@@ -242,25 +243,6 @@ MIN_PSF_PROFILES = 16
 # The recovering rim's fit may move a flat-model edge by at most this much (px), and replaces it
 # only with a residual at most this factor of the flat model's.
 RIM_MAX_SHIFT_PX, RIM_RESIDUAL_MARGIN = 0.75, 1.02
-_SQRT_2PI = np.sqrt(2.0 * np.pi)
-
-
-def _pdf(u: np.ndarray) -> np.ndarray:
-    return np.exp(-0.5 * u * u) / _SQRT_2PI
-
-
-def blurred_step(x: np.ndarray, sigma: np.ndarray, *, derivatives: bool = False):
-    """Pixel-averaged blurred unit step ``S(x)`` (0 outside, 1 inside; ``x`` inward distance
-    from the edge, px) and optionally ``∂S/∂x``, ``∂S/∂σ`` (see the module docstring)."""
-    from scipy.special import ndtr  # lazy: scipy is slow to import (see solver.law_table)
-
-    hi, lo = (x + 0.5) / sigma, (x - 0.5) / sigma
-    p_hi, p_lo = _pdf(hi), _pdf(lo)
-    c_hi, c_lo = ndtr(hi), ndtr(lo)
-    s = sigma * (hi * c_hi + p_hi - lo * c_lo - p_lo)
-    if not derivatives:
-        return s
-    return s, c_hi - c_lo, p_hi - p_lo
 
 
 def _step_model(params: np.ndarray, t: np.ndarray, *, jacobian: bool):
@@ -413,8 +395,6 @@ def _recovering_rim(image, lines, saturation, params, ok, cos, flat_resid):
     """The edges and residuals of the rim recovering inward (:mod:`~.backlit_rim`, from the flat
     model's fit); the flat model's where that fit is no better (the common shape does not suit
     the profile) or moves the edge by more than :data:`RIM_MAX_SHIFT_PX`."""
-    from sdt_pipeline.image.backlit_rim import fit_rim_profiles  # it uses blurred_step
-
     t, vals, wts, _, _ = _samples(image, *lines, saturation)
     rim, resid = fit_rim_profiles(t, vals, wts, params, ok, cos)
     e0 = params[:, 3]
