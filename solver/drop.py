@@ -398,17 +398,12 @@ def vonnegut_factor(aspect_ratio: ArrayLike, *, out_of_range: str = "raise") -> 
 
 
 def vonnegut_log_slope(aspect_ratio: ArrayLike) -> NDArray:
-    """``g = d ln f / d ln(L/D)`` of :func:`vonnegut_factor` (central difference, 1e-4 in ln).
-
-    Negative, and large near the sphere (about −1.7 at L/D = 1.5, −0.6 at 2, −0.03 at 4, −10 at
-    1.1): how strongly Γ from a shape answers a change of its L/D. NaN below 1 + 1e-6.
-    """
-    step = 1e-4
+    """``g = d ln f / d ln(L/D)`` of :func:`vonnegut_factor` (central difference, 1e-4 in ln):
+    about −10 at L/D = 1.1, −1.7 at 1.5, −0.6 at 2, −0.03 at 4; NaN below 1 + 1e-6."""
     x = np.asarray(aspect_ratio, dtype=float)
-    x = np.where(x >= 1.0 + 1e-6, np.maximum(x, (1.0 + 1e-6) * (1 + step)), np.nan)
-    up = vonnegut_factor(x * (1.0 + step), out_of_range="nan")
-    down = vonnegut_factor(x / (1.0 + step), out_of_range="nan")
-    return (np.log(up) - np.log(down)) / (2.0 * math.log1p(step))
+    x = np.where(x >= 1.0 + 1e-6, np.maximum(x, (1.0 + 1e-6) * (1 + 1e-4)), np.nan)
+    up, down = (vonnegut_factor(x * k, out_of_range="nan") for k in (1.0 + 1e-4, 1 / (1 + 1e-4)))
+    return (np.log(up) - np.log(down)) / (2.0 * math.log1p(1e-4))
 
 
 def volume_over_r3(aspect_ratio: ArrayLike, *, out_of_range: str = "raise") -> NDArray:
