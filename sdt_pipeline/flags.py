@@ -158,6 +158,12 @@ FLAGS: tuple[Flag, ...] = (
         kinds=DROP,
         excludes_frame=DROP,
     ),
+    _frame(
+        "touches_object",
+        "another object (a satellite droplet, a bubble, dust) touches the backlit drop's "
+        "silhouette: cut off at its neck, the edge points near it left out",
+        kinds=DROP,
+    ),
     _speed("transient", "frames dropped while the shape settled", severity="informative"),
     _speed(
         "few_frames",

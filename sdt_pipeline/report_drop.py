@@ -162,7 +162,8 @@ def plot_gamma_omega(
 def plot_gamma_time(frames: pd.DataFrame) -> Figure:
     """Γ of every frame against time, one colour per recording: transient frames open, plateau
     frames solid, a dashed line where the plateau starts; recordings that never equilibrated
-    are labelled so. Without a frame rate the frame index is the time axis."""
+    are labelled so; a shaded band of ± the edge's systematic part (``Gamma_edge_err_mN_m``).
+    Without a frame rate the frame index is the time axis."""
     have_time = bool(np.isfinite(frames["time_s"].to_numpy(float)).any())
     xcol = "time_s" if have_time else "frame"
     fig = new_figure(6.4, 4.4)
@@ -173,6 +174,9 @@ def plot_gamma_time(frames: pd.DataFrame) -> Figure:
         steady = grp["steady"].to_numpy(bool)
         ok = bool(grp["equilibrated"].iloc[0]) if "equilibrated" in grp.columns else True
         label = f"{name}" + ("" if ok else " (not equilibrated)")
+        if "Gamma_edge_err_mN_m" in grp.columns:  # the edge's systematic part: a band
+            edge = grp["Gamma_edge_err_mN_m"].to_numpy(float)
+            ax.fill_between(x, g - edge, g + edge, color=colour, alpha=0.15, lw=0)
         ax.plot(x[steady], g[steady], "o", ms=3.5, color=colour, label=label)
         ax.plot(x[~steady], g[~steady], "o", ms=3.5, mfc="none", color=colour)
         if steady.any() and (~steady).any():

@@ -59,6 +59,7 @@ __all__ = [
     "volume_over_r3",
     "vonnegut_factor",
     "vonnegut_gamma",
+    "vonnegut_log_slope",
 ]
 
 #: Points of a drop's contour (uniform in arc length, pole to equator).
@@ -394,6 +395,15 @@ def vonnegut_factor(aspect_ratio: ArrayLike, *, out_of_range: str = "raise") -> 
     # lam beyond the table (L/D > ~350) is continued linearly: f - 1 < 1e-260 there anyway
     f = 1.0 + np.exp(-drop_table().lam_of_zx(zeta(x - 1.0)))
     return np.where(bad, np.nan, f)
+
+
+def vonnegut_log_slope(aspect_ratio: ArrayLike) -> NDArray:
+    """``g = d ln f / d ln(L/D)`` of :func:`vonnegut_factor` (central difference, 1e-4 in ln):
+    about −10 at L/D = 1.1, −1.7 at 1.5, −0.6 at 2, −0.03 at 4; NaN below 1 + 1e-6."""
+    x = np.asarray(aspect_ratio, dtype=float)
+    x = np.where(x >= 1.0 + 1e-6, np.maximum(x, (1.0 + 1e-6) * (1 + 1e-4)), np.nan)
+    up, down = (vonnegut_factor(x * k, out_of_range="nan") for k in (1.0 + 1e-4, 1 / (1 + 1e-4)))
+    return (np.log(up) - np.log(down)) / (2.0 * math.log1p(1e-4))
 
 
 def volume_over_r3(aspect_ratio: ArrayLike, *, out_of_range: str = "raise") -> NDArray:

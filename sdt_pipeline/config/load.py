@@ -47,6 +47,7 @@ _OPTICS_KEYS = {
     "fps",
     "pixel_size_err_um",
     "refractive_index_err",
+    "camera_gamma",
 }
 _DROP_REQUIRED = ("rho_drop_kg_m3", "rho_fluid_kg_m3")
 _DROP_OPTIONAL = ("rho_err_kg_m3", "capillary_diameter_mm", "temperature_C")
@@ -187,6 +188,9 @@ def _optics(opt: dict[str, tuple[Any, Path]], paths: list[Path]) -> Optics:
         if value < 0:
             raise ConfigError(f"{opt[key][1]}: [optics] {key} must be >= 0, got {value:g}")
     _error_sizes("optics", opt, {"pixel_size_um": pixel, "refractive_index": n, **errors})
+    gamma = (
+        _number(opt["camera_gamma"], "optics", "camera_gamma") if "camera_gamma" in opt else None
+    )
     return Optics(
         pixel_size_um=pixel,
         refractive_index=n,
@@ -194,6 +198,7 @@ def _optics(opt: dict[str, tuple[Any, Path]], paths: list[Path]) -> Optics:
         roi_px=roi,
         imaging=imaging,
         fps=fps,
+        camera_gamma=gamma,
         **errors,
     )
 

@@ -113,6 +113,8 @@ RANGES: dict[str, PlausibleRange] = {
         -40.0, 200.0, "°C", "temperature", (UnitSlip("K", 1.0, -273.15),)
     ),
     "fps": PlausibleRange(1e-4, 1e7, "frames/s", "frame rate"),
+    # value ∝ light^γ: 1 a linear camera, 0.45 an sRGB-like one
+    "camera_gamma": PlausibleRange(0.2, 1.5, "", "camera response exponent (1 linear)"),
     "rpm": PlausibleRange(100.0, 50000.0, "rpm", "rotation speed", _SPEED),
     "rpm_rel_err": PlausibleRange(
         0.0, 0.2, "", "relative accuracy of the rotation rate", (UnitSlip("%", 0.01),)

@@ -35,6 +35,7 @@ from sdt_pipeline import flags
 from sdt_pipeline.display import human_name
 from sdt_pipeline.errors import FitError, InputTableError
 from sdt_pipeline.findings import Finding
+from sdt_pipeline.fit.drop_advice import small_deformation_advice
 from sdt_pipeline.fit.drop_checks import (
     Check,
     DropEvidence,
@@ -46,6 +47,7 @@ from sdt_pipeline.fit.drop_checks import (
     shape_consistency,
     trend_test,
 )
+from sdt_pipeline.fit.drop_mean import edge_split
 from sdt_pipeline.fit.drop_stats import WeightedMean, weighted_mean
 from sdt_pipeline.fit.systematics import percent, variance_share
 from sdt_pipeline.fit.uncertainty import CHI2_P_VALUE_WARNING
@@ -73,7 +75,8 @@ class SystematicPart:
     Attributes
     ----------
     source : str
-        ``"delta_rho"``, ``"rpm"``, ``"pixel_size"``, ``"refractive_index"``.
+        ``"delta_rho"``, ``"rpm"``, ``"pixel_size"``, ``"refractive_index"``, ``"edge"`` (the
+        edge position's, :func:`~sdt_pipeline.fit.drop_mean.edge_split`).
     input_rel_err : float
         Relative 1-sigma error of the input.
     sensitivity : float
@@ -120,6 +123,9 @@ class DropFitResult:
     findings : tuple of Finding
         The result's own warnings as records (severity "warning"): scatter beyond the bars,
         one speed, no error bars, checks that point at a problem (kind ``check:<name>``).
+    advice : str
+        At small deformation, when the edge sets Γ's error: the rpm that would deform the drop
+        enough (:mod:`~sdt_pipeline.fit.drop_advice`); "" otherwise.
     """
 
     Gamma_N_m: float
@@ -136,6 +142,7 @@ class DropFitResult:
     speed_warnings: tuple[str, ...] = ()
     findings: tuple[Finding, ...] = ()
     method: str = DROP_METHOD
+    advice: str = ""
 
     @property
     def fit_warnings(self) -> tuple[str, ...]:
@@ -206,6 +213,7 @@ class DropFitResult:
             "checks": [c.to_dict() for c in self.checks],
             "warnings": list(self.warnings),
             "findings": [f.to_dict() for f in self.findings],
+            "advice": self.advice,
             "points": self.points.to_dict(orient="records"),
         }
 
@@ -327,6 +335,9 @@ def _evidence(
         refractive_index=refractive_index,
         wall_ratio=walls[0],
         walls_agree=walls[1],
+        edge_rel=(use["Gamma_edge_err_mN_m"] / use["Gamma_mN_m"]).to_numpy(float)
+        if "Gamma_edge_err_mN_m" in use.columns
+        else np.empty(0),
     )
 
 
@@ -335,7 +346,8 @@ def _combine(
 ) -> tuple[pd.DataFrame, WeightedMean, np.ndarray]:
     """The per-speed points (with ``used`` and the normalised residuals), their weighted mean,
     and each used point's weight in it times its Γ (for averaging sensitivities over Γ)."""
-    extra = ("Gamma_vonnegut_mN_m", "Gamma_vonnegut_corrected_mN_m", "time_s", "R0_um")
+    extra = ("Gamma_stat_err_mN_m", "Gamma_edge_err_mN_m", "Gamma_vonnegut_mN_m",
+             "Gamma_vonnegut_corrected_mN_m", "time_s", "R0_um")  # fmt: skip
     points = table[[*_REQUIRED, *(c for c in extra if c in table.columns)]].copy()
     points["used"] = used
     g = points.loc[used, "Gamma_mN_m"].to_numpy(float)
@@ -422,10 +434,13 @@ def fit_drop(
         pixel_size_err_um=pixel_size_err_um,
         rpm_rel_err=rpm_rel_err,
     )
+    stat_mN_m, edge = edge_split(points[points["used"]], mean)
+    if edge is not None:
+        systematic = (*systematic, SystematicPart("edge", edge, 1.0, edge))
     evidence = _evidence(points, table, mean, refractive_index, (wall_ratio, walls_agree))
     checks = drop_checks(evidence)
     gamma = 1e-3 * mean.mean
-    stat = 1e-3 * mean.err
+    stat = 1e-3 * stat_mN_m
     sys = gamma * math.sqrt(sum(s.rel_err**2 for s in systematic))
     return DropFitResult(
         Gamma_N_m=gamma,
@@ -441,6 +456,9 @@ def fit_drop(
         points=points.drop(columns=[c for c in ("R0_um",) if c in points.columns]),
         speed_warnings=tuple(speed_warnings),
         findings=tuple(_fit_warnings(mean, checks)),
+        advice=small_deformation_advice(
+            table[used], Gamma_N_m=gamma, delta_rho_kg_m3=delta_rho_kg_m3
+        ),
     )
 
 

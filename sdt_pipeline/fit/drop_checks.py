@@ -28,7 +28,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 from numpy.typing import ArrayLike
@@ -40,7 +40,7 @@ from sdt_pipeline.fit.drop_stats import (
     trend_test,
     weights_of,
 )
-from solver.drop import vonnegut_factor
+from solver.drop import vonnegut_log_slope
 
 __all__ = [
     "SCALE_CHECKS",
@@ -108,10 +108,7 @@ def index_sensitivity(aspect_ratio: ArrayLike) -> np.ndarray:
     ndarray
     """
     x = np.maximum(np.asarray(aspect_ratio, dtype=float), _MIN_ASPECT_RATIO * (1 + _LOG_STEP))
-    up = vonnegut_factor(x * (1.0 + _LOG_STEP), out_of_range="nan")
-    down = vonnegut_factor(x / (1.0 + _LOG_STEP), out_of_range="nan")
-    g = (np.log(up) - np.log(down)) / (2.0 * math.log1p(_LOG_STEP))
-    return -3.0 + g
+    return -3.0 + vonnegut_log_slope(x)
 
 
 @dataclass(frozen=True)
@@ -243,6 +240,8 @@ class DropEvidence:
     walls_agree : bool
         Whether that ratio is within the walls check's tolerance (the walls confirm ``n``, the
         pixel size and the diameter together).
+    edge_rel : ndarray
+        Per point, the edge position's relative systematic error of Γ (empty: not known).
     """
 
     omega_trend: TrendTest
@@ -257,6 +256,7 @@ class DropEvidence:
     refractive_index: float
     wall_ratio: float = math.nan
     walls_agree: bool = False
+    edge_rel: np.ndarray = field(default_factory=lambda: np.empty(0))
 
     @property
     def inconsistent(self) -> bool:
@@ -270,6 +270,8 @@ CONFOUNDED_CORRELATION = 0.9
 INDEX_SPREAD_MIN = 0.05
 #: Index errors beyond this fraction are not a plausible explanation.
 INDEX_PLAUSIBLE_REL = 0.05
+#: The edge's systematic explains an index pattern up to this many times its largest part.
+EDGE_EXPLAINS_SIGMA = 2.5
 #: Relative spread of the volume-equivalent radius above which the drop's volume drifted.
 VOLUME_SPREAD_REL = 0.01
 
@@ -371,6 +373,8 @@ def _index_check(ev: DropEvidence) -> Check:
         )
     eps = f"an index {100 * h.rel_error:+.1f} ± {100 * h.rel_error_err:.1f} % off"
     if h.p_value >= TREND_P_VALUE and abs(h.rel_error) <= INDEX_PLAUSIBLE_REL:
+        if edge := _edge_explains(ev, eps):
+            return edge
         return Check(
             "refractive_index",
             "warning",
@@ -383,6 +387,25 @@ def _index_check(ev: DropEvidence) -> Check:
         "refractive_index",
         "ok",
         f"Unlikely: the best index error ({eps}, p = {h.p_value:.2g}) is {why}.",
+    )
+
+
+def _edge_explains(ev: DropEvidence, eps: str) -> Check | None:
+    """Weighed before an index is suggested: the edge position's systematic, when it could make
+    the pattern the index fit finds (the Γ change across the speeds that the index error would
+    cause, at most :data:`EDGE_EXPLAINS_SIGMA` times the largest edge part), else None."""
+    edge = ev.edge_rel[np.isfinite(ev.edge_rel)] if ev.edge_rel.size else ev.edge_rel
+    s = index_sensitivity(ev.aspect_ratio)
+    pattern = abs(ev.index.rel_error) * float(np.ptp(s))
+    if edge.size == 0 or not pattern <= EDGE_EXPLAINS_SIGMA * float(np.max(edge)):
+        return None
+    return Check(
+        "refractive_index",
+        "ok",
+        f"Not evidence for n: {eps} would explain the points, but so would the edge's position "
+        f"within its systematic error (the pattern is {100 * pattern:.2g} % of Γ across the "
+        f"speeds, the edge's part up to {100 * float(np.max(edge)):.2g} % at these L/D). Keep n "
+        "unless the walls or a liquid of known Γ say otherwise.",
     )
 
 

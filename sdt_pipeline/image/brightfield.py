@@ -25,6 +25,9 @@ are dark lines. Nothing here is a projection: the edge is the *outer step* of th
   ``1/cos`` along oblique ones), which would otherwise trade off against ``e`` and ``w`` where
   the rim is only about two blurs wide. (Narrower than ~2.5 blurs, the rim's two sides merge
   into one dip and noise biases the edge outward: ~0.1 px at 2 blurs, on synthetic drops.)
+  A third pass fits a rim that recovers inward (:mod:`~sdt_pipeline.image.backlit_rim`).
+- Another object merged with the silhouette at coarse resolution (a satellite droplet, dust)
+  is cut off at its neck (:mod:`~sdt_pipeline.image.backlit_objects`).
 
 Coordinates as in :mod:`sdt_pipeline.image.axis`; the results are the same dataclasses as for the
 fluorescent bead (:class:`~sdt_pipeline.image.segment.Segmentation`,
@@ -39,6 +42,8 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
+from sdt_pipeline.image.backlit_objects import cut_necks
+from sdt_pipeline.image.backlit_rim import blurred_step, fit_rim_profiles
 from sdt_pipeline.image.edges import (
     EDGE_MARGIN_PX,
     MIN_PROFILE_FILL,
@@ -63,6 +68,7 @@ from sdt_pipeline.image.segment import (
 
 __all__ = ["Silhouette", "blurred_step", "fit_step_edges", "segment_silhouette"]
 
+
 # --- the silhouette ---------------------------------------------------------------------------
 
 # A row (column, for a vertical axis) dark over at least this fraction of its length is a wall
@@ -86,11 +92,15 @@ class Silhouette:
         The drop's mask reaches a wall line (it touches the capillary wall).
     wall_lines : bool
         Wall lines were seen (and cut out) at coarse resolution.
+    others : ndarray of bool or None
+        Coarse mask of other objects that touched the drop's silhouette and were cut off at
+        their neck (:func:`~sdt_pipeline.image.backlit_objects.cut_necks`); None: none.
     """
 
     segmentation: Segmentation
     wall_contact: bool
     wall_lines: bool
+    others: np.ndarray | None = None
 
 
 def _spanning_bands(dark_fraction: np.ndarray) -> np.ndarray:
@@ -195,6 +205,7 @@ def segment_silhouette(
         return Silhouette(empty, False, bool(walls.any()))
     cands.sort(key=lambda ms: -ms[1])
     mask, signal = cands[0]
+    mask, others = cut_necks(mask)  # a satellite or dust merged with it at this resolution
     grown = cv2.dilate(mask.astype(np.uint8), np.ones((3, 3), np.uint8)).astype(bool)
     centroid, orientation, elongation = mask_moments(mask, factor)
     seg = Segmentation(
@@ -211,7 +222,7 @@ def segment_silhouette(
         multiple=any(s >= SIMILAR_SIGNAL_FRACTION * signal for _, s in cands[1:]),
         clipped=bool(mask[0].any() or mask[-1].any() or mask[:, 0].any() or mask[:, -1].any()),
     )
-    return Silhouette(seg, bool((grown & walls).any()), bool(walls.any()))
+    return Silhouette(seg, bool((grown & walls).any()), bool(walls.any()), others)
 
 
 # --- the outer step edge ----------------------------------------------------------------------
@@ -228,25 +239,9 @@ STEP_MIN_SNR = 4.0
 _N_STEP_PARAMS = 6  # B, D, C, e, w, sigma
 # With this many fitted profiles, the PSF's blur is taken from them and held in a second pass.
 MIN_PSF_PROFILES = 16
-_SQRT_2PI = np.sqrt(2.0 * np.pi)
-
-
-def _pdf(u: np.ndarray) -> np.ndarray:
-    return np.exp(-0.5 * u * u) / _SQRT_2PI
-
-
-def blurred_step(x: np.ndarray, sigma: np.ndarray, *, derivatives: bool = False):
-    """Pixel-averaged blurred unit step ``S(x)`` (0 outside, 1 inside; ``x`` inward distance
-    from the edge, px) and optionally ``∂S/∂x``, ``∂S/∂σ`` (see the module docstring)."""
-    from scipy.special import ndtr  # lazy: scipy is slow to import (see solver.law_table)
-
-    hi, lo = (x + 0.5) / sigma, (x - 0.5) / sigma
-    p_hi, p_lo = _pdf(hi), _pdf(lo)
-    c_hi, c_lo = ndtr(hi), ndtr(lo)
-    s = sigma * (hi * c_hi + p_hi - lo * c_lo - p_lo)
-    if not derivatives:
-        return s
-    return s, c_hi - c_lo, p_hi - p_lo
+# The recovering rim's fit may move a flat-model edge by at most this much (px), and replaces it
+# only with a residual at most this factor of the flat model's.
+RIM_MAX_SHIFT_PX, RIM_RESIDUAL_MARGIN = 0.75, 1.02
 
 
 def _step_model(params: np.ndarray, t: np.ndarray, *, jacobian: bool):
@@ -359,9 +354,10 @@ def _fit_step_profiles(t, vals, wts, w_in, *, start=None, sigma=None):
     return params, resid, ok
 
 
-def _sample_and_fit_steps(image, base, direction, w_in, saturation, noise, **fixed):
-    """Sample the profiles (integer pixels along a row or column) and fit the step model
-    (``fixed``: the ``start`` and ``sigma`` of :func:`_fit_step_profiles`)."""
+def _samples(image, base, direction, w_in, saturation):
+    """The profiles' samples (integer pixels along a row or column): positions ``t``, values,
+    weights (0 off the frame, beyond ``w_in`` inside, saturated), the in-frame weights and the
+    saturated samples."""
     t = np.arange(-STEP_PROFILE_IN_MAX_PX, STEP_PROFILE_OUT_PX + 1)
     rows = base[:, :1] + direction[:, :1] * t[None, :]
     cols = base[:, 1:] + direction[:, 1:] * t[None, :]
@@ -369,11 +365,18 @@ def _sample_and_fit_steps(image, base, direction, w_in, saturation, noise, **fix
     vals = image[np.clip(rows, 0, image.shape[0] - 1), np.clip(cols, 0, image.shape[1] - 1)]
     vals = vals.astype(float)
     wts = (inside & (t[None, :] >= -w_in[:, None])).astype(float)
-    in_frame = wts.sum(axis=1)
+    in_frame = wts.copy()
     sat = np.zeros(vals.shape, bool) if saturation is None else vals >= saturation
-    used = wts > 0
     wts[sat] = 0.0
-    t = t.astype(float)
+    return t.astype(float), vals, wts, in_frame, sat
+
+
+def _sample_and_fit_steps(image, base, direction, w_in, saturation, noise, **fixed):
+    """Sample the profiles and fit the step model (``fixed``: the ``start`` and ``sigma`` of
+    :func:`_fit_step_profiles`)."""
+    t, vals, wts, in_frame, sat = _samples(image, base, direction, w_in, saturation)
+    used = in_frame > 0
+    in_frame = in_frame.sum(axis=1)
     params, resid, ok = _fit_step_profiles(t, vals, wts, w_in, **fixed)
     e = params[:, 3]
     # saturation that matters is the background's, beyond the edge (it clips the step's top);
@@ -385,6 +388,18 @@ def _sample_and_fit_steps(image, base, direction, w_in, saturation, noise, **fix
     ok &= wts.sum(axis=1) >= 2 * _N_STEP_PARAMS
     ok &= params[:, 0] - params[:, 1] > STEP_MIN_SNR * noise
     return params, resid, ok, n_sat, n_valid
+
+
+def _recovering_rim(image, lines, saturation, params, ok, cos, flat_resid):
+    """The edges and residuals of the rim recovering inward (:mod:`~.backlit_rim`, from the flat
+    model's fit); the flat model's where that fit is no better (the common shape does not suit
+    the profile) or moves the edge by more than :data:`RIM_MAX_SHIFT_PX`."""
+    t, vals, wts, _, _ = _samples(image, *lines, saturation)
+    rim, resid = fit_rim_profiles(t, vals, wts, params, ok, cos)
+    e0 = params[:, 3]
+    good = np.isfinite(rim[:, 3]) & (resid <= flat_resid * RIM_RESIDUAL_MARGIN)
+    good &= np.abs(rim[:, 3] - e0) < RIM_MAX_SHIFT_PX
+    return np.where(good, rim[:, 3], e0), np.where(good, resid, flat_resid)
 
 
 def fit_step_edges(
@@ -441,6 +456,8 @@ def fit_step_edges(
             image, base, direction, w_in, saturation, seg.noise, start=params, sigma=psf / cos
         )
         e = params[:, 3]
+        e, resid = _recovering_rim(image, (base, direction, w_in), saturation, params, ok, cos,
+                                   resid)  # fmt: skip
     if ok.any():
         ok &= resid <= RESIDUAL_REJECT_FACTOR * np.median(resid[ok])
     boundary = base + direction * e[:, None]
