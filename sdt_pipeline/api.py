@@ -148,7 +148,7 @@ class SampleResult:
     def warnings(self) -> list[dict]:
         """Its warnings as fit.json records them (``text``, ``severity``: "warning" changes
         what a number is worth, "info" does not; ``short``, ``kind``)."""
-        return list(self.fit.get("bead_warnings", []))
+        return list(self.fit.get("sample_warnings", self.fit.get("bead_warnings", [])))
 
     @property
     def report_path(self) -> Path:

@@ -42,7 +42,7 @@ def test_refractive_index_of_air_fails_naming_the_index_that_fits(tmp_path):
 def test_pixel_size_three_percent_off_warns_and_the_walls_weigh_on_n(tmp_path):
     row, fit = run(tmp_path, setting(r"^pixel_size_um = .*$", "pixel_size_um = 4.74"))
     assert row["status"] == "fitted_with_warnings"
-    walls = [w for w in fit["bead_warnings"] if w["kind"] == "check:walls"]
+    walls = [w for w in fit["sample_warnings"] if w["kind"] == "check:walls"]
     assert walls and walls[0]["severity"] == "warning" and "pixel_size_um = 4.6" in walls[0]["text"]
     index = {c["name"]: c for c in fit["checks"]}["refractive_index"]
     assert index["status"] == "warning" and "walls disagree" in index["text"]

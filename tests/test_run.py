@@ -293,7 +293,7 @@ def test_drop_run_against_truth(tmp_path):
     _, _, table, out = result
     # the temperature drifts by 0.8 °C over the log: said as a warning
     fit = json.loads((out / "fit.json").read_text())
-    assert any("temperature varies" in w["text"] for w in fit["bead_warnings"])
+    assert any("temperature varies" in w["text"] for w in fit["sample_warnings"])
     assert table.sort_values("start_s")["temperature_C"].is_monotonic_increasing
 
 

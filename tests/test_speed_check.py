@@ -29,7 +29,7 @@ def _analyse(tmp_path, *, rename: bool):
 def test_a_speed_named_with_the_wrong_rpm_is_named_with_the_rpm_that_fits(tmp_path):
     fit = _analyse(tmp_path, rename=True)
     assert fit["status"] == "fitted_with_warnings"
-    (found,) = [w for w in fit["bead_warnings"] if w["kind"] == "check:speed_outlier"]
+    (found,) = [w for w in fit["sample_warnings"] if w["kind"] == "check:speed_outlier"]
     assert found["severity"] == "warning"
     assert found["text"].startswith("B1_12000rpm (12000 rpm) disagrees with its neighbours")
     rpm = float(found["text"].split("gives this d at ≈ ")[1].split(" rpm")[0])
@@ -37,11 +37,11 @@ def test_a_speed_named_with_the_wrong_rpm_is_named_with_the_rpm_that_fits(tmp_pa
     assert "[videos]" in found["text"]
     # one bad point is not a wrong law: no --law auto, no model-misfit systematic
     assert not any(
-        w["kind"] in ("fit:law_inadequate", "fit:law_misfit") for w in fit["bead_warnings"]
+        w["kind"] in ("fit:law_inadequate", "fit:law_misfit") for w in fit["sample_warnings"]
     )
 
 
 def test_no_speed_is_named_on_the_correct_sample(tmp_path):
     fit = _analyse(tmp_path, rename=False)
     assert fit["status"] == "fitted"
-    assert not [w for w in fit["bead_warnings"] if w["kind"] == "check:speed_outlier"]
+    assert not [w for w in fit["sample_warnings"] if w["kind"] == "check:speed_outlier"]

@@ -115,7 +115,7 @@ def test_sample_beads_stay_plain_fitted(full_run):
     for name in summary["bead"]:
         fit = json.loads((out / name / "fit.json").read_text())
         assert fit["status"] == "fitted"
-        assert all(w["severity"] == "info" for w in fit["bead_warnings"])
+        assert all(w["severity"] == "info" for w in fit["sample_warnings"])
         assert fit["run"]["id"] == summary["run_id"][0]
 
 
@@ -165,7 +165,7 @@ def test_a_warned_bead_says_so_everywhere(sample, copied_run, monkeypatch, capsy
     assert CHI2_WARNING in summary.loc["B1", "message"]
     fit = json.loads((copied_run / "B1" / "fit.json").read_text())
     assert fit["status"] == "fitted_with_warnings"
-    assert {"text": CHI2_WARNING, "severity": "warning"}.items() <= fit["bead_warnings"][-1].items()
+    assert {"text": CHI2_WARNING, "severity": "warning"}.items() <= fit["sample_warnings"][-1].items()
     page = (copied_run / "B1" / "report.html").read_text()
     assert "<b>fitted with warnings</b>: chi²/dof = 40 (errors ×6.3)" in page
     # --strict: exit 1 and why; the recorded outcome is reused with its status
@@ -196,3 +196,11 @@ def test_a_failed_check_fails_the_bead_with_its_message(sample, copied_run, monk
     assert not (copied_run / "B2" / "fit.json").exists()
     assert not list((copied_run / "B2" / "overlays").glob("*.png"))
     assert (copied_run / "B2" / "measurements.csv").is_file()
+
+
+def test_fit_json_keeps_the_old_warnings_name_for_one_release(full_run):
+    """fit.json's ``sample_warnings`` is also written as ``bead_warnings``, the 0.1 name."""
+    _, out = full_run
+    for name in ("B1", "D1"):
+        fit = json.loads((out / name / "fit.json").read_text())
+        assert fit["sample_warnings"] == fit["bead_warnings"]

@@ -113,7 +113,7 @@ def test_settings_reach_the_bead_and_drop_fits(tmp_path):
     rpm = next(p for p in drop["systematic"] if p["source"] == "rpm")
     assert rpm["input_rel_err"] == 0.001 and 0 < rpm["share"] < 1
     shorts = [w["short"] for w in json.loads((tmp_path / "out" / "D1" / "fit.json").read_text())[
-        "bead_warnings"]]  # fmt: skip
+        "sample_warnings"]]  # fmt: skip
     assert "5000 rpm flagged buoyancy" in shorts  # not "5000 rpm flagged "
     page = (tmp_path / "out" / "D1" / "report.html").read_text()
     assert "0.1 % ([instrument] rpm_rel_err)" in page and "rotation speed 0.1 %: Γ 0.2 %" in page

@@ -30,7 +30,7 @@ Result layout (``plan.out_dir``, by default ``VIDEO_DIR/sdt_results``)::
     <bead>/frames.csv           one row per frame, all recordings
     <bead>/measurements.csv     one row per rpm
     <bead>/fit.json             FitResult.to_dict() (as sdt-fit) + bead, inputs, settings,
-                                version, solver, status, bead_warnings, run
+                                version, solver, status, sample_warnings, run
     <bead>/report.html          self-contained report
     <bead>/figures/<name>.png   the report's figures as files (.svg/.pdf too: options.figures)
     <bead>/overlays/<recording>.png

@@ -293,6 +293,8 @@ def _write_fit_json(
         "version": __version__,
         "solver": {"model": DROP_SOLVER},
         "status": status,
+        "sample_warnings": [i.to_dict() for i in issues],
+        # the 0.1 name, kept for one release (CHANGELOG)
         "bead_warnings": [i.to_dict() for i in issues],
         "run": run.to_dict(),
     }

@@ -6,7 +6,7 @@ Layout (``<out>`` is the plan's ``out_dir``)::
     <out>/<bead>/frames.csv           one row per frame, all recordings
     <out>/<bead>/measurements.csv     one row per rpm
     <out>/<bead>/fit.json             FitResult.to_dict() + bead, inputs, settings, version, solver,
-                                      status, bead_warnings, run
+                                      status, sample_warnings, run
     <out>/<bead>/report.html          self-contained report (pipeline.bead_report)
     <out>/<bead>/figures/<name>.png   the report's figures as files (and .svg/.pdf: --figures)
     <out>/<bead>/overlays/<recording>.png
@@ -288,7 +288,7 @@ def write_fit_json(
 ) -> Path:
     """``fit.json``: the keys of ``sdt-fit --format json`` (``FitResult.to_dict``), then what
     produced them (``bead, inputs, settings, version, solver``), the bead's ``status``, all
-    its warnings with their severity (``bead_warnings``) and the ``run`` that wrote it."""
+    its warnings with their severity (``sample_warnings``) and the ``run`` that wrote it."""
     settings = dataclasses.asdict(bead.experiment)
     settings["sources"] = [str(p) for p in bead.experiment.sources]
     inputs = {
@@ -317,6 +317,8 @@ def write_fit_json(
         "version": __version__,
         "solver": info,
         "status": status,
+        "sample_warnings": [i.to_dict() for i in issues],
+        # the 0.1 name, kept for one release (CHANGELOG)
         "bead_warnings": [i.to_dict() for i in issues],
         "run": run.to_dict(),
     }

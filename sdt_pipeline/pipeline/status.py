@@ -93,7 +93,7 @@ class Issue:
     kind: str = ""
 
     def to_dict(self) -> dict:
-        """The issue as a JSON object (``fit.json``'s ``bead_warnings``)."""
+        """The issue as a JSON object (``fit.json``'s ``sample_warnings``)."""
         return asdict(self)
 
     @classmethod
