@@ -165,7 +165,8 @@ def test_a_warned_bead_says_so_everywhere(sample, copied_run, monkeypatch, capsy
     assert CHI2_WARNING in summary.loc["B1", "message"]
     fit = json.loads((copied_run / "B1" / "fit.json").read_text())
     assert fit["status"] == "fitted_with_warnings"
-    assert {"text": CHI2_WARNING, "severity": "warning"}.items() <= fit["sample_warnings"][-1].items()
+    last = fit["sample_warnings"][-1]
+    assert {"text": CHI2_WARNING, "severity": "warning"}.items() <= last.items()
     page = (copied_run / "B1" / "report.html").read_text()
     assert "<b>fitted with warnings</b>: chi²/dof = 40 (errors ×6.3)" in page
     # --strict: exit 1 and why; the recorded outcome is reused with its status
