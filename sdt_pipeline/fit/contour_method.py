@@ -104,7 +104,8 @@ class ContourErrors:
 def contour_errors(fit: OutlineFit, inputs: FitInputs, data: ContourData) -> ContourErrors:
     """The errors of G0, Gamma and beta from an optimum (see the module docstring)."""
     g = np.array([1.0, 1.0 / max(fit.beta, 1e-12), 1.0])  # d ln Gamma / d(ln G0, beta, ln R0)
-    _, drho_rel, rpm_rel = inputs.relative_errors()
+    drho_rel = inputs.delta_rho_err_kg_m3 / inputs.delta_rho_kg_m3
+    rpm_rel = inputs.rpm_rel_err
     eps = data.pixel_size_err_um / data.pixel_size_um
     parts = {  # (ln G0, ln Gamma, beta) shifts per source
         name: (float(v[0]), float(g @ v), float(v[1])) for name, v in fit.sys.items()
