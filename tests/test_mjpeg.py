@@ -1,5 +1,6 @@
-"""MJPG videos decoded from their JPEG packets: the same frames as FFmpeg's decode (nearly),
-the fallback to FFmpeg, damaged packets as lost frames, and ranges read as the full read."""
+"""MJPG videos decoded from their JPEG packets' luma: the luma of FFmpeg's decode (nearly),
+the fallback to FFmpeg (also for a dye luma does not carry), damaged packets as lost frames,
+and ranges read as the full read."""
 
 from __future__ import annotations
 
@@ -32,12 +33,18 @@ def _grey(i):
     return img.clip(0, 255).astype(np.uint8)
 
 
-def _write(path, *, colour=True, fourcc="MJPG"):
-    """A video of N_FRAMES frames, the fluorescence in green (weaker copies in red and blue)."""
+def _bgr(g, dye="green"):
+    """A grey frame as BGR: the fluorescence in green (or red), weaker copies in the others."""
+    weak = [g // 8 + 6, g // 4 + 3]
+    return np.dstack([weak[0], g, weak[1]] if dye == "green" else [*weak, g])
+
+
+def _write(path, *, colour=True, fourcc="MJPG", dye="green"):
+    """A video of N_FRAMES frames (colour: :func:`_bgr`)."""
     writer = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*fourcc), 10, SHAPE[::-1], colour)
     for i in range(N_FRAMES):
         g = _grey(i)
-        writer.write(np.dstack([g // 8 + 6, g, g // 4 + 3]) if colour else g)
+        writer.write(_bgr(g, dye) if colour else g)
     writer.release()
     return path
 
@@ -75,12 +82,17 @@ def _break_header(packet):
     packet[at + 5 : at + 9] = b"\0\0\0\0"
 
 
-def _ffmpeg_green(path):
-    with VideoFrames(path, packets=False) as video:
+def _ffmpeg_frames(path, signal=lambda bgr: bgr[:, :, 1]):
+    """FFmpeg's frames reduced by ``signal`` (the green channel)."""
+    with VideoFrames(path, decoder="ffmpeg") as video:
         frames = []
         while (frame := video.read()) is not None:
-            frames.append(frame[:, :, 1])
+            frames.append(signal(frame))
     return frames
+
+
+def _luma(bgr):
+    return cv2.cvtColor(bgr, cv2.COLOR_BGR2GRAY)
 
 
 def test_jpeg_frame_decodes_whole_packets_only():
@@ -103,24 +115,38 @@ def test_jpeg_frame_decodes_whole_packets_only():
 
 
 @pytest.mark.parametrize("colour", [True, False])
-def test_packets_give_nearly_ffmpegs_frames(tmp_path, packets, colour):
+def test_packets_give_the_luma_of_ffmpegs_frames_nearly(tmp_path, packets, colour):
     path = _write(tmp_path / "v.avi", colour=colour)
     with VideoFrames(path) as video:
-        assert video.packets
+        assert video.packets and video.decoder == "libjpeg-luma"
     reads = list(iter_frames(path, native=True))
     assert [r.index for r in reads] == list(range(N_FRAMES))
-    reference = _ffmpeg_green(path)
+    reference = _ffmpeg_frames(path, _luma)
     for read, ffmpeg in zip(reads, reference, strict=True):
         diff = np.abs(read.image.astype(int) - ffmpeg)
         assert read.image.dtype == np.uint8 and read.image.shape == SHAPE
         assert diff.mean() < 1 and diff.max() <= 8  # another IDCT, colour rounding, upsampling
     for read, i in zip(reads, range(N_FRAMES), strict=True):
-        assert np.abs(read.image.astype(int) - _grey(i)).mean() < 3  # and near what was written
+        written = _luma(_bgr(_grey(i))) if colour else _grey(i)
+        assert np.abs(read.image.astype(int) - written).mean() < 3  # near what was written
+
+
+def test_a_dye_the_luma_does_not_carry_is_ffmpegs_channel(tmp_path, packets):
+    """A red dye keeps 0.299 of its spread in the luma: FFmpeg decodes, its red channel is
+    the frame, bit for bit (also in ranges)."""
+    path = _write(tmp_path / "red.avi", dye="red")
+    with VideoFrames(path) as video:
+        assert video.decoder == "ffmpeg"
+    reads = list(iter_frames(path, native=True))
+    for read, red in zip(reads, _ffmpeg_frames(path, lambda bgr: bgr[:, :, 2]), strict=True):
+        np.testing.assert_array_equal(read.image, red)
+    ranges = frame_ranges(path, reads[:3])
+    assert ranges is not None and (ranges.decoder, ranges.channel) == ("ffmpeg", 2)
 
 
 def test_falls_back_to_ffmpeg(tmp_path, packets, monkeypatch):
     path = _write(tmp_path / "v.avi")
-    reference = _ffmpeg_green(path)
+    reference = _ffmpeg_frames(path)
     # the first packet does not decode: FFmpeg for the whole file
     broken = _damaged(path, tmp_path / "first.avi", _break_header, frame=0)
     with VideoFrames(broken) as video:
@@ -138,7 +164,7 @@ def test_falls_back_to_ffmpeg(tmp_path, packets, monkeypatch):
     for read, ffmpeg in zip(reads, reference, strict=True):
         np.testing.assert_array_equal(read.image, ffmpeg)
     ranges = frame_ranges(path, reads[:3])
-    assert ranges is not None and not ranges.jpeg_packets
+    assert ranges is not None and ranges.decoder == "ffmpeg"
     assert not np.array_equal(head[0].image, reads[0].image)  # the packets' decode was another
 
 
@@ -207,7 +233,7 @@ def test_ranges_read_the_frames_the_full_read_gives(tmp_path, packets, damage):
         path = short
     full = list(iter_frames(path, native=True))
     ranges = frame_ranges(path, full[:3])
-    assert ranges is not None and ranges.jpeg_packets
+    assert ranges is not None and ranges.decoder == "libjpeg-luma"
     for start, stop in [(0, 3), (1, 4), (2, 7), (4, None), (DAMAGED, DAMAGED + 1), (11, None)]:
         got = list(iter_range(ranges, start, stop, native=True))
         want = [r for r in full[start:stop] if r.loss != "missing"]  # the caller's, past the end
@@ -216,20 +242,21 @@ def test_ranges_read_the_frames_the_full_read_gives(tmp_path, packets, damage):
         ]
         for a, b in zip(got, want, strict=True):
             assert (a.image is None and b.image is None) or np.array_equal(a.image, b.image)
-    with VideoFrames(path, packets=True) as video:  # seeking back after reading
+    with VideoFrames(path, decoder="libjpeg-luma") as video:  # seeking back after reading
         for _ in range(4):
             video.read()
         assert video.seek(1)
-        np.testing.assert_array_equal(video.read()[:, :, 1], full[1].image)
+        np.testing.assert_array_equal(video.read(), full[1].image)
         assert not video.seek(N_FRAMES + 3)
 
 
 @pytest.mark.parametrize("colour", [True, False])
-def test_frames_kept_are_not_overwritten_by_the_reused_decode(tmp_path, colour):
+def test_frames_kept_are_not_overwritten_by_the_reused_decode(tmp_path, colour, monkeypatch):
     """FFmpeg decodes every frame into one array (into a ring of them when decoding ahead in a
     thread, the channel taken out in the caller's): the frames handed out are copies of
     theirs, every one the frame a fresh decode gives (colour: the green channel; grey: its
     own), also when the caller is slow and the decoder laps the ring."""
+    monkeypatch.setattr(mjpeg, "PACKET_FOURCCS", frozenset())  # FFmpeg decodes
     path = _write(tmp_path / "a.avi", colour=colour)
     kept = [read.image for read in iter_frames(path, native=True)]
     ahead = []

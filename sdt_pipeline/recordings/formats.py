@@ -2,14 +2,16 @@
 
 :data:`READERS` maps each file suffix to its :class:`Reader` (a new format is a reader function
 and an entry there); a colour frame is reduced to the channel that carries the fluorescence
-(:class:`ChannelPicker`, :func:`fluorescence_channel`); each frame slot is a :class:`FrameRead`
+(:class:`ChannelPicker`, :func:`~sdt_pipeline.recordings.channels.fluorescence_channel`), or
+a JPEG to its luma where the luma carries it (MJPG videos: :mod:`~sdt_pipeline.recordings.mjpeg`;
+JPEG frame folders: :func:`folder_luma`); each frame slot is a :class:`FrameRead`
 (its image, or why it was lost). Reading a recording as a whole (folders of frames, frames of
 another size, reading ahead) is :mod:`~sdt_pipeline.recordings.readers`'.
 """
 
 from __future__ import annotations
 
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -18,6 +20,7 @@ import numpy as np
 import tifffile
 
 from sdt_pipeline.errors import RecordingError
+from sdt_pipeline.recordings.channels import fluorescence_channel, luma_carries
 from sdt_pipeline.recordings.mjpeg import VideoFrames
 from sdt_pipeline.recordings.quiet import NativeStderr
 from sdt_pipeline.recordings.quiet import native_said as _said
@@ -30,15 +33,13 @@ __all__ = [
     "ChannelPicker",
     "FrameRead",
     "Reader",
-    "fluorescence_channel",
+    "folder_image",
+    "folder_luma",
     "own_channel",
     "truncated_reason",
     "video_reads",
     "video_slot",
 ]
-
-# Percentiles of a channel giving its background level and its bright (bead) level.
-_CHANNEL_LOW_PCT, _CHANNEL_HIGH_PCT = 50.0, 99.5
 
 
 @dataclass(frozen=True)
@@ -61,14 +62,6 @@ class FrameRead:
     image: np.ndarray | None
     loss: str | None = None
     reason: str = ""
-
-
-def fluorescence_channel(frame: np.ndarray) -> int:
-    """Index of the channel with the largest background-to-bright spread."""
-    step = max(1, min(frame.shape[:2]) // 256)  # a subsample is enough to rank channels
-    sub = frame[::step, ::step].reshape(-1, frame.shape[2]).astype(np.float32)
-    lo, hi = np.percentile(sub, [_CHANNEL_LOW_PCT, _CHANNEL_HIGH_PCT], axis=0)
-    return int(np.argmax(hi - lo))
 
 
 class ChannelPicker:
@@ -188,14 +181,25 @@ def _read_tiff_image(path: Path) -> np.ndarray:
     return frames[0]
 
 
-def _read_opencv_image(path: Path) -> np.ndarray:
-    """One PNG/BMP image, colour channels in RGB(A) order like tifffile's."""
+def _opencv_image(path: Path, flags: int) -> np.ndarray:
+    """``cv2.imread(path, flags)``, or a one-line error naming the file."""
     if path.stat().st_size == 0:
         raise RecordingError(f"{path}: empty file (0 bytes)")
     with NativeStderr(path) as stderr:
-        data = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
+        data = cv2.imread(str(path), flags)
     if data is None:
         raise RecordingError(f"{path}: cannot be read as an image{_said(stderr.text)}")
+    return data
+
+
+def _read_jpeg_luma(path: Path) -> np.ndarray:
+    """A JPEG image's luma, decoded alone by libjpeg (stored orientation, as a colour read)."""
+    return _opencv_image(path, cv2.IMREAD_GRAYSCALE | cv2.IMREAD_IGNORE_ORIENTATION)
+
+
+def _read_opencv_image(path: Path) -> np.ndarray:
+    """One PNG/BMP/JPEG image as stored, colour channels in RGB(A) order like tifffile's."""
+    data = _opencv_image(path, cv2.IMREAD_UNCHANGED)
     if data.ndim == 3:  # OpenCV gives BGR(A); make it RGB(A) like tifffile
         data = data[:, :, [2, 1, 0, *range(3, data.shape[2])]]
     return data
@@ -220,15 +224,20 @@ class Reader:
         ``image(path)`` reads one such file as one frame of a frame folder (a colour frame may
         be returned as such: the folder's reader picks one channel for all its frames); None
         for formats that are recordings only (videos).
+    luma : callable or None
+        ``luma(path)`` decodes one such file's luma alone, for formats that store it (JPEG):
+        a frame folder is read so when the luma carries the signal (:func:`folder_luma`).
     """
 
     frames: Callable[[Path], Iterator[np.ndarray | FrameRead]]
     image: Callable[[Path], np.ndarray] | None = None
+    luma: Callable[[Path], np.ndarray] | None = None
 
 
 _VIDEO = Reader(frames=_iter_video)
 _TIFF = Reader(frames=_tiff_pages, image=_read_tiff_image)
 _OPENCV_IMAGE = Reader(frames=_iter_single_image, image=_read_opencv_image)
+_JPEG = Reader(frames=_iter_single_image, image=_read_opencv_image, luma=_read_jpeg_luma)
 
 #: File suffix (lower case) -> its reader.
 READERS: dict[str, Reader] = {
@@ -240,9 +249,33 @@ READERS: dict[str, Reader] = {
     ".tiff": _TIFF,
     ".png": _OPENCV_IMAGE,
     ".bmp": _OPENCV_IMAGE,
+    ".jpg": _JPEG,
+    ".jpeg": _JPEG,
 }
 #: Suffixes of files that are recordings only (never a frame of a folder).
 VIDEO_SUFFIXES = frozenset(s for s, r in READERS.items() if r.image is None)
 #: Suffixes of images: a one-frame (or multi-page TIFF) recording, or a frame of a folder.
 IMAGE_SUFFIXES = frozenset(s for s, r in READERS.items() if r.image is not None)
 TIFF_SUFFIXES = frozenset(s for s, r in READERS.items() if r is _TIFF)
+
+
+def folder_luma(files: Sequence[Path]) -> bool:
+    """Whether a frame folder's frames are read as their luma: JPEG frames whose luma carries
+    the signal (:func:`~sdt_pipeline.recordings.channels.luma_carries`), decided on the first
+    frame that can be read, so that every frame (and every range of them) is read the same."""
+    for f in files:
+        reader = READERS[f.suffix.lower()]
+        if reader.luma is None:
+            return False
+        try:
+            return luma_carries(reader.image(f), reader.luma(f))
+        except RecordingError:  # a damaged frame: lost when read, the next one decides
+            continue
+    return False
+
+
+def folder_image(path: Path, *, luma: bool) -> np.ndarray:
+    """One frame of a frame folder: its luma (``luma``, when its format stores one) or the
+    image as stored."""
+    reader = READERS[path.suffix.lower()]
+    return reader.luma(path) if luma and reader.luma is not None else reader.image(path)

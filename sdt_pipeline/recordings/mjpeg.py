@@ -1,4 +1,4 @@
-"""Decode the frames of a video file: by FFmpeg, or (MJPG) from its JPEG packets by libjpeg.
+"""Decode the frames of a video file: by FFmpeg, or (MJPG) its JPEG packets' luma by libjpeg.
 
 Why JPEG packets: the frame stage is limited by decoding, and most camera videos are MJPG AVI
 files, each packet one whole JPEG image. ``cv2.VideoCapture.read()`` decodes them with
@@ -9,13 +9,19 @@ FFmpeg's MJPEG decoder and converts its YCbCr to BGR with swscale: about 16 ms o
 frame. Pixel values differ from FFmpeg's by up to a few levels (another YCbCr-to-BGR
 rounding, IDCT and chroma upsampling).
 
-Which codecs: those of :data:`PACKET_FOURCCS` (compared upper case), made for ``MJPG``, whose
-AVI packets are whole JPEG images. It is empty for now, so FFmpeg decodes every file as
-before: libjpeg's decode moves the aspect ratios measured on the benchmark's MJPG beads by up
-to 4e-4 relative (its green is one level above FFmpeg's on most pixels, and its chroma
-upsampling differs at the edges; closer to the rendered truth at some speeds, farther at
-others), a change of results to be accepted first. ``frozenset({"MJPG"})`` turns it on. Every
-other codec (FFV1, uncompressed, H.264 ...) is always decoded by FFmpeg.
+Which codecs: those of :data:`PACKET_FOURCCS` (compared upper case), ``MJPG``, whose AVI
+packets are whole JPEG images. Such a file is decoded from its packets when their luma
+carries the signal (:mod:`~sdt_pipeline.recordings.channels`: a green dye, white or backlit
+light, grey frames): libjpeg decodes the luma alone (``cv2.IMREAD_GRAYSCALE``: about 5.9 ms
+for a 2600x1950 frame against FFmpeg's ~10 ms colour decode and ~2 ms to take the channel
+out), the frames being the full-resolution signal the camera's JPEG stores (the green of a
+colour decode is rebuilt in part from half-resolution chroma). Checked against the truth of
+sdt-synth renders, colour MJPG at JPEG qualities 60-95: the measured d moves by less than
+0.05 % of the truth (``benchmarks/bench_decode.py``). Otherwise (a red or blue dye) FFmpeg
+decodes the file in colour and its channel is taken out, as before. Every other codec (FFV1,
+uncompressed, H.264 ...) is always decoded by FFmpeg. :attr:`VideoFrames.decoder` says which
+of :data:`DECODERS` reads a file (the colour packet decode, ``"libjpeg"``, is used only when
+asked for).
 
 The fallback: a file is read from its packets only if OpenCV's backend can give them (raw mode
 can be set) and its first packet is a whole JPEG (:func:`jpeg_frame`) that decodes to the
@@ -50,13 +56,17 @@ import cv2
 import numpy as np
 
 from sdt_pipeline.errors import RecordingError
+from sdt_pipeline.recordings.channels import luma_carries
 from sdt_pipeline.recordings.quiet import NativeStderr, native_said, quiet_ffmpeg
 
-__all__ = ["CUT_SHORT", "PACKET_FOURCCS", "VideoFrames", "fourcc", "jpeg_frame"]
+__all__ = ["CUT_SHORT", "DECODERS", "PACKET_FOURCCS", "VideoFrames", "fourcc", "jpeg_frame"]
 
-#: Video codecs (FourCC, upper case) decoded from their packets, each one whole JPEG image
-#: (``"MJPG"``): none for now, see the module docstring.
-PACKET_FOURCCS: frozenset[str] = frozenset()
+#: Video codecs (FourCC, upper case) whose packets are each one whole JPEG image, decoded from
+#: them when their luma carries the signal (the module docstring).
+PACKET_FOURCCS: frozenset[str] = frozenset({"MJPG"})
+#: How a video's frames are decoded: FFmpeg (as stored: colour or grey), libjpeg from the JPEG
+#: packets in colour, libjpeg from the JPEG packets, their luma only.
+DECODERS = ("ffmpeg", "libjpeg", "libjpeg-luma")
 #: Why a packet without the JPEG end-of-image marker is a lost frame.
 CUT_SHORT = "the JPEG packet is cut short (no end-of-image marker)"
 _JPEG_EOI = b"\xff\xd9"
@@ -66,6 +76,8 @@ _EOI_TAIL_BYTES = 4096
 # OpenCV's raw-mode seek is exact from this frame on (a seek to frame 1 lands on frame 2): the
 # frames before it are reached by reading the packets from the start.
 _RAW_SEEK_EXACT_FROM = 2
+# libjpeg's luma decode, in the stored orientation (as the colour decode: EXIF ignored).
+_LUMA = cv2.IMREAD_GRAYSCALE | cv2.IMREAD_IGNORE_ORIENTATION
 # CAP_PROP_FORMAT value of OpenCV's raw mode (packets, not decoded frames).
 _RAW_FORMAT = -1
 # FFmpeg decodes in the reading thread alone: by default it also keeps a thread of its own
@@ -89,19 +101,21 @@ def _whole_jpeg(data: np.ndarray) -> bool:
     return tail.endswith(_JPEG_EOI)
 
 
-def jpeg_frame(packet: np.ndarray) -> np.ndarray | str:
+def jpeg_frame(packet: np.ndarray, *, luma: bool = False) -> np.ndarray | str:
     """Decode one JPEG packet (by libjpeg-turbo, through ``cv2.imdecode``).
 
     Parameters
     ----------
     packet : ndarray
         The packet's bytes (``uint8``; OpenCV's raw mode gives them as a ``1 x N`` array).
+    luma : bool, keyword-only
+        Decode its luma only (``(row, col)``; a grey JPEG's one plane).
 
     Returns
     -------
     ndarray or str
-        The image as stored (``(row, col)`` grey or ``(row, col, 3)`` BGR), or why there is
-        none (:data:`CUT_SHORT`, or the packet cannot be decoded). Call it inside a
+        The image as stored (``(row, col)`` grey or ``(row, col, 3)`` BGR) or its luma, or
+        why there is none (:data:`CUT_SHORT`, or the packet cannot be decoded). Call it inside a
         :class:`~sdt_pipeline.recordings.quiet.NativeStderr`: libjpeg prints its warnings.
     """
     data = packet.reshape(-1)
@@ -110,7 +124,7 @@ def jpeg_frame(packet: np.ndarray) -> np.ndarray | str:
     if not _whole_jpeg(data):
         return CUT_SHORT
     try:
-        image = cv2.imdecode(data, cv2.IMREAD_UNCHANGED)
+        image = cv2.imdecode(data, _LUMA if luma else cv2.IMREAD_UNCHANGED)
     except cv2.error as exc:  # OpenCV mostly returns None, but may raise on odd headers
         return f"the JPEG packet cannot be decoded ({str(exc).strip()})"
     return "the JPEG packet cannot be decoded" if image is None else image
@@ -125,10 +139,9 @@ class VideoFrames:
     ----------
     path : Path
         The video file.
-    packets : bool or None, keyword-only
-        Decode its JPEG packets (True) or let FFmpeg decode (False); None: decide as the
-        module docstring says. A range of a recording passes the decision its full read made
-        (:attr:`packets`).
+    decoder : str or None, keyword-only
+        One of :data:`DECODERS`; None: decide as the module docstring says. A range of a
+        recording passes the decision its full read made (:attr:`decoder`).
     reuse : int, keyword-only
         Let FFmpeg decode the frames into a ring of this many arrays (0: a new array per read;
         :attr:`reuses_frames`): a frame :meth:`read` returns is then overwritten ``reuse``
@@ -145,6 +158,8 @@ class VideoFrames:
         Its FourCC (``""`` when not opened).
     announced : int
         The frame count its header announces (can be wrong: only decoding tells).
+    decoder : str
+        How its frames are decoded (one of :data:`DECODERS`).
     packets : bool
         Whether the frames are decoded from their JPEG packets.
     reuses_frames : int
@@ -155,10 +170,10 @@ class VideoFrames:
     Raises
     ------
     RecordingError
-        ``packets=True`` but OpenCV cannot give this file's packets.
+        A packet decoder asked for, but OpenCV cannot give this file's packets.
     """
 
-    def __init__(self, path: Path, *, packets: bool | None = None, reuse: int = 0):
+    def __init__(self, path: Path, *, decoder: str | None = None, reuse: int = 0):
         quiet_ffmpeg()
         self.path = path
         self.stderr = NativeStderr(path)
@@ -171,11 +186,15 @@ class VideoFrames:
             self.opened = bool(self._cap.isOpened())
             self.codec = fourcc(self._cap) if self.opened else ""
             self.announced = int(self._cap.get(cv2.CAP_PROP_FRAME_COUNT)) if self.opened else 0
-            if packets is None:
-                packets = self._first_packet_decodes()
-            elif packets and self.opened and not self._raw():
+            if decoder is None:
+                decoder = self._first_packet_decoder()
+            elif decoder not in DECODERS:
+                raise ValueError(f"decoder {decoder!r} is none of {DECODERS}")
+            elif decoder != "ffmpeg" and self.opened and not self._raw():
                 raise RecordingError(f"{path}: OpenCV cannot give the video's JPEG packets")
-            self.packets = bool(packets)
+            self.decoder = decoder
+            self.packets = decoder != "ffmpeg"
+            self._luma = decoder == "libjpeg-luma"
             self.reuses_frames = 0 if self.packets else max(0, int(reuse))
             self._ring = [None] * self.reuses_frames
         except BaseException:
@@ -211,22 +230,24 @@ class VideoFrames:
             done = self._cap.set(cv2.CAP_PROP_FORMAT, _RAW_FORMAT)
         return bool(done) and int(self._cap.get(cv2.CAP_PROP_FORMAT)) == _RAW_FORMAT
 
-    def _first_packet_decodes(self) -> bool:
-        """Whether this file is read from its JPEG packets (then its first frame, decoded on
-        the way, is kept for the first read); if not, the capture is opened again for FFmpeg."""
+    def _first_packet_decoder(self) -> str:
+        """How this file is decoded: its packets' luma when its first packet is a whole JPEG
+        of the frame size whose luma carries the signal (that frame's luma, decoded on the
+        way, is kept for the first read); if not, the capture is opened again for FFmpeg."""
         if not self.opened or self.codec.upper() not in PACKET_FOURCCS or not self._raw():
-            return False
+            return "ffmpeg"
         with self.stderr:
             ok, packet = self._cap.read()
             frame = jpeg_frame(packet) if ok else None
+            luma = jpeg_frame(packet, luma=True) if isinstance(frame, np.ndarray) else None
         rows = int(self._cap.get(cv2.CAP_PROP_FRAME_HEIGHT))
         size = (rows, int(self._cap.get(cv2.CAP_PROP_FRAME_WIDTH)))
-        if isinstance(frame, np.ndarray) and frame.shape[:2] == size:
-            self._decoded = frame
-            return True
+        if isinstance(luma, np.ndarray) and luma.shape == size and luma_carries(frame, luma):
+            self._decoded = luma
+            return "libjpeg-luma"
         self._cap.release()
         self._open()  # FFmpeg decodes the whole file, from its first frame
-        return False
+        return "ffmpeg"
 
     def _packet(self) -> np.ndarray | None:
         """The next packet (None at the end of the stream)."""
@@ -243,9 +264,9 @@ class VideoFrames:
         Returns
         -------
         ndarray, str or None
-            The frame as decoded (grey, or colour in BGR order); a reason naming the file and
-            frame for a packet that cannot be decoded (the next read goes on with the next
-            frame); None at the end of what the file holds.
+            The frame as decoded (grey or luma, or colour in BGR order); a reason naming the
+            file and frame for a packet that cannot be decoded (the next read goes on with the
+            next frame); None at the end of what the file holds.
         """
         index = self._index
         if self._decoded is not None:
@@ -264,7 +285,7 @@ class VideoFrames:
             if packet is None:
                 return None
             with self.stderr:
-                frame = jpeg_frame(packet)
+                frame = jpeg_frame(packet, luma=self._luma)
             if isinstance(frame, str):
                 if frame == CUT_SHORT:
                     self._ahead = self._packet()

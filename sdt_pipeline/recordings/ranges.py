@@ -24,12 +24,14 @@ import numpy as np
 import tifffile
 
 from sdt_pipeline.errors import RecordingError
+from sdt_pipeline.recordings.channels import fluorescence_channel
 from sdt_pipeline.recordings.formats import (
     READERS,
     TIFF_SUFFIXES,
     ChannelPicker,
     FrameRead,
-    fluorescence_channel,
+    folder_image,
+    folder_luma,
     video_slot,
 )
 from sdt_pipeline.recordings.mjpeg import VideoFrames
@@ -59,9 +61,10 @@ class FrameRanges:
         The size of its frames (a frame of another size is lost, as in a full read).
     channel : int or None
         The channel of colour frames that carries the fluorescence (None: grey frames).
-    jpeg_packets : bool
-        A video whose frames are decoded from their JPEG packets (the decision its full read
-        makes: :mod:`~sdt_pipeline.recordings.mjpeg`).
+    decoder : str
+        How a video's frames are decoded (the decision its full read makes: one of
+        :data:`~sdt_pipeline.recordings.mjpeg.DECODERS`); ``"luma"`` for a JPEG folder read as
+        its luma (:func:`~sdt_pipeline.recordings.formats.folder_luma`), ``""`` otherwise.
     """
 
     path: Path
@@ -69,12 +72,12 @@ class FrameRanges:
     n_slots: int
     shape: tuple[int, ...]
     channel: int | None
-    jpeg_packets: bool = False
+    decoder: str = ""
 
 
-def _video_layout(path: Path) -> tuple[int, int | None, bool] | None:
-    """``(frames announced, fluorescence channel, decoded from JPEG packets)`` of a video whose
-    frames can be sought exactly, else None."""
+def _video_layout(path: Path) -> tuple[int, int | None, str] | None:
+    """``(frames announced, fluorescence channel, decoder)`` of a video whose frames can be
+    sought exactly, else None."""
     if path.suffix.lower() not in _SEEKABLE_CONTAINERS:
         return None
     with VideoFrames(path) as video:  # decides how to decode as iter_frames does
@@ -83,7 +86,7 @@ def _video_layout(path: Path) -> tuple[int, int | None, bool] | None:
         first = video.read()  # the frame iter_frames chose the channel on
     if video.announced <= 0 or not isinstance(first, np.ndarray):
         return None
-    return video.announced, _channel_of(first), video.packets
+    return video.announced, _channel_of(first), video.decoder
 
 
 def _channel_of(frame: np.ndarray) -> int | None:
@@ -111,26 +114,28 @@ def _one_frame_page(page: tifffile.TiffPage) -> bool:
     return len(shape) == 3 and (shape[-1] in (3, 4) or planar)
 
 
-def _tiff_layout(path: Path) -> tuple[int, int | None, bool] | None:
-    """``(pages, fluorescence channel, False)`` of a TIFF of one frame per page, else None."""
+def _tiff_layout(path: Path) -> tuple[int, int | None, str] | None:
+    """``(pages, fluorescence channel, "")`` of a TIFF of one frame per page, else None."""
     with tifffile.TiffFile(path) as tif:
         pages = list(tif.pages)
         if not pages or not all(_one_frame_page(p) for p in pages):
             return None
         for page in pages:  # the first page that decodes is the one the channel was chosen on
             try:
-                return len(pages), _channel_of(_tiff_page_image(page)), False
+                return len(pages), _channel_of(_tiff_page_image(page)), ""
             except Exception:  # a damaged page: as the full read, try the next one
                 continue
     return None
 
 
-def _folder_layout(path: Path) -> tuple[int, int | None, bool] | None:
-    """``(frames, fluorescence channel, False)`` of a frame folder."""
+def _folder_layout(path: Path) -> tuple[int, int | None, str] | None:
+    """``(frames, fluorescence channel, "luma" or "")`` of a frame folder."""
     files = frame_files(path).frames
+    if folder_luma(files):
+        return len(files), None, "luma"
     for f in files:
         try:
-            return len(files), _channel_of(READERS[f.suffix.lower()].image(f)), False
+            return len(files), _channel_of(READERS[f.suffix.lower()].image(f)), ""
         except RecordingError:
             continue
     return None
@@ -171,12 +176,12 @@ def frame_ranges(path: str | Path, head: Sequence[FrameRead]) -> FrameRanges | N
         return None
     if layout is None or layout[0] <= len(head):
         return None
-    n_slots, channel, jpeg_packets = layout
-    return FrameRanges(path, kind, n_slots, tuple(images[0].shape), channel, jpeg_packets)
+    n_slots, channel, decoder = layout
+    return FrameRanges(path, kind, n_slots, tuple(images[0].shape), channel, decoder)
 
 
 def _video_range(ranges: FrameRanges, start: int, stop: int | None) -> Iterator[FrameRead]:
-    with VideoFrames(ranges.path, packets=ranges.jpeg_packets, reuse=1) as video:
+    with VideoFrames(ranges.path, decoder=ranges.decoder, reuse=1) as video:
         if not video.seek(start):
             return  # past the decodable end: nothing read (a truncated video)
         pick = ChannelPicker(ranges.path, ranges.channel)
@@ -209,7 +214,7 @@ def _folder_range(ranges: FrameRanges, start: int, stop: int | None) -> Iterator
     for i in range(start, len(files) if stop is None else min(stop, len(files))):
         f = files[i]
         try:
-            yield FrameRead(i, pick(READERS[f.suffix.lower()].image(f)))
+            yield FrameRead(i, pick(folder_image(f, luma=ranges.decoder == "luma")))
         except RecordingError as exc:
             yield FrameRead(i, None, "unreadable", str(exc))
 

@@ -3,10 +3,11 @@
 A recording is one of
 
 - a video file (``.avi``, ``.mp4``, ``.mov``, ``.mkv``; read by OpenCV and decoded by FFmpeg,
-  or from its JPEG packets by libjpeg-turbo: :mod:`~sdt_pipeline.recordings.mjpeg`),
+  or its JPEG packets' luma by libjpeg-turbo: :mod:`~sdt_pipeline.recordings.mjpeg`),
 - a TIFF file (``.tif``, ``.tiff``; one frame per page, read by tifffile), or another single
-  image (``.png``, ``.bmp``: a one-frame recording),
-- a *frame folder*: a folder of image files (PNG/TIFF/BMP) named in one numbering pattern
+  image (``.png``, ``.bmp``, ``.jpg``, ``.jpeg``: a one-frame recording),
+- a *frame folder*: a folder of image files (PNG/TIFF/BMP/JPEG; JPEG frames read as their luma
+  where it carries the signal) named in one numbering pattern
   (``frame_0001.png`` ...), read in natural order (:func:`frame_files`; other files in it are
   ignored and listed).
 
@@ -46,6 +47,8 @@ from sdt_pipeline.recordings.formats import (
     VIDEO_SUFFIXES,
     ChannelPicker,
     FrameRead,
+    folder_image,
+    folder_luma,
     own_channel,
     video_reads,
 )
@@ -128,11 +131,12 @@ def frame_files(folder: str | Path) -> FolderFrames:
 def _iter_folder(path: Path, files: tuple[Path, ...]) -> Iterator[np.ndarray | FrameRead]:
     """The frames (``files``) of a frame folder; a file that cannot be read is one lost frame."""
     if not files:
-        raise RecordingError(f"{path}: the folder holds no PNG/TIFF/BMP image")
+        raise RecordingError(f"{path}: the folder holds no PNG/TIFF/BMP/JPEG image")
     pick = ChannelPicker(path)
+    luma = folder_luma(files)
     for i, f in enumerate(files):
         try:
-            frame = pick(READERS[f.suffix.lower()].image(f))
+            frame = pick(folder_image(f, luma=luma))
         except RecordingError as exc:
             yield FrameRead(i, None, "unreadable", str(exc))
             continue
