@@ -3,11 +3,13 @@
 The bead (:mod:`pipeline_input`): three 2600 x 1950 colour MJPG recordings of 100 frames,
 rendered once by ``sdt-synth`` and cached. In one run this prints, side by side:
 
-1. decoding alone with OpenCV (one core: the reference), and ``sdt-analyze DIR --no-fem
-   --overlays none`` as a process with the default ``--jobs``, ``--jobs 1`` and ``--jobs 2``:
-   wall time, CPU time (all processes), the ratio decode/analysis (target >= 0.6, aim 0.8),
-   the peak memory (largest process, and all processes together); three rounds, each right
-   after its own decoding-alone run, and the median ratio;
+1. decoding alone with OpenCV (colour, FFmpeg, one core: the reference), decoding alone as the
+   pipeline decodes these files (the JPEG packets' luma by libjpeg: the floor of the analysis'
+   decoding), and ``sdt-analyze DIR --no-fem --overlays none`` as a process with the default
+   ``--jobs``, ``--jobs 1`` and ``--jobs 2``: wall time, CPU time (all processes), the ratio
+   decode/analysis (colour decoding alone over the run: target >= 0.6, aim 0.8), the peak
+   memory (largest process, and all processes together); three rounds, each right after its
+   own decoding-alone runs, and the median ratio;
 2. where a default run's time goes (imports, planning, frame stage, fit, checks, report);
 3. the per-frame analysis on one core, by stage (decode, segmentation, walls, edges, shape),
    against the decoding cost (target: the analysis costs no more than decoding);
@@ -68,6 +70,21 @@ def decode_only(bead: Path) -> tuple[float, float, int]:
             n += 1
         cap.release()
     return time.perf_counter() - wall, time.process_time() - cpu, n
+
+
+def decode_as_pipeline(bead: Path) -> tuple[float, str]:
+    """Wall seconds to decode every recording as the frame stage does (its decoder, without
+    the channel taken out or the analysis), and that decoder."""
+    from sdt_pipeline.recordings.mjpeg import VideoFrames
+
+    cv2.setNumThreads(1)
+    wall, decoders = time.perf_counter(), set()
+    for path in sorted(bead.glob("*/*.avi")):
+        with VideoFrames(path, reuse=1) as video:
+            decoders.add(video.decoder)
+            while video.read() is not None:
+                pass
+    return time.perf_counter() - wall, "/".join(sorted(decoders))
 
 
 def _tree_rss_kb(root: int) -> int:
@@ -138,6 +155,8 @@ def analyze_runs(
     for _ in range(repeats):
         decode_wall = decode_only(bead)[0]
         print(f"{'decode only':<16}{decode_wall:>8.2f}{'':>8}{1.0:>17.2f}")
+        own_wall, decoder = decode_as_pipeline(bead)
+        print(f"{'decode ' + decoder:<16}{own_wall:>8.2f}{'':>8}{decode_wall / own_wall:>17.2f}")
         for label, source in runs:
             extra = [] if label == "default" else ["--jobs", label]
             env = None if source is None else {**os.environ, "PYTHONPATH": str(source)}
