@@ -7,7 +7,8 @@ rendered once by ``sdt-synth`` and cached. In one run this prints, side by side:
    pipeline decodes these files (the JPEG packets' luma by libjpeg: the floor of the analysis'
    decoding), and ``sdt-analyze DIR --no-fem --overlays none`` as a process with the default
    ``--jobs``, ``--jobs 1`` and ``--jobs 2``: wall time, CPU time (all processes), the ratio
-   decode/analysis (colour decoding alone over the run: target >= 0.6, aim 0.8), the peak
+   decode/analysis (colour decoding alone over the run: target >= 0.6, aim 0.8; in wall
+   time, and in CPU time, which a loaded machine moves less), the peak
    memory (largest process, and all processes together); three rounds, each right after its
    own decoding-alone runs, and the median ratio;
 2. where a default run's time goes (imports, planning, frame stage, fit, checks, report);
@@ -146,15 +147,16 @@ def analyze_runs(
     ``repeats`` times, each round right after decoding alone (the machine's load moves both
     alike): the round's ratio, then the median ratio per run. Returns the default run's."""
     print(f"\nsdt-analyze DIR {' '.join(FLAGS[:-1])} (a process; {_load()})")
-    head = f"{'wall s':>8}{'CPU s':>8}{'decode/analysis':>17}{'peak MB':>9}{'all procs MB':>14}"
+    head = f"{'wall s':>8}{'CPU s':>8}{'decode/analysis':>17}{'CPU':>6}{'peak MB':>9}{'all MB':>8}"
     print(f"{'':<16}{head}")
     runs = [(label, None) for label in jobs_list]
     if other is not None:
         runs += [(label, other) for label in jobs_list]
     ratios: dict[str, list[float]] = {}
+    cpu_ratios: dict[str, list[float]] = {}
     for _ in range(repeats):
-        decode_wall = decode_only(bead)[0]
-        print(f"{'decode only':<16}{decode_wall:>8.2f}{'':>8}{1.0:>17.2f}")
+        decode_wall, decode_cpu, _n = decode_only(bead)
+        print(f"{'decode only':<16}{decode_wall:>8.2f}{decode_cpu:>8.2f}{1.0:>17.2f}{1.0:>6.2f}")
         own_wall, decoder = decode_as_pipeline(bead)
         print(f"{'decode ' + decoder:<16}{own_wall:>8.2f}{'':>8}{decode_wall / own_wall:>17.2f}")
         for label, source in runs:
@@ -165,13 +167,15 @@ def analyze_runs(
             name = "default" if label == "default" else f"--jobs {label}"
             name = name if source is None else f"{name} (other)"
             ratios.setdefault(name, []).append(decode_wall / m["wall"])
+            cpu_ratios.setdefault(name, []).append(decode_cpu / m["cpu"])
             print(
                 f"{name:<16}{m['wall']:>8.2f}{m['cpu']:>8.2f}{decode_wall / m['wall']:>17.2f}"
-                f"{m['rss_mb']:>9.0f}{m['tree_mb']:>14.0f}"
+                f"{decode_cpu / m['cpu']:>6.2f}{m['rss_mb']:>9.0f}{m['tree_mb']:>8.0f}"
             )
     if repeats > 1:
-        medians = ", ".join(f"{k} {statistics.median(v):.2f}" for k, v in ratios.items())
-        print(f"median decode/analysis over {repeats} rounds: {medians}")
+        for what, got in (("wall", ratios), ("CPU", cpu_ratios)):
+            medians = ", ".join(f"{k} {statistics.median(v):.2f}" for k, v in got.items())
+            print(f"median decode/analysis ({what}) over {repeats} rounds: {medians}")
     if other is not None:
         print(f"(other: the code in {other})")
     print(f"(target decode/analysis >= {RATIO_TARGET}, aim {RATIO_AIM})")
