@@ -86,6 +86,8 @@ def test_a_jpeg_folder_is_read_as_its_luma_where_it_carries_the_signal(tmp_path,
     assert (ranges.decoder, ranges.channel) == (("luma", None) if dye == "green" else ("", 0))
     for a, b in zip(iter_range(ranges, 2, 5, native=True), reads[2:5], strict=True):
         np.testing.assert_array_equal(a.image, b.image)
+    (one,) = iter_frames(files[1], native=True)  # one JPEG image: a one-frame recording
+    np.testing.assert_array_equal(one.image, reads[1].image)
 
 
 def _mjpg(path, frames, quality):

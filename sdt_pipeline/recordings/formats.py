@@ -210,6 +210,11 @@ def _iter_single_image(path: Path) -> Iterator[np.ndarray]:
     yield ChannelPicker(path)(_read_opencv_image(path))
 
 
+def _iter_jpeg_image(path: Path) -> Iterator[np.ndarray]:
+    """A one-frame JPEG recording: its luma where it carries the signal, as a frame folder's."""
+    yield ChannelPicker(path)(folder_image(path, luma=folder_luma([path])))
+
+
 @dataclass(frozen=True)
 class Reader:
     """How a file of one suffix is read.
@@ -237,7 +242,7 @@ class Reader:
 _VIDEO = Reader(frames=_iter_video)
 _TIFF = Reader(frames=_tiff_pages, image=_read_tiff_image)
 _OPENCV_IMAGE = Reader(frames=_iter_single_image, image=_read_opencv_image)
-_JPEG = Reader(frames=_iter_single_image, image=_read_opencv_image, luma=_read_jpeg_luma)
+_JPEG = Reader(frames=_iter_jpeg_image, image=_read_opencv_image, luma=_read_jpeg_luma)
 
 #: File suffix (lower case) -> its reader.
 READERS: dict[str, Reader] = {
