@@ -31,6 +31,8 @@ from sdt_pipeline.fit.contour_model import apparent_outline, normal_distances_px
 
 __all__ = [
     "EDGE_SYS_PX",
+    "MISFIT_SYS_PER_PX",
+    "MISFIT_WARN_PX",
     "TABLE_CONTOUR_ERROR_R0",
     "OutlineFit",
     "SpeedOutlines",
@@ -41,6 +43,13 @@ __all__ = [
 #: the largest bias of the edge model seen on renders of several optical models (PSF 1-6 µm,
 #: 8/16-bit, MJPG, no supersampling), see tests/test_contour_fit.py and docs/contour.md.
 EDGE_SYS_PX = 0.15
+#: The outline's shape misfit (:attr:`OutlineFit.misfit_px`) above this is a warning.
+MISFIT_WARN_PX = 0.04
+#: Relative systematic error of G0 and Gamma (and beta) per px of shape misfit: calibrated on
+#: renders whose edges the edge model does not describe (a step silhouette, a bright rim, a
+#: defocus disk, a gamma response: G0 off by 1-10 % at misfits of 0.03-0.35 px,
+#: tests/test_contour_fit.py); renders it describes have misfits <= 0.02 px.
+MISFIT_SYS_PER_PX = 0.15
 #: Accuracy of the table's interpolated contours (R0 units; the largest normal distance from direct
 #: DOLFINx contours at off-grid points on the same mesh; tests/test_contour_fit.py).
 TABLE_CONTOUR_ERROR_R0 = 1e-4

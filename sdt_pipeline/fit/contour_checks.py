@@ -22,8 +22,7 @@ import numpy as np
 import solver
 from sdt_pipeline.errors import FitError
 from sdt_pipeline.findings import Finding
-from sdt_pipeline.fit.contour import OutlineFit, SpeedOutlines, fit_outlines
-from sdt_pipeline.fit.contour_method import MISFIT_SYS_PER_PX
+from sdt_pipeline.fit.contour import MISFIT_SYS_PER_PX, OutlineFit, SpeedOutlines, fit_outlines
 from sdt_pipeline.fit.contour_model import apparent_outline, normal_distances_px
 from sdt_pipeline.fit.result import FitResult
 

@@ -24,7 +24,13 @@ import numpy as np
 from sdt_pipeline.errors import FitError, FitInputError
 from sdt_pipeline.findings import Finding
 from sdt_pipeline.fit import laws
-from sdt_pipeline.fit.contour import EDGE_SYS_PX, OutlineFit, SpeedOutlines
+from sdt_pipeline.fit.contour import (
+    EDGE_SYS_PX,
+    MISFIT_SYS_PER_PX,
+    MISFIT_WARN_PX,
+    OutlineFit,
+    SpeedOutlines,
+)
 from sdt_pipeline.fit.contour_laws import LawCandidate, choose_law, fit_law
 from sdt_pipeline.fit.inputs import FitInputs, FitMethod, FitOptions, MeasuredSeries
 from sdt_pipeline.fit.result import FitResult, LawComparison, LawFit
@@ -44,13 +50,6 @@ __all__ = [
 #: Above this relative error of Gamma the result carries a warning: the outline barely tells
 #: capillary from elastic stiffness (small deformation).
 GAMMA_WARN_REL_ERR = 0.2
-#: The outline's shape misfit (:attr:`OutlineFit.misfit_px`) above this is a warning.
-MISFIT_WARN_PX = 0.04
-#: Relative systematic error of G0 and Gamma (and beta) per px of shape misfit: calibrated on
-#: renders whose edges the edge model does not describe (a step silhouette, a bright rim, a
-#: defocus disk, a gamma response: G0 off by 1-10 % at misfits of 0.03-0.35 px,
-#: tests/test_contour_fit.py); renders it describes have misfits <= 0.02 px.
-MISFIT_SYS_PER_PX = 0.15
 #: Above this relative error of G0 (or of Gamma, twice it) no number is given: the outline
 #: cannot separate alpha and beta (d too close to 1).
 G0_FAIL_REL_ERR = 0.25

@@ -18,8 +18,7 @@ import numpy as np
 import pandas as pd
 
 from sdt_pipeline.errors import FitError
-from sdt_pipeline.fit.contour import SpeedOutlines, fit_outlines
-from sdt_pipeline.fit.contour_method import MISFIT_SYS_PER_PX
+from sdt_pipeline.fit.contour import MISFIT_SYS_PER_PX, SpeedOutlines, fit_outlines
 
 __all__ = ["WINDOW_COLUMNS", "WINDOW_FRAMES", "fit_windows"]
 

@@ -4,13 +4,31 @@ JSON form and report lines (:mod:`sdt_pipeline.fit.laws` makes them)."""
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
+from typing import Protocol
 
-if TYPE_CHECKING:
-    from sdt_pipeline.fit.result import FitResult
 
-__all__ = ["LawComparison", "LawFit"]
+class FittedLaw(Protocol):
+    """What a comparison reads of each law's fit (a :class:`~sdt_pipeline.fit.result.FitResult`:
+    named here as a protocol, since ``result`` imports this module)."""
+
+    law: str
+    law_params: Mapping[str, float]
+    law_params_err: Mapping[str, float]
+    chi2: float
+    reduced_chi2: float
+    G0_Pa: float
+    G0_err_Pa: float
+
+    @property
+    def Gamma_mN_m(self) -> float: ...
+
+    @property
+    def Gamma_err_mN_m(self) -> float: ...
+
+
+__all__ = ["FittedLaw", "LawComparison", "LawFit"]
 
 
 @dataclass(frozen=True, eq=False)
@@ -18,7 +36,7 @@ class LawFit:
     """One law's fit in a comparison: the fit, its number of fitted parameters, its AIC
     (``chi2 + 2 k``) and the difference to the smallest."""
 
-    result: FitResult
+    result: FittedLaw
     n_fitted: int
     aic: float
     delta_aic: float

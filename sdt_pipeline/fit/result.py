@@ -342,7 +342,7 @@ class FitResult:
             "delta_rho_kg_m3": self.delta_rho_kg_m3,
             "delta_rho_err_kg_m3": self.delta_rho_err_kg_m3,
             "rpm_rel_err": self.rpm_rel_err,
-            "systematic": parts_dicts(self),
+            "systematic": parts_dicts(self.systematic_parts, self._error_totals()),
             "A_s": self.A_s,
             "A_err_s": self.A_err_s,
             "B": self.B,
@@ -361,7 +361,12 @@ class FitResult:
 
     def systematic_text(self) -> str:
         """The systematic parts and their shares in one line (the reports')."""
-        return parts_text(self)
+        return parts_text(self.systematic_parts, self._error_totals())
+
+    def _error_totals(self) -> dict[str, float]:
+        """The values and total errors the parts' shares are of."""
+        return {"G0_Pa": self.G0_Pa, "Gamma_N_m": self.Gamma_N_m,
+                "G0_err_Pa": self.G0_err_Pa, "Gamma_err_N_m": self.Gamma_err_N_m}  # fmt: skip
 
     def _law_lines(self) -> list[str]:
         """The law and its parameters, and the comparison of the laws (``law="auto"``); none

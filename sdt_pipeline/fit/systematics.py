@@ -22,20 +22,12 @@ systematic): what the error is made of, on the report and in ``fit.json``.
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
-
-import numpy as np
-
-from sdt_pipeline.fit.inputs import FitInputs
-
-if TYPE_CHECKING:  # the type only: result.py imports this module
-    from sdt_pipeline.fit.result import FitResult
 
 __all__ = [
     "R0_VOLUME_INDEX_EXPONENT",
     "ErrorPart",
-    "input_parts",
     "parts_dicts",
     "parts_text",
     "percent",
@@ -96,80 +88,18 @@ class ErrorPart:
         }
 
 
-def _linear_part(source: str, rel: float, sG: float, sGam: float, G0: float, Gamma: float):
-    """A part whose input moves ``ln G0`` and ``ln Γ`` by ``sG`` and ``sGam`` times ``rel``."""
-    dG, dGam = sG * rel * G0, sGam * rel * Gamma
-    return ErrorPart(source, rel, sG, sGam, abs(dG), abs(dGam), dG * dGam)
+def parts_dicts(parts: Sequence[ErrorPart], totals: Mapping[str, float]) -> list[dict[str, object]]:
+    """A fit's systematic ``parts`` as JSON-ready dicts, with their shares of its total errors
+    (``totals``: ``G0_Pa``, ``Gamma_N_m``, ``G0_err_Pa``, ``Gamma_err_N_m``)."""
+    return [p.to_dict(**totals) for p in parts]
 
 
-def _index_part(
-    inputs: FitInputs, d: np.ndarray, sigma: np.ndarray, J: np.ndarray, *, G0: float, beta: float
-) -> tuple[ErrorPart, np.ndarray]:
-    """The refractive index's part, and its shift of the fitted parameters per unit ``δn/n``
-    (for the law parameters' errors)."""
-    rel, R0 = inputs.refractive_index_rel_err, inputs.R0_m
-    if d.size >= 2 and np.all(np.isfinite(J)):
-        shift = np.linalg.pinv(J) @ (d / sigma)  # every d scaled by (1 + δn/n)
-    else:
-        shift = np.full(J.shape[1], math.nan)
-    r_exp = R0_VOLUME_INDEX_EXPONENT if inputs.R0_from_images else 0.0
-    du = float(shift[0]) + 2.0 * r_exp  # G0 ∝ R0² at fixed data
-    # Γ = beta R0 G0: absolute per unit δn/n (beta may be 0)
-    dGamma = R0 * G0 * (beta * (float(shift[0]) + 3.0 * r_exp) + float(shift[1]))
-    Gamma = beta * R0 * G0
-    sGam = dGamma / Gamma if Gamma > 0 else math.nan
-    # no stated error, no part (even where the linearisation fails: nan, then)
-    dG, dGam = (du * rel * G0, dGamma * rel) if rel > 0 else (0.0, 0.0)
-    part = ErrorPart("refractive_index", rel, du, sGam, abs(dG), abs(dGam), dG * dGam)
-    return part, shift * rel
-
-
-def input_parts(
-    inputs: FitInputs,
-    d: np.ndarray,
-    sigma: np.ndarray,
-    J: np.ndarray,
-    *,
-    G0_Pa: float,
-    beta: float,
-) -> tuple[tuple[ErrorPart, ...], np.ndarray]:
-    """The parts of the stated input errors (see the module doc), and the refractive index's
-    shift of every fitted parameter (1 sigma; its square adds to their systematic variance).
-
-    ``d, sigma, J``: the fitted points, their errors and the Jacobian of the weighted
-    residuals at the optimum.
-    """
-    G0, R0 = G0_Pa, inputs.R0_m
-    Gamma = beta * R0 * G0
-    pixel = (2.0, 3.0) if inputs.R0_from_images else (0.0, 0.0)
-    parts = [
-        _linear_part("R0", inputs.R0_err_m / R0, 2.0, 3.0, G0, Gamma),
-        _linear_part(
-            "delta_rho", inputs.delta_rho_err_kg_m3 / inputs.delta_rho_kg_m3, 1.0, 1.0, G0, Gamma
-        ),
-        _linear_part("rpm", inputs.rpm_rel_err, 2.0, 2.0, G0, Gamma),
-        _linear_part("pixel_size", inputs.pixel_size_rel_err, *pixel, G0, Gamma),
-    ]
-    index, shift = _index_part(inputs, d, sigma, J, G0=G0, beta=beta)
-    return (*parts, index), shift
-
-
-def _totals(result: FitResult) -> dict[str, float]:
-    return {"G0_Pa": result.G0_Pa, "Gamma_N_m": result.Gamma_N_m,
-            "G0_err_Pa": result.G0_err_Pa, "Gamma_err_N_m": result.Gamma_err_N_m}  # fmt: skip
-
-
-def parts_dicts(result: FitResult) -> list[dict[str, object]]:
-    """A fit's systematic parts as JSON-ready dicts, with their shares of its total errors."""
-    return [p.to_dict(**_totals(result)) for p in result.systematic_parts]
-
-
-def parts_text(result: FitResult) -> str:
+def parts_text(parts: Sequence[ErrorPart], totals: Mapping[str, float]) -> str:
     """A fit's systematic parts in one line: each input error, what it gives G0 and Γ, and its
     share of their errors ("rpm 1 %: G0 2 %, Γ 2 % (share 61 %, 58 %)"); the rpm accuracy
     always, other parts when they give something."""
     out = []
-    for p, d in zip(result.systematic_parts, parts_dicts(result), strict=True):
+    for p, d in zip(parts, parts_dicts(parts, totals), strict=True):
         if p.source != "rpm" and p.G0_err_Pa == 0 and p.Gamma_err_N_m == 0:
             continue
         given = "" if math.isnan(p.input_rel_err) else f" {percent(p.input_rel_err)}"

@@ -20,9 +20,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from sdt_pipeline.fit.input_errors import input_parts
 from sdt_pipeline.fit.inputs import FitInputs
 from sdt_pipeline.fit.problem import LeastSquaresProblem, minimize_1d, minimize_nd
-from sdt_pipeline.fit.systematics import ErrorPart, input_parts
+from sdt_pipeline.fit.systematics import ErrorPart
 
 __all__ = [
     "CHI2_P_VALUE_WARNING",
@@ -163,7 +164,7 @@ def systematic_errors(
     beta: float,
 ) -> SystematicErrors:
     """The systematic errors: each stated input error's part
-    (:func:`~sdt_pipeline.fit.systematics.input_parts`) and the shape measurement's."""
+    (:func:`~sdt_pipeline.fit.input_errors.input_parts`) and the shape measurement's."""
     R0, G0 = inputs.R0_m, G0_Pa
     parts, index_shift = input_parts(
         inputs, problem.d, problem.sigma, jacobian, G0_Pa=G0, beta=beta
