@@ -26,6 +26,7 @@ from sdt_pipeline.cli import analyze, synth
 from sdt_pipeline.cli._capture import LOG_NAME
 from sdt_pipeline.errors import RecordingError
 from sdt_pipeline.measure import spans
+from sdt_pipeline.pipeline import bead as bead_module
 from sdt_pipeline.pipeline import bead_report, outputs
 
 BIN = Path(sys.executable).parent
@@ -254,3 +255,21 @@ def test_a_bead_rewritten_in_part_is_not_taken_as_up_to_date(tmp_path, monkeypat
     assert analyze.main(argv) == 0
     assert (out / "B1" / "measurements.csv").read_bytes() == first
     assert "results up to date" not in (out / LOG_NAME).read_text()
+
+
+def test_a_bug_in_one_samples_fit_fails_that_sample_only(sample, copied_run, monkeypatch, capsys):
+    real = bead_module.speeds_to_fit
+
+    def broken(measurements):
+        if str(measurements["recording"].iloc[0]).startswith("B1"):
+            raise AttributeError("a bug")
+        return real(measurements)
+
+    monkeypatch.setattr(bead_module, "speeds_to_fit", broken)
+    assert analyze.main([str(sample), "--out", str(copied_run), *FAST]) == 1
+    captured = capsys.readouterr()
+    assert "Traceback" not in captured.err
+    assert "B1: failed: unexpected error (AttributeError: a bug)" in captured.err
+    summary = pd.read_csv(copied_run / "summary.csv").set_index("bead")
+    assert list(summary.loc[["B1", "B2"], "status"]) == ["failed", "fitted"]
+    assert "AttributeError: a bug" in (copied_run / "sdt-analyze.log").read_text()

@@ -45,7 +45,13 @@ from sdt_pipeline.pipeline.status import (
 from sdt_pipeline.speed_check import check_speeds
 from solver import SolverConvergenceError
 
-__all__ = ["BeadOutcome", "finish_bead", "finish_bead_cached", "speeds_to_fit"]
+__all__ = [
+    "BeadOutcome",
+    "finish_bead",
+    "finish_bead_cached",
+    "speeds_to_fit",
+    "unexpected_failure",
+]
 
 log = logging.getLogger(__name__)
 # The fitted statuses (a bead record is kept for them).
@@ -166,6 +172,17 @@ def _with_library_warnings(outcome: BeadOutcome, library: tuple[str, ...]) -> Be
 def _plan_issues(bead: BeadPlan) -> list[Issue]:
     """The recordings left out while listing them (no rpm...)."""
     return plan_issues(bead.problems, bead.unmatched)
+
+
+def unexpected_failure(bead: BeadPlan, exc: Exception) -> BeadOutcome:
+    """A sample (bead or drop) whose finish raised what no check foresaw (a bug): it fails,
+    saying so, with the traceback in the run's log; the other samples go on."""
+    log.debug("%s: unexpected error", bead.name, exc_info=exc)
+    message = (
+        f"unexpected error ({type(exc).__name__}: {exc}); the traceback is in the run's log: "
+        "please report it"
+    )
+    return _failed(bead, message)
 
 
 def _failed(

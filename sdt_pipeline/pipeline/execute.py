@@ -18,7 +18,7 @@ from pathlib import Path
 import pandas as pd
 
 from sdt_pipeline.pipeline import outputs
-from sdt_pipeline.pipeline.bead import BeadOutcome, finish_bead_cached
+from sdt_pipeline.pipeline.bead import BeadOutcome, finish_bead_cached, unexpected_failure
 from sdt_pipeline.pipeline.cache import (
     CACHE_DIR_NAME,
     BeadAnalyses,
@@ -118,7 +118,10 @@ def run_plan(plan: RunPlan, *, progress: ProgressCallback | None = None) -> RunR
         results = []
         for bead in plan.beads:
             finish = finish_drop_cached if is_drop(bead) else finish_bead_cached  # a liquid drop
-            results.append(finish(bead, analyses[bead.name], plan.options, run))
+            try:
+                results.append(finish(bead, analyses[bead.name], plan.options, run))
+            except Exception as exc:  # a bug in one sample's finish costs that sample only
+                results.append(unexpected_failure(bead, exc))
             if progress is not None:
                 progress(f"{bead.name} {results[-1].status}")
         for outcome in results:
