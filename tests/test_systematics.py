@@ -93,8 +93,9 @@ def test_rpm_accuracy_is_shown_even_when_zero():
 
 def test_settings_reach_the_bead_and_drop_fits(tmp_path):
     """[instrument] rpm_rel_err, rho_err_kg_m3 and the optics errors enter the bead's and the
-    drop's systematic parts, fit.json and report.html (D1 with rpm_rel_err = 0.001: Γ's
-    error at most 0.5 %); a drop's short warning texts are not empty."""
+    drop's systematic parts, fit.json and report.html (D1 with rpm_rel_err = 0.001: the rpm's
+    part 0.2 % of Γ, and what is left of Γ's error the edge position's and the scatter's); a
+    drop's short warning texts are not empty."""
     from sample_copies import SAMPLE, copy_bead, optics_line
 
     from sdt_pipeline.cli.analyze import main as analyze
@@ -109,9 +110,15 @@ def test_settings_reach_the_bead_and_drop_fits(tmp_path):
     assert code == 0
     drop = json.loads((tmp_path / "out" / "D1" / "fit.json").read_text())
     drop = drop.get("fit", drop)
-    assert drop["Gamma_err_mN_m"] <= 0.005 * drop["Gamma_mN_m"]
     rpm = next(p for p in drop["systematic"] if p["source"] == "rpm")
     assert rpm["input_rel_err"] == 0.001 and 0 < rpm["share"] < 1
+    assert rpm["rel_err"] == pytest.approx(0.002)
+    # the error is what its parts make, the edge's (0.7 px without camera_gamma) the largest
+    rel = {p["source"]: p["rel_err"] for p in drop["systematic"]}
+    stat = drop["Gamma_stat_err_mN_m"] / drop["Gamma_mN_m"]
+    total = np.sqrt(stat**2 + sum(r**2 for r in rel.values()))
+    assert drop["Gamma_err_mN_m"] / drop["Gamma_mN_m"] == pytest.approx(total, rel=0.02)
+    assert max(rel, key=rel.get) == "edge"
     shorts = [w["short"] for w in json.loads((tmp_path / "out" / "D1" / "fit.json").read_text())[
         "sample_warnings"]]  # fmt: skip
     assert "5000 rpm flagged buoyancy" in shorts  # not "5000 rpm flagged "
