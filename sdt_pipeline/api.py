@@ -81,6 +81,10 @@ def analyze(
     -----
     A sample that fails does not raise: its status is ``"failed"`` and its ``message`` says
     why (as on the terminal). Rerunning reuses the cached results of what did not change.
+
+    With ``jobs`` > 1 the recordings are measured in worker processes, which Python starts by
+    importing the calling script again: in a script (not a notebook), call ``analyze`` under
+    ``if __name__ == "__main__":``, or a worker runs the script's analysis a second time.
     """
     run_options = options_from_keywords(**options)
     plan, result = analyze_folder(video_dir, out_dir=out, options=run_options, progress=progress)
