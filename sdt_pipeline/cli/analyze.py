@@ -110,6 +110,12 @@ def build_parser() -> argparse.ArgumentParser:
         f"among {', '.join(FIGURE_FORMATS)} joined by commas, or none "
         f"(default: {','.join(DEFAULT_FIGURE_FORMATS)})",
     )
+    _add_run_options(parser)
+    return parser
+
+
+def _add_run_options(parser: argparse.ArgumentParser) -> None:
+    """How the run goes: the solver, the cache, the terminal, the exit code, live mode."""
     parser.add_argument(
         "--no-fem",
         action="store_true",
@@ -146,7 +152,6 @@ def build_parser() -> argparse.ArgumentParser:
         help="list what would be analysed (beads, recordings, rpm and its source, frames, "
         "what is ignored and why) and stop",
     )
-    return parser
 
 
 class _TqdmHandler(logging.Handler):
