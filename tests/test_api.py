@@ -23,7 +23,7 @@ def analysis(sample, tmp_path_factory):
     out = tmp_path_factory.mktemp("api") / "results"
     steps = []
     result = sdt_pipeline.analyze(sample, out=out, figures="png,svg", progress=steps.append)
-    assert len(steps) == 23  # 20 recordings and 3 samples
+    assert len(steps) == 28  # 24 recordings (R1's four segments among them) and 4 samples
     return result
 
 

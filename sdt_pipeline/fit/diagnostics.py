@@ -296,6 +296,11 @@ FIT_FINDING_KINDS: dict[str, str] = {
     # a liquid drop's Γ (sdt_pipeline.fit.drop; its checks' warnings are "check:<name>")
     "gamma_scatter": "warning",
     "one_speed": "warning",
+    # the contour method (sdt_pipeline.fit.contour_method, contour_checks)
+    "contour_misfit": "warning",
+    "contour_gamma_loose": "warning",
+    "contour_speeds_disagree": "warning",
+    "fe_check_contour": "warning",
 }
 
 
