@@ -77,6 +77,36 @@ def test_no_false_alarm_on_a_noisy_correct_render(tmp_path):
     assert check_bead(frames, rpm, exp, r0) == []
 
 
+@pytest.mark.parametrize("wall_fraction", [0.0, RenderSettings().wall_fraction])
+def test_no_wall_alarm_when_the_walls_are_out_of_the_frame(tmp_path, wall_fraction):
+    # A 300-row frame, the walls 367 px apart (outside it, drawn or not), a sensor quiet to
+    # about a grey level: the strip means were rounded to whole grey levels, and those steps
+    # passed for wall lines 248 px apart in every frame (a false "one of them is wrong").
+    settings = dataclasses.replace(
+        RenderSettings(),
+        pixel_size_um=4.6,
+        frame_shape=(300, 700),
+        capillary_diameter_um=1300.0,
+        wall_fraction=wall_fraction,
+    )
+    bead = synthesize_bead(
+        tmp_path,
+        rpm=[12000],
+        G0_Pa=10,
+        Gamma_N_m=0.030,
+        R0_um=400,
+        source="table",
+        n_frames=5,
+        n_transient=0,
+        seed=3,
+        settings=settings,
+    )
+    frames, rpm, exp, r0 = analyse(bead.bead_dir)
+    assert frames["no_axis"].all() and frames["wall_lines_separation_px"].isna().all()
+    assert check_walls(frames, exp) == []
+    assert [f for f in check_bead(frames, rpm, exp, r0) if f.kind == "walls"] == []
+
+
 def test_radius_typed_as_the_diameter_fails(tmp_path):
     f = only(findings_of(tmp_path, setting(r"^R0_um = .*$", "R0_um = 1600.0")), "R0", "failure")
     assert "[sample] R0_um = 1600 µm but the bead's volume gives R0 = 800.0 µm" in f.message

@@ -131,9 +131,9 @@ def _strip_walls(
     n_strips = img.shape[1] // WALL_STRIP_PX
     if n_strips == 0:
         return found
-    src = img[:, : n_strips * WALL_STRIP_PX]
-    if src.dtype not in (np.uint8, np.uint16, np.float32):
-        src = src.astype(np.float32)
+    # float32: OpenCV rounds an integer image's strip means to integers, and those steps of
+    # one grey level would pass for thin lines where the noise is below a grey level
+    src = img[:, : n_strips * WALL_STRIP_PX].astype(np.float32, copy=False)
     # all strip means in one pass (OpenCV reads the transposed or cropped view in place)
     means = cv2.resize(src, (n_strips, img.shape[0]), interpolation=cv2.INTER_AREA)
     noise = seg.noise / np.sqrt(WALL_STRIP_PX)
