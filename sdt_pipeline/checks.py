@@ -64,7 +64,7 @@ from sdt_pipeline.config import Experiment
 from sdt_pipeline.findings import Finding, Severity
 from sdt_pipeline.measure import ASPECT_RATIO_REL_ACCURACY, BeadR0, bead_R0
 from sdt_pipeline.recordings import rpm_source
-from sdt_pipeline.wall_check import check_walls
+from sdt_pipeline.wall_check import check_walls, pixel_size_unchecked
 
 __all__ = [
     "CHECKS",
@@ -407,13 +407,15 @@ def check_drop(
     Returns
     -------
     list[Finding]
-        Failures first, then warnings.
+        Failures first, then warnings and notes (without ``capillary_diameter_mm``, that the
+        pixel size went unchecked: :func:`~sdt_pipeline.wall_check.pixel_size_unchecked`).
     """
     findings = check_long_axis(rpm_df, experiment)
     findings += check_walls(frames_df, experiment)
     if not any(f.severity == "failure" for f in findings):
         findings += check_rising(rpm_df, experiment)
     findings += check_duplicate_rpm(rpm_df, experiment)
+    findings += pixel_size_unchecked(experiment)
     return sorted(findings, key=lambda f: f.severity != "failure")
 
 

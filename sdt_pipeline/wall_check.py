@@ -34,6 +34,7 @@ __all__ = [
     "WALL_WARN_REL",
     "WallEvidence",
     "check_walls",
+    "pixel_size_unchecked",
     "wall_evidence",
 ]
 
@@ -171,3 +172,28 @@ def check_walls(frames_df: pd.DataFrame, experiment: Experiment) -> list[Finding
     )
     short = f"walls {ratio:.3g}× n D / pixel_size_um"
     return [Finding("walls", severity, message, _KEYS, short)]
+
+
+def pixel_size_unchecked(experiment: Experiment) -> list[Finding]:
+    """Without ``capillary_diameter_mm``, a note (severity "info") that nothing checked the pixel
+    size: a drop's Γ scales as its cube at every speed, which no trend in the images shows.
+
+    Parameters
+    ----------
+    experiment : Experiment
+
+    Returns
+    -------
+    list[Finding]
+        One info finding when ``[sample] capillary_diameter_mm`` is not given, else none.
+    """
+    if experiment.sample.capillary_diameter_mm is not None:
+        return []
+    message = (
+        "pixel size not checked against the capillary walls: give [sample] "
+        "capillary_diameter_mm (the walls in view then check pixel_size_um and "
+        "refractive_index; a pixel-size error s scales Γ by s³, which the images cannot show)"
+    )
+    short = "pixel size unchecked (no capillary_diameter_mm)"
+    keys = ("sample.capillary_diameter_mm", "optics.pixel_size_um")
+    return [Finding("walls", "info", message, keys, short)]

@@ -51,9 +51,23 @@ def test_pixel_size_three_percent_off_warns_and_the_walls_weigh_on_n(tmp_path):
 def test_correct_settings_walls_confirm_the_index(tmp_path):
     row, fit = run(tmp_path, None)
     assert row["status"] == "fitted", row["message"]
+    assert not [w for w in fit["sample_warnings"] if "pixel size not checked" in w["text"]]
     checks = {c["name"]: c for c in fit["checks"]}
     assert checks["refractive_index"]["status"] == "ok"
     assert "Confirmed by the walls" in checks["refractive_index"]["text"]
     assert (
         checks["pixel_size"]["status"] == "ok" and "walls confirm" in checks["pixel_size"]["text"]
     )
+
+
+def test_without_the_diameter_the_unchecked_pixel_size_is_said(tmp_path):
+    # pixel_size_um 10 % large and no capillary_diameter_mm: Γ comes out 1.33× too large with
+    # nothing in the images to tell; the result says that the pixel size went unchecked
+    def edit(text):
+        text = setting(r"^capillary_diameter_mm = .*$", "")(text)
+        return setting(r"^pixel_size_um = .*$", "pixel_size_um = 5.06")(text)
+
+    row, fit = run(tmp_path, edit)
+    assert row["status"] == "fitted", row["message"]
+    (note,) = [w for w in fit["sample_warnings"] if "pixel size not checked" in w["text"]]
+    assert note["severity"] == "info" and "give [sample] capillary_diameter_mm" in note["text"]
