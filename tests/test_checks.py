@@ -77,15 +77,15 @@ def test_no_false_alarm_on_a_noisy_correct_render(tmp_path):
     assert check_bead(frames, rpm, exp, r0) == []
 
 
-@pytest.mark.parametrize("wall_fraction", [0.0, RenderSettings().wall_fraction])
-def test_no_wall_alarm_when_the_walls_are_out_of_the_frame(tmp_path, wall_fraction):
-    # A 300-row frame, the walls 367 px apart (outside it, drawn or not), a sensor quiet to
-    # about a grey level: the strip means were rounded to whole grey levels, and those steps
-    # passed for wall lines 248 px apart in every frame (a false "one of them is wrong").
+def small_frame_bead(tmp_path, rows, wall_fraction=None):
+    """A single-speed bead (R0 400 µm) in a ``rows`` × 700 frame of a sensor quiet to about a
+    grey level, in a 1.3 mm capillary (walls 367.1 px apart): (frames, rpm, experiment, r0)."""
+    if wall_fraction is None:
+        wall_fraction = RenderSettings().wall_fraction
     settings = dataclasses.replace(
         RenderSettings(),
         pixel_size_um=4.6,
-        frame_shape=(300, 700),
+        frame_shape=(rows, 700),
         capillary_diameter_um=1300.0,
         wall_fraction=wall_fraction,
     )
@@ -101,10 +101,28 @@ def test_no_wall_alarm_when_the_walls_are_out_of_the_frame(tmp_path, wall_fracti
         seed=3,
         settings=settings,
     )
-    frames, rpm, exp, r0 = analyse(bead.bead_dir)
+    return analyse(bead.bead_dir)
+
+
+@pytest.mark.parametrize("wall_fraction", [0.0, RenderSettings().wall_fraction])
+def test_no_wall_alarm_when_the_walls_are_out_of_the_frame(tmp_path, wall_fraction):
+    # 300 rows, the walls outside them (drawn or not): the strip means were rounded to whole
+    # grey levels, and those steps passed for wall lines 248 px apart in every frame (a false
+    # "one of them is wrong")
+    frames, rpm, exp, r0 = small_frame_bead(tmp_path, 300, wall_fraction)
     assert frames["no_axis"].all() and frames["wall_lines_separation_px"].isna().all()
     assert check_walls(frames, exp) == []
     assert [f for f in check_bead(frames, rpm, exp, r0) if f.kind == "walls"] == []
+
+
+def test_walls_in_a_small_frame_are_seen_and_check_the_pixel_size(tmp_path):
+    frames, _, exp, _ = small_frame_bead(tmp_path, 500)
+    expected = exp.optics.refractive_index * 1300.0 / 4.6
+    assert np.abs(frames["wall_separation_px"] / expected - 1).max() < 1e-3
+    assert check_walls(frames, exp) == []
+    wrong = dataclasses.replace(exp, optics=dataclasses.replace(exp.optics, pixel_size_um=5.06))
+    (f,) = check_walls(frames, wrong)
+    assert f.severity == "failure" and "pixel_size_um = 4.6" in f.message
 
 
 def test_radius_typed_as_the_diameter_fails(tmp_path):
