@@ -289,18 +289,8 @@ def _with_law_comparison(result, ranked, failed, series, inputs, data) -> FitRes
         Gamma_spread_N_m=dGamma,
         verdict=verdict,
     )
-    return replace(
-        result,
-        G0_sys_err_Pa=math.hypot(result.G0_sys_err_Pa, dG0),
-        G0_err_Pa=math.hypot(result.G0_err_Pa, dG0),
-        Gamma_sys_err_N_m=math.hypot(result.Gamma_sys_err_N_m, dGamma),
-        Gamma_err_N_m=math.hypot(result.Gamma_err_N_m, dGamma),
-        findings=(
-            *result.findings,
-            Finding("law_chosen", "info", verdict, (), "law chosen on the outline"),
-        ),
-        law_comparison=comparison,
-    )
+    found = Finding("law_chosen", "info", verdict, (), "law chosen on the outline")
+    return replace(laws.with_systematic(result, dG0, dGamma, found), law_comparison=comparison)
 
 
 def _result(cand: LawCandidate, err, series, inputs, warnings) -> FitResult:

@@ -48,6 +48,7 @@ __all__ = [
     "fixed_law_params",
     "law_table",
     "with_law_systematic",
+    "with_systematic",
 ]
 
 #: The ``law`` option's value that compares every law.
@@ -226,12 +227,7 @@ def _with_comparison(result: FitResult, comparison: LawComparison) -> FitResult:
     """The chosen law's fit with the comparison, its verdict and the model systematic."""
     dG0, dGamma = comparison.G0_spread_Pa, comparison.Gamma_spread_N_m
     return replace(
-        result,
-        G0_sys_err_Pa=math.hypot(result.G0_sys_err_Pa, dG0),
-        G0_err_Pa=math.hypot(result.G0_err_Pa, dG0),
-        Gamma_sys_err_N_m=math.hypot(result.Gamma_sys_err_N_m, dGamma),
-        Gamma_err_N_m=math.hypot(result.Gamma_err_N_m, dGamma),
-        findings=(*result.findings, _verdict_finding(comparison)),
+        with_systematic(result, dG0, dGamma, _verdict_finding(comparison)),
         law_comparison=comparison,
         systematic_parts=(
             *result.systematic_parts,
@@ -292,11 +288,12 @@ def with_law_systematic(
     )
     short = "the laws are indistinguishable (model spread in the errors)"
     found = Finding("laws_indistinguishable", "info", message, ("model.law",), short)
-    return _with_systematic(result, dG0, dGamma, found)
+    return with_systematic(result, dG0, dGamma, found)
 
 
-def _with_systematic(result: FitResult, dG0: float, dGamma: float, found: Finding) -> FitResult:
-    """``result`` with ``dG0``, ``dGamma`` added in quadrature to its systematic errors."""
+def with_systematic(result: FitResult, dG0: float, dGamma: float, found: Finding) -> FitResult:
+    """``result`` with ``dG0``, ``dGamma`` added in quadrature to its systematic (and total)
+    errors, and the finding that says why."""
     return replace(
         result,
         G0_sys_err_Pa=math.hypot(result.G0_sys_err_Pa, dG0),
@@ -320,4 +317,4 @@ def _misfit(result: FitResult, top: LawFit, gain: float) -> FitResult:
     )
     short = f"model misfit in the errors ({top.law} fits better: --law auto)"
     found = Finding("law_misfit", "warning", message, ("model.law",), short)
-    return _with_systematic(result, dG0, dGamma, found)
+    return with_systematic(result, dG0, dGamma, found)

@@ -75,7 +75,6 @@ from sdt_pipeline.measure.drop_frame_gamma import (
     VONNEGUT_ASPECT_RATIO,
     fit_frame,
     gamma_columns,
-    shape_columns,
 )
 from sdt_pipeline.measure.drop_refine import refine_projection, start_angle
 from sdt_pipeline.measure.frame import (
@@ -86,6 +85,7 @@ from sdt_pipeline.measure.frame import (
     axis_offset_um,
     roi_view,
     row_to_frame,
+    shape_columns,
     walls_moved,
 )
 from sdt_pipeline.measure.young_laplace import (

@@ -31,27 +31,10 @@ from sdt_pipeline.measure.young_laplace import YoungLaplaceFit, fit_young_laplac
 from sdt_pipeline.measure.young_laplace_start import start_from_size
 from solver.drop import vonnegut_factor, vonnegut_gamma
 
-__all__ = ["VONNEGUT_ASPECT_RATIO", "fit_frame", "gamma_columns", "shape_columns"]
+__all__ = ["VONNEGUT_ASPECT_RATIO", "fit_frame", "gamma_columns"]
 
 #: From this fitted L/D on, Γ is the corrected Vonnegut value (f − 1 = 1.3e-4 at 6).
 VONNEGUT_ASPECT_RATIO = 6.0
-
-
-def shape_columns(row: dict, shape: BeadShape, optics: Optics) -> None:
-    """The model-free shape's columns (lengths in µm, the centre, the axis) into ``row``."""
-    px = optics.pixel_size_um
-    volume = shape.volume_px3 * px**3
-    row.update(
-        d_max_um=shape.length_px * px,
-        d_min_um=shape.width_true_px * px,
-        d_min_apparent_um=shape.width_app_px * px,
-        aspect_ratio=shape.length_px / shape.width_true_px,
-        volume_um3=volume,
-        R0_um=(3.0 * volume / (4.0 * np.pi)) ** (1.0 / 3.0),
-        centroid_row_px=shape.centroid_rc[0],
-        centroid_col_px=shape.centroid_rc[1],
-        axis_angle_deg=np.degrees(shape.axis_angle_rad),
-    )
 
 
 def fit_frame(

@@ -40,6 +40,7 @@ from sdt_pipeline.image import (
     segment_bead,
 )
 from sdt_pipeline.image.segment import box_saturation
+from sdt_pipeline.image.shape import BeadShape
 
 if TYPE_CHECKING:
     import pandas as pd
@@ -56,6 +57,7 @@ __all__ = [
     "roi_view",
     "row_to_frame",
     "set_frame_flags",
+    "shape_columns",
     "walls_moved",
 ]
 
@@ -439,6 +441,20 @@ def _measure(
     if shape is None:
         row["no_edge"] = True
         return set_frame_flags(row)
+    shape_columns(row, shape, optics)
+    row.update(area_um2=shape.area_true_px2 * px**2, ellipse_residual=shape.ellipse_residual)
+    if walls is not None:
+        row["offset_um"] = axis_offset_um(shape.centroid_rc, walls, shape.axis_angle_rad, optics)
+    row["usable"] = not any(row[k] for k in flags.UNUSABLE_FRAME_FLAGS) and (
+        row["saturation_fraction"] <= SATURATED_UNUSABLE_FRACTION
+    )
+    return set_frame_flags(row)
+
+
+def shape_columns(row: dict, shape: BeadShape, optics: Optics) -> None:
+    """The model-free shape's columns (lengths in µm, the volume's R0, the centre, the axis)
+    into ``row``: a bead's and a liquid drop's frame rows share them."""
+    px = optics.pixel_size_um
     volume = shape.volume_px3 * px**3
     row.update(
         d_max_um=shape.length_px * px,
@@ -447,18 +463,10 @@ def _measure(
         aspect_ratio=shape.length_px / shape.width_true_px,
         volume_um3=volume,
         R0_um=(3.0 * volume / (4.0 * np.pi)) ** (1.0 / 3.0),
-        area_um2=shape.area_true_px2 * px**2,
         centroid_row_px=shape.centroid_rc[0],
         centroid_col_px=shape.centroid_rc[1],
         axis_angle_deg=np.degrees(shape.axis_angle_rad),
-        ellipse_residual=shape.ellipse_residual,
     )
-    if walls is not None:
-        row["offset_um"] = axis_offset_um(shape.centroid_rc, walls, shape.axis_angle_rad, optics)
-    row["usable"] = not any(row[k] for k in flags.UNUSABLE_FRAME_FLAGS) and (
-        row["saturation_fraction"] <= SATURATED_UNUSABLE_FRACTION
-    )
-    return set_frame_flags(row)
 
 
 def axis_offset_um(
