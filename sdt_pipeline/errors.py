@@ -15,6 +15,11 @@ class RecordingError(SDTError):
     """A recording that cannot be read or analysed (unreadable, truncated, no bead, ...)."""
 
 
+class RunLogError(RecordingError):
+    """A run's instrument log that cannot be used (unreadable, a column missing, times not
+    increasing, not covering the video): the run's recording cannot be analysed."""
+
+
 class InputTableError(SDTError, ValueError):
     """A table of measurements that cannot be fitted (missing columns, NaN, too few rows...)."""
 

@@ -204,8 +204,9 @@ FLAGS: tuple[Flag, ...] = (
     # liquid drops (sdt_pipeline.measure.drop_recording's plateau rule)
     _speed(
         "not_equilibrated",
-        "a drop's tension reached no plateau in the recording (still relaxing: "
-        "dynamic tension): left out of the drop's Γ",
+        "a drop not at equilibrium in the recording: its Γ reached no plateau (dynamic "
+        "tension), or a run's segment whose shape did not settle after the step: left out of "
+        "the drop's Γ",
         kinds=DROP,
         excludes_speed=DROP,
     ),

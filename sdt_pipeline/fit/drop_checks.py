@@ -304,12 +304,17 @@ def _equilibrium_check(ev: DropEvidence) -> Check:
     if ev.not_equilibrated:
         status = "warning"
         parts.append(
-            f"Γ never reached a plateau in {', '.join(ev.not_equilibrated)} (left out): the "
-            "tension was still relaxing (dynamic tension; wait longer at each speed)."
+            f"No equilibrium in {', '.join(ev.not_equilibrated)} (left out): the shape did "
+            "not settle after the step (a run's segment) or Γ reached no plateau (the tension "
+            "still relaxing: dynamic tension); wait longer at each speed."
         )
     t = ev.time_trend
-    if t is None or not math.isfinite(t.p_value):
-        parts.append("Γ against the time of the recordings: times unknown or too few.")
+    if t is None:
+        parts.append("Γ against the time of the recordings: their times are unknown.")
+        if not ev.not_equilibrated:
+            status = "n/a"
+    elif not math.isfinite(t.p_value):
+        parts.append(f"Γ against the time of the recordings needs 3 speeds or more ({t.n_points}).")
         if not ev.not_equilibrated:
             status = "n/a"
     elif t.significant:

@@ -28,7 +28,7 @@ read the approach's last 1 % as a drift), one whose shape did not settle does no
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 import pandas as pd
@@ -43,6 +43,7 @@ __all__ = [
     "SETTLE_NSIGMA",
     "SETTLE_REL",
     "SETTLE_STEP",
+    "UNSEEN_STEP_NOTE",
     "Relaxation",
     "fit_relaxation",
     "run_frame_columns",
@@ -54,6 +55,8 @@ NOT_EXPONENTIAL_RATIO = 2.5
 SETTLE_REL, SETTLE_NSIGMA, SETTLE_STEP = 2e-3, 2.0, 0.01
 #: Columns a run's frames get (beside the recording's own).
 RUN_FRAME_COLUMNS = ["segment", "time_s", "rpm_log", "temperature_C"]
+#: The relaxation note of a segment whose step precedes the video.
+UNSEEN_STEP_NOTE = "the step into it is not in the video"
 _GRID = 96
 _MIN_POINTS = 6
 
@@ -74,6 +77,9 @@ class Relaxation:
         The frames' noise of ``y`` (second differences).
     note : str
         Why no ``τ``, or what is wrong with it ("" when it is a good exponential).
+    exponential : bool or None
+        Set for a step before the video: its tail's fit was a good exponential that settled
+        (None: read it from ``note``).
     """
 
     tau_s: float
@@ -83,6 +89,17 @@ class Relaxation:
     settle_s: float
     noise: float
     note: str = ""
+    exponential: bool | None = None
+
+    @property
+    def good(self) -> bool:
+        """A good exponential approach that settled in the segment."""
+        return self.note == "" if self.exponential is None else self.exponential
+
+    @property
+    def flat(self) -> bool:
+        """No change of the shape seen over the segment's frames (it is at its value)."""
+        return self.note.endswith("no relaxation seen")
 
 
 def _linear(t: np.ndarray, y: np.ndarray, tau: float) -> tuple[float, float, float]:
@@ -171,13 +188,16 @@ def segment_relaxation(frames: pd.DataFrame, recording: Recording) -> Relaxation
     piece = recording.run
     if piece is None:
         return None
-    if not piece.step_seen:
-        nan = math.nan
-        return Relaxation(nan, nan, nan, nan, 0.0, nan, "the step into it is not in the video")
     t = piece.times_s(frames["frame"].to_numpy(float)) - piece.segment.start_s
     y = frames["aspect_ratio"].to_numpy(float)
     good = frames["usable"].to_numpy(bool) & np.isfinite(y) & (t >= 0)
-    return fit_relaxation(t[good], y[good], frame_interval_s=1.0 / piece.fps)
+    relax = fit_relaxation(t[good], y[good], frame_interval_s=1.0 / piece.fps)
+    if piece.step_seen:
+        return relax
+    # the step precedes the video: the approach's tail is fitted from what is seen (it decides
+    # when the frames are steady), but τ is not measured (its start is not seen)
+    note = UNSEEN_STEP_NOTE + (f"; {relax.note}" if relax.note else "")
+    return replace(relax, tau_s=math.nan, tau_err_s=math.nan, note=note, exponential=relax.good)
 
 
 def run_frame_columns(frames: pd.DataFrame, recording: Recording) -> pd.DataFrame:
@@ -198,12 +218,17 @@ def run_frame_columns(frames: pd.DataFrame, recording: Recording) -> pd.DataFram
     if relax is not None and math.isfinite(relax.amplitude):
         settled = t >= piece.segment.start_s + relax.settle_s
         out["steady"] = out["usable"].to_numpy(bool) & settled
-        if "equilibrated" in out.columns and relax.note != "not settled in the segment":
+        if "equilibrated" in out.columns and not relax.note.endswith("not settled in the segment"):
             # a drop: a good exponential approach that settled is the equilibrium; else its
             # tension's plateau rule decides
-            out["equilibrated"] = out["equilibrated"].to_numpy(bool) | (relax.note == "")
+            out["equilibrated"] = out["equilibrated"].to_numpy(bool) | relax.good
         elif "equilibrated" in out.columns:
             out["equilibrated"] = False
+    elif relax is not None and relax.flat:
+        # the shape does not change over the segment: every usable frame at its speed is steady
+        out["steady"] = out["usable"].to_numpy(bool) & after
+        if "equilibrated" in out.columns:
+            out["equilibrated"] = True
     else:
         out["steady"] = out["steady"].to_numpy(bool) & after
     return out

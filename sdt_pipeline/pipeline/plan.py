@@ -14,7 +14,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from sdt_pipeline.config import CONFIG_NAME, Experiment, declared_kind, load_experiment
-from sdt_pipeline.errors import ConfigError, RecordingError, SDTError
+from sdt_pipeline.errors import ConfigError, RecordingError, RunLogError, SDTError
 from sdt_pipeline.figures import DEFAULT_FIGURE_FORMATS, parse_figure_formats
 from sdt_pipeline.fit import DEFAULT_METHOD, LAW_CHOICES, METHODS
 from sdt_pipeline.recordings import Recording, find_beads, scan_recordings
@@ -122,7 +122,9 @@ class BeadPlan:
     the message and its few words); ``declared_kind`` the kind settings that did not load
     declare (:func:`~sdt_pipeline.config.declared_kind`);
     ``skip_reason`` says why a bead with nothing to analyse (every recording excluded by its
-    settings, nothing else wrong) is skipped.
+    settings, nothing else wrong) is skipped; ``failed`` marks a bead whose recordings all
+    failed on a bad instrument log (``error`` is the log's error): a sample that fails (its
+    row in ``summary.csv``, exit 1), not a usage error.
     """
 
     name: str
@@ -135,6 +137,7 @@ class BeadPlan:
     skip_reason: str | None = None
     unmatched: tuple[tuple[str, str], ...] = ()
     declared_kind: str = ""
+    failed: bool = False
 
     @property
     def kind(self) -> str:
@@ -204,7 +207,7 @@ def plan_run(
     for bead_dir in bead_dirs:  # VIDEO_DIR itself, or its direct sub-folders
         name = bead_dir.name if bead_dir.resolve() != video_dir.resolve() else video_dir.name
         beads.append(_plan_bead(name, bead_dir, out, top_dir, shared_file))
-    if not any(b.recordings or b.skip_reason for b in beads):
+    if not any(b.recordings or b.skip_reason or b.failed for b in beads):
         # Nothing at all can be analysed: a usage error, not a per-bead failure.
         if all(b.experiment is None for b in beads):
             raise ConfigError(beads[0].error)
@@ -255,6 +258,11 @@ def _plan_bead(
         kind = declared_kind(bead_dir, top_dir, shared_file=shared_file) or ""
         return BeadPlan(name, bead_dir, bead_out, error=str(exc), declared_kind=kind)
     found = tuple(r for r in scan.recordings if not _is_inside(Path(r.path), out))
+    bad_logs = [p for p in scan.left_out if isinstance(p, RunLogError)]
+    if not found and bad_logs:  # the run's log is the error (said once, by its outcome)
+        error = "; ".join(str(p) for p in bad_logs)
+        others = tuple(f"skipped: {p}" for p in scan.left_out if p not in bad_logs)
+        return BeadPlan(name, bead_dir, bead_out, experiment, (), error, others, failed=True)
     problems = tuple(f"skipped: {p}" for p in scan.left_out)
     unmatched = tuple((u.message, u.short) for u in scan.unmatched)
     for problem in (*problems, *(text for text, _ in unmatched)):

@@ -194,7 +194,8 @@ def _flag_row(word: str, meaning: str, *, frame: bool, drop: bool) -> str:
         where = "frame; speed when most of its frames"
     if drop:
         where += " (drops)"
-    neutral = word in NEUTRAL_FLAGS or drop
+    # a drop's frame flags leave frames out (neutral); a speed left out of its Γ is a warning
+    neutral = word in NEUTRAL_FLAGS or (drop and word not in flags.DROP_EXCLUDED_FLAGS)
     status = "fitted_with_warnings" if per_speed and not neutral else "–"
     return f"| `{word}` | {where} | {meaning} | {fit} | {status} |"
 

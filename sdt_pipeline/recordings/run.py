@@ -24,7 +24,7 @@ import numpy as np
 
 from sdt_pipeline.config import Experiment
 from sdt_pipeline.config.run import RunSource
-from sdt_pipeline.errors import ConfigError, RecordingError
+from sdt_pipeline.errors import ConfigError, RecordingError, RunLogError
 from sdt_pipeline.recordings.instrument_log import InstrumentLog, Segment, find_segments, run_log
 from sdt_pipeline.recordings.readers import VIDEO_SUFFIXES, announced_frames
 
@@ -105,7 +105,7 @@ def _check_cover(log: InstrumentLog, run: RunSource, video: tuple[float, float],
     tol = log.interval_s
     late = not log.stepwise and video[1] > last + tol
     if video[0] < first - (0 if log.stepwise else tol) or late:
-        raise RecordingError(
+        raise RunLogError(
             f"{run.where}: the log ({log.source}) covers {first:g} to {last:g} s but the video "
             f"spans {video[0]:g} to {video[1]:g} s on its clock ({n} frames at {fps:g} fps "
             f"from start_s = {run.start_s:g}); correct start_s, [optics] fps or the log"
@@ -134,13 +134,15 @@ def run_slices(path: Path, run: RunSource, experiment: Experiment):
 
     Raises
     ------
+    RunLogError
+        The log cannot be read, does not cover the video or has no segment at one speed.
     RecordingError
-        The log cannot be read or does not cover the video, no frame rate, no frames.
+        No frame rate, no frames.
     """
     try:
         log = run_log(run, experiment.log_format)
     except ConfigError as exc:
-        raise RecordingError(str(exc)) from None
+        raise RunLogError(str(exc)) from None
     n = announced_frames(path)
     if not n:
         raise RecordingError(f"{path}: no frames (the run of {run.where})")
@@ -149,7 +151,7 @@ def run_slices(path: Path, run: RunSource, experiment: Experiment):
     _check_cover(log, run, (float(times[0]), float(times[-1])), n, fps)
     segments = [s for s in find_segments(log) if s.end_s >= times[0] and s.start_s <= times[-1]]
     if not segments:
-        raise RecordingError(f"{run.where}: no segment at one speed in {log.source}")
+        raise RunLogError(f"{run.where}: no segment at one speed in {log.source}")
     slices, problems, prev_end = [], [], None
     for k, seg in enumerate(segments):
         lo, hi, at_speed = _bounds(times, seg, prev_end, log.stepwise)
