@@ -80,6 +80,9 @@ class Relaxation:
     exponential : bool or None
         Set for a step before the video: its tail's fit was a good exponential that settled
         (None: read it from ``note``).
+    fit_tau_s, fit_tau_err_s, amplitude_err : float
+        The fitted approach's τ and its error (also where ``tau_s`` is not reported: a step
+        before the video) and ``A``'s 1-sigma error (nan when not fitted).
     """
 
     tau_s: float
@@ -90,11 +93,26 @@ class Relaxation:
     noise: float
     note: str = ""
     exponential: bool | None = None
+    fit_tau_s: float = math.nan
+    fit_tau_err_s: float = math.nan
+    amplitude_err: float = math.nan
 
     @property
     def good(self) -> bool:
         """A good exponential approach that settled in the segment."""
         return self.note == "" if self.exponential is None else self.exponential
+
+    def remaining(self, time_s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The fitted approach's remaining change ``A exp(−t/τ)`` at ``time_s`` after the step,
+        and its 1-sigma error (from ``A``'s and τ's); zeros unless :attr:`good`."""
+        t = np.asarray(time_s, float)
+        if not (self.good and math.isfinite(self.amplitude) and math.isfinite(self.fit_tau_s)):
+            return np.zeros_like(t), np.zeros_like(t)
+        tau = self.fit_tau_s
+        off = self.amplitude * np.exp(-t / tau)
+        rel_a = self.amplitude_err / abs(self.amplitude) if self.amplitude else 0.0
+        rel_tau = self.fit_tau_err_s / tau if math.isfinite(self.fit_tau_err_s) else 0.0
+        return off, np.abs(off) * np.hypot(rel_a, t / tau * rel_tau)
 
     @property
     def flat(self) -> bool:
@@ -171,15 +189,17 @@ def fit_relaxation(time_s: np.ndarray, value: np.ndarray, *, frame_interval_s: f
     settle = tau * math.log(abs(amp) / floor) if abs(amp) > floor > 0 else 0.0
     if not abs(amp) > RELAX_MIN_Z * amp_err:
         return Relaxation(nan, nan, nan, final, 0.0, noise, "no relaxation seen")
+    fitted = {"fit_tau_s": tau, "fit_tau_err_s": tau_err, "amplitude_err": amp_err}
     if k == 0:
         note = f"faster than the frames show (τ < {frame_interval_s / 2:.2g} s)"
-        return Relaxation(nan, nan, amp, final, settle, noise, note)
+        return Relaxation(nan, nan, amp, final, settle, noise, note, **fitted)
     if k == _GRID - 1 or tau > span:
-        return Relaxation(tau, tau_err, amp, final, settle, noise, "not settled in the segment")
+        note = "not settled in the segment"
+        return Relaxation(tau, tau_err, amp, final, settle, noise, note, **fitted)
     note = ""
     if noise > 0 and math.sqrt(var) > NOT_EXPONENTIAL_RATIO * noise:
         note = f"not exponential (residuals {math.sqrt(var) / noise:.2g} times the frame noise)"
-    return Relaxation(tau, tau_err, amp, final, settle, noise, note)
+    return Relaxation(tau, tau_err, amp, final, settle, noise, note, **fitted)
 
 
 def segment_relaxation(frames: pd.DataFrame, recording: Recording) -> Relaxation | None:
@@ -197,7 +217,8 @@ def segment_relaxation(frames: pd.DataFrame, recording: Recording) -> Relaxation
     # the step precedes the video: the approach's tail is fitted from what is seen (it decides
     # when the frames are steady), but τ is not measured (its start is not seen)
     note = UNSEEN_STEP_NOTE + (f"; {relax.note}" if relax.note else "")
-    return replace(relax, tau_s=math.nan, tau_err_s=math.nan, note=note, exponential=relax.good)
+    good = relax.good
+    return replace(relax, tau_s=math.nan, tau_err_s=math.nan, note=note, exponential=good)
 
 
 def run_frame_columns(frames: pd.DataFrame, recording: Recording) -> pd.DataFrame:

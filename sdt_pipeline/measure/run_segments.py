@@ -6,9 +6,13 @@ its own (a segment is a :class:`~sdt_pipeline.recordings.Recording` slice);
 :func:`add_run_columns` adds :data:`RUN_RPM_COLUMNS` to them. A segment whose logged rpm
 wanders by more than :data:`RPM_WANDER_REL` is flagged ``rpm_wander``. With ``[sample]``
 thermal coefficients, ``delta_rho_kg_m3`` is Δρ at the segment's temperature, and a drop's Γ of
-the segment follows it (Γ ∝ Δρ at a given shape and ω). :func:`run_notes` says what a run's
-table shows beyond the speeds' flags: a temperature that varies by more than
-:data:`TEMPERATURE_RANGE_C` over the run, and the relaxations that could not be measured.
+the segment follows it (Γ ∝ Δρ at a given shape and ω). The steady frames after a step still
+carry the fitted approach's last remaining change (the steady rule lets a settling frame in at
+1 % of the step, many times the median's error): the segment's ``aspect_ratio`` is corrected
+by it (``aspect_ratio_settle_corr``, its error added to ``aspect_ratio_err``).
+:func:`run_notes` says what a run's table shows beyond the speeds' flags: a temperature that
+varies by more than :data:`TEMPERATURE_RANGE_C` over the run, and the relaxations that could
+not be measured.
 """
 
 from __future__ import annotations
@@ -47,6 +51,8 @@ RUN_RPM_COLUMNS = [
     "relaxation_time_s",
     "relaxation_time_err_s",
     "relaxation_note",
+    "aspect_ratio_settle_corr",
+    "aspect_ratio_settle_corr_err",
 ]
 _GAMMA_COLUMNS = (
     "Gamma_mN_m",
@@ -65,6 +71,7 @@ def _row(frames: pd.DataFrame, rec: Recording, experiment: Experiment) -> dict:
     if experiment.thermal is not None and math.isfinite(temp):
         drho = experiment.thermal.delta_rho_kg_m3(drho, temp)
     relax = segment_relaxation(frames, rec)
+    shift, shift_err = _settle_correction(frames, rec, relax)
     return {
         "segment": seg.index,
         "start_s": seg.start_s,
@@ -75,7 +82,25 @@ def _row(frames: pd.DataFrame, rec: Recording, experiment: Experiment) -> dict:
         "relaxation_time_s": relax.tau_s,
         "relaxation_time_err_s": relax.tau_err_s,
         "relaxation_note": relax.note,
+        "aspect_ratio_settle_corr": shift,
+        "aspect_ratio_settle_corr_err": shift_err,
     }
+
+
+def _settle_correction(frames: pd.DataFrame, rec: Recording, relax) -> tuple[float, float]:
+    """What the fitted approach's remaining change moves the steady frames' median aspect
+    ratio by (to add to it), and its 1-sigma error (the remaining changes' errors are one
+    error, common to the frames: their mean)."""
+    if relax is None or frames.empty or not {"steady", "usable"} <= set(frames.columns):
+        return 0.0, 0.0
+    y = frames["aspect_ratio"].to_numpy(float)
+    used = frames["usable"].to_numpy(bool) & frames["steady"].to_numpy(bool) & np.isfinite(y)
+    if not used.any():
+        return 0.0, 0.0
+    t = frames["time_s"].to_numpy(float)[used] - rec.run.segment.start_s
+    off, off_err = relax.remaining(t)
+    shift = float(np.median(y[used] - off) - np.median(y[used]))
+    return shift, float(np.mean(off_err))
 
 
 def add_run_columns(
@@ -119,6 +144,11 @@ def add_run_columns(
     for col in _GAMMA_COLUMNS:
         if col in out.columns:
             out[col] = out[col].to_numpy(float) * scale
+    # the steady frames' aspect ratio freed of the approach's remaining change (its error in)
+    corr = extra["aspect_ratio_settle_corr"].fillna(0.0).to_numpy(float)
+    corr_err = extra["aspect_ratio_settle_corr_err"].fillna(0.0).to_numpy(float)
+    out["aspect_ratio"] = out["aspect_ratio"].to_numpy(float) + corr
+    out["aspect_ratio_err"] = np.hypot(out["aspect_ratio_err"].to_numpy(float), corr_err)
     wander = extra["rpm_spread_rel"].to_numpy(float) > RPM_WANDER_REL
     out["flags"] = [
         flags.join([*flags.split(cell), "rpm_wander"]) if w else cell
