@@ -96,6 +96,19 @@ def test_relaxation_fit_recovers_tau_and_says_when_none():
     assert line.note  # a straight drift is no settled exponential approach
 
 
+def test_relaxation_tail_of_a_step_before_the_frames_and_its_remaining_change():
+    """The frames begin 2.5 τ after the step: the tail is still fitted, settles, and its
+    remaining change at the frames' times is that of the truth within its error."""
+    rng = np.random.default_rng(4)
+    t = np.arange(5.0, 20.0, 0.5)
+    true_off = -0.5 * np.exp(-t / 2.0)
+    relax = fit_relaxation(t, 2.0 + true_off + 1e-3 * rng.normal(size=t.size), frame_interval_s=0.5)
+    assert relax.good and abs(relax.fit_tau_s / 2.0 - 1) < 0.1
+    off, err = relax.remaining(t)
+    assert np.all(np.abs(off - true_off) <= 3 * err + 1e-4)
+    assert 5.0 < relax.settle_s < 12.0
+
+
 # --- settings and bad input --------------------------------------------------------------
 
 _OPTICS = "[optics]\npixel_size_um = 4.6\nrefractive_index = 1.333\nfps = 2.0\n"
@@ -225,6 +238,26 @@ def test_missing_log_column_is_a_problem_naming_the_log(tmp_path):
     assert "run_log.csv: no rpm column" in str(problem) and "[log] rpm_column" in str(problem)
 
 
+@pytest.mark.parametrize(
+    ("log", "message"),
+    [
+        ("time_s,rpm\n0,3000\n2,3000\n1,3000\n", "times not increasing"),
+        ("time_s,motor\n0,1\n1,1\n", "no rpm column"),
+        (_log(5), "covers 0 to 5 s but the video spans"),
+    ],
+)
+def test_bad_log_is_the_samples_one_error(tmp_path, capsys, log, message):
+    """A run whose only recording has a bad log: the sample fails with the log's error (exit
+    1, its row in summary.csv), not a usage error saying no recording has an rpm."""
+    folder = _run_folder(tmp_path, '"run.tif" = {rpm_log = "run_log.csv"}', log=log)
+    code = analyze_main([str(folder), "--out", str(tmp_path / "out"), "--quiet"])
+    err = capsys.readouterr().err
+    assert code == 1 and "no recording with a known rpm" not in err and message in err
+    (row,) = pd.read_csv(tmp_path / "out" / "summary.csv").to_dict("records")
+    assert row["status"] == "failed" and "run_log.csv" in row["message"]
+    assert message in row["message"] and err.count(message) == 1
+
+
 # --- end to end --------------------------------------------------------------------------
 
 
@@ -266,6 +299,8 @@ def _check_run(truth, frames, table, out, *, n_steps: int) -> None:
         assert abs(row["rpm"] / seg["rpm"] - 1) < 5e-3
         if seg["aspect_ratio"] >= 1.1:
             assert abs(row["aspect_ratio"] / seg["aspect_ratio"] - 1) < 5e-3
+        # a segment whose step precedes the video is judged by its shape's tail too
+        assert "not_equilibrated" not in str(row["flags"]), (seg["start_s"], row["flags"])
         if seg["step_in_video"]:
             assert abs(row["relaxation_time_s"] / tau - 1) < 0.2
             t = frames["time_s"] - seg["start_s"]
@@ -295,6 +330,30 @@ def test_drop_run_against_truth(tmp_path):
     fit = json.loads((out / "fit.json").read_text())
     assert any("temperature varies" in w["text"] for w in fit["sample_warnings"])
     assert table.sort_values("start_s")["temperature_C"].is_monotonic_increasing
+
+
+def test_run_step_before_the_video_and_l_over_d_within_its_error(tmp_path):
+    """The new-user render (brightfield, τ = 2 s, the video from 2.5 τ after the first step):
+    the first segment is judged by its shape's tail (equilibrated, the drop plain fitted), and
+    each segment's L/D, freed of the approach's remaining change, is within 2.5 of its error
+    of the truth (it was 3 to 6 below)."""
+    truth, _, table, out = _render_and_analyse(
+        tmp_path, schedule=[(0.0, 11000.0), (15.0, 14000.0)], tau_s=2.0, n_frames=50,
+        start_s=5.0, frame_shape=(200, 200), capillary_um=600.0,
+        sample=DropSample(3e-4, 150.0, 730.0, 998.0), imaging="brightfield", seed=5,
+    )  # fmt: skip
+    table = table.sort_values("start_s").reset_index(drop=True)
+    for seg, (_, row) in zip(truth["recordings"], table.iterrows(), strict=True):
+        z = (row["aspect_ratio"] - seg["aspect_ratio"]) / row["aspect_ratio_err"]
+        assert abs(z) < 2.5, (seg["start_s"], row["aspect_ratio"], seg["aspect_ratio"], z)
+        assert "not_equilibrated" not in str(row["flags"])
+        assert row["aspect_ratio_settle_corr"] != 0.0
+    assert "not in the video" in table.loc[0, "relaxation_note"]
+    (summary,) = pd.read_csv(out.parent / "summary.csv").to_dict("records")
+    assert summary["status"] == "fitted", summary["message"]
+    checks = json.loads((out / "fit.json").read_text())
+    text = json.dumps(checks, ensure_ascii=False)
+    assert "times unknown" not in text and "dynamic tension" not in text
 
 
 @pytest.mark.slow
