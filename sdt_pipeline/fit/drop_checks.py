@@ -304,9 +304,9 @@ def _equilibrium_check(ev: DropEvidence) -> Check:
     if ev.not_equilibrated:
         status = "warning"
         parts.append(
-            f"No equilibrium in {', '.join(ev.not_equilibrated)} (left out): the shape did "
-            "not settle after the step (a run's segment) or Γ reached no plateau (the tension "
-            "still relaxing: dynamic tension); wait longer at each speed."
+            f"No equilibrium in {', '.join(ev.not_equilibrated)} (left out): Γ never reached "
+            "a plateau (the tension still relaxing: dynamic tension) or, in a run's segment, "
+            "the shape did not settle after the step; wait longer at each speed."
         )
     t = ev.time_trend
     if t is None:
