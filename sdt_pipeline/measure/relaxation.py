@@ -22,7 +22,10 @@ shape that relaxes: a drop's Γ, whose relative change is several times that of 
 deformations, would settle later for the same shape), else the recording's own rule holds;
 never before ``t0``. A drop's segment whose shape approached its new value exponentially and
 settled counts as equilibrated (its shape no longer changes; the tension's drift test would
-read the approach's last 1 % as a drift), one whose shape did not settle does not.
+read the approach's last 1 % as a drift), one whose shape did not settle does not; one whose
+shape does not change over its frames (no relaxation seen) is at its value: steady and
+equilibrated. A segment whose step precedes the video is judged the same way, from the tail of
+the approach its frames show (:func:`segment_relaxation`; its τ is not reported).
 """
 
 from __future__ import annotations
