@@ -22,13 +22,16 @@ shape that relaxes: a drop's Γ, whose relative change is several times that of 
 deformations, would settle later for the same shape), else the recording's own rule holds;
 never before ``t0``. A drop's segment whose shape approached its new value exponentially and
 settled counts as equilibrated (its shape no longer changes; the tension's drift test would
-read the approach's last 1 % as a drift), one whose shape did not settle does not.
+read the approach's last 1 % as a drift), one whose shape did not settle does not; one whose
+shape does not change over its frames (no relaxation seen) is at its value: steady and
+equilibrated. A segment whose step precedes the video is judged the same way, from the tail of
+the approach its frames show (:func:`segment_relaxation`; its τ is not reported).
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 import pandas as pd
@@ -43,6 +46,7 @@ __all__ = [
     "SETTLE_NSIGMA",
     "SETTLE_REL",
     "SETTLE_STEP",
+    "UNSEEN_STEP_NOTE",
     "Relaxation",
     "fit_relaxation",
     "run_frame_columns",
@@ -54,6 +58,8 @@ NOT_EXPONENTIAL_RATIO = 2.5
 SETTLE_REL, SETTLE_NSIGMA, SETTLE_STEP = 2e-3, 2.0, 0.01
 #: Columns a run's frames get (beside the recording's own).
 RUN_FRAME_COLUMNS = ["segment", "time_s", "rpm_log", "temperature_C"]
+#: The relaxation note of a segment whose step precedes the video.
+UNSEEN_STEP_NOTE = "the step into it is not in the video"
 _GRID = 96
 _MIN_POINTS = 6
 
@@ -74,6 +80,12 @@ class Relaxation:
         The frames' noise of ``y`` (second differences).
     note : str
         Why no ``τ``, or what is wrong with it ("" when it is a good exponential).
+    exponential : bool or None
+        Set for a step before the video: its tail's fit was a good exponential that settled
+        (None: read it from ``note``).
+    fit_tau_s, fit_tau_err_s, amplitude_err : float
+        The fitted approach's τ and its error (also where ``tau_s`` is not reported: a step
+        before the video) and ``A``'s 1-sigma error (nan when not fitted).
     """
 
     tau_s: float
@@ -83,6 +95,32 @@ class Relaxation:
     settle_s: float
     noise: float
     note: str = ""
+    exponential: bool | None = None
+    fit_tau_s: float = math.nan
+    fit_tau_err_s: float = math.nan
+    amplitude_err: float = math.nan
+
+    @property
+    def good(self) -> bool:
+        """A good exponential approach that settled in the segment."""
+        return self.note == "" if self.exponential is None else self.exponential
+
+    def remaining(self, time_s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The fitted approach's remaining change ``A exp(−t/τ)`` at ``time_s`` after the step,
+        and its 1-sigma error (from ``A``'s and τ's); zeros unless :attr:`good`."""
+        t = np.asarray(time_s, float)
+        if not (self.good and math.isfinite(self.amplitude) and math.isfinite(self.fit_tau_s)):
+            return np.zeros_like(t), np.zeros_like(t)
+        tau = self.fit_tau_s
+        off = self.amplitude * np.exp(-t / tau)
+        rel_a = self.amplitude_err / abs(self.amplitude) if self.amplitude else 0.0
+        rel_tau = self.fit_tau_err_s / tau if math.isfinite(self.fit_tau_err_s) else 0.0
+        return off, np.abs(off) * np.hypot(rel_a, t / tau * rel_tau)
+
+    @property
+    def flat(self) -> bool:
+        """No change of the shape seen over the segment's frames (it is at its value)."""
+        return self.note.endswith("no relaxation seen")
 
 
 def _linear(t: np.ndarray, y: np.ndarray, tau: float) -> tuple[float, float, float]:
@@ -154,15 +192,17 @@ def fit_relaxation(time_s: np.ndarray, value: np.ndarray, *, frame_interval_s: f
     settle = tau * math.log(abs(amp) / floor) if abs(amp) > floor > 0 else 0.0
     if not abs(amp) > RELAX_MIN_Z * amp_err:
         return Relaxation(nan, nan, nan, final, 0.0, noise, "no relaxation seen")
+    fitted = {"fit_tau_s": tau, "fit_tau_err_s": tau_err, "amplitude_err": amp_err}
     if k == 0:
         note = f"faster than the frames show (τ < {frame_interval_s / 2:.2g} s)"
-        return Relaxation(nan, nan, amp, final, settle, noise, note)
+        return Relaxation(nan, nan, amp, final, settle, noise, note, **fitted)
     if k == _GRID - 1 or tau > span:
-        return Relaxation(tau, tau_err, amp, final, settle, noise, "not settled in the segment")
+        note = "not settled in the segment"
+        return Relaxation(tau, tau_err, amp, final, settle, noise, note, **fitted)
     note = ""
     if noise > 0 and math.sqrt(var) > NOT_EXPONENTIAL_RATIO * noise:
         note = f"not exponential (residuals {math.sqrt(var) / noise:.2g} times the frame noise)"
-    return Relaxation(tau, tau_err, amp, final, settle, noise, note)
+    return Relaxation(tau, tau_err, amp, final, settle, noise, note, **fitted)
 
 
 def segment_relaxation(frames: pd.DataFrame, recording: Recording) -> Relaxation | None:
@@ -171,13 +211,17 @@ def segment_relaxation(frames: pd.DataFrame, recording: Recording) -> Relaxation
     piece = recording.run
     if piece is None:
         return None
-    if not piece.step_seen:
-        nan = math.nan
-        return Relaxation(nan, nan, nan, nan, 0.0, nan, "the step into it is not in the video")
     t = piece.times_s(frames["frame"].to_numpy(float)) - piece.segment.start_s
     y = frames["aspect_ratio"].to_numpy(float)
     good = frames["usable"].to_numpy(bool) & np.isfinite(y) & (t >= 0)
-    return fit_relaxation(t[good], y[good], frame_interval_s=1.0 / piece.fps)
+    relax = fit_relaxation(t[good], y[good], frame_interval_s=1.0 / piece.fps)
+    if piece.step_seen:
+        return relax
+    # the step precedes the video: the approach's tail is fitted from what is seen (it decides
+    # when the frames are steady), but τ is not measured (its start is not seen)
+    note = UNSEEN_STEP_NOTE + (f"; {relax.note}" if relax.note else "")
+    good = relax.good
+    return replace(relax, tau_s=math.nan, tau_err_s=math.nan, note=note, exponential=good)
 
 
 def run_frame_columns(frames: pd.DataFrame, recording: Recording) -> pd.DataFrame:
@@ -198,12 +242,17 @@ def run_frame_columns(frames: pd.DataFrame, recording: Recording) -> pd.DataFram
     if relax is not None and math.isfinite(relax.amplitude):
         settled = t >= piece.segment.start_s + relax.settle_s
         out["steady"] = out["usable"].to_numpy(bool) & settled
-        if "equilibrated" in out.columns and relax.note != "not settled in the segment":
+        if "equilibrated" in out.columns and not relax.note.endswith("not settled in the segment"):
             # a drop: a good exponential approach that settled is the equilibrium; else its
             # tension's plateau rule decides
-            out["equilibrated"] = out["equilibrated"].to_numpy(bool) | (relax.note == "")
+            out["equilibrated"] = out["equilibrated"].to_numpy(bool) | relax.good
         elif "equilibrated" in out.columns:
             out["equilibrated"] = False
+    elif relax is not None and relax.flat:
+        # the shape does not change over the segment: every usable frame at its speed is steady
+        out["steady"] = out["usable"].to_numpy(bool) & after
+        if "equilibrated" in out.columns:
+            out["equilibrated"] = True
     else:
         out["steady"] = out["steady"].to_numpy(bool) & after
     return out
