@@ -142,7 +142,6 @@ FLAGS: tuple[Flag, ...] = (
         "outlier",
         "a steady frame far from the rest of its speed (robust σ: a frame from another speed, "
         "a bad shape): not used",
-        kinds=BEAD,
         excludes_frame=BOTH,  # set on a bead's frames only (a drop has its plateau rule)
     ),
     # a liquid drop's frames (sdt_pipeline.measure.drop_frame)

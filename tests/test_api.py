@@ -77,7 +77,7 @@ def test_analysis_gives_what_sdt_analyze_gives(analysis, full_run):
     code, out = full_run
     assert code == 0
     summary = analysis.summary
-    assert list(summary["bead"]) == ["B1", "B2", "D1"] and len(analysis) == 3
+    assert list(summary["bead"]) == ["B1", "B2", "D1", "R1"] and len(analysis) == 4
     assert set(summary["status"]) == {"fitted"} and analysis.strictly_fitted
     for name in ("B1", "D1"):
         sample = analysis[name]
@@ -130,7 +130,7 @@ def test_plot_helpers_return_figures(analysis):
 def test_load_reads_an_earlier_run(analysis, full_run):
     _, out = full_run
     loaded = sdt_pipeline.Analysis.load(out)
-    assert loaded.run is None and list(loaded) == ["B1", "B2", "D1"]
+    assert loaded.run is None and list(loaded) == ["B1", "B2", "D1", "R1"]
     assert loaded["B2"].fit["G0_Pa"] == analysis["B2"].fit["G0_Pa"]
     with pytest.raises(ConfigError, match="no summary here"):
         sdt_pipeline.Analysis.load(out / "B1")
