@@ -139,8 +139,8 @@ def test_watch_fed_frame_by_frame_ends_as_the_batch_run(tmp_path):
     assert code == 0, stderr
     delays = _delays(arrivals, rows)
     assert len(delays) == len(arrivals) == 30
-    assert float(np.median(delays)) <= 5.0, delays
-    # rows appeared while frames still arrived
+    # how soon a row follows its frame is the benchmark's (bench_watch.py) and the slow bar
+    # test's figure, not a unit test's: here, rows appeared while frames still arrived
     assert min(rows.values()) < max(arrivals.values())
     _same_results(out / video.name, _batch(video, tmp_path / "batch"))
     assert not (out / "INCOMPLETE").exists()
