@@ -91,10 +91,10 @@ def test_analysis_gives_what_sdt_analyze_gives(analysis, full_run):
         assert sample.report_path.is_file()
     assert analysis["B1"].fit["G0_Pa"] == json.loads((out / "B1" / "fit.json").read_text())["G0_Pa"]
     assert analysis["B1"].kind == "bead" and analysis["D1"].is_drop
-    assert repr(analysis).endswith("B1: fitted, B2: fitted, D1: fitted)")
+    assert repr(analysis).endswith("B1: fitted, B2: fitted, D1: fitted, R1: fitted)")
     assert repr(analysis["D1"]) == "SampleResult('D1', drop, fitted)"
     assert {w["severity"] for w in analysis["B1"].warnings} == {"info"}  # plain fitted
-    with pytest.raises(KeyError, match="samples: B1, B2, D1"):
+    with pytest.raises(KeyError, match="samples: B1, B2, D1, R1"):
         analysis["B9"]
 
 
