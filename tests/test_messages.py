@@ -110,3 +110,11 @@ def test_densities_in_g_cm3_fail_the_bead_and_the_drop_naming_the_key(tmp_path, 
     assert "rho_drop_kg_m3 = 0.73: g/cm³? 0.73 g/cm³ = 730 kg/m³" in summary.loc["D1", "message"]
     err = capsys.readouterr().err
     assert "write rho_bead_kg_m3 = 997" in err and "write rho_drop_kg_m3 = 730" in err
+
+
+def test_listing_names_a_settings_file_that_does_not_load(tmp_path):
+    """``--list`` names the settings file whose TOML is broken, not "settings: none"."""
+    folder = copy_bead(tmp_path / "B1", ("6000",), edit=lambda t: t + "this is = = not toml\n")
+    lines = describe_run(folder).lines()
+    assert lines[0].endswith(f"(settings: {folder / 'experiment.toml'})")
+    assert "not valid TOML" in lines[1]

@@ -36,7 +36,7 @@ from sdt_pipeline.config.settings import (
 from sdt_pipeline.errors import ConfigError
 from solver.laws import LAWS
 
-__all__ = ["declared_kind", "load_experiment"]
+__all__ = ["declared_kind", "load_experiment", "settings_files"]
 
 _OPTICS_KEYS = {
     "pixel_size_um",
@@ -135,11 +135,17 @@ def _check_unknown(entries, table: str, allowed: set[str]) -> None:
             )
 
 
-def _settings_files(
+def settings_files(
     bead_dir: Path, top_dir: str | Path | None, shared_file: str | Path | None
 ) -> list[Path]:
     """The settings files to read for ``bead_dir``, the shared one first (see
-    :func:`load_experiment`)."""
+    :func:`load_experiment`).
+
+    Raises
+    ------
+    ConfigError
+        When the bead has none, or a named shared file is missing.
+    """
     own = bead_dir / CONFIG_NAME
     if top_dir is not None and shared_file is not None:
         raise ValueError("load_experiment: give top_dir or shared_file, not both")
@@ -397,7 +403,7 @@ def declared_kind(
     read even when the settings are otherwise wrong; None when the files cannot be read or
     the kind is not one of :data:`SAMPLE_KINDS` (arguments as :func:`load_experiment`)."""
     try:
-        paths = _settings_files(Path(bead_dir), top_dir, shared_file)
+        paths = settings_files(Path(bead_dir), top_dir, shared_file)
         merged = _merge([(p, _read_toml(p)) for p in paths])
         return _kind(merged["sample"])
     except (ConfigError, ValueError):
@@ -437,7 +443,7 @@ def load_experiment(
     ValueError
         Both ``top_dir`` and ``shared_file`` given.
     """
-    paths = _settings_files(Path(bead_dir), top_dir, shared_file)
+    paths = settings_files(Path(bead_dir), top_dir, shared_file)
     merged = _merge([(p, _read_toml(p)) for p in paths])
     optics = _optics(merged["optics"], paths)
     kind = _kind(merged["sample"])

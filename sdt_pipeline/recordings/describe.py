@@ -11,6 +11,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from sdt_pipeline.config import load_experiment
+from sdt_pipeline.config.load import settings_files
 from sdt_pipeline.errors import SDTError
 from sdt_pipeline.recordings.discover import duplicate_rpms, find_beads, scan_recordings
 from sdt_pipeline.recordings.formats import TIFF_SUFFIXES, VIDEO_SUFFIXES
@@ -167,8 +168,9 @@ def _bead_listing(
         top = video_dir if shared_file is None else None
         experiment = load_experiment(bead_dir, top, shared_file=shared_file)
         scan = scan_recordings(bead_dir, experiment)
-    except SDTError as exc:
-        return BeadListing(name, bead_dir, (), (), (), (), (), error=str(exc))
+    except SDTError as exc:  # the files are still named, whatever fails to load in them
+        return BeadListing(name, bead_dir, _files_named(bead_dir, top, shared_file), (), (), (), (),
+                           error=str(exc))  # fmt: skip
     kept = [r for r in scan.recordings if not _inside(r.path, out_dir)]
     recordings = tuple(
         RecordingListing(r.name, r.path, r.rpm, r.rpm_source, *_frame_count(r)) for r in kept
@@ -189,6 +191,13 @@ def _bead_listing(
         error=None if kept else f"{bead_dir}: no recording with a known rpm",
         unmatched=tuple(u.message for u in scan.unmatched),
     )
+
+
+def _files_named(bead_dir: Path, top: Path | None, shared_file: Path | None) -> tuple[Path, ...]:
+    try:
+        return tuple(settings_files(bead_dir, top, shared_file))
+    except (SDTError, ValueError):
+        return ()
 
 
 def describe_run(
