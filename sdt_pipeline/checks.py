@@ -154,17 +154,17 @@ def check_long_axis(rpm_df: pd.DataFrame, experiment: Experiment) -> list[Findin
         other = {"horizontal": "vertical", "vertical": "horizontal"}.get(optics.axis)
         advice = f"set it to '{other}' (or 'auto')" if other else "set it explicitly"
         message = (
-            f"[optics] axis = '{optics.axis}' runs across the bead: its aspect ratio falls from "
+            f"[optics] axis = '{optics.axis}' runs across the sample: its aspect ratio falls from "
             f"{low['aspect_ratio']:.3g} at {low['rpm']:g} rpm to {high['aspect_ratio']:.3g} at "
-            f"{high['rpm']:g} rpm, below 1, while a spinning bead lengthens along the capillary; "
-            f"{advice}"
+            f"{high['rpm']:g} rpm, below 1, while a spinning bead or drop lengthens along the "
+            f"capillary; {advice}"
         )
         return [Finding("long_axis", severity, message, ("optics.axis",))]
     worst = rows.iloc[int(np.argmin(d))]
     needed = optics.refractive_index / float(worst["aspect_ratio"])
     message = (
-        f"aspect ratio {worst['aspect_ratio']:.4g} < 1 at {_label(worst)}: a spinning bead is "
-        f"never shorter along the capillary than across it; the width is divided by [optics] "
+        f"aspect ratio {worst['aspect_ratio']:.4g} < 1 at {_label(worst)}: a spinning bead or drop "
+        f"is never shorter along the capillary than across it; the width is divided by [optics] "
         f"refractive_index = {optics.refractive_index:g}, which would have to be at least "
         f"{needed:.3g} (Fomblin Y: 1.299), or [optics] axis = '{optics.axis}' is wrong"
     )

@@ -211,7 +211,7 @@ def test_axis_across_the_bead_fails_naming_the_axis(tmp_path):
         findings_of(tmp_path, setting(r"^axis = .*$", 'axis = "vertical"')), "long_axis", "failure"
     )
     assert f.keys == ("optics.axis",)
-    assert "[optics] axis = 'vertical' runs across the bead" in f.message
+    assert "[optics] axis = 'vertical' runs across the sample" in f.message
     assert "set it to 'horizontal'" in f.message
 
 
