@@ -166,6 +166,24 @@ class SampleResult:
         return sorted(folder.iterdir()) if folder.is_dir() else []
 
     @property
+    def windows(self) -> pd.DataFrame | None:
+        """G0(t), Γ(t) per time window of a bead fitted at one speed by the contour method
+        (``contour_windows.csv``; None without one)."""
+        path = self.folder / "contour_windows.csv"
+        return pd.read_csv(path) if path.is_file() else None
+
+    def plot_G0_time(self) -> Figure:
+        """G0 and Γ per time window against time, with the fitted trend (a bead at one speed,
+        ``--method contour``)."""
+        from sdt_pipeline.figures import default_style
+        from sdt_pipeline.report_contour import plot_windows
+
+        if self.windows is None:
+            raise ConfigError(f"{self.name}: no contour_windows.csv (one speed, --method contour)")
+        with default_style():
+            return plot_windows(self.windows)
+
+    @property
     def is_drop(self) -> bool:
         """Whether the sample is a liquid drop."""
         return self.kind == "drop"

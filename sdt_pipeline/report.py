@@ -62,6 +62,7 @@ BEAD_FIGURES = {
     "collapse": "d against a(β)√α + b(β) at the fitted G0, Γ",
     "laws": "every elastic law's fit (when the laws were compared)",
     "offset_R0": "offset from the axis and R0 against ω",
+    "G0_time": "G0 and Γ per time window against time (one speed, contour method)",
 }
 
 
@@ -104,6 +105,8 @@ class BeadReport:
         (the comparison in words).
     frames : DataFrame or None
         The frame table; a run's is drawn on one time axis (:mod:`sdt_pipeline.report_run`).
+    windows : DataFrame or None
+        G0(t), Γ(t) per time window (``contour_windows.csv``, :mod:`sdt_pipeline.report_contour`).
     """
 
     bead: str
@@ -121,6 +124,7 @@ class BeadReport:
     law_curves: Sequence[LawCurve] = ()
     law_verdict: str = ""
     frames: pd.DataFrame | None = None
+    windows: pd.DataFrame | None = None
 
 
 def fit_headline(result: FitResult) -> tuple[tuple[str, str], ...]:
@@ -221,6 +225,10 @@ def bead_figures(report: BeadReport) -> dict[str, Figure]:
     if report.law_curves:
         figures["laws"] = plot_laws(m, report.law_curves)
     figures["offset_R0"] = plot_offset_R0(m, report.model)
+    if report.windows is not None and len(report.windows):
+        from sdt_pipeline.report_contour import plot_windows  # imports the fit: only here
+
+        figures["G0_time"] = plot_windows(report.windows)
     return figures
 
 
@@ -267,6 +275,10 @@ def _sections(report: BeadReport, pngs: Mapping[str, bytes]) -> list[str]:
         parts.append("<h2>Position and size checks</h2>")
         parts.append(img(pngs["offset_R0"], BEAD_FIGURES["offset_R0"]))
         parts.append(run_section_html(report.frames, m))
+        if report.windows is not None:
+            from sdt_pipeline.report_contour import windows_html
+
+            parts.append(windows_html(report.windows, pngs))
         parts.append("<h2>Measurements (one row per rotation speed)</h2>")
         parts.append(measurements_table(m))
     if report.overlays:

@@ -12,6 +12,7 @@ from typing import NoReturn
 
 import numpy as np
 
+from sdt_pipeline.cli import _synth_gel as gel
 from sdt_pipeline.cli._common import EXIT_OK, exit_process, law_param, make_parser, run
 from sdt_pipeline.cli._synth_run import add_run_arguments, print_run_summary, synthesize_run
 from sdt_pipeline.synth import (
@@ -65,7 +66,7 @@ def build_parser() -> argparse.ArgumentParser:
     """The argument parser of ``sdt-synth``."""
     p = make_parser(PROG, "Render synthetic SDT recordings of a bead with known G0 and Gamma.")
     p.formatter_class = argparse.RawDescriptionHelpFormatter
-    p.epilog = EPILOG
+    p.epilog = EPILOG + gel.GEL_EPILOG
     p.add_argument("out_dir", metavar="OUT_DIR", type=Path, help="video_dir to write into")
     p.add_argument(
         "--kind", choices=("bead", "drop"), default="bead", help="an elastic bead or a liquid drop"
@@ -76,6 +77,7 @@ def build_parser() -> argparse.ArgumentParser:
     _add_recording_arguments(p.add_argument_group("recordings"))
     _add_camera_arguments(p.add_argument_group("optics and camera (before binning)"))
     add_run_arguments(p.add_argument_group("a run: one recording with speed steps (--kind drop)"))
+    gel.add_gel_arguments(p.add_argument_group("a gel whose G0 changes: one recording, one speed"))
     return p
 
 
@@ -343,6 +345,7 @@ def _drop_main(args: argparse.Namespace, settings: RenderSettings) -> int:
         ("--shapes", args.shapes),
         ("--transient", args.transient),
         ("--viscosity-Pa-s", args.viscosity_Pa_s),
+        ("--G0-final-Pa", args.G0_final_Pa),
     )
     given = [flag for flag, value in bead_only if value is not None]
     if given:
@@ -424,6 +427,10 @@ def _main(argv: Sequence[str] | None) -> int:
     settings = _render_settings(args)
     if args.kind == "drop":
         return _drop_main(args, settings)
+    if args.G0_final_Pa is not None:  # a gel whose modulus changes
+        with _removed_on_failure(args.out_dir, args.name or "G1"):
+            gel.print_gel_summary(gel.synthesize_gel_bead(args, settings))
+        return EXIT_OK
     drop_only = (("--radius-um", args.radius_um), ("--rho-drop", args.rho_drop))
     drop_only += (("--Gamma-final-mN-m", args.Gamma_final_mN_m), ("--fps", args.fps))
     given = [flag for flag, value in drop_only if value is not None]

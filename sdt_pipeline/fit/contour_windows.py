@@ -3,10 +3,12 @@
 One speed's outline fixes G0 and Gamma, so a long recording at a fixed speed gives them per
 time window: the modulus of a gel that is still setting, swelling or degrading. Each window of
 :data:`WINDOW_FRAMES` consecutive frames (the last one takes the remainder when it is at least
-half a window) is fitted alone (:func:`~sdt_pipeline.fit.contour.fit_outlines`); its errors
-are the parts that differ between windows (statistical, edge offset, shape misfit); the common
-scale errors (rpm, delta_rho, pixel size) move every window alike and are left out, so a trend
-is seen against the right errors. A window whose fit fails says why in its row.
+half a window) is fitted alone (:func:`~sdt_pipeline.fit.contour.fit_outlines`); its error
+(``G0_err_Pa``) holds the statistical part, the edge offset and the shape misfit; the common
+scale errors (rpm, delta_rho, pixel size) move every window alike and are left out. The edge
+offset of one camera is much the same in every window, so the trend (:func:`window_trend`) is
+fitted with the statistical errors alone (``G0_stat_err_Pa``), or the windows' scatter.
+A window whose fit fails says why in its row.
 """
 
 from __future__ import annotations
@@ -16,11 +18,20 @@ from collections.abc import Sequence
 
 import numpy as np
 import pandas as pd
+from scipy import stats
 
 from sdt_pipeline.errors import FitError
 from sdt_pipeline.fit.contour import MISFIT_SYS_PER_PX, SpeedOutlines, fit_outlines
 
-__all__ = ["WINDOW_COLUMNS", "WINDOW_FRAMES", "fit_windows"]
+__all__ = [
+    "SCATTER_DOF",
+    "TREND_NSIGMA",
+    "WINDOW_COLUMNS",
+    "WINDOW_FRAMES",
+    "fit_windows",
+    "trend_text",
+    "window_trend",
+]
 
 #: Frames per time window.
 WINDOW_FRAMES = 8
@@ -33,8 +44,10 @@ WINDOW_COLUMNS = [
     "n_frames",
     "G0_Pa",
     "G0_err_Pa",
+    "G0_stat_err_Pa",
     "Gamma_mN_m",
     "Gamma_err_mN_m",
+    "Gamma_stat_err_mN_m",
     "beta",
     "misfit_px",
     "message",
@@ -102,16 +115,95 @@ def fit_windows(
             continue
         g = np.array([1.0, 1.0 / max(fit.beta, 1e-12), 1.0])
         shape = MISFIT_SYS_PER_PX * float(fit.misfit_px[0])
-        rel_G0 = math.hypot(math.sqrt(fit.cov[0, 0]), fit.sys["edge"][0], shape)
-        rel_Gamma = math.hypot(math.sqrt(g @ fit.cov @ g), g @ fit.sys["edge"], shape)
+        stat_G0, stat_Gamma = math.sqrt(fit.cov[0, 0]), math.sqrt(g @ fit.cov @ g)
+        rel_G0 = math.hypot(stat_G0, fit.sys["edge"][0], shape)
+        rel_Gamma = math.hypot(stat_Gamma, g @ fit.sys["edge"], shape)
         Gamma = fit.beta * fit.G0_Pa * fit.R0_m
         row.update(
             G0_Pa=fit.G0_Pa,
             G0_err_Pa=fit.G0_Pa * rel_G0,
+            G0_stat_err_Pa=fit.G0_Pa * stat_G0,
             Gamma_mN_m=1e3 * Gamma,
             Gamma_err_mN_m=1e3 * Gamma * rel_Gamma,
+            Gamma_stat_err_mN_m=1e3 * Gamma * stat_Gamma,
             beta=fit.beta,
             misfit_px=float(fit.misfit_px[0]),
         )
         rows.append(row)
     return pd.DataFrame(rows, columns=WINDOW_COLUMNS)
+
+
+#: A slope beyond this many of its errors is a trend (below it the report says "no trend").
+TREND_NSIGMA = 3.0
+#: From this many degrees of freedom (windows − 2) on, the windows' scatter about the line
+#: sets the slope's error (up or down); with fewer it only scales the error up.
+SCATTER_DOF = 4
+
+
+def window_trend(table: pd.DataFrame, value: str = "G0_Pa") -> dict:
+    """The straight line through a window table's ``value`` against time, weighted by the
+    windows' statistical errors: its slope per minute (per frame without a time axis) and its
+    error. The windows' statistical errors treat the residual pattern of the outline as noise,
+    but most of it (pixel-locking, the edge model) repeats in every window: with at least
+    :data:`SCATTER_DOF` degrees of freedom the windows' own scatter about the line sets the
+    error (× sqrt(chi²/dof)); with fewer it only scales it up.
+
+    Returns
+    -------
+    dict
+        ``slope`` and ``slope_err`` (``value``'s unit per ``unit``: "min", or "frame"
+        without a frame rate), ``intercept`` (at t = 0), ``chi2``, ``dof``,
+        ``from_scatter`` (the error scaled by the scatter), ``sigma`` (the slope's
+        significance as a Gaussian σ: Student's t when the error is from the scatter),
+        ``n_windows``, ``value``; ``{}``
+        with fewer than 3 fitted windows. The common scale errors (rpm, Δρ, pixel size)
+        are not in it: they scale the slope as they scale G0.
+    """
+    err_col = value.replace("_Pa", "_stat_err_Pa").replace("_mN_m", "_stat_err_mN_m")
+    t = table["t_s"].to_numpy(float) / 60.0
+    unit = "min"
+    if not np.isfinite(t).all():
+        t, unit = 0.5 * (table["first_frame"] + table["last_frame"]).to_numpy(float), "frame"
+    y, e = table[value].to_numpy(float), table[err_col].to_numpy(float)
+    ok = np.isfinite(y) & np.isfinite(e) & (e > 0)
+    if ok.sum() < 3:
+        return {}
+    t, y, w = t[ok], y[ok], 1.0 / e[ok] ** 2
+    t0 = float(np.average(t, weights=w))
+    A = np.column_stack([np.ones_like(t), t - t0])
+    cov = np.linalg.inv(A.T @ (A * w[:, None]))
+    coef = cov @ (A.T @ (w * y))
+    dof = int(ok.sum()) - 2
+    chi2 = float(np.sum(w * (y - A @ coef) ** 2))
+    scatter = chi2 / dof if dof > 0 else 1.0
+    scale = scatter if dof >= SCATTER_DOF else max(1.0, scatter)
+    err = float(math.sqrt(cov[1, 1] * scale))
+    z = abs(float(coef[1])) / err if err > 0 else math.inf
+    # an error from the scatter is itself uncertain: Student's t with dof, as a Gaussian σ
+    p = 2.0 * (stats.t.sf(z, dof) if scale != 1.0 else stats.norm.sf(z))
+    return {
+        "slope": float(coef[1]),
+        "slope_err": err,
+        "sigma": float(stats.norm.isf(p / 2.0)) if p > 0 else math.inf,
+        "unit": unit,
+        "value": value,
+        "intercept": float(coef[0] - coef[1] * t0),
+        "chi2": chi2,
+        "dof": dof,
+        "from_scatter": scale != 1.0,
+        "n_windows": int(ok.sum()),
+    }
+
+
+def trend_text(trend: dict, name: str = "G0", unit: str = "Pa") -> str:
+    """The trend in words: "G0 rises by 1.9 ± 0.1 Pa/min (…σ; chi²/dof …)" or "no trend"."""
+    if not trend:
+        return f"{name}(t): fewer than 3 windows fitted, no trend stated"
+    s, e, per, z = trend["slope"], trend["slope_err"], trend["unit"], trend["sigma"]
+    fit = f"{trend['n_windows']} windows, chi²/dof {trend['chi2']:.3g}/{trend['dof']}"
+    if trend["from_scatter"]:
+        fit += ", error from the windows' scatter"
+    if z < TREND_NSIGMA:
+        return f"{name} shows no trend: {s:+.2g} ± {e:.2g} {unit}/{per} ({z:.1f} σ; {fit})"
+    verb = "rises" if s > 0 else "falls"
+    return f"{name} {verb} by {abs(s):.3g} ± {e:.2g} {unit}/{per} ({z:.1f} σ; {fit})"

@@ -19,6 +19,7 @@ from sdt_pipeline.figures import FIGURES_DIR_NAME, default_style, figure_png, sa
 from sdt_pipeline.fit import FitResult
 from sdt_pipeline.io import atomic_write_text
 from sdt_pipeline.measure import BeadR0
+from sdt_pipeline.pipeline.contour import read_windows
 from sdt_pipeline.pipeline.outputs import solver_label
 from sdt_pipeline.pipeline.plan import AnalyzeOptions, BeadPlan
 from sdt_pipeline.pipeline.status import Issue, worth_changing
@@ -145,6 +146,7 @@ def write_report(
         law_curves=law_curves(measurements, result),
         law_verdict=result.law_comparison.verdict if result.law_comparison else "",
         frames=frames,
+        windows=read_windows(bead.out_dir) if result.method == "contour" else None,
     )
     pngs = write_figures(bead.out_dir, lambda: report.bead_figures(content), options.figures)
     return atomic_write_text(bead.out_dir / "report.html", report.render_html(content, pngs))

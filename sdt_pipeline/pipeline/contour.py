@@ -8,6 +8,12 @@ spread over the recording. The points are written to ``contour_edges.npz`` in th
 output folder (:data:`EDGES_FILE`: ``points_px_rc`` of all frames, ``frame_start`` where each
 frame's points begin, ``recording``, ``frame``, ``omega_rad_s``), so that a fit can be redone
 or checked without the recordings.
+
+G0(t): a bead fitted at one speed gets :data:`WINDOWS_FILE` (:func:`write_time_windows`). A gel
+that sets while it spins never reaches a steady shape, so its one speed is flagged
+``not_steady``; with the contour method that speed is fitted all the same
+(:func:`time_varying_speed`): its G0 and Γ are the recording's mean, said in a warning, and
+G0(t), Γ(t) per window are the result.
 """
 
 from __future__ import annotations
@@ -18,6 +24,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from sdt_pipeline import flags
 from sdt_pipeline.fit.contour import SpeedOutlines
 from sdt_pipeline.fit.contour_laws import source_of
 from sdt_pipeline.fit.contour_method import ContourData
@@ -25,6 +32,7 @@ from sdt_pipeline.fit.contour_windows import WINDOW_FRAMES, fit_windows
 from sdt_pipeline.io import atomic_write_bytes
 from sdt_pipeline.measure import frame_edges, frame_wall_options
 from sdt_pipeline.measure.frame import MIN_EDGE_POINTS
+from sdt_pipeline.pipeline.status import LEFT_OUT, Issue
 from sdt_pipeline.recordings import iter_frames
 
 __all__ = [
@@ -34,6 +42,8 @@ __all__ = [
     "WINDOWS_FILE",
     "bead_outlines",
     "read_outlines",
+    "read_windows",
+    "time_varying_speed",
     "write_time_windows",
 ]
 
@@ -116,19 +126,48 @@ def _outlines(bead, recording, rows: pd.DataFrame, m) -> tuple[SpeedOutlines, li
     return speed, used
 
 
+def time_varying_speed(
+    measurements: pd.DataFrame, to_fit: pd.DataFrame, issues: list[Issue], method: str
+) -> tuple[pd.DataFrame, list[Issue]]:
+    """The speeds to fit and their issues; a bead of one speed left out only as ``not_steady``
+    is kept for the contour method (a gel whose modulus changes: fitted per time window), its
+    "left out" issue replaced by a warning that its G0 and Γ are the recording's mean."""
+    if method != "contour" or len(to_fit) or len(measurements) != 1:
+        return to_fit, issues
+    row = measurements.iloc[0]
+    if flags.excluded(row["flags"]) != ["not_steady"] or not np.isfinite(row["aspect_ratio"]):
+        return to_fit, issues
+    text = (
+        f"{row['rpm']:g} rpm ({row['recording']}): the shape kept changing (not_steady): the "
+        "contour fit of the whole recording gives its mean G0 and Γ; G0(t) and Γ(t) per time "
+        f"window are in {WINDOWS_FILE} and the report"
+    )
+    short = f"{row['rpm']:g} rpm not steady: G0(t) per window"
+    kept = [i for i in issues if i.kind != LEFT_OUT]
+    return measurements.reset_index(drop=True), [*kept, Issue(text, "warning", short, "speed")]
+
+
+def read_windows(out_dir: Path) -> pd.DataFrame | None:
+    """A bead's :data:`WINDOWS_FILE` (None when it has none)."""
+    path = Path(out_dir) / WINDOWS_FILE
+    return pd.read_csv(path) if path.is_file() else None
+
+
 def write_time_windows(bead, frames: pd.DataFrame, to_fit: pd.DataFrame, result) -> Path | None:
     """G0(t), Gamma(t) of a bead fitted at one speed: the contour fit per window of its usable
     frames (steady or not: a setting gel's shape keeps changing) with the law of ``result``
-    (the bead's contour fit), written to :data:`WINDOWS_FILE`; None (nothing written) for
-    several speeds or too few frames."""
-    if len(to_fit) != 1:
-        return None
-    m = to_fit.iloc[0]
-    name = str(m["recording"])
-    rows = _fit_frames(
-        frames[frames["recording"].astype(str) == name], MAX_WINDOW_FRAMES, steady=False
-    )
+    (the bead's contour fit), written to :data:`WINDOWS_FILE`; None (nothing written, an
+    earlier run's file removed) for several speeds or too few frames."""
+    path = bead.out_dir / WINDOWS_FILE
+    rows = pd.DataFrame()
+    if len(to_fit) == 1:
+        m = to_fit.iloc[0]
+        name = str(m["recording"])
+        rows = _fit_frames(
+            frames[frames["recording"].astype(str) == name], MAX_WINDOW_FRAMES, steady=False
+        )
     if len(rows) < 2 * WINDOW_FRAMES:
+        path.unlink(missing_ok=True)
         return None
     recording = {r.name: r for r in bead.recordings}[name]
     speed, used = _outlines(bead, recording, rows, m)
@@ -144,7 +183,6 @@ def write_time_windows(bead, frames: pd.DataFrame, to_fit: pd.DataFrame, result)
         delta_rho_kg_m3=bead.experiment.sample.rho_fluid_kg_m3
         - bead.experiment.sample.rho_bead_kg_m3,
     )
-    path = bead.out_dir / WINDOWS_FILE
     atomic_write_bytes(path, table.to_csv(index=False).encode())
     return path
 
