@@ -12,7 +12,7 @@ import numpy as np
 import pandas as pd
 
 from sdt_pipeline.figures import new_figure
-from sdt_pipeline.fit.contour_windows import trend_text, window_trend
+from sdt_pipeline.fit.contour_windows import clean_windows, trend_text, window_trend
 from sdt_pipeline.report_html import img
 
 if TYPE_CHECKING:
@@ -73,7 +73,7 @@ def _time_axis(table: pd.DataFrame) -> tuple[np.ndarray, str]:
     """The windows' x (min, else the mid frame: the trend's unit) and its label."""
     t = table["t_s"].to_numpy(float) / 60.0
     if np.isfinite(t).all():
-        return t, "time from the recording's first frame (min)"
+        return t, "time (min; from the first frame, a run's: on the log's clock)"
     mid = 0.5 * (table["first_frame"] + table["last_frame"]).to_numpy(float)
     return mid, "frame (no [optics] fps: no time axis)"
 
@@ -86,14 +86,18 @@ def plot_windows(table: pd.DataFrame, truth: pd.DataFrame | None = None) -> Figu
     axes = fig.subplots(2, 1, sharex=True)
     x, label = _time_axis(table)
     trends = windows_trends(table)
+    clean = clean_windows(table)
     for ax, (col, name, unit) in zip(axes, _PANELS, strict=True):
         y = table[col].to_numpy(float)
         err = table[col.replace("_Pa", "_err_Pa").replace("_mN_m", "_err_mN_m")]
         stat = table[col.replace("_Pa", "_stat_err_Pa").replace("_mN_m", "_stat_err_mN_m")]
-        ax.errorbar(x, y, yerr=err.to_numpy(float), fmt="o", ms=4, capsize=3, color="C0",
-                    label="per window (error)")  # fmt: skip
+        ax.errorbar(x, y, yerr=err.to_numpy(float), fmt="none", capsize=3, color="C0")
         ax.errorbar(x, y, yerr=stat.to_numpy(float), fmt="none", elinewidth=2.5, color="C0",
                     alpha=0.5, label="statistical part")  # fmt: skip
+        ax.plot(x[clean], y[clean], "o", ms=4, color="C0", label="per window (error)")
+        if (~clean).any():
+            ax.plot(x[~clean], y[~clean], "o", ms=5, mfc="none", color="C3",
+                    label="flagged (left out of the trend)")  # fmt: skip
         trend = trends[col]
         if trend:
             grid = np.linspace(np.nanmin(x), np.nanmax(x), 50)
@@ -115,8 +119,12 @@ def windows_html(table: pd.DataFrame | None, pngs: dict[str, bytes]) -> str:
         return ""
     trends = windows_trends(table)
     lines = [trend_text(trends[col], name, unit) for col, name, unit in _PANELS]
-    failed = table[table["message"].fillna("").astype(str) != ""]
-    lines += [f"window {int(r.window)}: not fitted ({r.message})" for r in failed.itertuples()]
+    failed = table[~clean_windows(table)]
+    lines += [f"window {int(r.window)}: {r.message}" for r in failed.itertuples()]
+    common = (table["G0_total_err_Pa"] ** 2 - table["G0_err_Pa"] ** 2).clip(lower=0) ** 0.5
+    if np.isfinite(common).any():
+        share = float(np.nanmedian(common / table["G0_Pa"]))
+        lines.append(f"common to all windows (rpm, Δρ, pixel size): ±{100 * share:.2g} % of G0")
     text = (
         f"The contour fit per window of {int(table['n_frames'].median())} consecutive frames "
         "(contour_windows.csv). Error bars: each window's error (statistical, edge offset, "

@@ -31,6 +31,9 @@ def add_gel_arguments(gel: argparse._ArgumentGroup) -> None:
                      help="linear: to --G0-final-Pa at the last frame; exponential: towards it, "
                      "time constant --G0-tau-s (%(default)s)")  # fmt: skip
     gel.add_argument("--G0-tau-s", type=float, help="the exponential's time constant (s)")
+    gel.add_argument("--gel-log", action="store_true",
+                     help="the instrument's 1 Hz log beside it: a run of one speed, frame 0 at "
+                     "--run-start-s")  # fmt: skip
 
 
 def synthesize_gel_bead(args: argparse.Namespace, settings: RenderSettings) -> SynthBead:
@@ -65,6 +68,8 @@ def synthesize_gel_bead(args: argparse.Namespace, settings: RenderSettings) -> S
         name=args.name or "G1",
         fmt=args.format,
         seed=args.seed,
+        log_interval_s=1.0 if args.gel_log else None,
+        start_s=args.run_start_s,
         overwrite=args.overwrite,
     )
 

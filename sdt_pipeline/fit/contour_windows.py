@@ -21,13 +21,20 @@ import pandas as pd
 from scipy import stats
 
 from sdt_pipeline.errors import FitError
-from sdt_pipeline.fit.contour import MISFIT_SYS_PER_PX, SpeedOutlines, fit_outlines
+from sdt_pipeline.fit.contour import (
+    MISFIT_SYS_PER_PX,
+    MISFIT_WARN_PX,
+    OutlineFit,
+    SpeedOutlines,
+    fit_outlines,
+)
 
 __all__ = [
     "SCATTER_DOF",
     "TREND_NSIGMA",
     "WINDOW_COLUMNS",
     "WINDOW_FRAMES",
+    "clean_windows",
     "fit_windows",
     "trend_text",
     "window_trend",
@@ -45,9 +52,11 @@ WINDOW_COLUMNS = [
     "G0_Pa",
     "G0_err_Pa",
     "G0_stat_err_Pa",
+    "G0_total_err_Pa",
     "Gamma_mN_m",
     "Gamma_err_mN_m",
     "Gamma_stat_err_mN_m",
+    "Gamma_total_err_mN_m",
     "beta",
     "misfit_px",
     "message",
@@ -63,16 +72,73 @@ def _windows(n: int, size: int) -> list[slice]:
     return out
 
 
+def _window_time(frames: np.ndarray, times: np.ndarray | None, fps: float | None) -> float:
+    """A window's time: its frames' mean time, else mean index / fps, else NaN."""
+    if times is not None:
+        return float(np.mean(times))
+    return float(np.mean(frames)) / fps if fps else math.nan
+
+
+def _out_of_range(fit: OutlineFit) -> str:
+    """Why a window's optimum is no result ("" when it is one)."""
+    if fit.at_table_top:
+        return "the outline is more deformed than the model table reaches"
+    if fit.at_beta_max:
+        return "its best beta is at the model table's largest: beyond the table"
+    return ""
+
+
+def _fit_window(one: SpeedOutlines, start, source, fit_kwargs) -> OutlineFit:
+    """One window's fit: from the previous window's optimum (the gel changes slowly), again
+    from the start search when that lands outside the table or misses the shape."""
+    fit = fit_outlines((one,), source=source, start=start, **fit_kwargs)
+    if start is not None and (_out_of_range(fit) or fit.misfit_px[0] > MISFIT_WARN_PX):
+        again = fit_outlines((one,), source=source, **fit_kwargs)
+        if not _out_of_range(again) and again.misfit_px[0] <= fit.misfit_px[0]:
+            return again
+    return fit
+
+
+def _values(fit: OutlineFit, common_rel: tuple[float, float]) -> dict:
+    """A fitted window's columns: values, their errors (all, statistical, with the common
+    scale errors), beta and the shape misfit."""
+    g = np.array([1.0, 1.0 / max(fit.beta, 1e-12), 1.0])
+    shape = MISFIT_SYS_PER_PX * float(fit.misfit_px[0])
+    stat_G0, stat_Gamma = math.sqrt(fit.cov[0, 0]), math.sqrt(g @ fit.cov @ g)
+    rel_G0 = math.hypot(stat_G0, fit.sys["edge"][0], shape)
+    rel_Gamma = math.hypot(stat_Gamma, g @ fit.sys["edge"], shape)
+    Gamma = 1e3 * fit.beta * fit.G0_Pa * fit.R0_m
+    return {
+        "G0_Pa": fit.G0_Pa,
+        "G0_err_Pa": fit.G0_Pa * rel_G0,
+        "G0_stat_err_Pa": fit.G0_Pa * stat_G0,
+        "G0_total_err_Pa": fit.G0_Pa * math.hypot(rel_G0, common_rel[0]),
+        "Gamma_mN_m": Gamma,
+        "Gamma_err_mN_m": Gamma * rel_Gamma,
+        "Gamma_stat_err_mN_m": Gamma * stat_Gamma,
+        "Gamma_total_err_mN_m": Gamma * math.hypot(rel_Gamma, common_rel[1]),
+        "beta": fit.beta,
+        "misfit_px": float(fit.misfit_px[0]),
+    }
+
+
 def fit_windows(
     speed: SpeedOutlines,
     frames: Sequence[int],
     *,
     source,
     fps: float | None = None,
+    times_s: Sequence[float] | None = None,
     window: int = WINDOW_FRAMES,
+    common_rel: tuple[float, float] = (0.0, 0.0),
     **fit_kwargs,
 ) -> pd.DataFrame:
     """G0 and Gamma per window of consecutive frames of one speed (:data:`WINDOW_COLUMNS`).
+
+    A window whose optimum leaves the model table, or whose fit fails, has no values and
+    says why in ``message``; one whose shape misfit exceeds
+    :data:`~sdt_pipeline.fit.contour.MISFIT_WARN_PX` keeps them and says so (the trend
+    leaves both out).
 
     Parameters
     ----------
@@ -84,12 +150,18 @@ def fit_windows(
     source : object
         The model (as :func:`~sdt_pipeline.fit.contour.fit_outlines`).
     fps : float, optional
+    times_s : sequence of float, optional
+        Each outline's time (a run's log clock); ``t_s`` is then the window's mean time.
     window : int
+    common_rel : (float, float)
+        The relative errors of G0 and Gamma common to all windows (rpm, delta_rho, pixel
+        size: the bead's fit's), in ``G0_total_err_Pa`` and ``Gamma_total_err_mN_m``.
     **fit_kwargs
         ``pixel_size_um``, ``refractive_index``, ``R0_m``, ``delta_rho_kg_m3``, ...
     """
-    rows = []
+    rows, start = [], None
     frames = np.asarray(frames, dtype=int)
+    times = None if times_s is None else np.asarray(times_s, dtype=float)
     for k, part in enumerate(_windows(len(speed.points_px_rc), window)):
         one = SpeedOutlines(
             label=f"{speed.label} frames {frames[part][0]}-{frames[part][-1]}",
@@ -104,32 +176,23 @@ def fit_windows(
             first_frame=int(frames[part][0]),
             last_frame=int(frames[part][-1]),
             n_frames=part.stop - part.start,
-            t_s=float(np.mean(frames[part])) / fps if fps else math.nan,
+            t_s=_window_time(frames[part], None if times is None else times[part], fps),
             message="",
         )
-        try:
-            fit = fit_outlines((one,), source=source, **fit_kwargs)
-        except FitError as exc:
-            row["message"] = str(exc)
-            rows.append(row)
-            continue
-        g = np.array([1.0, 1.0 / max(fit.beta, 1e-12), 1.0])
-        shape = MISFIT_SYS_PER_PX * float(fit.misfit_px[0])
-        stat_G0, stat_Gamma = math.sqrt(fit.cov[0, 0]), math.sqrt(g @ fit.cov @ g)
-        rel_G0 = math.hypot(stat_G0, fit.sys["edge"][0], shape)
-        rel_Gamma = math.hypot(stat_Gamma, g @ fit.sys["edge"], shape)
-        Gamma = fit.beta * fit.G0_Pa * fit.R0_m
-        row.update(
-            G0_Pa=fit.G0_Pa,
-            G0_err_Pa=fit.G0_Pa * rel_G0,
-            G0_stat_err_Pa=fit.G0_Pa * stat_G0,
-            Gamma_mN_m=1e3 * Gamma,
-            Gamma_err_mN_m=1e3 * Gamma * rel_Gamma,
-            Gamma_stat_err_mN_m=1e3 * Gamma * stat_Gamma,
-            beta=fit.beta,
-            misfit_px=float(fit.misfit_px[0]),
-        )
         rows.append(row)
+        try:
+            fit = _fit_window(one, start, source, fit_kwargs)
+        except FitError as exc:
+            row["message"] = f"not fitted: {exc}"
+            continue
+        if why := _out_of_range(fit):
+            row["message"] = f"not fitted: {why}"
+            continue
+        row.update(_values(fit, common_rel))
+        if fit.misfit_px[0] > MISFIT_WARN_PX:
+            row["message"] = f"shape misfit {fit.misfit_px[0]:.2g} px (> {MISFIT_WARN_PX:g})"
+        else:
+            start = (math.log(fit.G0_Pa), fit.beta, math.log(fit.R0_m))
     return pd.DataFrame(rows, columns=WINDOW_COLUMNS)
 
 
@@ -138,6 +201,12 @@ TREND_NSIGMA = 3.0
 #: From this many degrees of freedom (windows − 2) on, the windows' scatter about the line
 #: sets the slope's error (up or down); with fewer it only scales the error up.
 SCATTER_DOF = 4
+
+
+def clean_windows(table: pd.DataFrame) -> np.ndarray:
+    """Which windows have no message (fitted, not flagged): those the trend uses."""
+    message = table["message"]
+    return (message.isna() | (message.astype(str).str.strip() == "")).to_numpy(bool)
 
 
 def window_trend(table: pd.DataFrame, value: str = "G0_Pa") -> dict:
@@ -165,7 +234,7 @@ def window_trend(table: pd.DataFrame, value: str = "G0_Pa") -> dict:
     if not np.isfinite(t).all():
         t, unit = 0.5 * (table["first_frame"] + table["last_frame"]).to_numpy(float), "frame"
     y, e = table[value].to_numpy(float), table[err_col].to_numpy(float)
-    ok = np.isfinite(y) & np.isfinite(e) & (e > 0)
+    ok = np.isfinite(y) & np.isfinite(e) & (e > 0) & clean_windows(table)
     if ok.sum() < 3:
         return {}
     t, y, w = t[ok], y[ok], 1.0 / e[ok] ** 2

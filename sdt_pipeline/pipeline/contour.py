@@ -172,11 +172,15 @@ def write_time_windows(bead, frames: pd.DataFrame, to_fit: pd.DataFrame, result)
     recording = {r.name: r for r in bead.recordings}[name]
     speed, used = _outlines(bead, recording, rows, m)
     optics = bead.experiment.optics
+    parts = (result.contour or {}).get("error_parts", {})
+    common = [v for k, v in parts.items() if k not in ("edge", "edge_shape")]  # all windows'
     table = fit_windows(
         speed,
         used,
         source=source_of(result.law, result.law_params),
         fps=getattr(optics, "fps", None),
+        times_s=None if recording.run is None else recording.run.times_s(used),  # a run's clock
+        common_rel=(math.hypot(*(v[0] for v in common)), math.hypot(*(v[1] for v in common))),
         pixel_size_um=optics.pixel_size_um,
         refractive_index=optics.refractive_index,
         R0_m=result.R0_m,

@@ -41,6 +41,7 @@ from sdt_pipeline.synth.files import (
 )
 from sdt_pipeline.synth.geometry import SynthInputError, contour_profile
 from sdt_pipeline.synth.render import random_dust, render_frame
+from sdt_pipeline.synth.run import log_samples, log_text
 from sdt_pipeline.synth.settings import binned_settings
 from sdt_pipeline.synth.shapes import (
     bead_shapes,
@@ -171,6 +172,8 @@ def synthesize_gel(
     name: str = "G1",
     fmt: str = "tiff",
     seed: int = 0,
+    log_interval_s: float | None = None,
+    start_s: float = 0.0,
     overwrite: bool = False,
 ) -> SynthBead:
     """Render one recording of a gel bead whose G0 changes (see the module docstring).
@@ -195,6 +198,10 @@ def synthesize_gel(
     name, fmt, seed, overwrite : optional
         The folder's name, the recording's format, the seed of all randomness, and whether a
         used folder may be written into.
+    log_interval_s, start_s : float, optional
+        With an interval: the instrument's log beside the video (``<name>_log.csv``: the rpm
+        with a 0.1 % noise, a steady temperature), the video ``<name>_run`` a run of one
+        speed whose frame 0 is at log time ``start_s``.
 
     Returns
     -------
@@ -224,19 +231,22 @@ def synthesize_gel(
         contours, settings=s, camera=camera, offset_um=offset, jitter_px=jitter_px, rng=rng,
         allow_clipping=camera.allow_clipping,
     )  # fmt: skip
-    stem = recording_name(name, rpm)
+    stem = recording_name(name, rpm) if log_interval_s is None else f"{name}_run"
     path = write_recording(folder / stem, frames, fmt=fmt)
+    videos = {path.name: rpm} if log_interval_s is None else {}
     toml = experiment_toml(
-        settings=s, rho_bead_kg_m3=rho[0], rho_fluid_kg_m3=rho[1], videos={path.name: rpm},
-        R0_um=R0_um,
-    )  # fmt: skip
+        settings=s, rho_bead_kg_m3=rho[0], rho_fluid_kg_m3=rho[1], videos=videos, R0_um=R0_um
+    )
     toml = toml.replace("[optics]\n", f"[optics]\nfps = {float(fps)!r}\n", 1)
+    if log_interval_s is not None:
+        toml += _write_log(folder, name, path.name, rpm, start_s + times, log_interval_s, rng)
     atomic_write_text(folder / EXPERIMENT_NAME, toml)
     records = []
     for k, (c, centre) in enumerate(zip(contours, centres, strict=True)):
         prof = contour_profile(c)
         records.append({
             "frame": k, "time_s": float(times[k]), "G0_Pa": float(G0s[k]),
+            "log_time_s": float(start_s + times[k]) if log_interval_s is not None else None,
             "alpha": alphas[k], "beta": betas[k],
             "aspect_ratio": prof.half_length_um / prof.r_max_um,
             "centre_row_px": float(centre[0]), "centre_col_px": float(centre[1]),
@@ -277,6 +287,16 @@ def synthesize_gel(
     }
     atomic_write_json(folder / TRUTH_NAME, truth)
     return SynthBead(bead_dir=folder, truth=truth, frames=pd.DataFrame.from_records(records))
+
+
+def _write_log(folder: Path, name: str, video: str, rpm: float, times, interval_s, rng) -> str:
+    """Write the log of a run at one speed; the video's ``[videos]`` line."""
+    log_t, log_rpm, temps = log_samples(
+        times, [(0.0, rpm)], interval_s, 1e-3, (25.0, 0.0, 0.01), rng
+    )
+    atomic_write_text(folder / f"{name}_log.csv", log_text(log_t, log_rpm, temps, "csv"))
+    start = float(times[0])
+    return f'"{video}" = {{rpm_log = "{name}_log.csv", start_s = {start!r}}}\n'
 
 
 def truth_G0_of_window(truth: dict, first_frame: int, last_frame: int) -> float:

@@ -36,7 +36,7 @@ from sdt_pipeline.synth.shapes import buoyancy_offset_um, omega_rad_s
 from sdt_pipeline.synth.spec import SynthCamera
 from solver.drop_model import DropModel
 
-__all__ = ["LOG_STYLES", "run_aspect_ratio", "synthesize_drop_run"]
+__all__ = ["LOG_STYLES", "log_samples", "log_text", "run_aspect_ratio", "synthesize_drop_run"]
 
 #: How the log is written: a plain CSV, or a German-locale export (a preamble, ``;``, decimal
 #: comma, other column names).
@@ -63,7 +63,8 @@ def run_aspect_ratio(
     return rpm, ratio
 
 
-def _log_text(times, rpm, temps, style: str) -> str:
+def log_text(times, rpm, temps, style: str) -> str:
+    """The log file's text: one row per sample (``style``: :data:`LOG_STYLES`)."""
     if style == "csv":
         rows = ["time_s,rpm,temperature_C"]
         rows += [f"{a:.3f},{b:.2f},{c:.3f}" for a, b, c in zip(times, rpm, temps, strict=True)]
@@ -113,7 +114,7 @@ def _render_frames(times, rpm, ratio, sample, model, *, settings, camera, imagin
     return frames, records
 
 
-def _log_samples(times, schedule, interval_s, rpm_noise_rel, temperature, rng):
+def log_samples(times, schedule, interval_s, rpm_noise_rel, temperature, rng):
     """The log: every ``interval_s`` from 0 (or the schedule's start) to past the video's end,
     the rpm with its noise, the temperature ``(start, drift over the log, noise)``."""
     t0 = min(0.0, float(min(t for t, _ in schedule)))
@@ -197,12 +198,12 @@ def synthesize_drop_run(
         jitter_px=jitter_px, rng=rng, omega_hi=omega_hi,
     )  # fmt: skip
     video = write_recording(folder / f"{name}_run", np.stack(frames), fmt="tiff")
-    log_t, log_rpm, temps = _log_samples(
+    log_t, log_rpm, temps = log_samples(
         times, schedule, log_interval_s, rpm_noise_rel,
         (temperature_C, temperature_drift_C, temperature_noise_C), log_rng,
     )  # fmt: skip
     log_name = f"{name}_log.csv"
-    atomic_write_text(folder / log_name, _log_text(log_t, log_rpm, temps, log_style))
+    atomic_write_text(folder / log_name, log_text(log_t, log_rpm, temps, log_style))
     for rec in records:
         rec["temperature_C"] = float(np.interp(rec["time_s"], log_t, temps))
     toml = drop_experiment_toml(
