@@ -82,7 +82,7 @@ def plot_windows(table: pd.DataFrame, truth: pd.DataFrame | None = None) -> Figu
     """G0 and Gamma per window against time (error bars: each window's error; inner bars: its
     statistical part), the fitted straight line of each; ``truth`` (columns ``time_s`` or
     ``frame``, ``G0_Pa``, ``Gamma_mN_m``) drawn as a line when given (synthetic gels)."""
-    fig = new_figure(6.4, 4.6)
+    fig = new_figure(6.4, 5.0)
     axes = fig.subplots(2, 1, sharex=True)
     x, label = _time_axis(table)
     trends = windows_trends(table)
@@ -102,13 +102,14 @@ def plot_windows(table: pd.DataFrame, truth: pd.DataFrame | None = None) -> Figu
         if trend:
             grid = np.linspace(np.nanmin(x), np.nanmax(x), 50)
             ax.plot(grid, trend["intercept"] + trend["slope"] * grid, "--", color="C1",
-                    label=trend_text(trend, name, unit))  # fmt: skip
+                    label="trend (straight line)")  # fmt: skip
+        ax.set_title(trend_text(trend, name, unit).split(" (")[0], fontsize=8, loc="left")
         if truth is not None and col in truth.columns:
             tx = truth["time_s"] / 60.0 if "time_s" in truth.columns else truth["frame"]
             ax.plot(tx, truth[col], color="k", lw=1.0, label="truth")
         ax.set_ylabel(f"{name} ({unit})")
         ax.grid(alpha=0.3)
-        ax.legend(fontsize=7, loc="best")
+    axes[0].legend(fontsize=7, loc="best")
     axes[-1].set_xlabel(label)
     return fig
 

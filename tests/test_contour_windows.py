@@ -97,3 +97,21 @@ def test_a_setting_gel_through_sdt_analyze(tmp_path):
     assert (out / "G1" / "figures" / "G0_time.png").is_file()
     sample = Analysis.load(out)["G1"]
     assert len(sample.windows) == 3 and sample.plot_G0_time() is not None
+
+
+@pytest.mark.slow  # ~30 s; the windows' fit itself is the test above's
+def test_a_steady_gel_in_a_run_windows_on_the_logs_clock_and_no_false_trend(tmp_path):
+    from sdt_pipeline.cli.analyze import main as analyze
+    from sdt_pipeline.cli.synth import main as synth
+
+    video, out = tmp_path / "video", tmp_path / "out"
+    args = "--G0-Pa 9 --G0-final-Pa 9 --Gamma-mN-m 30 --R0-um 800 --rpm 12000 --fps 0.2"
+    args += " --frames 24 --binning 4 --format tiff --seed 21 --name GR --gel-log"
+    assert synth([str(video), *args.split(), "--run-start-s", "30"]) == 0
+    analyze([str(video), "--out", str(out), "--method", "contour", "--no-fem", "--quiet"])
+    assert json.loads((out / "GR" / "fit.json").read_text())["status"] == "fitted"
+    table = pd.read_csv(out / "GR" / "contour_windows.csv")
+    assert np.allclose(table["t_s"], [47.5, 87.5, 127.5])  # 30 s + mean frame / fps
+    assert (abs(table["G0_Pa"] - 9.0) < 2.5 * table["G0_total_err_Pa"]).all()
+    assert window_trend(table)["sigma"] < TREND_NSIGMA
+    assert "no trend" in trend_text(window_trend(table))
