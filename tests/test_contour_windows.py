@@ -99,19 +99,26 @@ def test_a_setting_gel_through_sdt_analyze(tmp_path):
     assert len(sample.windows) == 3 and sample.plot_G0_time() is not None
 
 
-@pytest.mark.slow  # ~30 s; the windows' fit itself is the test above's
-def test_a_steady_gel_in_a_run_windows_on_the_logs_clock_and_no_false_trend(tmp_path):
+@pytest.mark.slow  # ~40 s; the windows' fit itself is the test above's
+def test_a_setting_gel_in_a_run_windows_on_the_logs_clock(tmp_path):
     from sdt_pipeline.cli.analyze import main as analyze
     from sdt_pipeline.cli.synth import main as synth
 
     video, out = tmp_path / "video", tmp_path / "out"
-    args = "--G0-Pa 9 --G0-final-Pa 9 --Gamma-mN-m 30 --R0-um 800 --rpm 12000 --fps 0.2"
+    args = "--G0-Pa 8 --G0-final-Pa 10 --Gamma-mN-m 30 --R0-um 800 --rpm 12000 --fps 0.2"
     args += " --frames 24 --binning 4 --format tiff --seed 21 --name GR --gel-log"
     assert synth([str(video), *args.split(), "--run-start-s", "30"]) == 0
+    truth = json.loads((video / "GR" / "truth.json").read_text())
     analyze([str(video), "--out", str(out), "--method", "contour", "--no-fem", "--quiet"])
-    assert json.loads((out / "GR" / "fit.json").read_text())["status"] == "fitted"
+    # the run's one segment never settles (a setting gel): fitted all the same, saying so
+    res = json.loads((out / "GR" / "fit.json").read_text())
+    assert res["status"] == "fitted_with_warnings"
+    assert any("G0(t)" in w["text"] for w in res["sample_warnings"])
     table = pd.read_csv(out / "GR" / "contour_windows.csv")
     assert np.allclose(table["t_s"], [47.5, 87.5, 127.5])  # 30 s + mean frame / fps
-    assert (abs(table["G0_Pa"] - 9.0) < 2.5 * table["G0_total_err_Pa"]).all()
-    assert window_trend(table)["sigma"] < TREND_NSIGMA
-    assert "no trend" in trend_text(window_trend(table))
+    for row in table.itertuples():
+        G0 = truth_G0_of_window(truth, row.first_frame, row.last_frame)
+        assert abs(row.G0_Pa - G0) < 3 * row.G0_total_err_Pa
+    trend = window_trend(table)
+    assert trend["sigma"] > TREND_NSIGMA
+    assert abs(trend["slope"] - truth["gel"]["mean_rate_Pa_min"]) < 3 * trend["slope_err"]

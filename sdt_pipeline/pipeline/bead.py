@@ -330,8 +330,8 @@ def _fit_and_report(
 ) -> BeadOutcome:
     """Check, fit G0 and Gamma, then write the overlays, fit.json and report.html of a bead."""
     to_fit, speed_warnings = speeds_to_fit(measurements)
-    to_fit, speed_warnings = contour.time_varying_speed(  # a gel setting at one speed
-        measurements, to_fit, speed_warnings, options.method
+    to_fit, speed_warnings, frames, measurements = contour.time_varying_speed(  # a setting gel
+        bead, frames, measurements, to_fit, speed_warnings, options.method
     )
     issues = [*issues, *speed_warnings]
     tables = ("frames.csv", "measurements.csv")

@@ -11,9 +11,9 @@ or checked without the recordings.
 
 G0(t): a bead fitted at one speed gets :data:`WINDOWS_FILE` (:func:`write_time_windows`). A gel
 that sets while it spins never reaches a steady shape, so its one speed is flagged
-``not_steady``; with the contour method that speed is fitted all the same
-(:func:`time_varying_speed`): its G0 and Γ are the recording's mean, said in a warning, and
-G0(t), Γ(t) per window are the result.
+``not_steady`` (a run's segment: never settled); with the contour method that speed is fitted
+all the same (:func:`time_varying_speed`): its G0 and Γ are the recording's mean, said in a
+warning, and G0(t), Γ(t) per window are the result.
 """
 
 from __future__ import annotations
@@ -30,7 +30,7 @@ from sdt_pipeline.fit.contour_laws import source_of
 from sdt_pipeline.fit.contour_method import ContourData
 from sdt_pipeline.fit.contour_windows import WINDOW_FRAMES, fit_windows
 from sdt_pipeline.io import atomic_write_bytes
-from sdt_pipeline.measure import frame_edges, frame_wall_options
+from sdt_pipeline.measure import aggregate_recordings, frame_edges, frame_wall_options
 from sdt_pipeline.measure.frame import MIN_EDGE_POINTS
 from sdt_pipeline.pipeline.status import LEFT_OUT, Issue
 from sdt_pipeline.recordings import iter_frames
@@ -127,24 +127,47 @@ def _outlines(bead, recording, rows: pd.DataFrame, m) -> tuple[SpeedOutlines, li
 
 
 def time_varying_speed(
-    measurements: pd.DataFrame, to_fit: pd.DataFrame, issues: list[Issue], method: str
-) -> tuple[pd.DataFrame, list[Issue]]:
-    """The speeds to fit and their issues; a bead of one speed left out only as ``not_steady``
-    is kept for the contour method (a gel whose modulus changes: fitted per time window), its
-    "left out" issue replaced by a warning that its G0 and Γ are the recording's mean."""
+    bead, frames: pd.DataFrame, measurements: pd.DataFrame, to_fit: pd.DataFrame,
+    issues: list[Issue], method: str,
+) -> tuple[pd.DataFrame, list[Issue], pd.DataFrame, pd.DataFrame]:  # fmt: skip
+    """``(to_fit, issues, frames, measurements)``: as given, but for the contour method a bead
+    of one speed whose shape kept changing (a gel whose modulus changes: fitted per time
+    window) is kept, its "left out" issue replaced by a warning that its G0 and Γ are the
+    recording's mean: a recording left out only as ``not_steady``, or a run's one segment that
+    never settled (its every usable frame then taken as at its speed, its row aggregated again
+    from them)."""
+    same = (to_fit, issues, frames, measurements)
     if method != "contour" or len(to_fit) or len(measurements) != 1:
-        return to_fit, issues
+        return same
+    unsettled = not np.isfinite(measurements.iloc[0]["aspect_ratio"])
+    if unsettled:
+        frames, measurements = _unsettled_segment(bead, frames, measurements)
     row = measurements.iloc[0]
-    if flags.excluded(row["flags"]) != ["not_steady"] or not np.isfinite(row["aspect_ratio"]):
-        return to_fit, issues
+    allowed = (["not_steady"], []) if unsettled else (["not_steady"],)
+    if flags.excluded(row["flags"]) not in allowed or not np.isfinite(row["aspect_ratio"]):
+        return same
     text = (
-        f"{row['rpm']:g} rpm ({row['recording']}): the shape kept changing (not_steady): the "
+        f"{row['rpm']:g} rpm ({row['recording']}): the shape kept changing (not steady): the "
         "contour fit of the whole recording gives its mean G0 and Γ; G0(t) and Γ(t) per time "
         f"window are in {WINDOWS_FILE} and the report"
     )
     short = f"{row['rpm']:g} rpm not steady: G0(t) per window"
     kept = [i for i in issues if i.kind != LEFT_OUT]
-    return measurements.reset_index(drop=True), [*kept, Issue(text, "warning", short, "speed")]
+    warning = Issue(text, "warning", short, "speed")
+    return measurements.reset_index(drop=True), [*kept, warning], frames, measurements
+
+
+def _unsettled_segment(
+    bead, frames: pd.DataFrame, measurements: pd.DataFrame
+) -> tuple[pd.DataFrame, pd.DataFrame]:
+    """A run's one segment that never settled: its usable frames marked steady and its row
+    aggregated again (unchanged when it is no run's or has fewer than two windows' frames)."""
+    mine = frames["recording"].astype(str) == str(measurements.iloc[0]["recording"])
+    usable = mine & frames["usable"].astype(bool)
+    if "segment" not in frames.columns or usable.sum() < 2 * WINDOW_FRAMES:
+        return frames, measurements
+    frames = frames.assign(steady=frames["steady"].astype(bool) | usable)
+    return frames, aggregate_recordings(frames, experiment=bead.experiment)
 
 
 def read_windows(out_dir: Path) -> pd.DataFrame | None:
