@@ -4,7 +4,8 @@ Modules: :mod:`~sdt_pipeline.synth.geometry` (bodies of revolution), :mod:`~.set
 and camera, binning), :mod:`~.projection` (the pixel-averaged path length), :mod:`~.render` (one
 frame), :mod:`~.shapes` (forward-model shapes per rpm), :mod:`~.recording` (the frames of one
 recording), :mod:`~.files` (recording files, ``experiment.toml``), :mod:`~.spec` (a bead's
-settings in groups) and :mod:`~.bead` (a bead's folder: :func:`synthesize`); liquid drops:
+settings in groups) and :mod:`~.bead` (a bead's folder: :func:`synthesize`), :mod:`~.gel` (a
+gel whose G0 changes, one recording at one speed: :func:`~.gel.synthesize_gel`); liquid drops:
 :mod:`~.drop` (a drop's folder: :func:`synthesize_drop`, both imaging modes, Γ constant or
 relaxing in time), :mod:`~.drop_spec` (its settings) and :mod:`~.brightfield` (a backlit
 frame). Everything public is importable from ``sdt_pipeline.synth``.
