@@ -182,10 +182,8 @@ def synthesize_gel(
     ----------
     out_dir : str or Path
         The ``video_dir``; the bead's files go to ``out_dir/name/``.
-    rpm : float
-        The one fixed speed.
-    gel : GelSetting
-        ``G0(t)``.
+    rpm, gel : float, GelSetting
+        The one fixed speed; ``G0(t)``.
     Gamma_N_m, R0_um, rho_bead_kg_m3, rho_fluid_kg_m3 : float
         The bead's interfacial energy (constant), rest radius and the densities.
     fps, n_frames : float, int
@@ -196,8 +194,7 @@ def synthesize_gel(
     camera, jitter_px : optional
         The camera (optics, binning, tilt, clipping) and the centre's jitter (px, 1 σ).
     name, fmt, seed, overwrite : optional
-        The folder's name, the recording's format, the seed of all randomness, and whether a
-        used folder may be written into.
+        Folder name, recording format, seed of all randomness, write into a used folder.
     log_interval_s, start_s : float, optional
         With an interval: the instrument's log beside the video (``<name>_log.csv``: the rpm
         with a 0.1 % noise, a steady temperature), the video ``<name>_run`` a run of one
@@ -208,10 +205,7 @@ def synthesize_gel(
     SynthBead
         The folder, ``truth.json``'s content and the per-frame truth table.
     """
-    if not (fps > 0 and int(n_frames) == n_frames and n_frames >= 2 and rpm > 0):
-        raise SynthInputError("a gel needs one rpm > 0, fps > 0 and n_frames >= 2")
-    if fmt not in FORMATS:
-        raise SynthInputError(f"format: expected one of {FORMATS}, got {fmt!r}")
+    _check(rpm, fps, n_frames, fmt)
     camera = camera if camera is not None else SynthCamera()
     s = binned_settings(camera.settings, camera.binning)
     times = np.arange(int(n_frames)) / float(fps)
@@ -231,40 +225,20 @@ def synthesize_gel(
         contours, settings=s, camera=camera, offset_um=offset, jitter_px=jitter_px, rng=rng,
         allow_clipping=camera.allow_clipping,
     )  # fmt: skip
-    stem = recording_name(name, rpm) if log_interval_s is None else f"{name}_run"
+    log_start = None if log_interval_s is None else float(start_s)
+    stem = recording_name(name, rpm) if log_start is None else f"{name}_run"
     path = write_recording(folder / stem, frames, fmt=fmt)
-    videos = {path.name: rpm} if log_interval_s is None else {}
+    videos = {path.name: rpm} if log_start is None else {}
     toml = experiment_toml(
         settings=s, rho_bead_kg_m3=rho[0], rho_fluid_kg_m3=rho[1], videos=videos, R0_um=R0_um
     )
     toml = toml.replace("[optics]\n", f"[optics]\nfps = {float(fps)!r}\n", 1)
-    if log_interval_s is not None:
-        toml += _write_log(folder, name, path.name, rpm, start_s + times, log_interval_s, rng)
+    if log_start is not None:
+        toml += _write_log(folder, name, path.name, rpm, log_start + times, log_interval_s, rng)
     atomic_write_text(folder / EXPERIMENT_NAME, toml)
-    records = []
-    for k, (c, centre) in enumerate(zip(contours, centres, strict=True)):
-        prof = contour_profile(c)
-        records.append({
-            "frame": k, "time_s": float(times[k]), "G0_Pa": float(G0s[k]),
-            "log_time_s": float(start_s + times[k]) if log_interval_s is not None else None,
-            "alpha": alphas[k], "beta": betas[k],
-            "aspect_ratio": prof.half_length_um / prof.r_max_um,
-            "centre_row_px": float(centre[0]), "centre_col_px": float(centre[1]),
-        })  # fmt: skip
+    records = _records(contours, centres, times, G0s, alphas, betas, log_start)
     truth = {
-        "synthetic": True,
-        "generator": f"sdt_pipeline.synth.gel (sdt-pipeline {__version__})",
-        "bead": name,
-        "G0_Pa": None,  # changes in time: gel.frames
-        "Gamma_N_m": float(Gamma_N_m),
-        "Gamma_mN_m": 1e3 * float(Gamma_N_m),
-        "R0_um": float(R0_um),
-        "rho_bead_kg_m3": rho[0],
-        "rho_fluid_kg_m3": rho[1],
-        "delta_rho_kg_m3": rho[1] - rho[0],
-        "law": law,
-        "rpm": [float(rpm)],
-        "omega_rad_s": float(omega_rad_s(rpm)),
+        **_sample_truth(name, Gamma_N_m, R0_um, rho, law, rpm),
         "shape_source": chosen,
         "shape_detail": detail,
         "seed": int(seed),
@@ -274,19 +248,52 @@ def synthesize_gel(
         "offset_um": offset,
         "jitter_px": float(jitter_px),
         "fps": float(fps),
-        "recordings": [
-            {
-                "name": stem,
-                "path": path.name,
-                "rpm": float(rpm),
-                "n_frames": int(n_frames),
-                "n_transient": 0,
-            }
-        ],
+        "recordings": [{"name": stem, "path": path.name, "rpm": float(rpm)}],
         "gel": {**gel.to_dict(duration), "duration_s": duration, "frames": records},
     }
     atomic_write_json(folder / TRUTH_NAME, truth)
     return SynthBead(bead_dir=folder, truth=truth, frames=pd.DataFrame.from_records(records))
+
+
+def _check(rpm: float, fps: float, n_frames: int, fmt: str) -> None:
+    if not (fps > 0 and int(n_frames) == n_frames and n_frames >= 2 and rpm > 0):
+        raise SynthInputError("a gel needs one rpm > 0, fps > 0 and n_frames >= 2")
+    if fmt not in FORMATS:
+        raise SynthInputError(f"format: expected one of {FORMATS}, got {fmt!r}")
+
+
+def _sample_truth(name, Gamma_N_m, R0_um, rho, law, rpm) -> dict:
+    """The bead's part of ``truth.json`` (a bead's keys; G0 null: it changes, ``gel.frames``)."""
+    return {
+        "synthetic": True,
+        "generator": f"sdt_pipeline.synth.gel (sdt-pipeline {__version__})",
+        "bead": name,
+        "G0_Pa": None,
+        "Gamma_N_m": float(Gamma_N_m),
+        "Gamma_mN_m": 1e3 * float(Gamma_N_m),
+        "R0_um": float(R0_um),
+        "rho_bead_kg_m3": rho[0],
+        "rho_fluid_kg_m3": rho[1],
+        "delta_rho_kg_m3": rho[1] - rho[0],
+        "law": law,
+        "rpm": [float(rpm)],
+        "omega_rad_s": float(omega_rad_s(rpm)),
+    }
+
+
+def _records(contours, centres, times, G0s, alphas, betas, log_start) -> list[dict]:
+    """Each frame's truth: time (and log time in a run), G0, alpha, beta, d, centre."""
+    records = []
+    for k, (c, centre) in enumerate(zip(contours, centres, strict=True)):
+        prof = contour_profile(c)
+        records.append({
+            "frame": k, "time_s": float(times[k]), "G0_Pa": float(G0s[k]),
+            "log_time_s": None if log_start is None else float(log_start + times[k]),
+            "alpha": alphas[k], "beta": betas[k],
+            "aspect_ratio": prof.half_length_um / prof.r_max_um,
+            "centre_row_px": float(centre[0]), "centre_col_px": float(centre[1]),
+        })  # fmt: skip
+    return records
 
 
 def _write_log(folder: Path, name: str, video: str, rpm: float, times, interval_s, rng) -> str:
