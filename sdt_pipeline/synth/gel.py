@@ -83,7 +83,7 @@ class GelSetting:
         if not (self.G0_start_Pa > 0 and self.G0_end_Pa > 0):
             raise SynthInputError("gel: G0 at the start and at the end must be > 0 Pa")
         if self.ramp == "exponential" and not (self.tau_s is not None and self.tau_s > 0):
-            raise SynthInputError("gel: an exponential setting curve needs tau_s > 0")
+            raise SynthInputError("gel: an exponential setting curve needs tau_s > 0 (--G0-tau-s)")
 
     def G0_at(self, t_s: ArrayLike, duration_s: float) -> NDArray:
         """G0 (Pa) at the times ``t_s``; ``duration_s``: the time of the last frame."""
