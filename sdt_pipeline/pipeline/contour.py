@@ -8,6 +8,12 @@ spread over the recording. The points are written to ``contour_edges.npz`` in th
 output folder (:data:`EDGES_FILE`: ``points_px_rc`` of all frames, ``frame_start`` where each
 frame's points begin, ``recording``, ``frame``, ``omega_rad_s``), so that a fit can be redone
 or checked without the recordings.
+
+G0(t): a bead fitted at one speed gets :data:`WINDOWS_FILE` (:func:`write_time_windows`). A gel
+that sets while it spins never reaches a steady shape, so its one speed is flagged
+``not_steady`` (a run's segment: never settled); with the contour method that speed is fitted
+all the same (:func:`time_varying_speed`): its G0 and Γ are the recording's mean, said in a
+warning, and G0(t), Γ(t) per window are the result.
 """
 
 from __future__ import annotations
@@ -18,13 +24,15 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from sdt_pipeline import flags
 from sdt_pipeline.fit.contour import SpeedOutlines
 from sdt_pipeline.fit.contour_laws import source_of
 from sdt_pipeline.fit.contour_method import ContourData
 from sdt_pipeline.fit.contour_windows import WINDOW_FRAMES, fit_windows
 from sdt_pipeline.io import atomic_write_bytes
-from sdt_pipeline.measure import frame_edges, frame_wall_options
+from sdt_pipeline.measure import aggregate_recordings, frame_edges, frame_wall_options
 from sdt_pipeline.measure.frame import MIN_EDGE_POINTS
+from sdt_pipeline.pipeline.status import LEFT_OUT, Issue
 from sdt_pipeline.recordings import iter_frames
 
 __all__ = [
@@ -34,6 +42,8 @@ __all__ = [
     "WINDOWS_FILE",
     "bead_outlines",
     "read_outlines",
+    "read_windows",
+    "time_varying_speed",
     "write_time_windows",
 ]
 
@@ -116,35 +126,90 @@ def _outlines(bead, recording, rows: pd.DataFrame, m) -> tuple[SpeedOutlines, li
     return speed, used
 
 
+def time_varying_speed(
+    bead, frames: pd.DataFrame, measurements: pd.DataFrame, to_fit: pd.DataFrame,
+    issues: list[Issue], method: str,
+) -> tuple[pd.DataFrame, list[Issue], pd.DataFrame, pd.DataFrame]:  # fmt: skip
+    """``(to_fit, issues, frames, measurements)``: as given, but for the contour method a bead
+    of one speed whose shape kept changing (a gel whose modulus changes: fitted per time
+    window) is kept, its "left out" issue replaced by a warning that its G0 and Γ are the
+    recording's mean: a recording left out only as ``not_steady``, or a run's one segment that
+    never settled (its every usable frame then taken as at its speed, its row aggregated again
+    from them)."""
+    same = (to_fit, issues, frames, measurements)
+    if method != "contour" or len(to_fit) or len(measurements) != 1:
+        return same
+    unsettled = not np.isfinite(measurements.iloc[0]["aspect_ratio"])
+    if unsettled:
+        frames, measurements = _unsettled_segment(bead, frames, measurements)
+    row = measurements.iloc[0]
+    allowed = (["not_steady"], []) if unsettled else (["not_steady"],)
+    if flags.excluded(row["flags"]) not in allowed or not np.isfinite(row["aspect_ratio"]):
+        return same
+    text = (
+        f"{row['rpm']:g} rpm ({row['recording']}): the shape kept changing (not steady): the "
+        "contour fit of the whole recording gives its mean G0 and Γ; G0(t) and Γ(t) per time "
+        f"window are in {WINDOWS_FILE} and the report"
+    )
+    short = f"{row['rpm']:g} rpm not steady: G0(t) per window"
+    kept = [i for i in issues if i.kind != LEFT_OUT]
+    warning = Issue(text, "warning", short, "speed")
+    return measurements.reset_index(drop=True), [*kept, warning], frames, measurements
+
+
+def _unsettled_segment(
+    bead, frames: pd.DataFrame, measurements: pd.DataFrame
+) -> tuple[pd.DataFrame, pd.DataFrame]:
+    """A run's one segment that never settled: its usable frames marked steady and its row
+    aggregated again (unchanged when it is no run's or has fewer than two windows' frames)."""
+    mine = frames["recording"].astype(str) == str(measurements.iloc[0]["recording"])
+    usable = mine & frames["usable"].astype(bool)
+    if "segment" not in frames.columns or usable.sum() < 2 * WINDOW_FRAMES:
+        return frames, measurements
+    frames = frames.assign(steady=frames["steady"].astype(bool) | usable)
+    return frames, aggregate_recordings(frames, experiment=bead.experiment)
+
+
+def read_windows(out_dir: Path) -> pd.DataFrame | None:
+    """A bead's :data:`WINDOWS_FILE` (None when it has none)."""
+    path = Path(out_dir) / WINDOWS_FILE
+    return pd.read_csv(path) if path.is_file() else None
+
+
 def write_time_windows(bead, frames: pd.DataFrame, to_fit: pd.DataFrame, result) -> Path | None:
     """G0(t), Gamma(t) of a bead fitted at one speed: the contour fit per window of its usable
     frames (steady or not: a setting gel's shape keeps changing) with the law of ``result``
-    (the bead's contour fit), written to :data:`WINDOWS_FILE`; None (nothing written) for
-    several speeds or too few frames."""
-    if len(to_fit) != 1:
-        return None
-    m = to_fit.iloc[0]
-    name = str(m["recording"])
-    rows = _fit_frames(
-        frames[frames["recording"].astype(str) == name], MAX_WINDOW_FRAMES, steady=False
-    )
+    (the bead's contour fit), written to :data:`WINDOWS_FILE`; None (nothing written, an
+    earlier run's file removed) for several speeds or too few frames."""
+    path = bead.out_dir / WINDOWS_FILE
+    rows = pd.DataFrame()
+    if len(to_fit) == 1:
+        m = to_fit.iloc[0]
+        name = str(m["recording"])
+        rows = _fit_frames(
+            frames[frames["recording"].astype(str) == name], MAX_WINDOW_FRAMES, steady=False
+        )
     if len(rows) < 2 * WINDOW_FRAMES:
+        path.unlink(missing_ok=True)
         return None
     recording = {r.name: r for r in bead.recordings}[name]
     speed, used = _outlines(bead, recording, rows, m)
     optics = bead.experiment.optics
+    parts = (result.contour or {}).get("error_parts", {})
+    common = [v for k, v in parts.items() if k not in ("edge", "edge_shape")]  # all windows'
     table = fit_windows(
         speed,
         used,
         source=source_of(result.law, result.law_params),
         fps=getattr(optics, "fps", None),
+        times_s=None if recording.run is None else recording.run.times_s(used),  # a run's clock
+        common_rel=(math.hypot(*(v[0] for v in common)), math.hypot(*(v[1] for v in common))),
         pixel_size_um=optics.pixel_size_um,
         refractive_index=optics.refractive_index,
         R0_m=result.R0_m,
         delta_rho_kg_m3=bead.experiment.sample.rho_fluid_kg_m3
         - bead.experiment.sample.rho_bead_kg_m3,
     )
-    path = bead.out_dir / WINDOWS_FILE
     atomic_write_bytes(path, table.to_csv(index=False).encode())
     return path
 
