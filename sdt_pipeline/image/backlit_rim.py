@@ -1,28 +1,34 @@
-"""A backlit edge wherever the inside recovers: the dark band with an exponential recovery.
+"""A backlit edge wherever the inside recovers: a dark band that rises linearly, then recovers.
 
 :func:`~sdt_pipeline.image.brightfield.fit_step_edges` models the inside of the silhouette as a
 flat dark rim then a flat core. Where the light comes back gradually inward (a rim that
 recovers over a pixel or two, a ramp), the blurred profile's dark side rises sooner than a
 flat rim's, and the flat model puts the edge up to half a pixel outside the silhouette. Here
-the inside is a flat rim of width ``w`` that recovers exponentially, length ``λ``, to the
-core::
+the inside is a rim of width ``w`` rising linearly (slope ``s``) from the edge, that then
+recovers exponentially, length ``λ``, to the core::
 
-    T(x) = D                               0 <= x < w       (x inward from the edge e)
-    T(x) = C − (C − D) exp(−(x − w) / λ)   x >= w
+    T(x) = D + s x                                 0 <= x < w   (x inward from the edge e)
+    T(x) = C − (C − D − s w) exp(−(x − w) / λ)     x >= w
 
-seen through the Gaussian PSF and pixel averaging, which has a closed form: with ``S`` the
-pixel-averaged blurred step (:func:`blurred_step`) and ``R``
-the pixel-averaged blurred ``exp(−x/λ) H(x)``,
-``R(x) = F(x + ½) − F(x − ½)``, ``F(u) = λ Φ(u/σ) − λ exp(σ²/2λ² − u/λ) Φ(u/σ − σ/λ)``::
+(``s = 0``: a flat band then a recovery; ``λ → 0``: a ramp then the core; ``w → 0``: a
+recovery from the edge), seen through the Gaussian PSF and pixel averaging, in closed form:
+with ``S`` the pixel-averaged blurred step (:func:`blurred_step`), ``Q`` the pixel-averaged
+blurred ramp ``x H(x)``, ``Q(x) = σ² [Ψ₂((x + ½)/σ) − Ψ₂((x − ½)/σ)]``,
+``Ψ₂(u) = ((u² + 1) Φ(u) + u φ(u)) / 2``, and ``R`` the pixel-averaged blurred
+``exp(−x/λ) H(x)``, ``R(x) = F(x + ½) − F(x − ½)``,
+``F(u) = λ Φ(u/σ) − λ exp(σ²/2λ² − u/λ) Φ(u/σ − σ/λ)``; with ``x = e − t``, ``J = S(x − w) −
+R(x − w)``::
 
-    I(t) = B + (D − B) S(e − t) + (C − D) [S(e − w − t) − R(e − w − t)]
+    I(t) = B [1 − S(x)] + D [S(x) − J] + C J + s [Q(x) − Q(x − w) − w J]
 
-``λ → 0`` is the flat band, ``w → 0`` a recovery from the edge. About 48 profiles are fitted
-with all seven parameters (from the flat model's result), and again with ``w = 0``, which wins
-when it fits about as well; then the blur, the rim width and the
-recovery length, common to the whole outline (in px along its normal), are held at their
-medians over the profiles (``/ cos`` along oblique ones) and each profile's levels (in closed
-form) and edge fitted again, so that noise no longer trades the edge against the shape.
+The model is linear in the levels ``B, D, C, s``: they are solved for in closed form at every
+``e, w, λ, σ`` (variable projection), and only those four are iterated. About
+:data:`SHAPE_PROFILES` profiles are fitted with all of them (from the flat model's result, and
+from a recovery at the edge), and again with ``w = 0``, which wins when it fits about as well;
+then the blur, the rim width and the recovery length, common to the whole outline (in px along
+its normal), are held at their medians over the profiles (``/ cos`` along oblique ones) and
+each profile's levels and edge fitted again, so that noise no longer trades the edge against
+the shape. (The slope ``s`` is a level: each profile keeps its own, as it keeps its ``D``.)
 """
 
 from __future__ import annotations
@@ -31,17 +37,20 @@ import numpy as np
 
 __all__ = ["RIM_PARAMS", "blurred_step", "fit_rim_profiles", "linearised", "rim_model"]
 
-#: The parameters, in order: background, rim, core, edge, rim width, recovery length, blur.
-RIM_PARAMS = ("B", "D", "C", "e", "w", "lam", "sigma")
-# Bounds (px) of w, λ and σ; LM iterations, tolerance, give-up damping; numerical step.
-_LO = np.array([-np.inf, -np.inf, -np.inf, -np.inf, -3.0, 0.15, 0.3])
-_HI = np.array([np.inf, np.inf, np.inf, np.inf, 30.0, 30.0, 8.0])
-_ITERATIONS, _TOLERANCE_PX, _GIVE_UP, _STEP = 15, 1e-3, 1e6, 1e-5
+#: The parameters, in order: background, rim, core, edge, rim width, recovery length, blur and
+#: the rim's slope (light per px inward).
+RIM_PARAMS = ("B", "D", "C", "e", "w", "lam", "sigma", "s")
+_LEVELS = [0, 1, 2, 7]  # the parameters the model is linear in
+# Bounds (px) of e (relative to the window), w, λ and σ; LM iterations, tolerance, give-up
+# damping; numerical step; the levels' ridge (relative to their normal matrix' trace).
+_LO = np.array([-np.inf, -3.0, 0.15, 0.3])
+_HI = np.array([np.inf, 30.0, 30.0, 8.0])
+_ITERATIONS, _TOLERANCE_PX, _GIVE_UP, _STEP, _RIDGE = 12, 2e-3, 1e6, 1e-5, 1e-9
 # Gauss–Newton steps of the edges with the shape held, and their largest step (px).
 _HELD_ITERATIONS, MAX_EDGE_STEP_PX = 8, 0.5
 # Profiles whose shape parameters enter the medians: about SHAPE_PROFILES of those the flat
 # model fitted (evenly spread), at least MIN_SHAPE_PROFILES.
-SHAPE_PROFILES, MIN_SHAPE_PROFILES = 48, 12
+SHAPE_PROFILES, MIN_SHAPE_PROFILES = 32, 12
 # The recovery from the edge (no flat part) is taken when it raises χ² by at most this much per
 # profile (one parameter's worth: 0.5-0.8 on exponential rims, 1.6-2.5 on a 2 px flat rim, more
 # on wider ones, in the camera-like renders of docs/drop_analysis.md).
@@ -81,86 +90,123 @@ def linearised(image: np.ndarray, camera_gamma: float) -> np.ndarray:
     return top * (np.maximum(img, 0.0) / top) ** (1.0 / camera_gamma)
 
 
-def _recovery(x: np.ndarray, sigma: np.ndarray, lam: np.ndarray) -> np.ndarray:
-    """``R(x)``: pixel-averaged blurred ``exp(−x/λ) H(x)`` (see the module docstring)."""
+def _basis(nl: np.ndarray, t: np.ndarray, *, slope: bool = False):
+    """The model's columns ``(m, n_t, 4)`` for the levels ``B, D, C, s`` (module docstring) at
+    nonlinear parameters ``nl = (e, w, λ, σ)`` ``(m, 4)``; with ``slope``, also their
+    derivatives along ``x = e − t`` (exact: ``∂Q/∂x = S``, ``∂R/∂x = F′(x + ½) − F′(x − ½)``,
+    ``F′(u) = exp(σ²/2λ² − u/λ) Φ(u/σ − σ/λ)``)."""
     from scipy.special import log_ndtr, ndtr  # lazy: scipy is slow to import
 
-    a = 0.5 * (sigma / lam) ** 2
-
-    def big_f(u):
-        return lam * ndtr(u / sigma) - lam * np.exp(a - u / lam + log_ndtr(u / sigma - sigma / lam))
-
-    return big_f(x + 0.5) - big_f(x - 0.5)
-
-
-def _parts(params: np.ndarray, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """The step ``S(e − t)`` and the inner term ``S(e − w − t) − R(e − w − t)`` per profile."""
-    e, w, lam, sig = (params[:, k : k + 1] for k in range(3, len(RIM_PARAMS)))
+    e, w, lam, sig = (nl[:, k : k + 1] for k in range(4))
     x = e - t[None, :]
-    return blurred_step(x, sig), blurred_step(x - w, sig) - _recovery(x - w, sig, lam)
+
+    def step_ramp(u):
+        hi, lo = (u + 0.5) / sig, (u - 0.5) / sig
+        p_hi, p_lo, c_hi, c_lo = _pdf(hi), _pdf(lo), ndtr(hi), ndtr(lo)
+        step = sig * (hi * c_hi + p_hi - lo * c_lo - p_lo)
+        ramp = (
+            0.5 * sig * sig * ((hi * hi + 1) * c_hi + hi * p_hi - (lo * lo + 1) * c_lo - lo * p_lo)
+        )
+        return step, ramp, hi, lo, c_hi - c_lo
+
+    s0, q0, _, _, ds0 = step_ramp(x)
+    sw, qw, hi, lo, dsw = step_ramp(x - w)
+    a, r = 0.5 * (sig / lam) ** 2, sig / lam
+    ex = np.exp(a - (x - w + 0.5) / lam + log_ndtr(hi - r))
+    ex -= np.exp(a - (x - w - 0.5) / lam + log_ndtr(lo - r))
+    inner = sw - lam * dsw + lam * ex  # S(x − w) − R(x − w)
+    cols = np.stack([1.0 - s0, s0 - inner, inner, q0 - qw - w * inner], axis=-1)
+    if not slope:
+        return cols
+    d_inner = dsw - ex  # ∂S/∂x − ∂R/∂x
+    return cols, np.stack([-ds0, ds0 - d_inner, d_inner, s0 - sw - w * d_inner], axis=-1)
+
+
+def _project(nl, t, vals, wts, *, slope: bool = False):
+    """The levels ``(m, 4)`` in closed form at ``nl`` (weighted least squares, a small ridge
+    for a slope the rim's width does not show), the weighted residuals ``(m, n_t)`` and, with
+    ``slope``, the model's derivative along ``x`` with those levels held."""
+    out = _basis(nl, t, slope=slope)
+    cols, dcols = out if slope else (out, None)
+    basis = cols * wts[..., None]
+    target = vals * wts
+    ata = np.matmul(basis.transpose(0, 2, 1), basis)
+    ridge = _RIDGE * np.einsum("mjj->m", ata) + 1e-300
+    ata += ridge[:, None, None] * np.eye(4)
+    atb = np.matmul(basis.transpose(0, 2, 1), target[..., None])
+    levels = np.linalg.solve(ata, atb)[..., 0]
+    resid = target - np.matmul(basis, levels[..., None])[..., 0]
+    if not slope:
+        return levels, resid
+    return levels, resid, np.matmul(dcols, levels[..., None])[..., 0] * wts
+
+
+def _full(levels: np.ndarray, nl: np.ndarray) -> np.ndarray:
+    """``(m, 8)`` parameters in :data:`RIM_PARAMS` order."""
+    out = np.empty((nl.shape[0], len(RIM_PARAMS)))
+    out[:, _LEVELS], out[:, 3:7] = levels, nl
+    return out
 
 
 def rim_model(params: np.ndarray, t: np.ndarray) -> np.ndarray:
-    """Model values ``(m, n_t)`` of profiles ``(m, 7)`` parameters (:data:`RIM_PARAMS`)."""
-    step, inner = _parts(params, t)
-    b, d, c = (params[:, k : k + 1] for k in range(3))
-    return b + (d - b) * step + (c - d) * inner
+    """Model values ``(m, n_t)`` of profiles ``(m, 8)`` parameters (:data:`RIM_PARAMS`)."""
+    cols = _basis(params[:, 3:7], t)
+    return np.matmul(cols, params[:, _LEVELS][..., None])[..., 0]
 
 
-def _jacobian(params: np.ndarray, t: np.ndarray, free: np.ndarray, base: np.ndarray):
-    """Jacobian ``(m, n_t, 7)``: the levels' in closed form (the model is linear in them), the
-    others' by forward differences (zero for held parameters)."""
-    jac = np.zeros((*base.shape, params.shape[1]))
-    step, inner = _parts(params, t)
-    jac[..., 0], jac[..., 1], jac[..., 2] = 1.0 - step, step - inner, inner
-    for k in np.nonzero(free[3:])[0] + 3:
-        h = _STEP * np.maximum(1.0, np.abs(params[:, k]))
-        p = params.copy()
-        p[:, k] += h
-        jac[..., k] = (rim_model(p, t) - base) / h[:, None]
-    return jac
-
-
-def _lm(t, vals, wts, params, free):
-    """Batched Levenberg–Marquardt of :func:`rim_model` over the ``free`` parameters."""
-    m, n_p = params.shape
-    model = rim_model(params, t)
-    r = (vals - model) * wts
+def _lm(t, vals, wts, nl, free):
+    """Batched Levenberg–Marquardt of the projected residuals over the ``free`` ones of
+    ``nl = (e, w, λ, σ)`` (forward differences); the levels, the rms residual per profile."""
+    m = nl.shape[0]
+    ks = np.nonzero(free)[0]
+    lo, hi = _LO.copy(), _HI.copy()
+    lo[0], hi[0] = t[0], t[-1]
+    levels, r = _project(nl, t, vals, wts)
     cost = (r**2).sum(axis=1)
-    jac = _jacobian(params, t, free, model)
     damping = np.full(m, 1e-3)
     active = np.ones(m, bool)
-    eye = np.eye(n_p)
-    fixed = np.diag((~free).astype(float))
     for _ in range(_ITERATIONS):
         idx = np.nonzero(active)[0]
         if idx.size == 0:
             break
-        jw = jac[idx] * wts[idx, :, None]
-        jtj = np.matmul(jw.transpose(0, 2, 1), jw)
-        g = np.matmul(jw.transpose(0, 2, 1), r[idx, :, None])[..., 0]
+        jac = np.empty((idx.size, t.size, ks.size))
+        for j, k in enumerate(ks):
+            p = nl[idx].copy()
+            h = _STEP * np.maximum(1.0, np.abs(p[:, k]))
+            p[:, k] += h
+            jac[..., j] = (_project(p, t, vals[idx], wts[idx])[1] - r[idx]) / h[:, None]
+        jtj = np.matmul(jac.transpose(0, 2, 1), jac)
+        g = -np.matmul(jac.transpose(0, 2, 1), r[idx, :, None])[..., 0]
         diag = np.einsum("mjj->mj", jtj)
-        a = jtj + (damping[idx, None] * (diag + 1e-12))[:, :, None] * eye + fixed
+        a = jtj + (damping[idx, None] * (diag + 1e-12))[:, :, None] * np.eye(ks.size)
         try:
             delta = np.linalg.solve(a, g[..., None])[..., 0]
         except np.linalg.LinAlgError:
             break
-        trial = np.clip(params[idx] + delta * free, _LO, _HI)
-        trial[:, 3] = np.clip(trial[:, 3], t[0], t[-1])
-        model_t = rim_model(trial, t)
-        r_t = (vals[idx] - model_t) * wts[idx]
+        trial = nl[idx].copy()
+        trial[:, ks] = np.clip(trial[:, ks] + delta, lo[ks], hi[ks])
+        lev_t, r_t = _project(trial, t, vals[idx], wts[idx])
         cost_t = (r_t**2).sum(axis=1)
         better = cost_t < cost[idx]
         bi = idx[better]
-        params[bi], r[bi], cost[bi] = trial[better], r_t[better], cost_t[better]
-        if bi.size:
-            jac[bi] = _jacobian(params[bi], t, free, model_t[better])
+        nl[bi], levels[bi], r[bi], cost[bi] = (
+            trial[better],
+            lev_t[better],
+            r_t[better],
+            cost_t[better],
+        )
         damping[idx] = np.where(better, damping[idx] * 0.3, damping[idx] * 10.0)
-        done = (better & (np.abs(delta[:, 3]) < _TOLERANCE_PX)) | (damping[idx] > _GIVE_UP)
+        de = np.abs(delta[:, 0]) if ks[0] == 0 else np.zeros(idx.size)
+        done = (better & (de < _TOLERANCE_PX)) | (damping[idx] > _GIVE_UP)
         active[idx[done]] = False
-    n_free = int(free.sum())
+    n_free = ks.size + len(_LEVELS)
     resid = np.sqrt(cost / np.maximum(wts.sum(axis=1) - n_free, 1))
-    return params, resid
+    return _full(levels, nl), resid
+
+
+def _flat_result(start: np.ndarray) -> np.ndarray:
+    m = start.shape[0]
+    return np.column_stack([start[:, :5], np.zeros(m), start[:, 5], np.zeros(m)])
 
 
 def fit_rim_profiles(
@@ -189,40 +235,37 @@ def fit_rim_profiles(
     Returns
     -------
     (ndarray, ndarray)
-        ``(m, 7)`` parameters (:data:`RIM_PARAMS`) and the rms residual per profile.
+        ``(m, 8)`` parameters (:data:`RIM_PARAMS`) and the rms residual per profile.
     """
     m = vals.shape[0]
-    free_all = np.ones(len(RIM_PARAMS), bool)
     sub = np.nonzero(ok)[0]
     sub = sub[:: max(1, sub.size // SHAPE_PROFILES)]  # the shape's medians need no more
     if sub.size < MIN_SHAPE_PROFILES:
-        return np.column_stack([start[:, :5], np.zeros(m), start[:, 5]]), np.full(m, np.inf)
+        return _flat_result(start), np.full(m, np.inf)
     # two starts: the flat band (its rim width, a short recovery) and a recovery from the edge
-    ones = np.ones(sub.size)
-    flat = np.column_stack([start[sub, :5], 0.3 * ones, start[sub, 5]])
-    fitted, cost = _lm(t, vals[sub], wts[sub], flat, free_all)
-    soft = np.column_stack([start[sub, :4], 0.0 * ones, 2.0 * ones, start[sub, 5]])
-    soft, cost_soft = _lm(t, vals[sub], wts[sub], soft, free_all)
-    fitted[cost_soft < cost] = soft[cost_soft < cost]
-    fitted = _no_flat_part(t, vals[sub], wts[sub], soft, fitted, np.minimum(cost, cost_soft))
+    e0, w0, s0 = start[sub, 3], np.clip(start[sub, 4], 0.0, None), start[sub, 5]
+    free_all = np.ones(4, bool)
+    flat, cost = _lm(t, vals[sub], wts[sub], np.column_stack([e0, w0, 0.3 + 0 * e0, s0]), free_all)
+    soft, cost_soft = _lm(t, vals[sub], wts[sub], np.column_stack([e0, 0 * e0, 2 + 0 * e0, s0]),
+                          free_all)  # fmt: skip
+    flat[cost_soft < cost] = soft[cost_soft < cost]
+    fitted = _no_flat_part(t, vals[sub], wts[sub], soft, flat, np.minimum(cost, cost_soft))
     good = np.isfinite(fitted).all(axis=1)
     if good.sum() < MIN_SHAPE_PROFILES:
-        return np.column_stack([start[:, :5], np.zeros(m), start[:, 5]]), np.full(m, np.inf)
-    shape = np.median(fitted[good][:, 4:] * cos[sub][good, None], axis=0)  # along the normal
-    params = np.column_stack([start[:, :4], np.zeros((m, 3))])
-    params[:, 4:] = shape[None, :] / cos[:, None]
-    return _fit_held(t, vals, wts, params)
+        return _flat_result(start), np.full(m, np.inf)
+    shape = np.median(fitted[good][:, 4:7] * cos[sub][good, None], axis=0)  # along the normal
+    nl = np.column_stack([start[:, 3], shape[None, :] / cos[:, None]])
+    return _fit_held(t, vals, wts, nl)
 
 
 def _no_flat_part(t, vals, wts, soft, fitted, resid):
-    """The recovery from the edge itself (``w = 0``) instead of the free fits when it fits the
-    profiles about as well (χ² at most :data:`FLAT_PART_CHI2` higher per profile): a flat part
-    ``w`` trades against the edge where the blur hides it, and would bias the shape's median
-    outward (a 1 px flat part, 0.15 px of edge, on exponential rims)."""
-    held = np.ones(len(RIM_PARAMS), bool)
-    held[4] = False
-    start = soft.copy()
-    start[:, 4] = 0.0
+    """The rim without a width (``w = 0``: a recovery from the edge itself) instead of the free
+    fits when it fits the profiles about as well (χ² at most :data:`FLAT_PART_CHI2` higher per
+    profile): a flat part ``w`` trades against the edge where the blur hides it, and would bias
+    the shape's median outward (a 1 px flat part, 0.15 px of edge, on exponential rims)."""
+    held = np.array([True, False, True, True])
+    start = soft[:, 3:7].copy()
+    start[:, 1] = 0.0
     no_flat, resid_0 = _lm(t, vals, wts, start, held)
     dof = np.maximum(wts.sum(axis=1) - len(RIM_PARAMS), 1)
     ok = np.isfinite(resid) & np.isfinite(resid_0)
@@ -233,42 +276,27 @@ def _no_flat_part(t, vals, wts, soft, fitted, resid):
     return no_flat if extra <= FLAT_PART_CHI2 * ok.sum() else fitted
 
 
-def _levels(params, t, vals, wts):
-    """The levels ``B, D, C`` in closed form at each profile's ``e`` (the model is linear in
-    them), and the weighted residuals."""
-    step, inner = _parts(params, t)
-    basis = np.stack([1.0 - step, step - inner, inner], axis=-1) * wts[..., None]
-    target = vals * wts
-    ata = np.matmul(basis.transpose(0, 2, 1), basis) + 1e-12 * np.eye(3)
-    atb = np.matmul(basis.transpose(0, 2, 1), target[..., None])
-    levels = np.linalg.solve(ata, atb)[..., 0]
-    return levels, target - np.matmul(basis, levels[..., None])[..., 0]
-
-
-def _fit_held(t, vals, wts, params):
-    """The edges with the shape held: ``B, D, C`` by linear least squares at each ``e``, ``e``
-    by damped Gauss–Newton steps on the reduced residuals (variable projection)."""
-    h = 1e-4
-    levels, r = _levels(params, t, vals, wts)
+def _fit_held(t, vals, wts, nl):
+    """The edges with the shape held: the levels by linear least squares at each ``e``, ``e``
+    by damped Gauss–Newton steps on the projected residuals, the model's exact derivative along
+    ``x`` with the levels held (Kaufman's variable projection)."""
+    levels, r, dr = _project(nl, t, vals, wts, slope=True)
     cost = (r**2).sum(axis=1)
     for _ in range(_HELD_ITERATIONS):
-        shifted = params.copy()
-        shifted[:, 3] += h
-        _, r_h = _levels(shifted, t, vals, wts)
-        jac = (r_h - r) / h
-        step = -(jac * r).sum(axis=1) / np.maximum((jac * jac).sum(axis=1), 1e-30)
-        trial = params.copy()
-        trial[:, 3] += np.clip(step, -MAX_EDGE_STEP_PX, MAX_EDGE_STEP_PX)
-        levels_t, r_t = _levels(trial, t, vals, wts)
+        # r = target − model, ∂r/∂e = −∂model/∂x
+        step = (dr * r).sum(axis=1) / np.maximum((dr * dr).sum(axis=1), 1e-30)
+        trial = nl.copy()
+        trial[:, 0] += np.clip(step, -MAX_EDGE_STEP_PX, MAX_EDGE_STEP_PX)
+        lev_t, r_t, dr_t = _project(trial, t, vals, wts, slope=True)
         cost_t = (r_t**2).sum(axis=1)
         better = cost_t < cost
-        params[better], levels[better], r[better], cost[better] = (
+        nl[better], levels[better], r[better], dr[better], cost[better] = (
             trial[better],
-            levels_t[better],
+            lev_t[better],
             r_t[better],
+            dr_t[better],
             cost_t[better],
         )
         if not better.any() or np.all(np.abs(step[better]) < _TOLERANCE_PX):
             break
-    params[:, :3] = levels
-    return params, np.sqrt(cost / np.maximum(wts.sum(axis=1) - 4, 1))
+    return _full(levels, nl), np.sqrt(cost / np.maximum(wts.sum(axis=1) - 5, 1))
