@@ -41,20 +41,29 @@ __all__ = ["RIM_PARAMS", "blurred_step", "fit_rim_profiles", "linearised", "rim_
 #: the rim's slope (light per px inward).
 RIM_PARAMS = ("B", "D", "C", "e", "w", "lam", "sigma", "s")
 _LEVELS = [0, 1, 2, 7]  # the parameters the model is linear in
+_NO_RAMP = np.array([1.0, 1.0, 1.0, 0.0])  # the levels' columns without the slope
 # Bounds (px) of e (relative to the window), w, λ and σ; LM iterations, tolerance, give-up
 # damping; numerical step; the levels' ridge (relative to their normal matrix' trace).
 _LO = np.array([-np.inf, -3.0, 0.15, 0.3])
 _HI = np.array([np.inf, 30.0, 30.0, 8.0])
-_ITERATIONS, _TOLERANCE_PX, _GIVE_UP, _STEP, _RIDGE = 12, 2e-3, 1e6, 1e-5, 1e-9
+_ITERATIONS, _TOLERANCE_PX, _GIVE_UP, _STEP, _RIDGE = 15, 1e-3, 1e4, 1e-5, 1e-9
+# An LM step that lowers the sum of squares by less than this fraction of it ends the fit.
+_SETTLED = 1e-4
 # Gauss–Newton steps of the edges with the shape held, and their largest step (px).
 _HELD_ITERATIONS, MAX_EDGE_STEP_PX = 8, 0.5
 # Profiles whose shape parameters enter the medians: about SHAPE_PROFILES of those the flat
 # model fitted (evenly spread), at least MIN_SHAPE_PROFILES.
 SHAPE_PROFILES, MIN_SHAPE_PROFILES = 32, 12
+# The shape at a profile is the median over this many fitted profiles about it (of the
+# SHAPE_PROFILES around the outline: about a quarter of it, a cap or a side).
+SHAPE_WINDOW = 7
 # The recovery from the edge (no flat part) is taken when it raises χ² by at most this much per
-# profile (one parameter's worth: 0.5-0.8 on exponential rims, 1.6-2.5 on a 2 px flat rim, more
-# on wider ones, in the camera-like renders of docs/drop_analysis.md).
+# profile (one parameter's worth: 0.3-0.8 on exponential rims, 0.4-2.0 on a 2 px flat rim, 50
+# and more on wider ones, in the camera-like renders of docs/drop_analysis.md).
 FLAT_PART_CHI2 = 1.0
+# The rim's slope is freed when it lowers χ² by more than this per profile per parameter it
+# adds (on those renders: 4-7 on ramps; 0.2-1.4 on flat and exponential rims, 1.4-3 on thick).
+RAMP_CHI2 = 2.0
 
 
 _SQRT_2PI = np.sqrt(2.0 * np.pi)
@@ -122,12 +131,15 @@ def _basis(nl: np.ndarray, t: np.ndarray, *, slope: bool = False):
     return cols, np.stack([-ds0, ds0 - d_inner, d_inner, s0 - sw - w * d_inner], axis=-1)
 
 
-def _project(nl, t, vals, wts, *, slope: bool = False):
+def _project(nl, t, vals, wts, *, slope: bool = False, ramp: bool = True):
     """The levels ``(m, 4)`` in closed form at ``nl`` (weighted least squares, a small ridge
     for a slope the rim's width does not show), the weighted residuals ``(m, n_t)`` and, with
-    ``slope``, the model's derivative along ``x`` with those levels held."""
+    ``slope``, the model's derivative along ``x`` with those levels held; without ``ramp``, the
+    rim's slope ``s`` is held at 0 (its column left out)."""
     out = _basis(nl, t, slope=slope)
     cols, dcols = out if slope else (out, None)
+    if not ramp:
+        cols = cols * _NO_RAMP
     basis = cols * wts[..., None]
     target = vals * wts
     ata = np.matmul(basis.transpose(0, 2, 1), basis)
@@ -154,14 +166,15 @@ def rim_model(params: np.ndarray, t: np.ndarray) -> np.ndarray:
     return np.matmul(cols, params[:, _LEVELS][..., None])[..., 0]
 
 
-def _lm(t, vals, wts, nl, free):
+def _lm(t, vals, wts, nl, free, ramp=True):
     """Batched Levenberg–Marquardt of the projected residuals over the ``free`` ones of
-    ``nl = (e, w, λ, σ)`` (forward differences); the levels, the rms residual per profile."""
+    ``nl = (e, w, λ, σ)`` (forward differences; ``ramp``: the slope ``s`` free too); the
+    parameters and the weighted sum of squares per profile."""
     m = nl.shape[0]
     ks = np.nonzero(free)[0]
     lo, hi = _LO.copy(), _HI.copy()
     lo[0], hi[0] = t[0], t[-1]
-    levels, r = _project(nl, t, vals, wts)
+    levels, r = _project(nl, t, vals, wts, ramp=ramp)
     cost = (r**2).sum(axis=1)
     damping = np.full(m, 1e-3)
     active = np.ones(m, bool)
@@ -174,7 +187,7 @@ def _lm(t, vals, wts, nl, free):
             p = nl[idx].copy()
             h = _STEP * np.maximum(1.0, np.abs(p[:, k]))
             p[:, k] += h
-            jac[..., j] = (_project(p, t, vals[idx], wts[idx])[1] - r[idx]) / h[:, None]
+            jac[..., j] = (_project(p, t, vals[idx], wts[idx], ramp=ramp)[1] - r[idx]) / h[:, None]
         jtj = np.matmul(jac.transpose(0, 2, 1), jac)
         g = -np.matmul(jac.transpose(0, 2, 1), r[idx, :, None])[..., 0]
         diag = np.einsum("mjj->mj", jtj)
@@ -185,9 +198,10 @@ def _lm(t, vals, wts, nl, free):
             break
         trial = nl[idx].copy()
         trial[:, ks] = np.clip(trial[:, ks] + delta, lo[ks], hi[ks])
-        lev_t, r_t = _project(trial, t, vals[idx], wts[idx])
+        lev_t, r_t = _project(trial, t, vals[idx], wts[idx], ramp=ramp)
         cost_t = (r_t**2).sum(axis=1)
         better = cost_t < cost[idx]
+        settled = better & (cost[idx] - cost_t < _SETTLED * cost_t)
         bi = idx[better]
         nl[bi], levels[bi], r[bi], cost[bi] = (
             trial[better],
@@ -197,11 +211,9 @@ def _lm(t, vals, wts, nl, free):
         )
         damping[idx] = np.where(better, damping[idx] * 0.3, damping[idx] * 10.0)
         de = np.abs(delta[:, 0]) if ks[0] == 0 else np.zeros(idx.size)
-        done = (better & (de < _TOLERANCE_PX)) | (damping[idx] > _GIVE_UP)
+        done = (better & (de < _TOLERANCE_PX)) | settled | (damping[idx] > _GIVE_UP)
         active[idx[done]] = False
-    n_free = ks.size + len(_LEVELS)
-    resid = np.sqrt(cost / np.maximum(wts.sum(axis=1) - n_free, 1))
-    return _full(levels, nl), resid
+    return _full(levels, nl), cost
 
 
 def _flat_result(start: np.ndarray) -> np.ndarray:
@@ -242,52 +254,80 @@ def fit_rim_profiles(
     sub = sub[:: max(1, sub.size // SHAPE_PROFILES)]  # the shape's medians need no more
     if sub.size < MIN_SHAPE_PROFILES:
         return _flat_result(start), np.full(m, np.inf)
-    # two starts: the flat band (its rim width, a short recovery) and a recovery from the edge
-    e0, w0, s0 = start[sub, 3], np.clip(start[sub, 4], 0.0, None), start[sub, 5]
-    free_all = np.ones(4, bool)
-    flat, cost = _lm(t, vals[sub], wts[sub], np.column_stack([e0, w0, 0.3 + 0 * e0, s0]), free_all)
-    soft, cost_soft = _lm(t, vals[sub], wts[sub], np.column_stack([e0, 0 * e0, 2 + 0 * e0, s0]),
-                          free_all)  # fmt: skip
-    flat[cost_soft < cost] = soft[cost_soft < cost]
-    fitted = _no_flat_part(t, vals[sub], wts[sub], soft, flat, np.minimum(cost, cost_soft))
+    fitted, ramp = _shape_fits(t, vals[sub], wts[sub], start[sub])
     good = np.isfinite(fitted).all(axis=1)
     if good.sum() < MIN_SHAPE_PROFILES:
         return _flat_result(start), np.full(m, np.inf)
-    shape = np.median(fitted[good][:, 4:7] * cos[sub][good, None], axis=0)  # along the normal
-    nl = np.column_stack([start[:, 3], shape[None, :] / cos[:, None]])
-    return _fit_held(t, vals, wts, nl)
+    shape = _local_shape(sub[good], fitted[good][:, 4:7] * cos[sub][good, None], m)
+    nl = np.column_stack([start[:, 3], shape / cos[:, None]])
+    return _fit_held(t, vals, wts, nl, ramp)
 
 
-def _no_flat_part(t, vals, wts, soft, fitted, resid):
-    """The rim without a width (``w = 0``: a recovery from the edge itself) instead of the free
-    fits when it fits the profiles about as well (χ² at most :data:`FLAT_PART_CHI2` higher per
-    profile): a flat part ``w`` trades against the edge where the blur hides it, and would bias
-    the shape's median outward (a 1 px flat part, 0.15 px of edge, on exponential rims)."""
-    held = np.array([True, False, True, True])
-    start = soft[:, 3:7].copy()
-    start[:, 1] = 0.0
-    no_flat, resid_0 = _lm(t, vals, wts, start, held)
+def _local_shape(at: np.ndarray, shapes: np.ndarray, m: int) -> np.ndarray:
+    """The rim's shape ``(w, λ, σ)`` along the normal at each of the ``m`` profiles (in order
+    around the outline): the running median over :data:`SHAPE_WINDOW` fitted neighbours
+    (``shapes`` at profiles ``at``), interpolated around the closed outline. The rim is not the
+    same all around a real drop: across the axis it is seen magnified by ``n``, and its width
+    follows the surface's curvature, so a cap's is narrower than a side's."""
+    k = min(SHAPE_WINDOW, at.size) // 2
+    ext = np.concatenate([shapes[-k:], shapes, shapes[:k]]) if k else shapes
+    windows = np.lib.stride_tricks.sliding_window_view(ext, 2 * k + 1, axis=0)
+    local = np.median(windows, axis=-1)
+    return np.column_stack([np.interp(np.arange(m), at, local[:, j], period=m) for j in range(3)])
+
+
+def _shape_fits(t, vals, wts, start):
+    """The rim's shape on the profiles that set it: the simplest model that fits about as well
+    as the richer ones. The recovery without a slope (``s = 0``, from the flat band's start and
+    from a recovery at the edge), then with ``w = 0`` too (a recovery from the edge itself)
+    instead when it raises χ² by at most :data:`FLAT_PART_CHI2` per profile, and the rim with
+    its slope instead of either only when that lowers χ² by more than :data:`RAMP_CHI2` per
+    profile per parameter it adds. A flat part or a slope the blur hides trades against the
+    edge and would bias the shape's median outward (a 1 px flat part, 0.15 px of edge, on
+    exponential rims; a 4 px sloped part, 0.2 px). Returns the ``(m, 8)`` parameters and
+    whether the slope is free."""
+    e0, w0, s0 = start[:, 3], np.clip(start[:, 4], 0.0, None), start[:, 5]
+    free = np.ones(4, bool)
+    flat, cost = _lm(t, vals, wts, np.column_stack([e0, w0, 0.3 + 0 * e0, s0]), free, False)
+    soft, cost_soft = _lm(t, vals, wts, np.column_stack([e0, 0 * e0, 2 + 0 * e0, s0]), free,
+                          False)  # fmt: skip
+    better = cost_soft < cost
+    flat[better], cost[better] = soft[better], cost_soft[better]
+    start0 = soft[:, 3:7].copy()
+    start0[:, 1] = 0.0
+    no_flat, cost_0 = _lm(t, vals, wts, start0, np.array([True, False, True, True]), False)
+    better = cost_0 < cost  # the richer model stuck where the simpler one fits better
+    flat[better], cost[better] = no_flat[better], cost_0[better]
+    sloped, cost_s = _lm(t, vals, wts, flat[:, 3:7].copy(), free, True)
     dof = np.maximum(wts.sum(axis=1) - len(RIM_PARAMS), 1)
-    ok = np.isfinite(resid) & np.isfinite(resid_0)
+    ok = np.isfinite(cost) & np.isfinite(cost_0) & np.isfinite(cost_s)
     if not ok.any():
-        return fitted
-    var = float(np.sum((resid**2 * dof)[ok]) / np.sum(dof[ok]))
-    extra = float(np.sum((resid_0**2 * (dof + 1) - resid**2 * dof)[ok])) / max(var, 1e-300)
-    return no_flat if extra <= FLAT_PART_CHI2 * ok.sum() else fitted
+        return flat, False
+    var = float(np.sum(cost_s[ok]) / np.sum(dof[ok]))
+    n = ok.sum()
+
+    def extra(c_simple, c_rich):  # χ² the simpler model adds, per profile
+        return float(np.sum(c_simple[ok] - c_rich[ok])) / max(var, 1e-300) / n
+
+    simple, c_simple, k = (no_flat, cost_0, 2) if extra(cost_0, cost) <= FLAT_PART_CHI2 else (
+        flat, cost, 1)  # fmt: skip
+    if extra(c_simple, cost_s) > RAMP_CHI2 * k:
+        return sloped, True
+    return simple, False
 
 
-def _fit_held(t, vals, wts, nl):
+def _fit_held(t, vals, wts, nl, ramp):
     """The edges with the shape held: the levels by linear least squares at each ``e``, ``e``
     by damped Gauss–Newton steps on the projected residuals, the model's exact derivative along
     ``x`` with the levels held (Kaufman's variable projection)."""
-    levels, r, dr = _project(nl, t, vals, wts, slope=True)
+    levels, r, dr = _project(nl, t, vals, wts, slope=True, ramp=ramp)
     cost = (r**2).sum(axis=1)
     for _ in range(_HELD_ITERATIONS):
         # r = target − model, ∂r/∂e = −∂model/∂x
         step = (dr * r).sum(axis=1) / np.maximum((dr * dr).sum(axis=1), 1e-30)
         trial = nl.copy()
         trial[:, 0] += np.clip(step, -MAX_EDGE_STEP_PX, MAX_EDGE_STEP_PX)
-        lev_t, r_t, dr_t = _project(trial, t, vals, wts, slope=True)
+        lev_t, r_t, dr_t = _project(trial, t, vals, wts, slope=True, ramp=ramp)
         cost_t = (r_t**2).sum(axis=1)
         better = cost_t < cost
         nl[better], levels[better], r[better], dr[better], cost[better] = (
@@ -299,4 +339,4 @@ def _fit_held(t, vals, wts, nl):
         )
         if not better.any() or np.all(np.abs(step[better]) < _TOLERANCE_PX):
             break
-    return _full(levels, nl), np.sqrt(cost / np.maximum(wts.sum(axis=1) - 5, 1))
+    return _full(levels, nl), np.sqrt(cost / np.maximum(wts.sum(axis=1) - 4 - ramp, 1))
