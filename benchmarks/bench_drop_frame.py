@@ -3,11 +3,13 @@
 Renders 2600 x 1950 frames of a liquid drop (the paper's camera, L/D ~ 3, a ~ 500 µm) in both
 imaging modes (:func:`sdt_pipeline.synth.render_drop_frame`), then prints per frame (best of
 several runs, ms of CPU time): the polarity check, the edge detection (segmentation and the
-sub-pixel edge fit), the model-free shape, the rotating Young–Laplace fit alone (target <= 20
-ms) and :func:`~sdt_pipeline.measure.drop_frame.measure_drop_frame` end to end; and, on
-recordings of those frames (lossless FFV1 AVI, uncompressed TIFF), the decode-only rate against
-decode + measurement (frames per second, wall clock and CPU time), with the recovered Γ and L/D
-against the truth.
+sub-pixel edge fit; backlit, the rim fit of :mod:`~sdt_pipeline.image.backlit_rim` within it,
+also on a frame of the sample's backlit drop D1), the model-free shape, the rotating
+Young–Laplace fit alone (target <= 20 ms) and
+:func:`~sdt_pipeline.measure.drop_frame.measure_drop_frame` end to end; and, on recordings of
+those frames (lossless FFV1 AVI, uncompressed TIFF), the decode-only rate against decode +
+measurement (frames per second, wall clock and CPU time), with the recovered Γ and L/D against
+the truth.
 
 Usage: ``python benchmarks/bench_drop_frame.py [N_FRAMES]`` (default 12 frames per recording).
 """
@@ -26,7 +28,7 @@ import numpy as np
 import tifffile
 
 from sdt_pipeline.config import Optics
-from sdt_pipeline.image import bead_shape, fit_edges, segment_bead
+from sdt_pipeline.image import bead_shape, brightfield, fit_edges, segment_bead
 from sdt_pipeline.image.brightfield import fit_step_edges, segment_silhouette
 from sdt_pipeline.image.polarity import detect_polarity
 from sdt_pipeline.measure.drop_frame import measure_drop_frame
@@ -63,6 +65,40 @@ def best_ms(fn: Callable[[], object], *, repeat: int = 5) -> float:
     return 1e3 * best
 
 
+def _rim_fit_ms(frame: np.ndarray) -> float:
+    """CPU time (ms) of the backlit rim fit alone on one frame (its inputs caught in one edge
+    fit)."""
+    caught, real = {}, brightfield.fit_rim_profiles
+
+    def keep(*args):
+        caught["args"] = args
+        return real(*args)
+
+    brightfield.fit_rim_profiles = keep
+    try:
+        seg = segment_silhouette(frame, axis_horizontal=True).segmentation
+        fit_step_edges(frame, seg, saturation=255.0)
+    finally:
+        brightfield.fit_rim_profiles = real
+    return best_ms(lambda: real(*caught["args"])) if caught else float("nan")
+
+
+def _sample_d1() -> None:
+    """End to end and rim-fit cost per frame on the sample's backlit drop D1 (975 x 500 px)."""
+    folder = Path(__file__).resolve().parents[1] / "sample_frames" / "D1" / "D1_7000rpm"
+    if not folder.is_dir():
+        return
+    frame = cv2.imread(str(sorted(folder.glob("*.png"))[0]), cv2.IMREAD_UNCHANGED)
+    optics = Optics(4.6, 1.333, "horizontal", imaging="brightfield", camera_gamma=1.0)
+    kwargs = {"optics": optics, "imaging": "brightfield",
+              "omega_rad_s": float(omega_from_rpm(7000.0)), "delta_rho_kg_m3": 268.0}  # fmt: skip
+    measure_drop_frame(frame, **kwargs)
+    print(f"\n## sample D1 frame ({frame.shape[0]} x {frame.shape[1]} px, backlit)")
+    print(f"{'rim fit':<20}{_rim_fit_ms(frame):8.1f} ms per frame")
+    end_to_end = best_ms(lambda: measure_drop_frame(frame, **kwargs))
+    print(f"{'end to end':<20}{end_to_end:8.1f} ms per frame (measure_drop_frame)")
+
+
 def _stages(frame: np.ndarray, optics: Optics, imaging: str) -> dict[str, float]:
     """Per-stage times (ms) of one frame."""
     if imaging == "brightfield":
@@ -82,7 +118,7 @@ def _stages(frame: np.ndarray, optics: Optics, imaging: str) -> dict[str, float]
         "apex_radius_px": 0.5 * shape.width_true_px / (1.0 + float(pt_from_lam(lam)[0])),
         "lam": lam,
     }
-    return {
+    times = {
         "polarity": best_ms(lambda: detect_polarity(frame)),
         "segmentation": best_ms(segment),
         "edge fit": best_ms(lambda: edges_of(seg)),
@@ -91,6 +127,9 @@ def _stages(frame: np.ndarray, optics: Optics, imaging: str) -> dict[str, float]
         ),
         "Young-Laplace fit": best_ms(lambda: fit_young_laplace(edges.boundary_px_rc, **start)),
     }
+    if imaging == "brightfield":
+        times[" of it the rim fit"] = _rim_fit_ms(frame)
+    return times
 
 
 def main(argv: list[str]) -> int:
@@ -107,6 +146,7 @@ def main(argv: list[str]) -> int:
         f"{shape.aspect_ratio:.3f}, L = {shape.length * apex_um:.0f} um; frames "
         f"{settings.frame_shape[0]} x {settings.frame_shape[1]} px; one core"
     )
+    _sample_d1()
     rng = np.random.default_rng(0)
     for imaging in ("fluorescence", "brightfield"):
         _bench_mode(imaging, contour, settings, optics, omega, shape.aspect_ratio, n_frames, rng)

@@ -1,6 +1,6 @@
 """The backlit edge against the true silhouette, on an image model that is neither of our
-renderers': the rim from a ray model (the light refracted by the drop's cross-section through
-an objective of finite aperture, a smooth recovery inward) seen through a defocus PSF (a disk
+renderers': the rim from a ray model (the light the drop's surface refracts out of
+an objective's aperture, a smooth recovery inward) seen through a defocus PSF (a disk
 convolved with a narrow Gaussian, not the detector's Gaussian), written here. The outline must
 sit within the edge systematic the analysis states (``EDGE_COMMON_PX``, at 2.5 σ), and each
 frame's Γ within 2.5 of its errors; also, with the camera's gamma declared, on the camera-like
@@ -13,13 +13,15 @@ import numpy as np
 import pytest
 
 from sdt_pipeline.config import Optics
-from sdt_pipeline.measure.drop_edge_error import EDGE_COMMON_PX
+from sdt_pipeline.measure.drop_edge_error import EDGE_COMMON_PX, EDGE_DIFFERENTIAL_PX
 from sdt_pipeline.measure.drop_frame import measure_drop_frame
-from sdt_pipeline.synth.drop import drop_contour_rz_um
+from sdt_pipeline.synth import BacklitCamera
+from sdt_pipeline.synth.drop import drop_contour_rz_um, render_drop_frame
+from sdt_pipeline.synth.settings import RenderSettings
 from sdt_pipeline.synth.shapes import omega_rad_s
 
 PX, N, GAMMA, DRHO, RADIUS = 3.2, 1.333, 5e-3, 200.0, 250.0
-SHAPE, CENTRE, K = (300, 420), (149.62, 209.37), 8  # frame, drop centre (px), supersampling
+SHAPE, CENTRE, K = (300, 420), (149.62, 209.37), 4  # frame, drop centre (px), supersampling
 
 
 def _ray_rim(cos_i: np.ndarray, m: float = 1.1, aperture_rad: float = 0.3) -> np.ndarray:
@@ -80,7 +82,42 @@ def test_edge_on_a_ray_model_rim_through_a_defocus_psf(gamma):
         assert row["usable"], row["note"]
         off_l = (row["d_max_um"] - length) / PX / 2
         off_w = (row["d_min_um"] - width) * N / PX / 2
-        bound = 2.5 * EDGE_COMMON_PX["brightfield"]
+        bound = 2.5 * (EDGE_COMMON_PX["brightfield"] + EDGE_DIFFERENTIAL_PX["brightfield"] / 2)
         assert abs(off_l) < bound and abs(off_w) < bound, (rpm, off_l, off_w)
         err = row["Gamma_err_mN_m"]
         assert abs(row["Gamma_mN_m"] - 1e3 * GAMMA) < 2.5 * err, (rpm, row["Gamma_mN_m"], err)
+
+
+CAMERA_LOOKS = {
+    "ramp": BacklitCamera(rim="ramp", rim_width_px=6),
+    "thin, gamma 0.45": BacklitCamera(rim="thin", gamma=0.45),
+    "exponential, gamma 0.6, vignetting": BacklitCamera(
+        rim="exponential", rim_width_px=2.5, gamma=0.6, vignetting=0.35
+    ),
+}
+
+
+@pytest.mark.parametrize("name", list(CAMERA_LOOKS))
+def test_declared_gamma_edge_within_its_systematic(name):
+    """The camera-like renders with the camera's response declared: the outline within 2.5 of
+    the stated edge systematic (caps and sides), Γ within 2.5 of its error."""
+    look = CAMERA_LOOKS[name]
+    s = RenderSettings(pixel_size_um=PX, frame_shape=(300, 420), refractive_index=N,
+                       bit_depth=8, psf_sigma_um=1.4 * PX, capillary_diameter_um=1350.0,
+                       full_well_e=20000.0, read_noise_e=5.0)  # fmt: skip
+    omega = float(omega_rad_s(20000.0))
+    contour, shape, apex = drop_contour_rz_um(
+        Gamma_N_m=GAMMA, delta_rho_kg_m3=DRHO, radius_um=RADIUS, omega_rad_s=omega
+    )
+    img = render_drop_frame(contour, imaging="brightfield", settings=s, look=look,
+                            centre_px_rc=(149.7, 209.6), rng=np.random.default_rng(1))  # fmt: skip
+    optics = Optics(pixel_size_um=PX, refractive_index=N, axis="horizontal",
+                    imaging="brightfield", camera_gamma=look.gamma)  # fmt: skip
+    row = measure_drop_frame(img, optics=optics, imaging="brightfield", omega_rad_s=omega,
+                             delta_rho_kg_m3=DRHO)  # fmt: skip
+    assert row["usable"], row["note"]
+    off_l = (row["d_max_um"] - shape.length * apex) / PX / 2
+    off_w = (row["d_min_um"] - shape.diameter * apex) * N / PX / 2
+    bound = 2.5 * (EDGE_COMMON_PX["brightfield"] + EDGE_DIFFERENTIAL_PX["brightfield"] / 2)
+    assert abs(off_l) < bound and abs(off_w) < bound, (off_l, off_w)
+    assert abs(row["Gamma_mN_m"] - 1e3 * GAMMA) < 2.5 * row["Gamma_err_mN_m"]

@@ -94,7 +94,8 @@ def test_rpm_accuracy_is_shown_even_when_zero():
 def test_settings_reach_the_bead_and_drop_fits(tmp_path):
     """[instrument] rpm_rel_err, rho_err_kg_m3 and the optics errors enter the bead's and the
     drop's systematic parts, fit.json and report.html (D1 with rpm_rel_err = 0.001: the rpm's
-    part 0.2 % of Γ, and what is left of Γ's error the edge position's and the scatter's); a
+    part 0.2 % of Γ, and what is left of Γ's error the edge position's and the scatter's: the
+    whole at most 0.5 % of Γ, the bar trust2's item, with D1's camera_gamma = 1.0 declared); a
     drop's short warning texts are not empty."""
     from sample_copies import SAMPLE, copy_bead, optics_line
 
@@ -113,7 +114,8 @@ def test_settings_reach_the_bead_and_drop_fits(tmp_path):
     rpm = next(p for p in drop["systematic"] if p["source"] == "rpm")
     assert rpm["input_rel_err"] == 0.001 and 0 < rpm["share"] < 1
     assert rpm["rel_err"] == pytest.approx(0.002)
-    # the error is what its parts make, the edge's (0.7 px without camera_gamma) the largest
+    # the error is what its parts make, the edge's (0.1 px, camera_gamma declared) the largest
+    assert abs(drop["Gamma_mN_m"] - 1.5) < drop["Gamma_err_mN_m"] <= 0.005 * drop["Gamma_mN_m"]
     rel = {p["source"]: p["rel_err"] for p in drop["systematic"]}
     stat = drop["Gamma_stat_err_mN_m"] / drop["Gamma_mN_m"]
     total = np.sqrt(stat**2 + sum(r**2 for r in rel.values()))

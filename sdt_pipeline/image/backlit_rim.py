@@ -53,7 +53,7 @@ _SETTLED = 1e-4
 _HELD_ITERATIONS, MAX_EDGE_STEP_PX = 8, 0.5
 # Profiles whose shape parameters enter the medians: about SHAPE_PROFILES of those the flat
 # model fitted (evenly spread), at least MIN_SHAPE_PROFILES.
-SHAPE_PROFILES, MIN_SHAPE_PROFILES = 32, 12
+SHAPE_PROFILES, MIN_SHAPE_PROFILES = 24, 12
 # The shape at a profile is the median over this many fitted profiles about it (of the
 # SHAPE_PROFILES around the outline: about a quarter of it, a cap or a side).
 SHAPE_WINDOW = 7
@@ -289,12 +289,7 @@ def _shape_fits(t, vals, wts, start):
     e0, w0, s0 = start[:, 3], np.clip(start[:, 4], 0.0, None), start[:, 5]
     free = np.ones(4, bool)
     flat, cost = _lm(t, vals, wts, np.column_stack([e0, w0, 0.3 + 0 * e0, s0]), free, False)
-    soft, cost_soft = _lm(t, vals, wts, np.column_stack([e0, 0 * e0, 2 + 0 * e0, s0]), free,
-                          False)  # fmt: skip
-    better = cost_soft < cost
-    flat[better], cost[better] = soft[better], cost_soft[better]
-    start0 = soft[:, 3:7].copy()
-    start0[:, 1] = 0.0
+    start0 = np.column_stack([e0, 0 * e0, 2 + 0 * e0, s0])
     no_flat, cost_0 = _lm(t, vals, wts, start0, np.array([True, False, True, True]), False)
     better = cost_0 < cost  # the richer model stuck where the simpler one fits better
     flat[better], cost[better] = no_flat[better], cost_0[better]

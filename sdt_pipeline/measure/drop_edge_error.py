@@ -33,15 +33,22 @@ __all__ = ["EDGE_COMMON_PX", "EDGE_DIFFERENTIAL_PX", "edge_rel_error"]
 
 #: Common shift of the outline (image px, 1 σ) per imaging mode (docs/drop_analysis.md, "The
 #: edge's systematic"): backlit with the camera's response declared (``[optics] camera_gamma``,
-#: the frame linearised), the spread of the detector's offsets over the rim models (−0.05 to
-#: +0.35 px); backlit without it, the offsets through cameras of gamma 0.45-1 too (to −1.7 px,
-#: covered at 2.5 σ); fluorescence, the projection edge model's (synthetic drops, ~0.1 px).
-EDGE_COMMON_PX = {"brightfield": 0.25, "brightfield, response not declared": 0.7,
+#: the frame linearised), the spread of the detector's offsets over rim models (flat, thin,
+#: thick, ramp, exponential, lensing spot; a ray-model rim through a defocus PSF), cameras of
+#: gamma 0.45-1 and blurs of 0.9-1.4 px: −0.13 to +0.13 px, rms 0.05; backlit without it, the
+#: offsets through undeclared gammas too (to −1.3 px, covered at 2 σ); fluorescence, the
+#: projection edge model's (synthetic drops, ~0.1 px).
+EDGE_COMMON_PX = {"brightfield": 0.1, "brightfield, response not declared": 0.7,
                   "fluorescence": 0.1}  # fmt: skip
-#: Caps against sides (image px, 1 σ): backlit, the largest difference seen (0.02 px in one
-#: frame) with room for a wobbling axis and oblique profiles; fluorescence likewise.
-EDGE_DIFFERENTIAL_PX = {"brightfield": 0.05, "brightfield, response not declared": 0.05,
+#: Caps against sides (image px, 1 σ): backlit, the differences seen on those renders (rms
+#: 0.08 px, −0.43 px once: a 2 px rim through gamma 0.45) with room for a wobbling axis and
+#: oblique profiles; fluorescence, the largest seen.
+EDGE_DIFFERENTIAL_PX = {"brightfield": 0.1, "brightfield, response not declared": 0.1,
                         "fluorescence": 0.03}  # fmt: skip
+#: Backlit: a blur wider than this (px, the edge fit's median ``edge_sigma_px``) hides a rim
+#: narrower than it, and the edge is then uncertain by more: both parts grow by
+#: EDGE_BLUR_PX_PER_PX for each px of blur beyond (offsets to +0.84 px at 2.2 px of blur).
+EDGE_RESOLVED_BLUR_PX, EDGE_BLUR_PX_PER_PX = 1.5, 0.35
 
 
 def edge_rel_error(
@@ -50,6 +57,7 @@ def edge_rel_error(
     aspect_ratio: ArrayLike,
     length_px: ArrayLike,
     width_apparent_px: ArrayLike,
+    blur_px: ArrayLike | None = None,
 ) -> NDArray:
     """The relative error of Γ from the edge's position (see the module docstring).
 
@@ -62,6 +70,9 @@ def edge_rel_error(
         True L/D.
     length_px, width_apparent_px : array_like, keyword-only
         L and the apparent width ``n D`` in image px.
+    blur_px : array_like, keyword-only, optional
+        The edge fit's blur (px); backlit, beyond :data:`EDGE_RESOLVED_BLUR_PX` it widens both
+        parts (:data:`EDGE_BLUR_PX_PER_PX`).
 
     Returns
     -------
@@ -69,6 +80,11 @@ def edge_rel_error(
         ``δΓ / Γ`` (NaN where L/D is not above 1).
     """
     common, diff = EDGE_COMMON_PX[imaging], EDGE_DIFFERENTIAL_PX[imaging]
+    if blur_px is not None and imaging.startswith("brightfield"):
+        wider = EDGE_BLUR_PX_PER_PX * np.maximum(
+            np.asarray(blur_px, float) - EDGE_RESOLVED_BLUR_PX, 0
+        )
+        common, diff = common + wider, diff + wider
     g = vonnegut_log_slope(aspect_ratio)
     inv_l = 1.0 / np.asarray(length_px, dtype=float)
     inv_w = 1.0 / np.asarray(width_apparent_px, dtype=float)

@@ -124,6 +124,7 @@ def _edge_columns(row: dict, optics: Optics) -> None:
         aspect_ratio=row["aspect_ratio"],
         length_px=row["d_max_um"] / px,
         width_apparent_px=row["d_min_apparent_um"] / px,
+        blur_px=row.get("edge_sigma_px"),
     )
     row["Gamma_edge_err_mN_m"] = float(abs(row["Gamma_mN_m"]) * rel)
     row["Gamma_err_mN_m"] = math.hypot(row["Gamma_stat_err_mN_m"], row["Gamma_edge_err_mN_m"])
