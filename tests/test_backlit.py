@@ -13,7 +13,12 @@ import pytest
 
 from sdt_pipeline.cli import analyze, synth
 from sdt_pipeline.config import Optics
-from sdt_pipeline.measure.drop_edge_error import EDGE_COMMON_PX, edge_rel_error
+from sdt_pipeline.measure.drop_edge_error import (
+    EDGE_COMMON_PX,
+    EDGE_DIFFERENTIAL_PX,
+    EDGE_RESOLVED_BLUR_PX,
+    edge_rel_error,
+)
 from sdt_pipeline.measure.drop_frame import measure_drop_frame
 from sdt_pipeline.synth import BacklitCamera, SynthInputError
 from sdt_pipeline.synth.drop import drop_contour_rz_um, render_drop_frame
@@ -74,19 +79,25 @@ def test_rim_models_differ_and_bad_looks_are_refused():
 
 
 def test_edge_error_is_gamma_moved_by_the_edge_shift():
-    """The common part: Γ = f(L/D) Δρ ω² D³ / 32 with the outline moved out by δc."""
+    """Γ = f(L/D) Δρ ω² D³ / 32 with the outline moved out by δc (common), and the caps out by
+    δd/2 and the sides in by δd/2 (differential), the two in quadrature; a blur wider than
+    EDGE_RESOLVED_BLUR_PX widens both."""
     from solver.drop import vonnegut_factor
 
     n, length, width = 1.333, 400.0, 200.0  # px; L/D = 2.67
-    d = EDGE_COMMON_PX["brightfield"]
+    d, dd = EDGE_COMMON_PX["brightfield"], EDGE_DIFFERENTIAL_PX["brightfield"]
 
     def gamma(ll, ww):
         return vonnegut_factor(ll / (ww / n)) * (ww / n) ** 3
 
-    moved = gamma(length + 2 * d, width + 2 * d) / gamma(length, width) - 1
-    rel = edge_rel_error(imaging="brightfield", aspect_ratio=length / (width / n),
-                         length_px=length, width_apparent_px=width)  # fmt: skip
-    assert rel == pytest.approx(abs(moved), rel=0.05)  # the differential part is small here
+    common = gamma(length + 2 * d, width + 2 * d) / gamma(length, width) - 1
+    diff = gamma(length + dd, width - dd) / gamma(length, width) - 1
+    kw = {"imaging": "brightfield", "aspect_ratio": length / (width / n), "length_px": length,
+          "width_apparent_px": width}  # fmt: skip
+    rel = edge_rel_error(**kw)
+    assert rel == pytest.approx(np.hypot(common, diff), rel=0.05)
+    assert edge_rel_error(**kw, blur_px=EDGE_RESOLVED_BLUR_PX) == pytest.approx(rel)
+    assert edge_rel_error(**kw, blur_px=EDGE_RESOLVED_BLUR_PX + 1) > 2 * rel
     fluo = edge_rel_error(imaging="fluorescence", aspect_ratio=1.05, length_px=200,
                           width_apparent_px=250)  # fmt: skip
     assert 0 < fluo < edge_rel_error(imaging="brightfield", aspect_ratio=1.05, length_px=200,

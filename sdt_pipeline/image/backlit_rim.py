@@ -282,7 +282,8 @@ def _shape_fits(t, vals, wts, start):
     from a recovery at the edge), then with ``w = 0`` too (a recovery from the edge itself)
     instead when it raises χ² by at most :data:`FLAT_PART_CHI2` per profile, and the rim with
     its slope instead of either only when that lowers χ² by more than :data:`RAMP_CHI2` per
-    profile per parameter it adds. A flat part or a slope the blur hides trades against the
+    profile per parameter it adds (the median profile's χ²: a few profiles a satellite or dust
+    spoils do not choose for the outline). A flat part or a slope the blur hides trades against the
     edge and would bias the shape's median outward (a 1 px flat part, 0.15 px of edge, on
     exponential rims; a 4 px sloped part, 0.2 px). Returns the ``(m, 8)`` parameters and
     whether the slope is free."""
@@ -299,10 +300,9 @@ def _shape_fits(t, vals, wts, start):
     if not ok.any():
         return flat, False
     var = float(np.sum(cost_s[ok]) / np.sum(dof[ok]))
-    n = ok.sum()
 
-    def extra(c_simple, c_rich):  # χ² the simpler model adds, per profile
-        return float(np.sum(c_simple[ok] - c_rich[ok])) / max(var, 1e-300) / n
+    def extra(c_simple, c_rich):  # χ² the simpler model adds: the median profile's
+        return float(np.median(c_simple[ok] - c_rich[ok])) / max(var, 1e-300)
 
     simple, c_simple, k = (no_flat, cost_0, 2) if extra(cost_0, cost) <= FLAT_PART_CHI2 else (
         flat, cost, 1)  # fmt: skip
