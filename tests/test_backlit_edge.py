@@ -65,13 +65,15 @@ def _ray_frame(rpm: float, *, gamma: float, rng) -> tuple[np.ndarray, float, flo
     return img, shape.length * apex, shape.diameter * apex
 
 
-@pytest.mark.parametrize("gamma", [1.0, 0.6])
-def test_edge_on_a_ray_model_rim_through_a_defocus_psf(gamma):
+@pytest.mark.parametrize(("gamma", "declared"), [(1.0, True), (0.6, True), (0.6, False)])
+def test_edge_on_a_ray_model_rim_through_a_defocus_psf(gamma, declared):
+    mode = "brightfield" if declared else "brightfield, response not declared"
     rng = np.random.default_rng(4)
     for rpm in (8000.0, 20000.0):
         img, length, width = _ray_frame(rpm, gamma=gamma, rng=rng)
         optics = Optics(pixel_size_um=PX, refractive_index=N, axis="horizontal",
-                        imaging="brightfield", camera_gamma=gamma)  # fmt: skip
+                        imaging="brightfield",
+                        camera_gamma=gamma if declared else None)  # fmt: skip
         row = measure_drop_frame(
             img,
             optics=optics,
@@ -82,7 +84,7 @@ def test_edge_on_a_ray_model_rim_through_a_defocus_psf(gamma):
         assert row["usable"], row["note"]
         off_l = (row["d_max_um"] - length) / PX / 2
         off_w = (row["d_min_um"] - width) * N / PX / 2
-        bound = 2.5 * (EDGE_COMMON_PX["brightfield"] + EDGE_DIFFERENTIAL_PX["brightfield"] / 2)
+        bound = 2.5 * (EDGE_COMMON_PX[mode] + EDGE_DIFFERENTIAL_PX[mode] / 2)
         assert abs(off_l) < bound and abs(off_w) < bound, (rpm, off_l, off_w)
         err = row["Gamma_err_mN_m"]
         assert abs(row["Gamma_mN_m"] - 1e3 * GAMMA) < 2.5 * err, (rpm, row["Gamma_mN_m"], err)

@@ -35,15 +35,15 @@ __all__ = ["EDGE_COMMON_PX", "EDGE_DIFFERENTIAL_PX", "edge_rel_error"]
 #: edge's systematic"): backlit with the camera's response declared (``[optics] camera_gamma``,
 #: the frame linearised), the spread of the detector's offsets over rim models (flat, thin,
 #: thick, ramp, exponential, lensing spot; a ray-model rim through a defocus PSF), cameras of
-#: gamma 0.45-1 and blurs of 0.9-1.4 px: −0.13 to +0.13 px, rms 0.05; backlit without it, the
+#: gamma 0.45-1 and blurs of 0.9-1.4 px: −0.16 to +0.06 px, rms 0.04; backlit without it, the
 #: offsets through undeclared gammas too (to −1.3 px, covered at 2 σ); fluorescence, the
 #: projection edge model's (synthetic drops, ~0.1 px).
 EDGE_COMMON_PX = {"brightfield": 0.1, "brightfield, response not declared": 0.7,
                   "fluorescence": 0.1}  # fmt: skip
 #: Caps against sides (image px, 1 σ): backlit, the differences seen on those renders (rms
-#: 0.08 px, −0.43 px once: a 2 px rim through gamma 0.45) with room for a wobbling axis and
-#: oblique profiles; fluorescence, the largest seen.
-EDGE_DIFFERENTIAL_PX = {"brightfield": 0.1, "brightfield, response not declared": 0.1,
+#: 0.09 px, −0.43 px once: a 2 px rim through gamma 0.45; undeclared gammas to −0.34 px) with
+#: room for a wobbling axis and oblique profiles; fluorescence, the largest seen.
+EDGE_DIFFERENTIAL_PX = {"brightfield": 0.1, "brightfield, response not declared": 0.15,
                         "fluorescence": 0.03}  # fmt: skip
 #: Backlit: a blur wider than this (px, the edge fit's median ``edge_sigma_px``) hides a rim
 #: narrower than it, and the edge is then uncertain by more: both parts grow by
