@@ -22,13 +22,15 @@ R(x − w)``::
     I(t) = B [1 − S(x)] + D [S(x) − J] + C J + s [Q(x) − Q(x − w) − w J]
 
 The model is linear in the levels ``B, D, C, s``: they are solved for in closed form at every
-``e, w, λ, σ`` (variable projection), and only those four are iterated. About
-:data:`SHAPE_PROFILES` profiles are fitted with all of them (from the flat model's result, and
-from a recovery at the edge), and again with ``w = 0``, which wins when it fits about as well;
-then the blur, the rim width and the recovery length, common to the whole outline (in px along
-its normal), are held at their medians over the profiles (``/ cos`` along oblique ones) and
-each profile's levels and edge fitted again, so that noise no longer trades the edge against
-the shape. (The slope ``s`` is a level: each profile keeps its own, as it keeps its ``D``.)
+``e, w, λ, σ`` (variable projection), and only those four are iterated. On about
+:data:`SHAPE_PROFILES` profiles the rim's shape is chosen as the simplest model that fits
+about as well (:func:`_shape_fits`: no slope; ``w = 0`` too when the blur hides a flat part;
+the slope only when it lowers χ² clearly); then the blur, the rim width and the recovery
+length (in px along the outline's normal, ``/ cos`` along oblique profiles) are held at their
+running median over :data:`SHAPE_WINDOW` neighbours around the outline, and each profile's
+levels and edge fitted again, so that noise no longer trades the edge against the shape while
+a cap's rim may differ from a side's. (The slope ``s`` is a level: each profile keeps its own,
+as it keeps its ``D``.)
 """
 
 from __future__ import annotations
