@@ -24,7 +24,7 @@ R(x − w)``::
 The model is linear in the levels ``B, D, C, s``: they are solved for in closed form at every
 ``e, w, λ, σ`` (variable projection), and only those four are iterated. On about
 :data:`SHAPE_PROFILES` profiles the rim's shape is chosen as the simplest model that fits
-about as well (:func:`_shape_fits`: no slope; ``w = 0`` too when the blur hides a flat part;
+about as well (``_shape_fits``: no slope; ``w = 0`` too when the blur hides a flat part;
 the slope only when it lowers χ² clearly); then the blur, the rim width and the recovery
 length (in px along the outline's normal, ``/ cos`` along oblique profiles) are held at their
 running median over :data:`SHAPE_WINDOW` neighbours around the outline, and each profile's
