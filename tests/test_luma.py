@@ -4,11 +4,13 @@ colour MJPG, decoded as luma and as FFmpeg's green channel."""
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import cv2
 import numpy as np
 import pytest
 
-from sdt_pipeline.config import Optics
+from sdt_pipeline.config import Optics, load_experiment
 from sdt_pipeline.measure import measure_recording
 from sdt_pipeline.pipeline.cache import FRAME_CODE_MODULES
 from sdt_pipeline.pipeline.code_graph import reached_modules
@@ -147,3 +149,13 @@ def test_the_decoders_and_the_rule_are_in_the_frame_tables_cache_key():
     reached = reached_modules(FRAME_CODE_MODULES)
     for module in ("channels", "mjpeg", "formats", "ranges"):
         assert f"sdt_pipeline.recordings.{module}" in reached
+
+
+def test_the_decoder_libraries_are_in_the_frame_tables_cache_key(monkeypatch):
+    """Another build of the decoders may decode other pixels: its versions change the key."""
+    from sdt_pipeline.pipeline import cache
+
+    experiment = load_experiment(Path(__file__).resolve().parents[1] / "sample_frames" / "B1")
+    before = cache.frame_settings_key(experiment, 6000.0)
+    monkeypatch.setattr(cache, "decoder_versions", lambda: "opencv 0.0, imagecodecs 0.0")
+    assert cache.frame_settings_key(experiment, 6000.0) != before

@@ -27,6 +27,7 @@ from sdt_pipeline.io import atomic_write_json
 from sdt_pipeline.pipeline.code_graph import reached_modules
 from sdt_pipeline.pipeline.plan import AnalyzeOptions, BeadPlan, bead_law_options
 from sdt_pipeline.recordings import Recording
+from sdt_pipeline.recordings.mjpeg import decoder_versions
 from solver.law_grids import LAW_GRIDS
 
 __all__ = [
@@ -126,6 +127,7 @@ def _settings_blob(experiment: Experiment, rpm: float) -> str:
             "rpm": rpm,
             "version": __version__,
             "code": code_fingerprint(FRAME_CODE_MODULES),
+            "decoders": decoder_versions(),  # another build may decode other pixels
             "schema": CACHE_SCHEMA,
         },
         sort_keys=True,

@@ -21,7 +21,7 @@ import tifffile
 
 from sdt_pipeline.errors import RecordingError
 from sdt_pipeline.recordings.channels import fluorescence_channel, luma_carries
-from sdt_pipeline.recordings.mjpeg import VideoFrames
+from sdt_pipeline.recordings.mjpeg import VideoFrames, jpeg_luma
 from sdt_pipeline.recordings.quiet import NativeStderr
 from sdt_pipeline.recordings.quiet import native_said as _said
 
@@ -197,7 +197,18 @@ def _opencv_image(path: Path, flags: int) -> np.ndarray:
 
 
 def _read_jpeg_luma(path: Path) -> np.ndarray:
-    """A JPEG image's luma, decoded alone by libjpeg (stored orientation, as a colour read)."""
+    """A JPEG image's luma, decoded alone by libjpeg (stored orientation, as a colour read;
+    :func:`~sdt_pipeline.recordings.mjpeg.jpeg_luma`, then OpenCV's reading of the file
+    for one it refuses: its errors, named)."""
+    luma = None
+    if path.stat().st_size > 0:
+        with NativeStderr(path):
+            try:
+                luma = jpeg_luma(np.fromfile(path, np.uint8))
+            except cv2.error:
+                luma = None
+    if luma is not None:
+        return luma
     return _opencv_image(path, cv2.IMREAD_GRAYSCALE | cv2.IMREAD_IGNORE_ORIENTATION)
 
 

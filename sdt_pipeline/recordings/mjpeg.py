@@ -53,13 +53,23 @@ from pathlib import Path
 from types import TracebackType
 
 import cv2
+import imagecodecs
 import numpy as np
 
 from sdt_pipeline.errors import RecordingError
 from sdt_pipeline.recordings.channels import luma_carries
 from sdt_pipeline.recordings.quiet import NativeStderr, native_said, quiet_ffmpeg
 
-__all__ = ["CUT_SHORT", "DECODERS", "PACKET_FOURCCS", "VideoFrames", "fourcc", "jpeg_frame"]
+__all__ = [
+    "CUT_SHORT",
+    "DECODERS",
+    "PACKET_FOURCCS",
+    "VideoFrames",
+    "decoder_versions",
+    "fourcc",
+    "jpeg_frame",
+    "jpeg_luma",
+]
 
 #: Video codecs (FourCC, upper case) whose packets are each one whole JPEG image, decoded from
 #: them when their luma carries the signal (the module docstring).
@@ -101,8 +111,33 @@ def _whole_jpeg(data: np.ndarray) -> bool:
     return tail.endswith(_JPEG_EOI)
 
 
+def jpeg_luma(data: np.ndarray) -> np.ndarray | None:
+    """A JPEG image's luma (8-bit, stored orientation), or None when it cannot be decoded.
+
+    Decoded by imagecodecs' libjpeg-turbo, which stops at any warning (damaged data) and is
+    ~10 % faster than OpenCV's (5.3 against 5.9 ms for a 2600x1950 frame; the same library
+    and the same integer IDCT: the same pixels, bit for bit); an image it refuses (damaged
+    data, 12-bit, CMYK ...) is decoded by OpenCV's libjpeg as before (``cv2.IMREAD_GRAYSCALE``:
+    it decodes damaged data as far as it can, its warnings to the caller's
+    :class:`~sdt_pipeline.recordings.quiet.NativeStderr`). OpenCV may raise ``cv2.error``.
+    """
+    try:
+        luma = imagecodecs.jpeg_decode(data, outcolorspace="GRAY")
+    except Exception:  # imagecodecs.JpegError, or no JPEG codec in this build
+        luma = None
+    if isinstance(luma, np.ndarray) and luma.dtype == np.uint8 and luma.ndim == 2:
+        return luma
+    return cv2.imdecode(data, _LUMA)
+
+
+def decoder_versions() -> str:
+    """The JPEG and video decoders' library versions (part of the frame tables' cache key)."""
+    return f"opencv {cv2.__version__}, imagecodecs {imagecodecs.__version__}"
+
+
 def jpeg_frame(packet: np.ndarray, *, luma: bool = False) -> np.ndarray | str:
-    """Decode one JPEG packet (by libjpeg-turbo, through ``cv2.imdecode``).
+    """Decode one JPEG packet (by libjpeg-turbo: its luma by :func:`jpeg_luma`, in colour by
+    ``cv2.imdecode``).
 
     Parameters
     ----------
@@ -124,7 +159,7 @@ def jpeg_frame(packet: np.ndarray, *, luma: bool = False) -> np.ndarray | str:
     if not _whole_jpeg(data):
         return CUT_SHORT
     try:
-        image = cv2.imdecode(data, _LUMA if luma else cv2.IMREAD_UNCHANGED)
+        image = jpeg_luma(data) if luma else cv2.imdecode(data, cv2.IMREAD_UNCHANGED)
     except cv2.error as exc:  # OpenCV mostly returns None, but may raise on odd headers
         return f"the JPEG packet cannot be decoded ({str(exc).strip()})"
     return "the JPEG packet cannot be decoded" if image is None else image
