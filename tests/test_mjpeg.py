@@ -276,3 +276,25 @@ def test_frames_kept_are_not_overwritten_by_the_reused_decode(tmp_path, colour, 
     for a, b in zip(kept, fresh, strict=True):
         np.testing.assert_array_equal(a, b)
     assert len({a.tobytes() for a in kept}) == N_FRAMES  # the frames differ (the blob moves)
+
+
+@pytest.mark.parametrize("quality", [60, 95])
+@pytest.mark.parametrize("sampling", ["420", "444", "grey"])
+def test_jpeg_luma_is_opencvs_luma_bit_for_bit(quality, sampling):
+    """imagecodecs' libjpeg-turbo and OpenCV's decode the same luma; a damaged image it
+    refuses is OpenCV's decode (garbled, as before), not lost."""
+    g = _grey(3)
+    image = g if sampling == "grey" else _bgr(g)
+    params = [cv2.IMWRITE_JPEG_QUALITY, quality]
+    if sampling == "444":
+        params += [cv2.IMWRITE_JPEG_SAMPLING_FACTOR, cv2.IMWRITE_JPEG_SAMPLING_FACTOR_444]
+    ok, encoded = cv2.imencode(".jpg", image, params)
+    assert ok
+    data = encoded.ravel()
+    opencv = cv2.imdecode(data, cv2.IMREAD_GRAYSCALE)
+    np.testing.assert_array_equal(mjpeg.jpeg_luma(data), opencv)
+    garbled = data.copy()
+    garbled[data.size // 2 : data.size // 2 + 50] = 0xFF
+    np.testing.assert_array_equal(
+        mjpeg.jpeg_luma(garbled), cv2.imdecode(garbled, cv2.IMREAD_GRAYSCALE)
+    )
