@@ -22,9 +22,11 @@ rendered once by ``sdt-synth`` and cached. In one run this prints, side by side:
 
 Usage: ``python benchmarks/bench_pipeline.py [--quick] [--other SRC]`` (``--quick``: fewer runs,
 no memory figures; ``--other SRC``: also run ``sdt-analyze`` from the source tree SRC, e.g. a
-``git worktree`` of an earlier commit, for before/after figures). Timings on a shared machine
-move with its load (printed with them): compare the ratios, measured back to back, rather than
-absolute times.
+``git worktree`` of an earlier commit, for before/after figures), or ``python
+benchmarks/bench_pipeline.py --bar [DIR] [--other SRC]`` (the bar ``frames-speed`` alone: 1
+and 2 above, the per-frame split of 3; DIR: another video_dir than the rendered bead). Timings
+on a shared machine move with its load (printed with them): compare the ratios, measured back
+to back, rather than absolute times.
 """
 
 from __future__ import annotations
@@ -154,7 +156,8 @@ def analyze_runs(
         runs += [(label, other) for label in jobs_list]
     ratios: dict[str, list[float]] = {}
     cpu_ratios: dict[str, list[float]] = {}
-    for _ in range(repeats):
+    for round_no in range(1, repeats + 1):
+        print(f"round {round_no} of {repeats} ({_load()})")
         decode_wall, decode_cpu, _n = decode_only(bead)
         print(f"{'decode only':<16}{decode_wall:>8.2f}{decode_cpu:>8.2f}{1.0:>17.2f}{1.0:>6.2f}")
         own_wall, decoder = decode_as_pipeline(bead)
@@ -176,10 +179,19 @@ def analyze_runs(
         for what, got in (("wall", ratios), ("CPU", cpu_ratios)):
             medians = ", ".join(f"{k} {statistics.median(v):.2f}" for k, v in got.items())
             print(f"median decode/analysis ({what}) over {repeats} rounds: {medians}")
+    print("(decode only: one process, one thread, serial, as issue 28 defines the reference;")
+    print(f" default: sdt-analyze's default --jobs, {_default_jobs()} on this machine's")
+    print(f" {os.cpu_count()} cores; {_load()} at the end)")
     if other is not None:
         print(f"(other: the code in {other})")
     print(f"(target decode/analysis >= {RATIO_TARGET}, aim {RATIO_AIM})")
     return statistics.median(ratios["default"])
+
+
+def _default_jobs() -> int:
+    from sdt_pipeline.pipeline.frame_tasks import default_jobs
+
+    return default_jobs()
 
 
 def _child(mode: str, *args: str) -> dict:
@@ -262,7 +274,27 @@ def print_memory(n_list: tuple[int, ...]) -> None:
             print(f"{n:>8}{jobs:>6}{m['rss_mb']:>12.0f}{m['tree_mb']:>9.0f}{m['wall']:>8.2f}")
 
 
+def bar(argv: list[str]) -> int:
+    """The bar ``frames-speed`` alone: three paired rounds of decoding alone and a default run
+    (the median ratio), then where a default run's time goes, and per frame."""
+    other = Path(argv[argv.index("--other") + 1]) if "--other" in argv else None
+    dirs = [
+        a for i, a in enumerate(argv) if a != "--other" and (i == 0 or argv[i - 1] != "--other")
+    ]
+    bead = Path(dirs[0]) if dirs else mjpg_bead()
+    print(f"bar frames-speed: {bead} (colour MJPG); {os.cpu_count()} cores; {_load()}")
+    median = analyze_runs(bead, ["default"], repeats=3, other=other)
+    print(
+        f"bar frames-speed: median decode/analysis {median:.2f} (target {RATIO_TARGET}, goal 1.0)"
+    )
+    print_phases(bead)
+    print_stages(bead)
+    return 0
+
+
 def main(argv: list[str]) -> int:
+    if "--bar" in argv:
+        return bar(argv[argv.index("--bar") + 1 :])
     quick = "--quick" in argv
     other = Path(argv[argv.index("--other") + 1]) if "--other" in argv else None
     bead = mjpg_bead()
