@@ -204,13 +204,14 @@ def _child(mode: str, *args: str) -> dict:
     return json.loads(out.stdout.strip().splitlines()[-1])
 
 
-def print_phases(bead: Path) -> None:
+def print_phases(bead: Path) -> dict:
     r = _child("phases", str(bead))
     print(f"\nwhere a default run's time goes (in-process, {r['jobs']} job(s); wall s, CPU s of")
     print("this process; workers' CPU in 'frame stage')")
     for name, (wall, cpu) in r["phases"].items():
         print(f"  {name:<38}{wall:>7.2f}{cpu:>8.2f}")
     print(f"  {'total':<38}{r['total'][0]:>7.2f}{r['total'][1]:>8.2f}")
+    return r
 
 
 def print_stages(bead: Path) -> dict:
@@ -287,8 +288,16 @@ def bar(argv: list[str]) -> int:
     print(
         f"bar frames-speed: median decode/analysis {median:.2f} (target {RATIO_TARGET}, goal 1.0)"
     )
-    print_phases(bead)
+    phases = print_phases(bead)
     print_stages(bead)
+    _, decode_cpu, _ = decode_only(bead)
+    frame_cpu = phases["phases"]["frame stage (all processes' CPU)"][1]
+    rest = phases["total"][1] - frame_cpu
+    print(
+        f"the run's CPU outside the frame stage: {rest:.2f} s against {decode_cpu:.2f} s of"
+        f" decoding alone:\n  a frame stage costing nothing would give decode/analysis (CPU)"
+        f" {decode_cpu / rest:.2f} at most"
+    )
     return 0
 
 
