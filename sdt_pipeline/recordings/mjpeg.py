@@ -12,7 +12,7 @@ rounding, IDCT and chroma upsampling).
 Which codecs: those of :data:`PACKET_FOURCCS` (compared upper case), ``MJPG``, whose AVI
 packets are whole JPEG images. Such a file is decoded from its packets when their luma
 carries the signal (:mod:`~sdt_pipeline.recordings.channels`: a green dye, white or backlit
-light, grey frames): libjpeg decodes the luma alone (``cv2.IMREAD_GRAYSCALE``: about 5.9 ms
+light, grey frames): libjpeg-turbo decodes the luma alone (:func:`jpeg_luma`, about 5.3 ms
 for a 2600x1950 frame against FFmpeg's ~10 ms colour decode and ~2 ms to take the channel
 out), the frames being the full-resolution signal the camera's JPEG stores (the green of a
 colour decode is rebuilt in part from half-resolution chroma). Checked against the truth of
