@@ -12,7 +12,7 @@ rounding, IDCT and chroma upsampling).
 Which codecs: those of :data:`PACKET_FOURCCS` (compared upper case), ``MJPG``, whose AVI
 packets are whole JPEG images. Such a file is decoded from its packets when their luma
 carries the signal (:mod:`~sdt_pipeline.recordings.channels`: a green dye, white or backlit
-light, grey frames): libjpeg-turbo decodes the luma alone (:func:`jpeg_luma`, about 5.3 ms
+light, grey frames): libjpeg-turbo decodes the luma alone (:func:`jpeg_luma`, about 4.5 ms
 for a 2600x1950 frame against FFmpeg's ~10 ms colour decode and ~2 ms to take the channel
 out), the frames being the full-resolution signal the camera's JPEG stores (the green of a
 colour decode is rebuilt in part from half-resolution chroma). Checked against the truth of
@@ -114,12 +114,13 @@ def _whole_jpeg(data: np.ndarray) -> bool:
 def jpeg_luma(data: np.ndarray) -> np.ndarray | None:
     """A JPEG image's luma (8-bit, stored orientation), or None when it cannot be decoded.
 
-    Decoded by imagecodecs' libjpeg-turbo, which stops at any warning (damaged data) and is
-    ~10 % faster than OpenCV's (5.3 against 5.9 ms for a 2600x1950 frame; the same library
-    and the same integer IDCT: the same pixels, bit for bit); an image it refuses (damaged
-    data, 12-bit, CMYK ...) is decoded by OpenCV's libjpeg as before (``cv2.IMREAD_GRAYSCALE``:
-    it decodes damaged data as far as it can, its warnings to the caller's
-    :class:`~sdt_pipeline.recordings.quiet.NativeStderr`). OpenCV may raise ``cv2.error``.
+    Decoded by imagecodecs' libjpeg-turbo, which stops at any warning (damaged data) and
+    takes 5-10 % less CPU than OpenCV's (2600x1950 colour MJPG: 4.3-4.6 against 4.7-4.8 ms per
+    frame; the same library and the same integer IDCT: the same pixels, bit for bit,
+    ``tests/test_mjpeg.py``); an image it refuses (damaged data, 12-bit, CMYK ...) is decoded
+    by OpenCV's libjpeg as before (``cv2.IMREAD_GRAYSCALE``: it decodes damaged data as far as
+    it can, its warnings to the caller's :class:`~sdt_pipeline.recordings.quiet.NativeStderr`).
+    OpenCV may raise ``cv2.error``.
     """
     try:
         luma = imagecodecs.jpeg_decode(data, outcolorspace="GRAY")
