@@ -263,5 +263,6 @@ def test_G0_per_time_window_follows_a_setting_gel():
     )
     assert list(table["n_frames"]) == [4, 4, 4] and list(table["t_s"]) == [0.75, 2.75, 4.75]
     for G0, row in zip((8.0, 9.0, 10.0), table.itertuples(), strict=True):
-        assert abs(row.G0_Pa - G0) < 3 * row.G0_err_Pa and row.G0_err_Pa / G0 < 0.02
+        # the error holds the edge's varying offset (its 0.15 px floor): about 2 %
+        assert abs(row.G0_Pa - G0) < 3 * row.G0_err_Pa and row.G0_err_Pa / G0 < 0.03
         assert abs(row.Gamma_mN_m - 30.0) < 3 * row.Gamma_err_mN_m

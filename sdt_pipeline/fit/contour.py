@@ -27,7 +27,12 @@ from dataclasses import dataclass
 import numpy as np
 
 from sdt_pipeline.errors import FitError
-from sdt_pipeline.fit.contour_model import apparent_outline, normal_distances_px, polar_points
+from sdt_pipeline.fit.contour_model import (
+    apparent_outline,
+    grid_obliqueness,
+    normal_distances_px,
+    polar_points,
+)
 
 __all__ = [
     "EDGE_SYS_PX",
@@ -59,10 +64,25 @@ OUTLIER_SIGMAS = 5.0
 _START_BETAS = (0.0, 0.5, 1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 8.0, 10.0, 12.0)
 #: alpha is kept this far inside the table's top (the fit ending there is reported).
 _ALPHA_TOP = 1.0 - 1e-9
-#: Forward-difference steps: ln G0, beta, ln R0, then the pose (px, px, rad).
-_STEPS = (1e-6, 1e-6, 1e-7, 1e-4, 1e-4, 1e-7)
-#: Shared parameters: ln G0, beta, ln R0.
-NS = 3
+#: Forward-difference steps: ln G0, beta, ln R0, the edge offset (px), then the pose (px, px,
+#: rad).
+_STEPS = (1e-6, 1e-6, 1e-7, 1e-4, 1e-4, 1e-4, 1e-4, 1e-7)
+#: Shared parameters: ln G0, beta, ln R0, the detected edge's common offset (px, outward) and
+#: its change from edges along the pixel grid to diagonal ones (px;
+#: :func:`~sdt_pipeline.fit.contour_model.grid_obliqueness`).
+NS = 5
+#: Polar-angle patterns of an edge offset varying around the outline (pole to equator), whose
+#: refitted shifts of G0, beta and R0 are the ``edge`` systematic: a detector whose offset
+#: depends on the edge's curvature or its direction to the pixel grid.
+EDGE_PATTERNS = (2, 4, 6)
+#: 1-sigma prior of the detected edge's common outward offset (px), fitted with the shape: the
+#: spread of the edge model's offset on silhouettes it does not describe (a uniformly bright
+#: disk, a saturating emitter, a stained shell: 2.7-4.2 px outward; on the path-length images
+#: it models, below 0.15 px). One speed's outline alone hardly tells a common offset from beta.
+EDGE_OFFSET_PRIOR_PX = 2.0
+#: The offset prior's weight: a nominal point scatter (px, with its correlation along the
+#: outline) over the prior, so that the prior enters with about the points' own weight.
+EDGE_OFFSET_WEIGHT = 0.5 / EDGE_OFFSET_PRIOR_PX
 #: Polar-angle bins (pole to equator) of the misfit profile.
 N_MISFIT_BINS = 16
 #: Largest lag of the residuals' autocorrelation along the outline.
@@ -188,7 +208,10 @@ class _Problem:
         for i, pts in enumerate(self.points):
             pose = self.starts[i] + x[NS + 3 * i : NS + 3 + 3 * i]
             r = normal_distances_px(outlines[self.speed_of_frame[i]], pts, pose[:2], pose[2])
+            o = grid_obliqueness(outlines[self.speed_of_frame[i]], pts, pose[:2], pose[2])
+            r = r - x[3] - x[4] * o
             out.append(r if keep is None else r[keep[i]])
+        out.append(np.array([x[3] * EDGE_OFFSET_WEIGHT]))  # the common offset's prior
         return np.concatenate(out)
 
     def jacobian(self, x: np.ndarray, keep=None) -> np.ndarray:
@@ -209,7 +232,7 @@ class _Problem:
             xh = x.copy()
             xh[NS + j :: 3] += h
             col = (self.residuals(xh, keep=keep) - r0) / h
-            J[np.arange(len(r0)), NS + 3 * rows + j] = col
+            J[np.arange(rows.size), NS + 3 * rows + j] = col[: rows.size]
         return J
 
 
@@ -248,7 +271,7 @@ def _start(problem: _Problem, R0_m: float) -> np.ndarray:
         d_top = problem.source.aspect_ratio(problem.source.alpha_max(beta) * 0.999, beta)
         alpha = problem.source.alpha_for_aspect_ratio(np.clip(d, 1.0 + 1e-6, d_top), beta)
         G0 = float(np.exp(np.median(np.log(k * omega**2 / np.maximum(alpha, 1e-12)))))
-        x = np.concatenate([[math.log(G0), beta, math.log(R0_m)], np.zeros(3 * nf)])
+        x = np.concatenate([[math.log(G0), beta, math.log(R0_m), 0.0, 0.0], np.zeros(3 * nf)])
         cost = float(np.sum(problem.residuals(x) ** 2))
         if cost < best_cost:
             best, best_cost = x, cost
@@ -341,7 +364,9 @@ def fit_outlines(
     if start is None:
         x0 = _start(problem, R0_m)
     else:
-        x0 = np.concatenate([np.asarray(start, dtype=float), np.zeros(3 * len(problem.points))])
+        x0 = np.concatenate(
+            [np.asarray(start, dtype=float)[:3], [0.0, 0.0], np.zeros(3 * len(problem.points))]
+        )
     first = _solve(problem, x0)
     r = first.fun
     sigma = 1.4826 * np.median(np.abs(r - np.median(r)))
@@ -357,7 +382,7 @@ def fit_outlines(
 
 def _optimum(problem: _Problem, sol, keep, refractive_index_err, edge_sys_px) -> OutlineFit:
     J = np.asarray(sol.jac)
-    r = sol.fun
+    r = sol.fun[:-1]  # the edge points' residuals (the last: the offset's prior)
     npar = J.shape[1]
     dof = max(len(r) - npar, 1)
     s2 = float(np.sum(r**2)) / dof
@@ -365,10 +390,12 @@ def _optimum(problem: _Problem, sol, keep, refractive_index_err, edge_sys_px) ->
     tau = _tau(r, sizes)
     JtJ_inv = np.linalg.pinv(J.T @ J)
     cov = JtJ_inv[:3, :3] * s2 * tau
-    sys = {"edge": _shift(JtJ_inv, J, np.full(len(r), -edge_sys_px))}
+    poses = problem.starts + sol.x[NS:].reshape(-1, 3)
+    misfit = _misfit(problem, poses, keep, r, sizes)
+    sys = _varying_edge(problem, poses, keep, JtJ_inv, J, max(edge_sys_px, *misfit))
     if refractive_index_err > 0:
         h = 1e-4 * problem.refractive_index
-        dr = (problem.residuals(sol.x, n=problem.refractive_index + h, keep=keep) - r) / h
+        dr = (problem.residuals(sol.x, n=problem.refractive_index + h, keep=keep) - sol.fun) / h
         sys["refractive_index"] = _shift(JtJ_inv, J, dr * refractive_index_err)
     alpha_raw = problem.alphas(sol.x)
     _, beta, at_top = problem.clipped(sol.x)
@@ -378,14 +405,12 @@ def _optimum(problem: _Problem, sol, keep, refractive_index_err, edge_sys_px) ->
         speed_rows[problem.speed_of_frame[i]].append(r[start : start + size])
         start += size
     per_speed = np.array([np.sqrt(np.mean(np.concatenate(c) ** 2)) for c in speed_rows])
-    poses = problem.starts + sol.x[NS:].reshape(-1, 3)
-    misfit = _misfit(problem, poses, keep, r, sizes)
     return OutlineFit(
         G0_Pa=math.exp(sol.x[0]),
         beta=beta,
         R0_m=math.exp(sol.x[2]),
         alpha=np.asarray(alpha_raw),
-        x=np.asarray(sol.x[:NS], dtype=float),
+        x=np.asarray(sol.x[:3], dtype=float),
         cov=cov,
         sys=sys,
         rms_px=math.sqrt(s2),
@@ -402,13 +427,33 @@ def _optimum(problem: _Problem, sol, keep, refractive_index_err, edge_sys_px) ->
     )
 
 
+def _point_phis(problem: _Problem, poses: np.ndarray, keep) -> np.ndarray:
+    """The folded polar angle of every kept point about its frame's pose."""
+    return np.concatenate(
+        [
+            polar_points(p[keep[i]], poses[i, :2], poses[i, 2])[0]
+            for i, p in enumerate(problem.points)
+        ]
+    )
+
+
+def _varying_edge(problem, poses, keep, JtJ_inv, J, amplitude_px: float) -> dict:
+    """The shifts of (ln G0, beta, ln R0) by an edge offset varying around the outline, one
+    independent source per pattern ``cos(k phi)`` of :data:`EDGE_PATTERNS` at rms
+    ``amplitude_px``, refitted (``edge`` for the first, the caps against the sides; a common
+    offset is fitted, so only its variation biases the shape)."""
+    phi = _point_phis(problem, poses, keep)
+    out = {}
+    for k in EDGE_PATTERNS:
+        pattern = np.cos(k * phi)
+        pattern *= amplitude_px / max(float(np.sqrt(np.mean(pattern**2))), 1e-12)
+        out["edge" if not out else f"edge_cos{k}"] = _shift(JtJ_inv, J, np.append(-pattern, 0))
+    return out
+
+
 def _misfit(problem: _Problem, poses: np.ndarray, keep, r: np.ndarray, sizes) -> np.ndarray:
     """Per speed, the rms over polar-angle bins of the bin's mean residual (see OutlineFit)."""
-    phis = []
-    for i, pts in enumerate(problem.points):
-        phi, _ = polar_points(pts[keep[i]], poses[i, :2], poses[i, 2])
-        phis.append(phi)
-    phi = np.concatenate(phis)
+    phi = _point_phis(problem, poses, keep)
     speed = np.repeat(problem.speed_of_frame, sizes)
     bins = np.minimum((phi / (0.5 * np.pi) * N_MISFIT_BINS).astype(int), N_MISFIT_BINS - 1)
     out = []

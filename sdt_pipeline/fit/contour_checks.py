@@ -95,8 +95,9 @@ def check_fe_contour(fit: OutlineFit, source, data, options) -> list[Finding]:
 
 
 def _alone(speed: SpeedOutlines, source, inputs, data) -> tuple[float, float, float, float, float]:
-    """G0, Gamma of one speed alone, their relative errors (statistical, edge offset and shape
-    misfit: the parts that differ between speeds) and the
+    """G0, Gamma of one speed alone, their relative errors (statistical, the edge's varying
+    offset at the size this speed's shape misfit shows, and that misfit: the parts that differ
+    between speeds; the floor of the optics' edge offset is common to them) and the
     shift of ln G0 for a refractive index higher by :data:`_DN_PROBE`."""
     fit = fit_outlines(
         (speed,),
@@ -106,7 +107,7 @@ def _alone(speed: SpeedOutlines, source, inputs, data) -> tuple[float, float, fl
         refractive_index_err=_DN_PROBE,
         R0_m=inputs.R0_m,
         delta_rho_kg_m3=inputs.delta_rho_kg_m3,
-        edge_sys_px=data.edge_sys_px,
+        edge_sys_px=0.0,  # the edge's varying offset as large as this speed's misfit shows
     )
     g = np.array([1.0, 1.0 / max(fit.beta, 1e-12), 1.0])
     e = fit.sys["edge"]

@@ -28,11 +28,11 @@ import numpy as np
 import solver
 from sdt_pipeline.errors import FitError, FitInputError
 from sdt_pipeline.fit import laws
-from sdt_pipeline.fit.contour import OutlineFit, fit_outlines
+from sdt_pipeline.fit.contour import MISFIT_WARN_PX, OutlineFit, fit_outlines
 from solver.law_table import LAW_GRIDS, LawTableSlice
 from solver.laws import LAWS
 
-__all__ = ["LawCandidate", "choose_law", "fit_law", "source_of"]
+__all__ = ["LawCandidate", "choose_law", "fit_law", "shape_tells_laws", "source_of"]
 
 #: Nodes of the profile over a free law parameter (fractions of its coordinate's range).
 _PROFILE_NODES = (0.0, 0.25, 0.5, 0.75, 1.0)
@@ -145,8 +145,10 @@ def fit_law(
 
 def choose_law(
     speeds, law_params: Mapping[str, float], fit_kwargs: dict
-) -> tuple[LawCandidate, list[tuple[LawCandidate, float]], list[str]]:
-    """Every law fitted; the chosen one, each with its ΔAIC, and the laws that failed."""
+) -> tuple[LawCandidate, list[tuple[LawCandidate, float]], list[str], bool]:
+    """Every law fitted; the chosen one, each with its ΔAIC, the laws that failed, and whether
+    the outline tells the laws apart (:func:`shape_tells_laws`; if not, the simplest law is
+    chosen and every law is as good)."""
     cands, failed = [], []
     for law in LAWS:
         mine = {p.name for p in LAWS[law].parameters}
@@ -161,6 +163,20 @@ def choose_law(
     scale = best.fit.rss_px2 / max(best.fit.n_points, 1) * best.fit.tau
     aic = np.array([c.fit.rss_px2 / scale + 2 * c.n_fitted for c in cands])
     delta = aic - aic.min()
-    close = [c for c, d in zip(cands, delta, strict=True) if d < laws.AIC_INDISTINGUISHABLE]
+    told = shape_tells_laws(cands)
+    close = [
+        c for c, d in zip(cands, delta, strict=True) if d < laws.AIC_INDISTINGUISHABLE or not told
+    ]
     chosen = min(close, key=lambda c: (c.n_fitted, list(LAWS).index(c.law)))
-    return chosen, list(zip(cands, delta.tolist(), strict=True)), failed
+    return chosen, list(zip(cands, delta.tolist(), strict=True)), failed, told
+
+
+def shape_tells_laws(cands) -> bool:
+    """Whether the outline's shape can tell the laws apart: the best-fitting law leaves no
+    shape misfit above :data:`~sdt_pipeline.fit.contour.MISFIT_WARN_PX` (the edge model
+    describes the edge). Else a pattern of the edge's offset (a silhouette, pixel-locking, a
+    bright rim: 0.05-0.1 px) weighs as much as the laws' differences at one speed (a
+    neo-Hookean bead's outline on such optics is "better" fitted by Mooney-Rivlin with G0
+    twice the truth), and the AIC does not choose."""
+    best = min(cands, key=lambda c: c.fit.rss_px2)
+    return bool(np.nanmax(best.fit.misfit_px) <= MISFIT_WARN_PX)

@@ -166,7 +166,7 @@ def fit_contour(series: MeasuredSeries, inputs: FitInputs, options: FitOptions) 
     )
     law = options.law or "neo-hookean"
     if law == laws.AUTO:
-        cand, ranked, failed = choose_law(speeds, options.law_params, fit_kwargs)
+        cand, ranked, failed, told = choose_law(speeds, options.law_params, fit_kwargs)
     else:
         cand = fit_law(speeds, law, options.law_params, fit_kwargs, model=options.model)
     warnings = [*series.notes, *_checked(cand, series)]
@@ -191,7 +191,9 @@ def fit_contour(series: MeasuredSeries, inputs: FitInputs, options: FitOptions) 
     err = contour_errors(cand.fit, inputs, data)
     result = _result(cand, err, series, inputs, warnings)
     if law == laws.AUTO:
-        result = _with_law_comparison(result, ranked, failed, series, inputs, data)
+        result = _with_law_comparison(result, ranked, failed, series, inputs, data, told)
+    elif options.law is None and options.law_systematic:
+        result = _with_other_laws(result, cand, speeds, fit_kwargs, inputs, data, series)
     if len(speeds) > 1:
         result = speed_consistency(result, speeds, cand.source, inputs, data)
     return _with_d_fit(result, series, inputs, options)
@@ -216,6 +218,59 @@ def _with_d_fit(result: FitResult, series, inputs, options) -> FitResult:
     except (FitError, FitInputError) as exc:
         entry = {"error": str(exc)}
     return replace(result, contour={**(result.contour or {}), "d_fit": entry})
+
+
+def _with_other_laws(result, cand, speeds, fit_kwargs, inputs, data, series) -> FitResult:
+    """A fit without a stated law with what the other laws say on the outline in its errors
+    (as :func:`sdt_pipeline.fit.laws.with_law_systematic` for the d series): a law better by
+    :data:`~sdt_pipeline.fit.laws.AIC_INDISTINGUISHABLE` or more puts the differences of G0
+    and Gamma to its fit into the systematic errors with a warning (``law_misfit``); laws the
+    outline cannot tell apart put half their spread (information)."""
+    try:
+        _, ranked, _, told = choose_law(speeds, {}, fit_kwargs)
+    except (FitError, FitInputError):
+        return result
+    own = next((d for c, d in ranked if c.law == cand.law), 0.0)
+    top = min(ranked, key=lambda cd: cd[1])[0]
+    other = _result(top, contour_errors(top.fit, inputs, data), series, inputs, [])
+    if own >= laws.AIC_INDISTINGUISHABLE and told:
+        dG0, dGamma = abs(other.G0_Pa - result.G0_Pa), abs(other.Gamma_N_m - result.Gamma_N_m)
+        params = "".join(f", {k} = {v:.3g}" for k, v in other.law_params.items())
+        message = (
+            f"model misfit: on the outline {top.law}{params} fits better than {cand.law} (AIC"
+            f" lower by {own:.3g}) with G0 = {other.G0_Pa:.4g} Pa and Gamma ="
+            f" {other.Gamma_mN_m:.4g} mN/m; the differences (G0 {dG0:.2g} Pa, Gamma"
+            f" {1e3 * dGamma:.2g} mN/m) are included in the systematic errors; fit with --law"
+            " auto, or state the law ([model] law)"
+        )
+        short = f"model misfit in the errors ({top.law} fits better: --law auto)"
+        found = Finding("law_misfit", "warning", message, ("model.law",), short)
+        return laws.with_systematic(result, dG0, dGamma, found)
+    close = [
+        _result(c, contour_errors(c.fit, inputs, data), series, inputs, [])
+        for c, d in ranked
+        if (d < laws.AIC_INDISTINGUISHABLE or not told) and c.law != cand.law
+    ]
+    dG0 = 0.5 * float(np.ptp([result.G0_Pa, *(r.G0_Pa for r in close)]))
+    dGamma = 0.5 * float(np.ptp([result.Gamma_N_m, *(r.Gamma_N_m for r in close)]))
+    if not close or not (dG0 > 0 or dGamma > 0):
+        return result
+    message = (
+        f"the outline cannot tell the {cand.law} law from"
+        f" {', '.join(sorted({r.law for r in close}))} ("
+        + (
+            f"ΔAIC < {laws.AIC_INDISTINGUISHABLE:g}"
+            if told
+            else f"a shape misfit above {MISFIT_WARN_PX:g} px: one speed's outline under these"
+            " optics; 3 or more speeds tell the laws apart"
+        )
+        + "):"
+        f" half their spread (G0 ± {dG0:.2g} Pa, Gamma ± {1e3 * dGamma:.2g} mN/m) is included"
+        " in the errors as a model systematic; state the law ([model] law, --law) if it is known"
+    )
+    short = "the laws are indistinguishable (model spread in the errors)"
+    found = Finding("laws_indistinguishable", "info", message, ("model.law",), short)
+    return laws.with_systematic(result, dG0, dGamma, found)
 
 
 def _checked(cand: LawCandidate, series: MeasuredSeries) -> list[Finding]:
@@ -252,7 +307,7 @@ def _checked(cand: LawCandidate, series: MeasuredSeries) -> list[Finding]:
     return []
 
 
-def _with_law_comparison(result, ranked, failed, series, inputs, data) -> FitResult:
+def _with_law_comparison(result, ranked, failed, series, inputs, data, told) -> FitResult:
     """The chosen law's result with the comparison of the laws on the outline, its verdict
     and (when laws are not told apart) half their spread as a model systematic."""
     fits = tuple(
@@ -264,15 +319,21 @@ def _with_law_comparison(result, ranked, failed, series, inputs, data) -> FitRes
         )
         for c, d in ranked
     )
-    close = [f for f in fits if f.delta_aic < laws.AIC_INDISTINGUISHABLE]
+    close = [f for f in fits if f.delta_aic < laws.AIC_INDISTINGUISHABLE or not told]
     dG0 = 0.5 * float(np.ptp([f.result.G0_Pa for f in close]))
     dGamma = 0.5 * float(np.ptp([f.result.Gamma_N_m for f in close]))
     ranking = ", ".join(f"{f.law} {f.delta_aic:+.1f}" for f in sorted(fits, key=lambda f: f.aic))
     skipped = f"; not fitted: {', '.join(failed)}" if failed else ""
     if len(close) > 1:
+        why = (
+            f"ΔAIC < {laws.AIC_INDISTINGUISHABLE:g} among {', '.join(f.law for f in close)}"
+            if told
+            else f"its shape misfit exceeds {MISFIT_WARN_PX:g} px: an edge the edge model does"
+            " not describe weighs as much as the laws at one speed; a d series of 3 or more"
+            " speeds tells them apart"
+        )
         verdict = (
-            f"the outline cannot tell the elastic laws apart (ΔAIC < "
-            f"{laws.AIC_INDISTINGUISHABLE:g} among {', '.join(f.law for f in close)}; ΔAIC:"
+            f"the outline cannot tell the elastic laws apart ({why}; ΔAIC:"
             f" {ranking}): {result.law} is reported, the spread (G0 ± {dG0:.2g} Pa, Gamma ±"
             f" {1e3 * dGamma:.2g} mN/m) included in the errors{skipped}"
         )

@@ -20,7 +20,13 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["PolarOutline", "apparent_outline", "normal_distances_px", "polar_points"]
+__all__ = [
+    "PolarOutline",
+    "apparent_outline",
+    "grid_obliqueness",
+    "normal_distances_px",
+    "polar_points",
+]
 
 
 @dataclass(frozen=True, eq=False)
@@ -98,3 +104,19 @@ def normal_distances_px(
     phi, rho = polar_points(points_rc, centre_rc, theta_rad)
     rho_m, cos_psi = outline.radius_and_cos(phi)
     return (rho - rho_m) * cos_psi
+
+
+def grid_obliqueness(
+    outline: PolarOutline,
+    points_rc: np.ndarray,
+    centre_rc: tuple[float, float] | np.ndarray,
+    theta_rad: float,
+) -> np.ndarray:
+    """``|sin 2 eta|`` of the outline's normal at each edge point: 0 where the normal runs
+    along a pixel row or column, 1 where it is diagonal to the grid (the edge detector fits
+    profiles along rows or columns, and its offset on edges it does not describe depends on
+    how oblique the edge is to them)."""
+    phi, _ = polar_points(points_rc, centre_rc, theta_rad)
+    rho = outline.spline(phi)
+    eta = phi - np.arctan2(outline.spline(phi, 1), rho) + theta_rad
+    return np.abs(np.sin(2.0 * eta))

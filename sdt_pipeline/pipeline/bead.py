@@ -11,7 +11,7 @@ from __future__ import annotations
 import logging
 import warnings as pywarnings
 from collections.abc import Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 import pandas as pd
@@ -282,6 +282,26 @@ def _too_few_speeds(
     )
 
 
+def _single_speed_method(to_fit: pd.DataFrame, options: AnalyzeOptions) -> AnalyzeOptions | None:
+    """The options with the contour method when the default method was asked for and the
+    d series has too few speeds for it but the outline fit has enough (None otherwise)."""
+    if options.method != DEFAULT_METHOD or len(to_fit) >= METHODS[DEFAULT_METHOD].min_points:
+        return None
+    if len(to_fit) < METHODS["contour"].min_points:
+        return None
+    return replace(options, method="contour")
+
+
+def _method_note(to_fit: pd.DataFrame, options: AnalyzeOptions) -> Issue:
+    """The note saying that the method was chosen by the number of speeds."""
+    text = (
+        f"{len(to_fit)} speed(s) to fit: the d series needs at least"
+        f" {METHODS[DEFAULT_METHOD].min_points}, so G0 and Gamma come from the steady frames'"
+        f" whole outlines (method {options.method!r}, chosen automatically)"
+    )
+    return Issue(text, "info", f"method {options.method} (one speed)", "method_chosen")
+
+
 def _fit(
     bead: BeadPlan,
     to_fit: pd.DataFrame,
@@ -310,7 +330,7 @@ def _fit(
         aspect_ratio_rel_sys=ASPECT_RATIO_REL_ACCURACY,
         # None: the fit runs its direct DOLFINx check when DOLFINx is there.
         fe_check=None if options.use_fem else False,
-        law_systematic=options.method == "forward",  # the laws' verdict in the errors
+        law_systematic=options.method != "paper",  # the laws' verdict in the errors
         source=str(bead.out_dir / "measurements.csv"),
         **bead_law_options(bead, options),
         **extra,
@@ -336,6 +356,8 @@ def _fit_and_report(
         r0, R0_source = _bead_radius(bead, measurements)
         issues += _check_settings(bead, frames, measurements, r0)
         failures = [i.text for i in issues if i.severity == "failure"]
+        if not failures and (chosen := _single_speed_method(to_fit, options)):
+            options, issues = chosen, [*issues, _method_note(to_fit, chosen)]
         if not failures and (
             too_few := _too_few_speeds(to_fit, measurements, issues, options.method)
         ):

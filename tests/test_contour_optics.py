@@ -1,0 +1,123 @@
+"""The contour fit on optics it does not model, the automatic method at one speed, a wrong law.
+
+The independent renderer is ``tools/contour_hidden.py`` (a silhouette, a saturating emitter or
+a stained shell; defocus disk and Moffat blur, gamma, vignetting, hot pixels, satellites): its
+edges sit 3-4 px outside the outline and 0.4-0.6 px less so where the edge is diagonal to the
+pixel grid, which the fit's common and obliqueness offsets take up. The bar figures (FE shapes
+on the fine mesh) come from ``PYTHONPATH=. python tools/contour_hidden.py OUT``; here the
+table's contours keep the test free of DOLFINx.
+"""
+
+from __future__ import annotations
+
+import importlib.util
+import json
+import math
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import solver
+from sdt_pipeline.fit import fit_series
+from sdt_pipeline.fit.contour import SpeedOutlines, fit_outlines
+from sdt_pipeline.fit.contour_method import ContourData
+from sdt_pipeline.fit.contour_model import apparent_outline, grid_obliqueness
+
+ROOT = Path(__file__).resolve().parents[1]
+TABLE = solver.load_table()
+PX_UM, N, R0_UM, DRHO = 2.3, 1.299, 800.0, 903.0
+
+
+def _tool():
+    spec = importlib.util.spec_from_file_location(
+        "contour_hidden", ROOT / "tools/contour_hidden.py"
+    )
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def _outline_points(contour, *, offset_px, oblique_px, rng, frames=3, noise_px=0.15):
+    """Edge points on ``contour`` (R0 units) moved outward by offset + oblique * |sin 2 eta|."""
+    out = apparent_outline(contour, R0_um=R0_UM, pixel_size_um=PX_UM, refractive_index=N)
+    pts, poses = [], []
+    for _ in range(frames):
+        centre = np.array([400.0, 800.0]) + rng.normal(0, 1.0, 2)
+        phi = np.linspace(0, 2 * np.pi, 240, endpoint=False)
+        folded = np.abs(np.arctan2(np.abs(np.sin(phi)), np.cos(phi)))
+        folded = np.where(folded > np.pi / 2, np.pi - folded, folded)
+        rho = out.spline(folded)
+        along, across = rho * np.cos(phi), rho * np.sin(phi)
+        p = np.column_stack([centre[0] - across, centre[1] + along])
+        o = grid_obliqueness(out, p, centre, 0.0)
+        _, cos_psi = out.radius_and_cos(folded)
+        shift = (offset_px + oblique_px * o) / cos_psi + rng.normal(0, noise_px, phi.size)
+        rho2 = rho + shift
+        pts.append(
+            np.column_stack([centre[0] - rho2 * np.sin(phi), centre[1] + rho2 * np.cos(phi)])
+        )
+        poses.append((*centre, 0.0))
+    return tuple(pts), np.array(poses)
+
+
+def test_a_common_and_a_grid_oblique_edge_offset_do_not_bias_G0():
+    rng = np.random.default_rng(7)
+    omega, G0, beta = 1256.6, 8.3, 4.5
+    alpha = DRHO * (R0_UM * 1e-6) ** 2 * omega**2 / G0
+    pts, poses = _outline_points(
+        TABLE.contour(alpha, beta), offset_px=3.0, oblique_px=-0.5, rng=rng
+    )
+    d = float(TABLE.aspect_ratio(alpha, beta))
+    f = fit_outlines(
+        [SpeedOutlines("s", omega, pts, poses, d)],
+        source=TABLE,
+        pixel_size_um=PX_UM,
+        refractive_index=N,
+        R0_m=790e-6,
+        delta_rho_kg_m3=DRHO,
+    )
+    assert abs(f.G0_Pa / G0 - 1) < 0.03 and abs(f.beta / beta - 1) < 0.06
+    assert f.misfit_px[0] < 0.03  # the offsets are taken up, no shape left over
+
+
+def test_a_mooney_rivlin_outline_without_a_stated_law_is_not_a_confident_neo_hookean():
+    rng = np.random.default_rng(8)
+    from sdt_pipeline.fit import laws
+    from solver.law_table import LawTableSlice
+
+    table = laws.law_table("mooney-rivlin")
+    source = LawTableSlice(table, table.coordinate(0.3))
+    omega, G0, beta = 1256.6, 8.0, 4.5
+    alpha = DRHO * (R0_UM * 1e-6) ** 2 * omega**2 / G0
+    pts, poses = _outline_points(
+        source.contour(alpha, beta), offset_px=0.0, oblique_px=0.0, rng=rng
+    )
+    d = float(source.aspect_ratio(alpha, beta))
+    data = ContourData(
+        speeds=(SpeedOutlines("s", omega, pts, poses, d),), pixel_size_um=PX_UM, refractive_index=N
+    )
+    kw = dict(method="contour", contours=data, R0_m=800e-6, delta_rho_kg_m3=DRHO, fe_check=False)
+    res = fit_series([omega], [d], law_systematic=True, **kw)
+    assert abs(res.G0_Pa - G0) < 2.5 * res.G0_err_Pa  # the misfit is in the error
+    assert any(f.kind == "law_misfit" for f in res.findings)
+    auto = fit_series([omega], [d], law="auto", **kw)
+    assert auto.law == "mooney-rivlin" and abs(auto.G0_Pa - G0) < 2.5 * auto.G0_err_Pa
+
+
+@pytest.mark.slow
+def test_one_speed_bead_on_independent_optics_is_fitted_by_its_outline(tmp_path):
+    """A plain sdt-analyze on a one-speed bead: the contour method chosen by itself."""
+    from sdt_pipeline.cli.analyze import main
+
+    tool = _tool()
+    case = replace(tool.CASES["H1"], frames=4, look=replace(tool.CASES["H1"].look, fmt="tiff16"))
+    folder = tool.write_case(case, tmp_path / "in", "table")
+    assert main([str(folder), "--out", str(tmp_path / "out"), "--no-fem", "--quiet"]) == 0
+    fit = json.loads((tmp_path / "out" / "H1" / "fit.json").read_text())
+    assert fit["method"] == "contour" and fit["status"].startswith("fitted")
+    assert any(w["kind"] == "method_chosen" for w in fit["sample_warnings"])
+    for key, err, truth in (("G0_Pa", "G0_err_Pa", 8.3), ("Gamma_mN_m", "Gamma_err_mN_m", 30.0)):
+        assert abs(fit[key] - truth) < 2.5 * fit[err], key
+    assert math.isclose(fit["G0_Pa"], 8.3, rel_tol=0.05)
