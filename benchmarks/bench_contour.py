@@ -3,6 +3,7 @@
 - ``fit_outlines`` of one speed on F frames of 160 edge points (the edge fit's profile count),
   F = 4, 10, 20: seconds per fit and per frame (target: below the frame stage's own cost per
   frame, ~0.5-1 s for a full 2600 x 1950 frame, so the contour fit is not the bottleneck);
+- the same with no law stated (every law fitted on the outline, as sdt-analyze does);
 - the edge points of one full frame found again (``frame_edges``: the contour method's extra
   read of each steady frame), on a render of the paper's camera.
 
@@ -22,6 +23,7 @@ from scipy.interpolate import CubicSpline
 import solver
 from sdt_pipeline.config import Optics
 from sdt_pipeline.fit.contour import SpeedOutlines, fit_outlines
+from sdt_pipeline.fit.contour_laws import choose_law
 from sdt_pipeline.measure import frame_edges
 from sdt_pipeline.synth import RenderSettings, bead_shapes, render_frame
 
@@ -44,7 +46,7 @@ def outline(table, rng, alpha, centre):
     return np.column_stack([centre[0] - rho * np.sin(phi), centre[1] + rho * np.cos(phi)])
 
 
-def bench_fit(table, frames: int) -> float:
+def bench_fit(table, frames: int, *, laws: bool = False) -> float:
     rng = np.random.default_rng(frames)
     alpha = DRHO * (R0_UM * 1e-6) ** 2 * OMEGA**2 / G0
     centres = [(500 + rng.normal(0, 2), 900 + rng.normal(0, 2)) for _ in range(frames)]
@@ -55,17 +57,14 @@ def bench_fit(table, frames: int) -> float:
         np.array([(c[0] + 0.5, c[1] - 0.5, 0.0) for c in centres]),
         float(table.aspect_ratio(alpha, BETA)),
     )
+    kwargs = dict(pixel_size_um=PX_UM, refractive_index=N, R0_m=790e-6, delta_rho_kg_m3=DRHO)
     times = []
-    for _ in range(3):
+    for _ in range(1 if laws else 3):
         start = time.perf_counter()
-        fit_outlines(
-            (speed,),
-            source=table,
-            pixel_size_um=PX_UM,
-            refractive_index=N,
-            R0_m=790e-6,
-            delta_rho_kg_m3=DRHO,
-        )
+        if laws:  # no law stated: every law fitted on the outline (choose_law)
+            choose_law((speed,), {}, kwargs)
+        else:
+            fit_outlines((speed,), source=table, **kwargs)
         times.append(time.perf_counter() - start)
     return statistics.median(times)
 
@@ -100,6 +99,11 @@ def main() -> None:
             f"contour fit, one speed, {frames:2d} frames x 160 points: {t:6.2f} s"
             f" ({1e3 * t / frames:5.0f} ms per frame)"
         )
+    t = bench_fit(table, 10, laws=True)
+    print(
+        f"contour fit with the laws weighed (no law stated), 10 frames: {t:6.2f} s"
+        f" ({1e3 * t / 10:5.0f} ms per frame)"
+    )
     print(f"edge points of one 2600 x 1950 frame found again: {bench_edges():.2f} s")
 
 

@@ -121,3 +121,13 @@ def test_one_speed_bead_on_independent_optics_is_fitted_by_its_outline(tmp_path)
     for key, err, truth in (("G0_Pa", "G0_err_Pa", 8.3), ("Gamma_mN_m", "Gamma_err_mN_m", 30.0)):
         assert abs(fit[key] - truth) < 2.5 * fit[err], key
     assert math.isclose(fit["G0_Pa"], 8.3, rel_tol=0.05)
+
+
+def test_sdt_fit_says_the_contour_method_needs_the_outlines(tmp_path, capsys):
+    from sdt_pipeline.cli.fit import main
+
+    table = tmp_path / "d.csv"
+    table.write_text("rpm,aspect_ratio\n12000,3.1\n")
+    args = [str(table), "--method", "contour", "--R0-um", "800", "--rho-bead", "997"]
+    assert main([*args, "--rho-fluid", "1900"]) != 0
+    assert "run sdt-analyze on the recordings" in capsys.readouterr().err

@@ -197,6 +197,12 @@ def check_options(args: argparse.Namespace) -> None:
         value = getattr(args, option.lstrip("-").replace("-", "_"))
         if (problem := check_plausible(key, value, name=option)) is not None:
             raise ConfigError(problem)
+    if args.method == "contour":  # its input is the frames' outlines, not a table of d
+        raise ConfigError(
+            f"--method contour: {args.table} is a table of d; the contour fit needs the frames'"
+            " edge points: run sdt-analyze on the recordings (it uses the contour method by"
+            " itself for a bead with one or two speeds)"
+        )
 
 
 def _main(argv: Sequence[str] | None) -> int:

@@ -435,7 +435,9 @@ def with_warnings(result: FitResult, extra: list[Finding]) -> FitResult:
 METHOD = FitMethod(
     name="contour",
     summary="least squares of the steady frames' whole outlines against the model's contour"
-    " (one speed is enough)",
+    " (one speed is enough; sdt-analyze chooses it by itself for a bead with fewer speeds than"
+    " the d series needs). It needs the frames' edge points, which a table of d does not hold:"
+    " sdt-analyze only (sdt-fit refuses it)",
     fit=fit_contour,
     min_points=1,
 )

@@ -105,7 +105,8 @@ def validate_table(
     if d.size < min_points:
         raise InputTableError(
             f"{source}: {d.size} row(s); fitting G0 and Gamma needs at least {min_points}"
-            " rotation rates" + (" (or method 'contour')" if min_points > 1 else "")
+            " rotation rates"
+            + (" (or sdt-analyze's contour fit of the outlines)" if min_points > 1 else "")
         )
     return pd.DataFrame({"omega_rad_s": omega, "aspect_ratio": d, "aspect_ratio_err": err})
 
