@@ -24,7 +24,9 @@ import solver
 from sdt_pipeline.config import Optics
 from sdt_pipeline.fit.contour import SpeedOutlines, fit_outlines
 from sdt_pipeline.fit.contour_laws import choose_law
+from sdt_pipeline.fit.contour_method import LAW_WEIGH_FRAMES
 from sdt_pipeline.measure import frame_edges
+from sdt_pipeline.pipeline.contour import MAX_FRAMES_PER_SPEED
 from sdt_pipeline.synth import RenderSettings, bead_shapes, render_frame
 
 PX_UM, N, R0_UM, DRHO = 2.3, 1.299, 800.0, 903.0
@@ -99,10 +101,11 @@ def main() -> None:
             f"contour fit, one speed, {frames:2d} frames x 160 points: {t:6.2f} s"
             f" ({1e3 * t / frames:5.0f} ms per frame)"
         )
-    t = bench_fit(table, 10, laws=True)
+    t = bench_fit(table, LAW_WEIGH_FRAMES, laws=True)
     print(
-        f"contour fit with the laws weighed (no law stated), 10 frames: {t:6.2f} s"
-        f" ({1e3 * t / 10:5.0f} ms per frame)"
+        f"the laws weighed on {LAW_WEIGH_FRAMES} frames (no law stated, once per bead):"
+        f" {t:6.2f} s ({1e3 * t / MAX_FRAMES_PER_SPEED:5.0f} ms per frame of a"
+        f" {MAX_FRAMES_PER_SPEED}-frame speed)"
     )
     print(f"edge points of one 2600 x 1950 frame found again: {bench_edges():.2f} s")
 

@@ -13,6 +13,7 @@ from __future__ import annotations
 import importlib.util
 import json
 import math
+import sys
 from dataclasses import replace
 from pathlib import Path
 
@@ -35,6 +36,7 @@ def _tool():
         "contour_hidden", ROOT / "tools/contour_hidden.py"
     )
     module = importlib.util.module_from_spec(spec)
+    sys.modules.setdefault("contour_hidden", module)  # its dataclasses look their module up
     spec.loader.exec_module(module)
     return module
 

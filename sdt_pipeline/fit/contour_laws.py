@@ -65,8 +65,10 @@ class LawCandidate:
     n_fitted: int
 
 
-def _profile(table, speeds, fit_kwargs) -> tuple[float, float, OutlineFit]:
-    """The best coordinate q of a law's free parameter, its error, and the fit there."""
+def _profile(table, speeds, fit_kwargs, start0=None) -> tuple[float, float, OutlineFit]:
+    """The best coordinate q of a law's free parameter, its error, and the fit there; the
+    nodes fitted in turn, each from the previous one's optimum (the first from ``start0``, a
+    neo-Hookean optimum: the parameter's lower end is neo-Hookean, or from a start search)."""
     from scipy.optimize import minimize_scalar
 
     lo, hi = table.q_range
@@ -81,7 +83,10 @@ def _profile(table, speeds, fit_kwargs) -> tuple[float, float, OutlineFit]:
         return cache[q]
 
     nodes = [lo + f * (hi - lo) for f in _PROFILE_NODES]
-    fits = [fit_at(q) for q in nodes]
+    fits, prev = [], start0
+    for q in nodes:
+        fits.append(fit_at(q, prev))
+        prev = fits[-1].x
     i = int(np.argmin([f.rss_px2 for f in fits]))
     a, b = nodes[max(i - 1, 0)], nodes[min(i + 1, len(nodes) - 1)]
     start = fits[i].x
@@ -118,10 +123,16 @@ def source_of(law: str, law_params: Mapping[str, float]):
 
 
 def fit_law(
-    speeds, law: str, law_params: Mapping[str, float], fit_kwargs: dict, model=None
+    speeds,
+    law: str,
+    law_params: Mapping[str, float],
+    fit_kwargs: dict,
+    model=None,
+    start=None,
 ) -> LawCandidate:
     """One law's contour fit: neo-Hookean (the shipped table, or ``model``), a law's table at
-    its fixed parameter, or its profile over the free one."""
+    its fixed parameter, or its profile over the free one (``start``: a neo-Hookean optimum's
+    ``x`` to start the profile from)."""
     if model is not None or law == "neo-hookean" or law not in LAW_GRIDS:
         source = solver.load_table() if model is None else model
         name = "fe-table" if model is None else str(getattr(model, "name", "model"))
@@ -134,7 +145,7 @@ def fit_law(
         source = LawTableSlice(table, table.coordinate(fixed[table.parameter]))
         fit = fit_outlines(speeds, source=source, **fit_kwargs)
         return LawCandidate(law, source, name, fixed, {table.parameter: math.nan}, fit, 3)
-    q, q_err, fit = _profile(table, speeds, fit_kwargs)
+    q, q_err, fit = _profile(table, speeds, fit_kwargs, start)
     value = table.grid.to_parameter(q)
     # the parameter's error from the coordinate's (1/Jm for Gent)
     dvalue = abs(table.grid.to_parameter(q + 1e-6) - value) / 1e-6 if math.isfinite(value) else 0
@@ -154,7 +165,8 @@ def choose_law(
         mine = {p.name for p in LAWS[law].parameters}
         own = {k: v for k, v in law_params.items() if k in mine}
         try:
-            cands.append(fit_law(speeds, law, own, fit_kwargs))
+            start = cands[0].fit.x if cands and cands[0].law == "neo-hookean" else None
+            cands.append(fit_law(speeds, law, own, fit_kwargs, start=start))
         except (FitError, FitInputError) as exc:
             failed.append(f"{law} ({exc})")
     if not cands:

@@ -220,6 +220,22 @@ def _with_d_fit(result: FitResult, series, inputs, options) -> FitResult:
     return replace(result, contour={**(result.contour or {}), "d_fit": entry})
 
 
+#: Frames (over all speeds) the other laws are weighed on when no law is stated: their
+#: outline's shape, not its noise, decides, and each law costs about 15 fits.
+LAW_WEIGH_FRAMES = 6
+
+
+def _fewer_frames(speeds: tuple[SpeedOutlines, ...]) -> tuple[SpeedOutlines, ...]:
+    """At most :data:`LAW_WEIGH_FRAMES` frames in all, spread over each speed's frames."""
+    per = max(1, LAW_WEIGH_FRAMES // len(speeds))
+    out = []
+    for s in speeds:
+        pick = np.unique(np.linspace(0, len(s.points_px_rc) - 1, per).round().astype(int))
+        points = tuple(s.points_px_rc[i] for i in pick)
+        out.append(replace(s, points_px_rc=points, poses=np.asarray(s.poses)[pick]))
+    return tuple(out)
+
+
 def _with_other_laws(result, cand, speeds, fit_kwargs, inputs, data, series) -> FitResult:
     """A fit without a stated law with what the other laws say on the outline in its errors
     (as :func:`sdt_pipeline.fit.laws.with_law_systematic` for the d series): a law better by
@@ -227,7 +243,7 @@ def _with_other_laws(result, cand, speeds, fit_kwargs, inputs, data, series) -> 
     and Gamma to its fit into the systematic errors with a warning (``law_misfit``); laws the
     outline cannot tell apart put half their spread (information)."""
     try:
-        _, ranked, _, told = choose_law(speeds, {}, fit_kwargs)
+        _, ranked, _, told = choose_law(_fewer_frames(speeds), {}, fit_kwargs)
     except (FitError, FitInputError):
         return result
     own = next((d for c, d in ranked if c.law == cand.law), 0.0)
