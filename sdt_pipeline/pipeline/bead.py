@@ -278,7 +278,7 @@ def _too_few_speeds(
     return (
         f"{len(to_fit)} of {len(measurements)} speed(s) can be fitted, fitting G0 and Gamma "
         f"needs at least {min_points}{why}"
-        + (" (or --method contour: one speed)" if min_points > 1 else "")
+        + (" (or --method contour: one speed)" if min_points > 1 and len(to_fit) else "")
     )
 
 
