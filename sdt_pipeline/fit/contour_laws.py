@@ -28,11 +28,11 @@ import numpy as np
 import solver
 from sdt_pipeline.errors import FitError, FitInputError
 from sdt_pipeline.fit import laws
-from sdt_pipeline.fit.contour import OutlineFit, fit_outlines
+from sdt_pipeline.fit.contour import MISFIT_WARN_PX, OutlineFit, fit_outlines
 from solver.law_table import LAW_GRIDS, LawTableSlice
 from solver.laws import LAWS
 
-__all__ = ["LawCandidate", "choose_law", "fit_law", "source_of"]
+__all__ = ["LawCandidate", "choose_law", "fit_law", "shape_tells_laws", "source_of"]
 
 #: Nodes of the profile over a free law parameter (fractions of its coordinate's range).
 _PROFILE_NODES = (0.0, 0.25, 0.5, 0.75, 1.0)
@@ -65,8 +65,10 @@ class LawCandidate:
     n_fitted: int
 
 
-def _profile(table, speeds, fit_kwargs) -> tuple[float, float, OutlineFit]:
-    """The best coordinate q of a law's free parameter, its error, and the fit there."""
+def _profile(table, speeds, fit_kwargs, start0=None) -> tuple[float, float, OutlineFit]:
+    """The best coordinate q of a law's free parameter, its error, and the fit there; the
+    nodes fitted in turn, each from the previous one's optimum (the first from ``start0``, a
+    neo-Hookean optimum: the parameter's lower end is neo-Hookean, or from a start search)."""
     from scipy.optimize import minimize_scalar
 
     lo, hi = table.q_range
@@ -81,7 +83,10 @@ def _profile(table, speeds, fit_kwargs) -> tuple[float, float, OutlineFit]:
         return cache[q]
 
     nodes = [lo + f * (hi - lo) for f in _PROFILE_NODES]
-    fits = [fit_at(q) for q in nodes]
+    fits, prev = [], start0
+    for q in nodes:
+        fits.append(fit_at(q, prev))
+        prev = fits[-1].x
     i = int(np.argmin([f.rss_px2 for f in fits]))
     a, b = nodes[max(i - 1, 0)], nodes[min(i + 1, len(nodes) - 1)]
     start = fits[i].x
@@ -118,10 +123,16 @@ def source_of(law: str, law_params: Mapping[str, float]):
 
 
 def fit_law(
-    speeds, law: str, law_params: Mapping[str, float], fit_kwargs: dict, model=None
+    speeds,
+    law: str,
+    law_params: Mapping[str, float],
+    fit_kwargs: dict,
+    model=None,
+    start=None,
 ) -> LawCandidate:
     """One law's contour fit: neo-Hookean (the shipped table, or ``model``), a law's table at
-    its fixed parameter, or its profile over the free one."""
+    its fixed parameter, or its profile over the free one (``start``: a neo-Hookean optimum's
+    ``x`` to start the profile from)."""
     if model is not None or law == "neo-hookean" or law not in LAW_GRIDS:
         source = solver.load_table() if model is None else model
         name = "fe-table" if model is None else str(getattr(model, "name", "model"))
@@ -134,7 +145,7 @@ def fit_law(
         source = LawTableSlice(table, table.coordinate(fixed[table.parameter]))
         fit = fit_outlines(speeds, source=source, **fit_kwargs)
         return LawCandidate(law, source, name, fixed, {table.parameter: math.nan}, fit, 3)
-    q, q_err, fit = _profile(table, speeds, fit_kwargs)
+    q, q_err, fit = _profile(table, speeds, fit_kwargs, start)
     value = table.grid.to_parameter(q)
     # the parameter's error from the coordinate's (1/Jm for Gent)
     dvalue = abs(table.grid.to_parameter(q + 1e-6) - value) / 1e-6 if math.isfinite(value) else 0
@@ -145,14 +156,17 @@ def fit_law(
 
 def choose_law(
     speeds, law_params: Mapping[str, float], fit_kwargs: dict
-) -> tuple[LawCandidate, list[tuple[LawCandidate, float]], list[str]]:
-    """Every law fitted; the chosen one, each with its ΔAIC, and the laws that failed."""
+) -> tuple[LawCandidate, list[tuple[LawCandidate, float]], list[str], bool]:
+    """Every law fitted; the chosen one, each with its ΔAIC, the laws that failed, and whether
+    the outline tells the laws apart (:func:`shape_tells_laws`; if not, the simplest law is
+    chosen and every law is as good)."""
     cands, failed = [], []
     for law in LAWS:
         mine = {p.name for p in LAWS[law].parameters}
         own = {k: v for k, v in law_params.items() if k in mine}
         try:
-            cands.append(fit_law(speeds, law, own, fit_kwargs))
+            start = cands[0].fit.x if cands and cands[0].law == "neo-hookean" else None
+            cands.append(fit_law(speeds, law, own, fit_kwargs, start=start))
         except (FitError, FitInputError) as exc:
             failed.append(f"{law} ({exc})")
     if not cands:
@@ -161,6 +175,20 @@ def choose_law(
     scale = best.fit.rss_px2 / max(best.fit.n_points, 1) * best.fit.tau
     aic = np.array([c.fit.rss_px2 / scale + 2 * c.n_fitted for c in cands])
     delta = aic - aic.min()
-    close = [c for c, d in zip(cands, delta, strict=True) if d < laws.AIC_INDISTINGUISHABLE]
+    told = shape_tells_laws(cands)
+    close = [
+        c for c, d in zip(cands, delta, strict=True) if d < laws.AIC_INDISTINGUISHABLE or not told
+    ]
     chosen = min(close, key=lambda c: (c.n_fitted, list(LAWS).index(c.law)))
-    return chosen, list(zip(cands, delta.tolist(), strict=True)), failed
+    return chosen, list(zip(cands, delta.tolist(), strict=True)), failed, told
+
+
+def shape_tells_laws(cands) -> bool:
+    """Whether the outline's shape can tell the laws apart: the best-fitting law leaves no
+    shape misfit above :data:`~sdt_pipeline.fit.contour.MISFIT_WARN_PX` (the edge model
+    describes the edge). Else a pattern of the edge's offset (a silhouette, pixel-locking, a
+    bright rim: 0.05-0.1 px) weighs as much as the laws' differences at one speed (a
+    neo-Hookean bead's outline on such optics is "better" fitted by Mooney-Rivlin with G0
+    twice the truth), and the AIC does not choose."""
+    best = min(cands, key=lambda c: c.fit.rss_px2)
+    return bool(np.nanmax(best.fit.misfit_px) <= MISFIT_WARN_PX)
