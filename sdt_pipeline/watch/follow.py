@@ -5,16 +5,20 @@ The loop (:func:`watch_folder`), until Ctrl-C, ``stop`` or ``until_idle_s`` with
 1. wait for file-system events (``watchfiles``) or a short tick; plan the folder again
    (:func:`~sdt_pipeline.pipeline.plan_run`) when something else than a frame of a known frame
    folder changed (a new recording, a new bead, settings);
-2. measure the settled frames not measured yet (:mod:`~sdt_pipeline.watch.frames`; a recording
-   in one file, or a folder of no more frames than its head, is measured whole once it is
-   settled, through the batch run's own code and cache) for at most :data:`MEASURE_SLICE_S` at
-   a time, the oldest work first; when frames wait longer than :data:`BEHIND_S`, say so, and
+2. take the rows the measuring processes finished (:mod:`~sdt_pipeline.watch.workers`) and
+   give them the settled frames not measured yet, the oldest first, a frame per job while the
+   watch keeps up (:mod:`~sdt_pipeline.watch.frames`; a recording in one file, or a folder of
+   no more frames than its head, is measured whole once it is settled and quiet, through the
+   batch run's own code and cache); when frames wait longer than :data:`BEHIND_S`, say so, and
    say when it caught up (nothing is ever skipped);
-3. at most every :data:`UPDATE_S` seconds (and no more than half the time, a quarter while
-   frames wait to be measured: the fit and report need seconds for big frames), rewrite each
-   changed bead's results as a batch run would on the frames measured so far (``frames.csv``,
-   ``measurements.csv``, ``fit.json``, ``report.html``, overlays, ``summary.csv``: each
-   atomically), then the live page and the terminal lines (:mod:`~sdt_pipeline.watch.live`).
+3. rewrite ``frames.csv`` with the new rows (at most every :data:`FRAMES_S` seconds);
+4. at most every :data:`UPDATE_S` seconds (and no more than half the time, a quarter while
+   frames wait to be measured), in a thread, rewrite each changed sample's results as a batch
+   run would on the frames measured so far (``measurements.csv``, ``fit.json``,
+   ``report.html``, ``summary.csv``: each atomically), then the live page and the terminal
+   lines (:mod:`~sdt_pipeline.watch.live`); the figure files and every overlay (seconds of
+   drawing) only every :data:`FULL_UPDATE_S` seconds and while nothing waits to be measured,
+   one overlay otherwise.
 
 At the end the measured tables go into the batch run's cache (when they are those of the
 folder as it is then) and :func:`~sdt_pipeline.pipeline.run_plan` runs: the results are the
@@ -25,6 +29,7 @@ mid-run) and its journals; the next watch resumes from them.
 from __future__ import annotations
 
 import concurrent.futures
+import contextlib
 import logging
 import threading
 import time
@@ -39,12 +44,13 @@ from sdt_pipeline.pipeline.run import RunIdentity, lock_output, mark_incomplete
 from sdt_pipeline.watch.live import LivePage
 from sdt_pipeline.watch.session import (
     FRAMES_S,
-    MEASURE_SLICE_S,
+    FULL_UPDATE_S,
     TICK_S,
     Session,
     WatchOptions,
     in_loop,
 )
+from sdt_pipeline.watch.workers import Workers
 
 __all__ = ["watch_folder"]
 
@@ -93,10 +99,11 @@ def watch_folder(
     video_dir = check_video_dir(video_dir)
     out = Path(out_dir) if out_dir is not None else video_dir / "sdt_results"
     out.mkdir(parents=True, exist_ok=True)
-    _warm_up()  # before the page says it is watching: a frame is then measured as it lands
-    session = Session(video_dir, out, options, watch)
+    workers = Workers(watch.workers)
+    _warm_up(workers)  # before the page says it is watching: a frame is measured as it lands
+    session = Session(video_dir, out, options, watch, workers)
     stop = stop or threading.Event()
-    with lock_output(out) as lock:
+    with lock_output(out) as lock, contextlib.closing(workers):
         with in_loop():
             session.plan()
         planned = session.state.plan or RunPlan(video_dir, out, (), options)  # none yet
@@ -108,13 +115,15 @@ def watch_folder(
             _loop(session, run, page, show, stop, video_dir, out)
         except KeyboardInterrupt:
             log.warning("stopping (Ctrl-C): finishing the results as a batch run would")
+        session.drain()
         result = session.finish()
         session.show_final(result, page, show)
     return result
 
 
-def _warm_up() -> None:
-    """Import what measuring, fitting and drawing need (seconds, the first time), now."""
+def _warm_up(workers: Workers) -> None:
+    """Start the measuring processes, and import what fitting and drawing need (seconds, the
+    first time), now."""
     import importlib
 
     import watchfiles  # noqa: F401
@@ -123,6 +132,7 @@ def _warm_up() -> None:
 
     for name in PRELOADED_MODULES:
         importlib.import_module(name)
+    workers.warm_up()
 
 
 def _loop(session: Session, run, page, show, stop, video_dir: Path, out: Path) -> None:
@@ -143,6 +153,7 @@ def _loop(session: Session, run, page, show, stop, video_dir: Path, out: Path) -
         stop_event=stop,
     )
     next_update = next_frames = started = 0.0
+    next_full = time.monotonic() + FULL_UPDATE_S
     with in_loop(), concurrent.futures.ThreadPoolExecutor(1, "sdt-watch-update") as pool:
         running = None
         for changes in watcher:
@@ -153,17 +164,16 @@ def _loop(session: Session, run, page, show, stop, video_dir: Path, out: Path) -
                 tic = time.monotonic()
                 session.plan()
                 log.debug("planned in %.2f s", time.monotonic() - tic)
-            tic = time.monotonic()
-            if n := session.measure(MEASURE_SLICE_S):
-                log.debug("measured %d frame(s) in %.2f s", n, time.monotonic() - tic)
+            if n := session.measure():
+                log.debug("%d frame(s) measured (%s)", n, session.cpu_words())
             session.behind_check()
+            busy = bool(session.state.waiting_since or session.workers.busy())
             if running is not None and running.done():
                 session.end_update(running.result(), run, page, show)
                 took = time.monotonic() - started
                 log.debug("results rewritten in %.2f s", took)
                 # the fit and report take at most half a core, a quarter while frames wait
-                share = 3.0 if session.state.waiting_since else 1.0
-                next_update = time.monotonic() + max(session.watch.update_s, share * took)
+                next_update = time.monotonic() + max(session.watch.update_s, (1 + 2 * busy) * took)
                 running = None
             now = time.monotonic()
             if session.state.new_rows and now >= next_frames:
@@ -171,8 +181,9 @@ def _loop(session: Session, run, page, show, stop, video_dir: Path, out: Path) -
                 log.debug("frames.csv written in %.2f s", time.monotonic() - now)
                 next_frames = time.monotonic() + max(FRAMES_S, 4 * (time.monotonic() - now))
             if running is None and session.state.dirty_beads and now >= next_update:
-                started = now
-                running = session.start_update(run, pool)
+                full = now >= next_full and not busy  # the figures, every overlay: seldom
+                next_full = now + FULL_UPDATE_S if full else next_full
+                started, running = now, session.start_update(run, pool, full=full)
         if running is not None:
             session.end_update(running.result(), run, page, show)
 

@@ -40,7 +40,7 @@ from sdt_pipeline.recordings import Recording
 from sdt_pipeline.recordings.ranges import FrameRanges
 from sdt_pipeline.watch.settle import FileSig
 
-__all__ = ["LIVE_DIR_NAME", "GrowingFolder", "live_table_path"]
+__all__ = ["LIVE_DIR_NAME", "GrowingFolder", "Job", "live_table_path"]
 
 log = logging.getLogger(__name__)
 
@@ -63,6 +63,33 @@ def _json_value(value: object) -> object:
     return item() if callable(item) else value
 
 
+@dataclass(frozen=True)
+class Job:
+    """Frames ``start`` to ``stop`` of a growing folder to measure (the head when ``start`` is
+    0), their files, and the arguments of :func:`~sdt_pipeline.measure.spans.measure_head` (two)
+    or :func:`~sdt_pipeline.measure.spans.measure_span` (three): plain, picklable data, so that
+    a worker process measures them while this one writes the results."""
+
+    generation: int
+    start: int
+    stop: int
+    sigs: tuple[FileSig, ...]
+    args: tuple
+
+    @property
+    def is_head(self) -> bool:
+        return len(self.args) == 2
+
+    @property
+    def function(self):
+        """The function to call with :attr:`args` (module-level: a process pool pickles it)."""
+        return measure_head if self.is_head else measure_span
+
+    def run(self) -> SpanRows:
+        """The job's rows, measured in this process."""
+        return self.function(*self.args)
+
+
 @dataclass
 class GrowingFolder:
     """The rows measured so far of one frame folder, and its journal.
@@ -82,6 +109,8 @@ class GrowingFolder:
     incremental : bool
         False when the folder cannot be read in ranges (fewer than three decodable frames in
         its head, an unexpected error): the caller measures it whole, as a batch run does.
+    generation : int
+        Counts the :meth:`forget_from` calls: a :class:`Job` made before one is stale.
     """
 
     bead: str
@@ -92,6 +121,7 @@ class GrowingFolder:
     rows: list[dict] = field(default_factory=list)
     head: SpanRows | None = None
     incremental: bool = True
+    generation: int = 0
 
     @classmethod
     def open(cls, bead: str, bead_out: Path, recording: Recording, experiment: Experiment):
@@ -164,6 +194,7 @@ class GrowingFolder:
         if index >= len(self.rows):
             return
         log.warning("%s/%s: %s; measuring again from it", self.bead, self.recording.name, why)
+        self.generation += 1  # what is being measured from before this is dropped
         if index < HEAD_FRAMES:
             self.files, self.rows, self.head = [], [], None
         else:
@@ -189,38 +220,58 @@ class GrowingFolder:
             return 0
         return max(0, len(settled) - len(self.files))
 
-    def measure(self, settled: Sequence[FileSig], *, max_frames: int) -> int:
-        """Measure up to ``max_frames`` of the settled frames not measured yet; how many were.
+    def next_job(self, settled: Sequence[FileSig], *, max_frames: int, queued: int = 0):
+        """The next frames to measure (a :class:`Job`, to run anywhere: :meth:`Job.run` in
+        this process or a worker's), ``queued`` frames after the measured ones being measured
+        already; None when there is nothing to measure yet.
 
         The head waits for the folder to hold more than :data:`HEAD_FRAMES` settled frames
-        (the caller measures a folder that stops short of it whole).
+        (the caller measures a folder that stops short of it whole), and for nothing else to
+        be queued: the later frames need its axis.
         """
         if not self.incremental:
-            return 0
+            return None
         if self.head is None:
-            if len(settled) <= HEAD_FRAMES:
-                return 0
-            head = measure_head(self.recording, self.experiment)
-            if head.error is not None or head.ranges is None or head.end != HEAD_FRAMES:
-                self.incremental = False  # read in one pass, as a batch run reads it
-                return 0
-            self.head = head
-            self.files, self.rows = list(settled[:HEAD_FRAMES]), list(head.rows)
-            self._rewrite_journal()
-            return HEAD_FRAMES
-        start = len(self.files)
+            if len(settled) <= HEAD_FRAMES or queued:
+                return None
+            sigs = tuple(settled[:HEAD_FRAMES])
+            return Job(self.generation, 0, HEAD_FRAMES, sigs, (self.recording, self.experiment))
+        start = len(self.files) + queued
         stop = min(len(settled), start + max_frames)
         if stop <= start:
-            return 0
+            return None
         span = Span(start, stop, self.head.walls, self.head.ranges)
-        result = measure_span(self.recording, self.experiment, span)
-        if result.error is not None or len(result.rows) != stop - start:
+        sigs = tuple(settled[start:stop])
+        return Job(self.generation, start, stop, sigs, (self.recording, self.experiment, span))
+
+    def take(self, job: Job, result: SpanRows) -> int:
+        """Keep a job's rows (in order: each job right after the last one taken); how many
+        frames were added. A job from before a :meth:`forget_from`, or not next, is dropped."""
+        if job.generation != self.generation or job.start != len(self.files):
+            return 0
+        if not self.incremental:
+            return 0
+        if job.is_head:
+            if result.error is not None or result.ranges is None or result.end != HEAD_FRAMES:
+                self.incremental = False  # read in one pass, as a batch run reads it
+                return 0
+            self.head = result
+            self.files, self.rows = list(job.sigs), list(result.rows)
+            self._rewrite_journal()
+            return HEAD_FRAMES
+        if result.error is not None or len(result.rows) != job.stop - job.start:
             self.incremental = False
             return 0
-        self.files += settled[start:stop]
+        self.files += job.sigs
         self.rows += result.rows
-        self._append(settled[start:stop], result.rows)
-        return stop - start
+        self._append(job.sigs, result.rows)
+        return job.stop - job.start
+
+    def measure(self, settled: Sequence[FileSig], *, max_frames: int) -> int:
+        """Measure up to ``max_frames`` of the settled frames not measured yet, in this
+        process; how many were."""
+        job = self.next_job(settled, max_frames=max_frames)
+        return 0 if job is None else self.take(job, job.run())
 
     def table(self, bead_out: Path) -> TaskOutcome:
         """Write the frame table of the rows measured so far (as a batch run would make it of

@@ -13,12 +13,12 @@ import dataclasses
 import logging
 import time
 from collections.abc import Iterator
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 
 from sdt_pipeline.errors import SDTError
 from sdt_pipeline.pipeline import outputs
-from sdt_pipeline.pipeline.bead import BeadOutcome, finish_bead
+from sdt_pipeline.pipeline.bead import finish_bead
 from sdt_pipeline.pipeline.cache import (
     BeadAnalyses,
     cache_path,
@@ -28,36 +28,37 @@ from sdt_pipeline.pipeline.cache import (
 )
 from sdt_pipeline.pipeline.drop import finish_drop, is_drop
 from sdt_pipeline.pipeline.execute import RunResult, run_plan
-from sdt_pipeline.pipeline.frame_tasks import FrameTask, run_frame_tasks
-from sdt_pipeline.pipeline.plan import AnalyzeOptions, BeadPlan, RunPlan, plan_run
+from sdt_pipeline.pipeline.plan import AnalyzeOptions, BeadPlan, plan_run
 from sdt_pipeline.pipeline.run import RunIdentity, mark_complete
-from sdt_pipeline.recordings import Recording, frame_files
+from sdt_pipeline.recordings import frame_files
 from sdt_pipeline.watch.frames import GrowingFolder, live_table_path
-from sdt_pipeline.watch.live import LivePage, Sample, make_report_refresh, sample_view
+from sdt_pipeline.watch.live import LivePage, make_report_refresh, sample_view
+from sdt_pipeline.watch.measuring import BEHIND_S, Measuring, WatchState
 from sdt_pipeline.watch.settle import SETTLE_S, Settler, file_sig
+from sdt_pipeline.watch.workers import Workers
 
 __all__ = [
-    "BEHIND_S",
-    "MEASURE_SLICE_S",
+    "FRAMES_S",
+    "FULL_UPDATE_S",
+    "TICK_S",
     "UPDATE_S",
     "Session",
     "WatchOptions",
     "hidden_from_terminal",
     "in_loop",
+    "live_options",
 ]
 
 log = logging.getLogger(__name__)
 
 #: Seconds between two rewrites of the results, at least (more when an update takes longer).
 UPDATE_S = 2.0
-#: Seconds of measuring before the loop looks at the folder and the results again.
-MEASURE_SLICE_S = 1.0
-#: Frames settled for longer than this and not yet measured: the watch is behind (said).
-BEHIND_S = 5.0
 #: Seconds between two rewrites of frames.csv alone, at least (between full updates).
 FRAMES_S = 0.5
 #: Seconds the loop waits for file-system events before it looks again anyway.
-TICK_S = 0.2
+TICK_S = 0.1
+#: Seconds between two live updates that draw the figure files and every overlay, at least.
+FULL_UPDATE_S = 30.0
 
 _IN_LOOP = contextvars.ContextVar("sdt_watch_loop", default=False)
 
@@ -93,55 +94,40 @@ class WatchOptions:
     update_s : float
         Seconds between two rewrites of the results, at least.
     settle_s : float
-        Seconds a file must stay unchanged before it is read.
+        Seconds a file must stay unchanged before it is read (a PNG or JPEG that ends whole
+        is read at once: :func:`~sdt_pipeline.watch.settle.ends_whole`).
+    workers : int or None
+        Processes that measure frames (0: this one); None:
+        :data:`~sdt_pipeline.watch.workers.WATCH_WORKERS`, at most the cores this process
+        may use.
     """
 
     until_idle_s: float | None = None
     update_s: float = UPDATE_S
     settle_s: float = SETTLE_S
+    workers: int | None = None
 
 
-@dataclass
-class _Whole:
-    """A recording measured whole (one file, or a short folder): what it was measured at."""
-
-    sig: tuple = ()
-    table: Path | None = None
-    skipped: str | None = None
-
-
-@dataclass
-class _State:
-    plan: RunPlan | None = None
-    folders: dict[tuple[str, str], GrowingFolder] = field(default_factory=dict)
-    whole: dict[tuple[str, str], _Whole] = field(default_factory=dict)
-    dirty_beads: set[str] = field(default_factory=set)
-    samples: dict[str, Sample] = field(default_factory=dict)
-    outcomes: dict[str, BeadOutcome] = field(default_factory=dict)
-    waiting_since: dict[tuple[str, str], float] = field(default_factory=dict)
-    last_new: float = 0.0
-    behind: bool = False
-    said: set[str] = field(default_factory=set)
-    replan: bool = True
-    pending: dict[tuple[str, str], int] = field(default_factory=dict)
-    fresh: set[tuple[str, str]] = field(default_factory=set)
-    unsettled: set[tuple[str, str]] = field(default_factory=set)
-    touched: set[str] = field(default_factory=set)
-    looked: set[tuple[str, str]] = field(default_factory=set)
-    new_rows: set[str] = field(default_factory=set)
-    current: dict[str, str] = field(default_factory=dict)
-    changed: set[str] = field(default_factory=set)
+def live_options(options: AnalyzeOptions) -> AnalyzeOptions:
+    """The options of most live updates: no figure files, the best overlay only (drawing them
+    all takes seconds of a core for big frames; the batch run at the end draws what
+    ``options`` asks for)."""
+    overlays = "none" if options.overlays == "none" else "best"
+    return dataclasses.replace(options, figures=(), overlays=overlays)
 
 
-class Session:
+class Session(Measuring):
     """The state of a watch: what is planned, measured and shown (:mod:`~sdt_pipeline.watch.follow`
     drives it)."""
 
-    def __init__(self, video_dir: Path, out_dir: Path | None, options: AnalyzeOptions, watch):
+    def __init__(
+        self, video_dir: Path, out_dir: Path | None, options: AnalyzeOptions, watch, workers
+    ):
         self.video_dir, self.options, self.watch = Path(video_dir), options, watch
+        self.workers: Workers = workers
         self.out_dir = out_dir
         self.settler = Settler(watch.settle_s)
-        self.state = _State(last_new=time.monotonic())
+        self.state = WatchState(last_new=time.monotonic())
         self.measured = 0
         self.started = time.monotonic()
 
@@ -170,172 +156,14 @@ class Session:
                     )
                     self.state.dirty_beads.add(bead.name)
 
-    def _say_once(self, text: str, level: int = logging.WARNING) -> None:
-        if text not in self.state.said:
-            self.state.said.add(text)
-            log.log(level, "%s", text)
-
-    # -- measuring -----------------------------------------------------------------------
-
-    def measure(self, budget_s: float) -> int:
-        """Measure what is settled, oldest first, for about ``budget_s``; frames measured."""
-        plan = self.state.plan
-        if plan is None:
-            return 0
-        deadline = time.monotonic() + budget_s
-        done = 0
-        for bead in plan.beads:
-            if bead.experiment is None:
-                continue
-            for rec in bead.recordings:
-                if time.monotonic() > deadline:
-                    return done
-                n = self._measure_recording(bead, rec, deadline)
-                if n:
-                    done += n
-                    self.state.dirty_beads.add(bead.name)
-                    self.state.new_rows.add(bead.name)
-                    self.state.fresh.add((bead.name, rec.name))
-        return done
-
-    def _measure_recording(self, bead: BeadPlan, rec: Recording, deadline: float) -> int:
-        key = (bead.name, rec.name)
-        path = Path(rec.path)
-        folder = self.state.folders.get(key)
-        if folder is not None and folder.incremental:
-            if self._quiet(key, str(path)):
-                return 0  # nothing happened in it since it was last looked at
-            files = frame_files(path).frames if path.is_dir() else ()
-            self._check_measured(folder, files)
-            new, complete = self.settler.settled_prefix(files[len(folder.files) :])
-            self._note_unsettled(key, complete)
-            settled = [*folder.files, *new]
-            self._note_waiting(key, folder.pending(settled))
-            n = 0
-            while folder.incremental and folder.pending(settled) and time.monotonic() < deadline:
-                before = len(folder.rows)
-                got = folder.measure(settled, max_frames=8)
-                if not got:
-                    break
-                n += got
-                self._say_lost(folder.rows[before:])
-            if n:
-                self.settler.forget(path / s.name for s in folder.files[-n:])
-                self.state.current[bead.name] = rec.name
-                self.measured += n
-            self._note_waiting(key, folder.pending(settled))
-            if folder.incremental and (folder.head is not None or not complete):
-                return n
-            if len(settled) == 0:
-                return n
-        return self._measure_whole(bead, rec) if self._whole_due(key, path) else 0
-
-    def _quiet(self, key: tuple[str, str], path: str) -> bool:
-        """Whether a frame folder need not be listed now: it was, no event came from it
-        since, nothing in it waits to settle or to be measured."""
-        if key not in self.state.looked:  # the first look: the files as the journal has them?
-            self.state.looked.add(key)
-            folder = self.state.folders[key]
-            files = frame_files(path).frames
-            folder.sync([file_sig(f) for f in files[: len(folder.files)]])
-            return False
-        if path in self.state.touched:
-            self.state.touched.discard(path)
-            return False
-        return key not in self.state.unsettled and not self.state.pending.get(key)
-
-    def _check_measured(self, folder: GrowingFolder, files) -> None:
-        """A measured frame whose file vanished, or changed (an event said so), is measured
-        again, with every frame after it."""
-        names = [f.name for f in files]
-        prefix = str(Path(folder.recording.path)) + "/"
-        changed = {p[len(prefix) :] for p in self.state.changed if p.startswith(prefix)}
-        self.state.changed -= {prefix + name for name in changed}
-        for i, sig in enumerate(folder.files):
-            if i >= len(names) or names[i] != sig.name:
-                folder.forget_from(i, f"frame {sig.name} vanished (or another took its place)")
-                return
-            if sig.name in changed and file_sig(files[i]) != sig:
-                folder.forget_from(i, f"frame {sig.name} changed after it was measured")
-                return
-
-    def _say_lost(self, rows: list[dict]) -> None:
-        for row in rows:
-            if row.get("read_error"):
-                self._say_once(f"{row['read_error']} (that frame is left out)")
-
-    def _note_unsettled(self, key: tuple[str, str], complete: bool) -> None:
-        if complete:
-            self.state.unsettled.discard(key)
-        else:
-            self.state.unsettled.add(key)
-
-    def _note_waiting(self, key: tuple[str, str], pending: int) -> None:
-        self.state.pending[key] = pending
-        if pending:
-            self.state.waiting_since.setdefault(key, time.monotonic())
-        else:
-            self.state.waiting_since.pop(key, None)
-
-    def _whole_due(self, key: tuple[str, str], path: Path) -> bool:
-        """A recording measured whole: due when it is settled and not measured as it is."""
-        files = frame_files(path).frames if path.is_dir() else (path,)
-        sigs, complete = self.settler.settled_prefix(files)
-        self._note_unsettled(key, complete)
-        if not complete or not sigs:
-            return False
-        return self.state.whole.get(key, _Whole()).sig != tuple(sigs)
-
-    def _measure_whole(self, bead: BeadPlan, rec: Recording) -> int:
-        key = (bead.name, rec.name)
-        path = Path(rec.path)
-        files = frame_files(path).frames if path.is_dir() else (path,)
-        sigs, _ = self.settler.settled_prefix(files)
-        cache_key = recording_cache_key(rec, bead.experiment)
-        cached = cache_path(bead.out_dir, rec, cache_key)
-        whole = _Whole(tuple(sigs), cached)
-        if not cached.is_file():
-            cached.parent.mkdir(parents=True, exist_ok=True)
-            outcomes = []
-            run_frame_tasks(
-                [FrameTask(bead.name, rec, bead.experiment, cached)],
-                jobs=1,
-                done=lambda i, o: outcomes.append(o),
-            )
-            whole.skipped = outcomes[0].skipped or outcomes[0].write_error
-            if whole.skipped is None:
-                prune_cache(cached)
-            else:
-                self._say_once(f"{bead.name}: {rec.name}: {whole.skipped}")
-        self.state.whole[key] = whole
-        self.state.dirty_beads.add(bead.name)
-        self.state.current[bead.name] = rec.name
-        self.measured += len(sigs)
-        return len(sigs)
-
     # -- results -------------------------------------------------------------------------
 
-    def behind_check(self) -> None:
-        """Say when frames wait to be measured for longer than :data:`BEHIND_S`, and when the
-        watch caught up."""
-        now = time.monotonic()
-        oldest = min(self.state.waiting_since.values(), default=now)
-        if now - oldest > BEHIND_S and not self.state.behind:
-            self.state.behind = True
-            log.warning(
-                "behind: %d settled frame(s) wait, the oldest for %.0f s (%.1f frames/s "
-                "measured); catching up, none skipped",
-                sum(self.state.pending.values()),
-                now - oldest,
-                self.measured / max(time.monotonic() - self.started, 1e-9),
-            )
-        elif self.state.behind and not self.state.waiting_since:
-            self.state.behind = False
-            log.warning("caught up: every frame that arrived is measured")
-
-    def start_update(self, run: RunIdentity, pool) -> concurrent.futures.Future | None:
+    def start_update(
+        self, run: RunIdentity, pool, *, full: bool = True
+    ) -> concurrent.futures.Future | None:
         """Start rewriting the results of the beads that changed, in ``pool``'s thread (the
-        frame tables written here first), while this thread goes on measuring."""
+        frame tables written here first), while this thread goes on measuring; unless
+        ``full``, without the figure files and with one overlay (:func:`live_options`)."""
         plan = self.state.plan
         if plan is None:
             return None
@@ -348,15 +176,16 @@ class Session:
         if not jobs:
             return None
         context = contextvars.copy_context()  # its records are the loop's, as this thread's
-        return pool.submit(context.run, self._finish_live, jobs, run)
+        options = self.options if full else live_options(self.options)
+        return pool.submit(context.run, self._finish_live, jobs, run, options)
 
-    def _finish_live(self, jobs, run: RunIdentity) -> list:
+    def _finish_live(self, jobs, run: RunIdentity, options: AnalyzeOptions) -> list:
         """Each bead's results from its frames measured so far (in the update thread)."""
         done = []
         for bead, live, analyses in jobs:
             forget_bead_records(bead.out_dir)  # no record vouches for these files any more
             finish = finish_drop if is_drop(bead) else finish_bead
-            outcome = finish(live, analyses, self.options, run)
+            outcome = finish(live, analyses, options, run)
             make_report_refresh(bead.out_dir / "report.html")  # until the batch run's report
             frames = None
             with contextlib.suppress(OSError, ValueError):
@@ -467,7 +296,6 @@ class Session:
 
 def _is_whole(folder: GrowingFolder) -> bool:
     """Whether the measured frames are every frame of the folder now, unchanged."""
-    from sdt_pipeline.watch.settle import file_sig
 
     files = frame_files(folder.recording.path).frames
     return len(files) == len(folder.files) and all(
