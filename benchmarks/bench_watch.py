@@ -2,13 +2,15 @@
 
 A backlit liquid drop (the paper's camera, 2600 x 1950 px, 8-bit PNG; three distinct renders
 cycled) is fed into a watched frame folder at ``RATE`` frames per second, each frame by rename,
-while :func:`sdt_pipeline.watch.watch_folder` runs in this process (one measuring thread, the
-fit and report in another). Printed: the rate fed, the rate the rows came out at, the delay
-from a frame's arrival to its row in ``frames.csv`` (median, 90th percentile, last), how long
-the watch needed after the last frame, whether it said it fell behind, and the memory (RSS) per
-frame between the middle and the end of the feed (no frame is kept after its row: the growth is
-the rows), and the CPU time per frame (what an idle machine would allow). Then the same with
-every frame there at once (the measuring rate when behind).
+while :func:`sdt_pipeline.watch.watch_folder` runs in this process (its worker processes
+measure the frames; this one writes frames.csv, and the fit and report in a thread). Printed:
+the rate fed, the rate the rows came out at, the delay from a frame's arrival to its row in
+``frames.csv`` (median, 90th percentile, last), whether it kept up, what it said (when it fell
+behind, when it caught up), the measuring's CPU time per frame (the workers': what a frame
+costs whatever the load) and this process's, the machine's load average, and the memory (RSS)
+per frame between the middle and the end of the feed (no frame is kept after its row: the
+growth is the rows). Then the same with every frame there at once: the rate it measures at
+when behind, i.e. the highest rate it keeps up with here and now.
 
 On a shared machine the figures are noisy (other processes take turns on the two cores): read
 them as an order of magnitude, and run it again when they matter.
@@ -35,6 +37,7 @@ from sdt_pipeline.pipeline import AnalyzeOptions
 from sdt_pipeline.synth import RenderSettings, drop_contour_rz_um, render_drop_frame
 from sdt_pipeline.synth.drop import drop_experiment_toml
 from sdt_pipeline.watch import WatchOptions, watch_folder
+from sdt_pipeline.watch.measuring import BEHIND_S
 
 GAMMA_N_M, RADIUS_UM, RHO_DROP, RHO_FLUID, RPM = 7.0e-4, 500.0, 800.0, 1000.0, 6000.0
 N_DISTINCT = 3
@@ -122,7 +125,9 @@ def run(frames: list[bytes], toml: Path, n: int, rate: float) -> None:
         said: list[str] = []
         handler = logging.Handler()
         handler.emit = lambda record: said.append(record.getMessage())
-        logging.getLogger("sdt_pipeline.watch").addHandler(handler)
+        watch_log = logging.getLogger("sdt_pipeline.watch")
+        watch_log.addHandler(handler)
+        watch_log.setLevel(logging.DEBUG)  # the measuring's CPU per frame is a debug line
 
         def feed_then_wait() -> None:
             if rate > 0:
@@ -144,26 +149,30 @@ def run(frames: list[bytes], toml: Path, n: int, rate: float) -> None:
         feeder.join()
         poller.join()
         cpu = (cpu_at[0] - c0) / n  # every thread of this process, until the last row
-        logging.getLogger("sdt_pipeline.watch").removeHandler(handler)
+        watch_log.removeHandler(handler)
         rss.setdefault("end", _rss_kb())
         if rate > 0:
             delays = np.array([seen[i] - arrivals[i] for i in arrivals if i in seen])
             fed = (n - 1) / (arrivals[n - 1] - arrivals[0])
             out_rate = (n - 1) / (max(seen.values()) - min(seen.values()))
+            kept = out_rate >= 0.9 * fed and delays[-1] <= BEHIND_S
             print(
                 f"fed {n} frames at {fed:.1f} fps: rows at {out_rate:.1f} fps; delay arrival -> "
                 f"row: median {np.median(delays):.1f} s, 90 % {np.percentile(delays, 90):.1f} s,"
-                f" last {delays[-1]:.1f} s"
+                f" last {delays[-1]:.1f} s: {'kept up' if kept else 'fell behind'}"
             )
         else:
             first, last = min(seen.values()), max(seen.values())
             print(
                 f"{n} frames there at once: all rows after {last - t0:.1f} s; measured at "
-                f"{(n - 1) / (last - first):.1f} fps once started"
+                f"{(n - 1) / (last - first):.1f} fps once started (the rate it keeps up with)"
             )
+        measuring = [m for m in said if "ms CPU per frame" in m]
+        load = ", ".join(f"{x:.1f}" for x in os.getloadavg())
         print(
-            f"  CPU {1e3 * cpu:.0f} ms per frame (this process: measuring, the live results):"
-            f" on 2 idle cores at best ~{2 / cpu:.0f} fps"
+            f"  CPU: measuring {measuring[-1].split('(')[-1].rstrip(')') if measuring else '?'};"
+            f" this process {1e3 * cpu:.0f} ms per frame (frames.csv, the live fit and report);"
+            f" load average {load}"
         )
         behind = [s for s in said if s.startswith(("behind", "caught up"))]
         print(f"  said: {'; '.join(behind) if behind else 'never behind'}")
@@ -197,7 +206,8 @@ def measuring_alone(frames: list[bytes], toml: Path, n: int) -> None:
             folder.measure(settled, max_frames=8)
         wall, cpu = time.perf_counter() - t0, time.process_time() - c0
         print(
-            f"measuring alone (decode in a thread, measure in this one): {n / wall:.1f} fps, "
+            f"measuring alone (one process: decode in a thread, measure in this one): "
+            f"{n / wall:.1f} fps, "
             f"CPU {1e3 * cpu / n:.0f} ms per frame"
         )
 

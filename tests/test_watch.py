@@ -12,6 +12,7 @@ from __future__ import annotations
 import json
 import logging
 import os
+import re
 import shutil
 import signal
 import subprocess
@@ -131,6 +132,19 @@ def _watch_while_feeding(src: Path, tmp_path: Path, interval_s: float, idle_s: f
 
 def _delays(arrivals: dict, rows: dict) -> list[float]:
     return [rows[k] - t for k, t in arrivals.items() if k in rows]
+
+
+def _delay_figures(delays: list[float], out: Path) -> str:
+    """The delays' distribution, the measuring's CPU per frame (from the run's log) and the
+    machine's load: what tells a slow design from a busy machine."""
+    cpu = re.findall(r"(\d+) ms CPU per frame", (out / "sdt-analyze.log").read_text())
+    load = ", ".join(f"{x:.1f}" for x in os.getloadavg())
+    return (
+        f"delay frame -> row: median {np.median(delays):.2f} s, "
+        f"90 % {np.percentile(delays, 90):.2f} s, max {max(delays):.2f} s over {len(delays)} "
+        f"frames; measuring {cpu[-1] if cpu else '?'} ms CPU per frame; "
+        f"load average {load} on {os.cpu_count()} cores"
+    )
 
 
 def test_watch_fed_frame_by_frame_ends_as_the_batch_run(tmp_path):
@@ -317,7 +331,9 @@ def test_bar_live_watch_hidden_backlit_drop(tmp_path):
     assert code == 0, stderr
     delays = _delays(arrivals, rows)
     assert len(delays) == len(arrivals) == 50
-    assert float(np.median(delays)) <= 5.0, delays
+    figures = _delay_figures(delays, out)
+    print(f"\nbar live-watch: {figures}")
+    assert float(np.median(delays)) <= 5.0, figures
     assert min(rows.values()) < max(arrivals.values())
     _same_results(out / video.name, _batch(video, tmp_path / "batch"))
     truth = json.loads((src / "H1" / "truth.json").read_text())
@@ -353,3 +369,66 @@ def test_no_frame_is_kept_after_its_row(tmp_path):
         tracemalloc.stop()
     assert len(folder.rows) == 30
     assert grown / 20 < 50_000, f"{grown / 20:.0f} bytes per frame"
+
+
+def test_a_png_that_ends_whole_is_read_at_once_a_torn_one_waits(tmp_path):
+    """A frame moved in whole is settled on its first look; one still being written (cut
+    before its last chunk) only once it stayed unchanged for the settle time."""
+    from sdt_pipeline.watch.settle import Settler, ends_whole
+
+    whole = sorted((D1 / "D1_9000rpm").glob("*.png"))[0].read_bytes()
+    (tmp_path / "a.png").write_bytes(whole)
+    (tmp_path / "b.png").write_bytes(whole[:-20])
+    (tmp_path / "c.tif").write_bytes(b"II*\x00" + bytes(100))
+    assert ends_whole(tmp_path / "a.png") and not ends_whole(tmp_path / "b.png")
+    assert not ends_whole(tmp_path / "c.tif") and not ends_whole(tmp_path / "gone.png")
+    now = [0.0]
+    settler = Settler(1.0, clock=lambda: now[0])
+    paths = [tmp_path / "a.png", tmp_path / "b.png"]
+    sigs, complete = settler.settled_prefix(paths)
+    assert [s.name for s in sigs] == ["a.png"] and not complete
+    now[0] = 0.5
+    assert settler.settled(tmp_path / "b.png") is None
+    now[0] = 1.2
+    sigs, complete = settler.settled_prefix(paths)
+    assert [s.name for s in sigs] == ["a.png", "b.png"] and complete
+    assert settler.quiet_s(paths) == pytest.approx(1.2)
+
+
+def test_the_live_line_says_frames_value_and_plateau():
+    from sdt_pipeline.watch.live import sample_line
+
+    frames = pd.DataFrame(
+        {
+            "recording": ["R1"] * 3 + ["R2"] * 3,
+            "rpm": [5000.0] * 3 + [8000.0] * 3,
+            "frame": [0, 1, 2] * 2,
+            "time_s": [0.0, 0.5, 1.0, 2.0, 2.5, 3.0],
+            "steady": [False, True, True, False, True, True],
+            "Gamma_mN_m": [2.1, 2.2, 2.2, 2.3, 2.2, 2.21],
+            "d_min_um": [500.0, 498.0, 497.5, 480.0, 479.0, 478.25],
+        }
+    )
+    m = pd.DataFrame(
+        {
+            "recording": ["R1", "R2"],
+            "Gamma_mN_m": [2.2, 2.205],
+            "Gamma_err_mN_m": [0.01, 0.012],
+            "plateau_start_s": [0.5, 2.5],
+            "aspect_ratio": [1.1, 1.3],
+            "aspect_ratio_err": [0.001, 0.002],
+            "d_min_um": [497.7, 478.5],
+            "flags": ["", ""],
+        }
+    )
+    drop = sample_line("D1", frames, m, "drop", "R2")
+    assert drop == (
+        "D1: 6 frames, 2 speeds; 8000 rpm: Γ = 2.21 mN/m; plateau since t = 2.5 s: "
+        "Γ = 2.205 ± 0.012 mN/m, you can change speed"
+    )
+    bead = sample_line("B1", frames, m, "bead", "R1")
+    assert bead.startswith("B1: 6 frames, 2 speeds; 5000 rpm: d = 497.5 µm; plateau since t = ")
+    assert "t = 0.5 s: L/D = 1.1000 ± 0.001, d = 497.7 µm, you can change speed" in bead
+    waiting = sample_line("D1", frames, m.assign(flags=["not_equilibrated", ""]), "drop", "R1")
+    assert waiting.endswith("no plateau yet (Γ = 2.200 ± 0.01 mN/m so far): wait")
+    assert sample_line("D1", None, None, "drop", None) == "D1: waiting for frames"

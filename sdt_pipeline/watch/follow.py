@@ -116,6 +116,7 @@ def watch_folder(
         except KeyboardInterrupt:
             log.warning("stopping (Ctrl-C): finishing the results as a batch run would")
         session.drain()
+        log.debug("measuring: %s", session.cpu_words())
         result = session.finish()
         session.show_final(result, page, show)
     return result

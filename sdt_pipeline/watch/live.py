@@ -43,7 +43,7 @@ _DATA_NAME = "live.js"
 REFRESH_S = 2.0
 #: Seconds between two reloads of a sample's ``report.html`` while the watch rewrites it.
 REPORT_REFRESH_S = 5
-_SVG_W, _SVG_H, _PAD = 560, 200, 42
+_SVG_W, _SVG_H, _PAD, _LEGEND_W = 640, 210, 34, 110
 _HEAD = re.compile(r"<head[^>]*>", re.IGNORECASE)
 _BODY = re.compile(r"<body[^>]*>", re.IGNORECASE)
 _REFRESH = 'http-equiv="refresh"'
@@ -97,7 +97,8 @@ def _pm(value: float, err: float) -> str:
 
 def sample_line(name: str, frames: pd.DataFrame | None, measurements: pd.DataFrame | None,
                 kind: str, current: str | None) -> str:  # fmt: skip
-    """The live terminal line of one sample: frames, the current speed's value, its plateau."""
+    """The live terminal line of one sample: its frames, the current speed's latest Γ (a drop)
+    or d (a bead), and its plateau: since when, its value, whether the speed may change."""
     if frames is None or frames.empty:
         return f"{name}: waiting for frames"
     n_speeds = frames["recording"].nunique()
@@ -106,12 +107,12 @@ def sample_line(name: str, frames: pd.DataFrame | None, measurements: pd.DataFra
     head = f"{name}: {len(frames)} frames, {n_speeds} speed{'s' if n_speeds > 1 else ''}"
     rpm = f"{mine['rpm'].iloc[0]:g} rpm"
     drop = kind == "drop"
-    column = "Gamma_mN_m" if drop else "aspect_ratio"
-    values = mine[column].to_numpy(float)
+    column = "Gamma_mN_m" if drop else "d_min_um"
+    values = mine[column].to_numpy(float) if column in mine.columns else np.array([])
     values = values[np.isfinite(values)]
     if not values.size:
         return f"{head}; {rpm}: no value yet"
-    now = f"Γ = {_num(values[-1], 5)} mN/m" if drop else f"L/D = {_num(values[-1], 5)}"
+    now = f"Γ = {_num(values[-1], 5)} mN/m" if drop else f"d = {_num(values[-1], 5)} µm"
     row = None
     if measurements is not None and not measurements.empty:
         match = measurements[measurements["recording"] == rec]
@@ -121,22 +122,25 @@ def sample_line(name: str, frames: pd.DataFrame | None, measurements: pd.DataFra
     words = set(flags.split(str(row.get("flags", "") or "")))
     if drop:
         value = f"Γ = {_pm(row['Gamma_mN_m'], row['Gamma_err_mN_m'])} mN/m"
-        start = row.get("plateau_start_s", math.nan)
-        since = f"t = {_num(start, 3)} s" if _finite(start) else _first_steady(mine)
     else:
         value = f"L/D = {_pm(row['aspect_ratio'], row['aspect_ratio_err'])}"
-        since = _first_steady(mine)
+        value += f", d = {_num(row.get('d_min_um', math.nan), 4)} µm"
     if "not_equilibrated" in words:
         return f"{head}; {rpm}: {now}; no plateau yet ({value} so far): wait"
     if "few_frames" in words:
         return f"{head}; {rpm}: {now}; too few frames to tell a plateau ({value}): wait"
+    start = row.get("plateau_start_s", math.nan) if drop else math.nan
+    since = f"t = {_num(start, 3)} s" if _finite(start) else _first_steady(mine)
     return f"{head}; {rpm}: {now}; plateau since {since}: {value}, you can change speed"
 
 
 def _first_steady(mine: pd.DataFrame) -> str:
-    if "steady" in mine.columns and mine["steady"].astype(bool).any():
-        return f"frame {int(mine.loc[mine['steady'].astype(bool), 'frame'].iloc[0])}"
-    return f"frame {int(mine['frame'].iloc[0])}"
+    """When the recording's plateau starts: ``t = … s`` (its first steady frame's time, else
+    its first frame's), or ``frame …`` when the frames have no times."""
+    steady = mine["steady"].astype(bool) if "steady" in mine.columns else None
+    first = mine[steady].iloc[0] if steady is not None and steady.any() else mine.iloc[0]
+    t = float(first.get("time_s", math.nan))
+    return f"t = {_num(t, 3)} s" if _finite(t) else f"frame {int(first['frame'])}"
 
 
 def _series(frames: pd.DataFrame, column: str, use_time: bool) -> tuple[Series, ...]:
@@ -242,7 +246,8 @@ _COLOURS = ("#1f77b4", "#d62728", "#2ca02c", "#9467bd", "#ff7f0e", "#8c564b", "#
 
 
 def _svg(series: tuple[Series, ...], x_label: str, y_label: str) -> str:
-    """A small line plot of ``series`` (steady points filled, the others open)."""
+    """A small line plot of ``series``: axes with their names and three ticks each, a
+    legend (one entry per speed, and what a filled point means) right of the plot."""
     xs = [x for s in series for x in s.x]
     ys = [y for s in series for y in s.y]
     if not xs:
@@ -250,31 +255,54 @@ def _svg(series: tuple[Series, ...], x_label: str, y_label: str) -> str:
     x0, x1 = min(xs), max(xs)
     y0, y1 = min(ys), max(ys)
     x1, y1 = (x1 if x1 > x0 else x0 + 1), (y1 if y1 > y0 else y0 + abs(y0) * 1e-3 + 1e-9)
+    left, right, top, bottom = _PAD + 18, _SVG_W - _LEGEND_W, 10, _SVG_H - _PAD
 
-    def px(x, y):
-        u = _PAD + (x - x0) / (x1 - x0) * (_SVG_W - 1.5 * _PAD)
-        v = _SVG_H - _PAD + (y0 - y) / (y1 - y0) * (_SVG_H - 1.5 * _PAD)
-        return f"{u:.1f}", f"{v:.1f}"
+    def px(x: float, y: float) -> tuple[float, float]:
+        return left + (x - x0) / (x1 - x0) * (right - left), bottom - (y - y0) / (y1 - y0) * (
+            bottom - top
+        )
 
-    parts = [f'<svg width="{_SVG_W}" height="{_SVG_H}" role="img" aria-label="{y_label}">']
-    parts.append(f'<text x="4" y="12" font-size="11">{html.escape(y_label)}: {_num(y1)}</text>')
-    parts.append(f'<text x="4" y="{_SVG_H - 24}" font-size="11">{_num(y0)}</text>')
+    e = html.escape
+    parts = [f'<svg width="{_SVG_W}" height="{_SVG_H}" role="img" aria-label="{e(y_label)}">']
     parts.append(
-        f'<text x="{_SVG_W - 150}" y="{_SVG_H - 6}" font-size="11">'
-        f"{html.escape(x_label)}: {_num(x0)} … {_num(x1)}</text>"
+        f'<path d="M{left},{top} V{bottom} H{right}" fill="none" stroke="#444"/>'
+        f'<text data-axis="y" font-size="11" text-anchor="middle" '
+        f'transform="translate(12,{(top + bottom) / 2:.0f}) rotate(-90)">{e(y_label)}</text>'
+        f'<text data-axis="x" font-size="11" text-anchor="middle" x="{(left + right) / 2:.0f}" '
+        f'y="{_SVG_H - 4}">{e(x_label)}</text>'
     )
+    for k in range(3):  # ticks: the ends and the middle
+        xv, yv = x0 + k * (x1 - x0) / 2, y0 + k * (y1 - y0) / 2
+        u, v = px(xv, yv)
+        parts.append(
+            f'<line x1="{left - 4}" y1="{v:.1f}" x2="{left}" y2="{v:.1f}" stroke="#444"/>'
+            f'<text font-size="10" text-anchor="end" x="{left - 6}" y="{v + 3:.1f}">'
+            f"{_num(yv)}</text>"
+            f'<line x1="{u:.1f}" y1="{bottom}" x2="{u:.1f}" y2="{bottom + 4}" stroke="#444"/>'
+            f'<text font-size="10" text-anchor="middle" x="{u:.1f}" y="{bottom + 15}">'
+            f"{_num(xv)}</text>"
+        )
     for k, s in enumerate(series):
         colour = _COLOURS[k % len(_COLOURS)]
         points = [px(x, y) for x, y in zip(s.x, s.y, strict=True)]
-        line = " ".join(",".join(p) for p in points)
+        line = " ".join(f"{u:.1f},{v:.1f}" for u, v in points)
         parts.append(f'<polyline fill="none" stroke="{colour}" points="{line}"/>')
         for (u, v), steady in zip(points, s.steady, strict=True):
             fill = colour if steady else "white"
-            parts.append(f'<circle cx="{u}" cy="{v}" r="2.5" stroke="{colour}" fill="{fill}"/>')
+            parts.append(
+                f'<circle cx="{u:.1f}" cy="{v:.1f}" r="2.5" stroke="{colour}" fill="{fill}"/>'
+            )
+        ly = top + 6 + 13 * k
         parts.append(
-            f'<text x="{_SVG_W - 70}" y="{14 + 12 * k}" font-size="11" fill="{colour}">'
-            f"{html.escape(s.label)}</text>"
+            f'<g data-legend="{e(s.label)}"><line x1="{right + 10}" y1="{ly}" x2="{right + 26}" '
+            f'y2="{ly}" stroke="{colour}"/><circle cx="{right + 18}" cy="{ly}" r="2.5" '
+            f'stroke="{colour}" fill="{colour}"/><text x="{right + 30}" y="{ly + 4}" '
+            f'font-size="11" fill="{colour}">{e(s.label)}</text></g>'
         )
+    ly = top + 6 + 13 * len(series) + 6
+    parts.append(
+        f'<text x="{right + 10}" y="{ly + 4}" font-size="10" fill="#555">filled: plateau</text>'
+    )
     parts.append("</svg>")
     return "".join(parts)
 

@@ -11,6 +11,7 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from sdt_pipeline.measure.spans import HEAD_FRAMES
 from sdt_pipeline.pipeline.bead import BeadOutcome
 from sdt_pipeline.pipeline.cache import cache_path, prune_cache, recording_cache_key
 from sdt_pipeline.pipeline.frame_tasks import FrameTask, run_frame_tasks
@@ -134,7 +135,8 @@ class Measuring:
             self._note_waiting(key, folder, settled)
             if n:
                 self.state.current[bead.name] = rec.name
-            if folder.incremental and (folder.head is not None or not complete):
+            short = folder.head is None and len(files) <= HEAD_FRAMES  # measured whole, if so
+            if folder.incremental and not (short and complete):
                 return n
             if len(settled) == 0 or self.workers.queued(key):
                 return n
