@@ -52,8 +52,9 @@ def _stretched_d1(dst: Path, repeat: int = 2, speeds: int = 3) -> Path:
     return dst
 
 
-def _feed(src: Path, dst: Path, interval_s: float, arrivals: dict, skip=()) -> None:
-    """Copy ``src`` (a sample folder) into ``dst`` frame by frame, each frame by rename."""
+def _feed(src: Path, dst: Path, interval_s: float, arrivals: dict, skip=(), between=None) -> None:
+    """Copy ``src`` (a sample folder) into ``dst`` frame by frame, each frame by rename
+    (``between()`` called after each recording but the last)."""
     dst.mkdir(parents=True, exist_ok=True)
     shutil.copy(src / "experiment.toml", dst / "experiment.toml")
     recordings = sorted((p for p in src.iterdir() if p.is_dir()), key=_rpm_order)
@@ -68,6 +69,8 @@ def _feed(src: Path, dst: Path, interval_s: float, arrivals: dict, skip=()) -> N
             os.rename(tmp, target)
             arrivals[(rec.name, int(f.stem.split("_")[-1]) - 1)] = time.time()
             time.sleep(interval_s)
+        if between is not None and rec != recordings[-1]:
+            between()
 
 
 def _rpm_order(path: Path) -> float:
@@ -104,9 +107,12 @@ def _poll_rows(frames_csv: Path, seen: dict, stop: threading.Event) -> None:
         time.sleep(0.1)
 
 
-def _watch_while_feeding(src: Path, tmp_path: Path, interval_s: float, idle_s: float = 3.0):
+def _watch_while_feeding(
+    src: Path, tmp_path: Path, interval_s: float, idle_s: float = 3.0, wait_rows: bool = False
+):
     """Run ``sdt-analyze --watch`` in a subprocess while ``src`` is fed in; the exit code, the
-    arrival and row times, the output folder and the terminal output."""
+    arrival and row times, the output folder and the terminal output. With ``wait_rows``, the
+    feed waits after the first recording until rows are out (however busy the machine)."""
     video, out = tmp_path / "live", tmp_path / "out"
     video.mkdir()
     env = {**os.environ, "PYTHONPATH": str(ROOT)}
@@ -120,7 +126,13 @@ def _watch_while_feeding(src: Path, tmp_path: Path, interval_s: float, idle_s: f
         deadline = time.time() + 120  # the watch starts on an empty folder
         while not (out / "live.html").exists() and time.time() < deadline:
             time.sleep(0.1)  # watching (its page says so)
-        _feed(src, video, interval_s, arrivals)
+
+        def rows_out() -> None:
+            wait_until = time.time() + 120
+            while not rows and time.time() < wait_until:
+                time.sleep(0.1)
+
+        _feed(src, video, interval_s, arrivals, between=rows_out if wait_rows else None)
         stdout, stderr = proc.communicate(timeout=300)
     finally:
         stop.set()
@@ -149,12 +161,16 @@ def _delay_figures(delays: list[float], out: Path) -> str:
 
 def test_watch_fed_frame_by_frame_ends_as_the_batch_run(tmp_path):
     src = _stretched_d1(tmp_path / "src" / "D1")
-    code, arrivals, rows, video, out, stdout, stderr = _watch_while_feeding(src, tmp_path, 0.3)
+    code, arrivals, rows, video, out, stdout, stderr = _watch_while_feeding(
+        src, tmp_path, 0.3, wait_rows=True
+    )
     assert code == 0, stderr
     delays = _delays(arrivals, rows)
     assert len(delays) == len(arrivals) == 30
     # how soon a row follows its frame is the benchmark's (bench_watch.py) and the slow bar
-    # test's figure, not a unit test's: here, rows appeared while frames still arrived
+    # test's figure, not a unit test's: here, rows appeared while frames still arrived (the
+    # feed waits for the first ones after its first recording: no timing, a busy machine
+    # passes; a watch that writes no row before the end fails)
     assert min(rows.values()) < max(arrivals.values())
     _same_results(out / video.name, _batch(video, tmp_path / "batch"))
     assert not (out / "INCOMPLETE").exists()

@@ -19,6 +19,8 @@ once), so the rows always match the folder.
 
 from __future__ import annotations
 
+import dataclasses
+import itertools
 import json
 import logging
 from collections.abc import Sequence
@@ -26,6 +28,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from sdt_pipeline.config import Experiment
+from sdt_pipeline.errors import SDTError
 from sdt_pipeline.measure.spans import (
     HEAD_FRAMES,
     Span,
@@ -36,11 +39,18 @@ from sdt_pipeline.measure.spans import (
 )
 from sdt_pipeline.pipeline.cache import CACHE_DIR_NAME, frame_settings_key, safe_name
 from sdt_pipeline.pipeline.frame_tasks import FrameTask, TaskOutcome, finish_task
-from sdt_pipeline.recordings import Recording
-from sdt_pipeline.recordings.ranges import FrameRanges
+from sdt_pipeline.recordings import Recording, iter_frames
+from sdt_pipeline.recordings.ranges import FrameRanges, frame_ranges
 from sdt_pipeline.watch.settle import FileSig
 
-__all__ = ["LIVE_DIR_NAME", "GrowingFolder", "Job", "live_table_path"]
+__all__ = [
+    "HEAD_FRAME_FROM",
+    "LIVE_DIR_NAME",
+    "GrowingFolder",
+    "Job",
+    "live_table_path",
+    "measure_head_frame",
+]
 
 log = logging.getLogger(__name__)
 
@@ -65,29 +75,64 @@ def _json_value(value: object) -> object:
 
 @dataclass(frozen=True)
 class Job:
-    """Frames ``start`` to ``stop`` of a growing folder to measure (the head when ``start`` is
-    0), their files, and the arguments of :func:`~sdt_pipeline.measure.spans.measure_head` (two)
-    or :func:`~sdt_pipeline.measure.spans.measure_span` (three): plain, picklable data, so that
-    a worker process measures them while this one writes the results."""
+    """Frames ``start`` to ``stop`` of a growing folder to measure, their files, and what to
+    call: plain, picklable data, so that a worker process measures them while this one writes
+    the results.
+
+    ``kind`` is ``"head"`` (:func:`~sdt_pipeline.measure.spans.measure_head`: the head in one
+    pass), ``"span"`` (:func:`~sdt_pipeline.measure.spans.measure_span`: later frames) or
+    ``"head_frame"`` (:func:`measure_head_frame`: one frame of the head, measured as it lands).
+    """
 
     generation: int
     start: int
     stop: int
     sigs: tuple[FileSig, ...]
+    kind: str
     args: tuple
 
     @property
     def is_head(self) -> bool:
-        return len(self.args) == 2
-
-    @property
-    def function(self):
-        """The function to call with :attr:`args` (module-level: a process pool pickles it)."""
-        return measure_head if self.is_head else measure_span
+        return self.kind == "head"
 
     def run(self) -> SpanRows:
         """The job's rows, measured in this process."""
-        return self.function(*self.args)
+        return _JOB_FUNCTIONS[self.kind](*self.args)
+
+
+#: Settled frames a folder needs before its head's frames are measured one by one (reading
+#: its frames in ranges needs three decoded frames, and one more after them).
+HEAD_FRAME_FROM = 4
+
+
+def measure_head_frame(
+    recording: Recording, experiment: Experiment, index: int, ranges: FrameRanges | None
+) -> SpanRows:
+    """Frame ``index`` of a folder's head alone, as the head's one pass measures it (it finds
+    the walls itself: its row depends only on its pixels), read as ``ranges`` says, else as
+    :func:`~sdt_pipeline.recordings.ranges.frame_ranges` says from the folder's first three
+    frames (returned in ``ranges``; an ``error`` when the folder cannot be read so)."""
+    if ranges is None:
+        try:
+            reads = iter_frames(recording.path, native=True)
+            try:
+                first = list(itertools.islice(reads, 3))
+            finally:
+                reads.close()
+            ranges = frame_ranges(recording.path, first)
+        except SDTError as exc:
+            return SpanRows(error=str(exc))
+        if ranges is None:
+            return SpanRows(error="not readable in ranges")
+    span = Span(index, index + 1, None, ranges)
+    return dataclasses.replace(measure_span(recording, experiment, span), ranges=ranges)
+
+
+_JOB_FUNCTIONS = {"head": measure_head, "span": measure_span, "head_frame": measure_head_frame}
+
+
+def _same_reading(a: FrameRanges, b: FrameRanges) -> bool:
+    return (a.shape, a.channel, a.decoder) == (b.shape, b.channel, b.decoder)
 
 
 @dataclass
@@ -111,6 +156,14 @@ class GrowingFolder:
         its head, an unexpected error): the caller measures it whole, as a batch run does.
     generation : int
         Counts the :meth:`forget_from` calls: a :class:`Job` made before one is stale.
+    by_frame : bool
+        The head's frames are measured one by one as they land (False once that failed: a
+        lost frame, another reading: the head is then measured in one pass).
+    head_parts : list of (FileSig, dict)
+        The head's frames measured so far, one by one (the head is whole at
+        :data:`HEAD_FRAMES` of them).
+    head_ranges : FrameRanges or None
+        How the first of them read the folder.
     """
 
     bead: str
@@ -122,6 +175,9 @@ class GrowingFolder:
     head: SpanRows | None = None
     incremental: bool = True
     generation: int = 0
+    by_frame: bool = True
+    head_parts: list[tuple[FileSig, dict]] = field(default_factory=list)
+    head_ranges: FrameRanges | None = None
 
     @classmethod
     def open(cls, bead: str, bead_out: Path, recording: Recording, experiment: Experiment):
@@ -195,6 +251,7 @@ class GrowingFolder:
             return
         log.warning("%s/%s: %s; measuring again from it", self.bead, self.recording.name, why)
         self.generation += 1  # what is being measured from before this is dropped
+        self.head_parts, self.head_ranges = [], None
         if index < HEAD_FRAMES:
             self.files, self.rows, self.head = [], [], None
         else:
@@ -216,49 +273,61 @@ class GrowingFolder:
     def pending(self, settled: Sequence[FileSig]) -> int:
         """How many settled frames are not measured yet (none while the folder is too short
         for its head: the caller measures it whole)."""
-        if not self.incremental or (self.head is None and len(settled) <= HEAD_FRAMES):
+        least = HEAD_FRAME_FROM if self.by_frame else HEAD_FRAMES + 1
+        if not self.incremental or (self.head is None and len(settled) < least):
             return 0
         return max(0, len(settled) - len(self.files))
 
-    def next_job(self, settled: Sequence[FileSig], *, max_frames: int, queued: int = 0):
+    def next_job(
+        self, settled: Sequence[FileSig], *, max_frames: int, queued: int = 0, by_frame=True
+    ) -> Job | None:
         """The next frames to measure (a :class:`Job`, to run anywhere: :meth:`Job.run` in
         this process or a worker's), ``queued`` frames after the measured ones being measured
         already; None when there is nothing to measure yet.
 
-        The head waits for the folder to hold more than :data:`HEAD_FRAMES` settled frames
-        (the caller measures a folder that stops short of it whole), and for nothing else to
-        be queued: the later frames need its axis.
+        The head's frames go one by one once :data:`HEAD_FRAME_FROM` frames are settled (with
+        ``by_frame`` and while that works), else the head goes in one pass once the folder
+        holds more than :data:`HEAD_FRAMES` settled frames (the caller measures a folder that
+        stops short of it whole) and nothing else is queued. The later frames need its axis.
         """
         if not self.incremental:
             return None
+        if self.head is None and by_frame and self.by_frame:
+            index = len(self.head_parts) + queued
+            if len(settled) < HEAD_FRAME_FROM or index >= min(HEAD_FRAMES, len(settled)):
+                return None
+            args = (self.recording, self.experiment, index, self.head_ranges)
+            return Job(self.generation, index, index + 1, (settled[index],), "head_frame", args)
         if self.head is None:
             if len(settled) <= HEAD_FRAMES or queued:
                 return None
             sigs = tuple(settled[:HEAD_FRAMES])
-            return Job(self.generation, 0, HEAD_FRAMES, sigs, (self.recording, self.experiment))
+            args = (self.recording, self.experiment)
+            return Job(self.generation, 0, HEAD_FRAMES, sigs, "head", args)
         start = len(self.files) + queued
         stop = min(len(settled), start + max_frames)
         if stop <= start:
             return None
         span = Span(start, stop, self.head.walls, self.head.ranges)
         sigs = tuple(settled[start:stop])
-        return Job(self.generation, start, stop, sigs, (self.recording, self.experiment, span))
+        return Job(
+            self.generation, start, stop, sigs, "span", (self.recording, self.experiment, span)
+        )
 
     def take(self, job: Job, result: SpanRows) -> int:
         """Keep a job's rows (in order: each job right after the last one taken); how many
         frames were added. A job from before a :meth:`forget_from`, or not next, is dropped."""
-        if job.generation != self.generation or job.start != len(self.files):
+        if job.generation != self.generation or not self.incremental:
             return 0
-        if not self.incremental:
+        if job.kind == "head_frame":
+            return self._take_head_frame(job, result)
+        if job.start != len(self.files):
             return 0
         if job.is_head:
             if result.error is not None or result.ranges is None or result.end != HEAD_FRAMES:
                 self.incremental = False  # read in one pass, as a batch run reads it
                 return 0
-            self.head = result
-            self.files, self.rows = list(job.sigs), list(result.rows)
-            self._rewrite_journal()
-            return HEAD_FRAMES
+            return self._set_head(result, list(job.sigs))
         if result.error is not None or len(result.rows) != job.stop - job.start:
             self.incremental = False
             return 0
@@ -267,10 +336,41 @@ class GrowingFolder:
         self._append(job.sigs, result.rows)
         return job.stop - job.start
 
+    def _take_head_frame(self, job: Job, result: SpanRows) -> int:
+        """One frame of the head; the head once all of them are in. A frame lost, or read
+        otherwise than the first: the head is measured in one pass instead (as the batch run
+        measures it)."""
+        if job.start != len(self.head_parts) or self.head is not None:
+            return 0
+        ranges = result.ranges
+        if (
+            result.error is not None
+            or len(result.rows) != 1
+            or result.rows[0].get("read_error")
+            or ranges is None
+            or (self.head_ranges is not None and not _same_reading(ranges, self.head_ranges))
+        ):
+            self.by_frame, self.head_parts, self.head_ranges = False, [], None
+            self.generation += 1  # the other head frames being measured are dropped
+            return 0
+        self.head_ranges = self.head_ranges or ranges
+        self.head_parts.append((job.sigs[0], result.rows[0]))
+        if len(self.head_parts) < HEAD_FRAMES:
+            return 0
+        rows = tuple(row for _, row in self.head_parts)
+        head = SpanRows(rows, HEAD_FRAMES, head_axis(rows), self.head_ranges)
+        return self._set_head(head, [sig for sig, _ in self.head_parts])
+
+    def _set_head(self, head: SpanRows, sigs: list[FileSig]) -> int:
+        self.head, self.head_parts = head, []
+        self.files, self.rows = sigs, list(head.rows)
+        self._rewrite_journal()
+        return HEAD_FRAMES
+
     def measure(self, settled: Sequence[FileSig], *, max_frames: int) -> int:
         """Measure up to ``max_frames`` of the settled frames not measured yet, in this
-        process; how many were."""
-        job = self.next_job(settled, max_frames=max_frames)
+        process (the head in one pass); how many were."""
+        job = self.next_job(settled, max_frames=max_frames, by_frame=False)
         return 0 if job is None else self.take(job, job.run())
 
     def table(self, bead_out: Path) -> TaskOutcome:
