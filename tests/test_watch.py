@@ -448,3 +448,31 @@ def test_the_live_line_says_frames_value_and_plateau():
     waiting = sample_line("D1", frames, m.assign(flags=["not_equilibrated", ""]), "drop", "R1")
     assert waiting.endswith("no plateau yet (Γ = 2.200 ± 0.01 mN/m so far): wait")
     assert sample_line("D1", None, None, "drop", None) == "D1: waiting for frames"
+
+
+def test_head_frames_go_one_by_one_and_back_to_one_pass_when_one_fails(tmp_path):
+    """The head's frames are jobs of their own from the 4th settled frame; one that fails (a
+    lost frame, another reading) drops the others and the head goes in one pass."""
+    from sdt_pipeline.config import load_experiment
+    from sdt_pipeline.measure.spans import SpanRows
+    from sdt_pipeline.recordings import frame_files, scan_recordings
+    from sdt_pipeline.watch.frames import GrowingFolder
+    from sdt_pipeline.watch.settle import file_sig
+
+    bead = _stretched_d1(tmp_path / "D1", speeds=1)
+    experiment = load_experiment(bead, None)
+    (recording,) = scan_recordings(bead, experiment).recordings
+    folder = GrowingFolder.open("D1", tmp_path / "out", recording, experiment)
+    settled = [file_sig(p) for p in frame_files(recording.path).frames]
+    assert folder.next_job(settled[:3], max_frames=1) is None  # not readable in ranges yet
+    first = folder.next_job(settled[:4], max_frames=1)
+    second = folder.next_job(settled[:4], max_frames=1, queued=1)
+    assert (first.kind, first.start, second.start) == ("head_frame", 0, 1)
+    assert folder.next_job(settled[:4], max_frames=1, queued=4) is None  # the 5th not there
+    assert folder.pending(settled[:4]) == 4
+    assert folder.take(second, SpanRows()) == 0  # not next: dropped
+    assert folder.take(first, SpanRows(error="boom")) == 0 and not folder.by_frame
+    assert folder.take(second, SpanRows()) == 0 and not folder.head_parts  # stale
+    assert folder.next_job(settled[:5], max_frames=1) is None  # one pass needs a 6th
+    whole = folder.next_job(settled, max_frames=1)
+    assert (whole.kind, whole.start, whole.stop) == ("head", 0, 5)
