@@ -167,10 +167,10 @@ def run(frames: list[bytes], toml: Path, n: int, rate: float) -> None:
                 f"{n} frames there at once: all rows after {last - t0:.1f} s; measured at "
                 f"{(n - 1) / (last - first):.1f} fps once started (the rate it keeps up with)"
             )
-        measuring = [m for m in said if "ms CPU per frame" in m]
+        measuring = [m.split(": ", 1)[-1] for m in said if m.startswith("measuring: ")]
         load = ", ".join(f"{x:.1f}" for x in os.getloadavg())
         print(
-            f"  CPU: measuring {measuring[-1].split('(')[-1].rstrip(')') if measuring else '?'};"
+            f"  CPU: measuring {measuring[-1] if measuring else '?'};"
             f" this process {1e3 * cpu:.0f} ms per frame (frames.csv, the live fit and report);"
             f" load average {load}"
         )
