@@ -30,9 +30,11 @@ WATCH_WORKERS = 2
 
 
 def _start() -> None:
-    """A worker's set-up, and the imports a drop's frames need (scipy) before the first one."""
+    """A worker's set-up, and the slow imports a drop's frames need (pandas, scipy's special
+    functions) before the first frame."""
     start_worker()
-    import sdt_pipeline.measure.drop_recording  # noqa: F401
+    import pandas  # noqa: F401
+    import scipy.special  # noqa: F401
 
 
 def _warm() -> int:
