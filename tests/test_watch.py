@@ -9,6 +9,7 @@ is the slow test.
 
 from __future__ import annotations
 
+import itertools
 import json
 import logging
 import os
@@ -455,7 +456,8 @@ def test_head_frames_go_one_by_one_and_back_to_one_pass_when_one_fails(tmp_path)
     lost frame, another reading) drops the others and the head goes in one pass."""
     from sdt_pipeline.config import load_experiment
     from sdt_pipeline.measure.spans import SpanRows
-    from sdt_pipeline.recordings import frame_files, scan_recordings
+    from sdt_pipeline.recordings import frame_files, iter_frames, scan_recordings
+    from sdt_pipeline.recordings.ranges import frame_ranges
     from sdt_pipeline.watch.frames import GrowingFolder
     from sdt_pipeline.watch.settle import file_sig
 
@@ -466,8 +468,13 @@ def test_head_frames_go_one_by_one_and_back_to_one_pass_when_one_fails(tmp_path)
     settled = [file_sig(p) for p in frame_files(recording.path).frames]
     assert folder.next_job(settled[:3], max_frames=1) is None  # not readable in ranges yet
     first = folder.next_job(settled[:4], max_frames=1)
+    assert (first.kind, first.start) == ("head_frame", 0)
+    assert folder.next_job(settled[:4], max_frames=1, queued=1) is None  # the first reads
+    reads = iter_frames(recording.path, native=True)  # how it reads the folder, once known
+    folder.head_ranges = frame_ranges(recording.path, list(itertools.islice(reads, 3)))
+    reads.close()
     second = folder.next_job(settled[:4], max_frames=1, queued=1)
-    assert (first.kind, first.start, second.start) == ("head_frame", 0, 1)
+    assert (second.kind, second.start, second.args[-1]) == ("head_frame", 1, folder.head_ranges)
     assert folder.next_job(settled[:4], max_frames=1, queued=4) is None  # the 5th not there
     assert folder.pending(settled[:4]) == 4
     assert folder.take(second, SpanRows()) == 0  # not next: dropped

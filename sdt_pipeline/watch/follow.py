@@ -178,9 +178,12 @@ def _loop(session: Session, run, page, show, stop, video_dir: Path, out: Path) -
                 running = None
             now = time.monotonic()
             if session.state.new_rows and now >= next_frames:
+                cpu = time.thread_time()
                 session.write_frames()
-                log.debug("frames.csv written in %.2f s", time.monotonic() - now)
-                next_frames = time.monotonic() + max(FRAMES_S, 4 * (time.monotonic() - now))
+                cpu = time.thread_time() - cpu
+                log.debug("frames.csv written in %.2f s (%.2f s CPU)", time.monotonic() - now, cpu)
+                # at most an eighth of a core, whatever the machine's load makes of the wall time
+                next_frames = time.monotonic() + max(FRAMES_S, 8 * cpu)
             if running is None and session.state.dirty_beads and now >= next_update:
                 full = now >= next_full and not busy  # the figures, every overlay: seldom
                 next_full = now + FULL_UPDATE_S if full else next_full

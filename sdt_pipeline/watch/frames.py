@@ -296,6 +296,8 @@ class GrowingFolder:
             index = len(self.head_parts) + queued
             if len(settled) < HEAD_FRAME_FROM or index >= min(HEAD_FRAMES, len(settled)):
                 return None
+            if self.head_ranges is None and queued:
+                return None  # the first tells the others how to read the folder: read it once
             args = (self.recording, self.experiment, index, self.head_ranges)
             return Job(self.generation, index, index + 1, (settled[index],), "head_frame", args)
         if self.head is None:
