@@ -11,8 +11,9 @@ The loop (:func:`watch_folder`), until Ctrl-C, ``stop`` or ``until_idle_s`` with
    no more frames than its head, is measured whole once it is settled and quiet, through the
    batch run's own code and cache); when frames wait longer than :data:`BEHIND_S`, say so, and
    say when it caught up (nothing is ever skipped);
-3. rewrite ``frames.csv`` with the new rows (at most every :data:`FRAMES_S` seconds);
-4. at most every :data:`UPDATE_S` seconds (and no more than half the time, a quarter while
+3. rewrite ``frames.csv`` with the new rows (at most every :data:`FRAMES_S` seconds, and an
+   eighth of a core's time);
+4. at most every :data:`UPDATE_S` seconds (and no more than half the time, a sixth while
    frames wait to be measured), in a thread, rewrite each changed sample's results as a batch
    run would on the frames measured so far (``measurements.csv``, ``fit.json``,
    ``report.html``, ``summary.csv``: each atomically), then the live page and the terminal
@@ -173,8 +174,10 @@ def _loop(session: Session, run, page, show, stop, video_dir: Path, out: Path) -
                 session.end_update(running.result(), run, page, show)
                 took = time.monotonic() - started
                 log.debug("results rewritten in %.2f s", took)
-                # the fit and report take at most half a core, a quarter while frames wait
-                next_update = time.monotonic() + max(session.watch.update_s, (1 + 2 * busy) * took)
+                # the fit and report take at most half the time, a sixth while frames wait (on a
+                # busy machine a session's share of the cores is fixed: what they take, the
+                # measuring waits for)
+                next_update = time.monotonic() + max(session.watch.update_s, (1 + 5 * busy) * took)
                 running = None
             now = time.monotonic()
             if session.state.new_rows and now >= next_frames:
