@@ -9,9 +9,11 @@ is the slow test.
 
 from __future__ import annotations
 
+import itertools
 import json
 import logging
 import os
+import re
 import shutil
 import signal
 import subprocess
@@ -51,8 +53,9 @@ def _stretched_d1(dst: Path, repeat: int = 2, speeds: int = 3) -> Path:
     return dst
 
 
-def _feed(src: Path, dst: Path, interval_s: float, arrivals: dict, skip=()) -> None:
-    """Copy ``src`` (a sample folder) into ``dst`` frame by frame, each frame by rename."""
+def _feed(src: Path, dst: Path, interval_s: float, arrivals: dict, skip=(), between=None) -> None:
+    """Copy ``src`` (a sample folder) into ``dst`` frame by frame, each frame by rename
+    (``between()`` called after each recording but the last)."""
     dst.mkdir(parents=True, exist_ok=True)
     shutil.copy(src / "experiment.toml", dst / "experiment.toml")
     recordings = sorted((p for p in src.iterdir() if p.is_dir()), key=_rpm_order)
@@ -67,6 +70,8 @@ def _feed(src: Path, dst: Path, interval_s: float, arrivals: dict, skip=()) -> N
             os.rename(tmp, target)
             arrivals[(rec.name, int(f.stem.split("_")[-1]) - 1)] = time.time()
             time.sleep(interval_s)
+        if between is not None and rec != recordings[-1]:
+            between()
 
 
 def _rpm_order(path: Path) -> float:
@@ -103,9 +108,12 @@ def _poll_rows(frames_csv: Path, seen: dict, stop: threading.Event) -> None:
         time.sleep(0.1)
 
 
-def _watch_while_feeding(src: Path, tmp_path: Path, interval_s: float, idle_s: float = 3.0):
+def _watch_while_feeding(
+    src: Path, tmp_path: Path, interval_s: float, idle_s: float = 3.0, wait_rows: bool = False
+):
     """Run ``sdt-analyze --watch`` in a subprocess while ``src`` is fed in; the exit code, the
-    arrival and row times, the output folder and the terminal output."""
+    arrival and row times, the output folder and the terminal output. With ``wait_rows``, the
+    feed waits after the first recording until rows are out (however busy the machine)."""
     video, out = tmp_path / "live", tmp_path / "out"
     video.mkdir()
     env = {**os.environ, "PYTHONPATH": str(ROOT)}
@@ -119,7 +127,13 @@ def _watch_while_feeding(src: Path, tmp_path: Path, interval_s: float, idle_s: f
         deadline = time.time() + 120  # the watch starts on an empty folder
         while not (out / "live.html").exists() and time.time() < deadline:
             time.sleep(0.1)  # watching (its page says so)
-        _feed(src, video, interval_s, arrivals)
+
+        def rows_out() -> None:
+            wait_until = time.time() + 120
+            while not rows and time.time() < wait_until:
+                time.sleep(0.1)
+
+        _feed(src, video, interval_s, arrivals, between=rows_out if wait_rows else None)
         stdout, stderr = proc.communicate(timeout=300)
     finally:
         stop.set()
@@ -133,14 +147,31 @@ def _delays(arrivals: dict, rows: dict) -> list[float]:
     return [rows[k] - t for k, t in arrivals.items() if k in rows]
 
 
+def _delay_figures(delays: list[float], out: Path) -> str:
+    """The delays' distribution, the measuring's CPU per frame (from the run's log) and the
+    machine's load: what tells a slow design from a busy machine."""
+    cpu = re.findall(r"(\d+) ms CPU per frame", (out / "sdt-analyze.log").read_text())
+    load = ", ".join(f"{x:.1f}" for x in os.getloadavg())
+    return (
+        f"delay frame -> row: median {np.median(delays):.2f} s, "
+        f"90 % {np.percentile(delays, 90):.2f} s, max {max(delays):.2f} s over {len(delays)} "
+        f"frames; measuring {cpu[-1] if cpu else '?'} ms CPU per frame; "
+        f"load average {load} on {os.cpu_count()} cores"
+    )
+
+
 def test_watch_fed_frame_by_frame_ends_as_the_batch_run(tmp_path):
     src = _stretched_d1(tmp_path / "src" / "D1")
-    code, arrivals, rows, video, out, stdout, stderr = _watch_while_feeding(src, tmp_path, 0.3)
+    code, arrivals, rows, video, out, stdout, stderr = _watch_while_feeding(
+        src, tmp_path, 0.3, wait_rows=True
+    )
     assert code == 0, stderr
     delays = _delays(arrivals, rows)
     assert len(delays) == len(arrivals) == 30
     # how soon a row follows its frame is the benchmark's (bench_watch.py) and the slow bar
-    # test's figure, not a unit test's: here, rows appeared while frames still arrived
+    # test's figure, not a unit test's: here, rows appeared while frames still arrived (the
+    # feed waits for the first ones after its first recording: no timing, a busy machine
+    # passes; a watch that writes no row before the end fails)
     assert min(rows.values()) < max(arrivals.values())
     _same_results(out / video.name, _batch(video, tmp_path / "batch"))
     assert not (out / "INCOMPLETE").exists()
@@ -317,7 +348,9 @@ def test_bar_live_watch_hidden_backlit_drop(tmp_path):
     assert code == 0, stderr
     delays = _delays(arrivals, rows)
     assert len(delays) == len(arrivals) == 50
-    assert float(np.median(delays)) <= 5.0, delays
+    figures = _delay_figures(delays, out)
+    print(f"\nbar live-watch: {figures}")
+    assert float(np.median(delays)) <= 5.0, figures
     assert min(rows.values()) < max(arrivals.values())
     _same_results(out / video.name, _batch(video, tmp_path / "batch"))
     truth = json.loads((src / "H1" / "truth.json").read_text())
@@ -353,3 +386,100 @@ def test_no_frame_is_kept_after_its_row(tmp_path):
         tracemalloc.stop()
     assert len(folder.rows) == 30
     assert grown / 20 < 50_000, f"{grown / 20:.0f} bytes per frame"
+
+
+def test_a_png_that_ends_whole_is_read_at_once_a_torn_one_waits(tmp_path):
+    """A frame moved in whole is settled on its first look; one still being written (cut
+    before its last chunk) only once it stayed unchanged for the settle time."""
+    from sdt_pipeline.watch.settle import Settler, ends_whole
+
+    whole = sorted((D1 / "D1_9000rpm").glob("*.png"))[0].read_bytes()
+    (tmp_path / "a.png").write_bytes(whole)
+    (tmp_path / "b.png").write_bytes(whole[:-20])
+    (tmp_path / "c.tif").write_bytes(b"II*\x00" + bytes(100))
+    assert ends_whole(tmp_path / "a.png") and not ends_whole(tmp_path / "b.png")
+    assert not ends_whole(tmp_path / "c.tif") and not ends_whole(tmp_path / "gone.png")
+    now = [0.0]
+    settler = Settler(1.0, clock=lambda: now[0])
+    paths = [tmp_path / "a.png", tmp_path / "b.png"]
+    sigs, complete = settler.settled_prefix(paths)
+    assert [s.name for s in sigs] == ["a.png"] and not complete
+    now[0] = 0.5
+    assert settler.settled(tmp_path / "b.png") is None
+    now[0] = 1.2
+    sigs, complete = settler.settled_prefix(paths)
+    assert [s.name for s in sigs] == ["a.png", "b.png"] and complete
+    assert settler.quiet_s(paths) == pytest.approx(1.2)
+
+
+def test_the_live_line_says_frames_value_and_plateau():
+    from sdt_pipeline.watch.live import sample_line
+
+    frames = pd.DataFrame(
+        {
+            "recording": ["R1"] * 3 + ["R2"] * 3,
+            "rpm": [5000.0] * 3 + [8000.0] * 3,
+            "frame": [0, 1, 2] * 2,
+            "time_s": [0.0, 0.5, 1.0, 2.0, 2.5, 3.0],
+            "steady": [False, True, True, False, True, True],
+            "Gamma_mN_m": [2.1, 2.2, 2.2, 2.3, 2.2, 2.21],
+            "d_min_um": [500.0, 498.0, 497.5, 480.0, 479.0, 478.25],
+        }
+    )
+    m = pd.DataFrame(
+        {
+            "recording": ["R1", "R2"],
+            "Gamma_mN_m": [2.2, 2.205],
+            "Gamma_err_mN_m": [0.01, 0.012],
+            "plateau_start_s": [0.5, 2.5],
+            "aspect_ratio": [1.1, 1.3],
+            "aspect_ratio_err": [0.001, 0.002],
+            "d_min_um": [497.7, 478.5],
+            "flags": ["", ""],
+        }
+    )
+    drop = sample_line("D1", frames, m, "drop", "R2")
+    assert drop == (
+        "D1: 6 frames, 2 speeds; 8000 rpm: Γ = 2.21 mN/m; plateau since t = 2.5 s: "
+        "Γ = 2.205 ± 0.012 mN/m, you can change speed"
+    )
+    bead = sample_line("B1", frames, m, "bead", "R1")
+    assert bead.startswith("B1: 6 frames, 2 speeds; 5000 rpm: d = 497.5 µm; plateau since t = ")
+    assert "t = 0.5 s: L/D = 1.1000 ± 0.001, d = 497.7 µm, you can change speed" in bead
+    waiting = sample_line("D1", frames, m.assign(flags=["not_equilibrated", ""]), "drop", "R1")
+    assert waiting.endswith("no plateau yet (Γ = 2.200 ± 0.01 mN/m so far): wait")
+    assert sample_line("D1", None, None, "drop", None) == "D1: waiting for frames"
+
+
+def test_head_frames_go_one_by_one_and_back_to_one_pass_when_one_fails(tmp_path):
+    """The head's frames are jobs of their own from the 4th settled frame; one that fails (a
+    lost frame, another reading) drops the others and the head goes in one pass."""
+    from sdt_pipeline.config import load_experiment
+    from sdt_pipeline.measure.spans import SpanRows
+    from sdt_pipeline.recordings import frame_files, iter_frames, scan_recordings
+    from sdt_pipeline.recordings.ranges import frame_ranges
+    from sdt_pipeline.watch.frames import GrowingFolder
+    from sdt_pipeline.watch.settle import file_sig
+
+    bead = _stretched_d1(tmp_path / "D1", speeds=1)
+    experiment = load_experiment(bead, None)
+    (recording,) = scan_recordings(bead, experiment).recordings
+    folder = GrowingFolder.open("D1", tmp_path / "out", recording, experiment)
+    settled = [file_sig(p) for p in frame_files(recording.path).frames]
+    assert folder.next_job(settled[:3], max_frames=1) is None  # not readable in ranges yet
+    first = folder.next_job(settled[:4], max_frames=1)
+    assert (first.kind, first.start) == ("head_frame", 0)
+    assert folder.next_job(settled[:4], max_frames=1, queued=1) is None  # the first reads
+    reads = iter_frames(recording.path, native=True)  # how it reads the folder, once known
+    folder.head_ranges = frame_ranges(recording.path, list(itertools.islice(reads, 3)))
+    reads.close()
+    second = folder.next_job(settled[:4], max_frames=1, queued=1)
+    assert (second.kind, second.start, second.args[-1]) == ("head_frame", 1, folder.head_ranges)
+    assert folder.next_job(settled[:4], max_frames=1, queued=4) is None  # the 5th not there
+    assert folder.pending(settled[:4]) == 4
+    assert folder.take(second, SpanRows()) == 0  # not next: dropped
+    assert folder.take(first, SpanRows(error="boom")) == 0 and not folder.by_frame
+    assert folder.take(second, SpanRows()) == 0 and not folder.head_parts  # stale
+    assert folder.next_job(settled[:5], max_frames=1) is None  # one pass needs a 6th
+    whole = folder.next_job(settled, max_frames=1)
+    assert (whole.kind, whole.start, whole.stop) == ("head", 0, 5)
