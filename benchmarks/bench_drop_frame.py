@@ -4,7 +4,7 @@ Renders 2600 x 1950 frames of a liquid drop (the paper's camera, L/D ~ 3, a ~ 50
 imaging modes (:func:`sdt_pipeline.synth.render_drop_frame`), then prints per frame (best of
 several runs, ms of CPU time): the polarity check, the edge detection (segmentation and the
 sub-pixel edge fit), the model-free shape, the rotating Young–Laplace fit alone (target <= 20
-ms) and :func:`~sdt_pipeline.measure.drop_frame.measure_drop_frame` end to end; and, on
+ms) and :func:`~sdt_pipeline.drop.frame.measure_drop_frame` end to end; and, on
 recordings of those frames (lossless FFV1 AVI, uncompressed TIFF), the decode-only rate against
 decode + measurement (frames per second, wall clock and CPU time), with the recovered Γ and L/D
 against the truth.
@@ -26,11 +26,11 @@ import numpy as np
 import tifffile
 
 from sdt_pipeline.config import Optics
+from sdt_pipeline.drop.frame import measure_drop_frame
+from sdt_pipeline.drop.young_laplace import fit_young_laplace, lam_for_aspect_ratio
 from sdt_pipeline.image import bead_shape, fit_edges, segment_bead
 from sdt_pipeline.image.brightfield import fit_step_edges, segment_silhouette
 from sdt_pipeline.image.polarity import detect_polarity
-from sdt_pipeline.measure.drop_frame import measure_drop_frame
-from sdt_pipeline.measure.young_laplace import fit_young_laplace, lam_for_aspect_ratio
 from sdt_pipeline.physics import omega_from_rpm
 from sdt_pipeline.recordings import read_frames
 from sdt_pipeline.synth import (

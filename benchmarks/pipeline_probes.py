@@ -177,8 +177,8 @@ def drop_stages(drop: Path) -> dict:
     """Per-frame ms (CPU) of a liquid drop's frames by stage, on one core."""
     _one_core()
     from sdt_pipeline.config import load_experiment
-    from sdt_pipeline.measure import drop_frame
-    from sdt_pipeline.measure.drop_recording import drop_frame_rows
+    from sdt_pipeline.drop import frame as drop_frame
+    from sdt_pipeline.drop.recording import drop_frame_rows
     from sdt_pipeline.recordings import find_recordings, iter_frames
 
     drop_dir = drop / "D1"

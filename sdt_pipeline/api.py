@@ -228,7 +228,7 @@ class SampleResult:
 
         with default_style():
             if self.is_drop:
-                from sdt_pipeline.report_drop import plot_aspect_ratio_drop
+                from sdt_pipeline.drop.report import plot_aspect_ratio_drop
 
                 return plot_aspect_ratio_drop(self._need(drop=True), self._drop_curve())
             from sdt_pipeline.report_plots import plot_aspect_ratio
@@ -253,8 +253,8 @@ class SampleResult:
 
     def plot_gamma_omega(self) -> Figure:
         """A drop's Γ per speed against ω with its weighted mean."""
+        from sdt_pipeline.drop.report import plot_gamma_omega
         from sdt_pipeline.figures import default_style
-        from sdt_pipeline.report_drop import plot_gamma_omega
 
         m = self._need(drop=True)
         with default_style():
@@ -266,8 +266,8 @@ class SampleResult:
 
     def plot_gamma_time(self) -> Figure:
         """A drop's Γ of every frame against time (the plateau marked)."""
+        from sdt_pipeline.drop.report import plot_gamma_time
         from sdt_pipeline.figures import default_style
-        from sdt_pipeline.report_drop import plot_gamma_time
 
         self._need(drop=True)
         with default_style():
@@ -277,7 +277,7 @@ class SampleResult:
         import numpy as np
 
         from sdt_pipeline.config import DropSample
-        from sdt_pipeline.report_drop import DropCurve
+        from sdt_pipeline.drop.report import DropCurve
         from solver.drop_model import DropModel
 
         m = self._need(drop=True)

@@ -144,7 +144,7 @@ FLAGS: tuple[Flag, ...] = (
         "a bad shape): not used",
         excludes_frame=BOTH,  # set on a bead's frames only (a drop has its plateau rule)
     ),
-    # a liquid drop's frames (sdt_pipeline.measure.drop_frame)
+    # a liquid drop's frames (sdt_pipeline.drop.frame)
     _frame(
         "touches_wall",
         "the drop touches a capillary wall (its shape is not free): not used",
@@ -201,7 +201,7 @@ FLAGS: tuple[Flag, ...] = (
         kinds=BEAD,
         excludes_speed=BEAD,
     ),
-    # liquid drops (sdt_pipeline.measure.drop_recording's plateau rule)
+    # liquid drops (sdt_pipeline.drop.recording's plateau rule)
     _speed(
         "not_equilibrated",
         "a drop not at equilibrium in the recording: its Γ reached no plateau (dynamic "
@@ -225,7 +225,7 @@ FRAME_FLAGS: dict[str, str] = {
     f.word: f.meaning for f in FLAGS if f.level == "frame" and "bead" in f.kinds
 }
 #: Per-frame flags of a liquid drop beyond :data:`FRAME_FLAGS` (a drop's ``frames.csv`` has a
-#: column for each word of both, in that order: ``sdt_pipeline.measure.drop_frame``).
+#: column for each word of both, in that order: ``sdt_pipeline.drop.frame``).
 DROP_FRAME_FLAGS: dict[str, str] = {
     f.word: f.meaning for f in FLAGS if f.level == "frame" and f.kinds == DROP
 }

@@ -7,7 +7,7 @@ not match the settings (then the walls are not used for the axis, a frame flagge
 ``no_axis``): :func:`wall_evidence` takes their median, :func:`check_walls` compares it with
 the settings and names the value of each key that would fit. A drop's refractive-index
 hypothesis weighs this evidence before any shape-based one
-(:mod:`sdt_pipeline.fit.drop_checks`).
+(:mod:`sdt_pipeline.drop.checks`).
 """
 
 from __future__ import annotations

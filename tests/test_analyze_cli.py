@@ -231,7 +231,7 @@ def test_the_code_modules_exist_and_reach_what_each_stage_runs():
     # a drop's per-frame Young-Laplace fit is solver's: its code is in the frame key
     assert {"solver.drop", "solver._drop_family"} <= frame
     assert not {m for m in frame if m.startswith(("sdt_pipeline.fit", "sdt_pipeline.report"))}
-    assert {"sdt_pipeline.report", "sdt_pipeline.report_drop", "solver.table", "solver.fem"} <= fit
+    assert {"sdt_pipeline.report", "sdt_pipeline.drop.report", "solver.table", "solver.fem"} <= fit
     assert {m for m in fit if m.startswith("sdt_pipeline.fit.")}
 
 

@@ -13,8 +13,8 @@ import pytest
 
 from sdt_pipeline.cli import analyze, synth
 from sdt_pipeline.config import Optics
-from sdt_pipeline.measure.drop_edge_error import EDGE_COMMON_PX, edge_rel_error
-from sdt_pipeline.measure.drop_frame import measure_drop_frame
+from sdt_pipeline.drop.edge_error import EDGE_COMMON_PX, edge_rel_error
+from sdt_pipeline.drop.frame import measure_drop_frame
 from sdt_pipeline.synth import BacklitCamera, SynthInputError
 from sdt_pipeline.synth.drop import drop_contour_rz_um, render_drop_frame
 from sdt_pipeline.synth.settings import RenderSettings
@@ -126,8 +126,8 @@ def test_messy_camera_like_drop(tmp_path):
 
 
 def test_the_edge_is_weighed_before_a_refractive_index_is_suggested():
-    from sdt_pipeline.fit.drop import fit_drop
-    from sdt_pipeline.fit.drop_checks import index_sensitivity
+    from sdt_pipeline.drop.checks import index_sensitivity
+    from sdt_pipeline.drop.fit import fit_drop
 
     aspect, omega = np.linspace(1.8, 5.0, 6), np.linspace(600.0, 1600.0, 6)
     gamma = 30.0 * (1 + 0.03 * index_sensitivity(aspect))

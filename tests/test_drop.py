@@ -12,16 +12,16 @@ import pandas as pd
 import pytest
 
 from sdt_pipeline.config import Experiment, Optics, load_experiment
-from sdt_pipeline.errors import ConfigError, FitError
-from sdt_pipeline.fit.drop import fit_drop, weighted_mean
-from sdt_pipeline.fit.drop_checks import index_sensitivity, trend_test
-from sdt_pipeline.measure.aggregate import RPM_COLUMNS
-from sdt_pipeline.measure.drop_aggregate import (
+from sdt_pipeline.drop.aggregate import (
     DROP_RPM_COLUMNS,
     aggregate_drop_recordings,
     drop_volume_radius_um,
 )
-from sdt_pipeline.measure.drop_recording import find_plateau
+from sdt_pipeline.drop.checks import index_sensitivity, trend_test
+from sdt_pipeline.drop.fit import fit_drop, weighted_mean
+from sdt_pipeline.drop.recording import find_plateau
+from sdt_pipeline.errors import ConfigError, FitError
+from sdt_pipeline.measure.aggregate import RPM_COLUMNS
 from solver.drop_model import DropModel
 
 GAMMA = 30.0  # mN/m
@@ -315,8 +315,8 @@ def test_no_speed_at_equilibrium_is_a_clear_failure():
 
 
 def test_a_recording_keeps_its_lost_frames_and_their_times(monkeypatch):
-    from sdt_pipeline.measure import drop_recording
-    from sdt_pipeline.measure.drop_frame import DROP_FLAG_COLUMNS, DROP_FRAME_COLUMNS
+    from sdt_pipeline.drop import recording as drop_recording
+    from sdt_pipeline.drop.frame import DROP_FLAG_COLUMNS, DROP_FRAME_COLUMNS
     from sdt_pipeline.recordings import FrameRead
 
     def fake_frame(image, **_):

@@ -12,8 +12,8 @@ import pandas as pd
 import pytest
 
 from sdt_pipeline.cli import analyze, synth
+from sdt_pipeline.drop.aggregate import DROP_RPM_COLUMNS
 from sdt_pipeline.measure.aggregate import RPM_COLUMNS
-from sdt_pipeline.measure.drop_aggregate import DROP_RPM_COLUMNS
 
 SHIPPED_DROP = Path(__file__).resolve().parents[1] / "sample_frames" / "D1"
 # The liquid drop's accuracy targets: Γ within 1 %, L/D within 0.3 % on rendered drops.

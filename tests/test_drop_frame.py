@@ -11,11 +11,8 @@ from scipy.optimize import least_squares
 
 from sdt_pipeline import flags
 from sdt_pipeline.config import Optics
-from sdt_pipeline.image import axis_vectors
-from sdt_pipeline.image.brightfield import blurred_step
-from sdt_pipeline.image.polarity import detect_polarity
-from sdt_pipeline.measure import young_laplace
-from sdt_pipeline.measure.drop_frame import (
+from sdt_pipeline.drop import young_laplace
+from sdt_pipeline.drop.frame import (
     DROP_FLAG_COLUMNS,
     DROP_FRAME_COLUMNS,
     VONNEGUT_ASPECT_RATIO,
@@ -23,12 +20,15 @@ from sdt_pipeline.measure.drop_frame import (
     drop_frame_edges,
     measure_drop_frame,
 )
-from sdt_pipeline.measure.young_laplace import (
+from sdt_pipeline.drop.young_laplace import (
     fit_young_laplace,
     lam_for_aspect_ratio,
     meridian,
     model_contour_px_rc,
 )
+from sdt_pipeline.image import axis_vectors
+from sdt_pipeline.image.brightfield import blurred_step
+from sdt_pipeline.image.polarity import detect_polarity
 from sdt_pipeline.physics import omega_from_rpm
 from sdt_pipeline.synth import (
     BrightfieldLook,

@@ -12,10 +12,10 @@ from sample_copies import copy_bead
 from sdt_pipeline.cli.analyze import bead_line
 from sdt_pipeline.cli.analyze import main as analyze
 from sdt_pipeline.config import load_experiment
+from sdt_pipeline.drop.fit import fit_drop
+from sdt_pipeline.drop.recording import drop_frame_rows, finish_drop_recording
 from sdt_pipeline.errors import FitError, RecordingError
 from sdt_pipeline.fit import fit_series, omega_from_rpm
-from sdt_pipeline.fit.drop import fit_drop
-from sdt_pipeline.measure.drop_recording import drop_frame_rows, finish_drop_recording
 from sdt_pipeline.pipeline.bead import BeadOutcome
 from sdt_pipeline.pipeline.status import plan_issues
 from sdt_pipeline.recordings import iter_frames_ahead, scan_recordings

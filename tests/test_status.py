@@ -26,7 +26,10 @@ from sdt_pipeline.pipeline.status import (
 )
 
 ROOT = Path(__file__).resolve().parents[1]
-FIT_SOURCES = "\n".join(p.read_text() for p in (ROOT / "sdt_pipeline" / "fit").rglob("*.py"))
+# the bead's fit and the drop's (sdt_pipeline/drop/: its Γ and its checks)
+FIT_SOURCES = "\n".join(
+    p.read_text() for d in ("fit", "drop") for p in (ROOT / "sdt_pipeline" / d).rglob("*.py")
+)
 CHI2_WARNING = (
     "chi²/dof = 40 (p = 1e-30): the model does not describe the points within their error"
     " bars (...); the statistical errors were therefore scaled up by sqrt(chi²/dof) = 6.32"

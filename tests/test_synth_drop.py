@@ -12,7 +12,7 @@ import pytest
 
 from sdt_pipeline.cli.synth import main as synth_main
 from sdt_pipeline.config import load_experiment
-from sdt_pipeline.measure.drop_frame import measure_drop_frame
+from sdt_pipeline.drop.frame import measure_drop_frame
 from sdt_pipeline.physics import omega_from_rpm
 from sdt_pipeline.recordings import find_recordings, read_frames
 from sdt_pipeline.synth import (

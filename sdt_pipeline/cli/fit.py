@@ -153,7 +153,7 @@ READ_COLUMNS = ("rpm", "omega_rad_s", "aspect_ratio", "aspect_ratio_err")
 def _written_columns() -> set[str]:
     """The columns of sdt-analyze's per-rpm tables (``measurements.csv``): known, not read."""
     # lazy: the measurement package loads OpenCV, which sdt-fit needs for nothing else
-    from sdt_pipeline.measure.drop_aggregate import DROP_RPM_COLUMNS
+    from sdt_pipeline.drop.aggregate import DROP_RPM_COLUMNS
 
     return {*DROP_RPM_COLUMNS, "used_in_fit"}
 

@@ -293,7 +293,7 @@ FIT_FINDING_KINDS: dict[str, str] = {
     "beta_max": "warning",
     "alpha_beyond": "warning",
     "paper_bias": "warning",
-    # a liquid drop's Γ (sdt_pipeline.fit.drop; its checks' warnings are "check:<name>")
+    # a liquid drop's Γ (sdt_pipeline.drop.fit; its checks' warnings are "check:<name>")
     "gamma_scatter": "warning",
     "one_speed": "warning",
     # the contour method (sdt_pipeline.fit.contour_method, contour_checks)

@@ -16,8 +16,8 @@ The stages, in the order a frame goes through them:
 
 Liquid drops also use :mod:`~sdt_pipeline.image.polarity` (a bright object on dark, or a dark
 silhouette on bright? -> :class:`Polarity`), :mod:`~sdt_pipeline.image.brightfield` (backlit
-frames: the silhouette -> :class:`Silhouette`, its outer step edge) and
-:mod:`~sdt_pipeline.image.drop_edges` (a fluorescent drop's edges with its fitted shape).
+frames: the silhouette -> :class:`Silhouette`, its outer step edge); a fluorescent drop's
+edges with its fitted shape are :mod:`sdt_pipeline.drop.edges`'.
 
 :mod:`~sdt_pipeline.image.axis` fixes the coordinates they share (``(row, col)`` pixels, the
 axis frame of :func:`axis_vectors`). Turning these into per-frame rows in physical units is
@@ -35,7 +35,6 @@ if TYPE_CHECKING:
     from sdt_pipeline.image.axis import axis_vectors
     from sdt_pipeline.image.background import fit_background
     from sdt_pipeline.image.brightfield import Silhouette, fit_step_edges, segment_silhouette
-    from sdt_pipeline.image.drop_edges import fit_projection_edges
     from sdt_pipeline.image.edges import EdgeFit, blurred_edge, fit_edges
     from sdt_pipeline.image.polarity import Polarity, detect_polarity
     from sdt_pipeline.image.segment import (
@@ -55,7 +54,6 @@ _EXPORTS = {
     "Silhouette": "brightfield",
     "fit_step_edges": "brightfield",
     "segment_silhouette": "brightfield",
-    "fit_projection_edges": "drop_edges",
     "EdgeFit": "edges",
     "blurred_edge": "edges",
     "fit_edges": "edges",
@@ -92,7 +90,6 @@ __all__ = [
     "find_walls",
     "fit_background",
     "fit_edges",
-    "fit_projection_edges",
     "fit_step_edges",
     "saturation_level",
     "segment_bead",

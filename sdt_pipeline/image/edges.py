@@ -81,7 +81,7 @@ RESIDUAL_REJECT_FACTOR = 3.0
 class EdgeProfiles:
     """Every edge profile of a fit and what was fitted on it: where another fit of the same
     frame starts (e.g. a drop's second pass with its own thickness scale,
-    :func:`~sdt_pipeline.image.drop_edges.fit_projection_edges`).
+    :func:`~sdt_pipeline.drop.edges.fit_projection_edges`).
 
     Attributes
     ----------

@@ -5,7 +5,7 @@
 each along the pixel row or column closest to the outline's normal; :func:`profile_chords`
 gives the mask's extent along each. The fits on them are :mod:`~sdt_pipeline.image.edges`'
 (fluorescence), :mod:`~sdt_pipeline.image.brightfield`'s and
-:mod:`~sdt_pipeline.image.drop_edges`'.
+:mod:`~sdt_pipeline.drop.edges`'.
 """
 
 from __future__ import annotations

@@ -5,7 +5,7 @@
   a speed's own error).
 
 Its own module, below those that use it (:mod:`~sdt_pipeline.measure.spans`,
-:mod:`~sdt_pipeline.measure.recording`, :mod:`~sdt_pipeline.measure.drop_recording`, the
+:mod:`~sdt_pipeline.measure.recording`, :mod:`~sdt_pipeline.drop.recording`, the
 aggregations), so that none of them imports another for it (no import circle). No pandas, no
 scipy: the frame workers import it.
 """

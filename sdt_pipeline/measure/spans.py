@@ -198,7 +198,7 @@ def recording_rows(
     (``experiment.kind``), ``walls`` the capillary axis for the frames after the head."""
     if experiment.kind == "drop":
         # imported here: the drop analysis needs scipy, which bead workers never load
-        from sdt_pipeline.measure.drop_recording import drop_frame_rows
+        from sdt_pipeline.drop.recording import drop_frame_rows
 
         return drop_frame_rows(
             frames, experiment=experiment, rpm=recording.rpm, name=recording.name, walls=walls

@@ -1,7 +1,7 @@
 """A bead's report and its figures as files: the fitted model evaluated for the plots, the page
 (:mod:`sdt_pipeline.report`) and ``<bead>/figures/<name>.<format>``.
 
-``write_figures`` serves a drop's report too (:mod:`sdt_pipeline.pipeline.drop`).
+``write_figures`` serves a drop's report too (:mod:`sdt_pipeline.drop.finish`).
 """
 
 from __future__ import annotations

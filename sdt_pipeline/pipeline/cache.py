@@ -60,13 +60,13 @@ CACHE_KEY_HEX = 20
 FRAME_CODE_MODULES = (
     "sdt_pipeline.measure.spans",
     "sdt_pipeline.measure.recording",
-    "sdt_pipeline.measure.drop_recording",
+    "sdt_pipeline.drop.recording",
 )
 # The fit stage: a bead's and a drop's finish (aggregation, fit, checks, overlays, report,
 # fit.json), the model table's code and the DOLFINx check (fem, problem, mesh, laws) with it.
 FIT_CODE_MODULES = (
     "sdt_pipeline.pipeline.bead",
-    "sdt_pipeline.pipeline.drop",
+    "sdt_pipeline.drop.finish",
 )
 
 

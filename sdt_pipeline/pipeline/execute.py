@@ -17,6 +17,7 @@ from pathlib import Path
 
 import pandas as pd
 
+from sdt_pipeline.drop.finish import finish_drop_cached, is_drop
 from sdt_pipeline.pipeline import outputs
 from sdt_pipeline.pipeline.bead import BeadOutcome, finish_bead_cached, unexpected_failure
 from sdt_pipeline.pipeline.cache import (
@@ -26,7 +27,6 @@ from sdt_pipeline.pipeline.cache import (
     prune_cache,
     recording_cache_key,
 )
-from sdt_pipeline.pipeline.drop import finish_drop_cached, is_drop
 from sdt_pipeline.pipeline.frame_tasks import FrameTask as _Task
 from sdt_pipeline.pipeline.frame_tasks import TaskOutcome as _TaskOutcome
 from sdt_pipeline.pipeline.frame_tasks import run_frame_tasks

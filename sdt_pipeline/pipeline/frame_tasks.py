@@ -12,7 +12,7 @@ its cache file; the table is the one a single pass over the recording gives, wha
 
 The workers import only the frame stage (no pandas, scipy, fit or report; a liquid drop's
 analysis needs scipy): they start in a fraction of a second. A liquid drop's recordings go the
-same way (:func:`sdt_pipeline.measure.drop_recording.drop_frame_rows`).
+same way (:func:`sdt_pipeline.drop.recording.drop_frame_rows`).
 """
 
 from __future__ import annotations
@@ -26,8 +26,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from sdt_pipeline.config import Experiment
+from sdt_pipeline.drop.recording import finish_drop_recording
 from sdt_pipeline.errors import SDTError
-from sdt_pipeline.measure.drop_recording import finish_drop_recording
 from sdt_pipeline.measure.recording import finish_recording
 from sdt_pipeline.measure.spans import (
     MIN_SPAN_FRAMES,

@@ -12,7 +12,7 @@ Layout (``<out>`` is the plan's ``out_dir``)::
     <out>/<bead>/overlays/<recording>.png
 
 The overlays are :mod:`~sdt_pipeline.pipeline.overlay_files`' (a liquid drop's:
-:mod:`~sdt_pipeline.pipeline.drop_overlays`). Every file is written atomically
+:mod:`~sdt_pipeline.drop.overlays`). Every file is written atomically
 (:mod:`sdt_pipeline.io`).
 """
 

@@ -1,7 +1,7 @@
 """A bead's overlay figures, ``<out>/<bead>/overlays/<recording>.png``: the measured and the
 fitted outline drawn on a frame of each recording chosen (:func:`write_overlays`), and the
 writer both sample kinds use (:func:`write_overlay_pngs`; a liquid drop's figures are
-:mod:`~sdt_pipeline.pipeline.drop_overlays`'). Every file is written atomically.
+:mod:`~sdt_pipeline.drop.overlays`'). Every file is written atomically.
 """
 
 from __future__ import annotations

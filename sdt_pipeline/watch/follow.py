@@ -119,7 +119,7 @@ def _warm_up() -> None:
 
     import watchfiles  # noqa: F401
 
-    import sdt_pipeline.measure.drop_recording  # noqa: F401 (a drop's frames need scipy)
+    import sdt_pipeline.drop.recording  # noqa: F401 (a drop's frames need scipy)
 
     for name in PRELOADED_MODULES:
         importlib.import_module(name)

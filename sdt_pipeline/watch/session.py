@@ -16,6 +16,7 @@ from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from sdt_pipeline.drop.finish import finish_drop, is_drop
 from sdt_pipeline.errors import SDTError
 from sdt_pipeline.pipeline import outputs
 from sdt_pipeline.pipeline.bead import BeadOutcome, finish_bead
@@ -26,7 +27,6 @@ from sdt_pipeline.pipeline.cache import (
     prune_cache,
     recording_cache_key,
 )
-from sdt_pipeline.pipeline.drop import finish_drop, is_drop
 from sdt_pipeline.pipeline.execute import RunResult, run_plan
 from sdt_pipeline.pipeline.frame_tasks import FrameTask, run_frame_tasks
 from sdt_pipeline.pipeline.plan import AnalyzeOptions, BeadPlan, RunPlan, plan_run

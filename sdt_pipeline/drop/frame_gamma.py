@@ -1,9 +1,9 @@
 """A drop frame's shape and Γ columns: the model-free shape, the Young–Laplace fit's Γ (or the
 corrected Vonnegut fallback) and Γ's error, its statistical and edge parts
-(:mod:`~sdt_pipeline.measure.drop_frame` for the columns and the rules).
+(:mod:`~sdt_pipeline.drop.frame` for the columns and the rules).
 
 **Γ per frame.** The full-contour rotating Young–Laplace fit
-(:mod:`~sdt_pipeline.measure.young_laplace`: b, λ, the centre, the axis angle; across the axis
+(:mod:`~sdt_pipeline.drop.young_laplace`: b, λ, the centre, the axis angle; across the axis
 the model is magnified by ``n``) gives ``Γ = Δρ ω² b³ / (8 α)``, its error from the fit's
 covariance scaled by the residual scatter (``method = "young-laplace"``). Near the cylinder
 limit (fitted L/D ≥ :data:`VONNEGUT_ASPECT_RATIO`: ``4/27 − α`` < 1e-9, α no longer resolved,
@@ -13,7 +13,7 @@ measured L and D (``method = "vonnegut-corrected"``, with its relative error tak
 fit's when there is one), and ``note`` says so.
 
 ``Gamma_err_mN_m`` is the fit's error (``Gamma_stat_err_mN_m``) and the edge's systematic part
-(``Gamma_edge_err_mN_m``, :func:`~sdt_pipeline.measure.drop_edge_error.edge_rel_error`) in
+(``Gamma_edge_err_mN_m``, :func:`~sdt_pipeline.drop.edge_error.edge_rel_error`) in
 quadrature.
 """
 
@@ -24,11 +24,11 @@ import math
 import numpy as np
 
 from sdt_pipeline.config import Optics
+from sdt_pipeline.drop.edge_error import edge_rel_error
+from sdt_pipeline.drop.young_laplace import YoungLaplaceFit, fit_young_laplace
+from sdt_pipeline.drop.young_laplace_start import start_from_size
 from sdt_pipeline.image import EdgeFit
 from sdt_pipeline.image.shape import BeadShape
-from sdt_pipeline.measure.drop_edge_error import edge_rel_error
-from sdt_pipeline.measure.young_laplace import YoungLaplaceFit, fit_young_laplace
-from sdt_pipeline.measure.young_laplace_start import start_from_size
 from solver.drop import vonnegut_factor, vonnegut_gamma
 
 __all__ = ["VONNEGUT_ASPECT_RATIO", "fit_frame", "gamma_columns"]
@@ -113,7 +113,7 @@ def gamma_columns(
 
 
 def _edge_columns(row: dict, optics: Optics) -> None:
-    """The edge's systematic part of Γ's error (:func:`~.drop_edge_error.edge_rel_error`) and
+    """The edge's systematic part of Γ's error (:func:`~.edge_error.edge_rel_error`) and
     the total ``Gamma_err_mN_m`` (the fit's statistical part and it in quadrature)."""
     px = optics.pixel_size_um
     mode = row["imaging"]

@@ -5,16 +5,16 @@ from __future__ import annotations
 import numpy as np
 
 from sdt_pipeline.config import Optics
-from sdt_pipeline.image import EdgeFit, Segmentation, WallAxis
-from sdt_pipeline.image.drop_edges import fit_projection_edges
-from sdt_pipeline.image.shape import symmetry_axis
-from sdt_pipeline.measure.frame import MIN_EDGE_POINTS
-from sdt_pipeline.measure.young_laplace import (
+from sdt_pipeline.drop.edges import fit_projection_edges
+from sdt_pipeline.drop.young_laplace import (
     YoungLaplaceFit,
     fit_young_laplace,
     thickness_scale_px,
 )
-from sdt_pipeline.measure.young_laplace_start import start_from_points
+from sdt_pipeline.drop.young_laplace_start import start_from_points
+from sdt_pipeline.image import EdgeFit, Segmentation, WallAxis
+from sdt_pipeline.image.shape import symmetry_axis
+from sdt_pipeline.measure.frame import MIN_EDGE_POINTS
 
 __all__ = ["FIRST_FIT_CONVERGED_PX", "first_fit", "refine_projection", "start_angle"]
 
@@ -54,7 +54,7 @@ def refine_projection(
     ceiling: float,
 ) -> tuple[EdgeFit, YoungLaplaceFit | None]:
     """A fluorescent drop's edges fitted again with each profile's thickness scale from a first
-    Young–Laplace fit (:mod:`sdt_pipeline.image.drop_edges`: a drop's caps are blunter than the
+    Young–Laplace fit (:mod:`sdt_pipeline.drop.edges`: a drop's caps are blunter than the
     spheroid the bead's edge model assumes), and that fit; the first edges when it fails."""
     fit = first_fit(edges, optics, walls, nominal)
     if fit is None or not fit.converged:

@@ -10,7 +10,7 @@ median Young–Laplace residual, the time of the plateau and when it began.
 the standard error of the median: the frames' scatter (``sqrt(π/2) σ / sqrt(n)``, as for a
 bead's aspect ratio) and the frames' own fit errors (their median, times ``sqrt(π/2) /
 sqrt(n)``); with a handful of frames the scatter alone can come out small by chance. The
-edge's systematic part (``Gamma_edge_err_mN_m``, :mod:`~sdt_pipeline.measure.drop_edge_error`)
+edge's systematic part (``Gamma_edge_err_mN_m``, :mod:`~sdt_pipeline.drop.edge_error`)
 is the frames' median; ``Gamma_err_mN_m`` is the two in quadrature, ``edge_err_fraction`` the
 edge's share of its variance.
 
@@ -30,6 +30,7 @@ import pandas as pd
 
 from sdt_pipeline import flags
 from sdt_pipeline.config import Experiment
+from sdt_pipeline.drop.recording import frame_usable
 from sdt_pipeline.measure.aggregate import (
     OFFSET_LARGE_FRACTION,
     OFFSET_TOLERANCE_PX,
@@ -39,7 +40,6 @@ from sdt_pipeline.measure.aggregate import (
     delta0_um,
     per_recording_table,
 )
-from sdt_pipeline.measure.drop_recording import frame_usable
 from sdt_pipeline.measure.shared import MIN_FRAMES
 from sdt_pipeline.physics import omega_from_rpm
 from solver.drop import volume_over_r3
@@ -227,7 +227,7 @@ def aggregate_drop_recordings(frames_df: pd.DataFrame, *, experiment: Experiment
     ----------
     frames_df : DataFrame
         The drop's frame tables
-        (:func:`~sdt_pipeline.measure.drop_recording.measure_drop_recording`), concatenated.
+        (:func:`~sdt_pipeline.drop.recording.measure_drop_recording`), concatenated.
     experiment : Experiment, keyword-only
 
     Returns

@@ -22,10 +22,10 @@ identification: the recording adds ``recording, rpm, omega_rad_s, frame, time_s`
   bright object: peak / (peak + background); a silhouette: rim depth / background), ``snr``,
   ``edge_sigma_px``, ``n_edge_points``; the capillary axis ``wall_row_px, wall_col_px,
   wall_angle_deg, wall_separation_px`` and the lines seen ``wall_lines_separation_px`` (as
-  for beads: :func:`~.frame.frame_wall_options` applies to these rows);
+  for beads: :func:`~sdt_pipeline.measure.frame.frame_wall_options` applies to these rows);
 - Γ: ``Gamma_mN_m`` and ``Gamma_err_mN_m`` (by ``method``; the total of
   ``Gamma_stat_err_mN_m``, the fit's, and ``Gamma_edge_err_mN_m``, the edge's systematic part:
-  :mod:`~sdt_pipeline.measure.drop_edge_error`), ``Gamma_vonnegut_mN_m`` (raw
+  :mod:`~sdt_pipeline.drop.edge_error`), ``Gamma_vonnegut_mN_m`` (raw
   Vonnegut ``Δρ ω² (D/2)³ / 4``), ``Gamma_vonnegut_corrected_mN_m`` (times ``f(L/D)``, from
   the measured L and D); the fit: ``yl_alpha``, ``yl_lambda``, ``yl_b_um`` (apex radius),
   ``yl_aspect_ratio``, ``yl_rms_px`` (rms residual, image px); ``method`` and ``note``;
@@ -33,7 +33,7 @@ identification: the recording adds ``recording, rpm, omega_rad_s, frame, time_s`
   :data:`~sdt_pipeline.flags.DROP_FRAME_FLAGS` (``touches_wall``, ``imaging_mismatch``), and
   ``flags`` (joined).
 
-**Γ per frame**: :mod:`~sdt_pipeline.measure.drop_frame_gamma` (the Young–Laplace fit, the
+**Γ per frame**: :mod:`~sdt_pipeline.drop.frame_gamma` (the Young–Laplace fit, the
 corrected Vonnegut fallback, Γ's error with its statistical and edge parts).
 
 Positions are in frame pixels; with ``optics.roi_px`` only that box of the frame is analysed
@@ -55,6 +55,16 @@ import numpy as np
 
 from sdt_pipeline import flags
 from sdt_pipeline.config import Optics
+from sdt_pipeline.drop.frame_gamma import (
+    VONNEGUT_ASPECT_RATIO,
+    fit_frame,
+    gamma_columns,
+)
+from sdt_pipeline.drop.refine import refine_projection, start_angle
+from sdt_pipeline.drop.young_laplace import (
+    YoungLaplaceFit,
+    drop_contour_px_rc,
+)
 from sdt_pipeline.image import (
     EdgeFit,
     Segmentation,
@@ -71,12 +81,6 @@ from sdt_pipeline.image.brightfield import fit_step_edges, segment_silhouette
 from sdt_pipeline.image.polarity import CoarseResidual, coarse_residual, detect_polarity
 from sdt_pipeline.image.segment import box_ceiling, sensor_ceiling
 from sdt_pipeline.image.shape import BeadShape
-from sdt_pipeline.measure.drop_frame_gamma import (
-    VONNEGUT_ASPECT_RATIO,
-    fit_frame,
-    gamma_columns,
-)
-from sdt_pipeline.measure.drop_refine import refine_projection, start_angle
 from sdt_pipeline.measure.frame import (
     LOW_SNR,
     MIN_EDGE_POINTS,
@@ -87,10 +91,6 @@ from sdt_pipeline.measure.frame import (
     row_to_frame,
     shape_columns,
     walls_moved,
-)
-from sdt_pipeline.measure.young_laplace import (
-    YoungLaplaceFit,
-    drop_contour_px_rc,
 )
 
 __all__ = [

@@ -1,7 +1,7 @@
 """A liquid drop's recording measured frame by frame: Γ(t), its plateau, equilibrium.
 
 :func:`measure_drop_recording` measures every frame with
-:func:`sdt_pipeline.measure.drop_frame.measure_drop_frame` (a full-contour rotating
+:func:`sdt_pipeline.drop.frame.measure_drop_frame` (a full-contour rotating
 Young–Laplace fit, or the corrected Vonnegut value for long drops) and gives each frame its time
 ``time_s = start_s + frame / fps`` (:func:`recording_timing`). :func:`find_plateau` then decides
 where Γ(t) reached its plateau and whether it did at all; :func:`finish_drop_recording` makes
@@ -46,13 +46,13 @@ import pandas as pd
 
 from sdt_pipeline import flags
 from sdt_pipeline.config import Experiment
-from sdt_pipeline.errors import RecordingError
-from sdt_pipeline.image import WallAxis
-from sdt_pipeline.measure.drop_frame import (
+from sdt_pipeline.drop.frame import (
     DROP_FLAG_COLUMNS,
     DROP_FRAME_COLUMNS,
     measure_drop_frame,
 )
+from sdt_pipeline.errors import RecordingError
+from sdt_pipeline.image import WallAxis
 from sdt_pipeline.measure.frame import WALL_SEARCH_FRAMES, axis_offset_um
 from sdt_pipeline.measure.relaxation import run_frame_columns
 from sdt_pipeline.measure.shared import MIN_FRAMES, median_walls  # a bead's rules too
@@ -305,7 +305,7 @@ def measure_drop_recording(
     -------
     DataFrame
         One row per frame: :data:`DROP_ID_COLUMNS`, the frame's own
-        (:data:`~sdt_pipeline.measure.drop_frame.DROP_FRAME_COLUMNS`), ``read_error`` (why a
+        (:data:`~sdt_pipeline.drop.frame.DROP_FRAME_COLUMNS`), ``read_error`` (why a
         lost frame was lost), then ``steady`` (on the plateau) and ``equilibrated`` (the
         recording's verdict).
     """

@@ -33,7 +33,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import ArrayLike
 
-from sdt_pipeline.fit.drop_stats import (
+from sdt_pipeline.drop.stats import (
     TREND_MIN_REL,
     TREND_P_VALUE,
     TrendTest,

@@ -1,7 +1,7 @@
 """The statistics of a liquid drop's per-rpm Γ: their weighted mean with the Birge ratio
-(:func:`weighted_mean`, :mod:`sdt_pipeline.fit.drop`) and a trend with a variable (ω, time), a
+(:func:`weighted_mean`, :mod:`sdt_pipeline.drop.fit`) and a trend with a variable (ω, time), a
 weighted straight line and whether its slope is a trend (:func:`trend_test`,
-:mod:`sdt_pipeline.fit.drop_checks`)."""
+:mod:`sdt_pipeline.drop.checks`)."""
 
 from __future__ import annotations
 

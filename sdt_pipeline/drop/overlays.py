@@ -9,9 +9,9 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from sdt_pipeline.drop.frame import drop_contour_px_rc, drop_frame_edges
+from sdt_pipeline.drop.recording import frame_usable
 from sdt_pipeline.errors import RecordingError
-from sdt_pipeline.measure.drop_frame import drop_contour_px_rc, drop_frame_edges
-from sdt_pipeline.measure.drop_recording import frame_usable
 from sdt_pipeline.measure.frame import frame_wall_options
 from sdt_pipeline.overlay import render_overlay_png
 from sdt_pipeline.pipeline.overlay_files import write_overlay_pngs

@@ -1,5 +1,5 @@
 """The exact meridians of the rotating liquid drop (Princen's family, ``lam`` its member) at the
-nodes a Young–Laplace fit (:mod:`~sdt_pipeline.measure.young_laplace`) compares with the edge
+nodes a Young–Laplace fit (:mod:`~sdt_pipeline.drop.young_laplace`) compares with the edge
 points: the quarter meridian from the equator to the pole in units of the apex radius b."""
 
 from __future__ import annotations

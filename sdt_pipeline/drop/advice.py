@@ -3,7 +3,7 @@ error, say so and name the speed that would deform the drop enough.
 
 Near the sphere Γ goes as about ``1 / (L/D − 1)``: a drop at L/D 1.1 whose outline is off by a
 tenth of a pixel gives Γ a few tenths of a percent off, whatever the number of frames
-(:mod:`~sdt_pipeline.measure.drop_edge_error`). Per speed, ``edge_err_fraction`` (the
+(:mod:`~sdt_pipeline.drop.edge_error`). Per speed, ``edge_err_fraction`` (the
 measurement's) is the share of Γ's error variance that is the edge's; when it is above
 :data:`EDGE_DOMINANT_FRACTION` at a speed whose L/D is below :data:`SMALL_DEFORMATION_ASPECT_RATIO`,
 the advice names the rpm at which the drop, with the fitted Γ and its volume, reaches

@@ -1,4 +1,4 @@
-"""A drop's weighted mean of per-speed Γ (:func:`~sdt_pipeline.fit.drop_stats.weighted_mean`) split
+"""A drop's weighted mean of per-speed Γ (:func:`~sdt_pipeline.drop.stats.weighted_mean`) split
 into its statistical and edge parts."""
 
 from __future__ import annotations
@@ -6,7 +6,7 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 
-from sdt_pipeline.fit.drop_stats import WeightedMean
+from sdt_pipeline.drop.stats import WeightedMean
 
 __all__ = ["edge_split"]
 

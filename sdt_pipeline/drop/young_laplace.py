@@ -38,7 +38,7 @@ from sdt_pipeline.physics import robust_sigma
 
 if TYPE_CHECKING:
     from sdt_pipeline.config import Optics
-from sdt_pipeline.measure.young_laplace_meridian import (
+from sdt_pipeline.drop.young_laplace_meridian import (
     LAM_BOUNDS,
     Meridian,
     lam_for_aspect_ratio,

@@ -1,4 +1,4 @@
-"""Where a Young–Laplace fit (:func:`~sdt_pipeline.measure.young_laplace.fit_young_laplace`)
+"""Where a Young–Laplace fit (:func:`~sdt_pipeline.drop.young_laplace.fit_young_laplace`)
 starts: the family member and apex radius of a drop's measured length and width, from a
 model-free shape (:func:`start_from_size`) or from the edge points' box (:func:`start_from_points`).
 Each returns the fit's starting keywords."""
@@ -7,8 +7,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from sdt_pipeline.drop.young_laplace import lam_for_aspect_ratio
 from sdt_pipeline.image.axis import axis_vectors
-from sdt_pipeline.measure.young_laplace import lam_for_aspect_ratio
 from solver._drop_family import pt_from_lam
 
 __all__ = ["start_from_points", "start_from_size"]

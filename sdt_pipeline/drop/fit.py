@@ -1,10 +1,10 @@
 """A liquid drop's interfacial tension Γ from its per-rpm values: weighted mean, honest errors.
 
 Each rotation speed gives one Γ (the median over the frames of its plateau, with the standard
-error of that median; :mod:`sdt_pipeline.measure.drop_aggregate`). A liquid drop at equilibrium
+error of that median; :mod:`sdt_pipeline.drop.aggregate`). A liquid drop at equilibrium
 has one Γ, so the drop's value is their weighted mean (:func:`weighted_mean`), and the test that
 the points agree — no trend with ω, no scatter beyond the bars — is part of the result
-(:mod:`~sdt_pipeline.fit.drop_checks`).
+(:mod:`~sdt_pipeline.drop.checks`).
 
 Errors, 1 sigma:
 
@@ -19,7 +19,7 @@ when χ² is improbable). Without usable bars the scatter sets the error (``std 
 ``2 δω/ω`` (the rpm scale, :data:`~sdt_pipeline.fit.RPM_RELATIVE_ACCURACY`), ``3 δp/p``
 (pixel size: every length), and ``|s̄| δn/n`` for the refractive index, which divides only the
 across-axis lengths: ``s = d ln Γ / d ln n = −3 + d ln f / d ln(L/D)``
-(:func:`~sdt_pipeline.fit.drop_checks.index_sensitivity`), averaged with the weights.
+(:func:`~sdt_pipeline.drop.checks.index_sensitivity`), averaged with the weights.
 """
 
 from __future__ import annotations
@@ -33,10 +33,8 @@ import pandas as pd
 
 from sdt_pipeline import flags
 from sdt_pipeline.display import human_name
-from sdt_pipeline.errors import FitError, InputTableError
-from sdt_pipeline.findings import Finding
-from sdt_pipeline.fit.drop_advice import small_deformation_advice
-from sdt_pipeline.fit.drop_checks import (
+from sdt_pipeline.drop.advice import small_deformation_advice
+from sdt_pipeline.drop.checks import (
     Check,
     DropEvidence,
     IndexHypothesis,
@@ -47,8 +45,10 @@ from sdt_pipeline.fit.drop_checks import (
     shape_consistency,
     trend_test,
 )
-from sdt_pipeline.fit.drop_mean import edge_split
-from sdt_pipeline.fit.drop_stats import WeightedMean, weighted_mean
+from sdt_pipeline.drop.mean import edge_split
+from sdt_pipeline.drop.stats import WeightedMean, weighted_mean
+from sdt_pipeline.errors import FitError, InputTableError
+from sdt_pipeline.findings import Finding
 from sdt_pipeline.fit.systematics import percent, variance_share
 from sdt_pipeline.fit.uncertainty import CHI2_P_VALUE_WARNING
 from sdt_pipeline.physics import RPM_RELATIVE_ACCURACY
@@ -76,7 +76,7 @@ class SystematicPart:
     ----------
     source : str
         ``"delta_rho"``, ``"rpm"``, ``"pixel_size"``, ``"refractive_index"``, ``"edge"`` (the
-        edge position's, :func:`~sdt_pipeline.fit.drop_mean.edge_split`).
+        edge position's, :func:`~sdt_pipeline.drop.mean.edge_split`).
     input_rel_err : float
         Relative 1-sigma error of the input.
     sensitivity : float
@@ -125,7 +125,7 @@ class DropFitResult:
         one speed, no error bars, checks that point at a problem (kind ``check:<name>``).
     advice : str
         At small deformation, when the edge sets Γ's error: the rpm that would deform the drop
-        enough (:mod:`~sdt_pipeline.fit.drop_advice`); "" otherwise.
+        enough (:mod:`~sdt_pipeline.drop.advice`); "" otherwise.
     """
 
     Gamma_N_m: float
@@ -299,7 +299,7 @@ def _evidence(
     refractive_index: float,
     walls: tuple[float, bool],
 ) -> DropEvidence:
-    """The tests of :mod:`~sdt_pipeline.fit.drop_checks` on the used points."""
+    """The tests of :mod:`~sdt_pipeline.drop.checks` on the used points."""
     use = points[points["used"]]
     g, e = use["Gamma_mN_m"].to_numpy(float), use["Gamma_err_mN_m"].to_numpy(float)
     x = use["aspect_ratio"].to_numpy(float)
@@ -380,7 +380,7 @@ def fit_drop(
     Parameters
     ----------
     measurements : DataFrame
-        One row per speed (:data:`sdt_pipeline.measure.drop_aggregate.DROP_RPM_COLUMNS`):
+        One row per speed (:data:`sdt_pipeline.drop.aggregate.DROP_RPM_COLUMNS`):
         needs ``recording, rpm, omega_rad_s, aspect_ratio, Gamma_mN_m, Gamma_err_mN_m``; uses
         ``flags``, ``time_s``, ``R0_um``, ``Gamma_vonnegut_mN_m`` and
         ``Gamma_vonnegut_corrected_mN_m`` when present.
@@ -397,7 +397,7 @@ def fit_drop(
     source : str, keyword-only
         Name of the table in messages.
     wall_ratio, walls_agree : float, bool, keyword-only
-        The walls against ``n D / pixel_size_um`` (:class:`~.drop_checks.DropEvidence`).
+        The walls against ``n D / pixel_size_um`` (:class:`~.checks.DropEvidence`).
 
     Returns
     -------

@@ -3,7 +3,7 @@
 The drop's folder gets the files a bead's gets (``frames.csv``, ``measurements.csv``,
 ``fit.json``, ``report.html``, ``overlays/``) and one row of ``summary.csv`` (``kind`` drop,
 G0 and β empty). Its Γ is the weighted mean of the per-rpm values
-(:func:`sdt_pipeline.fit.drop.fit_drop`); the status follows
+(:func:`sdt_pipeline.drop.fit.fit_drop`); the status follows
 :mod:`sdt_pipeline.pipeline.status`: a speed left out, a flag that is not neutral, a scatter
 beyond the error bars or a failed check (Γ depends on ω, no equilibrium, not a Young–Laplace
 outline, the volume drifted, a wrong refractive index) make it ``fitted_with_warnings``.
@@ -22,11 +22,13 @@ import pandas as pd
 
 from sdt_pipeline import __version__, checks, flags
 from sdt_pipeline.display import significant, value_error
+from sdt_pipeline.drop.aggregate import aggregate_drop_recordings
+from sdt_pipeline.drop.fit import DropFitResult, fit_drop
+from sdt_pipeline.drop.overlays import write_drop_overlays
+from sdt_pipeline.drop.recording import PLATEAU_REL_TOL
+from sdt_pipeline.drop.report import DropCurve, DropReport, drop_figures, render_drop_html
 from sdt_pipeline.errors import SDTError
-from sdt_pipeline.fit.drop import DropFitResult, fit_drop
 from sdt_pipeline.io import atomic_write_json, atomic_write_text
-from sdt_pipeline.measure.drop_aggregate import aggregate_drop_recordings
-from sdt_pipeline.measure.drop_recording import PLATEAU_REL_TOL
 from sdt_pipeline.measure.run_segments import add_run_columns, run_notes
 from sdt_pipeline.pipeline import bead_report, outputs
 from sdt_pipeline.pipeline.bead import BeadOutcome
@@ -40,7 +42,6 @@ from sdt_pipeline.pipeline.cache import (
     read_bead_record,
     write_bead_record,
 )
-from sdt_pipeline.pipeline.drop_overlays import write_drop_overlays
 from sdt_pipeline.pipeline.plan import AnalyzeOptions, BeadPlan
 from sdt_pipeline.pipeline.run import RunIdentity
 from sdt_pipeline.pipeline.status import (
@@ -53,7 +54,6 @@ from sdt_pipeline.pipeline.status import (
     status_of,
     worth_changing,
 )
-from sdt_pipeline.report_drop import DropCurve, DropReport, drop_figures, render_drop_html
 from sdt_pipeline.wall_check import WALL_WARN_REL, WallEvidence, wall_evidence
 from solver.drop_model import DropModel
 
@@ -64,7 +64,7 @@ log = logging.getLogger(__name__)
 #: The summary's ``solver`` of a drop.
 DROP_SOLVER = "rotating drop (solver.drop)"
 # Code a drop's results depend on beyond the bead's FIT_CODE_MODULES.
-_DROP_CODE = ("sdt_pipeline.report_drop",)
+_DROP_CODE = ("sdt_pipeline.drop.report",)
 _FITTED = ("fitted", "fitted_with_warnings")
 # Points of the model curve L/D(ω) in the report.
 _CURVE_POINTS = 200
