@@ -52,6 +52,7 @@ def phases(bead: Path) -> dict:
 
     imported = _clock()
     # what the command imports when it builds its parser (the pipeline, the fit), here first
+    from sdt_pipeline.measure import aggregate
     from sdt_pipeline.pipeline import bead as bead_mod
     from sdt_pipeline.pipeline import bead_report, execute, session
 
@@ -70,7 +71,7 @@ def phases(bead: Path) -> dict:
     session.run_plan = run_noting_jobs
     _wrap(execute, "_cached_analyses", "cache keys (hashing the files)", acc)
     _wrap(execute, "_run_tasks", "frame stage (all processes' CPU)", acc)
-    _wrap(bead_mod, "aggregate_recordings", "per-rpm table", acc)
+    _wrap(aggregate, "aggregate_recordings", "per-rpm table", acc)  # the bead kind's step
     _wrap(bead_mod, "_check_settings", "checks", acc)
     _wrap(bead_mod, "_fit", "fit (model table)", acc)
     _wrap(bead_report, "write_report", "report (figures and their files, HTML)", acc)

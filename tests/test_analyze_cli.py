@@ -110,8 +110,8 @@ def test_plan_finds_beads_skips_results_and_keeps_bad_beads(tmp_path):
     (video_dir / "B1" / "notes_norpm.tif").write_bytes(b"not read at planning time")
     plan = pipeline.plan_run(video_dir)
     assert plan.out_dir == video_dir / "sdt_results"
-    assert [b.name for b in plan.beads] == ["B1", "B2"]
-    b1, b2 = plan.beads
+    assert [b.name for b in plan.samples] == ["B1", "B2"]
+    b1, b2 = plan.samples
     assert [r.rpm for r in b1.recordings] == [6000.0, 9000.0]
     assert any("notes_norpm" in p and "no rpm" in p for p in b1.problems)
     assert b2.experiment is None and "pixel_size_um" in b2.error
@@ -119,7 +119,7 @@ def test_plan_finds_beads_skips_results_and_keeps_bad_beads(tmp_path):
     # an output folder inside VIDEO_DIR is never taken for a bead or a recording
     (plan.out_dir / "B1" / "overlays").mkdir(parents=True)
     tifffile.imwrite(plan.out_dir / "B1" / "9000rpm.tif", np.zeros((4, 4), np.uint8))
-    assert [b.name for b in pipeline.plan_run(video_dir).beads] == ["B1", "B2"]
+    assert [b.name for b in pipeline.plan_run(video_dir).samples] == ["B1", "B2"]
 
 
 def test_config_option_replaces_the_shared_file(tmp_path):
@@ -128,9 +128,9 @@ def test_config_option_replaces_the_shared_file(tmp_path):
     shared = tmp_path / "lab settings.toml"
     shared.write_text(TOML)
     plan = pipeline.plan_run(video_dir, options=pipeline.AnalyzeOptions(config=shared))
-    experiment = plan.beads[0].experiment
+    experiment = plan.samples[0].experiment
     assert experiment.optics.pixel_size_um == 2.3 and experiment.sample.R0_um == 700
-    assert bead.name == plan.beads[0].name
+    assert bead.name == plan.samples[0].name
     assert experiment.sources == (shared, bead / "experiment.toml")
     assert not (plan.out_dir / ".config").exists()  # the file is read where it is
     # errors name the user's file

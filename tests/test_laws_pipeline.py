@@ -12,7 +12,7 @@ import pytest
 from sdt_pipeline.cli import analyze
 from sdt_pipeline.config import load_experiment
 from sdt_pipeline.errors import ConfigError
-from sdt_pipeline.pipeline.plan import AnalyzeOptions, BeadPlan, bead_law_options
+from sdt_pipeline.pipeline.plan import AnalyzeOptions, SamplePlan, bead_law_options
 
 ROOT = Path(__file__).resolve().parents[1]
 SETTINGS = """[optics]
@@ -54,7 +54,7 @@ def test_model_table_errors_name_the_file_and_key(tmp_path, model, match):
 
 def test_command_line_law_wins_over_the_settings(tmp_path):
     bead_dir = bead_with(tmp_path, '[model]\nlaw = "gent"\nJm = 12\n')
-    plan = BeadPlan(
+    plan = SamplePlan(
         name="B1", bead_dir=bead_dir, out_dir=tmp_path, experiment=load_experiment(bead_dir)
     )
     assert bead_law_options(plan, AnalyzeOptions()) == {"law": "gent", "law_params": {"Jm": 12.0}}

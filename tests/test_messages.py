@@ -16,7 +16,7 @@ from sdt_pipeline.drop.fit import fit_drop
 from sdt_pipeline.drop.recording import drop_frame_rows, finish_drop_recording
 from sdt_pipeline.errors import FitError, RecordingError
 from sdt_pipeline.fit import fit_series, omega_from_rpm
-from sdt_pipeline.pipeline.bead import BeadOutcome
+from sdt_pipeline.pipeline.sample import SampleOutcome
 from sdt_pipeline.pipeline.status import plan_issues
 from sdt_pipeline.recordings import iter_frames_ahead, scan_recordings
 from sdt_pipeline.recordings.describe import describe_run
@@ -85,7 +85,7 @@ def test_an_unmatched_videos_entry_is_said_as_such(tmp_path):
     assert entry.short == "[videos] 'B1_9999rpm' matches no recording"
     issues = plan_issues((), ((entry.message, entry.short),))
     row = {"G0_Pa": 6.0, "G0_err_Pa": 0.2, "Gamma_mN_m": 28.0, "Gamma_err_mN_m": 1.0}
-    outcome = BeadOutcome("B1", "fitted", "", row, issues=tuple(issues))
+    outcome = SampleOutcome("B1", "fitted", "", row, issues=tuple(issues))
     assert outcome.recordings_skipped == 0
     line = bead_line(outcome, tmp_path)
     assert "[videos] 'B1_9999rpm' matches no recording" in line and "skipped" not in line

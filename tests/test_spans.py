@@ -56,7 +56,7 @@ def _in_spans(rec, experiment, n_spans):
     bounds = S.split_spans(head.ranges, head.end, n_spans)
     spans = [S.Span(a, b, head.walls, head.ranges) for a, b in bounds]
     results = [(span, S.measure_span(rec, experiment, span)) for span in spans]
-    return finish_recording(S.merge_spans(head, results), rec, experiment), bounds
+    return finish_recording(S.merge_spans(head, results, experiment), rec, experiment), bounds
 
 
 def test_ranges_read_the_frames_a_full_read_gives(recording):

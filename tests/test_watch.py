@@ -179,7 +179,7 @@ def test_watch_in_a_thread_resumes_from_its_journal(tmp_path):
         handle.write('{"file": ["frame_00')
     watch = WatchOptions(until_idle_s=0.5, settle_s=0.2, update_s=0.5)
     result = watch_folder(video, out_dir=out, options=options, watch=watch)
-    assert result.beads[0].status in ("fitted", "fitted_with_warnings")
+    assert result.samples[0].status in ("fitted", "fitted_with_warnings")
     assert len(journal.read_text().splitlines()) == 2 + 10
     _same_results(out / "live", _batch(video, tmp_path / "batch"))
 

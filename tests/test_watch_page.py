@@ -63,7 +63,7 @@ def test_the_live_page_shows_the_runs_values_in_chromium(tmp_path):
     video, out = _one_speed(tmp_path / "D1"), tmp_path / "out"
     watch = WatchOptions(until_idle_s=0.0, settle_s=0.2, update_s=0.5)
     result = watch_folder(video, out_dir=out, options=AnalyzeOptions(use_fem=False), watch=watch)
-    (bead,) = result.beads
+    (bead,) = result.samples
     dom = _dom(out / LIVE_PAGE_NAME, tmp_path / "profile")
     fit = json.loads((out / "D1" / "fit.json").read_text())
     shown = re.search(r'data-gamma-mn-m="([^"]+)"', dom)

@@ -20,7 +20,7 @@ from sdt_pipeline.cli._common import EXIT_OK, EXIT_SOME_FAILED, exit_process, ma
 
 if TYPE_CHECKING:
     from sdt_pipeline import pipeline
-    from sdt_pipeline.pipeline import BeadOutcome, RunResult
+    from sdt_pipeline.pipeline import RunResult, SampleOutcome
 
 # The pipeline, the fit and the progress bar are imported where the command uses them, not
 # here: the frame stage's worker processes import this module (it is the program's main
@@ -220,8 +220,8 @@ class _Session:
             self.log = log
             self.handler.stream = log.terminal
             try:
-                n_recordings = sum(len(b.recordings) for b in plan.beads)
-                logger.info("%d bead(s), %d recording(s)", len(plan.beads), n_recordings)
+                n_recordings = sum(len(b.recordings) for b in plan.samples)
+                logger.info("%d bead(s), %d recording(s)", len(plan.samples), n_recordings)
                 logger.info("results in %s (log: %s)", plan.out_dir, LOG_NAME)
                 with tqdm(
                     total=plan.n_steps,
@@ -260,7 +260,7 @@ def _analyse(
     return result, plan, note
 
 
-def bead_line(bead: BeadOutcome, out_dir: Path) -> str:
+def bead_line(bead: SampleOutcome, out_dir: Path) -> str:
     """The terminal line of one bead: its status, its numbers, every warning that changes what
     they are worth (in a few words each), how many recordings were skipped."""
     if bead.status in ("failed", "skipped"):
@@ -306,7 +306,7 @@ def _main(argv: Sequence[str] | None) -> int:
         logger.removeHandler(handler)
         logger.setLevel(previous_level)
 
-    for bead in result.beads:
+    for bead in result.samples:
         failed = bead.status == "failed"
         print(bead_line(bead, plan.out_dir), file=sys.stderr if failed else sys.stdout)
     if note:
@@ -328,7 +328,7 @@ def _not_strictly_fitted(result: RunResult) -> str:
     parts = [
         f"{n} bead(s) {status}"
         for status in ("fitted_with_warnings", "skipped")
-        if (n := sum(b.status == status for b in result.beads))
+        if (n := sum(b.status == status for b in result.samples))
     ]
     if n := result.recordings_skipped:
         parts.append(f"{n} recording(s) skipped")

@@ -7,6 +7,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from sdt_pipeline.config.run import LogFormat, RunSource, ThermalDensities
+from sdt_pipeline.kinds import KINDS
 from sdt_pipeline.physics import RPM_RELATIVE_ACCURACY, density_difference_err
 
 __all__ = [
@@ -26,7 +27,8 @@ __all__ = [
 CONFIG_NAME = "experiment.toml"
 AXIS_CHOICES = ("horizontal", "vertical", "auto")
 IMAGING_CHOICES = ("fluorescence", "brightfield")
-SAMPLE_KINDS = ("bead", "drop")
+#: The ``[sample] kind`` values: the kinds of :data:`sdt_pipeline.kinds.KINDS`.
+SAMPLE_KINDS = tuple(KINDS)
 
 
 @dataclass(frozen=True)

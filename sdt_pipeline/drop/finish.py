@@ -1,6 +1,8 @@
-"""One liquid drop (``[sample] kind = "drop"``), from its cached frame tables to its results.
+"""The drop kind's finish steps (:data:`sdt_pipeline.kinds.KINDS`; ``[sample] kind = "drop"``):
+its checks, Γ, overlays, ``fit.json`` and report. The steps every kind shares (the tables, the
+record, the status) are :mod:`sdt_pipeline.pipeline.sample`'s.
 
-The drop's folder gets the files a bead's gets (``frames.csv``, ``measurements.csv``,
+The drop's folder gets the files a drop's gets (``frames.csv``, ``measurements.csv``,
 ``fit.json``, ``report.html``, ``overlays/``) and one row of ``summary.csv`` (``kind`` drop,
 G0 and β empty). Its Γ is the weighted mean of the per-rpm values
 (:func:`sdt_pipeline.drop.fit.fit_drop`); the status follows
@@ -12,7 +14,6 @@ outline, the volume drifted, a wrong refractive index) make it ``fitted_with_war
 from __future__ import annotations
 
 import dataclasses
-import hashlib
 import logging
 import math
 from collections.abc import Sequence
@@ -22,145 +23,102 @@ import pandas as pd
 
 from sdt_pipeline import __version__, checks, flags
 from sdt_pipeline.display import significant, value_error
-from sdt_pipeline.drop.aggregate import aggregate_drop_recordings
 from sdt_pipeline.drop.fit import DropFitResult, fit_drop
 from sdt_pipeline.drop.overlays import write_drop_overlays
 from sdt_pipeline.drop.recording import PLATEAU_REL_TOL
 from sdt_pipeline.drop.report import DropCurve, DropReport, drop_figures, render_drop_html
-from sdt_pipeline.errors import SDTError
 from sdt_pipeline.io import atomic_write_json, atomic_write_text
-from sdt_pipeline.measure.run_segments import add_run_columns, run_notes
 from sdt_pipeline.pipeline import bead_report, outputs
-from sdt_pipeline.pipeline.bead import BeadOutcome
-from sdt_pipeline.pipeline.cache import (
-    CACHE_KEY_HEX,
-    BeadAnalyses,
-    bead_key,
-    bead_record_path,
-    code_fingerprint,
-    forget_bead_records,
-    read_bead_record,
-    write_bead_record,
-)
-from sdt_pipeline.pipeline.plan import AnalyzeOptions, BeadPlan
+from sdt_pipeline.pipeline.plan import AnalyzeOptions, SamplePlan
 from sdt_pipeline.pipeline.run import RunIdentity
+from sdt_pipeline.pipeline.sample import Checked, Concluded
 from sdt_pipeline.pipeline.status import (
     LEFT_OUT,
     NEUTRAL_FLAGS,
     Issue,
     check_issues,
     issue_of,
-    plan_issues,
-    status_of,
     worth_changing,
 )
 from sdt_pipeline.wall_check import WALL_WARN_REL, WallEvidence, wall_evidence
 from solver.drop_model import DropModel
 
-__all__ = ["DROP_SOLVER", "finish_drop", "finish_drop_cached", "is_drop"]
+__all__ = [
+    "DROP_SOLVER",
+    "check_drop_sample",
+    "drop_headline",
+    "drop_overlays",
+    "fit_drop_sample",
+    "report_drop",
+    "write_drop_failure_report",
+]
 
 log = logging.getLogger(__name__)
 
 #: The summary's ``solver`` of a drop.
 DROP_SOLVER = "rotating drop (solver.drop)"
-# Code a drop's results depend on beyond the bead's FIT_CODE_MODULES.
-_DROP_CODE = ("sdt_pipeline.drop.report",)
-_FITTED = ("fitted", "fitted_with_warnings")
 # Points of the model curve L/D(ω) in the report.
 _CURVE_POINTS = 200
 
 
-def is_drop(bead: BeadPlan) -> bool:
-    """Whether a planned folder is a liquid drop (its settings say ``kind = "drop"``)."""
-    return bead.experiment is not None and bead.experiment.kind == "drop"
+def check_drop_sample(
+    drop: SamplePlan, frames: pd.DataFrame, measurements: pd.DataFrame, options: AnalyzeOptions
+) -> Checked:
+    """The drop's settings checked against its images (the drop kind's ``checks``)."""
+    return Checked(tuple(check_issues(checks.check_drop(frames, measurements, drop.experiment))))
 
 
-def _drop_key(bead: BeadPlan, analyses: BeadAnalyses, options: AnalyzeOptions) -> str:
-    blob = f"{bead_key(bead, analyses, options)}:{code_fingerprint(_DROP_CODE)}:drop"
-    return hashlib.sha256(blob.encode()).hexdigest()[:CACHE_KEY_HEX]
-
-
-def finish_drop_cached(
-    bead: BeadPlan, analyses: BeadAnalyses, options: AnalyzeOptions, run: RunIdentity
-) -> BeadOutcome:
-    """:func:`finish_drop`, or its recorded outcome when nothing it depends on changed (the
-    record is written last and the older ones removed first, as a bead's)."""
-    try:
-        if bead.error is not None or bead.skip_reason is not None or analyses.write_error:
-            forget_bead_records(bead.out_dir)
-            return finish_drop(bead, analyses, options, run)
-        marker = bead_record_path(bead.out_dir, _drop_key(bead, analyses, options))
-        record = None if options.force else read_bead_record(bead.out_dir, marker)
-        if record is not None:
-            log.info("%s: results up to date, reused (%s)", bead.name, marker.name)
-            row, issue_dicts = record
-            issues = tuple(Issue.from_dict(d) for d in issue_dicts)
-            outputs.stamp_fit_json(bead.out_dir, run)
-            texts = tuple(i.text for i in issues)
-            return BeadOutcome(bead.name, row["status"], row["message"], row, texts, issues)
-        forget_bead_records(bead.out_dir)
-        outcome = finish_drop(bead, analyses, options, run)
-        if outcome.status in _FITTED:
-            write_bead_record(
-                bead.out_dir, marker, outcome.row, [i.to_dict() for i in outcome.issues]
-            )
-        return outcome
-    except OSError as exc:
-        return _failed(bead, outputs.os_error_message(exc))
-
-
-def finish_drop(
-    bead: BeadPlan, analyses: BeadAnalyses, options: AnalyzeOptions, run: RunIdentity
-) -> BeadOutcome:
-    """Aggregate per rpm, combine Γ, check, draw and write everything of one drop."""
-    if bead.skip_reason is not None:
-        return _failed(bead, bead.skip_reason, status="skipped")
-    issues = plan_issues(bead.problems, bead.unmatched)
-    if bead.error is not None or analyses.write_error is not None:
-        return _failed(bead, bead.error or analyses.write_error, issues)
-    issues += outputs.skipped_issues(analyses)
-    frames = outputs.write_frames(bead, analyses)
-    if frames is None:
-        return _failed(bead, "no recording could be analysed", issues)
-    measurements = aggregate_drop_recordings(frames, experiment=bead.experiment)
-    measurements = add_run_columns(measurements, frames, bead.recordings, bead.experiment)
-    issues += [Issue(t, sev, short, "run") for sev, t, short in run_notes(measurements, frames)]
-    measurements = outputs.write_measurements(bead, measurements)
-    written = ("frames.csv", "measurements.csv")
-    issues += check_issues(checks.check_drop(frames, measurements, bead.experiment))
-    if failures := [i.text for i in issues if i.severity == "failure"]:
-        return _failed(bead, "; ".join(failures), issues, measurements, frames, written=written)
-    try:
-        result = _fit(bead, measurements, wall_evidence(frames, bead.experiment))
-    except SDTError as exc:
-        return _failed(bead, str(exc), issues, measurements, frames, written=written)
-    issues += _speed_issues(measurements) + _result_issues(result)
+def fit_drop_sample(
+    drop: SamplePlan,
+    frames: pd.DataFrame,
+    measurements: pd.DataFrame,
+    checked: Checked,
+    options: AnalyzeOptions,
+) -> tuple[DropFitResult, list[Issue]]:
+    """The drop's Γ across speeds, the speeds' and the result's findings, the advice (the drop
+    kind's ``fit``)."""
+    result = _fit(drop, measurements, wall_evidence(frames, drop.experiment))
+    issues = _speed_issues(measurements) + _result_issues(result)
     if result.advice:  # informative: the numbers stand, a faster spin would do better
         short = "the edge sets Γ's error at small L/D: " + result.advice.split("; ", 1)[-1]
         issues.append(Issue(result.advice, "info", short, "advice"))
+    return result, issues
+
+
+def drop_overlays(
+    drop: SamplePlan,
+    frames: pd.DataFrame,
+    measurements: pd.DataFrame,
+    result: DropFitResult,
+    options: AnalyzeOptions,
+) -> tuple[pd.DataFrame, list[tuple[str, bytes]], list[str]]:
+    """The per-speed table with ``used``, the overlay figures and what could not be drawn (the
+    drop kind's ``overlays``)."""
     table = measurements.assign(used=result.points["used"].to_numpy(bool))
-    overlays, overlay_warnings = write_drop_overlays(bead, frames, table, options)
-    issues += [Issue(w, "info", w, "overlay") for w in overlay_warnings]
-    status = status_of(issues)
-    _write_fit_json(bead, result, frames, options, status, issues, run)
-    row = _row(bead, result, measurements, frames, status, [i.text for i in issues])
-    content = _report(bead, result, table, frames, overlays, status, issues)
-    pngs = bead_report.write_figures(bead.out_dir, lambda: drop_figures(content), options.figures)
-    atomic_write_text(bead.out_dir / "report.html", render_drop_html(content, pngs))
-    log.info(
-        "%s: %s: Gamma = %.5g ± %.2g mN/m (liquid drop)",
-        bead.name,
-        status,
-        result.Gamma_mN_m,
-        result.Gamma_err_mN_m,
-        extra={"bead_outcome": True},
-    )
-    texts = tuple(i.text for i in issues)
-    return BeadOutcome(bead.name, status, row["message"], row, texts, tuple(issues))
+    overlays, warnings = write_drop_overlays(drop, frames, table, options)
+    return table, overlays, warnings
 
 
-def _fit(bead: BeadPlan, measurements: pd.DataFrame, walls: WallEvidence | None) -> DropFitResult:
-    optics, sample = bead.experiment.optics, bead.experiment.sample
+def report_drop(drop: SamplePlan, done: Concluded) -> dict:
+    """Write the drop's ``fit.json``, report and figures; its summary row (the drop kind's
+    ``report``)."""
+    result, frames, issues = done.result, done.frames, done.issues
+    _write_fit_json(drop, result, frames, done.options, done.status, issues, done.run)
+    row = _row(drop, result, done.measurements, frames, done.status, done.texts)
+    content = _report(drop, result, done.table, frames, done.overlays, done.status, issues)
+    figures = done.options.figures
+    pngs = bead_report.write_figures(drop.out_dir, lambda: drop_figures(content), figures)
+    atomic_write_text(drop.out_dir / "report.html", render_drop_html(content, pngs))
+    return row
+
+
+def drop_headline(result: DropFitResult) -> str:
+    """The drop's result in a few words, for the log (the drop kind's ``headline``)."""
+    return f"Gamma = {result.Gamma_mN_m:.5g} ± {result.Gamma_err_mN_m:.2g} mN/m (liquid drop)"
+
+
+def _fit(drop: SamplePlan, measurements: pd.DataFrame, walls: WallEvidence | None) -> DropFitResult:
+    optics, sample = drop.experiment.optics, drop.experiment.sample
     return fit_drop(
         measurements,
         wall_ratio=math.nan if walls is None else walls.ratio,
@@ -171,8 +129,8 @@ def _fit(bead: BeadPlan, measurements: pd.DataFrame, walls: WallEvidence | None)
         refractive_index_err=optics.refractive_index_err,
         pixel_size_um=optics.pixel_size_um,
         pixel_size_err_um=optics.pixel_size_err_um,
-        rpm_rel_err=bead.experiment.instrument.rpm_rel_err,
-        source=str(bead.out_dir / "measurements.csv"),
+        rpm_rel_err=drop.experiment.instrument.rpm_rel_err,
+        source=str(drop.out_dir / "measurements.csv"),
     )
 
 
@@ -226,7 +184,7 @@ def _drop_radius_um(result: DropFitResult, measurements: pd.DataFrame) -> float:
 
 
 def _row(
-    bead: BeadPlan,
+    drop: SamplePlan,
     result: DropFitResult,
     measurements: pd.DataFrame,
     frames: pd.DataFrame,
@@ -237,7 +195,7 @@ def _row(
     row = dict.fromkeys(outputs.SUMMARY_COLUMNS, math.nan)
     row.pop("run_id", None)
     row.update(
-        bead=bead.name,
+        bead=drop.name,
         kind="drop",
         status=status,
         Gamma_mN_m=result.Gamma_mN_m,
@@ -251,9 +209,9 @@ def _row(
     return row
 
 
-def _inputs(bead: BeadPlan, frames: pd.DataFrame) -> dict:
-    settings = dataclasses.asdict(bead.experiment)
-    settings["sources"] = [str(p) for p in bead.experiment.sources]
+def _inputs(drop: SamplePlan, frames: pd.DataFrame) -> dict:
+    settings = dataclasses.asdict(drop.experiment)
+    settings["sources"] = [str(p) for p in drop.experiment.sources]
     times = {}
     for name, grp in frames.groupby("recording", sort=False):
         t = grp["time_s"].to_numpy(float)
@@ -264,10 +222,10 @@ def _inputs(bead: BeadPlan, frames: pd.DataFrame) -> dict:
             "equilibrated": bool(grp["equilibrated"].iloc[0]),
         }
     return {
-        "drop_dir": str(bead.bead_dir),
+        "drop_dir": str(drop.bead_dir),
         "recordings": [
             {"name": r.name, "path": str(r.path), "rpm": float(r.rpm), **times.get(r.name, {})}
-            for r in bead.recordings
+            for r in drop.recordings
         ],
         "experiment": settings,
         "frame_methods": _frame_methods(frames),
@@ -276,7 +234,7 @@ def _inputs(bead: BeadPlan, frames: pd.DataFrame) -> dict:
 
 
 def _write_fit_json(
-    bead: BeadPlan,
+    drop: SamplePlan,
     result: DropFitResult,
     frames: pd.DataFrame,
     options: AnalyzeOptions,
@@ -287,8 +245,8 @@ def _write_fit_json(
     document = {
         **result.to_dict(),
         "method": _method_label(frames),
-        "bead": bead.name,
-        "inputs": _inputs(bead, frames),
+        "bead": drop.name,
+        "inputs": _inputs(drop, frames),
         "settings": {"overlays": options.overlays},
         "version": __version__,
         "solver": {"model": DROP_SOLVER},
@@ -298,15 +256,15 @@ def _write_fit_json(
         "bead_warnings": [i.to_dict() for i in issues],
         "run": run.to_dict(),
     }
-    atomic_write_json(bead.out_dir / "fit.json", document)
+    atomic_write_json(drop.out_dir / "fit.json", document)
 
 
-def _curve(result: DropFitResult, measurements: pd.DataFrame, bead: BeadPlan) -> DropCurve | None:
+def _curve(result: DropFitResult, measurements: pd.DataFrame, drop: SamplePlan) -> DropCurve | None:
     """L/D(ω) of the rotating-drop model at the drop's Γ and median volume."""
     radius = _drop_radius_um(result, measurements)
     if not (math.isfinite(radius) and result.Gamma_N_m > 0):
         return None
-    model = DropModel(result.Gamma_N_m, bead.experiment.sample.delta_rho_kg_m3, 1e-6 * radius)
+    model = DropModel(result.Gamma_N_m, drop.experiment.sample.delta_rho_kg_m3, 1e-6 * radius)
     omega = measurements["omega_rad_s"].to_numpy(float)
     span = np.ptp(omega) if omega.size > 1 else 0.5 * omega.max()
     grid = np.linspace(
@@ -320,8 +278,10 @@ def _curve(result: DropFitResult, measurements: pd.DataFrame, bead: BeadPlan) ->
     return DropCurve(grid, ratio, label)
 
 
-def _details(bead: BeadPlan, result: DropFitResult, frames: pd.DataFrame) -> list[tuple[str, str]]:
-    optics, sample = bead.experiment.optics, bead.experiment.sample
+def _details(
+    drop: SamplePlan, result: DropFitResult, frames: pd.DataFrame
+) -> list[tuple[str, str]]:
+    optics, sample = drop.experiment.optics, drop.experiment.sample
     m = result.mean
     methods = ", ".join(f"{k}: {v} frames" for k, v in _frame_methods(frames).items())
     rho_err = f"± {sample.rho_err_kg_m3:g} each" if sample.rho_err_kg_m3 > 0 else "errors not given"
@@ -332,7 +292,7 @@ def _details(bead: BeadPlan, result: DropFitResult, frames: pd.DataFrame) -> lis
          f"(Birge scale {m.scale:.3g}), "
          f"systematic {significant(1e3 * result.Gamma_sys_err_N_m)} mN/m"),
         ("systematic parts", result.systematic_text()),
-        ("rpm accuracy", f"{100 * bead.experiment.instrument.rpm_rel_err:g} % ([instrument] "
+        ("rpm accuracy", f"{100 * drop.experiment.instrument.rpm_rel_err:g} % ([instrument] "
          "rpm_rel_err)"),
         ("χ²/dof", f"{m.chi2:.3g} / {m.dof} (p = {m.p_value:.2g})"),
         ("speeds used", f"{result.n_used} of {result.n_points}"),
@@ -342,13 +302,13 @@ def _details(bead: BeadPlan, result: DropFitResult, frames: pd.DataFrame) -> lis
         ("optics", f"pixel size {pixel}, refractive index {index}, "
          f"{optics.imaging}, axis {optics.axis}"),
         ("frame rate", f"{optics.fps:g} fps ([optics] fps)" if optics.fps else "from each video"),
-        ("settings", ", ".join(str(p) for p in bead.experiment.sources)),
+        ("settings", ", ".join(str(p) for p in drop.experiment.sources)),
         ("sdt-pipeline", __version__),
     ]  # fmt: skip
 
 
 def _report(
-    bead: BeadPlan,
+    drop: SamplePlan,
     result: DropFitResult,
     table: pd.DataFrame,
     frames: pd.DataFrame,
@@ -357,14 +317,14 @@ def _report(
     issues: Sequence[Issue],
 ) -> DropReport:
     return DropReport(
-        name=bead.name,
+        name=drop.name,
         status=status,
         status_notes=tuple(i.terminal for i in worth_changing(issues)),
         headline=(
             ("Γ", value_error(result.Gamma_mN_m, result.Gamma_err_mN_m, "mN/m")),
             ("speeds", f"{result.n_used} of {result.n_points} used"),
         ),
-        details=tuple(_details(bead, result, frames)),
+        details=tuple(_details(drop, result, frames)),
         warnings=tuple(i.text for i in issues if i.severity != "info"),
         notes=tuple(i.text for i in issues if i.severity == "info"),
         checks=tuple((c.name, c.status, c.text) for c in result.checks),
@@ -372,41 +332,31 @@ def _report(
         frames=frames,
         Gamma_mN_m=result.Gamma_mN_m,
         Gamma_stat_err_mN_m=1e3 * result.Gamma_stat_err_N_m,
-        curve=_curve(result, table, bead),
+        curve=_curve(result, table, drop),
         overlays=tuple(overlays),
         fit_text=result.report(),
     )
 
 
-def _failed(
-    bead: BeadPlan,
+def write_drop_failure_report(
+    drop: SamplePlan,
     message: str,
-    issues: Sequence[Issue] = (),
-    measurements: pd.DataFrame | None = None,
-    frames: pd.DataFrame | None = None,
-    *,
-    written: Sequence[str] = (),
-    status: str = "failed",
-) -> BeadOutcome:
-    """A drop that failed (or had nothing to analyse): its report says why; none of an earlier
-    run's results stay but the tables this run ``written``."""
-    log.info("%s: %s: %s", bead.name, status, message, extra={"bead_outcome": True})
-    texts = tuple(i.text for i in issues)
-    row = outputs.failed_row(bead.name, message, texts, status=status, kind="drop")
-    try:
-        outputs.remove_stale_results(bead.out_dir, keep=written)
-        page = render_drop_html(
-            DropReport(
-                name=bead.name,
-                status=status,
-                headline=(("error" if status == "failed" else "skipped", message),),
-                warnings=tuple(i.text for i in issues if i.severity != "info"),
-                notes=tuple(i.text for i in issues if i.severity == "info"),
-                measurements=measurements,
-                frames=frames,
-            )
+    issues: Sequence[Issue],
+    measurements: pd.DataFrame | None,
+    frames: pd.DataFrame | None,
+    status: str,
+) -> None:
+    """The report of a drop that failed or had nothing to analyse: why, its warnings, what was
+    measured (the drop kind's ``failure_report``)."""
+    page = render_drop_html(
+        DropReport(
+            name=drop.name,
+            status=status,
+            headline=(("error" if status == "failed" else "skipped", message),),
+            warnings=tuple(i.text for i in issues if i.severity != "info"),
+            notes=tuple(i.text for i in issues if i.severity == "info"),
+            measurements=measurements,
+            frames=frames,
         )
-        atomic_write_text(bead.out_dir / "report.html", page)
-    except OSError as exc:  # the message already says why the drop failed
-        log.debug("%s: report not written: %s", bead.name, exc)
-    return BeadOutcome(bead.name, status, message, row, texts, tuple(issues))
+    )
+    atomic_write_text(drop.out_dir / "report.html", page)

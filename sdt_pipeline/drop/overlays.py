@@ -15,7 +15,7 @@ from sdt_pipeline.errors import RecordingError
 from sdt_pipeline.measure.frame import frame_wall_options
 from sdt_pipeline.overlay import render_overlay_png
 from sdt_pipeline.pipeline.overlay_files import write_overlay_pngs
-from sdt_pipeline.pipeline.plan import AnalyzeOptions, BeadPlan
+from sdt_pipeline.pipeline.plan import AnalyzeOptions, SamplePlan
 from sdt_pipeline.recordings import Recording, read_frame
 
 __all__ = ["representative_drop_frame", "write_drop_overlays"]
@@ -45,7 +45,7 @@ def _closed(points_rc: np.ndarray) -> np.ndarray | None:
     return np.vstack([points_rc[order], points_rc[order][:1]])
 
 
-def _overlay_png(bead: BeadPlan, recording: Recording, frames: pd.DataFrame) -> bytes:
+def _overlay_png(bead: SamplePlan, recording: Recording, frames: pd.DataFrame) -> bytes:
     """One recording's overlay; RecordingError when it cannot be drawn."""
     experiment = bead.experiment
     optics = experiment.optics
@@ -79,7 +79,7 @@ def _overlay_png(bead: BeadPlan, recording: Recording, frames: pd.DataFrame) -> 
     )
 
 
-def _chosen(bead: BeadPlan, measurements: pd.DataFrame, options: AnalyzeOptions):
+def _chosen(bead: SamplePlan, measurements: pd.DataFrame, options: AnalyzeOptions):
     """The recordings to overlay: all measured, the most deformed one used, or none."""
     measured = {str(r) for r in measurements["recording"]}
     chosen = [r for r in bead.recordings if r.name in measured]
@@ -94,7 +94,7 @@ def _chosen(bead: BeadPlan, measurements: pd.DataFrame, options: AnalyzeOptions)
 
 
 def write_drop_overlays(
-    bead: BeadPlan, frames: pd.DataFrame, measurements: pd.DataFrame, options: AnalyzeOptions
+    bead: SamplePlan, frames: pd.DataFrame, measurements: pd.DataFrame, options: AnalyzeOptions
 ) -> tuple[list[tuple[str, bytes]], list[str]]:
     """Draw and write ``overlays/<recording>.png``; remove the overlays of earlier runs.
 

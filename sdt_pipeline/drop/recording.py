@@ -71,9 +71,11 @@ __all__ = [
     "Plateau",
     "RecordingTiming",
     "drop_frame_rows",
+    "drop_recording_rows",
     "find_plateau",
     "finish_drop_recording",
     "finish_drop_rows",
+    "lost_drop_frame_row",
     "measure_drop_recording",
     "recording_timing",
 ]
@@ -354,6 +356,21 @@ def drop_frame_rows(
         yield {**ident, "read_error": "", **row}
 
 
+def drop_recording_rows(
+    frames: Iterable[FrameRead], recording: Recording, experiment: Experiment, walls
+) -> Iterator[dict]:
+    """A drop's rows of ``frames`` (the drop kind's ``frame_rows``: :mod:`sdt_pipeline.kinds`)."""
+    return drop_frame_rows(
+        frames, experiment=experiment, rpm=recording.rpm, name=recording.name, walls=walls
+    )
+
+
+def lost_drop_frame_row(ident: dict, frame: int, reason: str) -> dict:
+    """The row of a drop's frame a truncated video lost, as a one-pass read makes it."""
+    lost = {"usable": False, "missing": True, "flags": "missing", "read_error": reason}
+    return {**ident, "frame": frame, **lost}
+
+
 def finish_drop_rows(
     rows: list[dict], *, experiment: Experiment, timing: RecordingTiming | None = None
 ) -> pd.DataFrame:
@@ -394,17 +411,20 @@ def frame_usable(df: pd.DataFrame) -> np.ndarray:
 
 
 def finish_drop_recording(
-    rows: list[dict], recording: Recording, experiment: Experiment
+    rows: Iterable[dict], recording: Recording, experiment: Experiment, error: str | None = None
 ) -> pd.DataFrame:
     """A drop recording's frame table from its rows (:func:`drop_frame_rows`, in one pass or
-    in spans).
+    in spans); ``error`` why reading the recording stopped (None: it did not).
 
     Raises
     ------
     RecordingError
-        No frames, or no frame in which the drop could be measured (the message names the file
-        and the commonest reason).
+        The recording could not be read (``error``), it has no frames, or no frame in which
+        the drop could be measured (the message names the file and the commonest reason).
     """
+    if error is not None:  # a drop's Γ(t) needs the whole recording: it is skipped
+        raise RecordingError(error)
+    rows = list(rows)
     df = finish_drop_rows(
         rows, experiment=experiment, timing=recording_timing(recording, experiment)
     )

@@ -11,8 +11,9 @@ then cut into spans (:func:`split_spans`) measured in any order or at once
 a truncated video lost accounted for as a one-pass read accounts for them. A recording that
 cannot be read in ranges is measured whole by :func:`measure_head`.
 
-This module imports no pandas and no scipy (a liquid drop's analysis does, when asked for):
-process-pool workers that run it start quickly.
+This module imports no pandas and no scipy (a liquid drop's analysis does, when asked for:
+each kind's frame steps are looked up in :data:`sdt_pipeline.kinds.KINDS`): process-pool
+workers that run it start quickly.
 Its functions take and return plain, picklable data.
 """
 
@@ -30,6 +31,7 @@ import numpy as np
 from sdt_pipeline.config import Experiment, FrameSkip, Optics
 from sdt_pipeline.errors import SDTError
 from sdt_pipeline.image import WallAxis
+from sdt_pipeline.kinds import kind_of
 from sdt_pipeline.measure.frame import (
     WALL_SEARCH_FRAMES,
     blank_frame_row,
@@ -48,8 +50,10 @@ __all__ = [
     "MIN_SPAN_FRAMES",
     "Span",
     "SpanRows",
+    "bead_frame_rows",
     "frame_row",
     "head_axis",
+    "lost_bead_frame_row",
     "measure_frame_rows",
     "measure_head",
     "measure_span",
@@ -191,18 +195,10 @@ def measure_frame_rows(
         yield row
 
 
-def recording_rows(
+def bead_frame_rows(
     frames: Iterable[FrameRead], recording: Recording, experiment: Experiment, walls
 ) -> Iterator[dict]:
-    """The rows of ``frames`` (lazily, in order): a bead's, or a liquid drop's
-    (``experiment.kind``), ``walls`` the capillary axis for the frames after the head."""
-    if experiment.kind == "drop":
-        # imported here: the drop analysis needs scipy, which bead workers never load
-        from sdt_pipeline.drop.recording import drop_frame_rows
-
-        return drop_frame_rows(
-            frames, experiment=experiment, rpm=recording.rpm, name=recording.name, walls=walls
-        )
+    """A bead's rows of ``frames`` (the bead kind's ``frame_rows``: :mod:`sdt_pipeline.kinds`)."""
     return measure_frame_rows(
         frames,
         optics=experiment.optics,
@@ -212,6 +208,16 @@ def recording_rows(
         skip_frames=experiment.skip_frames,
         walls=walls,
     )
+
+
+def recording_rows(
+    frames: Iterable[FrameRead], recording: Recording, experiment: Experiment, walls
+) -> Iterator[dict]:
+    """The rows of ``frames`` (lazily, in order) as the sample's kind measures them
+    (``experiment.kind``: :data:`sdt_pipeline.kinds.KINDS`), ``walls`` the capillary axis for
+    the frames after the head. A kind's frame modules are imported when first used: a bead's
+    worker never loads a drop's (scipy)."""
+    return kind_of(experiment.kind).frame_rows(frames, recording, experiment, walls)
 
 
 def _captured(measure, *args) -> SpanRows:
@@ -351,13 +357,13 @@ def split_spans(ranges: FrameRanges, start: int, n_spans: int) -> list[tuple[int
 
 
 def merge_spans(
-    head: SpanRows, spans: Sequence[tuple[Span, SpanRows]], *, drop: bool = False
+    head: SpanRows, spans: Sequence[tuple[Span, SpanRows]], experiment: Experiment
 ) -> list[dict]:
     """The rows of a recording from its head and its spans (in order), as one pass gives them.
 
     Where a video stops decoding before the end of a span (truncated or damaged), a one-pass
     read stops there and counts every later frame its header announced as ``missing``: the
-    rows from that frame on are such lost-frame rows (a liquid drop's with ``drop``).
+    rows from that frame on are such lost-frame rows (as the sample's kind makes them).
     """
     rows = list(head.rows)
     end = head.end
@@ -369,18 +375,15 @@ def merge_spans(
             break  # decoding stopped here
     first = head.rows[0]
     ident = {k: first[k] for k in ("recording", "rpm", "omega_rad_s")}
+    lost_row = kind_of(experiment.kind).lost_frame_row
     for i in range(end, announced):
         reason = truncated_reason(head.ranges.path, decoded=end, announced=announced, frame=i)
-        rows.append(_missing_row(ident, i, reason, drop=drop))
+        rows.append(lost_row(ident, i, reason))
     return rows
 
 
-def _missing_row(ident: dict, frame: int, reason: str, *, drop: bool) -> dict:
-    """The row of a frame a truncated video lost, as a bead's or a drop's one-pass read makes
-    it."""
-    if drop:
-        lost = {"usable": False, "missing": True, "flags": "missing", "read_error": reason}
-        return {**ident, "frame": frame, **lost}
+def lost_bead_frame_row(ident: dict, frame: int, reason: str) -> dict:
+    """The row of a bead's frame a truncated video lost, as a one-pass read makes it."""
     row = blank_frame_row("missing")
     row["read_error"] = reason
     row.update(ident, frame=frame)

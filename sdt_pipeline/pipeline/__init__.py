@@ -12,7 +12,9 @@ One concern per module:
 - :mod:`~sdt_pipeline.pipeline.cache`: hashes of recordings, settings and code; cache files;
 - :mod:`~sdt_pipeline.pipeline.code_graph`: the import graph (what a stage's code is);
 - :mod:`~sdt_pipeline.pipeline.execute`: the process pool and the run (:func:`run_plan`);
-- :mod:`~sdt_pipeline.pipeline.bead`: one bead from its frame tables to its results;
+- :mod:`~sdt_pipeline.pipeline.sample`: one sample from its frame tables to its results (the
+  steps every kind shares; each kind's own are its entry of :data:`sdt_pipeline.kinds.KINDS`);
+- :mod:`~sdt_pipeline.pipeline.bead`: the bead kind's checks, fit, overlays and report;
 - :mod:`~sdt_pipeline.pipeline.status`: what a result is worth (statuses, warning severities);
 - :mod:`~sdt_pipeline.pipeline.run`: the output folder's lock, the run's identity, the mark of
   an unfinished run;
@@ -52,7 +54,6 @@ from sdt_pipeline import __version__
 from sdt_pipeline.fit import METHODS
 from sdt_pipeline.flags import EXCLUDED_FLAGS, INFORMATIVE_FLAGS
 from sdt_pipeline.overlay import OverlayData, overlay_contours
-from sdt_pipeline.pipeline.bead import BeadOutcome
 from sdt_pipeline.pipeline.cache import (
     CACHE_DIR_NAME,
     CACHE_KEY_HEX,
@@ -68,8 +69,8 @@ from sdt_pipeline.pipeline.plan import (
     DEFAULT_OUT_NAME,
     OVERLAY_MODES,
     AnalyzeOptions,
-    BeadPlan,
     RunPlan,
+    SamplePlan,
     plan_run,
 )
 from sdt_pipeline.pipeline.run import (
@@ -79,6 +80,7 @@ from sdt_pipeline.pipeline.run import (
     RunIdentity,
     lock_output,
 )
+from sdt_pipeline.pipeline.sample import SampleOutcome
 from sdt_pipeline.pipeline.session import analyze_folder, options_from_keywords
 from sdt_pipeline.pipeline.status import NEUTRAL_FLAGS, STATUSES, Issue
 
@@ -98,8 +100,6 @@ __all__ = [
     "STATUSES",
     "SUMMARY_COLUMNS",
     "AnalyzeOptions",
-    "BeadOutcome",
-    "BeadPlan",
     "Issue",
     "OutputLockedError",
     "OverlayData",
@@ -107,6 +107,8 @@ __all__ = [
     "RunIdentity",
     "RunPlan",
     "RunResult",
+    "SampleOutcome",
+    "SamplePlan",
     "__version__",
     "analyze_folder",
     "cache_path",

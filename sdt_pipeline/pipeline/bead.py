@@ -1,17 +1,14 @@
-"""One bead, from its cached frame tables to its results: aggregate, choose the speeds to fit,
-check the settings against the images, fit G0 and Γ, write every file; or reuse the results of
-an earlier run when nothing they depend on changed (:func:`finish_bead_cached`).
-
-A bead's status and warnings follow :mod:`sdt_pipeline.pipeline.status`. Any error reading or
-writing one bead's files (permissions, a full disk) fails that bead, not the run.
+"""The bead kind's finish steps (:data:`sdt_pipeline.kinds.KINDS`): choose the speeds to fit,
+check the settings against the images, fit G0 and Γ, draw the overlays, write ``fit.json`` and
+the report. The steps every kind shares (the tables, the record, the status) are
+:mod:`sdt_pipeline.pipeline.sample`'s.
 """
 
 from __future__ import annotations
 
 import logging
-import warnings as pywarnings
 from collections.abc import Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 import pandas as pd
@@ -19,203 +16,40 @@ import pandas as pd
 from sdt_pipeline import checks
 from sdt_pipeline.errors import SDTError
 from sdt_pipeline.fit import DEFAULT_METHOD, METHODS, FitResult, fit_measurements
-from sdt_pipeline.measure import ASPECT_RATIO_REL_ACCURACY, BeadR0, aggregate_recordings, bead_R0
-from sdt_pipeline.measure.run_segments import add_run_columns, run_notes
+from sdt_pipeline.measure import ASPECT_RATIO_REL_ACCURACY, BeadR0, bead_R0
 from sdt_pipeline.pipeline import bead_report, contour, outputs, overlay_files
-from sdt_pipeline.pipeline.cache import (
-    BeadAnalyses,
-    bead_key,
-    bead_record_path,
-    forget_bead_records,
-    read_bead_record,
-    write_bead_record,
-)
-from sdt_pipeline.pipeline.plan import AnalyzeOptions, BeadPlan, bead_law_options
-from sdt_pipeline.pipeline.run import RunIdentity
+from sdt_pipeline.pipeline.plan import AnalyzeOptions, SamplePlan, bead_law_options
+from sdt_pipeline.pipeline.sample import Checked, Concluded
 from sdt_pipeline.pipeline.status import (
     LEFT_OUT,
     Issue,
     check_issues,
     fit_issues,
-    plan_issues,
     speed_issues,
-    status_of,
-    worth_changing,
 )
 from sdt_pipeline.speed_check import check_speeds
-from solver import SolverConvergenceError
 
 __all__ = [
-    "BeadOutcome",
-    "finish_bead",
-    "finish_bead_cached",
+    "bead_headline",
+    "bead_overlays",
+    "check_bead",
+    "fit_bead",
+    "report_bead",
     "speeds_to_fit",
-    "unexpected_failure",
+    "write_bead_failure_report",
 ]
 
 log = logging.getLogger(__name__)
-# The fitted statuses (a bead record is kept for them).
-FITTED = ("fitted", "fitted_with_warnings")
 
 
 @dataclass(frozen=True)
-class BeadOutcome:
-    """The result of one bead: ``status`` is one of :data:`~sdt_pipeline.pipeline.status.STATUSES`.
+class _BeadChecked:
+    """What a bead's fit and report take from its checks: the speeds to fit, the radius and
+    where it comes from."""
 
-    ``row`` is its summary row (``SUMMARY_COLUMNS`` but ``run_id``), ``warnings`` the texts the
-    report lists, ``issues`` the same with their severity, ``library_warnings`` the Python
-    warnings raised while fitting and drawing (for the run's log, not stored).
-    """
-
-    name: str
-    status: str
-    message: str
-    row: dict = field(default_factory=dict)
-    warnings: tuple[str, ...] = ()
-    issues: tuple[Issue, ...] = ()
-    library_warnings: tuple[str, ...] = ()
-
-    @property
-    def worth_changing(self) -> tuple[Issue, ...]:
-        """The issues that change what the numbers are worth."""
-        return tuple(worth_changing(self.issues))
-
-    @property
-    def recordings_skipped(self) -> int:
-        """How many of the bead's recordings were skipped (unreadable, no rpm...)."""
-        return sum(i.kind == "recording_skipped" for i in self.issues)
-
-    @property
-    def unmatched_entries(self) -> tuple[str, ...]:
-        """The bead's settings entries that match no recording, in a few words each."""
-        return tuple(i.terminal for i in self.issues if i.kind == "setting_unmatched")
-
-
-def finish_bead_cached(
-    bead: BeadPlan, analyses: BeadAnalyses, options: AnalyzeOptions, run: RunIdentity
-) -> BeadOutcome:
-    """:func:`finish_bead`, or its recorded outcome when nothing it depends on changed.
-
-    A fitted bead's outcome is recorded last (``.cache/bead.<key>.json``), after all its files,
-    and every older record is removed before the first of them is written: if a run is
-    interrupted in between, or the bead fails, the next run redoes the bead. An ``OSError`` on
-    the bead's files fails the bead with one line naming the file.
-    """
-    try:
-        if bead.error is not None or analyses.write_error is not None:
-            forget_bead_records(bead.out_dir)
-            return finish_bead(bead, analyses, options, run)
-        marker = bead_record_path(bead.out_dir, bead_key(bead, analyses, options))
-        record = None if options.force else read_bead_record(bead.out_dir, marker)
-        if record is not None:
-            log.info("%s: results up to date, fit reused (%s)", bead.name, marker.name)
-            return _reused(bead, record, run)
-        forget_bead_records(bead.out_dir)
-        outcome = finish_bead(bead, analyses, options, run)
-        if outcome.status in FITTED:
-            issues = [i.to_dict() for i in outcome.issues]
-            write_bead_record(bead.out_dir, marker, outcome.row, issues)
-        return outcome
-    except OSError as exc:
-        return _failed(bead, outputs.os_error_message(exc))
-
-
-def _reused(bead: BeadPlan, record: tuple[dict, tuple[dict, ...]], run: RunIdentity) -> BeadOutcome:
-    """The recorded outcome of a bead, its ``fit.json`` stamped with this run."""
-    row, issue_dicts = record
-    issues = tuple(Issue.from_dict(d) for d in issue_dicts)
-    outputs.stamp_fit_json(bead.out_dir, run)
-    return BeadOutcome(
-        bead.name, row["status"], row["message"], row, tuple(i.text for i in issues), issues
-    )
-
-
-def finish_bead(
-    bead: BeadPlan, analyses: BeadAnalyses, options: AnalyzeOptions, run: RunIdentity
-) -> BeadOutcome:
-    """Aggregate, check, fit, draw and write everything of one bead."""
-    if bead.skip_reason is not None:
-        return _skipped(bead, bead.skip_reason)
-    if bead.error is not None:
-        return _failed(bead, bead.error, _plan_issues(bead))
-    if analyses.write_error is not None:
-        return _failed(bead, analyses.write_error, _plan_issues(bead))
-    issues = _plan_issues(bead) + outputs.skipped_issues(analyses)
-    frames = outputs.write_frames(bead, analyses)
-    if frames is None:
-        return _failed(bead, "no recording could be analysed", issues)
-    try:
-        measurements = aggregate_recordings(frames, experiment=bead.experiment)
-    except SDTError as exc:
-        return _failed(bead, str(exc), issues, written=("frames.csv",))
-    measurements = add_run_columns(measurements, frames, bead.recordings, bead.experiment)
-    issues += [Issue(t, sev, short, "run") for sev, t, short in run_notes(measurements, frames)]
-    measurements = outputs.write_measurements(bead, measurements)
-    with pywarnings.catch_warnings(record=True) as caught:
-        outcome = _fit_and_report(bead, frames, measurements, issues, options, run)
-    library = tuple(f"{bead.name}: {w.category.__name__}: {w.message}" for w in caught)
-    return outcome if not library else _with_library_warnings(outcome, library)
-
-
-def _with_library_warnings(outcome: BeadOutcome, library: tuple[str, ...]) -> BeadOutcome:
-    return BeadOutcome(
-        outcome.name,
-        outcome.status,
-        outcome.message,
-        outcome.row,
-        outcome.warnings,
-        outcome.issues,
-        library,
-    )
-
-
-def _plan_issues(bead: BeadPlan) -> list[Issue]:
-    """The recordings left out while listing them (no rpm...)."""
-    return plan_issues(bead.problems, bead.unmatched)
-
-
-def unexpected_failure(bead: BeadPlan, exc: Exception) -> BeadOutcome:
-    """A sample (bead or drop) whose finish raised what no check foresaw (a bug): it fails,
-    saying so, with the traceback in the run's log; the other samples go on."""
-    log.debug("%s: unexpected error", bead.name, exc_info=exc)
-    message = (
-        f"unexpected error ({type(exc).__name__}: {exc}); the traceback is in the run's log: "
-        "please report it"
-    )
-    return _failed(bead, message)
-
-
-def _failed(
-    bead: BeadPlan,
-    message: str,
-    issues: Sequence[Issue] = (),
-    measurements: pd.DataFrame | None = None,
-    *,
-    written: Sequence[str] = (),
-) -> BeadOutcome:
-    """A bead's failure: its failure report, and none of its earlier runs' results but the
-    tables this run ``written`` (so that its folder does not mix runs)."""
-    log.info("%s: failed: %s", bead.name, message, extra={"bead_outcome": True})
-    texts = tuple(i.text for i in issues)
-    row = outputs.failed_row(bead.name, message, texts, kind=bead.kind)
-    try:
-        outputs.remove_stale_results(bead.out_dir, keep=written)
-        bead_report.write_failure_report(bead, message, issues, measurements)
-    except OSError as exc:  # the message already says why the bead failed
-        log.debug("%s: failure report not written: %s", bead.name, exc)
-    return BeadOutcome(bead.name, "failed", message, row, texts, tuple(issues))
-
-
-def _skipped(bead: BeadPlan, reason: str) -> BeadOutcome:
-    """A bead with nothing to analyse: its report says why."""
-    log.info("%s: skipped: %s", bead.name, reason, extra={"bead_outcome": True})
-    row = outputs.failed_row(bead.name, reason, (), status="skipped", kind=bead.kind)
-    try:
-        outputs.remove_stale_results(bead.out_dir, keep=())
-        bead_report.write_failure_report(bead, reason, (), None, status="skipped")
-    except OSError as exc:
-        log.debug("%s: report not written: %s", bead.name, exc)
-    return BeadOutcome(bead.name, "skipped", reason, row)
+    to_fit: pd.DataFrame
+    r0: BeadR0
+    R0_source: str
 
 
 def speeds_to_fit(measurements: pd.DataFrame) -> tuple[pd.DataFrame, list[Issue]]:
@@ -236,7 +70,7 @@ def speeds_to_fit(measurements: pd.DataFrame) -> tuple[pd.DataFrame, list[Issue]
     return measurements[keep].reset_index(drop=True), issues
 
 
-def _bead_radius(bead: BeadPlan, measurements: pd.DataFrame) -> tuple[BeadR0, str]:
+def _bead_radius(bead: SamplePlan, measurements: pd.DataFrame) -> tuple[BeadR0, str]:
     """The bead's R0 for the fit and a phrase saying where the radius comes from."""
     r0 = bead_R0(measurements, experiment=bead.experiment)
     source = {
@@ -247,7 +81,7 @@ def _bead_radius(bead: BeadPlan, measurements: pd.DataFrame) -> tuple[BeadR0, st
 
 
 def _check_settings(
-    bead: BeadPlan, frames: pd.DataFrame, measurements: pd.DataFrame, r0: BeadR0
+    bead: SamplePlan, frames: pd.DataFrame, measurements: pd.DataFrame, r0: BeadR0
 ) -> list[Issue]:
     """The checks of the settings against the images (:mod:`sdt_pipeline.checks`), and the
     frames each recording lost (information, said once on the terminal)."""
@@ -283,7 +117,7 @@ def _too_few_speeds(
 
 
 def _fit(
-    bead: BeadPlan,
+    bead: SamplePlan,
     to_fit: pd.DataFrame,
     r0: BeadR0,
     options: AnalyzeOptions,
@@ -320,78 +154,108 @@ def _fit(
     return result
 
 
-def _fit_and_report(
-    bead: BeadPlan,
-    frames: pd.DataFrame,
-    measurements: pd.DataFrame,
-    issues: list[Issue],
-    options: AnalyzeOptions,
-    run: RunIdentity,
-) -> BeadOutcome:
-    """Check, fit G0 and Gamma, then write the overlays, fit.json and report.html of a bead."""
-    to_fit, speed_warnings = speeds_to_fit(measurements)
-    issues = [*issues, *speed_warnings]
-    tables = ("frames.csv", "measurements.csv")
+def check_bead(
+    bead: SamplePlan, frames: pd.DataFrame, measurements: pd.DataFrame, options: AnalyzeOptions
+) -> Checked:
+    """The speeds to fit, the bead's radius and the settings checked against the images; why
+    the bead cannot be fitted with the speeds left (the bead kind's ``checks``)."""
+    to_fit, issues = speeds_to_fit(measurements)
     try:
         r0, R0_source = _bead_radius(bead, measurements)
         issues += _check_settings(bead, frames, measurements, r0)
-        failures = [i.text for i in issues if i.severity == "failure"]
-        if not failures and (
-            too_few := _too_few_speeds(to_fit, measurements, issues, options.method)
-        ):
-            failures = [too_few]
-        if failures:
-            return _failed(bead, "; ".join(failures), issues, measurements, written=tables)
-        # the frame table only for the contour method (other fits take none)
-        outlines = (frames,) if options.method == "contour" else ()
-        result = _fit(bead, to_fit, r0, options, *outlines)
-    except (SDTError, SolverConvergenceError) as exc:
-        return _failed(bead, str(exc), issues, measurements, written=tables)
-    issues += fit_issues(result)
-    issues += check_issues(check_speeds(result, to_fit, bead.experiment))
-    info = outputs.solver_info(result, options)
+    except SDTError as exc:
+        return Checked(tuple(issues), str(exc))
+    too_few = _too_few_speeds(to_fit, measurements, issues, options.method)
+    return Checked(tuple(issues), too_few, _BeadChecked(to_fit, r0, R0_source))
+
+
+def fit_bead(
+    bead: SamplePlan,
+    frames: pd.DataFrame,
+    measurements: pd.DataFrame,
+    checked: Checked,
+    options: AnalyzeOptions,
+) -> tuple[FitResult, list[Issue]]:
+    """G0 and Γ of the bead, and the fit's and the speeds' findings (the bead kind's
+    ``fit``)."""
+    state = checked.state
+    # the frame table only for the contour method (other fits take none)
+    outlines = (frames,) if options.method == "contour" else ()
+    result = _fit(bead, state.to_fit, state.r0, options, *outlines)
+    issues = fit_issues(result)
+    issues += check_issues(check_speeds(result, state.to_fit, bead.experiment))
+    return result, issues
+
+
+def bead_overlays(
+    bead: SamplePlan,
+    frames: pd.DataFrame,
+    measurements: pd.DataFrame,
+    result: FitResult,
+    options: AnalyzeOptions,
+) -> tuple[pd.DataFrame, list[tuple[str, bytes]], list[str]]:
+    """The per-speed table with ``used_in_fit``, the overlay figures and what could not be
+    drawn (the bead kind's ``overlays``)."""
     table = measurements.copy()
     table["used_in_fit"] = outputs.used_in_fit(measurements, result)
-    overlays, overlay_warnings = overlay_files.write_overlays(bead, frames, table, result, options)
-    issues += [Issue(w, "info", w, "overlay") for w in overlay_warnings]
-    status = status_of(issues)
-    texts = [i.text for i in issues]
+    overlays, warnings = overlay_files.write_overlays(bead, frames, table, result, options)
+    return table, overlays, warnings
+
+
+def report_bead(bead: SamplePlan, done: Concluded) -> dict:
+    """Write the bead's ``fit.json`` and ``report.html``; its summary row (the bead kind's
+    ``report``)."""
+    result, state, options = done.result, done.checked.state, done.options
+    info = outputs.solver_info(result, options)
     fit_texts = set(result.warnings)
-    bead_texts = [t for t in texts if t not in fit_texts]
+    bead_texts = [t for t in done.texts if t not in fit_texts]
     outputs.write_fit_json(
         bead,
         result,
-        r0,
-        R0_source,
+        state.r0,
+        state.R0_source,
         bead_texts,
         options,
         info,
-        status=status,
-        issues=issues,
-        run=run,
+        status=done.status,
+        issues=done.issues,
+        run=done.run,
     )
-    row = outputs.fitted_row(bead.name, result, r0.R0_um, info, texts, status=status)
+    row = outputs.fitted_row(
+        bead.name, result, state.r0.R0_um, info, done.texts, status=done.status
+    )
     bead_report.write_report(
         bead,
-        table,
+        done.table,
         result,
-        overlays,
-        issues,
-        r0,
-        R0_source,
+        done.overlays,
+        done.issues,
+        state.r0,
+        state.R0_source,
         info,
         options,
-        status=status,
-        frames=frames,
+        status=done.status,
+        frames=done.frames,
     )
-    log.info(
-        "%s: %s: G0 = %.4g ± %.2g Pa, Gamma = %.4g ± %.2g mN/m",
-        bead.name,
-        status,
-        result.G0_Pa,
-        result.G0_err_Pa,
-        result.Gamma_mN_m,
-        result.Gamma_err_mN_m,
-        extra={"bead_outcome": True},
+    return row
+
+
+def bead_headline(result: FitResult) -> str:
+    """The bead's result in a few words, for the log (the bead kind's ``headline``)."""
+    return (
+        f"G0 = {result.G0_Pa:.4g} ± {result.G0_err_Pa:.2g} Pa, "
+        f"Gamma = {result.Gamma_mN_m:.4g} ± {result.Gamma_err_mN_m:.2g} mN/m"
     )
-    return BeadOutcome(bead.name, status, row["message"], row, tuple(texts), tuple(issues))
+
+
+def write_bead_failure_report(
+    bead: SamplePlan,
+    message: str,
+    issues: Sequence[Issue],
+    measurements: pd.DataFrame | None,
+    frames: pd.DataFrame | None,
+    status: str,
+) -> None:
+    """The report of a bead that failed or was skipped (the bead kind's ``failure_report``;
+    a bead's failure page shows its speeds, not its frames)."""
+    bead_report.write_failure_report(bead, message, issues, measurements, status=status)

@@ -20,7 +20,7 @@ from sdt_pipeline.fit import FitResult
 from sdt_pipeline.io import atomic_write_text
 from sdt_pipeline.measure import BeadR0
 from sdt_pipeline.pipeline.outputs import solver_label
-from sdt_pipeline.pipeline.plan import AnalyzeOptions, BeadPlan
+from sdt_pipeline.pipeline.plan import AnalyzeOptions, SamplePlan
 from sdt_pipeline.pipeline.status import Issue, worth_changing
 from sdt_pipeline.report_contour import contour_text
 from sdt_pipeline.report_plots import LawCurve, ModelCurves
@@ -109,7 +109,7 @@ def write_figures(
 
 
 def write_report(
-    bead: BeadPlan,
+    bead: SamplePlan,
     measurements: pd.DataFrame,
     result: FitResult,
     overlays: Sequence[tuple[str, bytes]],
@@ -151,7 +151,7 @@ def write_report(
 
 
 def write_failure_report(
-    bead: BeadPlan,
+    bead: SamplePlan,
     message: str,
     issues: Sequence[Issue],
     measurements: pd.DataFrame | None,

@@ -4,7 +4,7 @@ Two kinds of entries live in ``<out>/<bead>/.cache/``:
 
 - ``<recording>.<key>.csv``: a recording's frame table, keyed by :func:`recording_cache_key`
   (the recording's content, the analysis settings, the version, the frame-analysis code);
-- ``bead.<key>.json``: a fitted bead's summary row and file list, keyed by :func:`bead_key`
+- ``bead.<key>.json``: a fitted bead's summary row and file list, keyed by :func:`sample_key`
   (its recordings' keys, the options, the model table, the fit and report code). It is
   written last, so a bead interrupted before is redone.
 """
@@ -24,8 +24,9 @@ import solver
 from sdt_pipeline import __version__
 from sdt_pipeline.config import Experiment
 from sdt_pipeline.io import atomic_write_json
+from sdt_pipeline.kinds import finish_modules, frame_modules
 from sdt_pipeline.pipeline.code_graph import reached_modules
-from sdt_pipeline.pipeline.plan import AnalyzeOptions, BeadPlan, bead_law_options
+from sdt_pipeline.pipeline.plan import AnalyzeOptions, SamplePlan, bead_law_options
 from sdt_pipeline.recordings import Recording
 from solver.law_grids import LAW_GRIDS
 
@@ -34,12 +35,12 @@ __all__ = [
     "CACHE_KEY_HEX",
     "FIT_CODE_MODULES",
     "FRAME_CODE_MODULES",
-    "BeadAnalyses",
-    "bead_key",
+    "SampleAnalyses",
     "cache_path",
     "code_fingerprint",
     "frame_settings_key",
     "recording_cache_key",
+    "sample_key",
 ]
 
 CACHE_DIR_NAME = ".cache"
@@ -55,19 +56,13 @@ CACHE_KEY_HEX = 20
 # lazy imports inside functions included), so that editing any of it (even without a version
 # bump, as in a development checkout) invalidates the cache. A package named here stands for
 # all its modules; a name that does not exist is hashed as absent (a test checks they exist).
-# The frame stage: what a worker runs to measure a recording (a bead's, a liquid drop's) and
-# to finish its table; a drop's per-frame Young-Laplace fit reaches solver.drop through them.
-FRAME_CODE_MODULES = (
-    "sdt_pipeline.measure.spans",
-    "sdt_pipeline.measure.recording",
-    "sdt_pipeline.drop.recording",
-)
-# The fit stage: a bead's and a drop's finish (aggregation, fit, checks, overlays, report,
-# fit.json), the model table's code and the DOLFINx check (fem, problem, mesh, laws) with it.
-FIT_CODE_MODULES = (
-    "sdt_pipeline.pipeline.bead",
-    "sdt_pipeline.drop.finish",
-)
+# The frame stage: what a worker runs to measure a recording (the spans, each kind's frame
+# steps: sdt_pipeline.kinds) and to finish its table; a drop's per-frame Young-Laplace fit
+# reaches solver.drop through them.
+FRAME_CODE_MODULES = tuple(dict.fromkeys(("sdt_pipeline.measure.spans", *frame_modules())))
+# The fit stage: a sample's finish and each kind's steps (aggregation, fit, checks, overlays,
+# report, fit.json), the model table's code and the DOLFINx check (fem, problem, mesh, laws).
+FIT_CODE_MODULES = ("sdt_pipeline.pipeline.sample", *finish_modules())
 
 
 @functools.cache
@@ -184,7 +179,7 @@ def prune_cache(current: Path) -> None:
 
 
 @dataclass
-class BeadAnalyses:
+class SampleAnalyses:
     """A bead's recording analyses: each recording's cached frame table, by recording name,
     why the recordings that could not be analysed were skipped (in plan order), and the first
     error writing a cache file (the bead then fails with it)."""
@@ -194,9 +189,11 @@ class BeadAnalyses:
     write_error: str | None = None
 
 
-def bead_key(bead: BeadPlan, analyses: BeadAnalyses, options: AnalyzeOptions) -> str:
-    """Key of a bead's results: its recordings' keys, what was skipped, settings, version."""
+def sample_key(bead: SamplePlan, analyses: SampleAnalyses, options: AnalyzeOptions) -> str:
+    """Key of a sample's results: its kind, its recordings' keys, what was skipped, settings,
+    version, the code of the finish (:data:`FIT_CODE_MODULES`)."""
     parts = {
+        "kind": bead.kind,
         "bead_dir": str(bead.bead_dir),
         "recordings": [
             [r.name, analyses.cache_files[r.name].name, analyses.skipped.get(r.name)]
@@ -222,12 +219,12 @@ def bead_key(bead: BeadPlan, analyses: BeadAnalyses, options: AnalyzeOptions) ->
     return hashlib.sha256(blob).hexdigest()[:CACHE_KEY_HEX]
 
 
-def bead_record_path(bead_out: Path, key: str) -> Path:
+def sample_record_path(bead_out: Path, key: str) -> Path:
     """Where a fitted bead's record (summary row, warnings, files) under ``key`` is kept."""
     return bead_out / CACHE_DIR_NAME / f"bead.{key}.json"
 
 
-def read_bead_record(bead_out: Path, marker: Path) -> tuple[dict, tuple[dict, ...]] | None:
+def read_sample_record(bead_out: Path, marker: Path) -> tuple[dict, tuple[dict, ...]] | None:
     """The summary row and issues (as dicts) recorded in ``marker``; None when there is no
     record, it cannot be read, or one of the result files it lists was removed (the bead must
     be redone)."""
@@ -244,7 +241,7 @@ def read_bead_record(bead_out: Path, marker: Path) -> tuple[dict, tuple[dict, ..
     return row, tuple(issues)
 
 
-def forget_bead_records(bead_out: Path) -> None:
+def forget_sample_records(bead_out: Path) -> None:
     """Remove every record of a bead's outcome: done before any of its files is written again,
     so that no record vouches for files a run rewrote in part (an interrupted run, a bead that
     fails this time) when a later run asks for that record's key again."""
@@ -252,9 +249,9 @@ def forget_bead_records(bead_out: Path) -> None:
         old.unlink(missing_ok=True)
 
 
-def write_bead_record(bead_out: Path, marker: Path, row: dict, issues: Sequence[dict]) -> None:
+def write_sample_record(bead_out: Path, marker: Path, row: dict, issues: Sequence[dict]) -> None:
     """Record a fitted bead (after all its files are written): replaces older records."""
-    forget_bead_records(bead_out)
+    forget_sample_records(bead_out)
     files = sorted(
         p.relative_to(bead_out).as_posix()
         for p in bead_out.rglob("*")

@@ -1,4 +1,4 @@
-"""Running a plan: the per-recording analyses (cached, in a process pool), then every bead.
+"""Running a plan: the per-recording analyses (cached, in a process pool), then every sample.
 
 Whether a frame table was computed now or read from the cache, a bead's results are built from
 the cache file, so a rerun, an interrupted-then-completed run and a parallel run give identical
@@ -17,12 +17,10 @@ from pathlib import Path
 
 import pandas as pd
 
-from sdt_pipeline.drop.finish import finish_drop_cached, is_drop
 from sdt_pipeline.pipeline import outputs
-from sdt_pipeline.pipeline.bead import BeadOutcome, finish_bead_cached, unexpected_failure
 from sdt_pipeline.pipeline.cache import (
     CACHE_DIR_NAME,
-    BeadAnalyses,
+    SampleAnalyses,
     cache_path,
     prune_cache,
     recording_cache_key,
@@ -30,9 +28,10 @@ from sdt_pipeline.pipeline.cache import (
 from sdt_pipeline.pipeline.frame_tasks import FrameTask as _Task
 from sdt_pipeline.pipeline.frame_tasks import TaskOutcome as _TaskOutcome
 from sdt_pipeline.pipeline.frame_tasks import run_frame_tasks
-from sdt_pipeline.pipeline.plan import BeadPlan, RunPlan
+from sdt_pipeline.pipeline.plan import RunPlan, SamplePlan
 from sdt_pipeline.pipeline.preload import preload_report_modules
 from sdt_pipeline.pipeline.run import RunIdentity, lock_output, mark_complete, mark_incomplete
+from sdt_pipeline.pipeline.sample import SampleOutcome, finish_sample_cached, unexpected_failure
 
 __all__ = ["ProgressCallback", "RunResult", "run_plan"]
 
@@ -45,14 +44,14 @@ ProgressCallback = Callable[[str], None]
 
 @dataclass(frozen=True)
 class RunResult:
-    """All beads of a run and the summary table written to ``summary_path``.
+    """All samples of a run and the summary table written to ``summary_path``.
 
     ``summary_error`` says why ``summary.csv`` could not be written (else None);
     ``library_warnings`` are the Python warnings the libraries raised (each with the bead or
     recording it concerns), which went to the log.
     """
 
-    beads: tuple[BeadOutcome, ...]
+    samples: tuple[SampleOutcome, ...]
     summary: pd.DataFrame
     summary_path: Path
     run: RunIdentity | None = None
@@ -67,12 +66,12 @@ class RunResult:
     @property
     def any_failed(self) -> bool:
         """True when a bead failed or the summary could not be written."""
-        return self.summary_error is not None or any(b.status == "failed" for b in self.beads)
+        return self.summary_error is not None or any(b.status == "failed" for b in self.samples)
 
     @property
     def recordings_skipped(self) -> int:
         """Recordings skipped over all beads (unreadable, no rpm...)."""
-        return sum(b.recordings_skipped for b in self.beads)
+        return sum(b.recordings_skipped for b in self.samples)
 
     @property
     def strictly_fitted(self) -> bool:
@@ -80,7 +79,7 @@ class RunResult:
         (``sdt-analyze --strict``)."""
         return (
             not self.any_failed
-            and all(b.status == "fitted" for b in self.beads)
+            and all(b.status == "fitted" for b in self.samples)
             and self.recordings_skipped == 0
         )
 
@@ -116,19 +115,20 @@ def run_plan(plan: RunPlan, *, progress: ProgressCallback | None = None) -> RunR
         outcomes = _run_tasks(tasks, jobs=plan.options.jobs, progress=progress)
         library = _record_outcomes(tasks, outcomes, analyses)
         results = []
-        for bead in plan.beads:
-            finish = finish_drop_cached if is_drop(bead) else finish_bead_cached  # a liquid drop
+        for sample in plan.samples:
             try:
-                results.append(finish(bead, analyses[bead.name], plan.options, run))
+                results.append(
+                    finish_sample_cached(sample, analyses[sample.name], plan.options, run)
+                )
             except Exception as exc:  # a bug in one sample's finish costs that sample only
-                results.append(unexpected_failure(bead, exc))
+                results.append(unexpected_failure(sample, exc))
             if progress is not None:
-                progress(f"{bead.name} {results[-1].status}")
+                progress(f"{sample.name} {results[-1].status}")
         for outcome in results:
             library += _log_library_warnings(outcome.library_warnings)
         summary_path = plan.out_dir / "summary.csv"
         try:
-            rows = [_with_kind(b, r.row) for b, r in zip(plan.beads, results, strict=True)]
+            rows = [_with_kind(b, r.row) for b, r in zip(plan.samples, results, strict=True)]
             summary, summary_path = outputs.write_summary(plan.out_dir, rows, run_id=run.id)
         except OSError as exc:
             error = f"{summary_path}: cannot be written ({exc.strerror or exc})"
@@ -137,7 +137,7 @@ def run_plan(plan: RunPlan, *, progress: ProgressCallback | None = None) -> RunR
     return RunResult(tuple(results), summary, summary_path, run, None, library)
 
 
-def _with_kind(bead: BeadPlan, row: dict) -> dict:
+def _with_kind(bead: SamplePlan, row: dict) -> dict:
     """The summary row with its ``kind`` (the sample's; empty when the settings did not load)."""
     if isinstance(row.get("kind"), str):
         return row
@@ -145,7 +145,7 @@ def _with_kind(bead: BeadPlan, row: dict) -> dict:
 
 
 def _record_outcomes(
-    tasks: Sequence[_Task], outcomes: dict[int, _TaskOutcome], analyses: dict[str, BeadAnalyses]
+    tasks: Sequence[_Task], outcomes: dict[int, _TaskOutcome], analyses: dict[str, SampleAnalyses]
 ) -> tuple[str, ...]:
     """Note each recording's outcome in its bead's analyses; the library warnings raised."""
     library: tuple[str, ...] = ()
@@ -171,12 +171,12 @@ def _log_library_warnings(messages: Sequence[str]) -> tuple[str, ...]:
 
 def _cached_analyses(
     plan: RunPlan, progress: ProgressCallback | None
-) -> tuple[dict[str, BeadAnalyses], list[_Task]]:
+) -> tuple[dict[str, SampleAnalyses], list[_Task]]:
     """Each bead's cache files, by bead name, and the recordings whose file is not there yet
     (all of them with ``options.force``)."""
     tasks: list[_Task] = []
-    analyses = {bead.name: BeadAnalyses() for bead in plan.beads}
-    for bead in plan.beads:
+    analyses = {bead.name: SampleAnalyses() for bead in plan.samples}
+    for bead in plan.samples:
         if bead.recordings and (error := _cache_folder_error(bead.out_dir)):
             analyses[bead.name].write_error = error  # the bead fails; nothing to analyse for it
             continue

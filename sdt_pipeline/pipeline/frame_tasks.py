@@ -11,8 +11,8 @@ its cache file; the table is the one a single pass over the recording gives, wha
 ``jobs``. Every process decodes its next frames in a thread while it measures the current one.
 
 The workers import only the frame stage (no pandas, scipy, fit or report; a liquid drop's
-analysis needs scipy): they start in a fraction of a second. A liquid drop's recordings go the
-same way (:func:`sdt_pipeline.drop.recording.drop_frame_rows`).
+analysis needs scipy): they start in a fraction of a second. Every kind's recordings go the same
+way: its frame steps (rows, lost rows, the table) are its entry of :data:`sdt_pipeline.kinds.KINDS`.
 """
 
 from __future__ import annotations
@@ -26,9 +26,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from sdt_pipeline.config import Experiment
-from sdt_pipeline.drop.recording import finish_drop_recording
 from sdt_pipeline.errors import SDTError
-from sdt_pipeline.measure.recording import finish_recording
+from sdt_pipeline.kinds import kind_of
 from sdt_pipeline.measure.spans import (
     MIN_SPAN_FRAMES,
     Span,
@@ -113,13 +112,9 @@ def finish_task(task: FrameTask, pieces: Sequence[SpanRows], rows: Sequence[dict
     if failed is not None and failed.unexpected:
         return TaskOutcome(skipped=_unexpected(task, failed.error), warnings=found)
     error = failed.error if failed is not None else None
+    finish = kind_of(task.experiment.kind).finish_recording
     try:
-        if not _is_drop(task):
-            table = finish_recording(rows, task.recording, task.experiment, error=error)
-        elif error is not None:
-            return TaskOutcome(skipped=error, warnings=found)  # the file could not be read
-        else:
-            table = finish_drop_recording(list(rows), task.recording, task.experiment)
+        table = finish(rows, task.recording, task.experiment, error=error)
     except SDTError as exc:
         return TaskOutcome(skipped=str(exc), warnings=found)
     try:
@@ -127,10 +122,6 @@ def finish_task(task: FrameTask, pieces: Sequence[SpanRows], rows: Sequence[dict
     except OSError as exc:
         return TaskOutcome(write_error=outputs.os_error_message(exc), warnings=found)
     return TaskOutcome(warnings=found)
-
-
-def _is_drop(task: FrameTask) -> bool:
-    return task.experiment.kind == "drop"
 
 
 def _n_spans(remaining: int, jobs: int) -> int:
@@ -215,5 +206,5 @@ def _merged(task: FrameTask, state: _Pending) -> TaskOutcome:
     if any(p.error is not None for p in pieces):
         return finish_task(task, pieces, ())
     pairs = list(zip(state.spans, results, strict=True))
-    rows = merge_spans(state.head, pairs, drop=_is_drop(task))
+    rows = merge_spans(state.head, pairs, task.experiment)
     return finish_task(task, pieces, rows)

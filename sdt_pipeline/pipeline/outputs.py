@@ -36,8 +36,8 @@ from sdt_pipeline.figures import FIGURES_DIR_NAME, save_figures
 from sdt_pipeline.fit import FitResult
 from sdt_pipeline.io import atomic_write, atomic_write_json
 from sdt_pipeline.measure import BeadR0
-from sdt_pipeline.pipeline.cache import BeadAnalyses
-from sdt_pipeline.pipeline.plan import AnalyzeOptions, BeadPlan
+from sdt_pipeline.pipeline.cache import SampleAnalyses
+from sdt_pipeline.pipeline.plan import AnalyzeOptions, SamplePlan
 from sdt_pipeline.pipeline.run import RunIdentity
 from sdt_pipeline.pipeline.status import Issue
 from solver.law_table import LAW_GRIDS
@@ -102,7 +102,7 @@ def read_table(path: str | os.PathLike) -> pd.DataFrame:
     return df
 
 
-def skipped_issues(analyses: BeadAnalyses) -> list[Issue]:
+def skipped_issues(analyses: SampleAnalyses) -> list[Issue]:
     """One informative issue per recording that could not be analysed."""
     return [
         Issue(f"skipped {name}: {why}", "info", f"skipped {name}", "recording_skipped")
@@ -110,7 +110,7 @@ def skipped_issues(analyses: BeadAnalyses) -> list[Issue]:
     ]
 
 
-def write_frames(bead: BeadPlan, analyses: BeadAnalyses) -> pd.DataFrame | None:
+def write_frames(bead: SamplePlan, analyses: SampleAnalyses) -> pd.DataFrame | None:
     """The cached frame tables of the analysed recordings, concatenated and written as
     ``frames.csv`` (None when no recording could be analysed)."""
     tables = [
@@ -125,7 +125,7 @@ def write_frames(bead: BeadPlan, analyses: BeadAnalyses) -> pd.DataFrame | None:
     return frames
 
 
-def write_measurements(bead: BeadPlan, measurements: pd.DataFrame) -> pd.DataFrame:
+def write_measurements(bead: SamplePlan, measurements: pd.DataFrame) -> pd.DataFrame:
     """Write ``measurements.csv`` and return it read back: the fit reads the table as written,
     as ``sdt-fit`` would."""
     write_csv(bead.out_dir / "measurements.csv", measurements)
@@ -274,7 +274,7 @@ def write_summary(out_dir: Path, rows: Sequence[dict], *, run_id: str) -> tuple[
 
 
 def write_fit_json(
-    bead: BeadPlan,
+    bead: SamplePlan,
     result: FitResult,
     r0: BeadR0,
     R0_source: str,

@@ -16,7 +16,7 @@ from sdt_pipeline.fit import FitResult
 from sdt_pipeline.io import atomic_write_bytes
 from sdt_pipeline.overlay import overlay_contours, render_overlay_png
 from sdt_pipeline.pipeline.cache import safe_name
-from sdt_pipeline.pipeline.plan import AnalyzeOptions, BeadPlan
+from sdt_pipeline.pipeline.plan import AnalyzeOptions, SamplePlan
 from sdt_pipeline.recordings import Recording
 
 __all__ = ["write_overlay_pngs", "write_overlays"]
@@ -25,7 +25,7 @@ log = logging.getLogger(__name__)
 
 
 def _overlay_recordings(
-    bead: BeadPlan, measurements: pd.DataFrame, options: AnalyzeOptions
+    bead: SamplePlan, measurements: pd.DataFrame, options: AnalyzeOptions
 ) -> list[Recording]:
     """The recordings to overlay: all measured ones, or the most deformed fitted one."""
     measured = {str(r) for r in measurements["recording"]}
@@ -42,7 +42,7 @@ def _overlay_recordings(
 
 
 def _overlay_png(
-    bead: BeadPlan, recording: Recording, frames: pd.DataFrame, result: FitResult
+    bead: SamplePlan, recording: Recording, frames: pd.DataFrame, result: FitResult
 ) -> bytes:
     """The overlay of one recording, as PNG.
 
@@ -75,7 +75,7 @@ def _overlay_png(
 
 
 def write_overlays(
-    bead: BeadPlan,
+    bead: SamplePlan,
     frames: pd.DataFrame,
     measurements: pd.DataFrame,
     result: FitResult,
@@ -95,7 +95,7 @@ def write_overlays(
 
 
 def write_overlay_pngs(
-    bead: BeadPlan, recordings: Sequence[Recording], draw: Callable[[Recording], bytes]
+    bead: SamplePlan, recordings: Sequence[Recording], draw: Callable[[Recording], bytes]
 ) -> tuple[list[tuple[str, bytes]], list[str]]:
     """Write ``overlays/<recording>.png`` of each recording as ``draw`` makes it (a bead's or a
     drop's), a warning for each that raises an :class:`SDTError`; remove the other PNGs there.

@@ -23,8 +23,8 @@ __all__ = [
     "DEFAULT_OUT_NAME",
     "OVERLAY_MODES",
     "AnalyzeOptions",
-    "BeadPlan",
     "RunPlan",
+    "SamplePlan",
     "bead_law_options",
     "check_video_dir",
     "plan_run",
@@ -101,7 +101,7 @@ class AnalyzeOptions:
             raise ConfigError("law_params: needs law (the law the parameters belong to)")
 
 
-def bead_law_options(bead: BeadPlan, options: AnalyzeOptions) -> dict:
+def bead_law_options(bead: SamplePlan, options: AnalyzeOptions) -> dict:
     """The fit's ``law``/``law_params`` for a bead: ``--law`` (with its ``--law-param``), else
     the bead's ``[model]``; none when neither says (the fit's default, neo-Hookean)."""
     model = bead.experiment.model
@@ -113,7 +113,7 @@ def bead_law_options(bead: BeadPlan, options: AnalyzeOptions) -> dict:
 
 
 @dataclass(frozen=True)
-class BeadPlan:
+class SamplePlan:
     """One bead to analyse: its folder, settings and recordings, or why it cannot be.
 
     ``experiment`` is None (and ``error`` says why) when its settings could not be loaded;
@@ -152,13 +152,13 @@ class RunPlan:
 
     video_dir: Path
     out_dir: Path
-    beads: tuple[BeadPlan, ...]
+    samples: tuple[SamplePlan, ...]
     options: AnalyzeOptions
 
     @property
     def n_steps(self) -> int:
         """Units of progress: one per recording plus one per bead (its fit and report)."""
-        return sum(len(b.recordings) for b in self.beads) + len(self.beads)
+        return sum(len(b.recordings) for b in self.samples) + len(self.samples)
 
 
 def plan_run(
@@ -248,7 +248,7 @@ def _make_output_folder(out: Path) -> None:
 
 def _plan_bead(
     name: str, bead_dir: Path, out: Path, top_dir: Path | None, shared_file: Path | None
-) -> BeadPlan:
+) -> SamplePlan:
     """One bead's settings and recordings (results folders under ``out`` left out)."""
     bead_out = out / name
     try:
@@ -256,24 +256,24 @@ def _plan_bead(
         scan = scan_recordings(bead_dir, experiment)
     except SDTError as exc:  # the bead fails with it (said once, by its outcome)
         kind = declared_kind(bead_dir, top_dir, shared_file=shared_file) or ""
-        return BeadPlan(name, bead_dir, bead_out, error=str(exc), declared_kind=kind)
+        return SamplePlan(name, bead_dir, bead_out, error=str(exc), declared_kind=kind)
     found = tuple(r for r in scan.recordings if not _is_inside(Path(r.path), out))
     bad_logs = [p for p in scan.left_out if isinstance(p, RunLogError)]
     if not found and bad_logs:  # the run's log is the error (said once, by its outcome)
         error = "; ".join(str(p) for p in bad_logs)
         others = tuple(f"skipped: {p}" for p in scan.left_out if p not in bad_logs)
-        return BeadPlan(name, bead_dir, bead_out, experiment, (), error, others, failed=True)
+        return SamplePlan(name, bead_dir, bead_out, experiment, (), error, others, failed=True)
     problems = tuple(f"skipped: {p}" for p in scan.left_out)
     unmatched = tuple((u.message, u.short) for u in scan.unmatched)
     for problem in (*problems, *(text for text, _ in unmatched)):
         log.warning("%s: %s", name, problem)
     if found or problems or unmatched:
         error = None if found else f"{bead_dir}: no recording with a known rpm"
-        return BeadPlan(
+        return SamplePlan(
             name, bead_dir, bead_out, experiment, found, error, problems, unmatched=unmatched
         )
     reason = f"{bead_dir}: no recording left to analyse (its settings exclude them all)"
-    return BeadPlan(name, bead_dir, bead_out, experiment, skip_reason=reason)
+    return SamplePlan(name, bead_dir, bead_out, experiment, skip_reason=reason)
 
 
 def _shared_settings(video_dir: Path, options: AnalyzeOptions) -> tuple[Path | None, Path | None]:

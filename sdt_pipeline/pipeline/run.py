@@ -95,7 +95,7 @@ def settings_hash(plan: RunPlan) -> str:
                 "settings": dataclasses.asdict(b.experiment) if b.experiment else None,
                 "recordings": [[r.name, float(r.rpm)] for r in b.recordings],
             }
-            for b in plan.beads
+            for b in plan.samples
         ],
     }
     blob = json.dumps(parts, sort_keys=True, default=str).encode()

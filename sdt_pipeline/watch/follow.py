@@ -184,7 +184,7 @@ def _note_changes(session: Session, changes) -> None:
     folders = {str(Path(f.recording.path)): f for f in session.state.folders.values()}
     files = set()
     if session.state.plan is not None:
-        files = {str(Path(r.path)) for b in session.state.plan.beads for r in b.recordings}
+        files = {str(Path(r.path)) for b in session.state.plan.samples for r in b.recordings}
     for change, path in changes:
         if change is watchfiles.Change.added:
             session.state.last_new = time.monotonic()

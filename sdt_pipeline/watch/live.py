@@ -195,8 +195,8 @@ def _speeds(measurements: pd.DataFrame | None, drop: bool) -> tuple[tuple[str, .
 def sample_view(bead, outcome, frames: pd.DataFrame | None, out_dir: Path,
                 current: str | None = None) -> Sample:  # fmt: skip
     """What to show of one bead from the files its batch code wrote (``bead`` a
-    :class:`~sdt_pipeline.pipeline.BeadPlan`, ``outcome`` its
-    :class:`~sdt_pipeline.pipeline.BeadOutcome`)."""
+    :class:`~sdt_pipeline.pipeline.SamplePlan`, ``outcome`` its
+    :class:`~sdt_pipeline.pipeline.SampleOutcome`)."""
     bead_out = Path(out_dir) / bead.name
     kind = bead.experiment.kind if bead.experiment is not None else ""
     drop = kind == "drop"

@@ -16,21 +16,20 @@ from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from sdt_pipeline.drop.finish import finish_drop, is_drop
 from sdt_pipeline.errors import SDTError
 from sdt_pipeline.pipeline import outputs
-from sdt_pipeline.pipeline.bead import BeadOutcome, finish_bead
 from sdt_pipeline.pipeline.cache import (
-    BeadAnalyses,
+    SampleAnalyses,
     cache_path,
-    forget_bead_records,
+    forget_sample_records,
     prune_cache,
     recording_cache_key,
 )
 from sdt_pipeline.pipeline.execute import RunResult, run_plan
 from sdt_pipeline.pipeline.frame_tasks import FrameTask, run_frame_tasks
-from sdt_pipeline.pipeline.plan import AnalyzeOptions, BeadPlan, RunPlan, plan_run
+from sdt_pipeline.pipeline.plan import AnalyzeOptions, RunPlan, SamplePlan, plan_run
 from sdt_pipeline.pipeline.run import RunIdentity, mark_complete
+from sdt_pipeline.pipeline.sample import SampleOutcome, finish_sample
 from sdt_pipeline.recordings import Recording, frame_files
 from sdt_pipeline.watch.frames import GrowingFolder, live_table_path
 from sdt_pipeline.watch.live import LivePage, Sample, make_report_refresh, sample_view
@@ -117,7 +116,7 @@ class _State:
     whole: dict[tuple[str, str], _Whole] = field(default_factory=dict)
     dirty_beads: set[str] = field(default_factory=set)
     samples: dict[str, Sample] = field(default_factory=dict)
-    outcomes: dict[str, BeadOutcome] = field(default_factory=dict)
+    outcomes: dict[str, SampleOutcome] = field(default_factory=dict)
     waiting_since: dict[tuple[str, str], float] = field(default_factory=dict)
     last_new: float = 0.0
     behind: bool = False
@@ -155,7 +154,7 @@ class Session:
             self._say_once(f"waiting: {exc}", level=logging.INFO)
             return
         self.state.plan, self.state.replan = plan, False
-        for bead in plan.beads:
+        for bead in plan.samples:
             if bead.experiment is None:
                 continue
             for rec in bead.recordings:
@@ -184,7 +183,7 @@ class Session:
             return 0
         deadline = time.monotonic() + budget_s
         done = 0
-        for bead in plan.beads:
+        for bead in plan.samples:
             if bead.experiment is None:
                 continue
             for rec in bead.recordings:
@@ -198,7 +197,7 @@ class Session:
                     self.state.fresh.add((bead.name, rec.name))
         return done
 
-    def _measure_recording(self, bead: BeadPlan, rec: Recording, deadline: float) -> int:
+    def _measure_recording(self, bead: SamplePlan, rec: Recording, deadline: float) -> int:
         key = (bead.name, rec.name)
         path = Path(rec.path)
         folder = self.state.folders.get(key)
@@ -286,7 +285,7 @@ class Session:
             return False
         return self.state.whole.get(key, _Whole()).sig != tuple(sigs)
 
-    def _measure_whole(self, bead: BeadPlan, rec: Recording) -> int:
+    def _measure_whole(self, bead: SamplePlan, rec: Recording) -> int:
         key = (bead.name, rec.name)
         path = Path(rec.path)
         files = frame_files(path).frames if path.is_dir() else (path,)
@@ -340,7 +339,7 @@ class Session:
         if plan is None:
             return None
         jobs = []
-        for bead in plan.beads:
+        for bead in plan.samples:
             if bead.name in self.state.dirty_beads and (inputs := self._live_inputs(bead)):
                 jobs.append((bead, *inputs))
         self.state.dirty_beads.clear()
@@ -354,9 +353,8 @@ class Session:
         """Each bead's results from its frames measured so far (in the update thread)."""
         done = []
         for bead, live, analyses in jobs:
-            forget_bead_records(bead.out_dir)  # no record vouches for these files any more
-            finish = finish_drop if is_drop(bead) else finish_bead
-            outcome = finish(live, analyses, self.options, run)
+            forget_sample_records(bead.out_dir)  # no record vouches for these files any more
+            outcome = finish_sample(live, analyses, self.options, run)
             make_report_refresh(bead.out_dir / "report.html")  # until the batch run's report
             frames = None
             with contextlib.suppress(OSError, ValueError):
@@ -392,7 +390,7 @@ class Session:
         waited = time.monotonic() - min(self.state.waiting_since.values())
         return f"behind by {waited:.0f} s, catching up" if waited > BEHIND_S else ""
 
-    def _live_inputs(self, bead: BeadPlan) -> tuple[BeadPlan, BeadAnalyses] | None:
+    def _live_inputs(self, bead: SamplePlan) -> tuple[SamplePlan, SampleAnalyses] | None:
         """The bead as planned with the recordings measured so far, and their frame tables
         (each written now from its rows); None when there is none yet."""
         if bead.experiment is None:
@@ -419,15 +417,15 @@ class Session:
         if not tables:
             return None
         recs = tuple(r for r in bead.recordings if r.name in tables or r.name in skipped)
-        return dataclasses.replace(bead, recordings=recs), BeadAnalyses(tables, skipped)
+        return dataclasses.replace(bead, recordings=recs), SampleAnalyses(tables, skipped)
 
     def write_frames(self) -> None:
         """Rewrite the ``frames.csv`` of the beads with new rows (between two full updates:
         the rows' table costs little, the fit and the report more)."""
         plan = self.state.plan
-        for bead in plan.beads if plan is not None else ():
+        for bead in plan.samples if plan is not None else ():
             if bead.name in self.state.new_rows and (inputs := self._live_inputs(bead)):
-                forget_bead_records(bead.out_dir)
+                forget_sample_records(bead.out_dir)
                 outputs.write_frames(*inputs)
         self.state.new_rows.clear()
 
@@ -436,7 +434,7 @@ class Session:
     def finish(self) -> RunResult:
         """Hand the measured tables to the batch run's cache, then run it."""
         plan = plan_run(self.video_dir, out_dir=self.out_dir, options=self.options)
-        for bead in plan.beads:
+        for bead in plan.samples:
             if bead.experiment is None:
                 continue
             for rec in bead.recordings:
@@ -454,9 +452,9 @@ class Session:
 
     def show_final(self, result: RunResult, page: LivePage, show) -> None:
         """The page and the lines of the batch run's results (the page stops reloading)."""
-        planned = {b.name: b for b in self.state.plan.beads}
+        planned = {b.name: b for b in self.state.plan.samples}
         self.state.samples, self.state.waiting_since = {}, {}
-        for outcome in result.beads:
+        for outcome in result.samples:
             frames = None
             with contextlib.suppress(OSError, ValueError):
                 frames = outputs.read_table(planned[outcome.name].out_dir / "frames.csv")
