@@ -11,7 +11,7 @@ import time
 import numpy as np
 
 from solver import drop
-from solver._drop_family import drop_table
+from solver.drop_family import drop_table
 from solver.drop_model import DropModel
 
 

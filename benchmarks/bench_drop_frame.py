@@ -39,7 +39,7 @@ from sdt_pipeline.synth import (
     render_drop_frame,
     write_recording,
 )
-from solver._drop_family import pt_from_lam
+from solver.drop_family import pt_from_lam
 
 GAMMA_N_M, RADIUS_UM, DELTA_RHO, RPM = 7.0e-4, 500.0, 200.0, 6000.0
 N_DISTINCT = 3  # distinct renders per mode; the recording cycles through them

@@ -32,7 +32,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from solver._drop_family import (
+from solver.drop_family import (
     ALPHA_MAX,
     aspect_ratio_of_lam,
     drop_table,

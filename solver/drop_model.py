@@ -12,7 +12,8 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from solver._drop_family import (
+from solver.drop import CONTOUR_POINTS, DropShape, aspect_ratio_for_bond, shape_from_pt
+from solver.drop_family import (
     bond_of_lam,
     drop_table,
     lam_of_bond,
@@ -20,7 +21,6 @@ from solver._drop_family import (
     rho_alpha_gap,
     solve_lam,
 )
-from solver.drop import CONTOUR_POINTS, DropShape, aspect_ratio_for_bond, shape_from_pt
 
 __all__ = ["DropModel", "DropPrediction"]
 

@@ -229,7 +229,7 @@ def test_the_code_modules_exist_and_reach_what_each_stage_runs():
         runs = {m for m in frame if m.startswith(package + ".")}
         assert runs, package
     # a drop's per-frame Young-Laplace fit is solver's: its code is in the frame key
-    assert {"solver.drop", "solver._drop_family"} <= frame
+    assert {"solver.drop", "solver.drop_family"} <= frame
     assert not {m for m in frame if m.startswith(("sdt_pipeline.fit", "sdt_pipeline.report"))}
     assert {"sdt_pipeline.report", "sdt_pipeline.drop.report", "solver.table", "solver.fem"} <= fit
     assert {m for m in fit if m.startswith("sdt_pipeline.fit.")}
@@ -250,7 +250,7 @@ def test_an_edited_solver_file_changes_the_frame_and_fit_keys(tmp_path):
     stages = (pipeline.FRAME_CODE_MODULES, pipeline.FIT_CODE_MODULES)
     before = [pipeline.code_fingerprint(m, root) for m in stages]
     assert before == [pipeline.code_fingerprint(m) for m in stages]  # the copy: the same code
-    for name in ("solver/drop.py", "solver/_drop_family.py"):
+    for name in ("solver/drop.py", "solver/drop_family.py"):
         (root / name).write_text((root / name).read_text() + "\n# edited\n")
         pipeline.code_fingerprint.cache_clear()
         after = [pipeline.code_fingerprint(m, root) for m in stages]

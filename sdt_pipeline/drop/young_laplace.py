@@ -1,11 +1,11 @@
 """The rotating Young–Laplace fit of a drop's whole contour: b, λ, the centre and the axis angle.
 
 The model is the exact rotating-drop meridian of :mod:`solver.drop` (docs/drop.md), held by the
-family variable ``λ = log(p / t)`` of :mod:`solver._drop_family` (``p = ρ − 1``, ``t = 3/2 − ρ``,
+family variable ``λ = log(p / t)`` of :mod:`solver.drop_family` (``p = ρ − 1``, ``t = 3/2 − ρ``,
 ``ρ = r / b``): from −∞ (sphere) to +∞ (cylinder), with L/D linear in λ for long drops, so the
 fit stays well conditioned where ``α = p / ρ³`` itself saturates at 4/27. The meridian comes from
 the first integral ``sin φ = R − α R³`` in the variable τ that resolves the cylinder
-(:func:`solver._drop_family.first_integral`): R is closed-form, X a Gauss–Legendre quadrature per
+(:func:`solver.drop_family.first_integral`): R is closed-form, X a Gauss–Legendre quadrature per
 node interval, ~60 µs per meridian (:func:`meridian`).
 
 Fitted: the centre ``(row, col)`` (the drop's equator on its axis), the axis angle θ (as in
@@ -45,7 +45,7 @@ from sdt_pipeline.drop.young_laplace_meridian import (
     meridian,
     meridians,
 )
-from solver._drop_family import pt_from_lam, rho_alpha_gap
+from solver.drop_family import pt_from_lam, rho_alpha_gap
 
 __all__ = [
     "LAM_BOUNDS",

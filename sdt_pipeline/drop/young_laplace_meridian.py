@@ -8,7 +8,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from solver._drop_family import (
+from solver.drop_family import (
     drop_table,
     first_integral,
     pt_from_lam,

@@ -9,7 +9,7 @@ import numpy as np
 
 from sdt_pipeline.drop.young_laplace import lam_for_aspect_ratio
 from sdt_pipeline.image.axis import axis_vectors
-from solver._drop_family import pt_from_lam
+from solver.drop_family import pt_from_lam
 
 __all__ = ["start_from_points", "start_from_size"]
 

@@ -1,7 +1,8 @@
 """The one-parameter family of rotating-drop shapes: parametrisation, quadrature, lookup table.
 
-Private to :mod:`solver.drop` (numpy/scipy only). The family is held as ``p = rho - 1`` and
-``t = 3/2 - rho`` (``rho = r / b``; ``p + t = 1/2``, each to full relative precision) or as
+Shared by :mod:`solver.drop`, :mod:`solver.drop_model` and the pipeline's Young–Laplace fit of
+a drop's frame; numpy/scipy only. The family is held as ``p = rho - 1`` and ``t = 3/2 - rho``
+(``rho = r / b``; ``p + t = 1/2``, each to full relative precision) or as
 ``lam = log(p / t)`` (-inf: sphere, +inf: cylinder). With them
 
     alpha = p / rho**3,   4/27 - alpha = (4/27) t**2 (9/2 - t) / rho**3,
