@@ -37,7 +37,7 @@ _EXPORTS = {
     "fit_measurements": "fit",
     "FitResult": "fit",
     "fit_drop": "drop.fit",
-    "DropFitResult": "drop.fit",
+    "DropFitResult": "drop.result",
     "load_experiment": "config",
     "omega_from_rpm": "physics",
     "rpm_from_omega": "physics",

@@ -126,8 +126,8 @@ def test_messy_camera_like_drop(tmp_path):
 
 
 def test_the_edge_is_weighed_before_a_refractive_index_is_suggested():
-    from sdt_pipeline.drop.checks import index_sensitivity
     from sdt_pipeline.drop.fit import fit_drop
+    from sdt_pipeline.drop.index_error import index_sensitivity
 
     aspect, omega = np.linspace(1.8, 5.0, 6), np.linspace(600.0, 1600.0, 6)
     gamma = 30.0 * (1 + 0.03 * index_sensitivity(aspect))

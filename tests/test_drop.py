@@ -17,8 +17,9 @@ from sdt_pipeline.drop.aggregate import (
     aggregate_drop_recordings,
     drop_volume_radius_um,
 )
-from sdt_pipeline.drop.checks import index_sensitivity, trend_test
+from sdt_pipeline.drop.checks import trend_test
 from sdt_pipeline.drop.fit import fit_drop, weighted_mean
+from sdt_pipeline.drop.index_error import index_sensitivity
 from sdt_pipeline.drop.recording import find_plateau
 from sdt_pipeline.errors import ConfigError, FitError
 from sdt_pipeline.measure.aggregate import RPM_COLUMNS

@@ -23,10 +23,11 @@ import pandas as pd
 
 from sdt_pipeline import __version__, checks, flags
 from sdt_pipeline.display import significant, value_error
-from sdt_pipeline.drop.fit import DropFitResult, fit_drop
+from sdt_pipeline.drop.fit import fit_drop
 from sdt_pipeline.drop.overlays import write_drop_overlays
 from sdt_pipeline.drop.recording import PLATEAU_REL_TOL
 from sdt_pipeline.drop.report import DropCurve, DropReport, drop_figures, render_drop_html
+from sdt_pipeline.drop.result import DropFitResult
 from sdt_pipeline.io import atomic_write_json, atomic_write_text
 from sdt_pipeline.pipeline import bead_report, outputs
 from sdt_pipeline.pipeline.plan import AnalyzeOptions, SamplePlan
