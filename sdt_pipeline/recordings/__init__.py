@@ -22,7 +22,6 @@ from sdt_pipeline.recordings.describe import (
     describe_run,
 )
 from sdt_pipeline.recordings.discover import (
-    IGNORED_DIRS,
     RPM_REFINEMENT_REL,
     Recording,
     RecordingScan,
@@ -33,6 +32,7 @@ from sdt_pipeline.recordings.discover import (
     rpm_source,
     scan_recordings,
 )
+from sdt_pipeline.recordings.folders import IGNORED_DIRS
 from sdt_pipeline.recordings.formats import (
     IMAGE_SUFFIXES,
     READERS,

@@ -1,7 +1,8 @@
 """Find the beads and recordings in a folder and give each recording its rpm.
 
 A *bead folder* is a folder holding recordings: files of a suffix in
-:data:`~sdt_pipeline.recordings.formats.READERS`, and frame folders. A *frame folder* is a
+:data:`~sdt_pipeline.recordings.formats.READERS`, and frame folders
+(:mod:`~sdt_pipeline.recordings.folders` tells them apart). A *frame folder* is a
 sub-folder whose images follow one numbering pattern (``frame_0001.png`` ...; see
 :func:`~sdt_pipeline.recordings.readers.frame_files`) and which is not itself a bead folder: it
 holds no ``experiment.toml``, no frame folder, no video carrying an rpm (in its name or in
@@ -35,13 +36,18 @@ from pathlib import Path
 from sdt_pipeline.config import CONFIG_NAME, Experiment
 from sdt_pipeline.errors import RecordingError
 from sdt_pipeline.physics import omega_from_rpm
-from sdt_pipeline.recordings.formats import READERS, VIDEO_SUFFIXES
-from sdt_pipeline.recordings.naming import has_rpm, is_apple_double, is_hidden, rpm_from_name
+from sdt_pipeline.recordings.folders import (
+    IGNORED_DIRS,
+    classify_folder,
+    frame_rpms,
+    is_frame_folder,
+    recording_paths,
+)
+from sdt_pipeline.recordings.naming import is_hidden, rpm_from_name
 from sdt_pipeline.recordings.readers import frame_files
 from sdt_pipeline.recordings.run import RunSlice, run_of, run_slices
 
 __all__ = [
-    "IGNORED_DIRS",
     "NESTED_SEARCH_DEPTH",
     "RPM_REFINEMENT_REL",
     "Recording",
@@ -54,16 +60,12 @@ __all__ = [
     "scan_recordings",
 ]
 
-# Folders the pipeline itself writes into a video_dir; never recordings.
-IGNORED_DIRS = frozenset({"sdt_results", "__pycache__"})
 #: A [videos] rpm within this fraction of the rpm in the file's name is a calibrated value of
 #: the same speed (rotation rates are accurate to about 1 %); further apart, one of them is wrong.
 RPM_REFINEMENT_REL = 0.01
 #: How many levels below a video_dir are looked at, when it and its sub-folders hold no
 #: recording, to say where recordings are (``video_dir/2026-12-01/B1/...``).
 NESTED_SEARCH_DEPTH = 3
-
-Ignored = tuple[Path, str]
 
 
 @dataclass(frozen=True)
@@ -121,7 +123,7 @@ class RecordingScan:
 
     recordings: tuple[Recording, ...]
     problems: tuple[RecordingError, ...] = field(default=())
-    ignored: tuple[Ignored, ...] = field(default=())
+    ignored: tuple[tuple[Path, str], ...] = field(default=())
     unmatched: tuple[UnmatchedEntry, ...] = field(default=())
 
     @property
@@ -151,92 +153,6 @@ class UnmatchedEntry:
         return f"{self.source}: {self.short} in {self.bead_dir}"
 
 
-def _frame_rpms(names: list[str]) -> set[float] | None:
-    """The rpm values carried by frame names; None when a name carries several."""
-    values: set[float] = set()
-    for name in names:
-        try:
-            value = rpm_from_name(Path(name).stem)
-        except RecordingError:
-            return None
-        if value is not None:
-            values.add(value)
-    return values
-
-
-def _is_frame_folder(
-    folder: Path, videos: dict[str, float] | None = None, *, look_inside: bool = True
-) -> bool:
-    """Whether ``folder`` is a folder of frames (one recording), per the module docstring."""
-    if not folder.is_dir() or folder.name in IGNORED_DIRS or is_hidden(folder.name):
-        return False
-    if (folder / CONFIG_NAME).is_file():
-        return False
-    frames = frame_files(folder).frames
-    if not frames:
-        return False
-    listed = set(videos or {})
-    names = [f.name for f in frames]
-    rpms = _frame_rpms(names)
-    if rpms is None or len(rpms) > 1 or (len(frames) == 1 and rpms):
-        return False  # images at several rpm, or one image with an rpm: recordings
-    if any(f.name in listed or f.stem in listed for f in frames):
-        return False
-    in_frames = set(names)
-    other_rpm = 0
-    for p in folder.iterdir():
-        if p.name in in_frames or is_hidden(p.name):
-            continue
-        if p.is_dir():
-            if look_inside and _is_frame_folder(p, videos, look_inside=False):
-                return False  # it holds a frame folder: a bead folder
-            continue
-        if p.suffix.lower() not in READERS:
-            continue
-        carries = has_rpm(p.stem) or p.name in listed or p.stem in listed
-        if carries and p.suffix.lower() in VIDEO_SUFFIXES:
-            return False  # a video at some rpm: a bead folder
-        other_rpm += carries
-    return other_rpm < 2
-
-
-def _classify(folder: Path, videos: dict[str, float] | None) -> tuple[list[Path], list[Ignored]]:
-    """Recordings directly in ``folder`` (files and frame folders, sorted) and what is not."""
-    if _is_frame_folder(folder, videos):
-        return [], []  # a folder of frames is a recording, not a bead
-    paths: list[Path] = []
-    ignored: list[Ignored] = []
-    for p in sorted(folder.iterdir()):
-        if is_apple_double(p.name):
-            ignored.append((p, "macOS metadata file (AppleDouble '._' copy), not a recording"))
-        elif is_hidden(p.name):
-            ignored.append((p, "hidden file"))
-        elif p.is_file() and p.suffix.lower() in READERS:
-            paths.append(p)
-        elif p.is_dir():
-            if p.name in IGNORED_DIRS:
-                continue
-            if _is_frame_folder(p, videos):
-                paths.append(p)
-            else:
-                ignored.append((p, "a folder that is not a folder of frames"))
-        elif p.name != CONFIG_NAME:
-            ignored.append(
-                (
-                    p,
-                    f"not a recording (suffix '{p.suffix}')"
-                    if p.suffix
-                    else "not a recording (no suffix)",
-                )
-            )
-    return paths, ignored
-
-
-def _recording_paths(folder: Path, videos: dict[str, float] | None = None) -> list[Path]:
-    """Recordings directly in ``folder`` (files and frame folders), sorted by name."""
-    return _classify(folder, videos)[0]
-
-
 def _deeper_recordings(video_dir: Path) -> list[Path]:
     """Folders up to :data:`NESTED_SEARCH_DEPTH` levels below ``video_dir`` that hold
     recordings (not searched below the first such folder of a branch)."""
@@ -248,7 +164,7 @@ def _deeper_recordings(video_dir: Path) -> list[Path]:
             for p in sorted(folder.iterdir()):
                 if not p.is_dir() or is_hidden(p.name) or p.name in IGNORED_DIRS:
                     continue
-                (found if _recording_paths(p) else below).append(p)
+                (found if recording_paths(p) else below).append(p)
         level = below
     return found
 
@@ -256,7 +172,7 @@ def _deeper_recordings(video_dir: Path) -> list[Path]:
 def _nothing_found(video_dir: Path) -> RecordingError:
     """The error for a folder without beads, with a hint where recordings are."""
     base = f"{video_dir}: no recordings found (videos, TIFF stacks or folders of frames)"
-    if _is_frame_folder(video_dir):
+    if is_frame_folder(video_dir):
         return RecordingError(
             f"{base}: it is itself a folder of frames (one recording); give the bead folder "
             f"that holds it ({video_dir.parent})"
@@ -295,7 +211,7 @@ def find_beads(video_dir: str | Path) -> list[Path]:
     video_dir = Path(video_dir)
     if not video_dir.is_dir():
         raise RecordingError(f"{video_dir}: not a folder")
-    if _recording_paths(video_dir):
+    if recording_paths(video_dir):
         return [video_dir]
     beads = [
         p
@@ -303,7 +219,7 @@ def find_beads(video_dir: str | Path) -> list[Path]:
         if p.is_dir()
         and not is_hidden(p.name)
         and p.name not in IGNORED_DIRS
-        and _recording_paths(p)
+        and recording_paths(p)
     ]
     if not beads:
         raise _nothing_found(video_dir)
@@ -378,7 +294,7 @@ def _rpm_of(path: Path, experiment: Experiment, used: set[str]) -> tuple[float, 
     if named is not None:
         return named, "its name"
     if path.is_dir():
-        common = _frame_rpms([f.name for f in frame_files(path).frames])
+        common = frame_rpms([f.name for f in frame_files(path).frames])
         if common is not None and len(common) == 1:
             return common.pop(), "its frames' names"
     raise RecordingError(
@@ -407,7 +323,7 @@ def scan_recordings(bead_dir: str | Path, experiment: Experiment) -> RecordingSc
         reason.
     """
     bead_dir = Path(bead_dir)
-    paths, ignored = _classify(bead_dir, experiment.videos)
+    paths, ignored = classify_folder(bead_dir, experiment.videos)
     good, problems, used, excluding = [], [], set(), set()
     for path in paths:
         pattern = _excluded_by(path, experiment.exclude)
