@@ -180,9 +180,9 @@ def prune_cache(current: Path) -> None:
 
 @dataclass
 class SampleAnalyses:
-    """A bead's recording analyses: each recording's cached frame table, by recording name,
+    """A sample's recording analyses: each recording's cached frame table, by recording name,
     why the recordings that could not be analysed were skipped (in plan order), and the first
-    error writing a cache file (the bead then fails with it)."""
+    error writing a cache file (the sample then fails with it)."""
 
     cache_files: dict[str, Path] = field(default_factory=dict)
     skipped: dict[str, str] = field(default_factory=dict)

@@ -1,9 +1,9 @@
 """Running a plan: the per-recording analyses (cached, in a process pool), then every sample.
 
-Whether a frame table was computed now or read from the cache, a bead's results are built from
+Whether a frame table was computed now or read from the cache, a sample's results are built from
 the cache file, so a rerun, an interrupted-then-completed run and a parallel run give identical
 files. The run holds the output folder's lock throughout, marks the folder ``INCOMPLETE`` until
-its ``summary.csv`` (this run's beads only) is written, and stamps its identity on every bead
+its ``summary.csv`` (this run's samples only) is written, and stamps its identity on every sample
 (:mod:`~sdt_pipeline.pipeline.run`). Python warnings raised by the libraries while analysing go
 to the log (``sdt_pipeline.pipeline.library``, debug level), not to standard error.
 """
@@ -47,7 +47,7 @@ class RunResult:
     """All samples of a run and the summary table written to ``summary_path``.
 
     ``summary_error`` says why ``summary.csv`` could not be written (else None);
-    ``library_warnings`` are the Python warnings the libraries raised (each with the bead or
+    ``library_warnings`` are the Python warnings the libraries raised (each with the sample or
     recording it concerns), which went to the log.
     """
 
@@ -60,22 +60,22 @@ class RunResult:
 
     @property
     def all_fitted(self) -> bool:
-        """True when every bead was fitted (with or without warnings) or skipped."""
+        """True when every sample was fitted (with or without warnings) or skipped."""
         return not self.any_failed
 
     @property
     def any_failed(self) -> bool:
-        """True when a bead failed or the summary could not be written."""
+        """True when a sample failed or the summary could not be written."""
         return self.summary_error is not None or any(b.status == "failed" for b in self.samples)
 
     @property
     def recordings_skipped(self) -> int:
-        """Recordings skipped over all beads (unreadable, no rpm...)."""
+        """Recordings skipped over all samples (unreadable, no rpm...)."""
         return sum(b.recordings_skipped for b in self.samples)
 
     @property
     def strictly_fitted(self) -> bool:
-        """True when every bead is plain ``fitted`` and no recording was skipped
+        """True when every sample is plain ``fitted`` and no recording was skipped
         (``sdt-analyze --strict``)."""
         return (
             not self.any_failed
@@ -85,20 +85,20 @@ class RunResult:
 
 
 def run_plan(plan: RunPlan, *, progress: ProgressCallback | None = None) -> RunResult:
-    """Analyse, fit and report every bead of ``plan``; write ``summary.csv``.
+    """Analyse, fit and report every sample of ``plan``; write ``summary.csv``.
 
     Parameters
     ----------
     plan : RunPlan
         From :func:`~sdt_pipeline.pipeline.plan_run`.
     progress : callable, optional
-        Called with a short description after each recording and each bead
+        Called with a short description after each recording and each sample
         (``plan.n_steps`` calls in all).
 
     Returns
     -------
     RunResult
-        One outcome per bead, in plan order, and the summary table.
+        One outcome per sample, in plan order, and the summary table.
 
     Raises
     ------
@@ -109,7 +109,7 @@ def run_plan(plan: RunPlan, *, progress: ProgressCallback | None = None) -> RunR
         run = RunIdentity.start(plan)
         outputs.remove_stale_temporaries(plan.out_dir)
         mark_incomplete(plan.out_dir, run, lock=lock)
-        # the summary of an earlier run would describe beads this run is about to rewrite
+        # the summary of an earlier run would describe samples this run is about to rewrite
         (plan.out_dir / "summary.csv").unlink(missing_ok=True)
         analyses, tasks = _cached_analyses(plan, progress)
         outcomes = _run_tasks(tasks, jobs=plan.options.jobs, progress=progress)
@@ -137,27 +137,27 @@ def run_plan(plan: RunPlan, *, progress: ProgressCallback | None = None) -> RunR
     return RunResult(tuple(results), summary, summary_path, run, None, library)
 
 
-def _with_kind(bead: SamplePlan, row: dict) -> dict:
+def _with_kind(sample: SamplePlan, row: dict) -> dict:
     """The summary row with its ``kind`` (the sample's; empty when the settings did not load)."""
     if isinstance(row.get("kind"), str):
         return row
-    return {**row, "kind": bead.experiment.kind if bead.experiment is not None else ""}
+    return {**row, "kind": sample.experiment.kind if sample.experiment is not None else ""}
 
 
 def _record_outcomes(
     tasks: Sequence[_Task], outcomes: dict[int, _TaskOutcome], analyses: dict[str, SampleAnalyses]
 ) -> tuple[str, ...]:
-    """Note each recording's outcome in its bead's analyses; the library warnings raised."""
+    """Note each recording's outcome in its sample's analyses; the library warnings raised."""
     library: tuple[str, ...] = ()
     for i, task in enumerate(tasks):
         outcome = outcomes[i]
         library += _log_library_warnings(outcome.warnings)
         if outcome.write_error is not None:
-            bead = analyses[task.bead]
-            bead.write_error = bead.write_error or outcome.write_error
+            entry = analyses[task.sample]
+            entry.write_error = entry.write_error or outcome.write_error
         elif outcome.skipped is not None:
-            analyses[task.bead].skipped[task.recording.name] = outcome.skipped
-            log.warning("%s: skipped %s: %s", task.bead, task.recording.name, outcome.skipped)
+            analyses[task.sample].skipped[task.recording.name] = outcome.skipped
+            log.warning("%s: skipped %s: %s", task.sample, task.recording.name, outcome.skipped)
         else:
             prune_cache(task.cache_file)
     return library
@@ -172,31 +172,33 @@ def _log_library_warnings(messages: Sequence[str]) -> tuple[str, ...]:
 def _cached_analyses(
     plan: RunPlan, progress: ProgressCallback | None
 ) -> tuple[dict[str, SampleAnalyses], list[_Task]]:
-    """Each bead's cache files, by bead name, and the recordings whose file is not there yet
+    """Each sample's cache files, by sample name, and the recordings whose file is not there yet
     (all of them with ``options.force``)."""
     tasks: list[_Task] = []
-    analyses = {bead.name: SampleAnalyses() for bead in plan.samples}
-    for bead in plan.samples:
-        if bead.recordings and (error := _cache_folder_error(bead.out_dir)):
-            analyses[bead.name].write_error = error  # the bead fails; nothing to analyse for it
+    analyses = {sample.name: SampleAnalyses() for sample in plan.samples}
+    for sample in plan.samples:
+        if sample.recordings and (error := _cache_folder_error(sample.out_dir)):
+            analyses[sample.name].write_error = error  # it fails; nothing to analyse for it
             continue
-        for recording in bead.recordings:
-            key = recording_cache_key(recording, bead.experiment)
-            path = cache_path(bead.out_dir, recording, key)
-            analyses[bead.name].cache_files[recording.name] = path
+        for recording in sample.recordings:
+            key = recording_cache_key(recording, sample.experiment)
+            path = cache_path(sample.out_dir, recording, key)
+            analyses[sample.name].cache_files[recording.name] = path
             if path.is_file() and not plan.options.force:
-                log.info("%s: %s: using cached analysis (%s)", bead.name, recording.name, path.name)
+                log.info(
+                    "%s: %s: using cached analysis (%s)", sample.name, recording.name, path.name
+                )
                 if progress is not None:
-                    progress(f"{bead.name}/{recording.name} (cached)")
+                    progress(f"{sample.name}/{recording.name} (cached)")
                 continue
-            tasks.append(_Task(bead.name, recording, bead.experiment, path))
+            tasks.append(_Task(sample.name, recording, sample.experiment, path))
     return analyses, tasks
 
 
-def _cache_folder_error(bead_out: Path) -> str | None:
-    """Why the bead's cache folder cannot be made (a file in its place...), else None."""
+def _cache_folder_error(sample_out: Path) -> str | None:
+    """Why the sample's cache folder cannot be made (a file in its place...), else None."""
     try:
-        (bead_out / CACHE_DIR_NAME).mkdir(parents=True, exist_ok=True)
+        (sample_out / CACHE_DIR_NAME).mkdir(parents=True, exist_ok=True)
     except OSError as exc:
         return outputs.os_error_message(exc)
     return None
@@ -212,7 +214,7 @@ def _run_tasks(
     def done(i: int, outcome: _TaskOutcome) -> None:
         outcomes[i] = outcome
         if progress is not None:
-            progress(f"{tasks[i].bead}/{tasks[i].recording.name}")
+            progress(f"{tasks[i].sample}/{tasks[i].recording.name}")
 
     if tasks:
         preload_report_modules()  # the fit's and the report's modules, meanwhile

@@ -74,7 +74,7 @@ def default_jobs() -> int:
 class FrameTask:
     """One recording to analyse, and where its frame table goes (plain, picklable data)."""
 
-    bead: str
+    sample: str
     recording: Recording
     experiment: Experiment
     cache_file: Path
@@ -106,7 +106,7 @@ def _unexpected(task: FrameTask, what: str) -> str:
 def finish_task(task: FrameTask, pieces: Sequence[SpanRows], rows: Sequence[dict]) -> TaskOutcome:
     """Write a recording's frame table from its rows (to ``task.cache_file``); what became of
     it. ``pieces`` are the parts the rows were measured in (their errors and warnings)."""
-    context = f"{task.bead}/{task.recording.name}"
+    context = f"{task.sample}/{task.recording.name}"
     found = tuple(f"{context}: {w}" for piece in pieces for w in piece.warnings)
     failed = next((p for p in pieces if p.error is not None), None)
     if failed is not None and failed.unexpected:
