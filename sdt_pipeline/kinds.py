@@ -35,6 +35,9 @@ The steps and what they take (the protocol a kind implements; ``sample`` is a
 ``failure_report``           ``(sample, message, issues, measurements, frames, status) -> None``:
                              the report of a sample that failed or was skipped
 ``headline``                 ``(result) -> str``: the result in a few words, for the log
+``result_text``              ``(row) -> str``: a fitted summary row's results in words
+                             (``summary.csv``'s ``result``)
+``terminal_text``            ``(row) -> str``: the same on the sample's terminal line
 ============================ =====================================================================
 
 A new kind (say an elastic capsule) is one folder of modules implementing these steps and one
@@ -88,6 +91,8 @@ class SampleKind:
     report: Step
     failure_report: Step
     headline: Step
+    result_text: Step
+    terminal_text: Step
 
     def steps(self) -> tuple[Step, ...]:
         """Every step of the kind, in field order."""
@@ -120,6 +125,8 @@ KINDS: dict[str, SampleKind] = {
         report=f"{_BEAD}:report_bead",
         failure_report=f"{_BEAD}:write_bead_failure_report",
         headline=f"{_BEAD}:bead_headline",
+        result_text="sdt_pipeline.pipeline.outputs:bead_result_text",
+        terminal_text="sdt_pipeline.pipeline.outputs:bead_result_text",
     ),
     "drop": _kind(
         "drop",
@@ -133,6 +140,8 @@ KINDS: dict[str, SampleKind] = {
         report=f"{_DROP}:report_drop",
         failure_report=f"{_DROP}:write_drop_failure_report",
         headline=f"{_DROP}:drop_headline",
+        result_text=f"{_DROP}:drop_result_text",
+        terminal_text=f"{_DROP}:drop_terminal_text",
     ),
 }
 

@@ -265,11 +265,10 @@ def bead_line(bead: SampleOutcome, out_dir: Path) -> str:
     they are worth (in a few words each), how many recordings were skipped."""
     if bead.status in ("failed", "skipped"):
         return f"{bead.name}: {bead.status}: {bead.message}"
-    from sdt_pipeline.pipeline.outputs import result_text  # lazy: see the note at the top
+    from sdt_pipeline.kinds import kind_of
 
-    text = result_text({**bead.row, "status": bead.status})
-    drop = " (liquid drop)" if bead.row.get("kind") == "drop" else ""
-    parts = [f"{bead.name}: {bead.status}: {text}{drop}"]
+    text = kind_of(bead.row.get("kind") or "").terminal_text(bead.row)
+    parts = [f"{bead.name}: {bead.status}: {text}"]
     if worth := bead.worth_changing:
         words = "; ".join(i.terminal for i in worth)
         parts.append(f"{len(worth)} warning{'s' if len(worth) > 1 else ''}: {words}")

@@ -49,6 +49,8 @@ __all__ = [
     "check_drop_sample",
     "drop_headline",
     "drop_overlays",
+    "drop_result_text",
+    "drop_terminal_text",
     "fit_drop_sample",
     "report_drop",
     "write_drop_failure_report",
@@ -111,6 +113,16 @@ def report_drop(drop: SamplePlan, done: Concluded) -> dict:
     pngs = bead_report.write_figures(drop.out_dir, lambda: drop_figures(content), figures)
     atomic_write_text(drop.out_dir / "report.html", render_drop_html(content, pngs))
     return row
+
+
+def drop_result_text(row: dict) -> str:
+    """A fitted drop's result in words: Γ (the drop kind's ``result_text``)."""
+    return outputs.gamma_text(row)
+
+
+def drop_terminal_text(row: dict) -> str:
+    """A fitted drop's result on its terminal line (the drop kind's ``terminal_text``)."""
+    return f"{outputs.gamma_text(row)} (liquid drop)"
 
 
 def drop_headline(result: DropFitResult) -> str:

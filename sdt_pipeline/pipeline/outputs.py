@@ -35,6 +35,7 @@ from sdt_pipeline.display import value_error
 from sdt_pipeline.figures import FIGURES_DIR_NAME, save_figures
 from sdt_pipeline.fit import FitResult
 from sdt_pipeline.io import atomic_write, atomic_write_json
+from sdt_pipeline.kinds import kind_of
 from sdt_pipeline.measure import BeadR0
 from sdt_pipeline.pipeline.cache import SampleAnalyses
 from sdt_pipeline.pipeline.plan import AnalyzeOptions, SamplePlan
@@ -42,7 +43,7 @@ from sdt_pipeline.pipeline.run import RunIdentity
 from sdt_pipeline.pipeline.status import Issue
 from solver.law_table import LAW_GRIDS
 
-__all__ = ["SUMMARY_COLUMNS", "read_table", "result_text"]
+__all__ = ["SUMMARY_COLUMNS", "bead_result_text", "gamma_text", "read_table", "result_text"]
 
 log = logging.getLogger(__name__)
 
@@ -206,15 +207,22 @@ def solver_label(info: dict) -> str:
 
 
 def result_text(row: dict) -> str:
-    """The results of a summary row in words, by the one rule for digits:
-    ``"G0 = 6.00 ± 0.20 Pa, Gamma = 28.0 ± 1.2 mN/m"`` (a drop: Gamma only); empty for a
+    """The results of a summary row in words, by the one rule for digits, as its kind says
+    them (``"G0 = 6.00 ± 0.20 Pa, Gamma = 28.0 ± 1.2 mN/m"``; a drop: Gamma only); empty for a
     failed or skipped row."""
     if row.get("status") not in ("fitted", "fitted_with_warnings"):
         return ""
-    gamma = f"Gamma = {value_error(row['Gamma_mN_m'], row['Gamma_err_mN_m'], 'mN/m')}"
-    if row.get("kind") == "drop":
-        return gamma
-    return f"G0 = {value_error(row['G0_Pa'], row['G0_err_Pa'], 'Pa')}, {gamma}"
+    return kind_of(row.get("kind") or "").result_text(row)
+
+
+def gamma_text(row: dict) -> str:
+    """``"Gamma = 28.0 ± 1.2 mN/m"`` of a fitted summary row (every kind's)."""
+    return f"Gamma = {value_error(row['Gamma_mN_m'], row['Gamma_err_mN_m'], 'mN/m')}"
+
+
+def bead_result_text(row: dict) -> str:
+    """A fitted bead's results in words: G0 and Γ (the bead kind's ``result_text``)."""
+    return f"G0 = {value_error(row['G0_Pa'], row['G0_err_Pa'], 'Pa')}, {gamma_text(row)}"
 
 
 def fitted_row(
