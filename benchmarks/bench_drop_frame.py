@@ -6,7 +6,7 @@ several runs, ms of CPU time): the polarity check, the edge detection (segmentat
 sub-pixel edge fit; backlit, the rim fit of :mod:`~sdt_pipeline.image.backlit_rim` within it,
 also on a frame of the sample's backlit drop D1), the model-free shape, the rotating
 Young–Laplace fit alone (target <= 20 ms) and
-:func:`~sdt_pipeline.measure.drop_frame.measure_drop_frame` end to end; and, on recordings of
+:func:`~sdt_pipeline.drop.frame.measure_drop_frame` end to end; and, on recordings of
 those frames (lossless FFV1 AVI, uncompressed TIFF), the decode-only rate against decode +
 measurement (frames per second, wall clock and CPU time), with the recovered Γ and L/D against
 the truth.
@@ -28,11 +28,11 @@ import numpy as np
 import tifffile
 
 from sdt_pipeline.config import Optics
+from sdt_pipeline.drop.frame import measure_drop_frame
+from sdt_pipeline.drop.young_laplace import fit_young_laplace, lam_for_aspect_ratio
 from sdt_pipeline.image import bead_shape, brightfield, fit_edges, segment_bead
 from sdt_pipeline.image.brightfield import fit_step_edges, segment_silhouette
 from sdt_pipeline.image.polarity import detect_polarity
-from sdt_pipeline.measure.drop_frame import measure_drop_frame
-from sdt_pipeline.measure.young_laplace import fit_young_laplace, lam_for_aspect_ratio
 from sdt_pipeline.physics import omega_from_rpm
 from sdt_pipeline.recordings import read_frames
 from sdt_pipeline.synth import (
@@ -41,7 +41,7 @@ from sdt_pipeline.synth import (
     render_drop_frame,
     write_recording,
 )
-from solver._drop_family import pt_from_lam
+from solver.drop_family import pt_from_lam
 
 GAMMA_N_M, RADIUS_UM, DELTA_RHO, RPM = 7.0e-4, 500.0, 200.0, 6000.0
 N_DISTINCT = 3  # distinct renders per mode; the recording cycles through them

@@ -52,6 +52,7 @@ def phases(bead: Path) -> dict:
 
     imported = _clock()
     # what the command imports when it builds its parser (the pipeline, the fit), here first
+    from sdt_pipeline.measure import aggregate
     from sdt_pipeline.pipeline import bead as bead_mod
     from sdt_pipeline.pipeline import bead_report, execute, session
 
@@ -70,7 +71,7 @@ def phases(bead: Path) -> dict:
     session.run_plan = run_noting_jobs
     _wrap(execute, "_cached_analyses", "cache keys (hashing the files)", acc)
     _wrap(execute, "_run_tasks", "frame stage (all processes' CPU)", acc)
-    _wrap(bead_mod, "aggregate_recordings", "per-rpm table", acc)
+    _wrap(aggregate, "aggregate_recordings", "per-rpm table", acc)  # the bead kind's step
     _wrap(bead_mod, "_check_settings", "checks", acc)
     _wrap(bead_mod, "_fit", "fit (model table)", acc)
     _wrap(bead_report, "write_report", "report (figures and their files, HTML)", acc)
@@ -177,8 +178,8 @@ def drop_stages(drop: Path) -> dict:
     """Per-frame ms (CPU) of a liquid drop's frames by stage, on one core."""
     _one_core()
     from sdt_pipeline.config import load_experiment
-    from sdt_pipeline.measure import drop_frame
-    from sdt_pipeline.measure.drop_recording import drop_frame_rows
+    from sdt_pipeline.drop import frame as drop_frame
+    from sdt_pipeline.drop.recording import drop_frame_rows
     from sdt_pipeline.recordings import find_recordings, iter_frames
 
     drop_dir = drop / "D1"

@@ -13,8 +13,8 @@ import numpy as np
 import pytest
 
 from sdt_pipeline.config import Optics
-from sdt_pipeline.measure.drop_edge_error import EDGE_COMMON_PX, EDGE_DIFFERENTIAL_PX
-from sdt_pipeline.measure.drop_frame import measure_drop_frame
+from sdt_pipeline.drop.edge_error import EDGE_COMMON_PX, EDGE_DIFFERENTIAL_PX
+from sdt_pipeline.drop.frame import measure_drop_frame
 from sdt_pipeline.synth import BacklitCamera
 from sdt_pipeline.synth.drop import drop_contour_rz_um, render_drop_frame
 from sdt_pipeline.synth.settings import RenderSettings

@@ -1,7 +1,7 @@
 """A bead's report and its figures as files: the fitted model evaluated for the plots, the page
 (:mod:`sdt_pipeline.report`) and ``<bead>/figures/<name>.<format>``.
 
-``write_figures`` serves a drop's report too (:mod:`sdt_pipeline.pipeline.drop`).
+``write_figures`` serves a drop's report too (:mod:`sdt_pipeline.drop.finish`).
 """
 
 from __future__ import annotations
@@ -21,7 +21,7 @@ from sdt_pipeline.io import atomic_write_text
 from sdt_pipeline.measure import BeadR0
 from sdt_pipeline.pipeline.contour import read_windows
 from sdt_pipeline.pipeline.outputs import solver_label
-from sdt_pipeline.pipeline.plan import AnalyzeOptions, BeadPlan
+from sdt_pipeline.pipeline.plan import AnalyzeOptions, SamplePlan
 from sdt_pipeline.pipeline.status import Issue, worth_changing
 from sdt_pipeline.report_contour import contour_text
 from sdt_pipeline.report_plots import LawCurve, ModelCurves
@@ -110,7 +110,7 @@ def write_figures(
 
 
 def write_report(
-    bead: BeadPlan,
+    bead: SamplePlan,
     measurements: pd.DataFrame,
     result: FitResult,
     overlays: Sequence[tuple[str, bytes]],
@@ -153,7 +153,7 @@ def write_report(
 
 
 def write_failure_report(
-    bead: BeadPlan,
+    bead: SamplePlan,
     message: str,
     issues: Sequence[Issue],
     measurements: pd.DataFrame | None,

@@ -1,9 +1,9 @@
-"""Running a plan: the per-recording analyses (cached, in a process pool), then every bead.
+"""Running a plan: the per-recording analyses (cached, in a process pool), then every sample.
 
-Whether a frame table was computed now or read from the cache, a bead's results are built from
+Whether a frame table was computed now or read from the cache, a sample's results are built from
 the cache file, so a rerun, an interrupted-then-completed run and a parallel run give identical
 files. The run holds the output folder's lock throughout, marks the folder ``INCOMPLETE`` until
-its ``summary.csv`` (this run's beads only) is written, and stamps its identity on every bead
+its ``summary.csv`` (this run's samples only) is written, and stamps its identity on every sample
 (:mod:`~sdt_pipeline.pipeline.run`). Python warnings raised by the libraries while analysing go
 to the log (``sdt_pipeline.pipeline.library``, debug level), not to standard error.
 """
@@ -18,21 +18,20 @@ from pathlib import Path
 import pandas as pd
 
 from sdt_pipeline.pipeline import outputs
-from sdt_pipeline.pipeline.bead import BeadOutcome, finish_bead_cached, unexpected_failure
 from sdt_pipeline.pipeline.cache import (
     CACHE_DIR_NAME,
-    BeadAnalyses,
+    SampleAnalyses,
     cache_path,
     prune_cache,
     recording_cache_key,
 )
-from sdt_pipeline.pipeline.drop import finish_drop_cached, is_drop
 from sdt_pipeline.pipeline.frame_tasks import FrameTask as _Task
 from sdt_pipeline.pipeline.frame_tasks import TaskOutcome as _TaskOutcome
 from sdt_pipeline.pipeline.frame_tasks import run_frame_tasks
-from sdt_pipeline.pipeline.plan import BeadPlan, RunPlan
+from sdt_pipeline.pipeline.plan import RunPlan, SamplePlan
 from sdt_pipeline.pipeline.preload import preload_report_modules
 from sdt_pipeline.pipeline.run import RunIdentity, lock_output, mark_complete, mark_incomplete
+from sdt_pipeline.pipeline.sample import SampleOutcome, finish_sample_cached, unexpected_failure
 
 __all__ = ["ProgressCallback", "RunResult", "run_plan"]
 
@@ -45,14 +44,14 @@ ProgressCallback = Callable[[str], None]
 
 @dataclass(frozen=True)
 class RunResult:
-    """All beads of a run and the summary table written to ``summary_path``.
+    """All samples of a run and the summary table written to ``summary_path``.
 
     ``summary_error`` says why ``summary.csv`` could not be written (else None);
-    ``library_warnings`` are the Python warnings the libraries raised (each with the bead or
+    ``library_warnings`` are the Python warnings the libraries raised (each with the sample or
     recording it concerns), which went to the log.
     """
 
-    beads: tuple[BeadOutcome, ...]
+    samples: tuple[SampleOutcome, ...]
     summary: pd.DataFrame
     summary_path: Path
     run: RunIdentity | None = None
@@ -61,45 +60,45 @@ class RunResult:
 
     @property
     def all_fitted(self) -> bool:
-        """True when every bead was fitted (with or without warnings) or skipped."""
+        """True when every sample was fitted (with or without warnings) or skipped."""
         return not self.any_failed
 
     @property
     def any_failed(self) -> bool:
-        """True when a bead failed or the summary could not be written."""
-        return self.summary_error is not None or any(b.status == "failed" for b in self.beads)
+        """True when a sample failed or the summary could not be written."""
+        return self.summary_error is not None or any(b.status == "failed" for b in self.samples)
 
     @property
     def recordings_skipped(self) -> int:
-        """Recordings skipped over all beads (unreadable, no rpm...)."""
-        return sum(b.recordings_skipped for b in self.beads)
+        """Recordings skipped over all samples (unreadable, no rpm...)."""
+        return sum(b.recordings_skipped for b in self.samples)
 
     @property
     def strictly_fitted(self) -> bool:
-        """True when every bead is plain ``fitted`` and no recording was skipped
+        """True when every sample is plain ``fitted`` and no recording was skipped
         (``sdt-analyze --strict``)."""
         return (
             not self.any_failed
-            and all(b.status == "fitted" for b in self.beads)
+            and all(b.status == "fitted" for b in self.samples)
             and self.recordings_skipped == 0
         )
 
 
 def run_plan(plan: RunPlan, *, progress: ProgressCallback | None = None) -> RunResult:
-    """Analyse, fit and report every bead of ``plan``; write ``summary.csv``.
+    """Analyse, fit and report every sample of ``plan``; write ``summary.csv``.
 
     Parameters
     ----------
     plan : RunPlan
         From :func:`~sdt_pipeline.pipeline.plan_run`.
     progress : callable, optional
-        Called with a short description after each recording and each bead
+        Called with a short description after each recording and each sample
         (``plan.n_steps`` calls in all).
 
     Returns
     -------
     RunResult
-        One outcome per bead, in plan order, and the summary table.
+        One outcome per sample, in plan order, and the summary table.
 
     Raises
     ------
@@ -110,25 +109,26 @@ def run_plan(plan: RunPlan, *, progress: ProgressCallback | None = None) -> RunR
         run = RunIdentity.start(plan)
         outputs.remove_stale_temporaries(plan.out_dir)
         mark_incomplete(plan.out_dir, run, lock=lock)
-        # the summary of an earlier run would describe beads this run is about to rewrite
+        # the summary of an earlier run would describe samples this run is about to rewrite
         (plan.out_dir / "summary.csv").unlink(missing_ok=True)
         analyses, tasks = _cached_analyses(plan, progress)
         outcomes = _run_tasks(tasks, jobs=plan.options.jobs, progress=progress)
         library = _record_outcomes(tasks, outcomes, analyses)
         results = []
-        for bead in plan.beads:
-            finish = finish_drop_cached if is_drop(bead) else finish_bead_cached  # a liquid drop
+        for sample in plan.samples:
             try:
-                results.append(finish(bead, analyses[bead.name], plan.options, run))
+                results.append(
+                    finish_sample_cached(sample, analyses[sample.name], plan.options, run)
+                )
             except Exception as exc:  # a bug in one sample's finish costs that sample only
-                results.append(unexpected_failure(bead, exc))
+                results.append(unexpected_failure(sample, exc))
             if progress is not None:
-                progress(f"{bead.name} {results[-1].status}")
+                progress(f"{sample.name} {results[-1].status}")
         for outcome in results:
             library += _log_library_warnings(outcome.library_warnings)
         summary_path = plan.out_dir / "summary.csv"
         try:
-            rows = [_with_kind(b, r.row) for b, r in zip(plan.beads, results, strict=True)]
+            rows = [_with_kind(b, r.row) for b, r in zip(plan.samples, results, strict=True)]
             summary, summary_path = outputs.write_summary(plan.out_dir, rows, run_id=run.id)
         except OSError as exc:
             error = f"{summary_path}: cannot be written ({exc.strerror or exc})"
@@ -137,27 +137,27 @@ def run_plan(plan: RunPlan, *, progress: ProgressCallback | None = None) -> RunR
     return RunResult(tuple(results), summary, summary_path, run, None, library)
 
 
-def _with_kind(bead: BeadPlan, row: dict) -> dict:
+def _with_kind(sample: SamplePlan, row: dict) -> dict:
     """The summary row with its ``kind`` (the sample's; empty when the settings did not load)."""
     if isinstance(row.get("kind"), str):
         return row
-    return {**row, "kind": bead.experiment.kind if bead.experiment is not None else ""}
+    return {**row, "kind": sample.experiment.kind if sample.experiment is not None else ""}
 
 
 def _record_outcomes(
-    tasks: Sequence[_Task], outcomes: dict[int, _TaskOutcome], analyses: dict[str, BeadAnalyses]
+    tasks: Sequence[_Task], outcomes: dict[int, _TaskOutcome], analyses: dict[str, SampleAnalyses]
 ) -> tuple[str, ...]:
-    """Note each recording's outcome in its bead's analyses; the library warnings raised."""
+    """Note each recording's outcome in its sample's analyses; the library warnings raised."""
     library: tuple[str, ...] = ()
     for i, task in enumerate(tasks):
         outcome = outcomes[i]
         library += _log_library_warnings(outcome.warnings)
         if outcome.write_error is not None:
-            bead = analyses[task.bead]
-            bead.write_error = bead.write_error or outcome.write_error
+            entry = analyses[task.sample]
+            entry.write_error = entry.write_error or outcome.write_error
         elif outcome.skipped is not None:
-            analyses[task.bead].skipped[task.recording.name] = outcome.skipped
-            log.warning("%s: skipped %s: %s", task.bead, task.recording.name, outcome.skipped)
+            analyses[task.sample].skipped[task.recording.name] = outcome.skipped
+            log.warning("%s: skipped %s: %s", task.sample, task.recording.name, outcome.skipped)
         else:
             prune_cache(task.cache_file)
     return library
@@ -171,32 +171,34 @@ def _log_library_warnings(messages: Sequence[str]) -> tuple[str, ...]:
 
 def _cached_analyses(
     plan: RunPlan, progress: ProgressCallback | None
-) -> tuple[dict[str, BeadAnalyses], list[_Task]]:
-    """Each bead's cache files, by bead name, and the recordings whose file is not there yet
+) -> tuple[dict[str, SampleAnalyses], list[_Task]]:
+    """Each sample's cache files, by sample name, and the recordings whose file is not there yet
     (all of them with ``options.force``)."""
     tasks: list[_Task] = []
-    analyses = {bead.name: BeadAnalyses() for bead in plan.beads}
-    for bead in plan.beads:
-        if bead.recordings and (error := _cache_folder_error(bead.out_dir)):
-            analyses[bead.name].write_error = error  # the bead fails; nothing to analyse for it
+    analyses = {sample.name: SampleAnalyses() for sample in plan.samples}
+    for sample in plan.samples:
+        if sample.recordings and (error := _cache_folder_error(sample.out_dir)):
+            analyses[sample.name].write_error = error  # it fails; nothing to analyse for it
             continue
-        for recording in bead.recordings:
-            key = recording_cache_key(recording, bead.experiment)
-            path = cache_path(bead.out_dir, recording, key)
-            analyses[bead.name].cache_files[recording.name] = path
+        for recording in sample.recordings:
+            key = recording_cache_key(recording, sample.experiment)
+            path = cache_path(sample.out_dir, recording, key)
+            analyses[sample.name].cache_files[recording.name] = path
             if path.is_file() and not plan.options.force:
-                log.info("%s: %s: using cached analysis (%s)", bead.name, recording.name, path.name)
+                log.info(
+                    "%s: %s: using cached analysis (%s)", sample.name, recording.name, path.name
+                )
                 if progress is not None:
-                    progress(f"{bead.name}/{recording.name} (cached)")
+                    progress(f"{sample.name}/{recording.name} (cached)")
                 continue
-            tasks.append(_Task(bead.name, recording, bead.experiment, path))
+            tasks.append(_Task(sample.name, recording, sample.experiment, path))
     return analyses, tasks
 
 
-def _cache_folder_error(bead_out: Path) -> str | None:
-    """Why the bead's cache folder cannot be made (a file in its place...), else None."""
+def _cache_folder_error(sample_out: Path) -> str | None:
+    """Why the sample's cache folder cannot be made (a file in its place...), else None."""
     try:
-        (bead_out / CACHE_DIR_NAME).mkdir(parents=True, exist_ok=True)
+        (sample_out / CACHE_DIR_NAME).mkdir(parents=True, exist_ok=True)
     except OSError as exc:
         return outputs.os_error_message(exc)
     return None
@@ -212,7 +214,7 @@ def _run_tasks(
     def done(i: int, outcome: _TaskOutcome) -> None:
         outcomes[i] = outcome
         if progress is not None:
-            progress(f"{tasks[i].bead}/{tasks[i].recording.name}")
+            progress(f"{tasks[i].sample}/{tasks[i].recording.name}")
 
     if tasks:
         preload_report_modules()  # the fit's and the report's modules, meanwhile

@@ -12,7 +12,7 @@ Layout (``<out>`` is the plan's ``out_dir``)::
     <out>/<bead>/overlays/<recording>.png
 
 The overlays are :mod:`~sdt_pipeline.pipeline.overlay_files`' (a liquid drop's:
-:mod:`~sdt_pipeline.pipeline.drop_overlays`). Every file is written atomically
+:mod:`~sdt_pipeline.drop.overlays`). Every file is written atomically
 (:mod:`sdt_pipeline.io`).
 """
 
@@ -35,14 +35,15 @@ from sdt_pipeline.display import value_error
 from sdt_pipeline.figures import FIGURES_DIR_NAME, save_figures
 from sdt_pipeline.fit import FitResult
 from sdt_pipeline.io import atomic_write, atomic_write_json
+from sdt_pipeline.kinds import kind_of
 from sdt_pipeline.measure import BeadR0
-from sdt_pipeline.pipeline.cache import BeadAnalyses
-from sdt_pipeline.pipeline.plan import AnalyzeOptions, BeadPlan
+from sdt_pipeline.pipeline.cache import SampleAnalyses
+from sdt_pipeline.pipeline.plan import AnalyzeOptions, SamplePlan
 from sdt_pipeline.pipeline.run import RunIdentity
 from sdt_pipeline.pipeline.status import Issue
 from solver.law_table import LAW_GRIDS
 
-__all__ = ["SUMMARY_COLUMNS", "read_table", "result_text"]
+__all__ = ["SUMMARY_COLUMNS", "bead_result_text", "gamma_text", "read_table", "result_text"]
 
 log = logging.getLogger(__name__)
 
@@ -102,7 +103,7 @@ def read_table(path: str | os.PathLike) -> pd.DataFrame:
     return df
 
 
-def skipped_issues(analyses: BeadAnalyses) -> list[Issue]:
+def skipped_issues(analyses: SampleAnalyses) -> list[Issue]:
     """One informative issue per recording that could not be analysed."""
     return [
         Issue(f"skipped {name}: {why}", "info", f"skipped {name}", "recording_skipped")
@@ -110,7 +111,7 @@ def skipped_issues(analyses: BeadAnalyses) -> list[Issue]:
     ]
 
 
-def write_frames(bead: BeadPlan, analyses: BeadAnalyses) -> pd.DataFrame | None:
+def write_frames(bead: SamplePlan, analyses: SampleAnalyses) -> pd.DataFrame | None:
     """The cached frame tables of the analysed recordings, concatenated and written as
     ``frames.csv`` (None when no recording could be analysed)."""
     tables = [
@@ -125,7 +126,7 @@ def write_frames(bead: BeadPlan, analyses: BeadAnalyses) -> pd.DataFrame | None:
     return frames
 
 
-def write_measurements(bead: BeadPlan, measurements: pd.DataFrame) -> pd.DataFrame:
+def write_measurements(bead: SamplePlan, measurements: pd.DataFrame) -> pd.DataFrame:
     """Write ``measurements.csv`` and return it read back: the fit reads the table as written,
     as ``sdt-fit`` would."""
     write_csv(bead.out_dir / "measurements.csv", measurements)
@@ -206,15 +207,22 @@ def solver_label(info: dict) -> str:
 
 
 def result_text(row: dict) -> str:
-    """The results of a summary row in words, by the one rule for digits:
-    ``"G0 = 6.00 ± 0.20 Pa, Gamma = 28.0 ± 1.2 mN/m"`` (a drop: Gamma only); empty for a
+    """The results of a summary row in words, by the one rule for digits, as its kind says
+    them (``"G0 = 6.00 ± 0.20 Pa, Gamma = 28.0 ± 1.2 mN/m"``; a drop: Gamma only); empty for a
     failed or skipped row."""
     if row.get("status") not in ("fitted", "fitted_with_warnings"):
         return ""
-    gamma = f"Gamma = {value_error(row['Gamma_mN_m'], row['Gamma_err_mN_m'], 'mN/m')}"
-    if row.get("kind") == "drop":
-        return gamma
-    return f"G0 = {value_error(row['G0_Pa'], row['G0_err_Pa'], 'Pa')}, {gamma}"
+    return kind_of(row.get("kind") or "").result_text(row)
+
+
+def gamma_text(row: dict) -> str:
+    """``"Gamma = 28.0 ± 1.2 mN/m"`` of a fitted summary row (every kind's)."""
+    return f"Gamma = {value_error(row['Gamma_mN_m'], row['Gamma_err_mN_m'], 'mN/m')}"
+
+
+def bead_result_text(row: dict) -> str:
+    """A fitted bead's results in words: G0 and Γ (the bead kind's ``result_text``)."""
+    return f"G0 = {value_error(row['G0_Pa'], row['G0_err_Pa'], 'Pa')}, {gamma_text(row)}"
 
 
 def fitted_row(
@@ -274,7 +282,7 @@ def write_summary(out_dir: Path, rows: Sequence[dict], *, run_id: str) -> tuple[
 
 
 def write_fit_json(
-    bead: BeadPlan,
+    bead: SamplePlan,
     result: FitResult,
     r0: BeadR0,
     R0_source: str,

@@ -130,7 +130,7 @@ def _warm_up(workers: Workers) -> None:
 
     import watchfiles  # noqa: F401
 
-    import sdt_pipeline.measure.drop_recording  # noqa: F401 (a drop's frames need scipy)
+    import sdt_pipeline.drop.recording  # noqa: F401 (a drop's frames need scipy)
 
     for name in PRELOADED_MODULES:
         importlib.import_module(name)
@@ -202,7 +202,7 @@ def _note_changes(session: Session, changes) -> None:
     folders = {str(Path(f.recording.path)): f for f in session.state.folders.values()}
     files = set()
     if session.state.plan is not None:
-        files = {str(Path(r.path)) for b in session.state.plan.beads for r in b.recordings}
+        files = {str(Path(r.path)) for b in session.state.plan.samples for r in b.recordings}
     for change, path in changes:
         if change is watchfiles.Change.added:
             session.state.last_new = time.monotonic()

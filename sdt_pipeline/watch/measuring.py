@@ -12,10 +12,10 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from sdt_pipeline.measure.spans import HEAD_FRAMES
-from sdt_pipeline.pipeline.bead import BeadOutcome
 from sdt_pipeline.pipeline.cache import cache_path, prune_cache, recording_cache_key
 from sdt_pipeline.pipeline.frame_tasks import FrameTask, run_frame_tasks
-from sdt_pipeline.pipeline.plan import BeadPlan, RunPlan
+from sdt_pipeline.pipeline.plan import RunPlan, SamplePlan
+from sdt_pipeline.pipeline.sample import SampleOutcome
 from sdt_pipeline.recordings import Recording, frame_files
 from sdt_pipeline.watch.frames import GrowingFolder
 from sdt_pipeline.watch.live import Sample
@@ -66,7 +66,7 @@ class WatchState:
     whole: dict[tuple[str, str], WholeRecording] = field(default_factory=dict)
     dirty_beads: set[str] = field(default_factory=set)
     samples: dict[str, Sample] = field(default_factory=dict)
-    outcomes: dict[str, BeadOutcome] = field(default_factory=dict)
+    outcomes: dict[str, SampleOutcome] = field(default_factory=dict)
     waiting_since: dict[tuple[str, str], float] = field(default_factory=dict)
     settled_at: dict[tuple[str, str], dict[str, float]] = field(default_factory=dict)
     last_new: float = 0.0
@@ -106,7 +106,7 @@ class Measuring:
         if plan is None:
             return 0
         done = 0
-        for bead in plan.beads:
+        for bead in plan.samples:
             if bead.experiment is None:
                 continue
             for rec in bead.recordings:
@@ -118,7 +118,7 @@ class Measuring:
                     self.state.fresh.add((bead.name, rec.name))
         return done
 
-    def _measure_recording(self, bead: BeadPlan, rec: Recording) -> int:
+    def _measure_recording(self, bead: SamplePlan, rec: Recording) -> int:
         key = (bead.name, rec.name)
         path = Path(rec.path)
         folder = self.state.folders.get(key)
@@ -246,7 +246,7 @@ class Measuring:
             return False
         return self.state.whole.get(key, WholeRecording()).sig != tuple(sigs)
 
-    def _measure_whole(self, bead: BeadPlan, rec: Recording) -> int:
+    def _measure_whole(self, bead: SamplePlan, rec: Recording) -> int:
         key = (bead.name, rec.name)
         path = Path(rec.path)
         files = frame_files(path).frames if path.is_dir() else (path,)

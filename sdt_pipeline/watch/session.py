@@ -18,18 +18,17 @@ from pathlib import Path
 
 from sdt_pipeline.errors import SDTError
 from sdt_pipeline.pipeline import outputs
-from sdt_pipeline.pipeline.bead import finish_bead
 from sdt_pipeline.pipeline.cache import (
-    BeadAnalyses,
+    SampleAnalyses,
     cache_path,
-    forget_bead_records,
+    forget_sample_records,
     prune_cache,
     recording_cache_key,
 )
-from sdt_pipeline.pipeline.drop import finish_drop, is_drop
 from sdt_pipeline.pipeline.execute import RunResult, run_plan
-from sdt_pipeline.pipeline.plan import AnalyzeOptions, BeadPlan, plan_run
+from sdt_pipeline.pipeline.plan import AnalyzeOptions, SamplePlan, plan_run
 from sdt_pipeline.pipeline.run import RunIdentity, mark_complete
+from sdt_pipeline.pipeline.sample import finish_sample
 from sdt_pipeline.recordings import frame_files
 from sdt_pipeline.watch.frames import GrowingFolder, live_table_path
 from sdt_pipeline.watch.live import LivePage, make_report_refresh, sample_view
@@ -141,7 +140,7 @@ class Session(Measuring):
             self._say_once(f"waiting: {exc}", level=logging.INFO)
             return
         self.state.plan, self.state.replan = plan, False
-        for bead in plan.beads:
+        for bead in plan.samples:
             if bead.experiment is None:
                 continue
             for rec in bead.recordings:
@@ -168,7 +167,7 @@ class Session(Measuring):
         if plan is None:
             return None
         jobs = []
-        for bead in plan.beads:
+        for bead in plan.samples:
             if bead.name in self.state.dirty_beads and (inputs := self._live_inputs(bead)):
                 jobs.append((bead, *inputs))
         self.state.dirty_beads.clear()
@@ -183,9 +182,8 @@ class Session(Measuring):
         """Each bead's results from its frames measured so far (in the update thread)."""
         done = []
         for bead, live, analyses in jobs:
-            forget_bead_records(bead.out_dir)  # no record vouches for these files any more
-            finish = finish_drop if is_drop(bead) else finish_bead
-            outcome = finish(live, analyses, options, run)
+            forget_sample_records(bead.out_dir)  # no record vouches for these files any more
+            outcome = finish_sample(live, analyses, options, run)
             make_report_refresh(bead.out_dir / "report.html")  # until the batch run's report
             frames = None
             with contextlib.suppress(OSError, ValueError):
@@ -221,7 +219,7 @@ class Session(Measuring):
         waited = time.monotonic() - min(self.state.waiting_since.values())
         return f"behind by {waited:.0f} s, catching up" if waited > BEHIND_S else ""
 
-    def _live_inputs(self, bead: BeadPlan) -> tuple[BeadPlan, BeadAnalyses] | None:
+    def _live_inputs(self, bead: SamplePlan) -> tuple[SamplePlan, SampleAnalyses] | None:
         """The bead as planned with the recordings measured so far, and their frame tables
         (each written now from its rows); None when there is none yet."""
         if bead.experiment is None:
@@ -248,15 +246,15 @@ class Session(Measuring):
         if not tables:
             return None
         recs = tuple(r for r in bead.recordings if r.name in tables or r.name in skipped)
-        return dataclasses.replace(bead, recordings=recs), BeadAnalyses(tables, skipped)
+        return dataclasses.replace(bead, recordings=recs), SampleAnalyses(tables, skipped)
 
     def write_frames(self) -> None:
         """Rewrite the ``frames.csv`` of the beads with new rows (between two full updates:
         the rows' table costs little, the fit and the report more)."""
         plan = self.state.plan
-        for bead in plan.beads if plan is not None else ():
+        for bead in plan.samples if plan is not None else ():
             if bead.name in self.state.new_rows and (inputs := self._live_inputs(bead)):
-                forget_bead_records(bead.out_dir)
+                forget_sample_records(bead.out_dir)
                 outputs.write_frames(*inputs)
         self.state.new_rows.clear()
 
@@ -265,7 +263,7 @@ class Session(Measuring):
     def finish(self) -> RunResult:
         """Hand the measured tables to the batch run's cache, then run it."""
         plan = plan_run(self.video_dir, out_dir=self.out_dir, options=self.options)
-        for bead in plan.beads:
+        for bead in plan.samples:
             if bead.experiment is None:
                 continue
             for rec in bead.recordings:
@@ -283,9 +281,9 @@ class Session(Measuring):
 
     def show_final(self, result: RunResult, page: LivePage, show) -> None:
         """The page and the lines of the batch run's results (the page stops reloading)."""
-        planned = {b.name: b for b in self.state.plan.beads}
+        planned = {b.name: b for b in self.state.plan.samples}
         self.state.samples, self.state.waiting_since = {}, {}
-        for outcome in result.beads:
+        for outcome in result.samples:
             frames = None
             with contextlib.suppress(OSError, ValueError):
                 frames = outputs.read_table(planned[outcome.name].out_dir / "frames.csv")

@@ -1,7 +1,7 @@
 """A liquid drop's recording measured frame by frame: Γ(t), its plateau, equilibrium.
 
 :func:`measure_drop_recording` measures every frame with
-:func:`sdt_pipeline.measure.drop_frame.measure_drop_frame` (a full-contour rotating
+:func:`sdt_pipeline.drop.frame.measure_drop_frame` (a full-contour rotating
 Young–Laplace fit, or the corrected Vonnegut value for long drops) and gives each frame its time
 ``time_s = start_s + frame / fps`` (:func:`recording_timing`). :func:`find_plateau` then decides
 where Γ(t) reached its plateau and whether it did at all; :func:`finish_drop_recording` makes
@@ -46,13 +46,13 @@ import pandas as pd
 
 from sdt_pipeline import flags
 from sdt_pipeline.config import Experiment
-from sdt_pipeline.errors import RecordingError
-from sdt_pipeline.image import WallAxis
-from sdt_pipeline.measure.drop_frame import (
+from sdt_pipeline.drop.frame import (
     DROP_FLAG_COLUMNS,
     DROP_FRAME_COLUMNS,
     measure_drop_frame,
 )
+from sdt_pipeline.errors import RecordingError
+from sdt_pipeline.image import WallAxis
 from sdt_pipeline.measure.frame import WALL_SEARCH_FRAMES, axis_offset_um
 from sdt_pipeline.measure.relaxation import run_frame_columns
 from sdt_pipeline.measure.shared import MIN_FRAMES, median_walls  # a bead's rules too
@@ -71,9 +71,11 @@ __all__ = [
     "Plateau",
     "RecordingTiming",
     "drop_frame_rows",
+    "drop_recording_rows",
     "find_plateau",
     "finish_drop_recording",
     "finish_drop_rows",
+    "lost_drop_frame_row",
     "measure_drop_recording",
     "recording_timing",
 ]
@@ -305,7 +307,7 @@ def measure_drop_recording(
     -------
     DataFrame
         One row per frame: :data:`DROP_ID_COLUMNS`, the frame's own
-        (:data:`~sdt_pipeline.measure.drop_frame.DROP_FRAME_COLUMNS`), ``read_error`` (why a
+        (:data:`~sdt_pipeline.drop.frame.DROP_FRAME_COLUMNS`), ``read_error`` (why a
         lost frame was lost), then ``steady`` (on the plateau) and ``equilibrated`` (the
         recording's verdict).
     """
@@ -354,6 +356,21 @@ def drop_frame_rows(
         yield {**ident, "read_error": "", **row}
 
 
+def drop_recording_rows(
+    frames: Iterable[FrameRead], recording: Recording, experiment: Experiment, walls
+) -> Iterator[dict]:
+    """A drop's rows of ``frames`` (the drop kind's ``frame_rows``: :mod:`sdt_pipeline.kinds`)."""
+    return drop_frame_rows(
+        frames, experiment=experiment, rpm=recording.rpm, name=recording.name, walls=walls
+    )
+
+
+def lost_drop_frame_row(ident: dict, frame: int, reason: str) -> dict:
+    """The row of a drop's frame a truncated video lost, as a one-pass read makes it."""
+    lost = {"usable": False, "missing": True, "flags": "missing", "read_error": reason}
+    return {**ident, "frame": frame, **lost}
+
+
 def finish_drop_rows(
     rows: list[dict], *, experiment: Experiment, timing: RecordingTiming | None = None
 ) -> pd.DataFrame:
@@ -394,17 +411,20 @@ def frame_usable(df: pd.DataFrame) -> np.ndarray:
 
 
 def finish_drop_recording(
-    rows: list[dict], recording: Recording, experiment: Experiment
+    rows: Iterable[dict], recording: Recording, experiment: Experiment, error: str | None = None
 ) -> pd.DataFrame:
     """A drop recording's frame table from its rows (:func:`drop_frame_rows`, in one pass or
-    in spans).
+    in spans); ``error`` why reading the recording stopped (None: it did not).
 
     Raises
     ------
     RecordingError
-        No frames, or no frame in which the drop could be measured (the message names the file
-        and the commonest reason).
+        The recording could not be read (``error``), it has no frames, or no frame in which
+        the drop could be measured (the message names the file and the commonest reason).
     """
+    if error is not None:  # a drop's Γ(t) needs the whole recording: it is skipped
+        raise RecordingError(error)
+    rows = list(rows)
     df = finish_drop_rows(
         rows, experiment=experiment, timing=recording_timing(recording, experiment)
     )
