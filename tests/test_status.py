@@ -174,7 +174,7 @@ def test_a_warned_bead_says_so_everywhere(sample, copied_run, monkeypatch, capsy
     assert "<b>fitted with warnings</b>: chi²/dof = 40 (errors ×6.3)" in page
     # --strict: exit 1 and why; the recorded outcome is reused with its status
     assert analyze.main([str(sample), "--out", str(copied_run), *FAST, "--strict"]) == 1
-    assert "--strict: 1 bead(s) fitted_with_warnings" in capsys.readouterr().err
+    assert "--strict: 1 sample(s) fitted_with_warnings" in capsys.readouterr().err
 
 
 def test_strict_passes_plain_fitted_beads(sample, copied_run, capsys):

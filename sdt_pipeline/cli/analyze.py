@@ -221,7 +221,7 @@ class _Session:
             self.handler.stream = log.terminal
             try:
                 n_recordings = sum(len(b.recordings) for b in plan.samples)
-                logger.info("%d bead(s), %d recording(s)", len(plan.samples), n_recordings)
+                logger.info("%d sample(s), %d recording(s)", len(plan.samples), n_recordings)
                 logger.info("results in %s (log: %s)", plan.out_dir, LOG_NAME)
                 with tqdm(
                     total=plan.n_steps,
@@ -325,7 +325,7 @@ def _main(argv: Sequence[str] | None) -> int:
 def _not_strictly_fitted(result: RunResult) -> str:
     """Why a run that failed nothing is not plain fitted, in words."""
     parts = [
-        f"{n} bead(s) {status}"
+        f"{n} sample(s) {status}"
         for status in ("fitted_with_warnings", "skipped")
         if (n := sum(b.status == status for b in result.samples))
     ]
