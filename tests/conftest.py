@@ -4,6 +4,7 @@ fixtures used by several modules."""
 from __future__ import annotations
 
 import shutil
+from collections.abc import Callable
 from pathlib import Path
 
 import pytest
@@ -49,3 +50,22 @@ def full_run(sample, tmp_path_factory) -> tuple[int, Path]:
     out = tmp_path_factory.mktemp("full") / "results"
     code = analyze.main([str(sample), "--out", str(out), "--quiet"])
     return code, out
+
+
+@pytest.fixture(scope="session")
+def frame_tables(full_run) -> Callable[[Path], Path]:
+    """A function seeding an output folder with ``full_run``'s per-recording frame tables
+    (``<sample>/.cache/<recording>.<key>.csv``) and nothing else: a run into it measures no
+    frame again (the tables' keys hash the recordings and settings, not their folder) but fits,
+    draws and writes every sample itself. The sample's frames are so measured once a session."""
+
+    from sdt_pipeline.pipeline import CACHE_DIR_NAME
+
+    def seed(out: Path) -> Path:
+        for table in full_run[1].glob(f"*/{CACHE_DIR_NAME}/*.csv"):
+            target = out / table.relative_to(full_run[1])
+            target.parent.mkdir(parents=True, exist_ok=True)
+            shutil.copy2(table, target)
+        return out
+
+    return seed

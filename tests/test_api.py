@@ -18,12 +18,15 @@ ROOT = Path(__file__).resolve().parents[1]
 
 
 @pytest.fixture(scope="module")
-def analysis(sample, tmp_path_factory):
-    """One analysis of the sample through the API (its own output folder: nothing reused)."""
-    out = tmp_path_factory.mktemp("api") / "results"
+def analysis(sample, tmp_path_factory, frame_tables):
+    """One analysis of the sample through the API, in its own output folder: only the frame
+    tables sdt-analyze measured are reused (``frame_tables``); every fit, figure and file is
+    the API's own."""
+    out = frame_tables(tmp_path_factory.mktemp("api") / "results")
     steps = []
     result = sdt_pipeline.analyze(sample, out=out, figures="png,svg", progress=steps.append)
     assert len(steps) == 28  # 24 recordings (R1's four segments among them) and 4 samples
+    assert sum(step.endswith("(cached)") for step in steps) == 24  # the frames: measured once
     return result
 
 
