@@ -20,11 +20,15 @@ DOCS_PACKAGES = ("sphinx", "numpydoc", "myst_parser")
     any(importlib.util.find_spec(p) is None for p in DOCS_PACKAGES),
     reason="the docs packages (sphinx, numpydoc, myst-parser: the dev extra) are not installed",
 )
-def test_docs_build_without_warnings(tmp_path):
+def test_docs_build_without_warnings(tmp_path, frame_tables):
     # a copy of docs/: the build writes its generated pages and the tutorial's run beside it
     docs = tmp_path / "docs"
     shutil.copytree(ROOT / "docs", docs, ignore=shutil.ignore_patterns("_build", "_generated"))
     html = tmp_path / "_build" / "html"
+    # the tutorial's run (docs/_ext/sdt_tutorial.py: <build>/tutorial-run) finds the sample's
+    # frames measured (sdt-analyze's frame tables); it fits, draws and writes all itself
+    results = frame_tables(tmp_path / "_build" / "tutorial-run" / "results")
+    seeded = set(results.glob("*/.cache/*.csv"))
     env = {**os.environ, "PYTHONPATH": str(ROOT)}
     build = subprocess.run(
         [sys.executable, "-m", "sphinx", "-W", "--keep-going", "-q", "-b", "html", docs, html],
@@ -34,6 +38,7 @@ def test_docs_build_without_warnings(tmp_path):
         check=False,
     )
     assert build.returncode == 0, build.stderr[-3000:]
+    assert set(results.glob("*/.cache/*.csv")) == seeded  # no frame measured again
     pages = {p.stem for p in html.glob("*.html")}
     assert {"index", "getting-started", "video-dir", "beads", "drops", "flags"} <= pages
     assert {"tutorial", "api", "physics", "drop", "drop_analysis", "design"} <= pages

@@ -147,6 +147,22 @@ def test_a_run_is_one_recording_per_segment(tmp_path):
     assert not first.run.step_seen and second.run.step_seen
 
 
+def test_a_segments_cache_key_follows_its_log_not_the_folder(tmp_path):
+    from sdt_pipeline.pipeline import recording_cache_key
+
+    def keys(folder: Path) -> list[str]:
+        experiment = load_experiment(folder)
+        scan = scan_recordings(folder, experiment)
+        return [recording_cache_key(r, experiment) for r in scan.recordings]
+
+    folder = _run_folder(tmp_path, '"run.tif" = {rpm_log = "run_log.csv"}', log=_log(25))
+    before = keys(folder)
+    moved = folder.rename(tmp_path / "moved")
+    assert keys(moved) == before and len(set(before)) == 2  # a moved folder keeps its tables
+    _write(moved / "run_log.csv", _log(25).replace(",25\n", ",26\n"))  # another temperature
+    assert not set(keys(moved)) & set(before)
+
+
 def test_schedule_without_log(tmp_path):
     entry = '"run.tif" = {schedule = [[-5, 2000], [0, 3000], [10, 4000]]}'
     folder = _run_folder(tmp_path, entry)

@@ -120,6 +120,7 @@ def _settings_blob(experiment: Experiment, rpm: float) -> str:
     settings.pop("sources", None)
     settings.pop("videos", None)
     settings.pop("model", None)  # the fit's law: not the frames'
+    settings.pop("runs", None)  # where runs' logs are: a segment's log values are in its key
     return json.dumps(
         {
             "settings": settings,
@@ -160,8 +161,10 @@ def recording_cache_key(recording: Recording, experiment: Experiment) -> str:
     digest.update(_settings_blob(experiment, float(recording.rpm)).encode())
     for chunk in _path_chunks(Path(recording.path)):
         digest.update(chunk)
-    if recording.run is not None:  # a run's segment: its slice, speed and log
-        digest.update(repr(recording.run).encode())
+    if recording.run is not None:  # a run's segment: its slice, speed and log's values
+        # (not the log's file name: a copied or moved folder keeps its frame tables)
+        log = dataclasses.replace(recording.run.log, source="")
+        digest.update(repr(dataclasses.replace(recording.run, log=log)).encode())
     return digest.hexdigest()[:CACHE_KEY_HEX]
 
 
