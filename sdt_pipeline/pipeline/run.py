@@ -186,6 +186,9 @@ class OutputLock:
                 self.took_over,
             )
         os.ftruncate(fd, 0)
+        # from the start: reading the previous holder left the offset past its (gone) text,
+        # which would write after a run of NUL bytes that no later run could read
+        os.lseek(fd, 0, os.SEEK_SET)
         os.write(fd, (json.dumps(_holder()) + "\n").encode())
         os.fsync(fd)
         self._fd = fd
