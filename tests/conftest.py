@@ -53,16 +53,19 @@ def full_run(sample, tmp_path_factory) -> tuple[int, Path]:
 
 
 @pytest.fixture(scope="session")
-def frame_tables(full_run) -> Callable[[Path], Path]:
+def frame_tables(full_run) -> Callable[..., Path]:
     """A function seeding an output folder with ``full_run``'s per-recording frame tables
-    (``<sample>/.cache/<recording>.<key>.csv``) and nothing else: a run into it measures no
-    frame again (the tables' keys hash the recordings and settings, not their folder) but fits,
-    draws and writes every sample itself. The sample's frames are so measured once a session."""
+    (``<sample>/.cache/<recording>.<key>.csv``; of the samples named, else of all) and nothing
+    else: a run into it measures no frame again that those tables hold (their keys hash the
+    recordings, rpm and settings, not their folder) but fits, draws and writes every sample
+    itself. The sample's frames are so measured once a session."""
 
     from sdt_pipeline.pipeline import CACHE_DIR_NAME
 
-    def seed(out: Path) -> Path:
+    def seed(out: Path, *names: str) -> Path:
         for table in full_run[1].glob(f"*/{CACHE_DIR_NAME}/*.csv"):
+            if names and table.parts[-3] not in names:
+                continue
             target = out / table.relative_to(full_run[1])
             target.parent.mkdir(parents=True, exist_ok=True)
             shutil.copy2(table, target)

@@ -8,6 +8,7 @@ import json
 import os
 import shutil
 import signal
+import socket
 import subprocess
 import sys
 import textwrap
@@ -123,6 +124,17 @@ def test_one_run_per_output_folder_and_a_dead_runs_lock_is_taken_over(tmp_path, 
     assert not (out / pipeline.INCOMPLETE_NAME).exists()
 
 
+def test_a_taken_over_lock_names_its_new_holder(tmp_path):
+    dead = subprocess.run([sys.executable, "-c", "import os; print(os.getpid())"],
+                          capture_output=True, text=True, check=True)  # fmt: skip
+    holder = {"pid": int(dead.stdout), "host": socket.gethostname(), "started_utc": "earlier"}
+    (tmp_path / pipeline.LOCK_NAME).write_text(json.dumps(holder) + "\n")
+    with pipeline.lock_output(tmp_path) as lock:
+        assert f"pid {holder['pid']}" in lock.took_over
+        # a third run is told who holds it (the old holder's text is gone, no NUL bytes before)
+        assert json.loads((tmp_path / pipeline.LOCK_NAME).read_text())["pid"] == os.getpid()
+
+
 def test_a_killed_force_rerun_leaves_no_summary_and_says_incomplete(sample, copied_run):
     old_ids = set(pd.read_csv(copied_run / "summary.csv")["run_id"])
     proc = subprocess.Popen(
@@ -232,12 +244,12 @@ def test_list_shows_what_would_be_analysed_and_analyses_nothing(sample, capsys):
     assert not (sample / pipeline.DEFAULT_OUT_NAME).exists()
 
 
-def test_a_bead_rewritten_in_part_is_not_taken_as_up_to_date(tmp_path, monkeypatch):
+def test_a_bead_rewritten_in_part_is_not_taken_as_up_to_date(tmp_path, monkeypatch, frame_tables):
     from sample_copies import copy_bead
 
     video_dir = tmp_path / "vd"
     toml = copy_bead(video_dir / "B1") / "experiment.toml"
-    out = tmp_path / "out"
+    out = frame_tables(tmp_path / "out", "B1")  # the first run measures no frame again
     argv = [str(video_dir), "--out", str(out), *FAST]
     assert analyze.main(argv) == 0
     first = (out / "B1" / "measurements.csv").read_bytes()

@@ -14,20 +14,20 @@ from sdt_pipeline.cli import analyze
 RPMS = ("6000", "7500", "9000", "10000", "11000", "13500")
 
 
-def _analyse(tmp_path, *, rename: bool):
+def _analyse(tmp_path, frame_tables, *, rename: bool):
     bead = copy_bead(tmp_path / "v" / "B1", RPMS)
     if rename:  # the frames at 11000 rpm, named 12000
         shutil.move(bead / "B1_11000rpm", bead / "B1_12000rpm")
         text = (bead / "experiment.toml").read_text()
         text = text.replace('"B1_11000rpm" = 11000', '"B1_12000rpm" = 12000')
         (bead / "experiment.toml").write_text(text)
-    out = tmp_path / "out"
+    out = frame_tables(tmp_path / "out", "B1")  # the sample's B1 frames, measured once
     assert analyze.main([str(tmp_path / "v"), "--out", str(out), "--quiet", "--no-fem"]) == 0
     return json.loads((out / "B1" / "fit.json").read_text())
 
 
-def test_a_speed_named_with_the_wrong_rpm_is_named_with_the_rpm_that_fits(tmp_path):
-    fit = _analyse(tmp_path, rename=True)
+def test_a_speed_named_with_the_wrong_rpm_is_named_with_the_rpm_that_fits(tmp_path, frame_tables):
+    fit = _analyse(tmp_path, frame_tables, rename=True)  # B1_12000rpm's frames measured here
     assert fit["status"] == "fitted_with_warnings"
     (found,) = [w for w in fit["sample_warnings"] if w["kind"] == "check:speed_outlier"]
     assert found["severity"] == "warning"
@@ -41,7 +41,7 @@ def test_a_speed_named_with_the_wrong_rpm_is_named_with_the_rpm_that_fits(tmp_pa
     )
 
 
-def test_no_speed_is_named_on_the_correct_sample(tmp_path):
-    fit = _analyse(tmp_path, rename=False)
+def test_no_speed_is_named_on_the_correct_sample(tmp_path, frame_tables):
+    fit = _analyse(tmp_path, frame_tables, rename=False)
     assert fit["status"] == "fitted"
     assert not [w for w in fit["sample_warnings"] if w["kind"] == "check:speed_outlier"]
