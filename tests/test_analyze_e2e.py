@@ -2,7 +2,8 @@
 
 One full run (the session fixture ``full_run`` of conftest.py) is checked against
 ``truth.json``; the other runs compare their files with it byte for byte (but what records the
-run itself): ``--jobs 2``, a run killed mid-way then completed, a rerun from the cache.
+run itself): a rerun from the cache, one with ``--force --jobs 2``, a run killed while
+analysing whose resuming run is killed while fitting, then completed.
 """
 
 from __future__ import annotations
@@ -160,53 +161,49 @@ def test_rerun_uses_the_cache_and_gives_identical_files(sample, full_run, tmp_pa
     assert sum("using cached analysis" in m for m in messages) == n_recordings
     assert sum("results up to date" in m for m in messages) == len(_samples(sample))
     assert _differing(_result_files(copy), before) == []
-    # --force redoes everything, to the same result
+    # --force redoes everything, to the same result; in 2 processes, so this is also the check
+    # that --jobs 2 gives the files of full_run's default (one process on 2 cores)
     caches = {p: p.stat().st_mtime_ns for p in copy.rglob(".cache/*")}
     caplog.clear()
-    assert analyze.main([str(sample), "--out", str(copy), "--force"]) == 0
+    assert analyze.main([str(sample), "--out", str(copy), "--force", "--jobs", "2"]) == 0
     assert not any("using cached" in r.getMessage() for r in caplog.records)
     assert all(p.stat().st_mtime_ns > t for p, t in caches.items() if p.exists())
     assert _differing(_result_files(copy), before) == []
 
 
-def test_jobs_2_equals_jobs_1(sample, full_run, tmp_path):
-    _, out = full_run
-    parallel = tmp_path / "parallel"
-    assert analyze.main([str(sample), "--out", str(parallel), "--jobs", "2", "--quiet"]) == 0
-    assert _differing(_result_files(parallel), _result_files(out)) == []
-
-
-@pytest.mark.parametrize("when", ["analysing", "fitting"])
-def test_killed_run_then_rerun_is_complete_and_identical(sample, full_run, tmp_path, when, capsys):
+def test_killed_run_then_rerun_is_complete_and_identical(sample, full_run, tmp_path, capsys):
+    """A run killed once the first recording is cached; the run resuming it killed once the
+    first bead's fit is written (its overlays, report and the other samples still to come);
+    then a run that completes: its files are those of one uninterrupted run."""
     _, out = full_run
     target = tmp_path / "killed"
     first = _beads(sample)[0].name
-    # kill once the first recording is cached, or once the first bead's fit is written (its
-    # overlays, report and the other bead are then still to come)
     signs = {
         "analysing": lambda: any((target / first / ".cache").glob("*.csv")),
         "fitting": lambda: (target / first / "fit.json").exists(),
     }
-    proc = subprocess.Popen(
-        [str(SDT_ANALYZE), str(sample), "--out", str(target), "--quiet"],
-        stdout=subprocess.DEVNULL,
-        stderr=subprocess.DEVNULL,
-    )
-    deadline = time.monotonic() + KILL_WAIT_S
-    while time.monotonic() < deadline and proc.poll() is None:
-        if (target / first).is_dir() and signs[when]():
-            break
-        time.sleep(0.05)
-    assert proc.poll() is None, "the run finished before it could be interrupted"
-    # one run per output folder: a second one is refused while the first is at work
-    assert analyze.main([str(sample), "--out", str(target), "--quiet"]) == 2
-    refused = capsys.readouterr().err
-    assert f"another sdt-analyze run is writing here (pid {proc.pid} on" in refused
-    assert len(refused.strip().splitlines()) == 1
-    os.kill(proc.pid, signal.SIGKILL)
-    proc.wait()
-    assert not (target / "summary.csv").exists()
-    assert (target / pipeline.INCOMPLETE_NAME).is_file() and (target / pipeline.LOCK_NAME).is_file()
+    for when, sign in signs.items():
+        proc = subprocess.Popen(
+            [str(SDT_ANALYZE), str(sample), "--out", str(target), "--quiet"],
+            stdout=subprocess.DEVNULL,
+            stderr=subprocess.DEVNULL,
+        )
+        deadline = time.monotonic() + KILL_WAIT_S
+        while time.monotonic() < deadline and proc.poll() is None:
+            if (target / first).is_dir() and sign():
+                break
+            time.sleep(0.05)
+        assert proc.poll() is None, f"the run finished before it could be interrupted ({when})"
+        # one run per output folder: a second one is refused while the first is at work
+        assert analyze.main([str(sample), "--out", str(target), "--quiet"]) == 2
+        refused = capsys.readouterr().err
+        assert f"another sdt-analyze run is writing here (pid {proc.pid} on" in refused
+        assert len(refused.strip().splitlines()) == 1
+        os.kill(proc.pid, signal.SIGKILL)
+        proc.wait()
+        assert not (target / "summary.csv").exists()
+        assert (target / pipeline.INCOMPLETE_NAME).is_file()
+        assert (target / pipeline.LOCK_NAME).is_file()
     assert analyze.main([str(sample), "--out", str(target), "--quiet"]) == 0
     # the dead run's lock is taken over, said once
     assert capsys.readouterr().err.count("an earlier run did not finish") == 1
