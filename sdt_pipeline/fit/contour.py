@@ -22,7 +22,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -64,13 +64,23 @@ OUTLIER_SIGMAS = 5.0
 _START_BETAS = (0.0, 0.5, 1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 8.0, 10.0, 12.0)
 #: alpha is kept this far inside the table's top (the fit ending there is reported).
 _ALPHA_TOP = 1.0 - 1e-9
-#: Forward-difference steps: ln G0, beta, ln R0, the edge offset (px), then the pose (px, px,
+#: Forward-difference steps: ln G0, beta, ln R0, the edge offsets (px), then the pose (px, px,
 #: rad).
-_STEPS = (1e-6, 1e-6, 1e-7, 1e-4, 1e-4, 1e-4, 1e-4, 1e-7)
-#: Shared parameters: ln G0, beta, ln R0, the detected edge's common offset (px, outward) and
-#: its change from edges along the pixel grid to diagonal ones (px;
-#: :func:`~sdt_pipeline.fit.contour_model.grid_obliqueness`).
+_STEPS = (1e-6, 1e-6, 1e-7)
+_OFFSET_STEPS = (1e-4, 1e-4)
+_POSE_STEPS = (1e-4, 1e-4, 1e-7)
+#: Shared parameters: ln G0, beta, ln R0, and when the data ask for them (:func:`fit_outlines`)
+#: the detected edge's common offset (px, outward) and its change from edges along the pixel
+#: grid to diagonal ones (px; :func:`~sdt_pipeline.fit.contour_model.grid_obliqueness`).
 NS = 5
+#: The edge offsets are kept free when their fit lowers the AIC (chi² on the free fit's
+#: scatter, tau included, + 2 per parameter) by this much; else they are held at 0 (the edge
+#: model describes the edge: its common offset then enters as the ``edge`` systematic at
+#: ``edge_sys_px``). Gains seen: 1168 on a silhouette (H1 of tools/contour_hidden.py, mostly
+#: the obliqueness term), 3.8 on sdt-synth's setting gel, whose changing shape (misfit 0.09
+#: px) a free common offset absorbs at 10 px "3.5 sigma": an offset beyond its error alone is
+#: not the data asking for it.
+OFFSET_AIC_GAIN = 10.0
 #: Polar-angle patterns of an edge offset varying around the outline (pole to equator), whose
 #: refitted shifts of G0, beta and R0 are the ``edge`` systematic: a detector whose offset
 #: depends on the edge's curvature or its direction to the pixel grid.
@@ -147,6 +157,14 @@ class OutlineFit:
         averaged over the frames and the bin, less what the points' scatter alone gives it
         (in quadrature): the outline's shape the model misses (the edge's noise averages out
         over the frames, a wrong shape or an edge offset varying around the outline does not).
+    edge_offsets_fitted : bool
+        Whether the edge offsets were fitted (the data asked for them) or held at 0.
+    edge_offset_px, edge_offset_err_px : ndarray, shape (2,)
+        The fit with the offsets free: the common offset and its change with obliqueness (px),
+        and their errors (scatter and tau, and their shifts by an edge offset varying around
+        the outline at the shape misfit), whichever fit was kept.
+    edge_offset_aic_gain : float
+        How much freeing the offsets lowered the AIC (nan when not compared).
     """
 
     G0_Pa: float
@@ -167,6 +185,10 @@ class OutlineFit:
     residual_rms_px: np.ndarray
     poses: np.ndarray
     misfit_px: np.ndarray
+    edge_offsets_fitted: bool
+    edge_offset_px: np.ndarray
+    edge_offset_err_px: np.ndarray
+    edge_offset_aic_gain: float
 
 
 @dataclass(frozen=True)
@@ -179,6 +201,12 @@ class _Problem:
     starts: np.ndarray  # (F, 3) start poses
     points: tuple[np.ndarray, ...]  # per frame
     speed_of_frame: np.ndarray
+    offsets: bool = True  # the edge offsets fitted (else held at 0)
+
+    @property
+    def ns(self) -> int:
+        """Shared parameters: 5 with the edge offsets, else 3."""
+        return NS if self.offsets else 3
 
     def alphas(self, x: np.ndarray) -> np.ndarray:
         G0, R0 = math.exp(x[0]), math.exp(x[2])
@@ -206,12 +234,15 @@ class _Problem:
         ]
         out = []
         for i, pts in enumerate(self.points):
-            pose = self.starts[i] + x[NS + 3 * i : NS + 3 + 3 * i]
+            ns = self.ns
+            pose = self.starts[i] + x[ns + 3 * i : ns + 3 + 3 * i]
             r = normal_distances_px(outlines[self.speed_of_frame[i]], pts, pose[:2], pose[2])
-            o = grid_obliqueness(outlines[self.speed_of_frame[i]], pts, pose[:2], pose[2])
-            r = r - x[3] - x[4] * o
+            if self.offsets:
+                o = grid_obliqueness(outlines[self.speed_of_frame[i]], pts, pose[:2], pose[2])
+                r = r - x[3] - x[4] * o
             out.append(r if keep is None else r[keep[i]])
-        out.append(np.array([x[3] * EDGE_OFFSET_WEIGHT]))  # the common offset's prior
+        if self.offsets:
+            out.append(np.array([x[3] * EDGE_OFFSET_WEIGHT]))  # the common offset's prior
         return np.concatenate(out)
 
     def jacobian(self, x: np.ndarray, keep=None) -> np.ndarray:
@@ -224,15 +255,16 @@ class _Problem:
         ]
         rows = np.repeat(np.arange(len(sizes)), sizes)
         J = np.zeros((len(r0), len(x)))
-        for j, h in enumerate(_STEPS[:NS]):
+        ns = self.ns
+        for j, h in enumerate((*_STEPS, *_OFFSET_STEPS)[:ns]):
             xh = x.copy()
             xh[j] += h
             J[:, j] = (self.residuals(xh, keep=keep) - r0) / h
-        for j, h in enumerate(_STEPS[NS:]):
+        for j, h in enumerate(_POSE_STEPS):
             xh = x.copy()
-            xh[NS + j :: 3] += h
+            xh[ns + j :: 3] += h
             col = (self.residuals(xh, keep=keep) - r0) / h
-            J[np.arange(rows.size), NS + 3 * rows + j] = col[: rows.size]
+            J[np.arange(rows.size), ns + 3 * rows + j] = col[: rows.size]
         return J
 
 
@@ -271,7 +303,9 @@ def _start(problem: _Problem, R0_m: float) -> np.ndarray:
         d_top = problem.source.aspect_ratio(problem.source.alpha_max(beta) * 0.999, beta)
         alpha = problem.source.alpha_for_aspect_ratio(np.clip(d, 1.0 + 1e-6, d_top), beta)
         G0 = float(np.exp(np.median(np.log(k * omega**2 / np.maximum(alpha, 1e-12)))))
-        x = np.concatenate([[math.log(G0), beta, math.log(R0_m), 0.0, 0.0], np.zeros(3 * nf)])
+        x = np.concatenate(
+            [[math.log(G0), beta, math.log(R0_m)], np.zeros(problem.ns - 3 + 3 * nf)]
+        )
         cost = float(np.sum(problem.residuals(x) ** 2))
         if cost < best_cost:
             best, best_cost = x, cost
@@ -318,9 +352,10 @@ def _tau(residuals: np.ndarray, sizes: Sequence[int]) -> float:
     return tau
 
 
-def _shift(JtJ_inv: np.ndarray, J: np.ndarray, dr: np.ndarray) -> np.ndarray:
-    """The change of the shared parameters when the residuals change by ``dr`` (re-fitted)."""
-    return -(JtJ_inv @ (J.T @ dr))[:3]
+def _shift(JtJ_inv: np.ndarray, J: np.ndarray, dr: np.ndarray, n: int = 3) -> np.ndarray:
+    """The change of the first ``n`` shared parameters when the residuals change by ``dr``
+    (re-fitted)."""
+    return -(JtJ_inv @ (J.T @ dr))[:n]
 
 
 def fit_outlines(
@@ -334,6 +369,7 @@ def fit_outlines(
     delta_rho_kg_m3: float,
     edge_sys_px: float = EDGE_SYS_PX,
     start: Sequence[float] | None = None,
+    edge_offsets: bool | None = None,
 ) -> OutlineFit:
     """Fit ``G0``, ``beta`` and ``R0`` (and each frame's pose) to the outlines of all speeds.
 
@@ -354,6 +390,10 @@ def fit_outlines(
     start : (float, float, float), optional
         ``(ln G0, beta, ln R0)`` to start from instead of the start search (a neighbouring
         fit's optimum).
+    edge_offsets : bool, optional
+        Fit the edge's common offset and its change with obliqueness (True), hold them at 0
+        (False), or (None) fit both ways and keep them free only when the data ask for them:
+        an AIC gain above :data:`OFFSET_AIC_GAIN` (optics the edge model does not describe).
 
     Raises
     ------
@@ -361,12 +401,29 @@ def fit_outlines(
         No frame, or the optimiser failed.
     """
     problem = _problem(speeds, source, pixel_size_um, refractive_index, delta_rho_kg_m3)
+    held = replace(problem, offsets=False)
     if start is None:
-        x0 = _start(problem, R0_m)
+        x0 = _start(held, R0_m)
     else:
-        x0 = np.concatenate(
-            [np.asarray(start, dtype=float)[:3], [0.0, 0.0], np.zeros(3 * len(problem.points))]
-        )
+        x0 = np.concatenate([np.asarray(start, dtype=float)[:3], np.zeros(3 * len(held.points))])
+    fixed = _fit(held, x0, refractive_index_err, edge_sys_px)
+    if edge_offsets is False:
+        return fixed
+    x1 = np.concatenate([fixed.x, [0.0, 0.0], (fixed.poses - held.starts).ravel()])
+    free = _fit(problem, x1, refractive_index_err, edge_sys_px)
+    gain = (fixed.rss_px2 - free.rss_px2) / (free.rms_px**2 * free.tau) - 2.0 * (NS - 3)
+    keep_free = edge_offsets is True or gain > OFFSET_AIC_GAIN
+    chosen = free if keep_free else fixed
+    return replace(
+        chosen,
+        edge_offset_px=free.edge_offset_px,
+        edge_offset_err_px=free.edge_offset_err_px,
+        edge_offset_aic_gain=float(gain),
+    )
+
+
+def _fit(problem: _Problem, x0, refractive_index_err, edge_sys_px) -> OutlineFit:
+    """The fit from ``x0``, again without the points beyond :data:`OUTLIER_SIGMAS`."""
     first = _solve(problem, x0)
     r = first.fun
     sigma = 1.4826 * np.median(np.abs(r - np.median(r)))
@@ -382,7 +439,8 @@ def fit_outlines(
 
 def _optimum(problem: _Problem, sol, keep, refractive_index_err, edge_sys_px) -> OutlineFit:
     J = np.asarray(sol.jac)
-    r = sol.fun[:-1]  # the edge points' residuals (the last: the offset's prior)
+    ns = problem.ns
+    r = sol.fun[:-1] if problem.offsets else sol.fun  # the last: the offset's prior
     npar = J.shape[1]
     dof = max(len(r) - npar, 1)
     s2 = float(np.sum(r**2)) / dof
@@ -390,9 +448,21 @@ def _optimum(problem: _Problem, sol, keep, refractive_index_err, edge_sys_px) ->
     tau = _tau(r, sizes)
     JtJ_inv = np.linalg.pinv(J.T @ J)
     cov = JtJ_inv[:3, :3] * s2 * tau
-    poses = problem.starts + sol.x[NS:].reshape(-1, 3)
+    poses = problem.starts + sol.x[ns:].reshape(-1, 3)
     misfit = _misfit(problem, poses, keep, r, sizes)
-    sys = _varying_edge(problem, poses, keep, JtJ_inv, J, max(edge_sys_px, *misfit))
+    if problem.offsets:
+        sys = _varying_edge(problem, poses, keep, JtJ_inv, J, max(edge_sys_px, *misfit))
+        offset = np.asarray(sol.x[3:NS], dtype=float)
+        # the offsets' errors: scatter and tau, and what the shape misfit moves them by
+        shape = _varying_edge(problem, poses, keep, JtJ_inv, J, float(np.nanmax(misfit)), NS)
+        moved = sum(v[3:NS] ** 2 for v in shape.values())
+        offset_err = np.sqrt(np.diag(JtJ_inv)[3:NS] * s2 * tau + moved)
+    else:  # a common offset of edge_sys_px, and the outline's varying part at its misfit
+        common = {"edge": _shift(JtJ_inv, J, np.full(len(r), -edge_sys_px))}
+        amplitude = float(np.nanmax([*misfit, 0.0]))
+        varying = _varying_edge(problem, poses, keep, JtJ_inv, J, amplitude).values()
+        sys = {**common, **{f"edge_cos{k}": v for k, v in zip(EDGE_PATTERNS, varying, strict=True)}}
+        offset, offset_err = np.zeros(2), np.full(2, np.nan)
     if refractive_index_err > 0:
         h = 1e-4 * problem.refractive_index
         dr = (problem.residuals(sol.x, n=problem.refractive_index + h, keep=keep) - sol.fun) / h
@@ -424,6 +494,10 @@ def _optimum(problem: _Problem, sol, keep, refractive_index_err, edge_sys_px) ->
         residual_rms_px=per_speed,
         poses=poses,
         misfit_px=misfit,
+        edge_offsets_fitted=problem.offsets,
+        edge_offset_px=offset,
+        edge_offset_err_px=offset_err,
+        edge_offset_aic_gain=math.nan,
     )
 
 
@@ -437,7 +511,7 @@ def _point_phis(problem: _Problem, poses: np.ndarray, keep) -> np.ndarray:
     )
 
 
-def _varying_edge(problem, poses, keep, JtJ_inv, J, amplitude_px: float) -> dict:
+def _varying_edge(problem, poses, keep, JtJ_inv, J, amplitude_px: float, n: int = 3) -> dict:
     """The shifts of (ln G0, beta, ln R0) by an edge offset varying around the outline, one
     independent source per pattern ``cos(k phi)`` of :data:`EDGE_PATTERNS` at rms
     ``amplitude_px``, refitted (``edge`` for the first, the caps against the sides; a common
@@ -447,7 +521,8 @@ def _varying_edge(problem, poses, keep, JtJ_inv, J, amplitude_px: float) -> dict
     for k in EDGE_PATTERNS:
         pattern = np.cos(k * phi)
         pattern *= amplitude_px / max(float(np.sqrt(np.mean(pattern**2))), 1e-12)
-        out["edge" if not out else f"edge_cos{k}"] = _shift(JtJ_inv, J, np.append(-pattern, 0))
+        dr = np.append(-pattern, 0) if problem.offsets else -pattern
+        out["edge" if not out else f"edge_cos{k}"] = _shift(JtJ_inv, J, dr, n)
     return out
 
 

@@ -28,6 +28,7 @@ from sdt_pipeline.fit.contour import (
     EDGE_SYS_PX,
     MISFIT_SYS_PER_PX,
     MISFIT_WARN_PX,
+    OFFSET_AIC_GAIN,
     OutlineFit,
     SpeedOutlines,
 )
@@ -437,10 +438,28 @@ def _result(cand: LawCandidate, err, series, inputs, warnings) -> FitResult:
             "misfit_px_per_speed": [float(v) for v in fit.misfit_px],
             "error_parts": {k: list(v) for k, v in err.parts.items()},
             "residual_rms_px_per_speed": [float(v) for v in fit.residual_rms_px],
+            "edge_offsets": _offsets_entry(fit),
         },
         _predict=predict,
         _contour=contour,
     )
+
+
+def _offsets_entry(fit: OutlineFit) -> dict:
+    """fit.json's word on the edge offsets: fitted or held at 0, and the free fit's values."""
+    (common, oblique), (common_err, oblique_err) = fit.edge_offset_px, fit.edge_offset_err_px
+    return {
+        "fitted": bool(fit.edge_offsets_fitted),
+        "why": f"the data ask for them (AIC gain > {OFFSET_AIC_GAIN:g})"
+        if fit.edge_offsets_fitted
+        else f"held at 0: freeing them gains less than {OFFSET_AIC_GAIN:g} in AIC (the edge"
+        " model describes the edge); a common offset of edge_sys_px is in the errors",
+        "common_px": float(common),
+        "common_err_px": float(common_err),
+        "oblique_px": float(oblique),
+        "oblique_err_px": float(oblique_err),
+        "aic_gain": float(fit.edge_offset_aic_gain),
+    }
 
 
 def with_warnings(result: FitResult, extra: list[Finding]) -> FitResult:
