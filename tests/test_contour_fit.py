@@ -19,7 +19,12 @@ import pytest
 import solver
 from sdt_pipeline.errors import FitError
 from sdt_pipeline.fit import fit_series
-from sdt_pipeline.fit.contour import TABLE_CONTOUR_ERROR_R0, SpeedOutlines, fit_outlines
+from sdt_pipeline.fit.contour import (
+    OFFSET_AIC_GAIN,
+    TABLE_CONTOUR_ERROR_R0,
+    SpeedOutlines,
+    fit_outlines,
+)
 from sdt_pipeline.fit.contour_checks import outline_distance_px
 from sdt_pipeline.fit.contour_method import ContourData
 
@@ -81,13 +86,19 @@ def fit(speeds, **kw):
 def test_one_speed_fixes_G0_beta_and_R0_with_honest_errors():
     rng = np.random.default_rng(1)
     G0, beta = 8.0, 4.5
-    f = fit([speed(1256.6, G0, beta, rng=rng)])
+    one = speed(1256.6, G0, beta, rng=rng)
+    f = fit([one])
     err = np.sqrt(np.diag(f.cov))
     assert abs(math.log(f.G0_Pa / G0)) < 3 * err[0] and abs(f.beta - beta) < 3 * err[1]
     assert abs(f.R0_m * 1e6 - R0_UM) / R0_UM < 3 * err[2]
     assert err[0] < 0.01 and err[1] < 0.05  # one speed, 4 frames: well determined
     assert 0.09 < f.rms_px < 0.155 and f.n_outliers == 0  # radial noise 0.15 px, normal less
     assert f.misfit_px[0] < 0.02  # the right shape leaves no structure
+    # the edge model's own edge: freeing the edge offsets gains nothing, they are held at 0
+    assert not f.edge_offsets_fitted and f.edge_offset_aic_gain < OFFSET_AIC_GAIN
+    free = fit([one], edge_offsets=True)  # forced free, the same optimum less precise
+    assert free.edge_offsets_fitted and abs(free.edge_offset_px[0]) < 3 * free.edge_offset_err_px[0]
+    assert math.sqrt(free.cov[0, 0]) > 1.5 * err[0]
 
 
 def test_a_wrong_refractive_index_shows_as_a_trend_across_speeds():

@@ -22,7 +22,7 @@ import pytest
 
 import solver
 from sdt_pipeline.fit import fit_series
-from sdt_pipeline.fit.contour import SpeedOutlines, fit_outlines
+from sdt_pipeline.fit.contour import OFFSET_AIC_GAIN, SpeedOutlines, fit_outlines
 from sdt_pipeline.fit.contour_method import ContourData
 from sdt_pipeline.fit.contour_model import apparent_outline, grid_obliqueness
 
@@ -82,6 +82,7 @@ def test_a_common_and_a_grid_oblique_edge_offset_do_not_bias_G0():
     )
     assert abs(f.G0_Pa / G0 - 1) < 0.03 and abs(f.beta / beta - 1) < 0.06
     assert f.misfit_px[0] < 0.03  # the offsets are taken up, no shape left over
+    assert f.edge_offsets_fitted and f.edge_offset_aic_gain > OFFSET_AIC_GAIN  # data ask
 
 
 def test_a_mooney_rivlin_outline_without_a_stated_law_is_not_a_confident_neo_hookean():

@@ -53,7 +53,8 @@ class LawCandidate:
         The parameter's value (fixed or fitted) and its error (nan when fixed).
     fit : OutlineFit
     n_fitted : int
-        Shared parameters fitted (3, or 4 with the law's parameter).
+        Shared parameters fitted (3, or 4 with the law's parameter; the edge offsets, when
+        fitted, count in :attr:`n_aic`).
     """
 
     law: str
@@ -63,6 +64,11 @@ class LawCandidate:
     law_params_err: dict
     fit: OutlineFit
     n_fitted: int
+
+    @property
+    def n_aic(self) -> int:
+        """The parameters the AIC counts: :attr:`n_fitted` and the edge offsets if fitted."""
+        return self.n_fitted + (2 if self.fit.edge_offsets_fitted else 0)
 
 
 def _profile(table, speeds, fit_kwargs, start0=None) -> tuple[float, float, OutlineFit]:
@@ -155,31 +161,35 @@ def fit_law(
 
 
 def choose_law(
-    speeds, law_params: Mapping[str, float], fit_kwargs: dict
+    speeds, law_params: Mapping[str, float], fit_kwargs: dict, edge_offsets: bool | None = None
 ) -> tuple[LawCandidate, list[tuple[LawCandidate, float]], list[str], bool]:
     """Every law fitted; the chosen one, each with its ΔAIC, the laws that failed, and whether
     the outline tells the laws apart (:func:`shape_tells_laws`; if not, the simplest law is
-    chosen and every law is as good)."""
+    chosen and every law is as good). The edge offsets are the optics', not the law's: fitted
+    or held (``edge_offsets``) alike for every law, as the neo-Hookean fit chooses when None."""
     cands, failed = [], []
     for law in LAWS:
         mine = {p.name for p in LAWS[law].parameters}
         own = {k: v for k, v in law_params.items() if k in mine}
         try:
             start = cands[0].fit.x if cands and cands[0].law == "neo-hookean" else None
-            cands.append(fit_law(speeds, law, own, fit_kwargs, start=start))
+            if cands and edge_offsets is None:
+                edge_offsets = cands[0].fit.edge_offsets_fitted
+            kwargs = {**fit_kwargs, "edge_offsets": edge_offsets}
+            cands.append(fit_law(speeds, law, own, kwargs, start=start))
         except (FitError, FitInputError) as exc:
             failed.append(f"{law} ({exc})")
     if not cands:
         raise FitError(f"no law could be fitted to the outlines: {'; '.join(failed)}")
     best = min(cands, key=lambda c: c.fit.rss_px2)
     scale = best.fit.rss_px2 / max(best.fit.n_points, 1) * best.fit.tau
-    aic = np.array([c.fit.rss_px2 / scale + 2 * c.n_fitted for c in cands])
+    aic = np.array([c.fit.rss_px2 / scale + 2 * c.n_aic for c in cands])
     delta = aic - aic.min()
     told = shape_tells_laws(cands)
     close = [
         c for c, d in zip(cands, delta, strict=True) if d < laws.AIC_INDISTINGUISHABLE or not told
     ]
-    chosen = min(close, key=lambda c: (c.n_fitted, list(LAWS).index(c.law)))
+    chosen = min(close, key=lambda c: (c.n_aic, list(LAWS).index(c.law)))
     return chosen, list(zip(cands, delta.tolist(), strict=True)), failed, told
 
 

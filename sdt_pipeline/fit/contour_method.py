@@ -244,7 +244,8 @@ def _with_other_laws(result, cand, speeds, fit_kwargs, inputs, data, series) -> 
     and Gamma to its fit into the systematic errors with a warning (``law_misfit``); laws the
     outline cannot tell apart put half their spread (information)."""
     try:
-        _, ranked, _, told = choose_law(_fewer_frames(speeds), {}, fit_kwargs)
+        offsets = cand.fit.edge_offsets_fitted  # the optics' choice, on all the frames
+        _, ranked, _, told = choose_law(_fewer_frames(speeds), {}, fit_kwargs, offsets)
     except (FitError, FitInputError):
         return result
     own = next((d for c, d in ranked if c.law == cand.law), 0.0)
