@@ -31,7 +31,13 @@ from sdt_pipeline.fit.contour_model import (
     apparent_outline,
     grid_obliqueness,
     normal_distances_px,
-    polar_points,
+)
+from sdt_pipeline.fit.contour_residuals import (
+    EDGE_PATTERNS,
+    misfit_profile,
+    refit_shift,
+    residual_tau,
+    varying_edge_shifts,
 )
 
 __all__ = [
@@ -81,10 +87,6 @@ NS = 5
 #: px) a free common offset absorbs at 10 px "3.5 sigma": an offset beyond its error alone is
 #: not the data asking for it.
 OFFSET_AIC_GAIN = 10.0
-#: Polar-angle patterns of an edge offset varying around the outline (pole to equator), whose
-#: refitted shifts of G0, beta and R0 are the ``edge`` systematic: a detector whose offset
-#: depends on the edge's curvature or its direction to the pixel grid.
-EDGE_PATTERNS = (2, 4, 6)
 #: 1-sigma prior of the detected edge's common outward offset (px), fitted with the shape: the
 #: spread of the edge model's offset on silhouettes it does not describe (a uniformly bright
 #: disk, a saturating emitter, a stained shell: 2.7-4.2 px outward; on the path-length images
@@ -93,10 +95,6 @@ EDGE_OFFSET_PRIOR_PX = 2.0
 #: The offset prior's weight: a nominal point scatter (px, with its correlation along the
 #: outline) over the prior, so that the prior enters with about the points' own weight.
 EDGE_OFFSET_WEIGHT = 0.5 / EDGE_OFFSET_PRIOR_PX
-#: Polar-angle bins (pole to equator) of the misfit profile.
-N_MISFIT_BINS = 16
-#: Largest lag of the residuals' autocorrelation along the outline.
-_MAX_LAG = 8
 
 
 @dataclass(frozen=True, eq=False)
@@ -153,8 +151,9 @@ class OutlineFit:
     poses : ndarray, shape (F, 3)
         Fitted pose of every frame.
     misfit_px : ndarray
-        Per speed, the rms over polar-angle bins (:data:`N_MISFIT_BINS`) of the residual
-        averaged over the frames and the bin, less what the points' scatter alone gives it
+        Per speed, the rms over polar-angle bins
+        (:data:`~sdt_pipeline.fit.contour_residuals.N_MISFIT_BINS`) of the residual averaged
+        over the frames and the bin, less what the points' scatter alone gives it
         (in quadrature): the outline's shape the model misses (the edge's noise averages out
         over the frames, a wrong shape or an edge offset varying around the outline does not).
     edge_offsets_fitted : bool
@@ -331,33 +330,6 @@ def _solve(problem: _Problem, x0: np.ndarray, keep=None):
     )
 
 
-def _tau(residuals: np.ndarray, sizes: Sequence[int]) -> float:
-    """Variance inflation of a mean of residuals correlated along each frame's outline:
-    ``1 + 2 sum_k rho_k`` over the lags while the pooled autocorrelation stays positive."""
-    chunks, start = [], 0
-    for size in sizes:
-        chunks.append(residuals[start : start + size])
-        start += size
-    var = np.mean(residuals**2)
-    tau = 1.0
-    for lag in range(1, _MAX_LAG + 1):
-        prods = [np.sum(c[lag:] * c[:-lag]) for c in chunks if len(c) > lag]
-        count = sum(len(c) - lag for c in chunks if len(c) > lag)
-        if not count:
-            break
-        rho = float(np.sum(prods)) / count / var
-        if rho <= 0:
-            break
-        tau += 2.0 * rho
-    return tau
-
-
-def _shift(JtJ_inv: np.ndarray, J: np.ndarray, dr: np.ndarray, n: int = 3) -> np.ndarray:
-    """The change of the first ``n`` shared parameters when the residuals change by ``dr``
-    (re-fitted)."""
-    return -(JtJ_inv @ (J.T @ dr))[:n]
-
-
 def fit_outlines(
     speeds: Sequence[SpeedOutlines],
     *,
@@ -445,28 +417,28 @@ def _optimum(problem: _Problem, sol, keep, refractive_index_err, edge_sys_px) ->
     dof = max(len(r) - npar, 1)
     s2 = float(np.sum(r**2)) / dof
     sizes = [int(np.count_nonzero(k)) for k in keep]
-    tau = _tau(r, sizes)
+    tau = residual_tau(r, sizes)
     JtJ_inv = np.linalg.pinv(J.T @ J)
     cov = JtJ_inv[:3, :3] * s2 * tau
     poses = problem.starts + sol.x[ns:].reshape(-1, 3)
-    misfit = _misfit(problem, poses, keep, r, sizes)
+    misfit = misfit_profile(problem, poses, keep, r, sizes)
     if problem.offsets:
-        sys = _varying_edge(problem, poses, keep, JtJ_inv, J, max(edge_sys_px, *misfit))
+        sys = varying_edge_shifts(problem, poses, keep, JtJ_inv, J, max(edge_sys_px, *misfit))
         offset = np.asarray(sol.x[3:NS], dtype=float)
         # the offsets' errors: scatter and tau, and what the shape misfit moves them by
-        shape = _varying_edge(problem, poses, keep, JtJ_inv, J, float(np.nanmax(misfit)), NS)
+        shape = varying_edge_shifts(problem, poses, keep, JtJ_inv, J, float(np.nanmax(misfit)), NS)
         moved = sum(v[3:NS] ** 2 for v in shape.values())
         offset_err = np.sqrt(np.diag(JtJ_inv)[3:NS] * s2 * tau + moved)
     else:  # a common offset of edge_sys_px, and the outline's varying part at its misfit
-        common = {"edge": _shift(JtJ_inv, J, np.full(len(r), -edge_sys_px))}
+        common = {"edge": refit_shift(JtJ_inv, J, np.full(len(r), -edge_sys_px))}
         amplitude = float(np.nanmax([*misfit, 0.0]))
-        varying = _varying_edge(problem, poses, keep, JtJ_inv, J, amplitude).values()
+        varying = varying_edge_shifts(problem, poses, keep, JtJ_inv, J, amplitude).values()
         sys = {**common, **{f"edge_cos{k}": v for k, v in zip(EDGE_PATTERNS, varying, strict=True)}}
         offset, offset_err = np.zeros(2), np.full(2, np.nan)
     if refractive_index_err > 0:
         h = 1e-4 * problem.refractive_index
         dr = (problem.residuals(sol.x, n=problem.refractive_index + h, keep=keep) - sol.fun) / h
-        sys["refractive_index"] = _shift(JtJ_inv, J, dr * refractive_index_err)
+        sys["refractive_index"] = refit_shift(JtJ_inv, J, dr * refractive_index_err)
     alpha_raw = problem.alphas(sol.x)
     _, beta, at_top = problem.clipped(sol.x)
     per_speed, start = [], 0
@@ -499,49 +471,3 @@ def _optimum(problem: _Problem, sol, keep, refractive_index_err, edge_sys_px) ->
         edge_offset_err_px=offset_err,
         edge_offset_aic_gain=math.nan,
     )
-
-
-def _point_phis(problem: _Problem, poses: np.ndarray, keep) -> np.ndarray:
-    """The folded polar angle of every kept point about its frame's pose."""
-    return np.concatenate(
-        [
-            polar_points(p[keep[i]], poses[i, :2], poses[i, 2])[0]
-            for i, p in enumerate(problem.points)
-        ]
-    )
-
-
-def _varying_edge(problem, poses, keep, JtJ_inv, J, amplitude_px: float, n: int = 3) -> dict:
-    """The shifts of (ln G0, beta, ln R0) by an edge offset varying around the outline, one
-    independent source per pattern ``cos(k phi)`` of :data:`EDGE_PATTERNS` at rms
-    ``amplitude_px``, refitted (``edge`` for the first, the caps against the sides; a common
-    offset is fitted, so only its variation biases the shape)."""
-    phi = _point_phis(problem, poses, keep)
-    out = {}
-    for k in EDGE_PATTERNS:
-        pattern = np.cos(k * phi)
-        pattern *= amplitude_px / max(float(np.sqrt(np.mean(pattern**2))), 1e-12)
-        dr = np.append(-pattern, 0) if problem.offsets else -pattern
-        out["edge" if not out else f"edge_cos{k}"] = _shift(JtJ_inv, J, dr, n)
-    return out
-
-
-def _misfit(problem: _Problem, poses: np.ndarray, keep, r: np.ndarray, sizes) -> np.ndarray:
-    """Per speed, the rms over polar-angle bins of the bin's mean residual (see OutlineFit)."""
-    phi = _point_phis(problem, poses, keep)
-    speed = np.repeat(problem.speed_of_frame, sizes)
-    bins = np.minimum((phi / (0.5 * np.pi) * N_MISFIT_BINS).astype(int), N_MISFIT_BINS - 1)
-    out = []
-    for s in range(len(problem.speeds)):
-        on = speed == s
-        sums = np.bincount(bins[on], weights=r[on], minlength=N_MISFIT_BINS)
-        counts = np.bincount(bins[on], minlength=N_MISFIT_BINS)
-        filled = counts > 0
-        means = sums[filled] / counts[filled]
-        if not means.size:
-            out.append(math.nan)
-            continue
-        # the bins' means scatter by rms / sqrt(count) from noise alone: the excess is shape
-        noise = np.mean(np.sum(r[on] ** 2) / np.count_nonzero(on) / counts[filled])
-        out.append(float(np.sqrt(max(np.mean(means**2) - noise, 0.0))))
-    return np.array(out)
