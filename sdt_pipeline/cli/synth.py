@@ -12,7 +12,7 @@ from typing import NoReturn
 
 import numpy as np
 
-from sdt_pipeline.cli import _synth_gel as gel
+from sdt_pipeline.cli import synth_gel as gel
 from sdt_pipeline.cli._common import EXIT_OK, exit_process, law_param, make_parser, run
 from sdt_pipeline.cli._synth_run import add_run_arguments, print_run_summary, synthesize_run
 from sdt_pipeline.synth import (
