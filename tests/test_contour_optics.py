@@ -134,3 +134,20 @@ def test_sdt_fit_says_the_contour_method_needs_the_outlines(tmp_path, capsys):
     args = [str(table), "--method", "contour", "--R0-um", "800", "--rho-bead", "997"]
     assert main([*args, "--rho-fluid", "1900"]) != 0
     assert "run sdt-analyze on the recordings" in capsys.readouterr().err
+
+
+def test_one_speed_of_our_own_render_does_not_pick_a_law_it_cannot_tell(tmp_path):
+    """A neo-Hookean bead at one speed, rendered by sdt-synth: the edge model's own residual
+    pattern (~0.01 px) once let a free Mooney-Rivlin c2 absorb it, and ``--law auto`` gave G0
+    +38 % at 4.6 sigma, status fitted."""
+    from sdt_pipeline.cli.analyze import main as analyze
+    from sdt_pipeline.cli.synth import main as synth
+
+    args = "--name B1 --G0-Pa 8 --Gamma-mN-m 30 --R0-um 800 --rpm 12000 --frames 8"
+    assert synth([str(tmp_path / "in"), *args.split(), "--binning", "2", "--format", "tiff"]) == 0
+    opts = ["--law", "auto", "--no-fem", "--overlays", "none", "--quiet"]
+    analyze([str(tmp_path / "in"), "--out", str(tmp_path / "out"), *opts])
+    fit = json.loads((tmp_path / "out" / "B1" / "fit.json").read_text())
+    assert fit["method"] == "contour" and fit["status"].startswith("fitted")
+    assert abs(fit["G0_Pa"] - 8.0) < 2.5 * fit["G0_err_Pa"]
+    assert abs(fit["Gamma_mN_m"] - 30.0) < 2.5 * fit["Gamma_err_mN_m"]

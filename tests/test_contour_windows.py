@@ -74,7 +74,7 @@ def test_a_setting_gel_through_sdt_analyze(tmp_path):
     args += " --frames 24 --binning 4 --format tiff --seed 3 --name G1"
     assert synth([str(video), *args.split()]) == 0
     truth = json.loads((video / "G1" / "truth.json").read_text())
-    opts = "--method contour --no-fem --overlays none --figures png --quiet"
+    opts = "--no-fem --overlays none --figures png --quiet"  # one speed: contour by itself
     analyze([str(video), "--out", str(out), *opts.split()])
     res = json.loads((out / "G1" / "fit.json").read_text())
     # the one speed never settles (not_steady) and is fitted all the same, saying so

@@ -32,10 +32,29 @@ from sdt_pipeline.fit.contour import MISFIT_WARN_PX, OutlineFit, fit_outlines
 from solver.law_table import LAW_GRIDS, LawTableSlice
 from solver.laws import LAWS
 
-__all__ = ["LawCandidate", "choose_law", "fit_law", "shape_tells_laws", "source_of"]
+__all__ = [
+    "LAW_MISFIT_GAIN_PX",
+    "PATTERN_FLOOR_PX",
+    "LawCandidate",
+    "choose_law",
+    "fit_law",
+    "shape_tells_laws",
+    "source_of",
+]
 
 #: Nodes of the profile over a free law parameter (fractions of its coordinate's range).
 _PROFILE_NODES = (0.0, 0.25, 0.5, 0.75, 1.0)
+#: How much a law must lower the outline's shape misfit (px) to be told apart from a simpler
+#: one, and the band of a free parameter's profile within which its values are not told
+#: apart. The edge model's own residual pattern (pixel-locking, the rim) moves the misfit by
+#: about 0.01 px, which a free c2 absorbs: on our own renders of neo-Hookean beads at one
+#: speed the outline "preferred" Mooney-Rivlin c2 = 0.2-0.3 (misfit 0.0095 -> 0.0024 px, ΔAIC
+#: 15-21) with G0 36-66 % high at 4-5 σ (found by a new-user trial).
+LAW_MISFIT_GAIN_PX = 0.02
+#: A shape misfit above this (px) is a residual pattern, not white scatter: the AIC's
+#: per-point chi² then over-weighs what a law's parameter absorbs of it (white residuals, as
+#: a law's own outline under a described edge, leave 0 here and the AIC decides).
+PATTERN_FLOOR_PX = 0.005
 
 
 @dataclass(frozen=True, eq=False)
@@ -113,10 +132,23 @@ def _profile(table, speeds, fit_kwargs, start0=None) -> tuple[float, float, Outl
     c = [f.rss_px2 / scale for f in around]
     curv = (c[0] - 2 * c[1] + c[2]) / h**2
     q_err = math.sqrt(2.0 / curv) if curv > 0 else math.inf
+    q_err = math.hypot(q_err, _misfit_band([*nodes, q], [*fits, best]))
     # the shared parameters follow q along the profile: their error gains slope * q_err
     slope = (around[2].x - around[0].x) / (qs[2] - qs[0])
     shift = slope * q_err if math.isfinite(q_err) else np.full(3, math.inf)
     return q, q_err, replace(best, sys={**best.sys, "law_parameter": shift})
+
+
+def _misfit_band(qs: list[float], fits: list[OutlineFit]) -> float:
+    """Half the span of the profile's points whose shape misfit is within
+    :data:`LAW_MISFIT_GAIN_PX` of the best's: the parameter's values the outline cannot tell
+    apart (a systematic part of its error, beside the statistical one)."""
+    misfit = np.array([np.nanmax(f.misfit_px) for f in fits], dtype=float)
+    misfit = np.where(np.isfinite(misfit), misfit, np.inf)
+    if not (misfit[np.isfinite(misfit)] > PATTERN_FLOOR_PX).any():
+        return 0.0  # white residuals: the statistical error holds
+    close = [x for x, m in zip(qs, misfit, strict=True) if m <= misfit.min() + LAW_MISFIT_GAIN_PX]
+    return (max(close) - min(close)) / 2.0 if close else 0.0
 
 
 def source_of(law: str, law_params: Mapping[str, float]):
@@ -199,6 +231,13 @@ def shape_tells_laws(cands) -> bool:
     describes the edge). Else a pattern of the edge's offset (a silhouette, pixel-locking, a
     bright rim: 0.05-0.1 px) weighs as much as the laws' differences at one speed (a
     neo-Hookean bead's outline on such optics is "better" fitted by Mooney-Rivlin with G0
-    twice the truth), and the AIC does not choose."""
+    twice the truth), and the AIC does not choose. Nor does it when the best law lowers the
+    simplest law's misfit by less than :data:`LAW_MISFIT_GAIN_PX` where the simplest leaves a
+    residual pattern (above :data:`PATTERN_FLOOR_PX`): the edge model's own pattern is that
+    large."""
     best = min(cands, key=lambda c: c.fit.rss_px2)
-    return bool(np.nanmax(best.fit.misfit_px) <= MISFIT_WARN_PX)
+    simplest = min(cands, key=lambda c: (c.n_aic, list(LAWS).index(c.law)))
+    best_misfit = float(np.nanmax(best.fit.misfit_px))
+    gain = float(np.nanmax(simplest.fit.misfit_px)) - best_misfit
+    white = float(np.nanmax(simplest.fit.misfit_px)) <= PATTERN_FLOOR_PX
+    return bool(best_misfit <= MISFIT_WARN_PX and (white or gain >= LAW_MISFIT_GAIN_PX))

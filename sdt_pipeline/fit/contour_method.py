@@ -32,7 +32,7 @@ from sdt_pipeline.fit.contour import (
     OutlineFit,
     SpeedOutlines,
 )
-from sdt_pipeline.fit.contour_laws import LawCandidate, choose_law, fit_law
+from sdt_pipeline.fit.contour_laws import LAW_MISFIT_GAIN_PX, LawCandidate, choose_law, fit_law
 from sdt_pipeline.fit.inputs import FitInputs, FitMethod, FitOptions, MeasuredSeries
 from sdt_pipeline.fit.result import FitResult, LawComparison, LawFit
 
@@ -279,8 +279,10 @@ def _with_other_laws(result, cand, speeds, fit_kwargs, inputs, data, series) -> 
         + (
             f"ΔAIC < {laws.AIC_INDISTINGUISHABLE:g}"
             if told
-            else f"a shape misfit above {MISFIT_WARN_PX:g} px: one speed's outline under these"
-            " optics; 3 or more speeds tell the laws apart"
+            else "the laws' outlines differ less than the edge's own residual pattern (a"
+            f" shape misfit above {MISFIT_WARN_PX:g} px, or lowered by less than"
+            f" {LAW_MISFIT_GAIN_PX:g} px): one speed's outline under these optics; 3 or more"
+            " speeds tell the laws apart"
         )
         + "):"
         f" half their spread (G0 ± {dG0:.2g} Pa, Gamma ± {1e3 * dGamma:.2g} mN/m) is included"

@@ -182,8 +182,10 @@ def check_bead(
     speed the default method gives way to the contour fit, and a one-speed gel that never
     settles is kept for it (its tables then as re-aggregated: ``Checked``'s overrides)."""
     to_fit, issues = speeds_to_fit(measurements)
+    # one speed: the default method gives way to the contour fit (below), a setting gel too
+    one_speed = options.method == DEFAULT_METHOD and len(measurements) == 1
     to_fit, issues, frames, measurements = contour.time_varying_speed(  # a setting gel
-        bead, frames, measurements, to_fit, issues, options.method
+        bead, frames, measurements, to_fit, issues, "contour" if one_speed else options.method
     )
     try:
         r0, R0_source = _bead_radius(bead, measurements)
