@@ -15,17 +15,26 @@ when behind, i.e. the highest rate it keeps up with here and now.
 On a shared machine the figures are noisy (other processes take turns on the two cores): read
 them as an order of magnitude, and run it again when they matter.
 
-Usage: ``python benchmarks/bench_watch.py [N_FRAMES [RATE]]`` (default 60 frames at 10 fps).
+Usage: ``python benchmarks/bench_watch.py [N_FRAMES [RATE]] [--binning B] [--fed-only]
+[--trace] [--trim]`` (default 60 frames at 10 fps). ``--binning B``: frames B times smaller
+per side (more frames per minute for a long run's memory); ``--fed-only``: the fed run alone;
+``--trace``: the
+fed run's memory also by :mod:`tracemalloc` (this process's Python allocations, the biggest
+growths by line, between the middle and the end). The memory line gives this process's RSS and
+its workers' (their sum) at a quarter, half and all of the rows, and the growth per frame
+between the last two.
 """
 
 from __future__ import annotations
 
+import ctypes
 import logging
 import os
 import sys
 import tempfile
 import threading
 import time
+import tracemalloc
 from pathlib import Path
 
 import cv2
@@ -34,25 +43,54 @@ import pandas as pd
 
 from sdt_pipeline.physics import omega_from_rpm
 from sdt_pipeline.pipeline import AnalyzeOptions
-from sdt_pipeline.synth import RenderSettings, drop_contour_rz_um, render_drop_frame
+from sdt_pipeline.synth import (
+    RenderSettings,
+    binned_settings,
+    drop_contour_rz_um,
+    render_drop_frame,
+)
 from sdt_pipeline.synth.drop import drop_experiment_toml
 from sdt_pipeline.watch import WatchOptions, watch_folder
 from sdt_pipeline.watch.measuring import BEHIND_S
 
 GAMMA_N_M, RADIUS_UM, RHO_DROP, RHO_FLUID, RPM = 7.0e-4, 500.0, 800.0, 1000.0, 6000.0
 N_DISTINCT = 3
+TRIM = False  # --trim
 
 
-def _rss_kb() -> float:
-    for line in Path("/proc/self/status").read_text().splitlines():
-        if line.startswith("VmRSS:"):
-            return float(line.split()[1])
+def _rss_kb(pid: int | str = "self") -> float:
+    try:
+        for line in Path(f"/proc/{pid}/status").read_text().splitlines():
+            if line.startswith("VmRSS:"):
+                return float(line.split()[1])
+    except OSError:  # gone
+        pass
     return float("nan")
 
 
-def _frames(tmp: Path) -> list[bytes]:
+def _children_rss_kb() -> float:
+    """The summed RSS of this process's children (the watch's workers)."""
+    pids = []
+    for task in Path("/proc/self/task").iterdir():
+        with_children = task / "children"
+        if with_children.is_file():
+            pids += with_children.read_text().split()
+    return float(np.nansum([_rss_kb(pid) for pid in pids])) if pids else 0.0
+
+
+def _memory_at() -> tuple[float, float, object]:
+    """This process's RSS, its workers', and a tracemalloc snapshot when tracing (kB); with
+    ``--trim``, this process's RSS after glibc's ``malloc_trim`` (what is still in use, not
+    what the allocator keeps from freed blocks)."""
+    if TRIM:
+        ctypes.CDLL("libc.so.6").malloc_trim(0)
+    snap = tracemalloc.take_snapshot() if tracemalloc.is_tracing() else None
+    return _rss_kb(), _children_rss_kb(), snap
+
+
+def _frames(tmp: Path, binning: int = 1) -> list[bytes]:
     """PNG bytes of a few distinct renders of the drop."""
-    settings = RenderSettings()
+    settings = binned_settings(RenderSettings(), binning)
     contour, _, _ = drop_contour_rz_um(
         Gamma_N_m=GAMMA_N_M,
         delta_rho_kg_m3=RHO_FLUID - RHO_DROP,
@@ -102,7 +140,9 @@ def _poll(frames_csv: Path, seen: dict, stop: threading.Event, rss: dict, n: int
         if table is not None:
             for f in table["frame"]:
                 seen.setdefault(int(f), now)
-            rss.setdefault(len(seen) >= n // 2 and "middle", _rss_kb())
+            for mark in (1, 2, 4):  # a quarter, half, all of the rows
+                if len(seen) >= n * mark // 4 and mark not in rss:
+                    rss[mark] = _memory_at()
         time.sleep(0.1)
 
 
@@ -150,7 +190,7 @@ def run(frames: list[bytes], toml: Path, n: int, rate: float) -> None:
         poller.join()
         cpu = (cpu_at[0] - c0) / n  # every thread of this process, until the last row
         watch_log.removeHandler(handler)
-        rss.setdefault("end", _rss_kb())
+        rss.setdefault(4, _memory_at())
         if rate > 0:
             delays = np.array([seen[i] - arrivals[i] for i in arrivals if i in seen])
             fed = (n - 1) / (arrivals[n - 1] - arrivals[0])
@@ -176,11 +216,26 @@ def run(frames: list[bytes], toml: Path, n: int, rate: float) -> None:
         )
         behind = [s for s in said if s.startswith(("behind", "caught up"))]
         print(f"  said: {'; '.join(behind) if behind else 'never behind'}")
-        middle = rss.get("middle", float("nan"))
-        print(
-            f"  memory: RSS {middle / 1024:.0f} MB at half the rows, {rss['end'] / 1024:.0f} MB "
-            f"at the end: {(rss['end'] - middle) / max(n - n // 2, 1):+.0f} kB per frame"
-        )
+        _print_memory(rss, n)
+
+
+def _print_memory(rss: dict, n: int) -> None:
+    """RSS at a quarter, half and all of the rows; growth per frame from half to all."""
+    nan = (float("nan"), float("nan"), None)
+    (q, qw, _), (h, hw, h_snap), (e, ew, e_snap) = (rss.get(m, nan) for m in (1, 2, 4))
+    per = max(n - n // 2, 1)
+    print(
+        f"  memory: RSS this process {q / 1024:.0f} / {h / 1024:.0f} / {e / 1024:.0f} MB, "
+        f"workers {qw / 1024:.0f} / {hw / 1024:.0f} / {ew / 1024:.0f} MB at 1/4, 1/2, all of "
+        f"the rows: {(e - h) / per:+.1f} kB per frame here, {(ew - hw) / per:+.1f} kB per frame"
+        f" in the workers (over the last {per} frames)"
+    )
+    if h_snap is not None and e_snap is not None:
+        stats = e_snap.compare_to(h_snap, "lineno")
+        total = sum(s.size_diff for s in stats) / 1024
+        print(f"  tracemalloc: {total / per:+.1f} kB per frame; the biggest growths:")
+        for stat in stats[:6]:
+            print(f"    {stat.size_diff / 1024 / per:+.2f} kB per frame  {stat.traceback[0]}")
 
 
 def measuring_alone(frames: list[bytes], toml: Path, n: int) -> None:
@@ -223,19 +278,34 @@ class _Both:
 
 
 def main(argv: list[str]) -> int:
-    n = int(argv[0]) if argv else 60
-    rate = float(argv[1]) if len(argv) > 1 else 10.0
+    global TRIM
+    flags = {a for a in argv if a in ("--fed-only", "--trace", "--trim")}
+    TRIM = "--trim" in flags
+    rest = [a for a in argv if a not in flags]
+    binning = 1
+    if "--binning" in rest:
+        at = rest.index("--binning")
+        binning = int(rest[at + 1])
+        del rest[at : at + 2]
+    n = int(rest[0]) if rest else 60
+    rate = float(rest[1]) if len(rest) > 1 else 10.0
     with tempfile.TemporaryDirectory() as tmp:
         t0 = time.perf_counter()
-        frames = _frames(Path(tmp))
+        frames = _frames(Path(tmp), binning)
         toml = Path(tmp) / "experiment.toml"
+        shape = cv2.imdecode(np.frombuffer(frames[0], np.uint8), cv2.IMREAD_UNCHANGED).shape
         print(
-            f"backlit drop, 2600 x 1950 px PNG ({len(frames[0]) / 1e6:.1f} MB each; rendered in "
-            f"{time.perf_counter() - t0:.1f} s); {os.cpu_count()} cores, shared: figures noisy"
+            f"backlit drop, {shape[1]} x {shape[0]} px PNG ({len(frames[0]) / 1e6:.2f} MB each;"
+            f" rendered in {time.perf_counter() - t0:.1f} s); {os.cpu_count()} cores, shared:"
+            " figures noisy"
         )
+        if "--trace" in flags:
+            tracemalloc.start()
         run(frames, toml, n, rate)
-        run(frames, toml, n, 0.0)
-        measuring_alone(frames, toml, n)
+        tracemalloc.stop()
+        if "--fed-only" not in flags:
+            run(frames, toml, n, 0.0)
+            measuring_alone(frames, toml, n)
     return 0
 
 
