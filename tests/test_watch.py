@@ -392,11 +392,11 @@ def test_no_frame_is_kept_after_its_row(tmp_path):
 
 @pytest.mark.slow
 @pytest.mark.xfail(
-    strict=True,
-    reason="issue 25 item 2 open: the in-process watch (workers=0) held ~1460 kB per frame "
-    "(one 975 x 500 colour frame) over 13 frames, 2026-12-25; cause not found yet (the "
-    "frame stage alone is flat: test_no_frame_is_kept_after_its_row). Remove this mark "
-    "when fixed",
+    strict=False,
+    reason="issue 25 item 2 open: two runs of this test (workers=0) held ~1460 kB per frame "
+    "(one 975 x 500 colour frame) over 13 frames, a tracemalloc diagnostic of the same feed "
+    "< 1 MB in all, 2026-12-25; not settled (the frame stage alone is flat: "
+    "test_no_frame_is_kept_after_its_row). Make it strict, then remove it, once settled",
 )
 def test_a_fed_watch_keeps_no_frame_after_its_row(tmp_path):
     """The whole watch (measuring in this process, the live frames.csv, fit, report and page
