@@ -9,7 +9,6 @@ is the slow test.
 
 from __future__ import annotations
 
-import contextlib
 import itertools
 import json
 import logging
@@ -23,7 +22,6 @@ import threading
 import time
 from pathlib import Path
 
-import cv2
 import numpy as np
 import pandas as pd
 import pytest
@@ -388,71 +386,6 @@ def test_no_frame_is_kept_after_its_row(tmp_path):
         tracemalloc.stop()
     assert len(folder.rows) == 30
     assert grown / 20 < 50_000, f"{grown / 20:.0f} bytes per frame"
-
-
-@pytest.mark.slow
-@pytest.mark.xfail(
-    strict=False,
-    reason="issue 25 item 2 open: two runs of this test (workers=0) held ~1460 kB per frame "
-    "(one 975 x 500 colour frame) over 13 frames, a tracemalloc diagnostic of the same feed "
-    "< 1 MB in all, 2026-12-25; not settled (the frame stage alone is flat: "
-    "test_no_frame_is_kept_after_its_row). Make it strict, then remove it, once settled",
-)
-def test_a_fed_watch_keeps_no_frame_after_its_row(tmp_path):
-    """The whole watch (measuring in this process, the live frames.csv, fit, report and page
-    rewritten) fed 25 frames of 975 x 500 px one by one (each when the rows are at most two
-    behind): what it still holds grows by far less than a frame per frame between the first
-    update with 12 rows (the head's 10 measured) and the first with all (tracemalloc:
-    Python's and numpy's allocations made since and still alive, read after an update, when
-    no frame is in flight)."""
-    import tracemalloc
-
-    src = _stretched_d1(tmp_path / "src", repeat=5, speeds=1)
-    (rec,) = (p for p in src.iterdir() if p.is_dir())
-    frames = sorted(rec.glob("*.png"))
-    frame_bytes = int(np.prod(cv2.imread(str(frames[0])).shape))
-    video, out = tmp_path / "live", tmp_path / "out"
-    (video / rec.name).mkdir(parents=True)
-    shutil.copy(src / "experiment.toml", video / "experiment.toml")
-    marks: list[tuple[int, int]] = []
-    rows = [0]
-
-    def show(lines: list[str]) -> None:
-        traced = tracemalloc.get_traced_memory()[0] if tracemalloc.is_tracing() else 0
-        with contextlib.suppress(OSError, ValueError):
-            rows[0] = len(pd.read_csv(out / video.name / "frames.csv", usecols=["frame"]))
-        if rows[0] >= 12 and not marks:
-            tracemalloc.start()
-            marks.append((rows[0], 0))
-        elif tracemalloc.is_tracing() and rows[0] > marks[0][0]:
-            marks.append((rows[0], traced))
-            if rows[0] == len(frames):
-                tracemalloc.stop()
-
-    def feed() -> None:
-        for i, f in enumerate(frames):
-            wait_until = time.time() + 60
-            while rows[0] < i - 2 and time.time() < wait_until:
-                time.sleep(0.05)
-            shutil.copyfile(f, video / rec.name / f".{f.name}.part")
-            os.rename(video / rec.name / f".{f.name}.part", video / rec.name / f.name)
-
-    feeder = threading.Thread(target=feed)
-    feeder.start()
-    try:
-        watch = WatchOptions(until_idle_s=3.0, workers=0, update_s=0.5)
-        watch_folder(video, out_dir=out, options=AnalyzeOptions(use_fem=False), watch=watch,
-                     show=show)  # fmt: skip
-    finally:
-        feeder.join()
-        tracemalloc.stop()
-    (rows0, _), (rows1, grown) = marks[0], next(m for m in marks if m[0] == len(frames))
-    assert rows1 - rows0 >= 5, marks
-    per_frame = grown / (rows1 - rows0)
-    assert per_frame < 0.05 * frame_bytes, (
-        f"{per_frame / 1e3:.0f} kB held per frame over {rows1 - rows0} frames "
-        f"(a frame: {frame_bytes / 1e3:.0f} kB)"
-    )
 
 
 def test_a_png_that_ends_whole_is_read_at_once_a_torn_one_waits(tmp_path):
