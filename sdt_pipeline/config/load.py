@@ -5,6 +5,7 @@
 
 from __future__ import annotations
 
+import difflib
 import math
 import tomllib
 from pathlib import Path
@@ -130,8 +131,10 @@ def _required(table_entries, table: str, key: str, files: list[Path]) -> tuple[A
 def _check_unknown(entries, table: str, allowed: set[str]) -> None:
     for key, (_, path) in entries.items():
         if key not in allowed:
+            close = difflib.get_close_matches(key, sorted(allowed), n=1, cutoff=0.7)
+            hint = f"did you mean {close[0]}? " if close else ""
             raise ConfigError(
-                f"{path}: unknown key [{table}] {key} (expected one of {sorted(allowed)})"
+                f"{path}: unknown key [{table}] {key} ({hint}expected one of {sorted(allowed)})"
             )
 
 
