@@ -444,8 +444,8 @@ def test_the_live_line_says_frames_value_and_plateau():
         "Γ = 2.205 ± 0.012 mN/m, you can change speed"
     )
     bead = sample_line("B1", frames, m, "bead", "R1")
-    assert bead.startswith("B1: 6 frames, 2 speeds; 5000 rpm: d = 497.5 µm; plateau since t = ")
-    assert "t = 0.5 s: L/D = 1.1000 ± 0.001, d = 497.7 µm, you can change speed" in bead
+    assert bead.startswith("B1: 6 frames, 2 speeds; 5000 rpm: d_min = 497.5 µm; plateau since t = ")
+    assert "t = 0.5 s: d = 1.1000 ± 0.001, d_min = 497.7 µm, you can change speed" in bead
     waiting = sample_line("D1", frames, m.assign(flags=["not_equilibrated", ""]), "drop", "R1")
     assert waiting.endswith("no plateau yet (Γ = 2.200 ± 0.01 mN/m so far): wait")
     assert sample_line("D1", None, None, "drop", None) == "D1: waiting for frames"

@@ -2,7 +2,7 @@
 
 :func:`sample_view` reads what the batch code wrote for a bead (``frames.csv``,
 ``measurements.csv``, ``fit.json``, its overlays) into a :class:`Sample`: its line, its Γ(t) (a
-drop) or d(t) (a bead) and L/D(t), its latest overlay and its verdicts.
+drop) or d_min(t) (a bead) and L/D(t) (a bead's d), its latest overlay and its verdicts.
 
 :class:`LivePage` writes ``OUT/live.html`` once, and ``OUT/live.js`` (the samples, as HTML) at
 every update. The page loads ``live.js`` with a ``<script>`` element and loads it again every
@@ -112,7 +112,7 @@ def sample_line(name: str, frames: pd.DataFrame | None, measurements: pd.DataFra
     values = values[np.isfinite(values)]
     if not values.size:
         return f"{head}; {rpm}: no value yet"
-    now = f"Γ = {_num(values[-1], 5)} mN/m" if drop else f"d = {_num(values[-1], 5)} µm"
+    now = f"Γ = {_num(values[-1], 5)} mN/m" if drop else f"d_min = {_num(values[-1], 5)} µm"
     row = None
     if measurements is not None and not measurements.empty:
         match = measurements[measurements["recording"] == rec]
@@ -123,8 +123,9 @@ def sample_line(name: str, frames: pd.DataFrame | None, measurements: pd.DataFra
     if drop:
         value = f"Γ = {_pm(row['Gamma_mN_m'], row['Gamma_err_mN_m'])} mN/m"
     else:
-        value = f"L/D = {_pm(row['aspect_ratio'], row['aspect_ratio_err'])}"
-        value += f", d = {_num(row.get('d_min_um', math.nan), 4)} µm"
+        # a bead's d is its aspect ratio d_max/d_min (as everywhere else), d_min its width
+        value = f"d = {_pm(row['aspect_ratio'], row['aspect_ratio_err'])}"
+        value += f", d_min = {_num(row.get('d_min_um', math.nan), 4)} µm"
     if "not_equilibrated" in words:
         return f"{head}; {rpm}: {now}; no plateau yet ({value} so far): wait"
     if "few_frames" in words:
@@ -231,7 +232,7 @@ def sample_view(bead, outcome, frames: pd.DataFrame | None, out_dir: Path,
         value=float(row.get("Gamma_mN_m", math.nan) or math.nan),
         x_label="t (s)" if use_time else "frame",
         main=main,
-        main_label="Γ (mN/m)" if drop else "d (µm)",
+        main_label="Γ (mN/m)" if drop else "d_min (µm)",
         ratio=ratio,
         overlay=overlay,
         verdicts=_verdicts(bead_out, outcome),
