@@ -337,6 +337,16 @@ def _removed_on_failure(out_dir: Path, name: str) -> Iterator[None]:
         raise
 
 
+def _camera(args: argparse.Namespace, settings: RenderSettings) -> SynthCamera:
+    """The camera the options describe (a bead's, a drop's and a gel's alike)."""
+    return SynthCamera(
+        settings=settings,
+        binning=args.binning,
+        tilt_deg=args.tilt_deg,
+        allow_clipping=args.allow_clipping,
+    )
+
+
 def _drop_main(args: argparse.Namespace, settings: RenderSettings) -> int:
     """``--kind drop``: one drop's recordings (the bead-only options are refused)."""
     bead_only = (
@@ -384,12 +394,7 @@ def _synthesize_drop(args: argparse.Namespace, settings: RenderSettings, name: s
             relaxation_s=args.relaxation_s,
         ),
         imaging=args.imaging,
-        camera=SynthCamera(
-            settings=settings,
-            binning=args.binning,
-            tilt_deg=args.tilt_deg,
-            allow_clipping=args.allow_clipping,
-        ),
+        camera=_camera(args, settings),
         look=_backlit_look(args),
         n_frames=args.frames,
         fps=args.fps,
@@ -429,7 +434,7 @@ def _main(argv: Sequence[str] | None) -> int:
         return _drop_main(args, settings)
     if args.G0_final_Pa is not None:  # a gel whose modulus changes
         with _removed_on_failure(args.out_dir, args.name or "G1"):
-            gel.print_gel_summary(gel.synthesize_gel_bead(args, settings))
+            gel.print_gel_summary(gel.synthesize_gel_bead(args, _camera(args, settings)))
         return EXIT_OK
     drop_only = (("--radius-um", args.radius_um), ("--rho-drop", args.rho_drop))
     drop_only += (("--Gamma-final-mN-m", args.Gamma_final_mN_m), ("--fps", args.fps))
@@ -465,12 +470,7 @@ def _synthesize(
             law=args.law,
             law_params=dict(args.law_param),
         ),
-        camera=SynthCamera(
-            settings=settings,
-            binning=args.binning,
-            tilt_deg=args.tilt_deg,
-            allow_clipping=args.allow_clipping,
-        ),
+        camera=_camera(args, settings),
         timing=RecordingTiming(
             n_frames=args.frames,
             n_transient=2 if args.transient is None else args.transient,

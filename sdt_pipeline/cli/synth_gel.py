@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import argparse
 
-from sdt_pipeline.synth import RenderSettings, SynthBead, SynthCamera, SynthInputError
+from sdt_pipeline.synth import SynthBead, SynthCamera, SynthInputError
 from sdt_pipeline.synth.gel import GEL_RAMPS, GelSetting, synthesize_gel
 
 __all__ = ["GEL_EPILOG", "add_gel_arguments", "print_gel_summary", "synthesize_gel_bead"]
@@ -36,8 +36,8 @@ def add_gel_arguments(gel: argparse._ArgumentGroup) -> None:
                      "--run-start-s")  # fmt: skip
 
 
-def synthesize_gel_bead(args: argparse.Namespace, settings: RenderSettings) -> SynthBead:
-    """Render the gel the options describe."""
+def synthesize_gel_bead(args: argparse.Namespace, camera: SynthCamera) -> SynthBead:
+    """Render the gel the options describe, through ``camera``."""
     needed = (("--G0-Pa", args.G0_Pa), ("--Gamma-mN-m", args.Gamma_mN_m),
               ("--R0-um", args.R0_um), ("--rpm", args.rpm), ("--fps", args.fps))  # fmt: skip
     missing = [flag for flag, value in needed if value is None]
@@ -58,12 +58,7 @@ def synthesize_gel_bead(args: argparse.Namespace, settings: RenderSettings) -> S
         source="table" if args.source == "auto" else args.source,
         law=args.law,
         law_params=dict(args.law_param),
-        camera=SynthCamera(
-            settings=settings,
-            binning=args.binning,
-            tilt_deg=args.tilt_deg,
-            allow_clipping=args.allow_clipping,
-        ),
+        camera=camera,
         jitter_px=args.jitter_px,
         name=args.name or "G1",
         fmt=args.format,
