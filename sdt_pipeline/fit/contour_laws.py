@@ -221,8 +221,13 @@ def choose_law(
     close = [
         c for c, d in zip(cands, delta, strict=True) if d < laws.AIC_INDISTINGUISHABLE or not told
     ]
-    chosen = min(close, key=lambda c: (c.n_aic, list(LAWS).index(c.law)))
+    chosen = _simplest(close)
     return chosen, list(zip(cands, delta.tolist(), strict=True)), failed, told
+
+
+def _simplest(cands):
+    """The candidate with the fewest parameters (the registry's order breaks ties)."""
+    return min(cands, key=lambda c: (c.n_aic, list(LAWS).index(c.law)))
 
 
 def shape_tells_laws(cands) -> bool:
@@ -236,7 +241,7 @@ def shape_tells_laws(cands) -> bool:
     residual pattern (above :data:`PATTERN_FLOOR_PX`): the edge model's own pattern is that
     large."""
     best = min(cands, key=lambda c: c.fit.rss_px2)
-    simplest = min(cands, key=lambda c: (c.n_aic, list(LAWS).index(c.law)))
+    simplest = _simplest(cands)
     best_misfit = float(np.nanmax(best.fit.misfit_px))
     gain = float(np.nanmax(simplest.fit.misfit_px)) - best_misfit
     white = float(np.nanmax(simplest.fit.misfit_px)) <= PATTERN_FLOOR_PX
