@@ -164,23 +164,28 @@ def test_wall_highpass_is_scipys_median_filter():
     np.testing.assert_array_equal(_highpass(profiles), expected)
 
 
-def test_native_stderr_is_shared_by_threads_and_restored(tmp_path):
+def test_native_stderr_is_shared_by_threads_and_restored():
+    """Two threads' blocks overlap in a fixed order (events, no timing luck): the block that
+    ends while the other thread's line is half written takes its own whole line only, and the
+    half line goes, completed, to the last block; fd 2 then points where it did."""
     before = os.fstat(2).st_ino
-    lines = {k: [f"thread {k} line {i}" for i in range(200)] for k in range(3)}
-    texts = []
+    mine, theirs = NativeStderr("source A"), NativeStderr("source B")
+    half_written, a_closed = threading.Event(), threading.Event()
 
-    def decode(k):
-        captured = NativeStderr(f"source {k}")
-        for line in lines[k]:
-            with captured:
-                os.write(2, f"{line}\n".encode())
-        texts.append(captured.text)
+    def other_thread():
+        with theirs:
+            os.write(2, b"B's line, ")
+            half_written.set()
+            a_closed.wait(10)
+            os.write(2, b"written in two pieces\n")
 
-    threads = [threading.Thread(target=decode, args=(k,)) for k in lines]
-    for t in threads:
+    with mine:
+        os.write(2, b"A's line\n")
+        t = threading.Thread(target=other_thread)
         t.start()
-    for t in threads:
-        t.join()
+        assert half_written.wait(10)  # A's block ends in the middle of B's line
+    a_closed.set()
+    t.join()
     assert os.fstat(2).st_ino == before  # fd 2 points where it did
-    said = "".join(texts).splitlines()
-    assert sorted(said) == sorted(x for k in lines for x in lines[k])  # every line, once
+    assert mine.text == "A's line\n"  # its whole line, not the other's half line
+    assert theirs.text == "B's line, written in two pieces\n"  # the last block took the rest

@@ -98,14 +98,18 @@ class _SharedCapture:
             return True
 
     def leave(self) -> str:
-        """End a block; what was written that no block ending earlier took (each line goes
-        to one block, though maybe to another thread's, written meanwhile)."""
+        """End a block; the whole lines written that no block ending earlier took (each line
+        goes to one block, though maybe to another thread's, written meanwhile). A line still
+        being written (no newline yet) is left to a later block; the last block to end takes
+        the rest."""
         with self.lock:
             fd = self.file.fileno()
             size = os.fstat(fd).st_size
             text = os.pread(fd, size - self.taken, self.taken) if size > self.taken else b""
-            self.taken = max(self.taken, size)
             self.depth -= 1
+            if self.depth > 0:  # others still write: only up to the last newline
+                text = text[: text.rfind(b"\n") + 1]
+            self.taken += len(text)
             if self.depth == 0:
                 restore_fd2(self.saved)
                 self.saved = None
@@ -123,10 +127,11 @@ class NativeStderr:
 
     Reusable: each ``with`` block appends what was written during it to :attr:`text` (and logs
     it, naming ``source``). Safe with several threads: while any of them is inside a block,
-    fd 2 points at one shared temporary file, and each block that ends takes what was written
-    to it that no block ending earlier took (so a line another thread's decoder printed at the
-    same moment may be named with this source; native decoders print only for damaged data,
-    and ffmpeg is asked to keep quiet).
+    fd 2 points at one shared temporary file, and each block that ends takes the whole lines
+    written to it that no block ending earlier took (so a line another thread's decoder printed
+    at the same moment may be named with this source, but never cut: a line without its newline
+    yet waits for a later block, and the last block to end takes the rest; native decoders print
+    only for damaged data, and ffmpeg is asked to keep quiet).
 
     Parameters
     ----------
