@@ -451,3 +451,19 @@ def test_sdt_synth_renders_a_run_with_its_log(tmp_path, capsys):
     bad = [*args[:-2], "--rpm", "8000", "--name", "R8"]
     assert synth_main(bad) == 2  # a run's speeds come from --schedule
     assert "--rpm: a run's speeds come from --schedule" in capsys.readouterr().err
+
+
+def test_sdt_synth_run_honours_allow_clipping(tmp_path, capsys):
+    """A run's drop that does not fit the frame is an error unless --allow-clipping (the run's
+    camera was built without the option, and nothing checked the fit)."""
+    from sdt_pipeline.cli.synth import main as synth_main
+
+    args = [str(tmp_path), "--kind", "drop", "--name", "R7", "--Gamma-mN-m", "0.3",
+            "--radius-um", "150", "--rho-drop", "730", "--schedule", "0:8000", "--fps", "2",
+            "--frames", "2", "--pixel-size-um", "4.6", "--frame-shape", "60", "50",
+            "--capillary-diameter-um", "600", "--n-dust", "0"]  # fmt: skip
+    assert synth_main(args) == 2
+    assert "does not fit in the 60 x 50 px frame" in capsys.readouterr().err
+    assert not (tmp_path / "R7").exists()
+    assert synth_main([*args, "--allow-clipping"]) == 0
+    assert len(json.loads((tmp_path / "R7" / "truth.json").read_text())["frames"]) == 2

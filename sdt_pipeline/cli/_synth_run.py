@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import argparse
 
-from sdt_pipeline.synth import DropSample, RenderSettings, SynthCamera, SynthInputError
+from sdt_pipeline.synth import DropSample, SynthCamera, SynthInputError
 from sdt_pipeline.synth.run import LOG_STYLES, synthesize_drop_run
 
 __all__ = ["add_run_arguments", "print_run_summary", "synthesize_run"]
@@ -36,8 +36,9 @@ def add_run_arguments(run: argparse._ArgumentGroup) -> None:
     run.add_argument("--log-style", choices=LOG_STYLES, default="csv", help="(%(default)s)")
 
 
-def synthesize_run(args: argparse.Namespace, settings: RenderSettings, name: str) -> dict:
-    """Render the run the options describe; its truth."""
+def synthesize_run(args: argparse.Namespace, camera: SynthCamera, name: str) -> dict:
+    """Render the run the options describe with ``camera`` (the options' camera, as a single
+    drop's); its truth."""
     if args.fps is None:
         raise SynthInputError("--schedule: a run needs --fps")
     if args.rpm is not None:
@@ -51,7 +52,7 @@ def synthesize_run(args: argparse.Namespace, settings: RenderSettings, name: str
         n_frames=args.frames,
         start_s=args.run_start_s,
         imaging=args.imaging,
-        camera=SynthCamera(settings=settings, binning=args.binning, tilt_deg=args.tilt_deg),
+        camera=camera,
         rpm_noise_rel=args.log_rpm_noise,
         temperature_drift_C=args.temperature_drift_C,
         log_style=args.log_style,

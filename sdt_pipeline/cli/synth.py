@@ -131,7 +131,11 @@ def _add_recording_arguments(rec: argparse._ArgumentGroup) -> None:
     )
     rec.add_argument("--no-R0", action="store_true", help="leave R0_um out of experiment.toml")
     rec.add_argument("--R0-err-um", type=float, help="R0_err_um written with R0_um")
-    rec.add_argument("--allow-clipping", action="store_true", help="let the bead leave the frame")
+    rec.add_argument(
+        "--allow-clipping",
+        action="store_true",
+        help="let the bead or drop leave the frame (else one that does not fit is an error)",
+    )
     rec.add_argument(
         "--overwrite", action="store_true", help="write into an existing, non-empty bead folder"
     )
@@ -372,7 +376,7 @@ def _drop_main(args: argparse.Namespace, settings: RenderSettings) -> int:
     name = args.name or "D1"
     if args.schedule is not None:
         with _removed_on_failure(args.out_dir, name):
-            print_run_summary(synthesize_run(args, settings, name))
+            print_run_summary(synthesize_run(args, _camera(args, settings), name))
         return EXIT_OK
     with _removed_on_failure(args.out_dir, name):
         result = _synthesize_drop(args, settings, name)

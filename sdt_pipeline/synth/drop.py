@@ -53,6 +53,7 @@ __all__ = [
     "IMAGING_MODES",
     "DropSample",
     "SynthDrop",
+    "check_fits",
     "drop_contour_rz_um",
     "drop_experiment_toml",
     "render_drop_frame",
@@ -162,10 +163,25 @@ def _corners(
     return np.min(corners, axis=0) - pad, np.max(corners, axis=0) + pad, 2 * half_z, 2 * half_y
 
 
-def _check_fits(
+def check_fits(
     contour_um: NDArray, centre: NDArray, offset_um: float, s: RenderSettings, tilt_deg: float
 ) -> None:
-    """Raise unless the drop's apparent bounding box lies inside the frame (with a margin)."""
+    """Raise :class:`SynthInputError` unless the drop's apparent bounding box lies inside the
+    frame (with a margin); callers skip it when the camera allows clipping.
+
+    Parameters
+    ----------
+    contour_um : ndarray
+        The drop's meridian (r, z), µm, as from :func:`drop_contour_rz_um`.
+    centre : ndarray
+        The capillary axis's centre in the frame (row, col), px.
+    offset_um : float
+        The drop's buoyancy offset from the axis.
+    s : RenderSettings
+        The (binned) optics and frame.
+    tilt_deg : float
+        Tilt of the capillary axis in the image.
+    """
     lo, hi, length, width = _corners(contour_um, centre, offset_um, s, tilt_deg)
     if np.all(lo >= 0) and np.all(hi <= np.array(s.frame_shape) - 1):
         return
@@ -233,7 +249,7 @@ def _render_recording(
         c = centre + rng.normal(0.0, jitter_px, size=2) if jitter_px > 0 else centre.copy()
         tilt = camera.tilt_deg + (rng.uniform(-wobble_deg, wobble_deg) if wobble_deg else 0.0)
         if not camera.allow_clipping:
-            _check_fits(contour, c, rec.offset_um, settings, camera.tilt_deg)
+            check_fits(contour, c, rec.offset_um, settings, camera.tilt_deg)
         frames.append(
             render_drop_frame(
                 contour,

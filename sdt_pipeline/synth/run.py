@@ -27,7 +27,12 @@ from numpy.typing import NDArray
 
 from sdt_pipeline import __version__
 from sdt_pipeline.io import atomic_write_json, atomic_write_text
-from sdt_pipeline.synth.drop import drop_contour_rz_um, drop_experiment_toml, render_drop_frame
+from sdt_pipeline.synth.drop import (
+    check_fits,
+    drop_contour_rz_um,
+    drop_experiment_toml,
+    render_drop_frame,
+)
 from sdt_pipeline.synth.drop_spec import DropSample
 from sdt_pipeline.synth.files import EXPERIMENT_NAME, TRUTH_NAME, sample_folder, write_recording
 from sdt_pipeline.synth.geometry import SynthInputError
@@ -106,6 +111,8 @@ def _render_frames(times, rpm, ratio, sample, model, *, settings, camera, imagin
             radius_um=sample.radius_um, omega_rad_s=_omega_for(model, float(q), omega_hi),
         )  # fmt: skip
         c = centre + rng.normal(0.0, jitter_px, 2)
+        if not camera.allow_clipping:
+            check_fits(contour, c, offset, settings, camera.tilt_deg)
         frames.append(render_drop_frame(
             contour, imaging=imaging, settings=settings, centre_px_rc=(float(c[0]), float(c[1])),
             tilt_deg=camera.tilt_deg, offset_um=offset, rng=rng))  # fmt: skip
