@@ -19,7 +19,8 @@ identification: the recording adds ``recording, rpm, omega_rad_s, frame, time_s`
   fit's centre and axis when it converged, else the shape's), ``offset_um`` (from the walls);
 - image quality: ``saturation_fraction`` (of the edge profiles' samples; backlit: of those
   beyond the edge, the background's, since a saturated core is harmless), ``contrast`` (a
-  bright object: peak / (peak + background); a silhouette: rim depth / background), ``snr``,
+  bright object: peak / (peak + background); a silhouette: rim depth / background, at full
+  resolution: :mod:`~sdt_pipeline.drop.contrast`), ``snr``,
   ``edge_sigma_px``, ``n_edge_points``; the capillary axis ``wall_row_px, wall_col_px,
   wall_angle_deg, wall_separation_px`` and the lines seen ``wall_lines_separation_px`` (as
   for beads: :func:`~sdt_pipeline.measure.frame.frame_wall_options` applies to these rows);
@@ -55,6 +56,7 @@ import numpy as np
 
 from sdt_pipeline import flags
 from sdt_pipeline.config import Optics
+from sdt_pipeline.drop.contrast import rim_quality
 from sdt_pipeline.drop.frame_gamma import (
     VONNEGUT_ASPECT_RATIO,
     fit_frame,
@@ -315,6 +317,7 @@ def _drop_edges(
             image = linearised(image, optics.camera_gamma)
             ceiling = _ceiling(image, seg, imaging)
         edges = _apart_from(fit_step_edges(image, seg, saturation=ceiling), others, seg.factor)
+        row.update(rim_quality(image, edges))  # the rim at full resolution, not the coarse one
         row["touches_object"] = others is not None and bool(others.any())
         first = None
     else:
