@@ -424,8 +424,31 @@ def test_avi_is_lossless_and_odd_sizes_are_refused(tmp_path):
         _read_bead(a.bead_dir)[1][7000.0], _read_bead(b.bead_dir)[1][7000.0]
     )
     odd = RenderSettings(**{**TINY.to_dict(), "frame_shape": (121, 400)})
-    with pytest.raises(SynthInputError, match="even"):
+    with pytest.raises(SynthInputError, match="even size only, got 121 x 400; give an even --fr"):
         synthesize_bead(tmp_path / "c", fmt="avi", **{**kwargs, "settings": odd})
+
+
+def test_binned_avi_of_an_odd_binned_size_is_cut_to_even(tmp_path):
+    """Binned by 2, a 242 x 802 sensor gives 121 x 401 px: the AVI holds 120 x 400 (the last
+    row and column dropped, as a region of interest), and truth.json says so, with the binned
+    pixel size and a centre that is the one the frames were drawn at (the PNG of the same
+    sensor, binned, has those pixels, and one row and column more)."""
+    fine = RenderSettings(**{**TINY.to_dict(), "pixel_size_um": 5.0, "frame_shape": (242, 802)})
+    kwargs = dict(rpm=[7000], **BEAD, settings=fine, binning=2, n_frames=1, n_transient=0,
+                  source="biaxial", seed=3, jitter_px=0.0)  # fmt: skip
+    a = synthesize_bead(tmp_path / "a", fmt="avi", **kwargs)
+    truth = json.loads((a.bead_dir / "truth.json").read_text())
+    assert truth["settings"]["frame_shape"] == [120, 400]
+    assert truth["settings"]["pixel_size_um"] == 10.0
+    assert truth["settings_before_binning"]["frame_shape"] == [242, 802]
+    avi = _read_bead(a.bead_dir)[1][7000.0]
+    assert avi.shape == (1, 120, 400)
+    # the centre the frames were drawn at: the bead's intensity-weighted centre
+    frame = avi[0].astype(float) - np.median(avi[0])
+    rr, cc = np.mgrid[: frame.shape[0], : frame.shape[1]]
+    weight = np.clip(frame, 0, None) * (frame > 0.3 * frame.max())
+    centre = [(rr * weight).sum() / weight.sum(), (cc * weight).sum() / weight.sum()]
+    assert truth["centre_px_rc"][1] == pytest.approx(centre[1], abs=0.1)  # along the axis
 
 
 def test_explicit_shapes_and_binning(tmp_path):

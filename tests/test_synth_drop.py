@@ -188,3 +188,28 @@ def test_sdt_synth_kind_drop(tmp_path, capsys):
     assert synth_main([str(tmp_path / "x"), "--kind", "drop", "--Gamma-mN-m", "0.02"]) != 0
     assert "--radius-um" in capsys.readouterr().err
     assert not (tmp_path / "x" / "D1").exists()
+
+
+def test_sdt_synth_binned_avi_of_an_odd_size(tmp_path):
+    """``--binning 2 --format avi`` of a sensor whose binned frame is odd (121 x 201): the AVI
+    holds 120 x 200, truth.json's settings say so, and the drop is measured where truth.json
+    says it is, at its binned pixel size."""
+    argv = [str(tmp_path), "--kind", "drop", "--Gamma-mN-m", "0.02", "--radius-um", "90",
+            "--rho-drop", "800", "--rho-fluid", "1000", "--rpm", "6000", "--frames", "1",
+            "--imaging", "brightfield", "--frame-shape", "242", "402", "--pixel-size-um", "1.15",
+            "--binning", "2", "--format", "avi", "--capillary-diameter-um", "450",
+            "--n-dust", "0", "--jitter-px", "0"]  # fmt: skip
+    assert synth_main(argv) == 0
+    drop = tmp_path / "D1"
+    truth = json.loads((drop / "truth.json").read_text())
+    assert truth["settings"]["frame_shape"] == [120, 200]
+    assert truth["settings"]["pixel_size_um"] == 2.3
+    experiment = load_experiment(drop)
+    assert experiment.optics.pixel_size_um == 2.3
+    (frame,) = read_frames(drop / "D1_6000rpm.avi")
+    assert frame.shape == (120, 200)
+    row = measure_drop_frame(frame, optics=experiment.optics, imaging="brightfield",
+                             omega_rad_s=omega_from_rpm(6000), delta_rho_kg_m3=200.0)  # fmt: skip
+    true = truth["recordings"][0]["frames"][0]
+    assert row["centroid_col_px"] == pytest.approx(true["centre_col_px"], abs=0.1)
+    assert row["d_max_um"] == pytest.approx(true["d_max_um"], rel=0.01)

@@ -24,6 +24,7 @@ from sdt_pipeline.synth.files import (
     FORMATS,
     TRUTH_NAME,
     experiment_toml,
+    recorded_settings,
     recording_name,
     sample_folder,
     write_recording,
@@ -35,7 +36,7 @@ from sdt_pipeline.synth.geometry import (
     contour_volume_um3,
 )
 from sdt_pipeline.synth.recording import TRANSIENT_DECAY, render_recording
-from sdt_pipeline.synth.settings import RenderSettings, binned_settings
+from sdt_pipeline.synth.settings import RenderSettings
 from sdt_pipeline.synth.shapes import (
     BeadShapes,
     bead_shapes,
@@ -297,10 +298,9 @@ def _binned_camera(camera: SynthCamera, output: SynthOutput) -> RenderSettings:
     name = output.name
     if not name or any(ch in name for ch in '/\\"') or name.startswith("."):
         raise SynthInputError(f"name: {name!r} is not a usable folder name")
-    s = binned_settings(camera.settings, camera.binning)
     if output.fmt not in FORMATS:
         raise SynthInputError(f"format: expected one of {FORMATS}, got {output.fmt!r}")
-    return s
+    return recorded_settings(camera.settings, camera.binning, output.fmt)
 
 
 def _resolve_shapes(

@@ -35,6 +35,7 @@ from sdt_pipeline.synth.files import (
     EXPERIMENT_NAME,
     FORMATS,
     TRUTH_NAME,
+    recorded_settings,
     recording_name,
     sample_folder,
     write_recording,
@@ -42,7 +43,7 @@ from sdt_pipeline.synth.files import (
 from sdt_pipeline.synth.geometry import SynthInputError
 from sdt_pipeline.synth.projection import tilted_axis_vectors
 from sdt_pipeline.synth.render import random_dust, render_frame
-from sdt_pipeline.synth.settings import RenderSettings, binned_settings
+from sdt_pipeline.synth.settings import RenderSettings
 from sdt_pipeline.synth.shapes import buoyancy_offset_um, omega_rad_s
 from sdt_pipeline.synth.spec import SynthCamera
 from solver.drop import DropShape
@@ -376,7 +377,7 @@ def synthesize_drop(
         raise SynthInputError(f"format: expected one of {FORMATS}, got {fmt!r}")
     camera = camera if camera is not None else SynthCamera()
     look = look if look is not None else BrightfieldLook()
-    s = binned_settings(camera.settings, camera.binning)
+    s = recorded_settings(camera.settings, camera.binning, fmt)
     recs, centre_seed = _recordings(rpm, sample, n_frames=n_frames, fps=fps, seed=seed)
     drop_dir = _drop_dir(out_dir, name, overwrite)
     rows, cols = s.frame_shape

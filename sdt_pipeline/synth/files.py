@@ -12,13 +12,14 @@ from numpy.typing import NDArray
 
 from sdt_pipeline.io import atomic_write, atomic_write_bytes
 from sdt_pipeline.synth.geometry import SynthInputError
-from sdt_pipeline.synth.settings import RenderSettings
+from sdt_pipeline.synth.settings import RenderSettings, binned_settings
 
 __all__ = [
     "EXPERIMENT_NAME",
     "FORMATS",
     "TRUTH_NAME",
     "experiment_toml",
+    "recorded_settings",
     "recording_name",
     "sample_folder",
     "write_recording",
@@ -51,6 +52,35 @@ def recording_name(bead: str, rpm: float) -> str:
         ``<bead>_<rpm>rpm`` (so the rpm can also be read from the name).
     """
     return f"{bead}_{rpm:g}rpm"
+
+
+def recorded_settings(settings: RenderSettings, binning: int, fmt: str) -> RenderSettings:
+    """The settings of the frames as recorded: binned (:func:`binned_settings`) and, for an AVI
+    of a binned camera, cut to an even size (FFV1 holds only even ones).
+
+    The binned frame loses its last row and/or column (as a camera's region of interest one
+    binned pixel smaller): the pixel size and every pixel's position stay, so a centre given
+    in the recorded frame is the true one. An unbinned frame of odd size is not cut (the size
+    asked for): :func:`write_recording` refuses it for AVI.
+
+    Parameters
+    ----------
+    settings : RenderSettings
+        The unbinned camera.
+    binning : int
+        Pixels per side summed (1 = unchanged).
+    fmt : {"png", "tiff", "avi"}
+        The recording's format.
+
+    Returns
+    -------
+    RenderSettings
+    """
+    s = binned_settings(settings, binning)
+    if fmt != "avi" or binning == 1:
+        return s
+    rows, cols = s.frame_shape
+    return RenderSettings(**{**s.to_dict(), "frame_shape": (rows - rows % 2, cols - cols % 2)})
 
 
 def write_recording(stem: Path, frames: NDArray, *, fmt: str) -> Path:
@@ -117,10 +147,15 @@ def _write_avi(stem: Path, frames: NDArray) -> Path:
     """``stem.avi`` in :data:`AVI_FOURCC`, decoded again and checked to be lossless."""
     path = stem.with_name(stem.name + ".avi")
     rows, cols = frames.shape[1:]
-    if frames.dtype != np.uint8 or rows % 2 or cols % 2:
+    if frames.dtype != np.uint8:
         raise SynthInputError(
-            f"{path}: AVI ({AVI_FOURCC}) needs 8-bit frames of even size, got "
-            f"{frames.dtype} {rows} x {cols}; use png or tiff"
+            f"{path}: AVI ({AVI_FOURCC}) holds 8-bit frames only, got {frames.dtype}; use "
+            "--bit-depth 8, or --format png or tiff"
+        )
+    if rows % 2 or cols % 2:
+        raise SynthInputError(
+            f"{path}: AVI ({AVI_FOURCC}) holds frames of even size only, got {rows} x {cols}; "
+            "give an even --frame-shape, or --format png or tiff"
         )
 
     def write_avi(tmp: Path) -> None:

@@ -35,6 +35,7 @@ from sdt_pipeline.synth.files import (
     FORMATS,
     TRUTH_NAME,
     experiment_toml,
+    recorded_settings,
     recording_name,
     sample_folder,
     write_recording,
@@ -42,7 +43,6 @@ from sdt_pipeline.synth.files import (
 from sdt_pipeline.synth.geometry import SynthInputError, contour_profile
 from sdt_pipeline.synth.render import random_dust, render_frame
 from sdt_pipeline.synth.run import log_samples, log_text
-from sdt_pipeline.synth.settings import binned_settings
 from sdt_pipeline.synth.shapes import (
     bead_shapes,
     buoyancy_offset_um,
@@ -207,7 +207,7 @@ def synthesize_gel(
     """
     _check(rpm, fps, n_frames, fmt)
     camera = camera if camera is not None else SynthCamera()
-    s = binned_settings(camera.settings, camera.binning)
+    s = recorded_settings(camera.settings, camera.binning, fmt)
     times = np.arange(int(n_frames)) / float(fps)
     duration = float(times[-1])
     G0s = gel.G0_at(times, duration)
