@@ -10,10 +10,12 @@ docs/contour.md.
 
 from __future__ import annotations
 
+import html
 import json
 import math
 
 import numpy as np
+import pandas as pd
 import pytest
 
 import solver
@@ -245,6 +247,13 @@ def test_single_speed_render_through_sdt_analyze(tmp_path, name):
     assert abs(res["G0_Pa"] - G0) < 2.5 * res["G0_err_Pa"]
     assert abs(res["Gamma_mN_m"] - Gamma) < 2.5 * res["Gamma_err_mN_m"]
     assert (out / name / "contour_edges.npz").is_file()
+    # the model named is the one fitted: the table's contours, not the d model a(β)√α + b(β)
+    (solver_column,) = pd.read_csv(out / "summary.csv")["solver"]
+    assert res["solver"]["model"] == "FE model table's contours"
+    assert solver_column.startswith("FE table contours"), solver_column
+    assert f"<th>model</th><td>{html.escape(solver_column)}</td>" in (
+        out / name / "report.html"
+    ).read_text(encoding="utf-8")
 
 
 def test_G0_per_time_window_follows_a_setting_gel():

@@ -79,9 +79,12 @@ BEAD_RESULT_FILES = (
     "contour_edges.npz",
     "contour_windows.csv",
 )
-# The model named in solver_info["model"] and the summary's solver column.
+# The model named in solver_info["model"] (the forward method's d, the contour method's
+# outlines, the paper method's d), and its short name in the summary's solver column.
 _TABLE_MODEL = "FE model table"
+_CONTOUR_MODEL = "FE model table's contours"
 _AB_MODEL = "a(beta) sqrt(alpha) + b(beta)"
+_SHORT = {_TABLE_MODEL: "FE table", _CONTOUR_MODEL: "FE table contours"}
 
 
 # --------------------------------------------------------------------------------------------
@@ -177,8 +180,9 @@ def used_in_fit(measurements: pd.DataFrame, result: FitResult) -> np.ndarray:
 
 def solver_info(result: FitResult, options: AnalyzeOptions) -> dict:
     """Which forward model produced the fit and the contours (``fit.json``'s ``solver``)."""
+    models = {"forward": _TABLE_MODEL, "contour": _CONTOUR_MODEL}
     info = {
-        "model": _TABLE_MODEL if result.method == "forward" else _AB_MODEL,
+        "model": models.get(result.method, _AB_MODEL),
         "coefficients": result.coefficients,
         "table_provenance": solver.load_table().provenance,
         "fem_requested": options.use_fem,
@@ -201,9 +205,11 @@ def solver_info(result: FitResult, options: AnalyzeOptions) -> dict:
 def solver_label(info: dict) -> str:
     """Short name of the model of :func:`solver_info` (summary column, report)."""
     law = f" of {info['law']}" if "law" in info else ""
+    short = _SHORT.get(info["model"])
+    name = info["model"] if short is None else f"{short}{law}"
     if info["fe_check"]:
-        return f"FE table{law} + DOLFINx check ({info['fe_check_mesh']} mesh)"
-    return f"FE table{law}" if info["model"] == _TABLE_MODEL else info["model"]
+        return f"{name} + DOLFINx check ({info['fe_check_mesh']} mesh)"
+    return name
 
 
 def result_text(row: dict) -> str:
