@@ -79,6 +79,35 @@ def test_speed_warnings(cell, measured, kept, severity, short):
         assert issue.short == short
 
 
+def test_a_drops_speed_warnings_are_the_beads_words():
+    """The drop's speeds are said by the bead's speed_issues (its flags, "no Γ", "used")."""
+    from sdt_pipeline import flags
+    from sdt_pipeline.drop import finish
+
+    measurements = pd.DataFrame(
+        {
+            "recording": ["D1_5000rpm", "D1_7000rpm", "D1_9000rpm", "D1_11000rpm"],
+            "rpm": [5000.0, 7000.0, 9000.0, 11000.0],
+            "Gamma_mN_m": [1.5, float("nan"), 1.5, 1.5],
+            "flags": ["transient;not_equilibrated", "", "saturated", "transient"],
+        }
+    )
+    issues = finish._speed_issues(measurements)
+    assert [(i.text, i.severity, i.short) for i in issues] == [
+        ("5000 rpm (D1_5000rpm): not used (not_equilibrated)", "warning",
+         "5000 rpm left out (not_equilibrated)"),
+        ("7000 rpm (D1_7000rpm): no Γ measured, not used", "warning", "7000 rpm left out (no Γ)"),
+        ("9000 rpm (D1_9000rpm): flagged saturated", "warning", "9000 rpm flagged saturated"),
+    ]  # fmt: skip
+    drop = {"excluded": flags.DROP_EXCLUDED_FLAGS, "missing": "no Γ", "verb": "used"}
+    for row, issue in zip(measurements.iloc[:3].itertuples(), issues, strict=True):
+        label = f"{row.rpm:g} rpm ({row.recording})"
+        measured = row.Gamma_mN_m == row.Gamma_mN_m
+        assert speed_issues(label, row.rpm, row.flags, measured=measured, **drop)[1] == issue
+    # saturated leaves a bead's speed out, not a drop's (its core may saturate)
+    assert speed_issues("9000 rpm", 9000.0, "saturated", measured=True)[0] is False
+
+
 def test_status_follows_the_worth_changing_warnings():
     assert status_of([]) == "fitted"
     assert status_of([Issue("x", "info")]) == "fitted"

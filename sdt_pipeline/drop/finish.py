@@ -34,11 +34,10 @@ from sdt_pipeline.pipeline.plan import AnalyzeOptions, SamplePlan
 from sdt_pipeline.pipeline.run import RunIdentity
 from sdt_pipeline.pipeline.sample import Checked, Concluded
 from sdt_pipeline.pipeline.status import (
-    LEFT_OUT,
-    NEUTRAL_FLAGS,
     Issue,
     check_issues,
     issue_of,
+    speed_issues,
     worth_changing,
 )
 from sdt_pipeline.wall_check import WALL_WARN_REL, WallEvidence, wall_evidence
@@ -149,24 +148,19 @@ def _fit(drop: SamplePlan, measurements: pd.DataFrame, walls: WallEvidence | Non
 
 def _speed_issues(measurements: pd.DataFrame) -> list[Issue]:
     """A speed left out (no Γ, or an excluding flag) changes the result; a flag does unless
-    it is neutral (as for beads)."""
+    it is neutral (as for beads, in the same words: :func:`speed_issues`)."""
     issues = []
     for _, row in measurements.iterrows():
-        label, rpm = f"{row['rpm']:g} rpm ({row['recording']})", f"{row['rpm']:g} rpm"
-        words = flags.split(row["flags"])
-        out = sorted(set(words) & set(flags.DROP_EXCLUDED_FLAGS))
-        if not math.isfinite(row["Gamma_mN_m"]):
-            text = f"{label}: no Γ measured, not used"
-            issues.append(Issue(text, "warning", f"{rpm} left out (no Γ)", LEFT_OUT))
-        elif out:
-            text = f"{label}: not used ({', '.join(out)})"
-            short = f"{rpm} left out ({', '.join(out)})"
-            issues.append(Issue(text, "warning", short, LEFT_OUT))
-        elif shown := [w for w in words if w not in flags.INFORMATIVE_FLAGS]:
-            worrying = [w for w in shown if w not in NEUTRAL_FLAGS]
-            short = f"{rpm} flagged {', '.join(worrying or shown)}"
-            severity = "warning" if worrying else "info"
-            issues.append(Issue(f"{label}: flagged {', '.join(shown)}", severity, short, "speed"))
+        _, issue = speed_issues(
+            f"{row['rpm']:g} rpm ({row['recording']})",
+            row["rpm"],
+            row["flags"],
+            measured=math.isfinite(row["Gamma_mN_m"]),
+            excluded=flags.DROP_EXCLUDED_FLAGS,
+            missing="no Γ",
+            verb="used",
+        )
+        issues += [issue] if issue is not None else []
     return issues
 
 

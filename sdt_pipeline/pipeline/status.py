@@ -117,9 +117,17 @@ def plan_issues(problems: tuple[str, ...], unmatched: tuple[tuple[str, str], ...
 
 
 def speed_issues(
-    label: str, rpm: float, cell: object, *, measured: bool
+    label: str,
+    rpm: float,
+    cell: object,
+    *,
+    measured: bool,
+    excluded: Sequence[str] = flags.EXCLUDED_FLAGS,
+    missing: str = "no steady frame",
+    verb: str = "fitted",
 ) -> tuple[bool, Issue | None]:
-    """Whether a speed enters the fit, and its warning (if any).
+    """Whether a speed enters the fit, and its warning (if any): a bead's, or with the drop's
+    ``excluded``, ``missing`` and ``verb`` a drop's.
 
     Parameters
     ----------
@@ -130,16 +138,22 @@ def speed_issues(
     cell : str
         Its ``flags`` cell.
     measured : bool
-        Whether it has a measured aspect ratio.
+        Whether it has a measured aspect ratio (a drop: Γ).
+    excluded : sequence of str, keyword-only
+        The flags that leave it out (a bead's: :data:`~sdt_pipeline.flags.EXCLUDED_FLAGS`).
+    missing : str, keyword-only
+        What is missing when it is not measured, in words (``"no Γ"``).
+    verb : str, keyword-only
+        What a speed left out is not (``"used"``).
     """
     if not measured:
-        text = f"{label}: no steady frame measured, not fitted"
-        short = f"{rpm:g} rpm left out (no steady frame)"
+        text = f"{label}: {missing} measured, not {verb}"
+        short = f"{rpm:g} rpm left out ({missing})"
         return False, Issue(text, "warning", short, LEFT_OUT)
-    if excluded := flags.excluded(cell):
-        words = ", ".join(excluded)
+    if out := sorted(set(flags.split(cell)) & set(excluded)):
+        words = ", ".join(out)
         short = f"{rpm:g} rpm left out ({words})"
-        return False, Issue(f"{label}: not fitted ({words})", "warning", short, LEFT_OUT)
+        return False, Issue(f"{label}: not {verb} ({words})", "warning", short, LEFT_OUT)
     words = flags.split(cell)
     if shown := [f for f in words if f not in flags.INFORMATIVE_FLAGS]:
         worrying = [f for f in shown if f not in NEUTRAL_FLAGS]
