@@ -131,11 +131,7 @@ def _add_recording_arguments(rec: argparse._ArgumentGroup) -> None:
     )
     rec.add_argument("--no-R0", action="store_true", help="leave R0_um out of experiment.toml")
     rec.add_argument("--R0-err-um", type=float, help="R0_err_um written with R0_um")
-    rec.add_argument(
-        "--allow-clipping",
-        action="store_true",
-        help="let the bead or drop leave the frame (else one that does not fit is an error)",
-    )
+    rec.add_argument("--allow-clipping", action="store_true", help="let the sample leave the frame")
     rec.add_argument(
         "--overwrite", action="store_true", help="write into an existing, non-empty bead folder"
     )

@@ -243,7 +243,7 @@ def _render_recording(
                 radius_um=sample.radius_um,
                 omega_rad_s=omega,
             )
-        contour, shape, apex_um = cache[key]
+        contour = cache[key][0]
         if dust is None:  # the same specks in every frame, on the capillary, not on the drop
             avoid = _footprint(contour, centre, rec.offset_um, settings, camera.tilt_deg)
             dust = random_dust(settings, rng, avoid_mask=avoid)
@@ -264,24 +264,39 @@ def _render_recording(
                 rng=rng,
             )
         )
-        records.append(
-            {
-                "frame": i,
-                "time_s": float(t),
-                "Gamma_mN_m": 1e3 * key,
-                "aspect_ratio": shape.aspect_ratio,
-                "d_max_um": shape.length * apex_um,
-                "d_min_um": shape.diameter * apex_um,
-                "apex_radius_um": apex_um,
-                "alpha": shape.alpha,
-                "centre_row_px": float(c[0]),
-                "centre_col_px": float(c[1]),
-                "offset_um": rec.offset_um,
-                "offset_apparent_um": settings.refractive_index * rec.offset_um,
-                "tilt_deg": tilt,
-            }
-        )
+        records.append(_frame_record(i, float(t), key, cache[key], c, tilt, rec, settings))
     return np.stack(frames), records
+
+
+def _frame_record(
+    i: int,
+    t: float,
+    gamma_N_m: float,
+    drawn: tuple[NDArray, DropShape, float],
+    c: NDArray,
+    tilt: float,
+    rec: _Recording,
+    settings: RenderSettings,
+) -> dict:
+    """The truth of frame ``i`` at time ``t``: its tension, the shape drawn (contour, shape,
+    apex radius), where (centre ``c``, ``tilt``) and the speed's offset
+    (:data:`DROP_FRAME_COLUMNS`)."""
+    _, shape, apex_um = drawn
+    return {
+        "frame": i,
+        "time_s": t,
+        "Gamma_mN_m": 1e3 * gamma_N_m,
+        "aspect_ratio": shape.aspect_ratio,
+        "d_max_um": shape.length * apex_um,
+        "d_min_um": shape.diameter * apex_um,
+        "apex_radius_um": apex_um,
+        "alpha": shape.alpha,
+        "centre_row_px": float(c[0]),
+        "centre_col_px": float(c[1]),
+        "offset_um": rec.offset_um,
+        "offset_apparent_um": settings.refractive_index * rec.offset_um,
+        "tilt_deg": tilt,
+    }
 
 
 def _drop_dir(out_dir: str | Path, name: str, overwrite: bool) -> Path:
@@ -383,29 +398,62 @@ def synthesize_drop(
     rows, cols = s.frame_shape
     centre = np.array([(rows - 1) / 2.0, (cols - 1) / 2.0])
     centre += np.random.default_rng(centre_seed).uniform(-0.5, 0.5, 2)
-    videos: dict[str, tuple[float, float | None]] = {}
-    records, tables = [], []
-    for rec in recs:
-        frames, frame_records = _render_recording(
-            rec, sample, imaging=imaging, settings=s, look=look, centre=centre, camera=camera,
-            jitter_px=jitter_px, wobble_deg=wobble_deg,
-        )  # fmt: skip
-        stem = recording_name(name, rec.rpm)
-        path = write_recording(drop_dir / stem, frames, fmt=fmt)
-        start = float(rec.times_s[0]) if fps is not None else None
-        videos[path.name] = (rec.rpm, start)
-        records.append(
-            {
-                "name": stem,
-                **recording_truth(rec, path.name, frame_records, sample, s.refractive_index),
-            }
-        )
-        tables.append(pd.DataFrame(frame_records, columns=list(DROP_FRAME_COLUMNS)).assign(
-            recording=stem, rpm=rec.rpm))  # fmt: skip
+    render = dict(imaging=imaging, settings=s, look=look, centre=centre, camera=camera,
+                  jitter_px=jitter_px, wobble_deg=wobble_deg)  # fmt: skip
+    written = [_write_speed(rec, sample, drop_dir / recording_name(name, rec.rpm), fmt, render)
+               for rec in recs]  # fmt: skip
     truth = drop_truth(
-        sample, records, imaging=imaging, camera=camera, settings=s, look=look, fps=fps,
-        name=name, fmt=fmt, seed=seed, centre=centre, jitter_px=jitter_px,
+        sample, [w.record for w in written], imaging=imaging, camera=camera, settings=s,
+        look=look, fps=fps, name=name, fmt=fmt, seed=seed, centre=centre, jitter_px=jitter_px,
     )  # fmt: skip
+    videos = {w.video: (w.rpm, w.start_s if fps is not None else None) for w in written}
+    _write_drop_files(drop_dir, truth, s, imaging=imaging, fps=fps, sample=sample, videos=videos)
+    frames_df = pd.concat([w.table for w in written], ignore_index=True)
+    return SynthDrop(drop_dir=drop_dir, truth=truth, frames=frames_df)
+
+
+@dataclass(frozen=True)
+class _Written:
+    """One speed's recording as written: its file's name, rpm, start, truth and frame table."""
+
+    video: str
+    rpm: float
+    start_s: float
+    record: dict
+    table: pd.DataFrame
+
+
+def _write_speed(
+    rec: _Recording, sample: DropSample, stem: Path, fmt: str, render: dict
+) -> _Written:
+    """Render one speed's frames (``render``: :func:`_render_recording`'s keywords) and write
+    its recording."""
+    frames, frame_records = _render_recording(rec, sample, **render)
+    path = write_recording(stem, frames, fmt=fmt)
+    truth = recording_truth(
+        rec, path.name, frame_records, sample, render["settings"].refractive_index
+    )
+    table = pd.DataFrame(frame_records, columns=list(DROP_FRAME_COLUMNS))
+    return _Written(
+        video=path.name,
+        rpm=rec.rpm,
+        start_s=float(rec.times_s[0]),
+        record={"name": stem.name, **truth},
+        table=table.assign(recording=stem.name, rpm=rec.rpm),
+    )
+
+
+def _write_drop_files(
+    drop_dir: Path,
+    truth: dict,
+    s: RenderSettings,
+    *,
+    imaging: str,
+    fps: float | None,
+    sample: DropSample,
+    videos: dict[str, tuple[float, float | None]],
+) -> None:
+    """The drop's ``experiment.toml`` and ``truth.json``."""
     atomic_write_text(
         drop_dir / EXPERIMENT_NAME,
         drop_experiment_toml(
@@ -418,5 +466,3 @@ def synthesize_drop(
         ),
     )
     atomic_write_json(drop_dir / TRUTH_NAME, truth)
-    frames_df = pd.concat(tables, ignore_index=True)
-    return SynthDrop(drop_dir=drop_dir, truth=truth, frames=frames_df)
