@@ -21,6 +21,7 @@ from sdt_pipeline.image.background import fit_background
 from sdt_pipeline.image.segment import (
     MIN_SNR,
     coarse_of,
+    downsample,
     fill_holes,
     wall_like,
 )
@@ -80,6 +81,13 @@ class CoarseResidual:
     noise: float
 
 
+def _level_spread(coarse: np.ndarray) -> tuple[float, float]:
+    """The coarse image's median and robust spread (on every other pixel: enough)."""
+    sample = coarse[::2, ::2].ravel()
+    med = float(median(sample))
+    return med, robust_sigma(sample, centre=med)
+
+
 def coarse_residual(
     image: np.ndarray, *, factor: int | None = None, coarse: tuple[np.ndarray, int] | None = None
 ) -> CoarseResidual:
@@ -100,9 +108,13 @@ def coarse_residual(
     CoarseResidual
     """
     coarse, factor = coarse_of(image, factor, coarse)
-    sample = coarse[::2, ::2].ravel()  # the statistics need no more
-    med = float(median(sample))
-    spread = max(robust_sigma(sample, centre=med), 1e-9)
+    med, spread = _level_spread(coarse)
+    if spread == 0 and factor > 1 and np.issubdtype(image.dtype, np.integer):
+        # an integer frame's block means come rounded: a background flat to within a level
+        # then has no spread left (everything would be an outlier): the means unrounded
+        coarse, factor = downsample(image.astype(np.float32), factor=factor)
+        med, spread = _level_spread(coarse)
+    spread = max(spread, 1e-9)
     kernel = np.ones((2 * BACKGROUND_MARGIN_PX + 1,) * 2, np.uint8)
     outlier = (np.abs(coarse - med) > POLARITY_EXCLUDE_NSIGMA * spread).astype(np.uint8)
     bg, noise = fit_background(coarse, cv2.dilate(outlier, kernel).astype(bool))
