@@ -466,4 +466,7 @@ def test_sdt_synth_run_honours_allow_clipping(tmp_path, capsys):
     assert "does not fit in the 60 x 50 px frame" in capsys.readouterr().err
     assert not (tmp_path / "R7").exists()
     assert synth_main([*args, "--allow-clipping"]) == 0
+    # what a run does not draw is refused, not ignored
+    assert synth_main([*args, "--allow-clipping", "--name", "R6", "--wobble-deg", "1"]) == 2
+    assert "--wobble-deg: not drawn in a run (--schedule)" in capsys.readouterr().err
     assert len(json.loads((tmp_path / "R7" / "truth.json").read_text())["frames"]) == 2

@@ -43,6 +43,14 @@ def synthesize_run(args: argparse.Namespace, camera: SynthCamera, name: str) -> 
         raise SynthInputError("--schedule: a run needs --fps")
     if args.rpm is not None:
         raise SynthInputError("--rpm: a run's speeds come from --schedule")
+    unused = (
+        ("--rim", args.rim),
+        ("--Gamma-final-mN-m", args.Gamma_final_mN_m),
+        ("--relaxation-s", args.relaxation_s),
+        ("--wobble-deg", args.wobble_deg or None),
+    )
+    if given := [flag for flag, value in unused if value is not None]:
+        raise SynthInputError(f"{', '.join(given)}: not drawn in a run (--schedule); leave out")
     return synthesize_drop_run(
         args.out_dir,
         schedule=list(args.schedule),
