@@ -334,22 +334,11 @@ def _recordings(
 
 
 def synthesize_drop(
-    out_dir: str | Path,
-    *,
-    rpm: ArrayLike,
-    sample: DropSample,
-    imaging: str = "fluorescence",
-    camera: SynthCamera | None = None,
-    look: BrightfieldLook | BacklitCamera | None = None,
-    n_frames: int = 6,
-    fps: float | None = None,
-    jitter_px: float = 0.3,
-    wobble_deg: float = 0.0,
-    name: str = "D1",
-    fmt: str = "png",
-    seed: int = 0,
-    overwrite: bool = False,
-) -> SynthDrop:
+    out_dir: str | Path, *, rpm: ArrayLike, sample: DropSample, imaging: str = "fluorescence",
+    camera: SynthCamera | None = None, look: BrightfieldLook | BacklitCamera | None = None,
+    n_frames: int = 6, fps: float | None = None, jitter_px: float = 0.3, wobble_deg: float = 0.0,
+    name: str = "D1", fmt: str = "png", seed: int = 0, overwrite: bool = False,
+) -> SynthDrop:  # fmt: skip
     """Render one drop's recordings (one per rpm) with ``experiment.toml`` and ``truth.json``.
 
     Parameters
@@ -386,18 +375,13 @@ def synthesize_drop(
     -------
     SynthDrop
     """
-    if imaging not in IMAGING_MODES:
-        raise SynthInputError(f"imaging: expected one of {IMAGING_MODES}, got {imaging!r}")
-    if fmt not in FORMATS:
-        raise SynthInputError(f"format: expected one of {FORMATS}, got {fmt!r}")
+    _check_modes(imaging, fmt)
     camera = camera if camera is not None else SynthCamera()
     look = look if look is not None else BrightfieldLook()
     s = recorded_settings(camera.settings, camera.binning, fmt)
     recs, centre_seed = _recordings(rpm, sample, n_frames=n_frames, fps=fps, seed=seed)
     drop_dir = _drop_dir(out_dir, name, overwrite)
-    rows, cols = s.frame_shape
-    centre = np.array([(rows - 1) / 2.0, (cols - 1) / 2.0])
-    centre += np.random.default_rng(centre_seed).uniform(-0.5, 0.5, 2)
+    centre = _centre(s, centre_seed)
     render = dict(imaging=imaging, settings=s, look=look, centre=centre, camera=camera,
                   jitter_px=jitter_px, wobble_deg=wobble_deg)  # fmt: skip
     written = [_write_speed(rec, sample, drop_dir / recording_name(name, rec.rpm), fmt, render)
@@ -408,8 +392,21 @@ def synthesize_drop(
     )  # fmt: skip
     videos = {w.video: (w.rpm, w.start_s if fps is not None else None) for w in written}
     _write_drop_files(drop_dir, truth, s, imaging=imaging, fps=fps, sample=sample, videos=videos)
-    frames_df = pd.concat([w.table for w in written], ignore_index=True)
-    return SynthDrop(drop_dir=drop_dir, truth=truth, frames=frames_df)
+    return SynthDrop(drop_dir, truth, pd.concat([w.table for w in written], ignore_index=True))
+
+
+def _check_modes(imaging: str, fmt: str) -> None:
+    if imaging not in IMAGING_MODES:
+        raise SynthInputError(f"imaging: expected one of {IMAGING_MODES}, got {imaging!r}")
+    if fmt not in FORMATS:
+        raise SynthInputError(f"format: expected one of {FORMATS}, got {fmt!r}")
+
+
+def _centre(s: RenderSettings, seed: np.random.SeedSequence) -> NDArray:
+    """The drop's mean centre: the frame's, moved by up to half a pixel each way."""
+    rows, cols = s.frame_shape
+    centre = np.array([(rows - 1) / 2.0, (cols - 1) / 2.0])
+    return centre + np.random.default_rng(seed).uniform(-0.5, 0.5, 2)
 
 
 @dataclass(frozen=True)
