@@ -60,7 +60,7 @@ class SynthCamera:
     tilt_deg : float
         Tilt of the capillary axis in the image.
     allow_clipping : bool
-        Allow the bead to leave the frame.
+        Allow the bead or drop to leave the frame (else one that does not fit is an error).
     """
 
     settings: RenderSettings = field(default_factory=RenderSettings)
