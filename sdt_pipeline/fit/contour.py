@@ -27,11 +27,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from sdt_pipeline.errors import FitError
-from sdt_pipeline.fit.contour_model import (
-    apparent_outline,
-    grid_obliqueness,
-    normal_distances_px,
-)
+from sdt_pipeline.fit.contour_problem import NS, OutlineProblem, make_problem, solve, start_search
 from sdt_pipeline.fit.contour_residuals import (
     EDGE_PATTERNS,
     misfit_profile,
@@ -66,19 +62,6 @@ MISFIT_SYS_PER_PX = 0.15
 TABLE_CONTOUR_ERROR_R0 = 1e-4
 #: Points farther than this many robust sigmas from the first fit's outline are left out.
 OUTLIER_SIGMAS = 5.0
-#: beta values of the start search.
-_START_BETAS = (0.0, 0.5, 1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 8.0, 10.0, 12.0)
-#: alpha is kept this far inside the table's top (the fit ending there is reported).
-_ALPHA_TOP = 1.0 - 1e-9
-#: Forward-difference steps: ln G0, beta, ln R0, the edge offsets (px), then the pose (px, px,
-#: rad).
-_STEPS = (1e-6, 1e-6, 1e-7)
-_OFFSET_STEPS = (1e-4, 1e-4)
-_POSE_STEPS = (1e-4, 1e-4, 1e-7)
-#: Shared parameters: ln G0, beta, ln R0, and when the data ask for them (:func:`fit_outlines`)
-#: the detected edge's common offset (px, outward) and its change from edges along the pixel
-#: grid to diagonal ones (px; :func:`~sdt_pipeline.fit.contour_model.grid_obliqueness`).
-NS = 5
 #: The edge offsets are kept free when their fit lowers the AIC (chi² on the free fit's
 #: scatter, tau included, + 2 per parameter) by this much; else they are held at 0 (the edge
 #: model describes the edge: its common offset then enters as the ``edge`` systematic at
@@ -87,14 +70,6 @@ NS = 5
 #: px) a free common offset absorbs at 10 px "3.5 sigma": an offset beyond its error alone is
 #: not the data asking for it.
 OFFSET_AIC_GAIN = 10.0
-#: 1-sigma prior of the detected edge's common outward offset (px), fitted with the shape: the
-#: spread of the edge model's offset on silhouettes it does not describe (a uniformly bright
-#: disk, a saturating emitter, a stained shell: 2.7-4.2 px outward; on the path-length images
-#: it models, below 0.15 px). One speed's outline alone hardly tells a common offset from beta.
-EDGE_OFFSET_PRIOR_PX = 2.0
-#: The offset prior's weight: a nominal point scatter (px, with its correlation along the
-#: outline) over the prior, so that the prior enters with about the points' own weight.
-EDGE_OFFSET_WEIGHT = 0.5 / EDGE_OFFSET_PRIOR_PX
 
 
 @dataclass(frozen=True, eq=False)
@@ -190,146 +165,6 @@ class OutlineFit:
     edge_offset_aic_gain: float
 
 
-@dataclass(frozen=True)
-class _Problem:
-    speeds: tuple[SpeedOutlines, ...]
-    source: object
-    pixel_size_um: float
-    refractive_index: float
-    k_kg_m_per_R0sq: float  # delta_rho (kg/m³)
-    starts: np.ndarray  # (F, 3) start poses
-    points: tuple[np.ndarray, ...]  # per frame
-    speed_of_frame: np.ndarray
-    offsets: bool = True  # the edge offsets fitted (else held at 0)
-
-    @property
-    def ns(self) -> int:
-        """Shared parameters: 5 with the edge offsets, else 3."""
-        return NS if self.offsets else 3
-
-    def alphas(self, x: np.ndarray) -> np.ndarray:
-        G0, R0 = math.exp(x[0]), math.exp(x[2])
-        omega = np.array([s.omega_rad_s for s in self.speeds])
-        return self.k_kg_m_per_R0sq * R0**2 * omega**2 / G0
-
-    def clipped(self, x: np.ndarray) -> tuple[np.ndarray, float, np.ndarray]:
-        """alpha per speed and beta inside the table, and whether alpha was at its top."""
-        beta = float(np.clip(x[1], 0.0, self.source.beta_max))
-        top = float(self.source.alpha_max(beta)) * _ALPHA_TOP
-        alpha = self.alphas(x)
-        return np.minimum(alpha, top), beta, alpha >= top
-
-    def residuals(self, x: np.ndarray, *, n: float | None = None, keep=None) -> np.ndarray:
-        alpha, beta, _ = self.clipped(x)
-        R0_um = math.exp(x[2]) * 1e6
-        outlines = [
-            apparent_outline(
-                self.source.contour(float(a), beta),
-                R0_um=R0_um,
-                pixel_size_um=self.pixel_size_um,
-                refractive_index=self.refractive_index if n is None else n,
-            )
-            for a in alpha
-        ]
-        out = []
-        for i, pts in enumerate(self.points):
-            ns = self.ns
-            pose = self.starts[i] + x[ns + 3 * i : ns + 3 + 3 * i]
-            r = normal_distances_px(outlines[self.speed_of_frame[i]], pts, pose[:2], pose[2])
-            if self.offsets:
-                o = grid_obliqueness(outlines[self.speed_of_frame[i]], pts, pose[:2], pose[2])
-                r = r - x[3] - x[4] * o
-            out.append(r if keep is None else r[keep[i]])
-        if self.offsets:
-            out.append(np.array([x[3] * EDGE_OFFSET_WEIGHT]))  # the common offset's prior
-        return np.concatenate(out)
-
-    def jacobian(self, x: np.ndarray, keep=None) -> np.ndarray:
-        """Dense Jacobian by forward differences: one residual evaluation per shared parameter
-        and one per pose component for all frames at once (frames have disjoint rows)."""
-        r0 = self.residuals(x, keep=keep)
-        sizes = [
-            len(p) if keep is None else int(np.count_nonzero(keep[i]))
-            for i, p in enumerate(self.points)
-        ]
-        rows = np.repeat(np.arange(len(sizes)), sizes)
-        J = np.zeros((len(r0), len(x)))
-        ns = self.ns
-        for j, h in enumerate((*_STEPS, *_OFFSET_STEPS)[:ns]):
-            xh = x.copy()
-            xh[j] += h
-            J[:, j] = (self.residuals(xh, keep=keep) - r0) / h
-        for j, h in enumerate(_POSE_STEPS):
-            xh = x.copy()
-            xh[ns + j :: 3] += h
-            col = (self.residuals(xh, keep=keep) - r0) / h
-            J[np.arange(rows.size), ns + 3 * rows + j] = col[: rows.size]
-        return J
-
-
-def _problem(speeds, source, pixel_size_um, refractive_index, delta_rho_kg_m3) -> _Problem:
-    points, starts, speed_of = [], [], []
-    for s, speed in enumerate(speeds):
-        for pts, pose in zip(speed.points_px_rc, np.asarray(speed.poses, dtype=float), strict=True):
-            points.append(np.asarray(pts, dtype=float))
-            starts.append(pose)
-            speed_of.append(s)
-    if not points:
-        raise FitError("no steady frame with edge points to fit the outline to")
-    return _Problem(
-        speeds=tuple(speeds),
-        source=source,
-        pixel_size_um=float(pixel_size_um),
-        refractive_index=float(refractive_index),
-        k_kg_m_per_R0sq=float(delta_rho_kg_m3),
-        starts=np.array(starts),
-        points=tuple(points),
-        speed_of_frame=np.array(speed_of),
-    )
-
-
-def _start(problem: _Problem, R0_m: float) -> np.ndarray:
-    """The start: for each beta of a coarse list, alpha from the measured d of the speeds;
-    the beta whose outlines fit the start poses best."""
-    nf = len(problem.points)
-    best, best_cost = None, math.inf
-    omega = np.array([s.omega_rad_s for s in problem.speeds])
-    d = np.array([s.aspect_ratio for s in problem.speeds])
-    k = problem.k_kg_m_per_R0sq * R0_m**2
-    for beta in _START_BETAS:
-        if beta > problem.source.beta_max:
-            continue
-        d_top = problem.source.aspect_ratio(problem.source.alpha_max(beta) * 0.999, beta)
-        alpha = problem.source.alpha_for_aspect_ratio(np.clip(d, 1.0 + 1e-6, d_top), beta)
-        G0 = float(np.exp(np.median(np.log(k * omega**2 / np.maximum(alpha, 1e-12)))))
-        x = np.concatenate(
-            [[math.log(G0), beta, math.log(R0_m)], np.zeros(problem.ns - 3 + 3 * nf)]
-        )
-        cost = float(np.sum(problem.residuals(x) ** 2))
-        if cost < best_cost:
-            best, best_cost = x, cost
-    return best
-
-
-def _solve(problem: _Problem, x0: np.ndarray, keep=None):
-    from scipy.optimize import least_squares
-
-    # Levenberg-Marquardt (MINPACK, QR of the Jacobian): beta's bounds are kept by the
-    # residuals' clipping (clipped), and an optimum on one is reported as such
-    x0 = x0.copy()
-    x0[1] = float(np.clip(x0[1], 0.0, problem.source.beta_max))
-    return least_squares(
-        lambda x: problem.residuals(x, keep=keep),
-        x0,
-        jac=lambda x: problem.jacobian(x, keep),
-        x_scale="jac",
-        method="lm",
-        xtol=1e-10,
-        ftol=1e-10,
-        max_nfev=200,
-    )
-
-
 def fit_outlines(
     speeds: Sequence[SpeedOutlines],
     *,
@@ -372,10 +207,10 @@ def fit_outlines(
     FitError
         No frame, or the optimiser failed.
     """
-    problem = _problem(speeds, source, pixel_size_um, refractive_index, delta_rho_kg_m3)
+    problem = make_problem(speeds, source, pixel_size_um, refractive_index, delta_rho_kg_m3)
     held = replace(problem, offsets=False)
     if start is None:
-        x0 = _start(held, R0_m)
+        x0 = start_search(held, R0_m)
     else:
         x0 = np.concatenate([np.asarray(start, dtype=float)[:3], np.zeros(3 * len(held.points))])
     fixed = _fit(held, x0, refractive_index_err, edge_sys_px)
@@ -394,51 +229,50 @@ def fit_outlines(
     )
 
 
-def _fit(problem: _Problem, x0, refractive_index_err, edge_sys_px) -> OutlineFit:
+def _fit(problem: OutlineProblem, x0, refractive_index_err, edge_sys_px) -> OutlineFit:
     """The fit from ``x0``, again without the points beyond :data:`OUTLIER_SIGMAS`."""
-    first = _solve(problem, x0)
+    first = solve(problem, x0)
     r = first.fun
     sigma = 1.4826 * np.median(np.abs(r - np.median(r)))
     keep, start = [], 0
     for pts in problem.points:
         keep.append(np.abs(r[start : start + len(pts)]) <= OUTLIER_SIGMAS * max(sigma, 1e-6))
         start += len(pts)
-    sol = _solve(problem, first.x, keep)
+    # the fit again without the outliers (when there are any)
+    sol = solve(problem, first.x, keep) if not all(k.all() for k in keep) else first
     if not sol.success and sol.status <= 0:
         raise FitError(f"the contour fit did not converge ({sol.message})")
     return _optimum(problem, sol, keep, refractive_index_err, edge_sys_px)
 
 
-def _optimum(problem: _Problem, sol, keep, refractive_index_err, edge_sys_px) -> OutlineFit:
-    J = np.asarray(sol.jac)
+def _optimum(problem: OutlineProblem, sol, keep, refractive_index_err, edge_sys_px) -> OutlineFit:
+    normal = sol.normal
     ns = problem.ns
     r = sol.fun[:-1] if problem.offsets else sol.fun  # the last: the offset's prior
-    npar = J.shape[1]
-    dof = max(len(r) - npar, 1)
+    dof = max(len(r) - normal.n_parameters, 1)
     s2 = float(np.sum(r**2)) / dof
     sizes = [int(np.count_nonzero(k)) for k in keep]
     tau = residual_tau(r, sizes)
-    JtJ_inv = np.linalg.pinv(J.T @ J)
-    cov = JtJ_inv[:3, :3] * s2 * tau
+    cov = normal.shared_inverse[:3, :3] * s2 * tau
     poses = problem.starts + sol.x[ns:].reshape(-1, 3)
     misfit = misfit_profile(problem, poses, keep, r, sizes)
     if problem.offsets:
-        sys = varying_edge_shifts(problem, poses, keep, JtJ_inv, J, max(edge_sys_px, *misfit))
+        sys = varying_edge_shifts(problem, poses, keep, normal, max(edge_sys_px, *misfit))
         offset = np.asarray(sol.x[3:NS], dtype=float)
         # the offsets' errors: scatter and tau, and what the shape misfit moves them by
-        shape = varying_edge_shifts(problem, poses, keep, JtJ_inv, J, float(np.nanmax(misfit)), NS)
+        shape = varying_edge_shifts(problem, poses, keep, normal, float(np.nanmax(misfit)), NS)
         moved = sum(v[3:NS] ** 2 for v in shape.values())
-        offset_err = np.sqrt(np.diag(JtJ_inv)[3:NS] * s2 * tau + moved)
+        offset_err = np.sqrt(np.diag(normal.shared_inverse)[3:NS] * s2 * tau + moved)
     else:  # a common offset of edge_sys_px, and the outline's varying part at its misfit
-        common = {"edge": refit_shift(JtJ_inv, J, np.full(len(r), -edge_sys_px))}
+        common = {"edge": refit_shift(normal, np.full(len(r), -edge_sys_px))}
         amplitude = float(np.nanmax([*misfit, 0.0]))
-        varying = varying_edge_shifts(problem, poses, keep, JtJ_inv, J, amplitude).values()
+        varying = varying_edge_shifts(problem, poses, keep, normal, amplitude).values()
         sys = {**common, **{f"edge_cos{k}": v for k, v in zip(EDGE_PATTERNS, varying, strict=True)}}
         offset, offset_err = np.zeros(2), np.full(2, np.nan)
     if refractive_index_err > 0:
         h = 1e-4 * problem.refractive_index
         dr = (problem.residuals(sol.x, n=problem.refractive_index + h, keep=keep) - sol.fun) / h
-        sys["refractive_index"] = refit_shift(JtJ_inv, J, dr * refractive_index_err)
+        sys["refractive_index"] = refit_shift(normal, dr * refractive_index_err)
     alpha_raw = problem.alphas(sol.x)
     _, beta, at_top = problem.clipped(sol.x)
     per_speed, start = [], 0

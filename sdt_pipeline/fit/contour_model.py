@@ -21,12 +21,62 @@ from dataclasses import dataclass
 import numpy as np
 
 __all__ = [
+    "ClampedSpline",
     "PolarOutline",
     "apparent_outline",
+    "distances_and_obliqueness",
     "grid_obliqueness",
     "normal_distances_px",
     "polar_points",
 ]
+
+
+class ClampedSpline:
+    """The cubic interpolating spline with zero slope at both ends (as
+    ``scipy.interpolate.CubicSpline(x, y, bc_type="clamped")``), built and evaluated with
+    less overhead: the contour fit builds one per speed and evaluation of its parameters.
+
+    Parameters
+    ----------
+    x, y : ndarray
+        Strictly increasing knots and the values there.
+    """
+
+    def __init__(self, x: np.ndarray, y: np.ndarray) -> None:
+        from scipy.linalg import solve_banded  # lazy: the fit's other users need no scipy
+
+        x, y = np.asarray(x, dtype=float), np.asarray(y, dtype=float)
+        h = np.diff(x)
+        slope = np.diff(y) / h
+        # second derivatives m: the tridiagonal system of continuity, zero slope at the ends
+        diag = np.empty(x.size)
+        diag[0], diag[-1] = 2.0 * h[0], 2.0 * h[-1]
+        diag[1:-1] = 2.0 * (h[:-1] + h[1:])
+        rhs = np.empty(x.size)
+        rhs[0], rhs[-1] = 6.0 * slope[0], -6.0 * slope[-1]
+        rhs[1:-1] = 6.0 * np.diff(slope)
+        bands = np.zeros((3, x.size))
+        bands[0, 1:], bands[1], bands[2, :-1] = h, diag, h
+        m = solve_banded((1, 1), bands, rhs, check_finite=False)
+        # per interval, the cubic in t - x[i] (highest power first)
+        self.x = x
+        self.coefs = np.stack(
+            [np.diff(m) / (6.0 * h), 0.5 * m[:-1], slope - h * (2.0 * m[:-1] + m[1:]) / 6.0, y[:-1]]
+        )
+
+    def value_and_slope(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The spline and its first derivative at ``t``."""
+        t = np.asarray(t, dtype=float)
+        i = np.clip(np.searchsorted(self.x, t) - 1, 0, self.x.size - 2)
+        b = t - self.x[i]
+        c3, c2, c1, c0 = self.coefs[:, i]
+        return ((c3 * b + c2) * b + c1) * b + c0, (3.0 * c3 * b + 2.0 * c2) * b + c1
+
+    def __call__(self, t: np.ndarray, nu: int = 0) -> np.ndarray:
+        """The spline (``nu`` = 0) or its first derivative (``nu`` = 1) at ``t``."""
+        if nu not in (0, 1):
+            raise ValueError(f"ClampedSpline: derivative order {nu} not supported (0 or 1)")
+        return self.value_and_slope(t)[nu]
 
 
 @dataclass(frozen=True, eq=False)
@@ -37,7 +87,7 @@ class PolarOutline:
     ----------
     phi, rho : ndarray
         Polar angle from the axis and radius of the outline's samples (pole first).
-    spline : scipy.interpolate.CubicSpline
+    spline : ClampedSpline
         ``rho(phi)``, clamped (zero slope) at the pole and the equator.
     """
 
@@ -47,8 +97,7 @@ class PolarOutline:
 
     def radius_and_cos(self, phi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """``rho(phi)`` and ``cos psi`` (the radius's angle to the normal) at ``phi``."""
-        rho = self.spline(phi)
-        slope = self.spline(phi, 1)
+        rho, slope = self.spline.value_and_slope(phi)
         return rho, rho / np.sqrt(rho * rho + slope * slope)
 
 
@@ -69,8 +118,6 @@ def apparent_outline(
     ValueError
         The contour is not star-shaped about its centre (its polar angle does not increase).
     """
-    from scipy.interpolate import CubicSpline  # lazy: the fit's other users need no scipy
-
     c = np.asarray(contour_rz, dtype=float)
     across = np.abs(c[:, 0]) * R0_um * refractive_index / pixel_size_um
     along = np.abs(c[:, 1]) * R0_um / pixel_size_um
@@ -79,8 +126,7 @@ def apparent_outline(
     if np.any(np.diff(phi) <= 0):
         raise ValueError("model contour is not star-shaped about its centre")
     phi[0], phi[-1] = 0.0, 0.5 * np.pi
-    spline = CubicSpline(phi, rho, bc_type="clamped")
-    return PolarOutline(phi=phi, rho=rho, spline=spline)
+    return PolarOutline(phi=phi, rho=rho, spline=ClampedSpline(phi, rho))
 
 
 def polar_points(
@@ -94,6 +140,21 @@ def polar_points(
     return np.arctan2(np.abs(across), np.abs(along)), np.hypot(across, along)
 
 
+def distances_and_obliqueness(
+    outline: PolarOutline, points_rc: np.ndarray, centre_rc, theta_rad
+) -> tuple[np.ndarray, np.ndarray]:
+    """Signed distances (px, outward positive) of edge points from the outline at a pose, and
+    ``|sin 2 eta|`` of the outline's normal there: 0 where the normal runs along a pixel row
+    or column, 1 where it is diagonal to the grid (the edge detector fits profiles along rows
+    or columns, and its offset on edges it does not describe depends on how oblique the edge
+    is to them). ``centre_rc`` and ``theta_rad`` may be one pose or one per point."""
+    phi, rho = polar_points(points_rc, centre_rc, theta_rad)
+    rho_m, slope = outline.spline.value_and_slope(phi)
+    distance = (rho - rho_m) * rho_m / np.sqrt(rho_m * rho_m + slope * slope)
+    eta = phi - np.arctan2(slope, rho_m) + theta_rad
+    return distance, np.abs(np.sin(2.0 * eta))
+
+
 def normal_distances_px(
     outline: PolarOutline,
     points_rc: np.ndarray,
@@ -101,9 +162,7 @@ def normal_distances_px(
     theta_rad: float,
 ) -> np.ndarray:
     """Signed distances (px, outward positive) of edge points from the outline at a pose."""
-    phi, rho = polar_points(points_rc, centre_rc, theta_rad)
-    rho_m, cos_psi = outline.radius_and_cos(phi)
-    return (rho - rho_m) * cos_psi
+    return distances_and_obliqueness(outline, points_rc, centre_rc, theta_rad)[0]
 
 
 def grid_obliqueness(
@@ -112,11 +171,6 @@ def grid_obliqueness(
     centre_rc: tuple[float, float] | np.ndarray,
     theta_rad: float,
 ) -> np.ndarray:
-    """``|sin 2 eta|`` of the outline's normal at each edge point: 0 where the normal runs
-    along a pixel row or column, 1 where it is diagonal to the grid (the edge detector fits
-    profiles along rows or columns, and its offset on edges it does not describe depends on
-    how oblique the edge is to them)."""
-    phi, _ = polar_points(points_rc, centre_rc, theta_rad)
-    rho = outline.spline(phi)
-    eta = phi - np.arctan2(outline.spline(phi, 1), rho) + theta_rad
-    return np.abs(np.sin(2.0 * eta))
+    """``|sin 2 eta|`` of the outline's normal at each edge point
+    (:func:`distances_and_obliqueness`)."""
+    return distances_and_obliqueness(outline, points_rc, centre_rc, theta_rad)[1]

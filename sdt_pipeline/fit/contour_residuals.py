@@ -58,10 +58,11 @@ def residual_tau(residuals: np.ndarray, sizes: Sequence[int]) -> float:
     return tau
 
 
-def refit_shift(JtJ_inv: np.ndarray, J: np.ndarray, dr: np.ndarray, n: int = 3) -> np.ndarray:
+def refit_shift(normal, dr: np.ndarray, n: int = 3) -> np.ndarray:
     """The change of the first ``n`` shared parameters when the residuals change by ``dr``
-    (re-fitted)."""
-    return -(JtJ_inv @ (J.T @ dr))[:n]
+    (re-fitted; ``normal``: the fit's
+    :class:`~sdt_pipeline.fit.contour_problem.NormalEquations`)."""
+    return normal.shift(dr)[:n]
 
 
 def point_phis(problem, poses: np.ndarray, keep) -> np.ndarray:
@@ -74,7 +75,7 @@ def point_phis(problem, poses: np.ndarray, keep) -> np.ndarray:
     )
 
 
-def varying_edge_shifts(problem, poses, keep, JtJ_inv, J, amplitude_px: float, n: int = 3) -> dict:
+def varying_edge_shifts(problem, poses, keep, normal, amplitude_px: float, n: int = 3) -> dict:
     """The shifts of (ln G0, beta, ln R0) by an edge offset varying around the outline, one
     independent source per pattern ``cos(k phi)`` of :data:`EDGE_PATTERNS` at rms
     ``amplitude_px``, refitted (``edge`` for the first, the caps against the sides; with the
@@ -86,7 +87,7 @@ def varying_edge_shifts(problem, poses, keep, JtJ_inv, J, amplitude_px: float, n
         pattern = np.cos(k * phi)
         pattern *= amplitude_px / max(float(np.sqrt(np.mean(pattern**2))), 1e-12)
         dr = np.append(-pattern, 0) if problem.offsets else -pattern
-        out["edge" if not out else f"edge_cos{k}"] = refit_shift(JtJ_inv, J, dr, n)
+        out["edge" if not out else f"edge_cos{k}"] = refit_shift(normal, dr, n)
     return out
 
 
