@@ -175,7 +175,7 @@ def fit_outlines(
     R0_m: float,
     delta_rho_kg_m3: float,
     edge_sys_px: float = EDGE_SYS_PX,
-    start: Sequence[float] | None = None,
+    start: Sequence[float] | OutlineFit | None = None,
     edge_offsets: bool | None = None,
 ) -> OutlineFit:
     """Fit ``G0``, ``beta`` and ``R0`` (and each frame's pose) to the outlines of all speeds.
@@ -194,9 +194,12 @@ def fit_outlines(
     delta_rho_kg_m3 : float
     edge_sys_px : float
         1-sigma common offset of the detected edge (px), propagated.
-    start : (float, float, float), optional
+    start : (float, float, float) or OutlineFit, optional
         ``(ln G0, beta, ln R0)`` to start from instead of the start search (a neighbouring
-        fit's optimum).
+        fit's optimum), or a fit of the same frames (another law's, or at a neighbouring law
+        parameter): its poses and edge offsets are the start too, and with ``edge_offsets``
+        True and its offsets fitted only the fit with the offsets free is made (its
+        :attr:`~OutlineFit.edge_offset_aic_gain` then nan).
     edge_offsets : bool, optional
         Fit the edge's common offset and its change with obliqueness (True), hold them at 0
         (False), or (None) fit both ways and keep them free only when the data ask for them:
@@ -209,10 +212,16 @@ def fit_outlines(
     """
     problem = make_problem(speeds, source, pixel_size_um, refractive_index, delta_rho_kg_m3)
     held = replace(problem, offsets=False)
+    poses = np.zeros(3 * len(held.points))
+    if isinstance(start, OutlineFit) and start.n_frames == len(held.points):
+        poses = (start.poses - held.starts).ravel()
+        if edge_offsets is True and start.edge_offsets_fitted:  # one fit, from its optimum
+            x = np.concatenate([start.x, start.edge_offset_px, poses])
+            return _fit(problem, x, refractive_index_err, edge_sys_px)
     if start is None:
         x0 = start_search(held, R0_m)
     else:
-        x0 = np.concatenate([np.asarray(start, dtype=float)[:3], np.zeros(3 * len(held.points))])
+        x0 = np.concatenate([np.asarray(getattr(start, "x", start), dtype=float)[:3], poses])
     fixed = _fit(held, x0, refractive_index_err, edge_sys_px)
     if edge_offsets is False:
         return fixed

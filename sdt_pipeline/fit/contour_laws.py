@@ -111,10 +111,10 @@ def _profile(table, speeds, fit_kwargs, start0=None) -> tuple[float, float, Outl
     fits, prev = [], start0
     for q in nodes:
         fits.append(fit_at(q, prev))
-        prev = fits[-1].x
+        prev = fits[-1]
     i = int(np.argmin([f.rss_px2 for f in fits]))
     a, b = nodes[max(i - 1, 0)], nodes[min(i + 1, len(nodes) - 1)]
-    start = fits[i].x
+    start = fits[i]
     res = minimize_scalar(
         lambda q: fit_at(q, start).rss_px2,
         bounds=(a, b),
@@ -169,8 +169,8 @@ def fit_law(
     start=None,
 ) -> LawCandidate:
     """One law's contour fit: neo-Hookean (the shipped table, or ``model``), a law's table at
-    its fixed parameter, or its profile over the free one (``start``: a neo-Hookean optimum's
-    ``x`` to start the profile from)."""
+    its fixed parameter, or its profile over the free one (``start``: a neo-Hookean fit of the
+    same frames, or its ``x``, to start the profile from)."""
     if model is not None or law == "neo-hookean" or law not in LAW_GRIDS:
         source = solver.load_table() if model is None else model
         name = "fe-table" if model is None else str(getattr(model, "name", "model"))
@@ -204,7 +204,7 @@ def choose_law(
         mine = {p.name for p in LAWS[law].parameters}
         own = {k: v for k, v in law_params.items() if k in mine}
         try:
-            start = cands[0].fit.x if cands and cands[0].law == "neo-hookean" else None
+            start = cands[0].fit if cands and cands[0].law == "neo-hookean" else None
             if cands and edge_offsets is None:
                 edge_offsets = cands[0].fit.edge_offsets_fitted
             kwargs = {**fit_kwargs, "edge_offsets": edge_offsets}

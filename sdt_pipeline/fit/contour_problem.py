@@ -307,21 +307,27 @@ class NormalEquations:
         return -(Sinv @ (gs - np.einsum("fik,fkj,fj->i", B, Cinv, gp)))
 
 
-def _step(Js, Jp, r, frame, nf, prior, lam) -> tuple[np.ndarray, np.ndarray]:
+def _step(Js, Jp, r, frame, nf, prior, lam) -> tuple[np.ndarray, np.ndarray, float]:
     """The damped Gauss-Newton step (shared, poses) through the Schur complement of the
-    pose blocks (Marquardt's scaling: the normal matrix's diagonal)."""
+    pose blocks (Marquardt's scaling: the normal matrix's diagonal), and the decrease of
+    the cost it predicts."""
     A, B, C = _blocks(Js, Jp, frame, nf, prior is not None)
     gs, gp = Js.T @ r, _frame_sums(Jp * r[:, None], frame, nf)
     if prior is not None:  # the offset prior's residual
         gs[3] += EDGE_OFFSET_WEIGHT * prior
-    dA = np.maximum(np.diag(A), 1e-12 * max(np.max(np.diag(A)), 1e-300))
+    # a parameter held at a bound by the residuals' clipping (beta, alpha at the table's
+    # top) has no derivative there: it is not stepped
+    dead = np.diag(A) <= 1e-14 * max(float(np.max(np.diag(A))), 1e-300)
+    A[dead, :], A[:, dead], gs[dead] = 0.0, 0.0, 0.0
+    B[:, dead, :] = 0.0
+    dA = np.where(dead, 1.0, np.diag(A))
     dC = np.maximum(np.einsum("fii->fi", C), 1e-12)
-    A = A + lam * np.diag(dA)
+    A = A + np.diag(np.where(dead, 1.0, lam * dA))
     C = C + lam * dC[:, :, None] * np.eye(3)
     S, rhs, Cinv = _reduced(A, B, C, gs, gp)
     ds = -np.linalg.lstsq(S, rhs, rcond=None)[0]
     dp = -np.einsum("fij,fj->fi", Cinv, gp + np.einsum("fki,k->fi", B, ds))
-    return ds, dp
+    return ds, dp, -float(gs @ ds + np.sum(gp * dp))  # the cost's predicted decrease
 
 
 def solve(problem: OutlineProblem, x0: np.ndarray, keep=None) -> SimpleNamespace:
@@ -344,13 +350,12 @@ def solve(problem: OutlineProblem, x0: np.ndarray, keep=None) -> SimpleNamespace
 
     outlines, r, oblique, full, cost = evaluate(x)
     lam, status, message = _LAMBDA0, 0, "the iterations ran out"
-    for iteration in range(_MAX_ITER + 1):
-        Js, Jp = problem.jacobian_parts(x, r, oblique, outlines)
-        if status or iteration == _MAX_ITER:
-            break
+    Js, Jp = problem.jacobian_parts(x, r, oblique, outlines)
+    for _ in range(_MAX_ITER):
         prior = full[-1] if problem.offsets else None
+        moved = False
         while lam <= _LAMBDA_MAX:
-            ds, dp = _step(Js[pick], Jp[pick], r[pick], frame, nf, prior, lam)
+            ds, dp, predicted = _step(Js[pick], Jp[pick], r[pick], frame, nf, prior, lam)
             xn = x.copy()
             xn[:ns] += ds
             xn[ns:] += dp.ravel()
@@ -359,12 +364,19 @@ def solve(problem: OutlineProblem, x0: np.ndarray, keep=None) -> SimpleNamespace
             if trial[-1] < cost:
                 if cost - trial[-1] <= _FTOL * cost:
                     status, message = 1, "the cost's relative decrease is below ftol"
-                x, (outlines, r, oblique, full, cost) = xn, trial
+                x, (outlines, r, oblique, full, cost), moved = xn, trial, True
                 lam = max(lam / 3.0, 1e-12)
+                break
+            if predicted <= _FTOL * cost:  # the step left is below round-off: converged
+                status, message = 2, "the predicted decrease is below ftol"
                 break
             lam *= 10.0
         else:  # no step lowers the cost: at the optimum to round-off
             status, message = 2, "no step lowers the cost"
+        if moved:
+            Js, Jp = problem.jacobian_parts(x, r, oblique, outlines)
+        if status:
+            break
     normal = NormalEquations(Js[pick], Jp[pick], frame, nf, problem.offsets)
     return SimpleNamespace(
         x=x, fun=full, normal=normal, success=status > 0, status=status, message=message
