@@ -1,13 +1,27 @@
 """Cost of the contour fit (issue 27) per frame. Prints its figures.
 
 - ``fit_outlines`` of one speed on F frames of 160 edge points (the edge fit's profile count),
-  F = 4, 10, 20: seconds per fit and per frame (target: below the frame stage's own cost per
-  frame, ~0.5-1 s for a full 2600 x 1950 frame, so the contour fit is not the bottleneck);
-- the same with no law stated (every law fitted on the outline, as sdt-analyze does);
+  F = 4, 10, 20: seconds per fit and per frame (the edge offsets chosen as sdt-analyze does:
+  fitted held and free);
+- the laws weighed with no law stated (every law fitted on the outline, as sdt-analyze does
+  once per bead on 6 frames), the law tables' one-time load apart;
+- a one-speed recording of 100 frames: every contour fit sdt-analyze makes for it (the fit of
+  20 frames, the laws weighed on 6, G0(t) in 12 windows of 8 frames), to compare with the
+  frame stage's own cost for 100 frames (~1.5 s CPU);
 - the edge points of one full frame found again (``frame_edges``: the contour method's extra
-  read of each steady frame), on a render of the paper's camera.
+  read of each frame it fits), on a render of the paper's camera.
 
-Timings on a shared machine are noisy; the figures are medians of a few runs.
+CPU seconds (``time.process_time``; the machine is shared, wall times are noisier). Measured
+here, at load 5-9 on 2 cores (noisy), before -> after the vectorised fit (fit/contour_problem.py):
+
+=============================================  ==============  ==============
+figure                                          main 1e12560    this fit
+=============================================  ==============  ==============
+fit, 20 frames x 160 points                     1.5-1.8 s       0.17-0.30 s
+per frame (20 frames)                           75-90 ms        8-15 ms
+laws weighed, 6 frames (tables loaded)          11.5 s          1.2-1.6 s
+100-frame recording, all its contour fits       ~27 s           ~2.5 s
+=============================================  ==============  ==============
 
 Usage: ``.venv/bin/python benchmarks/bench_contour.py``
 """
@@ -22,9 +36,11 @@ from scipy.interpolate import CubicSpline
 
 import solver
 from sdt_pipeline.config import Optics
+from sdt_pipeline.fit import laws
 from sdt_pipeline.fit.contour import SpeedOutlines, fit_outlines
 from sdt_pipeline.fit.contour_laws import choose_law
-from sdt_pipeline.fit.contour_method import LAW_WEIGH_FRAMES
+from sdt_pipeline.fit.contour_method import LAW_WEIGH_FRAMES, _fewer_frames
+from sdt_pipeline.fit.contour_windows import fit_windows
 from sdt_pipeline.measure import frame_edges
 from sdt_pipeline.pipeline.contour import MAX_FRAMES_PER_SPEED
 from sdt_pipeline.synth import RenderSettings, bead_shapes, render_frame
@@ -48,27 +64,63 @@ def outline(table, rng, alpha, centre):
     return np.column_stack([centre[0] - rho * np.sin(phi), centre[1] + rho * np.cos(phi)])
 
 
-def bench_fit(table, frames: int, *, laws: bool = False) -> float:
+KWARGS = dict(pixel_size_um=PX_UM, refractive_index=N, R0_m=790e-6, delta_rho_kg_m3=DRHO)
+
+
+def speed_of(table, frames: int) -> SpeedOutlines:
+    """One speed of ``frames`` noisy outlines, each about its own centre."""
     rng = np.random.default_rng(frames)
     alpha = DRHO * (R0_UM * 1e-6) ** 2 * OMEGA**2 / G0
     centres = [(500 + rng.normal(0, 2), 900 + rng.normal(0, 2)) for _ in range(frames)]
-    speed = SpeedOutlines(
+    return SpeedOutlines(
         "bench",
         OMEGA,
         tuple(outline(table, rng, alpha, c) for c in centres),
         np.array([(c[0] + 0.5, c[1] - 0.5, 0.0) for c in centres]),
         float(table.aspect_ratio(alpha, BETA)),
     )
-    kwargs = dict(pixel_size_um=PX_UM, refractive_index=N, R0_m=790e-6, delta_rho_kg_m3=DRHO)
+
+
+def cpu(work, repeat: int = 3) -> float:
+    """The median CPU seconds of ``work()``."""
     times = []
-    for _ in range(1 if laws else 3):
-        start = time.perf_counter()
-        if laws:  # no law stated: every law fitted on the outline (choose_law)
-            choose_law((speed,), {}, kwargs)
-        else:
-            fit_outlines((speed,), source=table, **kwargs)
-        times.append(time.perf_counter() - start)
+    for _ in range(repeat):
+        start = time.process_time()
+        work()
+        times.append(time.process_time() - start)
     return statistics.median(times)
+
+
+def bench_fit(table, frames: int) -> float:
+    speed = speed_of(table, frames)
+    return cpu(lambda: fit_outlines((speed,), source=table, **KWARGS))
+
+
+def bench_laws(table) -> float:
+    """No law stated: every law fitted on the outline (choose_law, as sdt-analyze does)."""
+    speeds = _fewer_frames((speed_of(table, MAX_FRAMES_PER_SPEED),))
+    return cpu(lambda: choose_law(speeds, {}, KWARGS), repeat=1)
+
+
+def bench_recording(table, frames: int = 100) -> float:
+    """Every contour fit of a one-speed recording of ``frames`` frames."""
+    speed = speed_of(table, frames)
+    pick = np.unique(np.linspace(0, frames - 1, MAX_FRAMES_PER_SPEED).round().astype(int))
+    fitted = SpeedOutlines(
+        "bench",
+        OMEGA,
+        tuple(speed.points_px_rc[i] for i in pick),
+        speed.poses[pick],
+        speed.aspect_ratio,
+    )
+
+    def work():
+        fit = fit_outlines((fitted,), source=table, **KWARGS)
+        offsets = fit.edge_offsets_fitted  # as sdt-analyze: the bead's choice for all
+        choose_law(_fewer_frames((fitted,)), {}, KWARGS, offsets)
+        fit_windows(speed, list(range(frames)), source=table, edge_offsets=offsets, **KWARGS)
+
+    return cpu(work, repeat=1)
 
 
 def bench_edges() -> float:
@@ -84,30 +136,34 @@ def bench_edges() -> float:
     )
     image = render_frame(shapes.contours_rz_um[0], settings=settings, rng=np.random.default_rng(0))
     optics = Optics(settings.pixel_size_um, settings.refractive_index, "horizontal")
-    times = []
-    for _ in range(3):
-        start = time.perf_counter()
-        frame_edges(image, optics=optics)
-        times.append(time.perf_counter() - start)
-    return statistics.median(times)
+    return cpu(lambda: frame_edges(image, optics=optics))
 
 
 def main() -> None:
     table = solver.load_table()
     table.contour(1.0, 1.0)  # build the interpolant outside the timing
+    start = time.process_time()
+    for law in ("mooney-rivlin", "gent"):
+        laws.law_table(law)
+    print(f"law tables loaded (once per process): {time.process_time() - start:.2f} s CPU")
     for frames in (4, 10, 20):
         t = bench_fit(table, frames)
         print(
-            f"contour fit, one speed, {frames:2d} frames x 160 points: {t:6.2f} s"
-            f" ({1e3 * t / frames:5.0f} ms per frame)"
+            f"contour fit, one speed, {frames:2d} frames x 160 points: {t:6.2f} s CPU"
+            f" ({1e3 * t / frames:5.1f} ms per frame)"
         )
-    t = bench_fit(table, LAW_WEIGH_FRAMES, laws=True)
+    t = bench_laws(table)
     print(
         f"the laws weighed on {LAW_WEIGH_FRAMES} frames (no law stated, once per bead):"
-        f" {t:6.2f} s ({1e3 * t / MAX_FRAMES_PER_SPEED:5.0f} ms per frame of a"
+        f" {t:6.2f} s CPU ({1e3 * t / MAX_FRAMES_PER_SPEED:5.0f} ms per frame of a"
         f" {MAX_FRAMES_PER_SPEED}-frame speed)"
     )
-    print(f"edge points of one 2600 x 1950 frame found again: {bench_edges():.2f} s")
+    t = bench_recording(table)
+    print(
+        "a one-speed recording of 100 frames, all its contour fits (20-frame fit, laws,"
+        f" 12 windows of 8): {t:6.2f} s CPU ({1e3 * t / 100:5.1f} ms per frame)"
+    )
+    print(f"edge points of one 2600 x 1950 frame found again: {bench_edges():.2f} s CPU")
 
 
 if __name__ == "__main__":

@@ -197,9 +197,9 @@ def fit_outlines(
     start : (float, float, float) or OutlineFit, optional
         ``(ln G0, beta, ln R0)`` to start from instead of the start search (a neighbouring
         fit's optimum), or a fit of the same frames (another law's, or at a neighbouring law
-        parameter): its poses and edge offsets are the start too, and with ``edge_offsets``
-        True and its offsets fitted only the fit with the offsets free is made (its
-        :attr:`~OutlineFit.edge_offset_aic_gain` then nan).
+        parameter): its edge offsets are the start too, and its poses for the same number of
+        frames. With a start and ``edge_offsets`` True only the fit with the offsets free is
+        made (its :attr:`~OutlineFit.edge_offset_aic_gain` then nan).
     edge_offsets : bool, optional
         Fit the edge's common offset and its change with obliqueness (True), hold them at 0
         (False), or (None) fit both ways and keep them free only when the data ask for them:
@@ -212,12 +212,14 @@ def fit_outlines(
     """
     problem = make_problem(speeds, source, pixel_size_um, refractive_index, delta_rho_kg_m3)
     held = replace(problem, offsets=False)
-    poses = np.zeros(3 * len(held.points))
-    if isinstance(start, OutlineFit) and start.n_frames == len(held.points):
-        poses = (start.poses - held.starts).ravel()
-        if edge_offsets is True and start.edge_offsets_fitted:  # one fit, from its optimum
-            x = np.concatenate([start.x, start.edge_offset_px, poses])
-            return _fit(problem, x, refractive_index_err, edge_sys_px)
+    poses, offsets = np.zeros(3 * len(held.points)), np.zeros(NS - 3)
+    if isinstance(start, OutlineFit):
+        offsets = start.edge_offset_px if start.edge_offsets_fitted else offsets
+        if start.n_frames == len(held.points):  # its poses too: the same frames
+            poses = (start.poses - held.starts).ravel()
+    if edge_offsets is True and start is not None:  # one fit, from the start
+        x = np.concatenate([np.asarray(getattr(start, "x", start), float)[:3], offsets, poses])
+        return _fit(problem, x, refractive_index_err, edge_sys_px)
     if start is None:
         x0 = start_search(held, R0_m)
     else:

@@ -179,8 +179,9 @@ def read_windows(out_dir: Path) -> pd.DataFrame | None:
 def write_time_windows(bead, frames: pd.DataFrame, to_fit: pd.DataFrame, result) -> Path | None:
     """G0(t), Gamma(t) of a bead fitted at one speed: the contour fit per window of its usable
     frames (steady or not: a setting gel's shape keeps changing) with the law of ``result``
-    (the bead's contour fit), written to :data:`WINDOWS_FILE`; None (nothing written, an
-    earlier run's file removed) for several speeds or too few frames."""
+    (the bead's contour fit) and its edge offsets (fitted or held: one camera's edge),
+    written to :data:`WINDOWS_FILE`; None (nothing written, an earlier run's file removed)
+    for several speeds or too few frames."""
     path = bead.out_dir / WINDOWS_FILE
     rows = pd.DataFrame()
     if len(to_fit) == 1:
@@ -196,6 +197,8 @@ def write_time_windows(bead, frames: pd.DataFrame, to_fit: pd.DataFrame, result)
     speed, used = _outlines(bead, recording, rows, m)
     optics = bead.experiment.optics
     parts = (result.contour or {}).get("error_parts", {})
+    # the edge offsets as the bead's fit chose them on all its frames (one camera's edge)
+    offsets = (result.contour or {}).get("edge_offsets", {}).get("fitted")
     common = [v for k, v in parts.items() if k not in ("edge", "edge_shape")]  # all windows'
     table = fit_windows(
         speed,
@@ -207,6 +210,7 @@ def write_time_windows(bead, frames: pd.DataFrame, to_fit: pd.DataFrame, result)
         pixel_size_um=optics.pixel_size_um,
         refractive_index=optics.refractive_index,
         R0_m=result.R0_m,
+        edge_offsets=offsets,
         delta_rho_kg_m3=bead.experiment.sample.rho_fluid_kg_m3
         - bead.experiment.sample.rho_bead_kg_m3,
     )
