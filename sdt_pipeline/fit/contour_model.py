@@ -28,6 +28,7 @@ __all__ = [
     "grid_obliqueness",
     "normal_distances_px",
     "polar_points",
+    "pose_derivatives",
 ]
 
 
@@ -71,6 +72,15 @@ class ClampedSpline:
         b = t - self.x[i]
         c3, c2, c1, c0 = self.coefs[:, i]
         return ((c3 * b + c2) * b + c1) * b + c0, (3.0 * c3 * b + 2.0 * c2) * b + c1
+
+    def derivatives(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The spline and its first and second derivatives at ``t``."""
+        t = np.asarray(t, dtype=float)
+        i = np.clip(np.searchsorted(self.x, t) - 1, 0, self.x.size - 2)
+        b = t - self.x[i]
+        c3, c2, c1, c0 = self.coefs[:, i]
+        value = ((c3 * b + c2) * b + c1) * b + c0
+        return value, (3.0 * c3 * b + 2.0 * c2) * b + c1, 6.0 * c3 * b + 2.0 * c2
 
     def __call__(self, t: np.ndarray, nu: int = 0) -> np.ndarray:
         """The spline (``nu`` = 0) or its first derivative (``nu`` = 1) at ``t``."""
@@ -174,3 +184,38 @@ def grid_obliqueness(
     """``|sin 2 eta|`` of the outline's normal at each edge point
     (:func:`distances_and_obliqueness`)."""
     return distances_and_obliqueness(outline, points_rc, centre_rc, theta_rad)[1]
+
+
+def pose_derivatives(
+    outline: PolarOutline, points_rc: np.ndarray, centre_rc, theta_rad, oblique_px=0.0
+) -> np.ndarray:
+    """The derivatives (N, 3) of each point's distance less ``oblique_px`` times its
+    obliqueness (:func:`distances_and_obliqueness`) by the pose: the centre's row and column
+    (px) and the axis angle (rad). ``centre_rc``, ``theta_rad`` and ``oblique_px`` may be one
+    value or one per point."""
+    d = np.asarray(points_rc, dtype=float) - np.asarray(centre_rc, dtype=float)
+    s, c = np.sin(theta_rad), np.cos(theta_rad)
+    along = d[:, 0] * s + d[:, 1] * c
+    across = -d[:, 0] * c + d[:, 1] * s
+    rho = np.hypot(along, across)
+    phi = np.arctan2(np.abs(across), np.abs(along))
+    r, r1, r2 = outline.spline.derivatives(phi)
+    norm2 = r * r + r1 * r1
+    cos_psi, sin_psi = r / np.sqrt(norm2), r1 / np.sqrt(norm2)
+    dpsi = (r2 * r - r1 * r1) / norm2  # d psi / d phi, psi = atan2(rho', rho)
+    two_eta = 2.0 * (phi - np.arctan2(r1, r) + theta_rad)
+    dobl = 2.0 * np.sign(np.sin(two_eta)) * np.cos(two_eta)  # d |sin 2 eta| / d eta
+    # the distance (rho - rho_m(phi)) cos psi less o |sin 2 eta|, by rho, phi and eta
+    by_rho = cos_psi
+    by_phi = -r1 * cos_psi - (rho - r) * sin_psi * dpsi - oblique_px * dobl * (1.0 - dpsi)
+    by_eta = -oblique_px * dobl
+    # rho and the folded phi by the pose (along, across by the centre: -e_z, -e_y)
+    sa, sb = np.sign(along), np.sign(across)
+    rho_safe = np.maximum(rho, 1e-12)
+    out = np.empty((len(d), 3))
+    for j, (da, db) in enumerate(((-s, c), (-c, -s))):
+        drho = (along * da + across * db) / rho_safe
+        dphi = (np.abs(along) * sb * db - np.abs(across) * sa * da) / rho_safe**2
+        out[:, j] = by_rho * drho + by_phi * dphi
+    out[:, 2] = by_phi * sa * sb + by_eta  # the angle turns the point about the centre
+    return out

@@ -10,10 +10,11 @@ offsets, the common offset's prior.
 The model outlines are built once per evaluation of the shared parameters (one per speed),
 not per frame. The Jacobian has a block-arrow form: the shared parameters' columns are dense
 (forward differences: one outline per speed and parameter; the offsets' are analytic), a
-frame's pose touches only its own points (forward differences of all frames' poses at once
-against the same outlines). :func:`solve` is Levenberg-Marquardt on the normal equations
-reduced to the shared parameters (the Schur complement of the 3 x 3 pose blocks), so its cost
-grows with the number of points, not with the square of the number of frames.
+frame's pose touches only its own points (analytic:
+:func:`~sdt_pipeline.fit.contour_model.pose_derivatives`). :func:`solve` is Levenberg-Marquardt
+on the normal equations reduced to the shared parameters (the Schur complement of the 3 x 3
+pose blocks), so its cost grows with the number of points, not with the square of the number
+of frames.
 """
 
 from __future__ import annotations
@@ -26,7 +27,11 @@ from types import SimpleNamespace
 import numpy as np
 
 from sdt_pipeline.errors import FitError
-from sdt_pipeline.fit.contour_model import apparent_outline, distances_and_obliqueness
+from sdt_pipeline.fit.contour_model import (
+    apparent_outline,
+    distances_and_obliqueness,
+    pose_derivatives,
+)
 
 __all__ = [
     "EDGE_OFFSET_PRIOR_PX",
@@ -43,9 +48,8 @@ __all__ = [
 _START_BETAS = (0.0, 0.5, 1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 8.0, 10.0, 12.0)
 #: alpha is kept this far inside the table's top (the fit ending there is reported).
 _ALPHA_TOP = 1.0 - 1e-9
-#: Forward-difference steps: ln G0, beta, ln R0, then the pose (px, px, rad).
+#: Forward-difference steps: ln G0, beta, ln R0 (the poses' derivatives are analytic).
 _STEPS = (1e-6, 1e-6, 1e-7)
-_POSE_STEPS = (1e-4, 1e-4, 1e-7)
 #: Shared parameters: ln G0, beta, ln R0, and when the data ask for them
 #: (:func:`~sdt_pipeline.fit.contour.fit_outlines`) the detected edge's common offset (px,
 #: outward) and its change from edges along the pixel grid to diagonal ones (px;
@@ -176,12 +180,13 @@ class OutlineProblem:
             Js[:, j] = (self.point_residuals(self.outlines(xh), xh)[0] - r0) / h
         if self.offsets:
             Js[:, 3], Js[:, 4] = -1.0, -oblique
+        pts, frame, by_speed = self._flat
         poses = self._poses(x)
+        oblique_px = x[4] if self.offsets else 0.0
         Jp = np.empty((len(r0), 3))
-        for j, h in enumerate(_POSE_STEPS):
-            ph = poses.copy()
-            ph[:, j] += h
-            Jp[:, j] = (self.point_residuals(outlines, x, ph)[0] - r0) / h
+        for outline, idx in zip(outlines, by_speed, strict=True):
+            pose = poses[frame[idx]]
+            Jp[idx] = pose_derivatives(outline, pts[idx], pose[:, :2], pose[:, 2], oblique_px)
         return Js, Jp
 
 
