@@ -12,16 +12,21 @@
   read of each frame it fits), on a render of the paper's camera.
 
 CPU seconds (``time.process_time``; the machine is shared, wall times are noisier). Measured
-here, at load 5-9 on 2 cores (noisy), before -> after the vectorised fit (fit/contour_problem.py):
+here at load 5-9 on 2 cores (noisy), main 1e12560 (the same script with PYTHONPATH at main's
+checkout) -> this fit (fit/contour_problem.py; the same optimum and errors):
 
-=============================================  ==============  ==============
-figure                                          main 1e12560    this fit
-=============================================  ==============  ==============
-fit, 20 frames x 160 points                     1.5-1.8 s       0.17-0.30 s
-per frame (20 frames)                           75-90 ms        8-15 ms
-laws weighed, 6 frames (tables loaded)          11.5 s          1.2-1.6 s
-100-frame recording, all its contour fits       ~27 s           ~2.5 s
-=============================================  ==============  ==============
+=================================================  ============  ============
+figure (CPU)                                        main          now
+=================================================  ============  ============
+fit of one speed, 20 frames x 160 points            0.91 s        0.13-0.18 s
+per frame (20 frames)                               45 ms         7-9 ms
+the laws weighed, 6 frames (tables loaded)          3.9 s         1.0-1.2 s
+100-frame recording, all its contour fits           7.4 s         1.6-1.8 s
+=================================================  ============  ============
+
+At load 0.4 main's wall times were 1.5 s (20 frames, 74 ms per frame) and 11.5 s (the laws
+with the tables' load): its dense Jacobian's BLAS calls cost more wall than CPU on a loaded
+machine.
 
 Usage: ``.venv/bin/python benchmarks/bench_contour.py``
 """
