@@ -21,7 +21,7 @@ figure (CPU)                                        main          now
 fit of one speed, 20 frames x 160 points            0.91 s        0.13-0.18 s
 per frame (20 frames)                               45 ms         7-9 ms
 the laws weighed, 6 frames (tables loaded)          3.9 s         1.0-1.2 s
-100-frame recording, all its contour fits           7.4 s         1.6-1.8 s
+100-frame recording, all its contour fits           7.4 s         1.5-1.8 s
 =================================================  ============  ============
 
 At load 0.4 main's wall times were 1.5 s (20 frames, 74 ms per frame) and 11.5 s (the laws

@@ -63,9 +63,10 @@ EDGE_OFFSET_PRIOR_PX = 2.0
 #: The offset prior's weight: a nominal point scatter (px, with its correlation along the
 #: outline) over the prior, so that the prior enters with about the points' own weight.
 EDGE_OFFSET_WEIGHT = 0.5 / EDGE_OFFSET_PRIOR_PX
-#: Levenberg-Marquardt: relative decrease of the cost below which it has converged, the most
-#: iterations, and the damping's start and bounds.
-_FTOL, _MAX_ITER, _LAMBDA0, _LAMBDA_MAX = 1e-10, 100, 1e-3, 1e10
+#: Levenberg-Marquardt: relative decrease of the cost below which it has converged (1e-9 of
+#: a cost of N points is ~1e-6 in chi²: the parameters within ~1e-3 of their errors), the
+#: most iterations, and the damping's start and bounds.
+_FTOL, _MAX_ITER, _LAMBDA0, _LAMBDA_MAX = 1e-9, 100, 1e-3, 1e10
 
 
 @dataclass(frozen=True, eq=False)
