@@ -162,6 +162,7 @@ def assemble_result(opt: Optimum, series: MeasuredSeries, inputs: FitInputs) -> 
         weighted=series.weighted,
         stat_error_scale=math.sqrt(errors.scale.birge2),
         aspect_ratio_rel_sys=inputs.aspect_ratio_rel_sys,
+        aspect_ratio_rel_floor=inputs.aspect_ratio_rel_floor if series.weighted else 0.0,
         R0_m=inputs.R0_m,
         R0_err_m=inputs.R0_err_m,
         delta_rho_kg_m3=inputs.delta_rho_kg_m3,
@@ -312,8 +313,9 @@ def _law_parameters(
 def _normalized_residuals(
     resid: np.ndarray, series: MeasuredSeries, scale: ErrorScale
 ) -> np.ndarray:
-    """Residuals over the point's error, or over the residual scale when unweighted."""
+    """Residuals over the error the point is weighted with, or over the residual scale when
+    unweighted."""
     if series.weighted:
-        return resid / series.aspect_ratio_err
+        return resid / series.sigma
     scale2 = scale.scale2
     return resid / math.sqrt(scale2) if math.isfinite(scale2) and scale2 > 0 else resid * math.nan

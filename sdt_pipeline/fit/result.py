@@ -132,6 +132,9 @@ class FitResult:
         sqrt(chi²/dof) when weighted points scatter improbably far beyond their error bars.
     aspect_ratio_rel_sys : float
         Relative accuracy of the measured d propagated into the systematic errors (0: none).
+    aspect_ratio_rel_floor : float
+        The part of it that differs from speed to speed, added to every point's error bar in
+        the weights (:func:`~sdt_pipeline.fit.inputs.point_sigma`; 0: none).
     R0_m, R0_err_m, delta_rho_kg_m3, delta_rho_err_kg_m3, rpm_rel_err : float
         The inputs of the conversion to SI, as used.
     omega_rad_s, aspect_ratio, aspect_ratio_err : ndarray
@@ -211,6 +214,7 @@ class FitResult:
     paper_bias_Gamma_rel: float = math.nan
     stat_error_scale: float = 1.0
     aspect_ratio_rel_sys: float = 0.0
+    aspect_ratio_rel_floor: float = 0.0
     findings: tuple[Finding, ...] = ()
     fe_check: FECheck | None = None
     law: str = "neo-hookean"
@@ -337,6 +341,7 @@ class FitResult:
             "weighted": self.weighted,
             "stat_error_scale": self.stat_error_scale,
             "aspect_ratio_rel_sys": self.aspect_ratio_rel_sys,
+            "aspect_ratio_rel_floor": self.aspect_ratio_rel_floor,
             "R0_um": 1e6 * self.R0_m,
             "R0_err_um": 1e6 * self.R0_err_m,
             "delta_rho_kg_m3": self.delta_rho_kg_m3,
