@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -136,7 +136,9 @@ def assemble_result(opt: Optimum, series: MeasuredSeries, inputs: FitInputs) -> 
     norm = _normalized_residuals(resid, series, errors.scale)
     alpha_all = inputs.alpha(series.omega_rad_s, G0_Pa=errors.G0)
     warnings = [*opt.findings, *([_DEGENERATE] if errors.degenerate else [])]
-    warnings += diagnose(_figures(opt, series, errors, norm=norm, alpha_all=alpha_all))
+    figures = _figures(opt, series, errors, norm=norm, alpha_all=alpha_all)
+    scatter = resid[opt.used] / series.aspect_ratio_err[opt.used]
+    warnings += diagnose(replace(figures, chi2_scatter=float(scatter @ scatter)))
     return FitResult(
         method=opt.method,
         coefficients=opt.coefficients,

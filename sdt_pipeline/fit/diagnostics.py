@@ -83,7 +83,10 @@ class FitFigures:
 
     ``d``: all measured d; ``used``: the points in the fit; ``norm``: normalised residuals;
     ``alpha_max_fit``: alpha of the fastest used point; ``beta_max``, ``alpha_max_model``: the
-    model's range (at the fitted beta); ``Gamma_int``: Gamma's profile interval.
+    model's range (at the fitted beta); ``Gamma_int``: Gamma's profile interval;
+    ``chi2_scatter``: chi² of the used points against their error bars alone (their scatter,
+    without the per-point floors of the weights; None: as ``chi2``), which says whether the
+    bars are too large (a floor is a bound on a bias that may be smaller for this bead).
     """
 
     d: np.ndarray
@@ -102,6 +105,7 @@ class FitFigures:
     law: str = "neo-hookean"
     suggest_law_auto: bool = True
     omega: np.ndarray | None = None
+    chi2_scatter: float | None = None
 
 
 def law_words(law: str) -> str:
@@ -175,6 +179,7 @@ def _chi2_tails(fit: FitFigures) -> list[Finding]:
         )
         short = f"chi²/dof = {chi2 / dof:.3g} (errors ×{scale:.2g})"
         out.append(Finding("chi2_large", "warning", message, (), short))
+    chi2 = chi2 if fit.chi2_scatter is None else fit.chi2_scatter
     p_low = float(special.chdtr(dof, chi2))  # chi2.cdf
     if p_low < CHI2_P_VALUE_WARNING:
         message = (
