@@ -118,9 +118,7 @@ def test_shape_accuracy_option_widens_the_systematic_errors(tmp_path, capsys):
     assert code == 0, err
     res = json.loads(out)
     assert plain["G0_sys_err_Pa"] == 0.0 and res["G0_sys_err_Pa"] > 0
-    assert res["aspect_ratio_rel_sys"] == 5e-4 and res["aspect_ratio_rel_floor"] == 2.5e-4
-    # the floor in the weights moves G0 by a small part of its statistical error only
-    assert abs(res["G0_Pa"] - plain["G0_Pa"]) < 0.1 * plain["G0_stat_err_Pa"]
+    assert res["aspect_ratio_rel_sys"] == 5e-4 and res["G0_Pa"] == plain["G0_Pa"]
     code, _, err = run(capsys, *args, "--d-rel-sys", "-1")
     assert code == 2 and "aspect_ratio_rel_sys" in err
 

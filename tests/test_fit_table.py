@@ -17,7 +17,6 @@ from numpy.polynomial import polynomial as P
 import solver
 from sdt_pipeline.errors import FitInputError
 from sdt_pipeline.fit import ElasticModel, fit_series, omega_from_rpm
-from sdt_pipeline.fit.inputs import POINT_SHARE_OF_SHAPE_ACCURACY, point_sigma
 from sdt_pipeline.io import dumps_json
 
 DRHO = 1900.0 - 997.0
@@ -228,11 +227,7 @@ def test_shape_measurement_accuracy_propagates_like_refits_with_biased_d(table, 
     base = fit_series(omega, d, err, **kw)
     assert base.G0_sys_err_Pa == 0.0 and base.aspect_ratio_rel_sys == 0.0
     with_sys = fit_series(omega, d, err, aspect_ratio_rel_sys=rel, **kw)
-    # its speed-to-speed part is a floor of every point's error in the weights, exactly
-    err = point_sigma(err, d, rel_floor=POINT_SHARE_OF_SHAPE_ACCURACY * rel)
-    base = fit_series(omega, d, err, **kw)
-    assert with_sys.G0_Pa == pytest.approx(base.G0_Pa, rel=1e-12)
-    assert with_sys.G0_stat_err_Pa == pytest.approx(base.G0_stat_err_Pa, rel=1e-9)
+    assert with_sys.G0_Pa == base.G0_Pa and with_sys.G0_stat_err_Pa == base.G0_stat_err_Pa
     assert with_sys.to_dict()["aspect_ratio_rel_sys"] == rel
     # the two documented bias patterns, applied to the data and refitted
     used = base.used

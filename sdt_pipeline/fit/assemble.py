@@ -5,19 +5,25 @@ an :class:`Optimum` to :func:`assemble_result`, which computes, in this order: c
 error scale, the covariance, the statistical and systematic errors, the profile-likelihood
 intervals, the law's parameters with their errors and intervals, the residuals of all points,
 the diagnostics; then builds the result.
+
+The optimum weighs the points by their error bars (their scatter); chi², the Birge ratio, the
+normalised residuals and the checks judge the residuals against the errors the points really
+have, the bars and the shape measurement's per-point floor in quadrature
+(:func:`~sdt_pipeline.fit.inputs.point_sigma`), so that very precise data are not read as a
+misfit of the law; the profile intervals follow the weighted problem's own chi².
 """
 
 from __future__ import annotations
 
 import math
 from collections.abc import Callable
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 
 import numpy as np
 
 from sdt_pipeline.findings import Finding
 from sdt_pipeline.fit.diagnostics import FitFigures, diagnose
-from sdt_pipeline.fit.inputs import FitInputs, MeasuredSeries
+from sdt_pipeline.fit.inputs import FitInputs, MeasuredSeries, point_sigma
 from sdt_pipeline.fit.models import ElasticModel, LawSpec
 from sdt_pipeline.fit.problem import LeastSquaresProblem
 from sdt_pipeline.fit.result import FitResult, LawParameters
@@ -101,6 +107,7 @@ class _Errors:
     n_used: int
     dof: int
     chi2: float
+    chi2_bars: float
     scale: ErrorScale
     cov: np.ndarray
     G0: float
@@ -126,19 +133,17 @@ def assemble_result(opt: Optimum, series: MeasuredSeries, inputs: FitInputs) -> 
         errors.params,
         cov=errors.cov,
         syst=errors.syst,
-        chi2=errors.chi2,
+        chi2=errors.chi2_bars,
         scale=errors.scale,
         weighted=series.weighted,
     )
     # Residuals of all points (unused ones too, against the fitted curve).
     d_fit_all = opt.predict(series.omega_rad_s)
     resid = series.aspect_ratio - d_fit_all
-    norm = _normalized_residuals(resid, series, errors.scale)
+    norm = _normalized_residuals(resid, series, inputs, errors.scale)
     alpha_all = inputs.alpha(series.omega_rad_s, G0_Pa=errors.G0)
     warnings = [*opt.findings, *([_DEGENERATE] if errors.degenerate else [])]
-    figures = _figures(opt, series, errors, norm=norm, alpha_all=alpha_all)
-    scatter = resid[opt.used] / series.aspect_ratio_err[opt.used]
-    warnings += diagnose(replace(figures, chi2_scatter=float(scatter @ scatter)))
+    warnings += diagnose(_figures(opt, series, errors, norm=norm, alpha_all=alpha_all))
     return FitResult(
         method=opt.method,
         coefficients=opt.coefficients,
@@ -196,7 +201,8 @@ def _errors(opt: Optimum, series: MeasuredSeries, inputs: FitInputs) -> _Errors:
     params = (u, beta, *opt.law_values)
     n_used = int(opt.used.sum())
     dof = n_used - len(params)
-    chi2 = problem.chi2(params)
+    chi2_bars = problem.chi2(params)
+    chi2 = _judged_chi2(problem, params, inputs) if series.weighted else chi2_bars
     scale = error_scale(chi2, dof, weighted=series.weighted)
     J = problem.jacobian(params)
     cov = parameter_covariance(J, scale, override=opt.cov_override)
@@ -212,7 +218,7 @@ def _errors(opt: Optimum, series: MeasuredSeries, inputs: FitInputs) -> _Errors:
         problem,
         u=u,
         beta=beta,
-        chi2=chi2,
+        chi2=chi2_bars,
         scale=scale,
         var_u=cov[0, 0],
         Gamma_stat=stat.Gamma,
@@ -225,6 +231,7 @@ def _errors(opt: Optimum, series: MeasuredSeries, inputs: FitInputs) -> _Errors:
         n_used=n_used,
         dof=dof,
         chi2=chi2,
+        chi2_bars=chi2_bars,
         scale=scale,
         cov=cov,
         G0=G0,
@@ -239,6 +246,14 @@ def _errors(opt: Optimum, series: MeasuredSeries, inputs: FitInputs) -> _Errors:
         Gamma_int=Gamma_int,
         degenerate=degenerate,
     )
+
+
+def _judged_chi2(problem: LeastSquaresProblem, params: tuple[float, ...], inputs: FitInputs):
+    """chi² of the fitted points against the errors they really have (their bars and the
+    per-point floor, :func:`~sdt_pipeline.fit.inputs.point_sigma`)."""
+    raw = problem.residuals(params) * problem.sigma
+    r = raw / point_sigma(problem.sigma, problem.d, rel_floor=inputs.aspect_ratio_rel_floor)
+    return float(r @ r)
 
 
 def _figures(
@@ -267,6 +282,7 @@ def _figures(
         law=opt.law.law,
         suggest_law_auto=opt.suggest_law_auto,
         omega=series.omega_rad_s,
+        chi2_scatter=errors.chi2_bars,
     )
 
 
@@ -313,11 +329,12 @@ def _law_parameters(
 
 
 def _normalized_residuals(
-    resid: np.ndarray, series: MeasuredSeries, scale: ErrorScale
+    resid: np.ndarray, series: MeasuredSeries, inputs: FitInputs, scale: ErrorScale
 ) -> np.ndarray:
-    """Residuals over the error the point is weighted with, or over the residual scale when
-    unweighted."""
+    """Residuals over the point's error (its bar and the per-point floor), or over the
+    residual scale when unweighted."""
     if series.weighted:
-        return resid / series.sigma
+        err, d = series.aspect_ratio_err, series.aspect_ratio
+        return resid / point_sigma(err, d, rel_floor=inputs.aspect_ratio_rel_floor)
     scale2 = scale.scale2
     return resid / math.sqrt(scale2) if math.isfinite(scale2) and scale2 > 0 else resid * math.nan

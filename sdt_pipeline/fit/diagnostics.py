@@ -84,9 +84,10 @@ class FitFigures:
     ``d``: all measured d; ``used``: the points in the fit; ``norm``: normalised residuals;
     ``alpha_max_fit``: alpha of the fastest used point; ``beta_max``, ``alpha_max_model``: the
     model's range (at the fitted beta); ``Gamma_int``: Gamma's profile interval;
-    ``chi2_scatter``: chi² of the used points against their error bars alone (their scatter,
-    without the per-point floors of the weights; None: as ``chi2``), which says whether the
-    bars are too large (a floor is a bound on a bias that may be smaller for this bead).
+    ``chi2``, ``norm``: against the errors the points really have (their bars and the
+    per-point floor); ``chi2_scatter``: against their error bars alone (None: as ``chi2``),
+    which says whether the bars are too large (the floor bounds a bias that may be smaller
+    for this bead).
     """
 
     d: np.ndarray

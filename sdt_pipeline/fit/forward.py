@@ -8,11 +8,6 @@ slice, an ElasticModel) or fitted too (:class:`~sdt_pipeline.fit.models.LawModel
 DOLFINx is there, one direct FE sweep at the optimum checks the table
 (:func:`check_against_fe`), with the table's own law, law parameters and mesh, and gives the
 contours of the overlays.
-
-The points are weighted by the errors they really have (:func:`~sdt_pipeline.fit.inputs.
-point_sigma`): their scatter, the shape measurement's part that differs from speed to speed,
-and the model table's own accuracy where its provenance states it (:func:`stated_accuracy_d`),
-so that chi² and the law checks do not read very precise data as a misfit.
 """
 
 from __future__ import annotations
@@ -31,21 +26,14 @@ from sdt_pipeline.fit.inputs import (
     FitMethod,
     FitOptions,
     MeasuredSeries,
-    with_point_floor,
+    point_sigma,
 )
 from sdt_pipeline.fit.models import ElasticModel, ElasticSource, FEModel, LawModel, LawSpec
 from sdt_pipeline.fit.problem import LeastSquaresProblem
 from sdt_pipeline.fit.result import FECheck, FitResult
 from solver.law_table import LAW_GRIDS, LawTableSlice
 
-__all__ = [
-    "FE_TABLE_DIFF_FRACTION",
-    "METHOD",
-    "check_against_fe",
-    "elastic_model",
-    "fit_forward",
-    "stated_accuracy_d",
-]
+__all__ = ["FE_TABLE_DIFF_FRACTION", "METHOD", "check_against_fe", "elastic_model", "fit_forward"]
 
 #: The table is trusted when it matches the direct FE solve to this fraction of the data's
 #: error: a bias that small moves the fit by much less than its own uncertainty.
@@ -61,15 +49,6 @@ def elastic_model(model: ElasticModel | ElasticSource | None) -> ElasticModel:
     if isinstance(model, ElasticModel):
         return model
     return ElasticModel(model, name=str(getattr(model, "name", type(model).__name__)))
-
-
-def stated_accuracy_d(model: ElasticModel | LawModel) -> float:
-    """The model's accuracy in d as its table states it (the build's check against fresh FE
-    solves at off-grid points, ``provenance["accuracy"]["rms_d_error"]``); 0 when not stated
-    (the neo-Hookean table: its direct FE check at the optimum measures it instead)."""
-    accuracy = model.provenance.get("accuracy")
-    value = accuracy.get("rms_d_error") if isinstance(accuracy, dict) else None
-    return float(value) if isinstance(value, int | float) and math.isfinite(value) else 0.0
 
 
 def fit_forward(series: MeasuredSeries, inputs: FitInputs, options: FitOptions) -> FitResult:
@@ -128,9 +107,6 @@ def _fit(
 ) -> FitResult:
     """Optimum, FE check and result of ``model``: an ElasticModel (2 parameters), or a LawModel
     (3), whose slice at the fitted q then predicts, gives the contours and is checked."""
-    series = with_point_floor(
-        series, rel_floor=inputs.aspect_ratio_rel_floor, abs_floor=stated_accuracy_d(model)
-    )
     problem = LeastSquaresProblem(
         model,
         series.omega_rad_s,
@@ -163,7 +139,7 @@ def _fit(
             (u, beta),
             series,
             inputs,
-            noise=_typical_error(series, predict(series.omega_rad_s)),
+            noise=_typical_error(series, inputs, predict(series.omega_rad_s)),
             mesh=options.fe_mesh,
             warnings=warnings,
         )
@@ -194,12 +170,14 @@ def _table_range_warnings(model: ElasticModel, d: np.ndarray) -> list[Finding]:
     return []
 
 
-def _typical_error(series: MeasuredSeries, d_fit: np.ndarray) -> float:
-    """The typical error of one d: the smallest error the points are weighted with, or the rms
-    residual (per dof)."""
+def _typical_error(series: MeasuredSeries, inputs: FitInputs, d_fit: np.ndarray) -> float:
+    """The typical error of one d: the smallest error a point really has (its error bar and the
+    per-point floor, :func:`~sdt_pipeline.fit.inputs.point_sigma`), or the rms residual (per
+    dof)."""
     d = series.aspect_ratio
     if series.weighted:
-        return float(np.min(series.sigma))
+        err = series.aspect_ratio_err
+        return float(np.min(point_sigma(err, d, rel_floor=inputs.aspect_ratio_rel_floor)))
     return float(np.sqrt(np.mean((d - d_fit) ** 2) * d.size / max(d.size - 2, 1)))
 
 

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable, Mapping
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -41,21 +41,21 @@ __all__ = [
     "point_sigma",
     "positive",
     "validate_table",
-    "with_point_floor",
 ]
 
 #: Two parameters need at least three points to leave one degree of freedom.
 MIN_POINTS = 3
 #: The part of the shape measurement's stated accuracy (``aspect_ratio_rel_sys``) that differs
-#: from speed to speed, as a fraction of it: each point's error in the fit's weights is its
-#: scatter and this floor in quadrature (:func:`point_sigma`), so that chi² and the law checks
-#: judge the residuals against the errors a point really has. The whole stated accuracy stays
-#: in the systematic errors (a common scale and a ramp of d, which move every point alike and
-#: are largely absorbed by G0 and beta, not by the floor). The edge model's bias on renders
-#: with known truth, 0.015-0.06 % over d = 1-6, varies by at most ~4.5e-4 across that range:
-#: half the stated 5e-4; a full-size render of a neo-Hookean bead (2600x1950 px, 98 frames a
-#: speed, scatter 2.5e-5) measured d off its truth by 0, +2.7e-4, +1.9e-4 at 6000/9000/12000
-#: rpm, a residual of at most 1.0e-4 of d after the fit.
+#: from speed to speed, as a fraction of it: chi², the Birge ratio and the law checks judge the
+#: residuals against each point's error bar (its scatter) and this floor of d in quadrature
+#: (:func:`point_sigma`), the errors a point really has; the fit itself weighs the points by
+#: their bars, and the whole stated accuracy stays in the systematic errors (a common scale
+#: and a ramp of d, which move every point alike and are largely absorbed by G0 and beta).
+#: The edge model's bias on renders with known truth, 0.015-0.06 % over d = 1-6, varies by at
+#: most ~4.5e-4 across that range: about half the stated 5e-4; a full-size render of a
+#: neo-Hookean bead (2600x1950 px, 98 frames a speed, scatter 2.5e-5) measured d off its truth
+#: by 0, +2.7e-4, +1.9e-4 at 6000/9000/12000 rpm, residuals of at most 1.0e-4 of d after the
+#: fit, which the bars alone read as chi²/dof = 34.
 POINT_SHARE_OF_SHAPE_ACCURACY = 0.5
 
 
@@ -199,8 +199,7 @@ class MeasuredSeries:
     weighted : bool
         Whether every point has an error (else equal weights, the scatter setting the scale).
     sigma : ndarray
-        The errors the weights use: ``aspect_ratio_err`` (with the per-point floors of
-        :func:`with_point_floor` once the fit has added them), or ones when unweighted.
+        The errors the weights use: ``aspect_ratio_err``, or ones when unweighted.
     notes : tuple of Finding
         Warnings about the input (missing errors).
     source : str
@@ -271,26 +270,10 @@ def _series_from_table(data: pd.DataFrame, *, source: str) -> MeasuredSeries:
     )
 
 
-def point_sigma(
-    err: np.ndarray, d: np.ndarray, *, rel_floor: float, abs_floor: float = 0.0
-) -> np.ndarray:
-    """The error a point really has: its error bar (its scatter), a relative floor of d (the
-    shape measurement's part that differs from speed to speed) and an absolute one (the
-    model's stated accuracy), in quadrature."""
-    return np.sqrt(err**2 + (rel_floor * d) ** 2 + abs_floor**2)
-
-
-def with_point_floor(
-    series: MeasuredSeries, *, rel_floor: float, abs_floor: float = 0.0
-) -> MeasuredSeries:
-    """``series`` weighted by :func:`point_sigma` of its error bars (unchanged when unweighted:
-    the residual scatter then sets the scale)."""
-    if not series.weighted or (rel_floor <= 0 and abs_floor <= 0):
-        return series
-    sigma = point_sigma(
-        series.aspect_ratio_err, series.aspect_ratio, rel_floor=rel_floor, abs_floor=abs_floor
-    )
-    return replace(series, sigma=sigma)
+def point_sigma(err: np.ndarray, d: np.ndarray, *, rel_floor: float) -> np.ndarray:
+    """The error a point really has: its error bar (its scatter) and a relative floor of d (the
+    shape measurement's part that differs from speed to speed) in quadrature."""
+    return np.sqrt(err**2 + (rel_floor * d) ** 2)
 
 
 @dataclass(frozen=True)

@@ -31,7 +31,7 @@ import numpy as np
 import solver
 from sdt_pipeline.errors import FitError, FitInputError
 from sdt_pipeline.findings import Finding
-from sdt_pipeline.fit.inputs import FitInputs, FitOptions, MeasuredSeries, point_sigma
+from sdt_pipeline.fit.inputs import FitInputs, FitOptions, MeasuredSeries
 from sdt_pipeline.fit.result import FitResult, LawComparison, LawFit
 from sdt_pipeline.fit.systematics import ErrorPart
 from solver.law_table import LAW_GRIDS, LawTable
@@ -134,14 +134,12 @@ def fixed_law_params(law: str, law_params: Mapping[str, float]) -> dict[str, flo
 
 
 def aic(result: FitResult) -> float:
-    """Akaike's criterion of a fit: ``chi² + 2 k`` with the points' errors (their floor
-    included) and the tables' accuracy in quadrature (weighted), ``n ln(RSS/n) + 2 k`` (not)."""
+    """Akaike's criterion of a fit: ``chi² + 2 k`` with the errors and the tables' accuracy
+    in quadrature (weighted), ``n ln(RSS/n) + 2 k`` (not)."""
     k = result.n_used - result.dof
     if result.weighted:
         used = result.used
-        err, d = result.aspect_ratio_err[used], result.aspect_ratio[used]
-        sigma = point_sigma(err, d, rel_floor=result.aspect_ratio_rel_floor)
-        var = sigma**2 + TABLE_ACCURACY_D**2
+        var = result.aspect_ratio_err[used] ** 2 + TABLE_ACCURACY_D**2
         return float(np.sum(result.residuals[used] ** 2 / var)) + 2.0 * k
     n = result.n_used
     rss = max(result.chi2, 1e-300)

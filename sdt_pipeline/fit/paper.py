@@ -29,7 +29,6 @@ from sdt_pipeline.fit.inputs import (
     FitOptions,
     MeasuredSeries,
     positive,
-    with_point_floor,
 )
 from sdt_pipeline.fit.models import REL_STEP, ElasticModel, ElasticSource
 from sdt_pipeline.fit.problem import LeastSquaresProblem
@@ -216,7 +215,6 @@ def fit_paper(series: MeasuredSeries, inputs: FitInputs, options: FitOptions) ->
     """The paper method (see the module docstring); options ``coefficients``,
     ``paper_min_aspect_ratio``, ``model`` (for the bias estimate and the contours)."""
     coef, coef_name = resolve_coefficients(options.coefficients, series.source)
-    series = with_point_floor(series, rel_floor=inputs.aspect_ratio_rel_floor)
     d_threshold = positive("paper_min_aspect_ratio", options.paper_min_aspect_ratio)
     used = _used_points(series, d_threshold)
     n_used = int(used.sum())

@@ -123,7 +123,8 @@ class FitResult:
     correlation_total : float
         Correlation including the (fully correlated) systematic parts.
     chi2, reduced_chi2 : float
-        Weighted chi² of the used points and chi²/dof (dof = used points - 2).
+        chi² of the used points against their errors (the bars and the per-point floor) and
+        chi²/dof (dof = used points - fitted parameters).
     n_points, n_used, dof : int
     weighted : bool
         Whether per-point errors were given (else equal weights, scale from residuals).
@@ -133,8 +134,9 @@ class FitResult:
     aspect_ratio_rel_sys : float
         Relative accuracy of the measured d propagated into the systematic errors (0: none).
     aspect_ratio_rel_floor : float
-        The part of it that differs from speed to speed, added to every point's error bar in
-        the weights (:func:`~sdt_pipeline.fit.inputs.point_sigma`; 0: none).
+        The part of it that differs from speed to speed: chi², the Birge ratio and the
+        normalised residuals judge the residuals against each point's error bar and this
+        floor of d in quadrature (:func:`~sdt_pipeline.fit.inputs.point_sigma`; 0: none).
     R0_m, R0_err_m, delta_rho_kg_m3, delta_rho_err_kg_m3, rpm_rel_err : float
         The inputs of the conversion to SI, as used.
     omega_rad_s, aspect_ratio, aspect_ratio_err : ndarray
