@@ -227,7 +227,11 @@ def test_shape_measurement_accuracy_propagates_like_refits_with_biased_d(table, 
     base = fit_series(omega, d, err, **kw)
     assert base.G0_sys_err_Pa == 0.0 and base.aspect_ratio_rel_sys == 0.0
     with_sys = fit_series(omega, d, err, aspect_ratio_rel_sys=rel, **kw)
-    assert with_sys.G0_Pa == base.G0_Pa and with_sys.G0_stat_err_Pa == base.G0_stat_err_Pa
+    assert with_sys.G0_Pa == base.G0_Pa  # the optimum weighs the points by their bars
+    # its speed-to-speed part only judges chi² (the Birge ratio): never larger stat. errors
+    assert with_sys.stat_error_scale <= base.stat_error_scale
+    rescale = with_sys.stat_error_scale / base.stat_error_scale
+    assert with_sys.G0_stat_err_Pa == pytest.approx(base.G0_stat_err_Pa * rescale, rel=1e-9)
     assert with_sys.to_dict()["aspect_ratio_rel_sys"] == rel
     # the two documented bias patterns, applied to the data and refitted
     used = base.used
@@ -241,7 +245,7 @@ def test_shape_measurement_accuracy_propagates_like_refits_with_biased_d(table, 
         shifts_beta.append(r.beta - base.beta)
     assert with_sys.G0_sys_err_Pa == pytest.approx(math.hypot(*shifts_G0), rel=0.05)
     assert with_sys.Gamma_sys_err_N_m == pytest.approx(math.hypot(*shifts_Gamma), rel=0.05)
-    beta_shape = math.sqrt(with_sys.beta_err**2 - base.beta_err**2)
+    beta_shape = math.sqrt(with_sys.beta_err**2 - (base.beta_err * rescale) ** 2)
     assert beta_shape == pytest.approx(math.hypot(*shifts_beta), rel=0.05)
     with pytest.raises(FitInputError, match="aspect_ratio_rel_sys"):
         fit_series(omega, d, err, aspect_ratio_rel_sys=-1e-3, **kw)
