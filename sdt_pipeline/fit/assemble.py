@@ -17,12 +17,12 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
 from sdt_pipeline.findings import Finding
-from sdt_pipeline.fit.diagnostics import FitFigures, diagnose
+from sdt_pipeline.fit.diagnostics import FitFigures, diagnose, one_point_dominates
 from sdt_pipeline.fit.inputs import FitInputs, MeasuredSeries, point_sigma
 from sdt_pipeline.fit.models import ElasticModel, LawSpec
 from sdt_pipeline.fit.problem import LeastSquaresProblem
@@ -143,7 +143,11 @@ def assemble_result(opt: Optimum, series: MeasuredSeries, inputs: FitInputs) -> 
     norm = _normalized_residuals(resid, series, inputs, errors.scale)
     alpha_all = inputs.alpha(series.omega_rad_s, G0_Pa=errors.G0)
     warnings = [*opt.findings, *([_DEGENERATE] if errors.degenerate else [])]
-    warnings += diagnose(_figures(opt, series, errors, norm=norm, alpha_all=alpha_all))
+    figures = _figures(opt, series, errors, norm=norm, alpha_all=alpha_all)
+    if series.weighted:
+        chi2_rest, dof_rest = _without_worst(opt.problem, errors.params, inputs)
+        figures = replace(figures, chi2_without_worst=chi2_rest, dof_without_worst=dof_rest)
+    warnings += diagnose(figures)
     return FitResult(
         method=opt.method,
         coefficients=opt.coefficients,
@@ -248,12 +252,41 @@ def _errors(opt: Optimum, series: MeasuredSeries, inputs: FitInputs) -> _Errors:
     )
 
 
-def _judged_chi2(problem: LeastSquaresProblem, params: tuple[float, ...], inputs: FitInputs):
-    """chi² of the fitted points against the errors they really have (their bars and the
+def _judged_residuals(
+    problem: LeastSquaresProblem, params: tuple[float, ...], inputs: FitInputs
+) -> np.ndarray:
+    """The fitted points' residuals over the errors they really have (their bars and the
     per-point floor, :func:`~sdt_pipeline.fit.inputs.point_sigma`)."""
     raw = problem.residuals(params) * problem.sigma
-    r = raw / point_sigma(problem.sigma, problem.d, rel_floor=inputs.aspect_ratio_rel_floor)
+    return raw / point_sigma(problem.sigma, problem.d, rel_floor=inputs.aspect_ratio_rel_floor)
+
+
+def _judged_chi2(problem: LeastSquaresProblem, params: tuple[float, ...], inputs: FitInputs):
+    """chi² of :func:`_judged_residuals`."""
+    r = _judged_residuals(problem, params, inputs)
     return float(r @ r)
+
+
+def _without_worst(
+    problem: LeastSquaresProblem, params: tuple[float, ...], inputs: FitInputs
+) -> tuple[float | None, int]:
+    """chi² (judged) and dof of the fitted points refitted without the one of largest
+    residual, when that one dominates chi² (:func:`~sdt_pipeline.fit.diagnostics.
+    one_point_dominates`; a bad point or a wrong law?); ``(None, 0)`` otherwise."""
+    r = _judged_residuals(problem, params, inputs)
+    dof = r.size - 1 - len(params)
+    if dof <= 0 or not one_point_dominates(r):
+        return None, 0
+    keep = np.arange(r.size) != int(np.argmax(np.abs(r)))
+    rest = LeastSquaresProblem(
+        problem.model,
+        problem.omega[keep],
+        problem.d[keep],
+        problem.sigma[keep],
+        R0_m=problem.R0_m,
+        delta_rho_kg_m3=problem.delta_rho_kg_m3,
+    )
+    return _judged_chi2(rest, rest.optimum(params), inputs), dof
 
 
 def _figures(

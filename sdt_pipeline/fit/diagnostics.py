@@ -38,6 +38,7 @@ __all__ = [
     "FitFigures",
     "diagnose",
     "law_words",
+    "one_point_dominates",
     "runs_test_p",
 ]
 
@@ -64,7 +65,9 @@ LAW_INADEQUATE_P_VALUE = 1e-3
 #: the runs test cannot show one): error bars ten times too small are not a measurement's.
 LAW_MISFIT_REDUCED_CHI2 = 10.0
 #: One point carrying more than this fraction of chi² is a bad point (its rpm, its shape), not
-#: a wrong law, which bends every residual: no law is suggested (the pipeline names the speed).
+#: a wrong law, which bends every residual: no law is suggested (the pipeline names the speed),
+#: unless the others, fitted without it, are still far from the curve (``chi2_without_worst``:
+#: a wrong law's misfit often peaks at the fastest speed once every point has its real error).
 SINGLE_POINT_CHI2_FRACTION = 0.6
 #: The trend: too few sign runs (the runs test), or a smooth curve in omega, a quadratic
 #: explaining the normalised residuals' scatter with an F-test p-value below this (the
@@ -88,6 +91,9 @@ class FitFigures:
     per-point floor); ``chi2_scatter``: against their error bars alone (None: as ``chi2``),
     which says whether the bars are too large (the floor bounds a bias that may be smaller
     for this bead).
+    ``chi2_without_worst``, ``dof_without_worst``: chi² (judged as ``chi2``) and dof of the
+    others refitted without the point of largest residual, when one point dominates chi²
+    (:func:`one_point_dominates`; None: not computed).
     """
 
     d: np.ndarray
@@ -107,6 +113,27 @@ class FitFigures:
     suggest_law_auto: bool = True
     omega: np.ndarray | None = None
     chi2_scatter: float | None = None
+    chi2_without_worst: float | None = None
+    dof_without_worst: int = 0
+
+
+def one_point_dominates(r: np.ndarray) -> bool:
+    """Whether one of the normalised residuals ``r`` carries more than
+    :data:`SINGLE_POINT_CHI2_FRACTION` of their chi²."""
+    return bool(np.all(np.isfinite(r)) and np.max(r**2) > SINGLE_POINT_CHI2_FRACTION * np.sum(r**2))
+
+
+def _one_bad_point(fit: FitFigures, r: np.ndarray) -> bool:
+    """One point dominates chi² and the others, refitted without it, are described (or cannot
+    be judged): a bad point, not a wrong law."""
+    from scipy import special  # lazy (see solver.law_table)
+
+    if not one_point_dominates(r):
+        return False
+    if fit.chi2_without_worst is None or fit.dof_without_worst <= 0:
+        return True
+    p = float(special.chdtrc(fit.dof_without_worst, fit.chi2_without_worst))  # chi2.sf
+    return not p < LAW_INADEQUATE_P_VALUE
 
 
 def law_words(law: str) -> str:
@@ -223,7 +250,7 @@ def _law_inadequate(fit: FitFigures) -> list[Finding]:
         return []
     r = fit.norm[fit.used]
     finite = bool(np.all(np.isfinite(r)))
-    if finite and np.max(r**2) > SINGLE_POINT_CHI2_FRACTION * np.sum(r**2):
+    if _one_bad_point(fit, r):
         return []
     bend = (
         finite
