@@ -30,8 +30,10 @@ Uncertainties (:mod:`~sdt_pipeline.fit.uncertainty`)
     other parameter re-optimised). Without per-point errors the points get equal weights and
     the scatter of the residuals sets the scale (chi²/dof), as in an ordinary least-squares fit.
     With per-point errors, the error bars set the scale unless chi² is improbably large
-    (p < ``CHI2_P_VALUE_WARNING``): then the statistical errors and intervals are inflated by
-    the Birge ratio sqrt(chi²/dof) (``stat_error_scale``), and a warning says so.
+    (p < ``CHI2_P_VALUE_WARNING``; chi² judged against each bar and the shape measurement's
+    per-point floor, ``aspect_ratio_rel_floor``, in quadrature): then the statistical errors
+    and intervals are inflated by the Birge ratio sqrt(chi²/dof) (``stat_error_scale``), and
+    a warning says so.
 
     *Systematic*: the data fix ``alpha_i / omega_i² = delta_rho R0² / G0`` and ``beta``
     exactly, so a relative error of R0, of delta_rho, or a common relative scale error ``s`` of
