@@ -5,19 +5,25 @@ an :class:`Optimum` to :func:`assemble_result`, which computes, in this order: c
 error scale, the covariance, the statistical and systematic errors, the profile-likelihood
 intervals, the law's parameters with their errors and intervals, the residuals of all points,
 the diagnostics; then builds the result.
+
+The optimum weighs the points by their error bars (their scatter); chi², the Birge ratio, the
+normalised residuals and the checks judge the residuals against the errors the points really
+have, the bars and the shape measurement's per-point floor in quadrature
+(:func:`~sdt_pipeline.fit.inputs.point_sigma`), so that very precise data are not read as a
+misfit of the law; the profile intervals follow the weighted problem's own chi².
 """
 
 from __future__ import annotations
 
 import math
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
 from sdt_pipeline.findings import Finding
-from sdt_pipeline.fit.diagnostics import FitFigures, diagnose
-from sdt_pipeline.fit.inputs import FitInputs, MeasuredSeries
+from sdt_pipeline.fit.diagnostics import FitFigures, diagnose, one_point_dominates
+from sdt_pipeline.fit.inputs import FitInputs, MeasuredSeries, point_sigma
 from sdt_pipeline.fit.models import ElasticModel, LawSpec
 from sdt_pipeline.fit.problem import LeastSquaresProblem
 from sdt_pipeline.fit.result import FitResult, LawParameters
@@ -101,6 +107,7 @@ class _Errors:
     n_used: int
     dof: int
     chi2: float
+    chi2_bars: float
     scale: ErrorScale
     cov: np.ndarray
     G0: float
@@ -126,17 +133,21 @@ def assemble_result(opt: Optimum, series: MeasuredSeries, inputs: FitInputs) -> 
         errors.params,
         cov=errors.cov,
         syst=errors.syst,
-        chi2=errors.chi2,
+        chi2=errors.chi2_bars,
         scale=errors.scale,
         weighted=series.weighted,
     )
     # Residuals of all points (unused ones too, against the fitted curve).
     d_fit_all = opt.predict(series.omega_rad_s)
     resid = series.aspect_ratio - d_fit_all
-    norm = _normalized_residuals(resid, series, errors.scale)
+    norm = _normalized_residuals(resid, series, inputs, errors.scale)
     alpha_all = inputs.alpha(series.omega_rad_s, G0_Pa=errors.G0)
     warnings = [*opt.findings, *([_DEGENERATE] if errors.degenerate else [])]
-    warnings += diagnose(_figures(opt, series, errors, norm=norm, alpha_all=alpha_all))
+    figures = _figures(opt, series, errors, norm=norm, alpha_all=alpha_all)
+    if series.weighted:
+        chi2_rest, dof_rest = _without_worst(opt.problem, errors.params, inputs)
+        figures = replace(figures, chi2_without_worst=chi2_rest, dof_without_worst=dof_rest)
+    warnings += diagnose(figures)
     return FitResult(
         method=opt.method,
         coefficients=opt.coefficients,
@@ -162,6 +173,7 @@ def assemble_result(opt: Optimum, series: MeasuredSeries, inputs: FitInputs) -> 
         weighted=series.weighted,
         stat_error_scale=math.sqrt(errors.scale.birge2),
         aspect_ratio_rel_sys=inputs.aspect_ratio_rel_sys,
+        aspect_ratio_rel_floor=inputs.aspect_ratio_rel_floor if series.weighted else 0.0,
         R0_m=inputs.R0_m,
         R0_err_m=inputs.R0_err_m,
         delta_rho_kg_m3=inputs.delta_rho_kg_m3,
@@ -193,7 +205,8 @@ def _errors(opt: Optimum, series: MeasuredSeries, inputs: FitInputs) -> _Errors:
     params = (u, beta, *opt.law_values)
     n_used = int(opt.used.sum())
     dof = n_used - len(params)
-    chi2 = problem.chi2(params)
+    chi2_bars = problem.chi2(params)
+    chi2 = _judged_chi2(problem, params, inputs) if series.weighted else chi2_bars
     scale = error_scale(chi2, dof, weighted=series.weighted)
     J = problem.jacobian(params)
     cov = parameter_covariance(J, scale, override=opt.cov_override)
@@ -209,7 +222,7 @@ def _errors(opt: Optimum, series: MeasuredSeries, inputs: FitInputs) -> _Errors:
         problem,
         u=u,
         beta=beta,
-        chi2=chi2,
+        chi2=chi2_bars,
         scale=scale,
         var_u=cov[0, 0],
         Gamma_stat=stat.Gamma,
@@ -222,6 +235,7 @@ def _errors(opt: Optimum, series: MeasuredSeries, inputs: FitInputs) -> _Errors:
         n_used=n_used,
         dof=dof,
         chi2=chi2,
+        chi2_bars=chi2_bars,
         scale=scale,
         cov=cov,
         G0=G0,
@@ -236,6 +250,43 @@ def _errors(opt: Optimum, series: MeasuredSeries, inputs: FitInputs) -> _Errors:
         Gamma_int=Gamma_int,
         degenerate=degenerate,
     )
+
+
+def _judged_residuals(
+    problem: LeastSquaresProblem, params: tuple[float, ...], inputs: FitInputs
+) -> np.ndarray:
+    """The fitted points' residuals over the errors they really have (their bars and the
+    per-point floor, :func:`~sdt_pipeline.fit.inputs.point_sigma`)."""
+    raw = problem.residuals(params) * problem.sigma
+    return raw / point_sigma(problem.sigma, problem.d, rel_floor=inputs.aspect_ratio_rel_floor)
+
+
+def _judged_chi2(problem: LeastSquaresProblem, params: tuple[float, ...], inputs: FitInputs):
+    """chi² of :func:`_judged_residuals`."""
+    r = _judged_residuals(problem, params, inputs)
+    return float(r @ r)
+
+
+def _without_worst(
+    problem: LeastSquaresProblem, params: tuple[float, ...], inputs: FitInputs
+) -> tuple[float | None, int]:
+    """chi² (judged) and dof of the fitted points refitted without the one of largest
+    residual, when that one dominates chi² (:func:`~sdt_pipeline.fit.diagnostics.
+    one_point_dominates`; a bad point or a wrong law?); ``(None, 0)`` otherwise."""
+    r = _judged_residuals(problem, params, inputs)
+    dof = r.size - 1 - len(params)
+    if dof <= 0 or not one_point_dominates(r):
+        return None, 0
+    keep = np.arange(r.size) != int(np.argmax(np.abs(r)))
+    rest = LeastSquaresProblem(
+        problem.model,
+        problem.omega[keep],
+        problem.d[keep],
+        problem.sigma[keep],
+        R0_m=problem.R0_m,
+        delta_rho_kg_m3=problem.delta_rho_kg_m3,
+    )
+    return _judged_chi2(rest, rest.optimum(params), inputs), dof
 
 
 def _figures(
@@ -264,6 +315,7 @@ def _figures(
         law=opt.law.law,
         suggest_law_auto=opt.suggest_law_auto,
         omega=series.omega_rad_s,
+        chi2_scatter=errors.chi2_bars,
     )
 
 
@@ -310,10 +362,12 @@ def _law_parameters(
 
 
 def _normalized_residuals(
-    resid: np.ndarray, series: MeasuredSeries, scale: ErrorScale
+    resid: np.ndarray, series: MeasuredSeries, inputs: FitInputs, scale: ErrorScale
 ) -> np.ndarray:
-    """Residuals over the point's error, or over the residual scale when unweighted."""
+    """Residuals over the point's error (its bar and the per-point floor), or over the
+    residual scale when unweighted."""
     if series.weighted:
-        return resid / series.aspect_ratio_err
+        err, d = series.aspect_ratio_err, series.aspect_ratio
+        return resid / point_sigma(err, d, rel_floor=inputs.aspect_ratio_rel_floor)
     scale2 = scale.scale2
     return resid / math.sqrt(scale2) if math.isfinite(scale2) and scale2 > 0 else resid * math.nan

@@ -38,6 +38,7 @@ __all__ = [
     "FitFigures",
     "diagnose",
     "law_words",
+    "one_point_dominates",
     "runs_test_p",
 ]
 
@@ -64,7 +65,9 @@ LAW_INADEQUATE_P_VALUE = 1e-3
 #: the runs test cannot show one): error bars ten times too small are not a measurement's.
 LAW_MISFIT_REDUCED_CHI2 = 10.0
 #: One point carrying more than this fraction of chi² is a bad point (its rpm, its shape), not
-#: a wrong law, which bends every residual: no law is suggested (the pipeline names the speed).
+#: a wrong law, which bends every residual: no law is suggested (the pipeline names the speed),
+#: unless the others, fitted without it, are still far from the curve (``chi2_without_worst``:
+#: a wrong law's misfit often peaks at the fastest speed once every point has its real error).
 SINGLE_POINT_CHI2_FRACTION = 0.6
 #: The trend: too few sign runs (the runs test), or a smooth curve in omega, a quadratic
 #: explaining the normalised residuals' scatter with an F-test p-value below this (the
@@ -83,7 +86,14 @@ class FitFigures:
 
     ``d``: all measured d; ``used``: the points in the fit; ``norm``: normalised residuals;
     ``alpha_max_fit``: alpha of the fastest used point; ``beta_max``, ``alpha_max_model``: the
-    model's range (at the fitted beta); ``Gamma_int``: Gamma's profile interval.
+    model's range (at the fitted beta); ``Gamma_int``: Gamma's profile interval;
+    ``chi2``, ``norm``: against the errors the points really have (their bars and the
+    per-point floor); ``chi2_scatter``: against their error bars alone (None: as ``chi2``),
+    which says whether the bars are too large (the floor bounds a bias that may be smaller
+    for this bead).
+    ``chi2_without_worst``, ``dof_without_worst``: chi² (judged as ``chi2``) and dof of the
+    others refitted without the point of largest residual, when one point dominates chi²
+    (:func:`one_point_dominates`; None: not computed).
     """
 
     d: np.ndarray
@@ -102,6 +112,28 @@ class FitFigures:
     law: str = "neo-hookean"
     suggest_law_auto: bool = True
     omega: np.ndarray | None = None
+    chi2_scatter: float | None = None
+    chi2_without_worst: float | None = None
+    dof_without_worst: int = 0
+
+
+def one_point_dominates(r: np.ndarray) -> bool:
+    """Whether one of the normalised residuals ``r`` carries more than
+    :data:`SINGLE_POINT_CHI2_FRACTION` of their chi²."""
+    return bool(np.all(np.isfinite(r)) and np.max(r**2) > SINGLE_POINT_CHI2_FRACTION * np.sum(r**2))
+
+
+def _one_bad_point(fit: FitFigures, r: np.ndarray) -> bool:
+    """One point dominates chi² and the others, refitted without it, are described (or cannot
+    be judged): a bad point, not a wrong law."""
+    from scipy import special  # lazy (see solver.law_table)
+
+    if not one_point_dominates(r):
+        return False
+    if fit.chi2_without_worst is None or fit.dof_without_worst <= 0:
+        return True
+    p = float(special.chdtrc(fit.dof_without_worst, fit.chi2_without_worst))  # chi2.sf
+    return not p < LAW_INADEQUATE_P_VALUE
 
 
 def law_words(law: str) -> str:
@@ -175,6 +207,7 @@ def _chi2_tails(fit: FitFigures) -> list[Finding]:
         )
         short = f"chi²/dof = {chi2 / dof:.3g} (errors ×{scale:.2g})"
         out.append(Finding("chi2_large", "warning", message, (), short))
+    chi2 = chi2 if fit.chi2_scatter is None else fit.chi2_scatter
     p_low = float(special.chdtr(dof, chi2))  # chi2.cdf
     if p_low < CHI2_P_VALUE_WARNING:
         message = (
@@ -217,7 +250,7 @@ def _law_inadequate(fit: FitFigures) -> list[Finding]:
         return []
     r = fit.norm[fit.used]
     finite = bool(np.all(np.isfinite(r)))
-    if finite and np.max(r**2) > SINGLE_POINT_CHI2_FRACTION * np.sum(r**2):
+    if _one_bad_point(fit, r):
         return []
     bend = (
         finite

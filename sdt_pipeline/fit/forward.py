@@ -21,7 +21,13 @@ import solver
 from sdt_pipeline.findings import Finding
 from sdt_pipeline.fit import laws
 from sdt_pipeline.fit.assemble import Optimum, assemble_result
-from sdt_pipeline.fit.inputs import FitInputs, FitMethod, FitOptions, MeasuredSeries
+from sdt_pipeline.fit.inputs import (
+    FitInputs,
+    FitMethod,
+    FitOptions,
+    MeasuredSeries,
+    point_sigma,
+)
 from sdt_pipeline.fit.models import ElasticModel, ElasticSource, FEModel, LawModel, LawSpec
 from sdt_pipeline.fit.problem import LeastSquaresProblem
 from sdt_pipeline.fit.result import FECheck, FitResult
@@ -133,7 +139,7 @@ def _fit(
             (u, beta),
             series,
             inputs,
-            noise=_typical_error(series, predict(series.omega_rad_s)),
+            noise=_typical_error(series, inputs, predict(series.omega_rad_s)),
             mesh=options.fe_mesh,
             warnings=warnings,
         )
@@ -164,11 +170,14 @@ def _table_range_warnings(model: ElasticModel, d: np.ndarray) -> list[Finding]:
     return []
 
 
-def _typical_error(series: MeasuredSeries, d_fit: np.ndarray) -> float:
-    """The typical error of one d: the smallest error bar, or the rms residual (per dof)."""
+def _typical_error(series: MeasuredSeries, inputs: FitInputs, d_fit: np.ndarray) -> float:
+    """The typical error of one d: the smallest error a point really has (its error bar and the
+    per-point floor, :func:`~sdt_pipeline.fit.inputs.point_sigma`), or the rms residual (per
+    dof)."""
     d = series.aspect_ratio
     if series.weighted:
-        return float(np.min(series.aspect_ratio_err))
+        err = series.aspect_ratio_err
+        return float(np.min(point_sigma(err, d, rel_floor=inputs.aspect_ratio_rel_floor)))
     return float(np.sqrt(np.mean((d - d_fit) ** 2) * d.size / max(d.size - 2, 1)))
 
 

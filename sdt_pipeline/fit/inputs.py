@@ -29,6 +29,7 @@ if TYPE_CHECKING:  # the types only (imported at run time, they would make circl
 
 __all__ = [
     "MIN_POINTS",
+    "POINT_SHARE_OF_SHAPE_ACCURACY",
     "RPM_RELATIVE_ACCURACY",
     "FitInputs",
     "FitMethod",
@@ -37,12 +38,25 @@ __all__ = [
     "fit_inputs",
     "format_cell",
     "measured_series",
+    "point_sigma",
     "positive",
     "validate_table",
 ]
 
 #: Two parameters need at least three points to leave one degree of freedom.
 MIN_POINTS = 3
+#: The part of the shape measurement's stated accuracy (``aspect_ratio_rel_sys``) that differs
+#: from speed to speed, as a fraction of it: chi², the Birge ratio and the law checks judge the
+#: residuals against each point's error bar (its scatter) and this floor of d in quadrature
+#: (:func:`point_sigma`), the errors a point really has; the fit itself weighs the points by
+#: their bars, and the whole stated accuracy stays in the systematic errors (a common scale
+#: and a ramp of d, which move every point alike and are largely absorbed by G0 and beta).
+#: The edge model's bias on renders with known truth, 0.015-0.06 % over d = 1-6, varies by at
+#: most ~4.5e-4 across that range: about half the stated 5e-4; a full-size render of a
+#: neo-Hookean bead (2600x1950 px, 98 frames a speed, scatter 2.5e-5) measured d off its truth
+#: by 0, +2.7e-4, +1.9e-4 at 6000/9000/12000 rpm, residuals of at most 1.0e-4 of d after the
+#: fit, which the bars alone read as chi²/dof = 34.
+POINT_SHARE_OF_SHAPE_ACCURACY = 0.5
 
 
 def validate_table(
@@ -256,6 +270,12 @@ def _series_from_table(data: pd.DataFrame, *, source: str) -> MeasuredSeries:
     )
 
 
+def point_sigma(err: np.ndarray, d: np.ndarray, *, rel_floor: float) -> np.ndarray:
+    """The error a point really has: its error bar (its scatter) and a relative floor of d (the
+    shape measurement's part that differs from speed to speed) in quadrature."""
+    return np.sqrt(err**2 + (rel_floor * d) ** 2)
+
+
 @dataclass(frozen=True)
 class FitInputs:
     """The inputs every method shares: the conversion to SI and the sources of systematics.
@@ -287,6 +307,12 @@ class FitInputs:
     pixel_size_rel_err: float = 0.0
     refractive_index_rel_err: float = 0.0
     R0_from_images: bool = False
+
+    @property
+    def aspect_ratio_rel_floor(self) -> float:
+        """The relative floor of every point's error (:data:`POINT_SHARE_OF_SHAPE_ACCURACY`
+        of ``aspect_ratio_rel_sys``)."""
+        return POINT_SHARE_OF_SHAPE_ACCURACY * self.aspect_ratio_rel_sys
 
     @property
     def k_kg_m(self) -> float:
