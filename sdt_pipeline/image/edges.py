@@ -53,6 +53,11 @@ PROFILE_IN_MIN_PX = 6
 # smallest blur.
 SIGMA_MIN_PX, SIGMA_MAX_PX, SIGMA_START_PX = 0.15, 12.0, 1.5
 LM_ITERATIONS = 10
+# After this many steps the fit stops once no more than LM_TAIL_FRACTION of the profiles are
+# still moving: a step costs about as much for a handful of profiles as for all of them, and
+# those few keep their last accepted point (as at LM_ITERATIONS), a small fraction of the
+# points and each within a step of its optimum.
+LM_TAIL_STEPS, LM_TAIL_FRACTION = 3, 0.02
 # The fit starts this many blur widths outside the profile's low-level crossing (the
 # blurred square-root edge reaches OUTLINE_LEVEL of its rise about there).
 START_SHIFT_SIGMA = 0.5
@@ -263,7 +268,7 @@ def _fit_profiles(t, vals, wts, rho, start, init=None):
     state = np.concatenate([[e, sigma, np.full(m, LM_START_DAMPING)], data.solve(None, e, sigma)])
     idx = np.arange(m)
     final = np.empty((_COST + 1, m))  # the first rows of the state of the profiles done
-    for _ in range(LM_ITERATIONS):
+    for step in range(LM_ITERATIONS):
         de, ds, limited = _damped_step(state)
         e_t = np.clip(state[0] + de, t[0], t[-1])
         s_t = np.clip(state[1] + ds, SIGMA_MIN_PX, SIGMA_MAX_PX)
@@ -278,6 +283,8 @@ def _fit_profiles(t, vals, wts, rho, start, init=None):
             state, idx, e_t, s_t = state[:, keep], idx[keep], e_t[keep], s_t[keep]
             if idx.size == 0:
                 break
+        if step >= LM_TAIL_STEPS and idx.size <= LM_TAIL_FRACTION * m:
+            break
         trial = data.solve(None if idx.size == m else idx, e_t, s_t)
         better = trial[_COST - 3] < state[_COST]
         state[0], state[1] = (
@@ -291,7 +298,7 @@ def _fit_profiles(t, vals, wts, rho, start, init=None):
             lam * LM_DAMPING_DOWN,
             np.maximum(lam * LM_DAMPING_UP, LM_REJECT_DAMPING),
         )
-    final[:, idx] = state[: _COST + 1]  # out of iterations
+    final[:, idx] = state[: _COST + 1]  # out of iterations, or the tail
     params = final[[3, 4, 0, 1]].T.astype(vals.dtype)  # B, A, e, σ
     resid = np.sqrt(np.maximum(final[_COST], 0.0) / np.maximum(data.sw - 4, 1))
     ok = np.isfinite(params).all(axis=1) & (params[:, 1] > 0)
