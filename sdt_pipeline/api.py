@@ -59,7 +59,8 @@ def analyze(
         ``method`` (``"forward"``, ``"paper"``), ``law`` and ``law_params`` (a dict:
         ``--law-param``), ``config`` (a shared experiment.toml), ``overlays`` (``"all"``,
         ``"best"``, ``"none"``), ``figures`` (``"png,svg"``, ``["png", "pdf"]``, ``"none"``),
-        ``use_fem`` (False: ``--no-fem``), ``force``, ``jobs`` (default: half the cores).
+        ``use_fem`` (False: ``--no-fem``), ``force``, ``jobs`` (default: three quarters of the
+        cores).
 
     Returns
     -------

@@ -4,6 +4,7 @@ the numpy pieces that keep scipy out of the workers."""
 
 from __future__ import annotations
 
+import concurrent.futures
 import itertools
 import os
 import threading
@@ -20,6 +21,7 @@ from sdt_pipeline.image.walls import WALL_HIGHPASS_PX, _highpass
 from sdt_pipeline.measure import analyze_recording
 from sdt_pipeline.measure import spans as S
 from sdt_pipeline.measure.recording import finish_recording
+from sdt_pipeline.pipeline import frame_tasks as F
 from sdt_pipeline.pipeline.frame_tasks import SPAN_FRAMES, _n_spans
 from sdt_pipeline.recordings import find_recordings, iter_frames
 from sdt_pipeline.recordings.ahead import read_ahead
@@ -109,6 +111,40 @@ def test_a_video_that_ends_within_the_head_is_read_in_one_pass(recording, tmp_pa
     head = S.measure_head(truncated, experiment)
     assert head.ranges is None  # nothing left to cut into spans
     pd.testing.assert_frame_equal(finish_recording(head.rows, truncated, experiment), whole)
+
+
+def _tables(rec, experiment, tmp_path, jobs, n_tasks):
+    tasks = [
+        F.FrameTask("B1", rec, experiment, tmp_path / f"j{jobs}-{k}.csv") for k in range(n_tasks)
+    ]
+    outcomes = {}
+    F.run_frame_tasks(tasks, jobs=jobs, done=lambda i, o: outcomes.setdefault(i, o))
+    assert sorted(outcomes) == list(range(n_tasks))
+    assert all(o.skipped is None and o.write_error is None for o in outcomes.values())
+    return [pd.read_csv(t.cache_file) for t in tasks]
+
+
+def test_this_process_and_a_worker_give_the_one_process_tables(recording, tmp_path, monkeypatch):
+    rec, experiment = recording
+    if rec.path.suffix != ".avi":
+        pytest.skip("one format is enough for the scheduling")
+    monkeypatch.setattr(S, "MIN_SPAN_FRAMES", 1)  # spans of these short recordings
+    n_tasks = -(-F.MIN_POOL_FRAMES // 12)  # 12 frames each: just enough for the pool
+    here = []
+
+    class Noting(concurrent.futures.ThreadPoolExecutor):  # this process's share
+        def submit(self, fn, *args):
+            here.append(fn.__name__)
+            return super().submit(fn, *args)
+
+    monkeypatch.setattr(concurrent.futures, "ThreadPoolExecutor", Noting)
+    two = _tables(rec, experiment, tmp_path, 2, n_tasks)
+    assert "measure_head" in here and "measure_span" in here  # this process measured too
+    one = _tables(rec, experiment, tmp_path, 1, n_tasks)
+    for a, b in zip(one, two, strict=True):
+        pd.testing.assert_frame_equal(a, b)
+    # a run this short stays in one process
+    assert F._few_frames([F.FrameTask("B1", rec, experiment, tmp_path / "x.csv")])
 
 
 def test_long_recordings_are_cut_for_every_worker():

@@ -76,9 +76,9 @@ def build_parser() -> argparse.ArgumentParser:
         type=_positive_int,
         default=jobs,
         metavar="N",
-        help="analyse recordings in N parallel processes, long ones in spans of frames "
-        f"(default: half the cores this process may use, {jobs}: each process decodes in a "
-        "thread while it measures)",
+        help="analyse recordings in N parallel processes (this one and N-1 workers), long "
+        "ones in spans of frames (default: three quarters of the cores this process may use, "
+        f"{jobs}: each process decodes in a thread while it measures)",
     )
     parser.add_argument(
         "--method",

@@ -1,14 +1,16 @@
 """The frame analyses of a run: every recording measured, in parallel where it pays.
 
-With ``jobs`` 1 (the default on two cores) they run in this process, a recording at a time,
-decoding ahead in a thread. With ``jobs`` > 1 the recordings go to a pool of worker processes,
-a long recording in spans of frames (:mod:`sdt_pipeline.measure.spans`): first the head of
-every recording (the frames that find the capillary walls), then, as each head comes back, the
-rest of its recording cut into spans (:data:`SPAN_FRAMES` frames, and at least one per
-worker), so that all the workers stay busy whatever the number and length of the recordings.
-The rows of a recording's spans are put back in order here and its frame table is written to
-its cache file; the table is the one a single pass over the recording gives, whatever
-``jobs``. Every process decodes its next frames in a thread while it measures the current one.
+With ``jobs`` 1 they run in this process, a recording at a time, decoding ahead in a thread.
+With ``jobs`` > 1 (the default from two cores on: :func:`default_jobs`) this process measures
+too, in a thread, beside ``jobs - 1`` worker processes: it starts at once, while the workers
+start. A long recording is measured in spans of frames (:mod:`sdt_pipeline.measure.spans`):
+first the head of every recording (the frames that find the capillary walls), then, as each
+head comes back, the rest of its recording cut into spans (:data:`SPAN_FRAMES` frames, and at
+least one per process), each span taken by whichever process is free first, so that all stay
+busy whatever the number and length of the recordings. The rows of a recording's spans are put
+back in order here and its frame table is written to its cache file; the table is the one a
+single pass over the recording gives, whatever ``jobs``. Every process decodes its next
+frames in a thread while it measures the current one.
 
 The workers import only the frame stage (no pandas, scipy, fit or report; a liquid drop's
 analysis needs scipy): they start in a fraction of a second. Every kind's recordings go the same
@@ -17,6 +19,7 @@ way: its frame steps (rows, lost rows, the table) are its entry of :data:`sdt_pi
 
 from __future__ import annotations
 
+import collections
 import concurrent.futures
 import math
 import multiprocessing
@@ -54,20 +57,22 @@ __all__ = [
 #: Frames per span of a long recording: enough that a span's start (a seek, a thread) is
 #: negligible, few enough that the last spans even out the workers' loads.
 SPAN_FRAMES = 32
-# One recording of fewer frames than this: not worth starting worker processes.
+#: Recordings of fewer frames than this in all: not worth starting worker processes.
 MIN_POOL_FRAMES = 48
 
 
 def default_jobs() -> int:
-    """The default of ``sdt-analyze --jobs``: half the cores this process may use, at least one.
+    """The default of ``sdt-analyze --jobs``: three quarters of the cores this process may use,
+    rounded up (two on two cores).
 
-    Each process keeps about two cores busy: it decodes in a thread (the decoder's own threads
-    besides) while it measures the current frame. On two cores one process is the fastest (a
-    second one only adds its start and the cores' contention: measured by
-    ``benchmarks/bench_pipeline.py``); on more, the workers share the recordings.
+    Each process keeps about 1.3 cores busy: it decodes in a thread (a third of the measuring's
+    time on a full-size colour MJPG frame) while it measures the current frame. On two cores,
+    this process and one worker measure a 300-frame bead in about 60 % of one process's wall
+    time (``benchmarks/bench_pipeline.py``); a run of fewer than :data:`MIN_POOL_FRAMES` frames
+    stays in this process (a worker's start would cost more than it measures).
     """
     count = os.process_cpu_count() if hasattr(os, "process_cpu_count") else os.cpu_count()
-    return max(1, (count or 1) // 2)
+    return max(1, math.ceil(3 * (count or 1) / 4))
 
 
 @dataclass(frozen=True)
@@ -147,12 +152,11 @@ def run_frame_tasks(
     ----------
     tasks : sequence of FrameTask
     jobs : int
-        Worker processes (1: everything in this process).
+        Processes measuring: this one and ``jobs - 1`` workers (1: everything in this process).
     done : callable
         Called once per task.
     """
-    short = len(tasks) == 1 and (announced_frames(tasks[0].recording.path) or 0) < MIN_POOL_FRAMES
-    if jobs <= 1 or not tasks or short:
+    if jobs <= 1 or not tasks or _few_frames(tasks):
         _run_serial(tasks, done)
         return
     # "spawn": workers start clean, without this process's threads (progress bar) or MPI state;
@@ -160,44 +164,81 @@ def run_frame_tasks(
     for name in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
         os.environ.setdefault(name, "1")
     context = multiprocessing.get_context("spawn")
-    with concurrent.futures.ProcessPoolExecutor(
-        max_workers=jobs, mp_context=context, initializer=start_worker
-    ) as pool:
-        try:
-            _run_pool(pool, tasks, jobs, done)
-        except BaseException:
-            pool.shutdown(wait=False, cancel_futures=True)
-            raise
+    pool = concurrent.futures.ProcessPoolExecutor(
+        max_workers=jobs - 1, mp_context=context, initializer=start_worker
+    )
+    here = concurrent.futures.ThreadPoolExecutor(1, thread_name_prefix="sdt-frames")
+    try:
+        with one_opencv_thread():
+            _Scheduler(tasks, jobs, done, pool, here).run()
+    finally:
+        here.shutdown(wait=True, cancel_futures=True)
+        # no wait for a worker still starting (a short run may be over before it is up)
+        pool.shutdown(wait=False, cancel_futures=True)
 
 
-def _run_pool(pool, tasks: Sequence[FrameTask], jobs: int, done) -> None:
-    """Heads first, then each recording's spans as its head comes back."""
-    futures: dict[concurrent.futures.Future, tuple[int, int | None]] = {}
-    for i, task in enumerate(tasks):
-        futures[pool.submit(measure_head, task.recording, task.experiment)] = (i, None)
-    pending: dict[int, _Pending] = {}
-    while futures:
-        finished, _ = concurrent.futures.wait(
-            futures, return_when=concurrent.futures.FIRST_COMPLETED
+def _few_frames(tasks: Sequence[FrameTask]) -> bool:
+    """Fewer than :data:`MIN_POOL_FRAMES` frames in all (as the files announce them)."""
+    total = 0
+    for task in tasks:
+        total += announced_frames(task.recording.path) or 0
+        if total >= MIN_POOL_FRAMES:
+            return False
+    return True
+
+
+class _Scheduler:
+    """Heads first, then each recording's spans as its head comes back; each piece to this
+    process's thread (``here``) or to the ``pool``, whichever has a free place first."""
+
+    def __init__(self, tasks, jobs, done, pool, here):
+        self.tasks, self.jobs, self.done = tasks, jobs, done
+        self.places = {id(pool): jobs - 1, id(here): 1}
+        self.executors = (here, pool)  # this process first: it is up at once
+        self.queue: collections.deque = collections.deque(
+            (measure_head, i, None, (task.recording, task.experiment))
+            for i, task in enumerate(tasks)
         )
-        for future in finished:
-            i, part = futures.pop(future)
-            task, result = tasks[i], future.result()
-            if part is not None:
-                state = pending[i]
-                state.results[part] = result
-                if len(state.results) == len(state.spans):
-                    del pending[i]
-                    done(i, _merged(task, state))
-                continue
-            if result.ranges is None or result.error is not None:
-                done(i, finish_task(task, [result], result.rows))
-                continue
-            bounds = split_spans(result.ranges, result.end, _n_spans(result.ranges.n_slots, jobs))
-            spans = [Span(a, b, result.walls, result.ranges) for a, b in bounds]
-            pending[i] = _Pending(result, spans)
-            for k, span in enumerate(spans):
-                futures[pool.submit(measure_span, task.recording, task.experiment, span)] = (i, k)
+        self.futures: dict[concurrent.futures.Future, tuple[int, int | None, object]] = {}
+        self.pending: dict[int, _Pending] = {}
+
+    def _submit(self) -> None:
+        for executor in self.executors:
+            while self.queue and self.places[id(executor)] > 0:
+                fn, i, part, args = self.queue.popleft()
+                self.futures[executor.submit(fn, *args)] = (i, part, executor)
+                self.places[id(executor)] -= 1
+
+    def run(self) -> None:
+        self._submit()
+        while self.futures:
+            finished, _ = concurrent.futures.wait(
+                self.futures, return_when=concurrent.futures.FIRST_COMPLETED
+            )
+            for future in finished:
+                i, part, executor = self.futures.pop(future)
+                self.places[id(executor)] += 1
+                self._finished(i, part, future.result())
+            self._submit()
+
+    def _finished(self, i: int, part: int | None, result: SpanRows) -> None:
+        task = self.tasks[i]
+        if part is not None:
+            state = self.pending[i]
+            state.results[part] = result
+            if len(state.results) == len(state.spans):
+                del self.pending[i]
+                self.done(i, _merged(task, state))
+            return
+        if result.ranges is None or result.error is not None:
+            self.done(i, finish_task(task, [result], result.rows))
+            return
+        n_spans = _n_spans(result.ranges.n_slots, self.jobs)
+        bounds = split_spans(result.ranges, result.end, n_spans)
+        spans = [Span(a, b, result.walls, result.ranges) for a, b in bounds]
+        self.pending[i] = _Pending(result, spans)
+        for k, span in enumerate(spans):
+            self.queue.append((measure_span, i, k, (task.recording, task.experiment, span)))
 
 
 def _merged(task: FrameTask, state: _Pending) -> TaskOutcome:

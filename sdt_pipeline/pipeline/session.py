@@ -52,7 +52,8 @@ Session = Callable[[RunPlan], AbstractContextManager[ProgressCallback | None]]
 
 
 def default_jobs() -> int:
-    """Processes of a run by default: half the cores this process may use (at least 1)."""
+    """Processes of a run by default: three quarters of the cores this process may use, rounded
+    up."""
     from sdt_pipeline.pipeline.frame_tasks import default_jobs as jobs
 
     return jobs()
