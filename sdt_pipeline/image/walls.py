@@ -75,11 +75,13 @@ def _highpass(profiles: np.ndarray) -> np.ndarray:
     """Each column of ``profiles`` minus its running median over :data:`WALL_HIGHPASS_PX`
     samples (the ends extended by their value): all the strips at once, exactly as
     ``scipy.ndimage.median_filter(..., mode="nearest")`` (an odd window's median is one of its
-    samples), without importing scipy into the frame stage."""
+    samples), without importing scipy into the frame stage; in double precision, the medians
+    taken in the profiles' own dtype (single precision: a quarter less time, the same samples)."""
     half = WALL_HIGHPASS_PX // 2
     padded = np.pad(profiles, ((half, half), (0, 0)), mode="edge")
     windows = np.lib.stride_tricks.sliding_window_view(padded, WALL_HIGHPASS_PX, axis=0)
-    return profiles - np.partition(windows, half, axis=-1)[..., half]
+    median = np.partition(windows, half, axis=-1)[..., half]
+    return profiles.astype(np.float64) - median
 
 
 def _wall_pair(
@@ -137,10 +139,8 @@ def _strip_walls(
     # all strip means in one pass (OpenCV reads the transposed or cropped view in place)
     means = cv2.resize(src, (n_strips, img.shape[0]), interpolation=cv2.INTER_AREA)
     noise = seg.noise / np.sqrt(WALL_STRIP_PX)
-    profiles = means.astype(np.float64)
-    if dark_lines:  # backlit: the walls are dark lines, found as peaks of the negative
-        profiles = -profiles
-    hp_all = _highpass(profiles)
+    profiles = -means if dark_lines else means  # backlit: the walls are dark lines, found
+    hp_all = _highpass(profiles)  # as peaks of the negative
     for n_s in range(n_strips):
         s0 = n_s * WALL_STRIP_PX
         c0, c1 = s0 // seg.factor, (s0 + WALL_STRIP_PX) // seg.factor + 1
