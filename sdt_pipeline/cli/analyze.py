@@ -77,8 +77,9 @@ def build_parser() -> argparse.ArgumentParser:
         default=jobs,
         metavar="N",
         help="analyse recordings in N parallel processes (this one and N-1 workers), long "
-        "ones in spans of frames (default: three quarters of the cores this process may use, "
-        f"{jobs}: each process decodes in a thread while it measures)",
+        "ones in spans of frames (default: three quarters of the cores this process may use, or "
+        f"1 when other work keeps them busy; now {jobs}: each process decodes in a thread while "
+        "it measures)",
     )
     parser.add_argument(
         "--method",

@@ -63,16 +63,23 @@ MIN_POOL_FRAMES = 48
 
 def default_jobs() -> int:
     """The default of ``sdt-analyze --jobs``: three quarters of the cores this process may use,
-    rounded up (two on two cores).
+    rounded up (two on two cores), or 1 when other work already keeps them all busy (a
+    1-minute load average of at least their number).
 
     Each process keeps about 1.3 cores busy: it decodes in a thread (a third of the measuring's
-    time on a full-size colour MJPG frame) while it measures the current frame. On two cores,
-    this process and one worker measure a 300-frame bead in about 60 % of one process's wall
-    time (``benchmarks/bench_pipeline.py``); a run of fewer than :data:`MIN_POOL_FRAMES` frames
-    stays in this process (a worker's start would cost more than it measures).
+    time on a full-size colour MJPG frame) while it measures the current frame: one process
+    leaves most of a second core idle, which a worker fills once it has started (~0.4 s of
+    CPU, while this process measures its first frames). On busy cores a worker only adds its
+    start (the kernel shares the cores between sessions, not between their threads; measured
+    with ``benchmarks/bench_pipeline.py``). A run of fewer than :data:`MIN_POOL_FRAMES` frames
+    stays in this process whatever ``jobs``.
     """
-    count = os.process_cpu_count() if hasattr(os, "process_cpu_count") else os.cpu_count()
-    return max(1, math.ceil(3 * (count or 1) / 4))
+    count = (os.process_cpu_count() if hasattr(os, "process_cpu_count") else os.cpu_count()) or 1
+    try:
+        busy = os.getloadavg()[0] >= count
+    except OSError:  # no load average on this system
+        busy = False
+    return 1 if busy else max(1, math.ceil(3 * count / 4))
 
 
 @dataclass(frozen=True)
