@@ -35,7 +35,7 @@ import math
 import os
 from collections.abc import Mapping
 from dataclasses import dataclass, replace
-from functools import lru_cache
+from functools import cached_property, lru_cache
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -108,9 +108,15 @@ class LawTable:
         self._bq = BSpline(kq, np.eye(len(kq) - 4), 3)
         self._bx1, self._bq1 = self._bx.derivative(), self._bq.derivative()
         self._at_q: dict[float, _AtQ] = {}
-        contours = np.asarray(arrays["contours"], dtype=float)
-        nt, nb, nq, nc, _ = contours.shape
-        self._contours = _tensor_spline((self._t, x, self._q), contours.reshape(nt, nb, nq, nc * 2))
+        self._contour_values = np.asarray(arrays["contours"], dtype=float)
+
+    @cached_property
+    def _contours(self) -> NdBSpline:
+        """The contours' tensor spline, built when a contour is first asked for (it takes most
+        of a table's load, and a fit without overlays or outlines never asks)."""
+        nt, nb, nq, nc, _ = self._contour_values.shape
+        values = self._contour_values.reshape(nt, nb, nq, nc * 2)
+        return _tensor_spline((self._t, np.log1p(self._beta), self._q), values)
 
     # ------------------------------------------------------------------ the grid
 

@@ -73,3 +73,24 @@ def test_the_table_contour_interpolant_is_built_on_first_use():
     np.testing.assert_array_equal(got, want)
     with pytest.raises(TableRangeError):
         table.contour(1e6, 0.3)
+
+
+def test_the_law_table_contour_spline_is_built_on_first_use():
+    # the law tables' contours (most of their load) wait for a contour: the same spline
+    from solver.law_table import LawTable, _tensor_spline, law_table_path
+
+    path = law_table_path("gent")
+    with np.load(path, allow_pickle=False) as npz:
+        arrays = {k: npz[k] for k in npz.files}
+    table = LawTable(arrays, source=str(path))
+    assert "_contours" not in vars(table)
+    q = table.coordinate(15.0)
+    got = table.contour(0.5, 0.3, q)
+    assert "_contours" in vars(table)
+    nt, nb, nq, nc, _ = arrays["contours"].shape
+    axes = (arrays["t"], np.log1p(arrays["beta"]), arrays["q"])
+    eager = _tensor_spline(axes, arrays["contours"].reshape(nt, nb, nq, nc * 2))
+    _a, _b, x, _at, _s, t, _bad = table._coords(0.5, 0.3, q, "raise")
+    want = np.asarray(eager(np.array([[float(t), float(x), q]]))).reshape(-1, 2)
+    want[0, 0], want[-1, 1] = 0.0, 0.0
+    np.testing.assert_array_equal(got, want)
