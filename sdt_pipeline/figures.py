@@ -30,6 +30,7 @@ __all__ = [
     "add_rpm_axis",
     "default_style",
     "figure_bytes",
+    "figure_formats",
     "figure_png",
     "new_figure",
     "parse_figure_formats",
@@ -90,6 +91,19 @@ def figure_png(fig: Figure) -> bytes:
     return figure_bytes(fig, "png")
 
 
+def figure_formats(fig: Figure, formats: Iterable[str]) -> dict[str, bytes]:
+    """The content of a figure in each of ``formats`` (as :func:`figure_bytes`), PNG first,
+    laid out once: the constrained layout of the first drawing is kept for the others (the
+    same positions, without the layout's passes over every text again; a third of a
+    drawing's cost). The figure is left without its layout engine."""
+    order = sorted(dict.fromkeys(formats), key=lambda fmt: fmt != "png")
+    out = {}
+    for fmt in order:
+        out[fmt] = figure_bytes(fig, fmt)
+        fig.set_layout_engine("none")  # the positions stay where the layout put them
+    return out
+
+
 def parse_figure_formats(value: str | Iterable[str] | None) -> tuple[str, ...]:
     """The figure formats of ``--figures``: ``"png,svg"``, ``["png", "pdf"]``, ``"none"``
     (or an empty list, or None: no files).
@@ -114,9 +128,13 @@ def parse_figure_formats(value: str | Iterable[str] | None) -> tuple[str, ...]:
     return tuple(dict.fromkeys(words))
 
 
-def save_figures(figures: Mapping[str, Figure], folder: Path, formats: Iterable[str]) -> list[Path]:
+def save_figures(
+    figures: Mapping[str, Figure | Mapping[str, bytes]], folder: Path, formats: Iterable[str]
+) -> list[Path]:
     """Write each figure as ``folder/<name>.<format>``; remove the figure files of earlier runs
     that this one did not write (so that the folder matches the report). Written atomically.
+    A figure is a matplotlib figure, or its content already rendered by format (from
+    :func:`figure_formats`).
 
     Returns
     -------
@@ -124,8 +142,12 @@ def save_figures(figures: Mapping[str, Figure], folder: Path, formats: Iterable[
         The files written, in the order of ``figures`` then ``formats``.
     """
     formats = tuple(formats)
+
+    def content(fig, fmt: str) -> bytes:
+        return fig[fmt] if isinstance(fig, Mapping) else figure_bytes(fig, fmt)
+
     written = [
-        atomic_write_bytes(folder / f"{name}.{fmt}", figure_bytes(fig, fmt))
+        atomic_write_bytes(folder / f"{name}.{fmt}", content(fig, fmt))
         for name, fig in figures.items()
         for fmt in formats
     ]

@@ -14,9 +14,10 @@ import numpy as np
 import pandas as pd
 import pytest
 from matplotlib.image import imread
+from matplotlib.layout_engine import ConstrainedLayoutEngine
 
 from sdt_pipeline.config import Experiment, Optics, Sample
-from sdt_pipeline.figures import figure_png
+from sdt_pipeline.figures import default_style, figure_formats, figure_png
 from sdt_pipeline.measure import BeadR0
 from sdt_pipeline.report import BeadReport, bead_figures, fit_details, fit_headline, render_html
 from sdt_pipeline.report_plots import (
@@ -89,6 +90,21 @@ def test_figures_have_labelled_axes_with_units():
     for fig in (d_fig, plot_collapse(m, model), plot_offset_R0(m, None)):
         image = imread(io.BytesIO(figure_png(fig)))
         assert image.shape[0] > 300 and image.shape[1] > 400
+
+
+def test_each_format_drawn_once_with_the_first_drawings_layout():
+    # the PNG is drawn first with the constrained layout (the same bytes as figure_png), the
+    # other formats keep its positions: the labels stay inside every picture
+    m = _measurements()
+    fig = plot_aspect_ratio(m, _model(m))
+    with default_style():
+        got = figure_formats(fig, ("svg", "png", "svg"))
+        boxes = [ax.get_position().bounds for ax in fig.axes]
+        assert got["png"] == figure_png(plot_aspect_ratio(m, _model(m)))
+    assert list(got) == ["png", "svg"] and got["svg"].lstrip().startswith(b"<?xml")
+    assert not isinstance(fig.get_layout_engine(), ConstrainedLayoutEngine)  # laid out once
+    assert boxes[0] != (0.125, 0.11, 0.775, 0.77)  # the layout's, not matplotlib's default
+    assert all(0 < x0 < x0 + w < 1 and 0 < y0 < y0 + h < 1 for x0, y0, w, h in boxes)
 
 
 def test_residuals_are_data_minus_model():

@@ -15,7 +15,7 @@ import pandas as pd
 
 import solver
 from sdt_pipeline import report
-from sdt_pipeline.figures import FIGURES_DIR_NAME, default_style, figure_png, save_figures
+from sdt_pipeline.figures import FIGURES_DIR_NAME, default_style, figure_formats, save_figures
 from sdt_pipeline.fit import FitResult
 from sdt_pipeline.io import atomic_write_text
 from sdt_pipeline.measure import BeadR0
@@ -102,11 +102,12 @@ def write_figures(
 ) -> dict[str, bytes]:
     """Draw a report's figures (in the default style), write them as
     ``figures/<name>.<format>`` for each of ``formats`` (removing those of earlier runs) and
-    return them as PNG by name, for the page."""
+    return them as PNG by name, for the page (each figure drawn once per format, the page's
+    PNG the file's)."""
     with default_style():
-        figures = draw()
-        save_figures(figures, bead_out / FIGURES_DIR_NAME, formats)
-        return {name: figure_png(fig) for name, fig in figures.items()}
+        rendered = {name: figure_formats(fig, ("png", *formats)) for name, fig in draw().items()}
+    save_figures(rendered, bead_out / FIGURES_DIR_NAME, formats)
+    return {name: by_format["png"] for name, by_format in rendered.items()}
 
 
 def write_report(
