@@ -10,7 +10,12 @@ import numpy as np
 import pytest
 from scipy.interpolate import RegularGridInterpolator
 
-from sdt_pipeline.pipeline.preload import FIT_MODULES, PRELOADED_MODULES, REPORT_MODULES
+from sdt_pipeline.pipeline.preload import (
+    FIT_MODULES,
+    PRELOADED_MODULES,
+    REPORT_MODULES,
+    kind_modules,
+)
 from solver import TableRangeError
 from solver.table import TABLE_PATH, ModelTable
 
@@ -32,19 +37,23 @@ def test_the_pipeline_imports_no_scipy_and_no_matplotlib():
     )
 
 
-def test_preload_imports_the_fit_and_report_modules_and_loads_the_table():
+def test_preload_imports_the_fit_and_report_modules_and_loads_the_tables():
     _run(
         "import sys, threading\n"
         "import solver\n"
         "from sdt_pipeline.pipeline.preload import PRELOADED_MODULES, preload_report_modules\n"
         "assert solver.load_table.cache_info().currsize == 0\n"
-        "preload_report_modules()\n"
+        "assert 'sdt_pipeline.pipeline.bead' not in sys.modules\n"
+        "preload_report_modules(['bead'])\n"
         "for t in threading.enumerate():\n"
         "    if t.name == 'sdt-preload':\n"
         "        t.join(timeout=240)\n"
         "missing = [m for m in PRELOADED_MODULES if m not in sys.modules]\n"
         "assert not missing, missing\n"
+        "assert 'sdt_pipeline.pipeline.bead' in sys.modules  # the bead's finish steps\n"
+        "assert 'sdt_pipeline.drop.finish' not in sys.modules  # no drop in this run\n"
         "assert solver.load_table.cache_info().currsize == 1\n"
+        "assert solver.load_law_table.cache_info().currsize == 2  # Gent, Mooney-Rivlin\n"
     )
 
 
@@ -53,6 +62,13 @@ def test_the_fit_is_imported_before_the_report():
     assert PRELOADED_MODULES == FIT_MODULES + REPORT_MODULES
     assert any(m.startswith("scipy") for m in FIT_MODULES)
     assert all(m.startswith("matplotlib") for m in REPORT_MODULES)
+
+
+def test_the_kinds_finish_modules():
+    bead, drop = kind_modules(["bead"]), kind_modules(["drop"])
+    assert "sdt_pipeline.pipeline.bead" in bead and "sdt_pipeline.measure.aggregate" in bead
+    assert "sdt_pipeline.drop.finish" in drop and not set(bead) & set(drop)
+    assert kind_modules(["bead", "drop"]) == bead + drop
 
 
 def test_the_table_contour_interpolant_is_built_on_first_use():

@@ -217,6 +217,7 @@ def _run_tasks(
             progress(f"{tasks[i].sample}/{tasks[i].recording.name}")
 
     if tasks:
-        preload_report_modules()  # the fit's and the report's modules, meanwhile
+        # the fit's and the report's modules, meanwhile
+        preload_report_modules(dict.fromkeys(t.experiment.kind for t in tasks))
         run_frame_tasks(tasks, jobs=jobs, done=done)
     return outcomes

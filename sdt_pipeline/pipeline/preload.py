@@ -13,12 +13,21 @@ from __future__ import annotations
 
 import importlib
 import threading
+from collections.abc import Iterable
 
-__all__ = ["FIT_MODULES", "PRELOADED_MODULES", "REPORT_MODULES", "preload_report_modules"]
+from sdt_pipeline.kinds import kind_of
+
+__all__ = [
+    "FIT_MODULES",
+    "PRELOADED_MODULES",
+    "REPORT_MODULES",
+    "kind_modules",
+    "preload_report_modules",
+]
 
 #: What the bead's fit needs once the frames are measured (scipy: its least squares, splines,
 #: distributions; the paper method's coefficients), in the order it needs them.
-FIT_MODULES = ("scipy.special", "scipy.optimize", "scipy.interpolate", "solver.ab")
+FIT_MODULES = ("scipy.special", "scipy.optimize", "scipy.interpolate", "scipy.stats", "solver.ab")
 #: What this process draws the reports with, after the fit.
 REPORT_MODULES = ("matplotlib.figure", "matplotlib.backends.backend_agg", "matplotlib.style")
 #: Everything :func:`preload_report_modules` imports, in order.
@@ -26,16 +35,28 @@ PRELOADED_MODULES = FIT_MODULES + REPORT_MODULES
 
 
 def _load_tables() -> None:
-    """The shipped model table and its a(beta), b(beta), as the bead's cache key, its fit and
-    its report ask for them (``solver`` keeps them: called alike, they are not read again)."""
+    """The shipped model tables (the neo-Hookean one, and each law's, which the default fit
+    weighs the laws with) and a(beta), b(beta), as the bead's cache key, its fit and its
+    report ask for them (``solver`` keeps them: called alike, they are not read again)."""
     import solver
+    from solver.law_grids import LAW_GRIDS
 
     solver.load_table()
     solver.ab_coefficients("fe")
+    for law in sorted(LAW_GRIDS):
+        solver.load_law_table(law)
 
 
-def preload_report_modules() -> None:
-    """Import the fit's modules, load the model table, import the report's modules (see
+def kind_modules(kinds: Iterable[str]) -> tuple[str, ...]:
+    """The modules of the finish steps of the sample kinds ``kinds`` (their checks, fit,
+    overlays and report: :data:`sdt_pipeline.kinds.KINDS`), each once."""
+    steps = ("aggregate", "checks", "fit", "overlays", "report")
+    return tuple(dict.fromkeys(getattr(kind_of(k), s).module for k in kinds for s in steps))
+
+
+def preload_report_modules(kinds: Iterable[str] = ()) -> None:
+    """Import the fit's modules, the finish steps' of the sample kinds ``kinds``
+    (:func:`kind_modules`), load the model tables, import the report's modules (see
     :data:`PRELOADED_MODULES`), in a background thread (returns at once).
 
     A module the run asks for while the thread is importing it waits for that import (Python's
@@ -45,7 +66,7 @@ def preload_report_modules() -> None:
 
     def load() -> None:
         try:
-            for name in FIT_MODULES:
+            for name in (*FIT_MODULES, *kind_modules(kinds)):
                 importlib.import_module(name)
             _load_tables()
             for name in REPORT_MODULES:
