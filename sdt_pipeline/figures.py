@@ -27,6 +27,7 @@ __all__ = [
     "FIGURES_DIR_NAME",
     "FIGURE_DPI",
     "FIGURE_FORMATS",
+    "PNG_COMPRESS_LEVEL",
     "add_rpm_axis",
     "default_style",
     "figure_bytes",
@@ -38,6 +39,9 @@ __all__ = [
 ]
 
 FIGURE_DPI = 110
+#: zlib level of the PNGs: the fastest (a quarter of a figure's PNG time at the default 6, for
+#: files ~5 % larger; the pixels are the same).
+PNG_COMPRESS_LEVEL = 1
 #: The formats a figure can be written in.
 FIGURE_FORMATS = ("png", "svg", "pdf")
 #: What ``--figures`` writes by default: a picture and a vector drawing.
@@ -81,8 +85,9 @@ def figure_bytes(fig: Figure, fmt: str) -> bytes:
     buffer = io.BytesIO()
     metadata = {"png": {"Software": None}, "svg": {"Date": None}, "pdf": {"CreationDate": None}}
     # the SVG's element ids are salted by a random number unless a salt is given
+    extra = {"pil_kwargs": {"compress_level": PNG_COMPRESS_LEVEL}} if fmt == "png" else {}
     with matplotlib.rc_context({"svg.hashsalt": "sdt-pipeline"}):
-        fig.savefig(buffer, format=fmt, metadata=metadata[fmt])
+        fig.savefig(buffer, format=fmt, metadata=metadata[fmt], **extra)
     return buffer.getvalue()
 
 
