@@ -30,6 +30,7 @@ is then imported in the background (:mod:`sdt_pipeline.pipeline.preload`).
 
 from __future__ import annotations
 
+import functools
 import json
 import math
 import os
@@ -234,15 +235,17 @@ class LawTable:
         groups = np.split(order, np.cumsum(np.bincount(inverse))[:-1])
         tf = t.ravel()
         flat = [o.ravel() for o in out]
+        # the lines built without BSpline's checks (our knots and coefficients; a fifth of a fit)
+        line_of = functools.partial(BSpline.construct_fast, self._kt, k=3)
         for xv, idx in zip(ux, groups, strict=True):
             bx = self._bx(xv)
-            line = BSpline(self._kt, at.h @ bx, 3)
+            line = line_of(at.h @ bx)
             ti = tf[idx]
             flat[0][idx] = line(ti)
             if derivatives:
                 flat[1][idx] = line(ti, nu=1)
-                flat[2][idx] = BSpline(self._kt, at.h @ self._bx1(xv), 3)(ti)
-                flat[3][idx] = BSpline(self._kt, at.h_q @ bx, 3)(ti)
+                flat[2][idx] = line_of(at.h @ self._bx1(xv))(ti)
+                flat[3][idx] = line_of(at.h_q @ bx)(ti)
         return [f.reshape(t.shape) for f in flat]
 
     def aspect_ratio(self, alpha, beta, q: float, *, out_of_range: str = "raise") -> np.ndarray:
