@@ -45,16 +45,47 @@ def _wrap(module, name: str, label: str, acc: dict) -> None:
     setattr(module, name, timed)
 
 
+# The kinds' steps timed as phases (kinds.Step names): imported where the run first calls them,
+# as sdt-analyze does (the finish modules in the background while the frames are measured).
+_STEP_PHASES = {
+    "aggregate_recordings": "per-rpm table",
+    "check_bead": "checks",
+    "fit_bead": "fit (model table)",
+    "report_bead": "report (figures and their files, HTML)",
+}
+
+
+def _wrap_steps(acc: dict) -> None:
+    """Accumulate the time of the kinds' steps named in :data:`_STEP_PHASES`."""
+    from sdt_pipeline import kinds
+
+    call = kinds.Step.__call__
+
+    def timed(step, *args, **kwargs):
+        label = _STEP_PHASES.get(step.name)
+        if label is None:
+            return call(step, *args, **kwargs)
+        w0, c0 = _clock()
+        try:
+            return call(step, *args, **kwargs)
+        finally:
+            w1, c1 = _clock()
+            acc[label][0] += w1 - w0
+            acc[label][1] += c1 - c0
+
+    kinds.Step.__call__ = timed
+
+
 def phases(bead: Path) -> dict:
     """A default ``sdt-analyze bead --no-fem --overlays none`` in this process, by phase."""
     start = _clock()
     from sdt_pipeline.cli import analyze  # the command's own import cost
 
     imported = _clock()
-    # what the command imports when it builds its parser (the pipeline, the fit), here first
-    from sdt_pipeline.measure import aggregate
-    from sdt_pipeline.pipeline import bead as bead_mod
-    from sdt_pipeline.pipeline import bead_report, execute, session
+    # what the command imports when it builds its parser (the pipeline, the fit), here first;
+    # the finish steps' modules are imported where the run imports them (see _STEP_PHASES)
+    analyze.build_parser()
+    from sdt_pipeline.pipeline import execute, session
 
     pipeline_imported = _clock()
 
@@ -71,10 +102,7 @@ def phases(bead: Path) -> dict:
     session.run_plan = run_noting_jobs
     _wrap(execute, "_cached_analyses", "cache keys (hashing the files)", acc)
     _wrap(execute, "_run_tasks", "frame stage (all processes' CPU)", acc)
-    _wrap(aggregate, "aggregate_recordings", "per-rpm table", acc)  # the bead kind's step
-    _wrap(bead_mod, "_check_settings", "checks", acc)
-    _wrap(bead_mod, "_fit", "fit (model table)", acc)
-    _wrap(bead_report, "write_report", "report (figures and their files, HTML)", acc)
+    _wrap_steps(acc)
     with tempfile.TemporaryDirectory() as out:
         code = analyze.main([str(bead), "--out", out, "--no-fem", "--overlays", "none", "--quiet"])
     end = _clock()
