@@ -15,13 +15,15 @@ import pandas as pd
 
 import solver
 from sdt_pipeline import report
-from sdt_pipeline.figures import FIGURES_DIR_NAME, default_style, figure_formats, save_figures
+from sdt_pipeline.figures import FIGURES_DIR_NAME, default_style, save_figures
+from sdt_pipeline.figures_parallel import render_figures
 from sdt_pipeline.fit import FitResult
 from sdt_pipeline.io import atomic_write_text
 from sdt_pipeline.measure import BeadR0
 from sdt_pipeline.pipeline.contour import read_windows
 from sdt_pipeline.pipeline.outputs import solver_label
 from sdt_pipeline.pipeline.plan import AnalyzeOptions, SamplePlan
+from sdt_pipeline.pipeline.preload import preloading
 from sdt_pipeline.pipeline.status import Issue, worth_changing
 from sdt_pipeline.report_contour import contour_text
 from sdt_pipeline.report_plots import LawCurve, ModelCurves
@@ -103,9 +105,11 @@ def write_figures(
     """Draw a report's figures (in the default style), write them as
     ``figures/<name>.<format>`` for each of ``formats`` (removing those of earlier runs) and
     return them as PNG by name, for the page (each figure drawn once per format, the page's
-    PNG the file's)."""
+    PNG the file's; on two cores half of them in a forked child: :mod:`sdt_pipeline.
+    figures_parallel`)."""
     with default_style():
-        rendered = {name: figure_formats(fig, ("png", *formats)) for name, fig in draw().items()}
+        # no fork while the preload thread imports (the child would find its locks taken)
+        rendered = render_figures(draw(), ("png", *formats), fork=not preloading())
     save_figures(rendered, bead_out / FIGURES_DIR_NAME, formats)
     return {name: by_format["png"] for name, by_format in rendered.items()}
 

@@ -23,6 +23,7 @@ __all__ = [
     "REPORT_MODULES",
     "kind_modules",
     "preload_report_modules",
+    "preloading",
 ]
 
 #: What the bead's fit needs once the frames are measured (scipy: its least squares, splines,
@@ -32,6 +33,8 @@ FIT_MODULES = ("scipy.special", "scipy.optimize", "scipy.interpolate", "scipy.st
 REPORT_MODULES = ("matplotlib.figure", "matplotlib.backends.backend_agg", "matplotlib.style")
 #: Everything :func:`preload_report_modules` imports, in order.
 PRELOADED_MODULES = FIT_MODULES + REPORT_MODULES
+# The preload threads started (those still alive: preloading()).
+_threads: list[threading.Thread] = []
 
 
 def _load_tables() -> None:
@@ -74,4 +77,12 @@ def preload_report_modules(kinds: Iterable[str] = ()) -> None:
         except Exception:  # only a head start: the run itself meets it again
             return
 
-    threading.Thread(target=load, name="sdt-preload", daemon=True).start()
+    thread = threading.Thread(target=load, name="sdt-preload", daemon=True)
+    _threads.append(thread)
+    thread.start()
+
+
+def preloading() -> bool:
+    """Whether a :func:`preload_report_modules` thread is still importing."""
+    _threads[:] = [t for t in _threads if t.is_alive()]
+    return bool(_threads)
