@@ -99,7 +99,7 @@ def figure_png(fig: Figure) -> bytes:
 def figure_formats(fig: Figure, formats: Iterable[str]) -> dict[str, bytes]:
     """The content of a figure in each of ``formats`` (as :func:`figure_bytes`), PNG first,
     laid out once: the constrained layout of the first drawing is kept for the others (the
-    same positions, without the layout's passes over every text again; a third of a
+    same positions, without the layout's passes over every text again: a fifth of a
     drawing's cost). The figure is left without its layout engine."""
     order = sorted(dict.fromkeys(formats), key=lambda fmt: fmt != "png")
     out = {}

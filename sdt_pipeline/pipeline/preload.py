@@ -37,16 +37,16 @@ PRELOADED_MODULES = FIT_MODULES + REPORT_MODULES
 _threads: list[threading.Thread] = []
 
 
-def _load_tables() -> None:
-    """The shipped model tables (the neo-Hookean one, and each law's, which the default fit
-    weighs the laws with) and a(beta), b(beta), as the bead's cache key, its fit and its
-    report ask for them (``solver`` keeps them: called alike, they are not read again)."""
+def _load_tables(kinds: Iterable[str]) -> None:
+    """The shipped model table and a(beta), b(beta), as the bead's cache key, its fit and its
+    report ask for them, and with beads each law's table (the default fit weighs the laws with
+    them); ``solver`` keeps them: called alike, they are not read again."""
     import solver
     from solver.law_grids import LAW_GRIDS
 
     solver.load_table()
     solver.ab_coefficients("fe")
-    for law in sorted(LAW_GRIDS):
+    for law in sorted(LAW_GRIDS) if "bead" in kinds else ():
         solver.load_law_table(law)
 
 
@@ -67,11 +67,13 @@ def preload_report_modules(kinds: Iterable[str] = ()) -> None:
     (alike). What fails here is left for the run to meet, and to report, where it needs it.
     """
 
+    kinds = tuple(kinds)
+
     def load() -> None:
         try:
             for name in (*FIT_MODULES, *kind_modules(kinds)):
                 importlib.import_module(name)
-            _load_tables()
+            _load_tables(kinds)
             for name in REPORT_MODULES:
                 importlib.import_module(name)
         except Exception:  # only a head start: the run itself meets it again
