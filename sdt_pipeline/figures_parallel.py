@@ -2,15 +2,15 @@
 
 After its fit a sample's report is this process's only work, and a report's figures (each in
 PNG and the ``--figures`` formats) are most of it: on a machine with a second core free, a
-child forked once the figures are drawn renders every other figure, exactly as this process
-would (the same code on the same memory: the same bytes), and hands the files' contents back
-through a pipe while this process renders the rest. The fork is taken only where it is safe
-(:func:`can_fork`): Linux, no MPI (DOLFINx) loaded, two cores this process may use, and no
-other thread alive but daemons that the caller vouches for (a progress bar's monitor, asleep:
-the child takes no lock of theirs; it imports nothing, logs nothing and warns nothing; the
-caller says whether one of its threads may be importing). Whatever goes wrong in the child
-(it fails, dies or hangs past :data:`CHILD_TIMEOUT_S`), this process renders its figures
-itself: the result never depends on the fork.
+child forked once the figures are drawn renders about half the work (the figures by their
+axes), exactly as this process would (the same code on the same memory: the same bytes), and
+hands the files' contents back through a pipe while this process renders the rest. The fork
+is taken only where it is safe (:func:`can_fork`): Linux, no MPI (DOLFINx) loaded, two cores
+this process may use, and no other thread alive but daemons that the caller vouches for (a
+progress bar's monitor, asleep: the child takes no lock of theirs; it imports nothing, logs
+nothing and warns nothing; the caller says whether one of its threads may be importing).
+Whatever goes wrong in the child (it fails, dies or hangs past :data:`CHILD_TIMEOUT_S`), this
+process renders its figures itself: the result never depends on the fork.
 """
 
 from __future__ import annotations
@@ -54,12 +54,12 @@ def render_figures(
     figures: Mapping[str, Figure], formats: Iterable[str], *, fork: bool = True
 ) -> dict[str, dict[str, bytes]]:
     """Each figure's content in each of ``formats`` (:func:`~sdt_pipeline.figures.
-    figure_formats`), by name in the order of ``figures``: every other figure rendered in a
+    figure_formats`), by name in the order of ``figures``: about half of them rendered in a
     forked child when ``fork`` (the caller's threads allow it) and :func:`can_fork` (render
     inside :func:`~sdt_pipeline.figures.default_style`, as the figures were drawn)."""
     formats = tuple(formats)
     names = list(figures)
-    theirs = names[1::2] if fork and len(names) > 1 and can_fork() else []
+    theirs = _halves(figures)[1] if fork and len(names) > 1 and can_fork() else []
     for fmt in formats if theirs else ():  # the child imports nothing: the backends first
         importlib.import_module(f"matplotlib.backends.backend_{'agg' if fmt == 'png' else fmt}")
     child = _fork(figures, theirs, formats) if theirs else None
@@ -75,6 +75,18 @@ def render_figures(
     for name in theirs:
         out[name] = got[name] if got is not None else figure_formats(figures[name], formats)
     return {name: out[name] for name in names}
+
+
+def _halves(figures: Mapping[str, Figure]) -> tuple[list[str], list[str]]:
+    """The figures' names in two groups of about the same cost (a figure's axes, its panels
+    and secondary axes, measure it): the heaviest first, each to the lighter group."""
+    groups: tuple[list[str], list[str]] = ([], [])
+    loads = [0, 0]
+    for name in sorted(figures, key=lambda n: -len(figures[n].axes)):
+        k = int(loads[1] < loads[0])
+        groups[k].append(name)
+        loads[k] += len(figures[name].axes)
+    return groups
 
 
 def _fork(

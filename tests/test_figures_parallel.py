@@ -29,13 +29,13 @@ FORMATS = ("png", "svg")
 
 def figures():
     out = {}
-    for k in range(3):
+    for k in range(3):  # fig0 of one axes, fig1 and fig2 of two each
         fig = new_figure(4.0, 3.0)
-        ax = fig.add_subplot()
-        x = np.linspace(0.0, 1.0, 20)
-        ax.plot(x, x ** (k + 1), "o-", label=f"$x^{k + 1}$")
-        ax.set_xlabel(r"angular velocity $\\omega$ (rad/s)")
-        ax.legend()
+        for ax in fig.subplots(min(k + 1, 2), 1, squeeze=False)[:, 0]:
+            x = np.linspace(0.0, 1.0, 20)
+            ax.plot(x, x ** (k + 1), "o-", label=f"$x^{k + 1}$")
+            ax.set_xlabel(r"angular velocity $\\omega$ (rad/s)")
+            ax.legend()
         out[f"fig{k}"] = fig
     return out
 
@@ -61,7 +61,7 @@ def test_the_forked_child_renders_the_same_bytes():
     _run(
         "with default_style():\n"
         "    got = render_figures(figures(), FORMATS)\n"
-        "assert forked == [['fig1']], forked\n"
+        "assert forked == [['fig2']], forked  # fig1 + fig0 here, fig2 there\n"
         "assert list(got) == ['fig0', 'fig1', 'fig2'] and got == serial\n"
     )
 
@@ -77,8 +77,8 @@ def test_a_failing_child_leaves_its_figures_to_this_process():
         "figures_parallel.figure_formats = fails_in_the_child\n"
         "with default_style():\n"
         "    got = render_figures(figures(), FORMATS)\n"
-        "assert forked == [['fig1']], forked\n"
-        "assert got == serial and len(here) == 3  # fig1 too, after the child failed\n"
+        "assert forked == [['fig2']], forked  # fig1 + fig0 here, fig2 there\n"
+        "assert got == serial and len(here) == 3  # fig2 too, after the child failed\n"
     )
 
 
