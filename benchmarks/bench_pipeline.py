@@ -47,9 +47,11 @@ sys.path.insert(0, str(HERE))
 from pipeline_input import DROP_FRAMES, DROP_RPM, mjpg_bead  # noqa: E402  (the benchmark's helper)
 
 # ``sdt-analyze`` as its console script runs it, from whichever source tree PYTHONPATH names
-# (an earlier commit's, for ``--other``, may have no ``console()`` yet: its ``main()`` then)
+# (an earlier commit's, for ``--other``, may have no ``console()`` yet: its ``main()`` then;
+# ``-P``: not the current folder first, which would shadow PYTHONPATH from a source tree)
 ANALYZE = [
     sys.executable,
+    "-P",
     "-c",
     "import sys, sdt_pipeline.cli.analyze as m; "
     "sys.exit(m.console() if hasattr(m, 'console') else m.main())",
