@@ -27,9 +27,11 @@ __all__ = [
     "FIGURES_DIR_NAME",
     "FIGURE_DPI",
     "FIGURE_FORMATS",
+    "PNG_COMPRESS_LEVEL",
     "add_rpm_axis",
     "default_style",
     "figure_bytes",
+    "figure_formats",
     "figure_png",
     "new_figure",
     "parse_figure_formats",
@@ -37,6 +39,9 @@ __all__ = [
 ]
 
 FIGURE_DPI = 110
+#: zlib level of the PNGs: the fastest (a quarter of a figure's PNG time at the default 6, for
+#: files ~5 % larger; the pixels are the same).
+PNG_COMPRESS_LEVEL = 1
 #: The formats a figure can be written in.
 FIGURE_FORMATS = ("png", "svg", "pdf")
 #: What ``--figures`` writes by default: a picture and a vector drawing.
@@ -80,14 +85,28 @@ def figure_bytes(fig: Figure, fmt: str) -> bytes:
     buffer = io.BytesIO()
     metadata = {"png": {"Software": None}, "svg": {"Date": None}, "pdf": {"CreationDate": None}}
     # the SVG's element ids are salted by a random number unless a salt is given
+    extra = {"pil_kwargs": {"compress_level": PNG_COMPRESS_LEVEL}} if fmt == "png" else {}
     with matplotlib.rc_context({"svg.hashsalt": "sdt-pipeline"}):
-        fig.savefig(buffer, format=fmt, metadata=metadata[fmt])
+        fig.savefig(buffer, format=fmt, metadata=metadata[fmt], **extra)
     return buffer.getvalue()
 
 
 def figure_png(fig: Figure) -> bytes:
     """PNG content of a matplotlib figure (no timestamp metadata, so reruns are identical)."""
     return figure_bytes(fig, "png")
+
+
+def figure_formats(fig: Figure, formats: Iterable[str]) -> dict[str, bytes]:
+    """The content of a figure in each of ``formats`` (as :func:`figure_bytes`), PNG first,
+    laid out once: the constrained layout of the first drawing is kept for the others (the
+    same positions, without the layout's passes over every text again: a fifth of a
+    drawing's cost). The figure is left without its layout engine."""
+    order = sorted(dict.fromkeys(formats), key=lambda fmt: fmt != "png")
+    out = {}
+    for fmt in order:
+        out[fmt] = figure_bytes(fig, fmt)
+        fig.set_layout_engine("none")  # the positions stay where the layout put them
+    return out
 
 
 def parse_figure_formats(value: str | Iterable[str] | None) -> tuple[str, ...]:
@@ -114,9 +133,13 @@ def parse_figure_formats(value: str | Iterable[str] | None) -> tuple[str, ...]:
     return tuple(dict.fromkeys(words))
 
 
-def save_figures(figures: Mapping[str, Figure], folder: Path, formats: Iterable[str]) -> list[Path]:
+def save_figures(
+    figures: Mapping[str, Figure | Mapping[str, bytes]], folder: Path, formats: Iterable[str]
+) -> list[Path]:
     """Write each figure as ``folder/<name>.<format>``; remove the figure files of earlier runs
     that this one did not write (so that the folder matches the report). Written atomically.
+    A figure is a matplotlib figure, or its content already rendered by format (from
+    :func:`figure_formats`).
 
     Returns
     -------
@@ -124,8 +147,12 @@ def save_figures(figures: Mapping[str, Figure], folder: Path, formats: Iterable[
         The files written, in the order of ``figures`` then ``formats``.
     """
     formats = tuple(formats)
+
+    def content(fig, fmt: str) -> bytes:
+        return fig[fmt] if isinstance(fig, Mapping) else figure_bytes(fig, fmt)
+
     written = [
-        atomic_write_bytes(folder / f"{name}.{fmt}", figure_bytes(fig, fmt))
+        atomic_write_bytes(folder / f"{name}.{fmt}", content(fig, fmt))
         for name, fig in figures.items()
         for fmt in formats
     ]

@@ -30,12 +30,13 @@ is then imported in the background (:mod:`sdt_pipeline.pipeline.preload`).
 
 from __future__ import annotations
 
+import functools
 import json
 import math
 import os
 from collections.abc import Mapping
 from dataclasses import dataclass, replace
-from functools import lru_cache
+from functools import cached_property, lru_cache
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -108,9 +109,15 @@ class LawTable:
         self._bq = BSpline(kq, np.eye(len(kq) - 4), 3)
         self._bx1, self._bq1 = self._bx.derivative(), self._bq.derivative()
         self._at_q: dict[float, _AtQ] = {}
-        contours = np.asarray(arrays["contours"], dtype=float)
-        nt, nb, nq, nc, _ = contours.shape
-        self._contours = _tensor_spline((self._t, x, self._q), contours.reshape(nt, nb, nq, nc * 2))
+        self._contour_values = np.asarray(arrays["contours"], dtype=float)
+
+    @cached_property
+    def _contours(self) -> NdBSpline:
+        """The contours' tensor spline, built when a contour is first asked for (it takes most
+        of a table's load, and a fit without overlays or outlines never asks)."""
+        nt, nb, nq, nc, _ = self._contour_values.shape
+        values = self._contour_values.reshape(nt, nb, nq, nc * 2)
+        return _tensor_spline((self._t, np.log1p(self._beta), self._q), values)
 
     # ------------------------------------------------------------------ the grid
 
@@ -228,15 +235,17 @@ class LawTable:
         groups = np.split(order, np.cumsum(np.bincount(inverse))[:-1])
         tf = t.ravel()
         flat = [o.ravel() for o in out]
+        # the lines built without BSpline's checks (our knots and coefficients; a fifth of a fit)
+        line_of = functools.partial(BSpline.construct_fast, self._kt, k=3)
         for xv, idx in zip(ux, groups, strict=True):
             bx = self._bx(xv)
-            line = BSpline(self._kt, at.h @ bx, 3)
+            line = line_of(at.h @ bx)
             ti = tf[idx]
             flat[0][idx] = line(ti)
             if derivatives:
                 flat[1][idx] = line(ti, nu=1)
-                flat[2][idx] = BSpline(self._kt, at.h @ self._bx1(xv), 3)(ti)
-                flat[3][idx] = BSpline(self._kt, at.h_q @ bx, 3)(ti)
+                flat[2][idx] = line_of(at.h @ self._bx1(xv))(ti)
+                flat[3][idx] = line_of(at.h_q @ bx)(ti)
         return [f.reshape(t.shape) for f in flat]
 
     def aspect_ratio(self, alpha, beta, q: float, *, out_of_range: str = "raise") -> np.ndarray:
