@@ -168,12 +168,27 @@ def rim_model(params: np.ndarray, t: np.ndarray) -> np.ndarray:
     return np.matmul(cols, params[:, _LEVELS][..., None])[..., 0]
 
 
+def _jacobian(nl, ks, t, vals, wts, r, ramp):
+    """The projected residuals' forward-difference Jacobian ``(m, n_t, len(ks))`` over the
+    parameters ``ks`` of ``nl``: every step of every profile in one :func:`_project` call (the
+    same numbers as one call per parameter, at a fraction of the calls on small profiles)."""
+    steps = np.repeat(nl[None], ks.size, axis=0)  # (k, m, 4)
+    h = _STEP * np.maximum(1.0, np.abs(nl[:, ks].T))  # (k, m)
+    steps[np.arange(ks.size), :, ks] += h
+    n = ks.size
+    moved = _project(steps.reshape(-1, 4), t, np.tile(vals, (n, 1)), np.tile(wts, (n, 1)),
+                     ramp=ramp)[1].reshape(n, *r.shape)  # fmt: skip
+    return np.moveaxis((moved - r[None]) / h[..., None], 0, -1)
+
+
 def _lm(t, vals, wts, nl, free, ramp=True):
     """Batched Levenberg–Marquardt of the projected residuals over the ``free`` ones of
     ``nl = (e, w, λ, σ)`` (forward differences; ``ramp``: the slope ``s`` free too); the
-    parameters and the weighted sum of squares per profile."""
+    parameters and the weighted sum of squares per profile; ``free`` ``(4,)``, or ``(m, 4)``
+    per profile (several fits in one batch: a held parameter's Jacobian column is 0)."""
     m = nl.shape[0]
-    ks = np.nonzero(free)[0]
+    free = np.broadcast_to(free, (m, 4))
+    ks = np.nonzero(free.any(axis=0))[0]
     lo, hi = _LO.copy(), _HI.copy()
     lo[0], hi[0] = t[0], t[-1]
     levels, r = _project(nl, t, vals, wts, ramp=ramp)
@@ -184,12 +199,8 @@ def _lm(t, vals, wts, nl, free, ramp=True):
         idx = np.nonzero(active)[0]
         if idx.size == 0:
             break
-        jac = np.empty((idx.size, t.size, ks.size))
-        for j, k in enumerate(ks):
-            p = nl[idx].copy()
-            h = _STEP * np.maximum(1.0, np.abs(p[:, k]))
-            p[:, k] += h
-            jac[..., j] = (_project(p, t, vals[idx], wts[idx], ramp=ramp)[1] - r[idx]) / h[:, None]
+        jac = _jacobian(nl[idx], ks, t, vals[idx], wts[idx], r[idx], ramp)
+        jac *= free[idx][:, None, ks]
         jtj = np.matmul(jac.transpose(0, 2, 1), jac)
         g = -np.matmul(jac.transpose(0, 2, 1), r[idx, :, None])[..., 0]
         diag = np.einsum("mjj->mj", jtj)
@@ -290,10 +301,15 @@ def _shape_fits(t, vals, wts, start):
     exponential rims; a 4 px sloped part, 0.2 px). Returns the ``(m, 8)`` parameters and
     whether the slope is free."""
     e0, w0, s0 = start[:, 3], np.clip(start[:, 4], 0.0, None), start[:, 5]
+    m = e0.size
+    # the flat band's start and the recovery from the edge (w held at 0), in one batch
+    starts = np.vstack([np.column_stack([e0, w0, 0.3 + 0 * e0, s0]),
+                        np.column_stack([e0, 0 * e0, 2 + 0 * e0, s0])])  # fmt: skip
+    free = np.ones((2 * m, 4), bool)
+    free[m:, 1] = False
+    both, costs = _lm(t, np.vstack([vals, vals]), np.vstack([wts, wts]), starts, free, False)
+    flat, cost, no_flat, cost_0 = both[:m], costs[:m], both[m:], costs[m:]
     free = np.ones(4, bool)
-    flat, cost = _lm(t, vals, wts, np.column_stack([e0, w0, 0.3 + 0 * e0, s0]), free, False)
-    start0 = np.column_stack([e0, 0 * e0, 2 + 0 * e0, s0])
-    no_flat, cost_0 = _lm(t, vals, wts, start0, np.array([True, False, True, True]), False)
     better = cost_0 < cost  # the richer model stuck where the simpler one fits better
     flat[better], cost[better] = no_flat[better], cost_0[better]
     sloped, cost_s = _lm(t, vals, wts, flat[:, 3:7].copy(), free, True)
