@@ -101,11 +101,12 @@ def linearised(image: np.ndarray, camera_gamma: float) -> np.ndarray:
     return top * (np.maximum(img, 0.0) / top) ** (1.0 / camera_gamma)
 
 
-def _basis(nl: np.ndarray, t: np.ndarray, *, slope: bool = False):
+def _basis(nl: np.ndarray, t: np.ndarray, *, slope: bool = False, params: bool = False):
     """The model's columns ``(m, n_t, 4)`` for the levels ``B, D, C, s`` (module docstring) at
     nonlinear parameters ``nl = (e, w, λ, σ)`` ``(m, 4)``; with ``slope``, also their
     derivatives along ``x = e − t`` (exact: ``∂Q/∂x = S``, ``∂R/∂x = F′(x + ½) − F′(x − ½)``,
-    ``F′(u) = exp(σ²/2λ² − u/λ) Φ(u/σ − σ/λ)``)."""
+    ``F′(u) = exp(σ²/2λ² − u/λ) Φ(u/σ − σ/λ)``); with ``params`` instead, their derivatives
+    ``(m, n_t, 4, 4)`` over ``e, w, λ, σ`` (:func:`_param_derivatives`)."""
     from scipy.special import log_ndtr, ndtr  # lazy: scipy is slow to import
 
     e, w, lam, sig = (nl[:, k : k + 1] for k in range(4))
@@ -118,19 +119,54 @@ def _basis(nl: np.ndarray, t: np.ndarray, *, slope: bool = False):
         ramp = (
             0.5 * sig * sig * ((hi * hi + 1) * c_hi + hi * p_hi - (lo * lo + 1) * c_lo - lo * p_lo)
         )
-        return step, ramp, hi, lo, c_hi - c_lo
+        return step, ramp, hi, lo, c_hi - c_lo, (p_hi, p_lo, c_hi, c_lo)
 
-    s0, q0, _, _, ds0 = step_ramp(x)
-    sw, qw, hi, lo, dsw = step_ramp(x - w)
+    s0, q0, hi0, lo0, ds0, at0 = step_ramp(x)
+    sw, qw, hi, lo, dsw, atw = step_ramp(x - w)
     a, r = 0.5 * (sig / lam) ** 2, sig / lam
-    ex = np.exp(a - (x - w + 0.5) / lam + log_ndtr(hi - r))
-    ex -= np.exp(a - (x - w - 0.5) / lam + log_ndtr(lo - r))
+    e_hi = np.exp(a - (x - w + 0.5) / lam + log_ndtr(hi - r))
+    e_lo = np.exp(a - (x - w - 0.5) / lam + log_ndtr(lo - r))
+    ex = e_hi - e_lo
     inner = sw - lam * dsw + lam * ex  # S(x − w) − R(x − w)
     cols = np.stack([1.0 - s0, s0 - inner, inner, q0 - qw - w * inner], axis=-1)
+    d_inner = dsw - ex  # ∂S/∂x − ∂R/∂x
+    if params:
+        parts = (s0, q0, hi0, lo0, ds0, at0, sw, qw, hi, lo, dsw, atw, e_hi, e_lo, inner, d_inner)
+        return cols, _param_derivatives(w, lam, sig, *parts)
     if not slope:
         return cols
-    d_inner = dsw - ex  # ∂S/∂x − ∂R/∂x
     return cols, np.stack([-ds0, ds0 - d_inner, d_inner, s0 - sw - w * d_inner], axis=-1)
+
+
+def _param_derivatives(w, lam, sig, s0, q0, hi0, lo0, ds0, at0, sw, qw, hi, lo, dsw, atw,
+                       e_hi, e_lo, inner, d_inner):  # fmt: skip
+    """``∂cols/∂(e, w, λ, σ)`` ``(m, n_t, 4, 4)`` from :func:`_basis`' pieces, in closed form:
+    ``∂S/∂σ = φ(h₊) − φ(h₋)``, ``∂Q/∂σ = 2Q/σ − σ [h₊Ψ(h₊) − h₋Ψ(h₋)]`` (``h± = (u ± ½)/σ``,
+    ``Ψ(h) = hΦ(h) + φ(h)``), ``∂S′/∂σ = −[h₊φ(h₊) − h₋φ(h₋)]/σ`` and, for ``E± = exp(σ²/2λ²
+    − (u ± ½)/λ) Φ(h± − σ/λ)``, ``∂E/∂σ = E σ/λ² − φ(h)(h/σ + 1/λ)``, ``∂E/∂λ = E (h σ/λ² −
+    σ²/λ³) + φ(h) σ/λ²`` (``exp(σ²/2λ² − (u ± ½)/λ) φ(h± − σ/λ) = φ(h±)``)."""
+
+    def d_sigma(step, ramp, h_p, h_m, at):
+        p_p, p_m, c_p, c_m = at
+        d_step = p_p - p_m
+        d_ramp = 2 * ramp / sig - sig * (h_p * (h_p * c_p + p_p) - h_m * (h_m * c_m + p_m))
+        return d_step, d_ramp, -(h_p * p_p - h_m * p_m) / sig
+
+    ds0_s, dq0_s, _ = d_sigma(s0, q0, hi0, lo0, at0)
+    dsw_s, dqw_s, ddsw_s = d_sigma(sw, qw, hi, lo, atw)
+    p_hi, p_lo = atw[0], atw[1]
+    lam2 = lam * lam
+    de_s = (e_hi - e_lo) * sig / lam2 - p_hi * (hi / sig + 1 / lam) + p_lo * (lo / sig + 1 / lam)
+    de_l = e_hi * (hi * sig / lam2 - sig * sig / (lam2 * lam)) + p_hi * sig / lam2
+    de_l -= e_lo * (lo * sig / lam2 - sig * sig / (lam2 * lam)) + p_lo * sig / lam2
+    di_s = dsw_s - lam * ddsw_s + lam * de_s
+    di_l = -dsw + (e_hi - e_lo) + lam * de_l
+    zero = np.zeros_like(s0)
+    d_e = [-ds0, ds0 - d_inner, d_inner, s0 - sw - w * d_inner]
+    d_w = [zero, d_inner, -d_inner, sw - inner + w * d_inner]
+    d_l = [zero, -di_l, di_l, -w * di_l]
+    d_s = [-ds0_s, ds0_s - di_s, di_s, dq0_s - dqw_s - w * di_s]
+    return np.stack([np.stack(d, axis=-1) for d in (d_e, d_w, d_l, d_s)], axis=-1)
 
 
 def _project(nl, t, vals, wts, *, slope: bool = False, ramp: bool = True):
@@ -168,17 +204,20 @@ def rim_model(params: np.ndarray, t: np.ndarray) -> np.ndarray:
     return np.matmul(cols, params[:, _LEVELS][..., None])[..., 0]
 
 
-def _jacobian(nl, ks, t, vals, wts, r, ramp):
-    """The projected residuals' forward-difference Jacobian ``(m, n_t, len(ks))`` over the
-    parameters ``ks`` of ``nl``: every step of every profile in one :func:`_project` call (the
-    same numbers as one call per parameter, at a fraction of the calls on small profiles)."""
-    steps = np.repeat(nl[None], ks.size, axis=0)  # (k, m, 4)
-    h = _STEP * np.maximum(1.0, np.abs(nl[:, ks].T))  # (k, m)
-    steps[np.arange(ks.size), :, ks] += h
-    n = ks.size
-    moved = _project(steps.reshape(-1, 4), t, np.tile(vals, (n, 1)), np.tile(wts, (n, 1)),
-                     ramp=ramp)[1].reshape(n, *r.shape)  # fmt: skip
-    return np.moveaxis((moved - r[None]) / h[..., None], 0, -1)
+def _jacobian(nl, ks, t, wts, levels, r, ramp):
+    """The projected residuals' Jacobian ``(m, n_t, len(ks))`` over the parameters ``ks`` of
+    ``nl`` (``levels`` and ``r`` there), in closed form (Golub–Pereyra: with ``B`` the weighted
+    columns, ``c`` the levels, ``N = BᵀB`` plus the ridge and ``dB`` a parameter's derivative,
+    ``∂r = −(1 − B N⁻¹Bᵀ) dB c − B N⁻¹ dBᵀ r``)."""
+    cols, d = _basis(nl, t, params=True)
+    keep = np.ones(4) if ramp else _NO_RAMP
+    basis = cols * (keep * wts[..., None])
+    d_b = d[..., ks] * (keep[:, None] * wts[..., None, None])  # (m, n_t, 4, k)
+    ata = np.matmul(basis.transpose(0, 2, 1), basis)
+    ata += (_RIDGE * np.einsum("mjj->m", ata) + 1e-300)[:, None, None] * np.eye(4)
+    v = np.einsum("mnlk,ml->mnk", d_b, levels)
+    rhs = np.matmul(basis.transpose(0, 2, 1), v) - np.einsum("mnlk,mn->mlk", d_b, r)
+    return np.matmul(basis, np.linalg.solve(ata, rhs)) - v
 
 
 def _lm(t, vals, wts, nl, free, ramp=True):
@@ -199,7 +238,7 @@ def _lm(t, vals, wts, nl, free, ramp=True):
         idx = np.nonzero(active)[0]
         if idx.size == 0:
             break
-        jac = _jacobian(nl[idx], ks, t, vals[idx], wts[idx], r[idx], ramp)
+        jac = _jacobian(nl[idx], ks, t, wts[idx], levels[idx], r[idx], ramp)
         jac *= free[idx][:, None, ks]
         jtj = np.matmul(jac.transpose(0, 2, 1), jac)
         g = -np.matmul(jac.transpose(0, 2, 1), r[idx, :, None])[..., 0]
