@@ -204,25 +204,28 @@ def rim_model(params: np.ndarray, t: np.ndarray) -> np.ndarray:
     return np.matmul(cols, params[:, _LEVELS][..., None])[..., 0]
 
 
-def _jacobian(nl, ks, t, wts, levels, r, ramp):
-    """The projected residuals' Jacobian ``(m, n_t, len(ks))`` over the parameters ``ks`` of
-    ``nl`` (``levels`` and ``r`` there), in closed form (Golub–Pereyra: with ``B`` the weighted
-    columns, ``c`` the levels, ``N = BᵀB`` plus the ridge and ``dB`` a parameter's derivative,
-    ``∂r = −(1 − B N⁻¹Bᵀ) dB c − B N⁻¹ dBᵀ r``)."""
+def _project_jac(nl, ks, t, vals, wts, ramp):
+    """:func:`_project`'s levels and residuals at ``nl``, and the projected residuals' Jacobian
+    ``(m, n_t, len(ks))`` over the parameters ``ks``, in closed form (Golub–Pereyra: with ``B``
+    the weighted columns, ``c`` the levels, ``N = BᵀB`` plus the ridge and ``dB`` a parameter's
+    derivative, ``∂r = −(1 − B N⁻¹Bᵀ) dB c − B N⁻¹ dBᵀ r``)."""
     cols, d = _basis(nl, t, params=True)
     keep = np.ones(4) if ramp else _NO_RAMP
     basis = cols * (keep * wts[..., None])
     d_b = d[..., ks] * (keep[:, None] * wts[..., None, None])  # (m, n_t, 4, k)
+    target = vals * wts
     ata = np.matmul(basis.transpose(0, 2, 1), basis)
     ata += (_RIDGE * np.einsum("mjj->m", ata) + 1e-300)[:, None, None] * np.eye(4)
+    levels = np.linalg.solve(ata, np.matmul(basis.transpose(0, 2, 1), target[..., None]))[..., 0]
+    r = target - np.matmul(basis, levels[..., None])[..., 0]
     v = np.einsum("mnlk,ml->mnk", d_b, levels)
     rhs = np.matmul(basis.transpose(0, 2, 1), v) - np.einsum("mnlk,mn->mlk", d_b, r)
-    return np.matmul(basis, np.linalg.solve(ata, rhs)) - v
+    return levels, r, np.matmul(basis, np.linalg.solve(ata, rhs)) - v
 
 
 def _lm(t, vals, wts, nl, free, ramp=True):
     """Batched Levenberg–Marquardt of the projected residuals over the ``free`` ones of
-    ``nl = (e, w, λ, σ)`` (forward differences; ``ramp``: the slope ``s`` free too); the
+    ``nl = (e, w, λ, σ)`` (:func:`_project_jac`; ``ramp``: the slope ``s`` free too); the
     parameters and the weighted sum of squares per profile; ``free`` ``(4,)``, or ``(m, 4)``
     per profile (several fits in one batch: a held parameter's Jacobian column is 0)."""
     m = nl.shape[0]
@@ -230,7 +233,8 @@ def _lm(t, vals, wts, nl, free, ramp=True):
     ks = np.nonzero(free.any(axis=0))[0]
     lo, hi = _LO.copy(), _HI.copy()
     lo[0], hi[0] = t[0], t[-1]
-    levels, r = _project(nl, t, vals, wts, ramp=ramp)
+    levels, r, jac = _project_jac(nl, ks, t, vals, wts, ramp)
+    jac *= free[:, None, ks]
     cost = (r**2).sum(axis=1)
     damping = np.full(m, 1e-3)
     active = np.ones(m, bool)
@@ -238,10 +242,8 @@ def _lm(t, vals, wts, nl, free, ramp=True):
         idx = np.nonzero(active)[0]
         if idx.size == 0:
             break
-        jac = _jacobian(nl[idx], ks, t, wts[idx], levels[idx], r[idx], ramp)
-        jac *= free[idx][:, None, ks]
-        jtj = np.matmul(jac.transpose(0, 2, 1), jac)
-        g = -np.matmul(jac.transpose(0, 2, 1), r[idx, :, None])[..., 0]
+        jtj = np.matmul(jac[idx].transpose(0, 2, 1), jac[idx])
+        g = -np.matmul(jac[idx].transpose(0, 2, 1), r[idx, :, None])[..., 0]
         diag = np.einsum("mjj->mj", jtj)
         a = jtj + (damping[idx, None] * (diag + 1e-12))[:, :, None] * np.eye(ks.size)
         try:
@@ -250,17 +252,15 @@ def _lm(t, vals, wts, nl, free, ramp=True):
             break
         trial = nl[idx].copy()
         trial[:, ks] = np.clip(trial[:, ks] + delta, lo[ks], hi[ks])
-        lev_t, r_t = _project(trial, t, vals[idx], wts[idx], ramp=ramp)
+        # the Jacobian at the trial too: a step taken is where the next one starts from
+        lev_t, r_t, jac_t = _project_jac(trial, ks, t, vals[idx], wts[idx], ramp)
+        jac_t *= free[idx][:, None, ks]
         cost_t = (r_t**2).sum(axis=1)
         better = cost_t < cost[idx]
         settled = better & (cost[idx] - cost_t < _SETTLED * cost_t)
         bi = idx[better]
-        nl[bi], levels[bi], r[bi], cost[bi] = (
-            trial[better],
-            lev_t[better],
-            r_t[better],
-            cost_t[better],
-        )
+        nl[bi], levels[bi], r[bi], jac[bi], cost[bi] = (
+            trial[better], lev_t[better], r_t[better], jac_t[better], cost_t[better])  # fmt: skip
         damping[idx] = np.where(better, damping[idx] * 0.3, damping[idx] * 10.0)
         de = np.abs(delta[:, 0]) if ks[0] == 0 else np.zeros(idx.size)
         done = (better & (de < _TOLERANCE_PX)) | settled | (damping[idx] > _GIVE_UP)
