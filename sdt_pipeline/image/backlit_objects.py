@@ -67,15 +67,33 @@ def cut_necks(mask: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         The drop's mask and the cut-off objects' (both bool, ``mask``'s shape; the second all
         false when nothing touches the drop).
     """
-    inscribed = float(cv2.distanceTransform(mask.astype(np.uint8), cv2.DIST_L2, 5).max())
+    none = np.zeros_like(mask)
+    box = _box(mask)
+    if box is None:
+        return mask, none
+    part = mask[box]  # the same openings, on the mask's box (zeros all round it) only
+    inscribed = float(cv2.distanceTransform(part.astype(np.uint8), cv2.DIST_L2, 5).max())
     for fraction in NECK_FRACTIONS:
         radius = int(fraction * inscribed)
         if radius < 1:
             continue
-        others = _cut(mask, radius)
-        if others.sum() >= MIN_OTHER_FRACTION * mask.sum():
+        cut = _cut(part, radius)
+        if cut.sum() >= MIN_OTHER_FRACTION * part.sum():
+            others = none.copy()
+            others[box] = cut
             return mask & ~others, others
-    return mask, np.zeros_like(mask)
+    return mask, none
+
+
+def _box(mask: np.ndarray) -> tuple[slice, slice] | None:
+    """The mask's bounding box with a margin of zeros (none where it is empty): an opening,
+    the border given back and the distances are the whole mask's there."""
+    rows, cols = np.nonzero(mask.any(axis=1))[0], np.nonzero(mask.any(axis=0))[0]
+    if rows.size == 0:
+        return None
+    pad = 2 + KEEP_BORDER
+    return (slice(max(rows[0] - pad, 0), rows[-1] + pad + 1),
+            slice(max(cols[0] - pad, 0), cols[-1] + pad + 1))  # fmt: skip
 
 
 def near_others(points_rc: np.ndarray, others: np.ndarray, factor: int) -> np.ndarray:
