@@ -371,24 +371,24 @@ def _shape_fits(t, vals, wts, start):
 def _fit_held(t, vals, wts, nl, ramp):
     """The edges with the shape held: the levels by linear least squares at each ``e``, ``e``
     by damped Gauss–Newton steps on the projected residuals, the model's exact derivative along
-    ``x`` with the levels held (Kaufman's variable projection)."""
+    ``x`` with the levels held (Kaufman's variable projection). A profile is done when a step
+    fails (the next would be the same) or moves its edge by less than :data:`_TOLERANCE_PX`."""
     levels, r, dr = _project(nl, t, vals, wts, slope=True, ramp=ramp)
     cost = (r**2).sum(axis=1)
+    active = np.arange(nl.shape[0])
     for _ in range(_HELD_ITERATIONS):
-        # r = target − model, ∂r/∂e = −∂model/∂x
-        step = (dr * r).sum(axis=1) / np.maximum((dr * dr).sum(axis=1), 1e-30)
-        trial = nl.copy()
-        trial[:, 0] += np.clip(step, -MAX_EDGE_STEP_PX, MAX_EDGE_STEP_PX)
-        lev_t, r_t, dr_t = _project(trial, t, vals, wts, slope=True, ramp=ramp)
-        cost_t = (r_t**2).sum(axis=1)
-        better = cost_t < cost
-        nl[better], levels[better], r[better], dr[better], cost[better] = (
-            trial[better],
-            lev_t[better],
-            r_t[better],
-            dr_t[better],
-            cost_t[better],
-        )
-        if not better.any() or np.all(np.abs(step[better]) < _TOLERANCE_PX):
+        if active.size == 0:
             break
+        # r = target − model, ∂r/∂e = −∂model/∂x
+        step = (dr[active] * r[active]).sum(axis=1)
+        step /= np.maximum((dr[active] ** 2).sum(axis=1), 1e-30)
+        trial = nl[active].copy()
+        trial[:, 0] += np.clip(step, -MAX_EDGE_STEP_PX, MAX_EDGE_STEP_PX)
+        lev_t, r_t, dr_t = _project(trial, t, vals[active], wts[active], slope=True, ramp=ramp)
+        cost_t = (r_t**2).sum(axis=1)
+        better = cost_t < cost[active]
+        bi = active[better]
+        nl[bi], levels[bi], r[bi], dr[bi], cost[bi] = (
+            trial[better], lev_t[better], r_t[better], dr_t[better], cost_t[better])  # fmt: skip
+        active = active[better & (np.abs(step) >= _TOLERANCE_PX)]
     return _full(levels, nl), np.sqrt(cost / np.maximum(wts.sum(axis=1) - 4 - ramp, 1))
