@@ -45,10 +45,10 @@ RIM_PARAMS = ("B", "D", "C", "e", "w", "lam", "sigma", "s")
 _LEVELS = [0, 1, 2, 7]  # the parameters the model is linear in
 _NO_RAMP = np.array([1.0, 1.0, 1.0, 0.0])  # the levels' columns without the slope
 # Bounds (px) of e (relative to the window), w, λ and σ; LM iterations, tolerance, give-up
-# damping; numerical step; the levels' ridge (relative to their normal matrix' trace).
+# damping; the levels' ridge (relative to their normal matrix' trace).
 _LO = np.array([-np.inf, -3.0, 0.15, 0.3])
 _HI = np.array([np.inf, 30.0, 30.0, 8.0])
-_ITERATIONS, _TOLERANCE_PX, _GIVE_UP, _STEP, _RIDGE = 15, 1e-3, 1e4, 1e-5, 1e-9
+_ITERATIONS, _TOLERANCE_PX, _GIVE_UP, _RIDGE = 15, 1e-3, 1e4, 1e-9
 # An LM step that lowers the sum of squares by less than this fraction of it ends the fit.
 _SETTLED = 1e-4
 # Gauss–Newton steps of the edges with the shape held, and their largest step (px).
