@@ -45,10 +45,10 @@ RIM_PARAMS = ("B", "D", "C", "e", "w", "lam", "sigma", "s")
 _LEVELS = [0, 1, 2, 7]  # the parameters the model is linear in
 _NO_RAMP = np.array([1.0, 1.0, 1.0, 0.0])  # the levels' columns without the slope
 # Bounds (px) of e (relative to the window), w, λ and σ; LM iterations, tolerance, give-up
-# damping; numerical step; the levels' ridge (relative to their normal matrix' trace).
+# damping; the levels' ridge (relative to their normal matrix' trace).
 _LO = np.array([-np.inf, -3.0, 0.15, 0.3])
 _HI = np.array([np.inf, 30.0, 30.0, 8.0])
-_ITERATIONS, _TOLERANCE_PX, _GIVE_UP, _STEP, _RIDGE = 15, 1e-3, 1e4, 1e-5, 1e-9
+_ITERATIONS, _TOLERANCE_PX, _GIVE_UP, _RIDGE = 15, 1e-3, 1e4, 1e-9
 # An LM step that lowers the sum of squares by less than this fraction of it ends the fit.
 _SETTLED = 1e-4
 # Gauss–Newton steps of the edges with the shape held, and their largest step (px).
@@ -101,11 +101,12 @@ def linearised(image: np.ndarray, camera_gamma: float) -> np.ndarray:
     return top * (np.maximum(img, 0.0) / top) ** (1.0 / camera_gamma)
 
 
-def _basis(nl: np.ndarray, t: np.ndarray, *, slope: bool = False):
+def _basis(nl: np.ndarray, t: np.ndarray, *, slope: bool = False, params: bool = False):
     """The model's columns ``(m, n_t, 4)`` for the levels ``B, D, C, s`` (module docstring) at
     nonlinear parameters ``nl = (e, w, λ, σ)`` ``(m, 4)``; with ``slope``, also their
     derivatives along ``x = e − t`` (exact: ``∂Q/∂x = S``, ``∂R/∂x = F′(x + ½) − F′(x − ½)``,
-    ``F′(u) = exp(σ²/2λ² − u/λ) Φ(u/σ − σ/λ)``)."""
+    ``F′(u) = exp(σ²/2λ² − u/λ) Φ(u/σ − σ/λ)``); with ``params`` instead, their derivatives
+    ``(m, n_t, 4, 4)`` over ``e, w, λ, σ`` (:func:`_param_derivatives`)."""
     from scipy.special import log_ndtr, ndtr  # lazy: scipy is slow to import
 
     e, w, lam, sig = (nl[:, k : k + 1] for k in range(4))
@@ -118,19 +119,54 @@ def _basis(nl: np.ndarray, t: np.ndarray, *, slope: bool = False):
         ramp = (
             0.5 * sig * sig * ((hi * hi + 1) * c_hi + hi * p_hi - (lo * lo + 1) * c_lo - lo * p_lo)
         )
-        return step, ramp, hi, lo, c_hi - c_lo
+        return step, ramp, hi, lo, c_hi - c_lo, (p_hi, p_lo, c_hi, c_lo)
 
-    s0, q0, _, _, ds0 = step_ramp(x)
-    sw, qw, hi, lo, dsw = step_ramp(x - w)
+    s0, q0, hi0, lo0, ds0, at0 = step_ramp(x)
+    sw, qw, hi, lo, dsw, atw = step_ramp(x - w)
     a, r = 0.5 * (sig / lam) ** 2, sig / lam
-    ex = np.exp(a - (x - w + 0.5) / lam + log_ndtr(hi - r))
-    ex -= np.exp(a - (x - w - 0.5) / lam + log_ndtr(lo - r))
+    e_hi = np.exp(a - (x - w + 0.5) / lam + log_ndtr(hi - r))
+    e_lo = np.exp(a - (x - w - 0.5) / lam + log_ndtr(lo - r))
+    ex = e_hi - e_lo
     inner = sw - lam * dsw + lam * ex  # S(x − w) − R(x − w)
     cols = np.stack([1.0 - s0, s0 - inner, inner, q0 - qw - w * inner], axis=-1)
+    d_inner = dsw - ex  # ∂S/∂x − ∂R/∂x
+    if params:
+        parts = (s0, q0, hi0, lo0, ds0, at0, sw, qw, hi, lo, dsw, atw, e_hi, e_lo, inner, d_inner)
+        return cols, _param_derivatives(w, lam, sig, *parts)
     if not slope:
         return cols
-    d_inner = dsw - ex  # ∂S/∂x − ∂R/∂x
     return cols, np.stack([-ds0, ds0 - d_inner, d_inner, s0 - sw - w * d_inner], axis=-1)
+
+
+def _param_derivatives(w, lam, sig, s0, q0, hi0, lo0, ds0, at0, sw, qw, hi, lo, dsw, atw,
+                       e_hi, e_lo, inner, d_inner):  # fmt: skip
+    """``∂cols/∂(e, w, λ, σ)`` ``(m, n_t, 4, 4)`` from :func:`_basis`' pieces, in closed form:
+    ``∂S/∂σ = φ(h₊) − φ(h₋)``, ``∂Q/∂σ = 2Q/σ − σ [h₊Ψ(h₊) − h₋Ψ(h₋)]`` (``h± = (u ± ½)/σ``,
+    ``Ψ(h) = hΦ(h) + φ(h)``), ``∂S′/∂σ = −[h₊φ(h₊) − h₋φ(h₋)]/σ`` and, for ``E± = exp(σ²/2λ²
+    − (u ± ½)/λ) Φ(h± − σ/λ)``, ``∂E/∂σ = E σ/λ² − φ(h)(h/σ + 1/λ)``, ``∂E/∂λ = E (h σ/λ² −
+    σ²/λ³) + φ(h) σ/λ²`` (``exp(σ²/2λ² − (u ± ½)/λ) φ(h± − σ/λ) = φ(h±)``)."""
+
+    def d_sigma(step, ramp, h_p, h_m, at):
+        p_p, p_m, c_p, c_m = at
+        d_step = p_p - p_m
+        d_ramp = 2 * ramp / sig - sig * (h_p * (h_p * c_p + p_p) - h_m * (h_m * c_m + p_m))
+        return d_step, d_ramp, -(h_p * p_p - h_m * p_m) / sig
+
+    ds0_s, dq0_s, _ = d_sigma(s0, q0, hi0, lo0, at0)
+    dsw_s, dqw_s, ddsw_s = d_sigma(sw, qw, hi, lo, atw)
+    p_hi, p_lo = atw[0], atw[1]
+    lam2 = lam * lam
+    de_s = (e_hi - e_lo) * sig / lam2 - p_hi * (hi / sig + 1 / lam) + p_lo * (lo / sig + 1 / lam)
+    de_l = e_hi * (hi * sig / lam2 - sig * sig / (lam2 * lam)) + p_hi * sig / lam2
+    de_l -= e_lo * (lo * sig / lam2 - sig * sig / (lam2 * lam)) + p_lo * sig / lam2
+    di_s = dsw_s - lam * ddsw_s + lam * de_s
+    di_l = -dsw + (e_hi - e_lo) + lam * de_l
+    zero = np.zeros_like(s0)
+    d_e = [-ds0, ds0 - d_inner, d_inner, s0 - sw - w * d_inner]
+    d_w = [zero, d_inner, -d_inner, sw - inner + w * d_inner]
+    d_l = [zero, -di_l, di_l, -w * di_l]
+    d_s = [-ds0_s, ds0_s - di_s, di_s, dq0_s - dqw_s - w * di_s]
+    return np.stack([np.stack(d, axis=-1) for d in (d_e, d_w, d_l, d_s)], axis=-1)
 
 
 def _project(nl, t, vals, wts, *, slope: bool = False, ramp: bool = True):
@@ -168,15 +204,37 @@ def rim_model(params: np.ndarray, t: np.ndarray) -> np.ndarray:
     return np.matmul(cols, params[:, _LEVELS][..., None])[..., 0]
 
 
+def _project_jac(nl, ks, t, vals, wts, ramp):
+    """:func:`_project`'s levels and residuals at ``nl``, and the projected residuals' Jacobian
+    ``(m, n_t, len(ks))`` over the parameters ``ks``, in closed form (Golub–Pereyra: with ``B``
+    the weighted columns, ``c`` the levels, ``N = BᵀB`` plus the ridge and ``dB`` a parameter's
+    derivative, ``∂r = −(1 − B N⁻¹Bᵀ) dB c − B N⁻¹ dBᵀ r``)."""
+    cols, d = _basis(nl, t, params=True)
+    keep = np.ones(4) if ramp else _NO_RAMP
+    basis = cols * (keep * wts[..., None])
+    d_b = d[..., ks] * (keep[:, None] * wts[..., None, None])  # (m, n_t, 4, k)
+    target = vals * wts
+    ata = np.matmul(basis.transpose(0, 2, 1), basis)
+    ata += (_RIDGE * np.einsum("mjj->m", ata) + 1e-300)[:, None, None] * np.eye(4)
+    levels = np.linalg.solve(ata, np.matmul(basis.transpose(0, 2, 1), target[..., None]))[..., 0]
+    r = target - np.matmul(basis, levels[..., None])[..., 0]
+    v = np.einsum("mnlk,ml->mnk", d_b, levels)
+    rhs = np.matmul(basis.transpose(0, 2, 1), v) - np.einsum("mnlk,mn->mlk", d_b, r)
+    return levels, r, np.matmul(basis, np.linalg.solve(ata, rhs)) - v
+
+
 def _lm(t, vals, wts, nl, free, ramp=True):
     """Batched Levenberg–Marquardt of the projected residuals over the ``free`` ones of
-    ``nl = (e, w, λ, σ)`` (forward differences; ``ramp``: the slope ``s`` free too); the
-    parameters and the weighted sum of squares per profile."""
+    ``nl = (e, w, λ, σ)`` (:func:`_project_jac`; ``ramp``: the slope ``s`` free too); the
+    parameters and the weighted sum of squares per profile; ``free`` ``(4,)``, or ``(m, 4)``
+    per profile (several fits in one batch: a held parameter's Jacobian column is 0)."""
     m = nl.shape[0]
-    ks = np.nonzero(free)[0]
+    free = np.broadcast_to(free, (m, 4))
+    ks = np.nonzero(free.any(axis=0))[0]
     lo, hi = _LO.copy(), _HI.copy()
     lo[0], hi[0] = t[0], t[-1]
-    levels, r = _project(nl, t, vals, wts, ramp=ramp)
+    levels, r, jac = _project_jac(nl, ks, t, vals, wts, ramp)
+    jac *= free[:, None, ks]
     cost = (r**2).sum(axis=1)
     damping = np.full(m, 1e-3)
     active = np.ones(m, bool)
@@ -184,14 +242,8 @@ def _lm(t, vals, wts, nl, free, ramp=True):
         idx = np.nonzero(active)[0]
         if idx.size == 0:
             break
-        jac = np.empty((idx.size, t.size, ks.size))
-        for j, k in enumerate(ks):
-            p = nl[idx].copy()
-            h = _STEP * np.maximum(1.0, np.abs(p[:, k]))
-            p[:, k] += h
-            jac[..., j] = (_project(p, t, vals[idx], wts[idx], ramp=ramp)[1] - r[idx]) / h[:, None]
-        jtj = np.matmul(jac.transpose(0, 2, 1), jac)
-        g = -np.matmul(jac.transpose(0, 2, 1), r[idx, :, None])[..., 0]
+        jtj = np.matmul(jac[idx].transpose(0, 2, 1), jac[idx])
+        g = -np.matmul(jac[idx].transpose(0, 2, 1), r[idx, :, None])[..., 0]
         diag = np.einsum("mjj->mj", jtj)
         a = jtj + (damping[idx, None] * (diag + 1e-12))[:, :, None] * np.eye(ks.size)
         try:
@@ -200,17 +252,15 @@ def _lm(t, vals, wts, nl, free, ramp=True):
             break
         trial = nl[idx].copy()
         trial[:, ks] = np.clip(trial[:, ks] + delta, lo[ks], hi[ks])
-        lev_t, r_t = _project(trial, t, vals[idx], wts[idx], ramp=ramp)
+        # the Jacobian at the trial too: a step taken is where the next one starts from
+        lev_t, r_t, jac_t = _project_jac(trial, ks, t, vals[idx], wts[idx], ramp)
+        jac_t *= free[idx][:, None, ks]
         cost_t = (r_t**2).sum(axis=1)
         better = cost_t < cost[idx]
         settled = better & (cost[idx] - cost_t < _SETTLED * cost_t)
         bi = idx[better]
-        nl[bi], levels[bi], r[bi], cost[bi] = (
-            trial[better],
-            lev_t[better],
-            r_t[better],
-            cost_t[better],
-        )
+        nl[bi], levels[bi], r[bi], jac[bi], cost[bi] = (
+            trial[better], lev_t[better], r_t[better], jac_t[better], cost_t[better])  # fmt: skip
         damping[idx] = np.where(better, damping[idx] * 0.3, damping[idx] * 10.0)
         de = np.abs(delta[:, 0]) if ks[0] == 0 else np.zeros(idx.size)
         done = (better & (de < _TOLERANCE_PX)) | settled | (damping[idx] > _GIVE_UP)
@@ -290,10 +340,15 @@ def _shape_fits(t, vals, wts, start):
     exponential rims; a 4 px sloped part, 0.2 px). Returns the ``(m, 8)`` parameters and
     whether the slope is free."""
     e0, w0, s0 = start[:, 3], np.clip(start[:, 4], 0.0, None), start[:, 5]
+    m = e0.size
+    # the flat band's start and the recovery from the edge (w held at 0), in one batch
+    starts = np.vstack([np.column_stack([e0, w0, 0.3 + 0 * e0, s0]),
+                        np.column_stack([e0, 0 * e0, 2 + 0 * e0, s0])])  # fmt: skip
+    free = np.ones((2 * m, 4), bool)
+    free[m:, 1] = False
+    both, costs = _lm(t, np.vstack([vals, vals]), np.vstack([wts, wts]), starts, free, False)
+    flat, cost, no_flat, cost_0 = both[:m], costs[:m], both[m:], costs[m:]
     free = np.ones(4, bool)
-    flat, cost = _lm(t, vals, wts, np.column_stack([e0, w0, 0.3 + 0 * e0, s0]), free, False)
-    start0 = np.column_stack([e0, 0 * e0, 2 + 0 * e0, s0])
-    no_flat, cost_0 = _lm(t, vals, wts, start0, np.array([True, False, True, True]), False)
     better = cost_0 < cost  # the richer model stuck where the simpler one fits better
     flat[better], cost[better] = no_flat[better], cost_0[better]
     sloped, cost_s = _lm(t, vals, wts, flat[:, 3:7].copy(), free, True)
@@ -316,24 +371,24 @@ def _shape_fits(t, vals, wts, start):
 def _fit_held(t, vals, wts, nl, ramp):
     """The edges with the shape held: the levels by linear least squares at each ``e``, ``e``
     by damped Gauss–Newton steps on the projected residuals, the model's exact derivative along
-    ``x`` with the levels held (Kaufman's variable projection)."""
+    ``x`` with the levels held (Kaufman's variable projection). A profile is done when a step
+    fails (the next would be the same) or moves its edge by less than :data:`_TOLERANCE_PX`."""
     levels, r, dr = _project(nl, t, vals, wts, slope=True, ramp=ramp)
     cost = (r**2).sum(axis=1)
+    active = np.arange(nl.shape[0])
     for _ in range(_HELD_ITERATIONS):
-        # r = target − model, ∂r/∂e = −∂model/∂x
-        step = (dr * r).sum(axis=1) / np.maximum((dr * dr).sum(axis=1), 1e-30)
-        trial = nl.copy()
-        trial[:, 0] += np.clip(step, -MAX_EDGE_STEP_PX, MAX_EDGE_STEP_PX)
-        lev_t, r_t, dr_t = _project(trial, t, vals, wts, slope=True, ramp=ramp)
-        cost_t = (r_t**2).sum(axis=1)
-        better = cost_t < cost
-        nl[better], levels[better], r[better], dr[better], cost[better] = (
-            trial[better],
-            lev_t[better],
-            r_t[better],
-            dr_t[better],
-            cost_t[better],
-        )
-        if not better.any() or np.all(np.abs(step[better]) < _TOLERANCE_PX):
+        if active.size == 0:
             break
+        # r = target − model, ∂r/∂e = −∂model/∂x
+        step = (dr[active] * r[active]).sum(axis=1)
+        step /= np.maximum((dr[active] ** 2).sum(axis=1), 1e-30)
+        trial = nl[active].copy()
+        trial[:, 0] += np.clip(step, -MAX_EDGE_STEP_PX, MAX_EDGE_STEP_PX)
+        lev_t, r_t, dr_t = _project(trial, t, vals[active], wts[active], slope=True, ramp=ramp)
+        cost_t = (r_t**2).sum(axis=1)
+        better = cost_t < cost[active]
+        bi = active[better]
+        nl[bi], levels[bi], r[bi], dr[bi], cost[bi] = (
+            trial[better], lev_t[better], r_t[better], dr_t[better], cost_t[better])  # fmt: skip
+        active = active[better & (np.abs(step) >= _TOLERANCE_PX)]
     return _full(levels, nl), np.sqrt(cost / np.maximum(wts.sum(axis=1) - 4 - ramp, 1))
