@@ -173,8 +173,15 @@ FLAGS: tuple[Flag, ...] = (
         severity="info",
         excludes_r0=True,
     ),
-    _speed("offset_large", "offset from the axis large against the width"),
-    _speed("offset_inconsistent", "offset beyond the buoyancy bound"),
+    _speed(
+        "offset_large",
+        "offset from the axis that the buoyancy does not explain (beyond the buoyancy bound "
+        "δ0 and the measurement's tolerance), large against the width",
+    ),
+    _speed(
+        "offset_inconsistent",
+        "offset beyond the buoyancy bound δ0 by more than the measurement's tolerance",
+    ),
     _speed(
         "buoyancy",
         "speed below that at which the buoyancy offset is negligible",

@@ -22,7 +22,7 @@ from sdt_pipeline.drop.fit import fit_drop, weighted_mean
 from sdt_pipeline.drop.index_error import index_sensitivity
 from sdt_pipeline.drop.recording import find_plateau
 from sdt_pipeline.errors import ConfigError, FitError
-from sdt_pipeline.measure.aggregate import RPM_COLUMNS
+from sdt_pipeline.measure.aggregate import RPM_COLUMNS, delta0_um
 from solver.drop_model import DropModel
 
 GAMMA = 30.0  # mN/m
@@ -250,6 +250,37 @@ def test_per_rpm_rows_keep_the_bead_columns_and_add_gamma():
     assert out["Gamma_err_mN_m"].iloc[0] >= 0.02 * math.sqrt(math.pi / 2 / 7) - 1e-12
     assert "not_equilibrated" in out.loc[1, "flags"] and "transient" in out.loc[0, "flags"]
     assert out["time_s"].isna().all()  # no start time: no common clock
+
+
+def test_a_drop_at_its_buoyancy_offset_is_not_flagged_but_one_off_the_axis_is():
+    experiment = _drop_experiment()
+    omega = 2 * np.pi * 3000 / 60
+    delta0 = float(delta0_um(experiment.sample, omega))
+    d_min = 20 * delta0  # the sag is 5 % of the width
+    rows = [
+        {
+            "recording": name,
+            "rpm": 3000.0,
+            "omega_rad_s": omega,
+            "frame": i,
+            "d_max_um": 1.2 * d_min,
+            "d_min_um": d_min,
+            "aspect_ratio": 1.2,
+            "offset_um": offset,
+            "Gamma_mN_m": 30.0 + 0.01 * (i % 3 - 1),
+            "Gamma_err_mN_m": 0.02,
+            "usable": True,
+            "flags": "",
+            "steady": True,
+            "equilibrated": True,
+        }
+        for name, offset in (("at", delta0), ("off", delta0 + 0.1 * d_min))
+        for i in range(6)
+    ]
+    out = aggregate_drop_recordings(pd.DataFrame(rows), experiment=experiment)
+    words = dict(zip(out["recording"], out["flags"], strict=True))
+    assert "offset" not in words["at"]
+    assert "offset_large" in words["off"] and "offset_inconsistent" in words["off"]
 
 
 # --- the settings -----------------------------------------------------------------------------

@@ -197,6 +197,24 @@ def test_three_or_four_frames_that_agree_are_steady(d, steady):
     assert list(frame_rows(9000, d)["steady"]) == steady
 
 
+def test_offset_flags_mean_an_offset_the_buoyancy_does_not_explain():
+    # 3000 rpm: the buoyancy sets the bead delta0 ≈ 45 µm off the axis, > 2 % of d_min
+    delta0 = float(delta0_um(SAMPLE, 2 * np.pi * 3000 / 60))
+    assert delta0 > 0.02 * 1000.0
+    frames = pd.concat(
+        [
+            frame_rows(3000, [1.1] * 6, offset=delta0 + 1.0, name="at"),  # where it sits
+            frame_rows(3000, [1.1] * 6, offset=-delta0, name="below"),
+            frame_rows(3000, [1.1] * 6, offset=delta0 + 60.0, name="off"),  # the axis is off
+        ],
+        ignore_index=True,
+    )
+    out = aggregate_recordings(frames, experiment=Experiment(optics=OPTICS, sample=SAMPLE))
+    flags = dict(zip(out["recording"], out["flags"], strict=True))
+    assert flags["at"] == flags["below"] == "buoyancy"
+    assert "offset_large" in flags["off"] and "offset_inconsistent" in flags["off"]
+
+
 def test_aggregate_flags_and_bead_R0():
     frames = pd.concat(
         [

@@ -32,12 +32,11 @@ from sdt_pipeline import flags
 from sdt_pipeline.config import Experiment
 from sdt_pipeline.drop.recording import frame_usable
 from sdt_pipeline.measure.aggregate import (
-    OFFSET_LARGE_FRACTION,
-    OFFSET_TOLERANCE_PX,
     RPM_COLUMNS,
     add_speed_flags,
     buoyancy_omega_rad_s,
     delta0_um,
+    offset_words,
     per_recording_table,
 )
 from sdt_pipeline.measure.shared import MIN_FRAMES
@@ -148,21 +147,6 @@ def _lost(grp: pd.DataFrame) -> dict[str, int]:
     return {f: int(grp[f].astype(bool).sum()) if f in grp else 0 for f in flags.LOST_FRAME_FLAGS}
 
 
-def _offset_words(row: dict, experiment: Experiment) -> list[str]:
-    optics = experiment.optics
-    if not math.isfinite(row["offset_um"]):
-        return []
-    off, words = abs(row["offset_um"]), []
-    if off > OFFSET_LARGE_FRACTION * row["d_min_um"]:
-        words.append("offset_large")
-    if (
-        off
-        > row["delta0_um"] + OFFSET_TOLERANCE_PX * optics.pixel_size_um / optics.refractive_index
-    ):
-        words.append("offset_inconsistent")
-    return words
-
-
 def _rpm_row(name: str, rpm: float, grp: pd.DataFrame, experiment: Experiment) -> dict:
     """The per-rpm row of one recording's frames."""
     usable = frame_usable(grp)
@@ -206,7 +190,7 @@ def _rpm_row(name: str, rpm: float, grp: pd.DataFrame, experiment: Experiment) -
         "plateau_start_s": _column(used, "time_s")[0] if len(used) else math.nan,
     }
     row["flags"] = flags.join(
-        [*_flag_words(grp, used, n_transient), *_offset_words(row, experiment)]
+        [*_flag_words(grp, used, n_transient), *offset_words(row, experiment.optics)]
     )
     return row
 

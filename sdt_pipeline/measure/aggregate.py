@@ -25,6 +25,7 @@ not of the equilibrium, and it is left out of the fit.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
@@ -33,7 +34,7 @@ import pandas as pd
 from numpy.typing import ArrayLike
 
 from sdt_pipeline import flags
-from sdt_pipeline.config import Experiment, Sample
+from sdt_pipeline.config import Experiment, Optics, Sample
 from sdt_pipeline.measure.recording import MIN_FRAMES, STEADY_REL_TOL
 from sdt_pipeline.physics import G_M_S2, buoyancy_bound_m, omega_from_rpm, robust_sigma
 
@@ -45,12 +46,14 @@ __all__ = [
     "bead_R0",
     "buoyancy_omega_rad_s",
     "delta0_um",
+    "offset_words",
     "per_recording_table",
     "pooled_scatter",
 ]
 
-# Offset flags: above this fraction of d_min the offset is large; beyond the buoyancy bound by
-# more than this many apparent pixels it is inconsistent.
+# Offset flags (:func:`offset_words`): the buoyancy explains an offset up to its bound delta0
+# give or take this many apparent pixels (the offset's measurement allowance); an offset beyond
+# that is inconsistent, and large when the part left unexplained exceeds this fraction of d_min.
 OFFSET_LARGE_FRACTION = 0.02
 OFFSET_TOLERANCE_PX = 3.0
 # Buoyancy is negligible when its offset bound delta0 is below this fraction of R0 (for the
@@ -220,6 +223,42 @@ def bead_R0(rpm_df: pd.DataFrame, *, experiment: Experiment) -> BeadR0:
     )
 
 
+def offset_words(row: dict, optics: Optics) -> list[str]:
+    """The offset flags of one speed's row: what the buoyancy does not explain.
+
+    The buoyancy sets an object at most ``delta0_um`` off the axis (the inviscid bound: drag
+    only reduces it); the measured ``offset_um`` matches it within :data:`OFFSET_TOLERANCE_PX`
+    apparent pixels. The excess ``|offset| - delta0 - tolerance`` is the offset the buoyancy
+    does not explain: ``offset_inconsistent`` when positive, ``offset_large`` too when above
+    :data:`OFFSET_LARGE_FRACTION` of ``d_min_um`` (an object sitting at its buoyancy offset is
+    neither, however large that offset is against its width).
+
+    Parameters
+    ----------
+    row : dict
+        ``offset_um``, ``delta0_um`` (NaN when unknown: taken as 0 for ``offset_large``, and
+        no ``offset_inconsistent``) and ``d_min_um`` of one speed.
+    optics : Optics
+        Pixel size and refractive index (the tolerance's pixels in µm).
+
+    Returns
+    -------
+    list of str
+        The flag words, in :data:`sdt_pipeline.flags.FLAGS` order.
+    """
+    if not math.isfinite(row["offset_um"]):
+        return []
+    slack = OFFSET_TOLERANCE_PX * optics.pixel_size_um / optics.refractive_index
+    delta0 = row["delta0_um"]
+    excess = abs(row["offset_um"]) - (delta0 if math.isfinite(delta0) else 0.0) - slack
+    words = []
+    if excess > OFFSET_LARGE_FRACTION * row["d_min_um"]:
+        words.append("offset_large")
+    if math.isfinite(delta0) and excess > 0:
+        words.append("offset_inconsistent")
+    return words
+
+
 def _rpm_row(name: str, rpm: float, grp: pd.DataFrame, experiment: Experiment) -> dict:
     """The per-rpm row of one recording's frames, with its own flags (not the bead's)."""
     optics, sample = experiment.optics, experiment.sample
@@ -255,13 +294,7 @@ def _rpm_row(name: str, rpm: float, grp: pd.DataFrame, experiment: Experiment) -
         "n_transient": n_transient,
         "n_frames_dropped": sum(lost.values()),
     }
-    if np.isfinite(row["offset_um"]):
-        off = abs(row["offset_um"])
-        if off > OFFSET_LARGE_FRACTION * row["d_min_um"]:
-            words.append("offset_large")
-        slack = OFFSET_TOLERANCE_PX * optics.pixel_size_um / optics.refractive_index
-        if off > row["delta0_um"] + slack:
-            words.append("offset_inconsistent")
+    words += offset_words(row, optics)
     if lost["unreadable"]:
         words.append("frames_dropped")
     if lost["missing"]:
