@@ -16,7 +16,6 @@ import pandas as pd
 
 from sdt_pipeline.config import Experiment
 from sdt_pipeline.findings import Finding
-from sdt_pipeline.measure import ASPECT_RATIO_REL_ACCURACY
 from sdt_pipeline.physics import robust_sigma, rpm_from_omega
 from sdt_pipeline.recordings import rpm_source
 
@@ -72,7 +71,7 @@ def check_speeds(result: object, to_fit: pd.DataFrame, experiment: Experiment) -
         return []
     d = np.asarray(result.aspect_ratio, float)
     err = np.asarray(result.aspect_ratio_err, float)
-    sigma = np.hypot(np.where(np.isfinite(err), err, 0.0), ASPECT_RATIO_REL_ACCURACY * d)
+    sigma = np.hypot(np.where(np.isfinite(err), err, 0.0), result.aspect_ratio_rel_sys * d)
     z = np.where(used, np.asarray(result.residuals, float) / sigma, 0.0)
     i = int(np.argmax(np.abs(z)))
     others = z[used & (np.arange(z.size) != i)]

@@ -8,10 +8,11 @@ import numpy as np
 import pytest
 
 from sdt_pipeline.config import Optics
-from sdt_pipeline.measure import measure_recording
+from sdt_pipeline.measure import aspect_ratio_rel_accuracy, measure_recording
 from sdt_pipeline.synth import (
     RenderSettings,
     bead_shapes,
+    binned_settings,
     contour_volume_um3,
     render_frame,
     spheroid_contour_rz,
@@ -114,3 +115,41 @@ def test_vertical_capillary_found_automatically(fe_contours):
     assert df["aspect_ratio"].iloc[0] == pytest.approx(d_true, rel=3e-3)
     assert df["R0_um"].iloc[0] == pytest.approx(r0_true, rel=5e-3)
     assert df["offset_um"].iloc[0] == pytest.approx(5.0, abs=ONE_PX_TRUE_UM)
+
+
+@pytest.fixture(scope="module")
+def coarse_contour():
+    """A neo-Hookean bead (R0 800 µm) at 12000 rpm, d ≈ 3.0: the shape whose d the edge model
+    biased most at coarse pixels."""
+    shapes = bead_shapes(
+        [12000],
+        G0_Pa=10.0,
+        Gamma_N_m=0.03,
+        R0_um=800.0,
+        rho_bead_kg_m3=997,
+        rho_fluid_kg_m3=1900,
+        source="table",
+    )
+    return shapes.contours_rz_um[0]
+
+
+@pytest.mark.parametrize(
+    ("binning", "camera"),
+    [
+        (4, {}),  # 9.2 µm pixels: ~87 px across R0
+        (4, {"psf_sigma_um": 6.0}),
+        (4, {"bit_depth": 16, "bead_peak_fraction": 0.4}),
+        (2, {"psf_sigma_um": 6.0}),
+    ],
+)
+def test_stated_accuracy_of_d_covers_the_edge_bias_at_coarse_pixels(
+    coarse_contour, binning, camera
+):
+    settings = binned_settings(RenderSettings(**camera), binning)
+    optics = Optics(settings.pixel_size_um, settings.refractive_index, "horizontal")
+    rng = np.random.default_rng(binning)
+    frames = [render_frame(coarse_contour, settings=settings, rng=rng) for _ in range(4)]
+    df = measure_recording(frames, optics=optics, rpm=12000)
+    bias = df["aspect_ratio"].median() / truth(coarse_contour)[0] - 1.0
+    pixel_um = settings.pixel_size_um / settings.refractive_index
+    assert abs(bias) <= aspect_ratio_rel_accuracy(pixel_um, df["d_min_um"])

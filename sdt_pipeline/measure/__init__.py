@@ -9,6 +9,8 @@
   quality flags (:func:`aggregate_recordings`, :data:`RPM_COLUMNS`; :func:`pooled_scatter`,
   the error model of speeds with few frames) and the bead's radius (:func:`bead_R0`,
   :class:`BeadR0`; :func:`delta0_um`, :func:`buoyancy_omega_rad_s`);
+- :mod:`~sdt_pipeline.measure.accuracy`: the stated accuracy of a measured d, growing at
+  coarse pixels (:func:`aspect_ratio_rel_accuracy`, :data:`ASPECT_RATIO_REL_ACCURACY`);
 - :mod:`~sdt_pipeline.measure.shared`: what a bead's and a drop's recording rules share
   (:func:`median_walls`, :data:`MIN_FRAMES`).
 
@@ -24,6 +26,11 @@ from typing import TYPE_CHECKING
 from sdt_pipeline._lazy import lazy_exports
 
 if TYPE_CHECKING:
+    from sdt_pipeline.measure.accuracy import (
+        ASPECT_RATIO_REL_ACCURACY,
+        EDGE_BIAS_PER_PIXEL,
+        aspect_ratio_rel_accuracy,
+    )
     from sdt_pipeline.measure.aggregate import (
         BUOYANCY_REL_TOLERANCE,
         NOT_STEADY_REL,
@@ -39,7 +46,6 @@ if TYPE_CHECKING:
         pooled_scatter,
     )
     from sdt_pipeline.measure.frame import (
-        ASPECT_RATIO_REL_ACCURACY,
         FRAME_COLUMNS,
         LOW_SNR,
         MIN_EDGE_POINTS,
@@ -64,6 +70,9 @@ if TYPE_CHECKING:
 
 # name -> the module that defines it (imported when the name is first used)
 _EXPORTS = {
+    "ASPECT_RATIO_REL_ACCURACY": "accuracy",
+    "EDGE_BIAS_PER_PIXEL": "accuracy",
+    "aspect_ratio_rel_accuracy": "accuracy",
     "BUOYANCY_REL_TOLERANCE": "aggregate",
     "NOT_STEADY_REL": "aggregate",
     "OFFSET_LARGE_FRACTION": "aggregate",
@@ -76,7 +85,6 @@ _EXPORTS = {
     "buoyancy_omega_rad_s": "aggregate",
     "delta0_um": "aggregate",
     "pooled_scatter": "aggregate",
-    "ASPECT_RATIO_REL_ACCURACY": "frame",
     "FRAME_COLUMNS": "frame",
     "LOW_SNR": "frame",
     "MIN_EDGE_POINTS": "frame",
@@ -102,6 +110,7 @@ __getattr__, __dir__ = lazy_exports(__name__, _EXPORTS, globals())
 __all__ = [
     "ASPECT_RATIO_REL_ACCURACY",
     "BUOYANCY_REL_TOLERANCE",
+    "EDGE_BIAS_PER_PIXEL",
     "FRAME_COLUMNS",
     "LOW_SNR",
     "MIN_EDGE_POINTS",
@@ -120,6 +129,7 @@ __all__ = [
     "BeadR0",
     "aggregate_recordings",
     "analyze_recording",
+    "aspect_ratio_rel_accuracy",
     "bead_R0",
     "blank_frame_row",
     "buoyancy_omega_rad_s",

@@ -46,7 +46,6 @@ if TYPE_CHECKING:
     import pandas as pd
 
 __all__ = [
-    "ASPECT_RATIO_REL_ACCURACY",
     "FRAME_COLUMNS",
     "axis_offset_um",
     "blank_frame_row",
@@ -61,12 +60,6 @@ __all__ = [
     "walls_moved",
 ]
 
-#: Relative accuracy (1 sigma) of a measured aspect ratio beyond its frame-to-frame scatter:
-#: the bias of the edge model on renders with known truth was 0.015-0.06 % over d = 1-6 (tilt,
-#: blur up to 6 um, noise; tests/test_measure_accuracy.py enforces 0.3 %). The fit propagates
-#: it as the shape measurement's systematic error; G0 and Gamma are ~10x more sensitive to a
-#: bias that changes across the d range than to a common one, hence a conservative value.
-ASPECT_RATIO_REL_ACCURACY = 5e-4
 # Fraction of the bead's pixels at the sensor ceiling above which a frame is flagged saturated
 # (its edges may still be good: saturated samples are left out of the edge fits), and above
 # which it is unusable (the bead is a flat blob, its edge profiles mostly clipped).

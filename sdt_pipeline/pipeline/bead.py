@@ -16,7 +16,7 @@ import pandas as pd
 from sdt_pipeline import checks
 from sdt_pipeline.errors import SDTError
 from sdt_pipeline.fit import DEFAULT_METHOD, METHODS, FitResult, fit_measurements
-from sdt_pipeline.measure import ASPECT_RATIO_REL_ACCURACY, BeadR0, bead_R0
+from sdt_pipeline.measure import BeadR0, aspect_ratio_rel_accuracy, bead_R0
 from sdt_pipeline.pipeline import bead_report, contour, outputs, overlay_files
 from sdt_pipeline.pipeline.plan import AnalyzeOptions, SamplePlan, bead_law_options
 from sdt_pipeline.pipeline.sample import Checked, Concluded
@@ -161,7 +161,9 @@ def _fit(
         refractive_index_rel_err=optics.refractive_index_err / optics.refractive_index,
         R0_from_images=r0.source == "volume",
         method=options.method,
-        aspect_ratio_rel_sys=ASPECT_RATIO_REL_ACCURACY,
+        aspect_ratio_rel_sys=aspect_ratio_rel_accuracy(
+            optics.pixel_size_um / optics.refractive_index, to_fit["d_min_um"]
+        ),
         # None: the fit runs its direct DOLFINx check when DOLFINx is there.
         fe_check=None if options.use_fem else False,
         law_systematic=options.method != "paper",  # the laws' verdict in the errors
