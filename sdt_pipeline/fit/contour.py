@@ -27,7 +27,14 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from sdt_pipeline.errors import FitError
-from sdt_pipeline.fit.contour_problem import NS, OutlineProblem, make_problem, solve, start_search
+from sdt_pipeline.fit.contour_problem import (
+    EDGE_OFFSET_PRIOR_PX,
+    NS,
+    OutlineProblem,
+    make_problem,
+    solve,
+    start_search,
+)
 from sdt_pipeline.fit.contour_residuals import (
     EDGE_PATTERNS,
     misfit_profile,
@@ -37,6 +44,7 @@ from sdt_pipeline.fit.contour_residuals import (
 )
 
 __all__ = [
+    "EDGE_OFFSET_MAX_PX",
     "EDGE_SYS_PX",
     "MISFIT_SYS_PER_PX",
     "MISFIT_WARN_PX",
@@ -70,6 +78,12 @@ OUTLIER_SIGMAS = 5.0
 #: px) a free common offset absorbs at 10 px "3.5 sigma": an offset beyond its error alone is
 #: not the data asking for it.
 OFFSET_AIC_GAIN = 10.0
+#: The most (px) a freed edge offset (common or oblique) can be and still be an edge's error:
+#: 3 sigma of the offset's prior (silhouettes the edge model does not describe: 2.7-4.2 px).
+#: A fit that wants more is a shape the model does not describe (sdt-synth's setting gel over
+#: its whole recording: 29 px "gained" 14 in AIC, trading the offset against beta); its
+#: offsets are then held at 0 and :attr:`OutlineFit.edge_offsets_refused` says so.
+EDGE_OFFSET_MAX_PX = 3 * EDGE_OFFSET_PRIOR_PX
 
 
 @dataclass(frozen=True, eq=False)
@@ -139,6 +153,9 @@ class OutlineFit:
         the outline at the shape misfit), whichever fit was kept.
     edge_offset_aic_gain : float
         How much freeing the offsets lowered the AIC (nan when not compared).
+    edge_offsets_refused : bool
+        The AIC asked for the offsets but the free fit's exceed :data:`EDGE_OFFSET_MAX_PX`:
+        held at 0, the outline's shape is not one the model describes (a changing shape).
     """
 
     G0_Pa: float
@@ -163,6 +180,7 @@ class OutlineFit:
     edge_offset_px: np.ndarray
     edge_offset_err_px: np.ndarray
     edge_offset_aic_gain: float
+    edge_offsets_refused: bool = False
 
 
 def fit_outlines(
@@ -203,7 +221,8 @@ def fit_outlines(
     edge_offsets : bool, optional
         Fit the edge's common offset and its change with obliqueness (True), hold them at 0
         (False), or (None) fit both ways and keep them free only when the data ask for them:
-        an AIC gain above :data:`OFFSET_AIC_GAIN` (optics the edge model does not describe).
+        an AIC gain above :data:`OFFSET_AIC_GAIN` (optics the edge model does not describe)
+        and offsets within :data:`EDGE_OFFSET_MAX_PX` (beyond it held, ``edge_offsets_refused``).
 
     Raises
     ------
@@ -230,13 +249,15 @@ def fit_outlines(
     x1 = np.concatenate([fixed.x, [0.0, 0.0], (fixed.poses - held.starts).ravel()])
     free = _fit(problem, x1, refractive_index_err, edge_sys_px)
     gain = (fixed.rss_px2 - free.rss_px2) / (free.rms_px**2 * free.tau) - 2.0 * (NS - 3)
-    keep_free = edge_offsets is True or gain > OFFSET_AIC_GAIN
+    plausible = bool(np.all(np.abs(free.edge_offset_px) <= EDGE_OFFSET_MAX_PX))
+    keep_free = edge_offsets is True or (gain > OFFSET_AIC_GAIN and plausible)
     chosen = free if keep_free else fixed
     return replace(
         chosen,
         edge_offset_px=free.edge_offset_px,
         edge_offset_err_px=free.edge_offset_err_px,
         edge_offset_aic_gain=float(gain),
+        edge_offsets_refused=not keep_free and gain > OFFSET_AIC_GAIN,
     )
 
 

@@ -25,6 +25,7 @@ from sdt_pipeline.errors import FitError, FitInputError
 from sdt_pipeline.findings import Finding
 from sdt_pipeline.fit import laws
 from sdt_pipeline.fit.contour import (
+    EDGE_OFFSET_MAX_PX,
     EDGE_SYS_PX,
     MISFIT_SYS_PER_PX,
     MISFIT_WARN_PX,
@@ -455,8 +456,12 @@ def _offsets_entry(fit: OutlineFit) -> dict:
         "fitted": bool(fit.edge_offsets_fitted),
         "why": f"the data ask for them (AIC gain > {OFFSET_AIC_GAIN:g})"
         if fit.edge_offsets_fitted
+        else f"held at 0: the free fit's exceed {EDGE_OFFSET_MAX_PX:g} px, no edge's error: the"
+        " outline's shape is not one the model describes (a changing shape?)"
+        if fit.edge_offsets_refused
         else f"held at 0: freeing them gains less than {OFFSET_AIC_GAIN:g} in AIC (the edge"
         " model describes the edge); a common offset of edge_sys_px is in the errors",
+        "refused": bool(fit.edge_offsets_refused),
         "common_px": float(common),
         "common_err_px": float(common_err),
         "oblique_px": float(oblique),

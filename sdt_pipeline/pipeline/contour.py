@@ -179,8 +179,8 @@ def read_windows(out_dir: Path) -> pd.DataFrame | None:
 def write_time_windows(bead, frames: pd.DataFrame, to_fit: pd.DataFrame, result) -> Path | None:
     """G0(t), Gamma(t) of a bead fitted at one speed: the contour fit per window of its usable
     frames (steady or not: a setting gel's shape keeps changing) with the law of ``result``
-    (the bead's contour fit) and its edge offsets (fitted or held: one camera's edge),
-    written to :data:`WINDOWS_FILE`; None (nothing written, an earlier run's file removed)
+    (the bead's contour fit) and its edge offsets (:func:`_window_offsets`), written to
+    :data:`WINDOWS_FILE`; None (nothing written, an earlier run's file removed)
     for several speeds or too few frames."""
     path = bead.out_dir / WINDOWS_FILE
     rows = pd.DataFrame()
@@ -197,8 +197,7 @@ def write_time_windows(bead, frames: pd.DataFrame, to_fit: pd.DataFrame, result)
     speed, used = _outlines(bead, recording, rows, m)
     optics = bead.experiment.optics
     parts = (result.contour or {}).get("error_parts", {})
-    # the edge offsets as the bead's fit chose them on all its frames (one camera's edge)
-    offsets = (result.contour or {}).get("edge_offsets", {}).get("fitted")
+    offsets = _window_offsets((result.contour or {}).get("edge_offsets", {}), m)
     common = [v for k, v in parts.items() if k not in ("edge", "edge_shape")]  # all windows'
     table = fit_windows(
         speed,
@@ -216,6 +215,15 @@ def write_time_windows(bead, frames: pd.DataFrame, to_fit: pd.DataFrame, result)
     )
     atomic_write_bytes(path, table.to_csv(index=False).encode())
     return path
+
+
+def _window_offsets(entry: dict, m) -> bool | None:
+    """The windows' edge offsets: as the bead's fit chose them on all its frames (one camera's
+    edge; one fit per window) where that choice was made on one shape: held (False), or freed
+    (True) on a steady speed; else (freed over a changing shape, or refused by it) each window
+    chooses again (None)."""
+    changing = entry.get("refused", False) or "not_steady" in flags.split(m.get("flags", ""))
+    return None if changing else bool(entry.get("fitted"))
 
 
 def bead_outlines(bead, frames: pd.DataFrame, to_fit: pd.DataFrame) -> ContourData:
