@@ -154,8 +154,9 @@ class OutlineFit:
     edge_offset_aic_gain : float
         How much freeing the offsets lowered the AIC (nan when not compared).
     edge_offsets_refused : bool
-        The AIC asked for the offsets but the free fit's exceed :data:`EDGE_OFFSET_MAX_PX`:
-        held at 0, the outline's shape is not one the model describes (a changing shape).
+        The AIC asked for the offsets but the free fit's exceed :data:`EDGE_OFFSET_MAX_PX`, or
+        the free fit did not converge (its offsets then nan): held at 0, the outline's shape
+        is not one the model describes (a changing shape).
     """
 
     G0_Pa: float
@@ -222,7 +223,8 @@ def fit_outlines(
         Fit the edge's common offset and its change with obliqueness (True), hold them at 0
         (False), or (None) fit both ways and keep them free only when the data ask for them:
         an AIC gain above :data:`OFFSET_AIC_GAIN` (optics the edge model does not describe)
-        and offsets within :data:`EDGE_OFFSET_MAX_PX` (beyond it held, ``edge_offsets_refused``).
+        and offsets within :data:`EDGE_OFFSET_MAX_PX` (beyond it, or a free fit that does not
+        converge: held, ``edge_offsets_refused``).
 
     Raises
     ------
@@ -247,7 +249,11 @@ def fit_outlines(
     if edge_offsets is False:
         return fixed
     x1 = np.concatenate([fixed.x, [0.0, 0.0], (fixed.poses - held.starts).ravel()])
-    free = _fit(problem, x1, refractive_index_err, edge_sys_px)
+    try:
+        free = _fit(problem, x1, refractive_index_err, edge_sys_px)
+    except FitError:  # the offsets run away (a setting gel's whole recording): held
+        nan = np.full(2, math.nan)
+        return replace(fixed, edge_offset_px=nan, edge_offset_err_px=nan, edge_offsets_refused=True)
     gain = (fixed.rss_px2 - free.rss_px2) / (free.rms_px**2 * free.tau) - 2.0 * (NS - 3)
     plausible = bool(np.all(np.abs(free.edge_offset_px) <= EDGE_OFFSET_MAX_PX))
     keep_free = edge_offsets is True or (gain > OFFSET_AIC_GAIN and plausible)

@@ -456,8 +456,8 @@ def _offsets_entry(fit: OutlineFit) -> dict:
         "fitted": bool(fit.edge_offsets_fitted),
         "why": f"the data ask for them (AIC gain > {OFFSET_AIC_GAIN:g})"
         if fit.edge_offsets_fitted
-        else f"held at 0: the free fit's exceed {EDGE_OFFSET_MAX_PX:g} px, no edge's error: the"
-        " outline's shape is not one the model describes (a changing shape?)"
+        else f"held at 0: the free fit's exceed {EDGE_OFFSET_MAX_PX:g} px (or do not converge),"
+        " no edge's error: the outline's shape is not one the model describes (one changing?)"
         if fit.edge_offsets_refused
         else f"held at 0: freeing them gains less than {OFFSET_AIC_GAIN:g} in AIC (the edge"
         " model describes the edge); a common offset of edge_sys_px is in the errors",
