@@ -122,3 +122,59 @@ def test_a_setting_gel_in_a_run_windows_on_the_logs_clock(tmp_path):
     trend = window_trend(table)
     assert trend["sigma"] > TREND_NSIGMA
     assert abs(trend["slope"] - truth["gel"]["mean_rate_Pa_min"]) < 3 * trend["slope_err"]
+
+
+def test_a_fast_setting_gel_neither_frees_an_absurd_edge_offset_nor_passes_it_on(tmp_path):
+    """An exponential gel (6 -> 11 Pa, tau 60 s): the whole recording's changing shape once
+    freed a 29 px "edge offset" (AIC gain 14) that every window inherited: Γ 13-24 for 25 and
+    the bead's Γ 7 ± 3 mN/m. Now the offsets are held, the windows right, the bead's values
+    widened by the windows' spread."""
+    from sdt_pipeline.cli.analyze import main as analyze
+    from sdt_pipeline.cli.synth import main as synth
+
+    video, out = tmp_path / "video", tmp_path / "out"
+    args = "--G0-Pa 6 --G0-final-Pa 11 --G0-ramp exponential --G0-tau-s 60 --Gamma-mN-m 25"
+    args += " --R0-um 850 --rpm 11000 --fps 0.25 --frames 24 --binning 4 --format tiff"
+    assert synth([str(video), *args.split(), "--seed", "42", "--name", "G5"]) == 0
+    truth = json.loads((video / "G5" / "truth.json").read_text())
+    analyze([str(video), "--out", str(out), "--no-fem", "--overlays", "none", "--quiet"])
+    res = json.loads((out / "G5" / "fit.json").read_text())
+    offsets = res["contour"]["edge_offsets"]
+    assert not offsets["fitted"] and offsets["refused"]
+    assert abs(res["Gamma_mN_m"] - 25.0) < 2 * res["Gamma_err_mN_m"]
+    mean_G0 = truth_G0_of_window(truth, 0, 23)
+    assert abs(res["G0_Pa"] - mean_G0) < 2 * res["G0_err_Pa"]
+    assert any("shape changes over the recording" in w for w in res["warnings"])
+    table = pd.read_csv(out / "G5" / "contour_windows.csv")
+    assert len(table) == 3 and table["message"].isna().all()
+    for row in table.itertuples():
+        G0 = truth_G0_of_window(truth, row.first_frame, row.last_frame)
+        assert abs(row.G0_Pa - G0) < 2 * row.G0_err_Pa
+        assert abs(row.Gamma_mN_m - 25.0) < 2 * row.Gamma_err_mN_m
+
+
+def test_a_fast_setting_gel_in_a_run_converges_and_says_what_it_wrote(tmp_path):
+    """The same kind of gel with the instrument's log: the whole recording's fit with free
+    edge offsets ran away (52 px) and failed the bead ("did not converge"), its message
+    still naming the windows' file it never wrote."""
+    from sdt_pipeline.cli.analyze import main as analyze
+    from sdt_pipeline.cli.synth import main as synth
+
+    video, out = tmp_path / "video", tmp_path / "out"
+    args = "--G0-Pa 6 --G0-final-Pa 11 --G0-ramp exponential --G0-tau-s 60 --Gamma-mN-m 25"
+    args += " --R0-um 850 --rpm 11000 --fps 0.25 --frames 24 --binning 4 --format tiff"
+    args += " --gel-log --run-start-s 30 --seed 41 --name G2"
+    assert synth([str(video), *args.split()]) == 0
+    truth = json.loads((video / "G2" / "truth.json").read_text())
+    analyze([str(video), "--out", str(out), "--no-fem", "--overlays", "none", "--quiet"])
+    res = json.loads((out / "G2" / "fit.json").read_text())
+    assert res["status"] == "fitted_with_warnings"
+    table = pd.read_csv(out / "G2" / "contour_windows.csv")
+    # the windows' file is named where it is written, not before the fit (which may fail)
+    assert any("contour_windows.csv" in f["message"] for f in res["findings"])
+    steady = [w["text"] for w in res["sample_warnings"] if "not steady" in w["text"]]
+    assert steady and not any("contour_windows.csv" in w for w in steady)
+    for row in table.itertuples():
+        G0 = truth_G0_of_window(truth, row.first_frame, row.last_frame)
+        assert abs(row.G0_Pa - G0) < 2 * row.G0_err_Pa
+        assert abs(row.Gamma_mN_m - 25.0) < 2 * row.Gamma_err_mN_m

@@ -21,6 +21,8 @@ import pandas as pd
 from scipy import stats
 
 from sdt_pipeline.errors import FitError
+from sdt_pipeline.findings import Finding
+from sdt_pipeline.fit import laws
 from sdt_pipeline.fit.contour import (
     MISFIT_SYS_PER_PX,
     MISFIT_WARN_PX,
@@ -38,6 +40,7 @@ __all__ = [
     "fit_windows",
     "trend_text",
     "window_trend",
+    "with_window_spread",
 ]
 
 #: Frames per time window.
@@ -276,3 +279,33 @@ def trend_text(trend: dict, name: str = "G0", unit: str = "Pa") -> str:
         return f"{name} shows no trend: {s:+.2g} ± {e:.2g} {unit}/{per} ({z:.1f} σ; {fit})"
     verb = "rises" if s > 0 else "falls"
     return f"{name} {verb} by {abs(s):.3g} ± {e:.2g} {unit}/{per} ({z:.1f} σ; {fit})"
+
+
+def with_window_spread(result, table: pd.DataFrame | None):
+    """The bead's result (its fit of the whole recording) with, for G0 and for Gamma whose
+    windows show a trend (beyond :data:`TREND_NSIGMA`), a warning that the whole recording's
+    value is a mean over a changing shape and half the windows' spread (about that value)
+    in its systematic errors: a setting gel is not one shape, its one value no measurement."""
+    if table is None:
+        return result
+    ok = clean_windows(table)
+    spread, texts = {}, []
+    for name, col, unit, value in (
+        ("G0", "G0_Pa", "Pa", result.G0_Pa),
+        ("Gamma", "Gamma_mN_m", "mN/m", result.Gamma_mN_m),
+    ):
+        trend, y = window_trend(table, col), table[col].to_numpy(float)[ok]
+        if not trend or trend["sigma"] < TREND_NSIGMA:
+            continue
+        spread[name] = 0.5 * float(np.ptp([value, *y]))
+        texts.append(f"{name} {y[0]:.3g} -> {y[-1]:.3g} {unit} ({trend_text(trend, name, unit)})")
+    if not spread:
+        return result
+    message = (
+        f"the shape changes over the recording: per window {'; '.join(texts)}: the whole"
+        " recording's G0 and Gamma are a mean over it, not one state; half the windows' spread"
+        " is included in their errors: G0(t), Gamma(t) per window are the result"
+    )
+    found = Finding("windows_trend", "warning", message, (), "shape changes: see G0(t)")
+    dGamma = 1e-3 * spread.get("Gamma", 0.0)
+    return laws.with_systematic(result, spread.get("G0", 0.0), dGamma, found)

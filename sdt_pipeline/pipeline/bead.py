@@ -170,7 +170,7 @@ def _fit(
         **extra,
     )
     if options.method == "contour":  # G0(t) of a bead at one speed
-        contour.write_time_windows(bead, frames, to_fit, result)
+        result = contour.with_windows(bead, frames, to_fit, result)
     return result
 
 

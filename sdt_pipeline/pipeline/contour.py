@@ -19,16 +19,18 @@ warning, and G0(t), Γ(t) per window are the result.
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
 
 from sdt_pipeline import flags
+from sdt_pipeline.findings import Finding
 from sdt_pipeline.fit.contour import SpeedOutlines
 from sdt_pipeline.fit.contour_laws import source_of
 from sdt_pipeline.fit.contour_method import ContourData
-from sdt_pipeline.fit.contour_windows import WINDOW_FRAMES, fit_windows
+from sdt_pipeline.fit.contour_windows import WINDOW_FRAMES, fit_windows, with_window_spread
 from sdt_pipeline.io import atomic_write_bytes
 from sdt_pipeline.measure import aggregate_recordings, frame_edges, frame_wall_options
 from sdt_pipeline.measure.frame import MIN_EDGE_POINTS
@@ -44,6 +46,7 @@ __all__ = [
     "read_outlines",
     "read_windows",
     "time_varying_speed",
+    "with_windows",
     "write_time_windows",
 ]
 
@@ -146,12 +149,12 @@ def time_varying_speed(
     allowed = (["not_steady"], []) if unsettled else (["not_steady"],)
     if flags.excluded(row["flags"]) not in allowed or not np.isfinite(row["aspect_ratio"]):
         return same
-    text = (
+    text = (  # the windows' file is said where it is written (with_windows)
         f"{row['rpm']:g} rpm ({row['recording']}): the shape kept changing (not steady): the "
-        "contour fit of the whole recording gives its mean G0 and Γ; G0(t) and Γ(t) per time "
-        f"window are in {WINDOWS_FILE} and the report"
+        "contour fit of the whole recording gives its mean G0 and Γ; G0(t) and Γ(t) are "
+        "fitted per time window"
     )
-    short = f"{row['rpm']:g} rpm not steady: G0(t) per window"
+    short = f"{row['rpm']:g} rpm not steady: fitted per window"
     kept = [i for i in issues if i.kind != LEFT_OUT]
     warning = Issue(text, "warning", short, "speed")
     return measurements.reset_index(drop=True), [*kept, warning], frames, measurements
@@ -174,6 +177,18 @@ def read_windows(out_dir: Path) -> pd.DataFrame | None:
     """A bead's :data:`WINDOWS_FILE` (None when it has none)."""
     path = Path(out_dir) / WINDOWS_FILE
     return pd.read_csv(path) if path.is_file() else None
+
+
+def with_windows(bead, frames: pd.DataFrame, to_fit: pd.DataFrame, result):
+    """``result`` after :func:`write_time_windows`: when it wrote the windows, with the
+    finding that says so and, where they show a trend, their spread in its errors
+    (:func:`~sdt_pipeline.fit.contour_windows.with_window_spread`)."""
+    if write_time_windows(bead, frames, to_fit, result) is None:
+        return result
+    text = f"G0(t) and Γ(t) per time window are in {WINDOWS_FILE} and the report"
+    found = Finding("contour_windows", "info", text, (), f"G0(t) per window: {WINDOWS_FILE}")
+    result = replace(result, findings=(*result.findings, found))
+    return with_window_spread(result, read_windows(bead.out_dir))
 
 
 def write_time_windows(bead, frames: pd.DataFrame, to_fit: pd.DataFrame, result) -> Path | None:
