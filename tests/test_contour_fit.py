@@ -286,3 +286,24 @@ def test_G0_per_time_window_follows_a_setting_gel():
         # the error holds the edge's varying offset (its 0.15 px floor): about 2 %
         assert abs(row.G0_Pa - G0) < 3 * row.G0_err_Pa and row.G0_err_Pa / G0 < 0.03
         assert abs(row.Gamma_mN_m - 30.0) < 3 * row.Gamma_err_mN_m
+
+
+def test_the_laws_untold_reason_is_the_rule_that_applied():
+    """``--law auto`` at one speed once said "its shape misfit exceeds 0.04 px" where the
+    misfit was 0.0146 px and the rule that stopped it was the misfit gain (< 0.02 px)."""
+    from types import SimpleNamespace
+
+    from sdt_pipeline.fit.contour_laws import laws_untold_why, shape_tells_laws
+
+    def cand(law, misfit, rss, n):
+        fit = SimpleNamespace(misfit_px=np.array([misfit]), rss_px2=rss)
+        return SimpleNamespace(law=law, fit=fit, n_aic=n)
+
+    small_gain = [cand("neo-hookean", 0.0146, 10.0, 3), cand("mooney-rivlin", 0.0049, 8.0, 4)]
+    why = laws_untold_why(small_gain)
+    assert "0.0097 px only" in why and "0.02 px" in why and "exceeds" not in why
+    assert not shape_tells_laws(small_gain)
+    pattern = [cand("neo-hookean", 0.09, 10.0, 3), cand("mooney-rivlin", 0.06, 8.0, 4)]
+    assert "0.06 px exceeds 0.04 px" in laws_untold_why(pattern)
+    told = [cand("neo-hookean", 0.03, 10.0, 3), cand("mooney-rivlin", 0.005, 8.0, 4)]
+    assert laws_untold_why(told) == "" and shape_tells_laws(told)

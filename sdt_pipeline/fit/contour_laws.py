@@ -38,6 +38,7 @@ __all__ = [
     "LawCandidate",
     "choose_law",
     "fit_law",
+    "laws_untold_why",
     "shape_tells_laws",
     "source_of",
 ]
@@ -240,9 +241,27 @@ def shape_tells_laws(cands) -> bool:
     simplest law's misfit by less than :data:`LAW_MISFIT_GAIN_PX` where the simplest leaves a
     residual pattern (above :data:`PATTERN_FLOOR_PX`): the edge model's own pattern is that
     large."""
+    return not laws_untold_why(cands)
+
+
+def laws_untold_why(cands) -> str:
+    """Why the outline cannot tell the laws apart (the rule of :func:`shape_tells_laws` that
+    stopped it, with its figures), or "" when it can."""
     best = min(cands, key=lambda c: c.fit.rss_px2)
     simplest = _simplest(cands)
     best_misfit = float(np.nanmax(best.fit.misfit_px))
-    gain = float(np.nanmax(simplest.fit.misfit_px)) - best_misfit
-    white = float(np.nanmax(simplest.fit.misfit_px)) <= PATTERN_FLOOR_PX
-    return bool(best_misfit <= MISFIT_WARN_PX and (white or gain >= LAW_MISFIT_GAIN_PX))
+    own = float(np.nanmax(simplest.fit.misfit_px))
+    more = "; 3 or more speeds (a d series) tell the laws apart"
+    if best_misfit > MISFIT_WARN_PX:
+        return (
+            f"the best law's ({best.law}) shape misfit {best_misfit:.2g} px exceeds"
+            f" {MISFIT_WARN_PX:g} px: an edge the edge model does not describe weighs as much"
+            " as the laws at one speed" + more
+        )
+    if own <= PATTERN_FLOOR_PX or own - best_misfit >= LAW_MISFIT_GAIN_PX:
+        return ""
+    return (
+        f"{best.law} lowers the {simplest.law} shape misfit by {own - best_misfit:.2g} px only"
+        f" ({own:.2g} -> {best_misfit:.2g} px; less than {LAW_MISFIT_GAIN_PX:g} px): the edge"
+        " model's own residual pattern is that large" + more
+    )

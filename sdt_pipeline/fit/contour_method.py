@@ -33,7 +33,7 @@ from sdt_pipeline.fit.contour import (
     OutlineFit,
     SpeedOutlines,
 )
-from sdt_pipeline.fit.contour_laws import LAW_MISFIT_GAIN_PX, LawCandidate, choose_law, fit_law
+from sdt_pipeline.fit.contour_laws import LawCandidate, choose_law, fit_law, laws_untold_why
 from sdt_pipeline.fit.inputs import FitInputs, FitMethod, FitOptions, MeasuredSeries
 from sdt_pipeline.fit.result import FitResult, LawComparison, LawFit
 
@@ -280,10 +280,7 @@ def _with_other_laws(result, cand, speeds, fit_kwargs, inputs, data, series) -> 
         + (
             f"ΔAIC < {laws.AIC_INDISTINGUISHABLE:g}"
             if told
-            else "the laws' outlines differ less than the edge's own residual pattern (a"
-            f" shape misfit above {MISFIT_WARN_PX:g} px, or lowered by less than"
-            f" {LAW_MISFIT_GAIN_PX:g} px): one speed's outline under these optics; 3 or more"
-            " speeds tell the laws apart"
+            else laws_untold_why([c for c, _ in ranked])
         )
         + "):"
         f" half their spread (G0 ± {dG0:.2g} Pa, Gamma ± {1e3 * dGamma:.2g} mN/m) is included"
@@ -349,9 +346,7 @@ def _with_law_comparison(result, ranked, failed, series, inputs, data, told) -> 
         why = (
             f"ΔAIC < {laws.AIC_INDISTINGUISHABLE:g} among {', '.join(f.law for f in close)}"
             if told
-            else f"its shape misfit exceeds {MISFIT_WARN_PX:g} px: an edge the edge model does"
-            " not describe weighs as much as the laws at one speed; a d series of 3 or more"
-            " speeds tells them apart"
+            else laws_untold_why([c for c, _ in ranked])
         )
         verdict = (
             f"the outline cannot tell the elastic laws apart ({why}; ΔAIC:"
