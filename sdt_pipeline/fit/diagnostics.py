@@ -333,6 +333,7 @@ FIT_FINDING_KINDS: dict[str, str] = {
     "contour_misfit": "warning",
     "contour_gamma_loose": "warning",
     "contour_speeds_disagree": "warning",
+    "windows_trend": "warning",  # fit/contour_windows.py: a changing shape (G0(t))
     "fe_check_contour": "warning",
 }
 
