@@ -25,6 +25,7 @@ from sdt_pipeline.errors import FitError, FitInputError
 from sdt_pipeline.findings import Finding
 from sdt_pipeline.fit import laws
 from sdt_pipeline.fit.contour import (
+    EDGE_OFFSET_MAX_PX,
     EDGE_SYS_PX,
     MISFIT_SYS_PER_PX,
     MISFIT_WARN_PX,
@@ -32,7 +33,7 @@ from sdt_pipeline.fit.contour import (
     OutlineFit,
     SpeedOutlines,
 )
-from sdt_pipeline.fit.contour_laws import LAW_MISFIT_GAIN_PX, LawCandidate, choose_law, fit_law
+from sdt_pipeline.fit.contour_laws import LawCandidate, choose_law, fit_law, laws_untold_why
 from sdt_pipeline.fit.inputs import FitInputs, FitMethod, FitOptions, MeasuredSeries
 from sdt_pipeline.fit.result import FitResult, LawComparison, LawFit
 
@@ -279,10 +280,7 @@ def _with_other_laws(result, cand, speeds, fit_kwargs, inputs, data, series) -> 
         + (
             f"ΔAIC < {laws.AIC_INDISTINGUISHABLE:g}"
             if told
-            else "the laws' outlines differ less than the edge's own residual pattern (a"
-            f" shape misfit above {MISFIT_WARN_PX:g} px, or lowered by less than"
-            f" {LAW_MISFIT_GAIN_PX:g} px): one speed's outline under these optics; 3 or more"
-            " speeds tell the laws apart"
+            else laws_untold_why([c for c, _ in ranked])
         )
         + "):"
         f" half their spread (G0 ± {dG0:.2g} Pa, Gamma ± {1e3 * dGamma:.2g} mN/m) is included"
@@ -348,9 +346,7 @@ def _with_law_comparison(result, ranked, failed, series, inputs, data, told) -> 
         why = (
             f"ΔAIC < {laws.AIC_INDISTINGUISHABLE:g} among {', '.join(f.law for f in close)}"
             if told
-            else f"its shape misfit exceeds {MISFIT_WARN_PX:g} px: an edge the edge model does"
-            " not describe weighs as much as the laws at one speed; a d series of 3 or more"
-            " speeds tells them apart"
+            else laws_untold_why([c for c, _ in ranked])
         )
         verdict = (
             f"the outline cannot tell the elastic laws apart ({why}; ΔAIC:"
@@ -455,8 +451,12 @@ def _offsets_entry(fit: OutlineFit) -> dict:
         "fitted": bool(fit.edge_offsets_fitted),
         "why": f"the data ask for them (AIC gain > {OFFSET_AIC_GAIN:g})"
         if fit.edge_offsets_fitted
+        else f"held at 0: the free fit's exceed {EDGE_OFFSET_MAX_PX:g} px (or do not converge),"
+        " no edge's error: the outline's shape is not one the model describes (one changing?)"
+        if fit.edge_offsets_refused
         else f"held at 0: freeing them gains less than {OFFSET_AIC_GAIN:g} in AIC (the edge"
         " model describes the edge); a common offset of edge_sys_px is in the errors",
+        "refused": bool(fit.edge_offsets_refused),
         "common_px": float(common),
         "common_err_px": float(common_err),
         "oblique_px": float(oblique),
