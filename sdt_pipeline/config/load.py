@@ -76,7 +76,9 @@ def _read_toml(path: Path) -> dict[str, Any]:
         raise ConfigError(f"{path}: cannot be read ({exc.strerror})") from None
     for key, value in data.items():
         if key not in _TABLES:
-            raise ConfigError(f"{path}: unknown table or key '{key}' (expected {_TABLES})")
+            close = difflib.get_close_matches(key, _TABLES, n=1, cutoff=0.6)
+            hint = f"did you mean [{close[0]}]? " if close else ""
+            raise ConfigError(f"{path}: unknown table or key '{key}' ({hint}expected {_TABLES})")
         if not isinstance(value, dict):
             raise ConfigError(f"{path}: '{key}' must be a table ([{key}])")
     return data
