@@ -133,7 +133,8 @@ FLAGS: tuple[Flag, ...] = (
     ),
     _frame(
         "missing",
-        "announced by the video's header but not in the file: truncated (dropped)",
+        "announced by the video's header (a TIFF stack's ImageDescription) but not in the "
+        "file: truncated (dropped)",
         excludes_frame=BOTH,
         lost=True,
     ),
@@ -191,7 +192,7 @@ FLAGS: tuple[Flag, ...] = (
     ),
     _speed(
         "truncated",
-        "the video ends, or cannot be decoded further, before the frames its header "
+        "the video (TIFF stack) ends, or cannot be decoded further, before the frames its header "
         "announces (the frames decoded up to there are used; count in n_frames_dropped)",
         severity="info",
     ),

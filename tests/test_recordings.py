@@ -112,6 +112,28 @@ def test_multipage_tiff_16bit_and_colour(tmp_path):
         list(read_frames(tmp_path / "bad.tif"))
 
 
+@pytest.mark.parametrize(("imagej", "keep"), [(False, 0.6), (True, 0.6), (False, 1.0)])
+def test_a_truncated_tiff_stack_flags_the_frames_it_announces_missing(tmp_path, imagej, keep):
+    stack = np.stack([blob(peak=40000, dtype=np.uint16, shift=i) for i in range(6)])
+    path = tmp_path / "B1_6000rpm.tif"
+    tifffile.imwrite(path, stack, compression="zlib", imagej=imagej)
+    data = path.read_bytes()
+    path.write_bytes(data[: int(len(data) * keep)])  # the pages' offsets are in each page
+    assert announced_frames(path) == 6  # its ImageDescription's count, not its pages'
+    reads = list(iter_frames(path))
+    assert [r.index for r in reads] == list(range(6))  # no frame slot disappears
+    lost = [r for r in reads if r.image is None]
+    if keep == 1.0:
+        assert not lost
+        return
+    missing = [r for r in reads if r.loss == "missing"]
+    assert missing and missing[-1].index == 5 and len(lost) < 6
+    assert "truncated TIFF stack (it ends after" in missing[0].reason
+    assert "frames its ImageDescription announces" in missing[0].reason
+    with pytest.raises(RecordingError, match=r"B1_6000rpm\.tif: "):
+        list(read_frames(path))
+
+
 def test_compressed_tiff_stacks_and_frames_read_as_uncompressed(tmp_path):
     stack = np.stack([blob(peak=40000, dtype=np.uint16, shift=i) for i in range(3)])
     for compression in ("lzw", "zlib"):

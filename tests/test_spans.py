@@ -85,8 +85,8 @@ def test_spans_give_the_one_pass_table_however_cut(recording, monkeypatch):
 
 def test_a_truncated_video_loses_the_same_frames_in_spans(recording, tmp_path, monkeypatch):
     rec, experiment = recording
-    if rec.path.suffix != ".avi":
-        pytest.skip("only a video can be truncated")
+    if rec.path.is_dir():
+        pytest.skip("only a file can be truncated (a video, a TIFF stack)")
     cut = tmp_path / rec.path.name
     data = rec.path.read_bytes()
     cut.write_bytes(data[: int(len(data) * 0.75)])
@@ -100,8 +100,8 @@ def test_a_truncated_video_loses_the_same_frames_in_spans(recording, tmp_path, m
 
 def test_a_video_that_ends_within_the_head_is_read_in_one_pass(recording, tmp_path):
     rec, experiment = recording
-    if rec.path.suffix != ".avi":
-        pytest.skip("only a video can be truncated")
+    if rec.path.is_dir():
+        pytest.skip("only a file can be truncated (a video, a TIFF stack)")
     cut = tmp_path / rec.path.name
     data = rec.path.read_bytes()
     cut.write_bytes(data[: int(len(data) * 0.3)])  # 3 of its 12 frames left

@@ -15,7 +15,7 @@ from sdt_pipeline.config.load import settings_files
 from sdt_pipeline.errors import SDTError
 from sdt_pipeline.recordings.discover import duplicate_rpms, find_beads, scan_recordings
 from sdt_pipeline.recordings.formats import TIFF_SUFFIXES, VIDEO_SUFFIXES
-from sdt_pipeline.recordings.readers import announced_frames
+from sdt_pipeline.recordings.readers import announced_frames, tiff_pages
 
 __all__ = ["BeadListing", "RecordingListing", "RunListing", "describe_run"]
 
@@ -35,7 +35,8 @@ class RecordingListing:
         Frames it holds (None when its file cannot be opened: analysing it will say why).
     frames_counted_from : str
         ``"files"`` (frame folder), ``"pages"`` (TIFF), ``"image"`` (one image) or ``"header"``
-        (a video's header, which decoding may contradict).
+        (a video's header, which decoding may contradict); for a truncated TIFF stack its
+        ``ImageDescription`` and how many pages the file holds.
     """
 
     name: str
@@ -139,12 +140,15 @@ class RunListing:
         return out
 
 
-def _counted_from(path: Path) -> str:
+def _counted_from(path: Path, n_frames: int | None) -> str:
     if path.is_dir():
         return "files"
     suffix = path.suffix.lower()
     if suffix in TIFF_SUFFIXES:
-        return "pages"
+        pages = tiff_pages(path)
+        if pages is None or n_frames is None or pages >= n_frames:
+            return "pages"
+        return f"ImageDescription; the file holds {pages} pages: truncated"
     return "header" if suffix in VIDEO_SUFFIXES else "image"
 
 
@@ -154,7 +158,8 @@ def _frame_count(recording) -> tuple[int | None, str]:
     if piece is not None:
         span = f"run's frames {piece.first_frame} to {piece.stop_frame - 1}"
         return piece.stop_frame - piece.first_frame, span
-    return announced_frames(recording.path), _counted_from(recording.path)
+    n_frames = announced_frames(recording.path)
+    return n_frames, _counted_from(recording.path, n_frames)
 
 
 def _inside(path: Path, folder: Path | None) -> bool:

@@ -11,6 +11,7 @@ another size, reading ahead) is :mod:`~sdt_pipeline.recordings.readers`'.
 
 from __future__ import annotations
 
+import logging
 from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -36,10 +37,17 @@ __all__ = [
     "folder_image",
     "folder_luma",
     "own_channel",
+    "tiff_announced",
+    "tiff_page_count",
+    "tiff_page_image",
     "truncated_reason",
     "video_reads",
     "video_slot",
 ]
+
+# What tifffile says of a damaged file ("invalid page offset") goes to the log of a run (its
+# records still propagate) but never to a bare terminal: the frames' reasons say it in a line.
+logging.getLogger("tifffile").addHandler(logging.NullHandler())
 
 
 @dataclass(frozen=True)
@@ -86,13 +94,42 @@ class ChannelPicker:
 
 
 def truncated_reason(path: Path, *, decoded: int, announced: int, frame: int) -> str:
-    """Why frame ``frame`` of a truncated video is missing (its header announced ``announced``
-    frames; ``decoded`` could be decoded). Decoding also stops at a frame FFmpeg cannot decode
-    inside the file: the frames it gives after one are not to be trusted (concealed, shifted)."""
+    """Why frame ``frame`` of a truncated recording is missing (its header announced
+    ``announced`` frames; ``decoded`` could be decoded). Decoding a video also stops at a frame
+    FFmpeg cannot decode inside the file: the frames it gives after one are not to be trusted
+    (concealed, shifted). A TIFF stack's count is its ImageDescription's
+    (:func:`tiff_announced`)."""
+    if path.suffix.lower() in TIFF_SUFFIXES:
+        return (
+            f"{path}: truncated TIFF stack (it ends after {decoded} of the {announced} frames its "
+            f"ImageDescription announces; frame {frame} is missing)"
+        )
     return (
         f"{path}: truncated or damaged video (decoding stopped after {decoded} of the "
         f"{announced} frames its header announces; frame {frame} is missing)"
     )
+
+
+def tiff_announced(tif: tifffile.TiffFile) -> int | None:
+    """The frames a TIFF stack's own metadata announces, or None when it announces none.
+
+    tifffile's ImageDescription (``{"shape": [5, 487, 650]}``: one per series, over frames of
+    its first page's shape) or ImageJ's (``images=5``). A truncated file loses pages, not this
+    count: frames it announces beyond its pages are missing.
+    """
+    try:
+        if (imagej := tif.imagej_metadata) and isinstance(imagej.get("images"), int):
+            return int(imagej["images"])
+        shaped = tif.shaped_metadata
+        if not shaped or not tif.pages:
+            return None
+        per_frame = int(np.prod(tif.pages[0].shape))
+        sizes = [int(np.prod(meta["shape"])) for meta in shaped]
+    except Exception:  # a damaged description announces nothing
+        return None
+    if per_frame <= 0 or any(size % per_frame for size in sizes):
+        return None
+    return sum(size // per_frame for size in sizes)
 
 
 def video_slot(
@@ -141,9 +178,28 @@ def _iter_video(path: Path) -> Iterator[FrameRead]:
     return video_reads(path, ChannelPicker(path), reuse=1)
 
 
+def tiff_page_count(tif: tifffile.TiffFile) -> int:
+    """The pages a TIFF file's chain of IFD offsets reaches (a page among them may still be
+    unreadable: its IFD or its data cut off); 0 when even that cannot be read."""
+    try:
+        return len(tif.pages)
+    except Exception:  # tifffile raises many types for a damaged file
+        return 0
+
+
+def tiff_page_image(page: tifffile.TiffPage) -> np.ndarray:
+    """One page's data as a frame (planar, channel-first colour moved last)."""
+    data = page.asarray()
+    rgb = page.photometric == tifffile.PHOTOMETRIC.RGB
+    if rgb and data.ndim == 3 and data.shape[0] in (3, 4) and data.shape[-1] not in (3, 4):
+        data = np.moveaxis(data, 0, -1)
+    return np.asarray(data)
+
+
 def _tiff_pages(path: Path) -> Iterator[np.ndarray | FrameRead]:
     """The frames of a TIFF file: one per page (several per page for ImageJ-style stacks); a
-    page that cannot be decoded is one lost frame."""
+    page that cannot be read or decoded is one lost frame, and the frames its
+    ImageDescription announces beyond its pages are ``missing`` (a truncated file)."""
     try:
         tif = tifffile.TiffFile(path)
     except Exception as exc:  # tifffile raises many types for a damaged file
@@ -151,17 +207,14 @@ def _tiff_pages(path: Path) -> Iterator[np.ndarray | FrameRead]:
     with tif:
         pick = ChannelPicker(path)
         n = 0
-        for i, page in enumerate(tif.pages):
+        for i in range(tiff_page_count(tif)):
             try:
-                data = page.asarray()
-            except Exception as exc:
+                data = tiff_page_image(tif.pages[i])
+            except Exception as exc:  # a cut-off IFD or data: one frame lost
                 reason = f"{path}: page {i} cannot be decoded ({exc})"
                 yield FrameRead(n, None, "unreadable", reason)
                 n += 1
                 continue
-            rgb = page.photometric == tifffile.PHOTOMETRIC.RGB
-            if rgb and data.ndim == 3 and data.shape[0] in (3, 4) and data.shape[-1] not in (3, 4):
-                data = np.moveaxis(data, 0, -1)  # planar (channel-first) colour
             # ImageJ-style stacks may put several frames in one page array
             frames = data if data.ndim == 3 and data.shape[-1] not in (3, 4) else [data]
             for frame in frames:
@@ -169,6 +222,10 @@ def _tiff_pages(path: Path) -> Iterator[np.ndarray | FrameRead]:
                 yield pick(np.asarray(frame))
         if n == 0:
             raise RecordingError(f"{path}: the TIFF holds no image")
+        announced = tiff_announced(tif) or 0
+        for i in range(n, announced):  # pages a truncated file lost
+            reason = truncated_reason(path, decoded=n, announced=announced, frame=i)
+            yield FrameRead(i, None, "missing", reason)
 
 
 def _read_tiff_image(path: Path) -> np.ndarray:

@@ -32,6 +32,9 @@ from sdt_pipeline.recordings.formats import (
     FrameRead,
     folder_image,
     folder_luma,
+    tiff_announced,
+    tiff_page_count,
+    tiff_page_image,
     video_slot,
 )
 from sdt_pipeline.recordings.mjpeg import VideoFrames
@@ -96,15 +99,6 @@ def _channel_of(frame: np.ndarray) -> int | None:
     return fluorescence_channel(frame[:, :, :3])
 
 
-def _tiff_page_image(page: tifffile.TiffPage) -> np.ndarray:
-    """One page's frame as ``readers`` reads it (planar colour moved last)."""
-    data = page.asarray()
-    rgb = page.photometric == tifffile.PHOTOMETRIC.RGB
-    if rgb and data.ndim == 3 and data.shape[0] in (3, 4) and data.shape[-1] not in (3, 4):
-        data = np.moveaxis(data, 0, -1)
-    return np.asarray(data)
-
-
 def _one_frame_page(page: tifffile.TiffPage) -> bool:
     """A page holding exactly one frame (not an ImageJ-style stack in one page)."""
     shape = tuple(page.shape)
@@ -115,14 +109,24 @@ def _one_frame_page(page: tifffile.TiffPage) -> bool:
 
 
 def _tiff_layout(path: Path) -> tuple[int, int | None, str] | None:
-    """``(pages, fluorescence channel, "")`` of a TIFF of one frame per page, else None."""
+    """``(frames announced, fluorescence channel, "")`` of a TIFF of one frame per page, else
+    None; the frames announced are its pages, or more when its ImageDescription says so (a
+    truncated stack: reading stops after its pages, the rest are missing). A page whose IFD
+    cannot be read ends the pages looked at (the read loses it as the full read does)."""
     with tifffile.TiffFile(path) as tif:
-        pages = list(tif.pages)
+        n_pages = tiff_page_count(tif)
+        pages = []
+        for i in range(n_pages):
+            try:
+                pages.append(tif.pages[i])
+            except Exception:  # a cut-off IFD
+                break
         if not pages or not all(_one_frame_page(p) for p in pages):
             return None
+        n_slots = max(n_pages, tiff_announced(tif) or 0)
         for page in pages:  # the first page that decodes is the one the channel was chosen on
             try:
-                return len(pages), _channel_of(_tiff_page_image(page)), ""
+                return n_slots, _channel_of(tiff_page_image(page)), ""
             except Exception:  # a damaged page: as the full read, try the next one
                 continue
     return None
@@ -196,10 +200,11 @@ def _tiff_range(ranges: FrameRanges, start: int, stop: int | None) -> Iterator[F
     path = ranges.path
     pick = ChannelPicker(path, ranges.channel)
     with tifffile.TiffFile(path) as tif:
-        end = len(tif.pages) if stop is None else min(stop, len(tif.pages))
+        n_pages = tiff_page_count(tif)
+        end = n_pages if stop is None else min(stop, n_pages)
         for i in range(start, end):
             try:
-                data = _tiff_page_image(tif.pages[i])
+                data = tiff_page_image(tif.pages[i])
             except Exception as exc:  # as readers: a page that cannot be decoded is lost
                 yield FrameRead(
                     i, None, "unreadable", f"{path}: page {i} cannot be decoded ({exc})"

@@ -19,11 +19,11 @@ chosen once per recording on its first frame), not to a grey average.
 
 Losing a frame does not lose the recording: :func:`iter_frames` yields one :class:`FrameRead`
 per frame slot, with the image or the reason it has none (``unreadable``: cannot be decoded or
-has another size than the recording's frames; ``missing``: announced by a video's header but
-not in the file, i.e. truncated). :func:`read_frames` is the strict form (an error at the first
-loss). What the decoding libraries print (libpng, libjpeg, ffmpeg) is kept off the terminal: it
-goes to the ``sdt_pipeline.recordings.readers`` logger and into the reason of the frame it
-concerns.
+has another size than the recording's frames; ``missing``: announced by a video's header or a
+TIFF stack's ImageDescription but not in the file, i.e. truncated). :func:`read_frames` is the
+strict form (an error at the first loss). What the decoding libraries print (libpng, libjpeg,
+ffmpeg) is kept off the terminal: it goes to the ``sdt_pipeline.recordings.readers`` logger and
+into the reason of the frame it concerns.
 """
 
 from __future__ import annotations
@@ -50,6 +50,8 @@ from sdt_pipeline.recordings.formats import (
     folder_image,
     folder_luma,
     own_channel,
+    tiff_announced,
+    tiff_page_count,
     video_reads,
 )
 from sdt_pipeline.recordings.naming import frame_sequence, is_apple_double, is_hidden
@@ -65,6 +67,7 @@ __all__ = [
     "iter_frames_ahead",
     "read_frame",
     "read_frames",
+    "tiff_pages",
 ]
 
 log = logging.getLogger(__name__)
@@ -327,10 +330,21 @@ def count_frames(path: str | Path) -> int:
     return sum(1 for read in iter_frames(path, native=True) if read.image is not None)
 
 
+def tiff_pages(path: str | Path) -> int | None:
+    """The pages a TIFF file holds (fewer than it announces when truncated: see
+    :func:`announced_frames`); None when it cannot be opened."""
+    try:
+        with tifffile.TiffFile(path) as tif:
+            return tiff_page_count(tif)
+    except Exception:  # a listing must survive any damaged file; reading it will say why
+        return None
+
+
 def announced_frames(path: str | Path) -> int | None:
     """Number of frames a recording holds, without decoding them.
 
-    Frame folder: its frame files; TIFF: its pages; other image: 1; video: the count its header
+    Frame folder: its frame files; TIFF: its pages, or the frames its ImageDescription
+    announces when more (a truncated stack); other image: 1; video: the count its header
     announces (can be wrong: only decoding tells). None when the file cannot be opened.
     """
     path = Path(path)
@@ -342,7 +356,7 @@ def announced_frames(path: str | Path) -> int | None:
             return None
         if suffix in TIFF_SUFFIXES:
             with tifffile.TiffFile(path) as tif:
-                return len(tif.pages)
+                return max(tiff_page_count(tif), tiff_announced(tif) or 0) or None
         if suffix in IMAGE_SUFFIXES:
             return 1
         quiet_ffmpeg()
