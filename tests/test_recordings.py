@@ -12,10 +12,12 @@ from hypothesis import strategies as st
 
 from sdt_pipeline.config import load_experiment
 from sdt_pipeline.errors import RecordingError
+from sdt_pipeline.pipeline import plan_run
 from sdt_pipeline.recordings import (
     Recording,
     announced_frames,
     count_frames,
+    describe_run,
     find_beads,
     find_recordings,
     iter_frames,
@@ -23,6 +25,7 @@ from sdt_pipeline.recordings import (
     read_frames,
     rpm_from_name,
     scan_recordings,
+    search_beads,
 )
 from sdt_pipeline.recordings.naming import frame_sequence
 
@@ -196,6 +199,40 @@ def test_layouts_find_beads_and_recordings(tmp_path):
     assert find_recordings(b2, exp2) == list(scan.recordings)
     with pytest.raises(RecordingError):
         find_recordings(b2, exp2, strict=True)
+
+
+def test_a_stray_image_at_the_top_does_not_hide_the_bead_folders(tmp_path):
+    b1 = tmp_path / "B1"
+    b1.mkdir()
+    write_avi(b1 / "B1_6000rpm.avi", [blob()] * 2)
+    (b1 / "experiment.toml").write_text(TOML)
+    cv2.imwrite(str(tmp_path / "snapshot.png"), blob())
+    (tmp_path / "experiment.toml").write_text("[optics]\npixel_size_um = 9.2\n")  # shared, partial
+    search = search_beads(tmp_path)
+    assert search.beads == (b1,) and find_beads(tmp_path) == [b1] and not search.note
+    ((path, why),) = search.ignored
+    assert path == tmp_path / "snapshot.png" and "no rpm in its name" in why
+    listing = describe_run(tmp_path)
+    assert [(b.name, b.error) for b in listing.beads] == [("B1", None)]
+    assert listing.lines()[0].startswith(f"ignored: {tmp_path / 'snapshot.png'}: beside the")
+    plan = plan_run(tmp_path, out_dir=tmp_path / "out")
+    assert [(s.name, len(s.recordings)) for s in plan.samples] == [("B1", 1)]
+    # the top's recordings carry an rpm ([videos], or the name): the top is the one sample,
+    # its bead folders are listed as not analysed, and the listing says so first
+    for name, shared in (
+        ("snapshot.png", '[videos]\n"snapshot.png" = 7000\n'),
+        ("t_7000rpm.png", ""),
+    ):
+        (tmp_path / "snapshot.png").rename(tmp_path / name)
+        (tmp_path / "experiment.toml").write_text(TOML + shared)
+        search = search_beads(tmp_path)
+        assert search.beads == (tmp_path,) and [p for p, _ in search.ignored] == [b1]
+        assert "(B1): it is analysed as one sample" in search.note
+        lines = describe_run(tmp_path).lines()
+        assert lines[0] == f"note: {search.note}" and lines[1].startswith(f"ignored: {b1}: ")
+        assert not any(line.startswith(f"  ignored: {b1}:") for line in lines)  # said once
+        (tmp_path / name).rename(tmp_path / "snapshot.png")
+    assert find_beads(b1) == [b1]  # a bead folder given itself
 
 
 def test_no_recordings(tmp_path):

@@ -17,7 +17,7 @@ from sdt_pipeline.config import CONFIG_NAME, Experiment, declared_kind, load_exp
 from sdt_pipeline.errors import ConfigError, RecordingError, RunLogError, SDTError
 from sdt_pipeline.figures import DEFAULT_FIGURE_FORMATS, parse_figure_formats
 from sdt_pipeline.fit import DEFAULT_METHOD, LAW_CHOICES, METHODS
-from sdt_pipeline.recordings import Recording, find_beads, scan_recordings
+from sdt_pipeline.recordings import Recording, scan_recordings, search_beads
 
 __all__ = [
     "DEFAULT_OUT_NAME",
@@ -200,7 +200,12 @@ def plan_run(
     out = Path(out_dir) if out_dir is not None else video_dir / DEFAULT_OUT_NAME
     _make_output_folder(out)
     top_dir, shared_file = _shared_settings(video_dir, options)
-    bead_dirs = [b for b in find_beads(video_dir) if not _is_inside(b, out)]
+    search = search_beads(video_dir, shared_file)
+    if search.note:
+        log.warning("%s", search.note)
+    for path, why in search.ignored:
+        log.info("ignored: %s: %s", path, why)
+    bead_dirs = [b for b in search.beads if not _is_inside(b, out)]
     if not bead_dirs:
         raise RecordingError(f"{video_dir}: no recordings found (in it or in its sub-folders)")
     beads = []

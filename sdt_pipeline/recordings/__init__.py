@@ -1,8 +1,10 @@
 """The recordings of a bead: where they are, at which rpm, and their frames.
 
-- :mod:`~sdt_pipeline.recordings.discover`: the bead folders of a ``video_dir``
-  (:func:`find_beads`), their recordings and each one's rpm (:func:`scan_recordings`,
-  :func:`find_recordings`, :class:`Recording`, :func:`rpm_source`, :func:`duplicate_rpms`);
+- :mod:`~sdt_pipeline.recordings.beads`: the bead folders of a ``video_dir``
+  (:func:`find_beads`; :func:`search_beads`, with what of its top is left out and why);
+- :mod:`~sdt_pipeline.recordings.discover`: the recordings of a bead folder and each one's rpm
+  (:func:`scan_recordings`, :func:`find_recordings`, :class:`Recording`, :func:`rpm_source`,
+  :func:`duplicate_rpms`);
 - :mod:`~sdt_pipeline.recordings.naming`: what names say (:func:`rpm_from_name`, the numbering
   pattern of frames);
 - :mod:`~sdt_pipeline.recordings.readers`: the frames of a recording (:func:`iter_frames`, every
@@ -15,6 +17,7 @@
   (:func:`describe_run`, behind ``sdt-analyze --list``).
 """
 
+from sdt_pipeline.recordings.beads import BeadSearch, search_beads
 from sdt_pipeline.recordings.describe import (
     BeadListing,
     RecordingListing,
@@ -60,6 +63,7 @@ __all__ = [
     "TIFF_SUFFIXES",
     "VIDEO_SUFFIXES",
     "BeadListing",
+    "BeadSearch",
     "FolderFrames",
     "FrameRead",
     "Reader",
@@ -81,4 +85,5 @@ __all__ = [
     "rpm_from_name",
     "rpm_source",
     "scan_recordings",
+    "search_beads",
 ]

@@ -7,13 +7,14 @@ video's header, so listing a large folder is quick.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 from sdt_pipeline.config import load_experiment
 from sdt_pipeline.config.load import settings_files
 from sdt_pipeline.errors import SDTError
-from sdt_pipeline.recordings.discover import duplicate_rpms, find_beads, scan_recordings
+from sdt_pipeline.recordings.beads import search_beads
+from sdt_pipeline.recordings.discover import duplicate_rpms, scan_recordings
 from sdt_pipeline.recordings.formats import TIFF_SUFFIXES, VIDEO_SUFFIXES
 from sdt_pipeline.recordings.readers import announced_frames, tiff_pages
 
@@ -110,18 +111,30 @@ class BeadListing:
 
 @dataclass(frozen=True)
 class RunListing:
-    """Everything a run of ``video_dir`` would analyse (:func:`describe_run`)."""
+    """Everything a run of ``video_dir`` would analyse (:func:`describe_run`).
+
+    ``ignored`` and ``note``: what of the top is left out and how the samples were chosen
+    (:class:`~sdt_pipeline.recordings.beads.BeadSearch`).
+    """
 
     video_dir: Path
     beads: tuple[BeadListing, ...]
+    ignored: tuple[tuple[Path, str], ...] = ()
+    note: str = ""
 
     def to_dict(self) -> dict:
         """Plain JSON-able data."""
-        return {"video_dir": str(self.video_dir), "beads": [b.to_dict() for b in self.beads]}
+        return {
+            "video_dir": str(self.video_dir),
+            "beads": [b.to_dict() for b in self.beads],
+            "ignored": [{"path": str(p), "reason": why} for p, why in self.ignored],
+            "note": self.note,
+        }
 
     def lines(self) -> list[str]:
         """A plain-text rendering, one item per line (for a terminal listing)."""
-        out = []
+        out = [f"note: {self.note}"] if self.note else []
+        out.extend(f"ignored: {p}: {why}" for p, why in self.ignored)
         for bead in self.beads:
             files = ", ".join(str(p) for p in bead.settings_files) or "none"
             out.append(f"{bead.name}: {bead.path} (settings: {files})")
@@ -236,10 +249,14 @@ def describe_run(
     video_dir = Path(video_dir)
     shared = Path(shared_file) if shared_file is not None else None
     out = Path(out_dir) if out_dir is not None else None
+    search = search_beads(video_dir, shared)
+    left_out = {p for p, _ in search.ignored}
     beads = []
-    for bead_dir in find_beads(video_dir):
+    for bead_dir in search.beads:
         if _inside(bead_dir, out):
             continue
         name = bead_dir.name if bead_dir.resolve() != video_dir.resolve() else video_dir.name
-        beads.append(_bead_listing(name, bead_dir, video_dir, shared, out))
-    return RunListing(video_dir, tuple(beads))
+        bead = _bead_listing(name, bead_dir, video_dir, shared, out)
+        ignored = tuple(item for item in bead.ignored if item[0] not in left_out)  # said above
+        beads.append(replace(bead, ignored=ignored))
+    return RunListing(video_dir, tuple(beads), search.ignored, search.note)

@@ -11,7 +11,9 @@ carry different rpm values (``B1_6000rpm.png``, ``B1_9000rpm.png`` are two one-i
 recordings). Stray files in a frame folder (a ``preview.avi``, a ``snapshot_9000rpm.png``) are
 ignored and listed, as are hidden and macOS AppleDouble (``._*``) files everywhere.
 ``find_beads(video_dir)`` returns ``video_dir`` itself when it holds recordings, else each
-sub-folder that does; when none does, the error says where deeper recordings were seen.
+sub-folder that does; when none does, the error says where deeper recordings were seen; when
+both do, :mod:`~sdt_pipeline.recordings.beads` decides (stray files without an rpm at the top
+of a folder of beads are ignored, listed with the reason).
 
 The rpm of a recording is taken from the ``[videos]`` table of ``experiment.toml`` (key: the file
 or folder name, with or without extension) or, failing that, from its name (``B1_6000rpm.avi``,
@@ -36,14 +38,9 @@ from pathlib import Path
 from sdt_pipeline.config import CONFIG_NAME, Experiment
 from sdt_pipeline.errors import RecordingError
 from sdt_pipeline.physics import omega_from_rpm
-from sdt_pipeline.recordings.folders import (
-    IGNORED_DIRS,
-    classify_folder,
-    frame_rpms,
-    is_frame_folder,
-    recording_paths,
-)
-from sdt_pipeline.recordings.naming import is_hidden, rpm_from_name
+from sdt_pipeline.recordings.beads import NESTED_SEARCH_DEPTH, find_beads
+from sdt_pipeline.recordings.folders import classify_folder, frame_rpms
+from sdt_pipeline.recordings.naming import rpm_from_name
 from sdt_pipeline.recordings.readers import frame_files
 from sdt_pipeline.recordings.run import RunSlice, run_of, run_slices
 
@@ -63,9 +60,6 @@ __all__ = [
 #: A [videos] rpm within this fraction of the rpm in the file's name is a calibrated value of
 #: the same speed (rotation rates are accurate to about 1 %); further apart, one of them is wrong.
 RPM_REFINEMENT_REL = 0.01
-#: How many levels below a video_dir are looked at, when it and its sub-folders hold no
-#: recording, to say where recordings are (``video_dir/2026-12-01/B1/...``).
-NESTED_SEARCH_DEPTH = 3
 
 
 @dataclass(frozen=True)
@@ -151,79 +145,6 @@ class UnmatchedEntry:
     def message(self) -> str:
         """The whole message, naming the file and the folder."""
         return f"{self.source}: {self.short} in {self.bead_dir}"
-
-
-def _deeper_recordings(video_dir: Path) -> list[Path]:
-    """Folders up to :data:`NESTED_SEARCH_DEPTH` levels below ``video_dir`` that hold
-    recordings (not searched below the first such folder of a branch)."""
-    found: list[Path] = []
-    level = [video_dir]
-    for _ in range(NESTED_SEARCH_DEPTH):
-        below = []
-        for folder in level:
-            for p in sorted(folder.iterdir()):
-                if not p.is_dir() or is_hidden(p.name) or p.name in IGNORED_DIRS:
-                    continue
-                (found if recording_paths(p) else below).append(p)
-        level = below
-    return found
-
-
-def _nothing_found(video_dir: Path) -> RecordingError:
-    """The error for a folder without beads, with a hint where recordings are."""
-    base = f"{video_dir}: no recordings found (videos, TIFF stacks or folders of frames)"
-    if is_frame_folder(video_dir):
-        return RecordingError(
-            f"{base}: it is itself a folder of frames (one recording); give the bead folder "
-            f"that holds it ({video_dir.parent})"
-        )
-    deeper = [p for p in _deeper_recordings(video_dir) if p.parent != video_dir]
-    if not deeper:
-        return RecordingError(f"{base} in it or in its sub-folders")
-    shown = ", ".join(str(p.relative_to(video_dir)) for p in deeper[:3])
-    more = f" and {len(deeper) - 3} more" if len(deeper) > 3 else ""
-    return RecordingError(
-        f"{base} in it or in its sub-folders (the beads are looked for one level down); "
-        f"recordings were seen deeper, in {shown}{more}: give the folder that holds the bead "
-        f"folders, e.g. {deeper[0].parent}"
-    )
-
-
-def find_beads(video_dir: str | Path) -> list[Path]:
-    """The bead folders of ``video_dir``.
-
-    Parameters
-    ----------
-    video_dir : path
-        A bead folder itself, or a folder of bead sub-folders.
-
-    Returns
-    -------
-    list[Path]
-        ``[video_dir]`` when it holds recordings, else its sub-folders that do (sorted).
-
-    Raises
-    ------
-    RecordingError
-        ``video_dir`` is not a folder or holds no recording at all (the message says where
-        recordings were seen deeper down, or that ``video_dir`` is itself a frame folder).
-    """
-    video_dir = Path(video_dir)
-    if not video_dir.is_dir():
-        raise RecordingError(f"{video_dir}: not a folder")
-    if recording_paths(video_dir):
-        return [video_dir]
-    beads = [
-        p
-        for p in sorted(video_dir.iterdir())
-        if p.is_dir()
-        and not is_hidden(p.name)
-        and p.name not in IGNORED_DIRS
-        and recording_paths(p)
-    ]
-    if not beads:
-        raise _nothing_found(video_dir)
-    return beads
 
 
 def _name_of(path: Path) -> str:
