@@ -135,6 +135,9 @@ def test_a_truncated_tiff_stack_flags_the_frames_it_announces_missing(tmp_path, 
     assert "frames its ImageDescription announces" in missing[0].reason
     with pytest.raises(RecordingError, match=r"B1_6000rpm\.tif: "):
         list(read_frames(path))
+    (tmp_path / "experiment.toml").write_text(TOML)
+    (listed,) = describe_run(tmp_path).beads[0].recordings  # sdt-analyze --list
+    assert listed.n_frames == 6 and listed.frames_counted_from.endswith("pages: truncated")
 
 
 def test_compressed_tiff_stacks_and_frames_read_as_uncompressed(tmp_path):
