@@ -151,3 +151,20 @@ def test_one_speed_of_our_own_render_does_not_pick_a_law_it_cannot_tell(tmp_path
     assert fit["method"] == "contour" and fit["status"].startswith("fitted")
     assert abs(fit["G0_Pa"] - 8.0) < 2.5 * fit["G0_err_Pa"]
     assert abs(fit["Gamma_mN_m"] - 30.0) < 2.5 * fit["Gamma_err_mN_m"]
+
+
+def test_one_coarse_speed_that_cannot_separate_G0_and_Gamma_gives_no_number(tmp_path):
+    """One speed at small d (6000 rpm, d ~1.5) on coarse pixels (9.2 um/px): the outline's
+    varying edge parts leave G0 undetermined (+-200 %); it was reported `fitted`, 12 +- 26
+    Pa, with no word: now the bead fails, saying to spin faster or fit a d series."""
+    from sdt_pipeline.cli.analyze import main as analyze
+    from sdt_pipeline.cli.synth import main as synth
+
+    args = "--name NH --G0-Pa 10 --Gamma-mN-m 30 --R0-um 800 --rpm 6000 --frames 5"
+    extra = ["--transient", "1", "--source", "table", "--seed", "3", "--binning", "4"]
+    assert synth([str(tmp_path / "in"), *args.split(), *extra]) == 0
+    opts = ["--law", "neo-hookean", "--no-fem", "--overlays", "none", "--quiet"]
+    analyze([str(tmp_path / "in"), "--out", str(tmp_path / "out"), *opts])
+    summary = (tmp_path / "out" / "summary.csv").read_text()
+    assert "failed" in summary and "does not separate G0 and Gamma" in summary
+    assert not (tmp_path / "out" / "NH" / "fit.json").exists()

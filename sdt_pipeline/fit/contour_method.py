@@ -307,8 +307,11 @@ def _checked(cand: LawCandidate, series: MeasuredSeries) -> list[Finding]:
             " Gamma / (G0 R0) beyond the table, no contour fit"
         )
     g = np.array([1.0, 1.0 / max(fit.beta, 1e-12), 1.0])
-    stat_G0 = math.sqrt(fit.cov[0, 0] + fit.sys["edge"][0] ** 2)
-    stat_Gamma = math.sqrt(g @ fit.cov @ g + (g @ fit.sys["edge"]) ** 2)
+    # every edge source (the common offset, the outline's varying parts at its misfit): at
+    # coarse pixels and small d the varying parts alone leave G0 undetermined
+    edge = [np.asarray(v) for k, v in fit.sys.items() if k.startswith("edge")]
+    stat_G0 = math.sqrt(fit.cov[0, 0] + sum(e[0] ** 2 for e in edge))
+    stat_Gamma = math.sqrt(g @ fit.cov @ g + sum((g @ e) ** 2 for e in edge))
     if stat_G0 > G0_FAIL_REL_ERR or stat_Gamma > 2 * G0_FAIL_REL_ERR:
         raise FitError(
             f"the outline at d = {np.max(series.aspect_ratio):.3g} does not separate G0 and"
