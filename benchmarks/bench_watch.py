@@ -289,6 +289,11 @@ def main(argv: list[str]) -> int:
         del rest[at : at + 2]
     n = int(rest[0]) if rest else 60
     rate = float(rest[1]) if len(rest) > 1 else 10.0
+    from sdt_pipeline.measure.spans import HEAD_FRAMES
+
+    if n <= HEAD_FRAMES:  # the watch measures a recording's head at once: no rate below it
+        print(f"bench_watch: N_FRAMES {n} is too few: give more than {HEAD_FRAMES}")
+        return 2
     with tempfile.TemporaryDirectory() as tmp:
         t0 = time.perf_counter()
         frames = _frames(Path(tmp), binning)
