@@ -29,6 +29,7 @@ from sdt_pipeline.errors import RecordingError
 from sdt_pipeline.measure import spans
 from sdt_pipeline.pipeline import bead as bead_module
 from sdt_pipeline.pipeline import bead_report, outputs
+from sdt_pipeline.pipeline.frame_tasks import MIN_POOL_FRAMES
 
 BIN = Path(sys.executable).parent
 FAST = ["--no-fem", "--overlays", "none", "--quiet"]
@@ -36,13 +37,13 @@ FAST = ["--no-fem", "--overlays", "none", "--quiet"]
 START_TIMEOUT_S = 60.0
 
 
-def _noise_bead(folder: Path, rpms=(6000, 9000)) -> Path:
+def _noise_bead(folder: Path, rpms=(6000, 9000), frames: int = 2) -> Path:
     """A bead folder whose recordings hold noise (every recording is skipped: no bead)."""
     folder.mkdir(parents=True, exist_ok=True)
     (folder / "experiment.toml").write_text(TOML)
     rng = np.random.default_rng(0)
     for rpm in rpms:
-        stack = rng.integers(0, 255, size=(2, 8, 8), dtype=np.uint8)
+        stack = rng.integers(0, 255, size=(frames, 8, 8), dtype=np.uint8)
         tifffile.imwrite(folder / f"{folder.name}_{rpm}rpm.tif", stack)
     return folder
 
@@ -193,7 +194,8 @@ if "--multiprocessing-fork" in sys.argv:  # in sdt-analyze's worker processes on
 
 def test_worker_processes_output_goes_to_the_log(tmp_path):
     video_dir = tmp_path / "vd"
-    _noise_bead(video_dir / "B1")
+    # enough frames for worker processes (fewer stay in this process: no worker to hear)
+    _noise_bead(video_dir / "B1", frames=MIN_POOL_FRAMES // 2)
     site = tmp_path / "site"
     site.mkdir()
     (site / "sitecustomize.py").write_text(textwrap.dedent(WORKER_NOISE))

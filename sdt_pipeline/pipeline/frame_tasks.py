@@ -180,8 +180,9 @@ def run_frame_tasks(
             _Scheduler(tasks, jobs, done, pool, here).run()
     finally:
         here.shutdown(wait=True, cancel_futures=True)
-        # no wait for a worker still starting (a short run may be over before it is up)
-        pool.shutdown(wait=False, cancel_futures=True)
+        # wait for the workers started (a run of MIN_POOL_FRAMES is longer than a start):
+        # their output goes to this run's log, and none is left running after it
+        pool.shutdown(wait=True, cancel_futures=True)
 
 
 def _few_frames(tasks: Sequence[FrameTask]) -> bool:
