@@ -20,8 +20,13 @@ from sdt_pipeline import __version__
 from sdt_pipeline.display import significant, value_error
 from sdt_pipeline.figures import default_style, figure_png
 from sdt_pipeline.physics import rpm_from_omega
-from sdt_pipeline.report_html import img, issues_section, measurements_table, page, rows
-from sdt_pipeline.report_html import status_line as _status_html
+from sdt_pipeline.report_html import (
+    img,
+    measurements_table,
+    opening_sections,
+    page,
+    rows,
+)
 from sdt_pipeline.report_plots import (
     LawCurve,
     ModelCurves,
@@ -254,12 +259,15 @@ def render_html(report: BeadReport, pngs: Mapping[str, bytes] | None = None) -> 
 
 
 def _sections(report: BeadReport, pngs: Mapping[str, bytes]) -> list[str]:
-    parts = [_status_html(report.status, report.status_notes)]
-    if report.headline:
-        parts.append(f'<table class="headline">{rows(report.headline)}</table>')
+    parts = opening_sections(
+        report.status,
+        report.status_notes,
+        report.headline,
+        report.warnings,
+        report.notes,
+        report.measurements,
+    )
     m = report.measurements
-    cells = m["flags"] if m is not None and "flags" in m.columns else ()
-    parts += issues_section(report.warnings, report.notes, cells)
     if report.details:
         parts.append(
             f'<h2>Inputs and settings</h2><table class="details">{rows(report.details)}</table>'

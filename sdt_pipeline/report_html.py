@@ -26,6 +26,7 @@ __all__ = [
     "img",
     "issues_section",
     "measurements_table",
+    "opening_sections",
     "page",
     "rows",
     "status_line",
@@ -114,6 +115,24 @@ def status_line(status: str, notes: Sequence[str]) -> str:
     text = "; ".join(html.escape(n) for n in notes)
     tail = f": {text}" if text else ""
     return f'<p class="status-{html.escape(status)}"><b>{words}</b>{tail}</p>'
+
+
+def opening_sections(
+    status: str,
+    status_notes: Sequence[str],
+    headline: Sequence[tuple[str, str]],
+    warnings: Sequence[str],
+    notes: Sequence[str],
+    measurements,
+) -> list[str]:
+    """A sample page's opening: its status line, its headline table, its warnings and notes
+    (with the legend of the flags in ``measurements``' flags column, if any)."""
+    parts = [status_line(status, status_notes)]
+    if headline:
+        parts.append(f'<table class="headline">{rows(headline)}</table>')
+    m = measurements
+    cells = m["flags"] if m is not None and "flags" in m.columns else ()
+    return parts + issues_section(warnings, notes, cells)
 
 
 def flag_meaning(word: str) -> str | None:

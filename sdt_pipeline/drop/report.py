@@ -23,11 +23,10 @@ from sdt_pipeline.display import human_name
 from sdt_pipeline.figures import add_rpm_axis, default_style, figure_png, new_figure
 from sdt_pipeline.report_html import (
     img,
-    issues_section,
     measurements_table,
+    opening_sections,
     page,
     rows,
-    status_line,
 )
 from sdt_pipeline.report_run import run_section_html
 
@@ -269,12 +268,14 @@ def render_drop_html(report: DropReport, pngs: Mapping[str, bytes] | None = None
 
 
 def _sections(report: DropReport, pngs: Mapping[str, bytes]) -> list[str]:
-    parts = [status_line(report.status, report.status_notes)]
-    if report.headline:
-        parts.append(f'<table class="headline">{rows(report.headline)}</table>')
-    m = report.measurements
-    cells = m["flags"] if m is not None and "flags" in m.columns else ()
-    parts += issues_section(report.warnings, report.notes, cells)
+    parts = opening_sections(
+        report.status,
+        report.status_notes,
+        report.headline,
+        report.warnings,
+        report.notes,
+        report.measurements,
+    )
     if report.checks:
         parts.append("<h2>Checks</h2>" + _checks_table(report.checks))
     if report.details:
