@@ -191,7 +191,7 @@ def analyze_runs(
 
 
 def _default_jobs() -> int:
-    from sdt_pipeline.pipeline.frame_tasks import default_jobs
+    from sdt_pipeline.measure.workers import default_jobs
 
     return default_jobs()
 

@@ -57,6 +57,20 @@ def test_preload_imports_the_fit_and_report_modules_and_loads_the_tables():
     )
 
 
+def test_no_step_of_a_run_imports_scipy_stats():
+    # ~0.4 s of CPU to import, in every run's critical frame stage: scipy.special has it all
+    _run(
+        "import importlib, sys\n"
+        "from sdt_pipeline.pipeline.preload import PRELOADED_MODULES, kind_modules\n"
+        "extra = ('sdt_pipeline.fit.contour_windows', 'sdt_pipeline.fit.contour_checks',\n"
+        "         'sdt_pipeline.fit.contour_method', 'sdt_pipeline.pipeline.contour',\n"
+        "         'sdt_pipeline.report', 'sdt_pipeline.report_contour')\n"
+        "for m in (*PRELOADED_MODULES, *kind_modules(['bead', 'drop']), *extra):\n"
+        "    importlib.import_module(m)\n"
+        "assert 'scipy.stats' not in sys.modules\n"
+    )
+
+
 def test_the_fit_is_imported_before_the_report():
     # the fit comes first after the frame stage
     assert PRELOADED_MODULES == FIT_MODULES + REPORT_MODULES

@@ -46,7 +46,7 @@ def build_parser() -> argparse.ArgumentParser:
     from sdt_pipeline.cli.fit import add_law_options
     from sdt_pipeline.figures import DEFAULT_FIGURE_FORMATS, FIGURE_FORMATS
     from sdt_pipeline.fit import DEFAULT_METHOD, METHODS
-    from sdt_pipeline.pipeline.frame_tasks import default_jobs
+    from sdt_pipeline.measure.workers import default_jobs
 
     jobs = default_jobs()
     parser = make_parser(
@@ -282,7 +282,35 @@ def bead_line(bead: SampleOutcome, out_dir: Path) -> str:
     return "; ".join(parts)
 
 
+def _start_workers_early(argv: Sequence[str] | None) -> None:
+    """Start the frame stage's workers now, while the parser, the pipeline and the plan are
+    imported and made (:func:`~sdt_pipeline.measure.workers.start_early`), when ``argv`` asks
+    for a batch run: the parser judges the arguments afterwards (wrong ones cost a start)."""
+    from sdt_pipeline.measure.workers import default_jobs, start_early
+
+    argv = sys.argv[1:] if argv is None else list(argv)
+    if any(a in ("-h", "--help", "--list", "--watch", "--version") for a in argv):
+        return
+    early = argparse.ArgumentParser(add_help=False, exit_on_error=False)
+    early.add_argument("--jobs", type=int, default=None)
+    try:
+        jobs = early.parse_known_args(argv)[0].jobs
+    except (argparse.ArgumentError, SystemExit):
+        return
+    start_early(default_jobs() if jobs is None else jobs)
+
+
 def _main(argv: Sequence[str] | None) -> int:
+    from sdt_pipeline.measure.workers import discard_early
+
+    _start_workers_early(argv)
+    try:
+        return _run_main(argv)
+    finally:
+        discard_early()
+
+
+def _run_main(argv: Sequence[str] | None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     if args.until_idle is not None and (not args.watch or not args.until_idle >= 0):

@@ -82,6 +82,8 @@ class Optimum:
     suggest_law_auto : bool, optional
         Whether a neo-Hookean fit that the data reject says to compare the laws (not when it
         is one of a comparison).
+    intervals : bool, optional
+        Whether to find the profile-likelihood intervals (else nan: ``FitOptions.intervals``).
     """
 
     method: str
@@ -97,6 +99,7 @@ class Optimum:
     law: LawSpec = field(default_factory=LawSpec)
     law_values: tuple[float, ...] = ()
     suggest_law_auto: bool = True
+    intervals: bool = True
 
 
 @dataclass(frozen=True, eq=False)
@@ -218,18 +221,20 @@ def _errors(opt: Optimum, series: MeasuredSeries, inputs: FitInputs) -> _Errors:
     stat = statistical_errors(cov, G0_Pa=G0, beta=beta, R0_m=R0)
     syst = systematic_errors(inputs, problem, J, G0_Pa=G0, Gamma_N_m=Gamma, beta=beta)
     G0_err, Gamma_err, corr_tot = total_errors(stat, syst)
-    G0_int, Gamma_int = profile_intervals(
-        problem,
-        u=u,
-        beta=beta,
-        chi2=chi2_bars,
-        scale=scale,
-        var_u=cov[0, 0],
-        Gamma_stat=stat.Gamma,
-        weighted=series.weighted,
-        n_used=n_used,
-        rest=opt.law_values,
-    )
+    G0_int = Gamma_int = (math.nan, math.nan)
+    if opt.intervals:
+        G0_int, Gamma_int = profile_intervals(
+            problem,
+            u=u,
+            beta=beta,
+            chi2=chi2_bars,
+            scale=scale,
+            var_u=cov[0, 0],
+            Gamma_stat=stat.Gamma,
+            weighted=series.weighted,
+            n_used=n_used,
+            rest=opt.law_values,
+        )
     return _Errors(
         params=params,
         n_used=n_used,
@@ -342,15 +347,17 @@ def _law_parameters(
         q = opt.law_values[0]
         var_shape = syst.var_rest_shape[0] if syst.var_rest_shape else 0.0
         q_err = math.sqrt(max(cov[2, 2] + var_shape, 0.0)) if math.isfinite(cov[2, 2]) else math.nan
-        q_lo, q_hi = law_intervals(
-            problem,
-            params,
-            cov=cov,
-            chi2=chi2,
-            scale=scale,
-            weighted=weighted,
-            n_used=int(opt.used.sum()),
-        )[0]
+        q_lo = q_hi = math.nan
+        if opt.intervals:
+            q_lo, q_hi = law_intervals(
+                problem,
+                params,
+                cov=cov,
+                chi2=chi2,
+                scale=scale,
+                weighted=weighted,
+                n_used=int(opt.used.sum()),
+            )[0]
         value = grid.to_parameter(q)
         values[grid.parameter] = value
         # d value / dq: 1 for the parameter itself, -1/q**2 for its inverse

@@ -129,7 +129,7 @@ def speed_consistency(
 ) -> FitResult:
     """``result`` with each speed's own G0 and Gamma (``contour["speeds"]``), the consistency
     verdict (``contour["consistency"]``) and a warning when the speeds disagree."""
-    from scipy.stats import chi2 as chi2_dist
+    from scipy import special  # lazy; chdtrc: chi2.sf without scipy.stats
 
     rows, failed = [], []
     for s in speeds:
@@ -159,7 +159,7 @@ def speed_consistency(
         c2G, _ = _chi2(lnG, eG)
         c2Gam, _ = _chi2(lnGam, eGam)
         dof = len(rows) - 1
-        p = float(chi2_dist.sf(c2G + c2Gam, 2 * dof))
+        p = float(special.chdtrc(2 * dof, c2G + c2Gam))
         verdict.update(chi2_G0=c2G, chi2_Gamma=c2Gam, dof=dof, p_value=p)
         if p < CONSISTENCY_P_VALUE:
             verdict["cause"], text = _cause(table, lnG, eG)

@@ -18,7 +18,7 @@ from collections.abc import Sequence
 
 import numpy as np
 import pandas as pd
-from scipy import stats
+from scipy import special  # its distributions without scipy.stats (~0.4 s to import)
 
 from sdt_pipeline.errors import FitError
 from sdt_pipeline.findings import Finding
@@ -252,11 +252,11 @@ def window_trend(table: pd.DataFrame, value: str = "G0_Pa") -> dict:
     err = float(math.sqrt(cov[1, 1] * scale))
     z = abs(float(coef[1])) / err if err > 0 else math.inf
     # an error from the scatter is itself uncertain: Student's t with dof, as a Gaussian σ
-    p = 2.0 * (stats.t.sf(z, dof) if scale != 1.0 else stats.norm.sf(z))
+    p = 2.0 * float(special.stdtr(dof, -z) if scale != 1.0 else special.ndtr(-z))
     return {
         "slope": float(coef[1]),
         "slope_err": err,
-        "sigma": float(stats.norm.isf(p / 2.0)) if p > 0 else math.inf,
+        "sigma": -float(special.ndtri(p / 2.0)) if p > 0 else math.inf,
         "unit": unit,
         "value": value,
         "intercept": float(coef[0] - coef[1] * t0),

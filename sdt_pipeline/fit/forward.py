@@ -156,6 +156,7 @@ def _fit(
         law=law,
         law_values=tuple(law_values),
         suggest_law_auto=suggest_law_auto,
+        intervals=options.intervals,
     )
     return replace(assemble_result(optimum, series, inputs), fe_check=check, _contour=contour)
 

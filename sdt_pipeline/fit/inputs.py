@@ -371,6 +371,9 @@ class FitOptions:
     #: The outlines of the ``contour`` method (``fit.contour_method.ContourData``).
     contours: object | None = None
     law_systematic: bool = False
+    #: False: no profile-likelihood intervals (nan; the errors stand), for fits whose
+    #: intervals nobody reads (the laws weighed for another law's systematic).
+    intervals: bool = True
 
 
 @dataclass(frozen=True)

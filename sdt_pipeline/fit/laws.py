@@ -147,14 +147,24 @@ def aic(result: FitResult) -> float:
 
 
 def compare_laws(
-    series: MeasuredSeries, inputs: FitInputs, options: FitOptions, *, fit_one: FitOne
+    series: MeasuredSeries,
+    inputs: FitInputs,
+    options: FitOptions,
+    *,
+    fit_one: FitOne,
+    known: FitResult | None = None,
 ) -> FitResult:
     """Fit every law, choose by AIC, and return the chosen law's fit with the comparison
     (see the module docstring). The candidates are fitted without the FE check; the chosen
-    law is fitted again with its FE check when one is to run."""
+    law is fitted again with its FE check when one is to run. ``known``: a fit of these data
+    already made with a law without parameters, taken as that law's candidate (the same
+    optimum; its FE check's findings leave G0, Gamma and the AIC as they are)."""
     fits: list[FitResult] = []
     skipped: list[str] = []
     for law in LAWS:
+        if known is not None and known.law == law and not LAWS[law].parameters:
+            fits.append(known)
+            continue
         one = replace(options, law=law, law_params=_own(law, options.law_params), fe_check=False)
         try:
             fits.append(fit_one(series, inputs, one, suggest_law_auto=False))
@@ -262,9 +272,11 @@ def with_law_systematic(
     the data cannot tell from ``result``'s is added as a model systematic (``info``: the
     numbers stand with it). ``result`` unchanged when no law could be fitted.
     """
-    auto = replace(options, law=AUTO, law_params={}, fe_check=False)
+    # only the laws' G0, Gamma and AIC are read here: no intervals, and result for its own law
+    auto = replace(options, law=AUTO, law_params={}, fe_check=False, intervals=False)
     try:
-        fits = compare_laws(series, inputs, auto, fit_one=fit_one).law_comparison.fits
+        fits = compare_laws(series, inputs, auto, fit_one=fit_one, known=result)
+        fits = fits.law_comparison.fits
     except FitError:
         return result
     own = aic(result)

@@ -62,7 +62,6 @@ __all__ = [
     "one_opencv_thread",
     "recording_rows",
     "split_spans",
-    "start_worker",
 ]
 
 #: The head of a recording: the frames that search the capillary walls.
@@ -325,12 +324,6 @@ def _measure_span(recording: Recording, experiment: Experiment, span: Span) -> S
     finally:
         frames.close()
     return SpanRows(rows, span.start + len(rows))
-
-
-def start_worker() -> None:
-    """Set up a worker process of the frame stage: one thread for OpenCV's own loops (the
-    workers share the cores; each already decodes in a thread of its own)."""
-    cv2.setNumThreads(1)
 
 
 @contextlib.contextmanager

@@ -1,15 +1,17 @@
 """The frame analyses of a run: every recording measured, in parallel where it pays.
 
 With ``jobs`` 1 they run in this process, a recording at a time, decoding ahead in a thread.
-With ``jobs`` > 1 (the default from two cores on: :func:`default_jobs`) this process measures
-too, in a thread, beside ``jobs - 1`` worker processes: it starts at once, while the workers
-start. A long recording is measured in spans of frames (:mod:`sdt_pipeline.measure.spans`):
-first the head of every recording (the frames that find the capillary walls), then, as each
-head comes back, the rest of its recording cut into spans (:data:`SPAN_FRAMES` frames, and at
-least one per process), each span taken by whichever process is free first, so that all stay
-busy whatever the number and length of the recordings. The rows of a recording's spans are put
-back in order here and its frame table is written to its cache file; the table is the one a
-single pass over the recording gives, whatever ``jobs``. Every process decodes its next
+With ``jobs`` > 1 (the default from two cores on:
+:func:`~sdt_pipeline.measure.workers.default_jobs`) this process measures too, in a thread,
+beside ``jobs - 1`` worker processes (started early by ``sdt-analyze``:
+:func:`~sdt_pipeline.measure.workers.start_early`): it starts at once. A long recording is
+measured in spans of frames (:mod:`sdt_pipeline.measure.spans`): first the head of every
+recording (the frames that find the capillary walls), then, as each head comes back, the rest
+of its recording cut into spans (:data:`SPAN_FRAMES` frames, and at least one per process),
+each span taken by whichever process is free first, so that all stay busy whatever the number
+and length of the recordings. The rows of a recording's spans are put back in order here and
+its frame table is written to its cache file; the table is the one a single pass over the
+recording gives, whatever ``jobs``. Every process decodes its next
 frames in a thread while it measures the current one.
 
 The workers import only the frame stage (no pandas, scipy, fit or report; a liquid drop's
@@ -22,8 +24,6 @@ from __future__ import annotations
 import collections
 import concurrent.futures
 import math
-import multiprocessing
-import os
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -40,8 +40,8 @@ from sdt_pipeline.measure.spans import (
     merge_spans,
     one_opencv_thread,
     split_spans,
-    start_worker,
 )
+from sdt_pipeline.measure.workers import discard_early, new_pool, take_early
 from sdt_pipeline.pipeline import outputs
 from sdt_pipeline.recordings import Recording, announced_frames
 
@@ -49,7 +49,6 @@ __all__ = [
     "SPAN_FRAMES",
     "FrameTask",
     "TaskOutcome",
-    "default_jobs",
     "finish_task",
     "run_frame_tasks",
 ]
@@ -59,27 +58,6 @@ __all__ = [
 SPAN_FRAMES = 32
 #: Recordings of fewer frames than this in all: not worth starting worker processes.
 MIN_POOL_FRAMES = 48
-
-
-def default_jobs() -> int:
-    """The default of ``sdt-analyze --jobs``: three quarters of the cores this process may use,
-    rounded up (two on two cores), or 1 when other work already keeps them all busy (a
-    1-minute load average of at least their number).
-
-    Each process keeps about 1.3 cores busy: it decodes in a thread (a third of the measuring's
-    time on a full-size colour MJPG frame) while it measures the current frame: one process
-    leaves most of a second core idle, which a worker fills once it has started (~0.4 s of
-    CPU, while this process measures its first frames). On busy cores a worker only adds its
-    start (the kernel shares the cores between sessions, not between their threads; measured
-    with ``benchmarks/bench_pipeline.py``). A run of fewer than :data:`MIN_POOL_FRAMES` frames
-    stays in this process whatever ``jobs``.
-    """
-    count = (os.process_cpu_count() if hasattr(os, "process_cpu_count") else os.cpu_count()) or 1
-    try:
-        busy = os.getloadavg()[0] >= count
-    except OSError:  # no load average on this system
-        busy = False
-    return 1 if busy else max(1, math.ceil(3 * count / 4))
 
 
 @dataclass(frozen=True)
@@ -164,16 +142,10 @@ def run_frame_tasks(
         Called once per task.
     """
     if jobs <= 1 or not tasks or _few_frames(tasks):
+        discard_early()
         _run_serial(tasks, done)
         return
-    # "spawn": workers start clean, without this process's threads (progress bar) or MPI state;
-    # one BLAS thread each (inherited by the workers: they share the cores between them)
-    for name in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
-        os.environ.setdefault(name, "1")
-    context = multiprocessing.get_context("spawn")
-    pool = concurrent.futures.ProcessPoolExecutor(
-        max_workers=jobs - 1, mp_context=context, initializer=start_worker
-    )
+    pool = take_early(jobs) or new_pool(jobs)  # the workers sdt-analyze started, if any
     here = concurrent.futures.ThreadPoolExecutor(1, thread_name_prefix="sdt-frames")
     try:
         with one_opencv_thread():

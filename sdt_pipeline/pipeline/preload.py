@@ -27,8 +27,9 @@ __all__ = [
 ]
 
 #: What the bead's fit needs once the frames are measured (scipy: its least squares, splines,
-#: distributions; the paper method's coefficients), in the order it needs them.
-FIT_MODULES = ("scipy.special", "scipy.optimize", "scipy.interpolate", "scipy.stats", "solver.ab")
+#: distributions (scipy.special's: scipy.stats, ~0.4 s of CPU to import, is used nowhere); the
+#: paper method's coefficients), in the order it needs them.
+FIT_MODULES = ("scipy.special", "scipy.optimize", "scipy.interpolate", "solver.ab")
 #: What this process draws the reports with, after the fit.
 REPORT_MODULES = ("matplotlib.figure", "matplotlib.backends.backend_agg", "matplotlib.style")
 #: Everything :func:`preload_report_modules` imports, in order.

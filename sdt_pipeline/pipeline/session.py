@@ -54,7 +54,7 @@ Session = Callable[[RunPlan], AbstractContextManager[ProgressCallback | None]]
 def default_jobs() -> int:
     """Processes of a run by default: three quarters of the cores this process may use, rounded
     up, or 1 when other work keeps them all busy."""
-    from sdt_pipeline.pipeline.frame_tasks import default_jobs as jobs
+    from sdt_pipeline.measure.workers import default_jobs as jobs
 
     return jobs()
 

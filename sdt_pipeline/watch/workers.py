@@ -18,7 +18,8 @@ import os
 import time
 from collections.abc import Hashable
 
-from sdt_pipeline.measure.spans import SpanRows, start_worker
+from sdt_pipeline.measure.spans import SpanRows
+from sdt_pipeline.measure.workers import start_worker
 from sdt_pipeline.watch.frames import Job
 
 __all__ = ["WATCH_WORKERS", "Workers", "measure_job"]

@@ -1,0 +1,105 @@
+"""The frame stage's worker processes: how many, and started before the run needs them.
+
+A worker takes ~0.4 s of CPU to start (an interpreter, numpy, OpenCV, the frame stage's
+modules). Started when the frame stage begins, it measures nothing for that long while this
+process measures alone; ``sdt-analyze`` therefore starts its workers first thing
+(:func:`start_early`), while this process imports the pipeline and the fit and plans the run
+on the other core, and the frame stage takes them (:func:`take_early`) already up. A run that
+needs no worker (every recording cached, too few frames, a failure before the frame stage)
+leaves them to :func:`discard_early`.
+
+This module imports nothing of the frame stage itself: the workers do, as they start
+(:func:`start_worker`).
+"""
+
+from __future__ import annotations
+
+import concurrent.futures
+import math
+import multiprocessing
+import os
+
+__all__ = ["default_jobs", "discard_early", "new_pool", "start_early", "start_worker", "take_early"]
+
+# The pools started early, with their ``jobs`` (at most one).
+_early: list[tuple[int, concurrent.futures.ProcessPoolExecutor]] = []
+
+
+def default_jobs() -> int:
+    """The default of ``sdt-analyze --jobs``: three quarters of the cores this process may use,
+    rounded up (two on two cores), or 1 when other work already keeps them all busy (a
+    1-minute load average of at least their number).
+
+    Each process keeps about 1.3 cores busy: it decodes in a thread (a third of the measuring's
+    time on a full-size colour MJPG frame) while it measures the current frame: one process
+    leaves most of a second core idle, which a worker fills. On busy cores a worker only adds
+    its start (the kernel shares the cores between sessions, not between their threads;
+    measured with ``benchmarks/bench_pipeline.py``). A run of fewer frames than
+    :data:`~sdt_pipeline.pipeline.frame_tasks.MIN_POOL_FRAMES` stays in this process whatever
+    ``jobs``.
+    """
+    count = (os.process_cpu_count() if hasattr(os, "process_cpu_count") else os.cpu_count()) or 1
+    try:
+        busy = os.getloadavg()[0] >= count
+    except OSError:  # no load average on this system
+        busy = False
+    return 1 if busy else max(1, math.ceil(3 * count / 4))
+
+
+def start_worker() -> None:
+    """Set up a worker process of the frame stage: its modules imported (while it waits for
+    its first recording), one thread for OpenCV's own loops (the workers share the cores;
+    each already decodes in a thread of its own)."""
+    import cv2
+
+    import sdt_pipeline.measure.spans  # noqa: F401  (the frame stage, before its first task)
+
+    cv2.setNumThreads(1)
+
+
+def new_pool(jobs: int) -> concurrent.futures.ProcessPoolExecutor:
+    """``jobs - 1`` worker processes for the frame stage (started as tasks come).
+
+    "spawn": workers start clean, without this process's threads (a progress bar, a preload)
+    or MPI state; one BLAS thread each (inherited by the workers: they share the cores).
+    """
+    for name in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+        os.environ.setdefault(name, "1")  # (the programs set them first: sdt_pipeline.cli)
+    return concurrent.futures.ProcessPoolExecutor(
+        max_workers=jobs - 1,
+        mp_context=multiprocessing.get_context("spawn"),
+        initializer=start_worker,
+    )
+
+
+def _ready() -> None:
+    """A task that only makes a worker start."""
+
+
+def start_early(jobs: int) -> None:
+    """Start the ``jobs - 1`` workers of a run now, for :func:`take_early` (nothing when
+    ``jobs`` is 1 or workers were started already)."""
+    if jobs <= 1 or _early:
+        return
+    pool = new_pool(jobs)
+    for _ in range(jobs - 1):  # each task the pool cannot give an idle worker starts one
+        pool.submit(_ready)
+    _early.append((jobs, pool))
+
+
+def take_early(jobs: int) -> concurrent.futures.ProcessPoolExecutor | None:
+    """The workers :func:`start_early` started, when they are ``jobs - 1`` (else they are
+    discarded, and None)."""
+    if not _early:
+        return None
+    started, pool = _early.pop()
+    if started == jobs:
+        return pool
+    pool.shutdown(wait=False, cancel_futures=True)
+    return None
+
+
+def discard_early() -> None:
+    """Let the workers started early and not taken end (they finish starting, then exit)."""
+    while _early:
+        _early.pop()[1].shutdown(wait=False, cancel_futures=True)
