@@ -19,6 +19,8 @@ help:
 	@echo "make docs   build the documentation site into docs/_build/html/"
 
 # The venv is rebuilt only when pyproject.toml changes (or the stamp is missing).
+# The editable install compiles none of the source tree: it is compiled once here, as a normal
+# install is (where PYTHONDONTWRITEBYTECODE is set, every run would compile it again).
 setup: $(STAMP)
 
 $(STAMP): pyproject.toml
@@ -37,6 +39,7 @@ $(STAMP): pyproject.toml
 	fi; \
 	"$(PY)" -m pip install -q --disable-pip-version-check --upgrade pip >/dev/null; \
 	"$(PY)" -m pip install -q --disable-pip-version-check -e ".[$$extras]"; \
+	"$(PY)" -m compileall -q sdt_pipeline solver >/dev/null; \
 	rm -f $(VENV)/.installed-*; touch "$(STAMP)"; \
 	echo "setup: done ($(VENV), extras: $$extras)"
 

@@ -150,6 +150,7 @@ def analyze_runs(
     another version of the code such as a git worktree of an earlier commit, when given),
     ``repeats`` times, each round right after decoding alone (the machine's load moves both
     alike): the round's ratio, then the median ratio per run. Returns the default run's."""
+    _compile_sources([None, other] if other is not None else [None])
     print(f"\nsdt-analyze DIR {' '.join(FLAGS[:-1])} (a process; {_load()})")
     head = f"{'wall s':>8}{'CPU s':>8}{'decode/analysis':>17}{'CPU':>6}{'peak MB':>9}{'all MB':>8}"
     print(f"{'':<16}{head}")
@@ -188,6 +189,22 @@ def analyze_runs(
         print(f"(other: the code in {other})")
     print(f"(target decode/analysis >= {RATIO_TARGET}, aim {RATIO_AIM})")
     return statistics.median(ratios["default"])
+
+
+def _compile_sources(trees: list[Path | None]) -> None:
+    """Compile the timed source trees' modules to bytecode first, as installing a package does
+    (and as Python does on a first run): where ``PYTHONDONTWRITEBYTECODE`` is set (as on this
+    machine) every run would otherwise compile ~150 modules again, ~0.45 s of CPU that no
+    installed copy spends. None: the tree ``sdt_pipeline`` is imported from."""
+    for tree in trees:
+        env = None if tree is None else {**os.environ, "PYTHONPATH": str(tree)}
+        code = (
+            "import compileall, pathlib, sdt_pipeline, solver\n"
+            "for pkg in (sdt_pipeline, solver):\n"
+            "    compileall.compile_dir(pathlib.Path(pkg.__file__).parent, quiet=1)\n"
+        )
+        subprocess.run([sys.executable, "-P", "-c", code], env=env, check=True)
+    print("(the source trees' modules compiled to bytecode first, as an install compiles them)")
 
 
 def _default_jobs() -> int:
