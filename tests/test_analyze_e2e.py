@@ -163,7 +163,7 @@ def test_rerun_uses_the_cache_and_gives_identical_files(sample, full_run, tmp_pa
     assert _differing(_result_files(copy), before) == []
     # --force redoes everything, to the same result; in 2 processes, so this is also the check
     # that --jobs 2 gives the files of full_run's default (1 or 2 processes on 2 cores, by the
-    # load: frame_tasks.default_jobs)
+    # load: measure.workers.default_jobs)
     caches = {p: p.stat().st_mtime_ns for p in copy.rglob(".cache/*")}
     caplog.clear()
     assert analyze.main([str(sample), "--out", str(copy), "--force", "--jobs", "2"]) == 0

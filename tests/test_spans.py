@@ -20,6 +20,7 @@ from sdt_pipeline.image.spline import periodic_cubic
 from sdt_pipeline.image.walls import WALL_HIGHPASS_PX, _highpass
 from sdt_pipeline.measure import analyze_recording
 from sdt_pipeline.measure import spans as S
+from sdt_pipeline.measure import workers as W
 from sdt_pipeline.measure.recording import finish_recording
 from sdt_pipeline.pipeline import frame_tasks as F
 from sdt_pipeline.pipeline.frame_tasks import SPAN_FRAMES, _n_spans
@@ -145,6 +146,25 @@ def test_this_process_and_a_worker_give_the_one_process_tables(recording, tmp_pa
         pd.testing.assert_frame_equal(a, b)
     # a run this short stays in one process
     assert F._few_frames([F.FrameTask("B1", rec, experiment, tmp_path / "x.csv")])
+
+
+def test_the_workers_started_early_measure_the_run(recording, tmp_path, monkeypatch):
+    # sdt-analyze starts its workers before it plans (measure.workers.start_early): the frame
+    # stage takes them, already up, and the tables are the one-process ones
+    rec, experiment = recording
+    if rec.path.suffix != ".avi":
+        pytest.skip("one format is enough for the scheduling")
+    monkeypatch.setattr(S, "MIN_SPAN_FRAMES", 1)
+    n_tasks = -(-F.MIN_POOL_FRAMES // 12)
+    W.start_early(2)
+    (pool,) = [p for _, p in W._early]
+    taken = []
+    monkeypatch.setattr(F, "take_early", lambda jobs: taken.append(W.take_early(jobs)) or taken[-1])
+    early = _tables(rec, experiment, tmp_path, 2, n_tasks)
+    assert taken == [pool] and not W._early
+    one = _tables(rec, experiment, tmp_path, 1, n_tasks)
+    for a, b in zip(one, early, strict=True):
+        pd.testing.assert_frame_equal(a, b)
 
 
 def test_long_recordings_are_cut_for_every_worker():
