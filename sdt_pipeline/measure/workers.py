@@ -100,6 +100,8 @@ def take_early(jobs: int) -> concurrent.futures.ProcessPoolExecutor | None:
 
 
 def discard_early() -> None:
-    """Let the workers started early and not taken end (they finish starting, then exit)."""
+    """End the workers started early and not taken (a worker still starting finishes its
+    start first), so that none is left running after the run (and the program can end
+    without tearing the interpreter down: :func:`~sdt_pipeline.cli._common.exit_process`)."""
     while _early:
-        _early.pop()[1].shutdown(wait=False, cancel_futures=True)
+        _early.pop()[1].shutdown(wait=True, cancel_futures=True)
