@@ -85,6 +85,27 @@ def test_a_common_and_a_grid_oblique_edge_offset_do_not_bias_G0():
     assert f.edge_offsets_fitted and f.edge_offset_aic_gain > OFFSET_AIC_GAIN  # data ask
 
 
+def test_a_calibrated_edge_offset_takes_the_common_offset_off_beta():
+    """Points 3.5 px outside the outline (a silhouette's, tools/contour_hidden.py): with the
+    offset's prior at 0 one speed's outline held it at ~0.5 px and beta took up the rest (Gamma
+    +4.4 %); centred on the edge profiles' calibration (3.3 ± 0.5 px, its error weighted as
+    stated) the fit finds the offset and Gamma."""
+    rng = np.random.default_rng(5)
+    omega, G0, beta = 1256.6, 8.3, 4.5
+    alpha = DRHO * (R0_UM * 1e-6) ** 2 * omega**2 / G0
+    pts, poses = _outline_points(
+        TABLE.contour(alpha, beta), offset_px=3.5, oblique_px=-0.8, rng=rng, frames=6
+    )
+    speed = SpeedOutlines("s", omega, pts, poses, float(TABLE.aspect_ratio(alpha, beta)))
+    kw = dict(source=TABLE, pixel_size_um=PX_UM, refractive_index=N, R0_m=790e-6)
+    kw["delta_rho_kg_m3"] = DRHO
+    plain = fit_outlines([speed], **kw)
+    cal = fit_outlines([replace(speed, edge_offset_px=3.3, edge_offset_err_px=0.5)], **kw)
+    assert plain.edge_offset_calibrated is None and plain.beta / beta - 1 > 0.02
+    assert cal.edge_offset_calibrated == (3.3, 0.5) and abs(cal.edge_offset_px[0] - 3.5) < 0.3
+    assert abs(cal.beta / beta - 1) < 0.01 and abs(cal.G0_Pa / G0 - 1) < 0.005
+
+
 def test_a_mooney_rivlin_outline_without_a_stated_law_is_not_a_confident_neo_hookean():
     rng = np.random.default_rng(8)
     from sdt_pipeline.fit import laws

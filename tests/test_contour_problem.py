@@ -13,7 +13,7 @@ from sdt_pipeline.fit.contour_model import (
     distances_and_obliqueness,
     pose_derivatives,
 )
-from sdt_pipeline.fit.contour_problem import EDGE_OFFSET_WEIGHT, NormalEquations
+from sdt_pipeline.fit.contour_problem import NormalEquations
 
 OUTLINE = apparent_outline(
     solver.load_table().contour(110.0, 4.5), R0_um=800.0, pixel_size_um=2.3, refractive_index=1.3
@@ -61,7 +61,7 @@ def test_schur_shift_is_the_dense_normal_equations():
     nf, per, ns = 4, 50, 5
     Js, Jp = rng.normal(size=(nf * per, ns)), rng.normal(size=(nf * per, 3))
     frame = np.repeat(np.arange(nf), per)
-    w = EDGE_OFFSET_WEIGHT  # the offset prior's row
+    w = 0.9  # the offset prior's row (a calibrated prior's weight)
     J = np.zeros((nf * per + 1, ns + 3 * nf))
     J[:-1, :ns] = Js
     for j in range(3):
@@ -69,6 +69,6 @@ def test_schur_shift_is_the_dense_normal_equations():
     J[-1, 3] = w
     dr = rng.normal(size=nf * per + 1)
     dense = -np.linalg.solve(J.T @ J, J.T @ dr)[:ns]
-    normal = NormalEquations(Js, Jp, frame, nf, True)
+    normal = NormalEquations(Js, Jp, frame, nf, w)
     assert np.allclose(normal.shift(dr), dense)
     assert np.allclose(normal.shared_inverse, np.linalg.inv(J.T @ J)[:ns, :ns])

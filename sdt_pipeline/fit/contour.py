@@ -101,6 +101,11 @@ class SpeedOutlines:
         Per frame, the start pose: centre row, centre col (px) and axis angle (rad).
     aspect_ratio : float
         The measured (true) d of the speed: the start of alpha.
+    edge_offset_px, edge_offset_err_px : float
+        How far the edge model puts the points outside the boundary on this recording's
+        optics, calibrated on its edge profiles (:mod:`sdt_pipeline.image.edge_offset`), and
+        its error (px); nan: not calibrated. The common offset's prior is centred there with
+        that error (uncalibrated: 0 with :data:`EDGE_OFFSET_PRIOR_PX`).
     """
 
     label: str
@@ -108,6 +113,8 @@ class SpeedOutlines:
     points_px_rc: tuple[np.ndarray, ...]
     poses: np.ndarray
     aspect_ratio: float
+    edge_offset_px: float = math.nan
+    edge_offset_err_px: float = math.nan
 
 
 @dataclass(frozen=True, eq=False)
@@ -157,6 +164,9 @@ class OutlineFit:
         The AIC asked for the offsets but the free fit's exceed :data:`EDGE_OFFSET_MAX_PX`, or
         the free fit did not converge (its offsets then nan): held at 0, the outline's shape
         is not one the model describes (a changing shape).
+    edge_offset_calibrated : tuple of float or None
+        The common offset's prior from the edge profiles (:attr:`SpeedOutlines.edge_offset_px`
+        and its error), None when not calibrated.
     """
 
     G0_Pa: float
@@ -182,6 +192,7 @@ class OutlineFit:
     edge_offset_err_px: np.ndarray
     edge_offset_aic_gain: float
     edge_offsets_refused: bool = False
+    edge_offset_calibrated: tuple[float, float] | None = None
 
 
 def fit_outlines(
@@ -240,6 +251,7 @@ def fit_outlines(
             poses = (start.poses - held.starts).ravel()
     if edge_offsets is True and start is not None:  # one fit, from the start
         x = np.concatenate([np.asarray(getattr(start, "x", start), float)[:3], offsets, poses])
+        problem = _weighted(problem, start if isinstance(start, OutlineFit) else None)
         return _fit(problem, x, refractive_index_err, edge_sys_px)
     if start is None:
         x0 = start_search(held, R0_m)
@@ -248,7 +260,8 @@ def fit_outlines(
     fixed = _fit(held, x0, refractive_index_err, edge_sys_px)
     if edge_offsets is False:
         return fixed
-    x1 = np.concatenate([fixed.x, [0.0, 0.0], (fixed.poses - held.starts).ravel()])
+    problem = _weighted(problem, fixed)
+    x1 = np.concatenate([fixed.x, [problem.prior_px, 0.0], (fixed.poses - held.starts).ravel()])
     try:
         free = _fit(problem, x1, refractive_index_err, edge_sys_px)
     except FitError:  # the offsets run away (a setting gel's whole recording): held
@@ -265,6 +278,21 @@ def fit_outlines(
         edge_offset_aic_gain=float(gain),
         edge_offsets_refused=not keep_free and gain > OFFSET_AIC_GAIN,
     )
+
+
+#: The points' scatter (px, with tau) a calibrated prior's weight assumes when no fit of
+#: the same points has measured it.
+NOMINAL_SCATTER_PX = 0.5
+
+
+def _weighted(problem: OutlineProblem, fit: OutlineFit | None) -> OutlineProblem:
+    """``problem`` with a calibrated offset prior weighted at its stated error: its residual's
+    weight is the points' scatter (``fit``'s, tau included) over that error, so that in the
+    fit's chi² (scaled by that scatter) the prior's 1 sigma is the calibration's."""
+    if problem.calibrated is None:
+        return problem
+    scatter = NOMINAL_SCATTER_PX if fit is None else fit.rms_px * math.sqrt(fit.tau)
+    return replace(problem, prior_weight=scatter / max(problem.calibrated[1], 1e-3))
 
 
 def _fit(problem: OutlineProblem, x0, refractive_index_err, edge_sys_px) -> OutlineFit:
@@ -342,4 +370,5 @@ def _optimum(problem: OutlineProblem, sol, keep, refractive_index_err, edge_sys_
         edge_offset_px=offset,
         edge_offset_err_px=offset_err,
         edge_offset_aic_gain=math.nan,
+        edge_offset_calibrated=problem.calibrated,
     )

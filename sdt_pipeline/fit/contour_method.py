@@ -465,6 +465,9 @@ def _offsets_entry(fit: OutlineFit) -> dict:
         "oblique_px": float(oblique),
         "oblique_err_px": float(oblique_err),
         "aic_gain": float(fit.edge_offset_aic_gain),
+        # the common offset's prior, calibrated on the edge profiles (nan: 0 ± 2 px)
+        "calibrated_px": float(cal[0]) if (cal := fit.edge_offset_calibrated) else math.nan,
+        "calibrated_err_px": float(cal[1]) if cal else math.nan,
     }
 
 

@@ -60,8 +60,9 @@ NS = 5
 #: disk, a saturating emitter, a stained shell: 2.7-4.2 px outward; on the path-length images
 #: it models, below 0.15 px). One speed's outline alone hardly tells a common offset from beta.
 EDGE_OFFSET_PRIOR_PX = 2.0
-#: The offset prior's weight: a nominal point scatter (px, with its correlation along the
-#: outline) over the prior, so that the prior enters with about the points' own weight.
+#: The offset prior's weight without a calibration: a nominal point scatter (px, with its
+#: correlation along the outline) over the prior, so that the prior enters with about the
+#: points' own weight (its 1 sigma in the fit's chi² is then 0.4-1.9 px, not 2 px).
 EDGE_OFFSET_WEIGHT = 0.5 / EDGE_OFFSET_PRIOR_PX
 #: Levenberg-Marquardt: relative decrease of the cost below which it has converged (1e-9 of
 #: a cost of N points is ~1e-6 in chi²: the parameters within ~1e-3 of their errors), the
@@ -87,6 +88,11 @@ class OutlineProblem:
     speed_of_frame : ndarray of int
     offsets : bool
         The edge offsets are fitted (else held at 0).
+    prior_px, prior_weight : float
+        The common offset's prior: its centre (px) and its residual's weight (per px).
+    calibrated : tuple of float or None
+        The speeds' calibrated edge offset and its error (px; None: not calibrated):
+        :func:`make_problem`.
     """
 
     speeds: tuple
@@ -98,6 +104,9 @@ class OutlineProblem:
     points: tuple[np.ndarray, ...]
     speed_of_frame: np.ndarray
     offsets: bool = True
+    prior_px: float = 0.0
+    prior_weight: float = EDGE_OFFSET_WEIGHT
+    calibrated: tuple[float, float] | None = None
 
     @property
     def ns(self) -> int:
@@ -169,7 +178,12 @@ class OutlineProblem:
 
     def _with_prior(self, r: np.ndarray, x: np.ndarray, mask) -> np.ndarray:
         r = r if mask is None else r[mask]
-        return np.append(r, x[3] * EDGE_OFFSET_WEIGHT) if self.offsets else r
+        return np.append(r, (x[3] - self.prior_px) * self.prior_weight) if self.offsets else r
+
+    @property
+    def weight(self) -> float | None:
+        """The offset prior's weight (None: the offsets are not fitted)."""
+        return self.prior_weight if self.offsets else None
 
     def jacobian_parts(self, x: np.ndarray, r0: np.ndarray, oblique: np.ndarray, outlines):
         """The points' derivatives: ``(Js, Jp)``, shape (N, ns) and (N, 3) (each point's own
@@ -192,7 +206,9 @@ class OutlineProblem:
 
 
 def make_problem(speeds, source, pixel_size_um, refractive_index, delta_rho_kg_m3):
-    """The :class:`OutlineProblem` of the speeds' frames (offsets fitted)."""
+    """The :class:`OutlineProblem` of the speeds' frames (offsets fitted), its offset prior
+    centred on the speeds' calibrated edge offset where they have one (their mean, with their
+    mean error: one camera's edge, the calibration's error common to them)."""
     points, starts, speed_of = [], [], []
     for s, speed in enumerate(speeds):
         for pts, pose in zip(speed.points_px_rc, np.asarray(speed.poses, dtype=float), strict=True):
@@ -201,6 +217,12 @@ def make_problem(speeds, source, pixel_size_um, refractive_index, delta_rho_kg_m
             speed_of.append(s)
     if not points:
         raise FitError("no steady frame with edge points to fit the outline to")
+    cal = [
+        (s.edge_offset_px, s.edge_offset_err_px)
+        for s in speeds
+        if math.isfinite(getattr(s, "edge_offset_px", math.nan))
+    ]
+    calibrated = tuple(float(v) for v in np.mean(cal, axis=0)) if cal else None
     return OutlineProblem(
         speeds=tuple(speeds),
         source=source,
@@ -210,6 +232,8 @@ def make_problem(speeds, source, pixel_size_um, refractive_index, delta_rho_kg_m
         starts=np.array(starts),
         points=tuple(points),
         speed_of_frame=np.array(speed_of),
+        prior_px=calibrated[0] if calibrated else 0.0,
+        calibrated=calibrated,
     )
 
 
@@ -243,12 +267,13 @@ def _frame_sums(values: np.ndarray, frame: np.ndarray, nf: int) -> np.ndarray:
     return out.T.reshape((nf, *values.shape[1:]))
 
 
-def _blocks(Js, Jp, frame, nf, offsets: bool):
+def _blocks(Js, Jp, frame, nf, weight: float | None):
     """The normal matrix's blocks: shared ``A`` (ns, ns), shared-pose ``B`` (nf, ns, 3) and
-    the frames' pose blocks ``C`` (nf, 3, 3); the offset prior's row (weight on x[3]) in A."""
+    the frames' pose blocks ``C`` (nf, 3, 3); the offset prior's row (``weight`` on x[3];
+    None: no offsets) in A."""
     A = Js.T @ Js
-    if offsets:
-        A[3, 3] += EDGE_OFFSET_WEIGHT**2
+    if weight is not None:
+        A[3, 3] += weight**2
     C = _frame_sums(Jp[:, :, None] * Jp[:, None, :], frame, nf)
     B = _frame_sums(Js[:, :, None] * Jp[:, None, :], frame, nf)
     return A, B, C
@@ -274,19 +299,20 @@ class NormalEquations:
     frame : ndarray of int
         Each kept point's frame.
     nf : int
-    offsets : bool
-        The edge offsets are fitted (the residuals end with the offset's prior).
+    weight : float or None
+        The offset prior's weight when the edge offsets are fitted (the residuals then end
+        with the prior's), else None.
     """
 
     Js: np.ndarray
     Jp: np.ndarray
     frame: np.ndarray
     nf: int
-    offsets: bool
+    weight: float | None
 
     @cached_property
     def _parts(self):
-        A, B, C = _blocks(self.Js, self.Jp, self.frame, self.nf, self.offsets)
+        A, B, C = _blocks(self.Js, self.Jp, self.frame, self.nf, self.weight)
         no = np.zeros((self.nf, 3))
         S, _, Cinv = _reduced(A, B, C, np.zeros(len(A)), no, inverse=np.linalg.pinv)
         return B, Cinv, np.linalg.pinv(S)
@@ -307,8 +333,8 @@ class NormalEquations:
         B, Cinv, Sinv = self._parts
         npt = len(self.Js)
         gs = self.Js.T @ dr[:npt]
-        if self.offsets and len(dr) > npt:
-            gs[3] += EDGE_OFFSET_WEIGHT * dr[npt]
+        if self.weight is not None and len(dr) > npt:
+            gs[3] += self.weight * dr[npt]
         gp = _frame_sums(self.Jp * dr[:npt, None], self.frame, self.nf)
         return -(Sinv @ (gs - np.einsum("fik,fkj,fj->i", B, Cinv, gp)))
 
@@ -316,11 +342,11 @@ class NormalEquations:
 def _step(Js, Jp, r, frame, nf, prior, lam) -> tuple[np.ndarray, np.ndarray, float]:
     """The damped Gauss-Newton step (shared, poses) through the Schur complement of the
     pose blocks (Marquardt's scaling: the normal matrix's diagonal), and the decrease of
-    the cost it predicts."""
-    A, B, C = _blocks(Js, Jp, frame, nf, prior is not None)
+    the cost it predicts; ``prior``: the offset prior's ``(residual, weight)`` or None."""
+    A, B, C = _blocks(Js, Jp, frame, nf, None if prior is None else prior[1])
     gs, gp = Js.T @ r, _frame_sums(Jp * r[:, None], frame, nf)
     if prior is not None:  # the offset prior's residual
-        gs[3] += EDGE_OFFSET_WEIGHT * prior
+        gs[3] += prior[1] * prior[0]
     # a parameter held at a bound by the residuals' clipping (beta, alpha at the table's
     # top) has no derivative there: it is not stepped
     dead = np.diag(A) <= 1e-14 * max(float(np.max(np.diag(A))), 1e-300)
@@ -358,7 +384,7 @@ def solve(problem: OutlineProblem, x0: np.ndarray, keep=None) -> SimpleNamespace
     lam, status, message = _LAMBDA0, 0, "the iterations ran out"
     Js, Jp = problem.jacobian_parts(x, r, oblique, outlines)
     for _ in range(_MAX_ITER):
-        prior = full[-1] if problem.offsets else None
+        prior = (full[-1], problem.prior_weight) if problem.offsets else None
         moved = False
         while lam <= _LAMBDA_MAX:
             ds, dp, predicted = _step(Js[pick], Jp[pick], r[pick], frame, nf, prior, lam)
@@ -383,7 +409,7 @@ def solve(problem: OutlineProblem, x0: np.ndarray, keep=None) -> SimpleNamespace
             Js, Jp = problem.jacobian_parts(x, r, oblique, outlines)
         if status:
             break
-    normal = NormalEquations(Js[pick], Jp[pick], frame, nf, problem.offsets)
+    normal = NormalEquations(Js[pick], Jp[pick], frame, nf, problem.weight)
     return SimpleNamespace(
         x=x, fun=full, normal=normal, success=status > 0, status=status, message=message
     )

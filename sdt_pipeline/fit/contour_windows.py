@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
+from dataclasses import replace
 
 import numpy as np
 import pandas as pd
@@ -166,12 +167,11 @@ def fit_windows(
     frames = np.asarray(frames, dtype=int)
     times = None if times_s is None else np.asarray(times_s, dtype=float)
     for k, part in enumerate(_windows(len(speed.points_px_rc), window)):
-        one = SpeedOutlines(
+        one = replace(  # the recording's edge calibration too
+            speed,
             label=f"{speed.label} frames {frames[part][0]}-{frames[part][-1]}",
-            omega_rad_s=speed.omega_rad_s,
             points_px_rc=speed.points_px_rc[part],
             poses=speed.poses[part],
-            aspect_ratio=speed.aspect_ratio,
         )
         row = dict.fromkeys(WINDOW_COLUMNS, math.nan)
         row.update(

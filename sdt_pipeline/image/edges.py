@@ -23,7 +23,7 @@ capillary axis are apparent (magnified by the refractive index), see :mod:`sdt_p
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -98,6 +98,8 @@ class EdgeProfiles:
         Profiles whose edge point was kept.
     fitted : ndarray of bool, shape (M,)
         Profiles whose fit succeeded (kept, or dropped only for an outlier residual).
+    rho_px : ndarray, shape (M,), optional
+        The half chord ``ρ`` of the model's path length along each profile (px).
     """
 
     base_rc: np.ndarray
@@ -105,6 +107,7 @@ class EdgeProfiles:
     params: np.ndarray
     kept: np.ndarray
     fitted: np.ndarray
+    rho_px: np.ndarray | None = None
 
     def start(self, direction_rc: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
         """``(base_rc, init)`` for a fit of the same profiles (``direction_rc`` as laid out):
@@ -146,6 +149,15 @@ class EdgeFit:
     saturated_fraction: float
     n_rejected: int
     profiles: EdgeProfiles | None = None
+
+    def moved(self, shift_rc) -> EdgeFit:
+        """The same fit with its points and profiles moved by ``shift_rc`` (px): a region
+        of interest's fit in the whole frame's pixels."""
+        shift = np.asarray(shift_rc)
+        profiles = self.profiles
+        if profiles is not None:
+            profiles = replace(profiles, base_rc=profiles.base_rc + shift.astype(int))
+        return replace(self, boundary_px_rc=self.boundary_px_rc + shift, profiles=profiles)
 
 
 def fit_edges(image: np.ndarray, seg: Segmentation, *, saturation: float | None = None) -> EdgeFit:
@@ -202,7 +214,7 @@ def fit_edges(image: np.ndarray, seg: Segmentation, *, saturation: float | None 
         residual=resid[ok],
         saturated_fraction=n_sat / max(n_valid, 1),
         n_rejected=int((~ok).sum()),
-        profiles=EdgeProfiles(base, direction, params, ok, fitted),
+        profiles=EdgeProfiles(base, direction, params, ok, fitted, rho),
     )
 
 

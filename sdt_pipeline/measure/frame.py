@@ -285,7 +285,8 @@ def frame_edges(
     walls: WallAxis | None = None,
     find_axis: bool = True,
     capillary_diameter_mm: float | None = None,
-) -> np.ndarray:
+    fit: bool = False,
+) -> np.ndarray | EdgeFit | None:
     """The sub-pixel edge points of the bead that :func:`measure_frame` measures.
 
     The same segmentation and edge fit as :func:`measure_frame` with the same arguments (it
@@ -300,6 +301,9 @@ def frame_edges(
         points).
     optics, walls, find_axis, capillary_diameter_mm
         As for :func:`measure_frame`.
+    fit : bool
+        Return the whole :class:`~sdt_pipeline.image.edges.EdgeFit` (its profiles too), in
+        the frame's pixels (None when no bead is found).
 
     Returns
     -------
@@ -310,6 +314,8 @@ def frame_edges(
     local, origin = roi_view(image, optics)
     walls = walls_moved(walls, (-origin[0], -origin[1]))
     stage = _frame_edges(local, optics, walls, find_axis, capillary_diameter_mm)
+    if fit:
+        return None if stage.edges is None else stage.edges.moved(origin)
     if stage.edges is None:
         return np.empty((0, 2))
     if origin == (0, 0):

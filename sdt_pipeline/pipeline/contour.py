@@ -6,8 +6,9 @@ usable frames of each speed to fit again and finds their edges exactly as their 
 the points the frame's d came from). At most :data:`MAX_FRAMES_PER_SPEED` frames per speed,
 spread over the recording. The points are written to ``contour_edges.npz`` in the bead's
 output folder (:data:`EDGES_FILE`: ``points_px_rc`` of all frames, ``frame_start`` where each
-frame's points begin, ``recording``, ``frame``, ``omega_rad_s``), so that a fit can be redone
-or checked without the recordings.
+frame's points begin, ``recording``, ``frame``, ``omega_rad_s``, ``edge_offset_px``: the
+recording's calibrated edge offset and its error), so that a fit can be redone or checked
+without the recordings.
 
 G0(t): a bead fitted at one speed gets :data:`WINDOWS_FILE` (:func:`write_time_windows`). A gel
 that sets while it spins never reaches a steady shape, so its one speed is flagged
@@ -31,6 +32,7 @@ from sdt_pipeline.fit.contour import SpeedOutlines
 from sdt_pipeline.fit.contour_laws import source_of
 from sdt_pipeline.fit.contour_method import ContourData
 from sdt_pipeline.fit.contour_windows import WINDOW_FRAMES, fit_windows, with_window_spread
+from sdt_pipeline.image.edge_offset import ProfileSamples, edge_offset, side_samples
 from sdt_pipeline.io import atomic_write_bytes
 from sdt_pipeline.measure import aggregate_recordings, frame_edges, frame_wall_options
 from sdt_pipeline.measure.frame import MIN_EDGE_POINTS
@@ -50,8 +52,10 @@ __all__ = [
     "write_time_windows",
 ]
 
-#: Frames per speed the contour fit reads again (spread evenly over the steady ones).
-MAX_FRAMES_PER_SPEED = 20
+#: Frames per speed the contour fit reads again (spread evenly over the steady ones), and
+#: of them the first whose side profiles calibrate the edge model's offset on the
+#: recording's optics (:mod:`sdt_pipeline.image.edge_offset`: about 1-2 s CPU per speed).
+MAX_FRAMES_PER_SPEED, CALIBRATION_FRAMES = 20, 4
 #: The file of the outlines in a bead's output folder.
 EDGES_FILE = "contour_edges.npz"
 #: G0(t) of a one-speed bead (:func:`write_time_windows`) and the most frames it reads.
@@ -98,19 +102,19 @@ def _outlines(bead, recording, rows: pd.DataFrame, m) -> tuple[SpeedOutlines, li
     """The outlines of the frames ``rows`` of one recording, and their frame indices."""
     experiment = bead.experiment
     images = _read_frames(Path(recording.path), set(rows["frame"].astype(int)))
-    points, poses, used = [], [], []
+    points, poses, used, sides = [], [], [], []
     for _, row in rows.iterrows():
         image = images.get(int(row["frame"]))
         if image is None:
             continue
-        points.append(
-            frame_edges(
-                image,
-                optics=experiment.optics,
-                capillary_diameter_mm=experiment.sample.capillary_diameter_mm,
-                **frame_wall_options(row),
-            )
+        fit = frame_edges(
+            image,
+            optics=experiment.optics,
+            capillary_diameter_mm=experiment.sample.capillary_diameter_mm,
+            fit=True,
+            **frame_wall_options(row),
         )
+        points.append(np.empty((0, 2)) if fit is None else fit.boundary_px_rc)
         poses.append(
             (
                 float(row["centroid_row_px"]),
@@ -118,13 +122,18 @@ def _outlines(bead, recording, rows: pd.DataFrame, m) -> tuple[SpeedOutlines, li
                 math.radians(float(row["axis_angle_deg"])),
             )
         )
+        if fit is not None and len(sides) < CALIBRATION_FRAMES:
+            sides.append(side_samples(image, fit, poses[-1][2]))
         used.append(int(row["frame"]))
+    cal = edge_offset(ProfileSamples.combined(sides))
     speed = SpeedOutlines(
         label=recording.name,
         omega_rad_s=float(m["omega_rad_s"]),
         points_px_rc=tuple(points),
         poses=np.asarray(poses, dtype=float).reshape(-1, 3),
         aspect_ratio=float(m["aspect_ratio"]),
+        edge_offset_px=math.nan if cal is None else cal.offset_px,
+        edge_offset_err_px=math.nan if cal is None else cal.err_px,
     )
     return speed, used
 
@@ -281,6 +290,9 @@ def _write(path: Path, speeds: list[SpeedOutlines], *, rows_of: pd.DataFrame) ->
         "omega_rad_s": np.array([s.omega_rad_s for s in speeds for _ in s.points_px_rc]),
         "poses": np.concatenate([s.poses for s in speeds]) if speeds else np.empty((0, 3)),
         "aspect_ratio": np.array([s.aspect_ratio for s in speeds for _ in s.points_px_rc]),
+        "edge_offset_px": np.array(
+            [(s.edge_offset_px, s.edge_offset_err_px) for s in speeds for _ in s.points_px_rc]
+        ).reshape(-1, 2),
     }
     buf = io.BytesIO()
     np.savez_compressed(buf, **arrays)
@@ -297,6 +309,7 @@ def read_outlines(path: str | Path) -> tuple[SpeedOutlines, ...]:
             npz["poses"],
             npz["aspect_ratio"],
         )
+        cal = npz["edge_offset_px"] if "edge_offset_px" in npz else np.full((len(rec), 2), np.nan)
     speeds = []
     for name in dict.fromkeys(rec.tolist()):
         idx = np.flatnonzero(rec == name)
@@ -307,6 +320,8 @@ def read_outlines(path: str | Path) -> tuple[SpeedOutlines, ...]:
                 points_px_rc=tuple(pts[start[i] : start[i + 1]] for i in idx),
                 poses=poses[idx],
                 aspect_ratio=float(d[idx[0]]),
+                edge_offset_px=float(cal[idx[0], 0]),
+                edge_offset_err_px=float(cal[idx[0], 1]),
             )
         )
     return tuple(speeds)
