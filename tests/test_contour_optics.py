@@ -145,6 +145,11 @@ def test_one_speed_bead_on_independent_optics_is_fitted_by_its_outline(tmp_path)
     for key, err, truth in (("G0_Pa", "G0_err_Pa", 8.3), ("Gamma_mN_m", "Gamma_err_mN_m", 30.0)):
         assert abs(fit[key] - truth) < 2.5 * fit[err], key
     assert math.isclose(fit["G0_Pa"], 8.3, rel_tol=0.05)
+    # the silhouette's edge points lie ~3.6 px out; calibrated on the profiles, Gamma is not
+    # taken up by beta (the offset's prior at 0: +5.7 % on the bar's H1)
+    offsets = fit["contour"]["edge_offsets"]
+    assert offsets["fitted"] and 3.0 < offsets["calibrated_px"] < 4.2
+    assert math.isclose(fit["Gamma_mN_m"], 30.0, rel_tol=0.04)
 
 
 def test_sdt_fit_says_the_contour_method_needs_the_outlines(tmp_path, capsys):

@@ -127,8 +127,10 @@ def test_a_setting_gel_in_a_run_windows_on_the_logs_clock(tmp_path):
 def test_a_fast_setting_gel_neither_frees_an_absurd_edge_offset_nor_passes_it_on(tmp_path):
     """An exponential gel (6 -> 11 Pa, tau 60 s): the whole recording's changing shape once
     freed a 29 px "edge offset" (AIC gain 14) that every window inherited: Γ 13-24 for 25 and
-    the bead's Γ 7 ± 3 mN/m. Now the offsets are held, the windows right, the bead's values
-    widened by the windows' spread."""
+    the bead's Γ 7 ± 3 mN/m. Then the offsets were refused; now the edge profiles'
+    calibration (0 px on sdt-synth's edge, ± 0.1) holds the free fit's common offset there, it
+    gains nothing and the offsets are held; the windows right, the bead's values widened by
+    the windows' spread."""
     from sdt_pipeline.cli.analyze import main as analyze
     from sdt_pipeline.cli.synth import main as synth
 
@@ -140,7 +142,8 @@ def test_a_fast_setting_gel_neither_frees_an_absurd_edge_offset_nor_passes_it_on
     analyze([str(video), "--out", str(out), "--no-fem", "--overlays", "none", "--quiet"])
     res = json.loads((out / "G5" / "fit.json").read_text())
     offsets = res["contour"]["edge_offsets"]
-    assert not offsets["fitted"] and offsets["refused"]
+    assert not offsets["fitted"] and abs(offsets["calibrated_px"]) < 0.1
+    assert offsets["refused"] or abs(offsets["common_px"]) < 0.5  # no absurd offset
     assert abs(res["Gamma_mN_m"] - 25.0) < 2 * res["Gamma_err_mN_m"]
     mean_G0 = truth_G0_of_window(truth, 0, 23)
     assert abs(res["G0_Pa"] - mean_G0) < 2 * res["G0_err_Pa"]

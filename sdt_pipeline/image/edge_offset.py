@@ -18,11 +18,12 @@ its own background and brightness. The same pooled fit with the model's edge (``
 Gaussian) is the reference, so the quadrature's own error cancels: the difference of the two
 boundaries is how far the edge points lie outside the boundary the family finds.
 
-Measured against the truth (tools/contour_hidden.py, 6 frames; the true offset of the sides'
-edge points from the DOLFINx outline): silhouette 3.59 px (true 3.69), saturating emitter 2.92
-(2.89), stained shell with gamma 0.6 on 8 bits 3.32 (3.87); sdt-synth's renders (the model's
-own edge) 0.00-0.04 (0.00-0.03). The error stated (:data:`CALIBRATION_REL_ERR`,
-:data:`CALIBRATION_FLOOR_PX`) covers these.
+Measured against the truth (tools/contour_hidden.py's stand-ins through sdt-analyze, 4
+frames; the true mean offset of the same side points from the DOLFINx outline): silhouettes
+3.55 and 3.53 px (true 3.68, 3.70), a saturating emitter 2.92 (2.88), a stained shell with
+gamma 0.6 on 8 bits 3.35 (3.87: 1.0 of its stated error); sdt-synth's renders (the model's own
+edge; 16-bit, MJPG, 8-bit, PSF 2.5-4 um, binning 1-2) -0.00-0.01 (0.00-0.01). The error stated
+(:data:`CALIBRATION_REL_ERR`, :data:`CALIBRATION_FLOOR_PX`) covers these.
 """
 
 from __future__ import annotations

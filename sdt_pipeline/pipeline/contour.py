@@ -98,8 +98,11 @@ def _read_frames(path: Path, wanted: set[int]) -> dict[int, np.ndarray]:
     return images
 
 
-def _outlines(bead, recording, rows: pd.DataFrame, m) -> tuple[SpeedOutlines, list[int]]:
-    """The outlines of the frames ``rows`` of one recording, and their frame indices."""
+def _outlines(
+    bead, recording, rows: pd.DataFrame, m, calibrated: tuple[float, float] | None = None
+) -> tuple[SpeedOutlines, list[int]]:
+    """The outlines of the frames ``rows`` of one recording, and their frame indices; the edge
+    offset ``calibrated`` on the recording (else calibrated here on its first frames)."""
     experiment = bead.experiment
     images = _read_frames(Path(recording.path), set(rows["frame"].astype(int)))
     points, poses, used, sides = [], [], [], []
@@ -122,20 +125,25 @@ def _outlines(bead, recording, rows: pd.DataFrame, m) -> tuple[SpeedOutlines, li
                 math.radians(float(row["axis_angle_deg"])),
             )
         )
-        if fit is not None and len(sides) < CALIBRATION_FRAMES:
+        if fit is not None and calibrated is None and len(sides) < CALIBRATION_FRAMES:
             sides.append(side_samples(image, fit, poses[-1][2]))
         used.append(int(row["frame"]))
-    cal = edge_offset(ProfileSamples.combined(sides))
+    cal = calibrated or _calibrated(edge_offset(ProfileSamples.combined(sides)))
     speed = SpeedOutlines(
         label=recording.name,
         omega_rad_s=float(m["omega_rad_s"]),
         points_px_rc=tuple(points),
         poses=np.asarray(poses, dtype=float).reshape(-1, 3),
         aspect_ratio=float(m["aspect_ratio"]),
-        edge_offset_px=math.nan if cal is None else cal.offset_px,
-        edge_offset_err_px=math.nan if cal is None else cal.err_px,
+        edge_offset_px=cal[0],
+        edge_offset_err_px=cal[1],
     )
     return speed, used
+
+
+def _calibrated(found) -> tuple[float, float]:
+    """An :class:`~sdt_pipeline.image.edge_offset.EdgeOffset`'s offset and error (nan: none)."""
+    return (math.nan, math.nan) if found is None else (found.offset_px, found.err_px)
 
 
 def time_varying_speed(
@@ -218,7 +226,9 @@ def write_time_windows(bead, frames: pd.DataFrame, to_fit: pd.DataFrame, result)
         path.unlink(missing_ok=True)
         return None
     recording = {r.name: r for r in bead.recordings}[name]
-    speed, used = _outlines(bead, recording, rows, m)
+    entry = (result.contour or {}).get("edge_offsets", {})
+    cal = (entry.get("calibrated_px", math.nan), entry.get("calibrated_err_px", math.nan))
+    speed, used = _outlines(bead, recording, rows, m, cal if math.isfinite(cal[0]) else None)
     optics = bead.experiment.optics
     parts = (result.contour or {}).get("error_parts", {})
     offsets = _window_offsets((result.contour or {}).get("edge_offsets", {}), m)
