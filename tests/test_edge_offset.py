@@ -19,7 +19,8 @@ SHAPE, CENTRE, A_PX, B_PX = (420, 900), (210.3, 450.6), 330.0, 120.0  # semi-axe
 
 
 def _bead(kind: str, rng) -> np.ndarray:
-    """A bead (an ellipse on the image) drawn 4x supersampled, blurred, with noise, 16-bit."""
+    """A bead (an ellipse on the image) drawn 4x supersampled, blurred, with noise, 16-bit
+    (``saturated``: a path length 2.5 times as bright as the sensor's range, clipped)."""
     ss = 4
     r = (np.arange(SHAPE[0] * ss) + 0.5) / ss - 0.5 - CENTRE[0]
     c = (np.arange(SHAPE[1] * ss) + 0.5) / ss - 0.5 - CENTRE[1]
@@ -30,7 +31,7 @@ def _bead(kind: str, rng) -> np.ndarray:
         img = 0.7 * gaussian_filter(img, 1.0) + 0.3 * gaussian_filter(img, 2.5)
     else:
         img = gaussian_filter(img, 1.2)
-    img = 0.06 + 0.8 * img + rng.normal(0, 0.004, SHAPE)
+    img = 0.06 + (2.0 if kind == "saturated" else 0.8) * img + rng.normal(0, 0.004, SHAPE)
     return np.round(np.clip(img, 0, 1) * 65535).astype(np.uint16)
 
 
@@ -42,13 +43,14 @@ def _true_side_offset(fit) -> float:
     return float(np.mean(np.abs(y) - B_PX * np.sqrt(np.clip(1 - (x / A_PX) ** 2, 0, None))))
 
 
-@pytest.mark.parametrize("kind", ["silhouette", "path_length"])
+@pytest.mark.parametrize("kind", ["silhouette", "path_length", "saturated"])
 def test_the_calibrated_offset_is_the_points_distance_from_the_boundary(kind):
     rng = np.random.default_rng(3)
     parts, truth = [], []
     for _ in range(2):
         img = _bead(kind, rng)
-        fit = fit_edges(img, segment_bead(img, axis_horizontal=True))
+        ceiling = 65535 if kind == "saturated" else None  # a clipped core: left out
+        fit = fit_edges(img, segment_bead(img, axis_horizontal=True), saturation=ceiling)
         parts.append(side_samples(img, fit, 0.0))
         truth.append(_true_side_offset(fit))
     cal = edge_offset(ProfileSamples.combined(parts))

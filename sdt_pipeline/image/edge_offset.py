@@ -120,7 +120,8 @@ class EdgeOffset:
 def side_samples(image: np.ndarray, fit: EdgeFit, axis_angle_rad: float) -> ProfileSamples | None:
     """The kept profiles of ``fit`` across the bead's sides (normal within :data:`SIDE_DEG`
     of the across-axis direction), sampled from ``image`` (the 2-D frame the fit was made
-    on, in the fit's pixels) as the edge fit sampled them; None without profiles."""
+    on, in the fit's pixels) as the edge fit sampled them (its saturated samples left out);
+    None without profiles."""
     prof = fit.profiles
     if prof is None or prof.rho_px is None or np.ndim(image) != 2:
         return None
@@ -138,6 +139,8 @@ def side_samples(image: np.ndarray, fit: EdgeFit, axis_angle_rad: float) -> Prof
     inside = (rows >= 0) & (rows < image.shape[0]) & (cols >= 0) & (cols < image.shape[1])
     weights = (inside & (_T[None, :] >= -w_in[:, None])).astype(float)
     vals = image[np.clip(rows, 0, image.shape[0] - 1), np.clip(cols, 0, image.shape[1] - 1)]
+    if fit.saturation is not None:  # left out as the edge fit left them out
+        weights[vals >= fit.saturation] = 0.0
     B, A = prof.params[idx, 0].astype(float), prof.params[idx, 1].astype(float)
     values = (vals.astype(float) - B[:, None]) / A[:, None] * weights
     return ProfileSamples(values, weights, prof.params[idx, 2].astype(float), rho)

@@ -140,6 +140,8 @@ class EdgeFit:
         Profiles dropped (fit failed, outside the frame, outlier residual).
     profiles : EdgeProfiles or None
         All the profiles and their fits.
+    saturation : float or None
+        The sensor ceiling whose samples the fits left out (None: none).
     """
 
     boundary_px_rc: np.ndarray
@@ -149,6 +151,7 @@ class EdgeFit:
     saturated_fraction: float
     n_rejected: int
     profiles: EdgeProfiles | None = None
+    saturation: float | None = None
 
     def moved(self, shift_rc) -> EdgeFit:
         """The same fit with its points and profiles moved by ``shift_rc`` (px): a region
@@ -215,6 +218,7 @@ def fit_edges(image: np.ndarray, seg: Segmentation, *, saturation: float | None 
         saturated_fraction=n_sat / max(n_valid, 1),
         n_rejected=int((~ok).sum()),
         profiles=EdgeProfiles(base, direction, params, ok, fitted, rho),
+        saturation=saturation,
     )
 
 
