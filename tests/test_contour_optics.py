@@ -106,7 +106,10 @@ def test_a_calibrated_edge_offset_takes_the_common_offset_off_beta():
     assert abs(cal.beta / beta - 1) < 0.01 and abs(cal.G0_Pa / G0 - 1) < 0.005
 
 
-def test_a_mooney_rivlin_outline_without_a_stated_law_is_not_a_confident_neo_hookean():
+@pytest.mark.parametrize("offset_px", [0.0, 3.5])
+def test_a_mooney_rivlin_outline_without_a_stated_law_is_not_a_confident_neo_hookean(offset_px):
+    """Ideal edges, and edges 3.5 px out (a silhouette's) with the offset's prior calibrated
+    at 3.3 ± 0.5 px: the calibrated prior must not let the neo-Hookean fit hide the law."""
     rng = np.random.default_rng(8)
     from sdt_pipeline.fit import laws
     from solver.law_table import LawTableSlice
@@ -116,12 +119,13 @@ def test_a_mooney_rivlin_outline_without_a_stated_law_is_not_a_confident_neo_hoo
     omega, G0, beta = 1256.6, 8.0, 4.5
     alpha = DRHO * (R0_UM * 1e-6) ** 2 * omega**2 / G0
     pts, poses = _outline_points(
-        source.contour(alpha, beta), offset_px=0.0, oblique_px=0.0, rng=rng
+        source.contour(alpha, beta), offset_px=offset_px, oblique_px=-0.8 * bool(offset_px), rng=rng
     )
     d = float(source.aspect_ratio(alpha, beta))
-    data = ContourData(
-        speeds=(SpeedOutlines("s", omega, pts, poses, d),), pixel_size_um=PX_UM, refractive_index=N
-    )
+    speed = SpeedOutlines("s", omega, pts, poses, d)
+    if offset_px:
+        speed = replace(speed, edge_offset_px=3.3, edge_offset_err_px=0.5)
+    data = ContourData(speeds=(speed,), pixel_size_um=PX_UM, refractive_index=N)
     kw = dict(method="contour", contours=data, R0_m=800e-6, delta_rho_kg_m3=DRHO, fe_check=False)
     res = fit_series([omega], [d], law_systematic=True, **kw)
     assert abs(res.G0_Pa - G0) < 2.5 * res.G0_err_Pa  # the misfit is in the error
