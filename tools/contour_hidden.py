@@ -20,7 +20,8 @@ blurs it with a Gaussian):
 After writing, each folder is analysed with ``sdt-analyze`` (as a user would: no ``--method``)
 and the G0 and Gamma found are printed against the truth with their sigma-distance.
 The cases ``H1``, ``H2``, ``H3`` are the issue's bar ``analyze-contour`` stand-ins,
-``H1series`` the whole H1 series (8 speeds); ``MR`` a Mooney-Rivlin bead (c2 = 0.3).
+``H1series`` the whole H1 series (8 speeds); ``MR`` a Mooney-Rivlin bead (c2 = 0.3); ``N1``,
+``N2``, ``N3`` further optics (a check of the edge calibration on optics it was not built on).
 """
 
 from __future__ import annotations
@@ -120,6 +121,29 @@ CASES = {
         seed=3,
     ),
 }
+# Further optics, not used to build the edge calibration (image/edge_offset.py): a silhouette
+# with a wide blur on 2 um pixels, a supersampled saturating emitter in colour MJPG, a stained
+# shell on 16 bits (docs/contour.md: rendered with --mesh table).
+CASES["N1"] = Case(
+    "N1",
+    10.0,
+    35.0,
+    (11000,),
+    Look(projection="step", disk_um=3.0, moffat_um=3.5, fmt="tiff8"),
+    R0_um=750.0,
+    pixel_size_um=2.0,
+    seed=11,
+)
+CASES["N2"] = Case(
+    "N2",
+    12.0,
+    20.0,
+    (13000,),
+    Look(projection="saturating", disk_um=1.0, moffat_um=2.0, fmt="mjpg"),
+    pixel_size_um=2.5,
+    seed=12,
+)
+CASES["N3"] = Case("N3", 8.3, 30.0, (12000,), Look(projection="rim", moffat_um=3.0), seed=13)
 CASES["H1series"] = replace(
     CASES["H1"],
     name="H1series",
