@@ -450,9 +450,16 @@ def _result(cand: LawCandidate, err, series, inputs, warnings) -> FitResult:
 def _offsets_entry(fit: OutlineFit) -> dict:
     """fit.json's word on the edge offsets: fitted or held at 0, and the free fit's values."""
     (common, oblique), (common_err, oblique_err) = fit.edge_offset_px, fit.edge_offset_err_px
+    cal = fit.edge_offset_calibrated  # the common offset's prior (None: 0 ± 2 px)
+    prior = (
+        f"; the common offset's prior {cal[0]:.2f} ± {cal[1]:.2f} px, calibrated on the edge"
+        " profiles"
+        if cal
+        else ""
+    )
     return {
         "fitted": bool(fit.edge_offsets_fitted),
-        "why": f"the data ask for them (AIC gain > {OFFSET_AIC_GAIN:g})"
+        "why": f"the data ask for them (AIC gain > {OFFSET_AIC_GAIN:g}){prior}"
         if fit.edge_offsets_fitted
         else f"held at 0: the free fit's exceed {EDGE_OFFSET_MAX_PX:g} px (or do not converge),"
         " no edge's error: the outline's shape is not one the model describes (one changing?)"
@@ -465,8 +472,7 @@ def _offsets_entry(fit: OutlineFit) -> dict:
         "oblique_px": float(oblique),
         "oblique_err_px": float(oblique_err),
         "aic_gain": float(fit.edge_offset_aic_gain),
-        # the common offset's prior, calibrated on the edge profiles (nan: 0 ± 2 px)
-        "calibrated_px": float(cal[0]) if (cal := fit.edge_offset_calibrated) else math.nan,
+        "calibrated_px": float(cal[0]) if cal else math.nan,
         "calibrated_err_px": float(cal[1]) if cal else math.nan,
     }
 
