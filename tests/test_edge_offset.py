@@ -61,3 +61,17 @@ def test_the_calibrated_offset_is_the_points_distance_from_the_boundary(kind):
         assert abs(cal.offset_px - true) < min(0.3, cal.err_px)
     else:
         assert abs(true) < 0.05 and abs(cal.offset_px) < 0.05 and cal.saturation < 0.05
+
+
+def test_a_region_of_interests_fit_samples_the_same_profiles_in_the_whole_frame():
+    """frame_edges(fit=True) gives the fit in the frame's pixels (EdgeFit.moved): the profiles
+    sampled from the whole frame are those of the region of interest."""
+    img = _bead("path_length", np.random.default_rng(4))
+    frame = np.zeros((SHAPE[0] + 60, SHAPE[1] + 90), img.dtype)
+    frame[30 : 30 + SHAPE[0], 50 : 50 + SHAPE[1]] = img
+    fit = fit_edges(img, segment_bead(img, axis_horizontal=True))
+    moved = fit.moved((30, 50))
+    local, whole = side_samples(img, fit, 0.0), side_samples(frame, moved, 0.0)
+    assert np.array_equal(local.values, whole.values)
+    assert np.array_equal(local.edge_px, whole.edge_px)
+    assert np.allclose(moved.boundary_px_rc - fit.boundary_px_rc, np.array([30, 50]))
