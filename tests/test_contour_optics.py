@@ -85,7 +85,31 @@ def test_a_common_and_a_grid_oblique_edge_offset_do_not_bias_G0():
     assert f.edge_offsets_fitted and f.edge_offset_aic_gain > OFFSET_AIC_GAIN  # data ask
 
 
-def test_a_mooney_rivlin_outline_without_a_stated_law_is_not_a_confident_neo_hookean():
+def test_a_calibrated_edge_offset_takes_the_common_offset_off_beta():
+    """Points 3.5 px outside the outline (a silhouette's, tools/contour_hidden.py): with the
+    offset's prior at 0 one speed's outline held it at ~0.5 px and beta took up the rest (Gamma
+    +4.4 %); centred on the edge profiles' calibration (3.3 ± 0.5 px, its error weighted as
+    stated) the fit finds the offset and Gamma."""
+    rng = np.random.default_rng(5)
+    omega, G0, beta = 1256.6, 8.3, 4.5
+    alpha = DRHO * (R0_UM * 1e-6) ** 2 * omega**2 / G0
+    pts, poses = _outline_points(
+        TABLE.contour(alpha, beta), offset_px=3.5, oblique_px=-0.8, rng=rng, frames=6
+    )
+    speed = SpeedOutlines("s", omega, pts, poses, float(TABLE.aspect_ratio(alpha, beta)))
+    kw = dict(source=TABLE, pixel_size_um=PX_UM, refractive_index=N, R0_m=790e-6)
+    kw["delta_rho_kg_m3"] = DRHO
+    plain = fit_outlines([speed], **kw)
+    cal = fit_outlines([replace(speed, edge_offset_px=3.3, edge_offset_err_px=0.5)], **kw)
+    assert plain.edge_offset_calibrated is None and plain.beta / beta - 1 > 0.02
+    assert cal.edge_offset_calibrated == (3.3, 0.5) and abs(cal.edge_offset_px[0] - 3.5) < 0.3
+    assert abs(cal.beta / beta - 1) < 0.01 and abs(cal.G0_Pa / G0 - 1) < 0.005
+
+
+@pytest.mark.parametrize("offset_px", [0.0, 3.5])
+def test_a_mooney_rivlin_outline_without_a_stated_law_is_not_a_confident_neo_hookean(offset_px):
+    """Ideal edges, and edges 3.5 px out (a silhouette's) with the offset's prior calibrated
+    at 3.3 ± 0.5 px: the calibrated prior must not let the neo-Hookean fit hide the law."""
     rng = np.random.default_rng(8)
     from sdt_pipeline.fit import laws
     from solver.law_table import LawTableSlice
@@ -95,12 +119,13 @@ def test_a_mooney_rivlin_outline_without_a_stated_law_is_not_a_confident_neo_hoo
     omega, G0, beta = 1256.6, 8.0, 4.5
     alpha = DRHO * (R0_UM * 1e-6) ** 2 * omega**2 / G0
     pts, poses = _outline_points(
-        source.contour(alpha, beta), offset_px=0.0, oblique_px=0.0, rng=rng
+        source.contour(alpha, beta), offset_px=offset_px, oblique_px=-0.8 * bool(offset_px), rng=rng
     )
     d = float(source.aspect_ratio(alpha, beta))
-    data = ContourData(
-        speeds=(SpeedOutlines("s", omega, pts, poses, d),), pixel_size_um=PX_UM, refractive_index=N
-    )
+    speed = SpeedOutlines("s", omega, pts, poses, d)
+    if offset_px:
+        speed = replace(speed, edge_offset_px=3.3, edge_offset_err_px=0.5)
+    data = ContourData(speeds=(speed,), pixel_size_um=PX_UM, refractive_index=N)
     kw = dict(method="contour", contours=data, R0_m=800e-6, delta_rho_kg_m3=DRHO, fe_check=False)
     res = fit_series([omega], [d], law_systematic=True, **kw)
     assert abs(res.G0_Pa - G0) < 2.5 * res.G0_err_Pa  # the misfit is in the error
@@ -124,6 +149,11 @@ def test_one_speed_bead_on_independent_optics_is_fitted_by_its_outline(tmp_path)
     for key, err, truth in (("G0_Pa", "G0_err_Pa", 8.3), ("Gamma_mN_m", "Gamma_err_mN_m", 30.0)):
         assert abs(fit[key] - truth) < 2.5 * fit[err], key
     assert math.isclose(fit["G0_Pa"], 8.3, rel_tol=0.05)
+    # the silhouette's edge points lie ~3.6 px out; calibrated on the profiles, Gamma is not
+    # taken up by beta (the offset's prior at 0: +5.7 % on the bar's H1)
+    offsets = fit["contour"]["edge_offsets"]
+    assert offsets["fitted"] and 3.0 < offsets["calibrated_px"] < 4.2
+    assert math.isclose(fit["Gamma_mN_m"], 30.0, rel_tol=0.04)
 
 
 def test_sdt_fit_says_the_contour_method_needs_the_outlines(tmp_path, capsys):
