@@ -171,6 +171,8 @@ def test_long_recordings_are_cut_for_every_worker():
     assert _n_spans(1000, 2) == -(-1000 // SPAN_FRAMES)
     assert _n_spans(60, 4) == max(-(-60 // SPAN_FRAMES), 60 // S.MIN_SPAN_FRAMES)
     assert _n_spans(5, 2) == 1
+    # the last recording's spans end the run: short ones, so that the processes end together
+    assert _n_spans(1000, 2, last=True) == -(-1000 // S.MIN_SPAN_FRAMES) > _n_spans(1000, 2)
 
 
 def test_read_ahead_keeps_order_raises_where_the_source_does_and_stops_early():

@@ -114,9 +114,12 @@ def finish_task(task: FrameTask, pieces: Sequence[SpanRows], rows: Sequence[dict
     return TaskOutcome(warnings=found)
 
 
-def _n_spans(remaining: int, jobs: int) -> int:
-    """Spans for ``remaining`` frames: :data:`SPAN_FRAMES` each, at least one per worker."""
-    return max(math.ceil(remaining / SPAN_FRAMES), min(jobs, remaining // MIN_SPAN_FRAMES), 1)
+def _n_spans(remaining: int, jobs: int, *, last: bool = False) -> int:
+    """Spans for ``remaining`` frames: :data:`SPAN_FRAMES` each, at least one per worker; the
+    ``last`` recording's of :data:`~sdt_pipeline.measure.spans.MIN_SPAN_FRAMES` (its spans end
+    the run: the processes then finish within a short span of each other, not a long one)."""
+    size = MIN_SPAN_FRAMES if last else SPAN_FRAMES
+    return max(math.ceil(remaining / size), min(jobs, remaining // MIN_SPAN_FRAMES), 1)
 
 
 def _run_serial(tasks: Sequence[FrameTask], done: Callable[[int, TaskOutcome], None]) -> None:
@@ -213,7 +216,10 @@ class _Scheduler:
         if result.ranges is None or result.error is not None:
             self.done(i, finish_task(task, [result], result.rows))
             return
-        n_spans = _n_spans(result.ranges.n_slots, self.jobs)
+        heads_left = any(p is None for _, p, _ in self.futures.values()) or any(
+            fn is measure_head for fn, *_ in self.queue
+        )
+        n_spans = _n_spans(result.ranges.n_slots, self.jobs, last=not heads_left)
         bounds = split_spans(result.ranges, result.end, n_spans)
         spans = [Span(a, b, result.walls, result.ranges) for a, b in bounds]
         self.pending[i] = _Pending(result, spans)
