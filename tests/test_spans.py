@@ -157,7 +157,7 @@ def test_the_workers_started_early_measure_the_run(recording, tmp_path, monkeypa
     monkeypatch.setattr(S, "MIN_SPAN_FRAMES", 1)
     n_tasks = -(-F.MIN_POOL_FRAMES // 12)
     W.start_early(2)
-    (pool,) = [p for _, p in W._early]
+    (pool,) = [p for _, p, _ in W._early]
     taken = []
     monkeypatch.setattr(F, "take_early", lambda jobs: taken.append(W.take_early(jobs)) or taken[-1])
     early = _tables(rec, experiment, tmp_path, 2, n_tasks)

@@ -4,6 +4,7 @@ workers`), and when ``sdt-analyze`` starts them."""
 from __future__ import annotations
 
 import os
+import time
 
 import pytest
 
@@ -27,6 +28,23 @@ def test_workers_started_early_are_up_when_taken():
     finally:
         pool.shutdown()
     assert W.take_early(2) is None  # taken once
+
+
+def test_what_workers_started_early_write_waits_for_the_run(capfd):
+    # their standard error goes where this process's points once the frame stage takes them
+    # (sdt-analyze's log by then), not where it pointed when they started (the terminal)
+    W.start_early(2)
+    (pool,) = [p for _, p, _ in W._early]
+    pool.submit(os.write, 2, b"a worker's decoder message\n").result(timeout=120)
+    time.sleep(0.2)
+    assert "decoder message" not in capfd.readouterr().err  # kept
+    assert W.take_early(2) is pool
+    time.sleep(0.2)
+    assert "a worker's decoder message" in capfd.readouterr().err
+    pool.submit(os.write, 2, b"and the next\n").result(timeout=120)
+    time.sleep(0.2)
+    assert "and the next" in capfd.readouterr().err
+    pool.shutdown()
 
 
 def test_workers_of_another_number_are_discarded():

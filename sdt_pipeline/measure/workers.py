@@ -10,19 +10,27 @@ leaves them to :func:`discard_early`.
 
 This module imports nothing of the frame stage itself: the workers do, as they start
 (:func:`start_worker`).
+
+A worker's standard error (a decoder's native messages) belongs in the run's log, to which
+``sdt-analyze`` points its own standard error once the run starts: workers started before
+that write into a pipe instead, whose lines this process keeps until the frame stage takes
+the workers, then writes to its standard error (the log by then), as it does with all that
+follows (:class:`_Relay`).
 """
 
 from __future__ import annotations
 
 import concurrent.futures
+import contextlib
 import math
 import multiprocessing
 import os
+import threading
 
 __all__ = ["default_jobs", "discard_early", "new_pool", "start_early", "start_worker", "take_early"]
 
-# The pools started early, with their ``jobs`` (at most one).
-_early: list[tuple[int, concurrent.futures.ProcessPoolExecutor]] = []
+# The pools started early, with their ``jobs`` and their standard error's relay (at most one).
+_early: list[tuple[int, concurrent.futures.ProcessPoolExecutor, _Relay]] = []
 
 
 def default_jobs() -> int:
@@ -76,23 +84,72 @@ def _ready() -> None:
     """A task that only makes a worker start."""
 
 
+class _Relay:
+    """The standard error of workers started early: a pipe, read in a daemon thread that keeps
+    what arrives until :meth:`release`, then writes it, and all that follows, to this
+    process's file descriptor 2 (where it points at the time: the run's log)."""
+
+    def __init__(self) -> None:
+        self.read_fd, self.write_fd = os.pipe()
+        self._held: list[bytes] | None = []
+        self._lock = threading.Lock()
+        self._thread = threading.Thread(target=self._run, name="sdt-worker-stderr", daemon=True)
+
+    @contextlib.contextmanager
+    def as_stderr(self):
+        """File descriptor 2 is the pipe meanwhile (what the workers started then inherit)."""
+        saved = os.dup(2)
+        os.dup2(self.write_fd, 2)
+        try:
+            yield
+        finally:
+            os.dup2(saved, 2)
+            os.close(saved)
+            os.close(self.write_fd)  # the workers hold it now: EOF once they have ended
+            self._thread.start()
+
+    def _run(self) -> None:
+        while chunk := os.read(self.read_fd, 1 << 16):
+            with self._lock:
+                if self._held is not None:
+                    self._held.append(chunk)
+                    continue
+            _write(chunk)
+        os.close(self.read_fd)
+
+    def release(self) -> None:
+        """Write what was kept, and from now on what arrives, to file descriptor 2."""
+        with self._lock:
+            held, self._held = self._held or [], None
+        for chunk in held:
+            _write(chunk)
+
+
+def _write(chunk: bytes) -> None:
+    with contextlib.suppress(OSError):  # no standard error left to write to
+        os.write(2, chunk)
+
+
 def start_early(jobs: int) -> None:
     """Start the ``jobs - 1`` workers of a run now, for :func:`take_early` (nothing when
     ``jobs`` is 1 or workers were started already)."""
     if jobs <= 1 or _early:
         return
-    pool = new_pool(jobs)
-    for _ in range(jobs - 1):  # each task the pool cannot give an idle worker starts one
-        pool.submit(_ready)
-    _early.append((jobs, pool))
+    pool, relay = new_pool(jobs), _Relay()
+    with relay.as_stderr():
+        for _ in range(jobs - 1):  # each task the pool cannot give an idle worker starts one
+            pool.submit(_ready)
+    _early.append((jobs, pool, relay))
 
 
 def take_early(jobs: int) -> concurrent.futures.ProcessPoolExecutor | None:
     """The workers :func:`start_early` started, when they are ``jobs - 1`` (else they are
-    discarded, and None)."""
+    discarded, and None); what they wrote to standard error so far is written to this
+    process's now (the run's log)."""
     if not _early:
         return None
-    started, pool = _early.pop()
+    started, pool, relay = _early.pop()
+    relay.release()
     if started == jobs:
         return pool
     pool.shutdown(wait=False, cancel_futures=True)
@@ -102,6 +159,9 @@ def take_early(jobs: int) -> concurrent.futures.ProcessPoolExecutor | None:
 def discard_early() -> None:
     """End the workers started early and not taken (a worker still starting finishes its
     start first), so that none is left running after the run (and the program can end
-    without tearing the interpreter down: :func:`~sdt_pipeline.cli._common.exit_process`)."""
+    without tearing the interpreter down: :func:`~sdt_pipeline.cli._common.exit_process`);
+    what they wrote is written to standard error."""
     while _early:
-        _early.pop()[1].shutdown(wait=True, cancel_futures=True)
+        _, pool, relay = _early.pop()
+        pool.shutdown(wait=True, cancel_futures=True)
+        relay.release()
