@@ -4,7 +4,10 @@ workers`), and when ``sdt-analyze`` starts them."""
 from __future__ import annotations
 
 import os
+import subprocess
+import sys
 import time
+from pathlib import Path
 
 import pytest
 
@@ -45,6 +48,42 @@ def test_what_workers_started_early_write_waits_for_the_run(capfd):
     time.sleep(0.2)
     assert "and the next" in capfd.readouterr().err
     pool.shutdown()
+
+
+KILLED_PARENT = """
+import os, signal, sys
+from sdt_pipeline.measure import workers
+if __name__ == "__main__":
+    workers.start_early(2)
+    pool = workers._early[0][1]
+    pool.submit(os.getpid).result(timeout=120)
+    print(*pool._processes, flush=True)
+    os.kill(os.getpid(), signal.SIGKILL)
+"""
+
+
+def test_a_worker_ends_when_the_program_is_killed(tmp_path):
+    script = tmp_path / "killed.py"
+    script.write_text(KILLED_PARENT)
+    done = subprocess.run(
+        [sys.executable, str(script)], capture_output=True, text=True, timeout=180
+    )
+    (pid,) = [int(w) for w in done.stdout.split()]
+    deadline = time.monotonic() + 10 * W.PARENT_POLL_S + 10
+    while time.monotonic() < deadline and _alive(pid):
+        time.sleep(0.2)
+    assert not _alive(pid)  # no orphan waiting for tasks for ever
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    state = (
+        Path(f"/proc/{pid}/stat").read_text().split()[2] if Path(f"/proc/{pid}").exists() else ""
+    )
+    return state != "Z"  # a zombie has ended (its parent, init, reaps it)
 
 
 def test_workers_of_another_number_are_discarded():

@@ -26,8 +26,17 @@ import math
 import multiprocessing
 import os
 import threading
+import time
 
-__all__ = ["default_jobs", "discard_early", "new_pool", "start_early", "start_worker", "take_early"]
+__all__ = [
+    "PARENT_POLL_S",
+    "default_jobs",
+    "discard_early",
+    "new_pool",
+    "start_early",
+    "start_worker",
+    "take_early",
+]
 
 # The pools started early, with their ``jobs`` and their standard error's relay (at most one).
 _early: list[tuple[int, concurrent.futures.ProcessPoolExecutor, _Relay]] = []
@@ -54,15 +63,30 @@ def default_jobs() -> int:
     return 1 if busy else max(1, math.ceil(3 * count / 4))
 
 
+#: How often a worker looks whether the process that started it is still there (s).
+PARENT_POLL_S = 1.0
+
+
 def start_worker() -> None:
     """Set up a worker process of the frame stage: its modules imported (while it waits for
     its first recording), one thread for OpenCV's own loops (the workers share the cores;
-    each already decodes in a thread of its own)."""
+    each already decodes in a thread of its own), and a watch on the process that started
+    it: a pool's worker waits for tasks on a pipe whose other end it holds itself, so a
+    program killed outright (SIGKILL, SIGTERM) would leave it waiting for ever."""
     import cv2
 
     import sdt_pipeline.measure.spans  # noqa: F401  (the frame stage, before its first task)
 
     cv2.setNumThreads(1)
+    parent = os.getppid()
+    threading.Thread(target=_watch_parent, args=(parent,), name="sdt-parent", daemon=True).start()
+
+
+def _watch_parent(parent: int) -> None:
+    """End this process once its parent is gone (it is then another process's child)."""
+    while os.getppid() == parent:
+        time.sleep(PARENT_POLL_S)
+    os._exit(1)
 
 
 def new_pool(jobs: int) -> concurrent.futures.ProcessPoolExecutor:

@@ -14,9 +14,10 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from sdt_pipeline.config import CONFIG_NAME, Experiment, declared_kind, load_experiment
-from sdt_pipeline.errors import ConfigError, RecordingError, RunLogError, SDTError
+from sdt_pipeline.errors import ConfigError, FitInputError, RecordingError, RunLogError, SDTError
 from sdt_pipeline.figures import DEFAULT_FIGURE_FORMATS, parse_figure_formats
 from sdt_pipeline.fit import DEFAULT_METHOD, LAW_CHOICES, METHODS
+from sdt_pipeline.fit.laws import check_law_options
 from sdt_pipeline.recordings import Recording, scan_recordings, search_beads
 
 __all__ = [
@@ -99,6 +100,10 @@ class AnalyzeOptions:
             raise ConfigError(f"law: expected one of {', '.join(LAW_CHOICES)}, got {self.law!r}")
         if self.law_params and self.law is None:
             raise ConfigError("law_params: needs law (the law the parameters belong to)")
+        try:  # every parameter the law's and in its table, before any work (not per bead)
+            check_law_options(self.law, self.law_params, method=self.method, model=None)
+        except FitInputError as exc:
+            raise ConfigError(str(exc)) from None
 
 
 def bead_law_options(bead: SamplePlan, options: AnalyzeOptions) -> dict:
