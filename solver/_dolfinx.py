@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import contextlib
 import importlib
+import os
 from types import ModuleType
 
 from solver.errors import FEMUnavailableError
@@ -21,6 +22,11 @@ def import_dolfinx(feature: str = "the finite-element solver") -> ModuleType:
         If DOLFINx or its PETSc bindings cannot be imported; the message names the
         ``fem`` extra and ``feature``.
     """
+    # PETSc's own signal handlers would end the whole program through MPI_Abort on a signal
+    # Python handles (a closed pipe after `| head`: exit 15, nothing written, the lock left)
+    options = os.environ.get("PETSC_OPTIONS", "")
+    if "-no_signal_handler" not in options.split():
+        os.environ["PETSC_OPTIONS"] = f"{options} -no_signal_handler".strip()
     with contextlib.suppress(ImportError):
         importlib.import_module("dolfinx_solver")
     try:

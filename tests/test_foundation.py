@@ -127,6 +127,27 @@ def test_packages_import_without_dolfinx():
     assert out.returncode == 0, out.stderr
 
 
+def test_petsc_leaves_signals_to_python():
+    # PETSc's handlers ended a whole run through MPI_Abort on a closed pipe (`| head`: exit
+    # 15, nothing written); Python's own handling now: a BrokenPipeError, exit 1
+    solver = pytest.importorskip("solver")
+    if not solver.fem_available():
+        pytest.skip("DOLFINx is not installed")
+    code = (
+        "import sys\n"
+        "from solver._dolfinx import import_dolfinx\n"
+        "import_dolfinx()\n"
+        "from petsc4py import PETSc\n"
+        "assert PETSc.Options().hasName('no_signal_handler')\n"
+        "for i in range(10 ** 6):\n"
+        "    print(i)\n"
+    )
+    proc = subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE)
+    assert proc.stdout.readline() == b"0\n"  # (PETSc's option set: the lines come)
+    proc.stdout.close()  # the reader goes, as `| head` does
+    assert proc.wait(timeout=120) == 1
+
+
 def test_top_level_imports_do_not_load_dolfinx():
     code = (
         "import sys, sdt_pipeline, solver\n"
