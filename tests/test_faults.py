@@ -246,6 +246,15 @@ def test_list_shows_what_would_be_analysed_and_analyses_nothing(sample, capsys):
     assert not (sample / pipeline.DEFAULT_OUT_NAME).exists()
 
 
+def test_list_exits_as_the_run_would_when_a_bead_cannot_be_analysed(tmp_path, capsys):
+    from sample_copies import copy_bead
+
+    copy_bead(tmp_path / "B1", edit=lambda text: text.replace("[sample]", "[sample]\nbogus = 1"))
+    run_code = analyze.main([str(tmp_path), "--out", str(tmp_path / "out"), "--quiet"])
+    assert analyze.main([str(tmp_path), "--list"]) == run_code == 2
+    assert "cannot be analysed" in capsys.readouterr().out
+
+
 def test_a_bead_rewritten_in_part_is_not_taken_as_up_to_date(tmp_path, monkeypatch, frame_tables):
     from sample_copies import copy_bead
 

@@ -16,7 +16,14 @@ from pathlib import Path
 from typing import TYPE_CHECKING, NoReturn, TextIO
 
 from sdt_pipeline.cli._capture import LOG_NAME, EarlyRecords, RunLog, library_note
-from sdt_pipeline.cli._common import EXIT_OK, EXIT_SOME_FAILED, exit_process, make_parser, run
+from sdt_pipeline.cli._common import (
+    EXIT_OK,
+    EXIT_SOME_FAILED,
+    EXIT_USAGE,
+    exit_process,
+    make_parser,
+    run,
+)
 
 if TYPE_CHECKING:
     from sdt_pipeline import pipeline
@@ -183,7 +190,8 @@ def _list(args: argparse.Namespace) -> int:
     listing = describe_run(args.video_dir, shared_file=args.config, out_dir=out)
     for line in listing.lines():
         print(line)
-    return EXIT_OK
+    # a bead that cannot be analysed makes the run a usage error: the listing says so too
+    return EXIT_USAGE if any(bead.error for bead in listing.beads) else EXIT_OK
 
 
 def options_from_args(args: argparse.Namespace) -> pipeline.AnalyzeOptions:
