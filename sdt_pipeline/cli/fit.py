@@ -90,7 +90,8 @@ def build_parser() -> argparse.ArgumentParser:
         type=float,
         default=0.0,
         help="relative accuracy of the measured aspect ratios beyond their error bars (a"
-        " systematic of the shape measurement; sdt-analyze uses 5e-4; default %(default)g)",
+        " systematic of the shape measurement; sdt-analyze uses 5e-4, or 0.2 pixel over the"
+        " narrowest speed's width where that is more; default %(default)g)",
     )
     p.add_argument(
         "--method",

@@ -403,11 +403,11 @@ class FitResult:
             f"{self.n_used} of {self.n_points} points used",
             f"  G0    = {self.G0_Pa:.4g} ± {self.G0_err_Pa:.2g} Pa"
             f"   (stat {self.G0_stat_err_Pa:.2g}, sys {self.G0_sys_err_Pa:.2g});"
-            f" profile 68% {interval(*self.G0_interval_Pa)} Pa",
+            f" statistical profile 68% {interval(*self.G0_interval_Pa)} Pa",
             f"  Gamma = {self.Gamma_mN_m:.4g} ± {self.Gamma_err_mN_m:.2g} mN/m"
             f"   (stat {1e3 * self.Gamma_stat_err_N_m:.2g},"
             f" sys {1e3 * self.Gamma_sys_err_N_m:.2g});"
-            f" profile 68% {interval(*self.Gamma_interval_N_m, scale=1e3)} mN/m",
+            f" statistical profile 68% {interval(*self.Gamma_interval_N_m, scale=1e3)} mN/m",
             f"  beta  = {self.beta:.4g} ± {self.beta_err:.2g}",
             *self._law_lines(),
             f"  correlation(G0, Gamma) = {self.correlation:+.3f} (statistical),"
