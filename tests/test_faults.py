@@ -246,6 +246,17 @@ def test_list_shows_what_would_be_analysed_and_analyses_nothing(sample, capsys):
     assert not (sample / pipeline.DEFAULT_OUT_NAME).exists()
 
 
+def test_an_output_folder_inside_a_folder_of_frames_is_refused(tmp_path, capsys):
+    from sample_copies import copy_bead
+
+    bead = copy_bead(tmp_path / "B1")
+    frames = bead / "B1_6000rpm"
+    assert analyze.main([str(tmp_path), "--out", str(frames / "res"), "--quiet"]) == 2
+    err = capsys.readouterr().err
+    assert f"inside {frames.resolve()}, a folder of frames" in err and "--out" in err
+    assert not (frames / "res").exists()  # nothing written there
+
+
 def test_list_exits_as_the_run_would_when_a_bead_cannot_be_analysed(tmp_path, capsys):
     from sample_copies import copy_bead
 

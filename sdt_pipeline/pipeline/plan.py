@@ -18,7 +18,7 @@ from sdt_pipeline.errors import ConfigError, FitInputError, RecordingError, RunL
 from sdt_pipeline.figures import DEFAULT_FIGURE_FORMATS, parse_figure_formats
 from sdt_pipeline.fit import DEFAULT_METHOD, LAW_CHOICES, METHODS
 from sdt_pipeline.fit.laws import check_law_options
-from sdt_pipeline.recordings import Recording, scan_recordings, search_beads
+from sdt_pipeline.recordings import IMAGE_SUFFIXES, Recording, scan_recordings, search_beads
 
 __all__ = [
     "DEFAULT_OUT_NAME",
@@ -203,6 +203,11 @@ def plan_run(
     options = options or AnalyzeOptions()
     video_dir = check_video_dir(video_dir)
     out = Path(out_dir) if out_dir is not None else video_dir / DEFAULT_OUT_NAME
+    if (frames := _frame_folder_around(out, video_dir)) is not None:
+        raise ConfigError(
+            f"{out}: the output folder is inside {frames}, a folder of frames (that recording"
+            " would be left out); choose an output folder outside the recordings (--out)"
+        )
     _make_output_folder(out)
     top_dir, shared_file = _shared_settings(video_dir, options)
     search = search_beads(video_dir, shared_file)
@@ -236,6 +241,23 @@ def check_video_dir(video_dir: str | os.PathLike) -> Path:
     if not video_dir.is_dir():
         raise ConfigError(f"{video_dir}: no such folder")
     return video_dir
+
+
+def _frame_folder_around(out: Path, video_dir: Path) -> Path | None:
+    """The folder of frames (one holding images) below ``video_dir`` that ``out`` would be
+    in, if any."""
+    try:
+        parts = out.resolve().relative_to(video_dir.resolve()).parts
+    except ValueError:
+        return None
+    folder = video_dir.resolve()
+    for part in parts:
+        folder = folder / part
+        if folder.is_dir() and any(
+            p.suffix.lower() in IMAGE_SUFFIXES for p in folder.iterdir() if p.is_file()
+        ):
+            return folder
+    return None
 
 
 def _is_inside(path: Path, folder: Path) -> bool:
