@@ -152,13 +152,17 @@ def test_rerun_uses_the_cache_and_gives_identical_files(sample, full_run, tmp_pa
     copy = tmp_path / "copy"
     shutil.copytree(out, copy)
     before = _result_files(copy)
-    caplog.set_level("INFO", logger="sdt_pipeline")
+    caplog.set_level("DEBUG", logger="sdt_pipeline")
     assert analyze.main([str(sample), "--out", str(copy)]) == 0
     messages = [r.getMessage() for r in caplog.records]
     n_recordings = sum(
         len(json.loads((b / "truth.json").read_text())["recordings"]) for b in _samples(sample)
     )
+    # each in the log; one line on the terminal (INFO) for them all
     assert sum("using cached analysis" in m for m in messages) == n_recordings
+    infos = [r.getMessage() for r in caplog.records if r.levelname == "INFO"]
+    assert f"{n_recordings} of {n_recordings} recording(s) from the cache" in " ".join(infos)
+    assert not any("using cached analysis" in m for m in infos)
     assert sum("results up to date" in m for m in messages) == len(_samples(sample))
     assert _differing(_result_files(copy), before) == []
     # --force redoes everything, to the same result; in 2 processes, so this is also the check

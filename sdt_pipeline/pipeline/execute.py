@@ -175,6 +175,7 @@ def _cached_analyses(
     """Each sample's cache files, by sample name, and the recordings whose file is not there yet
     (all of them with ``options.force``)."""
     tasks: list[_Task] = []
+    cached = 0
     analyses = {sample.name: SampleAnalyses() for sample in plan.samples}
     for sample in plan.samples:
         if sample.recordings and (error := _cache_folder_error(sample.out_dir)):
@@ -185,13 +186,21 @@ def _cached_analyses(
             path = cache_path(sample.out_dir, recording, key)
             analyses[sample.name].cache_files[recording.name] = path
             if path.is_file() and not plan.options.force:
-                log.info(
+                # each in the log; the terminal gets one line for them all (below)
+                log.debug(
                     "%s: %s: using cached analysis (%s)", sample.name, recording.name, path.name
                 )
+                cached += 1
                 if progress is not None:
                     progress(f"{sample.name}/{recording.name} (cached)")
                 continue
             tasks.append(_Task(sample.name, recording, sample.experiment, path))
+    if cached:
+        log.info(
+            "%d of %d recording(s) from the cache (--force measures them again)",
+            cached,
+            cached + len(tasks),
+        )
     return analyses, tasks
 
 
