@@ -154,11 +154,11 @@ def test_the_cli_and_the_api_make_the_same_options(tmp_path, capsys):
     from sdt_pipeline.cli import analyze as cli
     from sdt_pipeline.pipeline import options_from_keywords
 
-    argv = [str(tmp_path), "--method", "paper", "--figures", "png,pdf", "--overlays", "best"]
+    argv = [str(tmp_path), "--method", "contour", "--figures", "png,pdf", "--overlays", "best"]
     argv += ["--law", "gent", "--law-param", "Jm=15", "--no-fem", "--jobs", "3", "--force"]
     from_cli = cli.options_from_args(cli.build_parser().parse_args(argv))
     from_api = options_from_keywords(
-        method="paper",
+        method="contour",
         figures=["png", "pdf"],
         overlays="best",
         law="gent",
@@ -172,3 +172,6 @@ def test_the_cli_and_the_api_make_the_same_options(tmp_path, capsys):
     assert cli.main([str(tmp_path), "--figures", "gif", "--out", str(tmp_path / "o")]) == 2
     assert "figures: expected 'none' or formats" in capsys.readouterr().err
     assert not (tmp_path / "o").exists()
+    # so is a law the method cannot fit (it failed every bead after measuring them all)
+    assert cli.main([str(tmp_path), "--method", "paper", "--law", "gent", "--quiet"]) == 2
+    assert "method 'paper' is neo-Hookean only" in capsys.readouterr().err
