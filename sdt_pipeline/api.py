@@ -26,6 +26,8 @@ import pandas as pd
 
 from sdt_pipeline.errors import ConfigError
 from sdt_pipeline.pipeline.outputs import read_table
+from sdt_pipeline.pipeline.plan import DEFAULT_OUT_NAME
+from sdt_pipeline.pipeline.run import INCOMPLETE_NAME
 from sdt_pipeline.pipeline.session import analyze_folder, options_from_keywords
 
 if TYPE_CHECKING:
@@ -343,17 +345,32 @@ class Analysis:
     def load(cls, out_dir: str | os.PathLike, *, result: RunResult | None = None) -> Analysis:
         """The results written in ``out_dir`` (by :func:`analyze` or ``sdt-analyze``).
 
+        ``out_dir`` may also be the video folder whose results are in its default output
+        folder (``sdt_results``).
+
         Raises
         ------
         ConfigError
-            ``out_dir`` holds no ``summary.csv``.
+            ``out_dir`` holds no ``summary.csv`` (the message says why: no run yet, or one
+            that did not finish).
         """
         out_dir = Path(out_dir)
+        if (
+            not (out_dir / "summary.csv").is_file()
+            and (out_dir / DEFAULT_OUT_NAME / "summary.csv").is_file()
+        ):
+            out_dir = out_dir / DEFAULT_OUT_NAME  # the video folder: its results
         path = out_dir / "summary.csv"
         if result is not None and result.summary_error is None:
             summary = result.summary
         elif path.is_file():
             summary = read_table(path)
+        elif (out_dir / INCOMPLETE_NAME).is_file():
+            raise ConfigError(
+                f"{path}: no summary: the run writing here did not finish ({INCOMPLETE_NAME});"
+                " run sdt-analyze (or sdt_pipeline.analyze) on its video folder again to"
+                " complete it (what it measured is reused)"
+            )
         else:
             raise ConfigError(f"{path}: no summary here; run sdt_pipeline.analyze first")
         samples = {

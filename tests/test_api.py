@@ -139,6 +139,19 @@ def test_load_reads_an_earlier_run(analysis, full_run):
         sdt_pipeline.Analysis.load(out / "B1")
 
 
+def test_load_finds_a_video_folders_results_and_says_when_a_run_did_not_finish(full_run, tmp_path):
+    import shutil
+
+    _, out = full_run
+    shutil.copytree(out, tmp_path / "vd" / "sdt_results")
+    loaded = sdt_pipeline.Analysis.load(tmp_path / "vd")  # the video folder: its sdt_results
+    assert loaded.out_dir == tmp_path / "vd" / "sdt_results" and "B1" in list(loaded)
+    (loaded.out_dir / "summary.csv").unlink()
+    (loaded.out_dir / "INCOMPLETE").write_text("run x\n")
+    with pytest.raises(ConfigError, match="did not finish"):
+        sdt_pipeline.Analysis.load(loaded.out_dir)
+
+
 def test_figures_none_writes_no_files(sample, full_run, tmp_path):
     import shutil
 
