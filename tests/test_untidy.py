@@ -271,6 +271,17 @@ def test_describe_run_lists_what_would_be_analysed(tmp_path):
     assert "B1_6000rpm: 6000 rpm (from [videos]" in text and "ignored:" in text
 
 
+def test_a_run_says_when_two_recordings_claim_one_rpm(tmp_path, caplog):
+    from sdt_pipeline.pipeline import plan_run
+
+    bead = copy_bead(tmp_path / "run" / "B1", rpms=("6000", "10000"))
+    shutil.copytree(bead / "B1_6000rpm", bead / "B1_6000rpm_repeat")
+    caplog.set_level("WARNING", logger="sdt_pipeline")
+    plan_run(tmp_path / "run", out_dir=tmp_path / "out")
+    (said,) = [r.getMessage() for r in caplog.records if "claimed by" in r.getMessage()]
+    assert "6000 rpm claimed by B1_6000rpm" in said and "B1_6000rpm_repeat" in said
+
+
 def test_rpm_refinement_within_one_percent_is_taken_from_videos(tmp_path):
     bead = copy_bead(
         tmp_path / "B1",

@@ -18,7 +18,13 @@ from sdt_pipeline.errors import ConfigError, FitInputError, RecordingError, RunL
 from sdt_pipeline.figures import DEFAULT_FIGURE_FORMATS, parse_figure_formats
 from sdt_pipeline.fit import DEFAULT_METHOD, LAW_CHOICES, METHODS
 from sdt_pipeline.fit.laws import check_law_options
-from sdt_pipeline.recordings import IMAGE_SUFFIXES, Recording, scan_recordings, search_beads
+from sdt_pipeline.recordings import (
+    IMAGE_SUFFIXES,
+    Recording,
+    duplicate_rpms,
+    scan_recordings,
+    search_beads,
+)
 
 __all__ = [
     "DEFAULT_OUT_NAME",
@@ -299,6 +305,14 @@ def _plan_bead(
     unmatched = tuple((u.message, u.short) for u in scan.unmatched)
     for problem in (*problems, *(text for text, _ in unmatched)):
         log.warning("%s: %s", name, problem)
+    for group in duplicate_rpms(found):  # as --list says: a speed typed twice?
+        names = ", ".join(f"{r.name} (from {r.rpm_source})" for r in group)
+        log.warning(
+            "%s: %g rpm claimed by %s: each is fitted as a point at that speed; check their rpm",
+            name,
+            group[0].rpm,
+            names,
+        )
     if found or problems or unmatched:
         error = None if found else f"{bead_dir}: no recording with a known rpm"
         return SamplePlan(
