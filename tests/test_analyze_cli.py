@@ -55,7 +55,13 @@ def test_help_lists_every_option(capsys):
 
 @pytest.mark.parametrize(
     "argv_tail",
-    [["--method", "magic"], ["--overlays", "some"], ["--jobs", "x"], ["--jobs", "0"]],
+    [
+        ["--method", "magic"],
+        ["--overlays", "some"],
+        ["--jobs", "x"],
+        ["--jobs", "0"],
+        ["--law-param", "c2=0.2"],  # without --law
+    ],
 )
 def test_bad_option_values_are_usage_errors(tmp_path, argv_tail):
     with pytest.raises(SystemExit) as exc:
@@ -82,6 +88,8 @@ def test_usage_errors_exit_2_with_one_line(tmp_path, capsys):
     blocker.write_text("")
     assert analyze.main([str(tmp_path / "vd"), "--out", str(blocker / "out"), "--quiet"]) == 2
     assert "cannot create the output folder" in capsys.readouterr().err
+    assert analyze.main([str(tmp_path / "vd"), "--out", str(blocker), "--quiet"]) == 2
+    assert f"{blocker}: is a file, not a folder" in capsys.readouterr().err
     missing = tmp_path / "missing.toml"
     assert analyze.main([str(tmp_path / "vd"), "--config", str(missing), "--quiet"]) == 2
     assert "missing.toml" in capsys.readouterr().err

@@ -323,6 +323,8 @@ def _run_main(argv: Sequence[str] | None) -> int:
     args = parser.parse_args(argv)
     if args.until_idle is not None and (not args.watch or not args.until_idle >= 0):
         parser.error("--until-idle S needs --watch and S >= 0 seconds")
+    if args.law_param and args.law is None:
+        parser.error("--law-param needs --law (the law the parameters belong to)")
     if args.list:
         return _list(args)
     logger, root = logging.getLogger("sdt_pipeline"), logging.getLogger()

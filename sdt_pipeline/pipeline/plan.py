@@ -276,6 +276,10 @@ def _is_inside(path: Path, folder: Path) -> bool:
 
 def _make_output_folder(out: Path) -> None:
     """Create ``out`` (and its parents); a usage error when it cannot be created or written."""
+    if out.exists() and not out.is_dir():
+        raise ConfigError(
+            f"{out}: is a file, not a folder; give the output folder (--out) another name"
+        )
     try:
         out.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
