@@ -10,6 +10,7 @@ import numpy as np
 import pandas as pd
 
 from sdt_pipeline.errors import FitInputError
+from sdt_pipeline.fit.determined import with_determination
 from sdt_pipeline.fit.inputs import (
     RPM_RELATIVE_ACCURACY,
     FitOptions,
@@ -179,7 +180,8 @@ def fit_series(
         contours=contours,
         law_systematic=law_systematic,
     )
-    return METHODS[method].fit(series, inputs, options)
+    # whatever the method: a total error beyond half the value is said (fit/determined.py)
+    return with_determination(METHODS[method].fit(series, inputs, options))
 
 
 def fit_measurements(

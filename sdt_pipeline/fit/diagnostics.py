@@ -319,6 +319,7 @@ FIT_FINDING_KINDS: dict[str, str] = {
     "law_misfit": "warning",
     "laws_indistinguishable": "info",
     "law_chosen": "info",
+    "law_or_index": "warning",  # fit/laws.py: the chosen law's bend also a wrong index's
     "chi2_large": "warning",
     "chi2_small": "info",
     "residual_trend": "warning",
@@ -326,6 +327,7 @@ FIT_FINDING_KINDS: dict[str, str] = {
     "beta_max": "warning",
     "alpha_beyond": "warning",
     "paper_bias": "warning",
+    "undetermined": "warning",  # fit/determined.py: a total error beyond half the value
     # a liquid drop's Γ (sdt_pipeline.drop.fit; its checks' warnings are "check:<name>")
     "gamma_scatter": "warning",
     "one_speed": "warning",

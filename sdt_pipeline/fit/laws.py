@@ -31,6 +31,7 @@ import numpy as np
 import solver
 from sdt_pipeline.errors import FitError, FitInputError
 from sdt_pipeline.findings import Finding
+from sdt_pipeline.fit.index_bend import LOOKALIKE_WORDS, IndexBend, scaled_neo_hookean
 from sdt_pipeline.fit.inputs import FitInputs, FitOptions, MeasuredSeries
 from sdt_pipeline.fit.result import FitResult, LawComparison, LawFit
 from sdt_pipeline.fit.systematics import ErrorPart
@@ -153,12 +154,17 @@ def compare_laws(
     *,
     fit_one: FitOne,
     known: FitResult | None = None,
+    judge_index: bool = True,
 ) -> FitResult:
     """Fit every law, choose by AIC, and return the chosen law's fit with the comparison
     (see the module docstring). The candidates are fitted without the FE check; the chosen
     law is fitted again with its FE check when one is to run. ``known``: a fit of these data
     already made with a law without parameters, taken as that law's candidate (the same
-    optimum; its FE check's findings leave G0, Gamma and the AIC as they are)."""
+    optimum; its FE check's findings leave G0, Gamma and the AIC as they are).
+    ``judge_index``: when a law with a fitted parameter is chosen, fit neo-Hookean with a
+    scale on d (:func:`~sdt_pipeline.fit.index_bend.scaled_neo_hookean`); when that fits as
+    well, the verdict is a warning (``law_or_index``): the bend may be a wrong refractive
+    index."""
     fits: list[FitResult] = []
     skipped: list[str] = []
     for law in LAWS:
@@ -181,6 +187,10 @@ def compare_laws(
     spread_G0 = 0.5 * float(np.ptp(G0s))
     spread_Gamma = 0.5 * float(np.ptp(Gammas))
     verdict = _verdict(fits, delta, chosen.law, close, spread_G0, spread_Gamma, skipped)
+    bend = None
+    if judge_index and chosen.n_used - chosen.dof > 2:  # a law with a fitted parameter
+        bend = scaled_neo_hookean(series, inputs, options, fit_one=fit_one, criterion=aic)
+        bend = bend if bend is not None and bend.aic - crit.min() < AIC_INDISTINGUISHABLE else None
     comparison = LawComparison(
         fits=tuple(
             LawFit(result=r, n_fitted=r.n_used - r.dof, aic=float(a), delta_aic=float(dlt))
@@ -198,7 +208,7 @@ def compare_laws(
             options, law=chosen.law, law_params=_own(chosen.law, options.law_params)
         )
         chosen = fit_one(series, inputs, final_options, suggest_law_auto=False)
-    return _with_comparison(chosen, comparison)
+    return _with_comparison(chosen, comparison, bend)
 
 
 def _own(law: str, law_params: Mapping[str, float]) -> dict[str, float]:
@@ -233,11 +243,14 @@ def _verdict(
     return f"law comparison (AIC): {chosen} is preferred{margin}; ΔAIC: {ranking}{not_fitted}"
 
 
-def _with_comparison(result: FitResult, comparison: LawComparison) -> FitResult:
+def _with_comparison(
+    result: FitResult, comparison: LawComparison, bend: IndexBend | None = None
+) -> FitResult:
     """The chosen law's fit with the comparison, its verdict and the model systematic."""
     dG0, dGamma = comparison.G0_spread_Pa, comparison.Gamma_spread_N_m
+    found = _verdict_finding(comparison) if bend is None else _index_finding(comparison, bend)
     return replace(
-        with_systematic(result, dG0, dGamma, _verdict_finding(comparison)),
+        with_systematic(result, dG0, dGamma, found),
         law_comparison=comparison,
         systematic_parts=(
             *result.systematic_parts,
@@ -252,6 +265,26 @@ def _verdict_finding(comparison: LawComparison) -> Finding:
         short = "the laws are indistinguishable (model spread in the errors)"
         return Finding("laws_indistinguishable", "info", comparison.verdict, (), short)
     return Finding("law_chosen", "info", comparison.verdict, (), "law chosen by AIC")
+
+
+def _bend_words(bend: IndexBend) -> str:
+    return (
+        f"neo-Hookean with every d multiplied by {bend.scale:.4f} (a refractive index"
+        f" {bend.scale - 1:+.1%} off) fits as well, with G0 = {bend.G0_Pa:.4g} Pa and Gamma ="
+        f" {1e3 * bend.Gamma_N_m:.4g} mN/m"
+    )
+
+
+def _index_finding(comparison: LawComparison, bend: IndexBend) -> Finding:
+    """The verdict when the chosen law's bend is also a wrong index's (a warning: which of
+    the two it is, the data cannot tell, and G0 differs)."""
+    message = (
+        f"{comparison.verdict}; but {_bend_words(bend)}: the law's parameter may be fitting a"
+        f" calibration error; {LOOKALIKE_WORDS}"
+    )
+    short = f"{comparison.chosen} chosen, or [optics] refractive_index off {bend.scale - 1:+.1%}"
+    keys = ("model.law", "optics.refractive_index")
+    return Finding("law_or_index", "warning", message, keys, short)
 
 
 def with_law_systematic(
@@ -275,7 +308,7 @@ def with_law_systematic(
     # only the laws' G0, Gamma and AIC are read here: no intervals, and result for its own law
     auto = replace(options, law=AUTO, law_params={}, fe_check=False, intervals=False)
     try:
-        fits = compare_laws(series, inputs, auto, fit_one=fit_one, known=result)
+        fits = compare_laws(series, inputs, auto, fit_one=fit_one, known=result, judge_index=False)
         fits = fits.law_comparison.fits
     except FitError:
         return result
@@ -284,7 +317,9 @@ def with_law_systematic(
     gain = own - top.aic
     inadequate = any(f.kind == "law_inadequate" for f in result.findings)
     if (inadequate and gain > 0) or gain >= AIC_INDISTINGUISHABLE:
-        return _misfit(result, top, gain)
+        bend = scaled_neo_hookean(series, inputs, options, fit_one=fit_one, criterion=aic)
+        close = bend is not None and bend.aic - top.aic < AIC_INDISTINGUISHABLE
+        return _misfit(result, top, gain, bend if close else None)
     floor = min(own, top.aic)
     close = [f.result for f in fits if f.aic - floor < AIC_INDISTINGUISHABLE]
     dG0 = 0.5 * float(np.ptp([result.G0_Pa, *(r.G0_Pa for r in close)]))
@@ -316,8 +351,9 @@ def with_systematic(result: FitResult, dG0: float, dGamma: float, found: Finding
     )
 
 
-def _misfit(result: FitResult, top: LawFit, gain: float) -> FitResult:
-    """The model-misfit systematic: the differences to the best law's fit (a warning)."""
+def _misfit(result: FitResult, top: LawFit, gain: float, bend: IndexBend | None) -> FitResult:
+    """The model-misfit systematic: the differences to the best law's fit (a warning), with
+    what else bends d(ω) so (and ``bend``, a scaled neo-Hookean fitting as well)."""
     r = top.result
     dG0, dGamma = abs(r.G0_Pa - result.G0_Pa), abs(r.Gamma_N_m - result.Gamma_N_m)
     params = "".join(f", {k} = {v:.3g}" for k, v in r.law_params.items())
@@ -325,8 +361,11 @@ def _misfit(result: FitResult, top: LawFit, gain: float) -> FitResult:
         f"model misfit: of the laws compared (--law auto), {top.law}{params} fits best (AIC"
         f" lower by {gain:.3g}) with G0 = {r.G0_Pa:.4g} Pa and Gamma = {r.Gamma_mN_m:.4g} mN/m;"
         f" the differences (G0 {dG0:.2g} Pa, Gamma {1e3 * dGamma:.2g} mN/m) are included in"
-        " the systematic errors as a model-misfit systematic; fit with --law auto"
+        " the systematic errors as a model-misfit systematic"
+        + (f"; but {_bend_words(bend)}" if bend is not None else "")
+        + f"; {LOOKALIKE_WORDS}, then fit with --law auto"
     )
-    short = f"model misfit in the errors ({top.law} fits better: --law auto)"
-    found = Finding("law_misfit", "warning", message, ("model.law",), short)
+    short = f"model misfit in the errors ({top.law} fits better: check [optics], --law auto)"
+    keys = ("model.law", "optics.refractive_index")
+    found = Finding("law_misfit", "warning", message, keys, short)
     return with_systematic(result, dG0, dGamma, found)
