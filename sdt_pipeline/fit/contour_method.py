@@ -34,6 +34,7 @@ from sdt_pipeline.fit.contour import (
     SpeedOutlines,
 )
 from sdt_pipeline.fit.contour_laws import LawCandidate, choose_law, fit_law, laws_untold_why
+from sdt_pipeline.fit.index_bend import LOOKALIKE_WORDS
 from sdt_pipeline.fit.inputs import FitInputs, FitMethod, FitOptions, MeasuredSeries
 from sdt_pipeline.fit.result import FitResult, LawComparison, LawFit
 
@@ -259,11 +260,12 @@ def _with_other_laws(result, cand, speeds, fit_kwargs, inputs, data, series) -> 
             f"model misfit: on the outline {top.law}{params} fits better than {cand.law} (AIC"
             f" lower by {own:.3g}) with G0 = {other.G0_Pa:.4g} Pa and Gamma ="
             f" {other.Gamma_mN_m:.4g} mN/m; the differences (G0 {dG0:.2g} Pa, Gamma"
-            f" {1e3 * dGamma:.2g} mN/m) are included in the systematic errors; fit with --law"
-            " auto, or state the law ([model] law)"
+            f" {1e3 * dGamma:.2g} mN/m) are included in the systematic errors; {LOOKALIKE_WORDS},"
+            " then fit with --law auto, or state the law ([model] law)"
         )
-        short = f"model misfit in the errors ({top.law} fits better: --law auto)"
-        found = Finding("law_misfit", "warning", message, ("model.law",), short)
+        short = f"model misfit in the errors ({top.law} fits better: check [optics], --law auto)"
+        keys = ("model.law", "optics.refractive_index")
+        found = Finding("law_misfit", "warning", message, keys, short)
         return laws.with_systematic(result, dG0, dGamma, found)
     close = [
         _result(c, contour_errors(c.fit, inputs, data), series, inputs, [])

@@ -267,20 +267,25 @@ def _verdict_finding(comparison: LawComparison) -> Finding:
     return Finding("law_chosen", "info", comparison.verdict, (), "law chosen by AIC")
 
 
-def _bend_words(bend: IndexBend) -> str:
+def _bend_words(bend: IndexBend, best_aic: float) -> str:
     return (
         f"neo-Hookean with every d multiplied by {bend.scale:.4f} (a refractive index"
-        f" {bend.scale - 1:+.1%} off) fits as well, with G0 = {bend.G0_Pa:.4g} Pa and Gamma ="
+        f" {bend.scale - 1:+.1%} off) fits as well (ΔAIC {bend.aic - best_aic:+.1f}, the"
+        f" factor counted), with G0 = {bend.G0_Pa:.4g} Pa and Gamma ="
         f" {1e3 * bend.Gamma_N_m:.4g} mN/m"
     )
+
+
+def _chosen_aic(comparison: LawComparison) -> float:
+    return next(f.aic for f in comparison.fits if f.result.law == comparison.chosen)
 
 
 def _index_finding(comparison: LawComparison, bend: IndexBend) -> Finding:
     """The verdict when the chosen law's bend is also a wrong index's (a warning: which of
     the two it is, the data cannot tell, and G0 differs)."""
     message = (
-        f"{comparison.verdict}; but {_bend_words(bend)}: the law's parameter may be fitting a"
-        f" calibration error; {LOOKALIKE_WORDS}"
+        f"{comparison.verdict}; but {_bend_words(bend, _chosen_aic(comparison))}: the law's"
+        f" parameter may be fitting a calibration error; {LOOKALIKE_WORDS}"
     )
     short = f"{comparison.chosen} chosen, or [optics] refractive_index off {bend.scale - 1:+.1%}"
     keys = ("model.law", "optics.refractive_index")
@@ -362,7 +367,7 @@ def _misfit(result: FitResult, top: LawFit, gain: float, bend: IndexBend | None)
         f" lower by {gain:.3g}) with G0 = {r.G0_Pa:.4g} Pa and Gamma = {r.Gamma_mN_m:.4g} mN/m;"
         f" the differences (G0 {dG0:.2g} Pa, Gamma {1e3 * dGamma:.2g} mN/m) are included in"
         " the systematic errors as a model-misfit systematic"
-        + (f"; but {_bend_words(bend)}" if bend is not None else "")
+        + (f"; but {_bend_words(bend, top.aic)}" if bend is not None else "")
         + f"; {LOOKALIKE_WORDS}, then fit with --law auto"
     )
     short = f"model misfit in the errors ({top.law} fits better: check [optics], --law auto)"
