@@ -267,10 +267,15 @@ def _verdict_finding(comparison: LawComparison) -> Finding:
     return Finding("law_chosen", "info", comparison.verdict, (), "law chosen by AIC")
 
 
+def _index_off(bend: IndexBend) -> str:
+    """How the index would be off (d is proportional to it): "1.4 % too low"."""
+    return f"{abs(bend.scale - 1):.1%} too {'low' if bend.scale > 1 else 'high'}"
+
+
 def _bend_words(bend: IndexBend, best_aic: float) -> str:
     return (
-        f"neo-Hookean with every d multiplied by {bend.scale:.4f} (a refractive index"
-        f" {bend.scale - 1:+.1%} off) fits as well (ΔAIC {bend.aic - best_aic:+.1f}, the"
+        f"neo-Hookean with every d multiplied by {bend.scale:.4f} ([optics] refractive_index"
+        f" {_index_off(bend)}) fits as well (ΔAIC {bend.aic - best_aic:+.1f}, the"
         f" factor counted), with G0 = {bend.G0_Pa:.4g} Pa and Gamma ="
         f" {1e3 * bend.Gamma_N_m:.4g} mN/m"
     )
@@ -287,7 +292,7 @@ def _index_finding(comparison: LawComparison, bend: IndexBend) -> Finding:
         f"{comparison.verdict}; but {_bend_words(bend, _chosen_aic(comparison))}: the law's"
         f" parameter may be fitting a calibration error; {LOOKALIKE_WORDS}"
     )
-    short = f"{comparison.chosen} chosen, or [optics] refractive_index off {bend.scale - 1:+.1%}"
+    short = f"{comparison.chosen} chosen, or the refractive index {_index_off(bend)}"
     keys = ("model.law", "optics.refractive_index")
     return Finding("law_or_index", "warning", message, keys, short)
 
