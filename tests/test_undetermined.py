@@ -75,3 +75,7 @@ def test_a_real_mooney_rivlin_bead_keeps_its_law_without_the_index_warning():
     auto = _fit(d, law="auto")
     assert auto.law == "mooney-rivlin" and "law_or_index" not in _kinds(auto)
     assert abs(auto.G0_Pa - G0) < 2 * auto.G0_err_Pa
+    # unstated, neo-Hookean's G0 half the truth: not determined, and the advice is the misfit's
+    unstated = _kinds(_fit(d))
+    assert "law_misfit" in unstated and "multiplied by" not in unstated["law_misfit"].message
+    assert "--law auto" in unstated["undetermined"].message

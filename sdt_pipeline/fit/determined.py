@@ -33,6 +33,8 @@ __all__ = [
 UNDETERMINED_REL_ERR = GAMMA_POORLY_CONSTRAINED_REL_ERR
 #: Findings that already warn that Γ is loose (the check then speaks only of G0).
 GAMMA_WARNED_KINDS = ("small_deformation", "gamma_poor", "gamma_zero", "contour_gamma_loose")
+#: Findings of a law the data reject (the laws' difference is then a misfit, not a spread).
+MISFIT_KINDS = ("law_misfit", "law_inadequate")
 #: Above this |correlation| of G0 and Γ, the data fix one combination of them only.
 _DEGENERATE_CORRELATION = 0.9
 #: What an input's error is called, and its settings key.
@@ -63,6 +65,13 @@ def _largest_part(result: FitResult, which: str) -> tuple[str, float]:
 
 def _advice(result: FitResult, cause: str) -> tuple[str, tuple[str, ...]]:
     """Why the error is that large and what would shrink it, and the settings concerned."""
+    if cause == "law" and any(f.kind in MISFIT_KINDS for f in result.findings):
+        return (
+            "the law fitted does not describe the data and the law that fits best gives values"
+            " that far apart (the model-misfit systematic): fit with --law auto once the"
+            " optics are checked (the law warning says why)",
+            ("model.law",),
+        )
     if cause == "law":
         return (
             "the elastic laws, which these data cannot tell apart, give values that far apart:"
@@ -92,7 +101,7 @@ def undetermined_findings(result: FitResult) -> list[Finding]:
     for which, name, value, err, scale, unit in rows:
         rel = err / value if value > 0 else math.inf
         if rel > UNDETERMINED_REL_ERR:  # nan: no warning
-            words = f"{name} = {scale * value:.3g} ± {scale * err:.2g} {unit} ({rel:.0%})"
+            words = f"{name} = {scale * value:.3g} ± {scale * err:.2g} {unit}, {rel:.0%}"
             loose.append((which, name, words, rel))
     if not loose:
         return []
@@ -100,9 +109,9 @@ def undetermined_findings(result: FitResult) -> list[Finding]:
     advice, keys = _advice(result, _largest_part(result, which)[0])
     names = " and ".join(row[1] for row in loose)
     message = (
-        f"{names} {'are' if len(loose) > 1 else 'is'} not determined"
-        f" ({', '.join(row[2] for row in loose)}: total error above"
-        f" {UNDETERMINED_REL_ERR:.0%} of the value): {advice}"
+        f"{names} {'are' if len(loose) > 1 else 'is'} not determined, the total error above"
+        f" {UNDETERMINED_REL_ERR:.0%} of the value ({'; '.join(row[2] for row in loose)}):"
+        f" {advice}"
     )
     short = f"{names} not determined (± {max(row[3] for row in loose):.0%})"
     return [Finding("undetermined", "warning", message, keys, short)]
