@@ -9,6 +9,7 @@ Every warning of the fit package is a :class:`~sdt_pipeline.findings.Finding` ma
 arises, its severity set there: ``"warning"`` when G0, Γ or their errors cannot be taken at
 face value (errors scaled by the Birge ratio, a law that does not describe the data, a fit at
 the edge of the model's range, a trend in the residuals, equal weights, Γ poorly constrained,
+G0 or Γ not determined, a chosen law's bend that a wrong refractive index explains as well,
 the DOLFINx check disagreeing or failing...), ``"info"`` when the numbers stand as quoted (few
 points, so that the checks say little; error bars larger than the scatter, so that the errors
 are conservative; which law a comparison chose). :data:`FIT_FINDING_KINDS` lists the kinds.

@@ -19,9 +19,10 @@ Every warning of a bead is an :class:`Issue` whose severity is set where it is m
   word not in :data:`NEUTRAL_FLAGS`; a fit finding of severity "warning" (set where it is made,
   :mod:`sdt_pipeline.fit.diagnostics`: χ² improbably large and errors scaled by the Birge ratio,
   a law that does not describe the data, a fit at the edge of the model's range, equal
-  weights, Γ poorly constrained, the DOLFINx check disagreeing...); a check of the settings
-  against the images of severity "warning". Severities are never read from a message's words:
-  every warning is a :class:`~sdt_pipeline.findings.Finding` record (:func:`issue_of`).
+  weights, Γ poorly constrained, G0 or Γ not determined, the DOLFINx check disagreeing...); a
+  check of the settings against the images of severity "warning". Severities are never read
+  from a message's words: every warning is a :class:`~sdt_pipeline.findings.Finding` record
+  (:func:`issue_of`).
 - ``"info"`` (the numbers stand as quoted): a recording skipped (unreadable, no rpm; the others
   are fitted and ``--strict`` counts it), an overlay not drawn, the flags of
   :data:`NEUTRAL_FLAGS`, the fit's informative warnings (few points, error bars larger than the
