@@ -275,9 +275,9 @@ def _index_off(bend: IndexBend) -> str:
 def _bend_words(bend: IndexBend, best_aic: float) -> str:
     return (
         f"neo-Hookean with every d multiplied by {bend.scale:.4f} ([optics] refractive_index"
-        f" {_index_off(bend)}) fits as well (ΔAIC {bend.aic - best_aic:+.1f}, the"
-        f" factor counted), with G0 = {bend.G0_Pa:.4g} Pa and Gamma ="
-        f" {1e3 * bend.Gamma_N_m:.4g} mN/m"
+        f" {_index_off(bend)}) fits at least as well (ΔAIC {bend.aic - best_aic:+.1f},"
+        f" the factor counted), with G0 = {bend.G0_Pa:#.4g} Pa and Gamma ="
+        f" {1e3 * bend.Gamma_N_m:#.4g} mN/m"
     )
 
 
