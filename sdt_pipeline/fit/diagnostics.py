@@ -9,6 +9,7 @@ Every warning of the fit package is a :class:`~sdt_pipeline.findings.Finding` ma
 arises, its severity set there: ``"warning"`` when G0, Γ or their errors cannot be taken at
 face value (errors scaled by the Birge ratio, a law that does not describe the data, a fit at
 the edge of the model's range, a trend in the residuals, equal weights, Γ poorly constrained,
+G0 or Γ not determined, a chosen law's bend that a wrong refractive index explains as well,
 the DOLFINx check disagreeing or failing...), ``"info"`` when the numbers stand as quoted (few
 points, so that the checks say little; error bars larger than the scatter, so that the errors
 are conservative; which law a comparison chose). :data:`FIT_FINDING_KINDS` lists the kinds.
@@ -319,6 +320,7 @@ FIT_FINDING_KINDS: dict[str, str] = {
     "law_misfit": "warning",
     "laws_indistinguishable": "info",
     "law_chosen": "info",
+    "law_or_index": "warning",  # fit/laws.py: the chosen law's bend also a wrong index's
     "chi2_large": "warning",
     "chi2_small": "info",
     "residual_trend": "warning",
@@ -326,6 +328,7 @@ FIT_FINDING_KINDS: dict[str, str] = {
     "beta_max": "warning",
     "alpha_beyond": "warning",
     "paper_bias": "warning",
+    "undetermined": "warning",  # fit/determined.py: a total error beyond half the value
     # a liquid drop's Γ (sdt_pipeline.drop.fit; its checks' warnings are "check:<name>")
     "gamma_scatter": "warning",
     "one_speed": "warning",
