@@ -2,9 +2,10 @@
 
 Why a model fit and not an iso-line: the bead's image is a projection. Its intensity is
 proportional to the path length through it, which near the silhouette at inward distance ``u``
-is ``t(u) ∝ sqrt(u (2ρ − u))`` (``ρ``: half the chord of the bead along the profile; exact for a
-spheroid along rows and columns), then blurred by the PSF. A half-maximum iso-line therefore
-sits ~13 % of the radius inside the true edge. Each edge profile (a row or a column of pixels
+is ``t(u) ∝ sqrt(u (2ρ − u))`` (``ρ``: half the chord of the bead along the profile, at most its
+half width across the axis: exact across the axis, and along it for hemispherical caps), then
+blurred by the PSF. A half-maximum iso-line therefore sits ~13 % of the radius inside the true
+edge. Each edge profile (a row or a column of pixels
 across the edge, whichever is closer to the edge normal) is fitted with::
 
     I(t) = B + A · [t ∝ sqrt(u (2ρ − u))] ⊗ Gaussian(σ),    u = e − t
@@ -28,7 +29,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from sdt_pipeline.image.edge_model import blurred_edge, pixel_edge_terms
-from sdt_pipeline.image.profiles import profile_chords, profile_lines
+from sdt_pipeline.image.profiles import across_half_chord, profile_chords, profile_lines
 from sdt_pipeline.image.segment import OUTLINE_LEVEL, Segmentation
 
 __all__ = [
@@ -168,8 +169,15 @@ def fit_edges(image: np.ndarray, seg: Segmentation, *, saturation: float | None 
 
     :data:`N_PROFILES` points are spread along the coarse outline (evenly in arc length plus
     turning angle); through each, the row or column of pixels closest to the outline's normal
-    is the profile. Profiles whose fitted edge falls near an end of their window are re-centred
-    on it and fitted again (:data:`RECENTRE_PASSES`); outliers in residual are dropped.
+    is the profile. Its thickness scale ``ρ`` is half the mask's chord along it, but at most
+    half its widest chord across the axis (:func:`~sdt_pipeline.image.profiles.across_half_chord`):
+    along the axis, at the poles, the thickness saturates within about the bead's radius
+    (exactly so for hemispherical caps; a spheroid's half length holds only for a spheroid).
+    With the half length, the model misfits the poles once the window reaches that far in
+    (coarse pixels: ~20 px across the bead's radius), and their profiles were dropped as
+    outliers in residual, cutting the poles short. Profiles whose fitted edge falls near an end
+    of their window are re-centred on it and fitted again (:data:`RECENTRE_PASSES`); outliers in
+    residual are dropped.
 
     Parameters
     ----------
@@ -185,7 +193,10 @@ def fit_edges(image: np.ndarray, seg: Segmentation, *, saturation: float | None 
     EdgeFit
     """
     normal, base, direction, along_row = profile_lines(seg)
-    rho = np.maximum(profile_chords(seg, base, along_row) / 2.0, 2.0 * PROFILE_IN_MIN_PX)
+    rho = np.maximum(
+        np.minimum(profile_chords(seg, base, along_row) / 2.0, across_half_chord(seg)),
+        2.0 * PROFILE_IN_MIN_PX,
+    )
     w_in = np.clip(rho / 2.0, PROFILE_IN_MIN_PX, PROFILE_IN_MAX_PX)
 
     params, resid, ok, start, n_sat, n_valid = _fit_window(

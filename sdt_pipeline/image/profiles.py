@@ -15,7 +15,7 @@ import numpy as np
 
 from sdt_pipeline.image.segment import Segmentation, coarse_to_full
 
-__all__ = ["N_PROFILES", "profile_chords", "profile_lines"]
+__all__ = ["N_PROFILES", "across_half_chord", "profile_chords", "profile_lines"]
 
 # Number of edge profiles around the bead: ~one per 10-25 px of outline for a millimetre bead,
 # half spread by arc length, half by turning angle (the caps get their share).
@@ -91,6 +91,24 @@ def profile_chords(seg: Segmentation, base: np.ndarray, along_row: np.ndarray) -
     """The mask's extent (full px, float) along each profile's coarse row or column."""
     ci = np.clip(base // seg.factor, 0, np.array(seg.mask.shape) - 1)
     return _chords_at(seg.mask, seg.factor, np.where(along_row, ci[:, 0], ci[:, 1]), along_row)
+
+
+def across_half_chord(seg: Segmentation) -> float:
+    """Half the mask's widest chord across its major axis (full px): along the coarse columns
+    of a bead whose axis is nearer the rows' direction, else along its coarse rows.
+
+    The depth over which a body of revolution's projected thickness saturates along its axis
+    (at its poles) is about its radius, not its half length: a profile along the axis takes
+    the smaller as its thickness scale (see :func:`~sdt_pipeline.image.edges.fit_edges`).
+    Infinite when the mask has no orientation.
+    """
+    if not np.isfinite(seg.orientation_rad):
+        return np.inf
+    horizontal = abs(np.cos(seg.orientation_rad)) >= abs(np.sin(seg.orientation_rad))
+    m = seg.mask if horizontal else seg.mask.T
+    lines = np.arange(m.shape[1])
+    chords = _chords_at(m.T, seg.factor, lines, np.ones(lines.size, bool))
+    return 0.5 * float(chords.max(initial=0.0))
 
 
 def _chords_at(mask: np.ndarray, factor: int, line: np.ndarray, along_row: np.ndarray):
