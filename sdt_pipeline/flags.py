@@ -15,6 +15,7 @@ from collections.abc import Iterable
 from dataclasses import dataclass
 
 __all__ = [
+    "ADVICE",
     "BEAD",
     "BOTH",
     "CARRIED_FRAME_FLAGS",
@@ -76,6 +77,9 @@ class Flag:
         A speed carrying it is left out of the bead's R0 from the volume (the median over the
         speeds): a cut, saturated or doubtful object biases the volume, and few frames make it
         too uncertain (all speeds are used when every one carries such a flag).
+    advice : str
+        What to change in the recording when a speed is left out for it (added to the
+        speed's warning; empty: nothing beyond the meaning).
     """
 
     word: str
@@ -88,6 +92,7 @@ class Flag:
     carried: bool = False
     lost: bool = False
     excludes_r0: bool = False
+    advice: str = ""
 
 
 def _frame(word: str, meaning: str, **rules) -> Flag:
@@ -144,6 +149,16 @@ FLAGS: tuple[Flag, ...] = (
         "a steady frame far from the rest of its speed (robust σ: a frame from another speed, "
         "a bad shape): not used",
         excludes_frame=BOTH,  # set on a bead's frames only (a drop has its plateau rule)
+    ),
+    _frame(
+        "poles_missing",
+        "the edge points do not reach one of the bead's poles (no outline normal near the "
+        "axis at that end: its cap's profiles failed), so its length d_max comes out short",
+        kinds=BEAD,
+        excludes_speed=BEAD,
+        carried=True,
+        excludes_r0=True,
+        advice="the bead's poles were not found: too coarse pixels? bin less or magnify more",
     ),
     # a liquid drop's frames (sdt_pipeline.drop.frame)
     _frame(
@@ -258,6 +273,8 @@ DROP_UNUSABLE_FRAME_FLAGS: tuple[str, ...] = _words(lambda f: "drop" in f.exclud
 LOST_FRAME_FLAGS: tuple[str, ...] = _words(lambda f: f.lost)
 #: Frame flags a speed carries when more than half of its frames used carry them.
 CARRIED_FRAME_FLAGS: tuple[str, ...] = _words(lambda f: f.carried)
+#: What to change in the recording when a speed is left out for a word (words with advice).
+ADVICE: dict[str, str] = {f.word: f.advice for f in FLAGS if f.advice}
 #: Speeds carrying one of these are left out of the bead's R0 from the volume
 #: (:attr:`Flag.excludes_r0`).
 R0_EXCLUDED_FLAGS: tuple[str, ...] = _words(lambda f: f.excludes_r0)

@@ -39,6 +39,7 @@ from sdt_pipeline.image import (
     fit_edges,
     segment_bead,
 )
+from sdt_pipeline.image.poles import poles_missing
 from sdt_pipeline.image.segment import box_saturation
 from sdt_pipeline.image.shape import BeadShape
 
@@ -441,6 +442,7 @@ def _measure(
         row["no_edge"] = True
         return set_frame_flags(row)
     shape_columns(row, shape, optics)
+    row["poles_missing"] = poles_missing(edges.normal_rc, shape.axis_angle_rad)
     row.update(area_um2=shape.area_true_px2 * px**2, ellipse_residual=shape.ellipse_residual)
     if walls is not None:
         row["offset_um"] = axis_offset_um(shape.centroid_rc, walls, shape.axis_angle_rad, optics)

@@ -152,8 +152,10 @@ def speed_issues(
         return False, Issue(text, "warning", short, LEFT_OUT)
     if out := sorted(set(flags.split(cell)) & set(excluded)):
         words = ", ".join(out)
-        short = f"{rpm:g} rpm left out ({words})"
-        return False, Issue(f"{label}: not {verb} ({words})", "warning", short, LEFT_OUT)
+        advice = "".join(f": {flags.ADVICE[w]}" for w in out if w in flags.ADVICE)
+        short = f"{rpm:g} rpm left out ({words}){advice}"
+        text = f"{label}: not {verb} ({words}){advice}"
+        return False, Issue(text, "warning", short, LEFT_OUT)
     words = flags.split(cell)
     if shown := [f for f in words if f not in flags.INFORMATIVE_FLAGS]:
         worrying = [f for f in shown if f not in NEUTRAL_FLAGS]
