@@ -164,13 +164,20 @@ class EdgeFit:
         return replace(self, boundary_px_rc=self.boundary_px_rc + shift, profiles=profiles)
 
 
-def fit_edges(image: np.ndarray, seg: Segmentation, *, saturation: float | None = None) -> EdgeFit:
+def fit_edges(
+    image: np.ndarray,
+    seg: Segmentation,
+    *,
+    saturation: float | None = None,
+    axis_angle_rad: float | None = None,
+) -> EdgeFit:
     """Fit the blurred projected-thickness edge on profiles all around the bead.
 
     :data:`N_PROFILES` points are spread along the coarse outline (evenly in arc length plus
     turning angle); through each, the row or column of pixels closest to the outline's normal
-    is the profile. Its thickness scale ``ρ`` is half the mask's chord along it, but at most
-    half its widest chord across the axis (:func:`~sdt_pipeline.image.profiles.across_half_chord`):
+    is the profile. Its thickness scale ``ρ`` is half the mask's chord along it, but (given the
+    axis) at most half its widest chord across the axis
+    (:func:`~sdt_pipeline.image.profiles.across_half_chord`):
     along the axis, at the poles, the thickness saturates within about the bead's radius
     (exactly so for hemispherical caps; a spheroid's half length holds only for a spheroid).
     With the half length, the model misfits the poles once the window reaches that far in
@@ -187,14 +194,18 @@ def fit_edges(image: np.ndarray, seg: Segmentation, *, saturation: float | None 
         The bead found by :func:`sdt_pipeline.image.segment.segment_bead` (``found`` must be true).
     saturation : float, keyword-only, optional
         Sensor ceiling; samples at or above it are left out of the fits.
+    axis_angle_rad : float, keyword-only, optional
+        The bead's axis from the column direction (positive toward increasing row): caps the
+        thickness scale of the profiles along it (None: half their chord, as for a spheroid).
 
     Returns
     -------
     EdgeFit
     """
     normal, base, direction, along_row = profile_lines(seg)
+    cap = np.inf if axis_angle_rad is None else across_half_chord(seg, axis_angle_rad)
     rho = np.maximum(
-        np.minimum(profile_chords(seg, base, along_row) / 2.0, across_half_chord(seg)),
+        np.minimum(profile_chords(seg, base, along_row) / 2.0, cap),
         2.0 * PROFILE_IN_MIN_PX,
     )
     w_in = np.clip(rho / 2.0, PROFILE_IN_MIN_PX, PROFILE_IN_MAX_PX)

@@ -93,18 +93,16 @@ def profile_chords(seg: Segmentation, base: np.ndarray, along_row: np.ndarray) -
     return _chords_at(seg.mask, seg.factor, np.where(along_row, ci[:, 0], ci[:, 1]), along_row)
 
 
-def across_half_chord(seg: Segmentation) -> float:
-    """Half the mask's widest chord across its major axis (full px): along the coarse columns
-    of a bead whose axis is nearer the rows' direction, else along its coarse rows.
+def across_half_chord(seg: Segmentation, axis_angle_rad: float) -> float:
+    """Half the mask's widest chord across the axis (full px, apparent): along the coarse
+    columns for an axis nearer the rows' direction (``axis_angle_rad`` from the column
+    direction), else along the coarse rows.
 
     The depth over which a body of revolution's projected thickness saturates along its axis
     (at its poles) is about its radius, not its half length: a profile along the axis takes
     the smaller as its thickness scale (see :func:`~sdt_pipeline.image.edges.fit_edges`).
-    Infinite when the mask has no orientation.
     """
-    if not np.isfinite(seg.orientation_rad):
-        return np.inf
-    horizontal = abs(np.cos(seg.orientation_rad)) >= abs(np.sin(seg.orientation_rad))
+    horizontal = abs(np.cos(axis_angle_rad)) >= abs(np.sin(axis_angle_rad))
     m = seg.mask if horizontal else seg.mask.T
     lines = np.arange(m.shape[1])
     chords = _chords_at(m.T, seg.factor, lines, np.ones(lines.size, bool))

@@ -276,7 +276,8 @@ def _frame_edges(
             wall_angle_deg=np.degrees(walls.angle_rad),
             wall_separation_px=walls.separation_px,
         )
-    return _FrameEdges(row, fit_edges(image, seg, saturation=ceiling), walls, nominal)
+    edges = fit_edges(image, seg, saturation=ceiling, axis_angle_rad=nominal)
+    return _FrameEdges(row, edges, walls, nominal)
 
 
 def frame_edges(
