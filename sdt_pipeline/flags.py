@@ -114,6 +114,8 @@ FLAGS: tuple[Flag, ...] = (
         excludes_speed=BEAD,
         carried=True,
         excludes_r0=True,
+        advice="part of the bead at the sensor's ceiling: lower the exposure, the gain or the"
+        " excitation light",
     ),
     _frame(
         "multiple",

@@ -67,7 +67,14 @@ def test_a_status_follows_the_severity_of_the_record_not_its_words():
         ("transient;buoyancy", True, True, "info", None),
         ("few_frames;frames_dropped", True, True, "info", None),
         ("few_frames;low_contrast", True, True, "warning", "9000 rpm flagged low_contrast"),
-        ("transient;saturated", True, False, "warning", "9000 rpm left out (saturated)"),
+        (
+            "transient;saturated",
+            True,
+            False,
+            "warning",
+            "9000 rpm left out (saturated): part of the bead at the sensor's ceiling: lower the"
+            " exposure, the gain or the excitation light",
+        ),
         ("", False, False, "warning", "9000 rpm left out (no steady frame)"),
     ],
 )
@@ -126,7 +133,14 @@ def test_too_few_speeds_names_the_cause():
     to_fit, issues = bead_module.speeds_to_fit(measurements)
     why = bead_module._too_few_speeds(to_fit, measurements, issues)
     assert why.startswith("1 of 3 speed(s) can be fitted")
-    assert "9000 rpm left out (saturated); 12000 rpm left out (saturated)" in why
+    assert "9000 rpm left out (saturated): part of the bead" in why
+    assert "12000 rpm left out (saturated): part of the bead" in why and "exposure" in why
+    # none left: no method can fit them, so no count of what a method needs, only why
+    measurements["flags"] = "saturated"
+    to_fit, issues = bead_module.speeds_to_fit(measurements)
+    why = bead_module._too_few_speeds(to_fit, measurements, issues)
+    assert why.startswith("0 of 3 speed(s) can be fitted: 6000 rpm left out (saturated)")
+    assert "needs at least" not in why
 
 
 def test_readme_lists_every_status_and_flag():

@@ -109,6 +109,8 @@ def _too_few_speeds(
         return ""
     left_out = [i.short for i in issues if i.kind == LEFT_OUT]
     why = f": {'; '.join(left_out)}" if left_out else ""
+    if not len(to_fit):  # no method can fit none: why they are left out is all there is
+        return f"0 of {len(measurements)} speed(s) can be fitted{why}"
     return (
         f"{len(to_fit)} of {len(measurements)} speed(s) can be fitted, fitting G0 and Gamma "
         f"needs at least {min_points}{why}"
