@@ -19,6 +19,9 @@ help:
 	@echo "make docs   build the documentation site into docs/_build/html/"
 
 # The venv is rebuilt only when pyproject.toml changes (or the stamp is missing).
+# pip's one line per package about a configured index folder that is not there (a machine's
+# pip.conf) is left out of the first screen; every other message of pip's is shown.
+PIP_NOISE := grep -v "^WARNING: Location '.*' is ignored: it is neither a file nor a directory"
 # The editable install compiles none of the source tree: it is compiled once here, as a normal
 # install is (where PYTHONDONTWRITEBYTECODE is set, every run would compile it again).
 setup: $(STAMP)
@@ -37,8 +40,8 @@ $(STAMP): pyproject.toml
 	  extras=$$(echo "$$extras" | tr ',' '\n' | grep -vx fem | paste -sd, -); \
 	  echo "setup: using the DOLFINx already importable in $(VENV) (not installing the fem wheel)"; \
 	fi; \
-	"$(PY)" -m pip install -q --disable-pip-version-check --upgrade pip >/dev/null; \
-	"$(PY)" -m pip install -q --disable-pip-version-check -e ".[$$extras]"; \
+	"$(PY)" -m pip install -q --disable-pip-version-check --upgrade pip >/dev/null 2> >($(PIP_NOISE) >&2); \
+	"$(PY)" -m pip install -q --disable-pip-version-check -e ".[$$extras]" 2> >($(PIP_NOISE) >&2); \
 	"$(PY)" -m compileall -q sdt_pipeline solver >/dev/null; \
 	rm -f $(VENV)/.installed-*; touch "$(STAMP)"; \
 	echo "setup: done ($(VENV), extras: $$extras)"
