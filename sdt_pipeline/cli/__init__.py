@@ -1,13 +1,11 @@
 """Command-line programs: each module parses arguments, calls the library and sets the exit code.
 
-The programs' linear algebra is small matrices, in several processes or threads at once (the
-frame stage's workers, a decoding thread, MPI ranks): one BLAS thread each, set before numpy
-is first imported (a program's own imports come after this package's), so that OpenBLAS's
-threads do not wait spinning on the cores the rest needs (~0.3 s of CPU in a bead run of
-300 frames). A value already in the environment is kept.
+The programs use one BLAS thread per process
+(:func:`~sdt_pipeline.measure.workers.one_blas_thread`), set here, before numpy is first
+imported (a program's own imports come after this package's): OpenBLAS's idle threads took
+~0.3 s of CPU from a bead run of 300 frames. A value already in the environment is kept.
 """
 
-import os as _os
+from sdt_pipeline.measure.workers import one_blas_thread
 
-for _name in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
-    _os.environ.setdefault(_name, "1")
+one_blas_thread()

@@ -27,15 +27,18 @@ import multiprocessing
 import os
 import threading
 import time
+from collections.abc import Callable
 
 __all__ = [
+    "BLAS_THREAD_VARS",
     "PARENT_POLL_S",
     "default_jobs",
     "discard_early",
-    "new_pool",
+    "one_blas_thread",
     "start_early",
     "start_worker",
     "take_early",
+    "worker_pool",
 ]
 
 # The pools started early, with their ``jobs`` and their standard error's relay (at most one).
@@ -89,18 +92,32 @@ def _watch_parent(parent: int) -> None:
     os._exit(1)
 
 
-def new_pool(jobs: int) -> concurrent.futures.ProcessPoolExecutor:
-    """``jobs - 1`` worker processes for the frame stage (started as tasks come).
+#: The BLAS libraries' thread counts (one thread each where processes share the cores).
+BLAS_THREAD_VARS = ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS")
+
+
+def one_blas_thread() -> None:
+    """One BLAS thread in the processes started from now on, and in this one when numpy is
+    not imported yet (values already in the environment are kept): the frame stage's
+    linear algebra is small matrices, in several processes and threads at once, and
+    OpenBLAS's idle threads would wait spinning on the cores the rest needs."""
+    for name in BLAS_THREAD_VARS:
+        os.environ.setdefault(name, "1")
+
+
+def worker_pool(
+    n_workers: int, *, initializer: Callable[[], None] = start_worker
+) -> concurrent.futures.ProcessPoolExecutor:
+    """``n_workers`` worker processes (started as tasks come), each set up by ``initializer``.
 
     "spawn": workers start clean, without this process's threads (a progress bar, a preload)
-    or MPI state; one BLAS thread each (inherited by the workers: they share the cores).
+    or MPI state; one BLAS thread each (:func:`one_blas_thread`: they share the cores).
     """
-    for name in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
-        os.environ.setdefault(name, "1")  # (the programs set them first: sdt_pipeline.cli)
+    one_blas_thread()
     return concurrent.futures.ProcessPoolExecutor(
-        max_workers=jobs - 1,
+        max_workers=n_workers,
         mp_context=multiprocessing.get_context("spawn"),
-        initializer=start_worker,
+        initializer=initializer,
     )
 
 
@@ -159,7 +176,7 @@ def start_early(jobs: int) -> None:
     ``jobs`` is 1 or workers were started already)."""
     if jobs <= 1 or _early:
         return
-    pool, relay = new_pool(jobs), _Relay()
+    pool, relay = worker_pool(jobs - 1), _Relay()
     with relay.as_stderr():
         for _ in range(jobs - 1):  # each task the pool cannot give an idle worker starts one
             pool.submit(_ready)

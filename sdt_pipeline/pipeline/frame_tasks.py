@@ -41,7 +41,7 @@ from sdt_pipeline.measure.spans import (
     one_opencv_thread,
     split_spans,
 )
-from sdt_pipeline.measure.workers import discard_early, new_pool, take_early
+from sdt_pipeline.measure.workers import discard_early, take_early, worker_pool
 from sdt_pipeline.pipeline import outputs
 from sdt_pipeline.recordings import Recording, announced_frames
 
@@ -148,7 +148,7 @@ def run_frame_tasks(
         discard_early()
         _run_serial(tasks, done)
         return
-    pool = take_early(jobs) or new_pool(jobs)  # the workers sdt-analyze started, if any
+    pool = take_early(jobs) or worker_pool(jobs - 1)  # those sdt-analyze started, if any
     here = concurrent.futures.ThreadPoolExecutor(1, thread_name_prefix="sdt-frames")
     try:
         with one_opencv_thread():

@@ -13,13 +13,12 @@ from __future__ import annotations
 import collections
 import concurrent.futures
 import logging
-import multiprocessing
 import os
 import time
 from collections.abc import Hashable
 
 from sdt_pipeline.measure.spans import SpanRows
-from sdt_pipeline.measure.workers import start_worker
+from sdt_pipeline.measure.workers import start_worker, worker_pool
 from sdt_pipeline.watch.frames import Job
 
 __all__ = ["WATCH_WORKERS", "Workers", "measure_job"]
@@ -75,11 +74,7 @@ class Workers:
         self._jobs: dict[Hashable, collections.deque] = {}
         self._pool = None
         if self.n > 0:
-            for name in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
-                os.environ.setdefault(name, "1")  # the workers share the cores
-            self._pool = concurrent.futures.ProcessPoolExecutor(
-                self.n, mp_context=multiprocessing.get_context("spawn"), initializer=_start
-            )
+            self._pool = worker_pool(self.n, initializer=_start)
 
     def warm_up(self) -> None:
         """Start every worker (imports: seconds, the first time), and wait for them."""
