@@ -25,14 +25,23 @@ _ORDERS = (-0.5, 0.5, 1.5, 2.5, 3.5)
 
 def _phi_series(k: float, x: np.ndarray) -> np.ndarray:
     """``E[(x + ε)^k]``, ε standard normal, from its moments (asymptotic for large ``x``)."""
+    return _phi_series_of(k, x, np.sqrt(x), 1 / (x * x))
+
+
+def _phi_series_of(k: float, x: np.ndarray, root: np.ndarray, inv2: np.ndarray) -> np.ndarray:
+    """:func:`_phi_series` given ``√x`` and ``1/x²`` (shared by the orders; ``k`` is a
+    half-integer: ``x^k = √x x^(k − 1/2)``)."""
     c2 = k * (k - 1) / 2
     c4 = c2 * (k - 2) * (k - 3) / 4
     c6 = c4 * (k - 4) * (k - 5) / 6
-    return x**k * (1 + c2 / x**2 + c4 / x**4 + c6 / x**6)
+    power = root * x ** int(k - 0.5) if k > 0 else root / x
+    return power * (1 + inv2 * (c2 + inv2 * (c4 + inv2 * c6)))
 
 
 @functools.cache
 def _phi_tables() -> tuple[np.ndarray, dict[float, np.ndarray]]:
+    # Every process that measures a frame builds these first: in place, and with the orders'
+    # integer powers of w by products (0.36 -> 0.07 s in a new process).
     x = np.arange(_X_MIN, _X_MAX + _X_STEP / 2, _X_STEP)
     near = x <= _X_SERIES
     xn = x[near]
@@ -40,14 +49,23 @@ def _phi_tables() -> tuple[np.ndarray, dict[float, np.ndarray]]:
     # substitute v = w²: ∫ 2 w^(2k+1) φ(x − w²) dw, over the w-range where φ is not negligible
     w_lo = np.sqrt(np.maximum(xn - 9.0, 0.0))[:, None]
     w_hi = np.sqrt(np.maximum(xn + 9.0, 0.0))[:, None]
-    w = 0.5 * (w_hi - w_lo) * nodes[None, :] + 0.5 * (w_hi + w_lo)
-    jac = 0.5 * (w_hi - w_lo)[:, 0]
-    dens = np.exp(-0.5 * (xn[:, None] - w**2) ** 2) / np.sqrt(2 * np.pi)
+    jac = 0.5 * (w_hi - w_lo)
+    w2 = jac * nodes[None, :]
+    w2 += 0.5 * (w_hi + w_lo)
+    w2 *= w2
+    term = xn[:, None] - w2  # then 2 φ(x − w²) times the quadrature weights
+    term *= term
+    term *= -0.5
+    np.exp(term, out=term)
+    term *= weights * (2 / np.sqrt(2 * np.pi))
+    far = x[~near]
+    root, inv2 = np.sqrt(far), 1 / (far * far)
     tables = {}
-    for k in _ORDERS:
+    for k in _ORDERS:  # 2k + 1 = 0, 2, 4, 6, 8: one product by w² per order
         tab = np.empty_like(x)
-        tab[near] = ((2 * w ** (2 * k + 1) * dens) * weights).sum(axis=1) * jac
-        tab[~near] = _phi_series(k, x[~near])
+        tab[near] = term.sum(axis=1) * jac[:, 0]
+        term *= w2
+        tab[~near] = _phi_series_of(k, far, root, inv2)
         tables[k] = tab
     return x, tables
 
