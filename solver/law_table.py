@@ -30,7 +30,6 @@ is then imported in the background (:mod:`sdt_pipeline.pipeline.preload`).
 
 from __future__ import annotations
 
-import functools
 import json
 import math
 import os
@@ -58,8 +57,8 @@ __all__ = [
     "load_law_table",
 ]
 
-#: Points sharing fewer distinct beta values than this are interpolated along lines in t (one
-#: 1-D spline per beta, cheap); more use the 2-D spline in (t, ln(1 + beta)).
+#: Points sharing fewer distinct beta values than this are interpolated from the bases in t and
+#: in x at each point (cheap); more use the 2-D spline in (t, ln(1 + beta)).
 _MAX_LINES = 64
 
 
@@ -107,7 +106,9 @@ class LawTable:
         self._cs = s_end.c
         self._bx = BSpline(self._kx, np.eye(len(self._kx) - 4), 3)
         self._bq = BSpline(kq, np.eye(len(kq) - 4), 3)
+        self._bt = BSpline(self._kt, np.eye(len(self._kt) - 4), 3)
         self._bx1, self._bq1 = self._bx.derivative(), self._bq.derivative()
+        self._bt1 = self._bt.derivative()
         self._at_q: dict[float, _AtQ] = {}
         self._contour_values = np.asarray(arrays["contours"], dtype=float)
 
@@ -219,7 +220,7 @@ class LawTable:
 
     def _h_parts(self, at: _AtQ, t: np.ndarray, x: np.ndarray, derivatives: bool):
         """h and, with ``derivatives``, (h_t, h_x, h_q) at the points (t, x), at q."""
-        from scipy.interpolate import BSpline, NdBSpline  # lazy: see the module docstring
+        from scipy.interpolate import NdBSpline  # lazy: see the module docstring
 
         n_out = 4 if derivatives else 1
         out = [np.empty(t.shape) for _ in range(n_out)]
@@ -231,21 +232,17 @@ class LawTable:
             for o, c, nu in zip(out, coefs, nus, strict=True):
                 o.ravel()[:] = NdBSpline((self._kt, self._kx), c, 3)(pts, nu=nu)
             return out
-        order = np.argsort(inverse, kind="stable")
-        groups = np.split(order, np.cumsum(np.bincount(inverse))[:-1])
+        # h = Σ B_i(t) C_ij B_j(x): the bases at every point in one evaluation each, the
+        # coefficients contracted by products (one spline call per basis, not four per beta)
         tf = t.ravel()
-        flat = [o.ravel() for o in out]
-        # the lines built without BSpline's checks (our knots and coefficients; a fifth of a fit)
-        line_of = functools.partial(BSpline.construct_fast, self._kt, k=3)
-        for xv, idx in zip(ux, groups, strict=True):
-            bx = self._bx(xv)
-            line = line_of(at.h @ bx)
-            ti = tf[idx]
-            flat[0][idx] = line(ti)
-            if derivatives:
-                flat[1][idx] = line(ti, nu=1)
-                flat[2][idx] = line_of(at.h @ self._bx1(xv))(ti)
-                flat[3][idx] = line_of(at.h_q @ bx)(ti)
+        bx = self._bx(ux)[inverse]
+        bt = self._bt(tf)
+        on_x = bt @ at.h
+        flat = [np.einsum("pj,pj->p", on_x, bx)]
+        if derivatives:
+            flat.append(np.einsum("pj,pj->p", self._bt1(tf) @ at.h, bx))
+            flat.append(np.einsum("pj,pj->p", on_x, self._bx1(ux)[inverse]))
+            flat.append(np.einsum("pj,pj->p", bt @ at.h_q, bx))
         return [f.reshape(t.shape) for f in flat]
 
     def aspect_ratio(self, alpha, beta, q: float, *, out_of_range: str = "raise") -> np.ndarray:
