@@ -54,6 +54,8 @@ def test_preload_imports_the_fit_and_report_modules_and_loads_the_tables():
         "assert 'sdt_pipeline.drop.finish' not in sys.modules  # no drop in this run\n"
         "assert solver.load_table.cache_info().currsize == 1\n"
         "assert solver.load_law_table.cache_info().currsize == 2  # Gent, Mooney-Rivlin\n"
+        "from matplotlib.mathtext import MathTextParser\n"
+        "assert MathTextParser._parser is not None  # the labels' formulas: grammar built\n"
     )
 
 

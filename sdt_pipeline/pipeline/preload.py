@@ -51,6 +51,15 @@ def _load_tables(kinds: Iterable[str]) -> None:
         solver.load_law_table(law)
 
 
+def _build_mathtext_parser() -> None:
+    """matplotlib's mathtext grammar, which the first figure with a formula in a label would
+    build (~0.06 s; matplotlib keeps one for the process: the report's threads and forked
+    children use this one)."""
+    from matplotlib.mathtext import MathTextParser
+
+    MathTextParser("path").parse(r"$\omega$")
+
+
 def kind_modules(kinds: Iterable[str]) -> tuple[str, ...]:
     """The modules of the finish steps of the sample kinds ``kinds`` (their checks, fit,
     overlays and report: :data:`sdt_pipeline.kinds.KINDS`), each once."""
@@ -61,7 +70,8 @@ def kind_modules(kinds: Iterable[str]) -> tuple[str, ...]:
 def preload_report_modules(kinds: Iterable[str] = ()) -> None:
     """Import the fit's modules, the finish steps' of the sample kinds ``kinds``
     (:func:`kind_modules`), load the model tables, import the report's modules (see
-    :data:`PRELOADED_MODULES`), in a background thread (returns at once).
+    :data:`PRELOADED_MODULES`) and build matplotlib's mathtext grammar, in a background thread
+    (returns at once).
 
     A module the run asks for while the thread is importing it waits for that import (Python's
     import lock) rather than importing it twice; a table asked for meanwhile is read twice
@@ -77,6 +87,7 @@ def preload_report_modules(kinds: Iterable[str] = ()) -> None:
             _load_tables(kinds)
             for name in REPORT_MODULES:
                 importlib.import_module(name)
+            _build_mathtext_parser()
         except Exception:  # only a head start: the run itself meets it again
             return
 
