@@ -21,6 +21,12 @@ def _none_left():
     W.discard_early()
 
 
+def _edge_tables_built() -> bool:
+    from sdt_pipeline.image import edge_model
+
+    return edge_model._node_table.cache_info().currsize == 1
+
+
 def test_workers_started_early_are_up_when_taken():
     W.start_early(2)
     pool = W.take_early(2)
@@ -28,6 +34,8 @@ def test_workers_started_early_are_up_when_taken():
     try:
         assert len(pool._processes) == 1  # started by start_early, not by the first task
         assert pool.submit(os.getpid).result(timeout=120) != os.getpid()
+        # set up before its first frames: the edge model's tables are there
+        assert pool.submit(_edge_tables_built).result(timeout=120)
     finally:
         pool.shutdown()
     assert W.take_early(2) is None  # taken once

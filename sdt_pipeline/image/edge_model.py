@@ -8,7 +8,7 @@ import functools
 
 import numpy as np
 
-__all__ = ["blurred_edge", "pixel_edge_grid", "pixel_edge_terms"]
+__all__ = ["blurred_edge", "build_tables", "pixel_edge_grid", "pixel_edge_terms"]
 
 # --- the blurred square-root edge --------------------------------------------------------------
 
@@ -161,6 +161,12 @@ def blurred_edge(
     dh_du = (coef[0] * d_x[0] + coef[1] * d_x[1] + coef[2] * d_x[2]) * inv_sigma
     dh_ds = (coef[0] * d_s[0] + coef[1] * d_s[1] + coef[2] * d_s[2]) * inv_sigma
     return h, dh_du, dh_ds
+
+
+def build_tables() -> None:
+    """Build the tables the edge fits read (a process builds them once, at its first fit: a
+    worker process builds them while it waits for its first frames)."""
+    _node_table()
 
 
 @functools.cache

@@ -71,15 +71,18 @@ PARENT_POLL_S = 1.0
 
 
 def start_worker() -> None:
-    """Set up a worker process of the frame stage: its modules imported (while it waits for
-    its first recording), one thread for OpenCV's own loops (the workers share the cores;
-    each already decodes in a thread of its own), and a watch on the process that started
-    it: a pool's worker waits for tasks on a pipe whose other end it holds itself, so a
-    program killed outright (SIGKILL, SIGTERM) would leave it waiting for ever."""
+    """Set up a worker process of the frame stage: its modules imported and the edge model's
+    tables built (while it waits for its first recording), one thread for OpenCV's own loops
+    (the workers share the cores; each already decodes in a thread of its own), and a watch
+    on the process that started it: a pool's worker waits for tasks on a pipe whose other end
+    it holds itself, so a program killed outright (SIGKILL, SIGTERM) would leave it waiting
+    for ever."""
     import cv2
 
     import sdt_pipeline.measure.spans  # noqa: F401  (the frame stage, before its first task)
+    from sdt_pipeline.image.edge_model import build_tables
 
+    build_tables()  # ~0.1 s its first fit would spend (the run is still planning meanwhile)
     cv2.setNumThreads(1)
     parent = os.getppid()
     threading.Thread(target=_watch_parent, args=(parent,), name="sdt-parent", daemon=True).start()
