@@ -19,14 +19,7 @@ tables with quality checks), ``fit`` (G0 and Gamma), ``overlay``, ``figures`` an
 programs in ``cli`` only parse arguments and call these.
 """
 
-from importlib.metadata import PackageNotFoundError, version
-
 from sdt_pipeline._lazy import lazy_exports
-
-try:
-    __version__ = version("sdt-pipeline")
-except PackageNotFoundError:  # running from a source tree that is not installed
-    __version__ = "0.0.0+unknown"
 
 # Name -> the module (relative to this package, or absolute) that defines it.
 _EXPORTS = {
@@ -46,6 +39,25 @@ _EXPORTS = {
 
 _ELSEWHERE = {"DropModel": "solver.drop_model"}
 
-__getattr__, __dir__ = lazy_exports(__name__, _EXPORTS, globals(), elsewhere=_ELSEWHERE)
+_lazy_getattr, __dir__ = lazy_exports(__name__, _EXPORTS, globals(), elsewhere=_ELSEWHERE)
+
+
+def _version() -> str:
+    from importlib.metadata import PackageNotFoundError, version
+
+    try:
+        return version("sdt-pipeline")
+    except PackageNotFoundError:  # running from a source tree that is not installed
+        return "0.0.0+unknown"
+
+
+def __getattr__(name: str) -> object:
+    # __version__ too when first asked for: importlib.metadata costs ~0.06 s of the start of
+    # every process, the frame stage's workers included, which never ask
+    if name == "__version__":
+        globals()[name] = value = _version()
+        return value
+    return _lazy_getattr(name)
+
 
 __all__ = ["__version__", *_EXPORTS, *_ELSEWHERE]

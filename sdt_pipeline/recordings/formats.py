@@ -15,16 +15,19 @@ import logging
 from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import cv2
 import numpy as np
-import tifffile
 
 from sdt_pipeline.errors import RecordingError
 from sdt_pipeline.recordings.channels import fluorescence_channel, luma_carries
 from sdt_pipeline.recordings.mjpeg import VideoFrames, jpeg_luma
 from sdt_pipeline.recordings.quiet import NativeStderr
 from sdt_pipeline.recordings.quiet import native_said as _said
+
+if TYPE_CHECKING:  # imported where a TIFF is opened (open_tiff)
+    import tifffile
 
 __all__ = [
     "IMAGE_SUFFIXES",
@@ -36,7 +39,9 @@ __all__ = [
     "Reader",
     "folder_image",
     "folder_luma",
+    "open_tiff",
     "own_channel",
+    "rgb_page",
     "tiff_announced",
     "tiff_page_count",
     "tiff_page_image",
@@ -187,10 +192,25 @@ def tiff_page_count(tif: tifffile.TiffFile) -> int:
         return 0
 
 
+def open_tiff(path: str | Path) -> tifffile.TiffFile:
+    """A TIFF file opened by tifffile, imported here when a TIFF is first opened (~0.04 s that
+    a process reading videos does not spend: the frame stage's workers start sooner)."""
+    import tifffile
+
+    return tifffile.TiffFile(path)
+
+
+def rgb_page(page: tifffile.TiffPage) -> bool:
+    """Whether a TIFF page holds RGB colour (tifffile's photometric interpretation)."""
+    import tifffile
+
+    return page.photometric == tifffile.PHOTOMETRIC.RGB
+
+
 def tiff_page_image(page: tifffile.TiffPage) -> np.ndarray:
     """One page's data as a frame (planar, channel-first colour moved last)."""
     data = page.asarray()
-    rgb = page.photometric == tifffile.PHOTOMETRIC.RGB
+    rgb = rgb_page(page)
     if rgb and data.ndim == 3 and data.shape[0] in (3, 4) and data.shape[-1] not in (3, 4):
         data = np.moveaxis(data, 0, -1)
     return np.asarray(data)
@@ -201,7 +221,7 @@ def _tiff_pages(path: Path) -> Iterator[np.ndarray | FrameRead]:
     page that cannot be read or decoded is one lost frame, and the frames its
     ImageDescription announces beyond its pages are ``missing`` (a truncated file)."""
     try:
-        tif = tifffile.TiffFile(path)
+        tif = open_tiff(path)
     except Exception as exc:  # tifffile raises many types for a damaged file
         raise RecordingError(f"{path}: cannot be read as a TIFF ({exc})") from None
     with tif:

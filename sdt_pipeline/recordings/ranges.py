@@ -19,9 +19,9 @@ import itertools
 from collections.abc import Iterator, Sequence
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
-import tifffile
 
 from sdt_pipeline.errors import RecordingError
 from sdt_pipeline.recordings.channels import fluorescence_channel
@@ -32,6 +32,8 @@ from sdt_pipeline.recordings.formats import (
     FrameRead,
     folder_image,
     folder_luma,
+    open_tiff,
+    rgb_page,
     tiff_announced,
     tiff_page_count,
     tiff_page_image,
@@ -39,6 +41,9 @@ from sdt_pipeline.recordings.formats import (
 )
 from sdt_pipeline.recordings.mjpeg import VideoFrames
 from sdt_pipeline.recordings.readers import check_size, frame_files
+
+if TYPE_CHECKING:
+    import tifffile
 
 __all__ = ["SEEKABLE_FOURCCS", "FrameRanges", "frame_ranges", "iter_range"]
 
@@ -104,7 +109,7 @@ def _one_frame_page(page: tifffile.TiffPage) -> bool:
     shape = tuple(page.shape)
     if len(shape) == 2:
         return True
-    planar = page.photometric == tifffile.PHOTOMETRIC.RGB and shape[0] in (3, 4)
+    planar = rgb_page(page) and shape[0] in (3, 4)
     return len(shape) == 3 and (shape[-1] in (3, 4) or planar)
 
 
@@ -113,7 +118,7 @@ def _tiff_layout(path: Path) -> tuple[int, int | None, str] | None:
     None; the frames announced are its pages, or more when its ImageDescription says so (a
     truncated stack: reading stops after its pages, the rest are missing). A page whose IFD
     cannot be read ends the pages looked at (the read loses it as the full read does)."""
-    with tifffile.TiffFile(path) as tif:
+    with open_tiff(path) as tif:
         n_pages = tiff_page_count(tif)
         pages = []
         for i in range(n_pages):
@@ -199,7 +204,7 @@ def _video_range(ranges: FrameRanges, start: int, stop: int | None) -> Iterator[
 def _tiff_range(ranges: FrameRanges, start: int, stop: int | None) -> Iterator[FrameRead]:
     path = ranges.path
     pick = ChannelPicker(path, ranges.channel)
-    with tifffile.TiffFile(path) as tif:
+    with open_tiff(path) as tif:
         n_pages = tiff_page_count(tif)
         end = n_pages if stop is None else min(stop, n_pages)
         for i in range(start, end):

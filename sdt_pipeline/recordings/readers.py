@@ -36,7 +36,6 @@ from pathlib import Path
 
 import cv2
 import numpy as np
-import tifffile
 
 from sdt_pipeline.errors import RecordingError
 from sdt_pipeline.recordings.ahead import READ_AHEAD_FRAMES, read_ahead
@@ -49,6 +48,7 @@ from sdt_pipeline.recordings.formats import (
     FrameRead,
     folder_image,
     folder_luma,
+    open_tiff,
     own_channel,
     tiff_announced,
     tiff_page_count,
@@ -334,7 +334,7 @@ def tiff_pages(path: str | Path) -> int | None:
     """The pages a TIFF file holds (fewer than it announces when truncated: see
     :func:`announced_frames`); None when it cannot be opened."""
     try:
-        with tifffile.TiffFile(path) as tif:
+        with open_tiff(path) as tif:
             return tiff_page_count(tif)
     except Exception:  # a listing must survive any damaged file; reading it will say why
         return None
@@ -355,7 +355,7 @@ def announced_frames(path: str | Path) -> int | None:
         if path.stat().st_size == 0 or suffix not in READERS:
             return None
         if suffix in TIFF_SUFFIXES:
-            with tifffile.TiffFile(path) as tif:
+            with open_tiff(path) as tif:
                 return max(tiff_page_count(tif), tiff_announced(tif) or 0) or None
         if suffix in IMAGE_SUFFIXES:
             return 1
