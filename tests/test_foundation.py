@@ -29,6 +29,16 @@ def test_console_script_answers_help(script):
     assert script in out.stdout
 
 
+@pytest.mark.parametrize("script", SCRIPTS)
+def test_console_script_says_its_version(script):
+    import sdt_pipeline
+
+    exe = shutil.which(script, path=str(BIN)) or shutil.which(script)
+    out = subprocess.run([exe, "--version"], capture_output=True, text=True, timeout=120)
+    assert out.returncode == 0, out.stderr
+    assert out.stdout == f"{script} {sdt_pipeline.__version__}\n"
+
+
 def test_console_script_output_is_whole_after_the_fast_exit(sample, capsys):
     from sdt_pipeline.cli import analyze
 

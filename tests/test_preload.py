@@ -37,6 +37,19 @@ def test_the_pipeline_imports_no_scipy_and_no_matplotlib():
     )
 
 
+def test_a_frame_stage_worker_imports_only_what_it_measures_with():
+    # what sdt-analyze's workers import (the program's module, the frame stage): their start
+    # is on the run's path; the package version and TIFF reading wait until asked for
+    _run(
+        "import sys\n"
+        "import sdt_pipeline.cli.analyze, sdt_pipeline.measure.spans\n"
+        "import sdt_pipeline.recordings.mjpeg, sdt_pipeline.measure.workers as w\n"
+        "bad = ('importlib.metadata', 'tifffile', 'pandas', 'scipy', 'matplotlib')\n"
+        "found = [m for m in bad if m in sys.modules]\n"
+        "assert not found, found\n"
+    )
+
+
 def test_preload_imports_the_fit_and_report_modules_and_loads_the_tables():
     _run(
         "import sys, threading\n"

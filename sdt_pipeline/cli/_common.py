@@ -12,7 +12,6 @@ import threading
 from collections.abc import Callable, Sequence
 from typing import NoReturn
 
-from sdt_pipeline import __version__
 from sdt_pipeline.errors import SDTError
 from solver.errors import FEMUnavailableError
 
@@ -23,10 +22,26 @@ EXIT_USAGE = 2
 EXIT_BROKEN_PIPE = 1
 
 
+class _VersionAction(argparse.Action):
+    """``--version``: the program and the package's version on standard output, then exit 0,
+    as argparse's ``version`` action; the version is looked up only then (importlib.metadata:
+    ~0.06 s of every start, a program's worker processes included, for a flag rarely given)."""
+
+    def __init__(self, option_strings: Sequence[str], dest: str = argparse.SUPPRESS, **kw):
+        kw.setdefault("help", "show program's version number and exit")
+        super().__init__(option_strings, dest=dest, default=argparse.SUPPRESS, nargs=0, **kw)
+
+    def __call__(self, parser, namespace, values, option_string=None) -> NoReturn:
+        import sdt_pipeline
+
+        print(f"{parser.prog} {sdt_pipeline.__version__}")
+        parser.exit()
+
+
 def make_parser(prog: str, description: str) -> argparse.ArgumentParser:
     """An ``ArgumentParser`` with the shared ``--version`` flag."""
     parser = argparse.ArgumentParser(prog=prog, description=description)
-    parser.add_argument("--version", action="version", version=f"%(prog)s {__version__}")
+    parser.add_argument("--version", action=_VersionAction)
     return parser
 
 
