@@ -19,13 +19,15 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 import numpy as np
-import pandas as pd
 
+from sdt_pipeline._lazy import lazy_module
 from sdt_pipeline.config import Optics
 from sdt_pipeline.figures import default_style, figure_png
 from sdt_pipeline.fit import FitResult
 from sdt_pipeline.measure import frame_edges, frame_wall_options
 from sdt_pipeline.recordings import Recording, read_frame
+
+pd = lazy_module("pandas")  # imported when first used: sdt_pipeline._lazy
 
 if TYPE_CHECKING:
     # matplotlib itself is imported where a figure is drawn: it is slow to import and most

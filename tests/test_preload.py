@@ -14,6 +14,7 @@ from sdt_pipeline.pipeline.preload import (
     FIT_MODULES,
     PRELOADED_MODULES,
     REPORT_MODULES,
+    TABLE_MODULES,
     kind_modules,
 )
 from solver import TableRangeError
@@ -25,14 +26,16 @@ def _run(code: str) -> None:
     assert out.returncode == 0, out.stderr
 
 
-def test_the_pipeline_imports_no_scipy_and_no_matplotlib():
-    # the frame stage starts as soon as these are imported: scipy and matplotlib come later
+def test_the_pipeline_imports_no_scipy_no_matplotlib_and_no_pandas():
+    # the frame stage starts as soon as these are imported: scipy, matplotlib, pandas come later
     _run(
         "import sys\n"
         "import sdt_pipeline.cli.analyze, sdt_pipeline.pipeline\n"
         "import sdt_pipeline.pipeline.frame_tasks, sdt_pipeline.pipeline.execute\n"
         "import solver.table, solver.law_table, solver.drop\n"
-        "bad = sorted(m for m in sys.modules if m.split('.')[0] in ('scipy', 'matplotlib'))\n"
+        "sdt_pipeline.cli.analyze.build_parser()\n"
+        "heavy = ('scipy', 'matplotlib', 'pandas')\n"
+        "bad = sorted(m for m in sys.modules if m.split('.')[0] in heavy)\n"
         "assert not bad, bad[:10]\n"
     )
 
@@ -86,9 +89,10 @@ def test_no_step_of_a_run_imports_scipy_stats():
     )
 
 
-def test_the_fit_is_imported_before_the_report():
-    # the fit comes first after the frame stage
-    assert PRELOADED_MODULES == FIT_MODULES + REPORT_MODULES
+def test_the_tables_then_the_fit_are_imported_before_the_report():
+    # a recording's frame table is made during the frame stage, the fit comes first after it
+    assert PRELOADED_MODULES == TABLE_MODULES + FIT_MODULES + REPORT_MODULES
+    assert TABLE_MODULES == ("pandas",)
     assert any(m.startswith("scipy") for m in FIT_MODULES)
     assert all(m.startswith("matplotlib") for m in REPORT_MODULES)
 

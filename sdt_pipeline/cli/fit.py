@@ -9,8 +9,7 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any, NoReturn
 
-import pandas as pd
-
+from sdt_pipeline._lazy import lazy_module
 from sdt_pipeline.cli._common import EXIT_OK, exit_process, law_param, make_parser, run
 from sdt_pipeline.config.ranges import check_plausible
 from sdt_pipeline.errors import ConfigError, InputTableError
@@ -26,6 +25,8 @@ from sdt_pipeline.fit import (
 from sdt_pipeline.fit.inputs import format_cell, validate_table
 from sdt_pipeline.io import atomic_write_text, dumps_json
 from solver.laws import LAWS
+
+pd = lazy_module("pandas")  # imported when first used: sdt_pipeline._lazy
 
 PROG = "sdt-fit"
 

@@ -7,8 +7,8 @@ from __future__ import annotations
 from collections.abc import Mapping, Sequence
 
 import numpy as np
-import pandas as pd
 
+from sdt_pipeline._lazy import lazy_module
 from sdt_pipeline.errors import FitInputError
 from sdt_pipeline.fit.determined import with_determination
 from sdt_pipeline.fit.inputs import (
@@ -25,6 +25,8 @@ from sdt_pipeline.fit.paper import PAPER_MIN_ASPECT_RATIO, Coefficients
 from sdt_pipeline.fit.registry import DEFAULT_METHOD, METHODS
 from sdt_pipeline.fit.result import FitResult
 from sdt_pipeline.physics import density_difference_err
+
+pd = lazy_module("pandas")  # imported when first used: sdt_pipeline._lazy
 
 __all__ = ["fit_measurements", "fit_series"]
 

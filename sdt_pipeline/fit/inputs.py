@@ -15,13 +15,15 @@ from dataclasses import dataclass, field
 from typing import TYPE_CHECKING
 
 import numpy as np
-import pandas as pd
 from numpy.typing import ArrayLike
 
+from sdt_pipeline._lazy import lazy_module
 from sdt_pipeline.errors import FitInputError, InputTableError
 from sdt_pipeline.findings import Finding
 from sdt_pipeline.fit.models import ElasticModel, ElasticSource, cauchy_number
 from sdt_pipeline.physics import RPM_RELATIVE_ACCURACY, omega_from_rpm
+
+pd = lazy_module("pandas")  # imported when first used: sdt_pipeline._lazy
 
 if TYPE_CHECKING:  # the types only (imported at run time, they would make circles)
     from sdt_pipeline.fit.coefficients import Coefficients

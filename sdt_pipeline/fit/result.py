@@ -11,15 +11,17 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
-import pandas as pd
 from numpy.typing import ArrayLike
 
+from sdt_pipeline._lazy import lazy_module
 from sdt_pipeline.errors import FitError
 from sdt_pipeline.findings import Finding
 from sdt_pipeline.fit.law_comparison import LawComparison, LawFit
 from sdt_pipeline.fit.models import cauchy_number
 from sdt_pipeline.fit.systematics import ErrorPart, parts_dicts, parts_text
 from sdt_pipeline.physics import rpm_from_omega
+
+pd = lazy_module("pandas")  # imported when first used: sdt_pipeline._lazy
 
 __all__ = ["FECheck", "FitResult", "LawComparison", "LawFit", "LawParameters"]
 

@@ -30,13 +30,15 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 import numpy as np
-import pandas as pd
 from numpy.typing import ArrayLike
 
 from sdt_pipeline import flags
+from sdt_pipeline._lazy import lazy_module
 from sdt_pipeline.config import Experiment, Optics, Sample
 from sdt_pipeline.measure.recording import MIN_FRAMES, STEADY_REL_TOL
 from sdt_pipeline.physics import G_M_S2, buoyancy_bound_m, omega_from_rpm, robust_sigma
+
+pd = lazy_module("pandas")  # imported when first used: sdt_pipeline._lazy
 
 __all__ = [
     "RPM_COLUMNS",

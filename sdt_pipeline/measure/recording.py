@@ -16,9 +16,9 @@ from __future__ import annotations
 from collections.abc import Iterable, Sequence
 
 import numpy as np
-import pandas as pd
 
 from sdt_pipeline import flags
+from sdt_pipeline._lazy import lazy_module
 from sdt_pipeline.config import Experiment, FrameSkip, Optics
 from sdt_pipeline.errors import RecordingError
 from sdt_pipeline.measure.frame import (
@@ -32,6 +32,8 @@ from sdt_pipeline.measure.shared import MIN_FRAMES, median_walls
 from sdt_pipeline.measure.spans import measure_frame_rows, measure_whole
 from sdt_pipeline.physics import robust_sigma
 from sdt_pipeline.recordings import FrameRead, Recording
+
+pd = lazy_module("pandas")  # imported when first used: sdt_pipeline._lazy
 
 __all__ = [
     "MIN_FRAMES",

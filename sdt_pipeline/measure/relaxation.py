@@ -34,10 +34,12 @@ import math
 from dataclasses import dataclass, replace
 
 import numpy as np
-import pandas as pd
 
+from sdt_pipeline._lazy import lazy_module
 from sdt_pipeline.physics import robust_sigma
 from sdt_pipeline.recordings import Recording
+
+pd = lazy_module("pandas")  # imported when first used: sdt_pipeline._lazy
 
 __all__ = [
     "NOT_EXPONENTIAL_RATIO",

@@ -21,12 +21,14 @@ import math
 from collections.abc import Sequence
 
 import numpy as np
-import pandas as pd
 
 from sdt_pipeline import flags
+from sdt_pipeline._lazy import lazy_module
 from sdt_pipeline.config import Experiment
 from sdt_pipeline.measure.relaxation import segment_relaxation
 from sdt_pipeline.recordings import Recording
+
+pd = lazy_module("pandas")  # imported when first used: sdt_pipeline._lazy
 
 __all__ = [
     "RPM_WANDER_REL",

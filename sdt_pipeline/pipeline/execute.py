@@ -15,8 +15,7 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
-import pandas as pd
-
+from sdt_pipeline._lazy import lazy_module
 from sdt_pipeline.pipeline import outputs
 from sdt_pipeline.pipeline.cache import (
     CACHE_DIR_NAME,
@@ -32,6 +31,8 @@ from sdt_pipeline.pipeline.plan import RunPlan, SamplePlan
 from sdt_pipeline.pipeline.preload import preload_report_modules
 from sdt_pipeline.pipeline.run import RunIdentity, lock_output, mark_complete, mark_incomplete
 from sdt_pipeline.pipeline.sample import SampleOutcome, finish_sample_cached, unexpected_failure
+
+pd = lazy_module("pandas")  # imported when first used: sdt_pipeline._lazy
 
 __all__ = ["ProgressCallback", "RunResult", "run_plan"]
 

@@ -27,10 +27,10 @@ from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
-import pandas as pd
 
 import solver
 from sdt_pipeline import __version__
+from sdt_pipeline._lazy import lazy_module
 from sdt_pipeline.display import value_error
 from sdt_pipeline.figures import FIGURES_DIR_NAME, save_figures
 from sdt_pipeline.fit import FitResult
@@ -42,6 +42,8 @@ from sdt_pipeline.pipeline.plan import AnalyzeOptions, SamplePlan
 from sdt_pipeline.pipeline.run import RunIdentity
 from sdt_pipeline.pipeline.status import Issue
 from solver.law_table import LAW_GRIDS
+
+pd = lazy_module("pandas")  # imported when first used: sdt_pipeline._lazy
 
 __all__ = ["SUMMARY_COLUMNS", "bead_result_text", "gamma_text", "read_table", "result_text"]
 

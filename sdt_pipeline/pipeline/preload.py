@@ -1,12 +1,12 @@
 """Import (and load) what the run needs after the frame stage while the frames are measured.
 
-The fit's scipy and the report's matplotlib are imported where they are used, not with the
-modules that use them (``import sdt_pipeline.pipeline`` imports neither): the frame stage
-starts without paying for them. The frame stage then leaves this process's thread (waiting
-for workers, or in OpenCV and numpy, which release the GIL) or a core (decoding ahead) idle now
-and then, and a bead's cache key, fit and report need these modules and the shipped model table
-right after it: importing and loading them in a background thread meanwhile takes them off the
-run's critical path.
+The frame tables' pandas, the fit's scipy and the report's matplotlib are imported where they
+are used, not with the modules that use them (``import sdt_pipeline.pipeline`` imports none of
+them): the frame stage starts without paying for them. The frame stage then leaves this
+process's thread (waiting for workers, or in OpenCV and numpy, which release the GIL) or a core
+(decoding ahead) idle now and then, and a recording's frame table, a bead's cache key, fit and
+report need these modules and the shipped model table right after it: importing and loading
+them in a background thread meanwhile takes them off the run's critical path.
 """
 
 from __future__ import annotations
@@ -21,11 +21,15 @@ __all__ = [
     "FIT_MODULES",
     "PRELOADED_MODULES",
     "REPORT_MODULES",
+    "TABLE_MODULES",
     "kind_modules",
     "preload_report_modules",
     "preloading",
 ]
 
+#: What a recording's frame table is made with once its frames are measured (pandas: ~0.25 s
+#: to import, which the run then need not spend before its frame stage starts).
+TABLE_MODULES = ("pandas",)
 #: What the bead's fit needs once the frames are measured (scipy: its least squares, splines,
 #: distributions (scipy.special's: scipy.stats, ~0.4 s of CPU to import, is used nowhere); the
 #: paper method's coefficients), in the order it needs them.
@@ -33,7 +37,7 @@ FIT_MODULES = ("scipy.special", "scipy.optimize", "scipy.interpolate", "solver.a
 #: What this process draws the reports with, after the fit.
 REPORT_MODULES = ("matplotlib.figure", "matplotlib.backends.backend_agg", "matplotlib.style")
 #: Everything :func:`preload_report_modules` imports, in order.
-PRELOADED_MODULES = FIT_MODULES + REPORT_MODULES
+PRELOADED_MODULES = TABLE_MODULES + FIT_MODULES + REPORT_MODULES
 # The preload threads started (those still alive: preloading()).
 _threads: list[threading.Thread] = []
 
@@ -68,7 +72,7 @@ def kind_modules(kinds: Iterable[str]) -> tuple[str, ...]:
 
 
 def preload_report_modules(kinds: Iterable[str] = ()) -> None:
-    """Import the fit's modules, the finish steps' of the sample kinds ``kinds``
+    """Import pandas, the fit's modules, the finish steps' of the sample kinds ``kinds``
     (:func:`kind_modules`), load the model tables, import the report's modules (see
     :data:`PRELOADED_MODULES`) and build matplotlib's mathtext grammar, in a background thread
     (returns at once).
@@ -82,7 +86,7 @@ def preload_report_modules(kinds: Iterable[str] = ()) -> None:
 
     def load() -> None:
         try:
-            for name in (*FIT_MODULES, *kind_modules(kinds)):
+            for name in (*TABLE_MODULES, *FIT_MODULES, *kind_modules(kinds)):
                 importlib.import_module(name)
             _load_tables(kinds)
             for name in REPORT_MODULES:

@@ -17,8 +17,7 @@ import warnings as pywarnings
 from collections.abc import Sequence
 from dataclasses import dataclass, field, replace
 
-import pandas as pd
-
+from sdt_pipeline._lazy import lazy_module
 from sdt_pipeline.errors import SDTError
 from sdt_pipeline.kinds import SampleKind, kind_of
 from sdt_pipeline.measure.run_segments import add_run_columns, run_notes
@@ -35,6 +34,8 @@ from sdt_pipeline.pipeline.plan import AnalyzeOptions, SamplePlan
 from sdt_pipeline.pipeline.run import RunIdentity
 from sdt_pipeline.pipeline.status import Issue, plan_issues, status_of, worth_changing
 from solver import SolverConvergenceError
+
+pd = lazy_module("pandas")  # imported when first used: sdt_pipeline._lazy
 
 __all__ = [
     "FITTED",
