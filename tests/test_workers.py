@@ -120,3 +120,27 @@ def test_sdt_analyze_starts_workers_for_a_batch_run(monkeypatch, argv, expected)
     monkeypatch.setattr(W, "default_jobs", lambda: 2)
     analyze._start_workers_early(argv)
     assert started == ([] if expected is None else [2 if expected == "default" else expected])
+
+
+@pytest.mark.parametrize(
+    ("load", "running", "busy"),
+    [
+        (3.0, 1, False),  # the load of a run that just ended: only this process runs now
+        (3.0, 3, True),  # two other tasks on the two cores, for the last minute too
+        (0.5, 5, False),  # a burst of short tasks on cores idle over the last minute
+        (3.0, None, True),  # no instantaneous count: the load average says
+        (1.5, None, False),
+    ],
+)
+def test_cores_are_busy_when_other_work_keeps_them_busy_over_a_minute_and_now(
+    monkeypatch, load, running, busy
+):
+    monkeypatch.setattr(W.os, "getloadavg", lambda: (load, load, load))
+    monkeypatch.setattr(W, "_running_now", lambda: running)
+    assert W.cores_busy(2) is busy
+
+
+def test_the_running_count_is_read_where_the_system_gives_it():
+    running = W._running_now()
+    if sys.platform.startswith("linux"):
+        assert running is not None and running >= 1  # this process at least

@@ -32,6 +32,7 @@ from collections.abc import Callable
 __all__ = [
     "BLAS_THREAD_VARS",
     "PARENT_POLL_S",
+    "cores_busy",
     "default_jobs",
     "discard_early",
     "one_blas_thread",
@@ -47,8 +48,8 @@ _early: list[tuple[int, concurrent.futures.ProcessPoolExecutor, _Relay]] = []
 
 def default_jobs() -> int:
     """The default of ``sdt-analyze --jobs``: three quarters of the cores this process may use,
-    rounded up (two on two cores), or 1 when other work already keeps them all busy (a
-    1-minute load average of at least their number).
+    rounded up (two on two cores), or 1 when other work already keeps them all busy
+    (:func:`cores_busy`).
 
     Each process keeps about 1.3 cores busy: it decodes in a thread (a third of the measuring's
     time on a full-size colour MJPG frame) while it measures the current frame: one process
@@ -59,11 +60,31 @@ def default_jobs() -> int:
     ``jobs``.
     """
     count = (os.process_cpu_count() if hasattr(os, "process_cpu_count") else os.cpu_count()) or 1
+    return 1 if cores_busy(count) else max(1, math.ceil(3 * count / 4))
+
+
+def cores_busy(count: int) -> bool:
+    """Whether other work keeps all ``count`` cores busy, over the last minute (a load average of
+    at least ``count``) and now (at least ``count`` tasks running besides this process, where
+    the system says: Linux's ``/proc/loadavg``). The average alone lags by a minute: right
+    after a run (a benchmark's, or the same user's previous one) it said busy on idle cores,
+    and the next run measured alone, up to twice as long."""
     try:
-        busy = os.getloadavg()[0] >= count
+        load = os.getloadavg()[0]
     except OSError:  # no load average on this system
-        busy = False
-    return 1 if busy else max(1, math.ceil(3 * count / 4))
+        return False
+    running = _running_now()
+    return load >= count and (running is None or running - 1 >= count)
+
+
+def _running_now() -> int | None:
+    """The tasks running or runnable now, this process's included (``/proc/loadavg``'s fourth
+    field, ``running/total``), or None where the system does not say."""
+    try:
+        with open("/proc/loadavg", encoding="ascii") as f:
+            return int(f.read().split()[3].split("/")[0])
+    except (OSError, ValueError, IndexError):
+        return None
 
 
 #: How often a worker looks whether the process that started it is still there (s).
