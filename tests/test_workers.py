@@ -117,9 +117,19 @@ def test_workers_of_another_number_are_discarded():
 def test_sdt_analyze_starts_workers_for_a_batch_run(monkeypatch, argv, expected):
     started = []
     monkeypatch.setattr(W, "start_early", started.append)
-    monkeypatch.setattr(W, "default_jobs", lambda: 2)
-    analyze._start_workers_early(argv)
+    analyze._start_workers_early(argv, 2)
     assert started == ([] if expected is None else [2 if expected == "default" else expected])
+
+
+def test_sdt_analyze_decides_its_default_jobs_once(monkeypatch):
+    # a second look would count the workers started early as other work
+    answers, started, ran = [2, 1], [], []
+    monkeypatch.setattr(W, "default_jobs", lambda: answers.pop(0))
+    monkeypatch.setattr(W, "start_early", started.append)
+    monkeypatch.setattr(analyze, "_run_main", lambda argv, jobs: ran.append(jobs) or 0)
+    assert analyze._main(["DIR"]) == 0
+    assert started == ran == [2]
+    assert answers == [1]  # asked once
 
 
 @pytest.mark.parametrize(

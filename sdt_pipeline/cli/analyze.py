@@ -47,15 +47,16 @@ def _positive_int(text: str) -> int:
     return value
 
 
-def build_parser() -> argparse.ArgumentParser:
-    """The argument parser of ``sdt-analyze``."""
+def build_parser(*, jobs: int | None = None) -> argparse.ArgumentParser:
+    """The argument parser of ``sdt-analyze``; ``jobs``: the default of ``--jobs`` (None:
+    :func:`~sdt_pipeline.measure.workers.default_jobs` now)."""
     from sdt_pipeline import pipeline  # lazy: see the note at the top
     from sdt_pipeline.cli.fit import add_law_options
     from sdt_pipeline.figures import DEFAULT_FIGURE_FORMATS, FIGURE_FORMATS
     from sdt_pipeline.fit import DEFAULT_METHOD, METHODS
     from sdt_pipeline.measure.workers import default_jobs
 
-    jobs = default_jobs()
+    jobs = default_jobs() if jobs is None else jobs
     parser = make_parser(
         PROG, "Analyse a folder of SDT recordings (one per rotation speed): G0, Gamma, report."
     )
@@ -290,11 +291,12 @@ def bead_line(bead: SampleOutcome, out_dir: Path) -> str:
     return "; ".join(parts)
 
 
-def _start_workers_early(argv: Sequence[str] | None) -> None:
+def _start_workers_early(argv: Sequence[str] | None, default: int) -> None:
     """Start the frame stage's workers now, while the parser, the pipeline and the plan are
     imported and made (:func:`~sdt_pipeline.measure.workers.start_early`), when ``argv`` asks
-    for a batch run: the parser judges the arguments afterwards (wrong ones cost a start)."""
-    from sdt_pipeline.measure.workers import default_jobs, start_early
+    for a batch run (``default``: the run's default ``--jobs``): the parser judges the
+    arguments afterwards (wrong ones cost a start)."""
+    from sdt_pipeline.measure.workers import start_early
 
     argv = sys.argv[1:] if argv is None else list(argv)
     if any(a in ("-h", "--help", "--list", "--watch", "--version") for a in argv):
@@ -305,21 +307,23 @@ def _start_workers_early(argv: Sequence[str] | None) -> None:
         jobs = early.parse_known_args(argv)[0].jobs
     except (argparse.ArgumentError, SystemExit):
         return
-    start_early(default_jobs() if jobs is None else jobs)
+    start_early(default if jobs is None else jobs)
 
 
 def _main(argv: Sequence[str] | None) -> int:
-    from sdt_pipeline.measure.workers import discard_early
+    from sdt_pipeline.measure.workers import default_jobs, discard_early
 
-    _start_workers_early(argv)
+    # decided once: the workers started early would count as other work in a second look
+    jobs = default_jobs()
+    _start_workers_early(argv, jobs)
     try:
-        return _run_main(argv)
+        return _run_main(argv, jobs)
     finally:
         discard_early()
 
 
-def _run_main(argv: Sequence[str] | None) -> int:
-    parser = build_parser()
+def _run_main(argv: Sequence[str] | None, jobs: int) -> int:
+    parser = build_parser(jobs=jobs)
     args = parser.parse_args(argv)
     if args.until_idle is not None and (not args.watch or not args.until_idle >= 0):
         parser.error("--until-idle S needs --watch and S >= 0 seconds")
