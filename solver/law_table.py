@@ -59,7 +59,7 @@ __all__ = [
 
 #: Points sharing fewer distinct beta values than this are interpolated from the bases in t and
 #: in x at each point (cheap); more use the 2-D spline in (t, ln(1 + beta)).
-_MAX_LINES = 64
+_MAX_BASIS_BETAS = 64
 
 
 def _tensor_spline(axes: tuple[np.ndarray, ...], values: np.ndarray) -> NdBSpline:
@@ -223,9 +223,9 @@ class LawTable:
         from scipy.interpolate import NdBSpline  # lazy: see the module docstring
 
         n_out = 4 if derivatives else 1
-        out = [np.empty(t.shape) for _ in range(n_out)]
         ux, inverse = np.unique(x.ravel(), return_inverse=True)
-        if ux.size > _MAX_LINES:
+        if ux.size > _MAX_BASIS_BETAS:
+            out = [np.empty(t.shape) for _ in range(n_out)]
             coefs = [at.h, at.h, at.h, at.h_q][:n_out]
             nus = [(0, 0), (1, 0), (0, 1), (0, 0)][:n_out]
             pts = np.stack([t.ravel(), x.ravel()], axis=-1)

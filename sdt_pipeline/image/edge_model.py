@@ -41,7 +41,7 @@ def _phi_series_of(k: float, x: np.ndarray, root: np.ndarray, inv2: np.ndarray) 
 @functools.cache
 def _phi_tables() -> tuple[np.ndarray, dict[float, np.ndarray]]:
     # Every process that measures a frame builds these first: in place, and with the orders'
-    # integer powers of w by products (0.36 -> 0.07 s in a new process).
+    # integer powers of w by products (0.36 -> ~0.09 s in a new process).
     x = np.arange(_X_MIN, _X_MAX + _X_STEP / 2, _X_STEP)
     near = x <= _X_SERIES
     xn = x[near]
