@@ -39,7 +39,7 @@ _EXPORTS = {
 
 _ELSEWHERE = {"DropModel": "solver.drop_model"}
 
-_lazy_getattr, __dir__ = lazy_exports(__name__, _EXPORTS, globals(), elsewhere=_ELSEWHERE)
+_lazy_getattr, _lazy_dir = lazy_exports(__name__, _EXPORTS, globals(), elsewhere=_ELSEWHERE)
 
 
 def _version() -> str:
@@ -58,6 +58,10 @@ def __getattr__(name: str) -> object:
         globals()[name] = value = _version()
         return value
     return _lazy_getattr(name)
+
+
+def __dir__() -> list[str]:
+    return sorted({*_lazy_dir(), "__version__"})
 
 
 __all__ = ["__version__", *_EXPORTS, *_ELSEWHERE]

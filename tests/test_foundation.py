@@ -39,6 +39,13 @@ def test_console_script_says_its_version(script):
     assert out.stdout == f"{script} {sdt_pipeline.__version__}\n"
 
 
+def test_the_package_lists_its_version_before_it_is_looked_up():
+    code = "import sdt_pipeline as s; assert '__version__' in dir(s); print(s.__version__)"
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.strip()
+
+
 def test_console_script_output_is_whole_after_the_fast_exit(sample, capsys):
     from sdt_pipeline.cli import analyze
 
