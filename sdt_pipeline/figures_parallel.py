@@ -2,52 +2,28 @@
 
 After its fit a sample's report is this process's only work, and a report's figures (each in
 PNG and the ``--figures`` formats) are most of it: on a machine with a second core free, a
-child forked once the figures are drawn renders about half the work (the figures by their
-axes), exactly as this process would (the same code on the same memory: the same bytes), and
-hands the files' contents back through a pipe while this process renders the rest. The fork
-is taken only where it is safe (:func:`can_fork`): Linux, no MPI (DOLFINx) loaded, two cores
-this process may use, and no other thread alive but daemons that the caller vouches for (a
-progress bar's monitor, asleep: the child takes no lock of theirs; it imports nothing, logs
-nothing and warns nothing; the caller says whether one of its threads may be importing).
-Whatever goes wrong in the child (it fails, dies or hangs past :data:`CHILD_TIMEOUT_S`), this
-process renders its figures itself: the result never depends on the fork.
+child forked once the figures are drawn (:mod:`sdt_pipeline.forked`, where it is safe)
+renders about half the work (the figures by their axes), exactly as this process would (the
+same code on the same memory: the same bytes), and hands the files' contents back while this
+process renders the rest. Whatever goes wrong in the child, this process renders its figures
+itself: the result never depends on the fork. (Three processes, or the children drawing
+their own figures, were measured no faster: each process then pays matplotlib's first-figure
+costs of its own.)
 """
 
 from __future__ import annotations
 
-import contextlib
 import importlib
-import logging
-import os
-import pickle
-import select
-import signal
-import sys
-import threading
-import warnings
 from collections.abc import Iterable, Mapping
 from typing import TYPE_CHECKING
 
 from sdt_pipeline.figures import figure_formats
+from sdt_pipeline.forked import Child, can_fork, fork_call
 
 if TYPE_CHECKING:
     from matplotlib.figure import Figure
 
-__all__ = ["CHILD_TIMEOUT_S", "can_fork", "render_figures"]
-
-#: How long this process waits for the forked child's figures before rendering them itself.
-CHILD_TIMEOUT_S = 120.0
-
-
-def can_fork() -> bool:
-    """Whether a second core may render figures in a forked child (see the module docstring;
-    the other threads alive are daemons)."""
-    if sys.platform != "linux" or not hasattr(os, "fork") or "mpi4py" in sys.modules:
-        return False
-    me = threading.current_thread()
-    if not all(t.daemon for t in threading.enumerate() if t is not me):
-        return False
-    return len(os.sched_getaffinity(0)) >= 2
+__all__ = ["can_fork", "render_figures"]
 
 
 def render_figures(
@@ -69,11 +45,11 @@ def render_figures(
         out = {n: figure_formats(figures[n], formats) for n in names if n not in theirs}
     except BaseException:
         if child is not None:
-            _stop(*child)
+            child.stop()
         raise
-    got = _collect(*child) if child is not None else None
+    ok, got = child.result() if child is not None else (False, None)
     for name in theirs:
-        out[name] = got[name] if got is not None else figure_formats(figures[name], formats)
+        out[name] = got[name] if ok else figure_formats(figures[name], formats)
     return {name: out[name] for name in names}
 
 
@@ -91,61 +67,6 @@ def _halves(figures: Mapping[str, Figure]) -> tuple[list[str], list[str]]:
 
 def _fork(
     figures: Mapping[str, Figure], names: list[str], formats: tuple[str, ...]
-) -> tuple[int, int] | None:
-    """Fork a child rendering ``names``; (its pid, the pipe's end to read), or None."""
-    read_end, write_end = os.pipe()
-    try:
-        with warnings.catch_warnings():  # "multi-threaded": the daemons of can_fork()
-            warnings.simplefilter("ignore", DeprecationWarning)
-            pid = os.fork()
-    except OSError:
-        os.close(read_end)
-        os.close(write_end)
-        return None
-    if pid == 0:  # the child: never returns
-        code = 1
-        try:
-            os.close(read_end)
-            logging.disable(logging.CRITICAL)  # no log handler (nor its lock) in the child
-            warnings.simplefilter("ignore")
-            data = pickle.dumps({n: figure_formats(figures[n], formats) for n in names})
-            with os.fdopen(write_end, "wb") as pipe:
-                pipe.write(data)
-            code = 0
-        finally:
-            os._exit(code)
-    os.close(write_end)
-    return pid, read_end
-
-
-def _collect(pid: int, read_end: int) -> dict[str, dict[str, bytes]] | None:
-    """The child's figures, or None when it failed, died or hung (then it is killed)."""
-    chunks: list[bytes] = []
-    complete = False
-    try:
-        while select.select([read_end], [], [], CHILD_TIMEOUT_S)[0]:
-            chunk = os.read(read_end, 1 << 20)
-            if not chunk:
-                complete = True
-                break
-            chunks.append(chunk)
-    finally:
-        os.close(read_end)
-        if not complete:
-            with contextlib.suppress(ProcessLookupError):
-                os.kill(pid, signal.SIGKILL)
-        _, status = os.waitpid(pid, 0)
-    if not complete or os.waitstatus_to_exitcode(status) != 0:
-        return None
-    try:
-        return pickle.loads(b"".join(chunks))
-    except (pickle.UnpicklingError, EOFError):
-        return None
-
-
-def _stop(pid: int, read_end: int) -> None:
-    """End the child (this process failed meanwhile)."""
-    os.close(read_end)
-    with contextlib.suppress(ProcessLookupError):
-        os.kill(pid, signal.SIGKILL)
-    os.waitpid(pid, 0)
+) -> Child | None:
+    """A forked child rendering ``names`` (None: no fork could be made)."""
+    return fork_call(lambda: {n: figure_formats(figures[n], formats) for n in names})

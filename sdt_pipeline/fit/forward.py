@@ -28,6 +28,7 @@ from sdt_pipeline.fit.inputs import (
     MeasuredSeries,
     point_sigma,
 )
+from sdt_pipeline.fit.law_ahead import fit_ahead
 from sdt_pipeline.fit.models import ElasticModel, ElasticSource, FEModel, LawModel, LawSpec
 from sdt_pipeline.fit.problem import LeastSquaresProblem
 from sdt_pipeline.fit.result import FECheck, FitResult
@@ -58,14 +59,22 @@ def fit_forward(series: MeasuredSeries, inputs: FitInputs, options: FitOptions) 
     (:func:`laws.with_law_systematic`), as does a fit whose law does not describe the data."""
     if options.law == laws.AUTO:
         return laws.compare_laws(series, inputs, options, fit_one=fit_one_law)
-    result = fit_one_law(series, inputs, options)
+    # the law not stated: what the other laws say is in the errors (some of them fitted on
+    # a second core meanwhile); a law stated: only a misfit is (its law_inadequate finding)
+    unstated = options.law is None and options.law_systematic and options.model is None
+    ahead = fit_ahead(series, inputs, options, fit_one=fit_one_law) if unstated else None
+    try:
+        result = fit_one_law(series, inputs, options)
+    except BaseException:
+        if ahead is not None:
+            ahead.child.stop()
+        raise
     if options.model is not None:
         return result
-    # the law not stated: what the other laws say is in the errors; a law stated: only a
-    # misfit is (its law_inadequate finding)
-    unstated = options.law is None and options.law_systematic
     if unstated or any(f.kind == "law_inadequate" for f in result.findings):
-        return laws.with_law_systematic(result, series, inputs, options, fit_one=fit_one_law)
+        return laws.with_law_systematic(
+            result, series, inputs, options, fit_one=fit_one_law, prefit=ahead
+        )
     return result
 
 

@@ -25,6 +25,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable, Mapping
 from dataclasses import replace
+from typing import Protocol
 
 import numpy as np
 
@@ -43,11 +44,14 @@ __all__ = [
     "AUTO",
     "LAW_CHOICES",
     "TABLE_ACCURACY_D",
+    "Prefit",
     "aic",
+    "candidate_options",
     "check_law_options",
     "compare_laws",
     "fixed_law_params",
     "law_table",
+    "systematic_options",
     "with_law_systematic",
     "with_systematic",
 ]
@@ -65,6 +69,16 @@ TABLE_ACCURACY_D = 1e-3
 
 #: ``fit_one(series, inputs, options, suggest_law_auto=...) -> FitResult`` for one law.
 FitOne = Callable[..., FitResult]
+
+
+class Prefit(Protocol):
+    """Candidate laws being fitted elsewhere (:class:`~sdt_pipeline.fit.law_ahead.LawsAhead`)
+    with :func:`candidate_options`: their names, and their fits (or :class:`FitError`) by
+    law once taken (a law missing there is fitted here)."""
+
+    laws: tuple[str, ...]
+
+    def take(self) -> Mapping[str, FitResult | FitError]: ...
 
 
 def _law_of_parameter() -> dict[str, str]:
@@ -155,6 +169,7 @@ def compare_laws(
     fit_one: FitOne,
     known: FitResult | None = None,
     judge_index: bool = True,
+    prefit: Prefit | None = None,
 ) -> FitResult:
     """Fit every law, choose by AIC, and return the chosen law's fit with the comparison
     (see the module docstring). The candidates are fitted without the FE check; the chosen
@@ -164,18 +179,21 @@ def compare_laws(
     ``judge_index``: when a law with a fitted parameter is chosen, fit neo-Hookean with a
     scale on d (:func:`~sdt_pipeline.fit.index_bend.scaled_neo_hookean`); when that fits as
     well, the verdict is a warning (``law_or_index``): the bend may be a wrong refractive
-    index."""
-    fits: list[FitResult] = []
-    skipped: list[str] = []
-    for law in LAWS:
+    index. ``prefit``: candidates being fitted elsewhere meanwhile (:class:`Prefit`), taken
+    once the others are fitted."""
+    by_law: dict[str, FitResult | FitError] = {}
+    later = () if prefit is None else tuple(prefit.laws)
+    for law in [law for law in LAWS if law not in later]:
         if known is not None and known.law == law and not LAWS[law].parameters:
-            fits.append(known)
+            by_law[law] = known
             continue
-        one = replace(options, law=law, law_params=_own(law, options.law_params), fe_check=False)
-        try:
-            fits.append(fit_one(series, inputs, one, suggest_law_auto=False))
-        except FitError as exc:
-            skipped.append(f"{law} ({exc})")
+        by_law[law] = _candidate(series, inputs, options, law, fit_one)
+    if prefit is not None:  # the laws fitted elsewhere meanwhile, now that these are done
+        taken = prefit.take()
+        for law in later:
+            by_law[law] = taken.get(law) or _candidate(series, inputs, options, law, fit_one)
+    fits = [r for law in LAWS if isinstance(r := by_law[law], FitResult)]
+    skipped = [f"{law} ({r})" for law in LAWS if isinstance(r := by_law[law], FitError)]
     if not fits:
         raise FitError(f"{series.source}: no law could be fitted: {'; '.join(skipped)}")
     crit = np.array([aic(r) for r in fits])
@@ -209,6 +227,27 @@ def compare_laws(
         )
         chosen = fit_one(series, inputs, final_options, suggest_law_auto=False)
     return _with_comparison(chosen, comparison, bend)
+
+
+def _candidate(
+    series: MeasuredSeries, inputs: FitInputs, options: FitOptions, law: str, fit_one: FitOne
+) -> FitResult | FitError:
+    """The candidate ``law``'s fit, or why it could not be fitted."""
+    try:
+        return fit_one(series, inputs, candidate_options(options, law), suggest_law_auto=False)
+    except FitError as exc:
+        return exc
+
+
+def candidate_options(options: FitOptions, law: str) -> FitOptions:
+    """The options :func:`compare_laws` fits the candidate ``law`` with (no FE check)."""
+    return replace(options, law=law, law_params=_own(law, options.law_params), fe_check=False)
+
+
+def systematic_options(options: FitOptions) -> FitOptions:
+    """The options :func:`with_law_systematic` compares the laws with: only their G0, Gamma
+    and AIC are read (no FE check, no intervals)."""
+    return replace(options, law=AUTO, law_params={}, fe_check=False, intervals=False)
 
 
 def _own(law: str, law_params: Mapping[str, float]) -> dict[str, float]:
@@ -304,6 +343,7 @@ def with_law_systematic(
     options: FitOptions,
     *,
     fit_one: FitOne,
+    prefit: Prefit | None = None,
 ) -> FitResult:
     """``result`` (one law's fit) with what the other laws say in its errors.
 
@@ -313,12 +353,15 @@ def with_law_systematic(
     systematic errors as a model-misfit systematic, with a warning naming that law
     (``law_misfit``, suggesting ``--law auto``). Else half the range of G0 and Γ over the laws
     the data cannot tell from ``result``'s is added as a model systematic (``info``: the
-    numbers stand with it). ``result`` unchanged when no law could be fitted.
+    numbers stand with it). ``result`` unchanged when no law could be fitted. ``prefit``: as
+    :func:`compare_laws`'s, fitted with :func:`systematic_options`.
     """
-    # only the laws' G0, Gamma and AIC are read here: no intervals, and result for its own law
-    auto = replace(options, law=AUTO, law_params={}, fe_check=False, intervals=False)
+    # ``result`` is its own law's candidate
+    auto = systematic_options(options)
     try:
-        fits = compare_laws(series, inputs, auto, fit_one=fit_one, known=result, judge_index=False)
+        fits = compare_laws(
+            series, inputs, auto, fit_one=fit_one, known=result, judge_index=False, prefit=prefit
+        )
         fits = fits.law_comparison.fits
     except FitError:
         return result

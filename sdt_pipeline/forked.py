@@ -1,0 +1,114 @@
+"""Work done on a second core by a forked copy of this process, its result handed back pickled.
+
+After the frame stage, a run's fit and report are this process's only work and leave the
+second core idle: a child forked from this process has every module, table and figure style
+already loaded and computes exactly what this process would (the same code on the same memory:
+the same bits), and hands the result back through a pipe while this process does the rest.
+
+The fork is taken only where it is safe (:func:`can_fork`): Linux, no MPI (DOLFINx) loaded,
+two cores this process may use, and no other thread alive but daemons (a progress bar's
+monitor, a standard error relay, asleep or in a system call: the child takes no lock of
+theirs; it logs nothing and warns nothing). The caller says whether one of its threads may be
+importing (then no fork: the child would find the import locks taken). Whatever goes wrong in
+the child (it raises, dies or hangs past :data:`CHILD_TIMEOUT_S`), :meth:`Child.result` says
+so and the caller does the work itself: a result never depends on the fork.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import logging
+import os
+import pickle
+import select
+import signal
+import sys
+import threading
+import warnings
+from collections.abc import Callable
+from typing import Any
+
+__all__ = ["CHILD_TIMEOUT_S", "Child", "can_fork", "fork_call"]
+
+#: How long :meth:`Child.result` waits for the child before the caller does the work itself.
+CHILD_TIMEOUT_S = 120.0
+
+
+def can_fork() -> bool:
+    """Whether a second core may take work in a forked child (see the module docstring)."""
+    if sys.platform != "linux" or not hasattr(os, "fork") or "mpi4py" in sys.modules:
+        return False
+    me = threading.current_thread()
+    if not all(t.daemon for t in threading.enumerate() if t is not me):
+        return False
+    return len(os.sched_getaffinity(0)) >= 2
+
+
+class Child:
+    """A forked child computing one value (:func:`fork_call`)."""
+
+    def __init__(self, pid: int, read_end: int) -> None:
+        self._pid, self._read_end = pid, read_end
+        self._done = False
+
+    def result(self, timeout_s: float = CHILD_TIMEOUT_S) -> tuple[bool, Any]:
+        """``(True, value)`` once the child has sent it, or ``(False, None)`` when it failed,
+        died or hung past ``timeout_s`` (then it is killed). Called once."""
+        chunks: list[bytes] = []
+        complete = False
+        try:
+            while select.select([self._read_end], [], [], timeout_s)[0]:
+                chunk = os.read(self._read_end, 1 << 20)
+                if not chunk:
+                    complete = True
+                    break
+                chunks.append(chunk)
+        finally:
+            status = self._end(kill=not complete)
+        if not complete or os.waitstatus_to_exitcode(status) != 0:
+            return False, None
+        try:
+            return True, pickle.loads(b"".join(chunks))
+        except (pickle.UnpicklingError, EOFError, AttributeError, ImportError):
+            return False, None
+
+    def stop(self) -> None:
+        """End the child (the caller failed meanwhile, or needs its value no more)."""
+        if not self._done:
+            self._end(kill=True)
+
+    def _end(self, *, kill: bool) -> int:
+        self._done = True
+        os.close(self._read_end)
+        if kill:
+            with contextlib.suppress(ProcessLookupError):
+                os.kill(self._pid, signal.SIGKILL)
+        return os.waitpid(self._pid, 0)[1]
+
+
+def fork_call(fn: Callable[[], Any]) -> Child | None:
+    """``fn()`` computed in a forked child (:class:`Child`), or None when no child could be
+    forked; the caller checks :func:`can_fork` first. ``fn``'s value must pickle."""
+    read_end, write_end = os.pipe()
+    try:
+        with warnings.catch_warnings():  # "multi-threaded": the daemons of can_fork()
+            warnings.simplefilter("ignore", DeprecationWarning)
+            pid = os.fork()
+    except OSError:
+        os.close(read_end)
+        os.close(write_end)
+        return None
+    if pid == 0:  # the child: never returns
+        code = 1
+        try:
+            os.close(read_end)
+            logging.disable(logging.CRITICAL)  # no log handler (nor its lock) in the child
+            warnings.simplefilter("ignore")
+            data = pickle.dumps(fn())
+            with os.fdopen(write_end, "wb") as pipe:
+                pipe.write(data)
+            code = 0
+        finally:
+            os._exit(code)
+    os.close(write_end)
+    return Child(pid, read_end)
