@@ -4,6 +4,7 @@ workers`), and when ``sdt-analyze`` starts them."""
 from __future__ import annotations
 
 import os
+import shutil
 import subprocess
 import sys
 import time
@@ -116,7 +117,7 @@ def test_workers_of_another_number_are_discarded():
 )
 def test_sdt_analyze_starts_workers_for_a_batch_run(monkeypatch, argv, expected):
     started = []
-    monkeypatch.setattr(W, "start_early", started.append)
+    monkeypatch.setattr(W, "start_early", lambda jobs, **kw: started.append(jobs))
     analyze._start_workers_early(argv, 2)
     assert started == ([] if expected is None else [2 if expected == "default" else expected])
 
@@ -125,7 +126,7 @@ def test_sdt_analyze_decides_its_default_jobs_once(monkeypatch):
     # a second look would count the workers started early as other work
     answers, started, ran = [2, 1], [], []
     monkeypatch.setattr(W, "default_jobs", lambda: answers.pop(0))
-    monkeypatch.setattr(W, "start_early", started.append)
+    monkeypatch.setattr(W, "start_early", lambda jobs, **kw: started.append(jobs))
     monkeypatch.setattr(analyze, "_run_main", lambda argv, jobs: ran.append(jobs) or 0)
     assert analyze._main(["DIR"]) == 0
     assert started == ran == [2]
@@ -154,3 +155,72 @@ def test_the_running_count_is_read_where_the_system_gives_it():
     running = W._running_now()
     if sys.platform.startswith("linux"):
         assert running is not None and running >= 1  # this process at least
+
+
+FORK_OR_SPAWN = """
+import sys, threading
+import sdt_pipeline.measure.workers as W
+def method(fork):
+    pool = W.worker_pool(1, fork=fork)  # no process until a task comes
+    try:
+        return pool._mp_context.get_start_method()
+    finally:
+        pool.shutdown()
+assert method(False) == "spawn"
+assert method(True) == ("fork" if sys.platform == "linux" else "spawn")
+stop = threading.Event()
+other = threading.Thread(target=stop.wait)  # its locks would be handed down held
+other.start()
+assert not W.can_fork_workers() and method(True) == "spawn"
+stop.set()
+other.join()
+"""
+
+
+def test_workers_are_forked_only_where_asked_and_safe():
+    # in a fresh interpreter: this one may have other threads (or MPI) by now
+    done = subprocess.run(
+        [sys.executable, "-c", FORK_OR_SPAWN], capture_output=True, text=True, timeout=120
+    )
+    assert done.returncode == 0, done.stderr
+
+
+PROGRAM = """
+import os, sys
+import sdt_pipeline.measure.workers as w
+pool = w.worker_pool
+def noted(*args, **kwargs):
+    p = pool(*args, **kwargs)
+    with open(os.environ["SDT_TEST_METHOD"], "a") as f:
+        f.write(p._mp_context.get_start_method())
+    return p
+w.worker_pool = noted
+import sdt_pipeline.cli.analyze as m
+sys.exit(m.console())
+"""
+
+
+@pytest.mark.skipif(sys.platform != "linux", reason="workers are forked on Linux only")
+def test_the_program_forks_its_workers_and_they_measure_as_it_does(tmp_path):
+    # sdt-analyze (console()) forks its workers at its first step; the frames they measure
+    # are those this process measures alone (--jobs 1), bit for bit
+    data = tmp_path / "in"
+    shutil.copytree(Path(__file__).parents[1] / "sample_frames" / "B1", data / "B1")
+    tables = {}
+    for jobs in ("2", "1"):
+        note = tmp_path / f"method{jobs}"
+        argv = [str(data), "--out", str(tmp_path / jobs), "--jobs", jobs, "--no-fem"]
+        argv += ["--overlays", "none", "--figures", "none", "--quiet"]
+        env = {**os.environ, "SDT_TEST_METHOD": str(note)}
+        done = subprocess.run(
+            [sys.executable, "-c", PROGRAM, *argv],
+            env=env,
+            capture_output=True,
+            text=True,
+            timeout=600,
+        )
+        assert done.returncode == 0, done.stderr
+        tables[jobs] = (tmp_path / jobs / "B1" / "frames.csv").read_bytes()
+        method = note.read_text() if note.exists() else ""
+        assert method == ("fork" if jobs == "2" else ""), method
+    assert tables["2"] == tables["1"]

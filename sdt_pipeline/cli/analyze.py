@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import functools
 import logging
 import sys
 from collections.abc import Callable, Iterator, Sequence
@@ -291,11 +292,12 @@ def bead_line(bead: SampleOutcome, out_dir: Path) -> str:
     return "; ".join(parts)
 
 
-def _start_workers_early(argv: Sequence[str] | None, default: int) -> None:
+def _start_workers_early(argv: Sequence[str] | None, default: int, *, fork: bool = False) -> None:
     """Start the frame stage's workers now, while the parser, the pipeline and the plan are
-    imported and made (:func:`~sdt_pipeline.measure.workers.start_early`), when ``argv`` asks
-    for a batch run (``default``: the run's default ``--jobs``): the parser judges the
-    arguments afterwards (wrong ones cost a start)."""
+    imported and made (:func:`~sdt_pipeline.measure.workers.start_early`; ``fork``: forked
+    from this process, see there), when ``argv`` asks for a batch run (``default``: the run's
+    default ``--jobs``): the parser judges the arguments afterwards (wrong ones cost a
+    start)."""
     from sdt_pipeline.measure.workers import start_early
 
     argv = sys.argv[1:] if argv is None else list(argv)
@@ -307,15 +309,17 @@ def _start_workers_early(argv: Sequence[str] | None, default: int) -> None:
         jobs = early.parse_known_args(argv)[0].jobs
     except (argparse.ArgumentError, SystemExit):
         return
-    start_early(default if jobs is None else jobs)
+    start_early(default if jobs is None else jobs, fork=fork)
 
 
-def _main(argv: Sequence[str] | None) -> int:
+def _main(argv: Sequence[str] | None, *, program: bool = False) -> int:
+    """The command; ``program``: this process is the ``sdt-analyze`` program, at its first
+    step (its workers are forked from it: it has no thread, file or lock yet to hand down)."""
     from sdt_pipeline.measure.workers import default_jobs, discard_early
 
     # decided once: the workers started early would count as other work in a second look
     jobs = default_jobs()
-    _start_workers_early(argv, jobs)
+    _start_workers_early(argv, jobs, fork=program)
     try:
         return _run_main(argv, jobs)
     finally:
@@ -383,6 +387,7 @@ def main(argv: Sequence[str] | None = None) -> int:
 
 
 def console() -> NoReturn:
-    """The ``sdt-analyze`` program: :func:`main` on the command line, then the process ends
+    """The ``sdt-analyze`` program: :func:`main` on the command line (the frame stage's workers
+    forked from this process), then the process ends
     (:func:`~sdt_pipeline.cli._common.exit_process`)."""
-    exit_process(main())
+    exit_process(run(functools.partial(_main, program=True), None, PROG))

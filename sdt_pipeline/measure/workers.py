@@ -25,6 +25,7 @@ import contextlib
 import math
 import multiprocessing
 import os
+import sys
 import threading
 import time
 from collections.abc import Callable
@@ -32,6 +33,7 @@ from collections.abc import Callable
 __all__ = [
     "BLAS_THREAD_VARS",
     "PARENT_POLL_S",
+    "can_fork_workers",
     "cores_busy",
     "default_jobs",
     "discard_early",
@@ -130,19 +132,28 @@ def one_blas_thread() -> None:
 
 
 def worker_pool(
-    n_workers: int, *, initializer: Callable[[], None] = start_worker
+    n_workers: int, *, initializer: Callable[[], None] = start_worker, fork: bool = False
 ) -> concurrent.futures.ProcessPoolExecutor:
     """``n_workers`` worker processes (started as tasks come), each set up by ``initializer``.
 
     "spawn": workers start clean, without this process's threads (a progress bar, a preload)
     or MPI state; one BLAS thread each (:func:`one_blas_thread`: they share the cores).
+    ``fork``: forked instead where :func:`can_fork_workers` (a program's first step, before it
+    has any thread, open file or lock: the worker has this process's modules already, and is
+    ready after ~0.15 s of CPU instead of ~0.45 s, measured on a bead's run).
     """
     one_blas_thread()
+    method = "fork" if fork and can_fork_workers() else "spawn"
     return concurrent.futures.ProcessPoolExecutor(
         max_workers=n_workers,
-        mp_context=multiprocessing.get_context("spawn"),
+        mp_context=multiprocessing.get_context(method),
         initializer=initializer,
     )
+
+
+def can_fork_workers() -> bool:
+    """Whether workers may be forked from this process: Linux, no other thread, no MPI."""
+    return sys.platform == "linux" and threading.active_count() == 1 and "mpi4py" not in sys.modules
 
 
 def _ready() -> None:
@@ -195,12 +206,12 @@ def _write(chunk: bytes) -> None:
         os.write(2, chunk)
 
 
-def start_early(jobs: int) -> None:
+def start_early(jobs: int, *, fork: bool = False) -> None:
     """Start the ``jobs - 1`` workers of a run now, for :func:`take_early` (nothing when
-    ``jobs`` is 1 or workers were started already)."""
+    ``jobs`` is 1 or workers were started already); ``fork``: as :func:`worker_pool`'s."""
     if jobs <= 1 or _early:
         return
-    pool, relay = worker_pool(jobs - 1), _Relay()
+    pool, relay = worker_pool(jobs - 1, fork=fork), _Relay()
     with relay.as_stderr():
         for _ in range(jobs - 1):  # each task the pool cannot give an idle worker starts one
             pool.submit(_ready)
