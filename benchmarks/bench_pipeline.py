@@ -93,26 +93,25 @@ def decode_as_pipeline(bead: Path) -> tuple[float, str]:
 
 
 def _tree_rss_kb(root: int) -> int:
-    """Resident memory (kB) of ``root`` and all its descendants."""
-    parents, rss = {}, {}
-    for entry in Path("/proc").iterdir():
-        if not entry.name.isdigit():
-            continue
-        try:
-            fields = (entry / "stat").read_text().rsplit(")", 1)[1].split()
-            status = (entry / "status").read_text()
-        except OSError:
-            continue
-        parents[int(entry.name)] = int(fields[1])
-        line = next((x for x in status.splitlines() if x.startswith("VmRSS:")), "VmRSS: 0 kB")
-        rss[int(entry.name)] = int(line.split()[1])
-    tree, frontier = {root}, [root]
+    """Resident memory (kB) of ``root`` and all its descendants, found through each thread's
+    ``/proc/<pid>/task/<tid>/children`` (a few files: scanning all of ``/proc`` every 50 ms
+    took ~5 % of a core from the run it measured, which decoding alone is not measured with)."""
+    total, frontier, seen = 0, [root], set()
     while frontier:
-        p = frontier.pop()
-        kids = [c for c, pp in parents.items() if pp == p and c not in tree]
-        tree.update(kids)
-        frontier.extend(kids)
-    return sum(rss.get(p, 0) for p in tree)
+        pid = frontier.pop()
+        if pid in seen:
+            continue
+        seen.add(pid)
+        try:
+            for line in Path(f"/proc/{pid}/status").read_text().splitlines():
+                if line.startswith("VmRSS:"):
+                    total += int(line.split()[1])
+                    break
+            for task in Path(f"/proc/{pid}/task").iterdir():
+                frontier.extend(int(c) for c in (task / "children").read_text().split())
+        except (OSError, ValueError):  # the process (or thread) has just ended
+            continue
+    return total
 
 
 def run_measured(argv: list[str], *, env: dict | None = None, check: bool = True) -> dict:
