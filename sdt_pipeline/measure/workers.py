@@ -9,7 +9,8 @@ needs no worker (every recording cached, too few frames, a failure before the fr
 leaves them to :func:`discard_early`.
 
 This module imports nothing of the frame stage itself: the workers do, as they start
-(:func:`start_worker`).
+(:func:`start_worker`), but for the edge model's tables, which a program that forks its
+workers builds first (:func:`worker_pool`).
 
 A worker's standard error (a decoder's native messages) belongs in the run's log, to which
 ``sdt-analyze`` points its own standard error once the run starts: workers started before
@@ -140,10 +141,15 @@ def worker_pool(
     or MPI state; one BLAS thread each (:func:`one_blas_thread`: they share the cores).
     ``fork``: forked instead where :func:`can_fork_workers` (a program's first step, before it
     has any thread, open file or lock: the worker has this process's modules already, and is
-    ready after ~0.15 s of CPU instead of ~0.45 s, measured on a bead's run).
+    ready after ~0.15 s of CPU instead of ~0.45 s, measured on a bead's run), the edge model's
+    tables built first (this process needs them too: built once, not once in each).
     """
     one_blas_thread()
     method = "fork" if fork and can_fork_workers() else "spawn"
+    if method == "fork":  # built once, here: the workers have them from this process
+        from sdt_pipeline.image.edge_model import build_tables
+
+        build_tables()
     return concurrent.futures.ProcessPoolExecutor(
         max_workers=n_workers,
         mp_context=multiprocessing.get_context(method),
