@@ -8,8 +8,8 @@ the same bits), and hands the result back through a pipe while this process does
 The fork is taken only where it is safe (:func:`can_fork`): Linux, no MPI (DOLFINx) loaded,
 two cores this process may use, and no other thread alive but daemons (a progress bar's
 monitor, a standard error relay, asleep or in a system call: the child takes no lock of
-theirs; it logs nothing and warns nothing). The caller says whether one of its threads may be
-importing (then no fork: the child would find the import locks taken). Whatever goes wrong in
+theirs; it logs nothing and warns nothing), none of them inside :func:`no_fork_meanwhile`
+(a thread importing modules: the child would find the import locks taken). Whatever goes wrong in
 the child (it raises, dies or hangs past :data:`CHILD_TIMEOUT_S`), :meth:`Child.result` says
 so and the caller does the work itself: a result never depends on the fork.
 """
@@ -25,13 +25,30 @@ import signal
 import sys
 import threading
 import warnings
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from typing import Any
 
-__all__ = ["CHILD_TIMEOUT_S", "Child", "can_fork", "fork_call"]
+__all__ = ["CHILD_TIMEOUT_S", "Child", "can_fork", "fork_call", "no_fork_meanwhile"]
 
 #: How long :meth:`Child.result` waits for the child before the caller does the work itself.
 CHILD_TIMEOUT_S = 120.0
+
+# How many threads are inside no_fork_meanwhile() now.
+_holding = [0]
+_holding_lock = threading.Lock()
+
+
+@contextlib.contextmanager
+def no_fork_meanwhile() -> Iterator[None]:
+    """No fork while the calling thread runs inside (it may hold locks a child would need:
+    a background import's)."""
+    with _holding_lock:
+        _holding[0] += 1
+    try:
+        yield
+    finally:
+        with _holding_lock:
+            _holding[0] -= 1
 
 
 def can_fork() -> bool:
@@ -39,7 +56,7 @@ def can_fork() -> bool:
     if sys.platform != "linux" or not hasattr(os, "fork") or "mpi4py" in sys.modules:
         return False
     me = threading.current_thread()
-    if not all(t.daemon for t in threading.enumerate() if t is not me):
+    if _holding[0] or not all(t.daemon for t in threading.enumerate() if t is not me):
         return False
     return len(os.sched_getaffinity(0)) >= 2
 

@@ -93,3 +93,29 @@ def test_a_failing_law_child_leaves_its_laws_to_this_process():
         "again = fit_series(omega, d, np.full(d.size, 0.005), **KW)\n"
         "assert len(forks) == 2 and numbers(again) == numbers(alone)\n"
     )
+
+
+def test_no_fork_while_a_thread_may_be_importing(monkeypatch):
+    # the preload thread imports inside no_fork_meanwhile(): a child would find its locks taken
+    import threading
+
+    from sdt_pipeline import forked
+
+    monkeypatch.delitem(sys.modules, "mpi4py", raising=False)  # the threads alone decide
+    before = forked.can_fork()
+    inside, leave = threading.Event(), threading.Event()
+
+    def importing():
+        with forked.no_fork_meanwhile():
+            inside.set()
+            leave.wait()
+
+    thread = threading.Thread(target=importing, daemon=True)
+    thread.start()
+    try:
+        assert inside.wait(10)
+        assert not forked.can_fork()
+    finally:
+        leave.set()
+        thread.join()
+    assert forked.can_fork() == before

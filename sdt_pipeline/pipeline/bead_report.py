@@ -23,7 +23,6 @@ from sdt_pipeline.measure import BeadR0
 from sdt_pipeline.pipeline.contour import read_windows
 from sdt_pipeline.pipeline.outputs import solver_label
 from sdt_pipeline.pipeline.plan import AnalyzeOptions, SamplePlan
-from sdt_pipeline.pipeline.preload import preloading
 from sdt_pipeline.pipeline.status import Issue, worth_changing
 from sdt_pipeline.report_contour import contour_text
 from sdt_pipeline.report_plots import LawCurve, ModelCurves
@@ -108,8 +107,7 @@ def write_figures(
     PNG the file's; on two cores half of them in a forked child: :mod:`sdt_pipeline.
     figures_parallel`)."""
     with default_style():
-        # no fork while the preload thread imports (the child would find its locks taken)
-        rendered = render_figures(draw(), ("png", *formats), fork=not preloading())
+        rendered = render_figures(draw(), ("png", *formats))
     save_figures(rendered, bead_out / FIGURES_DIR_NAME, formats)
     return {name: by_format["png"] for name, by_format in rendered.items()}
 

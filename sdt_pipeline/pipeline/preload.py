@@ -15,6 +15,7 @@ import importlib
 import threading
 from collections.abc import Iterable
 
+from sdt_pipeline.forked import no_fork_meanwhile
 from sdt_pipeline.kinds import kind_of
 
 __all__ = [
@@ -24,7 +25,6 @@ __all__ = [
     "TABLE_MODULES",
     "kind_modules",
     "preload_report_modules",
-    "preloading",
 ]
 
 #: What a recording's frame table is made with once its frames are measured (pandas: ~0.25 s
@@ -38,8 +38,6 @@ FIT_MODULES = ("scipy.special", "scipy.optimize", "scipy.interpolate", "solver.a
 REPORT_MODULES = ("matplotlib.figure", "matplotlib.backends.backend_agg", "matplotlib.style")
 #: Everything :func:`preload_report_modules` imports, in order.
 PRELOADED_MODULES = TABLE_MODULES + FIT_MODULES + REPORT_MODULES
-# The preload threads started (those still alive: preloading()).
-_threads: list[threading.Thread] = []
 
 
 def _load_tables(kinds: Iterable[str]) -> None:
@@ -85,22 +83,16 @@ def preload_report_modules(kinds: Iterable[str] = ()) -> None:
     kinds = tuple(kinds)
 
     def load() -> None:
-        try:
-            for name in (*TABLE_MODULES, *FIT_MODULES, *kind_modules(kinds)):
-                importlib.import_module(name)
-            _load_tables(kinds)
-            for name in REPORT_MODULES:
-                importlib.import_module(name)
-            _build_mathtext_parser()
-        except Exception:  # only a head start: the run itself meets it again
-            return
+        # no fork (a fit's, a report's) while this imports: the child would find its locks taken
+        with no_fork_meanwhile():
+            try:
+                for name in (*TABLE_MODULES, *FIT_MODULES, *kind_modules(kinds)):
+                    importlib.import_module(name)
+                _load_tables(kinds)
+                for name in REPORT_MODULES:
+                    importlib.import_module(name)
+                _build_mathtext_parser()
+            except Exception:  # only a head start: the run itself meets it again
+                return
 
-    thread = threading.Thread(target=load, name="sdt-preload", daemon=True)
-    _threads.append(thread)
-    thread.start()
-
-
-def preloading() -> bool:
-    """Whether a :func:`preload_report_modules` thread is still importing."""
-    _threads[:] = [t for t in _threads if t.is_alive()]
-    return bool(_threads)
+    threading.Thread(target=load, name="sdt-preload", daemon=True).start()
