@@ -65,17 +65,16 @@ def fit_forward(series: MeasuredSeries, inputs: FitInputs, options: FitOptions) 
     ahead = fit_ahead(series, inputs, options, fit_one=fit_one_law) if unstated else None
     try:
         result = fit_one_law(series, inputs, options)
-    except BaseException:
-        if ahead is not None:
-            ahead.child.stop()
-        raise
-    if options.model is not None:
+        if options.model is not None:
+            return result
+        if unstated or any(f.kind == "law_inadequate" for f in result.findings):
+            return laws.with_law_systematic(
+                result, series, inputs, options, fit_one=fit_one_law, prefit=ahead
+            )
         return result
-    if unstated or any(f.kind == "law_inadequate" for f in result.findings):
-        return laws.with_law_systematic(
-            result, series, inputs, options, fit_one=fit_one_law, prefit=ahead
-        )
-    return result
+    finally:
+        if ahead is not None:  # not taken (this process failed meanwhile): not left running
+            ahead.child.stop()
 
 
 def fit_one_law(

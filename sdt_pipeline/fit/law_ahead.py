@@ -2,14 +2,14 @@
 
 A bead's default fit (no law stated) fits neo-Hookean, then every other law, whose G0 and Γ
 go into its errors (:func:`~sdt_pipeline.fit.laws.with_law_systematic`): three fits in a row,
-~0.35 s on one core, while the frame stage's second core is idle. :func:`fit_ahead` forks a
-child (:mod:`sdt_pipeline.forked`) that fits the laws between the first and the last of
-:data:`solver.laws.LAWS` (Mooney–Rivlin, ~0.19 s) while this process fits the first
-(neo-Hookean, ~0.06 s) and then the last (Gent, ~0.09 s); :meth:`LawsAhead.take` hands the
-child's fits over. They are the same fits as this process's, bit for bit (the same code on
-the same memory), but for what cannot pickle: each result's model curve and contour (the law
-weighing reads only numbers). A child that fails leaves its laws to this process: the result
-never depends on the fork.
+~0.35 s on one core, while the second core is idle (the frames are measured by then).
+:func:`fit_ahead` forks a child (:mod:`sdt_pipeline.forked`) that fits the laws between the
+first and the last of :data:`solver.laws.LAWS` (Mooney–Rivlin, ~0.19 s) while this process
+fits the first (neo-Hookean, ~0.06 s) and then the last (Gent, ~0.09 s); :meth:`LawsAhead.
+take` hands the child's fits over. They are the same fits as this process's, bit for bit
+(the same code on the same memory), but for what cannot pickle: each result's model curve
+and contour (the law weighing reads only numbers). A child that fails leaves its laws to
+this process: the result never depends on the fork.
 """
 
 from __future__ import annotations
