@@ -187,8 +187,11 @@ def test_library_output_goes_to_the_log_not_the_terminal(tmp_path, monkeypatch, 
 
 WORKER_NOISE = """
 import os, sys
-if "--multiprocessing-fork" in sys.argv:  # in sdt-analyze's worker processes only
-    os.write(2, b"[ffv1 @ 0x55d0c0ffee00] a worker's decoder message\\n")
+NOISE = b"[ffv1 @ 0x55d0c0ffee00] a worker's decoder message\\n"
+if "--multiprocessing-fork" in sys.argv:  # a worker started fresh ("spawn")
+    os.write(2, NOISE)
+else:  # the program forks its workers (measure.workers.worker_pool): in each, as it starts
+    os.register_at_fork(after_in_child=lambda: os.write(2, NOISE))
 """
 
 
