@@ -72,6 +72,8 @@ def test_preload_imports_the_fit_and_report_modules_and_loads_the_tables():
         "assert solver.load_law_table.cache_info().currsize == 2  # Gent, Mooney-Rivlin\n"
         "from matplotlib.mathtext import MathTextParser\n"
         "assert MathTextParser._parser is not None  # the labels' formulas: grammar built\n"
+        "from sdt_pipeline.pipeline.cache import code_fingerprint\n"
+        "assert code_fingerprint.cache_info().currsize == 1  # the samples' keys' code hash\n"
     )
 
 

@@ -53,6 +53,15 @@ def _load_tables(kinds: Iterable[str]) -> None:
         solver.load_law_table(law)
 
 
+def _fit_code_fingerprint() -> None:
+    """The fingerprint of the finish's code in every sample's cache key
+    (:func:`~sdt_pipeline.pipeline.cache.sample_key`; ~0.04 s of reading and hashing its
+    sources, which the first sample paid after its frames; kept for the process)."""
+    from sdt_pipeline.pipeline.cache import FIT_CODE_MODULES, code_fingerprint
+
+    code_fingerprint(FIT_CODE_MODULES)
+
+
 def _build_mathtext_parser() -> None:
     """matplotlib's mathtext grammar, which the first figure with a formula in a label would
     build (~0.06 s; matplotlib keeps one for the process: the report's threads and forked
@@ -72,8 +81,8 @@ def kind_modules(kinds: Iterable[str]) -> tuple[str, ...]:
 def preload_report_modules(kinds: Iterable[str] = ()) -> None:
     """Import pandas, the fit's modules, the finish steps' of the sample kinds ``kinds``
     (:func:`kind_modules`), load the model tables, import the report's modules (see
-    :data:`PRELOADED_MODULES`) and build matplotlib's mathtext grammar, in a background thread
-    (returns at once).
+    :data:`PRELOADED_MODULES`), hash the finish's code for the samples' cache keys and build
+    matplotlib's mathtext grammar, in a background thread (returns at once).
 
     A module the run asks for while the thread is importing it waits for that import (Python's
     import lock) rather than importing it twice; a table asked for meanwhile is read twice
@@ -89,6 +98,7 @@ def preload_report_modules(kinds: Iterable[str] = ()) -> None:
                 for name in (*TABLE_MODULES, *FIT_MODULES, *kind_modules(kinds)):
                     importlib.import_module(name)
                 _load_tables(kinds)
+                _fit_code_fingerprint()
                 for name in REPORT_MODULES:
                     importlib.import_module(name)
                 _build_mathtext_parser()
