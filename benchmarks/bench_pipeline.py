@@ -94,8 +94,9 @@ def decode_as_pipeline(bead: Path) -> tuple[float, str]:
 
 def _tree_rss_kb(root: int) -> int:
     """Resident memory (kB) of ``root`` and all its descendants, found through each thread's
-    ``/proc/<pid>/task/<tid>/children`` (a few files: scanning all of ``/proc`` every 50 ms
-    took ~5 % of a core from the run it measured, which decoding alone is not measured with)."""
+    ``/proc/<pid>/task/<tid>/children`` (a few files, ~0.25 ms: scanning all of ``/proc``
+    took ~9 ms every 50 ms, ~16 % of a core taken from the run it measured, which decoding
+    alone is not measured with)."""
     total, frontier, seen = 0, [root], set()
     while frontier:
         pid = frontier.pop()
