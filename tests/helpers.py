@@ -32,3 +32,20 @@ FIT_RESULT_KEYS = (
     "points",
     "fe_check",
 )
+
+#: The exit code of a forking test's script when this machine takes no fork (``can_fork()``).
+NO_FORK_EXIT = 77
+
+
+def run_forking(code: str) -> None:
+    """Run ``code`` in a fresh interpreter (the test process may have loaded MPI or started
+    threads: no fork there); skip when it exits with :data:`NO_FORK_EXIT`."""
+    import subprocess
+    import sys
+
+    import pytest
+
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300)
+    if out.returncode == NO_FORK_EXIT:
+        pytest.skip("no fork here (one core, not Linux)")
+    assert out.returncode == 0, out.stderr

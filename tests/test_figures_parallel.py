@@ -5,11 +5,10 @@ The forks run in a fresh interpreter: this one may have loaded MPI (no fork then
 
 from __future__ import annotations
 
-import subprocess
 import sys
 import threading
 
-import pytest
+from helpers import run_forking
 
 from sdt_pipeline import figures_parallel
 from sdt_pipeline.figures import default_style, figure_formats, new_figure
@@ -42,19 +41,14 @@ def figures():
 with default_style():
     serial = {name: figure_formats(fig, FORMATS) for name, fig in figures().items()}
 if not can_fork():
-    sys.exit(77)  # no fork on this machine
+    sys.exit(77)  # no fork on this machine (helpers.NO_FORK_EXIT)
 fork, forked = figures_parallel._fork, []
 figures_parallel._fork = lambda *a: forked.append(a[1]) or fork(*a)
 """
 
 
 def _run(code: str) -> None:
-    out = subprocess.run(
-        [sys.executable, "-c", _SETUP + code], capture_output=True, text=True, timeout=300
-    )
-    if out.returncode == 77:
-        pytest.skip("no fork here (one core, not Linux)")
-    assert out.returncode == 0, out.stderr
+    run_forking(_SETUP + code)
 
 
 def test_the_forked_child_renders_the_same_bytes():

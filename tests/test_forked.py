@@ -6,28 +6,22 @@ The forks run in a fresh interpreter: this one may have loaded MPI (no fork then
 
 from __future__ import annotations
 
-import subprocess
 import sys
 
-import pytest
+from helpers import run_forking
 
 _SETUP = """
 import os, sys, time
 from sdt_pipeline import forked
 from sdt_pipeline.forked import can_fork, fork_call
 if not can_fork():
-    sys.exit(77)  # no fork on this machine
+    sys.exit(77)  # no fork on this machine (helpers.NO_FORK_EXIT)
 parent = os.getpid()
 """
 
 
 def _run(code: str) -> None:
-    out = subprocess.run(
-        [sys.executable, "-c", _SETUP + code], capture_output=True, text=True, timeout=300
-    )
-    if out.returncode == 77:
-        pytest.skip("no fork here (one core, not Linux)")
-    assert out.returncode == 0, out.stderr
+    run_forking(_SETUP + code)
 
 
 def test_a_child_hands_its_value_back_or_says_it_failed():
