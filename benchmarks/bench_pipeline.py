@@ -214,9 +214,13 @@ def _default_jobs() -> int:
 
 
 def _child(mode: str, *args: str) -> dict:
-    """Run this script in a child process in ``mode``; its JSON result."""
+    """Run this script in a child process in ``mode``; its JSON result. One BLAS thread, as
+    ``sdt-analyze`` sets before numpy is imported (this script imports numpy first)."""
+    from sdt_pipeline.measure.workers import BLAS_THREAD_VARS
+
+    env = {**os.environ, **dict.fromkeys(BLAS_THREAD_VARS, "1")}
     out = subprocess.run(
-        [sys.executable, __file__, f"--{mode}", *args], capture_output=True, text=True
+        [sys.executable, __file__, f"--{mode}", *args], capture_output=True, text=True, env=env
     )
     if out.returncode != 0:
         raise SystemExit(f"--{mode} failed:\n{out.stderr}")

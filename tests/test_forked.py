@@ -41,7 +41,7 @@ def test_a_child_hands_its_value_back_or_says_it_failed():
     )
 
 
-_FIT = """
+_FIT_DATA = """
 import numpy as np
 import solver
 from sdt_pipeline.fit import fit_series, omega_from_rpm
@@ -61,6 +61,17 @@ def numbers(r):
 forks = []
 fork_call = law_ahead.fork_call
 law_ahead.fork_call = lambda fn: forks.append(fn) or fork_call(fn)
+"""
+
+# BLAS on one thread (as the programs set it before numpy is imported), or as the library's
+# default (the variables unset; this process's tests may have set them)
+_BLAS = "import os\nfrom sdt_pipeline.measure.workers import BLAS_THREAD_VARS\n"
+_ONE_BLAS = _BLAS + "os.environ.update(dict.fromkeys(BLAS_THREAD_VARS, '1'))\n"
+_MANY_BLAS = _BLAS + "for name in BLAS_THREAD_VARS:\n    os.environ.pop(name, None)\n"
+_FIT = (
+    _ONE_BLAS
+    + _FIT_DATA
+    + """
 forked_fit = fit_series(omega, d, np.full(d.size, 0.005), **KW)
 assert len(forks) == 1, forks
 can = law_ahead.can_fork
@@ -72,10 +83,17 @@ assert numbers(forked_fit) == numbers(alone), (numbers(forked_fit), numbers(alon
 assert any(f.kind in ("law_misfit", "laws_indistinguishable") for f in alone.findings)
 assert np.array_equal(forked_fit.predict_aspect_ratio(omega), alone.predict_aspect_ratio(omega))
 """
+)
 
 
 def test_the_other_laws_fitted_in_a_child_give_the_same_numbers():
     _run(_FIT)
+
+
+def test_no_law_child_where_blas_runs_several_threads():
+    # both processes' BLAS threads would share the two cores: slower than one process alone
+    fit = "fit_series(omega, d, np.full(d.size, 0.005), **KW)\nassert not forks\n"
+    _run(_MANY_BLAS + _FIT_DATA + fit)
 
 
 def test_a_failing_law_child_leaves_its_laws_to_this_process():

@@ -9,11 +9,15 @@ fits the first (neo-Hookean, ~0.06 s) and then the last (Gent, ~0.09 s); :meth:`
 take` hands the child's fits over. They are the same fits as this process's, bit for bit
 (the same code on the same memory), but for what cannot pickle: each result's model curve
 and contour (the law weighing reads only numbers). A child that fails leaves its laws to
-this process: the result never depends on the fork.
+this process: the result never depends on the fork. The child is forked only where BLAS runs
+one thread (as the programs set it, :func:`~sdt_pipeline.measure.workers.one_blas_thread`):
+with more, this process's and the child's BLAS threads share the two cores, and the three fits
+took 0.45-0.6 s instead of 0.22 s (measured in a process that imported numpy first).
 """
 
 from __future__ import annotations
 
+import os
 from dataclasses import dataclass, replace
 
 from sdt_pipeline.errors import FitError
@@ -21,6 +25,7 @@ from sdt_pipeline.fit.inputs import FitInputs, FitOptions, MeasuredSeries
 from sdt_pipeline.fit.laws import FitOne, candidate_options, systematic_options
 from sdt_pipeline.fit.result import FitResult
 from sdt_pipeline.forked import Child, can_fork, fork_call
+from sdt_pipeline.measure.workers import BLAS_THREAD_VARS
 from solver.laws import LAWS
 
 __all__ = ["LawsAhead", "ahead_laws", "fit_ahead"]
@@ -29,6 +34,11 @@ __all__ = ["LawsAhead", "ahead_laws", "fit_ahead"]
 def ahead_laws() -> tuple[str, ...]:
     """The laws the child fits: those between the first and the last of ``LAWS``."""
     return tuple(LAWS)[1:-1]
+
+
+def _one_blas_thread() -> bool:
+    """Whether BLAS was told to run one thread (every variable of ``BLAS_THREAD_VARS`` is 1)."""
+    return all(os.environ.get(name) == "1" for name in BLAS_THREAD_VARS)
 
 
 @dataclass(frozen=True)
@@ -50,9 +60,10 @@ def fit_ahead(
 ) -> LawsAhead | None:
     """Start fitting :func:`ahead_laws` in a forked child, as
     :func:`~sdt_pipeline.fit.laws.with_law_systematic` would with ``options``; None where no
-    fork is to be taken (:func:`~sdt_pipeline.forked.can_fork`) or no law is left for it."""
+    fork is to be taken (:func:`~sdt_pipeline.forked.can_fork`, BLAS on one thread) or no law
+    is left for it."""
     laws = ahead_laws()
-    if not laws or not can_fork():
+    if not laws or not can_fork() or not _one_blas_thread():
         return None
     auto = systematic_options(options)
 
