@@ -41,7 +41,7 @@ from scipy.interpolate import CubicSpline
 
 import solver
 from sdt_pipeline.config import Optics
-from sdt_pipeline.fit import laws
+from sdt_pipeline.fit import law_options
 from sdt_pipeline.fit.contour import SpeedOutlines, fit_outlines
 from sdt_pipeline.fit.contour_laws import choose_law
 from sdt_pipeline.fit.contour_method import LAW_WEIGH_FRAMES, _fewer_frames
@@ -149,7 +149,7 @@ def main() -> None:
     table.contour(1.0, 1.0)  # build the interpolant outside the timing
     start = time.process_time()
     for law in ("mooney-rivlin", "gent"):
-        laws.law_table(law)
+        law_options.law_table(law)
     print(f"law tables loaded (once per process): {time.process_time() - start:.2f} s CPU")
     for frames in (4, 10, 20):
         t = bench_fit(table, frames)

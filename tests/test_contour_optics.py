@@ -111,10 +111,10 @@ def test_a_mooney_rivlin_outline_without_a_stated_law_is_not_a_confident_neo_hoo
     """Ideal edges, and edges 3.5 px out (a silhouette's) with the offset's prior calibrated
     at 3.3 ± 0.5 px: the calibrated prior must not let the neo-Hookean fit hide the law."""
     rng = np.random.default_rng(8)
-    from sdt_pipeline.fit import laws
+    from sdt_pipeline.fit import law_options
     from solver.law_table import LawTableSlice
 
-    table = laws.law_table("mooney-rivlin")
+    table = law_options.law_table("mooney-rivlin")
     source = LawTableSlice(table, table.coordinate(0.3))
     omega, G0, beta = 1256.6, 8.0, 4.5
     alpha = DRHO * (R0_UM * 1e-6) ** 2 * omega**2 / G0

@@ -70,7 +70,8 @@ from sdt_pipeline.fit.inputs import (
     MeasuredSeries,
     validate_table,
 )
-from sdt_pipeline.fit.laws import AIC_INDISTINGUISHABLE, LAW_CHOICES
+from sdt_pipeline.fit.law_options import LAW_CHOICES
+from sdt_pipeline.fit.laws import AIC_INDISTINGUISHABLE
 from sdt_pipeline.fit.models import (
     ElasticModel,
     FEModel,

@@ -19,7 +19,7 @@ from sdt_pipeline.fit.inputs import (
     positive,
     validate_table,
 )
-from sdt_pipeline.fit.laws import check_law_options
+from sdt_pipeline.fit.law_options import check_law_options
 from sdt_pipeline.fit.models import ElasticModel, ElasticSource
 from sdt_pipeline.fit.paper import PAPER_MIN_ASPECT_RATIO, Coefficients
 from sdt_pipeline.fit.registry import DEFAULT_METHOD, METHODS

@@ -27,7 +27,7 @@ import numpy as np
 
 import solver
 from sdt_pipeline.errors import FitError, FitInputError
-from sdt_pipeline.fit import laws
+from sdt_pipeline.fit import law_options, laws
 from sdt_pipeline.fit.contour import MISFIT_WARN_PX, OutlineFit, fit_outlines
 from solver.law_table import LAW_GRIDS, LawTableSlice
 from solver.laws import LAWS
@@ -157,7 +157,7 @@ def source_of(law: str, law_params: Mapping[str, float]):
     table, or the law's table sliced at its parameter (e.g. a contour fit's result)."""
     if law == "neo-hookean" or law not in LAW_GRIDS:
         return solver.load_table()
-    table = laws.law_table(law)
+    table = law_options.law_table(law)
     return LawTableSlice(table, table.coordinate(law_params[table.parameter]))
 
 
@@ -177,8 +177,8 @@ def fit_law(
         name = "fe-table" if model is None else str(getattr(model, "name", "model"))
         fit = fit_outlines(speeds, source=source, **fit_kwargs)
         return LawCandidate(law, source, name, {}, {}, fit, 3)
-    table = laws.law_table(law)
-    fixed = laws.fixed_law_params(law, law_params)
+    table = law_options.law_table(law)
+    fixed = law_options.fixed_law_params(law, law_params)
     name = f"fe-table-{law}"
     if fixed:
         source = LawTableSlice(table, table.coordinate(fixed[table.parameter]))

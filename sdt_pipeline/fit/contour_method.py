@@ -23,7 +23,7 @@ import numpy as np
 
 from sdt_pipeline.errors import FitError, FitInputError
 from sdt_pipeline.findings import Finding
-from sdt_pipeline.fit import laws
+from sdt_pipeline.fit import law_options, laws
 from sdt_pipeline.fit.contour import (
     EDGE_OFFSET_MAX_PX,
     EDGE_SYS_PX,
@@ -168,7 +168,7 @@ def fit_contour(series: MeasuredSeries, inputs: FitInputs, options: FitOptions) 
         edge_sys_px=data.edge_sys_px,
     )
     law = options.law or "neo-hookean"
-    if law == laws.AUTO:
+    if law == law_options.AUTO:
         cand, ranked, failed, told = choose_law(speeds, options.law_params, fit_kwargs)
     else:
         cand = fit_law(speeds, law, options.law_params, fit_kwargs, model=options.model)
@@ -193,7 +193,7 @@ def fit_contour(series: MeasuredSeries, inputs: FitInputs, options: FitOptions) 
     warnings += check_fe_contour(cand.fit, cand.source, data, options)
     err = contour_errors(cand.fit, inputs, data)
     result = _result(cand, err, series, inputs, warnings)
-    if law == laws.AUTO:
+    if law == law_options.AUTO:
         result = _with_law_comparison(result, ranked, failed, series, inputs, data, told)
     elif options.law is None and options.law_systematic:
         result = _with_other_laws(result, cand, speeds, fit_kwargs, inputs, data, series)
@@ -207,7 +207,7 @@ def _with_d_fit(result: FitResult, series, inputs, options) -> FitResult:
     when it has the speeds for it; its failure is recorded, not raised."""
     from sdt_pipeline.fit import forward  # the default method, for the comparison
 
-    if series.aspect_ratio.size < forward.METHOD.min_points or options.law == laws.AUTO:
+    if series.aspect_ratio.size < forward.METHOD.min_points or options.law == law_options.AUTO:
         return result
     try:
         d = forward.fit_forward(series, inputs, replace(options, fe_check=False, contours=None))

@@ -19,7 +19,7 @@ import numpy as np
 
 import solver
 from sdt_pipeline.findings import Finding
-from sdt_pipeline.fit import laws
+from sdt_pipeline.fit import law_options, laws
 from sdt_pipeline.fit.assemble import Optimum, assemble_result
 from sdt_pipeline.fit.inputs import (
     FitInputs,
@@ -57,7 +57,7 @@ def fit_forward(series: MeasuredSeries, inputs: FitInputs, options: FitOptions) 
     ``law_params``, ``fe_check``, ``fe_mesh``, ``law_systematic``: without a law (nor a
     model) the neo-Hookean fit then carries the other laws' verdict in its errors
     (:func:`laws.with_law_systematic`), as does a fit whose law does not describe the data."""
-    if options.law == laws.AUTO:
+    if options.law == law_options.AUTO:
         return laws.compare_laws(series, inputs, options, fit_one=fit_one_law)
     # the law not stated: what the other laws say is in the errors (some of them fitted on
     # a second core meanwhile); a law stated: only a misfit is (its law_inadequate finding)
@@ -91,8 +91,8 @@ def fit_one_law(
         model = elastic_model(options.model)
         spec = LawSpec(model.law, dict(model.law_params))
         return _fit(series, inputs, options, model, spec, suggest_law_auto=suggest_law_auto)
-    table = laws.law_table(law)
-    fixed = laws.fixed_law_params(law, options.law_params)
+    table = law_options.law_table(law)
+    fixed = law_options.fixed_law_params(law, options.law_params)
     name = f"{TABLE_MODEL_NAME}-{law}"
     if fixed:
         q = table.coordinate(fixed[table.parameter])

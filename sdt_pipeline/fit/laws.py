@@ -1,9 +1,9 @@
-"""The strain-energy law of a fit: the ``law``/``law_params`` options, and comparing the laws.
+"""The strain-energy law of a fit: comparing the laws, and their verdict in the errors.
 
-``law`` is a name of :data:`solver.laws.LAWS` or ``"auto"`` (:data:`LAW_CHOICES`). A law with a
-parameter uses its model table (:func:`solver.load_law_table`); a parameter given in
-``law_params`` is fixed (it must lie in the table: :func:`fixed_law_params`), one left out is
-fitted with G0 and Gamma (:class:`~sdt_pipeline.fit.models.LawModel`).
+``law`` is a name of :data:`solver.laws.LAWS` or ``"auto"`` (checked in
+:mod:`~sdt_pipeline.fit.law_options`). A law with a parameter uses its model table
+(:func:`solver.load_law_table`); a parameter given in ``law_params`` is fixed (it must lie in
+the table), one left out is fitted with G0 and Gamma (:class:`~sdt_pipeline.fit.models.LawModel`).
 
 ``auto`` (:func:`compare_laws`) fits every law and ranks them by Akaike's information criterion,
 ``AIC = chi² + 2 k`` with ``k`` the fitted parameters (``n ln(RSS/n) + 2 k`` without error
@@ -30,36 +30,27 @@ from typing import Protocol
 import numpy as np
 
 import solver
-from sdt_pipeline.errors import FitError, FitInputError
+from sdt_pipeline.errors import FitError
 from sdt_pipeline.findings import Finding
 from sdt_pipeline.fit.index_bend import LOOKALIKE_WORDS, IndexBend, scaled_neo_hookean
 from sdt_pipeline.fit.inputs import FitInputs, FitOptions, MeasuredSeries
+from sdt_pipeline.fit.law_options import AUTO
 from sdt_pipeline.fit.result import FitResult, LawComparison, LawFit
 from sdt_pipeline.fit.systematics import ErrorPart
-from solver.law_table import LAW_GRIDS, LawTable
-from solver.laws import LAWS, check_law
+from solver.laws import LAWS
 
 __all__ = [
     "AIC_INDISTINGUISHABLE",
-    "AUTO",
-    "LAW_CHOICES",
     "TABLE_ACCURACY_D",
     "Prefit",
     "aic",
     "candidate_options",
-    "check_law_options",
     "compare_laws",
-    "fixed_law_params",
-    "law_table",
     "systematic_options",
     "with_law_systematic",
     "with_systematic",
 ]
 
-#: The ``law`` option's value that compares every law.
-AUTO = "auto"
-#: What ``law`` takes (the CLIs' ``--law`` choices).
-LAW_CHOICES: tuple[str, ...] = (*LAWS, AUTO)
 #: Laws whose AIC is within this of the smallest are not told apart by the data (a
 #: difference below 2 is "substantial support" for both, Burnham & Anderson).
 AIC_INDISTINGUISHABLE = 2.0
@@ -79,73 +70,6 @@ class Prefit(Protocol):
     laws: tuple[str, ...]
 
     def take(self) -> Mapping[str, FitResult | FitError]: ...
-
-
-def _law_of_parameter() -> dict[str, str]:
-    return {p.name: name for name, law in LAWS.items() for p in law.parameters}
-
-
-def check_law_options(
-    law: str | None, law_params: Mapping[str, float] | None, *, method: str, model: object
-) -> tuple[str | None, dict[str, float]]:
-    """Check ``law`` and ``law_params`` (:class:`FitInputError` naming the keyword).
-
-    Returns ``(law, law_params)``: ``law`` None when not given (the model's own law), the
-    parameters as floats. Each parameter must belong to ``law`` (to one of the laws for
-    ``auto``) and lie in its table; the ``paper`` method and a ``model`` of one's own take
-    no law.
-    """
-    params = {str(k): v for k, v in (law_params or {}).items()}
-    if law is None and not params:
-        return None, {}
-    if law is not None and law not in LAW_CHOICES:
-        raise FitInputError(f"law must be one of {LAW_CHOICES}, got {law!r}")
-    if law is None:
-        raise FitInputError("law_params needs law (the law the parameters belong to)")
-    if law != "neo-hookean" and method not in ("forward", "contour"):
-        raise FitInputError(
-            f"method {method!r} is neo-Hookean only; law={law!r} needs 'forward' or 'contour'"
-        )
-    if law != "neo-hookean" and model is not None:
-        raise FitInputError("give model or law, not both (a model has its own law)")
-    owners = _law_of_parameter()
-    for key in params:
-        if key not in owners or (law != AUTO and owners[key] != law):
-            expected = sorted(owners) if law == AUTO else [p.name for p in LAWS[law].parameters]
-            raise FitInputError(
-                f"law_params: {law} has no parameter {key!r} (its parameters: {expected or 'none'})"
-            )
-    out = {}
-    for key, value in params.items():
-        try:
-            out[key] = float(value)
-        except (TypeError, ValueError):
-            raise FitInputError(f"law_params: {key} must be a number, got {value!r}") from None
-        fixed_law_params(owners[key], {key: out[key]})  # admissible and in the table
-    return law, out
-
-
-def law_table(law: str) -> LawTable:
-    """The shipped table of ``law`` (:class:`FitError` when it is missing)."""
-    try:
-        return solver.load_law_table(law)
-    except FileNotFoundError as exc:
-        raise FitError(str(exc)) from None
-
-
-def fixed_law_params(law: str, law_params: Mapping[str, float]) -> dict[str, float]:
-    """The parameters of ``law`` among ``law_params``, checked against the law and its table
-    (:class:`FitInputError`: "gent Jm = 2 is outside the gent model table (Jm >= 3)")."""
-    mine = {p.name for p in LAWS[law].parameters}
-    chosen = {k: float(v) for k, v in law_params.items() if k in mine}
-    try:
-        check_law(law, chosen)
-        if law in LAW_GRIDS:
-            for value in chosen.values():
-                law_table(law).coordinate(value)
-    except ValueError as exc:  # TableRangeError is one
-        raise FitInputError(f"law_params: {exc}") from None
-    return chosen
 
 
 def aic(result: FitResult) -> float:

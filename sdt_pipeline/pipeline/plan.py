@@ -17,7 +17,7 @@ from sdt_pipeline.config import CONFIG_NAME, Experiment, declared_kind, load_exp
 from sdt_pipeline.errors import ConfigError, FitInputError, RecordingError, RunLogError, SDTError
 from sdt_pipeline.figures import DEFAULT_FIGURE_FORMATS, parse_figure_formats
 from sdt_pipeline.fit import DEFAULT_METHOD, LAW_CHOICES, METHODS
-from sdt_pipeline.fit.laws import check_law_options
+from sdt_pipeline.fit.law_options import check_law_options
 from sdt_pipeline.recordings import (
     IMAGE_SUFFIXES,
     Recording,
