@@ -23,7 +23,7 @@ from sdt_pipeline.forked import Child, can_fork, fork_call
 if TYPE_CHECKING:
     from matplotlib.figure import Figure
 
-__all__ = ["can_fork", "render_figures"]
+__all__ = ["render_figures"]
 
 
 def render_figures(

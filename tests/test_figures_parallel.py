@@ -12,7 +12,8 @@ from helpers import run_forking
 
 from sdt_pipeline import figures_parallel
 from sdt_pipeline.figures import default_style, figure_formats, new_figure
-from sdt_pipeline.figures_parallel import can_fork, render_figures
+from sdt_pipeline.figures_parallel import render_figures
+from sdt_pipeline.forked import can_fork
 
 FORMATS = ("png", "svg")
 
@@ -22,7 +23,8 @@ import os, sys
 import numpy as np
 from sdt_pipeline import figures_parallel
 from sdt_pipeline.figures import default_style, figure_formats, new_figure
-from sdt_pipeline.figures_parallel import can_fork, render_figures
+from sdt_pipeline.figures_parallel import render_figures
+from sdt_pipeline.forked import can_fork
 
 FORMATS = ("png", "svg")
 

@@ -17,7 +17,6 @@ took 0.45-0.6 s instead of 0.22 s (measured in a process that imported numpy fir
 
 from __future__ import annotations
 
-import os
 from dataclasses import dataclass, replace
 
 from sdt_pipeline.errors import FitError
@@ -25,7 +24,7 @@ from sdt_pipeline.fit.inputs import FitInputs, FitOptions, MeasuredSeries
 from sdt_pipeline.fit.laws import FitOne, candidate_options, systematic_options
 from sdt_pipeline.fit.result import FitResult
 from sdt_pipeline.forked import Child, can_fork, fork_call
-from sdt_pipeline.measure.workers import BLAS_THREAD_VARS
+from sdt_pipeline.measure.workers import blas_on_one_thread
 from solver.laws import LAWS
 
 __all__ = ["LawsAhead", "ahead_laws", "fit_ahead"]
@@ -34,11 +33,6 @@ __all__ = ["LawsAhead", "ahead_laws", "fit_ahead"]
 def ahead_laws() -> tuple[str, ...]:
     """The laws the child fits: those between the first and the last of ``LAWS``."""
     return tuple(LAWS)[1:-1]
-
-
-def _one_blas_thread() -> bool:
-    """Whether BLAS was told to run one thread (every variable of ``BLAS_THREAD_VARS`` is 1)."""
-    return all(os.environ.get(name) == "1" for name in BLAS_THREAD_VARS)
 
 
 @dataclass(frozen=True)
@@ -63,7 +57,7 @@ def fit_ahead(
     fork is to be taken (:func:`~sdt_pipeline.forked.can_fork`, BLAS on one thread) or no law
     is left for it."""
     laws = ahead_laws()
-    if not laws or not can_fork() or not _one_blas_thread():
+    if not laws or not can_fork() or not blas_on_one_thread():
         return None
     auto = systematic_options(options)
 

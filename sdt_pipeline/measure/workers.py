@@ -26,14 +26,16 @@ import contextlib
 import math
 import multiprocessing
 import os
-import sys
 import threading
 import time
 from collections.abc import Callable
 
+from sdt_pipeline.forked import can_fork
+
 __all__ = [
     "BLAS_THREAD_VARS",
     "PARENT_POLL_S",
+    "blas_on_one_thread",
     "can_fork_workers",
     "cores_busy",
     "default_jobs",
@@ -123,6 +125,12 @@ def _watch_parent(parent: int) -> None:
 BLAS_THREAD_VARS = ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS")
 
 
+def blas_on_one_thread() -> bool:
+    """Whether BLAS was told to run one thread (every variable of :data:`BLAS_THREAD_VARS` is
+    1, as :func:`one_blas_thread` sets them)."""
+    return all(os.environ.get(name) == "1" for name in BLAS_THREAD_VARS)
+
+
 def one_blas_thread() -> None:
     """One BLAS thread in the processes started from now on, and in this one when numpy is
     not imported yet (values already in the environment are kept): the frame stage's
@@ -158,8 +166,10 @@ def worker_pool(
 
 
 def can_fork_workers() -> bool:
-    """Whether workers may be forked from this process: Linux, no other thread, no MPI."""
-    return sys.platform == "linux" and threading.active_count() == 1 and "mpi4py" not in sys.modules
+    """Whether workers may be forked from this process: no other thread at all (a worker goes
+    on running this process's code), and where :func:`sdt_pipeline.forked.can_fork` (Linux, no
+    MPI)."""
+    return threading.active_count() == 1 and can_fork()
 
 
 def _ready() -> None:
