@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import html
 import math
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Collection, Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING
 
@@ -50,6 +50,7 @@ __all__ = [
     "BEAD_FIGURES",
     "FOOTER",
     "BeadReport",
+    "bead_figure_names",
     "bead_figures",
     "fit_details",
     "fit_headline",
@@ -218,23 +219,41 @@ def fit_details(
     )
 
 
-def bead_figures(report: BeadReport) -> dict[str, Figure]:
+def bead_figures(report: BeadReport, names: Collection[str] | None = None) -> dict[str, Figure]:
     """The figures of a bead's report by file name (:data:`BEAD_FIGURES`), those it has data
-    for; draw inside :func:`~sdt_pipeline.figures.default_style`."""
-    m = report.measurements
+    for (of ``names`` only, when given), in the report's order; draw inside
+    :func:`~sdt_pipeline.figures.default_style`."""
+    makers = _bead_figure_makers(report)
+    return {name: make() for name, make in makers.items() if names is None or name in names}
+
+
+def bead_figure_names(report: BeadReport) -> tuple[str, ...]:
+    """The names of the figures :func:`bead_figures` draws for ``report``, in order (none
+    drawn)."""
+    return tuple(_bead_figure_makers(report))
+
+
+def _bead_figure_makers(report: BeadReport) -> dict[str, Callable[[], Figure]]:
+    """What draws each figure the report has data for, by name, in the report's order: the
+    figures read only ``measurements``, ``model``, ``law_curves`` and ``windows``."""
+    m, model = report.measurements, report.model
     if m is None or not len(m):
         return {}
-    figures = {"aspect_ratio": plot_aspect_ratio(m, report.model)}
-    if report.model is not None:
-        figures["collapse"] = plot_collapse(m, report.model)
+    makers = {"aspect_ratio": lambda: plot_aspect_ratio(m, model)}
+    if model is not None:
+        makers["collapse"] = lambda: plot_collapse(m, model)
     if report.law_curves:
-        figures["laws"] = plot_laws(m, report.law_curves)
-    figures["offset_R0"] = plot_offset_R0(m, report.model)
+        makers["laws"] = lambda: plot_laws(m, report.law_curves)
+    makers["offset_R0"] = lambda: plot_offset_R0(m, model)
     if report.windows is not None and len(report.windows):
-        from sdt_pipeline.report_contour import plot_windows  # imports the fit: only here
+        makers["G0_time"] = lambda: _plot_windows(report.windows)
+    return makers
 
-        figures["G0_time"] = plot_windows(report.windows)
-    return figures
+
+def _plot_windows(windows: pd.DataFrame) -> Figure:
+    from sdt_pipeline.report_contour import plot_windows  # imports the fit: only here
+
+    return plot_windows(windows)
 
 
 def render_html(report: BeadReport, pngs: Mapping[str, bytes] | None = None) -> str:

@@ -4,7 +4,7 @@ registry (:data:`~sdt_pipeline.fit.registry.METHODS`)."""
 
 from __future__ import annotations
 
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 
 import numpy as np
 
@@ -55,6 +55,7 @@ def fit_series(
     law_params: Mapping[str, float] | None = None,
     contours: object | None = None,
     law_systematic: bool = False,
+    on_curve: Callable[[FitResult], None] | None = None,
     source: str = "series",
 ) -> FitResult:
     """Fit G0 and Gamma to aspect ratios d = d_max/d_min measured at angular velocities omega.
@@ -128,6 +129,11 @@ def fit_series(
         ``forward`` without ``law``: compare the laws and put what they say in the errors
         (:func:`sdt_pipeline.fit.laws.with_law_systematic`); ``sdt-analyze`` does. A fit whose
         law does not describe the data gets its misfit in the errors either way.
+    on_curve : callable, optional
+        ``forward`` only: called with the fitted law's result as soon as its curve is final,
+        when the other laws are then weighed into its errors (``law_systematic``, or a
+        misfit): the weighing changes only the errors and findings, never G0, Γ or the curve
+        (``sdt-analyze`` starts drawing the report's figures then).
     source : str
         Name of the input used in error messages.
 
@@ -181,6 +187,7 @@ def fit_series(
         law_params=law_params,
         contours=contours,
         law_systematic=law_systematic,
+        on_curve=on_curve,
     )
     # whatever the method: a total error beyond half the value is said (fit/determined.py)
     return with_determination(METHODS[method].fit(series, inputs, options))

@@ -68,6 +68,8 @@ def fit_forward(series: MeasuredSeries, inputs: FitInputs, options: FitOptions) 
         if options.model is not None:
             return result
         if unstated or any(f.kind == "law_inadequate" for f in result.findings):
+            if options.on_curve is not None:  # the weighing changes only the errors
+                options.on_curve(result)
             return laws.with_law_systematic(
                 result, series, inputs, options, fit_one=fit_one_law, prefit=ahead
             )

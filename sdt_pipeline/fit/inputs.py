@@ -376,6 +376,9 @@ class FitOptions:
     #: False: no profile-likelihood intervals (nan; the errors stand), for fits whose
     #: intervals nobody reads (the laws weighed for another law's systematic).
     intervals: bool = True
+    #: Called with the fitted law's result once its curve is final, before the other laws
+    #: are weighed into its errors (``law_systematic``: :func:`~sdt_pipeline.fit.api.fit_series`).
+    on_curve: Callable[[FitResult], None] | None = None
 
 
 @dataclass(frozen=True)

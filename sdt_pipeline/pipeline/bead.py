@@ -17,7 +17,7 @@ from sdt_pipeline import checks
 from sdt_pipeline.errors import SDTError
 from sdt_pipeline.fit import DEFAULT_METHOD, METHODS, FitResult, fit_measurements
 from sdt_pipeline.measure import BeadR0, aspect_ratio_rel_accuracy, bead_R0
-from sdt_pipeline.pipeline import bead_report, contour, outputs, overlay_files
+from sdt_pipeline.pipeline import bead_report, contour, figures_ahead, outputs, overlay_files
 from sdt_pipeline.pipeline.plan import AnalyzeOptions, SamplePlan, bead_law_options
 from sdt_pipeline.pipeline.sample import Checked, Concluded
 from sdt_pipeline.pipeline.status import (
@@ -144,13 +144,19 @@ def _fit(
     r0: BeadR0,
     options: AnalyzeOptions,
     frames: pd.DataFrame | None = None,
+    *,
+    measurements: pd.DataFrame | None = None,
 ) -> FitResult:
     """G0 and Γ of the bead from the speeds ``to_fit`` (as ``sdt-fit measurements.csv``; the
-    contour method also from the steady frames' outlines, ``frames`` the frame table)."""
+    contour method also from the steady frames' outlines, ``frames`` the frame table); with
+    ``measurements`` (the per-speed table), the report's figures start from the fitted curve
+    while the fit weighs the laws (:func:`bead_report.start_figures`)."""
     sample, optics = bead.experiment.sample, bead.experiment.optics
     extra = {}
     if options.method == "contour":
         extra["contours"] = contour.bead_outlines(bead, frames, to_fit)
+    if measurements is not None:
+        extra["on_curve"] = bead_report.start_figures(bead, measurements, r0, options)
     result = fit_measurements(
         to_fit,
         R0_um=r0.R0_um,
@@ -216,7 +222,7 @@ def fit_bead(
     state = checked.state
     # the frame table only for the contour method (other fits take none)
     outlines = (frames,) if options.method == "contour" else ()
-    result = _fit(bead, state.to_fit, state.r0, options, *outlines)
+    result = _fit(bead, state.to_fit, state.r0, options, *outlines, measurements=measurements)
     issues = fit_issues(result)
     issues += check_issues(check_speeds(result, state.to_fit, bead.experiment))
     return result, issues
@@ -231,8 +237,7 @@ def bead_overlays(
 ) -> tuple[pd.DataFrame, list[tuple[str, bytes]], list[str]]:
     """The per-speed table with ``used_in_fit``, the overlay figures and what could not be
     drawn (the bead kind's ``overlays``)."""
-    table = measurements.copy()
-    table["used_in_fit"] = outputs.used_in_fit(measurements, result)
+    table = outputs.reported_table(measurements, result)
     overlays, warnings = overlay_files.write_overlays(bead, frames, table, result, options)
     return table, overlays, warnings
 
@@ -294,3 +299,4 @@ def write_bead_failure_report(
     """The report of a bead that failed or was skipped (the bead kind's ``failure_report``;
     a bead's failure page shows its speeds, not its frames)."""
     bead_report.write_failure_report(bead, message, issues, measurements, status=status)
+    figures_ahead.discard()  # figures started for a fit that came to nothing

@@ -7,6 +7,7 @@
 from __future__ import annotations
 
 from collections.abc import Callable, Sequence
+from dataclasses import replace
 from pathlib import Path
 from typing import TYPE_CHECKING
 
@@ -20,8 +21,9 @@ from sdt_pipeline.figures_parallel import render_figures
 from sdt_pipeline.fit import FitResult
 from sdt_pipeline.io import atomic_write_text
 from sdt_pipeline.measure import BeadR0
+from sdt_pipeline.pipeline import figures_ahead
 from sdt_pipeline.pipeline.contour import read_windows
-from sdt_pipeline.pipeline.outputs import solver_label
+from sdt_pipeline.pipeline.outputs import reported_table, solver_info, solver_label
 from sdt_pipeline.pipeline.plan import AnalyzeOptions, SamplePlan
 from sdt_pipeline.pipeline.status import Issue, worth_changing
 from sdt_pipeline.report_contour import contour_text
@@ -32,8 +34,11 @@ if TYPE_CHECKING:
 
 __all__ = [
     "MODEL_CURVE_POINTS",
+    "figure_content",
     "law_curves",
     "model_curves",
+    "report_formats",
+    "start_figures",
     "write_failure_report",
     "write_figures",
     "write_report",
@@ -98,18 +103,61 @@ def law_curves(measurements: pd.DataFrame, result: FitResult) -> tuple[LawCurve,
     return tuple(curves)
 
 
+def report_formats(formats: Sequence[str]) -> tuple[str, ...]:
+    """The formats a report's figures are rendered in: PNG (the page's) and ``formats`` (those
+    of ``--figures``)."""
+    return ("png", *formats)
+
+
 def write_figures(
-    bead_out: Path, draw: Callable[[], dict[str, Figure]], formats: Sequence[str]
+    bead_out: Path,
+    draw: Callable[[], dict[str, Figure]],
+    formats: Sequence[str],
+    *,
+    ahead: figures_ahead.FiguresAhead | None = None,
 ) -> dict[str, bytes]:
     """Draw a report's figures (in the default style), write them as
     ``figures/<name>.<format>`` for each of ``formats`` (removing those of earlier runs) and
     return them as PNG by name, for the page (each figure drawn once per format, the page's
     PNG the file's; on two cores half of them in a forked child: :mod:`sdt_pipeline.
-    figures_parallel`)."""
+    figures_parallel`). ``ahead``: the report's first figures, drawn meanwhile
+    (:mod:`~sdt_pipeline.pipeline.figures_ahead`); ``draw`` draws the others, here."""
     with default_style():
-        rendered = render_figures(draw(), ("png", *formats))
+        rendered = render_figures(draw(), report_formats(formats), fork=ahead is None)
+    if ahead is not None:  # its figures come first (every one but the last)
+        rendered = {**ahead.take(), **rendered}
     save_figures(rendered, bead_out / FIGURES_DIR_NAME, formats)
     return {name: by_format["png"] for name, by_format in rendered.items()}
+
+
+def start_figures(
+    bead: SamplePlan, measurements: pd.DataFrame, r0: BeadR0, options: AnalyzeOptions
+) -> Callable[[FitResult], None]:
+    """The fit's ``on_curve`` for a bead (``measurements`` its per-speed table): the report's
+    figures started from the fitted curve (:func:`figures_ahead.start`)."""
+
+    def on_curve(result: FitResult) -> None:
+        table = reported_table(measurements, result)
+        content = figure_content(bead, table, result, r0, solver_info(result, options))
+        figures_ahead.start(bead.out_dir, content, report_formats(options.figures))
+
+    return on_curve
+
+
+def figure_content(
+    bead: SamplePlan, measurements: pd.DataFrame, result: FitResult, r0: BeadR0, info: dict
+) -> report.BeadReport:
+    """A bead's report with only what its figures are drawn from (``measurements`` with its
+    ``used_in_fit`` column, the model curves, the laws' curves, the time windows)."""
+    model = f"fit ({result.method}, {solver_label(info)})"
+    return report.BeadReport(
+        bead=bead.name,
+        status="fitted",
+        measurements=measurements,
+        model=model_curves(measurements, result, r0.R0_um, model),
+        law_curves=law_curves(measurements, result),
+        windows=read_windows(bead.out_dir) if result.method == "contour" else None,
+    )
 
 
 def write_report(
@@ -130,28 +178,29 @@ def write_report(
     its figures as files; the issues that change what the numbers are worth are its warnings
     (and set its status line), the others its notes; ``frames``: a run's frame table, drawn on
     one time axis."""
-    model = solver_label(info)
-    content = report.BeadReport(
-        bead=bead.name,
+    figured = figure_content(bead, measurements, result, r0, info)
+    content = replace(
+        figured,
         status=status,
         status_notes=tuple(i.terminal for i in worth_changing(issues)),
         headline=report.fit_headline(result),
         details=report.fit_details(
-            result, r0=r0, R0_source=R0_source, experiment=bead.experiment, model=model
+            result, r0=r0, R0_source=R0_source, experiment=bead.experiment, model=solver_label(info)
         ),
         warnings=tuple(i.text for i in issues if i.severity != "info"),
         notes=tuple(i.text for i in issues if i.severity == "info"),
-        measurements=measurements,
-        model=model_curves(measurements, result, r0.R0_um, f"fit ({result.method}, {model})"),
         overlays=tuple(overlays),
         fit_text=result.report() + contour_text(result),
         footer=report.FOOTER,
-        law_curves=law_curves(measurements, result),
         law_verdict=result.law_comparison.verdict if result.law_comparison else "",
         frames=frames,
-        windows=read_windows(bead.out_dir) if result.method == "contour" else None,
     )
-    pngs = write_figures(bead.out_dir, lambda: report.bead_figures(content), options.figures)
+    ahead = figures_ahead.pending(bead.out_dir, figured, report_formats(options.figures))
+    done = ahead.names if ahead is not None else ()
+    rest = [n for n in report.bead_figure_names(content) if n not in done]
+    pngs = write_figures(
+        bead.out_dir, lambda: report.bead_figures(content, rest), options.figures, ahead=ahead
+    )
     return atomic_write_text(bead.out_dir / "report.html", report.render_html(content, pngs))
 
 

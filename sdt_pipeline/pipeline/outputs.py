@@ -167,6 +167,13 @@ def remove_stale_results(bead_out: Path, *, keep: Sequence[str]) -> None:
     save_figures({}, bead_out / FIGURES_DIR_NAME, ())  # figures are a fitted sample's
 
 
+def reported_table(measurements: pd.DataFrame, result: FitResult) -> pd.DataFrame:
+    """The per-speed table as reported: ``measurements`` with ``used_in_fit``."""
+    table = measurements.copy()
+    table["used_in_fit"] = used_in_fit(measurements, result)
+    return table
+
+
 def used_in_fit(measurements: pd.DataFrame, result: FitResult) -> np.ndarray:
     """For each measurement row: did it enter the fit (matched on omega)?"""
     omega = measurements["omega_rad_s"].to_numpy(float)

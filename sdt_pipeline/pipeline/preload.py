@@ -34,8 +34,14 @@ TABLE_MODULES = ("pandas",)
 #: distributions (scipy.special's: scipy.stats, ~0.4 s of CPU to import, is used nowhere); the
 #: paper method's coefficients), in the order it needs them.
 FIT_MODULES = ("scipy.special", "scipy.optimize", "scipy.interpolate", "solver.ab")
-#: What this process draws the reports with, after the fit.
-REPORT_MODULES = ("matplotlib.figure", "matplotlib.backends.backend_agg", "matplotlib.style")
+#: What this process draws the reports with, after the fit, and writes the default figure
+#: formats with (PNG, SVG: ~0.05 s, which each of a report's processes paid otherwise).
+REPORT_MODULES = (
+    "matplotlib.figure",
+    "matplotlib.backends.backend_agg",
+    "matplotlib.style",
+    "matplotlib.backends.backend_svg",
+)
 #: Everything :func:`preload_report_modules` imports, in order.
 PRELOADED_MODULES = TABLE_MODULES + FIT_MODULES + REPORT_MODULES
 
