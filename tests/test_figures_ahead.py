@@ -160,10 +160,15 @@ assert analyze.main([str(bead), "--out", str(tmp / "ahead"), *ARGS]) == 0
 assert len(taken) == 1 and taken[0] is not None, taken
 assert taken[0].names == ("aspect_ratio", "collapse"), taken[0].names
 assert files(tmp / "ahead") == alone
+def fails(*a):
+    raise RuntimeError("cannot start")
+figures_ahead.start = fails  # a head start only: the fit and the report go on without it
+assert analyze.main([str(bead), "--out", str(tmp / "failed"), *ARGS]) == 0
+assert files(tmp / "failed") == alone
 """
 
 
-def test_a_bead_run_takes_its_first_figures_from_the_child():
+def test_a_bead_run_takes_its_first_figures_from_the_child_or_draws_them():
     from pathlib import Path
 
     run_forking(_RUN.format(tests=str(Path(__file__).parent)))

@@ -6,6 +6,7 @@
 
 from __future__ import annotations
 
+import logging
 from collections.abc import Callable, Sequence
 from dataclasses import replace
 from pathlib import Path
@@ -43,6 +44,8 @@ __all__ = [
     "write_figures",
     "write_report",
 ]
+
+log = logging.getLogger(__name__)
 
 # Points of the dense model curve d(omega) drawn in the report.
 MODEL_CURVE_POINTS = 200
@@ -134,12 +137,16 @@ def start_figures(
     bead: SamplePlan, measurements: pd.DataFrame, r0: BeadR0, options: AnalyzeOptions
 ) -> Callable[[FitResult], None]:
     """The fit's ``on_curve`` for a bead (``measurements`` its per-speed table): the report's
-    figures started from the fitted curve (:func:`figures_ahead.start`)."""
+    figures started from the fitted curve (:func:`figures_ahead.start`). Whatever fails there
+    is only logged: the report then draws them itself (and meets the error again, if any)."""
 
     def on_curve(result: FitResult) -> None:
-        table = reported_table(measurements, result)
-        content = figure_content(bead, table, result, r0, solver_info(result, options))
-        figures_ahead.start(bead.out_dir, content, report_formats(options.figures))
+        try:
+            table = reported_table(measurements, result)
+            content = figure_content(bead, table, result, r0, solver_info(result, options))
+            figures_ahead.start(bead.out_dir, content, report_formats(options.figures))
+        except Exception:  # a head start only: never the fit's failure
+            log.debug("%s: the report's figures not started ahead", bead.name, exc_info=True)
 
     return on_curve
 
