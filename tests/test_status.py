@@ -178,8 +178,8 @@ def _scaled_chi2_fit(monkeypatch, bead_name: str) -> None:
     """Make the fit of ``bead_name`` carry a chi² warning (errors scaled ×6.3)."""
     real = bead_module._fit
 
-    def fit(bead, to_fit, r0, options):
-        result = real(bead, to_fit, r0, options)
+    def fit(bead, to_fit, r0, options, *args, **kwargs):
+        result = real(bead, to_fit, r0, options, *args, **kwargs)
         if bead.name != bead_name:
             return result
         return dataclasses.replace(
