@@ -20,6 +20,25 @@ def _random_edges(rng, m, *, sigma_min=0.15):
     return u0, rng.uniform(sigma_min, 5.0, m), rng.uniform(12.0, 1e3, m)
 
 
+def _phi_integrand(w: float, k: float, x: float) -> float:
+    return 2 * w ** (2 * k + 1) * np.exp(-0.5 * (x - w * w) ** 2) / np.sqrt(2 * np.pi)
+
+
+def test_the_tabulated_phi_is_its_integral():
+    # Φ_k(x) = ∫_0^∞ v^k φ(x − v) dv, at table nodes on both sides of the quadrature's end
+    from scipy.integrate import quad
+
+    from sdt_pipeline.image import edge_model
+
+    x, tables = edge_model._phi_tables()
+    for i in (0, 1500, 4000, 4365, 7000, 8500, 8508, 9990, 10500, 60000):  # x = 9: the worst
+        for k in edge_model._ORDERS:  # v = w²: 2 w^(2k+1) φ(x − w²), smooth in w
+            top = np.sqrt(max(x[i], 0.0) + 12.0)
+            exact = quad(_phi_integrand, 0.0, top, args=(k, x[i]), epsabs=1e-14)[0]
+            tolerance = 1e-9 if x[i] <= 12.0 else 2e-6  # beyond 12: the asymptotic series
+            assert abs(tables[k][i] - exact) <= tolerance * max(1.0, abs(exact)), (x[i], k)
+
+
 def test_pixel_edge_grid_is_blurred_edge_on_the_pixels():
     u0, sigma, rho = _random_edges(np.random.default_rng(1), 40)
     n = T_PX.size

@@ -17,7 +17,10 @@ __all__ = ["blurred_edge", "build_tables", "pixel_edge_grid", "pixel_edge_terms"
 # to ~1e-6 relative); X_MAX covers the longest profile over the smallest blur, so the fit never
 # leaves the table. Below X_MIN, Φ_k < 1e-15.
 _X_MIN, _X_SERIES, _X_MAX, _X_STEP = -8.0, 12.0, 300.0, 0.002
-_GL_NODES = 160  # Gauss–Legendre nodes of the tabulation integral (smooth integrand in √v)
+# Gauss–Legendre nodes of the tabulation integral (smooth integrand in √v): converged by 48
+# (to 1e-9 of 160's, and the same single-precision table the fits read); 64 for a margin, at
+# 0.04 s where 160 took 0.09 s of every run's start (tests/test_edge_fit.py checks the table).
+_GL_NODES = 64
 # Φ_k for k = −1/2 … 7/2: the model uses 1/2, 3/2, 5/2, their derivatives one order lower and
 # their pixel averages (antiderivatives) one order higher.
 _ORDERS = (-0.5, 0.5, 1.5, 2.5, 3.5)
