@@ -11,6 +11,8 @@ rendered once by ``sdt-synth`` and cached. In one run this prints, side by side:
    time, and in CPU time, which a loaded machine moves less), the peak
    memory (largest process, and all processes together); three rounds, each right after its
    own decoding-alone runs, and the median ratio;
+   and the time from the end of each run's frame stage to its end (its log's line: the
+   finish of its samples);
 2. where a default run's time goes (imports, planning, frame stage, fit, checks, report);
 3. the per-frame analysis on one core, by stage (decode, segmentation, walls, edges, shape),
    against the decoding cost (target: the analysis costs no more than decoding);
@@ -31,7 +33,9 @@ to back, rather than absolute times.
 
 from __future__ import annotations
 
+import datetime
 import json
+import math
 import os
 import statistics
 import subprocess
@@ -122,7 +126,8 @@ def run_measured(argv: list[str], *, env: dict | None = None, check: bool = True
         "import resource, subprocess, sys, time; t = time.perf_counter(); "
         "r = subprocess.run(sys.argv[1:], stdout=subprocess.DEVNULL); "
         "u = resource.getrusage(resource.RUSAGE_CHILDREN); "
-        "print(r.returncode, time.perf_counter() - t, u.ru_utime + u.ru_stime, u.ru_maxrss)"
+        "print(r.returncode, time.perf_counter() - t, u.ru_utime + u.ru_stime, u.ru_maxrss,"
+        " time.time())"
     )
     err = None if check else subprocess.DEVNULL  # an expected failure need not be shown
     proc = subprocess.Popen(
@@ -136,11 +141,24 @@ def run_measured(argv: list[str], *, env: dict | None = None, check: bool = True
     while proc.poll() is None:
         peak = max(peak, _tree_rss_kb(proc.pid))
         time.sleep(0.05)
-    code, wall, cpu, maxrss = proc.stdout.read().split()
+    code, wall, cpu, maxrss, end = proc.stdout.read().split()
     if check and int(code) != 0:
         raise SystemExit(f"{' '.join(argv)} failed (exit {code})")
     mb = {"rss_mb": int(maxrss) / 1024, "tree_mb": peak / 1024}
-    return {"wall": float(wall), "cpu": float(cpu), **mb}
+    return {"wall": float(wall), "cpu": float(cpu), "end": float(end), **mb}
+
+
+def after_frames_s(out: Path, end: float) -> float:
+    """The time from the end of a run's frame stage (its log's line) to the end of the run
+    (``end``, seconds since the epoch): the finish of its samples; nan where the log has no
+    such line (an earlier version of the code)."""
+    from sdt_pipeline.pipeline.execute import FRAME_STAGE_DONE
+
+    for line in (out / "sdt-analyze.log").read_text(encoding="utf-8").splitlines():
+        if FRAME_STAGE_DONE in line:
+            stamp = datetime.datetime.strptime(line[:23], "%Y-%m-%d %H:%M:%S,%f")
+            return end - stamp.timestamp()
+    return math.nan
 
 
 def analyze_runs(
@@ -153,6 +171,7 @@ def analyze_runs(
     _compile_sources([None, other] if other is not None else [None])
     print(f"\nsdt-analyze DIR {' '.join(FLAGS[:-1])} (a process; {_load()})")
     head = f"{'wall s':>8}{'CPU s':>8}{'decode/analysis':>17}{'CPU':>6}{'peak MB':>9}{'all MB':>8}"
+    head += f"{'after frames':>14}"
     print(f"{'':<16}{head}")
     runs = [(label, None) for label in jobs_list]
     if other is not None:
@@ -170,6 +189,7 @@ def analyze_runs(
             env = None if source is None else {**os.environ, "PYTHONPATH": str(source)}
             with tempfile.TemporaryDirectory() as out:
                 m = run_measured([*ANALYZE, str(bead), "--out", out, *FLAGS, *extra], env=env)
+                m["after_frames"] = after_frames_s(Path(out), m["end"])
             name = "default" if label == "default" else f"--jobs {label}"
             name = name if source is None else f"{name} (other)"
             ratios.setdefault(name, []).append(decode_wall / m["wall"])
@@ -177,6 +197,7 @@ def analyze_runs(
             print(
                 f"{name:<16}{m['wall']:>8.2f}{m['cpu']:>8.2f}{decode_wall / m['wall']:>17.2f}"
                 f"{decode_cpu / m['cpu']:>6.2f}{m['rss_mb']:>9.0f}{m['tree_mb']:>8.0f}"
+                f"{m['after_frames']:>14.2f}"
             )
     if repeats > 1:
         for what, got in (("wall", ratios), ("CPU", cpu_ratios)):

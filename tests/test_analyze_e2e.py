@@ -29,6 +29,7 @@ from sdt_pipeline.cli import analyze
 from sdt_pipeline.cli._capture import LOG_NAME
 from sdt_pipeline.config import load_experiment
 from sdt_pipeline.fit import PAPER_MIN_ASPECT_RATIO, fit_measurements
+from sdt_pipeline.pipeline.execute import FRAME_STAGE_DONE
 from sdt_pipeline.recordings import find_recordings, read_frames
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -107,6 +108,11 @@ def _differing(a: dict[str, bytes], b: dict[str, bytes]) -> list[str]:
 def test_sample_frames_end_to_end(sample, full_run):
     code, out = full_run
     assert code == 0
+    # the log says where the frame stage ended (benchmarks/bench_pipeline.py reads it)
+    assert re.search(
+        rf"DEBUG \S+ {FRAME_STAGE_DONE} \d+ recording\(s\) in [\d.]+ s",
+        (out / LOG_NAME).read_text(),
+    )
     summary = pd.read_csv(out / "summary.csv")
     assert list(summary["bead"]) == [b.name for b in _samples(sample)]
     assert (summary["status"] == "fitted").all(), summary["message"].tolist()

@@ -11,6 +11,7 @@ to the log (``sdt_pipeline.pipeline.library``, debug level), not to standard err
 from __future__ import annotations
 
 import logging
+import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -34,9 +35,12 @@ from sdt_pipeline.pipeline.sample import SampleOutcome, finish_sample_cached, un
 
 pd = lazy_module("pandas")  # imported when first used: sdt_pipeline._lazy
 
-__all__ = ["ProgressCallback", "RunResult", "run_plan"]
+__all__ = ["FRAME_STAGE_DONE", "ProgressCallback", "RunResult", "run_plan"]
 
 log = logging.getLogger(__name__)
+
+#: How the run's log says that the frame stage is over (the finish of the samples follows).
+FRAME_STAGE_DONE = "frame stage done:"
 # Python warnings of numpy, OpenCV, matplotlib... raised while analysing, with what they concern.
 library_log = logging.getLogger("sdt_pipeline.pipeline.library")
 
@@ -229,5 +233,13 @@ def _run_tasks(
     if tasks:
         # the fit's and the report's modules, meanwhile
         preload_report_modules(dict.fromkeys(t.experiment.kind for t in tasks))
+        start = time.perf_counter()
         run_frame_tasks(tasks, jobs=jobs, done=done)
+        # in the log: where a run's time goes (benchmarks/bench_pipeline.py reads this line)
+        log.debug(
+            "%s %d recording(s) in %.2f s",
+            FRAME_STAGE_DONE,
+            len(tasks),
+            time.perf_counter() - start,
+        )
     return outcomes
