@@ -163,6 +163,22 @@ def test_a_segments_cache_key_follows_its_log_not_the_folder(tmp_path):
     assert not set(keys(moved)) & set(before)
 
 
+def test_a_runs_file_is_read_once_for_all_its_segments(tmp_path, monkeypatch):
+    from sdt_pipeline.pipeline import cache, recording_cache_key
+
+    folder = _run_folder(tmp_path, '"run.tif" = {rpm_log = "run_log.csv"}', log=_log(25))
+    experiment = load_experiment(folder)
+    segments = scan_recordings(folder, experiment).recordings
+    assert len(segments) == 2 and len({r.path for r in segments}) == 1
+    alone = [recording_cache_key(r, experiment) for r in segments]  # each reads the file
+    read, digest = [], cache.content_digest
+    monkeypatch.setattr(cache, "content_digest", lambda p: read.append(p) or digest(p))
+    contents = cache.content_digests([r.path for r in segments] + [folder / "run_log.csv"])
+    assert sorted(read) == sorted([Path(segments[0].path), folder / "run_log.csv"])  # once each
+    keys = [recording_cache_key(r, experiment, content=contents[Path(r.path)]) for r in segments]
+    assert keys == alone and len(set(keys)) == 2
+
+
 def test_schedule_without_log(tmp_path):
     entry = '"run.tif" = {schedule = [[-5, 2000], [0, 3000], [10, 4000]]}'
     folder = _run_folder(tmp_path, entry)

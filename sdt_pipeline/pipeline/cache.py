@@ -16,7 +16,9 @@ import functools
 import hashlib
 import json
 import math
-from collections.abc import Iterator, Sequence
+import os
+from collections.abc import Iterable, Iterator, Sequence
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -39,6 +41,8 @@ __all__ = [
     "SampleAnalyses",
     "cache_path",
     "code_fingerprint",
+    "content_digest",
+    "content_digests",
     "frame_settings_key",
     "recording_cache_key",
     "sample_key",
@@ -139,7 +143,32 @@ def frame_settings_key(experiment: Experiment, rpm: float) -> str:
     return hashlib.sha256(blob).hexdigest()[:CACHE_KEY_HEX]
 
 
-def recording_cache_key(recording: Recording, experiment: Experiment) -> str:
+def content_digest(path: Path) -> str:
+    """The SHA-256 (hex) of a recording's file, or of every file of its folder of frames (with
+    their names): the part of :func:`recording_cache_key` that its images make."""
+    digest = hashlib.sha256()
+    for chunk in _path_chunks(Path(path)):
+        digest.update(chunk)
+    return digest.hexdigest()
+
+
+def content_digests(paths: Iterable[Path]) -> dict[Path, str]:
+    """:func:`content_digest` of each distinct path of ``paths``, each read once (a run's
+    segments share their recording's file), two or more at a time on the cores this process may
+    use (hashing and reading release the GIL: the planning's hashes, ~0.02 s a 4.5 MB video,
+    are read before the first frame is measured)."""
+    distinct = list(dict.fromkeys(Path(p) for p in paths))
+    cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
+    workers = min(len(distinct), cores or 1)
+    if workers <= 1:
+        return {p: content_digest(p) for p in distinct}
+    with ThreadPoolExecutor(workers, thread_name_prefix="sdt-hash") as pool:
+        return dict(zip(distinct, pool.map(content_digest, distinct), strict=True))
+
+
+def recording_cache_key(
+    recording: Recording, experiment: Experiment, *, content: str | None = None
+) -> str:
     """Cache key of one recording: hash of its content, the analysis settings and the version.
 
     Parameters
@@ -148,6 +177,8 @@ def recording_cache_key(recording: Recording, experiment: Experiment) -> str:
         With ``path`` (a file or a folder of frames) and ``rpm``.
     experiment : config.Experiment
         The bead's settings.
+    content : str, optional
+        :func:`content_digest` of ``recording.path``, when known (read here otherwise).
 
     Returns
     -------
@@ -156,8 +187,7 @@ def recording_cache_key(recording: Recording, experiment: Experiment) -> str:
     """
     digest = hashlib.sha256()
     digest.update(_settings_blob(experiment, float(recording.rpm)).encode())
-    for chunk in _path_chunks(Path(recording.path)):
-        digest.update(chunk)
+    digest.update((content or content_digest(Path(recording.path))).encode())
     if recording.run is not None:  # a run's segment: its slice, speed and log's values
         # (not the log's file name: a copied or moved folder keeps its frame tables)
         log = dataclasses.replace(recording.run.log, source="")

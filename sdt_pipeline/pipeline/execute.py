@@ -22,6 +22,7 @@ from sdt_pipeline.pipeline.cache import (
     CACHE_DIR_NAME,
     SampleAnalyses,
     cache_path,
+    content_digests,
     prune_cache,
     recording_cache_key,
 )
@@ -182,12 +183,17 @@ def _cached_analyses(
     tasks: list[_Task] = []
     cached = 0
     analyses = {sample.name: SampleAnalyses() for sample in plan.samples}
+    writable = []
     for sample in plan.samples:
         if sample.recordings and (error := _cache_folder_error(sample.out_dir)):
             analyses[sample.name].write_error = error  # it fails; nothing to analyse for it
             continue
+        writable.append(sample)
+    contents = content_digests(r.path for sample in writable for r in sample.recordings)
+    for sample in writable:
         for recording in sample.recordings:
-            key = recording_cache_key(recording, sample.experiment)
+            content = contents[Path(recording.path)]
+            key = recording_cache_key(recording, sample.experiment, content=content)
             path = cache_path(sample.out_dir, recording, key)
             analyses[sample.name].cache_files[recording.name] = path
             if path.is_file() and not plan.options.force:
