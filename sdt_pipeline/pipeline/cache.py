@@ -155,8 +155,8 @@ def content_digest(path: Path) -> str:
 def content_digests(paths: Iterable[Path]) -> dict[Path, str]:
     """:func:`content_digest` of each distinct path of ``paths``, each read once (a run's
     segments share their recording's file), two or more at a time on the cores this process may
-    use (hashing and reading release the GIL: the planning's hashes, ~0.02 s a 4.5 MB video,
-    are read before the first frame is measured)."""
+    use (hashing and reading release the GIL; the planning hashes every recording before the
+    first frame is measured: ~0.3 s for 400 MB here)."""
     distinct = list(dict.fromkeys(Path(p) for p in paths))
     cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
     workers = min(len(distinct), cores or 1)
