@@ -28,7 +28,7 @@ import warnings
 from collections.abc import Callable, Iterator
 from typing import Any
 
-__all__ = ["CHILD_TIMEOUT_S", "Child", "can_fork", "fork_call", "no_fork_meanwhile"]
+__all__ = ["CHILD_TIMEOUT_S", "Child", "can_fork", "fork_call", "no_fork_meanwhile", "usable_cores"]
 
 #: How long :meth:`Child.result` waits for the child before the caller does the work itself.
 CHILD_TIMEOUT_S = 120.0
@@ -51,6 +51,14 @@ def no_fork_meanwhile() -> Iterator[None]:
             _holding[0] -= 1
 
 
+def usable_cores() -> int:
+    """The cores this process may run on (its CPU affinity where the system says, else all)."""
+    try:
+        return len(os.sched_getaffinity(0))
+    except AttributeError:  # not on Linux
+        return os.cpu_count() or 1
+
+
 def can_fork() -> bool:
     """Whether a second core may take work in a forked child (see the module docstring)."""
     if sys.platform != "linux" or not hasattr(os, "fork") or "mpi4py" in sys.modules:
@@ -58,7 +66,7 @@ def can_fork() -> bool:
     me = threading.current_thread()
     if _holding[0] or not all(t.daemon for t in threading.enumerate() if t is not me):
         return False
-    return len(os.sched_getaffinity(0)) >= 2
+    return usable_cores() >= 2
 
 
 class Child:

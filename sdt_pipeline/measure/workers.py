@@ -30,7 +30,7 @@ import threading
 import time
 from collections.abc import Callable
 
-from sdt_pipeline.forked import can_fork
+from sdt_pipeline.forked import can_fork, usable_cores
 
 __all__ = [
     "BLAS_THREAD_VARS",
@@ -64,7 +64,7 @@ def default_jobs() -> int:
     :data:`~sdt_pipeline.pipeline.frame_tasks.MIN_POOL_FRAMES` stays in this process whatever
     ``jobs``.
     """
-    count = (os.process_cpu_count() if hasattr(os, "process_cpu_count") else os.cpu_count()) or 1
+    count = usable_cores()
     return 1 if cores_busy(count) else max(1, math.ceil(3 * count / 4))
 
 

@@ -16,7 +16,6 @@ import functools
 import hashlib
 import json
 import math
-import os
 from collections.abc import Iterable, Iterator, Sequence
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
@@ -25,6 +24,7 @@ from pathlib import Path
 import solver
 from sdt_pipeline import __version__
 from sdt_pipeline.config import Experiment
+from sdt_pipeline.forked import usable_cores
 from sdt_pipeline.io import atomic_write_json
 from sdt_pipeline.kinds import finish_modules, frame_modules
 from sdt_pipeline.pipeline.code_graph import reached_modules
@@ -158,8 +158,7 @@ def content_digests(paths: Iterable[Path]) -> dict[Path, str]:
     use (hashing and reading release the GIL; the planning hashes every recording before the
     first frame is measured: ~0.3 s for 400 MB here)."""
     distinct = list(dict.fromkeys(Path(p) for p in paths))
-    cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
-    workers = min(len(distinct), cores or 1)
+    workers = min(len(distinct), usable_cores())
     if workers <= 1:
         return {p: content_digest(p) for p in distinct}
     with ThreadPoolExecutor(workers, thread_name_prefix="sdt-hash") as pool:

@@ -17,6 +17,7 @@ import os
 import time
 from collections.abc import Hashable
 
+from sdt_pipeline.forked import usable_cores
 from sdt_pipeline.measure.spans import SpanRows
 from sdt_pipeline.measure.workers import start_worker, worker_pool
 from sdt_pipeline.watch.frames import Job
@@ -48,13 +49,6 @@ def measure_job(job: Job) -> tuple[SpanRows, float]:
     return result, time.process_time() - cpu
 
 
-def _cores() -> int:
-    try:
-        return len(os.sched_getaffinity(0))
-    except AttributeError:  # not on Linux
-        return os.cpu_count() or 1
-
-
 class Workers:
     """Worker processes (``n`` of them; 0: each job is measured in this process when it is
     submitted) and the jobs each recording has with them.
@@ -69,7 +63,7 @@ class Workers:
     """
 
     def __init__(self, n: int | None = None):
-        self.n = min(WATCH_WORKERS, _cores()) if n is None else n
+        self.n = min(WATCH_WORKERS, usable_cores()) if n is None else n
         self.cpu_s, self.frames = 0.0, 0
         self._jobs: dict[Hashable, collections.deque] = {}
         self._pool = None
