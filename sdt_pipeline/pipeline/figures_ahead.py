@@ -23,7 +23,8 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from sdt_pipeline import report
-from sdt_pipeline.figures import default_style, figure_formats
+from sdt_pipeline.figures import default_style
+from sdt_pipeline.figures_parallel import render_figures
 from sdt_pipeline.forked import Child, can_fork, fork_call
 
 __all__ = ["FiguresAhead", "discard", "pending", "start"]
@@ -35,7 +36,6 @@ class FiguresAhead:
 
     out_dir: Path
     content: report.BeadReport
-    key: bytes
     names: tuple[str, ...]
     formats: tuple[str, ...]
     child: Child
@@ -62,8 +62,7 @@ def start(out_dir: Path, content: report.BeadReport, formats: Iterable[str]) -> 
     formats = tuple(formats)
     child = fork_call(lambda: _render(content, names, formats))
     if child is not None:
-        key = pickle.dumps(content)
-        _pending.append(FiguresAhead(out_dir, content, key, names, formats, child))
+        _pending.append(FiguresAhead(out_dir, content, names, formats, child))
 
 
 def pending(
@@ -76,7 +75,7 @@ def pending(
     if ahead is None:
         return None
     same = ahead.out_dir == out_dir and ahead.formats == tuple(formats)
-    if same and ahead.key == pickle.dumps(content):
+    if same and pickle.dumps(ahead.content) == pickle.dumps(content):
         return ahead
     ahead.child.stop()
     return None
@@ -91,6 +90,5 @@ def discard() -> None:
 def _render(
     content: report.BeadReport, names: tuple[str, ...], formats: tuple[str, ...]
 ) -> dict[str, dict[str, bytes]]:
-    with default_style():
-        drawn = report.bead_figures(content, names)
-        return {name: figure_formats(fig, formats) for name, fig in drawn.items()}
+    with default_style():  # in this process: the caller is the child, or its stand-in
+        return render_figures(report.bead_figures(content, names), formats, fork=False)
